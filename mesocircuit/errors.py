@@ -1,0 +1,49 @@
+"""The exception types every layer raises; each message says what, where, and what to try."""
+
+
+class MesocircuitError(Exception):
+    """Base class of every error this package raises on purpose."""
+
+
+class InputError(MesocircuitError, ValueError):
+    """Bad input: wrong shape, NaN/inf, out-of-range index, malformed spec."""
+
+
+class SpecError(InputError):
+    """A malformed spec file; carries the offending key and line when known."""
+
+    def __init__(self, message: str, key: str | None = None, line: int | None = None):
+        where = []
+        if key is not None:
+            where.append(f"key '{key}'")
+        if line is not None:
+            where.append(f"line {line}")
+        prefix = f"spec error at {', '.join(where)}: " if where else "spec error: "
+        super().__init__(prefix + message)
+        self.key = key
+        self.line = line
+
+
+class SizeError(InputError):
+    """A problem too large for this machine, refused before any work starts."""
+
+
+class InfeasibleError(MesocircuitError):
+    """The synthesis problem has no solution; the message names the cause and the remedy."""
+
+    def __init__(self, message: str, cause: str, remedy: str):
+        super().__init__(f"{message}\n  likely cause: {cause}\n  try: {remedy}")
+        self.cause = cause
+        self.remedy = remedy
+
+
+class SolverError(MesocircuitError):
+    """The numerical solver did not return a usable solution; carries its status."""
+
+    def __init__(self, message: str, status: str):
+        super().__init__(f"{message} (solver status: {status})")
+        self.status = status
+
+
+class GraphError(MesocircuitError, ValueError):
+    """A malformed signal-flow graph (dangling port, bad gain, wrong block wiring)."""

@@ -1,0 +1,147 @@
+"""ClosedLoopMaps: the frozen result of synthesis (spectral elements, supports, costs, health)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from mesocircuit.errors import InputError
+from mesocircuit.synthesis.plant import Plant
+from mesocircuit.synthesis.problem import SynthesisProblem, comm_latency
+
+__all__ = ["ClosedLoopMaps", "feasibility_residuals"]
+
+
+@dataclass(frozen=True, eq=False)
+class ClosedLoopMaps:
+    """Spectral elements R(k) (n_states x n_states) and M(k) (n_inputs x n_states), k = 0..T,
+    each a CSR array holding only support entries. For LQR, `K` is the static gain (u = K x) and
+    R, M its closed-loop impulse response truncated at T.
+
+    `state_hops` / `actuator_hops` store hop + 1 for every pair within the largest support radius;
+    the support of R(k) / M(k) is the subset with hop <= `radius[k]` (M(0) only if `m0_free`)."""
+
+    plant: Plant
+    problem: SynthesisProblem
+    R: tuple
+    M: tuple
+    state_hops: sp.csr_array
+    actuator_hops: sp.csr_array
+    radius: np.ndarray
+    h2_cost: float
+    lqr_cost: float | None
+    feasibility_residual: np.ndarray
+    residual: sp.csr_array | None
+    K: np.ndarray | None = None
+    solver: str = ""
+    status: str = "optimal"
+    solve_time: float = 0.0
+    notes: tuple = field(default=())
+
+    @property
+    def method(self) -> str:
+        return self.problem.method
+
+    @property
+    def horizon(self) -> int:
+        return len(self.R) - 1
+
+    @property
+    def n_states(self) -> int:
+        return self.plant.n_states
+
+    @property
+    def n_inputs(self) -> int:
+        return self.plant.n_inputs
+
+    @property
+    def normalized_cost(self) -> float | None:
+        return None if self.lqr_cost is None else self.h2_cost / self.lqr_cost
+
+    @property
+    def m0_free(self) -> bool:
+        return self.method == "mdesign" and self.problem.causal
+
+    @property
+    def residual_norm(self) -> float:
+        """Frobenius norm of Delta = A R(T) + B M(T); 0 for FIR problems."""
+        return 0.0 if self.residual is None else float(sp.linalg.norm(self.residual))
+
+    def support_R(self, k: int) -> sp.csr_array:
+        """Boolean CSR mask of the entries R(k) may use."""
+        if k == 0:
+            return sp.csr_array(self.state_hops.shape, dtype=bool)
+        return _mask_within(self.state_hops, self.radius[k])
+
+    def support_M(self, k: int) -> sp.csr_array:
+        if k == 0 and not self.m0_free:
+            return sp.csr_array(self.actuator_hops.shape, dtype=bool)
+        return _mask_within(self.actuator_hops, self.radius[k])
+
+    def dense_R(self) -> np.ndarray:
+        """R as a dense (T+1, n_states, n_states) array, index k first."""
+        _guard_dense(self.horizon, self.n_states, self.n_states)
+        return np.stack([r.toarray() for r in self.R])
+
+    def dense_M(self) -> np.ndarray:
+        _guard_dense(self.horizon, self.n_inputs, self.n_states)
+        return np.stack([m.toarray() for m in self.M])
+
+    def comm_latency(self, hops) -> np.ndarray:
+        """Steps a signal needs to travel `hops` hops under this problem's delays (DESIGN.md section 4)."""
+        if self.method == "lqr":
+            return np.zeros_like(np.asarray(hops, dtype=np.int64))
+        return comm_latency(hops, self.problem.comm_speed, self.problem.act_delay)
+
+    def pair_hops(self, rows_nodes: np.ndarray, cols_nodes: np.ndarray) -> np.ndarray:
+        """Hop distance between node pairs (vectorized lookup in the stored hop table)."""
+        node_table = self._node_hops()
+        vals = np.asarray(node_table[rows_nodes, cols_nodes]).ravel().astype(np.int64)
+        if np.any(vals == 0):
+            raise InputError("a node pair outside the stored hop table was requested; it lies beyond the "
+                             "support radius, so no gain can connect it")
+        return vals - 1
+
+    def _node_hops(self) -> sp.csr_array:
+        cached = self.__dict__.get("_node_hop_cache")
+        if cached is None:
+            from mesocircuit.synthesis.plant import hop_table
+
+            finite = self.radius[np.isfinite(self.radius)]
+            rmax = None if np.any(~np.isfinite(self.radius)) else int(finite.max(initial=0))
+            cached = hop_table(self.plant.topology, rmax)
+            self.__dict__["_node_hop_cache"] = cached
+        return cached
+
+
+def _mask_within(hops: sp.csr_array, radius: float) -> sp.csr_array:
+    mask = hops.copy().astype(np.int32)
+    mask.data = (mask.data - 1 <= radius).astype(np.int32)
+    mask.eliminate_zeros()
+    return mask.astype(bool)
+
+
+def _guard_dense(T, rows, cols):
+    size = (T + 1) * rows * cols * 8
+    if size > 4 * 2**30:
+        raise InputError(f"a dense ({T + 1}, {rows}, {cols}) array needs {size / 2**30:.1f} GiB; "
+                         f"use the sparse R[k], M[k] elements instead")
+
+
+def feasibility_residuals(plant: Plant, R, M, fir: bool, m0_free: bool) -> tuple[np.ndarray, sp.csr_array]:
+    """Max-abs violation of R(k+1) = A R(k) + B M(k) (+ I at k = 0) for k = 0..T-1, and Delta."""
+    T = len(R) - 1
+    n = plant.n_states
+    A, B = plant.A, plant.B
+    out = np.zeros(T + (1 if fir else 0))
+    eye = sp.identity(n, format="csr")
+    for k in range(T):
+        rhs = (A @ R[k] if k > 0 else sp.csr_array((n, n))) + B @ M[k] + (eye if k == 0 else 0)
+        diff = sp.csr_array(R[k + 1] - rhs)
+        out[k] = float(np.abs(diff.data).max(initial=0.0))
+    delta = sp.csr_array(A @ R[T] + B @ M[T])
+    if fir:
+        out[T] = float(np.abs(delta.data).max(initial=0.0))
+    return out, delta

@@ -1,0 +1,330 @@
+"""Networked linear plants x(t+1) = A x(t) + B u(t) + w(t), with explicit state/actuator -> node maps.
+
+Hop distances always come from the topology graph (networkx), never from powers of A's pattern.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import networkx as nx
+import numpy as np
+import scipy.sparse as sp
+
+from mesocircuit.errors import InputError
+
+__all__ = [
+    "Plant",
+    "ring",
+    "chain",
+    "grid",
+    "from_graph",
+    "parse_actuated",
+    "hop_table",
+]
+
+
+def _as_matrix(name: str, value, shape=None) -> sp.csr_array:
+    """Validate a dense or sparse matrix: 2-D, finite, the expected shape."""
+    if sp.issparse(value):
+        mat = sp.csr_array(value, dtype=float)
+        data = mat.data
+    else:
+        arr = np.asarray(value, dtype=float)
+        if arr.ndim != 2:
+            raise InputError(f"{name} must be a 2-D matrix, got an array with {arr.ndim} dimension(s); "
+                             f"pass a NumPy array of shape (rows, cols)")
+        mat = sp.csr_array(arr)
+        data = arr
+    if not np.all(np.isfinite(data)):
+        bad = np.argwhere(~np.isfinite(mat.toarray() if mat.shape[0] * mat.shape[1] < 10**6 else mat.data))
+        raise InputError(f"{name} has NaN or inf entries (first at {tuple(int(v) for v in bad[0])}); "
+                         f"replace them with finite numbers")
+    if shape is not None and mat.shape != shape:
+        raise InputError(f"{name} has shape {mat.shape} but {shape} was expected; "
+                         f"check that it matches the number of states and actuators")
+    mat.eliminate_zeros()
+    mat.sort_indices()
+    return mat
+
+
+def parse_actuated(actuated, n_nodes: int) -> np.ndarray:
+    """The actuated node set from a list of node indices or one of 'all', 'even', 'odd'."""
+    if isinstance(actuated, str):
+        key = actuated.strip().lower()
+        if key == "all":
+            return np.arange(n_nodes)
+        if key == "even":
+            return np.arange(0, n_nodes, 2)
+        if key == "odd":
+            return np.arange(1, n_nodes, 2)
+        try:
+            actuated = [int(tok) for tok in key.replace(",", " ").split()]
+        except ValueError:
+            raise InputError(f"actuated set '{actuated}' is not understood; use 'all', 'even', 'odd' "
+                             f"or a list of 0-based node indices such as '0,2,4'") from None
+    nodes = np.asarray(list(actuated), dtype=float)
+    if nodes.size == 0:
+        raise InputError("the actuated set is empty; give at least one actuated node")
+    if not np.all(np.isfinite(nodes)) or np.any(nodes != np.round(nodes)):
+        raise InputError(f"actuated nodes must be integer node indices, got {list(actuated)}")
+    nodes = nodes.astype(np.int64)
+    bad = nodes[(nodes < 0) | (nodes >= n_nodes)]
+    if bad.size:
+        raise InputError(f"actuated node {int(bad[0])} is out of range: the plant has nodes 0..{n_nodes - 1} "
+                         f"(indices are 0-based)")
+    if np.unique(nodes).size != nodes.size:
+        raise InputError(f"actuated set {nodes.tolist()} lists a node twice; give each node once")
+    return nodes
+
+
+@dataclass(frozen=True, eq=False)
+class Plant:
+    """A networked plant. `A` is (n_states x n_states), `B` is (n_states x n_inputs), both CSR.
+
+    `state_node[i]` is the network node of state i, `actuator_node[p]` the node of actuator p,
+    `topology` the undirected node graph on 0..n_nodes-1 that defines hop distances.
+    """
+
+    A: sp.csr_array
+    B: sp.csr_array
+    state_node: np.ndarray
+    actuator_node: np.ndarray
+    topology: nx.Graph
+    name: str = "plant"
+    node_labels: tuple = field(default=())
+
+    def __post_init__(self):
+        A = _as_matrix("A", self.A)
+        if A.shape[0] != A.shape[1]:
+            raise InputError(f"A must be square, got shape {A.shape}")
+        n = A.shape[0]
+        B = _as_matrix("B", self.B)
+        if B.shape[0] != n:
+            raise InputError(f"B has {B.shape[0]} rows but A has {n} states; B must be (n_states x n_inputs)")
+        if B.shape[1] == 0:
+            raise InputError("B has no columns: the plant has no actuators; give at least one actuated node")
+        topo = self.topology
+        if not isinstance(topo, nx.Graph) or topo.number_of_nodes() == 0:
+            raise InputError("the topology is empty; give a networkx graph with at least one node")
+        n_nodes = topo.number_of_nodes()
+        if sorted(topo.nodes) != list(range(n_nodes)):
+            raise InputError("topology nodes must be the integers 0..N-1; use from_graph() to relabel a graph")
+        state_node = np.asarray(self.state_node, dtype=np.int64).ravel()
+        actuator_node = np.asarray(self.actuator_node, dtype=np.int64).ravel()
+        if state_node.size != n:
+            raise InputError(f"state_node has {state_node.size} entries but the plant has {n} states")
+        if actuator_node.size != B.shape[1]:
+            raise InputError(f"actuator_node has {actuator_node.size} entries but B has {B.shape[1]} columns")
+        for label, arr in (("state_node", state_node), ("actuator_node", actuator_node)):
+            bad = arr[(arr < 0) | (arr >= n_nodes)]
+            if bad.size:
+                raise InputError(f"{label} refers to node {int(bad[0])}, but the topology has nodes "
+                                 f"0..{n_nodes - 1}")
+        if np.unique(state_node).size != n_nodes:
+            missing = sorted(set(range(n_nodes)) - set(state_node.tolist()))
+            raise InputError(f"topology node(s) {missing[:5]} own no state; every node needs at least one state")
+        for name, value in (("A", A), ("B", B), ("state_node", state_node), ("actuator_node", actuator_node)):
+            if isinstance(value, np.ndarray):
+                value.setflags(write=False)
+            object.__setattr__(self, name, value)
+        if not self.node_labels:
+            object.__setattr__(self, "node_labels", tuple(range(n_nodes)))
+
+    @property
+    def n_states(self) -> int:
+        return self.A.shape[0]
+
+    @property
+    def n_inputs(self) -> int:
+        return self.B.shape[1]
+
+    @property
+    def n_nodes(self) -> int:
+        return self.topology.number_of_nodes()
+
+    @property
+    def actuated_nodes(self) -> np.ndarray:
+        return np.unique(self.actuator_node)
+
+    def is_connected(self) -> bool:
+        return nx.is_connected(self.topology)
+
+    def require_connected(self, why: str) -> None:
+        if not self.is_connected():
+            parts = nx.number_connected_components(self.topology)
+            raise InputError(f"the topology is disconnected ({parts} components) but {why} needs a connected "
+                             f"network; connect the components or synthesize each one separately")
+
+    def dense_A(self) -> np.ndarray:
+        return self.A.toarray()
+
+    def dense_B(self) -> np.ndarray:
+        return self.B.toarray()
+
+
+def _node_adjacency(topology: nx.Graph) -> sp.csr_array:
+    n = topology.number_of_nodes()
+    edges = np.array([(u, v) for u, v in topology.edges if u != v], dtype=np.int64).reshape(-1, 2)
+    rows = np.concatenate([edges[:, 0], edges[:, 1]])
+    cols = np.concatenate([edges[:, 1], edges[:, 0]])
+    adj = sp.csr_array((np.ones(rows.size, dtype=np.int8), (rows, cols)), shape=(n, n))
+    adj.sum_duplicates()
+    adj.data[:] = 1
+    return adj
+
+
+def hop_table(topology: nx.Graph, radius: float | None) -> sp.csr_array:
+    """Node-level hop distances within `radius` hops, stored as hop + 1 (so hop 0 is not a zero).
+
+    Breadth-first by sparse frontier products; `radius=None` means the whole (component) graph.
+    """
+    n = topology.number_of_nodes()
+    adj = _node_adjacency(topology).astype(bool)
+    limit = n if radius is None or not np.isfinite(radius) else int(radius)
+    visited = sp.identity(n, dtype=bool, format="csr")
+    frontier = visited.copy()
+    table = sp.identity(n, dtype=np.int32, format="csr")  # hop 0 stored as 1
+    for hop in range(1, limit + 1):
+        reached = (frontier @ adj).astype(bool)
+        new = (reached.astype(np.int8) - reached.multiply(visited).astype(np.int8)).astype(bool)
+        new.eliminate_zeros()
+        if new.nnz == 0:
+            break
+        table = table + new.astype(np.int32) * (hop + 1)
+        visited = (visited + new).astype(bool)
+        frontier = new
+    table = sp.csr_array(table)
+    table.sort_indices()
+    return table
+
+
+def _circulant_like(topology: nx.Graph, spectral_radius: float) -> sp.csr_array:
+    """A = s (I + adjacency) with s chosen so that the spectral radius of A is exactly a."""
+    adj = _node_adjacency(topology).astype(float)
+    base = sp.identity(adj.shape[0], format="csr") + adj
+    rho = _spectral_radius_nonneg(base)
+    return sp.csr_array(base * (spectral_radius / rho))
+
+
+def _spectral_radius_nonneg(mat: sp.csr_array) -> float:
+    """Perron root of a nonnegative symmetric matrix (exact for small, Lanczos for large)."""
+    n = mat.shape[0]
+    if n <= 400:
+        return float(np.max(np.abs(np.linalg.eigvalsh(mat.toarray()))))
+    from scipy.sparse.linalg import eigsh
+
+    return float(abs(eigsh(mat, k=1, which="LA", return_eigenvectors=False, tol=1e-12)[0]))
+
+
+def _check_radius(spectral_radius) -> float:
+    a = float(spectral_radius)
+    if not np.isfinite(a):
+        raise InputError(f"spectral radius must be finite, got {spectral_radius}")
+    return a
+
+
+def _single_state_plant(topology: nx.Graph, A, actuated, name: str) -> Plant:
+    n = topology.number_of_nodes()
+    act = parse_actuated(actuated, n)
+    B = sp.csr_array((np.ones(act.size), (act, np.arange(act.size))), shape=(n, act.size))
+    return Plant(A=A, B=B, state_node=np.arange(n), actuator_node=act, topology=topology, name=name)
+
+
+def ring(n: int = 8, spectral_radius: float = 1.8, actuated="even") -> Plant:
+    """The paper's ring: A = (a/3)(I + ring adjacency), one scalar state per node."""
+    n = _check_count("ring nodes", n, minimum=3)
+    a = _check_radius(spectral_radius)
+    topo = nx.cycle_graph(n)
+    return _single_state_plant(topo, _circulant_like(topo, a), actuated, f"ring{n}")
+
+
+def chain(n: int = 8, spectral_radius: float = 1.8, actuated="even") -> Plant:
+    """A path of n nodes, A = s (I + adjacency) scaled to spectral radius a."""
+    n = _check_count("chain nodes", n, minimum=2)
+    a = _check_radius(spectral_radius)
+    topo = nx.path_graph(n)
+    return _single_state_plant(topo, _circulant_like(topo, a), actuated, f"chain{n}")
+
+
+def grid(rows: int, cols: int | None = None, spectral_radius: float = 1.8, actuated="even") -> Plant:
+    """A rows x cols 2-D grid (node index r*cols + c), A = s (I + adjacency) scaled to radius a."""
+    rows = _check_count("grid rows", rows, minimum=1)
+    cols = rows if cols is None else _check_count("grid cols", cols, minimum=1)
+    if rows * cols < 2:
+        raise InputError("a grid needs at least 2 nodes; use rows, cols >= 1 with rows*cols >= 2")
+    a = _check_radius(spectral_radius)
+    topo = nx.convert_node_labels_to_integers(nx.grid_2d_graph(rows, cols), ordering="sorted")
+    return _single_state_plant(topo, _circulant_like(topo, a), actuated, f"grid{rows}x{cols}")
+
+
+def from_graph(graph: nx.Graph, actuated="all", weight: str = "weight", self_weight: float | None = None,
+               spectral_radius: float | None = None, name: str = "graph") -> Plant:
+    """A plant on any networkx graph: A[i, j] = edge weight (default 1), A[i, i] = self-loop weight
+    or `self_weight`; optionally rescaled to a spectral radius. Nodes are relabeled 0..N-1 in sorted
+    order; the original labels are kept in `node_labels`."""
+    if not isinstance(graph, nx.Graph) or graph.number_of_nodes() == 0:
+        raise InputError("from_graph needs a non-empty networkx graph")
+    if graph.is_directed():
+        graph = graph.to_undirected()
+    try:
+        labels = tuple(sorted(graph.nodes))
+    except TypeError:
+        labels = tuple(graph.nodes)
+    index = {label: i for i, label in enumerate(labels)}
+    n = len(labels)
+    rows, cols, vals = [], [], []
+    topo = nx.Graph()
+    topo.add_nodes_from(range(n))
+    for u, v, data in graph.edges(data=True):
+        w = data.get(weight, 1.0)
+        try:
+            w = float(w)
+        except (TypeError, ValueError):
+            raise InputError(f"edge ({u}, {v}) has non-numeric weight {w!r}") from None
+        if not np.isfinite(w):
+            raise InputError(f"edge ({u}, {v}) has weight {w}; weights must be finite")
+        i, j = index[u], index[v]
+        if i == j:
+            rows.append(i), cols.append(i), vals.append(w)
+            continue
+        topo.add_edge(i, j)
+        rows += [i, j]
+        cols += [j, i]
+        vals += [w, w]
+    if self_weight is not None:
+        loops = {i for i, j in zip(rows, cols) if i == j}
+        for i in range(n):
+            if i not in loops:
+                rows.append(i), cols.append(i), vals.append(float(self_weight))
+    A = sp.csr_array((np.asarray(vals, dtype=float), (rows, cols)), shape=(n, n))
+    if spectral_radius is not None:
+        a = _check_radius(spectral_radius)
+        rho = float(np.max(np.abs(np.linalg.eigvals(A.toarray())))) if n <= 2000 else \
+            float(abs(__import__("scipy.sparse.linalg", fromlist=["eigs"]).eigs(A, k=1, which="LM")[0][0]))
+        if rho == 0:
+            raise InputError("cannot rescale to a spectral radius: A is nilpotent (all eigenvalues 0)")
+        A = sp.csr_array(A * (a / rho))
+    plant = _single_state_plant(topo, A, actuated, name)
+    object.__setattr__(plant, "node_labels", labels)
+    return plant
+
+
+def _check_count(name: str, value, minimum: int) -> int:
+    try:
+        ivalue = int(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be an integer, got {value!r}") from None
+    if ivalue != value or ivalue < minimum:
+        raise InputError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return ivalue
+
+
+def states_of_nodes(plant: Plant) -> sp.csr_array:
+    """Incidence (n_nodes x n_states): row v lists the states that live at node v."""
+    n = plant.n_states
+    return sp.csr_array((np.ones(n, dtype=bool), (plant.state_node, np.arange(n))), shape=(plant.n_nodes, n))
+
+
+def actuators_of_nodes(plant: Plant) -> sp.csr_array:
+    m = plant.n_inputs
+    return sp.csr_array((np.ones(m, dtype=bool), (plant.actuator_node, np.arange(m))), shape=(plant.n_nodes, m))

@@ -1,0 +1,122 @@
+"""The synthesis problem (method, horizon, locality, delays, weights) and its support rule."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from mesocircuit.errors import InputError
+
+__all__ = ["SynthesisProblem", "support_radius", "comm_latency", "METHODS", "SOLVERS"]
+
+METHODS = ("lqr", "mdesign", "sls")
+SOLVERS = ("auto", "columnwise", "cvxpy")
+
+
+@dataclass(frozen=True)
+class SynthesisProblem:
+    """What to synthesize. `locality` d in hops (None: unconstrained), `comm_speed` c in hops per
+    step (None: instantaneous), `act_delay` a in steps (the toolboxes' actuation delay),
+    `state_weight` Q (scalar q means qI, or a matrix), `input_weight` R_u (scalar or matrix, > 0)."""
+
+    method: str = "sls"
+    horizon: int = 20
+    locality: int | None = None
+    comm_speed: float | None = None
+    act_delay: int = 0
+    fir: bool = False
+    state_weight: object = 1.0
+    input_weight: object = 1e-6
+    causal: bool = True
+    solver: str = "auto"
+    n_jobs: int | None = None
+    scheduler: str | None = None
+    quiet: bool = True
+    lqr_reference: bool | None = None
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise InputError(f"method '{self.method}' is unknown; choose one of {', '.join(METHODS)}")
+        if self.solver not in SOLVERS:
+            raise InputError(f"solver '{self.solver}' is unknown; choose one of {', '.join(SOLVERS)}")
+        _check_int("horizon T", self.horizon, minimum=1, hint="use T >= 1 (20 is a good start)")
+        if self.locality is not None:
+            _check_int("locality d", self.locality, minimum=0, hint="use d >= 0 hops, or None for no locality")
+        if self.comm_speed is not None:
+            c = self.comm_speed
+            if isinstance(c, bool) or not isinstance(c, (int, float, np.integer, np.floating)) or math.isnan(c):
+                raise InputError(f"comm_speed c must be a number of hops per step, got {c!r}")
+            if c <= 0:
+                raise InputError(f"comm_speed c must be > 0 hops per step, got {c}; "
+                                 f"use None (or inf) for instantaneous communication")
+            if math.isinf(c):
+                object.__setattr__(self, "comm_speed", None)
+        _check_int("act_delay a", self.act_delay, minimum=0, hint="use a >= 0 steps")
+        for name in ("fir", "causal", "quiet"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise InputError(f"{name} must be true or false, got {getattr(self, name)!r}")
+        if self.n_jobs is not None:
+            _check_int("n_jobs", self.n_jobs, minimum=-1, hint="use 1 for serial, -1 for all cores")
+            if self.n_jobs == 0:
+                raise InputError("n_jobs must be nonzero: 1 for serial, -1 for all cores, k for k processes")
+        if self.scheduler is not None and not (isinstance(self.scheduler, str) and "://" in self.scheduler):
+            raise InputError(f"scheduler must be a Dask address such as tcp://127.0.0.1:8786, "
+                             f"got {self.scheduler!r}")
+        for name in ("state_weight", "input_weight"):
+            value = getattr(self, name)
+            if np.isscalar(value):
+                if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+                    raise InputError(f"{name} must be a number or a matrix, got {value!r}")
+                if not np.isfinite(value) or value < 0 or (name == "input_weight" and value == 0):
+                    need = "> 0 (use 1e-6 for a negligible input penalty)" if name == "input_weight" else ">= 0"
+                    raise InputError(f"{name} must be finite and {need}, got {value}")
+
+    @property
+    def T(self) -> int:
+        return int(self.horizon)
+
+    def radius(self, k) -> np.ndarray:
+        """Hop radius of the support of R(k) and M(k), for k (scalar or array)."""
+        return support_radius(k, self.locality, self.comm_speed, self.act_delay)
+
+    def replace(self, **changes) -> "SynthesisProblem":
+        from dataclasses import replace
+
+        return replace(self, **changes)
+
+
+def _check_int(name, value, minimum, hint):
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        if isinstance(value, float) and value.is_integer():
+            raise InputError(f"{name} must be an integer, got the float {value}; write {int(value)}")
+        raise InputError(f"{name} must be an integer, got {value!r}; {hint}")
+    if value < minimum:
+        raise InputError(f"{name} = {value} is out of range; {hint}")
+
+
+def support_radius(k, locality, comm_speed, act_delay) -> np.ndarray:
+    """min(d, floor(c (k - a))) with negative floors counted as 0 (DESIGN.md section 3).
+
+    Returned as float so that 'no locality' is +inf."""
+    k = np.asarray(k, dtype=float)
+    elapsed = k - act_delay
+    if comm_speed is None:
+        reach = np.where(elapsed > 0, np.inf, 0.0)
+    else:
+        # the 1e-9 keeps floor(0.1 * 30) at 3 despite binary rounding
+        reach = np.maximum(0.0, np.floor(comm_speed * elapsed + 1e-9))
+    d = np.inf if locality is None else float(locality)
+    return np.minimum(reach, d)
+
+
+def comm_latency(hops, comm_speed, act_delay) -> np.ndarray:
+    """Link latency lambda(h) = max(0, a + ceil(h / c) - 1) for h >= 1; 0 for h = 0 (own node)."""
+    h = np.asarray(hops, dtype=float)
+    if comm_speed is None:
+        travel = np.zeros_like(h)
+    else:
+        travel = np.ceil(h / comm_speed - 1e-9)
+    lat = np.maximum(0, act_delay + travel - 1)
+    return np.where(h == 0, 0, lat).astype(np.int64)

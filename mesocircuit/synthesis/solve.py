@@ -1,0 +1,354 @@
+"""`synthesize(plant, problem)`: LQR from the DARE, H2 SLS / M-Design column-wise (direct KKT solves,
+serial, joblib or Dask) or monolithic (cvxpy + Clarabel), returning frozen ClosedLoopMaps."""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+
+import numpy as np
+import scipy.sparse as sp
+
+from mesocircuit.errors import InfeasibleError, InputError, SolverError
+from mesocircuit.synthesis.columns import ColumnContext, ColumnInfeasible, assemble_column, solve_column_kkt
+from mesocircuit.synthesis.lqr import LQR_REFERENCE_LIMIT, lqr_gain
+from mesocircuit.synthesis.maps import ClosedLoopMaps, feasibility_residuals
+from mesocircuit.synthesis.plant import Plant, hop_table
+from mesocircuit.synthesis.problem import SynthesisProblem
+
+__all__ = ["synthesize", "weight_matrices"]
+
+# joblib is only worth its process start-up above this many columns (when n_jobs is not given)
+AUTO_PARALLEL_COLUMNS = 2048
+
+
+def weight_matrices(plant: Plant, problem: SynthesisProblem) -> tuple[sp.csr_array, sp.csr_array]:
+    """Q (n_states x n_states) and R_u (n_inputs x n_inputs) as CSR, validated (symmetric, PSD / PD)."""
+    return (_weight("state_weight", problem.state_weight, plant.n_states, strict=False),
+            _weight("input_weight", problem.input_weight, plant.n_inputs, strict=True))
+
+
+def _weight(name: str, value, size: int, strict: bool) -> sp.csr_array:
+    if np.isscalar(value):
+        return sp.csr_array(sp.identity(size, format="csr") * float(value))
+    mat = value.toarray() if sp.issparse(value) else np.asarray(value, dtype=float)
+    if mat.ndim == 1 and mat.size == size:
+        mat = np.diag(mat)
+    if mat.shape != (size, size):
+        raise InputError(f"{name} has shape {mat.shape} but ({size}, {size}) was expected "
+                         f"(give a scalar, a length-{size} diagonal, or a {size}x{size} matrix)")
+    if not np.all(np.isfinite(mat)):
+        raise InputError(f"{name} has NaN or inf entries")
+    if not np.allclose(mat, mat.T, atol=1e-12):
+        raise InputError(f"{name} is not symmetric; pass (W + W.T) / 2")
+    low = float(np.linalg.eigvalsh(mat).min()) if size <= 2000 else 0.0
+    if low < (1e-14 if strict else -1e-12):
+        need = "positive definite" if strict else "positive semidefinite"
+        raise InputError(f"{name} must be {need}; its smallest eigenvalue is {low:.3g}")
+    return sp.csr_array(mat)
+
+
+def synthesize(plant: Plant, problem: SynthesisProblem) -> ClosedLoopMaps:
+    """Solve the synthesis problem; raise InputError, InfeasibleError or SolverError otherwise."""
+    if not isinstance(plant, Plant):
+        raise InputError(f"synthesize needs a Plant, got {type(plant).__name__}")
+    if not isinstance(problem, SynthesisProblem):
+        raise InputError(f"synthesize needs a SynthesisProblem, got {type(problem).__name__}")
+    Q, Ru = weight_matrices(plant, problem)
+    if problem.method == "lqr":
+        return _synthesize_lqr(plant, problem, Q, Ru)
+    if problem.locality is None:
+        plant.require_connected("synthesis without a locality bound (every node may reach every other)")
+    start = time.perf_counter()
+    radius = problem.radius(np.arange(problem.T + 1))
+    rmax = radius.max()
+    node_hops = hop_table(plant.topology, None if not np.isfinite(rmax) else rmax)
+    ctx = ColumnContext.build(plant, problem, node_hops, Q, Ru)
+    columns = np.arange(plant.n_states)
+    if problem.solver == "cvxpy":
+        triplets, status, solver = _solve_monolithic(ctx, columns, plant, problem)
+    else:
+        triplets, status, solver = _solve_columnwise(ctx, columns, plant, problem)
+    R, M = _assemble_maps(triplets, plant, problem.T)
+    elapsed = time.perf_counter() - start
+    m0_free = ctx.m0_free
+    feas, delta = feasibility_residuals(plant, R, M, problem.fir, m0_free)
+    h2 = _h2_cost(R, M, Q, Ru)
+    lqr = _reference_cost(plant, problem, Q, Ru)
+    state_hops = _state_pairs(node_hops, plant.state_node, plant.state_node)
+    act_hops = _state_pairs(node_hops, plant.actuator_node, plant.state_node)
+    notes = []
+    if lqr is None:
+        notes.append(f"LQR reference skipped: {plant.n_states} states exceed the dense-DARE limit "
+                     f"{LQR_REFERENCE_LIMIT} (set lqr_reference=True to force it)")
+    return ClosedLoopMaps(
+        plant=plant, problem=problem, R=tuple(R), M=tuple(M), state_hops=state_hops, actuator_hops=act_hops,
+        radius=radius, h2_cost=h2, lqr_cost=lqr, feasibility_residual=feas,
+        residual=None if problem.fir else delta, solver=solver, status=status, solve_time=elapsed,
+        notes=tuple(notes),
+    )
+
+
+def _reference_cost(plant, problem, Q, Ru) -> float | None:
+    want = problem.lqr_reference
+    if want is False or (want is None and plant.n_states > LQR_REFERENCE_LIMIT):
+        return None
+    _, X = lqr_gain(plant.dense_A(), plant.dense_B(), Q.toarray(), Ru.toarray())
+    return float(np.trace(X))
+
+
+def _synthesize_lqr(plant: Plant, problem: SynthesisProblem, Q, Ru) -> ClosedLoopMaps:
+    if plant.n_states > 4000:
+        raise InputError(f"LQR needs a dense Riccati solve; {plant.n_states} states is too many for it "
+                         f"(O(n^3)); use method 'sls' with a locality bound instead")
+    start = time.perf_counter()
+    A, B = plant.dense_A(), plant.dense_B()
+    K, X = lqr_gain(A, B, Q.toarray(), Ru.toarray())
+    T = problem.T
+    Acl = A + B @ K
+    R = [np.zeros_like(A)]
+    M = [np.zeros((B.shape[1], A.shape[0]))]
+    power = np.eye(A.shape[0])
+    for _ in range(1, T + 1):
+        R.append(power)
+        M.append(K @ power)
+        power = Acl @ power
+    Rs = tuple(sp.csr_array(r) for r in R)
+    Ms = tuple(sp.csr_array(m) for m in M)
+    feas, delta = feasibility_residuals(plant, Rs, Ms, fir=False, m0_free=False)
+    node_hops = hop_table(plant.topology, None)
+    elapsed = time.perf_counter() - start
+    cost = float(np.trace(X))
+    return ClosedLoopMaps(
+        plant=plant, problem=problem, R=Rs, M=Ms,
+        state_hops=_state_pairs(node_hops, plant.state_node, plant.state_node, full=True),
+        actuator_hops=_state_pairs(node_hops, plant.actuator_node, plant.state_node, full=True),
+        radius=np.full(T + 1, np.inf), h2_cost=cost, lqr_cost=cost, feasibility_residual=feas,
+        residual=delta, K=K, solver="dare", status="optimal", solve_time=elapsed,
+    )
+
+
+def _state_pairs(node_hops: sp.csr_array, row_nodes: np.ndarray, col_nodes: np.ndarray,
+                 full: bool = False) -> sp.csr_array:
+    """Hop table (hop + 1) lifted from node pairs to (state|actuator, state) pairs."""
+    table = sp.csr_array(node_hops[row_nodes][:, col_nodes])
+    if full:
+        # LQR: every pair is allowed; pairs in different components get hop 'inf' stored as a large value
+        dense = table.toarray()
+        dense[dense == 0] = np.iinfo(np.int32).max
+        table = sp.csr_array(dense)
+    table.sort_indices()
+    return table
+
+
+def _h2_cost(R, M, Q, Ru) -> float:
+    total = 0.0
+    for r, m in zip(R, M):
+        if r.nnz:
+            total += float((r.multiply(Q @ r)).sum())
+        if m.nnz:
+            total += float((m.multiply(Ru @ m)).sum())
+    return total
+
+
+def _assemble_maps(triplets, plant: Plant, T: int):
+    kind, k, row, col, val = triplets
+    R, M = [], []
+    n, m = plant.n_states, plant.n_inputs
+    order = np.lexsort((row, col, k, kind))
+    kind, k, row, col, val = kind[order], k[order], row[order], col[order], val[order]
+    bounds = np.searchsorted(kind * (T + 1) + k, np.arange(2 * (T + 1) + 1))
+    for which, shape, out in ((0, (n, n), R), (1, (m, n), M)):
+        for kk in range(T + 1):
+            s, e = bounds[which * (T + 1) + kk], bounds[which * (T + 1) + kk + 1]
+            mat = sp.csr_array((val[s:e], (row[s:e], col[s:e])), shape=shape)
+            mat.sort_indices()
+            out.append(mat)
+    return R, M
+
+
+# ---------------------------------------------------------------- column-wise (direct KKT)
+
+def _solve_chunk(ctx: ColumnContext, columns: np.ndarray):
+    """Solve a batch of columns; return (kind, k, row, col, value) triplets. Runs in workers."""
+    from threadpoolctl import threadpool_limits
+
+    kinds, ks, rows, cols, vals = [], [], [], [], []
+    with threadpool_limits(1):  # one BLAS thread: identical bits whichever process runs the chunk
+        for j in columns:
+            local = assemble_column(ctx, int(j))
+            z = solve_column_kkt(local)
+            kinds.append(local.var_kind)
+            ks.append(local.var_k)
+            rows.append(local.var_row)
+            cols.append(np.full(z.size, j, dtype=np.int64))
+            vals.append(z)
+    return (np.concatenate(kinds), np.concatenate(ks), np.concatenate(rows), np.concatenate(cols),
+            np.concatenate(vals))
+
+
+def _chunks(columns: np.ndarray, workers: int) -> list[np.ndarray]:
+    size = max(16, math.ceil(columns.size / max(1, workers * 8)))
+    return [columns[i:i + size] for i in range(0, columns.size, size)]
+
+
+def _progress(problem: SynthesisProblem, total: int, label: str):
+    from tqdm.auto import tqdm
+
+    enabled = not problem.quiet and sys.stderr.isatty()
+    return tqdm(total=total, desc=label, unit="col", disable=not enabled, leave=False)
+
+
+def _solve_columnwise(ctx, columns, plant, problem):
+    n_jobs = problem.n_jobs
+    if n_jobs is None:
+        n_jobs = -1 if columns.size >= AUTO_PARALLEL_COLUMNS else 1
+    workers = (os.cpu_count() or 1) if n_jobs == -1 else n_jobs
+    chunks = _chunks(columns, workers)
+    results = []
+    try:
+        with _progress(problem, columns.size, "synthesis") as bar:
+            if problem.scheduler is not None:
+                mode = "columnwise-dask"
+                results = _run_dask(problem.scheduler, ctx, chunks, bar)
+            elif workers > 1 and len(chunks) > 1:
+                from joblib import Parallel, delayed
+
+                mode = f"columnwise-joblib[{workers}]"
+                gen = Parallel(n_jobs=workers, backend="loky", return_as="generator")(
+                    delayed(_solve_chunk)(ctx, c) for c in chunks)
+                for chunk, res in zip(chunks, gen):
+                    results.append(res)
+                    bar.update(chunk.size)
+            else:
+                mode = "columnwise"
+                for chunk in chunks:
+                    results.append(_solve_chunk(ctx, chunk))
+                    bar.update(chunk.size)
+    except ColumnInfeasible as exc:
+        raise _diagnose_infeasible(plant, problem, exc.column, exc.residual) from None
+    return _concat(results), "optimal", mode
+
+
+def _run_dask(address: str, ctx, chunks, bar):
+    try:
+        from dask.distributed import Client, as_completed
+    except ImportError as exc:  # pragma: no cover - dask is a dependency
+        raise InputError(f"a Dask scheduler was given but dask.distributed is unavailable: {exc}") from None
+    try:
+        client = Client(address, timeout="10s", set_as_default=False)
+    except (OSError, TimeoutError) as exc:
+        raise InputError(f"cannot reach the Dask scheduler at {address} ({exc}); start one with "
+                         f"'dask scheduler' or drop --scheduler to run locally") from None
+    try:
+        shared = client.scatter(ctx, broadcast=True)
+        futures = client.map(_solve_chunk, [shared] * len(chunks), chunks, pure=False)
+        index = {f.key: i for i, f in enumerate(futures)}
+        results = [None] * len(chunks)
+        for fut in as_completed(futures):
+            try:
+                results[index[fut.key]] = fut.result()
+            except ColumnInfeasible:
+                raise
+            bar.update(chunks[index[fut.key]].size)
+        return results
+    finally:
+        client.close()
+
+
+def _concat(results):
+    parts = list(zip(*results))
+    return tuple(np.concatenate(p) for p in parts)
+
+
+# ---------------------------------------------------------------- monolithic (cvxpy + Clarabel)
+
+def _solve_monolithic(ctx, columns, plant, problem):
+    import cvxpy as cp
+
+    locals_ = [assemble_column(ctx, int(j)) for j in columns]
+    H = sp.block_diag([sp.csr_array(c.H) for c in locals_], format="csc")
+    C = sp.block_diag([sp.csr_array(c.C) for c in locals_], format="csc")
+    b = np.concatenate([c.b for c in locals_])
+    z = cp.Variable(H.shape[0])
+    objective = cp.Minimize(0.5 * cp.quad_form(z, cp.psd_wrap(H)))
+    prob = cp.Problem(objective, [C @ z == b])
+    try:
+        prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12,
+                   max_iter=500)
+    except cp.error.SolverError as exc:
+        raise SolverError(f"Clarabel failed on the monolithic problem: {exc}", status="solver_error") from None
+    status = prob.status
+    if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
+        worst = _worst_column(locals_)
+        raise _diagnose_infeasible(plant, problem, worst, float("nan"))
+    if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or z.value is None:
+        raise SolverError("the monolithic SLS problem was not solved", status=str(status))
+    # polish: project each column onto its affine constraints (least-norm correction)
+    values, offset = [], 0
+    for col in locals_:
+        zc = np.array(z.value[offset:offset + col.H.shape[0]])
+        offset += col.H.shape[0]
+        if col.C.size:
+            fix = np.linalg.lstsq(col.C, col.C @ zc - col.b, rcond=None)[0]
+            zc = zc - fix
+            if np.abs(col.C @ zc - col.b).max(initial=0.0) > 1e-7:
+                raise _diagnose_infeasible(plant, problem, col.column, float("nan"))
+        values.append(zc)
+    triplets = (np.concatenate([c.var_kind for c in locals_]), np.concatenate([c.var_k for c in locals_]),
+                np.concatenate([c.var_row for c in locals_]),
+                np.concatenate([np.full(c.H.shape[0], c.column) for c in locals_]), np.concatenate(values))
+    return triplets, str(status), "cvxpy-clarabel"
+
+
+def _worst_column(locals_) -> int:
+    for col in locals_:
+        try:
+            solve_column_kkt(col)
+        except ColumnInfeasible:
+            return col.column
+    return locals_[0].column
+
+
+# ---------------------------------------------------------------- infeasibility diagnosis
+
+def _uncontrollable_modes(plant: Plant) -> list[complex]:
+    """Eigenvalues lambda of A with rank [A - lambda I, B] < n (PBH test); dense, small plants only."""
+    A, B = plant.dense_A(), plant.dense_B()
+    n = A.shape[0]
+    modes = []
+    for lam in np.unique(np.round(np.linalg.eigvals(A), 10)):
+        pbh = np.hstack([A - lam * np.eye(n), B])
+        if np.linalg.matrix_rank(pbh, tol=1e-8 * max(1.0, np.abs(pbh).max())) < n:
+            modes.append(complex(lam))
+    return modes
+
+
+def _diagnose_infeasible(plant: Plant, problem: SynthesisProblem, column: int, residual: float):
+    node = int(plant.state_node[column])
+    d = "none" if problem.locality is None else problem.locality
+    if problem.fir and plant.n_states <= 2000:
+        stuck = [lam for lam in _uncontrollable_modes(plant) if abs(lam) > 1e-9]
+        if stuck:
+            lam = max(stuck, key=abs)
+            return InfeasibleError(
+                f"no FIR (deadbeat) closed loop exists for this plant (first failing column: state {column} "
+                f"at node {node})",
+                cause=f"FIR was requested but the mode with eigenvalue {lam.real:.4g}"
+                      f"{'' if abs(lam.imag) < 1e-12 else f'{lam.imag:+.4g}j'} is uncontrollable: "
+                      f"the actuators cannot reach it, so no response can end in finite time",
+                remedy="drop fir (use a truncated horizon: fir = false / --no-fir), or actuate the nodes that "
+                       "mode lives on",
+            )
+    extra = " or drop fir" if problem.fir else ""
+    return InfeasibleError(
+        f"no closed loop meets the locality and delay constraints for a disturbance at state {column} "
+        f"(node {node}); constraint residual {residual:.3g}",
+        cause=f"locality d = {d} (with comm_speed {problem.comm_speed or 'inf'}, act_delay {problem.act_delay}) "
+              f"is too small for the actuator placement around node {node}: no actuator within reach can "
+              f"cancel the disturbance before it leaves the allowed region",
+        remedy=f"widen the locality (d = {problem.locality + 1 if problem.locality is not None else 'none'}), "
+               f"raise the communication speed, actuate more nodes near node {node}, use a longer horizon{extra}",
+    )
