@@ -1,0 +1,332 @@
+"""The signal-flow graph IR: typed blocks with ports, edges (source port -> destination port),
+built by a GraphBuilder and frozen into a SignalGraph (validated once, immutable afterwards).
+
+Storage is structure-of-arrays (NumPy), so 10^4 nodes x T = 20 (millions of edges) fit in a few GB.
+
+Per-step semantics (what both executors implement):
+  PLANT        outputs x_i(t) on port i and w_i(t) on port n_states + i; input port p carries u_p(t);
+               at the end of the step x(t+1) = A x(t) + B u(t) + w(t). No direct feedthrough.
+  SENSOR       out = in (wired from a plant x port)        DIST_SENSOR  out = in (from a plant w port)
+  SUMMER       out = sum_e sign_e * in_e (one input port per incoming edge)
+  GAIN         out = value * in
+  DELAY        out(t) = in(t - 1), initially 0 (a unit delay z^-1)
+  LINK         out(t) = in(t - latency); latency 0 is a wire (direct feedthrough)
+  ACTUATOR     out = in, wired to the plant input port of its actuator
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import IntEnum
+from types import MappingProxyType
+
+import numpy as np
+
+from mesocircuit.errors import GraphError
+
+__all__ = ["BlockKind", "Role", "EdgeClass", "SignalGraph", "GraphBuilder", "FEEDTHROUGH"]
+
+
+class BlockKind(IntEnum):
+    SENSOR = 0
+    DIST_SENSOR = 1
+    ACTUATOR = 2
+    SUMMER = 3
+    GAIN = 4
+    DELAY = 5
+    LINK = 6
+    PLANT = 7
+
+
+class Role(IntEnum):
+    """What the compiler meant a block to be (the analysis checks structure against it)."""
+
+    NONE = 0
+    DELTA = 1       # delta-hat summer: x_i (+), x-hat_i (-)
+    XHAT = 2        # x-hat summer (sum of R gains)
+    U = 3           # actuator summer (sum of M or K gains)
+    R_GAIN = 4
+    M_GAIN = 5
+    K_GAIN = 6
+    LINE = 7        # unit delay in a delay line
+    LINK = 8
+
+
+class EdgeClass(IntEnum):
+    FORWARD = 0
+    PREDICTIVE_IFP = 1
+    COMMUNICATIVE_IFP = 2
+    PLANT = 3
+
+
+# blocks whose output at time t depends on their input at time t (LINK only when latency == 0)
+FEEDTHROUGH = frozenset({BlockKind.SENSOR, BlockKind.DIST_SENSOR, BlockKind.ACTUATOR, BlockKind.SUMMER,
+                         BlockKind.GAIN})
+
+_BLOCK_FIELDS = ("kind", "node", "role", "value", "index", "source_node", "k", "lag")
+_EDGE_FIELDS = ("src", "src_port", "dst", "dst_port", "sign", "intent")
+_BLOCK_DTYPES = dict(kind=np.int8, node=np.int32, role=np.int8, value=np.float64, index=np.int32,
+                     source_node=np.int32, k=np.int16, lag=np.int16)
+_EDGE_DTYPES = dict(src=np.int32, src_port=np.int32, dst=np.int32, dst_port=np.int32, sign=np.int8,
+                    intent=np.int8)
+
+
+@dataclass(frozen=True, eq=False)
+class SignalGraph:
+    """A frozen signal-flow graph. Block i has `kind[i]`, network `node[i]` (-1 for the plant),
+    compiler `role[i]`, `value[i]` (gain value; latency for links), `index[i]` (state index for a
+    sensor, actuator index for an actuator, the state or actuator row of a gain), `source_node[i]`
+    (the node whose signal a gain / delay / link carries), `k[i]` (spectral index of a gain) and
+    `lag[i]` (the lag a gain reads, or a delay cell holds). Edge e runs from output port
+    `src_port[e]` of block `src[e]` to input port `dst_port[e]` of block `dst[e]`, with `sign[e]`
+    (+1/-1, used by summers) and `intent[e]` (the EdgeClass the compiler meant)."""
+
+    kind: np.ndarray
+    node: np.ndarray
+    role: np.ndarray
+    value: np.ndarray
+    index: np.ndarray
+    source_node: np.ndarray
+    k: np.ndarray
+    lag: np.ndarray
+    src: np.ndarray
+    src_port: np.ndarray
+    dst: np.ndarray
+    dst_port: np.ndarray
+    sign: np.ndarray
+    intent: np.ndarray
+    meta: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
+
+    @property
+    def n_blocks(self) -> int:
+        return int(self.kind.size)
+
+    @property
+    def n_edges(self) -> int:
+        return int(self.src.size)
+
+    @property
+    def plant_block(self) -> int | None:
+        hits = np.flatnonzero(self.kind == BlockKind.PLANT)
+        return int(hits[0]) if hits.size else None
+
+    @property
+    def n_states(self) -> int:
+        return int(self.meta.get("n_states", 0))
+
+    @property
+    def n_inputs(self) -> int:
+        return int(self.meta.get("n_inputs", 0))
+
+    @property
+    def n_nodes(self) -> int:
+        return int(self.meta.get("n_nodes", int(self.node.max(initial=-1)) + 1))
+
+    def blocks_of(self, kind: BlockKind, role: Role | None = None) -> np.ndarray:
+        mask = self.kind == kind
+        if role is not None:
+            mask &= self.role == role
+        return np.flatnonzero(mask)
+
+    def latency(self) -> np.ndarray:
+        """Latency (steps) of each block: 1 for delays, `value` for links, 0 otherwise."""
+        lat = np.zeros(self.n_blocks, dtype=np.int64)
+        lat[self.kind == BlockKind.DELAY] = 1
+        links = self.kind == BlockKind.LINK
+        lat[links] = self.value[links].astype(np.int64)
+        return lat
+
+    def has_feedthrough(self) -> np.ndarray:
+        """Per block: does its output at t depend on its input at t?"""
+        ft = np.isin(self.kind, [int(b) for b in FEEDTHROUGH])
+        ft |= (self.kind == BlockKind.LINK) & (self.value == 0)
+        return ft
+
+    def block_name(self, b: int) -> str:
+        """A readable, stable name (0-based node and state indices)."""
+        b = int(b)
+        kind, node, role = BlockKind(int(self.kind[b])), int(self.node[b]), Role(int(self.role[b]))
+        at = f"n{node}."
+        if kind == BlockKind.PLANT:
+            return "plant"
+        if kind == BlockKind.SENSOR:
+            return f"{at}sensor x{self.index[b]}"
+        if kind == BlockKind.DIST_SENSOR:
+            return f"{at}sensor w{self.index[b]}"
+        if kind == BlockKind.ACTUATOR:
+            return f"{at}actuator u{self.index[b]}"
+        if kind == BlockKind.SUMMER:
+            label = {Role.DELTA: "dhat", Role.XHAT: "xhat", Role.U: f"u{self.index[b]} sum"}.get(role, f"sum{b}")
+            return at + label
+        if kind == BlockKind.GAIN:
+            mat = {Role.R_GAIN: "R", Role.M_GAIN: "M", Role.K_GAIN: "K"}.get(role, "G")
+            return f"{at}{mat}({self.k[b]})[{self.index[b]},{self.source_node[b]}]"
+        if kind == BlockKind.DELAY:
+            return f"{at}z^-1 line {self.source_node[b]} lag {self.lag[b]}"
+        if kind == BlockKind.LINK:
+            return f"link {self.source_node[b]}->{node} (latency {int(self.value[b])})"
+        return f"block{b}"
+
+    def port_name(self, b: int, port: int, output: bool) -> str:
+        kind = BlockKind(int(self.kind[b]))
+        if kind == BlockKind.PLANT:
+            n = self.n_states
+            if output:
+                return f"plant.{'x' if port < n else 'w'}{port if port < n else port - n}"
+            return f"plant.u{port}"
+        return f"{self.block_name(b)}.{'out' if output else f'in{port}'}"
+
+    def nbytes(self) -> int:
+        return int(sum(getattr(self, f).nbytes for f in _BLOCK_FIELDS + _EDGE_FIELDS))
+
+    def thaw(self) -> "GraphBuilder":
+        """A builder holding a copy of this graph, for edits (the graph itself stays frozen)."""
+        builder = GraphBuilder(meta=dict(self.meta))
+        builder.add_blocks(**{f: getattr(self, f).copy() for f in _BLOCK_FIELDS})
+        builder.connect_many(**{f: getattr(self, f).copy() for f in _EDGE_FIELDS})
+        return builder
+
+
+class GraphBuilder:
+    """Collects blocks and edges (vectorized: whole arrays at a time), then `build()` validates and
+    freezes them. Summer input ports are numbered at build time in the order edges were added."""
+
+    def __init__(self, meta: dict | None = None):
+        self._blocks: dict[str, list[np.ndarray]] = {f: [] for f in _BLOCK_FIELDS}
+        self._edges: dict[str, list[np.ndarray]] = {f: [] for f in _EDGE_FIELDS}
+        self._n_blocks = 0
+        self.meta = dict(meta or {})
+        self._built = False
+
+    @property
+    def n_blocks(self) -> int:
+        return self._n_blocks
+
+    def add_blocks(self, kind, node, role=Role.NONE, value=0.0, index=-1, source_node=-1, k=-1,
+                   lag=-1) -> np.ndarray:
+        """Add len(kind) blocks (scalars broadcast); return their ids."""
+        kind = np.atleast_1d(np.asarray(kind))
+        count = kind.size
+        values = dict(kind=kind, node=node, role=role, value=value, index=index, source_node=source_node,
+                      k=k, lag=lag)
+        for name, val in values.items():
+            arr = np.broadcast_to(np.asarray(val), (count,)).astype(_BLOCK_DTYPES[name], copy=True)
+            self._blocks[name].append(arr)
+        ids = np.arange(self._n_blocks, self._n_blocks + count, dtype=np.int64)
+        self._n_blocks += count
+        return ids
+
+    def add_block(self, kind, node, **attrs) -> int:
+        return int(self.add_blocks(kind, node, **attrs)[0])
+
+    def connect_many(self, src, dst, src_port=0, dst_port=-1, sign=1, intent=EdgeClass.FORWARD) -> None:
+        """Add edges src -> dst (arrays; scalars broadcast). dst_port -1 means 'next free summer port'."""
+        src = np.atleast_1d(np.asarray(src))
+        count = src.size
+        values = dict(src=src, src_port=src_port, dst=dst, dst_port=dst_port, sign=sign, intent=intent)
+        for name, val in values.items():
+            arr = np.broadcast_to(np.asarray(val), (count,)).astype(_EDGE_DTYPES[name], copy=True)
+            self._edges[name].append(arr)
+
+    def connect(self, src: int, dst: int, src_port: int = 0, dst_port: int = -1, sign: int = 1,
+                intent: EdgeClass = EdgeClass.FORWARD) -> None:
+        self.connect_many([src], [dst], src_port, dst_port, sign, intent)
+
+    def build(self) -> SignalGraph:
+        if self._built:
+            raise GraphError("this builder was already built; call graph.thaw() for a new editable copy")
+        blocks = {f: _cat(self._blocks[f], _BLOCK_DTYPES[f]) for f in _BLOCK_FIELDS}
+        edges = {f: _cat(self._edges[f], _EDGE_DTYPES[f]) for f in _EDGE_FIELDS}
+        _number_summer_ports(blocks, edges)
+        _validate(blocks, edges, self.meta)
+        for arr in list(blocks.values()) + list(edges.values()):
+            arr.setflags(write=False)
+        self._built = True
+        return SignalGraph(**blocks, **edges, meta=MappingProxyType(dict(self.meta)))
+
+
+def _cat(parts, dtype) -> np.ndarray:
+    return np.concatenate(parts).astype(dtype, copy=False) if parts else np.zeros(0, dtype=dtype)
+
+
+def _number_summer_ports(blocks, edges) -> None:
+    kind = blocks["kind"]
+    dst = edges["dst"].astype(np.int64)
+    if dst.size == 0:
+        return
+    if dst.min() < 0 or dst.max() >= kind.size:
+        bad = int(dst[(dst < 0) | (dst >= kind.size)][0])
+        raise GraphError(f"an edge ends at block {bad}, but only blocks 0..{kind.size - 1} exist")
+    auto = (edges["dst_port"] < 0) & (kind[dst] == BlockKind.SUMMER)
+    if np.any(auto):
+        idx = np.flatnonzero(auto)
+        order = idx[np.argsort(dst[idx], kind="stable")]
+        d = dst[order]
+        starts = np.r_[0, np.flatnonzero(np.diff(d)) + 1]
+        rank = np.arange(d.size) - np.repeat(starts, np.diff(np.r_[starts, d.size]))
+        # continue after any explicitly numbered ports of the same summer
+        explicit = (~auto) & (kind[dst] == BlockKind.SUMMER)
+        base = np.zeros(kind.size, dtype=np.int64)
+        if np.any(explicit):
+            np.maximum.at(base, dst[explicit], edges["dst_port"][explicit].astype(np.int64) + 1)
+        edges["dst_port"][order] = (base[d] + rank).astype(np.int32)
+    rest = edges["dst_port"] < 0
+    edges["dst_port"][rest] = 0
+
+
+def _validate(blocks, edges, meta) -> None:
+    kind = blocks["kind"]
+    nb = kind.size
+    valid_kinds = np.isin(kind, [int(k) for k in BlockKind])
+    if not np.all(valid_kinds):
+        raise GraphError(f"block {int(np.flatnonzero(~valid_kinds)[0])} has an unknown kind {kind[~valid_kinds][0]}")
+    src = edges["src"].astype(np.int64)
+    dst = edges["dst"].astype(np.int64)
+    if src.size and (src.min() < 0 or src.max() >= nb):
+        raise GraphError(f"an edge starts at block {int(src[(src < 0) | (src >= nb)][0])}, but only blocks "
+                         f"0..{nb - 1} exist")
+    gains = kind == BlockKind.GAIN
+    if not np.all(np.isfinite(blocks["value"][gains])):
+        bad = int(np.flatnonzero(gains & ~np.isfinite(blocks["value"]))[0])
+        raise GraphError(f"gain block {bad} has a non-finite value {blocks['value'][bad]}; "
+                         f"the maps it came from contain NaN or inf")
+    links = kind == BlockKind.LINK
+    lat = blocks["value"][links]
+    if np.any((lat < 0) | (lat != np.round(lat))):
+        raise GraphError("a link has a negative or fractional latency; latencies are whole steps >= 0")
+    n_plants = int(np.count_nonzero(kind == BlockKind.PLANT))
+    if n_plants > 1:
+        raise GraphError(f"the graph has {n_plants} plant blocks; at most one is allowed")
+    if not np.all(np.isin(edges["sign"], (-1, 1))):
+        raise GraphError("edge signs must be +1 or -1")
+    # every input port of a non-plant block receives exactly one edge
+    non_plant = kind[dst] != BlockKind.PLANT
+    key = dst[non_plant] * (2**31) + edges["dst_port"][non_plant].astype(np.int64)
+    uniq, counts = np.unique(key, return_counts=True)
+    if np.any(counts > 1):
+        b = int(uniq[counts > 1][0] // 2**31)
+        raise GraphError(f"input port {int(uniq[counts > 1][0] % 2**31)} of block {b} "
+                         f"receives {int(counts[counts > 1][0])} edges; give each input its own port or a summer")
+    single_input = np.isin(kind, [BlockKind.GAIN, BlockKind.DELAY, BlockKind.LINK, BlockKind.ACTUATOR,
+                                  BlockKind.SENSOR, BlockKind.DIST_SENSOR])
+    fed = np.zeros(nb, dtype=np.int64)
+    np.add.at(fed, dst, 1)
+    starving = single_input & (fed != 1)
+    if np.any(starving):
+        b = int(np.flatnonzero(starving)[0])
+        raise GraphError(f"block {b} ({BlockKind(int(kind[b])).name.lower()} at node {blocks['node'][b]}) has "
+                         f"{fed[b]} inputs; it needs exactly one")
+    if np.any(non_plant & (edges["dst_port"] != 0) & (kind[dst] != BlockKind.SUMMER)):
+        raise GraphError("only summers have more than one input port (port 0)")
+    # outputs: non-plant blocks have port 0 only
+    bad_src = (kind[src] != BlockKind.PLANT) & (edges["src_port"] != 0)
+    if np.any(bad_src):
+        raise GraphError(f"block {int(src[bad_src][0])} has a single output port 0, "
+                         f"but an edge uses port {int(edges['src_port'][bad_src][0])}")
+    n_states, n_inputs = meta.get("n_states"), meta.get("n_inputs")
+    plant_src = kind[src] == BlockKind.PLANT
+    if n_states is not None and np.any(plant_src & (edges["src_port"] >= 2 * n_states)):
+        raise GraphError(f"a plant output port is out of range (the plant has {2 * n_states} outputs)")
+    plant_dst = kind[dst] == BlockKind.PLANT
+    if n_inputs is not None and np.any(plant_dst & (edges["dst_port"] >= n_inputs)):
+        raise GraphError(f"a plant input port is out of range (the plant has {n_inputs} inputs)")
