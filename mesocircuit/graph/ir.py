@@ -63,10 +63,10 @@ class EdgeClass(IntEnum):
 FEEDTHROUGH = frozenset({BlockKind.SENSOR, BlockKind.DIST_SENSOR, BlockKind.ACTUATOR, BlockKind.SUMMER,
                          BlockKind.GAIN})
 
-_BLOCK_FIELDS = ("kind", "node", "role", "value", "index", "source_node", "k", "lag")
+_BLOCK_FIELDS = ("kind", "node", "role", "value", "index", "source", "k", "lag")
 _EDGE_FIELDS = ("src", "src_port", "dst", "dst_port", "sign", "intent")
 _BLOCK_DTYPES = dict(kind=np.int8, node=np.int32, role=np.int8, value=np.float64, index=np.int32,
-                     source_node=np.int32, k=np.int16, lag=np.int16)
+                     source=np.int32, k=np.int16, lag=np.int16)
 _EDGE_DTYPES = dict(src=np.int32, src_port=np.int32, dst=np.int32, dst_port=np.int32, sign=np.int8,
                     intent=np.int8)
 
@@ -75,8 +75,9 @@ _EDGE_DTYPES = dict(src=np.int32, src_port=np.int32, dst=np.int32, dst_port=np.i
 class SignalGraph:
     """A frozen signal-flow graph. Block i has `kind[i]`, network `node[i]` (-1 for the plant),
     compiler `role[i]`, `value[i]` (gain value; latency for links), `index[i]` (state index for a
-    sensor, actuator index for an actuator, the state or actuator row of a gain), `source_node[i]`
-    (the node whose signal a gain / delay / link carries), `k[i]` (spectral index of a gain) and
+    sensor and for delta-hat / x-hat summers, actuator index for an actuator and its summer, the
+    state or actuator row of a gain), `source[i]` (the state whose signal - delta-hat, w or x - a
+    gain / delay / link carries; its node is meta["state_node"][source]), `k[i]` (spectral index of a gain) and
     `lag[i]` (the lag a gain reads, or a delay cell holds). Edge e runs from output port
     `src_port[e]` of block `src[e]` to input port `dst_port[e]` of block `dst[e]`, with `sign[e]`
     (+1/-1, used by summers) and `intent[e]` (the EdgeClass the compiler meant)."""
@@ -86,7 +87,7 @@ class SignalGraph:
     role: np.ndarray
     value: np.ndarray
     index: np.ndarray
-    source_node: np.ndarray
+    source: np.ndarray
     k: np.ndarray
     lag: np.ndarray
     src: np.ndarray
@@ -160,11 +161,11 @@ class SignalGraph:
             return at + label
         if kind == BlockKind.GAIN:
             mat = {Role.R_GAIN: "R", Role.M_GAIN: "M", Role.K_GAIN: "K"}.get(role, "G")
-            return f"{at}{mat}({self.k[b]})[{self.index[b]},{self.source_node[b]}]"
+            return f"{at}{mat}({self.k[b]})[{self.index[b]},{self.source[b]}]"
         if kind == BlockKind.DELAY:
-            return f"{at}z^-1 line {self.source_node[b]} lag {self.lag[b]}"
+            return f"{at}z^-1 line {self.source[b]} lag {self.lag[b]}"
         if kind == BlockKind.LINK:
-            return f"link {self.source_node[b]}->{node} (latency {int(self.value[b])})"
+            return f"link {self.source[b]}->{node} (latency {int(self.value[b])})"
         return f"block{b}"
 
     def port_name(self, b: int, port: int, output: bool) -> str:
@@ -202,12 +203,12 @@ class GraphBuilder:
     def n_blocks(self) -> int:
         return self._n_blocks
 
-    def add_blocks(self, kind, node, role=Role.NONE, value=0.0, index=-1, source_node=-1, k=-1,
+    def add_blocks(self, kind, node, role=Role.NONE, value=0.0, index=-1, source=-1, k=-1,
                    lag=-1) -> np.ndarray:
         """Add len(kind) blocks (scalars broadcast); return their ids."""
         kind = np.atleast_1d(np.asarray(kind))
         count = kind.size
-        values = dict(kind=kind, node=node, role=role, value=value, index=index, source_node=source_node,
+        values = dict(kind=kind, node=node, role=role, value=value, index=index, source=source,
                       k=k, lag=lag)
         for name, val in values.items():
             arr = np.broadcast_to(np.asarray(val), (count,)).astype(_BLOCK_DTYPES[name], copy=True)
