@@ -1,1 +1,5 @@
-"""compiler layer."""
+"""Compiler: ClosedLoopMaps -> graph IR (lowering only)."""
+
+from mesocircuit.compiler.lower import DEFAULT_TOL, CompiledController, closed_loop_response, compile_maps
+
+__all__ = ["compile_maps", "CompiledController", "DEFAULT_TOL", "closed_loop_response"]

@@ -1,0 +1,390 @@
+"""Lowering of solved closed-loop maps to the per-node block graph (DESIGN.md section 4).
+
+SLS:      per state i a delta-hat summer (x_i +, x-hat_i -) and, if any R gain survives, an x-hat
+          summer; per (reading node v, source state j) one shared delay line tapped only at the
+          lags read (R(k) reads lag k-1 for k >= 2, M(k) reads lag k-1 for k >= 1); a link j -> v
+          with latency lambda(hop) when v is not j's node; a summer and an actuator per actuator.
+M-Design: disturbance sensors w_j and delay lines; u(t) = sum_k M(k) w(t-k) (forward only).
+LQR:      sensors and static gains u = K x, with a latency-0 link per cross-node (reader, source).
+
+Construction is vectorized: blocks of one kind are added as one array, edges likewise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from mesocircuit.errors import GraphError, InputError
+from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, Role, SignalGraph
+from mesocircuit.synthesis.maps import ClosedLoopMaps
+
+__all__ = ["compile_maps", "CompiledController", "DEFAULT_TOL", "closed_loop_response"]
+
+# gains with |g| <= DEFAULT_TOL * max|g| are not emitted: far below any physical significance,
+# yet it removes the solver's round-off dust (entries of order 1e-17) from the realized counts
+DEFAULT_TOL = 1e-10
+
+
+@dataclass(frozen=True, eq=False)
+class CompiledController:
+    """The compiled graph and what the tolerance cost: gains kept and dropped, and the largest
+    deviation (over k <= T, every impulse) of the realized closed loop from the designed maps."""
+
+    graph: SignalGraph
+    tol: float
+    gains_kept: int
+    gains_dropped: int
+    realization_error: float
+    max_gain: float
+
+
+def compile_maps(maps: ClosedLoopMaps, tol: float = DEFAULT_TOL, plant_block: bool = True) -> CompiledController:
+    """Lower `maps` (from synthesize) to a frozen SignalGraph, dropping gains at or below tol."""
+    if not isinstance(maps, ClosedLoopMaps):
+        raise InputError(f"compile_maps needs ClosedLoopMaps (from synthesize), got {type(maps).__name__}")
+    if not (isinstance(tol, (int, float, np.floating)) and np.isfinite(tol) and 0 <= tol < 1):
+        raise InputError(f"tol must be a number in [0, 1) (relative to the largest gain), got {tol!r}")
+    _check_maps(maps)
+    method = maps.method
+    gains = _collect_gains(maps)
+    max_gain = float(np.abs(gains.value).max(initial=0.0))
+    keep = np.abs(gains.value) > tol * max_gain
+    if max_gain == 0.0:
+        keep[:] = False
+    kept = gains.subset(keep)
+    builder = GraphBuilder(meta=_meta(maps, tol))
+    if method == "sls":
+        _lower_sls(builder, maps, kept, plant_block)
+    elif method == "mdesign":
+        _lower_mdesign(builder, maps, kept, plant_block)
+    else:
+        _lower_lqr(builder, maps, kept, plant_block)
+    error = _realization_error(maps, kept)
+    builder.meta.update(gains_dropped=int(np.count_nonzero(~keep)), realization_error=error)
+    graph = builder.build()
+    return CompiledController(graph=graph, tol=float(tol), gains_kept=int(keep.sum()),
+                              gains_dropped=int(np.count_nonzero(~keep)), realization_error=error,
+                              max_gain=max_gain)
+
+
+# ------------------------------------------------------------------ gains
+
+@dataclass
+class _Gains:
+    """All candidate gains: matrix 0 = R, 1 = M (or K); row (state or actuator), col (source state)."""
+
+    matrix: np.ndarray
+    k: np.ndarray
+    row: np.ndarray
+    col: np.ndarray
+    value: np.ndarray
+
+    def subset(self, mask) -> "_Gains":
+        return _Gains(self.matrix[mask], self.k[mask], self.row[mask], self.col[mask], self.value[mask])
+
+
+def _check_maps(maps: ClosedLoopMaps) -> None:
+    n, m = maps.n_states, maps.n_inputs
+    if len(maps.R) != len(maps.M):
+        raise InputError(f"R has {len(maps.R)} spectral elements but M has {len(maps.M)}; both need T+1")
+    for k, (r, mm) in enumerate(zip(maps.R, maps.M)):
+        if r.shape != (n, n):
+            raise InputError(f"R({k}) has shape {r.shape}, expected ({n}, {n})")
+        if mm.shape != (m, n):
+            raise InputError(f"M({k}) has shape {mm.shape}, expected ({m}, {n})")
+        for name, mat in (("R", r), ("M", mm)):
+            if not np.all(np.isfinite(mat.data)):
+                raise InputError(f"{name}({k}) contains NaN or inf; re-run synthesis or fix the maps")
+    if maps.method == "lqr":
+        if maps.K is None or maps.K.shape != (m, n) or not np.all(np.isfinite(maps.K)):
+            raise InputError(f"LQR maps need a finite gain K of shape ({m}, {n})")
+
+
+def _collect_gains(maps: ClosedLoopMaps) -> _Gains:
+    parts = []
+    if maps.method == "lqr":
+        K = sp.coo_array(sp.csr_array(maps.K))
+        parts.append((1, 0, K))
+    else:
+        T = maps.horizon
+        if maps.method == "sls":
+            # R(1) cancels in the realization (z R - I) and R(0) = 0; M-Design uses no R gains
+            for k in range(2, T + 1):
+                parts.append((0, k, sp.coo_array(maps.R[k])))
+        first_m = 0 if maps.method == "mdesign" else 1
+        for k in range(first_m, T + 1):
+            parts.append((1, k, sp.coo_array(maps.M[k])))
+    matrix, ks, rows, cols, vals = [], [], [], [], []
+    for which, k, coo in parts:
+        nz = coo.data != 0
+        matrix.append(np.full(nz.sum(), which, np.int8))
+        ks.append(np.full(nz.sum(), k, np.int16))
+        rows.append(coo.row[nz].astype(np.int64))
+        cols.append(coo.col[nz].astype(np.int64))
+        vals.append(coo.data[nz])
+    g = _Gains(*(np.concatenate(x) if x else np.zeros(0) for x in (matrix, ks, rows, cols, vals)))
+    order = np.lexsort((g.row, g.col, g.k, g.matrix))
+    return g.subset(order)
+
+
+def _meta(maps: ClosedLoopMaps, tol: float) -> dict:
+    plant = maps.plant
+    return dict(
+        method=maps.method, n_states=plant.n_states, n_inputs=plant.n_inputs, n_nodes=plant.n_nodes,
+        state_node=plant.state_node, actuator_node=plant.actuator_node, A=plant.A, B=plant.B,
+        horizon=maps.horizon, fir=bool(maps.problem.fir), tol=float(tol), maps=maps,
+        comm_speed=maps.problem.comm_speed, act_delay=maps.problem.act_delay,
+        locality=maps.problem.locality,
+    )
+
+
+# ------------------------------------------------------------------ shared pieces
+
+def _add_plant_and_sensors(b: GraphBuilder, maps: ClosedLoopMaps, kind: BlockKind, plant_block: bool):
+    plant = maps.plant
+    n = plant.n_states
+    pid = b.add_block(BlockKind.PLANT, -1) if plant_block else None
+    sensors = b.add_blocks(np.full(n, kind), plant.state_node, index=np.arange(n), source=np.arange(n))
+    if plant_block:
+        port = np.arange(n) + (n if kind == BlockKind.DIST_SENSOR else 0)
+        b.connect_many(np.full(n, pid), sensors, src_port=port, intent=EdgeClass.PLANT)
+    return pid, sensors
+
+
+def _add_actuators(b: GraphBuilder, maps: ClosedLoopMaps, gains: _Gains, pid, plant_block: bool):
+    """A summer and an actuator block for every actuator with at least one M (or K) gain."""
+    plant = maps.plant
+    used = np.unique(gains.row[gains.matrix == 1])
+    summers = b.add_blocks(np.full(used.size, BlockKind.SUMMER), plant.actuator_node[used], role=Role.U,
+                           index=used)
+    acts = b.add_blocks(np.full(used.size, BlockKind.ACTUATOR), plant.actuator_node[used], index=used)
+    b.connect_many(summers, acts, intent=EdgeClass.FORWARD)
+    if plant_block:
+        b.connect_many(acts, np.full(used.size, pid), dst_port=used, intent=EdgeClass.PLANT)
+    summer_of = np.full(plant.n_inputs, -1, dtype=np.int64)
+    summer_of[used] = summers
+    return summer_of
+
+
+@dataclass
+class _Lines:
+    """Delay lines, one per (reading node, source state) pair."""
+
+    pair_reader: np.ndarray
+    pair_source: np.ndarray
+    latency: np.ndarray
+    max_lag: np.ndarray
+    link: np.ndarray         # link block id (-1 when the source lives at the reader)
+    cell_base: np.ndarray    # id of the cell holding lag latency + 1
+
+    def tap(self, pair: np.ndarray, lag: np.ndarray, origin: np.ndarray) -> np.ndarray:
+        """Block whose output is the source signal at `lag` for each (pair, lag)."""
+        at_link = lag == self.latency[pair]
+        tap = self.cell_base[pair] + (lag - self.latency[pair] - 1)
+        direct = np.where(self.link[pair] >= 0, self.link[pair], origin[self.pair_source[pair]])
+        return np.where(at_link, direct, tap)
+
+
+def _add_lines(b: GraphBuilder, maps: ClosedLoopMaps, reader, source, lag, origin, carries_ifp: bool,
+               forward_lag: np.ndarray | None) -> tuple[_Lines, np.ndarray]:
+    """Links and delay cells for the reads (reader node, source state, lag). `origin[j]` is the block
+    producing source j's signal; returns the lines and the pair index of every read."""
+    plant = maps.plant
+    n = plant.n_states
+    key = reader.astype(np.int64) * n + source
+    pairs, pair_of_read = np.unique(key, return_inverse=True)
+    pair_reader, pair_source = pairs // n, pairs % n
+    src_node = plant.state_node[pair_source]
+    cross = pair_reader != src_node
+    hops = np.zeros(pairs.size, dtype=np.int64)
+    if np.any(cross) and maps.method != "lqr":
+        hops[cross] = maps.pair_hops(pair_reader[cross], src_node[cross])
+    latency = maps.comm_latency(hops)
+    max_lag = np.full(pairs.size, -1, dtype=np.int64)
+    np.maximum.at(max_lag, pair_of_read, lag)
+    min_lag = np.full(pairs.size, np.iinfo(np.int64).max, dtype=np.int64)
+    np.minimum.at(min_lag, pair_of_read, lag)
+    early = min_lag < latency
+    if np.any(early):
+        q = int(np.flatnonzero(early)[0])
+        raise GraphError(
+            f"node {pair_reader[q]} reads state {pair_source[q]}'s signal at lag {min_lag[q]}, but the link "
+            f"from node {src_node[q]} ({hops[q]} hops) delivers it only after {latency[q]} step(s); the maps "
+            f"violate the communication-delay support; re-synthesize with the same comm_speed/act_delay")
+    comm = EdgeClass.COMMUNICATIVE_IFP if carries_ifp else EdgeClass.FORWARD
+    # links
+    link = np.full(pairs.size, -1, dtype=np.int64)
+    cq = np.flatnonzero(cross)
+    link[cq] = b.add_blocks(np.full(cq.size, BlockKind.LINK), pair_reader[cq], role=Role.LINK,
+                            value=latency[cq].astype(float), source=pair_source[cq])
+    b.connect_many(origin[pair_source[cq]], link[cq], intent=comm)
+    # delay cells: lags latency+1 .. max_lag
+    count = np.maximum(0, max_lag - latency)
+    total = int(count.sum())
+    starts = np.r_[0, np.cumsum(count)[:-1]]
+    cell_pair = np.repeat(np.arange(pairs.size), count)
+    cell_lag = latency[cell_pair] + 1 + (np.arange(total) - starts[cell_pair])
+    cells = b.add_blocks(np.full(total, BlockKind.DELAY), pair_reader[cell_pair], role=Role.LINE,
+                         source=pair_source[cell_pair], lag=cell_lag)
+    cell_base = np.zeros(pairs.size, dtype=np.int64)
+    if total:
+        cell_base[count > 0] = cells[starts[count > 0]]
+    lines = _Lines(pair_reader, pair_source, latency, max_lag, link, cell_base)
+    # chain: the tap at lag l-1 feeds the cell holding lag l
+    prev = lines.tap(cell_pair, cell_lag - 1, origin)
+    from_link = (cell_lag - 1 == latency[cell_pair]) & (link[cell_pair] >= 0)
+    if forward_lag is None:
+        chain_intent = np.full(total, EdgeClass.FORWARD)
+    else:
+        feeds_forward = forward_lag[cell_pair] >= cell_lag
+        chain_intent = np.where(feeds_forward, EdgeClass.FORWARD, EdgeClass.PREDICTIVE_IFP)
+    chain_intent = np.where(from_link, comm, chain_intent)
+    b.connect_many(prev, cells, intent=chain_intent)
+    return lines, pair_of_read
+
+
+def _add_gain_blocks(b, maps, gains: _Gains, lines: _Lines, pair_of_read, lag, origin, role, dest_of_row,
+                     tap_intent, out_intent, comm_intent):
+    """Gain blocks reading their line taps and feeding their row's summer."""
+    plant = maps.plant
+    node = np.where(gains.matrix == 0, plant.state_node[np.minimum(gains.row, plant.n_states - 1)],
+                    plant.actuator_node[np.minimum(gains.row, plant.n_inputs - 1)])
+    ids = b.add_blocks(np.full(gains.value.size, BlockKind.GAIN), node, role=role, value=gains.value,
+                       index=gains.row, source=gains.col, k=gains.k, lag=lag)
+    taps = lines.tap(pair_of_read, lag, origin)
+    via_link = (lag == lines.latency[pair_of_read]) & (lines.link[pair_of_read] >= 0)
+    b.connect_many(taps, ids, intent=np.where(via_link, comm_intent, tap_intent))
+    b.connect_many(ids, dest_of_row[gains.row], intent=out_intent)
+    return ids
+
+
+# ------------------------------------------------------------------ SLS
+
+def _lower_sls(b: GraphBuilder, maps: ClosedLoopMaps, gains: _Gains, plant_block: bool) -> None:
+    plant = maps.plant
+    n = plant.n_states
+    pid, sensors = _add_plant_and_sensors(b, maps, BlockKind.SENSOR, plant_block)
+    delta = b.add_blocks(np.full(n, BlockKind.SUMMER), plant.state_node, role=Role.DELTA,
+                         index=np.arange(n), source=np.arange(n))
+    b.connect_many(sensors, delta, sign=1, intent=EdgeClass.FORWARD)
+    r_rows = np.unique(gains.row[gains.matrix == 0])
+    xhat = b.add_blocks(np.full(r_rows.size, BlockKind.SUMMER), plant.state_node[r_rows], role=Role.XHAT,
+                        index=r_rows)
+    b.connect_many(xhat, delta[r_rows], sign=-1, intent=EdgeClass.PREDICTIVE_IFP)
+    xhat_of = np.full(n, -1, dtype=np.int64)
+    xhat_of[r_rows] = xhat
+    u_of = _add_actuators(b, maps, gains, pid, plant_block)
+
+    is_r = gains.matrix == 0
+    reader = np.where(is_r, plant.state_node[np.minimum(gains.row, n - 1)],
+                      plant.actuator_node[np.minimum(gains.row, plant.n_inputs - 1)])
+    lag = gains.k.astype(np.int64) - 1
+    # the largest lag an M gain reads on each line decides whether a cell is on a forward path
+    lines_probe = np.unique(reader.astype(np.int64) * n + gains.col)
+    fwd_lag = np.full(lines_probe.size, -1, dtype=np.int64)
+    pair_idx = np.searchsorted(lines_probe, reader.astype(np.int64) * n + gains.col)
+    np.maximum.at(fwd_lag, pair_idx[~is_r], lag[~is_r])
+    lines, pair_of_read = _add_lines(b, maps, reader, gains.col, lag, delta, carries_ifp=True,
+                                     forward_lag=fwd_lag)
+    for mask, role, dest, tap_intent in ((is_r, Role.R_GAIN, xhat_of, EdgeClass.PREDICTIVE_IFP),
+                                         (~is_r, Role.M_GAIN, u_of, EdgeClass.FORWARD)):
+        _add_gain_blocks(b, maps, gains.subset(mask), lines, pair_of_read[mask], lag[mask], delta, role, dest,
+                         tap_intent=tap_intent, out_intent=tap_intent, comm_intent=EdgeClass.COMMUNICATIVE_IFP)
+
+
+# ------------------------------------------------------------------ M-Design
+
+def _lower_mdesign(b: GraphBuilder, maps: ClosedLoopMaps, gains: _Gains, plant_block: bool) -> None:
+    plant = maps.plant
+    pid, sensors = _add_plant_and_sensors(b, maps, BlockKind.DIST_SENSOR, plant_block)
+    u_of = _add_actuators(b, maps, gains, pid, plant_block)
+    reader = plant.actuator_node[gains.row]
+    lag = gains.k.astype(np.int64)  # u(t) = sum_k M(k) w(t - k)
+    lines, pair_of_read = _add_lines(b, maps, reader, gains.col, lag, sensors, carries_ifp=False,
+                                     forward_lag=None)
+    _add_gain_blocks(b, maps, gains, lines, pair_of_read, lag, sensors, Role.M_GAIN, u_of,
+                     tap_intent=EdgeClass.FORWARD, out_intent=EdgeClass.FORWARD, comm_intent=EdgeClass.FORWARD)
+
+
+# ------------------------------------------------------------------ LQR
+
+def _lower_lqr(b: GraphBuilder, maps: ClosedLoopMaps, gains: _Gains, plant_block: bool) -> None:
+    plant = maps.plant
+    pid, sensors = _add_plant_and_sensors(b, maps, BlockKind.SENSOR, plant_block)
+    u_of = _add_actuators(b, maps, gains, pid, plant_block)
+    reader = plant.actuator_node[gains.row]
+    lag = np.zeros(gains.value.size, dtype=np.int64)
+    lines, pair_of_read = _add_lines(b, maps, reader, gains.col, lag, sensors, carries_ifp=False,
+                                     forward_lag=None)
+    _add_gain_blocks(b, maps, gains, lines, pair_of_read, lag, sensors, Role.K_GAIN, u_of,
+                     tap_intent=EdgeClass.FORWARD, out_intent=EdgeClass.FORWARD, comm_intent=EdgeClass.FORWARD)
+
+
+# ------------------------------------------------------------------ price of the tolerance
+
+def _kept_maps(maps: ClosedLoopMaps, gains: _Gains):
+    T = maps.horizon
+    n, m = maps.n_states, maps.n_inputs
+    R = [sp.csr_array((n, n)) for _ in range(T + 1)]
+    M = [sp.csr_array((m, n)) for _ in range(T + 1)]
+    for which, store, shape in ((0, R, (n, n)), (1, M, (m, n))):
+        sel = gains.matrix == which
+        for k in np.unique(gains.k[sel]):
+            s = sel & (gains.k == k)
+            store[int(k)] = sp.csr_array((gains.value[s], (gains.row[s], gains.col[s])), shape=shape)
+    return R, M
+
+
+def closed_loop_response(maps: ClosedLoopMaps, R, M, steps: int, K=None):
+    """Impulse responses (all columns at once) of the plant in closed loop with the controller
+    realized from R, M (or the static K): returns lists X[k], U[k] for k = 0..steps, where a unit
+    impulse w(0) = e_j gives x(k) = X[k][:, j] and u(k) = U[k][:, j]."""
+    plant = maps.plant
+    A, B = plant.A, plant.B
+    n, m = plant.n_states, plant.n_inputs
+    T = steps if R is None else len(R) - 1
+    eye = sp.identity(n, format="csr")
+    X = [sp.csr_array((n, n))]
+    U = []
+    method = maps.method
+    history = []  # delta-hat at t = 0, 1, ... (SLS)
+    for t in range(steps + 1):
+        x = X[t]
+        if method == "lqr":
+            u = sp.csr_array(sp.csr_array(K) @ x)
+        elif method == "sls":
+            xhat = sp.csr_array((n, n))
+            for k in range(2, T + 1):
+                if t + 1 - k >= 0 and R[k].nnz:
+                    xhat = xhat + R[k] @ history[t + 1 - k]
+            history.append(sp.csr_array(x - xhat))
+            u = sp.csr_array((m, n))
+            for k in range(1, T + 1):
+                if t + 1 - k >= 0 and M[k].nnz:
+                    u = u + M[k] @ history[t + 1 - k]
+        else:  # M-Design: u(t) = sum_k M(k) w(t - k), w(0) = I
+            u = M[t] if t <= T else sp.csr_array((m, n))
+        U.append(sp.csr_array(u))
+        w = eye if t == 0 else 0
+        X.append(sp.csr_array(A @ x + B @ u + w))
+    return X[:steps + 1], U
+
+
+def _realization_error(maps: ClosedLoopMaps, kept: _Gains) -> float:
+    """Largest |response - designed map| over k <= T (every impulse) after dropping gains."""
+    T = maps.horizon
+    if maps.method == "lqr":
+        K = sp.csr_array((kept.value, (kept.row, kept.col)), shape=(maps.n_inputs, maps.n_states))
+        X, U = closed_loop_response(maps, None, None, T, K=K)
+    else:
+        R, M = _kept_maps(maps, kept)
+        X, U = closed_loop_response(maps, R, M, T)
+    err = 0.0
+    for k in range(T + 1):
+        for got, want in ((X[k], maps.R[k]), (U[k], maps.M[k])):
+            diff = sp.csr_array(got - want)
+            err = max(err, float(np.abs(diff.data).max(initial=0.0)))
+    return err
