@@ -1,0 +1,356 @@
+"""DOT/SVG drawings of a SignalGraph (through the `graphviz` package): one node's full mesocircuit,
+or the network of nodes and the links between them, coloured by edge class as in the paper's
+figures (forward paths black, predictive IFPs red, communicative IFPs dashed red, plant grey)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import graphviz
+import numpy as np
+
+from mesocircuit.errors import InputError, MesocircuitError
+from mesocircuit.graph.export_json import atomic_write
+from mesocircuit.graph.ir import BlockKind, EdgeClass, Role, SignalGraph
+
+__all__ = ["to_dot", "render_svg", "write_dot", "EDGE_STYLE", "MAX_NETWORK_NODES"]
+
+# a full network drawing beyond this many nodes is unreadable and slow for dot to lay out
+MAX_NETWORK_NODES = 200
+
+EDGE_STYLE: dict[EdgeClass, dict[str, str]] = {
+    EdgeClass.FORWARD: {"color": "black", "style": "solid"},
+    EdgeClass.PREDICTIVE_IFP: {"color": "red", "style": "solid"},
+    EdgeClass.COMMUNICATIVE_IFP: {"color": "red", "style": "dashed"},
+    EdgeClass.PLANT: {"color": "gray55", "style": "solid"},
+}
+_CLASS_TEXT = {
+    EdgeClass.FORWARD: "forward path",
+    EdgeClass.PREDICTIVE_IFP: "predictive IFP",
+    EdgeClass.COMMUNICATIVE_IFP: "communicative IFP",
+    EdgeClass.PLANT: "plant (physical)",
+}
+# when several links join the same pair of nodes, the drawn edge takes the most internal class
+_CLASS_PRIORITY = (EdgeClass.COMMUNICATIVE_IFP, EdgeClass.PREDICTIVE_IFP, EdgeClass.FORWARD, EdgeClass.PLANT)
+_CONTROLLER_FILL = "#e5f5e0"  # the paper's light green box around each local controller
+_DELTA_HAT, _X_HAT = "δ\u0302", "x\u0302"
+
+
+def to_dot(graph: SignalGraph, node: int | None = None, edge_class=None) -> graphviz.Digraph:
+    """A Graphviz drawing of `graph`: with `node`, that node's full mesocircuit (cluster
+    'cluster_node_<node>') and its links to and from its neighbours; without, the network view
+    (one cluster per node with a summary, one edge per (source, reader) pair of nodes).
+    `edge_class` (one EdgeClass per edge, e.g. from the classification pass) colours the edges;
+    it defaults to what the compiler intended (graph.intent). Same graph, same DOT source."""
+    if not isinstance(graph, SignalGraph):
+        raise InputError(f"to_dot needs a SignalGraph (e.g. compile_maps(...).graph), got {type(graph).__name__}")
+    classes = _edge_classes(graph, edge_class)
+    if node is None:
+        return _network_view(graph, classes)
+    return _node_view(graph, _check_node(graph, node), classes)
+
+
+def render_svg(dot, path) -> Path:
+    """Lay out `dot` (a Digraph from to_dot, or DOT source text) with Graphviz and write the SVG to
+    `path` atomically. Needs the Graphviz `dot` program on PATH."""
+    source = dot if isinstance(dot, (graphviz.Graph, graphviz.Digraph, graphviz.Source)) else None
+    if source is None:
+        if not isinstance(dot, str):
+            raise InputError(f"render_svg needs a graphviz.Digraph (from to_dot) or DOT text, got {type(dot).__name__}")
+        source = graphviz.Source(dot)
+    folder = Path(path).parent
+    if str(folder) and not folder.is_dir():  # fail before the (possibly long) layout
+        raise InputError(f"cannot write {path}: the folder {folder} does not exist; create it first")
+    try:
+        svg = source.pipe(format="svg", engine="dot")
+    except graphviz.ExecutableNotFound as exc:
+        raise MesocircuitError(
+            "cannot render SVG: the Graphviz program 'dot' was not found on PATH. The Python package "
+            "'graphviz' only drives it (pip cannot install it); "
+            "install Graphviz itself: 'apt-get install graphviz' (Debian/Ubuntu), "
+            "'brew install graphviz' (macOS), 'conda install -c conda-forge graphviz', or see "
+            "https://graphviz.org/download/. Or save the DOT source with write_dot and render it elsewhere "
+            "('dot -Tsvg file.dot -o file.svg')") from exc
+    except graphviz.CalledProcessError as exc:
+        stderr = exc.stderr.decode("utf-8", "replace") if isinstance(exc.stderr, bytes) else str(exc.stderr)
+        raise MesocircuitError(f"Graphviz failed to lay out the drawing (exit status {exc.returncode}): "
+                               f"{stderr.strip()}") from exc
+    return atomic_write(path, svg)
+
+
+def write_dot(dot, path) -> Path:
+    """Write the DOT source of `dot` (a Digraph or DOT text) to `path` atomically."""
+    text = dot.source if isinstance(dot, (graphviz.Graph, graphviz.Digraph, graphviz.Source)) else dot
+    if not isinstance(text, str):
+        raise InputError(f"write_dot needs a graphviz.Digraph (from to_dot) or DOT text, got {type(dot).__name__}")
+    return atomic_write(path, text.encode("utf-8"))
+
+
+# ------------------------------------------------------------------ checks
+
+def _edge_classes(graph: SignalGraph, edge_class) -> np.ndarray:
+    if edge_class is None:
+        return np.asarray(graph.intent, dtype=np.int64)
+    arr = np.asarray(edge_class)
+    if arr.shape != (graph.n_edges,):
+        raise InputError(f"edge_class must hold one EdgeClass per edge ({graph.n_edges}), got shape {arr.shape}")
+    if arr.size and arr.dtype.kind not in "iu":
+        raise InputError(f"edge_class must be an integer array of EdgeClass values, got dtype {arr.dtype}")
+    arr = arr.astype(np.int64)
+    valid = np.isin(arr, [int(c) for c in EdgeClass])
+    if not np.all(valid):
+        e = int(np.flatnonzero(~valid)[0])
+        raise InputError(f"edge_class[{e}] = {arr[e]} is not an EdgeClass "
+                         f"({', '.join(f'{int(c)} {c.name}' for c in EdgeClass)})")
+    return arr
+
+
+def _check_node(graph: SignalGraph, node) -> int:
+    n_nodes = graph.n_nodes
+    if isinstance(node, (bool, np.bool_)) or not isinstance(node, (int, np.integer)):
+        raise InputError(f"node must be a network node index (an integer 0..{n_nodes - 1}), got {node!r}")
+    if not 0 <= int(node) < n_nodes:
+        raise InputError(f"node {node} does not exist: the graph has nodes 0..{n_nodes - 1} (0-based)")
+    return int(node)
+
+
+# ------------------------------------------------------------------ shared drawing pieces
+
+def _new_digraph(name: str, title: str) -> graphviz.Digraph:
+    dot = graphviz.Digraph(name=name, engine="dot")
+    dot.attr("graph", rankdir="LR", fontname="Helvetica", fontsize="12", labelloc="t", label=title,
+             newrank="true")
+    dot.attr("node", fontname="Helvetica", fontsize="10")
+    dot.attr("edge", fontname="Helvetica", fontsize="9", arrowsize="0.6")
+    return dot
+
+
+def _title(graph: SignalGraph, what: str, extra: list[str]) -> str:
+    facts = [str(graph.meta["method"])] if "method" in graph.meta else []
+    if graph.meta.get("horizon") is not None:
+        facts.append(f"T = {graph.meta['horizon']}")
+    facts += extra
+    return f"{what} ({', '.join(facts)}); names are 0-based" if facts else f"{what}; names are 0-based"
+
+
+def _edge_attrs(cls: int) -> dict[str, str]:
+    return dict(EDGE_STYLE[EdgeClass(cls)])
+
+
+def _add_legend(dot: graphviz.Digraph, notes: list[str]) -> None:
+    with dot.subgraph(name="cluster_legend") as leg:
+        leg.attr(label="legend", style="rounded", color="gray70", fontsize="10", id="cluster_legend")
+        for i, cls in enumerate(EdgeClass):
+            tail, head = f"legend_{i}_from", f"legend_{i}_to"
+            leg.node(tail, label="", shape="point", width="0.05")
+            leg.node(head, label=_CLASS_TEXT[cls], shape="plaintext")
+            leg.edge(tail, head, **_edge_attrs(int(cls)))
+        leg.node("legend_notes", label="\\l".join(notes) + "\\l", shape="plaintext")
+
+
+def _signal_symbol(graph: SignalGraph, feeder: int) -> str:
+    """What a link carries, named after the block feeding it (δ̂ in SLS, w in M-Design, x in LQR)."""
+    kind, role = BlockKind(int(graph.kind[feeder])), Role(int(graph.role[feeder]))
+    idx = int(graph.index[feeder])
+    if kind == BlockKind.SUMMER and role == Role.DELTA:
+        return f"{_DELTA_HAT}{idx}"
+    if kind == BlockKind.DIST_SENSOR:
+        return f"w{idx}"
+    if kind == BlockKind.SENSOR:
+        return f"x{idx}"
+    return f"s{int(graph.source[feeder])}"
+
+
+def _gain_letter(role: Role) -> str:
+    return {Role.R_GAIN: "R", Role.M_GAIN: "M", Role.K_GAIN: "K"}.get(role, "G")
+
+
+def _block_label(graph: SignalGraph, b: int, feeder: np.ndarray, state_node: np.ndarray) -> str:
+    kind, role = BlockKind(int(graph.kind[b])), Role(int(graph.role[b]))
+    idx = int(graph.index[b])
+    if kind == BlockKind.PLANT:
+        return "plant"
+    if kind == BlockKind.SENSOR:
+        return f"x{idx}"
+    if kind == BlockKind.DIST_SENSOR:
+        return f"w{idx}"
+    if kind == BlockKind.ACTUATOR:
+        return f"u{idx}"
+    if kind == BlockKind.SUMMER:
+        what = {Role.DELTA: f"{_DELTA_HAT}{idx}", Role.XHAT: f"{_X_HAT}{idx}", Role.U: f"u{idx}"}.get(role, "")
+        return f"Σ {what}".strip()
+    if kind == BlockKind.GAIN:
+        return f"{_gain_letter(role)}({int(graph.k[b])}) {float(graph.value[b]):.3g}"
+    if kind == BlockKind.DELAY:
+        return "z⁻¹"
+    if kind == BlockKind.LINK:
+        src = int(graph.source[b])
+        carried = _signal_symbol(graph, int(feeder[b])) if feeder[b] >= 0 else f"s{src}"
+        origin = int(state_node[src]) if 0 <= src < state_node.size else -1
+        return f"{carried}: n{origin}→n{int(graph.node[b])}\\nlatency {int(graph.value[b])}"
+    return graph.block_name(b)
+
+
+_SHAPES = {
+    BlockKind.PLANT: dict(shape="box3d", style="filled", fillcolor="gray92"),
+    BlockKind.SENSOR: dict(shape="invhouse", style="filled", fillcolor="white"),
+    BlockKind.DIST_SENSOR: dict(shape="invhouse", style="filled", fillcolor="white"),
+    BlockKind.ACTUATOR: dict(shape="house", style="filled", fillcolor="white"),
+    BlockKind.SUMMER: dict(shape="circle", style="filled", fillcolor="white", margin="0.02"),
+    BlockKind.GAIN: dict(shape="box", style="rounded,filled", fillcolor="white"),
+    BlockKind.DELAY: dict(shape="square", style="filled", fillcolor="white", margin="0.02"),
+    BlockKind.LINK: dict(shape="cds", style="filled", fillcolor="white"),
+}
+
+
+def _feeders(graph: SignalGraph) -> np.ndarray:
+    """For each single-input block, the block feeding it (-1 if none); summers keep -1."""
+    feeder = np.full(graph.n_blocks, -1, dtype=np.int64)
+    single = graph.kind[graph.dst] != BlockKind.SUMMER
+    feeder[graph.dst[single]] = graph.src[single]
+    return feeder
+
+
+def _state_node(graph: SignalGraph) -> np.ndarray:
+    sn = graph.meta.get("state_node")
+    return np.asarray(sn, dtype=np.int64) if sn is not None else np.zeros(0, dtype=np.int64)
+
+
+# ------------------------------------------------------------------ one node's mesocircuit
+
+def _node_view(graph: SignalGraph, node: int, classes: np.ndarray) -> graphviz.Digraph:
+    inside = graph.node == node
+    touches = inside[graph.src] | inside[graph.dst]
+    edges = np.flatnonzero(touches)
+    outside = np.unique(np.r_[graph.src[edges][~inside[graph.src[edges]]],
+                              graph.dst[edges][~inside[graph.dst[edges]]]]).astype(np.int64)
+    members = np.flatnonzero(inside)
+    feeder = _feeders(graph)
+    state_node = _state_node(graph)
+    actuators = sorted(int(graph.index[b]) for b in members if graph.kind[b] == BlockKind.ACTUATOR)
+    dot = _new_digraph(f"node_{node}", _title(graph, f"mesocircuit of node {node}", []))
+
+    with dot.subgraph(name=f"cluster_node_{node}") as cluster:
+        acted = f"actuated: {', '.join(f'u{p}' for p in actuators)}" if actuators else "unactuated"
+        cluster.attr(label=f"node {node} ({acted})", style="rounded,filled", fillcolor=_CONTROLLER_FILL,
+                     color="darkgreen", id=f"cluster_node_{node}")
+        for b in members:
+            b = int(b)
+            cluster.node(f"b{b}", label=_block_label(graph, b, feeder, state_node), tooltip=graph.block_name(b),
+                         id=f"b{b}", **_SHAPES.get(BlockKind(int(graph.kind[b])), {}))
+    for b in outside:
+        b = int(b)
+        kind = BlockKind(int(graph.kind[b]))
+        label = _block_label(graph, b, feeder, state_node)
+        if kind == BlockKind.PLANT:
+            dot.node(f"b{b}", label=label, tooltip="plant", id=f"b{b}", **_SHAPES[BlockKind.PLANT])
+            continue
+        label += f"\\n(node {int(graph.node[b])})"
+        dot.node(f"b{b}", label=label, tooltip=graph.block_name(b), id=f"b{b}", shape="box", style="filled,dashed",
+                 fillcolor="gray96", fontsize="8", height="0.25", margin="0.04,0.02")
+    for e in edges:
+        e = int(e)
+        src, dst = int(graph.src[e]), int(graph.dst[e])
+        cls = EdgeClass(int(classes[e]))
+        attrs = _edge_attrs(int(cls))
+        attrs["tooltip"] = (f"{graph.port_name(src, int(graph.src_port[e]), True)} → "
+                            f"{graph.port_name(dst, int(graph.dst_port[e]), False)} ({_CLASS_TEXT[cls]})")
+        attrs["id"] = f"e{e}"
+        if graph.kind[dst] == BlockKind.SUMMER:
+            attrs["headlabel"] = "+" if graph.sign[e] > 0 else "−"
+        if graph.kind[src] == BlockKind.PLANT:
+            attrs["taillabel"] = graph.port_name(src, int(graph.src_port[e]), True).removeprefix("plant.")
+        if graph.kind[dst] == BlockKind.PLANT:
+            attrs["headlabel"] = graph.port_name(dst, int(graph.dst_port[e]), False).removeprefix("plant.")
+        dot.edge(f"b{src}", f"b{dst}", **attrs)
+    _add_legend(dot, [
+        "node, state (x), actuator (u) indices are 0-based",
+        "R(k) / M(k) / K: gain with spectral index k and its value",
+        f"z⁻¹: unit delay; Σ: summer (+/− on its inputs); {_DELTA_HAT}: estimated disturbance",
+        "dashed boxes: blocks of neighbouring nodes",
+    ])
+    return dot
+
+
+# ------------------------------------------------------------------ the network view
+
+def _network_view(graph: SignalGraph, classes: np.ndarray) -> graphviz.Digraph:
+    n_nodes = graph.n_nodes
+    if n_nodes > MAX_NETWORK_NODES:
+        raise InputError(
+            f"the graph has {n_nodes} network nodes; a full network drawing is refused above "
+            f"{MAX_NETWORK_NODES} (unreadable, and slow for Graphviz to lay out). Draw one node's "
+            f"mesocircuit instead with --node I (to_dot(graph, node=I)), I in 0..{n_nodes - 1}")
+    kind, role, block_node = graph.kind, graph.role, graph.node.astype(np.int64)
+    on_node = block_node >= 0
+
+    def per_node(mask) -> np.ndarray:
+        sel = mask & on_node
+        return np.bincount(block_node[sel], minlength=n_nodes)[:n_nodes]
+
+    gains = {letter: per_node((kind == BlockKind.GAIN) & (role == r))
+             for letter, r in (("R", Role.R_GAIN), ("M", Role.M_GAIN), ("K", Role.K_GAIN))}
+    other_gains = per_node((kind == BlockKind.GAIN) & ~np.isin(role, [Role.R_GAIN, Role.M_GAIN, Role.K_GAIN]))
+    cells = per_node(kind == BlockKind.DELAY)
+    links_in = per_node(kind == BlockKind.LINK)
+    acts = np.flatnonzero(kind == BlockKind.ACTUATOR)
+    actuators: dict[int, list[int]] = {}
+    for b in acts[np.lexsort((graph.index[acts], block_node[acts]))]:
+        actuators.setdefault(int(block_node[b]), []).append(int(graph.index[b]))
+    dot = _new_digraph("network", _title(graph, "mesocircuit network", [f"{n_nodes} nodes"]))
+    for i in range(n_nodes):
+        acted = f"actuated: {', '.join(f'u{p}' for p in actuators[i])}" if i in actuators else "unactuated"
+        gain_text = ", ".join(f"{int(c[i])} {letter}" for letter, c in gains.items() if c[i])
+        if other_gains[i]:
+            gain_text = ", ".join(filter(None, [gain_text, f"{int(other_gains[i])} other"]))
+        summary = "\\n".join([acted, f"gains: {gain_text or '0'}", f"delay cells: {int(cells[i])}",
+                              f"links in: {int(links_in[i])}"])
+        with dot.subgraph(name=f"cluster_node_{i}") as cluster:
+            cluster.attr(label=f"node {i}", style="rounded,filled", fillcolor=_CONTROLLER_FILL, color="darkgreen",
+                         id=f"cluster_node_{i}")
+            cluster.node(f"node{i}", label=summary, shape="box", style="filled", fillcolor="white",
+                         id=f"node{i}", tooltip=f"node {i}: {summary.replace(chr(92) + 'n', '; ')}")
+    for (j, i), (cls, latencies, count) in _node_links(graph, classes).items():
+        attrs = _edge_attrs(int(cls))
+        lat = ",".join(str(v) for v in latencies)
+        attrs["label"] = f"latency {lat}" + (f" (×{count})" if count > 1 else "")
+        attrs["tooltip"] = f"node {j} → node {i}: {count} link(s), {_CLASS_TEXT[cls]}, latency {lat}"
+        attrs["id"] = f"link_{j}_{i}"
+        dot.edge(f"node{j}", f"node{i}", **attrs)
+    _add_legend(dot, [
+        "node, state (x), actuator (u) indices are 0-based",
+        "one edge per (source node, reader node) link, with its latency in steps",
+        "gains: R (predictive), M (forward), K (static) blocks at the node",
+    ])
+    return dot
+
+
+def _node_links(graph: SignalGraph, classes: np.ndarray) -> dict:
+    """{(source node, reader node): (class, sorted latencies, link count)}, sorted by the pair."""
+    links = np.flatnonzero(graph.kind == BlockKind.LINK)
+    if links.size == 0:
+        return {}
+    feeder_edge = np.full(graph.n_blocks, -1, dtype=np.int64)
+    into = np.flatnonzero(graph.kind[graph.dst] == BlockKind.LINK)
+    feeder_edge[graph.dst[into]] = into
+    state_node = _state_node(graph)
+    out: dict = {}
+    for b in links:
+        b = int(b)
+        e = int(feeder_edge[b])
+        src = int(graph.source[b])
+        if 0 <= src < state_node.size:
+            j = int(state_node[src])
+        elif e >= 0:
+            j = int(graph.node[graph.src[e]])
+        else:
+            continue
+        i = int(graph.node[b])
+        cls = EdgeClass(int(classes[e])) if e >= 0 else EdgeClass.FORWARD
+        prev = out.get((j, i))
+        if prev is None:
+            out[(j, i)] = (cls, {int(graph.value[b])}, 1)
+        else:
+            best = min(prev[0], cls, key=_CLASS_PRIORITY.index)
+            out[(j, i)] = (best, prev[1] | {int(graph.value[b])}, prev[2] + 1)
+    return {pair: (cls, sorted(lat), count) for pair, (cls, lat, count) in sorted(out.items())}
