@@ -1,0 +1,80 @@
+"""Numerical health of an implemented controller: the truncation residual Delta = A R(T) + B M(T)
+and whether the closed loop of the *implementation* (plant + compiled graph, as executed) is
+internally stable, i.e. the spectral radius of its one-step map Phi is below 1 - the check the SLS
+toolboxes make for truncated (non-FIR) designs, where R, M are no longer the exact closed loop."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from mesocircuit.graph.execute import lower
+from mesocircuit.graph.ir import SignalGraph
+
+__all__ = ["HealthReport", "numerical_health", "DENSE_LIMIT", "SPARSE_LIMIT"]
+
+# state dimension up to which the spectral radius is computed densely (exact), and sparsely (ARPACK)
+DENSE_LIMIT = 2500
+SPARSE_LIMIT = 400_000
+
+
+@dataclass(frozen=True)
+class HealthReport:
+    method: str
+    truncated: bool
+    residual_norm: float | None       # ||Delta||_F (None for LQR / no maps)
+    spectral_radius: float | None     # of the implementation's closed loop (None when not computed)
+    stable: bool | None
+    state_dimension: int
+    note: str
+
+    @property
+    def warning(self) -> str | None:
+        if self.stable is False and self.method == "mdesign":
+            return (f"the M-Design realization u = M w is not internally stable (spectral radius "
+                    f"{self.spectral_radius:.4f} >= 1): it feeds sensed disturbances forward and never the "
+                    f"state back, so the plant's unstable modes grow from any model error; use method sls")
+        if self.stable is False:
+            return (f"the implemented closed loop is NOT internally stable (spectral radius "
+                    f"{self.spectral_radius:.4f} >= 1): the truncation residual ||Delta|| = "
+                    f"{self.residual_norm:.3g} feeds back; lengthen the horizon, widen the locality or use fir")
+        return None
+
+    def to_dict(self) -> dict:
+        return {"method": self.method, "truncated": self.truncated, "residual_norm": self.residual_norm,
+                "spectral_radius": self.spectral_radius, "stable": self.stable,
+                "state_dimension": self.state_dimension, "note": self.note}
+
+
+def numerical_health(graph: SignalGraph) -> HealthReport:
+    maps = graph.meta.get("maps")
+    method = graph.meta.get("method")
+    truncated = method != "lqr" and not bool(graph.meta.get("fir", False))
+    residual = None
+    if maps is not None and method != "lqr":
+        residual = 0.0 if maps.residual is None else float(maps.residual_norm)
+    low = lower(graph)
+    dim = low.n_z
+    rho, note = _spectral_radius(low.Phi, dim)
+    stable = None if rho is None else bool(rho < 1.0 - 1e-9)
+    return HealthReport(method=str(method), truncated=truncated, residual_norm=residual, spectral_radius=rho, stable=stable,
+                        state_dimension=dim, note=note)
+
+
+def _spectral_radius(phi: sp.csr_array, dim: int) -> tuple[float | None, str]:
+    if dim == 0:
+        return 0.0, "no state"
+    if dim <= DENSE_LIMIT:
+        return float(np.abs(np.linalg.eigvals(phi.toarray())).max()), "dense eigenvalues"
+    if dim > SPARSE_LIMIT:
+        return None, (f"not computed: the implementation has {dim:,} states (> {SPARSE_LIMIT:,}); "
+                      f"check stability on a smaller instance of the same design")
+    from scipy.sparse.linalg import ArpackNoConvergence, eigs
+
+    try:
+        val = eigs(phi.astype(float), k=1, which="LM", return_eigenvectors=False, maxiter=5000, tol=1e-8)
+        return float(np.abs(val).max()), "ARPACK (largest magnitude)"
+    except ArpackNoConvergence:
+        return None, "not computed: ARPACK did not converge"
