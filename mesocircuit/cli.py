@@ -1,0 +1,322 @@
+"""Command line: `mesocircuit compile | figures | demo`. Argument parsing and printing only; the
+work happens in pipeline.py and the layers below. Exit codes: 0 ok, 2 bad input, 3 infeasible,
+4 causality violation, 1 anything else the program could not do (e.g. no Graphviz); every error is
+one message on stderr, with a traceback only under --debug."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+from mesocircuit.errors import InfeasibleError, InputError, MesocircuitError, SolverError
+
+EXIT_OK, EXIT_OTHER, EXIT_INPUT, EXIT_INFEASIBLE, EXIT_CAUSALITY = 0, 1, 2, 3, 4
+
+DEFAULT_SPEC = Path(__file__).resolve().parent.parent / "examples" / "paper_ring.toml"
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # argparse's own exit code for bad flags is already 2
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_INPUT, f"mesocircuit: error: {message}\n")
+
+
+def _add_problem_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("spec", nargs="?", help="plant/problem spec file (TOML); flags override its values")
+    g = p.add_argument_group("plant")
+    g.add_argument("--plant", dest="kind", choices=["ring", "chain", "grid"], help="plant shape")
+    g.add_argument("--nodes", type=int, help="number of nodes (ring, chain)")
+    g.add_argument("--rows", type=int, help="grid rows")
+    g.add_argument("--cols", type=int, help="grid columns")
+    g.add_argument("--spectral-radius", dest="spectral_radius", type=float, help="spectral radius a of A")
+    g.add_argument("--actuated", help="actuated nodes: all, even, odd or a 0-based list such as 0,2,4")
+    g = p.add_argument_group("synthesis")
+    g.add_argument("--method", choices=["lqr", "mdesign", "sls"])
+    g.add_argument("--locality", help="locality d in hops, or 'none'")
+    g.add_argument("--comm-speed", dest="comm_speed", help="communication speed c (hops/step), or 'inf'")
+    g.add_argument("--act-delay", dest="act_delay", type=int, help="actuation delay a (steps)")
+    g.add_argument("--horizon", type=int, help="horizon T")
+    g.add_argument("--fir", dest="fir", action=argparse.BooleanOptionalAction, default=None,
+                   help="require a finite impulse response (deadbeat by T)")
+    g.add_argument("--causal", dest="causal", action=argparse.BooleanOptionalAction, default=None,
+                   help="M-Design: allow M(0) (acts on the disturbance as it is sensed)")
+    g.add_argument("--input-weight", dest="input_weight", type=float, help="input weight epsilon (R_u = eps I)")
+    g.add_argument("--state-weight", dest="state_weight", type=float, help="state weight q (Q = q I)")
+    g.add_argument("--solver", choices=["auto", "columnwise", "cvxpy"])
+    g.add_argument("--jobs", dest="n_jobs", type=int, help="worker processes for column-wise synthesis (-1: all)")
+    g.add_argument("--scheduler", help="Dask scheduler address (tcp://HOST:PORT) to spread columns over")
+    p.add_argument("--tol", type=float, help="drop gains with |g| <= tol * max|g| (default 1e-10)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--debug", action="store_true", help="show tracebacks")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="mesocircuit", description="Synthesize SLS controllers, compile them to signal-flow "
+                                                     "graphs and report their internal feedback pathways.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    c = sub.add_parser("compile", help="synthesize, compile, analyse and report one controller")
+    _add_problem_flags(c)
+    c.add_argument("--json", help="write the report as JSON here")
+    c.add_argument("--dot", help="write the DOT source here")
+    c.add_argument("--svg", help="render the graph to SVG here (needs Graphviz)")
+    c.add_argument("--node", type=int, help="draw only this node's mesocircuit (0-based)")
+    c.add_argument("--maps", help="write R (T+1,n,n) and M (T+1,m,n) to this .npz")
+    f = sub.add_parser("figures", help="draw the paper's figures from this program's own results")
+    _add_problem_flags(f)
+    f.add_argument("--out", default="out/figures", help="output folder")
+    f.add_argument("--impulse-node", dest="impulse_node", type=int, default=3,
+                   help="node hit by the impulse (0-based)")
+    d = sub.add_parser("demo", help="the paper's ring end to end: costs, report, drawings, figures")
+    d.add_argument("--spec", default=str(DEFAULT_SPEC), help="spec file (default: examples/paper_ring.toml)")
+    d.add_argument("--out", default="out", help="output folder")
+    d.add_argument("--quiet", action="store_true")
+    d.add_argument("--debug", action="store_true")
+    return parser
+
+
+_OVERRIDE_KEYS = ("kind", "nodes", "rows", "cols", "spectral_radius", "actuated", "method", "locality",
+                  "comm_speed", "act_delay", "horizon", "fir", "causal", "input_weight", "state_weight",
+                  "solver", "n_jobs", "scheduler", "tol")
+
+
+def _spec_from_args(args):
+    from mesocircuit.spec import load_spec, spec_from_options
+
+    overrides = {k: getattr(args, k, None) for k in _OVERRIDE_KEYS}
+    for key in ("locality", "comm_speed"):
+        overrides[key] = _number_or_word(key, overrides[key])
+    if isinstance(overrides["actuated"], str) and overrides["actuated"].lower() not in ("all", "even", "odd"):
+        try:
+            overrides["actuated"] = [int(t) for t in overrides["actuated"].replace(",", " ").split()]
+        except ValueError:
+            raise InputError(f"--actuated '{args.actuated}' is not understood; use all, even, odd or a "
+                             f"0-based list such as 0,2,4") from None
+    overrides["quiet"] = bool(getattr(args, "quiet", False)) or None
+    if overrides["quiet"] is None:
+        overrides["quiet"] = False
+    if args.spec:
+        return load_spec(args.spec).with_overrides(**overrides)
+    return spec_from_options(source="<flags>", **overrides)
+
+
+def _number_or_word(key: str, value):
+    if value is None:
+        return None
+    word = value.strip().lower()
+    if word in ("none", "inf", "infinite"):
+        return word
+    try:
+        number = float(word)
+    except ValueError:
+        raise InputError(f"--{key.replace('_', '-')} must be a number or "
+                         f"'{'none' if key == 'locality' else 'inf'}', got '{value}'") from None
+    return int(number) if number.is_integer() and key == "locality" else number
+
+
+# ------------------------------------------------------------------ output
+
+def _write_atomic(path: str | Path, payload: bytes) -> None:
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise InputError(f"cannot write {path}: folder {folder} does not exist; create it first")
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(payload)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _write_all(payloads: dict) -> None:
+    """Write every output only after all of them were produced (no half-finished set of files)."""
+    for path, data in payloads.items():
+        _write_atomic(path, data)
+
+
+def _svg_bytes(dot) -> bytes:
+    import graphviz
+
+    try:
+        return dot.pipe(format="svg")
+    except graphviz.ExecutableNotFound:
+        raise MesocircuitError("Graphviz's 'dot' program was not found, so no SVG can be rendered; install "
+                               "it (Debian/Ubuntu: apt-get install graphviz; macOS: brew install graphviz; "
+                               "conda: conda install -c conda-forge graphviz) or write --dot and render "
+                               "it elsewhere") from None
+
+
+def _dot_for(result, node):
+    from mesocircuit.graph.export_dot import to_dot
+
+    graph = result.compiled.graph
+    if node is not None and not 0 <= node < graph.n_nodes:
+        raise InputError(f"--node {node} is out of range: the plant has nodes 0..{graph.n_nodes - 1} (0-based)")
+    return to_dot(graph, node=node, edge_class=result.analysis.classification.edge_class)
+
+
+# ------------------------------------------------------------------ printing
+
+def _fmt(v, spec=".4f"):
+    return "n/a" if v is None else format(v, spec)
+
+
+def format_report(result) -> str:
+    r = result.report
+    pl, pr, syn, cmp_ = r["plant"], r["problem"], r["synthesis"], r["compile"]
+    loc = "none" if pr["locality"] is None else pr["locality"]
+    c = "inf" if pr["comm_speed"] is None else f"{pr['comm_speed']:g}"
+    lines = [
+        f"mesocircuit report: {pl['name']} ({pl['nodes']} nodes, {pl['states']} states, {pl['inputs']} actuators "
+        f"at nodes {_short(pl['actuated_nodes'])}; 0-based)",
+        f"  problem    {pr['method']}, T = {pr['horizon']}, d = {loc}, c = {c}, a = {pr['act_delay']}, "
+        f"{'FIR' if pr['fir'] else 'truncated'}",
+        f"  cost       H2 {_fmt(r['cost']['h2'])}   LQR {_fmt(r['cost']['lqr'])}   "
+        f"normalized {_fmt(r['cost']['normalized'])}",
+        f"  synthesis  {result.maps.solver} in {result.maps.solve_time:.2f} s; feasibility residual "
+        f"{_fmt(syn['feasibility_residual'], '.1e')}"
+        + ("" if syn["truncation_residual"] is None else f"; truncation residual |Delta| = "
+                                                        f"{syn['truncation_residual']:.2e}"),
+    ]
+    for note in syn["notes"]:
+        lines.append(f"             note: {note}")
+    pw = r["pathways"]
+    lines.append("  pathways                allowed   realized")
+    for key, label in (("forward", "forward"), ("predictive_ifp", "predictive IFP"),
+                       ("communicative_ifp", "communicative IFP")):
+        allowed = "n/a" if pw["allowed"] is None else pw["allowed"][key]
+        lines.append(f"    {label:<20}{allowed:>8}   {pw['realized'][key]:>8}")
+    ra = pw["ratio"]
+    lines.append(f"    {'IFP / forward':<20}{_fmt(ra.get('allowed'), '.2f'):>8}   {_fmt(ra.get('realized'), '.2f'):>8}")
+    mem = r["memory"]
+    lines.append(f"  memory     {mem['total']} elements: {mem['cells_total']} cells at nodes + "
+                 f"{mem['link_elements']} in links; per node {_short(mem['per_node'])}")
+    cz = r["causality"]
+    if cz["ok"]:
+        lines.append("  causality  ok: no algebraic loop, every gain reads a lag its link delivers")
+    else:
+        lines.append(f"  causality  VIOLATED ({cz['n_loops']} loop(s), {cz['n_unavailable']} unavailable read(s))")
+        lines += [f"    - {v}" for v in cz["violations"]]
+    re_ = r["realization"]
+    lines.append(f"  realization  executing the graph reproduces the maps up to T: max error "
+                 f"{_fmt(re_['max_error'], '.1e')}; tolerance {cmp_['tol']:g} dropped {cmp_['gains_dropped']} of "
+                 f"{cmp_['gains_kept'] + cmp_['gains_dropped']} gains (price {_fmt(cmp_['realization_error'], '.1e')})")
+    h = r["health"]
+    rho = "not computed" if h["spectral_radius"] is None else f"{h['spectral_radius']:.4f}"
+    lines.append(f"  health     implementation closed-loop spectral radius {rho}"
+                 + ("" if h["stable"] is None else (" (internally stable)" if h["stable"] else " (UNSTABLE)")))
+    if h["warning"]:
+        lines.append(f"  WARNING    {h['warning']}")
+    g = r["graph"]
+    lines.append("  graph      blocks " + ", ".join(f"{k.lower()} {v}" for k, v in g["blocks"].items() if v))
+    lines.append("             edges  " + ", ".join(f"{k.lower()} {v}" for k, v in g["edges"].items()))
+    return "\n".join(lines)
+
+
+def _short(values, limit=12) -> str:
+    values = list(values)
+    text = ", ".join(str(v) for v in values[:limit])
+    return f"[{text}{', ...' if len(values) > limit else ''}]"
+
+
+# ------------------------------------------------------------------ commands
+
+def _cmd_compile(args) -> int:
+    from mesocircuit.pipeline import maps_npz, report_json, run
+
+    spec = _spec_from_args(args)
+    outputs = dict(spec.outputs)
+    for key in ("json", "dot", "svg", "maps"):
+        if getattr(args, key):
+            outputs[key] = Path(getattr(args, key))
+    for path in outputs.values():
+        folder = Path(path).parent
+        if str(folder) and not folder.is_dir():
+            raise InputError(f"cannot write {path}: folder {folder} does not exist; create it first")
+    result = run(spec)
+    payloads = {}
+    if "json" in outputs:
+        payloads[outputs["json"]] = report_json(result)
+    if "dot" in outputs or "svg" in outputs:
+        dot = _dot_for(result, args.node)
+        if "dot" in outputs:
+            payloads[outputs["dot"]] = dot.source.encode()
+        if "svg" in outputs:
+            payloads[outputs["svg"]] = _svg_bytes(dot)
+    if "maps" in outputs:
+        payloads[outputs["maps"]] = maps_npz(result.maps)
+    _write_all(payloads)
+    print(format_report(result))
+    for path in payloads:
+        print(f"  wrote      {path}")
+    return EXIT_OK if result.report["causality"]["ok"] else EXIT_CAUSALITY
+
+
+def _cmd_figures(args) -> int:
+    from mesocircuit.figures import write_figures
+
+    spec = _spec_from_args(args)
+    out = Path(args.out)
+    written = write_figures(spec, out, impulse_node=args.impulse_node)
+    for path in written.paths:
+        print(f"wrote {path}")
+    return EXIT_OK
+
+
+def _cmd_demo(args) -> int:
+    from mesocircuit.pipeline import report_json, run
+    from mesocircuit.spec import load_spec
+    from mesocircuit.synthesis import synthesize
+
+    spec = load_spec(args.spec).with_overrides(quiet=bool(args.quiet))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"The paper's ring ({spec.source}): costs of the three methods (normalized by LQR)")
+    for method in ("lqr", "mdesign", "sls"):
+        maps = synthesize(spec.plant, spec.problem.replace(method=method))
+        print(f"  {method:<8} H2 {maps.h2_cost:9.4f}   normalized {maps.normalized_cost:.4f}")
+    print()
+    result = run(spec)
+    payloads = {out / "report.json": report_json(result),
+                out / "ring.svg": _svg_bytes(_dot_for(result, None)),
+                out / "node3.svg": _svg_bytes(_dot_for(result, 3))}
+    _write_all(payloads)
+    print(format_report(result))
+    for path in payloads:
+        print(f"  wrote      {path}")
+    try:
+        from mesocircuit.figures import write_figures
+    except ImportError:
+        return EXIT_OK
+    figs = write_figures(spec, out / "figures")
+    for path in figs.paths:
+        print(f"  wrote      {path}")
+    return EXIT_OK
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    commands = {"compile": _cmd_compile, "figures": _cmd_figures, "demo": _cmd_demo}
+    try:
+        return commands[args.command](args)
+    except KeyboardInterrupt:
+        print("mesocircuit: interrupted; no output file was left half-written", file=sys.stderr)
+        return 130
+    except (InputError, InfeasibleError, SolverError, MesocircuitError) as exc:
+        if getattr(args, "debug", False):
+            raise
+        code = (EXIT_INPUT if isinstance(exc, InputError) else
+                EXIT_INFEASIBLE if isinstance(exc, (InfeasibleError, SolverError)) else EXIT_OTHER)
+        print(f"mesocircuit: error: {exc}", file=sys.stderr)
+        return code
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

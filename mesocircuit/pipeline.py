@@ -1,0 +1,109 @@
+"""The main job: spec -> synthesis -> compile -> analysis -> one report (dict, deterministic), plus
+the payloads of the requested output files, produced in memory so that nothing is written when any
+step fails. The CLI only parses flags, calls `run`, prints and writes."""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mesocircuit.analysis import analyze
+from mesocircuit.analysis.health import HealthReport, numerical_health
+from mesocircuit.analysis.report import AnalysisReport
+from mesocircuit.compiler import CompiledController, SizeEstimate, check_size, compile_maps
+from mesocircuit.errors import InputError
+from mesocircuit.spec import Spec
+from mesocircuit.synthesis import ClosedLoopMaps, synthesize
+
+__all__ = ["PipelineResult", "run", "report_json", "maps_npz"]
+
+# a dense --maps export larger than this is refused (it is (T+1) n^2 doubles)
+MAPS_EXPORT_LIMIT = 2 * 2**30
+
+
+@dataclass(frozen=True, eq=False)
+class PipelineResult:
+    spec: Spec
+    maps: ClosedLoopMaps
+    compiled: CompiledController
+    analysis: AnalysisReport
+    health: HealthReport
+    size: SizeEstimate
+    report: dict = field(repr=False)
+
+
+def run(spec: Spec, realization: bool | None = None) -> PipelineResult:
+    """Run the whole job on a spec; raises the package's typed errors, writes nothing."""
+    size = check_size(spec.plant, spec.problem)
+    maps = synthesize(spec.plant, spec.problem)
+    compiled = compile_maps(maps, tol=spec.compile_tol)
+    analysis = analyze(compiled.graph, realization=realization)
+    health = numerical_health(compiled.graph)
+    report = _report(spec, maps, compiled, analysis, health)
+    return PipelineResult(spec=spec, maps=maps, compiled=compiled, analysis=analysis, health=health,
+                          size=size, report=report)
+
+
+def _num(v):
+    if v is None:
+        return None
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, analysis: AnalysisReport,
+            health: HealthReport) -> dict:
+    plant, problem = spec.plant, spec.problem
+    out = analysis.to_dict()
+    out["cost"] = {"h2": _num(maps.h2_cost), "lqr": _num(maps.lqr_cost), "normalized": _num(maps.normalized_cost)}
+    out["plant"] = {
+        "name": plant.name, "nodes": int(plant.n_nodes), "states": int(plant.n_states),
+        "inputs": int(plant.n_inputs), "actuated_nodes": [int(v) for v in plant.actuated_nodes],
+    }
+    out["problem"] = {
+        "method": problem.method, "horizon": int(problem.T),
+        "locality": None if problem.locality is None else int(problem.locality),
+        "comm_speed": None if problem.comm_speed is None else float(problem.comm_speed),
+        "act_delay": int(problem.act_delay), "fir": bool(problem.fir),
+        "causal": bool(problem.causal) if problem.method == "mdesign" else None,
+    }
+    out["synthesis"] = {
+        "solver": maps.solver.split("[")[0].replace("-joblib", "").replace("-dask", ""),
+        "status": maps.status,
+        "feasibility_residual": _num(float(np.max(maps.feasibility_residual, initial=0.0))),
+        "truncation_residual": None if problem.fir or problem.method == "lqr" else _num(maps.residual_norm),
+        "notes": list(maps.notes),
+    }
+    out["compile"] = {
+        "tol": float(compiled.tol), "gains_kept": int(compiled.gains_kept),
+        "gains_dropped": int(compiled.gains_dropped), "realization_error": _num(compiled.realization_error),
+    }
+    out["health"] = {k: (_num(v) if isinstance(v, float) else v) for k, v in health.to_dict().items()}
+    out["health"]["warning"] = health.warning
+    out["schema"] = "mesocircuit.report/1"
+    return json.loads(json.dumps(out, sort_keys=True))
+
+
+def report_json(result: PipelineResult) -> bytes:
+    """The report as JSON bytes: sorted keys, no timings, so the same spec gives the same bytes."""
+    return (json.dumps(result.report, sort_keys=True, indent=2) + "\n").encode()
+
+
+def maps_npz(maps: ClosedLoopMaps) -> bytes:
+    """R (T+1, n, n) and M (T+1, m, n), index k first, plus K for LQR, as .npz bytes."""
+    T, n, m = maps.horizon, maps.n_states, maps.n_inputs
+    size = (T + 1) * (n * n + m * n) * 8
+    if size > MAPS_EXPORT_LIMIT:
+        raise InputError(f"--maps would write dense arrays of {size / 2**30:.1f} GiB ((T+1) x n x n with n = {n}); "
+                         f"export a smaller instance, or use the JSON graph export instead")
+    arrays = {"R": maps.dense_R(), "M": maps.dense_M(), "k": np.arange(T + 1),
+              "state_node": maps.plant.state_node, "actuator_node": maps.plant.actuator_node}
+    if maps.K is not None:
+        arrays["K"] = maps.K
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    return buf.getvalue()
