@@ -6,9 +6,7 @@ one message on stderr, with a traceback only under --debug."""
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 from mesocircuit.errors import InfeasibleError, InputError, MesocircuitError, SolverError
@@ -64,6 +62,12 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--svg", help="render the graph to SVG here (needs Graphviz)")
     c.add_argument("--node", type=int, help="draw only this node's mesocircuit (0-based)")
     c.add_argument("--maps", help="write R (T+1,n,n) and M (T+1,m,n) to this .npz")
+    c.add_argument("--graph-json", dest="graph_json", help="write the compiled graph IR as JSON here "
+                                                           "(re-check it later with 'mesocircuit check')")
+    k = sub.add_parser("check", help="analyse a graph IR JSON file (e.g. one edited by hand)")
+    k.add_argument("graph", help="graph JSON written by 'compile --graph-json'")
+    k.add_argument("--json", help="write the analysis report as JSON here")
+    k.add_argument("--debug", action="store_true", help="show tracebacks")
     f = sub.add_parser("figures", help="draw the paper's figures from this program's own results")
     _add_problem_flags(f)
     f.add_argument("--out", default="out/figures", help="output folder")
@@ -118,26 +122,12 @@ def _number_or_word(key: str, value):
 
 # ------------------------------------------------------------------ output
 
-def _write_atomic(path: str | Path, payload: bytes) -> None:
-    path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise InputError(f"cannot write {path}: folder {folder} does not exist; create it first")
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(payload)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def _write_all(payloads: dict) -> None:
     """Write every output only after all of them were produced (no half-finished set of files)."""
+    from mesocircuit.graph.export_json import atomic_write
+
     for path, data in payloads.items():
-        _write_atomic(path, data)
+        atomic_write(path, data)
 
 
 def _svg_bytes(dot) -> bytes:
@@ -232,7 +222,7 @@ def _cmd_compile(args) -> int:
 
     spec = _spec_from_args(args)
     outputs = dict(spec.outputs)
-    for key in ("json", "dot", "svg", "maps"):
+    for key in ("json", "dot", "svg", "maps", "graph_json"):
         if getattr(args, key):
             outputs[key] = Path(getattr(args, key))
     for path in outputs.values():
@@ -251,11 +241,46 @@ def _cmd_compile(args) -> int:
             payloads[outputs["svg"]] = _svg_bytes(dot)
     if "maps" in outputs:
         payloads[outputs["maps"]] = maps_npz(result.maps)
+    if "graph_json" in outputs:
+        from mesocircuit.graph.export_json import graph_to_json
+
+        payloads[outputs["graph_json"]] = _json_bytes(graph_to_json(result.compiled.graph))
     _write_all(payloads)
     print(format_report(result))
     for path in payloads:
         print(f"  wrote      {path}")
     return EXIT_OK if result.report["causality"]["ok"] else EXIT_CAUSALITY
+
+
+def _json_bytes(obj) -> bytes:
+    import json
+
+    return (json.dumps(obj, sort_keys=True, indent=1) + "\n").encode()
+
+
+def _cmd_check(args) -> int:
+    from mesocircuit.analysis import analyze
+    from mesocircuit.graph.export_json import read_graph_json
+
+    graph = read_graph_json(args.graph)
+    report = analyze(graph, realization=False, check=False)
+    data = report.to_dict()
+    if args.json:
+        _write_all({Path(args.json): _json_bytes(data)})
+    cz = data["causality"]
+    pw = data["pathways"]["realized"]
+    print(f"mesocircuit check: {args.graph} ({graph.n_blocks} blocks, {graph.n_edges} edges, "
+          f"method {data['method']})")
+    print(f"  pathways   forward {pw['forward']}, predictive IFP {pw['predictive_ifp']}, "
+          f"communicative IFP {pw['communicative_ifp']} (realized)")
+    print(f"  memory     {data['memory']['total']} elements")
+    if cz["ok"]:
+        print("  causality  ok: no algebraic loop, every gain reads a lag its link delivers")
+        return EXIT_OK
+    print(f"  causality  VIOLATED ({cz['n_loops']} loop(s), {cz['n_unavailable']} unavailable read(s))")
+    for v in cz["violations"]:
+        print(f"    - {v}")
+    return EXIT_CAUSALITY
 
 
 def _cmd_figures(args) -> int:
@@ -303,7 +328,7 @@ def _cmd_demo(args) -> int:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    commands = {"compile": _cmd_compile, "figures": _cmd_figures, "demo": _cmd_demo}
+    commands = {"compile": _cmd_compile, "check": _cmd_check, "figures": _cmd_figures, "demo": _cmd_demo}
     try:
         return commands[args.command](args)
     except KeyboardInterrupt:
