@@ -1,5 +1,7 @@
 """The graph IR (blocks, ports, edges), its executors and its exporters."""
 
+from mesocircuit.graph.execute import LoweredGraph, Trace, lower, simulate, simulate_batch
 from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, Role, SignalGraph
 
-__all__ = ["BlockKind", "EdgeClass", "GraphBuilder", "Role", "SignalGraph"]
+__all__ = ["BlockKind", "EdgeClass", "GraphBuilder", "Role", "SignalGraph", "LoweredGraph", "Trace", "lower",
+           "simulate", "simulate_batch"]
