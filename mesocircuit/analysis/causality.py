@@ -1,0 +1,187 @@
+"""Causality (DESIGN.md section 5): algebraic loops on the port-level delay-free graph, and gains
+that read a lag their link cannot yet deliver.
+
+Port graph: a vertex per output port (one per block; the plant's outputs are sources only) and per
+input port (one per edge, since every input port receives exactly one wire). An edge per wire
+(output -> input) and, for every block with direct feedthrough, an edge from each of its inputs to its
+output. Unit delays, links of latency >= 1 and the plant contribute no internal edge, so a cycle here
+is a loop of signals that depend on each other within one step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import networkx as nx
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse import csgraph
+
+from mesocircuit.analysis.structure import trace_chains
+from mesocircuit.graph.ir import BlockKind, SignalGraph
+
+__all__ = ["CausalityReport", "AlgebraicLoop", "UnavailableRead", "LagMismatch", "check_causality"]
+
+_ADVICE_R1 = ("insert a unit delay, e.g. drop R(1) from the predictive path: it cancels in zR - I "
+              "(x-hat may only use delta-hat at lags >= 1)")
+_ADVICE_LINK = "give the latency-0 link(s) on the loop a latency >= 1, or insert a unit delay (z^-1) on the loop"
+_ADVICE = "insert a unit delay (z^-1) on one of these wires"
+
+
+@dataclass(frozen=True)
+class AlgebraicLoop:
+    """One cycle of delay-free connections: `ports` in order (readable names), the `blocks` and
+    network `nodes` involved, the number of ports in its strongly connected component, and advice."""
+
+    ports: tuple
+    blocks: tuple
+    nodes: tuple
+    component_size: int
+    advice: str
+
+    def __str__(self) -> str:
+        return (f"algebraic loop through nodes {list(self.nodes)}: " + " -> ".join(self.ports)
+                + f" -> {self.ports[0]}; {self.advice}")
+
+
+@dataclass(frozen=True)
+class UnavailableRead:
+    """A gain that reads `lag` steps back a signal from `source_node` that reaches `reader_node`
+    only after `latency` steps (lag < latency: the information is not there yet)."""
+
+    gain: int
+    name: str
+    source_node: int
+    reader_node: int
+    lag: int
+    latency: int
+
+    def __str__(self) -> str:
+        return (f"unavailable information: {self.name} at node {self.reader_node} reads node "
+                f"{self.source_node}'s signal at lag {self.lag}, but its link delivers it only after "
+                f"{self.latency} step(s) (latency {self.latency}); read lag >= {self.latency}")
+
+
+@dataclass(frozen=True)
+class LagMismatch:
+    """A gain whose recorded `lag` differs from the lag its wiring actually gives it (`structural`)."""
+
+    gain: int
+    name: str
+    source_node: int
+    reader_node: int
+    lag: int
+    structural: int
+
+    def __str__(self) -> str:
+        return (f"lag mismatch: {self.name} at node {self.reader_node} records lag {self.lag} of node "
+                f"{self.source_node}'s signal, but its input path delays it by {self.structural} step(s)")
+
+
+@dataclass(frozen=True, eq=False)
+class CausalityReport:
+    """`ok` when there is no algebraic loop, no unavailable read and no lag mismatch. `loops` holds
+    one cycle per strongly connected component (at most `max_loops`; `n_loops` counts them all)."""
+
+    ok: bool
+    loops: tuple
+    unavailable: tuple
+    lag_mismatch: tuple
+    n_loops: int
+    n_unavailable: int
+    n_lag_mismatch: int
+
+    @property
+    def violations(self) -> list:
+        return [str(v) for v in (*self.loops, *self.unavailable, *self.lag_mismatch)]
+
+
+def check_causality(graph: SignalGraph, max_loops: int = 20, max_reads: int = 50) -> CausalityReport:
+    loops, n_loops = _algebraic_loops(graph, max_loops)
+    unavailable, mismatch, n_unavail, n_mismatch = _lag_checks(graph, max_reads)
+    return CausalityReport(ok=not (n_loops or n_unavail or n_mismatch), loops=tuple(loops),
+                           unavailable=tuple(unavailable), lag_mismatch=tuple(mismatch), n_loops=n_loops,
+                           n_unavailable=n_unavail, n_lag_mismatch=n_mismatch)
+
+
+def _port_graph(graph: SignalGraph) -> sp.csr_array:
+    nb, ne = graph.n_blocks, graph.n_edges
+    src, dst = graph.src.astype(np.int64), graph.dst.astype(np.int64)
+    inport = nb + np.arange(ne, dtype=np.int64)
+    ft = graph.has_feedthrough()
+    through = ft[dst]
+    rows = np.concatenate([src, inport[through]])
+    cols = np.concatenate([inport, dst[through]])
+    size = nb + ne
+    return sp.csr_array((np.ones(rows.size, dtype=np.int8), (rows, cols)), shape=(size, size))
+
+
+def _vertex_name(graph: SignalGraph, v: int) -> tuple[str, int]:
+    nb = graph.n_blocks
+    if v < nb:
+        return graph.port_name(v, 0, True), v
+    e = v - nb
+    b = int(graph.dst[e])
+    return graph.port_name(b, int(graph.dst_port[e]), False), b
+
+
+def _algebraic_loops(graph: SignalGraph, max_loops: int) -> tuple[list, int]:
+    adj = _port_graph(graph)
+    n_comp, labels = csgraph.connected_components(adj, directed=True, connection="strong")
+    sizes = np.bincount(labels, minlength=n_comp)
+    cyclic = np.flatnonzero(sizes > 1)
+    # report components in the order of their first port (block ids follow the compiler's node order)
+    first_vertex = np.full(n_comp, adj.shape[0], dtype=np.int64)
+    np.minimum.at(first_vertex, labels, np.arange(labels.size))
+    cyclic = cyclic[np.argsort(first_vertex[cyclic], kind="stable")]
+    loops = []
+    for comp in cyclic[:max_loops]:
+        verts = np.flatnonzero(labels == comp)
+        sub = adj[verts][:, verts].tocoo()
+        g = nx.DiGraph()
+        g.add_edges_from(zip(verts[sub.row].tolist(), verts[sub.col].tolist()))
+        cycle = [u for u, _ in nx.find_cycle(g, source=int(verts[0]))]
+        # start the report at an output port, so it reads block -> block
+        first = next((i for i, u in enumerate(cycle) if u < graph.n_blocks), 0)
+        cycle = cycle[first:] + cycle[:first]
+        names, blocks = zip(*(_vertex_name(graph, u) for u in cycle))
+        blocks = tuple(dict.fromkeys(int(b) for b in blocks))
+        nodes = tuple(sorted({int(graph.node[b]) for b in blocks}))
+        loops.append(AlgebraicLoop(ports=tuple(names), blocks=blocks, nodes=nodes,
+                                   component_size=int(sizes[comp]), advice=_advice(graph, blocks)))
+    return loops, int(cyclic.size)
+
+
+def _advice(graph: SignalGraph, blocks: tuple) -> str:
+    b = np.asarray(blocks, dtype=np.int64)
+    kind = graph.kind[b]
+    gains = b[kind == BlockKind.GAIN]
+    chains = trace_chains(graph)
+    # a lag-0 read that closes through a summer with a -1 output: an R(1) term in x-hat
+    neg_src = set(graph.src[(graph.sign == -1) & (graph.kind[graph.dst] == BlockKind.SUMMER)].tolist())
+    on_pred = any(int(s) in neg_src for s in b[kind == BlockKind.SUMMER])
+    if gains.size and on_pred and np.any(chains.lag[gains] == 0):
+        return _ADVICE_R1
+    if np.any(kind == BlockKind.LINK):
+        return _ADVICE_LINK
+    return _ADVICE
+
+
+def _lag_checks(graph: SignalGraph, max_reads: int):
+    chains = trace_chains(graph)
+    gains = np.flatnonzero((graph.kind == BlockKind.GAIN) & (chains.root >= 0) & (graph.lag >= 0))
+    recorded = graph.lag[gains].astype(np.int64)
+    structural = chains.lag[gains]
+    latency = chains.link_latency[gains]
+    root = chains.root[gains]
+    early = recorded < latency
+    differs = (recorded != structural) & ~early
+    unavailable = [UnavailableRead(gain=int(g), name=graph.block_name(g), source_node=int(graph.node[r]),
+                                   reader_node=int(graph.node[g]), lag=int(lg), latency=int(lat))
+                   for g, r, lg, lat in zip(gains[early][:max_reads], root[early][:max_reads],
+                                            recorded[early][:max_reads], latency[early][:max_reads])]
+    mismatch = [LagMismatch(gain=int(g), name=graph.block_name(g), source_node=int(graph.node[r]),
+                            reader_node=int(graph.node[g]), lag=int(lg), structural=int(st))
+                for g, r, lg, st in zip(gains[differs][:max_reads], root[differs][:max_reads],
+                                        recorded[differs][:max_reads], structural[differs][:max_reads])]
+    return unavailable, mismatch, int(early.sum()), int(differs.sum())

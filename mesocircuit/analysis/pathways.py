@@ -1,0 +1,133 @@
+"""Pathway counts at the paper's granularity (DESIGN.md section 5), allowed (constraint supports)
+and realized (gains in the graph):
+
+  forward            actuated nodes with a nonzero M (or K) row
+  predictive_ifp     nodes with a nonzero x-hat (some R(k), k >= 2, gain)
+  communicative_ifp  ordered node pairs (j -> i), j != i, where node i reads delta-hat_j
+
+`links` counts every cross-node pair read, whatever the signal (for LQR and M-Design the links carry
+the sensed x or w: forward information, not communicative IFPs).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from mesocircuit.analysis.classify import classify_edges
+from mesocircuit.analysis.structure import trace_chains
+from mesocircuit.errors import InputError
+from mesocircuit.graph.ir import BlockKind, EdgeClass, SignalGraph
+
+__all__ = ["PathwayCounts", "count_pathways", "PATHWAYS"]
+
+PATHWAYS = ("forward", "predictive_ifp", "communicative_ifp")
+
+
+@dataclass(frozen=True, eq=False)
+class PathwayCounts:
+    """`allowed` / `realized`: {forward, predictive_ifp, communicative_ifp} -> count; `ratio`:
+    {allowed, realized} -> (predictive + communicative) / forward (inf when there is no forward
+    path but some IFP, 0 when there is neither); `links`: {allowed, realized} -> cross-node pairs
+    read; `method` of the maps. Allowed counts are None when the graph carries no maps."""
+
+    allowed: dict | None
+    realized: dict
+    ratio: dict
+    links: dict
+    method: str
+
+
+def _ratio(counts: dict | None) -> float | None:
+    if counts is None:
+        return None
+    ifp = counts["predictive_ifp"] + counts["communicative_ifp"]
+    if counts["forward"] == 0:
+        return math.inf if ifp else 0.0
+    return ifp / counts["forward"]
+
+
+def count_pathways(graph: SignalGraph) -> PathwayCounts:
+    realized, realized_links = _realized(graph)
+    maps = graph.meta.get("maps")
+    if maps is not None:
+        allowed, allowed_links = _allowed(maps)
+        method = maps.method
+    else:
+        allowed, allowed_links = None, None
+        method = str(graph.meta.get("method", "unknown"))
+    return PathwayCounts(allowed=allowed, realized=realized,
+                         ratio={"allowed": _ratio(allowed), "realized": _ratio(realized)},
+                         links={"allowed": allowed_links, "realized": realized_links}, method=method)
+
+
+def _unique_pairs(a: np.ndarray, b: np.ndarray, n: int) -> int:
+    cross = a != b
+    return int(np.unique(a[cross].astype(np.int64) * n + b[cross]).size)
+
+
+def _realized(graph: SignalGraph) -> tuple[dict, int]:
+    """From the graph's nonzero gains: where each gain's output goes and which signal it reads."""
+    cls = classify_edges(graph, check=False)
+    chains = trace_chains(graph)
+    kind, node = graph.kind, graph.node
+    nb = graph.n_blocks
+    gains = np.flatnonzero((kind == BlockKind.GAIN) & (graph.value != 0))
+    src, dst = graph.src.astype(np.int64), graph.dst.astype(np.int64)
+    out_of_gain = (kind[src] == BlockKind.GAIN) & (graph.value[src] != 0)
+    edge_class = cls.edge_class
+    fwd_gain = np.zeros(nb, dtype=bool)
+    pred_gain = np.zeros(nb, dtype=bool)
+    fwd_gain[src[out_of_gain & (edge_class == EdgeClass.FORWARD) & cls.drives_actuator[dst]]] = True
+    pred_gain[src[out_of_gain & (edge_class == EdgeClass.PREDICTIVE_IFP)]] = True
+    n_nodes = max(graph.n_nodes, int(node.max(initial=0)) + 1)
+    forward = int(np.unique(node[gains[fwd_gain[gains]]]).size)
+    predictive = int(np.unique(node[gains[pred_gain[gains]]]).size)
+    root = chains.root[gains]
+    ok = root >= 0
+    reader, root = node[gains[ok]], root[ok]
+    source_node = node[root]
+    # the signal read is internal feedback when its chain starts downstream of a loop summer (delta-hat)
+    on_ifp = cls.feedback_signal[gains[ok]]
+    comm = _unique_pairs(source_node[on_ifp], reader[on_ifp], n_nodes)
+    links = _unique_pairs(source_node, reader, n_nodes)
+    return {"forward": forward, "predictive_ifp": predictive, "communicative_ifp": comm}, links
+
+
+def _allowed(maps) -> tuple[dict, int]:
+    """From the constraint supports of the maps the graph was compiled from."""
+    plant = maps.plant
+    T = maps.horizon
+    n_nodes = plant.n_nodes
+    act_node, state_node = np.asarray(plant.actuator_node), np.asarray(plant.state_node)
+    m_rows, m_pairs = [], []
+    r_rows, r_pairs = [], []
+    if maps.method == "lqr":
+        support_M = [sp.csr_array(maps.K != 0) if maps.K is not None else maps.support_M(1)]
+        support_R = []
+    else:
+        support_M = [maps.support_M(k) for k in range(T + 1)]
+        # R(1) = I cancels in z R - I; M-Design realizes no R at all
+        support_R = [maps.support_R(k) for k in range(2, T + 1)] if maps.method == "sls" else []
+    for mask in support_M:
+        coo = sp.coo_array(mask)
+        m_rows.append(act_node[coo.row])
+        m_pairs.append((act_node[coo.row], state_node[coo.col]))
+    for mask in support_R:
+        coo = sp.coo_array(mask)
+        r_rows.append(state_node[coo.row])
+        r_pairs.append((state_node[coo.row], state_node[coo.col]))
+    cat = (lambda parts: np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64))
+    forward = int(np.unique(cat(m_rows)).size)
+    predictive = int(np.unique(cat(r_rows)).size)
+    pairs = m_pairs + r_pairs
+    reader = cat([p[0] for p in pairs])
+    source = cat([p[1] for p in pairs])
+    links = _unique_pairs(source, reader, n_nodes)
+    comm = links if maps.method == "sls" else 0
+    if maps.method not in ("sls", "mdesign", "lqr"):
+        raise InputError(f"unknown method {maps.method!r} in the graph's maps")
+    return {"forward": forward, "predictive_ifp": predictive, "communicative_ifp": comm}, links

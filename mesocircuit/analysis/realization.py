@@ -1,0 +1,136 @@
+"""Realization check: executing the graph with its plant on an impulse at every state reproduces the
+closed-loop maps it was compiled from (x(k) = R(k) e_j, u(k) = M(k) e_j), up to T, and zero after T
+for FIR problems (DESIGN.md section 6)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from mesocircuit.errors import InputError
+from mesocircuit.graph.execute import lower, simulate_batch
+from mesocircuit.graph.ir import SignalGraph
+
+__all__ = ["RealizationReport", "check_realization"]
+
+# floats of traced signals per batch of impulses (x, u, dhat, xhat): bounds working memory (~128 MB)
+_BATCH_FLOATS = 16 * 2**20
+
+
+# above this many states, "auto" superposes impulses whose designed responses do not overlap
+GROUPING_THRESHOLD = 512
+GROUPINGS = ("auto", "none", "support")
+
+
+@dataclass(frozen=True, eq=False)
+class RealizationReport:
+    """`max_error`: the largest |executed - designed| over the compared steps and every impulse;
+    `per_k[k]`: that maximum at step k, split into `per_k_R` (states) and `per_k_M` (inputs);
+    steps k > T are compared against 0 for FIR maps and are NaN (not compared) otherwise.
+    `columns`: the impulses checked; `runs`: executor runs (batch columns) used; `grouping`:
+    "none" (one run per impulse) or "support" (impulses with disjoint designed responses superposed,
+    each scaled by a weight in [1, 2) so that errors of different impulses cannot cancel; an error
+    is then reported at up to twice its size)."""
+
+    max_error: float
+    per_k: np.ndarray
+    per_k_R: np.ndarray
+    per_k_M: np.ndarray
+    steps: int
+    horizon: int
+    fir: bool
+    columns: np.ndarray
+    runs: int
+    grouping: str
+
+
+def check_realization(graph: SignalGraph, steps: int | None = None, columns=None,
+                      grouping: str = "auto") -> RealizationReport:
+    """Run impulses w(0) = e_j (all j, or `columns`) on the vectorized executor, batched, and compare
+    with graph.meta['maps']. `steps` defaults to T + 1 (k = 0..T), or 2 (T + 1) for FIR maps.
+    `grouping` "auto" superposes non-overlapping impulses above GROUPING_THRESHOLD states."""
+    maps = graph.meta.get("maps")
+    if maps is None:
+        raise InputError("the graph carries no closed-loop maps (graph.meta['maps']); compile it with "
+                         "compile_maps to check its realization")
+    if grouping not in GROUPINGS:
+        raise InputError(f"grouping must be one of {GROUPINGS}, got {grouping!r}")
+    T = maps.horizon
+    fir = bool(maps.problem.fir)
+    n, m = maps.n_states, maps.n_inputs
+    if steps is None:
+        steps = 2 * (T + 1) if fir else T + 1
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+        raise InputError(f"steps must be a positive integer, got {steps!r}")
+    cols = np.arange(n) if columns is None else np.unique(np.asarray(columns, dtype=np.int64))
+    if cols.size and (cols.min() < 0 or cols.max() >= n):
+        raise InputError(f"columns must be state indices 0..{n - 1}")
+    if grouping == "auto":
+        grouping = "support" if n > GROUPING_THRESHOLD else "none"
+    low = lower(graph)
+    compared = steps if fir else min(steps, T + 1)
+    K = min(compared, T + 1)
+    # run r applies impulse weights weight[c] at states cols[c] for the c with run_of[c] == r
+    if grouping == "support":
+        run_of = _color_disjoint(maps, cols, K)
+        weight = 1.0 + _weights(cols)
+    else:
+        run_of = np.arange(cols.size)
+        weight = np.ones(cols.size)
+    n_runs = int(run_of.max(initial=-1)) + 1
+    err_R = np.zeros(steps)
+    err_M = np.zeros(steps)
+    per_run = steps * (3 * n + m)
+    batch = int(max(1, min(max(n_runs, 1), _BATCH_FLOATS // max(per_run, 1))))
+    for r0 in range(0, n_runs, batch):
+        runs = np.arange(r0, min(n_runs, r0 + batch))
+        sel = np.flatnonzero((run_of >= r0) & (run_of < r0 + runs.size))
+        local = run_of[sel] - r0
+        W = np.zeros((runs.size, steps, n))
+        W[local, 0, cols[sel]] = weight[sel]
+        trace = simulate_batch(low, W)
+        # impulse weights as a (n x runs) matrix: the designed response of the runs is R(k) @ E
+        E = sp.csr_array((weight[sel], (cols[sel], local)), shape=(n, runs.size))
+        # trace.x[b, t] = x(t); the impulse w(0) enters x(1) = R(1) e_j
+        for k in range(compared):
+            want_R = (maps.R[k] @ E).toarray() if k <= T else 0.0
+            want_M = (maps.M[k] @ E).toarray() if k <= T else 0.0
+            err_R[k] = max(err_R[k], float(np.abs(trace.x[:, k, :].T - want_R).max(initial=0.0)))
+            err_M[k] = max(err_M[k], float(np.abs(trace.u[:, k, :].T - want_M).max(initial=0.0)))
+    err_R[compared:] = np.nan
+    err_M[compared:] = np.nan
+    per_k = np.fmax(err_R, err_M)
+    max_error = float(np.nanmax(per_k)) if compared else 0.0
+    return RealizationReport(max_error=max_error, per_k=per_k, per_k_R=err_R, per_k_M=err_M, steps=int(steps),
+                             horizon=T, fir=fir, columns=cols, runs=n_runs, grouping=grouping)
+
+
+def _weights(cols: np.ndarray) -> np.ndarray:
+    """Deterministic pseudo-random weights in [0, 1), one per impulse (golden-ratio sequence)."""
+    return np.mod(0.5 + cols * 0.6180339887498949, 1.0)
+
+
+def _color_disjoint(maps, cols: np.ndarray, K: int) -> np.ndarray:
+    """Greedy coloring of the impulses: two share a color only if no state and no input is touched by
+    both designed responses (any k < K). Returns the color (run) of each column."""
+    n, m = maps.n_states, maps.n_inputs
+    touch = sp.csr_array((n + m, n), dtype=np.float64)
+    for k in range(K):
+        touch = touch + abs(sp.vstack([maps.R[k], maps.M[k]], format="csr"))
+    touch = sp.csr_array(touch[:, cols])
+    touch.data[:] = 1.0
+    # an impulse always touches its own state (x(1) = e_j), even where R is not stored
+    touch = sp.csr_array(touch + sp.csr_array((np.ones(cols.size), (cols, np.arange(cols.size))),
+                                              shape=touch.shape))
+    conflict = sp.csr_array(touch.T @ touch)
+    indptr, indices = conflict.indptr, conflict.indices
+    color = np.full(cols.size, -1, dtype=np.int64)
+    # one pass over impulses (not over pairs): each takes the smallest color no neighbour holds
+    for c in range(cols.size):
+        taken = color[indices[indptr[c]:indptr[c + 1]]]
+        taken = np.unique(taken[taken >= 0])
+        gap = np.flatnonzero(taken != np.arange(taken.size))
+        color[c] = int(gap[0]) if gap.size else int(taken.size)
+    return color

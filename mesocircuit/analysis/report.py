@@ -1,0 +1,105 @@
+"""analyze(graph): every analysis pass on one graph, bundled, with a deterministic JSON-ready dict."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from mesocircuit.analysis.causality import CausalityReport, check_causality
+from mesocircuit.analysis.classify import EdgeClassification, classify_edges
+from mesocircuit.analysis.memory import MemoryReport, memory
+from mesocircuit.analysis.pathways import PATHWAYS, PathwayCounts, count_pathways
+from mesocircuit.analysis.realization import RealizationReport, check_realization
+from mesocircuit.errors import InputError
+from mesocircuit.graph.ir import BlockKind, EdgeClass, SignalGraph
+
+__all__ = ["AnalysisReport", "analyze"]
+
+
+@dataclass(frozen=True, eq=False)
+class AnalysisReport:
+    """All passes on one graph. `blocks` / `edges`: counts by BlockKind / EdgeClass name;
+    `realization` is None when it was not run (no plant, no maps, or realization=False)."""
+
+    classification: EdgeClassification
+    pathways: PathwayCounts
+    memory: MemoryReport
+    causality: CausalityReport
+    realization: RealizationReport | None
+    blocks: dict
+    edges: dict
+    method: str
+
+    def to_dict(self) -> dict:
+        """Nested plain-Python dict (sorted keys, ints/floats/lists/None only), ready for json.dumps."""
+        pw = self.pathways
+        mem = self.memory
+        real = self.realization
+        out = {
+            "method": self.method,
+            "pathways": {
+                "allowed": None if pw.allowed is None else {k: int(pw.allowed[k]) for k in PATHWAYS},
+                "realized": {k: int(pw.realized[k]) for k in PATHWAYS},
+                "ratio": {k: _num(v) for k, v in pw.ratio.items()},
+                "links": {k: (None if v is None else int(v)) for k, v in pw.links.items()},
+            },
+            "memory": {
+                "total": int(mem.total),
+                "per_node": [int(v) for v in mem.cells_per_node],
+                "cells_total": int(mem.cells_total),
+                "link_elements": int(mem.link_elements),
+                "redundancy": [int(v) for v in mem.redundancy],
+            },
+            "causality": {
+                "ok": bool(self.causality.ok),
+                "violations": list(self.causality.violations),
+                "n_loops": int(self.causality.n_loops),
+                "n_unavailable": int(self.causality.n_unavailable),
+                "n_lag_mismatch": int(self.causality.n_lag_mismatch),
+            },
+            "realization": {
+                "max_error": None if real is None else _num(real.max_error),
+                "steps": None if real is None else int(real.steps),
+                "columns_checked": None if real is None else int(real.columns.size),
+            },
+            "graph": {"blocks": dict(self.blocks), "edges": dict(self.edges)},
+        }
+        return _sorted(out)
+
+
+def _num(v):
+    if v is None:
+        return None
+    v = float(v)
+    return None if not math.isfinite(v) else v
+
+
+def _sorted(obj):
+    if isinstance(obj, dict):
+        return {k: _sorted(obj[k]) for k in sorted(obj)}
+    if isinstance(obj, list):
+        return [_sorted(v) for v in obj]
+    return obj
+
+
+def analyze(graph: SignalGraph, realization: bool | None = None, check: bool = True) -> AnalysisReport:
+    """Classify edges (raising ClassificationMismatch on a compiler bug when `check`), count pathways,
+    measure memory, check causality and, when `realization` is not False and the graph has a plant and
+    maps, re-run every impulse on the executor (None: run it when the graph is causal)."""
+    if not isinstance(graph, SignalGraph):
+        raise InputError(f"analyze needs a SignalGraph (from compile_maps), got {type(graph).__name__}")
+    classification = classify_edges(graph, check=check)
+    pathways = count_pathways(graph)
+    mem = memory(graph)
+    causality = check_causality(graph)
+    can_run = graph.plant_block is not None and graph.meta.get("maps") is not None
+    want = causality.ok if realization is None else bool(realization)
+    real = check_realization(graph) if (want and can_run) else None
+    blocks = {k.name: int(c) for k, c in zip(BlockKind, np.bincount(graph.kind, minlength=len(BlockKind)))}
+    edges = dict(classification.counts)
+    assert set(edges) == {c.name for c in EdgeClass}
+    return AnalysisReport(classification=classification, pathways=pathways, memory=mem, causality=causality,
+                          realization=real, blocks=blocks, edges=edges,
+                          method=str(graph.meta.get("method", pathways.method)))

@@ -1,0 +1,124 @@
+"""Structural facts every pass shares, derived from the wiring alone (never from `role` or `intent`):
+which signal each delay/link/gain chain carries and at what lag, and reachability over the controller.
+
+Single-input blocks (unit delays, links, gains) form chains hanging off a *root*: a summer, a sensor
+or the plant. Following each chain upward with pointer doubling (O(log depth) array operations) gives,
+per block, the root it carries, the lag it adds up (delays + link latencies), the link latency alone,
+and the product of the gains on the way.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse import csgraph
+
+from mesocircuit.graph.ir import BlockKind, SignalGraph
+
+__all__ = ["Chains", "trace_chains", "controller_edges", "negative_inputs", "loop_summers", "reaches", "root_state"]
+
+_CARRIERS = (BlockKind.DELAY, BlockKind.LINK, BlockKind.GAIN)
+
+
+@dataclass(frozen=True, eq=False)
+class Chains:
+    """Per block b: `root[b]` (the block whose output signal b carries; b itself for roots, -1 when
+    b sits on a cycle of single-input blocks), `lag[b]` (steps between the root's output and b's
+    output), `link_latency[b]` (the part of lag spent in links), `gain[b]` (product of the gains on
+    the chain, b included) and `links[b]` (number of links on the chain)."""
+
+    root: np.ndarray
+    lag: np.ndarray
+    link_latency: np.ndarray
+    gain: np.ndarray
+    links: np.ndarray
+    is_carrier: np.ndarray
+
+
+def _cached(graph: SignalGraph, key: str, build):
+    # SignalGraph is frozen and its arrays read-only, so a derived fact never goes stale
+    cache = graph.__dict__.setdefault("_analysis_cache", {})
+    if key not in cache:
+        cache[key] = build()
+    return cache[key]
+
+
+def trace_chains(graph: SignalGraph) -> Chains:
+    return _cached(graph, "chains", lambda: _trace_chains(graph))
+
+
+def _trace_chains(graph: SignalGraph) -> Chains:
+    nb = graph.n_blocks
+    kind = graph.kind
+    carrier = np.isin(kind, [int(k) for k in _CARRIERS])
+    parent = np.arange(nb, dtype=np.int64)
+    into = carrier[graph.dst]
+    parent[graph.dst[into]] = graph.src[into]
+    latency = graph.latency()
+    lag = np.where(carrier, latency, 0).astype(np.int64)
+    link_lat = np.where(kind == BlockKind.LINK, latency, 0).astype(np.int64)
+    links = (kind == BlockKind.LINK).astype(np.int64)
+    gain = np.where(kind == BlockKind.GAIN, graph.value, 1.0)
+    anc = parent
+    # pointer doubling: after s rounds each block has summed its 2^s nearest ancestors
+    for _ in range(max(1, int(np.ceil(np.log2(max(nb, 2))))) + 1):
+        nxt = anc[anc]
+        if np.array_equal(nxt, anc):
+            break
+        # roots point at themselves with neutral weights (lag 0, gain 1), so they add nothing
+        lag = lag + lag[anc]
+        link_lat = link_lat + link_lat[anc]
+        links = links + links[anc]
+        gain = gain * gain[anc]
+        anc = nxt
+    root = anc.copy()
+    stuck = carrier[root]            # still pointing at a carrier: a cycle of delays/links/gains
+    root[stuck] = -1
+    return Chains(root=root, lag=lag, link_latency=link_lat, gain=gain, links=links, is_carrier=carrier)
+
+
+def controller_edges(graph: SignalGraph) -> np.ndarray:
+    """Edges touching no plant block."""
+    kind = graph.kind
+    return (kind[graph.src] != BlockKind.PLANT) & (kind[graph.dst] != BlockKind.PLANT)
+
+
+def negative_inputs(graph: SignalGraph) -> np.ndarray:
+    """Controller edges entering a summer with sign -1: where a predictive loop closes."""
+    return controller_edges(graph) & (graph.sign == -1) & (graph.kind[graph.dst] == BlockKind.SUMMER)
+
+
+def loop_summers(graph: SignalGraph) -> np.ndarray:
+    """Boolean per block: a summer with a -1 input (the delta-hat summer of the SLS realization)."""
+    mask = np.zeros(graph.n_blocks, dtype=bool)
+    mask[graph.dst[negative_inputs(graph)]] = True
+    return mask
+
+
+def reaches(n_blocks: int, src: np.ndarray, dst: np.ndarray, targets: np.ndarray,
+            reverse: bool = True) -> np.ndarray:
+    """Blocks from which some target is reachable along src -> dst (reverse=True), or blocks
+    reachable from some target (reverse=False). One BFS from a virtual super-node."""
+    out = np.zeros(n_blocks, dtype=bool)
+    targets = np.flatnonzero(targets) if targets.dtype == bool else np.asarray(targets, dtype=np.int64)
+    if targets.size == 0:
+        return out
+    a, b = (dst, src) if reverse else (src, dst)
+    hub = n_blocks
+    rows = np.concatenate([a.astype(np.int64), np.full(targets.size, hub)])
+    cols = np.concatenate([b.astype(np.int64), targets])
+    adj = sp.csr_array((np.ones(rows.size, dtype=np.int8), (rows, cols)), shape=(n_blocks + 1, n_blocks + 1))
+    order = csgraph.breadth_first_order(adj, hub, directed=True, return_predecessors=False)
+    out[order[order < n_blocks]] = True
+    return out
+
+
+def root_state(graph: SignalGraph, chains: Chains, blocks: np.ndarray) -> np.ndarray:
+    """State index of the signal each block carries (its root's `index`), -1 when unknown."""
+    root = chains.root[blocks]
+    out = np.full(blocks.size, -1, dtype=np.int64)
+    ok = root >= 0
+    out[ok] = graph.index[root[ok]]
+    return out
