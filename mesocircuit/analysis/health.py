@@ -8,7 +8,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from mesocircuit.graph.execute import lower
 from mesocircuit.graph.ir import SignalGraph
@@ -57,24 +56,25 @@ def numerical_health(graph: SignalGraph) -> HealthReport:
         residual = 0.0 if maps.residual is None else float(maps.residual_norm)
     low = lower(graph)
     dim = low.n_z
-    rho, note = _spectral_radius(low.Phi, dim)
+    rho, note = _spectral_radius(low, dim)
     stable = None if rho is None else bool(rho < 1.0 - 1e-9)
     return HealthReport(method=str(method), truncated=truncated, residual_norm=residual, spectral_radius=rho, stable=stable,
                         state_dimension=dim, note=note)
 
 
-def _spectral_radius(phi: sp.csr_array, dim: int) -> tuple[float | None, str]:
+def _spectral_radius(low, dim: int) -> tuple[float | None, str]:
+    """Largest |eigenvalue| of the lowered step's Phi (expanded only when it will be used)."""
     if dim == 0:
         return 0.0, "no state"
     if dim <= DENSE_LIMIT:
-        return float(np.abs(np.linalg.eigvals(phi.toarray())).max()), "dense eigenvalues"
+        return float(np.abs(np.linalg.eigvals(low.Phi.toarray())).max()), "dense eigenvalues"
     if dim > SPARSE_LIMIT:
         return None, (f"not computed: the implementation has {dim:,} states (> {SPARSE_LIMIT:,}); "
                       f"check stability on a smaller instance of the same design")
     from scipy.sparse.linalg import ArpackNoConvergence, eigs
 
     try:
-        val = eigs(phi.astype(float), k=1, which="LM", return_eigenvectors=False, maxiter=5000, tol=1e-8)
+        val = eigs(low.Phi.astype(float), k=1, which="LM", return_eigenvectors=False, maxiter=5000, tol=1e-8)
         return float(np.abs(val).max()), "ARPACK (largest magnitude)"
     except ArpackNoConvergence:
         return None, "not computed: ARPACK did not converge"
