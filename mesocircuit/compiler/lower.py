@@ -179,6 +179,7 @@ class _Lines:
     max_lag: np.ndarray
     link: np.ndarray         # link block id (-1 when the source lives at the reader)
     cell_base: np.ndarray    # id of the cell holding lag latency + 1
+    link_intent: np.ndarray  # class of the edges into and out of each pair's link
 
     def tap(self, pair: np.ndarray, lag: np.ndarray, origin: np.ndarray) -> np.ndarray:
         """Block whose output is the source signal at `lag` for each (pair, lag)."""
@@ -188,10 +189,12 @@ class _Lines:
         return np.where(at_link, direct, tap)
 
 
-def _add_lines(b: GraphBuilder, maps: ClosedLoopMaps, reader, source, lag, origin, carries_ifp: bool,
+def _add_lines(b: GraphBuilder, maps: ClosedLoopMaps, reader, source, lag, origin, ifp_source: np.ndarray,
                forward_lag: np.ndarray | None) -> tuple[_Lines, np.ndarray]:
     """Links and delay cells for the reads (reader node, source state, lag). `origin[j]` is the block
-    producing source j's signal; returns the lines and the pair index of every read."""
+    producing source j's signal; `ifp_source[j]` says whether that signal depends on internal feedback
+    (a delta-hat with an x-hat behind it), which makes its links communicative IFPs. Returns the lines
+    and the pair index of every read."""
     plant = maps.plant
     n = plant.n_states
     key = reader.astype(np.int64) * n + source
@@ -214,13 +217,13 @@ def _add_lines(b: GraphBuilder, maps: ClosedLoopMaps, reader, source, lag, origi
             f"node {pair_reader[q]} reads state {pair_source[q]}'s signal at lag {min_lag[q]}, but the link "
             f"from node {src_node[q]} ({hops[q]} hops) delivers it only after {latency[q]} step(s); the maps "
             f"violate the communication-delay support; re-synthesize with the same comm_speed/act_delay")
-    comm = EdgeClass.COMMUNICATIVE_IFP if carries_ifp else EdgeClass.FORWARD
+    comm = np.where(ifp_source[pair_source], EdgeClass.COMMUNICATIVE_IFP, EdgeClass.FORWARD).astype(np.int8)
     # links
     link = np.full(pairs.size, -1, dtype=np.int64)
     cq = np.flatnonzero(cross)
     link[cq] = b.add_blocks(np.full(cq.size, BlockKind.LINK), pair_reader[cq], role=Role.LINK,
                             value=latency[cq].astype(float), source=pair_source[cq])
-    b.connect_many(origin[pair_source[cq]], link[cq], intent=comm)
+    b.connect_many(origin[pair_source[cq]], link[cq], intent=comm[cq])
     # delay cells: lags latency+1 .. max_lag
     count = np.maximum(0, max_lag - latency)
     total = int(count.sum())
@@ -232,7 +235,7 @@ def _add_lines(b: GraphBuilder, maps: ClosedLoopMaps, reader, source, lag, origi
     cell_base = np.zeros(pairs.size, dtype=np.int64)
     if total:
         cell_base[count > 0] = cells[starts[count > 0]]
-    lines = _Lines(pair_reader, pair_source, latency, max_lag, link, cell_base)
+    lines = _Lines(pair_reader, pair_source, latency, max_lag, link, cell_base, comm)
     # chain: the tap at lag l-1 feeds the cell holding lag l
     prev = lines.tap(cell_pair, cell_lag - 1, origin)
     from_link = (cell_lag - 1 == latency[cell_pair]) & (link[cell_pair] >= 0)
@@ -241,13 +244,13 @@ def _add_lines(b: GraphBuilder, maps: ClosedLoopMaps, reader, source, lag, origi
     else:
         feeds_forward = forward_lag[cell_pair] >= cell_lag
         chain_intent = np.where(feeds_forward, EdgeClass.FORWARD, EdgeClass.PREDICTIVE_IFP)
-    chain_intent = np.where(from_link, comm, chain_intent)
+    chain_intent = np.where(from_link, comm[cell_pair], chain_intent)
     b.connect_many(prev, cells, intent=chain_intent)
     return lines, pair_of_read
 
 
 def _add_gain_blocks(b, maps, gains: _Gains, lines: _Lines, pair_of_read, lag, origin, role, dest_of_row,
-                     tap_intent, out_intent, comm_intent):
+                     tap_intent, out_intent):
     """Gain blocks reading their line taps and feeding their row's summer."""
     plant = maps.plant
     node = np.where(gains.matrix == 0, plant.state_node[np.minimum(gains.row, plant.n_states - 1)],
@@ -256,7 +259,7 @@ def _add_gain_blocks(b, maps, gains: _Gains, lines: _Lines, pair_of_read, lag, o
                        index=gains.row, source=gains.col, k=gains.k, lag=lag)
     taps = lines.tap(pair_of_read, lag, origin)
     via_link = (lag == lines.latency[pair_of_read]) & (lines.link[pair_of_read] >= 0)
-    b.connect_many(taps, ids, intent=np.where(via_link, comm_intent, tap_intent))
+    b.connect_many(taps, ids, intent=np.where(via_link, lines.link_intent[pair_of_read], tap_intent))
     b.connect_many(ids, dest_of_row[gains.row], intent=out_intent)
     return ids
 
@@ -287,12 +290,14 @@ def _lower_sls(b: GraphBuilder, maps: ClosedLoopMaps, gains: _Gains, plant_block
     fwd_lag = np.full(lines_probe.size, -1, dtype=np.int64)
     pair_idx = np.searchsorted(lines_probe, reader.astype(np.int64) * n + gains.col)
     np.maximum.at(fwd_lag, pair_idx[~is_r], lag[~is_r])
-    lines, pair_of_read = _add_lines(b, maps, reader, gains.col, lag, delta, carries_ifp=True,
+    has_xhat = np.zeros(n, dtype=bool)
+    has_xhat[r_rows] = True
+    lines, pair_of_read = _add_lines(b, maps, reader, gains.col, lag, delta, ifp_source=has_xhat,
                                      forward_lag=fwd_lag)
     for mask, role, dest, tap_intent in ((is_r, Role.R_GAIN, xhat_of, EdgeClass.PREDICTIVE_IFP),
                                          (~is_r, Role.M_GAIN, u_of, EdgeClass.FORWARD)):
         _add_gain_blocks(b, maps, gains.subset(mask), lines, pair_of_read[mask], lag[mask], delta, role, dest,
-                         tap_intent=tap_intent, out_intent=tap_intent, comm_intent=EdgeClass.COMMUNICATIVE_IFP)
+                         tap_intent=tap_intent, out_intent=tap_intent)
 
 
 # ------------------------------------------------------------------ M-Design
@@ -303,10 +308,10 @@ def _lower_mdesign(b: GraphBuilder, maps: ClosedLoopMaps, gains: _Gains, plant_b
     u_of = _add_actuators(b, maps, gains, pid, plant_block)
     reader = plant.actuator_node[gains.row]
     lag = gains.k.astype(np.int64)  # u(t) = sum_k M(k) w(t - k)
-    lines, pair_of_read = _add_lines(b, maps, reader, gains.col, lag, sensors, carries_ifp=False,
-                                     forward_lag=None)
+    lines, pair_of_read = _add_lines(b, maps, reader, gains.col, lag, sensors,
+                                     ifp_source=np.zeros(plant.n_states, dtype=bool), forward_lag=None)
     _add_gain_blocks(b, maps, gains, lines, pair_of_read, lag, sensors, Role.M_GAIN, u_of,
-                     tap_intent=EdgeClass.FORWARD, out_intent=EdgeClass.FORWARD, comm_intent=EdgeClass.FORWARD)
+                     tap_intent=EdgeClass.FORWARD, out_intent=EdgeClass.FORWARD)
 
 
 # ------------------------------------------------------------------ LQR
@@ -317,10 +322,10 @@ def _lower_lqr(b: GraphBuilder, maps: ClosedLoopMaps, gains: _Gains, plant_block
     u_of = _add_actuators(b, maps, gains, pid, plant_block)
     reader = plant.actuator_node[gains.row]
     lag = np.zeros(gains.value.size, dtype=np.int64)
-    lines, pair_of_read = _add_lines(b, maps, reader, gains.col, lag, sensors, carries_ifp=False,
-                                     forward_lag=None)
+    lines, pair_of_read = _add_lines(b, maps, reader, gains.col, lag, sensors,
+                                     ifp_source=np.zeros(plant.n_states, dtype=bool), forward_lag=None)
     _add_gain_blocks(b, maps, gains, lines, pair_of_read, lag, sensors, Role.K_GAIN, u_of,
-                     tap_intent=EdgeClass.FORWARD, out_intent=EdgeClass.FORWARD, comm_intent=EdgeClass.FORWARD)
+                     tap_intent=EdgeClass.FORWARD, out_intent=EdgeClass.FORWARD)
 
 
 # ------------------------------------------------------------------ price of the tolerance

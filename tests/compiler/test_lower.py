@@ -146,3 +146,18 @@ def test_maps_that_read_too_early_are_refused(paper_maps):
 def test_bad_tolerance_is_refused(paper_maps):
     with pytest.raises(InputError, match="tol"):
         compile_maps(paper_maps, tol=-1)
+
+
+def test_links_from_nodes_without_prediction_carry_forward_information(paper_maps):
+    """With no x-hat at a source, delta-hat_j = x_j is sensed data: its links are forward paths."""
+    from mesocircuit.analysis import classify_edges
+
+    zero = sp.csr_array(paper_maps.R[2].shape)
+    maps = dataclasses.replace(paper_maps, R=paper_maps.R[:2] + (zero,) * (len(paper_maps.R) - 2))
+    g = compile_maps(maps).graph
+    links = g.blocks_of(BlockKind.LINK)
+    assert links.size > 0
+    touching = np.isin(g.src, links) | np.isin(g.dst, links)
+    assert np.all(g.intent[touching] == EdgeClass.FORWARD)
+    # the structural classification agrees (it raises on any mismatch)
+    assert classify_edges(g).counts["COMMUNICATIVE_IFP"] == 0
