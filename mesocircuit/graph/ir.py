@@ -165,8 +165,21 @@ class SignalGraph:
         if kind == BlockKind.DELAY:
             return f"{at}z^-1 line {self.source[b]} lag {self.lag[b]}"
         if kind == BlockKind.LINK:
-            return f"link {self.source[b]}->{node} (latency {int(self.value[b])})"
+            return f"link {self.source_node_of(b)}->{node} (latency {int(self.value[b])})"
         return f"block{b}"
+
+    def source_node_of(self, b: int) -> int:
+        """Network node of the state whose signal block b carries (-1 if it carries none)."""
+        src = int(self.source[b])
+        state_node = self.meta.get("state_node")
+        if src < 0 or state_node is None:
+            return src
+        return int(state_node[src])
+
+    def __reduce__(self):
+        # the read-only meta view does not pickle; rebuild it from a plain dict (joblib, Dask)
+        fields = {f: getattr(self, f) for f in _BLOCK_FIELDS + _EDGE_FIELDS}
+        return (_rebuild_graph, (fields, dict(self.meta)))
 
     def port_name(self, b: int, port: int, output: bool) -> str:
         kind = BlockKind(int(self.kind[b]))
@@ -246,6 +259,10 @@ class GraphBuilder:
         return SignalGraph(**blocks, **edges, meta=MappingProxyType(dict(self.meta)))
 
 
+def _rebuild_graph(fields: dict, meta: dict) -> SignalGraph:
+    return SignalGraph(**fields, meta=MappingProxyType(meta))
+
+
 def _cat(parts, dtype) -> np.ndarray:
     return np.concatenate(parts).astype(dtype, copy=False) if parts else np.zeros(0, dtype=dtype)
 
@@ -271,7 +288,8 @@ def _number_summer_ports(blocks, edges) -> None:
         if np.any(explicit):
             np.maximum.at(base, dst[explicit], edges["dst_port"][explicit].astype(np.int64) + 1)
         edges["dst_port"][order] = (base[d] + rank).astype(np.int32)
-    rest = edges["dst_port"] < 0
+    # single-input blocks have port 0; the plant's ports must be named (checked in _validate)
+    rest = (edges["dst_port"] < 0) & (kind[dst] != BlockKind.PLANT)
     edges["dst_port"][rest] = 0
 
 
@@ -293,13 +311,20 @@ def _validate(blocks, edges, meta) -> None:
                          f"the maps it came from contain NaN or inf")
     links = kind == BlockKind.LINK
     lat = blocks["value"][links]
-    if np.any((lat < 0) | (lat != np.round(lat))):
-        raise GraphError("a link has a negative or fractional latency; latencies are whole steps >= 0")
+    if np.any(~np.isfinite(lat) | (lat < 0) | (lat != np.round(lat))):
+        bad = int(np.flatnonzero(links)[np.flatnonzero(~np.isfinite(lat) | (lat < 0) | (lat != np.round(lat)))[0]])
+        raise GraphError(f"link block {bad} has latency {blocks['value'][bad]}; latencies are finite whole "
+                         f"steps >= 0")
     n_plants = int(np.count_nonzero(kind == BlockKind.PLANT))
     if n_plants > 1:
         raise GraphError(f"the graph has {n_plants} plant blocks; at most one is allowed")
     if not np.all(np.isin(edges["sign"], (-1, 1))):
         raise GraphError("edge signs must be +1 or -1")
+    negated = (edges["sign"] == -1) & (kind[dst] != BlockKind.SUMMER)
+    if np.any(negated):
+        e = int(np.flatnonzero(negated)[0])
+        raise GraphError(f"edge {e} into block {int(dst[e])} has sign -1, but only summer inputs carry a sign; "
+                         f"put a gain of -1 or a summer in between")
     # every input port of a non-plant block receives exactly one edge
     non_plant = kind[dst] != BlockKind.PLANT
     key = dst[non_plant] * (2**31) + edges["dst_port"][non_plant].astype(np.int64)
@@ -326,8 +351,25 @@ def _validate(blocks, edges, meta) -> None:
                          f"but an edge uses port {int(edges['src_port'][bad_src][0])}")
     n_states, n_inputs = meta.get("n_states"), meta.get("n_inputs")
     plant_src = kind[src] == BlockKind.PLANT
+    if np.any(plant_src & (edges["src_port"] < 0)):
+        raise GraphError("a plant output port is negative; ports are x_i = i and w_i = n_states + i")
+    if n_states is not None:
+        sensor_dst = kind[dst] == BlockKind.SENSOR
+        dist_dst = kind[dst] == BlockKind.DIST_SENSOR
+        wrong = plant_src & ((sensor_dst & (edges["src_port"] >= n_states)) |
+                             (dist_dst & (edges["src_port"] < n_states)))
+        if np.any(wrong):
+            e = int(np.flatnonzero(wrong)[0])
+            raise GraphError(f"edge {e}: a state sensor must read a plant x port (0..{n_states - 1}) and a "
+                             f"disturbance sensor a w port ({n_states}..{2 * n_states - 1})")
     if n_states is not None and np.any(plant_src & (edges["src_port"] >= 2 * n_states)):
         raise GraphError(f"a plant output port is out of range (the plant has {2 * n_states} outputs)")
     plant_dst = kind[dst] == BlockKind.PLANT
     if n_inputs is not None and np.any(plant_dst & (edges["dst_port"] >= n_inputs)):
         raise GraphError(f"a plant input port is out of range (the plant has {n_inputs} inputs)")
+    if np.any(plant_dst & (edges["dst_port"] < 0)):
+        raise GraphError("an edge into the plant names no input port; pass dst_port=p for actuator p")
+    ports, counts = np.unique(edges["dst_port"][plant_dst], return_counts=True)
+    if np.any(counts > 1):
+        raise GraphError(f"plant input u{int(ports[counts > 1][0])} is driven by {int(counts[counts > 1][0])} "
+                         f"edges; drive each actuator from one block (sum in a summer first)")
