@@ -1,0 +1,46 @@
+"""Numerical health: truncation residual and internal stability of the implemented closed loop."""
+
+import numpy as np
+import pytest
+
+from mesocircuit.analysis.health import numerical_health
+from mesocircuit.compiler import compile_maps
+from mesocircuit.graph import lower, simulate
+from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
+
+
+def _health(**problem):
+    maps = synthesize(ring(), SynthesisProblem(**problem))
+    return maps, compile_maps(maps).graph, numerical_health(compile_maps(maps).graph)
+
+
+def test_paper_ring_implementation_is_internally_stable():
+    maps, graph, health = _health(method="sls", locality=2, comm_speed=1, horizon=20)
+    assert health.truncated and health.stable
+    assert health.residual_norm == pytest.approx(maps.residual_norm) and health.residual_norm > 0
+    assert health.spectral_radius < 1 and health.warning is None
+    # the spectral radius is that of the step the executor runs
+    assert health.state_dimension == lower(graph).n_z
+
+
+def test_too_short_a_horizon_gives_an_unstable_implementation_and_a_warning():
+    _, graph, health = _health(method="sls", locality=2, comm_speed=1, horizon=2)
+    assert health.stable is False and health.spectral_radius > 1
+    assert "NOT internally stable" in health.warning and "lengthen the horizon" in health.warning
+    # and it really diverges when run
+    w = np.random.default_rng(0).normal(size=(200, 8)) * 1e-3
+    assert np.abs(simulate(graph, w).x_final).max() > 1e3
+
+
+def test_mdesign_realization_feeds_forward_and_is_flagged():
+    _, _, health = _health(method="mdesign", locality=2, comm_speed=1, horizon=20)
+    assert health.stable is False
+    assert health.spectral_radius == pytest.approx(1.8)  # the open-loop plant's own radius
+    assert "M-Design" in health.warning
+
+
+def test_fir_design_has_zero_residual():
+    maps = synthesize(ring(actuated="all"), SynthesisProblem(method="sls", locality=2, comm_speed=1, horizon=10,
+                                                           fir=True, input_weight=1.0))
+    health = numerical_health(compile_maps(maps).graph)
+    assert not health.truncated and health.residual_norm == 0.0 and health.stable
