@@ -8,7 +8,6 @@ solver factors its KKT system directly, the monolithic solver hands all columns 
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,6 +19,9 @@ from mesocircuit.synthesis.problem import SynthesisProblem
 
 __all__ = ["ColumnContext", "LocalColumn", "assemble_column", "solve_column_kkt", "ColumnInfeasible"]
 
+# LAPACK ?sysv (Bunch-Kaufman LDL') for float64
+_sysv = sla.get_lapack_funcs("sysv", (np.zeros((1, 1)),))
+
 
 class ColumnInfeasible(Exception):
     """Raised inside a worker when one column's constraints are inconsistent."""
@@ -28,6 +30,9 @@ class ColumnInfeasible(Exception):
         super().__init__(f"column {column} infeasible (constraint residual {residual:.3g})")
         self.column = column
         self.residual = residual
+
+    def __reduce__(self):  # rebuilt from (column, residual) when it crosses a process boundary
+        return ColumnInfeasible, (self.column, self.residual)
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,72 +119,79 @@ def assemble_column(ctx: ColumnContext, j: int) -> LocalColumn:
     Q_loc = _dense_block(ctx.Q, local, local)
     Ru_loc = _dense_block(ctx.Ru, act, act)
 
-    ks = np.arange(T + 1)
     maskR = hop_local[None, :] <= ctx.radius_R[:, None]     # (T+1, nl); row 0 unused (R(0) = 0)
     maskM = act_hop[None, :] <= ctx.radius_M[:, None]        # (T+1, na)
     maskR[0] = False
 
-    # variable layout: r_1..r_T then m_0..m_T, each on its support
-    r_cnt = maskR.sum(axis=1)
-    m_cnt = maskM.sum(axis=1)
-    r_off = np.concatenate([[0], np.cumsum(r_cnt)])
-    n_r = int(r_off[-1])
-    m_off = n_r + np.concatenate([[0], np.cumsum(m_cnt)])
-    n_var = int(m_off[-1])
-    r_loc = [np.flatnonzero(maskR[k]) for k in ks]
-    m_loc = [np.flatnonzero(maskM[k]) for k in ks]
+    # variable layout: r_1..r_T then m_0..m_T, each on its support (row-major over (k, entry))
+    r_k, r_loc = np.nonzero(maskR)
+    m_k, m_loc = np.nonzero(maskM)
+    n_r, n_m = r_k.size, m_k.size
+    n_var = n_r + n_m
+    r_var = np.arange(n_r)
+    m_var = n_r + np.arange(n_m)
 
+    # equation e < T: r_{e+1} - A r_e - B m_e = e_j [e = 0];  FIR equation e = T: A r_T + B m_T = 0.
+    # Every cell of C is written at most once, so one fancy assignment per term suffices.
     n_eq = T + (1 if ctx.fir else 0)
     nl = local.size
     C = np.zeros((n_eq * nl, n_var))
     b = np.zeros(n_eq * nl)
-    jl = int(np.searchsorted(local, j))
-    for e in range(n_eq):
-        rows = slice(e * nl, (e + 1) * nl)
-        if e < T:
-            # r_{e+1} = A r_e + B m_e (+ e_j when e = 0)
-            k_next = e + 1
-            C[rows][np.asarray(r_loc[k_next]), r_off[k_next] + np.arange(r_cnt[k_next])] = 1.0
-            k = e
-        else:
-            k = T  # FIR: A r_T + B m_T = 0
-        sign = -1.0 if e < T else 1.0
-        if k >= 1 and r_cnt[k]:
-            C[rows, r_off[k]:r_off[k] + r_cnt[k]] = sign * A_loc[:, r_loc[k]]
-        if m_cnt[k]:
-            C[rows, m_off[k]:m_off[k] + m_cnt[k]] = sign * B_loc[:, m_loc[k]]
-        if e == 0:
-            b[jl] = 1.0
+    C[(r_k - 1) * nl + r_loc, r_var] = 1.0
+    last = T if ctx.fir else T - 1
+    ra = r_k <= last                       # r_k enters equation k through A (k >= 1 always)
+    ma = m_k <= last
+    lane = np.arange(nl)[:, None]
+    if np.any(ra):
+        sign = np.where(r_k[ra] < T, -1.0, 1.0)
+        C[r_k[ra][None, :] * nl + lane, r_var[ra][None, :]] = sign * A_loc[:, r_loc[ra]]
+    if np.any(ma):
+        sign = np.where(m_k[ma] < T, -1.0, 1.0)
+        C[m_k[ma][None, :] * nl + lane, m_var[ma][None, :]] = sign * B_loc[:, m_loc[ma]]
+    b[int(np.searchsorted(local, j))] = 1.0
     keep = np.any(C != 0.0, axis=1) | (b != 0.0)
     C, b = C[keep], b[keep]
 
+    # H = 2 blockdiag over (kind, k) of the weights restricted to each support
     H = np.zeros((n_var, n_var))
-    for k in ks:
-        if r_cnt[k]:
-            sl = slice(r_off[k], r_off[k] + r_cnt[k])
-            H[sl, sl] = 2.0 * Q_loc[np.ix_(r_loc[k], r_loc[k])]
-        if m_cnt[k]:
-            sl = slice(m_off[k], m_off[k] + m_cnt[k])
-            H[sl, sl] = 2.0 * Ru_loc[np.ix_(m_loc[k], m_loc[k])]
+    same = r_k[:, None] == r_k[None, :]
+    H[:n_r, :n_r] = np.where(same, 2.0 * Q_loc[np.ix_(r_loc, r_loc)], 0.0)
+    same = m_k[:, None] == m_k[None, :]
+    H[n_r:, n_r:] = np.where(same, 2.0 * Ru_loc[np.ix_(m_loc, m_loc)], 0.0)
 
-    var_kind = np.concatenate([np.zeros(n_r, np.int8), np.ones(n_var - n_r, np.int8)])
-    var_k = np.concatenate([np.repeat(ks, r_cnt), np.repeat(ks, m_cnt)])
-    var_row = np.concatenate([local[np.concatenate(r_loc)] if n_r else np.zeros(0, np.int64),
-                              act[np.concatenate(m_loc)] if n_var > n_r else np.zeros(0, np.int64)])
+    var_kind = np.concatenate([np.zeros(n_r, np.int8), np.ones(n_m, np.int8)])
+    var_k = np.concatenate([r_k, m_k])
+    var_row = np.concatenate([local[r_loc], act[m_loc]])
     return LocalColumn(column=j, H=H, C=C, b=b, var_kind=var_kind, var_k=var_k, var_row=var_row)
 
 
 def _csc_rows(mat_csc: sp.csc_array, cols: np.ndarray) -> np.ndarray:
-    if cols.size == 0:
-        return np.zeros(0, dtype=np.int64)
+    """Row indices of the stored entries in columns `cols` (with repeats; callers take unique)."""
     starts, stops = mat_csc.indptr[cols], mat_csc.indptr[cols + 1]
-    return np.concatenate([mat_csc.indices[s:e] for s, e in zip(starts, stops)] + [np.zeros(0, np.int32)])
+    counts = stops - starts
+    total = int(counts.sum())
+    flat = np.repeat(starts - np.cumsum(np.r_[0, counts[:-1]]), counts) + np.arange(total)
+    return mat_csc.indices[flat]
 
 
 def _dense_block(mat: sp.csr_array, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """mat[rows][:, cols] as a dense array, read straight from the CSR arrays (`cols` unique)."""
+    out = np.zeros((rows.size, cols.size))
     if rows.size == 0 or cols.size == 0:
-        return np.zeros((rows.size, cols.size))
-    return mat[rows][:, cols].toarray()
+        return out
+    starts, stops = mat.indptr[rows], mat.indptr[rows + 1]
+    counts = stops - starts
+    total = int(counts.sum())
+    if total == 0:
+        return out
+    flat = np.repeat(starts - np.cumsum(np.r_[0, counts[:-1]]), counts) + np.arange(total)
+    hit_col = mat.indices[flat]
+    sorter = np.argsort(cols, kind="stable")
+    pos = np.minimum(np.searchsorted(cols, hit_col, sorter=sorter), cols.size - 1)
+    inside = cols[sorter[pos]] == hit_col
+    hit_row = np.repeat(np.arange(rows.size), counts)
+    np.add.at(out, (hit_row[inside], sorter[pos[inside]]), mat.data[flat][inside])
+    return out
 
 
 def solve_column_kkt(col: LocalColumn, tol: float = 1e-9) -> np.ndarray:
@@ -191,13 +203,10 @@ def solve_column_kkt(col: LocalColumn, tol: float = 1e-9) -> np.ndarray:
     K[n:, :n] = col.C
     rhs = np.concatenate([np.zeros(n), col.b])
     scale = max(1.0, float(np.abs(col.b).max(initial=0.0)))
-    z = None
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        try:
-            z = sla.solve(K, rhs, assume_a="sym", check_finite=False)[:n]
-        except (sla.LinAlgError, ValueError):
-            z = None
+    # LAPACK's symmetric-indefinite driver straight away: scipy.linalg.solve adds a condition
+    # estimate and warning machinery that cost more than the factorization at these sizes
+    _, _, sol, info = _sysv(K, rhs)
+    z = sol[:n] if info == 0 else None
     if z is None or not np.all(np.isfinite(z)) or _violation(col, z) > tol * scale:
         # redundant or inconsistent constraints: fall back to the minimum-norm KKT solution
         sol = sla.lstsq(K, rhs, cond=1e-13, check_finite=False)[0]

@@ -211,6 +211,11 @@ def _spectral_radius_nonneg(mat: sp.csr_array) -> float:
     n = mat.shape[0]
     if n <= 400:
         return float(np.max(np.abs(np.linalg.eigvalsh(mat.toarray()))))
+    # equal row sums (regular graphs: rings, tori): the Perron root is that row sum, exactly; Lanczos
+    # would need ~10^5 iterations there because the top of the spectrum is clustered
+    row_sums = np.asarray(mat.sum(axis=1)).ravel()
+    if row_sums.max() - row_sums.min() <= 1e-14 * row_sums.max():
+        return float(row_sums.max())
     from scipy.sparse.linalg import eigsh
 
     return float(abs(eigsh(mat, k=1, which="LA", return_eigenvectors=False, tol=1e-12)[0]))

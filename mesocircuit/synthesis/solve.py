@@ -247,7 +247,7 @@ def _run_dask(address: str, ctx, chunks, bar):
         futures = client.map(_solve_chunk, [shared] * len(chunks), chunks, pure=False)
         index = {f.key: i for i, f in enumerate(futures)}
         results = [None] * len(chunks)
-        for fut in as_completed(futures):
+        for fut in as_completed(futures, loop=client.loop):  # this client is not the default one
             try:
                 results[index[fut.key]] = fut.result()
             except ColumnInfeasible:
