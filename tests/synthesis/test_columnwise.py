@@ -1,0 +1,86 @@
+"""The column-wise solver: the same optimum as the monolithic cvxpy/Clarabel solve, and the same bits
+whether columns run serially, in joblib workers or on a Dask cluster."""
+
+import numpy as np
+import pytest
+
+from mesocircuit.errors import InfeasibleError
+from mesocircuit.synthesis import SynthesisProblem, grid, ring, synthesize
+
+
+def _max_difference(a, b) -> float:
+    return max(float(np.abs((x - y).toarray()).max(initial=0.0)) for x, y in zip(a, b))
+
+
+def _assert_same_optimum(columnwise, monolithic, tol=1e-6):
+    assert columnwise.solver.startswith("columnwise") and monolithic.solver == "cvxpy-clarabel"
+    assert abs(columnwise.h2_cost - monolithic.h2_cost) <= tol * monolithic.h2_cost
+    assert _max_difference(columnwise.R, monolithic.R) <= tol
+    assert _max_difference(columnwise.M, monolithic.M) <= tol
+
+
+@pytest.mark.parametrize("plant, problem", [
+    pytest.param(ring(), SynthesisProblem(locality=2, comm_speed=1, horizon=20, input_weight=1e-6), id="paper-ring"),
+    pytest.param(ring(64), SynthesisProblem(locality=2, comm_speed=1, horizon=20, input_weight=1e-6), id="ring64"),
+    # grid(4, 4) with every other node actuated is infeasible at d = 2 (see below); fully actuated it is not
+    pytest.param(grid(4, 4, actuated="all"), SynthesisProblem(locality=2, comm_speed=1, horizon=20, input_weight=1.0),
+                 id="grid4x4"),
+    pytest.param(ring(), SynthesisProblem(method="mdesign", locality=2, comm_speed=1, horizon=15), id="mdesign"),
+    pytest.param(ring(actuated="all"), SynthesisProblem(locality=2, comm_speed=1, fir=True, horizon=10,
+                                                        input_weight=1.0), id="fir"),
+])
+def test_columnwise_and_monolithic_find_the_same_optimum(plant, problem, check_maps):
+    columnwise = check_maps(synthesize(plant, problem.replace(solver="columnwise", n_jobs=1)))
+    monolithic = check_maps(synthesize(plant, problem.replace(solver="cvxpy")))
+    _assert_same_optimum(columnwise, monolithic)
+
+
+def test_both_solvers_agree_that_a_sparsely_actuated_grid_is_infeasible_at_d2():
+    problem = SynthesisProblem(locality=2, comm_speed=1, horizon=10)
+    for solver in ("columnwise", "cvxpy"):
+        with pytest.raises(InfeasibleError, match="locality"):
+            synthesize(grid(4, 4), problem.replace(solver=solver))
+
+
+# ---------------------------------------------------------------- serial, joblib and Dask: same bits
+
+@pytest.fixture(scope="module")
+def dask_cluster():
+    distributed = pytest.importorskip("dask.distributed")
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                       dashboard_address=None)
+    try:
+        yield cluster
+    finally:
+        cluster.close()
+
+
+def _assert_bitwise_equal(a, b):
+    assert len(a.R) == len(b.R) and len(a.M) == len(b.M)
+    for x, y in zip(a.R + a.M, b.R + b.M):
+        assert np.array_equal(x.indptr, y.indptr)
+        assert np.array_equal(x.indices, y.indices)
+        assert np.array_equal(x.data, y.data)
+    assert a.h2_cost == b.h2_cost
+
+
+def test_serial_joblib_and_dask_give_bitwise_identical_maps(dask_cluster, check_maps):
+    plant = ring(64)
+    problem = SynthesisProblem(locality=2, comm_speed=1, horizon=20, lqr_reference=False)
+    serial = check_maps(synthesize(plant, problem.replace(n_jobs=1)))
+    pooled = check_maps(synthesize(plant, problem.replace(n_jobs=2)))
+    clustered = check_maps(synthesize(plant, problem.replace(scheduler=dask_cluster.scheduler_address)))
+    assert serial.solver == "columnwise"
+    assert pooled.solver.startswith("columnwise-joblib")
+    assert clustered.solver == "columnwise-dask"
+    _assert_bitwise_equal(serial, pooled)
+    _assert_bitwise_equal(serial, clustered)
+
+
+def test_infeasible_columns_in_workers_still_raise_infeasible_error(dask_cluster):
+    # the worker's exception must survive pickling back to the parent process
+    problem = SynthesisProblem(locality=2, comm_speed=1, horizon=10, lqr_reference=False)
+    plant = grid(8, 8)  # every other node actuated: infeasible at d = 2
+    for parallel in (dict(n_jobs=2), dict(scheduler=dask_cluster.scheduler_address)):
+        with pytest.raises(InfeasibleError, match="locality"):
+            synthesize(plant, problem.replace(**parallel))
