@@ -131,16 +131,20 @@ def _guard_dense(T, rows, cols):
 
 
 def feasibility_residuals(plant: Plant, R, M, fir: bool, m0_free: bool) -> tuple[np.ndarray, sp.csr_array]:
-    """Max-abs violation of R(k+1) = A R(k) + B M(k) (+ I at k = 0) for k = 0..T-1, and Delta."""
+    """Max-abs violation of R(k+1) = A R(k) + B M(k) (+ I at k = 0) for k = 0..T-1, and Delta.
+
+    All k at once: the elements are laid side by side ([R(0) .. R(T-1)] etc.), so the check is three
+    sparse products whatever T is."""
     T = len(R) - 1
     n = plant.n_states
     A, B = plant.A, plant.B
+    prev_R = sp.hstack(R[:T], format="csr")
+    prev_M = sp.hstack(M[:T], format="csr")
+    nxt = sp.hstack(R[1:], format="csr")
+    first = sp.hstack([sp.identity(n, format="csr")] + [sp.csr_array((n, n))] * (T - 1), format="csr")
+    diff = sp.csr_array(nxt - A @ prev_R - B @ prev_M - first).tocoo()
     out = np.zeros(T + (1 if fir else 0))
-    eye = sp.identity(n, format="csr")
-    for k in range(T):
-        rhs = (A @ R[k] if k > 0 else sp.csr_array((n, n))) + B @ M[k] + (eye if k == 0 else 0)
-        diff = sp.csr_array(R[k + 1] - rhs)
-        out[k] = float(np.abs(diff.data).max(initial=0.0))
+    np.maximum.at(out, diff.col // n, np.abs(diff.data))
     delta = sp.csr_array(A @ R[T] + B @ M[T])
     if fir:
         out[T] = float(np.abs(delta.data).max(initial=0.0))

@@ -35,6 +35,7 @@ class SynthesisProblem:
     scheduler: str | None = None
     quiet: bool = True
     lqr_reference: bool | None = None
+    share_identical: bool = True
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -54,7 +55,7 @@ class SynthesisProblem:
             if math.isinf(c):
                 object.__setattr__(self, "comm_speed", None)
         _check_int("act_delay a", self.act_delay, minimum=0, hint="use a >= 0 steps")
-        for name in ("fir", "causal", "quiet"):
+        for name in ("fir", "causal", "quiet", "share_identical"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise InputError(f"{name} must be true or false, got {getattr(self, name)!r}")
         if self.n_jobs is not None:

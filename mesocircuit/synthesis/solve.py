@@ -12,6 +12,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.errors import InfeasibleError, InputError, SolverError
+from mesocircuit.synthesis.classes import column_classes, expand_solutions
 from mesocircuit.synthesis.columns import ColumnContext, ColumnInfeasible, assemble_column, solve_column_kkt
 from mesocircuit.synthesis.lqr import LQR_REFERENCE_LIMIT, lqr_gain
 from mesocircuit.synthesis.maps import ClosedLoopMaps, feasibility_residuals
@@ -67,10 +68,12 @@ def synthesize(plant: Plant, problem: SynthesisProblem) -> ClosedLoopMaps:
     node_hops = hop_table(plant.topology, None if not np.isfinite(rmax) else rmax)
     ctx = ColumnContext.build(plant, problem, node_hops, Q, Ru)
     columns = np.arange(plant.n_states)
+    notes = []
     if problem.solver == "cvxpy":
         triplets, status, solver = _solve_monolithic(ctx, columns, plant, problem)
     else:
-        triplets, status, solver = _solve_columnwise(ctx, columns, plant, problem)
+        triplets, status, solver, note = _solve_columnwise(ctx, columns, plant, problem)
+        notes.append(note)
     R, M = _assemble_maps(triplets, plant, problem.T)
     elapsed = time.perf_counter() - start
     m0_free = ctx.m0_free
@@ -79,7 +82,6 @@ def synthesize(plant: Plant, problem: SynthesisProblem) -> ClosedLoopMaps:
     lqr = _reference_cost(plant, problem, Q, Ru)
     state_hops = _state_pairs(node_hops, plant.state_node, plant.state_node)
     act_hops = _state_pairs(node_hops, plant.actuator_node, plant.state_node)
-    notes = []
     if lqr is None:
         notes.append(f"LQR reference skipped: {plant.n_states} states exceed the dense-DARE limit "
                      f"{LQR_REFERENCE_LIMIT} (set lqr_reference=True to force it)")
@@ -144,12 +146,12 @@ def _state_pairs(node_hops: sp.csr_array, row_nodes: np.ndarray, col_nodes: np.n
 
 
 def _h2_cost(R, M, Q, Ru) -> float:
+    """sum_k ||Q^1/2 R(k)||_F^2 + ||Ru^1/2 M(k)||_F^2, all k at once (elements side by side)."""
     total = 0.0
-    for r, m in zip(R, M):
-        if r.nnz:
-            total += float((r.multiply(Q @ r)).sum())
-        if m.nnz:
-            total += float((m.multiply(Ru @ m)).sum())
+    for elements, weight in ((R, Q), (M, Ru)):
+        stacked = sp.hstack(elements, format="csr")
+        if stacked.nnz:
+            total += float(stacked.multiply(weight @ stacked).sum())
     return total
 
 
@@ -206,10 +208,15 @@ def _solve_columnwise(ctx, columns, plant, problem):
     if n_jobs is None:
         n_jobs = -1 if columns.size >= AUTO_PARALLEL_COLUMNS else 1
     workers = (os.cpu_count() or 1) if n_jobs == -1 else n_jobs
-    chunks = _chunks(columns, workers)
+    if problem.share_identical:
+        classes = column_classes(plant, ctx.Q, ctx.Ru, float(ctx.radius_R.max()))
+    else:
+        classes = column_classes(plant, ctx.Q, ctx.Ru, np.inf)  # one class per column
+    reps = classes.representative
+    chunks = _chunks(reps, workers)
     results = []
     try:
-        with _progress(problem, columns.size, "synthesis") as bar:
+        with _progress(problem, reps.size, "synthesis") as bar:
             if problem.scheduler is not None:
                 mode = "columnwise-dask"
                 results = _run_dask(problem.scheduler, ctx, chunks, bar)
@@ -229,7 +236,19 @@ def _solve_columnwise(ctx, columns, plant, problem):
                     bar.update(chunk.size)
     except ColumnInfeasible as exc:
         raise _diagnose_infeasible(plant, problem, exc.column, exc.residual) from None
-    return _concat(results), "optimal", mode
+    triplets = _concat(results)
+    if classes.n_classes < columns.size:
+        kind, k, row, col, val = triplets
+        order = np.argsort(col, kind="stable")
+        kind, k, row, col, val = kind[order], k[order], row[order], col[order], val[order]
+        bounds = np.searchsorted(col, reps)
+        ends = np.r_[bounds[1:], col.size]
+        solved = {int(classes.class_of[r]): (kind[s:e], k[s:e], row[s:e], val[s:e])
+                  for r, s, e in zip(reps, bounds, ends)}
+        triplets = expand_solutions(classes, plant, solved)
+    note = (f"column-wise: {classes.n_classes} distinct local problem(s) solved for {columns.size} columns "
+            f"(columns with identical neighbourhoods share one solve)")
+    return triplets, "optimal", mode, note
 
 
 def _run_dask(address: str, ctx, chunks, bar):

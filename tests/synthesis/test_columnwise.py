@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from mesocircuit.errors import InfeasibleError
-from mesocircuit.synthesis import SynthesisProblem, grid, ring, synthesize
+from mesocircuit.synthesis import from_graph, SynthesisProblem, grid, ring, synthesize
 
 
 def _max_difference(a, b) -> float:
@@ -66,7 +66,8 @@ def _assert_bitwise_equal(a, b):
 
 def test_serial_joblib_and_dask_give_bitwise_identical_maps(dask_cluster, check_maps):
     plant = ring(64)
-    problem = SynthesisProblem(locality=2, comm_speed=1, horizon=20, lqr_reference=False)
+    # every column solved on its own, so that the work really is spread over the workers
+    problem = SynthesisProblem(locality=2, comm_speed=1, horizon=20, lqr_reference=False, share_identical=False)
     serial = check_maps(synthesize(plant, problem.replace(n_jobs=1)))
     pooled = check_maps(synthesize(plant, problem.replace(n_jobs=2)))
     clustered = check_maps(synthesize(plant, problem.replace(scheduler=dask_cluster.scheduler_address)))
@@ -84,3 +85,30 @@ def test_infeasible_columns_in_workers_still_raise_infeasible_error(dask_cluster
     for parallel in (dict(n_jobs=2), dict(scheduler=dask_cluster.scheduler_address)):
         with pytest.raises(InfeasibleError, match="locality"):
             synthesize(plant, problem.replace(**parallel))
+
+
+def test_identical_neighbourhoods_share_one_solve_exactly(check_maps):
+    problem = SynthesisProblem(locality=2, comm_speed=1, horizon=20, lqr_reference=False)
+    counts = {}
+    for n in (16, 64, 256):
+        shared = check_maps(synthesize(ring(n), problem))
+        counts[n] = int(shared.notes[0].split(": ")[1].split(" ")[0])
+        alone = synthesize(ring(n), problem.replace(share_identical=False))
+        for a, b in zip(shared.R + shared.M, alone.R + alone.M):
+            assert np.array_equal(a.indices, b.indices) and np.array_equal(a.indptr, b.indptr)
+            assert np.abs(a.data - b.data).max(initial=0.0) <= 1e-12
+        assert shared.h2_cost == pytest.approx(alone.h2_cost, rel=1e-13)
+    # a homogeneous ring has a fixed number of distinct local problems, whatever its size
+    assert counts[16] == counts[64] == counts[256] < 16
+
+
+def test_heterogeneous_weights_solve_every_column(check_maps):
+    import networkx as nx
+
+    rng = np.random.default_rng(3)
+    graph = nx.cycle_graph(24)
+    for u, v in graph.edges:
+        graph[u][v]["weight"] = float(rng.uniform(0.3, 0.7))
+    plant = from_graph(graph, actuated="even", self_weight=0.6)
+    maps = check_maps(synthesize(plant, SynthesisProblem(locality=2, comm_speed=1, horizon=10)))
+    assert maps.notes[0].startswith("column-wise: 24 distinct local problem(s)")

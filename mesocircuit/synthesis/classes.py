@@ -1,0 +1,145 @@
+"""Columns with identical local problems share one solve.
+
+Column j's problem is determined by the plant data on the ball of radius (largest support radius + 1)
+around j's node: hops, A, Q, B and R_u restricted to it. Listing the ball in a canonical order
+(hop, then index) turns "identical problem" into "identical numbers": columns whose signatures are
+equal are solved once and the solution is relabeled (an exact permutation, not an approximation).
+On homogeneous networks (rings, grids, uniform weights) a handful of solves serve 10^4 columns; on
+heterogeneous ones every column is its own class and nothing changes.
+
+The signature is built vectorized for all columns at once, for the common structure (one state and
+at most one actuator per node, A coupling only topology neighbours, B acting only on its own node);
+other plants get one class per column.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from mesocircuit.synthesis.plant import Plant, hop_table
+
+__all__ = ["ColumnClasses", "column_classes", "expand_solutions"]
+
+# entries of the (columns x ball^2) signature above which classes are not computed (memory bound)
+_SIGNATURE_LIMIT = 2 * 10**7
+
+
+@dataclass(frozen=True, eq=False)
+class ColumnClasses:
+    """`representative[c]` is the column solved for class c, `class_of[j]` the class of column j;
+    `ball[j]` lists node j's ball in canonical order (row-aligned, padded with -1) so positions can
+    be carried from a representative to every member."""
+
+    representative: np.ndarray
+    class_of: np.ndarray
+    ball: np.ndarray | None
+    actuator_at: np.ndarray | None
+
+    @property
+    def n_classes(self) -> int:
+        return int(self.representative.size)
+
+
+def _one_class_per_column(n: int) -> ColumnClasses:
+    return ColumnClasses(representative=np.arange(n), class_of=np.arange(n), ball=None, actuator_at=None)
+
+
+def _simple_structure(plant: Plant) -> np.ndarray | None:
+    """Actuator at each node (-1: none) when the plant has the structure the signature assumes."""
+    n, m = plant.n_states, plant.n_inputs
+    if plant.n_nodes != n or not np.array_equal(plant.state_node, np.arange(n)):
+        return None
+    if np.unique(plant.actuator_node).size != m:
+        return None
+    B = sp.coo_array(plant.B)
+    if np.any(B.row != plant.actuator_node[B.col]):
+        return None
+    A = sp.coo_array(plant.A)
+    off = A.row != A.col
+    if np.any(off):
+        topo = set(plant.topology.edges)
+        pairs = zip(A.row[off].tolist(), A.col[off].tolist())
+        if not all((i, k) in topo or (k, i) in topo for i, k in pairs):
+            return None
+    act_at = np.full(n, -1, dtype=np.int64)
+    act_at[plant.actuator_node] = np.arange(m)
+    return act_at
+
+
+def column_classes(plant: Plant, Q: sp.csr_array, Ru: sp.csr_array, radius: float) -> ColumnClasses:
+    """Group columns whose local problems are identical (see module docstring)."""
+    n = plant.n_states
+    act_at = _simple_structure(plant) if np.isfinite(radius) else None
+    if act_at is None:
+        return _one_class_per_column(n)
+    table = hop_table(plant.topology, radius + 1)
+    sizes = np.diff(table.indptr)
+    if n * int(sizes.max()) ** 2 > _SIGNATURE_LIMIT:
+        return _one_class_per_column(n)  # balls too large for a cheap signature; solve every column
+    row_of = np.repeat(np.arange(n), sizes)
+    hops = table.data.astype(np.int64) - 1
+    order = np.lexsort((table.indices, hops, row_of))          # canonical: by hop, then index
+    width = int(sizes.max())
+    pos = np.arange(order.size) - np.repeat(table.indptr[:-1], sizes)
+    ball = np.full((n, width), -1, dtype=np.int64)
+    ball_hop = np.full((n, width), -1, dtype=np.int64)
+    ball[row_of, pos] = table.indices[order]
+    ball_hop[row_of, pos] = hops[order]
+
+    valid = ball >= 0
+    safe = np.where(valid, ball, 0)
+    a_i = np.repeat(safe, width, axis=1)                        # (n, width^2) pairs (a, b)
+    b_i = np.tile(safe, (1, width))
+    pair_valid = np.repeat(valid, width, axis=1) & np.tile(valid, (1, width))
+    A = sp.csr_array(plant.A)
+    feats = [ball_hop.astype(float), sizes[:, None].astype(float),
+             np.where(pair_valid, _lookup(A, a_i, b_i), 0.0),
+             np.where(pair_valid, _lookup(Q, a_i, b_i), 0.0)]
+    act = np.where(valid, act_at[safe], -1)
+    has_act = act >= 0
+    B = sp.csr_array(plant.B)
+    b_val = np.where(has_act, _lookup(B, safe, np.where(has_act, act, 0)), 0.0)
+    act_a = np.repeat(act, width, axis=1)
+    act_b = np.tile(act, (1, width))
+    both = (act_a >= 0) & (act_b >= 0)
+    ru_val = np.where(both, _lookup(Ru, np.where(both, act_a, 0), np.where(both, act_b, 0)), 0.0)
+    feats += [has_act.astype(float), b_val, ru_val]
+    signature = np.ascontiguousarray(np.hstack(feats))
+    _, first, class_of = np.unique(signature, axis=0, return_index=True, return_inverse=True)
+    class_of = class_of.ravel()
+    # number classes by their first column so the solve order is the column order
+    rank = np.argsort(np.argsort(first))
+    return ColumnClasses(representative=np.sort(first), class_of=rank[class_of], ball=ball, actuator_at=act_at)
+
+
+def _lookup(mat: sp.csr_array, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """mat[rows, cols] elementwise for 2-D index arrays (0 where no entry is stored)."""
+    vals = np.asarray(mat[rows.ravel(), cols.ravel()]).ravel()
+    return vals.reshape(rows.shape)
+
+
+def expand_solutions(classes: ColumnClasses, plant: Plant, solved: dict[int, tuple]) -> tuple:
+    """Triplets (kind, k, row, col, value) for every column from its class representative's solution.
+
+    `solved[c]` holds the representative's (kind, k, row, value) with global row indices."""
+    if classes.ball is None:
+        parts = [(kind, k, row, np.full(row.size, classes.representative[c], dtype=np.int64), val)
+                 for c, (kind, k, row, val) in solved.items()]
+        return tuple(np.concatenate(p) for p in zip(*parts))
+    ball, act_at = classes.ball, classes.actuator_at
+    out = []
+    for c, (kind, k, row, val) in solved.items():
+        rep = int(classes.representative[c])
+        members = np.flatnonzero(classes.class_of == c)
+        node = np.where(kind == 0, row, plant.actuator_node[np.where(kind == 1, row, 0)])
+        where = np.argsort(ball[rep])
+        position = where[np.searchsorted(ball[rep], node, sorter=where)]
+        member_node = ball[members][:, position]                   # (members, vars)
+        member_row = np.where(kind[None, :] == 0, member_node, act_at[member_node])
+        count = members.size
+        out.append((np.tile(kind, count), np.tile(k, count), member_row.ravel(),
+                    np.repeat(members, kind.size), np.tile(val, count)))
+    return tuple(np.concatenate(p) for p in zip(*out))
