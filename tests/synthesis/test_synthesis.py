@@ -209,3 +209,15 @@ def test_weight_matrices_shape_the_cost(check_maps, paper_problem):
     Q = np.diag(diag)
     total = sum(np.sum(r.toarray() * (Q @ r.toarray())) + 1e-6 * np.sum(m.toarray() ** 2) for r, m in zip(a.R, a.M))
     assert a.h2_cost == pytest.approx(total, rel=1e-12)
+
+
+def test_large_plants_use_the_doubling_riccati_solver_and_agree_with_schur():
+    import scipy.linalg as sla
+
+    from mesocircuit.synthesis.lqr import SCHUR_LIMIT, lqr_gain
+
+    plant = ring(SCHUR_LIMIT + 10)
+    A, B = plant.dense_A(), plant.dense_B()
+    Q, Ru = np.eye(A.shape[0]), 1e-6 * np.eye(B.shape[1])
+    _, X = lqr_gain(A, B, Q, Ru)
+    assert np.abs(X - sla.solve_discrete_are(A, B, Q, Ru)).max() <= 1e-9 * np.abs(X).max()
