@@ -165,7 +165,8 @@ def symbolic_transfer_check(graph: SignalGraph, tol: float = 1e-9) -> tuple[bool
     if n > SYMBOLIC_LIMIT:
         raise SizeError(f"the symbolic check handles at most {SYMBOLIC_LIMIT} states, the graph has {n}; "
                         f"use check_realization (numerical, any size) instead")
-    T, fir = maps.horizon, bool(maps.problem.fir)
+    # LQR (u = K x) never has a finite response, whatever the problem's fir flag says
+    T, fir = maps.horizon, bool(maps.problem.fir) and maps.method != "lqr"
     q = sympy.Symbol("q")
     ring = sympy.RR[q]
     Q = ring.convert(q)

@@ -58,7 +58,8 @@ def check_realization(graph: SignalGraph, steps: int | None = None, columns=None
     if grouping not in GROUPINGS:
         raise InputError(f"grouping must be one of {GROUPINGS}, got {grouping!r}")
     T = maps.horizon
-    fir = bool(maps.problem.fir)
+    # LQR (u = K x) never has a finite response, whatever the problem's fir flag says
+    fir = bool(maps.problem.fir) and maps.method != "lqr"
     n, m = maps.n_states, maps.n_inputs
     if steps is None:
         steps = 2 * (T + 1) if fir else T + 1
