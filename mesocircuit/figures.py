@@ -1,0 +1,513 @@
+"""The paper's figures drawn from this program's own results: impulse responses of LQR, M-Design and
+SLS (simulated on the compiled graphs), the sparsity of M(1) and R(2), one node's memory patch, and
+the IFP / forward-path counts over actuator density. `figure_data` computes what the figures show,
+`write_figures` draws them (PNG and SVG, written atomically) and returns the data with the paths.
+
+Indices are 0-based here as everywhere in the program, and every axis that names a node says so.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import sys
+import tempfile
+from dataclasses import dataclass, field
+from fractions import Fraction
+from pathlib import Path
+from types import MappingProxyType
+from typing import Mapping
+
+import matplotlib
+
+# headless by default; a session that already chose a backend (pyplot imported) keeps it, since
+# switching would close its figures. The drawing below uses Figure + the Agg canvas either way.
+if "matplotlib.pyplot" not in sys.modules:
+    matplotlib.use("Agg")
+
+import numpy as np  # noqa: E402
+from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
+from matplotlib.colors import ListedColormap, LogNorm  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.patches import Patch, Rectangle  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
+
+from mesocircuit.analysis import MemoryPatch, count_pathways, memory_patch  # noqa: E402
+from mesocircuit.compiler import CompiledController, compile_maps  # noqa: E402
+from mesocircuit.errors import InfeasibleError, InputError  # noqa: E402
+from mesocircuit.graph.execute import simulate  # noqa: E402
+from mesocircuit.spec import Spec  # noqa: E402
+from mesocircuit.synthesis import ClosedLoopMaps, SynthesisProblem, ring, synthesize  # noqa: E402
+
+__all__ = ["FigureSet", "FigureData", "ImpulseResponse", "SparsityPattern", "RatioPoint", "figure_data",
+           "write_figures", "draw_impulse", "draw_sparsity", "draw_memory_patch", "draw_ratio", "METHODS",
+           "METHOD_TITLES", "FIGURE_MAX_NODES"]
+
+METHODS = ("lqr", "mdesign", "sls")
+METHOD_TITLES = {"lqr": "LQR", "mdesign": "M-Design", "sls": "SLS"}
+
+# the figures draw every node and every gain; beyond this they stop being readable (use `compile`)
+FIGURE_MAX_NODES = 1000
+
+# the IFP-ratio sweep (the paper's section 4 claim): SLS on a ring with c = 1, a = 0, truncated
+RATIO_SPACINGS = (1, 2, 4, 8)
+RATIO_BASE_LOCALITY = 2
+RATIO_MAX_HORIZON = 20
+# with a = 1.8 the ring is not stabilizable from every 4th node (an uncontrollable mode at
+# 0.6 (1 + 2 cos(pi/4)) = 1.45); every 8th node needs a < 3 / (1 + 2 cos(pi/8)) = 1.05
+RATIO_SPECTRAL_RADIUS = 1.0
+
+PATHWAY_LABELS = {"forward": "forward paths", "predictive_ifp": "predictive IFPs",
+                  "communicative_ifp": "communicative IFPs"}
+# the IFP colours follow the DOT export's red family; forward paths are black there too
+PATHWAY_COLORS = {"forward": "#222222", "predictive_ifp": "#c0392b", "communicative_ifp": "#e67e22"}
+RATIO_COLOR = "#7b241c"
+SPARSITY_COLOR = "#1f4e79"
+IMPULSE_CMAP = "magma_r"
+# heat maps are on a log scale down to this fraction of each row's peak; exact zeros stay white
+IMPULSE_FLOOR = 1e-4
+
+
+# ------------------------------------------------------------------ data
+
+@dataclass(frozen=True, eq=False)
+class ImpulseResponse:
+    """One method's response to w(0) = e_`node`, simulated on its compiled graph: `x` (steps,
+    n_states) and `u` (steps, n_inputs) are the Trace arrays, row k = time step k = 0..T."""
+
+    method: str
+    node: int
+    x: np.ndarray
+    u: np.ndarray
+    normalized_cost: float | None
+    h2_cost: float
+    state_node: np.ndarray
+    actuator_node: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class SparsityPattern:
+    """Nonzero masks of the solved M(1) (n_inputs x n_states; K for LQR) and R(2) (n_states x
+    n_states; A + BK for LQR)."""
+
+    method: str
+    M1: np.ndarray
+    R2: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class RatioPoint:
+    """One actuator density of the IFP sweep: a ring of `n_nodes` actuated at every `spacing`-th
+    node from node 0, solved with locality `locality`; `allowed` / `realized` / `ratio` are the
+    count_pathways results of its compiled graph."""
+
+    spacing: int
+    n_nodes: int
+    n_actuators: int
+    locality: int | None
+    allowed: Mapping
+    realized: Mapping
+    ratio: Mapping
+    normalized_cost: float | None
+
+    @property
+    def density(self) -> Fraction:
+        return Fraction(1, self.spacing)
+
+
+@dataclass(frozen=True, eq=False)
+class FigureData:
+    """Everything the figures show. `controllers[method]` are the compiled graphs behind
+    `impulse` and `sparsity`; `memory_patch` is the patch of `memory_node` in the graph of the
+    spec's own method (`memory_method`); `ratio` holds one point per actuator density."""
+
+    spec: Spec
+    impulse_node: int
+    impulse: Mapping[str, ImpulseResponse]
+    sparsity: Mapping[str, SparsityPattern]
+    memory_method: str
+    memory_node: int
+    memory_patch: MemoryPatch
+    ratio: tuple
+    ratio_locality: int | None
+    ratio_spectral_radius: float
+    ratio_horizon: int
+    controllers: Mapping[str, CompiledController]
+
+
+@dataclass(frozen=True, eq=False)
+class FigureSet(FigureData):
+    """FigureData plus `paths`: the files written (PNG and SVG of each figure, in that order)."""
+
+    paths: list = field(default_factory=list)
+
+
+def figure_data(spec: Spec, impulse_node: int = 3, ratio_nodes: int = 64, *, memory_node: int | None = None,
+                ratio_spacings=RATIO_SPACINGS, ratio_locality: int | None = None,
+                ratio_spectral_radius: float = RATIO_SPECTRAL_RADIUS,
+                ratio_horizon: int | None = None) -> FigureData:
+    """Synthesize, compile and simulate what the figures show (nothing is drawn or written).
+
+    The impulse, sparsity and memory figures use the spec's plant and problem (LQR and M-Design
+    replace only the method). The ratio sweep is the paper's experiment on its own ring of
+    `ratio_nodes` nodes: SLS, c = 1, a = 0, truncated, T = min(spec's T, 20), spectral radius
+    `ratio_spectral_radius`; `ratio_locality` None gives each spacing s the tightest locality its
+    actuators admit, max(2, s) (a disturbance next to an actuator spreads to nodes that only the
+    actuator s hops away can stop); an integer fixes d for every spacing."""
+    if not isinstance(spec, Spec):
+        raise InputError(f"figure_data needs a Spec (from mesocircuit.spec.load_spec), got {type(spec).__name__}")
+    plant = spec.plant
+    if plant.n_nodes > FIGURE_MAX_NODES:
+        raise InputError(f"the figures draw every node, so they are made for plants up to {FIGURE_MAX_NODES} "
+                         f"nodes; this plant has {plant.n_nodes}. Use `mesocircuit compile` for large plants, "
+                         f"or draw the figures for a smaller instance (--nodes)")
+    impulse_node = _node_index("impulse_node", impulse_node, plant.n_nodes)
+    memory_node = impulse_node if memory_node is None else _node_index("memory_node", memory_node, plant.n_nodes)
+
+    maps = {m: synthesize(plant, spec.problem.replace(method=m)) for m in METHODS}
+    controllers = {m: compile_maps(maps[m], tol=spec.compile_tol) for m in METHODS}
+    impulse = {m: _impulse_response(maps[m], controllers[m], impulse_node) for m in METHODS}
+    sparsity = {m: SparsityPattern(method=m, M1=_mask(maps[m].M[1]), R2=_mask(maps[m].R[2])) for m in METHODS}
+
+    memory_method = spec.problem.method
+    patch = memory_patch(controllers[memory_method].graph, memory_node)
+
+    horizon = min(spec.problem.T, RATIO_MAX_HORIZON) if ratio_horizon is None else ratio_horizon
+    ratio = _ratio_sweep(ratio_nodes, tuple(ratio_spacings), ratio_locality, ratio_spectral_radius, horizon,
+                         spec.problem.solver, spec.compile_tol)
+    return FigureData(spec=spec, impulse_node=impulse_node, impulse=MappingProxyType(impulse),
+                      sparsity=MappingProxyType(sparsity), memory_method=memory_method, memory_node=memory_node,
+                      memory_patch=patch, ratio=ratio, ratio_locality=ratio_locality,
+                      ratio_spectral_radius=float(ratio_spectral_radius),
+                      ratio_horizon=int(horizon), controllers=MappingProxyType(controllers))
+
+
+def _node_index(name: str, value, n_nodes: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise InputError(f"{name} must be an integer node index (0-based), got {value!r}")
+    if not 0 <= value < n_nodes:
+        raise InputError(f"{name} = {value} is out of range: the plant has nodes 0..{n_nodes - 1} (0-based)")
+    return int(value)
+
+
+def _mask(matrix) -> np.ndarray:
+    mask = (matrix != 0)
+    return np.asarray(mask.toarray() if hasattr(mask, "toarray") else mask, dtype=bool)
+
+
+def _impulse_response(maps: ClosedLoopMaps, controller: CompiledController, node: int) -> ImpulseResponse:
+    plant = maps.plant
+    states = np.flatnonzero(plant.state_node == node)
+    # w(0) = e_node: a unit disturbance on the node's (first) state, as in the paper's scalar ring
+    w = np.zeros((maps.horizon + 1, plant.n_states))
+    w[0, states[0]] = 1.0
+    trace = simulate(controller.graph, w)
+    return ImpulseResponse(method=maps.method, node=node, x=trace.x, u=trace.u,
+                           normalized_cost=maps.normalized_cost, h2_cost=float(maps.h2_cost),
+                           state_node=np.asarray(plant.state_node), actuator_node=np.asarray(plant.actuator_node))
+
+
+def _ratio_sweep(n_nodes, spacings, locality, spectral_radius, horizon, solver, tol) -> tuple:
+    if isinstance(n_nodes, bool) or not isinstance(n_nodes, (int, np.integer)) or n_nodes < 3:
+        raise InputError(f"ratio_nodes must be an integer >= 3 (a ring), got {n_nodes!r}")
+    if not spacings or any(isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 1 for s in spacings):
+        raise InputError(f"ratio_spacings must be positive integers (actuate every s-th node), got {spacings!r}")
+    if max(spacings) > n_nodes:
+        raise InputError(f"ratio_spacings {spacings} leave no actuator on a {n_nodes}-node ring "
+                         f"beyond node 0; use ratio_nodes >= {max(spacings)}")
+    points = []
+    for s in spacings:
+        d = max(RATIO_BASE_LOCALITY, int(s)) if locality is None else locality
+        plant = ring(int(n_nodes), spectral_radius=spectral_radius, actuated=list(range(0, int(n_nodes), int(s))))
+        problem = SynthesisProblem(method="sls", horizon=int(horizon), locality=d, comm_speed=1, act_delay=0,
+                                   fir=False, solver=solver)
+        try:
+            maps = synthesize(plant, problem)
+        except InfeasibleError as exc:
+            first = str(exc).splitlines()[0]
+            where = f"{n_nodes}-node ring actuated at every {_ordinal(int(s))} node"
+            raise InfeasibleError(f"ifp_ratio figure, {where} (d = {d}, spectral radius {spectral_radius:g}): "
+                                  f"{first}", exc.cause,
+                                  f"{exc.remedy}; or choose ratio_spectral_radius, ratio_locality or "
+                                  f"ratio_spacings") from None
+        counts = count_pathways(compile_maps(maps, tol=tol).graph)
+        points.append(RatioPoint(spacing=int(s), n_nodes=int(n_nodes), n_actuators=int(plant.n_inputs),
+                                 locality=d, allowed=MappingProxyType(dict(counts.allowed)),
+                                 realized=MappingProxyType(dict(counts.realized)),
+                                 ratio=MappingProxyType(dict(counts.ratio)), normalized_cost=maps.normalized_cost))
+    return tuple(points)
+
+
+# ------------------------------------------------------------------ drawing
+
+def write_figures(spec: Spec, out_dir, impulse_node: int = 3, ratio_nodes: int = 64, *, dpi: int = 150,
+                  **options) -> FigureSet:
+    """Compute the figure data (see figure_data; `options` are its keyword options), draw
+    impulse, sparsity, memory_patch and ifp_ratio as PNG and SVG into `out_dir` (created if
+    missing) and return the data with the written paths. Every figure is drawn before any file
+    is written, and each file is written to a temporary name and then renamed into place."""
+    data = figure_data(spec, impulse_node=impulse_node, ratio_nodes=ratio_nodes, **options)
+    figures = {"impulse": draw_impulse(data), "sparsity": draw_sparsity(data),
+               "memory_patch": draw_memory_patch(data), "ifp_ratio": draw_ratio(data)}
+    out_dir = Path(out_dir)
+    payloads = {}
+    for name, fig in figures.items():
+        for fmt in ("png", "svg"):
+            payloads[out_dir / f"{name}.{fmt}"] = _render(fig, fmt, dpi)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for path, payload in payloads.items():
+        _write_atomic(path, payload)
+    fields = {f: getattr(data, f) for f in FigureData.__dataclass_fields__}
+    return FigureSet(paths=list(payloads), **fields)
+
+
+def _render(fig: Figure, fmt: str, dpi: int) -> bytes:
+    buf = io.BytesIO()
+    # text stays text in the SVG (searchable, smaller); no date, so equal data give equal bytes
+    with matplotlib.rc_context({"svg.fonttype": "none", "svg.hashsalt": "mesocircuit"}):
+        FigureCanvasAgg(fig)
+        fig.savefig(buf, format=fmt, dpi=dpi, metadata={"Date": None} if fmt == "svg" else None)
+    return buf.getvalue()
+
+
+def _write_atomic(path: Path, payload: bytes) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(payload)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _problem_line(spec: Spec) -> str:
+    p = spec.problem
+    d = "none" if p.locality is None else p.locality
+    c = "inf" if p.comm_speed is None else f"{p.comm_speed:g}"
+    return (f"{spec.plant.name}: {spec.plant.n_nodes} nodes, actuators at nodes "
+            f"{_short(spec.plant.actuated_nodes)}; d = {d}, c = {c}, a = {p.act_delay}, T = {p.T}, "
+            f"{'FIR' if p.fir else 'truncated'}")
+
+
+def _short(values, limit=10) -> str:
+    values = [int(v) for v in values]
+    text = ", ".join(str(v) for v in values[:limit])
+    return text + (", ..." if len(values) > limit else "")
+
+
+def _state_axis(plant) -> tuple[str, list[str]]:
+    """Axis label and tick labels for the state rows: node names when every node has one state."""
+    if plant.n_states == plant.n_nodes and np.array_equal(plant.state_node, np.arange(plant.n_nodes)):
+        return "node (0-based)", [str(i) for i in range(plant.n_states)]
+    return "state (0-based) @ node", [f"{i}@{int(v)}" for i, v in enumerate(plant.state_node)]
+
+
+def _set_ticks(axis_set, labels, limit=24):
+    """Ticks at every row/column when there are few, else at evenly spaced ones."""
+    n = len(labels)
+    step = max(1, int(np.ceil(n / limit)))
+    pos = np.arange(0, n, step)
+    axis_set(pos, [labels[i] for i in pos])
+
+
+def _cost_text(r) -> str:
+    return "n/a" if r.normalized_cost is None else f"{r.normalized_cost:.3f}"
+
+
+def draw_impulse(data: FigureData) -> Figure:
+    plant = data.spec.plant
+    node_label, state_ticks = _state_axis(plant)
+    act_ticks = [str(int(v)) for v in plant.actuator_node]
+    T = data.impulse[METHODS[0]].x.shape[0] - 1
+    fig = Figure(figsize=(13.5, 7.2), layout="constrained")
+    heights = [plant.n_states, max(plant.n_inputs, 3)]
+    axes = fig.subplots(2, len(METHODS), sharex=True, gridspec_kw={"height_ratios": heights})
+    # about 5.6 in of the figure's height hold the panels; a tick label needs about 0.2 in
+    tick_limits = [max(2, int(5.6 * h / sum(heights) / 0.2)) for h in heights]
+    cmap = matplotlib.colormaps[IMPULSE_CMAP].with_extremes(bad="white", under="white")
+    for row, (signal, ticks, ylabel) in enumerate((("x", state_ticks, node_label),
+                                                  ("u", act_ticks, "actuator at node (0-based)"))):
+        arrays = [np.abs(getattr(data.impulse[m], signal)) for m in METHODS]
+        peak = max(float(a.max(initial=0.0)) for a in arrays)
+        norm = LogNorm(vmin=max(peak, 1e-300) * IMPULSE_FLOOR, vmax=max(peak, 1e-300))
+        image = None
+        for col, (method, arr) in enumerate(zip(METHODS, arrays)):
+            ax = axes[row, col]
+            shown = np.ma.masked_equal(arr.T, 0.0)
+            image = ax.imshow(shown, aspect="auto", origin="lower", cmap=cmap, norm=norm, interpolation="nearest",
+                              extent=(-0.5, T + 0.5, -0.5, arr.shape[1] - 0.5))
+            _set_ticks(ax.set_yticks, ticks, limit=tick_limits[row])
+            if row == 0:
+                r = data.impulse[method]
+                ax.set_title(f"{METHOD_TITLES[method]}   normalized cost {_cost_text(r)}", fontsize=11)
+                ax.axhline(float(np.flatnonzero(plant.state_node == data.impulse_node)[0]), color="#2e86c1",
+                           lw=0.8, ls=":", alpha=0.8)
+            else:
+                ax.set_xlabel("time step k")
+                ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+            if col == 0:
+                ax.set_ylabel(("|x(k)|  " if row == 0 else "|u(k)|  ") + ylabel)
+        cbar = fig.colorbar(image, ax=axes[row, :].tolist(), extend="min", pad=0.01, aspect=25)
+        cbar.set_label(f"|{signal}(k)|", fontsize=10)
+    fig.suptitle(f"Impulse w(0) = e_{data.impulse_node} at node {data.impulse_node} (0-based; dotted line), "
+                 f"simulated on each compiled controller\n{_problem_line(data.spec)}\n"
+                 f"colour: log scale down to {IMPULSE_FLOOR:g} of each row's peak; white: smaller, or exactly 0",
+                 fontsize=11)
+    return fig
+
+
+def draw_sparsity(data: FigureData) -> Figure:
+    plant = data.spec.plant
+    node_label, state_ticks = _state_axis(plant)
+    act_ticks = [str(int(v)) for v in plant.actuator_node]
+    n, m = plant.n_states, plant.n_inputs
+    # cells about square without fixing the aspect (which constrained layout cannot place well)
+    cell = float(np.clip(9.5 / (len(METHODS) * n), 0.02, 0.42))
+    fig = Figure(figsize=(len(METHODS) * n * cell + 2.4, (max(m, 2) + n) * cell + 3.0), layout="constrained")
+    axes = fig.subplots(2, len(METHODS), gridspec_kw={"height_ratios": [max(m, 2), n]})
+    cmap = ListedColormap(["white", SPARSITY_COLOR])
+    names = {"lqr": ("M(1) = K", "R(2) = A + BK")}
+    for col, method in enumerate(METHODS):
+        pat = data.sparsity[method]
+        m_name, r_name = names.get(method, ("M(1)", "R(2)"))
+        for row, (mask, name, rows_ticks, rows_label) in enumerate((
+                (pat.M1, m_name, act_ticks, "actuator at node (0-based)"),
+                (pat.R2, r_name, state_ticks, node_label))):
+            ax = axes[row, col]
+            ax.imshow(mask, cmap=cmap, vmin=0, vmax=1, interpolation="nearest", aspect="auto")
+            ax.set_title(f"{METHOD_TITLES[method]}: {name}   ({int(mask.sum())} of {mask.size} nonzero)",
+                         fontsize=10)
+            # a tick label needs about 0.2 in of height and 0.35 in of width
+            _set_ticks(ax.set_xticks, state_ticks, limit=max(2, int(mask.shape[1] * cell / 0.35)))
+            _set_ticks(ax.set_yticks, rows_ticks, limit=max(2, int(mask.shape[0] * cell / 0.2)))
+            if mask.shape[1] <= 24:
+                ax.set_xticks(np.arange(-0.5, mask.shape[1]), minor=True)
+                ax.set_yticks(np.arange(-0.5, mask.shape[0]), minor=True)
+                ax.grid(which="minor", color="#bbbbbb", lw=0.5)
+                ax.tick_params(which="minor", length=0)
+            ax.set_xlabel(f"source {node_label}", fontsize=9)
+            if col == 0:
+                ax.set_ylabel(rows_label, fontsize=9)
+    fig.legend(handles=[Patch(color=SPARSITY_COLOR, label="nonzero entry of the solved map"),
+                        Patch(facecolor="white", edgecolor="#999999", label="zero")],
+               loc="outside lower center", ncol=2, fontsize=9)
+    fig.suptitle(f"Sparsity of M(1) and R(2) (rows: where the signal is used, columns: where it comes from; "
+                 f"0-based)\n{_problem_line(data.spec)}", fontsize=11)
+    return fig
+
+
+def draw_memory_patch(data: FigureData) -> Figure:
+    patch = data.memory_patch
+    plant = data.spec.plant
+    one_state = plant.n_states == plant.n_nodes
+    fig = Figure(figsize=(12, max(3.2, 1.1 + 0.45 * max(patch.sources.size, 1))), layout="constrained")
+    ax = fig.subplots()
+    title = (f"Memory patch at node {patch.node} (0-based), {METHOD_TITLES.get(data.memory_method, data.memory_method)}"
+             f" controller: {int(patch.held.sum())} delay cells")
+    if patch.sources.size == 0:
+        ax.text(0.5, 0.5, f"node {patch.node} holds no memory in the {data.memory_method} controller",
+                ha="center", va="center", transform=ax.transAxes)
+        ax.set_axis_off()
+        fig.suptitle(title, fontsize=11)
+        return fig
+    palette = matplotlib.colormaps["tab10" if patch.sources.size <= 10 else "tab20"]
+    source_nodes = np.asarray(plant.state_node)[patch.sources]
+    n_lags = patch.lags.size
+    for r, (src, latency) in enumerate(zip(patch.sources, patch.latency)):
+        colour = palette(r % palette.N)
+        for lag in np.flatnonzero(patch.held[r]):
+            ax.add_patch(Rectangle((lag - 0.45, r - 0.4), 0.9, 0.8, facecolor=colour, edgecolor="none"))
+        # the value at the link latency arrives this step (from the link or the node's own summer)
+        ax.add_patch(Rectangle((latency - 0.45, r - 0.4), 0.9, 0.8, fill=False, edgecolor=colour, lw=1.4, ls="--"))
+    reads = np.argwhere(patch.read)
+    ax.scatter(reads[:, 1], reads[:, 0], s=9, color="black", zorder=3)
+    # the front: the boundary before the first stored lag of each source (latency + 1), the
+    # triangle that communication delay cuts into the patch
+    edge = patch.latency + 0.5
+    rows = np.arange(patch.sources.size)
+    ax.plot(np.repeat(edge, 2), np.column_stack([rows - 0.5, rows + 0.5]).ravel(), color="#444444", lw=1.4)
+    ax.set_xlim(-0.6, n_lags - 0.4)
+    ax.set_ylim(patch.sources.size - 0.5, -0.5)
+    ax.set_xticks(patch.lags)
+    labels = [f"{int(j)}" if one_state else f"{int(j)}@{int(v)}" for j, v in zip(patch.sources, source_nodes)]
+    ax.set_yticks(np.arange(patch.sources.size), labels)
+    ax.set_ylabel(r"source of $\hat\delta_j$: " + ("node j (0-based)" if one_state else "state j @ node (0-based)"))
+    ax.set_xlabel("lag (steps into the past; the most recent value on the left)")
+    ax.set_aspect("equal")
+    ax.tick_params(length=0)
+    for spine in ax.spines.values():
+        spine.set_visible(False)
+    handles = [Patch(facecolor="#999999", label="delay cell held at this node (colour: source node)"),
+               Patch(facecolor="none", edgecolor="#666666", ls="--", label="arrives this step (link latency)"),
+               Line2D([], [], color="#444444", lw=1.2, label="front: first stored lag = latency + 1"),
+               Line2D([], [], marker="o", ls="", color="black", markersize=3, label="read by a gain (R or M)")]
+    fig.legend(handles=handles, loc="outside lower center", ncol=4, fontsize=9, frameon=False)
+    fig.suptitle(f"{title}\n{_problem_line(data.spec)}", fontsize=11)
+    return fig
+
+
+def _density_label(point: RatioPoint) -> str:
+    every = "every node" if point.spacing == 1 else f"every {_ordinal(point.spacing)} node"
+    return (f"{point.density}\n({every})\n"
+            f"m = {point.n_actuators}, d = {point.locality}")
+
+
+def _ordinal(s: int) -> str:
+    suffix = "th" if 10 <= s % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(s % 10, "th")
+    return f"{s}{suffix}"
+
+
+def draw_ratio(data: FigureData) -> Figure:
+    points = data.ratio
+    xs = np.arange(len(points))
+    fig = Figure(figsize=(13, 5.6), layout="constrained")
+    ax_count, ax_ratio = fig.subplots(1, 2)
+    for key, label in PATHWAY_LABELS.items():
+        colour = PATHWAY_COLORS[key]
+        realized = [p.realized[key] for p in points]
+        allowed = [p.allowed[key] for p in points]
+        ax_count.plot(xs, allowed, ls="--", marker="o", markersize=9, markerfacecolor="none", color=colour, lw=1.2)
+        ax_count.plot(xs, realized, ls="-", marker="o", markersize=4, color=colour, lw=1.6, label=label)
+        below = key == "forward"  # forward and predictive counts coincide at full actuation
+        for x, v in zip(xs, realized):
+            ax_count.annotate(f"{v}", (x, v), textcoords="offset points", xytext=(7, -12 if below else 4),
+                              fontsize=8, color=colour)
+    ax_count.set_yscale("log")
+    ax_count.set_ylabel("pathway count")
+    ax_count.set_title("pathways per kind", fontsize=11)
+    ratio_realized = [p.ratio["realized"] for p in points]
+    ratio_allowed = [p.ratio["allowed"] for p in points]
+    ax_ratio.plot(xs, ratio_allowed, ls="--", marker="o", markersize=9, markerfacecolor="none", color=RATIO_COLOR,
+                  lw=1.2)
+    ax_ratio.plot(xs, ratio_realized, ls="-", marker="o", markersize=4, color=RATIO_COLOR, lw=1.6,
+                  label="(predictive + communicative IFPs) / forward paths")
+    for x, v in zip(xs, ratio_realized):
+        ax_ratio.annotate(f"{v:g}", (x, v), textcoords="offset points", xytext=(7, -12), fontsize=8,
+                          color=RATIO_COLOR)
+    ax_ratio.set_yscale("log")
+    ax_ratio.set_ylabel("IFPs per forward path")
+    ax_ratio.set_title("IFP / forward ratio", fontsize=11)
+    for ax in (ax_count, ax_ratio):
+        ax.set_xticks(xs, [_density_label(p) for p in points], fontsize=8.5)
+        ax.set_xlabel("actuator density (actuators at nodes 0, s, 2s, ...; 0-based)")
+        ax.set_xlim(-0.4, len(points) - 0.4)
+        ax.grid(True, which="major", color="#e5e5e5", lw=0.6)
+        ax.legend(loc="upper left", fontsize=9)
+    style = [Line2D([], [], color="#555555", ls="-", marker="o", markersize=4,
+                    label="realized: gains in the compiled graph (count_pathways)"),
+             Line2D([], [], color="#555555", ls="--", marker="o", markersize=9, markerfacecolor="none",
+                    label="allowed by the locality and delay constraints")]
+    fig.legend(handles=style, loc="outside lower center", ncol=2, fontsize=9, frameon=False)
+    n = points[0].n_nodes if points else 0
+    locality = ("d = max(2, s): the tightest locality each density admits" if data.ratio_locality is None
+                else f"d = {data.ratio_locality} at every density")
+    fig.suptitle(f"Internal feedback outnumbers forward paths, more so as actuators get sparse: SLS on a {n}-node "
+                 f"ring\n(spectral radius {data.ratio_spectral_radius:g}, c = 1, actuation delay 0, "
+                 f"T = {data.ratio_horizon}, truncated; {locality})"
+                 + ("\nthe paper's 1.8 is not stabilizable from every 4th node: the ring has an uncontrollable mode at "
+                    "0.6 (1 + 2 cos(pi/4)) = 1.45" if data.ratio_spectral_radius != 1.8 and
+                    max((p.spacing for p in points), default=1) >= 4 else ""), fontsize=11)
+    return fig

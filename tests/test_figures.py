@@ -1,0 +1,236 @@
+"""The paper's figures: every file is written, and what each figure shows is the program's own data
+(simulated traces of the compiled graphs, solved sparsity, the memory pass, the pathway counts)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mesocircuit.analysis import count_pathways, memory, memory_patch
+from mesocircuit.compiler import compile_maps
+from mesocircuit.errors import InfeasibleError, InputError
+from mesocircuit.figures import (METHODS, PATHWAY_LABELS, draw_impulse, draw_memory_patch, draw_ratio,
+                                 draw_sparsity, figure_data, write_figures)
+from mesocircuit.graph.execute import simulate
+from mesocircuit.spec import load_spec
+from mesocircuit.synthesis import SynthesisProblem, comm_latency, ring, synthesize
+
+SPEC_PATH = Path(__file__).resolve().parent.parent / "examples" / "paper_ring.toml"
+NAMES = ("impulse", "sparsity", "memory_patch", "ifp_ratio")
+RATIO_NODES = 16
+NODE = 3
+
+
+@pytest.fixture(scope="module")
+def spec():
+    return load_spec(SPEC_PATH)
+
+
+@pytest.fixture(scope="module")
+def out_dir(tmp_path_factory):
+    # a folder that does not exist yet: write_figures creates it
+    return tmp_path_factory.mktemp("figs") / "nested" / "figures"
+
+
+@pytest.fixture(scope="module")
+def figures(spec, out_dir):
+    return write_figures(spec, out_dir, impulse_node=NODE, ratio_nodes=RATIO_NODES)
+
+
+@pytest.fixture(scope="module")
+def solved(spec):
+    """The three controllers solved and compiled here, independently of figures.py."""
+    out = {}
+    for method in METHODS:
+        maps = synthesize(spec.plant, spec.problem.replace(method=method))
+        out[method] = (maps, compile_maps(maps, tol=spec.compile_tol).graph)
+    return out
+
+
+# ------------------------------------------------------------------ files
+
+def test_every_figure_is_written_as_png_and_svg(figures, out_dir):
+    expected = [out_dir / f"{name}.{fmt}" for name in NAMES for fmt in ("png", "svg")]
+    assert [Path(p) for p in figures.paths] == expected
+    for path in expected:
+        data = path.read_bytes()
+        assert len(data) > 1000, path
+        if path.suffix == ".png":
+            assert data.startswith(b"\x89PNG\r\n\x1a\n"), path
+        else:
+            assert b"<svg" in data[:2000], path
+    # atomic writes leave no temporary files behind
+    assert sorted(p.name for p in out_dir.iterdir()) == sorted(p.name for p in expected)
+
+
+def test_every_figure_says_indices_are_0_based(figures, out_dir):
+    for name in NAMES:
+        text = (out_dir / f"{name}.svg").read_text()
+        assert "0-based" in text, f"{name}.svg names nodes without saying they are 0-based"
+
+
+# ------------------------------------------------------------------ impulse
+
+def test_impulse_data_is_the_simulated_trace_of_each_compiled_graph(figures, solved, spec):
+    steps = spec.problem.T + 1
+    w = np.zeros((steps, spec.plant.n_states))
+    w[0, NODE] = 1.0
+    for method in METHODS:
+        shown = figures.impulse[method]
+        # the very graph the figure used, re-simulated
+        again = simulate(figures.controllers[method].graph, w)
+        np.testing.assert_array_equal(shown.x, again.x)
+        np.testing.assert_array_equal(shown.u, again.u)
+        # and a controller solved and compiled independently here
+        maps, graph = solved[method]
+        trace = simulate(graph, w)
+        np.testing.assert_allclose(shown.x, trace.x, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(shown.u, trace.u, rtol=0, atol=1e-9)
+        assert shown.normalized_cost == pytest.approx(maps.normalized_cost, rel=1e-9)
+
+
+def test_impulse_heat_maps_draw_the_trace_arrays(figures):
+    fig = draw_impulse(figures)
+    heat = [ax for ax in fig.axes if ax.images]
+    assert len(heat) == 2 * len(METHODS)
+    rows = {"x": heat[:len(METHODS)], "u": heat[len(METHODS):]}
+    for signal, axes in rows.items():
+        for ax, method in zip(axes, METHODS):
+            drawn = np.ma.filled(ax.images[0].get_array(), 0.0)
+            np.testing.assert_array_equal(drawn, np.abs(getattr(figures.impulse[method], signal)).T)
+    titles = [ax.get_title() for ax in heat[:len(METHODS)]]
+    assert titles[0].startswith("LQR") and "1.000" in titles[0]
+    assert titles[2].startswith("SLS") and f"{figures.impulse['sls'].normalized_cost:.3f}" in titles[2]
+    assert "0-based" in heat[0].get_ylabel()
+
+
+def test_sls_impulse_is_local_and_lqr_is_global(figures):
+    # DESIGN.md: an impulse at node 3 moves only nodes 2, 3, 4 under SLS (above 1e-3 of the peak)
+    def moved(r):
+        x_nodes = np.flatnonzero(np.abs(r.x).max(axis=0) > 1e-3 * np.abs(r.x).max())
+        u_nodes = r.actuator_node[np.abs(r.u).max(axis=0) > 1e-3 * np.abs(r.u).max()]
+        return set(x_nodes.tolist()) | set(u_nodes.tolist())
+
+    assert moved(figures.impulse["sls"]) == {2, 3, 4}
+    assert moved(figures.impulse["lqr"]) == set(range(8))
+    assert figures.impulse["sls"].normalized_cost == pytest.approx(1.037, abs=1e-3)
+    assert figures.impulse["lqr"].normalized_cost == pytest.approx(1.0, abs=1e-9)
+
+
+# ------------------------------------------------------------------ sparsity
+
+def test_sparsity_patterns_are_the_solved_maps(figures, solved):
+    for method in METHODS:
+        maps, _ = solved[method]
+        pattern = figures.sparsity[method]
+        np.testing.assert_array_equal(pattern.M1, (maps.M[1] != 0).toarray())
+        np.testing.assert_array_equal(pattern.R2, (maps.R[2] != 0).toarray())
+    lqr = solved["lqr"][0]
+    np.testing.assert_array_equal(figures.sparsity["lqr"].M1, lqr.K != 0)
+    A_BK = (lqr.plant.A + lqr.plant.B @ lqr.K)
+    np.testing.assert_array_equal(figures.sparsity["lqr"].R2, np.asarray(A_BK) != 0)
+    # the local controllers stay within d = 2 hops; LQR's gain is dense
+    assert figures.sparsity["lqr"].M1.all()
+    assert not figures.sparsity["sls"].M1.all()
+
+
+def test_sparsity_figure_draws_the_masks(figures):
+    fig = draw_sparsity(figures)
+    images = [ax.images[0].get_array() for ax in fig.axes if ax.images]
+    expected = [figures.sparsity[m].M1 for m in METHODS] + [figures.sparsity[m].R2 for m in METHODS]
+    for drawn, mask in zip(images, expected, strict=True):
+        np.testing.assert_array_equal(np.asarray(drawn), mask)
+
+
+# ------------------------------------------------------------------ memory patch
+
+def test_memory_patch_is_the_memory_pass_of_the_spec_method(figures, solved, spec):
+    assert figures.memory_method == spec.problem.method == "sls"
+    assert figures.memory_node == NODE
+    _, graph = solved["sls"]
+    want = memory_patch(graph, NODE)
+    got = figures.memory_patch
+    assert got.node == want.node
+    for name in ("sources", "lags", "held", "read", "latency"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
+    np.testing.assert_array_equal(got.held, memory(figures.controllers["sls"].graph).patch(NODE).held)
+
+
+def test_memory_patch_front_follows_the_communication_delay(figures, solved):
+    maps, _ = solved["sls"]
+    patch = figures.memory_patch
+    hops = np.abs(patch.sources - NODE)  # ring distance; node 3 of 8 never wraps within d = 2
+    np.testing.assert_array_equal(patch.latency, comm_latency(hops, maps.problem.comm_speed,
+                                                              maps.problem.act_delay))
+    # the triangle: farther sources arrive later, and nothing is held before it arrives
+    assert patch.latency[hops == 2].min() > patch.latency[hops <= 1].max()
+    for row, lat in enumerate(patch.latency):
+        held = np.flatnonzero(patch.held[row])
+        assert held.size and held.min() == lat + 1
+
+
+def test_memory_patch_figure_draws_one_cell_per_held_entry(figures):
+    fig = draw_memory_patch(figures)
+    ax = fig.axes[0]
+    filled = [p for p in ax.patches if p.get_fill()]
+    assert len(filled) == int(figures.memory_patch.held.sum())
+    cells = sorted((round(p.get_y() + 0.4), round(p.get_x() + 0.45)) for p in filled)
+    assert cells == sorted(map(tuple, np.argwhere(figures.memory_patch.held).tolist()))
+    assert "0-based" in ax.get_ylabel()
+
+
+# ------------------------------------------------------------------ IFP ratio
+
+def test_ratio_points_are_count_pathways_of_the_compiled_graphs(figures):
+    assert [p.spacing for p in figures.ratio] == [1, 2, 4, 8]
+    point = figures.ratio[1]
+    assert (point.n_nodes, point.n_actuators, point.locality) == (RATIO_NODES, RATIO_NODES // 2, 2)
+    plant = ring(RATIO_NODES, spectral_radius=figures.ratio_spectral_radius,
+                 actuated=list(range(0, RATIO_NODES, 2)))
+    problem = SynthesisProblem(method="sls", horizon=figures.ratio_horizon, locality=2, comm_speed=1,
+                               act_delay=0, fir=False)
+    counts = count_pathways(compile_maps(synthesize(plant, problem), tol=figures.spec.compile_tol).graph)
+    assert dict(point.realized) == counts.realized
+    assert dict(point.allowed) == counts.allowed
+    assert dict(point.ratio) == counts.ratio
+    # the paper's claim: m forward paths, n predictive IFPs, and more IFPs per forward path as m falls
+    for p in figures.ratio:
+        assert p.realized["forward"] == p.n_actuators
+        assert p.realized["predictive_ifp"] == RATIO_NODES
+        assert p.ratio["realized"] > 1
+    ratios = [p.ratio["realized"] for p in figures.ratio]
+    assert ratios == sorted(ratios) and ratios[-1] > ratios[0]
+
+
+def test_ratio_figure_plots_the_points(figures):
+    fig = draw_ratio(figures)
+    count_ax, ratio_ax = fig.axes[:2]
+    by_label = {line.get_label(): line for line in count_ax.get_lines()}
+    for key, label in PATHWAY_LABELS.items():
+        np.testing.assert_array_equal(by_label[label].get_ydata(), [p.realized[key] for p in figures.ratio])
+    dashed = [line for line in count_ax.get_lines() if line.get_linestyle() == "--"]
+    allowed = {tuple(line.get_ydata()) for line in dashed}
+    assert allowed == {tuple(p.allowed[key] for p in figures.ratio) for key in PATHWAY_LABELS}
+    solid = [line for line in ratio_ax.get_lines() if line.get_linestyle() == "-"]
+    np.testing.assert_array_equal(solid[0].get_ydata(), [p.ratio["realized"] for p in figures.ratio])
+    assert "0-based" in count_ax.get_xlabel()
+
+
+# ------------------------------------------------------------------ inputs
+
+def test_bad_impulse_node_is_refused_with_the_valid_range(spec, tmp_path):
+    with pytest.raises(InputError, match=r"0\.\.7"):
+        write_figures(spec, tmp_path, impulse_node=8)
+    assert not any(tmp_path.iterdir())
+
+
+def test_an_unstabilizable_ratio_sweep_names_the_density(spec):
+    with pytest.raises(InfeasibleError, match="every 4th node"):
+        figure_data(spec, ratio_nodes=8, ratio_spacings=(4,), ratio_spectral_radius=1.8)
+
+
+def test_a_controller_without_memory_draws_a_note(spec):
+    data = figure_data(spec.with_overrides(method="lqr"), ratio_nodes=4, ratio_spacings=(1,))
+    assert data.memory_method == "lqr" and data.memory_patch.sources.size == 0
+    fig = draw_memory_patch(data)
+    assert "holds no memory" in fig.axes[0].texts[0].get_text()
