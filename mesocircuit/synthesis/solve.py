@@ -65,14 +65,16 @@ def synthesize(plant: Plant, problem: SynthesisProblem) -> ClosedLoopMaps:
     start = time.perf_counter()
     radius = problem.radius(np.arange(problem.T + 1))
     rmax = radius.max()
-    node_hops = hop_table(plant.topology, None if not np.isfinite(rmax) else rmax)
+    # one breadth-first search serves the supports (radius rmax) and the column classes (rmax + 1)
+    wide_hops = hop_table(plant.topology, rmax + 1) if np.isfinite(rmax) else hop_table(plant.topology, None)
+    node_hops = _within(wide_hops, rmax)
     ctx = ColumnContext.build(plant, problem, node_hops, Q, Ru)
     columns = np.arange(plant.n_states)
     notes = []
     if problem.solver == "cvxpy":
         triplets, status, solver = _solve_monolithic(ctx, columns, plant, problem)
     else:
-        triplets, status, solver, note = _solve_columnwise(ctx, columns, plant, problem)
+        triplets, status, solver, note = _solve_columnwise(ctx, columns, plant, problem, wide_hops)
         notes.append(note)
     R, M = _assemble_maps(triplets, plant, problem.T)
     elapsed = time.perf_counter() - start
@@ -156,18 +158,19 @@ def _h2_cost(R, M, Q, Ru) -> float:
 
 
 def _assemble_maps(triplets, plant: Plant, T: int):
+    """Per-k CSR elements from (kind, k, row, col, value) triplets: one sort, then each element's
+    index arrays are slices (no per-element COO conversion)."""
     kind, k, row, col, val = triplets
-    R, M = [], []
     n, m = plant.n_states, plant.n_inputs
-    order = np.lexsort((row, col, k, kind))
+    order = np.lexsort((col, row, k, kind))
     kind, k, row, col, val = kind[order], k[order], row[order], col[order], val[order]
-    bounds = np.searchsorted(kind * (T + 1) + k, np.arange(2 * (T + 1) + 1))
-    for which, shape, out in ((0, (n, n), R), (1, (m, n), M)):
+    bounds = np.searchsorted(kind.astype(np.int64) * (T + 1) + k, np.arange(2 * (T + 1) + 1))
+    R, M = [], []
+    for which, rows, out in ((0, n, R), (1, m, M)):
         for kk in range(T + 1):
             s, e = bounds[which * (T + 1) + kk], bounds[which * (T + 1) + kk + 1]
-            mat = sp.csr_array((val[s:e], (row[s:e], col[s:e])), shape=shape)
-            mat.sort_indices()
-            out.append(mat)
+            indptr = np.searchsorted(row[s:e], np.arange(rows + 1)).astype(np.int32)
+            out.append(sp.csr_array((val[s:e], col[s:e].astype(np.int32), indptr), shape=(rows, n)))
     return R, M
 
 
@@ -203,15 +206,25 @@ def _progress(problem: SynthesisProblem, total: int, label: str):
     return tqdm(total=total, desc=label, unit="col", disable=not enabled, leave=False)
 
 
-def _solve_columnwise(ctx, columns, plant, problem):
+def _within(table: sp.csr_array, radius: float) -> sp.csr_array:
+    """The part of a hop table (hop + 1 stored) with hop <= radius."""
+    if not np.isfinite(radius):
+        return table
+    out = table.copy()
+    out.data = np.where(out.data - 1 <= radius, out.data, 0).astype(out.data.dtype)
+    out.eliminate_zeros()
+    return out
+
+
+def _solve_columnwise(ctx, columns, plant, problem, wide_hops):
     n_jobs = problem.n_jobs
     if n_jobs is None:
         n_jobs = -1 if columns.size >= AUTO_PARALLEL_COLUMNS else 1
     workers = (os.cpu_count() or 1) if n_jobs == -1 else n_jobs
     if problem.share_identical:
-        classes = column_classes(plant, ctx.Q, ctx.Ru, float(ctx.radius_R.max()))
+        classes = column_classes(plant, ctx.Q, ctx.Ru, float(ctx.radius_R.max()), wide_hops)
     else:
-        classes = column_classes(plant, ctx.Q, ctx.Ru, np.inf)  # one class per column
+        classes = column_classes(plant, ctx.Q, ctx.Ru, np.inf, wide_hops)  # one class per column
     reps = classes.representative
     chunks = _chunks(reps, workers)
     results = []
