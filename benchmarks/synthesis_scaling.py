@@ -5,6 +5,9 @@ Aims (issue): column-wise >= 50x faster than monolithic at n = 64; t(8192) / t(1
 Prints the costs too (normalized where the LQR reference is affordable, and H2 per node, which a
 ring's translation invariance makes the same at every size), so a reader sees the runs are real.
 
+"Column-wise" shares one solve among columns with identical local problems (exact); the lines
+"every column solved on its own" switch that off, which is what a heterogeneous network costs.
+
 Usage: python benchmarks/synthesis_scaling.py [--small 64] [--large 1024 8192] [--repeats 3] [--no-toolbox]
 """
 
@@ -76,9 +79,13 @@ def main() -> None:
     _, X = lqr_gain(plant.dense_A(), plant.dense_B(), np.eye(n), 1e-6 * np.eye(plant.n_inputs))
     j_lqr = float(np.trace(X))
     t_col, col = best_of(args.repeats, lambda: synthesize(plant, problem(solver="columnwise", n_jobs=1)))
+    t_each, each = best_of(args.repeats, lambda: synthesize(plant, problem(solver="columnwise", n_jobs=1,
+                                                                            share_identical=False)))
     t_mono, mono = best_of(args.repeats, lambda: synthesize(plant, problem(solver="cvxpy")))
     print(f"\n[n={n}] column-wise (serial)     {t_col:8.3f} s   J/J_LQR = {col.h2_cost / j_lqr:.6f}"
-          f"   H2 = {col.h2_cost:.6f}")
+          f"   H2 = {col.h2_cost:.6f}   ({col.notes[0]})")
+    print(f"[n={n}] column-wise, every column solved on its own {t_each:8.3f} s   "
+          f"max |d entry| vs shared = {max_difference(col, each):.1e}")
     print(f"[n={n}] monolithic (cvxpy)      {t_mono:8.3f} s   J/J_LQR = {mono.h2_cost / j_lqr:.6f}"
           f"   H2 = {mono.h2_cost:.6f}")
     print(f"[n={n}] speed-up column-wise / monolithic: {t_mono / t_col:6.1f}x   (aim >= 50x)")
@@ -86,30 +93,36 @@ def main() -> None:
           f"max |d entry| = {max_difference(col, mono):.1e}")
     if not args.no_toolbox:
         t_tool, j_tool = toolbox_style_seconds(plant, col)
-        print(f"[n={n}] toolbox-style cvxpy (full matrix variables, context only) {t_tool:8.3f} s   "
-              f"H2 = {j_tool:.6f}   speed-up {t_tool / t_col:6.1f}x")
+        print(f"[n={n}] toolbox-style cvxpy (full matrix variables, as the published toolboxes pose it) "
+              f"{t_tool:8.3f} s   H2 = {j_tool:.6f}")
+        print(f"[n={n}] speed-up column-wise / toolbox-style: {t_tool / t_col:6.1f}x "
+              f"(every column solved: {t_tool / t_each:6.1f}x)")
 
     # ---- linear scaling of the column-wise solver (same settings at both sizes)
-    times = {}
+    times, times_each = {}, {}
     for size in args.large:
         big = ring(size)
         start = time.perf_counter()
         maps = synthesize(big, problem(n_jobs=1))
         times[size] = time.perf_counter() - start
+        start = time.perf_counter()
+        synthesize(big, problem(n_jobs=1, share_identical=False))
+        times_each[size] = time.perf_counter() - start
         print(f"\n[n={size}] column-wise (serial)   {times[size]:8.2f} s   H2 = {maps.h2_cost:.6f}   "
               f"H2 per node = {maps.h2_cost / size:.10f}   max feasibility residual "
               f"{maps.feasibility_residual.max():.1e}")
+        print(f"[n={size}] every column solved on its own {times_each[size]:8.2f} s")
     small_per_node = col.h2_cost / n
     lo, hi = args.large
     print(f"\nscaling t({hi}) / t({lo}) = {times[hi] / times[lo]:.2f} for {hi / lo:.0f}x the nodes   "
-          f"(aim <= 10, i.e. linear)")
+          f"(aim <= 10, i.e. linear); every column solved: {times_each[hi] / times_each[lo]:.2f}")
     print(f"H2 per node at n={n}: {small_per_node:.10f} (a ring's columns are translates of each other, so "
           f"this matches the large runs)")
     start = time.perf_counter()
-    maps = synthesize(ring(hi), problem(n_jobs=-1))
-    print(f"[n={hi}] column-wise, all cores ({maps.solver}) {time.perf_counter() - start:8.2f} s")
+    maps = synthesize(ring(hi), problem(n_jobs=-1, share_identical=False))
+    print(f"[n={hi}] every column solved, all cores ({maps.solver}) {time.perf_counter() - start:8.2f} s")
     print(f"(J/J_LQR is not shown for n >= {lo}: the dense DARE for the reference is O(n^3); synthesize "
-          f"skips it automatically above 1500 states)")
+          f"skips it automatically above 1100 states)")
 
 
 if __name__ == "__main__":
