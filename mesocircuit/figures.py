@@ -9,9 +9,7 @@ Indices are 0-based here as everywhere in the program, and every axis that names
 from __future__ import annotations
 
 import io
-import os
 import sys
-import tempfile
 from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
@@ -37,6 +35,7 @@ from mesocircuit.analysis import MemoryPatch, count_pathways, memory_patch  # no
 from mesocircuit.compiler import CompiledController, compile_maps  # noqa: E402
 from mesocircuit.errors import InfeasibleError, InputError  # noqa: E402
 from mesocircuit.graph.execute import simulate  # noqa: E402
+from mesocircuit.graph.export_json import atomic_write  # noqa: E402
 from mesocircuit.spec import Spec  # noqa: E402
 from mesocircuit.synthesis import ClosedLoopMaps, SynthesisProblem, ring, synthesize  # noqa: E402
 
@@ -257,7 +256,7 @@ def write_figures(spec: Spec, out_dir, impulse_node: int = 3, ratio_nodes: int =
             payloads[out_dir / f"{name}.{fmt}"] = _render(fig, fmt, dpi)
     out_dir.mkdir(parents=True, exist_ok=True)
     for path, payload in payloads.items():
-        _write_atomic(path, payload)
+        atomic_write(path, payload)
     fields = {f: getattr(data, f) for f in FigureData.__dataclass_fields__}
     return FigureSet(paths=list(payloads), **fields)
 
@@ -269,18 +268,6 @@ def _render(fig: Figure, fmt: str, dpi: int) -> bytes:
         FigureCanvasAgg(fig)
         fig.savefig(buf, format=fmt, dpi=dpi, metadata={"Date": None} if fmt == "svg" else None)
     return buf.getvalue()
-
-
-def _write_atomic(path: Path, payload: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(payload)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def _problem_line(spec: Spec) -> str:
