@@ -7,6 +7,7 @@ from __future__ import annotations
 import io
 import json
 import math
+import sys
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -37,12 +38,27 @@ class PipelineResult:
 
 
 def run(spec: Spec, realization: bool | None = None) -> PipelineResult:
-    """Run the whole job on a spec; raises the package's typed errors, writes nothing."""
-    size = check_size(spec.plant, spec.problem)
-    maps = synthesize(spec.plant, spec.problem)
-    compiled = compile_maps(maps, tol=spec.compile_tol)
-    analysis = analyze(compiled.graph, realization=realization)
-    health = numerical_health(compiled.graph)
+    """Run the whole job on a spec; raises the package's typed errors, writes nothing. On a terminal
+    (and unless the problem says quiet) a progress bar names the stage; synthesis adds its own
+    per-column bar."""
+    from tqdm.auto import tqdm
+
+    quiet = spec.problem.quiet or not sys.stderr.isatty()
+    with tqdm(total=5, desc="size check", unit="stage", disable=quiet, leave=False) as bar:
+        size = check_size(spec.plant, spec.problem)
+        bar.set_description("synthesis")
+        bar.update()
+        maps = synthesize(spec.plant, spec.problem)
+        bar.set_description("compile")
+        bar.update()
+        compiled = compile_maps(maps, tol=spec.compile_tol)
+        bar.set_description("analysis")
+        bar.update()
+        analysis = analyze(compiled.graph, realization=realization)
+        bar.set_description("health")
+        bar.update()
+        health = numerical_health(compiled.graph)
+        bar.update()
     report = _report(spec, maps, compiled, analysis, health)
     return PipelineResult(spec=spec, maps=maps, compiled=compiled, analysis=analysis, health=health,
                           size=size, report=report)
