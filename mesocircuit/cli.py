@@ -124,10 +124,26 @@ def _number_or_word(key: str, value):
 
 def _write_all(payloads: dict) -> None:
     """Write every output only after all of them were produced (no half-finished set of files)."""
-    from mesocircuit.graph.export_json import atomic_write
+    from mesocircuit.graph.export_json import atomic_write_all
 
-    for path, data in payloads.items():
-        atomic_write(path, data)
+    atomic_write_all(payloads)
+
+
+def _check_outputs(outputs: dict, labels: dict | None = None) -> None:
+    """Refuse unwritable or clashing output paths before any work, each named by its flag (or by
+    the spec key it came from, in `labels`)."""
+    import os
+
+    from mesocircuit.graph.export_json import check_output_path
+
+    seen = {}
+    for key, path in outputs.items():
+        flag = (labels or {}).get(key, f"--{key.replace('_', '-')}")
+        check_output_path(path, what=flag)
+        where = os.path.abspath(path)
+        if where in seen:
+            raise InputError(f"{seen[where]} and {flag} both write {path}; give each output its own file")
+        seen[where] = flag
 
 
 def _svg_bytes(dot) -> bytes:
@@ -222,13 +238,12 @@ def _cmd_compile(args) -> int:
 
     spec = _spec_from_args(args)
     outputs = dict(spec.outputs)
+    labels = {key: f"output.{key} in the spec" for key in outputs}
     for key in ("json", "dot", "svg", "maps", "graph_json"):
         if getattr(args, key):
             outputs[key] = Path(getattr(args, key))
-    for path in outputs.values():
-        folder = Path(path).parent
-        if str(folder) and not folder.is_dir():
-            raise InputError(f"cannot write {path}: folder {folder} does not exist; create it first")
+            labels.pop(key, None)
+    _check_outputs(outputs, labels)
     result = run(spec)
     payloads = {}
     if "json" in outputs:
@@ -262,6 +277,8 @@ def _cmd_check(args) -> int:
     from mesocircuit.analysis import analyze
     from mesocircuit.graph.export_json import read_graph_json
 
+    if args.json:
+        _check_outputs({"json": Path(args.json)})
     graph = read_graph_json(args.graph)
     report = analyze(graph, realization=False, check=False)
     data = report.to_dict()
