@@ -11,7 +11,7 @@ import numpy as np
 
 from mesocircuit.errors import InputError, MesocircuitError
 from mesocircuit.graph.export_json import atomic_write
-from mesocircuit.graph.ir import BlockKind, EdgeClass, Role, SignalGraph
+from mesocircuit.graph.ir import GAIN_LETTER, BlockKind, EdgeClass, Role, SignalGraph
 
 __all__ = ["to_dot", "render_svg", "write_dot", "EDGE_STYLE", "MAX_NETWORK_NODES"]
 
@@ -162,7 +162,7 @@ def _signal_symbol(graph: SignalGraph, feeder: int) -> str:
 
 
 def _gain_letter(role: Role) -> str:
-    return {Role.R_GAIN: "R", Role.M_GAIN: "M", Role.K_GAIN: "K"}.get(role, "G")
+    return GAIN_LETTER.get(role, "G")
 
 
 def _block_label(graph: SignalGraph, b: int, feeder: np.ndarray, state_node: np.ndarray) -> str:

@@ -24,7 +24,7 @@ import numpy as np
 
 from mesocircuit.errors import GraphError
 
-__all__ = ["BlockKind", "Role", "EdgeClass", "SignalGraph", "GraphBuilder", "FEEDTHROUGH"]
+__all__ = ["BlockKind", "Role", "EdgeClass", "SignalGraph", "GraphBuilder", "FEEDTHROUGH", "GAIN_LETTER"]
 
 
 class BlockKind(IntEnum):
@@ -160,7 +160,7 @@ class SignalGraph:
             label = {Role.DELTA: "dhat", Role.XHAT: "xhat", Role.U: f"u{self.index[b]} sum"}.get(role, f"sum{b}")
             return at + label
         if kind == BlockKind.GAIN:
-            mat = {Role.R_GAIN: "R", Role.M_GAIN: "M", Role.K_GAIN: "K"}.get(role, "G")
+            mat = GAIN_LETTER.get(role, "G")
             return f"{at}{mat}({self.k[b]})[{self.index[b]},{self.source[b]}]"
         if kind == BlockKind.DELAY:
             return f"{at}z^-1 line {self.source[b]} lag {self.lag[b]}"
