@@ -59,6 +59,9 @@ class EdgeClass(IntEnum):
     PLANT = 3
 
 
+# the matrix a gain block's value comes from, by its role
+GAIN_LETTER = {Role.R_GAIN: "R", Role.M_GAIN: "M", Role.K_GAIN: "K"}
+
 # blocks whose output at time t depends on their input at time t (LINK only when latency == 0)
 FEEDTHROUGH = frozenset({BlockKind.SENSOR, BlockKind.DIST_SENSOR, BlockKind.ACTUATOR, BlockKind.SUMMER,
                          BlockKind.GAIN})
