@@ -46,7 +46,7 @@ def main() -> None:
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
 
     g = compiled.graph
-    print(f"ring n={args.nodes}, SLS d=2 c=1 T={args.horizon}, solver {maps.solver}")
+    print(f"ring n={args.nodes}, SLS d=2 c=1 T={args.horizon}, solver {maps.solver} ({maps.backend})")
     print(f"size estimate: {estimate.describe()}")
     for name, secs in stages.items():
         print(f"  {name:<38}{secs:8.2f} s")

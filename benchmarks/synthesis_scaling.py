@@ -120,7 +120,7 @@ def main() -> None:
           f"this matches the large runs)")
     start = time.perf_counter()
     maps = synthesize(ring(hi), problem(n_jobs=-1, share_identical=False))
-    print(f"[n={hi}] every column solved, all cores ({maps.solver}) {time.perf_counter() - start:8.2f} s")
+    print(f"[n={hi}] every column solved, all cores ({maps.backend}) {time.perf_counter() - start:8.2f} s")
     print(f"(J/J_LQR is not shown for n >= {lo}: the dense DARE for the reference is O(n^3); synthesize "
           f"skips it automatically above 1100 states)")
 

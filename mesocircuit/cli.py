@@ -185,7 +185,7 @@ def format_report(result) -> str:
         f"{'FIR' if pr['fir'] else 'truncated'}",
         f"  cost       H2 {_fmt(r['cost']['h2'])}   LQR {_fmt(r['cost']['lqr'])}   "
         f"normalized {_fmt(r['cost']['normalized'])}",
-        f"  synthesis  {result.maps.solver} in {result.maps.solve_time:.2f} s; feasibility residual "
+        f"  synthesis  {result.maps.solver} ({result.maps.backend}) in {result.maps.solve_time:.2f} s; feasibility residual "
         f"{_fmt(syn['feasibility_residual'], '.1e')}"
         + ("" if syn["truncation_residual"] is None else f"; truncation residual |Delta| = "
                                                         f"{syn['truncation_residual']:.2e}"),

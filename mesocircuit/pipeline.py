@@ -88,7 +88,7 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
         "causal": bool(problem.causal) if problem.method == "mdesign" else None,
     }
     out["synthesis"] = {
-        "solver": maps.solver.split("[")[0].replace("-joblib", "").replace("-dask", ""),
+        "solver": maps.solver,
         "status": maps.status,
         "feasibility_residual": _num(float(np.max(maps.feasibility_residual, initial=0.0))),
         "truncation_residual": None if problem.fir or problem.method == "lqr" else _num(maps.residual_norm),

@@ -35,7 +35,8 @@ class ClosedLoopMaps:
     feasibility_residual: np.ndarray
     residual: sp.csr_array | None
     K: np.ndarray | None = None
-    solver: str = ""
+    solver: str = ""          # "columnwise", "cvxpy-clarabel" or "dare"
+    backend: str = "serial"   # where the columns ran: "serial", "joblib[k]" or "dask"
     status: str = "optimal"
     solve_time: float = 0.0
     notes: tuple = field(default=())

@@ -73,8 +73,10 @@ def synthesize(plant: Plant, problem: SynthesisProblem) -> ClosedLoopMaps:
     notes = []
     if problem.solver == "cvxpy":
         triplets, status, solver = _solve_monolithic(ctx, columns, plant, problem)
+        backend = "serial"
     else:
-        triplets, status, solver, note = _solve_columnwise(ctx, columns, plant, problem, wide_hops)
+        triplets, status, backend, note = _solve_columnwise(ctx, columns, plant, problem, wide_hops)
+        solver = "columnwise"
         notes.append(note)
     R, M = _assemble_maps(triplets, plant, problem.T)
     elapsed = time.perf_counter() - start
@@ -90,7 +92,8 @@ def synthesize(plant: Plant, problem: SynthesisProblem) -> ClosedLoopMaps:
     return ClosedLoopMaps(
         plant=plant, problem=problem, R=tuple(R), M=tuple(M), state_hops=state_hops, actuator_hops=act_hops,
         radius=radius, h2_cost=h2, lqr_cost=lqr, feasibility_residual=feas,
-        residual=None if problem.fir else delta, solver=solver, status=status, solve_time=elapsed,
+        residual=None if problem.fir else delta, solver=solver, backend=backend, status=status,
+        solve_time=elapsed,
         notes=tuple(notes),
     )
 
@@ -231,19 +234,19 @@ def _solve_columnwise(ctx, columns, plant, problem, wide_hops):
     try:
         with _progress(problem, reps.size, "synthesis") as bar:
             if problem.scheduler is not None:
-                mode = "columnwise-dask"
+                mode = "dask"
                 results = _run_dask(problem.scheduler, ctx, chunks, bar)
             elif workers > 1 and len(chunks) > 1:
                 from joblib import Parallel, delayed
 
-                mode = f"columnwise-joblib[{workers}]"
+                mode = f"joblib[{workers}]"
                 gen = Parallel(n_jobs=workers, backend="loky", return_as="generator")(
                     delayed(_solve_chunk)(ctx, c) for c in chunks)
                 for chunk, res in zip(chunks, gen):
                     results.append(res)
                     bar.update(chunk.size)
             else:
-                mode = "columnwise"
+                mode = "serial"
                 for chunk in chunks:
                     results.append(_solve_chunk(ctx, chunk))
                     bar.update(chunk.size)

@@ -13,7 +13,7 @@ def _max_difference(a, b) -> float:
 
 
 def _assert_same_optimum(columnwise, monolithic, tol=1e-6):
-    assert columnwise.solver.startswith("columnwise") and monolithic.solver == "cvxpy-clarabel"
+    assert columnwise.solver == "columnwise" and monolithic.solver == "cvxpy-clarabel"
     assert abs(columnwise.h2_cost - monolithic.h2_cost) <= tol * monolithic.h2_cost
     assert _max_difference(columnwise.R, monolithic.R) <= tol
     assert _max_difference(columnwise.M, monolithic.M) <= tol
@@ -71,9 +71,9 @@ def test_serial_joblib_and_dask_give_bitwise_identical_maps(dask_cluster, check_
     serial = check_maps(synthesize(plant, problem.replace(n_jobs=1)))
     pooled = check_maps(synthesize(plant, problem.replace(n_jobs=2)))
     clustered = check_maps(synthesize(plant, problem.replace(scheduler=dask_cluster.scheduler_address)))
-    assert serial.solver == "columnwise"
-    assert pooled.solver.startswith("columnwise-joblib")
-    assert clustered.solver == "columnwise-dask"
+    assert serial.backend == "serial"
+    assert pooled.backend == "joblib[2]"
+    assert clustered.backend == "dask"
     _assert_bitwise_equal(serial, pooled)
     _assert_bitwise_equal(serial, clustered)
 
