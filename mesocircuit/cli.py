@@ -351,6 +351,12 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("mesocircuit: interrupted; no output file was left half-written", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader went away (e.g. `| head`): stop quietly, as other command-line tools do
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
     except (InputError, InfeasibleError, SolverError, MesocircuitError) as exc:
         if getattr(args, "debug", False):
             raise
