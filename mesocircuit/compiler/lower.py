@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.errors import GraphError, InputError
+from mesocircuit.errors import GraphError, InputError, SizeError
 from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, Role, SignalGraph
 from mesocircuit.synthesis.maps import ClosedLoopMaps
 
@@ -87,7 +87,12 @@ class _Gains:
 
 
 def _check_maps(maps: ClosedLoopMaps) -> None:
+    from mesocircuit.compiler.size import MAX_HORIZON
+
     n, m = maps.n_states, maps.n_inputs
+    if maps.horizon > MAX_HORIZON:
+        raise SizeError(f"horizon T = {maps.horizon} is more than the {MAX_HORIZON:,} steps the graph IR can "
+                        f"index (lags are 16-bit integers); synthesize with a shorter horizon")
     if len(maps.R) != len(maps.M):
         raise InputError(f"R has {len(maps.R)} spectral elements but M has {len(maps.M)}; both need T+1")
     for k, (r, mm) in enumerate(zip(maps.R, maps.M)):

@@ -3,6 +3,7 @@ refused before synthesis starts (with the estimate and how to shrink it)."""
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass
 
@@ -19,6 +20,12 @@ __all__ = ["SizeEstimate", "estimate_size", "check_size", "available_memory"]
 _BLOCK_BYTES = 27
 _EDGE_BYTES = 22
 _WORKING_FACTOR = 8.0
+# the IR stores spectral indices and lags as int16 and block ids as int32
+MAX_HORIZON = int(np.iinfo(np.int16).max)
+MAX_BLOCKS = int(np.iinfo(np.int32).max)
+# column-wise synthesis holds, per worker, one column's dense KKT matrix, its H and C blocks and a
+# least-squares fallback copy: about this many (n_var + n_eq)^2 float64 matrices
+_KKT_COPIES = 4.0
 
 
 @dataclass(frozen=True)
@@ -26,11 +33,14 @@ class SizeEstimate:
     support_entries: int   # R and M entries the supports allow (upper bound on gains)
     blocks: int
     edges: int
-    bytes: int
+    bytes: int             # synthesis working memory + the graph's construction and analysis
+    synthesis_bytes: int = 0  # of which: the largest column's dense KKT system (per worker)
 
     def describe(self) -> str:
+        kkt = (f" (of which ~{self.synthesis_bytes / 2**30:.2f} GiB for the synthesis of one column)"
+               if self.synthesis_bytes >= 2**27 else "")
         return (f"~{self.support_entries:,} support entries -> ~{self.blocks:,} blocks and ~{self.edges:,} "
-                f"edges, ~{self.bytes / 2**30:.2f} GiB to synthesize, compile and analyse")
+                f"edges, ~{self.bytes / 2**30:.2f} GiB to synthesize, compile and analyse{kkt}")
 
 
 def available_memory() -> int:
@@ -53,20 +63,64 @@ def _neighbourhood_sizes(plant: Plant, radius: float) -> np.ndarray:
     return np.diff(table.indptr).astype(np.int64)
 
 
+def max_support_radius(problem: SynthesisProblem, n_nodes: int) -> float:
+    """The largest support radius over k = 0..T. The radius grows with k, so it is the one at T;
+    computed with Python numbers only (no array of T + 1 entries, no float of a huge integer).
+    A locality beyond the network (>= n_nodes hops) is capped there: it constrains nothing."""
+    T, a, c, d = problem.T, problem.act_delay, problem.comm_speed, problem.locality
+    if T <= a:
+        return 0.0
+    reach = math.inf if c is None else max(0.0, float(np.floor(c * (T - a) + 1e-9)))
+    if d is not None and d < reach:
+        reach = float(min(d, n_nodes))
+    return reach
+
+
+def _kkt_bytes(plant: Plant, problem: SynthesisProblem, reach: np.ndarray, dmax: float) -> int:
+    """Dense KKT memory of the largest column (SLS / M-Design, column-wise)."""
+    T = problem.T
+    n, m, nodes = plant.n_states, plant.n_inputs, plant.n_nodes
+    ball = float(reach.max(initial=0))
+    # the local rows: the ball plus what A and B reach from it, i.e. at most one more hop
+    wider = _neighbourhood_sizes(plant, dmax + 1 if np.isfinite(dmax) else dmax).max(initial=0)
+    ball_states = min(n, ball * n / nodes)
+    ball_acts = min(m, ball * m / nodes)
+    local = min(n, float(wider) * n / nodes)
+    n_var = T * ball_states + (T + 1) * ball_acts
+    n_eq = (T + 1) * local
+    return int(8 * _KKT_COPIES * (n_var + n_eq) ** 2)
+
+
+def _workers(plant: Plant, problem: SynthesisProblem) -> int:
+    from mesocircuit.synthesis.solve import AUTO_PARALLEL_COLUMNS
+
+    jobs = problem.n_jobs
+    if problem.scheduler is not None:
+        return 1  # the columns are solved on the Dask workers, not here
+    if jobs is None:
+        jobs = -1 if plant.n_states >= AUTO_PARALLEL_COLUMNS else 1
+    return max(1, os.cpu_count() or 1) if jobs == -1 else max(1, min(int(jobs), os.cpu_count() or 1))
+
+
 def estimate_size(plant: Plant, problem: SynthesisProblem) -> SizeEstimate:
     """Upper-bound estimate from the supports alone (before any solve)."""
     T = problem.T
     n, m, nodes = plant.n_states, plant.n_inputs, plant.n_nodes
+    if T > MAX_HORIZON:
+        # beyond what the IR can index; report the size without building anything of length T
+        entries = T * n * (n + m)  # Python integers: T may be far beyond float range
+        return SizeEstimate(entries, 2 * entries, 3 * entries, 64 * entries)
     per_state = n / nodes
     per_act = m / nodes
     if problem.method == "lqr":
+        # a gain per K entry, a link per (reader node, source state) pair (at most one per gain),
+        # sensors, actuators and their summers, the plant
         entries = m * n
-        blocks = entries + n + 2 * m + entries
-        edges = 2 * entries + 2 * n + 2 * m
+        blocks = entries + n + 2 * m + entries + 1
+        edges = 3 * entries + 2 * n + 2 * m + 1
         return SizeEstimate(int(entries), int(blocks), int(edges),
                             int(_WORKING_FACTOR * (blocks * _BLOCK_BYTES + edges * _EDGE_BYTES) + 16 * n * n))
-    radius = problem.radius(np.arange(T + 1))
-    dmax = float(radius.max())
+    dmax = max_support_radius(problem, nodes)
     reach = _neighbourhood_sizes(plant, dmax).astype(float)
     pairs = float(reach.sum())                          # (reader node, source node) pairs
     entries = pairs * T * per_state * (per_state + per_act)
@@ -74,12 +128,26 @@ def estimate_size(plant: Plant, problem: SynthesisProblem) -> SizeEstimate:
     blocks = entries + cells + 4 * n + 2 * m + pairs * per_state
     edges = 2 * entries + cells + 4 * n + 2 * m + 2 * pairs * per_state
     working = _WORKING_FACTOR * (blocks * _BLOCK_BYTES + edges * _EDGE_BYTES)
-    return SizeEstimate(int(entries), int(blocks), int(edges), int(working))
+    kkt = _kkt_bytes(plant, problem, reach, dmax) * (_workers(plant, problem) if problem.solver != "cvxpy" else 1)
+    return SizeEstimate(int(entries), int(blocks), int(edges), int(working + kkt), synthesis_bytes=int(kkt))
+
+
+def _short_int(value: int) -> str:
+    text = str(value)
+    return text if len(text) <= 15 else f"{text[0]}.{text[1:3]}e{len(text) - 1}"
 
 
 def check_size(plant: Plant, problem: SynthesisProblem, limit: int | None = None) -> SizeEstimate:
     """Raise SizeError when the estimate exceeds `limit` bytes (default: memory available now)."""
     est = estimate_size(plant, problem)
+    if problem.T > MAX_HORIZON:
+        raise SizeError(f"horizon T = {_short_int(problem.T)} is more than the {MAX_HORIZON:,} steps the compiled graph can "
+                        f"index (lags are stored as 16-bit integers); shorten the horizon: T = 20 to 50 is "
+                        f"typical, and the truncation residual tells whether a longer one is needed")
+    if est.blocks > MAX_BLOCKS or est.edges > MAX_BLOCKS:
+        raise SizeError(f"this problem is too large for the graph IR: {est.describe()}, more than the "
+                        f"{MAX_BLOCKS:,} blocks or edges it can number; set or lower the locality bound, "
+                        f"shorten the horizon (now T = {problem.T}), or split the network")
     limit = available_memory() if limit is None else int(limit)
     if est.bytes > limit:
         hints = []
