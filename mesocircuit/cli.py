@@ -364,6 +364,12 @@ def main(argv=None) -> int:
                 EXIT_INFEASIBLE if isinstance(exc, (InfeasibleError, SolverError)) else EXIT_OTHER)
         print(f"mesocircuit: error: {exc}", file=sys.stderr)
         return code
+    except Exception as exc:  # noqa: BLE001 - a bug or an unguarded limit: still one message, no traceback
+        if getattr(args, "debug", False):
+            raise
+        print(f"mesocircuit: internal error: {type(exc).__name__}: {exc}; this is a bug in mesocircuit, not in "
+              f"your input as far as it can tell; rerun with --debug for the traceback and report it", file=sys.stderr)
+        return EXIT_OTHER
 
 
 if __name__ == "__main__":  # pragma: no cover
