@@ -12,7 +12,7 @@ import time
 from mesocircuit.analysis import analyze
 from mesocircuit.analysis.health import numerical_health
 from mesocircuit.compiler import check_size, compile_maps
-from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
+from mesocircuit.synthesis import SynthesisProblem, from_graph, ring, synthesize
 
 
 def main() -> None:
@@ -20,10 +20,22 @@ def main() -> None:
     parser.add_argument("--nodes", type=int, default=10000)
     parser.add_argument("--jobs", type=int, default=-1)
     parser.add_argument("--horizon", type=int, default=20)
+    parser.add_argument("--random-weights", action="store_true",
+                        help="heterogeneous ring: coupling weights drawn at random, so no two columns share a "
+                             "local problem and every column is solved on its own")
     args = parser.parse_args()
     stages = {}
     t0 = time.perf_counter()
     plant = ring(args.nodes)
+    if args.random_weights:
+        import networkx as nx
+        import numpy as np
+
+        rng = np.random.default_rng(0)
+        graph = nx.cycle_graph(args.nodes)
+        for u, v in graph.edges:
+            graph[u][v]["weight"] = float(rng.uniform(0.4, 0.8))
+        plant = from_graph(graph, actuated="even", self_weight=0.6, name=f"random-ring{args.nodes}")
     problem = SynthesisProblem(method="sls", locality=2, comm_speed=1, horizon=args.horizon, n_jobs=args.jobs,
                                quiet=False)
     estimate = check_size(plant, problem)
@@ -46,7 +58,8 @@ def main() -> None:
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
 
     g = compiled.graph
-    print(f"ring n={args.nodes}, SLS d=2 c=1 T={args.horizon}, solver {maps.solver} ({maps.backend})")
+    print(f"{plant.name}: n={args.nodes}, SLS d=2 c=1 T={args.horizon}, solver {maps.solver} ({maps.backend}); "
+          f"{maps.notes[0]}")
     print(f"size estimate: {estimate.describe()}")
     for name, secs in stages.items():
         print(f"  {name:<38}{secs:8.2f} s")
