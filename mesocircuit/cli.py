@@ -12,6 +12,7 @@ from pathlib import Path
 from mesocircuit.errors import InfeasibleError, InputError, MesocircuitError, SolverError
 
 EXIT_OK, EXIT_OTHER, EXIT_INPUT, EXIT_INFEASIBLE, EXIT_CAUSALITY = 0, 1, 2, 3, 4
+EQUATIONS_ALL_LIMIT = 16  # --equations without --node prints every node up to this many
 
 DEFAULT_SPEC = Path(__file__).resolve().parent.parent / "examples" / "paper_ring.toml"
 
@@ -61,6 +62,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--dot", help="write the DOT source here")
     c.add_argument("--svg", help="render the graph to SVG here (needs Graphviz)")
     c.add_argument("--node", type=int, help="draw only this node's mesocircuit (0-based)")
+    c.add_argument("--equations", action="store_true",
+                   help="print the controller equations of --node (or of every node, up to 16 nodes)")
+    c.add_argument("--latex", action="store_true", help="with --equations: LaTeX instead of plain text")
     c.add_argument("--maps", help="write R (T+1,n,n) and M (T+1,m,n) to this .npz")
     c.add_argument("--graph-json", dest="graph_json", help="write the compiled graph IR as JSON here "
                                                            "(re-check it later with 'mesocircuit check')")
@@ -161,10 +165,7 @@ def _svg_bytes(dot) -> bytes:
 def _dot_for(result, node):
     from mesocircuit.graph.export_dot import to_dot
 
-    graph = result.compiled.graph
-    if node is not None and not 0 <= node < graph.n_nodes:
-        raise InputError(f"--node {node} is out of range: the plant has nodes 0..{graph.n_nodes - 1} (0-based)")
-    return to_dot(graph, node=node, edge_class=result.analysis.classification.edge_class)
+    return to_dot(result.compiled.graph, node=node, edge_class=result.analysis.classification.edge_class)
 
 
 # ------------------------------------------------------------------ printing
@@ -244,6 +245,12 @@ def _cmd_compile(args) -> int:
             outputs[key] = Path(getattr(args, key))
             labels.pop(key, None)
     _check_outputs(outputs, labels)
+    if args.node is not None and not 0 <= args.node < spec.plant.n_nodes:
+        raise InputError(f"--node {args.node} is out of range: the plant has nodes 0..{spec.plant.n_nodes - 1} "
+                         f"(0-based)")
+    if args.equations and args.node is None and spec.plant.n_nodes > EQUATIONS_ALL_LIMIT:
+        raise InputError(f"--equations for all {spec.plant.n_nodes} nodes would flood the terminal; "
+                         f"pick one with --node I")
     result = run(spec)
     payloads = {}
     if "json" in outputs:
@@ -264,6 +271,15 @@ def _cmd_compile(args) -> int:
     print(format_report(result))
     for path in payloads:
         print(f"  wrote      {path}")
+    if args.equations:
+        from mesocircuit.analysis import controller_equations
+
+        graph = result.compiled.graph
+        nodes = [args.node] if args.node is not None else range(graph.n_nodes)
+        for node in nodes:
+            eq = controller_equations(graph, node)
+            print()
+            print(eq.latex if args.latex else eq.text)
     return EXIT_OK if result.report["causality"]["ok"] else EXIT_CAUSALITY
 
 

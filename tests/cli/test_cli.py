@@ -149,3 +149,13 @@ def test_same_spec_gives_byte_identical_json_and_dot(paper_run, tmp_path):
 def test_missing_output_folder_is_refused_before_any_work(tmp_path):
     proc = mesocircuit("compile", SPEC, "--json", tmp_path / "nope" / "r.json")
     assert proc.returncode == 2 and "does not exist" in proc.stderr
+
+
+def test_equations_of_one_node_are_printed_with_the_solved_gains():
+    proc = mesocircuit("compile", SPEC, "--node", 2, "--equations")
+    assert proc.returncode == 0, proc.stderr
+    lines = {line.split(" = ")[0]: line for line in proc.stdout.splitlines() if " = " in line and "(t)" in line}
+    assert lines["dhat_2(t)"] == "dhat_2(t) = x_2(t) - xhat_2(t)"
+    # node 2 is actuated (actuator 1) and reads its neighbours' estimates in the same step (latency 0)
+    assert "dhat_1(t)" in lines["u_1(t)"] and "dhat_3(t)" in lines["u_1(t)"]
+    assert "dhat_2(t-1)" in lines["xhat_2(t)"] and "dhat_2(t)" not in lines["xhat_2(t)"]
