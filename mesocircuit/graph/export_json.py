@@ -225,6 +225,7 @@ def graph_from_json(d) -> SignalGraph:
     blocks = _read_columns(d, "blocks", _BLOCK_COLUMNS, _BLOCK_DTYPES, decoders)
     edges = _read_columns(d, "edges", _EDGE_COLUMNS, _EDGE_DTYPES, decoders)
     meta = _meta_from_json(_require_mapping(d, "meta", ""))
+    _check_consistency(blocks, meta)
     builder = GraphBuilder(meta=meta)
     builder.add_blocks(**blocks)
     builder.connect_many(**edges)
@@ -350,6 +351,59 @@ def _meta_from_json(meta: Mapping) -> dict:
         else:
             out[key] = val
     return out
+
+
+_COUNT_META = ("n_states", "n_inputs", "n_nodes", "horizon")
+_METHODS = ("sls", "mdesign", "lqr")
+
+
+def _check_consistency(blocks: dict, meta: dict) -> None:
+    """Cross-checks a hand-edited file can break and the IR cannot see on its own: the counts in
+    meta, the node maps and plant matrices against them, and every block's node, source and index
+    against the counts (so that no pass later indexes outside the plant)."""
+    for key in _COUNT_META:
+        val = meta.get(key)
+        if val is not None and (isinstance(val, bool) or not isinstance(val, int) or not 0 <= val < 2**31):
+            raise InputError(f"key 'meta.{key}' must be a whole number in 0..{2**31 - 1}, got {val!r}")
+    method = meta.get("method")
+    if method is not None and method not in _METHODS:
+        raise InputError(f"key 'meta.method' is {method!r}; it must be one of {', '.join(_METHODS)}")
+    n, m, nodes = meta.get("n_states"), meta.get("n_inputs"), meta.get("n_nodes")
+    for key, length in (("state_node", n), ("actuator_node", m)):
+        arr = meta.get(key)
+        if arr is None:
+            continue
+        if length is not None and arr.size != length:
+            raise InputError(f"key 'meta.{key}' has {arr.size} entries, but 'meta.{'n_states' if key == 'state_node' else 'n_inputs'}' "
+                             f"is {length}")
+        if nodes is not None and arr.size and (arr.min() < 0 or arr.max() >= nodes):
+            raise InputError(f"key 'meta.{key}' names a node outside 0..{nodes - 1} ('meta.n_nodes' is {nodes})")
+    for key, shape in (("A", (n, n)), ("B", (n, m))):
+        mat = meta.get(key)
+        if mat is not None and None not in shape and tuple(mat.shape) != shape:
+            raise InputError(f"key 'meta.{key}' has shape {list(mat.shape)}, but n_states / n_inputs say {list(shape)}")
+    kind, node, role = blocks["kind"], blocks["node"].astype(np.int64), blocks["role"]
+    plant = kind == BlockKind.PLANT
+    if nodes is not None:
+        bad = (~plant & ((node < 0) | (node >= nodes))) | (plant & (node != -1))
+        if np.any(bad):
+            b = int(np.flatnonzero(bad)[0])
+            raise InputError(f"key 'blocks.node' puts block {b} at node {node[b]}, outside 0..{nodes - 1} "
+                             f"('meta.n_nodes' is {nodes}; the plant block sits at node -1)")
+    if n is not None:
+        source = blocks["source"].astype(np.int64)
+        if source.size and (source.min() < -1 or source.max() >= n):
+            b = int(np.flatnonzero((source < -1) | (source >= n))[0])
+            raise InputError(f"key 'blocks.source' gives block {b} source state {source[b]}, outside "
+                             f"-1..{n - 1} ('meta.n_states' is {n})")
+    if n is not None and m is not None:
+        index = blocks["index"].astype(np.int64)
+        on_inputs = (kind == BlockKind.ACTUATOR) | np.isin(role, [Role.U, Role.M_GAIN, Role.K_GAIN])
+        limit = np.where(on_inputs, m, n)
+        bad = (index < -1) | (index >= limit)
+        if np.any(bad):
+            b = int(np.flatnonzero(bad)[0])
+            raise InputError(f"key 'blocks.index' gives block {b} index {index[b]}, outside 0..{limit[b] - 1}")
 
 
 def _matrix_from_json(val, where: str) -> sp.csr_array:
