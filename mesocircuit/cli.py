@@ -19,8 +19,8 @@ DEFAULT_SPEC = Path(__file__).resolve().parent.parent / "examples" / "paper_ring
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # argparse's own exit code for bad flags is already 2
-        self.print_usage(sys.stderr)
-        self.exit(EXIT_INPUT, f"mesocircuit: error: {message}\n")
+        # one line, like every other error (the full usage block is 15 lines; --help shows it)
+        self.exit(EXIT_INPUT, f"mesocircuit: error: {message}; see '{self.prog} --help'\n")
 
 
 def _add_problem_flags(p: argparse.ArgumentParser) -> None:
@@ -360,7 +360,10 @@ def _cmd_demo(args) -> int:
 
 def main(argv=None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse: a bad flag (2) or --help (0); an exit code like every other path
+        return exc.code if isinstance(exc.code, int) else (EXIT_OK if exc.code is None else EXIT_INPUT)
     commands = {"compile": _cmd_compile, "check": _cmd_check, "figures": _cmd_figures, "demo": _cmd_demo}
     try:
         return commands[args.command](args)
