@@ -239,13 +239,16 @@ def _build_plant(table: dict, ctx: _Context) -> Plant:
             cols = get("cols", rows)
             _integer(ctx, "plant", "cols", cols)
             if rows > 0 and cols > 0:
-                _size_guard(ctx, "rows" if "cols" not in table else "cols", rows * cols,
+                # blame the larger dimension: that is the one to shrink
+                _size_guard(ctx, "cols" if "cols" in table and cols > rows else "rows", rows * cols,
                             f"rows x cols = {rows} x {cols} = {rows * cols}")
             return grid(rows, cols, spectral_radius=radius, actuated=actuated)
         graph = _edge_graph(table, ctx)
         kwargs = {}
         if "self_weight" in table:
             _number(ctx, "plant", "self_weight", table["self_weight"])
+            if not math.isfinite(table["self_weight"]):
+                raise ctx.error("plant", "self_weight", f"self_weight must be finite, got {table['self_weight']}")
             kwargs["self_weight"] = float(table["self_weight"])
         return from_graph(graph, actuated=actuated, spectral_radius=radius, **kwargs)
     except SpecError:
@@ -290,11 +293,15 @@ def _edge_graph(table: dict, ctx: _Context) -> nx.Graph:
         for end in edge[:2]:
             if isinstance(end, bool) or not isinstance(end, (int, np.integer)) or end < 0:
                 raise ctx.error("plant", "edges", f"{where}: node indices must be integers >= 0, got {_show(end)}")
+            if end >= MAX_NODES:
+                raise ctx.error("plant", "edges", f"{where}: node {_show(end)} is beyond the {MAX_NODES:,} nodes a "
+                                                  f"spec may ask for")
             if n_nodes is not None and end >= n_nodes:
                 raise ctx.error("plant", "edges", f"{where}: node {end} is out of range; nodes = {n_nodes} "
                                                   f"means nodes 0..{n_nodes - 1}")
         weight = edge[2] if len(edge) == 3 else 1.0
-        if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not math.isfinite(weight):
+        if (isinstance(weight, bool) or not isinstance(weight, (int, float))
+                or (isinstance(weight, int) and abs(weight) >= _INT_LIMIT) or not math.isfinite(weight)):
             raise ctx.error("plant", "edges", f"{where}: the weight must be a finite number, got {_show(weight)}")
         graph.add_edge(int(edge[0]), int(edge[1]), weight=float(weight))
         if graph.number_of_nodes() > MAX_NODES:
@@ -427,15 +434,27 @@ def _compile_tol(table: dict, ctx: _Context) -> float:
 
 # ---------------------------------------------------------------- small checks
 
+# TOML integers are 64-bit; tomllib still hands over larger ones, which overflow any float conversion
+_INT_LIMIT = 2**63
+
+
 def _integer(ctx: _Context, table: str, key: str, value) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         hint = f"; write {int(value)}" if isinstance(value, float) and value.is_integer() else ""
         raise ctx.error(table, key, f"{key} must be an integer, got {_show(value)}{hint}")
+    _within_64_bits(ctx, table, key, value)
+
+
+def _within_64_bits(ctx: _Context, table: str, key: str, value) -> None:
+    if isinstance(value, (int, np.integer)) and not -_INT_LIMIT <= int(value) < _INT_LIMIT:
+        raise ctx.error(table, key, f"{key} = {_show(value)} is beyond the 64-bit integers TOML allows; "
+                                    f"use a sensible size")
 
 
 def _number(ctx: _Context, table: str, key: str, value) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ctx.error(table, key, f"{key} must be a number, got {_show(value)}")
+    _within_64_bits(ctx, table, key, value)
 
 
 def _actuated_type(ctx: _Context, value) -> None:

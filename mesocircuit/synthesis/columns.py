@@ -212,7 +212,9 @@ def solve_column_kkt(col: LocalColumn, tol: float = 1e-9) -> np.ndarray:
         sol = sla.lstsq(K, rhs, cond=1e-13, check_finite=False)[0]
         z = sol[:n]
         residual = _violation(col, z)
-        if not np.all(np.isfinite(z)) or residual > 1e3 * tol * scale:
+        # accept no more violation than the maps are promised to have (1e-8): a mode that decays
+        # below a looser bound would otherwise pass an infeasible FIR problem off as solved
+        if not np.all(np.isfinite(z)) or residual > 10 * tol * scale:
             raise ColumnInfeasible(col.column, residual)
     return z
 

@@ -47,6 +47,11 @@ def _as_matrix(name: str, value, shape=None) -> sp.csr_array:
     return mat
 
 
+def _short(value) -> str:
+    text = str(value)
+    return text if len(text) <= 24 else text[:10] + "..." + text[-6:]
+
+
 def parse_actuated(actuated, n_nodes: int) -> np.ndarray:
     """The actuated node set from a list of node indices or one of 'all', 'even', 'odd'."""
     if isinstance(actuated, str):
@@ -62,16 +67,17 @@ def parse_actuated(actuated, n_nodes: int) -> np.ndarray:
         except ValueError:
             raise InputError(f"actuated set '{actuated}' is not understood; use 'all', 'even', 'odd' "
                              f"or a list of 0-based node indices such as '0,2,4'") from None
-    nodes = np.asarray(list(actuated), dtype=float)
-    if nodes.size == 0:
+    values = list(actuated)
+    if not values:
         raise InputError("the actuated set is empty; give at least one actuated node")
-    if not np.all(np.isfinite(nodes)) or np.any(nodes != np.round(nodes)):
-        raise InputError(f"actuated nodes must be integer node indices, got {list(actuated)}")
-    nodes = nodes.astype(np.int64)
-    bad = nodes[(nodes < 0) | (nodes >= n_nodes)]
-    if bad.size:
-        raise InputError(f"actuated node {int(bad[0])} is out of range: the plant has nodes 0..{n_nodes - 1} "
-                         f"(indices are 0-based)")
+    for v in values:  # checked as Python integers: no float conversion that a huge index could overflow
+        integral = isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+        if not integral and not (isinstance(v, (float, np.floating)) and float(v).is_integer()):
+            raise InputError(f"actuated nodes must be integer node indices, got {values[:8]}")
+        if not 0 <= int(v) < n_nodes:
+            raise InputError(f"actuated node {_short(v)} is out of range: the plant has nodes 0..{n_nodes - 1} "
+                             f"(indices are 0-based)")
+    nodes = np.asarray([int(v) for v in values], dtype=np.int64)
     if np.unique(nodes).size != nodes.size:
         raise InputError(f"actuated set {nodes.tolist()} lists a node twice; give each node once")
     return nodes
@@ -297,6 +303,8 @@ def from_graph(graph: nx.Graph, actuated="all", weight: str = "weight", self_wei
         cols += [j, i]
         vals += [w, w]
     if self_weight is not None:
+        if not np.isfinite(self_weight):
+            raise InputError(f"self_weight must be finite, got {self_weight}")
         loops = {i for i, j in zip(rows, cols) if i == j}
         for i in range(n):
             if i not in loops:
