@@ -184,7 +184,8 @@ class _Lines:
     max_lag: np.ndarray
     link: np.ndarray         # link block id (-1 when the source lives at the reader)
     cell_base: np.ndarray    # id of the cell holding lag latency + 1
-    link_intent: np.ndarray  # class of the edges into and out of each pair's link
+    link_intent: np.ndarray  # class of the edge into each pair's link
+    link_ifp: np.ndarray     # the link carries internal feedback: every edge out of it is communicative
 
     def tap(self, pair: np.ndarray, lag: np.ndarray, origin: np.ndarray) -> np.ndarray:
         """Block whose output is the source signal at `lag` for each (pair, lag)."""
@@ -222,7 +223,12 @@ def _add_lines(b: GraphBuilder, maps: ClosedLoopMaps, reader, source, lag, origi
             f"node {pair_reader[q]} reads state {pair_source[q]}'s signal at lag {min_lag[q]}, but the link "
             f"from node {src_node[q]} ({hops[q]} hops) delivers it only after {latency[q]} step(s); the maps "
             f"violate the communication-delay support; re-synthesize with the same comm_speed/act_delay")
-    comm = np.where(ifp_source[pair_source], EdgeClass.COMMUNICATIVE_IFP, EdgeClass.FORWARD).astype(np.int8)
+    # a link whose signal has no x-hat behind it carries sensed information: it is on a forward path
+    # when some M gain reads the line, otherwise only on the reader's predictive path (R gains)
+    link_ifp = ifp_source[pair_source]
+    on_forward = np.ones(pairs.size, dtype=bool) if forward_lag is None else forward_lag >= 0
+    comm = np.where(link_ifp, EdgeClass.COMMUNICATIVE_IFP,
+                    np.where(on_forward, EdgeClass.FORWARD, EdgeClass.PREDICTIVE_IFP)).astype(np.int8)
     # links
     link = np.full(pairs.size, -1, dtype=np.int64)
     cq = np.flatnonzero(cross)
@@ -240,7 +246,7 @@ def _add_lines(b: GraphBuilder, maps: ClosedLoopMaps, reader, source, lag, origi
     cell_base = np.zeros(pairs.size, dtype=np.int64)
     if total:
         cell_base[count > 0] = cells[starts[count > 0]]
-    lines = _Lines(pair_reader, pair_source, latency, max_lag, link, cell_base, comm)
+    lines = _Lines(pair_reader, pair_source, latency, max_lag, link, cell_base, comm, link_ifp)
     # chain: the tap at lag l-1 feeds the cell holding lag l
     prev = lines.tap(cell_pair, cell_lag - 1, origin)
     from_link = (cell_lag - 1 == latency[cell_pair]) & (link[cell_pair] >= 0)
@@ -249,7 +255,7 @@ def _add_lines(b: GraphBuilder, maps: ClosedLoopMaps, reader, source, lag, origi
     else:
         feeds_forward = forward_lag[cell_pair] >= cell_lag
         chain_intent = np.where(feeds_forward, EdgeClass.FORWARD, EdgeClass.PREDICTIVE_IFP)
-    chain_intent = np.where(from_link, comm[cell_pair], chain_intent)
+    chain_intent = np.where(from_link & link_ifp[cell_pair], EdgeClass.COMMUNICATIVE_IFP, chain_intent)
     b.connect_many(prev, cells, intent=chain_intent)
     return lines, pair_of_read
 
@@ -264,7 +270,8 @@ def _add_gain_blocks(b, maps, gains: _Gains, lines: _Lines, pair_of_read, lag, o
                        index=gains.row, source=gains.col, k=gains.k, lag=lag)
     taps = lines.tap(pair_of_read, lag, origin)
     via_link = (lag == lines.latency[pair_of_read]) & (lines.link[pair_of_read] >= 0)
-    b.connect_many(taps, ids, intent=np.where(via_link, lines.link_intent[pair_of_read], tap_intent))
+    b.connect_many(taps, ids, intent=np.where(via_link & lines.link_ifp[pair_of_read], EdgeClass.COMMUNICATIVE_IFP,
+                                              tap_intent))
     b.connect_many(ids, dest_of_row[gains.row], intent=out_intent)
     return ids
 
@@ -277,7 +284,14 @@ def _lower_sls(b: GraphBuilder, maps: ClosedLoopMaps, gains: _Gains, plant_block
     pid, sensors = _add_plant_and_sensors(b, maps, BlockKind.SENSOR, plant_block)
     delta = b.add_blocks(np.full(n, BlockKind.SUMMER), plant.state_node, role=Role.DELTA,
                          index=np.arange(n), source=np.arange(n))
-    b.connect_many(sensors, delta, sign=1, intent=EdgeClass.FORWARD)
+    # x_j -> delta-hat_j is on a forward path when some M gain reads delta-hat_j; when only R gains do,
+    # x_j reaches the actuators only through other nodes' x-hat: it is then part of the predictive IFP
+    read_by_m = np.zeros(n, dtype=bool)
+    read_by_m[gains.col[gains.matrix == 1]] = True
+    read_by_r = np.zeros(n, dtype=bool)
+    read_by_r[gains.col[gains.matrix == 0]] = True
+    sensed = np.where(read_by_r & ~read_by_m, EdgeClass.PREDICTIVE_IFP, EdgeClass.FORWARD).astype(np.int8)
+    b.connect_many(sensors, delta, sign=1, intent=sensed)
     r_rows = np.unique(gains.row[gains.matrix == 0])
     xhat = b.add_blocks(np.full(r_rows.size, BlockKind.SUMMER), plant.state_node[r_rows], role=Role.XHAT,
                         index=r_rows)
