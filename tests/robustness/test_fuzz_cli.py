@@ -156,8 +156,8 @@ def test_malformed_flag_over_a_spec_file(name, tmp_path, out, capsys):
     assert_bad_input(code, err, names, out)
 
 
-# values beyond what the synthesis layer converts safely: the CLI still answers in one line, but
-# with exit 1 ("internal error") instead of naming the bad key with exit 2 (reported upstream)
+# integers beyond 64 bits: refused naming the key, except where noted (then the CLI still answers in one
+# line, but with exit 1, "internal error")
 BEYOND_64_BITS = {
     "act_delay": (SMALL + "act_delay = %d\n" % 10**400, "synthesis/problem.py support_radius: float(k - a)"),
     "locality": (SMALL.replace("locality = 2", "locality = %d" % 10**400), "problem.py support_radius: float(d)"),
@@ -166,8 +166,9 @@ BEYOND_64_BITS = {
 }
 
 
-@pytest.mark.parametrize("key", sorted(BEYOND_64_BITS))
-@pytest.mark.xfail(strict=True, reason="integers beyond 64 bits reach float() in spec/synthesis: OverflowError")
+@pytest.mark.parametrize("key", [pytest.param(key, marks=pytest.mark.xfail(
+    strict=True, reason="spec.py passes a beyond-64-bit locality on; problem.py support_radius float(d): "
+                        "OverflowError")) if key == "locality" else key for key in sorted(BEYOND_64_BITS)])
 def test_integers_beyond_64_bits_exit_2(key, tmp_path, out, capsys):
     text, _ = BEYOND_64_BITS[key]
     code, _, err = run_cli(capsys, ["compile", _spec(tmp_path, text), "--quiet", *_outputs(out)])
@@ -183,7 +184,6 @@ def test_integers_beyond_64_bits_still_give_one_line_and_no_files(key, tmp_path,
     assert _files(out) == []
 
 
-@pytest.mark.xfail(strict=True, reason="synthesis/plant.py parse_actuated: float() of a beyond-64-bit index")
 def test_huge_actuated_flag_exits_2(out, capsys):
     code, _, err = run_cli(capsys, ["compile", "--actuated", str(10**400), "--quiet", *_outputs(out)])
     assert_bad_input(code, err, ["actuated"], out)
@@ -290,3 +290,66 @@ def test_subprocess_internal_error_is_one_line(tmp_path, out):
     assert proc.returncode in (1, 2) and "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
     assert _files(out) == []
+
+
+# ------------------------------------------------------------------ random flag combinations
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_FLAG_VALUES = {
+    "--plant": ["ring", "chain", "grid", "graph", "x"],
+    "--nodes": ["0", "2", "3", "8", "x", "-1", "1e3", str(10**9)],
+    "--rows": ["0", "2", "3", "x"],
+    "--cols": ["1", "3", "-2"],
+    "--spectral-radius": ["0", "0.5", "1.8", "nan", "inf", "-1", "x"],
+    "--actuated": ["all", "even", "odd", "0", "0,2", "99", "x", "", "1,1", "-1"],
+    "--method": ["sls", "mdesign", "lqr", "pid"],
+    "--locality": ["0", "1", "2", "none", "-1", "1.5", "x", "nan"],
+    "--comm-speed": ["0", "0.5", "1", "2", "inf", "-1", "x", "nan"],
+    "--act-delay": ["0", "1", "-1", "x"],
+    "--horizon": ["-3", "0", "1", "3", "6", "x", str(10**9)],
+    "--input-weight": ["1e-6", "1", "0", "-1", "nan"],
+    "--state-weight": ["1", "0", "-1", "inf"],
+    "--tol": ["0", "1e-10", "0.5", "1", "-1", "nan"],
+    "--jobs": ["1", "0", "x"],
+    "--solver": ["auto", "columnwise", "magic"],
+}
+_SWITCHES = ["--fir", "--no-fir", "--causal", "--no-causal"]
+
+
+@st.composite
+def flag_lists(draw):
+    flags = []
+    for flag in draw(st.lists(st.sampled_from(sorted(_FLAG_VALUES)), unique=True, max_size=6)):
+        flags += [flag, draw(st.sampled_from(_FLAG_VALUES[flag]))]
+    flags += draw(st.lists(st.sampled_from(_SWITCHES), unique=True, max_size=2))
+    return flags
+
+
+@settings(max_examples=80, database=None, derandomize=True, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(flags=flag_lists())
+def test_random_flag_combinations(flags, tmp_path_factory, capsys):
+    folder = tmp_path_factory.mktemp("flags")
+    # small defaults keep every accepted combination quick; the drawn flags come after and win
+    argv = ["compile", "--quiet", "--nodes", "6", "--horizon", "4", "--locality", "1", *flags, *_outputs(folder)]
+    code, stdout, err = run_cli(capsys, argv)
+    assert "Traceback" not in err
+    assert code in (0, 2, 3, 4), (code, err)
+    if code == 0:
+        assert set(_files(folder)) == {"r.json", "r.dot", "m.npz", "g.json"}
+    elif code in (2, 3):
+        assert _files(folder) == [], (flags, _files(folder))
+        assert err.startswith("mesocircuit: error:"), err
+
+
+@pytest.mark.parametrize("radius", ["0", "0.5"])
+@pytest.mark.xfail(strict=True, reason="synthesis/maps.py normalized_cost = h2 / J_LQR with J_LQR = 0 (Q = 0, stable "
+                                       "plant): ZeroDivisionError at radius 0 (exit 1), -7.7e11 at radius 0.5")
+def test_zero_state_weight_reports_no_normalized_cost(radius, out, capsys):
+    code, _, err = run_cli(capsys, ["compile", "--quiet", "--nodes", "6", "--horizon", "4", "--locality", "2",
+                                    "--state-weight", "0", "--spectral-radius", radius, "--json", out / "r.json"])
+    assert code == 0, err
+    normalized = json.loads((out / "r.json").read_text())["cost"]["normalized"]
+    assert normalized is None or normalized >= 0

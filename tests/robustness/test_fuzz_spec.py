@@ -85,18 +85,6 @@ BAD_VALUES = ['"text"', '""', "-1", "0", "1.5", "-2.5", "nan", "inf", "-inf", "t
               '["a"]', "{a = 1}", "1979-05-27", "07:32:00", "1979-05-27T07:32:00Z", "1000000000", "-1000000000",
               "9223372036854775807", "-9223372036854775808", "1e308", "-1e308", "5e-324"]
 
-# (reference, key, value) -> what goes wrong today; each has a strict xfail test below and is left
-# out of the sweep so that the sweep keeps checking everything else
-KNOWN_SPEC_BUGS = {
-    ("graph", "self_weight", "nan"): "a non-finite self_weight reaches numpy's eigvals (LinAlgError) when "
-                                     "spectral_radius is given",
-    ("graph", "self_weight", "inf"): "same: LinAlgError",
-    ("graph", "self_weight", "-inf"): "same: LinAlgError",
-    ("grid", "rows", "1000000000"): "a huge rows is blamed on plant.cols when cols is given",
-    ("grid", "rows", "9223372036854775807"): "a huge rows is blamed on plant.cols when cols is given",
-}
-
-
 def _keys(text: str):
     """(table, key, 1-based line) of every `key = value` line."""
     table = None
@@ -183,8 +171,6 @@ _SWEEP = [(name, table, key, line) for name, text in REFERENCES.items() for tabl
 def test_a_wrong_value_for_every_key_is_blamed_on_that_key(name, table, key, line):
     misblamed = []
     for value in BAD_VALUES:
-        if (name, key, value) in KNOWN_SPEC_BUGS:
-            continue
         result = parse_or_spec_error(_substitute(REFERENCES[name], line, key, value))
         if isinstance(result, SpecError) and not _blames(result, table, key, line):
             # an empty edge list leaves isolated nodes: that is a legal plant, and the conflict is then
@@ -195,13 +181,11 @@ def test_a_wrong_value_for_every_key_is_blamed_on_that_key(name, table, key, lin
     assert not misblamed, "\n".join(misblamed)
 
 
-@pytest.mark.parametrize("name,key,value", sorted(KNOWN_SPEC_BUGS))
-@pytest.mark.xfail(strict=True, reason="spec.py / plant.py: see KNOWN_SPEC_BUGS (reported to the spec owner)")
-def test_known_spec_bugs(name, key, value):
-    text = REFERENCES[name]
-    table, _, line = next(t for t in _keys(text) if t[1] == key)
-    result = parse_or_spec_error(_substitute(text, line, key, value))
-    assert isinstance(result, Spec) or _blames(result, table, key, line)
+def test_non_finite_self_weight_is_refused_before_any_eigenvalue():
+    # regression: reached numpy's eigvals (LinAlgError) when spectral_radius was given
+    for value in ("nan", "inf", "-inf"):
+        result = parse_or_spec_error(GRAPH.replace("self_weight = 0.3", f"self_weight = {value}"))
+        assert isinstance(result, SpecError) and result.key == "plant.self_weight"
 
 
 # integers beyond TOML's 64-bit range (tomllib reads them as Python ints) for every numeric key
@@ -209,7 +193,8 @@ _HUGE = 10**400
 _NUMERIC = [(n, t, k, line) for n, t, k, line in _SWEEP
             if k in ("nodes", "rows", "cols", "spectral_radius", "self_weight", "horizon", "locality", "comm_speed",
                      "act_delay", "state_weight", "input_weight", "n_jobs", "tol")]
-_HUGE_OVERFLOWS = {"spectral_radius", "self_weight", "comm_speed", "state_weight", "input_weight", "tol"}
+# still converted with float() / math.isinf() in [synthesis] (reported to the spec owner)
+_HUGE_OVERFLOWS = {"comm_speed", "state_weight", "input_weight"}
 
 
 def _huge_case(case):
@@ -217,9 +202,6 @@ def _huge_case(case):
     if key in _HUGE_OVERFLOWS:
         return pytest.param(*case, marks=pytest.mark.xfail(
             strict=True, reason="spec.py converts the value with float() / math.isinf(): OverflowError, not SpecError"))
-    if (name, key) == ("grid", "rows"):
-        return pytest.param(*case, marks=pytest.mark.xfail(
-            strict=True, reason="spec.py: a huge rows is blamed on plant.cols when cols is given"))
     return case
 
 
@@ -230,9 +212,8 @@ def test_integers_beyond_64_bits(name, table, key, line):
     assert isinstance(result, Spec) or _blames(result, table, key, line)
 
 
-@pytest.mark.xfail(strict=True, reason="synthesis/plant.py: parse_actuated converts a beyond-64-bit index "
-                                       "to float (OverflowError)")
 def test_huge_actuated_index():
+    # regression: parse_actuated converted the index to float (OverflowError)
     result = parse_or_spec_error('[plant]\nkind = "ring"\nactuated = [%d]\n' % _HUGE)
     assert isinstance(result, SpecError) and result.key == "plant.actuated"
 
@@ -292,11 +273,10 @@ except BaseException as exc:
 """
 
 
-@pytest.mark.xfail(strict=True, reason="spec.py: an edge to node 10^9 without `nodes` builds set(range(10^9 + 1)) "
-                                       "to look for isolated nodes (MemoryError, or all RAM); it should be "
-                                       "refused against MAX_NODES like `nodes` is")
 def test_edge_to_a_huge_node_index_is_refused():
-    # run under a 2 GiB address-space cap so that the bug cannot take the machine's memory
+    # regression: without `nodes`, an edge to node 10^9 built set(range(10^9 + 1)) to look for isolated
+    # nodes (MemoryError, or all RAM); run under a 2 GiB address-space cap so that a relapse cannot take
+    # the machine's memory
     proc = subprocess.run([sys.executable, "-c", _MEMORY_CAPPED], input='[plant]\nkind = "graph"\n'
                           'edges = [[0, 1000000000]]\n', capture_output=True, text=True, timeout=120)
     assert proc.stdout.split() == ["SpecError", "plant.edges"], proc.stdout + proc.stderr
@@ -348,8 +328,6 @@ def documents(draw):
             value = draw(_values)
             if key == "kind" and draw(st.integers(0, 3)):
                 value = draw(st.sampled_from(["ring", "chain", "grid", "graph"]))
-            if key == "self_weight" and isinstance(value, float) and not math.isfinite(value):
-                value = 0.5  # known LinAlgError, see KNOWN_SPEC_BUGS
             entries[key] = value
         tables[table] = entries
     return tables

@@ -16,7 +16,7 @@ from hypothesis import HealthCheck, event, given, note, settings
 from hypothesis import strategies as st
 from hypothesis.errors import InvalidArgument
 
-from mesocircuit.analysis import check_causality, check_realization, count_pathways
+from mesocircuit.analysis import check_causality, check_realization, classify_edges, count_pathways
 from mesocircuit.compiler import DEFAULT_TOL, compile_maps
 from mesocircuit.errors import InfeasibleError, InputError, SolverError
 from mesocircuit.synthesis import SynthesisProblem, chain, from_graph, grid, ring, synthesize
@@ -81,7 +81,7 @@ def cases(draw, methods=("sls",)):
     )
     if method == "mdesign":
         problem["causal"] = draw(st.booleans())
-    tol = draw(st.sampled_from([DEFAULT_TOL, DEFAULT_TOL, 0.0, 1e-4]))
+    tol = draw(st.sampled_from([DEFAULT_TOL, DEFAULT_TOL, 0.0, 1e-4, 0.3]))
     return desc, build, actuated, problem, tol
 
 
@@ -216,6 +216,8 @@ def check_case(desc, build, actuated, problem_kwargs, tol):
     graph = compiled.graph
     causality = check_causality(graph)
     assert causality.ok, causality.violations[:3]
+    # the structural edge classes agree with what the compiler meant (raises ClassificationMismatch)
+    classify_edges(graph, check=True)
     real = check_realization(graph)
     assert np.isfinite(real.max_error)
     # the compiler prices its tolerance over k <= T; FIR checks also compare k > T with zero
@@ -317,14 +319,28 @@ def test_dropping_a_tiny_lqr_gain_is_priced_not_hidden():
     assert check_realization(exact.graph).max_error <= REALIZATION_TOL * _scale(maps)
 
 
-@pytest.mark.xfail(strict=True, reason="synthesis: an infeasible FIR problem is returned as 'optimal' when the "
-                                       "uncontrollable mode decays below the column solver's 1e-6 acceptance "
-                                       "(solve_column_kkt falls back to least squares and accepts 1e3 * tol)")
 def test_fir_with_a_fast_uncontrollable_mode_is_infeasible_not_approximately_fir():
-    # K4 with one actuator: the eigenvalue -1/6 has a 3-dimensional eigenspace the single input cannot
-    # reach, so no FIR closed loop exists; (1/6)^8 ~ 6e-7 slips under the acceptance, leaving a
-    # feasibility residual of ~4e-7 in maps reported as optimal (InfeasibleError is raised for T <= 7)
+    # regression: K4 with one actuator, where the eigenvalue -1/6 has a 3-dimensional eigenspace the single
+    # input cannot reach, so no FIR closed loop exists; (1/6)^8 ~ 6e-7 slipped under the column solver's
+    # old 1e-6 acceptance and maps with a feasibility residual of ~4e-7 were reported as optimal
     check_case("from_graph(K4, spectral_radius=0.5)",
                lambda act: from_graph(nx.complete_graph(4), actuated=act, spectral_radius=0.5), [0],
                dict(method="sls", horizon=8, locality=None, comm_speed=0.5, act_delay=0, fir=True,
                     input_weight=1e-6), DEFAULT_TOL)
+
+
+@pytest.mark.parametrize("plant,problem,tol", [
+    # a high tolerance leaves some states without an x-hat: their links carry sensed x, and a link
+    # read only by R gains is on the reader's predictive path, not a forward one
+    (ring(6), SynthesisProblem(horizon=4, locality=2), 0.5),
+    # at k = 1 the actuator reads only its own node (c = 0.5), so x_1 and x_2 reach it only through
+    # x-hat_0: their sensor -> delta-hat edges are predictive
+    (ring(3, 0.5, [0]), SynthesisProblem(horizon=2, comm_speed=0.5), DEFAULT_TOL),
+])
+def test_compiler_intent_matches_structure_when_estimates_are_missing(plant, problem, tol):
+    from mesocircuit.analysis import analyze
+
+    graph = compile_maps(synthesize(plant, problem), tol=tol).graph
+    assert classify_edges(graph, check=True).mismatched.size == 0
+    report = analyze(graph)
+    assert report.causality.ok and report.realization is not None
