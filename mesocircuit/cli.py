@@ -338,7 +338,7 @@ def _cmd_demo(args) -> int:
     print(f"The paper's ring ({spec.source}): costs of the three methods (normalized by LQR)")
     for method in ("lqr", "mdesign", "sls"):
         maps = synthesize(spec.plant, spec.problem.replace(method=method))
-        print(f"  {method:<8} H2 {maps.h2_cost:9.4f}   normalized {maps.normalized_cost:.4f}")
+        print(f"  {method:<8} H2 {maps.h2_cost:9.4f}   normalized {_fmt(maps.normalized_cost)}")
     print()
     result = run(spec)
     payloads = {out / "report.json": report_json(result),

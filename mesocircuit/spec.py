@@ -353,6 +353,10 @@ def _blame_problem(kwargs: dict) -> str:
 
 def _problem_value(ctx: _Context, key: str, value):
     """Type-check one [synthesis] value and convert TOML spellings ("none", "inf", lists) to Python."""
+    for item in (value if isinstance(value, (list, tuple)) else [value]):
+        for v in (item if isinstance(item, (list, tuple)) else [item]):
+            if not isinstance(v, bool):
+                _within_64_bits(ctx, "synthesis", key, v)
     if key in ("method", "solver"):
         if not isinstance(value, str):
             raise ctx.error("synthesis", key, f"{key} must be a string, got {_show(value)}")

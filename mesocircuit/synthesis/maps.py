@@ -59,7 +59,11 @@ class ClosedLoopMaps:
 
     @property
     def normalized_cost(self) -> float | None:
-        return None if self.lqr_cost is None else self.h2_cost / self.lqr_cost
+        # J_LQR = 0 (e.g. Q = 0 on a stable plant: doing nothing is optimal) leaves no scale to
+        # normalize by; round-off can even make it a tiny negative number
+        if self.lqr_cost is None or self.lqr_cost <= 1e-12 * max(1.0, abs(self.h2_cost)):
+            return None
+        return self.h2_cost / self.lqr_cost
 
     @property
     def m0_free(self) -> bool:

@@ -166,9 +166,7 @@ BEYOND_64_BITS = {
 }
 
 
-@pytest.mark.parametrize("key", [pytest.param(key, marks=pytest.mark.xfail(
-    strict=True, reason="spec.py passes a beyond-64-bit locality on; problem.py support_radius float(d): "
-                        "OverflowError")) if key == "locality" else key for key in sorted(BEYOND_64_BITS)])
+@pytest.mark.parametrize("key", sorted(BEYOND_64_BITS))
 def test_integers_beyond_64_bits_exit_2(key, tmp_path, out, capsys):
     text, _ = BEYOND_64_BITS[key]
     code, _, err = run_cli(capsys, ["compile", _spec(tmp_path, text), "--quiet", *_outputs(out)])
@@ -345,8 +343,6 @@ def test_random_flag_combinations(flags, tmp_path_factory, capsys):
 
 
 @pytest.mark.parametrize("radius", ["0", "0.5"])
-@pytest.mark.xfail(strict=True, reason="synthesis/maps.py normalized_cost = h2 / J_LQR with J_LQR = 0 (Q = 0, stable "
-                                       "plant): ZeroDivisionError at radius 0 (exit 1), -7.7e11 at radius 0.5")
 def test_zero_state_weight_reports_no_normalized_cost(radius, out, capsys):
     code, _, err = run_cli(capsys, ["compile", "--quiet", "--nodes", "6", "--horizon", "4", "--locality", "2",
                                     "--state-weight", "0", "--spectral-radius", radius, "--json", out / "r.json"])

@@ -193,19 +193,7 @@ _HUGE = 10**400
 _NUMERIC = [(n, t, k, line) for n, t, k, line in _SWEEP
             if k in ("nodes", "rows", "cols", "spectral_radius", "self_weight", "horizon", "locality", "comm_speed",
                      "act_delay", "state_weight", "input_weight", "n_jobs", "tol")]
-# still converted with float() / math.isinf() in [synthesis] (reported to the spec owner)
-_HUGE_OVERFLOWS = {"comm_speed", "state_weight", "input_weight"}
-
-
-def _huge_case(case):
-    name, _, key, _ = case
-    if key in _HUGE_OVERFLOWS:
-        return pytest.param(*case, marks=pytest.mark.xfail(
-            strict=True, reason="spec.py converts the value with float() / math.isinf(): OverflowError, not SpecError"))
-    return case
-
-
-@pytest.mark.parametrize("name,table,key,line", [_huge_case(c) for c in _NUMERIC],
+@pytest.mark.parametrize("name,table,key,line", _NUMERIC,
                          ids=[f"{n}-{t}.{k}" for n, t, k, _ in _NUMERIC])
 def test_integers_beyond_64_bits(name, table, key, line):
     result = parse_or_spec_error(_substitute(REFERENCES[name], line, key, str(_HUGE)))
@@ -289,7 +277,7 @@ _KNOWN_KEYS = {"plant": ["kind", "nodes", "rows", "cols", "spectral_radius", "ac
                              "input_weight", "causal", "solver", "n_jobs", "scheduler", "lqr_reference", "quiet"],
                "compile": ["tol"], "output": ["json", "dot", "svg", "maps"]}
 
-# within TOML's 64-bit integers, and small node indices: see the xfail tests above for beyond that
+# within TOML's 64-bit integers, and small node indices: see the tests above for beyond that
 _ints = st.one_of(st.integers(-3, 40), st.sampled_from([10**7, 2**63 - 1, -(2**63)]))
 _floats = st.one_of(st.floats(-1e3, 1e3), st.sampled_from([math.nan, math.inf, -math.inf, 1e308, 5e-324, 0.0]))
 _strings = st.one_of(st.sampled_from(["ring", "chain", "grid", "graph", "sls", "lqr", "mdesign", "auto", "cvxpy",
