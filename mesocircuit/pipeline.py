@@ -84,7 +84,8 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
         "method": problem.method, "horizon": int(problem.T),
         "locality": None if problem.locality is None else int(problem.locality),
         "comm_speed": None if problem.comm_speed is None else float(problem.comm_speed),
-        "act_delay": int(problem.act_delay), "fir": bool(problem.fir),
+        # LQR has no horizon constraint: its response is infinite whatever fir says
+        "act_delay": int(problem.act_delay), "fir": None if problem.method == "lqr" else bool(problem.fir),
         "causal": bool(problem.causal) if problem.method == "mdesign" else None,
     }
     out["synthesis"] = {

@@ -67,7 +67,11 @@ def _spectral_radius(low, dim: int) -> tuple[float | None, str]:
     if dim == 0:
         return 0.0, "no state"
     if dim <= DENSE_LIMIT:
-        return float(np.abs(np.linalg.eigvals(low.Phi.toarray())).max()), "dense eigenvalues"
+        from threadpoolctl import threadpool_limits
+
+        # one BLAS thread: the same bits whatever thread pool the caller's process has set up
+        with threadpool_limits(1):
+            return float(np.abs(np.linalg.eigvals(low.Phi.toarray())).max()), "dense eigenvalues"
     if dim > SPARSE_LIMIT:
         return None, (f"not computed: the implementation has {dim:,} states (> {SPARSE_LIMIT:,}); "
                       f"check stability on a smaller instance of the same design")

@@ -16,7 +16,15 @@ SCHUR_LIMIT = 200
 
 
 def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, Ru: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """K (u = K x) and the Riccati solution X; J_LQR = trace(X) for unit impulses at every state."""
+    """K (u = K x) and the Riccati solution X; J_LQR = trace(X) for unit impulses at every state.
+    Computed with one BLAS thread so that reports are bit-for-bit reproducible."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(1):
+        return _lqr_gain(A, B, Q, Ru)
+
+
+def _lqr_gain(A, B, Q, Ru):
     try:
         X = sla.solve_discrete_are(A, B, Q, Ru) if A.shape[0] <= SCHUR_LIMIT else _doubling_dare(A, B, Q, Ru)
     except (np.linalg.LinAlgError, ValueError) as exc:

@@ -204,11 +204,13 @@ def hop_table(topology: nx.Graph, radius: float | None) -> sp.csr_array:
     return table
 
 
-def _circulant_like(topology: nx.Graph, spectral_radius: float) -> sp.csr_array:
-    """A = s (I + adjacency) with s chosen so that the spectral radius of A is exactly a."""
+def _circulant_like(topology: nx.Graph, spectral_radius: float, rho: float | None = None) -> sp.csr_array:
+    """A = s (I + adjacency) with s chosen so that the spectral radius of A is exactly a; `rho`, when
+    known in closed form, is the spectral radius of I + adjacency."""
     adj = _node_adjacency(topology).astype(float)
     base = sp.identity(adj.shape[0], format="csr") + adj
-    rho = _spectral_radius_nonneg(base)
+    if rho is None:
+        rho = _spectral_radius_nonneg(base)
     return sp.csr_array(base * (spectral_radius / rho))
 
 
@@ -228,9 +230,13 @@ def _spectral_radius_nonneg(mat: sp.csr_array) -> float:
 
 
 def _check_radius(spectral_radius) -> float:
-    a = float(spectral_radius)
-    if not np.isfinite(a):
-        raise InputError(f"spectral radius must be finite, got {spectral_radius}")
+    try:
+        a = float(spectral_radius)
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(f"spectral radius must be a finite number, got {spectral_radius!r}") from None
+    if not np.isfinite(a) or a < 0:
+        raise InputError(f"spectral radius must be a finite number >= 0, got {spectral_radius}; it is the "
+                         f"largest |eigenvalue| of A (1.8 makes the paper's ring unstable)")
     return a
 
 
@@ -254,7 +260,9 @@ def chain(n: int = 8, spectral_radius: float = 1.8, actuated="even") -> Plant:
     n = _check_count("chain nodes", n, minimum=2)
     a = _check_radius(spectral_radius)
     topo = nx.path_graph(n)
-    return _single_state_plant(topo, _circulant_like(topo, a), actuated, f"chain{n}")
+    # path graph: adjacency eigenvalues 2 cos(pi k / (n + 1)), exact (Lanczos crawls on this spectrum)
+    rho = 1.0 + 2.0 * np.cos(np.pi / (n + 1))
+    return _single_state_plant(topo, _circulant_like(topo, a, rho), actuated, f"chain{n}")
 
 
 def grid(rows: int, cols: int | None = None, spectral_radius: float = 1.8, actuated="even") -> Plant:
@@ -265,7 +273,9 @@ def grid(rows: int, cols: int | None = None, spectral_radius: float = 1.8, actua
         raise InputError("a grid needs at least 2 nodes; use rows, cols >= 1 with rows*cols >= 2")
     a = _check_radius(spectral_radius)
     topo = nx.convert_node_labels_to_integers(nx.grid_2d_graph(rows, cols), ordering="sorted")
-    return _single_state_plant(topo, _circulant_like(topo, a), actuated, f"grid{rows}x{cols}")
+    # Cartesian product of two paths: the adjacency eigenvalues add
+    rho = 1.0 + sum(2.0 * np.cos(np.pi / (k + 1)) for k in (rows, cols) if k > 1)
+    return _single_state_plant(topo, _circulant_like(topo, a, rho), actuated, f"grid{rows}x{cols}")
 
 
 def from_graph(graph: nx.Graph, actuated="all", weight: str = "weight", self_weight: float | None = None,
