@@ -168,3 +168,17 @@ def test_disconnected_topology_is_refused_only_where_connectivity_is_needed(chec
         synthesize(plant, SynthesisProblem(locality=None, horizon=5))
     # with a locality bound nothing needs to cross between the components
     check_maps(synthesize(plant, SynthesisProblem(locality=1, comm_speed=1, horizon=5)))
+
+
+def test_negative_spectral_radius_is_refused():
+    from mesocircuit.errors import InputError
+
+    for build in (ring, chain, lambda n, spectral_radius: grid(n, n, spectral_radius=spectral_radius)):
+        with pytest.raises(InputError, match="spectral radius must be a finite number >= 0"):
+            build(4, spectral_radius=-1.8)
+
+
+def test_closed_form_perron_roots_match_the_eigenvalues():
+    for plant in (chain(9, spectral_radius=1.3), grid(3, 5, spectral_radius=0.9), grid(1, 6, spectral_radius=2.0)):
+        rho = np.abs(np.linalg.eigvals(plant.dense_A())).max()
+        assert rho == pytest.approx({"chain9": 1.3, "grid3x5": 0.9, "grid1x6": 2.0}[plant.name], abs=1e-12)
