@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import io
 import json
-import math
 import sys
 from dataclasses import dataclass, field
 
@@ -14,7 +13,7 @@ import numpy as np
 
 from mesocircuit.analysis import analyze
 from mesocircuit.analysis.health import HealthReport, numerical_health
-from mesocircuit.analysis.report import AnalysisReport
+from mesocircuit.analysis.report import AnalysisReport, json_number as _num
 from mesocircuit.compiler import CompiledController, SizeEstimate, check_size, compile_maps
 from mesocircuit.errors import InputError
 from mesocircuit.spec import Spec
@@ -62,13 +61,6 @@ def run(spec: Spec, realization: bool | None = None) -> PipelineResult:
     report = _report(spec, maps, compiled, analysis, health)
     return PipelineResult(spec=spec, maps=maps, compiled=compiled, analysis=analysis, health=health,
                           size=size, report=report)
-
-
-def _num(v):
-    if v is None:
-        return None
-    v = float(v)
-    return v if math.isfinite(v) else None
 
 
 def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, analysis: AnalysisReport,

@@ -42,7 +42,7 @@ class AnalysisReport:
             "pathways": {
                 "allowed": None if pw.allowed is None else {k: int(pw.allowed[k]) for k in PATHWAYS},
                 "realized": {k: int(pw.realized[k]) for k in PATHWAYS},
-                "ratio": {k: _num(v) for k, v in pw.ratio.items()},
+                "ratio": {k: json_number(v) for k, v in pw.ratio.items()},
                 "links": {k: (None if v is None else int(v)) for k, v in pw.links.items()},
             },
             "memory": {
@@ -60,7 +60,7 @@ class AnalysisReport:
                 "n_lag_mismatch": int(self.causality.n_lag_mismatch),
             },
             "realization": {
-                "max_error": None if real is None else _num(real.max_error),
+                "max_error": None if real is None else json_number(real.max_error),
                 "steps": None if real is None else int(real.steps),
                 "columns_checked": None if real is None else int(real.columns.size),
             },
@@ -69,7 +69,8 @@ class AnalysisReport:
         return _sorted(out)
 
 
-def _num(v):
+def json_number(v):
+    """A plain float for JSON, or None for None and non-finite values."""
     if v is None:
         return None
     v = float(v)

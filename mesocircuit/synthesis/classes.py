@@ -72,17 +72,14 @@ def _simple_structure(plant: Plant) -> np.ndarray | None:
 def column_classes(plant: Plant, Q: sp.csr_array, Ru: sp.csr_array, radius: float,
                    table: sp.csr_array | None = None) -> ColumnClasses:
     """Group columns whose local problems are identical (see module docstring). `table` may pass a
-    hop table (hop + 1 stored) covering at least radius + 1 hops."""
+    hop table (hop + 1 stored) covering at least radius + 1 hops; a wider one only makes the
+    signature longer (classes can only get finer, never wrong)."""
     n = plant.n_states
     act_at = _simple_structure(plant) if np.isfinite(radius) else None
     if act_at is None:
         return _one_class_per_column(n)
     if table is None:
         table = hop_table(plant.topology, radius + 1)
-    else:
-        table = table.copy()
-        table.data = np.where(table.data - 1 <= radius + 1, table.data, 0).astype(table.data.dtype)
-        table.eliminate_zeros()
     sizes = np.diff(table.indptr)
     if n * int(sizes.max()) ** 2 > _SIGNATURE_LIMIT:
         return _one_class_per_column(n)  # balls too large for a cheap signature; solve every column
