@@ -54,6 +54,7 @@ class ColumnContext:
     T: int
     fir: bool
     m0_free: bool                  # M-Design (causal): M(0) is a decision variable
+    problem: SynthesisProblem | None = None   # for the sensing-delay rule on M (None: s = 0)
 
     @classmethod
     def build(cls, plant: Plant, problem: SynthesisProblem, node_hops: sp.csr_array,
@@ -69,6 +70,7 @@ class ColumnContext:
             Q=Q, Ru=Ru, state_node=plant.state_node,
             node_states=states_of_nodes(plant), node_actuators=actuators_of_nodes(plant),
             node_hops=node_hops, radius_R=radius, radius_M=radius_M, T=T, fir=problem.fir, m0_free=m0_free,
+            problem=problem if problem.sense_delay else None,
         )
 
 
@@ -122,6 +124,8 @@ def assemble_column(ctx: ColumnContext, j: int) -> LocalColumn:
     maskR = hop_local[None, :] <= ctx.radius_R[:, None]     # (T+1, nl); row 0 unused (R(0) = 0)
     maskM = act_hop[None, :] <= ctx.radius_M[:, None]        # (T+1, na)
     maskR[0] = False
+    if ctx.problem is not None:  # sensing delay s: M(k) waits for delta-hat to arrive (DESIGN.md section 3)
+        maskM &= ctx.problem.sensing_allows(np.arange(T + 1)[:, None], act_hop[None, :])
 
     # variable layout: r_1..r_T then m_0..m_T, each on its support (row-major over (k, entry))
     r_k, r_loc = np.nonzero(maskR)

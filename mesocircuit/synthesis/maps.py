@@ -83,7 +83,14 @@ class ClosedLoopMaps:
     def support_M(self, k: int) -> sp.csr_array:
         if k == 0 and not self.m0_free:
             return sp.csr_array(self.actuator_hops.shape, dtype=bool)
-        return _mask_within(self.actuator_hops, self.radius[k])
+        mask = _mask_within(self.actuator_hops, self.radius[k])
+        if self.problem.sense_delay and mask.nnz:  # the sensing delay zeroes early M(k) entries
+            mask = sp.csr_array(mask)
+            hops = self.actuator_hops[mask.nonzero()]
+            keep = self.problem.sensing_allows(k, np.asarray(hops).ravel() - 1)
+            mask.data = keep
+            mask.eliminate_zeros()
+        return mask
 
     def dense_R(self) -> np.ndarray:
         """R as a dense (T+1, n_states, n_states) array, index k first."""

@@ -19,7 +19,9 @@ SOLVERS = ("auto", "columnwise", "cvxpy")
 class SynthesisProblem:
     """What to synthesize. `locality` d in hops (None: unconstrained), `comm_speed` c in hops per
     step (None: instantaneous), `act_delay` a in steps (the toolboxes' actuation delay),
-    `state_weight` Q (scalar q means qI, or a matrix), `input_weight` R_u (scalar or matrix, > 0)."""
+    `state_weight` Q (scalar q means qI, or a matrix), `input_weight` R_u (scalar or matrix, > 0),
+    `sense_delay` s in steps (a state reaches its own node's controller s steps late: M(k)[p, j] = 0
+    unless k - 1 >= s + lambda(hop), DESIGN.md section 3; M-Design: k >= s + lambda)."""
 
     method: str = "sls"
     horizon: int = 20
@@ -30,6 +32,7 @@ class SynthesisProblem:
     state_weight: object = 1.0
     input_weight: object = 1e-6
     causal: bool = True
+    sense_delay: int = 0
     solver: str = "auto"
     n_jobs: int | None = None
     scheduler: str | None = None
@@ -55,6 +58,8 @@ class SynthesisProblem:
             if math.isinf(c):
                 object.__setattr__(self, "comm_speed", None)
         _check_int("act_delay a", self.act_delay, minimum=0, hint="use a >= 0 steps")
+        _check_int("sense_delay s", self.sense_delay, minimum=0,
+                   hint="use s >= 0 steps (0: a node's controller sees its own states at once)")
         for name in ("fir", "causal", "quiet", "share_identical"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise InputError(f"{name} must be true or false, got {getattr(self, name)!r}")
@@ -81,6 +86,16 @@ class SynthesisProblem:
     def radius(self, k) -> np.ndarray:
         """Hop radius of the support of R(k) and M(k), for k (scalar or array)."""
         return support_radius(k, self.locality, self.comm_speed, self.act_delay)
+
+    def sensing_allows(self, k, hops) -> np.ndarray:
+        """Whether M(k)[p, j] may be nonzero under the sensing delay, for actuator-to-state hop
+        distances `hops` (broadcast against k). s = 0 adds nothing to the radius rule."""
+        k = np.asarray(k)
+        hops = np.asarray(hops)
+        if self.sense_delay == 0 or self.method == "lqr":
+            return np.ones(np.broadcast_shapes(k.shape, hops.shape), dtype=bool)
+        first = 0 if self.method == "mdesign" else 1  # SLS reads delta-hat(t + 1 - k): lag k - 1
+        return k - first >= self.sense_delay + comm_latency(hops, self.comm_speed, self.act_delay)
 
     def replace(self, **changes) -> "SynthesisProblem":
         from dataclasses import replace

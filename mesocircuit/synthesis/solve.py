@@ -362,6 +362,11 @@ def _uncontrollable_modes(plant: Plant) -> list[complex]:
 
 
 def _diagnose_infeasible(plant: Plant, problem: SynthesisProblem, column: int, residual: float):
+    from mesocircuit.synthesis.sensing import sensing_delay_infeasibility
+
+    blamed = sensing_delay_infeasibility(plant, problem, column)
+    if blamed is not None:
+        return blamed
     node = int(plant.state_node[column])
     d = "none" if problem.locality is None else problem.locality
     if problem.fir and plant.n_states <= 2000:

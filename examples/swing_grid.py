@@ -1,0 +1,95 @@
+"""Bring your own plant: a power grid's swing equation, two states (angle, frequency) per bus.
+
+Builds a seeded 30-bus perturbed-lattice grid (a 5 x 6 lattice with a few random lines removed and
+a few short chords added, kept connected), draws each bus's inertia and damping and each line's
+susceptance from a seeded RNG, discretizes the swing equation with dt = 0.25 s (mesocircuit's
+`swing_plant`, semi-implicit Euler, so A stays as sparse as the grid) and puts generators at the
+buses listed in GENERATORS (all but the five LOADS). It saves the plant as examples/swing_grid.npz (A, B sparse; state_node,
+actuator_node, edges, node_labels, dt) and runs it through the command line with
+examples/swing_grid.toml, as a user with their own matrices would.
+
+Run from the repository root:  .venv/bin/python examples/swing_grid.py [--no-run]
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import networkx as nx
+import numpy as np
+
+from mesocircuit.synthesis.plant_files import save_plant_npz
+from mesocircuit.synthesis.swing import swing_plant
+
+HERE = Path(__file__).resolve().parent
+NPZ = HERE / "swing_grid.npz"
+SPEC = HERE / "swing_grid.toml"
+SEED = 2026
+ROWS, COLS = 5, 6
+DT = 0.25
+# pure loads (no generator) at these buses; every other bus has a generator (0-based bus indices)
+LOADS = [7, 10, 19, 22, 26]
+GENERATORS = [b for b in range(ROWS * COLS) if b not in LOADS]
+
+
+def grid_topology(seed: int = SEED) -> nx.Graph:
+    """A rows x cols lattice (bus r * cols + c) with 4 random lines removed (only where the grid stays
+    connected) and 4 random diagonal chords added."""
+    rng = np.random.default_rng(seed)
+    graph = nx.convert_node_labels_to_integers(nx.grid_2d_graph(ROWS, COLS), ordering="sorted")
+    lines = sorted(graph.edges)
+    removed = 0
+    for idx in rng.permutation(len(lines)):
+        u, v = lines[idx]
+        graph.remove_edge(u, v)
+        if nx.is_connected(graph):
+            removed += 1
+            if removed == 4:
+                break
+        else:
+            graph.add_edge(u, v)
+    added = 0
+    while added < 4:
+        r, c = int(rng.integers(ROWS - 1)), int(rng.integers(COLS - 1))
+        u, v = r * COLS + c, (r + 1) * COLS + c + 1
+        if not graph.has_edge(u, v):
+            graph.add_edge(u, v)
+            added += 1
+    return graph
+
+
+def build(seed: int = SEED):
+    rng = np.random.default_rng(seed + 1)
+    graph = grid_topology(seed)
+    n = graph.number_of_nodes()
+    for u, v in sorted(graph.edges):
+        graph.edges[u, v]["susceptance"] = float(rng.uniform(0.5, 1.5))
+    inertia = rng.uniform(2.0, 8.0, n)     # m_i, heterogeneous
+    damping = rng.uniform(0.5, 2.0, n)     # d_i, heterogeneous
+    return swing_plant(graph, inertia=inertia, damping=damping, dt=DT, generators=GENERATORS, name="swing_grid")
+
+
+def save(plant, path: Path = NPZ) -> None:
+    edges = np.array(sorted(plant.topology.edges), dtype=np.int64)
+    labels = np.array([f"bus{b}" for b in range(plant.n_nodes)])
+    save_plant_npz(path, plant.A, plant.B, state_node=plant.state_node, actuator_node=plant.actuator_node,
+                   edges=edges, node_labels=labels, dt=DT)
+
+
+def main(argv: list[str]) -> int:
+    plant = build()
+    save(plant)
+    print(f"wrote {NPZ.relative_to(HERE.parent)}: {plant.n_nodes} buses, {plant.n_states} states "
+          f"(angle, frequency per bus), {plant.n_inputs} generators at buses {GENERATORS}, "
+          f"{plant.topology.number_of_edges()} lines, A with {plant.A.nnz} nonzeros")
+    if "--no-run" in argv:
+        return 0
+    cmd = [sys.executable, "-m", "mesocircuit.cli", "compile", str(SPEC.relative_to(HERE.parent)), "--quiet"]
+    print("$ mesocircuit " + " ".join(cmd[3:]))
+    return subprocess.run(cmd, cwd=HERE.parent).returncode
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,85 @@
+"""Sensing delay s (DESIGN.md section 3) on the paper's ring: a node's own states reach its
+controller s steps late, so M(k)[p, j] may be nonzero only once k - 1 >= s + lambda(hop)."""
+
+import networkx as nx
+import numpy as np
+import pytest
+
+from mesocircuit.errors import InfeasibleError, InputError
+from mesocircuit.synthesis import SynthesisProblem, comm_latency, ring, synthesize
+
+from conftest import PAPER, assert_valid_maps
+
+DIAMETER = 4  # the 8-ring's diameter: d = 4 lets every node reach every other
+
+
+def _maps(s, d=DIAMETER, **changes):
+    return synthesize(ring(), SynthesisProblem(**{**PAPER, "locality": d, "sense_delay": s, **changes}))
+
+
+@pytest.fixture(scope="module")
+def by_delay():
+    return {s: assert_valid_maps(_maps(s)) for s in (0, 1, 2)}
+
+
+def _hop_of_actuators(maps):
+    """hop(node(p), node(j)) for every actuator p and state j, from networkx (not the library's table)."""
+    plant = maps.plant
+    dist = dict(nx.all_pairs_shortest_path_length(plant.topology))
+    return np.array([[dist[int(a)][int(v)] for v in plant.state_node] for a in plant.actuator_node])
+
+
+def test_sensing_delay_zeroes_the_early_elements_of_M(by_delay):
+    for s in (1, 2):
+        maps = by_delay[s]
+        for k in range(1, s + 1):
+            assert maps.M[k].nnz == 0 or np.abs(maps.M[k].data).max() == 0.0, f"M({k}) is not zero for s = {s}"
+        assert np.abs(maps.M[s + 1].data).max() > 0  # the first element that may act does
+
+
+def test_every_nonzero_M_entry_waits_for_its_delta_hat(by_delay):
+    for s, maps in by_delay.items():
+        hops = _hop_of_actuators(maps)
+        lam = comm_latency(hops, maps.problem.comm_speed, maps.problem.act_delay)
+        for k in range(maps.problem.T + 1):
+            rows, cols = maps.M[k].nonzero()
+            assert np.all(k - 1 >= s + lam[rows, cols]), f"M({k}) reads delta-hat before it arrives (s = {s})"
+
+
+def test_cost_rises_steeply_with_the_sensing_delay(by_delay):
+    cost = [by_delay[s].h2_cost for s in (0, 1, 2)]
+    assert cost[0] < cost[1] < cost[2]
+    assert cost[2] - cost[1] > cost[1] - cost[0]  # each step of delay costs more than the last
+
+
+def test_cvxpy_agrees_with_columnwise_under_sensing_delay(by_delay):
+    for s in (1, 2):
+        mono = _maps(s, solver="cvxpy")
+        assert abs(mono.h2_cost - by_delay[s].h2_cost) <= 1e-6 * max(1.0, by_delay[s].h2_cost)
+        for k in range(1, s + 1):
+            assert np.abs(mono.M[k].data).max(initial=0.0) == 0.0
+
+
+def test_too_much_sensing_delay_is_infeasible_and_blamed():
+    assert_valid_maps(_maps(0, d=2))  # the paper's problem is feasible without it
+    with pytest.raises(InfeasibleError, match="sensing delay s = 1") as info:
+        _maps(1, d=2)
+    assert "--sense-delay 0" in info.value.remedy
+
+
+def test_mdesign_sensing_delay_starts_at_s_plus_latency():
+    maps = synthesize(ring(), SynthesisProblem(**{**PAPER, "method": "mdesign", "locality": DIAMETER,
+                                                  "sense_delay": 1}))
+    assert_valid_maps(maps)
+    assert maps.M[0].nnz == 0 or np.abs(maps.M[0].data).max() == 0.0
+    assert np.abs(maps.M[1].data).max() > 0  # M-Design reads w(t - k): k >= s is soon enough at the own node
+    lam = comm_latency(_hop_of_actuators(maps), maps.problem.comm_speed, 0)
+    for k in range(maps.problem.T + 1):
+        rows, cols = maps.M[k].nonzero()
+        assert np.all(k >= 1 + lam[rows, cols])
+
+
+@pytest.mark.parametrize("bad", [-1, 1.5, True, "2"])
+def test_sense_delay_must_be_a_nonnegative_integer(bad):
+    with pytest.raises(InputError, match="sense_delay"):
+        SynthesisProblem(sense_delay=bad)
