@@ -10,7 +10,7 @@ import time
 import tracemalloc
 
 from mesocircuit.compiler import compile_maps
-from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
+from mesocircuit.synthesis import RunSettings, SynthesisProblem, ring, synthesize
 
 
 def main() -> None:
@@ -19,8 +19,8 @@ def main() -> None:
     args = parser.parse_args()
     plant = ring(args.nodes)
     start = time.perf_counter()
-    maps = synthesize(plant, SynthesisProblem(method="sls", locality=2, comm_speed=1, horizon=20,
-                                              lqr_reference=False))
+    maps = synthesize(plant, SynthesisProblem(method="sls", locality=2, comm_speed=1, horizon=20),
+                      RunSettings(lqr_reference=False))
     synth = time.perf_counter() - start
     tracemalloc.start()
     start = time.perf_counter()

@@ -12,7 +12,7 @@ import time
 from mesocircuit.analysis import analyze
 from mesocircuit.analysis.health import numerical_health
 from mesocircuit.compiler import check_size, compile_maps
-from mesocircuit.synthesis import SynthesisProblem, from_graph, ring, synthesize
+from mesocircuit.synthesis import RunSettings, SynthesisProblem, from_graph, ring, synthesize
 
 
 def main() -> None:
@@ -36,13 +36,13 @@ def main() -> None:
         for u, v in graph.edges:
             graph[u][v]["weight"] = float(rng.uniform(0.4, 0.8))
         plant = from_graph(graph, actuated="even", self_weight=0.6, name=f"random-ring{args.nodes}")
-    problem = SynthesisProblem(method="sls", locality=2, comm_speed=1, horizon=args.horizon, n_jobs=args.jobs,
-                               quiet=False)
-    estimate = check_size(plant, problem)
+    problem = SynthesisProblem(method="sls", locality=2, comm_speed=1, horizon=args.horizon)
+    settings = RunSettings(n_jobs=args.jobs, quiet=False)
+    estimate = check_size(plant, problem, settings=settings)
     stages["plant + size check"] = time.perf_counter() - t0
 
     t = time.perf_counter()
-    maps = synthesize(plant, problem)
+    maps = synthesize(plant, problem, settings)
     stages["synthesis"] = time.perf_counter() - t
     t = time.perf_counter()
     compiled = compile_maps(maps)

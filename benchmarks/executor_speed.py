@@ -14,7 +14,7 @@ import scipy.sparse as sp
 
 from mesocircuit.compiler import compile_maps
 from mesocircuit.graph import lower, simulate
-from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
+from mesocircuit.synthesis import RunSettings, SynthesisProblem, ring, synthesize
 
 
 def best_of(fn, repeats=5) -> float:
@@ -31,8 +31,8 @@ def main() -> None:
     parser.add_argument("--nodes", type=int, default=500)
     parser.add_argument("--steps", type=int, default=400)
     args = parser.parse_args()
-    maps = synthesize(ring(args.nodes), SynthesisProblem(method="sls", locality=2, comm_speed=1, horizon=20,
-                                                         lqr_reference=False))
+    maps = synthesize(ring(args.nodes), SynthesisProblem(method="sls", locality=2, comm_speed=1, horizon=20),
+                      RunSettings(lqr_reference=False))
     graph = compile_maps(maps).graph
     low = lower(graph)
     rng = np.random.default_rng(0)

@@ -17,14 +17,16 @@ import time
 
 import numpy as np
 
-from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
+from mesocircuit.synthesis import RunSettings, SynthesisProblem, ring, synthesize
 from mesocircuit.synthesis.lqr import lqr_gain
 
 
-def problem(**changes) -> SynthesisProblem:
-    base = dict(method="sls", locality=2, comm_speed=1, horizon=20, state_weight=1.0, input_weight=1e-6,
-                lqr_reference=False)  # the reference is computed once, outside the timed runs
-    return SynthesisProblem(**{**base, **changes})
+PROBLEM = SynthesisProblem(method="sls", locality=2, comm_speed=1, horizon=20, state_weight=1.0, input_weight=1e-6)
+
+
+def settings(**changes) -> RunSettings:
+    # the LQR reference is computed once, outside the timed runs
+    return RunSettings(**{"lqr_reference": False, **changes})
 
 
 def best_of(repeats: int, run):
@@ -78,10 +80,10 @@ def main() -> None:
     plant = ring(n)
     _, X = lqr_gain(plant.dense_A(), plant.dense_B(), np.eye(n), 1e-6 * np.eye(plant.n_inputs))
     j_lqr = float(np.trace(X))
-    t_col, col = best_of(args.repeats, lambda: synthesize(plant, problem(solver="columnwise", n_jobs=1)))
-    t_each, each = best_of(args.repeats, lambda: synthesize(plant, problem(solver="columnwise", n_jobs=1,
-                                                                            share_identical=False)))
-    t_mono, mono = best_of(args.repeats, lambda: synthesize(plant, problem(solver="cvxpy")))
+    t_col, col = best_of(args.repeats, lambda: synthesize(plant, PROBLEM, settings(solver="columnwise", n_jobs=1)))
+    t_each, each = best_of(args.repeats, lambda: synthesize(plant, PROBLEM, settings(solver="columnwise", n_jobs=1,
+                                                                                 share_identical=False)))
+    t_mono, mono = best_of(args.repeats, lambda: synthesize(plant, PROBLEM, settings(solver="cvxpy")))
     print(f"\n[n={n}] column-wise (serial)     {t_col:8.3f} s   J/J_LQR = {col.h2_cost / j_lqr:.6f}"
           f"   H2 = {col.h2_cost:.6f}   ({col.notes[0]})")
     print(f"[n={n}] column-wise, every column solved on its own {t_each:8.3f} s   "
@@ -103,10 +105,10 @@ def main() -> None:
     for size in args.large:
         big = ring(size)
         start = time.perf_counter()
-        maps = synthesize(big, problem(n_jobs=1))
+        maps = synthesize(big, PROBLEM, settings(n_jobs=1))
         times[size] = time.perf_counter() - start
         start = time.perf_counter()
-        synthesize(big, problem(n_jobs=1, share_identical=False))
+        synthesize(big, PROBLEM, settings(n_jobs=1, share_identical=False))
         times_each[size] = time.perf_counter() - start
         print(f"\n[n={size}] column-wise (serial)   {times[size]:8.2f} s   H2 = {maps.h2_cost:.6f}   "
               f"H2 per node = {maps.h2_cost / size:.10f}   max feasibility residual "
@@ -119,7 +121,7 @@ def main() -> None:
     print(f"H2 per node at n={n}: {small_per_node:.10f} (a ring's columns are translates of each other, so "
           f"this matches the large runs)")
     start = time.perf_counter()
-    maps = synthesize(ring(hi), problem(n_jobs=-1, share_identical=False))
+    maps = synthesize(ring(hi), PROBLEM, settings(n_jobs=-1, share_identical=False))
     print(f"[n={hi}] every column solved, all cores ({maps.backend}) {time.perf_counter() - start:8.2f} s")
     print(f"(J/J_LQR is not shown for n >= {lo}: the dense DARE for the reference is O(n^3); synthesize "
           f"skips it automatically above 1100 states)")

@@ -23,32 +23,11 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_INPUT, f"mesocircuit: error: {message}; see '{self.prog} --help'\n")
 
 
-def _add_problem_flags(p: argparse.ArgumentParser) -> None:
+def _add_problem_flags(p: argparse.ArgumentParser, command: str) -> None:
+    from mesocircuit.spec.flags import add_spec_flags
+
     p.add_argument("spec", nargs="?", help="plant/problem spec file (TOML); flags override its values")
-    g = p.add_argument_group("plant")
-    g.add_argument("--plant", dest="kind", choices=["ring", "chain", "grid"], help="plant shape")
-    g.add_argument("--nodes", type=int, help="number of nodes (ring, chain)")
-    g.add_argument("--rows", type=int, help="grid rows")
-    g.add_argument("--cols", type=int, help="grid columns")
-    g.add_argument("--spectral-radius", dest="spectral_radius", type=float, help="spectral radius a of A")
-    g.add_argument("--actuated", help="actuated nodes: all, even, odd or a 0-based list such as 0,2,4")
-    g = p.add_argument_group("synthesis")
-    g.add_argument("--method", choices=["lqr", "mdesign", "sls"])
-    g.add_argument("--locality", help="locality d in hops, or 'none'")
-    g.add_argument("--comm-speed", dest="comm_speed", help="communication speed c (hops/step), or 'inf'")
-    g.add_argument("--act-delay", dest="act_delay", type=int, help="actuation delay a (steps)")
-    g.add_argument("--horizon", type=int, help="horizon T")
-    g.add_argument("--fir", dest="fir", action=argparse.BooleanOptionalAction, default=None,
-                   help="require a finite impulse response (deadbeat by T)")
-    g.add_argument("--causal", dest="causal", action=argparse.BooleanOptionalAction, default=None,
-                   help="M-Design: allow M(0) (acts on the disturbance as it is sensed)")
-    g.add_argument("--input-weight", dest="input_weight", type=float, help="input weight epsilon (R_u = eps I)")
-    g.add_argument("--state-weight", dest="state_weight", type=float, help="state weight q (Q = q I)")
-    g.add_argument("--solver", choices=["auto", "columnwise", "cvxpy"])
-    g.add_argument("--jobs", dest="n_jobs", type=int, help="worker processes for column-wise synthesis (-1: all)")
-    g.add_argument("--scheduler", help="Dask scheduler address (tcp://HOST:PORT) to spread columns over")
-    p.add_argument("--tol", type=float, help="drop gains with |g| <= tol * max|g| (default 1e-10)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_spec_flags(p, command)  # one flag per spec key (mesocircuit/spec/schema.py)
     p.add_argument("--debug", action="store_true", help="show tracebacks")
 
 
@@ -57,15 +36,11 @@ def build_parser() -> argparse.ArgumentParser:
                                                      "graphs and report their internal feedback pathways.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     c = sub.add_parser("compile", help="synthesize, compile, analyse and report one controller")
-    _add_problem_flags(c)
-    c.add_argument("--json", help="write the report as JSON here")
-    c.add_argument("--dot", help="write the DOT source here")
-    c.add_argument("--svg", help="render the graph to SVG here (needs Graphviz)")
+    _add_problem_flags(c, "compile")
     c.add_argument("--node", type=int, help="draw only this node's mesocircuit (0-based)")
     c.add_argument("--equations", action="store_true",
                    help="print the controller equations of --node (or of every node, up to 16 nodes)")
     c.add_argument("--latex", action="store_true", help="with --equations: LaTeX instead of plain text")
-    c.add_argument("--maps", help="write R (T+1,n,n) and M (T+1,m,n) to this .npz")
     c.add_argument("--graph-json", dest="graph_json", help="write the compiled graph IR as JSON here "
                                                            "(re-check it later with 'mesocircuit check')")
     k = sub.add_parser("check", help="analyse a graph IR JSON file (e.g. one edited by hand)")
@@ -73,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
     k.add_argument("--json", help="write the analysis report as JSON here")
     k.add_argument("--debug", action="store_true", help="show tracebacks")
     f = sub.add_parser("figures", help="draw the paper's figures from this program's own results")
-    _add_problem_flags(f)
+    _add_problem_flags(f, "figures")
     f.add_argument("--out", default="out/figures", help="output folder")
     f.add_argument("--impulse-node", dest="impulse_node", type=int, default=3,
                    help="node hit by the impulse (0-based)")
@@ -85,43 +60,10 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-_OVERRIDE_KEYS = ("kind", "nodes", "rows", "cols", "spectral_radius", "actuated", "method", "locality",
-                  "comm_speed", "act_delay", "horizon", "fir", "causal", "input_weight", "state_weight",
-                  "solver", "n_jobs", "scheduler", "tol")
-
-
 def _spec_from_args(args):
-    from mesocircuit.spec import load_spec, spec_from_options
+    from mesocircuit.spec.flags import spec_from_args
 
-    overrides = {k: getattr(args, k, None) for k in _OVERRIDE_KEYS}
-    for key in ("locality", "comm_speed"):
-        overrides[key] = _number_or_word(key, overrides[key])
-    if isinstance(overrides["actuated"], str) and overrides["actuated"].lower() not in ("all", "even", "odd"):
-        try:
-            overrides["actuated"] = [int(t) for t in overrides["actuated"].replace(",", " ").split()]
-        except ValueError:
-            raise InputError(f"--actuated '{args.actuated}' is not understood; use all, even, odd or a "
-                             f"0-based list such as 0,2,4") from None
-    overrides["quiet"] = bool(getattr(args, "quiet", False)) or None
-    if overrides["quiet"] is None:
-        overrides["quiet"] = False
-    if args.spec:
-        return load_spec(args.spec).with_overrides(**overrides)
-    return spec_from_options(source="<flags>", **overrides)
-
-
-def _number_or_word(key: str, value):
-    if value is None:
-        return None
-    word = value.strip().lower()
-    if word in ("none", "inf", "infinite"):
-        return word
-    try:
-        number = float(word)
-    except ValueError:
-        raise InputError(f"--{key.replace('_', '-')} must be a number or "
-                         f"'{'none' if key == 'locality' else 'inf'}', got '{value}'") from None
-    return int(number) if number.is_integer() and key == "locality" else number
+    return spec_from_args(args, args.command, args.spec)
 
 
 # ------------------------------------------------------------------ output
@@ -337,7 +279,7 @@ def _cmd_demo(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     print(f"The paper's ring ({spec.source}): costs of the three methods (normalized by LQR)")
     for method in ("lqr", "mdesign", "sls"):
-        maps = synthesize(spec.plant, spec.problem.replace(method=method))
+        maps = synthesize(spec.plant, spec.problem.replace(method=method), spec.settings)
         print(f"  {method:<8} H2 {maps.h2_cost:9.4f}   normalized {_fmt(maps.normalized_cost)}")
     print()
     result = run(spec)

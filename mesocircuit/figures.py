@@ -37,7 +37,7 @@ from mesocircuit.errors import InfeasibleError, InputError  # noqa: E402
 from mesocircuit.graph.execute import simulate  # noqa: E402
 from mesocircuit.graph.export_json import atomic_write  # noqa: E402
 from mesocircuit.spec import Spec  # noqa: E402
-from mesocircuit.synthesis import ClosedLoopMaps, SynthesisProblem, ring, synthesize  # noqa: E402
+from mesocircuit.synthesis import ClosedLoopMaps, RunSettings, SynthesisProblem, ring, synthesize  # noqa: E402
 
 __all__ = ["FigureSet", "FigureData", "ImpulseResponse", "SparsityPattern", "RatioPoint", "figure_data",
            "write_figures", "draw_impulse", "draw_sparsity", "draw_memory_patch", "draw_ratio", "METHODS",
@@ -164,7 +164,7 @@ def figure_data(spec: Spec, impulse_node: int = 3, ratio_nodes: int = 64, *, mem
     impulse_node = _node_index("impulse_node", impulse_node, plant.n_nodes)
     memory_node = impulse_node if memory_node is None else _node_index("memory_node", memory_node, plant.n_nodes)
 
-    maps = {m: synthesize(plant, spec.problem.replace(method=m)) for m in METHODS}
+    maps = {m: synthesize(plant, spec.problem.replace(method=m), spec.settings) for m in METHODS}
     controllers = {m: compile_maps(maps[m], tol=spec.compile_tol) for m in METHODS}
     impulse = {m: _impulse_response(maps[m], controllers[m], impulse_node) for m in METHODS}
     sparsity = {m: SparsityPattern(method=m, M1=_mask(maps[m].M[1]), R2=_mask(maps[m].R[2])) for m in METHODS}
@@ -174,7 +174,7 @@ def figure_data(spec: Spec, impulse_node: int = 3, ratio_nodes: int = 64, *, mem
 
     horizon = min(spec.problem.T, RATIO_MAX_HORIZON) if ratio_horizon is None else ratio_horizon
     ratio = _ratio_sweep(ratio_nodes, tuple(ratio_spacings), ratio_locality, ratio_spectral_radius, horizon,
-                         spec.problem.solver, spec.compile_tol)
+                         spec.settings.solver, spec.compile_tol)
     return FigureData(spec=spec, impulse_node=impulse_node, impulse=MappingProxyType(impulse),
                       sparsity=MappingProxyType(sparsity), memory_method=memory_method, memory_node=memory_node,
                       memory_patch=patch, ratio=ratio, ratio_locality=ratio_locality,
@@ -220,9 +220,9 @@ def _ratio_sweep(n_nodes, spacings, locality, spectral_radius, horizon, solver, 
         d = max(RATIO_BASE_LOCALITY, int(s)) if locality is None else locality
         plant = ring(int(n_nodes), spectral_radius=spectral_radius, actuated=list(range(0, int(n_nodes), int(s))))
         problem = SynthesisProblem(method="sls", horizon=int(horizon), locality=d, comm_speed=1, act_delay=0,
-                                   fir=False, solver=solver)
+                                   fir=False)
         try:
-            maps = synthesize(plant, problem)
+            maps = synthesize(plant, problem, RunSettings(solver=solver))
         except InfeasibleError as exc:
             first = str(exc).splitlines()[0]
             where = f"{n_nodes}-node ring actuated at every {_ordinal(int(s))} node"

@@ -42,12 +42,12 @@ def run(spec: Spec, realization: bool | None = None) -> PipelineResult:
     per-column bar."""
     from tqdm.auto import tqdm
 
-    quiet = spec.problem.quiet or not sys.stderr.isatty()
+    quiet = spec.settings.quiet or not sys.stderr.isatty()
     with tqdm(total=5, desc="size check", unit="stage", disable=quiet, leave=False) as bar:
-        size = check_size(spec.plant, spec.problem)
+        size = check_size(spec.plant, spec.problem, settings=spec.settings)
         bar.set_description("synthesis")
         bar.update()
-        maps = synthesize(spec.plant, spec.problem)
+        maps = synthesize(spec.plant, spec.problem, spec.settings)
         bar.set_description("compile")
         bar.update()
         compiled = compile_maps(maps, tol=spec.compile_tol)

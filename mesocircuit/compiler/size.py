@@ -11,7 +11,7 @@ import numpy as np
 
 from mesocircuit.errors import SizeError
 from mesocircuit.synthesis.plant import Plant, hop_table
-from mesocircuit.synthesis.problem import SynthesisProblem
+from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem
 
 __all__ = ["SizeEstimate", "estimate_size", "check_size", "available_memory"]
 
@@ -91,19 +91,21 @@ def _kkt_bytes(plant: Plant, problem: SynthesisProblem, reach: np.ndarray, dmax:
     return int(8 * _KKT_COPIES * (n_var + n_eq) ** 2)
 
 
-def _workers(plant: Plant, problem: SynthesisProblem) -> int:
+def _workers(plant: Plant, settings: RunSettings) -> int:
     from mesocircuit.synthesis.solve import AUTO_PARALLEL_COLUMNS
 
-    jobs = problem.n_jobs
-    if problem.scheduler is not None:
+    jobs = settings.n_jobs
+    if settings.scheduler is not None:
         return 1  # the columns are solved on the Dask workers, not here
     if jobs is None:
         jobs = -1 if plant.n_states >= AUTO_PARALLEL_COLUMNS else 1
     return max(1, os.cpu_count() or 1) if jobs == -1 else max(1, min(int(jobs), os.cpu_count() or 1))
 
 
-def estimate_size(plant: Plant, problem: SynthesisProblem) -> SizeEstimate:
-    """Upper-bound estimate from the supports alone (before any solve)."""
+def estimate_size(plant: Plant, problem: SynthesisProblem, settings: RunSettings | None = None) -> SizeEstimate:
+    """Upper-bound estimate from the supports alone (before any solve); `settings` say how many
+    processes will hold a KKT system at once."""
+    settings = RunSettings() if settings is None else settings
     T = problem.T
     n, m, nodes = plant.n_states, plant.n_inputs, plant.n_nodes
     if T > MAX_HORIZON:
@@ -128,7 +130,7 @@ def estimate_size(plant: Plant, problem: SynthesisProblem) -> SizeEstimate:
     blocks = entries + cells + 4 * n + 2 * m + pairs * per_state
     edges = 2 * entries + cells + 4 * n + 2 * m + 2 * pairs * per_state
     working = _WORKING_FACTOR * (blocks * _BLOCK_BYTES + edges * _EDGE_BYTES)
-    kkt = _kkt_bytes(plant, problem, reach, dmax) * (_workers(plant, problem) if problem.solver != "cvxpy" else 1)
+    kkt = _kkt_bytes(plant, problem, reach, dmax) * (_workers(plant, settings) if settings.solver != "cvxpy" else 1)
     return SizeEstimate(int(entries), int(blocks), int(edges), int(working + kkt), synthesis_bytes=int(kkt))
 
 
@@ -137,9 +139,10 @@ def _short_int(value: int) -> str:
     return text if len(text) <= 15 else f"{text[0]}.{text[1:3]}e{len(text) - 1}"
 
 
-def check_size(plant: Plant, problem: SynthesisProblem, limit: int | None = None) -> SizeEstimate:
+def check_size(plant: Plant, problem: SynthesisProblem, limit: int | None = None,
+               settings: RunSettings | None = None) -> SizeEstimate:
     """Raise SizeError when the estimate exceeds `limit` bytes (default: memory available now)."""
-    est = estimate_size(plant, problem)
+    est = estimate_size(plant, problem, settings)
     if problem.T > MAX_HORIZON:
         raise SizeError(f"horizon T = {_short_int(problem.T)} is more than the {MAX_HORIZON:,} steps the compiled graph can "
                         f"index (lags are stored as 16-bit integers); shorten the horizon: T = 20 to 50 is "

@@ -1,4 +1,6 @@
-"""The synthesis problem (method, horizon, locality, delays, weights) and its support rule."""
+"""The synthesis problem (the mathematics: method, horizon, locality, delays, weights) and its support
+rule, and the run settings (how to solve it: solver, parallelism, progress, LQR reference), which change
+how long a solve takes but not its answer."""
 
 from __future__ import annotations
 
@@ -9,7 +11,7 @@ import numpy as np
 
 from mesocircuit.errors import InputError
 
-__all__ = ["SynthesisProblem", "support_radius", "comm_latency", "METHODS", "SOLVERS"]
+__all__ = ["SynthesisProblem", "RunSettings", "support_radius", "comm_latency", "METHODS", "SOLVERS"]
 
 METHODS = ("lqr", "mdesign", "sls")
 SOLVERS = ("auto", "columnwise", "cvxpy")
@@ -19,7 +21,8 @@ SOLVERS = ("auto", "columnwise", "cvxpy")
 class SynthesisProblem:
     """What to synthesize. `locality` d in hops (None: unconstrained), `comm_speed` c in hops per
     step (None: instantaneous), `act_delay` a in steps (the toolboxes' actuation delay),
-    `state_weight` Q (scalar q means qI, or a matrix), `input_weight` R_u (scalar or matrix, > 0)."""
+    `state_weight` Q (scalar q means qI, or a matrix), `input_weight` R_u (scalar or matrix, > 0).
+    How to solve it (solver, processes, progress bar) is a separate `RunSettings`."""
 
     method: str = "sls"
     horizon: int = 20
@@ -30,18 +33,10 @@ class SynthesisProblem:
     state_weight: object = 1.0
     input_weight: object = 1e-6
     causal: bool = True
-    solver: str = "auto"
-    n_jobs: int | None = None
-    scheduler: str | None = None
-    quiet: bool = True
-    lqr_reference: bool | None = None
-    share_identical: bool = True
 
     def __post_init__(self):
         if self.method not in METHODS:
             raise InputError(f"method '{self.method}' is unknown; choose one of {', '.join(METHODS)}")
-        if self.solver not in SOLVERS:
-            raise InputError(f"solver '{self.solver}' is unknown; choose one of {', '.join(SOLVERS)}")
         _check_int("horizon T", self.horizon, minimum=1, hint="use T >= 1 (20 is a good start)")
         if self.locality is not None:
             _check_int("locality d", self.locality, minimum=0, hint="use d >= 0 hops, or None for no locality")
@@ -55,16 +50,7 @@ class SynthesisProblem:
             if math.isinf(c):
                 object.__setattr__(self, "comm_speed", None)
         _check_int("act_delay a", self.act_delay, minimum=0, hint="use a >= 0 steps")
-        for name in ("fir", "causal", "quiet", "share_identical"):
-            if not isinstance(getattr(self, name), (bool, np.bool_)):
-                raise InputError(f"{name} must be true or false, got {getattr(self, name)!r}")
-        if self.n_jobs is not None:
-            _check_int("n_jobs", self.n_jobs, minimum=-1, hint="use 1 for serial, -1 for all cores")
-            if self.n_jobs == 0:
-                raise InputError("n_jobs must be nonzero: 1 for serial, -1 for all cores, k for k processes")
-        if self.scheduler is not None and not (isinstance(self.scheduler, str) and "://" in self.scheduler):
-            raise InputError(f"scheduler must be a Dask address such as tcp://127.0.0.1:8786, "
-                             f"got {self.scheduler!r}")
+        _check_bools(self, ("fir", "causal"))
         for name in ("state_weight", "input_weight"):
             value = getattr(self, name)
             if np.isscalar(value):
@@ -86,6 +72,48 @@ class SynthesisProblem:
         from dataclasses import replace
 
         return replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """How to solve a problem; none of it changes R, M or K. `solver`: "auto"/"columnwise"
+    (a direct KKT solve per column) or "cvxpy" (one Clarabel solve); `n_jobs`: worker processes for the
+    column-wise solver (None: automatic, -1: all cores); `scheduler`: a Dask address to spread columns
+    over; `quiet`: no progress bar; `lqr_reference`: compute the LQR cost that normalizes the H2 cost
+    (None: when the plant is small enough); `share_identical`: columns with identical neighbourhoods
+    share one solve (exact; off only to measure the saving)."""
+
+    solver: str = "auto"
+    n_jobs: int | None = None
+    scheduler: str | None = None
+    quiet: bool = True
+    lqr_reference: bool | None = None
+    share_identical: bool = True
+
+    def __post_init__(self):
+        if self.solver not in SOLVERS:
+            raise InputError(f"solver '{self.solver}' is unknown; choose one of {', '.join(SOLVERS)}")
+        if self.n_jobs is not None:
+            _check_int("n_jobs", self.n_jobs, minimum=-1, hint="use 1 for serial, -1 for all cores")
+            if self.n_jobs == 0:
+                raise InputError("n_jobs must be nonzero: 1 for serial, -1 for all cores, k for k processes")
+        if self.scheduler is not None and not (isinstance(self.scheduler, str) and "://" in self.scheduler):
+            raise InputError(f"scheduler must be a Dask address such as tcp://127.0.0.1:8786, "
+                             f"got {self.scheduler!r}")
+        _check_bools(self, ("quiet", "share_identical"))
+        if self.lqr_reference is not None:
+            _check_bools(self, ("lqr_reference",))
+
+    def replace(self, **changes) -> "RunSettings":
+        from dataclasses import replace
+
+        return replace(self, **changes)
+
+
+def _check_bools(obj, names) -> None:
+    for name in names:
+        if not isinstance(getattr(obj, name), (bool, np.bool_)):
+            raise InputError(f"{name} must be true or false, got {getattr(obj, name)!r}")
 
 
 def _check_int(name, value, minimum, hint):

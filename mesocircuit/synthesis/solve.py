@@ -1,4 +1,4 @@
-"""`synthesize(plant, problem)`: LQR from the DARE, H2 SLS / M-Design column-wise (direct KKT solves,
+"""`synthesize(plant, problem, settings)`: LQR from the DARE, H2 SLS / M-Design column-wise (direct KKT solves,
 serial, joblib or Dask) or monolithic (cvxpy + Clarabel), returning frozen ClosedLoopMaps."""
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from mesocircuit.synthesis.columns import ColumnContext, ColumnInfeasible, assem
 from mesocircuit.synthesis.lqr import LQR_REFERENCE_LIMIT, lqr_gain
 from mesocircuit.synthesis.maps import ClosedLoopMaps, feasibility_residuals
 from mesocircuit.synthesis.plant import Plant, hop_table
-from mesocircuit.synthesis.problem import SynthesisProblem
+from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem
 
 __all__ = ["synthesize", "weight_matrices"]
 
@@ -51,12 +51,16 @@ def _weight(name: str, value, size: int, strict: bool) -> sp.csr_array:
     return sp.csr_array(mat)
 
 
-def synthesize(plant: Plant, problem: SynthesisProblem) -> ClosedLoopMaps:
-    """Solve the synthesis problem; raise InputError, InfeasibleError or SolverError otherwise."""
+def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | None = None) -> ClosedLoopMaps:
+    """Solve the synthesis problem (how: `settings`, default RunSettings()); raise InputError,
+    InfeasibleError or SolverError otherwise."""
     if not isinstance(plant, Plant):
         raise InputError(f"synthesize needs a Plant, got {type(plant).__name__}")
     if not isinstance(problem, SynthesisProblem):
         raise InputError(f"synthesize needs a SynthesisProblem, got {type(problem).__name__}")
+    settings = RunSettings() if settings is None else settings
+    if not isinstance(settings, RunSettings):
+        raise InputError(f"synthesize needs RunSettings (or None), got {type(settings).__name__}")
     Q, Ru = weight_matrices(plant, problem)
     if problem.method == "lqr":
         return _synthesize_lqr(plant, problem, Q, Ru)
@@ -71,11 +75,11 @@ def synthesize(plant: Plant, problem: SynthesisProblem) -> ClosedLoopMaps:
     ctx = ColumnContext.build(plant, problem, node_hops, Q, Ru)
     columns = np.arange(plant.n_states)
     notes = []
-    if problem.solver == "cvxpy":
+    if settings.solver == "cvxpy":
         triplets, status, solver = _solve_monolithic(ctx, columns, plant, problem)
         backend = "serial"
     else:
-        triplets, status, backend, note = _solve_columnwise(ctx, columns, plant, problem, wide_hops)
+        triplets, status, backend, note = _solve_columnwise(ctx, columns, plant, problem, settings, wide_hops)
         solver = "columnwise"
         notes.append(note)
     R, M = _assemble_maps(triplets, plant, problem.T)
@@ -83,7 +87,7 @@ def synthesize(plant: Plant, problem: SynthesisProblem) -> ClosedLoopMaps:
     m0_free = ctx.m0_free
     feas, delta = feasibility_residuals(plant, R, M, problem.fir, m0_free)
     h2 = _h2_cost(R, M, Q, Ru)
-    lqr = _reference_cost(plant, problem, Q, Ru)
+    lqr = _reference_cost(plant, settings, Q, Ru)
     state_hops = _state_pairs(node_hops, plant.state_node, plant.state_node)
     act_hops = _state_pairs(node_hops, plant.actuator_node, plant.state_node)
     if lqr is None:
@@ -98,8 +102,8 @@ def synthesize(plant: Plant, problem: SynthesisProblem) -> ClosedLoopMaps:
     )
 
 
-def _reference_cost(plant, problem, Q, Ru) -> float | None:
-    want = problem.lqr_reference
+def _reference_cost(plant, settings, Q, Ru) -> float | None:
+    want = settings.lqr_reference
     if want is False or (want is None and plant.n_states > LQR_REFERENCE_LIMIT):
         return None
     _, X = lqr_gain(plant.dense_A(), plant.dense_B(), Q.toarray(), Ru.toarray())
@@ -202,10 +206,10 @@ def _chunks(columns: np.ndarray, workers: int) -> list[np.ndarray]:
     return [columns[i:i + size] for i in range(0, columns.size, size)]
 
 
-def _progress(problem: SynthesisProblem, total: int, label: str):
+def _progress(settings: RunSettings, total: int, label: str):
     from tqdm.auto import tqdm
 
-    enabled = not problem.quiet and sys.stderr.isatty()
+    enabled = not settings.quiet and sys.stderr.isatty()
     return tqdm(total=total, desc=label, unit="col", disable=not enabled, leave=False)
 
 
@@ -219,12 +223,12 @@ def _within(table: sp.csr_array, radius: float) -> sp.csr_array:
     return out
 
 
-def _solve_columnwise(ctx, columns, plant, problem, wide_hops):
-    n_jobs = problem.n_jobs
+def _solve_columnwise(ctx, columns, plant, problem, settings, wide_hops):
+    n_jobs = settings.n_jobs
     if n_jobs is None:
         n_jobs = -1 if columns.size >= AUTO_PARALLEL_COLUMNS else 1
     workers = (os.cpu_count() or 1) if n_jobs == -1 else n_jobs
-    if problem.share_identical:
+    if settings.share_identical:
         classes = column_classes(plant, ctx.Q, ctx.Ru, float(ctx.radius_R.max()), wide_hops)
     else:
         classes = column_classes(plant, ctx.Q, ctx.Ru, np.inf, wide_hops)  # one class per column
@@ -232,10 +236,10 @@ def _solve_columnwise(ctx, columns, plant, problem, wide_hops):
     chunks = _chunks(reps, workers)
     results = []
     try:
-        with _progress(problem, reps.size, "synthesis") as bar:
-            if problem.scheduler is not None:
+        with _progress(settings, reps.size, "synthesis") as bar:
+            if settings.scheduler is not None:
                 mode = "dask"
-                results = _run_dask(problem.scheduler, ctx, chunks, bar)
+                results = _run_dask(settings.scheduler, ctx, chunks, bar)
             elif workers > 1 and len(chunks) > 1:
                 from joblib import Parallel, delayed
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from mesocircuit.errors import InfeasibleError
-from mesocircuit.synthesis import from_graph, SynthesisProblem, grid, ring, synthesize
+from mesocircuit.synthesis import RunSettings, SynthesisProblem, from_graph, grid, ring, synthesize
 
 
 def _max_difference(a, b) -> float:
@@ -30,8 +30,8 @@ def _assert_same_optimum(columnwise, monolithic, tol=1e-6):
                                                         input_weight=1.0), id="fir"),
 ])
 def test_columnwise_and_monolithic_find_the_same_optimum(plant, problem, check_maps):
-    columnwise = check_maps(synthesize(plant, problem.replace(solver="columnwise", n_jobs=1)))
-    monolithic = check_maps(synthesize(plant, problem.replace(solver="cvxpy")))
+    columnwise = check_maps(synthesize(plant, problem, RunSettings(solver="columnwise", n_jobs=1)))
+    monolithic = check_maps(synthesize(plant, problem, RunSettings(solver="cvxpy")))
     _assert_same_optimum(columnwise, monolithic)
 
 
@@ -39,7 +39,7 @@ def test_both_solvers_agree_that_a_sparsely_actuated_grid_is_infeasible_at_d2():
     problem = SynthesisProblem(locality=2, comm_speed=1, horizon=10)
     for solver in ("columnwise", "cvxpy"):
         with pytest.raises(InfeasibleError, match="locality"):
-            synthesize(grid(4, 4), problem.replace(solver=solver))
+            synthesize(grid(4, 4), problem, RunSettings(solver=solver))
 
 
 # ---------------------------------------------------------------- serial, joblib and Dask: same bits
@@ -67,10 +67,11 @@ def _assert_bitwise_equal(a, b):
 def test_serial_joblib_and_dask_give_bitwise_identical_maps(dask_cluster, check_maps):
     plant = ring(64)
     # every column solved on its own, so that the work really is spread over the workers
-    problem = SynthesisProblem(locality=2, comm_speed=1, horizon=20, lqr_reference=False, share_identical=False)
-    serial = check_maps(synthesize(plant, problem.replace(n_jobs=1)))
-    pooled = check_maps(synthesize(plant, problem.replace(n_jobs=2)))
-    clustered = check_maps(synthesize(plant, problem.replace(scheduler=dask_cluster.scheduler_address)))
+    problem = SynthesisProblem(locality=2, comm_speed=1, horizon=20)
+    settings = RunSettings(lqr_reference=False, share_identical=False)
+    serial = check_maps(synthesize(plant, problem, settings.replace(n_jobs=1)))
+    pooled = check_maps(synthesize(plant, problem, settings.replace(n_jobs=2)))
+    clustered = check_maps(synthesize(plant, problem, settings.replace(scheduler=dask_cluster.scheduler_address)))
     assert serial.backend == "serial"
     assert pooled.backend == "joblib[2]"
     assert clustered.backend == "dask"
@@ -80,20 +81,21 @@ def test_serial_joblib_and_dask_give_bitwise_identical_maps(dask_cluster, check_
 
 def test_infeasible_columns_in_workers_still_raise_infeasible_error(dask_cluster):
     # the worker's exception must survive pickling back to the parent process
-    problem = SynthesisProblem(locality=2, comm_speed=1, horizon=10, lqr_reference=False)
+    problem = SynthesisProblem(locality=2, comm_speed=1, horizon=10)
     plant = grid(8, 8)  # every other node actuated: infeasible at d = 2
     for parallel in (dict(n_jobs=2), dict(scheduler=dask_cluster.scheduler_address)):
         with pytest.raises(InfeasibleError, match="locality"):
-            synthesize(plant, problem.replace(**parallel))
+            synthesize(plant, problem, RunSettings(lqr_reference=False, **parallel))
 
 
 def test_identical_neighbourhoods_share_one_solve_exactly(check_maps):
-    problem = SynthesisProblem(locality=2, comm_speed=1, horizon=20, lqr_reference=False)
+    problem = SynthesisProblem(locality=2, comm_speed=1, horizon=20)
+    settings = RunSettings(lqr_reference=False)
     counts = {}
     for n in (16, 64, 256):
-        shared = check_maps(synthesize(ring(n), problem))
+        shared = check_maps(synthesize(ring(n), problem, settings))
         counts[n] = int(shared.notes[0].split(": ")[1].split(" ")[0])
-        alone = synthesize(ring(n), problem.replace(share_identical=False))
+        alone = synthesize(ring(n), problem, settings.replace(share_identical=False))
         for a, b in zip(shared.R + shared.M, alone.R + alone.M):
             assert np.array_equal(a.indices, b.indices) and np.array_equal(a.indptr, b.indptr)
             assert np.abs(a.data - b.data).max(initial=0.0) <= 1e-12

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mesocircuit.errors import InfeasibleError, InputError
-from mesocircuit.synthesis import SynthesisProblem, chain, grid, ring, synthesize
+from mesocircuit.synthesis import RunSettings, SynthesisProblem, chain, grid, ring, synthesize
 from mesocircuit.synthesis.lqr import lqr_gain
 
 
@@ -162,13 +162,10 @@ def test_too_small_locality_is_reported_as_infeasible_with_a_remedy():
     (dict(comm_speed=float("nan")), ["comm_speed c must be a number"]),
     (dict(act_delay=-1), ["act_delay a = -1 is out of range"]),
     (dict(method="h-infinity"), ["method 'h-infinity' is unknown", "sls"]),
-    (dict(solver="gurobi"), ["solver 'gurobi' is unknown"]),
     (dict(input_weight=0.0), ["input_weight must be finite and > 0"]),
     (dict(state_weight=float("inf")), ["state_weight must be finite"]),
     (dict(state_weight=-1.0), ["state_weight must be finite and >= 0"]),
     (dict(fir="yes"), ["fir must be true or false"]),
-    (dict(n_jobs=0), ["n_jobs must be nonzero"]),
-    (dict(scheduler="localhost"), ["scheduler must be a Dask address"]),
 ])
 def test_bad_problems_raise_input_errors(kwargs, words):
     with pytest.raises(InputError) as info:
@@ -176,6 +173,31 @@ def test_bad_problems_raise_input_errors(kwargs, words):
     assert isinstance(info.value, ValueError)
     for word in words:
         assert word in str(info.value)
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    (dict(solver="gurobi"), ["solver 'gurobi' is unknown"]),
+    (dict(n_jobs=0), ["n_jobs must be nonzero"]),
+    (dict(n_jobs=-2), ["n_jobs = -2 is out of range"]),
+    (dict(scheduler="localhost"), ["scheduler must be a Dask address"]),
+    (dict(quiet="no"), ["quiet must be true or false"]),
+    (dict(lqr_reference="auto"), ["lqr_reference must be true or false"]),
+])
+def test_bad_run_settings_raise_input_errors(kwargs, words):
+    with pytest.raises(InputError) as info:
+        RunSettings(**kwargs)
+    for word in words:
+        assert word in str(info.value)
+
+
+def test_run_settings_are_not_part_of_the_problem(paper_problem):
+    # how to solve (solver, processes, progress) is not what to solve: the maps are the same
+    assert not {"solver", "n_jobs", "scheduler", "quiet"} & set(vars(paper_problem()))
+    plain = synthesize(ring(), paper_problem())
+    tuned = synthesize(ring(), paper_problem(), RunSettings(solver="columnwise", n_jobs=1, quiet=True))
+    assert plain.problem == tuned.problem and plain.h2_cost == tuned.h2_cost
+    with pytest.raises(InputError, match="RunSettings"):
+        synthesize(ring(), paper_problem(), settings={"solver": "cvxpy"})
 
 
 @pytest.mark.parametrize("kwargs, words", [

@@ -1,0 +1,258 @@
+"""From the raw tables of a spec (as TOML gives them, or as flags and `with_values` change them) to a
+frozen `Spec`: every value is checked by its key's type and the library's own check for that key alone,
+so a refusal is reported at the key that caused it, with its line (or with the flag that gave it)."""
+
+from __future__ import annotations
+
+import contextlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any, Iterable, Mapping
+
+from mesocircuit.errors import InputError, SpecError
+from mesocircuit.spec.schema import (PLANT_KINDS, REQUIRED, SCHEMA, TABLES, Key, applies, default_for, key,
+                                     keys_of, lookup)
+from mesocircuit.spec.values import KeyProblem, check_64_bits, close_match
+
+if TYPE_CHECKING:  # the heavy types are imported only when a spec is built
+    from mesocircuit.spec.locate import Locator
+    from mesocircuit.synthesis.plant import Plant
+    from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem
+
+__all__ = ["Spec", "build", "apply", "blank", "read_texts", "spec_from_options", "route", "parse_assignments"]
+
+OVERRIDE = "as an override"
+
+
+@dataclass(frozen=True, eq=False)
+class Spec:
+    """A validated spec: the plant, the synthesis problem, the run settings, the compile tolerance
+    (relative to the largest gain) and the requested output paths (``json``, ``dot``, ``svg``,
+    ``maps``; relative paths are relative to the working directory). `source` says where it came from;
+    `values` holds every key's checked value (given or default), by dotted name."""
+
+    plant: "Plant"
+    problem: "SynthesisProblem"
+    settings: "RunSettings"
+    compile_tol: float
+    outputs: Mapping[str, Path]
+    source: str
+    values: Mapping[str, Any] = field(repr=False, default_factory=lambda: MappingProxyType({}))
+    tables: Mapping[str, Mapping[str, Any]] = field(repr=False, default_factory=lambda: MappingProxyType({}))
+    given_by: Mapping[str, str] = field(repr=False, default_factory=lambda: MappingProxyType({}))
+    _locator: "Locator | None" = field(repr=False, default=None)
+
+    def with_overrides(self, **overrides) -> "Spec":
+        """A new Spec with some values replaced by Python values (a CLI's flags win over the file). Keys
+        are the spec's key names, short ("horizon") or dotted ("synthesis.horizon"); ``compile_tol`` is
+        ``tol``. None means "not given": the spec's value stays; to lift a bound write locality="none"
+        or comm_speed="inf". Changing `kind` keeps only the plant keys the new kind understands."""
+        return apply(self, overrides)
+
+    def with_values(self, values: Mapping[str, str] | Iterable[str], given_by: Mapping[str, str] | None = None
+                    ) -> "Spec":
+        """A new Spec with values given as text, read exactly as the command line reads its flags:
+        ``spec.with_values({"locality": "3", "comm_speed": "inf"})`` or ``with_values(["locality=3"])``.
+        `given_by` says where each value came from, for error messages (e.g. {"locality": "by --vary"});
+        by default a refusal says the value was given as an override."""
+        texts = parse_assignments(values) if not isinstance(values, Mapping) else values
+        return apply(self, read_texts(texts), given_by or {})
+
+
+def read_texts(texts: Mapping[str, str]) -> dict[str, Any]:
+    """Text values (flags, KEY=VALUE) as the values a TOML file would hold, each read by its key's type."""
+    raw = {}
+    for name, text in texts.items():
+        k = _known(name)
+        if not isinstance(text, str):
+            raise SpecError(f"a text value is needed for {name}, got {text!r}; use with_overrides for Python "
+                            f"values", key=k.dotted)
+        raw[name] = k.type.from_text(text)
+    return raw
+
+
+def apply(base: "Spec", raw: Mapping[str, Any], given_by: Mapping[str, str] | None = None) -> "Spec":
+    """`base` with the values in `raw` (by key name; None: not given) on top. `given_by` (by key name)
+    says where a value came from ("by --horizon"); unnamed ones were given as an override."""
+    changes = route(raw)
+    if not any(changes.values()) and base.plant is not None:
+        return base
+    tables = {name: dict(base.tables.get(name, {})) for name in TABLES}
+    _merge(tables, changes)
+    phrases = dict(base.given_by)
+    named = {_known(n).dotted: phrase for n, phrase in (given_by or {}).items()}
+    for table, values in changes.items():
+        for name in values:
+            dotted = f"{table}.{name}"
+            phrases[dotted] = named.get(dotted, f"{OVERRIDE}, not in {base.source}")
+    return build(tables, base.source, base._locator, phrases)
+
+
+def parse_assignments(items: Iterable[str]) -> dict[str, str]:
+    """["locality=3", "comm_speed=inf"] -> {"locality": "3", "comm_speed": "inf"}."""
+    out = {}
+    for item in items:
+        name, sep, text = str(item).partition("=")
+        if not sep or not name.strip():
+            raise SpecError(f"'{item}' is not KEY=VALUE (for example locality=3)")
+        out[name.strip()] = text.strip()
+    return out
+
+
+def _known(name: str) -> Key:
+    k = lookup(name)
+    if k is None:
+        known = [k.name for k in SCHEMA] + ["compile_tol"]
+        raise SpecError(f"unknown option '{name}'{close_match(name, known)}; options are the spec keys: "
+                        f"{', '.join(k.name for k in SCHEMA)}", key=name)
+    return k
+
+
+def route(options: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """Python values by key name -> {table: {key: value}}; None values are dropped ("not given")."""
+    out: dict[str, dict[str, Any]] = {name: {} for name in TABLES}
+    for name, value in options.items():
+        k = _known(name)
+        if value is not None:
+            out[k.table][k.name] = value
+    return out
+
+
+def _merge(tables: dict[str, dict[str, Any]], changes: dict[str, dict[str, Any]]) -> None:
+    new_kind = changes["plant"].get("kind")
+    if isinstance(new_kind, str):
+        new_kind = new_kind.strip().lower()
+    if new_kind is not None and new_kind != tables["plant"].get("kind"):
+        tables["plant"] = {n: v for n, v in tables["plant"].items() if new_kind in PLANT_KINDS
+                           and applies(key(f"plant.{n}"), new_kind)}
+    for name, values in changes.items():
+        tables[name].update(values)
+
+
+def spec_from_options(source: str = "<options>", **options) -> Spec:
+    """A Spec from keyword options alone (the names of `Spec.with_overrides`), starting from the paper's
+    ring and the library's default problem; None values are ignored."""
+    return apply(blank(source), options)
+
+
+def blank(source: str) -> Spec:
+    """An unbuilt stand-in whose tables hold only kind = "ring": the base that `apply` builds on."""
+    tables = MappingProxyType({"plant": MappingProxyType({"kind": "ring"})})
+    return Spec(plant=None, problem=None, settings=None, compile_tol=0.0, outputs=MappingProxyType({}),
+                source=source, tables=tables)
+
+
+# ---------------------------------------------------------------- building
+
+class _Context:
+    """Turns a problem at (table, key) into a SpecError with the key's line, or with what gave it."""
+
+    def __init__(self, locator, given_by: Mapping[str, str], source: str):
+        self.locator, self.given_by, self.source = locator, given_by, source
+
+    def error(self, table: str, name: str, message: str) -> SpecError:
+        dotted = f"{table}.{name}"
+        if dotted in self.given_by:
+            return SpecError(f"{message} (value given {self.given_by[dotted]})", key=dotted)
+        line = None if self.locator is None else self.locator.key_line(table, name)
+        return SpecError(message, key=dotted, line=line)
+
+    @contextlib.contextmanager
+    def blame(self, table: str, name: str):
+        try:
+            yield
+        except SpecError:
+            raise
+        except (KeyProblem, InputError) as exc:
+            raise self.error(table, name, str(exc)) from None
+
+    def read(self, k: Key, raw):
+        """The checked value of one key: 64-bit integers, its type, then the library's check of it alone."""
+        with self.blame(k.table, k.name):
+            check_64_bits(k.name, raw)
+            value = k.type.read(k.name, raw)
+            _library_check(k, value)
+            return value
+
+
+def _library_check(k: Key, value) -> None:
+    if k.field.startswith("SynthesisProblem."):
+        from mesocircuit.synthesis.problem import SynthesisProblem
+
+        SynthesisProblem(**{k.name: value})
+    elif k.field.startswith("RunSettings."):
+        from mesocircuit.synthesis.problem import RunSettings
+
+        RunSettings(**{k.name: value})
+    elif k.dotted == "compile.tol":
+        import math
+
+        if not (math.isfinite(value) and 0 <= value < 1):
+            raise KeyProblem(f"tol must be a number in [0, 1) (relative to the largest gain), got {value!r}")
+
+
+def build(tables: Mapping[str, Mapping[str, Any]], source: str, locator, given_by: Mapping[str, str]) -> Spec:
+    from mesocircuit.spec.plants import build_plant
+    from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem
+    from mesocircuit.synthesis.solve import weight_matrices
+
+    ctx = _Context(locator, given_by, source)
+    tables = {name: dict(tables.get(name, {})) for name in TABLES}
+    values: dict[str, Any] = {}
+    kind, plant_values = _plant_values(tables["plant"], ctx)
+    values["plant.kind"] = kind
+    values.update({f"plant.{n}": v for n, v in plant_values.items()})
+    plant = build_plant(kind, plant_values, lambda name: ctx.blame("plant", name))
+
+    chosen = {name: ctx.read(key(f"synthesis.{name}"), raw) for name, raw in tables["synthesis"].items()}
+    by_field = {"SynthesisProblem": {}, "RunSettings": {}}
+    for name, value in chosen.items():
+        by_field[key(f"synthesis.{name}").field.split(".")[0]][name] = value
+    problem = SynthesisProblem(**by_field["SynthesisProblem"])
+    settings = RunSettings(**by_field["RunSettings"])
+    for name in ("state_weight", "input_weight"):
+        if name in chosen and not isinstance(chosen[name], float):
+            with ctx.blame("synthesis", name):  # the shape is checked against the plant
+                weight_matrices(plant, SynthesisProblem(**{name: chosen[name]}))
+    if problem.method != "lqr" and problem.locality is None and not plant.is_connected():
+        try:
+            plant.require_connected("synthesis without a locality bound (locality = \"none\")")
+        except InputError as exc:
+            raise ctx.error("synthesis", "locality", f"{exc}; or set locality to a number of hops") from None
+    for k in keys_of("synthesis"):
+        values[k.dotted] = chosen.get(k.name, default_for(k))
+
+    tol_key = key("compile.tol")
+    tol = ctx.read(tol_key, tables["compile"]["tol"]) if "tol" in tables["compile"] else tol_key.default
+    values["compile.tol"] = float(tol)
+    outputs = {k.name: ctx.read(k, tables["output"][k.name]) for k in keys_of("output") if k.name in tables["output"]}
+    values.update({f"output.{n}": p for n, p in outputs.items()})
+    frozen = MappingProxyType({name: MappingProxyType(t) for name, t in tables.items()})
+    return Spec(plant=plant, problem=problem, settings=settings, compile_tol=float(tol),
+                outputs=MappingProxyType(outputs), source=source, values=MappingProxyType(values), tables=frozen,
+                given_by=MappingProxyType(dict(given_by)), _locator=locator)
+
+
+def _plant_values(table: Mapping[str, Any], ctx: _Context) -> tuple[str, dict[str, Any]]:
+    kinds = ", ".join(repr(k) for k in PLANT_KINDS)
+    if "kind" not in table:
+        raise ctx.error("plant", "kind", f"[plant] needs kind = one of {kinds}")
+    kind = ctx.read(key("plant.kind"), table["kind"])
+    understood = [k.name for k in keys_of("plant") if k.name != "kind" and applies(k, kind)]
+    for name in table:
+        if name != "kind" and name not in understood:
+            raise ctx.error("plant", name, f"key '{name}' does not apply to kind '{kind}' (it understands "
+                                           f"{', '.join(understood)}); remove it")
+    values = {}
+    for name in understood:
+        k = key(f"plant.{name}")
+        if name in table:
+            values[name] = ctx.read(k, table[name])
+        elif default_for(k, kind) is REQUIRED:
+            origin = f" (given {ctx.given_by['plant.kind']})" if "plant.kind" in ctx.given_by else ""
+            flag = f"; on the command line: {k.flag}" if k.flag else ""
+            raise ctx.error("plant", name, f"kind = '{kind}'{origin} needs {name} = <{k.type.doc}> ({k.help}){flag}")
+        else:
+            values[name] = default_for(k, kind)
+    return kind, values

@@ -1,0 +1,60 @@
+"""The command line's spec flags, generated from the schema: one flag per key (booleans as --x/--no-x,
+everything else as text read by the key's type, exactly as `Spec.with_values` reads it), and the Spec a
+command's flags and optional spec file describe. Standard library only (`mesocircuit --help`)."""
+
+from __future__ import annotations
+
+import argparse
+
+from mesocircuit.spec.schema import SCHEMA, TABLES, Key, default_text, keys_of
+from mesocircuit.spec.values import Boolean, Word
+
+__all__ = ["add_spec_flags", "spec_from_args", "flag_keys"]
+
+_GROUPS = {"plant": "plant", "synthesis": "synthesis", "compile": "compile", "output": "output files"}
+
+
+def flag_keys(command: str) -> tuple[Key, ...]:
+    """The keys that `command` ("compile", "figures") takes as flags."""
+    return tuple(k for k in SCHEMA if k.flag and command in k.commands)
+
+
+def _help(k: Key) -> str:
+    kinds = f", {'/'.join(k.kinds)} only" if k.kinds and k.table == "plant" and len(k.kinds) < 4 else ""
+    value = "" if isinstance(k.type, (Boolean, Word)) else f"{k.type.doc}; "
+    default = "" if k.table == "output" else f"default {default_text(k)}; "
+    return f"{k.help} ({value}{default}spec key {k.dotted}{kinds})".replace("%", "%%")
+
+
+def add_spec_flags(parser: argparse.ArgumentParser, command: str) -> None:
+    """Add the flags of every schema key `command` takes, grouped by table; each dest is the key name."""
+    keys = flag_keys(command)
+    for table in TABLES:
+        group = None
+        for k in (k for k in keys if k.table == table):
+            group = group or parser.add_argument_group(_GROUPS[table])
+            if isinstance(k.type, Boolean):
+                group.add_argument(k.flag, dest=k.name, action=argparse.BooleanOptionalAction, default=None,
+                                   help=_help(k))
+            else:
+                metavar = "{" + ",".join(k.type.options) + "}" if isinstance(k.type, Word) else None
+                group.add_argument(k.flag, dest=k.name, metavar=metavar, help=_help(k))
+
+
+def spec_from_args(args: argparse.Namespace, command: str, spec_path=None):
+    """The Spec of a command line: the spec file (if any) with the flags' values on top, each text read
+    as `Spec.with_values` reads it. A refusal names the key and the flag ("value given by --horizon")."""
+    from mesocircuit.spec.build import apply, blank, read_texts
+    from mesocircuit.spec.parse import load_spec
+
+    texts, switches, given_by = {}, {}, {}
+    for k in flag_keys(command):
+        value = getattr(args, k.name, None)
+        if value is None:
+            if k.cli_default is None:
+                continue
+            value = k.cli_default
+        given_by[k.name] = f"by {k.flag}"
+        (texts if isinstance(value, str) else switches)[k.name] = value
+    base = load_spec(spec_path) if spec_path else blank("<flags>")
+    return apply(base, {**read_texts(texts), **switches}, given_by)

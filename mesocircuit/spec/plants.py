@@ -1,0 +1,135 @@
+"""Building the plant from a spec's checked [plant] values: one builder per kind. Each step runs under
+`blame(key)`, so a refusal (the library's own message) is reported at the key that caused it.
+
+Adding a plant kind: add its name to schema.PLANT_KINDS, its keys to schema.SCHEMA (with `kinds`),
+and a builder here registered in BUILDERS.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable, ContextManager, Mapping
+
+import networkx as nx
+
+from mesocircuit.spec.values import INT_LIMIT, KeyProblem, show
+from mesocircuit.synthesis.plant import Plant, chain, from_graph, grid, parse_actuated, ring
+# the library's own checks of a node count and a spectral radius (the messages a Python user gets too)
+from mesocircuit.synthesis.plant import _check_count as check_count, _check_radius as check_radius
+
+__all__ = ["BUILDERS", "MAX_NODES", "build_plant"]
+
+# a spec may not ask for more network nodes than this (refused before anything is built)
+MAX_NODES = 10**6
+
+Blame = Callable[[str], ContextManager[None]]
+
+
+def build_plant(kind: str, values: Mapping[str, Any], blame: Blame) -> Plant:
+    """`values`: every key that applies to `kind`, given or defaulted (REQUIRED ones are given)."""
+    return BUILDERS[kind](values, blame)
+
+
+def _size_guard(count: int, what: str) -> None:
+    if count > MAX_NODES:
+        raise KeyProblem(f"{what} is more than the {MAX_NODES:,} nodes a spec may ask for; synthesis and the "
+                         f"compiled graph grow with the node count, so split the network or use a smaller one")
+
+
+def _radius_and_actuated(values, blame: Blame, n_nodes: int):
+    radius = values["spectral_radius"]
+    if radius is not None:
+        with blame("spectral_radius"):
+            radius = check_radius(radius)
+    with blame("actuated"):
+        parse_actuated(values["actuated"], n_nodes)
+    return radius, values["actuated"]
+
+
+def _ring_like(build, label: str, minimum: int):
+    def builder(values, blame: Blame) -> Plant:
+        with blame("nodes"):
+            n = check_count(f"{label} nodes", values["nodes"], minimum=minimum)
+            _size_guard(n, f"nodes = {n}")
+        radius, actuated = _radius_and_actuated(values, blame, n)
+        with blame("kind"):
+            return build(n, spectral_radius=radius, actuated=actuated)
+
+    return builder
+
+
+def _grid(values, blame: Blame) -> Plant:
+    with blame("rows"):
+        rows = check_count("grid rows", values["rows"], minimum=1)
+    cols = values["cols"]
+    with blame("cols"):
+        cols = rows if cols is None else check_count("grid cols", cols, minimum=1)
+    # blame the larger dimension: that is the one to shrink
+    with blame("cols" if values["cols"] is not None and cols > rows else "rows"):
+        if rows * cols < 2:
+            raise KeyProblem("a grid needs at least 2 nodes; use rows, cols >= 1 with rows*cols >= 2")
+        _size_guard(rows * cols, f"rows x cols = {rows} x {cols} = {rows * cols}")
+    radius, actuated = _radius_and_actuated(values, blame, rows * cols)
+    with blame("kind"):
+        return grid(rows, cols, spectral_radius=radius, actuated=actuated)
+
+
+def _graph(values, blame: Blame) -> Plant:
+    n_nodes = values["nodes"]
+    if n_nodes is not None:
+        with blame("nodes"):
+            if n_nodes < 1:
+                raise KeyProblem(f"nodes must be >= 1 for a graph, got {n_nodes}")
+            _size_guard(n_nodes, f"nodes = {n_nodes}")
+    with blame("edges"):
+        graph = edge_graph(values["edges"], n_nodes)
+    self_weight = values["self_weight"]
+    radius, actuated = _radius_and_actuated(values, blame, graph.number_of_nodes())
+    kwargs = {} if self_weight is None else {"self_weight": self_weight}
+    # what can still fail is rescaling a nilpotent A to the spectral radius asked for
+    with blame("spectral_radius" if radius is not None else "edges"):
+        return from_graph(graph, actuated=actuated, spectral_radius=radius, **kwargs)
+
+
+def edge_graph(edges: list, n_nodes: int | None) -> nx.Graph:
+    """The topology from a checked edge list; KeyProblem (about the edge list) when an entry is wrong."""
+    graph = nx.Graph()
+    if n_nodes is not None:
+        graph.add_nodes_from(range(n_nodes))
+    for idx, edge in enumerate(edges):
+        where = f"edges[{idx}] = {show(edge)}"
+        if not isinstance(edge, (list, tuple)) or len(edge) not in (2, 3):
+            raise KeyProblem(f"{where}: each edge must be [i, j] or [i, j, weight]")
+        for end in edge[:2]:
+            if isinstance(end, bool) or not isinstance(end, int) or end < 0:
+                raise KeyProblem(f"{where}: node indices must be integers >= 0, got {show(end)}")
+            if end >= MAX_NODES:
+                raise KeyProblem(f"{where}: node {show(end)} is beyond the {MAX_NODES:,} nodes a spec may ask for")
+            if n_nodes is not None and end >= n_nodes:
+                raise KeyProblem(f"{where}: node {end} is out of range; nodes = {n_nodes} means nodes "
+                                 f"0..{n_nodes - 1}")
+        weight = edge[2] if len(edge) == 3 else 1.0
+        if (isinstance(weight, bool) or not isinstance(weight, (int, float))
+                or (isinstance(weight, int) and abs(weight) >= INT_LIMIT) or not math.isfinite(weight)):
+            raise KeyProblem(f"{where}: the weight must be a finite number, got {show(weight)}")
+        graph.add_edge(int(edge[0]), int(edge[1]), weight=float(weight))
+        if graph.number_of_nodes() > MAX_NODES:
+            raise KeyProblem(f"the edge list names more than {MAX_NODES:,} nodes; that is beyond what a spec "
+                             f"may ask for")
+    if graph.number_of_nodes() == 0:
+        raise KeyProblem("the edge list is empty and nodes is not given: the topology has no nodes; list at "
+                         "least one edge")
+    if n_nodes is None:
+        missing = set(range(max(graph.nodes) + 1)) - set(graph.nodes)
+        if missing:
+            raise KeyProblem(f"node(s) {sorted(missing)[:5]} appear in no edge; indices must cover "
+                             f"0..{max(graph.nodes)}, or give nodes = N to allow isolated nodes")
+    return graph
+
+
+BUILDERS: Mapping[str, Callable[..., Plant]] = {
+    "ring": _ring_like(ring, "ring", 3),
+    "chain": _ring_like(chain, "chain", 2),
+    "grid": _grid,
+    "graph": _graph,
+}

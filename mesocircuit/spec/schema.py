@@ -1,0 +1,216 @@
+"""Every spec key, declared once: its table, value type, default, meaning, command-line flag, the Python
+field it sets and where it shows up in the report JSON. The spec parser, the CLI's flags, `with_values`
+and the README's parameter table are all read from `SCHEMA`; adding a key is one `Key(...)` entry here
+(plus, for a plant key, the code in plants.py that uses it). Standard library only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Any, Mapping
+
+from mesocircuit.spec.values import (Actuated, Address, AutoBoolean, Boolean, Edges, FilePath, Hops, Integer,
+                                     Number, Speed, ValueType, Weight, Word)
+
+__all__ = ["Key", "SCHEMA", "TABLES", "PLANT_KINDS", "METHOD_NAMES", "SOLVER_NAMES", "DEFAULT_COMPILE_TOL",
+           "REQUIRED", "default_text", "key", "lookup", "keys_of", "applies", "default_for", "parameter_table"]
+
+
+class _Required:
+    def __repr__(self):
+        return "REQUIRED"
+
+
+REQUIRED = _Required()  # the key must be given (for the kinds it applies to)
+
+TABLES = ("plant", "synthesis", "compile", "output")
+PLANT_KINDS = ("ring", "chain", "grid", "graph")
+# the same lists as mesocircuit.synthesis.problem.METHODS / SOLVERS and compiler.DEFAULT_TOL (a test
+# holds them equal); written here so that `mesocircuit --help` needs none of those imports
+METHOD_NAMES = ("lqr", "mdesign", "sls")
+SOLVER_NAMES = ("auto", "columnwise", "cvxpy")
+DEFAULT_COMPILE_TOL = 1e-10
+
+
+@dataclass(frozen=True)
+class Key:
+    """One spec key. `field` is where the value goes: "SynthesisProblem.<name>", "RunSettings.<name>",
+    "plant" (read by the kind's builder in plants.py), "Spec.compile_tol" or "Spec.outputs".
+    `default` may be a mapping kind -> default for plant keys; REQUIRED means it must be given.
+    `cli_default` is the value the command line uses when the flag is absent (None: the spec's).
+    `report` is the dotted path in the report JSON where the value shows, `report_note` how.
+    `example` is a valid value other than the default (tests give it as a flag and as a spec key)."""
+
+    table: str
+    name: str
+    type: ValueType
+    help: str
+    default: Any = None
+    flag: str | None = None
+    field: str = "plant"
+    kinds: tuple[str, ...] | None = None
+    report: str | None = None
+    report_note: str = ""
+    default_note: str = ""
+    python: str = ""
+    cli_default: Any = None
+    commands: tuple[str, ...] = ("compile", "figures")
+    example: Any = None
+
+    @property
+    def dotted(self) -> str:
+        return f"{self.table}.{self.name}"
+
+    @property
+    def python_name(self) -> str:
+        return self.python or self.field
+
+
+_SINGLE = ("ring", "chain", "grid", "graph")
+_RADIUS_DEFAULT = MappingProxyType({"ring": 1.8, "chain": 1.8, "grid": 1.8, "graph": None})
+_ACTUATED_DEFAULT = MappingProxyType({"ring": "even", "chain": "even", "grid": "even", "graph": "all"})
+
+SCHEMA: tuple[Key, ...] = (
+    # ------------------------------------------------------------------ [plant]
+    Key("plant", "kind", Word(PLANT_KINDS, checked=True), "network shape", REQUIRED, "--plant",
+        report="plant.name", report_note="e.g. ring8, grid3x4", python="ring / chain / grid / from_graph",
+        example="chain"),
+    Key("plant", "nodes", Integer(), "number of nodes, one scalar state each (ring >= 3, chain >= 2)",
+        MappingProxyType({"ring": 8, "chain": 8, "graph": None}), "--nodes", kinds=("ring", "chain", "graph"),
+        default_note="8; graph: the nodes the edges name", report="plant.nodes", python="ring(n), chain(n)", example=6),
+    Key("plant", "rows", Integer(), "grid rows", REQUIRED, "--rows", kinds=("grid",), report="plant.nodes",
+        report_note="rows x cols", python="grid(rows)", example=3),
+    Key("plant", "cols", Integer(), "grid columns", None, "--cols", kinds=("grid",), default_note="= rows",
+        report="plant.nodes", report_note="rows x cols", python="grid(cols)", example=4),
+    Key("plant", "spectral_radius", Number(), "spectral radius a of A (A is rescaled to it)", _RADIUS_DEFAULT,
+        "--spectral-radius", kinds=_SINGLE, default_note="1.8; graph: A as the weights give it",
+        python="spectral_radius=", example=1.2),
+    Key("plant", "actuated", Actuated(), "nodes with an actuator (0-based)", _ACTUATED_DEFAULT, "--actuated",
+        kinds=_SINGLE, default_note='"even"; graph: "all"', report="plant.actuated_nodes", python="actuated=",
+        example=[0, 2]),
+    Key("plant", "edges", Edges(), "graph edges, 0-based (weight defaults to 1); flag: 0-1,1-2:0.5", REQUIRED,
+        "--edges", kinds=("graph",), python="from_graph(graph)", example=[[0, 1], [1, 2, 0.5]]),
+    Key("plant", "self_weight", Number(finite=True), "diagonal of A where no self-loop is given", None,
+        "--self-weight", kinds=("graph",), default_note="0", python="from_graph(self_weight=)", example=0.25),
+    # ------------------------------------------------------------------ [synthesis]: the mathematics
+    Key("synthesis", "method", Word(METHOD_NAMES), "controller: state feedback (SLS), disturbance feedback "
+        "(M-Design) or static gain (LQR)", "sls", "--method", "SynthesisProblem.method", report="problem.method",
+        example="mdesign"),
+    Key("synthesis", "horizon", Integer("integer >= 1"), "horizon T: R(k), M(k) for k = 0..T", 20, "--horizon",
+        "SynthesisProblem.horizon", report="problem.horizon", example=7),
+    Key("synthesis", "locality", Hops(), "locality d in hops", None, "--locality", "SynthesisProblem.locality",
+        default_note='"none"', report="problem.locality", report_note='null for "none"', example=1),
+    Key("synthesis", "comm_speed", Speed(), "communication speed c in hops per step", None, "--comm-speed",
+        "SynthesisProblem.comm_speed", default_note='"inf"', report="problem.comm_speed",
+        report_note='null for "inf"', example=2),
+    Key("synthesis", "act_delay", Integer("integer >= 0"), "actuation delay a in steps (the toolboxes')", 0,
+        "--act-delay", "SynthesisProblem.act_delay", report="problem.act_delay", example=1),
+    Key("synthesis", "fir", Boolean(), "demand a finite (deadbeat) response by T", False, "--fir",
+        "SynthesisProblem.fir", report="problem.fir", report_note="null for LQR", example=True),
+    Key("synthesis", "state_weight", Weight(), "state weight Q (a number q means q I)", 1.0, "--state-weight",
+        "SynthesisProblem.state_weight", report="cost.h2", report_note="through the cost",
+        example=[1, 2, 3, 4, 5, 6, 7, 8]),
+    Key("synthesis", "input_weight", Weight(), "input weight R_u, positive definite", 1e-6, "--input-weight",
+        "SynthesisProblem.input_weight", report="cost.h2", report_note="through the cost", example=0.5),
+    Key("synthesis", "causal", Boolean(), "M-Design: M(0) acts on the disturbance as it is sensed", True,
+        "--causal", "SynthesisProblem.causal", report="problem.causal", report_note="null unless M-Design",
+        example=False),
+    # ------------------------------------------------------------------ [synthesis]: how to run it
+    Key("synthesis", "solver", Word(SOLVER_NAMES), "column-wise KKT solves or one cvxpy/Clarabel problem",
+        "auto", "--solver", "RunSettings.solver", report="synthesis.solver",
+        report_note='"columnwise", "cvxpy-clarabel" or "dare"', example="cvxpy"),
+    Key("synthesis", "n_jobs", Integer("integer, -1 = all cores"), "worker processes for column-wise synthesis",
+        None, "--jobs", "RunSettings.n_jobs", default_note="automatic", example=2),
+    Key("synthesis", "scheduler", Address(), "Dask scheduler to spread the columns over", None, "--scheduler",
+        "RunSettings.scheduler", default_note="none (local)", example="tcp://127.0.0.1:8786"),
+    Key("synthesis", "lqr_reference", AutoBoolean(), "compute the LQR cost that normalizes the H2 cost", None,
+        "--lqr-reference", "RunSettings.lqr_reference", default_note='"auto" (up to 1100 states)',
+        report="cost.lqr", report_note="null when skipped", example=False),
+    Key("synthesis", "quiet", Boolean(), "no progress bar", True, "--quiet", "RunSettings.quiet",
+        cli_default=False, default_note="true; command line: false", example=True),
+    # ------------------------------------------------------------------ [compile]
+    Key("compile", "tol", Number("number in [0, 1)"), "drop gains with |g| <= tol * max|g|", DEFAULT_COMPILE_TOL,
+        "--tol", "Spec.compile_tol", report="compile.tol", python="compile_maps(tol=)", example=1e-6),
+    # ------------------------------------------------------------------ [output]
+    Key("output", "json", FilePath(), "write the report as JSON here", None, "--json", "Spec.outputs",
+        commands=("compile",), example="out/r.json"),
+    Key("output", "dot", FilePath(), "write the DOT source here", None, "--dot", "Spec.outputs",
+        commands=("compile",), example="out/r.dot"),
+    Key("output", "svg", FilePath(), "render the graph to SVG here", None, "--svg", "Spec.outputs",
+        commands=("compile",), example="out/r.svg"),
+    Key("output", "maps", FilePath(), "write R (T+1,n,n) and M (T+1,m,n) to this .npz", None, "--maps",
+        "Spec.outputs", commands=("compile",), example="out/r.npz"),
+)
+
+_BY_DOTTED = MappingProxyType({k.dotted: k for k in SCHEMA})
+_BY_NAME = MappingProxyType({k.name: k for k in SCHEMA})
+_ALIASES = MappingProxyType({"compile_tol": "compile.tol"})
+
+
+def key(dotted: str) -> Key:
+    """The Key for "table.name"."""
+    return _BY_DOTTED[dotted]
+
+
+def lookup(name: str) -> Key | None:
+    """The Key for a short name ("locality"), a dotted one ("synthesis.locality") or an alias."""
+    name = _ALIASES.get(name, name)
+    return _BY_DOTTED.get(name) or _BY_NAME.get(name)
+
+
+def keys_of(table: str) -> tuple[Key, ...]:
+    return tuple(k for k in SCHEMA if k.table == table)
+
+
+def applies(k: Key, kind: str) -> bool:
+    """Whether a plant kind understands this key (kind itself always applies)."""
+    return k.kinds is None or kind in k.kinds
+
+
+def default_for(k: Key, kind: str | None = None):
+    """The key's default (for `kind`, when it differs by kind); REQUIRED when it must be given."""
+    if isinstance(k.default, Mapping):
+        return k.default.get(kind)
+    return k.default
+
+
+# ---------------------------------------------------------------- the README's table
+
+def default_text(k: Key) -> str:
+    """How the default reads in the table and in --help."""
+    if k.default_note:
+        return k.default_note
+    value = k.default
+    if value is REQUIRED:
+        return "required"
+    if value is None:
+        return "none"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return f'"{value}"'
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def parameter_table() -> str:
+    """The spec keys as a Markdown table (what README.md shows between its spec-table markers)."""
+    rows = ["| spec key | meaning | value | default | CLI flag | Python | in the report JSON |",
+            "|---|---|---|---|---|---|---|"]
+    for k in SCHEMA:
+        kinds = f" ({', '.join(k.kinds)})" if k.kinds and k.table == "plant" and len(k.kinds) < 4 else ""
+        flag = f"`{k.flag}`" if k.flag else ""
+        if isinstance(k.type, Boolean) and k.flag:
+            flag = f"`{k.flag}` / `--no-{k.flag[2:]}`"
+        report = f"`{k.report}`" if k.report else "not in the report"
+        if k.report_note:
+            report += f" ({k.report_note})"
+        if k.table == "output":
+            report = "a file"
+        rows.append(f"| `{k.dotted}` | {k.help}{kinds} | {k.type.doc} | {default_text(k)} | {flag} | "
+                    f"`{k.python_name}` | {report} |")
+    return "\n".join(rows) + "\n"
+
+
+if __name__ == "__main__":  # python -m mesocircuit.spec.schema prints the table
+    print(parameter_table(), end="")
