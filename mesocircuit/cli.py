@@ -1,6 +1,6 @@
 """Command line: `mesocircuit compile | figures | demo`. Argument parsing and printing only; the
 work happens in pipeline.py and the layers below. Exit codes: 0 ok, 2 bad input, 3 infeasible,
-4 causality violation, 1 anything else the program could not do (e.g. no Graphviz); every error is
+4 causality violation, 1 anything else the program could not do (e.g. a renderer that fails); every error is
 one message on stderr, with a traceback only under --debug."""
 
 from __future__ import annotations
@@ -151,15 +151,9 @@ def _check_outputs(outputs: dict, labels: dict | None = None) -> None:
 
 
 def _svg_bytes(dot) -> bytes:
-    import graphviz
+    from mesocircuit.graph.export_dot import svg_bytes
 
-    try:
-        return dot.pipe(format="svg")
-    except graphviz.ExecutableNotFound:
-        raise MesocircuitError("Graphviz's 'dot' program was not found, so no SVG can be rendered; install "
-                               "it (Debian/Ubuntu: apt-get install graphviz; macOS: brew install graphviz; "
-                               "conda: conda install -c conda-forge graphviz) or write --dot and render "
-                               "it elsewhere") from None
+    return svg_bytes(dot)
 
 
 def _dot_for(result, node):

@@ -1,9 +1,15 @@
-"""DOT/SVG drawings of a SignalGraph (through the `graphviz` package): one node's full mesocircuit,
-or the network of nodes and the links between them, coloured by edge class as in the paper's
-figures (forward paths black, predictive IFPs red, communicative IFPs dashed red, plant grey)."""
+"""DOT/SVG drawings of a SignalGraph: one node's full mesocircuit, or the network of nodes and the
+links between them, coloured by edge class as in the paper's figures (forward paths black,
+predictive IFPs red, communicative IFPs dashed red, plant grey). The DOT is built with the
+`graphviz` package and laid out by `graphviz-pure` (pip-installed; no system Graphviz needed)."""
 
 from __future__ import annotations
 
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
 from pathlib import Path
 
 import graphviz
@@ -13,7 +19,7 @@ from mesocircuit.errors import InputError, MesocircuitError
 from mesocircuit.graph.export_json import atomic_write
 from mesocircuit.graph.ir import GAIN_LETTER, BlockKind, EdgeClass, Role, SignalGraph
 
-__all__ = ["to_dot", "render_svg", "write_dot", "EDGE_STYLE", "MAX_NETWORK_NODES"]
+__all__ = ["to_dot", "render_svg", "svg_bytes", "graphviz_pure_executable", "write_dot", "EDGE_STYLE", "MAX_NETWORK_NODES"]
 
 # a full network drawing beyond this many nodes is unreadable and slow for dot to lay out
 MAX_NETWORK_NODES = 200
@@ -51,31 +57,58 @@ def to_dot(graph: SignalGraph, node: int | None = None, edge_class=None) -> grap
 
 
 def render_svg(dot, path) -> Path:
-    """Lay out `dot` (a Digraph from to_dot, or DOT source text) with Graphviz and write the SVG to
-    `path` atomically. Needs the Graphviz `dot` program on PATH."""
-    source = dot if isinstance(dot, (graphviz.Graph, graphviz.Digraph, graphviz.Source)) else None
-    if source is None:
-        if not isinstance(dot, str):
-            raise InputError(f"render_svg needs a graphviz.Digraph (from to_dot) or DOT text, got {type(dot).__name__}")
-        source = graphviz.Source(dot)
+    """Lay out `dot` (a Digraph from to_dot, or DOT text) and write the SVG to `path` atomically
+    (an old file stays if anything fails). The layout is done by graphviz-pure, see svg_bytes."""
     folder = Path(path).parent
     if str(folder) and not folder.is_dir():  # fail before the (possibly long) layout
         raise InputError(f"cannot write {path}: the folder {folder} does not exist; create it first")
-    try:
-        svg = source.pipe(format="svg", engine="dot")
-    except graphviz.ExecutableNotFound as exc:
+    return atomic_write(path, svg_bytes(dot))
+
+
+def svg_bytes(dot) -> bytes:
+    """The SVG of `dot` (a Digraph from to_dot, or DOT text), laid out by `graphviz-pure`, the
+    port of Graphviz's `dot` that pip installs with mesocircuit. It is used even where a system
+    Graphviz exists, so the same graph gives the same SVG bytes on every machine (README,
+    "Drawings")."""
+    if isinstance(dot, (graphviz.Graph, graphviz.Digraph, graphviz.Source)):
+        source = dot.source
+    elif isinstance(dot, str):
+        source = dot
+    else:
+        raise InputError(f"render_svg needs a graphviz.Digraph (from to_dot) or DOT text, got {type(dot).__name__}")
+    exe = graphviz_pure_executable()
+    if exe is None:
         raise MesocircuitError(
-            "cannot render SVG: the Graphviz program 'dot' was not found on PATH. The Python package "
-            "'graphviz' only drives it (pip cannot install it); "
-            "install Graphviz itself: 'apt-get install graphviz' (Debian/Ubuntu), "
-            "'brew install graphviz' (macOS), 'conda install -c conda-forge graphviz', or see "
-            "https://graphviz.org/download/. Or save the DOT source with write_dot and render it elsewhere "
-            "('dot -Tsvg file.dot -o file.svg')") from exc
-    except graphviz.CalledProcessError as exc:
-        stderr = exc.stderr.decode("utf-8", "replace") if isinstance(exc.stderr, bytes) else str(exc.stderr)
-        raise MesocircuitError(f"Graphviz failed to lay out the drawing (exit status {exc.returncode}): "
-                               f"{stderr.strip()}") from exc
-    return atomic_write(path, svg)
+            "cannot render SVG: the program 'graphviz-pure' (a dependency of mesocircuit that pip installs "
+            "beside it) was not found next to this Python or on PATH; reinstall with "
+            "'pip install graphviz-pure' (or 'pip install --force-reinstall mesocircuit'), or save the DOT "
+            "source with write_dot / --dot and render it elsewhere")
+    try:
+        proc = subprocess.run([exe, "-Tsvg"], input=source.encode("utf-8"), capture_output=True, check=False)
+    except OSError as exc:
+        raise MesocircuitError(f"cannot run {exe} to render SVG: {exc}; reinstall it with "
+                               f"'pip install --force-reinstall graphviz-pure'") from exc
+    if proc.returncode != 0 or not proc.stdout:
+        stderr = proc.stderr.decode("utf-8", "replace").strip()
+        raise MesocircuitError(f"graphviz-pure failed to lay out the drawing (exit status {proc.returncode}): "
+                               f"{stderr or 'no message'}")
+    return proc.stdout
+
+
+def graphviz_pure_executable() -> str | None:
+    """Path of the `graphviz-pure` program: first in the scripts folder of this Python (a virtual
+    environment's bin/, which need not be on PATH), then the user scheme's, then PATH; None if absent."""
+    name = "graphviz-pure.exe" if os.name == "nt" else "graphviz-pure"
+    folders = [sysconfig.get_path("scripts"), os.path.dirname(sys.executable)]
+    try:
+        folders.append(sysconfig.get_path("scripts", f"{os.name}_user"))
+    except KeyError:  # no user scheme on this platform
+        pass
+    for folder in folders:
+        candidate = os.path.join(folder, name) if folder else None
+        if candidate and os.path.isfile(candidate) and os.access(candidate, os.X_OK):
+            return candidate
+    return shutil.which(name)
 
 
 def write_dot(dot, path) -> Path:

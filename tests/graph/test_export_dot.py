@@ -1,6 +1,8 @@
 """DOT/SVG drawings: the paper ring's network and node views, edge colours by class, determinism,
-the large-graph refusal, and a helpful error when Graphviz is missing."""
+the large-graph refusal, rendering without a system Graphviz, and a helpful error when
+graphviz-pure is missing."""
 
+import os
 import re
 import xml.etree.ElementTree as ET
 
@@ -9,7 +11,8 @@ import pytest
 
 from mesocircuit.compiler import compile_maps
 from mesocircuit.errors import InputError, MesocircuitError
-from mesocircuit.graph.export_dot import render_svg, to_dot, write_dot
+from mesocircuit.graph import export_dot
+from mesocircuit.graph.export_dot import render_svg, svg_bytes, to_dot, write_dot
 from mesocircuit.graph.export_json import graph_from_json, graph_to_json
 from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, Role
 from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
@@ -205,25 +208,43 @@ def test_large_network_view_is_refused_with_advice():
     assert "cluster_node_199" in to_dot(_wide_graph(200)).source
 
 
-def test_render_svg_without_graphviz_says_how_to_get_it(graph, tmp_path, monkeypatch):
-    dot = to_dot(graph, node=3)
-    out = tmp_path / "out"
-    out.mkdir()
+def test_render_svg_needs_no_system_graphviz(graph, tmp_path, monkeypatch):
+    # PATH holds no program at all, so no system `dot`: graphviz-pure (installed beside this
+    # Python by pip) still lays out the drawing
     empty = tmp_path / "empty-path"
     empty.mkdir()
     monkeypatch.setenv("PATH", str(empty))
-    with pytest.raises(MesocircuitError, match="apt-get install graphviz") as info:
-        render_svg(dot, out / "node3.svg")
-    assert "dot" in str(info.value) and "write_dot" in str(info.value)
+    out = render_svg(to_dot(graph, node=3), tmp_path / "node3.svg")
+    assert "cluster_node_3" in _svg_clusters(out)
+
+
+def test_svg_is_the_same_bytes_whatever_dot_is_on_path(graph, tmp_path, monkeypatch):
+    # a system `dot` on PATH is not used: the SVG is graphviz-pure's, byte for byte the same
+    fake = tmp_path / "bin"
+    fake.mkdir()
+    (fake / "dot").write_text("#!/bin/sh\necho '<svg>from a system dot</svg>'\n")
+    (fake / "dot").chmod(0o755)
+    first = svg_bytes(to_dot(graph))
+    monkeypatch.setenv("PATH", f"{fake}:{os.environ.get('PATH', '')}")
+    assert svg_bytes(to_dot(graph)) == first
+    assert b"from a system dot" not in first and first.lstrip().startswith(b"<?xml")
+
+
+def test_missing_graphviz_pure_says_how_to_get_it(graph, tmp_path, monkeypatch):
+    monkeypatch.setattr(export_dot, "graphviz_pure_executable", lambda: None)
+    out = tmp_path / "out"
+    out.mkdir()
+    with pytest.raises(MesocircuitError, match="pip install graphviz-pure") as info:
+        render_svg(to_dot(graph, node=3), out / "node3.svg")
+    assert "write_dot" in str(info.value) and "apt-get" not in str(info.value)
     assert list(out.iterdir()) == []
 
 
-def test_render_svg_keeps_an_old_file_when_it_fails(graph, tmp_path, monkeypatch):
+def test_render_svg_keeps_an_old_file_when_it_fails(tmp_path):
     target = tmp_path / "node3.svg"
     target.write_text("old")
-    monkeypatch.setenv("PATH", str(tmp_path / "nowhere"))
-    with pytest.raises(MesocircuitError):
-        render_svg(to_dot(graph, node=3), target)
+    with pytest.raises(MesocircuitError, match="syntax error"):
+        render_svg("digraph { a -> }", target)
     assert target.read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["node3.svg"]
 
