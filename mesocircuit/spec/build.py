@@ -227,7 +227,7 @@ def build(tables: Mapping[str, Mapping[str, Any]], source: str, locator, given_b
     tol = ctx.read(tol_key, tables["compile"]["tol"]) if "tol" in tables["compile"] else tol_key.default
     values["compile.tol"] = float(tol)
     outputs = {k.name: ctx.read(k, tables["output"][k.name]) for k in keys_of("output") if k.name in tables["output"]}
-    values.update({f"output.{n}": p for n, p in outputs.items()})
+    values.update({k.dotted: outputs.get(k.name) for k in keys_of("output")})
     frozen = MappingProxyType({name: MappingProxyType(t) for name, t in tables.items()})
     return Spec(plant=plant, problem=problem, settings=settings, compile_tol=float(tol),
                 outputs=MappingProxyType(outputs), source=source, values=MappingProxyType(values), tables=frozen,

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import argparse
 
-from mesocircuit.spec.schema import SCHEMA, TABLES, Key, default_text, keys_of
+from mesocircuit.spec.schema import SCHEMA, TABLES, Key, default_text
 from mesocircuit.spec.values import Boolean, Word
 
 __all__ = ["add_spec_flags", "spec_from_args", "flag_keys"]

@@ -207,10 +207,6 @@ def parameter_table() -> str:
             report += f" ({k.report_note})"
         if k.table == "output":
             report = "a file"
-        rows.append(f"| `{k.dotted}` | {k.help}{kinds} | {k.type.doc} | {default_text(k)} | {flag} | "
-                    f"`{k.python_name}` | {report} |")
+        cells = [f"`{k.dotted}`", f"{k.help}{kinds}", k.type.doc, default_text(k), flag, f"`{k.python_name}`", report]
+        rows.append("| " + " | ".join(cell.replace("|", "\\|") for cell in cells) + " |")
     return "\n".join(rows) + "\n"
-
-
-if __name__ == "__main__":  # python -m mesocircuit.spec.schema prints the table
-    print(parameter_table(), end="")

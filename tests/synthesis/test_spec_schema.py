@@ -86,7 +86,7 @@ def test_readme_table_is_the_one_generated_from_the_schema():
     text = (ROOT / "README.md").read_text()
     assert START in text and END in text, "README.md lost its spec-table markers"
     table = text.split(START, 1)[1].split(END, 1)[0].strip("\n") + "\n"
-    assert table == parameter_table(), "regenerate it: python -m mesocircuit.spec.schema"
+    assert table == parameter_table(), "regenerate it: python -m mesocircuit.spec"
     assert all(f"`{k.dotted}`" in table and (k.flag is None or f"`{k.flag}`" in table) for k in SCHEMA)
 
 
@@ -106,7 +106,10 @@ def test_schema_defaults_are_the_librarys():
     from mesocircuit.compiler import DEFAULT_TOL
     from mesocircuit.synthesis.problem import METHODS, SOLVERS
 
+    from mesocircuit.synthesis.lqr import LQR_REFERENCE_LIMIT
+
     assert (METHOD_NAMES, SOLVER_NAMES, DEFAULT_COMPILE_TOL) == (METHODS, SOLVERS, DEFAULT_TOL)
+    assert f"up to {LQR_REFERENCE_LIMIT} states" in next(k for k in SCHEMA if k.name == "lqr_reference").default_note
     assert tuple(BUILDERS) == PLANT_KINDS
     ring_defaults = inspect.signature(ring).parameters
     for name, param in (("nodes", "n"), ("spectral_radius", "spectral_radius"), ("actuated", "actuated")):
