@@ -48,10 +48,10 @@ def main() -> None:
     compiled = compile_maps(maps)
     stages["compile"] = time.perf_counter() - t
     t = time.perf_counter()
-    report = analyze(compiled.graph)
+    report = analyze(compiled.graph, compiled.maps)
     stages["analysis (incl. realization check)"] = time.perf_counter() - t
     t = time.perf_counter()
-    health = numerical_health(compiled.graph)
+    health = numerical_health(compiled.graph, compiled.maps)
     data = report.to_dict()
     stages["health + report"] = time.perf_counter() - t
     total = time.perf_counter() - t0

@@ -128,7 +128,7 @@ def _number_or_word(key: str, value):
 
 def _write_all(payloads: dict) -> None:
     """Write every output only after all of them were produced (no half-finished set of files)."""
-    from mesocircuit.graph.export_json import atomic_write_all
+    from mesocircuit.atomic_io import atomic_write_all
 
     atomic_write_all(payloads)
 
@@ -138,7 +138,7 @@ def _check_outputs(outputs: dict, labels: dict | None = None) -> None:
     the spec key it came from, in `labels`)."""
     import os
 
-    from mesocircuit.graph.export_json import check_output_path
+    from mesocircuit.atomic_io import check_output_path
 
     seen = {}
     for key, path in outputs.items():

@@ -46,4 +46,9 @@ class SolverError(MesocircuitError):
 
 
 class GraphError(MesocircuitError, ValueError):
-    """A malformed signal-flow graph (dangling port, bad gain, wrong block wiring)."""
+    """A malformed signal-flow graph (dangling port, bad gain, wrong block wiring, inconsistent
+    metadata); `key` names the metadata field at fault when there is one (e.g. "state_node")."""
+
+    def __init__(self, message: str, key: str | None = None):
+        super().__init__(message)
+        self.key = key

@@ -35,7 +35,7 @@ from mesocircuit.analysis import MemoryPatch, count_pathways, memory_patch  # no
 from mesocircuit.compiler import CompiledController, compile_maps  # noqa: E402
 from mesocircuit.errors import InfeasibleError, InputError  # noqa: E402
 from mesocircuit.graph.execute import simulate  # noqa: E402
-from mesocircuit.graph.export_json import atomic_write  # noqa: E402
+from mesocircuit.atomic_io import atomic_write  # noqa: E402
 from mesocircuit.spec import Spec  # noqa: E402
 from mesocircuit.synthesis import ClosedLoopMaps, SynthesisProblem, ring, synthesize  # noqa: E402
 
@@ -230,7 +230,7 @@ def _ratio_sweep(n_nodes, spacings, locality, spectral_radius, horizon, solver, 
                                   f"{first}", exc.cause,
                                   f"{exc.remedy}; or choose ratio_spectral_radius, ratio_locality or "
                                   f"ratio_spacings") from None
-        counts = count_pathways(compile_maps(maps, tol=tol).graph)
+        counts = count_pathways(compile_maps(maps, tol=tol).graph, maps)
         points.append(RatioPoint(spacing=int(s), n_nodes=int(n_nodes), n_actuators=int(plant.n_inputs),
                                  locality=d, allowed=MappingProxyType(dict(counts.allowed)),
                                  realized=MappingProxyType(dict(counts.realized)),

@@ -53,10 +53,10 @@ def run(spec: Spec, realization: bool | None = None) -> PipelineResult:
         compiled = compile_maps(maps, tol=spec.compile_tol)
         bar.set_description("analysis")
         bar.update()
-        analysis = analyze(compiled.graph, realization=realization)
+        analysis = analyze(compiled.graph, compiled.maps, realization=realization)
         bar.set_description("health")
         bar.update()
-        health = numerical_health(compiled.graph)
+        health = numerical_health(compiled.graph, compiled.maps)
         bar.update()
     report = _report(spec, maps, compiled, analysis, health)
     return PipelineResult(spec=spec, maps=maps, compiled=compiled, analysis=analysis, health=health,

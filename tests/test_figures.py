@@ -189,7 +189,8 @@ def test_ratio_points_are_count_pathways_of_the_compiled_graphs(figures):
                  actuated=list(range(0, RATIO_NODES, 2)))
     problem = SynthesisProblem(method="sls", horizon=figures.ratio_horizon, locality=2, comm_speed=1,
                                act_delay=0, fir=False)
-    counts = count_pathways(compile_maps(synthesize(plant, problem), tol=figures.spec.compile_tol).graph)
+    maps = synthesize(plant, problem)
+    counts = count_pathways(compile_maps(maps, tol=figures.spec.compile_tol).graph, maps)
     assert dict(point.realized) == counts.realized
     assert dict(point.allowed) == counts.allowed
     assert dict(point.ratio) == counts.ratio

@@ -17,7 +17,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
-from mesocircuit.analysis.structure import trace_chains
+from mesocircuit.analysis.structure import Chains, trace_chains
 from mesocircuit.graph.ir import BlockKind, SignalGraph
 
 __all__ = ["CausalityReport", "AlgebraicLoop", "UnavailableRead", "LagMismatch", "check_causality"]
@@ -96,9 +96,12 @@ class CausalityReport:
         return [str(v) for v in (*self.loops, *self.unavailable, *self.lag_mismatch)]
 
 
-def check_causality(graph: SignalGraph, max_loops: int = 20, max_reads: int = 50) -> CausalityReport:
-    loops, n_loops = _algebraic_loops(graph, max_loops)
-    unavailable, mismatch, n_unavail, n_mismatch = _lag_checks(graph, max_reads)
+def check_causality(graph: SignalGraph, max_loops: int = 20, max_reads: int = 50, *,
+                    chains: Chains | None = None) -> CausalityReport:
+    """Algebraic loops and lag checks; `chains`: trace_chains(graph), if already computed."""
+    chains = trace_chains(graph) if chains is None else chains
+    loops, n_loops = _algebraic_loops(graph, max_loops, chains)
+    unavailable, mismatch, n_unavail, n_mismatch = _lag_checks(graph, max_reads, chains)
     return CausalityReport(ok=not (n_loops or n_unavail or n_mismatch), loops=tuple(loops),
                            unavailable=tuple(unavailable), lag_mismatch=tuple(mismatch), n_loops=n_loops,
                            n_unavailable=n_unavail, n_lag_mismatch=n_mismatch)
@@ -125,7 +128,7 @@ def _vertex_name(graph: SignalGraph, v: int) -> tuple[str, int]:
     return graph.port_name(b, int(graph.dst_port[e]), False), b
 
 
-def _algebraic_loops(graph: SignalGraph, max_loops: int) -> tuple[list, int]:
+def _algebraic_loops(graph: SignalGraph, max_loops: int, chains: Chains) -> tuple[list, int]:
     adj = _port_graph(graph)
     n_comp, labels = csgraph.connected_components(adj, directed=True, connection="strong")
     sizes = np.bincount(labels, minlength=n_comp)
@@ -148,15 +151,14 @@ def _algebraic_loops(graph: SignalGraph, max_loops: int) -> tuple[list, int]:
         blocks = tuple(dict.fromkeys(int(b) for b in blocks))
         nodes = tuple(sorted({int(graph.node[b]) for b in blocks}))
         loops.append(AlgebraicLoop(ports=tuple(names), blocks=blocks, nodes=nodes,
-                                   component_size=int(sizes[comp]), advice=_advice(graph, blocks)))
+                                   component_size=int(sizes[comp]), advice=_advice(graph, blocks, chains)))
     return loops, int(cyclic.size)
 
 
-def _advice(graph: SignalGraph, blocks: tuple) -> str:
+def _advice(graph: SignalGraph, blocks: tuple, chains: Chains) -> str:
     b = np.asarray(blocks, dtype=np.int64)
     kind = graph.kind[b]
     gains = b[kind == BlockKind.GAIN]
-    chains = trace_chains(graph)
     # a lag-0 read that closes through a summer with a -1 output: an R(1) term in x-hat
     neg_src = set(graph.src[(graph.sign == -1) & (graph.kind[graph.dst] == BlockKind.SUMMER)].tolist())
     on_pred = any(int(s) in neg_src for s in b[kind == BlockKind.SUMMER])
@@ -167,8 +169,7 @@ def _advice(graph: SignalGraph, blocks: tuple) -> str:
     return _ADVICE
 
 
-def _lag_checks(graph: SignalGraph, max_reads: int):
-    chains = trace_chains(graph)
+def _lag_checks(graph: SignalGraph, max_reads: int, chains: Chains):
     gains = np.flatnonzero((graph.kind == BlockKind.GAIN) & (chains.root >= 0) & (graph.lag >= 0))
     recorded = graph.lag[gains].astype(np.int64)
     structural = chains.lag[gains]

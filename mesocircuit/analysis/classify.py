@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mesocircuit.analysis.structure import (controller_edges, loop_summers, negative_inputs, reaches,
+from mesocircuit.analysis.structure import (Chains, controller_edges, loop_summers, negative_inputs, reaches,
                                             trace_chains)
 from mesocircuit.errors import MesocircuitError
 from mesocircuit.graph.ir import BlockKind, EdgeClass, SignalGraph
@@ -50,20 +50,16 @@ class EdgeClassification:
         return np.flatnonzero(self.edge_class == cls)
 
 
-def classify_edges(graph: SignalGraph, check: bool = True) -> EdgeClassification:
+def classify_edges(graph: SignalGraph, check: bool = True, *, chains: Chains | None = None) -> EdgeClassification:
     """Classify every edge from the wiring; with `check`, raise ClassificationMismatch where the
-    compiler's `intent` disagrees."""
-    cache = graph.__dict__.setdefault("_analysis_cache", {})
-    result = cache.get("classification")
-    if result is None:
-        result = _classify(graph)
-        cache["classification"] = result
+    compiler's `intent` disagrees. `chains`: trace_chains(graph), if already computed."""
+    result = _classify(graph, trace_chains(graph) if chains is None else chains)
     if check and result.mismatched.size:
         raise ClassificationMismatch(_mismatch_message(graph, result), result.mismatched)
     return result
 
 
-def _classify(graph: SignalGraph) -> EdgeClassification:
+def _classify(graph: SignalGraph, chains: Chains) -> EdgeClassification:
     nb, kind = graph.n_blocks, graph.kind
     src, dst = graph.src.astype(np.int64), graph.dst.astype(np.int64)
     ctrl = controller_edges(graph)
@@ -77,7 +73,6 @@ def _classify(graph: SignalGraph) -> EdgeClassification:
     reach_act = reaches(nb, src[open_], dst[open_], kind == BlockKind.ACTUATOR)
     # a link carries internal feedback when its signal is downstream of a loop summer
     after_loop = reaches(nb, src[ctrl], dst[ctrl], loops, reverse=False)
-    chains = trace_chains(graph)
     links = kind == BlockKind.LINK
     root = chains.root
     feedback_signal = (root >= 0) & after_loop[np.maximum(root, 0)]

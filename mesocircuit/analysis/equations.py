@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import sympy
 
-from mesocircuit.analysis.structure import loop_summers, trace_chains
+from mesocircuit.analysis.structure import check_maps, loop_summers, trace_chains
 from mesocircuit.errors import GraphError, InputError, SizeError
 from mesocircuit.graph.ir import BlockKind, SignalGraph
 
@@ -149,7 +149,7 @@ def controller_equations(graph: SignalGraph, node: int) -> NodeEquations:
 
 # ------------------------------------------------------------------ symbolic closed loop
 
-def symbolic_transfer_check(graph: SignalGraph, tol: float = 1e-9) -> tuple[bool, float]:
+def symbolic_transfer_check(graph: SignalGraph, maps, tol: float = 1e-9) -> tuple[bool, float]:
     """Derive the controller's polynomials in q = z^-1 from the graph's paths, close the loop with the
     plant x = q (A x + B u + w) symbolically (sympy, polynomial matrices over RR[q]), and compare the
     transfers w -> x and w -> u with sum_k R(k) q^k and sum_k M(k) q^k. All coefficients are compared
@@ -158,9 +158,7 @@ def symbolic_transfer_check(graph: SignalGraph, tol: float = 1e-9) -> tuple[bool
     Returns (ok, max_coeff_error), ok meaning max_coeff_error <= tol. Needs n_states <= SYMBOLIC_LIMIT."""
     from sympy.polys.matrices import DomainMatrix
 
-    maps = graph.meta.get("maps")
-    if maps is None:
-        raise InputError("the graph carries no closed-loop maps (graph.meta['maps']) to compare with")
+    maps = check_maps(graph, maps, "symbolic_transfer_check")
     n, m = maps.n_states, maps.n_inputs
     if n > SYMBOLIC_LIMIT:
         raise SizeError(f"the symbolic check handles at most {SYMBOLIC_LIMIT} states, the graph has {n}; "
@@ -230,7 +228,9 @@ def symbolic_transfer_check(graph: SignalGraph, tol: float = 1e-9) -> tuple[bool
     Mh = Sel * matrix(acts_sorted, "y", ell)
     Kx = Sel * matrix(acts_sorted, "x", n)
     Mw = Sel * matrix(acts_sorted, "w", n)
-    A, B = (_const(ring, _dense(graph.meta[key])) for key in ("A", "B"))
+    if not graph.plant.has_matrices:
+        raise InputError("symbolic_transfer_check needs the plant matrices (graph.plant.A, graph.plant.B)")
+    A, B = (_const(ring, _dense(mat)) for mat in (graph.plant.A, graph.plant.B))
     In = DomainMatrix.eye(n, ring)
     if ell:
         P, d = (DomainMatrix.eye(ell, ring) - N).adj_det()

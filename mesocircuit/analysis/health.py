@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mesocircuit.analysis.structure import check_maps
 from mesocircuit.graph.execute import lower
 from mesocircuit.graph.ir import SignalGraph
 
@@ -47,12 +48,13 @@ class HealthReport:
                 "state_dimension": self.state_dimension, "note": self.note}
 
 
-def numerical_health(graph: SignalGraph) -> HealthReport:
-    maps = graph.meta.get("maps")
-    method = graph.meta.get("method")
-    truncated = method != "lqr" and not bool(graph.meta.get("fir", False))
+def numerical_health(graph: SignalGraph, maps=None) -> HealthReport:
+    """Health of the implemented loop; the truncation residual needs `maps` (None: unavailable)."""
+    method = graph.method
+    truncated = method != "lqr" and not bool(graph.provenance.fir)
     residual = None
     if maps is not None and method != "lqr":
+        maps = check_maps(graph, maps, "numerical_health")
         residual = 0.0 if maps.residual is None else float(maps.residual_norm)
     low = lower(graph)
     dim = low.n_z

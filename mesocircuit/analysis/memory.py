@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mesocircuit.analysis.structure import root_state, trace_chains
+from mesocircuit.analysis.structure import Chains, root_state, trace_chains
 from mesocircuit.errors import InputError
 from mesocircuit.graph.ir import BlockKind, SignalGraph
 
@@ -82,11 +82,11 @@ class MemoryReport:
         return MemoryPatch(node=node, sources=sources, lags=lags, held=held, read=read, latency=latency)
 
 
-def memory(graph: SignalGraph) -> MemoryReport:
-    chains = trace_chains(graph)
+def memory(graph: SignalGraph, *, chains: Chains | None = None) -> MemoryReport:
+    """Memory of the realization; `chains`: trace_chains(graph), if already computed."""
+    chains = trace_chains(graph) if chains is None else chains
     kind, node = graph.kind, graph.node
-    n_nodes = max(graph.n_nodes, int(node.max(initial=-1)) + 1)
-    n_states = max(graph.n_states, int(graph.index[kind == BlockKind.SUMMER].max(initial=-1)) + 1)
+    n_nodes, n_states = graph.n_nodes, graph.n_states
     cells = np.flatnonzero(kind == BlockKind.DELAY)
     links = np.flatnonzero(kind == BlockKind.LINK)
     gains = np.flatnonzero(kind == BlockKind.GAIN)

@@ -17,10 +17,11 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.analysis.classify import classify_edges
-from mesocircuit.analysis.structure import trace_chains
+from mesocircuit.analysis.classify import EdgeClassification, classify_edges
+from mesocircuit.analysis.structure import Chains, check_maps, trace_chains
 from mesocircuit.errors import InputError
 from mesocircuit.graph.ir import BlockKind, EdgeClass, SignalGraph
+from mesocircuit.methods import METHODS
 
 __all__ = ["PathwayCounts", "count_pathways", "PATHWAYS"]
 
@@ -32,13 +33,15 @@ class PathwayCounts:
     """`allowed` / `realized`: {forward, predictive_ifp, communicative_ifp} -> count; `ratio`:
     {allowed, realized} -> (predictive + communicative) / forward (inf when there is no forward
     path but some IFP, 0 when there is neither); `links`: {allowed, realized} -> cross-node pairs
-    read; `method` of the maps. Allowed counts are None when the graph carries no maps."""
+    read; `method` of the graph (None when unknown). Allowed counts (and their ratio and links)
+    are None when no maps were given: they come from the constraint supports, which only the maps
+    hold."""
 
     allowed: dict | None
     realized: dict
     ratio: dict
     links: dict
-    method: str
+    method: str | None
 
 
 def _ratio(counts: dict | None) -> float | None:
@@ -50,15 +53,19 @@ def _ratio(counts: dict | None) -> float | None:
     return ifp / counts["forward"]
 
 
-def count_pathways(graph: SignalGraph) -> PathwayCounts:
-    realized, realized_links = _realized(graph)
-    maps = graph.meta.get("maps")
+def count_pathways(graph: SignalGraph, maps=None, *, classification: EdgeClassification | None = None,
+                   chains: Chains | None = None) -> PathwayCounts:
+    """Realized counts from the graph; allowed counts from `maps` (the ClosedLoopMaps the graph was
+    compiled from; None: unavailable). `classification` / `chains`: earlier passes' results, if at hand."""
+    chains = trace_chains(graph) if chains is None else chains
+    if classification is None:
+        classification = classify_edges(graph, check=False, chains=chains)
+    realized, realized_links = _realized(graph, classification, chains)
     if maps is not None:
-        allowed, allowed_links = _allowed(maps)
-        method = maps.method
+        allowed, allowed_links = _allowed(check_maps(graph, maps, "count_pathways"))
     else:
         allowed, allowed_links = None, None
-        method = str(graph.meta.get("method", "unknown"))
+    method = graph.method if graph.method is not None else (None if maps is None else maps.method)
     return PathwayCounts(allowed=allowed, realized=realized,
                          ratio={"allowed": _ratio(allowed), "realized": _ratio(realized)},
                          links={"allowed": allowed_links, "realized": realized_links}, method=method)
@@ -69,10 +76,8 @@ def _unique_pairs(a: np.ndarray, b: np.ndarray, n: int) -> int:
     return int(np.unique(a[cross].astype(np.int64) * n + b[cross]).size)
 
 
-def _realized(graph: SignalGraph) -> tuple[dict, int]:
+def _realized(graph: SignalGraph, cls: EdgeClassification, chains: Chains) -> tuple[dict, int]:
     """From the graph's nonzero gains: where each gain's output goes and which signal it reads."""
-    cls = classify_edges(graph, check=False)
-    chains = trace_chains(graph)
     kind, node = graph.kind, graph.node
     nb = graph.n_blocks
     gains = np.flatnonzero((kind == BlockKind.GAIN) & (graph.value != 0))
@@ -83,7 +88,7 @@ def _realized(graph: SignalGraph) -> tuple[dict, int]:
     pred_gain = np.zeros(nb, dtype=bool)
     fwd_gain[src[out_of_gain & (edge_class == EdgeClass.FORWARD) & cls.drives_actuator[dst]]] = True
     pred_gain[src[out_of_gain & (edge_class == EdgeClass.PREDICTIVE_IFP)]] = True
-    n_nodes = max(graph.n_nodes, int(node.max(initial=0)) + 1)
+    n_nodes = graph.n_nodes
     forward = int(np.unique(node[gains[fwd_gain[gains]]]).size)
     predictive = int(np.unique(node[gains[pred_gain[gains]]]).size)
     root = chains.root[gains]
@@ -99,6 +104,8 @@ def _realized(graph: SignalGraph) -> tuple[dict, int]:
 
 def _allowed(maps) -> tuple[dict, int]:
     """From the constraint supports of the maps the graph was compiled from."""
+    if maps.method not in METHODS:
+        raise InputError(f"unknown method {maps.method!r} in the maps; expected one of {', '.join(METHODS)}")
     plant = maps.plant
     T = maps.horizon
     n_nodes = plant.n_nodes
@@ -128,6 +135,4 @@ def _allowed(maps) -> tuple[dict, int]:
     source = cat([p[1] for p in pairs])
     links = _unique_pairs(source, reader, n_nodes)
     comm = links if maps.method == "sls" else 0
-    if maps.method not in ("sls", "mdesign", "lqr"):
-        raise InputError(f"unknown method {maps.method!r} in the graph's maps")
     return {"forward": forward, "predictive_ifp": predictive, "communicative_ifp": comm}, links

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from mesocircuit.analysis.structure import check_maps
 from mesocircuit.errors import InputError
 from mesocircuit.graph.execute import lower, simulate_batch
 from mesocircuit.graph.ir import SignalGraph
@@ -46,15 +47,13 @@ class RealizationReport:
     grouping: str
 
 
-def check_realization(graph: SignalGraph, steps: int | None = None, columns=None,
+def check_realization(graph: SignalGraph, maps, steps: int | None = None, columns=None,
                       grouping: str = "auto") -> RealizationReport:
     """Run impulses w(0) = e_j (all j, or `columns`) on the vectorized executor, batched, and compare
-    with graph.meta['maps']. `steps` defaults to T + 1 (k = 0..T), or 2 (T + 1) for FIR maps.
+    with `maps` (the ClosedLoopMaps the graph was compiled from: CompiledController.maps).
+    `steps` defaults to T + 1 (k = 0..T), or 2 (T + 1) for FIR maps.
     `grouping` "auto" superposes non-overlapping impulses above GROUPING_THRESHOLD states."""
-    maps = graph.meta.get("maps")
-    if maps is None:
-        raise InputError("the graph carries no closed-loop maps (graph.meta['maps']); compile it with "
-                         "compile_maps to check its realization")
+    maps = check_maps(graph, maps, "check_realization")
     if grouping not in GROUPINGS:
         raise InputError(f"grouping must be one of {GROUPINGS}, got {grouping!r}")
     T = maps.horizon

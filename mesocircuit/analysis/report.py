@@ -12,8 +12,9 @@ from mesocircuit.analysis.classify import EdgeClassification, classify_edges
 from mesocircuit.analysis.memory import MemoryReport, memory
 from mesocircuit.analysis.pathways import PATHWAYS, PathwayCounts, count_pathways
 from mesocircuit.analysis.realization import RealizationReport, check_realization
+from mesocircuit.analysis.structure import trace_chains
 from mesocircuit.errors import InputError
-from mesocircuit.graph.ir import BlockKind, EdgeClass, SignalGraph
+from mesocircuit.graph.ir import BlockKind, SignalGraph
 
 __all__ = ["AnalysisReport", "analyze"]
 
@@ -21,7 +22,8 @@ __all__ = ["AnalysisReport", "analyze"]
 @dataclass(frozen=True, eq=False)
 class AnalysisReport:
     """All passes on one graph. `blocks` / `edges`: counts by BlockKind / EdgeClass name;
-    `realization` is None when it was not run (no plant, no maps, or realization=False)."""
+    `realization` is None when it was not run (no plant, no maps, or realization=False);
+    `method` is None when the graph does not record it."""
 
     classification: EdgeClassification
     pathways: PathwayCounts
@@ -30,7 +32,7 @@ class AnalysisReport:
     realization: RealizationReport | None
     blocks: dict
     edges: dict
-    method: str
+    method: str | None
 
     def to_dict(self) -> dict:
         """Nested plain-Python dict (sorted keys, ints/floats/lists/None only), ready for json.dumps."""
@@ -85,22 +87,22 @@ def _sorted(obj):
     return obj
 
 
-def analyze(graph: SignalGraph, realization: bool | None = None, check: bool = True) -> AnalysisReport:
+def analyze(graph: SignalGraph, maps=None, realization: bool | None = None, check: bool = True) -> AnalysisReport:
     """Classify edges (raising ClassificationMismatch on a compiler bug when `check`), count pathways,
     measure memory, check causality and, when `realization` is not False and the graph has a plant and
-    maps, re-run every impulse on the executor (None: run it when the graph is causal)."""
+    `maps` are given (CompiledController.maps), re-run every impulse on the executor (None: run it when
+    the graph is causal). Without maps the map-dependent parts (allowed counts, realization) are None."""
     if not isinstance(graph, SignalGraph):
         raise InputError(f"analyze needs a SignalGraph (from compile_maps), got {type(graph).__name__}")
-    classification = classify_edges(graph, check=check)
-    pathways = count_pathways(graph)
-    mem = memory(graph)
-    causality = check_causality(graph)
-    can_run = graph.plant_block is not None and graph.meta.get("maps") is not None
+    chains = trace_chains(graph)   # shared by every pass below (computed once)
+    classification = classify_edges(graph, check=check, chains=chains)
+    pathways = count_pathways(graph, maps, classification=classification, chains=chains)
+    mem = memory(graph, chains=chains)
+    causality = check_causality(graph, chains=chains)
+    can_run = graph.plant_block is not None and maps is not None
     want = causality.ok if realization is None else bool(realization)
-    real = check_realization(graph) if (want and can_run) else None
+    real = check_realization(graph, maps) if (want and can_run) else None
     blocks = {k.name: int(c) for k, c in zip(BlockKind, np.bincount(graph.kind, minlength=len(BlockKind)))}
-    edges = dict(classification.counts)
-    assert set(edges) == {c.name for c in EdgeClass}
     return AnalysisReport(classification=classification, pathways=pathways, memory=mem, causality=causality,
-                          realization=real, blocks=blocks, edges=edges,
-                          method=str(graph.meta.get("method", pathways.method)))
+                          realization=real, blocks=blocks, edges=dict(classification.counts),
+                          method=pathways.method)

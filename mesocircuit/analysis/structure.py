@@ -15,9 +15,11 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
+from mesocircuit.errors import InputError
 from mesocircuit.graph.ir import BlockKind, SignalGraph
 
-__all__ = ["Chains", "trace_chains", "controller_edges", "negative_inputs", "loop_summers", "reaches", "root_state"]
+__all__ = ["Chains", "trace_chains", "controller_edges", "negative_inputs", "loop_summers", "reaches", "root_state",
+           "check_maps"]
 
 _CARRIERS = (BlockKind.DELAY, BlockKind.LINK, BlockKind.GAIN)
 
@@ -34,22 +36,11 @@ class Chains:
     link_latency: np.ndarray
     gain: np.ndarray
     links: np.ndarray
-    is_carrier: np.ndarray
-
-
-def _cached(graph: SignalGraph, key: str, build):
-    # SignalGraph is frozen and its arrays read-only, so a derived fact never goes stale
-    cache = graph.__dict__.setdefault("_analysis_cache", {})
-    if key not in cache:
-        cache[key] = build()
-    return cache[key]
 
 
 def trace_chains(graph: SignalGraph) -> Chains:
-    return _cached(graph, "chains", lambda: _trace_chains(graph))
-
-
-def _trace_chains(graph: SignalGraph) -> Chains:
+    """The chains of `graph` (computed afresh: a pass that runs after another can take the first
+    one's result as its `chains=` argument instead; analyze() does)."""
     nb = graph.n_blocks
     kind = graph.kind
     carrier = np.isin(kind, [int(k) for k in _CARRIERS])
@@ -76,7 +67,7 @@ def _trace_chains(graph: SignalGraph) -> Chains:
     root = anc.copy()
     stuck = carrier[root]            # still pointing at a carrier: a cycle of delays/links/gains
     root[stuck] = -1
-    return Chains(root=root, lag=lag, link_latency=link_lat, gain=gain, links=links, is_carrier=carrier)
+    return Chains(root=root, lag=lag, link_latency=link_lat, gain=gain, links=links)
 
 
 def controller_edges(graph: SignalGraph) -> np.ndarray:
@@ -122,3 +113,19 @@ def root_state(graph: SignalGraph, chains: Chains, blocks: np.ndarray) -> np.nda
     ok = root >= 0
     out[ok] = graph.index[root[ok]]
     return out
+
+
+def check_maps(graph: SignalGraph, maps, what: str):
+    """The closed-loop maps a pass was given, checked against the graph (same method and sizes).
+    `maps` None raises InputError naming the pass (`what`): the maps travel beside the graph
+    (CompiledController.maps), and a graph read from a file has none."""
+    if maps is None:
+        raise InputError(f"{what} needs the closed-loop maps the graph was compiled from (pass "
+                         f"maps=compiled.maps); a graph read from a file carries none")
+    for name in ("method", "n_states", "n_inputs"):
+        theirs = getattr(maps, name, None)
+        ours = getattr(graph, name)
+        if theirs is None or (ours is not None and theirs != ours):
+            raise InputError(f"{what}: the maps do not belong to this graph ({name} {theirs!r} vs the graph's "
+                             f"{ours!r}); pass the maps it was compiled from")
+    return maps

@@ -12,13 +12,14 @@ Construction is vectorized: blocks of one kind are added as one array, edges lik
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.errors import GraphError, InputError, SizeError
 from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, Role, SignalGraph
+from mesocircuit.graph.meta import PlantInfo, Provenance
 from mesocircuit.synthesis.maps import ClosedLoopMaps
 
 __all__ = ["compile_maps", "CompiledController", "DEFAULT_TOL", "closed_loop_response"]
@@ -30,10 +31,13 @@ DEFAULT_TOL = 1e-10
 
 @dataclass(frozen=True, eq=False)
 class CompiledController:
-    """The compiled graph and what the tolerance cost: gains kept and dropped, and the largest
-    deviation (over k <= T, every impulse) of the realized closed loop from the designed maps."""
+    """The compiled graph, the closed-loop `maps` it realizes (they travel beside the graph: the
+    passes that need them take them as an argument), and what the tolerance cost: gains kept and
+    dropped, and the largest deviation (over k <= T, every impulse) of the realized closed loop from
+    the designed maps."""
 
     graph: SignalGraph
+    maps: ClosedLoopMaps
     tol: float
     gains_kept: int
     gains_dropped: int
@@ -49,23 +53,22 @@ def compile_maps(maps: ClosedLoopMaps, tol: float = DEFAULT_TOL, plant_block: bo
         raise InputError(f"tol must be a number in [0, 1) (relative to the largest gain), got {tol!r}")
     _check_maps(maps)
     method = maps.method
+    if method not in _LOWERINGS:
+        raise InputError(f"maps of method {method!r} cannot be compiled; compile_maps lowers "
+                         f"{', '.join(sorted(_LOWERINGS))}")
     gains = _collect_gains(maps)
     max_gain = float(np.abs(gains.value).max(initial=0.0))
     keep = np.abs(gains.value) > tol * max_gain
     if max_gain == 0.0:
         keep[:] = False
     kept = gains.subset(keep)
-    builder = GraphBuilder(meta=_meta(maps, tol))
-    if method == "sls":
-        _lower_sls(builder, maps, kept, plant_block)
-    elif method == "mdesign":
-        _lower_mdesign(builder, maps, kept, plant_block)
-    else:
-        _lower_lqr(builder, maps, kept, plant_block)
+    builder = GraphBuilder(_plant_info(maps), _provenance(maps, tol))
+    _LOWERINGS[method](builder, maps, kept, plant_block)
     error = _realization_error(maps, kept)
-    builder.meta.update(gains_dropped=int(np.count_nonzero(~keep)), realization_error=error)
+    builder.provenance = replace(builder.provenance, gains_dropped=int(np.count_nonzero(~keep)),
+                                 realization_error=error)
     graph = builder.build()
-    return CompiledController(graph=graph, tol=float(tol), gains_kept=int(keep.sum()),
+    return CompiledController(graph=graph, maps=maps, tol=float(tol), gains_kept=int(keep.sum()),
                               gains_dropped=int(np.count_nonzero(~keep)), realization_error=error,
                               max_gain=max_gain)
 
@@ -135,15 +138,16 @@ def _collect_gains(maps: ClosedLoopMaps) -> _Gains:
     return g.subset(order)
 
 
-def _meta(maps: ClosedLoopMaps, tol: float) -> dict:
+def _plant_info(maps: ClosedLoopMaps) -> PlantInfo:
     plant = maps.plant
-    return dict(
-        method=maps.method, n_states=plant.n_states, n_inputs=plant.n_inputs, n_nodes=plant.n_nodes,
-        state_node=plant.state_node, actuator_node=plant.actuator_node, A=plant.A, B=plant.B,
-        horizon=maps.horizon, fir=bool(maps.problem.fir), tol=float(tol), maps=maps,
-        comm_speed=maps.problem.comm_speed, act_delay=maps.problem.act_delay,
-        locality=maps.problem.locality,
-    )
+    return PlantInfo(n_states=plant.n_states, n_inputs=plant.n_inputs, n_nodes=plant.n_nodes,
+                     state_node=plant.state_node, actuator_node=plant.actuator_node, A=plant.A, B=plant.B)
+
+
+def _provenance(maps: ClosedLoopMaps, tol: float) -> Provenance:
+    problem = maps.problem
+    return Provenance(method=maps.method, horizon=maps.horizon, fir=bool(problem.fir), locality=problem.locality,
+                      comm_speed=problem.comm_speed, act_delay=problem.act_delay, tol=float(tol))
 
 
 # ------------------------------------------------------------------ shared pieces
@@ -345,6 +349,9 @@ def _lower_lqr(b: GraphBuilder, maps: ClosedLoopMaps, gains: _Gains, plant_block
                                      ifp_source=np.zeros(plant.n_states, dtype=bool), forward_lag=None)
     _add_gain_blocks(b, maps, gains, lines, pair_of_read, lag, sensors, Role.K_GAIN, u_of,
                      tap_intent=EdgeClass.FORWARD, out_intent=EdgeClass.FORWARD)
+
+
+_LOWERINGS = {"sls": _lower_sls, "mdesign": _lower_mdesign, "lqr": _lower_lqr}
 
 
 # ------------------------------------------------------------------ price of the tolerance

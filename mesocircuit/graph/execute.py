@@ -155,7 +155,7 @@ def simulate(graph: SignalGraph | LoweredGraph, w, steps: int | None = None,
         low = graph
         n = low.n_states
     else:
-        n, _ = _check_graph(graph)
+        n = _closed_loop(graph)[0]
     W = _check_disturbance(w, n, steps, batched=False)
     if executor == "reference":
         return _interpret(graph, W)
@@ -170,7 +170,6 @@ def simulate_batch(graph: SignalGraph | LoweredGraph, w, steps: int | None = Non
     if isinstance(graph, LoweredGraph):
         low = graph
     else:
-        _check_graph(graph)
         low = lower(graph)
     W = _check_disturbance(w, low.n_states, steps, batched=True)
     # all sequences advance together: one sparse x dense product per stage and step (measured
@@ -214,9 +213,7 @@ def delay_free_schedule(graph: SignalGraph) -> list[np.ndarray]:
 def lower(graph: SignalGraph) -> LoweredGraph:
     """Lower graph + plant to the staged sparse step (see LoweredGraph). Built once, vectorized per
     topological level (a few NumPy calls per level, none per block)."""
-    n, m = _check_graph(graph)
-    A = sp.csr_array(graph.meta["A"], dtype=float)
-    B = sp.csr_array(graph.meta["B"], dtype=float)
+    n, m, A, B = _closed_loop(graph)
     levels = delay_free_schedule(graph)
     nb = graph.n_blocks
     kind = graph.kind
@@ -308,7 +305,9 @@ def lower(graph: SignalGraph) -> LoweredGraph:
 
 # ------------------------------------------------------------------ checks
 
-def _check_graph(graph) -> tuple[int, int]:
+def _closed_loop(graph) -> tuple[int, int, sp.csr_array, sp.csr_array]:
+    """(n_states, n_inputs, A, B) of a graph the executors can run: a SignalGraph (validated when it
+    was built) with a plant block and the plant matrices in graph.plant."""
     if not isinstance(graph, SignalGraph):
         raise InputError(f"simulate needs a SignalGraph (from GraphBuilder.build or compile_maps), "
                          f"got {type(graph).__name__}")
@@ -316,24 +315,10 @@ def _check_graph(graph) -> tuple[int, int]:
         raise InputError("the graph has no plant block, so there is nothing to close the loop with; "
                          "compile with the plant (compile_maps(..., plant_block=True)) or add a "
                          "BlockKind.PLANT block")
-    for key in ("A", "B"):
-        if key not in graph.meta:
-            raise InputError(f"graph.meta has no plant matrix '{key}'; the executors read "
-                             f"x(t+1) = A x + B u + w from graph.meta['A'] and graph.meta['B']")
-    A, B = graph.meta["A"], graph.meta["B"]
-    n = int(graph.meta.get("n_states", A.shape[0]))
-    m = int(graph.meta.get("n_inputs", B.shape[1]))
-    if A.shape != (n, n) or B.shape != (n, m):
-        raise InputError(f"plant matrices disagree with the graph's sizes: A is {A.shape}, B is {B.shape}, "
-                         f"expected ({n}, {n}) and ({n}, {m}) from meta n_states={n}, n_inputs={m}")
-    plant = graph.kind[graph.src] == BlockKind.PLANT
-    if np.any(plant & ((graph.src_port < 0) | (graph.src_port >= 2 * n))):
-        raise GraphError(f"an edge leaves the plant from a port outside 0..{2 * n - 1} "
-                         f"(x ports 0..{n - 1}, w ports {n}..{2 * n - 1})")
-    into = graph.kind[graph.dst] == BlockKind.PLANT
-    if np.any(into & ((graph.dst_port < 0) | (graph.dst_port >= m))):
-        raise GraphError(f"an edge enters the plant at a port outside its inputs 0..{m - 1}")
-    return n, m
+    if not graph.plant.has_matrices:
+        raise InputError("the graph's PlantInfo has no plant matrices A and B; the executors read "
+                         "x(t+1) = A x + B u + w from graph.plant.A and graph.plant.B")
+    return graph.n_states, graph.n_inputs, graph.plant.A, graph.plant.B
 
 
 def _check_disturbance(w, n: int, steps, batched: bool) -> np.ndarray:
@@ -534,9 +519,7 @@ def _interpret(graph: SignalGraph, W: np.ndarray) -> Trace:
     """Block by block, each step: stored-state blocks emit, feedthrough blocks evaluate in schedule
     order, then the plant and every delay/link take in their inputs. Deliberately plain Python: it
     is the executable form of the ir.py semantics that the vectorized executor is checked against."""
-    n, m = _check_graph(graph)
-    A = sp.csr_array(graph.meta["A"], dtype=float)
-    B = sp.csr_array(graph.meta["B"], dtype=float)
+    n, m, A, B = _closed_loop(graph)
     order = [int(b) for lv in delay_free_schedule(graph) for b in lv]
     kinds = [BlockKind(int(k)) for k in graph.kind]
     plant = graph.plant_block

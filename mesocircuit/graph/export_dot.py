@@ -10,7 +10,7 @@ import graphviz
 import numpy as np
 
 from mesocircuit.errors import InputError, MesocircuitError
-from mesocircuit.graph.export_json import atomic_write
+from mesocircuit.atomic_io import atomic_write
 from mesocircuit.graph.ir import GAIN_LETTER, BlockKind, EdgeClass, Role, SignalGraph
 
 __all__ = ["to_dot", "render_svg", "write_dot", "EDGE_STYLE", "MAX_NETWORK_NODES"]
@@ -126,9 +126,10 @@ def _new_digraph(name: str, title: str) -> graphviz.Digraph:
 
 
 def _title(graph: SignalGraph, what: str, extra: list[str]) -> str:
-    facts = [str(graph.meta["method"])] if "method" in graph.meta else []
-    if graph.meta.get("horizon") is not None:
-        facts.append(f"T = {graph.meta['horizon']}")
+    prov = graph.provenance
+    facts = [prov.method] if prov.method is not None else []
+    if prov.horizon is not None:
+        facts.append(f"T = {prov.horizon}")
     facts += extra
     return f"{what} ({', '.join(facts)}); names are 0-based" if facts else f"{what}; names are 0-based"
 
@@ -212,8 +213,8 @@ def _feeders(graph: SignalGraph) -> np.ndarray:
 
 
 def _state_node(graph: SignalGraph) -> np.ndarray:
-    sn = graph.meta.get("state_node")
-    return np.asarray(sn, dtype=np.int64) if sn is not None else np.zeros(0, dtype=np.int64)
+    sn = graph.plant.state_node
+    return sn if sn is not None else np.zeros(0, dtype=np.int64)
 
 
 # ------------------------------------------------------------------ one node's mesocircuit

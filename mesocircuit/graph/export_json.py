@@ -20,8 +20,15 @@ Schema "mesocircuit.graph/1" (every index is 0-based)::
                  "state_node": [int, ...], "actuator_node": [int, ...],       # small int arrays
                  "A": {"format": "coo", "shape": [n, n], "row": [...], "col": [...], "data": [...]},
                  "B": {"format": "coo", "shape": [n, m], ...}},   # read back as scipy csr_array
-      "omitted_meta": ["maps"]               # meta entries with no JSON form (not read back)
+      "omitted_meta": ["maps"]               # never in a file: the closed-loop maps
     }
+
+"meta" holds the graph's PlantInfo (n_states, n_inputs, n_nodes, state_node, actuator_node, A, B;
+the sizes are required) and, for a compiled graph, its Provenance (method, horizon, fir, locality,
+comm_speed, act_delay, tol, gains_dropped, realization_error; null where the problem had none, e.g.
+locality null = no locality). The closed-loop maps are not written ("omitted_meta"), so a graph read
+back reports the map-dependent facts (allowed counts, realization check, truncation residual) as
+unavailable.
 
 Columns, not one object per block, keep a graph of millions of blocks compact; the enum names are
 stored once, and codes are mapped back by name, so a file stays readable if an enum gains members.
@@ -34,8 +41,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from collections.abc import Mapping
 from enum import IntEnum
 from pathlib import Path
@@ -43,11 +48,12 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
+from mesocircuit.atomic_io import atomic_write
 from mesocircuit.errors import GraphError, InputError
 from mesocircuit.graph.ir import _BLOCK_DTYPES, _EDGE_DTYPES, BlockKind, EdgeClass, GraphBuilder, Role, SignalGraph
+from mesocircuit.graph.meta import PlantInfo, Provenance
 
-__all__ = ["SCHEMA", "graph_to_json", "graph_from_json", "write_graph_json", "read_graph_json",
-           "atomic_write", "atomic_write_all", "check_output_path"]
+__all__ = ["SCHEMA", "graph_to_json", "graph_from_json", "write_graph_json", "read_graph_json"]
 
 SCHEMA = "mesocircuit.graph/1"
 
@@ -57,6 +63,12 @@ _ENUMS: dict[str, type[IntEnum]] = {"kind": BlockKind, "role": Role, "intent": E
 _ENUM_COLUMN = {("blocks", "kind"): "kind", ("blocks", "role"): "role", ("edges", "intent"): "intent"}
 _SPARSE_META = ("A", "B")
 _INT_ARRAY_META = ("state_node", "actuator_node")
+_SIZE_META = ("n_states", "n_inputs", "n_nodes")
+_PLANT_META = _SIZE_META + _INT_ARRAY_META + _SPARSE_META
+_PROVENANCE_META = ("method", "horizon", "fir", "locality", "comm_speed", "act_delay", "tol", "gains_dropped",
+                    "realization_error")
+# what a file never carries (the closed-loop maps travel beside the graph, in CompiledController)
+_NEVER_WRITTEN = ["maps"]
 
 
 # ------------------------------------------------------------------ export
@@ -75,35 +87,32 @@ def graph_to_json(graph: SignalGraph) -> dict:
     blocks.update({c: getattr(graph, c).tolist() for c in _BLOCK_COLUMNS})
     edges = {"count": graph.n_edges}
     edges.update({c: getattr(graph, c).tolist() for c in _EDGE_COLUMNS})
-    meta, omitted = _meta_to_json(graph.meta)
     out = {
         "schema": SCHEMA,
         "enums": {name: [enum(code).name for code in range(len(enum))] for name, enum in _ENUMS.items()},
         "blocks": blocks,
         "edges": edges,
-        "meta": meta,
+        "meta": _meta_to_json(graph.plant, graph.provenance),
+        "omitted_meta": list(_NEVER_WRITTEN),
     }
-    if omitted:
-        out["omitted_meta"] = omitted
     return out
 
 
-def _meta_to_json(meta: Mapping) -> tuple[dict, list[str]]:
-    out, omitted = {}, []
-    for key, val in meta.items():
-        if key in _SPARSE_META and _is_matrix(val):
+def _meta_to_json(plant: PlantInfo, provenance: Provenance) -> dict:
+    out = {}
+    for key in _PLANT_META:
+        val = getattr(plant, key)
+        if val is None:
+            continue
+        if key in _SPARSE_META:
             out[key] = _matrix_to_json(val)
-        elif key in _INT_ARRAY_META and isinstance(val, (np.ndarray, list, tuple)):
-            out[key] = np.asarray(val, dtype=np.int64).tolist()
-        elif _is_scalar(val):
-            out[key] = _scalar_to_json(val)
+        elif key in _INT_ARRAY_META:
+            out[key] = val.tolist()
         else:
-            omitted.append(str(key))
-    return out, sorted(omitted)
-
-
-def _is_matrix(val) -> bool:
-    return sp.issparse(val) or (isinstance(val, np.ndarray) and val.ndim == 2)
+            out[key] = int(val)
+    if provenance.known:   # an unknown provenance writes nothing (null would read as "no locality")
+        out.update({key: _scalar_to_json(getattr(provenance, key)) for key in _PROVENANCE_META})
+    return out
 
 
 def _matrix_to_json(mat) -> dict:
@@ -112,10 +121,6 @@ def _matrix_to_json(mat) -> dict:
         raise InputError("a plant matrix (A or B) contains NaN or inf; JSON cannot carry it exactly")
     return {"format": "coo", "shape": [int(s) for s in coo.shape], "row": coo.row.astype(np.int64).tolist(),
             "col": coo.col.astype(np.int64).tolist(), "data": coo.data.astype(np.float64).tolist()}
-
-
-def _is_scalar(val) -> bool:
-    return val is None or isinstance(val, (bool, int, float, str, np.bool_, np.integer, np.floating))
 
 
 def _scalar_to_json(val):
@@ -130,67 +135,6 @@ def write_graph_json(graph: SignalGraph, path) -> Path:
     """Write the graph as compact JSON to `path`, atomically (a reader never sees half a file)."""
     text = json.dumps(graph_to_json(graph), separators=(",", ":"), allow_nan=False)
     return atomic_write(path, text.encode("utf-8"))
-
-
-def check_output_path(path, what: str | None = None) -> Path:
-    """Refuse, before any work, an output path that cannot be written: a name with a NUL byte, an
-    existing folder, a missing or unwritable parent folder. `what` names the option (e.g. "--json")."""
-    label = f"{str(path)!r} ({what})" if what else repr(str(path))
-    if "\x00" in str(path):
-        raise InputError(f"cannot write {label}: the path contains a NUL byte; give a plain file name")
-    path = Path(path)
-    if not path.name or path.is_dir():
-        raise InputError(f"cannot write {label}: it is a folder; give a file name inside it")
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise InputError(f"cannot write {label}: the folder {folder} does not exist; create it first")
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise InputError(f"cannot write {label}: the folder {folder} is not writable")
-    return path
-
-
-def atomic_write(path, data: bytes) -> Path:
-    """Write `data` to `path` through a temporary file in the same folder and os.replace, so the
-    target is either the old file or the complete new one; the temporary file never outlives a failure."""
-    return atomic_write_all({path: data})[0]
-
-
-def atomic_write_all(payloads: Mapping) -> list[Path]:
-    """Write several files as one step: every payload goes to a temporary file in its target's
-    folder first, and only when all of them are complete are they moved into place (os.replace).
-    A failure before that leaves no target touched and no temporary file behind. OSErrors become
-    InputError naming the path."""
-    paths = [check_output_path(p) for p in payloads]
-    if len({os.path.abspath(p) for p in paths}) != len(paths):
-        raise InputError(f"two outputs go to the same file ({', '.join(map(str, paths))}); give each its own path")
-    staged: list[tuple[str, Path]] = []
-    current = None
-    try:
-        for path, data in zip(paths, payloads.values()):
-            current = path
-            folder = path.parent if str(path.parent) else Path(".")
-            fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=".tmp")
-            staged.append((tmp, path))
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(data)
-                fh.flush()
-                os.fsync(fh.fileno())
-            # mkstemp makes the file private (0600); give it the permissions a plain open() would
-            os.chmod(tmp, path.stat().st_mode & 0o7777 if path.exists() else 0o644)
-        while staged:
-            tmp, path = staged[0]
-            current = path
-            os.replace(tmp, path)
-            staged.pop(0)
-    except OSError as exc:
-        raise InputError(f"cannot write {current}: {exc.strerror or exc}") from None
-    finally:
-        for tmp, _ in staged:
-            try:
-                os.unlink(tmp)
-            except FileNotFoundError:
-                pass
-    return paths
 
 
 # ------------------------------------------------------------------ import
@@ -224,14 +168,15 @@ def graph_from_json(d) -> SignalGraph:
     decoders = {name: _enum_decoder(enums, name) for name in _ENUMS}
     blocks = _read_columns(d, "blocks", _BLOCK_COLUMNS, _BLOCK_DTYPES, decoders)
     edges = _read_columns(d, "edges", _EDGE_COLUMNS, _EDGE_DTYPES, decoders)
-    meta = _meta_from_json(_require_mapping(d, "meta", ""))
-    _check_consistency(blocks, meta)
-    builder = GraphBuilder(meta=meta)
+    plant, provenance = _meta_from_json(_require_mapping(d, "meta", ""))
+    builder = GraphBuilder(plant, provenance)
     builder.add_blocks(**blocks)
     builder.connect_many(**edges)
     try:
         return builder.build()
     except GraphError as exc:
+        if exc.key is not None:   # a block column disagrees with the metadata
+            raise InputError(f"key 'blocks.{exc.key}': {exc}") from exc
         raise InputError(f"the JSON graph is not a valid signal-flow graph: {exc}") from exc
 
 
@@ -330,80 +275,39 @@ def _array(raw: list) -> np.ndarray:
         return np.empty(0, dtype=object)
 
 
-def _meta_from_json(meta: Mapping) -> dict:
-    out = {}
+def _meta_from_json(meta: Mapping) -> tuple[PlantInfo, Provenance]:
+    known = _PLANT_META + _PROVENANCE_META
+    unknown = sorted(set(meta) - set(known))
+    if unknown:
+        raise InputError(f"key 'meta.{unknown[0]}' is not a metadata field of schema {SCHEMA} "
+                         f"(known: {', '.join(known)})")
+    plant, prov = {}, {}
     for key, val in meta.items():
         where = f"meta.{key}"
-        if key in _SPARSE_META and val is not None:
-            out[key] = _matrix_from_json(val, where)
+        if key in _SPARSE_META:
+            plant[key] = None if val is None else _matrix_from_json(val, where)
         elif key in _INT_ARRAY_META:
             if not isinstance(val, list):
                 raise InputError(f"key '{where}' must be a list of whole numbers")
-            out[key] = _as_ints(val, where)
+            plant[key] = _as_ints(val, where)
+        elif isinstance(val, list):
+            raise InputError(f"key '{where}' is a list; only {', '.join(_INT_ARRAY_META + _SPARSE_META)} "
+                             f"may hold arrays")
         elif isinstance(val, Mapping):
             if set(val) != {"nonfinite"} or val["nonfinite"] not in ("inf", "-inf", "nan"):
                 raise InputError(f"key '{where}' must be a number, a string, true/false, null or "
                                  f'{{"nonfinite": "inf" | "-inf" | "nan"}}')
-            out[key] = float(val["nonfinite"])
-        elif isinstance(val, list):
-            raise InputError(f"key '{where}' is a list; only {', '.join(_INT_ARRAY_META + _SPARSE_META)} "
-                             f"may hold arrays")
+            (plant if key in _PLANT_META else prov)[key] = float(val["nonfinite"])
         else:
-            out[key] = val
-    return out
-
-
-_COUNT_META = ("n_states", "n_inputs", "n_nodes", "horizon")
-_METHODS = ("sls", "mdesign", "lqr")
-
-
-def _check_consistency(blocks: dict, meta: dict) -> None:
-    """Cross-checks a hand-edited file can break and the IR cannot see on its own: the counts in
-    meta, the node maps and plant matrices against them, and every block's node, source and index
-    against the counts (so that no pass later indexes outside the plant)."""
-    for key in _COUNT_META:
-        val = meta.get(key)
-        if val is not None and (isinstance(val, bool) or not isinstance(val, int) or not 0 <= val < 2**31):
-            raise InputError(f"key 'meta.{key}' must be a whole number in 0..{2**31 - 1}, got {val!r}")
-    method = meta.get("method")
-    if method is not None and method not in _METHODS:
-        raise InputError(f"key 'meta.method' is {method!r}; it must be one of {', '.join(_METHODS)}")
-    n, m, nodes = meta.get("n_states"), meta.get("n_inputs"), meta.get("n_nodes")
-    for key, length in (("state_node", n), ("actuator_node", m)):
-        arr = meta.get(key)
-        if arr is None:
-            continue
-        if length is not None and arr.size != length:
-            raise InputError(f"key 'meta.{key}' has {arr.size} entries, but 'meta.{'n_states' if key == 'state_node' else 'n_inputs'}' "
-                             f"is {length}")
-        if nodes is not None and arr.size and (arr.min() < 0 or arr.max() >= nodes):
-            raise InputError(f"key 'meta.{key}' names a node outside 0..{nodes - 1} ('meta.n_nodes' is {nodes})")
-    for key, shape in (("A", (n, n)), ("B", (n, m))):
-        mat = meta.get(key)
-        if mat is not None and None not in shape and tuple(mat.shape) != shape:
-            raise InputError(f"key 'meta.{key}' has shape {list(mat.shape)}, but n_states / n_inputs say {list(shape)}")
-    kind, node, role = blocks["kind"], blocks["node"].astype(np.int64), blocks["role"]
-    plant = kind == BlockKind.PLANT
-    if nodes is not None:
-        bad = (~plant & ((node < 0) | (node >= nodes))) | (plant & (node != -1))
-        if np.any(bad):
-            b = int(np.flatnonzero(bad)[0])
-            raise InputError(f"key 'blocks.node' puts block {b} at node {node[b]}, outside 0..{nodes - 1} "
-                             f"('meta.n_nodes' is {nodes}; the plant block sits at node -1)")
-    if n is not None:
-        source = blocks["source"].astype(np.int64)
-        if source.size and (source.min() < -1 or source.max() >= n):
-            b = int(np.flatnonzero((source < -1) | (source >= n))[0])
-            raise InputError(f"key 'blocks.source' gives block {b} source state {source[b]}, outside "
-                             f"-1..{n - 1} ('meta.n_states' is {n})")
-    if n is not None and m is not None:
-        index = blocks["index"].astype(np.int64)
-        on_inputs = (kind == BlockKind.ACTUATOR) | np.isin(role, [Role.U, Role.M_GAIN, Role.K_GAIN])
-        limit = np.where(on_inputs, m, n)
-        bad = (index < -1) | (index >= limit)
-        if np.any(bad):
-            b = int(np.flatnonzero(bad)[0])
-            raise InputError(f"key 'blocks.index' gives block {b} index {index[b]}, outside 0..{limit[b] - 1}")
+            (plant if key in _PLANT_META else prov)[key] = val
+    for key in _SIZE_META:
+        _require(meta, key, "meta")
+    if prov and "method" not in prov:
+        _require(meta, "method", "meta")
+    try:
+        return PlantInfo(**plant), Provenance(**prov)
+    except GraphError as exc:
+        raise InputError(f"key 'meta.{exc.key}': {exc}") from exc
 
 
 def _matrix_from_json(val, where: str) -> sp.csr_array:

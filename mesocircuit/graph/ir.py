@@ -16,15 +16,16 @@ Per-step semantics (what both executors implement):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import IntEnum
-from types import MappingProxyType
 
 import numpy as np
 
 from mesocircuit.errors import GraphError
+from mesocircuit.graph.meta import PlantInfo, Provenance
 
-__all__ = ["BlockKind", "Role", "EdgeClass", "SignalGraph", "GraphBuilder", "FEEDTHROUGH", "GAIN_LETTER"]
+__all__ = ["BlockKind", "Role", "EdgeClass", "SignalGraph", "GraphBuilder", "PlantInfo", "Provenance", "FEEDTHROUGH",
+           "GAIN_LETTER"]
 
 
 class BlockKind(IntEnum):
@@ -80,10 +81,14 @@ class SignalGraph:
     compiler `role[i]`, `value[i]` (gain value; latency for links), `index[i]` (state index for a
     sensor and for delta-hat / x-hat summers, actuator index for an actuator and its summer, the
     state or actuator row of a gain), `source[i]` (the state whose signal - delta-hat, w or x - a
-    gain / delay / link carries; its node is meta["state_node"][source]), `k[i]` (spectral index of a gain) and
-    `lag[i]` (the lag a gain reads, or a delay cell holds). Edge e runs from output port
+    gain / delay / link carries; its node is plant.state_node[source]), `k[i]` (spectral index of a
+    gain) and `lag[i]` (the lag a gain reads, or a delay cell holds). Edge e runs from output port
     `src_port[e]` of block `src[e]` to input port `dst_port[e]` of block `dst[e]`, with `sign[e]`
-    (+1/-1, used by summers) and `intent[e]` (the EdgeClass the compiler meant)."""
+    (+1/-1, used by summers) and `intent[e]` (the EdgeClass the compiler meant).
+
+    `plant` (PlantInfo: sizes, node maps, A, B) and `provenance` (Provenance: method, horizon,
+    constraints, tolerance) are typed and frozen (graph/meta.py); the closed-loop maps are not part
+    of the graph (CompiledController.maps carries them beside it)."""
 
     kind: np.ndarray
     node: np.ndarray
@@ -99,7 +104,8 @@ class SignalGraph:
     dst_port: np.ndarray
     sign: np.ndarray
     intent: np.ndarray
-    meta: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
+    plant: PlantInfo
+    provenance: Provenance = Provenance()
 
     @property
     def n_blocks(self) -> int:
@@ -116,15 +122,20 @@ class SignalGraph:
 
     @property
     def n_states(self) -> int:
-        return int(self.meta.get("n_states", 0))
+        return self.plant.n_states
 
     @property
     def n_inputs(self) -> int:
-        return int(self.meta.get("n_inputs", 0))
+        return self.plant.n_inputs
 
     @property
     def n_nodes(self) -> int:
-        return int(self.meta.get("n_nodes", int(self.node.max(initial=-1)) + 1))
+        return self.plant.n_nodes
+
+    @property
+    def method(self) -> str | None:
+        """The synthesis method the graph realizes (None when unknown)."""
+        return self.provenance.method
 
     def blocks_of(self, kind: BlockKind, role: Role | None = None) -> np.ndarray:
         mask = self.kind == kind
@@ -172,17 +183,9 @@ class SignalGraph:
         return f"block{b}"
 
     def source_node_of(self, b: int) -> int:
-        """Network node of the state whose signal block b carries (-1 if it carries none)."""
-        src = int(self.source[b])
-        state_node = self.meta.get("state_node")
-        if src < 0 or state_node is None:
-            return src
-        return int(state_node[src])
-
-    def __reduce__(self):
-        # the read-only meta view does not pickle; rebuild it from a plain dict (joblib, Dask)
-        fields = {f: getattr(self, f) for f in _BLOCK_FIELDS + _EDGE_FIELDS}
-        return (_rebuild_graph, (fields, dict(self.meta)))
+        """Network node of the state whose signal block b carries (-1 if it carries none or the
+        state -> node map is unknown)."""
+        return self.plant.node_of_state(int(self.source[b]))
 
     def port_name(self, b: int, port: int, output: bool) -> str:
         kind = BlockKind(int(self.kind[b]))
@@ -198,7 +201,7 @@ class SignalGraph:
 
     def thaw(self) -> "GraphBuilder":
         """A builder holding a copy of this graph, for edits (the graph itself stays frozen)."""
-        builder = GraphBuilder(meta=dict(self.meta))
+        builder = GraphBuilder(self.plant, self.provenance)
         builder.add_blocks(**{f: getattr(self, f).copy() for f in _BLOCK_FIELDS})
         builder.connect_many(**{f: getattr(self, f).copy() for f in _EDGE_FIELDS})
         return builder
@@ -206,13 +209,19 @@ class SignalGraph:
 
 class GraphBuilder:
     """Collects blocks and edges (vectorized: whole arrays at a time), then `build()` validates and
-    freezes them. Summer input ports are numbered at build time in the order edges were added."""
+    freezes them. Summer input ports are numbered at build time in the order edges were added.
+    `plant` (PlantInfo) is required: every graph knows its sizes; `provenance` may be set (or
+    replaced) any time before build()."""
 
-    def __init__(self, meta: dict | None = None):
+    def __init__(self, plant: PlantInfo, provenance: Provenance | None = None):
+        if not isinstance(plant, PlantInfo):
+            raise GraphError(f"GraphBuilder needs a PlantInfo (sizes, node maps, A, B), got {type(plant).__name__}; "
+                             f"e.g. GraphBuilder(PlantInfo(n_states=1, n_inputs=1, n_nodes=1))")
         self._blocks: dict[str, list[np.ndarray]] = {f: [] for f in _BLOCK_FIELDS}
         self._edges: dict[str, list[np.ndarray]] = {f: [] for f in _EDGE_FIELDS}
         self._n_blocks = 0
-        self.meta = dict(meta or {})
+        self.plant = plant
+        self.provenance = Provenance() if provenance is None else provenance
         self._built = False
 
     @property
@@ -250,20 +259,21 @@ class GraphBuilder:
         self.connect_many([src], [dst], src_port, dst_port, sign, intent)
 
     def build(self) -> SignalGraph:
+        """Validate once (graph/validate.py: wiring, ports, and blocks against the metadata) and freeze."""
+        from mesocircuit.graph.validate import check_graph
+
         if self._built:
             raise GraphError("this builder was already built; call graph.thaw() for a new editable copy")
+        if not isinstance(self.provenance, Provenance):
+            raise GraphError(f"builder.provenance must be a Provenance, got {type(self.provenance).__name__}")
         blocks = {f: _cat(self._blocks[f], _BLOCK_DTYPES[f]) for f in _BLOCK_FIELDS}
         edges = {f: _cat(self._edges[f], _EDGE_DTYPES[f]) for f in _EDGE_FIELDS}
         _number_summer_ports(blocks, edges)
-        _validate(blocks, edges, self.meta)
+        check_graph(blocks, edges, self.plant)
         for arr in list(blocks.values()) + list(edges.values()):
             arr.setflags(write=False)
         self._built = True
-        return SignalGraph(**blocks, **edges, meta=MappingProxyType(dict(self.meta)))
-
-
-def _rebuild_graph(fields: dict, meta: dict) -> SignalGraph:
-    return SignalGraph(**fields, meta=MappingProxyType(meta))
+        return SignalGraph(**blocks, **edges, plant=self.plant, provenance=self.provenance)
 
 
 def _cat(parts, dtype) -> np.ndarray:
@@ -294,85 +304,3 @@ def _number_summer_ports(blocks, edges) -> None:
     # single-input blocks have port 0; the plant's ports must be named (checked in _validate)
     rest = (edges["dst_port"] < 0) & (kind[dst] != BlockKind.PLANT)
     edges["dst_port"][rest] = 0
-
-
-def _validate(blocks, edges, meta) -> None:
-    kind = blocks["kind"]
-    nb = kind.size
-    valid_kinds = np.isin(kind, [int(k) for k in BlockKind])
-    if not np.all(valid_kinds):
-        raise GraphError(f"block {int(np.flatnonzero(~valid_kinds)[0])} has an unknown kind {kind[~valid_kinds][0]}")
-    src = edges["src"].astype(np.int64)
-    dst = edges["dst"].astype(np.int64)
-    if src.size and (src.min() < 0 or src.max() >= nb):
-        raise GraphError(f"an edge starts at block {int(src[(src < 0) | (src >= nb)][0])}, but only blocks "
-                         f"0..{nb - 1} exist")
-    gains = kind == BlockKind.GAIN
-    if not np.all(np.isfinite(blocks["value"][gains])):
-        bad = int(np.flatnonzero(gains & ~np.isfinite(blocks["value"]))[0])
-        raise GraphError(f"gain block {bad} has a non-finite value {blocks['value'][bad]}; "
-                         f"the maps it came from contain NaN or inf")
-    links = kind == BlockKind.LINK
-    lat = blocks["value"][links]
-    if np.any(~np.isfinite(lat) | (lat < 0) | (lat != np.round(lat))):
-        bad = int(np.flatnonzero(links)[np.flatnonzero(~np.isfinite(lat) | (lat < 0) | (lat != np.round(lat)))[0]])
-        raise GraphError(f"link block {bad} has latency {blocks['value'][bad]}; latencies are finite whole "
-                         f"steps >= 0")
-    n_plants = int(np.count_nonzero(kind == BlockKind.PLANT))
-    if n_plants > 1:
-        raise GraphError(f"the graph has {n_plants} plant blocks; at most one is allowed")
-    if not np.all(np.isin(edges["sign"], (-1, 1))):
-        raise GraphError("edge signs must be +1 or -1")
-    negated = (edges["sign"] == -1) & (kind[dst] != BlockKind.SUMMER)
-    if np.any(negated):
-        e = int(np.flatnonzero(negated)[0])
-        raise GraphError(f"edge {e} into block {int(dst[e])} has sign -1, but only summer inputs carry a sign; "
-                         f"put a gain of -1 or a summer in between")
-    # every input port of a non-plant block receives exactly one edge
-    non_plant = kind[dst] != BlockKind.PLANT
-    key = dst[non_plant] * (2**31) + edges["dst_port"][non_plant].astype(np.int64)
-    uniq, counts = np.unique(key, return_counts=True)
-    if np.any(counts > 1):
-        b = int(uniq[counts > 1][0] // 2**31)
-        raise GraphError(f"input port {int(uniq[counts > 1][0] % 2**31)} of block {b} "
-                         f"receives {int(counts[counts > 1][0])} edges; give each input its own port or a summer")
-    single_input = np.isin(kind, [BlockKind.GAIN, BlockKind.DELAY, BlockKind.LINK, BlockKind.ACTUATOR,
-                                  BlockKind.SENSOR, BlockKind.DIST_SENSOR])
-    fed = np.zeros(nb, dtype=np.int64)
-    np.add.at(fed, dst, 1)
-    starving = single_input & (fed != 1)
-    if np.any(starving):
-        b = int(np.flatnonzero(starving)[0])
-        raise GraphError(f"block {b} ({BlockKind(int(kind[b])).name.lower()} at node {blocks['node'][b]}) has "
-                         f"{fed[b]} inputs; it needs exactly one")
-    if np.any(non_plant & (edges["dst_port"] != 0) & (kind[dst] != BlockKind.SUMMER)):
-        raise GraphError("only summers have more than one input port (port 0)")
-    # outputs: non-plant blocks have port 0 only
-    bad_src = (kind[src] != BlockKind.PLANT) & (edges["src_port"] != 0)
-    if np.any(bad_src):
-        raise GraphError(f"block {int(src[bad_src][0])} has a single output port 0, "
-                         f"but an edge uses port {int(edges['src_port'][bad_src][0])}")
-    n_states, n_inputs = meta.get("n_states"), meta.get("n_inputs")
-    plant_src = kind[src] == BlockKind.PLANT
-    if np.any(plant_src & (edges["src_port"] < 0)):
-        raise GraphError("a plant output port is negative; ports are x_i = i and w_i = n_states + i")
-    if n_states is not None:
-        sensor_dst = kind[dst] == BlockKind.SENSOR
-        dist_dst = kind[dst] == BlockKind.DIST_SENSOR
-        wrong = plant_src & ((sensor_dst & (edges["src_port"] >= n_states)) |
-                             (dist_dst & (edges["src_port"] < n_states)))
-        if np.any(wrong):
-            e = int(np.flatnonzero(wrong)[0])
-            raise GraphError(f"edge {e}: a state sensor must read a plant x port (0..{n_states - 1}) and a "
-                             f"disturbance sensor a w port ({n_states}..{2 * n_states - 1})")
-    if n_states is not None and np.any(plant_src & (edges["src_port"] >= 2 * n_states)):
-        raise GraphError(f"a plant output port is out of range (the plant has {2 * n_states} outputs)")
-    plant_dst = kind[dst] == BlockKind.PLANT
-    if n_inputs is not None and np.any(plant_dst & (edges["dst_port"] >= n_inputs)):
-        raise GraphError(f"a plant input port is out of range (the plant has {n_inputs} inputs)")
-    if np.any(plant_dst & (edges["dst_port"] < 0)):
-        raise GraphError("an edge into the plant names no input port; pass dst_port=p for actuator p")
-    ports, counts = np.unique(edges["dst_port"][plant_dst], return_counts=True)
-    if np.any(counts > 1):
-        raise GraphError(f"plant input u{int(ports[counts > 1][0])} is driven by {int(counts[counts > 1][0])} "
-                         f"edges; drive each actuator from one block (sum in a summer first)")

@@ -8,7 +8,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.errors import InputError
-from mesocircuit.synthesis.plant import Plant
+from mesocircuit.synthesis.plant import Plant, hop_table
 from mesocircuit.synthesis.problem import SynthesisProblem, comm_latency
 
 __all__ = ["ClosedLoopMaps", "feasibility_residuals"]
@@ -101,24 +101,20 @@ class ClosedLoopMaps:
         return comm_latency(hops, self.problem.comm_speed, self.problem.act_delay)
 
     def pair_hops(self, rows_nodes: np.ndarray, cols_nodes: np.ndarray) -> np.ndarray:
-        """Hop distance between node pairs (vectorized lookup in the stored hop table)."""
-        node_table = self._node_hops()
+        """Hop distance between node pairs within the largest support radius (one vectorized lookup;
+        the node hop table is built for each call, so ask for all pairs at once)."""
+        node_table = self.node_hop_table()
         vals = np.asarray(node_table[rows_nodes, cols_nodes]).ravel().astype(np.int64)
         if np.any(vals == 0):
             raise InputError("a node pair outside the stored hop table was requested; it lies beyond the "
                              "support radius, so no gain can connect it")
         return vals - 1
 
-    def _node_hops(self) -> sp.csr_array:
-        cached = self.__dict__.get("_node_hop_cache")
-        if cached is None:
-            from mesocircuit.synthesis.plant import hop_table
-
-            finite = self.radius[np.isfinite(self.radius)]
-            rmax = None if np.any(~np.isfinite(self.radius)) else int(finite.max(initial=0))
-            cached = hop_table(self.plant.topology, rmax)
-            self.__dict__["_node_hop_cache"] = cached
-        return cached
+    def node_hop_table(self) -> sp.csr_array:
+        """hop + 1 between network nodes, for every pair within the largest support radius."""
+        finite = self.radius[np.isfinite(self.radius)]
+        rmax = None if np.any(~np.isfinite(self.radius)) else int(finite.max(initial=0))
+        return hop_table(self.plant.topology, rmax)
 
 
 def _mask_within(hops: sp.csr_array, radius: float) -> sp.csr_array:
@@ -135,7 +131,7 @@ def _guard_dense(T, rows, cols):
                          f"use the sparse R[k], M[k] elements instead")
 
 
-def feasibility_residuals(plant: Plant, R, M, fir: bool, m0_free: bool) -> tuple[np.ndarray, sp.csr_array]:
+def feasibility_residuals(plant: Plant, R, M, fir: bool) -> tuple[np.ndarray, sp.csr_array]:
     """Max-abs violation of R(k+1) = A R(k) + B M(k) (+ I at k = 0) for k = 0..T-1, and Delta.
 
     All k at once: the elements are laid side by side ([R(0) .. R(T-1)] etc.), so the check is three

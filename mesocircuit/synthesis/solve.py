@@ -80,8 +80,7 @@ def synthesize(plant: Plant, problem: SynthesisProblem) -> ClosedLoopMaps:
         notes.append(note)
     R, M = _assemble_maps(triplets, plant, problem.T)
     elapsed = time.perf_counter() - start
-    m0_free = ctx.m0_free
-    feas, delta = feasibility_residuals(plant, R, M, problem.fir, m0_free)
+    feas, delta = feasibility_residuals(plant, R, M, problem.fir)
     h2 = _h2_cost(R, M, Q, Ru)
     lqr = _reference_cost(plant, problem, Q, Ru)
     state_hops = _state_pairs(node_hops, plant.state_node, plant.state_node)
@@ -124,7 +123,7 @@ def _synthesize_lqr(plant: Plant, problem: SynthesisProblem, Q, Ru) -> ClosedLoo
         power = Acl @ power
     Rs = tuple(sp.csr_array(r) for r in R)
     Ms = tuple(sp.csr_array(m) for m in M)
-    feas, delta = feasibility_residuals(plant, Rs, Ms, fir=False, m0_free=False)
+    feas, delta = feasibility_residuals(plant, Rs, Ms, fir=False)
     node_hops = hop_table(plant.topology, None)
     elapsed = time.perf_counter() - start
     cost = float(np.trace(X))

@@ -49,22 +49,22 @@ def test_lqr_equations_are_a_static_gain_on_x(lqr_graph):
 
 
 def test_symbolic_closed_loop_equals_the_designed_fir_response(small_fir):
-    _, graph = small_fir
-    ok, err = symbolic_transfer_check(graph)
+    maps, graph = small_fir
+    ok, err = symbolic_transfer_check(graph, maps)
     assert ok and err < 1e-9
 
 
 def test_symbolic_check_catches_a_corrupted_gain(small_fir):
-    _, graph = small_fir
+    maps, graph = small_fir
     gains = graph.blocks_of(BlockKind.GAIN)
     value = graph.value.copy()
     value[gains[3]] += 1e-3
-    ok, err = symbolic_transfer_check(dataclasses.replace(graph, value=value))
+    ok, err = symbolic_transfer_check(dataclasses.replace(graph, value=value), maps)
     assert not ok and err > 1e-6
 
 
-def test_symbolic_check_refuses_large_graphs_and_bad_nodes(paper_graph):
+def test_symbolic_check_refuses_large_graphs_and_bad_nodes(paper_graph, paper_maps):
     with pytest.raises(SizeError, match="check_realization"):
-        symbolic_transfer_check(paper_graph)
+        symbolic_transfer_check(paper_graph, paper_maps)
     with pytest.raises(InputError, match="0..7"):
         controller_equations(paper_graph, 8)

@@ -11,7 +11,8 @@ from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
 
 def _health(**problem):
     maps = synthesize(ring(), SynthesisProblem(**problem))
-    return maps, compile_maps(maps).graph, numerical_health(compile_maps(maps).graph)
+    compiled = compile_maps(maps)
+    return maps, compiled.graph, numerical_health(compiled.graph, maps)
 
 
 def test_paper_ring_implementation_is_internally_stable():
@@ -42,5 +43,13 @@ def test_mdesign_realization_feeds_forward_and_is_flagged():
 def test_fir_design_has_zero_residual():
     maps = synthesize(ring(actuated="all"), SynthesisProblem(method="sls", locality=2, comm_speed=1, horizon=10,
                                                            fir=True, input_weight=1.0))
-    health = numerical_health(compile_maps(maps).graph)
+    health = numerical_health(compile_maps(maps).graph, maps)
     assert not health.truncated and health.residual_norm == 0.0 and health.stable
+
+
+def test_without_maps_the_residual_is_unavailable_not_zero(paper_compiled):
+    health = numerical_health(paper_compiled.graph)
+    assert health.residual_norm is None
+    # everything the graph alone determines is still reported, and equals the run with maps
+    with_maps = numerical_health(paper_compiled.graph, paper_compiled.maps)
+    assert health.spectral_radius == with_maps.spectral_radius and health.truncated and health.stable

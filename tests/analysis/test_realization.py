@@ -8,52 +8,64 @@ import pytest
 
 from mesocircuit.analysis import check_realization
 from mesocircuit.compiler import compile_maps
+from mesocircuit.errors import InputError
 from mesocircuit.graph import BlockKind
 from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
 
 
 @pytest.fixture(scope="module")
-def fir_graph():
+def fir():
     maps = synthesize(ring(actuated="all"), SynthesisProblem(method="sls", locality=2, comm_speed=1, horizon=10,
                                                              fir=True, input_weight=1.0))
-    return compile_maps(maps).graph
+    return compile_maps(maps)
 
 
-def test_paper_ring_reproduces_r_and_m_up_to_t(paper_graph):
-    report = check_realization(paper_graph)
+def test_paper_ring_reproduces_r_and_m_up_to_t(paper_graph, paper_maps):
+    report = check_realization(paper_graph, paper_maps)
     assert report.max_error < 1e-9
     assert report.steps == 21 and report.per_k.shape == (21,)
     assert report.grouping == "none" and report.runs == 8
     # the remaining error is the price of the compiler's tolerance, nothing more
-    assert report.max_error <= 2 * paper_graph.meta["realization_error"] + 1e-14
+    assert report.max_error <= 2 * paper_graph.provenance.realization_error + 1e-14
 
 
-def test_fir_ring_reproduces_r_and_m_and_stays_at_zero_after_t(fir_graph):
-    report = check_realization(fir_graph)
+def test_fir_ring_reproduces_r_and_m_and_stays_at_zero_after_t(fir):
+    report = check_realization(fir.graph, fir.maps)
     assert report.fir and report.steps == 22
     assert report.max_error < 1e-9
     assert np.all(report.per_k[11:] < 1e-9)     # compared against zero after T = 10
 
 
-def test_superposed_impulses_give_the_same_verdict(fir_graph, paper_graph):
-    for graph in (fir_graph, paper_graph):
-        alone = check_realization(graph, grouping="none")
-        grouped = check_realization(graph, grouping="support")
+def test_superposed_impulses_give_the_same_verdict(fir, paper_compiled):
+    for compiled in (fir, paper_compiled):
+        alone = check_realization(compiled.graph, compiled.maps, grouping="none")
+        grouped = check_realization(compiled.graph, compiled.maps, grouping="support")
         assert grouped.max_error < 1e-9
         assert grouped.max_error <= 2 * alone.max_error + 1e-14
 
 
-def test_a_corrupted_gain_is_caught(paper_graph):
+def test_a_corrupted_gain_is_caught(paper_graph, paper_maps):
     g = paper_graph
     gains = g.blocks_of(BlockKind.GAIN)
     value = g.value.copy()
     value[gains[len(gains) // 2]] *= 1.01
     bad = dataclasses.replace(g, value=value)
     for grouping in ("none", "support"):
-        assert check_realization(bad, grouping=grouping).max_error > 1e-6
+        assert check_realization(bad, paper_maps, grouping=grouping).max_error > 1e-6
 
 
-def test_mdesign_and_lqr_realize_their_maps(mdesign_graph, lqr_graph):
+def test_mdesign_and_lqr_realize_their_maps(mdesign_compiled, lqr_compiled):
     # M-Design is open loop in w: a dropped 1e-10 gain grows with the unstable plant (1.8^k)
-    assert check_realization(mdesign_graph).max_error <= 2 * mdesign_graph.meta["realization_error"] + 1e-12
-    assert check_realization(lqr_graph).max_error < 1e-9
+    md = mdesign_compiled
+    assert check_realization(md.graph, md.maps).max_error <= 2 * md.graph.provenance.realization_error + 1e-12
+    assert check_realization(lqr_compiled.graph, lqr_compiled.maps).max_error < 1e-9
+
+
+def test_without_maps_the_check_refuses_with_the_reason(paper_graph):
+    with pytest.raises(InputError, match="needs the closed-loop maps"):
+        check_realization(paper_graph, None)
+
+
+def test_maps_of_another_graph_are_refused(paper_graph, lqr_compiled):
+    with pytest.raises(InputError, match="do not belong to this graph"):
+        check_realization(paper_graph, lqr_compiled.maps)

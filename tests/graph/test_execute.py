@@ -7,14 +7,15 @@ import scipy.sparse as sp
 
 from mesocircuit.errors import GraphError, InputError
 from mesocircuit.graph.execute import lower, simulate, simulate_batch
-from mesocircuit.graph.ir import BlockKind, GraphBuilder, Role
+from mesocircuit.graph.ir import BlockKind, GraphBuilder, PlantInfo, Role
 
 EXECUTORS = ("reference", "vectorized")
 
 
 def _builder(A, B) -> GraphBuilder:
     A, B = sp.csr_array(np.atleast_2d(A)), sp.csr_array(np.atleast_2d(B))
-    return GraphBuilder(meta=dict(A=A, B=B, n_states=A.shape[0], n_inputs=B.shape[1]))
+    n, m = B.shape
+    return GraphBuilder(PlantInfo(n_states=n, n_inputs=m, n_nodes=n, A=A, B=B))
 
 
 def _static_gain_graph(a, k):
@@ -368,7 +369,7 @@ def test_transposed_disturbance_gets_a_hint():
 
 
 def test_graph_without_plant_is_refused():
-    b = GraphBuilder(meta=dict(n_states=1, n_inputs=1))
+    b = GraphBuilder(PlantInfo(n_states=1, n_inputs=1, n_nodes=1))
     b.add_block(BlockKind.SUMMER, 0)
     with pytest.raises(InputError, match="no plant block"):
         simulate(b.build(), np.zeros((3, 1)))

@@ -7,20 +7,17 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from mesocircuit.compiler import compile_maps
 from mesocircuit.errors import InputError, MesocircuitError
 from mesocircuit.graph.export_dot import render_svg, to_dot, write_dot
 from mesocircuit.graph.export_json import graph_from_json, graph_to_json
-from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, Role
-from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
+from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, PlantInfo, Role
 
 SVG = "{http://www.w3.org/2000/svg}"
 
 
 @pytest.fixture(scope="module")
-def graph():
-    maps = synthesize(ring(), SynthesisProblem(method="sls", locality=2, comm_speed=1, horizon=20))
-    return compile_maps(maps).graph
+def graph(paper_graph):
+    return paper_graph
 
 
 def _block(graph, name):
@@ -68,7 +65,7 @@ def test_network_svg_has_one_cluster_per_node(graph, tmp_path):
     assert "0-based" in "".join(root.itertext())
     # one drawn edge per (source node, reader node) link pair, each a communicative IFP
     links = np.flatnonzero(graph.kind == BlockKind.LINK)
-    pairs = {(int(graph.meta["state_node"][graph.source[b]]), int(graph.node[b])) for b in links}
+    pairs = {(int(graph.plant.state_node[graph.source[b]]), int(graph.node[b])) for b in links}
     drawn = {g.get("id") for g in root.iter(f"{SVG}g") if g.get("class") == "edge"
              and g.get("id", "").startswith("link_")}
     assert drawn == {f"link_{j}_{i}" for j, i in pairs}
@@ -100,7 +97,7 @@ def test_node_view_holds_the_node_and_its_neighbours_links(graph, tmp_path):
     outside = _declared(source) - inside
     # the delta-hat summers of the nodes whose links enter node 3, drawn outside its cluster
     into = np.flatnonzero((graph.kind == BlockKind.LINK) & (graph.node == 3))
-    sources = {int(graph.meta["state_node"][graph.source[b]]) for b in into}
+    sources = {int(graph.plant.state_node[graph.source[b]]) for b in into}
     assert {2, 4} <= sources
     for j in sources:
         dhat = _block(graph, f"n{j}.dhat")
@@ -188,7 +185,7 @@ def test_bad_node_is_refused(graph):
 
 
 def _wide_graph(n_nodes):
-    b = GraphBuilder(meta={"n_nodes": n_nodes, "n_states": 1, "n_inputs": 0})
+    b = GraphBuilder(PlantInfo(n_states=1, n_inputs=0, n_nodes=n_nodes))
     plant = b.add_block(BlockKind.PLANT, -1)
     sensor = b.add_block(BlockKind.SENSOR, 0, index=0, source=0)
     delta = b.add_block(BlockKind.SUMMER, 0, role=Role.DELTA, index=0, source=0)

@@ -7,23 +7,21 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from mesocircuit.compiler import compile_maps
 from mesocircuit.errors import InputError
 from mesocircuit.graph.export_json import (SCHEMA, graph_from_json, graph_to_json, read_graph_json,
                                            write_graph_json)
-from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder
-from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
+from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, PlantInfo, Provenance
 
 FIELDS = ("kind", "node", "role", "value", "index", "source", "k", "lag",
           "src", "src_port", "dst", "dst_port", "sign", "intent")
-META_SCALARS = ("method", "n_states", "n_inputs", "n_nodes", "horizon", "tol", "fir", "comm_speed",
-                "act_delay", "locality", "gains_dropped", "realization_error")
+PLANT_SIZES = ("n_states", "n_inputs", "n_nodes")
+PROVENANCE = ("method", "horizon", "tol", "fir", "comm_speed", "act_delay", "locality", "gains_dropped",
+              "realization_error")
 
 
 @pytest.fixture(scope="module")
-def graph():
-    maps = synthesize(ring(), SynthesisProblem(method="sls", locality=2, comm_speed=1, horizon=20))
-    return compile_maps(maps).graph
+def graph(paper_graph):
+    return paper_graph
 
 
 @pytest.fixture(scope="module")
@@ -48,15 +46,18 @@ def _assert_same_graph(a, b):
 def test_round_trip_is_exact(graph, document):
     back = graph_from_json(_through_text(document))
     _assert_same_graph(graph, back)
-    for key in META_SCALARS:
-        assert back.meta[key] == graph.meta[key] and type(back.meta[key]) is type(graph.meta[key]), key
+    for key in PLANT_SIZES:
+        assert getattr(back.plant, key) == getattr(graph.plant, key), key
+    for key in PROVENANCE:
+        want, got = getattr(graph.provenance, key), getattr(back.provenance, key)
+        assert got == want and type(got) is type(want), key
+    assert back.provenance == graph.provenance
     for key in ("state_node", "actuator_node"):
-        assert np.array_equal(back.meta[key], graph.meta[key])
+        assert np.array_equal(getattr(back.plant, key), getattr(graph.plant, key))
     for key in ("A", "B"):
-        a, b = sp.csr_array(graph.meta[key]), back.meta[key]
+        a, b = getattr(graph.plant, key), getattr(back.plant, key)
         assert sp.issparse(b) and a.shape == b.shape
         assert np.array_equal(a.toarray().view(np.int64), b.toarray().view(np.int64))
-    assert "maps" not in back.meta
     assert document["omitted_meta"] == ["maps"]
 
 
@@ -92,7 +93,8 @@ def test_round_tripped_graph_still_executes(graph):
 
 
 def test_non_finite_meta_float_stays_strict_json(tmp_path):
-    b = GraphBuilder(meta={"n_nodes": 1, "realization_error": float("inf")})
+    b = GraphBuilder(PlantInfo(n_states=0, n_inputs=0, n_nodes=1),
+                     Provenance(method="sls", realization_error=float("inf")))
     b.add_block(BlockKind.DELAY, 0)
     b.add_block(BlockKind.DELAY, 0)
     b.connect(0, 1)
@@ -101,7 +103,44 @@ def test_non_finite_meta_float_stays_strict_json(tmp_path):
     doc = graph_to_json(g)
     assert doc["meta"]["realization_error"] == {"nonfinite": "inf"}
     write_graph_json(g, tmp_path / "g.json")
-    assert read_graph_json(tmp_path / "g.json").meta["realization_error"] == float("inf")
+    assert read_graph_json(tmp_path / "g.json").provenance.realization_error == float("inf")
+
+
+def test_a_hand_built_graph_records_no_provenance_and_reads_back_without_one():
+    b = GraphBuilder(PlantInfo(n_states=1, n_inputs=0, n_nodes=2))
+    b.add_block(BlockKind.SUMMER, 1)
+    doc = graph_to_json(b.build())
+    # no method: nothing about the synthesis is written (a null locality would read as "no locality")
+    assert set(doc["meta"]) == {"n_states", "n_inputs", "n_nodes"}
+    back = graph_from_json(_through_text(doc))
+    assert back.provenance == Provenance() and back.method is None
+    assert back.plant.state_node is None and back.plant.A is None
+
+
+@pytest.mark.parametrize("key, value, needle", [
+    ("n_states", 10**30, "meta.n_states"), ("method", "foo", "meta.method"), ("state_node", [0], "meta.state_node"),
+    ("horizon", -1, "meta.horizon"), ("colour", "red", "meta.colour"), ("tol", 2.0, "meta.tol"),
+])
+def test_bad_metadata_is_named_by_its_key(document, key, value, needle):
+    doc = copy.deepcopy(document)
+    doc["meta"][key] = value
+    with pytest.raises(InputError, match=needle):
+        graph_from_json(doc)
+
+
+def test_missing_sizes_are_named(document):
+    for key in ("n_states", "n_inputs", "n_nodes"):
+        doc = copy.deepcopy(document)
+        del doc["meta"][key]
+        with pytest.raises(InputError, match=f"missing key 'meta.{key}'"):
+            graph_from_json(doc)
+
+
+def test_blocks_outside_the_plant_are_named(document):
+    doc = copy.deepcopy(document)
+    doc["blocks"]["node"][5] = doc["meta"]["n_nodes"]
+    with pytest.raises(InputError, match="'blocks.node'.*block 5"):
+        graph_from_json(doc)
 
 
 @pytest.mark.parametrize("path", ["schema", "enums", "blocks", "edges", "meta", "blocks.count", "blocks.kind",

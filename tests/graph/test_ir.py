@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from mesocircuit.errors import GraphError
-from mesocircuit.graph import BlockKind, GraphBuilder
+from mesocircuit.graph import BlockKind, GraphBuilder, PlantInfo
 
 
 def _scalar_loop(**edit):
     """x(t+1) = x + u + w with u = -0.5 x: plant, sensor, gain, actuator."""
-    b = GraphBuilder(meta=dict(n_states=1, n_inputs=1))
+    b = GraphBuilder(PlantInfo(n_states=1, n_inputs=1, n_nodes=1))
     p = b.add_block(BlockKind.PLANT, -1)
     s = b.add_block(BlockKind.SENSOR, 0, index=0)
     g = b.add_block(BlockKind.GAIN, 0, value=edit.get("gain", -0.5))
@@ -30,7 +30,7 @@ def test_a_valid_graph_builds_frozen_and_pickles():
     with pytest.raises(ValueError):
         g.value[2] = 1.0  # arrays are read-only
     clone = pickle.loads(pickle.dumps(g))
-    assert np.array_equal(clone.value, g.value) and clone.meta["n_states"] == 1
+    assert np.array_equal(clone.value, g.value) and clone.plant.n_states == 1
 
 
 @pytest.mark.parametrize("edit, message", [
@@ -47,7 +47,7 @@ def test_malformed_graphs_are_refused_with_the_reason(edit, message):
 
 
 def test_a_block_without_its_input_is_refused():
-    b = GraphBuilder(meta=dict(n_states=1, n_inputs=1))
+    b = GraphBuilder(PlantInfo(n_states=1, n_inputs=1, n_nodes=1))
     b.add_block(BlockKind.GAIN, 0, value=1.0)
     with pytest.raises(GraphError, match="has 0 inputs; it needs exactly one"):
         b.build()
@@ -73,7 +73,7 @@ def test_infinite_link_latency_is_refused():
 
 
 def test_summer_ports_are_numbered_in_the_order_edges_were_added():
-    b = GraphBuilder(meta=dict(n_states=1, n_inputs=1))
+    b = GraphBuilder(PlantInfo(n_states=1, n_inputs=1, n_nodes=1))
     p = b.add_block(BlockKind.PLANT, -1)
     s = b.add_block(BlockKind.SENSOR, 0, index=0)
     d = b.add_block(BlockKind.DELAY, 0)

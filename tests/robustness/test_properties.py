@@ -218,7 +218,7 @@ def check_case(desc, build, actuated, problem_kwargs, tol):
     assert causality.ok, causality.violations[:3]
     # the structural edge classes agree with what the compiler meant (raises ClassificationMismatch)
     classify_edges(graph, check=True)
-    real = check_realization(graph)
+    real = check_realization(graph, maps)
     assert np.isfinite(real.max_error)
     # the compiler prices its tolerance over k <= T; FIR checks also compare k > T with zero
     upto_T = float(np.nanmax(real.per_k[:T + 1]))
@@ -235,7 +235,7 @@ def check_case(desc, build, actuated, problem_kwargs, tol):
         assert real.max_error <= REALIZATION_TOL * scale, (real.max_error, scale)
 
     # pathway counts, recomputed from the maps and the tolerance
-    counts = count_pathways(graph)
+    counts = count_pathways(graph, maps)
     want, want_links = expected_pathways(maps, compiled.tol)
     assert counts.realized == want, (counts.realized, want)
     assert counts.links["realized"] == want_links
@@ -299,7 +299,7 @@ def test_lqr_with_fir_flag_is_checked_as_an_infinite_response():
     maps = synthesize(chain(3, 0.5, [1, 2]), SynthesisProblem(method="lqr", horizon=5, fir=True,
                                                               input_weight=0.01))
     graph = compile_maps(maps).graph
-    report = check_realization(graph)
+    report = check_realization(graph, maps)
     assert report.fir is False
     assert report.max_error <= 1e-12
 
@@ -315,8 +315,8 @@ def test_dropping_a_tiny_lqr_gain_is_priced_not_hidden():
     lossy = compile_maps(maps)
     exact = compile_maps(maps, tol=0.0)
     assert lossy.gains_dropped >= 1 and exact.gains_dropped == 0
-    assert check_realization(lossy.graph).max_error == pytest.approx(lossy.realization_error, rel=1e-6)
-    assert check_realization(exact.graph).max_error <= REALIZATION_TOL * _scale(maps)
+    assert check_realization(lossy.graph, maps).max_error == pytest.approx(lossy.realization_error, rel=1e-6)
+    assert check_realization(exact.graph, maps).max_error <= REALIZATION_TOL * _scale(maps)
 
 
 def test_fir_with_a_fast_uncontrollable_mode_is_infeasible_not_approximately_fir():
@@ -340,7 +340,8 @@ def test_fir_with_a_fast_uncontrollable_mode_is_infeasible_not_approximately_fir
 def test_compiler_intent_matches_structure_when_estimates_are_missing(plant, problem, tol):
     from mesocircuit.analysis import analyze
 
-    graph = compile_maps(synthesize(plant, problem), tol=tol).graph
+    compiled = compile_maps(synthesize(plant, problem), tol=tol)
+    graph = compiled.graph
     assert classify_edges(graph, check=True).mismatched.size == 0
-    report = analyze(graph)
+    report = analyze(graph, compiled.maps)
     assert report.causality.ok and report.realization is not None
