@@ -10,7 +10,7 @@ from mesocircuit.analysis import analyze
 from mesocircuit.compiler import compile_maps
 from mesocircuit.graph import simulate_batch
 from mesocircuit.graph.export_dot import to_dot
-from mesocircuit.synthesis import SynthesisProblem, comm_latency, synthesize
+from mesocircuit.synthesis import RunSettings, SynthesisProblem, comm_latency, synthesize
 from mesocircuit.synthesis.swing import swing_plant
 
 N_BUSES = 6
@@ -39,7 +39,7 @@ def test_plant_has_two_states_per_node(plant):
 
 def test_columnwise_cost_equals_cvxpy_clarabel(plant, solved):
     maps, _, _ = solved
-    mono = synthesize(plant, PROBLEM.replace(solver="cvxpy"))
+    mono = synthesize(plant, PROBLEM, RunSettings(solver="cvxpy"))
     assert abs(mono.h2_cost - maps.h2_cost) <= 1e-6 * max(1.0, maps.h2_cost)
     assert maps.feasibility_residual.max() <= 1e-8
 

@@ -1,26 +1,26 @@
 """DOT/SVG drawings: the paper ring's network and node views, edge colours by class, determinism,
-the large-graph refusal, and a helpful error when Graphviz is missing."""
+the large-graph refusal, rendering without a system Graphviz, and a helpful error when
+graphviz-pure is missing."""
 
+import os
 import re
 import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
 
-from mesocircuit.compiler import compile_maps
 from mesocircuit.errors import InputError, MesocircuitError
-from mesocircuit.graph.export_dot import render_svg, to_dot, write_dot
+from mesocircuit.graph import export_dot
+from mesocircuit.graph.export_dot import render_svg, svg_bytes, to_dot, write_dot
 from mesocircuit.graph.export_json import graph_from_json, graph_to_json
-from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, Role
-from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
+from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, PlantInfo, Role
 
 SVG = "{http://www.w3.org/2000/svg}"
 
 
 @pytest.fixture(scope="module")
-def graph():
-    maps = synthesize(ring(), SynthesisProblem(method="sls", locality=2, comm_speed=1, horizon=20))
-    return compile_maps(maps).graph
+def graph(paper_graph):
+    return paper_graph
 
 
 def _block(graph, name):
@@ -68,7 +68,7 @@ def test_network_svg_has_one_cluster_per_node(graph, tmp_path):
     assert "0-based" in "".join(root.itertext())
     # one drawn edge per (source node, reader node) link pair, each a communicative IFP
     links = np.flatnonzero(graph.kind == BlockKind.LINK)
-    pairs = {(int(graph.meta["state_node"][graph.source[b]]), int(graph.node[b])) for b in links}
+    pairs = {(int(graph.plant.state_node[graph.source[b]]), int(graph.node[b])) for b in links}
     drawn = {g.get("id") for g in root.iter(f"{SVG}g") if g.get("class") == "edge"
              and g.get("id", "").startswith("link_")}
     assert drawn == {f"link_{j}_{i}" for j, i in pairs}
@@ -100,7 +100,7 @@ def test_node_view_holds_the_node_and_its_neighbours_links(graph, tmp_path):
     outside = _declared(source) - inside
     # the delta-hat summers of the nodes whose links enter node 3, drawn outside its cluster
     into = np.flatnonzero((graph.kind == BlockKind.LINK) & (graph.node == 3))
-    sources = {int(graph.meta["state_node"][graph.source[b]]) for b in into}
+    sources = {int(graph.plant.state_node[graph.source[b]]) for b in into}
     assert {2, 4} <= sources
     for j in sources:
         dhat = _block(graph, f"n{j}.dhat")
@@ -188,7 +188,7 @@ def test_bad_node_is_refused(graph):
 
 
 def _wide_graph(n_nodes):
-    b = GraphBuilder(meta={"n_nodes": n_nodes, "n_states": 1, "n_inputs": 0})
+    b = GraphBuilder(PlantInfo(n_states=1, n_inputs=0, n_nodes=n_nodes))
     plant = b.add_block(BlockKind.PLANT, -1)
     sensor = b.add_block(BlockKind.SENSOR, 0, index=0, source=0)
     delta = b.add_block(BlockKind.SUMMER, 0, role=Role.DELTA, index=0, source=0)
@@ -205,25 +205,43 @@ def test_large_network_view_is_refused_with_advice():
     assert "cluster_node_199" in to_dot(_wide_graph(200)).source
 
 
-def test_render_svg_without_graphviz_says_how_to_get_it(graph, tmp_path, monkeypatch):
-    dot = to_dot(graph, node=3)
-    out = tmp_path / "out"
-    out.mkdir()
+def test_render_svg_needs_no_system_graphviz(graph, tmp_path, monkeypatch):
+    # PATH holds no program at all, so no system `dot`: graphviz-pure (installed beside this
+    # Python by pip) still lays out the drawing
     empty = tmp_path / "empty-path"
     empty.mkdir()
     monkeypatch.setenv("PATH", str(empty))
-    with pytest.raises(MesocircuitError, match="apt-get install graphviz") as info:
-        render_svg(dot, out / "node3.svg")
-    assert "dot" in str(info.value) and "write_dot" in str(info.value)
+    out = render_svg(to_dot(graph, node=3), tmp_path / "node3.svg")
+    assert "cluster_node_3" in _svg_clusters(out)
+
+
+def test_svg_is_the_same_bytes_whatever_dot_is_on_path(graph, tmp_path, monkeypatch):
+    # a system `dot` on PATH is not used: the SVG is graphviz-pure's, byte for byte the same
+    fake = tmp_path / "bin"
+    fake.mkdir()
+    (fake / "dot").write_text("#!/bin/sh\necho '<svg>from a system dot</svg>'\n")
+    (fake / "dot").chmod(0o755)
+    first = svg_bytes(to_dot(graph))
+    monkeypatch.setenv("PATH", f"{fake}:{os.environ.get('PATH', '')}")
+    assert svg_bytes(to_dot(graph)) == first
+    assert b"from a system dot" not in first and first.lstrip().startswith(b"<?xml")
+
+
+def test_missing_graphviz_pure_says_how_to_get_it(graph, tmp_path, monkeypatch):
+    monkeypatch.setattr(export_dot, "graphviz_pure_executable", lambda: None)
+    out = tmp_path / "out"
+    out.mkdir()
+    with pytest.raises(MesocircuitError, match="pip install graphviz-pure") as info:
+        render_svg(to_dot(graph, node=3), out / "node3.svg")
+    assert "write_dot" in str(info.value) and "apt-get" not in str(info.value)
     assert list(out.iterdir()) == []
 
 
-def test_render_svg_keeps_an_old_file_when_it_fails(graph, tmp_path, monkeypatch):
+def test_render_svg_keeps_an_old_file_when_it_fails(tmp_path):
     target = tmp_path / "node3.svg"
     target.write_text("old")
-    monkeypatch.setenv("PATH", str(tmp_path / "nowhere"))
-    with pytest.raises(MesocircuitError):
-        render_svg(to_dot(graph, node=3), target)
+    with pytest.raises(MesocircuitError, match="syntax error"):
+        render_svg("digraph { a -> }", target)
     assert target.read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["node3.svg"]
 

@@ -3,6 +3,7 @@ defaults (one state per node, actuators at the node B drives, topology from A's 
 every malformed file is refused with one message naming the array and what is wrong."""
 
 import zipfile
+from pathlib import Path
 
 import networkx as nx
 import numpy as np
@@ -199,3 +200,61 @@ def test_malformed_edge_files(tmp_path, text, words):
         load_edge_graph(path)
     for word in words:
         assert word in str(info.value)
+
+
+# ---------------------------------------------------------------- through the command line
+
+def _compile(capsys, *args):
+    from mesocircuit.cli import main
+
+    code = main(["compile", "--quiet", *map(str, args)])
+    return code, capsys.readouterr()
+
+
+@pytest.mark.parametrize("case", sorted(MALFORMED))
+def test_malformed_file_on_the_command_line_exits_2_with_one_line_and_writes_nothing(tmp_path, capsys, case):
+    path = malformed_file(tmp_path, case)
+    out = tmp_path / "out"
+    code, cap = _compile(capsys, "--plant", "matrices", "--matrices", path, "--json", out / "r.json",
+                         "--dot", out / "r.dot")
+    assert code == 2
+    assert len(cap.err.strip().splitlines()) == 1 and "plant.file" in cap.err and "--matrices" in cap.err
+    assert cap.out == "" and not out.exists()
+
+
+def test_spec_kind_matrices_reads_the_file_relative_to_the_spec(tmp_path, capsys):
+    from mesocircuit.spec import load_spec
+
+    plant = _swing6()
+    (tmp_path / "data").mkdir()
+    save_plant_npz(tmp_path / "data" / "swing.npz", plant.A, plant.B, state_node=plant.state_node)
+    spec_path = tmp_path / "swing.toml"
+    spec_path.write_text('[plant]\nkind = "matrices"\nfile = "data/swing.npz"\n\n[synthesis]\nhorizon = 8\n'
+                         'locality = 2\ncomm_speed = 1\n')
+    spec = load_spec(spec_path)
+    assert spec.plant.n_states == 12 and spec.plant.n_nodes == 6 and spec.plant.name == "swing"
+    _same_maps(synthesize(plant, PROBLEM), synthesize(spec.plant, PROBLEM))
+
+
+def test_graph_edge_file_on_the_command_line_gives_the_paper_rings_report(tmp_path):
+    from mesocircuit.pipeline import run
+    from mesocircuit.spec import load_spec, spec_from_options
+
+    paper = run(load_spec(Path(__file__).resolve().parents[2] / "examples" / "paper_ring.toml")).report
+    csv = _ring_edges(tmp_path, "csv")
+    from_file = run(spec_from_options(kind="graph", edges=str(csv), self_weight=1.0, spectral_radius=1.8,
+                                      actuated="even", locality=2, comm_speed=1, horizon=20)).report
+    assert from_file["plant"]["name"] == "ring" and paper["plant"]["name"] == "ring8"
+    for part in ("pathways", "memory", "graph", "causality"):
+        assert from_file[part] == paper[part], part
+    for part, key in (("cost", "h2"), ("cost", "lqr"), ("cost", "normalized"), ("health", "spectral_radius")):
+        assert from_file[part][key] == pytest.approx(paper[part][key], rel=1e-9)
+
+
+def test_graph_flag_with_edge_file_runs_end_to_end(tmp_path, capsys):
+    code, cap = _compile(capsys, "--plant", "graph", "--edges", _ring_edges(tmp_path, "graphml"), "--self-weight",
+                         "1", "--spectral-radius", "1.8", "--actuated", "even", "--locality", "2", "--comm-speed", "1")
+    assert code == 0, cap.err
+    assert "normalized 1.03" in cap.out and "communicative IFP         32" in cap.out
+    code, cap = _compile(capsys, "--plant", "graph", "--edges", tmp_path / "missing.csv")
+    assert code == 2 and "edges" in cap.err and len(cap.err.strip().splitlines()) == 1

@@ -4,17 +4,30 @@ controller s steps late, so M(k)[p, j] may be nonzero only once k - 1 >= s + lam
 import networkx as nx
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 from mesocircuit.errors import InfeasibleError, InputError
-from mesocircuit.synthesis import SynthesisProblem, comm_latency, ring, synthesize
+from mesocircuit.synthesis import RunSettings, SynthesisProblem, comm_latency, ring, synthesize
 
-from conftest import PAPER, assert_valid_maps
+# the paper's ring problem (DESIGN.md section 3); d varies below
+PAPER = dict(method="sls", locality=2, comm_speed=1, act_delay=0, horizon=20, fir=False, state_weight=1.0,
+             input_weight=1e-6)
+
+
+def assert_valid_maps(maps):
+    """Feasible to 1e-8, and no R or M entry outside its support (which includes the sensing rule)."""
+    assert maps.feasibility_residual.max() <= 1e-8
+    for k in range(maps.problem.T + 1):
+        for mat, support in ((maps.R[k], maps.support_R(k)), (maps.M[k], maps.support_M(k))):
+            outside = sp.csr_array(mat) - sp.csr_array(mat).multiply(sp.csr_array(support).astype(float))
+            assert np.count_nonzero(sp.csr_array(outside).data) == 0, f"entries outside the support at k = {k}"
+    return maps
 
 DIAMETER = 4  # the 8-ring's diameter: d = 4 lets every node reach every other
 
 
-def _maps(s, d=DIAMETER, **changes):
-    return synthesize(ring(), SynthesisProblem(**{**PAPER, "locality": d, "sense_delay": s, **changes}))
+def _maps(s, d=DIAMETER, settings=None, **changes):
+    return synthesize(ring(), SynthesisProblem(**{**PAPER, "locality": d, "sense_delay": s, **changes}), settings)
 
 
 @pytest.fixture(scope="module")
@@ -54,7 +67,7 @@ def test_cost_rises_steeply_with_the_sensing_delay(by_delay):
 
 def test_cvxpy_agrees_with_columnwise_under_sensing_delay(by_delay):
     for s in (1, 2):
-        mono = _maps(s, solver="cvxpy")
+        mono = _maps(s, settings=RunSettings(solver="cvxpy"))
         assert abs(mono.h2_cost - by_delay[s].h2_cost) <= 1e-6 * max(1.0, by_delay[s].h2_cost)
         for k in range(1, s + 1):
             assert np.abs(mono.M[k].data).max(initial=0.0) == 0.0
@@ -83,3 +96,24 @@ def test_mdesign_sensing_delay_starts_at_s_plus_latency():
 def test_sense_delay_must_be_a_nonnegative_integer(bad):
     with pytest.raises(InputError, match="sense_delay"):
         SynthesisProblem(sense_delay=bad)
+
+
+def test_command_line_exits_3_naming_the_sensing_delay(capsys, tmp_path):
+    from mesocircuit.cli import main
+
+    out = tmp_path / "r.json"
+    code = main(["compile", "--quiet", "--locality", "2", "--comm-speed", "1", "--sense-delay", "1", "--json", str(out)])
+    err = capsys.readouterr().err
+    assert code == 3
+    assert "the sensing delay s = 1 makes the problem infeasible" in err.splitlines()[0]
+    assert not out.exists()
+
+
+def test_spec_key_sense_delay_reaches_the_problem_and_the_report():
+    from mesocircuit.pipeline import run
+    from mesocircuit.spec import parse_spec
+
+    spec = parse_spec('[plant]\nkind = "ring"\n\n[synthesis]\nlocality = 4\ncomm_speed = 1\nhorizon = 10\n'
+                      'sense_delay = 2\n')
+    assert spec.problem.sense_delay == 2
+    assert run(spec).report["problem"]["sense_delay"] == 2
