@@ -66,12 +66,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="print the controller equations of --node (or of every node, up to 16 nodes)")
     c.add_argument("--latex", action="store_true", help="with --equations: LaTeX instead of plain text")
     c.add_argument("--maps", help="write R (T+1,n,n) and M (T+1,m,n) to this .npz")
+    c.add_argument("--html", help="write the interactive viewer (one self-contained, offline HTML file) here")
     c.add_argument("--graph-json", dest="graph_json", help="write the compiled graph IR as JSON here "
                                                            "(re-check it later with 'mesocircuit check')")
     k = sub.add_parser("check", help="analyse a graph IR JSON file (e.g. one edited by hand)")
     k.add_argument("graph", help="graph JSON written by 'compile --graph-json'")
     k.add_argument("--json", help="write the analysis report as JSON here")
     k.add_argument("--debug", action="store_true", help="show tracebacks")
+    v = sub.add_parser("view", help="write the interactive viewer (one offline HTML file) for a spec or a graph JSON")
+    _add_problem_flags(v)
+    v.add_argument("--out", required=True, help="the HTML file to write")
     f = sub.add_parser("figures", help="draw the paper's figures from this program's own results")
     _add_problem_flags(f)
     f.add_argument("--out", default="out/figures", help="output folder")
@@ -234,7 +238,7 @@ def _cmd_compile(args) -> int:
     spec = _spec_from_args(args)
     outputs = dict(spec.outputs)
     labels = {key: f"output.{key} in the spec" for key in outputs}
-    for key in ("json", "dot", "svg", "maps", "graph_json"):
+    for key in ("json", "dot", "svg", "maps", "graph_json", "html"):
         if getattr(args, key):
             outputs[key] = Path(getattr(args, key))
             labels.pop(key, None)
@@ -261,6 +265,8 @@ def _cmd_compile(args) -> int:
         from mesocircuit.graph.export_json import graph_to_json
 
         payloads[outputs["graph_json"]] = _json_bytes(graph_to_json(result.compiled.graph))
+    if "html" in outputs:
+        payloads[outputs["html"]] = _viewer_bytes(result)
     _write_all(payloads)
     print(format_report(result))
     for path in payloads:
@@ -308,6 +314,35 @@ def _cmd_check(args) -> int:
     for v in cz["violations"]:
         print(f"    - {v}")
     return EXIT_CAUSALITY
+
+
+def _viewer_bytes(result) -> bytes:
+    from mesocircuit.viewer import html_for_graph
+
+    return html_for_graph(result.compiled.graph, result.report, result.spec.plant.name,
+                          analysis=result.analysis).encode()
+
+
+def _cmd_view(args) -> int:
+    """A spec (TOML, flags override it) runs the whole pipeline; a graph JSON from 'compile --graph-json'
+    is analysed as it is (costs, realization and health need the maps, so the page says n/a)."""
+    out = Path(args.out)
+    _check_outputs({"html": out})
+    if args.spec and Path(args.spec).suffix.lower() == ".json":
+        from mesocircuit.analysis import analyze
+        from mesocircuit.graph.export_json import read_graph_json
+        from mesocircuit.viewer import html_for_graph
+
+        graph = read_graph_json(args.spec)
+        analysis = analyze(graph, realization=False, check=False)
+        payload = html_for_graph(graph, analysis.to_dict(), Path(args.spec).stem, analysis=analysis).encode()
+    else:
+        from mesocircuit.pipeline import run
+
+        payload = _viewer_bytes(run(_spec_from_args(args)))
+    _write_all({out: payload})
+    print(f"wrote {out} ({len(payload) / 1e6:.2f} MB; open it in a browser, it needs no network)")
+    return EXIT_OK
 
 
 def _cmd_figures(args) -> int:
@@ -358,7 +393,8 @@ def main(argv=None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse: a bad flag (2) or --help (0); an exit code like every other path
         return exc.code if isinstance(exc.code, int) else (EXIT_OK if exc.code is None else EXIT_INPUT)
-    commands = {"compile": _cmd_compile, "check": _cmd_check, "figures": _cmd_figures, "demo": _cmd_demo}
+    commands = {"compile": _cmd_compile, "check": _cmd_check, "figures": _cmd_figures, "demo": _cmd_demo,
+                "view": _cmd_view}
     try:
         return commands[args.command](args)
     except KeyboardInterrupt:

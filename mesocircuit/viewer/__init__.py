@@ -1,0 +1,33 @@
+"""Interactive viewer: one self-contained, offline HTML file per compiled controller (network, report
+summary, and per node its circuit, memory patch, equations and counts), drawn with cytoscape.js."""
+
+from __future__ import annotations
+
+from mesocircuit.viewer.data import page_data
+from mesocircuit.viewer.page import render_page
+
+__all__ = ["to_html", "html_for_graph", "page_data", "render_page"]
+
+
+def html_for_graph(graph, report: dict, title: str, analysis=None) -> str:
+    """The page for a graph IR and its report dict (the CLI's JSON report, or analysis.to_dict());
+    `analysis` (an AnalysisReport of this graph) saves recomputing its classification and memory."""
+    cls = analysis.classification if analysis is not None else None
+    mem = analysis.memory if analysis is not None else None
+    return render_page(page_data(graph, report, title, classification=cls, mem=mem))
+
+
+def to_html(compiled, report: dict | None = None, title: str | None = None) -> str:
+    """The viewer page of a compiled controller (from compile_maps or run(spec)) as a string.
+    Without `report` the graph is analysed here (realization and health need the maps and the
+    report from run(); pass `result.report` to show them)."""
+    from mesocircuit.analysis import analyze
+
+    graph = getattr(compiled, "graph", compiled)
+    analysis = None
+    if report is None:
+        analysis = analyze(graph, realization=False)
+        report = analysis.to_dict()
+    if title is None:
+        title = str(report.get("plant", {}).get("name") or f"{graph.n_nodes}-node controller")
+    return html_for_graph(graph, report, title, analysis=analysis)

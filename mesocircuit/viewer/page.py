@@ -1,0 +1,126 @@
+"""The self-contained HTML page: the summary table (written here, readable without scripts), the
+embedded page data, and the inlined assets (cytoscape.js, the viewer's script and style sheet).
+Nothing is fetched from another host; the same inputs give the same bytes."""
+
+from __future__ import annotations
+
+import html
+import json
+from importlib import resources
+
+__all__ = ["render_page"]
+
+_ASSETS = resources.files("mesocircuit.viewer") / "assets"
+CYTOSCAPE = "cytoscape.js 3.35.1"  # the vendored copy in assets/ (npm package cytoscape)
+
+
+def _asset(name: str) -> str:
+    return (_ASSETS / name).read_text(encoding="utf-8")
+
+
+def _num(v, digits: int = 4) -> str:
+    if v is None:
+        return "n/a"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, int):
+        return str(v)
+    return f"{v:.{digits}f}" if 1e-3 <= abs(v) < 1e4 or v == 0 else f"{v:.2e}"
+
+
+def _summary(data: dict) -> str:
+    """The report's headline numbers as static HTML (cost, pathways allowed/realized, memory,
+    causality, health)."""
+    data = data["summary"]
+    r = data["report"]
+    esc = html.escape
+    parts = [f"<h1>{esc(data['title'])}</h1>"]
+    plant, problem = r.get("plant", {}), r.get("problem", {})
+    parts.append(f"<div>{esc(str(plant.get('nodes', data['n_nodes'])))} nodes, "
+                 f"{esc(str(plant.get('states', data['n_states'])))} states, "
+                 f"{len(data['actuator_node'])} actuators; method {esc(data['method'])}"
+                 + (f", T = {problem['horizon']}" if problem.get("horizon") is not None and data["method"] != "lqr"
+                    else "") + "</div>")
+    cost = r.get("cost") or {}
+    parts.append(f"<div>H2 {_num(cost.get('h2'))} &middot; LQR {_num(cost.get('lqr'))} &middot; "
+                 f"normalized <b>{_num(cost.get('normalized'))}</b></div>")
+    pw = r.get("pathways", {})
+    allowed, realized = pw.get("allowed") or {}, pw.get("realized") or {}
+    rows = "".join(f"<tr><th>{label}</th><td>{_num(allowed.get(key))}</td><td>{_num(realized.get(key))}</td></tr>"
+                   for key, label in (("forward", "forward"), ("predictive_ifp", "predictive IFP"),
+                                      ("communicative_ifp", "communicative IFP")))
+    parts.append(f"<table><tr><th></th><th>allowed</th><th>realized</th></tr>{rows}</table>")
+    mem = r.get("memory", {})
+    parts.append(f"<div>memory {_num(mem.get('total'))} elements ({_num(mem.get('cells_total'))} cells + "
+                 f"{_num(mem.get('link_elements'))} in links)</div>")
+    caus = r.get("causality", {})
+    ok = caus.get("ok")
+    parts.append(f"<div>causality <span class=\"{'ok' if ok else 'bad'}\">{'ok' if ok else 'VIOLATED'}</span></div>")
+    health = r.get("health") or {}
+    if health:
+        stable = health.get("stable")
+        parts.append(f"<div>health: spectral radius {_num(health.get('spectral_radius'))} "
+                     f"<span class=\"{'ok' if stable else 'bad'}\">"
+                     f"{'stable' if stable else ('unstable' if stable is False else 'not computed')}</span></div>")
+    return "\n".join(parts)
+
+
+def _json_for_script(data: dict) -> str:
+    # inside <script type="application/json"> only "</" can end the element early
+    return json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
+
+
+def render_page(data: dict) -> str:
+    """`data` from viewer.data.page_data: {"summary": ..., "detail": ...}."""
+    title = html.escape(data["summary"]["title"])
+    return f"""<!DOCTYPE html>
+<html lang="en">
+<head>
+<meta charset="utf-8">
+<meta name="viewport" content="width=device-width, initial-scale=1">
+<meta name="generator" content="mesocircuit viewer">
+<title>{title} — mesocircuit</title>
+<style>
+html, body {{ margin: 0; padding: 0; }}
+{_asset("viewer.css")}
+</style>
+</head>
+<body>
+<div id="mesocircuit" data-ready="0">
+<header id="mc-summary">
+{_summary(data)}
+</header>
+<main id="mc-net-wrap">
+<div id="mc-net"></div>
+<div id="mc-tip"></div>
+<div id="mc-legend">links:<span style="border-top:2px dashed #d62728"></span>communicative IFP
+<span style="border-top:2px solid #111"></span>sensed data &middot; nodes: green = actuated &middot; width = largest gain carried</div>
+</main>
+<aside id="mc-panel" data-node="" data-memory-cells="">
+<form id="mc-jump-form" novalidate><label>jump to node <input id="mc-jump-input" type="number" min="0" max="{data['summary']['n_nodes'] - 1}" step="1"></label>
+<button id="mc-jump-go" type="submit">show</button> <span id="mc-jump-msg" class="mc-hint"></span></form>
+<div class="mc-hint">Click a node (or a link, for its source) to see its circuit, memory patch and equations; hover a link for its latency and gains. Indices are 0-based.</div>
+<h2 id="mc-node-title">no node selected</h2>
+<table id="mc-counts"></table>
+<h3 class="mc-sec">circuit (delay lines by source, gains, summers; red = internal feedback)</h3>
+<div id="mc-circuit"></div>
+<h3 class="mc-sec">memory patch (source state &times; lag)</h3>
+<canvas id="mc-heat" width="10" height="10"></canvas>
+<div id="mc-heat-note" class="mc-hint"></div>
+<h3 class="mc-sec">controller equations</h3>
+<div id="mc-equations"></div>
+</aside>
+</div>
+<script id="mc-data" type="application/json">{_json_for_script(data["summary"])}</script>
+<script id="mc-detail" type="application/json">{_json_for_script(data["detail"])}</script>
+<script>
+/* {CYTOSCAPE} (MIT licence, The Cytoscape Consortium; see assets/cytoscape.LICENSE), inlined */
+{_asset("cytoscape.min.js")}
+</script>
+<script>
+{_asset("viewer.js")}
+</script>
+</body>
+</html>
+"""
+

@@ -1,0 +1,112 @@
+"""The viewer in a real browser (headless Chromium through selenium): the paper ring's page loads with
+no console error, publishes the report's counts, and shows node 3's panel with the report's memory.
+Run by `make test-browser` (.ci/run installs Debian's chromium and chromium-driver when missing);
+`make test` deselects it (marker `browser`)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.browser
+
+CHROMIUM = os.environ.get("MESOCIRCUIT_CHROMIUM", "/usr/bin/chromium")
+CHROMEDRIVER = os.environ.get("MESOCIRCUIT_CHROMEDRIVER", "/usr/bin/chromedriver")
+SCREENSHOT = Path("out/viewer/paper_ring_node3.png")
+
+
+@pytest.fixture(scope="module")
+def browser():
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    for path in (CHROMIUM, CHROMEDRIVER):
+        if not (Path(path).exists() or shutil.which(path)):
+            pytest.fail(f"{path} not found: the browser test needs Debian's chromium and chromium-driver "
+                        f"('apt-get install chromium chromium-driver'; .ci/run does it)")
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = CHROMIUM
+    # no background networking: the page must work offline, and this machine's network is closed
+    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                "--window-size=1400,900"):
+        opts.add_argument(arg)
+    opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
+    yield driver
+    driver.quit()
+
+
+def _load(driver, path: Path) -> float:
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    start = time.perf_counter()
+    driver.get(path.resolve().as_uri())
+    WebDriverWait(driver, 60).until(
+        lambda d: d.find_element(By.ID, "mesocircuit").get_attribute("data-ready") == "1")
+    return time.perf_counter() - start
+
+
+def _jump(driver, node: int):
+    from selenium.webdriver.common.by import By
+
+    box = driver.find_element(By.ID, "mc-jump-input")
+    box.clear()
+    box.send_keys(str(node))
+    driver.find_element(By.ID, "mc-jump-go").click()
+    return driver.find_element(By.ID, "mc-panel")
+
+
+def _errors(driver) -> list:
+    return [entry for entry in driver.get_log("browser") if entry["level"] in ("SEVERE", "ERROR")]
+
+
+def test_paper_ring_in_chromium(browser, paper_ring_page, tmp_path):
+    from selenium.webdriver.common.by import By
+
+    result, page = paper_ring_page
+    path = tmp_path / "ring.html"
+    path.write_text(page, encoding="utf-8")
+    _load(browser, path)
+    root = browser.find_element(By.ID, "mesocircuit")
+    realized = result.report["pathways"]["realized"]
+    assert root.get_attribute("data-nodes") == str(result.report["plant"]["nodes"])
+    assert root.get_attribute("data-forward") == str(realized["forward"])
+    assert root.get_attribute("data-predictive") == str(realized["predictive_ifp"])
+    assert root.get_attribute("data-communicative") == str(realized["communicative_ifp"])
+    panel = _jump(browser, 3)
+    assert panel.get_attribute("data-node") == "3"
+    assert panel.get_attribute("data-memory-cells") == str(result.report["memory"]["per_node"][3])
+    assert "x\u03023(t) =" in browser.find_element(By.ID, "mc-equations").text  # its x-hat equation
+    # an out-of-range jump says so and keeps the selection
+    _jump(browser, 99)
+    assert "no node 99" in browser.find_element(By.ID, "mc-jump-msg").text
+    assert browser.find_element(By.ID, "mc-panel").get_attribute("data-node") == "3"
+    assert _errors(browser) == []
+    SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
+    _jump(browser, 3)
+    time.sleep(0.3)
+    browser.save_screenshot(str(SCREENSHOT))
+    assert SCREENSHOT.stat().st_size > 10_000
+
+
+def test_thousand_node_ring_in_chromium(browser, tmp_path):
+    from mesocircuit.compiler import compile_maps
+    from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
+    from mesocircuit.viewer import to_html
+
+    maps = synthesize(ring(1000), SynthesisProblem(horizon=20, locality=2, comm_speed=1.0))
+    page = to_html(compile_maps(maps))
+    path = tmp_path / "ring1000.html"
+    path.write_text(page, encoding="utf-8")
+    seconds = _load(browser, path)
+    size_mb = path.stat().st_size / 1e6
+    print(f"\nviewer benchmark: 1000-node ring, {size_mb:.2f} MB, load to ready {seconds:.2f} s")
+    panel = _jump(browser, 500)
+    assert panel.get_attribute("data-node") == "500"
+    assert _errors(browser) == []
