@@ -19,14 +19,14 @@ def html_for_graph(graph, report: dict, title: str, analysis=None) -> str:
 
 def to_html(compiled, report: dict | None = None, title: str | None = None) -> str:
     """The viewer page of a compiled controller (from compile_maps or run(spec)) as a string.
-    Without `report` the graph is analysed here (realization and health need the maps and the
-    report from run(); pass `result.report` to show them)."""
+    Without `report` the graph is analysed here (with the compiled controller's maps, for the
+    allowed counts; costs, realization and health come from run(): pass `result.report`)."""
     from mesocircuit.analysis import analyze
 
     graph = getattr(compiled, "graph", compiled)
     analysis = None
     if report is None:
-        analysis = analyze(graph, realization=False)
+        analysis = analyze(graph, maps=getattr(compiled, "maps", None), realization=False)
         report = analysis.to_dict()
     if title is None:
         title = str(report.get("plant", {}).get("name") or f"{graph.n_nodes}-node controller")

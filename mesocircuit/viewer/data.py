@@ -33,14 +33,15 @@ def _sig(v: float) -> float:
 
 def _graph_facts(graph: SignalGraph) -> dict:
     """The graph metadata the viewer needs, in one place (sizes, node maps, method, plant A)."""
-    meta = graph.meta
-    n_states = graph.n_states
-    state_node = np.asarray(meta.get("state_node", np.arange(n_states)), dtype=np.int64)
-    n_inputs = graph.n_inputs
-    actuator_node = np.asarray(meta.get("actuator_node", np.zeros(0)), dtype=np.int64)
-    return dict(n_nodes=int(graph.n_nodes), n_states=int(n_states), n_inputs=int(n_inputs),
-                state_node=state_node, actuator_node=actuator_node,
-                method=str(meta.get("method", "sls")), A=meta.get("A"), labels=meta.get("node_labels"))
+    plant = graph.plant
+    n_states = int(graph.n_states)
+    state_node = plant.state_node if plant.state_node is not None else np.arange(n_states)
+    actuator_node = plant.actuator_node if plant.actuator_node is not None else np.zeros(0, dtype=np.int64)
+    labels = getattr(plant, "node_labels", None)
+    return dict(n_nodes=int(graph.n_nodes), n_states=n_states, n_inputs=int(graph.n_inputs),
+                state_node=np.asarray(state_node, dtype=np.int64),
+                actuator_node=np.asarray(actuator_node, dtype=np.int64),
+                method=str(graph.method or "sls"), A=plant.A, labels=labels)
 
 
 def _topology_edges(graph: SignalGraph, facts: dict, link_pairs: np.ndarray) -> np.ndarray:

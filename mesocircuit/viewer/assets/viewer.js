@@ -70,7 +70,7 @@
       { selector: "edge.hl", style: { opacity: 1, "z-index": 9, "line-color": "#1f5fbf", "target-arrow-color": "#1f5fbf" } }
     ]
   });
-  net.fit(undefined, 20);
+  net.fit(undefined, 36);
 
   var tip = document.getElementById("mc-tip");
   function linkText(j) {
