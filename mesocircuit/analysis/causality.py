@@ -1,24 +1,17 @@
-"""Causality (DESIGN.md section 5): algebraic loops on the port-level delay-free graph, and gains
-that read a lag their link cannot yet deliver.
-
-Port graph: a vertex per output port (one per block; the plant's outputs are sources only) and per
-input port (one per edge, since every input port receives exactly one wire). An edge per wire
-(output -> input) and, for every block with direct feedthrough, an edge from each of its inputs to its
-output. Unit delays, links of latency >= 1 and the plant contribute no internal edge, so a cycle here
-is a loop of signals that depend on each other within one step.
+"""Causality (DESIGN.md section 5): algebraic loops on the port-level delay-free graph (found by
+graph/loops.py, the finder the executors' schedule uses too), reported with advice, and gains that
+read a lag their link cannot yet deliver.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-import networkx as nx
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse import csgraph
 
 from mesocircuit.analysis.structure import Chains, trace_chains
 from mesocircuit.graph.ir import BlockKind, SignalGraph
+from mesocircuit.graph.loops import algebraic_loops
 
 __all__ = ["CausalityReport", "AlgebraicLoop", "UnavailableRead", "LagMismatch", "check_causality"]
 
@@ -107,52 +100,11 @@ def check_causality(graph: SignalGraph, max_loops: int = 20, max_reads: int = 50
                            n_unavailable=n_unavail, n_lag_mismatch=n_mismatch)
 
 
-def _port_graph(graph: SignalGraph) -> sp.csr_array:
-    nb, ne = graph.n_blocks, graph.n_edges
-    src, dst = graph.src.astype(np.int64), graph.dst.astype(np.int64)
-    inport = nb + np.arange(ne, dtype=np.int64)
-    ft = graph.has_feedthrough()
-    through = ft[dst]
-    rows = np.concatenate([src, inport[through]])
-    cols = np.concatenate([inport, dst[through]])
-    size = nb + ne
-    return sp.csr_array((np.ones(rows.size, dtype=np.int8), (rows, cols)), shape=(size, size))
-
-
-def _vertex_name(graph: SignalGraph, v: int) -> tuple[str, int]:
-    nb = graph.n_blocks
-    if v < nb:
-        return graph.port_name(v, 0, True), v
-    e = v - nb
-    b = int(graph.dst[e])
-    return graph.port_name(b, int(graph.dst_port[e]), False), b
-
-
 def _algebraic_loops(graph: SignalGraph, max_loops: int, chains: Chains) -> tuple[list, int]:
-    adj = _port_graph(graph)
-    n_comp, labels = csgraph.connected_components(adj, directed=True, connection="strong")
-    sizes = np.bincount(labels, minlength=n_comp)
-    cyclic = np.flatnonzero(sizes > 1)
-    # report components in the order of their first port (block ids follow the compiler's node order)
-    first_vertex = np.full(n_comp, adj.shape[0], dtype=np.int64)
-    np.minimum.at(first_vertex, labels, np.arange(labels.size))
-    cyclic = cyclic[np.argsort(first_vertex[cyclic], kind="stable")]
-    loops = []
-    for comp in cyclic[:max_loops]:
-        verts = np.flatnonzero(labels == comp)
-        sub = adj[verts][:, verts].tocoo()
-        g = nx.DiGraph()
-        g.add_edges_from(zip(verts[sub.row].tolist(), verts[sub.col].tolist()))
-        cycle = [u for u, _ in nx.find_cycle(g, source=int(verts[0]))]
-        # start the report at an output port, so it reads block -> block
-        first = next((i for i, u in enumerate(cycle) if u < graph.n_blocks), 0)
-        cycle = cycle[first:] + cycle[:first]
-        names, blocks = zip(*(_vertex_name(graph, u) for u in cycle))
-        blocks = tuple(dict.fromkeys(int(b) for b in blocks))
-        nodes = tuple(sorted({int(graph.node[b]) for b in blocks}))
-        loops.append(AlgebraicLoop(ports=tuple(names), blocks=blocks, nodes=nodes,
-                                   component_size=int(sizes[comp]), advice=_advice(graph, blocks, chains)))
-    return loops, int(cyclic.size)
+    found, count = algebraic_loops(graph, max_loops)
+    loops = [AlgebraicLoop(ports=loop.ports, blocks=loop.blocks, nodes=loop.nodes, component_size=loop.component_size,
+                           advice=_advice(graph, loop.blocks, chains)) for loop in found]
+    return loops, count
 
 
 def _advice(graph: SignalGraph, blocks: tuple, chains: Chains) -> str:

@@ -16,6 +16,7 @@ import sympy
 from mesocircuit.analysis.structure import check_maps, loop_summers, trace_chains
 from mesocircuit.errors import GraphError, InputError, SizeError
 from mesocircuit.graph.ir import BlockKind, SignalGraph
+from mesocircuit.graph.kinds import spec_of
 
 __all__ = ["NodeEquations", "controller_equations", "symbolic_transfer_check", "SYMBOLIC_LIMIT"]
 
@@ -60,13 +61,11 @@ def _summer_kinds(graph: SignalGraph) -> dict:
 
 def _signal(graph: SignalGraph, b: int, summer_kind: dict) -> tuple[str, str]:
     """(plain name, LaTeX name) of block b's output signal."""
-    kind = BlockKind(int(graph.kind[b]))
+    spec = spec_of(graph.kind[b])
     i = int(graph.index[b])
-    if kind == BlockKind.SENSOR:
-        return f"x_{i}", f"x_{{{i}}}"
-    if kind == BlockKind.DIST_SENSOR:
-        return f"w_{i}", f"w_{{{i}}}"
-    if kind == BlockKind.SUMMER:
+    if spec.symbol is not None:          # a sensed signal: x_i, w_i (graph/kinds.py)
+        return f"{spec.symbol}_{i}", f"{spec.symbol}_{{{i}}}"
+    if spec.evaluation == "sum":
         which = summer_kind.get(b, "sum")
         if which == "dhat":
             return f"dhat_{i}", rf"\hat{{\delta}}_{{{i}}}"
@@ -188,16 +187,14 @@ def symbolic_transfer_check(graph: SignalGraph, maps, tol: float = 1e-9) -> tupl
         for term in terms[b]:
             poly = ring.convert(sympy.Float(term.coef, 17)) * Q ** term.lag
             root = term.root
-            rk = BlockKind(int(graph.kind[root]))
-            if rk == BlockKind.SUMMER and kinds[root] != "dhat":
+            root_spec = spec_of(graph.kind[root])
+            if root_spec.evaluation == "sum" and kinds[root] != "dhat":
                 for base, p in expand(root, stack + (b,)).items():
                     out[base] = out.get(base, zero) + poly * p
                 continue
-            if rk == BlockKind.SENSOR:
-                base = ("x", int(graph.index[root]))
-            elif rk == BlockKind.DIST_SENSOR:
-                base = ("w", int(graph.index[root]))
-            elif rk == BlockKind.SUMMER:
+            if root_spec.symbol in ("x", "w"):
+                base = (root_spec.symbol, int(graph.index[root]))
+            elif root_spec.evaluation == "sum":
                 base = ("y", loops.index(root))
             else:
                 raise GraphError(f"{graph.block_name(root)} feeds the controller directly; the symbolic check "

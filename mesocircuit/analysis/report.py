@@ -14,7 +14,8 @@ from mesocircuit.analysis.pathways import PATHWAYS, PathwayCounts, count_pathway
 from mesocircuit.analysis.realization import RealizationReport, check_realization
 from mesocircuit.analysis.structure import trace_chains
 from mesocircuit.errors import InputError
-from mesocircuit.graph.ir import BlockKind, SignalGraph
+from mesocircuit.graph.ir import SignalGraph
+from mesocircuit.graph.kinds import kind_names
 
 __all__ = ["AnalysisReport", "analyze"]
 
@@ -102,7 +103,8 @@ def analyze(graph: SignalGraph, maps=None, realization: bool | None = None, chec
     can_run = graph.plant_block is not None and maps is not None
     want = causality.ok if realization is None else bool(realization)
     real = check_realization(graph, maps) if (want and can_run) else None
-    blocks = {k.name: int(c) for k, c in zip(BlockKind, np.bincount(graph.kind, minlength=len(BlockKind)))}
+    names = kind_names()
+    blocks = {k: int(c) for k, c in zip(names, np.bincount(graph.kind, minlength=len(names)))}
     return AnalysisReport(classification=classification, pathways=pathways, memory=mem, causality=causality,
                           realization=real, blocks=blocks, edges=dict(classification.counts),
                           method=pathways.method)

@@ -17,11 +17,10 @@ from scipy.sparse import csgraph
 
 from mesocircuit.errors import InputError
 from mesocircuit.graph.ir import BlockKind, SignalGraph
+from mesocircuit.graph.kinds import kind_table
 
 __all__ = ["Chains", "trace_chains", "controller_edges", "negative_inputs", "loop_summers", "reaches", "root_state",
            "check_maps"]
-
-_CARRIERS = (BlockKind.DELAY, BlockKind.LINK, BlockKind.GAIN)
 
 
 @dataclass(frozen=True, eq=False)
@@ -43,7 +42,7 @@ def trace_chains(graph: SignalGraph) -> Chains:
     one's result as its `chains=` argument instead; analyze() does)."""
     nb = graph.n_blocks
     kind = graph.kind
-    carrier = np.isin(kind, [int(k) for k in _CARRIERS])
+    carrier = kind_table(kind, "carrier")     # delays, links, gains (graph/kinds.py)
     parent = np.arange(nb, dtype=np.int64)
     into = carrier[graph.dst]
     parent[graph.dst[into]] = graph.src[into]
@@ -51,7 +50,7 @@ def trace_chains(graph: SignalGraph) -> Chains:
     lag = np.where(carrier, latency, 0).astype(np.int64)
     link_lat = np.where(kind == BlockKind.LINK, latency, 0).astype(np.int64)
     links = (kind == BlockKind.LINK).astype(np.int64)
-    gain = np.where(kind == BlockKind.GAIN, graph.value, 1.0)
+    gain = np.where(carrier, graph.coefficient(), 1.0)
     anc = parent
     # pointer doubling: after s rounds each block has summed its 2^s nearest ancestors
     for _ in range(max(1, int(np.ceil(np.log2(max(nb, 2))))) + 1):

@@ -17,7 +17,8 @@ import numpy as np
 
 from mesocircuit.errors import InputError, MesocircuitError
 from mesocircuit.atomic_io import atomic_write
-from mesocircuit.graph.ir import GAIN_LETTER, BlockKind, EdgeClass, Role, SignalGraph
+from mesocircuit.graph.ir import BlockKind, EdgeClass, Role, SignalGraph
+from mesocircuit.graph.kinds import kind_table, spec_of
 
 __all__ = ["to_dot", "render_svg", "svg_bytes", "graphviz_pure_executable", "write_dot", "EDGE_STYLE", "MAX_NETWORK_NODES"]
 
@@ -39,7 +40,7 @@ _CLASS_TEXT = {
 # when several links join the same pair of nodes, the drawn edge takes the most internal class
 _CLASS_PRIORITY = (EdgeClass.COMMUNICATIVE_IFP, EdgeClass.PREDICTIVE_IFP, EdgeClass.FORWARD, EdgeClass.PLANT)
 _CONTROLLER_FILL = "#e5f5e0"  # the paper's light green box around each local controller
-_DELTA_HAT, _X_HAT = "δ\u0302", "x\u0302"
+_DELTA_HAT = "δ\u0302"
 
 
 def to_dot(graph: SignalGraph, node: int | None = None, edge_class=None) -> graphviz.Digraph:
@@ -182,72 +183,20 @@ def _add_legend(dot: graphviz.Digraph, notes: list[str]) -> None:
         leg.node("legend_notes", label="\\l".join(notes) + "\\l", shape="plaintext")
 
 
-def _signal_symbol(graph: SignalGraph, feeder: int) -> str:
-    """What a link carries, named after the block feeding it (δ̂ in SLS, w in M-Design, x in LQR)."""
-    kind, role = BlockKind(int(graph.kind[feeder])), Role(int(graph.role[feeder]))
-    idx = int(graph.index[feeder])
-    if kind == BlockKind.SUMMER and role == Role.DELTA:
-        return f"{_DELTA_HAT}{idx}"
-    if kind == BlockKind.DIST_SENSOR:
-        return f"w{idx}"
-    if kind == BlockKind.SENSOR:
-        return f"x{idx}"
-    return f"s{int(graph.source[feeder])}"
+def _block_label(graph: SignalGraph, b: int, feeder: np.ndarray) -> str:
+    return spec_of(graph.kind[b]).dot_label(graph, b, feeder)
 
 
-def _gain_letter(role: Role) -> str:
-    return GAIN_LETTER.get(role, "G")
-
-
-def _block_label(graph: SignalGraph, b: int, feeder: np.ndarray, state_node: np.ndarray) -> str:
-    kind, role = BlockKind(int(graph.kind[b])), Role(int(graph.role[b]))
-    idx = int(graph.index[b])
-    if kind == BlockKind.PLANT:
-        return "plant"
-    if kind == BlockKind.SENSOR:
-        return f"x{idx}"
-    if kind == BlockKind.DIST_SENSOR:
-        return f"w{idx}"
-    if kind == BlockKind.ACTUATOR:
-        return f"u{idx}"
-    if kind == BlockKind.SUMMER:
-        what = {Role.DELTA: f"{_DELTA_HAT}{idx}", Role.XHAT: f"{_X_HAT}{idx}", Role.U: f"u{idx}"}.get(role, "")
-        return f"Σ {what}".strip()
-    if kind == BlockKind.GAIN:
-        return f"{_gain_letter(role)}({int(graph.k[b])}) {float(graph.value[b]):.3g}"
-    if kind == BlockKind.DELAY:
-        return "z⁻¹"
-    if kind == BlockKind.LINK:
-        src = int(graph.source[b])
-        carried = _signal_symbol(graph, int(feeder[b])) if feeder[b] >= 0 else f"s{src}"
-        origin = int(state_node[src]) if 0 <= src < state_node.size else -1
-        return f"{carried}: n{origin}→n{int(graph.node[b])}\\nlatency {int(graph.value[b])}"
-    return graph.block_name(b)
-
-
-_SHAPES = {
-    BlockKind.PLANT: dict(shape="box3d", style="filled", fillcolor="gray92"),
-    BlockKind.SENSOR: dict(shape="invhouse", style="filled", fillcolor="white"),
-    BlockKind.DIST_SENSOR: dict(shape="invhouse", style="filled", fillcolor="white"),
-    BlockKind.ACTUATOR: dict(shape="house", style="filled", fillcolor="white"),
-    BlockKind.SUMMER: dict(shape="circle", style="filled", fillcolor="white", margin="0.02"),
-    BlockKind.GAIN: dict(shape="box", style="rounded,filled", fillcolor="white"),
-    BlockKind.DELAY: dict(shape="square", style="filled", fillcolor="white", margin="0.02"),
-    BlockKind.LINK: dict(shape="cds", style="filled", fillcolor="white"),
-}
+def _block_shape(graph: SignalGraph, b: int) -> dict:
+    return dict(spec_of(graph.kind[b]).dot_shape)
 
 
 def _feeders(graph: SignalGraph) -> np.ndarray:
     """For each single-input block, the block feeding it (-1 if none); summers keep -1."""
     feeder = np.full(graph.n_blocks, -1, dtype=np.int64)
-    single = graph.kind[graph.dst] != BlockKind.SUMMER
+    single = kind_table(graph.kind, "inputs", object)[graph.dst] == "one"
     feeder[graph.dst[single]] = graph.src[single]
     return feeder
-
-
-def _state_node(graph: SignalGraph) -> np.ndarray:
-    sn = graph.plant.state_node
-    return sn if sn is not None else np.zeros(0, dtype=np.int64)
 
 
 # ------------------------------------------------------------------ one node's mesocircuit
@@ -260,7 +209,6 @@ def _node_view(graph: SignalGraph, node: int, classes: np.ndarray) -> graphviz.D
                               graph.dst[edges][~inside[graph.dst[edges]]]]).astype(np.int64)
     members = np.flatnonzero(inside)
     feeder = _feeders(graph)
-    state_node = _state_node(graph)
     actuators = sorted(int(graph.index[b]) for b in members if graph.kind[b] == BlockKind.ACTUATOR)
     dot = _new_digraph(f"node_{node}", _title(graph, f"mesocircuit of node {node}", []))
 
@@ -270,14 +218,14 @@ def _node_view(graph: SignalGraph, node: int, classes: np.ndarray) -> graphviz.D
                      color="darkgreen", id=f"cluster_node_{node}")
         for b in members:
             b = int(b)
-            cluster.node(f"b{b}", label=_block_label(graph, b, feeder, state_node), tooltip=graph.block_name(b),
-                         id=f"b{b}", **_SHAPES.get(BlockKind(int(graph.kind[b])), {}))
+            cluster.node(f"b{b}", label=_block_label(graph, b, feeder), tooltip=graph.block_name(b),
+                         id=f"b{b}", **_block_shape(graph, b))
+    inputs = kind_table(graph.kind, "inputs", object)
     for b in outside:
         b = int(b)
-        kind = BlockKind(int(graph.kind[b]))
-        label = _block_label(graph, b, feeder, state_node)
-        if kind == BlockKind.PLANT:
-            dot.node(f"b{b}", label=label, tooltip="plant", id=f"b{b}", **_SHAPES[BlockKind.PLANT])
+        label = _block_label(graph, b, feeder)
+        if inputs[b] == "plant":
+            dot.node(f"b{b}", label=label, tooltip="plant", id=f"b{b}", **_block_shape(graph, b))
             continue
         label += f"\\n(node {int(graph.node[b])})"
         dot.node(f"b{b}", label=label, tooltip=graph.block_name(b), id=f"b{b}", shape="box", style="filled,dashed",
@@ -290,11 +238,11 @@ def _node_view(graph: SignalGraph, node: int, classes: np.ndarray) -> graphviz.D
         attrs["tooltip"] = (f"{graph.port_name(src, int(graph.src_port[e]), True)} → "
                             f"{graph.port_name(dst, int(graph.dst_port[e]), False)} ({_CLASS_TEXT[cls]})")
         attrs["id"] = f"e{e}"
-        if graph.kind[dst] == BlockKind.SUMMER:
+        if inputs[dst] == "summed":
             attrs["headlabel"] = "+" if graph.sign[e] > 0 else "−"
-        if graph.kind[src] == BlockKind.PLANT:
+        if inputs[src] == "plant":
             attrs["taillabel"] = graph.port_name(src, int(graph.src_port[e]), True).removeprefix("plant.")
-        if graph.kind[dst] == BlockKind.PLANT:
+        if inputs[dst] == "plant":
             attrs["headlabel"] = graph.port_name(dst, int(graph.dst_port[e]), False).removeprefix("plant.")
         dot.edge(f"b{src}", f"b{dst}", **attrs)
     _add_legend(dot, [
@@ -367,7 +315,7 @@ def _node_links(graph: SignalGraph, classes: np.ndarray) -> dict:
     feeder_edge = np.full(graph.n_blocks, -1, dtype=np.int64)
     into = np.flatnonzero(graph.kind[graph.dst] == BlockKind.LINK)
     feeder_edge[graph.dst[into]] = into
-    state_node = _state_node(graph)
+    state_node = graph.plant.state_node if graph.plant.state_node is not None else np.zeros(0, dtype=np.int64)
     out: dict = {}
     for b in links:
         b = int(b)

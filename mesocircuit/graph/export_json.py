@@ -42,7 +42,6 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Mapping
-from enum import IntEnum
 from pathlib import Path
 
 import numpy as np
@@ -50,7 +49,8 @@ import scipy.sparse as sp
 
 from mesocircuit.atomic_io import atomic_write
 from mesocircuit.errors import GraphError, InputError
-from mesocircuit.graph.ir import _BLOCK_DTYPES, _EDGE_DTYPES, BlockKind, EdgeClass, GraphBuilder, Role, SignalGraph
+from mesocircuit.graph.ir import _BLOCK_DTYPES, _EDGE_DTYPES, EdgeClass, GraphBuilder, Role, SignalGraph
+from mesocircuit.graph.kinds import kind_names
 from mesocircuit.graph.meta import PlantInfo, Provenance
 
 __all__ = ["SCHEMA", "graph_to_json", "graph_from_json", "write_graph_json", "read_graph_json"]
@@ -59,7 +59,8 @@ SCHEMA = "mesocircuit.graph/1"
 
 _BLOCK_COLUMNS = ("kind", "node", "role", "value", "index", "source", "k", "lag")
 _EDGE_COLUMNS = ("src", "src_port", "dst", "dst_port", "sign", "intent")
-_ENUMS: dict[str, type[IntEnum]] = {"kind": BlockKind, "role": Role, "intent": EdgeClass}
+# name lists by code; block kinds come from the kind table (graph/kinds.py), so registered kinds count
+_ENUMS = {"kind": kind_names, "role": lambda: [m.name for m in Role], "intent": lambda: [m.name for m in EdgeClass]}
 _ENUM_COLUMN = {("blocks", "kind"): "kind", ("blocks", "role"): "role", ("edges", "intent"): "intent"}
 _SPARSE_META = ("A", "B")
 _INT_ARRAY_META = ("state_node", "actuator_node")
@@ -89,7 +90,7 @@ def graph_to_json(graph: SignalGraph) -> dict:
     edges.update({c: getattr(graph, c).tolist() for c in _EDGE_COLUMNS})
     out = {
         "schema": SCHEMA,
-        "enums": {name: [enum(code).name for code in range(len(enum))] for name, enum in _ENUMS.items()},
+        "enums": {name: names() for name, names in _ENUMS.items()},
         "blocks": blocks,
         "edges": edges,
         "meta": _meta_to_json(graph.plant, graph.provenance),
@@ -199,10 +200,10 @@ def _require_mapping(d: Mapping, key: str, where: str) -> Mapping:
 def _enum_decoder(enums: Mapping, name: str) -> np.ndarray:
     """Lookup table: file code -> this version's enum value."""
     names = _require(enums, name, "enums")
-    enum = _ENUMS[name]
+    ours = _ENUMS[name]()
     if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
-        raise InputError(f"key 'enums.{name}' must be a list of names such as {[m.name for m in enum][:3]}")
-    known = {m.name: int(m) for m in enum}
+        raise InputError(f"key 'enums.{name}' must be a list of names such as {ours[:3]}")
+    known = {n: code for code, n in enumerate(ours)}
     unknown = [n for n in names if n not in known]
     if unknown:
         raise InputError(f"key 'enums.{name}' names {unknown[0]!r}, which this version does not know "

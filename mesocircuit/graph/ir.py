@@ -17,55 +17,15 @@ Per-step semantics (what both executors implement):
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import IntEnum
 
 import numpy as np
 
 from mesocircuit.errors import GraphError
+from mesocircuit.graph.kinds import GAIN_LETTER, BlockKind, EdgeClass, Role, kind_table, per_kind, spec_of
 from mesocircuit.graph.meta import PlantInfo, Provenance
 
-__all__ = ["BlockKind", "Role", "EdgeClass", "SignalGraph", "GraphBuilder", "PlantInfo", "Provenance", "FEEDTHROUGH",
-           "GAIN_LETTER"]
+__all__ = ["BlockKind", "Role", "EdgeClass", "SignalGraph", "GraphBuilder", "PlantInfo", "Provenance", "GAIN_LETTER"]
 
-
-class BlockKind(IntEnum):
-    SENSOR = 0
-    DIST_SENSOR = 1
-    ACTUATOR = 2
-    SUMMER = 3
-    GAIN = 4
-    DELAY = 5
-    LINK = 6
-    PLANT = 7
-
-
-class Role(IntEnum):
-    """What the compiler meant a block to be (the analysis checks structure against it)."""
-
-    NONE = 0
-    DELTA = 1       # delta-hat summer: x_i (+), x-hat_i (-)
-    XHAT = 2        # x-hat summer (sum of R gains)
-    U = 3           # actuator summer (sum of M or K gains)
-    R_GAIN = 4
-    M_GAIN = 5
-    K_GAIN = 6
-    LINE = 7        # unit delay in a delay line
-    LINK = 8
-
-
-class EdgeClass(IntEnum):
-    FORWARD = 0
-    PREDICTIVE_IFP = 1
-    COMMUNICATIVE_IFP = 2
-    PLANT = 3
-
-
-# the matrix a gain block's value comes from, by its role
-GAIN_LETTER = {Role.R_GAIN: "R", Role.M_GAIN: "M", Role.K_GAIN: "K"}
-
-# blocks whose output at time t depends on their input at time t (LINK only when latency == 0)
-FEEDTHROUGH = frozenset({BlockKind.SENSOR, BlockKind.DIST_SENSOR, BlockKind.ACTUATOR, BlockKind.SUMMER,
-                         BlockKind.GAIN})
 
 _BLOCK_FIELDS = ("kind", "node", "role", "value", "index", "source", "k", "lag")
 _EDGE_FIELDS = ("src", "src_port", "dst", "dst_port", "sign", "intent")
@@ -144,43 +104,21 @@ class SignalGraph:
         return np.flatnonzero(mask)
 
     def latency(self) -> np.ndarray:
-        """Latency (steps) of each block: 1 for delays, `value` for links, 0 otherwise."""
-        lat = np.zeros(self.n_blocks, dtype=np.int64)
-        lat[self.kind == BlockKind.DELAY] = 1
-        links = self.kind == BlockKind.LINK
-        lat[links] = self.value[links].astype(np.int64)
-        return lat
+        """Latency (steps) of each block, as its kind declares (graph/kinds.py): 1 for delays and
+        the plant, `value` for links, 0 for feedthrough blocks."""
+        return per_kind(self.kind, self.value, "latency", np.int64)
+
+    def coefficient(self) -> np.ndarray:
+        """Per block, the factor c of out = c * in (gains: their value; 1 for wires; unused by summers)."""
+        return per_kind(self.kind, self.value, "coefficient", np.float64)
 
     def has_feedthrough(self) -> np.ndarray:
-        """Per block: does its output at t depend on its input at t?"""
-        ft = np.isin(self.kind, [int(b) for b in FEEDTHROUGH])
-        ft |= (self.kind == BlockKind.LINK) & (self.value == 0)
-        return ft
+        """Per block: does its output at t depend on its input at t (latency 0)?"""
+        return self.latency() == 0
 
     def block_name(self, b: int) -> str:
-        """A readable, stable name (0-based node and state indices)."""
-        b = int(b)
-        kind, node, role = BlockKind(int(self.kind[b])), int(self.node[b]), Role(int(self.role[b]))
-        at = f"n{node}."
-        if kind == BlockKind.PLANT:
-            return "plant"
-        if kind == BlockKind.SENSOR:
-            return f"{at}sensor x{self.index[b]}"
-        if kind == BlockKind.DIST_SENSOR:
-            return f"{at}sensor w{self.index[b]}"
-        if kind == BlockKind.ACTUATOR:
-            return f"{at}actuator u{self.index[b]}"
-        if kind == BlockKind.SUMMER:
-            label = {Role.DELTA: "dhat", Role.XHAT: "xhat", Role.U: f"u{self.index[b]} sum"}.get(role, f"sum{b}")
-            return at + label
-        if kind == BlockKind.GAIN:
-            mat = GAIN_LETTER.get(role, "G")
-            return f"{at}{mat}({self.k[b]})[{self.index[b]},{self.source[b]}]"
-        if kind == BlockKind.DELAY:
-            return f"{at}z^-1 line {self.source[b]} lag {self.lag[b]}"
-        if kind == BlockKind.LINK:
-            return f"link {self.source_node_of(b)}->{node} (latency {int(self.value[b])})"
-        return f"block{b}"
+        """A readable, stable name (0-based node and state indices), as the block's kind declares it."""
+        return spec_of(self.kind[int(b)]).name_of(self, int(b))
 
     def source_node_of(self, b: int) -> int:
         """Network node of the state whose signal block b carries (-1 if it carries none or the
@@ -188,8 +126,7 @@ class SignalGraph:
         return self.plant.node_of_state(int(self.source[b]))
 
     def port_name(self, b: int, port: int, output: bool) -> str:
-        kind = BlockKind(int(self.kind[b]))
-        if kind == BlockKind.PLANT:
+        if spec_of(self.kind[b]).inputs == "plant":
             n = self.n_states
             if output:
                 return f"plant.{'x' if port < n else 'w'}{port if port < n else port - n}"
@@ -288,7 +225,10 @@ def _number_summer_ports(blocks, edges) -> None:
     if dst.min() < 0 or dst.max() >= kind.size:
         bad = int(dst[(dst < 0) | (dst >= kind.size)][0])
         raise GraphError(f"an edge ends at block {bad}, but only blocks 0..{kind.size - 1} exist")
-    auto = (edges["dst_port"] < 0) & (kind[dst] == BlockKind.SUMMER)
+    for code in np.unique(kind):
+        spec_of(code)   # an unregistered kind is refused before anything reads the table
+    summed = kind_table(kind, "inputs", object) == "summed"
+    auto = (edges["dst_port"] < 0) & summed[dst]
     if np.any(auto):
         idx = np.flatnonzero(auto)
         order = idx[np.argsort(dst[idx], kind="stable")]
@@ -296,11 +236,11 @@ def _number_summer_ports(blocks, edges) -> None:
         starts = np.r_[0, np.flatnonzero(np.diff(d)) + 1]
         rank = np.arange(d.size) - np.repeat(starts, np.diff(np.r_[starts, d.size]))
         # continue after any explicitly numbered ports of the same summer
-        explicit = (~auto) & (kind[dst] == BlockKind.SUMMER)
+        explicit = (~auto) & summed[dst]
         base = np.zeros(kind.size, dtype=np.int64)
         if np.any(explicit):
             np.maximum.at(base, dst[explicit], edges["dst_port"][explicit].astype(np.int64) + 1)
         edges["dst_port"][order] = (base[d] + rank).astype(np.int32)
-    # single-input blocks have port 0; the plant's ports must be named (checked in _validate)
-    rest = (edges["dst_port"] < 0) & (kind[dst] != BlockKind.PLANT)
+    # single-input blocks have port 0; the plant's ports must be named (checked in validate)
+    rest = (edges["dst_port"] < 0) & (kind_table(kind, "inputs", object)[dst] != "plant")
     edges["dst_port"][rest] = 0

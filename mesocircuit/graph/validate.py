@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from mesocircuit.errors import GraphError
-from mesocircuit.graph.ir import BlockKind, Role
+from mesocircuit.graph.kinds import BlockKind, Role, kind_table, spec_of
 from mesocircuit.graph.meta import PlantInfo
 
 __all__ = ["check_graph"]
@@ -17,74 +17,60 @@ def check_graph(blocks: dict, edges: dict, plant: PlantInfo) -> None:
     """Raise GraphError on the first inconsistency; `blocks` / `edges` are the builder's columns."""
     kind = blocks["kind"]
     nb = kind.size
-    valid_kinds = np.isin(kind, [int(k) for k in BlockKind])
-    if not np.all(valid_kinds):
-        raise GraphError(f"block {int(np.flatnonzero(~valid_kinds)[0])} has an unknown kind {kind[~valid_kinds][0]}")
+    for code in np.unique(kind):
+        spec_of(code)   # GraphError naming the code when a kind is not registered
+    inputs = kind_table(kind, "inputs", object)
     src = edges["src"].astype(np.int64)
     dst = edges["dst"].astype(np.int64)
     if src.size and (src.min() < 0 or src.max() >= nb):
         raise GraphError(f"an edge starts at block {int(src[(src < 0) | (src >= nb)][0])}, but only blocks "
                          f"0..{nb - 1} exist")
-    gains = kind == BlockKind.GAIN
-    if not np.all(np.isfinite(blocks["value"][gains])):
-        bad = int(np.flatnonzero(gains & ~np.isfinite(blocks["value"]))[0])
-        raise GraphError(f"gain block {bad} has a non-finite value {blocks['value'][bad]}; "
-                         f"the maps it came from contain NaN or inf")
-    links = kind == BlockKind.LINK
-    lat = blocks["value"][links]
-    if np.any(~np.isfinite(lat) | (lat < 0) | (lat != np.round(lat))):
-        bad = int(np.flatnonzero(links)[np.flatnonzero(~np.isfinite(lat) | (lat < 0) | (lat != np.round(lat)))[0]])
-        raise GraphError(f"link block {bad} has latency {blocks['value'][bad]}; latencies are finite whole "
-                         f"steps >= 0")
-    n_plants = int(np.count_nonzero(kind == BlockKind.PLANT))
+    _check_values(kind, blocks["value"])
+    n_plants = int(np.count_nonzero(inputs == "plant"))
     if n_plants > 1:
         raise GraphError(f"the graph has {n_plants} plant blocks; at most one is allowed")
     if not np.all(np.isin(edges["sign"], (-1, 1))):
         raise GraphError("edge signs must be +1 or -1")
-    negated = (edges["sign"] == -1) & (kind[dst] != BlockKind.SUMMER)
+    negated = (edges["sign"] == -1) & (inputs[dst] != "summed")
     if np.any(negated):
         e = int(np.flatnonzero(negated)[0])
         raise GraphError(f"edge {e} into block {int(dst[e])} has sign -1, but only summer inputs carry a sign; "
                          f"put a gain of -1 or a summer in between")
     # every input port of a non-plant block receives exactly one edge
-    non_plant = kind[dst] != BlockKind.PLANT
+    non_plant = inputs[dst] != "plant"
     key = dst[non_plant] * (2**31) + edges["dst_port"][non_plant].astype(np.int64)
     uniq, counts = np.unique(key, return_counts=True)
     if np.any(counts > 1):
         b = int(uniq[counts > 1][0] // 2**31)
         raise GraphError(f"input port {int(uniq[counts > 1][0] % 2**31)} of block {b} "
                          f"receives {int(counts[counts > 1][0])} edges; give each input its own port or a summer")
-    single_input = np.isin(kind, [BlockKind.GAIN, BlockKind.DELAY, BlockKind.LINK, BlockKind.ACTUATOR,
-                                  BlockKind.SENSOR, BlockKind.DIST_SENSOR])
-    fed = np.zeros(nb, dtype=np.int64)
-    np.add.at(fed, dst, 1)
-    starving = single_input & (fed != 1)
+    fed = np.bincount(dst, minlength=nb)
+    starving = (inputs == "one") & (fed != 1)
     if np.any(starving):
         b = int(np.flatnonzero(starving)[0])
-        raise GraphError(f"block {b} ({BlockKind(int(kind[b])).name.lower()} at node {blocks['node'][b]}) has "
+        raise GraphError(f"block {b} ({spec_of(kind[b]).name.lower()} at node {blocks['node'][b]}) has "
                          f"{fed[b]} inputs; it needs exactly one")
-    if np.any(non_plant & (edges["dst_port"] != 0) & (kind[dst] != BlockKind.SUMMER)):
+    if np.any(non_plant & (edges["dst_port"] != 0) & (inputs[dst] != "summed")):
         raise GraphError("only summers have more than one input port (port 0)")
     # outputs: non-plant blocks have port 0 only
-    bad_src = (kind[src] != BlockKind.PLANT) & (edges["src_port"] != 0)
+    plant_src = inputs[src] == "plant"
+    bad_src = ~plant_src & (edges["src_port"] != 0)
     if np.any(bad_src):
         raise GraphError(f"block {int(src[bad_src][0])} has a single output port 0, "
                          f"but an edge uses port {int(edges['src_port'][bad_src][0])}")
     n_states, n_inputs = plant.n_states, plant.n_inputs
-    plant_src = kind[src] == BlockKind.PLANT
     if np.any(plant_src & (edges["src_port"] < 0)):
         raise GraphError("a plant output port is negative; ports are x_i = i and w_i = n_states + i")
-    sensor_dst = kind[dst] == BlockKind.SENSOR
-    dist_dst = kind[dst] == BlockKind.DIST_SENSOR
-    wrong = plant_src & ((sensor_dst & (edges["src_port"] >= n_states)) |
-                         (dist_dst & (edges["src_port"] < n_states)))
+    reads = kind_table(kind, "plant_port", object)[dst]
+    wrong = plant_src & (((reads == "x") & (edges["src_port"] >= n_states)) |
+                         ((reads == "w") & (edges["src_port"] < n_states)))
     if np.any(wrong):
         e = int(np.flatnonzero(wrong)[0])
         raise GraphError(f"edge {e}: a state sensor must read a plant x port (0..{n_states - 1}) and a "
                          f"disturbance sensor a w port ({n_states}..{2 * n_states - 1})")
     if np.any(plant_src & (edges["src_port"] >= 2 * n_states)):
         raise GraphError(f"a plant output port is out of range (the plant has {2 * n_states} outputs)")
-    plant_dst = kind[dst] == BlockKind.PLANT
+    plant_dst = ~non_plant
     if np.any(plant_dst & (edges["dst_port"] >= n_inputs)):
         raise GraphError(f"a plant input port is out of range (the plant has {n_inputs} inputs)")
     if np.any(plant_dst & (edges["dst_port"] < 0)):
@@ -101,7 +87,7 @@ def _check_against_plant(blocks: dict, plant: PlantInfo) -> None:
     outside the plant (a hand-edited file can break this; the IR cannot see it on its own)."""
     kind, node, role = blocks["kind"], blocks["node"].astype(np.int64), blocks["role"]
     nodes, n, m = plant.n_nodes, plant.n_states, plant.n_inputs
-    is_plant = kind == BlockKind.PLANT
+    is_plant = kind_table(kind, "inputs", object) == "plant"
     bad = (~is_plant & ((node < 0) | (node >= nodes))) | (is_plant & (node != -1))
     if np.any(bad):
         b = int(np.flatnonzero(bad)[0])
@@ -120,3 +106,21 @@ def _check_against_plant(blocks: dict, plant: PlantInfo) -> None:
         b = int(np.flatnonzero(bad)[0])
         what = "actuator" if on_inputs[b] else "state"
         raise GraphError(f"block {b} has {what} index {index[b]}, outside -1..{limit[b] - 1}", key="index")
+
+
+def _check_values(kind: np.ndarray, value: np.ndarray) -> None:
+    """What each kind declares its `value` to hold: a finite gain, or a latency in whole steps >= 0."""
+    holds = kind_table(kind, "value", object)
+    gains = holds == "gain"
+    bad = gains & ~np.isfinite(value)
+    if np.any(bad):
+        b = int(np.flatnonzero(bad)[0])
+        raise GraphError(f"{spec_of(kind[b]).name.lower()} block {b} has a non-finite value {value[b]}; "
+                         f"the maps it came from contain NaN or inf")
+    lat = holds == "latency"
+    with np.errstate(invalid="ignore"):
+        bad = lat & (~np.isfinite(value) | (value < 0) | (value != np.round(value)))
+    if np.any(bad):
+        b = int(np.flatnonzero(bad)[0])
+        raise GraphError(f"{spec_of(kind[b]).name.lower()} block {b} has latency {value[b]}; latencies are finite "
+                         f"whole steps >= 0")

@@ -1,0 +1,266 @@
+"""The block kinds of the IR and one declaration per kind (`BlockSpec`): its inputs, what it does
+each step (its evaluation, feedthrough and latency), what its `value` holds, its role in the
+structural trace, its names (block name, DOT label, DOT shape) and its symbol in equations.
+
+Validation (graph/validate.py), scheduling and both executors (graph/execute.py), the structural
+trace (analysis/structure.py), equations and the exporters read this table and nothing else about a
+kind's behaviour, so registering a kind (`register_kind`) is enough for them to handle it. In the
+spirit of nengo's operators, each declaration says what a block does to its signals per step:
+
+  evaluation "scale"  sets    out(t) = c * in(t - L)   (c = coefficient(value); L = latency(value);
+                              L = 0 is direct feedthrough, L >= 1 updates L memory cells)
+  evaluation "sum"    sets    out(t) = sum_e sign_e * in_e(t)   (one input port per edge)
+  evaluation "plant"  updates x(t+1) = A x(t) + B u(t) + w(t); outputs x(t), w(t) (stored state)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import IntEnum
+from types import MappingProxyType
+from typing import Callable, Mapping
+
+import numpy as np
+
+from mesocircuit.errors import GraphError
+
+__all__ = ["BlockKind", "Role", "EdgeClass", "GAIN_LETTER", "BlockSpec", "BLOCK_SPECS", "spec_of",
+           "register_kind", "unregister_kind", "kind_names", "kind_table"]
+
+
+class BlockKind(IntEnum):
+    SENSOR = 0
+    DIST_SENSOR = 1
+    ACTUATOR = 2
+    SUMMER = 3
+    GAIN = 4
+    DELAY = 5
+    LINK = 6
+    PLANT = 7
+
+
+class Role(IntEnum):
+    """What the compiler meant a block to be (the analysis checks structure against it)."""
+
+    NONE = 0
+    DELTA = 1       # delta-hat summer: x_i (+), x-hat_i (-)
+    XHAT = 2        # x-hat summer (sum of R gains)
+    U = 3           # actuator summer (sum of M or K gains)
+    R_GAIN = 4
+    M_GAIN = 5
+    K_GAIN = 6
+    LINE = 7        # unit delay in a delay line
+    LINK = 8
+
+
+class EdgeClass(IntEnum):
+    FORWARD = 0
+    PREDICTIVE_IFP = 1
+    COMMUNICATIVE_IFP = 2
+    PLANT = 3
+
+
+# the matrix a gain block's value comes from, by its role
+GAIN_LETTER = {Role.R_GAIN: "R", Role.M_GAIN: "M", Role.K_GAIN: "K"}
+
+_DELTA_HAT, _X_HAT = "δ\u0302", "x\u0302"
+
+INPUTS = ("one", "summed", "plant")
+EVALUATIONS = ("scale", "sum", "plant")
+VALUES = (None, "gain", "latency")
+
+
+def _ones(value: np.ndarray) -> np.ndarray:
+    return np.ones(value.shape)
+
+
+def _zeros(value: np.ndarray) -> np.ndarray:
+    return np.zeros(value.shape, dtype=np.int64)
+
+
+def _plain_label(graph, b: int) -> str:
+    return graph.block_name(b)
+
+
+@dataclass(frozen=True, eq=False)
+class BlockSpec:
+    """One block kind. `inputs`: "one" (exactly one edge, on port 0), "summed" (one port per edge,
+    numbered at build time; signs are used) or "plant" (ports named u_p). `evaluation`: "scale",
+    "sum" or "plant" (module docstring). `coefficient(value)` / `latency(value)`: vectorized over the
+    blocks of the kind (defaults 1 and 0). `value`: what the value column holds, checked at build
+    time ("gain": finite, "latency": whole steps >= 0, None: unused). `carrier`: the block passes its
+    input's signal along a chain (the structural trace follows it). `plant_port`: the plant output
+    ("x" or "w") its single input must come from, if any. `name(graph, b)`: the readable block name;
+    `dot_label(graph, b, feeder)` and `dot_shape`: its drawing; `symbol`: the name of its signal in
+    equations when it starts a chain ("x" for x_i(t), with i = index)."""
+
+    name: str
+    inputs: str
+    evaluation: str
+    name_of: Callable
+    coefficient: Callable[[np.ndarray], np.ndarray] = _ones
+    latency: Callable[[np.ndarray], np.ndarray] = _zeros
+    value: str | None = None
+    carrier: bool = False
+    plant_port: str | None = None
+    dot_label: Callable = _plain_label
+    dot_shape: Mapping[str, str] = field(default_factory=dict)
+    symbol: str | None = None
+    code: int = -1
+
+    def __post_init__(self):
+        for what, val, allowed in (("inputs", self.inputs, INPUTS), ("evaluation", self.evaluation, EVALUATIONS),
+                                   ("value", self.value, VALUES)):
+            if val not in allowed:
+                raise GraphError(f"block kind {self.name}: {what} {val!r} is not one of {allowed}")
+        if (self.evaluation == "sum") != (self.inputs == "summed"):
+            raise GraphError(f"block kind {self.name}: a summed kind has evaluation 'sum', and only it")
+        object.__setattr__(self, "dot_shape", MappingProxyType(dict(self.dot_shape)))
+
+
+# ------------------------------------------------------------------ names of the built-in kinds
+
+def _at(graph, b: int) -> str:
+    return f"n{int(graph.node[b])}."
+
+
+def _summer_name(graph, b):
+    role = Role(int(graph.role[b]))
+    label = {Role.DELTA: "dhat", Role.XHAT: "xhat", Role.U: f"u{graph.index[b]} sum"}.get(role, f"sum{b}")
+    return _at(graph, b) + label
+
+
+def _gain_name(graph, b):
+    mat = GAIN_LETTER.get(Role(int(graph.role[b])), "G")
+    return f"{_at(graph, b)}{mat}({graph.k[b]})[{graph.index[b]},{graph.source[b]}]"
+
+
+def _link_name(graph, b):
+    return f"link {graph.source_node_of(b)}->{int(graph.node[b])} (latency {int(graph.value[b])})"
+
+
+def _summer_dot(graph, b, feeder):
+    role, idx = Role(int(graph.role[b])), int(graph.index[b])
+    what = {Role.DELTA: f"{_DELTA_HAT}{idx}", Role.XHAT: f"{_X_HAT}{idx}", Role.U: f"u{idx}"}.get(role, "")
+    return f"Σ {what}".strip()
+
+
+def _gain_dot(graph, b, feeder):
+    return f"{GAIN_LETTER.get(Role(int(graph.role[b])), 'G')}({int(graph.k[b])}) {float(graph.value[b]):.3g}"
+
+
+def _signal_symbol(graph, feeder_block: int) -> str:
+    """What a link carries, named after the block feeding it (δ̂ in SLS, w in M-Design, x in LQR)."""
+    kind, role = int(graph.kind[feeder_block]), Role(int(graph.role[feeder_block]))
+    idx = int(graph.index[feeder_block])
+    if kind == BlockKind.SUMMER and role == Role.DELTA:
+        return f"{_DELTA_HAT}{idx}"
+    symbol = spec_of(kind).symbol
+    if symbol is not None:
+        return f"{symbol}{idx}"
+    return f"s{int(graph.source[feeder_block])}"
+
+
+def _link_dot(graph, b, feeder):
+    src = int(graph.source[b])
+    carried = _signal_symbol(graph, int(feeder[b])) if feeder[b] >= 0 else f"s{src}"
+    return f"{carried}: n{graph.source_node_of(b)}→n{int(graph.node[b])}\\nlatency {int(graph.value[b])}"
+
+
+def _link_latency(value: np.ndarray) -> np.ndarray:
+    return value.astype(np.int64)
+
+
+def _gain_coefficient(value: np.ndarray) -> np.ndarray:
+    return value.astype(np.float64)
+
+
+_WHITE = dict(style="filled", fillcolor="white")
+_BUILTIN = {
+    BlockKind.SENSOR: BlockSpec(
+        "SENSOR", "one", "scale", lambda g, b: f"{_at(g, b)}sensor x{g.index[b]}", plant_port="x",
+        dot_label=lambda g, b, f: f"x{int(g.index[b])}", dot_shape=dict(shape="invhouse", **_WHITE), symbol="x"),
+    BlockKind.DIST_SENSOR: BlockSpec(
+        "DIST_SENSOR", "one", "scale", lambda g, b: f"{_at(g, b)}sensor w{g.index[b]}", plant_port="w",
+        dot_label=lambda g, b, f: f"w{int(g.index[b])}", dot_shape=dict(shape="invhouse", **_WHITE), symbol="w"),
+    BlockKind.ACTUATOR: BlockSpec(
+        "ACTUATOR", "one", "scale", lambda g, b: f"{_at(g, b)}actuator u{g.index[b]}",
+        dot_label=lambda g, b, f: f"u{int(g.index[b])}", dot_shape=dict(shape="house", **_WHITE)),
+    BlockKind.SUMMER: BlockSpec(
+        "SUMMER", "summed", "sum", _summer_name, dot_label=_summer_dot,
+        dot_shape=dict(shape="circle", **_WHITE, margin="0.02")),
+    BlockKind.GAIN: BlockSpec(
+        "GAIN", "one", "scale", _gain_name, coefficient=_gain_coefficient, value="gain", carrier=True,
+        dot_label=_gain_dot, dot_shape=dict(shape="box", style="rounded,filled", fillcolor="white")),
+    BlockKind.DELAY: BlockSpec(
+        "DELAY", "one", "scale", lambda g, b: f"{_at(g, b)}z^-1 line {g.source[b]} lag {g.lag[b]}",
+        latency=lambda value: np.ones(value.shape, dtype=np.int64), carrier=True,
+        dot_label=lambda g, b, f: "z⁻¹", dot_shape=dict(shape="square", **_WHITE, margin="0.02")),
+    BlockKind.LINK: BlockSpec(
+        "LINK", "one", "scale", _link_name, latency=_link_latency, value="latency", carrier=True,
+        dot_label=_link_dot, dot_shape=dict(shape="cds", **_WHITE)),
+    # the plant's output is stored state (x(t), w(t)): a latency of one step from its input u
+    BlockKind.PLANT: BlockSpec(
+        "PLANT", "plant", "plant", lambda g, b: "plant", latency=lambda value: np.ones(value.shape, dtype=np.int64),
+        dot_label=lambda g, b, f: "plant", dot_shape=dict(shape="box3d", style="filled", fillcolor="gray92")),
+}
+for _code, _spec in _BUILTIN.items():
+    object.__setattr__(_spec, "code", int(_code))
+
+# code -> BlockSpec; codes are consecutive, so the JSON enum of kind names stays a plain list
+_TABLE: dict[int, BlockSpec] = dict(sorted((int(c), s) for c, s in _BUILTIN.items()))
+BLOCK_SPECS = MappingProxyType(_TABLE)
+
+
+def spec_of(code) -> BlockSpec:
+    """The declaration of the kind with this code (GraphError for an unregistered code)."""
+    try:
+        return _TABLE[int(code)]
+    except KeyError:
+        raise GraphError(f"block kind {int(code)} is not registered (known: {', '.join(kind_names())})") from None
+
+
+def kind_names() -> list[str]:
+    """Kind names in code order (code c is named kind_names()[c])."""
+    return [s.name for s in _TABLE.values()]
+
+
+def register_kind(spec: BlockSpec) -> int:
+    """Add a block kind to the table and return its code (the next free one). Validation, the
+    schedule, both executors, the structural trace and the exporters handle it from then on."""
+    if not isinstance(spec, BlockSpec):
+        raise GraphError(f"register_kind needs a BlockSpec, got {type(spec).__name__}")
+    if spec.name in kind_names():
+        raise GraphError(f"a block kind named {spec.name} is already registered")
+    code = max(_TABLE) + 1
+    if code > np.iinfo(np.int8).max:
+        raise GraphError("no free block-kind code left (kinds are stored as int8)")
+    object.__setattr__(spec, "code", code)
+    _TABLE[code] = spec
+    return code
+
+
+def unregister_kind(code: int) -> None:
+    """Remove a kind added by register_kind (the built-in kinds stay)."""
+    code = int(code)
+    if code in {int(c) for c in BlockKind}:
+        raise GraphError(f"the built-in kind {BlockKind(code).name} cannot be unregistered")
+    if code != max(_TABLE):
+        raise GraphError("unregister kinds in the reverse order of registration (codes stay consecutive)")
+    del _TABLE[code]
+
+
+def kind_table(kind: np.ndarray, attribute: str, dtype=bool) -> np.ndarray:
+    """Per block, a declared attribute of its kind (e.g. kind_table(graph.kind, "carrier"))."""
+    lookup = np.array([getattr(s, attribute) for s in _TABLE.values()], dtype=dtype)
+    return lookup[kind.astype(np.int64)]
+
+
+def per_kind(kind: np.ndarray, value: np.ndarray, attribute: str, dtype) -> np.ndarray:
+    """Per block, a declared function of its kind applied to its value (coefficient or latency)."""
+    out = np.zeros(kind.size, dtype=dtype)
+    for code, spec in _TABLE.items():
+        sel = kind == code
+        if np.any(sel):
+            out[sel] = getattr(spec, attribute)(value[sel])
+    return out
