@@ -4,7 +4,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 TESTSTAMP := $(VENV)/.installed-test
 
-.PHONY: demo test clean
+.PHONY: demo test test-browser clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -23,6 +23,10 @@ demo: $(STAMP)
 
 test: $(TESTSTAMP)
 	MPLBACKEND=Agg $(PY) -m pytest
+
+# the viewer in headless Chromium (Debian: apt-get install chromium chromium-driver; .ci/run does it)
+test-browser: $(TESTSTAMP)
+	MPLBACKEND=Agg $(PY) -m pytest -m browser -s tests/viewer
 
 clean:
 	rm -rf $(VENV) out
