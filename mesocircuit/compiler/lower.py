@@ -163,6 +163,21 @@ def _add_plant_and_sensors(b: GraphBuilder, maps: ClosedLoopMaps, kind: BlockKin
     return pid, sensors
 
 
+def _sensed(b: GraphBuilder, maps: ClosedLoopMaps, sensors: np.ndarray, intent) -> np.ndarray:
+    """With a sensing delay s (DESIGN.md section 3) every sensor reaches its own node's controller
+    through a latency-s element (a link at the node, role SENSE; its s steps count as memory). Returns
+    the blocks the controller reads the sensed signals from."""
+    s = maps.problem.sense_delay
+    if s == 0:
+        return sensors
+    plant = maps.plant
+    n = plant.n_states
+    late = b.add_blocks(np.full(n, BlockKind.LINK), plant.state_node, role=Role.SENSE, value=np.full(n, float(s)),
+                        source=np.arange(n))
+    b.connect_many(sensors, late, intent=intent)
+    return late
+
+
 def _add_actuators(b: GraphBuilder, maps: ClosedLoopMaps, gains: _Gains, pid, plant_block: bool):
     """A summer and an actuator block for every actuator with at least one M (or K) gain."""
     plant = maps.plant
@@ -200,7 +215,7 @@ class _Lines:
 
 
 def _add_lines(b: GraphBuilder, maps: ClosedLoopMaps, reader, source, lag, origin, ifp_source: np.ndarray,
-               forward_lag: np.ndarray | None) -> tuple[_Lines, np.ndarray]:
+               forward_lag: np.ndarray | None, lag_offset: int = 0) -> tuple[_Lines, np.ndarray]:
     """Links and delay cells for the reads (reader node, source state, lag). `origin[j]` is the block
     producing source j's signal; `ifp_source[j]` says whether that signal depends on internal feedback
     (a delta-hat with an x-hat behind it), which makes its links communicative IFPs. Returns the lines
@@ -246,7 +261,7 @@ def _add_lines(b: GraphBuilder, maps: ClosedLoopMaps, reader, source, lag, origi
     cell_pair = np.repeat(np.arange(pairs.size), count)
     cell_lag = latency[cell_pair] + 1 + (np.arange(total) - starts[cell_pair])
     cells = b.add_blocks(np.full(total, BlockKind.DELAY), pair_reader[cell_pair], role=Role.LINE,
-                         source=pair_source[cell_pair], lag=cell_lag)
+                         source=pair_source[cell_pair], lag=cell_lag + lag_offset)
     cell_base = np.zeros(pairs.size, dtype=np.int64)
     if total:
         cell_base[count > 0] = cells[starts[count > 0]]
@@ -265,13 +280,14 @@ def _add_lines(b: GraphBuilder, maps: ClosedLoopMaps, reader, source, lag, origi
 
 
 def _add_gain_blocks(b, maps, gains: _Gains, lines: _Lines, pair_of_read, lag, origin, role, dest_of_row,
-                     tap_intent, out_intent):
-    """Gain blocks reading their line taps and feeding their row's summer."""
+                     tap_intent, out_intent, lag_offset: int = 0):
+    """Gain blocks reading their line taps and feeding their row's summer. `lag` is counted from the
+    lines' origin; a gain records lag + `lag_offset` (the steps spent before the origin: sensing)."""
     plant = maps.plant
     node = np.where(gains.matrix == 0, plant.state_node[np.minimum(gains.row, plant.n_states - 1)],
                     plant.actuator_node[np.minimum(gains.row, plant.n_inputs - 1)])
     ids = b.add_blocks(np.full(gains.value.size, BlockKind.GAIN), node, role=role, value=gains.value,
-                       index=gains.row, source=gains.col, k=gains.k, lag=lag)
+                       index=gains.row, source=gains.col, k=gains.k, lag=lag + lag_offset)
     taps = lines.tap(pair_of_read, lag, origin)
     via_link = (lag == lines.latency[pair_of_read]) & (lines.link[pair_of_read] >= 0)
     b.connect_many(taps, ids, intent=np.where(via_link & lines.link_ifp[pair_of_read], EdgeClass.COMMUNICATIVE_IFP,
@@ -295,7 +311,7 @@ def _lower_sls(b: GraphBuilder, maps: ClosedLoopMaps, gains: _Gains, plant_block
     read_by_r = np.zeros(n, dtype=bool)
     read_by_r[gains.col[gains.matrix == 0]] = True
     sensed = np.where(read_by_r & ~read_by_m, EdgeClass.PREDICTIVE_IFP, EdgeClass.FORWARD).astype(np.int8)
-    b.connect_many(sensors, delta, sign=1, intent=sensed)
+    b.connect_many(_sensed(b, maps, sensors, sensed), delta, sign=1, intent=sensed)
     r_rows = np.unique(gains.row[gains.matrix == 0])
     xhat = b.add_blocks(np.full(r_rows.size, BlockKind.SUMMER), plant.state_node[r_rows], role=Role.XHAT,
                         index=r_rows)
@@ -307,7 +323,9 @@ def _lower_sls(b: GraphBuilder, maps: ClosedLoopMaps, gains: _Gains, plant_block
     is_r = gains.matrix == 0
     reader = np.where(is_r, plant.state_node[np.minimum(gains.row, n - 1)],
                       plant.actuator_node[np.minimum(gains.row, plant.n_inputs - 1)])
-    lag = gains.k.astype(np.int64) - 1
+    # delta-hat and x-hat run s steps behind real time: R(k) reads lag k - 1 of delta-hat, M(k) reads
+    # delta-hat(t + 1 - k) = lag k - 1 - s (the sensing-delay support keeps it >= the link latency)
+    lag = gains.k.astype(np.int64) - 1 - np.where(is_r, 0, maps.problem.sense_delay)
     # the largest lag an M gain reads on each line decides whether a cell is on a forward path
     lines_probe = np.unique(reader.astype(np.int64) * n + gains.col)
     fwd_lag = np.full(lines_probe.size, -1, dtype=np.int64)
@@ -328,13 +346,16 @@ def _lower_sls(b: GraphBuilder, maps: ClosedLoopMaps, gains: _Gains, plant_block
 def _lower_mdesign(b: GraphBuilder, maps: ClosedLoopMaps, gains: _Gains, plant_block: bool) -> None:
     plant = maps.plant
     pid, sensors = _add_plant_and_sensors(b, maps, BlockKind.DIST_SENSOR, plant_block)
+    sensors = _sensed(b, maps, sensors, EdgeClass.FORWARD)
     u_of = _add_actuators(b, maps, gains, pid, plant_block)
     reader = plant.actuator_node[gains.row]
-    lag = gains.k.astype(np.int64)  # u(t) = sum_k M(k) w(t - k)
+    lag = gains.k.astype(np.int64) - maps.problem.sense_delay  # u(t) = sum_k M(k) w(t - k), w sensed s late
+    # the sensing element sits before the lines: blocks record their lag from the sensor itself
+    s = maps.problem.sense_delay
     lines, pair_of_read = _add_lines(b, maps, reader, gains.col, lag, sensors,
-                                     ifp_source=np.zeros(plant.n_states, dtype=bool), forward_lag=None)
+                                     ifp_source=np.zeros(plant.n_states, dtype=bool), forward_lag=None, lag_offset=s)
     _add_gain_blocks(b, maps, gains, lines, pair_of_read, lag, sensors, Role.M_GAIN, u_of,
-                     tap_intent=EdgeClass.FORWARD, out_intent=EdgeClass.FORWARD)
+                     tap_intent=EdgeClass.FORWARD, out_intent=EdgeClass.FORWARD, lag_offset=s)
 
 
 # ------------------------------------------------------------------ LQR

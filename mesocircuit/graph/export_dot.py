@@ -274,7 +274,9 @@ def _network_view(graph: SignalGraph, classes: np.ndarray) -> graphviz.Digraph:
              for letter, r in (("R", Role.R_GAIN), ("M", Role.M_GAIN), ("K", Role.K_GAIN))}
     other_gains = per_node((kind == BlockKind.GAIN) & ~np.isin(role, [Role.R_GAIN, Role.M_GAIN, Role.K_GAIN]))
     cells = per_node(kind == BlockKind.DELAY)
-    links_in = per_node(kind == BlockKind.LINK)
+    links_in = per_node((kind == BlockKind.LINK) & (role != Role.SENSE))
+    state_node = graph.plant.state_node
+    multi_state = state_node is not None and np.unique(state_node).size < state_node.size
     acts = np.flatnonzero(kind == BlockKind.ACTUATOR)
     actuators: dict[int, list[int]] = {}
     for b in acts[np.lexsort((graph.index[acts], block_node[acts]))]:
@@ -285,8 +287,10 @@ def _network_view(graph: SignalGraph, classes: np.ndarray) -> graphviz.Digraph:
         gain_text = ", ".join(f"{int(c[i])} {letter}" for letter, c in gains.items() if c[i])
         if other_gains[i]:
             gain_text = ", ".join(filter(None, [gain_text, f"{int(other_gains[i])} other"]))
-        summary = "\\n".join([acted, f"gains: {gain_text or '0'}", f"delay cells: {int(cells[i])}",
-                              f"links in: {int(links_in[i])}"])
+        rows = [acted, f"gains: {gain_text or '0'}", f"delay cells: {int(cells[i])}", f"links in: {int(links_in[i])}"]
+        if multi_state:  # the node's cluster names every state it holds
+            rows.insert(0, "states: " + ", ".join(f"x{j}" for j in np.flatnonzero(state_node == i)))
+        summary = "\\n".join(rows)
         with dot.subgraph(name=f"cluster_node_{i}") as cluster:
             cluster.attr(label=f"node {i}", style="rounded,filled", fillcolor=_CONTROLLER_FILL, color="darkgreen",
                          id=f"cluster_node_{i}")
@@ -319,6 +323,8 @@ def _node_links(graph: SignalGraph, classes: np.ndarray) -> dict:
     out: dict = {}
     for b in links:
         b = int(b)
+        if graph.role[b] == Role.SENSE:
+            continue  # a sensing delay stays inside its node: it is no link between nodes
         e = int(feeder_edge[b])
         src = int(graph.source[b])
         if 0 <= src < state_node.size:

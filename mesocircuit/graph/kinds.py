@@ -51,6 +51,7 @@ class Role(IntEnum):
     K_GAIN = 6
     LINE = 7        # unit delay in a delay line
     LINK = 8
+    SENSE = 9       # latency-s element: a state's sensor reaching its own node's controller late
 
 
 class EdgeClass(IntEnum):
@@ -127,6 +128,10 @@ def _at(graph, b: int) -> str:
 def _summer_name(graph, b):
     role = Role(int(graph.role[b]))
     label = {Role.DELTA: "dhat", Role.XHAT: "xhat", Role.U: f"u{graph.index[b]} sum"}.get(role, f"sum{b}")
+    state_node = graph.plant.state_node
+    if role in (Role.DELTA, Role.XHAT) and state_node is not None and \
+            np.count_nonzero(state_node == graph.node[b]) > 1:
+        label += str(int(graph.index[b]))  # a node with several states has one per state: n2.dhat4, n2.dhat5
     return _at(graph, b) + label
 
 
@@ -136,6 +141,8 @@ def _gain_name(graph, b):
 
 
 def _link_name(graph, b):
+    if int(graph.role[b]) == Role.SENSE:
+        return f"{_at(graph, b)}sensing delay x{int(graph.source[b])} (latency {int(graph.value[b])})"
     return f"link {graph.source_node_of(b)}->{int(graph.node[b])} (latency {int(graph.value[b])})"
 
 
@@ -162,6 +169,8 @@ def _signal_symbol(graph, feeder_block: int) -> str:
 
 
 def _link_dot(graph, b, feeder):
+    if int(graph.role[b]) == Role.SENSE:
+        return f"sensing delay\\nlatency {int(graph.value[b])}"
     src = int(graph.source[b])
     carried = _signal_symbol(graph, int(feeder[b])) if feeder[b] >= 0 else f"s{src}"
     return f"{carried}: n{graph.source_node_of(b)}→n{int(graph.node[b])}\\nlatency {int(graph.value[b])}"

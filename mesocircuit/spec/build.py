@@ -262,6 +262,9 @@ def _plant_values(table: Mapping[str, Any], ctx: _Context) -> tuple[str, dict[st
         k = key(f"plant.{name}")
         if name in table:
             values[name] = ctx.read(k, table[name])
+        elif default_for(k, kind) is REQUIRED and any(key(f"plant.{o}").instead_of == name for o in table
+                                                       if o != "kind" and lookup(f"plant.{o}") is not None):
+            values[name] = None  # another key stands in for it (edges_file for edges)
         elif default_for(k, kind) is REQUIRED:
             origin = f" (given {ctx.given_by['plant.kind']})" if "plant.kind" in ctx.given_by else ""
             flag = f"; on the command line: {k.flag}" if k.flag else ""

@@ -90,7 +90,7 @@ def _graph(values, blame: Blame) -> Plant:
         edges, path_key = values["edges_file"], "edges_file"
     if edges is None:
         with blame("edges"):
-            raise KeyProblem("kind = 'graph' needs edges = [[i, j, weight], ...] (0-based node indices; the weight "
+            raise KeyProblem("a graph plant (kind = 'graph', --plant graph) needs edges = [[i, j, weight], ...] (0-based node indices; the weight "
                              "is optional) or edges_file = \"PATH\" (CSV/TSV, GraphML, GML); on the command line: "
                              "--edges")
     if isinstance(edges, Path):

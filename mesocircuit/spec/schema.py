@@ -40,7 +40,8 @@ class Key:
     `default` may be a mapping kind -> default for plant keys; REQUIRED means it must be given.
     `cli_default` is the value the command line uses when the flag is absent (None: the spec's).
     `report` is the dotted path in the report JSON where the value shows, `report_note` how.
-    `example` is a valid value other than the default (tests give it as a flag and as a spec key)."""
+    `example` is a valid value other than the default (tests give it as a flag and as a spec key).
+    `instead_of` names a REQUIRED key that this one, when given, stands in for (one or the other)."""
 
     table: str
     name: str
@@ -57,6 +58,7 @@ class Key:
     cli_default: Any = None
     commands: tuple[str, ...] = ("compile", "figures", "view")
     example: Any = None
+    instead_of: str | None = None  # a REQUIRED key of the same table this one may replace (edges_file: edges)
 
     @property
     def dotted(self) -> str:
@@ -90,15 +92,15 @@ SCHEMA: tuple[Key, ...] = (
         kinds=_SINGLE, default_note='"even"; graph: "all"', report="plant.actuated_nodes", python="actuated=",
         example=[0, 2]),
     Key("plant", "edges", Edges(), "graph edges, 0-based (weight defaults to 1); flag: 0-1,1-2:0.5, or the path "
-        "of an edge file (as edges_file)", None, "--edges", kinds=("graph",),
-        default_note="required unless edges_file", python="from_graph(graph)", example=[[0, 1], [1, 2, 0.5]]),
+        "of an edge file (as edges_file)", REQUIRED, "--edges", kinds=("graph",),
+        default_note="required (or edges_file)", python="from_graph(graph)", example=[[0, 1], [1, 2, 0.5]]),
     Key("plant", "edges_file", FilePath(), "graph file: CSV/TSV edge list (source, target[, weight]), GraphML "
-        "or GML; relative to the spec file", None, None, kinds=("graph",), default_note="none (edges)",
-        python="load_edge_graph(path)", example="ring.csv"),
+        "or GML; relative to the spec file", None, "--edges-file", kinds=("graph",), default_note="none (edges)",
+        python="load_edge_graph(path)", example="examples/paper_ring_edges.csv", instead_of="edges"),
     Key("plant", "file", FilePath(), "plant file (.npz or .mat) holding A, B and optionally state_node, "
         "actuator_node, edges, node_labels, dt; relative to the spec file", REQUIRED, "--matrices",
         kinds=("matrices",), report="plant.name", report_note="the file's stem", python="load_plant_file(path)",
-        example="plant.npz"),
+        example="examples/swing_grid.npz"),
     Key("plant", "self_weight", Number(finite=True), "diagonal of A where no self-loop is given", None,
         "--self-weight", kinds=("graph",), default_note="0", python="from_graph(self_weight=)", example=0.25),
     # ------------------------------------------------------------------ [synthesis]: the mathematics

@@ -117,3 +117,50 @@ def test_spec_key_sense_delay_reaches_the_problem_and_the_report():
                       'sense_delay = 2\n')
     assert spec.problem.sense_delay == 2
     assert run(spec).report["problem"]["sense_delay"] == 2
+
+
+# ---------------------------------------------------------------- in the compiled graph
+
+def _compiled(maps):
+    from mesocircuit.analysis import analyze
+    from mesocircuit.compiler import compile_maps
+
+    compiled = compile_maps(maps)
+    return compiled, analyze(compiled.graph, compiled.maps)
+
+
+def test_each_sensor_reaches_its_delta_hat_through_a_latency_s_element(by_delay):
+    from mesocircuit.graph import BlockKind, Role
+
+    for s in (1, 2):
+        graph = _compiled(by_delay[s])[0].graph
+        sense = np.flatnonzero((graph.kind == BlockKind.LINK) & (graph.role == Role.SENSE))
+        assert sense.size == graph.n_states and np.all(graph.value[sense] == s)
+        into = {int(graph.dst[e]): int(graph.src[e]) for e in range(graph.n_edges)}
+        for b in sense:  # sensor -> sensing element -> delta-hat summer, all at the state's node
+            assert graph.kind[into[int(b)]] == BlockKind.SENSOR
+            out = graph.dst[graph.src == b]
+            assert out.size == 1 and graph.role[out[0]] == Role.DELTA and graph.node[out[0]] == graph.node[b]
+        gains = np.flatnonzero((graph.kind == BlockKind.GAIN) & (graph.role == Role.M_GAIN))
+        # delta-hat runs s steps behind real time: M(k) reads it at lag k - 1 - s
+        assert np.array_equal(graph.lag[gains], graph.k[gains] - 1 - s)
+
+
+def test_memory_grows_and_the_realization_and_causality_checks_pass(by_delay):
+    totals = []
+    for s in (0, 1, 2):
+        _, report = _compiled(by_delay[s])
+        assert report.causality.ok, report.causality
+        assert report.realization.max_error <= 1e-9
+        totals.append(report.memory.total)
+    assert totals[0] < totals[1] < totals[2]
+
+
+def test_mdesign_with_one_step_of_sensing_is_the_strictly_causal_design():
+    # DESIGN.md section 3: strictly causal M-Design (M(0) = 0) is the SLS optimization; s = 1 forces M(0) = 0
+    base = {**PAPER, "locality": DIAMETER}
+    late = synthesize(ring(), SynthesisProblem(**{**base, "method": "mdesign", "sense_delay": 1}))
+    sls = synthesize(ring(), SynthesisProblem(**base))
+    assert late.h2_cost == pytest.approx(sls.h2_cost, rel=1e-9)
+    _, report = _compiled(late)
+    assert report.causality.ok and report.realization.max_error <= 1e-9

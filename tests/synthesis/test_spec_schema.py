@@ -49,7 +49,8 @@ def _context(k):
         return []
     kind = k.kinds[0]
     needed = [other for other in SCHEMA if other.table == "plant" and other.name != "kind" and other is not k
-              and other.kinds and kind in other.kinds and default_for(other, kind) is REQUIRED]
+              and other.kinds and kind in other.kinds and default_for(other, kind) is REQUIRED
+              and k.instead_of != other.name]  # edges_file stands in for edges
     return [("kind", kind)] + [(other, other.example) for other in needed]
 
 
