@@ -15,8 +15,8 @@ _GROUPS = {"plant": "plant", "synthesis": "synthesis", "compile": "compile", "ou
 
 
 def flag_keys(command: str) -> tuple[Key, ...]:
-    """The keys that `command` ("compile", "figures") takes as flags."""
-    return tuple(k for k in SCHEMA if k.flag and command in k.commands)
+    """The keys that `command` ("compile", "figures", ...) takes as flags."""
+    return tuple(k for k in SCHEMA if k.flag and (k.commands is None or command in k.commands))
 
 
 def _help(k: Key) -> str:

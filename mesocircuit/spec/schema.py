@@ -10,10 +10,11 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any, Mapping
 
+from mesocircuit.methods import METHODS, SOLVERS
 from mesocircuit.spec.values import (Actuated, Address, AutoBoolean, Boolean, Edges, FilePath, Hops, Integer,
                                      Number, Speed, ValueType, Weight, Word)
 
-__all__ = ["Key", "SCHEMA", "TABLES", "PLANT_KINDS", "METHOD_NAMES", "SOLVER_NAMES", "DEFAULT_COMPILE_TOL",
+__all__ = ["Key", "SCHEMA", "TABLES", "PLANT_KINDS", "DEFAULT_COMPILE_TOL",
            "REQUIRED", "default_text", "key", "lookup", "keys_of", "applies", "default_for", "parameter_table"]
 
 
@@ -26,10 +27,8 @@ REQUIRED = _Required()  # the key must be given (for the kinds it applies to)
 
 TABLES = ("plant", "synthesis", "compile", "output")
 PLANT_KINDS = ("ring", "chain", "grid", "graph")
-# the same lists as mesocircuit.synthesis.problem.METHODS / SOLVERS and compiler.DEFAULT_TOL (a test
-# holds them equal); written here so that `mesocircuit --help` needs none of those imports
-METHOD_NAMES = ("lqr", "mdesign", "sls")
-SOLVER_NAMES = ("auto", "columnwise", "cvxpy")
+# compiler.DEFAULT_TOL (a test holds them equal), written here so that `mesocircuit --help` does not
+# import the compiler
 DEFAULT_COMPILE_TOL = 1e-10
 
 
@@ -40,7 +39,8 @@ class Key:
     `default` may be a mapping kind -> default for plant keys; REQUIRED means it must be given.
     `cli_default` is the value the command line uses when the flag is absent (None: the spec's).
     `report` is the dotted path in the report JSON where the value shows, `report_note` how.
-    `example` is a valid value other than the default (tests give it as a flag and as a spec key)."""
+    `example` is a valid value other than the default (tests give it as a flag and as a spec key).
+    `commands`: the subcommands that take it as a flag (None: every one that takes the spec's flags)."""
 
     table: str
     name: str
@@ -55,7 +55,7 @@ class Key:
     default_note: str = ""
     python: str = ""
     cli_default: Any = None
-    commands: tuple[str, ...] = ("compile", "figures")
+    commands: tuple[str, ...] | None = None
     example: Any = None
 
     @property
@@ -94,7 +94,7 @@ SCHEMA: tuple[Key, ...] = (
     Key("plant", "self_weight", Number(finite=True), "diagonal of A where no self-loop is given", None,
         "--self-weight", kinds=("graph",), default_note="0", python="from_graph(self_weight=)", example=0.25),
     # ------------------------------------------------------------------ [synthesis]: the mathematics
-    Key("synthesis", "method", Word(METHOD_NAMES), "controller: state feedback (SLS), disturbance feedback "
+    Key("synthesis", "method", Word(METHODS), "controller: state feedback (SLS), disturbance feedback "
         "(M-Design) or static gain (LQR)", "sls", "--method", "SynthesisProblem.method", report="problem.method",
         example="mdesign"),
     Key("synthesis", "horizon", Integer("integer >= 1"), "horizon T: R(k), M(k) for k = 0..T", 20, "--horizon",
@@ -117,7 +117,7 @@ SCHEMA: tuple[Key, ...] = (
         "--causal", "SynthesisProblem.causal", report="problem.causal", report_note="null unless M-Design",
         example=False),
     # ------------------------------------------------------------------ [synthesis]: how to run it
-    Key("synthesis", "solver", Word(SOLVER_NAMES), "column-wise KKT solves or one cvxpy/Clarabel problem",
+    Key("synthesis", "solver", Word(SOLVERS), "column-wise KKT solves or one cvxpy/Clarabel problem",
         "auto", "--solver", "RunSettings.solver", report="synthesis.solver",
         report_note='"columnwise", "cvxpy-clarabel" or "dare"', example="cvxpy"),
     Key("synthesis", "n_jobs", Integer("integer, -1 = all cores"), "worker processes for column-wise synthesis",

@@ -22,10 +22,12 @@ def _help(capsys, command) -> str:
 def test_compile_and_figures_offer_the_schemas_flags(capsys):
     compile_help, figures_help = _help(capsys, "compile"), _help(capsys, "figures")
     for k in SCHEMA:
-        assert (k.flag in compile_help) == ("compile" in k.commands), k.flag
-        assert (k.flag in figures_help) == ("figures" in k.commands), k.flag
+        assert (k.flag in compile_help) == (k.commands is None or "compile" in k.commands), k.flag
+        assert (k.flag in figures_help) == (k.commands is None or "figures" in k.commands), k.flag
         assert k.dotted in compile_help  # the help names the spec key each flag sets
     assert "--json" not in figures_help and "--quiet" in figures_help
+    # a new subcommand that calls add_spec_flags gets every plant, synthesis and compile flag
+    assert {k.flag for k in flag_keys("sweep")} == {k.flag for k in SCHEMA if k.table != "output"}
 
 
 def _report(flags) -> dict:

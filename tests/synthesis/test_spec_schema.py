@@ -18,8 +18,7 @@ from mesocircuit.errors import SpecError
 from mesocircuit.spec import SCHEMA, parse_spec, spec_from_options
 from mesocircuit.spec.flags import spec_from_args
 from mesocircuit.spec.plants import BUILDERS
-from mesocircuit.spec.schema import (DEFAULT_COMPILE_TOL, METHOD_NAMES, PLANT_KINDS, REQUIRED, SOLVER_NAMES,
-                                     default_for, parameter_table)
+from mesocircuit.spec.schema import DEFAULT_COMPILE_TOL, PLANT_KINDS, REQUIRED, default_for, parameter_table
 from mesocircuit.spec.values import Boolean
 from mesocircuit.synthesis import RunSettings, SynthesisProblem, ring
 
@@ -104,11 +103,9 @@ def test_schema_defaults_are_the_librarys():
         elif owner == "RunSettings":
             assert _same(getattr(settings, name), k.default), k.dotted
     from mesocircuit.compiler import DEFAULT_TOL
-    from mesocircuit.synthesis.problem import METHODS, SOLVERS
-
     from mesocircuit.synthesis.lqr import LQR_REFERENCE_LIMIT
 
-    assert (METHOD_NAMES, SOLVER_NAMES, DEFAULT_COMPILE_TOL) == (METHODS, SOLVERS, DEFAULT_TOL)
+    assert DEFAULT_COMPILE_TOL == DEFAULT_TOL
     assert f"up to {LQR_REFERENCE_LIMIT} states" in next(k for k in SCHEMA if k.name == "lqr_reference").default_note
     assert tuple(BUILDERS) == PLANT_KINDS
     ring_defaults = inspect.signature(ring).parameters
