@@ -16,10 +16,10 @@ import argparse
 import shutil
 import subprocess
 import time
-from pathlib import Path
 
 import numpy as np
 
+from mesocircuit.examples import example_path
 from mesocircuit.graph.export_dot import graphviz_pure_executable, to_dot
 from mesocircuit.spec import load_spec
 from mesocircuit.pipeline import run
@@ -86,7 +86,7 @@ def main() -> None:
     system = args.system_dot or shutil.which("dot")
     if system:
         renderers["system dot"] = system
-    base = load_spec(Path(__file__).resolve().parents[1] / "examples" / "paper_ring.toml").with_overrides(quiet=True)
+    base = load_spec(example_path("paper_ring.toml")).with_overrides(quiet=True)
     print(f"{'drawing':<22}{'renderer':<15}{'time s':>8}{'size in':>14}{'edge len in':>13}{'crossings':>11}"
           f"{'edges':>7}")
     for nodes in (8, 64):

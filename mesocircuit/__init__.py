@@ -1,6 +1,66 @@
 """mesocircuit: SLS controllers for networked linear plants, compiled to signal-flow graphs.
 
-Layers (data flows one way): synthesis -> compiler -> graph -> analysis; cli.py on top.
+    import mesocircuit as mc
+    result = mc.run(mc.load_spec(mc.example_path("paper_ring.toml")))   # what `compile` prints
+
+Layers (data flows one way): synthesis -> compiler -> graph -> analysis; cli.py on top. The names
+below are the user-facing API; each is imported from its layer on first use (module __getattr__),
+so `import mesocircuit` and `mesocircuit --help` stay cheap. To export another name, add one line
+to _EXPORTS: "name": "module" (or "module:attribute" when the names differ).
 """
 
+from __future__ import annotations
+
+import importlib
+
 __version__ = "0.1.0"
+
+_EXPORTS = {
+    # plants
+    "Plant": "mesocircuit.synthesis",
+    "ring": "mesocircuit.synthesis",
+    "chain": "mesocircuit.synthesis",
+    "grid": "mesocircuit.synthesis",
+    "from_graph": "mesocircuit.synthesis",
+    # synthesis
+    "SynthesisProblem": "mesocircuit.synthesis",
+    "synthesize": "mesocircuit.synthesis",
+    "ClosedLoopMaps": "mesocircuit.synthesis",
+    # compiler
+    "compile_maps": "mesocircuit.compiler",
+    "CompiledController": "mesocircuit.compiler",
+    # analysis
+    "analyze": "mesocircuit.analysis",
+    "AnalysisReport": "mesocircuit.analysis",
+    "numerical_health": "mesocircuit.analysis",
+    "controller_equations": "mesocircuit.analysis",
+    # graph: execution and drawings
+    "simulate": "mesocircuit.graph",
+    "to_dot": "mesocircuit.graph.export_dot",
+    "render_svg": "mesocircuit.graph.export_dot",
+    # specs, examples and the whole job
+    "load_spec": "mesocircuit.spec",
+    "spec_from_options": "mesocircuit.spec",
+    "example_path": "mesocircuit.examples",
+    "run": "mesocircuit.pipeline",
+    "Result": "mesocircuit.pipeline",
+    # errors
+    "MesocircuitError": "mesocircuit.errors",
+    "InputError": "mesocircuit.errors",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    target = _EXPORTS.get(name)
+    if target is None:
+        raise AttributeError(f"module 'mesocircuit' has no attribute {name!r}; the API is {', '.join(__all__)}")
+    module, _, attribute = target.partition(":")
+    value = getattr(importlib.import_module(module), attribute or name)
+    globals()[name] = value  # later look-ups skip __getattr__
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -14,9 +14,6 @@ from mesocircuit.errors import InfeasibleError, InputError, MesocircuitError, So
 EXIT_OK, EXIT_OTHER, EXIT_INPUT, EXIT_INFEASIBLE, EXIT_CAUSALITY = 0, 1, 2, 3, 4
 EQUATIONS_ALL_LIMIT = 16  # --equations without --node prints every node up to this many
 
-DEFAULT_SPEC = Path(__file__).resolve().parent.parent / "examples" / "paper_ring.toml"
-
-
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # argparse's own exit code for bad flags is already 2
         # one line, like every other error (the full usage block is 15 lines; --help shows it)
@@ -78,7 +75,8 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--impulse-node", dest="impulse_node", type=int, default=3,
                    help="node hit by the impulse (0-based)")
     d = sub.add_parser("demo", help="the paper's ring end to end: costs, report, drawings, figures")
-    d.add_argument("--spec", default=str(DEFAULT_SPEC), help="spec file (default: examples/paper_ring.toml)")
+    d.add_argument("--spec", help="spec file (default: the paper's ring, shipped in the package as "
+                                   "mesocircuit/examples/paper_ring.toml)")
     d.add_argument("--out", default="out", help="output folder")
     d.add_argument("--quiet", action="store_true")
     d.add_argument("--debug", action="store_true")
@@ -326,6 +324,10 @@ def _cmd_demo(args) -> int:
     from mesocircuit.spec import load_spec
     from mesocircuit.synthesis import synthesize
 
+    if args.spec is None:
+        from mesocircuit.examples import example_path
+
+        args.spec = example_path("paper_ring.toml")
     spec = load_spec(args.spec).with_overrides(quiet=bool(args.quiet))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -1,6 +1,7 @@
-"""The main job: spec -> synthesis -> compile -> analysis -> one report (dict, deterministic), plus
-the payloads of the requested output files, produced in memory so that nothing is written when any
-step fails. The CLI only parses flags, calls `run`, prints and writes."""
+"""The main job: spec -> synthesis -> compile -> analysis -> one Result (its report dict is
+deterministic and equals the CLI's JSON), plus the payloads of the requested output files, produced
+in memory so that nothing is written when any step fails. The CLI only parses flags, calls `run`,
+prints and writes; `mesocircuit.run` is this function."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import io
 import json
 import sys
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -19,14 +21,18 @@ from mesocircuit.errors import InputError
 from mesocircuit.spec import Spec
 from mesocircuit.synthesis import ClosedLoopMaps, synthesize
 
-__all__ = ["PipelineResult", "run", "report_json", "maps_npz"]
+__all__ = ["Result", "PipelineResult", "run", "report_json", "maps_npz"]
 
 # a dense --maps export larger than this is refused (it is (T+1) n^2 doubles)
 MAPS_EXPORT_LIMIT = 2 * 2**30
 
 
 @dataclass(frozen=True, eq=False)
-class PipelineResult:
+class Result:
+    """Everything `mesocircuit compile` reports about one spec: the synthesized maps, the compiled
+    controller, the analysis (pathways, memory, causality, realization), the numerical health and
+    the size estimate. `to_dict()` is the CLI's JSON report; `view(node)` draws the controller."""
+
     spec: Spec
     maps: ClosedLoopMaps
     compiled: CompiledController
@@ -35,12 +41,48 @@ class PipelineResult:
     size: SizeEstimate
     report: dict = field(repr=False)
 
+    def to_dict(self) -> dict:
+        """The report as plain JSON data, equal to what `mesocircuit compile --json` writes (a copy)."""
+        return json.loads(json.dumps(self.report))
 
-def run(spec: Spec, realization: bool | None = None) -> PipelineResult:
-    """Run the whole job on a spec; raises the package's typed errors, writes nothing. On a terminal
-    (and unless the problem says quiet) a progress bar names the stage; synthesis adds its own
-    per-column bar."""
+    def to_json(self) -> str:
+        """The report as the CLI writes it (sorted keys, no timings: same spec, same text)."""
+        return report_json(self).decode()
+
+    def view(self, node: int | None = None):
+        """A Drawing of the controller coloured by the analysis' edge classes, as `--svg` draws it:
+        the network view, or `node`'s full mesocircuit."""
+        from mesocircuit.notebook import drawing
+
+        return drawing(self.compiled.graph, node=node, edge_class=self.analysis.classification.edge_class)
+
+    def __repr__(self) -> str:
+        from mesocircuit.notebook import result_repr
+
+        return result_repr(self)
+
+    def _repr_html_(self) -> str:
+        from mesocircuit.notebook import result_html
+
+        return result_html(self)
+
+
+PipelineResult = Result  # the name it had before it became public
+
+
+def run(spec: Spec | str | Path, realization: bool | None = None) -> Result:
+    """Run the whole job on a spec (a Spec, or the path of a spec file); raises the package's typed
+    errors, writes nothing. On a terminal (and unless the problem says quiet) a progress bar names
+    the stage; synthesis adds its own per-column bar."""
     from tqdm.auto import tqdm
+
+    if isinstance(spec, (str, Path)):
+        from mesocircuit.spec import load_spec
+
+        spec = load_spec(spec)
+    if not isinstance(spec, Spec):
+        raise InputError(f"run needs a Spec (from load_spec or spec_from_options) or a spec file path, "
+                         f"got {type(spec).__name__}")
 
     quiet = spec.problem.quiet or not sys.stderr.isatty()
     with tqdm(total=5, desc="size check", unit="stage", disable=quiet, leave=False) as bar:
@@ -59,8 +101,8 @@ def run(spec: Spec, realization: bool | None = None) -> PipelineResult:
         health = numerical_health(compiled.graph)
         bar.update()
     report = _report(spec, maps, compiled, analysis, health)
-    return PipelineResult(spec=spec, maps=maps, compiled=compiled, analysis=analysis, health=health,
-                          size=size, report=report)
+    return Result(spec=spec, maps=maps, compiled=compiled, analysis=analysis, health=health, size=size,
+                  report=report)
 
 
 def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, analysis: AnalysisReport,
@@ -97,7 +139,7 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
     return json.loads(json.dumps(out, sort_keys=True))
 
 
-def report_json(result: PipelineResult) -> bytes:
+def report_json(result: Result) -> bytes:
     """The report as JSON bytes: sorted keys, no timings, so the same spec gives the same bytes."""
     return (json.dumps(result.report, sort_keys=True, indent=2) + "\n").encode()
 

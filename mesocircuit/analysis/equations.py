@@ -11,7 +11,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import sympy
 
 from mesocircuit.analysis.structure import loop_summers, trace_chains
 from mesocircuit.errors import GraphError, InputError, SizeError
@@ -109,6 +108,8 @@ def _line(lhs: str, terms: list[tuple[float, str]], latex: bool) -> str:
         sign = "-" if coef < 0 else "+"
         factor = "" if _fmt(mag) == "1" else (_fmt(mag) + (" " if latex else "*"))
         if latex and "e" in _fmt(mag):
+            import sympy
+
             factor = sympy.latex(sympy.Float(mag, _DIGITS)) + " "
         body = factor + name
         parts.append(("-" + body if sign == "-" else body) if n == 0 else f" {sign} {body}")
@@ -126,6 +127,8 @@ def controller_equations(graph: SignalGraph, node: int) -> NodeEquations:
     summers = sorted((b for b in kinds if int(graph.node[b]) == node),
                      key=lambda b: (order[kinds[b]], int(graph.index[b]), b))
     terms = _input_terms(graph, summers)
+    import sympy  # about 1 s to import: only when equations are asked for, never in a plain compile
+
     t = sympy.Symbol("t")
     text, latex, eqs = [], [], []
     for s in summers:
@@ -156,6 +159,7 @@ def symbolic_transfer_check(graph: SignalGraph, tol: float = 1e-9) -> tuple[bool
     for FIR maps (so the response must vanish after T); degrees 0..T otherwise.
 
     Returns (ok, max_coeff_error), ok meaning max_coeff_error <= tol. Needs n_states <= SYMBOLIC_LIMIT."""
+    import sympy
     from sympy.polys.matrices import DomainMatrix
 
     maps = graph.meta.get("maps")
@@ -263,6 +267,7 @@ def _dense(mat) -> np.ndarray:
 
 
 def _const(ring, arr: np.ndarray):
+    import sympy
     from sympy.polys.matrices import DomainMatrix
 
     rows = [[ring.convert(sympy.Float(float(v), 17)) if v != 0 else ring.zero for v in row] for row in arr]
@@ -271,6 +276,7 @@ def _const(ring, arr: np.ndarray):
 
 def _series(ring, Q, mats, rows: int, cols: int):
     """sum_k mats[k] q^k as a polynomial matrix."""
+    import sympy
     from sympy.polys.matrices import DomainMatrix
 
     out = [[ring.zero] * cols for _ in range(rows)]

@@ -29,6 +29,11 @@ class HealthReport:
     state_dimension: int
     note: str
 
+    def __repr__(self) -> str:  # one line, for notebooks and logs (mesocircuit.notebook)
+        from mesocircuit.notebook import health_repr
+
+        return health_repr(self)
+
     @property
     def warning(self) -> str | None:
         if self.stable is False and self.method == "mdesign":

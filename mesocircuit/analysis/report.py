@@ -32,6 +32,16 @@ class AnalysisReport:
     edges: dict
     method: str
 
+    def __repr__(self) -> str:  # one line, for notebooks and logs (mesocircuit.notebook)
+        from mesocircuit.notebook import analysis_repr
+
+        return analysis_repr(self)
+
+    def _repr_html_(self) -> str:
+        from mesocircuit.notebook import analysis_html
+
+        return analysis_html(self)
+
     def to_dict(self) -> dict:
         """Nested plain-Python dict (sorted keys, ints/floats/lists/None only), ready for json.dumps."""
         pw = self.pathways

@@ -40,6 +40,23 @@ class CompiledController:
     realization_error: float
     max_gain: float
 
+    def __repr__(self) -> str:  # one line, for notebooks and logs (mesocircuit.notebook)
+        from mesocircuit.notebook import compiled_repr
+
+        return compiled_repr(self)
+
+    def view(self, node: int | None = None):
+        """A Drawing (shown as SVG in a notebook; .save(path), .source): the network view, or
+        `node`'s full mesocircuit."""
+        from mesocircuit.notebook import drawing
+
+        return drawing(self.graph, node=node)
+
+    def _repr_svg_(self) -> str | None:  # the network view (None, i.e. text, when too large to draw)
+        from mesocircuit.notebook import network_svg_or_none
+
+        return network_svg_or_none(self.graph)
+
 
 def compile_maps(maps: ClosedLoopMaps, tol: float = DEFAULT_TOL, plant_block: bool = True) -> CompiledController:
     """Lower `maps` (from synthesize) to a frozen SignalGraph, dropping gains at or below tol."""

@@ -96,18 +96,27 @@ def svg_bytes(dot) -> bytes:
 
 
 def graphviz_pure_executable() -> str | None:
-    """Path of the `graphviz-pure` program: first in the scripts folder of this Python (a virtual
-    environment's bin/, which need not be on PATH), then the user scheme's, then PATH; None if absent."""
+    """Path of the `graphviz-pure` program: where pip installed it for the graphviz-pure that this
+    Python imports from (its distribution's file list), else in this Python's scripts folder, then
+    the user scheme's, then PATH; None if absent. A virtual environment need not be activated."""
     name = "graphviz-pure.exe" if os.name == "nt" else "graphviz-pure"
+    candidates = []
+    try:
+        from importlib import metadata
+
+        dist = metadata.distribution("graphviz-pure")
+        candidates += [str(dist.locate_file(f)) for f in (dist.files or ()) if f.name == name]
+    except metadata.PackageNotFoundError:
+        pass
     folders = [sysconfig.get_path("scripts"), os.path.dirname(sys.executable)]
     try:
         folders.append(sysconfig.get_path("scripts", f"{os.name}_user"))
     except KeyError:  # no user scheme on this platform
         pass
-    for folder in folders:
-        candidate = os.path.join(folder, name) if folder else None
-        if candidate and os.path.isfile(candidate) and os.access(candidate, os.X_OK):
-            return candidate
+    candidates += [os.path.join(folder, name) for folder in folders if folder]
+    for candidate in candidates:
+        if os.path.isfile(candidate) and os.access(candidate, os.X_OK):
+            return os.path.normpath(candidate)
     return shutil.which(name)
 
 

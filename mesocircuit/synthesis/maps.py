@@ -41,6 +41,11 @@ class ClosedLoopMaps:
     solve_time: float = 0.0
     notes: tuple = field(default=())
 
+    def __repr__(self) -> str:  # one line, for notebooks and logs (mesocircuit.notebook)
+        from mesocircuit.notebook import maps_repr
+
+        return maps_repr(self)
+
     @property
     def method(self) -> str:
         return self.problem.method

@@ -99,6 +99,11 @@ class Plant:
     name: str = "plant"
     node_labels: tuple = field(default=())
 
+    def __repr__(self) -> str:  # one line, for notebooks and logs (mesocircuit.notebook)
+        from mesocircuit.notebook import plant_repr
+
+        return plant_repr(self)
+
     def __post_init__(self):
         A = _as_matrix("A", self.A)
         if A.shape[0] != A.shape[1]:

@@ -37,6 +37,11 @@ class SynthesisProblem:
     lqr_reference: bool | None = None
     share_identical: bool = True
 
+    def __repr__(self) -> str:  # one line, for notebooks and logs (mesocircuit.notebook)
+        from mesocircuit.notebook import problem_repr
+
+        return problem_repr(self)
+
     def __post_init__(self):
         if self.method not in METHODS:
             raise InputError(f"method '{self.method}' is unknown; choose one of {', '.join(METHODS)}")

@@ -1,8 +1,8 @@
-"""The paper's figures through the Python API: load examples/paper_ring.toml, draw the impulse
+"""The paper's figures through the Python API: load paper_ring.toml (beside this file), draw the impulse
 responses, the sparsity of M(1) and R(2), node 3's memory patch and the IFP / forward-path counts
 over actuator density into out/figures, and print the costs and counts behind them.
 
-Run from the repository root:  .venv/bin/python examples/paper_ring.py
+Run:  python -m mesocircuit.examples.paper_ring   (or, in a checkout, .venv/bin/python examples/paper_ring.py)
 """
 
 from pathlib import Path

@@ -1,0 +1,186 @@
+"""The Python API as a user meets it: `import mesocircuit as mc` exposes every layer's entry points
+and stays cheap (heavy libraries load only where used, checked through sys.modules in a fresh
+interpreter), `mc.run` equals the CLI's JSON, every result object prints as one short line and
+shows as a table or drawing in a notebook, and the README's Python example runs as written."""
+
+import json
+import re
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import mesocircuit as mc
+
+ROOT = Path(__file__).resolve().parents[1]
+SPEC = ROOT / "examples" / "paper_ring.toml"
+HEAVY = ("sympy", "cvxpy", "matplotlib", "dask", "networkx")
+SVG = "{http://www.w3.org/2000/svg}"
+
+
+def _modules_after(code: str, cwd=None) -> tuple[set, str]:
+    """Run `code` in a fresh interpreter; return the top-level modules it imported and its stdout."""
+    probe = code + "\nimport sys\nprint('MODULES', ' '.join(sorted({m.split('.')[0] for m in sys.modules})))\n"
+    proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=300, cwd=cwd)
+    assert proc.returncode == 0, proc.stderr
+    line = [ln for ln in proc.stdout.splitlines() if ln.startswith("MODULES ")][-1]
+    return set(line.split()[1:]), proc.stdout
+
+
+def _cli(*args) -> str:
+    argv = ", ".join(repr(str(a)) for a in args)
+    return ("import contextlib, io\nfrom mesocircuit.cli import main\n"
+            f"with contextlib.redirect_stdout(io.StringIO()):\n    code = main([{argv}])\n"
+            "assert code == 0, code\n")
+
+
+# ------------------------------------------------------------------ one import, cheap start
+
+def test_one_import_exposes_each_layers_entry_points():
+    from mesocircuit import analysis, compiler, graph, pipeline, spec, synthesis
+
+    expected = {
+        "ring": synthesis.ring, "chain": synthesis.chain, "grid": synthesis.grid, "from_graph": synthesis.from_graph,
+        "Plant": synthesis.Plant, "SynthesisProblem": synthesis.SynthesisProblem, "synthesize": synthesis.synthesize,
+        "compile_maps": compiler.compile_maps, "analyze": analysis.analyze,
+        "numerical_health": analysis.numerical_health, "simulate": graph.simulate, "load_spec": spec.load_spec,
+        "run": pipeline.run, "Result": pipeline.Result,
+    }
+    for name, obj in expected.items():
+        assert getattr(mc, name) is obj, name
+        assert name in mc.__all__ and name in dir(mc)
+    with pytest.raises(AttributeError, match="no attribute 'rung'"):
+        mc.rung  # noqa: B018
+
+
+def test_import_mesocircuit_loads_no_numerical_library():
+    mods, _ = _modules_after("import mesocircuit")
+    assert not mods & {"numpy", "scipy", *HEAVY}
+
+
+def test_help_imports_none_of_the_heavy_libraries():
+    mods, _ = _modules_after("from mesocircuit.cli import main\ntry:\n    main(['--help'])\nexcept SystemExit:\n"
+                             "    pass\n")
+    assert "argparse" in mods  # the probe really ran the parser
+    assert not mods & set(HEAVY)
+
+
+def test_paper_ring_compile_loads_no_solver_stack_unless_asked(tmp_path):
+    mods, _ = _modules_after(_cli("compile", SPEC, "--quiet", "--json", tmp_path / "r.json"))
+    assert (tmp_path / "r.json").exists()
+    assert not mods & {"cvxpy", "dask", "distributed", "matplotlib", "sympy"}
+    # asking for them loads them: the monolithic solver, the equations
+    mods, _ = _modules_after(_cli("compile", SPEC, "--quiet", "--solver", "cvxpy"))
+    assert "cvxpy" in mods
+    mods, _ = _modules_after(_cli("compile", SPEC, "--quiet", "--node", 2, "--equations"))
+    assert "sympy" in mods
+
+
+# ------------------------------------------------------------------ run(spec) is the CLI's report
+
+@pytest.fixture(scope="module")
+def result():
+    return mc.run(mc.load_spec(SPEC))
+
+
+def test_run_equals_the_cli_json(result, tmp_path):
+    out = tmp_path / "report.json"
+    proc = subprocess.run([sys.executable, "-m", "mesocircuit.cli", "compile", str(SPEC), "--json", str(out)],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert result.to_dict() == json.loads(out.read_text())
+    assert result.to_json().encode() == out.read_bytes()
+    # to_dict is a copy: changing it leaves the result alone
+    result.to_dict()["cost"]["h2"] = -1.0
+    assert result.to_dict()["cost"]["h2"] == result.maps.h2_cost
+
+
+def test_run_accepts_a_path_and_refuses_other_things(result):
+    assert mc.run(str(SPEC)).to_dict() == result.to_dict()
+    with pytest.raises(mc.InputError, match="Spec"):
+        mc.run({"plant": "ring"})
+    with pytest.raises(mc.InputError, match="no example spec named 'nope.toml'"):
+        mc.example_path("nope.toml")
+
+
+# ------------------------------------------------------------------ reprs, tables, drawings
+
+def _objects(result):
+    return {"Plant": result.spec.plant, "SynthesisProblem": result.spec.problem, "ClosedLoopMaps": result.maps,
+            "CompiledController": result.compiled, "AnalysisReport": result.analysis,
+            "HealthReport": result.health, "Result": result}
+
+
+def test_each_result_object_prints_as_one_short_line(result):
+    for name, obj in _objects(result).items():
+        text = repr(obj)
+        assert "\n" not in text and len(text) <= 200, (name, len(text), text)
+        assert text.startswith(name + "("), text
+    r = result.to_dict()
+    assert repr(result.spec.plant).count(result.spec.plant.name) == 1
+    assert f"T={result.maps.horizon}" in repr(result.maps) and result.maps.method in repr(result.maps)
+    assert f"{result.compiled.graph.n_blocks} blocks" in repr(result.compiled)
+    assert f"memory {r['memory']['total']}" in repr(result.analysis) and f"memory {r['memory']['total']}" in repr(result)
+    assert f"{r['cost']['normalized']:.4g}" in repr(result)
+
+
+def test_reprs_stay_short_on_a_large_heterogeneous_problem():
+    plant = mc.ring(300, spectral_radius=0.9, actuated="all")
+    problem = mc.SynthesisProblem(method="sls", locality=1, comm_speed=1, horizon=3, fir=True,
+                                  state_weight=np.diag(np.linspace(1, 2, 300)), input_weight=2.0)
+    maps = mc.synthesize(plant, problem)
+    for obj in (plant, problem, maps, mc.compile_maps(maps)):
+        text = repr(obj)
+        assert "\n" not in text and len(text) <= 200, text
+    assert "<300x300 matrix>" in repr(problem) and "fir=True" in repr(problem)
+
+
+def test_reports_show_as_html_tables_with_their_numbers(result):
+    for obj in (result, result.analysis):
+        table = ET.fromstring(obj._repr_html_())  # well-formed
+        assert table.tag == "table"
+        cells = [td.text for td in table.iter("td")]
+        realized = result.to_dict()["pathways"]["realized"]
+        allowed = result.to_dict()["pathways"]["allowed"]
+        assert f"{allowed['communicative_ifp']} / {realized['communicative_ifp']}" in cells
+        assert str(result.to_dict()["memory"]["total"]) in cells
+
+
+def _clusters(svg_text):
+    root = ET.fromstring(svg_text)
+    return sorted(g.get("id") for g in root.iter(f"{SVG}g")
+                  if g.get("class") == "cluster" and g.get("id").startswith("cluster_node_"))
+
+
+def test_a_compiled_controller_shows_its_network_and_node_views_as_svg(result, tmp_path):
+    nodes = result.spec.plant.n_nodes
+    assert _clusters(result.compiled._repr_svg_()) == sorted(f"cluster_node_{i}" for i in range(nodes))
+    assert _clusters(result.compiled.view(3)._repr_svg_()) == ["cluster_node_3"]
+    assert _clusters(result.view(3)._repr_svg_()) == ["cluster_node_3"]
+    saved = result.view().save(tmp_path / "ring.svg")
+    assert _clusters(saved.read_text()) == _clusters(result.compiled._repr_svg_())
+
+
+def test_too_large_a_network_shows_as_text_not_a_drawing():
+    maps = mc.synthesize(mc.ring(201, actuated="all"),
+                         mc.SynthesisProblem(method="sls", locality=1, comm_speed=1, horizon=3))
+    compiled = mc.compile_maps(maps)
+    assert compiled._repr_svg_() is None  # the notebook falls back to the one-line repr
+    assert _clusters(compiled.view(5)._repr_svg_()) == ["cluster_node_5"]
+
+
+# ------------------------------------------------------------------ the README's example
+
+def test_readme_python_example_runs_as_written(tmp_path):
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = readme[readme.index("## Python API"):]
+    code = re.search(r"```python\n(.*?)```", section, flags=re.S).group(1)
+    assert "w = " in code  # complete: every name it uses is defined
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("Result(")
+    assert "u_1(t) = " in proc.stdout
+    assert _clusters((tmp_path / "node3.svg").read_text()) == ["cluster_node_3"]
