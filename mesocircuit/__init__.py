@@ -24,6 +24,7 @@ _EXPORTS = {
     "from_graph": "mesocircuit.synthesis",
     # synthesis
     "SynthesisProblem": "mesocircuit.synthesis",
+    "RunSettings": "mesocircuit.synthesis",
     "synthesize": "mesocircuit.synthesis",
     "ClosedLoopMaps": "mesocircuit.synthesis",
     # compiler

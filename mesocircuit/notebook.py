@@ -80,7 +80,7 @@ def maps_repr(maps) -> str:
 def compiled_repr(compiled) -> str:
     graph = compiled.graph
     return one_line("CompiledController", [
-        str(graph.meta.get("method", "?")), f"{graph.n_nodes} nodes", f"{graph.n_blocks} blocks",
+        str(graph.method or "?"), f"{graph.n_nodes} nodes", f"{graph.n_blocks} blocks",
         f"{graph.n_edges} edges", f"gains kept {compiled.gains_kept}, dropped {compiled.gains_dropped} at tol "
         f"{compiled.tol:g}", f"realization error {_g(compiled.realization_error, '.1e')}"])
 

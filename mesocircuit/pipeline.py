@@ -84,21 +84,21 @@ def run(spec: Spec | str | Path, realization: bool | None = None) -> Result:
         raise InputError(f"run needs a Spec (from load_spec or spec_from_options) or a spec file path, "
                          f"got {type(spec).__name__}")
 
-    quiet = spec.problem.quiet or not sys.stderr.isatty()
+    quiet = spec.settings.quiet or not sys.stderr.isatty()
     with tqdm(total=5, desc="size check", unit="stage", disable=quiet, leave=False) as bar:
-        size = check_size(spec.plant, spec.problem)
+        size = check_size(spec.plant, spec.problem, settings=spec.settings)
         bar.set_description("synthesis")
         bar.update()
-        maps = synthesize(spec.plant, spec.problem)
+        maps = synthesize(spec.plant, spec.problem, spec.settings)
         bar.set_description("compile")
         bar.update()
         compiled = compile_maps(maps, tol=spec.compile_tol)
         bar.set_description("analysis")
         bar.update()
-        analysis = analyze(compiled.graph, realization=realization)
+        analysis = analyze(compiled.graph, compiled.maps, realization=realization)
         bar.set_description("health")
         bar.update()
-        health = numerical_health(compiled.graph)
+        health = numerical_health(compiled.graph, compiled.maps)
         bar.update()
     report = _report(spec, maps, compiled, analysis, health)
     return Result(spec=spec, maps=maps, compiled=compiled, analysis=analysis, health=health, size=size,
