@@ -15,7 +15,7 @@ _GROUPS = {"plant": "plant", "synthesis": "synthesis", "compile": "compile", "ou
 
 
 def flag_keys(command: str) -> tuple[Key, ...]:
-    """The keys that `command` ("compile", "figures") takes as flags."""
+    """The keys that `command` ("compile", "figures", "view") takes as flags."""
     return tuple(k for k in SCHEMA if k.flag and command in k.commands)
 
 

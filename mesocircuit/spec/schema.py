@@ -55,7 +55,7 @@ class Key:
     default_note: str = ""
     python: str = ""
     cli_default: Any = None
-    commands: tuple[str, ...] = ("compile", "figures")
+    commands: tuple[str, ...] = ("compile", "figures", "view")
     example: Any = None
 
     @property
@@ -141,6 +141,8 @@ SCHEMA: tuple[Key, ...] = (
         commands=("compile",), example="out/r.svg"),
     Key("output", "maps", FilePath(), "write R (T+1,n,n) and M (T+1,m,n) to this .npz", None, "--maps",
         "Spec.outputs", commands=("compile",), example="out/r.npz"),
+    Key("output", "html", FilePath(), "write the interactive viewer (one self-contained, offline HTML file) here",
+        None, "--html", "Spec.outputs", commands=("compile",), example="out/r.html"),
 )
 
 _BY_DOTTED = MappingProxyType({k.dotted: k for k in SCHEMA})
