@@ -39,6 +39,7 @@ _EXPORTS = {
     "simulate": "mesocircuit.graph",
     "to_dot": "mesocircuit.graph.export_dot",
     "render_svg": "mesocircuit.graph.export_dot",
+    "to_html": "mesocircuit.viewer",
     # specs, examples and the whole job
     "load_spec": "mesocircuit.spec",
     "spec_from_options": "mesocircuit.spec",

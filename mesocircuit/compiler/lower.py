@@ -56,6 +56,11 @@ class CompiledController:
 
         return drawing(self.graph, node=node)
 
+    def _repr_html_(self) -> str:  # notebooks show the interactive viewer (mesocircuit.viewer)
+        from mesocircuit.viewer import notebook_iframe
+
+        return notebook_iframe(self)
+
     def _repr_svg_(self) -> str | None:  # the network view (None, i.e. text, when too large to draw)
         from mesocircuit.notebook import network_svg_or_none
 

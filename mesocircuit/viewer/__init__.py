@@ -6,7 +6,7 @@ from __future__ import annotations
 from mesocircuit.viewer.data import page_data
 from mesocircuit.viewer.page import render_page
 
-__all__ = ["to_html", "html_for_graph", "page_data", "render_page"]
+__all__ = ["to_html", "html_for_graph", "notebook_iframe", "page_data", "render_page"]
 
 
 def html_for_graph(graph, report: dict, title: str, analysis=None) -> str:
@@ -31,3 +31,13 @@ def to_html(compiled, report: dict | None = None, title: str | None = None) -> s
     if title is None:
         title = str(report.get("plant", {}).get("name") or f"{graph.n_nodes}-node controller")
     return html_for_graph(graph, report, title, analysis=analysis)
+
+
+def notebook_iframe(compiled, height: int = 760) -> str:
+    """The viewer inside an <iframe srcdoc=...> (its script and ids stay apart from the notebook's);
+    what a compiled controller shows as HTML in a notebook."""
+    import html
+
+    page = to_html(compiled)
+    return (f'<iframe srcdoc="{html.escape(page, quote=True)}" style="width: 100%; height: {int(height)}px; '
+            f'border: 1px solid #ddd" sandbox="allow-scripts"></iframe>')

@@ -148,3 +148,17 @@ def test_view_refuses_an_unwritable_output_before_any_work(tmp_path, capsys):
     assert code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "x.html" in err[0]
+
+
+def test_api_and_notebook_display(paper_compiled):
+    import mesocircuit as mc
+
+    compiled = paper_compiled
+    page = mc.to_html(compiled)
+    data = embedded(page)
+    assert data["nodes"]["cells"] == [int(v) for v in mc.analyze(compiled.graph).memory.cells_per_node]
+    # with the compiled controller's maps the page knows the allowed counts too
+    assert data["report"]["pathways"]["allowed"]["communicative_ifp"] >= data["report"]["pathways"]["realized"][
+        "communicative_ifp"] > 0
+    frame = compiled._repr_html_()
+    assert frame.startswith("<iframe srcdoc=") and "&lt;div id=&quot;mesocircuit&quot;" in frame
