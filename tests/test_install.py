@@ -61,7 +61,8 @@ def venv(wheel, tmp_path_factory):
     py = env_dir / "bin" / "python"
     site = Path(_run([py, "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"]).stdout.strip())
     # the dependencies (numpy, scipy, graphviz-pure, ...) come from the outer environment
-    (site / "zz_outer_site_packages.pth").write_text(sysconfig.get_path("purelib") + "\n")
+    outer = dict.fromkeys([sysconfig.get_path("purelib"), sysconfig.get_path("platlib")])
+    (site / "zz_outer_site_packages.pth").write_text("".join(f"{p}\n" for p in outer))
     _run([sys.executable, "-m", "pip", "--python", py, "install", "--no-deps", "--no-index", wheel])
     return env_dir
 
