@@ -315,7 +315,8 @@ def _cmd_demo(args) -> int:
     result = run(spec)
     payloads = {out / "report.json": report_json(result),
                 out / "ring.svg": _svg_bytes(_dot_for(result, None)),
-                out / "node3.svg": _svg_bytes(_dot_for(result, 3))}
+                out / "node3.svg": _svg_bytes(_dot_for(result, 3)),
+                out / "ring.html": _viewer_bytes(result)}
     _write_all(payloads)
     print(format_report(result))
     for path in payloads:

@@ -86,6 +86,9 @@ def test_demo_runs_from_another_folder_without_system_graphviz(venv, tmp_path):
     assert sorted(c for c in ring if c.startswith("cluster_node_")) == sorted(f"cluster_node_{i}" for i in range(nodes))
     assert [c for c in _clusters(out / "node3.svg") if c.startswith("cluster_node_")] == ["cluster_node_3"]
     assert (out / "figures" / "impulse.png").stat().st_size > 0
+    # the viewer's assets (cytoscape.js, its script) ship in the wheel and are inlined into the page
+    page = (out / "ring.html").read_text(encoding="utf-8")
+    assert 'id="mesocircuit"' in page and "cytoscape" in page and f'"n_nodes":{nodes}' in page
 
 
 def _clusters(path):
