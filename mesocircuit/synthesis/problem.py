@@ -10,11 +10,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from mesocircuit.errors import InputError
+from mesocircuit.methods import METHODS, SOLVERS
 
 __all__ = ["SynthesisProblem", "RunSettings", "support_radius", "comm_latency", "METHODS", "SOLVERS"]
 
-METHODS = ("lqr", "mdesign", "sls")
-SOLVERS = ("auto", "columnwise", "cvxpy")
 
 
 @dataclass(frozen=True)
@@ -36,6 +35,11 @@ class SynthesisProblem:
     input_weight: object = 1e-6
     causal: bool = True
     sense_delay: int = 0
+
+    def __repr__(self) -> str:  # one line, for notebooks and logs (mesocircuit.notebook)
+        from mesocircuit.notebook import problem_repr
+
+        return problem_repr(self)
 
     def __post_init__(self):
         if self.method not in METHODS:
