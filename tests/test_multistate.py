@@ -112,3 +112,19 @@ def test_dot_has_one_cluster_per_node_with_all_its_states(solved):
     cluster = view[start:view.index("\t}", start)]
     for state in (4, 5):  # bus 2 holds the angle x4 and the frequency x5
         assert f'tooltip="n2.sensor x{state}"' in cluster
+
+
+def test_the_swing_grid_example_file_is_what_its_script_builds():
+    import importlib
+
+    from mesocircuit.spec import load_spec
+
+    script = importlib.import_module("mesocircuit.examples.swing_grid")
+    built = script.build()
+    spec = load_spec(script.SPEC)
+    loaded = spec.plant
+    assert loaded.n_nodes == 30 and loaded.n_states == 60 and loaded.n_inputs == len(script.GENERATORS)
+    assert (loaded.A != built.A).nnz == 0 and (loaded.B != built.B).nnz == 0
+    assert loaded.state_node.tolist() == built.state_node.tolist()
+    assert loaded.actuator_node.tolist() == script.GENERATORS
+    assert nx.is_connected(loaded.topology) and loaded.node_labels[:2] == ("bus0", "bus1")
