@@ -163,9 +163,9 @@ def format_report(result) -> str:
 
 
 def _short(values, limit=12) -> str:
-    values = list(values)
-    text = ", ".join(str(v) for v in values[:limit])
-    return f"[{text}{', ...' if len(values) > limit else ''}]"
+    from mesocircuit.analysis.report import short_list
+
+    return f"[{short_list(values, limit)}]"
 
 
 # ------------------------------------------------------------------ commands
@@ -284,10 +284,8 @@ def _cmd_demo(args) -> int:
     print(format_report(result))
     for path in payloads:
         print(f"  wrote      {path}")
-    try:
-        from mesocircuit.figures import write_figures
-    except ImportError:
-        return EXIT_OK
+    from mesocircuit.figures import write_figures
+
     figs = write_figures(spec, out / "figures")
     for path in figs.paths:
         print(f"  wrote      {path}")

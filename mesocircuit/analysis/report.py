@@ -17,7 +17,7 @@ from mesocircuit.errors import InputError
 from mesocircuit.graph.ir import SignalGraph
 from mesocircuit.graph.kinds import kind_names
 
-__all__ = ["AnalysisReport", "analyze"]
+__all__ = ["AnalysisReport", "analyze", "json_number", "short_list"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -78,6 +78,13 @@ def json_number(v):
         return None
     v = float(v)
     return None if not math.isfinite(v) else v
+
+
+def short_list(values, limit: int) -> str:
+    """The first `limit` values, comma separated, with ", ..." when there are more (for printing)."""
+    values = [int(v) for v in values]
+    text = ", ".join(str(v) for v in values[:limit])
+    return text + (", ..." if len(values) > limit else "")
 
 
 def _sorted(obj):

@@ -17,12 +17,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.errors import GraphError, InputError, SizeError
+from mesocircuit.errors import GraphError, InputError
+from mesocircuit.graph.execute import realization_response
 from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, Role, SignalGraph
 from mesocircuit.graph.meta import PlantInfo, Provenance
 from mesocircuit.synthesis.maps import ClosedLoopMaps
 
-__all__ = ["compile_maps", "CompiledController", "DEFAULT_TOL", "closed_loop_response"]
+__all__ = ["compile_maps", "CompiledController", "DEFAULT_TOL", "check_tol"]
 
 # gains with |g| <= DEFAULT_TOL * max|g| are not emitted: far below any physical significance,
 # yet it removes the solver's round-off dust (entries of order 1e-17) from the realized counts
@@ -49,8 +50,7 @@ def compile_maps(maps: ClosedLoopMaps, tol: float = DEFAULT_TOL, plant_block: bo
     """Lower `maps` (from synthesize) to a frozen SignalGraph, dropping gains at or below tol."""
     if not isinstance(maps, ClosedLoopMaps):
         raise InputError(f"compile_maps needs ClosedLoopMaps (from synthesize), got {type(maps).__name__}")
-    if not (isinstance(tol, (int, float, np.floating)) and np.isfinite(tol) and 0 <= tol < 1):
-        raise InputError(f"tol must be a number in [0, 1) (relative to the largest gain), got {tol!r}")
+    tol = check_tol(tol)
     _check_maps(maps)
     method = maps.method
     if method not in _LOWERINGS:
@@ -89,13 +89,20 @@ class _Gains:
         return _Gains(self.matrix[mask], self.k[mask], self.row[mask], self.col[mask], self.value[mask])
 
 
+def check_tol(tol) -> float:
+    """The compile tolerance as a float, or InputError: a number in [0, 1), relative to the largest
+    gain (the one place this is checked; the spec parser calls it too)."""
+    if isinstance(tol, (bool, np.bool_)) or not (isinstance(tol, (int, float, np.integer, np.floating))
+                                                  and np.isfinite(tol) and 0 <= tol < 1):
+        raise InputError(f"tol must be a number in [0, 1) (relative to the largest gain), got {tol!r}")
+    return float(tol)
+
+
 def _check_maps(maps: ClosedLoopMaps) -> None:
-    from mesocircuit.compiler.size import MAX_HORIZON
+    from mesocircuit.compiler.size import check_horizon
 
     n, m = maps.n_states, maps.n_inputs
-    if maps.horizon > MAX_HORIZON:
-        raise SizeError(f"horizon T = {maps.horizon} is more than the {MAX_HORIZON:,} steps the graph IR can "
-                        f"index (lags are 16-bit integers); synthesize with a shorter horizon")
+    check_horizon(maps.horizon)
     if len(maps.R) != len(maps.M):
         raise InputError(f"R has {len(maps.R)} spectral elements but M has {len(maps.M)}; both need T+1")
     for k, (r, mm) in enumerate(zip(maps.R, maps.M)):
@@ -185,10 +192,8 @@ class _Lines:
     pair_reader: np.ndarray
     pair_source: np.ndarray
     latency: np.ndarray
-    max_lag: np.ndarray
     link: np.ndarray         # link block id (-1 when the source lives at the reader)
     cell_base: np.ndarray    # id of the cell holding lag latency + 1
-    link_intent: np.ndarray  # class of the edge into each pair's link
     link_ifp: np.ndarray     # the link carries internal feedback: every edge out of it is communicative
 
     def tap(self, pair: np.ndarray, lag: np.ndarray, origin: np.ndarray) -> np.ndarray:
@@ -250,7 +255,7 @@ def _add_lines(b: GraphBuilder, maps: ClosedLoopMaps, reader, source, lag, origi
     cell_base = np.zeros(pairs.size, dtype=np.int64)
     if total:
         cell_base[count > 0] = cells[starts[count > 0]]
-    lines = _Lines(pair_reader, pair_source, latency, max_lag, link, cell_base, comm, link_ifp)
+    lines = _Lines(pair_reader, pair_source, latency, link, cell_base, link_ifp)
     # chain: the tap at lag l-1 feeds the cell holding lag l
     prev = lines.tap(cell_pair, cell_lag - 1, origin)
     from_link = (cell_lag - 1 == latency[cell_pair]) & (link[cell_pair] >= 0)
@@ -369,50 +374,15 @@ def _kept_maps(maps: ClosedLoopMaps, gains: _Gains):
     return R, M
 
 
-def closed_loop_response(maps: ClosedLoopMaps, R, M, steps: int, K=None):
-    """Impulse responses (all columns at once) of the plant in closed loop with the controller
-    realized from R, M (or the static K): returns lists X[k], U[k] for k = 0..steps, where a unit
-    impulse w(0) = e_j gives x(k) = X[k][:, j] and u(k) = U[k][:, j]."""
-    plant = maps.plant
-    A, B = plant.A, plant.B
-    n, m = plant.n_states, plant.n_inputs
-    T = steps if R is None else len(R) - 1
-    eye = sp.identity(n, format="csr")
-    X = [sp.csr_array((n, n))]
-    U = []
-    method = maps.method
-    history = []  # delta-hat at t = 0, 1, ... (SLS)
-    for t in range(steps + 1):
-        x = X[t]
-        if method == "lqr":
-            u = sp.csr_array(sp.csr_array(K) @ x)
-        elif method == "sls":
-            xhat = sp.csr_array((n, n))
-            for k in range(2, T + 1):
-                if t + 1 - k >= 0 and R[k].nnz:
-                    xhat = xhat + R[k] @ history[t + 1 - k]
-            history.append(sp.csr_array(x - xhat))
-            u = sp.csr_array((m, n))
-            for k in range(1, T + 1):
-                if t + 1 - k >= 0 and M[k].nnz:
-                    u = u + M[k] @ history[t + 1 - k]
-        else:  # M-Design: u(t) = sum_k M(k) w(t - k), w(0) = I
-            u = M[t] if t <= T else sp.csr_array((m, n))
-        U.append(sp.csr_array(u))
-        w = eye if t == 0 else 0
-        X.append(sp.csr_array(A @ x + B @ u + w))
-    return X[:steps + 1], U
-
-
 def _realization_error(maps: ClosedLoopMaps, kept: _Gains) -> float:
     """Largest |response - designed map| over k <= T (every impulse) after dropping gains."""
     T = maps.horizon
     if maps.method == "lqr":
         K = sp.csr_array((kept.value, (kept.row, kept.col)), shape=(maps.n_inputs, maps.n_states))
-        X, U = closed_loop_response(maps, None, None, T, K=K)
+        X, U = realization_response(maps.plant.A, maps.plant.B, "lqr", None, None, T, K=K)
     else:
         R, M = _kept_maps(maps, kept)
-        X, U = closed_loop_response(maps, R, M, T)
+        X, U = realization_response(maps.plant.A, maps.plant.B, maps.method, R, M, T)
     err = 0.0
     for k in range(T + 1):
         for got, want in ((X[k], maps.R[k]), (U[k], maps.M[k])):

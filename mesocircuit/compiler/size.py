@@ -13,7 +13,7 @@ from mesocircuit.errors import SizeError
 from mesocircuit.synthesis.plant import Plant, hop_table
 from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem
 
-__all__ = ["SizeEstimate", "estimate_size", "check_size", "available_memory"]
+__all__ = ["SizeEstimate", "estimate_size", "check_size", "check_horizon", "available_memory", "MAX_HORIZON"]
 
 # bytes per block and per edge in the IR, plus the working memory of construction and analysis
 # (measured on the 2000-node ring: peak traced memory is about 6x the final IR arrays)
@@ -139,14 +139,19 @@ def _short_int(value: int) -> str:
     return text if len(text) <= 15 else f"{text[0]}.{text[1:3]}e{len(text) - 1}"
 
 
+def check_horizon(T: int) -> None:
+    """SizeError when the horizon is beyond what the IR can index (the one place this is checked)."""
+    if T > MAX_HORIZON:
+        raise SizeError(f"horizon T = {_short_int(T)} is more than the {MAX_HORIZON:,} steps the compiled graph can "
+                        f"index (lags are stored as 16-bit integers); shorten the horizon: T = 20 to 50 is "
+                        f"typical, and the truncation residual tells whether a longer one is needed")
+
+
 def check_size(plant: Plant, problem: SynthesisProblem, limit: int | None = None,
                settings: RunSettings | None = None) -> SizeEstimate:
     """Raise SizeError when the estimate exceeds `limit` bytes (default: memory available now)."""
     est = estimate_size(plant, problem, settings)
-    if problem.T > MAX_HORIZON:
-        raise SizeError(f"horizon T = {_short_int(problem.T)} is more than the {MAX_HORIZON:,} steps the compiled graph can "
-                        f"index (lags are stored as 16-bit integers); shorten the horizon: T = 20 to 50 is "
-                        f"typical, and the truncation residual tells whether a longer one is needed")
+    check_horizon(problem.T)
     if est.blocks > MAX_BLOCKS or est.edges > MAX_BLOCKS:
         raise SizeError(f"this problem is too large for the graph IR: {est.describe()}, more than the "
                         f"{MAX_BLOCKS:,} blocks or edges it can number; set or lower the locality bound, "

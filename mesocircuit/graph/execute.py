@@ -14,6 +14,7 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 
 from mesocircuit.errors import InputError
 from mesocircuit.graph.ir import SignalGraph
@@ -21,7 +22,8 @@ from mesocircuit.graph.kinds import kind_table
 from mesocircuit.graph.loops import delay_free_schedule
 from mesocircuit.graph.lowering import LoweredGraph, closed_loop, lower, traced_blocks
 
-__all__ = ["Trace", "LoweredGraph", "simulate", "simulate_batch", "lower", "delay_free_schedule", "EXECUTORS"]
+__all__ = ["Trace", "LoweredGraph", "simulate", "simulate_batch", "lower", "delay_free_schedule", "EXECUTORS",
+           "realization_response"]
 
 EXECUTORS = ("vectorized", "reference")
 
@@ -219,3 +221,42 @@ def _interpret(graph: SignalGraph, W: np.ndarray) -> Trace:
                 xhat[t, i] = out[xhat_blk[i]]
         x = A @ x + B @ u + W[t]
     return Trace(x=xs, x_final=x, u=us, dhat=dhat, xhat=xhat, executor="reference")
+
+
+# ------------------------------------------------------------------ realization equations on the maps
+
+def realization_response(A, B, method: str, R, M, steps: int, K=None):
+    """The realization equations of DESIGN.md section 4 run on sparse maps, every impulse at once:
+    the plant (A, B) in closed loop with the controller realized from R, M ("sls", "mdesign") or the
+    static K ("lqr"). Returns lists X[k], U[k] for k = 0..steps, where a unit impulse w(0) = e_j gives
+    x(k) = X[k][:, j] and u(k) = U[k][:, j]. The compiler prices its tolerance with it before any
+    graph exists; being independent of the graph executors, it also cross-checks them (the
+    realization check must agree with that price)."""
+    n, m = B.shape
+    T = steps if R is None else len(R) - 1
+    eye = sp.identity(n, format="csr")
+    X = [sp.csr_array((n, n))]
+    U = []
+    history = []  # delta-hat at t = 0, 1, ... (SLS)
+    for t in range(steps + 1):
+        x = X[t]
+        if method == "lqr":
+            u = sp.csr_array(sp.csr_array(K) @ x)
+        elif method == "sls":
+            xhat = sp.csr_array((n, n))
+            for k in range(2, T + 1):
+                if t + 1 - k >= 0 and R[k].nnz:
+                    xhat = xhat + R[k] @ history[t + 1 - k]
+            history.append(sp.csr_array(x - xhat))
+            u = sp.csr_array((m, n))
+            for k in range(1, T + 1):
+                if t + 1 - k >= 0 and M[k].nnz:
+                    u = u + M[k] @ history[t + 1 - k]
+        elif method == "mdesign":  # u(t) = sum_k M(k) w(t - k), w(0) = I
+            u = M[t] if t <= T else sp.csr_array((m, n))
+        else:
+            raise InputError(f"realization_response knows the methods sls, mdesign and lqr, got {method!r}")
+        U.append(sp.csr_array(u))
+        w = eye if t == 0 else 0
+        X.append(sp.csr_array(A @ x + B @ u + w))
+    return X[:steps + 1], U

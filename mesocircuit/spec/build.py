@@ -186,10 +186,13 @@ def _library_check(k: Key, value) -> None:
 
         RunSettings(**{k.name: value})
     elif k.dotted == "compile.tol":
-        import math
+        from mesocircuit.compiler.lower import check_tol
+        from mesocircuit.errors import InputError
 
-        if not (math.isfinite(value) and 0 <= value < 1):
-            raise KeyProblem(f"tol must be a number in [0, 1) (relative to the largest gain), got {value!r}")
+        try:
+            check_tol(value)
+        except InputError as exc:
+            raise KeyProblem(str(exc)) from None
 
 
 def build(tables: Mapping[str, Mapping[str, Any]], source: str, locator, given_by: Mapping[str, str]) -> Spec:

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any, Mapping
 
+from mesocircuit.methods import METHODS as METHOD_NAMES
 from mesocircuit.spec.values import (Actuated, Address, AutoBoolean, Boolean, Edges, FilePath, Hops, Integer,
                                      Number, Speed, ValueType, Weight, Word)
 
@@ -26,9 +27,9 @@ REQUIRED = _Required()  # the key must be given (for the kinds it applies to)
 
 TABLES = ("plant", "synthesis", "compile", "output")
 PLANT_KINDS = ("ring", "chain", "grid", "graph")
-# the same lists as mesocircuit.synthesis.problem.METHODS / SOLVERS and compiler.DEFAULT_TOL (a test
-# holds them equal); written here so that `mesocircuit --help` needs none of those imports
-METHOD_NAMES = ("lqr", "mdesign", "sls")
+# the same lists as mesocircuit.synthesis.problem.SOLVERS and compiler.DEFAULT_TOL (a test holds them
+# equal); written here so that `mesocircuit --help` needs none of those imports (mesocircuit.methods
+# imports nothing, so the method names come from there)
 SOLVER_NAMES = ("auto", "columnwise", "cvxpy")
 DEFAULT_COMPILE_TOL = 1e-10
 

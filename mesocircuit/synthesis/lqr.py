@@ -7,7 +7,7 @@ import scipy.linalg as sla
 
 from mesocircuit.errors import InfeasibleError, SolverError
 
-__all__ = ["lqr_gain", "lqr_cost", "LQR_REFERENCE_LIMIT"]
+__all__ = ["lqr_gain", "LQR_REFERENCE_LIMIT"]
 
 # above this many states the dense DARE (O(n^3)) is skipped unless asked for explicitly
 LQR_REFERENCE_LIMIT = 1100
@@ -44,12 +44,6 @@ def _lqr_gain(A, B, Q, Ru):
             remedy="actuate more nodes, or lower the spectral radius",
         )
     return K, X
-
-
-def lqr_cost(A, B, Q, Ru) -> float:
-    """J_LQR = trace(X), X = A_cl' X A_cl + Q + K' Ru K (equal to the DARE solution)."""
-    _, X = lqr_gain(A, B, Q, Ru)
-    return float(np.trace(X))
 
 
 def _doubling_dare(A, B, Q, Ru, tol=1e-13, max_iter=60) -> np.ndarray:

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import networkx as nx
 import numpy as np
 import scipy.sparse as sp
+from scipy.sparse.linalg import eigs
 
 from mesocircuit.errors import InputError
 
@@ -323,7 +324,7 @@ def from_graph(graph: nx.Graph, actuated="all", weight: str = "weight", self_wei
     if spectral_radius is not None:
         a = _check_radius(spectral_radius)
         rho = float(np.max(np.abs(np.linalg.eigvals(A.toarray())))) if n <= 2000 else \
-            float(abs(__import__("scipy.sparse.linalg", fromlist=["eigs"]).eigs(A, k=1, which="LM")[0][0]))
+            float(abs(eigs(A, k=1, which="LM")[0][0]))
         if rho == 0:
             raise InputError("cannot rescale to a spectral radius: A is nilpotent (all eigenvalues 0)")
         A = sp.csr_array(A * (a / rho))

@@ -10,10 +10,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from mesocircuit.errors import InputError
+from mesocircuit.methods import METHODS
 
 __all__ = ["SynthesisProblem", "RunSettings", "support_radius", "comm_latency", "METHODS", "SOLVERS"]
 
-METHODS = ("lqr", "mdesign", "sls")
 SOLVERS = ("auto", "columnwise", "cvxpy")
 
 

@@ -3,6 +3,8 @@
 import json
 
 from mesocircuit.analysis import analyze
+from mesocircuit.compiler import compile_maps
+from mesocircuit.synthesis import synthesize
 
 
 def test_report_dict_has_the_documented_keys_and_is_json(paper_compiled):
@@ -23,10 +25,14 @@ def test_report_dict_has_the_documented_keys_and_is_json(paper_compiled):
     assert json.loads(json.dumps(d, allow_nan=False)) == d
 
 
-def test_report_is_deterministic(paper_graph, lqr_graph):
-    for graph in (paper_graph, lqr_graph):
-        first = json.dumps(analyze(graph).to_dict())
-        assert first == json.dumps(analyze(graph).to_dict())
+def test_report_is_deterministic(paper_compiled, lqr_compiled):
+    """A second synthesis and compilation of the same problem (new objects, nothing shared with the
+    fixtures) gives the same report, key order included."""
+    for compiled in (paper_compiled, lqr_compiled):
+        again = compile_maps(synthesize(compiled.maps.plant, compiled.maps.problem))
+        assert again.graph is not compiled.graph
+        first = json.dumps(analyze(compiled.graph, compiled.maps).to_dict())
+        assert first == json.dumps(analyze(again.graph, again.maps).to_dict())
         assert list(json.loads(first)) == sorted(json.loads(first))
 
 

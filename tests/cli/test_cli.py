@@ -38,7 +38,8 @@ def test_spec_file_run_reports_the_paper_numbers(paper_run):
     assert report["realization"]["max_error"] <= 1e-9
     assert report["memory"]["total"] == sum(report["memory"]["per_node"]) + report["memory"]["link_elements"]
     assert report["graph"]["blocks"]["PLANT"] == 1 and report["graph"]["blocks"]["SENSOR"] == 8
-    assert set(report["graph"]["edges"]) == {"FORWARD", "PREDICTIVE_IFP", "COMMUNICATIVE_IFP", "PLANT"}
+    # the physical edges: one per sensor (reading x) and one per actuator (driving u)
+    assert report["graph"]["edges"]["PLANT"] == report["plant"]["states"] + report["plant"]["inputs"]
     # the terminal report carries the same facts
     assert "normalized 1.037" in proc.stdout and "causality  ok" in proc.stdout
 

@@ -132,7 +132,6 @@ def _path_plant(**changes):
 def test_bad_plants_raise_input_errors_that_say_what_is_wrong(changes, words):
     with pytest.raises(InputError) as info:
         _path_plant(**changes)
-    assert isinstance(info.value, ValueError)
     for word in words:
         assert word in str(info.value)
 

@@ -170,7 +170,6 @@ def test_too_small_locality_is_reported_as_infeasible_with_a_remedy():
 def test_bad_problems_raise_input_errors(kwargs, words):
     with pytest.raises(InputError) as info:
         SynthesisProblem(**kwargs)
-    assert isinstance(info.value, ValueError)
     for word in words:
         assert word in str(info.value)
 

@@ -1,20 +1,11 @@
-"""The paper's figures drawn from this program's own results: impulse responses of LQR, M-Design and
-SLS (simulated on the compiled graphs), the sparsity of M(1) and R(2), one node's memory patch, and
-the IFP / forward-path counts over actuator density. `figure_data` computes what the figures show,
-`write_figures` draws them (PNG and SVG, written atomically) and returns the data with the paths.
-
-Indices are 0-based here as everywhere in the program, and every axis that names a node says so.
-"""
+"""Drawing of the paper's figures (matplotlib, PNG and SVG written atomically) from figure_data:
+impulse responses, sparsity, one node's memory patch and the IFP ratio over actuator density."""
 
 from __future__ import annotations
 
 import io
 import sys
-from dataclasses import dataclass, field
-from fractions import Fraction
 from pathlib import Path
-from types import MappingProxyType
-from typing import Mapping
 
 import matplotlib
 
@@ -31,31 +22,14 @@ from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch, Rectangle  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-from mesocircuit.analysis import MemoryPatch, count_pathways, memory_patch  # noqa: E402
-from mesocircuit.compiler import CompiledController, compile_maps  # noqa: E402
-from mesocircuit.errors import InfeasibleError, InputError  # noqa: E402
-from mesocircuit.graph.execute import simulate  # noqa: E402
+from mesocircuit.analysis.report import short_list  # noqa: E402
 from mesocircuit.atomic_io import atomic_write  # noqa: E402
+from mesocircuit.figures.data import FigureData, FigureSet, RatioPoint, _ordinal, figure_data  # noqa: E402
+from mesocircuit.methods import METHOD_TITLES, METHODS  # noqa: E402
 from mesocircuit.spec import Spec  # noqa: E402
-from mesocircuit.synthesis import ClosedLoopMaps, RunSettings, SynthesisProblem, ring, synthesize  # noqa: E402
 
-__all__ = ["FigureSet", "FigureData", "ImpulseResponse", "SparsityPattern", "RatioPoint", "figure_data",
-           "write_figures", "draw_impulse", "draw_sparsity", "draw_memory_patch", "draw_ratio", "METHODS",
-           "METHOD_TITLES", "FIGURE_MAX_NODES"]
-
-METHODS = ("lqr", "mdesign", "sls")
-METHOD_TITLES = {"lqr": "LQR", "mdesign": "M-Design", "sls": "SLS"}
-
-# the figures draw every node and every gain; beyond this they stop being readable (use `compile`)
-FIGURE_MAX_NODES = 1000
-
-# the IFP-ratio sweep (the paper's section 4 claim): SLS on a ring with c = 1, a = 0, truncated
-RATIO_SPACINGS = (1, 2, 4, 8)
-RATIO_BASE_LOCALITY = 2
-RATIO_MAX_HORIZON = 20
-# with a = 1.8 the ring is not stabilizable from every 4th node (an uncontrollable mode at
-# 0.6 (1 + 2 cos(pi/4)) = 1.45); every 8th node needs a < 3 / (1 + 2 cos(pi/8)) = 1.05
-RATIO_SPECTRAL_RADIUS = 1.0
+__all__ = ["write_figures", "draw_impulse", "draw_sparsity", "draw_memory_patch", "draw_ratio", "PATHWAY_LABELS",
+           "PATHWAY_COLORS"]
 
 PATHWAY_LABELS = {"forward": "forward paths", "predictive_ifp": "predictive IFPs",
                   "communicative_ifp": "communicative IFPs"}
@@ -67,178 +41,6 @@ IMPULSE_CMAP = "magma_r"
 # heat maps are on a log scale down to this fraction of each row's peak; exact zeros stay white
 IMPULSE_FLOOR = 1e-4
 
-
-# ------------------------------------------------------------------ data
-
-@dataclass(frozen=True, eq=False)
-class ImpulseResponse:
-    """One method's response to w(0) = e_`node`, simulated on its compiled graph: `x` (steps,
-    n_states) and `u` (steps, n_inputs) are the Trace arrays, row k = time step k = 0..T."""
-
-    method: str
-    node: int
-    x: np.ndarray
-    u: np.ndarray
-    normalized_cost: float | None
-    h2_cost: float
-    state_node: np.ndarray
-    actuator_node: np.ndarray
-
-
-@dataclass(frozen=True, eq=False)
-class SparsityPattern:
-    """Nonzero masks of the solved M(1) (n_inputs x n_states; K for LQR) and R(2) (n_states x
-    n_states; A + BK for LQR)."""
-
-    method: str
-    M1: np.ndarray
-    R2: np.ndarray
-
-
-@dataclass(frozen=True, eq=False)
-class RatioPoint:
-    """One actuator density of the IFP sweep: a ring of `n_nodes` actuated at every `spacing`-th
-    node from node 0, solved with locality `locality`; `allowed` / `realized` / `ratio` are the
-    count_pathways results of its compiled graph."""
-
-    spacing: int
-    n_nodes: int
-    n_actuators: int
-    locality: int | None
-    allowed: Mapping
-    realized: Mapping
-    ratio: Mapping
-    normalized_cost: float | None
-
-    @property
-    def density(self) -> Fraction:
-        return Fraction(1, self.spacing)
-
-
-@dataclass(frozen=True, eq=False)
-class FigureData:
-    """Everything the figures show. `controllers[method]` are the compiled graphs behind
-    `impulse` and `sparsity`; `memory_patch` is the patch of `memory_node` in the graph of the
-    spec's own method (`memory_method`); `ratio` holds one point per actuator density."""
-
-    spec: Spec
-    impulse_node: int
-    impulse: Mapping[str, ImpulseResponse]
-    sparsity: Mapping[str, SparsityPattern]
-    memory_method: str
-    memory_node: int
-    memory_patch: MemoryPatch
-    ratio: tuple
-    ratio_locality: int | None
-    ratio_spectral_radius: float
-    ratio_horizon: int
-    controllers: Mapping[str, CompiledController]
-
-
-@dataclass(frozen=True, eq=False)
-class FigureSet(FigureData):
-    """FigureData plus `paths`: the files written (PNG and SVG of each figure, in that order)."""
-
-    paths: list = field(default_factory=list)
-
-
-def figure_data(spec: Spec, impulse_node: int = 3, ratio_nodes: int = 64, *, memory_node: int | None = None,
-                ratio_spacings=RATIO_SPACINGS, ratio_locality: int | None = None,
-                ratio_spectral_radius: float = RATIO_SPECTRAL_RADIUS,
-                ratio_horizon: int | None = None) -> FigureData:
-    """Synthesize, compile and simulate what the figures show (nothing is drawn or written).
-
-    The impulse, sparsity and memory figures use the spec's plant and problem (LQR and M-Design
-    replace only the method). The ratio sweep is the paper's experiment on its own ring of
-    `ratio_nodes` nodes: SLS, c = 1, a = 0, truncated, T = min(spec's T, 20), spectral radius
-    `ratio_spectral_radius`; `ratio_locality` None gives each spacing s the tightest locality its
-    actuators admit, max(2, s) (a disturbance next to an actuator spreads to nodes that only the
-    actuator s hops away can stop); an integer fixes d for every spacing."""
-    if not isinstance(spec, Spec):
-        raise InputError(f"figure_data needs a Spec (from mesocircuit.spec.load_spec), got {type(spec).__name__}")
-    plant = spec.plant
-    if plant.n_nodes > FIGURE_MAX_NODES:
-        raise InputError(f"the figures draw every node, so they are made for plants up to {FIGURE_MAX_NODES} "
-                         f"nodes; this plant has {plant.n_nodes}. Use `mesocircuit compile` for large plants, "
-                         f"or draw the figures for a smaller instance (--nodes)")
-    impulse_node = _node_index("impulse_node", impulse_node, plant.n_nodes)
-    memory_node = impulse_node if memory_node is None else _node_index("memory_node", memory_node, plant.n_nodes)
-
-    maps = {m: synthesize(plant, spec.problem.replace(method=m), spec.settings) for m in METHODS}
-    controllers = {m: compile_maps(maps[m], tol=spec.compile_tol) for m in METHODS}
-    impulse = {m: _impulse_response(maps[m], controllers[m], impulse_node) for m in METHODS}
-    sparsity = {m: SparsityPattern(method=m, M1=_mask(maps[m].M[1]), R2=_mask(maps[m].R[2])) for m in METHODS}
-
-    memory_method = spec.problem.method
-    patch = memory_patch(controllers[memory_method].graph, memory_node)
-
-    horizon = min(spec.problem.T, RATIO_MAX_HORIZON) if ratio_horizon is None else ratio_horizon
-    ratio = _ratio_sweep(ratio_nodes, tuple(ratio_spacings), ratio_locality, ratio_spectral_radius, horizon,
-                         spec.settings.solver, spec.compile_tol)
-    return FigureData(spec=spec, impulse_node=impulse_node, impulse=MappingProxyType(impulse),
-                      sparsity=MappingProxyType(sparsity), memory_method=memory_method, memory_node=memory_node,
-                      memory_patch=patch, ratio=ratio, ratio_locality=ratio_locality,
-                      ratio_spectral_radius=float(ratio_spectral_radius),
-                      ratio_horizon=int(horizon), controllers=MappingProxyType(controllers))
-
-
-def _node_index(name: str, value, n_nodes: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise InputError(f"{name} must be an integer node index (0-based), got {value!r}")
-    if not 0 <= value < n_nodes:
-        raise InputError(f"{name} = {value} is out of range: the plant has nodes 0..{n_nodes - 1} (0-based)")
-    return int(value)
-
-
-def _mask(matrix) -> np.ndarray:
-    mask = (matrix != 0)
-    return np.asarray(mask.toarray() if hasattr(mask, "toarray") else mask, dtype=bool)
-
-
-def _impulse_response(maps: ClosedLoopMaps, controller: CompiledController, node: int) -> ImpulseResponse:
-    plant = maps.plant
-    states = np.flatnonzero(plant.state_node == node)
-    # w(0) = e_node: a unit disturbance on the node's (first) state, as in the paper's scalar ring
-    w = np.zeros((maps.horizon + 1, plant.n_states))
-    w[0, states[0]] = 1.0
-    trace = simulate(controller.graph, w)
-    return ImpulseResponse(method=maps.method, node=node, x=trace.x, u=trace.u,
-                           normalized_cost=maps.normalized_cost, h2_cost=float(maps.h2_cost),
-                           state_node=np.asarray(plant.state_node), actuator_node=np.asarray(plant.actuator_node))
-
-
-def _ratio_sweep(n_nodes, spacings, locality, spectral_radius, horizon, solver, tol) -> tuple:
-    if isinstance(n_nodes, bool) or not isinstance(n_nodes, (int, np.integer)) or n_nodes < 3:
-        raise InputError(f"ratio_nodes must be an integer >= 3 (a ring), got {n_nodes!r}")
-    if not spacings or any(isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 1 for s in spacings):
-        raise InputError(f"ratio_spacings must be positive integers (actuate every s-th node), got {spacings!r}")
-    if max(spacings) > n_nodes:
-        raise InputError(f"ratio_spacings {spacings} leave no actuator on a {n_nodes}-node ring "
-                         f"beyond node 0; use ratio_nodes >= {max(spacings)}")
-    points = []
-    for s in spacings:
-        d = max(RATIO_BASE_LOCALITY, int(s)) if locality is None else locality
-        plant = ring(int(n_nodes), spectral_radius=spectral_radius, actuated=list(range(0, int(n_nodes), int(s))))
-        problem = SynthesisProblem(method="sls", horizon=int(horizon), locality=d, comm_speed=1, act_delay=0,
-                                   fir=False)
-        try:
-            maps = synthesize(plant, problem, RunSettings(solver=solver))
-        except InfeasibleError as exc:
-            first = str(exc).splitlines()[0]
-            where = f"{n_nodes}-node ring actuated at every {_ordinal(int(s))} node"
-            raise InfeasibleError(f"ifp_ratio figure, {where} (d = {d}, spectral radius {spectral_radius:g}): "
-                                  f"{first}", exc.cause,
-                                  f"{exc.remedy}; or choose ratio_spectral_radius, ratio_locality or "
-                                  f"ratio_spacings") from None
-        counts = count_pathways(compile_maps(maps, tol=tol).graph, maps)
-        points.append(RatioPoint(spacing=int(s), n_nodes=int(n_nodes), n_actuators=int(plant.n_inputs),
-                                 locality=d, allowed=MappingProxyType(dict(counts.allowed)),
-                                 realized=MappingProxyType(dict(counts.realized)),
-                                 ratio=MappingProxyType(dict(counts.ratio)), normalized_cost=maps.normalized_cost))
-    return tuple(points)
-
-
-# ------------------------------------------------------------------ drawing
 
 def write_figures(spec: Spec, out_dir, impulse_node: int = 3, ratio_nodes: int = 64, *, dpi: int = 150,
                   **options) -> FigureSet:
@@ -275,14 +77,8 @@ def _problem_line(spec: Spec) -> str:
     d = "none" if p.locality is None else p.locality
     c = "inf" if p.comm_speed is None else f"{p.comm_speed:g}"
     return (f"{spec.plant.name}: {spec.plant.n_nodes} nodes, actuators at nodes "
-            f"{_short(spec.plant.actuated_nodes)}; d = {d}, c = {c}, a = {p.act_delay}, T = {p.T}, "
+            f"{short_list(spec.plant.actuated_nodes, 10)}; d = {d}, c = {c}, a = {p.act_delay}, T = {p.T}, "
             f"{'FIR' if p.fir else 'truncated'}")
-
-
-def _short(values, limit=10) -> str:
-    values = [int(v) for v in values]
-    text = ", ".join(str(v) for v in values[:limit])
-    return text + (", ..." if len(values) > limit else "")
 
 
 def _state_axis(plant) -> tuple[str, list[str]]:
@@ -440,11 +236,6 @@ def _density_label(point: RatioPoint) -> str:
     every = "every node" if point.spacing == 1 else f"every {_ordinal(point.spacing)} node"
     return (f"{point.density}\n({every})\n"
             f"m = {point.n_actuators}, d = {point.locality}")
-
-
-def _ordinal(s: int) -> str:
-    suffix = "th" if 10 <= s % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(s % 10, "th")
-    return f"{s}{suffix}"
 
 
 def draw_ratio(data: FigureData) -> Figure:
