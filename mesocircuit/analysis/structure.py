@@ -17,7 +17,7 @@ from scipy.sparse import csgraph
 
 from mesocircuit.errors import InputError
 from mesocircuit.graph.ir import BlockKind, SignalGraph
-from mesocircuit.graph.kinds import kind_table
+from mesocircuit.graph.kinds import kind_is
 
 __all__ = ["Chains", "trace_chains", "controller_edges", "negative_inputs", "loop_summers", "reaches", "root_state",
            "check_maps"]
@@ -42,7 +42,7 @@ def trace_chains(graph: SignalGraph) -> Chains:
     one's result as its `chains=` argument instead; analyze() does)."""
     nb = graph.n_blocks
     kind = graph.kind
-    carrier = kind_table(kind, "carrier")     # delays, links, gains (graph/kinds.py)
+    carrier = kind_is(kind, "carrier", True)     # delays, links, gains (graph/kinds.py)
     parent = np.arange(nb, dtype=np.int64)
     into = carrier[graph.dst]
     parent[graph.dst[into]] = graph.src[into]

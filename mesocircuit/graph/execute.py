@@ -18,7 +18,7 @@ import scipy.sparse as sp
 
 from mesocircuit.errors import InputError
 from mesocircuit.graph.ir import SignalGraph
-from mesocircuit.graph.kinds import kind_table
+from mesocircuit.graph.kinds import kind_is
 from mesocircuit.graph.loops import delay_free_schedule
 from mesocircuit.graph.lowering import LoweredGraph, closed_loop, lower, traced_blocks
 
@@ -175,7 +175,7 @@ def _interpret(graph: SignalGraph, W: np.ndarray) -> Trace:
     is the executable form of the ir.py semantics that the vectorized executor is checked against."""
     n, m, A, B = closed_loop(graph)
     order = [int(b) for lv in delay_free_schedule(graph) for b in lv]
-    summed = (kind_table(graph.kind, "evaluation", object) == "sum").tolist()
+    summed = (kind_is(graph.kind, "evaluation", "sum")).tolist()
     plant = graph.plant_block
     coefficient = graph.coefficient().tolist()
     inputs: list[list[tuple[int, int, int]]] = [[] for _ in range(graph.n_blocks)]

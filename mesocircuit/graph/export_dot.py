@@ -18,7 +18,7 @@ import numpy as np
 from mesocircuit.errors import InputError, MesocircuitError
 from mesocircuit.atomic_io import atomic_write
 from mesocircuit.graph.ir import BlockKind, EdgeClass, Role, SignalGraph
-from mesocircuit.graph.kinds import kind_table, spec_of
+from mesocircuit.graph.kinds import kind_is, spec_of
 
 __all__ = ["to_dot", "render_svg", "svg_bytes", "graphviz_pure_executable", "write_dot", "EDGE_STYLE", "MAX_NETWORK_NODES"]
 
@@ -194,7 +194,7 @@ def _block_shape(graph: SignalGraph, b: int) -> dict:
 def _feeders(graph: SignalGraph) -> np.ndarray:
     """For each single-input block, the block feeding it (-1 if none); summers keep -1."""
     feeder = np.full(graph.n_blocks, -1, dtype=np.int64)
-    single = kind_table(graph.kind, "inputs", object)[graph.dst] == "one"
+    single = kind_is(graph.kind[graph.dst], "inputs", "one")
     feeder[graph.dst[single]] = graph.src[single]
     return feeder
 
@@ -220,11 +220,11 @@ def _node_view(graph: SignalGraph, node: int, classes: np.ndarray) -> graphviz.D
             b = int(b)
             cluster.node(f"b{b}", label=_block_label(graph, b, feeder), tooltip=graph.block_name(b),
                          id=f"b{b}", **_block_shape(graph, b))
-    inputs = kind_table(graph.kind, "inputs", object)
+    plant_block, summed = kind_is(graph.kind, "inputs", "plant"), kind_is(graph.kind, "inputs", "summed")
     for b in outside:
         b = int(b)
         label = _block_label(graph, b, feeder)
-        if inputs[b] == "plant":
+        if plant_block[b]:
             dot.node(f"b{b}", label=label, tooltip="plant", id=f"b{b}", **_block_shape(graph, b))
             continue
         label += f"\\n(node {int(graph.node[b])})"
@@ -238,11 +238,11 @@ def _node_view(graph: SignalGraph, node: int, classes: np.ndarray) -> graphviz.D
         attrs["tooltip"] = (f"{graph.port_name(src, int(graph.src_port[e]), True)} → "
                             f"{graph.port_name(dst, int(graph.dst_port[e]), False)} ({_CLASS_TEXT[cls]})")
         attrs["id"] = f"e{e}"
-        if inputs[dst] == "summed":
+        if summed[dst]:
             attrs["headlabel"] = "+" if graph.sign[e] > 0 else "−"
-        if inputs[src] == "plant":
+        if plant_block[src]:
             attrs["taillabel"] = graph.port_name(src, int(graph.src_port[e]), True).removeprefix("plant.")
-        if inputs[dst] == "plant":
+        if plant_block[dst]:
             attrs["headlabel"] = graph.port_name(dst, int(graph.dst_port[e]), False).removeprefix("plant.")
         dot.edge(f"b{src}", f"b{dst}", **attrs)
     _add_legend(dot, [

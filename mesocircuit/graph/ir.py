@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mesocircuit.errors import GraphError
-from mesocircuit.graph.kinds import GAIN_LETTER, BlockKind, EdgeClass, Role, kind_table, per_kind, spec_of
+from mesocircuit.graph.kinds import GAIN_LETTER, BlockKind, EdgeClass, Role, check_codes, kind_is, per_kind, spec_of
 from mesocircuit.graph.meta import PlantInfo, Provenance
 
 __all__ = ["BlockKind", "Role", "EdgeClass", "SignalGraph", "GraphBuilder", "PlantInfo", "Provenance", "GAIN_LETTER"]
@@ -225,9 +225,8 @@ def _number_summer_ports(blocks, edges) -> None:
     if dst.min() < 0 or dst.max() >= kind.size:
         bad = int(dst[(dst < 0) | (dst >= kind.size)][0])
         raise GraphError(f"an edge ends at block {bad}, but only blocks 0..{kind.size - 1} exist")
-    for code in np.unique(kind):
-        spec_of(code)   # an unregistered kind is refused before anything reads the table
-    summed = kind_table(kind, "inputs", object) == "summed"
+    check_codes(kind)   # an unregistered kind is refused before anything reads the table
+    summed = kind_is(kind, "inputs", "summed")
     auto = (edges["dst_port"] < 0) & summed[dst]
     if np.any(auto):
         idx = np.flatnonzero(auto)
@@ -242,5 +241,5 @@ def _number_summer_ports(blocks, edges) -> None:
             np.maximum.at(base, dst[explicit], edges["dst_port"][explicit].astype(np.int64) + 1)
         edges["dst_port"][order] = (base[d] + rank).astype(np.int32)
     # single-input blocks have port 0; the plant's ports must be named (checked in validate)
-    rest = (edges["dst_port"] < 0) & (kind_table(kind, "inputs", object)[dst] != "plant")
+    rest = (edges["dst_port"] < 0) & (~kind_is(kind[dst], "inputs", "plant"))
     edges["dst_port"][rest] = 0

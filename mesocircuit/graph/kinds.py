@@ -25,7 +25,7 @@ import numpy as np
 from mesocircuit.errors import GraphError
 
 __all__ = ["BlockKind", "Role", "EdgeClass", "GAIN_LETTER", "BlockSpec", "BLOCK_SPECS", "spec_of",
-           "register_kind", "unregister_kind", "kind_names", "kind_table"]
+           "register_kind", "unregister_kind", "kind_names", "kind_is", "check_codes", "per_kind"]
 
 
 class BlockKind(IntEnum):
@@ -220,6 +220,14 @@ def spec_of(code) -> BlockSpec:
         raise GraphError(f"block kind {int(code)} is not registered (known: {', '.join(kind_names())})") from None
 
 
+def check_codes(kind: np.ndarray) -> None:
+    """GraphError naming the first block whose kind code is not registered (codes are 0..len - 1)."""
+    if kind.size and (int(kind.min()) < 0 or int(kind.max()) >= len(_TABLE)):
+        bad = (kind < 0) | (kind >= len(_TABLE))
+        b = int(np.flatnonzero(bad)[0])
+        raise GraphError(f"block {b}: block kind {int(kind[b])} is not registered (known: {', '.join(kind_names())})")
+
+
 def kind_names() -> list[str]:
     """Kind names in code order (code c is named kind_names()[c])."""
     return [s.name for s in _TABLE.values()]
@@ -250,10 +258,11 @@ def unregister_kind(code: int) -> None:
     del _TABLE[code]
 
 
-def kind_table(kind: np.ndarray, attribute: str, dtype=bool) -> np.ndarray:
-    """Per block, a declared attribute of its kind (e.g. kind_table(graph.kind, "carrier"))."""
-    lookup = np.array([getattr(s, attribute) for s in _TABLE.values()], dtype=dtype)
-    return lookup[kind.astype(np.int64)]
+def kind_is(kind: np.ndarray, attribute: str, value) -> np.ndarray:
+    """Per block (or per entry of any array of kind codes): does its kind declare `attribute` ==
+    `value`? (e.g. kind_is(graph.kind, "evaluation", "sum") marks the summers)"""
+    lookup = np.array([getattr(s, attribute) == value for s in _TABLE.values()], dtype=bool)
+    return lookup[kind]
 
 
 def per_kind(kind: np.ndarray, value: np.ndarray, attribute: str, dtype) -> np.ndarray:

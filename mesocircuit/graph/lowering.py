@@ -12,7 +12,7 @@ import scipy.sparse as sp
 
 from mesocircuit.errors import GraphError, InputError
 from mesocircuit.graph.ir import BlockKind, Role, SignalGraph
-from mesocircuit.graph.kinds import kind_table
+from mesocircuit.graph.kinds import kind_is
 from mesocircuit.graph.loops import delay_free_schedule
 
 __all__ = ["LoweredGraph", "ExpandedStep", "lower", "closed_loop", "traced_blocks"]
@@ -127,9 +127,8 @@ def lower(graph: SignalGraph) -> LoweredGraph:
     levels = delay_free_schedule(graph)
     nb = graph.n_blocks
     kind = graph.kind
-    evaluation = kind_table(kind, "evaluation", object)
-    summer = evaluation == "sum"
-    is_plant = evaluation == "plant"
+    summer = kind_is(kind, "evaluation", "sum")
+    is_plant = kind_is(kind, "evaluation", "plant")
     cells = _memory_cells(graph, n)
     nz = n + cells.count
     nzw = nz + n
@@ -236,7 +235,7 @@ class _Cells:
 
 def _memory_cells(graph: SignalGraph, n: int) -> _Cells:
     lat = graph.latency()
-    blocks = np.flatnonzero((lat >= 1) & (kind_table(graph.kind, "evaluation", object) != "plant"))
+    blocks = np.flatnonzero((lat >= 1) & (~kind_is(graph.kind, "evaluation", "plant")))
     L = lat[blocks]
     start = n + np.r_[0, np.cumsum(L)[:-1]].astype(np.int64) if blocks.size else np.zeros(0, np.int64)
     rank = np.full(graph.n_blocks, -1, dtype=np.int64)
@@ -250,7 +249,7 @@ def _memory_cells(graph: SignalGraph, n: int) -> _Cells:
 def _edge_coefficients(graph: SignalGraph) -> np.ndarray:
     """What each edge contributes per unit of its source: the sign into a summed input, the
     destination's declared coefficient (graph/kinds.py: a gain's value, 1 for wires) otherwise."""
-    summed = kind_table(graph.kind, "evaluation", object)[graph.dst] == "sum"
+    summed = kind_is(graph.kind[graph.dst], "evaluation", "sum")
     return np.where(summed, graph.sign.astype(np.float64), graph.coefficient()[graph.dst])
 
 
@@ -258,7 +257,7 @@ def _state_column(graph: SignalGraph, src, cells: _Cells, n: int, nz: int) -> np
     """Column of v = [z; w; ...] that a stored-state source delivers: plant x_i -> i, plant w_i -> nz + i,
     a cell block -> its last cell (input at t - L); -1 for instantaneous sources."""
     col = np.full(src.size, -1, dtype=np.int64)
-    plant = kind_table(graph.kind, "evaluation", object)[src] == "plant"
+    plant = kind_is(graph.kind[src], "evaluation", "plant")
     port = graph.src_port.astype(np.int64)
     col[plant] = np.where(port[plant] < n, port[plant], nz + port[plant] - n)
     cell = cells.rank[src] >= 0

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from mesocircuit.errors import GraphError
-from mesocircuit.graph.kinds import BlockKind, Role, kind_table, spec_of
+from mesocircuit.graph.kinds import BlockKind, Role, check_codes, kind_is, spec_of
 from mesocircuit.graph.meta import PlantInfo
 
 __all__ = ["check_graph"]
@@ -17,27 +17,26 @@ def check_graph(blocks: dict, edges: dict, plant: PlantInfo) -> None:
     """Raise GraphError on the first inconsistency; `blocks` / `edges` are the builder's columns."""
     kind = blocks["kind"]
     nb = kind.size
-    for code in np.unique(kind):
-        spec_of(code)   # GraphError naming the code when a kind is not registered
-    inputs = kind_table(kind, "inputs", object)
+    check_codes(kind)
+    is_plant, summed = kind_is(kind, "inputs", "plant"), kind_is(kind, "inputs", "summed")
     src = edges["src"].astype(np.int64)
     dst = edges["dst"].astype(np.int64)
     if src.size and (src.min() < 0 or src.max() >= nb):
         raise GraphError(f"an edge starts at block {int(src[(src < 0) | (src >= nb)][0])}, but only blocks "
                          f"0..{nb - 1} exist")
     _check_values(kind, blocks["value"])
-    n_plants = int(np.count_nonzero(inputs == "plant"))
+    n_plants = int(np.count_nonzero(is_plant))
     if n_plants > 1:
         raise GraphError(f"the graph has {n_plants} plant blocks; at most one is allowed")
     if not np.all(np.isin(edges["sign"], (-1, 1))):
         raise GraphError("edge signs must be +1 or -1")
-    negated = (edges["sign"] == -1) & (inputs[dst] != "summed")
+    negated = (edges["sign"] == -1) & ~summed[dst]
     if np.any(negated):
         e = int(np.flatnonzero(negated)[0])
         raise GraphError(f"edge {e} into block {int(dst[e])} has sign -1, but only summer inputs carry a sign; "
                          f"put a gain of -1 or a summer in between")
     # every input port of a non-plant block receives exactly one edge
-    non_plant = inputs[dst] != "plant"
+    non_plant = ~is_plant[dst]
     key = dst[non_plant] * (2**31) + edges["dst_port"][non_plant].astype(np.int64)
     uniq, counts = np.unique(key, return_counts=True)
     if np.any(counts > 1):
@@ -45,15 +44,15 @@ def check_graph(blocks: dict, edges: dict, plant: PlantInfo) -> None:
         raise GraphError(f"input port {int(uniq[counts > 1][0] % 2**31)} of block {b} "
                          f"receives {int(counts[counts > 1][0])} edges; give each input its own port or a summer")
     fed = np.bincount(dst, minlength=nb)
-    starving = (inputs == "one") & (fed != 1)
+    starving = kind_is(kind, "inputs", "one") & (fed != 1)
     if np.any(starving):
         b = int(np.flatnonzero(starving)[0])
         raise GraphError(f"block {b} ({spec_of(kind[b]).name.lower()} at node {blocks['node'][b]}) has "
                          f"{fed[b]} inputs; it needs exactly one")
-    if np.any(non_plant & (edges["dst_port"] != 0) & (inputs[dst] != "summed")):
+    if np.any(non_plant & (edges["dst_port"] != 0) & ~summed[dst]):
         raise GraphError("only summers have more than one input port (port 0)")
     # outputs: non-plant blocks have port 0 only
-    plant_src = inputs[src] == "plant"
+    plant_src = is_plant[src]
     bad_src = ~plant_src & (edges["src_port"] != 0)
     if np.any(bad_src):
         raise GraphError(f"block {int(src[bad_src][0])} has a single output port 0, "
@@ -61,9 +60,9 @@ def check_graph(blocks: dict, edges: dict, plant: PlantInfo) -> None:
     n_states, n_inputs = plant.n_states, plant.n_inputs
     if np.any(plant_src & (edges["src_port"] < 0)):
         raise GraphError("a plant output port is negative; ports are x_i = i and w_i = n_states + i")
-    reads = kind_table(kind, "plant_port", object)[dst]
-    wrong = plant_src & (((reads == "x") & (edges["src_port"] >= n_states)) |
-                         ((reads == "w") & (edges["src_port"] < n_states)))
+    dst_kind = kind[dst]
+    wrong = plant_src & ((kind_is(dst_kind, "plant_port", "x") & (edges["src_port"] >= n_states)) |
+                         (kind_is(dst_kind, "plant_port", "w") & (edges["src_port"] < n_states)))
     if np.any(wrong):
         e = int(np.flatnonzero(wrong)[0])
         raise GraphError(f"edge {e}: a state sensor must read a plant x port (0..{n_states - 1}) and a "
@@ -85,21 +84,24 @@ def check_graph(blocks: dict, edges: dict, plant: PlantInfo) -> None:
 def _check_against_plant(blocks: dict, plant: PlantInfo) -> None:
     """Every block's node, source and index inside the plant's sizes, so that no pass later indexes
     outside the plant (a hand-edited file can break this; the IR cannot see it on its own)."""
-    kind, node, role = blocks["kind"], blocks["node"].astype(np.int64), blocks["role"]
+    kind, node, role = blocks["kind"], blocks["node"], blocks["role"]
     nodes, n, m = plant.n_nodes, plant.n_states, plant.n_inputs
-    is_plant = kind_table(kind, "inputs", object) == "plant"
-    bad = (~is_plant & ((node < 0) | (node >= nodes))) | (is_plant & (node != -1))
+    is_plant = kind_is(kind, "inputs", "plant")
+    bad = np.where(is_plant, node != -1, (node < 0) | (node >= nodes))
     if np.any(bad):
         b = int(np.flatnonzero(bad)[0])
         raise GraphError(f"block {b} sits at node {node[b]}, outside 0..{nodes - 1} (the plant has {nodes} "
                          f"nodes; the plant block sits at node -1)", key="node")
-    source = blocks["source"].astype(np.int64)
+    source = blocks["source"]
     if source.size and (source.min() < -1 or source.max() >= n):
         b = int(np.flatnonzero((source < -1) | (source >= n))[0])
         raise GraphError(f"block {b} has source state {source[b]}, outside -1..{n - 1} (the plant has {n} "
                          f"states)", key="source")
-    index = blocks["index"].astype(np.int64)
-    on_inputs = (kind == BlockKind.ACTUATOR) | np.isin(role, [Role.U, Role.M_GAIN, Role.K_GAIN])
+    index = blocks["index"]
+    # actuators, their summers and M / K gains index an actuator; everything else a state
+    by_role = np.zeros(max(int(r) for r in Role) + 1, dtype=bool)
+    by_role[[Role.U, Role.M_GAIN, Role.K_GAIN]] = True
+    on_inputs = (kind == BlockKind.ACTUATOR) | by_role[np.clip(role, 0, by_role.size - 1)]
     limit = np.where(on_inputs, m, n)
     bad = (index < -1) | (index >= limit)
     if np.any(bad):
@@ -110,14 +112,13 @@ def _check_against_plant(blocks: dict, plant: PlantInfo) -> None:
 
 def _check_values(kind: np.ndarray, value: np.ndarray) -> None:
     """What each kind declares its `value` to hold: a finite gain, or a latency in whole steps >= 0."""
-    holds = kind_table(kind, "value", object)
-    gains = holds == "gain"
+    gains = kind_is(kind, "value", "gain")
     bad = gains & ~np.isfinite(value)
     if np.any(bad):
         b = int(np.flatnonzero(bad)[0])
         raise GraphError(f"{spec_of(kind[b]).name.lower()} block {b} has a non-finite value {value[b]}; "
                          f"the maps it came from contain NaN or inf")
-    lat = holds == "latency"
+    lat = kind_is(kind, "value", "latency")
     with np.errstate(invalid="ignore"):
         bad = lat & (~np.isfinite(value) | (value < 0) | (value != np.round(value)))
     if np.any(bad):
