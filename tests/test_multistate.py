@@ -128,3 +128,38 @@ def test_the_swing_grid_example_file_is_what_its_script_builds():
     assert loaded.state_node.tolist() == built.state_node.tolist()
     assert loaded.actuator_node.tolist() == script.GENERATORS
     assert nx.is_connected(loaded.topology) and loaded.node_labels[:2] == ("bus0", "bus1")
+
+
+@pytest.fixture(scope="module")
+def swing_spec(plant, tmp_path_factory):
+    from mesocircuit.spec import spec_from_options
+    from mesocircuit.synthesis.plant_files import save_plant_npz
+
+    path = tmp_path_factory.mktemp("swing") / "swing6.npz"
+    save_plant_npz(path, plant.A, plant.B, state_node=plant.state_node)
+    return spec_from_options(kind="matrices", file=str(path), locality=2, comm_speed=1, horizon=10)
+
+
+def test_figures_draw_heat_maps_by_node_and_state(swing_spec):
+    from mesocircuit.figures import draw_impulse, figure_data
+
+    data = figure_data(swing_spec, impulse_node=2, ratio_nodes=8, ratio_spacings=(2,))
+    fig = draw_impulse(data)
+    x_axis = fig.axes[0]
+    labels = [t.get_text() for t in x_axis.get_yticklabels()]
+    assert "4@2" in labels and "5@2" in labels  # both states of bus 2, each named with its node
+    assert data.impulse["sls"].x.shape[1] == 2 * N_BUSES
+    assert "state" in x_axis.get_ylabel() and "node" in x_axis.get_ylabel()
+
+
+def test_equations_of_a_two_state_node_name_each_state(swing_spec, capsys):
+    from mesocircuit.cli import main
+
+    code = main(["compile", "--quiet", "--plant", "matrices", "--matrices", str(swing_spec.values["plant.file"]),
+                 "--locality", "2", "--comm-speed", "1", "--horizon", "10", "--equations", "--node", "2"])
+    out = capsys.readouterr().out
+    assert code == 0
+    equations = out[out.index("# node 2"):]
+    for state in (4, 5):  # bus 2's angle and frequency each get their delta-hat and x-hat
+        assert f"x_{state}(t)" in equations
+    assert "u_1(t) =" in equations  # bus 2 holds generator 1
