@@ -50,7 +50,7 @@ _EXPORTS = {
     "load_plant_file": "mesocircuit.synthesis.plant_files",
     "plant_from_matrices": "mesocircuit.synthesis.plant_files",
     "save_plant_npz": "mesocircuit.synthesis.plant_files",
-    "load_edge_graph": "mesocircuit.synthesis.plant_files",
+    "load_edge_graph": "mesocircuit.synthesis.graph_files",
     "swing_plant": "mesocircuit.synthesis.swing",
     "from_statespace": "mesocircuit.interop",
     "to_statespace": "mesocircuit.interop",

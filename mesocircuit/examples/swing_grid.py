@@ -8,7 +8,7 @@ buses listed in GENERATORS (all but the five LOADS). It saves the plant as examp
 actuator_node, edges, node_labels, dt) and runs it through the command line with
 examples/swing_grid.toml, as a user with their own matrices would.
 
-Run from the repository root:  .venv/bin/python examples/swing_grid.py [--no-run]
+Run:  python -m mesocircuit.examples.swing_grid [--no-run]   (or .venv/bin/python examples/swing_grid.py)
 """
 
 from __future__ import annotations

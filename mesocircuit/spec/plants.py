@@ -94,7 +94,7 @@ def _graph(values, blame: Blame) -> Plant:
                              "is optional) or edges_file = \"PATH\" (CSV/TSV, GraphML, GML); on the command line: "
                              "--edges")
     if isinstance(edges, Path):
-        from mesocircuit.synthesis.plant_files import load_edge_graph
+        from mesocircuit.synthesis.graph_files import load_edge_graph
 
         with blame(path_key):
             graph = load_edge_graph(edges)
