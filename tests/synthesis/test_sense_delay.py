@@ -164,3 +164,15 @@ def test_mdesign_with_one_step_of_sensing_is_the_strictly_causal_design():
     assert late.h2_cost == pytest.approx(sls.h2_cost, rel=1e-9)
     _, report = _compiled(late)
     assert report.causality.ok and report.realization.max_error <= 1e-9
+
+
+def test_graph_json_round_trip_keeps_the_sensing_elements(by_delay):
+    from mesocircuit.analysis import analyze
+    from mesocircuit.graph import BlockKind, Role
+    from mesocircuit.graph.export_json import graph_from_json, graph_to_json
+
+    compiled, report = _compiled(by_delay[2])
+    back = graph_from_json(graph_to_json(compiled.graph))
+    assert np.count_nonzero((back.kind == BlockKind.LINK) & (back.role == Role.SENSE)) == back.n_states
+    again = analyze(back)
+    assert again.causality.ok and again.memory.total == report.memory.total
