@@ -1,0 +1,10 @@
+"""C backend: per-node C99 controllers generated from the compiled graph IR, a closed-loop harness
+(network + plant), a Makefile and a per-node resource report. Layering: reads graph/ (the IR and its
+schedule) and analysis/memory (to check its storage); never reads the closed-loop maps R, M."""
+
+from mesocircuit.codegen.api import VARIANTS, GeneratedCode, choose_variant, codegen, generate
+from mesocircuit.codegen.program import CodegenError, NodePrograms, build_programs
+from mesocircuit.codegen.resources import ResourceReport, format_resources, resource_report
+
+__all__ = ["codegen", "generate", "GeneratedCode", "choose_variant", "VARIANTS", "CodegenError", "NodePrograms",
+           "build_programs", "ResourceReport", "format_resources", "resource_report"]

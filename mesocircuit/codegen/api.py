@@ -1,0 +1,135 @@
+"""The backend's entry points: `generate` (compiled graph -> C sources and the resource report, in
+memory) and `codegen` (the same, written into a folder; with --float32 it first builds and runs the
+harness in a scratch folder to measure what single precision costs). Nothing is written when any step
+fails."""
+
+from __future__ import annotations
+
+import json
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from mesocircuit.codegen.cfmt import Real
+from mesocircuit.codegen.emit_harness import emit_harness
+from mesocircuit.codegen.emit_nodes import emit_per_node
+from mesocircuit.codegen.emit_table import emit_table
+from mesocircuit.codegen.program import NodePrograms, build_programs
+from mesocircuit.codegen.resources import ResourceReport, format_resources, resource_report
+from mesocircuit.errors import InputError
+
+__all__ = ["GeneratedCode", "generate", "codegen", "choose_variant", "VARIANTS", "PER_NODE_LIMIT"]
+
+VARIANTS = ("auto", "per-node", "table")
+PER_NODE_LIMIT = 256   # 'auto' writes one file per node up to this many nodes, tables beyond
+
+
+@dataclass(frozen=True, eq=False)
+class GeneratedCode:
+    """The generated files ({name: text}), the report, and where they were written (if they were)."""
+
+    files: dict
+    resources: ResourceReport
+    programs: NodePrograms
+    variant: str
+    out_dir: Path | None = None
+    seconds: float = 0.0
+
+    def summary(self) -> str:
+        where = f" in {self.out_dir}" if self.out_dir else ""
+        head = (f"generated C99 ({self.variant} variant, {self.resources.real}): {len(self.files)} files{where}, "
+                f"{self.programs.n_nodes} nodes, {self.seconds:.2f} s")
+        run = self.out_dir or Path("DIR")
+        return "\n".join([head, format_resources(self.resources),
+                          f"  build: make -C {run}   run: {run}/closed_loop STATE STEPS  |  "
+                          f"{run}/closed_loop --stdin STEPS < disturbances.txt"])
+
+
+def choose_variant(variant: str, n_nodes: int) -> str:
+    if variant not in VARIANTS:
+        raise InputError(f"variant must be one of {', '.join(VARIANTS)}, got {variant!r}")
+    if variant == "auto":
+        return "per-node" if n_nodes <= PER_NODE_LIMIT else "table"
+    return variant
+
+
+def _graph_of(compiled):
+    from mesocircuit.compiler import CompiledController
+    from mesocircuit.graph.ir import SignalGraph
+
+    if isinstance(compiled, CompiledController):
+        return compiled.graph
+    if isinstance(compiled, SignalGraph):
+        return compiled
+    raise InputError(f"codegen needs a CompiledController (from compile_maps) or its SignalGraph, got "
+                     f"{type(compiled).__name__}")
+
+
+def generate(compiled, variant: str = "auto", float32: bool = False) -> GeneratedCode:
+    """C sources for every node, the harness, the Makefile and resources.json, in memory."""
+    start = time.perf_counter()
+    graph = _graph_of(compiled)
+    prog = build_programs(graph)
+    chosen = choose_variant(variant, prog.n_nodes)
+    real = Real(float32)
+    if chosen == "per-node":
+        files = emit_per_node(prog, graph, real)
+        node_sources = [f"node_{i}.c" for i in range(prog.n_nodes)] + ["nodes_dispatch.c"]
+    else:
+        files = emit_table(prog, real)
+        node_sources = ["node_tables.c", "node_generic.c"]
+    files.update(emit_harness(prog, real, node_sources))
+    report = resource_report(prog, graph, chosen, real)
+    files["resources.json"] = _report_text(report)
+    return GeneratedCode(files=files, resources=report, programs=prog, variant=chosen,
+                         seconds=time.perf_counter() - start)
+
+
+def _report_text(report: ResourceReport) -> str:
+    return json.dumps(report.to_dict(), indent=1, sort_keys=True) + "\n"
+
+
+def _check_out_dir(out_dir) -> Path:
+    if out_dir is None or str(out_dir) == "" or "\x00" in str(out_dir):
+        raise InputError(f"--out {out_dir!r}: give the folder the generated code goes to")
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: it is a file, not a folder; give a folder name (it is created if missing)")
+    parent = out.parent if str(out.parent) else Path(".")
+    if not out.exists() and not parent.is_dir():
+        raise InputError(f"--out {out}: its parent folder {parent} does not exist; create it first")
+    return out
+
+
+def codegen(compiled, out_dir, variant: str = "auto", float32: bool = False, horizon: int | None = None,
+            ) -> GeneratedCode:
+    """Generate and write the C code into `out_dir` (created if missing). With float32, the harness is
+    built and run on impulses first (needs `cc` and `make`) and the single-precision realization
+    error goes into the report; `horizon` sets its steps (default: the graph's T + 1)."""
+    out = _check_out_dir(out_dir)
+    code = generate(compiled, variant=variant, float32=float32)
+    if float32:
+        from mesocircuit.codegen.build import float32_error, make, require_compiler
+
+        require_compiler()
+        graph = _graph_of(compiled)
+        steps = int(horizon if horizon is not None else (code.programs.facts.horizon or 20) + 1)
+        with tempfile.TemporaryDirectory(prefix="mesocircuit-codegen-") as tmp:
+            for name, text in code.files.items():
+                (Path(tmp) / name).write_text(text)
+            make(tmp)
+            measured = float32_error(tmp, graph, steps)
+        report = ResourceReport(**{**code.resources.__dict__, "float32": measured})
+        files = {**code.files, "resources.json": _report_text(report)}
+        code = GeneratedCode(files=files, resources=report, programs=code.programs, variant=code.variant,
+                             seconds=code.seconds)
+    from mesocircuit.graph.export_json import atomic_write_all
+
+    try:
+        out.mkdir(exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"--out {out}: cannot create the folder: {exc.strerror or exc}") from None
+    atomic_write_all({out / name: text.encode() for name, text in code.files.items()})
+    return GeneratedCode(files=code.files, resources=code.resources, programs=code.programs, variant=code.variant,
+                         out_dir=out, seconds=code.seconds)

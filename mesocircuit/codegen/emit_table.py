@@ -1,0 +1,196 @@
+"""The table-driven C variant for large networks: one generic pair of step functions (node_generic.c)
+that runs any node from its rows of coefficient and index tables (node_tables.c), so 10^4 nodes give
+a handful of files. Every node still owns a disjoint slice of the ring-buffer storage and its own
+phase counter; the tables are const.
+
+Operands are encoded as kind << 28 | index (kinds as in program.py: x_local, w_local, inbox, outbox,
+summer, delay line); a delay-line operand also carries the depth of the cell it reads. Sums run left
+to right in program order, like the per-node variant, so both give bit-identical results."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mesocircuit.codegen.cfmt import BANNER, Real, c_array, preamble
+from mesocircuit.codegen.program import NONE, NodePrograms, Terms
+from mesocircuit.errors import SizeError
+
+__all__ = ["emit_table", "table_bytes_per_node"]
+
+_IDX_LIMIT = 1 << 28
+
+
+def _ops(t: Terms) -> np.ndarray:
+    if t.size and int(t.idx.max()) >= _IDX_LIMIT:
+        raise SizeError(f"a node program indexes {int(t.idx.max()):,} slots; the table-driven code addresses "
+                        f"at most {_IDX_LIMIT:,} per node; use --variant per-node")
+    kind = np.where(t.kind == NONE, 7, t.kind).astype(np.uint64)
+    return (kind << np.uint64(28)) | t.idx.astype(np.uint64)
+
+
+def table_bytes_per_node(prog: NodePrograms, real: Real) -> np.ndarray:
+    """Bytes of const tables each node's rows take (coefficients, operand codes, depths, offsets)."""
+    per_term = real.nbytes + 4 + 2
+    sums = np.diff(prog.sum_off)
+    terms = np.diff(prog.term_off[prog.sum_off])
+    lines = np.diff(prog.line_off)
+    outs = np.diff(prog.out_off)
+    acts = np.diff(prog.u_off)
+    node_rows = 4 * 6 + 8      # offsets (lines, summers, send count, outbox, actuators) and the period
+    return (terms + outs + acts + lines) * per_term + lines * 8 + sums * 4 + node_rows
+
+
+def emit_table(prog: NodePrograms, real: Real) -> dict[str, str]:
+    """{file name: text}: mesocircuit_nodes.h, node_tables.c, node_generic.c."""
+    N = prog.n_nodes
+    wide = bool(np.any(prog.period == 0))
+    phase_t = "uint64_t" if wide else "uint32_t"
+    u32 = "uint32_t"
+    max_lines = max(1, int(np.diff(prog.line_off).max(initial=0)))
+    max_sums = max(1, int(np.diff(prog.sum_off).max(initial=0)))
+    if prog.line_len.size and int(prog.line_len.max()) > 65535:
+        raise SizeError("a delay line is longer than 65535 cells; use --variant per-node")
+    tables = [BANNER, "/* const per-node tables of the generic controller step (node_generic.c) */\n",
+              '#include "mesocircuit_nodes.h"\n',
+              c_array("const", u32, "mc_line_off", prog.line_off),
+              c_array("const", u32, "mc_line_len", prog.line_len),
+              c_array("const", u32, "mc_line_cell", prog.line_cell),
+              c_array("const", phase_t, "mc_period", prog.period),
+              c_array("const", u32, "mc_sum_off", prog.sum_off),
+              c_array("const", u32, "mc_n_send", prog.n_send),
+              c_array("const", u32, "mc_term_off", prog.term_off),
+              c_array("const", "mc_real", "mc_term_coef", prog.terms.coef, real),
+              c_array("const", u32, "mc_term_op", _ops(prog.terms)),
+              c_array("const", "uint16_t", "mc_term_depth", prog.terms.depth),
+              c_array("const", u32, "mc_node_out_off", prog.out_off),
+              c_array("const", "mc_real", "mc_out_coef", prog.out.coef, real),
+              c_array("const", u32, "mc_out_op", _ops(prog.out)),
+              c_array("const", "uint16_t", "mc_out_depth", prog.out.depth),
+              c_array("const", u32, "mc_node_u_off", prog.u_off),
+              c_array("const", "mc_real", "mc_act_coef", prog.act.coef, real),
+              c_array("const", u32, "mc_act_op", _ops(prog.act)),
+              c_array("const", "uint16_t", "mc_act_depth", prog.act.depth),
+              c_array("const", "mc_real", "mc_write_coef", prog.write.coef, real),
+              c_array("const", u32, "mc_write_op", _ops(prog.write)),
+              c_array("const", "uint16_t", "mc_write_depth", prog.write.depth)]
+    header = f"""{BANNER}#ifndef MESOCIRCUIT_NODES_H
+#define MESOCIRCUIT_NODES_H
+{preamble(real)}
+/* Table-driven controllers of {N} nodes. Node i's step t is two calls:
+     mc_send(i, x_local, w_local, inbox, outbox)   the signals its links carry at t
+     mc_step(i, x_local, w_local, inbox, outbox, u_local)   its actuator commands; advances its lines
+   with the same slot meanings as the per-node variant's node_i_send / node_i_step: x_local[k],
+   w_local[k] = state mc_x_idx[mc_x_off[i] + k] (network.h) and its disturbance; inbox slots in
+   link order (network.c); u_local[k] = actuator mc_u_idx[mc_u_off[i] + k]. resources.json lists
+   every node's sizes. The ring buffers of node i are cells mc_line_cell[l] .. + mc_line_len[l] - 1
+   of its lines l = mc_line_off[i] .. mc_line_off[i + 1] - 1; nothing else is written. */
+
+#define MC_NODES {N}
+#define MC_CELLS {prog.n_cells}
+#define MC_MAX_LINES {max_lines}
+#define MC_MAX_SUMS {max_sums}
+#define MC_KIND(op) ((op) >> 28)
+#define MC_INDEX(op) ((op) & 0x0FFFFFFFu)
+enum {{ MC_X = 0, MC_W = 1, MC_IN = 2, MC_OUT = 3, MC_SUM = 4, MC_CELL = 5, MC_NONE = 7 }};
+typedef {phase_t} mc_phase_t;
+
+extern const uint32_t mc_line_off[], mc_line_len[], mc_line_cell[], mc_sum_off[], mc_n_send[], mc_term_off[];
+extern const mc_phase_t mc_period[];
+extern const mc_real mc_term_coef[], mc_out_coef[], mc_act_coef[], mc_write_coef[];
+extern const uint32_t mc_term_op[], mc_out_op[], mc_act_op[], mc_write_op[], mc_node_out_off[], mc_node_u_off[];
+extern const uint16_t mc_term_depth[], mc_out_depth[], mc_act_depth[], mc_write_depth[];
+
+void mc_send(int node, const mc_real *x_local, const mc_real *w_local, const mc_real *inbox, mc_real *outbox);
+void mc_step(int node, const mc_real *x_local, const mc_real *w_local, const mc_real *inbox,
+             const mc_real *outbox, mc_real *u_local);
+#endif
+"""
+    cells_decl = f"static mc_real mc_cells[{max(1, prog.n_cells)}];"
+    generic = f"""{BANNER}/* the generic controller step: runs node `node` from its rows of the const tables */
+#include "mesocircuit_nodes.h"
+
+{cells_decl}  /* every node's ring buffers, {prog.n_cells} cells in all, one disjoint slice per node */
+static mc_phase_t mc_phase[MC_NODES];   /* write position of each node's lines */
+
+typedef struct {{
+    const mc_real *base[5];             /* x_local, w_local, inbox, outbox, summers */
+    unsigned pos[MC_MAX_LINES];         /* write position of each of the node's lines */
+    uint32_t line0;
+}} mc_frame;
+
+static void mc_enter(mc_frame *f, int node, const mc_real *x_local, const mc_real *w_local,
+                     const mc_real *inbox, const mc_real *outbox, const mc_real *sums)
+{{
+    uint32_t l;
+    f->base[MC_X] = x_local;
+    f->base[MC_W] = w_local;
+    f->base[MC_IN] = inbox;
+    f->base[MC_OUT] = outbox;
+    f->base[MC_SUM] = sums;
+    f->line0 = mc_line_off[node];
+    for (l = mc_line_off[node]; l < mc_line_off[node + 1]; ++l)
+        f->pos[l - f->line0] = (unsigned)(mc_phase[node] % mc_line_len[l]);
+}}
+
+static mc_real mc_load(const mc_frame *f, uint32_t op, unsigned depth)
+{{
+    uint32_t kind = MC_KIND(op), idx = MC_INDEX(op);
+    if (kind == MC_CELL) {{
+        uint32_t g = f->line0 + idx;
+        return mc_cells[mc_line_cell[g] + MC_AT(f->pos[idx], depth, mc_line_len[g])];
+    }}
+    if (kind == MC_NONE)
+        return (mc_real)0;
+    return f->base[kind][idx];
+}}
+
+static void mc_sums(const mc_frame *f, mc_real *sums, uint32_t first, uint32_t last, uint32_t local0)
+{{
+    uint32_t s, e;
+    for (s = first; s < last; ++s) {{
+        uint32_t a = mc_term_off[s], b = mc_term_off[s + 1];
+        mc_real acc = (mc_real)0;
+        if (a < b) {{
+            acc = mc_term_coef[a] * mc_load(f, mc_term_op[a], mc_term_depth[a]);
+            for (e = a + 1; e < b; ++e)
+                acc += mc_term_coef[e] * mc_load(f, mc_term_op[e], mc_term_depth[e]);
+        }}
+        sums[s - local0] = acc;
+    }}
+}}
+
+void mc_send(int node, const mc_real *x_local, const mc_real *w_local, const mc_real *inbox, mc_real *outbox)
+{{
+    mc_frame f;
+    mc_real sums[MC_MAX_SUMS];
+    uint32_t s0 = mc_sum_off[node], o;
+    mc_enter(&f, node, x_local, w_local, inbox, 0, sums);
+    mc_sums(&f, sums, s0, s0 + mc_n_send[node], s0);
+    for (o = mc_node_out_off[node]; o < mc_node_out_off[node + 1]; ++o)
+        outbox[o - mc_node_out_off[node]] = mc_out_coef[o] * mc_load(&f, mc_out_op[o], mc_out_depth[o]);
+}}
+
+void mc_step(int node, const mc_real *x_local, const mc_real *w_local, const mc_real *inbox,
+             const mc_real *outbox, mc_real *u_local)
+{{
+    mc_frame f;
+    mc_real sums[MC_MAX_SUMS];
+    uint32_t s0 = mc_sum_off[node], a, l;
+    mc_enter(&f, node, x_local, w_local, inbox, outbox, sums);
+    mc_sums(&f, sums, s0 + mc_n_send[node], mc_sum_off[node + 1], s0);
+    for (a = mc_node_u_off[node]; a < mc_node_u_off[node + 1]; ++a)
+        u_local[a - mc_node_u_off[node]] = mc_act_coef[a] * mc_load(&f, mc_act_op[a], mc_act_depth[a]);
+    for (l = mc_line_off[node]; l < mc_line_off[node + 1]; ++l)
+        mc_cells[mc_line_cell[l] + f.pos[l - f.line0]] = mc_write_coef[l] * mc_load(&f, mc_write_op[l],
+                                                                                    mc_write_depth[l]);
+    if (mc_line_off[node + 1] > mc_line_off[node])
+        mc_phase[node] = {"mc_phase[node] + 1u" if wide else
+                          "mc_phase[node] + 1u == mc_period[node] ? 0u : mc_phase[node] + 1u"};
+}}
+"""
+    if wide:
+        # a node whose period overflowed 32 bits counts with 64 bits and never wraps; the others wrap
+        generic = generic.replace("mc_phase[node] = mc_phase[node] + 1u;",
+                                  "mc_phase[node] = mc_period[node] && mc_phase[node] + 1u == mc_period[node] "
+                                  "? 0u : mc_phase[node] + 1u;")
+    return {"mesocircuit_nodes.h": header, "node_tables.c": "\n".join(tables), "node_generic.c": generic}
