@@ -77,6 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--out", default="out/figures", help="output folder")
     f.add_argument("--impulse-node", dest="impulse_node", type=int, default=3,
                    help="node hit by the impulse (0-based)")
+    _add_codegen_parser(sub)
     d = sub.add_parser("demo", help="the paper's ring end to end: costs, report, drawings, figures")
     d.add_argument("--spec", default=str(DEFAULT_SPEC), help="spec file (default: examples/paper_ring.toml)")
     d.add_argument("--out", default="out", help="output folder")
@@ -352,13 +353,39 @@ def _cmd_demo(args) -> int:
     return EXIT_OK
 
 
+# ------------------------------------------------------------------ codegen (C backend)
+
+def _add_codegen_parser(sub) -> None:
+    g = sub.add_parser("codegen", help="generate per-node C99 controllers, a closed-loop harness and a Makefile")
+    _add_problem_flags(g)
+    g.add_argument("--out", required=True, help="folder for the generated code (created if missing)")
+    g.add_argument("--variant", choices=["auto", "per-node", "table"], default="auto",
+                   help="one file per node, or one generic step over tables (auto: per-node up to 256 nodes)")
+    g.add_argument("--float32", action="store_true",
+                   help="single-precision controllers; builds and runs the harness to report the error it costs")
+
+
+def _cmd_codegen(args) -> int:
+    from mesocircuit.codegen.api import _check_out_dir, codegen
+    from mesocircuit.compiler import check_size, compile_maps
+    from mesocircuit.synthesis import synthesize
+
+    spec = _spec_from_args(args)
+    _check_out_dir(args.out)
+    check_size(spec.plant, spec.problem)
+    compiled = compile_maps(synthesize(spec.plant, spec.problem), tol=spec.compile_tol)
+    print(codegen(compiled, args.out, variant=args.variant, float32=args.float32).summary())
+    return EXIT_OK
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse: a bad flag (2) or --help (0); an exit code like every other path
         return exc.code if isinstance(exc.code, int) else (EXIT_OK if exc.code is None else EXIT_INPUT)
-    commands = {"compile": _cmd_compile, "check": _cmd_check, "figures": _cmd_figures, "demo": _cmd_demo}
+    commands = {"compile": _cmd_compile, "check": _cmd_check, "figures": _cmd_figures, "demo": _cmd_demo,
+                "codegen": _cmd_codegen}
     try:
         return commands[args.command](args)
     except KeyboardInterrupt:

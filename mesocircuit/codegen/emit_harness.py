@@ -187,6 +187,13 @@ static void print_state(void)
     putchar('\n');
 }
 
+/* the slot of link k's ring of in-flight messages that is delivered, then refilled, at step t */
+static uint32_t in_flight(int k, unsigned long t)
+{
+    uint32_t lat = mc_link_latency[k];
+    return mc_link_buf_off[k] + (lat == 1u ? 0u : (uint32_t)(t % lat));
+}
+
 static void control_step(unsigned long t)
 {
     int i, k;
@@ -196,12 +203,12 @@ static void control_step(unsigned long t)
     }
     for (k = 0; k < MC_N_LINKS; ++k)
         if (mc_link_latency[k])
-            inbox[k] = mc_link_buf[mc_link_buf_off[k] + t % mc_link_latency[k]];
+            inbox[k] = mc_link_buf[in_flight(k, t)];
     for (i = 0; i < MC_N_NODES; ++i)
         mc_send(i, x_loc + mc_x_off[i], w_loc + mc_x_off[i], inbox + mc_in_off[i], outbox + mc_out_off[i]);
     for (k = 0; k < MC_N_LINKS; ++k) {
         if (mc_link_latency[k])
-            mc_link_buf[mc_link_buf_off[k] + t % mc_link_latency[k]] = outbox[mc_link_from[k]];
+            mc_link_buf[in_flight(k, t)] = outbox[mc_link_from[k]];
         else
             inbox[k] = outbox[mc_link_from[k]];
     }

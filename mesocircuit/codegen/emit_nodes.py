@@ -67,8 +67,6 @@ class _Node:
         self.n_send = int(p.n_send[i])
         self.outs = np.arange(p.out_off[i], p.out_off[i + 1])
         self.ins = np.arange(p.in_off[i], p.in_off[i + 1])
-        self.period = int(p.period[i])
-        self.phase_type = "uint64_t" if self.period == 0 else "uint32_t"
 
     def term_slice(self, s):
         a, b = self.prog.term_off[s], self.prog.term_off[s + 1]
@@ -168,18 +166,15 @@ def _function(nd: _Node, real: Real, phase: int) -> str:
             expr = sum_expression(t.coef[line:line + 1], t.kind[line:line + 1], t.idx[line:line + 1],
                                   t.depth[line:line + 1], nd.line_len, real)
             body.append(f"    line{q}[p{q}] = {expr};")
-        if len(nd.lines):
-            if nd.period:
-                body.append(f"    node_{i}_phase = node_{i}_phase + 1u == {nd.period}u ? 0u : node_{i}_phase + 1u;")
-            else:
-                body.append(f"    node_{i}_phase += 1u;")
+        for q in range(len(nd.lines)):
+            body.append(f"    node_{i}_head[{q}] = (uint16_t)(p{q} + 1u == {int(nd.line_len[q])}u ? 0u : p{q} + 1u);")
     decl = []
     const = "const " if phase == 1 else ""
     for q in sorted(used_lines):
         src = int(p.line_source[nd.lines[q]])
         decl.append(f"    {const}mc_real *const line{q} = node_{i}_cells + {int(nd.line_base[q])};"
                     f"  /* {nd.line_len[q]} cells{'' if src < 0 else f', signal of state {src}'} */")
-        decl.append(f"    const unsigned p{q} = (unsigned)(node_{i}_phase % {nd.line_len[q]}u);")
+        decl.append(f"    const unsigned p{q} = node_{i}_head[{q}];")
     if len(sums):
         decl.append("    mc_real " + ", ".join(f"s{int(s - p.sum_off[i])}" for s in sums) + ";")
     voids = [f"    (void){name};" for name, used in uses.items() if not used
@@ -212,9 +207,8 @@ def emit_per_node(prog: NodePrograms, graph: SignalGraph, real: Real) -> dict[st
         src = [BANNER, f"/* controller of network node {i}: its memory patch and its two step phases */\n",
                '#include "mesocircuit_nodes.h"\n']
         if nd.cells:
-            src.append(f"static mc_real node_{i}_cells[{nd.cells}];  /* {len(nd.lines)} delay lines */")
-            wrap = f"wraps at {nd.period}" if nd.period else "64-bit, never wraps"
-            src.append(f"static {nd.phase_type} node_{i}_phase;  /* write position of every line ({wrap}) */\n")
+            src.append(f"static mc_real node_{i}_cells[{nd.cells}];  /* {len(nd.lines)} delay lines (ring buffers) */")
+            src.append(f"static uint16_t node_{i}_head[{len(nd.lines)}];  /* write position of each line */\n")
         src.append(_function(nd, real, 1))
         src.append(_function(nd, real, 2))
         files[f"node_{i}.c"] = "\n".join(src)

@@ -10,15 +10,13 @@ A step runs in two phases because a latency-0 link delivers a signal in the step
   send  the signals the node's outgoing links carry (and what they need), from x, w, stored cells and
         the messages of latency >= 1 that the network has already delivered;
   step  with every message due now in the inbox: the remaining summers, the actuator commands, and
-        the delay-line update (each line is a ring buffer; the node's phase counter moves them all).
+        the delay-line update (each line is a ring buffer with its own 16-bit write position).
 Phase-1 values that phase 2 reuses are handed over in the node's outbox (sent or kept locally).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from math import lcm
-
 import numpy as np
 
 from mesocircuit.codegen.meta import PlantFacts, plant_facts
@@ -32,7 +30,7 @@ __all__ = ["NodePrograms", "build_programs", "X", "W", "IN", "OUT", "SUM", "CELL
 X, W, IN, OUT, SUM, CELL, NONE = 0, 1, 2, 3, 4, 5, 6
 OPERAND_NAMES = {X: "x_local", W: "w_local", IN: "inbox", OUT: "outbox", SUM: "s", CELL: "line"}
 _FOLDABLE = (BlockKind.GAIN, BlockKind.SENSOR, BlockKind.DIST_SENSOR, BlockKind.ACTUATOR)
-PHASE_LIMIT = 2**32 - 1
+LINE_LIMIT = 65535   # cells per delay line: its head is a 16-bit index
 
 
 class CodegenError(GraphError):
@@ -66,8 +64,8 @@ class NodePrograms:
     n_send[i] in phase 1; summer s sums terms[term_off[s]:term_off[s+1]]), outbox slots
     [out_off[i], ...) (term `out`; `out_links` = links that carry it, 0 for a slot kept for phase 2),
     inbox slots [in_off[i], ...) (one per incoming link: IR block in_link, latency in_latency, fed by
-    global outbox slot in_from). `period[i]`: the node's ring phase wraps there (lcm of its line
-    lengths; 0 = a 64-bit counter that never wraps)."""
+    global outbox slot in_from). Within a summer the terms reading delay cells come last, from
+    `term_cells[s]` on (the table-driven loop reads them without a branch per term)."""
 
     facts: PlantFacts
     x_off: np.ndarray
@@ -94,7 +92,7 @@ class NodePrograms:
     in_latency: np.ndarray
     in_from: np.ndarray
     in_source_node: np.ndarray
-    period: np.ndarray
+    term_cells: np.ndarray
     gain_blocks: np.ndarray    # per node: GAIN blocks of the IR at the node (the multiplies it owns)
 
     @property
@@ -312,9 +310,11 @@ def build_programs(graph: SignalGraph) -> NodePrograms:
     n_send = np.bincount(node[summers[early[summers]]], minlength=N).astype(np.int64)
     pos_of_summer = np.full(nb, -1, dtype=np.int64)
     pos_of_summer[summers] = np.arange(summers.size)
-    term_order = np.argsort(pos_of_summer[owner], kind="stable")
-    sum_terms, owner = sum_terms.take(term_order), owner[term_order]
+    is_cell = sum_terms.kind == CELL
+    term_order = np.lexsort((is_cell, pos_of_summer[owner]))      # stable: port order within each group
+    sum_terms, owner, is_cell = sum_terms.take(term_order), owner[term_order], is_cell[term_order]
     term_off = np.r_[0, np.cumsum(np.bincount(pos_of_summer[owner], minlength=summers.size))].astype(np.int64)
+    term_cells = term_off[1:] - np.bincount(pos_of_summer[owner[is_cell]], minlength=summers.size)
 
     # ---- outbox: the signals links carry, plus phase-1 summers that phase 2 reuses
     phase2_owner = ~early[owner]
@@ -364,15 +364,10 @@ def build_programs(graph: SignalGraph) -> NodePrograms:
                                                                               act_full.idx, act_full.depth)
     act = act.take(u_idx)
 
-    period = np.ones(N, dtype=np.int64)
-    for i in np.flatnonzero(np.diff(line_off)):
-        p = 1
-        for length in np.unique(line_len[line_off[i]:line_off[i + 1]]).tolist():
-            p = lcm(p, length)
-            if p > PHASE_LIMIT:
-                p = 0
-                break
-        period[i] = p
+    if line_len.size and int(line_len.max()) > LINE_LIMIT:
+        q = int(np.argmax(line_len))
+        raise CodegenError(f"a delay line of node {int(line_node[q])} has {int(line_len[q])} cells; the generated "
+                           f"ring buffers index at most {LINE_LIMIT} (shorten the horizon)")
     gains = np.flatnonzero(kind == BlockKind.GAIN)
     return NodePrograms(
         facts=facts, x_off=x_off, x_idx=x_idx, u_off=u_off, u_idx=u_idx, act=act,
@@ -381,7 +376,7 @@ def build_programs(graph: SignalGraph) -> NodePrograms:
         sum_off=sum_off, n_send=n_send, sum_block=summers, term_off=term_off, terms=sum_terms,
         out_off=out_off, out=out, out_links=out_links, out_block=out_block,
         in_off=in_off, in_link=links, in_latency=latency[links], in_from=in_from,
-        in_source_node=sender, period=period, gain_blocks=np.bincount(node[gains], minlength=N))
+        in_source_node=sender, term_cells=term_cells.astype(np.int64), gain_blocks=np.bincount(node[gains], minlength=N))
 
 
 class _Names:

@@ -1,5 +1,5 @@
 """The per-node resource report of the generated controllers: bytes of state (delay cells, link
-buffers, the ring phase), bytes of coefficients, multiply-adds and adds per step, messages sent and
+buffers, the ring buffers' 16-bit heads), bytes of coefficients, multiply-adds and adds per step, messages sent and
 received per step; checked against the memory pass (analysis/memory.py) before it is returned."""
 
 from __future__ import annotations
@@ -30,8 +30,8 @@ class ResourceReport:
     cell_bytes: np.ndarray
     link_buffer_cells: np.ndarray    # messages in flight on the links this node reads
     link_buffer_bytes: np.ndarray
-    phase_bytes: np.ndarray
-    state_bytes: np.ndarray          # cell_bytes + link_buffer_bytes + phase_bytes
+    head_bytes: np.ndarray
+    state_bytes: np.ndarray          # cell_bytes + link_buffer_bytes + head_bytes
     coefficient_bytes: np.ndarray
     table_bytes: np.ndarray          # const index/offset tables (table-driven variant; 0 per-node)
     multiply_adds: np.ndarray
@@ -45,7 +45,7 @@ class ResourceReport:
         return int(self.delay_cells.size)
 
     def to_dict(self) -> dict:
-        keys = ("delay_cells", "cell_bytes", "link_buffer_cells", "link_buffer_bytes", "phase_bytes", "state_bytes",
+        keys = ("delay_cells", "cell_bytes", "link_buffer_cells", "link_buffer_bytes", "head_bytes", "state_bytes",
                 "coefficient_bytes", "table_bytes", "multiply_adds", "adds", "messages_sent", "messages_received")
         nodes = [{"node": i, **{k: int(getattr(self, k)[i]) for k in keys}} for i in range(self.n_nodes)]
         return {"schema": "mesocircuit.codegen/1", "variant": self.variant, "real": self.real,
@@ -65,10 +65,7 @@ def resource_report(prog: NodePrograms, graph: SignalGraph, variant: str, real: 
     in_node = np.repeat(np.arange(N), np.diff(prog.in_off))
     link_cells = np.bincount(in_node, weights=prog.in_latency, minlength=N).astype(np.int64)
     _check_memory_pass(graph, cells, prog, N)
-    if variant == "table":
-        phase = np.full(N, 8 if np.any(prog.period == 0) else 4, dtype=np.int64)
-    else:
-        phase = np.where(cells > 0, np.where(prog.period == 0, 8, 4), 0).astype(np.int64)
+    head = 2 * np.diff(prog.line_off).astype(np.int64)     # one 16-bit write position per ring buffer
     # multiply-adds: every term whose coefficient is not +-1 (a +-1 is an add or a subtract)
     sum_node = np.repeat(np.arange(N), np.diff(prog.sum_off))
     term_node = np.repeat(sum_node, np.diff(prog.term_off))
@@ -84,8 +81,8 @@ def resource_report(prog: NodePrograms, graph: SignalGraph, variant: str, real: 
     table = table_bytes_per_node(prog, real) if variant == "table" else np.zeros(N, dtype=np.int64)
     return ResourceReport(
         variant=variant, real=real.c_type, real_bytes=rb, delay_cells=cells, cell_bytes=cells * rb,
-        link_buffer_cells=link_cells, link_buffer_bytes=link_cells * rb, phase_bytes=phase,
-        state_bytes=cells * rb + link_cells * rb + phase, coefficient_bytes=macs * rb,
+        link_buffer_cells=link_cells, link_buffer_bytes=link_cells * rb, head_bytes=head,
+        state_bytes=cells * rb + link_cells * rb + head, coefficient_bytes=macs * rb,
         table_bytes=np.asarray(table, dtype=np.int64), multiply_adds=macs, adds=adds, messages_sent=sent,
         messages_received=received)
 
@@ -129,7 +126,7 @@ def format_resources(rep: ResourceReport) -> str:
     lines.append(f"  {'total':>6} {tot['delay_cells']:>7} {tot['state_bytes']:>8} {tot['link_buffer_bytes']:>8} "
                  f"{tot['coefficient_bytes']:>8} {tot['multiply_adds']:>7} {tot['adds']:>6} "
                  f"{tot['messages_sent']:>5} {tot['messages_received']:>5}")
-    lines.append(f"  state = {rep.real_bytes}-byte delay cells + link buffers (messages in flight) + ring phase; "
+    lines.append(f"  state = {rep.real_bytes}-byte delay cells + link buffers (messages in flight) + 2-byte line heads; "
                  f"cells agree with the memory pass")
     if tot["table_bytes"]:
         lines.append(f"  const index tables: {tot['table_bytes']:,} bytes in all")
