@@ -78,7 +78,7 @@ def generate(compiled, variant: str = "auto", float32: bool = False) -> Generate
         node_sources = [f"node_{i}.c" for i in range(prog.n_nodes)] + ["nodes_dispatch.c"]
     else:
         files = emit_table(prog, real)
-        node_sources = ["node_tables.c", "node_generic.c"]
+        node_sources = ["node_offsets.c", "node_ops.c", "node_coefs.c", "node_generic.c"]
     files.update(emit_harness(prog, real, node_sources))
     report = resource_report(prog, graph, chosen, real)
     files["resources.json"] = _report_text(report)

@@ -33,9 +33,10 @@ def c_array(qualifier: str, c_type: str, name: str, values, real: Real | None = 
     values = np.asarray(values)
     count = int(values.size)
     if real is not None:
-        items = [repr(float(v)) + real.suffix for v in values.tolist()]
+        items = [t + real.suffix for t in map(repr, values.astype(float).tolist())] if real.suffix else \
+            list(map(repr, values.astype(float).tolist()))
     else:
-        items = [str(int(v)) + ("u" if c_type.startswith("uint") else "") for v in values.tolist()]
+        items = list(map(str, values.astype(np.int64).tolist()))
     if not items:
         return f"{qualifier} {c_type} {name}[1] = {{0}};  /* empty: 0 entries */\n".lstrip()
     rows = [", ".join(items[i:i + per_line]) for i in range(0, count, per_line)]

@@ -1,9 +1,10 @@
 """The table-driven C variant for large networks: one generic pair of step functions (node_generic.c)
-that runs any node from its rows of coefficient and index tables (node_tables.c), so 10^4 nodes give
-a handful of files. Every node still owns a disjoint slice of the ring-buffer storage (cells and
-line heads); the tables are const.
+that runs any node from its rows of coefficient and index tables, so 10^4 nodes give a handful of
+files. Every node still owns a disjoint slice of the ring-buffer storage (cells and line heads);
+the tables are const, split over three files (offsets, operand codes, coefficients) so that make -j
+compiles them at once.
 
-Operands are encoded as kind << 28 | index (kinds as in program.py: x_local, w_local, inbox, outbox,
+Operands are encoded as index << 3 | kind (kinds as in program.py: x_local, w_local, inbox, outbox,
 summer, delay line); a delay-line operand also carries the depth of the cell it reads. Sums run left
 to right in program order, like the per-node variant, so both give bit-identical results."""
 
@@ -17,7 +18,7 @@ from mesocircuit.errors import SizeError
 
 __all__ = ["emit_table", "table_bytes_per_node"]
 
-_IDX_LIMIT = 1 << 28
+_IDX_LIMIT = 1 << 29
 
 
 def _ops(t: Terms) -> np.ndarray:
@@ -25,7 +26,7 @@ def _ops(t: Terms) -> np.ndarray:
         raise SizeError(f"a node program indexes {int(t.idx.max()):,} slots; the table-driven code addresses "
                         f"at most {_IDX_LIMIT:,} per node; use --variant per-node")
     kind = np.where(t.kind == NONE, 7, t.kind).astype(np.uint64)
-    return (kind << np.uint64(28)) | t.idx.astype(np.uint64)
+    return (t.idx.astype(np.uint64) << np.uint64(3)) | kind
 
 
 def table_bytes_per_node(prog: NodePrograms, real: Real) -> np.ndarray:
@@ -41,34 +42,28 @@ def table_bytes_per_node(prog: NodePrograms, real: Real) -> np.ndarray:
 
 
 def emit_table(prog: NodePrograms, real: Real) -> dict[str, str]:
-    """{file name: text}: mesocircuit_nodes.h, node_tables.c, node_generic.c."""
+    """{file name: text}: mesocircuit_nodes.h, the three table files and node_generic.c."""
     N = prog.n_nodes
     u32 = "uint32_t"
     max_lines = max(1, int(np.diff(prog.line_off).max(initial=0)))
     max_sums = max(1, int(np.diff(prog.sum_off).max(initial=0)))
-    tables = [BANNER, "/* const per-node tables of the generic controller step (node_generic.c) */\n",
-              '#include "mesocircuit_nodes.h"\n',
-              c_array("const", u32, "mc_line_off", prog.line_off),
-              c_array("const", u32, "mc_line_len", prog.line_len),
-              c_array("const", u32, "mc_line_cell", prog.line_cell),
-              c_array("const", u32, "mc_sum_off", prog.sum_off),
-              c_array("const", u32, "mc_n_send", prog.n_send),
-              c_array("const", u32, "mc_term_off", prog.term_off),
-              c_array("const", u32, "mc_term_cells", prog.term_cells),
-              c_array("const", "mc_real", "mc_term_coef", prog.terms.coef, real),
-              c_array("const", u32, "mc_term_op", _ops(prog.terms)),
-              c_array("const", "uint16_t", "mc_term_depth", prog.terms.depth),
-              c_array("const", u32, "mc_node_out_off", prog.out_off),
-              c_array("const", "mc_real", "mc_out_coef", prog.out.coef, real),
-              c_array("const", u32, "mc_out_op", _ops(prog.out)),
-              c_array("const", "uint16_t", "mc_out_depth", prog.out.depth),
-              c_array("const", u32, "mc_node_u_off", prog.u_off),
-              c_array("const", "mc_real", "mc_act_coef", prog.act.coef, real),
-              c_array("const", u32, "mc_act_op", _ops(prog.act)),
-              c_array("const", "uint16_t", "mc_act_depth", prog.act.depth),
-              c_array("const", "mc_real", "mc_write_coef", prog.write.coef, real),
-              c_array("const", u32, "mc_write_op", _ops(prog.write)),
-              c_array("const", "uint16_t", "mc_write_depth", prog.write.depth)]
+    head = [BANNER, '#include "mesocircuit_nodes.h"\n']
+    offsets = head + ["/* per-node offsets of the generic controller step (node_generic.c) */\n",
+                      c_array("const", u32, "mc_line_off", prog.line_off),
+                      c_array("const", u32, "mc_line_len", prog.line_len),
+                      c_array("const", u32, "mc_line_cell", prog.line_cell),
+                      c_array("const", u32, "mc_sum_off", prog.sum_off),
+                      c_array("const", u32, "mc_n_send", prog.n_send),
+                      c_array("const", u32, "mc_term_off", prog.term_off),
+                      c_array("const", u32, "mc_term_cells", prog.term_cells),
+                      c_array("const", u32, "mc_node_out_off", prog.out_off),
+                      c_array("const", u32, "mc_node_u_off", prog.u_off)]
+    ops = head + ["/* operand codes (index << 3 | kind) and cell depths of every term */\n"]
+    coefs = head + ["/* coefficients of every term (exact: shortest round-trip literals) */\n"]
+    for name, t in (("term", prog.terms), ("out", prog.out), ("act", prog.act), ("write", prog.write)):
+        ops.append(c_array("const", u32, f"mc_{name}_op", _ops(t)))
+        ops.append(c_array("const", "uint16_t", f"mc_{name}_depth", t.depth))
+        coefs.append(c_array("const", "mc_real", f"mc_{name}_coef", t.coef, real))
     header = f"""{BANNER}#ifndef MESOCIRCUIT_NODES_H
 #define MESOCIRCUIT_NODES_H
 {preamble(real)}
@@ -86,8 +81,8 @@ def emit_table(prog: NodePrograms, real: Real) -> dict[str, str]:
 #define MC_LINES {prog.line_len.size}
 #define MC_MAX_LINES {max_lines}
 #define MC_MAX_SUMS {max_sums}
-#define MC_KIND(op) ((op) >> 28)
-#define MC_INDEX(op) ((op) & 0x0FFFFFFFu)
+#define MC_KIND(op) ((op) & 7u)
+#define MC_INDEX(op) ((op) >> 3)
 enum {{ MC_X = 0, MC_W = 1, MC_IN = 2, MC_OUT = 3, MC_SUM = 4, MC_CELL = 5, MC_NONE = 7 }};
 
 extern const uint32_t mc_line_off[], mc_line_len[], mc_line_cell[], mc_sum_off[], mc_n_send[], mc_term_off[];
@@ -103,7 +98,8 @@ void mc_step(int node, const mc_real *x_local, const mc_real *w_local, const mc_
 """
     generic = _GENERIC.replace("@CELLS@", str(max(1, prog.n_cells))).replace("@LINES@", str(max(1, prog.line_len.size)))
     generic = generic.replace("@NCELLS@", str(prog.n_cells))
-    return {"mesocircuit_nodes.h": header, "node_tables.c": "\n".join(tables), "node_generic.c": generic}
+    return {"mesocircuit_nodes.h": header, "node_offsets.c": "\n".join(offsets), "node_ops.c": "\n".join(ops),
+            "node_coefs.c": "\n".join(coefs), "node_generic.c": generic}
 
 
 _GENERIC = BANNER + """/* the generic controller step: runs node `node` from its rows of the const tables */
