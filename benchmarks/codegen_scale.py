@@ -63,7 +63,7 @@ def main() -> None:
         t_one, _ = _timed_run(out / "closed_loop_quiet", [0, 1])
         c_step = max(t_full - t_one, 0.0) / (steps - 1)
         t_print, printed = _timed_run(out / "closed_loop", ["--stdin", steps], text)
-        _, last = _timed_run(out / "closed_loop_quiet", ["--stdin", steps], text)
+        t_quiet_stdin, last = _timed_run(out / "closed_loop_quiet", ["--stdin", steps], text)
 
         start = time.perf_counter()
         low = lower(graph)
@@ -82,7 +82,7 @@ def main() -> None:
     print(f"build (make -j{args.jobs}, -O2)  {build:8.2f} s   (generation + build {gen + build:.1f} s; aim <= 120 s)")
     print(f"binary size            {binary / 2**20:8.2f} MiB")
     print(f"C step (harness)       {c_step * 1e3:8.3f} ms   (whole closed loop: controllers, links, plant; "
-          f"reading and printing x(t) as text adds {max(t_print / steps - c_step, 0) * 1e3:.1f} ms/step)")
+          f"printing x(t) as %.17g text adds {(t_print - t_quiet_stdin) / steps * 1e3:.1f} ms/step)")
     print(f"Python vectorized step {py_step * 1e3:8.3f} ms   (lowering once: {t_lower:.2f} s)")
     print(f"C / vectorized         {c_step / py_step:8.3f}")
     print(f"harness vs executor    {rel:.2e} (max |difference| / peak over {steps} random steps)")

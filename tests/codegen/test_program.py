@@ -1,0 +1,80 @@
+"""The backend reads any graph IR the executors accept (not only what the compiler emits), and refuses
+the shapes it cannot turn into per-node code with one message naming the block."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from mesocircuit.codegen import CodegenError, build_programs, codegen
+from mesocircuit.codegen.build import make, run_disturbance
+from mesocircuit.errors import InputError
+from mesocircuit.graph import BlockKind, GraphBuilder, simulate
+
+META = dict(n_states=2, n_inputs=1, n_nodes=2, state_node=np.array([0, 1]), actuator_node=np.array([1]),
+            A=sp.csr_array(np.array([[0.9, 0.1], [0.2, 0.8]])), B=sp.csr_array(np.array([[0.0], [1.0]])))
+
+
+def _hand_graph(cross_without_link=False, relay=False, meta=META):
+    """node 0 sends 0.5 x0 over a link of latency 2; node 1 delays it twice more and drives its
+    actuator with u = -0.3 x1 + 0.7 (link) + 0.2 (link, 2 steps later)."""
+    b = GraphBuilder(meta=dict(meta))
+    plant = b.add_block(BlockKind.PLANT, -1)
+    s0 = b.add_block(BlockKind.SENSOR, 0, index=0, source=0)
+    s1 = b.add_block(BlockKind.SENSOR, 1, index=1, source=1)
+    b.connect(plant, s0, src_port=0)
+    b.connect(plant, s1, src_port=1)
+    half = b.add_block(BlockKind.GAIN, 0, value=0.5)
+    b.connect(s0, half)
+    link = b.add_block(BlockKind.LINK, 1, value=2.0, source=0)
+    b.connect(half, link)
+    d1 = b.add_block(BlockKind.DELAY, 1, source=0, lag=3)
+    d2 = b.add_block(BlockKind.DELAY, 1, source=0, lag=4)
+    b.connect(link, d1)
+    b.connect(d1, d2)
+    g1, g2, g3 = (b.add_block(BlockKind.GAIN, 1, value=v) for v in (-0.3, 0.7, 0.2))
+    b.connect(s0 if cross_without_link else s1, g1)
+    b.connect(link, g2)
+    b.connect(d2, g3)
+    u = b.add_block(BlockKind.SUMMER, 1, index=0)
+    for g in (g1, g2, g3):
+        b.connect(g, u)
+    act = b.add_block(BlockKind.ACTUATOR, 1, index=0)
+    b.connect(u, act)
+    b.connect(act, plant, dst_port=0)
+    if relay:                       # node 1 forwards what it received from node 0 back to node 0
+        back = b.add_block(BlockKind.LINK, 0, value=0.0, source=0)
+        b.connect(link, back)
+        sink = b.add_block(BlockKind.SUMMER, 0)
+        b.connect(back, sink)
+    return b.build()
+
+
+@pytest.mark.parametrize("variant", ["per-node", "table"])
+def test_a_hand_built_graph_runs_like_the_executor(cc, tmp_path, variant):
+    graph = _hand_graph()
+    code = codegen(graph, tmp_path / variant, variant=variant)
+    assert code.resources.delay_cells.tolist() == [0, 2]
+    assert code.resources.link_buffer_cells.tolist() == [0, 2]
+    assert code.resources.multiply_adds.tolist() == [1, 3]       # the 0.5 is applied by the sender
+    make(tmp_path / variant)
+    w = np.random.default_rng(1).standard_normal((40, 2))
+    got = run_disturbance(tmp_path / variant, w)
+    tr = simulate(graph, w)
+    want = np.concatenate([tr.x, tr.x_final[None]])
+    assert np.abs(got - want).max() <= 1e-12 * np.abs(want).max()
+
+
+def test_a_signal_crossing_nodes_without_a_link_is_refused():
+    with pytest.raises(CodegenError, match=r"at node 1 reads a signal of node 0 without a link"):
+        build_programs(_hand_graph(cross_without_link=True))
+
+
+def test_a_relayed_message_is_refused():
+    with pytest.raises(CodegenError, match="forwards a message that node 1 itself received"):
+        build_programs(_hand_graph(relay=True))
+
+
+def test_a_graph_without_plant_matrices_is_refused():
+    graph = _hand_graph(meta={k: v for k, v in META.items() if k not in ("A", "B")})
+    with pytest.raises(InputError, match="carries no A, B; the C harness simulates the plant"):
+        build_programs(graph)
