@@ -19,7 +19,7 @@ from mesocircuit.codegen import codegen
 from mesocircuit.codegen.build import make, parse_states
 from mesocircuit.compiler import compile_maps
 from mesocircuit.graph import lower, simulate
-from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
+from mesocircuit.synthesis import RunSettings, SynthesisProblem, ring, synthesize
 
 
 def _timed_run(exe: Path, args, stdin=None):
@@ -37,8 +37,8 @@ def main() -> None:
     args = parser.parse_args()
     n, steps = args.nodes, args.steps
     start = time.perf_counter()
-    maps = synthesize(ring(n), SynthesisProblem(method="sls", locality=2, comm_speed=1, horizon=20,
-                                                lqr_reference=False))
+    maps = synthesize(ring(n), SynthesisProblem(method="sls", locality=2, comm_speed=1, horizon=20),
+                      RunSettings(lqr_reference=False))
     compiled = compile_maps(maps)
     prep = time.perf_counter() - start
     graph = compiled.graph

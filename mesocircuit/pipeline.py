@@ -42,21 +42,21 @@ def run(spec: Spec, realization: bool | None = None) -> PipelineResult:
     per-column bar."""
     from tqdm.auto import tqdm
 
-    quiet = spec.problem.quiet or not sys.stderr.isatty()
+    quiet = spec.settings.quiet or not sys.stderr.isatty()
     with tqdm(total=5, desc="size check", unit="stage", disable=quiet, leave=False) as bar:
-        size = check_size(spec.plant, spec.problem)
+        size = check_size(spec.plant, spec.problem, settings=spec.settings)
         bar.set_description("synthesis")
         bar.update()
-        maps = synthesize(spec.plant, spec.problem)
+        maps = synthesize(spec.plant, spec.problem, spec.settings)
         bar.set_description("compile")
         bar.update()
         compiled = compile_maps(maps, tol=spec.compile_tol)
         bar.set_description("analysis")
         bar.update()
-        analysis = analyze(compiled.graph, realization=realization)
+        analysis = analyze(compiled.graph, compiled.maps, realization=realization)
         bar.set_description("health")
         bar.update()
-        health = numerical_health(compiled.graph)
+        health = numerical_health(compiled.graph, compiled.maps)
         bar.update()
     report = _report(spec, maps, compiled, analysis, health)
     return PipelineResult(spec=spec, maps=maps, compiled=compiled, analysis=analysis, health=health,

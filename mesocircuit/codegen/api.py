@@ -124,7 +124,7 @@ def codegen(compiled, out_dir, variant: str = "auto", float32: bool = False, hor
         files = {**code.files, "resources.json": _report_text(report)}
         code = GeneratedCode(files=files, resources=report, programs=code.programs, variant=code.variant,
                              seconds=code.seconds)
-    from mesocircuit.graph.export_json import atomic_write_all
+    from mesocircuit.atomic_io import atomic_write_all
 
     try:
         out.mkdir(exist_ok=True)

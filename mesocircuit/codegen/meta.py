@@ -1,7 +1,7 @@
-"""The one place the C backend reads a graph's metadata: sizes, the state/actuator -> node maps, the
-plant matrices A and B, and the horizon. Everything else the backend needs comes from the stable
-block and edge arrays of the IR (kind/node/role/value/index/source/k/lag; src/src_port/dst/dst_port/
-sign), so an IR refactor of the metadata touches this file only."""
+"""The one place the C backend reads a graph's metadata (graph.plant: sizes, the state/actuator ->
+node maps, A and B; graph.provenance: the horizon). Everything else the backend needs comes from the
+stable block and edge arrays of the IR (kind/node/role/value/index/source/k/lag; src/src_port/dst/
+dst_port/sign), so an IR refactor of the metadata touches this file only (docs/ARCHITECTURE.md)."""
 
 from __future__ import annotations
 
@@ -31,48 +31,26 @@ class PlantFacts:
     method: str | None
 
 
-def _get(meta, key, default=None):
-    # typed metadata (attributes) or the older string-keyed mapping: read either
-    if hasattr(meta, key) and not isinstance(meta, dict) and not hasattr(meta, "keys"):
-        return getattr(meta, key)
-    try:
-        return meta[key] if key in meta else default
-    except TypeError:
-        return getattr(meta, key, default)
-
-
 def plant_facts(graph: SignalGraph) -> PlantFacts:
-    """Sizes, node maps and plant matrices of a compiled graph, checked against each other."""
+    """Sizes, node maps and plant matrices of a compiled graph (graph.plant: PlantInfo, checked once
+    when the graph was built; graph.provenance for the horizon)."""
     if not isinstance(graph, SignalGraph):
         raise InputError(f"codegen needs a SignalGraph or a CompiledController, got {type(graph).__name__}")
-    meta = graph.meta
-    A, B = _get(meta, "A"), _get(meta, "B")
-    state_node, actuator_node = _get(meta, "state_node"), _get(meta, "actuator_node")
-    missing = [k for k, v in (("A", A), ("B", B), ("state_node", state_node), ("actuator_node", actuator_node))
-               if v is None]
+    plant = graph.plant
+    missing = [k for k in ("A", "B", "state_node", "actuator_node") if getattr(plant, k) is None]
     if missing:
         raise InputError(f"the graph carries no {', '.join(missing)}; the C harness simulates the plant "
                          f"x(t+1) = A x + B u + w and places states and actuators at nodes: compile the graph "
-                         f"from synthesized maps (compile_maps) or give it this metadata")
-    A = sp.csr_array(A, dtype=float)
-    B = sp.csr_array(B, dtype=float)
-    n, m = int(A.shape[0]), int(B.shape[1])
-    state_node = np.asarray(state_node, dtype=np.int64).ravel()
-    actuator_node = np.asarray(actuator_node, dtype=np.int64).ravel()
-    if A.shape != (n, n) or B.shape[0] != n or state_node.size != n or actuator_node.size != m:
-        raise InputError(f"plant metadata disagrees with itself: A is {A.shape}, B is {B.shape}, "
-                         f"{state_node.size} state nodes, {actuator_node.size} actuator nodes")
-    n_nodes = int(_get(meta, "n_nodes", 0) or 0)
-    n_nodes = max(n_nodes, int(state_node.max(initial=-1)) + 1, int(actuator_node.max(initial=-1)) + 1,
-                  int(graph.node.max(initial=-1)) + 1)
-    for label, arr in (("state_node", state_node), ("actuator_node", actuator_node)):
-        if arr.size and arr.min() < 0:
-            raise InputError(f"{label} has a negative node index {int(arr.min())}")
+                         f"from synthesized maps (compile_maps) or give its PlantInfo these fields")
+    A = sp.csr_array(plant.A, dtype=float)
+    B = sp.csr_array(plant.B, dtype=float)
     A.sort_indices()
     B.sort_indices()
-    horizon = _get(meta, "horizon")
-    method = _get(meta, "method")
-    return PlantFacts(n_states=n, n_inputs=m, n_nodes=n_nodes, state_node=state_node,
-                      actuator_node=actuator_node, A=A, B=B,
-                      horizon=None if horizon is None else int(horizon),
-                      method=None if method is None else str(method))
+    state_node = np.asarray(plant.state_node, dtype=np.int64)
+    actuator_node = np.asarray(plant.actuator_node, dtype=np.int64)
+    n_nodes = max(int(plant.n_nodes), int(graph.node.max(initial=-1)) + 1)
+    prov = graph.provenance
+    return PlantFacts(n_states=int(plant.n_states), n_inputs=int(plant.n_inputs), n_nodes=n_nodes,
+                      state_node=state_node, actuator_node=actuator_node, A=A, B=B,
+                      horizon=None if prov.horizon is None else int(prov.horizon),
+                      method=None if prov.method is None else str(prov.method))

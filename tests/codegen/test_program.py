@@ -8,16 +8,17 @@ import scipy.sparse as sp
 from mesocircuit.codegen import CodegenError, build_programs, codegen
 from mesocircuit.codegen.build import make, run_disturbance
 from mesocircuit.errors import InputError
-from mesocircuit.graph import BlockKind, GraphBuilder, simulate
+from mesocircuit.graph import BlockKind, GraphBuilder, PlantInfo, simulate
 
 META = dict(n_states=2, n_inputs=1, n_nodes=2, state_node=np.array([0, 1]), actuator_node=np.array([1]),
             A=sp.csr_array(np.array([[0.9, 0.1], [0.2, 0.8]])), B=sp.csr_array(np.array([[0.0], [1.0]])))
 
 
+
 def _hand_graph(cross_without_link=False, relay=False, meta=META):
     """node 0 sends 0.5 x0 over a link of latency 2; node 1 delays it twice more and drives its
     actuator with u = -0.3 x1 + 0.7 (link) + 0.2 (link, 2 steps later)."""
-    b = GraphBuilder(meta=dict(meta))
+    b = GraphBuilder(PlantInfo(**meta))
     plant = b.add_block(BlockKind.PLANT, -1)
     s0 = b.add_block(BlockKind.SENSOR, 0, index=0, source=0)
     s1 = b.add_block(BlockKind.SENSOR, 1, index=1, source=1)
