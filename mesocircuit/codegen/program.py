@@ -23,13 +23,13 @@ from mesocircuit.codegen.meta import PlantFacts, plant_facts
 from mesocircuit.errors import GraphError, InputError
 from mesocircuit.graph.execute import delay_free_schedule
 from mesocircuit.graph.ir import BlockKind, SignalGraph
+from mesocircuit.graph.kinds import kind_table, per_kind
 
 __all__ = ["NodePrograms", "build_programs", "X", "W", "IN", "OUT", "SUM", "CELL", "NONE", "OPERAND_NAMES"]
 
 # operand kinds of a term (the table-driven C code uses the same numbers)
 X, W, IN, OUT, SUM, CELL, NONE = 0, 1, 2, 3, 4, 5, 6
 OPERAND_NAMES = {X: "x_local", W: "w_local", IN: "inbox", OUT: "outbox", SUM: "s", CELL: "line"}
-_FOLDABLE = (BlockKind.GAIN, BlockKind.SENSOR, BlockKind.DIST_SENSOR, BlockKind.ACTUATOR)
 LINE_LIMIT = 65535   # cells per delay line: its head is a 16-bit index
 
 
@@ -130,12 +130,27 @@ def build_programs(graph: SignalGraph) -> NodePrograms:
         raise InputError("the graph has no plant block: the harness closes the loop through the plant's ports; "
                          "compile with compile_maps(..., plant_block=True)")
     kind = graph.kind.astype(np.int64)
+    # what each block does, from the block-kind table (graph/kinds.py), so a registered kind works too:
+    # 'sum' kinds are summers; 'scale' kinds of latency 0 fold into coefficient x root; a LINK
+    # carries a message between nodes; unit delays (DELAY, what the memory pass counts) are cells
+    evaluation = kind_table(graph.kind, "evaluation", dtype=object)
+    latency = per_kind(graph.kind, graph.value, "latency", np.int64)
+    is_plant = evaluation == "plant"
+    is_sum = evaluation == "sum"
+    is_link = kind == BlockKind.LINK
+    is_cell = kind == BlockKind.DELAY
+    stored = (evaluation == "scale") & (latency >= 1) & ~is_link & ~is_cell
+    if stored.any():
+        b = int(np.flatnonzero(stored)[0])
+        raise CodegenError(f"{graph.block_name(b)} (block {b}) stores {int(latency[b])} step(s) of memory in a kind "
+                           f"the C backend does not store: it keeps memory as chains of unit delays (DELAY), the "
+                           f"cells the memory pass counts; express that block with DELAY blocks and a gain")
     node = graph.node.astype(np.int64)
     nb = graph.n_blocks
     src, dst = graph.src.astype(np.int64), graph.dst.astype(np.int64)
     sport, dport = graph.src_port.astype(np.int64), graph.dst_port.astype(np.int64)
-    if np.any((node < 0) & (kind != BlockKind.PLANT)):
-        b = int(np.flatnonzero((node < 0) & (kind != BlockKind.PLANT))[0])
+    if np.any((node < 0) & ~is_plant):
+        b = int(np.flatnonzero((node < 0) & ~is_plant)[0])
         raise CodegenError(f"{graph.block_name(b)} (block {b}) belongs to no node; every controller block needs one")
     name = graph.block_name
     levels = delay_free_schedule(graph)           # also refuses algebraic loops, port by port
@@ -149,16 +164,16 @@ def build_programs(graph: SignalGraph) -> NodePrograms:
 
     # ---- fold gains / sensors / actuators into (root, coef); a plant port p is root -1 - p
     in_edge = np.full(nb, -1, dtype=np.int64)
-    single = (kind[dst] != BlockKind.SUMMER) & (kind[dst] != BlockKind.PLANT)
+    single = ~is_sum[dst] & ~is_plant[dst]
     in_edge[dst[single]] = np.flatnonzero(single)
-    foldable = np.isin(kind, [int(k) for k in _FOLDABLE])
+    foldable = (evaluation == "scale") & (latency == 0) & ~is_link
     froot = np.arange(nb, dtype=np.int64)
     fcoef = np.ones(nb)
     fb = np.flatnonzero(foldable)
     e = in_edge[fb]
     s = src[e]
-    froot[fb] = np.where(kind[s] == BlockKind.PLANT, -1 - sport[e], s)
-    fcoef[fb] = np.where(kind[fb] == BlockKind.GAIN, graph.value[fb], 1.0)
+    froot[fb] = np.where(is_plant[s], -1 - sport[e], s)
+    fcoef[fb] = per_kind(graph.kind, graph.value, "coefficient", np.float64)[fb]
     for _ in range(64):
         r = froot[fb]
         chase = (r >= 0) & foldable[np.maximum(r, 0)]
@@ -169,10 +184,10 @@ def build_programs(graph: SignalGraph) -> NodePrograms:
 
     def edge_fold(edges):
         s_ = src[edges]
-        plant_src = kind[s_] == BlockKind.PLANT
+        plant_src = is_plant[s_]
         root = np.where(plant_src, -1 - sport[edges], np.where(foldable[s_], froot[s_], s_))
         coef = np.where(plant_src | ~foldable[s_], 1.0, fcoef[s_])
-        into_sum = kind[dst[edges]] == BlockKind.SUMMER
+        into_sum = is_sum[dst[edges]]
         return root, coef * np.where(into_sum, graph.sign[edges].astype(float), 1.0)
 
     def owner_node_of(root):
@@ -189,9 +204,9 @@ def build_programs(graph: SignalGraph) -> NodePrograms:
     u_off = _ranges_of(facts.actuator_node, N)
 
     # ---- delay lines: maximal chains of unit delays; line l of node i holds its write value at depths 1..len
-    delays = np.flatnonzero(kind == BlockKind.DELAY)
+    delays = np.flatnonzero(is_cell)
     d_src = src[in_edge[delays]]
-    chained = kind[d_src] == BlockKind.DELAY
+    chained = is_cell[d_src]
     succ = np.bincount(d_src[chained], minlength=nb)
     if np.any(succ > 1):
         b = int(np.flatnonzero(succ > 1)[0])
@@ -222,14 +237,13 @@ def build_programs(graph: SignalGraph) -> NodePrograms:
     line_local = np.arange(heads.size) - line_off[line_node]
 
     # ---- inbox: one slot per incoming link, in (reader node, block) order
-    links = np.flatnonzero(kind == BlockKind.LINK)
+    links = np.flatnonzero(is_link)
     links = links[np.lexsort((links, node[links]))]
     in_off = _ranges_of(node[links], N)
     in_pos = np.full(nb, -1, dtype=np.int64)
     in_pos[links] = np.arange(links.size) - in_off[node[links]]
-    latency = graph.value.astype(np.int64)
 
-    summers = np.flatnonzero(kind == BlockKind.SUMMER)
+    summers = np.flatnonzero(is_sum)
 
     def resolve(root, coef, at, what):
         """(root, coef) read at node `at` -> Terms with kind/idx local to that node."""
@@ -243,8 +257,7 @@ def build_programs(graph: SignalGraph) -> NodePrograms:
         k_[xs], idx[xs] = X, xpos[port[xs]]
         k_[ws], idx[ws] = W, xpos[port[ws] - n]
         r = np.maximum(root, 0)
-        for mask, kk in ((kind[r] == BlockKind.SUMMER, SUM), (kind[r] == BlockKind.DELAY, CELL),
-                         (kind[r] == BlockKind.LINK, IN)):
+        for mask, kk in ((is_sum[r], SUM), (is_cell[r], CELL), (is_link[r], IN)):
             mask &= root >= 0
             k_[mask] = kk
         sm = k_ == SUM
@@ -256,13 +269,13 @@ def build_programs(graph: SignalGraph) -> NodePrograms:
         return Terms(coef.astype(float), k_, idx, dep)
 
     # ---- summer terms in (summer, input port) order
-    se = np.flatnonzero(kind[dst] == BlockKind.SUMMER)
+    se = np.flatnonzero(is_sum[dst])
     se = se[np.lexsort((dport[se], dst[se]))]
     root, coef = edge_fold(se)
     sum_terms = resolve(root, coef, node[dst[se]], _Names(graph, dst[se]))
     owner = dst[se]
     # ---- actuator commands, line writes and link sources
-    pe = np.flatnonzero(kind[dst] == BlockKind.PLANT)
+    pe = np.flatnonzero(is_plant[dst])
     p_port = dport[pe]
     root, coef = edge_fold(pe)
     act_terms = resolve(root, coef, facts.actuator_node[p_port], _Names(graph, src[pe]))
@@ -270,7 +283,7 @@ def build_programs(graph: SignalGraph) -> NodePrograms:
     write = resolve(root, coef, line_node, _Names(graph, heads))
     le = in_edge[links]
     s_ = src[le]
-    sender = np.where(kind[s_] == BlockKind.PLANT, facts.state_node[np.minimum(sport[le], 2 * n - 1) % max(n, 1)],
+    sender = np.where(is_plant[s_], facts.state_node[np.minimum(sport[le], 2 * n - 1) % max(n, 1)],
                       node[s_])
     root, coef = edge_fold(le)
     sent = resolve(root, coef, sender, _Names(graph, links))

@@ -15,7 +15,7 @@ META = dict(n_states=2, n_inputs=1, n_nodes=2, state_node=np.array([0, 1]), actu
 
 
 
-def _hand_graph(cross_without_link=False, relay=False, meta=META):
+def _hand_graph(cross_without_link=False, relay=False, meta=META, extra=None):
     """node 0 sends 0.5 x0 over a link of latency 2; node 1 delays it twice more and drives its
     actuator with u = -0.3 x1 + 0.7 (link) + 0.2 (link, 2 steps later)."""
     b = GraphBuilder(PlantInfo(**meta))
@@ -33,7 +33,12 @@ def _hand_graph(cross_without_link=False, relay=False, meta=META):
     b.connect(link, d1)
     b.connect(d1, d2)
     g1, g2, g3 = (b.add_block(BlockKind.GAIN, 1, value=v) for v in (-0.3, 0.7, 0.2))
-    b.connect(s0 if cross_without_link else s1, g1)
+    if extra is not None:              # x1 -> the extra kind -> g1
+        mid = b.add_block(extra, 1)
+        b.connect(s1, mid)
+        b.connect(mid, g1)
+    else:
+        b.connect(s0 if cross_without_link else s1, g1)
     b.connect(link, g2)
     b.connect(d2, g3)
     u = b.add_block(BlockKind.SUMMER, 1, index=0)
@@ -79,3 +84,27 @@ def test_a_graph_without_plant_matrices_is_refused():
     graph = _hand_graph(meta={k: v for k, v in META.items() if k not in ("A", "B")})
     with pytest.raises(InputError, match="carries no A, B; the C harness simulates the plant"):
         build_programs(graph)
+
+
+@pytest.fixture
+def negate_kind():
+    from mesocircuit.graph.kinds import BlockSpec, register_kind, unregister_kind
+
+    code = register_kind(BlockSpec("NEGATE", "one", "scale", lambda g, b: f"n{int(g.node[b])}.negate",
+                                   coefficient=lambda v: -np.ones(v.shape)))
+    yield code
+    unregister_kind(code)
+
+
+def test_a_registered_kind_is_folded_by_its_declared_coefficient(cc, tmp_path, negate_kind):
+    """A kind added to the block-kind table (out = -in, same step) needs no change to the backend."""
+    graph = _hand_graph(extra=negate_kind)
+    code = codegen(graph, tmp_path / "neg", variant="per-node")
+    assert "0.3 * x_local[0]" in (tmp_path / "neg" / "node_1.c").read_text()    # -0.3 * -x1, folded
+    make(tmp_path / "neg")
+    w = np.random.default_rng(2).standard_normal((30, 2))
+    got = run_disturbance(tmp_path / "neg", w)
+    tr = simulate(graph, w)
+    want = np.concatenate([tr.x, tr.x_final[None]])
+    assert np.abs(got - want).max() <= 1e-12 * np.abs(want).max()
+    assert code.resources.multiply_adds.tolist() == [1, 3]     # the -1 is a subtraction, not a multiply
