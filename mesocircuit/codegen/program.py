@@ -23,7 +23,7 @@ from mesocircuit.codegen.meta import PlantFacts, plant_facts
 from mesocircuit.errors import GraphError, InputError
 from mesocircuit.graph.execute import delay_free_schedule
 from mesocircuit.graph.ir import BlockKind, SignalGraph
-from mesocircuit.graph.kinds import kind_table, per_kind
+from mesocircuit.graph.kinds import kind_is
 
 __all__ = ["NodePrograms", "build_programs", "X", "W", "IN", "OUT", "SUM", "CELL", "NONE", "OPERAND_NAMES"]
 
@@ -133,13 +133,13 @@ def build_programs(graph: SignalGraph) -> NodePrograms:
     # what each block does, from the block-kind table (graph/kinds.py), so a registered kind works too:
     # 'sum' kinds are summers; 'scale' kinds of latency 0 fold into coefficient x root; a LINK
     # carries a message between nodes; unit delays (DELAY, what the memory pass counts) are cells
-    evaluation = kind_table(graph.kind, "evaluation", dtype=object)
-    latency = per_kind(graph.kind, graph.value, "latency", np.int64)
-    is_plant = evaluation == "plant"
-    is_sum = evaluation == "sum"
+    latency = graph.latency().astype(np.int64)
+    is_plant = kind_is(graph.kind, "evaluation", "plant")
+    is_sum = kind_is(graph.kind, "evaluation", "sum")
+    is_scale = kind_is(graph.kind, "evaluation", "scale")
     is_link = kind == BlockKind.LINK
     is_cell = kind == BlockKind.DELAY
-    stored = (evaluation == "scale") & (latency >= 1) & ~is_link & ~is_cell
+    stored = is_scale & (latency >= 1) & ~is_link & ~is_cell
     if stored.any():
         b = int(np.flatnonzero(stored)[0])
         raise CodegenError(f"{graph.block_name(b)} (block {b}) stores {int(latency[b])} step(s) of memory in a kind "
@@ -166,14 +166,14 @@ def build_programs(graph: SignalGraph) -> NodePrograms:
     in_edge = np.full(nb, -1, dtype=np.int64)
     single = ~is_sum[dst] & ~is_plant[dst]
     in_edge[dst[single]] = np.flatnonzero(single)
-    foldable = (evaluation == "scale") & (latency == 0) & ~is_link
+    foldable = is_scale & (latency == 0) & ~is_link
     froot = np.arange(nb, dtype=np.int64)
     fcoef = np.ones(nb)
     fb = np.flatnonzero(foldable)
     e = in_edge[fb]
     s = src[e]
     froot[fb] = np.where(is_plant[s], -1 - sport[e], s)
-    fcoef[fb] = per_kind(graph.kind, graph.value, "coefficient", np.float64)[fb]
+    fcoef[fb] = graph.coefficient()[fb]
     for _ in range(64):
         r = froot[fb]
         chase = (r >= 0) & foldable[np.maximum(r, 0)]
