@@ -111,6 +111,9 @@ def page_data(graph: SignalGraph, report: dict, title: str, classification: Edge
     links = np.flatnonzero(kind == BlockKind.LINK)
     l_reader, l_state = node[links], source[links]
     l_src = np.where(l_state >= 0, state_node[np.maximum(l_state, 0)], -1)
+    # network links join two nodes; a latency-s sensing element (a link inside one node) is memory
+    cross = (l_src >= 0) & (l_src != l_reader)
+    links, l_reader, l_state, l_src = links[cross], l_reader[cross], l_state[cross], l_src[cross]
     l_lat = graph.value[links].astype(np.int64)
     l_ifp = cls.ifp_links[links]
     nn = max(n_nodes, 1)

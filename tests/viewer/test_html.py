@@ -162,3 +162,16 @@ def test_api_and_notebook_display(paper_compiled):
         "communicative_ifp"] > 0
     frame = compiled._repr_html_()
     assert frame.startswith("<iframe srcdoc=") and "&lt;div id=&quot;mesocircuit&quot;" in frame
+
+
+def test_sensing_delay_elements_are_not_network_links():
+    # with s = 1 every sensor reaches its own controller through a latency-1 element inside the node
+    from mesocircuit.pipeline import run
+
+    spec = load_spec(PAPER_RING).with_overrides(quiet=True, locality=4, sense_delay=1)
+    result = run(spec)
+    data = embedded(to_html(result.compiled, report=result.report))
+    assert len(data["links"]["source"]) == result.report["pathways"]["links"]["realized"]
+    assert all(s != t for s, t in zip(data["links"]["source"], data["links"]["target"]))
+    assert data["nodes"]["cells"] == result.report["memory"]["per_node"]
+    assert sum(data["nodes"]["communicative_in"]) == result.report["pathways"]["realized"]["communicative_ifp"]
