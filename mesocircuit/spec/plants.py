@@ -8,6 +8,7 @@ and a builder here registered in BUILDERS.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any, Callable, ContextManager, Mapping
 
 import networkx as nx
@@ -81,14 +82,41 @@ def _graph(values, blame: Blame) -> Plant:
             if n_nodes < 1:
                 raise KeyProblem(f"nodes must be >= 1 for a graph, got {n_nodes}")
             _size_guard(n_nodes, f"nodes = {n_nodes}")
-    with blame("edges"):
-        graph = edge_graph(values["edges"], n_nodes)
+    edges, path_key = values["edges"], "edges"
+    if values["edges_file"] is not None:
+        with blame("edges_file"):
+            if edges is not None:
+                raise KeyProblem("give the edges either inline (edges) or as a file (edges_file), not both")
+        edges, path_key = values["edges_file"], "edges_file"
+    if edges is None:
+        with blame("edges"):
+            raise KeyProblem("a graph plant (kind = 'graph', --plant graph) needs edges = [[i, j, weight], ...] (0-based node indices; the weight "
+                             "is optional) or edges_file = \"PATH\" (CSV/TSV, GraphML, GML); on the command line: "
+                             "--edges")
+    if isinstance(edges, Path):
+        from mesocircuit.synthesis.plant_files import load_edge_graph
+
+        with blame(path_key):
+            graph = load_edge_graph(edges)
+            if n_nodes is not None and graph.number_of_nodes() != n_nodes:
+                raise KeyProblem(f"{edges} names {graph.number_of_nodes()} nodes but nodes = {n_nodes}")
+    else:
+        with blame("edges"):
+            graph = edge_graph(edges, n_nodes)
     self_weight = values["self_weight"]
     radius, actuated = _radius_and_actuated(values, blame, graph.number_of_nodes())
     kwargs = {} if self_weight is None else {"self_weight": self_weight}
     # what can still fail is rescaling a nilpotent A to the spectral radius asked for
-    with blame("spectral_radius" if radius is not None else "edges"):
-        return from_graph(graph, actuated=actuated, spectral_radius=radius, **kwargs)
+    name = edges.stem if isinstance(edges, Path) else "graph"
+    with blame("spectral_radius" if radius is not None else path_key):
+        return from_graph(graph, actuated=actuated, spectral_radius=radius, name=name, **kwargs)
+
+
+def _matrices(values, blame: Blame) -> Plant:
+    from mesocircuit.synthesis.plant_files import load_plant_file
+
+    with blame("file"):
+        return load_plant_file(values["file"])
 
 
 def edge_graph(edges: list, n_nodes: int | None) -> nx.Graph:
@@ -132,4 +160,5 @@ BUILDERS: Mapping[str, Callable[..., Plant]] = {
     "chain": _ring_like(chain, "chain", 2),
     "grid": _grid,
     "graph": _graph,
+    "matrices": _matrices,
 }
