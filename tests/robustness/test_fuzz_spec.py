@@ -17,7 +17,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mesocircuit.errors import SpecError
-from mesocircuit.spec import MAX_NODES, Spec, parse_spec
+from mesocircuit.spec import MAX_NODES, SCHEMA, Spec, parse_spec
+from mesocircuit.spec.schema import TABLES
 
 ROOT = Path(__file__).resolve().parents[2]
 PROFILE = dict(database=None, derandomize=True, deadline=None,
@@ -272,10 +273,8 @@ def test_edge_to_a_huge_node_index_is_refused():
 
 # ------------------------------------------------------------------ structured fuzz
 
-_KNOWN_KEYS = {"plant": ["kind", "nodes", "rows", "cols", "spectral_radius", "actuated", "edges", "self_weight"],
-               "synthesis": ["method", "horizon", "locality", "comm_speed", "act_delay", "fir", "state_weight",
-                             "input_weight", "causal", "solver", "n_jobs", "scheduler", "lqr_reference", "quiet"],
-               "compile": ["tol"], "output": ["json", "dot", "svg", "maps"]}
+# every key of the schema, so that a key added there is fuzzed too
+_KNOWN_KEYS = {table: [k.name for k in SCHEMA if k.table == table] for table in TABLES}
 
 # within TOML's 64-bit integers, and small node indices: see the tests above for beyond that
 _ints = st.one_of(st.integers(-3, 40), st.sampled_from([10**7, 2**63 - 1, -(2**63)]))

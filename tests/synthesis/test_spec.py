@@ -9,7 +9,7 @@ import pytest
 
 from mesocircuit.errors import InputError, SpecError
 from mesocircuit.spec import MAX_NODES, Spec, load_spec, parse_spec, spec_from_options
-from mesocircuit.synthesis import SynthesisProblem, grid, ring, synthesize
+from mesocircuit.synthesis import RunSettings, SynthesisProblem, grid, ring, synthesize
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "paper_ring.toml"
 
@@ -103,6 +103,14 @@ def test_weights_as_numbers_diagonals_or_matrices():
     rows = "[[2, 0, 0, 0], [0, 2, 0, 0], [0, 0, 2, 0], [0, 0, 0, 2]]"
     full = parse_spec(BASE.replace("input_weight = 1e-6", f"input_weight = {rows}"))
     assert np.array_equal(full.problem.input_weight, 2 * np.eye(4))
+
+
+def test_run_settings_sit_under_synthesis_but_are_not_the_problem():
+    text = BASE.replace("[compile]", 'solver = "cvxpy"\nn_jobs = 2\nquiet = false\nlqr_reference = false\n[compile]')
+    spec = parse_spec(text)
+    assert spec.settings == RunSettings(solver="cvxpy", n_jobs=2, quiet=False, lqr_reference=False)
+    assert spec.problem == parse_spec(BASE).problem  # how to solve does not change what is solved
+    assert parse_spec(BASE).settings == RunSettings()
 
 
 def test_outputs_are_paths():
