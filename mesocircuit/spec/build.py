@@ -187,12 +187,8 @@ def _library_check(k: Key, value) -> None:
         RunSettings(**{k.name: value})
     elif k.dotted == "compile.tol":
         from mesocircuit.compiler.lower import check_tol
-        from mesocircuit.errors import InputError
 
-        try:
-            check_tol(value)
-        except InputError as exc:
-            raise KeyProblem(str(exc)) from None
+        check_tol(value)  # an InputError, reported at the key by _Context.blame
 
 
 def build(tables: Mapping[str, Mapping[str, Any]], source: str, locator, given_by: Mapping[str, str]) -> Spec:
