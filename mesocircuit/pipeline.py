@@ -121,6 +121,7 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
         # LQR has no horizon constraint: its response is infinite whatever fir says
         "act_delay": int(problem.act_delay), "fir": None if problem.method == "lqr" else bool(problem.fir),
         "causal": bool(problem.causal) if problem.method == "mdesign" else None,
+        "sense_delay": int(problem.sense_delay),
     }
     out["synthesis"] = {
         "solver": maps.solver,
