@@ -54,6 +54,7 @@ class ColumnContext:
     T: int
     fir: bool
     m0_free: bool                  # M-Design (causal): M(0) is a decision variable
+    layout: object = None          # batched.BallLayout when columns are solved in same-shape batches
 
     @classmethod
     def build(cls, plant: Plant, problem: SynthesisProblem, node_hops: sp.csr_array,

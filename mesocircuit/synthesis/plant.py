@@ -1,6 +1,7 @@
 """Networked linear plants x(t+1) = A x(t) + B u(t) + w(t), with explicit state/actuator -> node maps.
 
 Hop distances always come from the topology graph (networkx), never from powers of A's pattern.
+Generated plants (ring, chain, grid) may be made heterogeneous with a relative, seeded `jitter`.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ __all__ = [
     "chain",
     "grid",
     "from_graph",
+    "jitter_weights",
     "parse_actuated",
     "hop_table",
 ]
@@ -240,6 +242,40 @@ def _check_radius(spectral_radius) -> float:
     return a
 
 
+def _check_jitter(jitter, seed) -> tuple[float, int]:
+    try:
+        j = float(jitter)
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(f"jitter must be a number in [0, 1), got {jitter!r}") from None
+    if isinstance(jitter, bool) or not np.isfinite(j) or not 0.0 <= j < 1.0:
+        raise InputError(f"jitter must be a number in [0, 1) (a relative perturbation: 0.1 moves every weight "
+                         f"by up to 10%), got {jitter!r}")
+    integral = isinstance(seed, (int, np.integer)) and not isinstance(seed, bool)
+    if not integral or int(seed) < 0:
+        raise InputError(f"seed must be an integer >= 0, got {seed!r}")
+    return j, int(seed)
+
+
+def jitter_weights(A: sp.csr_array, jitter: float, seed: int = 0) -> sp.csr_array:
+    """A with every stored entry (each coupling, in each direction, and each self-weight) multiplied by
+    its own factor 1 + jitter * u, u ~ Uniform(-1, 1) from numpy's default_rng(seed), drawn in CSR
+    order (row-major, sorted columns), so the same (A, jitter, seed) always gives the same plant.
+
+    For a nonnegative A the spectral radius moves by at most the same factor (Perron-Frobenius:
+    (1 - jitter) A <= A' <= (1 + jitter) A elementwise)."""
+    jitter, seed = _check_jitter(jitter, seed)
+    out = sp.csr_array(A, dtype=float, copy=True)
+    out.sort_indices()
+    if jitter > 0:
+        rng = np.random.default_rng(seed)
+        out.data *= 1.0 + jitter * rng.uniform(-1.0, 1.0, out.data.size)
+    return out
+
+
+def _jittered_name(base: str, jitter: float, seed: int) -> str:
+    return base if jitter == 0 else f"{base}-jitter{jitter:g}-seed{seed}"
+
+
 def _single_state_plant(topology: nx.Graph, A, actuated, name: str) -> Plant:
     n = topology.number_of_nodes()
     act = parse_actuated(actuated, n)
@@ -247,35 +283,56 @@ def _single_state_plant(topology: nx.Graph, A, actuated, name: str) -> Plant:
     return Plant(A=A, B=B, state_node=np.arange(n), actuator_node=act, topology=topology, name=name)
 
 
-def ring(n: int = 8, spectral_radius: float = 1.8, actuated="even") -> Plant:
-    """The paper's ring: A = (a/3)(I + ring adjacency), one scalar state per node."""
+def ring(n: int = 8, spectral_radius: float = 1.8, actuated="even", jitter: float = 0.0, seed: int = 0) -> Plant:
+    """The paper's ring: A = (a/3)(I + ring adjacency), one scalar state per node; `jitter` > 0
+    perturbs every entry of A independently (see `jitter_weights`)."""
     n = _check_count("ring nodes", n, minimum=3)
     a = _check_radius(spectral_radius)
+    jitter, seed = _check_jitter(jitter, seed)
     topo = nx.cycle_graph(n)
-    return _single_state_plant(topo, _circulant_like(topo, a), actuated, f"ring{n}")
+    A = jitter_weights(_circulant_like(topo, a), jitter, seed)
+    return _single_state_plant(topo, A, actuated, _jittered_name(f"ring{n}", jitter, seed))
 
 
-def chain(n: int = 8, spectral_radius: float = 1.8, actuated="even") -> Plant:
-    """A path of n nodes, A = s (I + adjacency) scaled to spectral radius a."""
+def chain(n: int = 8, spectral_radius: float = 1.8, actuated="even", jitter: float = 0.0, seed: int = 0) -> Plant:
+    """A path of n nodes, A = s (I + adjacency) scaled to spectral radius a (then jittered)."""
     n = _check_count("chain nodes", n, minimum=2)
     a = _check_radius(spectral_radius)
+    jitter, seed = _check_jitter(jitter, seed)
     topo = nx.path_graph(n)
     # path graph: adjacency eigenvalues 2 cos(pi k / (n + 1)), exact (Lanczos crawls on this spectrum)
     rho = 1.0 + 2.0 * np.cos(np.pi / (n + 1))
-    return _single_state_plant(topo, _circulant_like(topo, a, rho), actuated, f"chain{n}")
+    A = jitter_weights(_circulant_like(topo, a, rho), jitter, seed)
+    return _single_state_plant(topo, A, actuated, _jittered_name(f"chain{n}", jitter, seed))
 
 
-def grid(rows: int, cols: int | None = None, spectral_radius: float = 1.8, actuated="even") -> Plant:
-    """A rows x cols 2-D grid (node index r*cols + c), A = s (I + adjacency) scaled to radius a."""
+def grid(rows: int, cols: int | None = None, spectral_radius: float = 1.8, actuated="even",
+         jitter: float = 0.0, seed: int = 0) -> Plant:
+    """A rows x cols 2-D grid (node index r*cols + c), A = s (I + adjacency) scaled to radius a
+    (then jittered)."""
     rows = _check_count("grid rows", rows, minimum=1)
     cols = rows if cols is None else _check_count("grid cols", cols, minimum=1)
     if rows * cols < 2:
         raise InputError("a grid needs at least 2 nodes; use rows, cols >= 1 with rows*cols >= 2")
     a = _check_radius(spectral_radius)
-    topo = nx.convert_node_labels_to_integers(nx.grid_2d_graph(rows, cols), ordering="sorted")
+    jitter, seed = _check_jitter(jitter, seed)
+    topo = _grid_topology(rows, cols)
     # Cartesian product of two paths: the adjacency eigenvalues add
     rho = 1.0 + sum(2.0 * np.cos(np.pi / (k + 1)) for k in (rows, cols) if k > 1)
-    return _single_state_plant(topo, _circulant_like(topo, a, rho), actuated, f"grid{rows}x{cols}")
+    A = jitter_weights(_circulant_like(topo, a, rho), jitter, seed)
+    return _single_state_plant(topo, A, actuated, _jittered_name(f"grid{rows}x{cols}", jitter, seed))
+
+
+def _grid_topology(rows: int, cols: int) -> nx.Graph:
+    """The grid graph with node r*cols + c (the order networkx's sorted relabeling gives), built from
+    integer edge arrays: relabeling grid_2d_graph's tuple nodes costs seconds at 10^5 nodes."""
+    index = np.arange(rows * cols).reshape(rows, cols)
+    edges = np.concatenate([np.stack([index[:, :-1].ravel(), index[:, 1:].ravel()], axis=1),
+                            np.stack([index[:-1, :].ravel(), index[1:, :].ravel()], axis=1)])
+    topo = nx.Graph()
+    topo.add_nodes_from(range(rows * cols))
+    topo.add_edges_from(edges.tolist())
+    return topo
 
 
 def from_graph(graph: nx.Graph, actuated="all", weight: str = "weight", self_weight: float | None = None,

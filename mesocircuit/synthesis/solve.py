@@ -13,6 +13,7 @@ import scipy.sparse as sp
 
 from mesocircuit.errors import InfeasibleError, InputError, SolverError
 from mesocircuit.synthesis.classes import column_classes, expand_solutions
+from mesocircuit.synthesis.batched import batched_context, plan_batches, solve_columns
 from mesocircuit.synthesis.columns import ColumnContext, ColumnInfeasible, assemble_column, solve_column_kkt
 from mesocircuit.synthesis.lqr import LQR_REFERENCE_LIMIT, lqr_gain
 from mesocircuit.synthesis.maps import ClosedLoopMaps, feasibility_residuals
@@ -181,20 +182,7 @@ def _assemble_maps(triplets, plant: Plant, T: int):
 
 def _solve_chunk(ctx: ColumnContext, columns: np.ndarray):
     """Solve a batch of columns; return (kind, k, row, col, value) triplets. Runs in workers."""
-    from threadpoolctl import threadpool_limits
-
-    kinds, ks, rows, cols, vals = [], [], [], [], []
-    with threadpool_limits(1):  # one BLAS thread: identical bits whichever process runs the chunk
-        for j in columns:
-            local = assemble_column(ctx, int(j))
-            z = solve_column_kkt(local)
-            kinds.append(local.var_kind)
-            ks.append(local.var_k)
-            rows.append(local.var_row)
-            cols.append(np.full(z.size, j, dtype=np.int64))
-            vals.append(z)
-    return (np.concatenate(kinds), np.concatenate(ks), np.concatenate(rows), np.concatenate(cols),
-            np.concatenate(vals))
+    return solve_columns(ctx, columns)
 
 
 def _chunks(columns: np.ndarray, workers: int) -> list[np.ndarray]:
@@ -229,7 +217,8 @@ def _solve_columnwise(ctx, columns, plant, problem, wide_hops):
     else:
         classes = column_classes(plant, ctx.Q, ctx.Ru, np.inf, wide_hops)  # one class per column
     reps = classes.representative
-    chunks = _chunks(reps, workers)
+    ctx = batched_context(ctx, plant, wide_hops)
+    chunks = _chunks(reps, workers) if ctx.layout is None else plan_batches(ctx.layout, reps, ctx.T)
     results = []
     try:
         with _progress(problem, reps.size, "synthesis") as bar:
