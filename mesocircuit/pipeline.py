@@ -67,7 +67,9 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
             health: HealthReport) -> dict:
     plant, problem = spec.plant, spec.problem
     out = analysis.to_dict()
-    out["cost"] = {"h2": _num(maps.h2_cost), "lqr": _num(maps.lqr_cost), "normalized": _num(maps.normalized_cost)}
+    out["cost"] = {"h2": _num(maps.h2_cost), "lqr": _num(maps.lqr_cost), "normalized": _num(maps.normalized_cost),
+                   # how J_LQR was computed ("dense", "fourier", "dare" for LQR itself; null: skipped) and why
+                   "lqr_method": maps.lqr_method, "lqr_note": maps.lqr_note}
     out["plant"] = {
         "name": plant.name, "nodes": int(plant.n_nodes), "states": int(plant.n_states),
         "inputs": int(plant.n_inputs), "actuated_nodes": [int(v) for v in plant.actuated_nodes],

@@ -40,6 +40,8 @@ class ClosedLoopMaps:
     status: str = "optimal"
     solve_time: float = 0.0
     notes: tuple = field(default=())
+    lqr_method: str | None = None  # how lqr_cost was computed: "dense", "fourier", "dare" (LQR) or None
+    lqr_note: str = ""             # what the reference is, or why it was skipped
 
     @property
     def method(self) -> str:

@@ -15,7 +15,8 @@ from mesocircuit.errors import InfeasibleError, InputError, SolverError
 from mesocircuit.synthesis.classes import column_classes, expand_solutions
 from mesocircuit.synthesis.batched import batched_context, plan_batches, solve_columns
 from mesocircuit.synthesis.columns import ColumnContext, ColumnInfeasible, assemble_column, solve_column_kkt
-from mesocircuit.synthesis.lqr import LQR_REFERENCE_LIMIT, lqr_gain
+from mesocircuit.synthesis.lqr import lqr_gain
+from mesocircuit.synthesis.lqr_fourier import lqr_reference
 from mesocircuit.synthesis.maps import ClosedLoopMaps, feasibility_residuals
 from mesocircuit.synthesis.plant import Plant, hop_table
 from mesocircuit.synthesis.problem import SynthesisProblem
@@ -84,27 +85,19 @@ def synthesize(plant: Plant, problem: SynthesisProblem) -> ClosedLoopMaps:
     m0_free = ctx.m0_free
     feas, delta = feasibility_residuals(plant, R, M, problem.fir, m0_free)
     h2 = _h2_cost(R, M, Q, Ru)
-    lqr = _reference_cost(plant, problem, Q, Ru)
+    reference = lqr_reference(plant, Q, Ru, problem.lqr_reference)
+    lqr = reference.cost
     state_hops = _state_pairs(node_hops, plant.state_node, plant.state_node)
     act_hops = _state_pairs(node_hops, plant.actuator_node, plant.state_node)
-    if lqr is None:
-        notes.append(f"LQR reference skipped: {plant.n_states} states exceed the dense-DARE limit "
-                     f"{LQR_REFERENCE_LIMIT} (set lqr_reference=True to force it)")
+    if reference.method != "dense":
+        notes.append(reference.note)
     return ClosedLoopMaps(
         plant=plant, problem=problem, R=tuple(R), M=tuple(M), state_hops=state_hops, actuator_hops=act_hops,
         radius=radius, h2_cost=h2, lqr_cost=lqr, feasibility_residual=feas,
         residual=None if problem.fir else delta, solver=solver, backend=backend, status=status,
         solve_time=elapsed,
-        notes=tuple(notes),
+        notes=tuple(notes), lqr_method=reference.method, lqr_note=reference.note,
     )
-
-
-def _reference_cost(plant, problem, Q, Ru) -> float | None:
-    want = problem.lqr_reference
-    if want is False or (want is None and plant.n_states > LQR_REFERENCE_LIMIT):
-        return None
-    _, X = lqr_gain(plant.dense_A(), plant.dense_B(), Q.toarray(), Ru.toarray())
-    return float(np.trace(X))
 
 
 def _synthesize_lqr(plant: Plant, problem: SynthesisProblem, Q, Ru) -> ClosedLoopMaps:
@@ -135,6 +128,7 @@ def _synthesize_lqr(plant: Plant, problem: SynthesisProblem, Q, Ru) -> ClosedLoo
         actuator_hops=_state_pairs(node_hops, plant.actuator_node, plant.state_node, full=True),
         radius=np.full(T + 1, np.inf), h2_cost=cost, lqr_cost=cost, feasibility_residual=feas,
         residual=delta, K=K, solver="dare", status="optimal", solve_time=elapsed,
+        lqr_method="dare", lqr_note="the LQR cost itself (dense DARE)",
     )
 
 
