@@ -25,6 +25,7 @@ __all__ = ["synthesize", "weight_matrices"]
 
 # joblib is only worth its process start-up above this many columns (when n_jobs is not given)
 AUTO_PARALLEL_COLUMNS = 2048
+AUTO_PARALLEL_BATCHED = 20000
 
 
 def weight_matrices(plant: Plant, problem: SynthesisProblem) -> tuple[sp.csr_array, sp.csr_array]:
@@ -202,16 +203,17 @@ def _within(table: sp.csr_array, radius: float) -> sp.csr_array:
 
 
 def _solve_columnwise(ctx, columns, plant, problem, wide_hops):
-    n_jobs = problem.n_jobs
-    if n_jobs is None:
-        n_jobs = -1 if columns.size >= AUTO_PARALLEL_COLUMNS else 1
-    workers = (os.cpu_count() or 1) if n_jobs == -1 else n_jobs
     if problem.share_identical:
         classes = column_classes(plant, ctx.Q, ctx.Ru, float(ctx.radius_R.max()), wide_hops)
     else:
         classes = column_classes(plant, ctx.Q, ctx.Ru, np.inf, wide_hops)  # one class per column
     reps = classes.representative
     ctx = batched_context(ctx, plant, wide_hops)
+    n_jobs = problem.n_jobs
+    if n_jobs is None:  # by the columns actually solved; batched solves are ~10x cheaper per column
+        auto = AUTO_PARALLEL_COLUMNS if ctx.layout is None else AUTO_PARALLEL_BATCHED
+        n_jobs = -1 if reps.size >= auto else 1
+    workers = (os.cpu_count() or 1) if n_jobs == -1 else n_jobs
     chunks = _chunks(reps, workers) if ctx.layout is None else plan_batches(ctx.layout, reps, ctx.T)
     results = []
     try:
