@@ -1,4 +1,4 @@
-"""`synthesize(plant, problem)`: LQR from the DARE, H2 SLS / M-Design column-wise (direct KKT solves,
+"""`synthesize(plant, problem, settings)`: LQR from the DARE, H2 SLS / M-Design column-wise (direct KKT solves,
 serial, joblib or Dask) or monolithic (cvxpy + Clarabel), returning frozen ClosedLoopMaps."""
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from mesocircuit.synthesis.lqr import lqr_gain
 from mesocircuit.synthesis.lqr_fourier import lqr_reference
 from mesocircuit.synthesis.maps import ClosedLoopMaps, feasibility_residuals
 from mesocircuit.synthesis.plant import Plant, hop_table
-from mesocircuit.synthesis.problem import SynthesisProblem
+from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem
 
 __all__ = ["synthesize", "weight_matrices"]
 
@@ -54,12 +54,16 @@ def _weight(name: str, value, size: int, strict: bool) -> sp.csr_array:
     return sp.csr_array(mat)
 
 
-def synthesize(plant: Plant, problem: SynthesisProblem) -> ClosedLoopMaps:
-    """Solve the synthesis problem; raise InputError, InfeasibleError or SolverError otherwise."""
+def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | None = None) -> ClosedLoopMaps:
+    """Solve the synthesis problem (how: `settings`, default RunSettings()); raise InputError,
+    InfeasibleError or SolverError otherwise."""
     if not isinstance(plant, Plant):
         raise InputError(f"synthesize needs a Plant, got {type(plant).__name__}")
     if not isinstance(problem, SynthesisProblem):
         raise InputError(f"synthesize needs a SynthesisProblem, got {type(problem).__name__}")
+    settings = RunSettings() if settings is None else settings
+    if not isinstance(settings, RunSettings):
+        raise InputError(f"synthesize needs RunSettings (or None), got {type(settings).__name__}")
     Q, Ru = weight_matrices(plant, problem)
     if problem.method == "lqr":
         return _synthesize_lqr(plant, problem, Q, Ru)
@@ -74,11 +78,11 @@ def synthesize(plant: Plant, problem: SynthesisProblem) -> ClosedLoopMaps:
     ctx = ColumnContext.build(plant, problem, node_hops, Q, Ru)
     columns = np.arange(plant.n_states)
     notes = []
-    if problem.solver == "cvxpy":
+    if settings.solver == "cvxpy":
         triplets, status, solver = _solve_monolithic(ctx, columns, plant, problem)
         backend = "serial"
     else:
-        triplets, status, backend, note = _solve_columnwise(ctx, columns, plant, problem, wide_hops)
+        triplets, status, backend, note = _solve_columnwise(ctx, columns, plant, problem, settings, wide_hops)
         solver = "columnwise"
         notes.append(note)
     R, M = _assemble_maps(triplets, plant, problem.T)
@@ -86,7 +90,7 @@ def synthesize(plant: Plant, problem: SynthesisProblem) -> ClosedLoopMaps:
     m0_free = ctx.m0_free
     feas, delta = feasibility_residuals(plant, R, M, problem.fir, m0_free)
     h2 = _h2_cost(R, M, Q, Ru)
-    reference = lqr_reference(plant, Q, Ru, problem.lqr_reference)
+    reference = lqr_reference(plant, Q, Ru, settings.lqr_reference)
     lqr = reference.cost
     state_hops = _state_pairs(node_hops, plant.state_node, plant.state_node)
     act_hops = _state_pairs(node_hops, plant.actuator_node, plant.state_node)
@@ -185,10 +189,10 @@ def _chunks(columns: np.ndarray, workers: int) -> list[np.ndarray]:
     return [columns[i:i + size] for i in range(0, columns.size, size)]
 
 
-def _progress(problem: SynthesisProblem, total: int, label: str):
+def _progress(settings: RunSettings, total: int, label: str):
     from tqdm.auto import tqdm
 
-    enabled = not problem.quiet and sys.stderr.isatty()
+    enabled = not settings.quiet and sys.stderr.isatty()
     return tqdm(total=total, desc=label, unit="col", disable=not enabled, leave=False)
 
 
@@ -202,14 +206,14 @@ def _within(table: sp.csr_array, radius: float) -> sp.csr_array:
     return out
 
 
-def _solve_columnwise(ctx, columns, plant, problem, wide_hops):
-    if problem.share_identical:
+def _solve_columnwise(ctx, columns, plant, problem, settings, wide_hops):
+    if settings.share_identical:
         classes = column_classes(plant, ctx.Q, ctx.Ru, float(ctx.radius_R.max()), wide_hops)
     else:
         classes = column_classes(plant, ctx.Q, ctx.Ru, np.inf, wide_hops)  # one class per column
     reps = classes.representative
     ctx = batched_context(ctx, plant, wide_hops)
-    n_jobs = problem.n_jobs
+    n_jobs = settings.n_jobs
     if n_jobs is None:  # by the columns actually solved; batched solves are ~10x cheaper per column
         auto = AUTO_PARALLEL_COLUMNS if ctx.layout is None else AUTO_PARALLEL_BATCHED
         n_jobs = -1 if reps.size >= auto else 1
@@ -217,10 +221,10 @@ def _solve_columnwise(ctx, columns, plant, problem, wide_hops):
     chunks = _chunks(reps, workers) if ctx.layout is None else plan_batches(ctx.layout, reps, ctx.T)
     results = []
     try:
-        with _progress(problem, reps.size, "synthesis") as bar:
-            if problem.scheduler is not None:
+        with _progress(settings, reps.size, "synthesis") as bar:
+            if settings.scheduler is not None:
                 mode = "dask"
-                results = _run_dask(problem.scheduler, ctx, chunks, bar)
+                results = _run_dask(settings.scheduler, ctx, chunks, bar)
             elif workers > 1 and len(chunks) > 1:
                 from joblib import Parallel, delayed
 
