@@ -15,7 +15,8 @@ import networkx as nx
 from mesocircuit.spec.values import INT_LIMIT, KeyProblem, show
 from mesocircuit.synthesis.plant import Plant, chain, from_graph, grid, parse_actuated, ring
 # the library's own checks of a node count and a spectral radius (the messages a Python user gets too)
-from mesocircuit.synthesis.plant import _check_count as check_count, _check_radius as check_radius
+from mesocircuit.synthesis.plant import _check_count as check_count, _check_jitter as check_jitter
+from mesocircuit.synthesis.plant import _check_radius as check_radius
 
 __all__ = ["BUILDERS", "MAX_NODES", "build_plant"]
 
@@ -46,14 +47,24 @@ def _radius_and_actuated(values, blame: Blame, n_nodes: int):
     return radius, values["actuated"]
 
 
+def _jitter(values, blame: Blame) -> dict:
+    """jitter and seed, checked by the library (plant.jitter_weights) under their own keys."""
+    with blame("jitter"):
+        check_jitter(values["jitter"], 0)
+    with blame("seed"):
+        check_jitter(0.0, values["seed"])
+    return {"jitter": values["jitter"], "seed": values["seed"]}
+
+
 def _ring_like(build, label: str, minimum: int):
     def builder(values, blame: Blame) -> Plant:
         with blame("nodes"):
             n = check_count(f"{label} nodes", values["nodes"], minimum=minimum)
             _size_guard(n, f"nodes = {n}")
         radius, actuated = _radius_and_actuated(values, blame, n)
+        jitter = _jitter(values, blame)
         with blame("kind"):
-            return build(n, spectral_radius=radius, actuated=actuated)
+            return build(n, spectral_radius=radius, actuated=actuated, **jitter)
 
     return builder
 
@@ -70,8 +81,9 @@ def _grid(values, blame: Blame) -> Plant:
             raise KeyProblem("a grid needs at least 2 nodes; use rows, cols >= 1 with rows*cols >= 2")
         _size_guard(rows * cols, f"rows x cols = {rows} x {cols} = {rows * cols}")
     radius, actuated = _radius_and_actuated(values, blame, rows * cols)
+    jitter = _jitter(values, blame)
     with blame("kind"):
-        return grid(rows, cols, spectral_radius=radius, actuated=actuated)
+        return grid(rows, cols, spectral_radius=radius, actuated=actuated, **jitter)
 
 
 def _graph(values, blame: Blame) -> Plant:

@@ -68,6 +68,7 @@ class Key:
 
 
 _SINGLE = ("ring", "chain", "grid", "graph")
+_GENERATED = ("ring", "chain", "grid")
 _RADIUS_DEFAULT = MappingProxyType({"ring": 1.8, "chain": 1.8, "grid": 1.8, "graph": None})
 _ACTUATED_DEFAULT = MappingProxyType({"ring": "even", "chain": "even", "grid": "even", "graph": "all"})
 
@@ -89,6 +90,11 @@ SCHEMA: tuple[Key, ...] = (
     Key("plant", "actuated", Actuated(), "nodes with an actuator (0-based)", _ACTUATED_DEFAULT, "--actuated",
         kinds=_SINGLE, default_note='"even"; graph: "all"', report="plant.actuated_nodes", python="actuated=",
         example=[0, 2]),
+    Key("plant", "jitter", Number(finite=True), "relative random perturbation of every entry of A, each on its "
+        "own (0.1: up to +-10 %), so no two nodes are alike", 0.0, "--jitter", kinds=_GENERATED,
+        report="plant.name", report_note="the name ends -jitter<j>-seed<s>", python="jitter=", example=0.1),
+    Key("plant", "seed", Integer("integer >= 0"), "seed of the jitter (same seed, same plant)", 0, "--seed",
+        kinds=_GENERATED, report="plant.name", python="seed=", example=7),
     Key("plant", "edges", Edges(), "graph edges, 0-based (weight defaults to 1); flag: 0-1,1-2:0.5", REQUIRED,
         "--edges", kinds=("graph",), python="from_graph(graph)", example=[[0, 1], [1, 2, 0.5]]),
     Key("plant", "self_weight", Number(finite=True), "diagonal of A where no self-loop is given", None,

@@ -114,3 +114,14 @@ def test_heterogeneous_weights_solve_every_column(check_maps):
     plant = from_graph(graph, actuated="even", self_weight=0.6)
     maps = check_maps(synthesize(plant, SynthesisProblem(locality=2, comm_speed=1, horizon=10)))
     assert maps.notes[0].startswith("column-wise: 24 distinct local problem(s)")
+
+
+def test_a_jittered_ring_gives_bitwise_identical_maps_serially_and_on_a_dask_cluster(dask_cluster, check_maps):
+    # batched solves: the batches do not depend on the backend, so neither do the bits
+    plant = ring(300, jitter=0.1, seed=1)
+    settings = RunSettings(lqr_reference=False)
+    problem = SynthesisProblem(locality=2, comm_speed=1, horizon=20)
+    serial = check_maps(synthesize(plant, problem, settings.replace(n_jobs=1)))
+    clustered = check_maps(synthesize(plant, problem, settings.replace(scheduler=dask_cluster.scheduler_address)))
+    assert clustered.backend == "dask" and serial.notes[0].startswith("column-wise: 300 distinct")
+    _assert_bitwise_equal(serial, clustered)
