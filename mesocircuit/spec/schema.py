@@ -55,7 +55,7 @@ class Key:
     default_note: str = ""
     python: str = ""
     cli_default: Any = None
-    commands: tuple[str, ...] = ("compile", "figures")
+    commands: tuple[str, ...] = ("compile", "figures", "view")
     example: Any = None
 
     @property
@@ -147,6 +147,8 @@ SCHEMA: tuple[Key, ...] = (
         commands=("compile",), example="out/r.svg"),
     Key("output", "maps", FilePath(), "write R (T+1,n,n) and M (T+1,m,n) to this .npz", None, "--maps",
         "Spec.outputs", commands=("compile",), example="out/r.npz"),
+    Key("output", "html", FilePath(), "write the interactive viewer (one self-contained, offline HTML file) here",
+        None, "--html", "Spec.outputs", commands=("compile",), example="out/r.html"),
 )
 
 _BY_DOTTED = MappingProxyType({k.dotted: k for k in SCHEMA})
@@ -213,10 +215,6 @@ def parameter_table() -> str:
             report += f" ({k.report_note})"
         if k.table == "output":
             report = "a file"
-        rows.append(f"| `{k.dotted}` | {k.help}{kinds} | {k.type.doc} | {default_text(k)} | {flag} | "
-                    f"`{k.python_name}` | {report} |")
+        cells = [f"`{k.dotted}`", f"{k.help}{kinds}", k.type.doc, default_text(k), flag, f"`{k.python_name}`", report]
+        rows.append("| " + " | ".join(cell.replace("|", "\\|") for cell in cells) + " |")
     return "\n".join(rows) + "\n"
-
-
-if __name__ == "__main__":  # python -m mesocircuit.spec.schema prints the table
-    print(parameter_table(), end="")

@@ -87,8 +87,7 @@ def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | 
         notes.append(note)
     R, M = _assemble_maps(triplets, plant, problem.T)
     elapsed = time.perf_counter() - start
-    m0_free = ctx.m0_free
-    feas, delta = feasibility_residuals(plant, R, M, problem.fir, m0_free)
+    feas, delta = feasibility_residuals(plant, R, M, problem.fir)
     h2 = _h2_cost(R, M, Q, Ru)
     reference = lqr_reference(plant, Q, Ru, settings.lqr_reference)
     lqr = reference.cost
@@ -123,7 +122,7 @@ def _synthesize_lqr(plant: Plant, problem: SynthesisProblem, Q, Ru) -> ClosedLoo
         power = Acl @ power
     Rs = tuple(sp.csr_array(r) for r in R)
     Ms = tuple(sp.csr_array(m) for m in M)
-    feas, delta = feasibility_residuals(plant, Rs, Ms, fir=False, m0_free=False)
+    feas, delta = feasibility_residuals(plant, Rs, Ms, fir=False)
     node_hops = hop_table(plant.topology, None)
     elapsed = time.perf_counter() - start
     cost = float(np.trace(X))
