@@ -43,6 +43,11 @@ class ClosedLoopMaps:
     lqr_method: str | None = None  # how lqr_cost was computed: "dense", "fourier", "dare" (LQR) or None
     lqr_note: str = ""             # what the reference is, or why it was skipped
 
+    def __repr__(self) -> str:  # one line, for notebooks and logs (mesocircuit.notebook)
+        from mesocircuit.notebook import maps_repr
+
+        return maps_repr(self)
+
     @property
     def method(self) -> str:
         return self.problem.method
