@@ -120,7 +120,8 @@ def format_report(result) -> str:
         f"mesocircuit report: {pl['name']} ({pl['nodes']} nodes, {pl['states']} states, {pl['inputs']} actuators "
         f"at nodes {_short(pl['actuated_nodes'])}; 0-based)",
         f"  problem    {pr['method']}, T = {pr['horizon']}, d = {loc}, c = {c}, a = {pr['act_delay']}, "
-        f"{'FIR' if pr['fir'] else 'truncated'}",
+        + (f"s = {pr['sense_delay']}, " if pr.get("sense_delay") else "")
+        + f"{'FIR' if pr['fir'] else 'truncated'}",
         f"  cost       H2 {_fmt(r['cost']['h2'])}   LQR {_fmt(r['cost']['lqr'])}   "
         f"normalized {_fmt(r['cost']['normalized'])}",
         f"  synthesis  {result.maps.solver} ({result.maps.backend}) in {result.maps.solve_time:.2f} s; feasibility residual "
@@ -164,9 +165,9 @@ def format_report(result) -> str:
 
 
 def _short(values, limit=12) -> str:
-    values = list(values)
-    text = ", ".join(str(v) for v in values[:limit])
-    return f"[{text}{', ...' if len(values) > limit else ''}]"
+    from mesocircuit.analysis.report import short_list
+
+    return f"[{short_list(values, limit)}]"
 
 
 # ------------------------------------------------------------------ commands
@@ -315,15 +316,14 @@ def _cmd_demo(args) -> int:
     result = run(spec)
     payloads = {out / "report.json": report_json(result),
                 out / "ring.svg": _svg_bytes(_dot_for(result, None)),
-                out / "node3.svg": _svg_bytes(_dot_for(result, 3))}
+                out / "node3.svg": _svg_bytes(_dot_for(result, 3)),
+                out / "ring.html": _viewer_bytes(result)}
     _write_all(payloads)
     print(format_report(result))
     for path in payloads:
         print(f"  wrote      {path}")
-    try:
-        from mesocircuit.figures import write_figures
-    except ImportError:
-        return EXIT_OK
+    from mesocircuit.figures import write_figures
+
     figs = write_figures(spec, out / "figures")
     for path in figs.paths:
         print(f"  wrote      {path}")

@@ -17,12 +17,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.errors import GraphError, InputError, SizeError
+from mesocircuit.errors import GraphError, InputError
+from mesocircuit.graph.execute import realization_response
 from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, Role, SignalGraph
 from mesocircuit.graph.meta import PlantInfo, Provenance
 from mesocircuit.synthesis.maps import ClosedLoopMaps
 
-__all__ = ["compile_maps", "CompiledController", "DEFAULT_TOL", "closed_loop_response"]
+__all__ = ["compile_maps", "CompiledController", "DEFAULT_TOL", "check_tol"]
 
 # gains with |g| <= DEFAULT_TOL * max|g| are not emitted: far below any physical significance,
 # yet it removes the solver's round-off dust (entries of order 1e-17) from the realized counts
@@ -71,8 +72,7 @@ def compile_maps(maps: ClosedLoopMaps, tol: float = DEFAULT_TOL, plant_block: bo
     """Lower `maps` (from synthesize) to a frozen SignalGraph, dropping gains at or below tol."""
     if not isinstance(maps, ClosedLoopMaps):
         raise InputError(f"compile_maps needs ClosedLoopMaps (from synthesize), got {type(maps).__name__}")
-    if not (isinstance(tol, (int, float, np.floating)) and np.isfinite(tol) and 0 <= tol < 1):
-        raise InputError(f"tol must be a number in [0, 1) (relative to the largest gain), got {tol!r}")
+    tol = check_tol(tol)
     _check_maps(maps)
     method = maps.method
     if method not in _LOWERINGS:
@@ -111,13 +111,20 @@ class _Gains:
         return _Gains(self.matrix[mask], self.k[mask], self.row[mask], self.col[mask], self.value[mask])
 
 
+def check_tol(tol) -> float:
+    """The compile tolerance as a float, or InputError: a number in [0, 1), relative to the largest
+    gain (the one place this is checked; the spec parser calls it too)."""
+    if isinstance(tol, (bool, np.bool_)) or not (isinstance(tol, (int, float, np.integer, np.floating))
+                                                  and np.isfinite(tol) and 0 <= tol < 1):
+        raise InputError(f"tol must be a number in [0, 1) (relative to the largest gain), got {tol!r}")
+    return float(tol)
+
+
 def _check_maps(maps: ClosedLoopMaps) -> None:
-    from mesocircuit.compiler.size import MAX_HORIZON
+    from mesocircuit.compiler.size import check_horizon
 
     n, m = maps.n_states, maps.n_inputs
-    if maps.horizon > MAX_HORIZON:
-        raise SizeError(f"horizon T = {maps.horizon} is more than the {MAX_HORIZON:,} steps the graph IR can "
-                        f"index (lags are 16-bit integers); synthesize with a shorter horizon")
+    check_horizon(maps.horizon)
     if len(maps.R) != len(maps.M):
         raise InputError(f"R has {len(maps.R)} spectral elements but M has {len(maps.M)}; both need T+1")
     for k, (r, mm) in enumerate(zip(maps.R, maps.M)):
@@ -185,6 +192,21 @@ def _add_plant_and_sensors(b: GraphBuilder, maps: ClosedLoopMaps, kind: BlockKin
     return pid, sensors
 
 
+def _sensed(b: GraphBuilder, maps: ClosedLoopMaps, sensors: np.ndarray, intent) -> np.ndarray:
+    """With a sensing delay s (DESIGN.md section 3) every sensor reaches its own node's controller
+    through a latency-s element (a link at the node, role SENSE; its s steps count as memory). Returns
+    the blocks the controller reads the sensed signals from."""
+    s = maps.problem.sense_delay
+    if s == 0:
+        return sensors
+    plant = maps.plant
+    n = plant.n_states
+    late = b.add_blocks(np.full(n, BlockKind.LINK), plant.state_node, role=Role.SENSE, value=np.full(n, float(s)),
+                        source=np.arange(n))
+    b.connect_many(sensors, late, intent=intent)
+    return late
+
+
 def _add_actuators(b: GraphBuilder, maps: ClosedLoopMaps, gains: _Gains, pid, plant_block: bool):
     """A summer and an actuator block for every actuator with at least one M (or K) gain."""
     plant = maps.plant
@@ -207,10 +229,8 @@ class _Lines:
     pair_reader: np.ndarray
     pair_source: np.ndarray
     latency: np.ndarray
-    max_lag: np.ndarray
     link: np.ndarray         # link block id (-1 when the source lives at the reader)
     cell_base: np.ndarray    # id of the cell holding lag latency + 1
-    link_intent: np.ndarray  # class of the edge into each pair's link
     link_ifp: np.ndarray     # the link carries internal feedback: every edge out of it is communicative
 
     def tap(self, pair: np.ndarray, lag: np.ndarray, origin: np.ndarray) -> np.ndarray:
@@ -222,7 +242,7 @@ class _Lines:
 
 
 def _add_lines(b: GraphBuilder, maps: ClosedLoopMaps, reader, source, lag, origin, ifp_source: np.ndarray,
-               forward_lag: np.ndarray | None) -> tuple[_Lines, np.ndarray]:
+               forward_lag: np.ndarray | None, lag_offset: int = 0) -> tuple[_Lines, np.ndarray]:
     """Links and delay cells for the reads (reader node, source state, lag). `origin[j]` is the block
     producing source j's signal; `ifp_source[j]` says whether that signal depends on internal feedback
     (a delta-hat with an x-hat behind it), which makes its links communicative IFPs. Returns the lines
@@ -268,11 +288,11 @@ def _add_lines(b: GraphBuilder, maps: ClosedLoopMaps, reader, source, lag, origi
     cell_pair = np.repeat(np.arange(pairs.size), count)
     cell_lag = latency[cell_pair] + 1 + (np.arange(total) - starts[cell_pair])
     cells = b.add_blocks(np.full(total, BlockKind.DELAY), pair_reader[cell_pair], role=Role.LINE,
-                         source=pair_source[cell_pair], lag=cell_lag)
+                         source=pair_source[cell_pair], lag=cell_lag + lag_offset)
     cell_base = np.zeros(pairs.size, dtype=np.int64)
     if total:
         cell_base[count > 0] = cells[starts[count > 0]]
-    lines = _Lines(pair_reader, pair_source, latency, max_lag, link, cell_base, comm, link_ifp)
+    lines = _Lines(pair_reader, pair_source, latency, link, cell_base, link_ifp)
     # chain: the tap at lag l-1 feeds the cell holding lag l
     prev = lines.tap(cell_pair, cell_lag - 1, origin)
     from_link = (cell_lag - 1 == latency[cell_pair]) & (link[cell_pair] >= 0)
@@ -287,13 +307,14 @@ def _add_lines(b: GraphBuilder, maps: ClosedLoopMaps, reader, source, lag, origi
 
 
 def _add_gain_blocks(b, maps, gains: _Gains, lines: _Lines, pair_of_read, lag, origin, role, dest_of_row,
-                     tap_intent, out_intent):
-    """Gain blocks reading their line taps and feeding their row's summer."""
+                     tap_intent, out_intent, lag_offset: int = 0):
+    """Gain blocks reading their line taps and feeding their row's summer. `lag` is counted from the
+    lines' origin; a gain records lag + `lag_offset` (the steps spent before the origin: sensing)."""
     plant = maps.plant
     node = np.where(gains.matrix == 0, plant.state_node[np.minimum(gains.row, plant.n_states - 1)],
                     plant.actuator_node[np.minimum(gains.row, plant.n_inputs - 1)])
     ids = b.add_blocks(np.full(gains.value.size, BlockKind.GAIN), node, role=role, value=gains.value,
-                       index=gains.row, source=gains.col, k=gains.k, lag=lag)
+                       index=gains.row, source=gains.col, k=gains.k, lag=lag + lag_offset)
     taps = lines.tap(pair_of_read, lag, origin)
     via_link = (lag == lines.latency[pair_of_read]) & (lines.link[pair_of_read] >= 0)
     b.connect_many(taps, ids, intent=np.where(via_link & lines.link_ifp[pair_of_read], EdgeClass.COMMUNICATIVE_IFP,
@@ -317,7 +338,7 @@ def _lower_sls(b: GraphBuilder, maps: ClosedLoopMaps, gains: _Gains, plant_block
     read_by_r = np.zeros(n, dtype=bool)
     read_by_r[gains.col[gains.matrix == 0]] = True
     sensed = np.where(read_by_r & ~read_by_m, EdgeClass.PREDICTIVE_IFP, EdgeClass.FORWARD).astype(np.int8)
-    b.connect_many(sensors, delta, sign=1, intent=sensed)
+    b.connect_many(_sensed(b, maps, sensors, sensed), delta, sign=1, intent=sensed)
     r_rows = np.unique(gains.row[gains.matrix == 0])
     xhat = b.add_blocks(np.full(r_rows.size, BlockKind.SUMMER), plant.state_node[r_rows], role=Role.XHAT,
                         index=r_rows)
@@ -329,7 +350,9 @@ def _lower_sls(b: GraphBuilder, maps: ClosedLoopMaps, gains: _Gains, plant_block
     is_r = gains.matrix == 0
     reader = np.where(is_r, plant.state_node[np.minimum(gains.row, n - 1)],
                       plant.actuator_node[np.minimum(gains.row, plant.n_inputs - 1)])
-    lag = gains.k.astype(np.int64) - 1
+    # delta-hat and x-hat run s steps behind real time: R(k) reads lag k - 1 of delta-hat, M(k) reads
+    # delta-hat(t + 1 - k) = lag k - 1 - s (the sensing-delay support keeps it >= the link latency)
+    lag = gains.k.astype(np.int64) - 1 - np.where(is_r, 0, maps.problem.sense_delay)
     # the largest lag an M gain reads on each line decides whether a cell is on a forward path
     lines_probe = np.unique(reader.astype(np.int64) * n + gains.col)
     fwd_lag = np.full(lines_probe.size, -1, dtype=np.int64)
@@ -350,13 +373,16 @@ def _lower_sls(b: GraphBuilder, maps: ClosedLoopMaps, gains: _Gains, plant_block
 def _lower_mdesign(b: GraphBuilder, maps: ClosedLoopMaps, gains: _Gains, plant_block: bool) -> None:
     plant = maps.plant
     pid, sensors = _add_plant_and_sensors(b, maps, BlockKind.DIST_SENSOR, plant_block)
+    sensors = _sensed(b, maps, sensors, EdgeClass.FORWARD)
     u_of = _add_actuators(b, maps, gains, pid, plant_block)
     reader = plant.actuator_node[gains.row]
-    lag = gains.k.astype(np.int64)  # u(t) = sum_k M(k) w(t - k)
+    lag = gains.k.astype(np.int64) - maps.problem.sense_delay  # u(t) = sum_k M(k) w(t - k), w sensed s late
+    # the sensing element sits before the lines: blocks record their lag from the sensor itself
+    s = maps.problem.sense_delay
     lines, pair_of_read = _add_lines(b, maps, reader, gains.col, lag, sensors,
-                                     ifp_source=np.zeros(plant.n_states, dtype=bool), forward_lag=None)
+                                     ifp_source=np.zeros(plant.n_states, dtype=bool), forward_lag=None, lag_offset=s)
     _add_gain_blocks(b, maps, gains, lines, pair_of_read, lag, sensors, Role.M_GAIN, u_of,
-                     tap_intent=EdgeClass.FORWARD, out_intent=EdgeClass.FORWARD)
+                     tap_intent=EdgeClass.FORWARD, out_intent=EdgeClass.FORWARD, lag_offset=s)
 
 
 # ------------------------------------------------------------------ LQR
@@ -391,50 +417,15 @@ def _kept_maps(maps: ClosedLoopMaps, gains: _Gains):
     return R, M
 
 
-def closed_loop_response(maps: ClosedLoopMaps, R, M, steps: int, K=None):
-    """Impulse responses (all columns at once) of the plant in closed loop with the controller
-    realized from R, M (or the static K): returns lists X[k], U[k] for k = 0..steps, where a unit
-    impulse w(0) = e_j gives x(k) = X[k][:, j] and u(k) = U[k][:, j]."""
-    plant = maps.plant
-    A, B = plant.A, plant.B
-    n, m = plant.n_states, plant.n_inputs
-    T = steps if R is None else len(R) - 1
-    eye = sp.identity(n, format="csr")
-    X = [sp.csr_array((n, n))]
-    U = []
-    method = maps.method
-    history = []  # delta-hat at t = 0, 1, ... (SLS)
-    for t in range(steps + 1):
-        x = X[t]
-        if method == "lqr":
-            u = sp.csr_array(sp.csr_array(K) @ x)
-        elif method == "sls":
-            xhat = sp.csr_array((n, n))
-            for k in range(2, T + 1):
-                if t + 1 - k >= 0 and R[k].nnz:
-                    xhat = xhat + R[k] @ history[t + 1 - k]
-            history.append(sp.csr_array(x - xhat))
-            u = sp.csr_array((m, n))
-            for k in range(1, T + 1):
-                if t + 1 - k >= 0 and M[k].nnz:
-                    u = u + M[k] @ history[t + 1 - k]
-        else:  # M-Design: u(t) = sum_k M(k) w(t - k), w(0) = I
-            u = M[t] if t <= T else sp.csr_array((m, n))
-        U.append(sp.csr_array(u))
-        w = eye if t == 0 else 0
-        X.append(sp.csr_array(A @ x + B @ u + w))
-    return X[:steps + 1], U
-
-
 def _realization_error(maps: ClosedLoopMaps, kept: _Gains) -> float:
     """Largest |response - designed map| over k <= T (every impulse) after dropping gains."""
     T = maps.horizon
     if maps.method == "lqr":
         K = sp.csr_array((kept.value, (kept.row, kept.col)), shape=(maps.n_inputs, maps.n_states))
-        X, U = closed_loop_response(maps, None, None, T, K=K)
+        X, U = realization_response(maps.plant.A, maps.plant.B, "lqr", None, None, T, K=K)
     else:
         R, M = _kept_maps(maps, kept)
-        X, U = closed_loop_response(maps, R, M, T)
+        X, U = realization_response(maps.plant.A, maps.plant.B, maps.method, R, M, T)
     err = 0.0
     for k in range(T + 1):
         for got, want in ((X[k], maps.R[k]), (U[k], maps.M[k])):

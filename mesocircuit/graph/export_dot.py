@@ -18,7 +18,7 @@ import numpy as np
 from mesocircuit.errors import InputError, MesocircuitError
 from mesocircuit.atomic_io import atomic_write
 from mesocircuit.graph.ir import BlockKind, EdgeClass, Role, SignalGraph
-from mesocircuit.graph.kinds import kind_table, spec_of
+from mesocircuit.graph.kinds import kind_is, spec_of
 
 __all__ = ["to_dot", "render_svg", "svg_bytes", "graphviz_pure_executable", "write_dot", "EDGE_STYLE", "MAX_NETWORK_NODES"]
 
@@ -203,7 +203,7 @@ def _block_shape(graph: SignalGraph, b: int) -> dict:
 def _feeders(graph: SignalGraph) -> np.ndarray:
     """For each single-input block, the block feeding it (-1 if none); summers keep -1."""
     feeder = np.full(graph.n_blocks, -1, dtype=np.int64)
-    single = kind_table(graph.kind, "inputs", object)[graph.dst] == "one"
+    single = kind_is(graph.kind[graph.dst], "inputs", "one")
     feeder[graph.dst[single]] = graph.src[single]
     return feeder
 
@@ -229,11 +229,11 @@ def _node_view(graph: SignalGraph, node: int, classes: np.ndarray) -> graphviz.D
             b = int(b)
             cluster.node(f"b{b}", label=_block_label(graph, b, feeder), tooltip=graph.block_name(b),
                          id=f"b{b}", **_block_shape(graph, b))
-    inputs = kind_table(graph.kind, "inputs", object)
+    plant_block, summed = kind_is(graph.kind, "inputs", "plant"), kind_is(graph.kind, "inputs", "summed")
     for b in outside:
         b = int(b)
         label = _block_label(graph, b, feeder)
-        if inputs[b] == "plant":
+        if plant_block[b]:
             dot.node(f"b{b}", label=label, tooltip="plant", id=f"b{b}", **_block_shape(graph, b))
             continue
         label += f"\\n(node {int(graph.node[b])})"
@@ -247,11 +247,11 @@ def _node_view(graph: SignalGraph, node: int, classes: np.ndarray) -> graphviz.D
         attrs["tooltip"] = (f"{graph.port_name(src, int(graph.src_port[e]), True)} → "
                             f"{graph.port_name(dst, int(graph.dst_port[e]), False)} ({_CLASS_TEXT[cls]})")
         attrs["id"] = f"e{e}"
-        if inputs[dst] == "summed":
+        if summed[dst]:
             attrs["headlabel"] = "+" if graph.sign[e] > 0 else "−"
-        if inputs[src] == "plant":
+        if plant_block[src]:
             attrs["taillabel"] = graph.port_name(src, int(graph.src_port[e]), True).removeprefix("plant.")
-        if inputs[dst] == "plant":
+        if plant_block[dst]:
             attrs["headlabel"] = graph.port_name(dst, int(graph.dst_port[e]), False).removeprefix("plant.")
         dot.edge(f"b{src}", f"b{dst}", **attrs)
     _add_legend(dot, [
@@ -283,7 +283,9 @@ def _network_view(graph: SignalGraph, classes: np.ndarray) -> graphviz.Digraph:
              for letter, r in (("R", Role.R_GAIN), ("M", Role.M_GAIN), ("K", Role.K_GAIN))}
     other_gains = per_node((kind == BlockKind.GAIN) & ~np.isin(role, [Role.R_GAIN, Role.M_GAIN, Role.K_GAIN]))
     cells = per_node(kind == BlockKind.DELAY)
-    links_in = per_node(kind == BlockKind.LINK)
+    links_in = per_node((kind == BlockKind.LINK) & (role != Role.SENSE))
+    state_node = graph.plant.state_node
+    multi_state = state_node is not None and np.unique(state_node).size < state_node.size
     acts = np.flatnonzero(kind == BlockKind.ACTUATOR)
     actuators: dict[int, list[int]] = {}
     for b in acts[np.lexsort((graph.index[acts], block_node[acts]))]:
@@ -294,8 +296,10 @@ def _network_view(graph: SignalGraph, classes: np.ndarray) -> graphviz.Digraph:
         gain_text = ", ".join(f"{int(c[i])} {letter}" for letter, c in gains.items() if c[i])
         if other_gains[i]:
             gain_text = ", ".join(filter(None, [gain_text, f"{int(other_gains[i])} other"]))
-        summary = "\\n".join([acted, f"gains: {gain_text or '0'}", f"delay cells: {int(cells[i])}",
-                              f"links in: {int(links_in[i])}"])
+        rows = [acted, f"gains: {gain_text or '0'}", f"delay cells: {int(cells[i])}", f"links in: {int(links_in[i])}"]
+        if multi_state:  # the node's cluster names every state it holds
+            rows.insert(0, "states: " + ", ".join(f"x{j}" for j in np.flatnonzero(state_node == i)))
+        summary = "\\n".join(rows)
         with dot.subgraph(name=f"cluster_node_{i}") as cluster:
             cluster.attr(label=f"node {i}", style="rounded,filled", fillcolor=_CONTROLLER_FILL, color="darkgreen",
                          id=f"cluster_node_{i}")
@@ -328,6 +332,8 @@ def _node_links(graph: SignalGraph, classes: np.ndarray) -> dict:
     out: dict = {}
     for b in links:
         b = int(b)
+        if graph.role[b] == Role.SENSE:
+            continue  # a sensing delay stays inside its node: it is no link between nodes
         e = int(feeder_edge[b])
         src = int(graph.source[b])
         if 0 <= src < state_node.size:

@@ -25,7 +25,7 @@ import numpy as np
 from mesocircuit.errors import GraphError
 
 __all__ = ["BlockKind", "Role", "EdgeClass", "GAIN_LETTER", "BlockSpec", "BLOCK_SPECS", "spec_of",
-           "register_kind", "unregister_kind", "kind_names", "kind_table"]
+           "register_kind", "unregister_kind", "kind_names", "kind_is", "check_codes", "per_kind"]
 
 
 class BlockKind(IntEnum):
@@ -51,6 +51,7 @@ class Role(IntEnum):
     K_GAIN = 6
     LINE = 7        # unit delay in a delay line
     LINK = 8
+    SENSE = 9       # latency-s element: a state's sensor reaching its own node's controller late
 
 
 class EdgeClass(IntEnum):
@@ -127,6 +128,10 @@ def _at(graph, b: int) -> str:
 def _summer_name(graph, b):
     role = Role(int(graph.role[b]))
     label = {Role.DELTA: "dhat", Role.XHAT: "xhat", Role.U: f"u{graph.index[b]} sum"}.get(role, f"sum{b}")
+    state_node = graph.plant.state_node
+    if role in (Role.DELTA, Role.XHAT) and state_node is not None and \
+            np.count_nonzero(state_node == graph.node[b]) > 1:
+        label += str(int(graph.index[b]))  # a node with several states has one per state: n2.dhat4, n2.dhat5
     return _at(graph, b) + label
 
 
@@ -136,6 +141,8 @@ def _gain_name(graph, b):
 
 
 def _link_name(graph, b):
+    if int(graph.role[b]) == Role.SENSE:
+        return f"{_at(graph, b)}sensing delay x{int(graph.source[b])} (latency {int(graph.value[b])})"
     return f"link {graph.source_node_of(b)}->{int(graph.node[b])} (latency {int(graph.value[b])})"
 
 
@@ -162,6 +169,8 @@ def _signal_symbol(graph, feeder_block: int) -> str:
 
 
 def _link_dot(graph, b, feeder):
+    if int(graph.role[b]) == Role.SENSE:
+        return f"sensing delay\\nlatency {int(graph.value[b])}"
     src = int(graph.source[b])
     carried = _signal_symbol(graph, int(feeder[b])) if feeder[b] >= 0 else f"s{src}"
     return f"{carried}: n{graph.source_node_of(b)}→n{int(graph.node[b])}\\nlatency {int(graph.value[b])}"
@@ -220,6 +229,14 @@ def spec_of(code) -> BlockSpec:
         raise GraphError(f"block kind {int(code)} is not registered (known: {', '.join(kind_names())})") from None
 
 
+def check_codes(kind: np.ndarray) -> None:
+    """GraphError naming the first block whose kind code is not registered (codes are 0..len - 1)."""
+    if kind.size and (int(kind.min()) < 0 or int(kind.max()) >= len(_TABLE)):
+        bad = (kind < 0) | (kind >= len(_TABLE))
+        b = int(np.flatnonzero(bad)[0])
+        raise GraphError(f"block {b}: block kind {int(kind[b])} is not registered (known: {', '.join(kind_names())})")
+
+
 def kind_names() -> list[str]:
     """Kind names in code order (code c is named kind_names()[c])."""
     return [s.name for s in _TABLE.values()]
@@ -250,10 +267,11 @@ def unregister_kind(code: int) -> None:
     del _TABLE[code]
 
 
-def kind_table(kind: np.ndarray, attribute: str, dtype=bool) -> np.ndarray:
-    """Per block, a declared attribute of its kind (e.g. kind_table(graph.kind, "carrier"))."""
-    lookup = np.array([getattr(s, attribute) for s in _TABLE.values()], dtype=dtype)
-    return lookup[kind.astype(np.int64)]
+def kind_is(kind: np.ndarray, attribute: str, value) -> np.ndarray:
+    """Per block (or per entry of any array of kind codes): does its kind declare `attribute` ==
+    `value`? (e.g. kind_is(graph.kind, "evaluation", "sum") marks the summers)"""
+    lookup = np.array([getattr(s, attribute) == value for s in _TABLE.values()], dtype=bool)
+    return lookup[kind]
 
 
 def per_kind(kind: np.ndarray, value: np.ndarray, attribute: str, dtype) -> np.ndarray:

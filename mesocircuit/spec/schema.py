@@ -10,10 +10,11 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any, Mapping
 
+from mesocircuit.methods import METHODS, SOLVERS
 from mesocircuit.spec.values import (Actuated, Address, AutoBoolean, Boolean, Edges, FilePath, Hops, Integer,
                                      Number, Speed, ValueType, Weight, Word)
 
-__all__ = ["Key", "SCHEMA", "TABLES", "PLANT_KINDS", "METHOD_NAMES", "SOLVER_NAMES", "DEFAULT_COMPILE_TOL",
+__all__ = ["Key", "SCHEMA", "TABLES", "PLANT_KINDS", "DEFAULT_COMPILE_TOL",
            "REQUIRED", "default_text", "key", "lookup", "keys_of", "applies", "default_for", "parameter_table"]
 
 
@@ -25,11 +26,9 @@ class _Required:
 REQUIRED = _Required()  # the key must be given (for the kinds it applies to)
 
 TABLES = ("plant", "synthesis", "compile", "output")
-PLANT_KINDS = ("ring", "chain", "grid", "graph")
-# the same lists as mesocircuit.synthesis.problem.METHODS / SOLVERS and compiler.DEFAULT_TOL (a test
-# holds them equal); written here so that `mesocircuit --help` needs none of those imports
-METHOD_NAMES = ("lqr", "mdesign", "sls")
-SOLVER_NAMES = ("auto", "columnwise", "cvxpy")
+PLANT_KINDS = ("ring", "chain", "grid", "graph", "matrices")
+# compiler.DEFAULT_TOL (a test holds them equal), written here so that `mesocircuit --help` does not
+# import the compiler
 DEFAULT_COMPILE_TOL = 1e-10
 
 
@@ -40,7 +39,9 @@ class Key:
     `default` may be a mapping kind -> default for plant keys; REQUIRED means it must be given.
     `cli_default` is the value the command line uses when the flag is absent (None: the spec's).
     `report` is the dotted path in the report JSON where the value shows, `report_note` how.
-    `example` is a valid value other than the default (tests give it as a flag and as a spec key)."""
+    `example` is a valid value other than the default (tests give it as a flag and as a spec key).
+    `commands`: the subcommands that take it as a flag (None: every one that takes the spec's flags).
+    `instead_of` names a REQUIRED key that this one, when given, stands in for (one or the other)."""
 
     table: str
     name: str
@@ -55,8 +56,9 @@ class Key:
     default_note: str = ""
     python: str = ""
     cli_default: Any = None
-    commands: tuple[str, ...] = ("compile", "figures", "view")
+    commands: tuple[str, ...] | None = None
     example: Any = None
+    instead_of: str | None = None  # a REQUIRED key of the same table this one may replace (edges_file: edges)
 
     @property
     def dotted(self) -> str:
@@ -96,12 +98,20 @@ SCHEMA: tuple[Key, ...] = (
     Key("plant", "seed", Integer("integer >= 0"), "seed of the jitter (same seed, same plant)", 0, "--seed",
         kinds=_GENERATED, report="plant.name", report_note="when jitter > 0, the name ends -seed<s>", python="seed=",
         example=7),
-    Key("plant", "edges", Edges(), "graph edges, 0-based (weight defaults to 1); flag: 0-1,1-2:0.5", REQUIRED,
-        "--edges", kinds=("graph",), python="from_graph(graph)", example=[[0, 1], [1, 2, 0.5]]),
+    Key("plant", "edges", Edges(), "graph edges, 0-based (weight defaults to 1); flag: 0-1,1-2:0.5, or the path "
+        "of an edge file (as edges_file)", REQUIRED, "--edges", kinds=("graph",),
+        default_note="required (or edges_file)", python="from_graph(graph)", example=[[0, 1], [1, 2, 0.5]]),
+    Key("plant", "edges_file", FilePath(), "graph file: CSV/TSV edge list (source, target[, weight]), GraphML "
+        "or GML; relative to the spec file", None, "--edges-file", kinds=("graph",), default_note="none (edges)",
+        python="load_edge_graph(path)", example="examples/paper_ring_edges.csv", instead_of="edges"),
+    Key("plant", "file", FilePath(), "plant file (.npz or .mat) holding A, B and optionally state_node, "
+        "actuator_node, edges, node_labels, dt; relative to the spec file", REQUIRED, "--matrices",
+        kinds=("matrices",), report="plant.name", report_note="the file's stem", python="load_plant_file(path)",
+        example="examples/swing_grid.npz"),
     Key("plant", "self_weight", Number(finite=True), "diagonal of A where no self-loop is given", None,
         "--self-weight", kinds=("graph",), default_note="0", python="from_graph(self_weight=)", example=0.25),
     # ------------------------------------------------------------------ [synthesis]: the mathematics
-    Key("synthesis", "method", Word(METHOD_NAMES), "controller: state feedback (SLS), disturbance feedback "
+    Key("synthesis", "method", Word(METHODS), "controller: state feedback (SLS), disturbance feedback "
         "(M-Design) or static gain (LQR)", "sls", "--method", "SynthesisProblem.method", report="problem.method",
         example="mdesign"),
     Key("synthesis", "horizon", Integer("integer >= 1"), "horizon T: R(k), M(k) for k = 0..T", 20, "--horizon",
@@ -120,11 +130,14 @@ SCHEMA: tuple[Key, ...] = (
         example=[1, 2, 3, 4, 5, 6, 7, 8]),
     Key("synthesis", "input_weight", Weight(), "input weight R_u, positive definite", 1e-6, "--input-weight",
         "SynthesisProblem.input_weight", report="cost.h2", report_note="through the cost", example=0.5),
+    Key("synthesis", "sense_delay", Integer("integer >= 0"), "sensing delay s in steps: a node's own states "
+        "reach its controller s steps late (M(k) waits for them)", 0, "--sense-delay", "SynthesisProblem.sense_delay",
+        report="problem.sense_delay", example=1),
     Key("synthesis", "causal", Boolean(), "M-Design: M(0) acts on the disturbance as it is sensed", True,
         "--causal", "SynthesisProblem.causal", report="problem.causal", report_note="null unless M-Design",
         example=False),
     # ------------------------------------------------------------------ [synthesis]: how to run it
-    Key("synthesis", "solver", Word(SOLVER_NAMES), "column-wise KKT solves or one cvxpy/Clarabel problem",
+    Key("synthesis", "solver", Word(SOLVERS), "column-wise KKT solves or one cvxpy/Clarabel problem",
         "auto", "--solver", "RunSettings.solver", report="synthesis.solver",
         report_note='"columnwise", "cvxpy-clarabel" or "dare"', example="cvxpy"),
     Key("synthesis", "n_jobs", Integer("integer, -1 = all cores"), "worker processes for column-wise synthesis",

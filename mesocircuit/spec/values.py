@@ -260,14 +260,19 @@ class Edges(ValueType):
     doc = "list of [i, j] or [i, j, weight]"
 
     def read(self, name, value):
+        if isinstance(value, (str, Path)) and str(value).strip():
+            return Path(value)  # an edge file, read as edges_file is
         if not isinstance(value, (list, tuple)):
-            raise KeyProblem(f"{name} must be a list of [i, j] or [i, j, weight] entries, got {show(value)}")
+            raise KeyProblem(f"{name} must be a list of [i, j] or [i, j, weight] entries (or the path of an edge "
+                             f"file), got {show(value)}")
         return list(value)
 
     def from_text(self, text):
-        """TOML ([[0, 1], [1, 2, 0.5]]) or the short form 0-1,1-2:0.5."""
+        """TOML ([[0, 1], [1, 2, 0.5]]), the short form 0-1,1-2:0.5, or the path of an edge file."""
         short = re.fullmatch(r"\s*\d+\s*-\s*\d+(\s*:\s*[^,\s]+)?(\s*,\s*\d+\s*-\s*\d+(\s*:\s*[^,\s]+)?)*\s*", text)
         if not short:
+            if not text.strip().startswith("["):
+                return text.strip()
             return toml_literal(text.strip())
         edges = []
         for item in text.split(","):

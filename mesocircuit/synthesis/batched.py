@@ -179,7 +179,11 @@ def _solve_stack(ctx: ColumnContext, layout: BallLayout, columns: np.ndarray):
     nb = columns.size
 
     S = [np.flatnonzero(hop <= ctx.radius_R[k]) if k > 0 else np.zeros(0, np.int64) for k in range(T + 1)]
-    U = [np.flatnonzero(hop[act_pos] <= ctx.radius_M[k]) for k in range(T + 1)]
+    act_hop = hop[act_pos]
+    allowed = act_hop[None, :] <= ctx.radius_M[:, None]                  # (T+1, na)
+    if ctx.problem is not None:  # sensing delay: M(k) waits for delta-hat to arrive (same rule as columns.py)
+        allowed &= ctx.problem.sensing_allows(np.arange(T + 1)[:, None], act_hop[None, :])
+    U = [np.flatnonzero(allowed[k]) for k in range(T + 1)]
     A_loc = _pair_block(ctx.A_csr, ball, ball)                # (b, nl, nl)
     B_loc = _pair_block(ctx.B_csr, ball, acts) if act_pos.size else np.zeros((nb, nl, 0))
     Dr = _inverse_blocks(_pair_block(ctx.Q, ball, ball), S)

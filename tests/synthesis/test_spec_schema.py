@@ -18,8 +18,7 @@ from mesocircuit.errors import SpecError
 from mesocircuit.spec import SCHEMA, parse_spec, spec_from_options
 from mesocircuit.spec.flags import spec_from_args
 from mesocircuit.spec.plants import BUILDERS
-from mesocircuit.spec.schema import (DEFAULT_COMPILE_TOL, METHOD_NAMES, PLANT_KINDS, REQUIRED, SOLVER_NAMES,
-                                     default_for, parameter_table)
+from mesocircuit.spec.schema import DEFAULT_COMPILE_TOL, PLANT_KINDS, REQUIRED, default_for, parameter_table
 from mesocircuit.spec.values import Boolean
 from mesocircuit.synthesis import RunSettings, SynthesisProblem, ring
 
@@ -49,7 +48,8 @@ def _context(k):
         return []
     kind = k.kinds[0]
     needed = [other for other in SCHEMA if other.table == "plant" and other.name != "kind" and other is not k
-              and other.kinds and kind in other.kinds and default_for(other, kind) is REQUIRED]
+              and other.kinds and kind in other.kinds and default_for(other, kind) is REQUIRED
+              and k.instead_of != other.name]  # edges_file stands in for edges
     return [("kind", kind)] + [(other, other.example) for other in needed]
 
 
@@ -104,11 +104,9 @@ def test_schema_defaults_are_the_librarys():
         elif owner == "RunSettings":
             assert _same(getattr(settings, name), k.default), k.dotted
     from mesocircuit.compiler import DEFAULT_TOL
-    from mesocircuit.synthesis.problem import METHODS, SOLVERS
-
     from mesocircuit.synthesis.lqr import LQR_REFERENCE_LIMIT
 
-    assert (METHOD_NAMES, SOLVER_NAMES, DEFAULT_COMPILE_TOL) == (METHODS, SOLVERS, DEFAULT_TOL)
+    assert DEFAULT_COMPILE_TOL == DEFAULT_TOL
     assert f"up to {LQR_REFERENCE_LIMIT} states" in next(k for k in SCHEMA if k.name == "lqr_reference").default_note
     assert tuple(BUILDERS) == PLANT_KINDS
     ring_defaults = inspect.signature(ring).parameters
