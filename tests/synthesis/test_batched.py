@@ -38,7 +38,7 @@ SLS = dict(locality=2, comm_speed=1, horizon=20)
                                                                       input_weight=1.0), id="fir"),
     pytest.param(ring(40, actuated="all", jitter=0.1), SynthesisProblem(locality=3, comm_speed=2, act_delay=1,
                                                                       horizon=10), id="delays"),
-    pytest.param(ring(40, actuated="all", jitter=0.1), SynthesisProblem(locality=3, comm_speed=1, sense_delay=1,
+    pytest.param(ring(40, actuated="all", jitter=0.1), SynthesisProblem(locality=3, comm_speed=2, sense_delay=1,
                                                                       horizon=12), id="sense-delay"),
 ])
 def test_batched_and_per_column_solves_agree(plant, problem):
