@@ -40,6 +40,8 @@ class ClosedLoopMaps:
     status: str = "optimal"
     solve_time: float = 0.0
     notes: tuple = field(default=())
+    lqr_method: str | None = None  # how lqr_cost was computed: "dense", "fourier", "dare" (LQR) or None
+    lqr_note: str = ""             # what the reference is, or why it was skipped
 
     def __repr__(self) -> str:  # one line, for notebooks and logs (mesocircuit.notebook)
         from mesocircuit.notebook import maps_repr
