@@ -1,0 +1,285 @@
+"""Ablation of pathways: which IFPs the implemented SLS loop needs. From the compiled graph, remove
+(a) each class at once (all predictive IFPs, all communicative IFPs, the forward paths of one
+actuator), (b) each node's predictive IFP, (c) each communicative link j -> i, and report for each
+whether the ablated implementation is internally stable (spectral radius) and its H2 cost relative
+to the intact one.
+
+The definition of an ablation is the graph pass `graph.edit.remove_blocks` (`AblationResult.graph_of`
+returns the ablated graph); the numbers come from one batched low-rank computation over all the
+ablations (experiments/loop.py), which the tests check against direct simulation of the ablated
+graphs on the vectorized executor.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mesocircuit.errors import InputError
+from mesocircuit.experiments.loop import (COMPANION_LIMIT, ImplementedLoop, RemovalSet, companion_radius,
+                                          implemented_loop, zeros_radius)
+from mesocircuit.graph.edit import remove_blocks
+from mesocircuit.graph.ir import BlockKind, Role, SignalGraph
+
+__all__ = ["Ablation", "AblationResult", "ablate", "ablation_targets", "CONVERGENCE_TOL", "MAX_HORIZON"]
+
+# the H2 sums are doubled in length until the result on N points agrees with that on N/2 to this
+CONVERGENCE_TOL = 1e-10
+MAX_HORIZON = 16384
+# a loop is called stable when its spectral radius is below 1 - this
+STABILITY_MARGIN = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class Ablation:
+    """One removal: `group` is "classes", "nodes" or "links"; `removed` says what was cut;
+    `gains` the graph block ids of the removed gains; `stable`, `spectral_radius` of the ablated
+    implementation; `cost_ratio` its H2 cost / the intact H2 (None when unstable); `horizon` the
+    number of steps (DFT points) the sum of squared impulse responses ran over."""
+
+    group: str
+    removed: str
+    gains: np.ndarray = field(repr=False)
+    pathway: str | None = None
+    node: int | None = None
+    actuator: int | None = None
+    source: int | None = None
+    target: int | None = None
+    stable: bool | None = None
+    spectral_radius: float | None = None
+    h2: float | None = None
+    cost_ratio: float | None = None
+    horizon: int | None = None
+    converged: bool | None = None
+
+    def to_dict(self) -> dict:
+        out = {"removed": self.removed, "gains_removed": int(self.gains.size), "stable": self.stable,
+               "spectral_radius": _num(self.spectral_radius), "cost_ratio": _num(self.cost_ratio),
+               "h2": _num(self.h2), "horizon": self.horizon, "converged": self.converged}
+        for key in ("pathway", "node", "actuator", "source", "target"):
+            value = getattr(self, key)
+            if value is not None:
+                out[key] = value
+        return out
+
+
+@dataclass(frozen=True, eq=False)
+class AblationResult:
+    """All ablations of one compiled SLS graph, with the intact loop's cost and spectral radius."""
+
+    graph: SignalGraph = field(repr=False)
+    classes: tuple
+    nodes: tuple
+    links: tuple
+    intact_h2: float
+    intact_spectral_radius: float
+    horizon: int
+    radius_method: str
+    seconds: float
+
+    @property
+    def entries(self) -> tuple:
+        return self.classes + self.nodes + self.links
+
+    def graph_of(self, entry: Ablation) -> SignalGraph:
+        """The ablated graph itself (the IR pass), e.g. to execute or draw it."""
+        return remove_blocks(self.graph, entry.gains, note=entry.removed)
+
+    def to_dict(self) -> dict:
+        return {
+            "schema": "mesocircuit.ablation/1",
+            "intact": {"h2": _num(self.intact_h2), "spectral_radius": _num(self.intact_spectral_radius),
+                       "stable": bool(self.intact_spectral_radius < 1 - STABILITY_MARGIN),
+                       "horizon": self.horizon},
+            "method": {"cost": "sum of squared impulse responses (every state, Q and R_u weighted) over the stated "
+                               "horizon, computed in the frequency domain with low-rank updates of the intact loop; "
+                               f"the horizon is doubled until it changes the cost by < {CONVERGENCE_TOL:g}",
+                       "spectral_radius": self.radius_method},
+            "classes": [e.to_dict() for e in self.classes],
+            "nodes": [e.to_dict() for e in self.nodes],
+            "links": [e.to_dict() for e in self.links],
+        }
+
+
+def _num(v):
+    if v is None:
+        return None
+    v = float(v)
+    return v if np.isfinite(v) else None
+
+
+# ------------------------------------------------------------------ what to remove
+
+def ablation_targets(graph: SignalGraph, loop: ImplementedLoop | None = None,
+                     groups=("classes", "nodes", "links")) -> list[Ablation]:
+    """The removals of the issue, as gain selections on `graph` (nothing is computed yet)."""
+    loop = implemented_loop(graph) if loop is None else loop
+    g = loop.gains
+    blocks = loop.gain_block
+    state_node = np.asarray(graph.meta["state_node"])
+    actuator_node = np.asarray(graph.meta["actuator_node"])
+    reader = graph.node[blocks].astype(np.int64)
+    xhat = graph.blocks_of(BlockKind.SUMMER, Role.XHAT)
+    has_xhat = np.zeros(graph.n_states, dtype=bool)
+    has_xhat[graph.index[xhat].astype(np.int64)] = True
+    src_node = state_node[g.col]
+    is_r = g.matrix == 0
+    comm = (reader != src_node) & has_xhat[g.col]
+    out: list[Ablation] = []
+    if "classes" in groups:
+        out.append(Ablation("classes", f"all predictive IFPs: every R gain ({int(is_r.sum())}), so x-hat = 0 at "
+                                       f"every node", blocks[is_r], pathway="predictive_ifp"))
+        pairs = np.unique(src_node[comm] * graph.n_nodes + reader[comm])
+        out.append(Ablation("classes", f"all communicative IFPs: every gain reading another node's delta-hat "
+                                       f"({int(comm.sum())} gains on {pairs.size} links)", blocks[comm],
+                            pathway="communicative_ifp"))
+        for p in np.unique(g.row[~is_r]):
+            sel = (~is_r) & (g.row == p)
+            out.append(Ablation("classes", f"forward paths of actuator {int(p)} at node {int(actuator_node[p])} "
+                                           f"(u{int(p)} = 0; {int(sel.sum())} M gains)", blocks[sel],
+                                pathway="forward", actuator=int(p), node=int(actuator_node[p])))
+    if "nodes" in groups:
+        for i in np.unique(reader[is_r]):
+            sel = is_r & (reader == i)
+            out.append(Ablation("nodes", f"predictive IFP of node {int(i)} ({int(sel.sum())} R gains)", blocks[sel],
+                                pathway="predictive_ifp", node=int(i)))
+    if "links" in groups:
+        key = src_node * graph.n_nodes + reader
+        for pair in np.unique(key[comm]):
+            j, i = divmod(int(pair), graph.n_nodes)
+            sel = comm & (key == pair)
+            out.append(Ablation("links", f"communicative link {j} -> {i} ({int(sel.sum())} gains at node {i} "
+                                         f"reading delta-hat of node {j})", blocks[sel],
+                                pathway="communicative_ifp", source=j, target=i))
+    return out
+
+
+# ------------------------------------------------------------------ the experiment
+
+def ablate(target, groups=("classes", "nodes", "links"), *, max_horizon: int = MAX_HORIZON) -> AblationResult:
+    """Ablate the pathways of an SLS controller. `target` is a Spec (synthesized and compiled at
+    its tolerance), a PipelineResult, a CompiledController or a compiled SignalGraph (with its
+    plant block and maps). `groups` picks which lists to compute."""
+    start = time.perf_counter()
+    graph = _graph_of(target)
+    unknown = set(groups) - {"classes", "nodes", "links"}
+    if unknown:
+        raise InputError(f"unknown ablation group(s) {sorted(unknown)}; choose from classes, nodes, links")
+    from threadpoolctl import threadpool_limits
+
+    loop = implemented_loop(graph)
+    entries = ablation_targets(graph, loop, groups)
+    index_of = {int(b): i for i, b in enumerate(loop.gain_block)}
+    removals = [_removal(loop, entry.gains, index_of) for entry in entries]
+    # many small dense products: one BLAS thread is faster (and gives the same bits on every run)
+    with threadpool_limits(1):
+        N = _start_horizon(loop.T)
+        spec = loop.spectra(N)
+        first = loop.removal_h2(spec, removals)
+        radii, radius_method, rho0 = _radii(loop, removals, first[2])
+        if not rho0 < 1 - STABILITY_MARGIN:
+            raise InputError(f"the intact implementation is not internally stable (spectral radius {rho0:.4f}), "
+                             f"so there is no cost to compare ablations with; lengthen the horizon or widen the "
+                             f"locality")
+        stable = radii < 1 - STABILITY_MARGIN
+        h2, horizon, converged, intact, intact_N = _costs(loop, removals, stable, max_horizon, spec, first)
+    done = []
+    for entry, rad, st, cost, hz, conv in zip(entries, radii, stable, h2, horizon, converged):
+        fields_ = {f: getattr(entry, f) for f in ("group", "removed", "gains", "pathway", "node", "actuator",
+                                                   "source", "target")}
+        done.append(Ablation(**fields_, stable=bool(st), spectral_radius=float(rad),
+                             h2=float(cost) if st else None, cost_ratio=float(cost / intact) if st else None,
+                             horizon=int(hz) if st else None, converged=bool(conv) if st else None))
+    by = {name: tuple(e for e in done if e.group == name) for name in ("classes", "nodes", "links")}
+    return AblationResult(graph=graph, classes=by["classes"], nodes=by["nodes"], links=by["links"],
+                          intact_h2=float(intact), intact_spectral_radius=float(rho0), horizon=int(intact_N),
+                          radius_method=radius_method, seconds=time.perf_counter() - start)
+
+
+def _graph_of(target) -> SignalGraph:
+    from mesocircuit.compiler import CompiledController, compile_maps
+
+    if isinstance(target, SignalGraph):
+        graph = target
+    elif isinstance(target, CompiledController):
+        graph = target.graph
+    elif hasattr(target, "compiled") and isinstance(getattr(target, "compiled"), CompiledController):
+        graph = target.compiled.graph
+    else:
+        from mesocircuit.spec import Spec
+        from mesocircuit.synthesis import synthesize
+
+        if not isinstance(target, Spec):
+            raise InputError(f"ablate needs a Spec, a PipelineResult, a CompiledController or a SignalGraph, "
+                             f"got {type(target).__name__}")
+        if target.problem.method != "sls":
+            raise InputError(f"ablation removes internal feedback pathways, which only SLS controllers have; the "
+                             f"spec asks for method {target.problem.method!r} (use method = \"sls\")")
+        graph = compile_maps(synthesize(target.plant, target.problem), tol=target.compile_tol).graph
+    if graph.plant_block is None or "A" not in graph.meta:
+        raise InputError("the graph has no plant block or plant matrices; compile with the plant "
+                         "(compile_maps(..., plant_block=True))")
+    return graph
+
+
+def _removal(loop: ImplementedLoop, blocks: np.ndarray, index_of: dict) -> RemovalSet:
+    idx = np.array([index_of[int(b)] for b in blocks], dtype=np.int64)
+    g = loop.gains
+    return RemovalSet(matrix=g.matrix[idx], k=g.k[idx], row=g.row[idx], col=g.col[idx], value=g.value[idx])
+
+
+def _radii(loop: ImplementedLoop, removals: list[RemovalSet], s_coeff: list) -> tuple[np.ndarray, str, float]:
+    """Spectral radius of each ablated implementation (and of the intact one)."""
+    n, T = loop.n, loop.T
+    if n * T <= COMPANION_LIMIT:
+        stacks = [loop.D()]
+        for rem in removals:
+            R, M = loop.removed(rem)
+            stacks.append(loop.D(R, M))
+        rho = np.concatenate([companion_radius(np.stack(stacks[i:i + 64])) for i in range(0, len(stacks), 64)])
+        return rho[1:], "eigenvalues of the ablated loop's block companion (dimension n T, dense, exact)", float(rho[0])
+    rho0, how = loop.intact_radius()
+    # the new poles of a removal are the zeros of det S(z), from the frequency samples of S
+    rho = np.array([rho0 if s is None else max(rho0, zeros_radius(s)) for s in s_coeff])
+    return rho, (f"intact poles from {how}; the new poles of each removal are the zeros of det(I + G_J C)(z), "
+                 f"the low-rank factor of the ablated loop"), float(rho0)
+
+
+def _start_horizon(T: int) -> int:
+    return int(max(64, 2 ** int(np.ceil(np.log2(4 * (T + 1))))))
+
+
+def _costs(loop: ImplementedLoop, removals, stable: np.ndarray, max_horizon: int, spec, first):
+    """H2 of every stable ablation (and the intact loop), doubling the horizon until converged;
+    `first` holds the results on `spec`'s grid for every removal."""
+    count = len(removals)
+    h2 = np.full(count, np.nan)
+    horizon = np.zeros(count, dtype=np.int64)
+    converged = np.zeros(count, dtype=bool)
+    N = spec.N
+    todo = np.flatnonzero(stable)
+    fine, coarse = first[0][todo], first[1][todo]
+    intact, intact_N = None, None
+    while True:
+        if intact is None:
+            i_fine, i_coarse = loop.intact_h2(spec), loop.intact_h2(spec, every=2)
+            if abs(i_fine - i_coarse) <= CONVERGENCE_TOL * abs(i_fine) or N >= max_horizon:
+                intact, intact_N = i_fine, N
+        if todo.size:
+            ok = np.abs(fine - coarse) <= CONVERGENCE_TOL * np.abs(fine)
+            h2[todo], horizon[todo], converged[todo] = fine, N, ok
+            todo = todo[~ok]
+        if (intact is not None and todo.size == 0) or N >= max_horizon or not _affordable(loop, 2 * N):
+            if intact is None:
+                intact, intact_N = loop.intact_h2(spec), N
+            return h2, horizon, converged, intact, intact_N
+        N *= 2
+        spec = loop.spectra(N)
+        fine, coarse, _ = loop.removal_h2(spec, [removals[i] for i in todo]) if todo.size else (None, None, None)
+
+
+def _affordable(loop: ImplementedLoop, N: int) -> bool:
+    """The frequency samples (about eight complex n x n arrays per point) fit in ~3 GiB."""
+    return 8 * 16 * (loop.n + loop.m) * loop.n * (N // 2 + 1) <= 3 * 2**30

@@ -1,0 +1,156 @@
+"""Command line of the experiments: `mesocircuit ablate` and `mesocircuit sweep` (argument parsing
+and printing only; the work is in ablation.py and sweep.py). cli.py registers these subcommands."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from mesocircuit.errors import InputError
+
+__all__ = ["add_parsers", "COMMANDS"]
+
+
+def add_parsers(sub, add_problem_flags) -> None:
+    a = sub.add_parser("ablate", help="remove pathways one at a time: stability and H2 cost of each ablation")
+    add_problem_flags(a)
+    a.add_argument("--json", help="write the ablation results as JSON here")
+    a.add_argument("--figure", help="draw the ablation figure (PNG and SVG) into this folder")
+    a.add_argument("--groups", default="classes,nodes,links",
+                   help="which ablations: a comma list of classes, nodes, links (default: all three)")
+    s = sub.add_parser("sweep", help="run the spec over a grid of values; one row per point")
+    add_problem_flags(s)
+    s.add_argument("--vary", action="append", default=[], metavar="KEY=V1,V2,...",
+                   help="a spec key and its values (repeat for a cartesian product); lists in brackets, "
+                        "e.g. actuated=[0,4],even")
+    s.add_argument("--csv", help="write the rows as CSV here")
+    s.add_argument("--json", help="write the rows as JSON here")
+    s.add_argument("--figure", help="draw plots into this folder (see --plot)")
+    s.add_argument("--plot", action="append", default=[], metavar="X:Y",
+                   help="columns to plot against each other (default: the first varied key against "
+                        "communicative_ifp and normalized)")
+    s.add_argument("--workers", type=int, default=None, help="parallel points (joblib; default: all cores)")
+
+
+def _cmd_ablate(args) -> int:
+    from mesocircuit.cli import _check_outputs, _spec_from_args, _write_all
+    from mesocircuit.experiments.ablation import ablate
+    from mesocircuit.experiments.plots import draw_ablation, write_figure
+
+    spec = _spec_from_args(args)
+    if args.json:
+        _check_outputs({"json": Path(args.json)})
+    groups = tuple(g.strip() for g in args.groups.split(",") if g.strip())
+    result = ablate(spec, groups=groups)
+    payloads = {}
+    if args.json:
+        payloads[Path(args.json)] = (json.dumps(result.to_dict(), indent=1, sort_keys=True) + "\n").encode()
+    fig = draw_ablation(result) if args.figure else None
+    _write_all(payloads)
+    print(format_ablation(result))
+    for path in payloads:
+        print(f"  wrote      {path}")
+    if fig is not None:
+        for path in write_figure(fig, args.figure, "ablation"):
+            print(f"  wrote      {path}")
+    return 0
+
+
+def format_ablation(result) -> str:
+    lines = [f"mesocircuit ablate: intact implementation H2 {result.intact_h2:.6g}, spectral radius "
+             f"{result.intact_spectral_radius:.4f} (horizon {result.horizon} steps; {result.seconds:.2f} s)",
+             f"  spectral radius by {result.radius_method}"]
+    for name, entries in (("classes", result.classes), ("nodes", result.nodes), ("links", result.links)):
+        if not entries:
+            continue
+        unstable = [e for e in entries if not e.stable]
+        lines.append(f"  {name}: {len(entries)} ablations, {len(unstable)} unstable")
+        shown = entries if len(entries) <= 12 else sorted(entries, key=_severity)[:8]
+        for e in shown:
+            lines.append(f"    {_verdict(e):<28} {e.removed}")
+        if len(shown) < len(entries):
+            lines.append(f"    ... {len(entries) - len(shown)} more (the costliest are shown; --json has all)")
+    return "\n".join(lines)
+
+
+def _severity(e):
+    return (e.stable, -(e.cost_ratio or 0.0))
+
+
+def _verdict(e) -> str:
+    if not e.stable:
+        return f"UNSTABLE (rho {e.spectral_radius:.4f})"
+    return f"cost x{e.cost_ratio:.6f} (rho {e.spectral_radius:.3f})"
+
+
+def _cmd_sweep(args) -> int:
+    from mesocircuit.cli import _check_outputs, _spec_from_args, _write_all
+    from mesocircuit.experiments.plots import draw_sweep, write_figure
+    from mesocircuit.experiments.sweep import parse_vary, rows_to_csv, rows_to_json, sweep
+
+    spec = _spec_from_args(args)
+    if not args.vary:
+        raise InputError("sweep needs at least one --vary KEY=V1,V2,... (e.g. --vary actuated=all,even)")
+    grid = parse_vary(args.vary)
+    outputs = {k: Path(getattr(args, k)) for k in ("csv", "json") if getattr(args, k)}
+    _check_outputs(outputs)
+    plots = [_plot_pair(p) for p in args.plot]
+    result = sweep(spec, grid, workers=args.workers, progress=not args.quiet)
+    payloads = {}
+    if "csv" in outputs:
+        payloads[outputs["csv"]] = rows_to_csv(result.rows, result.keys)
+    if "json" in outputs:
+        payloads[outputs["json"]] = rows_to_json(result.rows)
+    figures = {}
+    if args.figure:
+        first = result.keys[0]
+        for x, y in plots or [(first, "communicative_ifp"), (first, "normalized")]:
+            for col in (x, y):
+                if col not in result.rows[0]:
+                    raise InputError(f"--plot column '{col}' is not a sweep column; columns: "
+                                     f"{', '.join(result.rows[0])}")
+            figures[f"sweep_{y}_vs_{x}"] = draw_sweep(result.rows, x, y)
+    _write_all(payloads)
+    print(format_sweep(result))
+    for path in payloads:
+        print(f"  wrote      {path}")
+    for name, fig in figures.items():
+        for path in write_figure(fig, args.figure, name):
+            print(f"  wrote      {path}")
+    return 0
+
+
+def _plot_pair(text: str) -> tuple[str, str]:
+    parts = text.split(":")
+    if len(parts) != 2 or not all(p.strip() for p in parts):
+        raise InputError(f"--plot '{text}' must name two columns as X:Y, e.g. --plot actuated:communicative_ifp")
+    return parts[0].strip(), parts[1].strip()
+
+
+def format_sweep(result) -> str:
+    cols = list(result.keys) + ["feasible", "h2", "normalized", "forward", "predictive_ifp",
+                                "communicative_ifp", "allowed_communicative_ifp", "memory_total", "seconds"]
+    table = [[_cell(row.get(c)) for c in cols] for row in result.rows]
+    widths = [max(len(c), *(len(r[i]) for r in table)) for i, c in enumerate(cols)]
+    lines = [f"mesocircuit sweep: {len(result.rows)} points, {sum(not r['feasible'] for r in result.rows)} "
+             f"infeasible ({result.seconds:.1f} s)",
+             "  " + "  ".join(c.rjust(w) for c, w in zip(cols, widths))]
+    lines += ["  " + "  ".join(v.rjust(w) for v, w in zip(r, widths)) for r in table]
+    for row in result.rows:
+        if not row["feasible"]:
+            point = ", ".join(f"{k}={row[k]}" for k in result.keys)
+            lines.append(f"  infeasible at {point}: {row['cause']}")
+    return "\n".join(lines)
+
+
+def _cell(v) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "NO"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+COMMANDS = {"ablate": _cmd_ablate, "sweep": _cmd_sweep}
