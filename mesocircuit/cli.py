@@ -1,4 +1,4 @@
-"""Command line: `mesocircuit compile | figures | demo`. Argument parsing and printing only; the
+"""Command line: `mesocircuit compile | check | figures | demo | ablate | sweep`. Argument parsing and printing only; the
 work happens in pipeline.py and the layers below. Exit codes: 0 ok, 2 bad input, 3 infeasible,
 4 causality violation, 1 anything else the program could not do (e.g. a renderer that fails); every error is
 one message on stderr, with a traceback only under --debug."""
@@ -52,6 +52,9 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--out", default="out/figures", help="output folder")
     f.add_argument("--impulse-node", dest="impulse_node", type=int, default=3,
                    help="node hit by the impulse (0-based)")
+    from mesocircuit.experiments.commands import add_parsers as _add_experiment_parsers
+
+    _add_experiment_parsers(sub, _add_problem_flags)  # ablate, sweep (mesocircuit/experiments/commands.py)
     d = sub.add_parser("demo", help="the paper's ring end to end: costs, report, drawings, figures")
     d.add_argument("--spec", default=str(DEFAULT_SPEC), help="spec file (default: examples/paper_ring.toml)")
     d.add_argument("--out", default="out", help="output folder")
@@ -300,7 +303,10 @@ def main(argv=None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse: a bad flag (2) or --help (0); an exit code like every other path
         return exc.code if isinstance(exc.code, int) else (EXIT_OK if exc.code is None else EXIT_INPUT)
-    commands = {"compile": _cmd_compile, "check": _cmd_check, "figures": _cmd_figures, "demo": _cmd_demo}
+    from mesocircuit.experiments.commands import COMMANDS as _EXPERIMENTS
+
+    commands = {"compile": _cmd_compile, "check": _cmd_check, "figures": _cmd_figures, "demo": _cmd_demo,
+                **_EXPERIMENTS}
     try:
         return commands[args.command](args)
     except KeyboardInterrupt:

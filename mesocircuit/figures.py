@@ -57,6 +57,9 @@ RATIO_MAX_HORIZON = 20
 # 0.6 (1 + 2 cos(pi/4)) = 1.45); every 8th node needs a < 3 / (1 + 2 cos(pi/8)) = 1.05
 RATIO_SPECTRAL_RADIUS = 1.0
 
+# the tolerance-price curve's grid (log; the default 1e-10 sits inside it)
+TOLERANCE_GRID = (1e-12, 1e-10, 1e-8, 1e-6, 1e-4, 1e-3, 1e-2, 1e-1)
+
 PATHWAY_LABELS = {"forward": "forward paths", "predictive_ifp": "predictive IFPs",
                   "communicative_ifp": "communicative IFPs"}
 # the IFP colours follow the DOT export's red family; forward paths are black there too
@@ -215,26 +218,30 @@ def _ratio_sweep(n_nodes, spacings, locality, spectral_radius, horizon, solver, 
     if max(spacings) > n_nodes:
         raise InputError(f"ratio_spacings {spacings} leave no actuator on a {n_nodes}-node ring "
                          f"beyond node 0; use ratio_nodes >= {max(spacings)}")
+    # one sweep over the densities (mesocircuit.experiments.sweep), one row per spacing
+    from mesocircuit.experiments.sweep import sweep
+    from mesocircuit.spec import spec_from_options
+
+    base = spec_from_options(source="<ifp_ratio figure>", kind="ring", nodes=int(n_nodes),
+                             spectral_radius=float(spectral_radius), method="sls", horizon=int(horizon),
+                             comm_speed=1, act_delay=0, fir=False, solver=solver, tol=tol)
+    localities = [max(RATIO_BASE_LOCALITY, int(s)) if locality is None else locality for s in spacings]
+    rows = sweep(base, points=[{"actuated": list(range(0, int(n_nodes), int(s))), "locality": d}
+                               for s, d in zip(spacings, localities)], workers=1, progress=False).rows
     points = []
-    for s in spacings:
-        d = max(RATIO_BASE_LOCALITY, int(s)) if locality is None else locality
-        plant = ring(int(n_nodes), spectral_radius=spectral_radius, actuated=list(range(0, int(n_nodes), int(s))))
-        problem = SynthesisProblem(method="sls", horizon=int(horizon), locality=d, comm_speed=1, act_delay=0,
-                                   fir=False)
-        try:
-            maps = synthesize(plant, problem, RunSettings(solver=solver))
-        except InfeasibleError as exc:
-            first = str(exc).splitlines()[0]
+    for s, d, row in zip(spacings, localities, rows):
+        if not row["feasible"]:
             where = f"{n_nodes}-node ring actuated at every {_ordinal(int(s))} node"
             raise InfeasibleError(f"ifp_ratio figure, {where} (d = {d}, spectral radius {spectral_radius:g}): "
-                                  f"{first}", exc.cause,
-                                  f"{exc.remedy}; or choose ratio_spectral_radius, ratio_locality or "
-                                  f"ratio_spacings") from None
-        counts = count_pathways(compile_maps(maps, tol=tol).graph)
-        points.append(RatioPoint(spacing=int(s), n_nodes=int(n_nodes), n_actuators=int(plant.n_inputs),
-                                 locality=d, allowed=MappingProxyType(dict(counts.allowed)),
-                                 realized=MappingProxyType(dict(counts.realized)),
-                                 ratio=MappingProxyType(dict(counts.ratio)), normalized_cost=maps.normalized_cost))
+                                  f"infeasible", row["cause"],
+                                  "choose ratio_spectral_radius, ratio_locality or ratio_spacings")
+        realized = {k: row[k] for k in ("forward", "predictive_ifp", "communicative_ifp")}
+        allowed = {"forward": row["allowed_forward"], "predictive_ifp": row["allowed_predictive_ifp"],
+                   "communicative_ifp": row["allowed_communicative_ifp"]}
+        points.append(RatioPoint(spacing=int(s), n_nodes=int(n_nodes), n_actuators=len(row["actuated"]),
+                                 locality=d, allowed=MappingProxyType(allowed), realized=MappingProxyType(realized),
+                                 ratio=MappingProxyType({"allowed": row["allowed_ratio"], "realized": row["ratio"]}),
+                                 normalized_cost=row["normalized"]))
     return tuple(points)
 
 
@@ -249,6 +256,13 @@ def write_figures(spec: Spec, out_dir, impulse_node: int = 3, ratio_nodes: int =
     data = figure_data(spec, impulse_node=impulse_node, ratio_nodes=ratio_nodes, **options)
     figures = {"impulse": draw_impulse(data), "sparsity": draw_sparsity(data),
                "memory_patch": draw_memory_patch(data), "ifp_ratio": draw_ratio(data)}
+    if spec.problem.method == "sls":  # the tolerance-price curve (mesocircuit.experiments.sweep)
+        from mesocircuit.experiments.plots import draw_tolerance_price
+        from mesocircuit.experiments.sweep import tolerance_price
+
+        figures["tolerance_price"] = draw_tolerance_price(tolerance_price(spec, TOLERANCE_GRID), title=(
+            f"Tolerance-price curve: what coarser tolerances save and what they cost\n{_problem_line(spec)} "
+            f"(0-based)"))
     out_dir = Path(out_dir)
     payloads = {}
     for name, fig in figures.items():

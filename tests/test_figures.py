@@ -16,7 +16,7 @@ from mesocircuit.spec import load_spec
 from mesocircuit.synthesis import SynthesisProblem, comm_latency, ring, synthesize
 
 SPEC_PATH = Path(__file__).resolve().parent.parent / "examples" / "paper_ring.toml"
-NAMES = ("impulse", "sparsity", "memory_patch", "ifp_ratio")
+NAMES = ("impulse", "sparsity", "memory_patch", "ifp_ratio", "tolerance_price")
 RATIO_NODES = 16
 NODE = 3
 

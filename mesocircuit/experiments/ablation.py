@@ -23,7 +23,7 @@ from mesocircuit.experiments.loop import (COMPANION_LIMIT, ImplementedLoop, Remo
 from mesocircuit.graph.edit import remove_blocks
 from mesocircuit.graph.ir import BlockKind, Role, SignalGraph
 
-__all__ = ["Ablation", "AblationResult", "ablate", "ablation_targets", "CONVERGENCE_TOL", "MAX_HORIZON"]
+__all__ = ["Ablation", "AblationResult", "ablate", "ablate_blocks", "ablation_targets", "CONVERGENCE_TOL", "MAX_HORIZON"]
 
 # the H2 sums are doubled in length until the result on N points agrees with that on N/2 to this
 CONVERGENCE_TOL = 1e-10
@@ -167,16 +167,36 @@ def ablate(target, groups=("classes", "nodes", "links"), *, max_horizon: int = M
     unknown = set(groups) - {"classes", "nodes", "links"}
     if unknown:
         raise InputError(f"unknown ablation group(s) {sorted(unknown)}; choose from classes, nodes, links")
+    loop = implemented_loop(graph)
+    return _evaluate(graph, loop, ablation_targets(graph, loop, groups), max_horizon, start)
+
+
+def ablate_blocks(target, removals: dict, *, max_horizon: int = MAX_HORIZON) -> AblationResult:
+    """Ablations of your own choice: `removals` maps a description to the gain block ids to remove
+    (an empty selection measures the intact loop by the same computation). The results are
+    `result.classes` (pathway "custom"), in the order given."""
+    start = time.perf_counter()
+    graph = _graph_of(target)
+    loop = implemented_loop(graph)
+    is_gain = np.zeros(graph.n_blocks, dtype=bool)
+    is_gain[loop.gain_block] = True
+    entries = []
+    for label, blocks in removals.items():
+        blocks = np.asarray(blocks, dtype=np.int64).ravel()
+        if blocks.size and (blocks.min() < 0 or blocks.max() >= graph.n_blocks or not np.all(is_gain[blocks])):
+            raise InputError(f"removal '{label}': every id must be an R or M gain block of the graph")
+        entries.append(Ablation("classes", str(label), np.unique(blocks), pathway="custom"))
+    return _evaluate(graph, loop, entries, max_horizon, start)
+
+
+def _evaluate(graph, loop, entries, max_horizon, start) -> AblationResult:
     from threadpoolctl import threadpool_limits
 
-    loop = implemented_loop(graph)
-    entries = ablation_targets(graph, loop, groups)
     index_of = {int(b): i for i, b in enumerate(loop.gain_block)}
     removals = [_removal(loop, entry.gains, index_of) for entry in entries]
     # many small dense products: one BLAS thread is faster (and gives the same bits on every run)
     with threadpool_limits(1):
-        N = _start_horizon(loop.T)
-        spec = loop.spectra(N)
+        spec = loop.spectra(_start_horizon(loop.T))
         first = loop.removal_h2(spec, removals)
         radii, radius_method, rho0 = _radii(loop, removals, first[2])
         if not rho0 < 1 - STABILITY_MARGIN:
@@ -217,7 +237,7 @@ def _graph_of(target) -> SignalGraph:
         if target.problem.method != "sls":
             raise InputError(f"ablation removes internal feedback pathways, which only SLS controllers have; the "
                              f"spec asks for method {target.problem.method!r} (use method = \"sls\")")
-        graph = compile_maps(synthesize(target.plant, target.problem), tol=target.compile_tol).graph
+        graph = compile_maps(synthesize(target.plant, target.problem, target.settings), tol=target.compile_tol).graph
     if graph.plant_block is None or "A" not in graph.meta:
         raise InputError("the graph has no plant block or plant matrices; compile with the plant "
                          "(compile_maps(..., plant_block=True))")

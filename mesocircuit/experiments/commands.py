@@ -13,13 +13,13 @@ __all__ = ["add_parsers", "COMMANDS"]
 
 def add_parsers(sub, add_problem_flags) -> None:
     a = sub.add_parser("ablate", help="remove pathways one at a time: stability and H2 cost of each ablation")
-    add_problem_flags(a)
+    add_problem_flags(a, "figures")  # the plant, problem and compile keys, as `figures` takes them
     a.add_argument("--json", help="write the ablation results as JSON here")
     a.add_argument("--figure", help="draw the ablation figure (PNG and SVG) into this folder")
     a.add_argument("--groups", default="classes,nodes,links",
                    help="which ablations: a comma list of classes, nodes, links (default: all three)")
     s = sub.add_parser("sweep", help="run the spec over a grid of values; one row per point")
-    add_problem_flags(s)
+    add_problem_flags(s, "figures")
     s.add_argument("--vary", action="append", default=[], metavar="KEY=V1,V2,...",
                    help="a spec key and its values (repeat for a cartesian product); lists in brackets, "
                         "e.g. actuated=[0,4],even")
@@ -32,8 +32,14 @@ def add_parsers(sub, add_problem_flags) -> None:
     s.add_argument("--workers", type=int, default=None, help="parallel points (joblib; default: all cores)")
 
 
+def _spec_from_args(args):
+    from mesocircuit.spec.flags import spec_from_args
+
+    return spec_from_args(args, "figures", args.spec)
+
+
 def _cmd_ablate(args) -> int:
-    from mesocircuit.cli import _check_outputs, _spec_from_args, _write_all
+    from mesocircuit.cli import _check_outputs, _write_all
     from mesocircuit.experiments.ablation import ablate
     from mesocircuit.experiments.plots import draw_ablation, write_figure
 
@@ -84,7 +90,7 @@ def _verdict(e) -> str:
 
 
 def _cmd_sweep(args) -> int:
-    from mesocircuit.cli import _check_outputs, _spec_from_args, _write_all
+    from mesocircuit.cli import _check_outputs, _write_all
     from mesocircuit.experiments.plots import draw_sweep, write_figure
     from mesocircuit.experiments.sweep import parse_vary, rows_to_csv, rows_to_json, sweep
 
@@ -95,7 +101,7 @@ def _cmd_sweep(args) -> int:
     outputs = {k: Path(getattr(args, k)) for k in ("csv", "json") if getattr(args, k)}
     _check_outputs(outputs)
     plots = [_plot_pair(p) for p in args.plot]
-    result = sweep(spec, grid, workers=args.workers, progress=not args.quiet)
+    result = sweep(spec, grid, workers=args.workers, progress=not getattr(args, 'quiet', False))
     payloads = {}
     if "csv" in outputs:
         payloads[outputs["csv"]] = rows_to_csv(result.rows, result.keys)

@@ -26,12 +26,14 @@ import scipy.sparse as sp
 from mesocircuit.errors import InputError
 from mesocircuit.graph.ir import BlockKind, Role, SignalGraph
 
-__all__ = ["ImplementedLoop", "implemented_loop", "RemovalSet", "companion_radius", "simulated_h2",
+__all__ = ["ImplementedLoop", "implemented_loop", "implemented_h2", "RemovalSet", "companion_radius", "simulated_h2",
            "COMPANION_LIMIT"]
 
 # companion dimension n T up to which the poles are computed densely (exact); beyond it the new
 # poles of each removal are the zeros of det S(z) and the intact ones come from Delta_T
 COMPANION_LIMIT = 400
+# up to this many states the frequency samples are computed with stacked dense products
+DENSE_SPECTRA = 64
 
 
 @dataclass(frozen=True, eq=False)
@@ -110,6 +112,8 @@ class ImplementedLoop:
         low-rank updates need, on the rfft grid of N points."""
         z = np.exp(2j * np.pi * np.arange(N // 2 + 1) / N)
         n, m = self.n, self.m
+        if n <= DENSE_SPECTRA:
+            return self._dense_spectra(N, z)
         # R(z), M(z) are as sparse as the supports: keep their union pattern, transform its values
         Rz = _sparse_spectrum(self.R[:-1], N)
         Mz = _sparse_spectrum(self.M, N)
@@ -133,6 +137,18 @@ class ImplementedLoop:
             ZGHT[:, w, :] = (Yw @ GGH[w]).T
             z_norm[w] = float(np.sum(Zw.real ** 2 + Zw.imag ** 2))
         return _Spectra(N=N, z=z, G=G, ZT=ZT, ZGHT=ZGHT, GGH=GGH, weight=_rfft_weights(N), z_norm=z_norm)
+
+    def _dense_spectra(self, N: int, z: np.ndarray) -> "_Spectra":
+        """The same quantities with stacked dense products (small n: no per-frequency Python loop)."""
+        Rw = np.fft.rfft(self.R[:-1], n=N, axis=0)
+        Mw = np.fft.rfft(self.M, n=N, axis=0)
+        c = {name: getattr(self, name).astype(complex) for name in ("A", "B", "Qh", "Ruh")}
+        G = np.linalg.inv(z[:, None, None] * Rw - c["A"] @ Rw - c["B"] @ Mw)
+        Z = np.concatenate([c["Qh"] @ (Rw @ G), c["Ruh"] @ (Mw @ G)], axis=1)
+        GH = np.conj(np.swapaxes(G, 1, 2))
+        return _Spectra(N=N, z=z, G=G, ZT=np.ascontiguousarray(np.moveaxis(Z, 2, 0)),
+                        ZGHT=np.ascontiguousarray(np.moveaxis(Z @ GH, 2, 0)), GGH=G @ GH,
+                        weight=_rfft_weights(N), z_norm=np.sum(np.abs(Z) ** 2, axis=(1, 2)))
 
     def intact_h2(self, spec: "_Spectra", every: int = 1) -> float:
         sel = slice(None, None, every)
@@ -334,6 +350,24 @@ def zeros_radius(s_time: np.ndarray, floor: float = 1e-13) -> float:
     if L > 1:
         comp[r:, :-r] = np.eye(r * (L - 1))
     return float(np.abs(np.linalg.eigvals(comp)).max())
+
+
+def implemented_h2(graph: SignalGraph, max_horizon: int = 16384, tol: float = 1e-10) -> float | None:
+    """H2 cost of the implemented loop (None when it is not internally stable): the frequency-domain
+    sum over N points, N doubled until the N/2 result agrees to `tol`."""
+    from threadpoolctl import threadpool_limits
+
+    loop = implemented_loop(graph)
+    with threadpool_limits(1):
+        if loop.intact_radius()[0] >= 1 - 1e-9:
+            return None
+        N = int(max(64, 2 ** int(np.ceil(np.log2(4 * (loop.T + 1))))))
+        while True:
+            spec = loop.spectra(N)
+            fine, coarse = loop.intact_h2(spec), loop.intact_h2(spec, every=2)
+            if abs(fine - coarse) <= tol * abs(fine) or 2 * N > max_horizon:
+                return fine
+            N *= 2
 
 
 def simulated_h2(graph: SignalGraph, steps: int) -> float:

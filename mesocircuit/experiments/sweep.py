@@ -1,0 +1,268 @@
+"""Parameter sweeps: one spec run over the cartesian product of values of any spec keys (or over
+an explicit list of points), one row per point: feasibility (and the cause when infeasible), costs,
+pathway counts allowed and realized, memory and timing. Points run in parallel (joblib) behind a
+progress bar; a point that fails becomes a row with feasible = false and never loses the others.
+
+Row columns, in order (the contract of the CSV and JSON files): the varied keys, then
+`feasible`, `cause`, `h2`, `normalized`, `forward`, `predictive_ifp`, `communicative_ifp` (realized),
+`allowed_communicative_ifp`, `memory_total`, `seconds`; then `ratio` (realized IFPs per forward path),
+`allowed_ratio`, `allowed_forward`, `allowed_predictive_ifp`, `realization_error`, and, when `tol` is varied,
+`implemented_h2` and `implemented_cost_ratio` (the H2 of the implemented loop at that tolerance over
+that of all gains: the price of the tolerance).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import itertools
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+from mesocircuit.errors import InfeasibleError, InputError, MesocircuitError
+
+__all__ = ["SweepResult", "sweep", "tolerance_price", "evaluate_point", "parse_vary", "rows_to_csv", "rows_to_json", "COLUMNS", "EXTRA_COLUMNS"]
+
+COLUMNS = ("feasible", "cause", "h2", "normalized", "forward", "predictive_ifp", "communicative_ifp",
+           "allowed_communicative_ifp", "memory_total", "seconds")
+EXTRA_COLUMNS = ("ratio", "allowed_ratio", "allowed_forward", "allowed_predictive_ifp", "realization_error")
+PRICE_COLUMNS = ("implemented_h2", "implemented_cost_ratio")
+# the implemented loop's H2 (dense spectral elements) is computed up to this many states
+PRICE_MAX_STATES = 400
+
+
+@dataclass(frozen=True, eq=False)
+class SweepResult:
+    """`keys`: the varied spec keys; `rows`: one dict per point, in the order of the product (or of
+    the given points), columns as in the module docstring; `seconds`: wall time of the sweep."""
+
+    keys: tuple
+    rows: list
+    seconds: float
+
+
+def parse_vary(items: Sequence[str]) -> dict[str, list[str]]:
+    """["locality=1,2", "actuated=[0,4],even"] -> {"locality": ["1", "2"], "actuated": ["[0,4]", "even"]}:
+    values split at commas outside brackets; each value is read later exactly as its flag reads it."""
+    grid: dict[str, list[str]] = {}
+    for item in items:
+        key, sep, text = str(item).partition("=")
+        key = key.strip()
+        if not sep or not key or not text.strip():
+            raise InputError(f"--vary '{item}' must be KEY=V1,V2,... (for example --vary locality=1,2,3)")
+        if key in grid:
+            raise InputError(f"--vary names '{key}' twice; give all its values in one --vary {key}=V1,V2,...")
+        values, depth, cur = [], 0, ""
+        for ch in text:
+            depth += (ch == "[") - (ch == "]")
+            if ch == "," and depth == 0:
+                values.append(cur.strip())
+                cur = ""
+            else:
+                cur += ch
+        values.append(cur.strip())
+        if any(not v for v in values):
+            raise InputError(f"--vary '{item}' has an empty value; separate values with single commas")
+        grid[key] = values
+    return grid
+
+
+def sweep(spec, grid: Mapping[str, Sequence] | None = None, *, points: Sequence[Mapping] | None = None,
+          workers: int | None = None, progress: bool = True) -> SweepResult:
+    """Run `spec` at every point of the cartesian product of `grid` (key -> values; text values are
+    read as the command line reads them, others as Python values) or at each mapping in `points`.
+    Every point's spec is built (and checked) before any work: a bad key or value is an InputError
+    naming it. `workers`: parallel points (joblib processes; None: all cores, 1: serial)."""
+    from mesocircuit.spec import Spec
+
+    if not isinstance(spec, Spec):
+        raise InputError(f"sweep needs a Spec (from mesocircuit.spec.load_spec), got {type(spec).__name__}")
+    if (grid is None) == (points is None):
+        raise InputError("give either grid (key -> values, for a cartesian product) or points (a list of "
+                         "key -> value mappings)")
+    if grid is not None:
+        if not grid or any(len(v) == 0 for v in grid.values()):
+            raise InputError("the sweep grid needs at least one key with at least one value")
+        keys = tuple(grid)
+        points = [dict(zip(keys, combo)) for combo in itertools.product(*(list(grid[k]) for k in keys))]
+    else:
+        points = [dict(p) for p in points]
+        keys = tuple(dict.fromkeys(k for p in points for k in p))
+        if not points or not keys:
+            raise InputError("the sweep needs at least one point with at least one key")
+    specs = [_point_spec(spec, p) for p in points]
+    price = "tol" in keys or "compile_tol" in keys
+    start = time.perf_counter()
+    rows = [{**{k: _plain(point.get(k)) for k in keys}, **row}
+            for point, row in zip(points, _run(specs, price, workers, progress))]
+    return SweepResult(keys=keys, rows=rows, seconds=time.perf_counter() - start)
+
+
+def _point_spec(spec, point: Mapping):
+    texts = {k: v for k, v in point.items() if isinstance(v, str)}
+    values = {k: v for k, v in point.items() if not isinstance(v, str)}
+    out = spec
+    if texts:
+        where = {k: f"by the sweep value {k}={v}" for k, v in texts.items()}
+        out = out.with_values(texts, given_by=where)
+    if values:
+        out = out.with_overrides(**values)
+    return out
+
+
+def _plain(v):
+    if hasattr(v, "tolist"):
+        return v.tolist()
+    if isinstance(v, tuple):
+        return list(v)
+    return v
+
+
+def _run(specs, price: bool, workers, progress: bool) -> list[dict]:
+    from tqdm.auto import tqdm
+
+    show = progress and sys.stderr.isatty()
+    n_jobs = 1 if workers is None and len(specs) == 1 else (-1 if workers is None else int(workers))
+    if n_jobs == 0:
+        raise InputError("workers must be nonzero: 1 for serial, -1 (or None) for all cores")
+    bar = tqdm(total=len(specs), desc="sweep", unit="point", disable=not show, leave=False)
+    try:
+        if n_jobs == 1:
+            rows = []
+            for s in specs:
+                rows.append(evaluate_point(s, price))
+                bar.update()
+            return rows
+        from joblib import Parallel, delayed
+
+        gen = Parallel(n_jobs=n_jobs, return_as="generator")(delayed(evaluate_point)(s, price) for s in specs)
+        rows = []
+        for row in gen:
+            rows.append(row)
+            bar.update()
+        return rows
+    finally:
+        bar.close()
+
+
+def evaluate_point(spec, price: bool = False) -> dict:
+    """One row: synthesize, compile and count; an error at this point becomes the row's cause."""
+    from mesocircuit.compiler import check_size
+    from mesocircuit.synthesis import synthesize
+
+    t0 = time.perf_counter()
+    try:
+        check_size(spec.plant, spec.problem)
+        maps = synthesize(spec.plant, spec.problem, spec.settings)
+        row = _row(maps, spec.compile_tol, price)
+    except Exception as exc:  # noqa: BLE001 - one failing point must not lose the others
+        row = {c: None for c in COLUMNS + EXTRA_COLUMNS + (PRICE_COLUMNS if price else ())}
+        row.update(feasible=False, cause=_cause(exc))
+    row["seconds"] = time.perf_counter() - t0
+    return row
+
+
+def tolerance_price(spec, tols: Sequence[float] = tuple(10.0 ** e for e in range(-12, 0))) -> list[dict]:
+    """The rows of a sweep over `tol` (with the price columns), synthesizing once: the compile
+    tolerance does not change the maps, only which gains are kept."""
+    from mesocircuit.synthesis import synthesize
+
+    from mesocircuit.compiler import compile_maps
+    from mesocircuit.experiments.loop import implemented_h2
+
+    maps = synthesize(spec.plant, spec.problem, spec.settings)
+    full = implemented_h2(compile_maps(maps, tol=0.0).graph) if maps.method == "sls" else None
+    rows = []
+    for tol in tols:
+        checked = spec.with_overrides(tol=float(tol)).compile_tol
+        t0 = time.perf_counter()
+        row = {"tol": checked, **_row(maps, checked, price=True, full_h2=full)}
+        row["seconds"] = time.perf_counter() - t0
+        rows.append(row)
+    return rows
+
+
+def _row(maps, tol: float, price: bool, full_h2: float | None = None) -> dict:
+    from mesocircuit.analysis import count_pathways, memory
+    from mesocircuit.compiler import compile_maps
+
+    row = {c: None for c in COLUMNS + EXTRA_COLUMNS + (PRICE_COLUMNS if price else ())}
+    compiled = compile_maps(maps, tol=tol)
+    counts = count_pathways(compiled.graph)
+    mem = memory(compiled.graph)
+    realized, allowed = counts.realized, counts.allowed or {}
+    row.update(feasible=True, cause="", h2=_finite(maps.h2_cost), normalized=_finite(maps.normalized_cost),
+               forward=realized["forward"], predictive_ifp=realized["predictive_ifp"],
+               communicative_ifp=realized["communicative_ifp"],
+               allowed_communicative_ifp=allowed.get("communicative_ifp"), memory_total=int(mem.total),
+               ratio=_ratio_value(counts.ratio.get("realized")),
+               allowed_ratio=_ratio_value(counts.ratio.get("allowed")), allowed_forward=allowed.get("forward"),
+               allowed_predictive_ifp=allowed.get("predictive_ifp"),
+               realization_error=_finite(compiled.realization_error))
+    if price and maps.method == "sls" and maps.n_states <= PRICE_MAX_STATES:
+        from mesocircuit.experiments.loop import implemented_h2
+
+        at_tol = implemented_h2(compiled.graph)
+        full = full_h2 if full_h2 is not None else implemented_h2(compile_maps(maps, tol=0.0).graph)
+        row.update(implemented_h2=_finite(at_tol),
+                   implemented_cost_ratio=_finite(at_tol / full) if at_tol is not None and full else None)
+    return row
+
+
+def _ratio_value(v):
+    # inf (IFPs but no forward path) stays inf in Python rows; the files write it as "inf" / null
+    return None if v is None else float(v)
+
+
+def _cause(exc: Exception) -> str:
+    """The diagnosis of an infeasible point (InfeasibleError.cause), else the error's first line."""
+    if isinstance(exc, InfeasibleError) and getattr(exc, "cause", None):
+        return " ".join(str(exc.cause).split())
+    first = (str(exc).splitlines() or [""])[0]
+    return f"{type(exc).__name__}: {first}" if not isinstance(exc, MesocircuitError) else first
+
+
+def _finite(v):
+    if v is None:
+        return None
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+# ------------------------------------------------------------------ files
+
+def _columns(rows: list[dict], keys: Sequence[str]) -> list[str]:
+    rest = [c for c in (rows[0] if rows else {}) if c not in keys]
+    return list(keys) + rest
+
+
+def rows_to_csv(rows: list[dict], keys: Sequence[str]) -> bytes:
+    """One header row, then one row per point; lists as JSON text, None as an empty cell."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    cols = _columns(rows, keys)
+    writer.writerow(cols)
+    for row in rows:
+        writer.writerow([_csv_cell(row.get(c)) for c in cols])
+    return buf.getvalue().encode()
+
+
+def _csv_cell(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (list, dict)):
+        return json.dumps(v)
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def rows_to_json(rows: list[dict]) -> bytes:
+    """The same rows as a JSON list of objects (keys in column order)."""
+    return (json.dumps(rows, indent=1) + "\n").encode()
