@@ -19,7 +19,7 @@ import numpy as np
 
 from mesocircuit.errors import InputError
 from mesocircuit.experiments.loop import (COMPANION_LIMIT, ImplementedLoop, RemovalSet, companion_radius,
-                                          implemented_loop, zeros_radius)
+                                          implemented_loop, sparse_companion_radius, zeros_radius)
 from mesocircuit.graph.edit import remove_blocks
 from mesocircuit.graph.ir import BlockKind, Role, SignalGraph
 
@@ -28,6 +28,8 @@ __all__ = ["Ablation", "AblationResult", "ablate", "ablate_blocks", "ablation_ta
 # the H2 sums are doubled in length until the result on N points agrees with that on N/2 to this
 CONVERGENCE_TOL = 1e-10
 MAX_HORIZON = 16384
+# removals reading more source states than this get their poles from ARPACK, not the low-rank zeros
+WIDE_REMOVAL = 16
 # a loop is called stable when its spectral radius is below 1 - this
 STABILITY_MARGIN = 1e-9
 
@@ -261,10 +263,22 @@ def _radii(loop: ImplementedLoop, removals: list[RemovalSet], s_coeff: list) -> 
         rho = np.concatenate([companion_radius(np.stack(stacks[i:i + 64])) for i in range(0, len(stacks), 64)])
         return rho[1:], "eigenvalues of the ablated loop's block companion (dimension n T, dense, exact)", float(rho[0])
     rho0, how = loop.intact_radius()
-    # the new poles of a removal are the zeros of det S(z), from the frequency samples of S
-    rho = np.array([rho0 if s is None else max(rho0, zeros_radius(s)) for s in s_coeff])
+    # the new poles of a removal are the zeros of det S(z), from the frequency samples of S; a removal
+    # reading many source states (a whole class) goes to ARPACK on its own sparse companion instead
+    rho = np.empty(len(removals))
+    for i, (rem, s) in enumerate(zip(removals, s_coeff)):
+        if s is None:
+            rho[i] = rho0
+        else:
+            zr = None if rem.sources.size > WIDE_REMOVAL else zeros_radius(s)
+            if zr is None:
+                R, M = loop.removed(rem)
+                rho[i] = sparse_companion_radius(loop.D(R, M))
+            else:
+                rho[i] = max(rho0, zr)
     return rho, (f"intact poles from {how}; the new poles of each removal are the zeros of det(I + G_J C)(z), "
-                 f"the low-rank factor of the ablated loop"), float(rho0)
+                 f"the low-rank factor of the ablated loop (removals reading more than {WIDE_REMOVAL} states: "
+                 f"ARPACK on the ablated loop's sparse block companion, as for those whose det S decays slowly)"), float(rho0)
 
 
 def _start_horizon(T: int) -> int:

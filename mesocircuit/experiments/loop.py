@@ -204,8 +204,8 @@ class ImplementedLoop:
             block[:, on_r] -= spec.z[:, None, None] * dR
             C[a, :, :at.size] = block
             num[a] = np.concatenate([self.Qh[:, r_rows] @ dR, self.Ruh[:, m_rows] @ dM], axis=1)
-        for j in range(rc):
-            num += spec.ZT[rows_pad[:, j]][..., None] * C[:, :, j, None, :]
+        for a in range(b):
+            num[a] += np.moveaxis(spec.ZT[rows_pad[a]], 0, 2) @ C[a]       # (nw, n+m, rc) @ (nw, rc, r)
         GJ = np.moveaxis(spec.G[:, J[:, :, None], rows_pad[:, None, :]], 1, 0)   # (b, nw, r, rc)
         S = np.eye(r) + GJ @ C                                              # (b, nw, r, r)
         F = np.swapaxes(np.linalg.solve(np.swapaxes(S, 2, 3), np.swapaxes(num, 2, 3)), 2, 3)
@@ -334,16 +334,36 @@ def companion_radius(D: np.ndarray) -> np.ndarray:
         return np.abs(np.linalg.eigvals(comp)).max(axis=1)
 
 
-def zeros_radius(s_time: np.ndarray, floor: float = 1e-13) -> float:
+def sparse_companion_radius(D: np.ndarray) -> float:
+    """Spectral radius of one system psi(t) = -sum_k D_k psi(t-k) (D: (T, n, n)) by ARPACK on the
+    sparse block companion (for removals too wide for the low-rank zeros)."""
+    from scipy.sparse.linalg import ArpackNoConvergence, eigs
+
+    T, n, _ = D.shape
+    top = sp.csr_array(-np.concatenate(list(D), axis=1))
+    top.eliminate_zeros()
+    shift = sp.hstack([sp.identity(n * (T - 1), format="csr"), sp.csr_array((n * (T - 1), n))], format="csr")
+    comp = sp.vstack([top, shift], format="csr") if T > 1 else top
+    try:
+        vals = eigs(comp, k=6, which="LM", return_eigenvectors=False, ncv=min(comp.shape[0] - 1, 60),
+                    maxiter=20000, tol=1e-10)
+    except ArpackNoConvergence as exc:
+        vals = exc.eigenvalues
+    return float(np.abs(vals).max()) if len(vals) else float("nan")
+
+
+def zeros_radius(s_time: np.ndarray, floor: float = 1e-13, limit: int = 400) -> float | None:
     """Largest |zero| of det S(z), S(z) = sum_t s_t z^-t (s_0 = I), from its time coefficients
     (N, r, r): the block companion of the polynomial truncated where the coefficients fall below
-    `floor` of the largest."""
+    `floor` of the largest; None when that companion would exceed `limit`."""
     mags = np.abs(s_time).max(axis=(1, 2))
     keep = np.flatnonzero(mags > floor * mags.max())
     L = int(keep.max()) if keep.size else 0
     if L == 0:
         return 0.0
     r = s_time.shape[1]
+    if r * L > limit:
+        return None         # a slowly decaying S: the caller uses the ablated loop's companion instead
     comp = np.zeros((r * L, r * L))
     s0inv = np.linalg.inv(s_time[0])
     comp[:r, :] = -np.concatenate([s0inv @ s_time[t] for t in range(1, L + 1)], axis=1)

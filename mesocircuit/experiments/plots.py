@@ -177,12 +177,12 @@ def draw_tolerance_price(rows: list[dict], title: str = "") -> Figure:
     err = np.array([r.get("realization_error") or np.nan for r in rows], dtype=float)
     ax_e.plot(tol, np.maximum(err, 1e-18), marker="o", color="#1f4e79")
     ax_e.set_yscale("log")
-    ax_e.set_ylabel("realization error (max |response - map|, k <= T)")
+    ax_e.set_ylabel("realization error (max |response - map|, k <= T; 0 at 1e-18)")
     price = np.array([np.nan if r.get("implemented_cost_ratio") is None else r["implemented_cost_ratio"] - 1.0
                       for r in rows], dtype=float)
     ax_h.plot(tol, np.maximum(np.abs(price), 1e-18), marker="o", color="#7b241c")
     ax_h.set_yscale("log")
-    ax_h.set_ylabel("|H2 of the implementation / H2 at the smallest tol - 1|")
+    ax_h.set_ylabel("|H2 at this tol / H2 with every gain - 1|  (0 drawn at 1e-18)")
     for ax in (ax_c, ax_e, ax_h):
         ax.set_xscale("log")
         ax.set_xlabel("tol (gains with |g| <= tol max|g| dropped)")
