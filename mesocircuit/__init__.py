@@ -1,18 +1,72 @@
 """mesocircuit: SLS controllers for networked linear plants, compiled to signal-flow graphs.
 
-Layers (data flows one way): synthesis -> compiler -> graph -> analysis; cli.py on top.
+    import mesocircuit as mc
+    result = mc.run(mc.load_spec(mc.example_path("paper_ring.toml")))   # what `compile` prints
+
+Layers (data flows one way): synthesis -> compiler -> graph -> analysis; cli.py on top. The names
+below are the user-facing API; each is imported from its layer on first use (module __getattr__),
+so `import mesocircuit` and `mesocircuit --help` stay cheap. To export another name, add one line
+to _EXPORTS: "name": "module" (or "module:attribute" when the names differ).
 """
+
+from __future__ import annotations
+
+import importlib
 
 __version__ = "0.1.0"
 
-# mc.ablate / mc.sweep / mc.tolerance_price (mesocircuit/experiments), loaded on first use so that
-# `import mesocircuit` stays light
-_EXPERIMENTS = ("ablate", "ablate_blocks", "sweep", "tolerance_price")
+_EXPORTS = {
+    # plants
+    "Plant": "mesocircuit.synthesis",
+    "ring": "mesocircuit.synthesis",
+    "chain": "mesocircuit.synthesis",
+    "grid": "mesocircuit.synthesis",
+    "from_graph": "mesocircuit.synthesis",
+    # synthesis
+    "SynthesisProblem": "mesocircuit.synthesis",
+    "RunSettings": "mesocircuit.synthesis",
+    "synthesize": "mesocircuit.synthesis",
+    "ClosedLoopMaps": "mesocircuit.synthesis",
+    # compiler
+    "compile_maps": "mesocircuit.compiler",
+    "CompiledController": "mesocircuit.compiler",
+    # analysis
+    "analyze": "mesocircuit.analysis",
+    "AnalysisReport": "mesocircuit.analysis",
+    "numerical_health": "mesocircuit.analysis",
+    "controller_equations": "mesocircuit.analysis",
+    # graph: execution and drawings
+    "simulate": "mesocircuit.graph",
+    "to_dot": "mesocircuit.graph.export_dot",
+    "render_svg": "mesocircuit.graph.export_dot",
+    # specs, examples and the whole job
+    "load_spec": "mesocircuit.spec",
+    "spec_from_options": "mesocircuit.spec",
+    "example_path": "mesocircuit.examples",
+    "run": "mesocircuit.pipeline",
+    "Result": "mesocircuit.pipeline",
+    # experiments: ablation, sweeps, the tolerance-price curve
+    "ablate": "mesocircuit.experiments",
+    "ablate_blocks": "mesocircuit.experiments",
+    "sweep": "mesocircuit.experiments",
+    "tolerance_price": "mesocircuit.experiments",
+    # errors
+    "MesocircuitError": "mesocircuit.errors",
+    "InputError": "mesocircuit.errors",
+}
+
+__all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name):
-    if name in _EXPERIMENTS:
-        import mesocircuit.experiments as _experiments
+def __getattr__(name: str):
+    target = _EXPORTS.get(name)
+    if target is None:
+        raise AttributeError(f"module 'mesocircuit' has no attribute {name!r}; the API is {', '.join(__all__)}")
+    module, _, attribute = target.partition(":")
+    value = getattr(importlib.import_module(module), attribute or name)
+    globals()[name] = value  # later look-ups skip __getattr__
+    return value
 
-        return getattr(_experiments, name)
-    raise AttributeError(f"module 'mesocircuit' has no attribute {name!r}")
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -31,13 +31,13 @@ from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch, Rectangle  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-from mesocircuit.analysis import MemoryPatch, count_pathways, memory_patch  # noqa: E402
+from mesocircuit.analysis import MemoryPatch, memory_patch  # noqa: E402
 from mesocircuit.compiler import CompiledController, compile_maps  # noqa: E402
 from mesocircuit.errors import InfeasibleError, InputError  # noqa: E402
 from mesocircuit.graph.execute import simulate  # noqa: E402
-from mesocircuit.graph.export_json import atomic_write  # noqa: E402
+from mesocircuit.atomic_io import atomic_write  # noqa: E402
 from mesocircuit.spec import Spec  # noqa: E402
-from mesocircuit.synthesis import ClosedLoopMaps, RunSettings, SynthesisProblem, ring, synthesize  # noqa: E402
+from mesocircuit.synthesis import ClosedLoopMaps, synthesize  # noqa: E402
 
 __all__ = ["FigureSet", "FigureData", "ImpulseResponse", "SparsityPattern", "RatioPoint", "figure_data",
            "write_figures", "draw_impulse", "draw_sparsity", "draw_memory_patch", "draw_ratio", "METHODS",

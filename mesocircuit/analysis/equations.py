@@ -11,11 +11,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import sympy
 
-from mesocircuit.analysis.structure import loop_summers, trace_chains
+from mesocircuit.analysis.structure import check_maps, loop_summers, trace_chains
 from mesocircuit.errors import GraphError, InputError, SizeError
 from mesocircuit.graph.ir import BlockKind, SignalGraph
+from mesocircuit.graph.kinds import spec_of
 
 __all__ = ["NodeEquations", "controller_equations", "symbolic_transfer_check", "SYMBOLIC_LIMIT"]
 
@@ -60,13 +60,11 @@ def _summer_kinds(graph: SignalGraph) -> dict:
 
 def _signal(graph: SignalGraph, b: int, summer_kind: dict) -> tuple[str, str]:
     """(plain name, LaTeX name) of block b's output signal."""
-    kind = BlockKind(int(graph.kind[b]))
+    spec = spec_of(graph.kind[b])
     i = int(graph.index[b])
-    if kind == BlockKind.SENSOR:
-        return f"x_{i}", f"x_{{{i}}}"
-    if kind == BlockKind.DIST_SENSOR:
-        return f"w_{i}", f"w_{{{i}}}"
-    if kind == BlockKind.SUMMER:
+    if spec.symbol is not None:          # a sensed signal: x_i, w_i (graph/kinds.py)
+        return f"{spec.symbol}_{i}", f"{spec.symbol}_{{{i}}}"
+    if spec.evaluation == "sum":
         which = summer_kind.get(b, "sum")
         if which == "dhat":
             return f"dhat_{i}", rf"\hat{{\delta}}_{{{i}}}"
@@ -109,6 +107,8 @@ def _line(lhs: str, terms: list[tuple[float, str]], latex: bool) -> str:
         sign = "-" if coef < 0 else "+"
         factor = "" if _fmt(mag) == "1" else (_fmt(mag) + (" " if latex else "*"))
         if latex and "e" in _fmt(mag):
+            import sympy
+
             factor = sympy.latex(sympy.Float(mag, _DIGITS)) + " "
         body = factor + name
         parts.append(("-" + body if sign == "-" else body) if n == 0 else f" {sign} {body}")
@@ -126,6 +126,8 @@ def controller_equations(graph: SignalGraph, node: int) -> NodeEquations:
     summers = sorted((b for b in kinds if int(graph.node[b]) == node),
                      key=lambda b: (order[kinds[b]], int(graph.index[b]), b))
     terms = _input_terms(graph, summers)
+    import sympy  # about 1 s to import: only when equations are asked for, never in a plain compile
+
     t = sympy.Symbol("t")
     text, latex, eqs = [], [], []
     for s in summers:
@@ -149,18 +151,17 @@ def controller_equations(graph: SignalGraph, node: int) -> NodeEquations:
 
 # ------------------------------------------------------------------ symbolic closed loop
 
-def symbolic_transfer_check(graph: SignalGraph, tol: float = 1e-9) -> tuple[bool, float]:
+def symbolic_transfer_check(graph: SignalGraph, maps, tol: float = 1e-9) -> tuple[bool, float]:
     """Derive the controller's polynomials in q = z^-1 from the graph's paths, close the loop with the
     plant x = q (A x + B u + w) symbolically (sympy, polynomial matrices over RR[q]), and compare the
     transfers w -> x and w -> u with sum_k R(k) q^k and sum_k M(k) q^k. All coefficients are compared
     for FIR maps (so the response must vanish after T); degrees 0..T otherwise.
 
     Returns (ok, max_coeff_error), ok meaning max_coeff_error <= tol. Needs n_states <= SYMBOLIC_LIMIT."""
+    import sympy
     from sympy.polys.matrices import DomainMatrix
 
-    maps = graph.meta.get("maps")
-    if maps is None:
-        raise InputError("the graph carries no closed-loop maps (graph.meta['maps']) to compare with")
+    maps = check_maps(graph, maps, "symbolic_transfer_check")
     n, m = maps.n_states, maps.n_inputs
     if n > SYMBOLIC_LIMIT:
         raise SizeError(f"the symbolic check handles at most {SYMBOLIC_LIMIT} states, the graph has {n}; "
@@ -190,16 +191,14 @@ def symbolic_transfer_check(graph: SignalGraph, tol: float = 1e-9) -> tuple[bool
         for term in terms[b]:
             poly = ring.convert(sympy.Float(term.coef, 17)) * Q ** term.lag
             root = term.root
-            rk = BlockKind(int(graph.kind[root]))
-            if rk == BlockKind.SUMMER and kinds[root] != "dhat":
+            root_spec = spec_of(graph.kind[root])
+            if root_spec.evaluation == "sum" and kinds[root] != "dhat":
                 for base, p in expand(root, stack + (b,)).items():
                     out[base] = out.get(base, zero) + poly * p
                 continue
-            if rk == BlockKind.SENSOR:
-                base = ("x", int(graph.index[root]))
-            elif rk == BlockKind.DIST_SENSOR:
-                base = ("w", int(graph.index[root]))
-            elif rk == BlockKind.SUMMER:
+            if root_spec.symbol in ("x", "w"):
+                base = (root_spec.symbol, int(graph.index[root]))
+            elif root_spec.evaluation == "sum":
                 base = ("y", loops.index(root))
             else:
                 raise GraphError(f"{graph.block_name(root)} feeds the controller directly; the symbolic check "
@@ -230,7 +229,9 @@ def symbolic_transfer_check(graph: SignalGraph, tol: float = 1e-9) -> tuple[bool
     Mh = Sel * matrix(acts_sorted, "y", ell)
     Kx = Sel * matrix(acts_sorted, "x", n)
     Mw = Sel * matrix(acts_sorted, "w", n)
-    A, B = (_const(ring, _dense(graph.meta[key])) for key in ("A", "B"))
+    if not graph.plant.has_matrices:
+        raise InputError("symbolic_transfer_check needs the plant matrices (graph.plant.A, graph.plant.B)")
+    A, B = (_const(ring, _dense(mat)) for mat in (graph.plant.A, graph.plant.B))
     In = DomainMatrix.eye(n, ring)
     if ell:
         P, d = (DomainMatrix.eye(ell, ring) - N).adj_det()
@@ -263,6 +264,7 @@ def _dense(mat) -> np.ndarray:
 
 
 def _const(ring, arr: np.ndarray):
+    import sympy
     from sympy.polys.matrices import DomainMatrix
 
     rows = [[ring.convert(sympy.Float(float(v), 17)) if v != 0 else ring.zero for v in row] for row in arr]
@@ -271,6 +273,7 @@ def _const(ring, arr: np.ndarray):
 
 def _series(ring, Q, mats, rows: int, cols: int):
     """sum_k mats[k] q^k as a polynomial matrix."""
+    import sympy
     from sympy.polys.matrices import DomainMatrix
 
     out = [[ring.zero] * cols for _ in range(rows)]

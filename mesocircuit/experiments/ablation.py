@@ -72,6 +72,7 @@ class AblationResult:
     """All ablations of one compiled SLS graph, with the intact loop's cost and spectral radius."""
 
     graph: SignalGraph = field(repr=False)
+    maps: object = field(repr=False)      # the ClosedLoopMaps beside the graph (None if not given)
     classes: tuple
     nodes: tuple
     links: tuple
@@ -87,7 +88,7 @@ class AblationResult:
 
     def graph_of(self, entry: Ablation) -> SignalGraph:
         """The ablated graph itself (the IR pass), e.g. to execute or draw it."""
-        return remove_blocks(self.graph, entry.gains, note=entry.removed)
+        return remove_blocks(self.graph, entry.gains)
 
     def to_dict(self) -> dict:
         return {
@@ -120,8 +121,8 @@ def ablation_targets(graph: SignalGraph, loop: ImplementedLoop | None = None,
     loop = implemented_loop(graph) if loop is None else loop
     g = loop.gains
     blocks = loop.gain_block
-    state_node = np.asarray(graph.meta["state_node"])
-    actuator_node = np.asarray(graph.meta["actuator_node"])
+    state_node = np.asarray(graph.plant.state_node)
+    actuator_node = np.asarray(graph.plant.actuator_node)
     reader = graph.node[blocks].astype(np.int64)
     xhat = graph.blocks_of(BlockKind.SUMMER, Role.XHAT)
     has_xhat = np.zeros(graph.n_states, dtype=bool)
@@ -160,26 +161,28 @@ def ablation_targets(graph: SignalGraph, loop: ImplementedLoop | None = None,
 
 # ------------------------------------------------------------------ the experiment
 
-def ablate(target, groups=("classes", "nodes", "links"), *, max_horizon: int = MAX_HORIZON) -> AblationResult:
+def ablate(target, groups=("classes", "nodes", "links"), *, maps=None,
+           max_horizon: int = MAX_HORIZON) -> AblationResult:
     """Ablate the pathways of an SLS controller. `target` is a Spec (synthesized and compiled at
-    its tolerance), a PipelineResult, a CompiledController or a compiled SignalGraph (with its
-    plant block and maps). `groups` picks which lists to compute."""
+    its tolerance), a PipelineResult, a CompiledController or a compiled SignalGraph with its plant
+    block (then pass `maps`, the ClosedLoopMaps beside it, for the cost weights; without them
+    Q = I, R_u = 1e-6 I). `groups` picks which lists to compute."""
     start = time.perf_counter()
-    graph = _graph_of(target)
+    graph, maps = _graph_of(target, maps)
     unknown = set(groups) - {"classes", "nodes", "links"}
     if unknown:
         raise InputError(f"unknown ablation group(s) {sorted(unknown)}; choose from classes, nodes, links")
-    loop = implemented_loop(graph)
-    return _evaluate(graph, loop, ablation_targets(graph, loop, groups), max_horizon, start)
+    loop = implemented_loop(graph, maps)
+    return _evaluate(graph, maps, loop, ablation_targets(graph, loop, groups), max_horizon, start)
 
 
-def ablate_blocks(target, removals: dict, *, max_horizon: int = MAX_HORIZON) -> AblationResult:
+def ablate_blocks(target, removals: dict, *, maps=None, max_horizon: int = MAX_HORIZON) -> AblationResult:
     """Ablations of your own choice: `removals` maps a description to the gain block ids to remove
     (an empty selection measures the intact loop by the same computation). The results are
     `result.classes` (pathway "custom"), in the order given."""
     start = time.perf_counter()
-    graph = _graph_of(target)
-    loop = implemented_loop(graph)
+    graph, maps = _graph_of(target, maps)
+    loop = implemented_loop(graph, maps)
     is_gain = np.zeros(graph.n_blocks, dtype=bool)
     is_gain[loop.gain_block] = True
     entries = []
@@ -188,10 +191,10 @@ def ablate_blocks(target, removals: dict, *, max_horizon: int = MAX_HORIZON) -> 
         if blocks.size and (blocks.min() < 0 or blocks.max() >= graph.n_blocks or not np.all(is_gain[blocks])):
             raise InputError(f"removal '{label}': every id must be an R or M gain block of the graph")
         entries.append(Ablation("classes", str(label), np.unique(blocks), pathway="custom"))
-    return _evaluate(graph, loop, entries, max_horizon, start)
+    return _evaluate(graph, maps, loop, entries, max_horizon, start)
 
 
-def _evaluate(graph, loop, entries, max_horizon, start) -> AblationResult:
+def _evaluate(graph, maps, loop, entries, max_horizon, start) -> AblationResult:
     from threadpoolctl import threadpool_limits
 
     index_of = {int(b): i for i, b in enumerate(loop.gain_block)}
@@ -215,20 +218,21 @@ def _evaluate(graph, loop, entries, max_horizon, start) -> AblationResult:
                              h2=float(cost) if st else None, cost_ratio=float(cost / intact) if st else None,
                              horizon=int(hz) if st else None, converged=bool(conv) if st else None))
     by = {name: tuple(e for e in done if e.group == name) for name in ("classes", "nodes", "links")}
-    return AblationResult(graph=graph, classes=by["classes"], nodes=by["nodes"], links=by["links"],
+    return AblationResult(graph=graph, maps=maps, classes=by["classes"], nodes=by["nodes"], links=by["links"],
                           intact_h2=float(intact), intact_spectral_radius=float(rho0), horizon=int(intact_N),
                           radius_method=radius_method, seconds=time.perf_counter() - start)
 
 
-def _graph_of(target) -> SignalGraph:
+def _graph_of(target, maps=None):
+    """(graph, maps) of an ablation target; the maps supply the cost weights."""
     from mesocircuit.compiler import CompiledController, compile_maps
 
     if isinstance(target, SignalGraph):
         graph = target
     elif isinstance(target, CompiledController):
-        graph = target.graph
+        graph, maps = target.graph, target.maps if maps is None else maps
     elif hasattr(target, "compiled") and isinstance(getattr(target, "compiled"), CompiledController):
-        graph = target.compiled.graph
+        graph, maps = target.compiled.graph, target.compiled.maps if maps is None else maps
     else:
         from mesocircuit.spec import Spec
         from mesocircuit.synthesis import synthesize
@@ -239,11 +243,12 @@ def _graph_of(target) -> SignalGraph:
         if target.problem.method != "sls":
             raise InputError(f"ablation removes internal feedback pathways, which only SLS controllers have; the "
                              f"spec asks for method {target.problem.method!r} (use method = \"sls\")")
-        graph = compile_maps(synthesize(target.plant, target.problem, target.settings), tol=target.compile_tol).graph
-    if graph.plant_block is None or "A" not in graph.meta:
+        compiled = compile_maps(synthesize(target.plant, target.problem, target.settings), tol=target.compile_tol)
+        graph, maps = compiled.graph, compiled.maps
+    if graph.plant_block is None or not graph.plant.has_matrices:
         raise InputError("the graph has no plant block or plant matrices; compile with the plant "
                          "(compile_maps(..., plant_block=True))")
-    return graph
+    return graph, maps
 
 
 def _removal(loop: ImplementedLoop, blocks: np.ndarray, index_of: dict) -> RemovalSet:

@@ -273,15 +273,19 @@ def _rfft_weights(N: int) -> np.ndarray:
     return w / N
 
 
-def implemented_loop(graph: SignalGraph) -> ImplementedLoop:
+def implemented_loop(graph: SignalGraph, maps=None) -> ImplementedLoop:
     """Read the implemented R(k), M(k) off an SLS graph's gain blocks (dense: n up to a few hundred
-    states times T)."""
-    if graph.meta.get("method") != "sls":
+    states times T). `maps` (the ClosedLoopMaps beside the graph) gives the cost weights Q, R_u; without
+    them the library's defaults (Q = I, R_u = 1e-6 I) are used."""
+    if graph.method != "sls":
         raise InputError(f"the ablation experiments need an SLS controller (method sls); this graph is "
-                         f"{graph.meta.get('method')!r}, which has no internal feedback pathways to remove")
-    maps = graph.meta.get("maps")
+                         f"{graph.method!r}, which has no internal feedback pathways to remove")
+    if not graph.plant.has_matrices or graph.plant.state_node is None or graph.plant.actuator_node is None:
+        raise InputError("the graph carries no plant matrices or node maps (plant.A, plant.B, state_node, "
+                         "actuator_node); compile it from maps, or read a graph JSON that has them")
     n, m = graph.n_states, graph.n_inputs
-    T = int(graph.meta.get("horizon", 0))
+    gains_k = graph.k[graph.kind == BlockKind.GAIN]
+    T = int(graph.provenance.horizon if graph.provenance.horizon is not None else gains_k.max(initial=1))
     if n * n * (T + 2) * 8 > 2**30:
         raise InputError(f"the ablation works on dense spectral elements, (T+2) n^2 = {(T + 2) * n * n:,} doubles "
                          f"here (n = {n} states, T = {T}); use a smaller instance (--nodes) for the experiment")
@@ -298,8 +302,8 @@ def implemented_loop(graph: SignalGraph) -> ImplementedLoop:
     isr = rs.matrix == 0
     np.add.at(R, (rs.k[isr], rs.row[isr], rs.col[isr]), rs.value[isr])
     np.add.at(M, (rs.k[~isr], rs.row[~isr], rs.col[~isr]), rs.value[~isr])
-    A = np.asarray(sp.csr_array(graph.meta["A"]).toarray(), dtype=float)
-    B = np.asarray(sp.csr_array(graph.meta["B"]).toarray(), dtype=float)
+    A = np.asarray(sp.csr_array(graph.plant.A).toarray(), dtype=float)
+    B = np.asarray(sp.csr_array(graph.plant.B).toarray(), dtype=float)
     Qh, Ruh = _weight_roots(maps, n, m)
     return ImplementedLoop(A=A, B=B, R=R, M=M, Qh=Qh, Ruh=Ruh, gains=rs, gain_block=gains)
 
@@ -372,12 +376,12 @@ def zeros_radius(s_time: np.ndarray, floor: float = 1e-13, limit: int = 400) -> 
     return float(np.abs(np.linalg.eigvals(comp)).max())
 
 
-def implemented_h2(graph: SignalGraph, max_horizon: int = 16384, tol: float = 1e-10) -> float | None:
+def implemented_h2(graph: SignalGraph, maps=None, max_horizon: int = 16384, tol: float = 1e-10) -> float | None:
     """H2 cost of the implemented loop (None when it is not internally stable): the frequency-domain
     sum over N points, N doubled until the N/2 result agrees to `tol`."""
     from threadpoolctl import threadpool_limits
 
-    loop = implemented_loop(graph)
+    loop = implemented_loop(graph, maps)
     with threadpool_limits(1):
         if loop.intact_radius()[0] >= 1 - 1e-9:
             return None
@@ -390,7 +394,7 @@ def implemented_h2(graph: SignalGraph, max_horizon: int = 16384, tol: float = 1e
             N *= 2
 
 
-def simulated_h2(graph: SignalGraph, steps: int) -> float:
+def simulated_h2(graph: SignalGraph, steps: int, maps=None) -> float:
     """H2 cost of graph + plant by direct simulation on the vectorized executor: a unit impulse on
     every state, `steps` steps, sum of ||Q^1/2 x||^2 + ||R_u^1/2 u||^2 (the cross-check of the
     frequency-domain costs)."""
@@ -400,6 +404,6 @@ def simulated_h2(graph: SignalGraph, steps: int) -> float:
     w = np.zeros((n, steps, n))
     w[np.arange(n), 0, np.arange(n)] = 1.0
     tr = simulate_batch(graph, w)
-    Qh, Ruh = _weight_roots(graph.meta.get("maps"), n, m)
+    Qh, Ruh = _weight_roots(maps, n, m)
     x = np.concatenate([tr.x, tr.x_final[:, None, :]], axis=1)
     return float(np.sum((x @ Qh.T) ** 2) + np.sum((tr.u @ Ruh.T) ** 2))

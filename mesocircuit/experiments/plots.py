@@ -23,7 +23,7 @@ INCREASE_CMAP = "viridis_r"
 
 def write_figure(fig: Figure, out_dir, name: str, dpi: int = 150) -> list[Path]:
     """Render `fig` to out_dir/name.png and .svg (both rendered before either is written)."""
-    from mesocircuit.graph.export_json import atomic_write_all
+    from mesocircuit.atomic_io import atomic_write_all
 
     out_dir = Path(out_dir)
     payloads = {out_dir / f"{name}.{fmt}": _render(fig, fmt, dpi) for fmt in ("png", "svg")}
@@ -32,10 +32,9 @@ def write_figure(fig: Figure, out_dir, name: str, dpi: int = 150) -> list[Path]:
     return list(payloads)
 
 
-def _positions(graph) -> dict:
+def _positions(graph, maps) -> dict:
     import networkx as nx
 
-    maps = graph.meta.get("maps")
     topo = maps.plant.topology if maps is not None else nx.cycle_graph(graph.n_nodes)
     if topo.number_of_edges() == topo.number_of_nodes() and all(d == 2 for _, d in topo.degree()):
         order = list(nx.cycle_basis(topo)[0]) if topo.number_of_nodes() > 2 else list(topo.nodes)
@@ -55,7 +54,7 @@ def draw_ablation(result, title: str = "") -> Figure:
     ax_net = fig.add_subplot(grid[:, 0])
     ax_cls, ax_nodes, ax_links = (fig.add_subplot(grid[r, 1]) for r in range(3))
     graph = result.graph
-    pos = _positions(graph)
+    pos = _positions(graph, result.maps)
     incs = [_increase(e) for e in result.entries]
     positive = [v for v in incs if v is not None and v > 0]
     lo = max(min(positive), 1e-12) if positive else 1e-6
@@ -64,7 +63,7 @@ def draw_ablation(result, title: str = "") -> Figure:
     import matplotlib
 
     cmap = matplotlib.colormaps[INCREASE_CMAP]
-    actuated = set(int(v) for v in np.asarray(graph.meta["actuator_node"]))
+    actuated = set(int(v) for v in np.asarray(graph.plant.actuator_node))
     for v, (x, y) in pos.items():
         ax_net.scatter([x], [y], s=260, zorder=3, color="#ffffff", edgecolor="#222222",
                        linewidth=2.2 if v in actuated else 1.0)

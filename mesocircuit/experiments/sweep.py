@@ -175,7 +175,7 @@ def tolerance_price(spec, tols: Sequence[float] = tuple(10.0 ** e for e in range
     from mesocircuit.experiments.loop import implemented_h2
 
     maps = synthesize(spec.plant, spec.problem, spec.settings)
-    full = implemented_h2(compile_maps(maps, tol=0.0).graph) if maps.method == "sls" else None
+    full = implemented_h2(compile_maps(maps, tol=0.0).graph, maps) if maps.method == "sls" else None
     rows = []
     for tol in tols:
         checked = spec.with_overrides(tol=float(tol)).compile_tol
@@ -192,7 +192,7 @@ def _row(maps, tol: float, price: bool, full_h2: float | None = None) -> dict:
 
     row = {c: None for c in COLUMNS + EXTRA_COLUMNS + (PRICE_COLUMNS if price else ())}
     compiled = compile_maps(maps, tol=tol)
-    counts = count_pathways(compiled.graph)
+    counts = count_pathways(compiled.graph, maps)
     mem = memory(compiled.graph)
     realized, allowed = counts.realized, counts.allowed or {}
     row.update(feasible=True, cause="", h2=_finite(maps.h2_cost), normalized=_finite(maps.normalized_cost),
@@ -206,8 +206,8 @@ def _row(maps, tol: float, price: bool, full_h2: float | None = None) -> dict:
     if price and maps.method == "sls" and maps.n_states <= PRICE_MAX_STATES:
         from mesocircuit.experiments.loop import implemented_h2
 
-        at_tol = implemented_h2(compiled.graph)
-        full = full_h2 if full_h2 is not None else implemented_h2(compile_maps(maps, tol=0.0).graph)
+        at_tol = implemented_h2(compiled.graph, maps)
+        full = full_h2 if full_h2 is not None else implemented_h2(compile_maps(maps, tol=0.0).graph, maps)
         row.update(implemented_h2=_finite(at_tol),
                    implemented_cost_ratio=_finite(at_tol / full) if at_tol is not None and full else None)
     return row

@@ -24,11 +24,10 @@ _EDGE_FIELDS = ("src", "src_port", "dst", "dst_port", "sign", "intent")
 _PRUNABLE = (BlockKind.GAIN, BlockKind.DELAY, BlockKind.LINK)
 
 
-def remove_blocks(graph: SignalGraph, blocks, note: str | None = None) -> SignalGraph:
+def remove_blocks(graph: SignalGraph, blocks) -> SignalGraph:
     """A new frozen graph without `blocks` (ids or a boolean mask over graph blocks), without their
     edges, and without the delay cells, links, gains and x-hat summers that are left unread or
-    unfed. Block ids are renumbered (order kept); `meta["removed_blocks"]` counts what went and
-    `meta["ablation"]` records `note`. Only gains, delays, links and summers may be removed: a
+    unfed. Block ids are renumbered (order kept); plant and provenance are carried over. Only gains, delays, links and summers may be removed: a
     sensor, actuator or the plant is part of the physical loop."""
     if not isinstance(graph, SignalGraph):
         raise InputError(f"remove_blocks needs a SignalGraph, got {type(graph).__name__}")
@@ -44,11 +43,7 @@ def remove_blocks(graph: SignalGraph, blocks, note: str | None = None) -> Signal
     new_id = np.full(graph.n_blocks, -1, dtype=np.int64)
     new_id[keep] = np.arange(int(keep.sum()))
     edge_keep = keep[graph.src] & keep[graph.dst]
-    meta = dict(graph.meta)
-    meta["removed_blocks"] = int(meta.get("removed_blocks", 0)) + int(drop.sum())
-    if note is not None:
-        meta["ablation"] = tuple(meta.get("ablation", ())) + (str(note),)
-    builder = GraphBuilder(meta=meta)
+    builder = GraphBuilder(graph.plant, graph.provenance)
     builder.add_blocks(**{f: getattr(graph, f)[keep].copy() for f in _BLOCK_FIELDS})
     edges = {f: getattr(graph, f)[edge_keep].copy() for f in _EDGE_FIELDS}
     edges["src"] = new_id[edges["src"]]

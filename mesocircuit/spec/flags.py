@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import argparse
 
-from mesocircuit.spec.schema import SCHEMA, TABLES, Key, default_text, keys_of
+from mesocircuit.spec.schema import SCHEMA, TABLES, Key, default_text
 from mesocircuit.spec.values import Boolean, Word
 
 __all__ = ["add_spec_flags", "spec_from_args", "flag_keys"]
@@ -15,7 +15,7 @@ _GROUPS = {"plant": "plant", "synthesis": "synthesis", "compile": "compile", "ou
 
 
 def flag_keys(command: str) -> tuple[Key, ...]:
-    """The keys that `command` ("compile", "figures") takes as flags."""
+    """The keys that `command` ("compile", "figures", "view") takes as flags."""
     return tuple(k for k in SCHEMA if k.flag and command in k.commands)
 
 

@@ -20,12 +20,17 @@ def paper_maps(paper_spec):
 
 
 @pytest.fixture(scope="session")
-def paper_graph(paper_spec, paper_maps):
-    return compile_maps(paper_maps, tol=paper_spec.compile_tol).graph
+def paper_compiled(paper_spec, paper_maps):
+    return compile_maps(paper_maps, tol=paper_spec.compile_tol)
 
 
 @pytest.fixture(scope="session")
-def paper_ablation(paper_graph):
+def paper_graph(paper_compiled):
+    return paper_compiled.graph
+
+
+@pytest.fixture(scope="session")
+def paper_ablation(paper_compiled):
     from mesocircuit.experiments import ablate
 
-    return ablate(paper_graph)
+    return ablate(paper_compiled)

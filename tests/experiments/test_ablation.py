@@ -40,29 +40,30 @@ def test_an_unstable_ablation_is_unstable_in_the_executed_graph(paper_ablation):
     assert abs(growth - e.spectral_radius) < 1e-3
 
 
-def test_removing_nothing_reproduces_the_intact_cost(paper_graph, paper_ablation):
-    nothing = ablate_blocks(paper_graph, {"nothing": []}).classes[0]
+def test_removing_nothing_reproduces_the_intact_cost(paper_compiled, paper_maps, paper_ablation):
+    nothing = ablate_blocks(paper_compiled, {"nothing": []}).classes[0]
     assert nothing.stable and nothing.gains.size == 0
     assert abs(nothing.h2 - paper_ablation.intact_h2) <= 1e-9 * paper_ablation.intact_h2
     # and the intact cost is the executed loop's: impulses on every state, vectorized executor
-    assert abs(simulated_h2(paper_graph, 400) - paper_ablation.intact_h2) <= 1e-9 * paper_ablation.intact_h2
+    assert abs(simulated_h2(paper_compiled.graph, 400, paper_maps) - paper_ablation.intact_h2) <= 1e-9 * paper_ablation.intact_h2
 
 
-def test_cost_ratios_equal_direct_simulation_of_the_ablated_graphs(paper_graph, paper_ablation):
-    intact = simulated_h2(paper_graph, 400)
+def test_cost_ratios_equal_direct_simulation_of_the_ablated_graphs(paper_graph, paper_maps, paper_ablation):
+    intact = simulated_h2(paper_graph, 400, paper_maps)
     picks = [max(paper_ablation.nodes, key=lambda e: e.cost_ratio), min(paper_ablation.nodes, key=lambda e: e.cost_ratio),
              max(paper_ablation.links, key=lambda e: e.cost_ratio), min(paper_ablation.links, key=lambda e: e.cost_ratio)]
     for e in picks:
         assert e.stable and e.converged
         steps = 4 * e.horizon
-        direct = simulated_h2(paper_ablation.graph_of(e), steps) / intact
+        direct = simulated_h2(paper_ablation.graph_of(e), steps, paper_maps) / intact
         assert abs(direct - e.cost_ratio) <= 1e-9 * e.cost_ratio, e.removed
 
 
 def test_a_link_with_negligible_gains_costs_nothing(paper_spec):
     spec = paper_spec.with_overrides(locality=3)
-    graph = compile_maps(synthesize(spec.plant, spec.problem, spec.settings), tol=spec.compile_tol).graph
-    result = ablate(graph, groups=("links",))
+    compiled = compile_maps(synthesize(spec.plant, spec.problem, spec.settings), tol=spec.compile_tol)
+    graph = compiled.graph
+    result = ablate(compiled, groups=("links",))
     largest = np.abs(graph.value[graph.kind == BlockKind.GAIN]).max()
     tiny = [e for e in result.links if np.abs(graph.value[e.gains]).max() < 1e-6 * largest]
     assert tiny, "the d = 3 ring has links whose gains are all below 1e-6 of the largest"
@@ -87,7 +88,7 @@ def test_a_link_ablation_equals_a_hand_built_graph_without_the_link(paper_maps, 
 
     R = tuple([paper_maps.R[0], paper_maps.R[1]] + [without(r, rows_r) for r in paper_maps.R[2:]])
     M = tuple(without(m, rows_m) for m in paper_maps.M)
-    hand = compile_maps(dataclasses.replace(paper_maps, R=R, M=M), tol=paper_ablation.graph.meta["tol"]).graph
+    hand = compile_maps(dataclasses.replace(paper_maps, R=R, M=M), tol=paper_ablation.graph.provenance.tol).graph
     ablated = paper_ablation.graph_of(e)
     # the pass left no link j -> i: the reader i holds nothing of node j
     links = ablated.blocks_of(BlockKind.LINK)
@@ -99,7 +100,7 @@ def test_a_link_ablation_equals_a_hand_built_graph_without_the_link(paper_maps, 
     vec = simulate(ablated, w, executor="vectorized")
     np.testing.assert_allclose(vec.x, ref.x, atol=1e-12)
     np.testing.assert_allclose(vec.u, ref.u, atol=1e-12)
-    assert abs(simulated_h2(hand, 4 * e.horizon) / paper_ablation.intact_h2 - e.cost_ratio) < 1e-9
+    assert abs(simulated_h2(hand, 4 * e.horizon, paper_maps) / paper_ablation.intact_h2 - e.cost_ratio) < 1e-9
 
 
 def test_every_communicative_ifp_is_ablated_once(paper_ablation):
@@ -132,7 +133,7 @@ def test_low_rank_poles_agree_with_the_companion(monkeypatch):
 
     plant = ring(12, spectral_radius=1.8, actuated=list(range(0, 12, 2)))
     problem = SynthesisProblem(method="sls", horizon=15, locality=2, comm_speed=1, act_delay=0, fir=False)
-    graph = compile_maps(synthesize(plant, problem)).graph
+    graph = compile_maps(synthesize(plant, problem))
     exact = ablate(graph, groups=("nodes", "links"))
     monkeypatch.setattr(ablation_module, "COMPANION_LIMIT", 0)
     fast = ablate(graph, groups=("nodes", "links"))

@@ -4,9 +4,7 @@ import csv
 import io
 import json
 from pathlib import Path
-import math
 
-import numpy as np
 import pytest
 
 from mesocircuit.analysis import count_pathways
@@ -31,7 +29,8 @@ def test_a_density_sweep_reproduces_the_ifp_ratio_figure(paper_spec):
         # today's figure computed directly: count_pathways of each density's compiled graph
         plant = ring(n, spectral_radius=1.0, actuated=list(range(0, n, s)))
         problem = SynthesisProblem(method="sls", horizon=20, locality=max(2, s), comm_speed=1, act_delay=0)
-        counts = count_pathways(compile_maps(synthesize(plant, problem), tol=paper_spec.compile_tol).graph)
+        maps = synthesize(plant, problem)
+        counts = count_pathways(compile_maps(maps, tol=paper_spec.compile_tol).graph, maps)
         assert row["feasible"]
         for key in ("forward", "predictive_ifp", "communicative_ifp"):
             assert row[key] == counts.realized[key] == point.realized[key]

@@ -34,7 +34,7 @@ def test_removing_nothing_gives_an_equal_graph(graph):
 def test_removing_a_nodes_r_gains_prunes_its_x_hat_and_dead_cells(graph):
     r_at_3 = np.flatnonzero((graph.kind == BlockKind.GAIN) & (graph.role == Role.R_GAIN) & (graph.node == 3))
     before = graph.n_blocks
-    out = remove_blocks(graph, r_at_3, note="predictive IFP of node 3")
+    out = remove_blocks(graph, r_at_3)
     assert graph.n_blocks == before                         # the input graph is frozen and unchanged
     xhat = out.blocks_of(BlockKind.SUMMER, Role.XHAT)
     assert 3 not in set(out.node[xhat].tolist())
@@ -44,7 +44,6 @@ def test_removing_a_nodes_r_gains_prunes_its_x_hat_and_dead_cells(graph):
     readers = np.bincount(out.src, minlength=out.n_blocks)
     cells = np.isin(out.kind, [BlockKind.DELAY, BlockKind.LINK, BlockKind.GAIN])
     assert np.all(readers[cells] > 0)
-    assert out.meta["ablation"] == ("predictive IFP of node 3",)
 
 
 def test_the_physical_loop_cannot_be_removed(graph):
