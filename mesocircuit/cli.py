@@ -1,5 +1,5 @@
-"""Command line: `mesocircuit compile | check | figures | demo | ablate | sweep`. Argument parsing and printing only; the
-work happens in pipeline.py and the layers below. Exit codes: 0 ok, 2 bad input, 3 infeasible,
+"""Command line: `mesocircuit compile | check | figures | demo | view | ablate | sweep`. Argument
+parsing and printing only; the work happens in pipeline.py and the layers below. Exit codes: 0 ok, 2 bad input, 3 infeasible,
 4 causality violation, 1 anything else the program could not do (e.g. a renderer that fails); every error is
 one message on stderr, with a traceback only under --debug."""
 

@@ -218,8 +218,8 @@ def _ratio_sweep(n_nodes, spacings, locality, spectral_radius, horizon, solver, 
     if max(spacings) > n_nodes:
         raise InputError(f"ratio_spacings {spacings} leave no actuator on a {n_nodes}-node ring "
                          f"beyond node 0; use ratio_nodes >= {max(spacings)}")
-    # one sweep over the densities (mesocircuit.experiments.sweep), one row per spacing
-    from mesocircuit.experiments.sweep import sweep
+    # one sweep over the densities (mesocircuit.experiments.sweeps), one row per spacing
+    from mesocircuit.experiments.sweeps import sweep
     from mesocircuit.spec import spec_from_options
 
     base = spec_from_options(source="<ifp_ratio figure>", kind="ring", nodes=int(n_nodes),
@@ -256,9 +256,9 @@ def write_figures(spec: Spec, out_dir, impulse_node: int = 3, ratio_nodes: int =
     data = figure_data(spec, impulse_node=impulse_node, ratio_nodes=ratio_nodes, **options)
     figures = {"impulse": draw_impulse(data), "sparsity": draw_sparsity(data),
                "memory_patch": draw_memory_patch(data), "ifp_ratio": draw_ratio(data)}
-    if spec.problem.method == "sls":  # the tolerance-price curve (mesocircuit.experiments.sweep)
+    if spec.problem.method == "sls":  # the tolerance-price curve (mesocircuit.experiments.sweeps)
         from mesocircuit.experiments.plots import draw_tolerance_price
-        from mesocircuit.experiments.sweep import tolerance_price
+        from mesocircuit.experiments.sweeps import tolerance_price
 
         figures["tolerance_price"] = draw_tolerance_price(tolerance_price(spec, TOLERANCE_GRID), title=(
             f"Tolerance-price curve: what coarser tolerances save and what they cost\n{_problem_line(spec)} "

@@ -1,8 +1,21 @@
 """Experiments on compiled controllers: ablation of pathways (which IFPs the loop needs), parameter
-sweeps over spec keys, and the tolerance-price curve."""
+sweeps over spec keys, and the tolerance-price curve. Names load on first use, so that the CLI's
+parser (which imports experiments.commands) stays light."""
 
-from mesocircuit.experiments.ablation import Ablation, AblationResult, ablate, ablate_blocks, ablation_targets
-from mesocircuit.experiments.sweep import SweepResult, sweep, tolerance_price
+from __future__ import annotations
 
-__all__ = ["Ablation", "AblationResult", "SweepResult", "ablate", "ablate_blocks", "ablation_targets", "sweep",
-           "tolerance_price"]
+import importlib
+
+_EXPORTS = {
+    "Ablation": "ablation", "AblationResult": "ablation", "ablate": "ablation", "ablate_blocks": "ablation",
+    "ablation_targets": "ablation", "SweepResult": "sweeps", "sweep": "sweeps", "tolerance_price": "sweeps",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'mesocircuit.experiments' has no attribute {name!r}")
+    return getattr(importlib.import_module(f"mesocircuit.experiments.{module}"), name)

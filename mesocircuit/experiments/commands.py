@@ -92,7 +92,7 @@ def _verdict(e) -> str:
 def _cmd_sweep(args) -> int:
     from mesocircuit.cli import _check_outputs, _write_all
     from mesocircuit.experiments.plots import draw_sweep, write_figure
-    from mesocircuit.experiments.sweep import parse_vary, rows_to_csv, rows_to_json, sweep
+    from mesocircuit.experiments.sweeps import parse_vary, rows_to_csv, rows_to_json, sweep
 
     spec = _spec_from_args(args)
     if not args.vary:

@@ -12,7 +12,7 @@ from mesocircuit.cli import main
 from mesocircuit.compiler import compile_maps
 from mesocircuit.errors import InputError
 from mesocircuit.experiments import sweep, tolerance_price
-from mesocircuit.experiments.sweep import COLUMNS, parse_vary
+from mesocircuit.experiments.sweeps import COLUMNS, parse_vary
 from mesocircuit.figures import figure_data
 from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
 
