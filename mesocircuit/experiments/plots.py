@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mesocircuit.figures import PATHWAY_COLORS, PATHWAY_LABELS, _render  # also selects the Agg backend
+from mesocircuit.figures.draw import PATHWAY_COLORS, PATHWAY_LABELS, _render  # also selects the Agg backend
 from matplotlib.colors import LogNorm  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
