@@ -204,6 +204,7 @@ def build(tables: Mapping[str, Mapping[str, Any]], source: str, locator, given_b
     tables = {name: dict(tables.get(name, {})) for name in TABLES}
     values: dict[str, Any] = {}
     kind, plant_values = _plant_values(tables["plant"], ctx)
+    _relative_to_spec(plant_values, source, given_by)
     values["plant.kind"] = kind
     values.update({f"plant.{n}": v for n, v in plant_values.items()})
     plant = build_plant(kind, plant_values, lambda name: ctx.blame("plant", name))
@@ -237,6 +238,18 @@ def build(tables: Mapping[str, Mapping[str, Any]], source: str, locator, given_b
                 given_by=MappingProxyType(dict(given_by)), _locator=locator)
 
 
+def _relative_to_spec(plant_values: dict, source: str, given_by: Mapping[str, str]) -> None:
+    """A relative data file named in a spec file is relative to that file (one named by a flag, to
+    the working directory)."""
+    spec_dir = Path(source).parent
+    if not Path(source).is_file():
+        return
+    for name in ("file", "edges_file", "edges"):
+        value = plant_values.get(name)
+        if isinstance(value, Path) and not value.is_absolute() and f"plant.{name}" not in given_by:
+            plant_values[name] = spec_dir / value
+
+
 def _plant_values(table: Mapping[str, Any], ctx: _Context) -> tuple[str, dict[str, Any]]:
     kinds = ", ".join(repr(k) for k in PLANT_KINDS)
     if "kind" not in table:
@@ -252,6 +265,9 @@ def _plant_values(table: Mapping[str, Any], ctx: _Context) -> tuple[str, dict[st
         k = key(f"plant.{name}")
         if name in table:
             values[name] = ctx.read(k, table[name])
+        elif default_for(k, kind) is REQUIRED and any(key(f"plant.{o}").instead_of == name for o in table
+                                                       if o != "kind" and lookup(f"plant.{o}") is not None):
+            values[name] = None  # another key stands in for it (edges_file for edges)
         elif default_for(k, kind) is REQUIRED:
             origin = f" (given {ctx.given_by['plant.kind']})" if "plant.kind" in ctx.given_by else ""
             flag = f"; on the command line: {k.flag}" if k.flag else ""
