@@ -13,8 +13,10 @@ import scipy.sparse as sp
 
 from mesocircuit.errors import InfeasibleError, InputError, SolverError
 from mesocircuit.synthesis.classes import column_classes, expand_solutions
+from mesocircuit.synthesis.batched import batched_context, plan_batches, solve_columns
 from mesocircuit.synthesis.columns import ColumnContext, ColumnInfeasible, assemble_column, solve_column_kkt
-from mesocircuit.synthesis.lqr import LQR_REFERENCE_LIMIT, lqr_gain
+from mesocircuit.synthesis.lqr import lqr_gain
+from mesocircuit.synthesis.lqr_fourier import lqr_reference
 from mesocircuit.synthesis.maps import ClosedLoopMaps, feasibility_residuals
 from mesocircuit.synthesis.plant import Plant, hop_table
 from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem
@@ -23,6 +25,7 @@ __all__ = ["synthesize", "weight_matrices"]
 
 # joblib is only worth its process start-up above this many columns (when n_jobs is not given)
 AUTO_PARALLEL_COLUMNS = 2048
+AUTO_PARALLEL_BATCHED = 20000
 
 
 def weight_matrices(plant: Plant, problem: SynthesisProblem) -> tuple[sp.csr_array, sp.csr_array]:
@@ -86,27 +89,19 @@ def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | 
     elapsed = time.perf_counter() - start
     feas, delta = feasibility_residuals(plant, R, M, problem.fir)
     h2 = _h2_cost(R, M, Q, Ru)
-    lqr = _reference_cost(plant, settings, Q, Ru)
+    reference = lqr_reference(plant, Q, Ru, settings.lqr_reference)
+    lqr = reference.cost
     state_hops = _state_pairs(node_hops, plant.state_node, plant.state_node)
     act_hops = _state_pairs(node_hops, plant.actuator_node, plant.state_node)
-    if lqr is None:
-        notes.append(f"LQR reference skipped: {plant.n_states} states exceed the dense-DARE limit "
-                     f"{LQR_REFERENCE_LIMIT} (set lqr_reference=True to force it)")
+    if reference.method != "dense":
+        notes.append(reference.note)
     return ClosedLoopMaps(
         plant=plant, problem=problem, R=tuple(R), M=tuple(M), state_hops=state_hops, actuator_hops=act_hops,
         radius=radius, h2_cost=h2, lqr_cost=lqr, feasibility_residual=feas,
         residual=None if problem.fir else delta, solver=solver, backend=backend, status=status,
         solve_time=elapsed,
-        notes=tuple(notes),
+        notes=tuple(notes), lqr_method=reference.method, lqr_note=reference.note,
     )
-
-
-def _reference_cost(plant, settings, Q, Ru) -> float | None:
-    want = settings.lqr_reference
-    if want is False or (want is None and plant.n_states > LQR_REFERENCE_LIMIT):
-        return None
-    _, X = lqr_gain(plant.dense_A(), plant.dense_B(), Q.toarray(), Ru.toarray())
-    return float(np.trace(X))
 
 
 def _synthesize_lqr(plant: Plant, problem: SynthesisProblem, Q, Ru) -> ClosedLoopMaps:
@@ -137,6 +132,7 @@ def _synthesize_lqr(plant: Plant, problem: SynthesisProblem, Q, Ru) -> ClosedLoo
         actuator_hops=_state_pairs(node_hops, plant.actuator_node, plant.state_node, full=True),
         radius=np.full(T + 1, np.inf), h2_cost=cost, lqr_cost=cost, feasibility_residual=feas,
         residual=delta, K=K, solver="dare", status="optimal", solve_time=elapsed,
+        lqr_method="dare", lqr_note="the LQR cost itself (dense DARE)",
     )
 
 
@@ -184,20 +180,7 @@ def _assemble_maps(triplets, plant: Plant, T: int):
 
 def _solve_chunk(ctx: ColumnContext, columns: np.ndarray):
     """Solve a batch of columns; return (kind, k, row, col, value) triplets. Runs in workers."""
-    from threadpoolctl import threadpool_limits
-
-    kinds, ks, rows, cols, vals = [], [], [], [], []
-    with threadpool_limits(1):  # one BLAS thread: identical bits whichever process runs the chunk
-        for j in columns:
-            local = assemble_column(ctx, int(j))
-            z = solve_column_kkt(local)
-            kinds.append(local.var_kind)
-            ks.append(local.var_k)
-            rows.append(local.var_row)
-            cols.append(np.full(z.size, j, dtype=np.int64))
-            vals.append(z)
-    return (np.concatenate(kinds), np.concatenate(ks), np.concatenate(rows), np.concatenate(cols),
-            np.concatenate(vals))
+    return solve_columns(ctx, columns)
 
 
 def _chunks(columns: np.ndarray, workers: int) -> list[np.ndarray]:
@@ -223,16 +206,18 @@ def _within(table: sp.csr_array, radius: float) -> sp.csr_array:
 
 
 def _solve_columnwise(ctx, columns, plant, problem, settings, wide_hops):
-    n_jobs = settings.n_jobs
-    if n_jobs is None:
-        n_jobs = -1 if columns.size >= AUTO_PARALLEL_COLUMNS else 1
-    workers = (os.cpu_count() or 1) if n_jobs == -1 else n_jobs
     if settings.share_identical:
         classes = column_classes(plant, ctx.Q, ctx.Ru, float(ctx.radius_R.max()), wide_hops)
     else:
         classes = column_classes(plant, ctx.Q, ctx.Ru, np.inf, wide_hops)  # one class per column
     reps = classes.representative
-    chunks = _chunks(reps, workers)
+    ctx = batched_context(ctx, plant, wide_hops)
+    n_jobs = settings.n_jobs
+    if n_jobs is None:  # by the columns actually solved; batched solves are ~10x cheaper per column
+        auto = AUTO_PARALLEL_COLUMNS if ctx.layout is None else AUTO_PARALLEL_BATCHED
+        n_jobs = -1 if reps.size >= auto else 1
+    workers = (os.cpu_count() or 1) if n_jobs == -1 else n_jobs
+    chunks = _chunks(reps, workers) if ctx.layout is None else plan_batches(ctx.layout, reps, ctx.T)
     results = []
     try:
         with _progress(settings, reps.size, "synthesis") as bar:
