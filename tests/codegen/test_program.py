@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
+from mesocircuit.analysis.memory import memory
 from mesocircuit.codegen import CodegenError, build_programs, codegen
 from mesocircuit.codegen.build import make, run_disturbance
 from mesocircuit.errors import InputError
@@ -108,3 +109,21 @@ def test_a_registered_kind_is_folded_by_its_declared_coefficient(cc, tmp_path, n
     want = np.concatenate([tr.x, tr.x_final[None]])
     assert np.abs(got - want).max() <= 1e-12 * np.abs(want).max()
     assert code.resources.multiply_adds.tolist() == [1, 3]     # the -1 is a subtraction, not a multiply
+
+
+def test_a_sensing_delay_runs_as_a_link_inside_the_node(cc, tmp_path):
+    """With sensing delay s = 1 each state reaches its own node's δ̂ summer through a latency-1
+    element inside the node; the harness delivers it like any link, and the loop is the executor's."""
+    from mesocircuit.compiler import compile_maps
+    from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
+
+    maps = synthesize(ring(), SynthesisProblem(method="sls", locality=4, comm_speed=1, horizon=20, sense_delay=1))
+    compiled = compile_maps(maps)
+    code = codegen(compiled, tmp_path / "s1", variant="per-node")
+    assert code.resources.link_buffer_cells.sum() == memory(compiled.graph).link_elements
+    make(tmp_path / "s1")
+    w = np.random.default_rng(4).standard_normal((200, 8))
+    got = run_disturbance(tmp_path / "s1", w)
+    tr = simulate(compiled.graph, w)
+    want = np.concatenate([tr.x, tr.x_final[None]])
+    assert np.abs(got - want).max() <= 1e-12 * np.abs(want).max()
