@@ -31,6 +31,9 @@ from mesocircuit.spec import Spec  # noqa: E402
 __all__ = ["write_figures", "draw_impulse", "draw_sparsity", "draw_memory_patch", "draw_ratio", "PATHWAY_LABELS",
            "PATHWAY_COLORS"]
 
+# the tolerance-price curve's grid (log; the default 1e-10 sits inside it)
+TOLERANCE_GRID = (1e-12, 1e-10, 1e-8, 1e-6, 1e-4, 1e-3, 1e-2, 1e-1)
+
 PATHWAY_LABELS = {"forward": "forward paths", "predictive_ifp": "predictive IFPs",
                   "communicative_ifp": "communicative IFPs"}
 # the IFP colours follow the DOT export's red family; forward paths are black there too
@@ -45,12 +48,19 @@ IMPULSE_FLOOR = 1e-4
 def write_figures(spec: Spec, out_dir, impulse_node: int = 3, ratio_nodes: int = 64, *, dpi: int = 150,
                   **options) -> FigureSet:
     """Compute the figure data (see figure_data; `options` are its keyword options), draw
-    impulse, sparsity, memory_patch and ifp_ratio as PNG and SVG into `out_dir` (created if
+    impulse, sparsity, memory_patch, ifp_ratio and (for SLS) tolerance_price as PNG and SVG into `out_dir` (created if
     missing) and return the data with the written paths. Every figure is drawn before any file
     is written, and each file is written to a temporary name and then renamed into place."""
     data = figure_data(spec, impulse_node=impulse_node, ratio_nodes=ratio_nodes, **options)
     figures = {"impulse": draw_impulse(data), "sparsity": draw_sparsity(data),
                "memory_patch": draw_memory_patch(data), "ifp_ratio": draw_ratio(data)}
+    if spec.problem.method == "sls":  # the tolerance-price curve (mesocircuit.experiments.sweeps)
+        from mesocircuit.experiments.plots import draw_tolerance_price
+        from mesocircuit.experiments.sweeps import tolerance_price
+
+        figures["tolerance_price"] = draw_tolerance_price(tolerance_price(spec, TOLERANCE_GRID), title=(
+            f"Tolerance-price curve: what coarser tolerances save and what they cost\n{_problem_line(spec)} "
+            f"(0-based)"))
     out_dir = Path(out_dir)
     payloads = {}
     for name, fig in figures.items():
