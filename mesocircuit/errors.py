@@ -29,12 +29,21 @@ class SizeError(InputError):
 
 
 class InfeasibleError(MesocircuitError):
-    """The synthesis problem has no solution; the message names the cause and the remedy."""
+    """The synthesis problem has no solution; the message names the cause and the remedy.
 
-    def __init__(self, message: str, cause: str, remedy: str):
-        super().__init__(f"{message}\n  likely cause: {cause}\n  try: {remedy}")
+    With a `diagnosis` (synthesis/diagnose.py) `cause` is its stable short string (e.g. "locality"),
+    `remedy` the relaxations that were checked feasible, and `diagnosis.to_dict()` the JSON form."""
+
+    def __init__(self, message: str, cause: str = "", remedy: str = "", diagnosis=None):
+        if diagnosis is not None:
+            also = f"\n  or: {remedy}" if remedy else ""      # a caller's extra advice (e.g. figure settings)
+            super().__init__(f"{message}\n  {diagnosis.explain()}{also}")
+            cause, remedy = diagnosis.cause, diagnosis.remedy_text() + (f"; or {remedy}" if remedy else "")
+        else:
+            super().__init__(f"{message}\n  likely cause: {cause}\n  try: {remedy}")
         self.cause = cause
         self.remedy = remedy
+        self.diagnosis = diagnosis
 
 
 class SolverError(MesocircuitError):

@@ -228,8 +228,8 @@ def _ratio_sweep(n_nodes, spacings, locality, spectral_radius, horizon, solver, 
             where = f"{n_nodes}-node ring actuated at every {_ordinal(int(s))} node"
             raise InfeasibleError(f"ifp_ratio figure, {where} (d = {d}, spectral radius {spectral_radius:g}): "
                                   f"{first}", exc.cause,
-                                  f"{exc.remedy}; or choose ratio_spectral_radius, ratio_locality or "
-                                  f"ratio_spacings") from None
+                                  ("" if exc.diagnosis else f"{exc.remedy}; or ") + "choose ratio_spectral_radius, "
+                                  "ratio_locality or ratio_spacings", diagnosis=exc.diagnosis) from None
         counts = count_pathways(compile_maps(maps, tol=tol).graph)
         points.append(RatioPoint(spacing=int(s), n_nodes=int(n_nodes), n_actuators=int(plant.n_inputs),
                                  locality=d, allowed=MappingProxyType(dict(counts.allowed)),

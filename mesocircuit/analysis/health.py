@@ -1,33 +1,75 @@
-"""Numerical health of an implemented controller: the truncation residual Delta = A R(T) + B M(T)
-and whether the closed loop of the *implementation* (plant + compiled graph, as executed) is
-internally stable, i.e. the spectral radius of its one-step map Phi is below 1 - the check the SLS
-toolboxes make for truncated (non-FIR) designs, where R, M are no longer the exact closed loop."""
+"""Health of the implemented closed loop (DESIGN.md section 7), computed from the maps' structure.
+
+SLS: the implementation's poles are the T-th roots of the eigenvalues of the n x n truncation residual
+Delta_T = A R(T) + B M(T), so its spectral radius is rho(Delta_T)^(1/T) (exactly 0 for FIR, where
+Delta_T = 0). LQR: rho(A + B K). M-Design (u = M w never feeds the state back): the plant's own rho(A).
+
+`spectral_radius_of` finds rho of a sparse matrix at any size: dense eigenvalues when small; else per
+strongly connected block of the sparsity pattern (the matrix is block triangular in that order, so
+the blocks' eigenvalues are exactly its eigenvalues), dense for small blocks and, for large ones, a
+rigorous bracket lower <= rho <= upper from Gelfand's formula (||D^k||^(1/k) with k = 1, 2, 4, ...,
+by repeated squaring of the sparse block) and the trace bound (|tr D^k| / n)^(1/k), with an ARPACK
+estimate inside the bracket when it is not already tight. Which method ran is stated in `note`.
+"""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 
-from mesocircuit.graph.execute import lower
-from mesocircuit.graph.ir import SignalGraph
+__all__ = ["HealthReport", "SpectralRadius", "implementation_health", "numerical_health",
+           "spectral_radius_of", "DENSE_LIMIT", "RESIDUAL_NORM"]
 
-__all__ = ["HealthReport", "numerical_health", "DENSE_LIMIT", "SPARSE_LIMIT"]
+# matrices (or strongly connected blocks) up to this size get dense eigenvalues
+DENSE_LIMIT = 400
+# repeated squaring stops when a power holds more entries than this (or this many per row)
+POWER_NNZ_LIMIT = 4_000_000
+POWER_ROW_LIMIT = 600
+MAX_SQUARINGS = 10            # k up to 2^10
+# the Gelfand sequence counts as converged when doubling k moves it by less than this (relative)
+SETTLED = 1e-6
+# ARPACK refines a loose bracket up to this block size (above it restarts cost seconds each)
+ARPACK_LIMIT = 20_000
+# a bracket this tight (relative) is reported as the value without ARPACK
+TIGHT = 1e-9
+# floating-point products are not exact: widen the bracket by this relative amount per squaring
+_ROUNDING = 1e-12
+# the norm in which ||Delta_T|| is reported (report and JSON say so)
+RESIDUAL_NORM = "frobenius"
 
-# state dimension up to which the spectral radius is computed densely (exact), and sparsely (ARPACK)
-DENSE_LIMIT = 2500
-SPARSE_LIMIT = 400_000
+
+@dataclass(frozen=True)
+class SpectralRadius:
+    """rho of one matrix: best `value`, a bracket `lower` <= rho <= `upper`, `exact` when the value
+    is a computed eigenvalue (dense) or the bracket is tight, and `note` naming the method."""
+
+    value: float
+    lower: float
+    upper: float
+    exact: bool
+    note: str
+
+    def root(self, T: int) -> "SpectralRadius":
+        """rho^(1/T), bracket and all (the implementation's radius from rho(Delta_T))."""
+        return SpectralRadius(self.value ** (1.0 / T), self.lower ** (1.0 / T), self.upper ** (1.0 / T),
+                              self.exact, self.note)
 
 
 @dataclass(frozen=True)
 class HealthReport:
     method: str
     truncated: bool
-    residual_norm: float | None       # ||Delta||_F (None for LQR / no maps)
-    spectral_radius: float | None     # of the implementation's closed loop (None when not computed)
+    residual_norm: float | None       # ||Delta_T|| in RESIDUAL_NORM (None for LQR / M-Design)
+    delta_radius: float | None        # rho(Delta_T) (SLS only)
+    spectral_radius: float | None     # of the implemented closed loop
+    bounds: tuple                     # (lower, upper) on spectral_radius
+    exact: bool
     stable: bool | None
-    state_dimension: int
     note: str
+    residual_norm_kind: str = RESIDUAL_NORM
 
     @property
     def warning(self) -> str | None:
@@ -37,48 +79,187 @@ class HealthReport:
                     f"state back, so the plant's unstable modes grow from any model error; use method sls")
         if self.stable is False:
             return (f"the implemented closed loop is NOT internally stable (spectral radius "
-                    f"{self.spectral_radius:.4f} >= 1): the truncation residual ||Delta|| = "
-                    f"{self.residual_norm:.3g} feeds back; lengthen the horizon, widen the locality or use fir")
+                    f"{self.spectral_radius:.4f} >= 1, rho(Delta_T) = {self.delta_radius:.3g}): the truncation "
+                    f"residual ||Delta_T||_F = {self.residual_norm:.3g} feeds back; lengthen the horizon, "
+                    f"widen the locality or use fir")
+        if self.stable is None:
+            return (f"internal stability is undecided: the spectral radius lies in [{self.bounds[0]:.4f}, "
+                    f"{self.bounds[1]:.4f}], which contains 1; check a smaller instance of the same design")
         return None
 
     def to_dict(self) -> dict:
         return {"method": self.method, "truncated": self.truncated, "residual_norm": self.residual_norm,
-                "spectral_radius": self.spectral_radius, "stable": self.stable,
-                "state_dimension": self.state_dimension, "note": self.note}
+                "residual_norm_kind": self.residual_norm_kind, "delta_radius": self.delta_radius,
+                "spectral_radius": self.spectral_radius, "lower": self.bounds[0], "upper": self.bounds[1],
+                "exact": self.exact, "stable": self.stable, "note": self.note}
 
 
-def numerical_health(graph: SignalGraph) -> HealthReport:
-    maps = graph.meta.get("maps")
-    method = graph.meta.get("method")
-    truncated = method != "lqr" and not bool(graph.meta.get("fir", False))
-    residual = None
-    if maps is not None and method != "lqr":
-        residual = 0.0 if maps.residual is None else float(maps.residual_norm)
-    low = lower(graph)
-    dim = low.n_z
-    rho, note = _spectral_radius(low, dim)
-    stable = None if rho is None else bool(rho < 1.0 - 1e-9)
-    return HealthReport(method=str(method), truncated=truncated, residual_norm=residual, spectral_radius=rho, stable=stable,
-                        state_dimension=dim, note=note)
+def implementation_health(maps) -> HealthReport:
+    """Health of the loop that runs the compiled controller of `maps` (a ClosedLoopMaps)."""
+    method = maps.method
+    plant = maps.plant
+    if method == "lqr":
+        rho = _dense_radius(plant.dense_A() + plant.dense_B() @ maps.K, "A + BK")
+        return _report(method, False, None, None, rho)
+    if method == "mdesign":
+        rho = spectral_radius_of(plant.A, "A (the plant: M-Design feeds no state back)")
+        return _report(method, not maps.problem.fir, None, None, rho)
+    T = maps.horizon
+    if maps.problem.fir or maps.residual is None:
+        zero = SpectralRadius(0.0, 0.0, 0.0, True, "exact: FIR, Delta_T = 0, so every pole is at 0")
+        return _report(method, False, 0.0, 0.0, zero)
+    delta = spectral_radius_of(maps.residual, "Delta_T")
+    root = delta.root(T)
+    root = SpectralRadius(root.value, root.lower, root.upper, root.exact,
+                          f"rho(Delta_T)^(1/{T}); {delta.note}")
+    return _report(method, True, float(maps.residual_norm), delta.value, root)
 
 
-def _spectral_radius(low, dim: int) -> tuple[float | None, str]:
-    """Largest |eigenvalue| of the lowered step's Phi (expanded only when it will be used)."""
-    if dim == 0:
-        return 0.0, "no state"
-    if dim <= DENSE_LIMIT:
-        from threadpoolctl import threadpool_limits
+def numerical_health(graph_or_maps) -> HealthReport:
+    """`implementation_health` of the maps a compiled graph was lowered from (or of maps directly)."""
+    maps = graph_or_maps
+    if hasattr(graph_or_maps, "meta"):
+        maps = graph_or_maps.meta.get("maps")
+    if maps is None:
+        raise ValueError("health needs the closed-loop maps the graph was compiled from")
+    return implementation_health(maps)
 
-        # one BLAS thread: the same bits whatever thread pool the caller's process has set up
-        with threadpool_limits(1):
-            return float(np.abs(np.linalg.eigvals(low.Phi.toarray())).max()), "dense eigenvalues"
-    if dim > SPARSE_LIMIT:
-        return None, (f"not computed: the implementation has {dim:,} states (> {SPARSE_LIMIT:,}); "
-                      f"check stability on a smaller instance of the same design")
-    from scipy.sparse.linalg import ArpackNoConvergence, eigs
 
+def _report(method, truncated, residual, delta_radius, rho: SpectralRadius) -> HealthReport:
+    if rho.upper < 1.0 - 1e-9:
+        stable = True
+    elif rho.lower >= 1.0 - 1e-9:
+        stable = False
+    else:
+        stable = None
+    return HealthReport(method=method, truncated=truncated, residual_norm=residual, delta_radius=delta_radius,
+                        spectral_radius=float(rho.value), bounds=(float(rho.lower), float(rho.upper)),
+                        exact=rho.exact, stable=stable, note=rho.note)
+
+
+# ------------------------------------------------------------------ spectral radius of a sparse matrix
+
+def spectral_radius_of(matrix, name: str = "the matrix") -> SpectralRadius:
+    """rho(matrix) with the method the size calls for (see the module docstring)."""
+    mat = sp.csr_array(matrix, dtype=float)
+    mat.eliminate_zeros()
+    n = mat.shape[0]
+    if mat.nnz == 0:
+        return SpectralRadius(0.0, 0.0, 0.0, True, f"exact: {name} = 0")
+    if n <= DENSE_LIMIT:
+        return _dense_radius(mat.toarray(), f"{name} ({n} x {n})")
+    from scipy.sparse.csgraph import connected_components
+
+    n_blocks, label = connected_components(mat, directed=True, connection="strong")
+    sizes = np.bincount(label, minlength=n_blocks)
+    # blocks of one vertex: their eigenvalue is the diagonal entry
+    diag = np.abs(mat.diagonal())
+    single = sizes[label] == 1
+    best = float(diag[single].max(initial=0.0))
+    lower = upper = best
+    exact = True
+    order = np.argsort(label, kind="stable")
+    starts = np.r_[0, np.cumsum(sizes)]
+    big = np.flatnonzero(sizes > 1)
+    large = []
+    for b in big:
+        members = order[starts[b]:starts[b + 1]]
+        block = mat[members][:, members]
+        if members.size <= DENSE_LIMIT:
+            r = _dense_radius(block.toarray(), "")
+        else:
+            r = _bracket(sp.csr_array(block))
+            large.append((members.size, r.note))
+        best, lower, upper = max(best, r.value), max(lower, r.lower), max(upper, r.upper)
+        exact = exact and r.exact
+    if n_blocks == 1:
+        what = f"{name} ({n} x {n}, one strongly connected block)"
+    else:
+        what = (f"{name} ({n} x {n}) split exactly into {n_blocks} strongly connected blocks "
+                f"(largest {int(sizes.max())})")
+    if large:
+        how = "; ".join(sorted({note for _, note in large}))
+        note = f"{what}; {'blocks up to ' + str(DENSE_LIMIT) + ' dense; ' if big.size > len(large) else ''}{how}"
+    else:
+        note = f"{what}: dense eigenvalues per block"
+    return SpectralRadius(best, lower, upper, exact, note)
+
+
+def _dense_radius(dense: np.ndarray, what: str) -> SpectralRadius:
+    from threadpoolctl import threadpool_limits
+
+    # one BLAS thread: the same bits whatever thread pool the caller's process has set up
+    with threadpool_limits(1):
+        rho = float(np.abs(np.linalg.eigvals(dense)).max(initial=0.0))
+    return SpectralRadius(rho, rho, rho, True, f"dense eigenvalues of {what}" if what else "dense eigenvalues")
+
+
+def _bracket(block: sp.csr_array) -> SpectralRadius:
+    """lower <= rho(block) <= upper from powers D^(2^j); ARPACK inside the bracket when it is loose."""
+    n = block.shape[0]
+    nonneg = bool(np.all(block.data >= 0))
+    power = block.copy()
+    log_scale = 0.0              # power = D^k / exp(log_scale)
+    upper, lower = math.inf, 0.0
+    previous = math.inf          # the Gelfand term at k / 2
+    settled = False
+    k = 1
+    for step in range(MAX_SQUARINGS + 1):
+        absp = abs(power)
+        rows = np.asarray(absp.sum(axis=1)).ravel()
+        cols = np.asarray(absp.sum(axis=0)).ravel()
+        norm = min(rows.max(), cols.max())
+        if norm == 0.0:                   # D^k = 0: nilpotent
+            return SpectralRadius(0.0, 0.0, 0.0, True, f"nilpotent (D^{k} = 0)")
+        widen = 1.0 + _ROUNDING * (step + 1) * max(1.0, math.log2(n))
+        gelfand = math.exp((math.log(norm) + log_scale) / k) * widen
+        settled = abs(previous - gelfand) <= SETTLED * gelfand
+        previous = gelfand
+        upper = min(upper, gelfand)
+        trace = abs(float(power.diagonal().sum()))
+        if trace > 0.0:
+            lower = max(lower, math.exp((math.log(trace / n) + log_scale) / k) / widen)
+        if nonneg:                        # Collatz-Wielandt: rho >= min row (column) sum
+            least = max(rows.min(), cols.min())
+            if least > 0.0:
+                lower = max(lower, math.exp((math.log(least) + log_scale) / k) / widen)
+        if upper - lower <= TIGHT * upper or settled:
+            break
+        if step == MAX_SQUARINGS or power.nnz > POWER_NNZ_LIMIT // 4 or power.nnz > POWER_ROW_LIMIT * n / 4:
+            break
+        # normalize before squaring so that tiny (or huge) radii neither underflow nor overflow
+        log_scale += math.log(norm)
+        power = sp.csr_array(power / norm)
+        power = sp.csr_array(power @ power)
+        power.eliminate_zeros()
+        log_scale *= 2.0
+        k *= 2
+    lower = min(lower, upper)
+    how = f"bracket from ||D^k||^(1/k) and |tr D^k| / n (k up to {k})"
+    if upper - lower <= TIGHT * upper:
+        return SpectralRadius(upper, lower, upper, True, how + ", tight")
+    if settled:
+        return SpectralRadius(upper, lower, upper, False,
+                              how + f"; value = upper bound (||D^k||^(1/k) settled to {SETTLED:g})")
+    estimate = _arpack(block) if n <= ARPACK_LIMIT else None
+    if estimate is None or not lower <= estimate <= upper:
+        return SpectralRadius(upper, lower, upper, False, how + "; value = upper bound")
+    return SpectralRadius(estimate, lower, upper, False, how + "; value from ARPACK")
+
+
+def _arpack(block: sp.csr_array) -> float | None:
+    from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, eigs
+    from threadpoolctl import threadpool_limits
+
+    n = block.shape[0]
+    # bounded work (about 10^7 vector entries touched): the bracket already gives the verdict
+    maxiter = int(max(20, min(2000, 5e6 / n)))
     try:
-        val = eigs(low.Phi.astype(float), k=1, which="LM", return_eigenvectors=False, maxiter=5000, tol=1e-8)
-        return float(np.abs(val).max()), "ARPACK (largest magnitude)"
-    except ArpackNoConvergence:
-        return None, "not computed: ARPACK did not converge"
+        with threadpool_limits(1):   # the same bits whatever thread pool the process has
+            vals = eigs(block, k=min(6, n - 2), which="LM", return_eigenvectors=False, maxiter=maxiter, tol=1e-10,
+                        v0=np.random.default_rng(0).standard_normal(n))  # deterministic start
+    except ArpackNoConvergence as exc:
+        vals = exc.eigenvalues
+    except ArpackError:
+        return None
+    return float(np.abs(vals).max()) if len(vals) else None

@@ -112,7 +112,12 @@ def _synthesize_lqr(plant: Plant, problem: SynthesisProblem, Q, Ru) -> ClosedLoo
                          f"(O(n^3)); use method 'sls' with a locality bound instead")
     start = time.perf_counter()
     A, B = plant.dense_A(), plant.dense_B()
-    K, X = lqr_gain(A, B, Q.toarray(), Ru.toarray())
+    try:
+        K, X = lqr_gain(A, B, Q.toarray(), Ru.toarray())
+    except InfeasibleError as exc:
+        from mesocircuit.synthesis.diagnose import diagnose_unstabilizable
+
+        raise InfeasibleError(str(exc).split("\n")[0], diagnosis=diagnose_unstabilizable(plant, problem)) from None
     T = problem.T
     Acl = A + B @ K
     R = [np.zeros_like(A)]
@@ -349,41 +354,12 @@ def _worst_column(locals_) -> int:
 
 # ---------------------------------------------------------------- infeasibility diagnosis
 
-def _uncontrollable_modes(plant: Plant) -> list[complex]:
-    """Eigenvalues lambda of A with rank [A - lambda I, B] < n (PBH test); dense, small plants only."""
-    A, B = plant.dense_A(), plant.dense_B()
-    n = A.shape[0]
-    modes = []
-    for lam in np.unique(np.round(np.linalg.eigvals(A), 10)):
-        pbh = np.hstack([A - lam * np.eye(n), B])
-        if np.linalg.matrix_rank(pbh, tol=1e-8 * max(1.0, np.abs(pbh).max())) < n:
-            modes.append(complex(lam))
-    return modes
-
-
 def _diagnose_infeasible(plant: Plant, problem: SynthesisProblem, column: int, residual: float):
+    """InfeasibleError carrying the diagnosis (synthesis/diagnose.py): cause and checked remedies."""
+    from mesocircuit.synthesis.diagnose import diagnose
+
+    diagnosis = diagnose(plant, problem, column)
     node = int(plant.state_node[column])
-    d = "none" if problem.locality is None else problem.locality
-    if problem.fir and plant.n_states <= 2000:
-        stuck = [lam for lam in _uncontrollable_modes(plant) if abs(lam) > 1e-9]
-        if stuck:
-            lam = max(stuck, key=abs)
-            return InfeasibleError(
-                f"no FIR (deadbeat) closed loop exists for this plant (first failing column: state {column} "
-                f"at node {node})",
-                cause=f"FIR was requested but the mode with eigenvalue {lam.real:.4g}"
-                      f"{'' if abs(lam.imag) < 1e-12 else f'{lam.imag:+.4g}j'} is uncontrollable: "
-                      f"the actuators cannot reach it, so no response can end in finite time",
-                remedy="drop fir (use a truncated horizon: fir = false / --no-fir), or actuate the nodes that "
-                       "mode lives on",
-            )
-    extra = " or drop fir" if problem.fir else ""
-    return InfeasibleError(
-        f"no closed loop meets the locality and delay constraints for a disturbance at state {column} "
-        f"(node {node}); constraint residual {residual:.3g}",
-        cause=f"locality d = {d} (with comm_speed {problem.comm_speed or 'inf'}, act_delay {problem.act_delay}) "
-              f"is too small for the actuator placement around node {node}: no actuator within reach can "
-              f"cancel the disturbance before it leaves the allowed region",
-        remedy=f"widen the locality (d = {problem.locality + 1 if problem.locality is not None else 'none'}), "
-               f"raise the communication speed, actuate more nodes near node {node}, use a longer horizon{extra}",
-    )
+    res = "" if not np.isfinite(residual) else f"; constraint residual {residual:.3g}"
+    return InfeasibleError(f"no closed loop meets the constraints for a disturbance at state {column} "
+                           f"(node {node}){res}", diagnosis=diagnosis)

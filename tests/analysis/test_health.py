@@ -1,46 +1,135 @@
-"""Numerical health: truncation residual and internal stability of the implemented closed loop."""
+"""Health of the implemented loop from the structure: rho(Delta_T)^(1/T) (0 for FIR), rho(A + BK) for
+LQR, the plant's radius for M-Design; cross-checked against the expanded one-step map the executor runs."""
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
-from mesocircuit.analysis.health import numerical_health
+from mesocircuit.analysis import health as health_module
+from mesocircuit.analysis.health import implementation_health, numerical_health, spectral_radius_of
 from mesocircuit.compiler import compile_maps
+from mesocircuit.errors import InfeasibleError
 from mesocircuit.graph import lower, simulate
-from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
+from mesocircuit.synthesis import SynthesisProblem, chain, ring, synthesize
+from mesocircuit.synthesis.diagnose import uncontrollable_modes
 
 
-def _health(**problem):
-    maps = synthesize(ring(), SynthesisProblem(**problem))
-    return maps, compile_maps(maps).graph, numerical_health(compile_maps(maps).graph)
+def _expanded_radius(graph) -> float:
+    """The cross-check: largest |eigenvalue| of the n_z-dimensional one-step map the executor runs."""
+    return float(np.abs(np.linalg.eigvals(lower(graph).Phi.toarray())).max())
 
 
-def test_paper_ring_implementation_is_internally_stable():
-    maps, graph, health = _health(method="sls", locality=2, comm_speed=1, horizon=20)
-    assert health.truncated and health.stable
-    assert health.residual_norm == pytest.approx(maps.residual_norm) and health.residual_norm > 0
-    assert health.spectral_radius < 1 and health.warning is None
-    # the spectral radius is that of the step the executor runs
-    assert health.state_dimension == lower(graph).n_z
+def test_fir_designs_have_spectral_radius_exactly_zero():
+    for n in (8, 32):
+        maps = synthesize(ring(n, actuated="all"), SynthesisProblem(method="sls", locality=2, comm_speed=1,
+                                                                  horizon=10, fir=True, input_weight=1.0))
+        health = implementation_health(maps)
+        assert health.spectral_radius == 0.0 and health.bounds == (0.0, 0.0)
+        assert health.exact and health.stable and not health.truncated and health.residual_norm == 0.0
+        assert "FIR" in health.note
+
+
+def test_paper_ring_radius_is_its_uncontrollable_mode(paper_maps, paper_graph):
+    health = implementation_health(paper_maps)
+    mode = max(abs(lam) for lam in uncontrollable_modes(paper_maps.plant))
+    assert health.spectral_radius == pytest.approx(mode, abs=1e-6)
+    assert f"{health.spectral_radius:.4f}" == f"{mode:.4f}"
+    assert health.exact and health.stable and health.truncated and health.warning is None
+    assert health.delta_radius == pytest.approx(mode ** paper_maps.horizon, rel=1e-6)
+    assert health.residual_norm == pytest.approx(paper_maps.residual_norm) and health.residual_norm > 0
+    assert health.residual_norm_kind == "frobenius"
+    assert numerical_health(paper_graph) == health  # the graph's maps give the same answer
+
+
+def _random_designs(count, seed=7):
+    rng = np.random.default_rng(seed)
+    while count:
+        n = int(rng.integers(4, 8))
+        build = ring if rng.random() < 0.5 else chain
+        actuated = sorted(rng.choice(n, size=int(rng.integers(1, n + 1)), replace=False).tolist())
+        problem = SynthesisProblem(locality=int(rng.integers(1, 4)), comm_speed=[1, 2, None][int(rng.integers(3))],
+                                   horizon=int(rng.integers(2, 7)))
+        try:
+            maps = synthesize(build(n, float(rng.uniform(0.5, 1.6)), actuated), problem)
+        except InfeasibleError:
+            continue
+        count -= 1
+        yield maps
+
+
+def test_structural_radius_equals_the_expanded_maps_on_random_truncated_designs():
+    compared = 0
+    for maps in _random_designs(20):
+        health = implementation_health(maps)
+        assert health.exact and health.truncated
+        if health.delta_radius < 1e-8:
+            # nearly FIR: the expanded map's eigenvalues are round-off^(1/T) there (the reason for this pass)
+            continue
+        expanded = _expanded_radius(compile_maps(maps).graph)
+        assert health.spectral_radius == pytest.approx(expanded, abs=1e-6)
+        assert health.stable == (expanded < 1)
+        compared += 1
+    assert compared >= 12
 
 
 def test_too_short_a_horizon_gives_an_unstable_implementation_and_a_warning():
-    _, graph, health = _health(method="sls", locality=2, comm_speed=1, horizon=2)
-    assert health.stable is False and health.spectral_radius > 1
+    maps = synthesize(ring(), SynthesisProblem(method="sls", locality=2, comm_speed=1, horizon=2))
+    health = implementation_health(maps)
+    assert health.delta_radius > 1 and health.stable is False and health.spectral_radius > 1
     assert "NOT internally stable" in health.warning and "lengthen the horizon" in health.warning
     # and it really diverges when run
+    graph = compile_maps(maps).graph
     w = np.random.default_rng(0).normal(size=(200, 8)) * 1e-3
     assert np.abs(simulate(graph, w).x_final).max() > 1e3
 
 
-def test_mdesign_realization_feeds_forward_and_is_flagged():
-    _, _, health = _health(method="mdesign", locality=2, comm_speed=1, horizon=20)
-    assert health.stable is False
-    assert health.spectral_radius == pytest.approx(1.8)  # the open-loop plant's own radius
+def test_lqr_health_is_the_radius_of_a_plus_bk(lqr_graph):
+    maps = lqr_graph.meta["maps"]
+    health = implementation_health(maps)
+    closed = maps.plant.dense_A() + maps.plant.dense_B() @ maps.K
+    assert health.spectral_radius == pytest.approx(float(np.abs(np.linalg.eigvals(closed)).max()), abs=1e-12)
+    assert health.stable and health.residual_norm is None and health.delta_radius is None
+    assert health.spectral_radius == pytest.approx(_expanded_radius(lqr_graph), abs=1e-9)
+
+
+def test_mdesign_realization_feeds_forward_and_is_flagged(mdesign_graph):
+    maps = mdesign_graph.meta["maps"]
+    health = implementation_health(maps)
+    plant_radius = float(np.abs(np.linalg.eigvals(maps.plant.dense_A())).max())
+    assert health.stable is False and health.spectral_radius == pytest.approx(plant_radius)
     assert "M-Design" in health.warning
 
 
-def test_fir_design_has_zero_residual():
-    maps = synthesize(ring(actuated="all"), SynthesisProblem(method="sls", locality=2, comm_speed=1, horizon=10,
-                                                           fir=True, input_weight=1.0))
-    health = numerical_health(compile_maps(maps).graph)
-    assert not health.truncated and health.residual_norm == 0.0 and health.stable
+def test_the_sparse_path_brackets_the_dense_value(paper_maps, monkeypatch):
+    """Large Delta_T: the bracket from powers and traces contains the exact radius and gives the verdict."""
+    dense = spectral_radius_of(paper_maps.residual)
+    big = synthesize(ring(128), paper_maps.problem)
+    exact = spectral_radius_of(big.residual)
+    monkeypatch.setattr(health_module, "DENSE_LIMIT", 16)
+    bracket = spectral_radius_of(big.residual)
+    assert "bracket" in bracket.note and "dense" not in bracket.note
+    assert bracket.lower <= exact.value * (1 + 1e-9) and exact.value <= bracket.upper * (1 + 1e-9)
+    assert bracket.value == pytest.approx(exact.value, rel=1e-6)
+    assert implementation_health(big).stable  # verdict from the upper bound
+    assert dense.value == pytest.approx(exact.value, rel=1e-9)  # translation invariance along the ring
+
+
+def test_strongly_connected_blocks_decouple_exactly():
+    rng = np.random.default_rng(3)
+    blocks = [rng.normal(size=(40, 40)) / 20 for _ in range(30)]
+    mat = sp.block_diag(blocks, format="csr")
+    mat = mat + sp.eye(1200, k=40, format="csr") * 0.5   # couplings between blocks in one direction only
+    result = spectral_radius_of(mat)
+    expected = max(np.abs(np.linalg.eigvals(b)).max() for b in blocks)
+    assert result.exact and "30 strongly connected blocks" in result.note
+    assert result.value == pytest.approx(expected, rel=1e-12)
+
+
+def test_a_verdict_exists_at_one_hundred_thousand_nodes():
+    """Tridiagonal Toeplitz (one block of 10^5): rho = a + 2 b cos(pi / (n + 1)), known in closed form."""
+    n, a, b = 100_000, 0.3, 0.3
+    mat = sp.diags([np.full(n - 1, b), np.full(n, a), np.full(n - 1, b)], [-1, 0, 1], format="csr")
+    result = spectral_radius_of(mat)
+    rho = a + 2 * b * np.cos(np.pi / (n + 1))
+    assert result.lower <= rho <= result.upper and result.upper < 1
+    assert result.value == pytest.approx(rho, rel=1e-6)

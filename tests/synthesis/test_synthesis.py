@@ -142,13 +142,15 @@ def test_delay_with_slow_communication_is_infeasible_and_the_remedy_says_so():
     # finite locality can contain it
     with pytest.raises(InfeasibleError) as info:
         synthesize(ring(actuated="all"), SynthesisProblem(locality=2, comm_speed=1, act_delay=1, horizon=8))
-    assert "raise the communication speed" in info.value.remedy
+    assert info.value.cause == "front_unreachable_act_delay"
+    assert "no finite locality helps" in str(info.value)
+    assert "c = 2 (checked: feasible)" in info.value.remedy and "a = 0 (checked: feasible)" in info.value.remedy
 
 
 def test_too_small_locality_is_reported_as_infeasible_with_a_remedy():
     with pytest.raises(InfeasibleError) as info:
         synthesize(grid(4, 4), SynthesisProblem(locality=2, comm_speed=1, horizon=10))
-    assert "locality" in info.value.cause and "widen the locality" in info.value.remedy
+    assert info.value.cause == "locality" and "d = 3 (checked: feasible)" in info.value.remedy
 
 
 # ---------------------------------------------------------------- bad problem parameters
