@@ -20,6 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from mesocircuit.analysis.structure import check_maps
+from mesocircuit.graph.ir import BlockKind, Role, SignalGraph
+
 __all__ = ["HealthReport", "SpectralRadius", "implementation_health", "numerical_health",
            "spectral_radius_of", "DENSE_LIMIT", "RESIDUAL_NORM"]
 
@@ -77,12 +80,15 @@ class HealthReport:
             return (f"the M-Design realization u = M w is not internally stable (spectral radius "
                     f"{self.spectral_radius:.4f} >= 1): it feeds sensed disturbances forward and never the "
                     f"state back, so the plant's unstable modes grow from any model error; use method sls")
+        if self.stable is False and self.method == "lqr":
+            return (f"the LQR closed loop A + BK is NOT stable (spectral radius {self.spectral_radius:.4f} >= 1)")
         if self.stable is False:
+            norm = "" if self.residual_norm is None else f" (||Delta_T||_F = {self.residual_norm:.3g})"
             return (f"the implemented closed loop is NOT internally stable (spectral radius "
                     f"{self.spectral_radius:.4f} >= 1, rho(Delta_T) = {self.delta_radius:.3g}): the truncation "
-                    f"residual ||Delta_T||_F = {self.residual_norm:.3g} feeds back; lengthen the horizon, "
+                    f"residual Delta_T = A R(T) + B M(T){norm} feeds back; lengthen the horizon, "
                     f"widen the locality or use fir")
-        if self.stable is None:
+        if self.stable is None and self.spectral_radius is not None:
             return (f"internal stability is undecided: the spectral radius lies in [{self.bounds[0]:.4f}, "
                     f"{self.bounds[1]:.4f}], which contains 1; check a smaller instance of the same design")
         return None
@@ -104,36 +110,67 @@ def implementation_health(maps) -> HealthReport:
     if method == "mdesign":
         rho = spectral_radius_of(plant.A, "A (the plant: M-Design feeds no state back)")
         return _report(method, not maps.problem.fir, None, None, rho)
-    T = maps.horizon
     if maps.problem.fir or maps.residual is None:
-        zero = SpectralRadius(0.0, 0.0, 0.0, True, "exact: FIR, Delta_T = 0, so every pole is at 0")
-        return _report(method, False, 0.0, 0.0, zero)
-    delta = spectral_radius_of(maps.residual, "Delta_T")
+        return _report(method, False, 0.0, 0.0, _ZERO)
+    return _delta_report(method, float(maps.residual_norm), maps.residual, maps.horizon, "")
+
+
+_ZERO = SpectralRadius(0.0, 0.0, 0.0, True, "exact: FIR, Delta_T = 0, so every pole is at 0")
+
+
+def _delta_report(method, residual_norm, delta_matrix, T: int, where: str) -> HealthReport:
+    delta = spectral_radius_of(delta_matrix, "Delta_T" + where)
     root = delta.root(T)
-    root = SpectralRadius(root.value, root.lower, root.upper, root.exact,
-                          f"rho(Delta_T)^(1/{T}); {delta.note}")
-    return _report(method, True, float(maps.residual_norm), delta.value, root)
+    root = SpectralRadius(root.value, root.lower, root.upper, root.exact, f"rho(Delta_T)^(1/{T}); {delta.note}")
+    return _report(method, True, residual_norm, delta.value, root)
 
 
-def numerical_health(graph_or_maps) -> HealthReport:
-    """`implementation_health` of the maps a compiled graph was lowered from (or of maps directly)."""
-    maps = graph_or_maps
-    if hasattr(graph_or_maps, "meta"):
-        maps = graph_or_maps.meta.get("maps")
-    if maps is None:
-        raise ValueError("health needs the closed-loop maps the graph was compiled from")
-    return implementation_health(maps)
+def numerical_health(graph: SignalGraph, maps=None) -> HealthReport:
+    """Health of a compiled graph's loop: from its `maps` when given (the design), else from the gains
+    the graph holds (R(T), M(T) or K, with the plant's A and B; the residual norm is then None)."""
+    if maps is not None:
+        return implementation_health(check_maps(graph, maps, "numerical_health"))
+    method = graph.method
+    plant = graph.plant
+    fir = bool(graph.provenance.fir)
+    if method is None or not plant.has_matrices:
+        nothing = SpectralRadius(math.nan, 0.0, math.inf, False, "not computed: the graph records no method or "
+                                 "no plant matrices A, B")
+        return _report(str(method), None, None, None, nothing)
+    if method == "mdesign":
+        return _report(method, not fir, None, None, spectral_radius_of(plant.A, "A (the plant: M-Design feeds "
+                                                                                 "no state back)"))
+    if method == "lqr":
+        K = _gains(graph, Role.K_GAIN, None, plant.n_inputs, plant.n_states)
+        rho = _dense_radius((plant.A + plant.B @ K).toarray(), "A + BK (gains from the graph)")
+        return _report(method, False, None, None, rho)
+    T = graph.provenance.horizon
+    if fir:
+        return _report(method, False, None, 0.0, _ZERO)
+    delta = (plant.A @ _gains(graph, Role.R_GAIN, T, plant.n_states, plant.n_states)
+             + plant.B @ _gains(graph, Role.M_GAIN, T, plant.n_inputs, plant.n_states))
+    return _delta_report(method, None, delta, T, " (R(T), M(T) from the graph's gains)")
+
+
+def _gains(graph: SignalGraph, role, k, rows: int, cols: int) -> sp.csr_array:
+    """The matrix of the graph's gains of one role (and spectral index k): entry [index, source]."""
+    pick = (graph.kind == BlockKind.GAIN) & (graph.role == role)
+    if k is not None:
+        pick &= graph.k == k
+    return sp.csr_array((graph.value[pick], (graph.index[pick], graph.source[pick])), shape=(rows, cols))
 
 
 def _report(method, truncated, residual, delta_radius, rho: SpectralRadius) -> HealthReport:
-    if rho.upper < 1.0 - 1e-9:
+    if math.isnan(rho.value):
+        stable = None
+    elif rho.upper < 1.0 - 1e-9:
         stable = True
     elif rho.lower >= 1.0 - 1e-9:
         stable = False
     else:
         stable = None
     return HealthReport(method=method, truncated=truncated, residual_norm=residual, delta_radius=delta_radius,
-                        spectral_radius=float(rho.value), bounds=(float(rho.lower), float(rho.upper)),
+                        spectral_radius=None if math.isnan(rho.value) else float(rho.value), bounds=(float(rho.lower), float(rho.upper)),
                         exact=rho.exact, stable=stable, note=rho.note)
 
 

@@ -38,7 +38,7 @@ def test_paper_ring_radius_is_its_uncontrollable_mode(paper_maps, paper_graph):
     assert health.delta_radius == pytest.approx(mode ** paper_maps.horizon, rel=1e-6)
     assert health.residual_norm == pytest.approx(paper_maps.residual_norm) and health.residual_norm > 0
     assert health.residual_norm_kind == "frobenius"
-    assert numerical_health(paper_graph) == health  # the graph's maps give the same answer
+    assert numerical_health(paper_graph, paper_maps) == health
 
 
 def _random_designs(count, seed=7):
@@ -83,8 +83,8 @@ def test_too_short_a_horizon_gives_an_unstable_implementation_and_a_warning():
     assert np.abs(simulate(graph, w).x_final).max() > 1e3
 
 
-def test_lqr_health_is_the_radius_of_a_plus_bk(lqr_graph):
-    maps = lqr_graph.meta["maps"]
+def test_lqr_health_is_the_radius_of_a_plus_bk(lqr_compiled):
+    lqr_graph, maps = lqr_compiled.graph, lqr_compiled.maps
     health = implementation_health(maps)
     closed = maps.plant.dense_A() + maps.plant.dense_B() @ maps.K
     assert health.spectral_radius == pytest.approx(float(np.abs(np.linalg.eigvals(closed)).max()), abs=1e-12)
@@ -92,8 +92,8 @@ def test_lqr_health_is_the_radius_of_a_plus_bk(lqr_graph):
     assert health.spectral_radius == pytest.approx(_expanded_radius(lqr_graph), abs=1e-9)
 
 
-def test_mdesign_realization_feeds_forward_and_is_flagged(mdesign_graph):
-    maps = mdesign_graph.meta["maps"]
+def test_mdesign_realization_feeds_forward_and_is_flagged(mdesign_compiled):
+    maps = mdesign_compiled.maps
     health = implementation_health(maps)
     plant_radius = float(np.abs(np.linalg.eigvals(maps.plant.dense_A())).max())
     assert health.stable is False and health.spectral_radius == pytest.approx(plant_radius)
@@ -133,3 +133,21 @@ def test_a_verdict_exists_at_one_hundred_thousand_nodes():
     rho = a + 2 * b * np.cos(np.pi / (n + 1))
     assert result.lower <= rho <= result.upper and result.upper < 1
     assert result.value == pytest.approx(rho, rel=1e-6)
+
+
+def test_without_maps_the_residual_is_unavailable_and_the_radius_comes_from_the_graphs_gains(paper_compiled):
+    health = numerical_health(paper_compiled.graph)
+    assert health.residual_norm is None
+    # R(T), M(T) read back from the graph's gains give the same radius as the maps
+    with_maps = numerical_health(paper_compiled.graph, paper_compiled.maps)
+    assert health.spectral_radius == pytest.approx(with_maps.spectral_radius, rel=1e-9)
+    assert health.truncated and health.stable and "graph's gains" in health.note
+
+
+def test_a_graph_read_from_json_still_gets_a_health_verdict(lqr_compiled, tmp_path):
+    from mesocircuit.graph.export_json import read_graph_json, write_graph_json
+
+    write_graph_json(lqr_compiled.graph, tmp_path / "g.json")
+    health = numerical_health(read_graph_json(tmp_path / "g.json"))
+    assert health.spectral_radius == pytest.approx(implementation_health(lqr_compiled.maps).spectral_radius,
+                                                   rel=1e-9)
