@@ -13,6 +13,7 @@ from mesocircuit.errors import InfeasibleError, InputError, MesocircuitError, So
 
 EXIT_OK, EXIT_OTHER, EXIT_INPUT, EXIT_INFEASIBLE, EXIT_CAUSALITY = 0, 1, 2, 3, 4
 EQUATIONS_ALL_LIMIT = 16  # --equations without --node prints every node up to this many
+CAUSALITY_PRINT_LIMIT = 10  # violations printed; the JSON lists all
 
 DEFAULT_SPEC = Path(__file__).resolve().parent.parent / "examples" / "paper_ring.toml"
 
@@ -113,18 +114,15 @@ def _fmt(v, spec=".4f"):
 def format_report(result) -> str:
     r = result.report
     pl, pr, syn, cmp_ = r["plant"], r["problem"], r["synthesis"], r["compile"]
-    loc = "none" if pr["locality"] is None else pr["locality"]
-    c = "inf" if pr["comm_speed"] is None else f"{pr['comm_speed']:g}"
     lines = [
         f"mesocircuit report: {pl['name']} ({pl['nodes']} nodes, {pl['states']} states, {pl['inputs']} actuators "
         f"at nodes {_short(pl['actuated_nodes'])}; 0-based)",
-        f"  problem    {pr['method']}, T = {pr['horizon']}, d = {loc}, c = {c}, a = {pr['act_delay']}, "
-        f"{'FIR' if pr['fir'] else 'truncated'}",
+        f"  problem    {problem_line(pr)}",
         f"  cost       H2 {_fmt(r['cost']['h2'])}   LQR {_fmt(r['cost']['lqr'])}   "
         f"normalized {_fmt(r['cost']['normalized'])}",
         f"  synthesis  {result.maps.solver} ({result.maps.backend}) in {result.maps.solve_time:.2f} s; feasibility residual "
         f"{_fmt(syn['feasibility_residual'], '.1e')}"
-        + ("" if syn["truncation_residual"] is None else f"; truncation residual |Delta| = "
+        + ("" if syn["truncation_residual"] is None else f"; truncation residual ||Delta_T||_F = "
                                                         f"{syn['truncation_residual']:.2e}"),
     ]
     for note in syn["notes"]:
@@ -140,26 +138,60 @@ def format_report(result) -> str:
     mem = r["memory"]
     lines.append(f"  memory     {mem['total']} elements: {mem['cells_total']} cells at nodes + "
                  f"{mem['link_elements']} in links; per node {_short(mem['per_node'])}")
-    cz = r["causality"]
-    if cz["ok"]:
-        lines.append("  causality  ok: no algebraic loop, every gain reads a lag its link delivers")
-    else:
-        lines.append(f"  causality  VIOLATED ({cz['n_loops']} loop(s), {cz['n_unavailable']} unavailable read(s))")
-        lines += [f"    - {v}" for v in cz["violations"]]
+    lines += causality_lines(r["causality"])
     re_ = r["realization"]
     lines.append(f"  realization  executing the graph reproduces the maps up to T: max error "
                  f"{_fmt(re_['max_error'], '.1e')}; tolerance {cmp_['tol']:g} dropped {cmp_['gains_dropped']} of "
                  f"{cmp_['gains_kept'] + cmp_['gains_dropped']} gains (price {_fmt(cmp_['realization_error'], '.1e')})")
-    h = r["health"]
-    rho = "not computed" if h["spectral_radius"] is None else f"{h['spectral_radius']:.4f}"
-    lines.append(f"  health     implementation closed-loop spectral radius {rho}"
-                 + ("" if h["stable"] is None else (" (internally stable)" if h["stable"] else " (UNSTABLE)")))
-    if h["warning"]:
-        lines.append(f"  WARNING    {h['warning']}")
+    lines += health_lines(r["health"])
     g = r["graph"]
     lines.append("  graph      blocks " + ", ".join(f"{k.lower()} {v}" for k, v in g["blocks"].items() if v))
     lines.append("             edges  " + ", ".join(f"{k.lower()} {v}" for k, v in g["edges"].items()))
     return "\n".join(lines)
+
+
+def problem_line(pr: dict) -> str:
+    """The problem's parameters, only those its method uses (LQR: none of d, c, a, FIR)."""
+    if pr["method"] == "lqr":
+        return f"lqr (infinite horizon; R, M listed up to T = {pr['horizon']})"
+    loc = "none" if pr["locality"] is None else pr["locality"]
+    c = "inf" if pr["comm_speed"] is None else f"{pr['comm_speed']:g}"
+    parts = [pr["method"], f"T = {pr['horizon']}", f"d = {loc}", f"c = {c}", f"a = {pr['act_delay']}"]
+    if pr.get("sense_delay") is not None:
+        parts.append(f"s = {pr['sense_delay']}")
+    parts.append("FIR" if pr["fir"] else "truncated")
+    if pr["method"] == "mdesign":
+        parts.append("causal" if pr.get("causal") else "strictly causal")
+    return ", ".join(parts)
+
+
+def health_lines(h: dict) -> list:
+    """Spectral radius of the implemented loop, the verdict and how it was computed."""
+    if h["spectral_radius"] is None:
+        return [f"  health     implementation closed-loop spectral radius not computed ({h['note']})"]
+    value = f"{h['spectral_radius']:.4f}"
+    if not h.get("exact", True) and h.get("upper") is not None and h["upper"] == h["spectral_radius"]:
+        value = f"<= {value}"
+    verdict = {True: "internally stable", False: "UNSTABLE", None: "undecided"}[h["stable"]]
+    lines = [f"  health     implementation closed-loop spectral radius {value} ({verdict})",
+             f"             method: {h['note']}"]
+    if h["warning"]:
+        lines.append(f"  WARNING    {h['warning']}")
+    return lines
+
+
+def causality_lines(cz: dict, limit: int = CAUSALITY_PRINT_LIMIT) -> list:
+    """The causality header (every kind of violation counted) and at most `limit` violations; the
+    JSON report lists all of them."""
+    if cz["ok"]:
+        return ["  causality  ok: no algebraic loop, every gain reads a lag its link delivers"]
+    lines = [f"  causality  VIOLATED ({cz['n_loops']} algebraic loop(s), {cz['n_unavailable']} unavailable "
+             f"read(s), {cz['n_lag_mismatch']} lag mismatch(es))"]
+    lines += [f"    - {v}" for v in cz["violations"][:limit]]
+    more = cz["n_loops"] + cz["n_unavailable"] + cz["n_lag_mismatch"] - min(limit, len(cz["violations"]))
+    if more > 0:
+        lines.append(f"    ... and {more} more (all of them in the JSON report: --json)")
+    return lines
 
 
 def _short(values, limit=12) -> str:
@@ -187,7 +219,14 @@ def _cmd_compile(args) -> int:
     if args.equations and args.node is None and spec.plant.n_nodes > EQUATIONS_ALL_LIMIT:
         raise InputError(f"--equations for all {spec.plant.n_nodes} nodes would flood the terminal; "
                          f"pick one with --node I")
-    result = run(spec)
+    try:
+        result = run(spec)
+    except InfeasibleError as exc:
+        if "json" in outputs:   # the diagnosis as data; no other output exists for an infeasible problem
+            from mesocircuit.pipeline import infeasible_json
+
+            _write_all({outputs["json"]: infeasible_json(spec, exc)})
+        raise
     payloads = {}
     if "json" in outputs:
         payloads[outputs["json"]] = report_json(result)
@@ -231,6 +270,12 @@ def _cmd_check(args) -> int:
 
     if args.json:
         _check_outputs({"json": Path(args.json)})
+    what = _not_a_graph(Path(args.graph))
+    if what:
+        todo = ("compile it first ('mesocircuit compile SPEC --graph-json g.json') and check g.json"
+                if what.startswith("a spec") else "pass the graph JSON that 'mesocircuit compile ... --graph-json "
+                                                  "FILE' writes")
+        raise InputError(f"{args.graph} is {what}, not a graph; {todo}")
     graph = read_graph_json(args.graph)
     report = analyze(graph, realization=False, check=False)
     data = report.to_dict()
@@ -243,13 +288,57 @@ def _cmd_check(args) -> int:
     print(f"  pathways   forward {pw['forward']}, predictive IFP {pw['predictive_ifp']}, "
           f"communicative IFP {pw['communicative_ifp']} (realized)")
     print(f"  memory     {data['memory']['total']} elements")
-    if cz["ok"]:
-        print("  causality  ok: no algebraic loop, every gain reads a lag its link delivers")
-        return EXIT_OK
-    print(f"  causality  VIOLATED ({cz['n_loops']} loop(s), {cz['n_unavailable']} unavailable read(s))")
-    for v in cz["violations"]:
-        print(f"    - {v}")
-    return EXIT_CAUSALITY
+    print("\n".join(causality_lines(cz)))
+    return EXIT_OK if cz["ok"] else EXIT_CAUSALITY
+
+
+def _not_a_graph(path: Path) -> str | None:
+    """What a file handed to `check` is when it is plainly not a graph JSON (None: let the reader judge)."""
+    import json
+
+    if path.is_dir():
+        return "a folder"
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(1 << 16)
+    except OSError:
+        return None   # missing or unreadable: the reader says so
+    if head.startswith(b"PK\x03\x04"):
+        return ("a NumPy .npz archive (the maps R, M that 'compile --maps' writes)" if path.suffix == ".npz"
+                else "a zip archive")
+    for magic, name in ((b"\x93NUMPY", "a NumPy .npy array"), (b"\x89PNG", "a PNG image"), (b"%PDF", "a PDF"),
+                        (b"MATLAB", "a MATLAB .mat file")):
+        if head.startswith(magic):
+            return name
+    try:
+        text = head.decode("utf-8")
+    except UnicodeDecodeError:
+        return "a binary file"
+    stripped = text.lstrip()
+    if stripped.startswith(("<svg", "<?xml")):
+        return "an SVG drawing (what 'compile --svg' writes)"
+    if stripped.startswith(("digraph", "graph", "strict")):
+        return "a DOT drawing (what 'compile --dot' writes)"
+    if stripped[:1] in ("{", "["):
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+        except (ValueError, OSError):
+            return None
+        schema = data.get("schema") if isinstance(data, dict) else None
+        if isinstance(schema, str) and schema.startswith("mesocircuit.report/"):
+            return "a mesocircuit report (what 'compile --json' writes)"
+        if isinstance(schema, str) and schema.startswith("mesocircuit.infeasible/"):
+            return "the report of an infeasible run (what 'compile --json' writes when synthesis fails)"
+        if not isinstance(schema, str) or not schema.startswith("mesocircuit.graph/"):
+            return "a JSON document without a mesocircuit graph schema"
+        return None
+    import tomllib
+
+    try:
+        tomllib.loads(text)
+    except tomllib.TOMLDecodeError:
+        return "a text file that is neither JSON nor TOML"
+    return "a spec file (TOML)"
 
 
 def _cmd_figures(args) -> int:

@@ -18,15 +18,9 @@ import scipy.sparse as sp
 from scipy.sparse import csgraph
 
 from mesocircuit.analysis.structure import Chains, trace_chains
-from mesocircuit.graph.ir import BlockKind, SignalGraph
+from mesocircuit.graph.ir import BlockKind, Role, SignalGraph
 
 __all__ = ["CausalityReport", "AlgebraicLoop", "UnavailableRead", "LagMismatch", "check_causality"]
-
-_ADVICE_R1 = ("insert a unit delay, e.g. drop R(1) from the predictive path: it cancels in zR - I "
-              "(x-hat may only use delta-hat at lags >= 1)")
-_ADVICE_LINK = "give the latency-0 link(s) on the loop a latency >= 1, or insert a unit delay (z^-1) on the loop"
-_ADVICE = "insert a unit delay (z^-1) on one of these wires"
-
 
 @dataclass(frozen=True)
 class AlgebraicLoop:
@@ -95,10 +89,22 @@ class CausalityReport:
     def violations(self) -> list:
         return [str(v) for v in (*self.loops, *self.unavailable, *self.lag_mismatch)]
 
+    @property
+    def n_violations(self) -> int:
+        return self.n_loops + self.n_unavailable + self.n_lag_mismatch
 
-def check_causality(graph: SignalGraph, max_loops: int = 20, max_reads: int = 50, *,
+    def summary(self) -> str:
+        """The header line: every kind of violation, counted."""
+        if self.ok:
+            return "ok: no algebraic loop, every gain reads a lag its link delivers"
+        return (f"VIOLATED ({self.n_loops} algebraic loop(s), {self.n_unavailable} unavailable read(s), "
+                f"{self.n_lag_mismatch} lag mismatch(es))")
+
+
+def check_causality(graph: SignalGraph, max_loops: int | None = None, max_reads: int | None = None, *,
                     chains: Chains | None = None) -> CausalityReport:
-    """Algebraic loops and lag checks; `chains`: trace_chains(graph), if already computed."""
+    """Algebraic loops and lag checks, every one of them unless `max_loops` / `max_reads` cap the
+    lists (the counts always count all); `chains`: trace_chains(graph), if already computed."""
     chains = trace_chains(graph) if chains is None else chains
     loops, n_loops = _algebraic_loops(graph, max_loops, chains)
     unavailable, mismatch, n_unavail, n_mismatch = _lag_checks(graph, max_reads, chains)
@@ -156,17 +162,32 @@ def _algebraic_loops(graph: SignalGraph, max_loops: int, chains: Chains) -> tupl
 
 
 def _advice(graph: SignalGraph, blocks: tuple, chains: Chains) -> str:
+    """Advice for one loop, from what closes it: a gain wired delay-free although it records a lag
+    (a wrong wire), a latency-0 link, an R(1) term in x-hat, another lag-0 gain, or no gain at all."""
     b = np.asarray(blocks, dtype=np.int64)
     kind = graph.kind[b]
     gains = b[kind == BlockKind.GAIN]
-    # a lag-0 read that closes through a summer with a -1 output: an R(1) term in x-hat
-    neg_src = set(graph.src[(graph.sign == -1) & (graph.kind[graph.dst] == BlockKind.SUMMER)].tolist())
-    on_pred = any(int(s) in neg_src for s in b[kind == BlockKind.SUMMER])
-    if gains.size and on_pred and np.any(chains.lag[gains] == 0):
-        return _ADVICE_R1
-    if np.any(kind == BlockKind.LINK):
-        return _ADVICE_LINK
-    return _ADVICE
+    links = b[(kind == BlockKind.LINK) & (graph.value[b] < 1)]
+    names = lambda ids: ", ".join(graph.block_name(i) for i in ids[:3]) + (" ..." if ids.size > 3 else "")  # noqa: E731
+    miswired = gains[graph.lag[gains] > chains.lag[gains]]
+    if miswired.size:
+        g = int(miswired[0])
+        return (f"wrong wire: {names(miswired)} records lag {int(graph.lag[g])} but is wired with no delay from "
+                f"its signal; connect it to the lag-{int(graph.lag[g])} cell of its delay line")
+    if links.size:
+        return (f"the link {names(links)} has latency 0 (one hop with c = 1, a = 0 arrives in the same step), and "
+                f"{names(gains) or 'the loop'} reads it at lag 0; give the link a latency >= 1, or read it at "
+                f"lag >= 1")
+    r1 = gains[(graph.role[gains] == Role.R_GAIN) & (graph.k[gains] == 1)]
+    if r1.size:
+        return (f"drop R(1) ({names(r1)}) from the predictive path: it cancels in zR - I, so x-hat may only use "
+                f"delta-hat at lags >= 1")
+    if gains.size:
+        return (f"{names(gains)} reads its input in the same step (lag 0) on a delay-free path; insert a unit "
+                f"delay (z^-1) before it or read it at lag >= 1")
+    first = int(b[0])
+    return (f"wrong wire: the loop holds no gain, delay or link (starting at {graph.block_name(first)}); remove the "
+            f"wire that feeds a block's output back into its own input")
 
 
 def _lag_checks(graph: SignalGraph, max_reads: int, chains: Chains):

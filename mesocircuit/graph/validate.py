@@ -19,32 +19,39 @@ def check_graph(blocks: dict, edges: dict, plant: PlantInfo) -> None:
     nb = kind.size
     valid_kinds = np.isin(kind, [int(k) for k in BlockKind])
     if not np.all(valid_kinds):
-        raise GraphError(f"block {int(np.flatnonzero(~valid_kinds)[0])} has an unknown kind {kind[~valid_kinds][0]}")
+        raise GraphError(f"block {int(np.flatnonzero(~valid_kinds)[0])}, field 'kind': unknown kind "
+                         f"{kind[~valid_kinds][0]}")
     src = edges["src"].astype(np.int64)
     dst = edges["dst"].astype(np.int64)
-    if src.size and (src.min() < 0 or src.max() >= nb):
-        raise GraphError(f"an edge starts at block {int(src[(src < 0) | (src >= nb)][0])}, but only blocks "
-                         f"0..{nb - 1} exist")
+    for field, ends in (("src", src), ("dst", dst)):
+        outside = (ends < 0) | (ends >= nb)
+        if np.any(outside):
+            e = int(np.flatnonzero(outside)[0])
+            raise GraphError(f"edge {e}, field '{field}': block {int(ends[e])} does not exist (blocks are "
+                             f"0..{nb - 1})")
     gains = kind == BlockKind.GAIN
     if not np.all(np.isfinite(blocks["value"][gains])):
         bad = int(np.flatnonzero(gains & ~np.isfinite(blocks["value"]))[0])
-        raise GraphError(f"gain block {bad} has a non-finite value {blocks['value'][bad]}; "
+        raise GraphError(f"gain block {bad}, field 'value': non-finite value {blocks['value'][bad]}; "
                          f"the maps it came from contain NaN or inf")
     links = kind == BlockKind.LINK
     lat = blocks["value"][links]
     if np.any(~np.isfinite(lat) | (lat < 0) | (lat != np.round(lat))):
         bad = int(np.flatnonzero(links)[np.flatnonzero(~np.isfinite(lat) | (lat < 0) | (lat != np.round(lat)))[0]])
-        raise GraphError(f"link block {bad} has latency {blocks['value'][bad]}; latencies are finite whole "
-                         f"steps >= 0")
+        raise GraphError(f"link block {bad}, field 'value': latency {blocks['value'][bad]}; latencies are "
+                         f"finite whole steps >= 0")
     n_plants = int(np.count_nonzero(kind == BlockKind.PLANT))
     if n_plants > 1:
         raise GraphError(f"the graph has {n_plants} plant blocks; at most one is allowed")
-    if not np.all(np.isin(edges["sign"], (-1, 1))):
-        raise GraphError("edge signs must be +1 or -1")
+    bad_sign = ~np.isin(edges["sign"], (-1, 1))
+    if np.any(bad_sign):
+        e = int(np.flatnonzero(bad_sign)[0])
+        raise GraphError(f"{_edge(e, src, dst)}, field 'sign': {int(edges['sign'][e])}; edge signs must be +1 "
+                         f"or -1")
     negated = (edges["sign"] == -1) & (kind[dst] != BlockKind.SUMMER)
     if np.any(negated):
         e = int(np.flatnonzero(negated)[0])
-        raise GraphError(f"edge {e} into block {int(dst[e])} has sign -1, but only summer inputs carry a sign; "
+        raise GraphError(f"{_edge(e, src, dst)}, field 'sign': -1, but only summer inputs carry a sign; "
                          f"put a gain of -1 or a summer in between")
     # every input port of a non-plant block receives exactly one edge
     non_plant = kind[dst] != BlockKind.PLANT
@@ -52,8 +59,11 @@ def check_graph(blocks: dict, edges: dict, plant: PlantInfo) -> None:
     uniq, counts = np.unique(key, return_counts=True)
     if np.any(counts > 1):
         b = int(uniq[counts > 1][0] // 2**31)
-        raise GraphError(f"input port {int(uniq[counts > 1][0] % 2**31)} of block {b} "
-                         f"receives {int(counts[counts > 1][0])} edges; give each input its own port or a summer")
+        port = int(uniq[counts > 1][0] % 2**31)
+        dup = np.flatnonzero((dst == b) & (edges["dst_port"] == port))
+        raise GraphError(f"edges {', '.join(str(int(e)) for e in dup[:4])}, fields 'dst'/'dst_port': input port "
+                         f"{port} of block {b} receives {int(counts[counts > 1][0])} edges; give each input its own "
+                         f"port or a summer")
     single_input = np.isin(kind, [BlockKind.GAIN, BlockKind.DELAY, BlockKind.LINK, BlockKind.ACTUATOR,
                                   BlockKind.SENSOR, BlockKind.DIST_SENSOR])
     fed = np.zeros(nb, dtype=np.int64)
@@ -63,37 +73,54 @@ def check_graph(blocks: dict, edges: dict, plant: PlantInfo) -> None:
         b = int(np.flatnonzero(starving)[0])
         raise GraphError(f"block {b} ({BlockKind(int(kind[b])).name.lower()} at node {blocks['node'][b]}) has "
                          f"{fed[b]} inputs; it needs exactly one")
-    if np.any(non_plant & (edges["dst_port"] != 0) & (kind[dst] != BlockKind.SUMMER)):
-        raise GraphError("only summers have more than one input port (port 0)")
+    extra_port = non_plant & (edges["dst_port"] != 0) & (kind[dst] != BlockKind.SUMMER)
+    if np.any(extra_port):
+        e = int(np.flatnonzero(extra_port)[0])
+        raise GraphError(f"{_edge(e, src, dst)}, field 'dst_port': {int(edges['dst_port'][e])}, but block "
+                         f"{int(dst[e])} ({BlockKind(int(kind[dst[e]])).name.lower()}) has only input port 0 "
+                         f"(only summers have more)")
     # outputs: non-plant blocks have port 0 only
     bad_src = (kind[src] != BlockKind.PLANT) & (edges["src_port"] != 0)
     if np.any(bad_src):
-        raise GraphError(f"block {int(src[bad_src][0])} has a single output port 0, "
-                         f"but an edge uses port {int(edges['src_port'][bad_src][0])}")
+        e = int(np.flatnonzero(bad_src)[0])
+        raise GraphError(f"{_edge(e, src, dst)}, field 'src_port': {int(edges['src_port'][e])}, but block "
+                         f"{int(src[e])} has a single output port 0")
     n_states, n_inputs = plant.n_states, plant.n_inputs
     plant_src = kind[src] == BlockKind.PLANT
     if np.any(plant_src & (edges["src_port"] < 0)):
-        raise GraphError("a plant output port is negative; ports are x_i = i and w_i = n_states + i")
+        e = int(np.flatnonzero(plant_src & (edges["src_port"] < 0))[0])
+        raise GraphError(f"{_edge(e, src, dst)}, field 'src_port': a plant output port is negative; ports are "
+                         f"x_i = i and w_i = n_states + i")
     sensor_dst = kind[dst] == BlockKind.SENSOR
     dist_dst = kind[dst] == BlockKind.DIST_SENSOR
     wrong = plant_src & ((sensor_dst & (edges["src_port"] >= n_states)) |
                          (dist_dst & (edges["src_port"] < n_states)))
     if np.any(wrong):
         e = int(np.flatnonzero(wrong)[0])
-        raise GraphError(f"edge {e}: a state sensor must read a plant x port (0..{n_states - 1}) and a "
-                         f"disturbance sensor a w port ({n_states}..{2 * n_states - 1})")
+        raise GraphError(f"{_edge(e, src, dst)}, field 'src_port': a state sensor must read a plant x port "
+                         f"(0..{n_states - 1}) and a disturbance sensor a w port ({n_states}..{2 * n_states - 1})")
     if np.any(plant_src & (edges["src_port"] >= 2 * n_states)):
-        raise GraphError(f"a plant output port is out of range (the plant has {2 * n_states} outputs)")
+        e = int(np.flatnonzero(plant_src & (edges["src_port"] >= 2 * n_states))[0])
+        raise GraphError(f"{_edge(e, src, dst)}, field 'src_port': plant output {int(edges['src_port'][e])} is "
+                         f"out of range (the plant has {2 * n_states} outputs)")
     plant_dst = kind[dst] == BlockKind.PLANT
     if np.any(plant_dst & (edges["dst_port"] >= n_inputs)):
-        raise GraphError(f"a plant input port is out of range (the plant has {n_inputs} inputs)")
+        e = int(np.flatnonzero(plant_dst & (edges["dst_port"] >= n_inputs))[0])
+        raise GraphError(f"{_edge(e, src, dst)}, field 'dst_port': plant input {int(edges['dst_port'][e])} is "
+                         f"out of range (the plant has {n_inputs} inputs)")
     if np.any(plant_dst & (edges["dst_port"] < 0)):
-        raise GraphError("an edge into the plant names no input port; pass dst_port=p for actuator p")
+        e = int(np.flatnonzero(plant_dst & (edges["dst_port"] < 0))[0])
+        raise GraphError(f"{_edge(e, src, dst)}, field 'dst_port': an edge into the plant names no input port; "
+                         f"pass dst_port=p for actuator p")
     ports, counts = np.unique(edges["dst_port"][plant_dst], return_counts=True)
     if np.any(counts > 1):
         raise GraphError(f"plant input u{int(ports[counts > 1][0])} is driven by {int(counts[counts > 1][0])} "
                          f"edges; drive each actuator from one block (sum in a summer first)")
     _check_against_plant(blocks, plant)
+
+
+def _edge(e: int, src: np.ndarray, dst: np.ndarray) -> str:
+    return f"edge {e} (block {int(src[e])} -> block {int(dst[e])})"
 
 
 def _check_against_plant(blocks: dict, plant: PlantInfo) -> None:

@@ -82,3 +82,54 @@ def test_loops_are_found_in_a_large_graph_without_listing_them_all(paper_graph):
     assert report.n_loops == 8 and len(report.loops) == 3
     assert sorted(n for loop in report.loops for n in loop.nodes) == [0, 1, 2]
     assert np.all([loop.component_size == 6 for loop in report.loops])
+
+
+def test_a_loop_through_latency_0_links_is_blamed_on_the_links(paper_graph):
+    """delta-hat_1 -> link (latency 0) -> lag-0 gain at node 3 -> x-hat_3 -> delta-hat_3 -> link -> ... -> node 1."""
+    g = paper_graph
+    b = g.thaw()
+    for reader, source in ((3, 1), (1, 3)):
+        link = b.add_block(BlockKind.LINK, reader, role=Role.LINK, value=0.0, source=source)
+        gain = b.add_block(BlockKind.GAIN, reader, role=Role.R_GAIN, value=0.5, index=reader, source=source,
+                           k=1, lag=0)
+        b.connect(_summer(g, Role.DELTA, source), link, intent=EdgeClass.COMMUNICATIVE_IFP)
+        b.connect(link, gain, intent=EdgeClass.COMMUNICATIVE_IFP)
+        b.connect(gain, _summer(g, Role.XHAT, reader), intent=EdgeClass.PREDICTIVE_IFP)
+    report = check_causality(b.build())
+    (loop,) = report.loops
+    assert loop.nodes == (1, 3)
+    assert "latency 0" in loop.advice and "link" in loop.advice and "drop" not in loop.advice
+
+
+def test_an_r2_gain_wired_without_its_delay_is_a_wrong_wire(paper_graph):
+    g, i = paper_graph, 3
+    b = g.thaw()
+    gain = b.add_block(BlockKind.GAIN, i, role=Role.R_GAIN, value=0.5, index=i, source=i, k=2, lag=1)
+    b.connect(_summer(g, Role.DELTA, i), gain, intent=EdgeClass.PREDICTIVE_IFP)
+    b.connect(gain, _summer(g, Role.XHAT, i), intent=EdgeClass.PREDICTIVE_IFP)
+    report = check_causality(b.build())
+    (loop,) = report.loops
+    assert loop.advice.startswith("wrong wire") and "lag-1 cell" in loop.advice and "R(1)" not in loop.advice
+    assert report.n_lag_mismatch == 1   # the same gain, also listed as reading the wrong lag
+
+
+def test_a_loop_of_bare_wires_is_a_wrong_wire(paper_graph):
+    g, i = paper_graph, 3
+    b = g.thaw()
+    b.connect(_summer(g, Role.DELTA, i), _summer(g, Role.XHAT, i))
+    (loop,) = check_causality(b.build()).loops
+    assert loop.advice.startswith("wrong wire: the loop holds no gain")
+
+
+def test_the_summary_counts_every_kind_of_violation(paper_graph):
+    g = paper_graph
+    cells = g.blocks_of(BlockKind.DELAY)
+    cell = int(cells[(g.node[cells] == 3) & (g.source[cells] == 3) & (g.lag[cells] == 2)][0])
+    b = g.thaw()
+    gain = b.add_block(BlockKind.GAIN, 3, role=Role.R_GAIN, value=0.1, index=3, source=3, k=6, lag=5)
+    b.connect(cell, gain, intent=EdgeClass.PREDICTIVE_IFP)
+    b.connect(gain, _summer(g, Role.XHAT, 3), intent=EdgeClass.PREDICTIVE_IFP)
+    report = check_causality(b.build())
+    assert report.summary() == "VIOLATED (0 algebraic loop(s), 0 unavailable read(s), 1 lag mismatch(es))"
+    assert report.n_violations == len(report.violations) == 1
+    assert check_causality(g).summary().startswith("ok")
