@@ -15,9 +15,6 @@ EXIT_OK, EXIT_OTHER, EXIT_INPUT, EXIT_INFEASIBLE, EXIT_CAUSALITY = 0, 1, 2, 3, 4
 EQUATIONS_ALL_LIMIT = 16  # --equations without --node prints every node up to this many
 CAUSALITY_PRINT_LIMIT = 10  # violations printed; the JSON lists all
 
-DEFAULT_SPEC = Path(__file__).resolve().parent.parent / "examples" / "paper_ring.toml"
-
-
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # argparse's own exit code for bad flags is already 2
         # one line, like every other error (the full usage block is 15 lines; --help shows it)
@@ -48,13 +45,17 @@ def build_parser() -> argparse.ArgumentParser:
     k.add_argument("graph", help="graph JSON written by 'compile --graph-json'")
     k.add_argument("--json", help="write the analysis report as JSON here")
     k.add_argument("--debug", action="store_true", help="show tracebacks")
+    v = sub.add_parser("view", help="write the interactive viewer (one offline HTML file) for a spec or a graph JSON")
+    _add_problem_flags(v, "view")
+    v.add_argument("--out", required=True, help="the HTML file to write")
     f = sub.add_parser("figures", help="draw the paper's figures from this program's own results")
     _add_problem_flags(f, "figures")
     f.add_argument("--out", default="out/figures", help="output folder")
     f.add_argument("--impulse-node", dest="impulse_node", type=int, default=3,
                    help="node hit by the impulse (0-based)")
     d = sub.add_parser("demo", help="the paper's ring end to end: costs, report, drawings, figures")
-    d.add_argument("--spec", default=str(DEFAULT_SPEC), help="spec file (default: examples/paper_ring.toml)")
+    d.add_argument("--spec", help="spec file (default: the paper's ring, shipped in the package as "
+                                   "mesocircuit/examples/paper_ring.toml)")
     d.add_argument("--out", default="out", help="output folder")
     d.add_argument("--quiet", action="store_true")
     d.add_argument("--debug", action="store_true")
@@ -208,7 +209,7 @@ def _cmd_compile(args) -> int:
     spec = _spec_from_args(args)
     outputs = dict(spec.outputs)
     labels = {key: f"output.{key} in the spec" for key in outputs}
-    for key in ("json", "dot", "svg", "maps", "graph_json"):
+    for key in ("json", "dot", "svg", "maps", "graph_json", "html"):
         if getattr(args, key):
             outputs[key] = Path(getattr(args, key))
             labels.pop(key, None)
@@ -242,6 +243,8 @@ def _cmd_compile(args) -> int:
         from mesocircuit.graph.export_json import graph_to_json
 
         payloads[outputs["graph_json"]] = _json_bytes(graph_to_json(result.compiled.graph))
+    if "html" in outputs:
+        payloads[outputs["html"]] = _viewer_bytes(result)
     _write_all(payloads)
     print(format_report(result))
     for path in payloads:
@@ -341,6 +344,35 @@ def _not_a_graph(path: Path) -> str | None:
     return "a spec file (TOML)"
 
 
+def _viewer_bytes(result) -> bytes:
+    from mesocircuit.viewer import html_for_graph
+
+    return html_for_graph(result.compiled.graph, result.report, result.spec.plant.name,
+                          analysis=result.analysis).encode()
+
+
+def _cmd_view(args) -> int:
+    """A spec (TOML, flags override it) runs the whole pipeline; a graph JSON from 'compile --graph-json'
+    is analysed as it is (costs, realization and health need the maps, so the page says n/a)."""
+    out = Path(args.out)
+    _check_outputs({"html": out})
+    if args.spec and Path(args.spec).suffix.lower() == ".json":
+        from mesocircuit.analysis import analyze
+        from mesocircuit.graph.export_json import read_graph_json
+        from mesocircuit.viewer import html_for_graph
+
+        graph = read_graph_json(args.spec)
+        analysis = analyze(graph, realization=False, check=False)
+        payload = html_for_graph(graph, analysis.to_dict(), Path(args.spec).stem, analysis=analysis).encode()
+    else:
+        from mesocircuit.pipeline import run
+
+        payload = _viewer_bytes(run(_spec_from_args(args)))
+    _write_all({out: payload})
+    print(f"wrote {out} ({len(payload) / 1e6:.2f} MB; open it in a browser, it needs no network)")
+    return EXIT_OK
+
+
 def _cmd_figures(args) -> int:
     from mesocircuit.figures import write_figures
 
@@ -357,6 +389,10 @@ def _cmd_demo(args) -> int:
     from mesocircuit.spec import load_spec
     from mesocircuit.synthesis import synthesize
 
+    if args.spec is None:
+        from mesocircuit.examples import example_path
+
+        args.spec = example_path("paper_ring.toml")
     spec = load_spec(args.spec).with_overrides(quiet=bool(args.quiet))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -389,7 +425,8 @@ def main(argv=None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse: a bad flag (2) or --help (0); an exit code like every other path
         return exc.code if isinstance(exc.code, int) else (EXIT_OK if exc.code is None else EXIT_INPUT)
-    commands = {"compile": _cmd_compile, "check": _cmd_check, "figures": _cmd_figures, "demo": _cmd_demo}
+    commands = {"compile": _cmd_compile, "check": _cmd_check, "figures": _cmd_figures, "demo": _cmd_demo,
+                "view": _cmd_view}
     try:
         return commands[args.command](args)
     except KeyboardInterrupt:

@@ -74,6 +74,11 @@ class HealthReport:
     note: str
     residual_norm_kind: str = RESIDUAL_NORM
 
+    def __repr__(self) -> str:  # one line, for notebooks and logs (mesocircuit.notebook)
+        from mesocircuit.notebook import health_repr
+
+        return health_repr(self)
+
     @property
     def warning(self) -> str | None:
         if self.stable is False and self.method == "mdesign":
