@@ -220,14 +220,7 @@ def _cmd_compile(args) -> int:
     if args.equations and args.node is None and spec.plant.n_nodes > EQUATIONS_ALL_LIMIT:
         raise InputError(f"--equations for all {spec.plant.n_nodes} nodes would flood the terminal; "
                          f"pick one with --node I")
-    try:
-        result = run(spec)
-    except InfeasibleError as exc:
-        if "json" in outputs:   # the diagnosis as data; no other output exists for an infeasible problem
-            from mesocircuit.pipeline import infeasible_json
-
-            _write_all({outputs["json"]: infeasible_json(spec, exc)})
-        raise
+    result = run(spec)
     payloads = {}
     if "json" in outputs:
         payloads[outputs["json"]] = report_json(result)
@@ -330,8 +323,6 @@ def _not_a_graph(path: Path) -> str | None:
         schema = data.get("schema") if isinstance(data, dict) else None
         if isinstance(schema, str) and schema.startswith("mesocircuit.report/"):
             return "a mesocircuit report (what 'compile --json' writes)"
-        if isinstance(schema, str) and schema.startswith("mesocircuit.infeasible/"):
-            return "the report of an infeasible run (what 'compile --json' writes when synthesis fails)"
         if not isinstance(schema, str) or not schema.startswith("mesocircuit.graph/"):
             return "a JSON document without a mesocircuit graph schema"
         return None

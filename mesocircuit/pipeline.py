@@ -21,7 +21,7 @@ from mesocircuit.errors import InputError
 from mesocircuit.spec import Spec
 from mesocircuit.synthesis import ClosedLoopMaps, synthesize
 
-__all__ = ["Result", "PipelineResult", "run", "report_json", "infeasible_json", "maps_npz"]
+__all__ = ["Result", "PipelineResult", "run", "report_json", "maps_npz"]
 
 # a dense --maps export larger than this is refused (it is (T+1) n^2 doubles)
 MAPS_EXPORT_LIMIT = 2 * 2**30
@@ -107,10 +107,21 @@ def run(spec: Spec | str | Path, realization: bool | None = None) -> Result:
 
 def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, analysis: AnalysisReport,
             health: HealthReport) -> dict:
-    problem = spec.problem
+    plant, problem = spec.plant, spec.problem
     out = analysis.to_dict()
     out["cost"] = {"h2": _num(maps.h2_cost), "lqr": _num(maps.lqr_cost), "normalized": _num(maps.normalized_cost)}
-    out["plant"], out["problem"] = _plant_dict(spec.plant), _problem_dict(problem)
+    out["plant"] = {
+        "name": plant.name, "nodes": int(plant.n_nodes), "states": int(plant.n_states),
+        "inputs": int(plant.n_inputs), "actuated_nodes": [int(v) for v in plant.actuated_nodes],
+    }
+    out["problem"] = {
+        "method": problem.method, "horizon": int(problem.T),
+        "locality": None if problem.locality is None else int(problem.locality),
+        "comm_speed": None if problem.comm_speed is None else float(problem.comm_speed),
+        # LQR has no horizon constraint: its response is infinite whatever fir says
+        "act_delay": int(problem.act_delay), "fir": None if problem.method == "lqr" else bool(problem.fir),
+        "causal": bool(problem.causal) if problem.method == "mdesign" else None,
+    }
     out["synthesis"] = {
         "solver": maps.solver,
         "status": maps.status,
@@ -126,32 +137,6 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
     out["health"]["warning"] = health.warning
     out["schema"] = "mesocircuit.report/1"
     return json.loads(json.dumps(out, sort_keys=True))
-
-
-def _plant_dict(plant) -> dict:
-    return {"name": plant.name, "nodes": int(plant.n_nodes), "states": int(plant.n_states),
-            "inputs": int(plant.n_inputs), "actuated_nodes": [int(v) for v in plant.actuated_nodes]}
-
-
-def _problem_dict(problem) -> dict:
-    return {
-        "method": problem.method, "horizon": int(problem.T),
-        "locality": None if problem.locality is None else int(problem.locality),
-        "comm_speed": None if problem.comm_speed is None else float(problem.comm_speed),
-        # LQR has no horizon constraint: its response is infinite whatever fir says
-        "act_delay": int(problem.act_delay), "fir": None if problem.method == "lqr" else bool(problem.fir),
-        "causal": bool(problem.causal) if problem.method == "mdesign" else None,
-    }
-
-
-def infeasible_json(spec: Spec, exc) -> bytes:
-    """The JSON report of a run that stopped as infeasible: plant, problem and the diagnosis as data
-    (cause, every relaxation tried with its outcome), schema mesocircuit.infeasible/1."""
-    diagnosis = exc.diagnosis.to_dict() if getattr(exc, "diagnosis", None) is not None else None
-    out = {"schema": "mesocircuit.infeasible/1", "status": "infeasible", "plant": _plant_dict(spec.plant),
-           "problem": _problem_dict(spec.problem), "message": str(exc).splitlines()[0], "cause": exc.cause,
-           "diagnosis": diagnosis}
-    return (json.dumps(out, sort_keys=True, indent=2) + "\n").encode()
 
 
 def report_json(result: Result) -> bytes:

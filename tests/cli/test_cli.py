@@ -97,11 +97,8 @@ def test_infeasible_problem_exits_3_with_cause_and_remedy(tmp_path):
     proc = mesocircuit("compile", SPEC, "--fir", "--json", tmp_path / "r.json", "--svg", tmp_path / "r.svg")
     assert proc.returncode == 3
     assert "uncontrollable" in proc.stderr and "drop fir" in proc.stderr
-    # only the JSON report, carrying the diagnosis as data; no drawing, no temporary file
-    assert [p.name for p in tmp_path.iterdir()] == ["r.json"]
-    report = json.loads((tmp_path / "r.json").read_text())
-    assert report["status"] == "infeasible" and report["cause"] == report["diagnosis"]["cause"]
-    assert any(r["parameter"] == "fir" and r["feasible"] for r in report["diagnosis"]["remedies"])
+    assert "cause [uncontrollable_mode]" in proc.stderr and "(checked: feasible)" in proc.stderr
+    assert list(tmp_path.iterdir()) == []  # nothing written, not even a temporary file
 
 
 def test_debug_shows_the_traceback(tmp_path):

@@ -38,7 +38,7 @@ def test_a_valid_graph_builds_frozen_and_pickles():
     (dict(sign=-1), "only summer inputs carry a sign"),
     (dict(sensor_port=1), "state sensor must read a plant x port"),
     (dict(plant_port=-1), "names no input port"),
-    (dict(plant_port=3), "plant input port is out of range"),
+    (dict(plant_port=3), "field 'dst_port': plant input 3 is out of range"),
 ])
 def test_malformed_graphs_are_refused_with_the_reason(edit, message):
     b, _ = _scalar_loop(**edit)

@@ -75,7 +75,7 @@ def test_validation_applies_the_declared_inputs_and_value(kinds):
     b.add_block(negate, 0)
     with pytest.raises(GraphError, match="negate at node 0.*has 0 inputs; it needs exactly one"):
         b.build()
-    with pytest.raises(GraphError, match="echo block 2 has a non-finite value"):
+    with pytest.raises(GraphError, match="echo block 2, field 'value': non-finite value"):
         _observer([echo], value=float("nan"))
     b = GraphBuilder(PlantInfo(n_states=1, n_inputs=0, n_nodes=1))
     s = b.add_block(BlockKind.SUMMER, 0)

@@ -250,7 +250,7 @@ def test_check_rejects_malformed_graph_files(tmp_path, out, capsys):
     variants["blocks.node"] = (json.dumps(edited), "blocks.node")
     edited = json.loads(text)
     edited["edges"]["src"][0] = edited["blocks"]["count"]
-    variants["edges.src"] = (json.dumps(edited), "edge starts at block")
+    variants["edges.src"] = (json.dumps(edited), "edge 0, field 'src'")
     for name, (body, names) in variants.items():
         path = tmp_path / f"{name}.json"
         path.write_text(body)
