@@ -196,9 +196,9 @@ def causality_lines(cz: dict, limit: int = CAUSALITY_PRINT_LIMIT) -> list:
 
 
 def _short(values, limit=12) -> str:
-    values = list(values)
-    text = ", ".join(str(v) for v in values[:limit])
-    return f"[{text}{', ...' if len(values) > limit else ''}]"
+    from mesocircuit.analysis.report import short_list
+
+    return f"[{short_list(values, limit)}]"
 
 
 # ------------------------------------------------------------------ commands
@@ -395,15 +395,14 @@ def _cmd_demo(args) -> int:
     result = run(spec)
     payloads = {out / "report.json": report_json(result),
                 out / "ring.svg": _svg_bytes(_dot_for(result, None)),
-                out / "node3.svg": _svg_bytes(_dot_for(result, 3))}
+                out / "node3.svg": _svg_bytes(_dot_for(result, 3)),
+                out / "ring.html": _viewer_bytes(result)}
     _write_all(payloads)
     print(format_report(result))
     for path in payloads:
         print(f"  wrote      {path}")
-    try:
-        from mesocircuit.figures import write_figures
-    except ImportError:
-        return EXIT_OK
+    from mesocircuit.figures import write_figures
+
     figs = write_figures(spec, out / "figures")
     for path in figs.paths:
         print(f"  wrote      {path}")

@@ -61,7 +61,8 @@ def venv(wheel, tmp_path_factory):
     py = env_dir / "bin" / "python"
     site = Path(_run([py, "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"]).stdout.strip())
     # the dependencies (numpy, scipy, graphviz-pure, ...) come from the outer environment
-    (site / "zz_outer_site_packages.pth").write_text(sysconfig.get_path("purelib") + "\n")
+    outer = dict.fromkeys([sysconfig.get_path("purelib"), sysconfig.get_path("platlib")])
+    (site / "zz_outer_site_packages.pth").write_text("".join(f"{p}\n" for p in outer))
     _run([sys.executable, "-m", "pip", "--python", py, "install", "--no-deps", "--no-index", wheel])
     return env_dir
 
@@ -85,6 +86,9 @@ def test_demo_runs_from_another_folder_without_system_graphviz(venv, tmp_path):
     assert sorted(c for c in ring if c.startswith("cluster_node_")) == sorted(f"cluster_node_{i}" for i in range(nodes))
     assert [c for c in _clusters(out / "node3.svg") if c.startswith("cluster_node_")] == ["cluster_node_3"]
     assert (out / "figures" / "impulse.png").stat().st_size > 0
+    # the viewer's assets (cytoscape.js, its script) ship in the wheel and are inlined into the page
+    page = (out / "ring.html").read_text(encoding="utf-8")
+    assert 'id="mesocircuit"' in page and "cytoscape" in page and f'"n_nodes":{nodes}' in page
 
 
 def _clusters(path):
