@@ -158,7 +158,7 @@ def problem_line(pr: dict) -> str:
     loc = "none" if pr["locality"] is None else pr["locality"]
     c = "inf" if pr["comm_speed"] is None else f"{pr['comm_speed']:g}"
     parts = [pr["method"], f"T = {pr['horizon']}", f"d = {loc}", f"c = {c}", f"a = {pr['act_delay']}"]
-    if pr.get("sense_delay") is not None:
+    if pr.get("sense_delay"):
         parts.append(f"s = {pr['sense_delay']}")
     parts.append("FIR" if pr["fir"] else "truncated")
     if pr["method"] == "mdesign":
@@ -266,7 +266,9 @@ def _cmd_check(args) -> int:
 
     if args.json:
         _check_outputs({"json": Path(args.json)})
-    what = _not_a_graph(Path(args.graph))
+    from mesocircuit.filekind import not_a_graph
+
+    what = not_a_graph(Path(args.graph))
     if what:
         todo = ("compile it first ('mesocircuit compile SPEC --graph-json g.json') and check g.json"
                 if what.startswith("a spec") else "pass the graph JSON that 'mesocircuit compile ... --graph-json "
@@ -286,53 +288,6 @@ def _cmd_check(args) -> int:
     print(f"  memory     {data['memory']['total']} elements")
     print("\n".join(causality_lines(cz)))
     return EXIT_OK if cz["ok"] else EXIT_CAUSALITY
-
-
-def _not_a_graph(path: Path) -> str | None:
-    """What a file handed to `check` is when it is plainly not a graph JSON (None: let the reader judge)."""
-    import json
-
-    if path.is_dir():
-        return "a folder"
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(1 << 16)
-    except OSError:
-        return None   # missing or unreadable: the reader says so
-    if head.startswith(b"PK\x03\x04"):
-        return ("a NumPy .npz archive (the maps R, M that 'compile --maps' writes)" if path.suffix == ".npz"
-                else "a zip archive")
-    for magic, name in ((b"\x93NUMPY", "a NumPy .npy array"), (b"\x89PNG", "a PNG image"), (b"%PDF", "a PDF"),
-                        (b"MATLAB", "a MATLAB .mat file")):
-        if head.startswith(magic):
-            return name
-    try:
-        text = head.decode("utf-8")
-    except UnicodeDecodeError:
-        return "a binary file"
-    stripped = text.lstrip()
-    if stripped.startswith(("<svg", "<?xml")):
-        return "an SVG drawing (what 'compile --svg' writes)"
-    if stripped.startswith(("digraph", "graph", "strict")):
-        return "a DOT drawing (what 'compile --dot' writes)"
-    if stripped[:1] in ("{", "["):
-        try:
-            data = json.loads(path.read_text(encoding="utf-8"))
-        except (ValueError, OSError):
-            return None
-        schema = data.get("schema") if isinstance(data, dict) else None
-        if isinstance(schema, str) and schema.startswith("mesocircuit.report/"):
-            return "a mesocircuit report (what 'compile --json' writes)"
-        if not isinstance(schema, str) or not schema.startswith("mesocircuit.graph/"):
-            return "a JSON document without a mesocircuit graph schema"
-        return None
-    import tomllib
-
-    try:
-        tomllib.loads(text)
-    except tomllib.TOMLDecodeError:
-        return "a text file that is neither JSON nor TOML"
-    return "a spec file (TOML)"
 
 
 def _viewer_bytes(result) -> bytes:

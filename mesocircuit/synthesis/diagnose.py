@@ -55,7 +55,7 @@ class Relaxation:
         if self.parameter == "act_delay":
             return f"a = {v}"
         if self.parameter == "sense_delay":
-            return f"s = {v}"
+            return f"s = {v} (--sense-delay {v})"
         if self.parameter == "horizon":
             return f"T = {v}"
         if self.parameter == "fir":
@@ -374,14 +374,18 @@ def _cause(plant, problem, column, node, tried, stuck) -> tuple[str, str]:
         return "front_unreachable_act_delay", why + f"; the actuation delay a = {a} keeps the controller behind"
     d = "none" if problem.locality is None else problem.locality
     where = f"for a disturbance at state {column} (node {node})"
+    s_delay = getattr(problem, "sense_delay", 0)
+    first = s_delay + (0 if problem.method == "mdesign" else 1)
     for parameter, cause, text in (
+            ("sense_delay", "sense_delay", f"with sensing delay s = {s_delay} an actuator can act on a disturbance "
+                                           f"only from M({first}) on (later across links), and by then the "
+                                           f"disturbance at state {column} has spread beyond the locality d = {d} "
+                                           f"around node {node}"),
             ("locality", "locality", f"locality d = {d} is too tight for the actuator placement around node {node}"),
             ("horizon", "horizon", f"the horizon T = {problem.T} is too short to bring the response to zero (FIR) "
                                    f"{where}"),
             ("comm_speed", "comm_speed", f"communication at c = {c} hops per step is too slow {where}"),
             ("act_delay", "act_delay", f"the actuation delay a = {a} is too long {where}"),
-            ("sense_delay", "sense_delay", f"the sensing delay s = {getattr(problem, 'sense_delay', 0)} is too long "
-                                           f"{where}"),
             ("actuated", "actuator_placement", f"no actuator within reach can stop the disturbance at state "
                                                f"{column} (node {node}) before it leaves the allowed region"),
             ("fir", "horizon", f"no response that ends within T = {problem.T} steps exists {where}")):

@@ -358,11 +358,16 @@ def _worst_column(locals_) -> int:
 # ---------------------------------------------------------------- infeasibility diagnosis
 
 def _diagnose_infeasible(plant: Plant, problem: SynthesisProblem, column: int, residual: float):
-    """InfeasibleError carrying the diagnosis (synthesis/diagnose.py): cause and checked remedies."""
+    """InfeasibleError carrying the diagnosis (synthesis/diagnose.py): cause and checked remedies
+    (the sensing delay among the relaxations tried)."""
     from mesocircuit.synthesis.diagnose import diagnose
 
     diagnosis = diagnose(plant, problem, column)
     node = int(plant.state_node[column])
     res = "" if not np.isfinite(residual) else f"; constraint residual {residual:.3g}"
+    if diagnosis.cause == "sense_delay":
+        return InfeasibleError(f"the sensing delay s = {problem.sense_delay} makes the problem infeasible: no closed "
+                               f"loop meets it for a disturbance at state {column} (node {node}), although one "
+                               f"exists with a shorter one{res}", diagnosis=diagnosis)
     return InfeasibleError(f"no closed loop meets the constraints for a disturbance at state {column} "
                            f"(node {node}){res}", diagnosis=diagnosis)

@@ -38,6 +38,8 @@ CASES = {
     "front_unreachable_comm_speed": (ring(), dict(locality=2, comm_speed=0.5, horizon=20)),
     # FIR on a chain driven from one end needs T >= 8 steps (its controllability index)
     "horizon": (chain(8, actuated=[0]), dict(horizon=4, fir=True)),
+    # s = 1 on the paper's ring: M(1) may not act yet, and the disturbance leaves the 2-hop region
+    "sense_delay": (ring(), dict(locality=2, comm_speed=1, horizon=20, sense_delay=1)),
     # FIR in two steps on the even-actuated chain: no horizon or locality helps, actuators do
     "actuator_placement": (chain(8), dict(locality=2, comm_speed=1, horizon=2, fir=True)),
 }
@@ -121,4 +123,4 @@ def test_the_diagnosis_is_json_data():
     assert data["cause"] == "locality"
     assert data["remedies"] and all(r["feasible"] for r in data["remedies"])
     assert {r["parameter"] for r in data["tried"]} >= {"locality", "comm_speed"}
-    assert data["at_limit"] == ["act_delay"]
+    assert data["at_limit"] == ["act_delay", "sense_delay"]
