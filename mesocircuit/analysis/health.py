@@ -22,8 +22,8 @@ SPARSE_LIMIT = 400_000
 
 @dataclass(frozen=True)
 class HealthReport:
-    method: str
-    truncated: bool
+    method: str | None               # None: the graph does not record it
+    truncated: bool | None           # None: unknown (no method or no fir flag recorded)
     residual_norm: float | None       # ||Delta||_F (None for LQR / no maps)
     spectral_radius: float | None     # of the implementation's closed loop (None when not computed)
     stable: bool | None
@@ -56,7 +56,11 @@ class HealthReport:
 def numerical_health(graph: SignalGraph, maps=None) -> HealthReport:
     """Health of the implemented loop; the truncation residual needs `maps` (None: unavailable)."""
     method = graph.method
-    truncated = method != "lqr" and not bool(graph.provenance.fir)
+    fir = graph.provenance.fir
+    if method == "lqr":
+        truncated = False
+    else:
+        truncated = None if method is None or fir is None else not fir
     residual = None
     if maps is not None and method != "lqr":
         maps = check_maps(graph, maps, "numerical_health")
@@ -65,7 +69,7 @@ def numerical_health(graph: SignalGraph, maps=None) -> HealthReport:
     dim = low.n_z
     rho, note = _spectral_radius(low, dim)
     stable = None if rho is None else bool(rho < 1.0 - 1e-9)
-    return HealthReport(method=str(method), truncated=truncated, residual_norm=residual, spectral_radius=rho, stable=stable,
+    return HealthReport(method=method, truncated=truncated, residual_norm=residual, spectral_radius=rho, stable=stable,
                         state_dimension=dim, note=note)
 
 

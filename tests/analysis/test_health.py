@@ -53,3 +53,15 @@ def test_without_maps_the_residual_is_unavailable_not_zero(paper_compiled):
     # everything the graph alone determines is still reported, and equals the run with maps
     with_maps = numerical_health(paper_compiled.graph, paper_compiled.maps)
     assert health.spectral_radius == with_maps.spectral_radius and health.truncated and health.stable
+
+
+def test_a_graph_without_provenance_reports_method_and_truncation_as_unknown(paper_graph):
+    import dataclasses
+
+    from mesocircuit.graph import Provenance
+
+    bare = dataclasses.replace(paper_graph, provenance=Provenance())
+    health = numerical_health(bare)
+    assert health.method is None and health.truncated is None and health.residual_norm is None
+    # what the graph itself determines is still there
+    assert health.spectral_radius == numerical_health(paper_graph).spectral_radius
