@@ -46,6 +46,14 @@ _EXPORTS = {
     "example_path": "mesocircuit.examples",
     "run": "mesocircuit.pipeline",
     "Result": "mesocircuit.pipeline",
+    # bring your own plant (python-control is an optional extra)
+    "load_plant_file": "mesocircuit.synthesis.plant_files",
+    "plant_from_matrices": "mesocircuit.synthesis.plant_files",
+    "save_plant_npz": "mesocircuit.synthesis.plant_files",
+    "load_edge_graph": "mesocircuit.synthesis.plant_files",
+    "swing_plant": "mesocircuit.synthesis.swing",
+    "from_statespace": "mesocircuit.interop",
+    "to_statespace": "mesocircuit.interop",
     # errors
     "MesocircuitError": "mesocircuit.errors",
     "InputError": "mesocircuit.errors",

@@ -120,7 +120,8 @@ def format_report(result) -> str:
         f"mesocircuit report: {pl['name']} ({pl['nodes']} nodes, {pl['states']} states, {pl['inputs']} actuators "
         f"at nodes {_short(pl['actuated_nodes'])}; 0-based)",
         f"  problem    {pr['method']}, T = {pr['horizon']}, d = {loc}, c = {c}, a = {pr['act_delay']}, "
-        f"{'FIR' if pr['fir'] else 'truncated'}",
+        + (f"s = {pr['sense_delay']}, " if pr.get("sense_delay") else "")
+        + f"{'FIR' if pr['fir'] else 'truncated'}",
         f"  cost       H2 {_fmt(r['cost']['h2'])}   LQR {_fmt(r['cost']['lqr'])}   "
         f"normalized {_fmt(r['cost']['normalized'])}",
         f"  synthesis  {result.maps.solver} ({result.maps.backend}) in {result.maps.solve_time:.2f} s; feasibility residual "
