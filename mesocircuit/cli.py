@@ -52,6 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--out", default="out/figures", help="output folder")
     f.add_argument("--impulse-node", dest="impulse_node", type=int, default=3,
                    help="node hit by the impulse (0-based)")
+    _add_codegen_parser(sub)
     d = sub.add_parser("demo", help="the paper's ring end to end: costs, report, drawings, figures")
     d.add_argument("--spec", help="spec file (default: the paper's ring, shipped in the package as "
                                    "mesocircuit/examples/paper_ring.toml)")
@@ -330,6 +331,35 @@ def _cmd_demo(args) -> int:
     return EXIT_OK
 
 
+# ------------------------------------------------------------------ codegen (C backend)
+
+_CODEGEN_FLAGS = "figures"   # codegen takes the plant/synthesis/compile flags that `figures` takes
+
+
+def _add_codegen_parser(sub) -> None:
+    g = sub.add_parser("codegen", help="generate per-node C99 controllers, a closed-loop harness and a Makefile")
+    _add_problem_flags(g, _CODEGEN_FLAGS)
+    g.add_argument("--out", required=True, help="folder for the generated code (created if missing)")
+    g.add_argument("--variant", choices=["auto", "per-node", "table"], default="auto",
+                   help="one file per node, or one generic step over tables (auto: per-node up to 256 nodes)")
+    g.add_argument("--float32", action="store_true",
+                   help="single-precision controllers; builds and runs the harness to report the error it costs")
+
+
+def _cmd_codegen(args) -> int:
+    from mesocircuit.codegen.api import _check_out_dir, codegen
+    from mesocircuit.compiler import check_size, compile_maps
+    from mesocircuit.spec.flags import spec_from_args
+    from mesocircuit.synthesis import synthesize
+
+    spec = spec_from_args(args, _CODEGEN_FLAGS, args.spec)
+    _check_out_dir(args.out)
+    check_size(spec.plant, spec.problem, settings=spec.settings)
+    compiled = compile_maps(synthesize(spec.plant, spec.problem, spec.settings), tol=spec.compile_tol)
+    print(codegen(compiled, args.out, variant=args.variant, float32=args.float32).summary())
+    return EXIT_OK
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     try:
@@ -337,7 +367,7 @@ def main(argv=None) -> int:
     except SystemExit as exc:  # argparse: a bad flag (2) or --help (0); an exit code like every other path
         return exc.code if isinstance(exc.code, int) else (EXIT_OK if exc.code is None else EXIT_INPUT)
     commands = {"compile": _cmd_compile, "check": _cmd_check, "figures": _cmd_figures, "demo": _cmd_demo,
-                "view": _cmd_view}
+                "view": _cmd_view, "codegen": _cmd_codegen}
     try:
         return commands[args.command](args)
     except KeyboardInterrupt:
