@@ -63,8 +63,8 @@ class SpectralRadius:
 
 @dataclass(frozen=True)
 class HealthReport:
-    method: str
-    truncated: bool
+    method: str | None                # None: the graph does not record it
+    truncated: bool | None            # None: unknown (no method or no fir flag recorded)
     residual_norm: float | None       # ||Delta_T|| in RESIDUAL_NORM (None for LQR / M-Design)
     delta_radius: float | None        # rho(Delta_T) (SLS only)
     spectral_radius: float | None     # of the implemented closed loop
@@ -137,11 +137,14 @@ def numerical_health(graph: SignalGraph, maps=None) -> HealthReport:
         return implementation_health(check_maps(graph, maps, "numerical_health"))
     method = graph.method
     plant = graph.plant
-    fir = bool(graph.provenance.fir)
-    if method is None or not plant.has_matrices:
-        nothing = SpectralRadius(math.nan, 0.0, math.inf, False, "not computed: the graph records no method or "
-                                 "no plant matrices A, B")
-        return _report(str(method), None, None, None, nothing)
+    fir = graph.provenance.fir
+    horizon_unknown = method == "sls" and (fir is None or graph.provenance.horizon is None)
+    if method is None or not plant.has_matrices or horizon_unknown:
+        nothing = SpectralRadius(math.nan, 0.0, math.inf, False, "not computed: the graph records no method, "
+                                 "horizon or fir flag, or no plant matrices A, B")
+        truncated = False if method == "lqr" else (None if method is None or fir is None else not fir)
+        return _report(method, truncated, None, None, nothing)
+    fir = bool(fir)
     if method == "mdesign":
         return _report(method, not fir, None, None, spectral_radius_of(plant.A, "A (the plant: M-Design feeds "
                                                                                  "no state back)"))

@@ -151,3 +151,15 @@ def test_a_graph_read_from_json_still_gets_a_health_verdict(lqr_compiled, tmp_pa
     health = numerical_health(read_graph_json(tmp_path / "g.json"))
     assert health.spectral_radius == pytest.approx(implementation_health(lqr_compiled.maps).spectral_radius,
                                                    rel=1e-9)
+
+
+def test_a_graph_without_provenance_reports_method_and_truncation_as_unknown(paper_graph):
+    import dataclasses
+
+    from mesocircuit.graph import Provenance
+
+    bare = dataclasses.replace(paper_graph, provenance=Provenance())
+    health = numerical_health(bare)
+    # without the method and horizon the structure (Delta_T = A R(T) + B M(T)) cannot be formed: say so
+    assert health.method is None and health.truncated is None and health.residual_norm is None
+    assert health.spectral_radius is None and health.stable is None and "not computed" in health.note
