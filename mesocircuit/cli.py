@@ -1,5 +1,5 @@
-"""Command line: `mesocircuit compile | figures | demo`. Argument parsing and printing only; the
-work happens in pipeline.py and the layers below. Exit codes: 0 ok, 2 bad input, 3 infeasible,
+"""Command line: `mesocircuit compile | check | figures | demo | view | ablate | sweep`. Argument
+parsing and printing only; the work happens in pipeline.py and the layers below. Exit codes: 0 ok, 2 bad input, 3 infeasible,
 4 causality violation, 1 anything else the program could not do (e.g. a renderer that fails); every error is
 one message on stderr, with a traceback only under --debug."""
 
@@ -54,6 +54,9 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--impulse-node", dest="impulse_node", type=int, default=3,
                    help="node hit by the impulse (0-based)")
     _add_codegen_parser(sub)
+    from mesocircuit.experiments.commands import add_parsers as _add_experiment_parsers
+
+    _add_experiment_parsers(sub, _add_problem_flags)  # ablate, sweep (mesocircuit/experiments/commands.py)
     d = sub.add_parser("demo", help="the paper's ring end to end: costs, report, drawings, figures")
     d.add_argument("--spec", help="spec file (default: the paper's ring, shipped in the package as "
                                    "mesocircuit/examples/paper_ring.toml)")
@@ -400,8 +403,10 @@ def main(argv=None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse: a bad flag (2) or --help (0); an exit code like every other path
         return exc.code if isinstance(exc.code, int) else (EXIT_OK if exc.code is None else EXIT_INPUT)
+    from mesocircuit.experiments.commands import COMMANDS as _EXPERIMENTS
+
     commands = {"compile": _cmd_compile, "check": _cmd_check, "figures": _cmd_figures, "demo": _cmd_demo,
-                "view": _cmd_view, "codegen": _cmd_codegen}
+                "view": _cmd_view, "codegen": _cmd_codegen, **_EXPERIMENTS}
     try:
         return commands[args.command](args)
     except KeyboardInterrupt:

@@ -55,6 +55,7 @@ class ColumnContext:
     fir: bool
     m0_free: bool                  # M-Design (causal): M(0) is a decision variable
     problem: SynthesisProblem | None = None   # for the sensing-delay rule on M (None: s = 0)
+    layout: object = None          # batched.BallLayout when columns are solved in same-shape batches
 
     @classmethod
     def build(cls, plant: Plant, problem: SynthesisProblem, node_hops: sp.csr_array,
