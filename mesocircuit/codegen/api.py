@@ -8,7 +8,7 @@ from __future__ import annotations
 import json
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from mesocircuit.codegen.cfmt import Real
@@ -120,7 +120,7 @@ def codegen(compiled, out_dir, variant: str = "auto", float32: bool = False, hor
                 (Path(tmp) / name).write_text(text)
             make(tmp)
             measured = float32_error(tmp, graph, steps)
-        report = ResourceReport(**{**code.resources.__dict__, "float32": measured})
+        report = replace(code.resources, float32=measured)
         files = {**code.files, "resources.json": _report_text(report)}
         code = GeneratedCode(files=files, resources=report, programs=code.programs, variant=code.variant,
                              seconds=code.seconds)
