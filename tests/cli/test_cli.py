@@ -98,6 +98,7 @@ def test_infeasible_problem_exits_3_with_cause_and_remedy(tmp_path):
     proc = mesocircuit("compile", SPEC, "--fir", "--json", tmp_path / "r.json", "--svg", tmp_path / "r.svg")
     assert proc.returncode == 3
     assert "uncontrollable" in proc.stderr and "drop fir" in proc.stderr
+    assert "cause [uncontrollable_mode]" in proc.stderr and "(checked: feasible)" in proc.stderr
     assert list(tmp_path.iterdir()) == []  # nothing written, not even a temporary file
 
 
