@@ -12,7 +12,7 @@ import time
 from mesocircuit.analysis import analyze
 from mesocircuit.analysis.health import numerical_health
 from mesocircuit.compiler import check_size, compile_maps
-from mesocircuit.synthesis import RunSettings, SynthesisProblem, from_graph, ring, synthesize
+from mesocircuit.synthesis import RunSettings, SynthesisProblem, ring, synthesize
 
 
 def main() -> None:
@@ -21,21 +21,14 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=-1)
     parser.add_argument("--horizon", type=int, default=20)
     parser.add_argument("--random-weights", action="store_true",
-                        help="heterogeneous ring: coupling weights drawn at random, so no two columns share a "
+                        help="heterogeneous ring (ring(n, jitter=0.1, seed=0)): every weight perturbed, so no two columns share a "
                              "local problem and every column is solved on its own")
     args = parser.parse_args()
     stages = {}
     t0 = time.perf_counter()
     plant = ring(args.nodes)
-    if args.random_weights:
-        import networkx as nx
-        import numpy as np
-
-        rng = np.random.default_rng(0)
-        graph = nx.cycle_graph(args.nodes)
-        for u, v in graph.edges:
-            graph[u][v]["weight"] = float(rng.uniform(0.4, 0.8))
-        plant = from_graph(graph, actuated="even", self_weight=0.6, name=f"random-ring{args.nodes}")
+    if args.random_weights:  # every entry of A perturbed by up to 10 % (seeded): no two columns alike
+        plant = ring(args.nodes, jitter=0.1, seed=0)
     problem = SynthesisProblem(method="sls", locality=2, comm_speed=1, horizon=args.horizon)
     settings = RunSettings(n_jobs=args.jobs, quiet=False)
     estimate = check_size(plant, problem, settings=settings)
