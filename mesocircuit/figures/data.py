@@ -12,13 +12,13 @@ from typing import Mapping
 
 import numpy as np
 
-from mesocircuit.analysis import MemoryPatch, count_pathways, memory_patch
+from mesocircuit.analysis import MemoryPatch, memory_patch
 from mesocircuit.compiler import CompiledController, compile_maps
 from mesocircuit.errors import InfeasibleError, InputError
 from mesocircuit.graph.execute import simulate
 from mesocircuit.methods import METHOD_TITLES, METHODS
 from mesocircuit.spec import Spec
-from mesocircuit.synthesis import ClosedLoopMaps, RunSettings, SynthesisProblem, ring, synthesize
+from mesocircuit.synthesis import ClosedLoopMaps, synthesize
 
 __all__ = ["FigureSet", "FigureData", "ImpulseResponse", "SparsityPattern", "RatioPoint", "figure_data", "METHODS",
            "METHOD_TITLES", "FIGURE_MAX_NODES", "RATIO_SPACINGS", "RATIO_BASE_LOCALITY", "RATIO_MAX_HORIZON",
@@ -182,26 +182,30 @@ def _ratio_sweep(n_nodes, spacings, locality, spectral_radius, horizon, solver, 
     if max(spacings) > n_nodes:
         raise InputError(f"ratio_spacings {spacings} leave no actuator on a {n_nodes}-node ring "
                          f"beyond node 0; use ratio_nodes >= {max(spacings)}")
+    # one sweep over the densities (mesocircuit.experiments.sweeps), one row per spacing
+    from mesocircuit.experiments.sweeps import sweep
+    from mesocircuit.spec import spec_from_options
+
+    base = spec_from_options(source="<ifp_ratio figure>", kind="ring", nodes=int(n_nodes),
+                             spectral_radius=float(spectral_radius), method="sls", horizon=int(horizon),
+                             comm_speed=1, act_delay=0, fir=False, solver=solver, tol=tol)
+    localities = [max(RATIO_BASE_LOCALITY, int(s)) if locality is None else locality for s in spacings]
+    rows = sweep(base, points=[{"actuated": list(range(0, int(n_nodes), int(s))), "locality": d}
+                               for s, d in zip(spacings, localities)], workers=1, progress=False).rows
     points = []
-    for s in spacings:
-        d = max(RATIO_BASE_LOCALITY, int(s)) if locality is None else locality
-        plant = ring(int(n_nodes), spectral_radius=spectral_radius, actuated=list(range(0, int(n_nodes), int(s))))
-        problem = SynthesisProblem(method="sls", horizon=int(horizon), locality=d, comm_speed=1, act_delay=0,
-                                   fir=False)
-        try:
-            maps = synthesize(plant, problem, RunSettings(solver=solver))
-        except InfeasibleError as exc:
-            first = str(exc).splitlines()[0]
+    for s, d, row in zip(spacings, localities, rows):
+        if not row["feasible"]:
             where = f"{n_nodes}-node ring actuated at every {_ordinal(int(s))} node"
             raise InfeasibleError(f"ifp_ratio figure, {where} (d = {d}, spectral radius {spectral_radius:g}): "
-                                  f"{first}", exc.cause,
-                                  f"{exc.remedy}; or choose ratio_spectral_radius, ratio_locality or "
-                                  f"ratio_spacings") from None
-        counts = count_pathways(compile_maps(maps, tol=tol).graph, maps)
-        points.append(RatioPoint(spacing=int(s), n_nodes=int(n_nodes), n_actuators=int(plant.n_inputs),
-                                 locality=d, allowed=MappingProxyType(dict(counts.allowed)),
-                                 realized=MappingProxyType(dict(counts.realized)),
-                                 ratio=MappingProxyType(dict(counts.ratio)), normalized_cost=maps.normalized_cost))
+                                  f"infeasible", row["cause"],
+                                  "choose ratio_spectral_radius, ratio_locality or ratio_spacings")
+        realized = {k: row[k] for k in ("forward", "predictive_ifp", "communicative_ifp")}
+        allowed = {"forward": row["allowed_forward"], "predictive_ifp": row["allowed_predictive_ifp"],
+                   "communicative_ifp": row["allowed_communicative_ifp"]}
+        points.append(RatioPoint(spacing=int(s), n_nodes=int(n_nodes), n_actuators=len(row["actuated"]),
+                                 locality=d, allowed=MappingProxyType(allowed), realized=MappingProxyType(realized),
+                                 ratio=MappingProxyType({"allowed": row["allowed_ratio"], "realized": row["ratio"]}),
+                                 normalized_cost=row["normalized"]))
     return tuple(points)
 
 

@@ -21,19 +21,25 @@ def check_graph(blocks: dict, edges: dict, plant: PlantInfo) -> None:
     is_plant, summed = kind_is(kind, "inputs", "plant"), kind_is(kind, "inputs", "summed")
     src = edges["src"].astype(np.int64)
     dst = edges["dst"].astype(np.int64)
-    if src.size and (src.min() < 0 or src.max() >= nb):
-        raise GraphError(f"an edge starts at block {int(src[(src < 0) | (src >= nb)][0])}, but only blocks "
-                         f"0..{nb - 1} exist")
+    for field, ends in (("src", src), ("dst", dst)):
+        outside = (ends < 0) | (ends >= nb)
+        if np.any(outside):
+            e = int(np.flatnonzero(outside)[0])
+            raise GraphError(f"edge {e}, field '{field}': block {int(ends[e])} does not exist (blocks are "
+                             f"0..{nb - 1})")
     _check_values(kind, blocks["value"])
     n_plants = int(np.count_nonzero(is_plant))
     if n_plants > 1:
         raise GraphError(f"the graph has {n_plants} plant blocks; at most one is allowed")
-    if not np.all(np.isin(edges["sign"], (-1, 1))):
-        raise GraphError("edge signs must be +1 or -1")
+    bad_sign = ~np.isin(edges["sign"], (-1, 1))
+    if np.any(bad_sign):
+        e = int(np.flatnonzero(bad_sign)[0])
+        raise GraphError(f"{_edge(e, src, dst)}, field 'sign': {int(edges['sign'][e])}; edge signs must be +1 "
+                         f"or -1")
     negated = (edges["sign"] == -1) & ~summed[dst]
     if np.any(negated):
         e = int(np.flatnonzero(negated)[0])
-        raise GraphError(f"edge {e} into block {int(dst[e])} has sign -1, but only summer inputs carry a sign; "
+        raise GraphError(f"{_edge(e, src, dst)}, field 'sign': -1, but only summer inputs carry a sign; "
                          f"put a gain of -1 or a summer in between")
     # every input port of a non-plant block receives exactly one edge
     non_plant = ~is_plant[dst]
@@ -41,44 +47,64 @@ def check_graph(blocks: dict, edges: dict, plant: PlantInfo) -> None:
     uniq, counts = np.unique(key, return_counts=True)
     if np.any(counts > 1):
         b = int(uniq[counts > 1][0] // 2**31)
-        raise GraphError(f"input port {int(uniq[counts > 1][0] % 2**31)} of block {b} "
-                         f"receives {int(counts[counts > 1][0])} edges; give each input its own port or a summer")
+        port = int(uniq[counts > 1][0] % 2**31)
+        dup = np.flatnonzero((dst == b) & (edges["dst_port"] == port))
+        raise GraphError(f"edges {', '.join(str(int(e)) for e in dup[:4])}, fields 'dst'/'dst_port': input port "
+                         f"{port} of block {b} receives {int(counts[counts > 1][0])} edges; give each input its own "
+                         f"port or a summer")
     fed = np.bincount(dst, minlength=nb)
     starving = kind_is(kind, "inputs", "one") & (fed != 1)
     if np.any(starving):
         b = int(np.flatnonzero(starving)[0])
         raise GraphError(f"block {b} ({spec_of(kind[b]).name.lower()} at node {blocks['node'][b]}) has "
                          f"{fed[b]} inputs; it needs exactly one")
-    if np.any(non_plant & (edges["dst_port"] != 0) & ~summed[dst]):
-        raise GraphError("only summers have more than one input port (port 0)")
+    extra_port = non_plant & (edges["dst_port"] != 0) & ~summed[dst]
+    if np.any(extra_port):
+        e = int(np.flatnonzero(extra_port)[0])
+        raise GraphError(f"{_edge(e, src, dst)}, field 'dst_port': {int(edges['dst_port'][e])}, but block "
+                         f"{int(dst[e])} ({spec_of(kind[dst[e]]).name.lower()}) has only input port 0 (only "
+                         f"summers have more)")
     # outputs: non-plant blocks have port 0 only
     plant_src = is_plant[src]
     bad_src = ~plant_src & (edges["src_port"] != 0)
     if np.any(bad_src):
-        raise GraphError(f"block {int(src[bad_src][0])} has a single output port 0, "
-                         f"but an edge uses port {int(edges['src_port'][bad_src][0])}")
+        e = int(np.flatnonzero(bad_src)[0])
+        raise GraphError(f"{_edge(e, src, dst)}, field 'src_port': {int(edges['src_port'][e])}, but block "
+                         f"{int(src[e])} has a single output port 0")
     n_states, n_inputs = plant.n_states, plant.n_inputs
     if np.any(plant_src & (edges["src_port"] < 0)):
-        raise GraphError("a plant output port is negative; ports are x_i = i and w_i = n_states + i")
+        e = int(np.flatnonzero(plant_src & (edges["src_port"] < 0))[0])
+        raise GraphError(f"{_edge(e, src, dst)}, field 'src_port': a plant output port is negative; ports are "
+                         f"x_i = i and w_i = n_states + i")
     dst_kind = kind[dst]
     wrong = plant_src & ((kind_is(dst_kind, "plant_port", "x") & (edges["src_port"] >= n_states)) |
                          (kind_is(dst_kind, "plant_port", "w") & (edges["src_port"] < n_states)))
     if np.any(wrong):
         e = int(np.flatnonzero(wrong)[0])
-        raise GraphError(f"edge {e}: a state sensor must read a plant x port (0..{n_states - 1}) and a "
-                         f"disturbance sensor a w port ({n_states}..{2 * n_states - 1})")
+        raise GraphError(f"{_edge(e, src, dst)}, field 'src_port': a state sensor must read a plant x port "
+                         f"(0..{n_states - 1}) and a disturbance sensor a w port ({n_states}..{2 * n_states - 1})")
     if np.any(plant_src & (edges["src_port"] >= 2 * n_states)):
-        raise GraphError(f"a plant output port is out of range (the plant has {2 * n_states} outputs)")
+        e = int(np.flatnonzero(plant_src & (edges["src_port"] >= 2 * n_states))[0])
+        raise GraphError(f"{_edge(e, src, dst)}, field 'src_port': plant output {int(edges['src_port'][e])} is "
+                         f"out of range (the plant has {2 * n_states} outputs)")
     plant_dst = ~non_plant
     if np.any(plant_dst & (edges["dst_port"] >= n_inputs)):
-        raise GraphError(f"a plant input port is out of range (the plant has {n_inputs} inputs)")
+        e = int(np.flatnonzero(plant_dst & (edges["dst_port"] >= n_inputs))[0])
+        raise GraphError(f"{_edge(e, src, dst)}, field 'dst_port': plant input {int(edges['dst_port'][e])} is "
+                         f"out of range (the plant has {n_inputs} inputs)")
     if np.any(plant_dst & (edges["dst_port"] < 0)):
-        raise GraphError("an edge into the plant names no input port; pass dst_port=p for actuator p")
+        e = int(np.flatnonzero(plant_dst & (edges["dst_port"] < 0))[0])
+        raise GraphError(f"{_edge(e, src, dst)}, field 'dst_port': an edge into the plant names no input port; "
+                         f"pass dst_port=p for actuator p")
     ports, counts = np.unique(edges["dst_port"][plant_dst], return_counts=True)
     if np.any(counts > 1):
         raise GraphError(f"plant input u{int(ports[counts > 1][0])} is driven by {int(counts[counts > 1][0])} "
                          f"edges; drive each actuator from one block (sum in a summer first)")
     _check_against_plant(blocks, plant)
+
+
+def _edge(e: int, src: np.ndarray, dst: np.ndarray) -> str:
+    return f"edge {e} (block {int(src[e])} -> block {int(dst[e])})"
 
 
 def _check_against_plant(blocks: dict, plant: PlantInfo) -> None:
@@ -116,12 +142,12 @@ def _check_values(kind: np.ndarray, value: np.ndarray) -> None:
     bad = gains & ~np.isfinite(value)
     if np.any(bad):
         b = int(np.flatnonzero(bad)[0])
-        raise GraphError(f"{spec_of(kind[b]).name.lower()} block {b} has a non-finite value {value[b]}; "
+        raise GraphError(f"{spec_of(kind[b]).name.lower()} block {b}, field 'value': non-finite value {value[b]}; "
                          f"the maps it came from contain NaN or inf")
     lat = kind_is(kind, "value", "latency")
     with np.errstate(invalid="ignore"):
         bad = lat & (~np.isfinite(value) | (value < 0) | (value != np.round(value)))
     if np.any(bad):
         b = int(np.flatnonzero(bad)[0])
-        raise GraphError(f"{spec_of(kind[b]).name.lower()} block {b} has latency {value[b]}; latencies are finite "
-                         f"whole steps >= 0")
+        raise GraphError(f"{spec_of(kind[b]).name.lower()} block {b}, field 'value': latency {value[b]}; latencies "
+                         f"are finite whole steps >= 0")
