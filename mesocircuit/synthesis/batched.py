@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from mesocircuit.synthesis.classes import canonical_balls
 from mesocircuit.synthesis.columns import ColumnContext, assemble_column, solve_column_kkt
 
 __all__ = ["BallLayout", "ball_layout", "batched_context", "plan_batches", "solve_batch", "solve_columns",
@@ -45,17 +46,7 @@ class BallLayout:
 def ball_layout(plant, wide_hops: sp.csr_array, actuator_at: np.ndarray) -> BallLayout:
     """Canonical balls from a hop table (hop + 1 stored) of radius rmax + 1; `actuator_at` comes from
     the structure test (synthesis.classes._simple_structure)."""
-    n = plant.n_states
-    sizes = np.diff(wide_hops.indptr)
-    row_of = np.repeat(np.arange(n), sizes)
-    hops = wide_hops.data.astype(np.int64) - 1
-    order = np.lexsort((wide_hops.indices, hops, row_of))
-    width = int(sizes.max())
-    pos = np.arange(order.size) - np.repeat(wide_hops.indptr[:-1], sizes)
-    ball = np.full((n, width), -1, dtype=np.int64)
-    hop = np.full((n, width), -1, dtype=np.int64)
-    ball[row_of, pos] = wide_hops.indices[order]
-    hop[row_of, pos] = hops[order]
+    ball, hop = canonical_balls(wide_hops)
     return BallLayout(ball, hop, np.asarray(actuator_at, dtype=np.int64))
 
 

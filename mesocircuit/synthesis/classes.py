@@ -69,6 +69,24 @@ def _simple_structure(plant: Plant) -> np.ndarray | None:
     return act_at
 
 
+def canonical_balls(table: sp.csr_array) -> tuple[np.ndarray, np.ndarray]:
+    """Each row's ball from a hop table (hop + 1 stored) in canonical order (by hop, then index),
+    padded with -1: (`ball[j]` the members, `hop[j]` their hops). Shared by the column classes and
+    the batched solver's layout."""
+    n = table.shape[0]
+    sizes = np.diff(table.indptr)
+    row_of = np.repeat(np.arange(n), sizes)
+    hops = table.data.astype(np.int64) - 1
+    order = np.lexsort((table.indices, hops, row_of))
+    width = int(sizes.max(initial=0))
+    pos = np.arange(order.size) - np.repeat(table.indptr[:-1], sizes)
+    ball = np.full((n, width), -1, dtype=np.int64)
+    hop = np.full((n, width), -1, dtype=np.int64)
+    ball[row_of, pos] = table.indices[order]
+    hop[row_of, pos] = hops[order]
+    return ball, hop
+
+
 def column_classes(plant: Plant, Q: sp.csr_array, Ru: sp.csr_array, radius: float,
                    table: sp.csr_array | None = None) -> ColumnClasses:
     """Group columns whose local problems are identical (see module docstring). `table` may pass a
@@ -83,16 +101,8 @@ def column_classes(plant: Plant, Q: sp.csr_array, Ru: sp.csr_array, radius: floa
     sizes = np.diff(table.indptr)
     if n * int(sizes.max()) ** 2 > _SIGNATURE_LIMIT:
         return _one_class_per_column(n)  # balls too large for a cheap signature; solve every column
-    row_of = np.repeat(np.arange(n), sizes)
-    hops = table.data.astype(np.int64) - 1
-    order = np.lexsort((table.indices, hops, row_of))          # canonical: by hop, then index
-    width = int(sizes.max())
-    pos = np.arange(order.size) - np.repeat(table.indptr[:-1], sizes)
-    ball = np.full((n, width), -1, dtype=np.int64)
-    ball_hop = np.full((n, width), -1, dtype=np.int64)
-    ball[row_of, pos] = table.indices[order]
-    ball_hop[row_of, pos] = hops[order]
-
+    ball, ball_hop = canonical_balls(table)
+    width = ball.shape[1]
     valid = ball >= 0
     safe = np.where(valid, ball, 0)
     a_i = np.repeat(safe, width, axis=1)                        # (n, width^2) pairs (a, b)
