@@ -56,16 +56,21 @@ def test_a_latency_2_link_feeding_a_lag_1_gain_is_unavailable_information(paper_
     assert "lag 1" in report.violations[0] and "latency 2" in report.violations[0]
 
 
-def test_a_gain_wired_to_the_wrong_tap_is_a_lag_mismatch(paper_graph):
-    """A gain that records lag 5 but is wired to the lag-2 cell of its line."""
-    g = paper_graph
+def _wrong_tap(g):
+    """The paper ring plus one gain at node 3 that records lag 5 but is wired to the lag-2 cell of
+    its line: (causality report, that gain's block id)."""
     cells = g.blocks_of(BlockKind.DELAY)
     cell = int(cells[(g.node[cells] == 3) & (g.source[cells] == 3) & (g.lag[cells] == 2)][0])
     b = g.thaw()
     gain = b.add_block(BlockKind.GAIN, 3, role=Role.R_GAIN, value=0.1, index=3, source=3, k=6, lag=5)
     b.connect(cell, gain, intent=EdgeClass.PREDICTIVE_IFP)
     b.connect(gain, _summer(g, Role.XHAT, 3), intent=EdgeClass.PREDICTIVE_IFP)
-    report = check_causality(b.build())
+    return check_causality(b.build()), gain
+
+
+def test_a_gain_wired_to_the_wrong_tap_is_a_lag_mismatch(paper_graph):
+    """A gain that records lag 5 but is wired to the lag-2 cell of its line."""
+    report, gain = _wrong_tap(paper_graph)
     assert not report.ok and report.unavailable == ()
     (bad,) = report.lag_mismatch
     assert (bad.gain, bad.lag, bad.structural) == (gain, 5, 2)
@@ -122,14 +127,7 @@ def test_a_loop_of_bare_wires_is_a_wrong_wire(paper_graph):
 
 
 def test_the_summary_counts_every_kind_of_violation(paper_graph):
-    g = paper_graph
-    cells = g.blocks_of(BlockKind.DELAY)
-    cell = int(cells[(g.node[cells] == 3) & (g.source[cells] == 3) & (g.lag[cells] == 2)][0])
-    b = g.thaw()
-    gain = b.add_block(BlockKind.GAIN, 3, role=Role.R_GAIN, value=0.1, index=3, source=3, k=6, lag=5)
-    b.connect(cell, gain, intent=EdgeClass.PREDICTIVE_IFP)
-    b.connect(gain, _summer(g, Role.XHAT, 3), intent=EdgeClass.PREDICTIVE_IFP)
-    report = check_causality(b.build())
+    report, _ = _wrong_tap(paper_graph)
     assert report.summary() == "VIOLATED (0 algebraic loop(s), 0 unavailable read(s), 1 lag mismatch(es))"
     assert report.n_violations == len(report.violations) == 1
-    assert check_causality(g).summary().startswith("ok")
+    assert check_causality(paper_graph).summary().startswith("ok")
