@@ -81,10 +81,16 @@ def _grid(values, blame: Blame) -> Plant:
         if rows * cols < 2:
             raise KeyProblem("a grid needs at least 2 nodes; use rows, cols >= 1 with rows*cols >= 2")
         _size_guard(rows * cols, f"rows x cols = {rows} x {cols} = {rows * cols}")
+    periodic = values["periodic"]
+    with blame("periodic"):
+        if periodic and min(rows, cols) < 3:
+            raise KeyProblem(f"a torus (periodic = true) needs rows, cols >= 3, got {rows} x {cols}: with 1 or 2 "
+                             f"rows or columns the wrap-around edge is a self-loop or repeats an edge; use a larger "
+                             f"grid, or periodic = false")
     radius, actuated = _radius_and_actuated(values, blame, rows * cols)
     jitter = _jitter(values, blame)
     with blame("kind"):
-        return grid(rows, cols, spectral_radius=radius, actuated=actuated, **jitter)
+        return grid(rows, cols, spectral_radius=radius, actuated=actuated, periodic=periodic, **jitter)
 
 
 def _graph(values, blame: Blame) -> Plant:

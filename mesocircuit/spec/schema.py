@@ -77,7 +77,7 @@ _ACTUATED_DEFAULT = MappingProxyType({"ring": "even", "chain": "even", "grid": "
 SCHEMA: tuple[Key, ...] = (
     # ------------------------------------------------------------------ [plant]
     Key("plant", "kind", Word(PLANT_KINDS, checked=True), "network shape", REQUIRED, "--plant",
-        report="plant.name", report_note="e.g. ring8, grid3x4", python="ring / chain / grid / from_graph",
+        report="plant.name", report_note="e.g. ring8, grid3x4, torus8x8", python="ring / chain / grid / from_graph",
         example="chain"),
     Key("plant", "nodes", Integer(), "number of nodes, one scalar state each (ring >= 3, chain >= 2)",
         MappingProxyType({"ring": 8, "chain": 8, "graph": None}), "--nodes", kinds=("ring", "chain", "graph"),
@@ -86,6 +86,9 @@ SCHEMA: tuple[Key, ...] = (
         report_note="rows x cols", python="grid(rows)", example=3),
     Key("plant", "cols", Integer(), "grid columns", None, "--cols", kinds=("grid",), default_note="= rows",
         report="plant.nodes", report_note="rows x cols", python="grid(cols)", example=4),
+    Key("plant", "periodic", Boolean(), "wrap-around edges in both directions: a torus (rows, cols >= 3)", False,
+        "--periodic", kinds=("grid",), report="plant.name", report_note="torus<rows>x<cols>",
+        python="grid(periodic=)", example=True),
     Key("plant", "spectral_radius", Number(), "spectral radius a of A (A is rescaled to it)", _RADIUS_DEFAULT,
         "--spectral-radius", kinds=_SINGLE, default_note="1.8; graph: A as the weights give it",
         python="spectral_radius=", example=1.2),

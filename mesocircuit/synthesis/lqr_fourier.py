@@ -1,12 +1,14 @@
 """The normalizing LQR reference at any size: exact through the discrete Fourier decomposition for
-plants that are block-circulant under a cyclic node shift (homogeneous rings, with actuators every
-g-th node), dense (O(n^3)) up to LQR_REFERENCE_LIMIT states, otherwise skipped with the reason.
+plants that are block-circulant under a node lattice's translations (homogeneous rings, with actuators
+every g-th node; homogeneous tori; see synthesis.symmetry), dense (O(n^3)) up to LQR_REFERENCE_LIMIT
+states, otherwise skipped with the reason.
 
-Symmetry is checked, not assumed: the node map v -> v + g (mod N) must carry A, B, Q and R_u onto
-themselves (entry by entry, up to 1e-14 relative). The N/g cells of g consecutive nodes then form a
-cyclic group; the unitary block DFT turns every matrix into N/g independent blocks, so the Riccati
-solution is block-diagonal in the Fourier basis and J_LQR = trace(X) = sum over frequencies of
-trace(X_l), each X_l from a small complex DARE (solved together, batched doubling).
+Symmetry is checked, not assumed (symmetry.node_symmetry). The L1 x L2 cells of the lattice then form
+the group Z_L1 x Z_L2; the unitary 2-D block DFT turns every matrix into L1*L2 independent blocks, the
+symbol at frequency (l1, l2) being sum over cell offsets (d1, d2) of a_(d1,d2) w1^(l1 d1) w2^(l2 d2), so
+the Riccati solution is block-diagonal in the Fourier basis and J_LQR = trace(X) = sum over frequencies
+of trace(X_l), each X_l from a small complex DARE (solved together, batched doubling). A ring is the
+lattice 1 x N.
 """
 
 from __future__ import annotations
@@ -18,12 +20,10 @@ import scipy.sparse as sp
 
 from mesocircuit.errors import InfeasibleError, SolverError
 from mesocircuit.synthesis.lqr import LQR_REFERENCE_LIMIT, lqr_gain
+from mesocircuit.synthesis.symmetry import MAX_CELL_STATES, NodeLattice, cyclic_shift, node_symmetry
 
-__all__ = ["LqrReference", "lqr_reference", "cyclic_shift", "fourier_lqr_cost"]
-
-# the largest cell (states of g consecutive nodes) worth a Fourier decomposition
-MAX_CELL_STATES = 64
-_INVARIANCE_TOL = 1e-14
+__all__ = ["LqrReference", "lqr_reference", "cyclic_shift", "node_symmetry", "fourier_lqr_cost",
+           "MAX_CELL_STATES"]
 
 
 @dataclass(frozen=True)
@@ -41,103 +41,65 @@ def lqr_reference(plant, Q: sp.csr_array, Ru: sp.csr_array, want: bool | None) -
     LQR_REFERENCE_LIMIT states, else skipped."""
     if want is False:
         return LqrReference(None, None, "LQR reference not requested (lqr_reference = false)")
-    shift = cyclic_shift(plant, Q, Ru)
-    if shift is not None:
-        cost, cells, size = fourier_lqr_cost(plant, Q, Ru, shift)
+    lattice = node_symmetry(plant, Q, Ru)
+    if lattice is not None:
+        cost, cells, size = fourier_lqr_cost(plant, Q, Ru, lattice)
         return LqrReference(cost, "fourier", f"LQR reference exact through the discrete Fourier decomposition: the "
-                            f"plant is block-circulant under the {shift}-node shift ({cells} Riccati equations "
-                            f"of {size} states)")
+                            f"plant is block-circulant under the {lattice.describe()} ({cells} Riccati equations "
+                            f"of {size} state{'s' if size != 1 else ''})")
     n = plant.n_states
     if want is None and n > LQR_REFERENCE_LIMIT:
         return LqrReference(None, None, f"LQR reference skipped: {n} states exceed the dense-DARE limit "
                             f"{LQR_REFERENCE_LIMIT} and the plant is not invariant under a cyclic node shift "
-                            f"(A, B, Q, R_u differ between shifted nodes, e.g. a jittered or non-periodic "
-                            f"plant), so no Fourier decomposition applies; set lqr_reference = true to force "
-                            f"the dense O(n^3) solve")
+                            f"nor a 2-D lattice shift (A, B, Q, R_u differ between shifted nodes, e.g. a "
+                            f"jittered or non-periodic plant), so no Fourier decomposition applies; set "
+                            f"lqr_reference = true to force the dense O(n^3) solve")
     _, X = lqr_gain(plant.dense_A(), plant.dense_B(), Q.toarray(), Ru.toarray())
     return LqrReference(float(np.trace(X)), "dense", f"LQR reference from the dense DARE ({n} states)")
 
 
-def _members(owner: np.ndarray, n_nodes: int) -> tuple[np.ndarray, np.ndarray]:
-    """Indices grouped by node (stable), and the start of each node's group."""
+def _cells(owner: np.ndarray, lattice: NodeLattice) -> np.ndarray:
+    """(cells, per-cell) indices: row q holds the indices of cell q's nodes, node after node (each
+    node's in their stable order); every cell's node k owns as many indices as cell 0's node k."""
+    N = lattice.rows * lattice.cols
     order = np.argsort(owner, kind="stable")
-    starts = np.searchsorted(owner[order], np.arange(n_nodes + 1))
-    return order, starts
+    starts = np.searchsorted(owner[order], np.arange(N + 1))
+    nodes = lattice.cell_node_table()
+    counts = np.diff(starts)[nodes[0]]
+    slot = np.repeat(np.arange(nodes.shape[1]), counts)              # which node of the cell
+    rank = np.arange(slot.size) - np.repeat(np.cumsum(counts) - counts, counts)
+    return order[starts[nodes[:, slot]] + rank[None, :]]
 
 
-def _index_map(owner: np.ndarray, n_nodes: int, g: int) -> np.ndarray | None:
-    """The permutation sending the i-th index of node v to the i-th index of node v + g (mod N),
-    or None when the two nodes own different numbers of them."""
-    order, starts = _members(owner, n_nodes)
-    counts = np.diff(starts)
-    if not np.array_equal(counts, np.roll(counts, -g)):
-        return None
-    rank = np.empty(owner.size, dtype=np.int64)
-    rank[order] = np.arange(owner.size) - np.repeat(starts[:-1], counts)
-    target_node = (owner + g) % n_nodes
-    return order[starts[target_node] + rank]
-
-
-def _invariant(mat: sp.csr_array, rows: np.ndarray, cols: np.ndarray) -> bool:
-    coo = sp.coo_array(mat)
-    moved = sp.csr_array((coo.data, (rows[coo.row], cols[coo.col])), shape=mat.shape)
-    diff = abs(sp.csr_array(mat) - moved)
-    scale = float(np.abs(coo.data).max(initial=0.0))
-    return float(diff.max()) <= _INVARIANCE_TOL * max(scale, 1e-300) if diff.nnz else True
-
-
-def cyclic_shift(plant, Q: sp.csr_array, Ru: sp.csr_array) -> int | None:
-    """The smallest g < N dividing N such that v -> v + g (mod N) leaves A, B, Q, R_u invariant
-    (with cells of at most MAX_CELL_STATES states), or None."""
-    N = plant.n_nodes
-    for g in range(1, N // 2 + 1):
-        if N % g or N // g < 2:
-            continue
-        cell_states = g * plant.n_states // N
-        if cell_states > MAX_CELL_STATES:
-            break
-        xmap = _index_map(plant.state_node, N, g)
-        umap = _index_map(plant.actuator_node, N, g)
-        if xmap is None or umap is None:
-            continue
-        if (_invariant(plant.A, xmap, xmap) and _invariant(plant.B, xmap, umap)
-                and _invariant(Q, xmap, xmap) and _invariant(Ru, umap, umap)):
-            return g
-    return None
-
-
-def _cells(owner: np.ndarray, N: int, g: int) -> np.ndarray:
-    """(N/g, per-cell) indices: cell c holds the indices of nodes c*g .. c*g + g - 1, node-major."""
-    order, starts = _members(owner, N)
-    per_cell = (starts[g] - starts[0]) if N else 0
-    first = starts[np.arange(0, N, g)]
-    return order[first[:, None] + np.arange(per_cell)[None, :]]
-
-
-def _symbol(mat: sp.csr_array, row_cells: np.ndarray, col_cells: np.ndarray) -> np.ndarray:
-    """Fourier blocks sum_d a_d w^(l d) of a block-circulant matrix, l = 0..L-1: (L, r, c) complex."""
-    L = row_cells.shape[0]
+def _symbol(mat: sp.csr_array, row_cells: np.ndarray, col_cells: np.ndarray, periods) -> np.ndarray:
+    """Fourier blocks sum_d a_d w1^(l1 d1) w2^(l2 d2) of a block-circulant matrix, frequency
+    l = l1*L2 + l2: (L1*L2, r, c) complex."""
+    L1, L2 = periods
+    L = L1 * L2
     col_cell = np.full(mat.shape[1], -1, dtype=np.int64)
     col_pos = np.full(mat.shape[1], -1, dtype=np.int64)
     col_cell[col_cells.ravel()] = np.repeat(np.arange(L), col_cells.shape[1])
     col_pos[col_cells.ravel()] = np.tile(np.arange(col_cells.shape[1]), L)
     rows = sp.csr_array(mat)[row_cells[0]].tocoo()               # the couplings of cell 0
     out = np.zeros((L, row_cells.shape[1], col_cells.shape[1]), dtype=complex)
-    phase = np.exp(2j * np.pi * np.outer(np.arange(L), col_cell[rows.col]) / L)   # (L, entries)
-    for e in range(rows.nnz):
-        out[:, rows.row[e], col_pos[rows.col[e]]] += rows.data[e] * phase[:, e]
+    d1, d2 = np.divmod(col_cell[rows.col], L2)                   # the cell offsets (cell 0 is at (0, 0))
+    l1, l2 = np.divmod(np.arange(L), L2)
+    phase = np.exp(2j * np.pi * (np.outer(l1, d1) / L1 + np.outer(l2, d2) / L2))   # (L, entries)
+    np.add.at(out, (slice(None), rows.row, col_pos[rows.col]), rows.data[None, :] * phase)
     return out
 
 
-def fourier_lqr_cost(plant, Q: sp.csr_array, Ru: sp.csr_array, g: int) -> tuple[float, int, int]:
-    """J_LQR = trace(X) for a plant invariant under the g-node shift; (cost, cells, cell states)."""
+def fourier_lqr_cost(plant, Q: sp.csr_array, Ru: sp.csr_array, symmetry) -> tuple[float, int, int]:
+    """J_LQR = trace(X) for a plant invariant under `symmetry` (a NodeLattice, or an int g for the 1-D
+    shift v -> v + g); (cost, cells, cell states)."""
     from threadpoolctl import threadpool_limits
 
-    N = plant.n_nodes
-    xs = _cells(plant.state_node, N, g)
-    us = _cells(plant.actuator_node, N, g)
-    A_l, B_l = _symbol(plant.A, xs, xs), _symbol(plant.B, xs, us)
-    Q_l, R_l = _symbol(Q, xs, xs), _symbol(Ru, us, us)
+    lattice = symmetry if isinstance(symmetry, NodeLattice) else NodeLattice(1, plant.n_nodes, 1, int(symmetry))
+    xs = _cells(plant.state_node, lattice)
+    us = _cells(plant.actuator_node, lattice)
+    p = lattice.periods
+    A_l, B_l = _symbol(plant.A, xs, xs, p), _symbol(plant.B, xs, us, p)
+    Q_l, R_l = _symbol(Q, xs, xs, p), _symbol(Ru, us, us, p)
     with threadpool_limits(1):
         X = _batched_dare(A_l, B_l, Q_l, R_l)
     return float(np.trace(X, axis1=1, axis2=2).real.sum()), xs.shape[0], xs.shape[1]
@@ -152,6 +114,7 @@ def _batched_dare(A, B, Q, R, tol=1e-13, max_iter=80) -> np.ndarray:
     small complex problems (structure-preserving doubling, all frequencies at once), verified: each
     closed loop A + BK must be stable and each Riccati residual small."""
     L, n = A.shape[0], A.shape[1]
+    _require_stabilizable(A, B)
     if B.shape[2] == 0:
         G = np.zeros_like(A)
     else:
@@ -188,6 +151,26 @@ def _batched_dare(A, B, Q, R, tol=1e-13, max_iter=80) -> np.ndarray:
         raise SolverError(f"the Fourier Riccati solutions did not converge (residual {residual:.3g})",
                           status="not_converged")
     return X
+
+
+def _require_stabilizable(A, B, tol=1e-10, chunk_bytes=2**25) -> None:
+    """PBH test of every Fourier block: rank [A_l - lambda I, B_l] = n at each eigenvalue |lambda| >= 1.
+    A mode the actuators miss exactly (e.g. on the nodes between actuators) is reached at round-off
+    level in the complex blocks, and the doubling would return a finite, meaningless X ~ 1e31 for it."""
+    n = A.shape[1]
+    lam = np.linalg.eigvals(A)
+    freq, which = np.nonzero(np.abs(lam) >= 1.0 - 1e-12)
+    scale = 1.0 + float(np.abs(A).max()) + float(np.abs(B).max(initial=0.0))
+    step = max(1, chunk_bytes // (16 * n * (n + B.shape[2])))
+    for lo in range(0, freq.size, step):
+        f, w = freq[lo:lo + step], which[lo:lo + step]
+        pencil = np.concatenate([A[f] - lam[f, w][:, None, None] * np.eye(n), B[f]], axis=2)
+        sigma = np.linalg.svd(pencil, compute_uv=False)[:, -1]
+        bad = np.flatnonzero(sigma <= tol * scale)
+        if bad.size:
+            k = bad[0]
+            raise _not_stabilizable(f"Fourier mode {int(f[k])} has an eigenvalue of modulus "
+                                    f"{abs(lam[f[k], w[k]]):.4f} >= 1 that no actuator reaches")
 
 
 def _not_stabilizable(why: str) -> InfeasibleError:

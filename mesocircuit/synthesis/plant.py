@@ -1,7 +1,8 @@
 """Networked linear plants x(t+1) = A x(t) + B u(t) + w(t), with explicit state/actuator -> node maps.
 
 Hop distances always come from the topology graph (networkx), never from powers of A's pattern.
-Generated plants (ring, chain, grid) may be made heterogeneous with a relative, seeded `jitter`.
+Generated plants (ring, chain, grid; a torus is grid(periodic=True)) may be made heterogeneous with a
+relative, seeded `jitter`.
 """
 
 from __future__ import annotations
@@ -313,28 +314,43 @@ def chain(n: int = 8, spectral_radius: float = 1.8, actuated="even", jitter: flo
 
 
 def grid(rows: int, cols: int | None = None, spectral_radius: float = 1.8, actuated="even",
-         jitter: float = 0.0, seed: int = 0) -> Plant:
+         jitter: float = 0.0, seed: int = 0, periodic: bool = False) -> Plant:
     """A rows x cols 2-D grid (node index r*cols + c), A = s (I + adjacency) scaled to radius a
-    (then jittered)."""
+    (then jittered). `periodic` adds the wrap-around edges in both directions: a torus (rows, cols >= 3),
+    named torus<rows>x<cols>."""
     rows = _check_count("grid rows", rows, minimum=1)
     cols = rows if cols is None else _check_count("grid cols", cols, minimum=1)
+    if not isinstance(periodic, (bool, np.bool_)):
+        raise InputError(f"periodic must be True or False, got {periodic!r}")
     if rows * cols < 2:
         raise InputError("a grid needs at least 2 nodes; use rows, cols >= 1 with rows*cols >= 2")
+    if periodic and min(rows, cols) < 3:
+        raise InputError(f"a torus (periodic grid) needs rows, cols >= 3, got {rows} x {cols}: with 1 or 2 "
+                         f"rows or columns the wrap-around edge is a self-loop or repeats an edge; use a "
+                         f"larger grid, or periodic = false")
     a = _check_radius(spectral_radius)
     jitter, seed = _check_jitter(jitter, seed)
-    topo = _grid_topology(rows, cols)
-    # Cartesian product of two paths: the adjacency eigenvalues add
-    rho = 1.0 + sum(2.0 * np.cos(np.pi / (k + 1)) for k in (rows, cols) if k > 1)
+    topo = _grid_topology(rows, cols, bool(periodic))
+    # Cartesian product of two paths (cycles): the adjacency eigenvalues add; a path P_k has the largest
+    # eigenvalue 2 cos(pi / (k + 1)), a cycle C_k (k >= 3) the eigenvalues 2 cos(2 pi j / k), largest 2
+    if periodic:
+        rho = 5.0
+    else:
+        rho = 1.0 + sum(2.0 * np.cos(np.pi / (k + 1)) for k in (rows, cols) if k > 1)
     A = jitter_weights(_circulant_like(topo, a, rho), jitter, seed)
-    return _single_state_plant(topo, A, actuated, _jittered_name(f"grid{rows}x{cols}", jitter, seed))
+    base = f"torus{rows}x{cols}" if periodic else f"grid{rows}x{cols}"
+    return _single_state_plant(topo, A, actuated, _jittered_name(base, jitter, seed))
 
 
-def _grid_topology(rows: int, cols: int) -> nx.Graph:
+def _grid_topology(rows: int, cols: int, periodic: bool = False) -> nx.Graph:
     """The grid graph with node r*cols + c (the order networkx's sorted relabeling gives), built from
-    integer edge arrays: relabeling grid_2d_graph's tuple nodes costs seconds at 10^5 nodes."""
+    integer edge arrays: relabeling grid_2d_graph's tuple nodes costs seconds at 10^5 nodes. `periodic`
+    adds the edges (r, cols-1)-(r, 0) and (rows-1, c)-(0, c)."""
     index = np.arange(rows * cols).reshape(rows, cols)
-    edges = np.concatenate([np.stack([index[:, :-1].ravel(), index[:, 1:].ravel()], axis=1),
-                            np.stack([index[:-1, :].ravel(), index[1:, :].ravel()], axis=1)])
+    pairs = [(index[:, :-1], index[:, 1:]), (index[:-1, :], index[1:, :])]
+    if periodic:
+        pairs += [(index[:, -1:], index[:, :1]), (index[-1:, :], index[:1, :])]
+    edges = np.concatenate([np.stack([u.ravel(), v.ravel()], axis=1) for u, v in pairs])
     topo = nx.Graph()
     topo.add_nodes_from(range(rows * cols))
     topo.add_edges_from(edges.tolist())
