@@ -6,7 +6,8 @@ A `NodeLattice(rows, cols, row_step, col_step)` names the group Z_L1 x Z_L2 gene
 row_step x col_step nodes. A ring is the lattice 1 x N (the 1-D shift v -> v + g is col_step = g), a
 torus R x C with cells of one node is (R, C, 1, 1). The search needs no shape: it tries the divisor
 factorizations N = R*C and divisor cell sizes, smallest cell first; each candidate is screened by
-per-node summaries and a sample of A's entries (O(sample)) before the full O(nnz) check.
+per-node summaries and a sample of A's entries (O(sample)) before the full O(nnz) check, and at most
+MAX_FULL_CHECKS candidates get that full check.
 """
 
 from __future__ import annotations
@@ -18,13 +19,16 @@ from math import isqrt
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["NodeLattice", "MAX_CELL_STATES", "node_symmetry", "cyclic_shift"]
+__all__ = ["NodeLattice", "MAX_CELL_STATES", "MAX_FULL_CHECKS", "node_symmetry", "cyclic_shift"]
 
 # the largest cell (states of one cell of nodes) worth a Fourier decomposition
 MAX_CELL_STATES = 64
 _INVARIANCE_TOL = 1e-14
 _SUMMARY_TOL = 1e-9   # per-node sums may differ by rounding (entries summed in another order): a loose screen
 _SAMPLE_NODES = 48
+# the candidates that may pass the sampled screens and get the full O(N + nnz) check: bounds the search
+# at O(candidates * sample + MAX_FULL_CHECKS * nnz) whatever the plant
+MAX_FULL_CHECKS = 32
 
 
 @dataclass(frozen=True)
@@ -179,16 +183,20 @@ class _Checker:
         self.sample_cols = A.indices[picked].astype(np.int64)
         self.sample_vals = A.data[picked]
         self.scale = float(np.abs(A.data).max(initial=0.0))
+        self.full_checks = 0
 
     def holds(self, lattice: NodeLattice) -> bool:
         images = [partial(lattice.move, axis=axis) for axis in lattice.generators()]
         if not images:
             return False
-        screens = (lambda image: _same_summary(self.summary, self.tol, image, self.sample_nodes),
-                   self._sample_entries_move,
-                   lambda image: _same_summary(self.summary, self.tol, image, np.arange(self.plant.n_nodes)),
-                   self._invariant_under)  # cheapest first: O(sample), O(sample), O(N), O(nnz)
-        return all(screen(image) for screen in screens for image in images)
+        sampled = (lambda image: _same_summary(self.summary, self.tol, image, self.sample_nodes),
+                   self._sample_entries_move)                               # O(sample) each
+        if not all(screen(image) for screen in sampled for image in images):
+            return False
+        self.full_checks += 1
+        full = (lambda image: _same_summary(self.summary, self.tol, image, np.arange(self.plant.n_nodes)),
+                self._invariant_under)                                      # O(N), then O(nnz)
+        return all(screen(image) for screen in full for image in images)
 
     def _sample_entries_move(self, image) -> bool:
         """The sampled entries of A land on stored entries of equal value (O(sample) per candidate)."""
@@ -201,9 +209,8 @@ class _Checker:
         if self.keys.size == 0:
             return keys.size == 0
         at = np.minimum(np.searchsorted(self.keys, keys), self.keys.size - 1)
-        found = self.keys[at] == keys
-        return bool(np.all(found) and np.all(np.abs(self.A.data[at] - self.sample_vals)
-                                             <= _INVARIANCE_TOL * max(self.scale, 1e-300)))
+        there = np.where(self.keys[at] == keys, self.A.data[at], 0.0)  # an entry not stored is 0
+        return bool(np.all(np.abs(there - self.sample_vals) <= _INVARIANCE_TOL * max(self.scale, 1e-300)))
 
     def _invariant_under(self, image) -> bool:
         xmap, umap = self.x.moved(image), self.u.moved(image)
@@ -219,7 +226,12 @@ def node_symmetry(plant, Q: sp.csr_array, Ru: sp.csr_array, one_dimensional: boo
     if not candidates:
         return None
     checker = _Checker(plant, Q, Ru)
-    return next((lattice for lattice in candidates if checker.holds(lattice)), None)
+    for lattice in candidates:
+        if checker.holds(lattice):
+            return lattice
+        if checker.full_checks >= MAX_FULL_CHECKS:
+            return None  # a plant that passes the sampled screens this often yet is not periodic: stop
+    return None
 
 
 def cyclic_shift(plant, Q: sp.csr_array, Ru: sp.csr_array) -> int | None:
