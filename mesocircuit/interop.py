@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mesocircuit.arrays import unique
 from mesocircuit.errors import InputError
 
 __all__ = ["from_statespace", "to_statespace", "STATESPACE_STATE_LIMIT"]
@@ -81,7 +82,7 @@ def _gain_maps(source):
     R, M = {}, {}
     for store, which, rows in ((R, Role.R_GAIN, n), (M, Role.M_GAIN, m)):
         sel = role == which
-        for kk in np.unique(k[sel]):
+        for kk in unique(k[sel]):
             s = sel & (k == kk)
             mat = np.zeros((rows, n))
             np.add.at(mat, (row[s], col[s]), val[s])

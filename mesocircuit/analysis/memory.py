@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mesocircuit.analysis.structure import Chains, root_state, trace_chains
+from mesocircuit.arrays import unique
 from mesocircuit.errors import InputError
 from mesocircuit.graph.ir import BlockKind, SignalGraph
 
@@ -70,7 +71,7 @@ class MemoryReport:
         node = int(node)
         c = self.cell_node == node
         r = self.read_node == node
-        sources = np.unique(np.concatenate([self.cell_source[c], self.read_source[r]]))
+        sources = unique(np.concatenate([self.cell_source[c], self.read_source[r]]))
         max_lag = int(max(self.cell_lag[c].max(initial=0), self.read_lag[r].max(initial=0)))
         lags = np.arange(max_lag + 1)
         held = np.zeros((sources.size, lags.size), dtype=bool)
@@ -104,7 +105,7 @@ def memory(graph: SignalGraph, *, chains: Chains | None = None) -> MemoryReport:
     link_latency = graph.latency()[links]
     cells_per_node = np.bincount(cell_node, minlength=n_nodes)
     # redundancy: distinct (node, source) pairs among cells and reads, counted per source
-    keys = np.unique(np.concatenate([cell_source * n_nodes + cell_node, read_source * n_nodes + read_node]))
+    keys = unique(np.concatenate([cell_source * n_nodes + cell_node, read_source * n_nodes + read_node]))
     keys = keys[keys >= 0]
     redundancy = np.bincount(keys // n_nodes, minlength=n_states)
     cells_total = int(cells.size)

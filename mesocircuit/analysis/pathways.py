@@ -19,6 +19,7 @@ import scipy.sparse as sp
 
 from mesocircuit.analysis.classify import EdgeClassification, classify_edges
 from mesocircuit.analysis.structure import Chains, check_maps, trace_chains
+from mesocircuit.arrays import unique
 from mesocircuit.errors import InputError
 from mesocircuit.graph.ir import BlockKind, EdgeClass, SignalGraph
 from mesocircuit.methods import METHODS
@@ -73,7 +74,7 @@ def count_pathways(graph: SignalGraph, maps=None, *, classification: EdgeClassif
 
 def _unique_pairs(a: np.ndarray, b: np.ndarray, n: int) -> int:
     cross = a != b
-    return int(np.unique(a[cross].astype(np.int64) * n + b[cross]).size)
+    return int(unique(a[cross].astype(np.int64) * n + b[cross]).size)
 
 
 def _realized(graph: SignalGraph, cls: EdgeClassification, chains: Chains) -> tuple[dict, int]:
@@ -89,8 +90,8 @@ def _realized(graph: SignalGraph, cls: EdgeClassification, chains: Chains) -> tu
     fwd_gain[src[out_of_gain & (edge_class == EdgeClass.FORWARD) & cls.drives_actuator[dst]]] = True
     pred_gain[src[out_of_gain & (edge_class == EdgeClass.PREDICTIVE_IFP)]] = True
     n_nodes = graph.n_nodes
-    forward = int(np.unique(node[gains[fwd_gain[gains]]]).size)
-    predictive = int(np.unique(node[gains[pred_gain[gains]]]).size)
+    forward = int(unique(node[gains[fwd_gain[gains]]]).size)
+    predictive = int(unique(node[gains[pred_gain[gains]]]).size)
     root = chains.root[gains]
     ok = root >= 0
     reader, root = node[gains[ok]], root[ok]
@@ -128,8 +129,8 @@ def _allowed(maps) -> tuple[dict, int]:
         r_rows.append(state_node[coo.row])
         r_pairs.append((state_node[coo.row], state_node[coo.col]))
     cat = (lambda parts: np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64))
-    forward = int(np.unique(cat(m_rows)).size)
-    predictive = int(np.unique(cat(r_rows)).size)
+    forward = int(unique(cat(m_rows)).size)
+    predictive = int(unique(cat(r_rows)).size)
     pairs = m_pairs + r_pairs
     reader = cat([p[0] for p in pairs])
     source = cat([p[1] for p in pairs])

@@ -10,14 +10,17 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.analysis.structure import check_maps
+from mesocircuit.arrays import unique
 from mesocircuit.errors import InputError
-from mesocircuit.graph.execute import lower, simulate_batch
+from mesocircuit.graph.execute import lower, run_steps
 from mesocircuit.graph.ir import SignalGraph
 
 __all__ = ["RealizationReport", "check_realization"]
 
-# floats of traced signals per batch of impulses (x, u, dhat, xhat): bounds working memory (~128 MB)
-_BATCH_FLOATS = 16 * 2**20
+# floats of the executor's work vectors per batch of impulses (one column per run): bounds working
+# memory (~512 MB); wide batches amortize each pass over the graph's sparse step (at 10^5 nodes the
+# work vector has ~10^7 entries, so a narrow batch would reread the step once for every 2 runs)
+_BATCH_FLOATS = 64 * 2**20
 
 
 # above this many states, "auto" superposes impulses whose designed responses do not overlap
@@ -64,7 +67,7 @@ def check_realization(graph: SignalGraph, maps, steps: int | None = None, column
         steps = 2 * (T + 1) if fir else T + 1
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
         raise InputError(f"steps must be a positive integer, got {steps!r}")
-    cols = np.arange(n) if columns is None else np.unique(np.asarray(columns, dtype=np.int64))
+    cols = np.arange(n) if columns is None else unique(np.asarray(columns, dtype=np.int64))
     if cols.size and (cols.min() < 0 or cols.max() >= n):
         raise InputError(f"columns must be state indices 0..{n - 1}")
     if grouping == "auto":
@@ -82,23 +85,23 @@ def check_realization(graph: SignalGraph, maps, steps: int | None = None, column
     n_runs = int(run_of.max(initial=-1)) + 1
     err_R = np.zeros(steps)
     err_M = np.zeros(steps)
-    per_run = steps * (3 * n + m)
+    # each step is compared as it comes: only the work vector (n_v per run) is held, not the traces
+    per_run = low.n_v + 2 * (n + m)
     batch = int(max(1, min(max(n_runs, 1), _BATCH_FLOATS // max(per_run, 1))))
     for r0 in range(0, n_runs, batch):
         runs = np.arange(r0, min(n_runs, r0 + batch))
         sel = np.flatnonzero((run_of >= r0) & (run_of < r0 + runs.size))
         local = run_of[sel] - r0
-        W = np.zeros((runs.size, steps, n))
-        W[local, 0, cols[sel]] = weight[sel]
-        trace = simulate_batch(low, W)
+        first = np.zeros((n, runs.size))
+        first[cols[sel], local] = weight[sel]
         # impulse weights as a (n x runs) matrix: the designed response of the runs is R(k) @ E
         E = sp.csr_array((weight[sel], (cols[sel], local)), shape=(n, runs.size))
-        # trace.x[b, t] = x(t); the impulse w(0) enters x(1) = R(1) e_j
-        for k in range(compared):
+        # x(t) = v[:n]; the impulse w(0) enters x(1) = R(1) e_j
+        for k, v, r in run_steps(low, lambda t: first if t == 0 else 0.0, compared, (runs.size,)):
             want_R = (maps.R[k] @ E).toarray() if k <= T else 0.0
             want_M = (maps.M[k] @ E).toarray() if k <= T else 0.0
-            err_R[k] = max(err_R[k], float(np.abs(trace.x[:, k, :].T - want_R).max(initial=0.0)))
-            err_M[k] = max(err_M[k], float(np.abs(trace.u[:, k, :].T - want_M).max(initial=0.0)))
+            err_R[k] = max(err_R[k], float(np.abs(v[:n] - want_R).max(initial=0.0)))
+            err_M[k] = max(err_M[k], float(np.abs(r[low.n_z:] - want_M).max(initial=0.0)))
     err_R[compared:] = np.nan
     err_M[compared:] = np.nan
     per_k = np.fmax(err_R, err_M)
@@ -130,7 +133,7 @@ def _color_disjoint(maps, cols: np.ndarray, K: int) -> np.ndarray:
     # one pass over impulses (not over pairs): each takes the smallest color no neighbour holds
     for c in range(cols.size):
         taken = color[indices[indptr[c]:indptr[c + 1]]]
-        taken = np.unique(taken[taken >= 0])
+        taken = unique(taken[taken >= 0])
         gap = np.flatnonzero(taken != np.arange(taken.size))
         color[c] = int(gap[0]) if gap.size else int(taken.size)
     return color

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mesocircuit.arrays import unique
 from mesocircuit.codegen.meta import plant_facts
 from mesocircuit.errors import InputError, MesocircuitError
 from mesocircuit.graph.execute import simulate_batch
@@ -73,7 +74,7 @@ def run_disturbance(folder, w: np.ndarray) -> np.ndarray:
 def impulse_states(n_states: int, limit: int = FLOAT32_IMPULSES) -> np.ndarray:
     if n_states <= limit:
         return np.arange(n_states)
-    return np.unique(np.linspace(0, n_states - 1, limit).round().astype(np.int64))
+    return unique(np.linspace(0, n_states - 1, limit).round().astype(np.int64))
 
 
 def float32_error(folder, graph: SignalGraph, steps: int) -> dict:

@@ -17,6 +17,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import scipy.sparse as sp
 
+from mesocircuit.arrays import unique
 from mesocircuit.errors import GraphError, InputError
 from mesocircuit.graph.execute import realization_response
 from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, Role, SignalGraph
@@ -210,7 +211,7 @@ def _sensed(b: GraphBuilder, maps: ClosedLoopMaps, sensors: np.ndarray, intent) 
 def _add_actuators(b: GraphBuilder, maps: ClosedLoopMaps, gains: _Gains, pid, plant_block: bool):
     """A summer and an actuator block for every actuator with at least one M (or K) gain."""
     plant = maps.plant
-    used = np.unique(gains.row[gains.matrix == 1])
+    used = unique(gains.row[gains.matrix == 1])
     summers = b.add_blocks(np.full(used.size, BlockKind.SUMMER), plant.actuator_node[used], role=Role.U,
                            index=used)
     acts = b.add_blocks(np.full(used.size, BlockKind.ACTUATOR), plant.actuator_node[used], index=used)
@@ -339,7 +340,7 @@ def _lower_sls(b: GraphBuilder, maps: ClosedLoopMaps, gains: _Gains, plant_block
     read_by_r[gains.col[gains.matrix == 0]] = True
     sensed = np.where(read_by_r & ~read_by_m, EdgeClass.PREDICTIVE_IFP, EdgeClass.FORWARD).astype(np.int8)
     b.connect_many(_sensed(b, maps, sensors, sensed), delta, sign=1, intent=sensed)
-    r_rows = np.unique(gains.row[gains.matrix == 0])
+    r_rows = unique(gains.row[gains.matrix == 0])
     xhat = b.add_blocks(np.full(r_rows.size, BlockKind.SUMMER), plant.state_node[r_rows], role=Role.XHAT,
                         index=r_rows)
     b.connect_many(xhat, delta[r_rows], sign=-1, intent=EdgeClass.PREDICTIVE_IFP)
@@ -354,7 +355,7 @@ def _lower_sls(b: GraphBuilder, maps: ClosedLoopMaps, gains: _Gains, plant_block
     # delta-hat(t + 1 - k) = lag k - 1 - s (the sensing-delay support keeps it >= the link latency)
     lag = gains.k.astype(np.int64) - 1 - np.where(is_r, 0, maps.problem.sense_delay)
     # the largest lag an M gain reads on each line decides whether a cell is on a forward path
-    lines_probe = np.unique(reader.astype(np.int64) * n + gains.col)
+    lines_probe = unique(reader.astype(np.int64) * n + gains.col)
     fwd_lag = np.full(lines_probe.size, -1, dtype=np.int64)
     pair_idx = np.searchsorted(lines_probe, reader.astype(np.int64) * n + gains.col)
     np.maximum.at(fwd_lag, pair_idx[~is_r], lag[~is_r])
@@ -404,31 +405,36 @@ _LOWERINGS = {"sls": _lower_sls, "mdesign": _lower_mdesign, "lqr": _lower_lqr}
 
 # ------------------------------------------------------------------ price of the tolerance
 
-def _kept_maps(maps: ClosedLoopMaps, gains: _Gains):
+def _kept_rows(maps: ClosedLoopMaps, gains: _Gains):
+    """The kept R(k)^T, M(k)^T (for LQR: K^T) as CSR, built from the kept gains."""
     T = maps.horizon
     n, m = maps.n_states, maps.n_inputs
+    if maps.method == "lqr":
+        return sp.csr_array((gains.value, (gains.col, gains.row)), shape=(n, m)), None
     R = [sp.csr_array((n, n)) for _ in range(T + 1)]
-    M = [sp.csr_array((m, n)) for _ in range(T + 1)]
-    for which, store, shape in ((0, R, (n, n)), (1, M, (m, n))):
+    M = [sp.csr_array((n, m)) for _ in range(T + 1)]
+    for which, store, shape in ((0, R, (n, n)), (1, M, (n, m))):
         sel = gains.matrix == which
-        for k in np.unique(gains.k[sel]):
+        for k in unique(gains.k[sel]):
             s = sel & (gains.k == k)
-            store[int(k)] = sp.csr_array((gains.value[s], (gains.row[s], gains.col[s])), shape=shape)
+            store[int(k)] = sp.csr_array((gains.value[s], (gains.col[s], gains.row[s])), shape=shape)
     return R, M
 
 
 def _realization_error(maps: ClosedLoopMaps, kept: _Gains) -> float:
     """Largest |response - designed map| over k <= T (every impulse) after dropping gains."""
     T = maps.horizon
+    R, M = _kept_rows(maps, kept)
     if maps.method == "lqr":
-        K = sp.csr_array((kept.value, (kept.row, kept.col)), shape=(maps.n_inputs, maps.n_states))
-        X, U = realization_response(maps.plant.A, maps.plant.B, "lqr", None, None, T, K=K)
+        blocks = realization_response(maps.plant.A, maps.plant.B, "lqr", None, None, T, K=R, transposed=True)
     else:
-        R, M = _kept_maps(maps, kept)
-        X, U = realization_response(maps.plant.A, maps.plant.B, maps.method, R, M, T)
+        blocks = realization_response(maps.plant.A, maps.plant.B, maps.method, R, M, T, transposed=True)
+    want_R = [sp.csr_array(r.T) for r in maps.R]
+    want_M = [sp.csr_array(x.T) for x in maps.M]
     err = 0.0
-    for k in range(T + 1):
-        for got, want in ((X[k], maps.R[k]), (U[k], maps.M[k])):
-            diff = sp.csr_array(got - want)
-            err = max(err, float(np.abs(diff.data).max(initial=0.0)))
+    for j0, j1, X, U in blocks:
+        for k in range(T + 1):
+            for got, want in ((X[k], want_R[k]), (U[k], want_M[k])):
+                diff = sp.csr_array(got - want[j0:j1])
+                err = max(err, float(np.abs(diff.data).max(initial=0.0)))
     return err

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mesocircuit.arrays import unique
 from mesocircuit.errors import InputError
 from mesocircuit.experiments.loop import (COMPANION_LIMIT, ImplementedLoop, RemovalSet, companion_radius,
                                           implemented_loop, sparse_companion_radius, zeros_radius)
@@ -134,23 +135,23 @@ def ablation_targets(graph: SignalGraph, loop: ImplementedLoop | None = None,
     if "classes" in groups:
         out.append(Ablation("classes", f"all predictive IFPs: every R gain ({int(is_r.sum())}), so x-hat = 0 at "
                                        f"every node", blocks[is_r], pathway="predictive_ifp"))
-        pairs = np.unique(src_node[comm] * graph.n_nodes + reader[comm])
+        pairs = unique(src_node[comm] * graph.n_nodes + reader[comm])
         out.append(Ablation("classes", f"all communicative IFPs: every gain reading another node's delta-hat "
                                        f"({int(comm.sum())} gains on {pairs.size} links)", blocks[comm],
                             pathway="communicative_ifp"))
-        for p in np.unique(g.row[~is_r]):
+        for p in unique(g.row[~is_r]):
             sel = (~is_r) & (g.row == p)
             out.append(Ablation("classes", f"forward paths of actuator {int(p)} at node {int(actuator_node[p])} "
                                            f"(u{int(p)} = 0; {int(sel.sum())} M gains)", blocks[sel],
                                 pathway="forward", actuator=int(p), node=int(actuator_node[p])))
     if "nodes" in groups:
-        for i in np.unique(reader[is_r]):
+        for i in unique(reader[is_r]):
             sel = is_r & (reader == i)
             out.append(Ablation("nodes", f"predictive IFP of node {int(i)} ({int(sel.sum())} R gains)", blocks[sel],
                                 pathway="predictive_ifp", node=int(i)))
     if "links" in groups:
         key = src_node * graph.n_nodes + reader
-        for pair in np.unique(key[comm]):
+        for pair in unique(key[comm]):
             j, i = divmod(int(pair), graph.n_nodes)
             sel = comm & (key == pair)
             out.append(Ablation("links", f"communicative link {j} -> {i} ({int(sel.sum())} gains at node {i} "
@@ -190,7 +191,7 @@ def ablate_blocks(target, removals: dict, *, maps=None, max_horizon: int = MAX_H
         blocks = np.asarray(blocks, dtype=np.int64).ravel()
         if blocks.size and (blocks.min() < 0 or blocks.max() >= graph.n_blocks or not np.all(is_gain[blocks])):
             raise InputError(f"removal '{label}': every id must be an R or M gain block of the graph")
-        entries.append(Ablation("classes", str(label), np.unique(blocks), pathway="custom"))
+        entries.append(Ablation("classes", str(label), unique(blocks), pathway="custom"))
     return _evaluate(graph, maps, loop, entries, max_horizon, start)
 
 

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from mesocircuit.arrays import unique
 from mesocircuit.errors import InputError
 from mesocircuit.graph.ir import BlockKind, Role, SignalGraph
 
@@ -49,7 +50,7 @@ class RemovalSet:
 
     @property
     def sources(self) -> np.ndarray:
-        return np.unique(self.col)
+        return unique(self.col)
 
     @property
     def size(self) -> int:
@@ -221,14 +222,14 @@ class ImplementedLoop:
 
     def _c_rows(self, rem: RemovalSet, A_csc, B_csc) -> np.ndarray:
         """Rows where C = -(zI - A) dR_J + B dM_J can be nonzero."""
-        r_rows = np.unique(rem.row[rem.matrix == 0])
-        m_cols = np.unique(rem.row[rem.matrix == 1])
+        r_rows = unique(rem.row[rem.matrix == 0])
+        m_cols = unique(rem.row[rem.matrix == 1])
         parts = [r_rows]
         if r_rows.size:
             parts.append(A_csc[:, r_rows].tocoo().row)
         if m_cols.size:
             parts.append(B_csc[:, m_cols].tocoo().row)
-        rows = np.unique(np.concatenate(parts).astype(np.int64))
+        rows = unique(np.concatenate(parts).astype(np.int64))
         return rows if rows.size else np.zeros(1, dtype=np.int64)
 
 

@@ -23,7 +23,7 @@ from mesocircuit.graph.loops import delay_free_schedule
 from mesocircuit.graph.lowering import LoweredGraph, closed_loop, lower, traced_blocks
 
 __all__ = ["Trace", "LoweredGraph", "simulate", "simulate_batch", "lower", "delay_free_schedule", "EXECUTORS",
-           "realization_response"]
+           "realization_response", "run_steps"]
 
 EXECUTORS = ("vectorized", "reference")
 
@@ -128,36 +128,46 @@ def _check_disturbance(w, n: int, steps, batched: bool) -> np.ndarray:
 
 # ------------------------------------------------------------------ vectorized run
 
-def _run_lowered(low: LoweredGraph, W: np.ndarray) -> Trace:
-    """W: (batch, steps, n). Per step: one product per stage and one for the update, in place on v
-    (v has one column per sequence; a single sequence stays 1-D, on scipy's plain mat-vec)."""
-    batch, steps, n = W.shape
-    m, nz = low.n_inputs, low.n_z
+def run_steps(low: LoweredGraph, w_at, steps: int, batch: tuple = ()):
+    """The vectorized step as a generator: from rest, with disturbance w(t) = w_at(t) (shape
+    (n_states,) + batch, or a scalar 0), yield (t, v, r) for t = 0..steps-1, where x(t) =
+    v[:n_states] and u(t) = r[n_z:]. v is updated in place after the yield: copy what you keep.
+    Per step: one product per stage and one for the update, on v with one column per sequence (a
+    single sequence stays 1-D, on scipy's plain mat-vec). Nothing is recorded here, so a caller that
+    compares each step as it comes (the realization check) holds only the work vector."""
+    nz, n = low.n_z, low.n_states
     nzw = nz + n
     ends = np.cumsum([s.shape[0] for s in low.stages], dtype=np.int64) + nzw
     stages = [(int(e - s.shape[0]), int(e), s) for s, e in zip(low.stages, ends)]
-    update, dhat_at, xhat_at = low.update, low.dhat_at, low.xhat_at
+    v = np.zeros((low.n_v,) + tuple(batch))
+    for t in range(steps):
+        v[nz:nzw] = w_at(t)
+        for a, b, stage in stages:
+            v[a:b] = stage @ v
+        r = low.update @ v
+        yield t, v, r
+        v[:nz] = r[:nz]
+
+
+def _run_lowered(low: LoweredGraph, W: np.ndarray) -> Trace:
+    """W: (batch, steps, n): every signal of every step recorded (run_steps does the stepping)."""
+    batch, steps, n = W.shape
+    m, nz = low.n_inputs, low.n_z
     shape = (steps, batch) if batch > 1 else (steps,)
     X, U = np.empty(shape[:1] + (n,) + shape[1:]), np.empty(shape[:1] + (m,) + shape[1:])
     dhat, xhat = np.empty_like(X), np.empty_like(X)
-    v = np.zeros((low.n_v,) + shape[1:])
     Wt = np.ascontiguousarray(W.transpose(1, 2, 0)) if batch > 1 else W[0]   # (steps, n[, batch])
-    for t in range(steps):
+    for t, v, r in run_steps(low, Wt.__getitem__, steps, shape[1:]):
         X[t] = v[:n]
-        v[nz:nzw] = Wt[t]
-        for a, b, stage in stages:
-            v[a:b] = stage @ v
-        r = update @ v
-        v[:nz] = r[:nz]
         U[t] = r[nz:]
-        dhat[t] = v[dhat_at]
-        xhat[t] = v[xhat_at]
+        dhat[t] = v[low.dhat_at]
+        xhat[t] = v[low.xhat_at]
     dhat[:, ~low.dhat_present] = np.nan
 
     def to_batch(a):
         return np.ascontiguousarray(np.moveaxis(a, -1, 0)) if batch > 1 else a[None]
 
-    x_final = v[:n].T.copy() if batch > 1 else v[None, :n].copy()
+    x_final = r[:n].T.copy() if batch > 1 else r[None, :n].copy()
     return Trace(x=to_batch(X), x_final=x_final, u=to_batch(U), dhat=to_batch(dhat), xhat=to_batch(xhat),
                  executor="vectorized")
 
@@ -225,38 +235,71 @@ def _interpret(graph: SignalGraph, W: np.ndarray) -> Trace:
 
 # ------------------------------------------------------------------ realization equations on the maps
 
-def realization_response(A, B, method: str, R, M, steps: int, K=None):
-    """The realization equations of DESIGN.md section 4 run on sparse maps, every impulse at once:
-    the plant (A, B) in closed loop with the controller realized from R, M ("sls", "mdesign") or the
-    static K ("lqr"). Returns lists X[k], U[k] for k = 0..steps, where a unit impulse w(0) = e_j gives
-    x(k) = X[k][:, j] and u(k) = U[k][:, j]. The compiler prices its tolerance with it before any
-    graph exists; being independent of the graph executors, it also cross-checks them (the
-    realization check must agree with that price)."""
+def realization_response(A, B, method: str, R, M, steps: int, K=None, transposed: bool = False,
+                         chunk: int = 4096):
+    """The realization equations of DESIGN.md section 4 run on sparse maps: the plant (A, B) in closed
+    loop with the controller realized from R, M ("sls", "mdesign") or the static K ("lqr"), on a unit
+    impulse w(0) = e_j at every state j. A generator over blocks of at most `chunk` impulses: it
+    yields (j0, j1, X, U) where X[k], U[k] (k = 0..steps) are CSR with one row per impulse
+    j = j0..j1-1: row j - j0 of X[k] is x(k)^T and of U[k] is u(k)^T.
+
+    R, M (and K) may be given already transposed (`transposed`: R[k]^T as CSR, K^T), which is what
+    the recursion uses. The compiler prices its tolerance with it before any graph exists; being
+    independent of the graph executors, it also cross-checks them (the realization check must agree
+    with that price). In rows, each step is one product per map family (the elements stacked), and
+    a block of impulses stays small whatever the network's size.
+
+    Entries below eps^2 * (largest map entry, at least 1), about 5e-32 of it, are dropped as they
+    appear: round-off of round-off (a grid's responses otherwise fill the whole network with values
+    of 1e-200 within 20 steps), 15 orders of magnitude below the smallest error the price reports."""
+    if method not in ("sls", "mdesign", "lqr"):
+        raise InputError(f"realization_response knows the methods sls, mdesign and lqr, got {method!r}")
     n, m = B.shape
-    T = steps if R is None else len(R) - 1
-    eye = sp.identity(n, format="csr")
-    X = [sp.csr_array((n, n))]
-    U = []
-    history = []  # delta-hat at t = 0, 1, ... (SLS)
-    for t in range(steps + 1):
-        x = X[t]
-        if method == "lqr":
-            u = sp.csr_array(sp.csr_array(K) @ x)
-        elif method == "sls":
-            xhat = sp.csr_array((n, n))
-            for k in range(2, T + 1):
-                if t + 1 - k >= 0 and R[k].nnz:
-                    xhat = xhat + R[k] @ history[t + 1 - k]
-            history.append(sp.csr_array(x - xhat))
-            u = sp.csr_array((m, n))
-            for k in range(1, T + 1):
-                if t + 1 - k >= 0 and M[k].nnz:
-                    u = u + M[k] @ history[t + 1 - k]
-        elif method == "mdesign":  # u(t) = sum_k M(k) w(t - k), w(0) = I
-            u = M[t] if t <= T else sp.csr_array((m, n))
-        else:
-            raise InputError(f"realization_response knows the methods sls, mdesign and lqr, got {method!r}")
-        U.append(sp.csr_array(u))
-        w = eye if t == 0 else 0
-        X.append(sp.csr_array(A @ x + B @ u + w))
-    return X[:steps + 1], U
+    At, Bt = sp.csr_array(sp.csr_array(A).T), sp.csr_array(sp.csr_array(B).T)
+
+    def rows(mat):
+        return sp.csr_array(mat) if transposed else sp.csr_array(sp.csr_array(mat).T)
+
+    if method == "lqr":
+        Kt = rows(K)
+    else:
+        T = len(R) - 1
+        Rt, Mt = [rows(r) for r in R], [rows(x) for x in M]
+        if method == "sls":
+            # x-hat(t) = sum_k delta-hat(t+1-k) R(k)^T: the histories side by side times the stacked R(k)^T
+            R_cat = sp.csr_array(sp.vstack(Rt[2:], format="csr")) if T >= 2 else None
+            M_cat = sp.csr_array(sp.vstack(Mt[1:], format="csr"))
+    scale = max([1.0] + [float(np.abs(mat.data).max(initial=0.0)) for mat in
+                         ([Kt] if method == "lqr" else Rt + Mt)])
+    floor = np.finfo(float).eps ** 2 * scale
+
+    def pruned(mat):
+        mat = sp.csr_array(mat)
+        small = np.abs(mat.data) < floor
+        if small.any():
+            mat.data[small] = 0.0
+            mat.eliminate_zeros()
+        return mat
+
+    for j0 in range(0, n, chunk):
+        j1 = min(n, j0 + chunk)
+        c = j1 - j0
+        impulse = sp.csr_array((np.ones(c), (np.arange(c), np.arange(j0, j1))), shape=(c, n))
+        empty_n, empty_m = sp.csr_array((c, n)), sp.csr_array((c, m))
+        X, U, history = [empty_n], [], []
+        for t in range(steps + 1):
+            x = X[t]
+            if method == "lqr":
+                u = x @ Kt
+            elif method == "mdesign":  # u(t) = sum_k M(k) w(t - k), w(0) = I
+                u = Mt[t][j0:j1] if t <= T else empty_m
+            else:
+                past = [history[t + 1 - k] if t + 1 - k >= 0 else empty_n for k in range(2, T + 1)]
+                xhat = sp.hstack(past, format="csr") @ R_cat if past else empty_n
+                history.append(pruned(x - xhat))
+                recent = [history[t + 1 - k] if t + 1 - k >= 0 else empty_n for k in range(1, T + 1)]
+                u = sp.hstack(recent, format="csr") @ M_cat
+            U.append(pruned(u))
+            nxt = x @ At + U[t] @ Bt
+            X.append(pruned(nxt + impulse if t == 0 else nxt))
+        yield j0, j1, X[:steps + 1], U

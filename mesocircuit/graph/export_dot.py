@@ -15,6 +15,7 @@ from pathlib import Path
 import graphviz
 import numpy as np
 
+from mesocircuit.arrays import unique
 from mesocircuit.errors import InputError, MesocircuitError
 from mesocircuit.atomic_io import atomic_write
 from mesocircuit.graph.ir import BlockKind, EdgeClass, Role, SignalGraph
@@ -214,7 +215,7 @@ def _node_view(graph: SignalGraph, node: int, classes: np.ndarray) -> graphviz.D
     inside = graph.node == node
     touches = inside[graph.src] | inside[graph.dst]
     edges = np.flatnonzero(touches)
-    outside = np.unique(np.r_[graph.src[edges][~inside[graph.src[edges]]],
+    outside = unique(np.r_[graph.src[edges][~inside[graph.src[edges]]],
                               graph.dst[edges][~inside[graph.dst[edges]]]]).astype(np.int64)
     members = np.flatnonzero(inside)
     feeder = _feeders(graph)
@@ -285,7 +286,7 @@ def _network_view(graph: SignalGraph, classes: np.ndarray) -> graphviz.Digraph:
     cells = per_node(kind == BlockKind.DELAY)
     links_in = per_node((kind == BlockKind.LINK) & (role != Role.SENSE))
     state_node = graph.plant.state_node
-    multi_state = state_node is not None and np.unique(state_node).size < state_node.size
+    multi_state = state_node is not None and unique(state_node).size < state_node.size
     acts = np.flatnonzero(kind == BlockKind.ACTUATOR)
     actuators: dict[int, list[int]] = {}
     for b in acts[np.lexsort((graph.index[acts], block_node[acts]))]:

@@ -18,6 +18,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
+from mesocircuit.arrays import unique
 from mesocircuit.errors import GraphError
 from mesocircuit.graph.ir import SignalGraph
 
@@ -111,7 +112,7 @@ def delay_free_schedule(graph: SignalGraph) -> list[np.ndarray]:
         if succ.size == 0:
             break
         indeg -= np.bincount(succ, minlength=nb)
-        cand = np.unique(succ)
+        cand = unique(succ)
         frontier = cand[indeg[cand] == 0]
     if np.any(ft & ~done):
         _raise_algebraic_loop(graph)

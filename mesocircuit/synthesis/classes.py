@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from mesocircuit.arrays import unique
 from mesocircuit.synthesis.plant import Plant, hop_table
 
 __all__ = ["ColumnClasses", "column_classes", "expand_solutions"]
@@ -52,7 +53,7 @@ def _simple_structure(plant: Plant) -> np.ndarray | None:
     n, m = plant.n_states, plant.n_inputs
     if plant.n_nodes != n or not np.array_equal(plant.state_node, np.arange(n)):
         return None
-    if np.unique(plant.actuator_node).size != m:
+    if unique(plant.actuator_node).size != m:
         return None
     B = sp.coo_array(plant.B)
     if np.any(B.row != plant.actuator_node[B.col]):

@@ -14,6 +14,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
+from mesocircuit.arrays import unique
 from mesocircuit.synthesis.plant import Plant, actuators_of_nodes, states_of_nodes
 from mesocircuit.synthesis.problem import SynthesisProblem
 
@@ -113,7 +114,7 @@ def assemble_column(ctx: ColumnContext, j: int) -> LocalColumn:
 
     # every row any support column can touch through A or B belongs to the local problem
     touched = [sup_states, _csc_rows(ctx.A_csc, sup_states), _csc_rows(ctx.B_csc, act)]
-    local = np.unique(np.concatenate(touched))
+    local = unique(np.concatenate(touched))
     hop_local = np.full(local.size, np.inf)
     hop_local[np.searchsorted(local, sup_states)] = sup_hop
 

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from mesocircuit.arrays import unique
 from mesocircuit.synthesis.plant import Plant
 from mesocircuit.synthesis.problem import SynthesisProblem
 
@@ -143,7 +144,7 @@ def infeasible_columns(plant: Plant, problem: SynthesisProblem, columns, first_o
     columns = np.asarray(list(columns), dtype=np.int64)
     Q, Ru = weight_matrices(plant, problem)
     rmax = float(problem.radius(np.arange(problem.T + 1)).max())
-    hops = _local_hops(plant, np.unique(plant.state_node[columns]), rmax)
+    hops = _local_hops(plant, unique(plant.state_node[columns]), rmax)
     ctx = ColumnContext.build(plant, problem, hops, Q, Ru)
     bad = []
     with threadpool_limits(1):
@@ -235,7 +236,7 @@ def _actuator_shells(plant: Plant, node: int, missing: np.ndarray) -> list:
     """Unactuated nodes within h hops of `node`, h = 0, 1, ... (each list a strict superset)."""
     dist = _hops_from(plant, node)
     shells, seen = [], 0
-    for h in np.unique(dist[missing][np.isfinite(dist[missing])]):
+    for h in unique(dist[missing][np.isfinite(dist[missing])]):
         shell = np.sort(missing[dist[missing] <= h])
         if shell.size > seen:
             shells.append(shell)
@@ -331,7 +332,7 @@ def plant_speed(plant: Plant) -> int:
 
     from mesocircuit.synthesis.plant import _node_adjacency
 
-    src = np.unique(pairs[:, 0])
+    src = unique(pairs[:, 0])
     dist = shortest_path(_node_adjacency(plant.topology).astype(float), unweighted=True, indices=src)
     hops = dist[np.searchsorted(src, pairs[:, 0]), pairs[:, 1]]
     return int(hops[np.isfinite(hops)].max(initial=1))
@@ -403,7 +404,7 @@ def uncontrollable_modes(plant: Plant, unstable_only: bool = False) -> list:
     A, B = plant.dense_A(), plant.dense_B()
     n = A.shape[0]
     modes = []
-    for lam in np.unique(np.round(np.linalg.eigvals(A), 10)):
+    for lam in unique(np.round(np.linalg.eigvals(A), 10)):
         if unstable_only and abs(lam) < 1.0 - 1e-9:
             continue
         pbh = np.hstack([A - lam * np.eye(n), B])
@@ -417,7 +418,7 @@ def _mode_nodes(plant: Plant, lam: complex) -> np.ndarray:
     A = plant.dense_A()
     vals, vecs = np.linalg.eig(A.T)
     w = np.abs(vecs[:, int(np.argmin(np.abs(vals - lam)))])
-    return np.unique(plant.state_node[w > 1e-6 * w.max()])
+    return unique(plant.state_node[w > 1e-6 * w.max()])
 
 
 def diagnose_unstabilizable(plant: Plant, problem: SynthesisProblem) -> Diagnosis:

@@ -13,6 +13,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import eigs
 
+from mesocircuit.arrays import unique
 from mesocircuit.errors import InputError
 
 __all__ = [
@@ -82,7 +83,7 @@ def parse_actuated(actuated, n_nodes: int) -> np.ndarray:
             raise InputError(f"actuated node {_short(v)} is out of range: the plant has nodes 0..{n_nodes - 1} "
                              f"(indices are 0-based)")
     nodes = np.asarray([int(v) for v in values], dtype=np.int64)
-    if np.unique(nodes).size != nodes.size:
+    if unique(nodes).size != nodes.size:
         raise InputError(f"actuated set {nodes.tolist()} lists a node twice; give each node once")
     return nodes
 
@@ -135,7 +136,7 @@ class Plant:
             if bad.size:
                 raise InputError(f"{label} refers to node {int(bad[0])}, but the topology has nodes "
                                  f"0..{n_nodes - 1}")
-        if np.unique(state_node).size != n_nodes:
+        if unique(state_node).size != n_nodes:
             missing = sorted(set(range(n_nodes)) - set(state_node.tolist()))
             raise InputError(f"topology node(s) {missing[:5]} own no state; every node needs at least one state")
         for name, value in (("A", A), ("B", B), ("state_node", state_node), ("actuator_node", actuator_node)):
@@ -159,7 +160,7 @@ class Plant:
 
     @property
     def actuated_nodes(self) -> np.ndarray:
-        return np.unique(self.actuator_node)
+        return unique(self.actuator_node)
 
     def is_connected(self) -> bool:
         return nx.is_connected(self.topology)

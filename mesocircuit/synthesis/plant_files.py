@@ -27,6 +27,7 @@ import networkx as nx
 import numpy as np
 import scipy.sparse as sp
 
+from mesocircuit.arrays import unique
 from mesocircuit.errors import InputError
 from mesocircuit.synthesis.plant import Plant
 
@@ -153,7 +154,7 @@ def _default_actuator_nodes(B: sp.csr_array, state_node: np.ndarray, at: str) ->
     out = np.empty(B.shape[1], dtype=np.int64)
     for p in range(B.shape[1]):
         rows = Bc.indices[Bc.indptr[p]:Bc.indptr[p + 1]]
-        nodes = np.unique(state_node[rows])
+        nodes = unique(state_node[rows])
         if nodes.size == 0:
             raise InputError(f"{at}B[:, {p}] is all zero: actuator {p} drives no state; remove the column or "
                              f"give actuator_node")

@@ -14,6 +14,7 @@ import networkx as nx
 import numpy as np
 import scipy.sparse as sp
 
+from mesocircuit.arrays import unique
 from mesocircuit.errors import InputError
 from mesocircuit.synthesis.plant import Plant
 
@@ -56,7 +57,7 @@ def swing_plant(graph: nx.Graph, inertia, damping, dt: float = 0.1, generators=N
     t_omega = dt * w_omega
     A = sp.block_array([[t_theta, t_omega], [w_theta, w_omega]], format="csr")
     gens = np.arange(N) if generators is None else np.asarray(generators, dtype=np.int64).ravel()
-    if gens.size == 0 or gens.min() < 0 or gens.max() >= N or np.unique(gens).size != gens.size:
+    if gens.size == 0 or gens.min() < 0 or gens.max() >= N or unique(gens).size != gens.size:
         raise InputError(f"generators must be distinct bus indices in 0..{N - 1}, got {gens.tolist()[:8]}")
     p = np.arange(gens.size)
     B = sp.csr_array((np.r_[dt * dt / m[gens], dt / m[gens]], (np.r_[gens, N + gens], np.r_[p, p])),

@@ -19,6 +19,8 @@ from math import isqrt
 import numpy as np
 import scipy.sparse as sp
 
+from mesocircuit.arrays import unique
+
 __all__ = ["NodeLattice", "MAX_CELL_STATES", "MAX_FULL_CHECKS", "node_symmetry", "cyclic_shift"]
 
 # the largest cell (states of one cell of nodes) worth a Fourier decomposition
@@ -169,7 +171,7 @@ class _Checker:
         self.u = _Layout(plant.actuator_node, N)
         self.summary = _node_summary(plant, Q, Ru)
         self.tol = _SUMMARY_TOL * (1.0 + np.abs(self.summary).max(axis=0))
-        self.sample_nodes = np.unique(np.r_[np.linspace(0, N - 1, _SAMPLE_NODES).astype(np.int64), N - 1])
+        self.sample_nodes = unique(np.r_[np.linspace(0, N - 1, _SAMPLE_NODES).astype(np.int64), N - 1])
         A = sp.csr_array(plant.A)
         A.sort_indices()
         self.A = A

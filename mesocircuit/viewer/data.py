@@ -16,6 +16,7 @@ import numpy as np
 
 from mesocircuit.analysis.classify import EdgeClassification, classify_edges
 from mesocircuit.analysis.memory import MemoryReport, memory
+from mesocircuit.arrays import unique
 from mesocircuit.graph.ir import BlockKind, Role, SignalGraph
 
 __all__ = ["page_data", "node_layout"]
@@ -167,7 +168,7 @@ def page_data(graph: SignalGraph, report: dict, title: str, classification: Edge
     cell_key = mem.cell_node.astype(np.int64) * ns + mem.cell_source
     read_key = mem.read_node.astype(np.int64) * ns + mem.read_source
     rk, first = np.unique(read_key, return_index=True)
-    pkeys = np.unique(np.concatenate([cell_key, rk]))
+    pkeys = unique(np.concatenate([cell_key, rk]))
     corder = np.lexsort((mem.cell_lag, cell_key))
     cbounds = np.searchsorted(cell_key[corder], np.r_[pkeys, np.iinfo(np.int64).max])
     cbounds[-1] = corder.size
