@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mesocircuit.analysis.structure import (Chains, controller_edges, loop_summers, negative_inputs, reaches,
-                                            trace_chains)
+from mesocircuit.analysis.structure import (Chains, Reachability, controller_edges, loop_summers, negative_inputs,
+                                            reaches, trace_chains)
 from mesocircuit.errors import MesocircuitError
 from mesocircuit.graph.ir import BlockKind, EdgeClass, SignalGraph
 
@@ -69,8 +69,10 @@ def _classify(graph: SignalGraph, chains: Chains) -> EdgeClassification:
     open_ = ctrl & ~loops[dst]
     feeds_neg = np.zeros(nb, dtype=bool)
     feeds_neg[src[neg]] = True
-    reach_pred = reaches(nb, src[open_], dst[open_], feeds_neg)
-    reach_act = reaches(nb, src[open_], dst[open_], kind == BlockKind.ACTUATOR)
+    upstream = Reachability(nb, src[open_], dst[open_])
+    reach_pred = upstream.of(feeds_neg)
+    reach_act = upstream.of(kind == BlockKind.ACTUATOR)
+    del upstream
     # a link carries internal feedback when its signal is downstream of a loop summer
     after_loop = reaches(nb, src[ctrl], dst[ctrl], loops, reverse=False)
     links = kind == BlockKind.LINK

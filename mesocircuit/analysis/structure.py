@@ -13,13 +13,13 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse import csgraph
 
+from mesocircuit.arrays import concat_ranges, unique
 from mesocircuit.errors import InputError
 from mesocircuit.graph.ir import BlockKind, SignalGraph
 from mesocircuit.graph.kinds import kind_is
 
-__all__ = ["Chains", "trace_chains", "controller_edges", "negative_inputs", "loop_summers", "reaches", "root_state",
+__all__ = ["Chains", "trace_chains", "controller_edges", "negative_inputs", "loop_summers", "reaches", "Reachability", "root_state",
            "check_maps"]
 
 
@@ -90,19 +90,32 @@ def loop_summers(graph: SignalGraph) -> np.ndarray:
 def reaches(n_blocks: int, src: np.ndarray, dst: np.ndarray, targets: np.ndarray,
             reverse: bool = True) -> np.ndarray:
     """Blocks from which some target is reachable along src -> dst (reverse=True), or blocks
-    reachable from some target (reverse=False). One BFS from a virtual super-node."""
-    out = np.zeros(n_blocks, dtype=bool)
-    targets = np.flatnonzero(targets) if targets.dtype == bool else np.asarray(targets, dtype=np.int64)
-    if targets.size == 0:
-        return out
-    a, b = (dst, src) if reverse else (src, dst)
-    hub = n_blocks
-    rows = np.concatenate([a.astype(np.int64), np.full(targets.size, hub)])
-    cols = np.concatenate([b.astype(np.int64), targets])
-    adj = sp.csr_array((np.ones(rows.size, dtype=np.int8), (rows, cols)), shape=(n_blocks + 1, n_blocks + 1))
-    order = csgraph.breadth_first_order(adj, hub, directed=True, return_predecessors=False)
-    out[order[order < n_blocks]] = True
-    return out
+    reachable from some target (reverse=False)."""
+    return Reachability(n_blocks, src, dst, reverse).of(targets)
+
+
+class Reachability:
+    """The edges src -> dst as CSR (reversed when `reverse`), built once, for breadth-first searches
+    from several target sets: `of(targets)` is the boolean mask of blocks reached from them. The
+    search is level-synchronous in NumPy on the int32 CSR arrays (csgraph would first copy the
+    pattern to float64: ~0.5 GB per search at 10^5 nodes)."""
+
+    def __init__(self, n_blocks: int, src: np.ndarray, dst: np.ndarray, reverse: bool = True):
+        a, b = (dst, src) if reverse else (src, dst)
+        self.n = n_blocks
+        adj = sp.csr_array((np.ones(a.size, dtype=np.int8), (a, b)), shape=(n_blocks, n_blocks))
+        self.indptr, self.indices = adj.indptr, adj.indices
+
+    def of(self, targets: np.ndarray) -> np.ndarray:
+        seen = np.zeros(self.n, dtype=bool)
+        frontier = np.flatnonzero(targets) if targets.dtype == bool else unique(np.asarray(targets, dtype=np.int64))
+        seen[frontier] = True
+        while frontier.size:
+            step = self.indices[concat_ranges(self.indptr[frontier], self.indptr[frontier + 1])]
+            step = step[~seen[step]]
+            seen[step] = True
+            frontier = unique(step)
+        return seen
 
 
 def root_state(graph: SignalGraph, chains: Chains, blocks: np.ndarray) -> np.ndarray:

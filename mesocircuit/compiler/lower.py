@@ -18,6 +18,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.arrays import unique
+from mesocircuit.compiler.size import check_graph_size
 from mesocircuit.errors import GraphError, InputError
 from mesocircuit.graph.execute import realization_response
 from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, Role, SignalGraph
@@ -85,14 +86,14 @@ def compile_maps(maps: ClosedLoopMaps, tol: float = DEFAULT_TOL, plant_block: bo
     if max_gain == 0.0:
         keep[:] = False
     kept = gains.subset(keep)
-    builder = GraphBuilder(_plant_info(maps), _provenance(maps, tol))
+    dropped = int(np.count_nonzero(~keep))
+    builder = GraphBuilder(_plant_info(maps), replace(_provenance(maps, tol), gains_dropped=dropped))
     _LOWERINGS[method](builder, maps, kept, plant_block)
     error = _realization_error(maps, kept)
-    builder.provenance = replace(builder.provenance, gains_dropped=int(np.count_nonzero(~keep)),
-                                 realization_error=error)
+    builder.provenance = replace(builder.provenance, realization_error=error)
     graph = builder.build()
     return CompiledController(graph=graph, maps=maps, tol=float(tol), gains_kept=int(keep.sum()),
-                              gains_dropped=int(np.count_nonzero(~keep)), realization_error=error,
+                              gains_dropped=dropped, realization_error=error,
                               max_gain=max_gain)
 
 
@@ -177,7 +178,8 @@ def _plant_info(maps: ClosedLoopMaps) -> PlantInfo:
 def _provenance(maps: ClosedLoopMaps, tol: float) -> Provenance:
     problem = maps.problem
     return Provenance(method=maps.method, horizon=maps.horizon, fir=bool(problem.fir), locality=problem.locality,
-                      comm_speed=problem.comm_speed, act_delay=problem.act_delay, tol=float(tol))
+                      comm_speed=problem.comm_speed, act_delay=problem.act_delay,
+                      sense_delay=int(problem.sense_delay), tol=float(tol))
 
 
 # ------------------------------------------------------------------ shared pieces
@@ -276,15 +278,21 @@ def _add_lines(b: GraphBuilder, maps: ClosedLoopMaps, reader, source, lag, origi
     on_forward = np.ones(pairs.size, dtype=bool) if forward_lag is None else forward_lag >= 0
     comm = np.where(link_ifp, EdgeClass.COMMUNICATIVE_IFP,
                     np.where(on_forward, EdgeClass.FORWARD, EdgeClass.PREDICTIVE_IFP)).astype(np.int8)
+    cq = np.flatnonzero(cross)
+    count = np.maximum(0, max_lag - latency)
+    total = int(count.sum())
+    # the graph's size is now known: a link per cross pair, the delay cells, and per gain a block, its
+    # tap and its output edge (plus a cell-chain edge per cell); refuse before building any of it
+    dropped, tol = b.provenance.gains_dropped or 0, b.provenance.tol or 0.0
+    check_graph_size(maps.problem, blocks=b.n_blocks + cq.size + total + lag.size,
+                     edges=b.n_edges + cq.size + total + 2 * lag.size, gains=int(lag.size),
+                     candidates=int(lag.size) + dropped, tol=tol)
     # links
     link = np.full(pairs.size, -1, dtype=np.int64)
-    cq = np.flatnonzero(cross)
     link[cq] = b.add_blocks(np.full(cq.size, BlockKind.LINK), pair_reader[cq], role=Role.LINK,
                             value=latency[cq].astype(float), source=pair_source[cq])
     b.connect_many(origin[pair_source[cq]], link[cq], intent=comm[cq])
     # delay cells: lags latency+1 .. max_lag
-    count = np.maximum(0, max_lag - latency)
-    total = int(count.sum())
     starts = np.r_[0, np.cumsum(count)[:-1]]
     cell_pair = np.repeat(np.arange(pairs.size), count)
     cell_lag = latency[cell_pair] + 1 + (np.arange(total) - starts[cell_pair])

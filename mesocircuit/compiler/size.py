@@ -1,5 +1,13 @@
-"""Up-front size estimate of a compiled graph, so that a problem too big for this machine is
-refused before synthesis starts (with the estimate and how to shrink it)."""
+"""Size guards, in two phases, so that a problem too big for this machine is refused with the
+estimate and how to shrink it, before the memory is spent:
+
+- before synthesis (`check_size`): the supports bound everything; the problem is refused when the
+  synthesis itself (every support entry solved, plus one column's KKT system per worker) cannot fit.
+  The graph bound (every support entry kept as a gain) is reported but not enforced here: after
+  the compile tolerance most entries may be dust (a fully actuated grid keeps ~5 % of them), so
+- at compile time (`check_graph_size`, called by the compiler once the gains above the tolerance
+  and the delay lines they need are known, before any of them is built) the real graph's size is
+  checked against the memory available then."""
 
 from __future__ import annotations
 
@@ -13,13 +21,20 @@ from mesocircuit.errors import SizeError
 from mesocircuit.synthesis.plant import Plant, hop_table
 from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem
 
-__all__ = ["SizeEstimate", "estimate_size", "check_size", "check_horizon", "available_memory", "MAX_HORIZON"]
+__all__ = ["SizeEstimate", "estimate_size", "check_size", "check_graph_size", "check_horizon", "available_memory",
+           "MAX_HORIZON"]
 
 # bytes per block and per edge in the IR, plus the working memory of construction and analysis
 # (measured on the 2000-node ring: peak traced memory is about 6x the final IR arrays)
 _BLOCK_BYTES = 27
 _EDGE_BYTES = 22
 _WORKING_FACTOR = 8.0
+# peak memory of compiling and analysing, per block plus edge of the real graph: measured 118 bytes
+# on the jittered 10^5-node ring (18.3 M blocks + 27.1 M edges: 0.41 GB before compile, 5.76 GB peak)
+_GRAPH_ELEMENT_BYTES = 128
+# synthesis working memory per support entry: the solved triplets, their concatenation and sort,
+# and the CSR maps (measured 107 bytes on the 10^5-node ring, 200 on the 100 x 100 grid with workers)
+_ENTRY_BYTES = 200
 # the IR stores spectral indices and lags as int16 and block ids as int32
 MAX_HORIZON = int(np.iinfo(np.int16).max)
 MAX_BLOCKS = int(np.iinfo(np.int32).max)
@@ -33,8 +48,9 @@ class SizeEstimate:
     support_entries: int   # R and M entries the supports allow (upper bound on gains)
     blocks: int
     edges: int
-    bytes: int             # synthesis working memory + the graph's construction and analysis
+    bytes: int             # synthesis working memory + the graph's construction and analysis (bound)
     synthesis_bytes: int = 0  # of which: the largest column's dense KKT system (per worker)
+    solve_bytes: int = 0      # what synthesis needs: the solved entries plus synthesis_bytes
 
     def describe(self) -> str:
         kkt = (f" (of which ~{self.synthesis_bytes / 2**30:.2f} GiB for the synthesis of one column)"
@@ -111,7 +127,7 @@ def estimate_size(plant: Plant, problem: SynthesisProblem, settings: RunSettings
     if T > MAX_HORIZON:
         # beyond what the IR can index; report the size without building anything of length T
         entries = T * n * (n + m)  # Python integers: T may be far beyond float range
-        return SizeEstimate(entries, 2 * entries, 3 * entries, 64 * entries)
+        return SizeEstimate(entries, 2 * entries, 3 * entries, 64 * entries, solve_bytes=64 * entries)
     per_state = n / nodes
     per_act = m / nodes
     if problem.method == "lqr":
@@ -120,8 +136,10 @@ def estimate_size(plant: Plant, problem: SynthesisProblem, settings: RunSettings
         entries = m * n
         blocks = entries + n + 2 * m + entries + 1
         edges = 3 * entries + 2 * n + 2 * m + 1
+        dense = 16 * n * n  # the dense DARE
         return SizeEstimate(int(entries), int(blocks), int(edges),
-                            int(_WORKING_FACTOR * (blocks * _BLOCK_BYTES + edges * _EDGE_BYTES) + 16 * n * n))
+                            int(_WORKING_FACTOR * (blocks * _BLOCK_BYTES + edges * _EDGE_BYTES) + dense),
+                            solve_bytes=int(dense + _ENTRY_BYTES * entries))
     dmax = max_support_radius(problem, nodes)
     reach = _neighbourhood_sizes(plant, dmax).astype(float)
     pairs = float(reach.sum())                          # (reader node, source node) pairs
@@ -131,7 +149,8 @@ def estimate_size(plant: Plant, problem: SynthesisProblem, settings: RunSettings
     edges = 2 * entries + cells + 4 * n + 2 * m + 2 * pairs * per_state
     working = _WORKING_FACTOR * (blocks * _BLOCK_BYTES + edges * _EDGE_BYTES)
     kkt = _kkt_bytes(plant, problem, reach, dmax) * (_workers(plant, settings) if settings.solver != "cvxpy" else 1)
-    return SizeEstimate(int(entries), int(blocks), int(edges), int(working + kkt), synthesis_bytes=int(kkt))
+    return SizeEstimate(int(entries), int(blocks), int(edges), int(working + kkt), synthesis_bytes=int(kkt),
+                        solve_bytes=int(_ENTRY_BYTES * entries + kkt))
 
 
 def _short_int(value: int) -> str:
@@ -149,7 +168,9 @@ def check_horizon(T: int) -> None:
 
 def check_size(plant: Plant, problem: SynthesisProblem, limit: int | None = None,
                settings: RunSettings | None = None) -> SizeEstimate:
-    """Raise SizeError when the estimate exceeds `limit` bytes (default: memory available now)."""
+    """Raise SizeError when synthesis cannot fit in `limit` bytes (default: memory available now), or
+    the graph bound exceeds what the IR can number. The graph's memory is checked at compile time,
+    on the gains that survive the tolerance (check_graph_size)."""
     est = estimate_size(plant, problem, settings)
     check_horizon(problem.T)
     if est.blocks > MAX_BLOCKS or est.edges > MAX_BLOCKS:
@@ -157,14 +178,33 @@ def check_size(plant: Plant, problem: SynthesisProblem, limit: int | None = None
                         f"{MAX_BLOCKS:,} blocks or edges it can number; set or lower the locality bound, "
                         f"shorten the horizon (now T = {problem.T}), or split the network")
     limit = available_memory() if limit is None else int(limit)
-    if est.bytes > limit:
-        hints = []
-        if problem.locality is None:
-            hints.append("set a locality bound (e.g. locality = 2)")
-        else:
-            hints.append(f"lower the locality (now {problem.locality})")
-        hints.append(f"shorten the horizon (now T = {problem.T})")
-        hints.append("or split the network")
-        raise SizeError(f"this problem is too large for the memory available: {est.describe()}, but only "
-                        f"{limit / 2**30:.2f} GiB is available; {', '.join(hints)}")
+    if est.solve_bytes > limit:
+        raise SizeError(f"this problem is too large for the memory available: {est.describe()}; synthesis "
+                        f"alone needs ~{est.solve_bytes / 2**30:.2f} GiB, but only {limit / 2**30:.2f} GiB is "
+                        f"available; {', '.join(_hints(problem))}")
     return est
+
+
+def _hints(problem) -> list[str]:
+    hints = []
+    if problem.locality is None:
+        hints.append("set a locality bound (e.g. locality = 2)")
+    else:
+        hints.append(f"lower the locality (now {problem.locality})")
+    hints.append(f"shorten the horizon (now T = {problem.T})")
+    hints.append("or split the network")
+    return hints
+
+
+def check_graph_size(problem, blocks: int, edges: int, gains: int, candidates: int, tol: float,
+                     limit: int | None = None) -> None:
+    """Raise SizeError when the graph about to be built (`blocks`, `edges`, known exactly once the
+    compiler has the `gains` above the tolerance and their delay lines) cannot be compiled and
+    analysed in `limit` bytes (default: memory available now)."""
+    need = _GRAPH_ELEMENT_BYTES * (int(blocks) + int(edges))
+    limit = available_memory() if limit is None else int(limit)
+    if need > limit:
+        raise SizeError(f"the compiled graph is too large for the memory available: {gains:,} of {candidates:,} "
+                        f"gains are above the tolerance {tol:g}, giving ~{blocks:,} blocks and ~{edges:,} edges, "
+                        f"~{need / 2**30:.2f} GiB to compile and analyse, but only {limit / 2**30:.2f} GiB is "
+                        f"available; {', '.join(['raise the compile tolerance (--tol)'] + _hints(problem))}")

@@ -25,8 +25,9 @@ Schema "mesocircuit.graph/1" (every index is 0-based)::
 
 "meta" holds the graph's PlantInfo (n_states, n_inputs, n_nodes, state_node, actuator_node, A, B;
 the sizes are required) and, for a compiled graph, its Provenance (method, horizon, fir, locality,
-comm_speed, act_delay, tol, gains_dropped, realization_error; null where the problem had none, e.g.
-locality null = no locality). The closed-loop maps are not written ("omitted_meta"), so a graph read
+comm_speed, act_delay, sense_delay, tol, gains_dropped, realization_error; null where the problem
+had none, e.g. locality null = no locality; a file written before sense_delay was recorded reads
+back with it null). The closed-loop maps are not written ("omitted_meta"), so a graph read
 back reports the map-dependent facts (allowed counts, realization check, truncation residual) as
 unavailable.
 
@@ -66,8 +67,8 @@ _SPARSE_META = ("A", "B")
 _INT_ARRAY_META = ("state_node", "actuator_node")
 _SIZE_META = ("n_states", "n_inputs", "n_nodes")
 _PLANT_META = _SIZE_META + _INT_ARRAY_META + _SPARSE_META
-_PROVENANCE_META = ("method", "horizon", "fir", "locality", "comm_speed", "act_delay", "tol", "gains_dropped",
-                    "realization_error")
+_PROVENANCE_META = ("method", "horizon", "fir", "locality", "comm_speed", "act_delay", "sense_delay", "tol",
+                    "gains_dropped", "realization_error")
 # what a file never carries (the closed-loop maps travel beside the graph, in CompiledController)
 _NEVER_WRITTEN = ["maps"]
 

@@ -165,6 +165,10 @@ class GraphBuilder:
     def n_blocks(self) -> int:
         return self._n_blocks
 
+    @property
+    def n_edges(self) -> int:
+        return int(sum(a.size for a in self._edges["src"]))
+
     def add_blocks(self, kind, node, role=Role.NONE, value=0.0, index=-1, source=-1, k=-1,
                    lag=-1) -> np.ndarray:
         """Add len(kind) blocks (scalars broadcast); return their ids."""

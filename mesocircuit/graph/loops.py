@@ -18,7 +18,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
-from mesocircuit.arrays import unique
+from mesocircuit.arrays import concat_ranges, unique
 from mesocircuit.errors import GraphError
 from mesocircuit.graph.ir import SignalGraph
 
@@ -53,6 +53,11 @@ def port_graph(graph: SignalGraph) -> sp.csr_array:
 def algebraic_loops(graph: SignalGraph, max_loops: int | None = 20) -> tuple[list[PortLoop], int]:
     """One cycle per strongly connected component of the port graph (at most `max_loops`, in the
     order of their first port), and the number of such components."""
+    if not _delay_free_levels(graph)[1].size:
+        # a port-graph cycle passes only through feedthrough blocks, so it is a cycle of the block
+        # graph's delay-free edges: none left over by Kahn's levels, no loop (and no port graph to
+        # build: at 10^5 nodes it has ~5 * 10^7 vertices)
+        return [], 0
     adj = port_graph(graph)
     n_comp, labels = csgraph.connected_components(adj, directed=True, connection="strong")
     sizes = np.bincount(labels, minlength=n_comp)
@@ -91,6 +96,15 @@ def delay_free_schedule(graph: SignalGraph) -> list[np.ndarray]:
     """Topological levels of the feedthrough blocks over the delay-free edges: every block in level
     l reads only stored state, sources, and blocks of levels < l. Raises GraphError on an algebraic
     loop, naming it port by port (the exception's `cycle` holds the block ids)."""
+    levels, left = _delay_free_levels(graph)
+    if left.size:
+        _raise_algebraic_loop(graph)
+    return levels
+
+
+def _delay_free_levels(graph: SignalGraph) -> tuple[list[np.ndarray], np.ndarray]:
+    """Kahn's levels of the feedthrough blocks over the delay-free edges, and the feedthrough blocks
+    no level reaches (those on or behind an algebraic loop)."""
     ft = graph.has_feedthrough()
     nb = graph.n_blocks
     src = graph.src.astype(np.int64)
@@ -108,15 +122,13 @@ def delay_free_schedule(graph: SignalGraph) -> list[np.ndarray]:
         levels.append(frontier)
         done[frontier] = True
         starts, ends = adj.indptr[frontier], adj.indptr[frontier + 1]
-        succ = adj.indices[_ranges(starts, ends)].astype(np.int64)
+        succ = adj.indices[concat_ranges(starts, ends)].astype(np.int64)
         if succ.size == 0:
             break
         indeg -= np.bincount(succ, minlength=nb)
         cand = unique(succ)
         frontier = cand[indeg[cand] == 0]
-    if np.any(ft & ~done):
-        _raise_algebraic_loop(graph)
-    return levels
+    return levels, np.flatnonzero(ft & ~done)
 
 
 def _raise_algebraic_loop(graph: SignalGraph):
@@ -129,13 +141,3 @@ def _raise_algebraic_loop(graph: SignalGraph):
         + "\n  break it with a unit delay (z^-1) or a link of latency >= 1 somewhere on the loop")
     err.cycle = loop.blocks
     raise err
-
-
-def _ranges(starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
-    """Concatenation of arange(s, e) for each pair, without a Python loop."""
-    lengths = ends - starts
-    total = int(lengths.sum())
-    if total == 0:
-        return np.zeros(0, dtype=np.int64)
-    offsets = np.repeat(starts - np.r_[0, np.cumsum(lengths)[:-1]], lengths)
-    return np.arange(total) + offsets

@@ -95,8 +95,8 @@ class PlantInfo:
 @dataclass(frozen=True)
 class Provenance:
     """How the graph was made. `method` (one of METHODS), `horizon` T, `fir`, the constraints
-    `locality` d, `comm_speed` c and `act_delay` a (as the SynthesisProblem had them: locality None
-    means no locality, comm_speed None instantaneous), the compile tolerance `tol`, and what it
+    `locality` d, `comm_speed` c, `act_delay` a and `sense_delay` s (as the SynthesisProblem had
+    them: locality None means no locality, comm_speed None instantaneous), the compile tolerance `tol`, and what it
     cost: `gains_dropped` and `realization_error`. Every field is None when unknown; a graph with
     `method` None was not made by compile_maps (hand-built, or read from a file without it)."""
 
@@ -106,6 +106,7 @@ class Provenance:
     locality: int | None = None
     comm_speed: float | None = None
     act_delay: int | None = None
+    sense_delay: int | None = None
     tol: float | None = None
     gains_dropped: int | None = None
     realization_error: float | None = None
@@ -113,7 +114,7 @@ class Provenance:
     def __post_init__(self):
         if self.method is not None and self.method not in METHODS:
             raise GraphError(f"provenance.method is {self.method!r}; it must be one of {', '.join(METHODS)}", key="method")
-        for key in ("horizon", "locality", "act_delay", "gains_dropped"):
+        for key in ("horizon", "locality", "act_delay", "sense_delay", "gains_dropped"):
             val = getattr(self, key)
             if val is not None and (isinstance(val, (bool, np.bool_)) or not isinstance(val, (int, np.integer))
                                     or not 0 <= val <= _INDEX_LIMIT):

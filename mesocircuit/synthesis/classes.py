@@ -24,8 +24,12 @@ from mesocircuit.synthesis.plant import Plant, hop_table
 
 __all__ = ["ColumnClasses", "column_classes", "expand_solutions"]
 
-# entries of the (columns x ball^2) signature above which classes are not computed (memory bound)
-_SIGNATURE_LIMIT = 2 * 10**7
+# entries of the (columns x ball^2) signatures above which classes are not computed (time bound;
+# memory is bounded by computing them _BLOCK_ENTRIES at a time)
+_SIGNATURE_LIMIT = 5 * 10**8
+_BLOCK_ENTRIES = 2**22
+# a first block of at least this many columns with pairwise different signatures: one class per column
+_HETEROGENEOUS_SAMPLE = 1024
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,7 +96,12 @@ def column_classes(plant: Plant, Q: sp.csr_array, Ru: sp.csr_array, radius: floa
                    table: sp.csr_array | None = None) -> ColumnClasses:
     """Group columns whose local problems are identical (see module docstring). `table` may pass a
     hop table (hop + 1 stored) covering at least radius + 1 hops; a wider one only makes the
-    signature longer (classes can only get finer, never wrong)."""
+    signature longer (classes can only get finer, never wrong).
+
+    Signatures are built in blocks of columns and grouped by two 64-bit hashes of their bits, then
+    every member of a group is compared with its representative entry by entry: a member that
+    differs (a hash collision) becomes a class of its own, so classes are exact whatever the hashes
+    do. Memory is one block's signatures, not the whole (columns x ball^2) table."""
     n = plant.n_states
     act_at = _simple_structure(plant) if np.isfinite(radius) else None
     if act_at is None:
@@ -103,31 +112,74 @@ def column_classes(plant: Plant, Q: sp.csr_array, Ru: sp.csr_array, radius: floa
     if n * int(sizes.max()) ** 2 > _SIGNATURE_LIMIT:
         return _one_class_per_column(n)  # balls too large for a cheap signature; solve every column
     ball, ball_hop = canonical_balls(table)
-    width = ball.shape[1]
-    valid = ball >= 0
-    safe = np.where(valid, ball, 0)
-    a_i = np.repeat(safe, width, axis=1)                        # (n, width^2) pairs (a, b)
-    b_i = np.tile(safe, (1, width))
-    pair_valid = np.repeat(valid, width, axis=1) & np.tile(valid, (1, width))
-    A = sp.csr_array(plant.A)
-    feats = [ball_hop.astype(float), sizes[:, None].astype(float),
-             np.where(pair_valid, _lookup(A, a_i, b_i), 0.0),
-             np.where(pair_valid, _lookup(Q, a_i, b_i), 0.0)]
-    act = np.where(valid, act_at[safe], -1)
-    has_act = act >= 0
-    B = sp.csr_array(plant.B)
-    b_val = np.where(has_act, _lookup(B, safe, np.where(has_act, act, 0)), 0.0)
-    act_a = np.repeat(act, width, axis=1)
-    act_b = np.tile(act, (1, width))
-    both = (act_a >= 0) & (act_b >= 0)
-    ru_val = np.where(both, _lookup(Ru, np.where(both, act_a, 0), np.where(both, act_b, 0)), 0.0)
-    feats += [has_act.astype(float), b_val, ru_val]
-    signature = np.ascontiguousarray(np.hstack(feats))
-    _, first, class_of = np.unique(signature, axis=0, return_index=True, return_inverse=True)
-    class_of = class_of.ravel()
+    signature = _Signature(plant, Q, Ru, ball, ball_hop, sizes, act_at)
+    block = max(1, _BLOCK_ENTRIES // signature.width)
+    salt = np.random.default_rng(0x5EED).integers(1, 2**63, size=(signature.width, 2), dtype=np.uint64) | 1
+    keys = np.empty((n, 2), dtype=np.uint64)
+    for j0 in range(0, n, block):
+        keys[j0:j0 + block] = _bits(signature.rows(np.arange(j0, min(n, j0 + block)))) @ salt
+        if j0 == 0 and n > block >= _HETEROGENEOUS_SAMPLE and _distinct(keys[:block]):
+            # no two of the first block's columns alike (a jittered plant): sharing would save
+            # nothing, and the remaining signatures would cost seconds at 10^5 columns
+            return _one_class_per_column(n)
+    order = np.lexsort((np.arange(n), keys[:, 1], keys[:, 0]))
+    new = np.r_[True, np.any(keys[order[1:]] != keys[order[:-1]], axis=1)]
+    group = np.empty(n, dtype=np.int64)
+    group[order] = np.cumsum(new) - 1
+    rep_of_group = order[new]                       # the smallest column of each group (stable order)
+    rep = rep_of_group[group]
+    # exact check of every member against its representative; a differing member stands alone
+    members = np.flatnonzero(rep != np.arange(n))
+    for i0 in range(0, members.size, block):
+        part = members[i0:i0 + block]
+        same = np.all(_bits(signature.rows(part)) == _bits(signature.rows(rep[part])), axis=1)
+        rep[part[~same]] = part[~same]
+    first = unique(rep)
     # number classes by their first column so the solve order is the column order
-    rank = np.argsort(np.argsort(first))
-    return ColumnClasses(representative=np.sort(first), class_of=rank[class_of], ball=ball, actuator_at=act_at)
+    class_of = np.searchsorted(first, rep)
+    return ColumnClasses(representative=first, class_of=class_of, ball=ball, actuator_at=act_at)
+
+
+class _Signature:
+    """Per column: ball hops and size, then A, Q, B and R_u restricted to the canonical ball."""
+
+    def __init__(self, plant, Q, Ru, ball, ball_hop, sizes, act_at):
+        self.ball, self.ball_hop, self.sizes, self.act_at = ball, ball_hop, sizes, act_at
+        self.A, self.B = sp.csr_array(plant.A), sp.csr_array(plant.B)
+        self.Q, self.Ru = sp.csr_array(Q), sp.csr_array(Ru)
+        w = ball.shape[1]
+        self.width = w + 1 + 2 * w * w + 2 * w + w * w
+
+    def rows(self, cols: np.ndarray) -> np.ndarray:
+        ball = self.ball[cols]
+        width = ball.shape[1]
+        valid = ball >= 0
+        safe = np.where(valid, ball, 0)
+        a_i = np.repeat(safe, width, axis=1)                        # (columns, width^2) pairs (a, b)
+        b_i = np.tile(safe, (1, width))
+        pair_valid = np.repeat(valid, width, axis=1) & np.tile(valid, (1, width))
+        act = np.where(valid, self.act_at[safe], -1)
+        has_act = act >= 0
+        b_val = np.where(has_act, _lookup(self.B, safe, np.where(has_act, act, 0)), 0.0)
+        act_a = np.repeat(act, width, axis=1)
+        act_b = np.tile(act, (1, width))
+        both = (act_a >= 0) & (act_b >= 0)
+        ru_val = np.where(both, _lookup(self.Ru, np.where(both, act_a, 0), np.where(both, act_b, 0)), 0.0)
+        feats = [self.ball_hop[cols].astype(float), self.sizes[cols, None].astype(float),
+                 np.where(pair_valid, _lookup(self.A, a_i, b_i), 0.0),
+                 np.where(pair_valid, _lookup(self.Q, a_i, b_i), 0.0),
+                 has_act.astype(float), b_val, ru_val]
+        return np.hstack(feats)
+
+
+def _distinct(keys: np.ndarray) -> bool:
+    order = np.lexsort((keys[:, 1], keys[:, 0]))
+    return not np.any(np.all(keys[order[1:]] == keys[order[:-1]], axis=1))
+
+
+def _bits(signature: np.ndarray) -> np.ndarray:
+    """The signature's float64 bits as uint64 (-0.0 folded onto 0.0, so equal numbers have equal bits)."""
+    return np.ascontiguousarray(signature + 0.0).view(np.uint64)
 
 
 def _lookup(mat: sp.csr_array, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:

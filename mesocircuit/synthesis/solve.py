@@ -11,6 +11,7 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
+from mesocircuit.arrays import unique
 from mesocircuit.errors import InfeasibleError, InputError, SolverError
 from mesocircuit.synthesis.classes import column_classes, expand_solutions
 from mesocircuit.synthesis.batched import batched_context, plan_batches, solve_columns
@@ -25,7 +26,10 @@ __all__ = ["synthesize", "weight_matrices"]
 
 # joblib is only worth its process start-up above this many columns (when n_jobs is not given)
 AUTO_PARALLEL_COLUMNS = 2048
-AUTO_PARALLEL_BATCHED = 20000
+# batched solves go to worker processes above this much work (columns x ball^3 x T): measured on
+# 2 cores, a 100 x 100 grid (3e9) synthesizes in 10.2 s on two workers against 14.8 s serial, while
+# a 10^5-node ring (7e8; cheap 7-node balls) takes 18.0 s on two against 14.5 s serial
+AUTO_PARALLEL_BATCHED_WORK = 2e9
 
 
 def weight_matrices(plant: Plant, problem: SynthesisProblem) -> tuple[sp.csr_array, sp.csr_array]:
@@ -137,8 +141,16 @@ def _synthesize_lqr(plant: Plant, problem: SynthesisProblem, Q, Ru) -> ClosedLoo
         actuator_hops=_state_pairs(node_hops, plant.actuator_node, plant.state_node, full=True),
         radius=np.full(T + 1, np.inf), h2_cost=cost, lqr_cost=cost, feasibility_residual=feas,
         residual=delta, K=K, solver="dare", status="optimal", solve_time=elapsed,
-        lqr_method="dare", lqr_note="the LQR cost itself (dense DARE)",
+        lqr_method="dare", lqr_note="the LQR cost itself (dense DARE)", notes=_lqr_notes(problem),
     )
+
+
+def _lqr_notes(problem: SynthesisProblem) -> tuple[str, ...]:
+    """What LQR leaves out of a problem that states it (it is centralized, undelayed u(t) = K x(t))."""
+    if problem.sense_delay == 0:
+        return ()
+    return (f"LQR is undelayed full-state feedback u(t) = K x(t): the sensing delay s = {problem.sense_delay} "
+            f"does not apply to it (method 'sls' or 'mdesign' designs for it)",)
 
 
 def _state_pairs(node_hops: sp.csr_array, row_nodes: np.ndarray, col_nodes: np.ndarray,
@@ -169,9 +181,14 @@ def _assemble_maps(triplets, plant: Plant, T: int):
     index arrays are slices (no per-element COO conversion)."""
     kind, k, row, col, val = triplets
     n, m = plant.n_states, plant.n_inputs
-    order = np.lexsort((col, row, k, kind))
-    kind, k, row, col, val = kind[order], k[order], row[order], col[order], val[order]
-    bounds = np.searchsorted(kind.astype(np.int64) * (T + 1) + k, np.arange(2 * (T + 1) + 1))
+    # one int64 key (element, row, col): a stable sort of it (timsort, on the runs the column solves
+    # leave) is many times faster than a lexsort over the four arrays
+    element = kind.astype(np.int64) * (T + 1) + k
+    key = (element * max(n, m) + row) * n + col
+    order = np.argsort(key, kind="stable")
+    element, row, col, val = element[order], row[order], col[order], val[order]
+    del key, order
+    bounds = np.searchsorted(element, np.arange(2 * (T + 1) + 1))
     R, M = [], []
     for which, rows, out in ((0, n, R), (1, m, M)):
         for kk in range(T + 1):
@@ -186,6 +203,19 @@ def _assemble_maps(triplets, plant: Plant, T: int):
 def _solve_chunk(ctx: ColumnContext, columns: np.ndarray):
     """Solve a batch of columns; return (kind, k, row, col, value) triplets. Runs in workers."""
     return solve_columns(ctx, columns)
+
+
+def _solve_task(ctx: ColumnContext, chunks: list[np.ndarray]) -> list:
+    """Several chunks in one worker call: their triplets, in order."""
+    return [solve_columns(ctx, c) for c in chunks]
+
+
+def _tasks(chunks: list[np.ndarray], count: int) -> list[list[np.ndarray]]:
+    """`chunks` cut into at most `count` consecutive runs of about equal numbers of columns."""
+    sizes = np.cumsum([c.size for c in chunks])
+    cut = np.searchsorted(sizes, sizes[-1] * np.arange(1, count) / count, side="right")
+    edges = unique(np.r_[0, cut, len(chunks)])
+    return [chunks[a:b] for a, b in zip(edges[:-1], edges[1:]) if b > a]
 
 
 def _chunks(columns: np.ndarray, workers: int) -> list[np.ndarray]:
@@ -218,9 +248,12 @@ def _solve_columnwise(ctx, columns, plant, problem, settings, wide_hops):
     reps = classes.representative
     ctx = batched_context(ctx, plant, wide_hops)
     n_jobs = settings.n_jobs
-    if n_jobs is None:  # by the columns actually solved; batched solves are ~10x cheaper per column
-        auto = AUTO_PARALLEL_COLUMNS if ctx.layout is None else AUTO_PARALLEL_BATCHED
-        n_jobs = -1 if reps.size >= auto else 1
+    if n_jobs is None:  # by the work actually done: columns solved (batched: times ball^3 T)
+        if ctx.layout is None:
+            n_jobs = -1 if reps.size >= AUTO_PARALLEL_COLUMNS else 1
+        else:
+            work = reps.size * float(ctx.layout.ball.shape[1]) ** 3 * ctx.T
+            n_jobs = -1 if work >= AUTO_PARALLEL_BATCHED_WORK else 1
     workers = (os.cpu_count() or 1) if n_jobs == -1 else n_jobs
     chunks = _chunks(reps, workers) if ctx.layout is None else plan_batches(ctx.layout, reps, ctx.T)
     results = []
@@ -233,11 +266,14 @@ def _solve_columnwise(ctx, columns, plant, problem, settings, wide_hops):
                 from joblib import Parallel, delayed
 
                 mode = f"joblib[{workers}]"
+                # a few tasks per worker, each a run of batches: the context (plant, weights, ball
+                # layout) is pickled once per task, not once per batch of ~2000 columns
+                tasks = _tasks(chunks, 4 * workers)
                 gen = Parallel(n_jobs=workers, backend="loky", return_as="generator")(
-                    delayed(_solve_chunk)(ctx, c) for c in chunks)
-                for chunk, res in zip(chunks, gen):
-                    results.append(res)
-                    bar.update(chunk.size)
+                    delayed(_solve_task)(ctx, task) for task in tasks)
+                for task, res in zip(tasks, gen):
+                    results.extend(res)
+                    bar.update(sum(c.size for c in task))
             else:
                 mode = "serial"
                 for chunk in chunks:

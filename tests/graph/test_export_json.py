@@ -15,7 +15,7 @@ from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, PlantInfo, 
 FIELDS = ("kind", "node", "role", "value", "index", "source", "k", "lag",
           "src", "src_port", "dst", "dst_port", "sign", "intent")
 PLANT_SIZES = ("n_states", "n_inputs", "n_nodes")
-PROVENANCE = ("method", "horizon", "tol", "fir", "comm_speed", "act_delay", "locality", "gains_dropped",
+PROVENANCE = ("method", "horizon", "tol", "fir", "comm_speed", "act_delay", "sense_delay", "locality", "gains_dropped",
               "realization_error")
 
 

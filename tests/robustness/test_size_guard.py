@@ -29,10 +29,37 @@ def test_a_small_limit_refuses_even_a_small_problem():
     problem = SynthesisProblem(locality=2, comm_speed=1, horizon=20)
     est = check_size(ring(8), problem)                       # fits this machine
     with pytest.raises(SizeError) as info:
-        check_size(ring(8), problem, limit=est.bytes // 2)
+        check_size(ring(8), problem, limit=est.solve_bytes // 2)
     text = str(info.value)
     assert f"{est.blocks:,}" in text and f"{est.edges:,}" in text
     assert "lower the locality (now 2)" in text and "T = 20" in text
+    assert f"{est.solve_bytes / 2**30:.2f} GiB" in text      # what synthesis alone needs
+
+
+def test_a_graph_bound_above_memory_does_not_refuse_synthesis_that_fits():
+    # every support entry kept would not fit, but synthesis does: the graph is checked at compile time
+    problem = SynthesisProblem(locality=2, comm_speed=1, horizon=20)
+    est = estimate_size(ring(8), problem)
+    assert est.solve_bytes < est.bytes
+    check_size(ring(8), problem, limit=(est.solve_bytes + est.bytes) // 2)
+
+
+def test_compile_refuses_a_graph_that_does_not_fit_before_building_it(monkeypatch):
+    maps = synthesize(ring(8), SynthesisProblem(locality=2, comm_speed=1, horizon=20))
+    full = compile_maps(maps)                                # the graph that fits
+    elements = full.graph.n_blocks + full.graph.n_edges
+    # just too little memory for this graph (the estimate is exact in blocks and edges)
+    monkeypatch.setattr(size_module, "available_memory", lambda: size_module._GRAPH_ELEMENT_BYTES * elements - 1)
+    with pytest.raises(SizeError) as info:
+        compile_maps(maps)
+    text = str(info.value)
+    assert f"{full.gains_kept:,} of {full.gains_kept + full.gains_dropped:,} gains" in text
+    assert f"~{full.graph.n_blocks:,} blocks" in text and f"~{full.graph.n_edges:,} edges" in text
+    assert "--tol" in text and "lower the locality (now 2)" in text
+    # the remedy it names works: a higher tolerance keeps fewer gains, and that graph fits
+    lean = compile_maps(maps, tol=1e-3)
+    assert lean.gains_kept < full.gains_kept
+    assert lean.graph.n_blocks + lean.graph.n_edges < elements
 
 
 @pytest.mark.parametrize("horizon", [40000, 10**9, 10**400])

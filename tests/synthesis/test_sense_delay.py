@@ -176,3 +176,16 @@ def test_graph_json_round_trip_keeps_the_sensing_elements(by_delay):
     assert np.count_nonzero((back.kind == BlockKind.LINK) & (back.role == Role.SENSE)) == back.n_states
     again = analyze(back)
     assert again.causality.ok and again.memory.total == report.memory.total
+    # the file says which sensing delay the graph was compiled for, and reads it back
+    document = graph_to_json(compiled.graph)
+    assert document["meta"]["sense_delay"] == 2
+    assert back.provenance.sense_delay == 2 == compiled.graph.provenance.sense_delay
+
+
+def test_lqr_says_the_sensing_delay_does_not_apply_to_it():
+    plain = synthesize(ring(), SynthesisProblem(method="lqr", horizon=10))
+    late = synthesize(ring(), SynthesisProblem(method="lqr", horizon=10, sense_delay=2))
+    assert plain.notes == ()
+    assert any("sensing delay s = 2 does not apply" in note for note in late.notes)
+    # the gain is the same undelayed LQR gain either way
+    assert np.allclose(late.K, plain.K)
