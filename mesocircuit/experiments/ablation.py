@@ -196,12 +196,12 @@ def ablate_blocks(target, removals: dict, *, maps=None, max_horizon: int = MAX_H
 
 
 def _evaluate(graph, maps, loop, entries, max_horizon, start) -> AblationResult:
-    from threadpoolctl import threadpool_limits
+    from mesocircuit.threads import one_blas_thread
 
     index_of = {int(b): i for i, b in enumerate(loop.gain_block)}
     removals = [_removal(loop, entry.gains, index_of) for entry in entries]
     # many small dense products: one BLAS thread is faster (and gives the same bits on every run)
-    with threadpool_limits(1):
+    with one_blas_thread():
         spec = loop.spectra(_start_horizon(loop.T))
         first = loop.removal_h2(spec, removals)
         radii, radius_method, rho0 = _radii(loop, removals, first[2])

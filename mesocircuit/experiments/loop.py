@@ -333,9 +333,9 @@ def companion_radius(D: np.ndarray) -> np.ndarray:
     comp[:, :n, :] = -np.concatenate(list(np.moveaxis(D, 1, 0)), axis=2)
     if T > 1:
         comp[:, n:, :-n] = np.eye(n * (T - 1))
-    from threadpoolctl import threadpool_limits
+    from mesocircuit.threads import one_blas_thread
 
-    with threadpool_limits(1):   # the same bits whatever thread pool the caller set up
+    with one_blas_thread():   # the same bits whatever thread pool the caller set up
         return np.abs(np.linalg.eigvals(comp)).max(axis=1)
 
 
@@ -380,10 +380,10 @@ def zeros_radius(s_time: np.ndarray, floor: float = 1e-13, limit: int = 400) -> 
 def implemented_h2(graph: SignalGraph, maps=None, max_horizon: int = 16384, tol: float = 1e-10) -> float | None:
     """H2 cost of the implemented loop (None when it is not internally stable): the frequency-domain
     sum over N points, N doubled until the N/2 result agrees to `tol`."""
-    from threadpoolctl import threadpool_limits
+    from mesocircuit.threads import one_blas_thread
 
     loop = implemented_loop(graph, maps)
-    with threadpool_limits(1):
+    with one_blas_thread():
         if loop.intact_radius()[0] >= 1 - 1e-9:
             return None
         N = int(max(64, 2 ** int(np.ceil(np.log2(4 * (loop.T + 1))))))

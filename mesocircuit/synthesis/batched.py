@@ -125,10 +125,10 @@ def _inverse_blocks(weight: np.ndarray, support: list[np.ndarray]) -> list[np.nd
 def solve_batch(ctx: ColumnContext, layout: BallLayout, columns: np.ndarray, tol: float = 1e-9):
     """Solve a batch of same-shape columns; return (kind, k, row, col, value) triplets with the same
     variables (every support entry) as the per-column solver."""
-    from threadpoolctl import threadpool_limits
+    from mesocircuit.threads import one_blas_thread
 
     columns = np.asarray(columns, dtype=np.int64)
-    with threadpool_limits(1):  # one BLAS thread: identical bits whichever process runs the batch
+    with one_blas_thread():  # one BLAS thread: identical bits whichever process runs the batch
         try:
             trip, residual = _solve_stack(ctx, layout, columns)
         except np.linalg.LinAlgError:
@@ -143,10 +143,10 @@ def solve_batch(ctx: ColumnContext, layout: BallLayout, columns: np.ndarray, tol
 
 def solve_columns_one_by_one(ctx: ColumnContext, columns: np.ndarray):
     """The per-column path: assemble each local problem and factor its KKT system (LAPACK sysv)."""
-    from threadpoolctl import threadpool_limits
+    from mesocircuit.threads import one_blas_thread
 
     kinds, ks, rows, cols, vals = [], [], [], [], []
-    with threadpool_limits(1):
+    with one_blas_thread():
         for j in columns:
             local = assemble_column(ctx, int(j))
             z = solve_column_kkt(local)

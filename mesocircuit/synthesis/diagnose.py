@@ -136,7 +136,7 @@ def first_infeasible(plant: Plant, problem: SynthesisProblem, columns) -> int | 
 
 def infeasible_columns(plant: Plant, problem: SynthesisProblem, columns, first_only: bool = False) -> list:
     """Those of `columns` whose local problems are infeasible (only the first one with `first_only`)."""
-    from threadpoolctl import threadpool_limits
+    from mesocircuit.threads import one_blas_thread
 
     from mesocircuit.synthesis.columns import ColumnContext, ColumnInfeasible, assemble_column, solve_column_kkt
     from mesocircuit.synthesis.solve import weight_matrices
@@ -147,7 +147,7 @@ def infeasible_columns(plant: Plant, problem: SynthesisProblem, columns, first_o
     hops = _local_hops(plant, unique(plant.state_node[columns]), rmax)
     ctx = ColumnContext.build(plant, problem, hops, Q, Ru)
     bad = []
-    with threadpool_limits(1):
+    with one_blas_thread():
         for j in columns:
             try:
                 solve_column_kkt(assemble_column(ctx, int(j)))

@@ -92,7 +92,7 @@ def _symbol(mat: sp.csr_array, row_cells: np.ndarray, col_cells: np.ndarray, per
 def fourier_lqr_cost(plant, Q: sp.csr_array, Ru: sp.csr_array, symmetry) -> tuple[float, int, int]:
     """J_LQR = trace(X) for a plant invariant under `symmetry` (a NodeLattice, or an int g for the 1-D
     shift v -> v + g); (cost, cells, cell states)."""
-    from threadpoolctl import threadpool_limits
+    from mesocircuit.threads import one_blas_thread
 
     lattice = symmetry if isinstance(symmetry, NodeLattice) else NodeLattice(1, plant.n_nodes, 1, int(symmetry))
     xs = _cells(plant.state_node, lattice)
@@ -100,7 +100,7 @@ def fourier_lqr_cost(plant, Q: sp.csr_array, Ru: sp.csr_array, symmetry) -> tupl
     p = lattice.periods
     A_l, B_l = _symbol(plant.A, xs, xs, p), _symbol(plant.B, xs, us, p)
     Q_l, R_l = _symbol(Q, xs, xs, p), _symbol(Ru, us, us, p)
-    with threadpool_limits(1):
+    with one_blas_thread():
         X = _batched_dare(A_l, B_l, Q_l, R_l)
     return float(np.trace(X, axis1=1, axis2=2).real.sum()), xs.shape[0], xs.shape[1]
 
