@@ -7,7 +7,7 @@ Every CLI run is a fresh process; its peak RSS is that of its whole process tree
 included), sampled every 50 ms; a run that exceeds --timeout is reported as such. Grids are fully actuated: with every other node actuated a grid is infeasible at d = 2.
 
 Usage: python benchmarks/scale.py [--rings 10000 100000] [--grids 100 316] [--homogeneous 10000 100000]
-                                  [--jittered-reference 1000] [--tori 8 316] [--columns 10000] [--timeout 900]
+                                  [--jittered-reference 1000] [--tori 8 100] [--columns 10000] [--timeout 900]
 """
 
 import argparse
@@ -104,7 +104,7 @@ def main() -> None:
     parser.add_argument("--homogeneous", type=int, nargs="*", default=[10000, 100000])
     parser.add_argument("--jittered-reference", type=int, nargs="*", default=[1000],
                         help="jittered rings small enough for the dense LQR reference (limit 1100 states)")
-    parser.add_argument("--tori", type=int, nargs="*", default=[8, 316])
+    parser.add_argument("--tori", type=int, nargs="*", default=[8, 100])
     parser.add_argument("--columns", type=int, default=10000, help="ring size for the per-column timing")
     parser.add_argument("--sample", type=int, default=500, help="columns timed on the per-column path")
     parser.add_argument("--timeout", type=float, default=900)

@@ -30,8 +30,9 @@ _BLOCK_BYTES = 27
 _EDGE_BYTES = 22
 _WORKING_FACTOR = 8.0
 # peak memory of compiling and analysing, per block plus edge of the real graph: measured 118 bytes
-# on the jittered 10^5-node ring (18.3 M blocks + 27.1 M edges: 0.41 GB before compile, 5.76 GB peak)
-_GRAPH_ELEMENT_BYTES = 128
+# on the jittered 10^5-node ring (18.3 M blocks + 27.1 M edges: 0.41 GB before compile, 5.76 GB
+# peak) and 164 on the 100 x 100 torus with R_u = 1 (6.0 M blocks + 9.0 M edges, 0.37 -> 2.83 GB)
+_GRAPH_ELEMENT_BYTES = 176
 # synthesis working memory per support entry: the solved triplets, their concatenation and sort,
 # and the CSR maps (measured 107 bytes on the 10^5-node ring, 200 on the 100 x 100 grid with workers)
 _ENTRY_BYTES = 200
