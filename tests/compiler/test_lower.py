@@ -10,7 +10,7 @@ import scipy.sparse as sp
 from mesocircuit.compiler import DEFAULT_TOL, compile_maps
 from mesocircuit.errors import GraphError, InputError
 from mesocircuit.graph import BlockKind, EdgeClass, Role
-from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
+from mesocircuit.synthesis import SynthesisProblem, grid, ring, synthesize
 
 
 @pytest.fixture(scope="module")
@@ -161,3 +161,41 @@ def test_links_from_nodes_without_prediction_carry_forward_information(paper_map
     assert np.all(g.intent[touching] == EdgeClass.FORWARD)
     # the structural classification agrees (it raises on any mismatch)
     assert classify_edges(g).counts["COMMUNICATIVE_IFP"] == 0
+
+
+@pytest.mark.parametrize("plant,problem", [
+    (ring(8), SynthesisProblem(locality=2, comm_speed=1, horizon=20)),
+    (ring(8), SynthesisProblem(method="mdesign", locality=2, comm_speed=1, horizon=12)),
+    (ring(8), SynthesisProblem(method="lqr", horizon=12)),
+    # a grid: without pruning its responses fill the network with round-off of round-off
+    (grid(6, 6, actuated="all", jitter=0.1), SynthesisProblem(locality=2, comm_speed=1, horizon=20)),
+], ids=["sls", "mdesign", "lqr", "grid"])
+def test_the_price_of_the_tolerance_is_what_the_executed_graph_shows(plant, problem):
+    # the price is computed on the maps (impulse rows, in blocks, round-off of round-off pruned);
+    # executing the compiled graph one impulse at a time measures the same error independently
+    from mesocircuit.analysis import check_realization
+
+    maps = synthesize(plant, problem)
+    priced = 0
+    for tol in (1e-6, 1e-3, 1e-2, 0.2):
+        compiled = compile_maps(maps, tol=tol)
+        executed = check_realization(compiled.graph, maps, grouping="none").max_error
+        assert compiled.realization_error == pytest.approx(executed, rel=1e-6, abs=1e-15)
+        priced += compiled.gains_dropped > 0 and compiled.realization_error > 1e-9
+    assert priced >= 1       # some tolerance dropped gains and cost a visible error
+
+
+def test_the_price_does_not_depend_on_the_block_of_impulses():
+    from mesocircuit.graph.execute import realization_response
+
+    maps = synthesize(ring(12, jitter=0.2, seed=1), SynthesisProblem(locality=2, comm_speed=1, horizon=10))
+    A, B = maps.plant.A, maps.plant.B
+    whole = next(realization_response(A, B, "sls", maps.R, maps.M, 10, chunk=10**6))
+    rows = list(realization_response(A, B, "sls", maps.R, maps.M, 10, chunk=5))
+    assert [(j0, j1) for j0, j1, _, _ in rows] == [(0, 5), (5, 10), (10, 12)]
+    for k in range(11):
+        stacked = sp.vstack([X[k] for _, _, X, _ in rows], format="csr")
+        assert abs(stacked - whole[2][k]).sum() == 0.0
+    # rows are impulses: x(k) for w(0) = e_j is R(k) e_j (up to round-off)
+    for k in range(1, 11):
+        assert abs(whole[2][k] - sp.csr_array(maps.R[k].T)).max() <= 1e-9
