@@ -297,8 +297,8 @@ def realization_response(A, B, method: str, R, M, steps: int, K=None, transposed
                 past = [history[t + 1 - k] if t + 1 - k >= 0 else empty_n for k in range(2, T + 1)]
                 xhat = sp.hstack(past, format="csr") @ R_cat if past else empty_n
                 history.append(pruned(x - xhat))
-                recent = [history[t + 1 - k] if t + 1 - k >= 0 else empty_n for k in range(1, T + 1)]
-                u = sp.hstack(recent, format="csr") @ M_cat
+                # M(k) reads delta-hat(t+1-k), k = 1..T: the newest history, then those R(k) read
+                u = sp.hstack([history[t]] + past, format="csr") @ M_cat
             U.append(pruned(u))
             nxt = x @ At + U[t] @ Bt
             X.append(pruned(nxt + impulse if t == 0 else nxt))

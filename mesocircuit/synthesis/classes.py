@@ -118,12 +118,11 @@ def column_classes(plant: Plant, Q: sp.csr_array, Ru: sp.csr_array, radius: floa
     keys = np.empty((n, 2), dtype=np.uint64)
     for j0 in range(0, n, block):
         keys[j0:j0 + block] = _bits(signature.rows(np.arange(j0, min(n, j0 + block)))) @ salt
-        if j0 == 0 and n > block >= _HETEROGENEOUS_SAMPLE and _distinct(keys[:block]):
+        if j0 == 0 and n > block >= _HETEROGENEOUS_SAMPLE and _key_runs(keys[:block])[1].all():
             # no two of the first block's columns alike (a jittered plant): sharing would save
             # nothing, and the remaining signatures would cost seconds at 10^5 columns
             return _one_class_per_column(n)
-    order = np.lexsort((np.arange(n), keys[:, 1], keys[:, 0]))
-    new = np.r_[True, np.any(keys[order[1:]] != keys[order[:-1]], axis=1)]
+    order, new = _key_runs(keys)
     group = np.empty(n, dtype=np.int64)
     group[order] = np.cumsum(new) - 1
     rep_of_group = order[new]                       # the smallest column of each group (stable order)
@@ -172,9 +171,11 @@ class _Signature:
         return np.hstack(feats)
 
 
-def _distinct(keys: np.ndarray) -> bool:
-    order = np.lexsort((keys[:, 1], keys[:, 0]))
-    return not np.any(np.all(keys[order[1:]] == keys[order[:-1]], axis=1))
+def _key_runs(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of `keys` sorted (ties by row index, so each run starts at its smallest row), and
+    whether each sorted row starts a new run of equal keys."""
+    order = np.lexsort((np.arange(keys.shape[0]), keys[:, 1], keys[:, 0]))
+    return order, np.r_[True, np.any(keys[order[1:]] != keys[order[:-1]], axis=1)]
 
 
 def _bits(signature: np.ndarray) -> np.ndarray:

@@ -207,7 +207,7 @@ def _solve_chunk(ctx: ColumnContext, columns: np.ndarray):
 
 def _solve_task(ctx: ColumnContext, chunks: list[np.ndarray]) -> list:
     """Several chunks in one worker call: their triplets, in order."""
-    return [solve_columns(ctx, c) for c in chunks]
+    return [_solve_chunk(ctx, c) for c in chunks]
 
 
 def _tasks(chunks: list[np.ndarray], count: int) -> list[list[np.ndarray]]:
