@@ -42,18 +42,25 @@ def test_an_r1_gain_at_lag_0_closes_an_algebraic_loop_named_port_by_port(paper_g
 def test_a_latency_2_link_feeding_a_lag_1_gain_is_unavailable_information(paper_graph):
     g, reader, source = paper_graph, 3, 1
     b = g.thaw()
-    link = b.add_block(BlockKind.LINK, reader, role=Role.LINK, value=2.0, source=source)
-    gain = b.add_block(BlockKind.GAIN, reader, role=Role.R_GAIN, value=0.5, index=reader, source=source,
-                       k=2, lag=1)
-    b.connect(_summer(g, Role.DELTA, source), link, intent=EdgeClass.COMMUNICATIVE_IFP)
-    b.connect(link, gain, intent=EdgeClass.COMMUNICATIVE_IFP)
-    b.connect(gain, _summer(g, Role.XHAT, reader), intent=EdgeClass.PREDICTIVE_IFP)
+    gain = _add_linked_r_gain(b, g, reader, source, latency=2.0, k=2, lag=1)
     report = check_causality(b.build())
     assert not report.ok and report.n_loops == 0
     (bad,) = report.unavailable
     assert (bad.source_node, bad.reader_node, bad.lag, bad.latency) == (1, 3, 1, 2)
     assert bad.gain == gain
     assert "lag 1" in report.violations[0] and "latency 2" in report.violations[0]
+
+
+def _add_linked_r_gain(b, g, reader, source, latency, k, lag):
+    """A hand-made R gain (value 0.5) at `reader` on `source`'s delta-hat through one link of
+    `latency`, into the reader's x-hat: source delta-hat -> link -> gain -> reader x-hat. Returns the gain."""
+    link = b.add_block(BlockKind.LINK, reader, role=Role.LINK, value=latency, source=source)
+    gain = b.add_block(BlockKind.GAIN, reader, role=Role.R_GAIN, value=0.5, index=reader, source=source,
+                       k=k, lag=lag)
+    b.connect(_summer(g, Role.DELTA, source), link, intent=EdgeClass.COMMUNICATIVE_IFP)
+    b.connect(link, gain, intent=EdgeClass.COMMUNICATIVE_IFP)
+    b.connect(gain, _summer(g, Role.XHAT, reader), intent=EdgeClass.PREDICTIVE_IFP)
+    return gain
 
 
 def _wrong_tap(g):
@@ -94,12 +101,7 @@ def test_a_loop_through_latency_0_links_is_blamed_on_the_links(paper_graph):
     g = paper_graph
     b = g.thaw()
     for reader, source in ((3, 1), (1, 3)):
-        link = b.add_block(BlockKind.LINK, reader, role=Role.LINK, value=0.0, source=source)
-        gain = b.add_block(BlockKind.GAIN, reader, role=Role.R_GAIN, value=0.5, index=reader, source=source,
-                           k=1, lag=0)
-        b.connect(_summer(g, Role.DELTA, source), link, intent=EdgeClass.COMMUNICATIVE_IFP)
-        b.connect(link, gain, intent=EdgeClass.COMMUNICATIVE_IFP)
-        b.connect(gain, _summer(g, Role.XHAT, reader), intent=EdgeClass.PREDICTIVE_IFP)
+        _add_linked_r_gain(b, g, reader, source, latency=0.0, k=1, lag=0)
     report = check_causality(b.build())
     (loop,) = report.loops
     assert loop.nodes == (1, 3)
