@@ -14,7 +14,6 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from mesocircuit.errors import InputError
 from mesocircuit.graph.ir import SignalGraph
@@ -23,7 +22,7 @@ from mesocircuit.graph.loops import delay_free_schedule
 from mesocircuit.graph.lowering import LoweredGraph, closed_loop, lower, traced_blocks
 
 __all__ = ["Trace", "LoweredGraph", "simulate", "simulate_batch", "lower", "delay_free_schedule", "EXECUTORS",
-           "realization_response", "run_steps"]
+           "run_steps"]
 
 EXECUTORS = ("vectorized", "reference")
 
@@ -231,75 +230,3 @@ def _interpret(graph: SignalGraph, W: np.ndarray) -> Trace:
                 xhat[t, i] = out[xhat_blk[i]]
         x = A @ x + B @ u + W[t]
     return Trace(x=xs, x_final=x, u=us, dhat=dhat, xhat=xhat, executor="reference")
-
-
-# ------------------------------------------------------------------ realization equations on the maps
-
-def realization_response(A, B, method: str, R, M, steps: int, K=None, transposed: bool = False,
-                         chunk: int = 4096):
-    """The realization equations of DESIGN.md section 4 run on sparse maps: the plant (A, B) in closed
-    loop with the controller realized from R, M ("sls", "mdesign") or the static K ("lqr"), on a unit
-    impulse w(0) = e_j at every state j. A generator over blocks of at most `chunk` impulses: it
-    yields (j0, j1, X, U) where X[k], U[k] (k = 0..steps) are CSR with one row per impulse
-    j = j0..j1-1: row j - j0 of X[k] is x(k)^T and of U[k] is u(k)^T.
-
-    R, M (and K) may be given already transposed (`transposed`: R[k]^T as CSR, K^T), which is what
-    the recursion uses. The compiler prices its tolerance with it before any graph exists; being
-    independent of the graph executors, it also cross-checks them (the realization check must agree
-    with that price). In rows, each step is one product per map family (the elements stacked), and
-    a block of impulses stays small whatever the network's size.
-
-    Entries below eps^2 * (largest map entry, at least 1), about 5e-32 of it, are dropped as they
-    appear: round-off of round-off (a grid's responses otherwise fill the whole network with values
-    of 1e-200 within 20 steps), 15 orders of magnitude below the smallest error the price reports."""
-    if method not in ("sls", "mdesign", "lqr"):
-        raise InputError(f"realization_response knows the methods sls, mdesign and lqr, got {method!r}")
-    n, m = B.shape
-    At, Bt = sp.csr_array(sp.csr_array(A).T), sp.csr_array(sp.csr_array(B).T)
-
-    def rows(mat):
-        return sp.csr_array(mat) if transposed else sp.csr_array(sp.csr_array(mat).T)
-
-    if method == "lqr":
-        Kt = rows(K)
-    else:
-        T = len(R) - 1
-        Rt, Mt = [rows(r) for r in R], [rows(x) for x in M]
-        if method == "sls":
-            # x-hat(t) = sum_k delta-hat(t+1-k) R(k)^T: the histories side by side times the stacked R(k)^T
-            R_cat = sp.csr_array(sp.vstack(Rt[2:], format="csr")) if T >= 2 else None
-            M_cat = sp.csr_array(sp.vstack(Mt[1:], format="csr"))
-    scale = max([1.0] + [float(np.abs(mat.data).max(initial=0.0)) for mat in
-                         ([Kt] if method == "lqr" else Rt + Mt)])
-    floor = np.finfo(float).eps ** 2 * scale
-
-    def pruned(mat):
-        mat = sp.csr_array(mat)
-        small = np.abs(mat.data) < floor
-        if small.any():
-            mat.data[small] = 0.0
-            mat.eliminate_zeros()
-        return mat
-
-    for j0 in range(0, n, chunk):
-        j1 = min(n, j0 + chunk)
-        c = j1 - j0
-        impulse = sp.csr_array((np.ones(c), (np.arange(c), np.arange(j0, j1))), shape=(c, n))
-        empty_n, empty_m = sp.csr_array((c, n)), sp.csr_array((c, m))
-        X, U, history = [empty_n], [], []
-        for t in range(steps + 1):
-            x = X[t]
-            if method == "lqr":
-                u = x @ Kt
-            elif method == "mdesign":  # u(t) = sum_k M(k) w(t - k), w(0) = I
-                u = Mt[t][j0:j1] if t <= T else empty_m
-            else:
-                past = [history[t + 1 - k] if t + 1 - k >= 0 else empty_n for k in range(2, T + 1)]
-                xhat = sp.hstack(past, format="csr") @ R_cat if past else empty_n
-                history.append(pruned(x - xhat))
-                # M(k) reads delta-hat(t+1-k), k = 1..T: the newest history, then those R(k) read
-                u = sp.hstack([history[t]] + past, format="csr") @ M_cat
-            U.append(pruned(u))
-            nxt = x @ At + U[t] @ Bt
-            X.append(pruned(nxt + impulse if t == 0 else nxt))
-        yield j0, j1, X[:steps + 1], U

@@ -16,7 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.errors import GraphError
-from mesocircuit.methods import METHODS
+from mesocircuit.methods import METHODS, REALIZATIONS
 
 __all__ = ["PlantInfo", "Provenance", "METHODS"]
 
@@ -110,6 +110,7 @@ class Provenance:
     tol: float | None = None
     gains_dropped: int | None = None
     realization_error: float | None = None
+    realization: str | None = None    # None: the method's default (patch for SLS); mesocircuit.methods
 
     def __post_init__(self):
         if self.method is not None and self.method not in METHODS:
@@ -119,6 +120,9 @@ class Provenance:
             if val is not None and (isinstance(val, (bool, np.bool_)) or not isinstance(val, (int, np.integer))
                                     or not 0 <= val <= _INDEX_LIMIT):
                 raise GraphError(f"provenance.{key} must be a whole number in 0..{_INDEX_LIMIT} or None, got {val!r}", key=key)
+        if self.realization is not None and self.realization not in REALIZATIONS:
+            raise GraphError(f"provenance.realization is {self.realization!r}; it must be one of "
+                             f"{', '.join(REALIZATIONS)}", key="realization")
         if self.fir is not None and not isinstance(self.fir, (bool, np.bool_)):
             raise GraphError(f"provenance.fir must be true, false or None, got {self.fir!r}", key="fir")
         for key in ("comm_speed", "tol", "realization_error"):

@@ -186,7 +186,7 @@ def test_the_price_of_the_tolerance_is_what_the_executed_graph_shows(plant, prob
 
 
 def test_the_price_does_not_depend_on_the_block_of_impulses():
-    from mesocircuit.graph.execute import realization_response
+    from mesocircuit.realizations import response as realization_response
 
     maps = synthesize(ring(12, jitter=0.2, seed=1), SynthesisProblem(locality=2, comm_speed=1, horizon=10))
     A, B = maps.plant.A, maps.plant.B

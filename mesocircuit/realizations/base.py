@@ -1,0 +1,163 @@
+"""The realization interface and its registry. A realization is one way of building a controller from
+its closed-loop maps (DESIGN.md sections 4 and 8); its module owns, behind `RealizationBase`:
+
+  candidate_gains(maps)   the gains it uses (the compile tolerance drops from these)
+  lower(builder, maps, kept, plant_block)   its blocks and edges in the IR
+  response(A, B, gains, steps)   what executing it gives, on the maps (no graph): x(k), u(k) per impulse
+  read_gains(graph)       the one read-back of its gains from a graph (Gains triplets)
+  health(graph)           the spectral radius of the loop it implements, from the graph's gains
+
+Every pass, executor and exporter reaches a realization only through `realization_for(...)` /
+`realization_of_graph(graph)`; adding a realization is adding a module and one `register` call.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from mesocircuit.arrays import unique
+from mesocircuit.errors import InputError
+from mesocircuit.methods import DEFAULT_REALIZATION, Method, Realization, realization_of
+
+__all__ = ["Gains", "RealizationBase", "register", "realization_for", "realization_of_graph", "registered",
+           "gains_from_blocks"]
+
+
+@dataclass(frozen=True, eq=False)
+class Gains:
+    """Gains as arrays: `matrix` 0 = R (row = state) or 1 = M / K (row = actuator), spectral index
+    `k` (0 for K), `row`, source state `col`, `value`."""
+
+    matrix: np.ndarray
+    k: np.ndarray
+    row: np.ndarray
+    col: np.ndarray
+    value: np.ndarray
+
+    def subset(self, mask) -> "Gains":
+        return Gains(self.matrix[mask], self.k[mask], self.row[mask], self.col[mask], self.value[mask])
+
+    @property
+    def size(self) -> int:
+        return int(self.value.size)
+
+    def elements(self, which: int, count: int, rows: int, cols: int, transposed: bool = False) -> list:
+        """Spectral elements k = 0..count-1 of matrix `which` as CSR (rows x cols; transposed: their
+        transposes, built directly from the triplets), zero where no gain exists."""
+        shape = (cols, rows) if transposed else (rows, cols)
+        out = [sp.csr_array(shape) for _ in range(count)]
+        sel = self.matrix == which
+        for k in unique(self.k[sel]):
+            s = sel & (self.k == k)
+            if 0 <= int(k) < count:
+                ij = (self.col[s], self.row[s]) if transposed else (self.row[s], self.col[s])
+                out[int(k)] = sp.csr_array((self.value[s], ij), shape=shape)
+        return out
+
+    def static(self, rows: int, cols: int, transposed: bool = False) -> sp.csr_array:
+        """The K of a static realization (every matrix-1 gain, whatever its k)."""
+        sel = self.matrix == 1
+        ij = (self.col[sel], self.row[sel]) if transposed else (self.row[sel], self.col[sel])
+        return sp.csr_array((self.value[sel], ij), shape=(cols, rows) if transposed else (rows, cols))
+
+
+def gains_from_blocks(graph, roles: dict) -> Gains:
+    """Gains of the graph's GAIN blocks whose role is a key of `roles` (role -> matrix 0 or 1), in
+    block order: the one place a gain's matrix entry is read off a block (index, source, k, value)."""
+    from mesocircuit.graph.ir import BlockKind
+
+    gains = np.flatnonzero(graph.kind == BlockKind.GAIN)
+    role = graph.role[gains]
+    gains = gains[np.isin(role, [int(r) for r in roles])]
+    lookup = np.full(max([int(r) for r in roles] + [0]) + 1, -1, dtype=np.int8)
+    for r, which in roles.items():
+        lookup[int(r)] = which
+    return Gains(matrix=lookup[graph.role[gains]].astype(np.int8), k=graph.k[gains].astype(np.int64),
+                 row=graph.index[gains].astype(np.int64), col=graph.source[gains].astype(np.int64),
+                 value=graph.value[gains].astype(np.float64))
+
+
+class RealizationBase:
+    """One realization (subclass it and `register` an instance). `name`: its Realization; `method`: the
+    Method whose maps it builds; `psi_form`: its loop closes as x = R psi, u = M psi with
+    psi = (I + Delta(z))^-1 w (DESIGN.md section 7), so the implemented-loop tools of
+    experiments/loop.py (ablation) apply to it."""
+
+    name: Realization
+    method: Method
+    psi_form: bool = False
+
+    def candidate_gains(self, maps) -> Gains:
+        raise NotImplementedError
+
+    def lower(self, builder, maps, kept: Gains, plant_block: bool) -> None:
+        raise NotImplementedError
+
+    def response(self, A, B, gains: Gains, horizon: int, steps: int, chunk: int = 4096):
+        """Generator of (j0, j1, X, U): X[k], U[k] (k = 0..steps) CSR with one row per impulse
+        w(0) = e_j, j = j0..j1-1 (row j - j0 of X[k] is x(k)^T)."""
+        raise NotImplementedError
+
+    def response_of(self, A, B, R, M, K, steps: int, transposed: bool = False, chunk: int = 4096):
+        """The same response from spectral elements R, M (lists of CSR, k = 0..T; or their transposes)
+        or the static K, as the maps hold them."""
+        raise NotImplementedError
+
+    def read_gains(self, graph) -> Gains:
+        raise NotImplementedError
+
+    def health(self, graph):
+        """analysis.health.HealthReport of the loop the graph implements (from its gains)."""
+        raise NotImplementedError
+
+    def __repr__(self) -> str:
+        return f"<realization {self.name.value} of {self.method.value} maps>"
+
+
+_REGISTRY: dict[Realization, RealizationBase] = {}
+
+
+def register(realization: RealizationBase) -> RealizationBase:
+    if not isinstance(realization, RealizationBase):
+        raise TypeError(f"register needs a RealizationBase, got {type(realization).__name__}")
+    _REGISTRY[Realization(realization.name)] = realization
+    return realization
+
+
+def registered() -> tuple:
+    """The registered realizations' names, in registration order."""
+    _load()
+    return tuple(_REGISTRY)
+
+
+def realization_for(method, realization=None) -> RealizationBase:
+    """The realization module building `method`'s maps as `realization` (None: the method's default,
+    patch for SLS). InputError for an unknown name or one that does not realize the method."""
+    _load()
+    try:
+        real = realization_of(realization, method)
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+    if real not in _REGISTRY:
+        raise InputError(f"realization {real.value!r} is not implemented yet; choose one of "
+                         f"{', '.join(r.value for r in _REGISTRY if _REGISTRY[r].method == Method(method))}")
+    return _REGISTRY[real]
+
+
+def realization_of_graph(graph, what: str = "this pass") -> RealizationBase:
+    """The realization a graph records (provenance.method and .realization; a graph without a
+    recorded realization is its method's default). InputError when the graph records no method."""
+    prov = graph.provenance
+    if prov.method is None:
+        raise InputError(f"{what} needs to know how the graph was built, but it records no synthesis method "
+                         f"(a hand-built graph, or a file without provenance); compile it with compile_maps")
+    real = getattr(prov, "realization", None)
+    return realization_for(prov.method, DEFAULT_REALIZATION[Method(prov.method)] if real is None else real)
+
+
+def _load() -> None:
+    if not _REGISTRY:
+        import mesocircuit.realizations  # noqa: F401  (registers the built-in realizations)
