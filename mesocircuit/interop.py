@@ -9,12 +9,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from mesocircuit.arrays import unique
 from mesocircuit.errors import InputError
 
 __all__ = ["from_statespace", "to_statespace", "STATESPACE_STATE_LIMIT"]
 
-# the SLS controller as a StateSpace has n (T - 1) states, stored dense by python-control
+# python-control stores a StateSpace dense: the SLS patch controller has n (T - 1) states
 STATESPACE_STATE_LIMIT = 20000
 
 
@@ -51,81 +50,39 @@ def from_statespace(sys, state_node=None, actuator_node=None, topology=None, nam
                                name=name, where="StateSpace")
 
 
-def _gain_maps(source):
-    """(kind, T, n, m, R(k) dict, M(k) dict, K) from a CompiledController, SignalGraph or maps."""
+def _controller_of(source):
+    """(realization, gains, T, n, m, plant) of a CompiledController, SignalGraph or ClosedLoopMaps. A
+    graph is read back by the realization it records (its provenance), never guessed from its blocks;
+    maps are taken whole (every gain) in their method's default realization."""
     from mesocircuit.compiler import CompiledController
-    from mesocircuit.graph.ir import BlockKind, Role, SignalGraph
+    from mesocircuit.graph.ir import SignalGraph
+    from mesocircuit.realizations import realization_for, realization_of_graph
     from mesocircuit.synthesis import ClosedLoopMaps
 
     if isinstance(source, ClosedLoopMaps):
-        T, n, m = source.horizon, source.n_states, source.n_inputs
-        if source.method == "lqr":
-            return "lqr", T, n, m, {}, {}, np.asarray(source.K)
-        R = {k: source.R[k].toarray() for k in range(2, T + 1)}
-        M = {k: source.M[k].toarray() for k in range(0, T + 1)}
-        return source.method, T, n, m, R, M, None
+        real = realization_for(source.method)
+        return real, real.candidate_gains(source), source.horizon, source.n_states, source.n_inputs, source.plant
     graph = source.graph if isinstance(source, CompiledController) else source
     if not isinstance(graph, SignalGraph):
         raise InputError(f"to_statespace needs a compiled controller (compile_maps), a SignalGraph or "
                          f"ClosedLoopMaps, got {type(source).__name__}")
-    n, m = graph.n_states, graph.n_inputs
-    gains = np.flatnonzero(graph.kind == BlockKind.GAIN)
-    role, k = graph.role[gains], graph.k[gains].astype(np.int64)
-    row, col, val = graph.index[gains].astype(np.int64), graph.source[gains].astype(np.int64), graph.value[gains]
-    if np.any(role == Role.K_GAIN):
-        K = np.zeros((m, n))
-        sel = role == Role.K_GAIN
-        np.add.at(K, (row[sel], col[sel]), val[sel])
-        return "lqr", 0, n, m, {}, {}, K
-    method = "mdesign" if np.any(graph.kind == BlockKind.DIST_SENSOR) else "sls"
-    T = int(k.max(initial=1))
-    R, M = {}, {}
-    for store, which, rows in ((R, Role.R_GAIN, n), (M, Role.M_GAIN, m)):
-        sel = role == which
-        for kk in unique(k[sel]):
-            s = sel & (k == kk)
-            mat = np.zeros((rows, n))
-            np.add.at(mat, (row[s], col[s]), val[s])
-            store[int(kk)] = mat
-    return method, T, n, m, R, M, None
+    real = realization_of_graph(graph, "to_statespace")
+    gains = real.read_gains(graph)
+    return real, gains, int(gains.k.max(initial=1)), graph.n_states, graph.n_inputs, graph.plant
 
 
 def to_statespace(compiled, dt=True):
     """The compiled controller as a discrete-time StateSpace from x (n inputs, named x[i]) to u
-    (m outputs, named u[p]).
-
-    SLS: the controller state is the delta-hat history xi = (delta-hat(t-1), ..., delta-hat(t-T+1));
-    delta-hat(t) = x(t) - sum_{k>=2} R(k) delta-hat(t+1-k), u(t) = sum_{k>=1} M(k) delta-hat(t+1-k), so
-    D = M(1), C = [M(k) - M(1) R(k)]_{k=2..T}, A shifts xi with first block row -[R(2) .. R(T)]. The
-    sensing delay only zeroes early M(k): the map x -> u is the same. LQR: D = K, no state.
+    (m outputs, named u[p]); its matrices come from the realization the graph records (each
+    realization module's `statespace`: for the SLS patch the delta-hat history, for LQR D = K).
     M-Design reads the sensed disturbance w, not x, and has no x -> u realization here."""
     control = _control()
-    method, T, n, m, R, M, K = _gain_maps(compiled)
-    inputs, outputs = [f"x[{i}]" for i in range(n)], [f"u[{p}]" for p in range(m)]
-    if method == "lqr":
-        return control.ss(np.zeros((0, 0)), np.zeros((0, n)), np.zeros((m, 0)), K, dt, inputs=inputs,
-                          outputs=outputs, name="controller")
-    if method == "mdesign":
-        raise InputError("an M-Design controller acts on the sensed disturbance w (u = sum M(k) w(t-k)), not on x; "
-                         "to_statespace realizes SLS and LQR controllers; synthesize with method 'sls'")
-    states = n * (T - 1)
+    real, gains, T, n, m, plant = _controller_of(compiled)
+    states = real.statespace_size(n, m, T)
     if states > STATESPACE_STATE_LIMIT:
-        raise InputError(f"the controller would have n (T - 1) = {states:,} states, more than the "
+        raise InputError(f"the controller would have {states:,} states, more than the "
                          f"{STATESPACE_STATE_LIMIT:,} a dense python-control StateSpace should hold; use a "
                          f"smaller plant or horizon, or simulate with mesocircuit's own executors")
-    zero_nn, zero_mn = np.zeros((n, n)), np.zeros((m, n))
-    M1 = M.get(1, zero_mn)
-    D = M1.copy()
-    if T == 1:
-        return control.ss(np.zeros((0, 0)), np.zeros((0, n)), np.zeros((m, 0)), D, dt, inputs=inputs,
-                          outputs=outputs, name="controller")
-    Rk = [R.get(k, zero_nn) for k in range(2, T + 1)]
-    Mk = [M.get(k, zero_mn) for k in range(2, T + 1)]
-    A = np.zeros((states, states))
-    A[:n, :] = -np.hstack(Rk)
-    if T > 2:
-        A[n:, :-n] = np.eye(n * (T - 2))
-    B = np.zeros((states, n))
-    B[:n] = np.eye(n)
-    C = np.hstack([Mk[i] - M1 @ Rk[i] for i in range(T - 1)])
+    A, B, C, D = real.statespace(gains, n, m, T, plant)
+    inputs, outputs = [f"x[{i}]" for i in range(n)], [f"u[{p}]" for p in range(m)]
     return control.ss(A, B, C, D, dt, inputs=inputs, outputs=outputs, name="controller")

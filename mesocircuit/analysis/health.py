@@ -1,8 +1,19 @@
-"""Health of the implemented closed loop (DESIGN.md section 7), computed from the maps' structure.
+"""Health of the implemented closed loop (DESIGN.md section 7).
 
-SLS: the implementation's poles are the T-th roots of the eigenvalues of the n x n truncation residual
-Delta_T = A R(T) + B M(T), so its spectral radius is rho(Delta_T)^(1/T) (exactly 0 for FIR, where
-Delta_T = 0). LQR: rho(A + B K). M-Design (u = M w never feeds the state back): the plant's own rho(A).
+`numerical_health(graph)` is the loop the graph implements, always from the gains it kept (each
+realization's read-back, mesocircuit/realizations/); `implementation_health(maps)` is the designed
+loop, from the maps. SLS (a loop closing as x = R psi, u = M psi): with the kept gains R~, M~
+(R~(1) = I structural) the loop is psi = (I + sum_k D_k z^-k)^-1 w with
+D_k = R~(k+1) - A R~(k) - B M~(k), k = 1..T (R~(T+1) = 0, so D_T = -(A R~(T) + B M~(T)) = -Delta_T);
+its poles are the roots of det(z^T I + sum_k D_k z^(T-k)). When only D_T is nonzero (every gain kept,
+or the dropped ones cancel) they are the T-th roots of the eigenvalues of Delta_T and the radius is
+rho(Delta_T)^(1/T) (exactly 0 for FIR, where Delta_T = 0). Otherwise (gains dropped: R~, M~ violate
+feasibility) the radius is that of the sparse block companion over psi's history, built only from
+the nonzero D_k: column j keeps psi_j back to its largest lag read, and each strongly connected block
+with period p (every cycle a multiple of p steps: p = T for the Delta_T-only case) is reduced exactly
+to the p-th power on one cyclic class, rho = rho(class block)^(1/p). Entries of D_k at the round-off
+of the terms forming them count as zero (they are the design's own floating-point feasibility).
+LQR: rho(A + B K). M-Design (u = M w never feeds the state back): the plant's own rho(A).
 
 `spectral_radius_of` finds rho of a sparse matrix at any size: dense eigenvalues when small; else per
 strongly connected block of the sparsity pattern (the matrix is block triangular in that order, so
@@ -21,10 +32,12 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.analysis.structure import check_maps
-from mesocircuit.graph.ir import BlockKind, Role, SignalGraph
+from mesocircuit.graph.ir import SignalGraph
+from mesocircuit.methods import Method
 
 __all__ = ["HealthReport", "SpectralRadius", "implementation_health", "numerical_health",
-           "spectral_radius_of", "DENSE_LIMIT", "RESIDUAL_NORM"]
+           "spectral_radius_of", "companion_radius_of", "feasibility_defects", "DENSE_LIMIT", "RESIDUAL_NORM",
+           "lqr_health", "open_loop_health", "psi_loop_health"]
 
 # matrices (or strongly connected blocks) up to this size get dense eigenvalues
 DENSE_LIMIT = 400
@@ -42,6 +55,9 @@ TIGHT = 1e-9
 _ROUNDING = 1e-12
 # the norm in which ||Delta_T|| is reported (report and JSON say so)
 RESIDUAL_NORM = "frobenius"
+# an entry of D_k within this many unit round-offs of the terms forming it (|R(k+1)| + |A| |R(k)| +
+# |B| |M(k)|, per entry, times the number of products summed) is floating-point zero
+ROUNDOFF_UNITS = 4.0
 
 
 @dataclass(frozen=True)
@@ -81,11 +97,11 @@ class HealthReport:
 
     @property
     def warning(self) -> str | None:
-        if self.stable is False and self.method == "mdesign":
+        if self.stable is False and self.method == Method.MDESIGN:
             return (f"the M-Design realization u = M w is not internally stable (spectral radius "
                     f"{self.spectral_radius:.4f} >= 1): it feeds sensed disturbances forward and never the "
                     f"state back, so the plant's unstable modes grow from any model error; use method sls")
-        if self.stable is False and self.method == "lqr":
+        if self.stable is False and self.method == Method.LQR:
             return (f"the LQR closed loop A + BK is NOT stable (spectral radius {self.spectral_radius:.4f} >= 1)")
         if self.stable is False:
             norm = "" if self.residual_norm is None else f" (||Delta_T||_F = {self.residual_norm:.3g})"
@@ -109,10 +125,10 @@ def implementation_health(maps) -> HealthReport:
     """Health of the loop that runs the compiled controller of `maps` (a ClosedLoopMaps)."""
     method = maps.method
     plant = maps.plant
-    if method == "lqr":
+    if method == Method.LQR:
         rho = _dense_radius(plant.dense_A() + plant.dense_B() @ maps.K, "A + BK")
         return _report(method, False, None, None, rho)
-    if method == "mdesign":
+    if method == Method.MDESIGN:
         rho = spectral_radius_of(plant.A, "A (the plant: M-Design feeds no state back)")
         return _report(method, not maps.problem.fir, None, None, rho)
     if maps.problem.fir or maps.residual is None:
@@ -131,41 +147,188 @@ def _delta_report(method, residual_norm, delta_matrix, T: int, where: str) -> He
 
 
 def numerical_health(graph: SignalGraph, maps=None) -> HealthReport:
-    """Health of a compiled graph's loop: from its `maps` when given (the design), else from the gains
-    the graph holds (R(T), M(T) or K, with the plant's A and B; the residual norm is then None)."""
+    """Health of the loop a compiled graph implements, always from the gains it holds (read back by
+    the realization it records) with the plant's A and B. `maps`, when given, are only checked to
+    belong to the graph: the design's own health is implementation_health(maps)."""
     if maps is not None:
-        return implementation_health(check_maps(graph, maps, "numerical_health"))
+        check_maps(graph, maps, "numerical_health")
     method = graph.method
     plant = graph.plant
     fir = graph.provenance.fir
-    horizon_unknown = method == "sls" and (fir is None or graph.provenance.horizon is None)
+    horizon_unknown = method == Method.SLS and (fir is None or graph.provenance.horizon is None)
     if method is None or not plant.has_matrices or horizon_unknown:
         nothing = SpectralRadius(math.nan, 0.0, math.inf, False, "not computed: the graph records no method, "
                                  "horizon or fir flag, or no plant matrices A, B")
-        truncated = False if method == "lqr" else (None if method is None or fir is None else not fir)
+        truncated = False if method == Method.LQR else (None if method is None or fir is None else not fir)
         return _report(method, truncated, None, None, nothing)
-    fir = bool(fir)
-    if method == "mdesign":
-        return _report(method, not fir, None, None, spectral_radius_of(plant.A, "A (the plant: M-Design feeds "
-                                                                                 "no state back)"))
-    if method == "lqr":
-        K = _gains(graph, Role.K_GAIN, None, plant.n_inputs, plant.n_states)
-        rho = _dense_radius((plant.A + plant.B @ K).toarray(), "A + BK (gains from the graph)")
-        return _report(method, False, None, None, rho)
-    T = graph.provenance.horizon
-    if fir:
-        return _report(method, False, None, 0.0, _ZERO)
-    delta = (plant.A @ _gains(graph, Role.R_GAIN, T, plant.n_states, plant.n_states)
-             + plant.B @ _gains(graph, Role.M_GAIN, T, plant.n_inputs, plant.n_states))
-    return _delta_report(method, None, delta, T, " (R(T), M(T) from the graph's gains)")
+    from mesocircuit.realizations import realization_of_graph
+
+    return realization_of_graph(graph, "numerical_health").health(graph)
 
 
-def _gains(graph: SignalGraph, role, k, rows: int, cols: int) -> sp.csr_array:
-    """The matrix of the graph's gains of one role (and spectral index k): entry [index, source]."""
-    pick = (graph.kind == BlockKind.GAIN) & (graph.role == role)
-    if k is not None:
-        pick &= graph.k == k
-    return sp.csr_array((graph.value[pick], (graph.index[pick], graph.source[pick])), shape=(rows, cols))
+def lqr_health(K, plant) -> HealthReport:
+    """rho(A + B K) of a static gain K (from the graph)."""
+    rho = _dense_radius((plant.A + plant.B @ sp.csr_array(K)).toarray(), "A + BK (gains from the graph)")
+    return _report(Method.LQR.value, False, None, None, rho)
+
+
+def open_loop_health(plant, method, truncated, what: str) -> HealthReport:
+    """A loop that never feeds the state back: its radius is the plant's own rho(A)."""
+    return _report(Method(method).value, truncated, None, None, spectral_radius_of(plant.A, f"A (the plant: {what})"))
+
+
+def feasibility_defects(A, B, R: list, M: list, T: int) -> list:
+    """D_k = R(k+1) - A R(k) - B M(k) for k = 1..T (R(1) = I is structural, R(T+1) = 0), sparse: the
+    coefficients of I + Delta(z) = (zI - A) R(z) - B M(z) beyond the identity. R, M: CSR spectral
+    elements k = 0..T. Entries at the round-off of their column are removed: |D_k[i, j]| <= u S_j with
+    S_j the largest term |R(k+1)|, |A| |R(k)|, |B| |M(k)| of column j over every k (the solver works
+    column by column, and the executed graph rounds at that scale too), u = ROUNDOFF_UNITS times the
+    products summed per entry times the unit round-off."""
+    n = A.shape[0]
+    A, B = sp.csr_array(A), sp.csr_array(B)
+    absA, absB = abs(A), abs(B)
+    terms = 1 + int(np.diff(A.indptr).max(initial=0)) + int(np.diff(B.indptr).max(initial=0))
+    unit = np.finfo(float).eps * ROUNDOFF_UNITS * terms
+    eye = sp.identity(n, format="csr")
+    raw, col_scale = [], np.zeros(n)
+    for k in range(1, T + 1):
+        Rk = eye if k == 1 else R[k]
+        nxt = R[k + 1] if k < T else sp.csr_array((n, n))
+        raw.append(sp.csr_array(nxt - A @ Rk - B @ M[k]))
+        for term in (abs(nxt), absA @ abs(Rk), absB @ abs(M[k])):
+            term = sp.coo_array(term)
+            np.maximum.at(col_scale, term.col, term.data)
+    out = []
+    for D in raw:
+        D = sp.csr_array(D)
+        D.sum_duplicates()
+        cols = D.indices
+        small = np.abs(D.data) <= unit * col_scale[cols]
+        if small.any():
+            D.data[small] = 0.0
+            D.eliminate_zeros()
+        out.append(D)
+    return out
+
+
+def psi_loop_health(graph: SignalGraph, gains) -> HealthReport:
+    """Health of an SLS graph's implemented loop from its kept gains (module docstring)."""
+    plant = graph.plant
+    T = int(graph.provenance.horizon)
+    n, m = plant.n_states, plant.n_inputs
+    A, B = plant.A, plant.B
+    R = gains.elements(0, T + 1, n, n)
+    M = gains.elements(1, T + 1, m, n)
+    delta = sp.csr_array(A @ R[T] + B @ M[T])
+    D = feasibility_defects(A, B, R, M, T)
+    lower_k = [k for k in range(1, T) if D[k - 1].nnz]
+    where = " (R(T), M(T) from the graph's gains)"
+    norm = float(sp.linalg.norm(delta))
+    if not lower_k:
+        if D[T - 1].nnz == 0:   # every D_k is round-off: a finite response, every pole at 0
+            return _report(Method.SLS.value, not graph.provenance.fir, norm, 0.0, _ZERO_GRAPH)
+        return _delta_report(Method.SLS.value, norm, delta, T, where)
+    delta_rho = spectral_radius_of(delta, "Delta_T")
+    rho = companion_radius_of(D)
+    dropped = graph.provenance.gains_dropped
+    why = (f"the kept gains violate feasibility at k = {_ks(lower_k)}"
+           + (f" ({dropped} gains dropped by the tolerance)" if dropped else ""))
+    rho = SpectralRadius(rho.value, rho.lower, rho.upper, rho.exact, f"{why}: {rho.note}")
+    return _report(Method.SLS.value, not graph.provenance.fir, norm, delta_rho.value, rho)
+
+
+_ZERO_GRAPH = SpectralRadius(0.0, 0.0, 0.0, True, "exact: the kept gains are feasible and Delta_T = 0 (to "
+                             "round-off), so every pole is at 0")
+
+
+def _ks(ks: list) -> str:
+    return ", ".join(str(k) for k in ks[:6]) + (f", ... ({len(ks)} of them)" if len(ks) > 6 else "")
+
+
+def companion_radius_of(D: list) -> SpectralRadius:
+    """Spectral radius of psi(t) = -sum_k D_k psi(t - k) (D = [D_1 .. D_T], sparse n x n): the roots of
+    det(z^T I + sum_k D_k z^(T-k)), from the sparse block companion over psi's history built from the
+    nonzero D_k only. The lags present share g = gcd(k): the polynomial is one in zeta = z^g, whose
+    companion is smaller by g and whose radius is rho^g. Column j keeps psi_j back to its own largest
+    lag L_j; strongly connected blocks are reduced exactly by their period (`periodic_radius`)."""
+    present = [k for k, d in enumerate(D, start=1) if d.nnz]
+    if not present:
+        return SpectralRadius(0.0, 0.0, 0.0, True, "exact: every D_k = 0, every pole at 0")
+    g = int(np.gcd.reduce(present))
+    n = D[0].shape[0]
+    coo = [(k // g, sp.coo_array(D[k - 1])) for k in present]
+    L = np.zeros(n, dtype=np.int64)
+    for lag, c in coo:
+        np.maximum.at(L, c.col, lag)
+    offset = np.r_[0, np.cumsum(L)[:-1]]
+    N = int(L.sum())
+    rows, cols, vals = [], [], []
+    stored = L >= 1
+    for lag, c in coo:
+        keep = stored[c.row]            # psi_i that nothing reads back has no dynamics of its own
+        rows.append(offset[c.row[keep]])
+        cols.append(offset[c.col[keep]] + lag - 1)
+        vals.append(-c.data[keep])
+    chain = np.flatnonzero(np.repeat(L, L) >= 1)
+    cell_lag = np.arange(N) - np.repeat(offset, L) + 1
+    shift = chain[cell_lag[chain] >= 2]
+    rows.append(shift)
+    cols.append(shift - 1)
+    vals.append(np.ones(shift.size))
+    comp = sp.csr_array((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(N, N))
+    r = periodic_radius(comp)
+    note = f"companion of psi's history ({N} cells from {len(present)} nonzero D_k), {r.note}"
+    if g > 1:
+        r = r.root(g)
+        note = f"lags share the factor {g}: rho(companion in z^{g})^(1/{g}); " + note
+    return SpectralRadius(r.value, r.lower, r.upper, r.exact, note)
+
+
+def periodic_radius(mat) -> SpectralRadius:
+    """rho(mat) per strongly connected block, each reduced by its period p (the gcd of its cycle
+    lengths, from breadth-first levels: p = gcd over its edges a -> b of level(a) + 1 - level(b)): the
+    block is then p-cyclic, its p-th power is block diagonal over the p classes with the same nonzero
+    eigenvalues on each, so rho = rho(class-0 block of mat^p)^(1/p), exactly; what remains goes to
+    spectral_radius_of. Never forms the nilpotent-looking companion's dense eigenvalues when a period
+    exists (their round-off shows as |lambda| ~ 1e-16^(1/p))."""
+    from scipy.sparse.csgraph import connected_components, dijkstra
+
+    mat = sp.csr_array(mat, dtype=float)
+    mat.eliminate_zeros()
+    N = mat.shape[0]
+    if mat.nnz == 0:
+        return SpectralRadius(0.0, 0.0, 0.0, True, "exact: nilpotent (no cycle)")
+    n_blocks, label = connected_components(mat, directed=True, connection="strong")
+    sizes = np.bincount(label, minlength=n_blocks)
+    diag = np.abs(mat.diagonal())
+    best = float(diag[sizes[label] == 1].max(initial=0.0))
+    lower = upper = best
+    exact = True
+    periods = []
+    order = np.argsort(label, kind="stable")
+    starts = np.r_[0, np.cumsum(sizes)]
+    for b in np.flatnonzero(sizes > 1):
+        members = order[starts[b]:starts[b + 1]]
+        block = sp.csr_array(mat[members][:, members])
+        pattern = sp.csr_array((np.ones(block.nnz), block.indices, block.indptr), shape=block.shape)
+        level = dijkstra(pattern, indices=0, unweighted=True).astype(np.int64)
+        coo = block.tocoo()
+        p = int(np.gcd.reduce(np.abs(level[coo.row] + 1 - level[coo.col])))
+        if p > 1:
+            cls0 = np.flatnonzero(level % p == 0)
+            X = sp.csr_array(block[cls0])
+            for _ in range(p - 1):
+                X = sp.csr_array(X @ block)
+            r = spectral_radius_of(X[:, cls0], "").root(p)
+            periods.append(p)
+        else:
+            r = spectral_radius_of(block, "")
+        best, lower, upper = max(best, r.value), max(lower, r.lower), max(upper, r.upper)
+        exact = exact and r.exact
+    how = f"{N} x {N} in {n_blocks} strongly connected block(s)"
+    if periods:
+        how += f", {len(periods)} reduced by their period (up to {max(periods)})"
+    return SpectralRadius(best, lower, upper, exact, how)
 
 
 def _report(method, truncated, residual, delta_radius, rho: SpectralRadius) -> HealthReport:

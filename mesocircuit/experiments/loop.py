@@ -278,25 +278,25 @@ def implemented_loop(graph: SignalGraph, maps=None) -> ImplementedLoop:
     """Read the implemented R(k), M(k) off an SLS graph's gain blocks (dense: n up to a few hundred
     states times T). `maps` (the ClosedLoopMaps beside the graph) gives the cost weights Q, R_u; without
     them the library's defaults (Q = I, R_u = 1e-6 I) are used."""
-    if graph.method != "sls":
-        raise InputError(f"the ablation experiments need an SLS controller (method sls); this graph is "
-                         f"{graph.method!r}, which has no internal feedback pathways to remove")
+    from mesocircuit.realizations import realization_of_graph
+
+    real = realization_of_graph(graph, "the ablation experiments")
+    if not real.psi_form:
+        raise InputError(f"the ablation experiments need an SLS controller whose loop closes through R and M "
+                         f"(method sls, realization patch, wires or broadcast); this graph is "
+                         f"{real.method.value} ({real.name.value}), which has no internal feedback pathways "
+                         f"of that form to remove")
     if not graph.plant.has_matrices or graph.plant.state_node is None or graph.plant.actuator_node is None:
         raise InputError("the graph carries no plant matrices or node maps (plant.A, plant.B, state_node, "
                          "actuator_node); compile it from maps, or read a graph JSON that has them")
     n, m = graph.n_states, graph.n_inputs
-    gains_k = graph.k[graph.kind == BlockKind.GAIN]
-    T = int(graph.provenance.horizon if graph.provenance.horizon is not None else gains_k.max(initial=1))
+    gains = real.read_gains(graph)
+    T = int(graph.provenance.horizon if graph.provenance.horizon is not None else gains.k.max(initial=1))
     if n * n * (T + 2) * 8 > 2**30:
         raise InputError(f"the ablation works on dense spectral elements, (T+2) n^2 = {(T + 2) * n * n:,} doubles "
                          f"here (n = {n} states, T = {T}); use a smaller instance (--nodes) for the experiment")
-    gains = np.flatnonzero(graph.kind == BlockKind.GAIN)
-    role = graph.role[gains]
-    ok = np.isin(role, [Role.R_GAIN, Role.M_GAIN])
-    gains = gains[ok]
-    rs = RemovalSet(matrix=(graph.role[gains] == Role.M_GAIN).astype(np.int8), k=graph.k[gains].astype(np.int64),
-                    row=graph.index[gains].astype(np.int64), col=graph.source[gains].astype(np.int64),
-                    value=graph.value[gains].astype(float))
+    rs = RemovalSet(matrix=gains.matrix, k=gains.k, row=gains.row, col=gains.col, value=gains.value)
+    gain_blocks = _gain_blocks(graph, real)
     R = np.zeros((T + 2, n, n))
     M = np.zeros((T + 1, m, n))
     R[1] = np.eye(n)
@@ -306,7 +306,14 @@ def implemented_loop(graph: SignalGraph, maps=None) -> ImplementedLoop:
     A = np.asarray(sp.csr_array(graph.plant.A).toarray(), dtype=float)
     B = np.asarray(sp.csr_array(graph.plant.B).toarray(), dtype=float)
     Qh, Ruh = _weight_roots(maps, n, m)
-    return ImplementedLoop(A=A, B=B, R=R, M=M, Qh=Qh, Ruh=Ruh, gains=rs, gain_block=gains)
+    return ImplementedLoop(A=A, B=B, R=R, M=M, Qh=Qh, Ruh=Ruh, gains=rs, gain_block=gain_blocks)
+
+
+def _gain_blocks(graph: SignalGraph, real) -> np.ndarray:
+    """Graph block id of each gain the realization reads back (the read-back is in block order)."""
+    from mesocircuit.realizations.base import gain_blocks
+
+    return gain_blocks(graph, real.gain_roles)
 
 
 def _weight_roots(maps, n: int, m: int) -> tuple[np.ndarray, np.ndarray]:

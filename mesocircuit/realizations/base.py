@@ -23,7 +23,7 @@ from mesocircuit.errors import InputError
 from mesocircuit.methods import DEFAULT_REALIZATION, Method, Realization, realization_of
 
 __all__ = ["Gains", "RealizationBase", "register", "realization_for", "realization_of_graph", "registered",
-           "gains_from_blocks"]
+           "gains_from_blocks", "gain_blocks"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,14 +64,18 @@ class Gains:
         return sp.csr_array((self.value[sel], ij), shape=(cols, rows) if transposed else (rows, cols))
 
 
-def gains_from_blocks(graph, roles: dict) -> Gains:
-    """Gains of the graph's GAIN blocks whose role is a key of `roles` (role -> matrix 0 or 1), in
-    block order: the one place a gain's matrix entry is read off a block (index, source, k, value)."""
+def gain_blocks(graph, roles: dict) -> np.ndarray:
+    """Block ids of the graph's GAIN blocks whose role is a key of `roles`, in block order."""
     from mesocircuit.graph.ir import BlockKind
 
     gains = np.flatnonzero(graph.kind == BlockKind.GAIN)
-    role = graph.role[gains]
-    gains = gains[np.isin(role, [int(r) for r in roles])]
+    return gains[np.isin(graph.role[gains], [int(r) for r in roles])]
+
+
+def gains_from_blocks(graph, roles: dict) -> Gains:
+    """Gains of the graph's GAIN blocks whose role is a key of `roles` (role -> matrix 0 or 1), in
+    block order: the one place a gain's matrix entry is read off a block (index, source, k, value)."""
+    gains = gain_blocks(graph, roles)
     lookup = np.full(max([int(r) for r in roles] + [0]) + 1, -1, dtype=np.int8)
     for r, which in roles.items():
         lookup[int(r)] = which
@@ -106,8 +110,19 @@ class RealizationBase:
         or the static K, as the maps hold them."""
         raise NotImplementedError
 
+    # the gain roles its read-back takes (role -> matrix 0 = R or 1 = M / K)
+    gain_roles: dict = {}
+
     def read_gains(self, graph) -> Gains:
-        raise NotImplementedError
+        return gains_from_blocks(graph, self.gain_roles)
+
+    def statespace_size(self, n: int, m: int, T: int) -> int:
+        """States of the controller as a state-space system from x to u (interop.to_statespace)."""
+        return 0
+
+    def statespace(self, gains: Gains, n: int, m: int, T: int, plant):
+        """(A, B, C, D) dense, of the controller from x (n) to u (m)."""
+        raise InputError(f"the {self.name.value} realization has no x -> u state-space form")
 
     def health(self, graph):
         """analysis.health.HealthReport of the loop the graph implements (from its gains)."""

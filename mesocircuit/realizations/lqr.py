@@ -10,11 +10,12 @@ from mesocircuit.graph.ir import BlockKind, EdgeClass, Role
 from mesocircuit.methods import Method, Realization
 from mesocircuit.realizations import _build
 from mesocircuit.realizations._response import as_rows, run_response
-from mesocircuit.realizations.base import Gains, RealizationBase, gains_from_blocks, register
+from mesocircuit.realizations.base import Gains, RealizationBase, register
 
 
 class LQR(RealizationBase):
     name = Realization.LQR
+    gain_roles = {Role.K_GAIN: 1}
     method = Method.LQR
 
     def candidate_gains(self, maps) -> Gains:
@@ -42,8 +43,10 @@ class LQR(RealizationBase):
         Kt = as_rows(K, transposed)
         return run_response(A, B, [Kt], lambda j0, j1: (lambda t, x, pruned: x @ Kt), steps, chunk)
 
-    def read_gains(self, graph) -> Gains:
-        return gains_from_blocks(graph, {Role.K_GAIN: 1})
+
+    def statespace(self, gains: Gains, n: int, m: int, T: int, plant):
+        D = gains.static(m, n).toarray()
+        return np.zeros((0, 0)), np.zeros((0, n)), np.zeros((m, 0)), D
 
     def health(self, graph):
         from mesocircuit.analysis.health import lqr_health

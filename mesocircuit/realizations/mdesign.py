@@ -6,15 +6,17 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from mesocircuit.errors import InputError
 from mesocircuit.graph.ir import BlockKind, EdgeClass, Role
 from mesocircuit.methods import Method, Realization
 from mesocircuit.realizations import _build
 from mesocircuit.realizations._response import as_rows, run_response
-from mesocircuit.realizations.base import Gains, RealizationBase, gains_from_blocks, register
+from mesocircuit.realizations.base import Gains, RealizationBase, register
 
 
 class MDesign(RealizationBase):
     name = Realization.MDESIGN
+    gain_roles = {Role.M_GAIN: 1}
     method = Method.MDESIGN
 
     def candidate_gains(self, maps) -> Gains:
@@ -55,8 +57,10 @@ class MDesign(RealizationBase):
 
         return run_response(A, B, Rt + Mt, controller, steps, chunk)
 
-    def read_gains(self, graph) -> Gains:
-        return gains_from_blocks(graph, {Role.M_GAIN: 1})
+
+    def statespace(self, gains: Gains, n: int, m: int, T: int, plant):
+        raise InputError("an M-Design controller acts on the sensed disturbance w (u = sum M(k) w(t-k)), not on x; "
+                         "to_statespace realizes SLS and LQR controllers; synthesize with method 'sls'")
 
     def health(self, graph):
         from mesocircuit.analysis.health import open_loop_health

@@ -14,7 +14,7 @@ from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, Role
 from mesocircuit.methods import Method, Realization
 from mesocircuit.realizations import _build
 from mesocircuit.realizations._response import as_rows, run_response
-from mesocircuit.realizations.base import Gains, RealizationBase, gains_from_blocks, register
+from mesocircuit.realizations.base import Gains, RealizationBase, register
 
 __all__ = ["SLSPatch", "gains_of_parts", "sls_candidate_gains", "sls_response", "SLS_GAIN_ROLES"]
 
@@ -70,10 +70,32 @@ def sls_response(A, B, R, M, steps: int, transposed: bool = False, chunk: int = 
     return run_response(A, B, Rt + Mt, controller, steps, chunk)
 
 
+def sls_statespace(gains: Gains, n: int, m: int, T: int):
+    """The SLS controller from x to u: its state is the delta-hat history xi = (delta-hat(t-1), ...,
+    delta-hat(t-T+1)); delta-hat(t) = x(t) - sum_{k>=2} R(k) delta-hat(t+1-k), u(t) = sum_{k>=1} M(k)
+    delta-hat(t+1-k), so D = M(1), C = [M(k) - M(1) R(k)]_{k=2..T}, A shifts xi with first block row
+    -[R(2) .. R(T)]. The sensing delay only zeroes early M(k): the map x -> u is the same."""
+    R = [r.toarray() for r in gains.elements(0, T + 1, n, n)]
+    M = [x.toarray() for x in gains.elements(1, T + 1, m, n)]
+    M1 = M[1] if T >= 1 else np.zeros((m, n))
+    if T <= 1:
+        return np.zeros((0, 0)), np.zeros((0, n)), np.zeros((m, 0)), M1.copy()
+    states = n * (T - 1)
+    A = np.zeros((states, states))
+    A[:n, :] = -np.hstack(R[2:])
+    if T > 2:
+        A[n:, :-n] = np.eye(n * (T - 2))
+    B = np.zeros((states, n))
+    B[:n] = np.eye(n)
+    C = np.hstack([M[k] - M1 @ R[k] for k in range(2, T + 1)])
+    return A, B, C, M1.copy()
+
+
 class SLSPatch(RealizationBase):
     name = Realization.PATCH
     method = Method.SLS
     psi_form = True
+    gain_roles = SLS_GAIN_ROLES
 
     def candidate_gains(self, maps) -> Gains:
         return sls_candidate_gains(maps)
@@ -90,8 +112,12 @@ class SLSPatch(RealizationBase):
     def response_of(self, A, B, R, M, K, steps: int, transposed: bool = False, chunk: int = 4096):
         return sls_response(A, B, R, M, steps, transposed, chunk)
 
-    def read_gains(self, graph) -> Gains:
-        return gains_from_blocks(graph, SLS_GAIN_ROLES)
+
+    def statespace_size(self, n: int, m: int, T: int) -> int:
+        return n * max(T - 1, 0)
+
+    def statespace(self, gains: Gains, n: int, m: int, T: int, plant):
+        return sls_statespace(gains, n, m, T)
 
     def health(self, graph):
         from mesocircuit.analysis.health import psi_loop_health

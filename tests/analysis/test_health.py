@@ -38,7 +38,22 @@ def test_paper_ring_radius_is_its_uncontrollable_mode(paper_maps, paper_graph):
     assert health.delta_radius == pytest.approx(mode ** paper_maps.horizon, rel=1e-6)
     assert health.residual_norm == pytest.approx(paper_maps.residual_norm) and health.residual_norm > 0
     assert health.residual_norm_kind == "frobenius"
-    assert numerical_health(paper_graph, paper_maps) == health
+    # the compiled graph dropped gains (tol 1e-10): its loop is not exactly the design's, but its
+    # radius is still the uncontrollable mode's (an eigenvalue of A that no controller moves)
+    implemented = numerical_health(paper_graph, paper_maps)
+    assert implemented.spectral_radius == pytest.approx(mode, rel=1e-9) and implemented.stable
+    assert "violate feasibility" in implemented.note
+
+
+def test_with_every_gain_kept_the_graph_health_is_the_designs_bit_for_bit(paper_maps):
+    # tol 0 keeps every gain: the D_k, k < T, are the design's own round-off and count as zero, so the
+    # radius is computed as rho(Delta_T)^(1/T), exactly as from the maps
+    graph = compile_maps(paper_maps, tol=0.0).graph
+    implemented, designed = numerical_health(graph, paper_maps), implementation_health(paper_maps)
+    assert graph.provenance.gains_dropped == 0
+    assert implemented.spectral_radius == designed.spectral_radius
+    assert implemented.delta_radius == designed.delta_radius and implemented.bounds == designed.bounds
+    assert implemented.note.startswith("rho(Delta_T)^(1/20)")
 
 
 def _random_designs(count, seed=7):
@@ -135,13 +150,13 @@ def test_a_verdict_exists_at_one_hundred_thousand_nodes():
     assert result.value == pytest.approx(rho, rel=1e-6)
 
 
-def test_without_maps_the_residual_is_unavailable_and_the_radius_comes_from_the_graphs_gains(paper_compiled):
+def test_without_maps_the_health_is_the_same_it_comes_from_the_graphs_gains(paper_compiled):
     health = numerical_health(paper_compiled.graph)
-    assert health.residual_norm is None
-    # R(T), M(T) read back from the graph's gains give the same radius as the maps
-    with_maps = numerical_health(paper_compiled.graph, paper_compiled.maps)
-    assert health.spectral_radius == pytest.approx(with_maps.spectral_radius, rel=1e-9)
-    assert health.truncated and health.stable and "graph's gains" in health.note
+    assert health == numerical_health(paper_compiled.graph, paper_compiled.maps)
+    # ||Delta_T|| of the kept R(T), M(T): the design's, less what the dropped gains (<= 1e-10 of the
+    # largest) contributed
+    assert health.residual_norm == pytest.approx(paper_compiled.maps.residual_norm, rel=1e-5)
+    assert health.truncated and health.stable
 
 
 def test_a_graph_read_from_json_still_gets_a_health_verdict(lqr_compiled, tmp_path):
