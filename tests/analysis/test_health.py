@@ -178,3 +178,90 @@ def test_a_graph_without_provenance_reports_method_and_truncation_as_unknown(pap
     # without the method and horizon the structure (Delta_T = A R(T) + B M(T)) cannot be formed: say so
     assert health.method is None and health.truncated is None and health.residual_norm is None
     assert health.spectral_radius is None and health.stable is None and "not computed" in health.note
+
+
+# ------------------------------------------------------------------ health of the compiled graph (issue 21)
+
+def _executed_growth(graph, steps=1500) -> float:
+    """Growth rate per step of graph + plant run from a random impulse (renormalized every step), over
+    the second half of the run: the implemented loop's spectral radius as the executor shows it."""
+    from mesocircuit.graph.execute import run_steps
+
+    low = lower(graph)
+    w0 = np.random.default_rng(0).normal(size=graph.n_states)
+    logs, total = [], 0.0
+    for _, _, r in run_steps(low, lambda t: w0 if t == 0 else 0.0, steps):
+        size = np.linalg.norm(r[:low.n_z])
+        total += np.log(size)
+        r[:low.n_z] /= size
+        logs.append(total)
+    half = steps // 2
+    return float(np.exp((logs[-1] - logs[half - 1]) / (steps - half)))
+
+
+@pytest.fixture(scope="module")
+def fir_chain_maps():
+    # a FIR design (its own loop has every pole at 0) on a chain actuated at nodes 0, 2, 4
+    return synthesize(chain(5, 1.8, [0, 2, 4]), SynthesisProblem(locality=2, comm_speed=1, horizon=8, fir=True,
+                                                               input_weight=1.0))
+
+
+@pytest.mark.parametrize("tol", [0.1, 0.5])
+def test_a_fir_design_compiled_with_a_coarse_tolerance_reports_the_loop_it_implements(fir_chain_maps, tol):
+    # the design is FIR (radius 0), but the gains the tolerance dropped leave R~, M~ infeasible at
+    # every k: the compiled loop has other poles, and the report must give those (old main said 0)
+    compiled = compile_maps(fir_chain_maps, tol=tol)
+    assert implementation_health(fir_chain_maps).spectral_radius == 0.0
+    health = numerical_health(compiled.graph, fir_chain_maps)
+    executed = _executed_growth(compiled.graph)
+    assert health.spectral_radius > 0.5
+    assert health.spectral_radius == pytest.approx(executed, rel=1e-3)
+    assert health.stable == (executed < 1) and "violate feasibility" in health.note
+    # the dense companion of the implemented polynomial (the ablation's tool) agrees to round-off
+    from mesocircuit.experiments.loop import companion_radius, implemented_loop
+
+    dense = companion_radius(implemented_loop(compiled.graph).D()[None])[0]
+    assert health.spectral_radius == pytest.approx(dense, rel=1e-9)
+
+
+def test_the_compiled_loop_that_diverges_is_reported_unstable(fir_chain_maps):
+    compiled = compile_maps(fir_chain_maps, tol=0.5)
+    health = numerical_health(compiled.graph)
+    assert health.stable is False and health.spectral_radius > 1.2 and "NOT internally stable" in health.warning
+    w = np.zeros((200, compiled.graph.n_states))
+    w[0, 1] = 1.0
+    assert np.abs(simulate(compiled.graph, w).x_final).max() > 1e10
+
+
+def test_only_delta_t_gives_the_t_th_root_and_a_common_lag_factor_is_divided_out():
+    from mesocircuit.analysis.health import companion_radius_of
+    from mesocircuit.experiments.loop import companion_radius
+
+    rng = np.random.default_rng(5)
+    n, T = 6, 12
+    zero = sp.csr_array((n, n))
+    delta = sp.csr_array(rng.normal(size=(n, n)) * 0.3)
+    only_T = companion_radius_of([zero] * (T - 1) + [delta])
+    assert only_T.value == pytest.approx(spectral_radius_of(delta).value ** (1 / T), rel=1e-12)
+    assert "factor 12" in only_T.note
+    # no common factor, but the states 0, 1 close their loop only through D_T: that block is periodic
+    # (every cycle 12 steps) and is reduced exactly, the rest is one-step feedback among states 2..5
+    slow = rng.normal(size=(2, 2)) * 0.5
+    fast = rng.normal(size=(4, 4)) * 0.1
+    mixed = [sp.csr_array(sp.block_diag([np.zeros((2, 2)), fast]))] + [zero] * (T - 2) + \
+        [sp.csr_array(sp.block_diag([slow, np.zeros((4, 4))]))]
+    result = companion_radius_of(mixed)
+    expected = max(np.abs(np.linalg.eigvals(slow)).max() ** (1 / T), np.abs(np.linalg.eigvals(fast)).max())
+    assert "reduced by their period (up to 12)" in result.note
+    assert result.value == pytest.approx(expected, rel=1e-12)
+    # lags 4, 8, 12 only: a polynomial in z^4; compare with the dense companion of the whole thing
+    D = [zero] * T
+    for k in (4, 8, 12):
+        D[k - 1] = sp.csr_array(rng.normal(size=(n, n)) * 0.4)
+    result = companion_radius_of(D)
+    dense = companion_radius(np.stack([d.toarray() for d in D])[None])[0]
+    assert "factor 4" in result.note and result.value == pytest.approx(dense, rel=1e-9)
+    # every lag present, sparse columns: the history kept per column is its own largest lag
+    D = [sp.csr_array(sp.random_array((n, n), density=0.3, rng=rng)) for _ in range(T)]
+    assert companion_radius_of(D).value == pytest.approx(companion_radius(np.stack([d.toarray() for d in D])[None])[0],
+                                                         rel=1e-9)
