@@ -10,7 +10,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from mesocircuit.analysis.structure import Chains, trace_chains
-from mesocircuit.graph.ir import BlockKind, Role, SignalGraph
+from mesocircuit.graph.ir import Role, SignalGraph
+from mesocircuit.graph.kinds import Storage, ValueKind, kind_is
 from mesocircuit.graph.loops import algebraic_loops
 
 __all__ = ["CausalityReport", "AlgebraicLoop", "UnavailableRead", "LagMismatch", "check_causality"]
@@ -118,8 +119,8 @@ def _advice(graph: SignalGraph, blocks: tuple, chains: Chains) -> str:
     (a wrong wire), a latency-0 link, an R(1) term in x-hat, another lag-0 gain, or no gain at all."""
     b = np.asarray(blocks, dtype=np.int64)
     kind = graph.kind[b]
-    gains = b[kind == BlockKind.GAIN]
-    links = b[(kind == BlockKind.LINK) & (graph.value[b] < 1)]
+    gains = b[kind_is(kind, "value", ValueKind.GAIN)]
+    links = b[kind_is(kind, "storage", Storage.LINK) & (graph.latency()[b] < 1)]
     names = lambda ids: ", ".join(graph.block_name(i) for i in ids[:3]) + (" ..." if ids.size > 3 else "")  # noqa: E731
     miswired = gains[graph.lag[gains] > chains.lag[gains]]
     if miswired.size:
@@ -143,7 +144,7 @@ def _advice(graph: SignalGraph, blocks: tuple, chains: Chains) -> str:
 
 
 def _lag_checks(graph: SignalGraph, max_reads: int, chains: Chains):
-    gains = np.flatnonzero((graph.kind == BlockKind.GAIN) & (chains.root >= 0) & (graph.lag >= 0))
+    gains = np.flatnonzero(kind_is(graph.kind, "value", ValueKind.GAIN) & (chains.root >= 0) & (graph.lag >= 0))
     recorded = graph.lag[gains].astype(np.int64)
     structural = chains.lag[gains]
     latency = chains.link_latency[gains]

@@ -18,7 +18,8 @@ import numpy as np
 from mesocircuit.analysis.structure import (Chains, Reachability, controller_edges, loop_summers, negative_inputs,
                                             reaches, trace_chains)
 from mesocircuit.errors import MesocircuitError
-from mesocircuit.graph.ir import BlockKind, EdgeClass, SignalGraph
+from mesocircuit.graph.ir import EdgeClass, SignalGraph
+from mesocircuit.graph.kinds import Part, Storage, kind_is
 
 __all__ = ["EdgeClassification", "ClassificationMismatch", "classify_edges"]
 
@@ -71,11 +72,11 @@ def _classify(graph: SignalGraph, chains: Chains) -> EdgeClassification:
     feeds_neg[src[neg]] = True
     upstream = Reachability(nb, src[open_], dst[open_])
     reach_pred = upstream.of(feeds_neg)
-    reach_act = upstream.of(kind == BlockKind.ACTUATOR)
+    reach_act = upstream.of(kind_is(kind, "part", Part.ACTUATOR))
     del upstream
     # a link carries internal feedback when its signal is downstream of a loop summer
     after_loop = reaches(nb, src[ctrl], dst[ctrl], loops, reverse=False)
-    links = kind == BlockKind.LINK
+    links = kind_is(kind, "storage", Storage.LINK)
     root = chains.root
     feedback_signal = (root >= 0) & after_loop[np.maximum(root, 0)]
     ifp_links = links & feedback_signal

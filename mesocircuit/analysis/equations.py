@@ -14,8 +14,8 @@ import numpy as np
 
 from mesocircuit.analysis.structure import check_maps, loop_summers, trace_chains
 from mesocircuit.errors import GraphError, InputError, SizeError
-from mesocircuit.graph.ir import BlockKind, SignalGraph
-from mesocircuit.graph.kinds import spec_of
+from mesocircuit.graph.ir import SignalGraph
+from mesocircuit.graph.kinds import Evaluation, Part, kind_is, spec_of
 
 __all__ = ["NodeEquations", "controller_equations", "symbolic_transfer_check", "SYMBOLIC_LIMIT"]
 
@@ -48,10 +48,10 @@ def _summer_kinds(graph: SignalGraph) -> dict:
     """Per summer block: 'dhat' (a -1 input closes a loop there), 'xhat' (feeds such an input),
     'u' (feeds an actuator) or 'sum'."""
     kind = graph.kind
-    summers = np.flatnonzero(kind == BlockKind.SUMMER)
+    summers = np.flatnonzero(kind_is(kind, "evaluation", Evaluation.SUM))
     loops = loop_summers(graph)
     feeds_neg = set(graph.src[(graph.sign == -1) & loops[graph.dst]].tolist())
-    feeds_act = set(graph.src[kind[graph.dst] == BlockKind.ACTUATOR].tolist())
+    feeds_act = set(graph.src[kind_is(kind[graph.dst], "part", Part.ACTUATOR)].tolist())
     out = {}
     for s in summers.tolist():
         out[s] = "dhat" if loops[s] else "xhat" if s in feeds_neg else "u" if s in feeds_act else "sum"
@@ -175,7 +175,7 @@ def symbolic_transfer_check(graph: SignalGraph, maps, tol: float = 1e-9) -> tupl
     kinds = _summer_kinds(graph)
     summers = sorted(kinds)
     loops = [s for s in summers if kinds[s] == "dhat"]
-    actuators = np.flatnonzero(graph.kind == BlockKind.ACTUATOR).tolist()
+    actuators = np.flatnonzero(kind_is(graph.kind, "part", Part.ACTUATOR)).tolist()
     terms = _input_terms(graph, summers + actuators)
 
     # express every non-loop summer (and actuator) over the base signals: loop summers, x, w

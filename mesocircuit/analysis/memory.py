@@ -15,7 +15,8 @@ import numpy as np
 from mesocircuit.analysis.structure import Chains, root_state, trace_chains
 from mesocircuit.arrays import unique
 from mesocircuit.errors import InputError
-from mesocircuit.graph.ir import BlockKind, SignalGraph
+from mesocircuit.graph.ir import SignalGraph
+from mesocircuit.graph.kinds import Storage, ValueKind, kind_is
 
 __all__ = ["MemoryReport", "MemoryPatch", "memory", "memory_patch"]
 
@@ -88,9 +89,9 @@ def memory(graph: SignalGraph, *, chains: Chains | None = None) -> MemoryReport:
     chains = trace_chains(graph) if chains is None else chains
     kind, node = graph.kind, graph.node
     n_nodes, n_states = graph.n_nodes, graph.n_states
-    cells = np.flatnonzero(kind == BlockKind.DELAY)
-    links = np.flatnonzero(kind == BlockKind.LINK)
-    gains = np.flatnonzero(kind == BlockKind.GAIN)
+    cells = np.flatnonzero(kind_is(kind, "storage", Storage.CELL))
+    links = np.flatnonzero(kind_is(kind, "storage", Storage.LINK))
+    gains = np.flatnonzero(kind_is(kind, "value", ValueKind.GAIN))
     cell_ok = chains.root[cells] >= 0
     cells = cells[cell_ok]
     cell_node = node[cells].astype(np.int64)

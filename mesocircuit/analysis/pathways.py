@@ -21,7 +21,8 @@ from mesocircuit.analysis.classify import EdgeClassification, classify_edges
 from mesocircuit.analysis.structure import Chains, check_maps, trace_chains
 from mesocircuit.arrays import unique
 from mesocircuit.errors import InputError
-from mesocircuit.graph.ir import BlockKind, EdgeClass, SignalGraph
+from mesocircuit.graph.ir import EdgeClass, SignalGraph
+from mesocircuit.graph.kinds import ValueKind, kind_is
 from mesocircuit.methods import METHODS
 
 __all__ = ["PathwayCounts", "count_pathways", "PATHWAYS"]
@@ -81,9 +82,10 @@ def _realized(graph: SignalGraph, cls: EdgeClassification, chains: Chains) -> tu
     """From the graph's nonzero gains: where each gain's output goes and which signal it reads."""
     kind, node = graph.kind, graph.node
     nb = graph.n_blocks
-    gains = np.flatnonzero((kind == BlockKind.GAIN) & (graph.value != 0))
+    is_gain = kind_is(kind, "value", ValueKind.GAIN)
+    gains = np.flatnonzero(is_gain & (graph.value != 0))
     src, dst = graph.src.astype(np.int64), graph.dst.astype(np.int64)
-    out_of_gain = (kind[src] == BlockKind.GAIN) & (graph.value[src] != 0)
+    out_of_gain = is_gain[src] & (graph.value[src] != 0)
     edge_class = cls.edge_class
     fwd_gain = np.zeros(nb, dtype=bool)
     pred_gain = np.zeros(nb, dtype=bool)

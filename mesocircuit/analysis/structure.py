@@ -16,8 +16,8 @@ import scipy.sparse as sp
 
 from mesocircuit.arrays import concat_ranges, unique
 from mesocircuit.errors import InputError
-from mesocircuit.graph.ir import BlockKind, SignalGraph
-from mesocircuit.graph.kinds import kind_is
+from mesocircuit.graph.ir import SignalGraph
+from mesocircuit.graph.kinds import Evaluation, Part, Storage, kind_is
 
 __all__ = ["Chains", "trace_chains", "controller_edges", "negative_inputs", "loop_summers", "reaches", "Reachability", "root_state",
            "check_maps"]
@@ -48,8 +48,9 @@ def trace_chains(graph: SignalGraph) -> Chains:
     parent[graph.dst[into]] = graph.src[into]
     latency = graph.latency()
     lag = np.where(carrier, latency, 0).astype(np.int64)
-    link_lat = np.where(kind == BlockKind.LINK, latency, 0).astype(np.int64)
-    links = (kind == BlockKind.LINK).astype(np.int64)
+    in_link = kind_is(kind, "storage", Storage.LINK)
+    link_lat = np.where(in_link, latency, 0).astype(np.int64)
+    links = in_link.astype(np.int64)
     gain = np.where(carrier, graph.coefficient(), 1.0)
     anc = parent
     # pointer doubling: after s rounds each block has summed its 2^s nearest ancestors
@@ -71,13 +72,13 @@ def trace_chains(graph: SignalGraph) -> Chains:
 
 def controller_edges(graph: SignalGraph) -> np.ndarray:
     """Edges touching no plant block."""
-    kind = graph.kind
-    return (kind[graph.src] != BlockKind.PLANT) & (kind[graph.dst] != BlockKind.PLANT)
+    plant = kind_is(graph.kind, "part", Part.PLANT)
+    return ~plant[graph.src] & ~plant[graph.dst]
 
 
 def negative_inputs(graph: SignalGraph) -> np.ndarray:
     """Controller edges entering a summer with sign -1: where a predictive loop closes."""
-    return controller_edges(graph) & (graph.sign == -1) & (graph.kind[graph.dst] == BlockKind.SUMMER)
+    return controller_edges(graph) & (graph.sign == -1) & kind_is(graph.kind[graph.dst], "evaluation", Evaluation.SUM)
 
 
 def loop_summers(graph: SignalGraph) -> np.ndarray:

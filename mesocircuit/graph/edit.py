@@ -13,15 +13,14 @@ from __future__ import annotations
 import numpy as np
 
 from mesocircuit.errors import InputError
-from mesocircuit.graph.ir import BlockKind, GraphBuilder, Role, SignalGraph
+from mesocircuit.graph.ir import GraphBuilder, Role, SignalGraph
+from mesocircuit.graph.kinds import Evaluation, Part, kind_is
 
 __all__ = ["remove_blocks"]
 
 _BLOCK_FIELDS = ("kind", "node", "role", "value", "index", "source", "k", "lag")
 _EDGE_FIELDS = ("src", "src_port", "dst", "dst_port", "sign", "intent")
 
-# blocks that exist only to feed others: dead when nothing reads them
-_PRUNABLE = (BlockKind.GAIN, BlockKind.DELAY, BlockKind.LINK)
 
 
 def remove_blocks(graph: SignalGraph, blocks) -> SignalGraph:
@@ -32,8 +31,7 @@ def remove_blocks(graph: SignalGraph, blocks) -> SignalGraph:
     if not isinstance(graph, SignalGraph):
         raise InputError(f"remove_blocks needs a SignalGraph, got {type(graph).__name__}")
     drop = _as_mask(graph, blocks)
-    physical = drop & np.isin(graph.kind, [BlockKind.SENSOR, BlockKind.DIST_SENSOR, BlockKind.ACTUATOR,
-                                           BlockKind.PLANT])
+    physical = drop & ~kind_is(graph.kind, "part", Part.CONTROLLER)
     if np.any(physical):
         b = int(np.flatnonzero(physical)[0])
         raise InputError(f"{graph.block_name(b)} (block {b}) is a sensor, actuator or the plant; remove the "
@@ -49,7 +47,7 @@ def remove_blocks(graph: SignalGraph, blocks) -> SignalGraph:
     edges["src"] = new_id[edges["src"]]
     edges["dst"] = new_id[edges["dst"]]
     # summer ports are renumbered densely (in edge order); other ports keep their numbers
-    summer_in = graph.kind[graph.dst[edge_keep]] == BlockKind.SUMMER
+    summer_in = kind_is(graph.kind[graph.dst[edge_keep]], "evaluation", Evaluation.SUM)
     edges["dst_port"] = np.where(summer_in, -1, edges["dst_port"])
     builder.connect_many(**edges)
     return builder.build()
@@ -77,9 +75,11 @@ def _prune(graph: SignalGraph, drop: np.ndarray) -> np.ndarray:
     (x-hat summers and the gains/delays/links they fed), until nothing changes."""
     drop = drop.copy()
     src, dst = graph.src.astype(np.int64), graph.dst.astype(np.int64)
-    prunable = np.isin(graph.kind, [int(k) for k in _PRUNABLE])
-    xhat = (graph.kind == BlockKind.SUMMER) & (graph.role == Role.XHAT)
-    single = prunable  # gains, delays and links have exactly one input
+    # carriers (gains, delays, links) exist only to pass a signal on: dead when nothing reads them or
+    # nothing feeds them (each has exactly one input)
+    prunable = kind_is(graph.kind, "carrier", True)
+    xhat = kind_is(graph.kind, "evaluation", Evaluation.SUM) & (graph.role == Role.XHAT)
+    single = prunable
     while True:
         live = ~drop[src] & ~drop[dst]
         readers = np.bincount(src[live], minlength=graph.n_blocks)

@@ -19,7 +19,7 @@ from mesocircuit.arrays import unique
 from mesocircuit.errors import InputError, MesocircuitError
 from mesocircuit.atomic_io import atomic_write
 from mesocircuit.graph.ir import BlockKind, EdgeClass, Role, SignalGraph
-from mesocircuit.graph.kinds import kind_is, spec_of
+from mesocircuit.graph.kinds import GAIN_LETTER, Evaluation, Inputs, Part, Storage, ValueKind, kind_is, spec_of
 
 __all__ = ["to_dot", "render_svg", "svg_bytes", "graphviz_pure_executable", "write_dot", "EDGE_STYLE", "MAX_NETWORK_NODES"]
 
@@ -41,7 +41,54 @@ _CLASS_TEXT = {
 # when several links join the same pair of nodes, the drawn edge takes the most internal class
 _CLASS_PRIORITY = (EdgeClass.COMMUNICATIVE_IFP, EdgeClass.PREDICTIVE_IFP, EdgeClass.FORWARD, EdgeClass.PLANT)
 _CONTROLLER_FILL = "#e5f5e0"  # the paper's light green box around each local controller
-_DELTA_HAT = "δ\u0302"
+_DELTA_HAT, _X_HAT = "δ\u0302", "x\u0302"
+
+
+# ------------------------------------------------------------------ how each built-in kind is drawn
+
+def _summer_dot(graph, b, feeder):
+    role, idx = Role(int(graph.role[b])), int(graph.index[b])
+    what = {Role.DELTA: f"{_DELTA_HAT}{idx}", Role.XHAT: f"{_X_HAT}{idx}", Role.U: f"u{idx}"}.get(role, "")
+    return f"Σ {what}".strip()
+
+
+def _gain_dot(graph, b, feeder):
+    return f"{GAIN_LETTER.get(Role(int(graph.role[b])), 'G')}({int(graph.k[b])}) {float(graph.value[b]):.3g}"
+
+
+def _signal_symbol(graph, feeder_block: int) -> str:
+    """What a link carries, named after the block feeding it (δ̂ in SLS, w in M-Design, x in LQR)."""
+    kind, role = int(graph.kind[feeder_block]), Role(int(graph.role[feeder_block]))
+    idx = int(graph.index[feeder_block])
+    if spec_of(kind).evaluation == Evaluation.SUM and role == Role.DELTA:
+        return f"{_DELTA_HAT}{idx}"
+    symbol = spec_of(kind).symbol
+    if symbol is not None:
+        return f"{symbol}{idx}"
+    return f"s{int(graph.source[feeder_block])}"
+
+
+def _link_dot(graph, b, feeder):
+    if int(graph.role[b]) == Role.SENSE:
+        return f"sensing delay\\nlatency {int(graph.value[b])}"
+    src = int(graph.source[b])
+    carried = _signal_symbol(graph, int(feeder[b])) if feeder[b] >= 0 else f"s{src}"
+    return f"{carried}: n{graph.source_node_of(b)}→n{int(graph.node[b])}\\nlatency {int(graph.value[b])}"
+
+
+_WHITE = dict(style="filled", fillcolor="white")
+# kind -> (label(graph, b, feeder), node attributes); a registered kind draws as it declares
+_DRAWING = {
+    BlockKind.SENSOR: (lambda g, b, f: f"x{int(g.index[b])}", dict(shape="invhouse", **_WHITE)),
+    BlockKind.DIST_SENSOR: (lambda g, b, f: f"w{int(g.index[b])}", dict(shape="invhouse", **_WHITE)),
+    BlockKind.ACTUATOR: (lambda g, b, f: f"u{int(g.index[b])}", dict(shape="house", **_WHITE)),
+    BlockKind.SUMMER: (_summer_dot, dict(shape="circle", **_WHITE, margin="0.02")),
+    BlockKind.GAIN: (_gain_dot, dict(shape="box", style="rounded,filled", fillcolor="white")),
+    BlockKind.DELAY: (lambda g, b, f: "z⁻¹", dict(shape="square", **_WHITE, margin="0.02")),
+    BlockKind.LINK: (_link_dot, dict(shape="cds", **_WHITE)),
+    BlockKind.PLANT: (lambda g, b, f: "plant", dict(shape="box3d", style="filled", fillcolor="gray92")),
+}
+_DRAWING = {int(k): v for k, v in _DRAWING.items()}
 
 
 def to_dot(graph: SignalGraph, node: int | None = None, edge_class=None) -> graphviz.Digraph:
@@ -194,17 +241,22 @@ def _add_legend(dot: graphviz.Digraph, notes: list[str]) -> None:
 
 
 def _block_label(graph: SignalGraph, b: int, feeder: np.ndarray) -> str:
-    return spec_of(graph.kind[b]).dot_label(graph, b, feeder)
+    drawing = _DRAWING.get(int(graph.kind[b]))
+    if drawing is not None:
+        return drawing[0](graph, b, feeder)
+    declared = spec_of(graph.kind[b]).dot_label
+    return graph.block_name(b) if declared is None else declared(graph, b, feeder)
 
 
 def _block_shape(graph: SignalGraph, b: int) -> dict:
-    return dict(spec_of(graph.kind[b]).dot_shape)
+    drawing = _DRAWING.get(int(graph.kind[b]))
+    return dict(drawing[1]) if drawing is not None else dict(spec_of(graph.kind[b]).dot_shape)
 
 
 def _feeders(graph: SignalGraph) -> np.ndarray:
     """For each single-input block, the block feeding it (-1 if none); summers keep -1."""
     feeder = np.full(graph.n_blocks, -1, dtype=np.int64)
-    single = kind_is(graph.kind[graph.dst], "inputs", "one")
+    single = kind_is(graph.kind[graph.dst], "inputs", Inputs.ONE)
     feeder[graph.dst[single]] = graph.src[single]
     return feeder
 
@@ -219,7 +271,8 @@ def _node_view(graph: SignalGraph, node: int, classes: np.ndarray) -> graphviz.D
                               graph.dst[edges][~inside[graph.dst[edges]]]]).astype(np.int64)
     members = np.flatnonzero(inside)
     feeder = _feeders(graph)
-    actuators = sorted(int(graph.index[b]) for b in members if graph.kind[b] == BlockKind.ACTUATOR)
+    is_actuator = kind_is(graph.kind, "part", Part.ACTUATOR)
+    actuators = sorted(int(graph.index[b]) for b in members if is_actuator[b])
     dot = _new_digraph(f"node_{node}", _title(graph, f"mesocircuit of node {node}", []))
 
     with dot.subgraph(name=f"cluster_node_{node}") as cluster:
@@ -230,7 +283,7 @@ def _node_view(graph: SignalGraph, node: int, classes: np.ndarray) -> graphviz.D
             b = int(b)
             cluster.node(f"b{b}", label=_block_label(graph, b, feeder), tooltip=graph.block_name(b),
                          id=f"b{b}", **_block_shape(graph, b))
-    plant_block, summed = kind_is(graph.kind, "inputs", "plant"), kind_is(graph.kind, "inputs", "summed")
+    plant_block, summed = kind_is(graph.kind, "inputs", Inputs.PLANT), kind_is(graph.kind, "inputs", Inputs.SUMMED)
     for b in outside:
         b = int(b)
         label = _block_label(graph, b, feeder)
@@ -280,14 +333,15 @@ def _network_view(graph: SignalGraph, classes: np.ndarray) -> graphviz.Digraph:
         sel = mask & on_node
         return np.bincount(block_node[sel], minlength=n_nodes)[:n_nodes]
 
-    gains = {letter: per_node((kind == BlockKind.GAIN) & (role == r))
+    is_gain = kind_is(kind, "value", ValueKind.GAIN)
+    gains = {letter: per_node(is_gain & (role == r))
              for letter, r in (("R", Role.R_GAIN), ("M", Role.M_GAIN), ("K", Role.K_GAIN))}
-    other_gains = per_node((kind == BlockKind.GAIN) & ~np.isin(role, [Role.R_GAIN, Role.M_GAIN, Role.K_GAIN]))
-    cells = per_node(kind == BlockKind.DELAY)
-    links_in = per_node((kind == BlockKind.LINK) & (role != Role.SENSE))
+    other_gains = per_node(is_gain & ~np.isin(role, [Role.R_GAIN, Role.M_GAIN, Role.K_GAIN]))
+    cells = per_node(kind_is(kind, "storage", Storage.CELL))
+    links_in = per_node(kind_is(kind, "storage", Storage.LINK) & (role != Role.SENSE))
     state_node = graph.plant.state_node
     multi_state = state_node is not None and unique(state_node).size < state_node.size
-    acts = np.flatnonzero(kind == BlockKind.ACTUATOR)
+    acts = np.flatnonzero(kind_is(kind, "part", Part.ACTUATOR))
     actuators: dict[int, list[int]] = {}
     for b in acts[np.lexsort((graph.index[acts], block_node[acts]))]:
         actuators.setdefault(int(block_node[b]), []).append(int(graph.index[b]))
@@ -323,11 +377,12 @@ def _network_view(graph: SignalGraph, classes: np.ndarray) -> graphviz.Digraph:
 
 def _node_links(graph: SignalGraph, classes: np.ndarray) -> dict:
     """{(source node, reader node): (class, sorted latencies, link count)}, sorted by the pair."""
-    links = np.flatnonzero(graph.kind == BlockKind.LINK)
+    is_link = kind_is(graph.kind, "storage", Storage.LINK)
+    links = np.flatnonzero(is_link)
     if links.size == 0:
         return {}
     feeder_edge = np.full(graph.n_blocks, -1, dtype=np.int64)
-    into = np.flatnonzero(graph.kind[graph.dst] == BlockKind.LINK)
+    into = np.flatnonzero(is_link[graph.dst])
     feeder_edge[graph.dst[into]] = into
     state_node = graph.plant.state_node if graph.plant.state_node is not None else np.zeros(0, dtype=np.int64)
     out: dict = {}

@@ -77,7 +77,7 @@ class SignalGraph:
 
     @property
     def plant_block(self) -> int | None:
-        hits = np.flatnonzero(self.kind == BlockKind.PLANT)
+        hits = np.flatnonzero(kind_is(self.kind, "part", "plant"))
         return int(hits[0]) if hits.size else None
 
     @property

@@ -1,11 +1,14 @@
 """The block kinds of the IR and one declaration per kind (`BlockSpec`): its inputs, what it does
-each step (its evaluation, feedthrough and latency), what its `value` holds, its role in the
-structural trace, its names (block name, DOT label, DOT shape) and its symbol in equations.
+each step (its evaluation, feedthrough and latency), what its `value` holds, its part in the loop
+(controller, sensor, actuator, plant), where its latency counts as memory (cells at the node, or
+elements in a link), its role in the structural trace, its block name and its symbol in equations.
+Every field is typed (enums, booleans); how a kind is drawn lives in the DOT exporter.
 
 Validation (graph/validate.py), scheduling and both executors (graph/execute.py), the structural
-trace (analysis/structure.py), equations and the exporters read this table and nothing else about a
-kind's behaviour, so registering a kind (`register_kind`) is enough for them to handle it. In the
-spirit of nengo's operators, each declaration says what a block does to its signals per step:
+trace (analysis/structure.py), memory, classification, edits, equations and the exporters read this
+table and nothing else about a kind, so registering a kind (`register_kind`) is enough for them to
+handle it. In the spirit of nengo's operators, each declaration says what a block does to its
+signals per step:
 
   evaluation "scale"  sets    out(t) = c * in(t - L)   (c = coefficient(value); L = latency(value);
                               L = 0 is direct feedthrough, L >= 1 updates L memory cells)
@@ -16,7 +19,7 @@ spirit of nengo's operators, each declaration says what a block does to its sign
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from enum import IntEnum
+from enum import Enum, IntEnum
 from types import MappingProxyType
 from typing import Callable, Mapping
 
@@ -25,7 +28,8 @@ import numpy as np
 from mesocircuit.errors import GraphError
 
 __all__ = ["BlockKind", "Role", "EdgeClass", "GAIN_LETTER", "BlockSpec", "BLOCK_SPECS", "spec_of",
-           "register_kind", "unregister_kind", "kind_names", "kind_is", "check_codes", "per_kind"]
+           "register_kind", "unregister_kind", "kind_names", "kind_is", "check_codes", "per_kind", "Inputs",
+           "Evaluation", "ValueKind", "Part", "Storage"]
 
 
 class BlockKind(IntEnum):
@@ -64,11 +68,54 @@ class EdgeClass(IntEnum):
 # the matrix a gain block's value comes from, by its role
 GAIN_LETTER = {Role.R_GAIN: "R", Role.M_GAIN: "M", Role.K_GAIN: "K"}
 
-_DELTA_HAT, _X_HAT = "δ\u0302", "x\u0302"
+class _Word(str, Enum):
+    """A str-valued field: equal to its string (Inputs.ONE == "one"), so declarations may use either."""
 
-INPUTS = ("one", "summed", "plant")
-EVALUATIONS = ("scale", "sum", "plant")
-VALUES = (None, "gain", "latency")
+    def __str__(self) -> str:
+        return str(self.value)
+
+    __hash__ = str.__hash__
+
+
+class Inputs(_Word):
+    ONE = "one"          # exactly one edge, on port 0
+    SUMMED = "summed"    # one port per edge, numbered at build time; signs are used
+    PLANT = "plant"      # ports named u_p
+
+
+class Evaluation(_Word):
+    SCALE = "scale"      # out(t) = c * in(t - L)
+    SUM = "sum"          # out(t) = sum_e sign_e * in_e(t)
+    PLANT = "plant"      # x(t+1) = A x(t) + B u(t) + w(t)
+
+
+class ValueKind(_Word):
+    NONE = "none"        # the value column is unused
+    GAIN = "gain"        # a finite gain (the block multiplies by it)
+    LATENCY = "latency"  # whole steps >= 0
+
+
+class Part(_Word):
+    """What a block is in the loop: the physical loop (sensors, actuators, the plant) or the controller."""
+
+    CONTROLLER = "controller"
+    SENSOR = "sensor"
+    ACTUATOR = "actuator"
+    PLANT = "plant"
+
+
+class Storage(_Word):
+    """Where a block's latency counts as memory (DESIGN.md section 5): cells at its node, delay
+    elements in a link between nodes, or nowhere (no latency, or the plant's own state)."""
+
+    NONE = "none"
+    CELL = "cell"
+    LINK = "link"
+
+
+INPUTS = tuple(Inputs)
+EVALUATIONS = tuple(Evaluation)
+VALUES = tuple(ValueKind)
 
 
 def _ones(value: np.ndarray) -> np.ndarray:
@@ -79,44 +126,53 @@ def _zeros(value: np.ndarray) -> np.ndarray:
     return np.zeros(value.shape, dtype=np.int64)
 
 
-def _plain_label(graph, b: int) -> str:
-    return graph.block_name(b)
-
-
 @dataclass(frozen=True, eq=False)
 class BlockSpec:
-    """One block kind. `inputs`: "one" (exactly one edge, on port 0), "summed" (one port per edge,
-    numbered at build time; signs are used) or "plant" (ports named u_p). `evaluation`: "scale",
-    "sum" or "plant" (module docstring). `coefficient(value)` / `latency(value)`: vectorized over the
-    blocks of the kind (defaults 1 and 0). `value`: what the value column holds, checked at build
-    time ("gain": finite, "latency": whole steps >= 0, None: unused). `carrier`: the block passes its
-    input's signal along a chain (the structural trace follows it). `plant_port`: the plant output
-    ("x" or "w") its single input must come from, if any. `name(graph, b)`: the readable block name;
-    `dot_label(graph, b, feeder)` and `dot_shape`: its drawing; `symbol`: the name of its signal in
-    equations when it starts a chain ("x" for x_i(t), with i = index)."""
+    """One block kind. `inputs` (Inputs): ONE (exactly one edge, on port 0), SUMMED (one port per
+    edge, numbered at build time; signs are used) or PLANT (ports named u_p). `evaluation`
+    (Evaluation): SCALE, SUM or PLANT (module docstring). `coefficient(value)` / `latency(value)`:
+    vectorized over the blocks of the kind (defaults 1 and 0). `value` (ValueKind): what the value
+    column holds, checked at build time (GAIN: finite, LATENCY: whole steps >= 0, NONE: unused).
+    `carrier`: the block passes its input's signal along a chain (the structural trace follows it; an
+    edit prunes it when nothing reads it). `part` (Part): controller, or the physical loop's sensor,
+    actuator or plant. `storage` (Storage): where its latency counts as memory. `plant_port`: the
+    plant output ("x" or "w") its single input must come from, if any. `name_of(graph, b)`: the
+    readable block name; `symbol`: the name of its signal in equations when it starts a chain ("x"
+    for x_i(t), with i = index). The strings of the enums are accepted too. `dot_label(graph, b,
+    feeder)` and `dot_shape`: a registered kind's drawing (the exporter draws the built-in kinds
+    itself; None: a plain box with the block's name)."""
 
     name: str
-    inputs: str
-    evaluation: str
+    inputs: Inputs
+    evaluation: Evaluation
     name_of: Callable
     coefficient: Callable[[np.ndarray], np.ndarray] = _ones
     latency: Callable[[np.ndarray], np.ndarray] = _zeros
-    value: str | None = None
+    value: ValueKind = ValueKind.NONE
     carrier: bool = False
     plant_port: str | None = None
-    dot_label: Callable = _plain_label
+    dot_label: Callable | None = None
     dot_shape: Mapping[str, str] = field(default_factory=dict)
     symbol: str | None = None
+    part: Part = Part.CONTROLLER
+    storage: Storage = Storage.NONE
     code: int = -1
 
     def __post_init__(self):
-        for what, val, allowed in (("inputs", self.inputs, INPUTS), ("evaluation", self.evaluation, EVALUATIONS),
-                                   ("value", self.value, VALUES)):
-            if val not in allowed:
-                raise GraphError(f"block kind {self.name}: {what} {val!r} is not one of {allowed}")
-        if (self.evaluation == "sum") != (self.inputs == "summed"):
+        put = object.__setattr__
+        for what, val, enum in (("inputs", self.inputs, Inputs), ("evaluation", self.evaluation, Evaluation),
+                                ("value", ValueKind.NONE if self.value is None else self.value, ValueKind),
+                                ("part", self.part, Part), ("storage", self.storage, Storage)):
+            try:
+                put(self, what, enum(val))
+            except ValueError:
+                raise GraphError(f"block kind {self.name}: {what} {val!r} is not one of "
+                                 f"{tuple(e.value for e in enum)}") from None
+        if not isinstance(self.carrier, (bool, np.bool_)):
+            raise GraphError(f"block kind {self.name}: carrier must be true or false, got {self.carrier!r}")
+        if (self.evaluation == Evaluation.SUM) != (self.inputs == Inputs.SUMMED):
             raise GraphError(f"block kind {self.name}: a summed kind has evaluation 'sum', and only it")
-        object.__setattr__(self, "dot_shape", MappingProxyType(dict(self.dot_shape)))
+        put(self, "dot_shape", MappingProxyType(dict(self.dot_shape)))
 
 
 # ------------------------------------------------------------------ names of the built-in kinds
@@ -146,36 +202,6 @@ def _link_name(graph, b):
     return f"link {graph.source_node_of(b)}->{int(graph.node[b])} (latency {int(graph.value[b])})"
 
 
-def _summer_dot(graph, b, feeder):
-    role, idx = Role(int(graph.role[b])), int(graph.index[b])
-    what = {Role.DELTA: f"{_DELTA_HAT}{idx}", Role.XHAT: f"{_X_HAT}{idx}", Role.U: f"u{idx}"}.get(role, "")
-    return f"Σ {what}".strip()
-
-
-def _gain_dot(graph, b, feeder):
-    return f"{GAIN_LETTER.get(Role(int(graph.role[b])), 'G')}({int(graph.k[b])}) {float(graph.value[b]):.3g}"
-
-
-def _signal_symbol(graph, feeder_block: int) -> str:
-    """What a link carries, named after the block feeding it (δ̂ in SLS, w in M-Design, x in LQR)."""
-    kind, role = int(graph.kind[feeder_block]), Role(int(graph.role[feeder_block]))
-    idx = int(graph.index[feeder_block])
-    if kind == BlockKind.SUMMER and role == Role.DELTA:
-        return f"{_DELTA_HAT}{idx}"
-    symbol = spec_of(kind).symbol
-    if symbol is not None:
-        return f"{symbol}{idx}"
-    return f"s{int(graph.source[feeder_block])}"
-
-
-def _link_dot(graph, b, feeder):
-    if int(graph.role[b]) == Role.SENSE:
-        return f"sensing delay\\nlatency {int(graph.value[b])}"
-    src = int(graph.source[b])
-    carried = _signal_symbol(graph, int(feeder[b])) if feeder[b] >= 0 else f"s{src}"
-    return f"{carried}: n{graph.source_node_of(b)}→n{int(graph.node[b])}\\nlatency {int(graph.value[b])}"
-
-
 def _link_latency(value: np.ndarray) -> np.ndarray:
     return value.astype(np.int64)
 
@@ -184,34 +210,30 @@ def _gain_coefficient(value: np.ndarray) -> np.ndarray:
     return value.astype(np.float64)
 
 
-_WHITE = dict(style="filled", fillcolor="white")
 _BUILTIN = {
     BlockKind.SENSOR: BlockSpec(
-        "SENSOR", "one", "scale", lambda g, b: f"{_at(g, b)}sensor x{g.index[b]}", plant_port="x",
-        dot_label=lambda g, b, f: f"x{int(g.index[b])}", dot_shape=dict(shape="invhouse", **_WHITE), symbol="x"),
+        "SENSOR", Inputs.ONE, Evaluation.SCALE, lambda g, b: f"{_at(g, b)}sensor x{g.index[b]}", plant_port="x",
+        symbol="x", part=Part.SENSOR),
     BlockKind.DIST_SENSOR: BlockSpec(
-        "DIST_SENSOR", "one", "scale", lambda g, b: f"{_at(g, b)}sensor w{g.index[b]}", plant_port="w",
-        dot_label=lambda g, b, f: f"w{int(g.index[b])}", dot_shape=dict(shape="invhouse", **_WHITE), symbol="w"),
+        "DIST_SENSOR", Inputs.ONE, Evaluation.SCALE, lambda g, b: f"{_at(g, b)}sensor w{g.index[b]}", plant_port="w",
+        symbol="w", part=Part.SENSOR),
     BlockKind.ACTUATOR: BlockSpec(
-        "ACTUATOR", "one", "scale", lambda g, b: f"{_at(g, b)}actuator u{g.index[b]}",
-        dot_label=lambda g, b, f: f"u{int(g.index[b])}", dot_shape=dict(shape="house", **_WHITE)),
-    BlockKind.SUMMER: BlockSpec(
-        "SUMMER", "summed", "sum", _summer_name, dot_label=_summer_dot,
-        dot_shape=dict(shape="circle", **_WHITE, margin="0.02")),
+        "ACTUATOR", Inputs.ONE, Evaluation.SCALE, lambda g, b: f"{_at(g, b)}actuator u{g.index[b]}",
+        part=Part.ACTUATOR),
+    BlockKind.SUMMER: BlockSpec("SUMMER", Inputs.SUMMED, Evaluation.SUM, _summer_name),
     BlockKind.GAIN: BlockSpec(
-        "GAIN", "one", "scale", _gain_name, coefficient=_gain_coefficient, value="gain", carrier=True,
-        dot_label=_gain_dot, dot_shape=dict(shape="box", style="rounded,filled", fillcolor="white")),
+        "GAIN", Inputs.ONE, Evaluation.SCALE, _gain_name, coefficient=_gain_coefficient, value=ValueKind.GAIN,
+        carrier=True),
     BlockKind.DELAY: BlockSpec(
-        "DELAY", "one", "scale", lambda g, b: f"{_at(g, b)}z^-1 line {g.source[b]} lag {g.lag[b]}",
-        latency=lambda value: np.ones(value.shape, dtype=np.int64), carrier=True,
-        dot_label=lambda g, b, f: "z⁻¹", dot_shape=dict(shape="square", **_WHITE, margin="0.02")),
+        "DELAY", Inputs.ONE, Evaluation.SCALE, lambda g, b: f"{_at(g, b)}z^-1 line {g.source[b]} lag {g.lag[b]}",
+        latency=lambda value: np.ones(value.shape, dtype=np.int64), carrier=True, storage=Storage.CELL),
     BlockKind.LINK: BlockSpec(
-        "LINK", "one", "scale", _link_name, latency=_link_latency, value="latency", carrier=True,
-        dot_label=_link_dot, dot_shape=dict(shape="cds", **_WHITE)),
+        "LINK", Inputs.ONE, Evaluation.SCALE, _link_name, latency=_link_latency, value=ValueKind.LATENCY,
+        carrier=True, storage=Storage.LINK),
     # the plant's output is stored state (x(t), w(t)): a latency of one step from its input u
     BlockKind.PLANT: BlockSpec(
-        "PLANT", "plant", "plant", lambda g, b: "plant", latency=lambda value: np.ones(value.shape, dtype=np.int64),
-        dot_label=lambda g, b, f: "plant", dot_shape=dict(shape="box3d", style="filled", fillcolor="gray92")),
+        "PLANT", Inputs.PLANT, Evaluation.PLANT, lambda g, b: "plant",
+        latency=lambda value: np.ones(value.shape, dtype=np.int64), part=Part.PLANT),
 }
 for _code, _spec in _BUILTIN.items():
     object.__setattr__(_spec, "code", int(_code))

@@ -270,7 +270,7 @@ def traced_blocks(graph: SignalGraph, n: int) -> tuple[np.ndarray, np.ndarray]:
     """Per state i: the DELTA summer and the XHAT summer whose index is i (-1 where none)."""
     out = []
     for role in (Role.DELTA, Role.XHAT):
-        blk = graph.blocks_of(BlockKind.SUMMER, role)
+        blk = np.flatnonzero(kind_is(graph.kind, "evaluation", "sum") & (graph.role == role))
         idx = graph.index[blk].astype(np.int64)
         bad = (idx < 0) | (idx >= n)
         if np.any(bad):

@@ -116,3 +116,54 @@ def test_an_unregistered_kind_is_refused_by_name(kinds):
     with pytest.raises(GraphError, match=f"block kind {echo + 1} is not registered"):
         b.build()
     assert spec_of(BlockKind.GAIN).name == "GAIN"
+
+
+def test_the_built_in_declarations_are_typed():
+    from mesocircuit.graph.kinds import BLOCK_SPECS, Evaluation, Inputs, Part, Storage, ValueKind
+
+    for spec in BLOCK_SPECS.values():
+        assert isinstance(spec.inputs, Inputs) and isinstance(spec.evaluation, Evaluation)
+        assert isinstance(spec.value, ValueKind) and isinstance(spec.part, Part)
+        assert isinstance(spec.storage, Storage) and isinstance(spec.carrier, bool)
+    # the strings of the enums still declare a kind; a word outside them is refused with the choices
+    assert spec_of(BlockKind.LINK).storage == "link" and spec_of(BlockKind.ACTUATOR).part == "actuator"
+    with pytest.raises(GraphError, match="storage 'heap' is not one of"):
+        BlockSpec("BAD", "one", "scale", lambda g, b: "bad", storage="heap")
+
+
+def test_memory_and_edits_count_a_registered_kind_by_its_declared_storage_and_part():
+    from mesocircuit.analysis.memory import memory
+    from mesocircuit.graph.edit import remove_blocks
+    from mesocircuit.graph.kinds import Part, Storage
+
+    # a two-step delay that stores its cells at the node, and a second sensor kind (physical)
+    hold = register_kind(BlockSpec("HOLD2", "one", "scale", lambda g, b: f"n{int(g.node[b])}.hold2",
+                                   latency=lambda v: np.full(v.shape, 2, dtype=np.int64), carrier=True,
+                                   storage=Storage.CELL))
+    probe = register_kind(BlockSpec("PROBE", "one", "scale", lambda g, b: f"n{int(g.node[b])}.probe",
+                                    plant_port="w", part=Part.SENSOR))
+    try:
+        b = GraphBuilder(PlantInfo(n_states=1, n_inputs=1, n_nodes=1, A=[[0.0]], B=[[0.0]]))
+        plant = b.add_block(BlockKind.PLANT, -1)
+        sensor = b.add_block(probe, 0, index=0)
+        b.connect(plant, sensor, src_port=1)
+        held = b.add_block(hold, 0)
+        b.connect(sensor, held)
+        gain = b.add_block(BlockKind.GAIN, 0, value=0.5, index=0, source=0)
+        b.connect(held, gain)
+        total = b.add_block(BlockKind.SUMMER, 0, index=0)
+        b.connect(gain, total)
+        act = b.add_block(BlockKind.ACTUATOR, 0, index=0)
+        b.connect(total, act)
+        b.connect(act, plant, dst_port=0)
+        graph = b.build()
+        # one HOLD2 block is one cell block at node 0 (the pass counts blocks of cell storage)
+        assert memory(graph).cells_per_node.tolist() == [1] and memory(graph).link_elements == 0
+        with pytest.raises(Exception, match="sensor, actuator or the plant"):
+            remove_blocks(graph, [sensor])
+        # removing the gain leaves the HOLD2 unread: it goes too (a carrier), the probe stays
+        pruned = remove_blocks(graph, [gain])
+        assert hold not in pruned.kind.tolist() and probe in pruned.kind.tolist()
+    finally:
+        unregister_kind(probe)
+        unregister_kind(hold)
