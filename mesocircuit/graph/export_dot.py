@@ -62,6 +62,8 @@ def _signal_symbol(graph, feeder_block: int) -> str:
     idx = int(graph.index[feeder_block])
     if spec_of(kind).evaluation == Evaluation.SUM and role == Role.DELTA:
         return f"{_DELTA_HAT}{idx}"
+    if spec_of(kind).evaluation == Evaluation.SUM and role == Role.U:
+        return f"u{idx}"
     symbol = spec_of(kind).symbol
     if symbol is not None:
         return f"{symbol}{idx}"
@@ -73,7 +75,8 @@ def _link_dot(graph, b, feeder):
         return f"sensing delay\\nlatency {int(graph.value[b])}"
     src = int(graph.source[b])
     carried = _signal_symbol(graph, int(feeder[b])) if feeder[b] >= 0 else f"s{src}"
-    return f"{carried}: n{graph.source_node_of(b)}→n{int(graph.node[b])}\\nlatency {int(graph.value[b])}"
+    origin = graph.source_node_of(b) if src >= 0 or feeder[b] < 0 else int(graph.node[int(feeder[b])])
+    return f"{carried}: n{origin}→n{int(graph.node[b])}\\nlatency {int(graph.value[b])}"
 
 
 _WHITE = dict(style="filled", fillcolor="white")

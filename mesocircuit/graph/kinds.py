@@ -56,6 +56,8 @@ class Role(IntEnum):
     LINE = 7        # unit delay in a delay line
     LINK = 8
     SENSE = 9       # latency-s element: a state's sensor reaching its own node's controller late
+    A_GAIN = 10     # plant-model realization: A[i, j] on x_j(t-1), into the prediction of x_i(t)
+    B_GAIN = 11     # plant-model realization: B[i, p] on u_p(t-1) (an efference copy), likewise
 
 
 class EdgeClass(IntEnum):
@@ -66,7 +68,7 @@ class EdgeClass(IntEnum):
 
 
 # the matrix a gain block's value comes from, by its role
-GAIN_LETTER = {Role.R_GAIN: "R", Role.M_GAIN: "M", Role.K_GAIN: "K"}
+GAIN_LETTER = {Role.R_GAIN: "R", Role.M_GAIN: "M", Role.K_GAIN: "K", Role.A_GAIN: "A", Role.B_GAIN: "B"}
 
 class _Word(str, Enum):
     """A str-valued field: equal to its string (Inputs.ONE == "one"), so declarations may use either."""
@@ -199,6 +201,8 @@ def _gain_name(graph, b):
 def _link_name(graph, b):
     if int(graph.role[b]) == Role.SENSE:
         return f"{_at(graph, b)}sensing delay x{int(graph.source[b])} (latency {int(graph.value[b])})"
+    if int(graph.source[b]) < 0:   # it carries no state's signal: an action u_p (plant-model realization)
+        return f"{_at(graph, b)}action link {int(b)} (latency {int(graph.value[b])})"
     return f"link {graph.source_node_of(b)}->{int(graph.node[b])} (latency {int(graph.value[b])})"
 
 

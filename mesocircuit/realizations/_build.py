@@ -15,7 +15,8 @@ from mesocircuit.errors import GraphError
 from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, Role
 from mesocircuit.realizations.base import Gains
 
-__all__ = ["add_plant_and_sensors", "sensed", "add_actuators", "Lines", "add_lines", "add_gain_blocks"]
+__all__ = ["add_plant_and_sensors", "sensed", "add_actuators", "Lines", "add_lines", "add_gain_blocks", "gain_nodes",
+           "add_gains_at", "read_latency", "refuse_early_reads"]
 
 
 def add_plant_and_sensors(b: GraphBuilder, maps: "ClosedLoopMaps", kind: BlockKind, plant_block: bool):
@@ -166,5 +167,42 @@ def add_gain_blocks(b, maps, gains: Gains, lines: Lines, pair_of_read, lag, orig
                                               tap_intent))
     b.connect_many(ids, dest_of_row[gains.row], intent=out_intent)
     return ids
+
+
+def gain_nodes(maps, gains: Gains) -> np.ndarray:
+    """The node each gain sits at: its state's (R) or its actuator's (M, K)."""
+    plant = maps.plant
+    return np.where(gains.matrix == 0, plant.state_node[np.minimum(gains.row, plant.n_states - 1)],
+                    plant.actuator_node[np.minimum(gains.row, plant.n_inputs - 1)])
+
+
+def add_gains_at(b, maps, gains: Gains, taps, tap_intent, role, dest_of_row, out_intent, lag) -> np.ndarray:
+    """Gain blocks reading the given tap blocks (one per gain, with the intent of that edge) and
+    feeding their row's summer; each records `lag`."""
+    ids = b.add_blocks(np.full(gains.value.size, BlockKind.GAIN), gain_nodes(maps, gains), role=role,
+                       value=gains.value, index=gains.row, source=gains.col, k=gains.k, lag=lag)
+    b.connect_many(taps, ids, intent=tap_intent)
+    b.connect_many(ids, dest_of_row[gains.row], intent=out_intent)
+    return ids
+
+
+def read_latency(maps, reader: np.ndarray, source_node: np.ndarray, instantaneous: bool = False) -> tuple:
+    """(hops, latency) of reads by node `reader` of a signal made at `source_node` (0, 0 at the node)."""
+    cross = reader != source_node
+    hops = np.zeros(reader.size, dtype=np.int64)
+    if np.any(cross) and not instantaneous:
+        hops[cross] = maps.pair_hops(reader[cross], source_node[cross])
+    latency = np.zeros_like(hops) if instantaneous else maps.comm_latency(hops)
+    return hops, latency
+
+
+def refuse_early_reads(reader, source, source_node, lag, hops, latency) -> None:
+    early = lag < latency
+    if np.any(early):
+        q = int(np.flatnonzero(early)[0])
+        raise GraphError(
+            f"node {reader[q]} reads state {source[q]}'s signal at lag {lag[q]}, but the link "
+            f"from node {source_node[q]} ({hops[q]} hops) delivers it only after {latency[q]} step(s); the maps "
+            f"violate the communication-delay support; re-synthesize with the same comm_speed/act_delay")
 
 

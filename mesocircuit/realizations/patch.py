@@ -6,6 +6,8 @@ per actuator. Its loop closes as x = R psi, u = M psi, psi = (I + Delta(z))^-1 w
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -125,7 +127,22 @@ class SLSPatch(RealizationBase):
         return psi_loop_health(graph, self.read_gains(graph))
 
 
-def lower_patch(b: GraphBuilder, maps, gains: Gains, plant_block: bool) -> None:
+@dataclass
+class SLSFrame:
+    """What every state-feedback SLS realization shares: per state a delta-hat summer (x +, x-hat -),
+    an x-hat summer per state with R gains, the actuators and their summers; and per gain its
+    reading node and the lag of delta-hat it reads (R(k): k - 1; M(k): k - 1 - s)."""
+
+    delta: np.ndarray
+    xhat_of: np.ndarray
+    u_of: np.ndarray
+    has_xhat: np.ndarray
+    reader: np.ndarray
+    lag: np.ndarray
+    is_r: np.ndarray
+
+
+def sls_frame(b: GraphBuilder, maps, gains: Gains, plant_block: bool) -> SLSFrame:
     plant = maps.plant
     n = plant.n_states
     pid, sensors = _build.add_plant_and_sensors(b, maps, BlockKind.SENSOR, plant_block)
@@ -146,28 +163,36 @@ def lower_patch(b: GraphBuilder, maps, gains: Gains, plant_block: bool) -> None:
     xhat_of = np.full(n, -1, dtype=np.int64)
     xhat_of[r_rows] = xhat
     u_of = _build.add_actuators(b, maps, gains, pid, plant_block)
-
     is_r = gains.matrix == 0
-    reader = np.where(is_r, plant.state_node[np.minimum(gains.row, n - 1)],
-                      plant.actuator_node[np.minimum(gains.row, plant.n_inputs - 1)])
+    reader = _build.gain_nodes(maps, gains)
     # delta-hat and x-hat run s steps behind real time: R(k) reads lag k - 1 of delta-hat, M(k) reads
     # delta-hat(t + 1 - k) = lag k - 1 - s (the sensing-delay support keeps it >= the link latency)
     lag = gains.k.astype(np.int64) - 1 - np.where(is_r, 0, maps.problem.sense_delay)
+    has_xhat = np.zeros(n, dtype=bool)
+    has_xhat[r_rows] = True
+    return SLSFrame(delta=delta, xhat_of=xhat_of, u_of=u_of, has_xhat=has_xhat, reader=reader, lag=lag, is_r=is_r)
+
+
+def patch_reads(b: GraphBuilder, maps, gains: Gains, frame: SLSFrame) -> None:
+    """One shared delay line per (reading node, source state), tapped at the lags read, fed by one link
+    of latency lambda when the source lives elsewhere; then the gains on its taps."""
+    n = maps.plant.n_states
+    reader, lag, is_r, delta = frame.reader, frame.lag, frame.is_r, frame.delta
     # the largest lag an M gain reads on each line decides whether a cell is on a forward path
     lines_probe = unique(reader.astype(np.int64) * n + gains.col)
     fwd_lag = np.full(lines_probe.size, -1, dtype=np.int64)
     pair_idx = np.searchsorted(lines_probe, reader.astype(np.int64) * n + gains.col)
     np.maximum.at(fwd_lag, pair_idx[~is_r], lag[~is_r])
-    has_xhat = np.zeros(n, dtype=bool)
-    has_xhat[r_rows] = True
-    lines, pair_of_read = _build.add_lines(b, maps, reader, gains.col, lag, delta, ifp_source=has_xhat,
-                                     forward_lag=fwd_lag)
-    for mask, role, dest, tap_intent in ((is_r, Role.R_GAIN, xhat_of, EdgeClass.PREDICTIVE_IFP),
-                                         (~is_r, Role.M_GAIN, u_of, EdgeClass.FORWARD)):
+    lines, pair_of_read = _build.add_lines(b, maps, reader, gains.col, lag, delta, ifp_source=frame.has_xhat,
+                                           forward_lag=fwd_lag)
+    for mask, role, dest, tap_intent in ((is_r, Role.R_GAIN, frame.xhat_of, EdgeClass.PREDICTIVE_IFP),
+                                         (~is_r, Role.M_GAIN, frame.u_of, EdgeClass.FORWARD)):
         _build.add_gain_blocks(b, maps, gains.subset(mask), lines, pair_of_read[mask], lag[mask], delta, role, dest,
-                         tap_intent=tap_intent, out_intent=tap_intent)
+                               tap_intent=tap_intent, out_intent=tap_intent)
 
 
+def lower_patch(b: GraphBuilder, maps, gains: Gains, plant_block: bool) -> None:
+    patch_reads(b, maps, gains, sls_frame(b, maps, gains, plant_block))
 
 
 register(SLSPatch())
