@@ -42,7 +42,9 @@ class MemoryReport:
     `link_reader`, `link_source`): delay elements inside each link; `cells_total`,
     `link_elements`, `total` = both; `redundancy[j]`: nodes that store source j (hold a cell of it or
     read it at a tap). Per cell (`cell_node`, `cell_source`, `cell_lag`) and per read (`read_node`,
-    `read_source`, `read_lag`, `read_latency`) arrays back `patch(node)`."""
+    `read_source`, `read_lag`, `read_latency`) arrays back `patch(node)`. `link_from[l]`: the node
+    where link l's signal is made (its chain's root), so `signals_per_step` counts the links between
+    nodes and `max_signals_per_link` the most on one pair of nodes."""
 
     cells_per_node: np.ndarray
     link_block: np.ndarray
@@ -60,6 +62,26 @@ class MemoryReport:
     read_source: np.ndarray
     read_lag: np.ndarray
     read_latency: np.ndarray
+    link_from: np.ndarray | None = None
+
+    @property
+    def between_nodes(self) -> np.ndarray:
+        """Per link: does it join two nodes (a sensing-delay element stays inside its node)?"""
+        return self.link_from != self.link_reader
+
+    @property
+    def signals_per_step(self) -> int:
+        """Signals sent between nodes each step: one per link between nodes (DESIGN.md section 8)."""
+        return int(np.count_nonzero(self.between_nodes))
+
+    @property
+    def max_signals_per_link(self) -> int:
+        """The most signals one (source node, reader node) pair carries per step."""
+        cross = self.between_nodes
+        if not np.any(cross):
+            return 0
+        pairs = self.link_from[cross].astype(np.int64) * self.n_nodes + self.link_reader[cross]
+        return int(np.unique(pairs, return_counts=True)[1].max())
 
     @property
     def n_nodes(self) -> int:
@@ -111,7 +133,10 @@ def memory(graph: SignalGraph, *, chains: Chains | None = None) -> MemoryReport:
     redundancy = np.bincount(keys // n_nodes, minlength=n_states)
     cells_total = int(cells.size)
     link_elements = int(link_latency.sum())
+    link_root = chains.root[links]
+    link_from = np.where(link_root >= 0, node[np.maximum(link_root, 0)], -1).astype(np.int64)
     arrays = dict(cells_per_node=cells_per_node, link_block=links, link_reader=node[links].astype(np.int64),
+                  link_from=link_from,
                   link_source=root_state(graph, chains, links), link_latency=link_latency,
                   redundancy=redundancy, cell_node=cell_node, cell_source=cell_source, cell_lag=cell_lag,
                   read_node=read_node, read_source=read_source, read_lag=read_lag, read_latency=read_latency)

@@ -53,7 +53,12 @@ def _summer_dot(graph, b, feeder):
 
 
 def _gain_dot(graph, b, feeder):
-    return f"{GAIN_LETTER.get(Role(int(graph.role[b])), 'G')}({int(graph.k[b])}) {float(graph.value[b]):.3g}"
+    role = Role(int(graph.role[b]))
+    if role == Role.A_GAIN:   # the plant model's entries: A[i, j] on x_j(t-1), B[i, p] on u_p(t-1)
+        return f"A[{int(graph.index[b])},{int(graph.source[b])}] {float(graph.value[b]):.3g}"
+    if role == Role.B_GAIN:
+        return f"B[{int(graph.index[b])},{int(graph.k[b])}] {float(graph.value[b]):.3g}"
+    return f"{GAIN_LETTER.get(role, 'G')}({int(graph.k[b])}) {float(graph.value[b]):.3g}"
 
 
 def _signal_symbol(graph, feeder_block: int) -> str:

@@ -194,7 +194,12 @@ def _summer_name(graph, b):
 
 
 def _gain_name(graph, b):
-    mat = GAIN_LETTER.get(Role(int(graph.role[b])), "G")
+    role = Role(int(graph.role[b]))
+    if role == Role.A_GAIN:
+        return f"{_at(graph, b)}A[{graph.index[b]},{graph.source[b]}] on x{graph.source[b]}(t-1)"
+    if role == Role.B_GAIN:   # a B gain reads an action: its k field holds the actuator p
+        return f"{_at(graph, b)}B[{graph.index[b]},{graph.k[b]}] on u{graph.k[b]}(t-1)"
+    mat = GAIN_LETTER.get(role, "G")
     return f"{_at(graph, b)}{mat}({graph.k[b]})[{graph.index[b]},{graph.source[b]}]"
 
 
