@@ -245,12 +245,17 @@ def _ks(ks: list) -> str:
     return ", ".join(str(k) for k in ks[:6]) + (f", ... ({len(ks)} of them)" if len(ks) > 6 else "")
 
 
-def companion_radius_of(D: list) -> SpectralRadius:
+def companion_radius_of(D: list, scale: float | None = None) -> SpectralRadius:
     """Spectral radius of psi(t) = -sum_k D_k psi(t - k) (D = [D_1 .. D_T], sparse n x n): the roots of
     det(z^T I + sum_k D_k z^(T-k)), from the sparse block companion over psi's history built from the
     nonzero D_k only. The lags present share g = gcd(k): the polynomial is one in zeta = z^g, whose
     companion is smaller by g and whose radius is rho^g. Column j keeps psi_j back to its own largest
-    lag L_j; strongly connected blocks are reduced exactly by their period (`periodic_radius`)."""
+    lag L_j; strongly connected blocks are reduced exactly by their period (`periodic_radius`).
+
+    Above DENSE_LIMIT cells the bracket works on the similar matrix S^-1 C S, S = diag(alpha^-l) over
+    the cells' lags l (the same eigenvalues): its shift entries are alpha and its D_k entries
+    D_k alpha^(1-k), so with alpha near the radius (`scale`, default rho(D_T)^(1/T)) the norms in
+    Gelfand's bound no longer carry the shift's 1 and the bracket closes around the radius."""
     present = [k for k, d in enumerate(D, start=1) if d.nnz]
     if not present:
         return SpectralRadius(0.0, 0.0, 0.0, True, "exact: every D_k = 0, every pole at 0")
@@ -275,13 +280,43 @@ def companion_radius_of(D: list) -> SpectralRadius:
     rows.append(shift)
     cols.append(shift - 1)
     vals.append(np.ones(shift.size))
-    comp = sp.csr_array((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(N, N))
+    rows, cols, vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+    comp = sp.csr_array((vals, (rows, cols)), shape=(N, N))
     r = periodic_radius(comp)
     note = f"companion of psi's history ({N} cells from {len(present)} nonzero D_k), {r.note}"
+    if N > DENSE_LIMIT and not r.exact:
+        r, note = _scaled_bracket(r, D, present, g, L, offset, cell_lag, rows, cols, vals, N, len(present), scale)
     if g > 1:
         r = r.root(g)
         note = f"lags share the factor {g}: rho(companion in z^{g})^(1/{g}); " + note
     return SpectralRadius(r.value, r.lower, r.upper, r.exact, note)
+
+
+def _scaled_bracket(r, D, present, g, L, offset, cell_lag, rows, cols, vals, N, count, scale):
+    """The bracket of a large companion tightened by a diagonal similarity S = diag(alpha^-lag): the
+    shift entries become alpha, the D_k entries D_k alpha^(1-k). alpha minimizes the one-step bound
+    max(alpha, max_i sum_k ||D_k[i, :]||_1 alpha^(1-k)) over a grid from rho(D_T)^(1/T) to 1; the
+    value reported is rho(D_T)^(1/T) (the radius without the other D_k) when it lies in the bracket."""
+    last = max(present)
+    rho0 = spectral_radius_of(D[last - 1]).value ** (g / last) if scale is None else float(scale)
+    lags = np.array([k // g for k in present], dtype=np.int64)
+    n = D[0].shape[0]
+    row_norm = np.stack([np.asarray(abs(D[k - 1]).sum(axis=1)).ravel() for k in present], axis=1)  # (n, K)
+    grid = np.geomspace(max(rho0, 1e-6), max(1.0, rho0) * 1.0001, 48)
+    bound = np.maximum(grid, (row_norm @ (grid[None, :] ** (1 - lags[:, None]))).max(axis=0))
+    alpha = float(grid[int(np.argmin(bound))])
+    weighted = sp.csr_array((vals * alpha ** (cell_lag[rows] - cell_lag[cols]).astype(float), (rows, cols)),
+                            shape=(N, N))
+    scaled = periodic_radius(weighted)
+    head = f"companion of psi's history ({N} cells from {count} nonzero D_k)"
+    if scaled.upper >= r.upper:
+        return r, f"{head}, {r.note}"
+    lower = max(r.lower, scaled.lower)
+    upper = scaled.upper
+    value = min(max(rho0, lower), upper) if not scaled.exact else scaled.value
+    how = "value rho(D_T)^(1/T), inside the bracket" if not scaled.exact else "exact"
+    return (SpectralRadius(value, lower, upper, scaled.exact, scaled.note),
+            f"{head}, similarity-scaled by alpha = {alpha:.4g} per lag ({how}), {scaled.note}")
 
 
 def periodic_radius(mat) -> SpectralRadius:

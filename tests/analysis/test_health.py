@@ -265,3 +265,16 @@ def test_only_delta_t_gives_the_t_th_root_and_a_common_lag_factor_is_divided_out
     D = [sp.csr_array(sp.random_array((n, n), density=0.3, rng=rng)) for _ in range(T)]
     assert companion_radius_of(D).value == pytest.approx(companion_radius(np.stack([d.toarray() for d in D])[None])[0],
                                                          rel=1e-9)
+
+
+def test_a_large_companion_is_bracketed_around_the_exact_radius(paper_compiled, monkeypatch):
+    """Above DENSE_LIMIT cells the implemented radius comes from a bracket on the similarity-scaled
+    companion (at 10^4 nodes: 2 * 10^5 cells, about 2 s): it must contain the exact (dense) value and
+    decide stability."""
+    exact = numerical_health(paper_compiled.graph)
+    monkeypatch.setattr(health_module, "DENSE_LIMIT", 16)
+    big = numerical_health(paper_compiled.graph)
+    assert "similarity-scaled" in big.note and not big.exact
+    assert big.bounds[0] <= exact.spectral_radius * (1 + 1e-9) and exact.spectral_radius <= big.bounds[1] * (1 + 1e-9)
+    assert big.bounds[1] < 0.65 and big.stable
+    assert big.spectral_radius == pytest.approx(exact.spectral_radius, rel=1e-6)

@@ -132,7 +132,9 @@ def test_the_lqr_problem_line_shows_no_locality_or_delay_parameters():
 
 def test_the_health_line_names_its_method_and_the_residual_its_norm(outputs):
     proc = mesocircuit("compile", SPEC, "--quiet")
-    assert "||Delta_T||_F" in proc.stdout and "method: rho(Delta_T)^(1/20)" in proc.stdout
+    # the tolerance dropped gains: the health of the compiled loop says where its kept gains violate
+    # feasibility and that it solved the implemented polynomial (issue 21: health of what was compiled)
+    assert "||Delta_T||_F" in proc.stdout and "method: the kept gains violate feasibility at k = " in proc.stdout
     report = json.loads((outputs / "report.json").read_text())
     assert report["health"]["residual_norm_kind"] == "frobenius"
-    assert report["health"]["exact"] is True and "Delta_T" in report["health"]["note"]
+    assert report["health"]["exact"] is True and "companion" in report["health"]["note"]
