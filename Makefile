@@ -4,7 +4,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 TESTSTAMP := $(VENV)/.installed-test
 
-.PHONY: demo test test-browser clean
+.PHONY: demo test test-properties test-browser clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -21,8 +21,13 @@ $(TESTSTAMP): pyproject.toml | $(PY)
 demo: $(STAMP)
 	$(VENV)/bin/mesocircuit demo --out out
 
+# the Hypothesis tests run a share of their budgets here (profile "quick", tests/_budget.py)
 test: $(TESTSTAMP)
 	MPLBACKEND=Agg $(PY) -m pytest
+
+# the Hypothesis tests alone, at their full budgets (profile "ci"; .ci/run runs it after make test)
+test-properties: $(TESTSTAMP)
+	HYPOTHESIS_PROFILE=ci MPLBACKEND=Agg $(PY) -m pytest -m hypothesis
 
 # the viewer in headless Chromium (Debian: apt-get install chromium chromium-driver; .ci/run does it)
 test-browser: $(TESTSTAMP)

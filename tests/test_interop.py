@@ -13,6 +13,8 @@ from mesocircuit.errors import InputError
 from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
 from mesocircuit.synthesis.swing import swing_plant
 
+from _tolerance import close, maps_tol
+
 N_BUSES = 6
 
 
@@ -59,6 +61,7 @@ def test_to_statespace_closed_with_the_plant_reproduces_the_fir_maps():
     T, n = maps.horizon, plant.n_states
     steps = 3 * T
     R, M = maps.dense_R(), maps.dense_M()
+    tol = maps_tol(maps)
     for j in (0, 5, n - 1):
         out = np.squeeze(control.impulse_response(loop, T=np.arange(steps), input=j).outputs)
         x, u = out[:n], out[n:]
@@ -66,15 +69,15 @@ def test_to_statespace_closed_with_the_plant_reproduces_the_fir_maps():
         want_u = np.zeros((plant.n_inputs, steps))
         want_x[:, :T + 1] = R[:, :, j].T
         want_u[:, :T + 1] = M[:, :, j].T
-        assert np.abs(x - want_x).max() <= 1e-9  # FIR: zero after T, in python-control's simulation too
-        assert np.abs(u - want_u).max() <= 1e-9
+        assert np.abs(x - want_x).max() <= tol  # FIR: zero after T, in python-control's simulation too
+        assert np.abs(u - want_u).max() <= tol
 
 
 def test_lqr_controller_is_a_static_gain():
     maps = synthesize(ring(), SynthesisProblem(method="lqr"))
     K = to_statespace(compile_maps(maps, tol=0.0))
     assert K.nstates == 0
-    assert np.allclose(K.D, maps.K, atol=1e-12)
+    np.testing.assert_allclose(K.D, maps.K, rtol=0, atol=close(maps.K))
 
 
 def test_mdesign_has_no_state_feedback_realization():

@@ -13,6 +13,8 @@ from mesocircuit.graph.export_dot import to_dot
 from mesocircuit.synthesis import RunSettings, SynthesisProblem, comm_latency, synthesize
 from mesocircuit.synthesis.swing import swing_plant
 
+from _tolerance import maps_tol
+
 N_BUSES = 6
 GENERATORS = [0, 2, 4]
 PROBLEM = SynthesisProblem(locality=2, comm_speed=1, horizon=10)
@@ -41,7 +43,7 @@ def test_columnwise_cost_equals_cvxpy_clarabel(plant, solved):
     maps, _, _ = solved
     mono = synthesize(plant, PROBLEM, RunSettings(solver="cvxpy"))
     assert abs(mono.h2_cost - maps.h2_cost) <= 1e-6 * max(1.0, maps.h2_cost)
-    assert maps.feasibility_residual.max() <= 1e-8
+    assert maps.feasibility_residual.max() <= maps_tol(maps, rel=1e-8)
 
 
 def test_executing_the_compiled_graph_reproduces_R_and_M(solved):
@@ -52,9 +54,10 @@ def test_executing_the_compiled_graph_reproduces_R_and_M(solved):
     w[np.arange(n), 0, np.arange(n)] = 1.0
     trace = simulate_batch(graph, w)
     R, M = maps.dense_R(), maps.dense_M()
+    tol = maps_tol(maps)
     for k in range(T + 1):
-        assert np.abs(trace.x[:, k, :].T - R[k]).max() <= 1e-9
-        assert np.abs(trace.u[:, k, :].T - M[k]).max() <= 1e-9
+        assert np.abs(trace.x[:, k, :].T - R[k]).max() <= tol
+        assert np.abs(trace.u[:, k, :].T - M[k]).max() <= tol
 
 
 def _reads(maps, compiled):

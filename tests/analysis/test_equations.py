@@ -12,12 +12,14 @@ from mesocircuit.errors import InputError, SizeError
 from mesocircuit.graph import BlockKind
 from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
 
+from _tolerance import maps_tol
+
 
 @pytest.fixture(scope="module")
 def small_fir():
     problem = SynthesisProblem(method="sls", locality=1, comm_speed=1, horizon=4, fir=True, input_weight=1.0)
     maps = synthesize(ring(4, actuated="all"), problem)
-    assert maps.feasibility_residual.max() < 1e-9      # the FIR problem is feasible
+    assert maps.feasibility_residual.max() <= maps_tol(maps)     # the FIR problem is feasible
     return maps, compile_maps(maps).graph
 
 
@@ -50,8 +52,9 @@ def test_lqr_equations_are_a_static_gain_on_x(lqr_graph):
 
 def test_symbolic_closed_loop_equals_the_designed_fir_response(small_fir):
     maps, graph = small_fir
-    ok, err = symbolic_transfer_check(graph, maps)
-    assert ok and err < 1e-9
+    tol = maps_tol(maps)
+    ok, err = symbolic_transfer_check(graph, maps, tol=tol)
+    assert ok and err <= tol
 
 
 def test_symbolic_check_catches_a_corrupted_gain(small_fir):

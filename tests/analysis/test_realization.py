@@ -12,6 +12,8 @@ from mesocircuit.errors import InputError
 from mesocircuit.graph import BlockKind
 from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
 
+from _tolerance import maps_tol
+
 
 @pytest.fixture(scope="module")
 def fir():
@@ -22,26 +24,30 @@ def fir():
 
 def test_paper_ring_reproduces_r_and_m_up_to_t(paper_graph, paper_maps):
     report = check_realization(paper_graph, paper_maps)
-    assert report.max_error < 1e-9
     assert report.steps == 21 and report.per_k.shape == (21,)
     assert report.grouping == "none" and report.runs == 8
-    # the remaining error is the price of the compiler's tolerance, nothing more
-    assert report.max_error <= 2 * paper_graph.provenance.realization_error + 1e-14
+    # the remaining error is the price of the compiler's tolerance (far below the maps' scale), and
+    # beyond round-off nothing more
+    price = paper_graph.provenance.realization_error
+    assert price <= maps_tol(paper_maps)
+    assert report.max_error <= 1.01 * price + maps_tol(paper_maps)
 
 
 def test_fir_ring_reproduces_r_and_m_and_stays_at_zero_after_t(fir):
     report = check_realization(fir.graph, fir.maps)
     assert report.fir and report.steps == 22
-    assert report.max_error < 1e-9
-    assert np.all(report.per_k[11:] < 1e-9)     # compared against zero after T = 10
+    tol = fir.realization_error + maps_tol(fir.maps)
+    assert report.max_error <= tol
+    assert np.all(report.per_k[11:] <= tol)     # compared against zero after T = 10
 
 
 def test_superposed_impulses_give_the_same_verdict(fir, paper_compiled):
     for compiled in (fir, paper_compiled):
         alone = check_realization(compiled.graph, compiled.maps, grouping="none")
         grouped = check_realization(compiled.graph, compiled.maps, grouping="support")
-        assert grouped.max_error < 1e-9
-        assert grouped.max_error <= 2 * alone.max_error + 1e-14
+        # superposed impulses add round-off of the other columns, nothing else
+        assert abs(grouped.max_error - alone.max_error) <= maps_tol(compiled.maps)
+        assert grouped.max_error <= 1.01 * compiled.realization_error + maps_tol(compiled.maps)
 
 
 def test_a_corrupted_gain_is_caught(paper_graph, paper_maps):
@@ -57,8 +63,10 @@ def test_a_corrupted_gain_is_caught(paper_graph, paper_maps):
 def test_mdesign_and_lqr_realize_their_maps(mdesign_compiled, lqr_compiled):
     # M-Design is open loop in w: a dropped 1e-10 gain grows with the unstable plant (1.8^k)
     md = mdesign_compiled
-    assert check_realization(md.graph, md.maps).max_error <= 2 * md.graph.provenance.realization_error + 1e-12
-    assert check_realization(lqr_compiled.graph, lqr_compiled.maps).max_error < 1e-9
+    price = md.graph.provenance.realization_error
+    assert check_realization(md.graph, md.maps).max_error <= 1.01 * price + maps_tol(md.maps)
+    lqr = lqr_compiled
+    assert check_realization(lqr.graph, lqr.maps).max_error <= 1.01 * lqr.realization_error + maps_tol(lqr.maps)
 
 
 def test_without_maps_the_check_refuses_with_the_reason(paper_graph):

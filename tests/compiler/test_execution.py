@@ -7,6 +7,8 @@ from mesocircuit.compiler import compile_maps
 from mesocircuit.graph import simulate_batch
 from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
 
+from _tolerance import maps_tol
+
 
 def impulse_responses(graph, steps):
     """x(k), u(k) for w(0) = e_j, every j: arrays (n, steps, n) and (n, steps, m)."""
@@ -26,13 +28,14 @@ def test_mdesign_and_lqr_graphs_reproduce_their_own_maps(method):
     T = maps.horizon
     x, u = impulse_responses(graph, T + 1)
     R, M = maps.dense_R(), maps.dense_M()
+    tol = maps_tol(maps)
     for k in range(T + 1):
-        assert np.abs(x[:, k, :].T - R[k]).max() <= 1e-9
-        assert np.abs(u[:, k, :].T - M[k]).max() <= 1e-9
+        assert np.abs(x[:, k, :].T - R[k]).max() <= tol
+        assert np.abs(u[:, k, :].T - M[k]).max() <= tol
     if method == "lqr":
         A, B = maps.plant.dense_A(), maps.plant.dense_B()
         closed = A + B @ maps.K
-        assert np.allclose(x[:, 5, :].T, np.linalg.matrix_power(closed, 4), atol=1e-12)
+        np.testing.assert_allclose(x[:, 5, :].T, np.linalg.matrix_power(closed, 4), rtol=0, atol=tol)
 
 
 def test_fir_sls_graph_response_is_zero_after_the_horizon():
@@ -41,7 +44,8 @@ def test_fir_sls_graph_response_is_zero_after_the_horizon():
     graph = compile_maps(maps).graph
     x, u = impulse_responses(graph, 25)
     R, M = maps.dense_R(), maps.dense_M()
+    tol = maps_tol(maps)
     for k in range(11):
-        assert np.abs(x[:, k, :].T - R[k]).max() <= 1e-9
-        assert np.abs(u[:, k, :].T - M[k]).max() <= 1e-9
-    assert np.abs(x[:, 11:, :]).max() <= 1e-9 and np.abs(u[:, 11:, :]).max() <= 1e-9
+        assert np.abs(x[:, k, :].T - R[k]).max() <= tol
+        assert np.abs(u[:, k, :].T - M[k]).max() <= tol
+    assert np.abs(x[:, 11:, :]).max() <= tol and np.abs(u[:, 11:, :]).max() <= tol

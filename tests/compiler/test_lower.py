@@ -12,10 +12,7 @@ from mesocircuit.errors import GraphError, InputError
 from mesocircuit.graph import BlockKind, EdgeClass, Role
 from mesocircuit.synthesis import SynthesisProblem, grid, ring, synthesize
 
-
-@pytest.fixture(scope="module")
-def paper_maps():
-    return synthesize(ring(), SynthesisProblem(method="sls", locality=2, comm_speed=1, horizon=20))
+from _tolerance import maps_tol
 
 
 def _kept_entries(maps, tol):
@@ -90,7 +87,7 @@ def test_dropping_gains_reports_count_and_price(paper_maps):
     exact = compile_maps(paper_maps, tol=0.0)
     coarse = compile_maps(paper_maps, tol=1e-2)
     assert exact.gains_dropped == 0
-    assert exact.realization_error < 1e-12
+    assert exact.realization_error <= maps_tol(paper_maps)
     assert coarse.gains_dropped > compile_maps(paper_maps).gains_dropped
     assert coarse.gains_kept + coarse.gains_dropped == exact.gains_kept
     # the price of a coarse tolerance is visible, and bounded by what was dropped
@@ -180,8 +177,8 @@ def test_the_price_of_the_tolerance_is_what_the_executed_graph_shows(plant, prob
     for tol in (1e-6, 1e-3, 1e-2, 0.2):
         compiled = compile_maps(maps, tol=tol)
         executed = check_realization(compiled.graph, maps, grouping="none").max_error
-        assert compiled.realization_error == pytest.approx(executed, rel=1e-6, abs=1e-15)
-        priced += compiled.gains_dropped > 0 and compiled.realization_error > 1e-9
+        assert compiled.realization_error == pytest.approx(executed, rel=1e-6, abs=maps_tol(maps))
+        priced += compiled.gains_dropped > 0 and compiled.realization_error > maps_tol(maps)
     assert priced >= 1       # some tolerance dropped gains and cost a visible error
 
 
@@ -198,4 +195,4 @@ def test_the_price_does_not_depend_on_the_block_of_impulses():
         assert abs(stacked - whole[2][k]).sum() == 0.0
     # rows are impulses: x(k) for w(0) = e_j is R(k) e_j (up to round-off)
     for k in range(1, 11):
-        assert abs(whole[2][k] - sp.csr_array(maps.R[k].T)).max() <= 1e-9
+        assert abs(whole[2][k] - sp.csr_array(maps.R[k].T)).max() <= maps_tol(maps)

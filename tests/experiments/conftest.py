@@ -1,32 +1,7 @@
-from pathlib import Path
+"""Shared pieces of the experiment tests: the ablation of the paper ring (the ring itself, solved
+and compiled once per session, comes from tests/conftest.py)."""
 
 import pytest
-
-from mesocircuit.compiler import compile_maps
-from mesocircuit.spec import load_spec
-from mesocircuit.synthesis import synthesize
-
-PAPER_SPEC = Path(__file__).resolve().parents[2] / "examples" / "paper_ring.toml"
-
-
-@pytest.fixture(scope="session")
-def paper_spec():
-    return load_spec(PAPER_SPEC)
-
-
-@pytest.fixture(scope="session")
-def paper_maps(paper_spec):
-    return synthesize(paper_spec.plant, paper_spec.problem, paper_spec.settings)
-
-
-@pytest.fixture(scope="session")
-def paper_compiled(paper_spec, paper_maps):
-    return compile_maps(paper_maps, tol=paper_spec.compile_tol)
-
-
-@pytest.fixture(scope="session")
-def paper_graph(paper_compiled):
-    return paper_compiled.graph
 
 
 @pytest.fixture(scope="session")

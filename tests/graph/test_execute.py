@@ -9,6 +9,8 @@ from mesocircuit.errors import GraphError, InputError
 from mesocircuit.graph.execute import lower, simulate, simulate_batch
 from mesocircuit.graph.ir import BlockKind, GraphBuilder, PlantInfo, Role
 
+from _tolerance import close, maps_tol
+
 EXECUTORS = ("reference", "vectorized")
 
 
@@ -122,13 +124,12 @@ def _random_sls_like_graph(seed=3, n=5):
     return b.build(), no_delta
 
 
-def _assert_traces_agree(a, b, tol=1e-12):
+def _assert_traces_agree(a, b):
     for name in ("x", "x_final", "u", "dhat", "xhat"):
         left, right = getattr(a, name), getattr(b, name)
         assert left.shape == right.shape, name
         np.testing.assert_array_equal(np.isnan(left), np.isnan(right))
-        scale = max(1.0, float(np.nanmax(np.abs(left), initial=0.0)))
-        np.testing.assert_allclose(left, right, rtol=0, atol=tol * scale, equal_nan=True, err_msg=name)
+        np.testing.assert_allclose(left, right, rtol=0, atol=close(left), equal_nan=True, err_msg=name)
 
 
 # ------------------------------------------------------------------ semantics, one fact each
@@ -143,9 +144,10 @@ def test_static_gain_reproduces_closed_form_response(executor):
     expected = np.zeros(steps + 1)
     for t in range(1, steps + 1):
         expected[t] = (a - k) * expected[t - 1] + w[t - 1, 0]
-    np.testing.assert_allclose(tr.x[:, 0], expected[:steps], rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(tr.x_final, expected[steps:], rtol=1e-12)
-    np.testing.assert_allclose(tr.u[:, 0], -k * expected[:steps], rtol=1e-12, atol=1e-12)
+    tol = close(expected)
+    np.testing.assert_allclose(tr.x[:, 0], expected[:steps], rtol=0, atol=tol)
+    np.testing.assert_allclose(tr.x_final, expected[steps:], rtol=0, atol=tol)
+    np.testing.assert_allclose(tr.u[:, 0], -k * expected[:steps], rtol=0, atol=tol)
 
 
 @pytest.mark.parametrize("executor", EXECUTORS)
@@ -204,7 +206,7 @@ def test_summer_applies_edge_signs(executor):
     b.connect(act, plant, dst_port=0)
     w = np.random.default_rng(4).standard_normal((8, 2))
     tr = simulate(b.build(), w, executor=executor)
-    np.testing.assert_allclose(tr.u[:, 0], -w[:, 1], atol=1e-15)
+    np.testing.assert_allclose(tr.u[:, 0], -w[:, 1], rtol=0, atol=close(w))
 
 
 @pytest.mark.parametrize("executor", EXECUTORS)
@@ -215,7 +217,7 @@ def test_delta_hat_is_state_minus_prediction_and_absent_summers_are_marked(execu
     assert tr.x.shape == tr.dhat.shape == tr.xhat.shape == (50, graph.n_states)
     assert tr.u.shape == (50, graph.n_inputs)
     has = np.arange(graph.n_states) != no_delta
-    np.testing.assert_allclose(tr.dhat[:, has], tr.x[:, has] - tr.xhat[:, has], atol=1e-12)
+    np.testing.assert_allclose(tr.dhat[:, has], tr.x[:, has] - tr.xhat[:, has], rtol=0, atol=close(tr.x, tr.xhat))
     assert np.all(np.isnan(tr.dhat[:, no_delta]))
     assert np.all(tr.xhat[:, no_delta] == 0.0)
     assert np.any(tr.xhat[1:, has] != 0.0)
@@ -242,7 +244,8 @@ def test_batch_run_equals_separate_runs_and_a_lowered_graph_can_be_reused():
     for i in range(3):
         one = simulate(low, W[i])
         for name in ("x", "x_final", "u", "dhat", "xhat"):
-            np.testing.assert_allclose(getattr(batch, name)[i], getattr(one, name), atol=1e-13,
+            want = getattr(one, name)
+            np.testing.assert_allclose(getattr(batch, name)[i], want, rtol=0, atol=close(want),
                                        equal_nan=True, err_msg=name)
 
 
@@ -262,11 +265,12 @@ def test_expanded_maps_reproduce_the_staged_run():
     Phi, Gamma, C, D = low.Phi, low.Gamma, low.C, low.D
     z = np.zeros(low.n_z)
     m, n = graph.n_inputs, graph.n_states
+    tol = close(tr.x, tr.u, tr.xhat)
     for t in range(60):
         y = C @ z + D @ w[t]
-        np.testing.assert_allclose(z[:n], tr.x[t], atol=1e-12)
-        np.testing.assert_allclose(y[:m], tr.u[t], atol=1e-12)
-        np.testing.assert_allclose(y[m + n:], tr.xhat[t], atol=1e-12)
+        np.testing.assert_allclose(z[:n], tr.x[t], rtol=0, atol=tol)
+        np.testing.assert_allclose(y[:m], tr.u[t], rtol=0, atol=tol)
+        np.testing.assert_allclose(y[m + n:], tr.xhat[t], rtol=0, atol=tol)
         z = Phi @ z + Gamma @ w[t]
 
 
@@ -287,7 +291,7 @@ def test_compiled_paper_ring_executors_agree_and_an_impulse_reproduces_R_and_M()
     impulses = np.zeros((n, T + 1, n))
     impulses[np.arange(n), 0, np.arange(n)] = 1.0
     tr = simulate_batch(graph, impulses)
-    tol = 1e-9 + compiled.realization_error
+    tol = maps_tol(maps) + compiled.realization_error
     for k in range(1, T + 1):
         np.testing.assert_allclose(tr.x[:, k, :].T, maps.R[k].toarray(), atol=tol, err_msg=f"R({k})")
         np.testing.assert_allclose(tr.u[:, k, :].T, maps.M[k].toarray(), atol=tol, err_msg=f"M({k})")

@@ -13,6 +13,8 @@ from mesocircuit.graph.ir import BlockKind
 from mesocircuit.graph.kinds import BlockSpec, register_kind, spec_of, unregister_kind
 from mesocircuit.graph.loops import delay_free_schedule
 
+from _tolerance import close
+
 EXECUTORS = ("reference", "vectorized")
 
 
@@ -56,7 +58,7 @@ def test_both_executors_run_a_registered_kind_as_declared(kinds, executor):
     w = np.random.default_rng(1).normal(size=(8, 1))
     u = simulate(graph, w, executor=executor).u[:, 0]
     # u(t) = 0.5 * (-w(t - 2)): the declared coefficients and the declared two-step latency
-    np.testing.assert_allclose(u, np.r_[0.0, 0.0, -0.5 * w[:-2, 0]], atol=1e-15)
+    np.testing.assert_allclose(u, np.r_[0.0, 0.0, -0.5 * w[:-2, 0]], rtol=0, atol=close(w))
 
 
 def test_the_schedule_and_the_structural_trace_read_the_declarations(kinds):

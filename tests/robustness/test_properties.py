@@ -9,10 +9,13 @@ The expected pathway counts are recomputed here from the maps and the compile to
 
 from __future__ import annotations
 
+import dataclasses
+
 import networkx as nx
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, event, given, note, settings
+import scipy.sparse as sp
+from hypothesis import event, given, note, settings
 from hypothesis import strategies as st
 from hypothesis.errors import InvalidArgument
 
@@ -20,14 +23,16 @@ from mesocircuit.analysis import check_causality, check_realization, classify_ed
 from mesocircuit.compiler import DEFAULT_TOL, compile_maps
 from mesocircuit.errors import InfeasibleError, InputError, SolverError
 from mesocircuit.synthesis import SynthesisProblem, chain, from_graph, grid, ring, synthesize
+from mesocircuit.synthesis.maps import feasibility_residuals
+
+from _budget import budget
 
 DOCUMENTED = (InputError, InfeasibleError, SolverError)
 FEASIBILITY_TOL = 1e-8
 REALIZATION_TOL = 1e-8
 
-# reproducible in CI: no example database, derandomized generation, no per-example deadline
-PROFILE = dict(database=None, derandomize=True, deadline=None,
-               suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+# budgets: the full count runs under HYPOTHESIS_PROFILE=ci (.ci/run), a share of it in `make test`;
+# the profiles (tests/conftest.py) make every run reproducible (no database, derandomized)
 
 
 # ------------------------------------------------------------------ strategies
@@ -246,19 +251,19 @@ def check_case(desc, build, actuated, problem_kwargs, tol):
     return maps, compiled
 
 
-@settings(max_examples=600, **PROFILE)
+@settings(max_examples=budget(600))
 @given(cases(methods=("sls",)))
 def test_sls_runs_are_correct_or_a_documented_error(case):
     check_case(*case)
 
 
-@settings(max_examples=250, **PROFILE)
+@settings(max_examples=budget(250))
 @given(cases(methods=("mdesign",)))
 def test_mdesign_runs_are_correct_or_a_documented_error(case):
     check_case(*case)
 
 
-@settings(max_examples=150, **PROFILE)
+@settings(max_examples=budget(150))
 @given(cases(methods=("lqr",)))
 def test_lqr_runs_are_correct_or_a_documented_error(case):
     check_case(*case)
@@ -280,7 +285,7 @@ def disconnected_cases(draw):
         problem, DEFAULT_TOL
 
 
-@settings(max_examples=60, **PROFILE)
+@settings(max_examples=budget(60))
 @given(disconnected_cases())
 def test_disconnected_networks(case):
     desc, build, actuated, problem, tol = case
@@ -301,20 +306,46 @@ def test_lqr_with_fir_flag_is_checked_as_an_infinite_response():
     graph = compile_maps(maps).graph
     report = check_realization(graph, maps)
     assert report.fir is False
-    assert report.max_error <= 1e-12
+    assert report.max_error <= REALIZATION_TOL * _scale(maps)
+
+
+def _lqr_maps_with_gain(maps, K):
+    """`maps` (LQR) with the static gain replaced by K: R(k) = (A + B K)^(k-1), M(k) = K R(k)."""
+    A, B = maps.plant.dense_A(), maps.plant.dense_B()
+    closed, power = A + B @ K, np.eye(A.shape[0])
+    R, M = [np.zeros_like(A)], [np.zeros((B.shape[1], A.shape[0]))]
+    for _ in range(maps.horizon):
+        R.append(power)
+        M.append(K @ power)
+        power = closed @ power
+    R, M = tuple(sp.csr_array(r) for r in R), tuple(sp.csr_array(x) for x in M)
+    feas, residual = feasibility_residuals(maps.plant, R, M, fir=False)
+    return dataclasses.replace(maps, K=K, R=R, M=M, feasibility_residual=feas, residual=residual)
 
 
 def test_dropping_a_tiny_lqr_gain_is_priced_not_hidden():
-    """Transient growth can amplify a dropped 1e-10-relative gain to a visible error; the compiler must
-    report it as the tolerance's price and the executor must agree with that price."""
+    """Transient growth can amplify a dropped gain far below the tolerance to a visible error; the
+    compiler must report it as the tolerance's price and the executor must agree with that price.
+    The edge case is built: every gain of the LQR K is kept well above tol except one, placed at
+    1e-3 of tol (a plant whose open loop grows 2.5x per step, so the dropped gain is amplified)."""
     edges = [(0, 1), (1, 6), (1, 23), (2, 7), (3, 14), (3, 21), (3, 29), (4, 28), (5, 19), (5, 28), (6, 10),
              (7, 12), (7, 23), (7, 25), (8, 10), (8, 27), (9, 13), (9, 15), (9, 24), (11, 13), (11, 26),
              (13, 25), (14, 28), (16, 21), (17, 23), (18, 22), (18, 24), (19, 27), (20, 28), (25, 26)]
     plant = from_graph(nx.Graph(edges), actuated=[5, 22], spectral_radius=2.5, self_weight=0.0)
-    maps = synthesize(plant, SynthesisProblem(method="lqr", horizon=7, input_weight=1.0))
-    lossy = compile_maps(maps)
+    lqr = synthesize(plant, SynthesisProblem(method="lqr", horizon=7, input_weight=1.0))
+    # tol 1e-4: the price of the dropped gain is ~1e10 times the executor's round-off here
+    tol = 1e-4
+    K = np.asarray(lqr.K)
+    peak = float(np.abs(K).max())
+    K = np.where(np.abs(K) > 10 * tol * peak, K, 0.0)    # every other gain is kept with margin
+    tiny = 1e-3 * tol * peak
+    K[0, 5] = tiny                                        # actuator 0 (node 5) on its own node's state
+    maps = _lqr_maps_with_gain(lqr, K)
+    lossy = compile_maps(maps, tol=tol)
     exact = compile_maps(maps, tol=0.0)
-    assert lossy.gains_dropped >= 1 and exact.gains_dropped == 0
+    assert lossy.gains_dropped == 1 and exact.gains_dropped == 0
+    # not hidden: the price is far above the gain itself (transient growth) and far above round-off
+    assert lossy.realization_error > 1e3 * tiny, (lossy.realization_error, tiny)
     assert check_realization(lossy.graph, maps).max_error == pytest.approx(lossy.realization_error, rel=1e-6)
     assert check_realization(exact.graph, maps).max_error <= REALIZATION_TOL * _scale(maps)
 

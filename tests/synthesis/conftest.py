@@ -1,11 +1,14 @@
-"""Shared fixtures for the synthesis tests: the paper's problem, solved once, and the checks every
-returned solution must pass (feasible to 1e-8, nothing outside its support)."""
+"""Shared fixtures for the synthesis tests: the paper's problem (solved once per session in
+tests/conftest.py) and the checks every returned solution must pass (feasible to 1e-8 of its
+scale, nothing outside its support)."""
 
 import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
+from _tolerance import scale
+
+from mesocircuit.synthesis import SynthesisProblem
 
 # the paper's ring problem (DESIGN.md section 3): d = 2, c = 1, a = 0, T = 20, truncated, Q = I, R_u = 1e-6 I
 PAPER = dict(method="sls", locality=2, comm_speed=1, act_delay=0, horizon=20, fir=False,
@@ -24,9 +27,11 @@ def outside_support(mat, support) -> int:
 
 
 def assert_valid_maps(maps, feasibility_tol=1e-8):
-    """The contract of every solution: R(k+1) = A R(k) + B M(k) holds and no entry leaves its support."""
-    assert maps.feasibility_residual.max() <= feasibility_tol, (
-        f"feasibility residual {maps.feasibility_residual.max():.3g} per step: {maps.feasibility_residual}")
+    """The contract of every solution: R(k+1) = A R(k) + B M(k) holds (to feasibility_tol of the maps'
+    scale) and no entry leaves its support."""
+    worst, size = maps.feasibility_residual.max(), scale(maps.R, maps.M)
+    assert worst <= feasibility_tol * size, (
+        f"feasibility residual {worst:.3g} (scale {size:.3g}) per step: {maps.feasibility_residual}")
     assert len(maps.R) == len(maps.M) == maps.problem.T + 1
     for k in range(maps.problem.T + 1):
         assert outside_support(maps.R[k], maps.support_R(k)) == 0, f"R({k}) has entries outside its support"
@@ -41,8 +46,9 @@ def paper_problem():
 
 
 @pytest.fixture(scope="session")
-def paper_maps():
-    return assert_valid_maps(synthesize(ring(), _paper_problem()))
+def paper_maps(paper_maps):
+    """The session's paper-ring maps (tests/conftest.py), checked against the contract here."""
+    return assert_valid_maps(paper_maps)
 
 
 @pytest.fixture

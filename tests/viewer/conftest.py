@@ -1,14 +1,12 @@
-"""Shared pieces of the viewer tests: the paper ring's page from the CLI's own pipeline."""
+"""Shared pieces of the viewer tests: the paper ring's page from the CLI's own pipeline (the spec
+is the session's, tests/conftest.py)."""
 
 from __future__ import annotations
 
 import pytest
 
 from mesocircuit.pipeline import run
-from mesocircuit.spec import load_spec
 from mesocircuit.viewer import html_for_graph
-
-PAPER_RING = "examples/paper_ring.toml"
 
 
 def page_for(spec):
@@ -23,10 +21,10 @@ def make_page():
 
 
 @pytest.fixture(scope="session")
-def paper_ring_spec():
-    return load_spec(PAPER_RING).with_overrides(quiet=True)
+def paper_ring_spec(paper_spec):
+    return paper_spec.with_overrides(quiet=True)
 
 
 @pytest.fixture(scope="session")
-def paper_ring_page():
-    return page_for(load_spec(PAPER_RING).with_overrides(quiet=True))
+def paper_ring_page(paper_ring_spec):
+    return page_for(paper_ring_spec)
