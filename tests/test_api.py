@@ -69,14 +69,18 @@ def test_help_imports_none_of_the_heavy_libraries():
 
 
 def test_paper_ring_compile_loads_no_solver_stack_unless_asked(tmp_path):
-    mods, _ = _modules_after(_cli("compile", SPEC, "--quiet", "--json", tmp_path / "r.json"))
+    # one fresh interpreter runs three compiles in turn; each step's modules include the earlier ones'
+    step = "import sys\nprint('MODULES', ' '.join(sorted({m.split('.')[0] for m in sys.modules})))\n"
+    code = (_cli("compile", SPEC, "--quiet", "--json", tmp_path / "r.json") + step
+            + _cli("compile", SPEC, "--quiet", "--horizon", 4, "--node", 2, "--equations") + step
+            + _cli("compile", SPEC, "--quiet", "--horizon", 4, "--solver", "cvxpy"))  # T = 4: the load is the point
+    _, out = _modules_after(code)
+    plain, equations, cvxpy = (set(ln.split()[1:]) for ln in out.splitlines() if ln.startswith("MODULES "))
     assert (tmp_path / "r.json").exists()
-    assert not mods & {"cvxpy", "dask", "distributed", "matplotlib", "sympy"}
-    # asking for them loads them: the monolithic solver, the equations
-    mods, _ = _modules_after(_cli("compile", SPEC, "--quiet", "--solver", "cvxpy"))
-    assert "cvxpy" in mods
-    mods, _ = _modules_after(_cli("compile", SPEC, "--quiet", "--node", 2, "--equations"))
-    assert "sympy" in mods
+    assert not plain & {"cvxpy", "dask", "distributed", "matplotlib", "sympy"}
+    # asking for them loads them: the equations (and not the solver stack), then the monolithic solver
+    assert "sympy" in equations and "cvxpy" not in equations
+    assert "cvxpy" in cvxpy
 
 
 # ------------------------------------------------------------------ run(spec) is the CLI's report
@@ -128,14 +132,15 @@ def test_each_result_object_prints_as_one_short_line(result):
 
 
 def test_reprs_stay_short_on_a_large_heterogeneous_problem():
-    plant = mc.ring(300, spectral_radius=0.9, actuated="all")
+    # 100 nodes: any list of them (actuators, weights) would run far past the 200 characters
+    plant = mc.ring(100, spectral_radius=0.9, actuated="all")
     problem = mc.SynthesisProblem(method="sls", locality=1, comm_speed=1, horizon=3, fir=True,
-                                  state_weight=np.diag(np.linspace(1, 2, 300)), input_weight=2.0)
+                                  state_weight=np.diag(np.linspace(1, 2, 100)), input_weight=2.0)
     maps = mc.synthesize(plant, problem)
     for obj in (plant, problem, maps, mc.compile_maps(maps)):
         text = repr(obj)
         assert "\n" not in text and len(text) <= 200, text
-    assert "<300x300 matrix>" in repr(problem) and "fir=True" in repr(problem)
+    assert "<100x100 matrix>" in repr(problem) and "fir=True" in repr(problem)
 
 
 def test_reports_show_as_html_tables_with_their_numbers(result):

@@ -20,8 +20,8 @@ def impulse_responses(graph, steps):
 
 
 @pytest.mark.parametrize("method", ["mdesign", "lqr"])
-def test_mdesign_and_lqr_graphs_reproduce_their_own_maps(method):
-    maps = synthesize(ring(), SynthesisProblem(method=method, locality=2, comm_speed=1, horizon=20))
+def test_mdesign_and_lqr_graphs_reproduce_their_own_maps(method, request):
+    maps = request.getfixturevalue(f"{method}_compiled").maps      # the paper's ring, T = 20 (conftest)
     # M-Design feeds w forward through an unstable plant: keep every gain (tol = 0) so that no
     # dropped gain is amplified by 1.8^k
     graph = compile_maps(maps, tol=0.0).graph

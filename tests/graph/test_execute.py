@@ -274,15 +274,9 @@ def test_expanded_maps_reproduce_the_staged_run():
         z = Phi @ z + Gamma @ w[t]
 
 
-def test_compiled_paper_ring_executors_agree_and_an_impulse_reproduces_R_and_M():
-    compiler = pytest.importorskip("mesocircuit.compiler")
-    if not hasattr(compiler, "compile_maps"):
-        pytest.skip("the compiler does not export compile_maps yet")
-    from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
-
-    maps = synthesize(ring(), SynthesisProblem(method="sls", locality=2, comm_speed=1, horizon=20))
-    compiled = compiler.compile_maps(maps)
-    graph = compiled.graph
+def test_compiled_paper_ring_executors_agree_and_an_impulse_reproduces_R_and_M(paper_compiled):
+    compiled = paper_compiled
+    maps, graph = compiled.maps, compiled.graph
     w = np.random.default_rng(0).standard_normal((200, graph.n_states))
     _assert_traces_agree(simulate(graph, w, executor="reference"), simulate(graph, w))
     # w(0) = e_j: x(k) = R(k) e_j and u(k) = M(k) e_j up to the horizon (DESIGN.md section 6), to
