@@ -13,10 +13,11 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, settings
 
-from _budget import profile
 from mesocircuit.compiler import compile_maps
 from mesocircuit.spec import load_spec
 from mesocircuit.synthesis import SynthesisProblem, synthesize
+
+from _budget import profile
 
 # reproducible: no example database, derandomized generation, no per-example deadline (a synthesis
 # can take a second on a loaded machine)

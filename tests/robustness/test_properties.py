@@ -25,6 +25,7 @@ from mesocircuit.errors import InfeasibleError, InputError, SolverError
 from mesocircuit.synthesis import SynthesisProblem, chain, from_graph, grid, ring, synthesize
 from mesocircuit.synthesis.maps import feasibility_residuals
 
+import _tolerance
 from _budget import budget
 
 DOCUMENTED = (InputError, InfeasibleError, SolverError)
@@ -93,9 +94,7 @@ def cases(draw, methods=("sls",)):
 # ------------------------------------------------------------------ independent expectations
 
 def _scale(maps) -> float:
-    peak = [float(np.abs(r.data).max(initial=0.0)) for r in maps.R]
-    peak += [float(np.abs(m.data).max(initial=0.0)) for m in maps.M]
-    return max(1.0, *peak)
+    return _tolerance.scale(maps.R, maps.M)
 
 
 def _candidate_gains(maps):

@@ -65,10 +65,11 @@ def test_cost_rises_steeply_with_the_sensing_delay(by_delay):
     assert cost[2] - cost[1] > cost[1] - cost[0]  # each step of delay costs more than the last
 
 
-def test_cvxpy_agrees_with_columnwise_under_sensing_delay(by_delay):
+def test_cvxpy_agrees_with_columnwise_under_sensing_delay():
     for s in (1, 2):
-        mono = _maps(s, settings=RunSettings(solver="cvxpy"))
-        assert abs(mono.h2_cost - by_delay[s].h2_cost) <= 1e-6 * max(1.0, by_delay[s].h2_cost)
+        # T = 10: the agreement is the point, not the horizon (at T = 20 the monolithic solves take ~15 s)
+        columnwise, mono = _maps(s, horizon=10), _maps(s, horizon=10, settings=RunSettings(solver="cvxpy"))
+        assert abs(mono.h2_cost - columnwise.h2_cost) <= 1e-6 * max(1.0, columnwise.h2_cost)
         for k in range(1, s + 1):
             assert np.abs(mono.M[k].data).max(initial=0.0) == 0.0
 
