@@ -65,9 +65,17 @@ def _summary(data: dict) -> str:
     return "\n".join(parts)
 
 
+# inside <script>, "</script", "<!--" and "<script" all change how the HTML parser reads on (the
+# "script data escaped" states), and U+2028/2029 end a line in older JavaScript: every character that
+# can matter is written as a JSON \u escape, which JSON.parse reads back to the same string
+_SCRIPT_ESCAPES = {ord("<"): "\\u003c", ord(">"): "\\u003e", ord("&"): "\\u0026",
+                   0x2028: "\\u2028", 0x2029: "\\u2029"}
+
+
 def _json_for_script(data: dict) -> str:
-    # inside <script type="application/json"> only "</" can end the element early
-    return json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
+    """`data` as JSON safe to embed in a <script type="application/json"> element: no raw <, >, &,
+    U+2028 or U+2029 (they appear only as \\u escapes, inside strings, where JSON allows them)."""
+    return json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False).translate(_SCRIPT_ESCAPES)
 
 
 def render_page(data: dict) -> str:
