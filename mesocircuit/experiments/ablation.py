@@ -24,7 +24,8 @@ from mesocircuit.experiments.loop import (COMPANION_LIMIT, ImplementedLoop, Remo
 from mesocircuit.graph.edit import remove_blocks
 from mesocircuit.graph.ir import BlockKind, Role, SignalGraph
 
-__all__ = ["Ablation", "AblationResult", "ablate", "ablate_blocks", "ablation_targets", "CONVERGENCE_TOL", "MAX_HORIZON"]
+__all__ = ["Ablation", "AblationResult", "ablate", "ablate_blocks", "ablation_targets", "check_ablation_size",
+           "CONVERGENCE_TOL", "MAX_HORIZON", "SPECTRA_BUDGET"]
 
 # the H2 sums are doubled in length until the result on N points agrees with that on N/2 to this
 CONVERGENCE_TOL = 1e-10
@@ -33,6 +34,9 @@ MAX_HORIZON = 16384
 WIDE_REMOVAL = 16
 # a loop is called stable when its spectral radius is below 1 - this
 STABILITY_MARGIN = 1e-9
+# the frequency samples of the loop are dense (about eight complex n x (n + m) arrays per point): the
+# horizon is doubled only while they fit in this, and a loop whose first horizon does not is refused
+SPECTRA_BUDGET = 3 * 2**30
 
 
 @dataclass(frozen=True, eq=False)
@@ -224,8 +228,49 @@ def _evaluate(graph, maps, loop, entries, max_horizon, start) -> AblationResult:
                           radius_method=radius_method, seconds=time.perf_counter() - start)
 
 
+def _spectra_bytes(n: int, m: int, N: int) -> int:
+    """Memory of the frequency samples on N points (about eight complex n x (n + m) arrays per point)."""
+    return 8 * 16 * (int(n) + int(m)) * int(n) * (int(N) // 2 + 1)
+
+
+def _ablation_bytes(n: int, m: int, T: int) -> int:
+    """Peak memory of an ablation at its first horizon: the dense spectral elements R, M and the plant
+    (experiments/loop.py) plus the frequency samples."""
+    n, m, T = int(n), int(m), int(T)
+    dense = 8 * ((T + 2) * n * n + (T + 1) * m * n + n * n + n * m)
+    return dense + _spectra_bytes(n, m, _start_horizon(T))
+
+
+def check_ablation_size(n_states: int, n_inputs: int, horizon: int, limit: int | None = None) -> int:
+    """Raise SizeError (exit 2) when ablating an n-state loop with horizon T cannot fit: its dense
+    spectral elements and frequency samples grow as n^2 (the experiment is for networks of a few
+    hundred states). `limit` defaults to the smaller of SPECTRA_BUDGET and the memory available now.
+    Returns the estimate in bytes. Called before anything is synthesized or allocated."""
+    from mesocircuit.compiler.size import available_memory, check_horizon
+    from mesocircuit.errors import SizeError
+
+    n, m, T = int(n_states), int(n_inputs), int(horizon)
+    check_horizon(T)
+    budget = min(SPECTRA_BUDGET, available_memory()) if limit is None else int(limit)
+    need = _ablation_bytes(n, m, T)
+    if need <= budget:
+        return need
+    # the largest network of the same shape (inputs per state) that fits: need grows as n^2
+    ratio = m / max(n, 1)
+    lo, hi = 1, max(n, 2)
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (mid, hi) if _ablation_bytes(mid, round(mid * ratio), T) <= budget else (lo, mid)
+    raise SizeError(f"this loop is too large to ablate: n = {n:,} states, {m:,} inputs, T = {T} need "
+                    f"~{need / 2**30:.1f} GiB of dense frequency samples ((T+2) n^2 spectral elements and "
+                    f"{_start_horizon(T) // 2 + 1} frequency points of n x (n+m) complex arrays), more than the "
+                    f"{budget / 2**30:.1f} GiB budget; ablate a smaller instance of the same network (at most "
+                    f"~{lo:,} states here) or a shorter horizon")
+
+
 def _graph_of(target, maps=None):
-    """(graph, maps) of an ablation target; the maps supply the cost weights."""
+    """(graph, maps) of an ablation target, each size-checked before the loop is built (a Spec before
+    it is synthesized); the maps supply the cost weights."""
     from mesocircuit.compiler import CompiledController, compile_maps
 
     if isinstance(target, SignalGraph):
@@ -244,12 +289,21 @@ def _graph_of(target, maps=None):
         if target.problem.method != "sls":
             raise InputError(f"ablation removes internal feedback pathways, which only SLS controllers have; the "
                              f"spec asks for method {target.problem.method!r} (use method = \"sls\")")
+        check_ablation_size(target.plant.n_states, target.plant.n_inputs, target.problem.T)
         compiled = compile_maps(synthesize(target.plant, target.problem, target.settings), tol=target.compile_tol)
         graph, maps = compiled.graph, compiled.maps
     if graph.plant_block is None or not graph.plant.has_matrices:
         raise InputError("the graph has no plant block or plant matrices; compile with the plant "
                          "(compile_maps(..., plant_block=True))")
+    check_ablation_size(graph.n_states, graph.n_inputs, _horizon_of(graph))
     return graph, maps
+
+
+def _horizon_of(graph: SignalGraph) -> int:
+    """T as experiments/loop.implemented_loop reads it (provenance, else the largest spectral index)."""
+    if graph.provenance.horizon is not None:
+        return int(graph.provenance.horizon)
+    return int(graph.k[graph.kind == BlockKind.GAIN].max(initial=1))
 
 
 def _removal(loop: ImplementedLoop, blocks: np.ndarray, index_of: dict) -> RemovalSet:
@@ -321,5 +375,5 @@ def _costs(loop: ImplementedLoop, removals, stable: np.ndarray, max_horizon: int
 
 
 def _affordable(loop: ImplementedLoop, N: int) -> bool:
-    """The frequency samples (about eight complex n x n arrays per point) fit in ~3 GiB."""
-    return 8 * 16 * (loop.n + loop.m) * loop.n * (N // 2 + 1) <= 3 * 2**30
+    """The frequency samples on N points fit in SPECTRA_BUDGET."""
+    return _spectra_bytes(loop.n, loop.m, N) <= SPECTRA_BUDGET

@@ -11,6 +11,7 @@ report is for numbers).
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 
@@ -24,12 +25,17 @@ __all__ = ["page_data", "node_layout"]
 # the gain letter and the signal each method's gains read (DESIGN.md section 4)
 _LETTER = {int(Role.R_GAIN): "R", int(Role.M_GAIN): "M", int(Role.K_GAIN): "K"}
 _SIGNAL = {"sls": "dhat", "mdesign": "w", "lqr": "x"}
-LAYOUT_SPRING_LIMIT = 300  # above this many nodes the spectral layout (sparse eigenvectors) is used
+LAYOUT_SPRING_LIMIT = 300  # above this many nodes (or when disconnected) the linear-time layered layout is used
 
 
 def _sig(v: float) -> float:
     """6 significant digits, as a float that prints the same on every machine."""
     return float(f"{float(v):.6g}")
+
+
+def _sig_list(values: np.ndarray) -> list[float]:
+    """_sig of every entry (plain floats, no NumPy scalars per entry: 10^6 gains in about a second)."""
+    return list(map(float, map("{:.6g}".format, np.asarray(values, dtype=float).tolist())))
 
 
 def _graph_facts(graph: SignalGraph) -> dict:
@@ -47,49 +53,141 @@ def _graph_facts(graph: SignalGraph) -> dict:
 
 def _topology_edges(graph: SignalGraph, facts: dict, link_pairs: np.ndarray) -> np.ndarray:
     """Undirected node pairs (u < v) to lay out: the plant's coupling (A between nodes) when the graph
-    carries A, else the links the controller uses."""
+    carries A, else the links the controller uses. (Adding the controller's d-hop links to a plant ring
+    would hide the ring and cost a general layout.)"""
     state_node = facts["state_node"]
-    pairs = [link_pairs.reshape(-1, 2)]
     A = facts["A"]
     if A is not None:
         import scipy.sparse as sp
 
         coo = sp.coo_array(A)
-        pairs.append(np.stack([state_node[coo.row], state_node[coo.col]], axis=1))
-    allp = np.concatenate(pairs).astype(np.int64)
+        allp = np.stack([state_node[coo.row], state_node[coo.col]], axis=1)
+    else:
+        allp = link_pairs.reshape(-1, 2)
+    allp = allp.astype(np.int64)
     allp = allp[allp[:, 0] != allp[:, 1]]
     allp = np.sort(allp, axis=1)
     return np.unique(allp, axis=0) if allp.size else allp.reshape(0, 2)
 
 
-def node_layout(n_nodes: int, edges: np.ndarray) -> np.ndarray:
-    """Deterministic 2-D positions (n_nodes x 2, in [0, 1000]): a circle for a ring, Kamada-Kawai up to
-    LAYOUT_SPRING_LIMIT nodes, spectral (Laplacian eigenvectors) above."""
-    import networkx as nx
+_GRID_NAME = re.compile(r"^(grid|torus)(\d{1,7})x(\d{1,7})(?:-|$)")
 
-    g = nx.Graph()
-    g.add_nodes_from(range(n_nodes))
-    g.add_edges_from(map(tuple, edges.tolist()))
-    degrees = np.array([d for _, d in sorted(g.degree())])
+
+def grid_shape(name: str | None, n_nodes: int, edges: np.ndarray) -> tuple[int, int] | None:
+    """(rows, cols) when the plant's name says it is a grid or torus (`grid3x4`, `torus8x8`, as the
+    plant builders name them, node r*cols + c) and every edge joins grid neighbours; else None."""
+    m = _GRID_NAME.match(str(name or ""))
+    if not m:
+        return None
+    rows, cols = int(m.group(2)), int(m.group(3))
+    if rows * cols != n_nodes or n_nodes < 2:
+        return None
+    r, c = np.divmod(edges.reshape(-1, 2), cols)
+    dr, dc = np.abs(r[:, 0] - r[:, 1]), np.abs(c[:, 0] - c[:, 1])
+    if m.group(1) == "torus":
+        dr, dc = np.minimum(dr, rows - dr), np.minimum(dc, cols - dc)
+    return (rows, cols) if bool(np.all(dr + dc == 1)) else None
+
+
+def node_layout(n_nodes: int, edges: np.ndarray, shape: tuple[int, int] | None = None) -> np.ndarray:
+    """Deterministic 2-D positions (n_nodes x 2, in [0, 1000]): the grid itself when `shape` (rows, cols)
+    is given, a circle for a ring, Kamada-Kawai up to LAYOUT_SPRING_LIMIT nodes, and above that a
+    breadth-first layered layout (linear time: a 10^5-node network is laid out in well under a second)."""
+    import scipy.sparse as sp
+    from scipy.sparse import csgraph
+
+    edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    if shape is not None:
+        rows, cols = shape
+        r, c = np.divmod(np.arange(n_nodes), cols)
+        return _normalized(np.stack([c, rows - 1 - r], axis=1).astype(float))
     if n_nodes <= 2:
-        pos = {i: (float(i), 0.0) for i in range(n_nodes)}
-    elif nx.is_connected(g) and np.all(degrees == 2):  # a ring: the circle in node order
-        pos = nx.circular_layout(g)
-        order = list(nx.dfs_preorder_nodes(g, 0))
-        angle = 2 * math.pi * np.arange(n_nodes) / n_nodes
-        pos = {v: (math.cos(a), math.sin(a)) for v, a in zip(order, angle)}
-    elif n_nodes <= LAYOUT_SPRING_LIMIT and nx.is_connected(g):
+        return _normalized(np.stack([np.arange(n_nodes), np.zeros(n_nodes)], axis=1).astype(float))
+    adj = sp.csr_array((np.ones(2 * len(edges)), (np.r_[edges[:, 0], edges[:, 1]], np.r_[edges[:, 1], edges[:, 0]])),
+                       shape=(n_nodes, n_nodes))
+    adj.sum_duplicates()
+    degrees = np.diff(adj.indptr)
+    n_comp, comp = csgraph.connected_components(adj, directed=False)
+    if n_comp == 1 and np.all(degrees == 2):  # a ring: the circle in the ring's order from node 0
+        order = csgraph.depth_first_order(adj, 0, directed=False, return_predecessors=False)
+        angle = np.empty(n_nodes)
+        angle[order] = 2 * math.pi * np.arange(n_nodes) / n_nodes
+        return _normalized(np.stack([np.cos(angle), np.sin(angle)], axis=1))
+    if n_nodes <= LAYOUT_SPRING_LIMIT and n_comp == 1:
+        import networkx as nx
+
+        g = nx.Graph()
+        g.add_nodes_from(range(n_nodes))
+        g.add_edges_from(map(tuple, edges.tolist()))
         pos = nx.kamada_kawai_layout(g)
-    else:
-        try:
-            pos = nx.spectral_layout(g)
-        except Exception:  # disconnected or degenerate spectra: a circle is always readable
-            pos = nx.circular_layout(g)
-    xy = np.array([pos[i] for i in range(n_nodes)], dtype=float).reshape(n_nodes, 2)
+        return _normalized(np.array([pos[i] for i in range(n_nodes)], dtype=float).reshape(n_nodes, 2))
+    return _normalized(_layered_layout(adj, n_comp, comp))
+
+
+def _normalized(xy: np.ndarray) -> np.ndarray:
+    n = xy.shape[0]
+    xy = np.asarray(xy, dtype=float).reshape(n, 2)
+    if n == 0:
+        return xy
     span = np.ptp(xy, axis=0)
     span[span == 0] = 1.0
     xy = (xy - xy.min(axis=0)) / span.max() * 1000.0
     return np.round(xy, 1)
+
+
+def _bfs_from_roots(adj, roots: np.ndarray):
+    """One breadth-first search from every root at once (a virtual root joined to each): the visiting
+    order and each node's level (hops from its component's root)."""
+    import scipy.sparse as sp
+    from scipy.sparse import csgraph
+
+    n = adj.shape[0]
+    star = sp.csr_array((np.ones(roots.size), (np.full(roots.size, n), roots)), shape=(n + 1, n + 1))
+    aug = sp.block_array([[adj, None], [None, sp.csr_array((1, 1))]], format="csr") + star + star.T
+    order = csgraph.breadth_first_order(aug, n, directed=False, return_predecessors=False)[1:]
+    level = csgraph.dijkstra(aug, directed=False, indices=n, unweighted=True)[:n] - 1.0
+    return order, level.astype(np.int64)
+
+
+def _layered_layout(adj, n_comp: int, comp: np.ndarray) -> np.ndarray:
+    """Each connected component as breadth-first layers from a far-out node (x = hops, y = place in the
+    layer, in the order the search reached it, so neighbours sit near each other); components on shelves.
+    Two breadth-first searches and a few sorts: linear time."""
+    n = adj.shape[0]
+    roots = np.unique(comp, return_index=True)[1]  # the lowest node of each component
+    _, level = _bfs_from_roots(adj, roots)
+    # a pseudo-peripheral root per component (the deepest node of the first search, lowest index on ties)
+    far = np.lexsort((np.arange(n), -level, comp))
+    first_of = np.searchsorted(comp[far], np.arange(n_comp))
+    order, level = _bfs_from_roots(adj, far[first_of])
+    rank_in_order = np.empty(n, dtype=np.int64)
+    rank_in_order[order] = np.arange(n)
+    by = np.lexsort((rank_in_order, level, comp))
+    key = comp[by] * (n + 1) + level[by]
+    group_start = np.r_[0, np.flatnonzero(np.diff(key)) + 1]
+    sizes = np.diff(np.r_[group_start, n])
+    within = np.arange(n) - np.repeat(group_start, sizes)
+    y = np.empty(n, dtype=float)
+    # centre each layer on its component's axis
+    y[by] = within - (np.repeat(sizes, sizes) - 1) / 2.0
+    x = level.astype(float)
+    # component boxes: depth (max level + 1) by height (widest layer), packed on shelves ~sqrt(area) wide
+    depth = np.zeros(n_comp)
+    np.maximum.at(depth, comp, x + 1)
+    height = np.zeros(n_comp)
+    np.maximum.at(height, comp[by][group_start], sizes.astype(float))
+    width = depth + 1.0
+    shelf_width = max(float(np.sqrt(np.sum(width * (height + 1.0)))), float(width.max()))
+    x_start = np.r_[0.0, np.cumsum(width)[:-1]]
+    shelf = np.floor(x_start / shelf_width).astype(np.int64)
+    shelf_first = np.searchsorted(shelf, shelf)
+    x_off = x_start - x_start[shelf_first]
+    n_shelf = int(shelf.max()) + 1
+    shelf_h = np.zeros(n_shelf)
+    np.maximum.at(shelf_h, shelf, height + 1.0)
+    y_shelf = np.r_[0.0, np.cumsum(shelf_h)[:-1]]
+    y_off = y_shelf[shelf] + (height + 1.0) / 2.0
+    return np.stack([x + x_off[comp], -(y + y_off[comp])], axis=1)
 
 
 def page_data(graph: SignalGraph, report: dict, title: str, classification: EdgeClassification | None = None,
@@ -138,7 +236,9 @@ def page_data(graph: SignalGraph, report: dict, title: str, classification: Edge
         "gains": int(n_carried[i]), "max_gain": _sig(max_carried[i]),
     } for i, key in enumerate(keys)]
     link_pairs = np.array([[d["source"], d["target"]] for d in net_links], dtype=np.int64).reshape(-1, 2)
-    xy = node_layout(n_nodes, _topology_edges(graph, facts, link_pairs))
+    topo_edges = _topology_edges(graph, facts, link_pairs)
+    plant_name = (report.get("plant") or {}).get("name") if isinstance(report, dict) else None
+    xy = node_layout(n_nodes, topo_edges, shape=grid_shape(plant_name, n_nodes, topo_edges))
 
     # per-node facts
     actuated = np.zeros(n_nodes, dtype=bool)
@@ -170,14 +270,12 @@ def page_data(graph: SignalGraph, report: dict, title: str, classification: Edge
     rk, first = np.unique(read_key, return_index=True)
     pkeys = unique(np.concatenate([cell_key, rk]))
     corder = np.lexsort((mem.cell_lag, cell_key))
-    cbounds = np.searchsorted(cell_key[corder], np.r_[pkeys, np.iinfo(np.int64).max])
-    cbounds[-1] = corder.size
     at = np.clip(np.searchsorted(rk, pkeys), 0, max(rk.size - 1, 0))
     has_read = (rk[at] == pkeys) if rk.size else np.zeros(pkeys.size, dtype=bool)
     patch_latency = np.where(has_read, mem.read_latency[first[at]] if rk.size else 0, 0)
     patch = {"node": (pkeys // ns).tolist(), "source": (pkeys % ns).tolist(),
              "latency": [int(v) for v in patch_latency],
-             "held": [_ranges(mem.cell_lag[corder[cbounds[i]:cbounds[i + 1]]]) for i in range(pkeys.size)]}
+             "held": _runs_per_patch(cell_key[corder], mem.cell_lag[corder], pkeys)}
 
     order = np.lexsort((graph.k[gains], g_src, graph.index[gains], g_letter.astype(str), g_node))
     gains_out = {
@@ -186,7 +284,7 @@ def page_data(graph: SignalGraph, report: dict, title: str, classification: Edge
         "letter": "".join(g_letter[order].tolist()),
         "row": graph.index[gains][order].astype(int).tolist(), "source": g_src[order].tolist(),
         "k": graph.k[gains][order].astype(int).tolist(), "lag": graph.lag[gains][order].astype(int).tolist(),
-        "value": [_sig(v) for v in graph.value[gains][order]],
+        "value": _sig_list(graph.value[gains][order]),
     }
     summary = {
         "schema": "mesocircuit.viewer/1", "title": title, "method": facts["method"],
@@ -209,11 +307,14 @@ def _group(owner: np.ndarray, n_nodes: int) -> list[list[int]]:
     return out
 
 
-def _ranges(lags: np.ndarray) -> list[list[int]]:
-    """Sorted lags as [lo, hi] runs (a delay line is one run)."""
+def _runs_per_patch(keys: np.ndarray, lags: np.ndarray, patch_keys: np.ndarray) -> list[list[list[int]]]:
+    """Per patch key (sorted), its lags as [lo, hi] runs (a delay line is one run); `keys`, `lags` are
+    the cells sorted by (key, lag). Vectorized over all cells: one list slice per patch."""
     if lags.size == 0:
-        return []
-    breaks = np.flatnonzero(np.diff(lags) != 1)
-    starts = np.r_[0, breaks + 1]
-    ends = np.r_[breaks, lags.size - 1]
-    return [[int(lags[s]), int(lags[e])] for s, e in zip(starts, ends)]
+        return [[] for _ in range(patch_keys.size)]
+    lags = lags.astype(np.int64)
+    breaks = np.flatnonzero((np.diff(keys) != 0) | (np.diff(lags) != 1))
+    starts, ends = np.r_[0, breaks + 1], np.r_[breaks, lags.size - 1]
+    runs = np.stack([lags[starts], lags[ends]], axis=1).tolist()
+    first = np.searchsorted(np.searchsorted(patch_keys, keys[starts]), np.arange(patch_keys.size + 1))
+    return [runs[first[i]:first[i + 1]] for i in range(patch_keys.size)]
