@@ -235,3 +235,45 @@ def test_a_controller_without_memory_draws_a_note(spec):
     assert data.memory_method == "lqr" and data.memory_patch.sources.size == 0
     fig = draw_memory_patch(data)
     assert "holds no memory" in fig.axes[0].texts[0].get_text()
+
+
+TEX_NAMES = [r"x$\undefinedcmd{$y", r"cost $\frac{1}{2}$ of a$b", "$", r"a\$b", "$$"]
+
+
+def test_a_plant_name_with_tex_is_drawn_as_typed(figures, spec):
+    # the plant's name is a file's stem; figures show it in their titles as plain text, never as mathtext
+    import dataclasses
+    import html
+
+    from mesocircuit.figures.draw import _render
+
+    name = " ".join(TEX_NAMES)
+    named = dataclasses.replace(spec, plant=dataclasses.replace(spec.plant, name=name))
+    data = dataclasses.replace(figures, spec=named)
+    for draw in (draw_impulse, draw_sparsity, draw_memory_patch):
+        # drawing parses every text (an unknown TeX command there raised ValueError)
+        assert f"{html.escape(name, quote=False)}: 8 nodes" in _render(draw(data), "svg", 40).decode(), draw.__name__
+
+
+@pytest.mark.parametrize("name", TEX_NAMES)
+def test_plain_text_renders_each_name_as_typed(name):
+    import html
+
+    from matplotlib.figure import Figure
+
+    from mesocircuit.figures.draw import _render, plain_text
+
+    fig = Figure()
+    fig.suptitle(plain_text(name))
+    assert html.escape(name, quote=False) in _render(fig, "svg", 50).decode()
+    assert _render(fig, "png", 50).startswith(b"\x89PNG")
+
+
+def test_sweep_labels_with_dollars_are_plain_text():
+    from mesocircuit.experiments.plots import draw_sweep
+    from mesocircuit.figures.draw import _render
+
+    rows = [{"x": 1.0, "y": 2.0, "by": r"$\nope{$", "feasible": True}, {"x": 2.0, "y": 3.0, "by": "$", "feasible": True}]
+    fig = draw_sweep(rows, "x", "y", by="by")
+    svg = _render(fig, "svg", 50).decode()
+    assert r"by = $\nope{$" in svg and "by = $" in svg

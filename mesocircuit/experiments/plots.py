@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mesocircuit.figures.draw import PATHWAY_COLORS, PATHWAY_LABELS, _render  # also selects the Agg backend
+from mesocircuit.figures.draw import PATHWAY_COLORS, PATHWAY_LABELS, _render, plain_text  # also selects Agg
 from matplotlib.colors import LogNorm  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
@@ -48,7 +48,8 @@ def _increase(entry) -> float | None:
 
 
 def draw_ablation(result, title: str = "") -> Figure:
-    """Network map of the link ablations plus bar charts of the class, node and link ablations."""
+    """Network map of the link ablations plus bar charts of the class, node and link ablations. `title`
+    is matplotlib text ($...$ is mathtext): pass a user's string through figures.draw.plain_text."""
     fig = Figure(figsize=(15, 11), layout="constrained")
     grid = fig.add_gridspec(3, 2, width_ratios=[1.05, 1])
     ax_net = fig.add_subplot(grid[:, 0])
@@ -148,20 +149,21 @@ def draw_sweep(rows: list[dict], x: str, y: str, by: str | None = None) -> Figur
         bad = [r[x] for r in members if not r.get("feasible")]
         if pts:
             px, py = zip(*pts)
-            ax.plot(px, py, marker="o", label=f"{by} = {key}" if by else y)
+            ax.plot(px, py, marker="o", label=plain_text(f"{by} = {key}" if by else y))
         if bad:
             ax.scatter(bad, [0] * len(bad), marker="x", color="#c0392b", label="infeasible" if key == list(groups)[0]
                        else None, zorder=3)
-    ax.set_xlabel(x)
-    ax.set_ylabel(y)
+    ax.set_xlabel(plain_text(x))
+    ax.set_ylabel(plain_text(y))
     ax.grid(True, color="#e5e5e5")
     ax.legend(fontsize=9)
-    ax.set_title(f"sweep: {y} against {x}", fontsize=11)
+    ax.set_title(plain_text(f"sweep: {y} against {x}"), fontsize=11)
     return fig
 
 
 def draw_tolerance_price(rows: list[dict], title: str = "") -> Figure:
-    """Realized pathway counts, realization error and the implemented loop's cost against tol."""
+    """Realized pathway counts, realization error and the implemented loop's cost against tol. `title`
+    is matplotlib text, as for draw_ablation."""
     rows = [r for r in rows if r.get("feasible")]
     tol = np.array([r["tol"] for r in rows], dtype=float)
     order = np.argsort(tol)

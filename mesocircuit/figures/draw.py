@@ -28,8 +28,8 @@ from mesocircuit.figures.data import FigureData, FigureSet, RatioPoint, _ordinal
 from mesocircuit.methods import METHOD_TITLES, METHODS  # noqa: E402
 from mesocircuit.spec import Spec  # noqa: E402
 
-__all__ = ["write_figures", "draw_impulse", "draw_sparsity", "draw_memory_patch", "draw_ratio", "PATHWAY_LABELS",
-           "PATHWAY_COLORS"]
+__all__ = ["write_figures", "draw_impulse", "draw_sparsity", "draw_memory_patch", "draw_ratio", "plain_text",
+           "PATHWAY_LABELS", "PATHWAY_COLORS"]
 
 # the tolerance-price curve's grid (log; the default 1e-10 sits inside it)
 TOLERANCE_GRID = (1e-12, 1e-10, 1e-8, 1e-6, 1e-4, 1e-3, 1e-2, 1e-1)
@@ -82,11 +82,18 @@ def _render(fig: Figure, fmt: str, dpi: int) -> bytes:
     return buf.getvalue()
 
 
+def plain_text(text) -> str:
+    """A user's string (a plant name is a file's stem) as matplotlib text shown as typed: every `$`
+    escaped, so that no part of it is parsed as mathtext (an unknown TeX command there is an error
+    when the figure is drawn). Matplotlib reads a backslash literally outside math, except before `$`."""
+    return str(text).replace("$", r"\$")
+
+
 def _problem_line(spec: Spec) -> str:
     p = spec.problem
     d = "none" if p.locality is None else p.locality
     c = "inf" if p.comm_speed is None else f"{p.comm_speed:g}"
-    return (f"{spec.plant.name}: {spec.plant.n_nodes} nodes, actuators at nodes "
+    return (f"{plain_text(spec.plant.name)}: {spec.plant.n_nodes} nodes, actuators at nodes "
             f"{short_list(spec.plant.actuated_nodes, 10)}; d = {d}, c = {c}, a = {p.act_delay}, T = {p.T}, "
             f"{'FIR' if p.fir else 'truncated'}")
 
