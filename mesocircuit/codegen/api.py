@@ -73,6 +73,11 @@ def generate(compiled, variant: str = "auto", float32: bool = False) -> Generate
     prog = build_programs(graph)
     chosen = choose_variant(variant, prog.n_nodes)
     real = Real(float32)
+    flushed = None
+    if real.float32:  # every coefficient a normal float: tiny ones become 0 (reported), huge ones are refused
+        from mesocircuit.codegen.precision import fit_float32
+
+        prog, flushed = fit_float32(prog, graph)
     if chosen == "per-node":
         files = emit_per_node(prog, graph, real)
         node_sources = [f"node_{i}.c" for i in range(prog.n_nodes)] + ["nodes_dispatch.c"]
@@ -81,6 +86,8 @@ def generate(compiled, variant: str = "auto", float32: bool = False) -> Generate
         node_sources = ["node_offsets.c", "node_ops.c", "node_coefs.c", "node_generic.c"]
     files.update(emit_harness(prog, real, node_sources))
     report = resource_report(prog, graph, chosen, real)
+    if flushed is not None:
+        report = replace(report, float32_flushed=flushed.to_dict())
     files["resources.json"] = _report_text(report)
     return GeneratedCode(files=files, resources=report, programs=prog, variant=chosen,
                          seconds=time.perf_counter() - start)

@@ -39,6 +39,8 @@ class ResourceReport:
     messages_sent: np.ndarray
     messages_received: np.ndarray
     float32: dict | None = field(default=None)
+    # --float32: coefficients below the smallest normal float written as 0 (precision.Flushed.to_dict)
+    float32_flushed: dict | None = field(default=None)
 
     @property
     def n_nodes(self) -> int:
@@ -50,7 +52,8 @@ class ResourceReport:
         nodes = [{"node": i, **{k: int(getattr(self, k)[i]) for k in keys}} for i in range(self.n_nodes)]
         return {"schema": "mesocircuit.codegen/1", "variant": self.variant, "real": self.real,
                 "real_bytes": self.real_bytes, "nodes": nodes,
-                "totals": {k: int(getattr(self, k).sum()) for k in keys}, "float32": self.float32}
+                "totals": {k: int(getattr(self, k).sum()) for k in keys}, "float32": self.float32,
+                "float32_flushed": self.float32_flushed}
 
 
 def _per_node_count(mask: np.ndarray, owner_node: np.ndarray, N: int) -> np.ndarray:
@@ -130,6 +133,11 @@ def format_resources(rep: ResourceReport) -> str:
                  f"cells agree with the memory pass")
     if tot["table_bytes"]:
         lines.append(f"  const index tables: {tot['table_bytes']:,} bytes in all")
+    if rep.float32_flushed:
+        f = rep.float32_flushed
+        where = ", ".join(map(str, f["nodes"][:8])) + (", ..." if len(f["nodes"]) > 8 else "")
+        lines.append(f"  float32: {f['count']} coefficient(s) below the smallest normal float {f['below']:.3g} "
+                     f"(largest {f['largest_magnitude']:.3g}) written as 0, at node(s) {where}")
     if rep.float32:
         f = rep.float32
         lines.append(f"  float32 realization error: {f['max_error']:.3e} ({f['relative_error']:.3e} of the peak "
