@@ -92,7 +92,7 @@ def grid_shape(name: str | None, n_nodes: int, edges: np.ndarray) -> tuple[int, 
 def node_layout(n_nodes: int, edges: np.ndarray, shape: tuple[int, int] | None = None) -> np.ndarray:
     """Deterministic 2-D positions (n_nodes x 2, in [0, 1000]): the grid itself when `shape` (rows, cols)
     is given, a circle for a ring, Kamada-Kawai up to LAYOUT_SPRING_LIMIT nodes, and above that a
-    breadth-first layered layout (linear time: a 10^5-node network is laid out in well under a second)."""
+    breadth-first layered layout (O(E + n log n): a 10^5-node network is laid out in well under a second)."""
     import scipy.sparse as sp
     from scipy.sparse import csgraph
 
@@ -142,8 +142,10 @@ def _bfs_from_roots(adj, roots: np.ndarray):
     from scipy.sparse import csgraph
 
     n = adj.shape[0]
-    star = sp.csr_array((np.ones(roots.size), (np.full(roots.size, n), roots)), shape=(n + 1, n + 1))
-    aug = sp.block_array([[adj, None], [None, sp.csr_array((1, 1))]], format="csr") + star + star.T
+    coo = adj.tocoo()
+    hub = np.full(roots.size, n)
+    aug = sp.csr_array((np.ones(coo.row.size + 2 * roots.size),
+                        (np.r_[coo.row, hub, roots], np.r_[coo.col, roots, hub])), shape=(n + 1, n + 1))
     order = csgraph.breadth_first_order(aug, n, directed=False, return_predecessors=False)[1:]
     level = csgraph.dijkstra(aug, directed=False, indices=n, unweighted=True)[:n] - 1.0
     return order, level.astype(np.int64)
@@ -152,7 +154,7 @@ def _bfs_from_roots(adj, roots: np.ndarray):
 def _layered_layout(adj, n_comp: int, comp: np.ndarray) -> np.ndarray:
     """Each connected component as breadth-first layers from a far-out node (x = hops, y = place in the
     layer, in the order the search reached it, so neighbours sit near each other); components on shelves.
-    Two breadth-first searches and a few sorts: linear time."""
+    Two breadth-first searches and a few sorts: O(E + n log n)."""
     n = adj.shape[0]
     roots = np.unique(comp, return_index=True)[1]  # the lowest node of each component
     _, level = _bfs_from_roots(adj, roots)
