@@ -74,28 +74,52 @@ def _spec_from_args(args):
 
 # ------------------------------------------------------------------ output
 
+try:  # one escaping rule for every name printed (mesocircuit/display.py, where it exists)
+    from mesocircuit.display import display_path
+except ImportError:  # pragma: no cover - until display.py lands: the same rule
+    def display_path(path) -> str:
+        """The path as text for a message: unchanged when every character is printable, else escaped
+        the way repr escapes a string (\\n, \\x1b, \\u202e, ...), without the quotes."""
+        import os
+
+        text = os.fsdecode(path) if isinstance(path, (bytes, os.PathLike)) else str(path)
+        return text if text.isprintable() else repr(text)[1:-1]
+
+
+def _printable(text: str) -> str:
+    """A message for the terminal, one line: every non-printable character (a newline, a terminal
+    escape from a file name inside it) escaped as display_path escapes names."""
+    return "".join(c if c.isprintable() else display_path(c) for c in str(text))
+
+
 def _write_all(payloads: dict) -> None:
-    """Write every output only after all of them were produced (no half-finished set of files)."""
+    """Write every output only after all of them were produced, as one unit (all or none)."""
     from mesocircuit.atomic_io import atomic_write_all
 
     atomic_write_all(payloads)
 
 
-def _check_outputs(outputs: dict, labels: dict | None = None) -> None:
+def _check_outputs(outputs: dict, labels: dict | None = None, inputs: dict | None = None) -> None:
     """Refuse unwritable or clashing output paths before any work, each named by its flag (or by
-    the spec key it came from, in `labels`)."""
+    the spec key it came from, in `labels`), and any output that is one of the run's `inputs`
+    (label -> path: the spec, plant and edge files, a graph JSON)."""
     import os
 
-    from mesocircuit.atomic_io import check_output_path
+    from mesocircuit.atomic_io import check_output_path, refuse_inputs
 
     seen = {}
+    named = {}
     for key, path in outputs.items():
         flag = (labels or {}).get(key, f"--{key.replace('_', '-')}")
         check_output_path(path, what=flag)
         where = os.path.abspath(path)
         if where in seen:
-            raise InputError(f"{seen[where]} and {flag} both write {path}; give each output its own file")
+            raise InputError(f"{seen[where]} and {flag} both write {display_path(path)}; give each output its own "
+                             f"file")
         seen[where] = flag
+        named[flag] = path
+    if inputs:
+        refuse_inputs(named, inputs)
 
 
 def _svg_bytes(dot) -> bytes:
@@ -112,6 +136,10 @@ def _dot_for(result, node):
 
 # ------------------------------------------------------------------ printing
 
+def _count(v) -> str:
+    return "n/a" if v is None else str(v)
+
+
 def _fmt(v, spec=".4f"):
     return "n/a" if v is None else format(v, spec)
 
@@ -120,7 +148,7 @@ def format_report(result) -> str:
     r = result.report
     pl, pr, syn, cmp_ = r["plant"], r["problem"], r["synthesis"], r["compile"]
     lines = [
-        f"mesocircuit report: {pl['name']} ({pl['nodes']} nodes, {pl['states']} states, {pl['inputs']} actuators "
+        f"mesocircuit report: {_printable(pl['name'])} ({pl['nodes']} nodes, {pl['states']} states, {pl['inputs']} actuators "
         f"at nodes {_short(pl['actuated_nodes'])}; 0-based)",
         f"  problem    {problem_line(pr)}",
         f"  cost       H2 {_fmt(r['cost']['h2'])}   LQR {_fmt(r['cost']['lqr'])}   "
@@ -130,14 +158,21 @@ def format_report(result) -> str:
         + ("" if syn["truncation_residual"] is None else f"; truncation residual ||Delta_T||_F = "
                                                         f"{syn['truncation_residual']:.2e}"),
     ]
+    status = syn.get("status")
+    if status not in (None, "optimal") and not any(str(status) in note for note in syn["notes"]):
+        lines.append(f"             note: solver status {status}: the solver stopped short of its accuracy "
+                     f"targets; the residuals above say how far the maps are from feasible")
     for note in syn["notes"]:
-        lines.append(f"             note: {note}")
+        lines.append(f"             note: {_printable(note)}")
     pw = r["pathways"]
     lines.append("  pathways                allowed   realized")
     for key, label in (("forward", "forward"), ("predictive_ifp", "predictive IFP"),
                        ("communicative_ifp", "communicative IFP")):
         allowed = "n/a" if pw["allowed"] is None else pw["allowed"][key]
         lines.append(f"    {label:<20}{allowed:>8}   {pw['realized'][key]:>8}")
+    sharing = pw.get("sensor_sharing", {})
+    lines.append(f"    {'sensor-sharing links':<20}{_count(sharing.get('allowed')):>8}   "
+                 f"{_count(sharing.get('realized')):>8}")
     ra = pw["ratio"]
     lines.append(f"    {'IFP / forward':<20}{_fmt(ra.get('allowed'), '.2f'):>8}   {_fmt(ra.get('realized'), '.2f'):>8}")
     mem = r["memory"]
@@ -148,6 +183,8 @@ def format_report(result) -> str:
     lines.append(f"  realization  executing the graph reproduces the maps up to T: max error "
                  f"{_fmt(re_['max_error'], '.1e')}; tolerance {cmp_['tol']:g} dropped {cmp_['gains_dropped']} of "
                  f"{cmp_['gains_kept'] + cmp_['gains_dropped']} gains (price {_fmt(cmp_['realization_error'], '.1e')})")
+    if re_.get("warning"):
+        lines.append(f"  WARNING    {re_['warning']}")
     lines += health_lines(r["health"])
     g = r["graph"]
     lines.append("  graph      blocks " + ", ".join(f"{k.lower()} {v}" for k, v in g["blocks"].items() if v))
@@ -217,7 +254,9 @@ def _cmd_compile(args) -> int:
         if getattr(args, key):
             outputs[key] = Path(getattr(args, key))
             labels.pop(key, None)
-    _check_outputs(outputs, labels)
+    from mesocircuit.pipeline import run_inputs
+
+    _check_outputs(outputs, labels, run_inputs(spec))
     if args.node is not None and not 0 <= args.node < spec.plant.n_nodes:
         raise InputError(f"--node {args.node} is out of range: the plant has nodes 0..{spec.plant.n_nodes - 1} "
                          f"(0-based)")
@@ -245,7 +284,7 @@ def _cmd_compile(args) -> int:
     _write_all(payloads)
     print(format_report(result))
     for path in payloads:
-        print(f"  wrote      {path}")
+        print(f"  wrote      {display_path(path)}")
     if args.equations:
         from mesocircuit.analysis import controller_equations
 
@@ -269,7 +308,7 @@ def _cmd_check(args) -> int:
     from mesocircuit.graph.export_json import read_graph_json
 
     if args.json:
-        _check_outputs({"json": Path(args.json)})
+        _check_outputs({"json": Path(args.json)}, inputs={"graph JSON": Path(args.graph)})
     from mesocircuit.filekind import not_a_graph
 
     what = not_a_graph(Path(args.graph))
@@ -277,7 +316,7 @@ def _cmd_check(args) -> int:
         todo = ("compile it first ('mesocircuit compile SPEC --graph-json g.json') and check g.json"
                 if what.startswith("a spec") else "pass the graph JSON that 'mesocircuit compile ... --graph-json "
                                                   "FILE' writes")
-        raise InputError(f"{args.graph} is {what}, not a graph; {todo}")
+        raise InputError(f"{display_path(args.graph)} is {what}, not a graph; {todo}")
     graph = read_graph_json(args.graph)
     report = analyze(graph, realization=False, check=False)
     data = report.to_dict()
@@ -285,7 +324,7 @@ def _cmd_check(args) -> int:
         _write_all({Path(args.json): _json_bytes(data)})
     cz = data["causality"]
     pw = data["pathways"]["realized"]
-    print(f"mesocircuit check: {args.graph} ({graph.n_blocks} blocks, {graph.n_edges} edges, "
+    print(f"mesocircuit check: {display_path(args.graph)} ({graph.n_blocks} blocks, {graph.n_edges} edges, "
           f"method {data['method']})")
     print(f"  pathways   forward {pw['forward']}, predictive IFP {pw['predictive_ifp']}, "
           f"communicative IFP {pw['communicative_ifp']} (realized)")
@@ -305,21 +344,24 @@ def _cmd_view(args) -> int:
     """A spec (TOML, flags override it) runs the whole pipeline; a graph JSON from 'compile --graph-json'
     is analysed as it is (costs, realization and health need the maps, so the page says n/a)."""
     out = Path(args.out)
-    _check_outputs({"html": out})
+    _check_outputs({"html": out}, {"html": "--out"})
     if args.spec and Path(args.spec).suffix.lower() == ".json":
         from mesocircuit.analysis import analyze
         from mesocircuit.graph.export_json import read_graph_json
         from mesocircuit.viewer import html_for_graph
 
+        _check_outputs({"html": out}, {"html": "--out"}, {"graph JSON": Path(args.spec)})
         graph = read_graph_json(args.spec)
         analysis = analyze(graph, realization=False, check=False)
         payload = html_for_graph(graph, analysis.to_dict(), Path(args.spec).stem, analysis=analysis).encode()
     else:
-        from mesocircuit.pipeline import run
+        from mesocircuit.pipeline import run, run_inputs
 
-        payload = _viewer_bytes(run(_spec_from_args(args)))
+        spec = _spec_from_args(args)
+        _check_outputs({"html": out}, {"html": "--out"}, run_inputs(spec))
+        payload = _viewer_bytes(run(spec))
     _write_all({out: payload})
-    print(f"wrote {out} ({len(payload) / 1e6:.2f} MB; open it in a browser, it needs no network)")
+    print(f"wrote {display_path(out)} ({len(payload) / 1e6:.2f} MB; open it in a browser, it needs no network)")
     return EXIT_OK
 
 
@@ -330,7 +372,7 @@ def _cmd_figures(args) -> int:
     out = Path(args.out)
     written = write_figures(spec, out, impulse_node=args.impulse_node)
     for path in written.paths:
-        print(f"wrote {path}")
+        print(f"wrote {display_path(path)}")
     return EXIT_OK
 
 
@@ -346,7 +388,7 @@ def _cmd_demo(args) -> int:
     spec = load_spec(args.spec).with_overrides(quiet=bool(args.quiet))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    print(f"The paper's ring ({spec.source}): costs of the three methods (normalized by LQR)")
+    print(f"The paper's ring ({display_path(spec.source)}): costs of the three methods (normalized by LQR)")
     for method in ("lqr", "mdesign", "sls"):
         maps = synthesize(spec.plant, spec.problem.replace(method=method), spec.settings)
         print(f"  {method:<8} H2 {maps.h2_cost:9.4f}   normalized {_fmt(maps.normalized_cost)}")
@@ -359,12 +401,12 @@ def _cmd_demo(args) -> int:
     _write_all(payloads)
     print(format_report(result))
     for path in payloads:
-        print(f"  wrote      {path}")
+        print(f"  wrote      {display_path(path)}")
     from mesocircuit.figures import write_figures
 
     figs = write_figures(spec, out / "figures")
     for path in figs.paths:
-        print(f"  wrote      {path}")
+        print(f"  wrote      {display_path(path)}")
     return EXIT_OK
 
 
@@ -423,12 +465,12 @@ def main(argv=None) -> int:
             raise
         code = (EXIT_INPUT if isinstance(exc, InputError) else
                 EXIT_INFEASIBLE if isinstance(exc, (InfeasibleError, SolverError)) else EXIT_OTHER)
-        print(f"mesocircuit: error: {exc}", file=sys.stderr)
+        print(f"mesocircuit: error: {_printable(exc)}", file=sys.stderr)
         return code
     except Exception as exc:  # noqa: BLE001 - a bug or an unguarded limit: still one message, no traceback
         if getattr(args, "debug", False):
             raise
-        print(f"mesocircuit: internal error: {type(exc).__name__}: {exc}; this is a bug in mesocircuit, not in "
+        print(f"mesocircuit: internal error: {type(exc).__name__}: {_printable(exc)}; this is a bug in mesocircuit, not in "
               f"your input as far as it can tell; rerun with --debug for the traceback and report it", file=sys.stderr)
         return EXIT_OTHER
 

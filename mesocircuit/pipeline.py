@@ -15,13 +15,13 @@ import numpy as np
 
 from mesocircuit.analysis import analyze
 from mesocircuit.analysis.health import HealthReport, numerical_health
-from mesocircuit.analysis.report import AnalysisReport, json_number as _num
+from mesocircuit.analysis.report import AnalysisReport, json_number as _num, realization_warning
 from mesocircuit.compiler import CompiledController, SizeEstimate, check_size, compile_maps
 from mesocircuit.errors import InputError
 from mesocircuit.spec import Spec
 from mesocircuit.synthesis import ClosedLoopMaps, synthesize
 
-__all__ = ["Result", "PipelineResult", "run", "report_json", "maps_npz"]
+__all__ = ["Result", "PipelineResult", "run", "run_inputs", "report_json", "maps_npz"]
 
 # a dense --maps export larger than this is refused (it is (T+1) n^2 doubles)
 MAPS_EXPORT_LIMIT = 2 * 2**30
@@ -136,10 +136,29 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
         "tol": float(compiled.tol), "gains_kept": int(compiled.gains_kept),
         "gains_dropped": int(compiled.gains_dropped), "realization_error": _num(compiled.realization_error),
     }
+    out["realization"]["warning"] = realization_warning(out["realization"]["max_error"], compiled.realization_error,
+                                                        compiled.max_gain)
     out["health"] = {k: (_num(v) if isinstance(v, float) else v) for k, v in health.to_dict().items()}
     out["health"]["warning"] = health.warning
     out["schema"] = "mesocircuit.report/1"
     return json.loads(json.dumps(out, sort_keys=True))
+
+
+# the plant keys that name files a run reads (spec/schema.py)
+_INPUT_KEYS = (("plant.file", "plant file"), ("plant.edges_file", "edge file"), ("plant.edges", "edge file"))
+
+
+def run_inputs(spec: Spec) -> dict[str, Path]:
+    """The files a run of `spec` reads, by what they are: the spec file and every plant data file it
+    names (resolved as the run resolves them). No output may be one of them."""
+    inputs = {}
+    if spec.source and Path(spec.source).is_file():
+        inputs["spec"] = Path(spec.source)
+    for dotted, what in _INPUT_KEYS:
+        value = spec.values.get(dotted)
+        if isinstance(value, Path) or (isinstance(value, str) and dotted != "plant.edges"):
+            inputs[f"{what} ({dotted})"] = Path(value)
+    return inputs
 
 
 def report_json(result: Result) -> bytes:

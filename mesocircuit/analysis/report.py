@@ -17,7 +17,13 @@ from mesocircuit.errors import InputError
 from mesocircuit.graph.ir import SignalGraph
 from mesocircuit.graph.kinds import kind_names
 
-__all__ = ["AnalysisReport", "analyze", "json_number", "short_list"]
+__all__ = ["AnalysisReport", "analyze", "json_number", "short_list", "sensor_sharing", "realization_warning",
+           "REALIZATION_SLACK"]
+
+# the realization check may exceed the tolerance's price by round-off: this fraction of the largest gain
+# (round-off of a T-step execution is ~1e-14 of it; 1e-9 stays far from both round-off and real misses),
+# after doubling the price (support grouping reports an error at up to twice its size)
+REALIZATION_SLACK = 1e-9
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,6 +63,7 @@ class AnalysisReport:
                 "realized": {k: int(pw.realized[k]) for k in PATHWAYS},
                 "ratio": {k: json_number(v) for k, v in pw.ratio.items()},
                 "links": {k: (None if v is None else int(v)) for k, v in pw.links.items()},
+                "sensor_sharing": {k: sensor_sharing(pw, k) for k in ("allowed", "realized")},
             },
             "memory": {
                 "total": int(mem.total),
@@ -80,6 +87,32 @@ class AnalysisReport:
             "graph": {"blocks": dict(self.blocks), "edges": dict(self.edges)},
         }
         return _sorted(out)
+
+
+def sensor_sharing(pathways: PathwayCounts, which: str) -> int | None:
+    """Sensor-sharing links (DESIGN.md section 5), `which` = "allowed" or "realized": the cross-node
+    pairs read whose signal carries no internal feedback (sensed data, e.g. x_j of a node whose x-hat a
+    tolerance stripped, or the x / w that LQR and M-Design links carry): every pair read minus the
+    communicative IFPs. None where the counts are unavailable."""
+    links = pathways.links.get(which)
+    counts = pathways.allowed if which == "allowed" else pathways.realized
+    if links is None or counts is None:
+        return None
+    return int(links) - int(counts["communicative_ifp"])
+
+
+def realization_warning(max_error, price, max_gain) -> str | None:
+    """A warning when executing the graph misses the designed maps by more than the compile tolerance
+    promises (its price: the error of the kept gains, computed on the maps), else None. `max_error`:
+    the realization check's (None: not run); `max_gain`: the largest |gain|, the problem's scale."""
+    if max_error is None or price is None:
+        return None
+    allowed = 2.0 * float(price) + REALIZATION_SLACK * max(float(max_gain or 0.0), 1e-300)
+    if not float(max_error) > allowed:
+        return None
+    return (f"executing the graph misses the designed maps by {float(max_error):.1e}, more than the tolerance's "
+            f"price {float(price):.1e} promises: the graph does not implement the gains it kept (a graph edited "
+            f"by hand, or a compiler bug); check it with 'mesocircuit check' and report it")
 
 
 def json_number(v):

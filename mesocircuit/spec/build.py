@@ -29,7 +29,7 @@ OVERRIDE = "as an override"
 class Spec:
     """A validated spec: the plant, the synthesis problem, the run settings, the compile tolerance
     (relative to the largest gain) and the requested output paths (``json``, ``dot``, ``svg``,
-    ``maps``; relative paths are relative to the working directory). `source` says where it came from;
+    ``maps``; a spec file's are relative to its folder, a flag's to the working directory). `source` says where it came from;
     `values` holds every key's checked value (given or default), by dotted name."""
 
     plant: "Plant"
@@ -227,11 +227,28 @@ def build(tables: Mapping[str, Mapping[str, Any]], source: str, locator, given_b
     tol = ctx.read(tol_key, tables["compile"]["tol"]) if "tol" in tables["compile"] else tol_key.default
     values["compile.tol"] = float(tol)
     outputs = {k.name: ctx.read(k, tables["output"][k.name]) for k in keys_of("output") if k.name in tables["output"]}
+    _outputs_inside_spec(outputs, source, ctx)
     values.update({k.dotted: outputs.get(k.name) for k in keys_of("output")})
     frozen = MappingProxyType({name: MappingProxyType(t) for name, t in tables.items()})
     return Spec(plant=plant, problem=problem, settings=settings, compile_tol=float(tol),
                 outputs=MappingProxyType(outputs), source=source, values=MappingProxyType(values), tables=frozen,
                 given_by=MappingProxyType(dict(given_by)), _locator=locator)
+
+
+def _outputs_inside_spec(outputs: dict, source: str, ctx: "_Context") -> None:
+    """An [output] path from a spec file stays inside the spec's folder: relative to it, never absolute
+    and never through '..' (a spec from elsewhere cannot write over ~/.bashrc); a flag or an override
+    (recorded in given_by) may name any path, relative to the working directory."""
+    spec_dir = Path(source).parent if Path(source).is_file() else None
+    for name, value in outputs.items():
+        if f"output.{name}" in ctx.given_by:
+            continue
+        if value.is_absolute() or ".." in value.parts:
+            raise ctx.error("output", name, f"output.{name} = {str(value)!r} leaves the spec's folder; a spec may "
+                                            f"only write inside its folder (a relative path without '..'); give "
+                                            f"the path on the command line instead (--{name.replace('_', '-')})")
+        if spec_dir is not None:
+            outputs[name] = spec_dir / value
 
 
 def _relative_to_spec(plant_values: dict, source: str, given_by: Mapping[str, str]) -> None:
