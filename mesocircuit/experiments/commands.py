@@ -38,27 +38,75 @@ def _spec_from_args(args):
     return spec_from_args(args, "figures", args.spec)
 
 
+def _figure_payloads(figures: dict, folder, dpi: int = 150) -> dict:
+    """name -> Figure as {folder/name.png, folder/name.svg: bytes}, rendered in memory, so that they
+    are written with the run's other outputs as one unit."""
+    from mesocircuit.figures.draw import _render
+
+    folder = Path(folder)
+    return {folder / f"{name}.{fmt}": _render(fig, fmt, dpi) for name, fig in figures.items() for fmt in ("png", "svg")}
+
+
+def _check_figure_folder(folder, flag: str) -> None:
+    """Refuse, before any work, a figure folder that is a file or cannot be created."""
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise InputError(f"{flag} {display_path(folder)} is a file, not a folder; give a folder for the figures")
+    parent = next((p for p in (folder, *folder.parents) if p.exists()), Path("."))
+    if not parent.is_dir():
+        raise InputError(f"{flag} {display_path(folder)}: {display_path(parent)} is not a folder")
+
+
+def _write_unit(payloads: dict, folders) -> None:
+    """Create the figure folders, write every payload as one unit; on failure remove the folders this
+    call created (nothing is left behind)."""
+    from mesocircuit.cli import _write_all
+
+    created = []
+    for folder in folders:
+        folder = Path(folder)
+        missing = [p for p in (folder, *folder.parents) if not p.exists()]
+        folder.mkdir(parents=True, exist_ok=True)
+        created += missing  # deepest first
+    try:
+        _write_all(payloads)
+    except BaseException:
+        for folder in created:
+            try:
+                folder.rmdir()
+            except OSError:
+                break
+        raise
+
+
+def display_path(path) -> str:
+    from mesocircuit.cli import display_path as show
+
+    return show(path)
+
+
 def _cmd_ablate(args) -> int:
-    from mesocircuit.cli import _check_outputs, _write_all
+    from mesocircuit.cli import _check_outputs
     from mesocircuit.experiments.ablation import ablate
-    from mesocircuit.experiments.plots import draw_ablation, write_figure
+    from mesocircuit.experiments.plots import draw_ablation
+    from mesocircuit.pipeline import run_inputs
 
     spec = _spec_from_args(args)
     if args.json:
-        _check_outputs({"json": Path(args.json)})
+        _check_outputs({"json": Path(args.json)}, inputs=run_inputs(spec))
+    if args.figure:
+        _check_figure_folder(args.figure, "--figure")
     groups = tuple(g.strip() for g in args.groups.split(",") if g.strip())
     result = ablate(spec, groups=groups)
     payloads = {}
     if args.json:
         payloads[Path(args.json)] = (json.dumps(result.to_dict(), indent=1, sort_keys=True) + "\n").encode()
-    fig = draw_ablation(result) if args.figure else None
-    _write_all(payloads)
+    if args.figure:
+        payloads.update(_figure_payloads({"ablation": draw_ablation(result)}, args.figure))
+    _write_unit(payloads, [args.figure] if args.figure else [])
     print(format_ablation(result))
     for path in payloads:
-        print(f"  wrote      {path}")
-    if fig is not None:
-        for path in write_figure(fig, args.figure, "ablation"):
-            print(f"  wrote      {path}")
+        print(f"  wrote      {display_path(path)}")
     return 0
 
 
@@ -90,16 +138,19 @@ def _verdict(e) -> str:
 
 
 def _cmd_sweep(args) -> int:
-    from mesocircuit.cli import _check_outputs, _write_all
-    from mesocircuit.experiments.plots import draw_sweep, write_figure
+    from mesocircuit.cli import _check_outputs
+    from mesocircuit.experiments.plots import draw_sweep
     from mesocircuit.experiments.sweeps import parse_vary, rows_to_csv, rows_to_json, sweep
+    from mesocircuit.pipeline import run_inputs
 
     spec = _spec_from_args(args)
     if not args.vary:
         raise InputError("sweep needs at least one --vary KEY=V1,V2,... (e.g. --vary actuated=all,even)")
     grid = parse_vary(args.vary)
     outputs = {k: Path(getattr(args, k)) for k in ("csv", "json") if getattr(args, k)}
-    _check_outputs(outputs)
+    _check_outputs(outputs, inputs=run_inputs(spec))
+    if args.figure:
+        _check_figure_folder(args.figure, "--figure")
     plots = [_plot_pair(p) for p in args.plot]
     result = sweep(spec, grid, workers=args.workers, progress=not getattr(args, 'quiet', False))
     payloads = {}
@@ -107,8 +158,8 @@ def _cmd_sweep(args) -> int:
         payloads[outputs["csv"]] = rows_to_csv(result.rows, result.keys)
     if "json" in outputs:
         payloads[outputs["json"]] = rows_to_json(result.rows)
-    figures = {}
     if args.figure:
+        figures = {}
         first = result.keys[0]
         for x, y in plots or [(first, "communicative_ifp"), (first, "normalized")]:
             for col in (x, y):
@@ -116,13 +167,11 @@ def _cmd_sweep(args) -> int:
                     raise InputError(f"--plot column '{col}' is not a sweep column; columns: "
                                      f"{', '.join(result.rows[0])}")
             figures[f"sweep_{y}_vs_{x}"] = draw_sweep(result.rows, x, y)
-    _write_all(payloads)
+        payloads.update(_figure_payloads(figures, args.figure))
+    _write_unit(payloads, [args.figure] if args.figure else [])
     print(format_sweep(result))
     for path in payloads:
-        print(f"  wrote      {path}")
-    for name, fig in figures.items():
-        for path in write_figure(fig, args.figure, name):
-            print(f"  wrote      {path}")
+        print(f"  wrote      {display_path(path)}")
     return 0
 
 

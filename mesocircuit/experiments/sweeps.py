@@ -18,6 +18,7 @@ import io
 import itertools
 import json
 import math
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -97,8 +98,8 @@ def sweep(spec, grid: Mapping[str, Sequence] | None = None, *, points: Sequence[
     specs = [_point_spec(spec, p) for p in points]
     price = "tol" in keys or "compile_tol" in keys
     start = time.perf_counter()
-    rows = [{**{k: _plain(point.get(k)) for k in keys}, **row}
-            for point, row in zip(points, _run(specs, price, workers, progress))]
+    rows = [{**{k: _typed(point_spec, k, point.get(k)) for k in keys}, **row}
+            for point, point_spec, row in zip(points, specs, _run(specs, price, workers, progress))]
     return SweepResult(keys=keys, rows=rows, seconds=time.perf_counter() - start)
 
 
@@ -112,6 +113,19 @@ def _point_spec(spec, point: Mapping):
     if values:
         out = out.with_overrides(**values)
     return out
+
+
+def _typed(spec, key: str, given):
+    """The value a point's spec read for `key` (text "3" is 3, "none" is None, "true" is True), as
+    plain JSON data; a Python value given as it was."""
+    if isinstance(given, str):
+        from mesocircuit.spec.schema import lookup
+
+        k = lookup(key)
+        if k is not None and k.dotted in spec.values:
+            value = spec.values[k.dotted]
+            return str(value) if isinstance(value, os.PathLike) else _plain(value)
+    return _plain(given)
 
 
 def _plain(v):
@@ -137,14 +151,11 @@ def _run(specs, price: bool, workers, progress: bool) -> list[dict]:
                 rows.append(evaluate_point(s, price))
                 bar.update()
             return rows
-        from joblib import Parallel, delayed
+        from mesocircuit.workers import parallel_map
 
-        gen = Parallel(n_jobs=n_jobs, return_as="generator")(delayed(evaluate_point)(s, price) for s in specs)
-        rows = []
-        for row in gen:
-            rows.append(row)
-            bar.update()
-        return rows
+        # worker processes that die with this one (a killed sweep leaves none running)
+        workers = (os.cpu_count() or 1) if n_jobs < 0 else n_jobs
+        return parallel_map(evaluate_point, [(s, price) for s in specs], workers, on_result=lambda _: bar.update())
     finally:
         bar.close()
 

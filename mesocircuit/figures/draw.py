@@ -23,7 +23,7 @@ from matplotlib.patches import Patch, Rectangle  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from mesocircuit.analysis.report import short_list  # noqa: E402
-from mesocircuit.atomic_io import atomic_write  # noqa: E402
+from mesocircuit.atomic_io import atomic_write, atomic_write_all  # noqa: E402
 from mesocircuit.figures.data import FigureData, FigureSet, RatioPoint, _ordinal, figure_data  # noqa: E402
 from mesocircuit.methods import METHOD_TITLES, METHODS  # noqa: E402
 from mesocircuit.spec import Spec  # noqa: E402
@@ -67,8 +67,7 @@ def write_figures(spec: Spec, out_dir, impulse_node: int = 3, ratio_nodes: int =
         for fmt in ("png", "svg"):
             payloads[out_dir / f"{name}.{fmt}"] = _render(fig, fmt, dpi)
     out_dir.mkdir(parents=True, exist_ok=True)
-    for path, payload in payloads.items():
-        atomic_write(path, payload)
+    atomic_write_all(payloads)  # one unit: all the figures or none
     fields = {f: getattr(data, f) for f in FigureData.__dataclass_fields__}
     return FigureSet(paths=list(payloads), **fields)
 

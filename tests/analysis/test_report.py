@@ -38,6 +38,7 @@ def test_report_is_deterministic(paper_compiled, lqr_compiled):
 
 # the report entries only the closed-loop maps can give (constraint supports, designed responses)
 MAP_DEPENDENT = (("pathways", "allowed"), ("pathways", "ratio", "allowed"), ("pathways", "links", "allowed"),
+                 ("pathways", "sensor_sharing", "allowed"),
                  ("realization", "max_error"), ("realization", "steps"), ("realization", "columns_checked"))
 
 

@@ -40,7 +40,8 @@ def test_a_density_sweep_reproduces_the_ifp_ratio_figure(paper_spec):
 
 def test_an_infeasible_point_is_reported_and_every_other_row_returned(paper_spec):
     result = sweep(paper_spec, {"locality": ["1", "2"], "horizon": ["20"]}, workers=2, progress=False)
-    assert [r["locality"] for r in result.rows] == ["1", "2"]
+    # the varied values as the spec read them (typed), not as they were typed
+    assert [r["locality"] for r in result.rows] == [1, 2] and all(r["horizon"] == 20 for r in result.rows)
     bad, good = result.rows
     assert bad["feasible"] is False and "locality" in bad["cause"] and bad["h2"] is None
     maps = synthesize(paper_spec.plant, paper_spec.problem, paper_spec.settings)
