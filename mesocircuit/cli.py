@@ -87,9 +87,10 @@ except ImportError:  # pragma: no cover - until display.py lands: the same rule
 
 
 def _printable(text: str) -> str:
-    """A message for the terminal, one line: every non-printable character (a newline, a terminal
-    escape from a file name inside it) escaped as display_path escapes names."""
-    return "".join(c if c.isprintable() else display_path(c) for c in str(text))
+    """A message for the terminal: every non-printable character but the newlines the message's own
+    lines are joined by (a terminal escape from a file name inside it) escaped as display_path escapes
+    names; names themselves are escaped where a message quotes them."""
+    return "".join(c if c.isprintable() or c == "\n" else display_path(c) for c in str(text))
 
 
 def _write_all(payloads: dict) -> None:

@@ -88,7 +88,6 @@ def display_path(path) -> str:
 def _cmd_ablate(args) -> int:
     from mesocircuit.cli import _check_outputs
     from mesocircuit.experiments.ablation import ablate
-    from mesocircuit.experiments.plots import draw_ablation
     from mesocircuit.pipeline import run_inputs
 
     spec = _spec_from_args(args)
@@ -102,6 +101,8 @@ def _cmd_ablate(args) -> int:
     if args.json:
         payloads[Path(args.json)] = (json.dumps(result.to_dict(), indent=1, sort_keys=True) + "\n").encode()
     if args.figure:
+        from mesocircuit.experiments.plots import draw_ablation  # matplotlib: only when a figure is asked for
+
         payloads.update(_figure_payloads({"ablation": draw_ablation(result)}, args.figure))
     _write_unit(payloads, [args.figure] if args.figure else [])
     print(format_ablation(result))
@@ -139,7 +140,6 @@ def _verdict(e) -> str:
 
 def _cmd_sweep(args) -> int:
     from mesocircuit.cli import _check_outputs
-    from mesocircuit.experiments.plots import draw_sweep
     from mesocircuit.experiments.sweeps import parse_vary, rows_to_csv, rows_to_json, sweep
     from mesocircuit.pipeline import run_inputs
 
@@ -159,6 +159,8 @@ def _cmd_sweep(args) -> int:
     if "json" in outputs:
         payloads[outputs["json"]] = rows_to_json(result.rows)
     if args.figure:
+        from mesocircuit.experiments.plots import draw_sweep  # matplotlib: only when figures are asked for
+
         figures = {}
         first = result.keys[0]
         for x, y in plots or [(first, "communicative_ifp"), (first, "normalized")]:

@@ -2,6 +2,8 @@
 
 import json
 
+import numpy as np
+
 from mesocircuit.analysis import analyze
 from mesocircuit.compiler import compile_maps
 from mesocircuit.synthesis import synthesize
@@ -66,3 +68,49 @@ def test_a_graph_read_back_from_json_reports_the_same_minus_the_map_dependent_pa
         # reported as unavailable (None / JSON null), never as a zero count
         assert _entry(full, path) is not None, path
         assert _entry(back, path) is None, path
+
+
+def test_text_report_shows_sensor_sharing_links_beside_the_ifps():
+    """LQR's links carry sensed states (no internal feedback): every link read is sensor sharing, and
+    the text report says so in the pathways table, allowed and realized, as the JSON counts them."""
+    from mesocircuit.cli import format_report
+    from mesocircuit.pipeline import run
+    from mesocircuit.spec import spec_from_options
+
+    result = run(spec_from_options(method="lqr", nodes=6, horizon=6, quiet=True))
+    pw = result.report["pathways"]
+    assert pw["realized"]["communicative_ifp"] == 0
+    assert pw["sensor_sharing"] == {k: pw["links"][k] - pw[k]["communicative_ifp"] for k in ("allowed", "realized")}
+    assert pw["sensor_sharing"]["realized"] > 0
+    line = next(s for s in format_report(result).splitlines() if "sensor-sharing links" in s)
+    assert line.split()[-2:] == [str(pw["sensor_sharing"]["allowed"]), str(pw["sensor_sharing"]["realized"])]
+
+
+def test_text_report_warns_when_the_graph_misses_the_maps_by_more_than_the_price(paper_compiled):
+    """A graph whose gains no longer implement the kept maps (one gain removed by hand) is flagged:
+    the realization check's error exceeds what the tolerance promised."""
+    import dataclasses
+
+    from mesocircuit.analysis.health import numerical_health
+    from mesocircuit.cli import format_report
+    from mesocircuit.graph.edit import remove_blocks
+    from mesocircuit.graph.ir import BlockKind
+    from mesocircuit.pipeline import _report, run
+    from mesocircuit.spec import load_spec
+    from tests.experiments.conftest import PAPER_SPEC
+
+    spec = load_spec(PAPER_SPEC)
+    result = run(spec)
+    assert result.report["realization"]["warning"] is None
+    assert "WARNING" not in format_report(result)
+    compiled = compile_maps(result.maps, tol=spec.compile_tol)
+    gains = np.flatnonzero((compiled.graph.kind == BlockKind.GAIN) & (compiled.graph.value != 0))
+    largest = gains[np.argmax(np.abs(compiled.graph.value[gains]))]
+    graph = remove_blocks(compiled.graph, [int(largest)])
+    report = _report(spec, result.maps, compiled, analyze(graph, compiled.maps), numerical_health(graph, compiled.maps))
+    assert report["realization"]["max_error"] > 1e3 * report["compile"]["realization_error"]
+    assert "misses the designed maps" in report["realization"]["warning"]
+    # a non-optimal solver status reaches the text report too
+    report["synthesis"]["status"] = "optimal_inaccurate"
+    text = format_report(dataclasses.replace(result, report=report))
+    assert "WARNING    executing the graph misses" in text and "optimal_inaccurate" in text

@@ -25,3 +25,13 @@ def test_ablate_refuses_bad_input_with_exit_2(tmp_path, capsys):
     assert "group" in capsys.readouterr().err and not out.exists()
     assert main(["ablate", "--method", "lqr", "--json", str(out)]) == 2
     assert not out.exists()
+
+
+def test_sweep_json_holds_typed_values_of_the_varied_keys(tmp_path, capsys):
+    out = tmp_path / "s.json"
+    assert main(["sweep", "--nodes", "6", "--horizon", "6", "--quiet", "--workers", "1", "--vary", "locality=2,none",
+                 "--vary", "fir=false", "--vary", "tol=1e-8", "--json", str(out)]) == 0
+    rows = json.loads(out.read_text())
+    assert [r["locality"] for r in rows] == [2, None]
+    assert all(r["fir"] is False and r["tol"] == 1e-8 for r in rows)
+    assert "wrote" in capsys.readouterr().out
