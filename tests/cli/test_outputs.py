@@ -48,19 +48,37 @@ def _exit_2(capsys, argv, *words):
 
 # ------------------------------------------------------------------ what may be replaced
 
-def test_a_device_a_fifo_and_a_symlink_are_never_replaced(spec, tmp_path, capsys):
+def test_a_fifo_a_socket_and_a_symlink_are_never_replaced(spec, tmp_path, capsys):
+    # (a device such as /dev/null takes the same path; it is not used here: on a build without the
+    # check, run as root, the test itself would replace the machine's /dev/null)
+    import socket
+
     fifo = tmp_path / "pipe"
     os.mkfifo(fifo)
+    sock = socket.socket(socket.AF_UNIX)
+    sock.bind(str(tmp_path / "sock"))
     target = tmp_path / "real.json"
     target.write_text("keep")
     link = tmp_path / "link.json"
     link.symlink_to(target)
     dot = tmp_path / "r.dot"
-    for bad, word in ((os.devnull, "character device"), (fifo, "FIFO"), (link, "symbolic link")):
-        _exit_2(capsys, ["compile", spec, "--dot", dot, "--json", bad], "--json", word)
-        assert not dot.exists()  # refused before any work: no other output either
-    assert Path(os.devnull).is_char_device() and fifo.is_fifo() and link.is_symlink()
-    assert target.read_text() == "keep"
+    try:
+        for bad, word in ((fifo, "FIFO"), (tmp_path / "sock", "socket"), (link, "symbolic link")):
+            _exit_2(capsys, ["compile", spec, "--dot", dot, "--json", bad], "--json", word)
+            assert not dot.exists()  # refused before any work: no other output either
+        assert fifo.is_fifo() and (tmp_path / "sock").is_socket() and link.is_symlink()
+        assert target.read_text() == "keep"
+    finally:
+        sock.close()
+
+
+def test_a_device_is_refused_by_the_check_alone():
+    from mesocircuit.atomic_io import check_output_path
+
+    # only the check runs (it writes nothing, whatever the build): /dev/null is never at risk here
+    with pytest.raises(InputError, match="character device"):
+        check_output_path(os.devnull, what="--json")
+    assert Path(os.devnull).is_char_device()
 
 
 def test_an_output_that_is_an_input_is_refused(spec, tmp_path, capsys):
