@@ -23,7 +23,7 @@ from matplotlib.patches import Patch, Rectangle  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from mesocircuit.analysis.report import short_list  # noqa: E402
-from mesocircuit.atomic_io import atomic_write, atomic_write_all  # noqa: E402
+from mesocircuit.atomic_io import atomic_write_all  # noqa: E402
 from mesocircuit.figures.data import FigureData, FigureSet, RatioPoint, _ordinal, figure_data  # noqa: E402
 from mesocircuit.methods import METHOD_TITLES, METHODS  # noqa: E402
 from mesocircuit.spec import Spec  # noqa: E402
