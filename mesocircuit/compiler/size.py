@@ -19,7 +19,7 @@ import numpy as np
 
 from mesocircuit.errors import SizeError
 from mesocircuit.synthesis.plant import Plant, hop_table
-from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem
+from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem, worker_count
 
 __all__ = ["SizeEstimate", "estimate_size", "check_size", "check_graph_size", "check_horizon", "available_memory",
            "MAX_HORIZON"]
@@ -116,7 +116,7 @@ def _workers(plant: Plant, settings: RunSettings) -> int:
         return 1  # the columns are solved on the Dask workers, not here
     if jobs is None:
         jobs = -1 if plant.n_states >= AUTO_PARALLEL_COLUMNS else 1
-    return max(1, os.cpu_count() or 1) if jobs == -1 else max(1, min(int(jobs), os.cpu_count() or 1))
+    return worker_count(jobs, plant.n_states)[0]  # at most the cores and the columns
 
 
 def estimate_size(plant: Plant, problem: SynthesisProblem, settings: RunSettings | None = None) -> SizeEstimate:

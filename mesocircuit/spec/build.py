@@ -176,11 +176,18 @@ class _Context:
             return value
 
 
+# keys bounded by the horizon (0 <= a, s <= T): checked alone first, then against the spec's horizon
+_WITHIN_HORIZON = ("act_delay", "sense_delay")
+
+
 def _library_check(k: Key, value) -> None:
     if k.field.startswith("SynthesisProblem."):
         from mesocircuit.synthesis.problem import SynthesisProblem
 
-        SynthesisProblem(**{k.name: value})
+        alone = {k.name: value}
+        if k.name in _WITHIN_HORIZON and isinstance(value, int) and value >= 1:
+            alone["horizon"] = value  # the real horizon is known once every key is read (build)
+        SynthesisProblem(**alone)
     elif k.field.startswith("RunSettings."):
         from mesocircuit.synthesis.problem import RunSettings
 
@@ -194,10 +201,12 @@ def _library_check(k: Key, value) -> None:
 def build(tables: Mapping[str, Mapping[str, Any]], source: str, locator, given_by: Mapping[str, str]) -> Spec:
     from mesocircuit.spec.plants import build_plant
     from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem
+    from mesocircuit.synthesis.scale import check_growth
     from mesocircuit.synthesis.solve import weight_matrices
 
     ctx = _Context(locator, given_by, source)
     tables = {name: dict(tables.get(name, {})) for name in TABLES}
+    _refuse_file_only_keys(tables, given_by, ctx)
     values: dict[str, Any] = {}
     kind, plant_values = _plant_values(tables["plant"], ctx)
     _relative_to_spec(plant_values, source, given_by)
@@ -209,7 +218,15 @@ def build(tables: Mapping[str, Mapping[str, Any]], source: str, locator, given_b
     by_field = {"SynthesisProblem": {}, "RunSettings": {}}
     for name, value in chosen.items():
         by_field[key(f"synthesis.{name}").field.split(".")[0]][name] = value
+    horizon = by_field["SynthesisProblem"].get("horizon", default_for(key("synthesis.horizon")))
+    for name in _WITHIN_HORIZON:
+        if name in chosen:
+            with ctx.blame("synthesis", name):
+                SynthesisProblem(horizon=horizon, **{name: chosen[name]})
     problem = SynthesisProblem(**by_field["SynthesisProblem"])
+    if problem.method != "lqr":  # LQR's loop is stable: nothing grows over its listed horizon
+        with ctx.blame("synthesis", "horizon"):
+            check_growth(plant.A, problem.T)
     settings = RunSettings(**by_field["RunSettings"])
     for name in ("state_weight", "input_weight"):
         if name in chosen and not isinstance(chosen[name], float):
@@ -232,6 +249,20 @@ def build(tables: Mapping[str, Mapping[str, Any]], source: str, locator, given_b
     return Spec(plant=plant, problem=problem, settings=settings, compile_tol=float(tol),
                 outputs=MappingProxyType(outputs), source=source, values=MappingProxyType(values), tables=frozen,
                 given_by=MappingProxyType(dict(given_by)), _locator=locator)
+
+
+def _refuse_file_only_keys(tables: Mapping[str, Mapping[str, Any]], given_by: Mapping[str, str], ctx) -> None:
+    """A key that may not come from a file (it picks a network endpoint: schema.Key.in_files) is refused
+    unless the command line, the environment or Python code gave it (those are recorded in given_by)."""
+    for table, values in tables.items():
+        for name in values:
+            k = lookup(f"{table}.{name}")
+            if k is not None and k.table == table and not k.in_files and k.dotted not in given_by:
+                env = f" or the environment variable {k.env}" if k.env else ""
+                raise ctx.error(table, name, f"{name} cannot be given in a spec file: it picks a network endpoint, "
+                                             f"and a Dask client unpickles whatever that cluster returns, so a data "
+                                             f"file could make this machine run code; remove it and give the "
+                                             f"address with {k.flag}{env}")
 
 
 def _relative_to_spec(plant_values: dict, source: str, given_by: Mapping[str, str]) -> None:

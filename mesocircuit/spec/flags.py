@@ -1,10 +1,12 @@
 """The command line's spec flags, generated from the schema: one flag per key (booleans as --x/--no-x,
 everything else as text read by the key's type, exactly as `Spec.with_values` reads it), and the Spec a
-command's flags and optional spec file describe. Standard library only (`mesocircuit --help`)."""
+command's flags and optional spec file describe. A key with an environment variable (`Key.env`: the Dask
+scheduler's MESOCIRCUIT_SCHEDULER) takes its value from there when the flag is absent. Standard library only (`mesocircuit --help`)."""
 
 from __future__ import annotations
 
 import argparse
+import os
 
 from mesocircuit.spec.schema import SCHEMA, TABLES, Key, default_text
 from mesocircuit.spec.values import Boolean, Word
@@ -49,12 +51,14 @@ def spec_from_args(args: argparse.Namespace, command: str, spec_path=None):
 
     texts, switches, given_by = {}, {}, {}
     for k in flag_keys(command):
-        value = getattr(args, k.name, None)
+        value, phrase = getattr(args, k.name, None), f"by {k.flag}"
+        if value is None and k.env and os.environ.get(k.env, "").strip():
+            value, phrase = os.environ[k.env].strip(), f"by the environment variable {k.env}"
         if value is None:
             if k.cli_default is None:
                 continue
             value = k.cli_default
-        given_by[k.name] = f"by {k.flag}"
+        given_by[k.name] = phrase
         (texts if isinstance(value, str) else switches)[k.name] = value
     base = load_spec(spec_path) if spec_path else blank("<flags>")
     return apply(base, {**read_texts(texts), **switches}, given_by)

@@ -14,7 +14,8 @@ from typing import Any, Callable, ContextManager, Mapping
 import networkx as nx
 
 from mesocircuit.spec.values import INT_LIMIT, KeyProblem, show
-from mesocircuit.synthesis.plant import Plant, chain, from_graph, grid, parse_actuated, ring
+from mesocircuit.synthesis.scale import ENTRY_MAX
+from mesocircuit.synthesis.plant import Plant, chain, edge_weights, from_graph, grid, parse_actuated, ring
 # the library's own checks of a node count and a spectral radius (the messages a Python user gets too)
 from mesocircuit.synthesis.plant import _check_count as check_count, _check_jitter as check_jitter
 from mesocircuit.synthesis.plant import _check_radius as check_radius
@@ -121,7 +122,15 @@ def _graph(values, blame: Blame) -> Plant:
     else:
         with blame("edges"):
             graph = edge_graph(edges, n_nodes)
+    with blame(path_key):  # numeric, finite, in the float64 safe range (also checked by from_graph)
+        edge_weights(graph)
     self_weight = values["self_weight"]
+    if self_weight is not None:
+        with blame("self_weight"):
+            if abs(self_weight) > ENTRY_MAX:
+                raise KeyProblem(f"self_weight = {self_weight:.3g} is outside the safe range [-{ENTRY_MAX:g}, "
+                                 f"{ENTRY_MAX:g}] (the diagonal of A: a growth beyond a million per step makes "
+                                 f"synthesis ill-conditioned in float64)")
     radius, actuated = _radius_and_actuated(values, blame, graph.number_of_nodes())
     kwargs = {} if self_weight is None else {"self_weight": self_weight}
     # what can still fail is rescaling a nilpotent A to the spectral radius asked for

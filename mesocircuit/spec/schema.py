@@ -27,6 +27,8 @@ REQUIRED = _Required()  # the key must be given (for the kinds it applies to)
 
 TABLES = ("plant", "synthesis", "compile", "output")
 PLANT_KINDS = ("ring", "chain", "grid", "graph", "matrices")
+# synthesis.problem.SCHEDULER_ENV (a test holds them equal), written here so that --help imports no NumPy
+SCHEDULER_ENV = "MESOCIRCUIT_SCHEDULER"
 # compiler.DEFAULT_TOL (a test holds them equal), written here so that `mesocircuit --help` does not
 # import the compiler
 DEFAULT_COMPILE_TOL = 1e-10
@@ -59,6 +61,10 @@ class Key:
     commands: tuple[str, ...] | None = None
     example: Any = None
     instead_of: str | None = None  # a REQUIRED key of the same table this one may replace (edges_file: edges)
+    # False: the value may come only from the command line (`flag`), the environment (`env`) or Python, never
+    # from a spec file: a key that picks a network endpoint (a file is data, and must not choose a host)
+    in_files: bool = True
+    env: str | None = None
 
     @property
     def dotted(self) -> str:
@@ -145,8 +151,10 @@ SCHEMA: tuple[Key, ...] = (
         report_note='"columnwise", "cvxpy-clarabel" or "dare"', example="cvxpy"),
     Key("synthesis", "n_jobs", Integer("integer, -1 = all cores"), "worker processes for column-wise synthesis",
         None, "--jobs", "RunSettings.n_jobs", default_note="automatic", example=2),
-    Key("synthesis", "scheduler", Address(), "Dask scheduler to spread the columns over", None, "--scheduler",
-        "RunSettings.scheduler", default_note="none (local)", example="tcp://127.0.0.1:8786"),
+    Key("synthesis", "scheduler", Address(), "Dask scheduler to spread the columns over; only from the command "
+        "line or the environment variable MESOCIRCUIT_SCHEDULER, never from a spec file (the client unpickles "
+        "what that cluster returns)", None, "--scheduler", "RunSettings.scheduler",
+        default_note="none (local)", example="tcp://127.0.0.1:8786", in_files=False, env=SCHEDULER_ENV),
     Key("synthesis", "lqr_reference", AutoBoolean(), "compute the LQR cost that normalizes the H2 cost", None,
         "--lqr-reference", "RunSettings.lqr_reference", default_note='"auto" (up to 1100 states)',
         report="cost.lqr", report_note="null when skipped", example=False),
@@ -232,6 +240,9 @@ def parameter_table() -> str:
             report += f" ({k.report_note})"
         if k.table == "output":
             report = "a file"
-        cells = [f"`{k.dotted}`", f"{k.help}{kinds}", k.type.doc, default_text(k), flag, f"`{k.python_name}`", report]
+        if k.env:
+            flag += f" or `${k.env}`"
+        key_cell = f"`{k.dotted}`" if k.in_files else f"`{k.dotted}` (not in files)"
+        cells = [key_cell, f"{k.help}{kinds}", k.type.doc, default_text(k), flag, f"`{k.python_name}`", report]
         rows.append("| " + " | ".join(cell.replace("|", "\\|") for cell in cells) + " |")
     return "\n".join(rows) + "\n"

@@ -15,6 +15,7 @@ from scipy.sparse.linalg import eigs
 
 from mesocircuit.arrays import unique
 from mesocircuit.errors import InputError
+from mesocircuit.synthesis.scale import ENTRY_MAX, check_entries, check_radius_range
 
 __all__ = [
     "Plant",
@@ -136,6 +137,7 @@ class Plant:
             if bad.size:
                 raise InputError(f"{label} refers to node {int(bad[0])}, but the topology has nodes "
                                  f"0..{n_nodes - 1}")
+        check_entries(A, B)  # the float64 safe range (synthesis/scale.py), before anything is solved
         if unique(state_node).size != n_nodes:
             missing = sorted(set(range(n_nodes)) - set(state_node.tolist()))
             raise InputError(f"topology node(s) {missing[:5]} own no state; every node needs at least one state")
@@ -196,7 +198,8 @@ def hop_table(topology: nx.Graph, radius: float | None) -> sp.csr_array:
     """
     n = topology.number_of_nodes()
     adj = _node_adjacency(topology).astype(bool)
-    limit = n if radius is None or not np.isfinite(radius) else int(radius)
+    # any radius of n hops or more reaches the whole component (a huge int is no float: compare first)
+    limit = int(radius) if radius is not None and radius < n else n
     visited = sp.identity(n, dtype=bool, format="csr")
     frontier = visited.copy()
     table = sp.identity(n, dtype=np.int32, format="csr")  # hop 0 stored as 1
@@ -247,6 +250,7 @@ def _check_radius(spectral_radius) -> float:
     if not np.isfinite(a) or a < 0:
         raise InputError(f"spectral radius must be a finite number >= 0, got {spectral_radius}; it is the "
                          f"largest |eigenvalue| of A (1.8 makes the paper's ring unstable)")
+    check_radius_range(a)
     return a
 
 
@@ -376,14 +380,7 @@ def from_graph(graph: nx.Graph, actuated="all", weight: str = "weight", self_wei
     rows, cols, vals = [], [], []
     topo = nx.Graph()
     topo.add_nodes_from(range(n))
-    for u, v, data in graph.edges(data=True):
-        w = data.get(weight, 1.0)
-        try:
-            w = float(w)
-        except (TypeError, ValueError):
-            raise InputError(f"edge ({u}, {v}) has non-numeric weight {w!r}") from None
-        if not np.isfinite(w):
-            raise InputError(f"edge ({u}, {v}) has weight {w}; weights must be finite")
+    for u, v, w in zip(*edge_weights(graph, weight)):
         i, j = index[u], index[v]
         if i == j:
             rows.append(i), cols.append(i), vals.append(w)
@@ -393,8 +390,9 @@ def from_graph(graph: nx.Graph, actuated="all", weight: str = "weight", self_wei
         cols += [j, i]
         vals += [w, w]
     if self_weight is not None:
-        if not np.isfinite(self_weight):
-            raise InputError(f"self_weight must be finite, got {self_weight}")
+        if not np.isfinite(self_weight) or abs(self_weight) > ENTRY_MAX:
+            raise InputError(f"self_weight must be finite and within [-{ENTRY_MAX:g}, {ENTRY_MAX:g}] (the diagonal "
+                             f"of A), got {self_weight:.3g}")
         loops = {i for i, j in zip(rows, cols) if i == j}
         for i in range(n):
             if i not in loops:
@@ -406,10 +404,31 @@ def from_graph(graph: nx.Graph, actuated="all", weight: str = "weight", self_wei
             float(abs(eigs(A, k=1, which="LM")[0][0]))
         if rho == 0:
             raise InputError("cannot rescale to a spectral radius: A is nilpotent (all eigenvalues 0)")
+        if rho < 1e-150:  # a / rho would leave float64 (and every entry with it)
+            raise InputError(f"cannot rescale to a spectral radius: A's is {rho:.3g}, too small to scale up in "
+                             f"float64; give edge weights of a sensible size (around 1)")
         A = sp.csr_array(A * (a / rho))
     plant = _single_state_plant(topo, A, actuated, name)
     object.__setattr__(plant, "node_labels", labels)
     return plant
+
+
+def edge_weights(graph: nx.Graph, weight: str = "weight") -> tuple[list, list, np.ndarray]:
+    """The graph's edges (u, v lists) and their weights as floats (default 1), each checked: numeric, finite
+    and within the float64 safe range |w| <= ENTRY_MAX (A[i, j] is the weight; synthesis/scale.py)."""
+    us, vs, ws = [], [], []
+    for u, v, data in graph.edges(data=True):
+        w = data.get(weight, 1.0)
+        try:
+            w = float(w)
+        except (TypeError, ValueError, OverflowError):
+            raise InputError(f"edge ({_short(u)}, {_short(v)}) has non-numeric weight {_short(repr(w))}") from None
+        if not np.isfinite(w) or abs(w) > ENTRY_MAX:
+            raise InputError(f"edge ({_short(u)}, {_short(v)}) has weight {w:.3g}; weights must be finite and within "
+                             f"[-{ENTRY_MAX:g}, {ENTRY_MAX:g}] (A[i, j] is the weight: a coupling beyond a million "
+                             f"per step makes synthesis ill-conditioned in float64); rescale the weights")
+        us.append(u), vs.append(v), ws.append(w)
+    return us, vs, np.asarray(ws, dtype=float)
 
 
 def _check_count(name: str, value, minimum: int) -> int:

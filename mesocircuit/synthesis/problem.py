@@ -5,15 +5,24 @@ how long a solve takes but not its answer."""
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
 
 from mesocircuit.errors import InputError
 from mesocircuit.methods import METHODS, SOLVERS
+from mesocircuit.synthesis.scale import check_weight
 
-__all__ = ["SynthesisProblem", "RunSettings", "support_radius", "comm_latency", "METHODS", "SOLVERS"]
+__all__ = ["SynthesisProblem", "RunSettings", "support_radius", "comm_latency", "worker_count", "METHODS", "SOLVERS",
+           "MAX_HOPS", "SCHEDULER_ENV"]
 
+# hop counts (localities, link latencies) are 32-bit integers in the compiled graph's provenance; a
+# locality at least the network's diameter constrains nothing, so a larger one is refused, not clamped
+MAX_HOPS = 2**31 - 1
+# the only place besides --scheduler (and Python code) a Dask scheduler address may come from: never a
+# spec or a graph file, since the client unpickles what that cluster returns
+SCHEDULER_ENV = "MESOCIRCUIT_SCHEDULER"
 
 
 @dataclass(frozen=True)
@@ -47,6 +56,10 @@ class SynthesisProblem:
         _check_int("horizon T", self.horizon, minimum=1, hint="use T >= 1 (20 is a good start)")
         if self.locality is not None:
             _check_int("locality d", self.locality, minimum=0, hint="use d >= 0 hops, or None for no locality")
+            if self.locality > MAX_HOPS:
+                raise InputError(f"locality d = {self.locality} is beyond the {MAX_HOPS:,} hops the compiled graph "
+                                 f"can record; any locality of at least the network's diameter constrains nothing: "
+                                 f"use \"none\" (None) for no locality bound")
         if self.comm_speed is not None:
             c = self.comm_speed
             if isinstance(c, bool) or not isinstance(c, (int, float, np.integer, np.floating)) or math.isnan(c):
@@ -59,6 +72,13 @@ class SynthesisProblem:
         _check_int("act_delay a", self.act_delay, minimum=0, hint="use a >= 0 steps")
         _check_int("sense_delay s", self.sense_delay, minimum=0,
                    hint="use s >= 0 steps (0: a node's controller sees its own states at once)")
+        for name, symbol, why in (("act_delay", "a", "a = T already keeps every response local for the whole "
+                                                       "horizon"),
+                                  ("sense_delay", "s", "s = T already keeps M(k) zero for every k <= T")):
+            value = getattr(self, name)
+            if value > self.horizon:
+                raise InputError(f"{name} {symbol} = {value} is beyond the horizon T = {self.horizon}; use 0 <= "
+                                 f"{symbol} <= T ({why}), or lengthen the horizon")
         _check_bools(self, ("fir", "causal"))
         for name in ("state_weight", "input_weight"):
             value = getattr(self, name)
@@ -68,6 +88,7 @@ class SynthesisProblem:
                 if not np.isfinite(value) or value < 0 or (name == "input_weight" and value == 0):
                     need = "> 0 (use 1e-6 for a negligible input penalty)" if name == "input_weight" else ">= 0"
                     raise InputError(f"{name} must be finite and {need}, got {value}")
+            check_weight(name, value)
 
     @property
     def T(self) -> int:
@@ -97,8 +118,9 @@ class SynthesisProblem:
 class RunSettings:
     """How to solve a problem; none of it changes R, M or K. `solver`: "auto"/"columnwise"
     (a direct KKT solve per column) or "cvxpy" (one Clarabel solve); `n_jobs`: worker processes for the
-    column-wise solver (None: automatic, -1: all cores); `scheduler`: a Dask address to spread columns
-    over; `quiet`: no progress bar; `lqr_reference`: compute the LQR cost that normalizes the H2 cost
+    column-wise solver (None: automatic, -1: all cores; never more than the cores and the tasks, see
+    `worker_count`); `scheduler`: a Dask address to spread columns over (Python code, --scheduler or the
+    environment variable MESOCIRCUIT_SCHEDULER may name one, a spec file may not); `quiet`: no progress bar; `lqr_reference`: compute the LQR cost that normalizes the H2 cost
     (None: when the plant is small enough); `share_identical`: columns with identical neighbourhoods
     share one solve (exact; off only to measure the saving)."""
 
@@ -127,6 +149,28 @@ class RunSettings:
         from dataclasses import replace
 
         return replace(self, **changes)
+
+
+def available_cores() -> int:
+    """The CPU cores this process may run on (its affinity mask, where the OS has one)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def worker_count(n_jobs: int | None, tasks: int, what: str = "n_jobs") -> tuple[int, str]:
+    """The worker processes to start for `tasks` independent tasks when `n_jobs` were asked for (None or 1:
+    serial, -1: every core): never more than the cores this process may use, nor than the tasks (an idle
+    process costs its start-up and its memory). The note says so when an explicit request was lowered
+    (empty otherwise); `what` names the request in it ("n_jobs", "--workers")."""
+    cores = available_cores()
+    wanted = 1 if n_jobs is None else cores if n_jobs == -1 else int(n_jobs)
+    workers = max(1, min(wanted, cores, int(tasks)))
+    if n_jobs in (None, -1) or workers >= wanted:
+        return workers, ""
+    why = f"this machine has {cores} core(s)" if cores <= tasks else f"there are only {tasks} task(s) to share"
+    return workers, f"{what} = {n_jobs} lowered to {workers} worker process(es): {why}"
 
 
 def _check_bools(obj, names) -> None:
@@ -165,6 +209,9 @@ def comm_latency(hops, comm_speed, act_delay) -> np.ndarray:
     if comm_speed is None:
         travel = np.zeros_like(h)
     else:
-        travel = np.ceil(h / comm_speed - 1e-9)
+        # a crawling c (1e-300 hops per step) would overflow int64 here: any latency beyond MAX_HOPS steps
+        # is already far past every horizon, so it is capped there (no link of it ever delivers)
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+            travel = np.minimum(np.ceil(h / comm_speed - 1e-9), MAX_HOPS)
     lat = np.maximum(0, act_delay + travel - 1)
     return np.where(h == 0, 0, lat).astype(np.int64)

@@ -4,7 +4,6 @@ serial, joblib or Dask) or monolithic (cvxpy + Clarabel), returning frozen Close
 from __future__ import annotations
 
 import math
-import os
 import sys
 import time
 
@@ -20,7 +19,7 @@ from mesocircuit.synthesis.lqr import lqr_gain
 from mesocircuit.synthesis.lqr_fourier import lqr_reference
 from mesocircuit.synthesis.maps import ClosedLoopMaps, feasibility_residuals
 from mesocircuit.synthesis.plant import Plant, hop_table
-from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem
+from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem, worker_count
 
 __all__ = ["synthesize", "weight_matrices"]
 
@@ -254,7 +253,7 @@ def _solve_columnwise(ctx, columns, plant, problem, settings, wide_hops):
         else:
             work = reps.size * float(ctx.layout.ball.shape[1]) ** 3 * ctx.T
             n_jobs = -1 if work >= AUTO_PARALLEL_BATCHED_WORK else 1
-    workers = (os.cpu_count() or 1) if n_jobs == -1 else n_jobs
+    workers, clamped = worker_count(n_jobs, reps.size)  # at most the cores and the columns to solve
     chunks = _chunks(reps, workers) if ctx.layout is None else plan_batches(ctx.layout, reps, ctx.T)
     results = []
     try:
@@ -269,7 +268,7 @@ def _solve_columnwise(ctx, columns, plant, problem, settings, wide_hops):
                 # a few tasks per worker, each a run of batches: the context (plant, weights, ball
                 # layout) is pickled once per task, not once per batch of ~2000 columns
                 tasks = _tasks(chunks, 4 * workers)
-                gen = Parallel(n_jobs=workers, backend="loky", return_as="generator")(
+                gen = Parallel(n_jobs=min(workers, len(tasks)), backend="loky", return_as="generator")(
                     delayed(_solve_task)(ctx, task) for task in tasks)
                 for task, res in zip(tasks, gen):
                     results.extend(res)
@@ -292,7 +291,7 @@ def _solve_columnwise(ctx, columns, plant, problem, settings, wide_hops):
                   for r, s, e in zip(reps, bounds, ends)}
         triplets = expand_solutions(classes, plant, solved)
     note = (f"column-wise: {classes.n_classes} distinct local problem(s) solved for {columns.size} columns "
-            f"(columns with identical neighbourhoods share one solve)")
+            f"(columns with identical neighbourhoods share one solve)" + (f"; {clamped}" if clamped else ""))
     return triplets, "optimal", mode, note
 
 

@@ -1,0 +1,136 @@
+"""The numerical safe ranges of plant and problem data: what float64 synthesis can represent and solve.
+Values outside them are refused as bad input (InputError, exit 2) naming the value and the range,
+instead of ending as a spurious "infeasible", an overflow to inf or a raw NumPy warning.
+
+Why these ranges (float64: largest number ~1.8e308, 16 significant digits):
+
+- weights (every nonzero entry of Q and R_u) within [1e-12, 1e12]: the KKT system holds the weights
+  (its Hessian) next to the constraint data, whose scale is 1 (R(1) = I, B's entries); the optimum
+  depends only on their ratios, and within 1e+-12 a solve keeps significant digits (and the cost
+  weight x response^2 stays far from overflow). 1e300 or a subnormal 1e-320 leaves nothing.
+- plant entries: |A_ij|, |B_ij| <= 1e6 and the spectral radius <= 1e6 (a state may grow at most a
+  million-fold per step): A enters the KKT system beside R_u (1e-6 by default) and I; beyond 1e6 its
+  condition number passes 1/eps and the solve returns noise (measured: the ring with every node
+  actuated solves at a = 1e6 and fails at a = 1e8). Every actuator must reach its states with
+  some entry of magnitude >= 1e-12, else the inputs it needs (1/|B|) leave the range above.
+- growth over the horizon: an unreachable unstable mode grows the response like rho^k, and the H2
+  cost sums its squares; rho^T <= 1e150 keeps rho^(2T) x the weights x the states below 1e308.
+
+Checks are vectorized over the stored entries (O(nnz)); the spectral radius is bounded by a matrix
+norm first and computed only when that bound is not enough.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.sparse as sp
+
+from mesocircuit.errors import InputError
+
+__all__ = ["WEIGHT_RANGE", "ENTRY_MAX", "ACTUATOR_MIN", "GROWTH_MAX", "check_weight", "check_entries",
+           "check_radius_range", "growth_bound", "max_horizon_for", "check_growth"]
+
+WEIGHT_RANGE = (1e-12, 1e12)
+ENTRY_MAX = 1e6
+ACTUATOR_MIN = 1e-12
+GROWTH_MAX = 1e150
+
+
+def _nonzero_magnitudes(value) -> np.ndarray:
+    """|nonzero entries| as floats; empty when the value is no numeric array (its own check says so)."""
+    try:
+        data = np.asarray(value.data if sp.issparse(value) else value, dtype=float).ravel()
+    except (TypeError, ValueError, OverflowError):
+        return np.zeros(0)
+    data = np.abs(data)
+    return data[(data != 0) & np.isfinite(data)]
+
+
+def check_weight(name: str, value) -> None:
+    """Refuse a weight (scalar, diagonal or matrix) with a nonzero entry outside WEIGHT_RANGE. A finite,
+    correctly signed value is assumed (the caller checks those first)."""
+    low, high = WEIGHT_RANGE
+    data = _nonzero_magnitudes(value)
+    if data.size == 0:
+        return
+    with np.errstate(all="ignore"):
+        small, large = float(data.min()), float(data.max())
+    bad = large if large > high else small if small < low else None
+    if bad is not None:
+        entry = "" if np.ndim(value) == 0 and not sp.issparse(value) else "an entry "
+        raise InputError(f"{name} has {entry}{bad:.3g}, outside the safe range [{low:g}, {high:g}] for nonzero "
+                         f"weights: the optimum depends only on the ratio of state and input weights, and beyond "
+                         f"that range float64 synthesis loses every digit; rescale Q and R_u together into it")
+
+
+def check_entries(A: sp.csr_array, B: sp.csr_array) -> None:
+    """Refuse plant matrices with an entry beyond ENTRY_MAX, or an actuator whose largest |B| entry is
+    below ACTUATOR_MIN (a column of zeros is left alone: that actuator simply acts on nothing)."""
+    for label, mat in (("A", A), ("B", B)):
+        if mat.nnz and float(np.abs(mat.data).max()) > ENTRY_MAX:
+            where = int(np.argmax(np.abs(mat.data)))
+            row = int(np.searchsorted(mat.indptr, where, side="right") - 1)
+            raise InputError(f"{label}[{row}, {int(mat.indices[where])}] = {mat.data[where]:.3g} is beyond the safe "
+                             f"range |{label}_ij| <= {ENTRY_MAX:g}: a state that grows more than a million-fold per "
+                             f"step makes the synthesis's linear systems too ill-conditioned for float64; rescale "
+                             f"the states (or shorten the sampling time)")
+    if B.nnz:
+        peak = np.zeros(B.shape[1])
+        np.maximum.at(peak, B.indices, np.abs(B.data))
+        weak = np.flatnonzero((peak > 0) & (peak < ACTUATOR_MIN))
+        if weak.size:
+            p = int(weak[0])
+            raise InputError(f"actuator {p} (column {p} of B) reaches its states with at most {peak[p]:.3g}, below "
+                             f"the safe {ACTUATOR_MIN:g}: it would need inputs beyond 1e12 to act, outside what "
+                             f"float64 synthesis can weigh; rescale that input")
+
+
+def check_radius_range(radius: float, what: str = "spectral radius") -> None:
+    """Refuse a spectral radius above ENTRY_MAX (a finite number >= 0 is assumed)."""
+    if radius > ENTRY_MAX:
+        raise InputError(f"{what} {radius:.3g} is outside the safe range [0, {ENTRY_MAX:g}]: a state that grows "
+                         f"more than a million-fold per step makes synthesis ill-conditioned in float64 (and the "
+                         f"response over the horizon overflows); use a spectral radius <= {ENTRY_MAX:g}")
+
+
+def growth_bound(A: sp.csr_array, limit: float) -> float:
+    """An upper bound of A's spectral radius: the smaller of the 1- and inf-norms (O(nnz)), replaced by the
+    spectral radius itself only when the norms exceed `limit` (dense up to 2000 states, else Lanczos; if
+    that does not converge the norm bound stands)."""
+    if A.nnz == 0:
+        return 0.0
+    absA = abs(A)
+    bound = float(min(absA.sum(axis=1).max(), absA.sum(axis=0).max()))
+    if bound <= limit:
+        return bound
+    try:
+        if A.shape[0] <= 2000:
+            return float(np.max(np.abs(np.linalg.eigvals(A.toarray()))))
+        from scipy.sparse.linalg import eigs
+
+        return float(abs(eigs(A.astype(float), k=1, which="LM", return_eigenvectors=False, tol=1e-8,
+                              maxiter=2000)[0]))
+    except Exception:  # noqa: BLE001 - no convergence (or too small for ARPACK): keep the norm bound
+        return bound
+
+
+def max_horizon_for(rho: float) -> int | None:
+    """The longest horizon T with rho^T <= GROWTH_MAX (None: any, for rho <= 1)."""
+    if rho <= 1:
+        return None
+    return max(1, int(math.log(GROWTH_MAX) / math.log(rho)))
+
+
+def check_growth(A: sp.csr_array, horizon: int) -> None:
+    """Refuse a horizon over which A could grow a response beyond GROWTH_MAX (rho^T), before synthesis."""
+    rho = growth_bound(A, GROWTH_MAX ** (1.0 / max(1, int(horizon))))
+    longest = max_horizon_for(rho)
+    if longest is None or horizon <= longest:
+        return
+    raise InputError(f"horizon T = {horizon} is too long for this plant: with spectral radius {rho:.4g}, a mode the "
+                     f"actuators cannot reach grows the response up to {rho:.4g}^{horizon} = "
+                     f"1e{horizon * math.log10(rho):.0f} over the horizon and the H2 cost sums its square, beyond "
+                     f"float64 (1e308); use T <= {longest} (so that rho^T <= {GROWTH_MAX:g}) or a smaller spectral "
+                     f"radius")
