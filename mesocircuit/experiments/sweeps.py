@@ -129,6 +129,9 @@ def _run(specs, price: bool, workers, progress: bool) -> list[dict]:
     n_jobs = 1 if workers is None and len(specs) == 1 else (-1 if workers is None else int(workers))
     if n_jobs == 0:
         raise InputError("workers must be nonzero: 1 for serial, -1 (or None) for all cores")
+    from mesocircuit.synthesis.problem import worker_count
+
+    n_jobs = worker_count(n_jobs, len(specs), "workers")[0]  # never more processes than cores or points
     bar = tqdm(total=len(specs), desc="sweep", unit="point", disable=not show, leave=False)
     try:
         if n_jobs == 1:

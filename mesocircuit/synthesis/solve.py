@@ -255,6 +255,8 @@ def _solve_columnwise(ctx, columns, plant, problem, settings, wide_hops):
             n_jobs = -1 if work >= AUTO_PARALLEL_BATCHED_WORK else 1
     workers, clamped = worker_count(n_jobs, reps.size)  # at most the cores and the columns to solve
     chunks = _chunks(reps, workers) if ctx.layout is None else plan_batches(ctx.layout, reps, ctx.T)
+    if len(chunks) < workers:
+        workers, clamped = worker_count(n_jobs, len(chunks))
     results = []
     try:
         with _progress(settings, reps.size, "synthesis") as bar:

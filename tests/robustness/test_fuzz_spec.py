@@ -43,7 +43,6 @@ input_weight = 1e-6
 causal = true
 solver = "auto"
 n_jobs = 1
-scheduler = "tcp://127.0.0.1:8786"
 lqr_reference = true
 quiet = true
 

@@ -127,7 +127,10 @@ def test_keys_are_unique_by_short_name_and_each_has_a_flag_and_an_example():
 
 # ---------------------------------------------------------------- flag and spec key agree
 
-@pytest.mark.parametrize("k", SCHEMA, ids=[k.dotted for k in SCHEMA])
+_IN_FILES = [k for k in SCHEMA if k.in_files]
+
+
+@pytest.mark.parametrize("k", _IN_FILES, ids=[k.dotted for k in _IN_FILES])
 def test_a_flag_and_its_spec_key_give_the_same_spec(k):
     text, flags = _file_and_flags(k, k.example)
     from_file, from_flags = parse_spec(text), _from_flags(flags)
@@ -141,6 +144,18 @@ def test_a_flag_and_its_spec_key_give_the_same_spec(k):
     assert dict(from_file.outputs) == dict(from_flags.outputs)
     # and the example really is what the spec now says
     assert _same(from_file.values[k.dotted], k.type.read(k.name, k.example)) or k.dotted == "plant.edges"
+
+
+@pytest.mark.parametrize("k", [k for k in SCHEMA if not k.in_files], ids=lambda k: k.dotted)
+def test_a_command_line_only_key_is_refused_in_a_file_and_taken_from_its_flag(k):
+    text, flags = _file_and_flags(k, k.example)
+    with pytest.raises(SpecError) as info:
+        parse_spec(text)
+    number = next(i for i, line in enumerate(text.splitlines(), start=1) if line.startswith(f"{k.name} = "))
+    assert info.value.key == k.dotted and info.value.line == number
+    assert k.flag in str(info.value) and k.env in str(info.value)
+    from_flags = _from_flags(flags)
+    assert from_flags.values[k.dotted] == k.type.read(k.name, k.example)
 
 
 @pytest.mark.parametrize("k", SCHEMA, ids=[k.dotted for k in SCHEMA])
