@@ -4,7 +4,7 @@ instead of ending as a spurious "infeasible", an overflow to inf or a raw NumPy 
 
 Why these ranges (float64: largest number ~1.8e308, 16 significant digits):
 
-- weights (every nonzero entry of Q and R_u) within [1e-12, 1e12]: the KKT system holds the weights
+- weights (every nonzero diagonal entry of Q and R_u, and no entry above) within [1e-12, 1e12]: the KKT system holds the weights
   (its Hessian) next to the constraint data, whose scale is 1 (R(1) = I, B's entries); the optimum
   depends only on their ratios, and within 1e+-12 a solve keeps significant digits (and the cost
   weight x response^2 stays far from overflow). 1e300 or a subnormal 1e-320 leaves nothing.
@@ -38,25 +38,30 @@ ACTUATOR_MIN = 1e-12
 GROWTH_MAX = 1e150
 
 
-def _nonzero_magnitudes(value) -> np.ndarray:
-    """|nonzero entries| as floats; empty when the value is no numeric array (its own check says so)."""
+def _magnitudes(value) -> tuple[np.ndarray, np.ndarray]:
+    """(|every entry|, |diagonal|) as floats, zeros and non-finite ones dropped (their own checks speak
+    of those); empty when the value is no numeric array. A scalar or a 1-D list is a diagonal."""
     try:
-        data = np.asarray(value.data if sp.issparse(value) else value, dtype=float).ravel()
+        if sp.issparse(value):
+            entries, diagonal = np.asarray(value.data, dtype=float), np.asarray(value.diagonal(), dtype=float)
+        else:
+            arr = np.asarray(value, dtype=float)
+            entries = arr.ravel()
+            diagonal = np.diagonal(arr) if arr.ndim == 2 else entries
     except (TypeError, ValueError, OverflowError):
-        return np.zeros(0)
-    data = np.abs(data)
-    return data[(data != 0) & np.isfinite(data)]
+        return np.zeros(0), np.zeros(0)
+    keep = [np.abs(v)[(v != 0) & np.isfinite(v)] for v in (entries, diagonal)]
+    return keep[0], keep[1]
 
 
 def check_weight(name: str, value) -> None:
-    """Refuse a weight (scalar, diagonal or matrix) with a nonzero entry outside WEIGHT_RANGE. A finite,
-    correctly signed value is assumed (the caller checks those first)."""
+    """Refuse a weight (scalar, diagonal or matrix) with an entry above WEIGHT_RANGE or a nonzero diagonal
+    entry below it (tiny off-diagonal entries, e.g. round-off of a symmetrization, are harmless). A zero
+    diagonal entry is allowed: that state is not weighed."""
     low, high = WEIGHT_RANGE
-    data = _nonzero_magnitudes(value)
-    if data.size == 0:
-        return
-    with np.errstate(all="ignore"):
-        small, large = float(data.min()), float(data.max())
+    entries, diagonal = _magnitudes(value)
+    large = float(entries.max()) if entries.size else 0.0
+    small = float(diagonal.min()) if diagonal.size else low
     bad = large if large > high else small if small < low else None
     if bad is not None:
         entry = "" if np.ndim(value) == 0 and not sp.issparse(value) else "an entry "

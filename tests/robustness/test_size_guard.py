@@ -76,8 +76,8 @@ def test_the_synthesis_working_memory_counts():
         check_size(ring(3), SynthesisProblem(horizon=3000, locality=1), limit=2 * 2**30)
 
 
-@pytest.mark.parametrize("problem", [SynthesisProblem(act_delay=10**400, locality=1),
-                                     SynthesisProblem(locality=10**400),
+@pytest.mark.parametrize("problem", [SynthesisProblem(act_delay=20, locality=1),  # a <= T; beyond: refused
+                                     SynthesisProblem(locality=2**31 - 1),  # the largest locality allowed
                                      SynthesisProblem(comm_speed=1e308, locality=2)])
 def test_absurd_delays_and_localities_do_not_break_the_estimate(problem):
     est = estimate_size(ring(8), problem)
