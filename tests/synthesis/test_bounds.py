@@ -252,6 +252,10 @@ def test_weight_matrices_outside_the_safe_range_are_refused():
         spec_from_options(state_weight=diagonal)
     assert info.value.key == "synthesis.state_weight" and "1e+300" in str(info.value)
     assert spec_from_options(state_weight=[0.0] * 7 + [1.0]).problem is not None  # a zero weight is no scale
+    rounded = np.eye(8) + 1e-17 * (np.ones((8, 8)) - np.eye(8))  # round-off off the diagonal is harmless
+    assert spec_from_options(state_weight=rounded.tolist()).problem is not None
+    with pytest.raises(InputError, match="1e-13"):
+        SynthesisProblem(input_weight=np.diag([1.0, 1e-13]))
 
 
 def test_a_horizon_that_would_overflow_the_response_is_refused():
