@@ -192,15 +192,19 @@ def test_n_jobs_5000_starts_no_more_processes_than_cores_and_says_so(monkeypatch
 
 
 def test_sweep_workers_are_bounded_by_the_points(monkeypatch):
-    import joblib
-
+    import mesocircuit.workers
     from mesocircuit.experiments.sweeps import sweep
 
-    monkeypatch.setattr(joblib, "Parallel", _RecordingParallel)
-    _RecordingParallel.seen = []
+    seen = []
+
+    def recording_map(func, tasks, workers, on_result=None):
+        seen.append(workers)
+        return [func(*task) for task in tasks]
+
+    monkeypatch.setattr(mesocircuit.workers, "parallel_map", recording_map)
     result = sweep(spec_from_options(horizon=4, quiet=True, lqr_reference=False), {"locality": ["1", "2"]},
                    workers=24, progress=False)
-    assert len(result.rows) == 2 and _RecordingParallel.seen == [2]
+    assert len(result.rows) == 2 and seen == [2]
 
 
 # ---------------------------------------------------------------- ill-scaled data: refused, not "infeasible"
