@@ -9,6 +9,7 @@ so R(0) = N(0) = M(0) = 0 and L(0) (u(t) reads y(t)) may be nonzero.
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass, field
 
@@ -24,7 +25,7 @@ __all__ = ["Measurement", "measurement", "parse_sensed", "OutputFeedbackMaps", "
            "OUTFB_SOLVERS", "h2_cost"]
 
 FAMILIES = ("R", "N", "M", "L")
-OUTFB_SOLVERS = ("auto", "kkt", "cvxpy")
+OUTFB_SOLVERS = ("auto", "sparse", "kkt", "cvxpy")
 # the dense cvxpy formulation holds (T + 1) n x n expressions per map: refuse it above this many states
 CVXPY_MAX_STATES = 200
 
@@ -408,6 +409,53 @@ def solve_kkt(qp: QPData, tol: float = 1e-11, max_iter: int = 100, reg: float = 
                            regularization=rho, factor_time=factor_time, factor_nnz=nnz, backend=backend)
 
 
+def solve_sparse(qp: QPData, tol: float = 1e-11):
+    """The same QP handed to Clarabel as one equality-constrained problem, factored by its supernodal,
+    multithreaded LDL' (faer; QDLDL where faer is missing). With no inequality the interior-point
+    method needs no iteration: one regularized KKT factorization plus Clarabel's iterative refinement.
+    The answer is checked here (max |C z - b|) and raised as KKTInfeasible when it fails."""
+    import clarabel
+
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = 1e-12
+    settings.direct_solve_method = "faer" if _has_faer() else "qdldl"
+    t0 = time.perf_counter()
+    P = sp.csc_matrix(sp.triu(2.0 * qp.H, format="csc"))
+    solver = clarabel.DefaultSolver(P, np.zeros(qp.n_vars), sp.csc_matrix(qp.C), qp.b,
+                                    [clarabel.ZeroConeT(qp.C.shape[0])], settings)
+    sol = solver.solve()
+    elapsed = time.perf_counter() - t0
+    z = np.asarray(sol.x, dtype=float)
+    bnorm = max(1.0, float(np.abs(qp.b).max(initial=0.0)))
+    cres = float(np.abs(qp.C @ z - qp.b).max(initial=0.0)) / bnorm if np.all(np.isfinite(z)) else np.inf
+    status = str(sol.status)
+    if "Infeasible" in status or cres > 1e3 * tol:
+        raise KKTInfeasible(cres, z if np.all(np.isfinite(z)) else np.zeros(qp.n_vars))
+    y = np.asarray(sol.z, dtype=float)
+    grad = 2.0 * (qp.H @ z) + qp.C.T @ y
+    sres = float(np.abs(grad).max(initial=0.0)) / max(1.0, float(np.abs(qp.C.T @ y).max(initial=0.0)))
+    return z, y, KKTReport(iterations=int(sol.iterations), constraint_residual=cres, stationarity_residual=sres,
+                           regularization=float(settings.static_regularization_constant), factor_time=elapsed,
+                           factor_nnz=-1, backend=f"clarabel-{settings.direct_solve_method}")
+
+
+@functools.lru_cache(maxsize=1)
+def _has_faer() -> bool:
+    import clarabel
+
+    try:
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        settings.direct_solve_method = "faer"
+        solver = clarabel.DefaultSolver(sp.csc_matrix(np.eye(1)), np.zeros(1), sp.csc_matrix(np.eye(1)), np.ones(1),
+                                        [clarabel.ZeroConeT(1)], settings)
+        solver.solve()
+    except BaseException:  # pragma: no cover - a Clarabel build without faer
+        return False
+    return True
+
+
 def _factor(K: sp.csc_array):
     """A solve function for the quasi-definite K: qdldl (LDL', AMD ordering; installed with cvxpy),
     else SuperLU with a symmetric fill-reducing ordering."""
@@ -610,8 +658,10 @@ def _sqrt_psd(W: np.ndarray) -> np.ndarray:
 
 def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Measurement,
                                solver: str = "auto", reference: bool | None = None) -> OutputFeedbackMaps:
-    """Solve section 9's output-feedback problem. `solver`: "auto"/"kkt" (the sparse KKT solve, exact,
-    linear in n for local problems) or "cvxpy" (dense Clarabel formulation, small plants). `reference`:
+    """Solve section 9's output-feedback problem. `solver`: "auto"/"sparse" (the assembled QP, one
+    supernodal sparse LDL' in Clarabel: exact, fill and time linear in n for local problems), "kkt" (the
+    same QP by the proximal method of multipliers on one qdldl factorization: exact, slower) or "cvxpy"
+    (an independent dense Clarabel formulation, small plants). `reference`:
     compute the centralized optimal cost that normalizes the H2 cost (None: when the plant is small
     enough for dense Riccati equations). Raises InputError, InfeasibleError (with a checked diagnosis)
     or SolverError."""
@@ -634,6 +684,7 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
     Q, Ru = weight_matrices(plant, problem)
     start = time.perf_counter()
     sup = supports(plant, problem, meas)
+    qp = None
     notes = []
     iterations = 0
     try:
@@ -642,17 +693,28 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
             name = "cvxpy-clarabel"
         else:
             qp = assemble(plant, problem, meas, sup, Q, Ru)
-            z, _, rep = solve_kkt(qp)
+            if solver == "kkt":
+                z, _, rep = solve_kkt(qp)
+                how = (f"sparse KKT ({rep.backend} LDL', AMD ordering, factor {rep.factor_nnz} nonzeros in "
+                       f"{rep.factor_time:.2f} s), {rep.iterations} proximal-multiplier iteration(s)")
+            else:
+                z, _, rep = solve_sparse(qp)
+                how = f"sparse KKT ({rep.backend} supernodal LDL' + iterative refinement, {rep.factor_time:.2f} s)"
             maps = _maps_from_vector(qp, z, sup)
-            status, name, iterations = "optimal", f"kkt-{rep.backend}", rep.iterations
-            notes.append(f"sparse KKT ({rep.backend} LDL', AMD ordering): {qp.n_vars} unknowns, {qp.C.shape[0]} "
-                         f"equations, factor {rep.factor_nnz} nonzeros in {rep.factor_time:.2f} s; {rep.iterations} "
-                         f"proximal-multiplier iteration(s), constraint residual {rep.constraint_residual:.2g}, "
-                         f"stationarity residual {rep.stationarity_residual:.2g}")
+            status, name, iterations = "optimal", rep.backend if solver != "kkt" else f"kkt-{rep.backend}", \
+                rep.iterations
+            notes.append(f"{how}: {qp.n_vars} unknowns, {qp.C.shape[0]} equations; constraint residual "
+                         f"{rep.constraint_residual:.2g}, stationarity residual {rep.stationarity_residual:.2g}")
     except KKTInfeasible as exc:
         from mesocircuit.synthesis.outfb_diagnose import diagnose_output_feedback
 
-        raise diagnose_output_feedback(plant, problem, meas, exc.residual) from None
+        if solver == "cvxpy":  # locate the failing equations with the least-squares iterate of the KKT path
+            qp = assemble(plant, problem, meas, sup, Q, Ru)
+            try:
+                solve_kkt(qp)
+            except KKTInfeasible as again:
+                exc = again
+        raise diagnose_output_feedback(plant, problem, meas, exc.residual, qp=qp, z=exc.z) from None
     elapsed = time.perf_counter() - start
     feas, tails = residuals(plant, meas, maps, problem.fir)
     cost = h2_cost(maps, Q, Ru, meas)
