@@ -36,6 +36,11 @@ stored once, and codes are mapped back by name, so a file stays readable if an e
 Ports are implied by the edges (each edge names its ports). Floats are written with repr, so they
 read back bit for bit; a non-finite metadata float is written as {"nonfinite": "inf"} (or "-inf",
 "nan") so that the file stays strict JSON.
+
+Reading is bounded: only a regular file of at most MAX_GRAPH_JSON_BYTES, and no more than a tenth of
+the memory available (parsed JSON takes about ten times its text); nesting deeper than the parser
+follows, a block id written as true/false, and plant sizes beyond MAX_GRAPH_STATES (the plant's
+matrices are built with that many rows) are refused naming the key, before anything large is built.
 """
 
 from __future__ import annotations
@@ -43,20 +48,30 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Mapping
+from itertools import repeat
 from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.atomic_io import atomic_write
+from mesocircuit.bounded_read import read_bounded
+from mesocircuit.display import EXCERPT_CHARS, display_path, excerpt
 from mesocircuit.errors import GraphError, InputError
 from mesocircuit.graph.ir import _BLOCK_DTYPES, _EDGE_DTYPES, EdgeClass, GraphBuilder, Role, SignalGraph
 from mesocircuit.graph.kinds import kind_names
 from mesocircuit.graph.meta import PlantInfo, Provenance
 
-__all__ = ["SCHEMA", "graph_to_json", "graph_from_json", "write_graph_json", "read_graph_json"]
+__all__ = ["SCHEMA", "graph_to_json", "graph_from_json", "write_graph_json", "read_graph_json",
+           "MAX_GRAPH_JSON_BYTES", "MAX_GRAPH_STATES"]
 
 SCHEMA = "mesocircuit.graph/1"
+# the largest graph JSON read (about 4 x 10^7 blocks and edges), and the memory parsing takes per byte
+MAX_GRAPH_JSON_BYTES = 2 * 2**30
+_JSON_MEMORY_FACTOR = 10
+# the most states, inputs or nodes a graph file's plant may declare (10 x the largest plant a spec
+# makes): the plant matrices are built as CSR arrays with that many rows
+MAX_GRAPH_STATES = 10**7
 
 _BLOCK_COLUMNS = ("kind", "node", "role", "value", "index", "source", "k", "lag")
 _EDGE_COLUMNS = ("src", "src_port", "dst", "dst_port", "sign", "intent")
@@ -142,19 +157,32 @@ def write_graph_json(graph: SignalGraph, path) -> Path:
 # ------------------------------------------------------------------ import
 
 def read_graph_json(path) -> SignalGraph:
-    """Read a graph written by write_graph_json."""
+    """Read a graph written by write_graph_json (bounds in the module docstring)."""
+    from mesocircuit.compiler.size import available_memory
+
     path = Path(path)
+    shown = display_path(path)
+    if not path.exists() and not path.is_symlink():
+        raise InputError(f"no graph file at {shown}")
+    limit = min(MAX_GRAPH_JSON_BYTES, available_memory() // _JSON_MEMORY_FACTOR)
+    raw = read_bounded(path, limit, "graph file", f"parsing it needs about {_JSON_MEMORY_FACTOR} times its size "
+                                                  f"in memory")
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(f"no graph file at {path}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read the graph file {path}: {exc}") from exc
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"graph file {shown} is not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    del raw
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise InputError(f"{path} is not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from exc
-    return graph_from_json(data)
+        raise InputError(f"{shown} is not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+    except RecursionError:
+        raise InputError(f"{shown} nests JSON arrays or objects too deeply to be read; a graph JSON is at most "
+                         f"four levels deep (write it with 'mesocircuit compile --graph-json')") from None
+    try:
+        return graph_from_json(data)
+    except InputError as exc:
+        raise InputError(f"{shown}: {exc}") from None
 
 
 def graph_from_json(d) -> SignalGraph:
@@ -164,7 +192,7 @@ def graph_from_json(d) -> SignalGraph:
         raise InputError(f"a graph JSON document is an object with a 'schema' key, got {type(d).__name__}")
     schema = _require(d, "schema", "")
     if schema != SCHEMA:
-        raise InputError(f"key 'schema' is {schema!r}, but this version reads only {SCHEMA!r}; "
+        raise InputError(f"key 'schema' is {_show(schema)}, but this version reads only {SCHEMA!r}; "
                          f"re-export the graph with this version of mesocircuit")
     enums = _require_mapping(d, "enums", "")
     decoders = {name: _enum_decoder(enums, name) for name in _ENUMS}
@@ -207,7 +235,7 @@ def _enum_decoder(enums: Mapping, name: str) -> np.ndarray:
     known = {n: code for code, n in enumerate(ours)}
     unknown = [n for n in names if n not in known]
     if unknown:
-        raise InputError(f"key 'enums.{name}' names {unknown[0]!r}, which this version does not know "
+        raise InputError(f"key 'enums.{name}' names {_show(unknown[0])}, which this version does not know "
                          f"(known: {', '.join(known)})")
     return np.array([known[n] for n in names], dtype=np.int64)
 
@@ -216,7 +244,10 @@ def _read_columns(d: Mapping, section: str, columns, dtypes, decoders) -> dict:
     table = _require_mapping(d, section, "")
     count = _require(table, "count", section)
     if isinstance(count, bool) or not isinstance(count, int) or count < 0:
-        raise InputError(f"key '{section}.count' must be a whole number >= 0, got {count!r}")
+        raise InputError(f"key '{section}.count' must be a whole number >= 0, got {_show(count)}")
+    if section == "blocks" and count == 0:
+        raise InputError("key 'blocks.count' is 0: the graph has no blocks; export a compiled graph with "
+                         "'mesocircuit compile SPEC --graph-json FILE'")
     out = {}
     for col in columns:
         key = f"{section}.{col}"
@@ -245,13 +276,26 @@ def _read_columns(d: Mapping, section: str, columns, dtypes, decoders) -> dict:
     return out
 
 
+def _show(value) -> str:
+    """A value from the file as a message shows it: JSON spelling for true/false/null, else a short
+    escaped excerpt (a file's strings are not echoed whole)."""
+    if value is None or isinstance(value, bool):
+        return json.dumps(value)
+    if isinstance(value, str):
+        return excerpt(value)
+    text = repr(value)   # numbers, lists, objects: repr escapes any string inside them
+    return text if len(text) <= EXCERPT_CHARS else text[:EXCERPT_CHARS] + "..."
+
+
 def _as_ints(raw: list, key: str) -> np.ndarray:
     if not raw:
         return np.zeros(0, dtype=np.int64)
     arr = _array(raw)
-    if arr.ndim != 1 or arr.dtype.kind not in "iu":
-        bad = next((v for v in raw if isinstance(v, bool) or not isinstance(v, int)), None)
-        found = f"found {bad!r}" if bad is not None else "found a number too large for 64 bits"
+    # NumPy reads true/false among integers as 1/0: a boolean is never an index, so look for one
+    if arr.ndim != 1 or arr.dtype.kind not in "iu" or any(map(isinstance, raw, repeat(bool))):
+        at = next((i for i, v in enumerate(raw) if isinstance(v, bool) or not isinstance(v, int)), None)
+        found = (f"found {_show(raw[at])} at position {at}" if at is not None
+                 else "found a number too large for 64 bits")
         raise InputError(f"key '{key}' must hold whole numbers, {found}")
     return arr.astype(np.int64, copy=False)
 
@@ -262,7 +306,7 @@ def _as_floats(raw: list, key: str) -> np.ndarray:
     arr = _array(raw)
     if arr.ndim != 1 or arr.dtype.kind not in "iuf":
         bad = next((v for v in raw if isinstance(v, bool) or not isinstance(v, (int, float))), None)
-        raise InputError(f"key '{key}' must hold numbers, found {bad!r}")
+        raise InputError(f"key '{key}' must hold numbers, found {_show(bad)}")
     arr = arr.astype(np.float64, copy=False)
     if not np.all(np.isfinite(arr)):
         raise InputError(f"key '{key}' holds NaN or inf at position {int(np.flatnonzero(~np.isfinite(arr))[0])}")
@@ -283,11 +327,20 @@ def _meta_from_json(meta: Mapping) -> tuple[PlantInfo, Provenance]:
     if unknown:
         raise InputError(f"key 'meta.{unknown[0]}' is not a metadata field of schema {SCHEMA} "
                          f"(known: {', '.join(known)})")
+    for key in _SIZE_META:
+        size = _require(meta, key, "meta")
+        if isinstance(size, bool) or not isinstance(size, int) or size < 0:
+            raise InputError(f"key 'meta.{key}' must be a whole number >= 0, got {_show(size)}")
+        if size > MAX_GRAPH_STATES:
+            raise InputError(f"key 'meta.{key}' is {size:,}, more than the {MAX_GRAPH_STATES:,} a graph file's "
+                             f"plant may have")
     plant, prov = {}, {}
     for key, val in meta.items():
         where = f"meta.{key}"
         if key in _SPARSE_META:
-            plant[key] = None if val is None else _matrix_from_json(val, where)
+            rows = meta["n_states"]
+            cols = meta["n_states"] if key == "A" else meta["n_inputs"]
+            plant[key] = None if val is None else _matrix_from_json(val, where, rows, cols)
         elif key in _INT_ARRAY_META:
             if not isinstance(val, list):
                 raise InputError(f"key '{where}' must be a list of whole numbers")
@@ -302,8 +355,6 @@ def _meta_from_json(meta: Mapping) -> tuple[PlantInfo, Provenance]:
             (plant if key in _PLANT_META else prov)[key] = float(val["nonfinite"])
         else:
             (plant if key in _PLANT_META else prov)[key] = val
-    for key in _SIZE_META:
-        _require(meta, key, "meta")
     if prov and "method" not in prov:
         _require(meta, "method", "meta")
     try:
@@ -312,16 +363,19 @@ def _meta_from_json(meta: Mapping) -> tuple[PlantInfo, Provenance]:
         raise InputError(f"key 'meta.{exc.key}': {exc}") from exc
 
 
-def _matrix_from_json(val, where: str) -> sp.csr_array:
+def _matrix_from_json(val, where: str, rows, cols) -> sp.csr_array:
     if not isinstance(val, Mapping):
         raise InputError(f"key '{where}' must be an object with format, shape, row, col, data")
     fmt = _require(val, "format", where)
     if fmt != "coo":
-        raise InputError(f"key '{where}.format' is {fmt!r}; only 'coo' (row, col, data triplets) is read")
+        raise InputError(f"key '{where}.format' is {_show(fmt)}; only 'coo' (row, col, data triplets) is read")
     shape = _require(val, "shape", where)
     if (not isinstance(shape, list) or len(shape) != 2
             or any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in shape)):
-        raise InputError(f"key '{where}.shape' must be [rows, cols], got {shape!r}")
+        raise InputError(f"key '{where}.shape' must be [rows, cols], got {_show(shape)}")
+    if shape != [rows, cols]:   # checked before the matrix (and its rows + 1 index array) is built
+        raise InputError(f"key '{where}.shape' is {_show(shape)}, but meta.n_states / meta.n_inputs say "
+                         f"{_show([rows, cols])}")
     parts = {}
     for name in ("row", "col", "data"):
         raw = _require(val, name, where)

@@ -123,6 +123,13 @@ def _check_against_plant(blocks: dict, plant: PlantInfo) -> None:
         b = int(np.flatnonzero((source < -1) | (source >= n))[0])
         raise GraphError(f"block {b} has source state {source[b]}, outside -1..{n - 1} (the plant has {n} "
                          f"states)", key="source")
+    for field, what in (("k", "spectral index k"), ("lag", "lag")):
+        col = blocks[field]
+        if col.size and col.min() < -1:
+            b = int(np.flatnonzero(col < -1)[0])
+            raise GraphError(f"block {b} ({spec_of(kind[b]).name.lower()} at node {node[b]}), field '{field}': "
+                             f"{what} {int(col[b])}; it is a step count >= 0, or -1 where the block has none",
+                             key=field)
     index = blocks["index"]
     # actuators, their summers and M / K gains index an actuator; everything else a state
     by_role = np.zeros(max(int(r) for r in Role) + 1, dtype=bool)

@@ -1,48 +1,78 @@
 """Reading spec text: TOML syntax, then the layout (known tables, known keys, each in its table), then
-`build.build` checks the values. Every refusal is a SpecError naming the key and its line."""
+`build.build` checks the values. Every refusal is a SpecError naming the key and its line.
+
+A spec file is read only if it is a regular file of at most MAX_SPEC_BYTES (16 MiB: an inline edge
+list of some 10^6 edges; larger topologies belong in an edges_file), so `/dev/zero` or a huge file
+is refused before it is parsed. A UTF-8 byte-order mark (what some Windows editors write first) is
+accepted and stripped; TOML nested deeper than the parser can follow is refused naming the line."""
 
 from __future__ import annotations
 
 import tomllib
 from pathlib import Path
 
-from mesocircuit.errors import SpecError
+from mesocircuit.bounded_read import read_bounded
+from mesocircuit.display import display_path
+from mesocircuit.errors import InputError, SpecError
 from mesocircuit.spec.build import Spec, build
 from mesocircuit.spec.locate import Locator, syntax_error
 from mesocircuit.spec.schema import SCHEMA, TABLES, keys_of
 from mesocircuit.spec.values import close_match, show
 
-__all__ = ["parse_spec", "load_spec"]
+__all__ = ["parse_spec", "load_spec", "MAX_SPEC_BYTES"]
+
+MAX_SPEC_BYTES = 16 * 2**20
+_BOM = "\ufeff"
 
 
 def parse_spec(text: str, source: str = "<string>") -> Spec:
     """Parse spec text (TOML). Raises SpecError naming the key and line of the first problem."""
+    shown = display_path(source)
     if isinstance(text, (bytes, bytearray)):
         try:
             text = bytes(text).decode("utf-8")
         except UnicodeDecodeError as exc:
-            raise SpecError(f"{source} is not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+            raise SpecError(f"{shown} is not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     if not isinstance(text, str):
         raise SpecError(f"parse_spec needs the spec text as a string, got {type(text).__name__}")
+    if text.startswith(_BOM):   # a byte-order mark is not TOML, but it says nothing either: drop it
+        text = text[len(_BOM):]
     locator = Locator(text)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise syntax_error(exc, text, locator, source) from None
-    _check_layout(data, locator, source)
+        raise syntax_error(exc, text, locator, shown) from None
+    except RecursionError:
+        line = _deepest_line(text)
+        raise SpecError(f"{shown} nests arrays or tables too deeply for the TOML parser; a spec needs at most a "
+                        f"list of lists (edges = [[0, 1], ...])", line=line) from None
+    _check_layout(data, locator, shown)
     if "plant" not in data:
-        raise SpecError(f"{source} has no [plant] table; add one, e.g. [plant] kind = \"ring\"", key="plant")
+        raise SpecError(f"{shown} has no [plant] table; add one, e.g. [plant] kind = \"ring\"", key="plant")
     return build(data, source, locator, given_by={})
 
 
 def load_spec(path) -> Spec:
-    """Read and parse a spec file (UTF-8 TOML)."""
+    """Read and parse a spec file (UTF-8 TOML; at most MAX_SPEC_BYTES, a regular file)."""
     path = Path(path)
     try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise SpecError(f"cannot read spec file {path}: {exc.strerror or exc}") from None
+        raw = read_bounded(path, MAX_SPEC_BYTES, "spec file",
+                           "give a large topology as an edges_file (CSV, GraphML) or the plant as a .npz file")
+    except InputError as exc:
+        raise SpecError(str(exc)) from None
     return parse_spec(raw, source=str(path))
+
+
+def _deepest_line(text: str) -> int | None:
+    """The first line on which bracket nesting is deepest (where a too-deep document goes wrong)."""
+    depth = best = 0
+    best_line = None
+    for number, line in enumerate(text.splitlines(), start=1):
+        for ch in line:
+            depth += (ch in "[{") - (ch in "]}")
+            if depth > best:
+                best, best_line = depth, number
+    return best_line
 
 
 def _check_layout(data: dict, locator: Locator, source: str) -> None:

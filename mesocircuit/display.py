@@ -1,0 +1,35 @@
+"""How text a user did not write for the terminal is shown in messages: file names (`display_path`)
+and excerpts of file content (`excerpt`) come out escaped (no control characters, no terminal
+escapes, no newlines: a name or a file can neither forge report lines nor retitle the terminal), and
+an excerpt is at most a few dozen characters (an edge file that is a link to /etc/passwd shows no
+more than the start of a line)."""
+
+from __future__ import annotations
+
+import os
+
+__all__ = ["display_path", "excerpt", "EXCERPT_CHARS"]
+
+# the most characters of file content a message quotes
+EXCERPT_CHARS = 40
+
+
+def display_path(path) -> str:
+    """The path as text for a message: unchanged when every character is printable, else escaped
+    the way repr escapes a string (\\n, \\x1b, \\u202e, ...), without the quotes."""
+    text = os.fsdecode(path) if isinstance(path, (bytes, os.PathLike)) else str(path)
+    if text.isprintable():
+        return text
+    # undecodable bytes arrive as lone surrogates (os.fsdecode); repr shows them as \udcxx
+    return repr(text)[1:-1]
+
+
+def excerpt(value, limit: int = EXCERPT_CHARS) -> str:
+    """A short quoted excerpt of file content: repr-style escaped, at most `limit` characters of the
+    value (then '...'), so a message never carries a whole line of someone's file."""
+    if isinstance(value, (bytes, bytearray)):
+        value = bytes(value).decode("utf-8", errors="backslashreplace")
+    text = str(value)
+    cut = len(text) > limit
+    shown = repr(text[:limit])
+    return f"{shown}..." if cut else shown
