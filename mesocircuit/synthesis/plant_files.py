@@ -20,7 +20,10 @@ sparse matrices are read as they are.
 
 from __future__ import annotations
 
+import lzma
+import struct
 import zipfile
+import zlib
 from pathlib import Path
 
 import networkx as nx
@@ -28,17 +31,23 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.arrays import unique
+from mesocircuit.display import display_path, excerpt
 from mesocircuit.errors import InputError
 from mesocircuit.synthesis.plant import Plant
 
 __all__ = ["plant_from_matrices", "load_plant_file", "save_plant_npz", "load_edge_graph", "plant_from_edge_file",
-           "default_topology", "MAX_FILE_STATES", "MAX_DENSE_ENTRIES"]
+           "default_topology", "plant_bytes_limit", "MAX_FILE_STATES", "MAX_DENSE_ENTRIES", "MAX_PLANT_BYTES"]
 
 # refused before anything is read: more states than the spec's node limit, or a dense array beyond
 # 2^28 entries (2 GiB of float64); a sparse matrix may hold at most this many stored entries
 MAX_FILE_STATES = 10**6
 MAX_DENSE_ENTRIES = 2**28
 MAX_SPARSE_ENTRIES = 2 * 10**8
+# the most bytes a plant file's known arrays may add up to (also at most a quarter of the memory
+# available: plant_bytes_limit), checked from the headers before anything is inflated; and the
+# longest node label
+MAX_PLANT_BYTES = 2**30
+MAX_LABEL_CHARS = 256
 _KNOWN = ("A", "B", "state_node", "actuator_node", "edges", "node_labels", "dt")
 _SPARSE_PARTS = ("format", "shape", "data", "indices", "indptr", "row", "col")
 
@@ -209,23 +218,23 @@ def _labels(value, n_nodes: int, at: str) -> tuple:
 def load_plant_file(path, name: str | None = None) -> Plant:
     """Read a plant from `.npz` or `.mat` (layout in the module docstring)."""
     path = Path(path)
+    where = display_path(path)
     if not path.is_file():
-        raise InputError(f"plant file {path} does not exist (or is not a file)")
+        raise InputError(f"plant file {where} does not exist (or is not a file)")
     suffix = path.suffix.lower()
     if suffix == ".npz":
-        arrays = _read_npz(path)
+        arrays = _read_npz(path, where)
     elif suffix == ".mat":
-        arrays = _read_mat(path)
+        arrays = _read_mat(path, where)
     else:
-        raise InputError(f"plant file {path} has suffix '{path.suffix}'; give a .npz (NumPy) or .mat (MATLAB) "
-                         f"file holding A and B")
-    where = str(path)
-    for key in ("A", "B"):
-        if key not in arrays:
-            raise InputError(f"{where}: no array named '{key}' (found: {', '.join(sorted(arrays)) or 'none'}); "
-                             f"a plant file holds A (n x n) and B (n x m)")
+        raise InputError(f"plant file {where} has suffix {excerpt(path.suffix)}; give a .npz (NumPy) or .mat "
+                         f"(MATLAB) file holding A and B")
     if "dt" in arrays:
-        dt = np.asarray(arrays["dt"], dtype=float).ravel()
+        dt = np.asarray(arrays["dt"])
+        if dt.dtype.kind not in "biuf":
+            what = "complex" if dt.dtype.kind == "c" else f"of type {dt.dtype}"
+            raise InputError(f"{where}: dt is {what}; it must be one real number > 0 (the sampling time)")
+        dt = dt.astype(float).ravel()
         if dt.size != 1 or not np.isfinite(dt[0]) or dt[0] < 0:
             raise InputError(f"{where}: dt must be one number >= 0 (the sampling time), got {dt.tolist()[:4]}")
         if dt[0] == 0:
@@ -253,59 +262,128 @@ def _refuse_continuous_looking(A, where: str) -> None:
                          f"store dt = <sampling time> beside it")
 
 
-def _read_npz(path: Path) -> dict:
-    where = str(path)
+def plant_bytes_limit() -> int:
+    """The most bytes the arrays a plant file's known entries hold may add up to: MAX_PLANT_BYTES, and
+    no more than a quarter of the memory available now (reading, converting to float and to CSR
+    holds a few copies)."""
+    from mesocircuit.compiler.size import available_memory
+
+    return min(MAX_PLANT_BYTES, available_memory() // 4)
+
+
+def _names(names) -> str:
+    """Member names found in a file, for a message: at most five, each a short escaped excerpt."""
+    names = sorted(names)
+    shown = ", ".join(excerpt(n, 24) for n in names[:5])
+    return (shown + (f" and {len(names) - 5} more" if len(names) > 5 else "")) or "none"
+
+
+def _require_a_and_b(names, where: str) -> None:
+    """Refuse a file without A and B (dense, or as sparse parts) before anything in it is read."""
+    for key in ("A", "B"):
+        if key not in names and f"{key}__data" not in names:
+            raise InputError(f"{where}: no array named '{key}' (found: {_names(names)}); a plant file holds "
+                             f"A (n x n) and B (n x m)")
+
+
+def _wanted(key: str) -> bool:
+    """Is this member read? The known entries and A's / B's sparse parts; anything else stays unread."""
+    if key in _KNOWN:
+        return True
+    matrix, sep, part = key.partition("__")
+    return bool(sep) and matrix in ("A", "B") and part in _SPARSE_PARTS
+
+
+def _kinds_for(key: str) -> str:
+    """The dtype kinds an entry may have (NumPy's dtype.kind letters)."""
+    if key == "node_labels":
+        return "biufUS"
+    if key.endswith("__format"):
+        return "US"
+    if key.endswith(("__shape", "__indices", "__indptr", "__row", "__col")):
+        return "iu"
+    return "biuf"
+
+
+# zip members numpy.savez writes are stored or deflated; zipfile can also read these
+_ZIP_METHODS = {zipfile.ZIP_STORED: "stored", zipfile.ZIP_DEFLATED: "deflate", zipfile.ZIP_BZIP2: "bzip2",
+                zipfile.ZIP_LZMA: "lzma"}
+# what reading a damaged or foreign zip member can raise (zlib/bz2/lzma streams, CRC, truncation)
+_MEMBER_ERRORS = (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error, NotImplementedError, RuntimeError,
+                  SyntaxError, TypeError, lzma.LZMAError)
+
+
+def _read_npz(path: Path, where: str) -> dict:
+    """The known members of an .npz, read only after every one of their headers was checked: the
+    zip directory says how many bytes each member inflates to, the .npy header what it declares;
+    both must agree, and their sum must be within plant_bytes_limit(). Unknown members stay unread."""
     try:
         archive = zipfile.ZipFile(path)
-    except (zipfile.BadZipFile, OSError) as exc:
-        raise InputError(f"{where} is not a readable .npz archive ({exc}); write it with numpy.savez") from None
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError, NotImplementedError) as exc:
+        raise InputError(f"{where} is not a readable .npz archive ({excerpt(exc, 60)}); write it with "
+                         f"numpy.savez") from None
     with archive:
         members = {info.filename[:-4]: info for info in archive.infolist() if info.filename.endswith(".npy")}
-        headers = {key: _npy_header(archive, info, where, key) for key, info in members.items()}
-    _check_sizes(headers, where)
-    out = {}
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            for key in members:
-                out[key] = data[key]
-    except ValueError as exc:
-        raise InputError(f"{where}: an array needs pickle to be read ({exc}); plant files are data, never "
-                         f"code: save plain numeric arrays (numpy.savez without object arrays)") from None
-    except (OSError, zipfile.BadZipFile, EOFError) as exc:
-        raise InputError(f"{where} is damaged ({exc}); write it again with numpy.savez") from None
+        _require_a_and_b(members, where)
+        headers = {key: _npy_header(archive, info, where, key) for key, info in members.items() if _wanted(key)}
+        _check_sizes(headers, where)
+        out = {key: _npy_data(archive, members[key], header, where, key) for key, header in headers.items()}
     for matrix in ("A", "B"):
         parts = {p: out.pop(f"{matrix}__{p}") for p in _SPARSE_PARTS if f"{matrix}__{p}" in out}
         if parts:
             if matrix in out:
                 raise InputError(f"{where}: holds both a dense {matrix} and sparse parts {matrix}__*; keep one")
             out[matrix] = _sparse_from_parts(parts, matrix, where)
-    if "A" not in out and {"format", "shape", "data"} <= set(out):
-        raise InputError(f"{where} holds a single sparse matrix (scipy.sparse.save_npz); a plant file needs A and B: "
-                         f"store them with mesocircuit.save_plant_npz, or as A__data, A__indices, ... (see "
-                         f"'Bring your own plant' in the README)")
     return out
 
 
+def _member_problem(info: zipfile.ZipInfo) -> str | None:
+    if info.flag_bits & 0x1:
+        return "is encrypted (plant files are plain numpy.savez archives, without a password)"
+    if info.compress_type not in _ZIP_METHODS:
+        return (f"uses zip compression method {info.compress_type}, which cannot be read (numpy.savez stores or "
+                f"deflates)")
+    return None
+
+
 def _npy_header(archive: zipfile.ZipFile, info: zipfile.ZipInfo, where: str, key: str):
+    """(shape, dtype, fortran_order, offset of the data) from a member's .npy header, checked."""
     from numpy.lib import format as npformat
 
+    problem = _member_problem(info)
+    if problem:
+        raise InputError(f"{where}: array '{key}' {problem}; write the file again with numpy.savez")
     try:
         with archive.open(info) as fh:
             version = npformat.read_magic(fh)
             reader = {(1, 0): npformat.read_array_header_1_0, (2, 0): npformat.read_array_header_2_0}.get(version)
             if reader is None:
                 raise ValueError(f"unsupported .npy version {version}")
-            shape, _, dtype = reader(fh)
-    except (ValueError, OSError, zipfile.BadZipFile, EOFError) as exc:
-        raise InputError(f"{where}: array '{key}' is not a readable .npy member ({exc})") from None
+            shape, fortran, dtype = reader(fh)
+            offset = fh.tell()
+    except _MEMBER_ERRORS as exc:
+        raise InputError(f"{where}: array '{key}' is not a readable .npy member "
+                         f"({type(exc).__name__}: {excerpt(exc, 60)})") from None
     if dtype.hasobject:
         raise InputError(f"{where}: array '{key}' is an object array, which needs pickle to be read; plant files "
                          f"are data, never code: store plain numeric arrays")
-    return tuple(int(s) for s in shape), dtype
+    if dtype.kind not in _kinds_for(key):
+        what = "complex" if dtype.kind == "c" else f"of type {dtype.str}"
+        need = ("strings or numbers" if key == "node_labels" else "a string" if key.endswith("__format")
+                else "integers" if _kinds_for(key) == "iu" else "real numbers")
+        raise InputError(f"{where}: array '{key}' is {what}; it must hold {need}")
+    if dtype.kind in "US" and dtype.itemsize // (4 if dtype.kind == "U" else 1) > MAX_LABEL_CHARS:
+        raise InputError(f"{where}: array '{key}' holds strings of up to {dtype.itemsize // (4 if dtype.kind == 'U' else 1):,} "
+                         f"characters ({dtype.str}); labels may have at most {MAX_LABEL_CHARS}")
+    return tuple(int(s) for s in shape), dtype, bool(fortran), offset
+
+
+def _declared_bytes(shape: tuple, dtype: np.dtype) -> int:
+    return (int(np.prod(shape, dtype=object)) if shape else 1) * dtype.itemsize
 
 
 def _check_sizes(headers: dict, where: str) -> None:
-    for key, (shape, _) in headers.items():
+    for key, (shape, dtype, _, _) in headers.items():
         entries = int(np.prod(shape, dtype=object)) if shape else 1
         sparse_part = "__" in key
         limit = MAX_SPARSE_ENTRIES if sparse_part else MAX_DENSE_ENTRIES
@@ -315,6 +393,54 @@ def _check_sizes(headers: dict, where: str) -> None:
         if key in ("A", "B", "state_node") and shape and shape[0] > MAX_FILE_STATES:
             raise InputError(f"{where}: array '{key}' has {shape[0]:,} rows, more than the {MAX_FILE_STATES:,} "
                              f"states a plant may have")
+    _check_total(((key, _declared_bytes(shape, dtype), f"shape {shape}, {dtype.str}")
+                  for key, (shape, dtype, _, _) in headers.items()), where)
+
+
+def _check_total(declared, where: str) -> None:
+    """Refuse when the arrays about to be read declare more bytes than plant_bytes_limit()."""
+    limit = plant_bytes_limit()
+    total, biggest = 0, ("", 0, "")
+    for key, nbytes, what in declared:
+        total += nbytes
+        biggest = max(biggest, (key, nbytes, what), key=lambda item: item[1])
+    if total > limit:
+        key, nbytes, what = biggest
+        raise InputError(f"{where}: its arrays declare {total:,} bytes ({total / 2**30:.1f} GiB; the largest, "
+                         f"'{key}', {what}: {nbytes:,} bytes), more than the {limit:,} a plant file may hold here "
+                         f"(refused before reading); store A and B sparse, or use a smaller plant")
+
+
+def _npy_data(archive: zipfile.ZipFile, info: zipfile.ZipInfo, header, where: str, key: str) -> np.ndarray:
+    """A member's array, read into one buffer of exactly the declared size: a member that holds fewer
+    or more bytes than its header declares is refused (its header lies, or the file is damaged)."""
+    shape, dtype, fortran, offset = header
+    nbytes = _declared_bytes(shape, dtype)
+    held = info.file_size - offset
+    if held != nbytes:
+        raise InputError(f"{where}: array '{key}' declares shape {shape} of {dtype.str} ({nbytes:,} bytes), but its "
+                         f"member holds {max(held, 0):,} bytes of data: the header does not match the data (a "
+                         f"damaged file, or not written by numpy.savez)")
+    buffer = bytearray(nbytes)
+    try:
+        with archive.open(info) as fh:
+            fh.seek(offset) if info.compress_type == zipfile.ZIP_STORED else fh.read(offset)
+            view, got = memoryview(buffer), 0
+            while got < nbytes:
+                n = fh.readinto(view[got:])
+                if not n:
+                    break
+                got += n
+            fh.read(1)   # reach the end of the member: zipfile checks its CRC there
+    except _MEMBER_ERRORS as exc:
+        raise InputError(f"{where}: array '{key}' is damaged ({type(exc).__name__}: {excerpt(exc, 60)}); write "
+                         f"the file again with numpy.savez") from None
+    if got != nbytes:
+        raise InputError(f"{where}: array '{key}' ends after {got:,} of its {nbytes:,} bytes; the file is damaged")
+    arr = np.frombuffer(buffer, dtype=dtype)
+    if fortran:
+        return arr.reshape(shape[::-1]).transpose()
+    return arr.reshape(shape)
 
 
 def _sparse_from_parts(parts: dict, matrix: str, where: str) -> sp.csr_array:
@@ -327,7 +453,7 @@ def _sparse_from_parts(parts: dict, matrix: str, where: str) -> sp.csr_array:
         raise InputError(f"{where}: sparse {matrix} lacks {', '.join(f'{matrix}__{p}' for p in missing)}")
     shape = np.asarray(shape).ravel()
     if shape.size != 2 or shape.dtype.kind not in "iu" or np.any(shape < 0) or np.any(shape > MAX_FILE_STATES):
-        raise InputError(f"{where}: {matrix}__shape = {shape.tolist()[:4]} is not a valid (rows, cols) pair")
+        raise InputError(f"{where}: {matrix}__shape = {excerpt(shape.tolist()[:4])} is not a valid (rows, cols) pair")
     shape = tuple(int(s) for s in shape)
     try:
         if fmt in ("csr", "csc"):
@@ -345,29 +471,43 @@ def _sparse_from_parts(parts: dict, matrix: str, where: str) -> sp.csr_array:
                 raise ValueError("row/col indices beyond the shape")
             mat = sp.coo_array((parts["data"], (row, col)), shape=shape)
         else:
-            raise ValueError(f"format '{fmt}' is not supported (use csr, csc or coo)")
+            raise ValueError(f"format {excerpt(fmt)} is not supported (use csr, csc or coo)")
     except (ValueError, TypeError, IndexError) as exc:
         raise InputError(f"{where}: sparse {matrix} is malformed: {exc}") from None
     return sp.csr_array(mat)
 
 
-def _read_mat(path: Path) -> dict:
+# MATLAB classes -> bytes per entry as loadmat returns them (char: one UCS-4 code point per entry)
+_MAT_ITEMSIZE = {"double": 8, "single": 4, "logical": 1, "int8": 1, "uint8": 1, "int16": 2, "uint16": 2,
+                 "int32": 4, "uint32": 4, "int64": 8, "uint64": 8, "char": 4}
+_MI_COMPRESSED = 15
+
+
+def _read_mat(path: Path, where: str) -> dict:
+    """The known variables of a .mat file, read only after whosmat's shapes and classes (and, for
+    compressed variables, the size they inflate to, counted without keeping it) are within
+    plant_bytes_limit(). Unknown variables stay unread."""
     import scipy.io
 
-    where = str(path)
     try:
         listing = scipy.io.whosmat(str(path))
     except NotImplementedError:
         raise InputError(f"{where} is a MATLAB v7.3 (HDF5) file, which scipy cannot read; save it with "
                          f"save(..., '-v7')") from None
     except Exception as exc:  # noqa: BLE001 - scipy raises assorted errors on foreign files
-        raise InputError(f"{where} is not a readable .mat file ({type(exc).__name__}: {exc})") from None
+        raise InputError(f"{where} is not a readable .mat file ({type(exc).__name__}: {excerpt(exc, 60)})") from None
+    names = [key for key, _, _ in listing]
+    for key in ("A", "B"):
+        if key not in names:
+            raise InputError(f"{where}: no array named '{key}' (found: {_names(names)}); a plant file holds "
+                             f"A (n x n) and B (n x m)")
+    declared = []
     for key, shape, cls in listing:
         if key not in _KNOWN:
             continue
         if cls not in ("double", "single", "sparse", "logical") and not cls.startswith(("int", "uint")) \
                 and not (key == "node_labels" and cls in ("char", "cell")):
-            raise InputError(f"{where}: '{key}' is a MATLAB {cls}; it must be a numeric matrix")
+            raise InputError(f"{where}: '{key}' is a MATLAB {excerpt(cls)}; it must be a numeric matrix")
         entries = int(np.prod(shape, dtype=object))
         if cls != "sparse" and entries > MAX_DENSE_ENTRIES:
             raise InputError(f"{where}: '{key}' has shape {shape} ({entries:,} entries), more than the "
@@ -375,18 +515,97 @@ def _read_mat(path: Path) -> dict:
         if key in ("A", "B") and shape and shape[0] > MAX_FILE_STATES:
             raise InputError(f"{where}: '{key}' has {shape[0]:,} rows, more than the {MAX_FILE_STATES:,} states a "
                              f"plant may have")
+        if key == "node_labels" and cls == "cell" and entries > MAX_FILE_STATES:
+            raise InputError(f"{where}: 'node_labels' has {entries:,} cells, more than the {MAX_FILE_STATES:,} "
+                             f"nodes a plant may have")
+        if cls in _MAT_ITEMSIZE:
+            declared.append((key, entries * _MAT_ITEMSIZE[cls], f"shape {shape}, {cls}"))
+    _check_total(declared, where)
+    _check_inflated(path, listing, where)
     try:
-        data = scipy.io.loadmat(str(path), variable_names=[k for k, _, _ in listing if k in _KNOWN])
+        data = scipy.io.loadmat(str(path), variable_names=[k for k in names if k in _KNOWN])
     except Exception as exc:  # noqa: BLE001
-        raise InputError(f"{where} could not be read ({type(exc).__name__}: {exc})") from None
+        raise InputError(f"{where} could not be read ({type(exc).__name__}: {excerpt(exc, 60)})") from None
     out = {k: v for k, v in data.items() if not k.startswith("__")}
     if "node_labels" in out:
-        labels = out["node_labels"]
-        if labels.dtype.kind == "O":  # a cell array of strings
-            out["node_labels"] = np.array([str(np.asarray(v).ravel()[0]) for v in labels.ravel()])
-        elif labels.dtype.kind == "U" and labels.ndim == 1 and labels.size > 0:
-            out["node_labels"] = np.char.strip(labels)
+        out["node_labels"] = _mat_labels(out["node_labels"], where)
     return out
+
+
+def _mat_labels(labels: np.ndarray, where: str) -> np.ndarray:
+    """node_labels as loadmat returns them (a char matrix, or a cell array of strings or numbers)."""
+    if labels.dtype.kind == "O":  # a cell array: each cell one label
+        out = []
+        for i, cell in enumerate(labels.ravel()):
+            value = np.asarray(cell).ravel()
+            if value.size == 0:
+                raise InputError(f"{where}: node_labels{{{i + 1}}} (cell {i}, 0-based) is empty; give every node "
+                                 f"a label (a string or a number)")
+            if value.dtype.kind == "U":
+                text = "".join(value.tolist()) if value.size > 1 and value.dtype.itemsize == 4 else str(value[0])
+                out.append(text)
+            elif value.dtype.kind in "biuf" and value.size == 1:
+                out.append(str(value[0].item()))
+            else:
+                raise InputError(f"{where}: node_labels{{{i + 1}}} (cell {i}, 0-based) holds {value.size} "
+                                 f"{value.dtype.kind!s}-values; each cell must hold one string or number")
+        return np.array(out)
+    if labels.dtype.kind == "U" and labels.ndim == 1 and labels.size > 0:
+        return np.char.strip(labels)
+    return labels
+
+
+def _check_inflated(path: Path, listing, where: str) -> None:
+    """For a v5 .mat file, the bytes each known compressed variable inflates to, counted in a
+    streaming pass that keeps nothing (whosmat's shapes do not bound a sparse matrix or a cell's
+    contents): their sum must be within plant_bytes_limit(). Variables are in file order, as whosmat
+    lists them; a file whose layout this walk does not follow is left to loadmat."""
+    limit = plant_bytes_limit()
+    try:
+        fh = open(path, "rb")
+    except OSError:
+        return
+    with fh:
+        head = fh.read(128)
+        if len(head) < 128 or head[126:128] not in (b"IM", b"MI"):
+            return   # a v4 file: nothing is compressed, the file's own size bounds what it holds
+        order = "<" if head[126:128] == b"IM" else ">"
+        total = 0
+        for key, _, _ in listing:
+            tag = fh.read(8)
+            if len(tag) < 8:
+                return
+            mdtype, nbytes = struct.unpack(order + "II", tag)
+            start = fh.tell()
+            if key in _KNOWN:
+                total += _inflated_size(fh, nbytes, limit - total + 1) if mdtype == _MI_COMPRESSED else nbytes
+                if total > limit:
+                    raise InputError(f"{where}: its variables hold more than {limit:,} bytes once inflated ('{key}' "
+                                     f"passes the limit), more than a plant file may hold here (refused before "
+                                     f"reading); store A and B sparse, or use a smaller plant")
+            fh.seek(start + nbytes + (-nbytes % 8 if mdtype != _MI_COMPRESSED else 0))
+
+
+def _inflated_size(fh, nbytes: int, budget: int) -> int:
+    """How many bytes the zlib stream of `nbytes` at the file position inflates to, counting at most
+    `budget` (the output is thrown away chunk by chunk: memory stays at a few MiB)."""
+    inflate = zlib.decompressobj()
+    size, left, chunk = 0, nbytes, 1 << 20
+    try:
+        while left > 0 and size < budget:
+            data = fh.read(min(chunk, left))
+            if not data:
+                break
+            left -= len(data)
+            while data and size < budget:
+                out = inflate.decompress(data, chunk)
+                size += len(out)
+                data = inflate.unconsumed_tail
+            if inflate.eof:
+                break
+    except zlib.error:
+        return size   # damaged: loadmat says so
+    return size
 
 
 def save_plant_npz(path, A, B, state_node=None, actuator_node=None, edges=None, node_labels=None,
