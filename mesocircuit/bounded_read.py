@@ -66,4 +66,4 @@ def read_bounded(path, limit: int, what: str, advice: str = "") -> bytes:
 
 def _too_large(what: str, shown: str, size: str, limit: int, advice: str) -> str:
     tail = f"; {advice}" if advice else ""
-    return f"{what} {shown} holds {size}, more than the {limit:,} a {what} may have (refused unparsed){tail}"
+    return f"{what} {shown} holds {size}, more than the {limit:,}-byte limit for {what}s (refused unparsed){tail}"

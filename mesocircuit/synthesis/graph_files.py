@@ -1,21 +1,33 @@
 """Topologies from graph files: CSV/TSV edge lists (source, target[, weight]; an optional header
 row), GraphML and GML through networkx's readers. Node labels are kept for display; numeric labels
-become integers so that they sort numerically. Files are data: sizes are bounded, weights checked."""
+become integers so that they sort numerically. Files are data: sizes are bounded, weights checked.
+
+A graph file is read only if it is a regular file within a size cap, checked before anything is
+parsed: MAX_EDGE_LIST_BYTES for CSV/TSV (32 MiB: a 10^6-node ring with weights), MAX_MARKUP_BYTES for
+GraphML (8 MiB, some 10^5 edges) and GML (4 MiB; networkx parses GML about 3 x slower than GraphML,
+and GraphML at some 0.4 s and 30 bytes of memory per byte of file). Messages
+quote the file only in short, escaped excerpts."""
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import networkx as nx
 import numpy as np
 
+from mesocircuit.bounded_read import read_bounded
+from mesocircuit.display import display_path, excerpt
 from mesocircuit.errors import InputError
 from mesocircuit.synthesis.plant import Plant, from_graph
 
-__all__ = ["load_edge_graph", "plant_from_edge_file", "MAX_GRAPH_NODES"]
+__all__ = ["load_edge_graph", "plant_from_edge_file", "MAX_GRAPH_NODES", "MAX_EDGE_LIST_BYTES", "MAX_MARKUP_BYTES"]
 
-# the most nodes a graph file may name (the spec's node limit)
+# the most nodes a graph file may name (the spec's node limit), and the largest files read
 MAX_GRAPH_NODES = 10**6
+MAX_EDGE_LIST_BYTES = 32 * 2**20
+MAX_MARKUP_BYTES = {".graphml": 8 * 2**20, ".gml": 4 * 2**20}
+_EDGE_LISTS = (".csv", ".tsv", ".txt", ".edges", ".edgelist")
 
 
 def load_edge_graph(path) -> nx.Graph:
@@ -23,22 +35,28 @@ def load_edge_graph(path) -> nx.Graph:
     header row), .graphml or .gml (networkx's readers). Node labels are kept as the graph's nodes;
     numeric labels become integers so they sort numerically."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"edge file {path} does not exist (or is not a file)")
+    shown = display_path(path)
     suffix = path.suffix.lower()
+    if suffix not in _EDGE_LISTS + (".graphml", ".gml"):
+        raise InputError(f"edge file {shown} has suffix {excerpt(path.suffix)}; give .csv, .tsv, .graphml or .gml")
+    if not path.exists():
+        raise InputError(f"edge file {shown} does not exist (or is not a file)")
+    limit = MAX_EDGE_LIST_BYTES if suffix in _EDGE_LISTS else MAX_MARKUP_BYTES[suffix]
+    raw = read_bounded(path, limit, "edge file", "give a large topology as a CSV edge list (source,target"
+                                                "[,weight] per line), or the plant as a .npz file")
     try:
-        if suffix in (".csv", ".tsv", ".txt", ".edges", ".edgelist"):
-            graph = _read_edge_list(path, "\t" if suffix == ".tsv" else None)
+        if suffix in _EDGE_LISTS:
+            graph = _read_edge_list(raw, shown, "\t" if suffix == ".tsv" else None)
         elif suffix == ".graphml":
-            graph = nx.read_graphml(path)
-        elif suffix == ".gml":
-            graph = nx.read_gml(path, label="label")
+            graph = nx.read_graphml(io.BytesIO(raw))
         else:
-            raise InputError(f"edge file {path} has suffix '{path.suffix}'; give .csv, .tsv, .graphml or .gml")
+            graph = nx.read_gml(io.BytesIO(raw), label="label")
     except InputError:
         raise
     except Exception as exc:  # noqa: BLE001 - the readers raise many types on bad input
-        raise InputError(f"edge file {path} could not be read ({type(exc).__name__}: {exc})") from None
+        raise InputError(f"edge file {shown} could not be read ({type(exc).__name__}: {excerpt(exc, 60)})") from None
+    del raw
+    path = shown   # from here on the path appears in messages only
     if graph.number_of_nodes() == 0:
         raise InputError(f"edge file {path} holds no nodes; list at least one edge")
     if graph.number_of_nodes() > MAX_GRAPH_NODES:
@@ -58,8 +76,8 @@ def load_edge_graph(path) -> nx.Graph:
             try:
                 data["weight"] = float(data["weight"])
             except (TypeError, ValueError):
-                raise InputError(f"edge file {path}: edge ({u}, {v}) has weight {data['weight']!r}, not a "
-                                 f"number") from None
+                raise InputError(f"edge file {path}: edge ({excerpt(u, 20)}, {excerpt(v, 20)}) has weight "
+                                 f"{excerpt(data['weight'])}, not a number") from None
     return graph
 
 
@@ -71,10 +89,14 @@ def _as_number(label):
     return label
 
 
-def _read_edge_list(path: Path, delimiter: str | None) -> nx.Graph:
+def _read_edge_list(raw: bytes, path: str, delimiter: str | None) -> nx.Graph:
     import csv
 
-    text = path.read_text(encoding="utf-8-sig")
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"edge file {path} is not UTF-8 text ({exc.reason} at byte {exc.start}); an edge list "
+                         f"is text: source,target[,weight] per line") from None
     if delimiter is None:
         sample = "\n".join(text.splitlines()[:20])
         delimiter = "\t" if "\t" in sample else ("," if "," in sample else " ")
@@ -86,17 +108,18 @@ def _read_edge_list(path: Path, delimiter: str | None) -> nx.Graph:
         rows = rows[1:]
     for line, row in enumerate(rows, start=1):
         if len(row) not in (2, 3):
-            raise InputError(f"edge file {path}: row {line} {row[:4]} has {len(row)} field(s); each row is "
-                             f"source{delimiter}target or source{delimiter}target{delimiter}weight")
+            raise InputError(f"edge file {path}: row {line} {excerpt(delimiter.join(row), 24)} has {len(row)} field(s); "
+                             f"each row is source{delimiter}target or source{delimiter}target{delimiter}weight")
         u, v = row[0], row[1]
         attrs = {}
         if len(row) == 3:
             try:
                 w = float(row[2])
             except ValueError:
-                raise InputError(f"edge file {path}: row {line} has weight '{row[2]}', not a number") from None
+                raise InputError(f"edge file {path}: row {line} has weight {excerpt(row[2])}, not a number") from None
             if not np.isfinite(w):
-                raise InputError(f"edge file {path}: row {line} has weight {row[2]}; weights must be finite")
+                raise InputError(f"edge file {path}: row {line} has weight {excerpt(row[2])}; weights must be "
+                                 f"finite")
             attrs["weight"] = w
         graph.add_edge(u, v, **attrs)
         if graph.number_of_nodes() > MAX_GRAPH_NODES:
