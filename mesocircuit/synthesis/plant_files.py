@@ -361,9 +361,16 @@ def _npy_header(archive: zipfile.ZipFile, info: zipfile.ZipInfo, where: str, key
                 raise ValueError(f"unsupported .npy version {version}")
             shape, fortran, dtype = reader(fh)
             offset = fh.tell()
-    except _MEMBER_ERRORS as exc:
-        raise InputError(f"{where}: array '{key}' is not a readable .npy member "
-                         f"({type(exc).__name__}: {excerpt(exc, 60)})") from None
+    except Exception as exc:  # noqa: BLE001 - numpy's header parser (ast, tokenize) raises assorted errors
+        if isinstance(exc, MemoryError):
+            raise
+        broken = isinstance(exc, (zlib.error, zipfile.BadZipFile, EOFError, OSError, lzma.LZMAError))
+        what = "is damaged (its compressed data does not inflate)" if broken else "is not a readable .npy member"
+        raise InputError(f"{where}: array '{key}' {what} ({type(exc).__name__}: {excerpt(exc, 60)}); write the "
+                         f"file again with numpy.savez") from None
+    if any(int(s) < 0 for s in shape):
+        raise InputError(f"{where}: array '{key}' declares the shape {excerpt(tuple(shape))}, with a negative length; "
+                         f"the file is damaged or was not written by numpy.savez")
     if dtype.hasobject:
         raise InputError(f"{where}: array '{key}' is an object array, which needs pickle to be read; plant files "
                          f"are data, never code: store plain numeric arrays")
