@@ -1,7 +1,11 @@
 """Plants a user brings: matrices (A, B, the state/actuator -> node maps, optionally the topology)
-from Python, from `.npz` or `.mat` files (topologies from graph files: graph_files.py). Files are data, never code (DESIGN.md section 2): `.npz` is read with
-`allow_pickle=False`, every array's size is checked from its header before it is read, and each
-malformed file gets one InputError naming the array and what is wrong.
+from Python, from `.npz` or `.mat` files (topologies from graph files: graph_files.py). Files are
+data, never code (DESIGN.md section 2): an `.npz` member is never unpickled (object arrays are
+refused), only the known entries are read, and each only after every one of their headers (dtype,
+shape, the bytes the zip directory says the member holds) was checked against the byte limit
+(MAX_PLANT_BYTES); a `.mat` file likewise through whosmat and a count of what its compressed
+variables inflate to. Each malformed or hostile file gets one InputError naming the file (escaped,
+display.py) and the array, and what is wrong.
 
 File layout (`.npz` and `.mat` use the same names, all indices 0-based):
   A               n x n, discrete time: x(t+1) = A x(t) + B u(t) + w(t)
@@ -39,13 +43,14 @@ __all__ = ["plant_from_matrices", "load_plant_file", "save_plant_npz", "load_edg
            "default_topology", "plant_bytes_limit", "MAX_FILE_STATES", "MAX_DENSE_ENTRIES", "MAX_PLANT_BYTES"]
 
 # refused before anything is read: more states than the spec's node limit, or a dense array beyond
-# 2^28 entries (2 GiB of float64); a sparse matrix may hold at most this many stored entries
+# 2^28 entries; a sparse matrix may hold at most this many stored entries
 MAX_FILE_STATES = 10**6
 MAX_DENSE_ENTRIES = 2**28
 MAX_SPARSE_ENTRIES = 2 * 10**8
-# the most bytes a plant file's known arrays may add up to (also at most a quarter of the memory
-# available: plant_bytes_limit), checked from the headers before anything is inflated; and the
-# longest node label
+# and, summed over the arrays that are read (unknown .npz members and .mat variables never are), at
+# most this many bytes (1 GiB: a dense 11585 x 11585 A; also at most a quarter of the memory available,
+# plant_bytes_limit), from the .npy headers and zip directory, or whosmat and a streaming inflate count,
+# before anything is inflated; node labels at most this many characters
 MAX_PLANT_BYTES = 2**30
 MAX_LABEL_CHARS = 256
 _KNOWN = ("A", "B", "state_node", "actuator_node", "edges", "node_labels", "dt")
@@ -308,6 +313,7 @@ def _kinds_for(key: str) -> str:
 # zip members numpy.savez writes are stored or deflated; zipfile can also read these
 _ZIP_METHODS = {zipfile.ZIP_STORED: "stored", zipfile.ZIP_DEFLATED: "deflate", zipfile.ZIP_BZIP2: "bzip2",
                 zipfile.ZIP_LZMA: "lzma"}
+_CHUNK = 1 << 21
 # what reading a damaged or foreign zip member can raise (zlib/bz2/lzma streams, CRC, truncation)
 _MEMBER_ERRORS = (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error, NotImplementedError, RuntimeError,
                   SyntaxError, TypeError, lzma.LZMAError)
@@ -428,16 +434,16 @@ def _npy_data(archive: zipfile.ZipFile, info: zipfile.ZipInfo, header, where: st
         raise InputError(f"{where}: array '{key}' declares shape {shape} of {dtype.str} ({nbytes:,} bytes), but its "
                          f"member holds {max(held, 0):,} bytes of data: the header does not match the data (a "
                          f"damaged file, or not written by numpy.savez)")
-    buffer = bytearray(nbytes)
+    buffer, got = bytearray(nbytes), 0
     try:
         with archive.open(info) as fh:
-            fh.seek(offset) if info.compress_type == zipfile.ZIP_STORED else fh.read(offset)
-            view, got = memoryview(buffer), 0
-            while got < nbytes:
-                n = fh.readinto(view[got:])
-                if not n:
+            fh.read(offset)
+            while got < nbytes:   # in chunks, as numpy reads: one inflate of 2 GB would regrow its output
+                chunk = fh.read(min(_CHUNK, nbytes - got))
+                if not chunk:
                     break
-                got += n
+                buffer[got:got + len(chunk)] = chunk
+                got += len(chunk)
             fh.read(1)   # reach the end of the member: zipfile checks its CRC there
     except _MEMBER_ERRORS as exc:
         raise InputError(f"{where}: array '{key}' is damaged ({type(exc).__name__}: {excerpt(exc, 60)}); write "
