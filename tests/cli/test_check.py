@@ -136,3 +136,18 @@ def test_the_health_line_names_its_method_and_the_residual_its_norm(outputs):
     report = json.loads((outputs / "report.json").read_text())
     assert report["health"]["residual_norm_kind"] == "frobenius"
     assert report["health"]["exact"] is True and "Delta_T" in report["health"]["note"]
+
+
+def test_check_refuses_a_negative_lag_and_a_boolean_block_id(outputs, tmp_path):
+    """A hand edit that NumPy would take silently (true reads as 1, -3 fits int16) is refused by name."""
+    doc = json.loads((outputs / "graph.json").read_text())
+    doc["blocks"]["lag"][5] = -3
+    (tmp_path / "lag.json").write_text(json.dumps(doc))
+    doc["blocks"]["lag"][5] = -1
+    doc["edges"]["dst"][0] = True
+    (tmp_path / "id.json").write_text(json.dumps(doc))
+    for name, words in (("lag.json", ["blocks.lag", "block 5", "lag -3"]), ("id.json", ["edges.dst", "true"])):
+        proc = mesocircuit("check", tmp_path / name)
+        line = proc.stderr.strip()
+        assert proc.returncode == 2 and "\n" not in line and name in line, proc.stderr
+        assert all(word in line for word in words), line

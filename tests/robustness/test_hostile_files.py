@@ -141,6 +141,8 @@ NPZ_CASES = {
     "declared bytes bomb": (lambda p: write_npz(p / "b.npz", {"A": npy_header("<f8", (16000, 16000)), "B": B3}),
                             ["'A'", "2,048,000,000 bytes", "refused before reading"]),
     "no B": (lambda p: write_npz(p / "nob.npz", {"A": A3, "junk\x1b[2J": A3}), ["no array named 'B'", "\\x1b"]),
+    "one save_npz matrix": (lambda p: write_npz(p / "one.npz", {"format": np.array("csr"), "shape": np.array([3, 3]),
+                                                               "data": np.ones(3)}), ["single sparse matrix"]),
 }
 
 
