@@ -16,6 +16,7 @@ from mesocircuit.analysis.structure import check_maps, loop_summers, trace_chain
 from mesocircuit.errors import GraphError, InputError, SizeError
 from mesocircuit.graph.ir import SignalGraph
 from mesocircuit.graph.kinds import Evaluation, Part, kind_is, spec_of
+from mesocircuit.methods import Method
 
 __all__ = ["NodeEquations", "controller_equations", "symbolic_transfer_check", "SYMBOLIC_LIMIT"]
 
@@ -167,7 +168,7 @@ def symbolic_transfer_check(graph: SignalGraph, maps, tol: float = 1e-9) -> tupl
         raise SizeError(f"the symbolic check handles at most {SYMBOLIC_LIMIT} states, the graph has {n}; "
                         f"use check_realization (numerical, any size) instead")
     # LQR (u = K x) never has a finite response, whatever the problem's fir flag says
-    T, fir = maps.horizon, bool(maps.problem.fir) and maps.method != "lqr"
+    T, fir = maps.horizon, bool(maps.problem.fir) and maps.method != Method.LQR
     q = sympy.Symbol("q")
     ring = sympy.RR[q]
     Q = ring.convert(q)

@@ -23,7 +23,7 @@ from mesocircuit.arrays import unique
 from mesocircuit.errors import InputError
 from mesocircuit.graph.ir import EdgeClass, SignalGraph
 from mesocircuit.graph.kinds import ValueKind, kind_is
-from mesocircuit.methods import METHODS
+from mesocircuit.methods import METHODS, Method
 
 __all__ = ["PathwayCounts", "count_pathways", "PATHWAYS"]
 
@@ -115,13 +115,13 @@ def _allowed(maps) -> tuple[dict, int]:
     act_node, state_node = np.asarray(plant.actuator_node), np.asarray(plant.state_node)
     m_rows, m_pairs = [], []
     r_rows, r_pairs = [], []
-    if maps.method == "lqr":
+    if maps.method == Method.LQR:
         support_M = [sp.csr_array(maps.K != 0) if maps.K is not None else maps.support_M(1)]
         support_R = []
     else:
         support_M = [maps.support_M(k) for k in range(T + 1)]
         # R(1) = I cancels in z R - I; M-Design realizes no R at all
-        support_R = [maps.support_R(k) for k in range(2, T + 1)] if maps.method == "sls" else []
+        support_R = [maps.support_R(k) for k in range(2, T + 1)] if maps.method == Method.SLS else []
     for mask in support_M:
         coo = sp.coo_array(mask)
         m_rows.append(act_node[coo.row])
@@ -137,5 +137,5 @@ def _allowed(maps) -> tuple[dict, int]:
     reader = cat([p[0] for p in pairs])
     source = cat([p[1] for p in pairs])
     links = _unique_pairs(source, reader, n_nodes)
-    comm = links if maps.method == "sls" else 0
+    comm = links if maps.method == Method.SLS else 0
     return {"forward": forward, "predictive_ifp": predictive, "communicative_ifp": comm}, links

@@ -14,6 +14,7 @@ from mesocircuit.arrays import unique
 from mesocircuit.errors import InputError
 from mesocircuit.graph.execute import lower, run_steps
 from mesocircuit.graph.ir import SignalGraph
+from mesocircuit.methods import Method
 
 __all__ = ["RealizationReport", "check_realization"]
 
@@ -61,7 +62,7 @@ def check_realization(graph: SignalGraph, maps, steps: int | None = None, column
         raise InputError(f"grouping must be one of {GROUPINGS}, got {grouping!r}")
     T = maps.horizon
     # LQR (u = K x) never has a finite response, whatever the problem's fir flag says
-    fir = bool(maps.problem.fir) and maps.method != "lqr"
+    fir = bool(maps.problem.fir) and maps.method != Method.LQR
     n, m = maps.n_states, maps.n_inputs
     if steps is None:
         steps = 2 * (T + 1) if fir else T + 1

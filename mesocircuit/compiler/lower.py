@@ -123,7 +123,7 @@ def _check_maps(maps: ClosedLoopMaps) -> None:
         for name, mat in (("R", r), ("M", mm)):
             if not np.all(np.isfinite(mat.data)):
                 raise InputError(f"{name}({k}) contains NaN or inf; re-run synthesis or fix the maps")
-    if maps.method == "lqr":
+    if maps.method == Method.LQR:
         if maps.K is None or maps.K.shape != (m, n) or not np.all(np.isfinite(maps.K)):
             raise InputError(f"LQR maps need a finite gain K of shape ({m}, {n})")
 

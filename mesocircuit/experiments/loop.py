@@ -25,7 +25,7 @@ import scipy.sparse as sp
 
 from mesocircuit.arrays import unique
 from mesocircuit.errors import InputError
-from mesocircuit.graph.ir import BlockKind, Role, SignalGraph
+from mesocircuit.graph.ir import SignalGraph
 
 __all__ = ["ImplementedLoop", "implemented_loop", "implemented_h2", "RemovalSet", "companion_radius", "simulated_h2",
            "COMPANION_LIMIT"]

@@ -11,7 +11,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.errors import GraphError, InputError
-from mesocircuit.graph.ir import BlockKind, Role, SignalGraph
+from mesocircuit.graph.ir import Role, SignalGraph
 from mesocircuit.graph.kinds import kind_is
 from mesocircuit.graph.loops import delay_free_schedule
 
