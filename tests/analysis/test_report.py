@@ -97,7 +97,7 @@ def test_text_report_warns_when_the_graph_misses_the_maps_by_more_than_the_price
     from mesocircuit.graph.ir import BlockKind
     from mesocircuit.pipeline import _report, run
     from mesocircuit.spec import load_spec
-    from tests.experiments.conftest import PAPER_SPEC
+    from tests.conftest import PAPER_SPEC
 
     spec = load_spec(PAPER_SPEC)
     result = run(spec)
