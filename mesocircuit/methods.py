@@ -52,6 +52,7 @@ class Realization(_Name):
     WIRES = "wires"
     BROADCAST = "broadcast"
     PLANT_MODEL = "plant-model"
+    OUTPUT_FEEDBACK = "output-feedback"
 
     @property
     def title(self) -> str:
@@ -63,9 +64,12 @@ METHOD_TITLES = {"lqr": "LQR", "mdesign": "M-Design", "sls": "SLS"}
 REALIZATIONS = tuple(Realization)
 REALIZATION_TITLES = {"lqr": "LQR (u = K x)", "mdesign": "M-Design (u = M w)", "patch": "SLS memory patch",
                       "wires": "SLS delayed wires", "broadcast": "SLS broadcast histories",
-                      "plant-model": "SLS plant model (efference copy)"}
+                      "plant-model": "SLS plant model (efference copy)",
+                      "output-feedback": "SLS output feedback (beta and y histories)"}
 # the realizations an SLS design offers (the first is the default: today's graph)
 SLS_REALIZATIONS = (Realization.PATCH, Realization.WIRES, Realization.BROADCAST, Realization.PLANT_MODEL)
+# the realizations of an output-feedback SLS design (section 9)
+OUTFB_REALIZATIONS = (Realization.OUTPUT_FEEDBACK,)
 DEFAULT_REALIZATION = {Method.LQR: Realization.LQR, Method.MDESIGN: Realization.MDESIGN,
                        Method.SLS: Realization.PATCH}
 SOLVERS = ("auto", "columnwise", "cvxpy")
@@ -92,7 +96,7 @@ def realization_of(value, method=None, where: str = "realization") -> Realizatio
         raise ValueError(f"{where} {value!r} is unknown; choose one of "
                          f"{', '.join(r.value for r in Realization)}") from None
     if method is not None:
-        allowed = SLS_REALIZATIONS if method_of(method) == Method.SLS else (DEFAULT_REALIZATION[method_of(method)],)
+        allowed = SLS_REALIZATIONS + OUTFB_REALIZATIONS if method_of(method) == Method.SLS else (DEFAULT_REALIZATION[method_of(method)],)
         if real not in allowed:
             raise ValueError(f"{where} {real.value!r} does not realize a {method_of(method).value} design; "
                              f"choose one of {', '.join(r.value for r in allowed)}")

@@ -106,7 +106,7 @@ def graph_to_json(graph: SignalGraph) -> dict:
     edges.update({c: getattr(graph, c).tolist() for c in _EDGE_COLUMNS})
     out = {
         "schema": SCHEMA,
-        "enums": {name: names() for name, names in _ENUMS.items()},
+        "enums": _enums_of(graph),
         "blocks": blocks,
         "edges": edges,
         "meta": _meta_to_json(graph.plant, graph.provenance),
@@ -224,6 +224,16 @@ def _require_mapping(d: Mapping, key: str, where: str) -> Mapping:
         full = f"{where}.{key}" if where else key
         raise InputError(f"key '{full}' of the graph JSON must be an object, got {type(val).__name__}")
     return val
+
+
+def _enums_of(graph) -> dict:
+    """The name lists a file carries; roles beyond the state-feedback ones only when the graph uses them
+    (so state-feedback files stay as they were)."""
+    from mesocircuit.graph.kinds import LEGACY_ROLES
+
+    enums = {name: names() for name, names in _ENUMS.items()}
+    enums["role"] = enums["role"][:max(LEGACY_ROLES, int(graph.role.max(initial=0)) + 1)]
+    return enums
 
 
 def _enum_decoder(enums: Mapping, name: str) -> np.ndarray:

@@ -58,6 +58,15 @@ class Role(IntEnum):
     SENSE = 9       # latency-s element: a state's sensor reaching its own node's controller late
     A_GAIN = 10     # plant-model realization: A[i, j] on x_j(t-1), into the prediction of x_i(t)
     B_GAIN = 11     # plant-model realization: B[i, p] on u_p(t-1) (an efference copy), likewise
+    # output feedback (DESIGN.md section 9; realizations/output_feedback.py). Blocks carrying a measurement
+    # record the sensor q (not a state) in `source`, and the y summer and C gains record q in `index`.
+    BETA = 12       # beta summer of state i: -R(k) on beta, -N(k) on y (the controller's internal state)
+    Y = 13          # measurement y_q = C[q, :] x + v_q (a plant-side summer; v_q is injected at its output)
+    C_GAIN = 14     # C[q, j] on x_j into y_q (physical: part of the measurement)
+    N_GAIN = 15     # N(k)[i, q] on y_q(t-k), into beta_i (edge sign -1)
+    L_GAIN = 16     # L(k)[p, q] on y_q(t-k), into u_p
+    Y_LINE = 17     # unit delay in a delay line of y_q
+    Y_LINK = 18     # link carrying y_q between nodes (sensor sharing)
 
 
 class EdgeClass(IntEnum):
@@ -68,7 +77,10 @@ class EdgeClass(IntEnum):
 
 
 # the matrix a gain block's value comes from, by its role
-GAIN_LETTER = {Role.R_GAIN: "R", Role.M_GAIN: "M", Role.K_GAIN: "K", Role.A_GAIN: "A", Role.B_GAIN: "B"}
+GAIN_LETTER = {Role.R_GAIN: "R", Role.M_GAIN: "M", Role.K_GAIN: "K", Role.A_GAIN: "A", Role.B_GAIN: "B",
+               Role.N_GAIN: "N", Role.L_GAIN: "L", Role.C_GAIN: "C"}
+# the roles of the state-feedback graphs (JSON files list only these unless a graph uses more)
+LEGACY_ROLES = 12
 
 class _Word(str, Enum):
     """A str-valued field: equal to its string (Inputs.ONE == "one"), so declarations may use either."""
@@ -185,9 +197,10 @@ def _at(graph, b: int) -> str:
 
 def _summer_name(graph, b):
     role = Role(int(graph.role[b]))
-    label = {Role.DELTA: "dhat", Role.XHAT: "xhat", Role.U: f"u{graph.index[b]} sum"}.get(role, f"sum{b}")
+    label = {Role.DELTA: "dhat", Role.XHAT: "xhat", Role.U: f"u{graph.index[b]} sum", Role.BETA: "beta",
+             Role.Y: f"sensor y{graph.index[b]}"}.get(role, f"sum{b}")
     state_node = graph.plant.state_node
-    if role in (Role.DELTA, Role.XHAT) and state_node is not None and \
+    if role in (Role.DELTA, Role.XHAT, Role.BETA) and state_node is not None and \
             np.count_nonzero(state_node == graph.node[b]) > 1:
         label += str(int(graph.index[b]))  # a node with several states has one per state: n2.dhat4, n2.dhat5
     return _at(graph, b) + label
@@ -200,12 +213,18 @@ def _gain_name(graph, b):
     if role == Role.B_GAIN:   # a B gain reads an action: its k field holds the actuator p
         return f"{_at(graph, b)}B[{graph.index[b]},{graph.k[b]}] on u{graph.k[b]}(t-1)"
     mat = GAIN_LETTER.get(role, "G")
+    if role == Role.C_GAIN:
+        return f"{_at(graph, b)}C[{graph.index[b]},{graph.source[b]}] on x{graph.source[b]}"
+    if role in (Role.N_GAIN, Role.L_GAIN):   # their source is a sensor q
+        return f"{_at(graph, b)}{mat}({graph.k[b]})[{graph.index[b]},{graph.source[b]}] on y{graph.source[b]}"
     return f"{_at(graph, b)}{mat}({graph.k[b]})[{graph.index[b]},{graph.source[b]}]"
 
 
 def _link_name(graph, b):
     if int(graph.role[b]) == Role.SENSE:
         return f"{_at(graph, b)}sensing delay x{int(graph.source[b])} (latency {int(graph.value[b])})"
+    if int(graph.role[b]) == Role.Y_LINK:
+        return f"{_at(graph, b)}link y{int(graph.source[b])} (latency {int(graph.value[b])})"
     if int(graph.source[b]) < 0:   # it carries no state's signal: an action u_p (plant-model realization)
         return f"{_at(graph, b)}action link {int(b)} (latency {int(graph.value[b])})"
     return f"link {graph.source_node_of(b)}->{int(graph.node[b])} (latency {int(graph.value[b])})"
@@ -234,7 +253,8 @@ _BUILTIN = {
         "GAIN", Inputs.ONE, Evaluation.SCALE, _gain_name, coefficient=_gain_coefficient, value=ValueKind.GAIN,
         carrier=True),
     BlockKind.DELAY: BlockSpec(
-        "DELAY", Inputs.ONE, Evaluation.SCALE, lambda g, b: f"{_at(g, b)}z^-1 line {g.source[b]} lag {g.lag[b]}",
+        "DELAY", Inputs.ONE, Evaluation.SCALE, lambda g, b: f"{_at(g, b)}z^-1 line {'y' if g.role[b] == Role.Y_LINE else ''}"
+                                                       f"{g.source[b]} lag {g.lag[b]}",
         latency=lambda value: np.ones(value.shape, dtype=np.int64), carrier=True, storage=Storage.CELL),
     BlockKind.LINK: BlockSpec(
         "LINK", Inputs.ONE, Evaluation.SCALE, _link_name, latency=_link_latency, value=ValueKind.LATENCY,

@@ -133,7 +133,7 @@ def _check_against_plant(blocks: dict, plant: PlantInfo) -> None:
     index = blocks["index"]
     # actuators, their summers and M / K gains index an actuator; everything else a state
     by_role = np.zeros(max(int(r) for r in Role) + 1, dtype=bool)
-    by_role[[Role.U, Role.M_GAIN, Role.K_GAIN]] = True
+    by_role[[Role.U, Role.M_GAIN, Role.K_GAIN, Role.L_GAIN]] = True
     on_inputs = (kind == BlockKind.ACTUATOR) | by_role[np.clip(role, 0, by_role.size - 1)]
     limit = np.where(on_inputs, m, n)
     bad = (index < -1) | (index >= limit)

@@ -1,0 +1,277 @@
+"""The passes on an output-feedback graph (DESIGN.md section 9; realizations/output_feedback.py): the
+realization check (impulses in w reproduce R and M, impulses in v reproduce N and L, executed on the
+vectorized step with v injected at the measurement summers), classification derived from the wiring and
+checked against the compiler's intents, pathway counts allowed / realized, memory, and the report.
+
+Classification rules: plant edges (plant, x sensors, C gains, measurement summers) are physical; an edge
+into or out of a link whose chain carries beta_j is a communicative IFP; the R gains on beta with the
+delay-line cells only they read form the predictive IFP; a link carrying y_q is a sensor-sharing link
+(its edges are on the forward path); every other controller edge (N and L gains on y, M gains on beta,
+the lines they read, the actuator summers) is forward.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mesocircuit.analysis.structure import trace_chains
+from mesocircuit.graph.execute import lower
+from mesocircuit.graph.ir import BlockKind, EdgeClass, Role, SignalGraph
+
+__all__ = ["OutfbRealizationReport", "check_outfb_realization", "OutfbClasses", "classify_outfb",
+           "OutfbPathways", "outfb_pathways", "OutfbMemory", "outfb_memory", "run_outfb", "outfb_report"]
+
+
+# ------------------------------------------------------------------ executing with w and v
+
+def run_outfb(graph: SignalGraph, w_at, v_at, steps: int, batch: int, low=None):
+    """The vectorized step with measurement noise: yields (t, x(t), u(t)) (arrays (n, batch), (m, batch));
+    w_at(t) -> (n, batch) or 0 enters the plant, v_at(t) -> (p, batch) or 0 is added to the measurement
+    summers' outputs y_q (their stage is computed first, so every reader sees y_q + v_q)."""
+    from mesocircuit.realizations.output_feedback import measurement_of_graph
+
+    low = lower(graph) if low is None else low
+    C, _ = measurement_of_graph(graph)
+    p = C.shape[0]
+    nz, n = low.n_z, low.n_states
+    nzw = nz + n
+    ys = np.flatnonzero((graph.kind == BlockKind.SUMMER) & (graph.role == Role.Y))
+    pos = np.full(graph.n_blocks, -1, dtype=np.int64)
+    pos[low.y_block] = nzw + np.arange(low.y_block.size)
+    y_at = np.full(p, -1, dtype=np.int64)
+    y_at[graph.index[ys]] = pos[ys]
+    ends = np.cumsum([s.shape[0] for s in low.stages], dtype=np.int64) + nzw
+    stages = [(int(e - s.shape[0]), int(e), s) for s, e in zip(low.stages, ends)]
+    inject = [np.flatnonzero((y_at >= a) & (y_at < b_)) for a, b_, _ in stages]
+    v = np.zeros((low.n_v, batch))
+    for t in range(steps):
+        v[nz:nzw] = w_at(t)
+        noise = v_at(t)
+        for (a, b_, stage), q in zip(stages, inject):
+            v[a:b_] = stage @ v
+            if q.size and not np.isscalar(noise):
+                v[y_at[q]] += noise[q]
+        r = low.update @ v
+        yield t, v[:n].copy(), r[nz:].copy()
+        v[:nz] = r[:nz]
+
+
+@dataclass(frozen=True, eq=False)
+class OutfbRealizationReport:
+    """Largest |executed - designed| over k = 0..steps-1 (<= T), per map: `error_R`, `error_M` (impulses
+    w(0) = e_j, every state), `error_N`, `error_L` (impulses v(0) = e_q, every sensor)."""
+
+    error_R: float
+    error_M: float
+    error_N: float
+    error_L: float
+    steps: int
+
+    @property
+    def max_error(self) -> float:
+        return max(self.error_R, self.error_M, self.error_N, self.error_L)
+
+
+def check_outfb_realization(graph: SignalGraph, maps, steps: int | None = None) -> OutfbRealizationReport:
+    """Every impulse in w and in v at once (one batch column each) on the compiled graph, compared with
+    R, M and N, L (k = 0..T)."""
+    n, p, T = maps.plant.n_states, maps.measurement.n_sensors, maps.horizon
+    steps = T + 1 if steps is None else min(int(steps), T + 1)
+    W0 = np.zeros((n, n + p))
+    W0[np.arange(n), np.arange(n)] = 1.0
+    V0 = np.zeros((p, n + p))
+    V0[np.arange(p), n + np.arange(p)] = 1.0
+    err = dict(R=0.0, M=0.0, N=0.0, L=0.0)
+    for k, x, u in run_outfb(graph, lambda t: W0 if t == 0 else 0.0, lambda t: V0 if t == 0 else 0.0, steps,
+                             n + p):
+        for f, got, want in (("R", x[:, :n], maps.R[k]), ("M", u[:, :n], maps.M[k]),
+                             ("N", x[:, n:], maps.N[k]), ("L", u[:, n:], maps.L[k])):
+            err[f] = max(err[f], float(np.abs(got - want.toarray()).max(initial=0.0)))
+    return OutfbRealizationReport(err["R"], err["M"], err["N"], err["L"], steps)
+
+
+# ------------------------------------------------------------------ classification
+
+@dataclass(frozen=True, eq=False)
+class OutfbClasses:
+    """`derived[e]`: the EdgeClass of edge e from the wiring (module docstring); `mismatch`: edges whose
+    derived class differs from the compiler's intent; `counts`: edges per class name; `sensor_sharing`:
+    the links carrying a measurement y_q between nodes (their edges count as forward)."""
+
+    derived: np.ndarray
+    mismatch: np.ndarray
+    counts: dict
+    sensor_sharing: int
+    beta_links: int
+
+
+def classify_outfb(graph: SignalGraph) -> OutfbClasses:
+    kind, role = graph.kind, graph.role
+    src, dst = graph.src.astype(np.int64), graph.dst.astype(np.int64)
+    chains = trace_chains(graph)
+    root = chains.root
+    physical = (kind == BlockKind.PLANT) | (kind == BlockKind.SENSOR) | ((kind == BlockKind.GAIN) & (role == Role.C_GAIN))
+    y_summer = (kind == BlockKind.SUMMER) & (role == Role.Y)
+    derived = np.full(src.size, EdgeClass.FORWARD, dtype=np.int8)
+    # predictive: R gains and the cells that only R gains read (cell lag beyond the line's largest forward read)
+    is_r = (kind == BlockKind.GAIN) & (role == Role.R_GAIN)
+    # a beta line is (signal root, reader node); a cell is forward when an M gain reads its line at its lag or later
+    line_key = root.astype(np.int64) * graph.n_nodes + graph.node
+    forward = np.flatnonzero((kind == BlockKind.GAIN) & (role == Role.M_GAIN))
+    fwd_lag = np.full(graph.n_blocks * graph.n_nodes if graph.n_blocks else 0, -1, dtype=np.int64) \
+        if graph.n_blocks * graph.n_nodes <= 10**7 else None
+    cells = (kind == BlockKind.DELAY) & (role == Role.LINE)
+    cell_ids = np.flatnonzero(cells)
+    keys = np.unique(line_key[forward])
+    best = np.full(keys.size, -1, dtype=np.int64)
+    np.maximum.at(best, np.searchsorted(keys, line_key[forward]), graph.lag[forward].astype(np.int64))
+    at = np.minimum(np.searchsorted(keys, line_key[cell_ids]), max(keys.size - 1, 0))
+    cell_forward = np.zeros(graph.n_blocks, dtype=bool)
+    if keys.size:
+        cell_forward[cell_ids] = (keys[at] == line_key[cell_ids]) & (best[at] >= graph.lag[cell_ids])
+    del fwd_lag
+    predictive_dst = is_r[dst] | (cells[dst] & ~cell_forward[dst])
+    derived[predictive_dst | is_r[src]] = EdgeClass.PREDICTIVE_IFP
+    beta_link = (kind == BlockKind.LINK) & (role == Role.LINK)
+    derived[beta_link[src] | beta_link[dst]] = EdgeClass.COMMUNICATIVE_IFP
+    derived[physical[src] | physical[dst] | y_summer[dst]] = EdgeClass.PLANT
+    derived[(kind[src] == BlockKind.ACTUATOR) & (kind[dst] == BlockKind.PLANT)] = EdgeClass.PLANT
+    mismatch = np.flatnonzero(derived != graph.intent)
+    counts = {c.name: int(np.count_nonzero(derived == c)) for c in EdgeClass}
+    y_links = int(np.count_nonzero((kind == BlockKind.LINK) & (role == Role.Y_LINK)))
+    return OutfbClasses(derived, mismatch, counts, y_links, int(np.count_nonzero(beta_link)))
+
+
+# ------------------------------------------------------------------ pathways
+
+@dataclass(frozen=True, eq=False)
+class OutfbPathways:
+    """Pathways at the paper's granularity, `allowed` (from section 9's supports) and `realized` (from the
+    graph's gains): forward = actuated nodes with an M or L gain; predictive = nodes with an R gain on beta;
+    communicative = ordered node pairs (j -> i), j != i, where node i reads beta of a state at j;
+    sensor_sharing = ordered node pairs where node i reads y of a sensor at j."""
+
+    allowed: dict
+    realized: dict
+
+
+def _pathway_counts(R, M, N, L, state_node, actuator_node, sensor_node) -> dict:
+    """R, M, N, L: (row, col) index arrays of the entries present (R for k >= 2, M k >= 1, N k >= 1, L k >= 0)."""
+    def pairs(rows_node, cols_node):
+        keep = rows_node != cols_node
+        return {(int(a), int(b)) for a, b in zip(cols_node[keep], rows_node[keep])}
+
+    predictive = set(state_node[R[0]].tolist())
+    forward = set(actuator_node[M[0]].tolist()) | set(actuator_node[L[0]].tolist())
+    comm = pairs(state_node[R[0]], state_node[R[1]]) | pairs(actuator_node[M[0]], state_node[M[1]])
+    share = pairs(state_node[N[0]], sensor_node[N[1]]) | pairs(actuator_node[L[0]], sensor_node[L[1]])
+    return {"forward": len(forward), "predictive": len(predictive), "communicative": len(comm),
+            "sensor_sharing": len(share)}
+
+
+def outfb_pathways(graph: SignalGraph, maps) -> OutfbPathways:
+    plant, meas, sup = maps.plant, maps.measurement, maps.supports
+    T = maps.horizon
+
+    def allowed(f, k0):
+        ent = [sup.entries[f][k] for k in range(k0, T + 1)]
+        return (np.concatenate([e[0] for e in ent]) if ent else np.zeros(0, np.int64),
+                np.concatenate([e[1] for e in ent]) if ent else np.zeros(0, np.int64))
+
+    nodes = (plant.state_node, plant.actuator_node, meas.sensor_node)
+    a = _pathway_counts(allowed("R", 2), allowed("M", 1), allowed("N", 1), allowed("L", 0), *nodes)
+    from mesocircuit.realizations.output_feedback import L_, M_, N_, R_, REALIZATION
+
+    g = REALIZATION.read_gains(graph)
+
+    def realized(which):
+        s = g.matrix == which
+        return g.row[s], g.col[s]
+
+    r = _pathway_counts(realized(R_), realized(M_), realized(N_), realized(L_), *nodes)
+    return OutfbPathways(a, r)
+
+
+# ------------------------------------------------------------------ memory
+
+@dataclass(frozen=True, eq=False)
+class OutfbMemory:
+    """Delay cells per node (beta lines and y lines separately, `cells_beta`, `cells_y`), link delay
+    elements (sum of link latencies) and links, beta and y."""
+
+    cells_beta: np.ndarray
+    cells_y: np.ndarray
+    link_elements: int
+    links_beta: int
+    links_y: int
+
+    @property
+    def total_cells(self) -> int:
+        return int(self.cells_beta.sum() + self.cells_y.sum())
+
+
+def outfb_memory(graph: SignalGraph) -> OutfbMemory:
+    kind, role, node = graph.kind, graph.role, graph.node
+    per = []
+    for r in (Role.LINE, Role.Y_LINE):
+        sel = (kind == BlockKind.DELAY) & (role == r)
+        per.append(np.bincount(node[sel], minlength=graph.n_nodes))
+    links = kind == BlockKind.LINK
+    return OutfbMemory(per[0], per[1], int(graph.value[links].sum()),
+                       int(np.count_nonzero(links & (role == Role.LINK))),
+                       int(np.count_nonzero(links & (role == Role.Y_LINK))))
+
+
+# ------------------------------------------------------------------ report
+
+def outfb_report(compiled) -> str:
+    """The text report of a compiled output-feedback controller (every pass above, causality, health)."""
+    from mesocircuit.analysis.causality import check_causality
+    from mesocircuit.realizations.output_feedback import outfb_health
+
+    graph, maps = compiled.graph, compiled.maps
+    meas, prob = maps.measurement, maps.problem
+    real = check_outfb_realization(graph, maps)
+    cls = classify_outfb(graph)
+    paths = outfb_pathways(graph, maps)
+    mem = outfb_memory(graph)
+    caus = check_causality(graph)
+    health = outfb_health(graph)
+    nc = maps.normalized_cost
+    d = "none" if prob.locality is None else prob.locality
+    lines = [
+        f"output-feedback SLS controller (DESIGN.md section 9), {maps.plant.n_states} states, "
+        f"{maps.plant.n_inputs} actuators, {meas.n_sensors} sensors (sensed {meas.sensed or 'custom'}), "
+        f"sigma_w = {meas.sigma_w:g}, sigma_v = {meas.sigma_v:g}",
+        f"  constraints: T = {maps.horizon}, locality d = {d}, comm speed c = {prob.comm_speed}, "
+        f"actuation delay a = {prob.act_delay}, {'FIR' if prob.fir else 'truncated'}",
+        f"  H2 cost {maps.h2_cost:.6f}" + (f", normalized {nc:.6f} (vs {maps.reference_note})" if nc else ""),
+        f"  solver {maps.solver}, feasibility residual {maps.feasibility_residual.max():.2g}",
+        f"  gains: {compiled.gains_kept} kept, {compiled.gains_dropped} dropped (tol {compiled.tol:g}); "
+        f"blocks {graph.n_blocks}, edges {graph.n_edges}",
+        "pathways (allowed / realized):",
+    ]
+    for key in ("forward", "predictive", "communicative", "sensor_sharing"):
+        lines.append(f"  {key.replace('_', '-'):<15} {paths.allowed[key]:>6} / {paths.realized[key]}")
+    ifp = paths.realized["predictive"] + paths.realized["communicative"]
+    lines.append(f"  internal feedback (predictive + communicative) {ifp} vs forward {paths.realized['forward']}: "
+                 f"{'IFPs outnumber the forward path' if ifp > paths.realized['forward'] else 'they do not outnumber it'}")
+    lines.append("edges by class (derived from the wiring): " + ", ".join(f"{k.lower()} {v}" for k, v in
+                                                                          cls.counts.items())
+                 + f"; {cls.mismatch.size} differ from the compiler's intent")
+    lines.append(f"  links: {cls.beta_links} carry beta (communicative IFP), {cls.sensor_sharing} carry y "
+                 f"(sensor sharing)")
+    lines.append(f"memory: {mem.total_cells} cells at nodes ({int(mem.cells_beta.sum())} beta, "
+                 f"{int(mem.cells_y.sum())} y; max {int((mem.cells_beta + mem.cells_y).max(initial=0))} at one node), "
+                 f"{mem.link_elements} link delay elements")
+    lines.append(f"causality: {'ok' if caus.ok else 'VIOLATED'} ({caus.n_loops} algebraic loops, "
+                 f"{caus.n_unavailable} early reads)")
+    lines.append(f"realization check (impulses in w -> R, M; in v -> N, L; k <= T): max error {real.max_error:.2g} "
+                 f"(R {real.error_R:.2g}, M {real.error_M:.2g}, N {real.error_N:.2g}, L {real.error_L:.2g})")
+    rho = health.spectral_radius
+    lines.append(f"health: implemented-loop spectral radius {rho:.4f} "
+                 f"({'internally stable' if health.stable else 'NOT internally stable' if health.stable is False else 'undecided'})"
+                 f"; {health.note}")
+    return "\n".join(lines) + "\n"

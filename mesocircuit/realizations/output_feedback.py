@@ -1,0 +1,379 @@
+"""SLS output feedback (DESIGN.md section 9): the controller z beta = R~+ beta + N~ y, u = M~ beta + L y lowered
+per node, i.e. in the time domain
+
+    beta(t) = - sum_{k=2..T} R(k) beta(t+1-k) - sum_{k=1..T} N(k) y(t-k)
+    u(t)    =   sum_{k=1..T} M(k) beta(t+1-k) + sum_{k=0..T} L(k) y(t-k)
+
+This module owns its lowering (`compile_output_feedback`), its maps-level response to impulses in w and in v
+(`outfb_response`), the read-back of R, N, M, L (and C) from a graph, and the health of the loop the graph
+implements (`outfb_health`: the polynomial form of the executed loop over s = [x; beta], from the kept gains).
+
+Per state i at node(i): a beta summer (role BETA). Per sensor q at sensor_node[q]: a measurement summer y_q
+(role Y) fed by C gains on the x sensors (plant side, intent PLANT); the measurement noise v_q is injected at
+its output (the realization check does so; the plain executors run with v = 0). Per (reading node, beta_j)
+and per (reading node, y_q) one delay line tapped at the lags read, fed by a link of latency lambda(hop)
+when the source sits at another node (section 4). Gains: R(k) on beta_j at lag k-1 and N(k) on y_q at lag k
+into beta_i (edge sign -1, so the blocks hold R and N themselves), M(k) on beta_j at lag k-1 and L(k) on
+y_q at lag k into u_p. Read-back matrices: 0 = R, 1 = M, 2 = N, 3 = L.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+import scipy.sparse as sp
+
+from mesocircuit.arrays import unique
+from mesocircuit.errors import GraphError, InputError
+from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, Role
+from mesocircuit.methods import Method, Realization
+from mesocircuit.realizations.base import Gains, RealizationBase, gains_from_blocks, register
+from mesocircuit.realizations.patch import gains_of_parts
+
+__all__ = ["OutputFeedbackRealization", "OUTFB_GAIN_ROLES", "outfb_candidate_gains", "outfb_response",
+           "compile_output_feedback", "CompiledOutputFeedback", "measurement_of_graph", "outfb_health",
+           "loop_polynomial", "R_", "M_", "N_", "L_"]
+
+R_, M_, N_, L_ = 0, 1, 2, 3
+OUTFB_GAIN_ROLES = {Role.R_GAIN: R_, Role.M_GAIN: M_, Role.N_GAIN: N_, Role.L_GAIN: L_}
+DEFAULT_TOL = 1e-10
+
+
+def outfb_candidate_gains(maps) -> Gains:
+    """R(2..T) (R(1) = I cancels, R(0) = 0), M(1..T), N(1..T), L(0..T): section 9's realization gains."""
+    T = maps.horizon
+    parts = [(R_, k, sp.coo_array(maps.R[k])) for k in range(2, T + 1)]
+    parts += [(M_, k, sp.coo_array(maps.M[k])) for k in range(1, T + 1)]
+    parts += [(N_, k, sp.coo_array(maps.N[k])) for k in range(1, T + 1)]
+    parts += [(L_, k, sp.coo_array(maps.L[k])) for k in range(0, T + 1)]
+    return gains_of_parts(parts)
+
+
+# ------------------------------------------------------------------ the maps-level response
+
+def outfb_response(A, B, C, gains: Gains, horizon: int, steps: int, source: str = "w", chunk: int = 4096):
+    """Generator of (j0, j1, X, U): the loop of plant (A, B, C) and the realization equations with `gains`,
+    on unit impulses w(0) = e_j (source "w", j over states) or v(0) = e_q (source "v", q over sensors),
+    in blocks; X[k], U[k] (k = 0..steps) are CSR with one row per impulse (row = x(k)^T, u(k)^T)."""
+    n, m = B.shape
+    p = C.shape[0]
+    T = horizon
+    At, Bt, Ct = (sp.csr_array(sp.csr_array(X).T) for X in (A, B, C))
+    R = gains.elements(R_, T + 1, n, n, True)
+    M = gains.elements(M_, T + 1, m, n, True)
+    N = gains.elements(N_, T + 1, n, p, True)
+    L = gains.elements(L_, T + 1, m, p, True)
+    width = n if source == "w" else p
+    for j0 in range(0, width, chunk):
+        j1 = min(width, j0 + chunk)
+        c = j1 - j0
+        impulse = sp.csr_array((np.ones(c), (np.arange(c), np.arange(j0, j1))), shape=(c, width))
+        x = sp.csr_array((c, n))
+        beta, ys, X, U = [], [], [], []
+        for t in range(steps + 1):
+            y = x @ Ct
+            if source == "v" and t == 0:
+                y = y + impulse
+            ys.append(sp.csr_array(y))
+            b = sp.csr_array((c, n))
+            for k in range(2, min(T, t + 1) + 1):
+                b = b - beta[t + 1 - k] @ R[k]
+            for k in range(1, min(T, t) + 1):
+                b = b - ys[t - k] @ N[k]
+            beta.append(sp.csr_array(b))
+            u = sp.csr_array((c, m))
+            for k in range(1, min(T, t + 1) + 1):
+                u = u + beta[t + 1 - k] @ M[k]
+            for k in range(0, min(T, t) + 1):
+                u = u + ys[t - k] @ L[k]
+            X.append(x)
+            U.append(sp.csr_array(u))
+            x = sp.csr_array(x @ At + u @ Bt)
+            if source == "w" and t == 0:
+                x = x + impulse
+        yield j0, j1, X, U
+
+
+# ------------------------------------------------------------------ lowering
+
+def _lines(b: GraphBuilder, reader, src, src_node, lag, origin, hops_of, latency_of, line_role, link_role,
+           link_intent, forward_lag):
+    """Delay lines for reads (reader node, source signal src, lag); `origin[src]` is the block producing the
+    signal, `src_node[src]` its node. A line holds lags latency+1 .. max lag read (unit delays, `line_role`),
+    fed by a link (`link_role`, latency lambda(hop), intent `link_intent`) when the source sits elsewhere.
+    Chain edges are FORWARD up to the largest lag a forward gain reads (`forward_lag` per read, -1 for a
+    predictive read), PREDICTIVE_IFP beyond. Returns the tap block of every read and whether it reads the
+    link itself."""
+    width = int(src.max(initial=-1)) + 1
+    key = reader.astype(np.int64) * max(width, 1) + src
+    pairs, pair_of = np.unique(key, return_inverse=True)
+    p_reader, p_src = pairs // max(width, 1), pairs % max(width, 1)
+    cross = p_reader != src_node[p_src]
+    hops = np.zeros(pairs.size, dtype=np.int64)
+    if np.any(cross):
+        hops[cross] = hops_of(p_reader[cross], src_node[p_src[cross]])
+    latency = np.where(cross, latency_of(hops), 0).astype(np.int64)
+    max_lag = np.full(pairs.size, -1, dtype=np.int64)
+    np.maximum.at(max_lag, pair_of, lag)
+    min_lag = np.full(pairs.size, np.iinfo(np.int64).max, dtype=np.int64)
+    np.minimum.at(min_lag, pair_of, lag)
+    early = min_lag < latency
+    if np.any(early):
+        q = int(np.flatnonzero(early)[0])
+        raise GraphError(f"node {p_reader[q]} reads signal {p_src[q]} at lag {min_lag[q]}, but the link from node "
+                         f"{src_node[p_src[q]]} ({hops[q]} hops) delivers it only after {latency[q]} step(s); the maps "
+                         f"violate the communication-delay support; re-synthesize with the same comm_speed/act_delay")
+    fwd = np.full(pairs.size, -1, dtype=np.int64)
+    np.maximum.at(fwd, pair_of, forward_lag)
+    cq = np.flatnonzero(cross)
+    link = np.full(pairs.size, -1, dtype=np.int64)
+    link[cq] = b.add_blocks(np.full(cq.size, BlockKind.LINK), p_reader[cq], role=link_role,
+                            value=latency[cq].astype(float), source=p_src[cq])
+    b.connect_many(origin[p_src[cq]], link[cq], intent=link_intent)
+    count = np.maximum(0, max_lag - latency)
+    total = int(count.sum())
+    starts = np.r_[0, np.cumsum(count)[:-1]].astype(np.int64)
+    cell_pair = np.repeat(np.arange(pairs.size), count)
+    cell_lag = latency[cell_pair] + 1 + (np.arange(total) - starts[cell_pair])
+    cells = b.add_blocks(np.full(total, BlockKind.DELAY), p_reader[cell_pair], role=line_role, source=p_src[cell_pair],
+                         lag=cell_lag)
+    base = np.zeros(pairs.size, dtype=np.int64)
+    if total:
+        base[count > 0] = cells[starts[count > 0]]
+    head = np.where(link >= 0, link, origin[p_src])
+
+    def tap(pair, at):
+        return np.where(at == latency[pair], head[pair], base[pair] + (at - latency[pair] - 1))
+
+    prev = tap(cell_pair, cell_lag - 1)
+    intent = np.where(fwd[cell_pair] >= cell_lag, EdgeClass.FORWARD, EdgeClass.PREDICTIVE_IFP)
+    from_link = (cell_lag - 1 == latency[cell_pair]) & (link[cell_pair] >= 0)
+    intent = np.where(from_link, link_intent, intent)
+    b.connect_many(prev, cells, intent=intent)
+    taps = tap(pair_of, lag)
+    via_link = (lag == latency[pair_of]) & (link[pair_of] >= 0)
+    return taps, via_link, int(cq.size), total
+
+
+def lower_output_feedback(b: GraphBuilder, maps, gains: Gains, plant_block: bool) -> None:
+    plant, meas = maps.plant, maps.measurement
+    n, m, p = plant.n_states, plant.n_inputs, meas.n_sensors
+    sn, an, qn = plant.state_node, plant.actuator_node, meas.sensor_node
+    from mesocircuit.synthesis.plant import hop_table
+    from mesocircuit.synthesis.problem import comm_latency
+
+    problem = maps.problem
+    rmax = np.inf if problem.locality is None else problem.locality + 1
+    table = hop_table(plant.topology, None if not np.isfinite(rmax) else rmax)
+
+    def hops_of(r, c):
+        vals = np.asarray(table[r, c]).ravel().astype(np.int64)
+        if np.any(vals == 0):
+            raise GraphError("a gain connects nodes beyond the support radius; the maps break section 9's supports")
+        return vals - 1
+
+    def latency_of(h):
+        return comm_latency(h, problem.comm_speed, problem.act_delay).astype(np.int64)
+
+    # the plant, the x sensors that C reads, the measurement summers y_q with their C gains
+    pid = b.add_block(BlockKind.PLANT, -1) if plant_block else None
+    Cc = sp.coo_array(meas.C)
+    read = unique(Cc.col.astype(np.int64))
+    sensors = np.full(n, -1, dtype=np.int64)
+    sensors[read] = b.add_blocks(np.full(read.size, BlockKind.SENSOR), sn[read], index=read, source=read)
+    if plant_block:
+        b.connect_many(np.full(read.size, pid), sensors[read], src_port=read, intent=EdgeClass.PLANT)
+    ysum = b.add_blocks(np.full(p, BlockKind.SUMMER), qn, role=Role.Y, index=np.arange(p))
+    cg = b.add_blocks(np.full(Cc.nnz, BlockKind.GAIN), qn[Cc.row], role=Role.C_GAIN, value=Cc.data,
+                      index=Cc.row, source=Cc.col, k=0, lag=0)
+    b.connect_many(sensors[Cc.col], cg, intent=EdgeClass.PLANT)
+    b.connect_many(cg, ysum[Cc.row], intent=EdgeClass.PLANT)
+    # beta summers (every state), actuator summers and actuators (those with an M or L gain)
+    beta = b.add_blocks(np.full(n, BlockKind.SUMMER), sn, role=Role.BETA, index=np.arange(n))
+    used = unique(gains.row[(gains.matrix == M_) | (gains.matrix == L_)])
+    usum = b.add_blocks(np.full(used.size, BlockKind.SUMMER), an[used], role=Role.U, index=used)
+    acts = b.add_blocks(np.full(used.size, BlockKind.ACTUATOR), an[used], index=used)
+    b.connect_many(usum, acts, intent=EdgeClass.FORWARD)
+    if plant_block:
+        b.connect_many(acts, np.full(used.size, pid), dst_port=used, intent=EdgeClass.PLANT)
+    u_of = np.full(m, -1, dtype=np.int64)
+    u_of[used] = usum
+    on_beta = (gains.matrix == R_) | (gains.matrix == M_)
+    to_beta = (gains.matrix == R_) | (gains.matrix == N_)
+    row_node = np.where(to_beta, sn[np.minimum(gains.row, n - 1)], an[np.minimum(gains.row, m - 1)])
+    lag = np.where(on_beta, gains.k - 1, gains.k).astype(np.int64)
+    from mesocircuit.compiler.size import check_graph_size
+
+    check_graph_size(problem, blocks=b.n_blocks + 3 * gains.size, edges=b.n_edges + 4 * gains.size,
+                     gains=gains.size, candidates=gains.size + (b.provenance.gains_dropped or 0),
+                     tol=b.provenance.tol or 0.0)
+    ids = np.empty(gains.size, dtype=np.int64)
+    for mask, origin, src_node, line_role, link_role, link_intent in (
+            (on_beta, beta, sn, Role.LINE, Role.LINK, EdgeClass.COMMUNICATIVE_IFP),
+            (~on_beta, ysum, qn, Role.Y_LINE, Role.Y_LINK, EdgeClass.FORWARD)):
+        sel = np.flatnonzero(mask)
+        g = gains.subset(sel)
+        forward = ~((g.matrix == R_))
+        taps, via_link, _, _ = _lines(b, row_node[sel], g.col, src_node, lag[sel], origin, hops_of, latency_of,
+                                      line_role, link_role, link_intent, np.where(forward, lag[sel], -1))
+        role = np.select([g.matrix == R_, g.matrix == M_, g.matrix == N_], [Role.R_GAIN, Role.M_GAIN, Role.N_GAIN],
+                         Role.L_GAIN)
+        blocks = b.add_blocks(np.full(g.size, BlockKind.GAIN), row_node[sel], role=role, value=g.value, index=g.row,
+                              source=g.col, k=g.k, lag=lag[sel])
+        ids[sel] = blocks
+        tap_intent = np.where(g.matrix == R_, EdgeClass.PREDICTIVE_IFP, EdgeClass.FORWARD)
+        b.connect_many(taps, blocks, intent=np.where(via_link, link_intent, tap_intent))
+        into_beta = (g.matrix == R_) | (g.matrix == N_)
+        dest = np.where(into_beta, beta[np.minimum(g.row, n - 1)], u_of[np.minimum(g.row, m - 1)])
+        b.connect_many(blocks, dest, sign=np.where(into_beta, -1, 1), intent=tap_intent)
+
+
+# ------------------------------------------------------------------ compiling
+
+@dataclass(frozen=True, eq=False)
+class CompiledOutputFeedback:
+    """The compiled output-feedback graph, the OutputFeedbackMaps it realizes, and what the tolerance cost
+    (gains kept / dropped; `realization_error`: the largest deviation of the maps-level response with the
+    kept gains from R, M (impulses in w) and N, L (impulses in v), k <= T)."""
+
+    graph: object
+    maps: object
+    tol: float
+    gains_kept: int
+    gains_dropped: int
+    realization_error: float
+    max_gain: float
+    realization: str = Realization.OUTPUT_FEEDBACK.value
+
+
+def compile_output_feedback(maps, tol: float = DEFAULT_TOL, plant_block: bool = True) -> CompiledOutputFeedback:
+    """Lower OutputFeedbackMaps to a frozen SignalGraph through this realization, dropping gains at or below
+    tol (relative to the largest)."""
+    from mesocircuit.compiler.lower import _plant_info, _provenance, check_tol
+    from mesocircuit.compiler.size import check_horizon
+    from mesocircuit.synthesis.output_feedback import OutputFeedbackMaps
+
+    if not isinstance(maps, OutputFeedbackMaps):
+        raise InputError(f"compile_output_feedback needs OutputFeedbackMaps (from synthesize_output_feedback), got "
+                         f"{type(maps).__name__}")
+    tol = check_tol(tol)
+    check_horizon(maps.horizon)
+    real = REALIZATION
+    gains = real.candidate_gains(maps)
+    max_gain = float(np.abs(gains.value).max(initial=0.0))
+    keep = np.abs(gains.value) > tol * max_gain if max_gain > 0 else np.zeros(gains.size, dtype=bool)
+    kept = gains.subset(keep)
+    dropped = int(np.count_nonzero(~keep))
+    provenance = replace(_provenance(_Shim(maps), tol), gains_dropped=dropped, realization=real.name.value)
+    builder = GraphBuilder(_plant_info(_Shim(maps)), provenance)
+    real.lower(builder, maps, kept, plant_block)
+    error = _price(maps, kept)
+    builder.provenance = replace(builder.provenance, realization_error=error)
+    graph = builder.build()
+    return CompiledOutputFeedback(graph=graph, maps=maps, tol=tol, gains_kept=int(keep.sum()), gains_dropped=dropped,
+                                  realization_error=error, max_gain=max_gain)
+
+
+class _Shim:
+    """What compiler/lower.py's metadata helpers read off ClosedLoopMaps, from OutputFeedbackMaps."""
+
+    def __init__(self, maps):
+        self.plant, self.problem, self.horizon, self.method = maps.plant, maps.problem, maps.horizon, Method.SLS.value
+
+
+def _price(maps, kept: Gains) -> float:
+    plant, meas, T = maps.plant, maps.measurement, maps.horizon
+    err = 0.0
+    for source, fx, fu in (("w", maps.R, maps.M), ("v", maps.N, maps.L)):
+        for j0, j1, X, U in outfb_response(plant.A, plant.B, meas.C, kept, T, T, source):
+            for k in range(T + 1):
+                for got, want in ((X[k], fx[k]), (U[k], fu[k])):
+                    diff = sp.csr_array(got - sp.csr_array(want).T[j0:j1])
+                    err = max(err, float(np.abs(diff.data).max(initial=0.0)))
+    return err
+
+
+# ------------------------------------------------------------------ read-back and health
+
+def measurement_of_graph(graph):
+    """(C as CSR p x n, sensor_node) read off the graph's y summers and C gains."""
+    y = np.flatnonzero((graph.kind == BlockKind.SUMMER) & (graph.role == Role.Y))
+    if y.size == 0:
+        raise InputError("the graph has no measurement summers (role Y); it is not an output-feedback graph")
+    p = int(graph.index[y].max()) + 1
+    cg = np.flatnonzero((graph.kind == BlockKind.GAIN) & (graph.role == Role.C_GAIN))
+    C = sp.csr_array((graph.value[cg].astype(float), (graph.index[cg].astype(np.int64),
+                                                       graph.source[cg].astype(np.int64))), shape=(p, graph.n_states))
+    node = np.full(p, -1, dtype=np.int64)
+    node[graph.index[y]] = graph.node[y]
+    return C, node
+
+
+def loop_polynomial(A, B, C, gains: Gains, T: int) -> list:
+    """D_1 .. D_{T+1} of the executed loop s(t) + sum_j D_j s(t-j) = 0 over s = [x; beta] (2n), from
+    x(t) = A x(t-1) + B u(t-1), u(t) = sum M(k) beta(t+1-k) + sum L(k) C x(t-k) and
+    beta(t) = -sum R(k) beta(t+1-k) - sum N(k) C x(t-k): G_j[x, x] = A [j = 1] + B L(j-1) C, G_j[x, beta] = B M(j),
+    G_j[beta, x] = -N(j) C, G_j[beta, beta] = -R(j+1); D_j = -G_j."""
+    n, m = B.shape
+    p = C.shape[0]
+    A, B, C = sp.csr_array(A), sp.csr_array(B), sp.csr_array(C)
+    R = gains.elements(R_, T + 3, n, n)
+    M = gains.elements(M_, T + 2, m, n)
+    N = gains.elements(N_, T + 2, n, p)
+    L = gains.elements(L_, T + 2, m, p)
+    D = []
+    for j in range(1, T + 2):
+        xx = B @ L[j - 1] @ C + (A if j == 1 else sp.csr_array((n, n)))
+        G = sp.block_array([[xx, B @ M[j]], [-(N[j] @ C), -R[j + 1]]], format="csr")
+        G.eliminate_zeros()
+        D.append(sp.csr_array(-G))
+    return D
+
+
+def outfb_health(graph):
+    """HealthReport of the loop an output-feedback graph implements, from its kept gains and its C: the
+    radius of the polynomial loop of `loop_polynomial` (companion over s's history; analysis/health.py's
+    companion_radius_of, which reduces periodic blocks exactly and brackets large ones)."""
+    from mesocircuit.analysis.health import _report, companion_radius_of
+
+    T = int(graph.provenance.horizon)
+    C, _ = measurement_of_graph(graph)
+    gains = REALIZATION.read_gains(graph)
+    D = loop_polynomial(graph.plant.A, graph.plant.B, C, gains, T)
+    rho = companion_radius_of(D)
+    rho = type(rho)(rho.value, rho.lower, rho.upper, rho.exact,
+                    f"output-feedback loop over s = [x; beta] from the graph's gains: {rho.note}")
+    return _report(Method.SLS.value, not graph.provenance.fir, None, None, rho)
+
+
+class OutputFeedbackRealization(RealizationBase):
+    name = Realization.OUTPUT_FEEDBACK
+    method = Method.SLS
+    gain_roles = OUTFB_GAIN_ROLES
+
+    def candidate_gains(self, maps) -> Gains:
+        if not hasattr(maps, "measurement"):
+            raise InputError("the output-feedback realization builds OutputFeedbackMaps (synthesize_output_feedback);"
+                             " these are state-feedback maps: choose realization patch, or feedback = 'output'")
+        return outfb_candidate_gains(maps)
+
+    def lower(self, b: GraphBuilder, maps, gains: Gains, plant_block: bool) -> None:
+        lower_output_feedback(b, maps, gains, plant_block)
+
+    def response(self, A, B, gains: Gains, horizon: int, steps: int, chunk: int = 4096, C=None, source: str = "w"):
+        if C is None:
+            raise InputError("the output-feedback response needs the measurement matrix C")
+        return outfb_response(A, B, C, gains, horizon, steps, source, chunk)
+
+    def response_of(self, A, B, R, M, K, steps: int, transposed: bool = False, chunk: int = 4096):
+        raise InputError("the output-feedback response needs N, L and C too; use outfb_response")
+
+    def read_gains(self, graph) -> Gains:
+        return gains_from_blocks(graph, self.gain_roles)
+
+    def health(self, graph):
+        return outfb_health(graph)
+
+
+REALIZATION = register(OutputFeedbackRealization())
