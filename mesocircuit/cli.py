@@ -36,6 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("compile", help="synthesize, compile, analyse and report one controller")
     _add_problem_flags(c, "compile")
     c.add_argument("--node", type=int, help="draw only this node's mesocircuit (0-based)")
+    _add_output_feedback_flags(c)
     c.add_argument("--equations", action="store_true",
                    help="print the controller equations of --node (or of every node, up to 16 nodes)")
     c.add_argument("--latex", action="store_true", help="with --equations: LaTeX instead of plain text")
@@ -64,6 +65,34 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--quiet", action="store_true")
     d.add_argument("--debug", action="store_true")
     return parser
+
+
+def _add_output_feedback_flags(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("output feedback (DESIGN.md section 9)")
+    g.add_argument("--feedback", choices=["state", "output"], default=None,
+                   help="state feedback (default) or output feedback y = C x + v")
+    g.add_argument("--sensed", help='output feedback: nodes that measure their states: "all" (default), "even", '
+                                    '"odd" or a list such as 0,2,5')
+    g.add_argument("--measurement-noise", dest="measurement_noise", type=float,
+                   help="output feedback: sigma_v of the measurement noise (default 0.1)")
+    g.add_argument("--process-noise", dest="process_noise", type=float,
+                   help="output feedback: sigma_w of the process noise (default 1)")
+
+
+def _cmd_compile_output_feedback(args, spec) -> int:
+    from mesocircuit.pipeline import run_output_feedback
+
+    sensed = args.sensed if args.sensed is not None else "all"
+    if sensed not in ("all", "even", "odd"):
+        try:
+            sensed = [int(v) for v in sensed.replace(" ", "").split(",") if v]
+        except ValueError:
+            raise InputError(f"--sensed {sensed!r}: give all, even, odd or 0-based nodes such as 0,2,5") from None
+    result = run_output_feedback(spec, sensed=sensed,
+                                 sigma_v=0.1 if args.measurement_noise is None else args.measurement_noise,
+                                 sigma_w=1.0 if args.process_noise is None else args.process_noise)
+    print(result.text, end="")
+    return EXIT_OK if result.causality_ok else EXIT_CAUSALITY
 
 
 def _spec_from_args(args):
@@ -249,6 +278,11 @@ def _cmd_compile(args) -> int:
     from mesocircuit.pipeline import maps_npz, report_json, run
 
     spec = _spec_from_args(args)
+    if args.feedback == "output":
+        return _cmd_compile_output_feedback(args, spec)
+    for flag in ("sensed", "measurement_noise", "process_noise"):
+        if getattr(args, flag) is not None:
+            raise InputError(f"--{flag.replace('_', '-')} applies to output feedback; add --feedback output")
     outputs = dict(spec.outputs)
     labels = {key: f"output.{key} in the spec" for key in outputs}
     for key in ("json", "dot", "svg", "maps", "graph_json", "html"):

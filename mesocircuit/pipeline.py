@@ -180,3 +180,31 @@ def maps_npz(maps: ClosedLoopMaps) -> bytes:
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
     return buf.getvalue()
+
+
+# ------------------------------------------------------------------ output feedback (DESIGN.md section 9)
+
+@dataclass(frozen=True, eq=False)
+class OutputFeedbackResult:
+    """An output-feedback run: the maps, the compiled circuit (realizations/output_feedback.py) and the text
+    report of its passes (analysis/outfb.py)."""
+
+    maps: object
+    compiled: object
+    text: str
+    causality_ok: bool
+
+
+def run_output_feedback(spec: Spec, sensed="all", sigma_v: float = 0.1, sigma_w: float = 1.0) -> OutputFeedbackResult:
+    """Measure `sensed` nodes (y = C x + v), synthesize the four maps, compile them through the output-feedback
+    realization and run its passes. Raises InfeasibleError (with the checked diagnosis) when no design exists."""
+    from mesocircuit.analysis.causality import check_causality
+    from mesocircuit.analysis.outfb import outfb_report
+    from mesocircuit.realizations.output_feedback import compile_output_feedback
+    from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
+
+    meas = measurement(spec.plant, sensed, sigma_v=sigma_v, sigma_w=sigma_w)
+    maps = synthesize_output_feedback(spec.plant, spec.problem, meas)
+    compiled = compile_output_feedback(maps, tol=spec.compile_tol)
+    return OutputFeedbackResult(maps=maps, compiled=compiled, text=outfb_report(compiled),
+                                causality_ok=check_causality(compiled.graph).ok)

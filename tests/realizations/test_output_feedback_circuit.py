@@ -120,3 +120,24 @@ def test_state_feedback_maps_are_refused_by_the_output_feedback_realization():
     maps = synthesize(ring(), _problem(2))
     with pytest.raises(InputError, match="OutputFeedbackMaps"):
         compile_maps(maps, realization="output-feedback")
+
+
+def _cli(*args):
+    from pathlib import Path
+
+    spec = Path(__file__).resolve().parents[2] / "mesocircuit" / "examples" / "paper_ring.toml"
+    return subprocess.run([sys.executable, "-m", "mesocircuit.cli", "compile", str(spec), *args], capture_output=True,
+                          text=True, timeout=300)
+
+
+def test_cli_output_feedback_even_sensors_end_to_end():
+    ok = _cli("--feedback", "output", "--sensed", "even", "--locality", "3")
+    assert ok.returncode == 0, ok.stderr
+    assert "H2 cost 25.2069" in ok.stdout
+    assert "communicative       48 / 48" in ok.stdout and "IFPs outnumber the forward path" in ok.stdout
+    assert "realization check" in ok.stdout and "causality: ok" in ok.stdout
+    bad = _cli("--feedback", "output", "--sensed", "even", "--locality", "2")
+    assert bad.returncode == 3
+    assert "sense more nodes: also at 1, 3, 5, 7 (checked: feasible)" in bad.stderr
+    stray = _cli("--sensed", "even")
+    assert stray.returncode == 2 and "--feedback output" in stray.stderr
