@@ -48,7 +48,8 @@ _DELTA_HAT, _X_HAT = "δ\u0302", "x\u0302"
 
 def _summer_dot(graph, b, feeder):
     role, idx = Role(int(graph.role[b])), int(graph.index[b])
-    what = {Role.DELTA: f"{_DELTA_HAT}{idx}", Role.XHAT: f"{_X_HAT}{idx}", Role.U: f"u{idx}"}.get(role, "")
+    what = {Role.DELTA: f"{_DELTA_HAT}{idx}", Role.XHAT: f"{_X_HAT}{idx}", Role.U: f"u{idx}",
+            Role.BETA: f"β{idx}", Role.Y: f"y{idx}"}.get(role, "")
     return f"Σ {what}".strip()
 
 
@@ -69,6 +70,8 @@ def _signal_symbol(graph, feeder_block: int) -> str:
         return f"{_DELTA_HAT}{idx}"
     if spec_of(kind).evaluation == Evaluation.SUM and role == Role.U:
         return f"u{idx}"
+    if spec_of(kind).evaluation == Evaluation.SUM and role in (Role.BETA, Role.Y):   # output feedback
+        return f"{'β' if role == Role.BETA else 'y'}{idx}"
     symbol = spec_of(kind).symbol
     if symbol is not None:
         return f"{symbol}{idx}"
@@ -80,7 +83,9 @@ def _link_dot(graph, b, feeder):
         return f"sensing delay\\nlatency {int(graph.value[b])}"
     src = int(graph.source[b])
     carried = _signal_symbol(graph, int(feeder[b])) if feeder[b] >= 0 else f"s{src}"
-    origin = graph.source_node_of(b) if src >= 0 or feeder[b] < 0 else int(graph.node[int(feeder[b])])
+    # a y link's source is a sensor, not a state: its origin is the node of the measurement summer feeding it
+    by_feeder = feeder[b] >= 0 and (src < 0 or int(graph.role[b]) == Role.Y_LINK)
+    origin = int(graph.node[int(feeder[b])]) if by_feeder else graph.source_node_of(b)
     return f"{carried}: n{origin}→n{int(graph.node[b])}\\nlatency {int(graph.value[b])}"
 
 

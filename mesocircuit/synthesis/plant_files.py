@@ -16,7 +16,11 @@ File layout (`.npz` and `.mat` use the same names, all indices 0-based):
   node_labels     length N strings or numbers, optional (kept for display)
   dt              scalar, optional: the sampling time A was discretized with (> 0); dt = 0 marks a
                   continuous-time A, which is refused (discretize it first)
-In `.npz`, a scipy sparse A or B is stored as the arrays `scipy.sparse.save_npz` writes, each
+  C               p x n, optional (output feedback, DESIGN.md section 9): y(t) = C x(t) + v(t); dense or
+                  sparse like A and B. State feedback ignores it; `load_output_plant_file` reads it.
+  sensor_node     length p, optional (only with C): the node of sensor q (default: the node of the
+                  state(s) row q of C reads; a row reading states at several nodes must be placed)
+In `.npz`, a scipy sparse A, B or C is stored as the arrays `scipy.sparse.save_npz` writes, each
 prefixed with the matrix name and a double underscore: A__format, A__shape, A__data, A__indices,
 A__indptr (CSR/CSC) or A__row, A__col (COO). `save_plant_npz` writes this layout. In `.mat`, MATLAB
 sparse matrices are read as they are.
@@ -39,7 +43,8 @@ from mesocircuit.display import display_path, excerpt
 from mesocircuit.errors import InputError
 from mesocircuit.synthesis.plant import Plant
 
-__all__ = ["plant_from_matrices", "load_plant_file", "save_plant_npz", "load_edge_graph", "plant_from_edge_file",
+__all__ = ["plant_from_matrices", "load_plant_file", "load_output_plant_file", "measurement_from_matrices",
+           "save_plant_npz", "load_edge_graph", "plant_from_edge_file",
            "default_topology", "plant_bytes_limit", "MAX_FILE_STATES", "MAX_DENSE_ENTRIES", "MAX_PLANT_BYTES"]
 
 # refused before anything is read: more states than the spec's node limit, or a dense array beyond
@@ -53,7 +58,8 @@ MAX_SPARSE_ENTRIES = 2 * 10**8
 # before anything is inflated; node labels at most this many characters
 MAX_PLANT_BYTES = 2**30
 MAX_LABEL_CHARS = 256
-_KNOWN = ("A", "B", "state_node", "actuator_node", "edges", "node_labels", "dt")
+_KNOWN = ("A", "B", "state_node", "actuator_node", "edges", "node_labels", "dt", "C", "sensor_node")
+_MATRICES = ("A", "B", "C")   # the members that may be stored sparse
 _SPARSE_PARTS = ("format", "shape", "data", "indices", "indptr", "row", "col")
 
 
@@ -148,7 +154,7 @@ def _index_vector(value, name: str, size: int, at: str) -> np.ndarray:
         raise InputError(f"{at}{name} has shape {arr.shape}; it must be a vector of {size} node indices")
     if arr.size != size:
         raise InputError(f"{at}{name} has {arr.size} entries but {size} were expected (one per "
-                         f"{'state' if name == 'state_node' else 'actuator'})")
+                         f"{ {'state_node': 'state', 'sensor_node': 'sensor'}.get(name, 'actuator')})")
     if arr.dtype.kind == "f":
         if not np.all(np.isfinite(arr)) or np.any(arr != np.round(arr)):
             i = int(np.flatnonzero(~np.isfinite(arr) | (arr != np.round(arr)))[0])
@@ -221,7 +227,74 @@ def _labels(value, n_nodes: int, at: str) -> tuple:
 # ---------------------------------------------------------------- .npz / .mat files
 
 def load_plant_file(path, name: str | None = None) -> Plant:
-    """Read a plant from `.npz` or `.mat` (layout in the module docstring)."""
+    """Read a plant from `.npz` or `.mat` (layout in the module docstring; C and sensor_node, if
+    present, are checked like every known entry but play no part: state feedback)."""
+    return _load(path, name)[0]
+
+
+def load_output_plant_file(path, name: str | None = None, sigma_v: float = 0.1, sigma_w: float = 1.0):
+    """(Plant, Measurement or None) from `.npz` or `.mat`: the plant as `load_plant_file` reads it and,
+    when the file holds C, the measurement y = C x + v (sensor_node from the file or its default)."""
+    plant, arrays, where = _load(path, name)
+    if "C" not in arrays:
+        if "sensor_node" in arrays:
+            raise InputError(f"{where}: holds sensor_node but no C; store C (n_sensors x n_states) beside it, or "
+                             f"drop sensor_node")
+        return plant, None
+    return plant, measurement_from_matrices(plant, arrays["C"], arrays.get("sensor_node"), sigma_v=sigma_v,
+                                            sigma_w=sigma_w, where=where)
+
+
+def measurement_from_matrices(plant: Plant, C, sensor_node=None, sigma_v: float = 0.1, sigma_w: float = 1.0,
+                              where: str = "", sensed: str = "C"):
+    """A Measurement y = C x + v of `plant` from a matrix C (p x n_states, dense or sparse) and, optionally,
+    the node of each sensor (default: the node of the states row q reads; ambiguous rows refused)."""
+    from mesocircuit.synthesis.output_feedback import Measurement
+
+    at = f"{where}: " if where else ""
+    C = _matrix(C, "C", at)
+    n = plant.n_states
+    if C.shape[1] != n:
+        raise InputError(f"{at}C has shape {C.shape} but the plant has {n} states; C must be (n_sensors x "
+                         f"n_states), i.e. {n} columns")
+    if C.shape[0] == 0:
+        raise InputError(f"{at}C has no rows: nothing is measured; give C one row per sensor")
+    if sensor_node is None:
+        sensor_node = _default_row_nodes(C, plant.state_node, at)
+    else:
+        sensor_node = _index_vector(sensor_node, "sensor_node", C.shape[0], at)
+        bad = np.flatnonzero(sensor_node >= plant.n_nodes)
+        if bad.size:
+            q = int(bad[0])
+            raise InputError(f"{at}sensor_node[{q}] = {int(sensor_node[q])} is out of range: the plant has nodes "
+                             f"0..{plant.n_nodes - 1}")
+    return Measurement(C=C, sensor_node=sensor_node, sigma_w=sigma_w, sigma_v=sigma_v, sensed=sensed)
+
+
+def _default_row_nodes(C: sp.csr_array, state_node: np.ndarray, at: str) -> np.ndarray:
+    """Sensor q sits at the node of the state(s) row q of C reads (vectorized; ambiguous rows refused)."""
+    C = sp.csr_array(C)
+    C.eliminate_zeros()
+    counts = np.diff(C.indptr)
+    if np.any(counts == 0):
+        q = int(np.flatnonzero(counts == 0)[0])
+        raise InputError(f"{at}C[{q}, :] is all zero: sensor {q} measures nothing; remove the row or give "
+                         f"sensor_node")
+    row = np.repeat(np.arange(C.shape[0]), counts)
+    nodes = state_node[C.indices]
+    lo = np.full(C.shape[0], np.iinfo(np.int64).max)
+    hi = np.full(C.shape[0], -1)
+    np.minimum.at(lo, row, nodes)
+    np.maximum.at(hi, row, nodes)
+    if np.any(lo != hi):
+        q = int(np.flatnonzero(lo != hi)[0])
+        raise InputError(f"{at}C[{q}, :] reads states at nodes {int(lo[q])} and {int(hi[q])}, so sensor {q}'s node "
+                         f"is ambiguous; give sensor_node (one node index per row of C)")
+    return lo.astype(np.int64)
+
+
+def _load(path, name: str | None):
+    """(Plant, the arrays read, the escaped path) of a plant file."""
     path = Path(path)
     where = display_path(path)
     if not path.is_file():
@@ -248,9 +321,10 @@ def load_plant_file(path, name: str | None = None) -> Plant:
                              f"scipy.signal.cont2discrete with your sampling time) and store dt > 0")
     else:
         _refuse_continuous_looking(arrays["A"], where)
-    return plant_from_matrices(arrays["A"], arrays["B"], arrays.get("state_node"), arrays.get("actuator_node"),
-                               arrays.get("edges"), arrays.get("node_labels"),
-                               name=name or path.stem, where=where)
+    plant = plant_from_matrices(arrays["A"], arrays["B"], arrays.get("state_node"), arrays.get("actuator_node"),
+                                arrays.get("edges"), arrays.get("node_labels"),
+                                name=name or path.stem, where=where)
+    return plant, arrays, where
 
 
 def _refuse_continuous_looking(A, where: str) -> None:
@@ -300,7 +374,7 @@ def _wanted(key: str) -> bool:
     if key in _KNOWN:
         return True
     matrix, sep, part = key.partition("__")
-    return bool(sep) and matrix in ("A", "B") and part in _SPARSE_PARTS
+    return bool(sep) and matrix in _MATRICES and part in _SPARSE_PARTS
 
 
 def _kinds_for(key: str) -> str:
@@ -338,7 +412,7 @@ def _read_npz(path: Path, where: str) -> dict:
         headers = {key: _npy_header(archive, info, where, key) for key, info in members.items() if _wanted(key)}
         _check_sizes(headers, where)
         out = {key: _npy_data(archive, members[key], header, where, key) for key, header in headers.items()}
-    for matrix in ("A", "B"):
+    for matrix in _MATRICES:
         parts = {p: out.pop(f"{matrix}__{p}") for p in _SPARSE_PARTS if f"{matrix}__{p}" in out}
         if parts:
             if matrix in out:
@@ -410,6 +484,9 @@ def _check_sizes(headers: dict, where: str) -> None:
         if key in ("A", "B", "state_node") and shape and shape[0] > MAX_FILE_STATES:
             raise InputError(f"{where}: array '{key}' has {shape[0]:,} rows, more than the {MAX_FILE_STATES:,} "
                              f"states a plant may have")
+        if key in ("C", "sensor_node") and shape and shape[0] > MAX_FILE_STATES:
+            raise InputError(f"{where}: array '{key}' has {shape[0]:,} rows, more than the {MAX_FILE_STATES:,} "
+                             f"sensors a plant may have")
     _check_total(((key, _declared_bytes(shape, dtype), f"shape {shape}, {dtype.str}")
                   for key, (shape, dtype, _, _) in headers.items()), where)
 
@@ -529,9 +606,9 @@ def _read_mat(path: Path, where: str) -> dict:
         if cls != "sparse" and entries > MAX_DENSE_ENTRIES:
             raise InputError(f"{where}: '{key}' has shape {shape} ({entries:,} entries), more than the "
                              f"{MAX_DENSE_ENTRIES:,} a plant file may hold; store it sparse")
-        if key in ("A", "B") and shape and shape[0] > MAX_FILE_STATES:
-            raise InputError(f"{where}: '{key}' has {shape[0]:,} rows, more than the {MAX_FILE_STATES:,} states a "
-                             f"plant may have")
+        if key in ("A", "B", "C") and shape and shape[0] > MAX_FILE_STATES:
+            raise InputError(f"{where}: '{key}' has {shape[0]:,} rows, more than the {MAX_FILE_STATES:,} "
+                             f"{'sensors' if key == 'C' else 'states'} a plant may have")
         if key == "node_labels" and cls == "cell" and entries > MAX_FILE_STATES:
             raise InputError(f"{where}: 'node_labels' has {entries:,} cells, more than the {MAX_FILE_STATES:,} "
                              f"nodes a plant may have")
@@ -626,10 +703,13 @@ def _inflated_size(fh, nbytes: int, budget: int) -> int:
 
 
 def save_plant_npz(path, A, B, state_node=None, actuator_node=None, edges=None, node_labels=None,
-                   dt=None) -> None:
-    """Write a plant file in the layout `load_plant_file` reads (sparse A/B kept sparse)."""
+                   dt=None, C=None, sensor_node=None) -> None:
+    """Write a plant file in the layout `load_plant_file` reads (sparse A/B/C kept sparse; C and
+    sensor_node for output feedback, `load_output_plant_file`)."""
     arrays = {}
-    for key, mat in (("A", A), ("B", B)):
+    for key, mat in (("A", A), ("B", B), ("C", C)):
+        if mat is None:
+            continue
         if sp.issparse(mat):
             mat = sp.csr_array(mat)
             arrays.update({f"{key}__format": np.array("csr"), f"{key}__shape": np.array(mat.shape),
@@ -637,7 +717,7 @@ def save_plant_npz(path, A, B, state_node=None, actuator_node=None, edges=None, 
         else:
             arrays[key] = np.asarray(mat, dtype=float)
     for key, value in (("state_node", state_node), ("actuator_node", actuator_node), ("edges", edges),
-                       ("node_labels", node_labels), ("dt", dt)):
+                       ("node_labels", node_labels), ("dt", dt), ("sensor_node", sensor_node)):
         if value is not None:
             arrays[key] = np.asarray(value)
     np.savez(path, **arrays)
