@@ -80,18 +80,49 @@ def _add_output_feedback_flags(p: argparse.ArgumentParser) -> None:
 
 
 def _cmd_compile_output_feedback(args, spec) -> int:
-    from mesocircuit.pipeline import run_output_feedback
+    from mesocircuit.pipeline import output_feedback_measurement, run_inputs, run_output_feedback
 
-    sensed = args.sensed if args.sensed is not None else "all"
-    if sensed not in ("all", "even", "odd"):
+    sensed = args.sensed
+    if sensed is not None and sensed not in ("all", "even", "odd"):
         try:
             sensed = [int(v) for v in sensed.replace(" ", "").split(",") if v]
         except ValueError:
             raise InputError(f"--sensed {sensed!r}: give all, even, odd or 0-based nodes such as 0,2,5") from None
-    result = run_output_feedback(spec, sensed=sensed,
-                                 sigma_v=0.1 if args.measurement_noise is None else args.measurement_noise,
-                                 sigma_w=1.0 if args.process_noise is None else args.process_noise)
+    for key in ("maps", "graph_json", "html", "equations"):
+        if getattr(args, key, None):
+            raise InputError(f"--{key.replace('_', '-')} is not written for output feedback yet; the output-feedback "
+                             f"compile writes --json, --dot and --svg")
+    outputs = {key: Path(v) for key, v in spec.outputs.items() if key in ("json", "dot", "svg")}
+    labels = {key: f"output.{key} in the spec" for key in outputs}
+    for key in ("json", "dot", "svg"):
+        if getattr(args, key, None):
+            outputs[key] = Path(getattr(args, key))
+            labels.pop(key, None)
+    _check_outputs(outputs, labels, run_inputs(spec))
+    if args.node is not None and not 0 <= args.node < spec.plant.n_nodes:
+        raise InputError(f"--node {args.node} is out of range: the plant has nodes 0..{spec.plant.n_nodes - 1} "
+                         f"(0-based)")
+    meas = output_feedback_measurement(spec, sensed,
+                                       sigma_v=0.1 if args.measurement_noise is None else args.measurement_noise,
+                                       sigma_w=1.0 if args.process_noise is None else args.process_noise)
+    result = run_output_feedback(spec, meas=meas)
+    import json
+
+    payloads = {}
+    if "json" in outputs:
+        payloads[outputs["json"]] = (json.dumps(result.report, sort_keys=True, indent=2) + "\n").encode()
+    if "dot" in outputs or "svg" in outputs:
+        from mesocircuit.graph.export_dot import to_dot
+
+        dot = to_dot(result.compiled.graph, node=args.node, edge_class=result.analysis.classes.derived)
+        if "dot" in outputs:
+            payloads[outputs["dot"]] = dot.source.encode()
+        if "svg" in outputs:
+            payloads[outputs["svg"]] = _svg_bytes(dot)
+    _write_all(payloads)
     print(result.text, end="")
+    for path in payloads:
+        print(f"  wrote      {display_path(path)}")
     return EXIT_OK if result.causality_ok else EXIT_CAUSALITY
 
 

@@ -1,5 +1,6 @@
-"""python-control interop: `from_statespace` turns a discrete-time `control.StateSpace` into a Plant,
-`to_statespace` turns a compiled controller into a discrete-time StateSpace from x to u, so that
+"""python-control interop: `from_statespace` turns a discrete-time `control.StateSpace` into a Plant
+(and, for output feedback, the Measurement from its C), `to_statespace` turns a compiled controller
+into a discrete-time StateSpace from x to u (an output-feedback controller: from y to u), so that
 python-control's `feedback` / `interconnect` with the plant reproduces the closed loop.
 
 python-control is an optional extra (`pip install mesocircuit[control]`); it is imported on use.
@@ -26,11 +27,14 @@ def _control():
     return control
 
 
-def from_statespace(sys, state_node=None, actuator_node=None, topology=None, name: str = "statespace"):
-    """A Plant from a discrete-time StateSpace (its A and B; C and D play no part: the controller
-    feeds back the state). `state_node` / `actuator_node` / `topology` (a networkx graph on nodes
-    0..N-1 or k x 2 node pairs) default as for plant files: one state per node, actuators at the
-    node their B column drives, nodes joined where A couples them."""
+def from_statespace(sys, state_node=None, actuator_node=None, topology=None, name: str = "statespace",
+                    feedback: str = "state", sensor_node=None, sigma_v: float = 0.1, sigma_w: float = 1.0):
+    """A Plant from a discrete-time StateSpace (its A and B; with feedback = "state", C and D play no
+    part: the controller feeds back the state). `state_node` / `actuator_node` / `topology` (a networkx
+    graph on nodes 0..N-1 or k x 2 node pairs) default as for plant files: one state per node, actuators at
+    the node their B column drives, nodes joined where A couples them. With feedback = "output" it returns
+    (Plant, Measurement): y = C x + v from the system's C (DESIGN.md section 9; D must be zero),
+    `sensor_node` defaulting to the node of the states each row of C reads."""
     control = _control()
     from mesocircuit.synthesis.plant_files import plant_from_matrices
 
@@ -46,8 +50,20 @@ def from_statespace(sys, state_node=None, actuator_node=None, topology=None, nam
                          f"controllers; discretize it first, e.g. control.c2d(sys, dt) with {hint}")
     if sys.dt is None:
         raise InputError("the StateSpace has dt = None (time base unknown); give dt = True or the sampling time")
-    return plant_from_matrices(np.asarray(sys.A), np.asarray(sys.B), state_node, actuator_node, topology,
-                               name=name, where="StateSpace")
+    if feedback not in ("state", "output"):
+        raise InputError(f"from_statespace: feedback must be 'state' or 'output', got {feedback!r}")
+    plant = plant_from_matrices(np.asarray(sys.A), np.asarray(sys.B), state_node, actuator_node, topology,
+                                name=name, where="StateSpace")
+    if feedback == "state":
+        return plant
+    from mesocircuit.synthesis.plant_files import measurement_from_matrices
+
+    D = np.asarray(sys.D, dtype=float)
+    if D.size and np.any(D != 0):
+        raise InputError("StateSpace: D is not zero, but output feedback measures y = C x + v (no feedthrough from u "
+                         "to y); move the feedthrough into the plant, or set D = 0")
+    return plant, measurement_from_matrices(plant, np.asarray(sys.C), sensor_node, sigma_v=sigma_v, sigma_w=sigma_w,
+                                            where="StateSpace")
 
 
 def _controller_of(source):
@@ -62,10 +78,12 @@ def _controller_of(source):
     if isinstance(source, ClosedLoopMaps):
         real = realization_for(source.method)
         return real, real.candidate_gains(source), source.horizon, source.n_states, source.n_inputs, source.plant
-    graph = source.graph if isinstance(source, CompiledController) else source
+    from mesocircuit.realizations.output_feedback import CompiledOutputFeedback
+
+    graph = source.graph if isinstance(source, (CompiledController, CompiledOutputFeedback)) else source
     if not isinstance(graph, SignalGraph):
-        raise InputError(f"to_statespace needs a compiled controller (compile_maps), a SignalGraph or "
-                         f"ClosedLoopMaps, got {type(source).__name__}")
+        raise InputError(f"to_statespace needs a compiled controller (compile_maps, compile_output_feedback), a "
+                         f"SignalGraph or ClosedLoopMaps, got {type(source).__name__}")
     real = realization_of_graph(graph, "to_statespace")
     gains = real.read_gains(graph)
     return real, gains, int(gains.k.max(initial=1)), graph.n_states, graph.n_inputs, graph.plant
@@ -78,6 +96,9 @@ def to_statespace(compiled, dt=True):
     M-Design reads the sensed disturbance w, not x, and has no x -> u realization here."""
     control = _control()
     real, gains, T, n, m, plant = _controller_of(compiled)
+    if hasattr(real, "statespace_of_graph"):   # output feedback (DESIGN.md section 9): y -> u
+        graph = compiled.graph if hasattr(compiled, "graph") else compiled
+        return _outfb_statespace(control, real, graph, dt)
     states = real.statespace_size(n, m, T)
     if states > STATESPACE_STATE_LIMIT:
         raise InputError(f"the controller would have {states:,} states, more than the "
@@ -85,4 +106,18 @@ def to_statespace(compiled, dt=True):
                          f"smaller plant or horizon, or simulate with mesocircuit's own executors")
     A, B, C, D = real.statespace(gains, n, m, T, plant)
     inputs, outputs = [f"x[{i}]" for i in range(n)], [f"u[{p}]" for p in range(m)]
+    return control.ss(A, B, C, D, dt, inputs=inputs, outputs=outputs, name="controller")
+
+
+def _outfb_statespace(control, real, graph, dt):
+    """The output-feedback controller from y (p inputs, named y[q]) to u, from the graph's gains and C."""
+    from mesocircuit.realizations.output_feedback import measurement_of_graph
+
+    T = int(graph.provenance.horizon)
+    states = real.statespace_size(graph.n_states, graph.n_inputs, T, measurement_of_graph(graph)[0].shape[0])
+    if states > STATESPACE_STATE_LIMIT:
+        raise InputError(f"the controller would have {states:,} states, more than the "
+                         f"{STATESPACE_STATE_LIMIT:,} a dense python-control StateSpace should hold; use a "
+                         f"smaller plant or horizon, or simulate with mesocircuit's own executors")
+    A, B, C, D, inputs, outputs = real.statespace_of_graph(graph)
     return control.ss(A, B, C, D, dt, inputs=inputs, outputs=outputs, name="controller")

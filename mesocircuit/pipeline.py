@@ -186,25 +186,51 @@ def maps_npz(maps: ClosedLoopMaps) -> bytes:
 
 @dataclass(frozen=True, eq=False)
 class OutputFeedbackResult:
-    """An output-feedback run: the maps, the compiled circuit (realizations/output_feedback.py) and the text
-    report of its passes (analysis/outfb.py)."""
+    """An output-feedback run: the maps, the compiled circuit (realizations/output_feedback.py), the passes
+    (analysis/outfb.py: `analysis`), their text report and the JSON report (`report`, schema
+    mesocircuit.outfb-report/1)."""
 
     maps: object
     compiled: object
     text: str
     causality_ok: bool
+    analysis: object = None
+    report: dict = field(default=None, repr=False)
 
 
-def run_output_feedback(spec: Spec, sensed="all", sigma_v: float = 0.1, sigma_w: float = 1.0) -> OutputFeedbackResult:
-    """Measure `sensed` nodes (y = C x + v), synthesize the four maps, compile them through the output-feedback
-    realization and run its passes. Raises InfeasibleError (with the checked diagnosis) when no design exists."""
-    from mesocircuit.analysis.causality import check_causality
-    from mesocircuit.analysis.outfb import outfb_report
+def output_feedback_measurement(spec: Spec, sensed=None, sigma_v: float = 0.1, sigma_w: float = 1.0):
+    """What the run measures: the plant file's C (and sensor_node) when the spec's plant is a file holding C,
+    else `sensed` nodes (default "all") measuring their states. A file's C and `sensed` together are refused."""
+    from mesocircuit.synthesis.output_feedback import measurement
+
+    if spec.values.get("plant.kind") == "matrices" and spec.values.get("plant.file") is not None:
+        from mesocircuit.display import display_path
+        from mesocircuit.synthesis.plant_files import load_output_plant_file
+
+        path = spec.values["plant.file"]
+        _, meas = load_output_plant_file(path, sigma_v=sigma_v, sigma_w=sigma_w)
+        if meas is not None:
+            if sensed is not None:
+                raise InputError(f"--sensed and the C in {display_path(path)} both say what is measured; drop "
+                                 f"--sensed to use the file's C, or store the file without C")
+            return meas
+    return measurement(spec.plant, "all" if sensed is None else sensed, sigma_v=sigma_v, sigma_w=sigma_w)
+
+
+def run_output_feedback(spec: Spec, sensed="all", sigma_v: float = 0.1, sigma_w: float = 1.0,
+                        meas=None) -> OutputFeedbackResult:
+    """Measure `sensed` nodes (y = C x + v; or take `meas`, a Measurement), synthesize the four maps, compile
+    them through the output-feedback realization and run its passes. Raises InfeasibleError (with the
+    checked diagnosis) when no design exists."""
+    from mesocircuit.analysis.outfb import analyze_outfb, outfb_report, outfb_report_dict
     from mesocircuit.realizations.output_feedback import compile_output_feedback
     from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
 
-    meas = measurement(spec.plant, sensed, sigma_v=sigma_v, sigma_w=sigma_w)
+    if meas is None:
+        meas = measurement(spec.plant, sensed, sigma_v=sigma_v, sigma_w=sigma_w)
     maps = synthesize_output_feedback(spec.plant, spec.problem, meas)
     compiled = compile_output_feedback(maps, tol=spec.compile_tol)
-    return OutputFeedbackResult(maps=maps, compiled=compiled, text=outfb_report(compiled),
-                                causality_ok=check_causality(compiled.graph).ok)
+    analysis = analyze_outfb(compiled)
+    return OutputFeedbackResult(maps=maps, compiled=compiled, text=outfb_report(compiled, analysis),
+                                causality_ok=analysis.causality.ok, analysis=analysis,
+                                report=outfb_report_dict(compiled, analysis))

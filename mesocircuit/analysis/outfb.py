@@ -15,13 +15,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 
 from mesocircuit.analysis.structure import trace_chains
 from mesocircuit.graph.execute import lower
 from mesocircuit.graph.ir import BlockKind, EdgeClass, Role, SignalGraph
 
 __all__ = ["OutfbRealizationReport", "check_outfb_realization", "OutfbClasses", "classify_outfb",
-           "OutfbPathways", "outfb_pathways", "OutfbMemory", "outfb_memory", "run_outfb", "outfb_report"]
+           "OutfbPathways", "outfb_pathways", "OutfbMemory", "outfb_memory", "run_outfb", "outfb_report",
+           "OutfbAnalysis", "analyze_outfb", "outfb_report_dict", "OUTFB_REPORT_SCHEMA"]
+
+OUTFB_REPORT_SCHEMA = "mesocircuit.outfb-report/1"
 
 
 # ------------------------------------------------------------------ executing with w and v
@@ -226,19 +230,34 @@ def outfb_memory(graph: SignalGraph) -> OutfbMemory:
 
 # ------------------------------------------------------------------ report
 
-def outfb_report(compiled) -> str:
-    """The text report of a compiled output-feedback controller (every pass above, causality, health)."""
+@dataclass(frozen=True, eq=False)
+class OutfbAnalysis:
+    """Every pass on one compiled output-feedback controller, run once (the text and JSON reports read it)."""
+
+    realization: OutfbRealizationReport
+    classes: OutfbClasses
+    pathways: OutfbPathways
+    memory: OutfbMemory
+    causality: object
+    health: object
+
+
+def analyze_outfb(compiled) -> OutfbAnalysis:
     from mesocircuit.analysis.causality import check_causality
     from mesocircuit.realizations.output_feedback import outfb_health
 
     graph, maps = compiled.graph, compiled.maps
+    return OutfbAnalysis(check_outfb_realization(graph, maps), classify_outfb(graph), outfb_pathways(graph, maps),
+                         outfb_memory(graph), check_causality(graph), outfb_health(graph))
+
+
+def outfb_report(compiled, analysis: OutfbAnalysis | None = None) -> str:
+    """The text report of a compiled output-feedback controller (every pass above, causality, health)."""
+    graph, maps = compiled.graph, compiled.maps
     meas, prob = maps.measurement, maps.problem
-    real = check_outfb_realization(graph, maps)
-    cls = classify_outfb(graph)
-    paths = outfb_pathways(graph, maps)
-    mem = outfb_memory(graph)
-    caus = check_causality(graph)
-    health = outfb_health(graph)
+    an = analyze_outfb(compiled) if analysis is None else analysis
+    real, cls, paths, mem, caus, health = (an.realization, an.classes, an.pathways, an.memory, an.causality,
+                                           an.health)
     nc = maps.normalized_cost
     d = "none" if prob.locality is None else prob.locality
     lines = [
@@ -275,3 +294,64 @@ def outfb_report(compiled) -> str:
                  f"({'internally stable' if health.stable else 'NOT internally stable' if health.stable is False else 'undecided'})"
                  f"; {health.note}")
     return "\n".join(lines) + "\n"
+
+
+def outfb_report_dict(compiled, analysis: OutfbAnalysis | None = None) -> dict:
+    """The JSON report (`compile --feedback output --json`): the state-feedback report's sections (plant,
+    problem, cost, synthesis, compile, graph, pathways, memory, causality, realization, health) with the
+    measurement, the four maps' residuals (per equation block, and the truncation tails), the realization
+    check per map, and the sensor-sharing counts. Deterministic: no timings, sorted keys."""
+    import json
+
+    from mesocircuit.analysis.report import json_number as num
+    from mesocircuit.synthesis.output_feedback import EQUATION_NAMES
+
+    graph, maps = compiled.graph, compiled.maps
+    plant, meas, prob = maps.plant, maps.measurement, maps.problem
+    an = analyze_outfb(compiled) if analysis is None else analysis
+    caus, health = an.causality, an.health
+    tails = {}
+    if maps.residual is not None:
+        for f, tail in zip(("R", "N", "M", "L"), maps.residual):
+            tail = sp.csr_array(tail)
+            tails[f] = num(float(np.abs(tail.data).max(initial=0.0)))
+    keys = ("column_RM", "column_NL", "row_RN", "row_ML", "R1_identity")
+    ifp = an.pathways.realized["predictive"] + an.pathways.realized["communicative"]
+    out = {
+        "schema": OUTFB_REPORT_SCHEMA,
+        "method": "sls-output-feedback",
+        "plant": {"name": plant.name, "nodes": int(plant.n_nodes), "states": int(plant.n_states),
+                  "inputs": int(plant.n_inputs), "actuated_nodes": [int(v) for v in plant.actuated_nodes]},
+        "measurement": {"sensors": int(meas.n_sensors), "sensed": meas.sensed or "custom",
+                        "sensed_nodes": [int(v) for v in np.unique(meas.sensor_node)],
+                        "sigma_w": float(meas.sigma_w), "sigma_v": float(meas.sigma_v), "C_nnz": int(meas.C.nnz)},
+        "problem": {"horizon": int(prob.T), "locality": None if prob.locality is None else int(prob.locality),
+                    "comm_speed": None if prob.comm_speed is None else float(prob.comm_speed),
+                    "act_delay": int(prob.act_delay), "sense_delay": int(prob.sense_delay), "fir": bool(prob.fir)},
+        "cost": {"h2": num(maps.h2_cost), "reference": num(maps.reference_cost),
+                 "normalized": num(maps.normalized_cost), "reference_note": maps.reference_note},
+        "synthesis": {"solver": maps.solver, "status": maps.status, "notes": list(maps.notes),
+                      "feasibility_residual": num(float(np.max(maps.feasibility_residual, initial=0.0))),
+                      "residuals": {key: num(float(v)) for key, v in zip(keys, maps.feasibility_residual)},
+                      "equations": dict(zip(keys, EQUATION_NAMES)),
+                      "truncation_residual": None if maps.residual is None else num(maps.residual_norm),
+                      "tails": tails or None},
+        "compile": {"tol": float(compiled.tol), "gains_kept": int(compiled.gains_kept),
+                    "gains_dropped": int(compiled.gains_dropped),
+                    "realization_error": num(compiled.realization_error)},
+        "graph": {"blocks": int(graph.n_blocks), "edges": int(graph.n_edges)},
+        "pathways": {"allowed": dict(an.pathways.allowed), "realized": dict(an.pathways.realized),
+                     "internal_feedback": int(ifp), "ifp_outnumber_forward": bool(ifp > an.pathways.realized["forward"]),
+                     "links": {"beta": int(an.classes.beta_links), "y": int(an.classes.sensor_sharing)}},
+        "edges": {"by_class": {k.lower(): int(v) for k, v in an.classes.counts.items()},
+                  "mismatch": int(an.classes.mismatch.size)},
+        "memory": {"cells_total": an.memory.total_cells, "cells_beta": int(an.memory.cells_beta.sum()),
+                   "cells_y": int(an.memory.cells_y.sum()),
+                   "per_node": [int(v) for v in an.memory.cells_beta + an.memory.cells_y],
+                   "link_elements": int(an.memory.link_elements)},
+        "causality": {"ok": bool(caus.ok), "n_loops": int(caus.n_loops), "n_unavailable": int(caus.n_unavailable)},
+        "realization": {"steps": int(an.realization.steps), "max_error": num(an.realization.max_error),
+                        **{f"error_{f}": num(getattr(an.realization, f"error_{f}")) for f in "RMNL"}},
+        "health": {"spectral_radius": num(health.spectral_radius), "stable": health.stable, "note": health.note},
+    }
+    return json.loads(json.dumps(out, sort_keys=True))

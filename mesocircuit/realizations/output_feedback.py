@@ -33,7 +33,7 @@ from mesocircuit.realizations.patch import gains_of_parts
 
 __all__ = ["OutputFeedbackRealization", "OUTFB_GAIN_ROLES", "outfb_candidate_gains", "outfb_response",
            "compile_output_feedback", "CompiledOutputFeedback", "measurement_of_graph", "outfb_health",
-           "loop_polynomial", "R_", "M_", "N_", "L_"]
+           "loop_polynomial", "outfb_statespace", "R_", "M_", "N_", "L_"]
 
 R_, M_, N_, L_ = 0, 1, 2, 3
 OUTFB_GAIN_ROLES = {Role.R_GAIN: R_, Role.M_GAIN: M_, Role.N_GAIN: N_, Role.L_GAIN: L_}
@@ -347,6 +347,33 @@ def outfb_health(graph):
     return _report(Method.SLS.value, not graph.provenance.fir, None, None, rho)
 
 
+def outfb_statespace(gains: Gains, C, T: int, n: int, m: int):
+    """(A, B, C, D) dense, of the controller from y (p) to u (m): its state is the history
+    xi(t) = (beta(t-1) .. beta(t-T+1), y(t-1) .. y(t-T)); beta(t) = F xi(t) with
+    F = [-R(2) .. -R(T) | -N(1) .. -N(T)], u(t) = M(1) beta(t) + [M(2) .. M(T) | L(1) .. L(T)] xi(t) + L(0) y(t),
+    so D = L(0), C = M(1) F + [M(2..T) | L(1..T)], and A shifts both histories (beta's first block row F,
+    y's first block row fed by B = I)."""
+    p = C.shape[0]
+    R = [r.toarray() for r in gains.elements(R_, T + 1, n, n)]
+    M = [x.toarray() for x in gains.elements(M_, T + 1, m, n)]
+    N = [x.toarray() for x in gains.elements(N_, T + 1, n, p)]
+    L = [x.toarray() for x in gains.elements(L_, T + 1, m, p)]
+    nb, ny = n * max(T - 1, 0), p * T
+    F = np.hstack([-R[k] for k in range(2, T + 1)] + [-N[k] for k in range(1, T + 1)]) if T >= 1 \
+        else np.zeros((n, 0))
+    Ak = np.zeros((nb + ny, nb + ny))
+    if nb:
+        Ak[:n] = F
+        Ak[n:nb, :nb - n] = np.eye(nb - n)
+    if ny > p:
+        Ak[nb + p:, nb:nb + ny - p] = np.eye(ny - p)
+    Bk = np.zeros((nb + ny, p))
+    Bk[nb:nb + p] = np.eye(p)
+    Ck = M[1] @ F + np.hstack([M[k] for k in range(2, T + 1)] + [L[k] for k in range(1, T + 1)]) if T >= 1 \
+        else np.zeros((m, 0))
+    return Ak, Bk, Ck, L[0].copy()
+
+
 class OutputFeedbackRealization(RealizationBase):
     name = Realization.OUTPUT_FEEDBACK
     method = Method.SLS
@@ -374,6 +401,17 @@ class OutputFeedbackRealization(RealizationBase):
 
     def health(self, graph):
         return outfb_health(graph)
+
+    def statespace_size(self, n: int, m: int, T: int, p: int = 0) -> int:
+        return n * max(T - 1, 0) + p * T
+
+    def statespace_of_graph(self, graph):
+        """(A, B, C, D, input names, output names) of the controller y -> u, from the graph's kept gains and C
+        (interop.to_statespace)."""
+        T = int(graph.provenance.horizon)
+        C, _ = measurement_of_graph(graph)
+        A, B, Ck, D = outfb_statespace(self.read_gains(graph), C, T, graph.n_states, graph.n_inputs)
+        return A, B, Ck, D, [f"y[{q}]" for q in range(C.shape[0])], [f"u[{p}]" for p in range(graph.n_inputs)]
 
 
 REALIZATION = register(OutputFeedbackRealization())
