@@ -11,9 +11,10 @@ Each local problem  min z'Hz/2  s.t.  Cz = b  is solved through its Schur comple
 S = C H^-1 C', which is block tridiagonal over the equations e = 0..E-1 (equation e couples
 r_e, r_{e+1} and m_e), with blocks of the ball's size: a block-tridiagonal elimination over e,
 batched over the stack. z = H^-1 C' lambda satisfies stationarity by construction, so a column
-whose constraint residual passes the same check as the per-column KKT solve is optimal; any column
-that fails it (redundant or inconsistent constraints, a singular weight block) is redone by the
-per-column solver, which falls back to least squares or reports the column infeasible.
+whose constraint residual passes the same round-off test as the per-column solve
+(columns.feasibility_tolerance, relative to the column's scale) is its exact optimum; any column
+that fails it (redundant or inconsistent constraints, a singular weight block, overflow) is redone
+by the per-column solver, whose rank-revealing path gives the optimum or the verdict "infeasible".
 """
 
 from __future__ import annotations
@@ -22,7 +23,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.synthesis.classes import canonical_balls
-from mesocircuit.synthesis.columns import ColumnContext, assemble_column, solve_column_kkt
+from mesocircuit.synthesis.columns import (FEASIBILITY_FACTOR, ColumnContext, assemble_column,
+                                           solve_column_kkt)
 
 __all__ = ["BallLayout", "ball_layout", "batched_context", "plan_batches", "solve_batch", "solve_columns",
            "solve_columns_one_by_one"]
@@ -122,18 +124,20 @@ def _inverse_blocks(weight: np.ndarray, support: list[np.ndarray]) -> list[np.nd
     return out
 
 
-def solve_batch(ctx: ColumnContext, layout: BallLayout, columns: np.ndarray, tol: float = 1e-9):
+def solve_batch(ctx: ColumnContext, layout: BallLayout, columns: np.ndarray):
     """Solve a batch of same-shape columns; return (kind, k, row, col, value) triplets with the same
-    variables (every support entry) as the per-column solver."""
+    variables (every support entry) as the per-column solver. A column whose constraint residual is
+    not round-off (columns.feasibility_tolerance, column by column) is redone by the per-column solver."""
     from mesocircuit.threads import one_blas_thread
 
     columns = np.asarray(columns, dtype=np.int64)
     with one_blas_thread():  # one BLAS thread: identical bits whichever process runs the batch
         try:
-            trip, residual = _solve_stack(ctx, layout, columns)
+            with np.errstate(all="ignore"):  # overflow on ill-scaled input: the per-column path reports it
+                trip, residual, tolerance = _solve_stack(ctx, layout, columns)
         except np.linalg.LinAlgError:
             return solve_columns_one_by_one(ctx, columns)
-        bad = ~(residual <= tol)  # NaN fails too
+        bad = ~(residual <= tolerance)  # NaN fails too
         if not np.any(bad):
             return trip
         keep = ~np.isin(trip[3], columns[bad])
@@ -142,7 +146,7 @@ def solve_batch(ctx: ColumnContext, layout: BallLayout, columns: np.ndarray, tol
 
 
 def solve_columns_one_by_one(ctx: ColumnContext, columns: np.ndarray):
-    """The per-column path: assemble each local problem and factor its KKT system (LAPACK sysv)."""
+    """The per-column path: assemble each local problem and solve it exactly (columns.solve_column_kkt)."""
     from mesocircuit.threads import one_blas_thread
 
     kinds, ks, rows, cols, vals = [], [], [], [], []
@@ -193,6 +197,15 @@ def _solve_stack(ctx: ColumnContext, layout: BallLayout, columns: np.ndarray):
     system = _Dual(nb, nl, T, S, Ae, Be, Dr, Dm)
     rhs = [np.zeros((nb, nl)) for _ in range(E)]
     rhs[0][:, 0] = 1.0                                        # position 0 of the ball is node j itself
+    # |C|_inf per column (the largest absolute row sum over the equations), for the round-off test
+    row_sum = np.ones((nb, nl))
+    for e in range(E):
+        total = np.ones((nb, nl))
+        for block in (Ae[e], Be[e]):
+            if block is not None:
+                total = total + np.abs(block).sum(axis=2)
+        row_sum = np.maximum(row_sum, total)
+    c_norm = row_sum.max(axis=1)
 
     # proximal iterative refinement: lambda += (S + delta)^-1 (b - C z(lambda)); for consistent
     # constraints (redundant rows are common at the support's edge) z(lambda) converges to the optimum
@@ -205,7 +218,9 @@ def _solve_stack(ctx: ColumnContext, layout: BallLayout, columns: np.ndarray):
         r, m = system.primal(lam)
         res = [b - c for b, c in zip(rhs, system.apply(r, m))]
         residual = np.max([np.abs(x).max(axis=1) for x in res], axis=0)
-        if np.all(residual <= _REFINED) or not np.any(residual < 0.5 * best):
+        z_norm = np.max([np.abs(x).max(axis=1, initial=0.0) for x in r + m if x is not None], axis=0)
+        scale = c_norm * z_norm + 1.0                           # columns.constraint_scale, |b|_inf = 1
+        if np.all(residual <= _REFINED * _EPS * scale) or not np.any(residual < 0.5 * best):
             break
         best = np.minimum(best, residual)
 
@@ -223,11 +238,13 @@ def _solve_stack(ctx: ColumnContext, layout: BallLayout, columns: np.ndarray):
             vals.append(parts[k].ravel())
     trip = (np.concatenate(kinds), np.concatenate(ks), np.concatenate(rows), np.concatenate(cols),
             np.concatenate(vals))
-    return trip, residual
+    return trip, residual, FEASIBILITY_FACTOR * _EPS * scale
 
 
-# refinement stops once every constraint residual is below this, or stops improving
-_REFINED = 1e-14
+# refinement stops once every constraint residual is within this many epsilons of its column's
+# scale (a hundredth of the acceptance test), or stops improving
+_REFINED = 10.0
+_EPS = float(np.finfo(float).eps)
 _REFINE_STEPS = 8
 _DELTA = 1e-11  # proximal regularization, relative to each row's diagonal of S
 

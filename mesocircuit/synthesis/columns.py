@@ -18,22 +18,45 @@ from mesocircuit.arrays import unique
 from mesocircuit.synthesis.plant import Plant, actuators_of_nodes, states_of_nodes
 from mesocircuit.synthesis.problem import SynthesisProblem
 
-__all__ = ["ColumnContext", "LocalColumn", "assemble_column", "solve_column_kkt", "ColumnInfeasible"]
+__all__ = ["ColumnContext", "LocalColumn", "assemble_column", "solve_column_kkt", "ColumnInfeasible",
+           "ColumnNumericalFailure", "feasibility_tolerance", "constraint_scale", "FEASIBILITY_FACTOR"]
 
-# LAPACK ?sysv (Bunch-Kaufman LDL') for float64
+# LAPACK ?sysv (Bunch-Kaufman LDL') for float64, and ?sytrs to reuse its factorization
 _sysv = sla.get_lapack_funcs("sysv", (np.zeros((1, 1)),))
+_sytrs = sla.get_lapack_funcs("sytrs", (np.zeros((1, 1)),))
+_EPS = float(np.finfo(float).eps)
+_TINY = float(np.finfo(float).tiny)
+# a constraint residual within this many machine epsilons of the problem's scale is round-off
+FEASIBILITY_FACTOR = 1e3
+# the fast path is trusted when its first refinement step moves z by less than this (relative)
+_FAST_PATH_ACCURACY = 1e-11
 
 
 class ColumnInfeasible(Exception):
-    """Raised inside a worker when one column's constraints are inconsistent."""
+    """Raised inside a worker when one column's constraints are inconsistent beyond round-off."""
 
-    def __init__(self, column: int, residual: float):
-        super().__init__(f"column {column} infeasible (constraint residual {residual:.3g})")
+    def __init__(self, column: int, residual: float, tolerance: float = float("nan")):
+        super().__init__(f"column {column} infeasible (constraint residual {residual:.3g}, "
+                         f"round-off allows {tolerance:.3g})")
         self.column = column
         self.residual = residual
+        self.tolerance = tolerance
 
-    def __reduce__(self):  # rebuilt from (column, residual) when it crosses a process boundary
-        return ColumnInfeasible, (self.column, self.residual)
+    def __reduce__(self):  # rebuilt from its fields when it crosses a process boundary
+        return ColumnInfeasible, (self.column, self.residual, self.tolerance)
+
+
+class ColumnNumericalFailure(Exception):
+    """Raised inside a worker when a column's numbers leave float64 (overflow, NaN): the plant or the
+    weights are ill-scaled; this says nothing about feasibility."""
+
+    def __init__(self, column: int, detail: str):
+        super().__init__(f"column {column}: {detail}")
+        self.column = column
+        self.detail = detail
+
+    def __reduce__(self):
+        return ColumnNumericalFailure, (self.column, self.detail)
 
 
 @dataclass(frozen=True, eq=False)
@@ -200,29 +223,113 @@ def _dense_block(mat: sp.csr_array, rows: np.ndarray, cols: np.ndarray) -> np.nd
     return out
 
 
-def solve_column_kkt(col: LocalColumn, tol: float = 1e-9) -> np.ndarray:
-    """Solve the column's KKT system [H C'; C 0] [z; y] = [0; b] directly; verify the constraints."""
+def constraint_scale(C: np.ndarray, b: np.ndarray, z: np.ndarray) -> float:
+    """|C|_inf |z|_inf + |b|_inf: the size of the terms whose round-off a computed Cz - b carries."""
+    row = float(np.abs(C).sum(axis=1).max(initial=0.0)) if C.size else 0.0
+    return row * float(np.abs(z).max(initial=0.0)) + float(np.abs(b).max(initial=0.0))
+
+
+def feasibility_tolerance(C: np.ndarray, b: np.ndarray, z: np.ndarray) -> float:
+    """The largest constraint residual |Cz - b|_inf still read as round-off: FEASIBILITY_FACTOR
+    machine epsilons of the problem's scale (`constraint_scale`). One rule for every solver path
+    (fast, rank-revealing, batched, cvxpy polish) and for the infeasibility diagnosis."""
+    return FEASIBILITY_FACTOR * _EPS * constraint_scale(C, b, z)
+
+
+def solve_column_kkt(col: LocalColumn) -> np.ndarray:
+    """The column's exact optimum of min z'Hz/2 subject to Cz = b.
+
+    Fast path: LAPACK sysv on the KKT system [H C'; C 0], refined once with its factorization and
+    accepted only when the refinement's correction shows the solution accurate and the constraints
+    hold to `feasibility_tolerance`. Redundant constraints (a rank-deficient C: common with FIR
+    conditions, multi-state nodes and sensing delays) make the KKT matrix singular; then, or when
+    the check fails, the rank-revealing path decides: a pivoted QR of C' gives the rank, a
+    particular solution and a null-space basis Z, and the reduced system Z'HZ gives the optimum.
+    Raises ColumnInfeasible when Cz = b is inconsistent beyond round-off, ColumnNumericalFailure
+    when the numbers leave float64 (overflow), never a numpy warning."""
+    with np.errstate(all="ignore"):
+        z = _solve_kkt_fast(col)
+        if z is None:
+            z = _solve_null_space(col)
+        if not np.all(np.isfinite(z)):
+            raise ColumnNumericalFailure(col.column, "the solution overflows float64")
+        residual = _violation(col, z)
+        tolerance = feasibility_tolerance(col.C, col.b, z)
+        if not (np.isfinite(residual) and np.isfinite(tolerance)):
+            raise ColumnNumericalFailure(col.column, "the constraint residual overflows float64")
+    if residual > tolerance:
+        raise ColumnInfeasible(col.column, residual, tolerance)
+    return z
+
+
+def _solve_kkt_fast(col: LocalColumn) -> np.ndarray | None:
+    """sysv on the KKT system plus one step of iterative refinement; None unless verified."""
     n, p = col.H.shape[0], col.C.shape[0]
     K = np.zeros((n + p, n + p))
     K[:n, :n] = col.H
     K[:n, n:] = col.C.T
     K[n:, :n] = col.C
-    rhs = np.concatenate([np.zeros(n), col.b])
-    scale = max(1.0, float(np.abs(col.b).max(initial=0.0)))
+    rhs = np.zeros(n + p)
+    rhs[n:] = col.b
     # LAPACK's symmetric-indefinite driver straight away: scipy.linalg.solve adds a condition
     # estimate and warning machinery that cost more than the factorization at these sizes
-    _, _, sol, info = _sysv(K, rhs)
-    z = sol[:n] if info == 0 else None
-    if z is None or not np.all(np.isfinite(z)) or _violation(col, z) > tol * scale:
-        # redundant or inconsistent constraints: fall back to the minimum-norm KKT solution
-        sol = sla.lstsq(K, rhs, cond=1e-13, check_finite=False)[0]
-        z = sol[:n]
-        residual = _violation(col, z)
-        # accept no more violation than the maps are promised to have (1e-8): a mode that decays
-        # below a looser bound would otherwise pass an infeasible FIR problem off as solved
-        if not np.all(np.isfinite(z)) or residual > 10 * tol * scale:
-            raise ColumnInfeasible(col.column, residual)
+    factor, ipiv, sol, info = _sysv(K, rhs)
+    if info != 0 or not np.all(np.isfinite(sol)):
+        return None
+    correction, info = _sytrs(factor, ipiv, rhs - K @ sol)
+    if info != 0 or not np.all(np.isfinite(correction)):
+        return None
+    z = sol[:n] + correction[:n]
+    # the first refinement step measures the error of the factorized solve: on a singular or badly
+    # conditioned KKT matrix it is as large as the solution, on a well-posed one round-off
+    if np.abs(correction[:n]).max(initial=0.0) > _FAST_PATH_ACCURACY * max(np.abs(z).max(initial=0.0), _TINY):
+        return None
+    if _violation(col, z) > feasibility_tolerance(col.C, col.b, z):
+        return None
     return z
+
+
+def _solve_null_space(col: LocalColumn) -> np.ndarray:
+    """Rank-revealing solve: C'P = QR (pivoted), rank r from R's diagonal; z = Y u + Z w with
+    R11' u = b[P[:r]] and (Z'HZ) w = -Z'HYu, then one refinement step of both parts."""
+    H, C, b = col.H, col.C, col.b
+    n, p = H.shape[0], C.shape[0]
+    if p == 0 or n == 0:
+        return np.zeros(n)
+    Qf, Rf, piv = sla.qr(C.T, mode="full", pivoting=True, check_finite=False)
+    diag = np.abs(np.diag(Rf))
+    rank = int(np.count_nonzero(diag > max(n, p) * _EPS * diag[0])) if diag.size and diag[0] > 0 else 0
+    R11, rows = Rf[:rank, :rank], piv[:rank]
+    Y, Z = Qf[:, :rank], Qf[:, rank:]
+
+    def range_part(target: np.ndarray) -> np.ndarray:  # Y u with R11' u = target[rows]
+        if rank == 0:
+            return np.zeros(n)
+        return Y @ sla.solve_triangular(R11, target[rows], trans="T", check_finite=False)
+
+    z = range_part(b)
+    if Z.shape[1]:
+        HZ = H @ Z
+        reduced = _psd_solver(Z.T @ HZ)
+        z = z - Z @ reduced(HZ.T @ z)
+    # one refinement step: restore the constraints, then stationarity on the null space
+    z = z + range_part(b - C @ z)
+    if Z.shape[1]:
+        z = z - Z @ reduced(HZ.T @ z)
+    return z
+
+
+def _psd_solver(G: np.ndarray):
+    """x -> G^-1 x for the reduced Hessian: Cholesky when positive definite, else the minimum-norm
+    least-squares solution (a singular state weight leaves the optimum non-unique; any one serves)."""
+    try:
+        factor = sla.cho_factor(G, check_finite=False)
+        if np.all(np.isfinite(factor[0])):
+            return lambda x: sla.cho_solve(factor, x, check_finite=False)
+    except np.linalg.LinAlgError:
+        pass
+    pinv = np.linalg.pinv(G, rcond=max(G.shape[0], 1) * _EPS, hermitian=True)
+    return lambda x: pinv @ x
 
 
 def _violation(col: LocalColumn, z: np.ndarray) -> float:

@@ -2,7 +2,8 @@
 
 The failing column(s) are re-solved with one parameter relaxed at a time (locality d + 1, ...; faster
 communication; shorter actuation / sensing delay; more actuators near the failing node; a longer
-horizon or no FIR), each axis until its first success, and the relaxation that worked is verified on
+horizon or no FIR), each axis until its first success and each over a bounded list of values (a
+delay of 10^9 steps costs what a delay of T does), and the relaxation that worked is verified on
 every distinct local problem of the relaxed synthesis (column classes). A parameter already at its
 limit (d = none, c = inf, a = 0, every node actuated) is never tried or proposed. The result is data
 (`Diagnosis`: a stable `cause` string, every relaxation tried with its outcome) carried by
@@ -33,6 +34,8 @@ PBH_LIMIT = 2000
 MAX_LOCAL_UNKNOWNS = 6000
 _LIMIT_TEXT = {"locality": "d = none", "comm_speed": "c = inf", "act_delay": "a = 0", "sense_delay": "s = 0",
                "actuated": "every node is actuated"}
+# at most this many shorter actuation / sensing delays are tried (see shorter_delays)
+MAX_DELAY_TRIES = 8
 _SPEEDS = (0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0)
 
 
@@ -198,13 +201,13 @@ def _candidates(plant: Plant, problem: SynthesisProblem, node: int):
     if a == 0:
         at_limit.append("act_delay")
     else:
-        axes.append(("act_delay", [(v, plant, problem.replace(act_delay=v)) for v in range(a - 1, -1, -1)]))
+        axes.append(("act_delay", [(v, plant, problem.replace(act_delay=v)) for v in shorter_delays(a, T)]))
     s = getattr(problem, "sense_delay", None)
     if s is not None:
         if s == 0:
             at_limit.append("sense_delay")
         else:
-            axes.append(("sense_delay", [(v, plant, problem.replace(sense_delay=v)) for v in range(s - 1, -1, -1)]))
+            axes.append(("sense_delay", [(v, plant, problem.replace(sense_delay=v)) for v in shorter_delays(s, T)]))
     missing = np.setdiff1d(np.arange(plant.n_nodes), plant.actuated_nodes)
     if missing.size == 0:
         at_limit.append("actuated")
@@ -216,6 +219,23 @@ def _candidates(plant: Plant, problem: SynthesisProblem, node: int):
         axes.append(("horizon", [(v, plant, problem.replace(horizon=v)) for v in horizons]))
         axes.append(("fir", [(False, plant, problem.replace(fir=False))]))
     return axes, at_limit
+
+
+def shorter_delays(delay: int, horizon: int) -> list:
+    """The shorter delays (actuation a or sensing s) worth trying, mildest first: at most
+    MAX_DELAY_TRIES values, whatever `delay` is. Every delay >= T + 1 constrains R(k), M(k) (k <= T)
+    the same way (nothing crosses a link, no actuator acts), so the mildest is min(delay - 1, T);
+    below it the steps back off geometrically (1, 2, 4, ... shorter) down to 0."""
+    top = min(int(delay) - 1, int(horizon))
+    if top < 0:
+        return []
+    values, step = [top], 1
+    while values[-1] > 0 and len(values) < MAX_DELAY_TRIES - 1:
+        values.append(max(0, top - step))
+        step *= 2
+    if values[-1] != 0:
+        values.append(0)
+    return values
 
 
 def _hops_from(plant: Plant, node: int) -> np.ndarray:
@@ -267,13 +287,19 @@ def _local_unknowns(plant: Plant, problem: SynthesisProblem, column: int) -> int
 
 
 def _verify(plant: Plant, problem: SynthesisProblem, failing: list) -> tuple[bool, str]:
-    """Feasible on the failing columns and on every distinct local problem of the relaxed synthesis."""
-    bad = first_infeasible(plant, problem, failing)
-    if bad is not None:
-        return False, f"column {bad} still infeasible"
-    reps = _representatives(plant, problem)
-    checked = reps[:MAX_COLUMNS]
-    bad = first_infeasible(plant, problem, checked)
+    """Feasible on the failing columns and on every distinct local problem of the relaxed synthesis,
+    by the same verdict (columns.solve_column_kkt) as the synthesis itself."""
+    from mesocircuit.synthesis.columns import ColumnNumericalFailure
+
+    try:
+        bad = first_infeasible(plant, problem, failing)
+        if bad is not None:
+            return False, f"column {bad} still infeasible"
+        reps = _representatives(plant, problem)
+        checked = reps[:MAX_COLUMNS]
+        bad = first_infeasible(plant, problem, checked)
+    except ColumnNumericalFailure as exc:
+        return False, f"not decided: numerical failure ({exc})"
     if bad is not None:
         return False, f"column {bad} becomes infeasible instead"
     if checked.size < reps.size:

@@ -15,7 +15,8 @@ from mesocircuit.arrays import unique
 from mesocircuit.errors import InfeasibleError, InputError, SolverError
 from mesocircuit.synthesis.classes import column_classes, expand_solutions
 from mesocircuit.synthesis.batched import batched_context, plan_batches, solve_columns
-from mesocircuit.synthesis.columns import ColumnContext, ColumnInfeasible, assemble_column, solve_column_kkt
+from mesocircuit.synthesis.columns import (ColumnContext, ColumnInfeasible, ColumnNumericalFailure, assemble_column,
+                                           feasibility_tolerance, solve_column_kkt)
 from mesocircuit.synthesis.lqr import lqr_gain
 from mesocircuit.synthesis.lqr_fourier import lqr_reference
 from mesocircuit.synthesis.maps import ClosedLoopMaps, feasibility_residuals
@@ -83,17 +84,22 @@ def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | 
     columns = np.arange(plant.n_states)
     notes = []
     if settings.solver == "cvxpy":
-        triplets, status, solver = _solve_monolithic(ctx, columns, plant, problem)
+        triplets, status, solver, solver_notes = _solve_monolithic(ctx, columns, plant, problem)
         backend = "serial"
+        notes.extend(solver_notes)
     else:
         triplets, status, backend, note = _solve_columnwise(ctx, columns, plant, problem, settings, wide_hops)
         solver = "columnwise"
         notes.append(note)
     R, M = _assemble_maps(triplets, plant, problem.T)
     elapsed = time.perf_counter() - start
-    feas, delta = feasibility_residuals(plant, R, M, problem.fir)
-    h2 = _h2_cost(R, M, Q, Ru)
-    reference = lqr_reference(plant, Q, Ru, settings.lqr_reference)
+    with np.errstate(all="ignore"):  # ill-scaled maps overflow here: reported below, never warned about
+        feas, delta = feasibility_residuals(plant, R, M, problem.fir)
+        h2 = _h2_cost(R, M, Q, Ru)
+    if not (np.isfinite(h2) and np.all(np.isfinite(feas))):
+        raise _numerical_failure(f"the H2 cost or the feasibility residual of the solved maps overflows float64")
+    with np.errstate(all="ignore"):
+        reference = lqr_reference(plant, Q, Ru, settings.lqr_reference)
     lqr = reference.cost
     state_hops = _state_pairs(node_hops, plant.state_node, plant.state_node)
     act_hops = _state_pairs(node_hops, plant.actuator_node, plant.state_node)
@@ -281,6 +287,8 @@ def _solve_columnwise(ctx, columns, plant, problem, settings, wide_hops):
                     bar.update(chunk.size)
     except ColumnInfeasible as exc:
         raise _diagnose_infeasible(plant, problem, exc.column, exc.residual) from None
+    except ColumnNumericalFailure as exc:
+        raise _numerical_failure(str(exc)) from None
     triplets = _concat(results)
     if classes.n_classes < columns.size:
         kind, k, row, col, val = triplets
@@ -314,7 +322,7 @@ def _run_dask(address: str, ctx, chunks, bar):
         for fut in as_completed(futures, loop=client.loop):  # this client is not the default one
             try:
                 results[index[fut.key]] = fut.result()
-            except ColumnInfeasible:
+            except (ColumnInfeasible, ColumnNumericalFailure):
                 raise
             bar.update(chunks[index[fut.key]].size)
         return results
@@ -330,41 +338,58 @@ def _concat(results):
 # ---------------------------------------------------------------- monolithic (cvxpy + Clarabel)
 
 def _solve_monolithic(ctx, columns, plant, problem):
+    """One Clarabel solve of every column at once, polished column by column onto the constraints;
+    returns (triplets, status, solver name, notes): cvxpy's status when it is not plainly "optimal"
+    and every warning cvxpy raised become notes on the maps (never a raw warning on the terminal)."""
+    import warnings
+
     import cvxpy as cp
 
-    locals_ = [assemble_column(ctx, int(j)) for j in columns]
-    H = sp.block_diag([sp.csr_array(c.H) for c in locals_], format="csc")
-    C = sp.block_diag([sp.csr_array(c.C) for c in locals_], format="csc")
-    b = np.concatenate([c.b for c in locals_])
-    z = cp.Variable(H.shape[0])
-    objective = cp.Minimize(0.5 * cp.quad_form(z, cp.psd_wrap(H)))
-    prob = cp.Problem(objective, [C @ z == b])
     try:
-        prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12,
-                   max_iter=500)
+        locals_ = [assemble_column(ctx, int(j)) for j in columns]
+        H = sp.block_diag([sp.csr_array(c.H) for c in locals_], format="csc")
+        C = sp.block_diag([sp.csr_array(c.C) for c in locals_], format="csc")
+        b = np.concatenate([c.b for c in locals_])
+        z = cp.Variable(H.shape[0])
+        objective = cp.Minimize(0.5 * cp.quad_form(z, cp.psd_wrap(H)))
+        prob = cp.Problem(objective, [C @ z == b])
+        with warnings.catch_warnings(record=True) as caught, np.errstate(all="ignore"):
+            warnings.simplefilter("always")
+            prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12,
+                       max_iter=500)
     except cp.error.SolverError as exc:
         raise SolverError(f"Clarabel failed on the monolithic problem: {exc}", status="solver_error") from None
-    status = prob.status
+    status = str(prob.status)
+    notes = []
+    if status != cp.OPTIMAL:
+        notes.append(f"cvxpy/Clarabel status: {status} (the solver stopped short of its 1e-12 accuracy; "
+                     f"the column-wise solver, the default, is exact)")
+    for message in dict.fromkeys(str(w.message).strip().split("\n")[0] for w in caught):  # once each, in order
+        notes.append(f"cvxpy: {message}")
     if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
         worst = _worst_column(locals_)
         raise _diagnose_infeasible(plant, problem, worst, float("nan"))
     if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or z.value is None:
-        raise SolverError("the monolithic SLS problem was not solved", status=str(status))
-    # polish: project each column onto its affine constraints (least-norm correction)
+        raise SolverError("the monolithic SLS problem was not solved", status=status)
+    # polish: project each column onto its affine constraints (least-norm correction); a column still
+    # violating them beyond round-off (the rule the column-wise solver uses) is infeasible
     values, offset = [], 0
-    for col in locals_:
-        zc = np.array(z.value[offset:offset + col.H.shape[0]])
-        offset += col.H.shape[0]
-        if col.C.size:
-            fix = np.linalg.lstsq(col.C, col.C @ zc - col.b, rcond=None)[0]
-            zc = zc - fix
-            if np.abs(col.C @ zc - col.b).max(initial=0.0) > 1e-7:
-                raise _diagnose_infeasible(plant, problem, col.column, float("nan"))
-        values.append(zc)
+    with np.errstate(all="ignore"):
+        for col in locals_:
+            zc = np.array(z.value[offset:offset + col.H.shape[0]])
+            offset += col.H.shape[0]
+            if col.C.size:
+                fix = np.linalg.lstsq(col.C, col.C @ zc - col.b, rcond=None)[0]
+                zc = zc - fix
+                if not np.all(np.isfinite(zc)):
+                    raise _numerical_failure(f"column {col.column}: the cvxpy solution overflows float64")
+                if np.abs(col.C @ zc - col.b).max(initial=0.0) > feasibility_tolerance(col.C, col.b, zc):
+                    raise _diagnose_infeasible(plant, problem, col.column, float("nan"))
+            values.append(zc)
     triplets = (np.concatenate([c.var_kind for c in locals_]), np.concatenate([c.var_k for c in locals_]),
                 np.concatenate([c.var_row for c in locals_]),
                 np.concatenate([np.full(c.H.shape[0], c.column) for c in locals_]), np.concatenate(values))
-    return triplets, str(status), "cvxpy-clarabel"
+    return triplets, status, "cvxpy-clarabel", notes
 
 
 def _worst_column(locals_) -> int:
@@ -373,7 +398,16 @@ def _worst_column(locals_) -> int:
             solve_column_kkt(col)
         except ColumnInfeasible:
             return col.column
+        except ColumnNumericalFailure as exc:
+            raise _numerical_failure(str(exc)) from None
     return locals_[0].column
+
+
+def _numerical_failure(detail: str) -> SolverError:
+    """A column or the maps left float64: the input is ill-scaled, which says nothing about feasibility."""
+    return SolverError(f"numerical failure, not an infeasibility: {detail}; the plant or the weights are too "
+                       f"ill-scaled for float64 (rescale A, B, Q and R_u to moderate magnitudes, or shorten the "
+                       f"horizon of a strongly unstable plant)", status="numerical_failure")
 
 
 # ---------------------------------------------------------------- infeasibility diagnosis
@@ -383,7 +417,10 @@ def _diagnose_infeasible(plant: Plant, problem: SynthesisProblem, column: int, r
     (the sensing delay among the relaxations tried)."""
     from mesocircuit.synthesis.diagnose import diagnose
 
-    diagnosis = diagnose(plant, problem, column)
+    try:
+        diagnosis = diagnose(plant, problem, column)
+    except ColumnNumericalFailure as exc:
+        return _numerical_failure(str(exc))
     node = int(plant.state_node[column])
     res = "" if not np.isfinite(residual) else f"; constraint residual {residual:.3g}"
     if diagnosis.cause == "sense_delay":
