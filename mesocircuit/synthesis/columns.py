@@ -30,6 +30,8 @@ _TINY = float(np.finfo(float).tiny)
 FEASIBILITY_FACTOR = 1e3
 # the fast path is trusted when its first refinement step moves z by less than this (relative)
 _FAST_PATH_ACCURACY = 1e-11
+# an inconsistency is called infeasible only when the kept constraints are better conditioned than this
+_DECIDABLE = 1.0 / np.sqrt(np.finfo(float).eps)
 
 
 class ColumnInfeasible(Exception):
@@ -247,10 +249,11 @@ def solve_column_kkt(col: LocalColumn) -> np.ndarray:
     particular solution and a null-space basis Z, and the reduced system Z'HZ gives the optimum.
     Raises ColumnInfeasible when Cz = b is inconsistent beyond round-off, ColumnNumericalFailure
     when the numbers leave float64 (overflow), never a numpy warning."""
+    conditioning = 1.0
     with np.errstate(all="ignore"):
         z = _solve_kkt_fast(col)
         if z is None:
-            z = _solve_null_space(col)
+            z, conditioning = _solve_null_space(col)
         if not np.all(np.isfinite(z)):
             raise ColumnNumericalFailure(col.column, "the solution overflows float64")
         residual = _violation(col, z)
@@ -258,6 +261,16 @@ def solve_column_kkt(col: LocalColumn) -> np.ndarray:
         if not (np.isfinite(residual) and np.isfinite(tolerance)):
             raise ColumnNumericalFailure(col.column, "the constraint residual overflows float64")
     if residual > tolerance:
+        growth = _growth(col)
+        if not growth * _EPS <= 1.0:
+            raise ColumnNumericalFailure(col.column, f"the response may grow by {growth:.1e} over the horizon "
+                                                     f"(|A|^T), beyond float64's precision, so a constraint miss "
+                                                     f"of {residual:.2g} cannot tell round-off from infeasibility")
+        if not conditioning <= _DECIDABLE:
+            # the independent constraints themselves are near-singular in float64 (e.g. a spectral
+            # radius of 1e8 over T steps): the miss says nothing about feasibility
+            raise ColumnNumericalFailure(col.column, f"its constraints are too ill-conditioned in float64 "
+                                                     f"(condition ~{conditioning:.1e}) to decide feasibility")
         raise ColumnInfeasible(col.column, residual, tolerance)
     return z
 
@@ -289,23 +302,28 @@ def _solve_kkt_fast(col: LocalColumn) -> np.ndarray | None:
     return z
 
 
-def _solve_null_space(col: LocalColumn) -> np.ndarray:
-    """Rank-revealing solve: C'P = QR (pivoted), rank r from R's diagonal; z = Y u + Z w with
-    R11' u = b[P[:r]] and (Z'HZ) w = -Z'HYu, then one refinement step of both parts."""
+def _solve_null_space(col: LocalColumn) -> tuple[np.ndarray, float]:
+    """Rank-revealing solve: with D equilibrating C's rows, (DC)'P = QR (pivoted), rank r from R's
+    diagonal; z = Y u + Z w with R11' u = (Db)[P[:r]] and (Z'HZ) w = -Z'HYu, then one refinement
+    step of both parts. Returns z and the condition estimate |R_00| / |R_rr| of the kept constraints."""
     H, C, b = col.H, col.C, col.b
     n, p = H.shape[0], C.shape[0]
     if p == 0 or n == 0:
-        return np.zeros(n)
-    Qf, Rf, piv = sla.qr(C.T, mode="full", pivoting=True, check_finite=False)
+        return np.zeros(n), 1.0
+    # rows equilibrated first (same solution set): an identity row beside rows of a large A would
+    # otherwise read as round-off to the rank test
+    norms = np.sqrt(np.einsum("ij,ij->i", C, C))
+    weight = np.where(norms > 0, 1.0 / np.where(norms > 0, norms, 1.0), 1.0)
+    Qf, Rf, piv = sla.qr((C * weight[:, None]).T, mode="full", pivoting=True, check_finite=False)
     diag = np.abs(np.diag(Rf))
     rank = int(np.count_nonzero(diag > max(n, p) * _EPS * diag[0])) if diag.size and diag[0] > 0 else 0
     R11, rows = Rf[:rank, :rank], piv[:rank]
     Y, Z = Qf[:, :rank], Qf[:, rank:]
 
-    def range_part(target: np.ndarray) -> np.ndarray:  # Y u with R11' u = target[rows]
+    def range_part(target: np.ndarray) -> np.ndarray:  # Y u with R11' u = (D target)[rows]
         if rank == 0:
             return np.zeros(n)
-        return Y @ sla.solve_triangular(R11, target[rows], trans="T", check_finite=False)
+        return Y @ sla.solve_triangular(R11, (weight * target)[rows], trans="T", check_finite=False)
 
     z = range_part(b)
     if Z.shape[1]:
@@ -316,7 +334,18 @@ def _solve_null_space(col: LocalColumn) -> np.ndarray:
     z = z + range_part(b - C @ z)
     if Z.shape[1]:
         z = z - Z @ reduced(HZ.T @ z)
-    return z
+    return z, (float(diag[0] / diag[rank - 1]) if rank else 1.0)
+
+
+def _growth(col: LocalColumn) -> float:
+    """An upper bound on how much the local dynamics can amplify over the horizon: (|[A B]|_inf)^T,
+    read from C's rows (each holds -A and -B beside the identity of the next step)."""
+    if col.C.size == 0:
+        return 1.0
+    step = max(float(np.abs(col.C).sum(axis=1).max()) - 1.0, 1.0)
+    horizon = int(col.var_k.max(initial=1))
+    with np.errstate(over="ignore"):
+        return float(np.float64(step) ** horizon)
 
 
 def _psd_solver(G: np.ndarray):
