@@ -1,5 +1,5 @@
 """Batched column solves: same-shape columns solved together give the per-column KKT solution (to
-1e-10), on heterogeneous plants where every column is its own problem, in every problem variant."""
+within round-off times the column's conditioning), on heterogeneous plants where every column is its own problem, in every problem variant."""
 
 import numpy as np
 import pytest
@@ -28,6 +28,14 @@ def _dense(triplets, plant, T):
 SLS = dict(locality=2, comm_speed=1, horizon=20)
 
 
+def _kkt_condition(ctx, j) -> float:
+    from mesocircuit.synthesis.columns import assemble_column
+
+    col = assemble_column(ctx, int(j))
+    n, p = col.H.shape[0], col.C.shape[0]
+    return float(np.linalg.cond(np.block([[col.H, col.C.T], [col.C, np.zeros((p, p))]])))
+
+
 @pytest.mark.parametrize("plant, problem", [
     pytest.param(ring(200, jitter=0.1, seed=0), SynthesisProblem(**SLS), id="jittered-ring200"),
     pytest.param(grid(12, 12, actuated="all", jitter=0.1, seed=0), SynthesisProblem(**{**SLS, "horizon": 8}),
@@ -53,8 +61,14 @@ def test_batched_and_per_column_solves_agree(plant, problem):
     alone = solve_columns_one_by_one(ctx, columns)
     assert together[0].size == alone[0].size  # the same variables: every support entry of every column
     a, b = _dense(together, plant, problem.T), _dense(alone, plant, problem.T)
-    assert np.abs(a - b).max() <= 1e-10
     assert np.abs(b).max() > 0.5  # a real solution, not two zeros agreeing
+    # two exact solves of one strictly convex problem differ by the round-off of each, amplified by the
+    # column's conditioning: 1e3 eps |z| always (far above round-off), kappa(KKT) eps |z| where larger
+    diff = np.abs(a - b).max(axis=(0, 1, 2))
+    size = np.abs(b).max(axis=(0, 1, 2))
+    eps = np.finfo(float).eps
+    for j in np.flatnonzero(diff > 1e3 * eps * size):
+        assert diff[j] <= 1e2 * eps * _kkt_condition(ctx, j) * size[j], f"column {j}: {diff[j]:.3g}"
 
 
 def test_synthesize_on_a_jittered_ring_is_feasible_and_matches_the_per_column_optimum(check_maps):
