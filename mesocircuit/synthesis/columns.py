@@ -286,7 +286,8 @@ def _solve_kkt_fast(col: LocalColumn) -> np.ndarray | None:
     rhs[n:] = col.b
     # LAPACK's symmetric-indefinite driver straight away: scipy.linalg.solve adds a condition
     # estimate and warning machinery that cost more than the factorization at these sizes
-    factor, ipiv, sol, info = _sysv(K, rhs)
+    # a workspace for the blocked factorization (the wrapper's default, n, forces the unblocked one)
+    factor, ipiv, sol, info = _sysv(K, rhs, lwork=32 * (n + p))
     if info != 0 or not np.all(np.isfinite(sol)):
         return None
     correction, info = _sytrs(factor, ipiv, rhs - K @ sol)
