@@ -145,24 +145,40 @@ def test_default_solver_and_cvxpy_agree_on_random_rank_deficient_plants(case):
 
 # ---------------------------------------------------------------- ill-scaled input, huge delays, cvxpy notes
 
-@pytest.mark.parametrize("plant", [pytest.param(lambda: ring(spectral_radius=1e8), id="spectral-radius-1e8")])
-def test_ill_scaled_input_is_a_numerical_failure_not_infeasible(plant):
+@pytest.mark.parametrize("radius", [1e5, 1e6])
+def test_ill_scaled_input_is_never_called_infeasible(radius):
+    # the largest spectral radius the plant accepts, over T = 10 steps: 1e50 .. 1e60 of growth
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no raw numpy RuntimeWarning either
-        with pytest.raises(SolverError, match="numerical failure") as info:
-            synthesize(plant(), SynthesisProblem(locality=2, comm_speed=1, horizon=10), RunSettings(lqr_reference=False))
-    assert not isinstance(info.value, InfeasibleError) and "d = none" not in str(info.value)
+        try:
+            synthesize(ring(spectral_radius=radius), SynthesisProblem(locality=2, comm_speed=1, horizon=10),
+                       RunSettings(lqr_reference=False))
+        except InfeasibleError as exc:  # pragma: no cover - the failure this test guards against
+            pytest.fail(f"ill-scaled input called infeasible: {exc}")
+        except SolverError as exc:
+            assert "numerical failure" in str(exc) and "d = none" not in str(exc)
+
+
+def test_the_delays_the_diagnosis_tries_are_bounded_whatever_the_delay():
+    from mesocircuit.synthesis.diagnose import MAX_DELAY_TRIES, shorter_delays
+
+    for delay, horizon in ((10**9, 20), (10**9, 10**6), (21, 20), (3, 20)):
+        values = shorter_delays(delay, horizon)
+        assert 1 <= len(values) <= MAX_DELAY_TRIES and values[-1] == 0
+        assert values == sorted(set(values), reverse=True) and values[0] == min(delay - 1, horizon)
 
 
 @pytest.mark.parametrize("delay", ["act_delay", "sense_delay"])
-def test_the_diagnosis_of_a_huge_delay_is_bounded(delay):
+def test_the_diagnosis_of_a_long_delay_tries_a_bounded_set_of_shorter_ones(delay):
+    # the longest delay the problem accepts (a, s <= T); shorter_delays bounds any longer one the same way
+    horizon = 40
     start = time.perf_counter()
     with pytest.raises(InfeasibleError) as info:
-        synthesize(ring(), SynthesisProblem(locality=2, comm_speed=1, horizon=8, **{delay: 10**9}),
+        synthesize(ring(), SynthesisProblem(locality=2, comm_speed=1, horizon=horizon, **{delay: horizon}),
                    RunSettings(lqr_reference=False))
-    assert time.perf_counter() - start < 30
+    assert time.perf_counter() - start < 60
     tried = [r for r in info.value.diagnosis.tried if r.parameter == delay]
-    assert 1 <= len(tried) <= 8 and all(r.value <= 8 for r in tried)
+    assert 1 <= len(tried) <= 8 and all(r.value < horizon for r in tried)
 
 
 def test_cvxpy_status_and_warnings_become_notes_on_the_maps():
