@@ -270,15 +270,15 @@ def _solve_columnwise(ctx, columns, plant, problem, settings, wide_hops):
                 mode = "dask"
                 results = _run_dask(settings.scheduler, ctx, chunks, bar)
             elif workers > 1 and len(chunks) > 1:
-                from joblib import Parallel, delayed
+                from mesocircuit.workers import parallel_map
 
                 mode = f"joblib[{workers}]"
                 # a few tasks per worker, each a run of batches: the context (plant, weights, ball
-                # layout) is pickled once per task, not once per batch of ~2000 columns
+                # layout) is pickled once per task, not once per batch of ~2000 columns. The loky
+                # workers die with this process (a killed compile leaves none running).
                 tasks = _tasks(chunks, 4 * workers)
-                gen = Parallel(n_jobs=min(workers, len(tasks)), backend="loky", return_as="generator")(
-                    delayed(_solve_task)(ctx, task) for task in tasks)
-                for task, res in zip(tasks, gen):
+                for task, res in zip(tasks, parallel_map(_solve_task, [(ctx, task) for task in tasks],
+                                                         min(workers, len(tasks)))):
                     results.extend(res)
                     bar.update(sum(c.size for c in task))
             else:

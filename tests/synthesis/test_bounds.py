@@ -163,31 +163,27 @@ def test_workers_never_outnumber_the_cores_or_the_tasks(monkeypatch):
     assert worker_count(-1, 100) == (3, "") and worker_count(None, 100) == (1, "") and worker_count(2, 100) == (2, "")
 
 
-class _RecordingParallel:
-    """joblib.Parallel stand-in: records n_jobs, runs the tasks in this process."""
-    seen: list = []
-
-    def __init__(self, n_jobs=None, **kwargs):
-        _RecordingParallel.seen.append(n_jobs)
-
-    def __call__(self, calls):
-        return (f(*args, **kwargs) for f, args, kwargs in calls)
+def _recording_map(seen: list):
+    """workers.parallel_map stand-in: records the number of workers, runs the tasks in this process."""
+    def run(func, tasks, workers, on_result=None):
+        seen.append(workers)
+        return [func(*task) for task in tasks]
+    return run
 
 
 def test_n_jobs_5000_starts_no_more_processes_than_cores_and_says_so(monkeypatch):
-    import joblib
-
+    import mesocircuit.workers
     from mesocircuit.synthesis import synthesize
 
+    seen = []
     monkeypatch.setattr(problem_module, "available_cores", lambda: 3)
-    monkeypatch.setattr(joblib, "Parallel", _RecordingParallel)
+    monkeypatch.setattr(mesocircuit.workers, "parallel_map", _recording_map(seen))
     monkeypatch.setattr("mesocircuit.synthesis.batched._MAX_BATCH", 16)  # 64 columns: 4 batches to share out
-    _RecordingParallel.seen = []
     # 64 distinct columns (jittered)
     spec = spec_from_options(nodes=64, jitter=0.2, seed=1, actuated="all", horizon=4, locality=2, quiet=True,
                              lqr_reference=False)
     maps = synthesize(spec.plant, spec.problem, RunSettings(n_jobs=5000, solver="columnwise"))
-    assert _RecordingParallel.seen == [3]
+    assert seen == [3]
     assert any("n_jobs = 5000 lowered to 3" in note for note in maps.notes), maps.notes
 
 
