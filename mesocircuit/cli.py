@@ -1,4 +1,6 @@
-"""Command line: `mesocircuit compile | check | figures | demo | view | ablate | sweep`. Argument
+"""Command line: `mesocircuit compile | check | figures | demo | view | ablate | sweep | codegen | examples`.
+Every spec argument takes a file or, where no such file exists, a shipped example by name
+(`mesocircuit compile paper_ring`; `mesocircuit examples` lists them). Argument
 parsing and printing only; the work happens in pipeline.py and the layers below. Exit codes: 0 ok, 2 bad input, 3 infeasible,
 4 causality violation, 1 anything else the program could not do (e.g. a renderer that fails); every error is
 one message on stderr, with a traceback only under --debug."""
@@ -15,24 +17,56 @@ EXIT_OK, EXIT_OTHER, EXIT_INPUT, EXIT_INFEASIBLE, EXIT_CAUSALITY = 0, 1, 2, 3, 4
 EQUATIONS_ALL_LIMIT = 16  # --equations without --node prints every node up to this many
 CAUSALITY_PRINT_LIMIT = 10  # violations printed; the JSON lists all
 
+DEBUG_HELP = "on an error, show the Python traceback instead of the one-line message"
+QUIET_HELP = ("no progress output (a bar on a terminal, one line per stage on stderr otherwise); the report "
+              "on stdout stays")
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # argparse's own exit code for bad flags is already 2
         # one line, like every other error (the full usage block is 15 lines; --help shows it)
         self.exit(EXIT_INPUT, f"mesocircuit: error: {message}; see '{self.prog} --help'\n")
 
+    def parse_known_args(self, args=None, namespace=None):
+        """As argparse's, but an unknown flag of a subcommand gets a did-you-mean from that
+        subcommand's own flags (as the spec keys get one), e.g. --locallity -> --locality."""
+        namespace, extras = super().parse_known_args(args, namespace)
+        if extras and self._subparsers is not None and getattr(namespace, "command", None):
+            choices = self._subparsers._group_actions[0].choices
+            sub = choices.get(namespace.command)
+            flags = [] if sub is None else [o for a in sub._actions for o in a.option_strings]
+            hints = []
+            for extra in extras:
+                name = extra.split("=", 1)[0]
+                if name.startswith("--"):
+                    from difflib import get_close_matches
+
+                    close = get_close_matches(name, flags, n=1, cutoff=0.75)
+                    hints.append(f"{name} (did you mean {close[0]}?)" if close else name)
+                else:
+                    hints.append(extra)
+            if any("did you mean" in h for h in hints):
+                self.error(f"unrecognized arguments: {' '.join(hints)}")
+        return namespace, extras
+
 
 def _add_problem_flags(p: argparse.ArgumentParser, command: str) -> None:
     from mesocircuit.spec.flags import add_spec_flags
 
-    p.add_argument("spec", nargs="?", help="plant/problem spec file (TOML); flags override its values")
+    p.add_argument("spec", nargs="?", help="plant/problem spec file (TOML), or a shipped example's name such as "
+                                           "paper_ring ('mesocircuit examples' lists them); flags override its values")
     add_spec_flags(p, command)  # one flag per spec key (mesocircuit/spec/schema.py)
-    p.add_argument("--debug", action="store_true", help="show tracebacks")
+    p.add_argument("--debug", action="store_true", help=DEBUG_HELP)
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="mesocircuit", description="Synthesize SLS controllers, compile them to signal-flow "
                                                      "graphs and report their internal feedback pathways.")
+    parser.add_argument("--version", action=_VersionAction, help="print the installed version and exit")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    e = sub.add_parser("examples", help="list the example specs shipped with the package (every command takes "
+                                        "them by name: 'mesocircuit compile paper_ring')")
+    e.add_argument("--path", metavar="NAME", help="print the file path of this example instead")
     c = sub.add_parser("compile", help="synthesize, compile, analyse and report one controller")
     _add_problem_flags(c, "compile")
     c.add_argument("--node", type=int, help="draw only this node's mesocircuit (0-based)")
@@ -44,7 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
     k = sub.add_parser("check", help="analyse a graph IR JSON file (e.g. one edited by hand)")
     k.add_argument("graph", help="graph JSON written by 'compile --graph-json'")
     k.add_argument("--json", help="write the analysis report as JSON here")
-    k.add_argument("--debug", action="store_true", help="show tracebacks")
+    k.add_argument("--debug", action="store_true", help=DEBUG_HELP)
     v = sub.add_parser("view", help="write the interactive viewer (one offline HTML file) for a spec or a graph JSON")
     _add_problem_flags(v, "view")
     v.add_argument("--out", required=True, help="the HTML file to write")
@@ -58,12 +92,40 @@ def build_parser() -> argparse.ArgumentParser:
 
     _add_experiment_parsers(sub, _add_problem_flags)  # ablate, sweep (mesocircuit/experiments/commands.py)
     d = sub.add_parser("demo", help="the paper's ring end to end: costs, report, drawings, figures")
-    d.add_argument("--spec", help="spec file (default: the paper's ring, shipped in the package as "
-                                   "mesocircuit/examples/paper_ring.toml)")
+    d.add_argument("--spec", help="spec file or a shipped example's name (default: paper_ring, the paper's ring, "
+                                   "shipped in the package as mesocircuit/examples/paper_ring.toml)")
     d.add_argument("--out", default="out", help="output folder")
-    d.add_argument("--quiet", action="store_true")
-    d.add_argument("--debug", action="store_true")
+    d.add_argument("--quiet", action="store_true", help=QUIET_HELP)
+    d.add_argument("--debug", action="store_true", help=DEBUG_HELP)
     return parser
+
+
+class _VersionAction(argparse.Action):
+    """--version: the installed distribution's version (importlib.metadata), else the package's own
+    __version__ (a checkout on PYTHONPATH); looked up only when asked, so --help stays light."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(f"mesocircuit {package_version()}")
+        parser.exit(EXIT_OK)
+
+
+def package_version() -> str:
+    """The version pip installed (importlib.metadata), falling back to mesocircuit.__version__."""
+    try:
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            return version("mesocircuit")
+        except PackageNotFoundError:
+            pass
+    except ImportError:  # pragma: no cover
+        pass
+    import mesocircuit
+
+    return mesocircuit.__version__
 
 
 def _spec_from_args(args):
@@ -153,7 +215,8 @@ def format_report(result) -> str:
         f"at nodes {_short(pl['actuated_nodes'])}; 0-based)",
         f"  problem    {problem_line(pr)}",
         f"  cost       H2 {_fmt(r['cost']['h2'])}   LQR {_fmt(r['cost']['lqr'])}   "
-        f"normalized {_fmt(r['cost']['normalized'])}",
+        f"normalized {_fmt(r['cost']['normalized'])}   (designed maps R, M over k = 0..T)",
+        implemented_line(r["cost"]),
         f"  synthesis  {result.maps.solver} ({result.maps.backend}) in {result.maps.solve_time:.2f} s; feasibility residual "
         f"{_fmt(syn['feasibility_residual'], '.1e')}"
         + ("" if syn["truncation_residual"] is None else f"; truncation residual ||Delta_T||_F = "
@@ -191,6 +254,16 @@ def format_report(result) -> str:
     lines.append("  graph      blocks " + ", ".join(f"{k.lower()} {v}" for k, v in g["blocks"].items() if v))
     lines.append("             edges  " + ", ".join(f"{k.lower()} {v}" for k, v in g["edges"].items()))
     return "\n".join(lines)
+
+
+def implemented_line(cost: dict) -> str:
+    """The implemented loop's H2 (plant + compiled graph, infinite horizon: what `ablate` calls the
+    intact cost), beside the designed maps' H2 over k = 0..T; or why it was not computed."""
+    value = cost.get("implemented_h2")
+    if value is None:
+        return f"             implemented loop H2 n/a ({cost.get('implemented_note') or 'not computed'})"
+    ratio = f", {value / cost['h2']:.6f} x designed" if cost.get("h2") else ""
+    return f"             implemented loop H2 {value:.4f} (plant + graph, infinite horizon{ratio})"
 
 
 def problem_line(pr: dict) -> str:
@@ -366,12 +439,20 @@ def _cmd_view(args) -> int:
     return EXIT_OK
 
 
+def _stages(names, quiet: bool, prefix: str):
+    from mesocircuit.progress import Stages
+
+    return Stages(names, quiet=quiet, prefix=prefix)
+
+
 def _cmd_figures(args) -> int:
     from mesocircuit.figures import write_figures
 
     spec = _spec_from_args(args)
     out = Path(args.out)
-    written = write_figures(spec, out, impulse_node=args.impulse_node)
+    with _stages(["figures"], spec.settings.quiet, "figures") as st:
+        st.start("drawing every figure (impulse, sparsity, memory patch, IFP ratio, tolerance price)")
+        written = write_figures(spec, out, impulse_node=args.impulse_node)
     for path in written.paths:
         print(f"wrote {display_path(path)}")
     return EXIT_OK
@@ -382,10 +463,9 @@ def _cmd_demo(args) -> int:
     from mesocircuit.spec import load_spec
     from mesocircuit.synthesis import synthesize
 
-    if args.spec is None:
-        from mesocircuit.examples import example_path
+    from mesocircuit.examples import example_path, resolve_spec_path
 
-        args.spec = example_path("paper_ring.toml")
+    args.spec = example_path("paper_ring") if args.spec is None else resolve_spec_path(args.spec)
     spec = load_spec(args.spec).with_overrides(quiet=bool(args.quiet))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -405,7 +485,9 @@ def _cmd_demo(args) -> int:
         print(f"  wrote      {display_path(path)}")
     from mesocircuit.figures import write_figures
 
-    figs = write_figures(spec, out / "figures")
+    with _stages(["figures"], spec.settings.quiet, "demo") as st:
+        st.start("figures")
+        figs = write_figures(spec, out / "figures")
     for path in figs.paths:
         print(f"  wrote      {display_path(path)}")
     return EXIT_OK
@@ -440,6 +522,21 @@ def _cmd_codegen(args) -> int:
     return EXIT_OK
 
 
+def _cmd_examples(args) -> int:
+    from mesocircuit.examples import example_descriptions, example_path
+
+    if args.path:
+        print(example_path(args.path))
+        return EXIT_OK
+    described = example_descriptions()
+    width = max(len(name) for name in described)
+    print("example specs shipped with mesocircuit (every command takes them by name, e.g. "
+          "'mesocircuit compile paper_ring'; a file of that name in the current folder wins):")
+    for name, text in described.items():
+        print(f"  {name:<{width}}  {text}")
+    return EXIT_OK
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     try:
@@ -449,7 +546,7 @@ def main(argv=None) -> int:
     from mesocircuit.experiments.commands import COMMANDS as _EXPERIMENTS
 
     commands = {"compile": _cmd_compile, "check": _cmd_check, "figures": _cmd_figures, "demo": _cmd_demo,
-                "view": _cmd_view, "codegen": _cmd_codegen, **_EXPERIMENTS}
+                "view": _cmd_view, "codegen": _cmd_codegen, "examples": _cmd_examples, **_EXPERIMENTS}
     try:
         return commands[args.command](args)
     except KeyboardInterrupt:

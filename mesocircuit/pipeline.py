@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import io
 import json
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -72,9 +71,9 @@ PipelineResult = Result  # the name it had before it became public
 
 def run(spec: Spec | str | Path, realization: bool | None = None) -> Result:
     """Run the whole job on a spec (a Spec, or the path of a spec file); raises the package's typed
-    errors, writes nothing. On a terminal (and unless the problem says quiet) a progress bar names
-    the stage; synthesis adds its own per-column bar."""
-    from tqdm.auto import tqdm
+    errors, writes nothing. Unless the settings say quiet (a spec's default; the command line's is
+    not): on a terminal a progress bar names the stage (synthesis adds its own per-column bar),
+    elsewhere one line per finished stage with its time goes to stderr (mesocircuit/progress.py)."""
 
     if isinstance(spec, (str, Path)):
         from mesocircuit.spec import load_spec
@@ -84,34 +83,73 @@ def run(spec: Spec | str | Path, realization: bool | None = None) -> Result:
         raise InputError(f"run needs a Spec (from load_spec or spec_from_options) or a spec file path, "
                          f"got {type(spec).__name__}")
 
-    quiet = spec.settings.quiet or not sys.stderr.isatty()
-    with tqdm(total=5, desc="size check", unit="stage", disable=quiet, leave=False) as bar:
+    from mesocircuit.progress import Stages
+
+    names = ["size check", "synthesis", "compile", "analysis", "health"]
+    implemented = _implemented_applies(spec)
+    if implemented:
+        names.append("implemented H2")
+    with Stages(names, quiet=spec.settings.quiet) as stages:
+        stages.start("size check")
         size = check_size(spec.plant, spec.problem, settings=spec.settings)
-        bar.set_description("synthesis")
-        bar.update()
+        stages.start("synthesis")
         maps = synthesize(spec.plant, spec.problem, spec.settings)
-        bar.set_description("compile")
-        bar.update()
+        stages.start("compile")
         compiled = compile_maps(maps, tol=spec.compile_tol)
-        bar.set_description("analysis")
-        bar.update()
+        stages.start("analysis")
         analysis = analyze(compiled.graph, compiled.maps, realization=realization)
-        bar.set_description("health")
-        bar.update()
+        stages.start("health")
         health = numerical_health(compiled.graph, compiled.maps)
-        bar.update()
-    report = _report(spec, maps, compiled, analysis, health)
+        implemented_h2 = None
+        if implemented:
+            stages.start("implemented H2")
+            implemented_h2 = _implemented_h2(compiled, health)
+    report = _report(spec, maps, compiled, analysis, health, implemented_h2)
     return Result(spec=spec, maps=maps, compiled=compiled, analysis=analysis, health=health, size=size,
                   report=report)
 
 
+# the implemented loop's infinite-horizon H2 (dense spectral elements) is computed up to this many states
+IMPLEMENTED_H2_MAX_STATES = 400
+
+
+def _implemented_applies(spec: Spec) -> bool:
+    return spec.problem.method == "sls" and spec.plant.n_states <= IMPLEMENTED_H2_MAX_STATES
+
+
+def _implemented_h2(compiled: CompiledController, health: HealthReport) -> float | None:
+    """H2 of plant + compiled graph over an infinite horizon (what `ablate` calls the intact cost);
+    None when the implemented loop is not internally stable."""
+    if health.stable is False:
+        return None
+    from mesocircuit.experiments.loop import implemented_h2
+
+    return implemented_h2(compiled.graph, compiled.maps)
+
+
+def _implemented_note(spec: Spec, h2: float | None, health: HealthReport) -> str:
+    if spec.problem.method != "sls":
+        return f"not computed: {spec.problem.method} is realized as designed (no truncated SLS tail)"
+    if spec.plant.n_states > IMPLEMENTED_H2_MAX_STATES:
+        return (f"not computed: {spec.plant.n_states} states is above the {IMPLEMENTED_H2_MAX_STATES} up to "
+                f"which the dense implemented-loop cost is computed")
+    if h2 is None:
+        return "not computed: the implemented loop is not internally stable (infinite cost)"
+    return ("plant + compiled graph in closed loop, infinite horizon (the cost 'mesocircuit ablate' calls "
+            "intact); H2 above is the designed maps R, M summed over k = 0..T")
+
+
 def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, analysis: AnalysisReport,
-            health: HealthReport) -> dict:
+            health: HealthReport, implemented_h2: float | None = None) -> dict:
     plant, problem = spec.plant, spec.problem
     out = analysis.to_dict()
     out["cost"] = {"h2": _num(maps.h2_cost), "lqr": _num(maps.lqr_cost), "normalized": _num(maps.normalized_cost),
                    # how J_LQR was computed ("dense", "fourier", "dare" for LQR itself; null: skipped) and why
-                   "lqr_method": maps.lqr_method, "lqr_note": maps.lqr_note}
+                   "lqr_method": maps.lqr_method, "lqr_note": maps.lqr_note,
+                   # the implemented loop (plant + graph) over an infinite horizon, beside the designed
+                   # maps' H2 over k = 0..T (the two differ by the truncated tail A R(T) + B M(T))
+                   "implemented_h2": _num(implemented_h2),
+                   "implemented_note": _implemented_note(spec, implemented_h2, health)}
     out["plant"] = {
         "name": plant.name, "nodes": int(plant.n_nodes), "states": int(plant.n_states),
         "inputs": int(plant.n_inputs), "actuated_nodes": [int(v) for v in plant.actuated_nodes],

@@ -1,27 +1,56 @@
 """The example spec files and scripts that ship inside the package (the repository's examples/
 folder is a link to this one), found with importlib.resources so that they work from an installed
-wheel as well as from a checkout: `example_path("paper_ring.toml")`, or run
-`python -m mesocircuit.examples.paper_ring` to draw the paper's figures."""
+wheel as well as from a checkout: `example_path("paper_ring")` (or "paper_ring.toml"), and on the
+command line every spec argument takes a shipped example by name (`mesocircuit compile paper_ring`;
+`mesocircuit examples` lists them). Run `python -m mesocircuit.examples.paper_ring` to draw the
+paper's figures. Each spec's first comment line is its one-line description."""
 
 from __future__ import annotations
 
 from importlib import resources
 from pathlib import Path
 
-__all__ = ["example_path", "example_names"]
+__all__ = ["example_path", "example_names", "example_descriptions", "resolve_spec_path"]
 
 
 def example_names() -> list[str]:
-    """The spec files shipped with the package (e.g. ['paper_ring.toml'])."""
+    """The spec files shipped with the package (e.g. ['paper_ring.toml', 'swing_grid.toml'])."""
     return sorted(p.name for p in resources.files(__name__).iterdir() if p.name.endswith(".toml"))
 
 
+def example_descriptions() -> dict[str, str]:
+    """Example name (without .toml) -> its one-line description (the spec's first comment line)."""
+    out = {}
+    for name in example_names():
+        text = (resources.files(__name__) / name).read_text(encoding="utf-8")
+        first = next((line.lstrip("#").strip() for line in text.splitlines() if line.startswith("#")), "")
+        out[name[:-len(".toml")]] = first
+    return out
+
+
 def example_path(name: str = "paper_ring.toml") -> Path:
-    """The file system path of a shipped example; a name that is not one of them is an InputError
-    that lists those that are."""
+    """The file system path of a shipped example spec, by name with or without ".toml"; a name that
+    is not one of them is an InputError that lists those that are."""
     from mesocircuit.errors import InputError
 
-    item = resources.files(__name__) / name
-    if not name.endswith(".toml") or not item.is_file():
-        raise InputError(f"there is no example spec named {name!r}; the package ships {example_names()}")
+    name = str(name)
+    file = name if name.endswith(".toml") else f"{name}.toml"
+    item = resources.files(__name__) / file
+    if "/" in file or "\\" in file or not item.is_file():
+        names = ", ".join(n[:-len(".toml")] for n in example_names())
+        raise InputError(f"there is no example spec named {name!r}; the package ships {names} "
+                         f"('mesocircuit examples' lists them)")
     return Path(str(item))
+
+
+def resolve_spec_path(text) -> Path:
+    """A spec argument as the command line reads it: a file that exists wins; otherwise a shipped
+    example's name ("paper_ring" or "paper_ring.toml"); otherwise the path as given (reading it then
+    says it does not exist, and names the shipped examples)."""
+    path = Path(text)
+    if path.exists() or path.parent != Path("."):
+        return path
+    file = path.name if path.name.endswith(".toml") else f"{path.name}.toml"
+    if file in example_names():
+        return example_path(file)
+    return path

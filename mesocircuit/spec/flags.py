@@ -44,7 +44,8 @@ def add_spec_flags(parser: argparse.ArgumentParser, command: str) -> None:
 
 
 def spec_from_args(args: argparse.Namespace, command: str, spec_path=None):
-    """The Spec of a command line: the spec file (if any) with the flags' values on top, each text read
+    """The Spec of a command line: the spec file (if any; a shipped example's name such as
+    "paper_ring" where no file of that name exists) with the flags' values on top, each text read
     as `Spec.with_values` reads it. A refusal names the key and the flag ("value given by --horizon")."""
     from mesocircuit.spec.build import apply, blank, read_texts
     from mesocircuit.spec.parse import load_spec
@@ -60,5 +61,9 @@ def spec_from_args(args: argparse.Namespace, command: str, spec_path=None):
             value = k.cli_default
         given_by[k.name] = phrase
         (texts if isinstance(value, str) else switches)[k.name] = value
+    if spec_path:
+        from mesocircuit.examples import resolve_spec_path
+
+        spec_path = resolve_spec_path(spec_path)  # a file that exists wins, else a shipped example's name
     base = load_spec(spec_path) if spec_path else blank("<flags>")
     return apply(base, {**read_texts(texts), **switches}, given_by)

@@ -41,7 +41,13 @@ def load_spec(path) -> Spec:
     try:
         raw = path.read_bytes()
     except OSError as exc:
-        raise SpecError(f"cannot read spec file {path}: {exc.strerror or exc}") from None
+        hint = ""
+        if isinstance(exc, FileNotFoundError):
+            from mesocircuit.examples import example_names
+
+            hint = (f"; the package ships the example specs {', '.join(n[:-5] for n in example_names())}, which "
+                    f"every command takes by name (e.g. 'mesocircuit compile paper_ring')")
+        raise SpecError(f"cannot read spec file {path}: {exc.strerror or exc}{hint}") from None
     return parse_spec(raw, source=str(path))
 
 

@@ -158,7 +158,8 @@ SCHEMA: tuple[Key, ...] = (
     Key("synthesis", "lqr_reference", AutoBoolean(), "compute the LQR cost that normalizes the H2 cost", None,
         "--lqr-reference", "RunSettings.lqr_reference", default_note='"auto" (up to 1100 states)',
         report="cost.lqr", report_note="null when skipped", example=False),
-    Key("synthesis", "quiet", Boolean(), "no progress bar", True, "--quiet", "RunSettings.quiet",
+    Key("synthesis", "quiet", Boolean(), "no progress output (a bar on a terminal, one line per stage on stderr "
+        "otherwise)", True, "--quiet", "RunSettings.quiet",
         cli_default=False, default_note="true; command line: false", example=True),
     # ------------------------------------------------------------------ [compile]
     Key("compile", "tol", Number("number in [0, 1)"), "drop gains with |g| <= tol * max|g|", DEFAULT_COMPILE_TOL,
