@@ -55,7 +55,7 @@ _EXPORTS = {
     "tolerance_price": "mesocircuit.experiments",
     # bring your own plant (python-control is an optional extra)
     "load_plant_file": "mesocircuit.synthesis.plant_files",
-    "plant_from_matrices": "mesocircuit.synthesis.plant_files",
+    "plant_from_matrices": "mesocircuit.synthesis.plant_rules",  # the file rules, then plant_files
     "save_plant_npz": "mesocircuit.synthesis.plant_files",
     "load_edge_graph": "mesocircuit.synthesis.graph_files",
     "swing_plant": "mesocircuit.synthesis.swing",

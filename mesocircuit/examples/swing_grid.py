@@ -4,15 +4,17 @@ Builds a seeded 30-bus perturbed-lattice grid (a 5 x 6 lattice with a few random
 a few short chords added, kept connected), draws each bus's inertia and damping and each line's
 susceptance from a seeded RNG, discretizes the swing equation with dt = 0.25 s (mesocircuit's
 `swing_plant`, semi-implicit Euler, so A stays as sparse as the grid) and puts generators at the
-buses listed in GENERATORS (all but the five LOADS). It saves the plant as examples/swing_grid.npz (A, B sparse; state_node,
-actuator_node, edges, node_labels, dt) and runs it through the command line with
-examples/swing_grid.toml, as a user with their own matrices would.
+buses listed in GENERATORS (all but the five LOADS). It saves the plant as swing_grid.npz (A, B sparse;
+state_node, actuator_node, edges, node_labels, dt) with its spec swing_grid.toml beside it, in the
+current folder (or --out DIR; never inside the installed package), and runs them through the command
+line, as a user with their own matrices would.
 
-Run:  python -m mesocircuit.examples.swing_grid [--no-run]   (or .venv/bin/python examples/swing_grid.py)
+Run:  python -m mesocircuit.examples.swing_grid [--out DIR] [--no-run]
 """
 
 from __future__ import annotations
 
+import argparse
 import subprocess
 import sys
 from pathlib import Path
@@ -24,8 +26,7 @@ from mesocircuit.synthesis.plant_files import save_plant_npz
 from mesocircuit.synthesis.swing import swing_plant
 
 HERE = Path(__file__).resolve().parent
-NPZ = HERE / "swing_grid.npz"
-SPEC = HERE / "swing_grid.toml"
+SPEC = HERE / "swing_grid.toml"   # the shipped spec; main() writes a copy beside the .npz it writes
 SEED = 2026
 ROWS, COLS = 5, 6
 DT = 0.25
@@ -71,7 +72,7 @@ def build(seed: int = SEED):
     return swing_plant(graph, inertia=inertia, damping=damping, dt=DT, generators=GENERATORS, name="swing_grid")
 
 
-def save(plant, path: Path = NPZ) -> None:
+def save(plant, path: Path) -> None:
     edges = np.array(sorted(plant.topology.edges), dtype=np.int64)
     labels = np.array([f"bus{b}" for b in range(plant.n_nodes)])
     save_plant_npz(path, plant.A, plant.B, state_node=plant.state_node, actuator_node=plant.actuator_node,
@@ -79,16 +80,25 @@ def save(plant, path: Path = NPZ) -> None:
 
 
 def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="python -m mesocircuit.examples.swing_grid",
+                                     description="write swing_grid.npz and swing_grid.toml, then compile them")
+    parser.add_argument("--out", default=".", help="folder to write into (default: the current folder)")
+    parser.add_argument("--no-run", dest="no_run", action="store_true", help="write the files only")
+    args = parser.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    npz, spec = out / "swing_grid.npz", out / "swing_grid.toml"
     plant = build()
-    save(plant)
-    print(f"wrote {NPZ.relative_to(HERE.parent)}: {plant.n_nodes} buses, {plant.n_states} states "
+    save(plant, npz)
+    spec.write_text(SPEC.read_text(encoding="utf-8"), encoding="utf-8")  # file = "swing_grid.npz", beside it
+    print(f"wrote {npz} and {spec}: {plant.n_nodes} buses, {plant.n_states} states "
           f"(angle, frequency per bus), {plant.n_inputs} generators at buses {GENERATORS}, "
           f"{plant.topology.number_of_edges()} lines, A with {plant.A.nnz} nonzeros")
-    if "--no-run" in argv:
+    if args.no_run:
         return 0
-    cmd = [sys.executable, "-m", "mesocircuit.cli", "compile", str(SPEC.relative_to(HERE.parent)), "--quiet"]
-    print("$ mesocircuit " + " ".join(cmd[3:]))
-    return subprocess.run(cmd, cwd=HERE.parent).returncode
+    cmd = [sys.executable, "-m", "mesocircuit", "compile", str(spec), "--quiet"]
+    print("$ mesocircuit " + " ".join(cmd[3:]), flush=True)
+    return subprocess.run(cmd).returncode
 
 
 if __name__ == "__main__":

@@ -119,7 +119,26 @@ def route(options: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     return out
 
 
+# plant keys that only one kind understands: giving one without a kind implies that kind
+# (--matrices FILE is a matrices plant, --edges a graph), so no one is told to remove the key they meant
+_IMPLIES_KIND = {"file": "matrices", "edges": "graph", "edges_file": "graph"}
+
+
+def _implied_kind(tables: Mapping[str, Mapping[str, Any]], changes: Mapping[str, Mapping[str, Any]]) -> str | None:
+    plant = changes["plant"]
+    if "kind" in plant:
+        return None
+    implied = {_IMPLIES_KIND[n] for n in plant if n in _IMPLIES_KIND}
+    current = tables["plant"].get("kind")
+    if len(implied) != 1 or current in implied:
+        return None
+    return implied.pop()
+
+
 def _merge(tables: dict[str, dict[str, Any]], changes: dict[str, dict[str, Any]]) -> None:
+    implied = _implied_kind(tables, changes)
+    if implied is not None:
+        changes = {**changes, "plant": {**changes["plant"], "kind": implied}}
     new_kind = changes["plant"].get("kind")
     if isinstance(new_kind, str):
         new_kind = new_kind.strip().lower()
