@@ -96,14 +96,29 @@ def _cmd_ablate(args) -> int:
     if args.figure:
         _check_figure_folder(args.figure, "--figure")
     groups = tuple(g.strip() for g in args.groups.split(",") if g.strip())
-    result = ablate(spec, groups=groups)
-    payloads = {}
-    if args.json:
-        payloads[Path(args.json)] = (json.dumps(result.to_dict(), indent=1, sort_keys=True) + "\n").encode()
-    if args.figure:
-        from mesocircuit.experiments.plots import draw_ablation  # matplotlib: only when a figure is asked for
+    from mesocircuit.compiler import check_size, compile_maps
+    from mesocircuit.progress import Stages
+    from mesocircuit.synthesis import synthesize
 
-        payloads.update(_figure_payloads({"ablation": draw_ablation(result)}, args.figure))
+    if spec.problem.method != "sls":
+        ablate(spec, groups=groups)  # refuses it, with the reason (only SLS has internal feedback pathways)
+    names = ["synthesis", "compile", "ablations"] + (["figure"] if args.figure else [])
+    with Stages(names, quiet=spec.settings.quiet, prefix="ablate") as stages:
+        stages.start("synthesis")
+        check_size(spec.plant, spec.problem, settings=spec.settings)
+        maps = synthesize(spec.plant, spec.problem, spec.settings)
+        stages.start("compile")
+        compiled = compile_maps(maps, tol=spec.compile_tol)
+        stages.start(f"ablations ({', '.join(groups)})")
+        result = ablate(compiled, groups=groups, maps=maps)
+        payloads = {}
+        if args.json:
+            payloads[Path(args.json)] = (json.dumps(result.to_dict(), indent=1, sort_keys=True) + "\n").encode()
+        if args.figure:
+            from mesocircuit.experiments.plots import draw_ablation  # matplotlib: only when a figure is asked for
+
+            stages.start("figure")
+            payloads.update(_figure_payloads({"ablation": draw_ablation(result)}, args.figure))
     _write_unit(payloads, [args.figure] if args.figure else [])
     print(format_ablation(result))
     for path in payloads:
@@ -112,9 +127,14 @@ def _cmd_ablate(args) -> int:
 
 
 def format_ablation(result) -> str:
-    lines = [f"mesocircuit ablate: intact implementation H2 {result.intact_h2:.6g}, spectral radius "
-             f"{result.intact_spectral_radius:.4f} (horizon {result.horizon} steps; {result.seconds:.2f} s)",
-             f"  spectral radius by {result.radius_method}"]
+    designed = getattr(result.maps, "h2_cost", None)
+    lines = [f"mesocircuit ablate: intact implementation H2 {result.intact_h2:.4f} (plant + graph in closed loop, "
+             f"{result.horizon} steps: the infinite horizon to 1e-10), spectral radius "
+             f"{result.intact_spectral_radius:.4f} ({result.seconds:.2f} s)"]
+    if designed is not None:
+        lines.append(f"  designed maps H2 {designed:.4f} (R, M over k = 0..T, what 'compile' reports as H2; the "
+                     f"implemented loop also runs the truncated tail after T)")
+    lines.append(f"  spectral radius by {result.radius_method}")
     for name, entries in (("classes", result.classes), ("nodes", result.nodes), ("links", result.links)):
         if not entries:
             continue
@@ -152,7 +172,7 @@ def _cmd_sweep(args) -> int:
     if args.figure:
         _check_figure_folder(args.figure, "--figure")
     plots = [_plot_pair(p) for p in args.plot]
-    result = sweep(spec, grid, workers=args.workers, progress=not getattr(args, 'quiet', False))
+    result = sweep(spec, grid, workers=args.workers, progress=not spec.settings.quiet)
     payloads = {}
     if "csv" in outputs:
         payloads[outputs["csv"]] = rows_to_csv(result.rows, result.keys)
@@ -196,7 +216,8 @@ def format_sweep(result) -> str:
     for row in result.rows:
         if not row["feasible"]:
             point = ", ".join(f"{k}={row[k]}" for k in result.keys)
-            lines.append(f"  infeasible at {point}: {row['cause']}")
+            reason = f": {row['reason']}" if row.get("reason") else ""
+            lines.append(f"  infeasible at {point}: [{row['cause']}]{reason}")
     return "\n".join(lines)
 
 

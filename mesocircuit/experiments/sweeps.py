@@ -4,7 +4,8 @@ pathway counts allowed and realized, memory and timing. Points run in parallel (
 progress bar; a point that fails becomes a row with feasible = false and never loses the others.
 
 Row columns, in order (the contract of the CSV and JSON files): the varied keys, then
-`feasible`, `cause`, `h2`, `normalized`, `forward`, `predictive_ifp`, `communicative_ifp` (realized),
+`feasible`, `cause` (a stable code: the diagnosis' cause such as "locality", or the error's type),
+`reason` (the one-sentence explanation; both empty when feasible), `h2`, `normalized`, `forward`, `predictive_ifp`, `communicative_ifp` (realized),
 `allowed_communicative_ifp`, `memory_total`, `seconds`; then `ratio` (realized IFPs per forward path),
 `allowed_ratio`, `allowed_forward`, `allowed_predictive_ifp`, `realization_error`, and, when `tol` is varied,
 `implemented_h2` and `implemented_cost_ratio` (the H2 of the implemented loop at that tolerance over
@@ -28,7 +29,7 @@ from mesocircuit.errors import InfeasibleError, InputError, MesocircuitError
 
 __all__ = ["SweepResult", "sweep", "tolerance_price", "evaluate_point", "parse_vary", "rows_to_csv", "rows_to_json", "COLUMNS", "EXTRA_COLUMNS"]
 
-COLUMNS = ("feasible", "cause", "h2", "normalized", "forward", "predictive_ifp", "communicative_ifp",
+COLUMNS = ("feasible", "cause", "reason", "h2", "normalized", "forward", "predictive_ifp", "communicative_ifp",
            "allowed_communicative_ifp", "memory_total", "seconds")
 EXTRA_COLUMNS = ("ratio", "allowed_ratio", "allowed_forward", "allowed_predictive_ifp", "realization_error")
 PRICE_COLUMNS = ("implemented_h2", "implemented_cost_ratio")
@@ -73,11 +74,13 @@ def parse_vary(items: Sequence[str]) -> dict[str, list[str]]:
 
 
 def sweep(spec, grid: Mapping[str, Sequence] | None = None, *, points: Sequence[Mapping] | None = None,
-          workers: int | None = None, progress: bool = True) -> SweepResult:
+          workers: int | None = None, progress: bool | None = None) -> SweepResult:
     """Run `spec` at every point of the cartesian product of `grid` (key -> values; text values are
     read as the command line reads them, others as Python values) or at each mapping in `points`.
     Every point's spec is built (and checked) before any work: a bad key or value is an InputError
-    naming it. `workers`: parallel points (joblib processes; None: all cores, 1: serial)."""
+    naming it. `workers`: parallel points (joblib processes; None: all cores, 1: serial). `progress`:
+    None (default) a bar on a terminal only; True also one line per finished point on stderr
+    elsewhere (what the command line does); False nothing."""
     from mesocircuit.spec import Spec
 
     if not isinstance(spec, Spec):
@@ -136,10 +139,21 @@ def _plain(v):
     return v
 
 
-def _run(specs, price: bool, workers, progress: bool) -> list[dict]:
+def _run(specs, price: bool, workers, progress: bool | None) -> list[dict]:
     from tqdm.auto import tqdm
 
-    show = progress and sys.stderr.isatty()
+    show = progress is not False and sys.stderr.isatty()
+    lines = progress is True and not show
+    done = [0]
+
+    def finished(row) -> None:
+        bar.update()
+        done[0] += 1
+        if lines:
+            from mesocircuit.progress import stage_line
+
+            state = "feasible" if row.get("feasible") else f"infeasible [{row.get('cause')}]"
+            stage_line(f"sweep: point {done[0]} of {len(specs)} done ({state})", row.get("seconds"))
     n_jobs = 1 if workers is None and len(specs) == 1 else (-1 if workers is None else int(workers))
     if n_jobs == 0:
         raise InputError("workers must be nonzero: 1 for serial, -1 (or None) for all cores")
@@ -152,13 +166,13 @@ def _run(specs, price: bool, workers, progress: bool) -> list[dict]:
             rows = []
             for s in specs:
                 rows.append(evaluate_point(s, price))
-                bar.update()
+                finished(rows[-1])
             return rows
         from mesocircuit.workers import parallel_map
 
         # worker processes that die with this one (a killed sweep leaves none running)
         workers = (os.cpu_count() or 1) if n_jobs < 0 else n_jobs
-        return parallel_map(evaluate_point, [(s, price) for s in specs], workers, on_result=lambda _: bar.update())
+        return parallel_map(evaluate_point, [(s, price) for s in specs], workers, on_result=finished)
     finally:
         bar.close()
 
@@ -175,7 +189,8 @@ def evaluate_point(spec, price: bool = False) -> dict:
         row = _row(maps, spec.compile_tol, price)
     except Exception as exc:  # noqa: BLE001 - one failing point must not lose the others
         row = {c: None for c in COLUMNS + EXTRA_COLUMNS + (PRICE_COLUMNS if price else ())}
-        row.update(feasible=False, cause=_cause(exc))
+        cause, reason = _cause(exc)
+        row.update(feasible=False, cause=cause, reason=reason)
     row["seconds"] = time.perf_counter() - t0
     return row
 
@@ -209,7 +224,7 @@ def _row(maps, tol: float, price: bool, full_h2: float | None = None) -> dict:
     counts = count_pathways(compiled.graph, maps)
     mem = memory(compiled.graph)
     realized, allowed = counts.realized, counts.allowed or {}
-    row.update(feasible=True, cause="", h2=_finite(maps.h2_cost), normalized=_finite(maps.normalized_cost),
+    row.update(feasible=True, cause="", reason="", h2=_finite(maps.h2_cost), normalized=_finite(maps.normalized_cost),
                forward=realized["forward"], predictive_ifp=realized["predictive_ifp"],
                communicative_ifp=realized["communicative_ifp"],
                allowed_communicative_ifp=allowed.get("communicative_ifp"), memory_total=int(mem.total),
@@ -232,12 +247,16 @@ def _ratio_value(v):
     return None if v is None else float(v)
 
 
-def _cause(exc: Exception) -> str:
-    """The diagnosis of an infeasible point (InfeasibleError.cause), else the error's first line."""
+def _cause(exc: Exception) -> tuple[str, str]:
+    """(code, reason) of a failed point: an infeasible one's diagnosis (InfeasibleError.cause, e.g.
+    "locality", and its one-sentence explanation), else the error's type and its first line."""
+    first = " ".join((str(exc).splitlines() or [""])[0].split())
     if isinstance(exc, InfeasibleError) and getattr(exc, "cause", None):
-        return " ".join(str(exc.cause).split())
-    first = (str(exc).splitlines() or [""])[0]
-    return f"{type(exc).__name__}: {first}" if not isinstance(exc, MesocircuitError) else first
+        diagnosis = getattr(exc, "diagnosis", None)
+        reason = getattr(diagnosis, "explanation", "") or first
+        return " ".join(str(exc.cause).split()), " ".join(str(reason).split())
+    code = type(exc).__name__ if not isinstance(exc, MesocircuitError) else type(exc).__name__
+    return code, first
 
 
 def _finite(v):
