@@ -75,6 +75,9 @@ def __getattr__(name: str):
         raise AttributeError(f"module 'mesocircuit' has no attribute {name!r}; the API is {', '.join(__all__)}")
     module, _, attribute = target.partition(":")
     value = getattr(importlib.import_module(module), attribute or name)
+    from mesocircuit.notebook import attach_displays
+
+    attach_displays()  # one-line reprs and HTML tables of result classes defined outside notebook.py
     globals()[name] = value  # later look-ups skip __getattr__
     return value
 

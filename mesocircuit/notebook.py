@@ -9,7 +9,9 @@ import html
 import math
 
 __all__ = ["REPR_LIMIT", "Drawing", "one_line", "plant_repr", "problem_repr", "maps_repr", "compiled_repr",
-           "analysis_repr", "health_repr", "result_repr", "analysis_html", "result_html", "html_table"]
+           "analysis_repr", "health_repr", "result_repr", "graph_repr", "ablation_repr", "sweep_repr",
+           "analysis_html", "result_html", "maps_html", "health_html", "plant_html", "ablation_html", "sweep_html",
+           "html_table", "maps_cost", "attach_displays"]
 
 REPR_LIMIT = 200
 
@@ -115,6 +117,43 @@ def result_repr(result) -> str:
         f"spectral radius {_g(r['health']['spectral_radius'])}"])
 
 
+def graph_repr(graph) -> str:
+    """A SignalGraph in one line: its sizes and provenance, never its arrays."""
+    prov = getattr(graph, "provenance", None)
+    horizon = getattr(prov, "horizon", None)
+    return one_line("SignalGraph", [
+        str(graph.method or "?"), f"{graph.n_nodes} nodes", f"{graph.n_states} states", f"{graph.n_inputs} actuators",
+        f"{graph.n_blocks} blocks", f"{graph.n_edges} edges", None if horizon is None else f"T={horizon}"])
+
+
+def _groups(result):
+    return [(name, entries) for name, entries in (("classes", result.classes), ("nodes", result.nodes),
+                                                  ("links", result.links)) if entries]
+
+
+def ablation_repr(result) -> str:
+    groups = ", ".join(f"{name} {len(e)} ({sum(not x.stable for x in e)} unstable)" for name, e in _groups(result))
+    return one_line("AblationResult", [
+        groups or "no ablations", f"intact H2 {_g(result.intact_h2)} (implemented loop, infinite horizon)",
+        f"spectral radius {_g(result.intact_spectral_radius)}", f"{result.seconds:.1f} s"])
+
+
+def sweep_repr(result) -> str:
+    rows = result.rows
+    bad = sum(not r.get("feasible") for r in rows)
+    return one_line("SweepResult", [f"over {', '.join(result.keys)}", f"{len(rows)} points, {bad} infeasible",
+                                    f"{result.seconds:.1f} s", "rows: .rows"])
+
+
+def maps_cost(maps) -> dict:
+    """The report's "cost" entries a ClosedLoopMaps knows by itself (H2, LQR, normalized), for views
+    of a compiled controller that has its maps but no run() report."""
+    from mesocircuit.analysis.report import json_number
+
+    return {"h2": json_number(maps.h2_cost), "lqr": json_number(maps.lqr_cost),
+            "normalized": json_number(maps.normalized_cost)}
+
+
 # ------------------------------------------------------------------ HTML tables
 
 def html_table(title: str, rows) -> str:
@@ -169,6 +208,129 @@ def result_html(result) -> str:
     if h.get("warning"):
         rows.append(("warning", h["warning"]))
     return html_table(f"mesocircuit result: {pl['name']}", rows)
+
+
+def ablation_entry_repr(entry) -> str:
+    return one_line("Ablation", [entry.group, repr(entry.removed), _entry_text(entry),
+                                 f"{int(entry.gains.size)} gains removed"])
+
+
+def compiled_html(compiled, height: int = 760) -> str:
+    """A compiled controller in a notebook: the viewer (in an iframe) with the costs its maps know
+    (H2, LQR, normalized) in the summary, beside the analysis of its graph."""
+    from mesocircuit.analysis import analyze
+    from mesocircuit.viewer import html_for_graph
+
+    analysis = analyze(compiled.graph, maps=compiled.maps, realization=False)
+    report = analysis.to_dict()
+    report["cost"] = maps_cost(compiled.maps)
+    page = html_for_graph(compiled.graph, report, str(compiled.maps.plant.name), analysis=analysis)
+    return (f'<iframe srcdoc="{html.escape(page, quote=True)}" style="width: 100%; height: {int(height)}px; '
+            f'border: 1px solid #ddd" sandbox="allow-scripts"></iframe>')
+
+
+def maps_html(maps) -> str:
+    plant = maps.plant
+    rows = [("method", maps.method), ("plant", f"{plant.name}: {maps.n_states} states, {maps.n_inputs} actuators"),
+            ("horizon T", maps.horizon), ("H2 (designed maps, k = 0..T)", _g(maps.h2_cost)),
+            ("LQR", _g(maps.lqr_cost)), ("normalized", _g(maps.normalized_cost)),
+            ("solver", f"{maps.solver or 'n/a'} ({maps.status})")]
+    residual = getattr(maps, "residual_norm", None)
+    if residual is not None:
+        rows.append(("truncation residual ||Delta_T||_F", _g(residual, ".2e")))
+    rows += [("note", note) for note in getattr(maps, "notes", ())]
+    return html_table(f"ClosedLoopMaps ({maps.method}, {plant.name})", rows)
+
+
+def health_html(health) -> str:
+    stable = {True: "internally stable", False: "UNSTABLE", None: "undecided"}[health.stable]
+    rows = [("method", health.method or "n/a"), ("spectral radius", _g(health.spectral_radius)),
+            ("bracket", f"[{_g(health.bounds[0])}, {_g(health.bounds[1])}]" if health.bounds else "n/a"),
+            ("verdict", stable), ("exact", health.exact), ("how", health.note)]
+    if health.residual_norm is not None:
+        rows.append((f"||Delta_T|| ({health.residual_norm_kind})", _g(health.residual_norm, ".2e")))
+    warning = getattr(health, "warning", None)
+    if warning:
+        rows.append(("warning", warning))
+    return html_table("HealthReport: the implemented closed loop", rows)
+
+
+def plant_html(plant) -> str:
+    rows = [("nodes / states / actuators", f"{plant.n_nodes} / {plant.n_states} / {plant.n_inputs}"),
+            ("actuated nodes (0-based)", _nodes(plant.actuated_nodes, 16)),
+            ("nonzeros in A / B", f"{int(plant.A.nnz)} / {int(plant.B.nnz)}"),
+            ("topology edges", plant.topology.number_of_edges())]
+    return html_table(f"Plant {plant.name}", rows)
+
+
+def _entry_text(e) -> str:
+    if not e.stable:
+        return f"UNSTABLE (spectral radius {_g(e.spectral_radius)})"
+    return f"cost x{e.cost_ratio:.6f} (spectral radius {_g(e.spectral_radius, '.3f')})"
+
+
+def ablation_html(result, shown: int = 8) -> str:
+    designed = getattr(result.maps, "h2_cost", None)
+    rows = [("intact loop",), ("H2 (implemented loop, infinite horizon)", _g(result.intact_h2)),
+            ("H2 (designed maps, k = 0..T)", _g(designed)), ("spectral radius", _g(result.intact_spectral_radius)),
+            ("horizon of the cost", f"{result.horizon} steps")]
+    for name, entries in _groups(result):
+        rows.append((f"{name}: {len(entries)} ablations, {sum(not e.stable for e in entries)} unstable",))
+        worst = sorted(entries, key=lambda e: (e.stable, -(e.cost_ratio or 0.0)))[:shown]
+        rows += [(e.removed, _entry_text(e)) for e in worst]
+        if len(entries) > shown:
+            rows.append((f"... {len(entries) - shown} more", "the costliest are shown; .to_dict() has all"))
+    return html_table("AblationResult", rows)
+
+
+def sweep_html(result, limit: int = 50) -> str:
+    cols = list(result.keys) + ["feasible", "cause", "h2", "normalized", "forward", "predictive_ifp",
+                                "communicative_ifp", "memory_total"]
+    head = "".join(f"<th>{html.escape(c)}</th>" for c in cols)
+    body = []
+    for row in result.rows[:limit]:
+        cells = []
+        for c in cols:
+            v = row.get(c)
+            text = "" if v is None else (f"{v:.4g}" if isinstance(v, float) else str(v))
+            title = f' title="{html.escape(row.get("reason") or "", quote=True)}"' if c == "cause" else ""
+            cells.append(f"<td{title}>{html.escape(text)}</td>")
+        body.append("<tr>" + "".join(cells) + "</tr>")
+    more = f"<caption>... {len(result.rows) - limit} more rows (.rows)</caption>" if len(result.rows) > limit else ""
+    return (f'<table class="mesocircuit"><caption style="text-align:left"><b>{html.escape(sweep_repr(result))}'
+            f'</b></caption><tr>{head}</tr>{"".join(body)}{more}</table>')
+
+
+# ------------------------------------------------------------------ registration
+
+# (module, class, attribute, function in this module): displays for classes defined elsewhere that
+# do not (yet) call this module themselves; attached once their module is imported
+_DISPLAYS = (
+    ("mesocircuit.graph.ir", "SignalGraph", "__repr__", "graph_repr"),
+    ("mesocircuit.experiments.ablation", "AblationResult", "__repr__", "ablation_repr"),
+    ("mesocircuit.experiments.ablation", "AblationResult", "_repr_html_", "ablation_html"),
+    ("mesocircuit.experiments.ablation", "Ablation", "__repr__", "ablation_entry_repr"),
+    ("mesocircuit.compiler.lower", "CompiledController", "_repr_html_", "compiled_html"),
+    ("mesocircuit.synthesis.maps", "ClosedLoopMaps", "_repr_html_", "maps_html"),
+    ("mesocircuit.analysis.health", "HealthReport", "_repr_html_", "health_html"),
+    ("mesocircuit.synthesis.plant", "Plant", "_repr_html_", "plant_html"),
+)
+
+
+def attach_displays() -> None:
+    """Give every public result class in an imported module its one-line repr and HTML table
+    (classes whose module is not imported yet cannot have instances; call again later)."""
+    import sys
+
+    here = sys.modules[__name__]
+    for module, cls_name, attribute, func in _DISPLAYS:
+        mod = sys.modules.get(module)
+        cls = getattr(mod, cls_name, None) if mod is not None else None
+        if cls is None or getattr(cls, f"_mesocircuit_{attribute}", False):
+            continue
+        function = getattr(here, func)
+        setattr(cls, attribute, lambda self, _f=function: _f(self))
+        setattr(cls, f"_mesocircuit_{attribute}", True)
 
 
 # ------------------------------------------------------------------ drawings

@@ -22,6 +22,10 @@ from mesocircuit.synthesis import ClosedLoopMaps, synthesize
 
 __all__ = ["Result", "PipelineResult", "run", "run_inputs", "report_json", "maps_npz"]
 
+from mesocircuit.notebook import attach_displays  # noqa: E402 - after the imports whose classes it dresses
+
+attach_displays()
+
 # a dense --maps export larger than this is refused (it is (T+1) n^2 doubles)
 MAPS_EXPORT_LIMIT = 2 * 2**30
 

@@ -46,6 +46,16 @@ class SweepResult:
     rows: list
     seconds: float
 
+    def __repr__(self) -> str:  # one line (mesocircuit.notebook); the rows are in .rows
+        from mesocircuit.notebook import sweep_repr
+
+        return sweep_repr(self)
+
+    def _repr_html_(self) -> str:
+        from mesocircuit.notebook import sweep_html
+
+        return sweep_html(self)
+
 
 def parse_vary(items: Sequence[str]) -> dict[str, list[str]]:
     """["locality=1,2", "actuated=[0,4],even"] -> {"locality": ["1", "2"], "actuated": ["[0,4]", "even"]}:

@@ -43,6 +43,16 @@ class Spec:
     given_by: Mapping[str, str] = field(repr=False, default_factory=lambda: MappingProxyType({}))
     _locator: "Locator | None" = field(repr=False, default=None)
 
+    def __repr__(self) -> str:  # one line (mesocircuit.notebook); .values holds every key
+        from mesocircuit.notebook import one_line, problem_repr
+
+        if self.plant is None:
+            return one_line("Spec", [repr(self.source), "not built"])
+        outputs = ", ".join(sorted(self.outputs)) or "none"
+        problem = problem_repr(self.problem)[len("SynthesisProblem("):-1]
+        return one_line("Spec", [repr(self.source), self.plant.name, problem, f"tol {self.compile_tol:g}",
+                                 f"outputs {outputs}"])
+
     def with_overrides(self, **overrides) -> "Spec":
         """A new Spec with some values replaced by Python values (a CLI's flags win over the file). Keys
         are the spec's key names, short ("horizon") or dotted ("synthesis.horizon"); ``compile_tol`` is
