@@ -66,7 +66,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     e = sub.add_parser("examples", help="list the example specs shipped with the package (every command takes "
                                         "them by name: 'mesocircuit compile paper_ring')")
-    e.add_argument("--path", metavar="NAME", help="print the file path of this example instead")
+    e.add_argument("--path", metavar="NAME", help="print the file path of this example (or shipped data file, "
+                                                  "e.g. paper_ring_edges.csv) instead")
     c = sub.add_parser("compile", help="synthesize, compile, analyse and report one controller")
     _add_problem_flags(c, "compile")
     c.add_argument("--node", type=int, help="draw only this node's mesocircuit (0-based)")
@@ -534,6 +535,10 @@ def _cmd_examples(args) -> int:
           "'mesocircuit compile paper_ring'; a file of that name in the current folder wins):")
     for name, text in described.items():
         print(f"  {name:<{width}}  {text}")
+    from mesocircuit.examples import example_data_names
+
+    print(f"data files beside them (their paths: 'mesocircuit examples --path NAME'): "
+          f"{', '.join(example_data_names())}")
     return EXIT_OK
 
 

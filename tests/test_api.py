@@ -184,3 +184,71 @@ def test_readme_python_example_runs_as_written(tmp_path):
     assert proc.stdout.startswith("Result(")
     assert "u_1(t) = " in proc.stdout
     assert _clusters((tmp_path / "node3.svg").read_text()) == ["cluster_node_3"]
+
+
+# ------------------------------------------------------------------ issue 24: more results, one line each
+
+@pytest.fixture(scope="module")
+def experiments(result):
+    ablation = mc.ablate(result, groups=("classes", "nodes", "links"))
+    swept = mc.sweep(result.spec, {"locality": ["1", "2"]}, workers=1, progress=False)
+    return ablation, swept
+
+
+def test_experiment_results_graphs_and_specs_print_as_one_short_line(result, experiments):
+    ablation, swept = experiments
+    objects = {"AblationResult": ablation, "Ablation": ablation.links[0], "SweepResult": swept,
+               "SignalGraph": result.compiled.graph, "Spec": result.spec}
+    for name, obj in objects.items():
+        text = repr(obj)
+        assert "\n" not in text and len(text) <= 200, (name, len(text), text)
+        assert text.startswith(name + "("), text
+    assert f"links {len(ablation.links)}" in repr(ablation) and "2 points, 1 infeasible" in repr(swept)
+    assert "array(" not in repr(result.compiled.graph)
+
+
+def test_maps_health_plant_ablation_and_sweep_show_as_html_tables(result, experiments):
+    ablation, swept = experiments
+    for obj in (result.maps, result.health, result.spec.plant, ablation, swept):
+        table = ET.fromstring(obj._repr_html_())
+        assert table.tag == "table", type(obj).__name__
+    cells = [td.text for td in ET.fromstring(result.maps._repr_html_()).iter("td")]
+    assert f"{result.maps.h2_cost:.4g}" in cells
+    sweep_cells = [td.text for td in ET.fromstring(swept._repr_html_()).iter("td")]
+    assert "locality" in sweep_cells  # the infeasible point's cause code
+
+
+def test_a_compiled_controllers_notebook_view_shows_the_costs_of_its_maps(result):
+    import html
+
+    page = html.unescape(result.compiled._repr_html_())
+    assert f"normalized <b>{result.maps.normalized_cost:.4f}</b>" in page
+    assert "H2 n/a" not in page
+
+
+def test_the_report_holds_the_implemented_loop_h2_beside_the_designed_one(result, experiments):
+    ablation, _ = experiments
+    cost = result.to_dict()["cost"]
+    assert cost["h2"] == pytest.approx(result.maps.h2_cost)
+    # what ablate calls the intact cost: the same number, computed by the same frequency-domain sum
+    assert cost["implemented_h2"] == pytest.approx(ablation.intact_h2, rel=1e-8)
+    assert "infinite horizon" in cost["implemented_note"]
+
+
+def test_plant_from_matrices_follows_the_plant_file_rules():
+    A = np.array([[-1.0, 0.5], [0.5, -1.0]])  # a continuous-time generator's look
+    B = np.array([[1.0], [0.0]])
+    with pytest.raises(mc.InputError, match="looks continuous-time.*dt="):
+        mc.plant_from_matrices(A, B)
+    assert mc.plant_from_matrices(A, B, dt=0.1).n_states == 2  # dt says it is discrete-time
+    with pytest.raises(mc.InputError, match=r"looks transposed.*B\.T"):
+        mc.plant_from_matrices(0.9 * np.eye(3), np.ones((1, 3)))
+
+
+def test_spec_from_options_infers_the_plant_kind_from_a_file(tmp_path):
+    plant = mc.chain(5, spectral_radius=1.2, actuated="all")
+    mc.save_plant_npz(tmp_path / "c5.npz", plant.A, plant.B)
+    spec = mc.spec_from_options(file=str(tmp_path / "c5.npz"), locality=2, horizon=6)
+    assert spec.plant.n_nodes == 5 and spec.values["plant.kind"] == "matrices"
+    with pytest.raises(mc.InputError, match="did you mean 'locality'"):
+        mc.spec_from_options(locallity=2)

@@ -10,7 +10,10 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
-__all__ = ["example_path", "example_names", "example_descriptions", "resolve_spec_path"]
+__all__ = ["example_path", "example_names", "example_data_names", "example_descriptions", "resolve_spec_path"]
+
+# what example_path finds by its full name: the specs, and the data files they or the README use
+_DATA_SUFFIXES = (".toml", ".csv", ".npz")
 
 
 def example_names() -> list[str]:
@@ -29,18 +32,24 @@ def example_descriptions() -> dict[str, str]:
 
 
 def example_path(name: str = "paper_ring.toml") -> Path:
-    """The file system path of a shipped example spec, by name with or without ".toml"; a name that
-    is not one of them is an InputError that lists those that are."""
+    """The file system path of a shipped example spec, by name with or without ".toml" (or of a
+    shipped data file by its full name, e.g. "paper_ring_edges.csv"); a name that is not one of them
+    is an InputError that lists those that are."""
     from mesocircuit.errors import InputError
 
     name = str(name)
-    file = name if name.endswith(".toml") else f"{name}.toml"
+    file = name if name.endswith(_DATA_SUFFIXES) else f"{name}.toml"
     item = resources.files(__name__) / file
     if "/" in file or "\\" in file or not item.is_file():
         names = ", ".join(n[:-len(".toml")] for n in example_names())
         raise InputError(f"there is no example spec named {name!r}; the package ships {names} "
-                         f"('mesocircuit examples' lists them)")
+                         f"('mesocircuit examples' lists them, and their data files)")
     return Path(str(item))
+
+
+def example_data_names() -> list[str]:
+    """The data files shipped beside the specs (e.g. 'paper_ring_edges.csv', 'swing_grid.npz')."""
+    return sorted(p.name for p in resources.files(__name__).iterdir() if p.name.endswith(_DATA_SUFFIXES[1:]))
 
 
 def resolve_spec_path(text) -> Path:

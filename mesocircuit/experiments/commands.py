@@ -206,7 +206,8 @@ def _plot_pair(text: str) -> tuple[str, str]:
 
 def format_sweep(result) -> str:
     cols = list(result.keys) + ["feasible", "h2", "normalized", "forward", "predictive_ifp",
-                                "communicative_ifp", "allowed_communicative_ifp", "memory_total", "seconds"]
+                                "communicative_ifp", "allowed_communicative_ifp", "memory_total"]
+    # per-point seconds are in the CSV/JSON; the table holds only what the same spec always gives
     table = [[_cell(row.get(c)) for c in cols] for row in result.rows]
     widths = [max(len(c), *(len(r[i]) for r in table)) for i, c in enumerate(cols)]
     lines = [f"mesocircuit sweep: {len(result.rows)} points, {sum(not r['feasible'] for r in result.rows)} "

@@ -107,3 +107,15 @@ def test_bad_vary_values_are_refused_before_any_work(paper_spec, tmp_path):
     assert main(["sweep", "--vary", "horizon=0", "--csv", str(out)]) == 2
     assert main(["sweep", "--vary", "colour=red", "--csv", str(out)]) == 2
     assert not out.exists()
+
+
+def test_an_infeasible_point_keeps_its_cause_code_and_its_reason(paper_spec, tmp_path):
+    result = sweep(paper_spec, {"locality": ["1"]}, workers=1, progress=False)
+    row = result.rows[0]
+    assert row["feasible"] is False and row["cause"] == "locality"
+    assert "too tight" in row["reason"] and row["reason"].count("\n") == 0
+    out = tmp_path / "s.csv"
+    assert main(["sweep", str(PAPER_SPEC), "--vary", "locality=1", "--workers", "1", "--quiet",
+                 "--csv", str(out)]) == 0
+    (read,) = list(csv.DictReader(io.StringIO(out.read_text())))
+    assert read["cause"] == "locality" and read["reason"] == row["reason"]
