@@ -25,7 +25,7 @@ README = ROOT / "README.md"
 # commands slower than a few seconds: checked with MESOCIRCUIT_README_SLOW=1
 SLOW = ("swing_grid", "sweep ")
 _TIME = re.compile(r"\b\d+(?:\.\d+)? s\b")
-_PROGRESS = re.compile(r"^mesocircuit: .* done in \d+\.\d+ s$")
+_PROGRESS = re.compile(r"^mesocircuit: (?!error|internal error).* in \d+\.\d+ s$")
 
 
 def shown_blocks(text: str) -> list[tuple[list[str], list[str]]]:
@@ -109,12 +109,34 @@ def test_readme_output_is_what_the_program_prints(command, shown, tmp_path):
     assert actual == normalize(shown), "\n".join(["README shows:", *shown, "", "the program prints:", *actual])
 
 
-if __name__ == "__main__":  # print the actual outputs, to refresh the README's blocks
+def rewrite(text: str, only=()) -> str:
+    """The README with each shown output replaced by what the program prints now (for a human to
+    review with git diff; the test is the check)."""
     import tempfile
 
-    only = sys.argv[1:]
+    lines, out, i = text.splitlines(), [], 0
+    wanted = {cmd for cmd, _ in shown_blocks(text) if not only or any(o in cmd for o in only)}
+    while i < len(lines):
+        line = lines[i]
+        out.append(line)
+        i += 1
+        if line.startswith("    $ ") and line[6:] in wanted:
+            while i < len(lines) and lines[i].startswith("    ") and not lines[i].startswith("    $ "):
+                i += 1  # the old output
+            with tempfile.TemporaryDirectory() as folder:
+                out += [f"    {ln}".rstrip() for ln in run_shown(line[6:], Path(folder))]
+    return "\n".join(out) + "\n"
+
+
+if __name__ == "__main__":  # print the actual outputs, or (--write) put them into README.md
+    import tempfile
+
+    args = sys.argv[1:]
+    if args[:1] == ["--write"]:
+        README.write_text(rewrite(README.read_text(encoding="utf-8"), args[1:]), encoding="utf-8")
+        sys.exit(0)
     for cmd, _ in BLOCKS:
-        if only and not any(o in cmd for o in only):
+        if args and not any(o in cmd for o in args):
             continue
         with tempfile.TemporaryDirectory() as folder:
             print(f"    $ {cmd}")

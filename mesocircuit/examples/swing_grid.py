@@ -97,7 +97,7 @@ def main(argv: list[str]) -> int:
     if args.no_run:
         return 0
     cmd = [sys.executable, "-m", "mesocircuit", "compile", str(spec), "--quiet"]
-    print("$ mesocircuit " + " ".join(cmd[3:]), flush=True)
+    print("running: mesocircuit " + " ".join(cmd[3:]), flush=True)
     return subprocess.run(cmd).returncode
 
 
