@@ -99,6 +99,7 @@ def test_check_does_not_overwrite_the_graph_it_reads(spec, tmp_path, capsys):
     graph = tmp_path / "g.json"
     assert main(["compile", str(spec), "--graph-json", str(graph)]) == 0
     before = graph.read_bytes()
+    capsys.readouterr()  # the compile's own output and progress lines
     _exit_2(capsys, ["check", graph, "--json", graph], "--json", "graph JSON")
     assert graph.read_bytes() == before
 
