@@ -517,9 +517,15 @@ def _cmd_codegen(args) -> int:
 
     spec = spec_from_args(args, _CODEGEN_FLAGS, args.spec)
     _check_out_dir(args.out)
-    check_size(spec.plant, spec.problem, settings=spec.settings)
-    compiled = compile_maps(synthesize(spec.plant, spec.problem, spec.settings), tol=spec.compile_tol)
-    print(codegen(compiled, args.out, variant=args.variant, float32=args.float32).summary())
+    with _stages(["synthesis", "compile", "code generation"], spec.settings.quiet, "codegen") as st:
+        st.start("synthesis")
+        check_size(spec.plant, spec.problem, settings=spec.settings)
+        maps = synthesize(spec.plant, spec.problem, spec.settings)
+        st.start("compile")
+        compiled = compile_maps(maps, tol=spec.compile_tol)
+        st.start("code generation")
+        generated = codegen(compiled, args.out, variant=args.variant, float32=args.float32)
+    print(generated.summary())
     return EXIT_OK
 
 

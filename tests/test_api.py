@@ -252,3 +252,5 @@ def test_spec_from_options_infers_the_plant_kind_from_a_file(tmp_path):
     assert spec.plant.n_nodes == 5 and spec.values["plant.kind"] == "matrices"
     with pytest.raises(mc.InputError, match="did you mean 'locality'"):
         mc.spec_from_options(locallity=2)
+    with pytest.raises(mc.InputError, match="did you mean 'sls'"):
+        mc.spec_from_options(method="slss")

@@ -136,6 +136,9 @@ class Word(ValueType):
         word = value.strip().lower()
         if self.checked and word not in self.options:
             raise KeyProblem(f"{name} must be one of {words}, got {show(value)}{close_match(word, self.options)}")
+        hint = "" if word in self.options else close_match(word, self.options)
+        if hint:  # a near miss ('slss'): say which word was meant; other words the library's check explains
+            raise KeyProblem(f"{name} {show(value)} is unknown{hint}; choose one of {', '.join(self.options)}")
         return word
 
     def from_text(self, text):
