@@ -21,8 +21,9 @@ from mesocircuit.analysis.classify import EdgeClassification, classify_edges
 from mesocircuit.analysis.structure import Chains, check_maps, trace_chains
 from mesocircuit.arrays import unique
 from mesocircuit.errors import InputError
-from mesocircuit.graph.ir import BlockKind, EdgeClass, SignalGraph
-from mesocircuit.methods import METHODS
+from mesocircuit.graph.ir import EdgeClass, SignalGraph
+from mesocircuit.graph.kinds import ValueKind, kind_is
+from mesocircuit.methods import METHODS, Method
 
 __all__ = ["PathwayCounts", "count_pathways", "PATHWAYS"]
 
@@ -81,9 +82,10 @@ def _realized(graph: SignalGraph, cls: EdgeClassification, chains: Chains) -> tu
     """From the graph's nonzero gains: where each gain's output goes and which signal it reads."""
     kind, node = graph.kind, graph.node
     nb = graph.n_blocks
-    gains = np.flatnonzero((kind == BlockKind.GAIN) & (graph.value != 0))
+    is_gain = kind_is(kind, "value", ValueKind.GAIN)
+    gains = np.flatnonzero(is_gain & (graph.value != 0))
     src, dst = graph.src.astype(np.int64), graph.dst.astype(np.int64)
-    out_of_gain = (kind[src] == BlockKind.GAIN) & (graph.value[src] != 0)
+    out_of_gain = is_gain[src] & (graph.value[src] != 0)
     edge_class = cls.edge_class
     fwd_gain = np.zeros(nb, dtype=bool)
     pred_gain = np.zeros(nb, dtype=bool)
@@ -113,13 +115,13 @@ def _allowed(maps) -> tuple[dict, int]:
     act_node, state_node = np.asarray(plant.actuator_node), np.asarray(plant.state_node)
     m_rows, m_pairs = [], []
     r_rows, r_pairs = [], []
-    if maps.method == "lqr":
+    if maps.method == Method.LQR:
         support_M = [sp.csr_array(maps.K != 0) if maps.K is not None else maps.support_M(1)]
         support_R = []
     else:
         support_M = [maps.support_M(k) for k in range(T + 1)]
         # R(1) = I cancels in z R - I; M-Design realizes no R at all
-        support_R = [maps.support_R(k) for k in range(2, T + 1)] if maps.method == "sls" else []
+        support_R = [maps.support_R(k) for k in range(2, T + 1)] if maps.method == Method.SLS else []
     for mask in support_M:
         coo = sp.coo_array(mask)
         m_rows.append(act_node[coo.row])
@@ -135,5 +137,5 @@ def _allowed(maps) -> tuple[dict, int]:
     reader = cat([p[0] for p in pairs])
     source = cat([p[1] for p in pairs])
     links = _unique_pairs(source, reader, n_nodes)
-    comm = links if maps.method == "sls" else 0
+    comm = links if maps.method == Method.SLS else 0
     return {"forward": forward, "predictive_ifp": predictive, "communicative_ifp": comm}, links
