@@ -59,7 +59,13 @@ def load_spec(path) -> Spec:
         raw = read_bounded(path, MAX_SPEC_BYTES, "spec file",
                            "give a large topology as an edges_file (CSV, GraphML) or the plant as a .npz file")
     except InputError as exc:
-        raise SpecError(str(exc)) from None
+        hint = ""
+        if not path.exists():
+            from mesocircuit.examples import example_names
+
+            hint = (f"; the package ships the example specs {', '.join(n[:-5] for n in example_names())}, which "
+                    f"every command takes by name (e.g. 'mesocircuit compile paper_ring')")
+        raise SpecError(f"{exc}{hint}") from None
     return parse_spec(raw, source=str(path))
 
 
