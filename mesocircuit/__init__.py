@@ -55,7 +55,7 @@ _EXPORTS = {
     "tolerance_price": "mesocircuit.experiments",
     # bring your own plant (python-control is an optional extra)
     "load_plant_file": "mesocircuit.synthesis.plant_files",
-    "plant_from_matrices": "mesocircuit.synthesis.plant_files",
+    "plant_from_matrices": "mesocircuit.synthesis.plant_rules",  # the file rules, then plant_files
     "save_plant_npz": "mesocircuit.synthesis.plant_files",
     "load_edge_graph": "mesocircuit.synthesis.graph_files",
     "swing_plant": "mesocircuit.synthesis.swing",
@@ -75,6 +75,9 @@ def __getattr__(name: str):
         raise AttributeError(f"module 'mesocircuit' has no attribute {name!r}; the API is {', '.join(__all__)}")
     module, _, attribute = target.partition(":")
     value = getattr(importlib.import_module(module), attribute or name)
+    from mesocircuit.notebook import attach_displays
+
+    attach_displays()  # one-line reprs and HTML tables of result classes defined outside notebook.py
     globals()[name] = value  # later look-ups skip __getattr__
     return value
 
