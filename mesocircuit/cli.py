@@ -572,6 +572,7 @@ def _add_codegen_parser(sub) -> None:
                    help="one file per node, or one generic step over tables (auto: per-node up to 256 nodes)")
     g.add_argument("--float32", action="store_true",
                    help="single-precision controllers; builds and runs the harness to report the error it costs")
+    _add_output_feedback_flags(g)
 
 
 def _cmd_codegen(args) -> int:
@@ -582,6 +583,8 @@ def _cmd_codegen(args) -> int:
 
     spec = spec_from_args(args, _CODEGEN_FLAGS, args.spec)
     _check_out_dir(args.out)
+    if args.feedback == "output":
+        return _codegen_output_feedback(args, spec)
     with _stages(["synthesis", "compile", "code generation"], spec.settings.quiet, "codegen") as st:
         st.start("synthesis")
         check_size(spec.plant, spec.problem, settings=spec.settings)
@@ -591,6 +594,35 @@ def _cmd_codegen(args) -> int:
         st.start("code generation")
         generated = codegen(compiled, args.out, variant=args.variant, float32=args.float32)
     print(generated.summary())
+    return EXIT_OK
+
+
+def _codegen_output_feedback(args, spec) -> int:
+    """codegen --feedback output: the output-feedback controller's C and its w/v harness (codegen/outfb.py)."""
+    from mesocircuit.codegen.outfb import OUTFB_BINARY, write_outfb
+    from mesocircuit.pipeline import output_feedback_measurement
+    from mesocircuit.realizations.output_feedback import compile_output_feedback
+    from mesocircuit.synthesis.output_feedback import synthesize_output_feedback
+
+    if args.float32 or args.variant != "auto":
+        raise InputError("--float32 and --variant apply to state feedback; the output-feedback C is one table-driven "
+                         "double-precision program")
+    sensed = args.sensed
+    if sensed is not None and sensed not in ("all", "even", "odd"):
+        try:
+            sensed = [int(v) for v in sensed.replace(" ", "").split(",") if v]
+        except ValueError:
+            raise InputError(f"--sensed {sensed!r}: give all, even, odd or 0-based nodes such as 0,2,5") from None
+    meas = output_feedback_measurement(spec, sensed,
+                                       sigma_v=0.1 if args.measurement_noise is None else args.measurement_noise,
+                                       sigma_w=1.0 if args.process_noise is None else args.process_noise)
+    compiled = compile_output_feedback(synthesize_output_feedback(spec.plant, spec.problem, meas),
+                                       tol=spec.compile_tol)
+    written = write_outfb(compiled, args.out)
+    print(f"generated C99 for the output-feedback controller: {len(written)} files in {display_path(args.out)}, "
+          f"{compiled.gains_kept} gains, {compiled.graph.n_nodes} nodes")
+    print(f"  build: make -C {display_path(args.out)}   run: {display_path(args.out)}/{OUTFB_BINARY} w J STEPS | "
+          f"v Q STEPS | --stdin STEPS (n values of w, then p of v, per step)")
     return EXIT_OK
 
 

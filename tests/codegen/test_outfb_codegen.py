@@ -56,3 +56,21 @@ def test_state_feedback_graph_is_refused():
     sf = compile_maps(synthesize(ring(), SynthesisProblem(horizon=8, locality=2, comm_speed=1)))
     with pytest.raises(InputError, match="not an output-feedback controller"):
         generate_outfb(sf.graph)
+
+
+def test_cli_codegen_output_feedback_builds_a_harness_that_takes_v(tmp_path):
+    from pathlib import Path
+
+    from mesocircuit.cli import main
+
+    spec = Path(__file__).resolve().parents[2] / "mesocircuit" / "examples" / "paper_ring.toml"
+    out = tmp_path / "c"
+    assert main(["codegen", str(spec), "--feedback", "output", "--sensed", "even", "--locality", "3",
+                 "--out", str(out)]) == 0
+    plant = ring()
+    problem = SynthesisProblem(horizon=20, locality=3, comm_speed=1, fir=False, input_weight=1e-6)
+    maps = synthesize_output_feedback(plant, problem, measurement(plant, "even", sigma_v=0.1))
+    scale = max(max(abs(x).max() for x in getattr(maps, f)) for f in "RNML")
+    x, u = run_outfb_binary(out, "v", 2, maps.horizon + 1, 8, 4)
+    assert np.abs(x - np.stack([maps.N[k].toarray()[:, 2] for k in range(maps.horizon + 1)])).max() <= 1e-9 * scale
+    assert np.abs(u - np.stack([maps.L[k].toarray()[:, 2] for k in range(maps.horizon + 1)])).max() <= 1e-9 * scale
