@@ -38,6 +38,7 @@ from mesocircuit.arrays import unique
 from mesocircuit.display import display_path, excerpt
 from mesocircuit.errors import InputError
 from mesocircuit.synthesis.plant import Plant
+from mesocircuit.synthesis.plant_rules import check_input_matrix_shape, refuse_continuous_looking
 
 __all__ = ["plant_from_matrices", "load_plant_file", "save_plant_npz", "load_edge_graph", "plant_from_edge_file",
            "default_topology", "plant_bytes_limit", "MAX_FILE_STATES", "MAX_DENSE_ENTRIES", "MAX_PLANT_BYTES"]
@@ -247,24 +248,11 @@ def load_plant_file(path, name: str | None = None) -> Plant:
                              f"plant x(t+1) = A x(t) + B u(t): discretize it (control.c2d or "
                              f"scipy.signal.cont2discrete with your sampling time) and store dt > 0")
     else:
-        _refuse_continuous_looking(arrays["A"], where)
+        refuse_continuous_looking(arrays["A"], where)  # one rule for files and mc.plant_from_matrices
+    check_input_matrix_shape(arrays["A"], arrays["B"], where)
     return plant_from_matrices(arrays["A"], arrays["B"], arrays.get("state_node"), arrays.get("actuator_node"),
                                arrays.get("edges"), arrays.get("node_labels"),
                                name=name or path.stem, where=where)
-
-
-def _refuse_continuous_looking(A, where: str) -> None:
-    """A whose diagonal is nowhere positive and somewhere negative reads like a continuous-time
-    generator (damping on the diagonal); a sampled plant has diagonal entries near +1. The program
-    does not guess which it is: it asks."""
-    if not sp.issparse(A) and (np.ndim(A) != 2 or np.asarray(A).dtype.kind not in "biuf"):
-        return  # not a real matrix: plant_from_matrices says what is wrong with it
-    diag = np.asarray(A.diagonal() if sp.issparse(A) else np.diagonal(A), dtype=float)
-    if diag.size and np.all(diag <= 0) and np.any(diag < 0):
-        raise InputError(f"{where}: A looks continuous-time (no positive diagonal entry, {int((diag < 0).sum())} "
-                         f"negative ones), and mesocircuit does not guess: discretize it (control.c2d or "
-                         f"scipy.signal.cont2discrete with your sampling time dt); if A already is discrete-time, "
-                         f"store dt = <sampling time> beside it")
 
 
 def plant_bytes_limit() -> int:
