@@ -28,6 +28,11 @@ def to_html(compiled, report: dict | None = None, title: str | None = None) -> s
     if report is None:
         analysis = analyze(graph, maps=getattr(compiled, "maps", None), realization=False)
         report = analysis.to_dict()
+        maps = getattr(compiled, "maps", None)
+        if maps is not None and "cost" not in report:  # the costs the maps know by themselves
+            from mesocircuit.notebook import maps_cost
+
+            report["cost"] = maps_cost(maps)
     if title is None:
         title = str(report.get("plant", {}).get("name") or f"{graph.n_nodes}-node controller")
     return html_for_graph(graph, report, title, analysis=analysis)

@@ -175,3 +175,11 @@ def test_sensing_delay_elements_are_not_network_links():
     assert all(s != t for s, t in zip(data["links"]["source"], data["links"]["target"]))
     assert data["nodes"]["cells"] == result.report["memory"]["per_node"]
     assert sum(data["nodes"]["communicative_in"]) == result.report["pathways"]["realized"]["communicative_ifp"]
+
+
+def test_a_compiled_controller_without_a_report_shows_its_maps_costs(paper_compiled):
+    """mc.to_html(compiled) (no run() report) still shows the H2 and normalized cost its maps know."""
+    data = embedded(to_html(paper_compiled))
+    cost = data["report"]["cost"]
+    assert cost["h2"] == pytest.approx(paper_compiled.maps.h2_cost, rel=1e-12)
+    assert cost["normalized"] == pytest.approx(paper_compiled.maps.normalized_cost, rel=1e-12)
