@@ -41,6 +41,9 @@ __all__ = ["HealthReport", "SpectralRadius", "implementation_health", "numerical
 
 # matrices (or strongly connected blocks) up to this size get dense eigenvalues
 DENSE_LIMIT = 400
+# a block companion's dense eigenvalues up to this size (about 1 s on one thread at 1500): its bracket
+# is loose (the shift's unit entries), and a small output-feedback loop's companion is already 410
+COMPANION_DENSE_LIMIT = 1500
 # repeated squaring stops when a power holds more entries than this (or this many per row)
 POWER_NNZ_LIMIT = 4_000_000
 POWER_ROW_LIMIT = 600
@@ -282,9 +285,9 @@ def companion_radius_of(D: list, scale: float | None = None) -> SpectralRadius:
     vals.append(np.ones(shift.size))
     rows, cols, vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
     comp = sp.csr_array((vals, (rows, cols)), shape=(N, N))
-    r = periodic_radius(comp)
+    r = periodic_radius(comp, dense_limit=COMPANION_DENSE_LIMIT)
     note = f"companion of psi's history ({N} cells from {len(present)} nonzero D_k), {r.note}"
-    if N > DENSE_LIMIT and not r.exact:
+    if N > COMPANION_DENSE_LIMIT and not r.exact:
         r, note = _scaled_bracket(r, D, present, g, L, offset, cell_lag, rows, cols, vals, N, len(present), scale)
     if g > 1:
         r = r.root(g)
@@ -319,7 +322,7 @@ def _scaled_bracket(r, D, present, g, L, offset, cell_lag, rows, cols, vals, N, 
             f"{head}, similarity-scaled by alpha = {alpha:.4g} per lag ({how}), {scaled.note}")
 
 
-def periodic_radius(mat) -> SpectralRadius:
+def periodic_radius(mat, dense_limit: int | None = None) -> SpectralRadius:
     """rho(mat) per strongly connected block, each reduced by its period p (the gcd of its cycle
     lengths, from breadth-first levels: p = gcd over its edges a -> b of level(a) + 1 - level(b)): the
     block is then p-cyclic, its p-th power is block diagonal over the p classes with the same nonzero
@@ -354,10 +357,10 @@ def periodic_radius(mat) -> SpectralRadius:
             X = sp.csr_array(block[cls0])
             for _ in range(p - 1):
                 X = sp.csr_array(X @ block)
-            r = spectral_radius_of(X[:, cls0], "").root(p)
+            r = spectral_radius_of(X[:, cls0], "", dense_limit).root(p)
             periods.append(p)
         else:
-            r = spectral_radius_of(block, "")
+            r = spectral_radius_of(block, "", dense_limit)
         best, lower, upper = max(best, r.value), max(lower, r.lower), max(upper, r.upper)
         exact = exact and r.exact
     how = f"{N} x {N} in {n_blocks} strongly connected block(s)"
@@ -382,14 +385,16 @@ def _report(method, truncated, residual, delta_radius, rho: SpectralRadius) -> H
 
 # ------------------------------------------------------------------ spectral radius of a sparse matrix
 
-def spectral_radius_of(matrix, name: str = "the matrix") -> SpectralRadius:
-    """rho(matrix) with the method the size calls for (see the module docstring)."""
+def spectral_radius_of(matrix, name: str = "the matrix", dense_limit: int | None = None) -> SpectralRadius:
+    """rho(matrix) with the method the size calls for (see the module docstring): dense eigenvalues of
+    every strongly connected block up to `dense_limit` rows (default DENSE_LIMIT), a bracket above."""
+    dense_limit = DENSE_LIMIT if dense_limit is None else dense_limit
     mat = sp.csr_array(matrix, dtype=float)
     mat.eliminate_zeros()
     n = mat.shape[0]
     if mat.nnz == 0:
         return SpectralRadius(0.0, 0.0, 0.0, True, f"exact: {name} = 0")
-    if n <= DENSE_LIMIT:
+    if n <= dense_limit:
         return _dense_radius(mat.toarray(), f"{name} ({n} x {n})")
     from scipy.sparse.csgraph import connected_components
 
@@ -408,7 +413,7 @@ def spectral_radius_of(matrix, name: str = "the matrix") -> SpectralRadius:
     for b in big:
         members = order[starts[b]:starts[b + 1]]
         block = mat[members][:, members]
-        if members.size <= DENSE_LIMIT:
+        if members.size <= dense_limit:
             r = _dense_radius(block.toarray(), "")
         else:
             r = _bracket(sp.csr_array(block))
@@ -422,7 +427,7 @@ def spectral_radius_of(matrix, name: str = "the matrix") -> SpectralRadius:
                 f"(largest {int(sizes.max())})")
     if large:
         how = "; ".join(sorted({note for _, note in large}))
-        note = f"{what}; {'blocks up to ' + str(DENSE_LIMIT) + ' dense; ' if big.size > len(large) else ''}{how}"
+        note = f"{what}; {'blocks up to ' + str(dense_limit) + ' dense; ' if big.size > len(large) else ''}{how}"
     else:
         note = f"{what}: dense eigenvalues per block"
     return SpectralRadius(best, lower, upper, exact, note)

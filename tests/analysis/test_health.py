@@ -273,8 +273,26 @@ def test_a_large_companion_is_bracketed_around_the_exact_radius(paper_compiled, 
     decide stability."""
     exact = numerical_health(paper_compiled.graph)
     monkeypatch.setattr(health_module, "DENSE_LIMIT", 16)
+    monkeypatch.setattr(health_module, "COMPANION_DENSE_LIMIT", 16)
     big = numerical_health(paper_compiled.graph)
     assert "similarity-scaled" in big.note and not big.exact
     assert big.bounds[0] <= exact.spectral_radius * (1 + 1e-9) and exact.spectral_radius <= big.bounds[1] * (1 + 1e-9)
     assert big.bounds[1] < 0.65 and big.stable
     assert big.spectral_radius == pytest.approx(exact.spectral_radius, rel=1e-6)
+
+
+def test_a_small_perturbed_nilpotent_companion_gets_a_verdict_not_a_loose_bracket():
+    """A 21-state loop with tiny D_k at every lag k = 1..20 (what dropping 1e-10 gains from an FIR
+    design leaves): its companion has 420 cells, just above the dense limit of a plain matrix. Every root
+    has |z| < 1 (|z| >= 1 would give |z|^T <= sum_k ||D_k|| |z|^(T-k) <= T eps |z|^(T-1), so |z| <= T eps),
+    so the loop is stable; the health pass must say so rather than report an undecided bracket."""
+    import scipy.sparse as sp
+
+    from mesocircuit.analysis.health import companion_radius_of
+
+    rng = np.random.default_rng(3)
+    n, T, eps = 21, 20, 1e-10
+    D = [sp.csr_array(eps * rng.standard_normal((n, n)) / n) for _ in range(T)]
+    r = companion_radius_of(D)
+    assert r.upper < 1.0 and r.value < 1.0
+    assert r.value >= 0.0
