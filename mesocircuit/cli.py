@@ -203,6 +203,8 @@ def problem_line(pr: dict) -> str:
     if pr.get("sense_delay"):
         parts.append(f"s = {pr['sense_delay']}")
     parts.append("FIR" if pr["fir"] else "truncated")
+    if pr.get("realization"):   # shown only when not the method's default (patch)
+        parts.append(f"realization {pr['realization']}")
     if pr["method"] == "mdesign":
         parts.append("causal" if pr.get("causal") else "strictly causal")
     return ", ".join(parts)
@@ -413,7 +415,7 @@ def _cmd_demo(args) -> int:
 
 # ------------------------------------------------------------------ codegen (C backend)
 
-_CODEGEN_FLAGS = "figures"   # codegen takes the plant/synthesis/compile flags that `figures` takes
+_CODEGEN_FLAGS = "codegen"   # codegen takes the plant/synthesis/compile flags (and --realization)
 
 
 def _add_codegen_parser(sub) -> None:
@@ -435,7 +437,8 @@ def _cmd_codegen(args) -> int:
     spec = spec_from_args(args, _CODEGEN_FLAGS, args.spec)
     _check_out_dir(args.out)
     check_size(spec.plant, spec.problem, settings=spec.settings)
-    compiled = compile_maps(synthesize(spec.plant, spec.problem, spec.settings), tol=spec.compile_tol)
+    compiled = compile_maps(synthesize(spec.plant, spec.problem, spec.settings), tol=spec.compile_tol,
+                           realization=spec.realization)
     print(codegen(compiled, args.out, variant=args.variant, float32=args.float32).summary())
     return EXIT_OK
 

@@ -92,7 +92,7 @@ def run(spec: Spec | str | Path, realization: bool | None = None) -> Result:
         maps = synthesize(spec.plant, spec.problem, spec.settings)
         bar.set_description("compile")
         bar.update()
-        compiled = compile_maps(maps, tol=spec.compile_tol)
+        compiled = compile_maps(maps, tol=spec.compile_tol, realization=spec.realization)
         bar.set_description("analysis")
         bar.update()
         analysis = analyze(compiled.graph, compiled.maps, realization=realization)
@@ -125,6 +125,8 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
         "causal": bool(problem.causal) if problem.method == "mdesign" else None,
         "sense_delay": int(problem.sense_delay),
     }
+    if compiled.graph.provenance.realization is not None:   # not the method's default (patch): say which
+        out["problem"]["realization"] = compiled.graph.provenance.realization
     out["synthesis"] = {
         "solver": maps.solver,
         "status": maps.status,

@@ -290,7 +290,8 @@ def _graph_of(target, maps=None):
             raise InputError(f"ablation removes internal feedback pathways, which only SLS controllers have; the "
                              f"spec asks for method {target.problem.method!r} (use method = \"sls\")")
         check_ablation_size(target.plant.n_states, target.plant.n_inputs, target.problem.T)
-        compiled = compile_maps(synthesize(target.plant, target.problem, target.settings), tol=target.compile_tol)
+        compiled = compile_maps(synthesize(target.plant, target.problem, target.settings), tol=target.compile_tol,
+                                realization=target.realization)
         graph, maps = compiled.graph, compiled.maps
     if graph.plant_block is None or not graph.plant.has_matrices:
         raise InputError("the graph has no plant block or plant matrices; compile with the plant "

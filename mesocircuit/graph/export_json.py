@@ -27,7 +27,8 @@ Schema "mesocircuit.graph/1" (every index is 0-based)::
 the sizes are required) and, for a compiled graph, its Provenance (method, horizon, fir, locality,
 comm_speed, act_delay, sense_delay, tol, gains_dropped, realization_error; null where the problem
 had none, e.g. locality null = no locality; a file written before sense_delay was recorded reads
-back with it null). The closed-loop maps are not written ("omitted_meta"), so a graph read
+back with it null; `realization` ("wires", "broadcast", "plant-model") only when the graph is not its
+method's default realization, so a patch graph's file is what it always was). The closed-loop maps are not written ("omitted_meta"), so a graph read
 back reports the map-dependent facts (allowed counts, realization check, truncation residual) as
 unavailable.
 
@@ -84,6 +85,8 @@ _SIZE_META = ("n_states", "n_inputs", "n_nodes")
 _PLANT_META = _SIZE_META + _INT_ARRAY_META + _SPARSE_META
 _PROVENANCE_META = ("method", "horizon", "fir", "locality", "comm_speed", "act_delay", "sense_delay", "tol",
                     "gains_dropped", "realization_error")
+# written only when set: a graph of its method's default realization (patch) writes the file it always did
+_OPTIONAL_PROVENANCE_META = ("realization",)
 # what a file never carries (the closed-loop maps travel beside the graph, in CompiledController)
 _NEVER_WRITTEN = ["maps"]
 
@@ -129,6 +132,8 @@ def _meta_to_json(plant: PlantInfo, provenance: Provenance) -> dict:
             out[key] = int(val)
     if provenance.known:   # an unknown provenance writes nothing (null would read as "no locality")
         out.update({key: _scalar_to_json(getattr(provenance, key)) for key in _PROVENANCE_META})
+        out.update({key: getattr(provenance, key) for key in _OPTIONAL_PROVENANCE_META
+                    if getattr(provenance, key) is not None})
     return out
 
 
@@ -322,7 +327,7 @@ def _array(raw: list) -> np.ndarray:
 
 
 def _meta_from_json(meta: Mapping) -> tuple[PlantInfo, Provenance]:
-    known = _PLANT_META + _PROVENANCE_META
+    known = _PLANT_META + _PROVENANCE_META + _OPTIONAL_PROVENANCE_META
     unknown = sorted(set(meta) - set(known))
     if unknown:
         raise InputError(f"key 'meta.{unknown[0]}' is not a metadata field of schema {SCHEMA} "

@@ -43,6 +43,11 @@ class Spec:
     given_by: Mapping[str, str] = field(repr=False, default_factory=lambda: MappingProxyType({}))
     _locator: "Locator | None" = field(repr=False, default=None)
 
+    @property
+    def realization(self) -> str | None:
+        """The spec's synthesis.realization (None: the method's default; patch for SLS)."""
+        return self.values.get("synthesis.realization")
+
     def with_overrides(self, **overrides) -> "Spec":
         """A new Spec with some values replaced by Python values (a CLI's flags win over the file). Keys
         are the spec's key names, short ("horizon") or dotted ("synthesis.horizon"); ``compile_tol`` is
@@ -215,7 +220,7 @@ def build(tables: Mapping[str, Mapping[str, Any]], source: str, locator, given_b
     plant = build_plant(kind, plant_values, lambda name: ctx.blame("plant", name))
 
     chosen = {name: ctx.read(key(f"synthesis.{name}"), raw) for name, raw in tables["synthesis"].items()}
-    by_field = {"SynthesisProblem": {}, "RunSettings": {}}
+    by_field = {"SynthesisProblem": {}, "RunSettings": {}, "Spec": {}}
     for name, value in chosen.items():
         by_field[key(f"synthesis.{name}").field.split(".")[0]][name] = value
     horizon = by_field["SynthesisProblem"].get("horizon", default_for(key("synthesis.horizon")))
@@ -228,6 +233,13 @@ def build(tables: Mapping[str, Mapping[str, Any]], source: str, locator, given_b
         with ctx.blame("synthesis", "horizon"):
             check_growth(plant.A, problem.T)
     settings = RunSettings(**by_field["RunSettings"])
+    if "realization" in chosen:   # one the method has (patch, wires, ... realize SLS only)
+        from mesocircuit.methods import realization_of
+
+        try:
+            realization_of(chosen["realization"], problem.method, where="realization")
+        except ValueError as exc:
+            raise ctx.error("synthesis", "realization", str(exc)) from None
     for name in ("state_weight", "input_weight"):
         if name in chosen and not isinstance(chosen[name], float):
             with ctx.blame("synthesis", name):  # the shape is checked against the plant

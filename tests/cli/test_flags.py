@@ -26,8 +26,10 @@ def test_compile_and_figures_offer_the_schemas_flags(capsys):
         assert (k.flag in figures_help) == (k.commands is None or "figures" in k.commands), k.flag
         assert k.dotted in compile_help  # the help names the spec key each flag sets
     assert "--json" not in figures_help and "--quiet" in figures_help
-    # a new subcommand that calls add_spec_flags gets every plant, synthesis and compile flag
-    assert {k.flag for k in flag_keys("sweep")} == {k.flag for k in SCHEMA if k.table != "output"}
+    # a new subcommand that calls add_spec_flags gets every plant, synthesis and compile flag (but those
+    # only some commands use, such as --realization, which figures' three methods and sweeps do not take)
+    assert {k.flag for k in flag_keys("sweep")} == {k.flag for k in SCHEMA if k.table != "output" and k.commands is None}
+    assert "--realization" in _help(capsys, "codegen") and "--realization" not in figures_help
 
 
 def _report(flags) -> dict:

@@ -1,0 +1,60 @@
+"""The realization as a spec key and a flag: `synthesis.realization` reaches compile_maps through the
+pipeline, the report names it only when it is not the default, a graph file records it only then
+(so patch outputs stay what they were), and a realization the method does not have is refused."""
+
+import json
+
+import pytest
+
+from mesocircuit.cli import main, problem_line
+from mesocircuit.compiler import compile_maps
+from mesocircuit.errors import InputError
+from mesocircuit.graph.export_json import graph_from_json, graph_to_json
+from mesocircuit.spec import load_spec
+
+from tests.conftest import PAPER_SPEC
+
+
+def test_a_graph_file_records_a_non_default_realization_and_reads_it_back(paper_maps):
+    patch = graph_to_json(compile_maps(paper_maps).graph)
+    assert "realization" not in patch["meta"]          # patch: the file it always was
+    wires = compile_maps(paper_maps, realization="wires").graph
+    data = json.loads(json.dumps(graph_to_json(wires)))
+    assert data["meta"]["realization"] == "wires"
+    assert graph_from_json(data).provenance.realization == "wires"
+
+
+def test_a_graph_file_with_an_unknown_realization_is_refused_naming_the_key(paper_maps):
+    data = json.loads(json.dumps(graph_to_json(compile_maps(paper_maps, realization="broadcast").graph)))
+    data["meta"]["realization"] = "smoke-signals"
+    with pytest.raises(InputError, match="realization"):
+        graph_from_json(data)
+
+
+def test_the_spec_key_reaches_the_compiled_graph_and_the_report(tmp_path, capsys):
+    spec = load_spec(PAPER_SPEC).with_overrides(realization="plant-model", horizon=6)
+    assert spec.realization == "plant-model"
+    assert load_spec(PAPER_SPEC).realization is None
+    out = tmp_path / "r.json"
+    code = main(["compile", str(PAPER_SPEC), "--horizon", "6", "--realization", "broadcast", "--quiet",
+                 "--json", str(out)])
+    text = capsys.readouterr().out
+    assert code == 0 and "realization broadcast" in text.splitlines()[1]
+    assert json.loads(out.read_text())["problem"]["realization"] == "broadcast"
+    main(["compile", str(PAPER_SPEC), "--horizon", "6", "--quiet", "--json", str(out)])
+    assert "realization" not in capsys.readouterr().out.splitlines()[1]
+    assert "realization" not in json.loads(out.read_text())["problem"]
+
+
+def test_a_realization_the_method_lacks_is_refused_at_the_key(capsys):
+    assert main(["compile", str(PAPER_SPEC), "--method", "lqr", "--realization", "wires"]) == 2
+    err = capsys.readouterr().err
+    assert "synthesis.realization" in err and "--realization" in err and "lqr" in err
+    with pytest.raises(InputError, match="synthesis.realization"):
+        load_spec(PAPER_SPEC).with_overrides(method="mdesign", realization="patch")
+
+
+def test_the_problem_line_names_only_a_non_default_realization():
+    base = {"method": "sls", "horizon": 5, "locality": 2, "comm_speed": 1.0, "act_delay": 0, "fir": False}
+    assert "realization" not in problem_line(base)
+    assert problem_line({**base, "realization": "wires"}).endswith("realization wires")
