@@ -50,6 +50,7 @@ _EXPORTS = {
     "Result": "mesocircuit.pipeline",
     # experiments: ablation, sweeps, the tolerance-price curve
     "ablate": "mesocircuit.experiments",
+    "compare": "mesocircuit.experiments.compare",
     "ablate_blocks": "mesocircuit.experiments",
     "sweep": "mesocircuit.experiments",
     "tolerance_price": "mesocircuit.experiments",

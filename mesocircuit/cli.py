@@ -57,6 +57,9 @@ def build_parser() -> argparse.ArgumentParser:
     from mesocircuit.experiments.commands import add_parsers as _add_experiment_parsers
 
     _add_experiment_parsers(sub, _add_problem_flags)  # ablate, sweep (mesocircuit/experiments/commands.py)
+    from mesocircuit.experiments.compare import add_parser as _add_compare_parser
+
+    _add_compare_parser(sub, _add_problem_flags)  # compare (mesocircuit/experiments/compare.py)
     d = sub.add_parser("demo", help="the paper's ring end to end: costs, report, drawings, figures")
     d.add_argument("--spec", help="spec file (default: the paper's ring, shipped in the package as "
                                    "mesocircuit/examples/paper_ring.toml)")
@@ -451,8 +454,10 @@ def main(argv=None) -> int:
         return exc.code if isinstance(exc.code, int) else (EXIT_OK if exc.code is None else EXIT_INPUT)
     from mesocircuit.experiments.commands import COMMANDS as _EXPERIMENTS
 
+    from mesocircuit.experiments.compare import cmd_compare as _cmd_compare
+
     commands = {"compile": _cmd_compile, "check": _cmd_check, "figures": _cmd_figures, "demo": _cmd_demo,
-                "view": _cmd_view, "codegen": _cmd_codegen, **_EXPERIMENTS}
+                "view": _cmd_view, "codegen": _cmd_codegen, "compare": _cmd_compare, **_EXPERIMENTS}
     try:
         return commands[args.command](args)
     except KeyboardInterrupt:

@@ -13,7 +13,7 @@ __all__ = ["add_parsers", "COMMANDS"]
 
 def add_parsers(sub, add_problem_flags) -> None:
     a = sub.add_parser("ablate", help="remove pathways one at a time: stability and H2 cost of each ablation")
-    add_problem_flags(a, "figures")  # the plant, problem and compile keys, as `figures` takes them
+    add_problem_flags(a, "ablate")  # the plant, problem and compile keys, and --realization
     a.add_argument("--json", help="write the ablation results as JSON here")
     a.add_argument("--figure", help="draw the ablation figure (PNG and SVG) into this folder")
     a.add_argument("--groups", default="classes,nodes,links",
@@ -35,7 +35,7 @@ def add_parsers(sub, add_problem_flags) -> None:
 def _spec_from_args(args):
     from mesocircuit.spec.flags import spec_from_args
 
-    return spec_from_args(args, "figures", args.spec)
+    return spec_from_args(args, "ablate" if args.command == "ablate" else "figures", args.spec)
 
 
 def _figure_payloads(figures: dict, folder, dpi: int = 150) -> dict:

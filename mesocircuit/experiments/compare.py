@@ -1,0 +1,351 @@
+"""`mesocircuit compare SPEC` and `mc.compare(spec)`: every realization of one design side by side
+(DESIGN.md section 8). The design is synthesized once; each realization the method offers (an SLS
+design: patch, wires, broadcast, plant model; LQR and M-Design: their one) is compiled from the same
+maps with the same tolerance and measured with the passes every compiled graph goes through: pathway
+counts, memory, signals sent, multiply-adds per step, the implemented loop's spectral radius, and the
+implemented H2 cost against the designed one. A realization the design cannot have (the plant model
+where a + ceil(1/c) > 2) is listed as refused, with the reason, instead of a row.
+
+The implemented H2 cost is the H2 norm of the closed loop of the compiled controller and the plant,
+from w to (Q^1/2 x, R_u^1/2 u), infinite horizon: the sum over k of the weighted responses to a unit
+impulse at every state, run by the realization's own equations (realizations/*.response, which the
+realization check holds equal to executing the graph) until they have decayed (the tail below 1e-9
+of the sum, the number of steps chosen from the loop's spectral radius); realizations holding the
+same gains in the same loop (patch, wires, broadcast) share one run. Where the loop is not
+internally stable it is inf (NaN where stability is undecided; both null in the JSON and CSV). `cost_ratio` is implemented /
+designed (the designed cost counts k = 0..T, as the synthesis reports it).
+
+This module owns the comparison, its table, JSON (schema mesocircuit.compare/1), CSV and figure, and
+the command line of `compare` (cli.py registers it).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mesocircuit.errors import InputError
+
+__all__ = ["Comparison", "compare", "COMPARE_SCHEMA", "ROW_KEYS", "add_parser", "cmd_compare"]
+
+COMPARE_SCHEMA = "mesocircuit.compare/1"
+ROW_KEYS = ("realization", "forward", "predictive_ifp", "communicative_ifp", "sensor_sharing_links", "memory_cells",
+            "link_elements", "signals_per_step", "max_signals_per_link", "multiply_adds", "spectral_radius", "stable",
+            "cost_ratio", "ifp_over_forward")
+# the implemented H2 runs until the tail of the impulse responses is below this fraction of the sum
+H2_TAIL = 1e-9
+# and at most this many steps past the horizon (a loop that decays slower is reported with a note)
+H2_MAX_EXTRA_STEPS = 4000
+
+
+@dataclass(frozen=True, eq=False)
+class Comparison:
+    """`rows`: one dict per realization (keys ROW_KEYS, plus `implemented_h2`, `designed_h2`, `note`);
+    `refused`: realization -> why it cannot be built for this design; `plant`, `problem`: what was
+    compared (names and parameters, for the table's title)."""
+
+    rows: tuple
+    refused: dict
+    plant: str
+    problem: str
+    designed_h2: float
+    extras: dict = field(default_factory=dict, repr=False)
+
+    def to_dict(self) -> dict:
+        """The JSON contract: {"schema": "mesocircuit.compare/1", "rows": [{ROW_KEYS...}, ...]} plus
+        the refused realizations, the designed H2 and each row's implemented H2."""
+        return {"schema": COMPARE_SCHEMA, "plant": self.plant, "problem": self.problem,
+                "designed_h2": _num(self.designed_h2),
+                "rows": [{k: _num(r[k]) for k in ROW_KEYS + ("implemented_h2", "note")} for r in self.rows],
+                "refused": dict(self.refused)}
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2, sort_keys=False) + "\n"
+
+    def to_csv(self) -> str:
+        """One line per row, the JSON rows' keys as the header (empty cells for null)."""
+        buf = io.StringIO()
+        keys = ROW_KEYS + ("implemented_h2",)
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(keys)
+        for row in self.to_dict()["rows"]:
+            w.writerow(["" if row[k] is None else _csv_cell(row[k]) for k in keys])
+        return buf.getvalue()
+
+    def table(self) -> str:
+        """The text table the command prints."""
+        head = ("realization", "fwd", "pred", "comm", "share", "cells", "link el", "signals", "max/link", "mult-adds",
+                "rho", "H2 impl/design", "IFP>fwd")
+        lines = [f"mesocircuit compare: {self.plant}, {self.problem}; designed H2 {self.designed_h2:.4f}"]
+        body = []
+        for r in self.rows:
+            rho = "n/a" if r["spectral_radius"] is None else f"{r['spectral_radius']:.4f}"
+            verdict = {True: "", False: " UNSTABLE", None: " ?"}[r["stable"]]
+            ratio = r["cost_ratio"]
+            ratio_text = "inf" if ratio is not None and math.isinf(ratio) else ("n/a" if ratio is None or
+                                                                              math.isnan(ratio) else f"{ratio:.4f}")
+            body.append((str(r["realization"]), r["forward"], r["predictive_ifp"], r["communicative_ifp"],
+                         _cell(r["sensor_sharing_links"]), r["memory_cells"], r["link_elements"], r["signals_per_step"],
+                         r["max_signals_per_link"], r["multiply_adds"], rho + verdict, ratio_text,
+                         "yes" if r["ifp_over_forward"] else "no"))
+        widths = [max(len(str(x)) for x in col) for col in zip(head, *body)]
+        fmt = lambda cells: "  " + "  ".join(str(c).rjust(w) if i else str(c).ljust(w)  # noqa: E731
+                                             for i, (c, w) in enumerate(zip(cells, widths)))
+        lines.append(fmt(head))
+        lines += [fmt(b) for b in body]
+        for r in self.rows:
+            if r["note"]:
+                lines.append(f"  note: {r['realization']}: {r['note']}")
+        for name, why in self.refused.items():
+            lines.append(f"  refused: {name}: {why}")
+        holds = [r["ifp_over_forward"] for r in self.rows]
+        if holds:
+            lines.append("  IFPs outnumber forward paths in " + ("every realization" if all(holds) else
+                         f"{sum(holds)} of {len(holds)} realizations"))
+        return "\n".join(lines)
+
+    def figure(self):
+        """Grouped bars per realization: memory (cells at nodes, link elements) and communication
+        (signals per step, multiply-adds per step), log scale; an unstable loop's group is hatched and
+        labelled. A matplotlib Figure (not pyplot: nothing global is touched)."""
+        import numpy as np
+        from matplotlib.figure import Figure
+
+        names = [str(r["realization"]) for r in self.rows]
+        series = (("memory cells", "memory_cells"), ("link elements", "link_elements"),
+                  ("signals / step", "signals_per_step"), ("multiply-adds / step", "multiply_adds"))
+        fig = Figure(figsize=(2.2 + 1.6 * len(names), 4.0))
+        ax = fig.add_subplot(1, 1, 1)
+        x = np.arange(len(names))
+        width = 0.8 / len(series)
+        for s, (label, key) in enumerate(series):
+            vals = np.array([max(float(r[key]), 0.0) for r in self.rows])
+            bars = ax.bar(x + (s - (len(series) - 1) / 2) * width, np.maximum(vals, 0.5), width, label=label)
+            for bar, r in zip(bars, self.rows):
+                if r["stable"] is not True:
+                    bar.set_hatch("//")
+        ax.set_yscale("log")
+        ax.set_xticks(x)
+        labels = []
+        for r in self.rows:
+            rho = r["spectral_radius"]
+            tag = "" if r["stable"] is True else ("\nUNSTABLE" if r["stable"] is False else "\nundecided")
+            labels.append(f"{r['realization']}\nrho = {rho:.3g}{tag}" if rho is not None else f"{r['realization']}{tag}")
+        ax.set_xticklabels(labels)
+        for tick, r in zip(ax.get_xticklabels(), self.rows):
+            if r["stable"] is not True:
+                tick.set_color("tab:red")
+        ax.set_ylabel("count (log scale)")
+        from mesocircuit.figures.draw import plain_text
+
+        ax.set_title(plain_text(f"{self.plant}: realizations of one design (hatched: loop not internally stable)"),
+                     fontsize=9)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        return fig
+
+    def __repr__(self) -> str:
+        return f"<Comparison of {len(self.rows)} realizations of {self.plant}; refused {sorted(self.refused)}>"
+
+
+def compare(spec, realizations=None) -> Comparison:
+    """Every realization of the spec's design (or those named in `realizations`), from ONE synthesis.
+    `spec`: a Spec or a spec file path."""
+    from mesocircuit.analysis import analyze
+    from mesocircuit.analysis.health import numerical_health
+    from mesocircuit.analysis.report import sensor_sharing
+    from mesocircuit.compiler import check_size, compile_maps
+    from mesocircuit.methods import DEFAULT_REALIZATION, SLS_REALIZATIONS, Method, realization_of
+    from mesocircuit.spec import Spec, load_spec
+    from mesocircuit.synthesis import synthesize
+
+    if isinstance(spec, (str, Path)):
+        spec = load_spec(spec)
+    if not isinstance(spec, Spec):
+        raise InputError(f"compare needs a Spec (from load_spec or spec_from_options) or a spec file path, "
+                         f"got {type(spec).__name__}")
+    method = Method(spec.problem.method)
+    offered = SLS_REALIZATIONS if method == Method.SLS else (DEFAULT_REALIZATION[method],)
+    if realizations is None:
+        chosen = offered
+    else:
+        try:
+            chosen = tuple(realization_of(r, method) for r in realizations)
+        except ValueError as exc:
+            raise InputError(f"compare: {exc}") from None
+    check_size(spec.plant, spec.problem, settings=spec.settings)
+    maps = synthesize(spec.plant, spec.problem, spec.settings)
+    rows, refused, h2_runs = [], {}, {}
+    for real in chosen:
+        try:
+            compiled = compile_maps(maps, tol=spec.compile_tol, realization=real)
+        except InputError as exc:
+            refused[real.value] = str(exc)
+            continue
+        graph = compiled.graph
+        report = analyze(graph, maps, realization=False)
+        pw, mem = report.pathways, report.memory
+        health = numerical_health(graph, maps)
+        h2, note = _implemented_h2(compiled, health, h2_runs)
+        realized = pw.realized
+        rows.append({
+            "realization": real.value, "forward": int(realized["forward"]),
+            "predictive_ifp": int(realized["predictive_ifp"]), "communicative_ifp": int(realized["communicative_ifp"]),
+            "sensor_sharing_links": sensor_sharing(pw, "realized"), "memory_cells": int(mem.cells_total),
+            "link_elements": int(mem.link_elements), "signals_per_step": int(mem.signals_per_step),
+            "max_signals_per_link": int(mem.max_signals_per_link), "multiply_adds": _multiply_adds(graph),
+            "spectral_radius": None if health.spectral_radius is None or math.isnan(health.spectral_radius)
+            else float(health.spectral_radius),
+            "stable": health.stable, "implemented_h2": h2,
+            "cost_ratio": h2 / maps.h2_cost if maps.h2_cost > 0 else math.nan,
+            "ifp_over_forward": int(realized["predictive_ifp"]) + int(realized["communicative_ifp"])
+            > int(realized["forward"]),
+            "note": note,
+        })
+    return Comparison(rows=tuple(rows), refused=refused, plant=spec.plant.name, problem=_problem_text(spec.problem),
+                      designed_h2=float(maps.h2_cost))
+
+
+def _problem_text(p) -> str:
+    """The design's parameters in the report's words (method, T, d, c, a, s, FIR)."""
+    if p.method == "lqr":
+        return f"lqr (T = {p.T} listed)"
+    loc = "none" if p.locality is None else p.locality
+    c = "inf" if p.comm_speed is None else f"{p.comm_speed:g}"
+    parts = [str(p.method), f"T = {p.T}", f"d = {loc}", f"c = {c}", f"a = {p.act_delay}"]
+    if p.sense_delay:
+        parts.append(f"s = {p.sense_delay}")
+    parts.append("FIR" if p.fir else "truncated")
+    return ", ".join(parts)
+
+
+def _multiply_adds(graph) -> int:
+    """Multiply-adds per step: one per gain block (each gain multiplies one signal and adds it into its
+    summer); delays and links only move values."""
+    import numpy as np
+
+    from mesocircuit.graph.ir import BlockKind
+
+    return int(np.count_nonzero(graph.kind == BlockKind.GAIN))
+
+
+def _implemented_h2(compiled, health, runs: dict) -> tuple[float, str | None]:
+    """(implemented H2, note): the weighted impulse responses of the implemented loop summed until they
+    decay; inf where the loop is unstable, NaN where stability is undecided. `runs` caches by
+    (response rule, gains): realizations with the same loop share one run."""
+    from mesocircuit.realizations import realization_of_graph
+    from mesocircuit.synthesis.solve import weight_matrices
+
+    if health.stable is False:
+        return math.inf, None
+    if health.stable is None or health.spectral_radius is None or not math.isfinite(health.spectral_radius):
+        return math.nan, "stability undecided: implemented H2 not computed"
+    graph, maps = compiled.graph, compiled.maps
+    real = realization_of_graph(graph, "compare")
+    gains = real.read_gains(graph)
+    key = (type(real).response, gains.matrix.tobytes(), gains.k.tobytes(), gains.row.tobytes(), gains.col.tobytes(),
+           gains.value.tobytes())
+    if key in runs:
+        return runs[key]
+    plant = maps.plant
+    Q, Ru = weight_matrices(plant, maps.problem)
+    T = maps.horizon
+    rho = float(health.spectral_radius)
+    extra = H2_MAX_EXTRA_STEPS if rho >= 1 else min(H2_MAX_EXTRA_STEPS,
+                                                     int(math.ceil(math.log(H2_TAIL) / (2 * math.log(max(rho, 1e-3)))))
+                                                     + 10)
+    steps = T + extra
+    total, tail = 0.0, 0.0
+    last = max(steps - 5, T + 1)
+    for _, _, X, U in real.response(plant.A, plant.B, gains, T, steps):
+        for k in range(steps + 1):
+            part = _weighted(X[k], Q) + _weighted(U[k], Ru)
+            total += part
+            if k >= last:
+                tail += part
+    note = None
+    if total > 0 and tail > 1e-6 * total:
+        note = (f"the impulse responses had not decayed after {steps} steps (last 5 steps hold {tail / total:.1e} "
+                f"of the sum): implemented H2 is a lower bound")
+    runs[key] = (float(total), note)
+    return runs[key]
+
+
+def _weighted(rows, W) -> float:
+    """sum over impulses of v^T W v for the rows v of `rows` (CSR, one row per impulse)."""
+    if rows.nnz == 0:
+        return 0.0
+    return float((rows @ W).multiply(rows).sum())
+
+
+def _num(v):
+    """JSON-safe, as the report writes numbers: numpy scalars as Python ones, a non-finite float as
+    null (an unstable loop's implemented H2 and cost ratio; `stable` says why)."""
+    import numpy as np
+
+    if isinstance(v, (np.bool_,)):
+        return bool(v)
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    if isinstance(v, (float, np.floating)):
+        v = float(v)
+        return v if math.isfinite(v) else None
+    return v
+
+
+def _csv_cell(v):
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    return repr(v) if isinstance(v, float) else v
+
+
+def _cell(v) -> str:
+    return "n/a" if v is None else str(v)
+
+
+# ------------------------------------------------------------------ command line
+
+def add_parser(sub, add_problem_flags) -> None:
+    c = sub.add_parser("compare", help="every realization of one design side by side: pathways, memory, "
+                                       "communication, stability and cost")
+    add_problem_flags(c, "compare")
+    c.add_argument("--json", help="write the comparison as JSON here (schema mesocircuit.compare/1)")
+    c.add_argument("--csv", help="write the rows as CSV here")
+    c.add_argument("--figure", help="draw grouped bars (memory and communication per realization) to this "
+                                    "file (.png, .svg or .pdf)")
+
+
+def cmd_compare(args) -> int:
+    from mesocircuit.atomic_io import atomic_write_all, check_output_path, refuse_inputs
+    from mesocircuit.display import display_path
+    from mesocircuit.pipeline import run_inputs
+    from mesocircuit.spec.flags import spec_from_args
+
+    spec = spec_from_args(args, "compare", args.spec)
+    outputs = {flag: Path(getattr(args, flag)) for flag in ("json", "csv", "figure") if getattr(args, flag)}
+    for flag, path in outputs.items():
+        check_output_path(path, what=f"--{flag}")
+    if "figure" in outputs and outputs["figure"].suffix.lower() not in (".png", ".svg", ".pdf"):
+        raise InputError(f"--figure {display_path(outputs['figure'])}: give a .png, .svg or .pdf file")
+    if len({p.resolve() for p in outputs.values()}) != len(outputs):
+        raise InputError("--json, --csv and --figure must name different files")
+    refuse_inputs({f"--{k}": p for k, p in outputs.items()}, run_inputs(spec))
+    result = compare(spec)
+    payloads = {}
+    if "json" in outputs:
+        payloads[outputs["json"]] = result.to_json().encode()
+    if "csv" in outputs:
+        payloads[outputs["csv"]] = result.to_csv().encode()
+    if "figure" in outputs:
+        from mesocircuit.figures.draw import _render
+
+        payloads[outputs["figure"]] = _render(result.figure(), outputs["figure"].suffix.lower()[1:], 150)
+    atomic_write_all(payloads)
+    print(result.table())
+    for path in payloads:
+        print(f"  wrote      {display_path(path)}")
+    return 0
