@@ -179,7 +179,7 @@ def compare(spec, realizations=None) -> Comparison:
             raise InputError(f"compare: {exc}") from None
     check_size(spec.plant, spec.problem, settings=spec.settings)
     maps = synthesize(spec.plant, spec.problem, spec.settings)
-    rows, refused, h2_runs = [], {}, {}
+    rows, refused, h2_runs, healths = [], {}, {}, {}
     for real in chosen:
         try:
             compiled = compile_maps(maps, tol=spec.compile_tol, realization=real)
@@ -189,8 +189,12 @@ def compare(spec, realizations=None) -> Comparison:
         graph = compiled.graph
         report = analyze(graph, maps, realization=False)
         pw, mem = report.pathways, report.memory
-        health = numerical_health(graph, maps)
-        h2, note = _implemented_h2(compiled, health, h2_runs)
+        # the loop depends only on the realization's rule and its gains: patch, wires and broadcast share it
+        key = _loop_key(graph)
+        if key not in healths:
+            healths[key] = numerical_health(graph, maps)
+        health = healths[key]
+        h2, note = _implemented_h2(compiled, health, h2_runs, key)
         realized = pw.realized
         rows.append({
             "realization": real.value, "forward": int(realized["forward"]),
@@ -233,11 +237,30 @@ def _multiply_adds(graph) -> int:
     return int(np.count_nonzero(graph.kind == BlockKind.GAIN))
 
 
-def _implemented_h2(compiled, health, runs: dict) -> tuple[float, str | None]:
-    """(implemented H2, note): the weighted impulse responses of the implemented loop summed until they
-    decay; inf where the loop is unstable, NaN where stability is undecided. `runs` caches by
-    (response rule, gains): realizations with the same loop share one run."""
+def _canonical_gains(graph):
+    """The realization's gains read back from the graph, in one order (matrix, k, row, col) whatever
+    order its blocks were built in."""
+    import numpy as np
+
     from mesocircuit.realizations import realization_of_graph
+
+    real = realization_of_graph(graph, "compare")
+    g = real.read_gains(graph)
+    return real, g.subset(np.lexsort((g.col, g.row, g.k, g.matrix)))
+
+
+def _loop_key(graph) -> tuple:
+    """What the implemented loop depends on: the realization's loop rules (response, health) and its
+    gains; equal keys, equal loops."""
+    real, g = _canonical_gains(graph)
+    return (type(real).response, type(real).health, g.matrix.tobytes(), g.k.tobytes(), g.row.tobytes(),
+            g.col.tobytes(), g.value.tobytes())
+
+
+def _implemented_h2(compiled, health, runs: dict, key: tuple) -> tuple[float, str | None]:
+    """(implemented H2, note): the weighted impulse responses of the implemented loop summed until they
+    decay; inf where the loop is unstable, NaN where stability is undecided. `runs` caches by `key`
+    (_loop_key): realizations with the same loop share one run."""
     from mesocircuit.synthesis.solve import weight_matrices
 
     if health.stable is False:
@@ -245,10 +268,7 @@ def _implemented_h2(compiled, health, runs: dict) -> tuple[float, str | None]:
     if health.stable is None or health.spectral_radius is None or not math.isfinite(health.spectral_radius):
         return math.nan, "stability undecided: implemented H2 not computed"
     graph, maps = compiled.graph, compiled.maps
-    real = realization_of_graph(graph, "compare")
-    gains = real.read_gains(graph)
-    key = (type(real).response, gains.matrix.tobytes(), gains.k.tobytes(), gains.row.tobytes(), gains.col.tobytes(),
-           gains.value.tobytes())
+    real, gains = _canonical_gains(graph)
     if key in runs:
         return runs[key]
     plant = maps.plant
@@ -257,7 +277,7 @@ def _implemented_h2(compiled, health, runs: dict) -> tuple[float, str | None]:
     rho = float(health.spectral_radius)
     extra = H2_MAX_EXTRA_STEPS if rho >= 1 else min(H2_MAX_EXTRA_STEPS,
                                                      int(math.ceil(math.log(H2_TAIL) / (2 * math.log(max(rho, 1e-3)))))
-                                                     + 10)
+                                                     + 5)
     steps = T + extra
     total, tail = 0.0, 0.0
     last = max(steps - 5, T + 1)
