@@ -103,6 +103,10 @@ class HealthReport:
                     f"state back, so the plant's unstable modes grow from any model error; use method sls")
         if self.stable is False and self.method == Method.LQR:
             return (f"the LQR closed loop A + BK is NOT stable (spectral radius {self.spectral_radius:.4f} >= 1)")
+        if self.stable is False and self.delta_radius is None:   # a loop that is not the psi form (plant model)
+            return (f"the implemented closed loop is NOT internally stable (spectral radius "
+                    f"{self.spectral_radius:.4f} >= 1): this realization's loop keeps the plant's own modes, "
+                    f"so it is internally stable only when the plant is; use realization patch, wires or broadcast")
         if self.stable is False:
             norm = "" if self.residual_norm is None else f" (||Delta_T||_F = {self.residual_norm:.3g})"
             return (f"the implemented closed loop is NOT internally stable (spectral radius "

@@ -23,7 +23,7 @@ from mesocircuit.arrays import unique
 from mesocircuit.errors import InputError
 from mesocircuit.graph.ir import EdgeClass, SignalGraph
 from mesocircuit.graph.kinds import ValueKind, kind_is
-from mesocircuit.methods import METHODS, Method
+from mesocircuit.methods import METHODS, Method, Realization
 
 __all__ = ["PathwayCounts", "count_pathways", "PATHWAYS"]
 
@@ -64,7 +64,7 @@ def count_pathways(graph: SignalGraph, maps=None, *, classification: EdgeClassif
         classification = classify_edges(graph, check=False, chains=chains)
     realized, realized_links = _realized(graph, classification, chains)
     if maps is not None:
-        allowed, allowed_links = _allowed(check_maps(graph, maps, "count_pathways"))
+        allowed, allowed_links = _allowed(check_maps(graph, maps, "count_pathways"), graph.provenance.realization)
     else:
         allowed, allowed_links = None, None
     method = graph.method if graph.method is not None else (None if maps is None else maps.method)
@@ -105,8 +105,12 @@ def _realized(graph: SignalGraph, cls: EdgeClassification, chains: Chains) -> tu
     return {"forward": forward, "predictive_ifp": predictive, "communicative_ifp": comm}, links
 
 
-def _allowed(maps) -> tuple[dict, int]:
-    """From the constraint supports of the maps the graph was compiled from."""
+def _allowed(maps, realization=None) -> tuple[dict, int]:
+    """From the constraint supports of the maps the graph was compiled from, as the realization builds
+    them (None: the method's default). The plant model (DESIGN.md section 8) has no R gains: its nodes
+    predict with the model A x + B u (every state with a row in A or B), its links carry delta-hat for
+    M (communicative), the neighbours' states for A (sensor sharing) and the actions for B where the
+    actuator lives at another node (an efference copy: communicative)."""
     if maps.method not in METHODS:
         raise InputError(f"unknown method {maps.method!r} in the maps; expected one of {', '.join(METHODS)}")
     plant = maps.plant
@@ -131,6 +135,14 @@ def _allowed(maps) -> tuple[dict, int]:
         r_rows.append(state_node[coo.row])
         r_pairs.append((state_node[coo.row], state_node[coo.col]))
     cat = (lambda parts: np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64))
+    if maps.method == Method.SLS and realization == Realization.PLANT_MODEL:
+        A, B = sp.coo_array(sp.csr_array(plant.A)), sp.coo_array(sp.csr_array(plant.B))
+        ifp = m_pairs + [(state_node[B.row], act_node[B.col])]
+        predictive = int(unique(state_node[np.concatenate([A.row, B.row]).astype(np.int64)]).size)
+        every = ifp + [(state_node[A.row], state_node[A.col])]
+        comm = _unique_pairs(cat([p[1] for p in ifp]), cat([p[0] for p in ifp]), n_nodes)
+        links = _unique_pairs(cat([p[1] for p in every]), cat([p[0] for p in every]), n_nodes)
+        return {"forward": int(unique(cat(m_rows)).size), "predictive_ifp": predictive, "communicative_ifp": comm}, links
     forward = int(unique(cat(m_rows)).size)
     predictive = int(unique(cat(r_rows)).size)
     pairs = m_pairs + r_pairs

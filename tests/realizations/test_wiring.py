@@ -58,3 +58,20 @@ def test_the_problem_line_names_only_a_non_default_realization():
     base = {"method": "sls", "horizon": 5, "locality": 2, "comm_speed": 1.0, "act_delay": 0, "fir": False}
     assert "realization" not in problem_line(base)
     assert problem_line({**base, "realization": "wires"}).endswith("realization wires")
+
+
+def test_the_plant_models_allowed_counts_are_its_own_and_its_report_warns(paper_maps):
+    from mesocircuit.analysis.pathways import count_pathways
+    from mesocircuit.pipeline import run
+
+    # the paper's ring (DESIGN.md section 8): M reads at the 4 actuated nodes, each from its 4 remote
+    # sources within 2 hops (16 communicative pairs); A's neighbours give 16 pairs, 8 of them (an odd
+    # node reading its neighbours) carry only x: sensor sharing; B acts at its own node (no efference copy)
+    pm = count_pathways(compile_maps(paper_maps, realization="plant-model").graph, paper_maps)
+    assert pm.allowed == {"forward": 4, "predictive_ifp": 8, "communicative_ifp": 16}
+    assert pm.links["allowed"] - pm.allowed["communicative_ifp"] == 8
+    assert pm.realized["communicative_ifp"] <= pm.allowed["communicative_ifp"]
+    patch = count_pathways(compile_maps(paper_maps).graph, paper_maps)
+    assert patch.allowed["communicative_ifp"] == 32
+    result = run(load_spec(PAPER_SPEC).with_overrides(realization="plant-model", horizon=6, quiet=True))
+    assert result.health.stable is False and "plant's own modes" in result.health.warning
