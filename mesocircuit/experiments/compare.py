@@ -265,8 +265,13 @@ def _implemented_h2(compiled, health, runs: dict, key: tuple) -> tuple[float, st
 
     if health.stable is False:
         return math.inf, None
-    if health.stable is None or health.spectral_radius is None or not math.isfinite(health.spectral_radius):
+    rho = health.spectral_radius
+    if rho is None or not math.isfinite(rho) or rho >= 1:
         return math.nan, "stability undecided: implemented H2 not computed"
+    undecided = None
+    if health.stable is None:   # the bracket contains 1: sum the responses anyway, and say so
+        undecided = (f"stability undecided (radius in [{health.bounds[0]:.4f}, {health.bounds[1]:.4f}]); implemented "
+                     f"H2 summed from the responses as if the radius were {rho:.4f}")
     graph, maps = compiled.graph, compiled.maps
     real, gains = _canonical_gains(graph)
     if key in runs:
@@ -274,7 +279,7 @@ def _implemented_h2(compiled, health, runs: dict, key: tuple) -> tuple[float, st
     plant = maps.plant
     Q, Ru = weight_matrices(plant, maps.problem)
     T = maps.horizon
-    rho = float(health.spectral_radius)
+    rho = float(rho)
     extra = H2_MAX_EXTRA_STEPS if rho >= 1 else min(H2_MAX_EXTRA_STEPS,
                                                      int(math.ceil(math.log(H2_TAIL) / (2 * math.log(max(rho, 1e-3)))))
                                                      + 5)
@@ -291,6 +296,8 @@ def _implemented_h2(compiled, health, runs: dict, key: tuple) -> tuple[float, st
     if total > 0 and tail > 1e-6 * total:
         note = (f"the impulse responses had not decayed after {steps} steps (last 5 steps hold {tail / total:.1e} "
                 f"of the sum): implemented H2 is a lower bound")
+    if undecided:
+        note = undecided if note is None else f"{undecided}; {note}"
     runs[key] = (float(total), note)
     return runs[key]
 
