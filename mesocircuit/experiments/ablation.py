@@ -286,7 +286,9 @@ def _graph_of(target, maps=None):
         if not isinstance(target, Spec):
             raise InputError(f"ablate needs a Spec, a PipelineResult, a CompiledController or a SignalGraph, "
                              f"got {type(target).__name__}")
-        if target.problem.method != "sls":
+        from mesocircuit.methods import Method
+
+        if Method(target.problem.method) != Method.SLS:
             raise InputError(f"ablation removes internal feedback pathways, which only SLS controllers have; the "
                              f"spec asks for method {target.problem.method!r} (use method = \"sls\")")
         check_ablation_size(target.plant.n_states, target.plant.n_inputs, target.problem.T)

@@ -141,6 +141,13 @@ def _check_against_plant(blocks: dict, plant: PlantInfo) -> None:
         b = int(np.flatnonzero(bad)[0])
         what = "actuator" if on_inputs[b] else "state"
         raise GraphError(f"block {b} has {what} index {index[b]}, outside -1..{limit[b] - 1}", key="index")
+    # a plant model's B gain (realizations/plant_model.py) reads an action: its actuator sits in `k`
+    b_gain = role == Role.B_GAIN
+    bad = b_gain & ((blocks["k"] < 0) | (blocks["k"] >= m))
+    if np.any(bad):
+        b = int(np.flatnonzero(bad)[0])
+        raise GraphError(f"block {b} (a plant-model B gain) names actuator {int(blocks['k'][b])} in field 'k', "
+                         f"outside 0..{m - 1} (the plant has {m} actuators)", key="k")
 
 
 def _check_values(kind: np.ndarray, value: np.ndarray) -> None:

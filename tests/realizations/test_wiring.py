@@ -75,3 +75,16 @@ def test_the_plant_models_allowed_counts_are_its_own_and_its_report_warns(paper_
     assert patch.allowed["communicative_ifp"] == 32
     result = run(load_spec(PAPER_SPEC).with_overrides(realization="plant-model", horizon=6, quiet=True))
     assert result.health.stable is False and "plant's own modes" in result.health.warning
+
+
+def test_a_plant_model_b_gain_naming_an_actuator_the_plant_lacks_is_refused(paper_maps):
+    from mesocircuit.graph.ir import Role
+
+    data = json.loads(json.dumps(graph_to_json(compile_maps(paper_maps, realization="plant-model").graph)))
+    back = graph_from_json(data)                 # a B gain's actuator in `k`, source -1: valid
+    role_code = data["enums"]["role"].index("B_GAIN")
+    b = data["blocks"]["role"].index(role_code)
+    assert back.role[b] == Role.B_GAIN and back.source[b] == -1
+    data["blocks"]["k"][b] = back.n_inputs       # one past the last actuator
+    with pytest.raises(InputError, match="B gain.*actuator"):
+        graph_from_json(data)
