@@ -94,6 +94,9 @@ class NodePrograms:
     in_source_node: np.ndarray
     term_cells: np.ndarray
     gain_blocks: np.ndarray    # per node: GAIN blocks of the IR at the node (the multiplies it owns)
+    # per inbox slot: a latency-0 link of the IR that sends a stored cell, generated as a latency-1 link
+    # sending the cell before it (one link element more than the memory pass counts); None: none
+    in_retimed: np.ndarray | None = None
 
     @property
     def n_nodes(self) -> int:
@@ -287,6 +290,23 @@ def build_programs(graph: SignalGraph) -> NodePrograms:
                       node[s_])
     root, coef = edge_fold(le)
     sent = resolve(root, coef, sender, _Names(graph, links))
+    # a latency-0 link sending a stored cell (broadcast: delta-hat_j(t - d) from j's history) carries what
+    # a latency-1 link sending the cell before it carries (depth d - 1; for d = 1 the line's input): so
+    # generated, the message is in the inbox before the send phase, and a fresh signal that depends on it
+    # (delta-hat through x-hat) still goes out in the same step's single round of messages
+    retimed = (sent.kind == CELL) & (latency[links] == 0)
+    if retimed.any():
+        latency = latency.copy()
+        latency[links[retimed]] = 1
+        coef_, kind_, idx_, dep_ = sent.coef.copy(), sent.kind.copy(), sent.idx.copy(), sent.depth.copy()
+        q = np.flatnonzero(retimed)
+        deeper = q[sent.depth[q] > 1]
+        dep_[deeper] -= 1
+        top = q[sent.depth[q] == 1]
+        line = line_of[root[top]]
+        coef_[top] *= write.coef[line]
+        kind_[top], idx_[top], dep_[top] = write.kind[line], write.idx[line], write.depth[line]
+        sent = Terms(coef_, kind_, idx_, dep_)
     relay = sent.kind == IN
     if relay.any():
         q = int(np.flatnonzero(relay)[0])
@@ -389,7 +409,8 @@ def build_programs(graph: SignalGraph) -> NodePrograms:
         sum_off=sum_off, n_send=n_send, sum_block=summers, term_off=term_off, terms=sum_terms,
         out_off=out_off, out=out, out_links=out_links, out_block=out_block,
         in_off=in_off, in_link=links, in_latency=latency[links], in_from=in_from,
-        in_source_node=sender, term_cells=term_cells.astype(np.int64), gain_blocks=np.bincount(node[gains], minlength=N))
+        in_source_node=sender, term_cells=term_cells.astype(np.int64), gain_blocks=np.bincount(node[gains], minlength=N),
+        in_retimed=retimed if retimed.any() else None)
 
 
 class _Names:

@@ -100,7 +100,9 @@ def _check_memory_pass(graph: SignalGraph, cells: np.ndarray, prog: NodePrograms
         raise CodegenError(f"node {i} would get {int(cells[i])} delay cells but the memory pass counts "
                            f"{int(want[i])}; this is a bug in the C backend")
     by_reader = np.bincount(mem.link_reader, weights=mem.link_latency, minlength=N).astype(np.int64)
-    mine = np.bincount(np.repeat(np.arange(N), np.diff(prog.in_off)), weights=prog.in_latency,
+    # a retimed link (program.py: a latency-0 link sending a cell) holds one element the graph keeps in the cell
+    held = prog.in_latency - (0 if prog.in_retimed is None else prog.in_retimed.astype(np.int64))
+    mine = np.bincount(np.repeat(np.arange(N), np.diff(prog.in_off)), weights=held,
                        minlength=N).astype(np.int64)
     if not np.array_equal(by_reader[:N], mine):
         raise CodegenError("the link buffers disagree with the memory pass's link delay elements; this is a bug "

@@ -1,7 +1,8 @@
 """The C backend on every SLS realization of the paper's ring (DESIGN.md section 8): the generated
 per-node controllers, built with cc and run in the closed-loop harness, reproduce R(k) e_j for an
 impulse at every state j, k = 0..T (what the realization check holds the graph to), for each way of
-building the same design."""
+building the same design; broadcast's history links (latency 0, sending a cell) are generated one step
+earlier from the cell before it, so its step keeps one round of messages."""
 
 import subprocess
 
@@ -10,10 +11,9 @@ import pytest
 
 from mesocircuit.codegen import codegen
 from mesocircuit.codegen.build import parse_states
-from mesocircuit.codegen.program import CodegenError
 from mesocircuit.compiler import compile_maps
 
-REALIZATIONS = ("patch", "wires", "plant-model")
+REALIZATIONS = ("patch", "wires", "broadcast", "plant-model")
 
 
 @pytest.fixture(scope="module")
@@ -50,9 +50,16 @@ def test_the_harness_reproduces_R_for_every_impulse(built, paper_maps, realizati
         assert err <= compiled.realization_error + 1e-12 * scale, (realization, j, err)
 
 
-def test_broadcast_is_refused_by_the_c_backend_with_the_reason(paper_maps, tmp_path):
-    # broadcast sends delta-hat_j(t - 1) from j's history over latency-0 links, and a node's fresh
-    # delta-hat (which depends on such a message) over another: two message rounds in one step, which
-    # the generated two-phase step (send, then step) does not have. Refused, naming the link.
-    with pytest.raises(CodegenError, match="relay"):
-        codegen(compile_maps(paper_maps, realization="broadcast"), tmp_path / "b", variant="per-node")
+def test_broadcasts_history_links_are_generated_one_step_earlier_and_counted(built):
+    # broadcast sends delta-hat_j(t - d) from j's history over latency-0 links, and a node's fresh delta-hat
+    # (which depends on such a message) over another: generated as one message round per step, each
+    # history link as a latency-1 link sending the cell before it; the storage report says so
+    from mesocircuit.analysis.memory import memory
+    from mesocircuit.codegen.program import build_programs
+
+    compiled, _ = built["broadcast"]
+    prog = build_programs(compiled.graph)
+    assert prog.in_retimed is not None and prog.in_retimed.any()
+    mem = memory(compiled.graph)
+    assert int(prog.in_latency.sum()) == mem.link_elements + int(prog.in_retimed.sum())
+    assert built["patch"][0] is not None and build_programs(built["patch"][0].graph).in_retimed is None
