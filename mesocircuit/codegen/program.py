@@ -22,7 +22,7 @@ import numpy as np
 from mesocircuit.codegen.meta import PlantFacts, plant_facts
 from mesocircuit.errors import GraphError, InputError
 from mesocircuit.graph.execute import delay_free_schedule
-from mesocircuit.graph.ir import BlockKind, SignalGraph
+from mesocircuit.graph.ir import SignalGraph
 from mesocircuit.graph.kinds import kind_is
 
 __all__ = ["NodePrograms", "build_programs", "X", "W", "IN", "OUT", "SUM", "CELL", "NONE", "OPERAND_NAMES"]
@@ -132,16 +132,16 @@ def build_programs(graph: SignalGraph) -> NodePrograms:
     if plant is None:
         raise InputError("the graph has no plant block: the harness closes the loop through the plant's ports; "
                          "compile with compile_maps(..., plant_block=True)")
-    kind = graph.kind.astype(np.int64)
     # what each block does, from the block-kind table (graph/kinds.py), so a registered kind works too:
-    # 'sum' kinds are summers; 'scale' kinds of latency 0 fold into coefficient x root; a LINK
-    # carries a message between nodes; unit delays (DELAY, what the memory pass counts) are cells
+    # 'sum' kinds are summers; 'scale' kinds of latency 0 fold into coefficient x root; a link kind
+    # carries a message between nodes (storage "link"); unit delays (storage "cell", latency 1: what the
+    # memory pass counts) are cells
     latency = graph.latency().astype(np.int64)
     is_plant = kind_is(graph.kind, "evaluation", "plant")
     is_sum = kind_is(graph.kind, "evaluation", "sum")
     is_scale = kind_is(graph.kind, "evaluation", "scale")
-    is_link = kind == BlockKind.LINK
-    is_cell = kind == BlockKind.DELAY
+    is_link = kind_is(graph.kind, "storage", "link")
+    is_cell = kind_is(graph.kind, "storage", "cell") & (latency == 1)
     stored = is_scale & (latency >= 1) & ~is_link & ~is_cell
     if stored.any():
         b = int(np.flatnonzero(stored)[0])
@@ -401,7 +401,7 @@ def build_programs(graph: SignalGraph) -> NodePrograms:
         q = int(np.argmax(line_len))
         raise CodegenError(f"a delay line of node {int(line_node[q])} has {int(line_len[q])} cells; the generated "
                            f"ring buffers index at most {LINE_LIMIT} (shorten the horizon)")
-    gains = np.flatnonzero(kind == BlockKind.GAIN)
+    gains = np.flatnonzero(kind_is(graph.kind, "value", "gain"))
     return NodePrograms(
         facts=facts, x_off=x_off, x_idx=x_idx, u_off=u_off, u_idx=u_idx, act=act,
         line_off=line_off, line_len=line_len, line_cell=line_cell,
