@@ -18,7 +18,8 @@ import numpy as np
 from mesocircuit.analysis.classify import EdgeClassification, classify_edges
 from mesocircuit.analysis.memory import MemoryReport, memory
 from mesocircuit.arrays import unique
-from mesocircuit.graph.ir import BlockKind, Role, SignalGraph
+from mesocircuit.graph.ir import Role, SignalGraph
+from mesocircuit.graph.kinds import kind_is
 
 __all__ = ["page_data", "node_layout"]
 
@@ -203,15 +204,19 @@ def page_data(graph: SignalGraph, report: dict, title: str, classification: Edge
     n_nodes, state_node = facts["n_nodes"], facts["state_node"]
     kind, node, source = graph.kind, graph.node.astype(np.int64), graph.source.astype(np.int64)
 
-    gains = np.flatnonzero((kind == BlockKind.GAIN) & (graph.value != 0))
+    gains = np.flatnonzero(kind_is(kind, "value", "gain") & (graph.value != 0))
     g_node, g_src = node[gains], source[gains]
     g_letter = np.array([_LETTER.get(int(r), "G") for r in graph.role[gains]], dtype=object)
     g_abs = np.abs(graph.value[gains])
 
     # links: one per (reader node, source state); the network shows one edge per (source node, reader)
-    links = np.flatnonzero(kind == BlockKind.LINK)
+    links = np.flatnonzero(kind_is(kind, "storage", "link"))
     l_reader, l_state = node[links], source[links]
     l_src = np.where(l_state >= 0, state_node[np.maximum(l_state, 0)], -1)
+    if mem.link_from is not None:   # where each link's signal is made (a plant model's u_p: source -1)
+        made = np.full(graph.n_blocks, -1, dtype=np.int64)
+        made[mem.link_block] = mem.link_from
+        l_src = np.where(made[links] >= 0, made[links], l_src)
     # network links join two nodes; a latency-s sensing element (a link inside one node) is memory
     cross = (l_src >= 0) & (l_src != l_reader)
     links, l_reader, l_state, l_src = links[cross], l_reader[cross], l_state[cross], l_src[cross]
@@ -249,7 +254,7 @@ def page_data(graph: SignalGraph, report: dict, title: str, classification: Edge
     fwd[g_node[np.isin(g_letter, ("M", "K"))]] = True
     fwd &= actuated
     pred = np.zeros(n_nodes, dtype=bool)
-    pred[g_node[g_letter == "R"]] = True
+    pred[g_node[np.isin(g_letter, ("R", "A", "B"))]] = True   # R gains, or a plant model's A x + B u
     comm_in = np.zeros(n_nodes, dtype=np.int64)
     share_in = np.zeros(n_nodes, dtype=np.int64)
     for d in net_links:

@@ -88,3 +88,13 @@ def test_a_plant_model_b_gain_naming_an_actuator_the_plant_lacks_is_refused(pape
     data["blocks"]["k"][b] = back.n_inputs       # one past the last actuator
     with pytest.raises(InputError, match="B gain.*actuator"):
         graph_from_json(data)
+
+
+def test_the_viewer_shows_the_plant_models_predictions_at_every_node(paper_maps):
+    from mesocircuit.analysis.pathways import count_pathways
+    from mesocircuit.viewer.data import page_data
+
+    graph = compile_maps(paper_maps, realization="plant-model").graph
+    nodes = page_data(graph, {}, "ring8")["summary"]["nodes"]
+    # no R gains: each node predicts with A x + B u, as the pathway count says (8 predicting nodes)
+    assert sum(nodes["predictive"]) == count_pathways(graph).realized["predictive_ifp"] == 8
