@@ -19,12 +19,12 @@ from mesocircuit.analysis.classify import EdgeClassification, classify_edges
 from mesocircuit.analysis.memory import MemoryReport, memory
 from mesocircuit.arrays import unique
 from mesocircuit.graph.ir import Role, SignalGraph
-from mesocircuit.graph.kinds import kind_is
+from mesocircuit.graph.kinds import GAIN_LETTER, kind_is
 
 __all__ = ["page_data", "node_layout"]
 
 # the gain letter and the signal each method's gains read (DESIGN.md section 4)
-_LETTER = {int(Role.R_GAIN): "R", int(Role.M_GAIN): "M", int(Role.K_GAIN): "K"}
+_LETTER = {int(r): letter for r, letter in GAIN_LETTER.items()}   # R, M, K; a plant model's A, B
 _SIGNAL = {"sls": "dhat", "mdesign": "w", "lqr": "x"}
 LAYOUT_SPRING_LIMIT = 300  # above this many nodes (or when disconnected) the linear-time layered layout is used
 
