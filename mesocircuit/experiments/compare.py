@@ -30,7 +30,7 @@ from pathlib import Path
 
 from mesocircuit.errors import InputError
 
-__all__ = ["Comparison", "compare", "COMPARE_SCHEMA", "ROW_KEYS", "add_parser", "cmd_compare"]
+__all__ = ["Comparison", "compare", "compare_maps", "COMPARE_SCHEMA", "ROW_KEYS", "add_parser", "cmd_compare"]
 
 COMPARE_SCHEMA = "mesocircuit.compare/1"
 ROW_KEYS = ("realization", "forward", "predictive_ifp", "communicative_ifp", "sensor_sharing_links", "memory_cells",
@@ -155,10 +155,7 @@ class Comparison:
 def compare(spec, realizations=None) -> Comparison:
     """Every realization of the spec's design (or those named in `realizations`), from ONE synthesis.
     `spec`: a Spec or a spec file path."""
-    from mesocircuit.analysis import analyze
-    from mesocircuit.analysis.health import numerical_health
-    from mesocircuit.analysis.report import sensor_sharing
-    from mesocircuit.compiler import check_size, compile_maps
+    from mesocircuit.compiler import check_size
     from mesocircuit.methods import DEFAULT_REALIZATION, SLS_REALIZATIONS, Method, realization_of
     from mesocircuit.spec import Spec, load_spec
     from mesocircuit.synthesis import synthesize
@@ -179,10 +176,26 @@ def compare(spec, realizations=None) -> Comparison:
             raise InputError(f"compare: {exc}") from None
     check_size(spec.plant, spec.problem, settings=spec.settings)
     maps = synthesize(spec.plant, spec.problem, spec.settings)
+    return compare_maps(maps, tol=spec.compile_tol, realizations=chosen)
+
+
+def compare_maps(maps, tol: float | None = None, realizations=None) -> Comparison:
+    """The comparison of already synthesized maps (ClosedLoopMaps), each realization compiled with
+    `tol` (None: the compiler's default); `realizations`: Realization members (None: all the method has)."""
+    from mesocircuit.analysis import analyze
+    from mesocircuit.analysis.health import numerical_health
+    from mesocircuit.analysis.report import sensor_sharing
+    from mesocircuit.compiler import DEFAULT_TOL, compile_maps
+    from mesocircuit.methods import DEFAULT_REALIZATION, SLS_REALIZATIONS, Method
+
+    method = Method(maps.method)
+    chosen = realizations if realizations is not None else (
+        SLS_REALIZATIONS if method == Method.SLS else (DEFAULT_REALIZATION[method],))
+    tol = DEFAULT_TOL if tol is None else tol
     rows, refused, h2_runs, healths = [], {}, {}, {}
     for real in chosen:
         try:
-            compiled = compile_maps(maps, tol=spec.compile_tol, realization=real)
+            compiled = compile_maps(maps, tol=tol, realization=real)
         except InputError as exc:
             refused[real.value] = str(exc)
             continue
@@ -210,13 +223,15 @@ def compare(spec, realizations=None) -> Comparison:
             > int(realized["forward"]),
             "note": note,
         })
-    return Comparison(rows=tuple(rows), refused=refused, plant=spec.plant.name, problem=_problem_text(spec.problem),
+    return Comparison(rows=tuple(rows), refused=refused, plant=maps.plant.name, problem=_problem_text(maps.problem),
                       designed_h2=float(maps.h2_cost))
 
 
 def _problem_text(p) -> str:
     """The design's parameters in the report's words (method, T, d, c, a, s, FIR)."""
-    if p.method == "lqr":
+    from mesocircuit.methods import Method
+
+    if Method(p.method) == Method.LQR:
         return f"lqr (T = {p.T} listed)"
     loc = "none" if p.locality is None else p.locality
     c = "inf" if p.comm_speed is None else f"{p.comm_speed:g}"

@@ -98,6 +98,11 @@ def test_the_implemented_h2_is_the_closed_loops_h2_norm(ring_comparison, paper_c
     expected = _stein_h2(paper_compiled)
     assert patch["implemented_h2"] == pytest.approx(expected, rel=1e-6)
     assert patch["cost_ratio"] == pytest.approx(expected / paper_compiled.maps.h2_cost, rel=1e-6)
+    # and the frequency-domain H2 of the psi-form loop (experiments/loop.py), a third route
+    from mesocircuit.experiments.loop import implemented_h2
+
+    assert patch["implemented_h2"] == pytest.approx(implemented_h2(paper_compiled.graph, paper_compiled.maps),
+                                                    rel=1e-6)
     stable = _rows(compare(stable_spec))
     maps = mc.synthesize(stable_spec.plant, stable_spec.problem, stable_spec.settings)
     pm = compile_maps(maps, realization="plant-model")
@@ -144,3 +149,19 @@ def test_an_lqr_design_has_one_row_and_a_bad_figure_name_is_refused_before_any_w
     assert main(["compare", str(PAPER_SPEC), "--figure", str(tmp_path / "f.txt")]) == 2
     assert "--figure" in capsys.readouterr().err
     assert not (tmp_path / "f.txt").exists()
+
+
+def test_rows_of_the_support_filled_ring_are_the_hand_counts(paper_maps):
+    # tests/realizations/test_counts.py works these out by hand from DESIGN.md's rules; compare must
+    # report exactly them for the same maps (every allowed entry nonzero, so every read is kept)
+    from mesocircuit.experiments.compare import compare_maps
+
+    from tests.realizations.test_counts import RING, _support_maps
+
+    rows = _rows(compare_maps(_support_maps(paper_maps)))
+    for name, want in RING.items():
+        row = rows[name]
+        assert (row["memory_cells"], row["link_elements"], row["signals_per_step"], row["max_signals_per_link"],
+                row["communicative_ifp"]) == (want["cells"], want["link_elements"], want["signals"],
+                                              want["max_per_link"], want["communicative"]), name
+        assert (row["forward"], row["predictive_ifp"]) == (4, 8)
