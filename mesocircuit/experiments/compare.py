@@ -30,7 +30,7 @@ from pathlib import Path
 
 from mesocircuit.errors import InputError
 
-__all__ = ["Comparison", "compare", "compare_maps", "COMPARE_SCHEMA", "ROW_KEYS", "add_parser", "cmd_compare"]
+__all__ = ["Comparison", "compare", "compare_maps", "implemented_h2_of", "COMPARE_SCHEMA", "ROW_KEYS", "add_parser", "cmd_compare"]
 
 COMPARE_SCHEMA = "mesocircuit.compare/1"
 ROW_KEYS = ("realization", "forward", "predictive_ifp", "communicative_ifp", "sensor_sharing_links", "memory_cells",
@@ -250,6 +250,16 @@ def _multiply_adds(graph) -> int:
     from mesocircuit.graph.ir import BlockKind
 
     return int(np.count_nonzero(graph.kind == BlockKind.GAIN))
+
+
+def implemented_h2_of(compiled, health=None) -> float | None:
+    """The implemented H2 of one compiled controller (any realization) from its decaying impulse
+    responses, as compare computes it; None where the loop is not internally stable or undecided."""
+    from mesocircuit.analysis.health import numerical_health
+
+    health = numerical_health(compiled.graph, compiled.maps) if health is None else health
+    h2, _ = _implemented_h2(compiled, health, {}, _loop_key(compiled.graph))
+    return h2 if math.isfinite(h2) else None
 
 
 def _canonical_gains(graph):

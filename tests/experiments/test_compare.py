@@ -165,3 +165,11 @@ def test_rows_of_the_support_filled_ring_are_the_hand_counts(paper_maps):
                 row["communicative_ifp"]) == (want["cells"], want["link_elements"], want["signals"],
                                               want["max_per_link"], want["communicative"]), name
         assert (row["forward"], row["predictive_ifp"]) == (4, 8)
+
+
+def test_compile_reports_the_plant_models_implemented_h2_on_a_stable_ring(stable_spec):
+    from mesocircuit.pipeline import run
+
+    result = run(stable_spec.with_overrides(realization="plant-model", quiet=True))
+    row = _rows(compare(stable_spec))["plant-model"]
+    assert result.report["cost"]["implemented_h2"] == pytest.approx(row["implemented_h2"], rel=1e-12)
