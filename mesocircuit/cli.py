@@ -93,6 +93,9 @@ def build_parser() -> argparse.ArgumentParser:
     from mesocircuit.experiments.commands import add_parsers as _add_experiment_parsers
 
     _add_experiment_parsers(sub, _add_problem_flags)  # ablate, sweep (mesocircuit/experiments/commands.py)
+    from mesocircuit.experiments.compare import add_parser as _add_compare_parser
+
+    _add_compare_parser(sub, _add_problem_flags)  # compare (mesocircuit/experiments/compare.py)
     d = sub.add_parser("demo", help="the paper's ring end to end: costs, report, drawings, figures")
     d.add_argument("--spec", help="spec file or a shipped example's name (default: paper_ring, the paper's ring, "
                                    "shipped in the package as mesocircuit/examples/paper_ring.toml)")
@@ -337,6 +340,8 @@ def problem_line(pr: dict) -> str:
     if pr.get("sense_delay"):
         parts.append(f"s = {pr['sense_delay']}")
     parts.append("FIR" if pr["fir"] else "truncated")
+    if pr.get("realization"):   # shown only when not the method's default (patch)
+        parts.append(f"realization {pr['realization']}")
     if pr["method"] == "mdesign":
         parts.append("causal" if pr.get("causal") else "strictly causal")
     return ", ".join(parts)
@@ -561,7 +566,7 @@ def _cmd_demo(args) -> int:
 
 # ------------------------------------------------------------------ codegen (C backend)
 
-_CODEGEN_FLAGS = "figures"   # codegen takes the plant/synthesis/compile flags that `figures` takes
+_CODEGEN_FLAGS = "codegen"   # codegen takes the plant/synthesis/compile flags (and --realization)
 
 
 def _add_codegen_parser(sub) -> None:
@@ -590,7 +595,7 @@ def _cmd_codegen(args) -> int:
         check_size(spec.plant, spec.problem, settings=spec.settings)
         maps = synthesize(spec.plant, spec.problem, spec.settings)
         st.start("compile")
-        compiled = compile_maps(maps, tol=spec.compile_tol)
+        compiled = compile_maps(maps, tol=spec.compile_tol, realization=spec.realization)
         st.start("code generation")
         generated = codegen(compiled, args.out, variant=args.variant, float32=args.float32)
     print(generated.summary())
@@ -653,8 +658,11 @@ def main(argv=None) -> int:
         return exc.code if isinstance(exc.code, int) else (EXIT_OK if exc.code is None else EXIT_INPUT)
     from mesocircuit.experiments.commands import COMMANDS as _EXPERIMENTS
 
+    from mesocircuit.experiments.compare import cmd_compare as _cmd_compare
+
     commands = {"compile": _cmd_compile, "check": _cmd_check, "figures": _cmd_figures, "demo": _cmd_demo,
-                "view": _cmd_view, "codegen": _cmd_codegen, "examples": _cmd_examples, **_EXPERIMENTS}
+                "view": _cmd_view, "codegen": _cmd_codegen, "examples": _cmd_examples, "compare": _cmd_compare,
+                **_EXPERIMENTS}
     try:
         return commands[args.command](args)
     except KeyboardInterrupt:

@@ -99,7 +99,7 @@ def run(spec: Spec | str | Path, realization: bool | None = None) -> Result:
         stages.start("synthesis")
         maps = synthesize(spec.plant, spec.problem, spec.settings)
         stages.start("compile")
-        compiled = compile_maps(maps, tol=spec.compile_tol)
+        compiled = compile_maps(maps, tol=spec.compile_tol, realization=spec.realization)
         stages.start("analysis")
         analysis = analyze(compiled.graph, compiled.maps, realization=realization)
         stages.start("health")
@@ -126,6 +126,12 @@ def _implemented_h2(compiled: CompiledController, health: HealthReport) -> float
     None when the implemented loop is not internally stable."""
     if health.stable is False:
         return None
+    from mesocircuit.realizations import realization_of_graph
+
+    if not realization_of_graph(compiled.graph, "the implemented H2").psi_form:   # the plant model
+        from mesocircuit.experiments.compare import implemented_h2_of
+
+        return implemented_h2_of(compiled, health)
     from mesocircuit.experiments.loop import implemented_h2
 
     return implemented_h2(compiled.graph, compiled.maps)
@@ -167,6 +173,8 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
         "causal": bool(problem.causal) if problem.method == "mdesign" else None,
         "sense_delay": int(problem.sense_delay),
     }
+    if compiled.graph.provenance.realization is not None:   # not the method's default (patch): say which
+        out["problem"]["realization"] = compiled.graph.provenance.realization
     out["synthesis"] = {
         "solver": maps.solver,
         "status": maps.status,
