@@ -25,9 +25,11 @@ demo: $(STAMP)
 test: $(TESTSTAMP)
 	MPLBACKEND=Agg $(PY) -m pytest
 
-# the Hypothesis tests alone, at their full budgets (profile "ci"; .ci/run runs it after make test)
+# the Hypothesis tests at their full budgets (profile "ci") and the README blocks too slow for make test
+# (the swing grid, the sweep); .ci/run runs it after make test
 test-properties: $(TESTSTAMP)
 	HYPOTHESIS_PROFILE=ci MPLBACKEND=Agg $(PY) -m pytest -m hypothesis
+	MESOCIRCUIT_README_SLOW=1 MPLBACKEND=Agg $(PY) -m pytest tests/test_readme.py
 
 # the viewer in headless Chromium (Debian: apt-get install chromium chromium-driver; .ci/run does it)
 test-browser: $(TESTSTAMP)
