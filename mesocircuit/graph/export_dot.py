@@ -21,10 +21,13 @@ from mesocircuit.atomic_io import atomic_write
 from mesocircuit.graph.ir import BlockKind, EdgeClass, Role, SignalGraph
 from mesocircuit.graph.kinds import GAIN_LETTER, Evaluation, Inputs, Part, Storage, ValueKind, kind_is, spec_of
 
-__all__ = ["to_dot", "render_svg", "svg_bytes", "graphviz_pure_executable", "write_dot", "EDGE_STYLE", "MAX_NETWORK_NODES"]
+__all__ = ["to_dot", "render_svg", "svg_bytes", "graphviz_pure_executable", "write_dot", "EDGE_STYLE", "MAX_NETWORK_NODES",
+           "MAX_LABELLED_LINKS"]
 
 # a full network drawing beyond this many nodes is unreadable and slow for dot to lay out
 MAX_NETWORK_NODES = 200
+# a network view labels each link with its latency up to this many links (beyond, labels hide the drawing)
+MAX_LABELLED_LINKS = 64
 
 EDGE_STYLE: dict[EdgeClass, dict[str, str]] = {
     EdgeClass.FORWARD: {"color": "black", "style": "solid"},
@@ -78,15 +81,20 @@ def _signal_symbol(graph, feeder_block: int) -> str:
     return f"s{int(graph.source[feeder_block])}"
 
 
+def _link_origin(graph, b, feeder) -> int:
+    """The node a link's signal comes from."""
+    src = int(graph.source[b])
+    # a y link's source is a sensor, not a state: its origin is the node of the measurement summer feeding it
+    by_feeder = feeder[b] >= 0 and (src < 0 or int(graph.role[b]) == Role.Y_LINK)
+    return int(graph.node[int(feeder[b])]) if by_feeder else graph.source_node_of(b)
+
+
 def _link_dot(graph, b, feeder):
     if int(graph.role[b]) == Role.SENSE:
         return f"sensing delay\\nlatency {int(graph.value[b])}"
     src = int(graph.source[b])
     carried = _signal_symbol(graph, int(feeder[b])) if feeder[b] >= 0 else f"s{src}"
-    # a y link's source is a sensor, not a state: its origin is the node of the measurement summer feeding it
-    by_feeder = feeder[b] >= 0 and (src < 0 or int(graph.role[b]) == Role.Y_LINK)
-    origin = int(graph.node[int(feeder[b])]) if by_feeder else graph.source_node_of(b)
-    return f"{carried}: n{origin}→n{int(graph.node[b])}\\nlatency {int(graph.value[b])}"
+    return f"{carried}: n{_link_origin(graph, b, feeder)}→n{int(graph.node[b])}\\nlatency {int(graph.value[b])}"
 
 
 _WHITE = dict(style="filled", fillcolor="white")
@@ -242,15 +250,47 @@ def _edge_attrs(cls: int) -> dict[str, str]:
     return dict(EDGE_STYLE[EdgeClass(cls)])
 
 
-def _add_legend(dot: graphviz.Digraph, notes: list[str]) -> None:
+def _present_classes(classes: np.ndarray) -> list[EdgeClass]:
+    """The edge classes among `classes`, in the legend's order."""
+    there = set(np.unique(np.asarray(classes, dtype=np.int64)).tolist())
+    return [cls for cls in EdgeClass if int(cls) in there]
+
+
+def _add_legend(dot: graphviz.Digraph, notes: list[str], present, origin=None) -> None:
+    """The legend: one sample line per edge class the drawing contains (`present`), then `notes`;
+    pinned below `origin` (inches, top left) in a drawing with fixed positions."""
+    def at(dx: float, dy: float) -> dict:
+        return {} if origin is None else {"pos": f"{origin[0] + dx:.3f},{origin[1] - dy:.3f}!"}
+
     with dot.subgraph(name="cluster_legend") as leg:
         leg.attr(label="legend", style="rounded", color="gray70", fontsize="10", id="cluster_legend")
-        for i, cls in enumerate(EdgeClass):
-            tail, head = f"legend_{i}_from", f"legend_{i}_to"
-            leg.node(tail, label="", shape="point", width="0.05")
-            leg.node(head, label=_CLASS_TEXT[cls], shape="plaintext")
+        for row, cls in enumerate(present):
+            tail, head = f"legend_{int(cls)}_from", f"legend_{int(cls)}_to"
+            leg.node(tail, label="", shape="point", width="0.05", **at(0.0, 0.3 * row + 0.3))
+            leg.node(head, label=_CLASS_TEXT[cls], shape="plaintext", **at(1.6, 0.3 * row + 0.3))
             leg.edge(tail, head, **_edge_attrs(int(cls)))
-        leg.node("legend_notes", label="\\l".join(notes) + "\\l", shape="plaintext")
+        leg.node("legend_notes", label="\\l".join(notes) + "\\l", shape="plaintext",
+                 **at(2.4, 0.3 * len(present) + 0.09 * len(notes) + 0.4))
+
+
+def _node_name(graph: SignalGraph, i: int) -> str:
+    """Node i as drawn: its index, and its label when the plant names its nodes (and the name is not
+    the index itself)."""
+    labels = getattr(graph.plant, "node_labels", None)
+    if labels is None or i >= len(labels) or str(labels[i]) == str(i):
+        return str(i)
+    return f"{i} ({_dot_text(str(labels[i]))})"
+
+
+def _dot_text(text: str) -> str:
+    """A user's text inside a DOT label: backslashes are escapes there, so they are doubled."""
+    return text.replace("\\", "\\\\")
+
+
+def _plant_ports(graph: SignalGraph, plant: int, wires: np.ndarray, output: bool) -> str:
+    ports = graph.src_port[wires] if output else graph.dst_port[wires]
+    names = dict.fromkeys(graph.port_name(plant, int(p), output).removeprefix("plant.") for p in ports)
+    return ",".join(names)
 
 
 def _block_label(graph: SignalGraph, b: int, feeder: np.ndarray) -> str:
@@ -276,57 +316,173 @@ def _feeders(graph: SignalGraph) -> np.ndarray:
 
 # ------------------------------------------------------------------ one node's mesocircuit
 
+_BUNDLE_LIST = 3  # a bundle of at most this many unlike blocks lists each one's label; larger ones summarize
+
+
+def _bundle_keys(graph: SignalGraph, blocks: np.ndarray, inside: np.ndarray) -> list:
+    """Per drawn block, the box it is drawn in (blocks with equal keys share one box): a node's
+    delay cells and the gains reading them, by source node (one delay line per source, as the
+    paper's figures draw them; a gain that reads the arriving signal directly belongs there too),
+    its links by (source node, latency), and the neighbours' blocks by (node, kind, role). Every
+    other block is drawn alone."""
+    kind, role = graph.kind, graph.role
+    state_node = graph.plant.state_node
+    is_cell = kind_is(kind, "storage", Storage.CELL)
+    is_link = kind_is(kind, "storage", Storage.LINK)
+    is_gain = kind_is(kind, "value", ValueKind.GAIN)
+    is_plant = kind_is(kind, "inputs", Inputs.PLANT)
+    lined = np.isin(role, [Role.R_GAIN, Role.M_GAIN, Role.K_GAIN])   # gains on a delay line (not a plant model's)
+
+    def source_node(b: int) -> int:
+        s = int(graph.source[b])
+        return int(state_node[s]) if state_node is not None and 0 <= s < state_node.size else -1 - s
+
+    keys = []
+    for b in blocks.tolist():
+        if is_plant[b]:
+            keys.append(("alone", b))
+        elif not inside[b]:
+            keys.append(("outside", int(graph.node[b]), int(kind[b]), int(role[b])))
+        elif (is_cell[b] and kind[b] == BlockKind.DELAY) or (is_gain[b] and kind[b] == BlockKind.GAIN and lined[b]):
+            keys.append(("line", source_node(b)))
+        elif is_link[b] and kind[b] == BlockKind.LINK and role[b] != Role.SENSE:
+            keys.append(("links", source_node(b), int(graph.value[b])))
+        else:
+            keys.append(("alone", b))
+    return keys
+
+
+def _span(values) -> str:
+    lo, hi = min(values), max(values)
+    return str(lo) if lo == hi else f"{lo}..{hi}"
+
+
+def _bundle_label(graph: SignalGraph, key: tuple, members: list[int], feeder: np.ndarray) -> str:
+    """What a box of several blocks shows: a delay line's signals, cells and lags and, per gain
+    letter, how many gains read it, their spectral indices and largest |value| (each value is in
+    the tooltip); a bundle of links or summers its signals; else the members' labels (a few)."""
+    kind = int(graph.kind[members[0]])
+    if key[0] == "line":
+        cells = [b for b in members if graph.kind[b] == BlockKind.DELAY]
+        gains = [b for b in members if graph.kind[b] == BlockKind.GAIN]
+        states = sorted({int(graph.source[b]) for b in members})
+        sym = _DELTA_HAT if graph.provenance.method in (None, "sls") else ("w" if graph.provenance.method == "mdesign"
+                                                                             else "x")
+        rows = [f"{', '.join(f'{sym}{s}' for s in states)} from node {_node_name(graph, key[1])}"]
+        if cells:
+            rows.append(f"delay line: {len(cells)} × z⁻¹, lags {_span([int(graph.lag[b]) for b in cells])}")
+        for role in sorted({int(graph.role[b]) for b in gains}):
+            these = [b for b in gains if graph.role[b] == role]
+            rows.append(f"{len(these)} gains {GAIN_LETTER.get(Role(role), 'G')}(k), k = "
+                        f"{_span([int(graph.k[b]) for b in these])}, max |g| "
+                        f"{float(np.max(np.abs(graph.value[these]))):.3g}")
+        return "\\n".join(rows)
+    if kind == BlockKind.LINK and all(graph.kind[b] == BlockKind.LINK for b in members) \
+            and all(graph.role[b] != Role.SENSE for b in members):
+        carried = ", ".join(dict.fromkeys(_signal_symbol(graph, int(feeder[b])) if feeder[b] >= 0
+                                          else f"s{int(graph.source[b])}" for b in members))
+        ends = dict.fromkeys((_link_origin(graph, b, feeder), int(graph.node[b])) for b in members)
+        lat = _span([int(graph.value[b]) for b in members])
+        return f"{carried}: {', '.join(f'n{j}→n{i}' for j, i in ends)}\\nlatency {lat}"
+    if spec_of(kind).evaluation == Evaluation.SUM and all(graph.kind[b] == kind for b in members):
+        return "Σ " + ", ".join(_summer_dot(graph, b, feeder).removeprefix("Σ ") for b in members)
+    labels = list(dict.fromkeys(_block_label(graph, b, feeder) for b in members))
+    if len(labels) > _BUNDLE_LIST:
+        labels = labels[:_BUNDLE_LIST - 1] + [f"… {len(labels) - _BUNDLE_LIST + 1} more"]
+    return "\\n".join(labels)
+
+
 def _node_view(graph: SignalGraph, node: int, classes: np.ndarray) -> graphviz.Digraph:
     inside = graph.node == node
     touches = inside[graph.src] | inside[graph.dst]
     edges = np.flatnonzero(touches)
-    outside = unique(np.r_[graph.src[edges][~inside[graph.src[edges]]],
-                              graph.dst[edges][~inside[graph.dst[edges]]]]).astype(np.int64)
-    members = np.flatnonzero(inside)
+    drawn = unique(np.r_[graph.src[edges], graph.dst[edges], np.flatnonzero(inside)]).astype(np.int64)
     feeder = _feeders(graph)
     is_actuator = kind_is(graph.kind, "part", Part.ACTUATOR)
-    actuators = sorted(int(graph.index[b]) for b in members if is_actuator[b])
-    dot = _new_digraph(f"node_{node}", _title(graph, f"mesocircuit of node {node}", []))
+    members_in = np.flatnonzero(inside)
+    actuators = sorted(int(graph.index[b]) for b in members_in if is_actuator[b])
+    dot = _new_digraph(f"node_{node}", _title(graph, f"mesocircuit of node {_node_name(graph, node)}", []))
+
+    groups: dict[tuple, list[int]] = {}
+    for b, key in zip(drawn.tolist(), _bundle_keys(graph, drawn, inside)):
+        groups.setdefault(key, []).append(b)
+    drawn_id = np.full(graph.n_blocks, -1, dtype=np.int64)   # block -> the drawn box (its first block)
+    for members in groups.values():
+        drawn_id[members] = members[0]
+    plant_block, summed = kind_is(graph.kind, "inputs", Inputs.PLANT), kind_is(graph.kind, "inputs", Inputs.SUMMED)
+
+    ident_of: dict[int, str] = {}
+
+    def declare(target, key, members):
+        first = members[0]
+        if len(members) == 1:
+            label, tooltip, ident = _block_label(graph, first, feeder), graph.block_name(first), f"b{first}"
+        else:
+            label, ident = _bundle_label(graph, key, members, feeder), f"bundle{first}"
+            tooltip = "; ".join(graph.block_name(b) + (f" = {float(graph.value[b]):.6g}"
+                                                       if graph.kind[b] == BlockKind.GAIN else "") for b in members)
+        ident_of[first] = ident
+        shape = _block_shape(graph, first)
+        if plant_block[first]:
+            target.node(ident, label=label, tooltip="plant", id=ident, **shape)
+        elif not inside[first]:
+            target.node(ident, label=f"{label}\\n(node {_node_name(graph, int(graph.node[first]))})", tooltip=tooltip,
+                        id=ident, shape="box", style="filled,dashed", fillcolor="gray96", fontsize="8",
+                        height="0.25", margin="0.04,0.02")
+        else:
+            if len(members) > 1 and key[0] == "line":
+                shape = dict(shape="box", style="filled", fillcolor="white", margin="0.08,0.04")
+            target.node(ident, label=label, tooltip=tooltip, id=ident, **shape)
 
     with dot.subgraph(name=f"cluster_node_{node}") as cluster:
         acted = f"actuated: {', '.join(f'u{p}' for p in actuators)}" if actuators else "unactuated"
-        cluster.attr(label=f"node {node} ({acted})", style="rounded,filled", fillcolor=_CONTROLLER_FILL,
-                     color="darkgreen", id=f"cluster_node_{node}")
-        for b in members:
-            b = int(b)
-            cluster.node(f"b{b}", label=_block_label(graph, b, feeder), tooltip=graph.block_name(b),
-                         id=f"b{b}", **_block_shape(graph, b))
-    plant_block, summed = kind_is(graph.kind, "inputs", Inputs.PLANT), kind_is(graph.kind, "inputs", Inputs.SUMMED)
-    for b in outside:
-        b = int(b)
-        label = _block_label(graph, b, feeder)
-        if plant_block[b]:
-            dot.node(f"b{b}", label=label, tooltip="plant", id=f"b{b}", **_block_shape(graph, b))
-            continue
-        label += f"\\n(node {int(graph.node[b])})"
-        dot.node(f"b{b}", label=label, tooltip=graph.block_name(b), id=f"b{b}", shape="box", style="filled,dashed",
-                 fillcolor="gray96", fontsize="8", height="0.25", margin="0.04,0.02")
-    for e in edges:
-        e = int(e)
+        cluster.attr(label=f"node {_node_name(graph, node)} ({acted})", style="rounded,filled",
+                     fillcolor=_CONTROLLER_FILL, color="darkgreen", id=f"cluster_node_{node}")
+        for key, members in groups.items():
+            if inside[members[0]]:
+                declare(cluster, key, members)
+    for key, members in groups.items():
+        if not inside[members[0]]:
+            declare(dot, key, members)
+
+    # one drawn edge per pair of boxes; the wires inside a bundle (a delay line's chain) are not drawn
+    src_box, dst_box = drawn_id[graph.src[edges]], drawn_id[graph.dst[edges]]
+    keep = src_box != dst_box
+    edges, src_box, dst_box = edges[keep], src_box[keep], dst_box[keep]
+    order = np.lexsort((edges, dst_box, src_box))
+    pair = src_box[order] * graph.n_blocks + dst_box[order]
+    starts = np.r_[0, np.flatnonzero(np.diff(pair)) + 1] if pair.size else np.zeros(0, dtype=np.int64)
+    ends = np.r_[starts[1:], pair.size]
+    for lo, hi in zip(starts.tolist(), ends.tolist()):
+        wires = edges[order[lo:hi]]
+        e = int(wires[0])
         src, dst = int(graph.src[e]), int(graph.dst[e])
-        cls = EdgeClass(int(classes[e]))
+        s_id, d_id = ident_of[int(drawn_id[src])], ident_of[int(drawn_id[dst])]
+        cls = min((EdgeClass(int(c)) for c in classes[wires]), key=_CLASS_PRIORITY.index)
         attrs = _edge_attrs(int(cls))
-        attrs["tooltip"] = (f"{graph.port_name(src, int(graph.src_port[e]), True)} → "
-                            f"{graph.port_name(dst, int(graph.dst_port[e]), False)} ({_CLASS_TEXT[cls]})")
-        attrs["id"] = f"e{e}"
+        if wires.size == 1:
+            attrs["tooltip"] = (f"{graph.port_name(src, int(graph.src_port[e]), True)} → "
+                                f"{graph.port_name(dst, int(graph.dst_port[e]), False)} ({_CLASS_TEXT[cls]})")
+            attrs["id"] = f"e{e}"
+        else:
+            attrs["tooltip"] = f"{wires.size} wires ({_CLASS_TEXT[cls]})"
+            attrs["id"] = f"e{e}x{wires.size}"
+            attrs["penwidth"] = "2"
         if summed[dst]:
-            attrs["headlabel"] = "+" if graph.sign[e] > 0 else "−"
+            signs = set(np.sign(graph.sign[wires]).tolist())
+            attrs["headlabel"] = "±" if len(signs) > 1 else ("+" if signs == {1} else "−")
         if plant_block[src]:
-            attrs["taillabel"] = graph.port_name(src, int(graph.src_port[e]), True).removeprefix("plant.")
+            attrs["taillabel"] = _plant_ports(graph, src, wires, True)
         if plant_block[dst]:
-            attrs["headlabel"] = graph.port_name(dst, int(graph.dst_port[e]), False).removeprefix("plant.")
-        dot.edge(f"b{src}", f"b{dst}", **attrs)
-    _add_legend(dot, [
-        "node, state (x), actuator (u) indices are 0-based",
-        "R(k) / M(k) / K: gain with spectral index k and its value",
-        f"z⁻¹: unit delay; Σ: summer (+/− on its inputs); {_DELTA_HAT}: estimated disturbance",
-        "dashed boxes: blocks of neighbouring nodes",
-    ])
+            attrs["headlabel"] = _plant_ports(graph, dst, wires, False)
+        dot.edge(s_id, d_id, **attrs)
+    notes = ["node, state (x), actuator (u) indices are 0-based",
+             "one box per source node: its delay line (z⁻¹ cells, lag by lag) and the gains",
+             "  R(k) / M(k) / K reading it (each gain and value in the box's tooltip)",
+             "thick arrow: several wires (one per gain or state) drawn as one",
+             f"Σ: summer (+/− on its inputs); {_DELTA_HAT}: estimated disturbance",
+             "dashed boxes: blocks of neighbouring nodes"]
+    _add_legend(dot, notes, _present_classes(classes[np.flatnonzero(touches)]))
     return dot
 
 
@@ -359,6 +515,10 @@ def _network_view(graph: SignalGraph, classes: np.ndarray) -> graphviz.Digraph:
     for b in acts[np.lexsort((graph.index[acts], block_node[acts]))]:
         actuators.setdefault(int(block_node[b]), []).append(int(graph.index[b]))
     dot = _new_digraph("network", _title(graph, "mesocircuit network", [f"{n_nodes} nodes"]))
+    links = _node_links(graph, classes)
+    xy = _network_positions(graph, np.array(list(links), dtype=np.int64).reshape(-1, 2))
+    if xy is not None:   # fixed positions (a ring's circle, a grid's rows): neato only draws the edges
+        dot.attr("graph", layout="neato", splines="true", overlap="true")
     for i in range(n_nodes):
         acted = f"actuated: {', '.join(f'u{p}' for p in actuators[i])}" if i in actuators else "unactuated"
         gain_text = ", ".join(f"{int(c[i])} {letter}" for letter, c in gains.items() if c[i])
@@ -368,24 +528,108 @@ def _network_view(graph: SignalGraph, classes: np.ndarray) -> graphviz.Digraph:
         if multi_state:  # the node's cluster names every state it holds
             rows.insert(0, "states: " + ", ".join(f"x{j}" for j in np.flatnonzero(state_node == i)))
         summary = "\\n".join(rows)
+        tooltip = f"node {i}: {summary.replace(chr(92) + 'n', '; ')}"
         with dot.subgraph(name=f"cluster_node_{i}") as cluster:
-            cluster.attr(label=f"node {i}", style="rounded,filled", fillcolor=_CONTROLLER_FILL, color="darkgreen",
-                         id=f"cluster_node_{i}")
-            cluster.node(f"node{i}", label=summary, shape="box", style="filled", fillcolor="white",
-                         id=f"node{i}", tooltip=f"node {i}: {summary.replace(chr(92) + 'n', '; ')}")
-    for (j, i), (cls, latencies, count) in _node_links(graph, classes).items():
+            if xy is None:
+                cluster.attr(label=f"node {_node_name(graph, i)}", style="rounded,filled", fillcolor=_CONTROLLER_FILL,
+                             color="darkgreen", id=f"cluster_node_{i}")
+                cluster.node(f"node{i}", label=summary, shape="box", style="filled", fillcolor="white",
+                             id=f"node{i}", tooltip=tooltip)
+            else:   # neato draws a cluster as its one node's box: the node's own box is the green one
+                cluster.attr(style="invis", id=f"cluster_node_{i}")
+                cluster.node(f"node{i}", label=f"node {_node_name(graph, i)}\\n{summary}", shape="box",
+                             style="rounded,filled", fillcolor=_CONTROLLER_FILL, color="darkgreen", id=f"node{i}",
+                             tooltip=tooltip, pos=f"{xy[i, 0]:.3f},{xy[i, 1]:.3f}!")
+    labelled = len(links) <= MAX_LABELLED_LINKS
+    for (j, i), (cls, latencies, count) in links.items():
         attrs = _edge_attrs(int(cls))
         lat = ",".join(str(v) for v in latencies)
-        attrs["label"] = f"latency {lat}" + (f" (×{count})" if count > 1 else "")
-        attrs["tooltip"] = f"node {j} → node {i}: {count} link(s), {_CLASS_TEXT[cls]}, latency {lat}"
+        if labelled:
+            attrs["label"] = f"λ={lat}" + (f" ×{count}" if count > 1 else "")
+        attrs["tooltip"] = (f"node {j} → node {i}: {count} link(s) (one per state of node {j} read), "
+                            f"{_CLASS_TEXT[cls]}, latency {lat}")
         attrs["id"] = f"link_{j}_{i}"
         dot.edge(f"node{j}", f"node{i}", **attrs)
-    _add_legend(dot, [
-        "node, state (x), actuator (u) indices are 0-based",
-        "one edge per (source node, reader node) link, with its latency in steps",
-        "gains: R (predictive), M (forward), K (static) blocks at the node",
-    ])
+    notes = ["node, state (x), actuator (u) indices are 0-based",
+             "one edge per (source node, reader node) pair;",
+             "  λ=L: the link's latency is L steps;" if labelled else
+             f"  its latency is in its tooltip (more than {MAX_LABELLED_LINKS} links: no edge labels);",
+             "  ×k: the link carries k signals (k of the source node's states)",
+             "gains: R (predictive), M (forward), K (static) blocks at the node"]
+    present = sorted({cls for cls, _, _ in links.values()}, key=list(EdgeClass).index)
+    origin = None if xy is None else (float(xy[:, 0].min()), float(xy[:, 1].min()) - _CELL_H)
+    _add_legend(dot, notes, present, origin)
     return dot
+
+
+_CELL_W, _CELL_H = 2.6, 1.7   # inches between neighbouring nodes' boxes in fixed layouts
+
+
+def _coupling_pairs(graph: SignalGraph, link_pairs: np.ndarray) -> np.ndarray:
+    """Undirected node pairs (u < v) the plant couples (A between nodes), else the controller's links."""
+    plant, n_nodes = graph.plant, graph.n_nodes
+    if plant.A is not None and plant.state_node is not None:
+        coo = plant.A.tocoo()
+        pairs = np.stack([plant.state_node[coo.row], plant.state_node[coo.col]], axis=1).astype(np.int64)
+    elif plant.A is not None and plant.n_states == n_nodes:
+        coo = plant.A.tocoo()
+        pairs = np.stack([coo.row, coo.col], axis=1).astype(np.int64)
+    else:
+        pairs = link_pairs.astype(np.int64).reshape(-1, 2)
+    pairs = np.sort(pairs[pairs[:, 0] != pairs[:, 1]], axis=1)
+    return np.unique(pairs, axis=0) if pairs.size else pairs.reshape(0, 2)
+
+
+def _network_positions(graph: SignalGraph, link_pairs: np.ndarray) -> np.ndarray | None:
+    """Fixed positions (inches, n_nodes x 2) for the network view: a ring (every node of one
+    connected coupling graph has two neighbours) on a circle in ring order, a grid (every coupling
+    joins row neighbours i, i+1 or column neighbours i, i+cols) as its rows; None otherwise (dot
+    lays the network out). Linear in the number of couplings."""
+    n = graph.n_nodes
+    pairs = _coupling_pairs(graph, link_pairs)
+    if n < 3 or pairs.shape[0] == 0:
+        return None
+    degree = np.bincount(pairs.ravel(), minlength=n)
+    if pairs.shape[0] == n and np.all(degree == 2):
+        order = _ring_order(n, pairs)
+        if order is not None:
+            angle = np.empty(n)
+            angle[order] = np.pi / 2 - 2 * np.pi * np.arange(n) / n   # node 0 on top, clockwise
+            radius = max(n * _CELL_W / (2 * np.pi), _CELL_W)
+            return np.stack([radius * np.cos(angle), radius * np.sin(angle)], axis=1)
+    # a lattice (diagonal chords allowed): every coupling within one row and one column; of the
+    # widths that fit, the one nearest a square
+    fits = []
+    for cols in range(2, n):
+        if n % cols == 0:
+            (ru, cu), (rv, cv) = np.divmod(pairs[:, 0], cols), np.divmod(pairs[:, 1], cols)
+            if np.all((np.abs(ru - rv) <= 1) & (np.abs(cu - cv) <= 1)) and np.any(ru != rv) and np.any(ru == rv):
+                fits.append(cols)
+    if fits:
+        cols = min(fits, key=lambda c: (abs(np.log(c * c / n)), c))
+        r, c = np.divmod(np.arange(n), cols)
+        return np.stack([c * _CELL_W, -r * _CELL_H], axis=1).astype(float)
+    return None
+
+
+def _ring_order(n: int, pairs: np.ndarray) -> np.ndarray | None:
+    """The nodes in ring order from node 0 (toward its lower-numbered neighbour's other side), or
+    None when the degree-2 graph is several cycles."""
+    nbrs = np.full((n, 2), -1, dtype=np.int64)
+    fill = np.zeros(n, dtype=np.int64)
+    for u, v in pairs.tolist():
+        nbrs[u, fill[u]], nbrs[v, fill[v]] = v, u
+        fill[u] += 1
+        fill[v] += 1
+    order, prev, cur = [0], -1, 0
+    for _ in range(n - 1):
+        a, b = nbrs[cur]
+        nxt = int(min(a, b)) if prev < 0 else int(b if a == prev else a)
+        if nxt == 0:
+            return None
+        order.append(nxt)
+        prev, cur = cur, nxt
+    return np.array(order, dtype=np.int64) if len(set(order)) == n else None
 
 
 def _node_links(graph: SignalGraph, classes: np.ndarray) -> dict:

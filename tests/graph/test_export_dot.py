@@ -1,10 +1,14 @@
-"""DOT/SVG drawings: the paper ring's network and node views, edge colours by class, determinism,
-the large-graph refusal, rendering without a system Graphviz, and a helpful error when
-graphviz-pure is missing."""
+"""DOT/SVG drawings: the paper ring's network and node views (a node's gains bundled per source
+node's delay line, the ring on a circle, the swing grid as its rows), edge colours by class, a
+legend of the classes present, determinism, the large-graph refusal, rendering without a system
+Graphviz, and a helpful error when graphviz-pure is missing."""
 
 import os
 import re
+import time
 import xml.etree.ElementTree as ET
+
+import dataclasses
 
 import numpy as np
 import pytest
@@ -54,6 +58,49 @@ def _declared(text):
     return {int(b) for b in re.findall(r"^\s*b(\d+) \[", text, flags=re.M)}
 
 
+def _boxes(text):
+    """{drawn id: attributes} of every block box (b<i> alone, bundle<i> for several) in DOT text."""
+    return {m.group(1): _attrs(m.group(2))
+            for m in re.finditer(r"^\s*((?:b|bundle)\d+) \[(.*)\]$", text, flags=re.M)}
+
+
+_NAMES: dict = {}
+
+
+def _by_name(graph):
+    """{block name: block} of `graph` (built once per graph)."""
+    key = id(graph)
+    if key not in _NAMES:
+        _NAMES[key] = (graph, {graph.block_name(b): b for b in range(graph.n_blocks)})
+    return _NAMES[key][1]
+
+
+def _members(graph, ident, attrs):
+    """The blocks a box draws: its one block, or the blocks its tooltip names."""
+    if ident.startswith("b") and not ident.startswith("bundle"):
+        return {int(ident[1:])}
+    names = _by_name(graph)
+    return {names[part.split(" = ")[0]] for part in attrs["tooltip"].split("; ")}
+
+
+def _box_of(graph, source, block):
+    hits = [i for i, a in _boxes(source).items() if block in _members(graph, i, a)]
+    assert len(hits) == 1, f"block {graph.block_name(block)} is drawn in {len(hits)} boxes"
+    return hits[0]
+
+
+def _arrow(source, tail, head):
+    """Attributes of the one drawn edge tail -> head (drawn ids)."""
+    lines = re.findall(rf"^\s*{tail} -> {head} \[(.*)\]$", source, flags=re.M)
+    assert len(lines) == 1, f"expected one edge {tail} -> {head}, found {len(lines)}"
+    return _attrs(lines[0])
+
+
+def _wire(graph, source, src, dst):
+    """The drawn edge that carries the wire from block src to block dst."""
+    return _arrow(source, _box_of(graph, source, src), _box_of(graph, source, dst))
+
+
 def _svg_clusters(path):
     root = ET.parse(path).getroot()
     return [g.get("id") for g in root.iter(f"{SVG}g") if g.get("class") == "cluster"]
@@ -89,52 +136,72 @@ def test_network_edges_coloured_by_class(graph):
     line = re.search(r"^\s*node2 -> node3 \[(.*)\]$", source, flags=re.M)
     attrs = _attrs(line.group(1))
     assert attrs["color"] == "red" and attrs["style"] == "dashed"
-    assert attrs["label"] == "latency 0"
+    # the drawing changed with issue 24: "λ=0" (explained in the legend) replaced "latency 0"
+    assert attrs["label"] == "λ=0"
+    assert "λ=L: the link's latency is L steps" in source
 
 
 def test_node_view_holds_the_node_and_its_neighbours_links(graph, tmp_path):
     dot = to_dot(graph, node=3)
     source = dot.source
-    inside = _declared(_cluster_body(source, "cluster_node_3"))
+    body = _cluster_body(source, "cluster_node_3")
+    inside = set().union(*(_members(graph, i, a) for i, a in _boxes(body).items()))
     assert inside == set(np.flatnonzero(graph.node == 3).tolist())
-    outside = _declared(source) - inside
     # the delta-hat summers of the nodes whose links enter node 3, drawn outside its cluster
     into = np.flatnonzero((graph.kind == BlockKind.LINK) & (graph.node == 3))
     sources = {int(graph.plant.state_node[graph.source[b]]) for b in into}
     assert {2, 4} <= sources
     for j in sources:
         dhat = _block(graph, f"n{j}.dhat")
-        assert dhat in outside
+        assert dhat not in inside and _box_of(graph, source, dhat) not in _boxes(body)
         link = _block(graph, next(graph.block_name(b) for b in into if graph.source[b] == j))
         assert link in inside
-        assert _edge_attrs(source, dhat, link)["style"] == "dashed"
+        assert _wire(graph, source, dhat, link)["style"] == "dashed"
     # the links leaving node 3 toward its readers, also outside, fed by node 3's delta-hat
     leaving = np.flatnonzero((graph.kind == BlockKind.LINK) & (graph.source == 3) & (graph.node != 3))
     assert leaving.size >= 2
     for b in leaving:
-        assert int(b) in outside
-        _edge_attrs(source, _block(graph, "n3.dhat"), int(b))
+        assert _box_of(graph, source, int(b)) not in _boxes(body)
+        _wire(graph, source, _block(graph, "n3.dhat"), int(b))
     svg = render_svg(dot, tmp_path / "node3.svg")
     assert "cluster_node_3" in _svg_clusters(svg)
 
 
-def test_node_view_labels_gains_delays_summers_and_links(graph):
+def test_node_view_draws_one_box_per_source_nodes_delay_line(graph):
+    # the paper's figures: one delay line per source node, its gains beside it, one arrow into each
+    # summer it feeds (issue 24: before, one box per cell and per gain, one arrow per gain)
     source = to_dot(graph, node=4).source
+    xhat, u2 = _block(graph, "n4.xhat"), _block(graph, "n4.u2 sum")
+    here = np.flatnonzero(graph.node == 4)
+    on_lines = here[np.isin(graph.kind[here], [BlockKind.DELAY, BlockKind.GAIN])]
+    from_node = graph.plant.state_node[graph.source[on_lines]]
+    for j in np.unique(from_node):
+        boxes = {_box_of(graph, source, int(b)) for b in on_lines[from_node == j]}
+        assert len(boxes) == 1, f"node {j}'s line and gains at node 4 are drawn in {len(boxes)} boxes"
+    into_xhat = re.findall(rf"^\s*(\w+) -> b{xhat} \[", source, flags=re.M)
+    r_sources = np.unique(graph.plant.state_node[graph.source[here[graph.role[here] == Role.R_GAIN]]])
+    assert len(into_xhat) == len(set(into_xhat)) == r_sources.size
+    # each gain and its value is still there: in its box's tooltip, to 6 digits
     m1 = _block(graph, "n4.M(1)[2,4]")
-    value = float(graph.value[m1])
-    decl = re.search(rf"^\s*b{m1} \[(.*)\]$", source, flags=re.M).group(1)
-    assert _attrs(decl)["label"] == f"M(1) {value:.3g}"
-    r3 = _block(graph, "n4.R(3)[4,4]")
-    decl = re.search(rf"^\s*b{r3} \[(.*)\]$", source, flags=re.M).group(1)
-    assert _attrs(decl)["label"] == f"R(3) {float(graph.value[r3]):.3g}"
-    cell = _block(graph, "n4.z^-1 line 4 lag 1")
-    decl = re.search(rf"^\s*b{cell} \[(.*)\]$", source, flags=re.M).group(1)
-    assert _attrs(decl)["label"] == "z⁻¹"
+    box = _box_of(graph, source, m1)
+    attrs = _boxes(source)[box]
+    assert f"n4.M(1)[2,4] = {float(graph.value[m1]):.6g}" in attrs["tooltip"]
+    ms = here[(graph.role[here] == Role.M_GAIN) & (graph.plant.state_node[graph.source[here]] == 4)]
+    assert f"{ms.size} gains M(k), k = {graph.k[ms].min()}..{graph.k[ms].max()}" in attrs["label"]
+    assert _arrow(source, box, f"b{u2}")["color"] == "black"
+    assert float(_arrow(source, box, f"b{xhat}")["penwidth"]) > 1   # several wires drawn as one
+
+
+def test_node_view_labels_delays_summers_and_links(graph):
+    source = to_dot(graph, node=4).source
+    boxes = _boxes(source)
+    line = boxes[_box_of(graph, source, _block(graph, "n4.z^-1 line 4 lag 1"))]["label"]
+    cells = np.flatnonzero((graph.kind == BlockKind.DELAY) & (graph.node == 4) & (graph.source == 4))
+    assert f"{cells.size} × z⁻¹, lags 1..{graph.lag[cells].max()}" in line and line.startswith("δ̂4 from node 4")
     link = _block(graph, "link 3->4 (latency 0)")
-    decl = re.search(rf"^\s*b{link} \[(.*)\]$", source, flags=re.M).group(1)
-    assert "latency 0" in _attrs(decl)["label"]
+    assert "latency 0" in boxes[f"b{link}"]["label"]
     dhat = _block(graph, "n4.dhat")
-    assert _attrs(re.search(rf"^\s*b{dhat} \[(.*)\]$", source, flags=re.M).group(1))["label"].startswith("Σ")
+    assert boxes[f"b{dhat}"]["label"].startswith("Σ")
     # +/- on the delta-hat summer's inputs
     assert _edge_attrs(source, _block(graph, "n4.sensor x4"), dhat)["headlabel"] == "+"
     assert _edge_attrs(source, _block(graph, "n4.xhat"), dhat)["headlabel"] == "−"
@@ -148,15 +215,133 @@ def test_edge_colours_follow_the_class(graph):
     predictive = _edge_attrs(source, _block(graph, "n3.xhat"), dhat)
     assert (predictive["color"], predictive["style"]) == ("red", "solid")
     r2 = _block(graph, "n3.R(2)[3,3]")
-    assert _edge_attrs(source, r2, _block(graph, "n3.xhat"))["color"] == "red"
+    assert _wire(graph, source, r2, _block(graph, "n3.xhat"))["color"] == "red"
     communicative = _edge_attrs(source, dhat, _block(graph, "link 3->2 (latency 0)"))
     assert (communicative["color"], communicative["style"]) == ("red", "dashed")
     plant = _edge_attrs(source, graph.plant_block, _block(graph, "n3.sensor x3"))
     assert plant["color"].startswith("gray") and plant["taillabel"] == "x3"
     # a forward path through M at the actuated node 4
     source4 = to_dot(graph, node=4).source
-    m = _edge_attrs(source4, _block(graph, "n4.M(1)[2,4]"), _block(graph, "n4.u2 sum"))
+    m = _wire(graph, source4, _block(graph, "n4.M(1)[2,4]"), _block(graph, "n4.u2 sum"))
     assert (m["color"], m["style"]) == ("black", "solid")
+
+
+def _legend_classes(source):
+    return set(re.findall(r'legend_\d+_to \[label="([^"]+)"', source))
+
+
+def test_the_legend_lists_only_the_edge_classes_drawn(graph):
+    # issue 24: the legend listed every class, also those the view does not contain
+    network = to_dot(graph).source
+    assert _legend_classes(network) == {"communicative IFP"}
+    node = to_dot(graph, node=3).source
+    assert _legend_classes(node) == {"forward path", "predictive IFP", "communicative IFP", "plant (physical)"}
+    only_forward = np.full(graph.n_edges, int(EdgeClass.FORWARD))
+    assert _legend_classes(to_dot(graph, node=3, edge_class=only_forward).source) == {"forward path"}
+
+
+def _positions(source):
+    return {int(i): tuple(map(float, xy.split(",")))
+            for i, xy in re.findall(r'^\s*node(\d+) \[.*pos="([-\d.]+,[-\d.]+)!"', source, flags=re.M)}
+
+
+def test_the_ring_is_drawn_as_a_circle_in_ring_order(graph, tmp_path):
+    source = to_dot(graph).source
+    pos = _positions(source)
+    assert sorted(pos) == list(range(8)) and "layout=neato" in source
+    xy = np.array([pos[i] for i in range(8)])
+    radius = np.hypot(*(xy - xy.mean(axis=0)).T)
+    assert np.ptp(radius) < 1e-3 * radius.mean()
+    # ring neighbours are the nearest nodes on the circle
+    gaps = np.hypot(*(xy - np.roll(xy, -1, axis=0)).T)
+    assert np.ptp(gaps) < 1e-3 * gaps.mean() and gaps.mean() < np.hypot(*(xy[0] - xy[2])) * 0.6
+    svg = render_svg(source, tmp_path / "ring.svg")
+    root = ET.parse(svg).getroot()
+    width, height = (float(root.get(k).removesuffix("pt")) for k in ("width", "height"))
+    assert max(width, height) < 20 * 72   # inches: the 8-node circle, not a strip
+
+
+def _lattice_graph(rows, cols, diagonals=()):
+    """A one-state-per-node plant on a rows x cols lattice (node r * cols + c), with extra chords."""
+    import scipy.sparse as sp
+
+    n = rows * cols
+    pairs = [(r * cols + c, r * cols + c + 1) for r in range(rows) for c in range(cols - 1)]
+    pairs += [(r * cols + c, (r + 1) * cols + c) for r in range(rows - 1) for c in range(cols)]
+    pairs += list(diagonals)
+    u, v = np.array(pairs).T
+    A = sp.csr_array((np.ones(2 * u.size), (np.r_[u, v], np.r_[v, u])), shape=(n, n)) + sp.eye_array(n)
+    b = GraphBuilder(PlantInfo(n_states=n, n_inputs=0, n_nodes=n, state_node=np.arange(n), A=A))
+    plant = b.add_block(BlockKind.PLANT, -1)
+    for i in range(n):
+        sensor = b.add_block(BlockKind.SENSOR, i, index=i, source=i)
+        delta = b.add_block(BlockKind.SUMMER, i, role=Role.DELTA, index=i, source=i)
+        b.connect(plant, sensor, src_port=i, intent=EdgeClass.PLANT)
+        b.connect(sensor, delta)
+    return b.build()
+
+
+def test_a_grid_is_drawn_as_its_rows_and_columns():
+    pos = _positions(to_dot(_lattice_graph(3, 4, diagonals=[(0, 5)])).source)
+    xs, ys = sorted({x for x, _ in pos.values()}), sorted({y for _, y in pos.values()})
+    assert len(xs) == 4 and len(ys) == 3
+    for i, (x, y) in pos.items():
+        assert (xs.index(x), len(ys) - 1 - ys.index(y)) == (i % 4, i // 4)
+    # a network that is neither ring nor lattice is left to dot
+    assert "pos=" not in to_dot(_lattice_graph(3, 4, diagonals=[(0, 11)])).source
+
+
+class _Labelled:
+    """A graph's plant record with node labels (PlantInfo does not carry them yet: see the report of
+    issue 24); the drawing reads them as soon as it does."""
+
+    def __init__(self, plant, labels):
+        self._plant, self.node_labels = plant, labels
+
+    def __getattr__(self, name):
+        return getattr(self._plant, name)
+
+
+def test_node_labels_are_shown_when_the_plant_has_them(graph):
+    labels = tuple(f"bus {chr(65 + i)}" for i in range(7)) + ("7",)
+    labelled = dataclasses.replace(graph, plant=_Labelled(graph.plant, labels))
+    network = to_dot(labelled).source
+    assert "node 3 (bus D)" in network and "node 7 (7)" not in network and "node 7" in network
+    assert "mesocircuit of node 3 (bus D)" in to_dot(labelled, node=3).source
+    assert "bus D" not in to_dot(graph).source
+
+
+@pytest.fixture(scope="module")
+def swing_graph():
+    from mesocircuit.compiler import compile_maps
+    from mesocircuit.examples import example_path
+    from mesocircuit.spec.parse import load_spec
+    from mesocircuit.synthesis import synthesize
+
+    spec = load_spec(example_path("swing_grid.toml"))
+    return compile_maps(synthesize(spec.plant, spec.problem, spec.settings), tol=spec.compile_tol).graph
+
+
+def test_the_swing_examples_largest_node_view_is_small_and_quick(swing_graph):
+    # issue 24's target: any node's view of the swing example lays out in <= 2 s (it took 30 s and
+    # drew a 5823 x 10442 pt hairball of one box per gain and one arrow per gain into x-hat)
+    g = swing_graph
+    node = int(np.argmax(np.bincount(g.node[g.node >= 0], minlength=g.n_nodes)))
+    source = to_dot(g, node=node).source
+    start = time.perf_counter()
+    svg = svg_bytes(source)
+    took = time.perf_counter() - start
+    assert took <= 2.0, f"node {node}'s view took {took:.2f} s to lay out"
+    root = ET.fromstring(svg)
+    width, height = (float(root.get(k).removesuffix("pt")) for k in ("width", "height"))
+    assert max(width, height) <= 36 * 72, f"node {node}'s view is {width:.0f} x {height:.0f} pt"
+    # one arrow per source node into each x-hat summer (a node's delta-hat is a vector over its states)
+    here = np.flatnonzero(g.node == node)
+    for xhat in here[g.role[here] == Role.XHAT]:
+        gains = here[(g.role[here] == Role.R_GAIN) & (g.index[here] == g.index[xhat])]
+        arrows = re.findall(rf"^\s*(\w+) -> b{xhat} \[", source, flags=re.M)
+        sources = np.unique(g.plant.state_node[g.source[gains]])
+        assert len(arrows) == len(set(arrows)) == sources.size > 1
 
 
 def test_edge_class_argument_overrides_the_intent(graph):
