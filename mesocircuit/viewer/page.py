@@ -111,6 +111,7 @@ html, body {{ margin: 0; padding: 0; }}
 <h2 id="mc-node-title">no node selected</h2>
 <table id="mc-counts"></table>
 <h3 class="mc-sec">circuit (delay lines by source, gains, summers; red = internal feedback)</h3>
+<div class="mc-hint">wheel: zoom &middot; drag: pan &middot; double-click: whole circuit &middot; hover a gain box for its gains</div>
 <div id="mc-circuit"></div>
 <h3 class="mc-sec">memory patch (source state &times; lag)</h3>
 <canvas id="mc-heat" width="10" height="10"></canvas>

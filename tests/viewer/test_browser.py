@@ -10,6 +10,7 @@ import shutil
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytestmark = pytest.mark.browser
@@ -110,3 +111,61 @@ def test_thousand_node_ring_in_chromium(browser, tmp_path):
     panel = _jump(browser, 500)
     assert panel.get_attribute("data-node") == "500"
     assert _errors(browser) == []
+
+
+@pytest.fixture(scope="module")
+def swing_page():
+    from mesocircuit.examples import example_path
+    from mesocircuit.spec.parse import load_spec
+
+    from tests.viewer.conftest import page_for
+
+    return page_for(load_spec(example_path("swing_grid.toml")).with_overrides(quiet=True))
+
+
+_TEXT_PX = """return Array.from(document.querySelectorAll('#mc-circuit-svg text')).map(function (t) {
+  return t.getScreenCTM().a * parseFloat(getComputedStyle(t).fontSize); });"""
+
+
+def test_swing_node_circuit_is_legible_and_pans_and_zooms(browser, swing_page, tmp_path):
+    # issue 24: the circuit panel was unreadably small at the default zoom and could not be zoomed
+    from selenium.webdriver.common.action_chains import ActionChains
+    from selenium.webdriver.common.actions.wheel_input import ScrollOrigin
+    from selenium.webdriver.common.by import By
+
+    result, page = swing_page
+    path = tmp_path / "swing.html"
+    path.write_text(page, encoding="utf-8")
+    _load(browser, path)
+    panel = _jump(browser, 7)   # the jump box selects a node as a click on it does (both call select)
+    assert panel.get_attribute("data-node") == "7"
+    svg = browser.find_element(By.ID, "mc-circuit-svg")
+    assert svg.find_elements(By.CSS_SELECTOR, "g.mc-block") and svg.find_elements(By.CSS_SELECTOR, "line")
+    sizes = browser.execute_script(_TEXT_PX)
+    assert sizes and min(sizes) >= 10, f"circuit text at the default zoom is {min(sizes):.1f} px"
+    shot = tmp_path / "swing_node7.png"   # the default view, as a user first sees it
+    browser.save_screenshot(str(shot))
+    print(f"\nscreenshot of the swing example's node 7 at the default zoom: {shot}")
+    assert shot.stat().st_size > 10_000
+    # one box per (delay line, summer): node 7's gains are all in the boxes' tooltips
+    gains = browser.execute_script("return Array.from(document.querySelectorAll('#mc-circuit-svg g.gain title'))"
+                                   ".map(function (t) { return t.textContent.split('\\n').length; });")
+    assert sum(gains) == int(np.count_nonzero(_gains_at(result.compiled.graph, 7)))
+    def view():
+        return tuple(browser.execute_script("var s = document.getElementById('mc-circuit-svg');"
+                                            "return [s.getAttribute('viewBox'), s.getAttribute('data-zoom')];"))
+
+    before = view()
+    ActionChains(browser).scroll_from_origin(ScrollOrigin.from_element(svg), 0, 300).perform()
+    time.sleep(0.2)
+    after = view()
+    assert after[0] != before[0] and float(after[1]) < float(before[1])   # wheel down: zoomed out
+    ActionChains(browser).move_to_element(svg).click_and_hold().move_by_offset(-80, -40).release().perform()
+    assert view()[0] != after[0] and view()[1] == after[1]   # panned, same zoom
+    assert _errors(browser) == []
+
+
+def _gains_at(graph, node):
+    from mesocircuit.graph.kinds import kind_is
+
+    return kind_is(graph.kind, "value", "gain") & (graph.node == node) & (graph.value != 0)

@@ -204,32 +204,122 @@
         for (var l = run[0]; l <= run[1]; l++) { var id = "c" + s + "_" + l; add(id, "z\u207b\u00b9", l * DX, y, "cell"); wire(prev, id, ifpIn || own ? "ifp" : ""); prev = id; prevLag = l; }
       });
     });
-    var stack = {};
+    // one box per (source state, summer): the gains reading that delay line (each in its tooltip)
+    var bundles = {}, bundleOrder = [];
     gainsAt[v].forEach(function (g) {
-      var s = G.source[g], r = srcs.indexOf(s), l = G.lag[g], tap = seen["c" + s + "_" + l] ? "c" + s + "_" + l : "h" + s;
-      var key = s + ":" + l; stack[key] = (stack[key] || 0) + 1;
-      var id = "g" + g, pred = G.letter[g] === "R";
-      add(id, G.letter[g] + "(" + G.k[g] + ")", l * DX + 12 * (stack[key] - 1), r * DY + 26 + 14 * (stack[key] - 1), pred ? "gain pred" : "gain");
-      wire(tap, id, pred ? "ifp" : "");
-      var out = pred ? "xh" + G.row[g] : "u" + G.row[g];
-      add(out, pred ? "x\u0302" + G.row[g] : "u" + G.row[g], outX, pred ? (D.nodes.states[v].indexOf(G.row[g]) * DY) : (srcs.length * DY + DY * 0.5 * D.nodes.actuators[v].indexOf(G.row[g])), pred ? "summer pred" : "summer act");
-      wire(id, out, pred ? "ifp" : "");
+      var s = G.source[g], pred = G.letter[g] === "R", out = (pred ? "xh" : "u") + G.row[g], key = s + ">" + out;
+      if (!bundles[key]) { bundles[key] = { s: s, out: out, row: G.row[g], pred: pred, letter: G.letter[g], gains: [] }; bundleOrder.push(key); }
+      bundles[key].gains.push(g);
     });
-    if (circuit) circuit.destroy();
-    circuit = cytoscape({ container: document.getElementById("mc-circuit"), elements: els, layout: { name: "preset" },
-      minZoom: 0.05, maxZoom: 6, style: [
-        { selector: "node", style: { label: "data(label)", "font-size": 9, "text-valign": "center", "text-halign": "center",
-          width: 34, height: 18, shape: "round-rectangle", "background-color": "#fff", "border-width": 1, "border-color": "#555" } },
-        { selector: ".cell", style: { shape: "rectangle", width: 22, height: 18 } },
-        { selector: ".summer", style: { shape: "ellipse", width: 30, height: 30, "border-color": "#2b6e2b" } },
-        { selector: ".link", style: { shape: "tag", width: 64, "border-color": RED } },
-        { selector: ".gain", style: { width: 38, height: 14, "font-size": 8 } },
-        { selector: ".pred", style: { "border-color": RED } },
-        { selector: "edge", style: { width: 1, "line-color": BLACK, "target-arrow-shape": "triangle", "target-arrow-color": BLACK,
-          "arrow-scale": 0.5, "curve-style": "straight" } },
-        { selector: "edge.ifp", style: { "line-color": RED, "target-arrow-color": RED } }
-      ] });
-    circuit.fit(undefined, 10);
+    var slot = {};
+    bundleOrder.forEach(function (key) {
+      var bd = bundles[key], r = srcs.indexOf(bd.s), n = slot[bd.s] = (slot[bd.s] || 0) + 1, last = "h" + bd.s;
+      (heldOf[bd.s] || []).forEach(function (run) { last = "c" + bd.s + "_" + run[1]; });
+      var ks = bd.gains.map(function (g) { return G.k[g]; }), lo = Math.min.apply(null, ks), hi = Math.max.apply(null, ks);
+      var id = "g" + key;
+      add(id, bd.gains.length + " \u00d7 " + bd.letter + "(" + (lo === hi ? lo : lo + ".." + hi) + ")", (maxLag + 1) * DX,
+        r * DY + 30 * (n - 1), bd.pred ? "gain pred" : "gain");
+      els[els.length - 1].data.title = bd.gains.map(function (g) {
+        return bd.letter + "(" + G.k[g] + ") = " + fmt(G.value[g]) + " on " + SYM + G.source[g] + "(t\u2212" + G.lag[g] + ")"; }).join("\n");
+      wire(last, id, bd.pred ? "ifp" : "");
+      add(bd.out, bd.pred ? "x\u0302" + bd.row : "u" + bd.row, outX + DX,
+        bd.pred ? (D.nodes.states[v].indexOf(bd.row) * DY) : (srcs.length * DY + DY * 0.5 * D.nodes.actuators[v].indexOf(bd.row)),
+        bd.pred ? "summer pred" : "summer act");
+      wire(id, bd.out, bd.pred ? "ifp" : "");
+    });
+    circuit = drawSvg(document.getElementById("mc-circuit"), els);
+  }
+
+  // the circuit as plain SVG: readable at 100 % (text 11 px), wheel to zoom about the pointer, drag
+  // to pan, double-click to fit; the contract for tests is the <svg>'s viewBox and data-zoom
+  var SVGNS = "http://www.w3.org/2000/svg";
+  var panning = null;   // while the circuit is dragged: moves its view (one pair of listeners for every drawing)
+  window.addEventListener("mousemove", function (ev) { if (panning) panning(ev); });
+  window.addEventListener("mouseup", function () { panning = null; });
+  function sv(tag, attrs, text) {
+    var e = document.createElementNS(SVGNS, tag);
+    for (var k in attrs) e.setAttribute(k, attrs[k]);
+    if (text !== undefined) e.textContent = text;
+    return e;
+  }
+  var SIZE = { cell: [24, 20], summer: [32, 32], link: [70, 22], gain: [84, 20] };
+  function drawSvg(box, els) {
+    box.textContent = "";
+    var pos = {}, minX = Infinity, minY = Infinity, maxX = -Infinity, maxY = -Infinity;
+    els.forEach(function (e) {
+      if (e.group !== "nodes") return;
+      var c = (e.classes || "").split(" ")[0], wh = SIZE[c] || [60, 20], p = e.position;
+      pos[e.data.id] = { x: p.x, y: p.y, w: wh[0], h: wh[1] };
+      minX = Math.min(minX, p.x - wh[0] / 2); maxX = Math.max(maxX, p.x + wh[0] / 2);
+      minY = Math.min(minY, p.y - wh[1] / 2); maxY = Math.max(maxY, p.y + wh[1] / 2);
+    });
+    if (minX === Infinity) { minX = minY = 0; maxX = maxY = 10; }
+    var svg = sv("svg", { id: "mc-circuit-svg", width: "100%", height: "100%", "font-family": "sans-serif" });
+    var defs = sv("defs", {});
+    [["a-k", BLACK], ["a-r", RED]].forEach(function (m) {
+      var mk = sv("marker", { id: m[0], viewBox: "0 0 10 10", refX: 10, refY: 5, markerWidth: 6, markerHeight: 6, orient: "auto" });
+      mk.appendChild(sv("path", { d: "M0,0 L10,5 L0,10 z", fill: m[1] })); defs.appendChild(mk);
+    });
+    svg.appendChild(defs);
+    var g = sv("g", {});
+    els.forEach(function (e) {
+      if (e.group !== "edges") return;
+      var a = pos[e.data.source], b = pos[e.data.target], red = (e.classes || "").indexOf("ifp") >= 0;
+      if (!a || !b) return;
+      var dx = b.x - a.x, dy = b.y - a.y, len = Math.sqrt(dx * dx + dy * dy) || 1;
+      var shrink = Math.min(b.w, b.h) / 2 + 1;
+      g.appendChild(sv("line", { x1: a.x, y1: a.y, x2: b.x - dx / len * shrink, y2: b.y - dy / len * shrink,
+        stroke: red ? RED : BLACK, "stroke-width": 1, "marker-end": "url(#" + (red ? "a-r" : "a-k") + ")" }));
+    });
+    els.forEach(function (e) {
+      if (e.group !== "nodes") return;
+      var p = pos[e.data.id], cls = e.classes || "", grp = sv("g", { "class": "mc-block " + cls });
+      var stroke = cls.indexOf("pred") >= 0 || cls.indexOf("link") >= 0 ? RED : cls.indexOf("summer") >= 0 ? "#2b6e2b" : "#555";
+      grp.appendChild(cls.indexOf("summer") >= 0
+        ? sv("circle", { cx: p.x, cy: p.y, r: p.w / 2, fill: "#fff", stroke: stroke })
+        : sv("rect", { x: p.x - p.w / 2, y: p.y - p.h / 2, width: p.w, height: p.h, rx: cls.indexOf("gain") >= 0 ? 5 : 1,
+          fill: "#fff", stroke: stroke }));
+      grp.appendChild(sv("text", { x: p.x, y: p.y + 4, "text-anchor": "middle", "font-size": 11 }, e.data.label));
+      grp.appendChild(sv("title", {}, e.data.title || e.data.label));
+      g.appendChild(grp);
+    });
+    svg.appendChild(g);
+    box.appendChild(svg);
+    var pad = 12, full = { x: minX - pad, y: minY - pad, w: maxX - minX + 2 * pad, h: maxY - minY + 2 * pad };
+    var vb = null;
+    function pxWidth() { return box.clientWidth || 400; }
+    function pxHeight() { return box.clientHeight || 300; }
+    function set(x, y, w) {
+      var h = w * pxHeight() / pxWidth();
+      vb = { x: x, y: y, w: w, h: h };
+      svg.setAttribute("viewBox", [x, y, w, h].map(function (n) { return n.toFixed(2); }).join(" "));
+      svg.setAttribute("data-zoom", (pxWidth() / w).toFixed(4));
+    }
+    function fit() {
+      var scale = Math.min(pxWidth() / full.w, pxHeight() / full.h);
+      set(full.x, full.y, pxWidth() / scale);
+    }
+    // readable default: 100 % (one SVG unit a pixel) from the top left, or the whole circuit if it fits
+    if (full.w <= pxWidth() && full.h <= pxHeight()) fit(); else set(full.x, full.y, pxWidth());
+    function at(ev) {
+      var r = svg.getBoundingClientRect();
+      return { x: vb.x + (ev.clientX - r.left) / r.width * vb.w, y: vb.y + (ev.clientY - r.top) / r.height * vb.h };
+    }
+    svg.addEventListener("wheel", function (ev) {
+      ev.preventDefault();
+      var f = Math.exp((ev.deltaY || 0) * 0.0015), p = at(ev), w = Math.max(20, Math.min(vb.w * f, full.w * 20));
+      var k = w / vb.w;
+      set(p.x - (p.x - vb.x) * k, p.y - (p.y - vb.y) * k, w);
+    }, { passive: false });
+    svg.addEventListener("mousedown", function (ev) {
+      var r = svg.getBoundingClientRect(), start = vb;
+      panning = function (mv) {
+        set(start.x - (mv.clientX - ev.clientX) / r.width * start.w, start.y - (mv.clientY - ev.clientY) / r.height * start.h, start.w);
+      };
+      ev.preventDefault();
+    });
+    svg.addEventListener("dblclick", fit);
+    return { svg: svg, fit: fit };
   }
 
   // ------------------------------------------------------------------ jump box, summary attributes
