@@ -1,0 +1,380 @@
+"""The output-feedback QP (DESIGN.md section 9) at scale: consensus ADMM between a column copy and a row
+copy of the four maps (Wang, Matni & Doyle, "Separable and localized system level synthesis", TAC 2018),
+each step a set of small local problems factored once, batched over classes of identical local problems.
+
+The column step owns the equations that separate by columns (R(k+1) = A R(k) + B M(k) per column of
+[R; M], N(k+1) = A N(k) + B L(k) per column of [N; L], R(1) = I) and the H2 objective (it separates by
+columns for any Q, R_u); the row step owns the equations that separate by rows (R(k+1) = R(k) A + N(k) C
+per row of [R N], M(k+1) = M(k) A + L(k) C per row of [M L], R(1) = I). In variables scaled to unit
+cost weight the iteration is Douglas-Rachford (= ADMM with the scaled dual):
+
+    x = argmin_{column constraints} z'Hz + rho/2 |z - s|^2      (per column, one affine map G s + g)
+    y = projection of 2x - s onto the row constraints           (per row, one affine map)
+    s <- s + y - x
+
+accelerated by Anderson mixing (the map is affine, so this is a Krylov-like acceleration of the same
+fixed point). Local problems whose data (sizes, scaled coefficients, weights, right-hand sides in
+the local order) are bit-for-bit equal share one factorization: on a homogeneous ring a few
+classes serve every column and row; a jittered plant gets one class per unit and is batched instead.
+Everything is linear in the number of local problems.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+__all__ = ["ADMMReport", "solve_admm", "STOPPING_RULE"]
+
+STOPPING_RULE = ("stop when the primal residual max|x - y| (the column and the row copy, in variables "
+                 "scaled to unit cost weight) and the dual residual rho max|y - y_prev| are both <= tol "
+                 "times max(1, max|y|)")
+
+# classes with more members than this are applied by one matrix product each; smaller ones are batched
+_LOOP_CLASS_MEMBERS = 8
+# relative singular-value cut of the local constraint matrices (redundant equations)
+_RANK_RTOL = 1e-11
+
+
+@dataclass(frozen=True)
+class ADMMReport:
+    """How the ADMM converged: iterations, final primal / dual residuals (relative, see STOPPING_RULE),
+    rho, the number of local problems and of classes per step, setup / iteration times, and the primal
+    residual history (one entry per iteration)."""
+
+    iterations: int
+    primal_residual: float
+    dual_residual: float
+    converged: bool
+    rho: float
+    tol: float
+    units: dict
+    classes: dict
+    setup_time: float
+    iterate_time: float
+    anderson_memory: int
+    history: tuple = field(default=(), repr=False)
+    stopping_rule: str = STOPPING_RULE
+
+    def summary(self) -> str:
+        units = ", ".join(f"{k} {self.units[k]} local problems in {self.classes[k]} classes" for k in self.units)
+        state = "converged" if self.converged else "NOT converged"
+        return (f"ADMM {state} in {self.iterations} iterations (rho = {self.rho:g}, Anderson memory "
+                f"{self.anderson_memory}): primal residual {self.primal_residual:.2g}, dual residual "
+                f"{self.dual_residual:.2g} (tol {self.tol:g}); {units}; setup {self.setup_time:.2f} s, "
+                f"iterations {self.iterate_time:.2f} s")
+
+
+# ------------------------------------------------------------------ local problems and their classes
+
+@dataclass
+class _Bucket:
+    """Local problems with the same number of variables: `idx[u]` their global variables (local order),
+    `cls[u]` their class within the bucket (members sorted by class), G, g the classes' affine maps."""
+
+    idx: np.ndarray
+    cls: np.ndarray
+    G: np.ndarray
+    g: np.ndarray
+    starts: np.ndarray   # member range of each class in idx (sorted by class)
+
+    def apply(self, v: np.ndarray, out: np.ndarray) -> None:
+        V = v[self.idx]
+        n_cls = self.G.shape[0]
+        if n_cls == self.idx.shape[0]:          # one member per class (jittered): batched products
+            Z = np.matmul(self.G, V[:, :, None])[:, :, 0]
+            Z += self.g
+        else:
+            Z = np.empty_like(V)
+            for c in range(n_cls):
+                a, b = self.starts[c], self.starts[c + 1]
+                if b - a == 1:
+                    Z[a] = self.G[c] @ V[a] + self.g[c]
+                else:
+                    np.matmul(V[a:b], self.G[c].T, out=Z[a:b])
+                    Z[a:b] += self.g[c]
+        out[self.idx] = Z
+
+
+@dataclass
+class _Step:
+    buckets: list
+    n_units: int
+    n_classes: int
+
+    def apply(self, v: np.ndarray) -> np.ndarray:
+        out = np.empty_like(v)
+        for bucket in self.buckets:
+            bucket.apply(v, out)
+        return out
+
+
+class LocalInfeasible(Exception):
+    """A local problem's own equations are inconsistent."""
+
+    def __init__(self, residual: float):
+        super().__init__(f"local equations inconsistent (residual {residual:.3g})")
+        self.residual = residual
+
+
+def _mix(x: np.ndarray) -> np.ndarray:
+    """A 64-bit integer hash (splitmix64 finalizer), elementwise, wrapping."""
+    x = x.astype(np.uint64, copy=True)
+    with np.errstate(over="ignore"):
+        x ^= x >> np.uint64(30)
+        x *= np.uint64(0xBF58476D1CE4E5B9)
+        x ^= x >> np.uint64(27)
+        x *= np.uint64(0x94D049BB133111EB)
+        x ^= x >> np.uint64(31)
+    return x
+
+
+def _build_step(unit_of_var: np.ndarray, E: sp.csr_array, e: np.ndarray, Hs: sp.coo_array | None,
+                rho: float) -> _Step:
+    """The local problems of one step. `unit_of_var` (compact ids), `E` the step's equations (scaled,
+    every row inside one unit), `Hs` the scaled weights (column step only: every entry inside one unit)."""
+    n_vars = unit_of_var.size
+    n_units = int(unit_of_var.max()) + 1
+    order = np.argsort(unit_of_var, kind="stable")                 # variables by unit, then global index
+    nv = np.bincount(unit_of_var, minlength=n_units)
+    vstart = np.r_[0, np.cumsum(nv)]
+    pos = np.empty(n_vars, dtype=np.int64)
+    pos[order] = np.arange(n_vars) - vstart[unit_of_var[order]]
+    # equations: unit of the first variable in each row (all of a row's variables share it)
+    Ec = sp.coo_array(E)
+    eq_unit = np.full(E.shape[0], -1, dtype=np.int64)
+    eq_unit[Ec.row] = unit_of_var[Ec.col]
+    if np.any(unit_of_var[Ec.col] != eq_unit[Ec.row]) or np.any(eq_unit < 0):
+        raise AssertionError("an equation couples two local problems of one ADMM step")
+    eorder = np.argsort(eq_unit, kind="stable")
+    ne = np.bincount(eq_unit, minlength=n_units)
+    estart = np.r_[0, np.cumsum(ne)]
+    epos = np.empty(E.shape[0], dtype=np.int64)
+    epos[eorder] = np.arange(E.shape[0]) - estart[eq_unit[eorder]]
+
+    # signature entries (unit, tag, a, b, value): sizes, E, e, H in the local order
+    units, tags, aa, bb, vals = [np.arange(n_units)], [np.zeros(n_units, np.int64)], [nv], [ne], \
+        [np.zeros(n_units)]
+    units.append(eq_unit[Ec.row]), tags.append(np.ones(Ec.nnz, np.int64)), aa.append(epos[Ec.row])
+    bb.append(pos[Ec.col]), vals.append(Ec.data)
+    units.append(eq_unit), tags.append(np.full(e.size, 2, np.int64)), aa.append(epos)
+    bb.append(np.zeros(e.size, np.int64)), vals.append(e)
+    if Hs is not None and Hs.nnz:
+        hu = unit_of_var[Hs.row]
+        if np.any(hu != unit_of_var[Hs.col]):
+            raise AssertionError("a weight couples two local problems of the ADMM column step")
+        units.append(hu), tags.append(np.full(Hs.nnz, 3, np.int64)), aa.append(pos[Hs.row])
+        bb.append(pos[Hs.col]), vals.append(Hs.data)
+    unit = np.concatenate(units)
+    tag, a, b = np.concatenate(tags), np.concatenate(aa), np.concatenate(bb)
+    val = np.ascontiguousarray(np.concatenate(vals) + 0.0)
+    del units, tags, aa, bb, vals
+    srt = np.lexsort((b, a, tag, unit))
+    unit, tag, a, b, val = unit[srt], tag[srt], a[srt], b[srt], val[srt]
+    del srt
+    bits = val.view(np.uint64)
+    code = _mix(bits ^ _mix((tag.astype(np.uint64) << np.uint64(58)) ^ (a.astype(np.uint64) << np.uint64(29)) ^ b.astype(np.uint64)))
+    cnt = np.bincount(unit, minlength=n_units)
+    cstart = np.r_[0, np.cumsum(cnt)]
+    h1 = np.add.reduceat(code, cstart[:-1])
+    h2 = np.add.reduceat(_mix(code ^ np.uint64(0x9E3779B97F4A7C15)), cstart[:-1])
+    del code
+    korder = np.lexsort((np.arange(n_units), h2, h1))
+    new = np.r_[True, (h1[korder[1:]] != h1[korder[:-1]]) | (h2[korder[1:]] != h2[korder[:-1]])]
+    group = np.empty(n_units, dtype=np.int64)
+    group[korder] = np.cumsum(new) - 1
+    rep = korder[new][group]                                     # smallest unit of each hash group
+    # exact check: every member's entries equal its representative's, value by value
+    members = np.flatnonzero(rep != np.arange(n_units))
+    same = cnt[members] == cnt[rep[members]]
+    if members.size:
+        length = np.where(same, cnt[members], 0)
+        flat_m = np.repeat(cstart[members], length) + (np.arange(length.sum()) -
+                                                       np.repeat(np.r_[0, np.cumsum(length)[:-1]], length))
+        flat_r = flat_m - np.repeat(cstart[members], length) + np.repeat(cstart[rep[members]], length)
+        diff = (tag[flat_m] != tag[flat_r]) | (a[flat_m] != a[flat_r]) | (b[flat_m] != b[flat_r]) | \
+            (bits[flat_m] != bits[flat_r])
+        bad = np.zeros(members.size, dtype=bool)
+        np.logical_or.at(bad, np.repeat(np.arange(members.size), length), diff)
+        same &= ~bad
+        rep[members[~same]] = members[~same]
+    reps = np.unique(rep)
+    class_of = np.searchsorted(reps, rep)
+
+    # dense local data of each class representative, solved in batches of equal size
+    buckets = []
+    for size in np.unique(nv):
+        in_bucket = np.flatnonzero(nv == size)
+        cls_units = np.unique(class_of[in_bucket])               # classes in this bucket
+        G = np.empty((cls_units.size, size, size))
+        g = np.empty((cls_units.size, size))
+        rep_units = reps[cls_units]
+        for n_eq in np.unique(ne[rep_units]):
+            pick = np.flatnonzero(ne[rep_units] == n_eq)
+            G[pick], g[pick] = _local_maps(rep_units[pick], int(size), int(n_eq), unit, tag, a, b, val, cstart,
+                                           rho if Hs is not None else None)
+        # members sorted by class; each class's members contiguous
+        local_cls = np.searchsorted(cls_units, class_of[in_bucket])
+        mo = np.argsort(local_cls, kind="stable")
+        members_sorted = in_bucket[mo]
+        local_cls = local_cls[mo]
+        idx = order[vstart[members_sorted][:, None] + np.arange(size)[None, :]]
+        starts = np.searchsorted(local_cls, np.arange(cls_units.size + 1))
+        buckets.append(_Bucket(idx=idx, cls=local_cls, G=G, g=g, starts=starts))
+    return _Step(buckets=buckets, n_units=n_units, n_classes=int(reps.size))
+
+
+def _local_maps(rep_units, nv, ne, unit, tag, a, b, val, cstart, rho):
+    """Affine maps x = G s + g of a batch of local problems (same sizes): with rho, argmin x'Hx +
+    rho/2 |x - s|^2 s.t. E x = e; without, the projection of s onto E x = e. Via the SVD of E W^-1/2
+    (rank-revealing: redundant equations are harmless; inconsistent ones raise LocalInfeasible)."""
+    nb = rep_units.size
+    E = np.zeros((nb, ne, nv))
+    e = np.zeros((nb, ne))
+    H = np.zeros((nb, nv, nv))
+    lengths = cnt = cstart[rep_units + 1] - cstart[rep_units]
+    flat = np.repeat(cstart[rep_units], lengths) + (np.arange(cnt.sum()) - np.repeat(np.r_[0, np.cumsum(cnt)[:-1]], cnt))
+    which = np.repeat(np.arange(nb), lengths)
+    t, ra, rb, rv = tag[flat], a[flat], b[flat], val[flat]
+    m = t == 1
+    E[which[m], ra[m], rb[m]] = rv[m]
+    m = t == 2
+    e[which[m], ra[m]] = rv[m]
+    m = t == 3
+    H[which[m], ra[m], rb[m]] = rv[m]
+    eye = np.eye(nv)
+    if rho is not None:
+        W = 2.0 * H + rho * eye
+        Lw = np.linalg.cholesky(W)
+        Linv = np.linalg.inv(Lw)                                  # W^-1 = Linv' Linv
+        Mx = E @ np.swapaxes(Linv, 1, 2)                          # E L^-T
+    else:
+        Linv = None
+        Mx = E
+    if ne:
+        U, sv, Vt = np.linalg.svd(Mx, full_matrices=False)
+        keep = sv > _RANK_RTOL * np.maximum(sv[:, :1], 1e-300)
+        Vk = Vt * keep[:, :, None]
+        inv_s = np.where(keep, 1.0 / np.where(keep, sv, 1.0), 0.0)
+        Ue = np.einsum("bij,bi->bj", U, e) * inv_s                   # Sigma^+ U' e
+        eta0 = np.einsum("bkj,bk->bj", Vk, Ue)                       # M^+ e
+        resid = e - np.einsum("bij,bj->bi", Mx, eta0)
+        scale = np.maximum(1.0, np.abs(e).max(axis=1))
+        worst = float((np.abs(resid).max(axis=1) / scale).max(initial=0.0))
+        if worst > 1e-8:
+            raise LocalInfeasible(worst)
+        P = eye - np.swapaxes(Vk, 1, 2) @ Vk                         # projector on the null space
+    else:
+        P = np.broadcast_to(eye, (nb, nv, nv)).copy()
+        eta0 = np.zeros((nb, nv))
+    if Linv is None:
+        return P, eta0
+    LinvT = np.swapaxes(Linv, 1, 2)
+    G = rho * (LinvT @ P @ Linv)
+    g = np.einsum("bij,bj->bi", LinvT, eta0)
+    return G, g
+
+
+# ------------------------------------------------------------------ the iteration
+
+def _split(qp, D):
+    """Unit ids of every variable in the column and the row step, and each step's equations."""
+    fam = qp.var_family.astype(np.int64)
+    # column step: [R; M] column j (families 0, 2), [N; L] column q (1, 3)
+    col_key = np.where((fam == 0) | (fam == 2), 0, 1) * (int(qp.var_col.max(initial=0)) + 1) + qp.var_col
+    row_key = np.where((fam == 0) | (fam == 1), 0, 1) * (int(qp.var_row.max(initial=0)) + 1) + qp.var_row
+    col_unit = np.unique(col_key, return_inverse=True)[1].ravel()
+    row_unit = np.unique(row_key, return_inverse=True)[1].ravel()
+    Cs = sp.csr_array(qp.C @ sp.diags_array(D))
+    row_max = np.zeros(Cs.shape[0])
+    np.maximum.at(row_max, np.repeat(np.arange(Cs.shape[0]), np.diff(Cs.indptr)), np.abs(Cs.data))
+    Es = 1.0 / np.where(row_max > 0, row_max, 1.0)
+    Cs = sp.csr_array(sp.diags_array(Es) @ Cs)
+    bs = Es * qp.b
+    col_eq = np.flatnonzero(np.isin(qp.eq_family, (0, 1, 4)))
+    row_eq = np.flatnonzero(np.isin(qp.eq_family, (2, 3, 4)))
+    return col_unit, row_unit, (Cs[col_eq], bs[col_eq]), (Cs[row_eq], bs[row_eq])
+
+
+def solve_admm(qp, tol: float = 1e-10, max_iter: int = 5000, rho: float = 2.0, memory: int = 10):
+    """minimize z'Hz s.t. C z = b (an assembled `QPData`) by consensus ADMM over column-wise and row-wise
+    local problems (module docstring), with one BLAS thread (the local matrices are small: a threaded
+    BLAS on a shared machine is many times slower on them). Returns (z, ADMMReport). Raises
+    LocalInfeasible when a local problem's own equations are inconsistent; a run that does not
+    converge returns converged=False."""
+    from mesocircuit.threads import one_blas_thread
+
+    with one_blas_thread():
+        return _solve_admm(qp, tol, max_iter, rho, memory)
+
+
+def _solve_admm(qp, tol, max_iter, rho, memory):
+    t0 = time.perf_counter()
+    w = qp.H.diagonal()
+    D = np.where(w > 0, 1.0 / np.sqrt(np.where(w > 0, w, 1.0)), 1.0)
+    col_unit, row_unit, (Ec, ec), (Er, er) = _split(qp, D)
+    Hs = sp.coo_array(sp.diags_array(D) @ qp.H @ sp.diags_array(D))
+    col = _build_step(col_unit, Ec, ec, Hs, rho)
+    del Hs
+    row = _build_step(row_unit, Er, er, None, rho)
+    del Ec, Er
+    setup = time.perf_counter() - t0
+
+    t1 = time.perf_counter()
+    n = qp.n_vars
+    s = np.zeros(n)
+    y_prev = None
+    dS, dF = [], []
+    s_old = f_old = None
+    history = []
+    primal = dual = np.inf
+    converged = False
+    it = 0
+    best = (np.inf, None, None)
+    for it in range(1, max_iter + 1):
+        x = col.apply(s)
+        y = row.apply(2.0 * x - s)
+        f = y - x                                   # fixed-point residual of s -> s + y - x
+        scale = max(1.0, float(np.abs(y).max(initial=0.0)))
+        primal = float(np.abs(f).max(initial=0.0)) / scale
+        dual = rho * float(np.abs(y - y_prev).max(initial=0.0)) / scale if y_prev is not None else np.inf
+        history.append(primal)
+        if primal < best[0]:
+            best = (primal, x, y)
+        if primal <= tol and dual <= tol:
+            converged = True
+            break
+        y_prev = y
+        g_s = s + f
+        if memory > 0 and s_old is not None:
+            dS.append(s - s_old), dF.append(f - f_old)
+            if len(dS) > memory:
+                dS.pop(0), dF.pop(0)
+        s_old, f_old = s, f
+        if dF:
+            Fm = np.stack(dF)
+            gram = Fm @ Fm.T
+            rhs = Fm @ f
+            reg = 1e-12 * np.trace(gram) + 1e-300
+            try:
+                gamma = np.linalg.solve(gram + reg * np.eye(len(dF)), rhs)
+            except np.linalg.LinAlgError:
+                gamma = np.linalg.lstsq(gram, rhs, rcond=None)[0]
+            s = g_s - (np.stack(dS) + Fm).T @ gamma
+            del Fm
+        else:
+            s = g_s
+        if it % 50 == 0 and len(history) > 100 and history[-1] > 0.9 * history[-50] and dS:
+            dS, dF = [], []                        # stalled acceleration: restart the memory
+    if not converged:
+        primal, x, y = best[0], best[1], best[2]
+    iterate = time.perf_counter() - t1
+    z = D * x
+    report = ADMMReport(iterations=it, primal_residual=primal, dual_residual=dual, converged=converged, rho=rho,
+                        tol=tol, units={"column": col.n_units, "row": row.n_units},
+                        classes={"column": col.n_classes, "row": row.n_classes}, setup_time=setup,
+                        iterate_time=iterate, anderson_memory=memory, history=tuple(history))
+    return z, report
