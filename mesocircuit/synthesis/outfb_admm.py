@@ -29,14 +29,19 @@ import scipy.sparse as sp
 
 __all__ = ["ADMMReport", "solve_admm", "STOPPING_RULE"]
 
-STOPPING_RULE = ("stop when the primal residual max|x - y| (the column and the row copy, in variables "
-                 "scaled to unit cost weight) and the dual residual rho max|y - y_prev| are both <= tol "
-                 "times max(1, max|y|)")
+STOPPING_RULE = ("stop when the primal residual max|x - y| (the column and the row copy of the maps' "
+                 "entries) and the dual residual rho max|y - y_prev| (rho in units scaled to unit cost "
+                 "weight) are both <= tol times max(1, max|y|)")
 
 # classes with more members than this are applied by one matrix product each; smaller ones are batched
 _LOOP_CLASS_MEMBERS = 8
 # relative singular-value cut of the local constraint matrices (redundant equations)
 _RANK_RTOL = 1e-11
+# stop when the primal residual has not halved in this many iterations
+_STALL = 200
+_METRIC = 0.0
+# Anderson keeps 2 * memory vectors of the unknowns' size: at most this many bytes
+_ANDERSON_BYTES = 6 * 10**8
 
 
 @dataclass(frozen=True)
@@ -299,7 +304,7 @@ def _split(qp, D):
     return col_unit, row_unit, (Cs[col_eq], bs[col_eq]), (Cs[row_eq], bs[row_eq])
 
 
-def solve_admm(qp, tol: float = 1e-10, max_iter: int = 5000, rho: float = 2.0, memory: int = 10):
+def solve_admm(qp, tol: float = 1e-10, max_iter: int = 5000, rho: float = 2.0, memory: int = 20):
     """minimize z'Hz s.t. C z = b (an assembled `QPData`) by consensus ADMM over column-wise and row-wise
     local problems (module docstring), with one BLAS thread (the local matrices are small: a threaded
     BLAS on a shared machine is many times slower on them). Returns (z, ADMMReport). Raises
@@ -314,7 +319,7 @@ def solve_admm(qp, tol: float = 1e-10, max_iter: int = 5000, rho: float = 2.0, m
 def _solve_admm(qp, tol, max_iter, rho, memory):
     t0 = time.perf_counter()
     w = qp.H.diagonal()
-    D = np.where(w > 0, 1.0 / np.sqrt(np.where(w > 0, w, 1.0)), 1.0)
+    D = np.where(w > 0, np.where(w > 0, w, 1.0) ** (-0.5 * _METRIC), 1.0)
     col_unit, row_unit, (Ec, ec), (Er, er) = _split(qp, D)
     Hs = sp.coo_array(sp.diags_array(D) @ qp.H @ sp.diags_array(D))
     col = _build_step(col_unit, Ec, ec, Hs, rho)
@@ -325,23 +330,28 @@ def _solve_admm(qp, tol, max_iter, rho, memory):
 
     t1 = time.perf_counter()
     n = qp.n_vars
+    memory = int(max(0, min(memory, _ANDERSON_BYTES // max(1, 16 * n))))
     s = np.zeros(n)
     y_prev = None
-    dS, dF = [], []
+    S_buf, F_buf = np.empty((max(memory, 1), n)), np.empty((max(memory, 1), n))   # Anderson differences
+    gram = np.zeros((max(memory, 1), max(memory, 1)))
+    count = head = 0
     s_old = f_old = None
     history = []
     primal = dual = np.inf
     converged = False
     it = 0
-    best = (np.inf, None, None)
+    best, best_it, ref = (np.inf, None, None), 0, np.inf
     for it in range(1, max_iter + 1):
         x = col.apply(s)
         y = row.apply(2.0 * x - s)
         f = y - x                                   # fixed-point residual of s -> s + y - x
-        scale = max(1.0, float(np.abs(y).max(initial=0.0)))
-        primal = float(np.abs(f).max(initial=0.0)) / scale
-        dual = rho * float(np.abs(y - y_prev).max(initial=0.0)) / scale if y_prev is not None else np.inf
+        scale = max(1.0, float(np.abs(D * y).max(initial=0.0)))
+        primal = float(np.abs(D * f).max(initial=0.0)) / scale
+        dual = rho * float(np.abs(D * (y - y_prev)).max(initial=0.0)) / scale if y_prev is not None else np.inf
         history.append(primal)
+        if primal < 0.5 * ref:
+            best_it, ref = it, primal
         if primal < best[0]:
             best = (primal, x, y)
         if primal <= tol and dual <= tol:
@@ -350,25 +360,30 @@ def _solve_admm(qp, tol, max_iter, rho, memory):
         y_prev = y
         g_s = s + f
         if memory > 0 and s_old is not None:
-            dS.append(s - s_old), dF.append(f - f_old)
-            if len(dS) > memory:
-                dS.pop(0), dF.pop(0)
+            j = head
+            np.subtract(s, s_old, out=S_buf[j])
+            np.subtract(f, f_old, out=F_buf[j])
+            count = min(count + 1, memory)
+            head = (head + 1) % memory
+            row_j = F_buf[:count] @ F_buf[j]
+            gram[j, :count] = row_j
+            gram[:count, j] = row_j
         s_old, f_old = s, f
-        if dF:
-            Fm = np.stack(dF)
-            gram = Fm @ Fm.T
-            rhs = Fm @ f
-            reg = 1e-12 * np.trace(gram) + 1e-300
+        if count:
+            Gm = gram[:count, :count]
+            rhs = F_buf[:count] @ f
+            reg = 1e-12 * np.trace(Gm) + 1e-300
             try:
-                gamma = np.linalg.solve(gram + reg * np.eye(len(dF)), rhs)
+                gamma = np.linalg.solve(Gm + reg * np.eye(count), rhs)
             except np.linalg.LinAlgError:
-                gamma = np.linalg.lstsq(gram, rhs, rcond=None)[0]
-            s = g_s - (np.stack(dS) + Fm).T @ gamma
-            del Fm
+                gamma = np.linalg.lstsq(Gm, rhs, rcond=None)[0]
+            s = g_s - gamma @ S_buf[:count] - gamma @ F_buf[:count]
         else:
             s = g_s
-        if it % 50 == 0 and len(history) > 100 and history[-1] > 0.9 * history[-50] and dS:
-            dS, dF = [], []                        # stalled acceleration: restart the memory
+        if it - best_it >= _STALL:
+            break                                  # no progress: inconsistent equations, or round-off
+        if it % 50 == 0 and len(history) > 100 and history[-1] > 0.9 * history[-50] and count:
+            count = head = 0                       # stalled acceleration: restart the memory
     if not converged:
         primal, x, y = best[0], best[1], best[2]
     iterate = time.perf_counter() - t1

@@ -25,7 +25,10 @@ __all__ = ["Measurement", "measurement", "parse_sensed", "OutputFeedbackMaps", "
            "OUTFB_SOLVERS", "h2_cost"]
 
 FAMILIES = ("R", "N", "M", "L")
-OUTFB_SOLVERS = ("auto", "sparse", "kkt", "cvxpy")
+OUTFB_SOLVERS = ("auto", "admm", "sparse", "kkt", "cvxpy")
+# "auto" uses the ADMM (outfb_admm) above this many unknowns, the exact sparse KKT below (and whenever
+# the ADMM does not converge: the exact path then solves or diagnoses the problem)
+ADMM_MIN_VARS = 20000
 # the dense cvxpy formulation holds (T + 1) n x n expressions per map: refuse it above this many states
 CVXPY_MAX_STATES = 200
 
@@ -506,6 +509,7 @@ class OutputFeedbackMaps:
     iterations: int = 0
     notes: tuple = field(default=())
     reference_note: str = ""
+    convergence: object = None      # the ADMM's ADMMReport (iterations, residuals, classes) when it solved
 
     @property
     def horizon(self) -> int:
@@ -656,15 +660,37 @@ def _sqrt_psd(W: np.ndarray) -> np.ndarray:
 
 # ------------------------------------------------------------------ entry point
 
+def _run_admm(qp: QPData, strict: bool):
+    """(z, ADMMReport) from the ADMM, or None when it did not converge and `strict` is off (the caller
+    then takes the exact path). Inconsistent local equations are the problem's infeasibility."""
+    from mesocircuit.synthesis.outfb_admm import LocalInfeasible, solve_admm
+
+    try:
+        z, report = solve_admm(qp)
+    except LocalInfeasible as exc:
+        raise KKTInfeasible(exc.residual, np.zeros(qp.n_vars)) from None
+    if report.converged:
+        return z, report
+    if strict:
+        cres = float(np.abs(qp.C @ z - qp.b).max(initial=0.0)) / max(1.0, float(np.abs(qp.b).max(initial=0.0)))
+        if cres > 1e-6:  # the copies never met: the row and column equations are inconsistent
+            raise KKTInfeasible(cres, z)
+        raise SolverError(f"the output-feedback ADMM did not converge: {report.summary()}; use solver 'sparse' "
+                          f"(the exact sparse KKT)", status="not_converged")
+    return None
+
+
+
 def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Measurement,
                                solver: str = "auto", reference: bool | None = None) -> OutputFeedbackMaps:
-    """Solve section 9's output-feedback problem. `solver`: "auto"/"sparse" (the assembled QP, one
-    supernodal sparse LDL' in Clarabel: exact, fill and time linear in n for local problems), "kkt" (the
-    same QP by the proximal method of multipliers on one qdldl factorization: exact, slower) or "cvxpy"
-    (an independent dense Clarabel formulation, small plants). `reference`:
-    compute the centralized optimal cost that normalizes the H2 cost (None: when the plant is small
-    enough for dense Riccati equations). Raises InputError, InfeasibleError (with a checked diagnosis)
-    or SolverError."""
+    """Solve section 9's output-feedback problem. `solver`: "sparse" (the assembled QP, one supernodal
+    sparse LDL' in Clarabel: exact), "kkt" (the same QP by the proximal method of multipliers on one
+    qdldl factorization: exact, slower), "cvxpy" (an independent dense Clarabel formulation, small
+    plants), "admm" (consensus ADMM over column-wise and row-wise local problems, outfb_admm: iterated
+    to a 1e-10 relative consensus; its ADMMReport in `convergence`) or "auto" (the ADMM above
+    ADMM_MIN_VARS unknowns, else, or when it does not converge, "sparse"). `reference`: compute the
+    centralized optimal cost that normalizes the H2 cost (None: when the plant is small enough for dense
+    Riccati equations). Raises InputError, InfeasibleError (with a checked diagnosis) or SolverError."""
     from mesocircuit.synthesis.solve import weight_matrices
 
     if not isinstance(plant, Plant):
@@ -687,24 +713,36 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
     qp = None
     notes = []
     iterations = 0
+    convergence = None
     try:
         if solver == "cvxpy":
             maps, status = solve_cvxpy(plant, problem, meas, sup, Q, Ru)
             name = "cvxpy-clarabel"
         else:
             qp = assemble(plant, problem, meas, sup, Q, Ru)
-            if solver == "kkt":
+            admm = None
+            if solver == "admm" or (solver == "auto" and qp.n_vars >= ADMM_MIN_VARS):
+                admm = _run_admm(qp, strict=solver == "admm")
+            if admm is not None:
+                z, convergence = admm
+                maps = _maps_from_vector(qp, z, sup)
+                status, name, iterations = "optimal", "admm", convergence.iterations
+                notes.append(convergence.summary())
+            elif solver == "kkt":
                 z, _, rep = solve_kkt(qp)
                 how = (f"sparse KKT ({rep.backend} LDL', AMD ordering, factor {rep.factor_nnz} nonzeros in "
                        f"{rep.factor_time:.2f} s), {rep.iterations} proximal-multiplier iteration(s)")
-            else:
+            if admm is not None:
+                pass
+            elif solver != "kkt":
                 z, _, rep = solve_sparse(qp)
                 how = f"sparse KKT ({rep.backend} supernodal LDL' + iterative refinement, {rep.factor_time:.2f} s)"
-            maps = _maps_from_vector(qp, z, sup)
-            status, name, iterations = "optimal", rep.backend if solver != "kkt" else f"kkt-{rep.backend}", \
-                rep.iterations
-            notes.append(f"{how}: {qp.n_vars} unknowns, {qp.C.shape[0]} equations; constraint residual "
-                         f"{rep.constraint_residual:.2g}, stationarity residual {rep.stationarity_residual:.2g}")
+            if admm is None:
+                maps = _maps_from_vector(qp, z, sup)
+                status, name, iterations = "optimal", rep.backend if solver != "kkt" else f"kkt-{rep.backend}", \
+                    rep.iterations
+                notes.append(f"{how}: {qp.n_vars} unknowns, {qp.C.shape[0]} equations; constraint residual "
+                             f"{rep.constraint_residual:.2g}, stationarity residual {rep.stationarity_residual:.2g}")
     except KKTInfeasible as exc:
         from mesocircuit.synthesis.outfb_diagnose import diagnose_output_feedback
 
@@ -733,4 +771,4 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
         plant=plant, problem=problem, measurement=meas, R=maps["R"], N=maps["N"], M=maps["M"], L=maps["L"],
         supports=sup, h2_cost=cost, reference_cost=ref, feasibility_residual=feas, residual=tails,
         solver=name, status=status, solve_time=elapsed, iterations=iterations, notes=tuple(notes),
-        reference_note=ref_note)
+        reference_note=ref_note, convergence=convergence)
