@@ -1,99 +1,166 @@
 """Output-feedback SLS synthesis (DESIGN.md section 9) at scale, and against SLSpy.
 
 Paper-ring family (ring(n), a = 1.8, actuators at every 2nd node), every node sensed, sigma_v = 0.1,
-d = 2, c = 1, T = 20, truncated, Q = I, R_u = 1e-6. For each n it prints the wall time of the default
-(sparse supernodal KKT) solve, the H2 cost per node (translation invariance makes it the same at every
-n, so a reader sees the runs are real), the constraint / stationarity residuals, and at n <= --exact the
-relative difference to the proximal-multiplier qdldl KKT path. Targets (issue 23): n = 1000 in <= 60 s,
-n = 10^4 in <= 10 min, growing linearly.
+d = 2, c = 1, T = 20, truncated, Q = I, R_u = 1e-6. Every point runs in its own process (address space
+capped at 8 GB), so the time is end to end (imports, assembly, solve, the maps' residual checks, the
+centralized reference where it is computed) and the peak RSS is that point's alone. For each n it
+prints the scalable path (solver "auto": the consensus ADMM of outfb_admm above 20000 unknowns) with
+its iterations, primal / dual residuals and local-problem classes, and, for n <= --exact, the exact
+sparse supernodal KKT (solver "sparse") and the relative cost difference. H2 / n is the same at every
+n (translation invariance), so a reader sees the runs are real. Targets (issue 23): n = 1000 in
+<= 60 s, n = 10^4 in <= 10 min, growing linearly.
 
---peer times SLSpy's output-feedback synthesis (snapshot in ../shared/peers/SLSpy, run from there) and
-ours on its doubly stochastic chain (rho = 1, alpha = 0.2, all actuated and sensed, FIR T = 20, no
-locality, sigma_v = 0), whole synthesis, at n = 10, 20, 40, 80, and prints the ratio.
+--peer times SLSpy's output-feedback synthesis (snapshot in ../shared/peers/SLSpy, run from there)
+and ours on its doubly stochastic chain (rho = 1, alpha = 0.2, all actuated and sensed, FIR T = 20, no
+locality, sigma_v = 0), whole process each, at n = 10, 20, 40, 80, and prints the ratio.
 
-Usage: python benchmarks/output_feedback.py [--sizes 100 1000] [--exact 300] [--peer]
+Usage: python benchmarks/output_feedback.py [--sizes 100 1000 10000] [--exact 1000] [--peer]
 """
 
 import argparse
+import json
+import os
+import resource
+import subprocess
 import sys
 import time
 from pathlib import Path
 
-import networkx as nx
-import numpy as np
-
-from mesocircuit.synthesis import Plant, SynthesisProblem, ring
-from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
-
-PROBLEM = SynthesisProblem(horizon=20, locality=2, comm_speed=1, act_delay=0, fir=False, input_weight=1e-6)
+MEMORY_CAP = 8 * 2**30
+SLSPY_CANDIDATES = (Path(__file__).resolve().parents[2] / "shared" / "peers" / "SLSpy",
+                    Path("/work/shared/peers/SLSpy"))
 
 
-def scale(sizes, exact_limit):
-    print(f"{'n':>7} {'time [s]':>9} {'H2 / n':>16} {'constraint res':>15} {'stationarity':>13} {'vs qdldl KKT':>13}")
-    for n in sizes:
-        plant = ring(n=n)
-        meas = measurement(plant, "all", sigma_v=0.1)
-        t0 = time.perf_counter()
-        maps = synthesize_output_feedback(plant, PROBLEM, meas, solver="sparse", reference=False)
-        elapsed = time.perf_counter() - t0
-        note = maps.notes[0]
-        cres = note.split("constraint residual ")[1].split(",")[0]
-        sres = note.split("stationarity residual ")[1]
-        diff = ""
-        if n <= exact_limit:
-            other = synthesize_output_feedback(plant, PROBLEM, meas, solver="kkt", reference=False)
-            diff = f"{abs(other.h2_cost - maps.h2_cost) / maps.h2_cost:.1e}"
-        print(f"{n:>7} {elapsed:>9.2f} {maps.h2_cost / n:>16.12f} {cres:>15} {sres:>13} {diff:>13}", flush=True)
+def _cap_memory():
+    resource.setrlimit(resource.RLIMIT_AS, (MEMORY_CAP, MEMORY_CAP))
 
 
-def _chain(n):
-    A = np.diag(np.full(n, 0.6)) + np.diag(np.full(n - 1, 0.2), 1) + np.diag(np.full(n - 1, 0.2), -1)
-    A[0, 0] = A[-1, -1] = 0.8
-    return Plant(A=A, B=np.eye(n), state_node=np.arange(n), actuator_node=np.arange(n), topology=nx.path_graph(n))
+def _child(args) -> dict:
+    """One point, in this (child) process; returns what the parent prints."""
+    t0 = time.perf_counter()
+    import numpy as np
 
+    if args.one == "peer-slspy":
+        root = next(r for r in SLSPY_CANDIDATES if (r / "slspy").is_dir())
+        sys.path.insert(0, str(root))
+        import warnings
 
-def peer(sizes):
-    root = Path(__file__).resolve().parents[2] / "shared" / "peers" / "SLSpy"
-    if not (root / "slspy").is_dir():
-        root = Path("/work/shared/peers/SLSpy")
-    if not (root / "slspy").is_dir():
-        print("SLSpy snapshot not found; --peer skipped")
-        return
-    sys.path.insert(0, str(root))
-    import warnings
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        import slspy
-    problem = SynthesisProblem(horizon=20, locality=None, comm_speed=None, fir=True, input_weight=1.0)
-    print(f"{'n':>4} {'SLSpy [s]':>10} {'ours [s]':>9} {'ratio':>7} {'SLSpy cost':>18} {'our cost':>18}")
-    for n in sizes:
-        t0 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            import slspy
+        n = args.n
         model = slspy.LTI_System(Nx=n, Ny=n, Nw=n, state_feedback=False)
         slspy.generate_doubly_stochastic_chain(system_model=model, rho=1, actuator_density=1, alpha=0.2)
         slspy.generate_BCD_and_zero_initialization(model)
         syn = slspy.SLS(system_model=model, FIR_horizon=20, state_feedback=False)
         syn << slspy.SLS_Obj_LQ()
         syn.synthesizeControllerModel()
-        t_peer = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        plant = _chain(n)
-        ours = synthesize_output_feedback(plant, problem, measurement(plant, "all", sigma_v=0.0), reference=False)
-        t_ours = time.perf_counter() - t0
-        print(f"{n:>4} {t_peer:>10.2f} {t_ours:>9.2f} {t_peer / t_ours:>7.1f} {syn.getOptimalObjectiveValue():>18.12f} "
-              f"{ours.h2_cost:>18.12f}", flush=True)
+        return {"cost": float(syn.getOptimalObjectiveValue())}
+    from mesocircuit.synthesis import SynthesisProblem, ring
+    from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
+
+    if args.one == "peer-ours":
+        import networkx as nx
+
+        from mesocircuit.synthesis import Plant
+
+        n = args.n
+        A = np.diag(np.full(n, 0.6)) + np.diag(np.full(n - 1, 0.2), 1) + np.diag(np.full(n - 1, 0.2), -1)
+        A[0, 0] = A[-1, -1] = 0.8
+        plant = Plant(A=A, B=np.eye(n), state_node=np.arange(n), actuator_node=np.arange(n),
+                      topology=nx.path_graph(n))
+        problem = SynthesisProblem(horizon=20, locality=None, comm_speed=None, fir=True, input_weight=1.0)
+        maps = synthesize_output_feedback(plant, problem, measurement(plant, "all", sigma_v=0.0), reference=False)
+        return {"cost": maps.h2_cost, "solver": maps.solver}
+    problem = SynthesisProblem(horizon=20, locality=2, comm_speed=1, act_delay=0, fir=False, input_weight=1e-6)
+    plant = ring(n=args.n)
+    t1 = time.perf_counter()
+    maps = synthesize_output_feedback(plant, problem, measurement(plant, "all", sigma_v=0.1), solver=args.one)
+    out = {"synth": time.perf_counter() - t1, "cost": maps.h2_cost, "solver": maps.solver,
+           "feas": float(maps.feasibility_residual.max()), "imports": t1 - t0,
+           "normalized": maps.normalized_cost}
+    rep = maps.convergence
+    if rep is not None:
+        out.update(iterations=rep.iterations, primal=rep.primal_residual, dual=rep.dual_residual,
+                   classes=f"{rep.classes['column']}+{rep.classes['row']}/{rep.units['column']}+{rep.units['row']}",
+                   setup=rep.setup_time, iterate=rep.iterate_time)
+    return out
+
+
+def _run(one: str, n: int, timeout: float) -> dict:
+    """A point in a fresh process: its result, whole-process wall time and peak RSS."""
+    cmd = [sys.executable, __file__, "--one", one, "--n", str(n)]
+    t0 = time.perf_counter()
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, preexec_fn=_cap_memory,
+                              env=dict(os.environ))
+    except subprocess.TimeoutExpired:
+        return {"error": f"timed out after {timeout:.0f} s"}
+    wall = time.perf_counter() - t0
+    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
+    if proc.returncode != 0 or not lines:
+        tail = (proc.stderr.strip().splitlines() or ["?"])[-1]
+        return {"error": f"exit {proc.returncode}: {tail[:100]}", "wall": wall}
+    out = json.loads(lines[-1])
+    out["wall"] = wall
+    return out
+
+
+def scale(sizes, exact_limit, timeout):
+    print(f"load average at start: {os.getloadavg()[0]:.2f} (2 cores)")
+    print(f"{'n':>6} {'solver':>8} {'wall [s]':>9} {'synth [s]':>9} {'RSS [MB]':>9} {'H2 / n':>16} {'iter':>5} "
+          f"{'primal':>8} {'dual':>8} {'feas':>8} {'classes':>16} {'vs exact':>9}")
+    for n in sizes:
+        runs = [("auto", _run("auto", n, timeout))]
+        if n <= exact_limit:
+            runs.append(("sparse", _run("sparse", n, timeout)))
+        exact = runs[-1][1] if len(runs) == 2 and "error" not in runs[-1][1] else None
+        for name, r in runs:
+            if "error" in r:
+                print(f"{n:>6} {name:>8}  {r['error']}", flush=True)
+                continue
+            diff = f"{abs(r['cost'] - exact['cost']) / exact['cost']:.1e}" if exact and name == "auto" else ""
+            it = r.get("iterations", "")
+            pr = f"{r['primal']:.1e}" if "primal" in r else ""
+            du = f"{r['dual']:.1e}" if "dual" in r else ""
+            print(f"{n:>6} {r['solver'][:8]:>8} {r['wall']:>9.2f} {r['synth']:>9.2f} {r['rss'] / 2**20:>9.0f} "
+                  f"{r['cost'] / n:>16.12f} {it:>5} {pr:>8} {du:>8} {r['feas']:>8.1e} {r.get('classes', ''):>16} "
+                  f"{diff:>9}", flush=True)
+    print(f"load average at end: {os.getloadavg()[0]:.2f}")
+
+
+def peer(sizes, timeout):
+    if not any((r / "slspy").is_dir() for r in SLSPY_CANDIDATES):
+        print("SLSpy snapshot not found; --peer skipped")
+        return
+    print(f"{'n':>4} {'SLSpy [s]':>10} {'ours [s]':>9} {'ratio':>7} {'SLSpy cost':>18} {'our cost':>18}  (whole process each)")
+    for n in sizes:
+        theirs, ours = _run("peer-slspy", n, timeout), _run("peer-ours", n, timeout)
+        if "error" in theirs or "error" in ours:
+            print(f"{n:>4} SLSpy: {theirs.get('error', 'ok')}; ours: {ours.get('error', 'ok')}", flush=True)
+            continue
+        print(f"{n:>4} {theirs['wall']:>10.2f} {ours['wall']:>9.2f} {theirs['wall'] / ours['wall']:>7.1f} "
+              f"{theirs['cost']:>18.12f} {ours['cost']:>18.12f}", flush=True)
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="*", default=[100, 1000])
-    parser.add_argument("--exact", type=int, default=300, help="compare with the qdldl KKT path up to this n")
+    parser.add_argument("--exact", type=int, default=1000, help="also run the exact sparse KKT up to this n")
     parser.add_argument("--peer", action="store_true", help="time SLSpy against ours at n = 10, 20, 40, 80")
+    parser.add_argument("--timeout", type=float, default=900.0, help="seconds per point")
+    parser.add_argument("--one", help=argparse.SUPPRESS)
+    parser.add_argument("--n", type=int, help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.one:
+        out = _child(args)
+        out["rss"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+        print(json.dumps(out))
+        return
     if args.sizes:
-        scale(args.sizes, args.exact)
+        scale(args.sizes, args.exact, args.timeout)
     if args.peer:
-        peer([10, 20, 40, 80])
+        peer([10, 20, 40, 80], args.timeout)
 
 
 if __name__ == "__main__":

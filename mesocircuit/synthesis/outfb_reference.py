@@ -20,10 +20,14 @@ import scipy.linalg as sla
 
 from mesocircuit.errors import InfeasibleError, InputError
 
-__all__ = ["centralized_h2", "kalman_filtered_covariance", "REFERENCE_LIMIT"]
+__all__ = ["centralized_h2", "fourier_centralized_h2", "kalman_filtered_covariance", "REFERENCE_LIMIT",
+           "AUTO_DENSE_LIMIT"]
 
 # dense Riccati equations (O(n^3)) above this many states are refused
 REFERENCE_LIMIT = 2000
+# without a Fourier decomposition, the reference is computed by default (reference=None) up to this many
+# states (the dense Riccati solves take minutes at 10^3 on a shared 2-core machine)
+AUTO_DENSE_LIMIT = 500
 
 
 def kalman_filtered_covariance(A: np.ndarray, C: np.ndarray, W: np.ndarray, V: np.ndarray) -> np.ndarray:
@@ -62,3 +66,64 @@ def centralized_h2(plant, meas, Q, Ru) -> float:
     V = meas.sigma_v ** 2 * np.eye(C.shape[0])
     Sigma = kalman_filtered_covariance(A, C, W, V)
     return float(meas.sigma_w ** 2 * np.trace(X) + np.trace(K.T @ G @ K @ Sigma))
+
+
+def fourier_centralized_h2(plant, meas, Q, Ru) -> tuple[float, str] | None:
+    """The same J* through the discrete Fourier decomposition when the plant, the weights and the
+    measurement are invariant under a node lattice's translations (checked entry by entry, not
+    assumed; synthesis.symmetry): X, K, G and Sigma are then block-diagonal in the Fourier basis and
+    J* = sum over frequencies of sigma_w^2 tr(X_l) + tr(K_l^H G_l K_l Sigma_l), each block from a small
+    complex Riccati equation (LQR, and the filter's on (A_l^H, C_l^H)). O(n) for a fixed cell size.
+    Returns (J*, note), or None when no lattice applies (or sigma_v = 0 with a block not fully sensed)."""
+    from functools import partial
+
+    import scipy.sparse as sp
+
+    from mesocircuit.synthesis.lqr_fourier import _batched_dare, _cells, _h, _symbol
+    from mesocircuit.synthesis.symmetry import _invariant, _Layout, node_symmetry
+    from mesocircuit.threads import one_blas_thread
+
+    lattice = node_symmetry(plant, Q, Ru)
+    if lattice is None:
+        return None
+    N = plant.n_nodes
+    states, sensors = _Layout(plant.state_node, N), _Layout(meas.sensor_node, N)
+    nodes = np.arange(N)
+    for axis in lattice.generators():
+        image = partial(lattice.move, axis=axis)
+        if np.any(sensors.counts[image(nodes)] != sensors.counts):
+            return None
+        if not _invariant(sp.csr_array(meas.C), sensors.moved(image), states.moved(image)):
+            return None
+    xs, us, ys = _cells(plant.state_node, lattice), _cells(plant.actuator_node, lattice), \
+        _cells(meas.sensor_node, lattice)
+    p = lattice.periods
+    A, B, C = _symbol(plant.A, xs, xs, p), _symbol(plant.B, xs, us, p), _symbol(meas.C, ys, xs, p)
+    Ql, Rl = _symbol(Q, xs, xs, p), _symbol(Ru, us, us, p)
+    L, n, q = A.shape[0], A.shape[1], C.shape[1]
+    W = np.broadcast_to(meas.sigma_w ** 2 * np.eye(n), (L, n, n)).astype(complex)
+    V = np.broadcast_to(meas.sigma_v ** 2 * np.eye(q), (L, q, q)).astype(complex)
+    with one_blas_thread():
+        X = _batched_dare(A, B, Ql, Rl)
+        G = Rl + _h(B) @ X @ B
+        K = -np.linalg.solve(G, _h(B) @ X @ A)
+        if meas.sigma_v > 0:
+            try:
+                P = _batched_dare(_h(A), _h(C), W, V)
+            except InfeasibleError as exc:  # the dual problem's "unreachable" is the filter's "unseen"
+                raise InfeasibleError(f"the Kalman filter's Riccati equation has no stabilizing solution "
+                                      f"({str(exc).splitlines()[0]})", cause="the plant is not detectable from "
+                                      "these sensors (an unstable mode they cannot see)",
+                                      remedy="sense more nodes") from None
+            S = C @ P @ _h(C) + V
+            Sigma = P - P @ _h(C) @ np.linalg.solve(S, C @ P)
+        elif q >= n and np.all(np.linalg.matrix_rank(C) == n):
+            Sigma = np.zeros_like(A)
+        else:
+            return None
+        cost = meas.sigma_w ** 2 * np.trace(X, axis1=1, axis2=2).real.sum() + \
+            np.trace(_h(K) @ G @ K @ Sigma, axis1=1, axis2=2).real.sum()
+    note = (f"centralized optimal (Kalman current estimator + LQR), exact through the discrete Fourier "
+            f"decomposition: plant and sensors are invariant under the {lattice.describe()} ({L} pairs of "
+            f"Riccati equations of {n} state{'s' if n != 1 else ''})")
+    return float(cost), note

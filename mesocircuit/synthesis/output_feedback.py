@@ -29,6 +29,10 @@ OUTFB_SOLVERS = ("auto", "admm", "sparse", "kkt", "cvxpy")
 # "auto" uses the ADMM (outfb_admm) above this many unknowns, the exact sparse KKT below (and whenever
 # the ADMM does not converge: the exact path then solves or diagnoses the problem)
 ADMM_MIN_VARS = 20000
+# ... and when its local problems are small: unknowns per column (of [R; M] and [N; L]) at most this
+# (without locality every column spans the network and one dense local SVD costs more than the whole
+# sparse KKT)
+ADMM_MAX_LOCAL = 1000
 # the dense cvxpy formulation holds (T + 1) n x n expressions per map: refuse it above this many states
 CVXPY_MAX_STATES = 200
 
@@ -688,9 +692,11 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
     qdldl factorization: exact, slower), "cvxpy" (an independent dense Clarabel formulation, small
     plants), "admm" (consensus ADMM over column-wise and row-wise local problems, outfb_admm: iterated
     to a 1e-10 relative consensus; its ADMMReport in `convergence`) or "auto" (the ADMM above
-    ADMM_MIN_VARS unknowns, else, or when it does not converge, "sparse"). `reference`: compute the
-    centralized optimal cost that normalizes the H2 cost (None: when the plant is small enough for dense
-    Riccati equations). Raises InputError, InfeasibleError (with a checked diagnosis) or SolverError."""
+    ADMM_MIN_VARS unknowns with local problems of at most ADMM_MAX_LOCAL unknowns per column, else,
+    or when it does not converge, "sparse"). `reference`: compute the centralized optimal cost that
+    normalizes the H2 cost (None: through the Fourier decomposition when plant and sensors are
+    translation invariant, else densely up to AUTO_DENSE_LIMIT states). Raises InputError,
+    InfeasibleError (with a checked diagnosis) or SolverError."""
     from mesocircuit.synthesis.solve import weight_matrices
 
     if not isinstance(plant, Plant):
@@ -721,7 +727,8 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
         else:
             qp = assemble(plant, problem, meas, sup, Q, Ru)
             admm = None
-            if solver == "admm" or (solver == "auto" and qp.n_vars >= ADMM_MIN_VARS):
+            local = qp.n_vars / max(1, plant.n_states + meas.n_sensors)
+            if solver == "admm" or (solver == "auto" and qp.n_vars >= ADMM_MIN_VARS and local <= ADMM_MAX_LOCAL):
                 admm = _run_admm(qp, strict=solver == "admm")
             if admm is not None:
                 z, convergence = admm
@@ -757,16 +764,22 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
     feas, tails = residuals(plant, meas, maps, problem.fir)
     cost = h2_cost(maps, Q, Ru, meas)
     ref, ref_note = None, "not computed"
-    if reference is None:
-        reference = plant.n_states <= 2000
-    if reference:
-        from mesocircuit.synthesis.outfb_reference import centralized_h2
+    if reference is not False:
+        from mesocircuit.synthesis.outfb_reference import AUTO_DENSE_LIMIT, centralized_h2, fourier_centralized_h2
 
         try:
-            ref = centralized_h2(plant, meas, Q, Ru)
-            ref_note = "centralized optimal (Kalman current estimator + LQR), same information as u(t) = K(y(0..t))"
+            fourier = fourier_centralized_h2(plant, meas, Q, Ru)
+            if fourier is not None:
+                ref, ref_note = fourier
+            elif reference or plant.n_states <= AUTO_DENSE_LIMIT:
+                ref = centralized_h2(plant, meas, Q, Ru)
+                ref_note = "centralized optimal (Kalman current estimator + LQR), same information as u(t) = K(y(0..t))"
+            else:
+                ref_note = (f"not computed: {plant.n_states} states exceed the default dense-Riccati limit "
+                            f"{AUTO_DENSE_LIMIT} and no Fourier decomposition applies (plant or sensors not "
+                            f"translation invariant); pass reference=True to force the dense O(n^3) solves")
         except InfeasibleError as exc:
-            ref_note = f"no centralized reference: {str(exc).splitlines()[0]}"
+            ref, ref_note = None, f"no centralized reference: {str(exc).splitlines()[0]}"
     return OutputFeedbackMaps(
         plant=plant, problem=problem, measurement=meas, R=maps["R"], N=maps["N"], M=maps["M"], L=maps["L"],
         supports=sup, h2_cost=cost, reference_cost=ref, feasibility_residual=feas, residual=tails,

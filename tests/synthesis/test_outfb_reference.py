@@ -1,0 +1,50 @@
+"""The centralized output-feedback reference through the discrete Fourier decomposition
+(outfb_reference.fourier_centralized_h2): equal to the dense Riccati solves wherever the plant and its
+sensors are translation invariant, refused (None) where they are not, and what the synthesis uses
+by default at sizes the dense solves cannot reach."""
+
+from __future__ import annotations
+
+import pytest
+
+from mesocircuit.synthesis import SynthesisProblem, ring
+from mesocircuit.synthesis.outfb_reference import centralized_h2, fourier_centralized_h2
+from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
+from mesocircuit.synthesis.solve import weight_matrices
+
+PROBLEM = SynthesisProblem(horizon=20, locality=2, comm_speed=1, act_delay=0, fir=False, input_weight=1e-6)
+
+
+@pytest.mark.parametrize("n, sensed, sigma_v", [(8, "all", 0.1), (40, "all", 0.0), (40, "even", 0.1),
+                                                 (24, "even", 1.0)])
+def test_fourier_reference_equals_dense_riccati(n, sensed, sigma_v):
+    plant = ring(n=n)
+    meas = measurement(plant, sensed, sigma_v=sigma_v)
+    Q, Ru = weight_matrices(plant, PROBLEM)
+    cost, note = fourier_centralized_h2(plant, meas, Q, Ru)
+    assert cost == pytest.approx(centralized_h2(plant, meas, Q, Ru), rel=1e-10)
+    assert "2-node shift" in note
+
+
+def test_no_fourier_reference_without_translation_invariance():
+    Q, Ru = weight_matrices(ring(n=16), PROBLEM)
+    jittered = ring(n=16, jitter=0.1, seed=1)
+    assert fourier_centralized_h2(jittered, measurement(jittered, "all"), Q, Ru) is None
+    plant = ring(n=16)   # the plant is invariant, its sensors (nodes 0 and 5) are not
+    assert fourier_centralized_h2(plant, measurement(plant, [0, 5]), Q, Ru) is None
+
+
+def test_synthesis_normalizes_by_the_fourier_reference_beyond_the_dense_limit(monkeypatch):
+    from mesocircuit.synthesis import outfb_reference
+
+    monkeypatch.setattr(outfb_reference, "AUTO_DENSE_LIMIT", 10)
+    plant = ring(n=48)
+    meas = measurement(plant, "all", sigma_v=0.1)
+    maps = synthesize_output_feedback(plant, PROBLEM, meas)
+    assert "Fourier" in maps.reference_note
+    Q, Ru = weight_matrices(plant, PROBLEM)
+    assert maps.reference_cost == pytest.approx(centralized_h2(plant, meas, Q, Ru), rel=1e-10)
+    assert maps.normalized_cost > 1
+    jittered = ring(n=48, jitter=0.05, seed=2)   # no Fourier decomposition, above the dense limit: skipped
+    skipped = synthesize_output_feedback(jittered, PROBLEM, measurement(jittered, "all", sigma_v=0.1))
+    assert skipped.reference_cost is None and "dense-Riccati limit 10" in skipped.reference_note
