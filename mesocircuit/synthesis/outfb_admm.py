@@ -8,7 +8,7 @@ columns for any Q, R_u); the row step owns the equations that separate by rows (
 per row of [R N], M(k+1) = M(k) A + L(k) C per row of [M L], R(1) = I). In variables scaled to unit
 cost weight the iteration is Douglas-Rachford (= ADMM with the scaled dual):
 
-    x = argmin_{column constraints} z'Hz + rho/2 |z - s|^2      (per column, one affine map G s + g)
+    x = argmin_{column constraints} z'Hz + rho/2 |z - s|^2      (per column, one affine map of s)
     y = projection of 2x - s onto the row constraints           (per row, one affine map)
     s <- s + y - x
 
@@ -41,7 +41,7 @@ _RANK_RTOL = 1e-11
 _STALL = 200
 _METRIC = 0.0
 # Anderson keeps 2 * memory vectors of the unknowns' size: at most this many bytes
-_ANDERSON_BYTES = 6 * 10**8
+_ANDERSON_BYTES = 11 * 10**8
 
 
 @dataclass(frozen=True)
@@ -78,29 +78,29 @@ class ADMMReport:
 @dataclass
 class _Bucket:
     """Local problems with the same number of variables: `idx[u]` their global variables (local order),
-    `cls[u]` their class within the bucket (members sorted by class), G, g the classes' affine maps."""
+    `cls[u]` their class within the bucket (members sorted by class), and the classes' affine maps
+    x = U1 (U2 s) + g in factored form (U2: k x nv onto the local feasible directions, k = the local
+    degrees of freedom, usually far fewer than nv)."""
 
     idx: np.ndarray
     cls: np.ndarray
-    G: np.ndarray
+    U1: np.ndarray
+    U2: np.ndarray
     g: np.ndarray
     starts: np.ndarray   # member range of each class in idx (sorted by class)
 
     def apply(self, v: np.ndarray, out: np.ndarray) -> None:
         V = v[self.idx]
-        n_cls = self.G.shape[0]
+        n_cls = self.U1.shape[0]
         if n_cls == self.idx.shape[0]:          # one member per class (jittered): batched products
-            Z = np.matmul(self.G, V[:, :, None])[:, :, 0]
+            Z = np.matmul(self.U1, np.matmul(self.U2, V[:, :, None]))[:, :, 0]
             Z += self.g
         else:
             Z = np.empty_like(V)
             for c in range(n_cls):
                 a, b = self.starts[c], self.starts[c + 1]
-                if b - a == 1:
-                    Z[a] = self.G[c] @ V[a] + self.g[c]
-                else:
-                    np.matmul(V[a:b], self.G[c].T, out=Z[a:b])
-                    Z[a:b] += self.g[c]
+                np.matmul(V[a:b] @ self.U2[c].T, self.U1[c].T, out=Z[a:b])
+                Z[a:b] += self.g[c]
         out[self.idx] = Z
 
 
@@ -214,13 +214,18 @@ def _build_step(unit_of_var: np.ndarray, E: sp.csr_array, e: np.ndarray, Hs: sp.
     for size in np.unique(nv):
         in_bucket = np.flatnonzero(nv == size)
         cls_units = np.unique(class_of[in_bucket])               # classes in this bucket
-        G = np.empty((cls_units.size, size, size))
-        g = np.empty((cls_units.size, size))
         rep_units = reps[cls_units]
+        parts = []
         for n_eq in np.unique(ne[rep_units]):
             pick = np.flatnonzero(ne[rep_units] == n_eq)
-            G[pick], g[pick] = _local_maps(rep_units[pick], int(size), int(n_eq), unit, tag, a, b, val, cstart,
-                                           rho if Hs is not None else None)
+            parts.append((pick, *_local_maps(rep_units[pick], int(size), int(n_eq), unit, tag, a, b, val, cstart,
+                                             rho if Hs is not None else None)))
+        k = max(p[1].shape[2] for p in parts)
+        U1 = np.zeros((cls_units.size, size, k))
+        U2 = np.zeros((cls_units.size, k, size))
+        g = np.empty((cls_units.size, size))
+        for pick, u1, u2, gg in parts:
+            U1[pick, :, :u1.shape[2]], U2[pick, :u2.shape[1]], g[pick] = u1, u2, gg
         # members sorted by class; each class's members contiguous
         local_cls = np.searchsorted(cls_units, class_of[in_bucket])
         mo = np.argsort(local_cls, kind="stable")
@@ -228,14 +233,15 @@ def _build_step(unit_of_var: np.ndarray, E: sp.csr_array, e: np.ndarray, Hs: sp.
         local_cls = local_cls[mo]
         idx = order[vstart[members_sorted][:, None] + np.arange(size)[None, :]]
         starts = np.searchsorted(local_cls, np.arange(cls_units.size + 1))
-        buckets.append(_Bucket(idx=idx, cls=local_cls, G=G, g=g, starts=starts))
+        buckets.append(_Bucket(idx=idx, cls=local_cls, U1=U1, U2=U2, g=g, starts=starts))
     return _Step(buckets=buckets, n_units=n_units, n_classes=int(reps.size))
 
 
 def _local_maps(rep_units, nv, ne, unit, tag, a, b, val, cstart, rho):
-    """Affine maps x = G s + g of a batch of local problems (same sizes): with rho, argmin x'Hx +
-    rho/2 |x - s|^2 s.t. E x = e; without, the projection of s onto E x = e. Via the SVD of E W^-1/2
-    (rank-revealing: redundant equations are harmless; inconsistent ones raise LocalInfeasible)."""
+    """Affine maps x = U1 U2 s + g of a batch of local problems (same sizes): with rho, argmin x'Hx +
+    rho/2 |x - s|^2 s.t. E x = e; without, the projection of s onto E x = e. Via the full SVD of
+    E W^-1/2 (rank-revealing: redundant equations are harmless, inconsistent ones raise
+    LocalInfeasible); U2 maps onto its null space's basis, so U1, U2 are nv x k, k x nv."""
     nb = rep_units.size
     E = np.zeros((nb, ne, nv))
     e = np.zeros((nb, ne))
@@ -260,27 +266,31 @@ def _local_maps(rep_units, nv, ne, unit, tag, a, b, val, cstart, rho):
         Linv = None
         Mx = E
     if ne:
-        U, sv, Vt = np.linalg.svd(Mx, full_matrices=False)
+        U, sv, Vt = np.linalg.svd(Mx, full_matrices=True)          # Vt: nv x nv, its last rows span null(Mx)
+        r = min(ne, nv)
         keep = sv > _RANK_RTOL * np.maximum(sv[:, :1], 1e-300)
-        Vk = Vt * keep[:, :, None]
+        rank = keep.sum(axis=1)
         inv_s = np.where(keep, 1.0 / np.where(keep, sv, 1.0), 0.0)
-        Ue = np.einsum("bij,bi->bj", U, e) * inv_s                   # Sigma^+ U' e
-        eta0 = np.einsum("bkj,bk->bj", Vk, Ue)                       # M^+ e
+        Ue = np.einsum("bij,bi->bj", U[:, :, :r], e) * inv_s          # Sigma^+ U' e
+        eta0 = np.einsum("bkj,bk->bj", Vt[:, :r] * keep[:, :, None], Ue)   # Mx^+ e
         resid = e - np.einsum("bij,bj->bi", Mx, eta0)
         scale = np.maximum(1.0, np.abs(e).max(axis=1))
         worst = float((np.abs(resid).max(axis=1) / scale).max(initial=0.0))
         if worst > 1e-8:
             raise LocalInfeasible(worst)
-        P = eye - np.swapaxes(Vk, 1, 2) @ Vk                         # projector on the null space
+        k = int(nv - rank.min())
+        N = Vt[:, nv - k:] * ((nv - k + np.arange(k))[None, :] >= rank[:, None])[:, :, None]   # k x nv, null rows
     else:
-        P = np.broadcast_to(eye, (nb, nv, nv)).copy()
+        k = nv
+        N = np.broadcast_to(np.eye(nv), (nb, nv, nv)).copy()
         eta0 = np.zeros((nb, nv))
-    if Linv is None:
-        return P, eta0
+    if Linv is None:                                                  # projection: x = N'N s + eta0
+        return np.swapaxes(N, 1, 2), N, eta0
     LinvT = np.swapaxes(Linv, 1, 2)
-    G = rho * (LinvT @ P @ Linv)
+    U1 = rho * (LinvT @ np.swapaxes(N, 1, 2))                        # G = rho L^-T N'N L^-1
+    U2 = N @ Linv
     g = np.einsum("bij,bj->bi", LinvT, eta0)
-    return G, g
+    return U1, U2, g
 
 
 # ------------------------------------------------------------------ the iteration
