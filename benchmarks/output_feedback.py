@@ -14,7 +14,10 @@ n (translation invariance), so a reader sees the runs are real. Targets (issue 2
 and ours on its doubly stochastic chain (rho = 1, alpha = 0.2, all actuated and sensed, FIR T = 20, no
 locality, sigma_v = 0), whole process each, at n = 10, 20, 40, 80, and prints the ratio.
 
-Usage: python benchmarks/output_feedback.py [--sizes 100 1000 10000] [--exact 1000] [--peer]
+--jittered N... times the same ring with every entry of A jittered by 0.1: no two local problems alike,
+so every column and row has its own factorization and the ADMM needs more iterations.
+
+Usage: python benchmarks/output_feedback.py [--sizes 100 1000 10000] [--exact 1000] [--jittered 1000] [--peer]
 """
 
 import argparse
@@ -73,7 +76,7 @@ def _child(args) -> dict:
         maps = synthesize_output_feedback(plant, problem, measurement(plant, "all", sigma_v=0.0), reference=False)
         return {"cost": maps.h2_cost, "solver": maps.solver}
     problem = SynthesisProblem(horizon=20, locality=2, comm_speed=1, act_delay=0, fir=False, input_weight=1e-6)
-    plant = ring(n=args.n)
+    plant = ring(n=args.n, jitter=args.jitter, seed=1)
     t1 = time.perf_counter()
     maps = synthesize_output_feedback(plant, problem, measurement(plant, "all", sigma_v=0.1), solver=args.one)
     out = {"synth": time.perf_counter() - t1, "cost": maps.h2_cost, "solver": maps.solver,
@@ -87,9 +90,9 @@ def _child(args) -> dict:
     return out
 
 
-def _run(one: str, n: int, timeout: float) -> dict:
+def _run(one: str, n: int, timeout: float, jitter: float = 0.0) -> dict:
     """A point in a fresh process: its result, whole-process wall time and peak RSS."""
-    cmd = [sys.executable, __file__, "--one", one, "--n", str(n)]
+    cmd = [sys.executable, __file__, "--one", one, "--n", str(n), "--jitter", str(jitter)]
     t0 = time.perf_counter()
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, preexec_fn=_cap_memory,
@@ -106,14 +109,15 @@ def _run(one: str, n: int, timeout: float) -> dict:
     return out
 
 
-def scale(sizes, exact_limit, timeout):
-    print(f"load average at start: {os.getloadavg()[0]:.2f} (2 cores)")
+def scale(sizes, exact_limit, timeout, jitter=0.0):
+    print(f"load average at start: {os.getloadavg()[0]:.2f} (2 cores)" +
+          (f"; ring jittered by {jitter:g} (seed 1): one local-problem class per column / row" if jitter else ""))
     print(f"{'n':>6} {'solver':>8} {'wall [s]':>9} {'synth [s]':>9} {'RSS [MB]':>9} {'H2 / n':>16} {'iter':>5} "
           f"{'primal':>8} {'dual':>8} {'feas':>8} {'classes':>16} {'vs exact':>9}")
     for n in sizes:
-        runs = [("auto", _run("auto", n, timeout))]
+        runs = [("auto", _run("auto", n, timeout, jitter))]
         if n <= exact_limit:
-            runs.append(("sparse", _run("sparse", n, timeout)))
+            runs.append(("sparse", _run("sparse", n, timeout, jitter)))
         exact = runs[-1][1] if len(runs) == 2 and "error" not in runs[-1][1] else None
         for name, r in runs:
             if "error" in r:
@@ -149,8 +153,11 @@ def main():
     parser.add_argument("--exact", type=int, default=1000, help="also run the exact sparse KKT up to this n")
     parser.add_argument("--peer", action="store_true", help="time SLSpy against ours at n = 10, 20, 40, 80")
     parser.add_argument("--timeout", type=float, default=900.0, help="seconds per point")
+    parser.add_argument("--jittered", type=int, nargs="*", default=[],
+                        help="also time the ring jittered by 0.1 (no two local problems alike) at these n")
     parser.add_argument("--one", help=argparse.SUPPRESS)
     parser.add_argument("--n", type=int, help=argparse.SUPPRESS)
+    parser.add_argument("--jitter", type=float, default=0.0, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.one:
         out = _child(args)
@@ -159,6 +166,8 @@ def main():
         return
     if args.sizes:
         scale(args.sizes, args.exact, args.timeout)
+    if args.jittered:
+        scale(args.jittered, args.exact, args.timeout, jitter=0.1)
     if args.peer:
         peer([10, 20, 40, 80], args.timeout)
 

@@ -38,7 +38,7 @@ _LOOP_CLASS_MEMBERS = 8
 # relative singular-value cut of the local constraint matrices (redundant equations)
 _RANK_RTOL = 1e-11
 # stop when the primal residual has not halved in this many iterations
-_STALL = 200
+_STALL = 400
 _METRIC = 0.0
 # Anderson keeps 2 * memory vectors of the unknowns' size: at most this many bytes
 _ANDERSON_BYTES = 11 * 10**8
