@@ -123,10 +123,17 @@ def _check_against_plant(blocks: dict, plant: PlantInfo) -> None:
         b = int(np.flatnonzero((source < -1) | (source >= n))[0])
         raise GraphError(f"block {b} has source state {source[b]}, outside -1..{n - 1} (the plant has {n} "
                          f"states)", key="source")
+    for field, what in (("k", "spectral index k"), ("lag", "lag")):
+        col = blocks[field]
+        if col.size and col.min() < -1:
+            b = int(np.flatnonzero(col < -1)[0])
+            raise GraphError(f"block {b} ({spec_of(kind[b]).name.lower()} at node {node[b]}), field '{field}': "
+                             f"{what} {int(col[b])}; it is a step count >= 0, or -1 where the block has none",
+                             key=field)
     index = blocks["index"]
     # actuators, their summers and M / K gains index an actuator; everything else a state
     by_role = np.zeros(max(int(r) for r in Role) + 1, dtype=bool)
-    by_role[[Role.U, Role.M_GAIN, Role.K_GAIN]] = True
+    by_role[[Role.U, Role.M_GAIN, Role.K_GAIN, Role.L_GAIN]] = True
     on_inputs = (kind == BlockKind.ACTUATOR) | by_role[np.clip(role, 0, by_role.size - 1)]
     limit = np.where(on_inputs, m, n)
     bad = (index < -1) | (index >= limit)
