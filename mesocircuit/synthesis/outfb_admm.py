@@ -117,6 +117,10 @@ class _Step:
         return out
 
 
+class NoSharing(Exception):
+    """Asked for shared local problems only, and most local problems differ (a jittered plant)."""
+
+
 class LocalInfeasible(Exception):
     """A local problem's own equations are inconsistent."""
 
@@ -138,7 +142,7 @@ def _mix(x: np.ndarray) -> np.ndarray:
 
 
 def _build_step(unit_of_var: np.ndarray, E: sp.csr_array, e: np.ndarray, Hs: sp.coo_array | None,
-                rho: float) -> _Step:
+                rho: float, shared_only: bool = False) -> _Step:
     """The local problems of one step. `unit_of_var` (compact ids), `E` the step's equations (scaled,
     every row inside one unit), `Hs` the scaled weights (column step only: every entry inside one unit)."""
     n_vars = unit_of_var.size
@@ -207,6 +211,8 @@ def _build_step(unit_of_var: np.ndarray, E: sp.csr_array, e: np.ndarray, Hs: sp.
         same &= ~bad
         rep[members[~same]] = members[~same]
     reps = np.unique(rep)
+    if shared_only and reps.size > n_units // 2:
+        raise NoSharing(f"{reps.size} distinct local problems among {n_units}")
     class_of = np.searchsorted(reps, rep)
 
     # dense local data of each class representative, solved in batches of equal size
@@ -314,27 +320,30 @@ def _split(qp, D):
     return col_unit, row_unit, (Cs[col_eq], bs[col_eq]), (Cs[row_eq], bs[row_eq])
 
 
-def solve_admm(qp, tol: float = 1e-10, max_iter: int = 5000, rho: float = 2.0, memory: int = 20):
+def solve_admm(qp, tol: float = 1e-10, max_iter: int = 5000, rho: float = 2.0, memory: int = 20,
+               shared_only: bool = False):
     """minimize z'Hz s.t. C z = b (an assembled `QPData`) by consensus ADMM over column-wise and row-wise
     local problems (module docstring), with one BLAS thread (the local matrices are small: a threaded
     BLAS on a shared machine is many times slower on them). Returns (z, ADMMReport). Raises
     LocalInfeasible when a local problem's own equations are inconsistent; a run that does not
-    converge returns converged=False."""
+    converge returns converged=False. `shared_only`: raise NoSharing before any factorization when most
+    local problems differ (on jittered plants the ADMM's tail converges slowly; "auto" then prefers
+    the exact path)."""
     from mesocircuit.threads import one_blas_thread
 
     with one_blas_thread():
-        return _solve_admm(qp, tol, max_iter, rho, memory)
+        return _solve_admm(qp, tol, max_iter, rho, memory, shared_only)
 
 
-def _solve_admm(qp, tol, max_iter, rho, memory):
+def _solve_admm(qp, tol, max_iter, rho, memory, shared_only):
     t0 = time.perf_counter()
     w = qp.H.diagonal()
     D = np.where(w > 0, np.where(w > 0, w, 1.0) ** (-0.5 * _METRIC), 1.0)
     col_unit, row_unit, (Ec, ec), (Er, er) = _split(qp, D)
     Hs = sp.coo_array(sp.diags_array(D) @ qp.H @ sp.diags_array(D))
-    col = _build_step(col_unit, Ec, ec, Hs, rho)
+    col = _build_step(col_unit, Ec, ec, Hs, rho, shared_only)
     del Hs
-    row = _build_step(row_unit, Er, er, None, rho)
+    row = _build_step(row_unit, Er, er, None, rho, shared_only)
     del Ec, Er
     setup = time.perf_counter() - t0
 

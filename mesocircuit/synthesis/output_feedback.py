@@ -665,14 +665,17 @@ def _sqrt_psd(W: np.ndarray) -> np.ndarray:
 # ------------------------------------------------------------------ entry point
 
 def _run_admm(qp: QPData, strict: bool):
-    """(z, ADMMReport) from the ADMM, or None when it did not converge and `strict` is off (the caller
-    then takes the exact path). Inconsistent local equations are the problem's infeasibility."""
-    from mesocircuit.synthesis.outfb_admm import LocalInfeasible, solve_admm
+    """(z, ADMMReport) from the ADMM, or None when `strict` is off and it did not converge or most local
+    problems differ (a jittered plant: the ADMM's slow tail loses to the exact path; the caller then
+    takes it). Inconsistent local equations are the problem's infeasibility."""
+    from mesocircuit.synthesis.outfb_admm import LocalInfeasible, NoSharing, solve_admm
 
     try:
-        z, report = solve_admm(qp)
+        z, report = solve_admm(qp, shared_only=not strict)
     except LocalInfeasible as exc:
         raise KKTInfeasible(exc.residual, np.zeros(qp.n_vars)) from None
+    except NoSharing:
+        return None
     if report.converged:
         return z, report
     if strict:
@@ -692,8 +695,8 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
     qdldl factorization: exact, slower), "cvxpy" (an independent dense Clarabel formulation, small
     plants), "admm" (consensus ADMM over column-wise and row-wise local problems, outfb_admm: iterated
     to a 1e-10 relative consensus; its ADMMReport in `convergence`) or "auto" (the ADMM above
-    ADMM_MIN_VARS unknowns with local problems of at most ADMM_MAX_LOCAL unknowns per column, else,
-    or when it does not converge, "sparse"). `reference`: compute the centralized optimal cost that
+    ADMM_MIN_VARS unknowns with local problems of at most ADMM_MAX_LOCAL unknowns per column, at least
+    half of them shared, e.g. a homogeneous ring; else, or when it does not converge, "sparse"). `reference`: compute the centralized optimal cost that
     normalizes the H2 cost (None: through the Fourier decomposition when plant and sensors are
     translation invariant, else densely up to AUTO_DENSE_LIMIT states). Raises InputError,
     InfeasibleError (with a checked diagnosis) or SolverError."""

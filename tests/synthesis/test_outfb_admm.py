@@ -144,3 +144,13 @@ def test_auto_takes_the_admm_above_its_threshold(monkeypatch):
     large = synthesize_output_feedback(plant, _paper_problem(2), meas, reference=False)
     assert small.solver != "admm" and large.solver == "admm" and large.convergence is not None
     assert abs(large.h2_cost - small.h2_cost) <= REL * small.h2_cost
+
+
+def test_auto_leaves_jittered_plants_to_the_exact_path(monkeypatch):
+    """No two local problems alike: no factorization is shared and the ADMM's tail is slow, so "auto"
+    solves exactly; "admm" asked by name still runs (and agrees, test above)."""
+    monkeypatch.setattr(ofb, "ADMM_MIN_VARS", 1)
+    plant = ring(n=12, jitter=0.1, seed=2)
+    maps = synthesize_output_feedback(plant, _paper_problem(2), measurement(plant, "all", sigma_v=0.1),
+                                      reference=False)
+    assert maps.solver != "admm" and maps.convergence is None
