@@ -137,7 +137,7 @@ def test_infeasible_problem_is_diagnosed_as_by_the_exact_path():
 
 
 def test_auto_takes_the_admm_above_its_threshold(monkeypatch):
-    plant = ring(n=12)
+    plant = ring(n=40)   # large enough that most local problems are shared (16 classes of 80 columns)
     meas = measurement(plant, "all", sigma_v=0.1)
     small = synthesize_output_feedback(plant, _paper_problem(2), meas, reference=False)
     monkeypatch.setattr(ofb, "ADMM_MIN_VARS", 1)
