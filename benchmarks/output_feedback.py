@@ -10,6 +10,16 @@ sparse supernodal KKT (solver "sparse") and the relative cost difference. H2 / n
 n (translation invariance), so a reader sees the runs are real. Targets (issue 23): n = 1000 in
 <= 60 s, n = 10^4 in <= 10 min, growing linearly.
 
+Measured (2-core shared machine, load average 3.7 -> 5.8 during the run; whole process per point):
+    n = 100:   ADMM 1.40 s / 108 MB,  exact 1.65 s / 202 MB, cost difference 2.9e-15
+    n = 1000:  ADMM 3.47 s / 346 MB,  exact 10.3 s / 1275 MB (25-33 s under load 6-8), difference 2.3e-15
+    n = 10^4:  ADMM 42.1 s / 2657 MB (setup 12 s, 100 iterations 27 s); exact not run (~13 GB extrapolated)
+    ADMM: 100 iterations at every n, primal 2.9e-12, dual 8.4e-11, 16 + 11 classes of local problems.
+    Jittered ring n = 1000: the ADMM's tail stalls above 1e-10 (auto takes the exact path, 23 s).
+    SLSpy (whole process): n = 10: 9.9 s vs 2.5 s (3.9x), n = 20: 215 s vs 16.6 s (12.9x); n = 40: SLSpy
+    stopped after 8 min; n = 80: SLSpy crashed under the 8 GB cap and ours (no locality: dense
+    columns, exact sparse KKT) asked for 21 GB.
+
 --peer times SLSpy's output-feedback synthesis (snapshot in ../shared/peers/SLSpy, run from there)
 and ours on its doubly stochastic chain (rho = 1, alpha = 0.2, all actuated and sensed, FIR T = 20, no
 locality, sigma_v = 0), whole process each, at n = 10, 20, 40, 80, and prints the ratio.
@@ -137,7 +147,8 @@ def peer(sizes, timeout):
     if not any((r / "slspy").is_dir() for r in SLSPY_CANDIDATES):
         print("SLSpy snapshot not found; --peer skipped")
         return
-    print(f"{'n':>4} {'SLSpy [s]':>10} {'ours [s]':>9} {'ratio':>7} {'SLSpy cost':>18} {'our cost':>18}  (whole process each)")
+    print(f"{'n':>4} {'SLSpy [s]':>10} {'ours [s]':>9} {'ratio':>7} {'SLSpy cost':>18} {'our cost':>18}"
+          f"  (whole process each)")
     for n in sizes:
         theirs, ours = _run("peer-slspy", n, timeout), _run("peer-ours", n, timeout)
         if "error" in theirs or "error" in ours:

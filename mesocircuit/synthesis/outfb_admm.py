@@ -185,7 +185,9 @@ def _build_step(unit_of_var: np.ndarray, E: sp.csr_array, e: np.ndarray, Hs: sp.
     unit, tag, a, b, val = unit[srt], tag[srt], a[srt], b[srt], val[srt]
     del srt
     bits = val.view(np.uint64)
-    code = _mix(bits ^ _mix((tag.astype(np.uint64) << np.uint64(58)) ^ (a.astype(np.uint64) << np.uint64(29)) ^ b.astype(np.uint64)))
+    position = (tag.astype(np.uint64) << np.uint64(58)) ^ (a.astype(np.uint64) << np.uint64(29)) ^ b.astype(np.uint64)
+    code = _mix(bits ^ _mix(position))
+    del position
     cnt = np.bincount(unit, minlength=n_units)
     cstart = np.r_[0, np.cumsum(cnt)]
     h1 = np.add.reduceat(code, cstart[:-1])
@@ -253,7 +255,8 @@ def _local_maps(rep_units, nv, ne, unit, tag, a, b, val, cstart, rho):
     e = np.zeros((nb, ne))
     H = np.zeros((nb, nv, nv))
     lengths = cnt = cstart[rep_units + 1] - cstart[rep_units]
-    flat = np.repeat(cstart[rep_units], lengths) + (np.arange(cnt.sum()) - np.repeat(np.r_[0, np.cumsum(cnt)[:-1]], cnt))
+    flat = np.repeat(cstart[rep_units], lengths) + \
+        (np.arange(cnt.sum()) - np.repeat(np.r_[0, np.cumsum(cnt)[:-1]], cnt))
     which = np.repeat(np.arange(nb), lengths)
     t, ra, rb, rv = tag[flat], a[flat], b[flat], val[flat]
     m = t == 1

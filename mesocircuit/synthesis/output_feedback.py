@@ -696,10 +696,11 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
     plants), "admm" (consensus ADMM over column-wise and row-wise local problems, outfb_admm: iterated
     to a 1e-10 relative consensus; its ADMMReport in `convergence`) or "auto" (the ADMM above
     ADMM_MIN_VARS unknowns with local problems of at most ADMM_MAX_LOCAL unknowns per column, at least
-    half of them shared, e.g. a homogeneous ring; else, or when it does not converge, "sparse"). `reference`: compute the centralized optimal cost that
-    normalizes the H2 cost (None: through the Fourier decomposition when plant and sensors are
-    translation invariant, else densely up to AUTO_DENSE_LIMIT states). Raises InputError,
-    InfeasibleError (with a checked diagnosis) or SolverError."""
+    half of them shared, e.g. a homogeneous ring; else, or when it does not converge, "sparse").
+    `reference`: compute the centralized optimal cost that normalizes the H2 cost (None: through the
+    Fourier decomposition when plant and sensors are translation invariant, else densely up to
+    AUTO_DENSE_LIMIT states). Raises InputError, InfeasibleError (with a checked diagnosis) or
+    SolverError."""
     from mesocircuit.synthesis.solve import weight_matrices
 
     if not isinstance(plant, Plant):
