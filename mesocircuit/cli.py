@@ -93,6 +93,9 @@ def build_parser() -> argparse.ArgumentParser:
     from mesocircuit.experiments.commands import add_parsers as _add_experiment_parsers
 
     _add_experiment_parsers(sub, _add_problem_flags)  # ablate, sweep (mesocircuit/experiments/commands.py)
+    from mesocircuit.experiments.compare import add_parser as _add_compare_parser
+
+    _add_compare_parser(sub, _add_problem_flags)  # compare (mesocircuit/experiments/compare.py)
     d = sub.add_parser("demo", help="the paper's ring end to end: costs, report, drawings, figures")
     d.add_argument("--spec", help="spec file or a shipped example's name (default: paper_ring, the paper's ring, "
                                    "shipped in the package as mesocircuit/examples/paper_ring.toml)")
@@ -115,18 +118,49 @@ def _add_output_feedback_flags(p: argparse.ArgumentParser) -> None:
 
 
 def _cmd_compile_output_feedback(args, spec) -> int:
-    from mesocircuit.pipeline import run_output_feedback
+    from mesocircuit.pipeline import output_feedback_measurement, run_inputs, run_output_feedback
 
-    sensed = args.sensed if args.sensed is not None else "all"
-    if sensed not in ("all", "even", "odd"):
+    sensed = args.sensed
+    if sensed is not None and sensed not in ("all", "even", "odd"):
         try:
             sensed = [int(v) for v in sensed.replace(" ", "").split(",") if v]
         except ValueError:
             raise InputError(f"--sensed {sensed!r}: give all, even, odd or 0-based nodes such as 0,2,5") from None
-    result = run_output_feedback(spec, sensed=sensed,
-                                 sigma_v=0.1 if args.measurement_noise is None else args.measurement_noise,
-                                 sigma_w=1.0 if args.process_noise is None else args.process_noise)
+    for key in ("maps", "graph_json", "html", "equations"):
+        if getattr(args, key, None):
+            raise InputError(f"--{key.replace('_', '-')} is not written for output feedback yet; the output-feedback "
+                             f"compile writes --json, --dot and --svg")
+    outputs = {key: Path(v) for key, v in spec.outputs.items() if key in ("json", "dot", "svg")}
+    labels = {key: f"output.{key} in the spec" for key in outputs}
+    for key in ("json", "dot", "svg"):
+        if getattr(args, key, None):
+            outputs[key] = Path(getattr(args, key))
+            labels.pop(key, None)
+    _check_outputs(outputs, labels, run_inputs(spec))
+    if args.node is not None and not 0 <= args.node < spec.plant.n_nodes:
+        raise InputError(f"--node {args.node} is out of range: the plant has nodes 0..{spec.plant.n_nodes - 1} "
+                         f"(0-based)")
+    meas = output_feedback_measurement(spec, sensed,
+                                       sigma_v=0.1 if args.measurement_noise is None else args.measurement_noise,
+                                       sigma_w=1.0 if args.process_noise is None else args.process_noise)
+    result = run_output_feedback(spec, meas=meas)
+    import json
+
+    payloads = {}
+    if "json" in outputs:
+        payloads[outputs["json"]] = (json.dumps(result.report, sort_keys=True, indent=2) + "\n").encode()
+    if "dot" in outputs or "svg" in outputs:
+        from mesocircuit.graph.export_dot import to_dot
+
+        dot = to_dot(result.compiled.graph, node=args.node, edge_class=result.analysis.classes.derived)
+        if "dot" in outputs:
+            payloads[outputs["dot"]] = dot.source.encode()
+        if "svg" in outputs:
+            payloads[outputs["svg"]] = _svg_bytes(dot)
+    _write_all(payloads)
     print(result.text, end="")
+    for path in payloads:
+        print(f"  wrote      {display_path(path)}")
     return EXIT_OK if result.causality_ok else EXIT_CAUSALITY
 
 
@@ -306,6 +340,8 @@ def problem_line(pr: dict) -> str:
     if pr.get("sense_delay"):
         parts.append(f"s = {pr['sense_delay']}")
     parts.append("FIR" if pr["fir"] else "truncated")
+    if pr.get("realization"):   # shown only when not the method's default (patch)
+        parts.append(f"realization {pr['realization']}")
     if pr["method"] == "mdesign":
         parts.append("causal" if pr.get("causal") else "strictly causal")
     return ", ".join(parts)
@@ -530,7 +566,7 @@ def _cmd_demo(args) -> int:
 
 # ------------------------------------------------------------------ codegen (C backend)
 
-_CODEGEN_FLAGS = "figures"   # codegen takes the plant/synthesis/compile flags that `figures` takes
+_CODEGEN_FLAGS = "codegen"   # codegen takes the plant/synthesis/compile flags (and --realization)
 
 
 def _add_codegen_parser(sub) -> None:
@@ -541,6 +577,7 @@ def _add_codegen_parser(sub) -> None:
                    help="one file per node, or one generic step over tables (auto: per-node up to 256 nodes)")
     g.add_argument("--float32", action="store_true",
                    help="single-precision controllers; builds and runs the harness to report the error it costs")
+    _add_output_feedback_flags(g)
 
 
 def _cmd_codegen(args) -> int:
@@ -551,15 +588,46 @@ def _cmd_codegen(args) -> int:
 
     spec = spec_from_args(args, _CODEGEN_FLAGS, args.spec)
     _check_out_dir(args.out)
+    if args.feedback == "output":
+        return _codegen_output_feedback(args, spec)
     with _stages(["synthesis", "compile", "code generation"], spec.settings.quiet, "codegen") as st:
         st.start("synthesis")
         check_size(spec.plant, spec.problem, settings=spec.settings)
         maps = synthesize(spec.plant, spec.problem, spec.settings)
         st.start("compile")
-        compiled = compile_maps(maps, tol=spec.compile_tol)
+        compiled = compile_maps(maps, tol=spec.compile_tol, realization=spec.realization)
         st.start("code generation")
         generated = codegen(compiled, args.out, variant=args.variant, float32=args.float32)
     print(generated.summary())
+    return EXIT_OK
+
+
+def _codegen_output_feedback(args, spec) -> int:
+    """codegen --feedback output: the output-feedback controller's C and its w/v harness (codegen/outfb.py)."""
+    from mesocircuit.codegen.outfb import OUTFB_BINARY, write_outfb
+    from mesocircuit.pipeline import output_feedback_measurement
+    from mesocircuit.realizations.output_feedback import compile_output_feedback
+    from mesocircuit.synthesis.output_feedback import synthesize_output_feedback
+
+    if args.float32 or args.variant != "auto":
+        raise InputError("--float32 and --variant apply to state feedback; the output-feedback C is one table-driven "
+                         "double-precision program")
+    sensed = args.sensed
+    if sensed is not None and sensed not in ("all", "even", "odd"):
+        try:
+            sensed = [int(v) for v in sensed.replace(" ", "").split(",") if v]
+        except ValueError:
+            raise InputError(f"--sensed {sensed!r}: give all, even, odd or 0-based nodes such as 0,2,5") from None
+    meas = output_feedback_measurement(spec, sensed,
+                                       sigma_v=0.1 if args.measurement_noise is None else args.measurement_noise,
+                                       sigma_w=1.0 if args.process_noise is None else args.process_noise)
+    compiled = compile_output_feedback(synthesize_output_feedback(spec.plant, spec.problem, meas),
+                                       tol=spec.compile_tol)
+    written = write_outfb(compiled, args.out)
+    print(f"generated C99 for the output-feedback controller: {len(written)} files in {display_path(args.out)}, "
+          f"{compiled.gains_kept} gains, {compiled.graph.n_nodes} nodes")
+    print(f"  build: make -C {display_path(args.out)}   run: {display_path(args.out)}/{OUTFB_BINARY} w J STEPS | "
+          f"v Q STEPS | --stdin STEPS (n values of w, then p of v, per step)")
     return EXIT_OK
 
 
@@ -590,8 +658,11 @@ def main(argv=None) -> int:
         return exc.code if isinstance(exc.code, int) else (EXIT_OK if exc.code is None else EXIT_INPUT)
     from mesocircuit.experiments.commands import COMMANDS as _EXPERIMENTS
 
+    from mesocircuit.experiments.compare import cmd_compare as _cmd_compare
+
     commands = {"compile": _cmd_compile, "check": _cmd_check, "figures": _cmd_figures, "demo": _cmd_demo,
-                "view": _cmd_view, "codegen": _cmd_codegen, "examples": _cmd_examples, **_EXPERIMENTS}
+                "view": _cmd_view, "codegen": _cmd_codegen, "examples": _cmd_examples, "compare": _cmd_compare,
+                **_EXPERIMENTS}
     try:
         return commands[args.command](args)
     except KeyboardInterrupt:

@@ -99,7 +99,7 @@ def run(spec: Spec | str | Path, realization: bool | None = None) -> Result:
         stages.start("synthesis")
         maps = synthesize(spec.plant, spec.problem, spec.settings)
         stages.start("compile")
-        compiled = compile_maps(maps, tol=spec.compile_tol)
+        compiled = compile_maps(maps, tol=spec.compile_tol, realization=spec.realization)
         stages.start("analysis")
         analysis = analyze(compiled.graph, compiled.maps, realization=realization)
         stages.start("health")
@@ -126,6 +126,12 @@ def _implemented_h2(compiled: CompiledController, health: HealthReport) -> float
     None when the implemented loop is not internally stable."""
     if health.stable is False:
         return None
+    from mesocircuit.realizations import realization_of_graph
+
+    if not realization_of_graph(compiled.graph, "the implemented H2").psi_form:   # the plant model
+        from mesocircuit.experiments.compare import implemented_h2_of
+
+        return implemented_h2_of(compiled, health)
     from mesocircuit.experiments.loop import implemented_h2
 
     return implemented_h2(compiled.graph, compiled.maps)
@@ -167,6 +173,8 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
         "causal": bool(problem.causal) if problem.method == "mdesign" else None,
         "sense_delay": int(problem.sense_delay),
     }
+    if compiled.graph.provenance.realization is not None:   # not the method's default (patch): say which
+        out["problem"]["realization"] = compiled.graph.provenance.realization
     out["synthesis"] = {
         "solver": maps.solver,
         "status": maps.status,
@@ -228,25 +236,51 @@ def maps_npz(maps: ClosedLoopMaps) -> bytes:
 
 @dataclass(frozen=True, eq=False)
 class OutputFeedbackResult:
-    """An output-feedback run: the maps, the compiled circuit (realizations/output_feedback.py) and the text
-    report of its passes (analysis/outfb.py)."""
+    """An output-feedback run: the maps, the compiled circuit (realizations/output_feedback.py), the passes
+    (analysis/outfb.py: `analysis`), their text report and the JSON report (`report`, schema
+    mesocircuit.outfb-report/1)."""
 
     maps: object
     compiled: object
     text: str
     causality_ok: bool
+    analysis: object = None
+    report: dict = field(default=None, repr=False)
 
 
-def run_output_feedback(spec: Spec, sensed="all", sigma_v: float = 0.1, sigma_w: float = 1.0) -> OutputFeedbackResult:
-    """Measure `sensed` nodes (y = C x + v), synthesize the four maps, compile them through the output-feedback
-    realization and run its passes. Raises InfeasibleError (with the checked diagnosis) when no design exists."""
-    from mesocircuit.analysis.causality import check_causality
-    from mesocircuit.analysis.outfb import outfb_report
+def output_feedback_measurement(spec: Spec, sensed=None, sigma_v: float = 0.1, sigma_w: float = 1.0):
+    """What the run measures: the plant file's C (and sensor_node) when the spec's plant is a file holding C,
+    else `sensed` nodes (default "all") measuring their states. A file's C and `sensed` together are refused."""
+    from mesocircuit.synthesis.output_feedback import measurement
+
+    if spec.values.get("plant.kind") == "matrices" and spec.values.get("plant.file") is not None:
+        from mesocircuit.display import display_path
+        from mesocircuit.synthesis.plant_files import load_output_plant_file
+
+        path = spec.values["plant.file"]
+        _, meas = load_output_plant_file(path, sigma_v=sigma_v, sigma_w=sigma_w)
+        if meas is not None:
+            if sensed is not None:
+                raise InputError(f"--sensed and the C in {display_path(path)} both say what is measured; drop "
+                                 f"--sensed to use the file's C, or store the file without C")
+            return meas
+    return measurement(spec.plant, "all" if sensed is None else sensed, sigma_v=sigma_v, sigma_w=sigma_w)
+
+
+def run_output_feedback(spec: Spec, sensed="all", sigma_v: float = 0.1, sigma_w: float = 1.0,
+                        meas=None) -> OutputFeedbackResult:
+    """Measure `sensed` nodes (y = C x + v; or take `meas`, a Measurement), synthesize the four maps, compile
+    them through the output-feedback realization and run its passes. Raises InfeasibleError (with the
+    checked diagnosis) when no design exists."""
+    from mesocircuit.analysis.outfb import analyze_outfb, outfb_report, outfb_report_dict
     from mesocircuit.realizations.output_feedback import compile_output_feedback
     from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
 
-    meas = measurement(spec.plant, sensed, sigma_v=sigma_v, sigma_w=sigma_w)
+    if meas is None:
+        meas = measurement(spec.plant, sensed, sigma_v=sigma_v, sigma_w=sigma_w)
     maps = synthesize_output_feedback(spec.plant, spec.problem, meas)
     compiled = compile_output_feedback(maps, tol=spec.compile_tol)
-    return OutputFeedbackResult(maps=maps, compiled=compiled, text=outfb_report(compiled),
-                                causality_ok=check_causality(compiled.graph).ok)
+    analysis = analyze_outfb(compiled)
+    return OutputFeedbackResult(maps=maps, compiled=compiled, text=outfb_report(compiled, analysis),
+                                causality_ok=analysis.causality.ok, analysis=analysis,
+                                report=outfb_report_dict(compiled, analysis))

@@ -22,7 +22,7 @@ import numpy as np
 from mesocircuit.codegen.meta import PlantFacts, plant_facts
 from mesocircuit.errors import GraphError, InputError
 from mesocircuit.graph.execute import delay_free_schedule
-from mesocircuit.graph.ir import BlockKind, SignalGraph
+from mesocircuit.graph.ir import SignalGraph
 from mesocircuit.graph.kinds import kind_is
 
 __all__ = ["NodePrograms", "build_programs", "X", "W", "IN", "OUT", "SUM", "CELL", "NONE", "OPERAND_NAMES"]
@@ -94,6 +94,9 @@ class NodePrograms:
     in_source_node: np.ndarray
     term_cells: np.ndarray
     gain_blocks: np.ndarray    # per node: GAIN blocks of the IR at the node (the multiplies it owns)
+    # per inbox slot: a latency-0 link of the IR that sends a stored cell, generated as a latency-1 link
+    # sending the cell before it (one link element more than the memory pass counts); None: none
+    in_retimed: np.ndarray | None = None
 
     @property
     def n_nodes(self) -> int:
@@ -129,16 +132,16 @@ def build_programs(graph: SignalGraph) -> NodePrograms:
     if plant is None:
         raise InputError("the graph has no plant block: the harness closes the loop through the plant's ports; "
                          "compile with compile_maps(..., plant_block=True)")
-    kind = graph.kind.astype(np.int64)
     # what each block does, from the block-kind table (graph/kinds.py), so a registered kind works too:
-    # 'sum' kinds are summers; 'scale' kinds of latency 0 fold into coefficient x root; a LINK
-    # carries a message between nodes; unit delays (DELAY, what the memory pass counts) are cells
+    # 'sum' kinds are summers; 'scale' kinds of latency 0 fold into coefficient x root; a link kind
+    # carries a message between nodes (storage "link"); unit delays (storage "cell", latency 1: what the
+    # memory pass counts) are cells
     latency = graph.latency().astype(np.int64)
     is_plant = kind_is(graph.kind, "evaluation", "plant")
     is_sum = kind_is(graph.kind, "evaluation", "sum")
     is_scale = kind_is(graph.kind, "evaluation", "scale")
-    is_link = kind == BlockKind.LINK
-    is_cell = kind == BlockKind.DELAY
+    is_link = kind_is(graph.kind, "storage", "link")
+    is_cell = kind_is(graph.kind, "storage", "cell") & (latency == 1)
     stored = is_scale & (latency >= 1) & ~is_link & ~is_cell
     if stored.any():
         b = int(np.flatnonzero(stored)[0])
@@ -287,6 +290,23 @@ def build_programs(graph: SignalGraph) -> NodePrograms:
                       node[s_])
     root, coef = edge_fold(le)
     sent = resolve(root, coef, sender, _Names(graph, links))
+    # a latency-0 link sending a stored cell (broadcast: delta-hat_j(t - d) from j's history) carries what
+    # a latency-1 link sending the cell before it carries (depth d - 1; for d = 1 the line's input): so
+    # generated, the message is in the inbox before the send phase, and a fresh signal that depends on it
+    # (delta-hat through x-hat) still goes out in the same step's single round of messages
+    retimed = (sent.kind == CELL) & (latency[links] == 0)
+    if retimed.any():
+        latency = latency.copy()
+        latency[links[retimed]] = 1
+        coef_, kind_, idx_, dep_ = sent.coef.copy(), sent.kind.copy(), sent.idx.copy(), sent.depth.copy()
+        q = np.flatnonzero(retimed)
+        deeper = q[sent.depth[q] > 1]
+        dep_[deeper] -= 1
+        top = q[sent.depth[q] == 1]
+        line = line_of[root[top]]
+        coef_[top] *= write.coef[line]
+        kind_[top], idx_[top], dep_[top] = write.kind[line], write.idx[line], write.depth[line]
+        sent = Terms(coef_, kind_, idx_, dep_)
     relay = sent.kind == IN
     if relay.any():
         q = int(np.flatnonzero(relay)[0])
@@ -381,7 +401,7 @@ def build_programs(graph: SignalGraph) -> NodePrograms:
         q = int(np.argmax(line_len))
         raise CodegenError(f"a delay line of node {int(line_node[q])} has {int(line_len[q])} cells; the generated "
                            f"ring buffers index at most {LINE_LIMIT} (shorten the horizon)")
-    gains = np.flatnonzero(kind == BlockKind.GAIN)
+    gains = np.flatnonzero(kind_is(graph.kind, "value", "gain"))
     return NodePrograms(
         facts=facts, x_off=x_off, x_idx=x_idx, u_off=u_off, u_idx=u_idx, act=act,
         line_off=line_off, line_len=line_len, line_cell=line_cell,
@@ -389,7 +409,8 @@ def build_programs(graph: SignalGraph) -> NodePrograms:
         sum_off=sum_off, n_send=n_send, sum_block=summers, term_off=term_off, terms=sum_terms,
         out_off=out_off, out=out, out_links=out_links, out_block=out_block,
         in_off=in_off, in_link=links, in_latency=latency[links], in_from=in_from,
-        in_source_node=sender, term_cells=term_cells.astype(np.int64), gain_blocks=np.bincount(node[gains], minlength=N))
+        in_source_node=sender, term_cells=term_cells.astype(np.int64), gain_blocks=np.bincount(node[gains], minlength=N),
+        in_retimed=retimed if retimed.any() else None)
 
 
 class _Names:
