@@ -87,7 +87,7 @@ def display_path(path) -> str:
 
 def _cmd_ablate(args) -> int:
     from mesocircuit.cli import _check_outputs
-    from mesocircuit.experiments.ablation import ablate
+    from mesocircuit.experiments.ablation import ablate, check_ablation_size
     from mesocircuit.pipeline import run_inputs
 
     spec = _spec_from_args(args)
@@ -106,6 +106,8 @@ def _cmd_ablate(args) -> int:
     with Stages(names, quiet=spec.settings.quiet, prefix="ablate") as stages:
         stages.start("synthesis")
         check_size(spec.plant, spec.problem, settings=spec.settings)
+        # the ablation's own memory (dense frequency samples), refused before any synthesis
+        check_ablation_size(spec.plant.n_states, spec.plant.n_inputs, spec.problem.T)
         maps = synthesize(spec.plant, spec.problem, spec.settings)
         stages.start("compile")
         compiled = compile_maps(maps, tol=spec.compile_tol)
