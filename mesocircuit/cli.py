@@ -71,7 +71,6 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("compile", help="synthesize, compile, analyse and report one controller")
     _add_problem_flags(c, "compile")
     c.add_argument("--node", type=int, help="draw only this node's mesocircuit (0-based)")
-    _add_output_feedback_flags(c)
     c.add_argument("--equations", action="store_true",
                    help="print the controller equations of --node (or of every node, up to 16 nodes)")
     c.add_argument("--latex", action="store_true", help="with --equations: LaTeX instead of plain text")
@@ -105,27 +104,10 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _add_output_feedback_flags(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("output feedback (DESIGN.md section 9)")
-    g.add_argument("--feedback", choices=["state", "output"], default=None,
-                   help="state feedback (default) or output feedback y = C x + v")
-    g.add_argument("--sensed", help='output feedback: nodes that measure their states: "all" (default), "even", '
-                                    '"odd" or a list such as 0,2,5')
-    g.add_argument("--measurement-noise", dest="measurement_noise", type=float,
-                   help="output feedback: sigma_v of the measurement noise (default 0.1)")
-    g.add_argument("--process-noise", dest="process_noise", type=float,
-                   help="output feedback: sigma_w of the process noise (default 1)")
-
-
 def _cmd_compile_output_feedback(args, spec) -> int:
     from mesocircuit.pipeline import output_feedback_measurement, run_inputs, run_output_feedback
 
-    sensed = args.sensed
-    if sensed is not None and sensed not in ("all", "even", "odd"):
-        try:
-            sensed = [int(v) for v in sensed.replace(" ", "").split(",") if v]
-        except ValueError:
-            raise InputError(f"--sensed {sensed!r}: give all, even, odd or 0-based nodes such as 0,2,5") from None
+    sensed = spec.values.get("synthesis.sensed")
     for key in ("maps", "graph_json", "html", "equations"):
         if getattr(args, key, None):
             raise InputError(f"--{key.replace('_', '-')} is not written for output feedback yet; the output-feedback "
@@ -141,8 +123,8 @@ def _cmd_compile_output_feedback(args, spec) -> int:
         raise InputError(f"--node {args.node} is out of range: the plant has nodes 0..{spec.plant.n_nodes - 1} "
                          f"(0-based)")
     meas = output_feedback_measurement(spec, sensed,
-                                       sigma_v=0.1 if args.measurement_noise is None else args.measurement_noise,
-                                       sigma_w=1.0 if args.process_noise is None else args.process_noise)
+                                       sigma_v=spec.values["synthesis.measurement_noise"],
+                                       sigma_w=spec.values["synthesis.process_noise"])
     result = run_output_feedback(spec, meas=meas)
     import json
 
@@ -388,11 +370,8 @@ def _cmd_compile(args) -> int:
     from mesocircuit.pipeline import maps_npz, report_json, run
 
     spec = _spec_from_args(args)
-    if args.feedback == "output":
+    if spec.values.get("synthesis.feedback") == "output":
         return _cmd_compile_output_feedback(args, spec)
-    for flag in ("sensed", "measurement_noise", "process_noise"):
-        if getattr(args, flag) is not None:
-            raise InputError(f"--{flag.replace('_', '-')} applies to output feedback; add --feedback output")
     outputs = dict(spec.outputs)
     labels = {key: f"output.{key} in the spec" for key in outputs}
     for key in ("json", "dot", "svg", "maps", "graph_json", "html"):
@@ -577,7 +556,6 @@ def _add_codegen_parser(sub) -> None:
                    help="one file per node, or one generic step over tables (auto: per-node up to 256 nodes)")
     g.add_argument("--float32", action="store_true",
                    help="single-precision controllers; builds and runs the harness to report the error it costs")
-    _add_output_feedback_flags(g)
 
 
 def _cmd_codegen(args) -> int:
@@ -588,7 +566,7 @@ def _cmd_codegen(args) -> int:
 
     spec = spec_from_args(args, _CODEGEN_FLAGS, args.spec)
     _check_out_dir(args.out)
-    if args.feedback == "output":
+    if spec.values.get("synthesis.feedback") == "output":
         return _codegen_output_feedback(args, spec)
     with _stages(["synthesis", "compile", "code generation"], spec.settings.quiet, "codegen") as st:
         st.start("synthesis")
@@ -612,15 +590,10 @@ def _codegen_output_feedback(args, spec) -> int:
     if args.float32 or args.variant != "auto":
         raise InputError("--float32 and --variant apply to state feedback; the output-feedback C is one table-driven "
                          "double-precision program")
-    sensed = args.sensed
-    if sensed is not None and sensed not in ("all", "even", "odd"):
-        try:
-            sensed = [int(v) for v in sensed.replace(" ", "").split(",") if v]
-        except ValueError:
-            raise InputError(f"--sensed {sensed!r}: give all, even, odd or 0-based nodes such as 0,2,5") from None
+    sensed = spec.values.get("synthesis.sensed")
     meas = output_feedback_measurement(spec, sensed,
-                                       sigma_v=0.1 if args.measurement_noise is None else args.measurement_noise,
-                                       sigma_w=1.0 if args.process_noise is None else args.process_noise)
+                                       sigma_v=spec.values["synthesis.measurement_noise"],
+                                       sigma_w=spec.values["synthesis.process_noise"])
     compiled = compile_output_feedback(synthesize_output_feedback(spec.plant, spec.problem, meas),
                                        tol=spec.compile_tol)
     written = write_outfb(compiled, args.out)

@@ -269,6 +269,24 @@ def build(tables: Mapping[str, Mapping[str, Any]], source: str, locator, given_b
             realization_of(chosen["realization"], problem.method, where="realization")
         except ValueError as exc:
             raise ctx.error("synthesis", "realization", str(exc)) from None
+    if chosen.get("measurement_noise", 0.0) < 0:
+        raise ctx.error("synthesis", "measurement_noise", f"measurement_noise must be >= 0 (sigma_v; 0: exact "
+                                                          f"measurements), got {chosen['measurement_noise']}")
+    if chosen.get("process_noise", 1.0) <= 0:
+        raise ctx.error("synthesis", "process_noise", f"process_noise must be > 0 (sigma_w), got "
+                                                      f"{chosen['process_noise']}")
+    sensed = chosen.get("sensed")
+    if isinstance(sensed, str) and sensed not in ("all", "even", "odd"):
+        raise ctx.error("synthesis", "sensed", f"sensed must be \"all\", \"even\", \"odd\" or a list of 0-based "
+                                               f"nodes such as [0, 2, 5], got {sensed[:40]!r}")
+    if isinstance(sensed, list) and (not sensed or min(sensed) < 0 or max(sensed) >= plant.n_nodes):
+        raise ctx.error("synthesis", "sensed", f"sensed must list at least one node, each in 0..{plant.n_nodes - 1} "
+                                               f"(0-based), got {sensed[:8]}")
+    if chosen.get("feedback", "state") != "output":
+        for name in ("sensed", "measurement_noise", "process_noise"):
+            if name in chosen:
+                raise ctx.error("synthesis", name, f"{name} applies to output feedback only; set feedback = "
+                                                   f"\"output\" (--feedback output) or remove it")
     for name in ("state_weight", "input_weight"):
         if name in chosen and not isinstance(chosen[name], float):
             with ctx.blame("synthesis", name):  # the shape is checked against the plant

@@ -42,8 +42,14 @@ def _flag_args(k, value) -> list[str]:
     return [k.flag, value if isinstance(value, str) else _toml(value)]
 
 
+_OUTPUT_FEEDBACK_ONLY = ("synthesis.sensed", "synthesis.measurement_noise", "synthesis.process_noise")
+
+
 def _context(k):
-    """The other keys a key needs: a plant kind it applies to, and that kind's required keys."""
+    """The other keys a key needs: a plant kind it applies to, and that kind's required keys; the
+    output-feedback keys (sensed, the noises) need feedback = "output"."""
+    if k.dotted in _OUTPUT_FEEDBACK_ONLY:
+        return [(next(o for o in SCHEMA if o.dotted == "synthesis.feedback"), "output")]
     if k.table != "plant" or k.name == "kind" or k.kinds is None:
         return []
     kind = k.kinds[0]
@@ -233,3 +239,20 @@ def test_the_schema_and_the_flags_import_nothing_heavy():
             "print(sorted(m for m in ('networkx', 'scipy', 'sympy', 'cvxpy', 'matplotlib', 'dask') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+def test_output_feedback_keys_without_feedback_output_are_refused_at_their_key(tmp_path):
+    """sensed and the noises mean nothing to state feedback: a spec giving them without feedback =
+    "output" is refused at the key (not silently ignored)."""
+    from mesocircuit.errors import SpecError
+    from mesocircuit.spec import load_spec
+
+    for name, value in (("sensed", '"even"'), ("measurement_noise", "0.2"), ("process_noise", "2.0")):
+        path = tmp_path / f"{name}.toml"
+        path.write_text(f'[plant]\nkind = "ring"\n[synthesis]\n{name} = {value}\n')
+        with pytest.raises(SpecError, match=f"synthesis.{name}.*feedback"):
+            load_spec(path)
+    ok = tmp_path / "ok.toml"
+    ok.write_text('[plant]\nkind = "ring"\n[synthesis]\nfeedback = "output"\nsensed = "even"\nlocality = 3\n')
+    spec = load_spec(ok)
+    assert spec.values["synthesis.feedback"] == "output" and spec.values["synthesis.sensed"] == "even"
