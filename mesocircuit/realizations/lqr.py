@@ -21,7 +21,8 @@ class LQR(RealizationBase):
     def candidate_gains(self, maps) -> Gains:
         from mesocircuit.realizations.patch import gains_of_parts
 
-        return gains_of_parts([(1, 0, sp.coo_array(sp.csr_array(maps.K)))])
+        # u = K x has no locality: every entry of K is a candidate (an exact zero is dropped, counted)
+        return gains_of_parts([(1, 0, sp.coo_array(sp.csr_array(maps.K)), np.ones(maps.K.shape, dtype=bool))])
 
     def lower(self, b, maps, gains: Gains, plant_block: bool) -> None:
         plant = maps.plant

@@ -22,7 +22,8 @@ class MDesign(RealizationBase):
     def candidate_gains(self, maps) -> Gains:
         from mesocircuit.realizations.patch import gains_of_parts
 
-        return gains_of_parts([(1, k, sp.coo_array(maps.M[k])) for k in range(0, maps.horizon + 1)])
+        return gains_of_parts([(1, k, sp.coo_array(maps.M[k]), maps.support_M(k))
+                               for k in range(0, maps.horizon + 1)])
 
     def lower(self, b, maps, gains: Gains, plant_block: bool) -> None:
         plant = maps.plant

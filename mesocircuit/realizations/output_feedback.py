@@ -43,10 +43,11 @@ DEFAULT_TOL = 1e-10
 def outfb_candidate_gains(maps) -> Gains:
     """R(2..T) (R(1) = I cancels, R(0) = 0), M(1..T), N(1..T), L(0..T): section 9's realization gains."""
     T = maps.horizon
-    parts = [(R_, k, sp.coo_array(maps.R[k])) for k in range(2, T + 1)]
-    parts += [(M_, k, sp.coo_array(maps.M[k])) for k in range(1, T + 1)]
-    parts += [(N_, k, sp.coo_array(maps.N[k])) for k in range(1, T + 1)]
-    parts += [(L_, k, sp.coo_array(maps.L[k])) for k in range(0, T + 1)]
+    sup = maps.supports   # each on its support (exact zeros included), so the candidate count is structural
+    parts = [(R_, k, sp.coo_array(maps.R[k]), sup.mask("R", k)) for k in range(2, T + 1)]
+    parts += [(M_, k, sp.coo_array(maps.M[k]), sup.mask("M", k)) for k in range(1, T + 1)]
+    parts += [(N_, k, sp.coo_array(maps.N[k]), sup.mask("N", k)) for k in range(1, T + 1)]
+    parts += [(L_, k, sp.coo_array(maps.L[k]), sup.mask("L", k)) for k in range(0, T + 1)]
     return gains_of_parts(parts)
 
 

@@ -25,10 +25,16 @@ SLS_GAIN_ROLES = {Role.R_GAIN: 0, Role.M_GAIN: 1}
 
 
 def gains_of_parts(parts) -> Gains:
-    """Gains from (matrix, k, coo) parts, zeros left out, in the compiler's canonical order."""
+    """Gains from (matrix, k, coo[, support]) parts in the compiler's canonical order: zeros left out, except
+    on a part's boolean `support` (the entries the constraints allow), which is kept whole (exact zeros
+    included) so that the candidates, and the tolerance's "dropped N of M", are structural, not round-off."""
     matrix, ks, rows, cols, vals = [], [], [], [], []
-    for which, k, coo in parts:
-        nz = coo.data != 0
+    for which, k, coo, *support in parts:
+        if support and support[0] is not None:
+            coo = _on_support(coo, support[0])
+            nz = np.ones(coo.data.size, dtype=bool)   # every support entry, zero or not
+        else:
+            nz = coo.data != 0
         matrix.append(np.full(nz.sum(), which, np.int8))
         ks.append(np.full(nz.sum(), k, np.int16))
         rows.append(coo.row[nz].astype(np.int64))
@@ -39,11 +45,24 @@ def gains_of_parts(parts) -> Gains:
     return g.subset(order)
 
 
+def _on_support(coo, support) -> sp.coo_array:
+    """The matrix on the union of its support mask and its stored nonzeros (maps hold only support entries,
+    so this is the support), with explicit zeros where the support allows an entry the solver left at 0."""
+    mat = sp.csr_array(coo)
+    pattern = sp.csr_array(sp.csr_array(support, dtype=np.float64) + abs(mat))
+    pattern.sum_duplicates()
+    rows = np.repeat(np.arange(pattern.shape[0]), np.diff(pattern.indptr))
+    cols = pattern.indices.astype(np.int64)
+    vals = np.asarray(mat[rows, cols], dtype=np.float64).ravel() if rows.size else np.zeros(0)
+    return sp.coo_array((vals, (rows, cols)), shape=pattern.shape)
+
+
 def sls_candidate_gains(maps, with_r: bool = True) -> Gains:
-    """R(k), k >= 2 (R(1) cancels in the realization (z R - I) and R(0) = 0) and M(k), k >= 1."""
+    """R(k), k >= 2 (R(1) cancels in the realization (z R - I) and R(0) = 0) and M(k), k >= 1, each on its
+    support (exact zeros included: the compile tolerance drops them, counted)."""
     T = maps.horizon
-    parts = [(0, k, sp.coo_array(maps.R[k])) for k in range(2, T + 1)] if with_r else []
-    parts += [(1, k, sp.coo_array(maps.M[k])) for k in range(1, T + 1)]
+    parts = [(0, k, sp.coo_array(maps.R[k]), maps.support_R(k)) for k in range(2, T + 1)] if with_r else []
+    parts += [(1, k, sp.coo_array(maps.M[k]), maps.support_M(k)) for k in range(1, T + 1)]
     return gains_of_parts(parts)
 
 

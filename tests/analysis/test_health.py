@@ -9,7 +9,7 @@ from mesocircuit.analysis import health as health_module
 from mesocircuit.analysis.health import implementation_health, numerical_health, spectral_radius_of
 from mesocircuit.compiler import compile_maps
 from mesocircuit.errors import InfeasibleError
-from mesocircuit.graph import lower, simulate
+from mesocircuit.graph import BlockKind, lower, simulate
 from mesocircuit.synthesis import SynthesisProblem, chain, ring, synthesize
 from mesocircuit.synthesis.diagnose import uncontrollable_modes
 
@@ -50,7 +50,9 @@ def test_with_every_gain_kept_the_graph_health_is_the_designs_bit_for_bit(paper_
     # radius is computed as rho(Delta_T)^(1/T), exactly as from the maps
     graph = compile_maps(paper_maps, tol=0.0).graph
     implemented, designed = numerical_health(graph, paper_maps), implementation_health(paper_maps)
-    assert graph.provenance.gains_dropped == 0
+    # tol 0 drops only the support entries the solver left at exactly 0 (they are counted, not gains)
+    assert int(np.count_nonzero(graph.kind == BlockKind.GAIN)) == sum(int(np.count_nonzero(m.data))
+                                                                  for m in paper_maps.R[2:] + paper_maps.M[1:])
     assert implemented.spectral_radius == designed.spectral_radius
     assert implemented.delta_radius == designed.delta_radius and implemented.bounds == designed.bounds
     assert implemented.note.startswith("rho(Delta_T)^(1/20)")

@@ -86,10 +86,12 @@ def test_delta_hat_summer_subtracts_the_prediction(paper_maps):
 def test_dropping_gains_reports_count_and_price(paper_maps):
     exact = compile_maps(paper_maps, tol=0.0)
     coarse = compile_maps(paper_maps, tol=1e-2)
-    assert exact.gains_dropped == 0
+    # tol = 0 keeps every nonzero gain; what it drops are the support entries the solver left at exactly 0
+    stored = sum(int(np.count_nonzero(m.data)) for m in paper_maps.R[2:] + paper_maps.M[1:])
+    assert exact.gains_kept == stored
     assert exact.realization_error <= maps_tol(paper_maps)
     assert coarse.gains_dropped > compile_maps(paper_maps).gains_dropped
-    assert coarse.gains_kept + coarse.gains_dropped == exact.gains_kept
+    assert coarse.gains_kept + coarse.gains_dropped == exact.gains_kept + exact.gains_dropped
     # the price of a coarse tolerance is visible, and bounded by what was dropped
     assert coarse.realization_error > 1e-6
 

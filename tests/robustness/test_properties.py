@@ -22,6 +22,7 @@ from hypothesis.errors import InvalidArgument
 from mesocircuit.analysis import check_causality, check_realization, classify_edges, count_pathways
 from mesocircuit.compiler import DEFAULT_TOL, compile_maps
 from mesocircuit.errors import InfeasibleError, InputError, SolverError
+from mesocircuit.realizations import realization_for
 from mesocircuit.synthesis import SynthesisProblem, chain, from_graph, grid, ring, synthesize
 from mesocircuit.synthesis.maps import feasibility_residuals
 
@@ -234,7 +235,9 @@ def check_case(desc, build, actuated, problem_kwargs, tol):
     else:
         assert upto_T <= REALIZATION_TOL * scale + 1.01 * compiled.realization_error, \
             (upto_T, compiled.realization_error, scale)
-    if compiled.gains_dropped == 0 and maps.method != "mdesign":
+    # every nonzero gain kept (the tolerance's count also holds the support entries solved to exactly 0)
+    nonzero = int(np.count_nonzero(realization_for(maps.method).candidate_gains(maps).value))
+    if compiled.gains_kept == nonzero and maps.method != "mdesign":
         assert compiled.realization_error <= REALIZATION_TOL * scale, (compiled.realization_error, scale)
         assert real.max_error <= REALIZATION_TOL * scale, (real.max_error, scale)
 
@@ -342,7 +345,8 @@ def test_dropping_a_tiny_lqr_gain_is_priced_not_hidden():
     maps = _lqr_maps_with_gain(lqr, K)
     lossy = compile_maps(maps, tol=tol)
     exact = compile_maps(maps, tol=0.0)
-    assert lossy.gains_dropped == 1 and exact.gains_dropped == 0
+    # tol 0 drops only K's exact zeros (counted among the candidates: every entry of K); tol drops one more
+    assert exact.gains_kept == np.count_nonzero(K) and lossy.gains_dropped == exact.gains_dropped + 1
     # not hidden: the price is far above the gain itself (transient growth) and far above round-off
     assert lossy.realization_error > 1e3 * tiny, (lossy.realization_error, tiny)
     assert check_realization(lossy.graph, maps).max_error == pytest.approx(lossy.realization_error, rel=1e-6)
