@@ -277,3 +277,135 @@ def test_sweep_labels_with_dollars_are_plain_text():
     fig = draw_sweep(rows, "x", "y", by="by")
     svg = _render(fig, "svg", 50).decode()
     assert r"by = $\nope{$" in svg and "by = $" in svg
+
+
+# ------------------------------------------------------------------ a user's own plant (issue 24, item 8)
+
+@pytest.fixture(scope="module")
+def swing_spec(tmp_path_factory):
+    """A user's plant brought as matrices: a 6-bus swing ring, two states per bus, generators at 0, 2, 4."""
+    import networkx as nx
+
+    from mesocircuit.spec import spec_from_options
+    from mesocircuit.synthesis.swing import swing_plant
+
+    rng = np.random.default_rng(11)
+    plant = swing_plant(nx.cycle_graph(6), inertia=rng.uniform(2, 6, 6), damping=rng.uniform(0.5, 1.5, 6), dt=0.2,
+                        generators=[0, 2, 4])
+    path = tmp_path_factory.mktemp("swing") / "swing6.npz"
+    np.savez(path, A=np.asarray(plant.A.toarray() if hasattr(plant.A, "toarray") else plant.A),
+             B=np.asarray(plant.B.toarray() if hasattr(plant.B, "toarray") else plant.B),
+             state_node=plant.state_node, actuator_node=plant.actuator_node, edges=np.array(nx.cycle_graph(6).edges))
+    return spec_from_options(kind="matrices", file=str(path), method="sls", locality=2, comm_speed=1, horizon=8,
+                             fir=False, input_weight=0.01)
+
+
+@pytest.fixture(scope="module")
+def swing_figures(swing_spec):
+    return figure_data(swing_spec, impulse_node=3, ratio_spacings=(1, 2, 3))
+
+
+def test_a_users_plant_gets_its_own_ifp_sweep_not_the_paper_ring(swing_figures, swing_spec):
+    data = swing_figures
+    assert data.ratio_plant == "plant"
+    # every point is the user's plant (6 buses), its actuators thinned: 3, then 0 and 2 (every 2nd), then 0
+    assert [p.n_nodes for p in data.ratio] == [swing_spec.plant.n_nodes] * len(data.ratio)
+    for p in data.ratio:
+        kept = np.asarray(swing_spec.plant.actuator_node)[np.arange(0, swing_spec.plant.n_inputs, p.spacing)]
+        assert p.actuator_node == tuple(kept.tolist()) and p.n_actuators == kept.size
+        assert p.realized["forward"] <= p.n_actuators
+    skipped = {s for s, _ in data.ratio_skipped}
+    assert {p.spacing for p in data.ratio} | skipped == {1, 2, 3}
+    # the full-density point is the figures' own SLS controller, counted by count_pathways
+    full = next(p for p in data.ratio if p.spacing == 1)
+    counts = count_pathways(data.controllers["sls"].graph, data.controllers["sls"].maps)
+    assert dict(full.realized) == counts.realized and dict(full.allowed) == counts.allowed
+    fig = draw_ratio(data)
+    assert "64-node ring" not in fig._suptitle.get_text() and "ring" not in fig._suptitle.get_text()
+    assert swing_spec.plant.name in fig._suptitle.get_text()
+    assert "actuator" in fig.axes[0].get_xticklabels()[0].get_text()
+
+
+def test_the_impulse_title_names_the_state_the_impulse_is_at(swing_figures):
+    data = swing_figures
+    state = int(np.flatnonzero(data.spec.plant.state_node == 3)[0])
+    assert state == 6 and all(r.state == state for r in data.impulse.values())
+    # the trace starts where the title says: x(1) = R(1) e_6 moves state 6
+    assert all(np.abs(r.x[1, state]) > 0 for r in data.impulse.values())
+    title = draw_impulse(data)._suptitle.get_text()
+    assert "e_6" in title and "at node 3" in title and "e_3" not in title
+
+
+def test_the_memory_patch_axis_says_lag_is_k_minus_1(figures):
+    label = draw_memory_patch(figures).axes[0].get_xlabel()
+    assert "lag = k \u2212 1" in label and "R(k)" in label
+
+
+def test_tolerance_price_labels_stay_below_the_title():
+    from mesocircuit.experiments.plots import draw_tolerance_price
+
+    rows = [{"tol": t, "feasible": True, "forward": 4, "predictive_ifp": 8, "communicative_ifp": 16,
+             "realization_error": t, "implemented_cost_ratio": 1.0 + t} for t in (1e-12, 1e-8, 1e-4, 1e-1)]
+    fig = draw_tolerance_price(rows, title="Tolerance-price curve: what coarser tolerances save and what they cost\n"
+                                           "paper_ring: 8 nodes, actuators at nodes 0, 2, 4, 6; d = 2 (0-based)")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    renderer = canvas.get_renderer()
+    title_bottom = fig._suptitle.get_window_extent(renderer).y0
+    for ax in fig.axes:
+        label = ax.yaxis.label.get_window_extent(renderer)
+        assert label.y1 <= title_bottom, (ax.get_ylabel(), label.y1, title_bottom)
+        assert label.height <= ax.get_window_extent(renderer).height, ax.get_ylabel()
+
+
+def _entry(ratio, pathway="communicative_ifp", rho=0.5, **more):
+    from types import SimpleNamespace
+
+    return SimpleNamespace(cost_ratio=ratio, pathway=pathway, spectral_radius=rho, stable=ratio is not None, **more)
+
+
+def test_ablation_marks_unstable_entries_on_a_strip_not_as_bars():
+    from matplotlib.figure import Figure
+
+    from mesocircuit.experiments.plots import _bars
+
+    entries = [_entry(1.2), _entry(None, rho=1.31), _entry(3.0), _entry(None, rho=1.05)]
+    ax = Figure().subplots()
+    _bars(ax, entries, ["a", "b", "c", "d"], "classes")
+    bars = [p for p in ax.patches if p.get_height() > 0]
+    # one bar per finite cost, at its place and height; no bar stands for an unstable entry
+    assert sorted((round(b.get_x() + b.get_width() / 2), b.get_height()) for b in bars) == [(0, 1.2), (2, 3.0)]
+    assert not any(p.get_hatch() for p in ax.patches)
+    strip = [child for child in ax.child_axes]
+    assert len(strip) == 1
+    marked = strip[0].collections[0].get_offsets()
+    np.testing.assert_array_equal(np.asarray(marked)[:, 0], [1, 3])
+    assert {t.get_text() for t in strip[0].texts} == {"rho 1.310", "rho 1.050"}
+
+
+def test_link_map_colours_tell_a_costly_link_from_a_cheap_one(paper_compiled_for_figures):
+    from types import SimpleNamespace
+
+    from mesocircuit.experiments.plots import draw_ablation, link_norm
+
+    compiled = paper_compiled_for_figures
+    links = [_entry(None if v is None else 1.0 + v, source=s, target=t) for v, (s, t) in
+             zip((1e-9, 0.02, 0.11, None), ((0, 1), (1, 2), (2, 3), (3, 4)))]
+    result = SimpleNamespace(graph=compiled.graph, maps=compiled.maps, links=links, entries=links, classes=[], nodes=[],
+                             intact_h2=1.0, intact_spectral_radius=0.6)
+    fig = draw_ablation(result)
+    cax = next(ax for ax in fig.axes if ax.get_label() == "<colorbar>")
+    shown = cax._colorbar.norm
+    assert shown.vmax == pytest.approx(0.11) and shown.vmin == pytest.approx(link_norm([1e-9, 0.02, 0.11]).vmin)
+    # 0.02 and 0.11 lie a fifth of the colour scale apart or more (0.09 on the old 1e-9..0.11 log scale)
+    assert shown(0.11) - shown(0.02) >= 0.2
+    arrows = [p for p in fig.axes[0].patches if type(p).__name__ == "FancyArrowPatch"]
+    colours = [tuple(np.round(a.get_edgecolor(), 3)) for a in arrows]
+    assert len(set(colours)) == len(colours)   # every link its own colour, the unstable one black
+
+
+@pytest.fixture(scope="module")
+def paper_compiled_for_figures(figures):
+    return figures.controllers["sls"]

@@ -13,12 +13,14 @@ from mesocircuit.figures.draw import PATHWAY_COLORS, PATHWAY_LABELS, _render, pl
 from matplotlib.colors import LogNorm  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
-from matplotlib.patches import FancyArrowPatch, Patch  # noqa: E402
+from matplotlib.patches import FancyArrowPatch  # noqa: E402
 
 __all__ = ["draw_ablation", "draw_sweep", "draw_tolerance_price", "write_figure", "UNSTABLE_COLOR"]
 
 UNSTABLE_COLOR = "#111111"
 INCREASE_CMAP = "viridis_r"
+# the link map's colour scale spans this many decades below the costliest link
+LINK_DECADES = 2.0
 
 
 def write_figure(fig: Figure, out_dir, name: str, dpi: int = 150) -> list[Path]:
@@ -43,6 +45,18 @@ def _positions(graph, maps) -> dict:
     return nx.spring_layout(topo, seed=1)
 
 
+def link_norm(increases) -> LogNorm:
+    """The link map's colour scale: log over the LINK_DECADES decades below the largest cost increase (an
+    increase of 1e-9 beside 0.1 would otherwise stretch the scale over eight decades, and 0.02 and 0.11
+    look alike); smaller increases take the end colour. None (unstable) and 0 entries are ignored."""
+    positive = [v for v in increases if v is not None and v > 0]
+    if not positive:
+        return LogNorm(vmin=1e-6, vmax=1e-3)
+    hi = max(positive)
+    lo = max(min(positive), hi * 10.0 ** -LINK_DECADES, 1e-300)
+    return LogNorm(vmin=lo, vmax=max(hi, lo * 10))
+
+
 def _increase(entry) -> float | None:
     return None if entry.cost_ratio is None else max(entry.cost_ratio - 1.0, 0.0)
 
@@ -56,11 +70,9 @@ def draw_ablation(result, title: str = "") -> Figure:
     ax_cls, ax_nodes, ax_links = (fig.add_subplot(grid[r, 1]) for r in range(3))
     graph = result.graph
     pos = _positions(graph, result.maps)
-    incs = [_increase(e) for e in result.entries]
-    positive = [v for v in incs if v is not None and v > 0]
-    lo = max(min(positive), 1e-12) if positive else 1e-6
-    hi = max(max(positive), lo * 10) if positive else 1e-3
-    norm = LogNorm(vmin=lo, vmax=hi)
+    incs = [_increase(e) for e in result.links]
+    norm = link_norm(incs)
+    lo = norm.vmin
     import matplotlib
 
     cmap = matplotlib.colormaps[INCREASE_CMAP]
@@ -82,8 +94,10 @@ def draw_ablation(result, title: str = "") -> Figure:
     ax_net.set_axis_off()
     ax_net.autoscale_view()
     sm = matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap)
-    cbar = fig.colorbar(sm, ax=ax_net, shrink=0.6, pad=0.02, location="bottom")
-    cbar.set_label("cost increase of removing the link: H2 ablated / intact - 1 (log scale)")
+    below = any(v is not None and v < lo for v in incs)
+    cbar = fig.colorbar(sm, ax=ax_net, shrink=0.6, pad=0.02, location="bottom", extend="min" if below else "neither")
+    cbar.set_label("cost increase of removing the link: H2 ablated / intact - 1\n(log scale over "
+                   f"{LINK_DECADES:g} decades below the largest" + (f"; below {lo:.2g}: the end colour)" if below else ")"))
     ax_net.legend(handles=[Line2D([], [], color=UNSTABLE_COLOR, ls="--", label="removal destabilizes the loop"),
                            Line2D([], [], marker="o", ls="", markerfacecolor="white", markeredgecolor="#222",
                                   markeredgewidth=2.2, markersize=10, label="actuated node (0-based labels)")],
@@ -110,6 +124,8 @@ def _class_label(e) -> str:
 
 
 def _bars(ax, entries, labels, title) -> None:
+    """Bars of H2 ablated / intact for the entries with a finite cost; the unstable ones (no finite cost)
+    are marked on a separate strip above the bars, at their place on the same x axis, with their radius."""
     if not entries:
         ax.text(0.5, 0.5, "nothing to remove", ha="center", va="center", transform=ax.transAxes)
         ax.set_axis_off()
@@ -119,21 +135,29 @@ def _bars(ax, entries, labels, title) -> None:
     top = max(finite) if finite else 2.0
     xs = np.arange(len(entries))
     for x, e, r in zip(xs, entries, ratios):
-        colour = PATHWAY_COLORS.get(e.pathway, "#555555")
-        if r is None:
-            ax.bar(x, top * 1.15, color="white", edgecolor=UNSTABLE_COLOR, hatch="//", lw=1.0)
-            ax.annotate(f"unstable\nrho {e.spectral_radius:.3f}", (x, top * 1.15), ha="center", va="bottom",
-                        fontsize=7)
-        else:
-            ax.bar(x, r, color=colour)
+        if r is not None:
+            ax.bar(x, r, color=PATHWAY_COLORS.get(e.pathway, "#555555"))
     ax.axhline(1.0, color="#888888", lw=0.8, ls=":")
     ax.set_xticks(xs, labels, fontsize=8 if len(entries) <= 16 else 6,
                   rotation=0 if len(entries) <= 16 else 90)
+    ax.set_xlim(-0.6, len(entries) - 0.4)
     ax.set_ylabel("H2 ablated / intact")
-    ax.set_ylim(0, top * 1.35)
-    ax.set_title(title, fontsize=10)
-    ax.legend(handles=[Patch(facecolor="white", edgecolor=UNSTABLE_COLOR, hatch="//", label="unstable: no finite cost")],
-              loc="upper right", fontsize=8, frameon=False)
+    ax.set_ylim(0, top * 1.15)
+    unstable = [(x, e) for x, e, r in zip(xs, entries, ratios) if r is None]
+    if not unstable:
+        ax.set_title(title, fontsize=10)
+        return
+    strip = ax.inset_axes([0.0, 1.02, 1.0, 0.2], sharex=ax)
+    strip.scatter([x for x, _ in unstable], np.zeros(len(unstable)), marker="X", s=40, color=UNSTABLE_COLOR, zorder=3)
+    if len(unstable) <= 16:
+        for x, e in unstable:
+            strip.annotate(f"rho {e.spectral_radius:.3f}", (x, 0.0), textcoords="offset points", xytext=(0, 6),
+                           ha="center", va="bottom", fontsize=6.5)
+    strip.set_ylim(-0.6, 1.2)
+    strip.set_yticks([])
+    strip.set_ylabel("unstable", rotation=0, ha="right", va="center", fontsize=8)
+    strip.tick_params(axis="x", labelbottom=False, length=0)
+    strip.set_title(title + f"  ({len(unstable)} unstable: no finite cost, marked above the bars)", fontsize=10)
 
 
 def draw_sweep(rows: list[dict], x: str, y: str, by: str | None = None) -> Figure:
@@ -174,16 +198,20 @@ def draw_tolerance_price(rows: list[dict], title: str = "") -> Figure:
     for key in ("forward", "predictive_ifp", "communicative_ifp"):
         ax_c.plot(tol, [r[key] for r in rows], marker="o", color=PATHWAY_COLORS[key], label=PATHWAY_LABELS[key])
     ax_c.set_ylabel("realized pathways")
+    ax_c.set_title("pathways kept", fontsize=10)
     ax_c.legend(fontsize=9)
     err = np.array([r.get("realization_error") or np.nan for r in rows], dtype=float)
     ax_e.plot(tol, np.maximum(err, 1e-18), marker="o", color="#1f4e79")
     ax_e.set_yscale("log")
-    ax_e.set_ylabel("realization error (max |response - map|, k <= T; 0 at 1e-18)")
+    # short, two-line labels: a label longer than its axes runs past it into the figure's title
+    ax_e.set_title("realization error (0 drawn at 1e-18)", fontsize=10)
+    ax_e.set_ylabel("max |response - map|, k <= T")
     price = np.array([np.nan if r.get("implemented_cost_ratio") is None else r["implemented_cost_ratio"] - 1.0
                       for r in rows], dtype=float)
     ax_h.plot(tol, np.maximum(np.abs(price), 1e-18), marker="o", color="#7b241c")
     ax_h.set_yscale("log")
-    ax_h.set_ylabel("|H2 at this tol / H2 with every gain - 1|  (0 drawn at 1e-18)")
+    ax_h.set_title("price in cost (0 drawn at 1e-18)", fontsize=10)
+    ax_h.set_ylabel("|H2 at tol / H2 with every gain - 1|")
     for ax in (ax_c, ax_e, ax_h):
         ax.set_xscale("log")
         ax.set_xlabel("tol (gains with |g| <= tol max|g| dropped)")

@@ -14,7 +14,7 @@ import numpy as np
 
 from mesocircuit.analysis import MemoryPatch, memory_patch
 from mesocircuit.compiler import CompiledController, compile_maps
-from mesocircuit.errors import InfeasibleError, InputError
+from mesocircuit.errors import InfeasibleError, InputError, SolverError
 from mesocircuit.graph.execute import simulate
 from mesocircuit.methods import METHOD_TITLES, METHODS
 from mesocircuit.spec import Spec
@@ -39,11 +39,12 @@ RATIO_SPECTRAL_RADIUS = 1.0
 
 @dataclass(frozen=True, eq=False)
 class ImpulseResponse:
-    """One method's response to w(0) = e_`node`, simulated on its compiled graph: `x` (steps,
-    n_states) and `u` (steps, n_inputs) are the Trace arrays, row k = time step k = 0..T."""
+    """One method's response to w(0) = e_`state` (the first state of `node`), simulated on its compiled
+    graph: `x` (steps, n_states) and `u` (steps, n_inputs) are the Trace arrays, row k = time step k = 0..T."""
 
     method: str
     node: int
+    state: int
     x: np.ndarray
     u: np.ndarray
     normalized_cost: float | None
@@ -65,8 +66,9 @@ class SparsityPattern:
 @dataclass(frozen=True, eq=False)
 class RatioPoint:
     """One actuator density of the IFP sweep: a ring of `n_nodes` actuated at every `spacing`-th
-    node from node 0, solved with locality `locality`; `allowed` / `realized` / `ratio` are the
-    count_pathways results of its compiled graph."""
+    node from node 0 (or the user's plant keeping every `spacing`-th of its actuators, `actuator_node`),
+    solved with locality `locality`; `allowed` / `realized` / `ratio` are the count_pathways results of
+    its compiled graph."""
 
     spacing: int
     n_nodes: int
@@ -76,6 +78,7 @@ class RatioPoint:
     realized: Mapping
     ratio: Mapping
     normalized_cost: float | None
+    actuator_node: tuple = ()
 
     @property
     def density(self) -> Fraction:
@@ -86,7 +89,10 @@ class RatioPoint:
 class FigureData:
     """Everything the figures show. `controllers[method]` are the compiled graphs behind
     `impulse` and `sparsity`; `memory_patch` is the patch of `memory_node` in the graph of the
-    spec's own method (`memory_method`); `ratio` holds one point per actuator density."""
+    spec's own method (`memory_method`); `ratio` holds one point per actuator density, swept on
+    `ratio_plant`: "ring" (the paper's experiment on a generated ring, for ring specs) or "plant" (the
+    spec's own plant and problem, keeping every s-th of its actuators); `ratio_skipped` holds
+    (spacing, reason) for the densities the plant's problem is infeasible at."""
 
     spec: Spec
     impulse_node: int
@@ -100,6 +106,8 @@ class FigureData:
     ratio_spectral_radius: float
     ratio_horizon: int
     controllers: Mapping[str, CompiledController]
+    ratio_plant: str = "ring"
+    ratio_skipped: tuple = ()
 
 
 @dataclass(frozen=True, eq=False)
@@ -139,14 +147,66 @@ def figure_data(spec: Spec, impulse_node: int = 3, ratio_nodes: int = 64, *, mem
     memory_method = spec.problem.method
     patch = memory_patch(controllers[memory_method].graph, memory_node)
 
-    horizon = min(spec.problem.T, RATIO_MAX_HORIZON) if ratio_horizon is None else ratio_horizon
-    ratio = _ratio_sweep(ratio_nodes, tuple(ratio_spacings), ratio_locality, ratio_spectral_radius, horizon,
-                         spec.settings.solver, spec.compile_tol)
+    skipped = ()
+    if spec.values.get("plant.kind", "ring") == "ring":   # the paper's experiment, on a ring of ratio_nodes
+        ratio_plant = "ring"
+        horizon = min(spec.problem.T, RATIO_MAX_HORIZON) if ratio_horizon is None else ratio_horizon
+        ratio = _ratio_sweep(ratio_nodes, tuple(ratio_spacings), ratio_locality, ratio_spectral_radius, horizon,
+                             spec.settings.solver, spec.compile_tol)
+    else:   # any other plant: its own, with its own problem, thinning its actuators
+        ratio_plant = "plant"
+        horizon = spec.problem.T if ratio_horizon is None else ratio_horizon
+        ratio, skipped = _plant_ratio_sweep(spec, tuple(ratio_spacings), ratio_locality, int(horizon),
+                                            first=(maps["sls"], controllers["sls"]))
+        ratio_spectral_radius = float("nan")   # the plant's own A: not a parameter of this sweep
     return FigureData(spec=spec, impulse_node=impulse_node, impulse=MappingProxyType(impulse),
                       sparsity=MappingProxyType(sparsity), memory_method=memory_method, memory_node=memory_node,
                       memory_patch=patch, ratio=ratio, ratio_locality=ratio_locality,
                       ratio_spectral_radius=float(ratio_spectral_radius),
-                      ratio_horizon=int(horizon), controllers=MappingProxyType(controllers))
+                      ratio_horizon=int(horizon), controllers=MappingProxyType(controllers),
+                      ratio_plant=ratio_plant, ratio_skipped=tuple(skipped))
+
+
+def _plant_ratio_sweep(spec: Spec, spacings, locality, horizon: int, first) -> tuple:
+    """The IFP sweep on the spec's own plant: for each spacing s, SLS with the spec's problem (locality
+    `locality` if given, horizon `horizon`) on the plant keeping actuators 0, s, 2s, ... (in B's column
+    order). Returns (points, skipped): a density whose problem is infeasible is skipped with its reason."""
+    import dataclasses
+
+    from mesocircuit.analysis import count_pathways
+
+    if not spacings or any(isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 1 for s in spacings):
+        raise InputError(f"ratio_spacings must be positive integers (keep every s-th actuator), got {spacings!r}")
+    plant = spec.plant
+    m = plant.n_inputs
+    problem = spec.problem.replace(method="sls", horizon=int(horizon))
+    if locality is not None:
+        problem = problem.replace(locality=locality)
+    points, skipped = [], []
+    for s in dict.fromkeys(int(s) for s in spacings):   # each spacing once, in the order given
+        if s > 1 and s >= m:
+            skipped.append((s, f"the plant has {m} actuator(s): every {_ordinal(s)} one is actuator 0 alone "
+                               f"or the same as a smaller spacing"))
+            continue
+        keep = np.arange(0, m, s)
+        if s == 1 and problem == spec.problem.replace(method="sls") and first is not None:
+            maps, compiled = first   # the figures' own SLS controller
+        else:
+            B = plant.B[:, keep] if hasattr(plant.B, "toarray") else np.asarray(plant.B)[:, keep]
+            sub = dataclasses.replace(plant, B=B, actuator_node=np.asarray(plant.actuator_node)[keep])
+            try:
+                maps = synthesize(sub, problem, spec.settings)
+            except (InfeasibleError, SolverError) as exc:   # this density has no (solvable) design: say so
+                skipped.append((s, _first_sentence(str(exc))))
+                continue
+            compiled = compile_maps(maps, tol=spec.compile_tol)
+        counts = count_pathways(compiled.graph, maps)
+        points.append(RatioPoint(spacing=s, n_nodes=plant.n_nodes, n_actuators=int(keep.size),
+                                 locality=problem.locality, allowed=MappingProxyType(dict(counts.allowed)),
+                                 realized=MappingProxyType(dict(counts.realized)),
+                                 ratio=MappingProxyType(dict(counts.ratio)), normalized_cost=maps.normalized_cost,
+                                 actuator_node=tuple(int(v) for v in np.asarray(plant.actuator_node)[keep])))
+    return tuple(points), tuple(skipped)
 
 
 def _node_index(name: str, value, n_nodes: int) -> int:
@@ -169,7 +229,7 @@ def _impulse_response(maps: ClosedLoopMaps, controller: CompiledController, node
     w = np.zeros((maps.horizon + 1, plant.n_states))
     w[0, states[0]] = 1.0
     trace = simulate(controller.graph, w)
-    return ImpulseResponse(method=maps.method, node=node, x=trace.x, u=trace.u,
+    return ImpulseResponse(method=maps.method, node=node, state=int(states[0]), x=trace.x, u=trace.u,
                            normalized_cost=maps.normalized_cost, h2_cost=float(maps.h2_cost),
                            state_node=np.asarray(plant.state_node), actuator_node=np.asarray(plant.actuator_node))
 
@@ -207,6 +267,11 @@ def _ratio_sweep(n_nodes, spacings, locality, spectral_radius, horizon, solver, 
                                  ratio=MappingProxyType({"allowed": row["allowed_ratio"], "realized": row["ratio"]}),
                                  normalized_cost=row["normalized"]))
     return tuple(points)
+
+
+def _first_sentence(text: str, limit: int = 110) -> str:
+    line = text.strip().splitlines()[0] if text.strip() else "no design"
+    return line if len(line) <= limit else line[:limit - 3].rstrip() + "..."
 
 
 def _ordinal(s: int) -> str:

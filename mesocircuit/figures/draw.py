@@ -142,7 +142,7 @@ def draw_impulse(data: FigureData) -> Figure:
             if row == 0:
                 r = data.impulse[method]
                 ax.set_title(f"{METHOD_TITLES[method]}   normalized cost {_cost_text(r)}", fontsize=11)
-                ax.axhline(float(np.flatnonzero(plant.state_node == data.impulse_node)[0]), color="#2e86c1",
+                ax.axhline(float(r.state), color="#2e86c1",
                            lw=0.8, ls=":", alpha=0.8)
             else:
                 ax.set_xlabel("time step k")
@@ -151,7 +151,8 @@ def draw_impulse(data: FigureData) -> Figure:
                 ax.set_ylabel(("|x(k)|  " if row == 0 else "|u(k)|  ") + ylabel)
         cbar = fig.colorbar(image, ax=axes[row, :].tolist(), extend="min", pad=0.01, aspect=25)
         cbar.set_label(f"|{signal}(k)|", fontsize=10)
-    fig.suptitle(f"Impulse w(0) = e_{data.impulse_node} at node {data.impulse_node} (0-based; dotted line), "
+    state = data.impulse[METHODS[0]].state
+    fig.suptitle(f"Impulse w(0) = e_{state} (state {state}) at node {data.impulse_node} (0-based; dotted line), "
                  f"simulated on each compiled controller\n{_problem_line(data.spec)}\n"
                  f"colour: log scale down to {IMPULSE_FLOOR:g} of each row's peak; white: smaller, or exactly 0",
                  fontsize=11)
@@ -234,7 +235,8 @@ def draw_memory_patch(data: FigureData) -> Figure:
     labels = [f"{int(j)}" if one_state else f"{int(j)}@{int(v)}" for j, v in zip(patch.sources, source_nodes)]
     ax.set_yticks(np.arange(patch.sources.size), labels)
     ax.set_ylabel(r"source of $\hat\delta_j$: " + ("node j (0-based)" if one_state else "state j @ node (0-based)"))
-    ax.set_xlabel("lag (steps into the past; the most recent value on the left)")
+    ax.set_xlabel("lag = k \u2212 1: the gains R(k) and M(k) read lag k \u2212 1 (steps into the past; the most recent "
+                  "value on the left)")
     ax.set_aspect("equal")
     ax.tick_params(length=0)
     for spine in ax.spines.values():
@@ -248,8 +250,8 @@ def draw_memory_patch(data: FigureData) -> Figure:
     return fig
 
 
-def _density_label(point: RatioPoint) -> str:
-    every = "every node" if point.spacing == 1 else f"every {_ordinal(point.spacing)} node"
+def _density_label(point: RatioPoint, unit: str = "node") -> str:
+    every = f"every {unit}" if point.spacing == 1 else f"every {_ordinal(point.spacing)} {unit}"
     return (f"{point.density}\n({every})\n"
             f"m = {point.n_actuators}, d = {point.locality}")
 
@@ -284,9 +286,11 @@ def draw_ratio(data: FigureData) -> Figure:
     ax_ratio.set_yscale("log")
     ax_ratio.set_ylabel("IFPs per forward path")
     ax_ratio.set_title("IFP / forward ratio", fontsize=11)
+    own = data.ratio_plant == "plant"
     for ax in (ax_count, ax_ratio):
-        ax.set_xticks(xs, [_density_label(p) for p in points], fontsize=8.5)
-        ax.set_xlabel("actuator density (actuators at nodes 0, s, 2s, ...; 0-based)")
+        ax.set_xticks(xs, [_density_label(p, "actuator" if own else "node") for p in points], fontsize=8.5)
+        ax.set_xlabel("actuator density (the plant's actuators 0, s, 2s, ... kept, in B's column order; 0-based)"
+                      if own else "actuator density (actuators at nodes 0, s, 2s, ...; 0-based)")
         ax.set_xlim(-0.4, len(points) - 0.4)
         ax.grid(True, which="major", color="#e5e5e5", lw=0.6)
         ax.legend(loc="upper left", fontsize=9)
@@ -296,6 +300,17 @@ def draw_ratio(data: FigureData) -> Figure:
                     label="allowed by the locality and delay constraints")]
     fig.legend(handles=style, loc="outside lower center", ncol=2, fontsize=9, frameon=False)
     n = points[0].n_nodes if points else 0
+    if own:
+        p = data.spec.problem
+        d = p.locality if data.ratio_locality is None else data.ratio_locality
+        skipped = "".join(f"\nevery {_ordinal(s_)} actuator skipped: {plain_text(why)}"
+                          for s_, why in data.ratio_skipped)
+        fig.suptitle(f"Internal feedback against forward paths as actuators get sparse: SLS on the spec's plant "
+                     f"{plain_text(data.spec.plant.name)} ({n} nodes, {data.spec.plant.n_inputs} actuators)\n"
+                     f"its own problem: d = {'none' if d is None else d}, "
+                     f"c = {'inf' if p.comm_speed is None else f'{p.comm_speed:g}'}, a = {p.act_delay}, "
+                     f"T = {data.ratio_horizon}, {'FIR' if p.fir else 'truncated'}" + skipped, fontsize=11)
+        return fig
     locality = ("d = max(2, s): the tightest locality each density admits" if data.ratio_locality is None
                 else f"d = {data.ratio_locality} at every density")
     fig.suptitle(f"Internal feedback outnumbers forward paths, more so as actuators get sparse: SLS on a {n}-node "
