@@ -292,7 +292,8 @@ def format_report(result) -> str:
     re_ = r["realization"]
     lines.append(f"  realization  executing the graph reproduces the maps up to T: max error "
                  f"{_fmt(re_['max_error'], '.1e')}; tolerance {cmp_['tol']:g} dropped {cmp_['gains_dropped']} of "
-                 f"{cmp_['gains_kept'] + cmp_['gains_dropped']} gains (price {_fmt(cmp_['realization_error'], '.1e')})")
+                 f"{cmp_['gains_kept'] + cmp_['gains_dropped']} gains (their price, the maps' change computed without "
+                 f"executing: {_fmt(cmp_['realization_error'], '.1e')})")
     if re_.get("warning"):
         lines.append(f"  WARNING    {re_['warning']}")
     lines += health_lines(r["health"])
