@@ -104,6 +104,24 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _compile_outputs(args, spec, keys: tuple) -> dict:
+    """The outputs a compile writes (the spec's [output] paths among `keys`, each overridden by its flag),
+    checked before any work (none is an input of the run, none a device or link), and --node in range."""
+    from mesocircuit.pipeline import run_inputs
+
+    outputs = {key: Path(v) for key, v in spec.outputs.items() if key in keys}
+    labels = {key: f"output.{key} in the spec" for key in outputs}
+    for key in keys:
+        if getattr(args, key, None):
+            outputs[key] = Path(getattr(args, key))
+            labels.pop(key, None)
+    _check_outputs(outputs, labels, run_inputs(spec))
+    if args.node is not None and not 0 <= args.node < spec.plant.n_nodes:
+        raise InputError(f"--node {args.node} is out of range: the plant has nodes 0..{spec.plant.n_nodes - 1} "
+                         f"(0-based)")
+    return outputs
+
+
 def _cmd_compile_output_feedback(args, spec) -> int:
     from mesocircuit.pipeline import output_feedback_measurement, run_inputs, run_output_feedback
 
@@ -112,16 +130,7 @@ def _cmd_compile_output_feedback(args, spec) -> int:
         if getattr(args, key, None):
             raise InputError(f"--{key.replace('_', '-')} is not written for output feedback yet; the output-feedback "
                              f"compile writes --json, --dot and --svg")
-    outputs = {key: Path(v) for key, v in spec.outputs.items() if key in ("json", "dot", "svg")}
-    labels = {key: f"output.{key} in the spec" for key in outputs}
-    for key in ("json", "dot", "svg"):
-        if getattr(args, key, None):
-            outputs[key] = Path(getattr(args, key))
-            labels.pop(key, None)
-    _check_outputs(outputs, labels, run_inputs(spec))
-    if args.node is not None and not 0 <= args.node < spec.plant.n_nodes:
-        raise InputError(f"--node {args.node} is out of range: the plant has nodes 0..{spec.plant.n_nodes - 1} "
-                         f"(0-based)")
+    outputs = _compile_outputs(args, spec, ("json", "dot", "svg"))
     meas = output_feedback_measurement(spec, sensed,
                                        sigma_v=spec.values["synthesis.measurement_noise"],
                                        sigma_w=spec.values["synthesis.process_noise"])
@@ -373,18 +382,7 @@ def _cmd_compile(args) -> int:
     spec = _spec_from_args(args)
     if spec.values.get("synthesis.feedback") == "output":
         return _cmd_compile_output_feedback(args, spec)
-    outputs = dict(spec.outputs)
-    labels = {key: f"output.{key} in the spec" for key in outputs}
-    for key in ("json", "dot", "svg", "maps", "graph_json", "html"):
-        if getattr(args, key):
-            outputs[key] = Path(getattr(args, key))
-            labels.pop(key, None)
-    from mesocircuit.pipeline import run_inputs
-
-    _check_outputs(outputs, labels, run_inputs(spec))
-    if args.node is not None and not 0 <= args.node < spec.plant.n_nodes:
-        raise InputError(f"--node {args.node} is out of range: the plant has nodes 0..{spec.plant.n_nodes - 1} "
-                         f"(0-based)")
+    outputs = _compile_outputs(args, spec, ("json", "dot", "svg", "maps", "graph_json", "html"))
     if args.equations and args.node is None and spec.plant.n_nodes > EQUATIONS_ALL_LIMIT:
         raise InputError(f"--equations for all {spec.plant.n_nodes} nodes would flood the terminal; "
                          f"pick one with --node I")

@@ -72,14 +72,9 @@ class Relaxation:
                 "skipped": self.skipped}
 
 
-@dataclass(frozen=True)
-class Diagnosis:
-    cause: str                  # one of CAUSES: stable, for sweeps to record
-    explanation: str
-    column: int
-    node: int
-    tried: tuple = ()
-    at_limit: tuple = ()        # parameters not relaxed because they are already at their limit
+class RemedyText:
+    """What every infeasibility diagnosis (state and output feedback) says about its relaxations: the
+    checked-feasible ones are the remedies; `tried` holds objects with `label` and `feasible`."""
 
     @property
     def remedies(self) -> tuple:
@@ -89,6 +84,16 @@ class Diagnosis:
         if not self.remedies:
             return "no single relaxation made it feasible; relax several constraints at once"
         return ", or ".join(f"{r.label} (checked: feasible)" for r in self.remedies)
+
+
+@dataclass(frozen=True)
+class Diagnosis(RemedyText):
+    cause: str                  # one of CAUSES: stable, for sweeps to record
+    explanation: str
+    column: int
+    node: int
+    tried: tuple = ()
+    at_limit: tuple = ()        # parameters not relaxed because they are already at their limit
 
     def explain(self) -> str:
         lines = [f"cause [{self.cause}]: {self.explanation}", f"try: {self.remedy_text()}"]

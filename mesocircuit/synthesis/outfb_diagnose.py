@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mesocircuit.errors import InfeasibleError
+from mesocircuit.synthesis.diagnose import RemedyText
 
 __all__ = ["OutputFeedbackRelaxation", "OutputFeedbackDiagnosis", "diagnose_output_feedback", "trouble_nodes",
            "MAX_RESOLVES", "CHECK_LIMIT"]
@@ -58,7 +59,7 @@ class OutputFeedbackRelaxation:
 
 
 @dataclass(frozen=True)
-class OutputFeedbackDiagnosis:
+class OutputFeedbackDiagnosis(RemedyText):
     cause: str            # "sensing", "locality", "comm_speed", "act_delay", "sense_delay", "actuator_placement",
                           # "horizon" or "unknown"
     explanation: str
@@ -66,15 +67,6 @@ class OutputFeedbackDiagnosis:
     tried: tuple = ()
     at_limit: tuple = ()
     unchecked: str = ""   # why nothing was re-solved, when so
-
-    @property
-    def remedies(self) -> tuple:
-        return tuple(r for r in self.tried if r.feasible)
-
-    def remedy_text(self) -> str:
-        if not self.remedies:
-            return "no single relaxation made it feasible; relax several constraints at once"
-        return ", or ".join(f"{r.label} (checked: feasible)" for r in self.remedies)
 
     def explain(self) -> str:
         lines = [f"cause [{self.cause}]: {self.explanation}", f"try: {self.remedy_text()}"]
