@@ -123,7 +123,7 @@ def _compile_outputs(args, spec, keys: tuple) -> dict:
 
 
 def _cmd_compile_output_feedback(args, spec) -> int:
-    from mesocircuit.pipeline import output_feedback_measurement, run_inputs, run_output_feedback
+    from mesocircuit.pipeline import output_feedback_measurement, run_output_feedback
 
     sensed = spec.values.get("synthesis.sensed")
     for key in ("maps", "graph_json", "html", "equations"):

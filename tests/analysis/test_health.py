@@ -10,6 +10,7 @@ from mesocircuit.analysis.health import implementation_health, numerical_health,
 from mesocircuit.compiler import compile_maps
 from mesocircuit.errors import InfeasibleError
 from mesocircuit.graph import BlockKind, lower, simulate
+from _growth import executed_growth
 from mesocircuit.synthesis import SynthesisProblem, chain, ring, synthesize
 from mesocircuit.synthesis.diagnose import uncontrollable_modes
 
@@ -184,23 +185,6 @@ def test_a_graph_without_provenance_reports_method_and_truncation_as_unknown(pap
 
 # ------------------------------------------------------------------ health of the compiled graph (issue 21)
 
-def _executed_growth(graph, steps=1500) -> float:
-    """Growth rate per step of graph + plant run from a random impulse (renormalized every step), over
-    the second half of the run: the implemented loop's spectral radius as the executor shows it."""
-    from mesocircuit.graph.execute import run_steps
-
-    low = lower(graph)
-    w0 = np.random.default_rng(0).normal(size=graph.n_states)
-    logs, total = [], 0.0
-    for _, _, r in run_steps(low, lambda t: w0 if t == 0 else 0.0, steps):
-        size = np.linalg.norm(r[:low.n_z])
-        total += np.log(size)
-        r[:low.n_z] /= size
-        logs.append(total)
-    half = steps // 2
-    return float(np.exp((logs[-1] - logs[half - 1]) / (steps - half)))
-
-
 @pytest.fixture(scope="module")
 def fir_chain_maps():
     # a FIR design (its own loop has every pole at 0) on a chain actuated at nodes 0, 2, 4
@@ -215,7 +199,7 @@ def test_a_fir_design_compiled_with_a_coarse_tolerance_reports_the_loop_it_imple
     compiled = compile_maps(fir_chain_maps, tol=tol)
     assert implementation_health(fir_chain_maps).spectral_radius == 0.0
     health = numerical_health(compiled.graph, fir_chain_maps)
-    executed = _executed_growth(compiled.graph)
+    executed = executed_growth(compiled.graph)
     assert health.spectral_radius > 0.5
     assert health.spectral_radius == pytest.approx(executed, rel=1e-3)
     assert health.stable == (executed < 1) and "violate feasibility" in health.note

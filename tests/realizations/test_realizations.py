@@ -14,28 +14,13 @@ from mesocircuit.analysis.classify import classify_edges
 from mesocircuit.analysis.health import numerical_health
 from mesocircuit.compiler import compile_maps
 from mesocircuit.errors import InputError
-from mesocircuit.graph import lower
-from mesocircuit.graph.execute import run_steps
+from _growth import executed_growth
 from mesocircuit.graph.export_dot import to_dot
 from mesocircuit.methods import Method, Realization
 from mesocircuit.realizations import realization_for, registered
 from mesocircuit.synthesis import SynthesisProblem, chain, ring, synthesize
 
 REALIZATIONS = ("patch", "wires", "broadcast", "plant-model")
-
-
-def _growth(graph, steps=800) -> float:
-    """Growth per step of graph + plant from a random impulse (renormalized), over the second half."""
-    low = lower(graph)
-    w0 = np.random.default_rng(0).normal(size=graph.n_states)
-    logs, total = [], 0.0
-    for _, _, r in run_steps(low, lambda t: w0 if t == 0 else 0.0, steps):
-        size = np.linalg.norm(r[:low.n_z])
-        total += np.log(size)
-        r[:low.n_z] /= size
-        logs.append(total)
-    half = steps // 2
-    return float(np.exp((logs[-1] - logs[half - 1]) / (steps - half)))
 
 
 @pytest.fixture(scope="module")
@@ -80,7 +65,7 @@ def test_the_plant_model_keeps_the_plants_modes(paper_maps, stable_ring_maps):
         health = numerical_health(graph)
         assert health.spectral_radius == pytest.approx(rho, rel=1e-12) and health.exact
         assert health.stable is (rho < 1)
-        assert _growth(graph) == pytest.approx(rho, rel=1e-3)
+        assert executed_growth(graph, 800) == pytest.approx(rho, rel=1e-3)
 
 
 def test_a_plant_model_whose_model_differs_from_the_plant_reports_the_executed_loop(stable_ring_maps):
@@ -93,7 +78,7 @@ def test_a_plant_model_whose_model_differs_from_the_plant_reports_the_executed_l
     wrong = dataclasses.replace(graph, value=value)
     health = numerical_health(wrong)
     assert "one-step map" in health.note
-    assert health.spectral_radius == pytest.approx(_growth(wrong, 1500), rel=1e-3)
+    assert health.spectral_radius == pytest.approx(executed_growth(wrong, 1500), rel=1e-3)
 
 
 def test_the_plant_model_is_refused_where_it_cannot_be_causal(paper_maps):
