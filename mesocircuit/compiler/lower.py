@@ -130,8 +130,12 @@ def _check_maps(maps: ClosedLoopMaps) -> None:
 
 def _plant_info(maps: ClosedLoopMaps) -> PlantInfo:
     plant = maps.plant
+    labels = tuple(getattr(plant, "node_labels", ()) or ())
+    # only names the user gave (the default labels are the node numbers, which every view shows anyway)
+    named = labels if labels and labels != tuple(range(plant.n_nodes)) else None
     return PlantInfo(n_states=plant.n_states, n_inputs=plant.n_inputs, n_nodes=plant.n_nodes,
-                     state_node=plant.state_node, actuator_node=plant.actuator_node, A=plant.A, B=plant.B)
+                     state_node=plant.state_node, actuator_node=plant.actuator_node, A=plant.A, B=plant.B,
+                     node_labels=named)
 
 
 def _provenance(maps: ClosedLoopMaps, tol: float) -> Provenance:

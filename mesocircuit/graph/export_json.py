@@ -130,6 +130,8 @@ def _meta_to_json(plant: PlantInfo, provenance: Provenance) -> dict:
             out[key] = val.tolist()
         else:
             out[key] = int(val)
+    if plant.node_labels is not None:   # written only when the user named the nodes
+        out["node_labels"] = list(plant.node_labels)
     if provenance.known:   # an unknown provenance writes nothing (null would read as "no locality")
         out.update({key: _scalar_to_json(getattr(provenance, key)) for key in _PROVENANCE_META})
         out.update({key: getattr(provenance, key) for key in _OPTIONAL_PROVENANCE_META
@@ -337,7 +339,7 @@ def _array(raw: list) -> np.ndarray:
 
 
 def _meta_from_json(meta: Mapping) -> tuple[PlantInfo, Provenance]:
-    known = _PLANT_META + _PROVENANCE_META + _OPTIONAL_PROVENANCE_META
+    known = _PLANT_META + ("node_labels",) + _PROVENANCE_META + _OPTIONAL_PROVENANCE_META
     unknown = sorted(set(meta) - set(known))
     if unknown:
         raise InputError(f"key 'meta.{unknown[0]}' is not a metadata field of schema {SCHEMA} "
@@ -360,6 +362,10 @@ def _meta_from_json(meta: Mapping) -> tuple[PlantInfo, Provenance]:
             if not isinstance(val, list):
                 raise InputError(f"key '{where}' must be a list of whole numbers")
             plant[key] = _as_ints(val, where)
+        elif key == "node_labels":
+            if not isinstance(val, list) or not all(isinstance(v, str) and len(v) <= 256 for v in val):
+                raise InputError(f"key '{where}' must be a list of node names (strings of at most 256 characters)")
+            plant[key] = tuple(val)
         elif isinstance(val, list):
             raise InputError(f"key '{where}' is a list; only {', '.join(_INT_ARRAY_META + _SPARSE_META)} "
                              f"may hold arrays")

@@ -50,6 +50,7 @@ class PlantInfo:
     actuator_node: np.ndarray | None = None
     A: sp.csr_array | None = None
     B: sp.csr_array | None = None
+    node_labels: tuple | None = None   # the user's names of the nodes (edge files, node_labels); None: 0..n-1
 
     def __post_init__(self):
         # normalizing the fields while the object is being made; nothing writes them afterwards
@@ -69,6 +70,12 @@ class PlantInfo:
             if arr.size and (arr.min() < 0 or arr.max() >= nodes):
                 raise GraphError(f"plant.{key} names a node outside 0..{nodes - 1} (plant.n_nodes is {nodes})", key=key)
             put(self, key, _frozen_array(arr))
+        if self.node_labels is not None:
+            labels = tuple(str(label) for label in self.node_labels)
+            if len(labels) != nodes:
+                raise GraphError(f"plant.node_labels must hold {nodes} names (one per node), got {len(labels)}",
+                                 key="node_labels")
+            put(self, "node_labels", labels)
         for key, shape in (("A", (n, n)), ("B", (n, m))):
             val = getattr(self, key)
             if val is None:

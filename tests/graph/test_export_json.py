@@ -197,3 +197,26 @@ def test_unreadable_file_is_an_input_error(tmp_path):
     bad.write_text('{"schema": ')
     with pytest.raises(InputError, match="line 1"):
         read_graph_json(bad)
+
+
+def test_node_labels_a_user_gave_reach_the_graph_its_file_and_its_drawing(tmp_path):
+    """Names from a plant's node_labels are kept by the compiler, written to the graph JSON, read back,
+    and shown in a node's drawing ("node 1 (pump)"); a plant without names writes no labels."""
+    import numpy as np
+
+    from mesocircuit.compiler import compile_maps
+    from mesocircuit.graph.export_dot import to_dot
+    from mesocircuit.graph.export_json import read_graph_json, write_graph_json
+    from mesocircuit.synthesis import SynthesisProblem, synthesize
+    from mesocircuit.synthesis.plant_files import plant_from_matrices
+
+    A = 0.5 * (np.eye(3) + np.eye(3, k=1) + np.eye(3, k=-1))
+    plant = plant_from_matrices(A, np.eye(3), node_labels=["tank", "pump", "valve"], name="labelled")
+    compiled = compile_maps(synthesize(plant, SynthesisProblem(method="sls", locality=1, comm_speed=1, horizon=4)))
+    assert compiled.graph.plant.node_labels == ("tank", "pump", "valve")
+    path = write_graph_json(compiled.graph, tmp_path / "g.json")
+    assert read_graph_json(path).plant.node_labels == ("tank", "pump", "valve")
+    assert "pump" in to_dot(compiled.graph, node=1).source
+    plain = compile_maps(synthesize(plant_from_matrices(A, np.eye(3)), SynthesisProblem(method="sls", locality=1,
+                                                                                           comm_speed=1, horizon=4)))
+    assert plain.graph.plant.node_labels is None
