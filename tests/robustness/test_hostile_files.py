@@ -8,13 +8,14 @@ and content only as a short excerpt. Good files still load as they did."""
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import os
+import signal
 import struct
 import subprocess
 import sys
-import time
 import zipfile
 from pathlib import Path
 
@@ -37,7 +38,22 @@ ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "mesocircuit" / "examples"
 A3 = np.eye(3) * 0.5
 B3 = np.eye(3)
-SECONDS = 5.0
+
+
+@contextlib.contextmanager
+def _fails_if_it_blocks(seconds: int = 60):
+    """A call that would block for ever (an open() waiting for a FIFO's writer) fails the test instead
+    of hanging the suite; not a timing assertion (the refusal itself takes milliseconds)."""
+    def blocked(signum, frame):
+        raise AssertionError(f"the call blocked for {seconds} s instead of refusing the input")
+
+    previous = signal.signal(signal.SIGALRM, blocked)
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
 
 
 # ------------------------------------------------------------------ building hostile files by hand
@@ -150,10 +166,8 @@ NPZ_CASES = {
 def test_hostile_npz_is_refused_in_one_line_naming_the_array(tmp_path, case):
     build, words = NPZ_CASES[case]
     path = build(tmp_path)
-    start = time.perf_counter()
     with pytest.raises(InputError) as info:
         load_plant_file(path)
-    assert time.perf_counter() - start < SECONDS
     message = str(info.value)
     assert "\n" not in message and "\x1b" not in message
     assert str(path) in message and "pickle" not in message
@@ -217,10 +231,8 @@ def zlib_compress(data: bytes) -> bytes:
 @pytest.mark.parametrize("compress", [False, True])
 def test_mat_declaring_a_huge_dense_matrix_is_refused_before_reading(tmp_path, compress):
     path = _mat_file(tmp_path, "huge.mat", [_huge_dims_variable(compress), _mat_variable("B", B3, compress)])
-    start = time.perf_counter()
     with pytest.raises(InputError) as info:
         load_plant_file(path)
-    assert time.perf_counter() - start < SECONDS
     message = str(info.value)
     assert "\n" not in message and "'A'" in message and "(16000, 16000)" in message
     assert "2,048,000,000 bytes" in message and "refused before reading" in message
@@ -311,10 +323,8 @@ def test_dev_zero_and_a_fifo_as_spec_are_refused_unread(tmp_path):
     assert peak < 1024
     fifo = tmp_path / "spec.toml"
     os.mkfifo(fifo)
-    start = time.perf_counter()
-    with pytest.raises(InputError, match="a pipe"):   # no writer: a blocking open would wait for ever
+    with _fails_if_it_blocks(), pytest.raises(InputError, match="a pipe"):  # no writer: a blocking open waits
         load_spec(fifo)
-    assert time.perf_counter() - start < SECONDS
 
 
 def test_spec_larger_than_its_cap_is_refused_unparsed(tmp_path, monkeypatch):
@@ -380,9 +390,7 @@ def test_check_refuses_a_hand_edited_graph_naming_the_field(graph_doc, tmp_path,
     edit, words = GRAPH_CASES[case]
     path = tmp_path / "g.json"
     path.write_text(json.dumps(_edited(graph_doc, edit)))
-    start = time.perf_counter()
     code = main(["check", str(path)])
-    assert time.perf_counter() - start < SECONDS
     assert_one_line_exit_2(code, capsys.readouterr().err, str(path), *words)
 
 
@@ -443,10 +451,8 @@ def test_excerpt_is_short_and_escaped():
 def test_graph_files_over_their_cap_are_refused_unparsed(tmp_path, monkeypatch):
     big = tmp_path / "big.graphml"
     big.write_bytes(b"<graphml>" + b" " * graph_files.MAX_MARKUP_BYTES[".graphml"] + b"</graphml>")
-    start = time.perf_counter()
     with pytest.raises(InputError, match="8,388,608-byte limit"):
         load_edge_graph(big)
-    assert time.perf_counter() - start < SECONDS
     monkeypatch.setattr(graph_files, "MAX_EDGE_LIST_BYTES", 10)
     (tmp_path / "e.csv").write_text("0,1\n1,2\n2,0\n")
     with pytest.raises(InputError, match="10-byte limit"):

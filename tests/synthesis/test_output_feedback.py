@@ -215,3 +215,17 @@ def test_cost_equals_slspy_output_feedback_example():
     problem = SynthesisProblem(horizon=20, locality=None, comm_speed=None, fir=True, input_weight=1.0)
     ours = synthesize_output_feedback(plant, problem, measurement(plant, "all", sigma_v=0.0))
     assert ours.h2_cost == pytest.approx(peer.getOptimalObjectiveValue(), rel=1e-6)
+
+
+def test_cost_equals_the_stored_slspy_output_feedback_example():
+    """The twin of the test above for a clone without the SLSpy snapshot: the plant and SLSpy's own cost
+    stored by benchmarks/store_slspy_reference.py (run from the snapshot), our cost equal to 1e-6."""
+    stored = np.load(Path(__file__).resolve().parents[1] / "data" / "slspy_output_feedback_example.npz")
+    A, B, C = stored["A"], stored["B"], stored["C"]
+    n = A.shape[0]
+    assert np.array_equal(C, np.eye(n)) and np.array_equal(B, np.eye(n))  # every state actuated and sensed
+    plant = Plant(A=A, B=B, state_node=np.arange(n), actuator_node=np.arange(n), topology=nx.path_graph(n))
+    problem = SynthesisProblem(horizon=int(stored["horizon"]), locality=None, comm_speed=None, fir=True,
+                               input_weight=1.0)
+    ours = synthesize_output_feedback(plant, problem, measurement(plant, "all", sigma_v=0.0))
+    assert ours.h2_cost == pytest.approx(float(stored["slspy_cost"]), rel=1e-6)

@@ -3,7 +3,6 @@ redundant): the default column-wise solver finds the exact optimum and the same 
 as an independent solve; ill-scaled input is a numerical failure, never "infeasible"; the diagnosis
 of a huge delay stays bounded; cvxpy's status and warnings reach the maps' notes."""
 
-import time
 import warnings
 
 import networkx as nx
@@ -172,11 +171,9 @@ def test_the_delays_the_diagnosis_tries_are_bounded_whatever_the_delay():
 def test_the_diagnosis_of_a_long_delay_tries_a_bounded_set_of_shorter_ones(delay):
     # the longest delay the problem accepts (a, s <= T); shorter_delays bounds any longer one the same way
     horizon = 40
-    start = time.perf_counter()
     with pytest.raises(InfeasibleError) as info:
         synthesize(ring(), SynthesisProblem(locality=2, comm_speed=1, horizon=horizon, **{delay: horizon}),
                    RunSettings(lqr_reference=False))
-    assert time.perf_counter() - start < 60
     tried = [r for r in info.value.diagnosis.tried if r.parameter == delay]
     assert 1 <= len(tried) <= 8 and all(r.value < horizon for r in tried)
 

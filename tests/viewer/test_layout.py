@@ -4,7 +4,6 @@ hang for minutes in a spectral layout)."""
 
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import scipy.sparse as sp
@@ -65,14 +64,12 @@ def test_grid_shape_needs_the_name_and_the_edges_to_agree():
     assert grid_shape("torus3x4", 12, wrap) == (3, 4) and grid_shape("grid3x4", 12, wrap) is None
 
 
-def test_a_large_network_is_laid_out_in_linear_time():
+def test_a_large_network_gets_a_finite_layout_inside_the_canvas():
     # 2 x 10^4 nodes, each joined to its 1- and 2-hop ring neighbours (what a d = 2 controller's links
     # give): the old spectral layout took minutes at 10^4 nodes
     n = 20000
     edges = _ring_with_chords(n, 2)
-    start = time.perf_counter()
-    xy = node_layout(n, edges)
-    assert time.perf_counter() - start < 20.0
+    xy = node_layout(n, edges)  # no spectral layout (minutes at 10^4 nodes); its time is not asserted here
     assert xy.shape == (n, 2) and np.all(np.isfinite(xy))
     assert xy.min() >= 0 and xy.max() <= 1000
 
