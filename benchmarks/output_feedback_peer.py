@@ -30,28 +30,15 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 SLSPY = Path(os.environ.get("SLSPY", "/work/shared/peers/SLSpy"))
 
-PEER_SCRIPT = r"""
-import sys, warnings, json
-import numpy as np
-sys.path.insert(0, sys.argv[1])
-warnings.simplefilter("ignore")
-import slspy
-n, out = int(sys.argv[2]), sys.argv[3]
-model = slspy.LTI_System(Nx=n, Ny=n, Nw=n, state_feedback=False)
-slspy.generate_doubly_stochastic_chain(system_model=model, rho=1, actuator_density=1, alpha=0.2)
-slspy.generate_BCD_and_zero_initialization(model)
-peer = slspy.SLS(system_model=model, FIR_horizon=20, state_feedback=False)
-peer << slspy.SLS_Obj_LQ()
-peer.synthesizeControllerModel()
-np.savez(out, A=np.asarray(model._A, float), B=np.asarray(model._B2, float), C=np.asarray(model._C2, float))
-print(json.dumps({"cost": float(peer.getOptimalObjectiveValue())}))
-"""
+# SLSpy's example is built, solved and stored by one script (also the tests' source of the stored numbers)
+PEER_SCRIPT = ROOT / "benchmarks" / "store_slspy_reference.py"
 
 
 def run_peer(n: int, plant_file: Path, limit: float):
     start = time.perf_counter()
     try:
-        done = subprocess.run([sys.executable, "-c", PEER_SCRIPT, str(SLSPY), str(n), str(plant_file)],
+        done = subprocess.run([sys.executable, str(PEER_SCRIPT), "--slspy", str(SLSPY), "--n", str(n),
+                               "--out", str(plant_file)],
                               capture_output=True, text=True, timeout=limit)
     except subprocess.TimeoutExpired:
         return None, None

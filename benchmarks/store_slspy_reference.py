@@ -4,10 +4,15 @@ SLSpy's own optimal cost for FIR T = 20 with its LQ objective. SLSpy (GPL-3.0) i
 in ../shared/peers/SLSpy (or SLSPY=...), never copied; the stored numbers let a fresh clone without the
 snapshot check our cost against the peer's (tests/synthesis/test_output_feedback.py).
 
-Usage: python benchmarks/store_slspy_reference.py [--out tests/data/slspy_output_feedback_example.npz]
+The one place that runs SLSpy's example: benchmarks/output_feedback_peer.py times it as a whole process
+(--n N --out FILE) and tests/synthesis/test_output_feedback.py runs it live when the snapshot is there.
+The last line printed is JSON: {"cost": SLSpy's optimal cost}.
+
+Usage: python benchmarks/store_slspy_reference.py [--n 10] [--out FILE.npz] [--slspy DIR]
 """
 
 import argparse
+import json
 import os
 import sys
 import warnings
@@ -21,15 +26,18 @@ ROOT = Path(__file__).resolve().parents[1]
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=str(ROOT / "tests" / "data" / "slspy_output_feedback_example.npz"))
+    parser.add_argument("--n", type=int, default=10, help="states of the chain (SLSpy's example: 10)")
+    parser.add_argument("--slspy", default=os.environ.get("SLSPY", str(ROOT.parent / "shared" / "peers" / "SLSpy")),
+                        help="folder holding the slspy package (default ../shared/peers/SLSpy or $SLSPY)")
     args = parser.parse_args()
-    peer_dir = Path(os.environ.get("SLSPY", ROOT.parent / "shared" / "peers" / "SLSpy"))
+    peer_dir = Path(args.slspy)
     if not (peer_dir / "slspy").is_dir():
         sys.exit(f"SLSpy snapshot not found at {peer_dir}; set SLSPY=<folder holding slspy/>")
     sys.path.insert(0, str(peer_dir))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         import slspy
-    n = 10
+    n = args.n
     model = slspy.LTI_System(Nx=n, Ny=n, Nw=n, state_feedback=False)
     slspy.generate_doubly_stochastic_chain(system_model=model, rho=1, actuator_density=1, alpha=0.2)
     slspy.generate_BCD_and_zero_initialization(model)
@@ -40,6 +48,7 @@ def main() -> None:
     np.savez(args.out, A=np.asarray(model._A, float), B=np.asarray(model._B2, float),
              C=np.asarray(model._C2, float), horizon=20, slspy_cost=cost)
     print(f"SLSpy output_fdbk_example (n = {n}, FIR T = 20): cost {cost!r}; stored in {args.out}")
+    print(json.dumps({"cost": cost}))
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@ the maps meeting section 9, checked infeasibility remedies, the centralized refe
 
 from __future__ import annotations
 
+import subprocess
 import sys
 from pathlib import Path
 
@@ -187,40 +188,12 @@ def test_realization_reproduces_the_four_maps(paper_ring):
             assert us[t] == pytest.approx(want_u[t][:, j], abs=1e-9)
 
 
-@pytest.mark.skipif(not (SLSPY / "slspy").is_dir(), reason="SLSpy snapshot (../shared/peers/SLSpy) is absent")
-def test_cost_equals_slspy_output_feedback_example():
-    """SLSpy's output_fdbk_example (10-state doubly stochastic chain, rho = 1, alpha = 0.2, every state
-    actuated and sensed, FIR T = 20, no locality, its LQ objective: Q = I, R_u = I, no measurement noise)
-    against ours with --locality none --comm-speed inf --fir at sigma_v = 0 (SLSpy adds w and v inside one
-    norm; at sigma_v = 0 that does not matter)."""
-    pytest.importorskip("cvxpy")
-    sys.path.insert(0, str(SLSPY))
-    try:
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            import slspy
-    finally:
-        sys.path.remove(str(SLSPY))
-    n = 10
-    model = slspy.LTI_System(Nx=n, Ny=n, Nw=n, state_feedback=False)
-    slspy.generate_doubly_stochastic_chain(system_model=model, rho=1, actuator_density=1, alpha=0.2)
-    slspy.generate_BCD_and_zero_initialization(model)
-    peer = slspy.SLS(system_model=model, FIR_horizon=20, state_feedback=False)
-    peer << slspy.SLS_Obj_LQ()
-    peer.synthesizeControllerModel()
-    plant = Plant(A=model._A, B=model._B2, state_node=np.arange(n), actuator_node=np.arange(n),
-                  topology=nx.path_graph(n))
-    problem = SynthesisProblem(horizon=20, locality=None, comm_speed=None, fir=True, input_weight=1.0)
-    ours = synthesize_output_feedback(plant, problem, measurement(plant, "all", sigma_v=0.0))
-    assert ours.h2_cost == pytest.approx(peer.getOptimalObjectiveValue(), rel=1e-6)
-
-
-def test_cost_equals_the_stored_slspy_output_feedback_example():
-    """The twin of the test above for a clone without the SLSpy snapshot: the plant and SLSpy's own cost
-    stored by benchmarks/store_slspy_reference.py (run from the snapshot), our cost equal to 1e-6."""
-    stored = np.load(Path(__file__).resolve().parents[1] / "data" / "slspy_output_feedback_example.npz")
+def _assert_our_cost_equals_slspy(path):
+    """SLSpy's output_fdbk_example as stored by benchmarks/store_slspy_reference.py (10-state doubly
+    stochastic chain, rho = 1, alpha = 0.2, every state actuated and sensed, FIR T = 20, its LQ objective:
+    Q = I, R_u = I, no measurement noise) against ours with --locality none --comm-speed inf --fir at
+    sigma_v = 0 (SLSpy adds w and v inside one norm; at sigma_v = 0 that does not matter)."""
+    stored = np.load(path)
     A, B, C = stored["A"], stored["B"], stored["C"]
     n = A.shape[0]
     assert np.array_equal(C, np.eye(n)) and np.array_equal(B, np.eye(n))  # every state actuated and sensed
@@ -229,3 +202,21 @@ def test_cost_equals_the_stored_slspy_output_feedback_example():
                                input_weight=1.0)
     ours = synthesize_output_feedback(plant, problem, measurement(plant, "all", sigma_v=0.0))
     assert ours.h2_cost == pytest.approx(float(stored["slspy_cost"]), rel=1e-6)
+
+
+@pytest.mark.skipif(not (SLSPY / "slspy").is_dir(), reason="SLSpy snapshot (../shared/peers/SLSpy) is absent")
+def test_cost_equals_slspy_output_feedback_example(tmp_path):
+    """SLSpy's own code, run now from the snapshot (benchmarks/store_slspy_reference.py), against ours."""
+    pytest.importorskip("cvxpy")
+    script = Path(__file__).resolve().parents[2] / "benchmarks" / "store_slspy_reference.py"
+    out = tmp_path / "slspy.npz"
+    done = subprocess.run([sys.executable, str(script), "--slspy", str(SLSPY), "--out", str(out)],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
+    _assert_our_cost_equals_slspy(out)
+
+
+def test_cost_equals_the_stored_slspy_output_feedback_example():
+    """The twin for a clone without the snapshot: the plant and SLSpy's cost stored in tests/data by the
+    same script, our cost equal to 1e-6."""
+    _assert_our_cost_equals_slspy(Path(__file__).resolve().parents[1] / "data" / "slspy_output_feedback_example.npz")
