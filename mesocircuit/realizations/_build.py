@@ -94,21 +94,12 @@ def add_lines(b: GraphBuilder, maps: "ClosedLoopMaps", reader, source, lag, orig
     pair_reader, pair_source = pairs // n, pairs % n
     src_node = plant.state_node[pair_source]
     cross = pair_reader != src_node
-    hops = np.zeros(pairs.size, dtype=np.int64)
-    if np.any(cross) and not instantaneous:
-        hops[cross] = maps.pair_hops(pair_reader[cross], src_node[cross])
-    latency = np.zeros_like(hops) if instantaneous else maps.comm_latency(hops)
+    hops, latency = read_latency(maps, pair_reader, src_node, instantaneous)
     max_lag = np.full(pairs.size, -1, dtype=np.int64)
     np.maximum.at(max_lag, pair_of_read, lag)
     min_lag = np.full(pairs.size, np.iinfo(np.int64).max, dtype=np.int64)
     np.minimum.at(min_lag, pair_of_read, lag)
-    early = min_lag < latency
-    if np.any(early):
-        q = int(np.flatnonzero(early)[0])
-        raise GraphError(
-            f"node {pair_reader[q]} reads state {pair_source[q]}'s signal at lag {min_lag[q]}, but the link "
-            f"from node {src_node[q]} ({hops[q]} hops) delivers it only after {latency[q]} step(s); the maps "
-            f"violate the communication-delay support; re-synthesize with the same comm_speed/act_delay")
+    refuse_early_reads(pair_reader, pair_source, src_node, min_lag, hops, latency)
     # a link whose signal has no x-hat behind it carries sensed information: it is on a forward path
     # when some M gain reads the line, otherwise only on the reader's predictive path (R gains)
     link_ifp = ifp_source[pair_source]
