@@ -15,6 +15,25 @@ same gains in the same loop (patch, wires, broadcast) share one run. Where the l
 internally stable it is inf (NaN where stability is undecided; both null in the JSON and CSV). `cost_ratio` is implemented /
 designed (the designed cost counts k = 0..T, as the synthesis reports it).
 
+Output feedback (DESIGN.md section 9) adds one row for the same plant and constraints: the spec's
+`synthesis.feedback = "output"` (the command line's `--feedback output`, with `--sensed`,
+`--measurement-noise`, `--process-noise` as for compile), `compare(spec, output_feedback=True)` or the
+realization name "output-feedback" among `realizations` synthesizes the four maps R, N, M, L, compiles
+them through realizations/output_feedback.py and measures that circuit with the same columns: its
+pathways at the same granularity (analysis/outfb.py; `sensor_sharing_links` = ordered node pairs
+where a node reads another node's measurement y, the y links of section 9), memory (beta and y
+cells), the links carrying beta and y (one signal each per step), its multiply-adds (R, M, N, L
+gains; the plant's C is not the controller's), its loop's spectral radius (realizations/
+output_feedback.outfb_health) and its implemented H2 over its own designed H2 (the same sum, with
+unit impulses in w weighted sigma_w^2 and in v weighted sigma_v^2). The state-feedback rows stay as
+they are: the two circuits side by side. A design that does not exist (sensed too sparsely) is listed
+as refused, with the reason.
+
+JSON contract (mesocircuit.compare/1): every row has the keys ROW_KEYS; fields beyond them are
+additive and readers of /1 may ignore them: per row `feedback` ("state" or "output"), `designed_h2`,
+`implemented_h2`, `note`; at the top `plant`, `problem`, `designed_h2` (the state-feedback design's),
+`refused`, and `output_feedback` (measurement and designed cost) when that row was asked for.
+
 This module owns the comparison, its table, JSON (schema mesocircuit.compare/1), CSV and figure, and
 the command line of `compare` (cli.py registers it).
 """
@@ -30,12 +49,16 @@ from pathlib import Path
 
 from mesocircuit.errors import InputError
 
-__all__ = ["Comparison", "compare", "compare_maps", "implemented_h2_of", "COMPARE_SCHEMA", "ROW_KEYS", "add_parser", "cmd_compare"]
+__all__ = ["Comparison", "compare", "compare_maps", "output_feedback_row", "implemented_h2_of", "COMPARE_SCHEMA",
+           "ROW_KEYS", "add_parser", "cmd_compare"]
 
 COMPARE_SCHEMA = "mesocircuit.compare/1"
 ROW_KEYS = ("realization", "forward", "predictive_ifp", "communicative_ifp", "sensor_sharing_links", "memory_cells",
             "link_elements", "signals_per_step", "max_signals_per_link", "multiply_adds", "spectral_radius", "stable",
             "cost_ratio", "ifp_over_forward")
+# additive fields of each row (JSON and CSV), after ROW_KEYS
+EXTRA_ROW_KEYS = ("feedback", "designed_h2", "implemented_h2")
+OUTPUT_FEEDBACK = "output-feedback"
 # the implemented H2 runs until the tail of the impulse responses is below this fraction of the sum
 H2_TAIL = 1e-9
 # and at most this many steps past the horizon (a loop that decays slower is reported with a note)
@@ -44,9 +67,10 @@ H2_MAX_EXTRA_STEPS = 4000
 
 @dataclass(frozen=True, eq=False)
 class Comparison:
-    """`rows`: one dict per realization (keys ROW_KEYS, plus `implemented_h2`, `designed_h2`, `note`);
-    `refused`: realization -> why it cannot be built for this design; `plant`, `problem`: what was
-    compared (names and parameters, for the table's title)."""
+    """`rows`: one dict per realization (keys ROW_KEYS, plus `feedback`, `implemented_h2`, `designed_h2`,
+    `note`); `refused`: realization -> why it cannot be built for this design; `plant`, `problem`: what
+    was compared (names and parameters, for the table's title); `output_feedback`: the measurement and
+    designed cost of the output-feedback row's design (None when it was not asked for)."""
 
     rows: tuple
     refused: dict
@@ -54,14 +78,19 @@ class Comparison:
     problem: str
     designed_h2: float
     extras: dict = field(default_factory=dict, repr=False)
+    output_feedback: dict | None = None
 
     def to_dict(self) -> dict:
         """The JSON contract: {"schema": "mesocircuit.compare/1", "rows": [{ROW_KEYS...}, ...]} plus
-        the refused realizations, the designed H2 and each row's implemented H2."""
-        return {"schema": COMPARE_SCHEMA, "plant": self.plant, "problem": self.problem,
-                "designed_h2": _num(self.designed_h2),
-                "rows": [{k: _num(r[k]) for k in ROW_KEYS + ("implemented_h2", "note")} for r in self.rows],
-                "refused": dict(self.refused)}
+        the refused realizations, the designed H2 and each row's feedback, designed and implemented H2
+        (additive fields: module docstring)."""
+        out = {"schema": COMPARE_SCHEMA, "plant": self.plant, "problem": self.problem,
+               "designed_h2": _num(self.designed_h2),
+               "rows": [{k: _num(r[k]) for k in ROW_KEYS + EXTRA_ROW_KEYS + ("note",)} for r in self.rows],
+               "refused": dict(self.refused)}
+        if self.output_feedback is not None:
+            out["output_feedback"] = {k: _num(v) for k, v in self.output_feedback.items()}
+        return out
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2, sort_keys=False) + "\n"
@@ -69,7 +98,7 @@ class Comparison:
     def to_csv(self) -> str:
         """One line per row, the JSON rows' keys as the header (empty cells for null)."""
         buf = io.StringIO()
-        keys = ROW_KEYS + ("implemented_h2",)
+        keys = ROW_KEYS + EXTRA_ROW_KEYS
         w = csv.writer(buf, lineterminator="\n")
         w.writerow(keys)
         for row in self.to_dict()["rows"]:
@@ -81,6 +110,11 @@ class Comparison:
         head = ("realization", "fwd", "pred", "comm", "share", "cells", "link el", "signals", "max/link", "mult-adds",
                 "rho", "H2 impl/design", "IFP>fwd")
         lines = [f"mesocircuit compare: {self.plant}, {self.problem}; designed H2 {self.designed_h2:.4f}"]
+        of = self.output_feedback
+        if of is not None:
+            designed = "" if of["designed_h2"] is None else f"; designed H2 {of['designed_h2']:.4f}"
+            lines.append(f"  with output feedback: sensed {of['sensed']} ({of['sensors']} sensors), sigma_w = "
+                         f"{of['sigma_w']:g}, sigma_v = {of['sigma_v']:g}{designed}")
         body = []
         for r in self.rows:
             rho = "n/a" if r["spectral_radius"] is None else f"{r['spectral_radius']:.4f}"
@@ -142,8 +176,9 @@ class Comparison:
         ax.set_ylabel("count (log scale)")
         from mesocircuit.figures.draw import plain_text
 
-        ax.set_title(plain_text(f"{self.plant}: realizations of one design (hatched: loop not internally stable)"),
-                     fontsize=9)
+        what = "state- and output-feedback circuits" if self.output_feedback is not None else \
+            "realizations of one design"
+        ax.set_title(plain_text(f"{self.plant}: {what} (hatched: loop not internally stable)"), fontsize=9)
         ax.legend(fontsize=8)
         fig.tight_layout()
         return fig
@@ -152,9 +187,11 @@ class Comparison:
         return f"<Comparison of {len(self.rows)} realizations of {self.plant}; refused {sorted(self.refused)}>"
 
 
-def compare(spec, realizations=None) -> Comparison:
+def compare(spec, realizations=None, output_feedback: bool | None = None) -> Comparison:
     """Every realization of the spec's design (or those named in `realizations`), from ONE synthesis.
-    `spec`: a Spec or a spec file path."""
+    `spec`: a Spec or a spec file path. `output_feedback`: also synthesize the output-feedback design of
+    the same plant and constraints (the spec's sensed nodes and noises) and add its row (None: when the
+    spec says feedback = "output", or "output-feedback" is among `realizations`)."""
     from mesocircuit.compiler import check_size
     from mesocircuit.methods import DEFAULT_REALIZATION, SLS_REALIZATIONS, Method, realization_of
     from mesocircuit.spec import Spec, load_spec
@@ -174,9 +211,85 @@ def compare(spec, realizations=None) -> Comparison:
             chosen = tuple(realization_of(r, method) for r in realizations)
         except ValueError as exc:
             raise InputError(f"compare: {exc}") from None
+    if output_feedback is None:
+        output_feedback = spec.values.get("synthesis.feedback") == "output" or OUTPUT_FEEDBACK in chosen
+    chosen = tuple(r for r in chosen if r != OUTPUT_FEEDBACK)
+    if output_feedback and method != Method.SLS:
+        raise InputError(f"compare: output feedback is synthesized by SLS; method '{method.value}' has no "
+                         f"output-feedback form (use method 'sls', or feedback = \"state\")")
     check_size(spec.plant, spec.problem, settings=spec.settings)
     maps = synthesize(spec.plant, spec.problem, spec.settings)
-    return compare_maps(maps, tol=spec.compile_tol, realizations=chosen)
+    result = compare_maps(maps, tol=spec.compile_tol, realizations=chosen)
+    if not output_feedback:
+        return result
+    return _with_output_feedback(result, spec)
+
+
+def _with_output_feedback(result: Comparison, spec) -> Comparison:
+    """`result` with the output-feedback row of the spec's plant and constraints appended (or refused,
+    with the reason, where no such design exists)."""
+    from mesocircuit.errors import InfeasibleError
+    from mesocircuit.pipeline import output_feedback_measurement
+    from mesocircuit.synthesis.output_feedback import synthesize_output_feedback
+
+    values = spec.values
+    meas = output_feedback_measurement(spec, values.get("synthesis.sensed"),
+                                       sigma_v=values.get("synthesis.measurement_noise", 0.1),
+                                       sigma_w=values.get("synthesis.process_noise", 1.0))
+    info = {"sensed": meas.sensed or "custom", "sensors": int(meas.n_sensors), "sigma_w": float(meas.sigma_w),
+            "sigma_v": float(meas.sigma_v), "designed_h2": None, "normalized_cost": None}
+    rows, refused = list(result.rows), dict(result.refused)
+    try:
+        maps = synthesize_output_feedback(spec.plant, spec.problem, meas)
+    except InfeasibleError as exc:
+        lines = str(exc).splitlines()   # the finding and its checked remedies, on one line
+        refused[OUTPUT_FEEDBACK] = "; ".join([lines[0]] + [ln.strip() for ln in lines[1:] if ln.strip().startswith("try:")])
+    else:
+        rows.append(output_feedback_row(maps, tol=spec.compile_tol))
+        info.update(designed_h2=float(maps.h2_cost), normalized_cost=maps.normalized_cost)
+    return Comparison(rows=tuple(rows), refused=refused, plant=result.plant, problem=result.problem,
+                      designed_h2=result.designed_h2, extras=result.extras, output_feedback=info)
+
+
+def output_feedback_row(maps, tol: float | None = None) -> dict:
+    """The comparison row of output-feedback maps (OutputFeedbackMaps), compiled with `tol` (None: the
+    compiler's default): the columns of ROW_KEYS measured on the section 9 circuit (module docstring)."""
+    import numpy as np
+
+    from mesocircuit.analysis.outfb import outfb_memory, outfb_pathways
+    from mesocircuit.compiler import DEFAULT_TOL
+    from mesocircuit.graph.ir import BlockKind, Role
+    from mesocircuit.realizations.output_feedback import compile_output_feedback, outfb_health
+
+    compiled = compile_output_feedback(maps, tol=DEFAULT_TOL if tol is None else tol)
+    graph = compiled.graph
+    realized = outfb_pathways(graph, maps).realized
+    mem = outfb_memory(graph)
+    health = outfb_health(graph)
+    # every link carries one signal (beta_j or y_q) per step from its source's node to its reader's
+    links = np.flatnonzero(graph.kind == BlockKind.LINK)
+    src = graph.source[links].astype(np.int64)
+    from_node = np.where(graph.role[links] == Role.Y_LINK, maps.measurement.sensor_node[np.minimum(
+        src, maps.measurement.n_sensors - 1)], maps.plant.state_node[np.minimum(src, maps.plant.n_states - 1)])
+    reader = graph.node[links].astype(np.int64)
+    cross = from_node != reader
+    pairs = from_node[cross] * graph.n_nodes + reader[cross]
+    gains = (graph.kind == BlockKind.GAIN) & np.isin(graph.role, (Role.R_GAIN, Role.M_GAIN, Role.N_GAIN, Role.L_GAIN))
+    h2, note = _outfb_implemented_h2(compiled, health)
+    ifp = int(realized["predictive"]) + int(realized["communicative"])
+    return {
+        "realization": OUTPUT_FEEDBACK, "feedback": "output", "forward": int(realized["forward"]),
+        "predictive_ifp": int(realized["predictive"]), "communicative_ifp": int(realized["communicative"]),
+        "sensor_sharing_links": int(realized["sensor_sharing"]), "memory_cells": int(mem.total_cells),
+        "link_elements": int(mem.link_elements), "signals_per_step": int(np.count_nonzero(cross)),
+        "max_signals_per_link": int(np.unique(pairs, return_counts=True)[1].max()) if pairs.size else 0,
+        "multiply_adds": int(np.count_nonzero(gains)),
+        "spectral_radius": None if health.spectral_radius is None or math.isnan(health.spectral_radius)
+        else float(health.spectral_radius),
+        "stable": health.stable, "implemented_h2": h2, "designed_h2": float(maps.h2_cost),
+        "cost_ratio": h2 / maps.h2_cost if maps.h2_cost > 0 else math.nan,
+        "ifp_over_forward": ifp > int(realized["forward"]), "note": note,
+    }
 
 
 def compare_maps(maps, tol: float | None = None, realizations=None) -> Comparison:
@@ -210,14 +323,14 @@ def compare_maps(maps, tol: float | None = None, realizations=None) -> Compariso
         h2, note = _implemented_h2(compiled, health, h2_runs, key)
         realized = pw.realized
         rows.append({
-            "realization": real.value, "forward": int(realized["forward"]),
+            "realization": real.value, "feedback": "state", "forward": int(realized["forward"]),
             "predictive_ifp": int(realized["predictive_ifp"]), "communicative_ifp": int(realized["communicative_ifp"]),
             "sensor_sharing_links": sensor_sharing(pw, "realized"), "memory_cells": int(mem.cells_total),
             "link_elements": int(mem.link_elements), "signals_per_step": int(mem.signals_per_step),
             "max_signals_per_link": int(mem.max_signals_per_link), "multiply_adds": _multiply_adds(graph),
             "spectral_radius": None if health.spectral_radius is None or math.isnan(health.spectral_radius)
             else float(health.spectral_radius),
-            "stable": health.stable, "implemented_h2": h2,
+            "stable": health.stable, "implemented_h2": h2, "designed_h2": float(maps.h2_cost),
             "cost_ratio": h2 / maps.h2_cost if maps.h2_cost > 0 else math.nan,
             "ifp_over_forward": int(realized["predictive_ifp"]) + int(realized["communicative_ifp"])
             > int(realized["forward"]),
@@ -288,15 +401,9 @@ def _implemented_h2(compiled, health, runs: dict, key: tuple) -> tuple[float, st
     (_loop_key): realizations with the same loop share one run."""
     from mesocircuit.synthesis.solve import weight_matrices
 
-    if health.stable is False:
-        return math.inf, None
-    rho = health.spectral_radius
-    if rho is None or not math.isfinite(rho) or rho >= 1:
-        return math.nan, "stability undecided: implemented H2 not computed"
-    undecided = None
-    if health.stable is None:   # the bracket contains 1: sum the responses anyway, and say so
-        undecided = (f"stability undecided (radius in [{health.bounds[0]:.4f}, {health.bounds[1]:.4f}]); implemented "
-                     f"H2 summed from the responses as if the radius were {rho:.4f}")
+    early = _h2_undecided(health)
+    if early is not None:
+        return early
     graph, maps = compiled.graph, compiled.maps
     real, gains = _canonical_gains(graph)
     if key in runs:
@@ -304,27 +411,75 @@ def _implemented_h2(compiled, health, runs: dict, key: tuple) -> tuple[float, st
     plant = maps.plant
     Q, Ru = weight_matrices(plant, maps.problem)
     T = maps.horizon
-    rho = float(rho)
+    steps = _h2_steps(health, T)
+    runs[key] = _summed_h2(((1.0, real.response(plant.A, plant.B, gains, T, steps)),), Q, Ru, T, steps, health)
+    return runs[key]
+
+
+def _outfb_implemented_h2(compiled, health) -> tuple[float, str | None]:
+    """(implemented H2, note) of a compiled output-feedback controller with its plant: unit impulses in w
+    (weighted sigma_w^2) and in v (weighted sigma_v^2), run by the realization's equations until they
+    decay; inf where the loop is unstable, NaN where undecided (as _implemented_h2)."""
+    from mesocircuit.realizations.output_feedback import outfb_response
+    from mesocircuit.synthesis.solve import weight_matrices
+
+    early = _h2_undecided(health)
+    if early is not None:
+        return early
+    graph, maps = compiled.graph, compiled.maps
+    from mesocircuit.realizations.output_feedback import REALIZATION
+
+    gains = REALIZATION.read_gains(graph)
+    plant, meas, T = maps.plant, maps.measurement, maps.horizon
+    Q, Ru = weight_matrices(plant, maps.problem)
+    steps = _h2_steps(health, T)
+    sources = [(float(meas.sigma_w) ** 2, outfb_response(plant.A, plant.B, meas.C, gains, T, steps, "w"))]
+    if meas.sigma_v > 0:
+        sources.append((float(meas.sigma_v) ** 2, outfb_response(plant.A, plant.B, meas.C, gains, T, steps, "v")))
+    return _summed_h2(sources, Q, Ru, T, steps, health)
+
+
+def _h2_undecided(health):
+    """(inf, None) for an unstable loop, (NaN, note) where its radius is unknown or >= 1, else None."""
+    if health.stable is False:
+        return math.inf, None
+    rho = health.spectral_radius
+    if rho is None or not math.isfinite(rho) or rho >= 1:
+        return math.nan, "stability undecided: implemented H2 not computed"
+    return None
+
+
+def _h2_steps(health, T: int) -> int:
+    """Steps to sum: past T until rho^(2k) is below H2_TAIL (at most H2_MAX_EXTRA_STEPS more)."""
+    rho = float(health.spectral_radius)
     extra = H2_MAX_EXTRA_STEPS if rho >= 1 else min(H2_MAX_EXTRA_STEPS,
                                                      int(math.ceil(math.log(H2_TAIL) / (2 * math.log(max(rho, 1e-3)))))
                                                      + 5)
-    steps = T + extra
+    return T + extra
+
+
+def _summed_h2(sources, Q, Ru, T: int, steps: int, health) -> tuple[float, str | None]:
+    """(sum over `sources` (weight, response generator) of weight * sum_k x'Qx + u'R_u u, note)."""
+    undecided = None
+    if health.stable is None:   # the bracket contains 1: sum the responses anyway, and say so
+        undecided = (f"stability undecided (radius in [{health.bounds[0]:.4f}, {health.bounds[1]:.4f}]); implemented "
+                     f"H2 summed from the responses as if the radius were {float(health.spectral_radius):.4f}")
     total, tail = 0.0, 0.0
     last = max(steps - 5, T + 1)
-    for _, _, X, U in real.response(plant.A, plant.B, gains, T, steps):
-        for k in range(steps + 1):
-            part = _weighted(X[k], Q) + _weighted(U[k], Ru)
-            total += part
-            if k >= last:
-                tail += part
+    for weight, responses in sources:
+        for _, _, X, U in responses:
+            for k in range(steps + 1):
+                part = weight * (_weighted(X[k], Q) + _weighted(U[k], Ru))
+                total += part
+                if k >= last:
+                    tail += part
     note = None
     if total > 0 and tail > 1e-6 * total:
         note = (f"the impulse responses had not decayed after {steps} steps (last 5 steps hold {tail / total:.1e} "
                 f"of the sum): implemented H2 is a lower bound")
     if undecided:
         note = undecided if note is None else f"{undecided}; {note}"
-    runs[key] = (float(total), note)
-    return runs[key]
+    return float(total), note
 
 
 def _weighted(rows, W) -> float:
@@ -363,7 +518,8 @@ def _cell(v) -> str:
 
 def add_parser(sub, add_problem_flags) -> None:
     c = sub.add_parser("compare", help="every realization of one design side by side: pathways, memory, "
-                                       "communication, stability and cost")
+                                       "communication, stability and cost (--feedback output adds the "
+                                       "output-feedback circuit of the same plant)")
     add_problem_flags(c, "compare")
     c.add_argument("--json", help="write the comparison as JSON here (schema mesocircuit.compare/1)")
     c.add_argument("--csv", help="write the rows as CSV here")
