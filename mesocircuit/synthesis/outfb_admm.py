@@ -17,6 +17,25 @@ fixed point). Local problems whose data (sizes, scaled coefficients, weights, ri
 the local order) are bit-for-bit equal share one factorization: on a homogeneous ring a few
 classes serve every column and row; a jittered plant gets one class per unit and is batched instead.
 Everything is linear in the number of local problems.
+
+Stopping, and why jittered plants used to stall. The cost weights span eight decades (sigma_w^2 Q = 1
+on R, sigma_v^2 Q = 1e-2 on N, R_u = 1e-6 on M, sigma_v^2 R_u = 1e-8 on L on the paper's ring) against
+one rho = 2. In the directions where only those tiny weights pin the optimum (the late-horizon entries
+of L, M, N, which the truncated problem's equations barely constrain) Douglas-Rachford contracts by
+1 - O(w / rho) per iteration: a power iteration on the jittered ring(100) finds its slowest mode there,
+at 0.999 per iteration, growing with k like the plant's modes. A homogeneous ring has a handful of
+such modes (its iterates keep the ring's symmetry), which Anderson(20) removes in about 100
+iterations; a jittered one has one per local problem, a cluster Anderson's 20 vectors cannot resolve,
+so the residual crawls from 1e-7 to 1e-10 over thousands of iterations (2392 at n = 1000) and a stall
+window of 400 could end the run unconverged. Those modes hardly move the cost: at a residual of 4e-7
+the cost already equals the exact path's to 3e-10 relative. Scaling the metric by the weights
+(rho per entry ~ its weight) or by the plant's growth in k, a smaller or larger rho, and
+over-relaxation were each measured and each made the tail worse. So the iteration stops at
+ADMM_TOL = 1e-8 relative (STOPPING_RULE), the accuracy the issue's 1e-6 target needs with margin:
+measured on jittered rings, the cost then equals the exact path's to <= 1e-12 relative, the maps to
+~1e-6 of their scale and the row equations hold to the same 1e-8 (the column copy satisfies its own
+exactly). The row step's projections store their null-space basis once (x = N'N s + eta0), half the
+memory of the column step's pair of factors.
 """
 
 from __future__ import annotations
@@ -27,11 +46,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["ADMMReport", "solve_admm", "STOPPING_RULE"]
+__all__ = ["ADMMReport", "solve_admm", "STOPPING_RULE", "ADMM_TOL"]
 
+# the default tolerance of both residuals (relative, see STOPPING_RULE): enough for the cost to equal the
+# exact path's to 1e-6 relative with a margin of 1e4 and more (module docstring)
+ADMM_TOL = 1e-8
 STOPPING_RULE = ("stop when the primal residual max|x - y| (the column and the row copy of the maps' "
-                 "entries) and the dual residual rho max|y - y_prev| (rho in units scaled to unit cost "
-                 "weight) are both <= tol times max(1, max|y|)")
+                 "entries) and the dual residual rho max|y - y_prev| are both <= tol times max(1, max|y|) "
+                 f"(tol {ADMM_TOL:g} unless asked otherwise)")
 
 # classes with more members than this are applied by one matrix product each; smaller ones are batched
 _LOOP_CLASS_MEMBERS = 8
@@ -84,22 +106,27 @@ class _Bucket:
 
     idx: np.ndarray
     cls: np.ndarray
-    U1: np.ndarray
+    U1: np.ndarray       # None for a projection: U1 = U2^T, stored once
     U2: np.ndarray
     g: np.ndarray
     starts: np.ndarray   # member range of each class in idx (sorted by class)
 
+    @property
+    def left(self) -> np.ndarray:
+        return np.swapaxes(self.U2, 1, 2) if self.U1 is None else self.U1
+
     def apply(self, v: np.ndarray, out: np.ndarray) -> None:
         V = v[self.idx]
-        n_cls = self.U1.shape[0]
+        U1 = self.left
+        n_cls = U1.shape[0]
         if n_cls == self.idx.shape[0]:          # one member per class (jittered): batched products
-            Z = np.matmul(self.U1, np.matmul(self.U2, V[:, :, None]))[:, :, 0]
+            Z = np.matmul(U1, np.matmul(self.U2, V[:, :, None]))[:, :, 0]
             Z += self.g
         else:
             Z = np.empty_like(V)
             for c in range(n_cls):
                 a, b = self.starts[c], self.starts[c + 1]
-                np.matmul(V[a:b] @ self.U2[c].T, self.U1[c].T, out=Z[a:b])
+                np.matmul(V[a:b] @ self.U2[c].T, U1[c].T, out=Z[a:b])
                 Z[a:b] += self.g[c]
         out[self.idx] = Z
 
@@ -228,12 +255,15 @@ def _build_step(unit_of_var: np.ndarray, E: sp.csr_array, e: np.ndarray, Hs: sp.
             pick = np.flatnonzero(ne[rep_units] == n_eq)
             parts.append((pick, *_local_maps(rep_units[pick], int(size), int(n_eq), unit, tag, a, b, val, cstart,
                                              rho if Hs is not None else None)))
-        k = max(p[1].shape[2] for p in parts)
-        U1 = np.zeros((cls_units.size, size, k))
+        k = max(p[2].shape[1] for p in parts)
+        projection = Hs is None              # U1 = U2^T: keep one of them
+        U1 = None if projection else np.zeros((cls_units.size, size, k))
         U2 = np.zeros((cls_units.size, k, size))
         g = np.empty((cls_units.size, size))
         for pick, u1, u2, gg in parts:
-            U1[pick, :, :u1.shape[2]], U2[pick, :u2.shape[1]], g[pick] = u1, u2, gg
+            U2[pick, :u2.shape[1]], g[pick] = u2, gg
+            if not projection:
+                U1[pick, :, :u1.shape[2]] = u1
         # members sorted by class; each class's members contiguous
         local_cls = np.searchsorted(cls_units, class_of[in_bucket])
         mo = np.argsort(local_cls, kind="stable")
@@ -323,22 +353,23 @@ def _split(qp, D):
     return col_unit, row_unit, (Cs[col_eq], bs[col_eq]), (Cs[row_eq], bs[row_eq])
 
 
-def solve_admm(qp, tol: float = 1e-10, max_iter: int = 5000, rho: float = 2.0, memory: int = 20,
-               shared_only: bool = False):
+def solve_admm(qp, tol: float = ADMM_TOL, max_iter: int = 5000, rho: float = 2.0, memory: int = 20,
+               shared_only: bool = False, monitor=None):
     """minimize z'Hz s.t. C z = b (an assembled `QPData`) by consensus ADMM over column-wise and row-wise
     local problems (module docstring), with one BLAS thread (the local matrices are small: a threaded
     BLAS on a shared machine is many times slower on them). Returns (z, ADMMReport). Raises
     LocalInfeasible when a local problem's own equations are inconsistent; a run that does not
     converge returns converged=False. `shared_only`: raise NoSharing before any factorization when most
-    local problems differ (on jittered plants the ADMM's tail converges slowly; "auto" then prefers
-    the exact path)."""
+    local problems differ (on jittered plants each local problem has its own factorization and the
+    iteration needs more steps: "auto" prefers the exact path where that fits). `monitor(it, z)`: called
+    with every iteration's column copy (benchmarks trace the cost with it)."""
     from mesocircuit.threads import one_blas_thread
 
     with one_blas_thread():
-        return _solve_admm(qp, tol, max_iter, rho, memory, shared_only)
+        return _solve_admm(qp, tol, max_iter, rho, memory, shared_only, monitor)
 
 
-def _solve_admm(qp, tol, max_iter, rho, memory, shared_only):
+def _solve_admm(qp, tol, max_iter, rho, memory, shared_only, monitor=None):
     t0 = time.perf_counter()
     w = qp.H.diagonal()
     D = np.where(w > 0, np.where(w > 0, w, 1.0) ** (-0.5 * _METRIC), 1.0)
@@ -372,6 +403,8 @@ def _solve_admm(qp, tol, max_iter, rho, memory, shared_only):
         primal = float(np.abs(D * f).max(initial=0.0)) / scale
         dual = rho * float(np.abs(D * (y - y_prev)).max(initial=0.0)) / scale if y_prev is not None else np.inf
         history.append(primal)
+        if monitor is not None:
+            monitor(it, D * x)
         if primal < 0.5 * ref:
             best_it, ref = it, primal
         if primal < best[0]:

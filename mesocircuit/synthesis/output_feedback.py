@@ -33,6 +33,9 @@ ADMM_MIN_VARS = 20000
 # (without locality every column spans the network and one dense local SVD costs more than the whole
 # sparse KKT)
 ADMM_MAX_LOCAL = 1000
+# "auto" leaves plants whose local problems all differ (jittered) to the exact path up to this many unknowns
+# (the exact path is faster there: 18 s against 90 s at ring(1000)); above it the exact factor outgrows memory
+ADMM_EXACT_MAX_VARS = 1_000_000
 # the dense cvxpy formulation holds (T + 1) n x n expressions per map: refuse it above this many states
 CVXPY_MAX_STATES = 200
 
@@ -671,7 +674,7 @@ def _run_admm(qp: QPData, strict: bool):
     from mesocircuit.synthesis.outfb_admm import LocalInfeasible, NoSharing, solve_admm
 
     try:
-        z, report = solve_admm(qp, shared_only=not strict)
+        z, report = solve_admm(qp, shared_only=not strict and qp.n_vars <= ADMM_EXACT_MAX_VARS)
     except LocalInfeasible as exc:
         raise KKTInfeasible(exc.residual, np.zeros(qp.n_vars)) from None
     except NoSharing:
@@ -694,9 +697,10 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
     sparse LDL' in Clarabel: exact), "kkt" (the same QP by the proximal method of multipliers on one
     qdldl factorization: exact, slower), "cvxpy" (an independent dense Clarabel formulation, small
     plants), "admm" (consensus ADMM over column-wise and row-wise local problems, outfb_admm: iterated
-    to a 1e-10 relative consensus; its ADMMReport in `convergence`) or "auto" (the ADMM above
+    to outfb_admm.ADMM_TOL relative residuals; its ADMMReport in `convergence`) or "auto" (the ADMM above
     ADMM_MIN_VARS unknowns with local problems of at most ADMM_MAX_LOCAL unknowns per column, at least
-    half of them shared, e.g. a homogeneous ring; else, or when it does not converge, "sparse").
+    half of them shared, e.g. a homogeneous ring, or above ADMM_EXACT_MAX_VARS unknowns whatever their
+    sharing; else, or when it does not converge, "sparse").
     `reference`: compute the centralized optimal cost that normalizes the H2 cost (None: through the
     Fourier decomposition when plant and sensors are translation invariant, else densely up to
     AUTO_DENSE_LIMIT states). Raises InputError, InfeasibleError (with a checked diagnosis) or

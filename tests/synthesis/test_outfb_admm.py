@@ -154,3 +154,21 @@ def test_auto_leaves_jittered_plants_to_the_exact_path(monkeypatch):
     maps = synthesize_output_feedback(plant, _paper_problem(2), measurement(plant, "all", sigma_v=0.1),
                                       reference=False)
     assert maps.solver != "admm" and maps.convergence is None
+
+
+def test_auto_takes_the_admm_on_a_jittered_plant_above_the_exact_paths_reach(monkeypatch):
+    """A jittered ring (5 % random weights, no two local problems alike) beyond the size where the exact
+    path fits: "auto" solves it by the ADMM (no fallback) and the cost equals the exact path's to 1e-6
+    relative, within the ADMM's own stopping rule."""
+    monkeypatch.setattr(ofb, "ADMM_MIN_VARS", 1)
+    monkeypatch.setattr(ofb, "ADMM_EXACT_MAX_VARS", 1)
+    plant = ring(n=24, jitter=0.05, seed=4)
+    meas = measurement(plant, "all", sigma_v=0.1)
+    admm = synthesize_output_feedback(plant, _paper_problem(2), meas, reference=False)
+    exact = synthesize_output_feedback(plant, _paper_problem(2), meas, solver="sparse", reference=False)
+    report = admm.convergence
+    assert admm.solver == "admm" and report is not None and report.converged
+    assert report.classes == report.units                    # really jittered: nothing shared
+    assert report.primal_residual <= report.tol and report.dual_residual <= report.tol
+    assert abs(admm.h2_cost - exact.h2_cost) <= REL * exact.h2_cost
+    assert admm.feasibility_residual.max() <= 1e-6
