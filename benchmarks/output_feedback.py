@@ -24,10 +24,15 @@ Measured (2-core shared machine, load average 3.7 -> 5.8 during the run; whole p
 and ours on its doubly stochastic chain (rho = 1, alpha = 0.2, all actuated and sensed, FIR T = 20, no
 locality, sigma_v = 0), whole process each, at n = 10, 20, 40, 80, and prints the ratio.
 
---jittered N... times the same ring with every entry of A jittered by 0.1: no two local problems alike,
-so every column and row has its own factorization and the ADMM needs more iterations.
+--jittered N... times the same ring with every entry of A jittered by --jitter-amount (default 0.05,
+seed 1): no two local problems alike, so every column and row has its own factorization and the ADMM
+needs more iterations. For each n it runs "auto" end to end, the exact path (n <= --exact) and, where
+the exact cost is known, a traced ADMM (solver "admm", the QP assembled in the child): the first
+iteration (and seconds of iterating) at which the ADMM's cost equals the exact one to 1e-6 relative,
+and the iterations and time to its stopping rule (outfb_admm.ADMM_TOL).
 
-Usage: python benchmarks/output_feedback.py [--sizes 100 1000 10000] [--exact 1000] [--jittered 1000] [--peer]
+Usage: python benchmarks/output_feedback.py [--sizes 100 1000 10000] [--exact 1000] [--jittered 1000]
+       [--jitter-amount 0.05] [--peer]
 """
 
 import argparse
@@ -87,6 +92,8 @@ def _child(args) -> dict:
         return {"cost": maps.h2_cost, "solver": maps.solver}
     problem = SynthesisProblem(horizon=20, locality=2, comm_speed=1, act_delay=0, fir=False, input_weight=1e-6)
     plant = ring(n=args.n, jitter=args.jitter, seed=1)
+    if args.one == "trace":
+        return _trace(plant, problem, args.exact_cost)
     t1 = time.perf_counter()
     maps = synthesize_output_feedback(plant, problem, measurement(plant, "all", sigma_v=0.1), solver=args.one)
     out = {"synth": time.perf_counter() - t1, "cost": maps.h2_cost, "solver": maps.solver,
@@ -100,9 +107,40 @@ def _child(args) -> dict:
     return out
 
 
-def _run(one: str, n: int, timeout: float, jitter: float = 0.0) -> dict:
+def _trace(plant, problem, exact_cost: float) -> dict:
+    """The ADMM on the assembled QP with a monitor: the first iteration whose cost equals `exact_cost` to
+    1e-6 relative (and the seconds of iterating until then), and the run to the stopping rule."""
+    import numpy as np
+
+    from mesocircuit.synthesis import output_feedback as ofb
+    from mesocircuit.synthesis.outfb_admm import solve_admm
+    from mesocircuit.synthesis.solve import weight_matrices
+
+    meas = ofb.measurement(plant, "all", sigma_v=0.1)
+    Q, Ru = weight_matrices(plant, problem)
+    qp = ofb.assemble(plant, problem, meas, ofb.supports(plant, problem, meas), Q, Ru)
+    hit = {}
+    start = [None]
+
+    def monitor(it, z):
+        if start[0] is None:
+            start[0] = time.perf_counter()
+        if "it" not in hit and abs(float(z @ (qp.H @ z)) - exact_cost) <= 1e-6 * exact_cost:
+            hit.update(it=it, seconds=time.perf_counter() - start[0])
+
+    z, rep = solve_admm(qp, monitor=monitor)
+    cost = float(z @ (qp.H @ z))
+    return {"hit_it": hit.get("it"), "hit_s": hit.get("seconds"), "iterations": rep.iterations,
+            "converged": rep.converged, "setup": rep.setup_time, "iterate": rep.iterate_time,
+            "primal": rep.primal_residual, "dual": rep.dual_residual, "rel": abs(cost - exact_cost) / exact_cost,
+            "n_vars": int(qp.n_vars), "cost": cost, "check": float(np.isfinite(cost))}
+
+
+def _run(one: str, n: int, timeout: float, jitter: float = 0.0, exact_cost: float | None = None) -> dict:
     """A point in a fresh process: its result, whole-process wall time and peak RSS."""
     cmd = [sys.executable, __file__, "--one", one, "--n", str(n), "--jitter", str(jitter)]
+    if exact_cost is not None:
+        cmd += ["--exact-cost", repr(exact_cost)]
     t0 = time.perf_counter()
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, preexec_fn=_cap_memory,
@@ -140,6 +178,15 @@ def scale(sizes, exact_limit, timeout, jitter=0.0):
             print(f"{n:>6} {r['solver'][:8]:>8} {r['wall']:>9.2f} {r['synth']:>9.2f} {r['rss'] / 2**20:>9.0f} "
                   f"{r['cost'] / n:>16.12f} {it:>5} {pr:>8} {du:>8} {r['feas']:>8.1e} {r.get('classes', ''):>16} "
                   f"{diff:>9}", flush=True)
+        if jitter and exact:
+            t = _run("trace", n, timeout, jitter, exact_cost=exact["cost"])
+            if "error" in t:
+                print(f"{n:>6}    trace  {t['error']}", flush=True)
+            else:
+                hit = "never" if t["hit_it"] is None else f"iteration {t['hit_it']} ({t['hit_s']:.2f} s of iterating)"
+                print(f"{n:>6}    trace  cost within 1e-6 of exact at {hit}; stopping rule after {t['iterations']} "
+                      f"iterations ({t['iterate']:.2f} s + setup {t['setup']:.2f} s), final difference "
+                      f"{t['rel']:.1e}, {t['n_vars']} unknowns", flush=True)
     print(f"load average at end: {os.getloadavg()[0]:.2f}")
 
 
@@ -165,10 +212,12 @@ def main():
     parser.add_argument("--peer", action="store_true", help="time SLSpy against ours at n = 10, 20, 40, 80")
     parser.add_argument("--timeout", type=float, default=900.0, help="seconds per point")
     parser.add_argument("--jittered", type=int, nargs="*", default=[],
-                        help="also time the ring jittered by 0.1 (no two local problems alike) at these n")
+                        help="also time the jittered ring (no two local problems alike) at these n")
     parser.add_argument("--one", help=argparse.SUPPRESS)
     parser.add_argument("--n", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--jitter", type=float, default=0.0, help=argparse.SUPPRESS)
+    parser.add_argument("--jitter-amount", type=float, default=0.05, help="relative jitter of A for --jittered")
+    parser.add_argument("--exact-cost", type=float, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.one:
         out = _child(args)
@@ -178,7 +227,7 @@ def main():
     if args.sizes:
         scale(args.sizes, args.exact, args.timeout)
     if args.jittered:
-        scale(args.jittered, args.exact, args.timeout, jitter=0.1)
+        scale(args.jittered, args.exact, args.timeout, jitter=args.jitter_amount)
     if args.peer:
         peer([10, 20, 40, 80], args.timeout)
 
