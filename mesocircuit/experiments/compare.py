@@ -56,8 +56,8 @@ COMPARE_SCHEMA = "mesocircuit.compare/1"
 ROW_KEYS = ("realization", "forward", "predictive_ifp", "communicative_ifp", "sensor_sharing_links", "memory_cells",
             "link_elements", "signals_per_step", "max_signals_per_link", "multiply_adds", "spectral_radius", "stable",
             "cost_ratio", "ifp_over_forward")
-# additive fields of each row (JSON and CSV), after ROW_KEYS
-EXTRA_ROW_KEYS = ("feedback", "designed_h2", "implemented_h2")
+# additive fields of each row (JSON and CSV), after ROW_KEYS (implemented_h2 first, where the CSV always had it)
+EXTRA_ROW_KEYS = ("implemented_h2", "feedback", "designed_h2")
 OUTPUT_FEEDBACK = "output-feedback"
 # the implemented H2 runs until the tail of the impulse responses is below this fraction of the sum
 H2_TAIL = 1e-9
