@@ -34,8 +34,9 @@ over-relaxation were each measured and each made the tail worse. So the iteratio
 ADMM_TOL = 1e-8 relative (STOPPING_RULE), the accuracy the issue's 1e-6 target needs with margin:
 measured on jittered rings, the cost then equals the exact path's to <= 1e-12 relative, the maps to
 ~1e-6 of their scale and the row equations hold to the same 1e-8 (the column copy satisfies its own
-exactly). The row step's projections store their null-space basis once (x = N'N s + eta0), half the
-memory of the column step's pair of factors.
+exactly). Both steps' maps are symmetric (x = scale U'U s + g), so one factor U is stored per local
+problem, and the setup factors them in chunks of bounded memory: half the memory it took before, which
+is what lets the jittered ring(10^4), one factorization per local problem, fit.
 """
 
 from __future__ import annotations
@@ -62,6 +63,8 @@ _RANK_RTOL = 1e-11
 # stop when the primal residual has not halved in this many iterations
 _STALL = 400
 _METRIC = 0.0
+# the dense local matrices (and SVD factors) of one setup chunk: at most about this many bytes
+_CHUNK_BYTES = 256 * 2**20
 # Anderson keeps 2 * memory vectors of the unknowns' size: at most this many bytes
 _ANDERSON_BYTES = 11 * 10**8
 
@@ -99,35 +102,36 @@ class ADMMReport:
 
 @dataclass
 class _Bucket:
-    """Local problems with the same number of variables: `idx[u]` their global variables (local order),
-    `cls[u]` their class within the bucket (members sorted by class), and the classes' affine maps
-    x = U1 (U2 s) + g in factored form (U2: k x nv onto the local feasible directions, k = the local
-    degrees of freedom, usually far fewer than nv)."""
+    """Local problems with the same number of variables (and a chunk of their classes): `idx[u]` their
+    global variables (local order), `cls[u]` their class within the bucket (members sorted by class),
+    and the classes' affine maps x = scale U^T (U s) + g in factored form (U: k x nv onto the local
+    feasible directions in the step's metric, k = the local degrees of freedom, usually far fewer than
+    nv; the map is symmetric, so one factor is stored)."""
 
     idx: np.ndarray
     cls: np.ndarray
-    U1: np.ndarray       # None for a projection: U1 = U2^T, stored once
-    U2: np.ndarray
+    U: np.ndarray
+    scale: float
     g: np.ndarray
     starts: np.ndarray   # member range of each class in idx (sorted by class)
 
-    @property
-    def left(self) -> np.ndarray:
-        return np.swapaxes(self.U2, 1, 2) if self.U1 is None else self.U1
-
     def apply(self, v: np.ndarray, out: np.ndarray) -> None:
         V = v[self.idx]
-        U1 = self.left
-        n_cls = U1.shape[0]
+        n_cls = self.U.shape[0]
         if n_cls == self.idx.shape[0]:          # one member per class (jittered): batched products
-            Z = np.matmul(U1, np.matmul(self.U2, V[:, :, None]))[:, :, 0]
-            Z += self.g
+            Z = np.matmul(np.swapaxes(self.U, 1, 2), np.matmul(self.U, V[:, :, None]))[:, :, 0]
         else:
             Z = np.empty_like(V)
             for c in range(n_cls):
                 a, b = self.starts[c], self.starts[c + 1]
-                np.matmul(V[a:b] @ self.U2[c].T, U1[c].T, out=Z[a:b])
-                Z[a:b] += self.g[c]
+                np.matmul(V[a:b] @ self.U[c].T, self.U[c], out=Z[a:b])
+        if self.scale != 1.0:
+            Z *= self.scale
+        if n_cls == self.idx.shape[0]:
+            Z += self.g
+        else:
+            for c in range(n_cls):
+                Z[self.starts[c]:self.starts[c + 1]] += self.g[c]
         out[self.idx] = Z
 
 
@@ -244,42 +248,41 @@ def _build_step(unit_of_var: np.ndarray, E: sp.csr_array, e: np.ndarray, Hs: sp.
         raise NoSharing(f"{reps.size} distinct local problems among {n_units}")
     class_of = np.searchsorted(reps, rep)
 
-    # dense local data of each class representative, solved in batches of equal size
+    # dense local data of each class representative, solved in chunks of equal sizes (the dense batch of
+    # local matrices and their SVDs is the setup's peak memory: a chunk bounds it)
     buckets = []
     for size in np.unique(nv):
         in_bucket = np.flatnonzero(nv == size)
         cls_units = np.unique(class_of[in_bucket])               # classes in this bucket
         rep_units = reps[cls_units]
-        parts = []
+        local_of = np.searchsorted(cls_units, class_of[in_bucket])   # class (index into cls_units) per member
+        chunk = max(1, _CHUNK_BYTES // (8 * int(size) * int(size) * 3))
         for n_eq in np.unique(ne[rep_units]):
-            pick = np.flatnonzero(ne[rep_units] == n_eq)
-            parts.append((pick, *_local_maps(rep_units[pick], int(size), int(n_eq), unit, tag, a, b, val, cstart,
-                                             rho if Hs is not None else None)))
-        k = max(p[2].shape[1] for p in parts)
-        projection = Hs is None              # U1 = U2^T: keep one of them
-        U1 = None if projection else np.zeros((cls_units.size, size, k))
-        U2 = np.zeros((cls_units.size, k, size))
-        g = np.empty((cls_units.size, size))
-        for pick, u1, u2, gg in parts:
-            U2[pick, :u2.shape[1]], g[pick] = u2, gg
-            if not projection:
-                U1[pick, :, :u1.shape[2]] = u1
-        # members sorted by class; each class's members contiguous
-        local_cls = np.searchsorted(cls_units, class_of[in_bucket])
-        mo = np.argsort(local_cls, kind="stable")
-        members_sorted = in_bucket[mo]
-        local_cls = local_cls[mo]
-        idx = order[vstart[members_sorted][:, None] + np.arange(size)[None, :]]
-        starts = np.searchsorted(local_cls, np.arange(cls_units.size + 1))
-        buckets.append(_Bucket(idx=idx, cls=local_cls, U1=U1, U2=U2, g=g, starts=starts))
+            pick_all = np.flatnonzero(ne[rep_units] == n_eq)
+            for c0 in range(0, pick_all.size, chunk):
+                pick = pick_all[c0:c0 + chunk]
+                scale, U, g = _local_maps(rep_units[pick], int(size), int(n_eq), unit, tag, a, b, val, cstart,
+                                          rho if Hs is not None else None)
+                slot = np.full(cls_units.size, -1, dtype=np.int64)
+                slot[pick] = np.arange(pick.size)
+                mine = np.flatnonzero(slot[local_of] >= 0)
+                local_cls = slot[local_of[mine]]
+                mo = np.argsort(local_cls, kind="stable")   # members sorted by class, each class contiguous
+                members_sorted = in_bucket[mine[mo]]
+                local_cls = local_cls[mo]
+                idx = order[vstart[members_sorted][:, None] + np.arange(size)[None, :]]
+                starts = np.searchsorted(local_cls, np.arange(pick.size + 1))
+                buckets.append(_Bucket(idx=idx, cls=local_cls, U=np.ascontiguousarray(U), scale=scale, g=g,
+                                       starts=starts))
     return _Step(buckets=buckets, n_units=n_units, n_classes=int(reps.size))
 
 
 def _local_maps(rep_units, nv, ne, unit, tag, a, b, val, cstart, rho):
-    """Affine maps x = U1 U2 s + g of a batch of local problems (same sizes): with rho, argmin x'Hx +
-    rho/2 |x - s|^2 s.t. E x = e; without, the projection of s onto E x = e. Via the full SVD of
-    E W^-1/2 (rank-revealing: redundant equations are harmless, inconsistent ones raise
-    LocalInfeasible); U2 maps onto its null space's basis, so U1, U2 are nv x k, k x nv."""
+    """Affine maps x = scale U'U s + g of a batch of local problems (same sizes): with rho, argmin x'Hx +
+    rho/2 |x - s|^2 s.t. E x = e (scale rho, U = N L^-1 with W = 2H + rho I = L L'); without, the
+    projection of s onto E x = e (scale 1, U = N). N: the null space's basis of E L^-T from its full SVD
+    (rank-revealing: redundant equations are harmless, inconsistent ones raise LocalInfeasible); U is
+    k x nv. Returns (scale, U, g)."""
     nb = rep_units.size
     E = np.zeros((nb, ne, nv))
     e = np.zeros((nb, ne))
@@ -324,12 +327,10 @@ def _local_maps(rep_units, nv, ne, unit, tag, a, b, val, cstart, rho):
         N = np.broadcast_to(np.eye(nv), (nb, nv, nv)).copy()
         eta0 = np.zeros((nb, nv))
     if Linv is None:                                                  # projection: x = N'N s + eta0
-        return np.swapaxes(N, 1, 2), N, eta0
+        return 1.0, N, eta0
     LinvT = np.swapaxes(Linv, 1, 2)
-    U1 = rho * (LinvT @ np.swapaxes(N, 1, 2))                        # G = rho L^-T N'N L^-1
-    U2 = N @ Linv
     g = np.einsum("bij,bj->bi", LinvT, eta0)
-    return U1, U2, g
+    return float(rho), N @ Linv, g                                   # G = rho L^-T N'N L^-1 = rho U'U
 
 
 # ------------------------------------------------------------------ the iteration
