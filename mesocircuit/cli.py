@@ -269,7 +269,7 @@ def format_report(result) -> str:
         f"mesocircuit report: {_printable(pl['name'])} ({pl['nodes']} nodes, {pl['states']} states, {pl['inputs']} actuators "
         f"at nodes {_short(pl['actuated_nodes'])}; 0-based)",
         f"  problem    {problem_line(pr)}",
-        f"  cost       H2 {_fmt(r['cost']['h2'])}   LQR {_fmt(r['cost']['lqr'])}   "
+        f"  cost       {_objective_cost(r['cost'])}H2 {_fmt(r['cost']['h2'])}   LQR {_fmt(r['cost']['lqr'])}   "
         f"normalized {_fmt(r['cost']['normalized'])}   (designed maps R, M over k = 0..T)",
         implemented_line(r["cost"]),
         f"  synthesis  {result.maps.solver} ({result.maps.backend}) in {result.maps.solve_time:.2f} s; feasibility residual "
@@ -310,6 +310,13 @@ def format_report(result) -> str:
     lines.append("  graph      blocks " + ", ".join(f"{k.lower()} {v}" for k, v in g["blocks"].items() if v))
     lines.append("             edges  " + ", ".join(f"{k.lower()} {v}" for k, v in g["edges"].items()))
     return "\n".join(lines)
+
+
+def _objective_cost(cost: dict) -> str:
+    """An H-inf / L1 / mixed design's own cost, ahead of its H2 (empty for an H2 design)."""
+    from mesocircuit.synthesis.objectives import OBJECTIVE_TITLES
+
+    return f"{OBJECTIVE_TITLES[cost['objective']]} {_fmt(cost['value'])}   " if cost.get("objective") else ""
 
 
 def implemented_line(cost: dict) -> str:

@@ -19,6 +19,8 @@ from mesocircuit.compiler import CompiledController, SizeEstimate, check_size, c
 from mesocircuit.errors import InputError
 from mesocircuit.spec import Spec
 from mesocircuit.synthesis import ClosedLoopMaps, synthesize
+from mesocircuit.synthesis.objectives import couples_columns, objective_name, objective_value
+from mesocircuit.synthesis.solve import weight_matrices
 
 __all__ = ["Result", "PipelineResult", "run", "run_inputs", "report_json", "maps_npz"]
 
@@ -160,6 +162,10 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
                    # maps' H2 over k = 0..T (the two differ by the truncated tail A R(T) + B M(T))
                    "implemented_h2": _num(implemented_h2),
                    "implemented_note": _implemented_note(spec, implemented_h2, health)}
+    if couples_columns(problem):  # an H-inf / L1 / mixed design: its own cost beside its H2 (normalized: null)
+        out["cost"].update(objective=objective_name(problem), l1_weight=float(problem.l1_weight) or None,
+                           value=_num(objective_value(problem, maps.R, maps.M, *weight_matrices(plant, problem),
+                                                      maps.h2_cost)))
     out["plant"] = {
         "name": plant.name, "nodes": int(plant.n_nodes), "states": int(plant.n_states),
         "inputs": int(plant.n_inputs), "actuated_nodes": [int(v) for v in plant.actuated_nodes],

@@ -32,6 +32,8 @@ SCHEDULER_ENV = "MESOCIRCUIT_SCHEDULER"
 # compiler.DEFAULT_TOL (a test holds them equal), written here so that `mesocircuit --help` does not
 # import the compiler
 DEFAULT_COMPILE_TOL = 1e-10
+# synthesis.objectives.OBJECTIVES (a test holds them equal), written here for the same reason
+OBJECTIVES = ("h2", "hinf", "l1")
 
 
 @dataclass(frozen=True)
@@ -142,6 +144,13 @@ SCHEMA: tuple[Key, ...] = (
     Key("synthesis", "sense_delay", Integer("integer >= 0"), "sensing delay s in steps: a node's own states "
         "reach its controller s steps late (M(k) waits for them)", 0, "--sense-delay", "SynthesisProblem.sense_delay",
         report="problem.sense_delay", example=1),
+    Key("synthesis", "objective", Word(OBJECTIVES), "what synthesis minimizes: H2, or SLSpy's H-inf surrogate "
+        "(largest singular value of [Q^1/2 R(k); R_u^1/2 M(k)] over k side by side) or L1 (its largest absolute "
+        "row sum); all but plain H2 are solved as one cvxpy/Clarabel problem", "h2", "--objective",
+        "SynthesisProblem.objective", report="cost.objective", report_note='only when not "h2"', example="l1"),
+    Key("synthesis", "l1_weight", Number("number >= 0", finite=True), "mu of the mixed objective H2 + mu L1 "
+        "(with objective \"h2\"; 0: plain H2)", 0.0, "--l1-weight", "SynthesisProblem.l1_weight",
+        report="cost.objective", report_note='"h2+l1" when > 0', example=0.5),
     Key("synthesis", "causal", Boolean(), "M-Design: M(0) acts on the disturbance as it is sensed", True,
         "--causal", "SynthesisProblem.causal", report="problem.causal", report_note="null unless M-Design",
         example=False),

@@ -70,6 +70,8 @@ class ClosedLoopMaps:
         # normalize by; round-off can even make it a tiny negative number
         if self.lqr_cost is None or self.lqr_cost <= 1e-12 * max(1.0, abs(self.h2_cost)):
             return None
+        if self.problem.objective != "h2" or self.problem.l1_weight:
+            return None   # J / J_LQR compares H2 optima; an H-inf or L1 design did not minimize H2
         return self.h2_cost / self.lqr_cost
 
     @property

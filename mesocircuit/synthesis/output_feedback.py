@@ -701,6 +701,7 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
     Fourier decomposition when plant and sensors are translation invariant, else densely up to
     AUTO_DENSE_LIMIT states). Raises InputError, InfeasibleError (with a checked diagnosis) or
     SolverError."""
+    from mesocircuit.synthesis.objectives import couples_columns, objective_name
     from mesocircuit.synthesis.solve import weight_matrices
 
     if not isinstance(plant, Plant):
@@ -712,6 +713,9 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
     if problem.method != "sls":
         raise InputError(f"output feedback is synthesized by SLS; method '{problem.method}' has no output-feedback "
                          f"form here (use method 'sls')")
+    if couples_columns(problem):  # synthesis/objectives.py: state feedback only (as SLSpy's)
+        raise InputError(f"objective {objective_name(problem)!r} is for state feedback; output feedback minimizes "
+                         f"H2: use objective \"h2\" with l1_weight 0")
     if solver not in OUTFB_SOLVERS:
         raise InputError(f"output-feedback solver '{solver}' is unknown; choose one of {', '.join(OUTFB_SOLVERS)}")
     meas.check(plant)

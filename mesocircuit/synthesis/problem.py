@@ -32,6 +32,8 @@ class SynthesisProblem:
     `state_weight` Q (scalar q means qI, or a matrix), `input_weight` R_u (scalar or matrix, > 0),
     `sense_delay` s in steps (a state reaches its own node's controller s steps late: M(k)[p, j] = 0
     unless k - 1 >= s + lambda(hop), DESIGN.md section 3; M-Design: k >= s + lambda).
+    `objective`: "h2" (default), "hinf" or "l1"; `l1_weight` mu > 0 with "h2" minimizes H2 + mu L1
+    (synthesis/objectives.py; all but plain H2 are solved as one cvxpy/Clarabel problem).
     How to solve it (solver, processes, progress bar) is a separate `RunSettings`."""
 
     method: str = "sls"
@@ -44,6 +46,8 @@ class SynthesisProblem:
     input_weight: object = 1e-6
     causal: bool = True
     sense_delay: int = 0
+    objective: str = "h2"
+    l1_weight: float = 0.0
 
     def __repr__(self) -> str:  # one line, for notebooks and logs (mesocircuit.notebook)
         from mesocircuit.notebook import problem_repr
@@ -89,6 +93,9 @@ class SynthesisProblem:
                     need = "> 0 (use 1e-6 for a negligible input penalty)" if name == "input_weight" else ">= 0"
                     raise InputError(f"{name} must be finite and {need}, got {value}")
             check_weight(name, value)
+        from mesocircuit.synthesis.objectives import check_objective
+
+        check_objective(self)
 
     @property
     def T(self) -> int:

@@ -19,6 +19,8 @@ from mesocircuit.synthesis.columns import (ColumnContext, ColumnInfeasible, Colu
 from mesocircuit.synthesis.lqr import lqr_gain
 from mesocircuit.synthesis.lqr_fourier import lqr_reference
 from mesocircuit.synthesis.maps import ClosedLoopMaps, feasibility_residuals
+from mesocircuit.synthesis.objectives import (check_monolithic, couples_columns, cvxpy_objective,
+                                              monolithic_tolerance, objective_note, objective_value)
 from mesocircuit.synthesis.plant import Plant, hop_table
 from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem, worker_count
 
@@ -82,8 +84,9 @@ def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | 
     ctx = ColumnContext.build(plant, problem, node_hops, Q, Ru)
     columns = np.arange(plant.n_states)
     notes = []
-    if settings.solver == "cvxpy":
-        triplets, status, solver, solver_notes = _solve_monolithic(ctx, columns, plant, problem)
+    coupled = couples_columns(problem)  # H-inf, L1, H2 + mu L1: one cvxpy problem (synthesis/objectives.py)
+    if settings.solver == "cvxpy" or coupled:
+        triplets, status, solver, solver_notes = _solve_monolithic(ctx, columns, plant, problem, settings)
         backend = "serial"
         notes.extend(solver_notes)
     else:
@@ -97,6 +100,8 @@ def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | 
         h2 = _h2_cost(R, M, Q, Ru)
     if not (np.isfinite(h2) and np.all(np.isfinite(feas))):
         raise _numerical_failure(f"the H2 cost or the feasibility residual of the solved maps overflows float64")
+    if coupled:
+        notes.insert(0, objective_note(problem, objective_value(problem, R, M, Q, Ru, h2)))
     with np.errstate(all="ignore"):
         reference = lqr_reference(plant, Q, Ru, settings.lqr_reference)
     lqr = reference.cost
@@ -338,7 +343,7 @@ def _concat(results):
 
 # ---------------------------------------------------------------- monolithic (cvxpy + Clarabel)
 
-def _solve_monolithic(ctx, columns, plant, problem):
+def _solve_monolithic(ctx, columns, plant, problem, settings):
     """One Clarabel solve of every column at once, polished column by column onto the constraints;
     returns (triplets, status, solver name, notes): cvxpy's status when it is not plainly "optimal"
     and every warning cvxpy raised become notes on the maps (never a raw warning on the terminal)."""
@@ -347,24 +352,28 @@ def _solve_monolithic(ctx, columns, plant, problem):
     import cvxpy as cp
 
     try:
+        if couples_columns(problem):  # R(k)[j, j], k = 1..T, are unknowns of every column: refuse early
+            check_monolithic(problem, settings, columns.size * problem.T, exact=False)
         locals_ = [assemble_column(ctx, int(j)) for j in columns]
+        if couples_columns(problem):
+            check_monolithic(problem, settings, sum(c.var_k.size for c in locals_))
         H = sp.block_diag([sp.csr_array(c.H) for c in locals_], format="csc")
         C = sp.block_diag([sp.csr_array(c.C) for c in locals_], format="csc")
         b = np.concatenate([c.b for c in locals_])
         z = cp.Variable(H.shape[0])
-        objective = cp.Minimize(0.5 * cp.quad_form(z, cp.psd_wrap(H)))
+        objective = cp.Minimize(cvxpy_objective(problem, z, H, locals_, plant.n_states, ctx.Q, ctx.Ru, ctx.m0_free))
         prob = cp.Problem(objective, [C @ z == b])
         with warnings.catch_warnings(record=True) as caught, np.errstate(all="ignore"):
             warnings.simplefilter("always")
-            prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12,
-                       max_iter=500)
+            tol = monolithic_tolerance(problem)
+            prob.solve(solver=cp.CLARABEL, tol_gap_abs=tol, tol_gap_rel=tol, tol_feas=tol, max_iter=500)
     except cp.error.SolverError as exc:
         raise SolverError(f"Clarabel failed on the monolithic problem: {exc}", status="solver_error") from None
     status = str(prob.status)
     notes = []
     if status != cp.OPTIMAL:
-        notes.append(f"cvxpy/Clarabel status: {status} (the solver stopped short of its 1e-12 accuracy; "
-                     f"the column-wise solver, the default, is exact)")
+        notes.append(f"cvxpy/Clarabel status: {status} (the solver stopped short of its {tol:g} accuracy"
+                     + ("" if couples_columns(problem) else "; the column-wise solver, the default, is exact") + ")")
     for message in dict.fromkeys(str(w.message).strip().split("\n")[0] for w in caught):  # once each, in order
         notes.append(f"cvxpy: {message}")
     if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
@@ -373,9 +382,12 @@ def _solve_monolithic(ctx, columns, plant, problem):
     if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or z.value is None:
         raise SolverError("the monolithic SLS problem was not solved", status=status)
     # polish: project each column onto its affine constraints (least-norm correction); a column still
-    # violating them beyond round-off (the rule the column-wise solver uses) is infeasible
+    # violating them beyond round-off (the rule the column-wise solver uses) is infeasible. One BLAS thread:
+    # these small least-squares solves run 3x slower with threads on a busy machine, and bits stay the same
+    from mesocircuit.threads import one_blas_thread
+
     values, offset = [], 0
-    with np.errstate(all="ignore"):
+    with np.errstate(all="ignore"), one_blas_thread():
         for col in locals_:
             zc = np.array(z.value[offset:offset + col.H.shape[0]])
             offset += col.H.shape[0]
