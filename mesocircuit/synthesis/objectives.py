@@ -25,12 +25,14 @@ __all__ = ["OBJECTIVES", "OBJECTIVE_TITLES", "MONOLITHIC_MAX_UNKNOWNS", "objecti
 OBJECTIVES = ("h2", "hinf", "l1")   # spec/schema.py writes them out (standard library only; a test holds them equal)
 OBJECTIVE_TITLES = {"h2": "H2", "hinf": "H-inf", "l1": "L1", "h2+l1": "H2 + mu L1"}
 # The monolithic cvxpy/Clarabel solve of a coupled objective is refused above this many unknowns (support
-# entries of R and M over k). Measured on 2 shared cores, the paper's ring family (d = 2, c = 1, T = 20):
-# H-inf (one semidefinite cone of size (n + m) + n T) 0.6 s at 8 nodes (1.1e3 unknowns), 5.5 s at 16
-# (2.3e3), 42 s at 32 (4.6e3); L1 (a linear program) 0.2 s, 0.5 s, 1.6 s; a chain of 10 without locality
-# (FIR, T = 10: 2.0e3 unknowns) 5.3 s for H-inf. benchmarks/store_slspy_objectives.py --timing re-measures.
+# entries of R and M over k). Measured on 2 cores shared with other jobs (load average 4 to 8), the paper's
+# ring family (d = 2, c = 1, T = 20, about 144 unknowns per node): H-inf (one semidefinite cone of size
+# (n + m) + n T) 0.6 s at 8 nodes (1.2e3 unknowns), 11 s at 16, 23 s at 32, 41 s at 64 (9.2e3); L1 (a
+# linear program) 0.2 s at 8, 1.6 s at 16, 5 to 8 s at 32 and 64, 50 s at 128 (1.8e4); a chain of 10
+# without locality (FIR, T = 10: 2.0e3 unknowns) 5.3 s for H-inf. So about a minute at each limit.
+# Clarabel reaches a 1e-10 gap on these conic programs (H-inf stalls at "optimal_inaccurate" short of 1e-12)
 COUPLED_TOLERANCE = 1e-10
-MONOLITHIC_MAX_UNKNOWNS = {"hinf": 5_000, "l1": 60_000, "h2+l1": 60_000}
+MONOLITHIC_MAX_UNKNOWNS = {"hinf": 10_000, "l1": 20_000, "h2+l1": 20_000}
 
 
 def objective_name(problem) -> str:
