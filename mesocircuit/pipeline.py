@@ -284,3 +284,47 @@ def run_output_feedback(spec: Spec, sensed="all", sigma_v: float = 0.1, sigma_w:
     return OutputFeedbackResult(maps=maps, compiled=compiled, text=outfb_report(compiled, analysis),
                                 causality_ok=analysis.causality.ok, analysis=analysis,
                                 report=outfb_report_dict(compiled, analysis))
+
+
+# the keys of an output-feedback --maps file, with what each holds (index k first; 0-based node numbers)
+OUTFB_MAPS_KEYS = {
+    "R": "(T+1, n, n): x = R w, R(0) = 0, R(1) = I",
+    "N": "(T+1, n, p): x = N v, N(0) = 0",
+    "M": "(T+1, m, n): u = M w, M(0) = 0",
+    "L": "(T+1, m, p): u = L v (L(0): u(t) reads y(t))",
+    "k": "(T+1,): the spectral index 0..T of the first axis",
+    "C": "(p, n): y = C x + v, the measurement",
+    "sensor_node": "(p,): the node of each sensor (row of C)",
+    "state_node": "(n,): the node of each state",
+    "actuator_node": "(m,): the node of each actuator",
+    "sigma_w": "(): standard deviation of the process noise w",
+    "sigma_v": "(): standard deviation of the measurement noise v",
+    "h2_cost": "(): section 9's H2 of these maps (independent noises, stacked)",
+}
+
+
+def output_feedback_maps_npz(maps) -> bytes:
+    """The four output-feedback maps as .npz bytes: the keys of OUTFB_MAPS_KEYS (R, N, M, L dense, index k
+    first, beside C and the node maps, as maps_npz writes R and M of state feedback). Refused, before
+    anything dense is built, above the size maps_npz refuses."""
+    T, n, m = maps.horizon, maps.plant.n_states, maps.plant.n_inputs
+    p = maps.measurement.n_sensors
+    size = (T + 1) * (n * n + n * p + m * n + m * p) * 8
+    if size > MAPS_EXPORT_LIMIT:
+        raise InputError(f"--maps would write dense arrays of {size / 2**30:.1f} GiB ((T+1) x n x (n + p) with "
+                         f"n = {n}, p = {p}); export a smaller instance, or use --graph-json (the kept gains) instead")
+    import scipy.sparse as sp
+
+    def dense(mats, rows, cols):
+        return np.stack([sp.csr_array(x).toarray() for x in mats]).reshape(T + 1, rows, cols)
+
+    meas = maps.measurement
+    arrays = {"R": dense(maps.R, n, n), "N": dense(maps.N, n, p), "M": dense(maps.M, m, n),
+              "L": dense(maps.L, m, p), "k": np.arange(T + 1), "C": sp.csr_array(meas.C).toarray(),
+              "sensor_node": np.asarray(meas.sensor_node, dtype=np.int64),
+              "state_node": maps.plant.state_node, "actuator_node": maps.plant.actuator_node,
+              "sigma_w": np.float64(meas.sigma_w), "sigma_v": np.float64(meas.sigma_v),
+              "h2_cost": np.float64(maps.h2_cost)}
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    return buf.getvalue()

@@ -2,6 +2,10 @@
 a sum of gains times delayed signals, e.g. u_2(t) = -0.88*dhat_2(t) - 0.6*dhat_1(t-1); and, for
 small graphs, a symbolic check that graph + plant realize the designed closed-loop maps.
 
+An output-feedback graph (DESIGN.md section 9) gives the difference equations of its realization, named by
+the blocks' roles: y_q(t) = sum_j C[q, j] x_j(t) + v_q(t) at the sensor's node, beta_i(t) = -sum R(k) beta(t+1-k)
+- sum N(k) y(t-k) and u_p(t) = sum M(k) beta(t+1-k) + sum L(k) y(t-k), every coefficient a kept gain.
+
 Each summer input is a chain root -> delays/links/gains -> summer; it contributes
 sign * (product of gains) * root(t - lag). Indices are 0-based throughout.
 """
@@ -14,7 +18,7 @@ import numpy as np
 
 from mesocircuit.analysis.structure import check_maps, loop_summers, trace_chains
 from mesocircuit.errors import GraphError, InputError, SizeError
-from mesocircuit.graph.ir import SignalGraph
+from mesocircuit.graph.ir import Role, SignalGraph
 from mesocircuit.graph.kinds import Evaluation, Part, kind_is, spec_of
 from mesocircuit.methods import Method
 
@@ -24,6 +28,7 @@ __all__ = ["NodeEquations", "controller_equations", "symbolic_transfer_check", "
 SYMBOLIC_LIMIT = 6
 _DIGITS = 4
 _NOTE = "indices are 0-based; coefficients rounded to 4 significant digits"
+_OUTFB_NOTE = "output feedback, DESIGN.md section 9: beta is the controller's state, y the measurements; "
 
 
 @dataclass(frozen=True, eq=False)
@@ -56,6 +61,9 @@ def _summer_kinds(graph: SignalGraph) -> dict:
     out = {}
     for s in summers.tolist():
         out[s] = "dhat" if loops[s] else "xhat" if s in feeds_neg else "u" if s in feeds_act else "sum"
+    # output feedback: the summers say what they are (beta is a loop summer, y a plant-side sum)
+    for s in np.flatnonzero(np.isin(graph.role, (Role.BETA, Role.Y)) & kind_is(kind, "evaluation", Evaluation.SUM)):
+        out[int(s)] = "beta" if graph.role[s] == Role.BETA else "y"
     return out
 
 
@@ -73,6 +81,10 @@ def _signal(graph: SignalGraph, b: int, summer_kind: dict) -> tuple[str, str]:
             return f"xhat_{i}", rf"\hat{{x}}_{{{i}}}"
         if which == "u":
             return f"u_{i}", f"u_{{{i}}}"
+        if which == "beta":
+            return f"beta_{i}", rf"\beta_{{{i}}}"
+        if which == "y":
+            return f"y_{i}", f"y_{{{i}}}"
     return f"s_{b}", f"s_{{{b}}}"
 
 
@@ -116,14 +128,19 @@ def _line(lhs: str, terms: list[tuple[float, str]], latex: bool) -> str:
     return f"{lhs} = " + "".join(parts)
 
 
+def _is_outfb(kinds: dict) -> bool:
+    return any(which == "beta" for which in kinds.values())
+
+
 def controller_equations(graph: SignalGraph, node: int) -> NodeEquations:
     """The equations of every summer at `node`: delta-hat, x-hat and actuator summers, e.g.
-    "u_2(t) = -0.88*dhat_2(t) - 0.6*dhat_1(t-1)" (0-based indices, 4 significant digits)."""
+    "u_2(t) = -0.88*dhat_2(t) - 0.6*dhat_1(t-1)" (0-based indices, 4 significant digits); of an
+    output-feedback graph, its measurement, beta and actuator summers (module docstring)."""
     n_nodes = graph.n_nodes
     if isinstance(node, bool) or not isinstance(node, (int, np.integer)) or not (0 <= node < n_nodes):
         raise InputError(f"node must be an integer in 0..{n_nodes - 1}, got {node!r}")
     kinds = _summer_kinds(graph)
-    order = {"dhat": 0, "xhat": 1, "u": 2, "sum": 3}
+    order = {"y": 0, "beta": 1, "dhat": 2, "xhat": 3, "u": 4, "sum": 5}
     summers = sorted((b for b in kinds if int(graph.node[b]) == node),
                      key=lambda b: (order[kinds[b]], int(graph.index[b]), b))
     terms = _input_terms(graph, summers)
@@ -142,10 +159,15 @@ def controller_equations(graph: SignalGraph, node: int) -> NodeEquations:
             plain.append((term.coef, f"{rname}({arg})"))
             fancy.append((term.coef, f"{rtex}({arg})"))
             rhs.append(term.coef * sympy.Function(rname)(t - term.lag))
+        if kinds[s] == "y":   # the measurement noise enters at the measurement summer's output
+            q = int(graph.index[s])
+            plain.append((1.0, f"v_{q}(t)"))
+            fancy.append((1.0, f"v_{{{q}}}(t)"))
+            rhs.append(sympy.Function(f"v_{q}")(t))
         text.append(_line(f"{name}(t)", plain, latex=False))
         latex.append(_line(f"{tex}(t)", fancy, latex=True))
         eqs.append(sympy.Eq(sympy.Function(name)(t), sympy.Add(*rhs)))
-    header = f"# node {node} ({_NOTE})"
+    header = f"# node {node} ({_OUTFB_NOTE if _is_outfb(kinds) else ''}{_NOTE})"
     return NodeEquations(node=int(node), text="\n".join([header] + text), latex="\n".join(latex),
                          equations=tuple(eqs))
 
