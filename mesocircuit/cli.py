@@ -123,36 +123,56 @@ def _compile_outputs(args, spec, keys: tuple) -> dict:
 
 
 def _cmd_compile_output_feedback(args, spec) -> int:
-    from mesocircuit.pipeline import output_feedback_measurement, run_output_feedback
+    """compile --feedback output: the report (text, --json), --dot/--svg, --maps (R, N, M, L), --graph-json,
+    --html and --equations of the output-feedback controller (DESIGN.md section 9), written all or none."""
+    from mesocircuit.pipeline import output_feedback_maps_npz, run_output_feedback
 
-    sensed = spec.values.get("synthesis.sensed")
-    for key in ("maps", "graph_json", "html", "equations"):
-        if getattr(args, key, None):
-            raise InputError(f"--{key.replace('_', '-')} is not written for output feedback yet; the output-feedback "
-                             f"compile writes --json, --dot and --svg")
-    outputs = _compile_outputs(args, spec, ("json", "dot", "svg"))
-    meas = output_feedback_measurement(spec, sensed,
-                                       sigma_v=spec.values["synthesis.measurement_noise"],
-                                       sigma_w=spec.values["synthesis.process_noise"])
-    result = run_output_feedback(spec, meas=meas)
-    import json
-
+    outputs = _compile_outputs(args, spec, ("json", "dot", "svg", "maps", "graph_json", "html"))
+    if args.equations and args.node is None and spec.plant.n_nodes > EQUATIONS_ALL_LIMIT:
+        raise InputError(f"--equations for all {spec.plant.n_nodes} nodes would flood the terminal; "
+                         f"pick one with --node I")
+    result = run_output_feedback(spec, meas=_outfb_measurement(spec))
+    graph = result.compiled.graph
     payloads = {}
     if "json" in outputs:
-        payloads[outputs["json"]] = (json.dumps(result.report, sort_keys=True, indent=2) + "\n").encode()
+        payloads[outputs["json"]] = result.report_json()
     if "dot" in outputs or "svg" in outputs:
         from mesocircuit.graph.export_dot import to_dot
 
-        dot = to_dot(result.compiled.graph, node=args.node, edge_class=result.analysis.classes.derived)
+        dot = to_dot(graph, node=args.node, edge_class=result.analysis.classes.derived)
         if "dot" in outputs:
             payloads[outputs["dot"]] = dot.source.encode()
         if "svg" in outputs:
             payloads[outputs["svg"]] = _svg_bytes(dot)
+    if "maps" in outputs:
+        payloads[outputs["maps"]] = output_feedback_maps_npz(result.maps)
+    if "graph_json" in outputs:
+        from mesocircuit.graph.export_json import graph_to_json
+
+        payloads[outputs["graph_json"]] = _json_bytes(graph_to_json(graph))
+    if "html" in outputs:
+        payloads[outputs["html"]] = result.html(spec.plant.name).encode()
     _write_all(payloads)
     print(result.text, end="")
     for path in payloads:
         print(f"  wrote      {display_path(path)}")
+    if args.equations:
+        from mesocircuit.analysis import controller_equations
+
+        for node in [args.node] if args.node is not None else range(graph.n_nodes):
+            eq = controller_equations(graph, node)
+            print()
+            print(eq.latex if args.latex else eq.text)
     return EXIT_OK if result.causality_ok else EXIT_CAUSALITY
+
+
+def _outfb_measurement(spec):
+    """What an output-feedback run of `spec` measures (its sensed nodes or its plant file's C, its noises)."""
+    from mesocircuit.pipeline import output_feedback_measurement
+
+    return output_feedback_measurement(spec, spec.values.get("synthesis.sensed"),
+                                       sigma_v=spec.values["synthesis.measurement_noise"],
+                                       sigma_w=spec.values["synthesis.process_noise"])
 
 
 class _VersionAction(argparse.Action):
@@ -482,7 +502,12 @@ def _cmd_view(args) -> int:
 
         spec = _spec_from_args(args)
         _check_outputs({"html": out}, {"html": "--out"}, run_inputs(spec))
-        payload = _viewer_bytes(run(spec))
+        if spec.values.get("synthesis.feedback") == "output":   # the output-feedback circuit (section 9)
+            from mesocircuit.pipeline import run_output_feedback
+
+            payload = run_output_feedback(spec, meas=_outfb_measurement(spec)).html(spec.plant.name).encode()
+        else:
+            payload = _viewer_bytes(run(spec))
     _write_all({out: payload})
     print(f"wrote {display_path(out)} ({len(payload) / 1e6:.2f} MB; open it in a browser, it needs no network)")
     return EXIT_OK

@@ -247,6 +247,25 @@ class OutputFeedbackResult:
     analysis: object = None
     report: dict = field(default=None, repr=False)
 
+    def report_json(self) -> bytes:
+        """The JSON report as `compile --feedback output --json` writes it (sorted keys, no timings)."""
+        return (json.dumps(self.report, sort_keys=True, indent=2) + "\n").encode()
+
+    def maps_npz(self) -> bytes:
+        """R, N, M, L and the measurement as `--maps` writes them (output_feedback_maps_npz)."""
+        return output_feedback_maps_npz(self.maps)
+
+    def html(self, title: str | None = None) -> str:
+        """The viewer page of the circuit (`--html`, `mesocircuit view --feedback output`): the network with its
+        beta links (communicative IFP) apart from its y links (sensor sharing), each node's circuit, memory
+        and equations, and this run's report."""
+        from mesocircuit.viewer.data import outfb_page_data
+        from mesocircuit.viewer.page import render_page
+
+        title = self.maps.plant.name if title is None else title
+        return render_page(outfb_page_data(self.compiled.graph, self.report, str(title), classes=self.analysis.classes,
+                                           mem=self.analysis.memory))
+
 
 def output_feedback_measurement(spec: Spec, sensed=None, sigma_v: float = 0.1, sigma_w: float = 1.0):
     """What the run measures: the plant file's C (and sensor_node) when the spec's plant is a file holding C,

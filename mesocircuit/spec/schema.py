@@ -154,16 +154,16 @@ SCHEMA: tuple[Key, ...] = (
     Key("synthesis", "feedback", Word(("state", "output"), checked=True), "state feedback (every node measures "
         "its states exactly) or output feedback y = C x + v (DESIGN.md section 9)", "state", "--feedback",
         "Spec.feedback", python="synthesize_output_feedback(plant, problem, measurement(...))",
-        commands=("compile", "codegen"), example="output"),
+        commands=("compile", "view", "codegen"), example="output"),
     Key("synthesis", "sensed", Actuated(), "output feedback: nodes that measure their states (C selects them)",
         None, "--sensed", "Spec.sensed", default_note='"all" (a plant file\'s C when it has one)',
-        python="measurement(plant, sensed=)", commands=("compile", "codegen"), example="even"),
+        python="measurement(plant, sensed=)", commands=("compile", "view", "codegen"), example="even"),
     Key("synthesis", "measurement_noise", Number("number >= 0", finite=True), "output feedback: sigma_v, the "
         "standard deviation of the measurement noise v", 0.1, "--measurement-noise", "Spec.measurement_noise",
-        python="measurement(sigma_v=)", commands=("compile", "codegen"), example=0.05),
+        python="measurement(sigma_v=)", commands=("compile", "view", "codegen"), example=0.05),
     Key("synthesis", "process_noise", Number("number > 0", finite=True), "output feedback: sigma_w, the standard "
         "deviation of the process noise w", 1.0, "--process-noise", "Spec.process_noise",
-        python="measurement(sigma_w=)", commands=("compile", "codegen"), example=2.0),
+        python="measurement(sigma_w=)", commands=("compile", "view", "codegen"), example=2.0),
     # ------------------------------------------------------------------ [synthesis]: how to run it
     Key("synthesis", "solver", Word(SOLVERS), "column-wise KKT solves or one cvxpy/Clarabel problem",
         "auto", "--solver", "RunSettings.solver", report="synthesis.solver",

@@ -3,7 +3,8 @@ layout, links with their latency and the gains they carry, per-node counts and m
 from which the page draws the network, each node's circuit, memory patch and equations lazily.
 
 Only the graph IR and the analysis passes are read (never R, M directly), so a graph read back from
-JSON is shown the same way. Arrays are stored column-wise (one list per field) to keep 10^3-node
+JSON is shown the same way. An output-feedback graph (DESIGN.md section 9) is described over its signals
+beta and y, with its links carrying beta (communicative IFP) apart from those carrying y (sensor sharing). Arrays are stored column-wise (one list per field) to keep 10^3-node
 files a few MB; gain values are rounded to 6 significant digits (the page is for looking, the JSON
 report is for numbers).
 """
@@ -21,7 +22,7 @@ from mesocircuit.arrays import unique
 from mesocircuit.graph.ir import Role, SignalGraph
 from mesocircuit.graph.kinds import GAIN_LETTER, kind_is
 
-__all__ = ["page_data", "node_layout"]
+__all__ = ["page_data", "node_layout", "outfb_page_data", "is_output_feedback", "OUTFB_METHOD"]
 
 # the gain letter and the signal each method's gains read (DESIGN.md section 4)
 _LETTER = {int(r): letter for r, letter in GAIN_LETTER.items()}   # R, M, K; a plant model's A, B
@@ -197,7 +198,9 @@ def page_data(graph: SignalGraph, report: dict, title: str, classification: Edge
               mem: MemoryReport | None = None) -> dict:
     """The two JSON objects the page embeds (see module docstring): `summary` (network, per-node facts,
     report), parsed at load, and `detail` (memory patches and gains), parsed when a node is opened.
-    `report` is the CLI's report dict."""
+    `report` is the CLI's report dict. An output-feedback graph gets outfb_page_data (its own classes)."""
+    if is_output_feedback(graph):
+        return outfb_page_data(graph, report, title)
     facts = _graph_facts(graph)
     cls = classification if classification is not None else classify_edges(graph, check=False)
     mem = mem if mem is not None else memory(graph)
@@ -325,3 +328,136 @@ def _runs_per_patch(keys: np.ndarray, lags: np.ndarray, patch_keys: np.ndarray) 
     runs = np.stack([lags[starts], lags[ends]], axis=1).tolist()
     first = np.searchsorted(np.searchsorted(patch_keys, keys[starts]), np.arange(patch_keys.size + 1))
     return [runs[first[i]:first[i + 1]] for i in range(patch_keys.size)]
+
+
+# ------------------------------------------------------------------ output feedback (DESIGN.md section 9)
+
+OUTFB_METHOD = "sls-output-feedback"   # the viewer's (and the outfb report's) name of the method
+
+
+def is_output_feedback(graph: SignalGraph) -> bool:
+    """Does the graph realize an output-feedback controller (realizations/output_feedback.py)?"""
+    from mesocircuit.methods import Realization
+
+    return graph.provenance.realization == Realization.OUTPUT_FEEDBACK.value
+
+
+def outfb_page_data(graph: SignalGraph, report: dict, title: str, classes=None, mem=None) -> dict:
+    """page_data of an output-feedback graph, in the same schema, over the controller's signals: signal s
+    is beta_s for s < n_states and y_(s - n_states), measurement s - n_states, otherwise (summary
+    `n_sensors`, `sensor_node`; `signal` "beta"). Links are keyed by (source node, reader, what they carry),
+    so a pair of nodes sharing both beta (communicative IFP, `ifp` true) and y (sensor sharing, `sharing`
+    true) shows two links; `states` lists the signals a link carries. Gains are R, M, N, L (C is the plant's
+    measurement, not the controller's); `classes`, `mem`: classify_outfb / outfb_memory of this graph."""
+    from mesocircuit.analysis.outfb import classify_outfb, outfb_memory
+    from mesocircuit.graph.ir import BlockKind
+    from mesocircuit.realizations.output_feedback import measurement_of_graph
+
+    facts = _graph_facts(graph)
+    mem = outfb_memory(graph) if mem is None else mem
+    cls = classify_outfb(graph) if classes is None else classes
+    n_nodes, n = facts["n_nodes"], facts["n_states"]
+    _, sensor_node = measurement_of_graph(graph)
+    signal_node = np.concatenate([facts["state_node"], sensor_node]).astype(np.int64)
+    kind, role, node = graph.kind, graph.role, graph.node.astype(np.int64)
+    reads_y = np.isin(role, (Role.N_GAIN, Role.L_GAIN, Role.Y_LINE, Role.Y_LINK))
+    # the signal a block carries: beta_j -> j, y_q -> n + q
+    signal = graph.source.astype(np.int64) + np.where(reads_y, n, 0)
+
+    gains = np.flatnonzero((kind == BlockKind.GAIN) & np.isin(role, (Role.R_GAIN, Role.M_GAIN, Role.N_GAIN,
+                                                                     Role.L_GAIN)) & (graph.value != 0))
+    g_node, g_sig = node[gains], signal[gains]
+    g_letter = np.array([_LETTER[int(r)] for r in role[gains]], dtype=object)
+    g_abs = np.abs(graph.value[gains])
+    g_y = reads_y[gains].astype(np.int64)
+
+    nn = max(n_nodes, 1)
+    links = np.flatnonzero(kind == BlockKind.LINK)
+    l_reader, l_sig, l_y = node[links], signal[links], reads_y[links].astype(np.int64)
+    l_src = signal_node[l_sig]
+    keys, inverse = np.unique((l_src * nn + l_reader) * 2 + l_y, return_inverse=True)
+    latency = np.full(keys.size, np.iinfo(np.int64).max)
+    np.minimum.at(latency, inverse, graph.value[links].astype(np.int64))
+    g_key = (signal_node[g_sig] * nn + g_node) * 2 + g_y
+    at = np.clip(np.searchsorted(keys, g_key), 0, max(keys.size - 1, 0))
+    carried = (keys[at] == g_key) if keys.size else np.zeros(g_key.size, dtype=bool)
+    n_carried = np.bincount(at[carried], minlength=keys.size)
+    max_carried = np.zeros(keys.size)
+    np.maximum.at(max_carried, at[carried], g_abs[carried])
+    order = np.lexsort((l_sig, inverse))
+    bounds = np.searchsorted(inverse[order], np.arange(keys.size + 1))
+    pair, sharing = keys // 2, (keys % 2).astype(bool)
+    net_links = {
+        "source": (pair // nn).tolist(), "target": (pair % nn).tolist(), "latency": latency.tolist(),
+        "ifp": (~sharing).tolist(), "sharing": sharing.tolist(), "gains": n_carried.tolist(),
+        "max_gain": _sig_list(max_carried),
+        "states": [sorted(set(l_sig[order[bounds[i]:bounds[i + 1]]].tolist())) for i in range(keys.size)],
+    }
+    link_pairs = np.stack([pair // nn, pair % nn], axis=1) if keys.size else np.zeros((0, 2), dtype=np.int64)
+    topo_edges = _topology_edges(graph, facts, link_pairs)
+    plant_name = (report.get("plant") or {}).get("name") if isinstance(report, dict) else None
+    xy = node_layout(n_nodes, topo_edges, shape=grid_shape(plant_name, n_nodes, topo_edges))
+
+    actuated = np.zeros(n_nodes, dtype=bool)
+    actuated[facts["actuator_node"]] = True
+    fwd = np.zeros(n_nodes, dtype=bool)
+    fwd[g_node[np.isin(g_letter, ("M", "L"))]] = True
+    pred = np.zeros(n_nodes, dtype=bool)
+    pred[g_node[g_letter == "R"]] = True
+    used = n_carried > 0
+    comm_in = np.bincount((pair % nn)[used & ~sharing], minlength=n_nodes)
+    share_in = np.bincount((pair % nn)[used & sharing], minlength=n_nodes)
+    labels = facts["labels"]
+    nodes = {
+        "x": xy[:, 0].tolist(), "y": xy[:, 1].tolist(),
+        "label": [str(labels[i]) if labels is not None else str(i) for i in range(n_nodes)],
+        "actuated": actuated.astype(int).tolist(), "forward": (fwd & actuated).astype(int).tolist(),
+        "predictive": pred.astype(int).tolist(), "communicative_in": comm_in.tolist(),
+        "sharing_in": share_in.tolist(), "cells": (mem.cells_beta + mem.cells_y).astype(int).tolist(),
+        "states": _group(facts["state_node"], n_nodes), "actuators": _group(facts["actuator_node"], n_nodes),
+        "sensors": _group(sensor_node, n_nodes),
+    }
+
+    # memory patch runs per (node, signal): the lags its delay cells hold; latency: the link's, 0 at home
+    ns = max(signal_node.size, 1)
+    cells = np.flatnonzero((kind == BlockKind.DELAY) & np.isin(role, (Role.LINE, Role.Y_LINE)))
+    cell_key = node[cells] * ns + signal[cells]
+    cell_lag = graph.lag[cells].astype(np.int64)
+    pkeys = unique(np.concatenate([cell_key, g_node * ns + g_sig]))
+    link_key = l_reader * ns + l_sig
+    lk, first = np.unique(link_key, return_index=True)
+    at = np.clip(np.searchsorted(lk, pkeys), 0, max(lk.size - 1, 0))
+    via_link = (lk[at] == pkeys) if lk.size else np.zeros(pkeys.size, dtype=bool)
+    patch_latency = np.where(via_link, graph.value[links][first[at]] if lk.size else 0, 0).astype(np.int64)
+    corder = np.lexsort((cell_lag, cell_key))
+    patch = {"node": (pkeys // ns).tolist(), "source": (pkeys % ns).tolist(), "latency": patch_latency.tolist(),
+             "held": _runs_per_patch(cell_key[corder], cell_lag[corder], pkeys)}
+
+    order = np.lexsort((graph.k[gains], g_sig, graph.index[gains], g_letter.astype(str), g_node))
+    gains_out = {
+        "start": np.searchsorted(g_node[order], np.arange(n_nodes + 1)).tolist(),
+        "letter": "".join(g_letter[order].tolist()),
+        "row": graph.index[gains][order].astype(int).tolist(), "source": g_sig[order].tolist(),
+        "k": graph.k[gains][order].astype(int).tolist(), "lag": graph.lag[gains][order].astype(int).tolist(),
+        "value": _sig_list(graph.value[gains][order]),
+    }
+    summary = {
+        "schema": "mesocircuit.viewer/1", "title": title, "method": OUTFB_METHOD, "signal": "beta",
+        "n_nodes": n_nodes, "n_states": n, "n_sensors": int(sensor_node.size),
+        "state_node": facts["state_node"].tolist(), "actuator_node": facts["actuator_node"].tolist(),
+        "sensor_node": sensor_node.tolist(), "nodes": nodes, "links": net_links,
+        "edge_classes": _outfb_edge_classes(graph, cls), "report": report,
+    }
+    return {"summary": summary, "detail": {"patch": patch, "gains": gains_out}}
+
+
+def _outfb_edge_classes(graph: SignalGraph, cls) -> dict:
+    """Edges per class derived from the wiring, with the edges into and out of y links (sensor sharing, on
+    the forward path by classification) counted apart as `sensor_sharing`."""
+    from mesocircuit.graph.ir import BlockKind, EdgeClass
+
+    y_link = (graph.kind == BlockKind.LINK) & (graph.role == Role.Y_LINK)
+    sharing = y_link[graph.src] | y_link[graph.dst]
+    out = {c.name.lower(): int(np.count_nonzero((cls.derived == c) & ~sharing)) for c in EdgeClass}
+    out["sensor_sharing"] = int(np.count_nonzero(sharing))
+    return out

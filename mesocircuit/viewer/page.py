@@ -8,6 +8,8 @@ import html
 import json
 from importlib import resources
 
+from mesocircuit.viewer.data import OUTFB_METHOD
+
 __all__ = ["render_page"]
 
 _ASSETS = resources.files("mesocircuit.viewer") / "assets"
@@ -34,6 +36,8 @@ def _summary(data: dict) -> str:
     data = data["summary"]
     r = data["report"]
     esc = html.escape
+    if data["method"] == OUTFB_METHOD:
+        return _outfb_summary(data)
     parts = [f"<h1>{esc(data['title'])}</h1>"]
     plant, problem = r.get("plant", {}), r.get("problem", {})
     parts.append(f"<div>{esc(str(plant.get('nodes', data['n_nodes'])))} nodes, "
@@ -63,6 +67,59 @@ def _summary(data: dict) -> str:
                      f"<span class=\"{'ok' if stable else 'bad'}\">"
                      f"{'stable' if stable else ('unstable' if stable is False else 'not computed')}</span></div>")
     return "\n".join(parts)
+
+
+def _outfb_summary(data: dict) -> str:
+    """The output-feedback report's headline numbers (analysis/outfb.py's JSON report): measurement, cost
+    against the centralized optimum, the four pathway counts allowed/realized (sensor sharing its own row),
+    links by what they carry, edges by class, memory, causality, realization check, health."""
+    r, esc = data["report"], html.escape
+    meas, problem, cost = r.get("measurement") or {}, r.get("problem") or {}, r.get("cost") or {}
+    parts = [f"<h1>{esc(data['title'])}</h1>",
+             f"<div>{data['n_nodes']} nodes, {data['n_states']} states, {len(data['actuator_node'])} actuators, "
+             f"{data['n_sensors']} sensors (sensed {esc(str(meas.get('sensed', 'n/a')))}); method output feedback"
+             + (f", T = {problem['horizon']}" if problem.get("horizon") is not None else "")
+             + (f", &sigma;<sub>w</sub> = {_num(meas['sigma_w'])}, &sigma;<sub>v</sub> = {_num(meas['sigma_v'])}"
+                if "sigma_v" in meas else "") + "</div>",
+             f"<div>H2 {_num(cost.get('h2'))} &middot; centralized optimum {_num(cost.get('reference'))} &middot; "
+             f"normalized <b>{_num(cost.get('normalized'))}</b></div>"]
+    pw = r.get("pathways") or {}
+    allowed, realized = pw.get("allowed") or {}, pw.get("realized") or {}
+    rows = "".join(f"<tr><th>{label}</th><td>{_num(allowed.get(key))}</td><td>{_num(realized.get(key))}</td></tr>"
+                   for key, label in (("forward", "forward"), ("predictive", "predictive IFP"),
+                                      ("communicative", "communicative IFP"), ("sensor_sharing", "sensor sharing")))
+    parts.append(f"<table><tr><th></th><th>allowed</th><th>realized</th></tr>{rows}</table>")
+    links = pw.get("links") or {}
+    parts.append(f"<div>links {_num(links.get('beta'))} carry &beta; (communicative IFP), {_num(links.get('y'))} "
+                 f"carry y (sensor sharing)</div>")
+    classes = data.get("edge_classes") or {}
+    parts.append("<div>edges " + ", ".join(f"{esc(k.replace('_', ' '))} {v}" for k, v in classes.items()) + "</div>")
+    mem = r.get("memory") or {}
+    parts.append(f"<div>memory {_num(mem.get('cells_total'))} cells ({_num(mem.get('cells_beta'))} &beta;, "
+                 f"{_num(mem.get('cells_y'))} y) + {_num(mem.get('link_elements'))} in links</div>")
+    ok = (r.get("causality") or {}).get("ok")
+    parts.append(f"<div>causality <span class=\"{'ok' if ok else 'bad'}\">{'ok' if ok else 'VIOLATED'}</span></div>")
+    real = r.get("realization") or {}
+    if real.get("max_error") is not None:
+        parts.append(f"<div>realization check max error {_num(real['max_error'])} (impulses in w &rarr; R, M; "
+                     f"in v &rarr; N, L)</div>")
+    health = r.get("health") or {}
+    if health:
+        stable = health.get("stable")
+        parts.append(f"<div>health: spectral radius {_num(health.get('spectral_radius'))} "
+                     f"<span class=\"{'ok' if stable else 'bad'}\">"
+                     f"{'stable' if stable else ('unstable' if stable is False else 'not computed')}</span></div>")
+    return "\n".join(parts)
+
+
+def _legend(data: dict) -> str:
+    if data["summary"]["method"] == OUTFB_METHOD:
+        return ('links:<span style="border-top:2px dashed #d62728"></span>&beta; (communicative IFP)\n'
+                '<span style="border-top:2px solid #111"></span>y (sensor sharing) &middot; nodes: green = actuated '
+                '&middot; width = largest gain carried')
+    return ('links:<span style="border-top:2px dashed #d62728"></span>communicative IFP\n'
+            '<span style="border-top:2px solid #111"></span>sensed data &middot; nodes: green = actuated &middot; '
+            'width = largest gain carried')
 
 
 # inside <script>, "</script", "<!--" and "<script" all change how the HTML parser reads on (the
@@ -101,8 +158,7 @@ html, body {{ margin: 0; padding: 0; }}
 <main id="mc-net-wrap">
 <div id="mc-net"></div>
 <div id="mc-tip"></div>
-<div id="mc-legend">links:<span style="border-top:2px dashed #d62728"></span>communicative IFP
-<span style="border-top:2px solid #111"></span>sensed data &middot; nodes: green = actuated &middot; width = largest gain carried</div>
+<div id="mc-legend">{_legend(data)}</div>
 </main>
 <aside id="mc-panel" data-node="" data-memory-cells="">
 <form id="mc-jump-form" novalidate><label>jump to node <input id="mc-jump-input" type="number" min="0" max="{data['summary']['n_nodes'] - 1}" step="1"></label>

@@ -30,7 +30,7 @@ def _program(graph):
             terms = []
             for term in sympy.Add.make_args(eq.rhs):
                 coef, call = term.as_coeff_Mul()
-                terms.append((float(coef), call.func.__name__, int(sympy.simplify(t - call.args[0]))))
+                terms.append((float(coef), call.func.__name__, int(t - call.args[0])))
             program.append((eq.lhs.func.__name__, terms))
     return program
 

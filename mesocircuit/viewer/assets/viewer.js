@@ -9,6 +9,10 @@
   var R = D.report;
   var RED = "#d62728", BLACK = "#111111", GREY = "#9a9a9a";
   var SYM = { dhat: "\u03b4\u0302", w: "w", x: "x" }[D.signal] || "s";
+  // output feedback (DESIGN.md section 9): signal s is beta_s (s < n_states) or the measurement y_(s - n_states)
+  var OUTFB = D.method === "sls-output-feedback";
+  function sigName(s) { return !OUTFB ? SYM + s : s < D.n_states ? "\u03b2" + s : "y" + (s - D.n_states); }
+  function sigNode(s) { return OUTFB && s >= D.n_states ? D.sensor_node[s - D.n_states] : D.state_node[s]; }
 
   function el(tag, attrs, text) {
     var e = document.createElement(tag);
@@ -74,9 +78,9 @@
 
   var tip = document.getElementById("mc-tip");
   function linkText(j) {
-    return "link " + L.source[j] + " \u2192 " + L.target[j] + (L.ifp[j] ? " (communicative IFP)" : " (sensed data)") +
-      "\nlatency " + L.latency[j] + " step" + (L.latency[j] === 1 ? "" : "s") + "; states " + L.states[j].join(", ") +
-      "\ncarries " + SYM + " to " + L.gains[j] + " gain" + (L.gains[j] === 1 ? "" : "s") + ", largest |g| = " + fmt(L.max_gain[j]);
+    return "link " + L.source[j] + " \u2192 " + L.target[j] + (L.ifp[j] ? " (communicative IFP)" : OUTFB ? " (sensor sharing)" : " (sensed data)") +
+      "\nlatency " + L.latency[j] + " step" + (L.latency[j] === 1 ? "" : "s") + (OUTFB ? "; signals " + L.states[j].map(sigName).join(", ") : "; states " + L.states[j].join(", ")) +
+      "\ncarries " + (OUTFB ? "them" : SYM) + " to " + L.gains[j] + " gain" + (L.gains[j] === 1 ? "" : "s") + ", largest |g| = " + fmt(L.max_gain[j]);
   }
   net.on("mouseover", "edge", function (e) {
     tip.textContent = linkText(e.target.data("idx"));
@@ -122,9 +126,10 @@
       ["communicative IFPs in", D.nodes.communicative_in[v] + " (from nodes " +
         linksIn[v].filter(function (j) { return L.ifp[j] && L.gains[j]; }).map(function (j) { return L.source[j]; }).join(", ") + ")"],
       ["sensor-sharing links in", String(D.nodes.sharing_in[v])],
+      OUTFB ? ["sensors", D.nodes.sensors[v].join(", ") || "none"] : null,
       ["links out", linksOut[v].map(function (j) { return L.target[j]; }).join(", ") || "none"],
       ["memory cells", String(D.nodes.cells[v])], ["gains", String(gainsAt[v].length)]];
-    rows.forEach(function (r) { var tr = el("tr"); tr.appendChild(el("td", null, r[0])); tr.appendChild(el("td", null, r[1])); t.appendChild(tr); });
+    rows.filter(Boolean).forEach(function (r) { var tr = el("tr"); tr.appendChild(el("td", null, r[0])); tr.appendChild(el("td", null, r[1])); t.appendChild(tr); });
   }
 
   function nodeSources(v) { // source states the node holds or reads, sorted
@@ -149,7 +154,7 @@
     c.font = "10px sans-serif"; c.fillStyle = "#333";
     for (var l = 0; l <= maxLag; l++) if (l % 2 === 0 || maxLag < 12) c.fillText(String(l), left + l * cw + 3, 12);
     srcs.forEach(function (s, r) {
-      c.fillStyle = "#333"; c.fillText("x" + s + " @n" + D.state_node[s], 2, top + r * ch + 12);
+      c.fillStyle = "#333"; c.fillText((OUTFB ? sigName(s) : "x" + s) + " @n" + sigNode(s), 2, top + r * ch + 12);
       for (var l = 0; l <= maxLag; l++) {
         var k = s + ":" + l, h = held[k], rd = read[k];
         c.fillStyle = h && rd ? "#d62728" : h ? "#f4a6a6" : rd ? "#6b6b6b" : "#f2f2f2";
@@ -160,20 +165,28 @@
       ": dark red = cell held and read by a gain, pink = held only (passes the value on), grey = read at the arrival lag (no cell)";
   }
 
-  function term(g) {
+  function term(g, sign0) {
     var lag = G.lag[g], t = lag === 0 ? "t" : "t\u2212" + lag;
-    var v = G.value[g], sign = v < 0 ? " \u2212 " : " + ";
-    return { sign: sign, text: fmt(Math.abs(v)) + "\u00b7" + SYM + G.source[g] + "(" + t + ")" };
+    var v = (sign0 || 1) * G.value[g], sign = v < 0 ? " \u2212 " : " + ";
+    return { sign: sign, text: fmt(Math.abs(v)) + "\u00b7" + sigName(G.source[g]) + "(" + t + ")" };
   }
-  function sum(lhs, list) {
+  function sum(lhs, list, sign0) {
     if (!list.length) return lhs + " = 0";
     var s = lhs + " =";
-    list.forEach(function (g, n) { var tm = term(g); s += (n === 0 ? (tm.sign === " \u2212 " ? " \u2212" : "") + " " : tm.sign) + tm.text; });
+    list.forEach(function (g, n) { var tm = term(g, sign0); s += (n === 0 ? (tm.sign === " \u2212 " ? " \u2212" : "") + " " : tm.sign) + tm.text; });
     return s;
   }
   function drawEquations(v) {
     var lines = [], byRow = {};
     gainsAt[v].forEach(function (g) { var key = G.letter[g] + G.row[g]; (byRow[key] = byRow[key] || []).push(g); });
+    if (OUTFB) {   // beta_i(t) = -R beta - N y (the gains hold R, N; the summer subtracts), u = M beta + L y
+      D.nodes.states[v].forEach(function (s) {
+        lines.push(sum("\u03b2" + s + "(t)", (byRow["R" + s] || []).concat(byRow["N" + s] || []), -1));
+      });
+      D.nodes.actuators[v].forEach(function (p) { lines.push(sum("u" + p + "(t)", (byRow["M" + p] || []).concat(byRow["L" + p] || []))); });
+      document.getElementById("mc-equations").textContent = lines.join("\n") || "(this node computes nothing)";
+      return;
+    }
     if (D.method === "sls") {
       D.nodes.states[v].forEach(function (s) {
         lines.push(SYM + s + "(t) = x" + s + "(t) \u2212 x\u0302" + s + "(t)");
@@ -194,21 +207,22 @@
     patchAt[v].forEach(function (p) { latencyOf[P.source[p]] = P.latency[p]; heldOf[P.source[p]] = P.held[p]; });
     var outX = (maxLag + 2) * DX;
     srcs.forEach(function (s, r) {
-      var y = r * DY, own = D.state_node[s] === v, lat = latencyOf[s] || 0, ifpIn = false;
+      var y = r * DY, own = sigNode(s) === v, lat = latencyOf[s] || 0, ifpIn = false, isY = OUTFB && s >= D.n_states;
       linksIn[v].forEach(function (j) { if (L.states[j].indexOf(s) >= 0 && L.ifp[j]) ifpIn = true; });
       var head = "h" + s;
-      add(head, own ? (D.signal === "dhat" ? "\u03b4\u0302" : D.signal) + s : "from n" + D.state_node[s] + " (\u03bb=" + lat + ")",
-        lat * DX - DX, y, own ? "summer" : "link");
+      add(head, own ? (OUTFB ? sigName(s) : (D.signal === "dhat" ? "\u03b4\u0302" : D.signal) + s) : (isY ? sigName(s) + " " : "") + "from n" + sigNode(s) + " (\u03bb=" + lat + ")",
+        lat * DX - DX, y, own ? "summer" : isY ? "sharing" : "link");
       var prev = head, prevLag = lat;
       (heldOf[s] || []).forEach(function (run) {
-        for (var l = run[0]; l <= run[1]; l++) { var id = "c" + s + "_" + l; add(id, "z\u207b\u00b9", l * DX, y, "cell"); wire(prev, id, ifpIn || own ? "ifp" : ""); prev = id; prevLag = l; }
+        for (var l = run[0]; l <= run[1]; l++) { var id = "c" + s + "_" + l; add(id, "z\u207b\u00b9", l * DX, y, "cell"); wire(prev, id, (ifpIn || own) && !isY ? "ifp" : ""); prev = id; prevLag = l; }
       });
     });
     // one box per (source state, summer): the gains reading that delay line (each in its tooltip)
     var bundles = {}, bundleOrder = [];
     gainsAt[v].forEach(function (g) {
-      var s = G.source[g], pred = G.letter[g] === "R", out = (pred ? "xh" : "u") + G.row[g], key = s + ">" + out;
-      if (!bundles[key]) { bundles[key] = { s: s, out: out, row: G.row[g], pred: pred, letter: G.letter[g], gains: [] }; bundleOrder.push(key); }
+      var s = G.source[g], pred = G.letter[g] === "R", toState = pred || G.letter[g] === "N";
+      var out = (toState ? "xh" : "u") + G.row[g], key = s + ">" + out;
+      if (!bundles[key]) { bundles[key] = { s: s, out: out, row: G.row[g], pred: pred, toState: toState, letter: G.letter[g], gains: [] }; bundleOrder.push(key); }
       bundles[key].gains.push(g);
     });
     var slot = {};
@@ -220,11 +234,12 @@
       add(id, bd.gains.length + " \u00d7 " + bd.letter + "(" + (lo === hi ? lo : lo + ".." + hi) + ")", (maxLag + 1) * DX,
         r * DY + 30 * (n - 1), bd.pred ? "gain pred" : "gain");
       els[els.length - 1].data.title = bd.gains.map(function (g) {
-        return bd.letter + "(" + G.k[g] + ") = " + fmt(G.value[g]) + " on " + SYM + G.source[g] + "(t\u2212" + G.lag[g] + ")"; }).join("\n");
+        return bd.letter + "(" + G.k[g] + ") = " + fmt(G.value[g]) + " on " + sigName(G.source[g]) + "(t\u2212" + G.lag[g] + ")"; }).join("\n");
       wire(last, id, bd.pred ? "ifp" : "");
-      add(bd.out, bd.pred ? "x\u0302" + bd.row : "u" + bd.row, outX + DX,
-        bd.pred ? (D.nodes.states[v].indexOf(bd.row) * DY) : (srcs.length * DY + DY * 0.5 * D.nodes.actuators[v].indexOf(bd.row)),
-        bd.pred ? "summer pred" : "summer act");
+      var toState = bd.pred || bd.toState;
+      add(bd.out, toState ? (OUTFB ? "\u03b2" : "x\u0302") + bd.row : "u" + bd.row, outX + DX,
+        toState ? (D.nodes.states[v].indexOf(bd.row) * DY) : (srcs.length * DY + DY * 0.5 * D.nodes.actuators[v].indexOf(bd.row)),
+        toState ? "summer pred" : "summer act");
       wire(id, bd.out, bd.pred ? "ifp" : "");
     });
     circuit = drawSvg(document.getElementById("mc-circuit"), els);
@@ -242,7 +257,7 @@
     if (text !== undefined) e.textContent = text;
     return e;
   }
-  var SIZE = { cell: [24, 20], summer: [32, 32], link: [70, 22], gain: [84, 20] };
+  var SIZE = { cell: [24, 20], summer: [32, 32], link: [70, 22], sharing: [84, 22], gain: [84, 20] };
   function drawSvg(box, els) {
     box.textContent = "";
     var pos = {}, minX = Infinity, minY = Infinity, maxX = -Infinity, maxY = -Infinity;
@@ -328,7 +343,8 @@
   var realized = (R.pathways || {}).realized || {};
   root.setAttribute("data-nodes", String(N));
   root.setAttribute("data-forward", String(realized.forward));
-  root.setAttribute("data-predictive", String(realized.predictive_ifp));
-  root.setAttribute("data-communicative", String(realized.communicative_ifp));
+  root.setAttribute("data-predictive", String(OUTFB ? realized.predictive : realized.predictive_ifp));
+  root.setAttribute("data-communicative", String(OUTFB ? realized.communicative : realized.communicative_ifp));
+  if (OUTFB) root.setAttribute("data-sensor-sharing", String(realized.sensor_sharing));
   net.ready(function () { root.setAttribute("data-ready", "1"); });
 })();
