@@ -166,6 +166,35 @@ def _cmd_compile_output_feedback(args, spec) -> int:
     return EXIT_OK if result.causality_ok else EXIT_CAUSALITY
 
 
+def _is_outfb_graph(graph) -> bool:
+    from mesocircuit.viewer.data import is_output_feedback
+
+    return is_output_feedback(graph)
+
+
+def _check_output_feedback(args, graph) -> int:
+    """check on an output-feedback graph JSON: what the graph alone decides (analysis/outfb.py)."""
+    from mesocircuit.analysis.outfb import outfb_graph_report_dict
+
+    data = outfb_graph_report_dict(graph)
+    if args.json:
+        _write_all({Path(args.json): _json_bytes(data)})
+    pw, links, mem, cz, h = (data["pathways"]["realized"], data["pathways"]["links"], data["memory"],
+                             data["causality"], data["health"])
+    print(f"mesocircuit check: {display_path(args.graph)} ({graph.n_blocks} blocks, {graph.n_edges} edges, "
+          f"output feedback, {data['measurement']['sensors']} sensors)")
+    print(f"  pathways   forward {pw['forward']}, predictive IFP {pw['predictive']}, communicative IFP "
+          f"{pw['communicative']}, sensor sharing {pw['sensor_sharing']} (realized)")
+    print(f"  links      {links['beta']} carry beta (communicative IFP), {links['y']} carry y (sensor sharing)")
+    print(f"  memory     {mem['cells_total'] + mem['link_elements']} elements ({mem['cells_total']} cells: "
+          f"{mem['cells_beta']} beta, {mem['cells_y']} y; {mem['link_elements']} in links)")
+    print(f"  causality  {'ok' if cz['ok'] else 'VIOLATED'} ({cz['n_loops']} algebraic loops, {cz['n_unavailable']} "
+          f"early reads)")
+    verdict = {True: "internally stable", False: "NOT internally stable", None: "undecided"}[h["stable"]]
+    print(f"  health     implemented-loop spectral radius {_fmt(h['spectral_radius'])} ({verdict})")
+    return EXIT_OK if cz["ok"] else EXIT_CAUSALITY
+
+
 def _outfb_measurement(spec):
     """What an output-feedback run of `spec` measures (its sensed nodes or its plant file's C, its noises)."""
     from mesocircuit.pipeline import output_feedback_measurement
@@ -461,6 +490,8 @@ def _cmd_check(args) -> int:
                                                   "FILE' writes")
         raise InputError(f"{display_path(args.graph)} is {what}, not a graph; {todo}")
     graph = read_graph_json(args.graph)
+    if _is_outfb_graph(graph):
+        return _check_output_feedback(args, graph)
     report = analyze(graph, realization=False, check=False)
     data = report.to_dict()
     if args.json:
@@ -495,8 +526,13 @@ def _cmd_view(args) -> int:
 
         _check_outputs({"html": out}, {"html": "--out"}, {"graph JSON": Path(args.spec)})
         graph = read_graph_json(args.spec)
-        analysis = analyze(graph, realization=False, check=False)
-        payload = html_for_graph(graph, analysis.to_dict(), Path(args.spec).stem, analysis=analysis).encode()
+        if _is_outfb_graph(graph):   # the output-feedback circuit: its own passes, on the graph alone
+            from mesocircuit.analysis.outfb import outfb_graph_report_dict
+
+            payload = html_for_graph(graph, outfb_graph_report_dict(graph), Path(args.spec).stem).encode()
+        else:
+            analysis = analyze(graph, realization=False, check=False)
+            payload = html_for_graph(graph, analysis.to_dict(), Path(args.spec).stem, analysis=analysis).encode()
     else:
         from mesocircuit.pipeline import run, run_inputs
 

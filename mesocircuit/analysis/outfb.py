@@ -23,7 +23,7 @@ from mesocircuit.graph.ir import BlockKind, EdgeClass, Role, SignalGraph
 
 __all__ = ["OutfbRealizationReport", "check_outfb_realization", "OutfbClasses", "classify_outfb",
            "OutfbPathways", "outfb_pathways", "OutfbMemory", "outfb_memory", "run_outfb", "outfb_report",
-           "OutfbAnalysis", "analyze_outfb", "outfb_report_dict", "OUTFB_REPORT_SCHEMA"]
+           "OutfbAnalysis", "analyze_outfb", "outfb_report_dict", "outfb_graph_report_dict", "OUTFB_REPORT_SCHEMA"]
 
 OUTFB_REPORT_SCHEMA = "mesocircuit.outfb-report/1"
 
@@ -352,6 +352,56 @@ def outfb_report_dict(compiled, analysis: OutfbAnalysis | None = None) -> dict:
         "causality": {"ok": bool(caus.ok), "n_loops": int(caus.n_loops), "n_unavailable": int(caus.n_unavailable)},
         "realization": {"steps": int(an.realization.steps), "max_error": num(an.realization.max_error),
                         **{f"error_{f}": num(getattr(an.realization, f"error_{f}")) for f in "RMNL"}},
+        "health": {"spectral_radius": num(health.spectral_radius), "stable": health.stable, "note": health.note},
+    }
+    return json.loads(json.dumps(out, sort_keys=True))
+
+
+def outfb_graph_report_dict(graph: SignalGraph) -> dict:
+    """The JSON report of an output-feedback graph on its own (a graph JSON read back: `check`, `view`), in
+    outfb_report_dict's layout: what the graph alone decides (realized pathways, links, edge classes, memory,
+    causality, health from the kept gains); what needs the maps (costs, allowed counts, the realization
+    check, the synthesis) is null."""
+    import json
+
+    from mesocircuit.analysis.causality import check_causality
+    from mesocircuit.analysis.report import json_number as num
+    from mesocircuit.realizations.output_feedback import L_, M_, N_, R_, REALIZATION, measurement_of_graph, \
+        outfb_health
+
+    plant, prov = graph.plant, graph.provenance
+    C, sensor_node = measurement_of_graph(graph)
+    g = REALIZATION.read_gains(graph)
+
+    def realized(which):
+        s = g.matrix == which
+        return g.row[s], g.col[s]
+
+    counts = _pathway_counts(realized(R_), realized(M_), realized(N_), realized(L_), plant.state_node,
+                             plant.actuator_node, sensor_node)
+    cls, mem, caus, health = classify_outfb(graph), outfb_memory(graph), check_causality(graph), outfb_health(graph)
+    ifp = counts["predictive"] + counts["communicative"]
+    out = {
+        "schema": OUTFB_REPORT_SCHEMA, "method": "sls-output-feedback",
+        "plant": {"name": None, "nodes": int(plant.n_nodes), "states": int(plant.n_states),
+                  "inputs": int(plant.n_inputs), "actuated_nodes": [int(v) for v in np.unique(plant.actuator_node)]},
+        "measurement": {"sensors": int(C.shape[0]), "sensed": "C", "sensed_nodes": [int(v) for v in
+                                                                                   np.unique(sensor_node)],
+                        "C_nnz": int(C.nnz)},
+        "problem": {"horizon": prov.horizon, "locality": prov.locality, "comm_speed": prov.comm_speed,
+                    "act_delay": prov.act_delay, "sense_delay": prov.sense_delay, "fir": prov.fir},
+        "cost": None, "synthesis": None, "realization": None,
+        "compile": {"tol": prov.tol, "gains_kept": int(g.size), "gains_dropped": prov.gains_dropped,
+                    "realization_error": num(prov.realization_error)},
+        "graph": {"blocks": int(graph.n_blocks), "edges": int(graph.n_edges)},
+        "pathways": {"allowed": None, "realized": counts, "internal_feedback": int(ifp),
+                     "ifp_outnumber_forward": bool(ifp > counts["forward"]),
+                     "links": {"beta": int(cls.beta_links), "y": int(cls.sensor_sharing)}},
+        "edges": {"by_class": {k.lower(): int(v) for k, v in cls.counts.items()}, "mismatch": int(cls.mismatch.size)},
+        "memory": {"cells_total": mem.total_cells, "cells_beta": int(mem.cells_beta.sum()),
+                   "cells_y": int(mem.cells_y.sum()), "per_node": [int(v) for v in mem.cells_beta + mem.cells_y],
+                   "link_elements": int(mem.link_elements)},
+        "causality": {"ok": bool(caus.ok), "n_loops": int(caus.n_loops), "n_unavailable": int(caus.n_unavailable)},
         "health": {"spectral_radius": num(health.spectral_radius), "stable": health.stable, "note": health.note},
     }
     return json.loads(json.dumps(out, sort_keys=True))
