@@ -127,7 +127,7 @@
         linksIn[v].filter(function (j) { return L.ifp[j] && L.gains[j]; }).map(function (j) { return L.source[j]; }).join(", ") + ")"],
       ["sensor-sharing links in", String(D.nodes.sharing_in[v])],
       OUTFB ? ["sensors", D.nodes.sensors[v].join(", ") || "none"] : null,
-      ["links out", linksOut[v].map(function (j) { return L.target[j]; }).join(", ") || "none"],
+      ["links out", linksOut[v].map(function (j) { return L.target[j]; }).filter(function (t, i, all) { return all.indexOf(t) === i; }).join(", ") || "none"],
       ["memory cells", String(D.nodes.cells[v])], ["gains", String(gainsAt[v].length)]];
     rows.filter(Boolean).forEach(function (r) { var tr = el("tr"); tr.appendChild(el("td", null, r[0])); tr.appendChild(el("td", null, r[1])); t.appendChild(tr); });
   }
