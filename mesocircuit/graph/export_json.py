@@ -32,6 +32,14 @@ method's default realization, so a patch graph's file is what it always was). Th
 back reports the map-dependent facts (allowed counts, realization check, truncation residual) as
 unavailable.
 
+An output-feedback graph (DESIGN.md section 9; meta.realization "output-feedback") is written the same way,
+its enums.role listing the roles it uses beyond the state-feedback ones: BETA (the beta summer of state
+`index`), Y (the measurement summer y_q, q = `index`; its node is the sensor's), C_GAIN (C[q, j]: `index` q,
+`source` j), N_GAIN / L_GAIN (gains on y_q, `source` q), Y_LINE (delay cells of y_q) and Y_LINK (a link
+carrying y_q between nodes: sensor sharing; its edges have intent FORWARD), beside LINE / LINK (beta_j;
+intent COMMUNICATIVE_IFP) and R_GAIN / M_GAIN on beta. So C, the sensors' nodes and the four gain
+families read back from the file, and the graph executes again (analysis/outfb.py); only the maps stay out.
+
 Columns, not one object per block, keep a graph of millions of blocks compact; the enum names are
 stored once, and codes are mapped back by name, so a file stays readable if an enum gains members.
 Ports are implied by the edges (each edge names its ports). Floats are written with repr, so they
