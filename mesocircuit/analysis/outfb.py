@@ -7,7 +7,7 @@ Classification rules: plant edges (plant, x sensors, C gains, measurement summer
 into or out of a link whose chain carries beta_j is a communicative IFP; the R gains on beta with the
 delay-line cells only they read form the predictive IFP; a link carrying y_q is a sensor-sharing link
 (its edges are on the forward path); every other controller edge (N and L gains on y, M gains on beta,
-the lines they read, the actuator summers) is forward.
+the lines they read, the actuator summers, a sensing element between y_q and its lines) is forward.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ import scipy.sparse as sp
 from mesocircuit.analysis.structure import trace_chains
 from mesocircuit.graph.execute import lower
 from mesocircuit.graph.ir import BlockKind, EdgeClass, Role, SignalGraph
+from mesocircuit.graph.kinds import Storage, kind_is
 
 __all__ = ["OutfbRealizationReport", "check_outfb_realization", "OutfbClasses", "classify_outfb",
            "OutfbPathways", "outfb_pathways", "OutfbMemory", "outfb_memory", "run_outfb", "outfb_report",
@@ -203,17 +204,26 @@ def outfb_pathways(graph: SignalGraph, maps) -> OutfbPathways:
 @dataclass(frozen=True, eq=False)
 class OutfbMemory:
     """Delay cells per node (beta lines and y lines separately, `cells_beta`, `cells_y`), link delay
-    elements (sum of link latencies) and links, beta and y."""
+    elements (sum of link latencies, the sensing elements' s steps included, as state feedback counts them)
+    and links, beta and y; `sense_elements`: the steps inside the sensing elements (s per sensor, DESIGN.md
+    section 3), `sensing`: how many sensing elements (they stay inside their node: no link between nodes)."""
 
     cells_beta: np.ndarray
     cells_y: np.ndarray
     link_elements: int
     links_beta: int
     links_y: int
+    sense_elements: int = 0
+    sensing: int = 0
 
     @property
     def total_cells(self) -> int:
         return int(self.cells_beta.sum() + self.cells_y.sum())
+
+    @property
+    def total(self) -> int:
+        """Every delay the controller holds: cells at nodes and link delay elements (sensing included)."""
+        return self.total_cells + int(self.link_elements)
 
 
 def outfb_memory(graph: SignalGraph) -> OutfbMemory:
@@ -222,10 +232,13 @@ def outfb_memory(graph: SignalGraph) -> OutfbMemory:
     for r in (Role.LINE, Role.Y_LINE):
         sel = (kind == BlockKind.DELAY) & (role == r)
         per.append(np.bincount(node[sel], minlength=graph.n_nodes))
-    links = kind == BlockKind.LINK
-    return OutfbMemory(per[0], per[1], int(graph.value[links].sum()),
+    links = kind_is(kind, "storage", Storage.LINK)
+    sense = links & (role == Role.SENSE)
+    latency = graph.latency()
+    return OutfbMemory(per[0], per[1], int(latency[links].sum()),
                        int(np.count_nonzero(links & (role == Role.LINK))),
-                       int(np.count_nonzero(links & (role == Role.Y_LINK))))
+                       int(np.count_nonzero(links & (role == Role.Y_LINK))),
+                       int(latency[sense].sum()), int(np.count_nonzero(sense)))
 
 
 # ------------------------------------------------------------------ report
@@ -265,7 +278,8 @@ def outfb_report(compiled, analysis: OutfbAnalysis | None = None) -> str:
         f"{maps.plant.n_inputs} actuators, {meas.n_sensors} sensors (sensed {meas.sensed or 'custom'}), "
         f"sigma_w = {meas.sigma_w:g}, sigma_v = {meas.sigma_v:g}",
         f"  constraints: T = {maps.horizon}, locality d = {d}, comm speed c = {prob.comm_speed}, "
-        f"actuation delay a = {prob.act_delay}, {'FIR' if prob.fir else 'truncated'}",
+        f"actuation delay a = {prob.act_delay}, " + (f"sensing delay s = {prob.sense_delay}, " if prob.sense_delay
+                                                      else "") + ('FIR' if prob.fir else 'truncated'),
         f"  H2 cost {maps.h2_cost:.6f}" + (f", normalized {nc:.6f} (vs {maps.reference_note})" if nc else ""),
         f"  solver {maps.solver}, feasibility residual {maps.feasibility_residual.max():.2g}",
         f"  gains: {compiled.gains_kept} kept, {compiled.gains_dropped} dropped (tol {compiled.tol:g}); "
@@ -284,7 +298,9 @@ def outfb_report(compiled, analysis: OutfbAnalysis | None = None) -> str:
                  f"(sensor sharing)")
     lines.append(f"memory: {mem.total_cells} cells at nodes ({int(mem.cells_beta.sum())} beta, "
                  f"{int(mem.cells_y.sum())} y; max {int((mem.cells_beta + mem.cells_y).max(initial=0))} at one node), "
-                 f"{mem.link_elements} link delay elements")
+                 f"{mem.link_elements} link delay elements"
+                 + (f" ({mem.sense_elements} of them in {mem.sensing} sensing elements, s = {prob.sense_delay})"
+                    if mem.sensing else ""))
     lines.append(f"causality: {'ok' if caus.ok else 'VIOLATED'} ({caus.n_loops} algebraic loops, "
                  f"{caus.n_unavailable} early reads)")
     lines.append(f"realization check (impulses in w -> R, M; in v -> N, L; k <= T): max error {real.max_error:.2g} "
@@ -348,7 +364,8 @@ def outfb_report_dict(compiled, analysis: OutfbAnalysis | None = None) -> dict:
         "memory": {"cells_total": an.memory.total_cells, "cells_beta": int(an.memory.cells_beta.sum()),
                    "cells_y": int(an.memory.cells_y.sum()),
                    "per_node": [int(v) for v in an.memory.cells_beta + an.memory.cells_y],
-                   "link_elements": int(an.memory.link_elements)},
+                   "link_elements": int(an.memory.link_elements),
+                   "sense_elements": int(an.memory.sense_elements)},
         "causality": {"ok": bool(caus.ok), "n_loops": int(caus.n_loops), "n_unavailable": int(caus.n_unavailable)},
         "realization": {"steps": int(an.realization.steps), "max_error": num(an.realization.max_error),
                         **{f"error_{f}": num(getattr(an.realization, f"error_{f}")) for f in "RMNL"}},

@@ -30,16 +30,18 @@ def add_plant_and_sensors(b: GraphBuilder, maps: "ClosedLoopMaps", kind: BlockKi
     return pid, sensors
 
 
-def sensed(b: GraphBuilder, maps: "ClosedLoopMaps", sensors: np.ndarray, intent) -> np.ndarray:
+def sensed(b: GraphBuilder, maps: "ClosedLoopMaps", sensors: np.ndarray, intent, node: np.ndarray | None = None
+           ) -> np.ndarray:
     """With a sensing delay s (DESIGN.md section 3) every sensor reaches its own node's controller
     through a latency-s element (a link at the node, role SENSE; its s steps count as memory). Returns
-    the blocks the controller reads the sensed signals from."""
+    the blocks the controller reads the sensed signals from. `node[q]`: the node of sensor q (default:
+    one sensor per state, at its node; output feedback passes its measurements' sensor_node)."""
     s = maps.problem.sense_delay
     if s == 0:
         return sensors
-    plant = maps.plant
-    n = plant.n_states
-    late = b.add_blocks(np.full(n, BlockKind.LINK), plant.state_node, role=Role.SENSE, value=np.full(n, float(s)),
+    node = maps.plant.state_node if node is None else node
+    n = node.size
+    late = b.add_blocks(np.full(n, BlockKind.LINK), node, role=Role.SENSE, value=np.full(n, float(s)),
                         source=np.arange(n))
     b.connect_many(sensors, late, intent=intent)
     return late

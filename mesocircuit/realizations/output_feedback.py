@@ -10,8 +10,13 @@ implements (`outfb_health`: the polynomial form of the executed loop over s = [x
 
 Per state i at node(i): a beta summer (role BETA). Per sensor q at sensor_node[q]: a measurement summer y_q
 (role Y) fed by C gains on the x sensors (plant side, intent PLANT); the measurement noise v_q is injected at
-its output (the realization check does so; the plain executors run with v = 0). Per (reading node, beta_j)
-and per (reading node, y_q) one delay line tapped at the lags read, fed by a link of latency lambda(hop)
+its output (the realization check does so; the plain executors run with v = 0). With a sensing delay s
+(DESIGN.md section 3) y_q reaches its node's controller through a latency-s element (realizations/_build.sensed,
+role SENSE, as state feedback's sensors do; its s steps count as memory): beta runs s steps behind real time,
+R(k) and N(k) read their lags k - 1 and k as before, M(k) reads beta at lag k - 1 - s and L(k) the sensed y at
+lag k - s (the supports keep both >= the link latency); gains and cells on y record their lag from y_q itself
+(s more).
+Per (reading node, beta_j) and per (reading node, y_q) one delay line tapped at the lags read, fed by a link of latency lambda(hop)
 when the source sits at another node (section 4). Gains: R(k) on beta_j at lag k-1 and N(k) on y_q at lag k
 into beta_i (edge sign -1, so the blocks hold R and N themselves), M(k) on beta_j at lag k-1 and L(k) on
 y_q at lag k into u_p. Read-back matrices: 0 = R, 1 = M, 2 = N, 3 = L.
@@ -28,6 +33,7 @@ from mesocircuit.arrays import unique
 from mesocircuit.errors import GraphError, InputError
 from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, Role
 from mesocircuit.methods import Method, Realization
+from mesocircuit.realizations import _build
 from mesocircuit.realizations.base import Gains, RealizationBase, gains_from_blocks, register
 from mesocircuit.realizations.patch import gains_of_parts
 
@@ -99,9 +105,10 @@ def outfb_response(A, B, C, gains: Gains, horizon: int, steps: int, source: str 
 # ------------------------------------------------------------------ lowering
 
 def _lines(b: GraphBuilder, reader, src, src_node, lag, origin, hops_of, latency_of, line_role, link_role,
-           link_intent, forward_lag):
+           link_intent, forward_lag, lag_offset: int = 0):
     """Delay lines for reads (reader node, source signal src, lag); `origin[src]` is the block producing the
-    signal, `src_node[src]` its node. A line holds lags latency+1 .. max lag read (unit delays, `line_role`),
+    signal, `src_node[src]` its node; cells record their lag + `lag_offset` (the steps spent before the origin:
+    the sensing element). A line holds lags latency+1 .. max lag read (unit delays, `line_role`),
     fed by a link (`link_role`, latency lambda(hop), intent `link_intent`) when the source sits elsewhere.
     Chain edges are FORWARD up to the largest lag a forward gain reads (`forward_lag` per read, -1 for a
     predictive read), PREDICTIVE_IFP beyond. Returns the tap block of every read and whether it reads the
@@ -138,7 +145,7 @@ def _lines(b: GraphBuilder, reader, src, src_node, lag, origin, hops_of, latency
     cell_pair = np.repeat(np.arange(pairs.size), count)
     cell_lag = latency[cell_pair] + 1 + (np.arange(total) - starts[cell_pair])
     cells = b.add_blocks(np.full(total, BlockKind.DELAY), p_reader[cell_pair], role=line_role, source=p_src[cell_pair],
-                         lag=cell_lag)
+                         lag=cell_lag + lag_offset)
     base = np.zeros(pairs.size, dtype=np.int64)
     if total:
         base[count > 0] = cells[starts[count > 0]]
@@ -190,6 +197,10 @@ def lower_output_feedback(b: GraphBuilder, maps, gains: Gains, plant_block: bool
                       index=Cc.row, source=Cc.col, k=0, lag=0)
     b.connect_many(sensors[Cc.col], cg, intent=EdgeClass.PLANT)
     b.connect_many(cg, ysum[Cc.row], intent=EdgeClass.PLANT)
+    # with a sensing delay s each y_q reaches its node's controller through a latency-s element (section 3, as
+    # state feedback's sensors do): beta and its lines run s steps behind, consistently
+    s = int(problem.sense_delay)
+    ysensed = _build.sensed(b, maps, ysum, EdgeClass.FORWARD, node=qn)
     # beta summers (every state), actuator summers and actuators (those with an M or L gain)
     beta = b.add_blocks(np.full(n, BlockKind.SUMMER), sn, role=Role.BETA, index=np.arange(n))
     used = unique(gains.row[(gains.matrix == M_) | (gains.matrix == L_)])
@@ -203,25 +214,28 @@ def lower_output_feedback(b: GraphBuilder, maps, gains: Gains, plant_block: bool
     on_beta = (gains.matrix == R_) | (gains.matrix == M_)
     to_beta = (gains.matrix == R_) | (gains.matrix == N_)
     row_node = np.where(to_beta, sn[np.minimum(gains.row, n - 1)], an[np.minimum(gains.row, m - 1)])
-    lag = np.where(on_beta, gains.k - 1, gains.k).astype(np.int64)
+    # lags from the lines' origins (beta, y after its sensing element): R(k) k - 1 and N(k) k feed beta, which runs
+    # s behind; M(k) reads beta(t + 1 - k) = lag k - 1 - s, L(k) y(t - k) = lag k - s of the sensed y (the supports
+    # keep both >= the link latency)
+    lag = np.where(on_beta, gains.k - 1, gains.k).astype(np.int64) - np.where(to_beta, 0, s)
     from mesocircuit.compiler.size import check_graph_size
 
     check_graph_size(problem, blocks=b.n_blocks + 3 * gains.size, edges=b.n_edges + 4 * gains.size,
                      gains=gains.size, candidates=gains.size + (b.provenance.gains_dropped or 0),
                      tol=b.provenance.tol or 0.0)
     ids = np.empty(gains.size, dtype=np.int64)
-    for mask, origin, src_node, line_role, link_role, link_intent in (
-            (on_beta, beta, sn, Role.LINE, Role.LINK, EdgeClass.COMMUNICATIVE_IFP),
-            (~on_beta, ysum, qn, Role.Y_LINE, Role.Y_LINK, EdgeClass.FORWARD)):
+    for mask, origin, src_node, line_role, link_role, link_intent, offset in (
+            (on_beta, beta, sn, Role.LINE, Role.LINK, EdgeClass.COMMUNICATIVE_IFP, 0),
+            (~on_beta, ysensed, qn, Role.Y_LINE, Role.Y_LINK, EdgeClass.FORWARD, s)):
         sel = np.flatnonzero(mask)
         g = gains.subset(sel)
         forward = ~((g.matrix == R_))
         taps, via_link, _, _ = _lines(b, row_node[sel], g.col, src_node, lag[sel], origin, hops_of, latency_of,
-                                      line_role, link_role, link_intent, np.where(forward, lag[sel], -1))
+                                      line_role, link_role, link_intent, np.where(forward, lag[sel], -1), offset)
         role = np.select([g.matrix == R_, g.matrix == M_, g.matrix == N_], [Role.R_GAIN, Role.M_GAIN, Role.N_GAIN],
                          Role.L_GAIN)
         blocks = b.add_blocks(np.full(g.size, BlockKind.GAIN), row_node[sel], role=role, value=g.value, index=g.row,
-                              source=g.col, k=g.k, lag=lag[sel])
+                              source=g.col, k=g.k, lag=lag[sel] + offset)
         ids[sel] = blocks
         tap_intent = np.where(g.matrix == R_, EdgeClass.PREDICTIVE_IFP, EdgeClass.FORWARD)
         b.connect_many(taps, blocks, intent=np.where(via_link, link_intent, tap_intent))
