@@ -580,24 +580,21 @@ def _cmd_codegen(args) -> int:
 
 
 def _codegen_output_feedback(args, spec) -> int:
-    """codegen --feedback output: the output-feedback controller's C and its w/v harness (codegen/outfb.py)."""
-    from mesocircuit.codegen.outfb import OUTFB_BINARY, write_outfb
+    """codegen --feedback output: the output-feedback controller's C and its w/v harness (codegen/outfb.py), with
+    --variant and --float32 meaning what they mean for state feedback."""
+    from mesocircuit.codegen.outfb import OUTFB_BINARY, codegen_outfb
     from mesocircuit.pipeline import output_feedback_measurement
     from mesocircuit.realizations.output_feedback import compile_output_feedback
     from mesocircuit.synthesis.output_feedback import synthesize_output_feedback
 
-    if args.float32 or args.variant != "auto":
-        raise InputError("--float32 and --variant apply to state feedback; the output-feedback C is one table-driven "
-                         "double-precision program")
     sensed = spec.values.get("synthesis.sensed")
     meas = output_feedback_measurement(spec, sensed,
                                        sigma_v=spec.values["synthesis.measurement_noise"],
                                        sigma_w=spec.values["synthesis.process_noise"])
     compiled = compile_output_feedback(synthesize_output_feedback(spec.plant, spec.problem, meas),
                                        tol=spec.compile_tol)
-    written = write_outfb(compiled, args.out)
-    print(f"generated C99 for the output-feedback controller: {len(written)} files in {display_path(args.out)}, "
-          f"{compiled.gains_kept} gains, {compiled.graph.n_nodes} nodes")
+    code = codegen_outfb(compiled, args.out, variant=args.variant, float32=args.float32)
+    print(code.summary(display_path(args.out)))
     print(f"  build: make -C {display_path(args.out)}   run: {display_path(args.out)}/{OUTFB_BINARY} w J STEPS | "
           f"v Q STEPS | --stdin STEPS (n values of w, then p of v, per step)")
     return EXIT_OK
