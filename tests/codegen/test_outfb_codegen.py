@@ -45,7 +45,7 @@ def test_c_harness_reproduces_the_four_maps(built):
 
 def test_tables_hold_every_kept_gain_in_two_phases(built):
     _, compiled, _ = built
-    text = generate_outfb(compiled)["outfb_controller.c"]
+    text = generate_outfb(compiled, variant="table")["outfb_controller.c"]
     assert f"g_val[{compiled.gains_kept}]" in text
 
 
