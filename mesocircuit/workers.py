@@ -8,6 +8,7 @@ from __future__ import annotations
 import os
 import threading
 import time
+from concurrent.futures import FIRST_COMPLETED, wait
 from collections.abc import Callable, Sequence
 
 __all__ = ["parallel_map", "WATCH_INTERVAL"]
@@ -50,12 +51,24 @@ def parallel_map(func: Callable, tasks: Sequence[tuple], workers: int,
                                    env=_thread_env(workers))
     finished = False
     try:
-        futures = [executor.submit(func, *task) for task in tasks]
-        results = []
-        for future in futures:
-            results.append(future.result())
-            if on_result is not None:
-                on_result(results[-1])
+        # at most workers + 1 tasks in flight (loky's call queue holds that many): a task that has
+        # not been handed to the call queue when a failure kills the pool would leave loky's manager
+        # thread looking up a work item the shutdown already dropped (a KeyError printed from it)
+        window = workers + 1
+        futures: dict[int, object] = {}
+        results: list = [None] * len(tasks)
+        queued = done = 0
+        while done < len(tasks):
+            while queued < len(tasks) and len(futures) < window:
+                futures[queued] = executor.submit(func, *tasks[queued])
+                queued += 1
+            wait(list(futures.values()), return_when=FIRST_COMPLETED)
+            for index in sorted(i for i, f in futures.items() if f.done()):
+                results[index] = futures.pop(index).result()
+            while done < queued and done not in futures:  # report in order, as each prefix completes
+                if on_result is not None:
+                    on_result(results[done])
+                done += 1
         finished = True
         return results
     finally:
