@@ -417,7 +417,7 @@ def outfb_graph_report_dict(graph: SignalGraph) -> dict:
         "edges": {"by_class": {k.lower(): int(v) for k, v in cls.counts.items()}, "mismatch": int(cls.mismatch.size)},
         "memory": {"cells_total": mem.total_cells, "cells_beta": int(mem.cells_beta.sum()),
                    "cells_y": int(mem.cells_y.sum()), "per_node": [int(v) for v in mem.cells_beta + mem.cells_y],
-                   "link_elements": int(mem.link_elements)},
+                   "link_elements": int(mem.link_elements), "sense_elements": int(mem.sense_elements)},
         "causality": {"ok": bool(caus.ok), "n_loops": int(caus.n_loops), "n_unavailable": int(caus.n_unavailable)},
         "health": {"spectral_radius": num(health.spectral_radius), "stable": health.stable, "note": health.note},
     }

@@ -372,7 +372,8 @@ def outfb_page_data(graph: SignalGraph, report: dict, title: str, classes=None, 
     g_y = reads_y[gains].astype(np.int64)
 
     nn = max(n_nodes, 1)
-    links = np.flatnonzero(kind == BlockKind.LINK)
+    # links between nodes (a sensing element, role SENSE, is a link inside its node: memory, not a network link)
+    links = np.flatnonzero((kind == BlockKind.LINK) & np.isin(role, (Role.LINK, Role.Y_LINK)))
     l_reader, l_sig, l_y = node[links], signal[links], reads_y[links].astype(np.int64)
     l_src = signal_node[l_sig]
     keys, inverse = np.unique((l_src * nn + l_reader) * 2 + l_y, return_inverse=True)
@@ -429,6 +430,8 @@ def outfb_page_data(graph: SignalGraph, report: dict, title: str, classes=None, 
     at = np.clip(np.searchsorted(lk, pkeys), 0, max(lk.size - 1, 0))
     via_link = (lk[at] == pkeys) if lk.size else np.zeros(pkeys.size, dtype=bool)
     patch_latency = np.where(via_link, graph.value[links][first[at]] if lk.size else 0, 0).astype(np.int64)
+    # lags on y count from y_q itself: a measurement arrives s (the sensing delay) later than its link says
+    patch_latency += np.where(pkeys % ns >= n, int(graph.provenance.sense_delay or 0), 0)
     corder = np.lexsort((cell_lag, cell_key))
     patch = {"node": (pkeys // ns).tolist(), "source": (pkeys % ns).tolist(), "latency": patch_latency.tolist(),
              "held": _runs_per_patch(cell_key[corder], cell_lag[corder], pkeys)}

@@ -96,7 +96,9 @@ def _outfb_summary(data: dict) -> str:
     parts.append("<div>edges " + ", ".join(f"{esc(k.replace('_', ' '))} {v}" for k, v in classes.items()) + "</div>")
     mem = r.get("memory") or {}
     parts.append(f"<div>memory {_num(mem.get('cells_total'))} cells ({_num(mem.get('cells_beta'))} &beta;, "
-                 f"{_num(mem.get('cells_y'))} y) + {_num(mem.get('link_elements'))} in links</div>")
+                 f"{_num(mem.get('cells_y'))} y) + {_num(mem.get('link_elements'))} in links"
+                 + (f" ({_num(mem['sense_elements'])} of them in sensing elements)" if mem.get("sense_elements") else "")
+                 + "</div>")
     ok = (r.get("causality") or {}).get("ok")
     parts.append(f"<div>causality <span class=\"{'ok' if ok else 'bad'}\">{'ok' if ok else 'VIOLATED'}</span></div>")
     real = r.get("realization") or {}

@@ -14,11 +14,21 @@ from mesocircuit.pipeline import run_output_feedback
 from mesocircuit.spec import load_spec
 
 
+def _ring(sensed, d, s, T=6):
+    spec = load_spec(example_path("paper_ring")).with_overrides(quiet=True, locality=d, horizon=T, sense_delay=s)
+    return run_output_feedback(spec, sensed=sensed, sigma_v=0.1)
+
+
 @pytest.fixture(scope="module")
 def even_ring():
     """The paper's ring sensed at the even nodes (d = 3, where it is feasible), a short horizon."""
-    spec = load_spec(example_path("paper_ring")).with_overrides(quiet=True, locality=3, horizon=6)
-    return run_output_feedback(spec, sensed="even", sigma_v=0.1)
+    return _ring("even", 3, 0)
+
+
+@pytest.fixture(scope="module", params=["even, s = 0", "all, s = 1"])
+def ring_case(request, even_ring):
+    """Besides the even ring, every node sensed with a sensing delay s = 1 (d = 4: d = 2, 3 are infeasible)."""
+    return even_ring if request.param.endswith("0") else _ring("all", 4, 1, T=4)
 
 
 def _program(graph):
@@ -35,8 +45,8 @@ def _program(graph):
     return program
 
 
-def test_equations_executed_with_the_plant_give_the_executors_u(even_ring):
-    graph, maps = even_ring.compiled.graph, even_ring.maps
+def test_equations_executed_with_the_plant_give_the_executors_u(ring_case):
+    graph, maps = ring_case.compiled.graph, ring_case.maps
     n, m, p = graph.n_states, graph.n_inputs, maps.measurement.n_sensors
     A, B = graph.plant.A.toarray(), graph.plant.B.toarray()
     steps = 3 * maps.horizon

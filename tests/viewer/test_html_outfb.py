@@ -74,3 +74,20 @@ def test_html_for_graph_of_an_output_feedback_graph_is_the_same_page(even_page):
     result, page = even_page
     again = html_for_graph(result.compiled.graph, result.report, result.maps.plant.name)
     assert again == page
+
+
+def test_sensing_elements_stay_inside_their_node(tmp_path):
+    # with a sensing delay s each y_q reaches its own node through a latency-s element: memory, not a link
+    spec = load_spec(example_path("paper_ring")).with_overrides(quiet=True, locality=4, horizon=4, sense_delay=1)
+    result = run_output_feedback(spec, sensed="all")
+    data = embedded(result.html())
+    links = data["links"]
+    assert all(a != b for a, b in zip(links["source"], links["target"]))
+    assert sum(links["sharing"]) == result.report["pathways"]["realized"]["sensor_sharing"]
+    assert data["nodes"]["cells"] == result.report["memory"]["per_node"]
+    # a node's own y arrives s = 1 step late: its memory patch starts there
+    patch = data["patch"]
+    n = data["n_states"]
+    own_y = [lat for v, src, lat in zip(patch["node"], patch["source"], patch["latency"])
+             if src >= n and data["sensor_node"][src - n] == v]
+    assert own_y and set(own_y) == {1}
