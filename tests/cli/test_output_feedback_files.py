@@ -106,4 +106,4 @@ def test_view_with_feedback_output_draws_the_compiled_circuit(written, tmp_path)
 
 def test_an_output_feedback_output_beside_an_input_is_refused_before_any_work(tmp_path, capsys):
     rc = main(["compile", *EVEN, "--maps", str(SPEC)])
-    assert rc == 2 and "--maps" in capsys.readouterr().err
+    assert rc == 2 and "(--maps): it is the run's input spec" in capsys.readouterr().err
