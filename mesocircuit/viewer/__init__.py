@@ -25,6 +25,12 @@ def to_html(compiled, report: dict | None = None, title: str | None = None) -> s
 
     graph = getattr(compiled, "graph", compiled)
     analysis = None
+    from mesocircuit.viewer.data import is_output_feedback
+
+    if report is None and is_output_feedback(graph):   # its own passes (analysis/outfb.py)
+        from mesocircuit.analysis.outfb import outfb_graph_report_dict, outfb_report_dict
+
+        report = outfb_report_dict(compiled) if hasattr(compiled, "maps") else outfb_graph_report_dict(graph)
     if report is None:
         analysis = analyze(graph, maps=getattr(compiled, "maps", None), realization=False)
         report = analysis.to_dict()

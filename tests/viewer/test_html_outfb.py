@@ -91,3 +91,12 @@ def test_sensing_elements_stay_inside_their_node(tmp_path):
     own_y = [lat for v, src, lat in zip(patch["node"], patch["source"], patch["latency"])
              if src >= n and data["sensor_node"][src - n] == v]
     assert own_y and set(own_y) == {1}
+
+
+def test_to_html_of_a_compiled_output_feedback_controller(even_page):
+    from mesocircuit.viewer import to_html
+
+    result, page = even_page
+    data = embedded(to_html(result.compiled))
+    assert data["method"] == "sls-output-feedback" and data["report"]["pathways"] == result.report["pathways"]
+    assert data["links"] == embedded(page)["links"]
