@@ -263,8 +263,9 @@ class OutputFeedbackResult:
         from mesocircuit.viewer.page import render_page
 
         title = self.maps.plant.name if title is None else title
-        return render_page(outfb_page_data(self.compiled.graph, self.report, str(title), classes=self.analysis.classes,
-                                           mem=self.analysis.memory))
+        return render_page(outfb_page_data(self.compiled.graph, self.report, str(title),
+                                           classes=getattr(self.analysis, "classes", None),
+                                           mem=getattr(self.analysis, "memory", None)))
 
 
 def output_feedback_measurement(spec: Spec, sensed=None, sigma_v: float = 0.1, sigma_w: float = 1.0):
