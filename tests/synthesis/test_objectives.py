@@ -16,7 +16,7 @@ import pytest
 
 from mesocircuit.cli import main
 from mesocircuit.errors import InputError
-from mesocircuit.synthesis import RunSettings, SynthesisProblem, chain, ring, synthesize
+from mesocircuit.synthesis import RunSettings, SynthesisProblem, ring, synthesize
 from mesocircuit.synthesis.objectives import OBJECTIVES, MONOLITHIC_MAX_UNKNOWNS
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -181,7 +181,7 @@ def _assert_our_values_equal_slspy(path, tmp_path):
 
 
 @pytest.mark.skipif(not (SLSPY / "slspy").is_dir(), reason="SLSpy snapshot (../shared/peers/SLSpy) is absent")
-def test_values_equal_slspy_state_feedback_example(tmp_path, capsys):
+def test_values_equal_slspy_state_feedback_example(tmp_path):
     """SLSpy's own code, run now from the snapshot (benchmarks/store_slspy_objectives.py), against ours."""
     pytest.importorskip("cvxpy")
     out = tmp_path / "slspy.npz"
@@ -191,6 +191,6 @@ def test_values_equal_slspy_state_feedback_example(tmp_path, capsys):
     _assert_our_values_equal_slspy(out, tmp_path)
 
 
-def test_values_equal_the_stored_slspy_state_feedback_example(tmp_path, capsys):
+def test_values_equal_the_stored_slspy_state_feedback_example(tmp_path):
     """The twin for a clone without the snapshot: SLSpy's values stored in tests/data by the same script."""
     _assert_our_values_equal_slspy(STORED, tmp_path)
