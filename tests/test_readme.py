@@ -2,7 +2,7 @@
 `$ mesocircuit ...` (or `$ python -m ...`) line and shows output is run from an empty folder that is
 not the repository (as an installed user would run it; `mesocircuit` becomes `python -m mesocircuit`)
 and its output compared line by line, every number to the digits shown. Only wall times ("in 0.02 s",
-"(20.9 s)") are normalized; progress lines on stderr ("mesocircuit: synthesis done in ...") are not
+"(20.9 s)") and round-off-scale numbers (below 1e-12 in e-notation: "2.2e-16") are normalized; progress lines on stderr ("mesocircuit: synthesis done in ...") are not
 part of a shown output. Blocks whose command takes more than a few seconds on a 2-core machine are
 checked when MESOCIRCUIT_README_SLOW=1 (the swing grid, the sweep); the others always.
 
@@ -25,6 +25,9 @@ README = ROOT / "README.md"
 # commands slower than a few seconds: checked with MESOCIRCUIT_README_SLOW=1
 SLOW = ("swing_grid", "sweep ")
 _TIME = re.compile(r"\b\d+(?:\.\d+)? s\b")
+# numbers at round-off scale (below 1e-12: e-13 and smaller, in e-notation) differ between machines' BLAS and CPUs:
+# a shown output may read 2.2e-16 where another machine prints 4.4e-16; only their being that small counts
+_ROUNDOFF = re.compile(r"(?<![\w.])-?\d(?:\.\d+)?e-(?:1[3-9]|[2-9]\d|\d{3})\b")
 _PROGRESS = re.compile(r"^mesocircuit: (?!error|internal error).* in \d+\.\d+ s$")
 
 
@@ -80,7 +83,7 @@ def _fixtures(folder: Path, argv: list[str]) -> None:
 
 
 def normalize(lines) -> list[str]:
-    return [_TIME.sub("<t> s", line.rstrip()) for line in lines]
+    return [_ROUNDOFF.sub("<round-off>", _TIME.sub("<t> s", line.rstrip())) for line in lines]
 
 
 def run_shown(command: str, folder: Path) -> list[str]:
