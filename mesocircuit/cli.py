@@ -123,36 +123,85 @@ def _compile_outputs(args, spec, keys: tuple) -> dict:
 
 
 def _cmd_compile_output_feedback(args, spec) -> int:
-    from mesocircuit.pipeline import output_feedback_measurement, run_output_feedback
+    """compile --feedback output: the report (text, --json), --dot/--svg, --maps (R, N, M, L), --graph-json,
+    --html and --equations of the output-feedback controller (DESIGN.md section 9), written all or none."""
+    from mesocircuit.pipeline import output_feedback_maps_npz, run_output_feedback
 
-    sensed = spec.values.get("synthesis.sensed")
-    for key in ("maps", "graph_json", "html", "equations"):
-        if getattr(args, key, None):
-            raise InputError(f"--{key.replace('_', '-')} is not written for output feedback yet; the output-feedback "
-                             f"compile writes --json, --dot and --svg")
-    outputs = _compile_outputs(args, spec, ("json", "dot", "svg"))
-    meas = output_feedback_measurement(spec, sensed,
-                                       sigma_v=spec.values["synthesis.measurement_noise"],
-                                       sigma_w=spec.values["synthesis.process_noise"])
-    result = run_output_feedback(spec, meas=meas)
-    import json
-
+    outputs = _compile_outputs(args, spec, ("json", "dot", "svg", "maps", "graph_json", "html"))
+    if args.equations and args.node is None and spec.plant.n_nodes > EQUATIONS_ALL_LIMIT:
+        raise InputError(f"--equations for all {spec.plant.n_nodes} nodes would flood the terminal; "
+                         f"pick one with --node I")
+    result = run_output_feedback(spec, meas=_outfb_measurement(spec))
+    graph = result.compiled.graph
     payloads = {}
     if "json" in outputs:
-        payloads[outputs["json"]] = (json.dumps(result.report, sort_keys=True, indent=2) + "\n").encode()
+        payloads[outputs["json"]] = result.report_json()
     if "dot" in outputs or "svg" in outputs:
         from mesocircuit.graph.export_dot import to_dot
 
-        dot = to_dot(result.compiled.graph, node=args.node, edge_class=result.analysis.classes.derived)
+        dot = to_dot(graph, node=args.node, edge_class=result.analysis.classes.derived)
         if "dot" in outputs:
             payloads[outputs["dot"]] = dot.source.encode()
         if "svg" in outputs:
             payloads[outputs["svg"]] = _svg_bytes(dot)
+    if "maps" in outputs:
+        payloads[outputs["maps"]] = output_feedback_maps_npz(result.maps)
+    if "graph_json" in outputs:
+        from mesocircuit.graph.export_json import graph_to_json
+
+        payloads[outputs["graph_json"]] = _json_bytes(graph_to_json(graph))
+    if "html" in outputs:
+        payloads[outputs["html"]] = result.html(spec.plant.name).encode()
     _write_all(payloads)
     print(result.text, end="")
     for path in payloads:
         print(f"  wrote      {display_path(path)}")
+    if args.equations:
+        from mesocircuit.analysis import controller_equations
+
+        for node in [args.node] if args.node is not None else range(graph.n_nodes):
+            eq = controller_equations(graph, node)
+            print()
+            print(eq.latex if args.latex else eq.text)
     return EXIT_OK if result.causality_ok else EXIT_CAUSALITY
+
+
+def _is_outfb_graph(graph) -> bool:
+    from mesocircuit.viewer.data import is_output_feedback
+
+    return is_output_feedback(graph)
+
+
+def _check_output_feedback(args, graph) -> int:
+    """check on an output-feedback graph JSON: what the graph alone decides (analysis/outfb.py)."""
+    from mesocircuit.analysis.outfb import outfb_graph_report_dict
+
+    data = outfb_graph_report_dict(graph)
+    if args.json:
+        _write_all({Path(args.json): _json_bytes(data)})
+    pw, links, mem, cz, h = (data["pathways"]["realized"], data["pathways"]["links"], data["memory"],
+                             data["causality"], data["health"])
+    print(f"mesocircuit check: {display_path(args.graph)} ({graph.n_blocks} blocks, {graph.n_edges} edges, "
+          f"output feedback, {data['measurement']['sensors']} sensors)")
+    print(f"  pathways   forward {pw['forward']}, predictive IFP {pw['predictive']}, communicative IFP "
+          f"{pw['communicative']}, sensor sharing {pw['sensor_sharing']} (realized)")
+    print(f"  links      {links['beta']} carry beta (communicative IFP), {links['y']} carry y (sensor sharing)")
+    print(f"  memory     {mem['cells_total'] + mem['link_elements']} elements ({mem['cells_total']} cells: "
+          f"{mem['cells_beta']} beta, {mem['cells_y']} y; {mem['link_elements']} in links)")
+    print(f"  causality  {'ok' if cz['ok'] else 'VIOLATED'} ({cz['n_loops']} algebraic loops, {cz['n_unavailable']} "
+          f"early reads)")
+    verdict = {True: "internally stable", False: "NOT internally stable", None: "undecided"}[h["stable"]]
+    print(f"  health     implemented-loop spectral radius {_fmt(h['spectral_radius'])} ({verdict})")
+    return EXIT_OK if cz["ok"] else EXIT_CAUSALITY
+
+
+def _outfb_measurement(spec):
+    """What an output-feedback run of `spec` measures (its sensed nodes or its plant file's C, its noises)."""
+    from mesocircuit.pipeline import output_feedback_measurement
+
+    return output_feedback_measurement(spec, spec.values.get("synthesis.sensed"),
+                                       sigma_v=spec.values["synthesis.measurement_noise"],
+                                       sigma_w=spec.values["synthesis.process_noise"])
 
 
 class _VersionAction(argparse.Action):
@@ -269,7 +318,7 @@ def format_report(result) -> str:
         f"mesocircuit report: {_printable(pl['name'])} ({pl['nodes']} nodes, {pl['states']} states, {pl['inputs']} actuators "
         f"at nodes {_short(pl['actuated_nodes'])}; 0-based)",
         f"  problem    {problem_line(pr)}",
-        f"  cost       H2 {_fmt(r['cost']['h2'])}   LQR {_fmt(r['cost']['lqr'])}   "
+        f"  cost       {_objective_cost(r['cost'])}H2 {_fmt(r['cost']['h2'])}   LQR {_fmt(r['cost']['lqr'])}   "
         f"normalized {_fmt(r['cost']['normalized'])}   (designed maps R, M over k = 0..T)",
         implemented_line(r["cost"]),
         f"  synthesis  {result.maps.solver} ({result.maps.backend}) in {result.maps.solve_time:.2f} s; feasibility residual "
@@ -310,6 +359,13 @@ def format_report(result) -> str:
     lines.append("  graph      blocks " + ", ".join(f"{k.lower()} {v}" for k, v in g["blocks"].items() if v))
     lines.append("             edges  " + ", ".join(f"{k.lower()} {v}" for k, v in g["edges"].items()))
     return "\n".join(lines)
+
+
+def _objective_cost(cost: dict) -> str:
+    """An H-inf / L1 / mixed design's own cost, ahead of its H2 (empty for an H2 design)."""
+    from mesocircuit.synthesis.objectives import OBJECTIVE_TITLES
+
+    return f"{OBJECTIVE_TITLES[cost['objective']]} {_fmt(cost['value'])}   " if cost.get("objective") else ""
 
 
 def implemented_line(cost: dict) -> str:
@@ -441,6 +497,8 @@ def _cmd_check(args) -> int:
                                                   "FILE' writes")
         raise InputError(f"{display_path(args.graph)} is {what}, not a graph; {todo}")
     graph = read_graph_json(args.graph)
+    if _is_outfb_graph(graph):
+        return _check_output_feedback(args, graph)
     report = analyze(graph, realization=False, check=False)
     data = report.to_dict()
     if args.json:
@@ -475,14 +533,24 @@ def _cmd_view(args) -> int:
 
         _check_outputs({"html": out}, {"html": "--out"}, {"graph JSON": Path(args.spec)})
         graph = read_graph_json(args.spec)
-        analysis = analyze(graph, realization=False, check=False)
-        payload = html_for_graph(graph, analysis.to_dict(), Path(args.spec).stem, analysis=analysis).encode()
+        if _is_outfb_graph(graph):   # the output-feedback circuit: its own passes, on the graph alone
+            from mesocircuit.analysis.outfb import outfb_graph_report_dict
+
+            payload = html_for_graph(graph, outfb_graph_report_dict(graph), Path(args.spec).stem).encode()
+        else:
+            analysis = analyze(graph, realization=False, check=False)
+            payload = html_for_graph(graph, analysis.to_dict(), Path(args.spec).stem, analysis=analysis).encode()
     else:
         from mesocircuit.pipeline import run, run_inputs
 
         spec = _spec_from_args(args)
         _check_outputs({"html": out}, {"html": "--out"}, run_inputs(spec))
-        payload = _viewer_bytes(run(spec))
+        if spec.values.get("synthesis.feedback") == "output":   # the output-feedback circuit (section 9)
+            from mesocircuit.pipeline import run_output_feedback
+
+            payload = run_output_feedback(spec, meas=_outfb_measurement(spec)).html(spec.plant.name).encode()
+        else:
+            payload = _viewer_bytes(run(spec))
     _write_all({out: payload})
     print(f"wrote {display_path(out)} ({len(payload) / 1e6:.2f} MB; open it in a browser, it needs no network)")
     return EXIT_OK
@@ -580,24 +648,21 @@ def _cmd_codegen(args) -> int:
 
 
 def _codegen_output_feedback(args, spec) -> int:
-    """codegen --feedback output: the output-feedback controller's C and its w/v harness (codegen/outfb.py)."""
-    from mesocircuit.codegen.outfb import OUTFB_BINARY, write_outfb
+    """codegen --feedback output: the output-feedback controller's C and its w/v harness (codegen/outfb.py), with
+    --variant and --float32 meaning what they mean for state feedback."""
+    from mesocircuit.codegen.outfb import OUTFB_BINARY, codegen_outfb
     from mesocircuit.pipeline import output_feedback_measurement
     from mesocircuit.realizations.output_feedback import compile_output_feedback
     from mesocircuit.synthesis.output_feedback import synthesize_output_feedback
 
-    if args.float32 or args.variant != "auto":
-        raise InputError("--float32 and --variant apply to state feedback; the output-feedback C is one table-driven "
-                         "double-precision program")
     sensed = spec.values.get("synthesis.sensed")
     meas = output_feedback_measurement(spec, sensed,
                                        sigma_v=spec.values["synthesis.measurement_noise"],
                                        sigma_w=spec.values["synthesis.process_noise"])
     compiled = compile_output_feedback(synthesize_output_feedback(spec.plant, spec.problem, meas),
                                        tol=spec.compile_tol)
-    written = write_outfb(compiled, args.out)
-    print(f"generated C99 for the output-feedback controller: {len(written)} files in {display_path(args.out)}, "
-          f"{compiled.gains_kept} gains, {compiled.graph.n_nodes} nodes")
+    code = codegen_outfb(compiled, args.out, variant=args.variant, float32=args.float32)
+    print(code.summary(display_path(args.out)))
     print(f"  build: make -C {display_path(args.out)}   run: {display_path(args.out)}/{OUTFB_BINARY} w J STEPS | "
           f"v Q STEPS | --stdin STEPS (n values of w, then p of v, per step)")
     return EXIT_OK
