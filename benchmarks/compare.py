@@ -3,7 +3,11 @@ the even nodes, d = 2, c = 1, a = 0, T = 20, truncated) against one compile of i
 compile`'s work: synthesis, compile, analysis, realization check, health). The realizations share one
 synthesis, so compare should take at most 4 x one compile. Prints both times and the ratio.
 
-    .venv/bin/python benchmarks/compare.py [--nodes 10000]
+--output-feedback also times compare with the output-feedback row (every node sensed, sigma_v = 0.1:
+its own synthesis, compile, pathways, memory, health and implemented H2 on top) against one
+output-feedback compile (`compile --feedback output`).
+
+    .venv/bin/python benchmarks/compare.py [--nodes 10000] [--output-feedback]
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from mesocircuit.spec import spec_from_options
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--nodes", type=int, default=10_000)
+    ap.add_argument("--output-feedback", action="store_true", help="also time compare --feedback output")
     args = ap.parse_args()
     spec = spec_from_options(kind="ring", nodes=args.nodes, spectral_radius=1.8, actuated="even", method="sls",
                              horizon=20, locality=2, comm_speed=1, act_delay=0, fir=False, quiet=True)
@@ -35,6 +40,17 @@ def main() -> None:
     print(f"  compare, {len(comparison.rows)} realizations                 {both:8.2f} s")
     print(f"  ratio                                      {both / one:8.2f}  (target <= 4)")
     print(comparison.table())
+    if args.output_feedback:
+        from mesocircuit.pipeline import run_output_feedback
+
+        t0 = time.perf_counter()
+        run_output_feedback(spec, sensed="all", sigma_v=0.1)
+        t1 = time.perf_counter()
+        both = compare(spec.with_overrides(feedback="output"))
+        t2 = time.perf_counter()
+        print(f"  one output-feedback compile                {t1 - t0:8.2f} s")
+        print(f"  compare --feedback output, {len(both.rows)} rows          {t2 - t1:8.2f} s")
+        print(both.table())
 
 
 if __name__ == "__main__":
