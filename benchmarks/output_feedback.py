@@ -15,7 +15,14 @@ Measured (2-core shared machine, load average 3.7 -> 5.8 during the run; whole p
     n = 1000:  ADMM 3.47 s / 346 MB,  exact 10.3 s / 1275 MB (25-33 s under load 6-8), difference 2.3e-15
     n = 10^4:  ADMM 42.1 s / 2657 MB (setup 12 s, 100 iterations 27 s); exact not run (~13 GB extrapolated)
     ADMM: 100 iterations at every n, primal 2.9e-12, dual 8.4e-11, 16 + 11 classes of local problems.
-    Jittered ring n = 1000: the ADMM's tail stalls above 1e-10 (auto takes the exact path, 23 s).
+    (These ADMM rows were measured at the old tolerance 1e-10; it now stops at ADMM_TOL = 1e-8.)
+    Jittered ring (5 %, seed 1; --jittered 100 1000, load average 7-8 on 2 cores):
+      old rule (tol 1e-10): n = 100 483 iterations; n = 1000 2392 iterations, 260 s + 22 s setup
+      now (tol 1e-8):       n = 100 243 iterations (2.3 s + 3.9 s setup), cost = exact to 1.3e-13
+                            n = 1000 639 iterations (125 s + 77 s setup), cost = exact to 9.5e-13
+      the cost is within 1e-6 of the exact one from iteration 18 at both n (0.18 s, 4.2 s of iterating)
+      exact (sparse KKT): n = 100 6.1 s, n = 1000 14.6-20.4 s (1.3 GB): "auto" keeps it up to
+      ADMM_EXACT_MAX_VARS = 10^6 unknowns and takes the ADMM above (the jittered ring(10^4) below).
     SLSpy (whole process): n = 10: 9.9 s vs 2.5 s (3.9x), n = 20: 215 s vs 16.6 s (12.9x); n = 40: SLSpy
     stopped after 8 min; n = 80: SLSpy crashed under the 8 GB cap and ours (no locality: dense
     columns, exact sparse KKT) asked for 21 GB.
