@@ -22,7 +22,12 @@ Measured (2-core shared machine, load average 3.7 -> 5.8 during the run; whole p
                             n = 1000 639 iterations (125 s + 77 s setup), cost = exact to 9.5e-13
       the cost is within 1e-6 of the exact one from iteration 18 at both n (0.18 s, 4.2 s of iterating)
       exact (sparse KKT): n = 100 6.1 s, n = 1000 14.6-20.4 s (1.3 GB): "auto" keeps it up to
-      ADMM_EXACT_MAX_VARS = 10^6 unknowns and takes the ADMM above (the jittered ring(10^4) below).
+      ADMM_EXACT_MAX_VARS = 10^6 unknowns and takes the ADMM above:
+      n = 10^4 (--jittered 10000 --exact 0, 3.15 M unknowns, load 6.6 falling to 1.4): auto = ADMM, 890 s
+      end to end, 4.8 GB peak RSS, 654 iterations, primal 9.9e-9, dual 7.1e-9, feasibility 1.1e-8,
+      H2 / n = 1.743042 (n = 1000: 1.743160); 20000 + 15000 local problems, none shared. Before the
+      one-factor storage and chunked setup it died at the 8 GB cap; before the stopping rule "auto"
+      sent it to the exact path (~13 GB).
     SLSpy (whole process): n = 10: 9.9 s vs 2.5 s (3.9x), n = 20: 215 s vs 16.6 s (12.9x); n = 40: SLSpy
     stopped after 8 min; n = 80: SLSpy crashed under the 8 GB cap and ours (no locality: dense
     columns, exact sparse KKT) asked for 21 GB.
