@@ -173,6 +173,9 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
         "causal": bool(problem.causal) if problem.method == "mdesign" else None,
         "sense_delay": int(problem.sense_delay),
     }
+    if maps.approx is not None:   # approximate localization (only when on: every other report stays as it was)
+        out["problem"]["approx_locality"] = float(problem.approx_locality)
+        out["approx"] = {k: (_num(v) if isinstance(v, float) else v) for k, v in maps.approx.to_dict().items()}
     if compiled.graph.provenance.realization is not None:   # not the method's default (patch): say which
         out["problem"]["realization"] = compiled.graph.provenance.realization
     out["synthesis"] = {

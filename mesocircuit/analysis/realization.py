@@ -74,11 +74,17 @@ def check_realization(graph: SignalGraph, maps, steps: int | None = None, column
     if grouping == "auto":
         grouping = "support" if n > GROUPING_THRESHOLD else "none"
     low = lower(graph)
+    R_ref, M_ref = maps.R, maps.M
+    if getattr(maps, "approx", None) is not None:   # maps off the exact recursion: their controller's response
+        from mesocircuit.realizations import realization_of_graph
+        from mesocircuit.synthesis.approx_local import designed_response
+
+        R_ref, M_ref = designed_response(maps, realization_of_graph(graph, "check_realization"))
     compared = steps if fir else min(steps, T + 1)
     K = min(compared, T + 1)
     # run r applies impulse weights weight[c] at states cols[c] for the c with run_of[c] == r
     if grouping == "support":
-        run_of = _color_disjoint(maps, cols, K)
+        run_of = _color_disjoint(R_ref, M_ref, n, m, cols, K)
         weight = 1.0 + _weights(cols)
     else:
         run_of = np.arange(cols.size)
@@ -99,8 +105,8 @@ def check_realization(graph: SignalGraph, maps, steps: int | None = None, column
         E = sp.csr_array((weight[sel], (cols[sel], local)), shape=(n, runs.size))
         # x(t) = v[:n]; the impulse w(0) enters x(1) = R(1) e_j
         for k, v, r in run_steps(low, lambda t: first if t == 0 else 0.0, compared, (runs.size,)):
-            want_R = (maps.R[k] @ E).toarray() if k <= T else 0.0
-            want_M = (maps.M[k] @ E).toarray() if k <= T else 0.0
+            want_R = (R_ref[k] @ E).toarray() if k <= T else 0.0
+            want_M = (M_ref[k] @ E).toarray() if k <= T else 0.0
             err_R[k] = max(err_R[k], float(np.abs(v[:n] - want_R).max(initial=0.0)))
             err_M[k] = max(err_M[k], float(np.abs(r[low.n_z:] - want_M).max(initial=0.0)))
     err_R[compared:] = np.nan
@@ -116,13 +122,12 @@ def _weights(cols: np.ndarray) -> np.ndarray:
     return np.mod(0.5 + cols * 0.6180339887498949, 1.0)
 
 
-def _color_disjoint(maps, cols: np.ndarray, K: int) -> np.ndarray:
+def _color_disjoint(R, M, n: int, m: int, cols: np.ndarray, K: int) -> np.ndarray:
     """Greedy coloring of the impulses: two share a color only if no state and no input is touched by
-    both designed responses (any k < K). Returns the color (run) of each column."""
-    n, m = maps.n_states, maps.n_inputs
+    both designed responses R(k), M(k) (any k < K). Returns the color (run) of each column."""
     touch = sp.csr_array((n + m, n), dtype=np.float64)
     for k in range(K):
-        touch = touch + abs(sp.vstack([maps.R[k], maps.M[k]], format="csr"))
+        touch = touch + abs(sp.vstack([R[k], M[k]], format="csr"))
     touch = sp.csr_array(touch[:, cols])
     touch.data[:] = 1.0
     # an impulse always touches its own state (x(1) = e_j), even where R is not stored

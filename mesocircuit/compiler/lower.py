@@ -151,11 +151,15 @@ def _provenance(maps: ClosedLoopMaps, tol: float) -> Provenance:
 # ------------------------------------------------------------------ price of the tolerance
 
 def _realization_error(maps: ClosedLoopMaps, kept: Gains, real) -> float:
-    """Largest |response - designed map| over k <= T (every impulse) after dropping gains."""
+    """Largest |response - designed map| over k <= T (every impulse) after dropping gains; maps off the
+    exact recursion (approximate localization) are compared as their controller responds (approx_local.py)."""
+    from mesocircuit.synthesis.approx_local import designed_response
+
     T = maps.horizon
     blocks = real.response(maps.plant.A, maps.plant.B, kept, T, T)
-    want_R = [sp.csr_array(r.T) for r in maps.R]
-    want_M = [sp.csr_array(x.T) for x in maps.M]
+    R, M = designed_response(maps, real)
+    want_R = [sp.csr_array(r.T) for r in R]
+    want_M = [sp.csr_array(x.T) for x in M]
     err = 0.0
     for j0, j1, X, U in blocks:
         for k in range(T + 1):

@@ -142,6 +142,11 @@ SCHEMA: tuple[Key, ...] = (
     Key("synthesis", "sense_delay", Integer("integer >= 0"), "sensing delay s in steps: a node's own states "
         "reach its controller s steps late (M(k) waits for them)", 0, "--sense-delay", "SynthesisProblem.sense_delay",
         report="problem.sense_delay", example=1),
+    Key("synthesis", "approx_locality", Number("number > 0", finite=True), "approximate localization: rob_coeff of "
+        "SLSpy's SLS_Cons_ApproxdLocalized; R(k+1) = A R(k) + B M(k) + Delta(k), cost + rob_coeff ||Delta||_inf "
+        "(SLS, up to 20000 unknowns)", None, "--approx-locality", "SynthesisProblem.approx_locality",
+        default_note="none (off)", report="approx.gamma", report_note="and problem.approx_locality, only when on",
+        example=1000.0),
     Key("synthesis", "causal", Boolean(), "M-Design: M(0) acts on the disturbance as it is sensed", True,
         "--causal", "SynthesisProblem.causal", report="problem.causal", report_note="null unless M-Design",
         example=False),

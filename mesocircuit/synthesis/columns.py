@@ -113,6 +113,8 @@ class LocalColumn:
     var_kind: np.ndarray   # 0 = R entry, 1 = M entry
     var_k: np.ndarray
     var_row: np.ndarray    # global state index (R) or actuator index (M)
+    eq_k: np.ndarray | None = None     # equation of each row of C: k of R(k+1) = A R(k) + B M(k) (k = T: FIR)
+    eq_row: np.ndarray | None = None   # and its global state index (approx_local.py bounds them by row)
 
 
 def _gather(incidence: sp.csr_array, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -182,6 +184,7 @@ def assemble_column(ctx: ColumnContext, j: int) -> LocalColumn:
     b[int(np.searchsorted(local, j))] = 1.0
     keep = np.any(C != 0.0, axis=1) | (b != 0.0)
     C, b = C[keep], b[keep]
+    eq_k, eq_row = np.repeat(np.arange(n_eq), nl)[keep], np.tile(local, n_eq)[keep]
 
     # H = 2 blockdiag over (kind, k) of the weights restricted to each support
     H = np.zeros((n_var, n_var))
@@ -193,7 +196,8 @@ def assemble_column(ctx: ColumnContext, j: int) -> LocalColumn:
     var_kind = np.concatenate([np.zeros(n_r, np.int8), np.ones(n_m, np.int8)])
     var_k = np.concatenate([r_k, m_k])
     var_row = np.concatenate([local[r_loc], act[m_loc]])
-    return LocalColumn(column=j, H=H, C=C, b=b, var_kind=var_kind, var_k=var_k, var_row=var_row)
+    return LocalColumn(column=j, H=H, C=C, b=b, var_kind=var_kind, var_k=var_k, var_row=var_row, eq_k=eq_k,
+                       eq_row=eq_row)
 
 
 def _csc_rows(mat_csc: sp.csc_array, cols: np.ndarray) -> np.ndarray:

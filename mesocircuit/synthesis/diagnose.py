@@ -83,7 +83,7 @@ class RemedyText:
     def remedy_text(self) -> str:
         if not self.remedies:
             return "no single relaxation made it feasible; relax several constraints at once"
-        return ", or ".join(f"{r.label} (checked: feasible)" for r in self.remedies)
+        return ", or ".join(f"{r.label} (checked: {getattr(r, 'checked', 'feasible')})" for r in self.remedies)
 
 
 @dataclass(frozen=True)
@@ -344,6 +344,9 @@ def diagnose(plant: Plant, problem: SynthesisProblem, column: int) -> Diagnosis:
             tried.append(Relaxation(parameter, value, ok, detail))
             if ok:
                 break
+    from mesocircuit.synthesis.approx_local import approx_remedy   # solved and checked stable, small plants only
+
+    tried.extend(approx_remedy(plant, problem))
     cause, explanation = _cause(plant, problem, column, node, tried, stuck)
     return Diagnosis(cause=cause, explanation=explanation, column=column, node=node, tried=tuple(tried),
                      at_limit=tuple(at_limit))

@@ -31,7 +31,9 @@ class SynthesisProblem:
     step (None: instantaneous), `act_delay` a in steps (the toolboxes' actuation delay),
     `state_weight` Q (scalar q means qI, or a matrix), `input_weight` R_u (scalar or matrix, > 0),
     `sense_delay` s in steps (a state reaches its own node's controller s steps late: M(k)[p, j] = 0
-    unless k - 1 >= s + lambda(hop), DESIGN.md section 3; M-Design: k >= s + lambda).
+    unless k - 1 >= s + lambda(hop), DESIGN.md section 3; M-Design: k >= s + lambda),
+    `approx_locality` rob_coeff > 0 (None: off) relaxes the SLS recursion to R(k+1) = A R(k) + B M(k) + Delta(k)
+    and adds rob_coeff * ||[Delta(0) .. Delta(T)]||_inf to the cost (approximate localization, approx_local.py).
     How to solve it (solver, processes, progress bar) is a separate `RunSettings`."""
 
     method: str = "sls"
@@ -44,6 +46,7 @@ class SynthesisProblem:
     input_weight: object = 1e-6
     causal: bool = True
     sense_delay: int = 0
+    approx_locality: float | None = None
 
     def __repr__(self) -> str:  # one line, for notebooks and logs (mesocircuit.notebook)
         from mesocircuit.notebook import problem_repr
@@ -80,6 +83,10 @@ class SynthesisProblem:
                 raise InputError(f"{name} {symbol} = {value} is beyond the horizon T = {self.horizon}; use 0 <= "
                                  f"{symbol} <= T ({why}), or lengthen the horizon")
         _check_bools(self, ("fir", "causal"))
+        if self.approx_locality is not None:
+            from mesocircuit.synthesis.approx_local import check_rob_coeff
+
+            object.__setattr__(self, "approx_locality", check_rob_coeff(self.approx_locality, self.method))
         for name in ("state_weight", "input_weight"):
             value = getattr(self, name)
             if np.isscalar(value):

@@ -81,8 +81,14 @@ def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | 
     node_hops = _within(wide_hops, rmax)
     ctx = ColumnContext.build(plant, problem, node_hops, Q, Ru)
     columns = np.arange(plant.n_states)
-    notes = []
-    if settings.solver == "cvxpy":
+    notes, gamma = [], None
+    if problem.approx_locality is not None:   # approximate localization: one cvxpy solve (approx_local.py)
+        from mesocircuit.synthesis.approx_local import solve_approx_local
+
+        triplets, status, solver, solver_notes, gamma = solve_approx_local(ctx, columns, plant, problem)
+        backend = "serial"
+        notes.extend(solver_notes)
+    elif settings.solver == "cvxpy":
         triplets, status, solver, solver_notes = _solve_monolithic(ctx, columns, plant, problem)
         backend = "serial"
         notes.extend(solver_notes)
@@ -104,12 +110,18 @@ def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | 
     act_hops = _state_pairs(node_hops, plant.actuator_node, plant.state_node)
     if reference.method != "dense":
         notes.append(reference.note)
+    if gamma is not None:
+        from mesocircuit.synthesis.approx_local import approx_result
+
+        approx = approx_result(plant, problem, R, M, gamma, h2)
+        notes.append(approx.summary)
     return ClosedLoopMaps(
         plant=plant, problem=problem, R=tuple(R), M=tuple(M), state_hops=state_hops, actuator_hops=act_hops,
         radius=radius, h2_cost=h2, lqr_cost=lqr, feasibility_residual=feas,
         residual=None if problem.fir else delta, solver=solver, backend=backend, status=status,
         solve_time=elapsed,
         notes=tuple(notes), lqr_method=reference.method, lqr_note=reference.note,
+        **({} if gamma is None else {"approx": approx}),
     )
 
 
