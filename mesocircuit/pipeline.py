@@ -193,6 +193,9 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
                                                         compiled.max_gain)
     out["health"] = {k: (_num(v) if isinstance(v, float) else v) for k, v in health.to_dict().items()}
     out["health"]["warning"] = health.warning
+    if maps.approx is not None and health.stable is False:   # the Delta that feeds back is approximate localization's
+        out["health"]["warning"] += ("; here it is the Delta of approximate localization (gamma = "
+                                     f"{maps.approx.gamma:.3g}): a larger approx_locality (rob_coeff) shrinks it")
     out["schema"] = "mesocircuit.report/1"
     return json.loads(json.dumps(out, sort_keys=True))
 

@@ -138,6 +138,12 @@ def implementation_health(maps) -> HealthReport:
     if method == Method.MDESIGN:
         rho = spectral_radius_of(plant.A, "A (the plant: M-Design feeds no state back)")
         return _report(method, not maps.problem.fir, None, None, rho)
+    if getattr(maps, "approx", None) is not None:   # approximate localization: every D_k, not only D_T
+        from mesocircuit.synthesis.approx_local import implemented_delta_loop
+
+        tail = 0.0 if maps.residual is None else spectral_radius_of(maps.residual).value
+        return _report(method, not maps.problem.fir, maps.residual_norm, tail, implemented_delta_loop(
+            plant, maps.R, maps.M)[1])
     if maps.problem.fir or maps.residual is None:
         return _report(method, False, 0.0, 0.0, _ZERO)
     return _delta_report(method, float(maps.residual_norm), maps.residual, maps.horizon, "")

@@ -24,7 +24,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.errors import InputError, SolverError
+from mesocircuit.errors import InputError, MesocircuitError, SolverError
 from mesocircuit.synthesis.diagnose import Relaxation
 
 __all__ = ["ApproxLocality", "check_rob_coeff", "check_approx_size", "solve_approx_local", "approx_result",
@@ -227,13 +227,14 @@ def approx_remedy(plant, problem) -> tuple:
             return ()
         try:
             maps = synthesize(plant, relaxed)
-        except SolverError as exc:
-            tried.append(_remedy(rob, False, f"not solved ({exc})"))
-            continue
+        except MesocircuitError as exc:   # a solver failure, or a plant no controller stabilizes (the LQR reference)
+            tried.append(_remedy(rob, False, f"not solved: {str(exc).splitlines()[0]}"))
+            break
         a = maps.approx
         ok = a.stable is True
-        tried.append(_remedy(rob, ok, f"gamma = {a.gamma:.3g}, implemented loop rho = {a.loop_radius:.4g}"
-                                      + ("" if ok else " (not stable)")))
+        # (the explanation groups failed tries by splitting labels at " = ": a failure's detail has none)
+        tried.append(_remedy(rob, ok, f"gamma = {a.gamma:.3g}, implemented loop rho = {a.loop_radius:.4g}" if ok else
+                                      f"gamma {a.gamma:.3g}, implemented loop rho {a.loop_radius:.4g}: not stable"))
         if ok:
             break
     return tuple(tried)

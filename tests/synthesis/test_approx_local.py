@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from mesocircuit.analysis import check_realization
-from mesocircuit.analysis.health import numerical_health
+from mesocircuit.analysis.health import implementation_health, numerical_health
 from mesocircuit.compiler import compile_maps
 from mesocircuit.errors import InfeasibleError, InputError
 from mesocircuit.graph.execute import lower, run_steps
@@ -83,6 +83,7 @@ def test_the_compiled_graph_runs_at_the_rate_health_reports(ring_d1):
         compiled = compile_maps(maps)
         health = numerical_health(compiled.graph)
         assert health.spectral_radius == pytest.approx(maps.approx.loop_radius, rel=1e-8)
+        assert implementation_health(maps).spectral_radius == pytest.approx(health.spectral_radius, rel=1e-8)
         assert health.stable is (rob == 100.0)
         low = lower(compiled.graph)
         n = maps.n_states
