@@ -7,7 +7,7 @@ Classification rules: plant edges (plant, x sensors, C gains, measurement summer
 into or out of a link whose chain carries beta_j is a communicative IFP; the R gains on beta with the
 delay-line cells only they read form the predictive IFP; a link carrying y_q is a sensor-sharing link
 (its edges are on the forward path); every other controller edge (N and L gains on y, M gains on beta,
-the lines they read, the actuator summers) is forward.
+the lines they read, the actuator summers, a sensing element between y_q and its lines) is forward.
 """
 
 from __future__ import annotations
@@ -20,10 +20,11 @@ import scipy.sparse as sp
 from mesocircuit.analysis.structure import trace_chains
 from mesocircuit.graph.execute import lower
 from mesocircuit.graph.ir import BlockKind, EdgeClass, Role, SignalGraph
+from mesocircuit.graph.kinds import Storage, kind_is
 
 __all__ = ["OutfbRealizationReport", "check_outfb_realization", "OutfbClasses", "classify_outfb",
            "OutfbPathways", "outfb_pathways", "OutfbMemory", "outfb_memory", "run_outfb", "outfb_report",
-           "OutfbAnalysis", "analyze_outfb", "outfb_report_dict", "OUTFB_REPORT_SCHEMA"]
+           "OutfbAnalysis", "analyze_outfb", "outfb_report_dict", "outfb_graph_report_dict", "OUTFB_REPORT_SCHEMA"]
 
 OUTFB_REPORT_SCHEMA = "mesocircuit.outfb-report/1"
 
@@ -203,17 +204,26 @@ def outfb_pathways(graph: SignalGraph, maps) -> OutfbPathways:
 @dataclass(frozen=True, eq=False)
 class OutfbMemory:
     """Delay cells per node (beta lines and y lines separately, `cells_beta`, `cells_y`), link delay
-    elements (sum of link latencies) and links, beta and y."""
+    elements (sum of link latencies, the sensing elements' s steps included, as state feedback counts them)
+    and links, beta and y; `sense_elements`: the steps inside the sensing elements (s per sensor, DESIGN.md
+    section 3), `sensing`: how many sensing elements (they stay inside their node: no link between nodes)."""
 
     cells_beta: np.ndarray
     cells_y: np.ndarray
     link_elements: int
     links_beta: int
     links_y: int
+    sense_elements: int = 0
+    sensing: int = 0
 
     @property
     def total_cells(self) -> int:
         return int(self.cells_beta.sum() + self.cells_y.sum())
+
+    @property
+    def total(self) -> int:
+        """Every delay the controller holds: cells at nodes and link delay elements (sensing included)."""
+        return self.total_cells + int(self.link_elements)
 
 
 def outfb_memory(graph: SignalGraph) -> OutfbMemory:
@@ -222,10 +232,13 @@ def outfb_memory(graph: SignalGraph) -> OutfbMemory:
     for r in (Role.LINE, Role.Y_LINE):
         sel = (kind == BlockKind.DELAY) & (role == r)
         per.append(np.bincount(node[sel], minlength=graph.n_nodes))
-    links = kind == BlockKind.LINK
-    return OutfbMemory(per[0], per[1], int(graph.value[links].sum()),
+    links = kind_is(kind, "storage", Storage.LINK)
+    sense = links & (role == Role.SENSE)
+    latency = graph.latency()
+    return OutfbMemory(per[0], per[1], int(latency[links].sum()),
                        int(np.count_nonzero(links & (role == Role.LINK))),
-                       int(np.count_nonzero(links & (role == Role.Y_LINK))))
+                       int(np.count_nonzero(links & (role == Role.Y_LINK))),
+                       int(latency[sense].sum()), int(np.count_nonzero(sense)))
 
 
 # ------------------------------------------------------------------ report
@@ -265,7 +278,8 @@ def outfb_report(compiled, analysis: OutfbAnalysis | None = None) -> str:
         f"{maps.plant.n_inputs} actuators, {meas.n_sensors} sensors (sensed {meas.sensed or 'custom'}), "
         f"sigma_w = {meas.sigma_w:g}, sigma_v = {meas.sigma_v:g}",
         f"  constraints: T = {maps.horizon}, locality d = {d}, comm speed c = {prob.comm_speed}, "
-        f"actuation delay a = {prob.act_delay}, {'FIR' if prob.fir else 'truncated'}",
+        f"actuation delay a = {prob.act_delay}, " + (f"sensing delay s = {prob.sense_delay}, " if prob.sense_delay
+                                                      else "") + ('FIR' if prob.fir else 'truncated'),
         f"  H2 cost {maps.h2_cost:.6f}" + (f", normalized {nc:.6f} (vs {maps.reference_note})" if nc else ""),
         f"  solver {maps.solver}, feasibility residual {maps.feasibility_residual.max():.2g}",
         f"  gains: {compiled.gains_kept} kept, {compiled.gains_dropped} dropped (tol {compiled.tol:g}); "
@@ -284,7 +298,9 @@ def outfb_report(compiled, analysis: OutfbAnalysis | None = None) -> str:
                  f"(sensor sharing)")
     lines.append(f"memory: {mem.total_cells} cells at nodes ({int(mem.cells_beta.sum())} beta, "
                  f"{int(mem.cells_y.sum())} y; max {int((mem.cells_beta + mem.cells_y).max(initial=0))} at one node), "
-                 f"{mem.link_elements} link delay elements")
+                 f"{mem.link_elements} link delay elements"
+                 + (f" ({mem.sense_elements} of them in {mem.sensing} sensing elements, s = {prob.sense_delay})"
+                    if mem.sensing else ""))
     lines.append(f"causality: {'ok' if caus.ok else 'VIOLATED'} ({caus.n_loops} algebraic loops, "
                  f"{caus.n_unavailable} early reads)")
     lines.append(f"realization check (impulses in w -> R, M; in v -> N, L; k <= T): max error {real.max_error:.2g} "
@@ -348,10 +364,61 @@ def outfb_report_dict(compiled, analysis: OutfbAnalysis | None = None) -> dict:
         "memory": {"cells_total": an.memory.total_cells, "cells_beta": int(an.memory.cells_beta.sum()),
                    "cells_y": int(an.memory.cells_y.sum()),
                    "per_node": [int(v) for v in an.memory.cells_beta + an.memory.cells_y],
-                   "link_elements": int(an.memory.link_elements)},
+                   "link_elements": int(an.memory.link_elements),
+                   "sense_elements": int(an.memory.sense_elements)},
         "causality": {"ok": bool(caus.ok), "n_loops": int(caus.n_loops), "n_unavailable": int(caus.n_unavailable)},
         "realization": {"steps": int(an.realization.steps), "max_error": num(an.realization.max_error),
                         **{f"error_{f}": num(getattr(an.realization, f"error_{f}")) for f in "RMNL"}},
+        "health": {"spectral_radius": num(health.spectral_radius), "stable": health.stable, "note": health.note},
+    }
+    return json.loads(json.dumps(out, sort_keys=True))
+
+
+def outfb_graph_report_dict(graph: SignalGraph) -> dict:
+    """The JSON report of an output-feedback graph on its own (a graph JSON read back: `check`, `view`), in
+    outfb_report_dict's layout: what the graph alone decides (realized pathways, links, edge classes, memory,
+    causality, health from the kept gains); what needs the maps (costs, allowed counts, the realization
+    check, the synthesis) is null."""
+    import json
+
+    from mesocircuit.analysis.causality import check_causality
+    from mesocircuit.analysis.report import json_number as num
+    from mesocircuit.realizations.output_feedback import L_, M_, N_, R_, REALIZATION, measurement_of_graph, \
+        outfb_health
+
+    plant, prov = graph.plant, graph.provenance
+    C, sensor_node = measurement_of_graph(graph)
+    g = REALIZATION.read_gains(graph)
+
+    def realized(which):
+        s = g.matrix == which
+        return g.row[s], g.col[s]
+
+    counts = _pathway_counts(realized(R_), realized(M_), realized(N_), realized(L_), plant.state_node,
+                             plant.actuator_node, sensor_node)
+    cls, mem, caus, health = classify_outfb(graph), outfb_memory(graph), check_causality(graph), outfb_health(graph)
+    ifp = counts["predictive"] + counts["communicative"]
+    out = {
+        "schema": OUTFB_REPORT_SCHEMA, "method": "sls-output-feedback",
+        "plant": {"name": None, "nodes": int(plant.n_nodes), "states": int(plant.n_states),
+                  "inputs": int(plant.n_inputs), "actuated_nodes": [int(v) for v in np.unique(plant.actuator_node)]},
+        "measurement": {"sensors": int(C.shape[0]), "sensed": "C", "sensed_nodes": [int(v) for v in
+                                                                                   np.unique(sensor_node)],
+                        "C_nnz": int(C.nnz)},
+        "problem": {"horizon": prov.horizon, "locality": prov.locality, "comm_speed": prov.comm_speed,
+                    "act_delay": prov.act_delay, "sense_delay": prov.sense_delay, "fir": prov.fir},
+        "cost": None, "synthesis": None, "realization": None,
+        "compile": {"tol": prov.tol, "gains_kept": int(g.size), "gains_dropped": prov.gains_dropped,
+                    "realization_error": num(prov.realization_error)},
+        "graph": {"blocks": int(graph.n_blocks), "edges": int(graph.n_edges)},
+        "pathways": {"allowed": None, "realized": counts, "internal_feedback": int(ifp),
+                     "ifp_outnumber_forward": bool(ifp > counts["forward"]),
+                     "links": {"beta": int(cls.beta_links), "y": int(cls.sensor_sharing)}},
+        "edges": {"by_class": {k.lower(): int(v) for k, v in cls.counts.items()}, "mismatch": int(cls.mismatch.size)},
+        "memory": {"cells_total": mem.total_cells, "cells_beta": int(mem.cells_beta.sum()),
+                   "cells_y": int(mem.cells_y.sum()), "per_node": [int(v) for v in mem.cells_beta + mem.cells_y],
+                   "link_elements": int(mem.link_elements), "sense_elements": int(mem.sense_elements)},
+        "causality": {"ok": bool(caus.ok), "n_loops": int(caus.n_loops), "n_unavailable": int(caus.n_unavailable)},
         "health": {"spectral_radius": num(health.spectral_radius), "stable": health.stable, "note": health.note},
     }
     return json.loads(json.dumps(out, sort_keys=True))
