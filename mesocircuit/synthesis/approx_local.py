@@ -31,7 +31,8 @@ __all__ = ["ApproxLocality", "check_rob_coeff", "check_approx_size", "solve_appr
            "delta_elements", "stacked_inf_norm", "implemented_delta_loop", "approx_remedy", "designed_response",
            "ApproxRemedy", "MAX_UNKNOWNS", "DIAGNOSE_MAX_UNKNOWNS", "DIAGNOSE_ROB_COEFFS"]
 
-# one Clarabel problem of about this many unknowns (maps entries plus Delta bounds) takes ~10 s on one core
+# one Clarabel problem of about this many unknowns (map entries plus Delta bounds): measured, a 104-node ring
+# at d = 1, T = 20 (20,072 unknowns) solves in 4.4 s on a loaded 2-core machine (an 8-node one in 0.1 s)
 MAX_UNKNOWNS = 20_000
 # the infeasibility diagnosis tries approximate localization only up to this size (well under a second)
 DIAGNOSE_MAX_UNKNOWNS = 4_000
