@@ -80,8 +80,10 @@ class ApproxLocality:
                 "loop_note": self.loop_note}
 
 
-def check_rob_coeff(value, method: str) -> float:
-    """approx_locality (rob_coeff) as a float > 0, or InputError; SLS state feedback only."""
+def check_rob_coeff(problem) -> float:
+    """A SynthesisProblem's approx_locality (rob_coeff) as a float > 0, or InputError; SLS with the H2 objective
+    only (SLSpy's approximately localized examples; the H-inf and L1 objectives would be a second coupled cost)."""
+    value, method = problem.approx_locality, problem.method
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
             or not math.isfinite(value) or value <= 0:
         raise InputError(f"approx_locality (rob_coeff) must be a finite number > 0, got {value!r}; 1000 weighs "
@@ -89,6 +91,10 @@ def check_rob_coeff(value, method: str) -> float:
     if method != "sls":
         raise InputError(f"approx_locality relaxes the SLS recursion R(k+1) = A R(k) + B M(k); method '{method}' "
                          f"has none to relax: use method \"sls\" or drop approx_locality")
+    if problem.objective != "h2" or problem.l1_weight:
+        raise InputError(f"approx_locality adds rob_coeff * gamma to the H2 cost only; objective "
+                         f"'{problem.objective}' (l1_weight {problem.l1_weight:g}) is not combined with it: use "
+                         f"objective \"h2\" with l1_weight 0, or drop approx_locality")
     return float(value)
 
 
@@ -216,8 +222,8 @@ def designed_response(maps, real):
 def approx_remedy(plant, problem) -> tuple:
     """Relaxations of an infeasible exact SLS problem by approximate localization, mildest rob_coeff first, up
     to the first whose implemented loop is checked stable (solved, rho of the Delta loop < 1); () when it does
-    not apply (not SLS, already approximate) or the problem is above DIAGNOSE_MAX_UNKNOWNS (kept cheap)."""
-    if problem.method != "sls" or problem.approx_locality is not None:
+    not apply (not SLS with the H2 objective, already approximate) or the problem is above DIAGNOSE_MAX_UNKNOWNS (kept cheap)."""
+    if problem.method != "sls" or problem.approx_locality is not None or problem.objective != "h2" or problem.l1_weight:
         return ()
     from mesocircuit.synthesis.solve import synthesize
 

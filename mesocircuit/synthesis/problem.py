@@ -31,9 +31,11 @@ class SynthesisProblem:
     step (None: instantaneous), `act_delay` a in steps (the toolboxes' actuation delay),
     `state_weight` Q (scalar q means qI, or a matrix), `input_weight` R_u (scalar or matrix, > 0),
     `sense_delay` s in steps (a state reaches its own node's controller s steps late: M(k)[p, j] = 0
-    unless k - 1 >= s + lambda(hop), DESIGN.md section 3; M-Design: k >= s + lambda),
+    unless k - 1 >= s + lambda(hop), DESIGN.md section 3; M-Design: k >= s + lambda).
+    `objective`: "h2" (default), "hinf" or "l1"; `l1_weight` mu > 0 with "h2" minimizes H2 + mu L1
+    (synthesis/objectives.py; all but plain H2 are solved as one cvxpy/Clarabel problem).
     `approx_locality` rob_coeff > 0 (None: off) relaxes the SLS recursion to R(k+1) = A R(k) + B M(k) + Delta(k)
-    and adds rob_coeff * ||[Delta(0) .. Delta(T)]||_inf to the cost (approximate localization, approx_local.py).
+    and adds rob_coeff * ||[Delta(0) .. Delta(T)]||_inf to the H2 cost (approximate localization, approx_local.py).
     How to solve it (solver, processes, progress bar) is a separate `RunSettings`."""
 
     method: str = "sls"
@@ -46,6 +48,8 @@ class SynthesisProblem:
     input_weight: object = 1e-6
     causal: bool = True
     sense_delay: int = 0
+    objective: str = "h2"
+    l1_weight: float = 0.0
     approx_locality: float | None = None
 
     def __repr__(self) -> str:  # one line, for notebooks and logs (mesocircuit.notebook)
@@ -83,10 +87,6 @@ class SynthesisProblem:
                 raise InputError(f"{name} {symbol} = {value} is beyond the horizon T = {self.horizon}; use 0 <= "
                                  f"{symbol} <= T ({why}), or lengthen the horizon")
         _check_bools(self, ("fir", "causal"))
-        if self.approx_locality is not None:
-            from mesocircuit.synthesis.approx_local import check_rob_coeff
-
-            object.__setattr__(self, "approx_locality", check_rob_coeff(self.approx_locality, self.method))
         for name in ("state_weight", "input_weight"):
             value = getattr(self, name)
             if np.isscalar(value):
@@ -96,6 +96,13 @@ class SynthesisProblem:
                     need = "> 0 (use 1e-6 for a negligible input penalty)" if name == "input_weight" else ">= 0"
                     raise InputError(f"{name} must be finite and {need}, got {value}")
             check_weight(name, value)
+        from mesocircuit.synthesis.objectives import check_objective
+
+        check_objective(self)
+        if self.approx_locality is not None:
+            from mesocircuit.synthesis.approx_local import check_rob_coeff
+
+            object.__setattr__(self, "approx_locality", check_rob_coeff(self))
 
     @property
     def T(self) -> int:

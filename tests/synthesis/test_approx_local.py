@@ -155,6 +155,11 @@ def test_methods_without_the_sls_recursion_are_refused():
         SynthesisProblem(method="mdesign", **D1, approx_locality=10.0)
 
 
+def test_other_objectives_are_not_combined_with_it():
+    with pytest.raises(InputError, match="approx_locality adds rob_coeff \\* gamma to the H2 cost only"):
+        SynthesisProblem(**D1, objective="hinf", approx_locality=10.0)
+
+
 def test_problems_above_the_size_limit_are_refused(monkeypatch):
     monkeypatch.setattr(approx_local, "MAX_UNKNOWNS", 500)
     with pytest.raises(InputError, match=r"approx_locality: this problem has [\d,]+ unknowns, above the 500"):
