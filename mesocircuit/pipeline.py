@@ -190,6 +190,8 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
                                                         compiled.max_gain)
     out["health"] = {k: (_num(v) if isinstance(v, float) else v) for k, v in health.to_dict().items()}
     out["health"]["warning"] = health.warning
+    if maps.rfd is not None:   # actuators chosen by rfd (synthesis/rfd.py): what survived, both costs
+        out["rfd"] = maps.rfd.to_dict()
     out["schema"] = "mesocircuit.report/1"
     return json.loads(json.dumps(out, sort_keys=True))
 
@@ -276,6 +278,9 @@ def run_output_feedback(spec: Spec, sensed="all", sigma_v: float = 0.1, sigma_w:
     from mesocircuit.realizations.output_feedback import compile_output_feedback
     from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
 
+    if spec.problem.rfd is not None:
+        raise InputError("rfd chooses actuators for state feedback only (choosing sensors for output feedback is not "
+                         "implemented); drop rfd or use feedback = \"state\"")
     if meas is None:
         meas = measurement(spec.plant, sensed, sigma_v=sigma_v, sigma_w=sigma_w)
     maps = synthesize_output_feedback(spec.plant, spec.problem, meas)

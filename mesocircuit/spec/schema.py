@@ -142,6 +142,13 @@ SCHEMA: tuple[Key, ...] = (
     Key("synthesis", "sense_delay", Integer("integer >= 0"), "sensing delay s in steps: a node's own states "
         "reach its controller s steps late (M(k) waits for them)", 0, "--sense-delay", "SynthesisProblem.sense_delay",
         report="problem.sense_delay", example=1),
+    Key("synthesis", "rfd", Number("number >= 0", finite=True), "regularization for design: lambda of the group "
+        "lasso lambda sum_p ||row p of M|| that chooses the actuators; the design is re-solved with the survivors",
+        None, "--rfd", "SynthesisProblem.rfd", default_note="none (every actuator)", report="rfd.lambda",
+        report_note="the rfd section: kept actuators, both costs", example=0.1),
+    Key("synthesis", "rfd_variant", Word(("all-k", "m1"), checked=True), "rfd: which actuators survive: row of M "
+        "over every k above 1e-4 of the largest, or SLSpy's rule (row of M(1) above 1e-4)", "all-k", "--rfd-variant",
+        "SynthesisProblem.rfd_variant", report="rfd.variant", example="m1"),
     Key("synthesis", "causal", Boolean(), "M-Design: M(0) acts on the disturbance as it is sensed", True,
         "--causal", "SynthesisProblem.causal", report="problem.causal", report_note="null unless M-Design",
         example=False),

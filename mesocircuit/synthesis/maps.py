@@ -42,6 +42,7 @@ class ClosedLoopMaps:
     notes: tuple = field(default=())
     lqr_method: str | None = None  # how lqr_cost was computed: "dense", "fourier", "dare" (LQR) or None
     lqr_note: str = ""             # what the reference is, or why it was skipped
+    rfd: object = None             # synthesis.rfd.RfdRecord when the actuators were chosen by rfd
 
     def __repr__(self) -> str:  # one line, for notebooks and logs (mesocircuit.notebook)
         from mesocircuit.notebook import maps_repr

@@ -32,6 +32,8 @@ class SynthesisProblem:
     `state_weight` Q (scalar q means qI, or a matrix), `input_weight` R_u (scalar or matrix, > 0),
     `sense_delay` s in steps (a state reaches its own node's controller s steps late: M(k)[p, j] = 0
     unless k - 1 >= s + lambda(hop), DESIGN.md section 3; M-Design: k >= s + lambda).
+    `rfd` lambda (None: off) adds lambda * sum_p ||row p of M|| and re-solves with the surviving actuators,
+    `rfd_variant` "all-k" or SLSpy's "m1" rule for which survive (synthesis/rfd.py).
     How to solve it (solver, processes, progress bar) is a separate `RunSettings`."""
 
     method: str = "sls"
@@ -44,6 +46,8 @@ class SynthesisProblem:
     input_weight: object = 1e-6
     causal: bool = True
     sense_delay: int = 0
+    rfd: float | None = None
+    rfd_variant: str = "all-k"
 
     def __repr__(self) -> str:  # one line, for notebooks and logs (mesocircuit.notebook)
         from mesocircuit.notebook import problem_repr
@@ -89,6 +93,9 @@ class SynthesisProblem:
                     need = "> 0 (use 1e-6 for a negligible input penalty)" if name == "input_weight" else ">= 0"
                     raise InputError(f"{name} must be finite and {need}, got {value}")
             check_weight(name, value)
+        from mesocircuit.synthesis.rfd import check_rfd
+
+        check_rfd(self)
 
     @property
     def T(self) -> int:

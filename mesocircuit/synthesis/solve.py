@@ -68,6 +68,10 @@ def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | 
     settings = RunSettings() if settings is None else settings
     if not isinstance(settings, RunSettings):
         raise InputError(f"synthesize needs RunSettings (or None), got {type(settings).__name__}")
+    if problem.rfd is not None and problem.method != "lqr":
+        from mesocircuit.synthesis.rfd import synthesize_rfd  # penalized stage, kept actuators, re-solve
+
+        return synthesize_rfd(plant, problem, settings)
     Q, Ru = weight_matrices(plant, problem)
     if problem.method == "lqr":
         return _synthesize_lqr(plant, problem, Q, Ru)
@@ -152,9 +156,11 @@ def _synthesize_lqr(plant: Plant, problem: SynthesisProblem, Q, Ru) -> ClosedLoo
 
 def _lqr_notes(problem: SynthesisProblem) -> tuple[str, ...]:
     """What LQR leaves out of a problem that states it (it is centralized, undelayed u(t) = K x(t))."""
+    rfd = () if problem.rfd is None else (f"LQR is centralized over every actuator: rfd = {problem.rfd:g} does not "
+                                          f"apply to it (method 'sls' or 'mdesign' chooses actuators)",)
     if problem.sense_delay == 0:
-        return ()
-    return (f"LQR is undelayed full-state feedback u(t) = K x(t): the sensing delay s = {problem.sense_delay} "
+        return rfd
+    return rfd + (f"LQR is undelayed full-state feedback u(t) = K x(t): the sensing delay s = {problem.sense_delay} "
             f"does not apply to it (method 'sls' or 'mdesign' designs for it)",)
 
 

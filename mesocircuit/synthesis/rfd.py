@@ -1,0 +1,321 @@
+"""Regularization for design (RFD): choose where to actuate. The penalized stage adds
+lambda * sum_p ||row p of M||_2 (row p of M(k) stacked over every k: a group lasso, one group per
+actuator) to the H2 cost; the actuators whose row survives are kept, and the design is re-solved on the
+plant with those actuators only (the SLS toolboxes' two-stage practice). Both costs are recorded.
+
+Solvers of the penalized stage:
+- "irls" (solver auto / columnwise): majorization-minimization of the group norm. At the current row
+  norms c_p, lambda ||x_p|| <= lambda (||x_p||^2 / (2 c_p) + c_p / 2), so each iteration is the existing
+  separable H2 problem with the input weight R_u + diag(lambda / (2 c_p)) (column-wise or batched KKT
+  solves); its solution gives the next c_p, and the penalized objective never increases. A row whose
+  norm falls below DROP_TOL times the largest while still shrinking is dropped for the next
+  iterations (its actuator leaves the plant; a zero group of the optimum decays geometrically, by the
+  ratio of its gradient norm to lambda). Stopping rule: the objective's relative decrease over one
+  iteration at most STOP_DECREASE and the largest change of a row norm at most STOP_NORMS times the
+  largest norm, or MAX_ITERATIONS (then `converged` is false and a note says so).
+- "cvxpy-clarabel" (solver cvxpy): the exact group lasso as one second-order cone program.
+
+Which actuators survive:
+- variant "all-k" (the default): ||row p of M, every k||_2 > KEEP_TOL * max_q ||row q||_2 (relative to
+  the design's own scale; exact zeros of the group lasso come out below 1e-9 of it from either solver).
+- variant "m1" (SLSpy's SLS_Obj_RFD, as its code does it): the same penalty (SLSpy stacks Phi_u[t][i, :]
+  over t = 1..T, i.e. every k of a strictly causal design, although the toolbox papers speak of M(1)), but
+  `getActs_RFD` keeps actuator i when ||Phi_u[1][i, :]||_2 = ||row i of M(1)||_2 > 1e-4, an absolute
+  threshold on M(1) only. It can drop an actuator that the optimum still uses at later k (on SLSpy's
+  random chain at lambda = 100 it drops actuators whose full row has norm 2.6e-3).
+
+The final design's normalized cost divides its H2 by the LQR cost of the full plant (every candidate
+actuator), so the curve over lambda compares against one reference. Output feedback (choosing sensors)
+is not covered: rfd applies to state feedback (SLS, M-Design)."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from mesocircuit.errors import InfeasibleError, InputError
+from mesocircuit.synthesis.plant import Plant
+from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem
+
+__all__ = ["RfdRecord", "synthesize_rfd", "row_norms", "actuator_subplant", "RFD_VARIANTS", "KEEP_TOL",
+           "SLSPY_M1_TOL"]
+
+RFD_VARIANTS = ("all-k", "m1")
+KEEP_TOL = 1e-4          # all-k: kept when the row norm exceeds this fraction of the largest
+SLSPY_M1_TOL = 1e-4      # m1: kept when ||row p of M(1)||_2 exceeds this (absolute; SLSpy's getActs_RFD)
+DROP_TOL = 1e-6          # IRLS: a shrinking row below this fraction of the largest leaves the iteration
+STOP_DECREASE = 1e-11    # IRLS stopping rule: relative decrease of the penalized objective per iteration
+STOP_NORMS = 1e-7        # ... and largest row-norm change relative to the largest row norm
+MAX_ITERATIONS = 2000
+_MAX_EXTRA_WEIGHT = 1e11  # a majorizer weight beyond this (relative to R_u's scale) forces the row to zero
+
+
+@dataclass(frozen=True, eq=False)
+class RfdRecord:
+    """What the RFD stage found: `row_norms[p]` = ||row p of M over every k|| and `m1_norms[p]` =
+    ||row p of M(1)|| at the penalized optimum (original actuator indices), `kept` the surviving actuators
+    (by `variant`'s rule, `threshold` the absolute value it used), the penalized stage's H2 and penalty,
+    and the final (re-solved) design's H2 and normalized cost."""
+
+    lam: float
+    variant: str
+    solver: str
+    iterations: int
+    converged: bool
+    row_norms: np.ndarray
+    m1_norms: np.ndarray
+    kept: np.ndarray
+    kept_nodes: np.ndarray
+    candidate_nodes: np.ndarray
+    threshold: float
+    rule: str
+    unpenalized_h2: float
+    penalized_h2: float
+    penalty: float
+    final_h2: float
+    final_normalized: float | None
+    seconds: float
+
+    @property
+    def objective(self) -> float:
+        return self.penalized_h2 + self.lam * self.penalty
+
+    def to_dict(self) -> dict:
+        from mesocircuit.analysis.report import json_number as num
+
+        return {"lambda": float(self.lam), "variant": self.variant, "solver": self.solver,
+                "iterations": int(self.iterations), "converged": bool(self.converged),
+                "candidates": int(self.row_norms.size), "kept": [int(p) for p in self.kept],
+                "kept_nodes": [int(v) for v in self.kept_nodes], "rule": self.rule,
+                "threshold": num(self.threshold), "row_norms": [num(float(c)) for c in self.row_norms],
+                "unpenalized_h2": num(self.unpenalized_h2), "penalized_h2": num(self.penalized_h2),
+                "penalty": num(self.penalty), "objective": num(self.objective), "final_h2": num(self.final_h2),
+                "final_normalized": num(self.final_normalized)}
+
+
+def row_norms(M) -> np.ndarray:
+    """||row p of M(k) stacked over every k||_2 for each actuator p (M: the per-k CSR elements)."""
+    stacked = sp.hstack(list(M), format="csr")
+    return np.sqrt(np.asarray(stacked.multiply(stacked).sum(axis=1)).ravel())
+
+
+def actuator_subplant(plant: Plant, keep: np.ndarray) -> Plant:
+    """`plant` with only the actuators `keep` (columns of B, in their order)."""
+    keep = np.asarray(keep, dtype=np.int64)
+    return Plant(A=plant.A, B=sp.csr_array(plant.B[:, keep]), state_node=plant.state_node,
+                 actuator_node=plant.actuator_node[keep], topology=plant.topology, name=plant.name,
+                 node_labels=plant.node_labels)
+
+
+def check_rfd(problem: SynthesisProblem) -> None:
+    """The rfd fields of a problem (called from SynthesisProblem.__post_init__)."""
+    lam, variant = problem.rfd, problem.rfd_variant
+    if variant not in RFD_VARIANTS:
+        raise InputError(f"rfd_variant '{variant}' is unknown; choose one of {', '.join(RFD_VARIANTS)}")
+    if lam is None:
+        return
+    if isinstance(lam, bool) or not isinstance(lam, (int, float, np.integer, np.floating)) or not np.isfinite(lam) \
+            or lam < 0:
+        raise InputError(f"rfd must be a finite number lambda >= 0 (the group-lasso weight on M's rows), got {lam!r}")
+    if variant == "m1" and problem.method == "mdesign" and problem.causal:
+        raise InputError("rfd_variant 'm1' is SLSpy's rule for strictly causal designs (M(0) = 0); causal "
+                         "M-Design has M(0) free: use rfd_variant \"all-k\" or causal = false")
+
+
+def synthesize_rfd(plant: Plant, problem: SynthesisProblem, settings: RunSettings | None = None):
+    """The penalized stage, the kept actuators and the final design re-solved with them: the final
+    ClosedLoopMaps (on the plant with the kept actuators only) carrying the RfdRecord as `.rfd`."""
+    from mesocircuit.synthesis.solve import synthesize, weight_matrices
+
+    settings = RunSettings() if settings is None else settings
+    start = time.perf_counter()
+    lam = float(problem.rfd)
+    plain = problem.replace(rfd=None)
+    _, Ru = weight_matrices(plant, plain)
+    full = synthesize(plant, plain, settings)           # lambda = 0: the starting point and the LQR reference
+    quiet = settings.replace(lqr_reference=False)
+    if settings.solver == "cvxpy":
+        norms, m1, h2, iterations, converged, solver = (*_penalized_cvxpy(plant, plain, lam), 1, True,
+                                                        "cvxpy-clarabel")
+    else:
+        norms, m1, h2, iterations, converged = _penalized_irls(plant, plain, Ru, lam, full, quiet)
+        solver = "irls"
+    if problem.rfd_variant == "m1":
+        threshold, rule = SLSPY_M1_TOL, "||row p of M(1)||_2 > 1e-4 (absolute; SLSpy's getActs_RFD)"
+        kept = np.flatnonzero(m1 > threshold)
+    else:
+        threshold = KEEP_TOL * float(norms.max(initial=0.0))
+        rule = "||row p of M over every k||_2 > 1e-4 * the largest row norm"
+        kept = np.flatnonzero(norms > threshold) if threshold > 0 else np.arange(0)
+    if kept.size == 0:
+        raise InputError(f"rfd = {lam:g} drops every actuator (no row of M survives {rule}); use a smaller rfd")
+    sub = actuator_subplant(plant, kept)
+    final_problem = plain if np.isscalar(plain.input_weight) else plain.replace(
+        input_weight=sp.csr_array(Ru[kept][:, kept]).toarray())
+    final = synthesize(sub, final_problem, quiet)
+    normalized = None if full.lqr_cost is None or full.lqr_cost <= 0 else final.h2_cost / full.lqr_cost
+    record = RfdRecord(lam=lam, variant=problem.rfd_variant, solver=solver, iterations=iterations,
+                       converged=converged, row_norms=norms, m1_norms=m1, kept=kept,
+                       kept_nodes=np.unique(plant.actuator_node[kept]), candidate_nodes=np.unique(plant.actuator_node),
+                       threshold=threshold, rule=rule, unpenalized_h2=full.h2_cost, penalized_h2=h2,
+                       penalty=float(norms.sum()), final_h2=final.h2_cost, final_normalized=normalized,
+                       seconds=time.perf_counter() - start)
+    nodes = ", ".join(str(int(v)) for v in record.kept_nodes)
+    normal = "" if normalized is None else f" (normalized {normalized:.4f})"
+    notes = [f"rfd: lambda = {lam:g} ({problem.rfd_variant}) keeps {kept.size} of {plant.n_inputs} actuators, at nodes "
+             f"[{nodes}] ({solver}, {iterations} iteration(s)); penalized-stage H2 {h2:.6g}, this design re-solved "
+             f"with those only: H2 {final.h2_cost:.6g}{normal}"]
+    if not converged:
+        notes.append(f"rfd: the reweighted solves stopped after {iterations} iterations before the stopping rule "
+                     f"held; the kept actuators may differ from the exact group lasso (try solver = \"cvxpy\")")
+    return dataclasses.replace(final, problem=final_problem.replace(rfd=lam, rfd_variant=problem.rfd_variant),
+                               lqr_cost=full.lqr_cost, lqr_method=full.lqr_method,
+                               lqr_note=f"{full.lqr_note}; of the plant with every candidate actuator",
+                               notes=tuple(n for n in final.notes if n != final.lqr_note) + tuple(notes), rfd=record,
+                               solve_time=time.perf_counter() - start)
+
+
+def _penalized_irls(plant, problem, Ru, lam, full, settings):
+    """Majorization-minimization (module docstring), accelerated by Anderson mixing of the row norms (an
+    extrapolated point is kept only when it lowers the penalized objective, else the plain step is taken):
+    (row norms, M(1) row norms, H2, iterations, converged)."""
+    from mesocircuit.synthesis.solve import _h2_cost, synthesize, weight_matrices
+
+    m = plant.n_inputs
+    Q, _ = weight_matrices(plant, problem)
+    diag = Ru.diagonal()
+    diagonal = sp.csr_array(Ru - sp.diags(diag)).count_nonzero() == 0
+    scale = float(np.abs(diag).max())
+    active = np.ones(m, dtype=bool)
+    frozen = np.zeros(m, dtype=bool)          # rows whose removal made the problem infeasible
+    dropped = np.zeros(m, dtype=bool)         # dropped by the last accepted iteration
+    c = row_norms(full.M)                     # the point solved next (row norms behind the weights)
+    accepted, saved = c.copy(), c.copy()      # the plain next point, and the norms before the last drop
+    objective, h2 = full.h2_cost + lam * float(c.sum()), full.h2_cost
+    m1 = _m1_norms(full.M, np.arange(m), m)
+    history: list[tuple[np.ndarray, np.ndarray]] = []
+    iterations, converged, extrapolated = 0, lam == 0.0, False
+    while not converged and iterations < MAX_ITERATIONS:
+        act = np.flatnonzero(active)
+        if act.size == 0:
+            raise InputError(f"rfd = {lam:g} drops every actuator (the reweighted solves drive every row of M to "
+                             f"zero); use a smaller rfd")
+        extra = lam / (2.0 * c[act])
+        weight = diag[act] + extra if diagonal else Ru[act][:, act].toarray() + np.diag(extra)
+        iterations += 1
+        try:
+            maps = synthesize(plant if act.size == m else actuator_subplant(plant, act),
+                              problem.replace(input_weight=weight), settings)
+        except InfeasibleError:
+            if not dropped.any():
+                raise
+            # the rows just dropped are needed for feasibility: restore them and never drop them again
+            active |= dropped
+            frozen |= dropped
+            c = accepted.copy()
+            c[dropped] = saved[dropped]
+            dropped[:] = False
+            history.clear()
+            continue
+        new = np.zeros(m)
+        new[act] = row_norms(maps.M)
+        cost = _h2_cost(maps.R, maps.M, Q, sp.csr_array(Ru[act][:, act]))
+        new_objective = cost + lam * float(new.sum())
+        if extrapolated and new_objective > objective:
+            c, extrapolated = accepted.copy(), False   # the extrapolation did not pay: take the plain step
+            history.clear()
+            continue
+        largest = float(new.max(initial=0.0))
+        converged = (objective - new_objective <= STOP_DECREASE * abs(new_objective)
+                     and float(np.abs(new - c).max(initial=0.0)) <= STOP_NORMS * largest)
+        objective, h2, m1 = new_objective, cost, _m1_norms(maps.M, act, m)
+        too_heavy = lam / (2.0 * np.maximum(new, 1e-300)) > _MAX_EXTRA_WEIGHT * scale
+        dropped = active & ~frozen & (((new < DROP_TOL * largest) & (new < c)) | too_heavy)
+        if dropped.any():
+            converged = False
+            saved = new.copy()
+            active &= ~dropped
+            new[dropped] = 0.0
+            m1[dropped] = 0.0
+            history.clear()
+        else:
+            history.append((c[active], new[active]))
+            del history[:-6]
+        accepted = new
+        c, extrapolated = _anderson(history, new, active)
+    return accepted, m1, h2, iterations, converged
+
+
+def _anderson(history, plain: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, bool]:
+    """The next point: Anderson mixing of the fixed-point map c -> row norms over `history` (pairs of
+    point, image), or the plain image when there is too little history or the mix leaves the positive
+    orthant's safe part (below a tenth of the plain image)."""
+    if len(history) < 2:
+        return plain, False
+    points = np.array([p for p, _ in history])
+    images = np.array([g for _, g in history])
+    residual = images - points
+    d_res, d_img = np.diff(residual, axis=0), np.diff(images, axis=0)
+    gamma = np.linalg.lstsq(d_res.T, residual[-1], rcond=None)[0]
+    mixed = images[-1] - d_img.T @ gamma
+    if not np.all(np.isfinite(mixed)) or np.any(mixed < 0.1 * images[-1]):
+        return plain, False
+    out = plain.copy()
+    out[active] = mixed
+    return out, True
+
+
+def _m1_norms(M, act: np.ndarray, m: int) -> np.ndarray:
+    """||row p of M(1)||_2 for the actuators `act` (rows of M, in order), zero for the others."""
+    out = np.zeros(m)
+    out[act] = np.sqrt(np.asarray(M[1].multiply(M[1]).sum(axis=1)).ravel())
+    return out
+
+
+def _penalized_cvxpy(plant: Plant, problem: SynthesisProblem, lam: float):
+    """The exact group lasso in one Clarabel solve over every column's local problem (the variables of
+    synthesis/columns.py): (row norms, M(1) row norms, H2)."""
+    import warnings
+
+    import cvxpy as cp
+
+    from mesocircuit.errors import SolverError
+    from mesocircuit.synthesis.columns import ColumnContext, assemble_column
+    from mesocircuit.synthesis.plant import hop_table
+    from mesocircuit.synthesis.solve import _within, weight_matrices
+
+    Q, Ru = weight_matrices(plant, problem)
+    rmax = problem.radius(np.arange(problem.T + 1)).max()
+    wide = hop_table(plant.topology, rmax + 1) if np.isfinite(rmax) else hop_table(plant.topology, None)
+    ctx = ColumnContext.build(plant, problem, _within(wide, rmax), Q, Ru)
+    cols = [assemble_column(ctx, j) for j in range(plant.n_states)]
+    H = sp.block_diag([sp.csr_array(c.H) for c in cols], format="csc")
+    C = sp.block_diag([sp.csr_array(c.C) for c in cols], format="csc")
+    b = np.concatenate([c.b for c in cols])
+    kind = np.concatenate([c.var_kind for c in cols])
+    row = np.concatenate([c.var_row for c in cols])
+    k = np.concatenate([c.var_k for c in cols])
+    z = cp.Variable(H.shape[0])
+    groups = [np.flatnonzero((kind == 1) & (row == p)) for p in range(plant.n_inputs)]
+    penalty = sum(cp.norm(z[g], 2) for g in groups if g.size)
+    prob = cp.Problem(cp.Minimize(0.5 * cp.quad_form(z, cp.psd_wrap(H)) + lam * penalty), [C @ z == b])
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore")
+        try:
+            prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12, max_iter=500)
+        except cp.error.SolverError as exc:
+            raise SolverError(f"Clarabel failed on the rfd group lasso: {exc}", status="solver_error") from None
+    if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or z.value is None:
+        if prob.status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
+            raise InfeasibleError("no closed loop meets the constraints (rfd penalized stage, cvxpy)")
+        raise SolverError(f"the rfd group lasso was not solved (cvxpy status {prob.status})", status=str(prob.status))
+    zv = np.asarray(z.value)
+    norms = np.array([float(np.linalg.norm(zv[g])) for g in groups])
+    first = (kind == 1) & (k == 1)
+    m1 = np.sqrt(np.bincount(row[first], weights=zv[first] ** 2, minlength=plant.n_inputs))
+    h2 = float(0.5 * zv @ (H @ zv))
+    return norms, m1, h2
