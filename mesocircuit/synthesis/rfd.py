@@ -51,7 +51,10 @@ DROP_TOL = 1e-6          # IRLS: a shrinking row below this fraction of the larg
 STOP_DECREASE = 1e-11    # IRLS stopping rule: relative decrease of the penalized objective per iteration
 STOP_NORMS = 1e-7        # ... and largest row-norm change relative to the largest row norm
 MAX_ITERATIONS = 2000
-_MAX_EXTRA_WEIGHT = 1e11  # a majorizer weight beyond this (relative to R_u's scale) forces the row to zero
+SHRINK_RATIO, SHRINK_STEPS, SHRINK_TOL = 0.999, 3, 1e-4  # ... or a row below 1e-4 of the largest that
+                                                         # shrank three iterations running
+PROBE_TOL = 1e-6         # the dropped rows are probed at this fraction of the largest row norm
+_MAX_EXTRA_WEIGHT = 1e10  # a majorizer weight beyond this forces the row to zero (weights above 1e12 are refused)
 
 
 @dataclass(frozen=True, eq=False)
@@ -183,13 +186,12 @@ def _penalized_irls(plant, problem, Ru, lam, full, settings):
     """Majorization-minimization (module docstring), accelerated by Anderson mixing of the row norms (an
     extrapolated point is kept only when it lowers the penalized objective, else the plain step is taken):
     (row norms, M(1) row norms, H2, iterations, converged)."""
-    from mesocircuit.synthesis.solve import _h2_cost, synthesize, weight_matrices
+    from mesocircuit.synthesis.solve import _h2_cost, weight_matrices
 
     m = plant.n_inputs
     Q, _ = weight_matrices(plant, problem)
     diag = Ru.diagonal()
     diagonal = sp.csr_array(Ru - sp.diags(diag)).count_nonzero() == 0
-    scale = float(np.abs(diag).max())
     active = np.ones(m, dtype=bool)
     frozen = np.zeros(m, dtype=bool)          # rows whose removal made the problem infeasible
     dropped = np.zeros(m, dtype=bool)         # dropped by the last accepted iteration
@@ -198,18 +200,17 @@ def _penalized_irls(plant, problem, Ru, lam, full, settings):
     objective, h2 = full.h2_cost + lam * float(c.sum()), full.h2_cost
     m1 = _m1_norms(full.M, np.arange(m), m)
     history: list[tuple[np.ndarray, np.ndarray]] = []
+    shrinking = np.zeros(m, dtype=np.int64)   # consecutive iterations a row shrank by SHRINK_RATIO or more
+    ever_dropped = np.zeros(m, dtype=bool)
     iterations, converged, extrapolated = 0, lam == 0.0, False
     while not converged and iterations < MAX_ITERATIONS:
         act = np.flatnonzero(active)
         if act.size == 0:
             raise InputError(f"rfd = {lam:g} drops every actuator (the reweighted solves drive every row of M to "
                              f"zero); use a smaller rfd")
-        extra = lam / (2.0 * c[act])
-        weight = diag[act] + extra if diagonal else Ru[act][:, act].toarray() + np.diag(extra)
         iterations += 1
         try:
-            maps = synthesize(plant if act.size == m else actuator_subplant(plant, act),
-                              problem.replace(input_weight=weight), settings)
+            maps = _weighted_solve(plant, problem, settings, Ru, diag, diagonal, act, lam / (2.0 * c[act]))
         except InfeasibleError:
             if not dropped.any():
                 raise
@@ -233,11 +234,14 @@ def _penalized_irls(plant, problem, Ru, lam, full, settings):
         converged = (objective - new_objective <= STOP_DECREASE * abs(new_objective)
                      and float(np.abs(new - c).max(initial=0.0)) <= STOP_NORMS * largest)
         objective, h2, m1 = new_objective, cost, _m1_norms(maps.M, act, m)
-        too_heavy = lam / (2.0 * np.maximum(new, 1e-300)) > _MAX_EXTRA_WEIGHT * scale
-        dropped = active & ~frozen & (((new < DROP_TOL * largest) & (new < c)) | too_heavy)
+        shrinking = np.where(active & (new <= SHRINK_RATIO * c), shrinking + 1, 0)
+        too_heavy = lam / (2.0 * np.maximum(new, 1e-300)) > _MAX_EXTRA_WEIGHT
+        dropped = active & ~frozen & (((new < DROP_TOL * largest) & (new < c)) | too_heavy
+                                      | ((new < SHRINK_TOL * largest) & (shrinking >= SHRINK_STEPS)))
         if dropped.any():
             converged = False
             saved = new.copy()
+            ever_dropped |= dropped
             active &= ~dropped
             new[dropped] = 0.0
             m1[dropped] = 0.0
@@ -247,13 +251,42 @@ def _penalized_irls(plant, problem, Ru, lam, full, settings):
             del history[:-6]
         accepted = new
         c, extrapolated = _anderson(history, new, active)
+        if converged and ever_dropped.any():
+            # optimality of the dropped rows: probed at a tiny norm, a zero row of the optimum shrinks (its
+            # ratio is its gradient norm over lambda, at most 1); one that grows comes back, for good
+            probe = accepted.copy()
+            probe[ever_dropped] = PROBE_TOL * largest
+            act = np.flatnonzero(active | ever_dropped)
+            iterations += 1
+            grown = np.zeros(m)
+            grown[act] = row_norms(_weighted_solve(plant, problem, settings, Ru, diag, diagonal, act,
+                                                   lam / (2.0 * probe[act])).M)
+            back = ever_dropped & (grown > probe * (1.0 + 1e-3))
+            ever_dropped[:] = False
+            if back.any():
+                active |= back
+                frozen |= back
+                c = probe
+                c[back] = grown[back]
+                converged = False
+                history.clear()
     return accepted, m1, h2, iterations, converged
+
+
+def _weighted_solve(plant, problem, settings, Ru, diag, diagonal, act, extra):
+    """The H2 design with the actuators `act` only and the input weight R_u + diag(extra)."""
+    from mesocircuit.synthesis.solve import synthesize
+
+    extra = np.minimum(extra, _MAX_EXTRA_WEIGHT)
+    weight = diag[act] + extra if diagonal else Ru[act][:, act].toarray() + np.diag(extra)
+    return synthesize(plant if act.size == plant.n_inputs else actuator_subplant(plant, act),
+                      problem.replace(input_weight=weight), settings)
 
 
 def _anderson(history, plain: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, bool]:
     """The next point: Anderson mixing of the fixed-point map c -> row norms over `history` (pairs of
-    point, image), or the plain image when there is too little history or the mix leaves the positive
-    orthant's safe part (below a tenth of the plain image)."""
+    point, image), or the plain image when there is too little history; a mixed norm below a tenth of its
+    plain image (the mix heads for zero: a row leaving the design) is held at that tenth."""
     if len(history) < 2:
         return plain, False
     points = np.array([p for p, _ in history])
@@ -262,8 +295,9 @@ def _anderson(history, plain: np.ndarray, active: np.ndarray) -> tuple[np.ndarra
     d_res, d_img = np.diff(residual, axis=0), np.diff(images, axis=0)
     gamma = np.linalg.lstsq(d_res.T, residual[-1], rcond=None)[0]
     mixed = images[-1] - d_img.T @ gamma
-    if not np.all(np.isfinite(mixed)) or np.any(mixed < 0.1 * images[-1]):
+    if not np.all(np.isfinite(mixed)):
         return plain, False
+    mixed = np.maximum(mixed, 0.1 * images[-1])
     out = plain.copy()
     out[active] = mixed
     return out, True
