@@ -234,9 +234,9 @@ def _penalized_irls(plant, problem, Ru, lam, full, settings):
         converged = (objective - new_objective <= STOP_DECREASE * abs(new_objective)
                      and float(np.abs(new - c).max(initial=0.0)) <= STOP_NORMS * largest)
         objective, h2, m1 = new_objective, cost, _m1_norms(maps.M, act, m)
-        shrinking = np.where(active & (new <= SHRINK_RATIO * c), shrinking + 1, 0)
+        shrinking = np.where(active & (new <= SHRINK_RATIO * accepted), shrinking + 1, 0)
         too_heavy = lam / (2.0 * np.maximum(new, 1e-300)) > _MAX_EXTRA_WEIGHT
-        dropped = active & ~frozen & (((new < DROP_TOL * largest) & (new < c)) | too_heavy
+        dropped = active & ~frozen & (((new < DROP_TOL * largest) & (new < accepted)) | too_heavy
                                       | ((new < SHRINK_TOL * largest) & (shrinking >= SHRINK_STEPS)))
         if dropped.any():
             converged = False
@@ -285,8 +285,9 @@ def _weighted_solve(plant, problem, settings, Ru, diag, diagonal, act, extra):
 
 def _anderson(history, plain: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, bool]:
     """The next point: Anderson mixing of the fixed-point map c -> row norms over `history` (pairs of
-    point, image), or the plain image when there is too little history; a mixed norm below a tenth of its
-    plain image (the mix heads for zero: a row leaving the design) is held at that tenth."""
+    point, image), or the plain image when there is too little history; a mixed norm below half its plain
+    image (the mix heads for zero: a row leaving the design) is held at that half (a small row the optimum
+    keeps would climb back only slowly: near zero the plain step scales it by its gradient norm over lambda)."""
     if len(history) < 2:
         return plain, False
     points = np.array([p for p, _ in history])
@@ -297,7 +298,7 @@ def _anderson(history, plain: np.ndarray, active: np.ndarray) -> tuple[np.ndarra
     mixed = images[-1] - d_img.T @ gamma
     if not np.all(np.isfinite(mixed)):
         return plain, False
-    mixed = np.maximum(mixed, 0.1 * images[-1])
+    mixed = np.maximum(mixed, 0.5 * images[-1])
     out = plain.copy()
     out[active] = mixed
     return out, True
