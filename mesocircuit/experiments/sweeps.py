@@ -9,7 +9,8 @@ Row columns, in order (the contract of the CSV and JSON files): the varied keys,
 `allowed_communicative_ifp`, `memory_total`, `seconds`; then `ratio` (realized IFPs per forward path),
 `allowed_ratio`, `allowed_forward`, `allowed_predictive_ifp`, `realization_error`, and, when `tol` is varied,
 `implemented_h2` and `implemented_cost_ratio` (the H2 of the implemented loop at that tolerance over
-that of all gains: the price of the tolerance).
+that of all gains: the price of the tolerance); when the design chose its actuators (`rfd`, synthesis/rfd.py),
+`actuators_kept`, `kept_nodes` and `penalized_h2` (h2 is then the re-solved design's).
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ COLUMNS = ("feasible", "cause", "reason", "h2", "normalized", "forward", "predic
            "allowed_communicative_ifp", "memory_total", "seconds")
 EXTRA_COLUMNS = ("ratio", "allowed_ratio", "allowed_forward", "allowed_predictive_ifp", "realization_error")
 PRICE_COLUMNS = ("implemented_h2", "implemented_cost_ratio")
+RFD_COLUMNS = ("actuators_kept", "kept_nodes", "penalized_h2")
 # the implemented loop's H2 (dense spectral elements) is computed up to this many states
 PRICE_MAX_STATES = 400
 
@@ -198,7 +200,8 @@ def evaluate_point(spec, price: bool = False) -> dict:
         maps = synthesize(spec.plant, spec.problem, spec.settings)
         row = _row(maps, spec.compile_tol, price)
     except Exception as exc:  # noqa: BLE001 - one failing point must not lose the others
-        row = {c: None for c in COLUMNS + EXTRA_COLUMNS + (PRICE_COLUMNS if price else ())}
+        row = {c: None for c in COLUMNS + EXTRA_COLUMNS + (PRICE_COLUMNS if price else ())
+               + (RFD_COLUMNS if spec.problem.rfd is not None else ())}
         cause, reason = _cause(exc)
         row.update(feasible=False, cause=cause, reason=reason)
     row["seconds"] = time.perf_counter() - t0
@@ -242,6 +245,9 @@ def _row(maps, tol: float, price: bool, full_h2: float | None = None) -> dict:
                allowed_ratio=_ratio_value(counts.ratio.get("allowed")), allowed_forward=allowed.get("forward"),
                allowed_predictive_ifp=allowed.get("predictive_ifp"),
                realization_error=_finite(compiled.realization_error))
+    if maps.rfd is not None:
+        row.update(actuators_kept=int(maps.rfd.kept.size), kept_nodes=[int(v) for v in maps.rfd.kept_nodes],
+                   penalized_h2=_finite(maps.rfd.penalized_h2))
     if price and maps.method == "sls" and maps.n_states <= PRICE_MAX_STATES:
         from mesocircuit.experiments.loop import implemented_h2
 
