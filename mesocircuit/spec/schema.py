@@ -147,8 +147,8 @@ SCHEMA: tuple[Key, ...] = (
         None, "--rfd", "SynthesisProblem.rfd", default_note="none (every actuator)", report="rfd.lambda",
         report_note="the rfd section: kept actuators, both costs", example=0.1),
     Key("synthesis", "rfd_variant", Word(("all-k", "m1"), checked=True), "rfd: which actuators survive: row of M "
-        "over every k above 1e-4 of the largest, or SLSpy's rule (row of M(1) above 1e-4)", "all-k", "--rfd-variant",
-        "SynthesisProblem.rfd_variant", report="rfd.variant", example="m1"),
+        "over every k above 1e-4 of the largest, or SLSpy's rule (row of M(1) above 1e-4); the report's rfd.variant "
+        "when rfd is set", "all-k", "--rfd-variant", "SynthesisProblem.rfd_variant", example="m1"),
     Key("synthesis", "causal", Boolean(), "M-Design: M(0) acts on the disturbance as it is sensed", True,
         "--causal", "SynthesisProblem.causal", report="problem.causal", report_note="null unless M-Design",
         example=False),
