@@ -32,6 +32,8 @@ SCHEDULER_ENV = "MESOCIRCUIT_SCHEDULER"
 # compiler.DEFAULT_TOL (a test holds them equal), written here so that `mesocircuit --help` does not
 # import the compiler
 DEFAULT_COMPILE_TOL = 1e-10
+# synthesis.objectives.OBJECTIVES (a test holds them equal), written here for the same reason
+OBJECTIVES = ("h2", "hinf", "l1")
 
 
 @dataclass(frozen=True)
@@ -142,6 +144,13 @@ SCHEMA: tuple[Key, ...] = (
     Key("synthesis", "sense_delay", Integer("integer >= 0"), "sensing delay s in steps: a node's own states "
         "reach its controller s steps late (M(k) waits for them)", 0, "--sense-delay", "SynthesisProblem.sense_delay",
         report="problem.sense_delay", example=1),
+    Key("synthesis", "objective", Word(OBJECTIVES), "what synthesis minimizes: H2, or SLSpy's H-inf surrogate "
+        "(largest singular value of [Q^1/2 R(k); R_u^1/2 M(k)] over k side by side) or L1 (its largest absolute "
+        "row sum); all but plain H2 are solved as one cvxpy/Clarabel problem", "h2", "--objective",
+        "SynthesisProblem.objective", report="cost.objective", report_note='only when not "h2"', example="l1"),
+    Key("synthesis", "l1_weight", Number("number >= 0", finite=True), "mu of the mixed objective H2 + mu L1 "
+        "(with objective \"h2\"; 0: plain H2)", 0.0, "--l1-weight", "SynthesisProblem.l1_weight",
+        report="cost.objective", report_note='"h2+l1" when > 0', example=0.5),
     Key("synthesis", "rfd", Number("number >= 0", finite=True), "regularization for design: lambda of the group "
         "lasso lambda sum_p ||row p of M|| that chooses the actuators; the design is re-solved with the survivors",
         None, "--rfd", "SynthesisProblem.rfd", default_note="none (every actuator)", report="rfd.lambda",
@@ -161,16 +170,16 @@ SCHEMA: tuple[Key, ...] = (
     Key("synthesis", "feedback", Word(("state", "output"), checked=True), "state feedback (every node measures "
         "its states exactly) or output feedback y = C x + v (DESIGN.md section 9)", "state", "--feedback",
         "Spec.feedback", python="synthesize_output_feedback(plant, problem, measurement(...))",
-        commands=("compile", "codegen"), example="output"),
+        commands=("compile", "view", "codegen"), example="output"),
     Key("synthesis", "sensed", Actuated(), "output feedback: nodes that measure their states (C selects them)",
         None, "--sensed", "Spec.sensed", default_note='"all" (a plant file\'s C when it has one)',
-        python="measurement(plant, sensed=)", commands=("compile", "codegen"), example="even"),
+        python="measurement(plant, sensed=)", commands=("compile", "view", "codegen"), example="even"),
     Key("synthesis", "measurement_noise", Number("number >= 0", finite=True), "output feedback: sigma_v, the "
         "standard deviation of the measurement noise v", 0.1, "--measurement-noise", "Spec.measurement_noise",
-        python="measurement(sigma_v=)", commands=("compile", "codegen"), example=0.05),
+        python="measurement(sigma_v=)", commands=("compile", "view", "codegen"), example=0.05),
     Key("synthesis", "process_noise", Number("number > 0", finite=True), "output feedback: sigma_w, the standard "
         "deviation of the process noise w", 1.0, "--process-noise", "Spec.process_noise",
-        python="measurement(sigma_w=)", commands=("compile", "codegen"), example=2.0),
+        python="measurement(sigma_w=)", commands=("compile", "view", "codegen"), example=2.0),
     # ------------------------------------------------------------------ [synthesis]: how to run it
     Key("synthesis", "solver", Word(SOLVERS), "column-wise KKT solves or one cvxpy/Clarabel problem",
         "auto", "--solver", "RunSettings.solver", report="synthesis.solver",
