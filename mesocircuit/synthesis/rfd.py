@@ -143,7 +143,7 @@ def synthesize_rfd(plant: Plant, problem: SynthesisProblem, settings: RunSetting
     plain = problem.replace(rfd=None)
     _, Ru = weight_matrices(plant, plain)
     full = synthesize(plant, plain, settings)           # lambda = 0: the starting point and the LQR reference
-    quiet = settings.replace(lqr_reference=False)
+    quiet = settings.replace(lqr_reference=False, quiet=True)   # the inner solves: no bars, no reference
     if settings.solver == "cvxpy":
         norms, m1, h2, iterations, converged, solver = (*_penalized_cvxpy(plant, plain, lam), 1, True,
                                                         "cvxpy-clarabel")
