@@ -202,6 +202,8 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
     if maps.approx is not None and health.stable is False:   # the Delta that feeds back is approximate localization's
         out["health"]["warning"] += ("; here it is the Delta of approximate localization (gamma = "
                                      f"{maps.approx.gamma:.3g}): a larger approx_locality (rob_coeff) shrinks it")
+    if maps.rfd is not None:   # actuators chosen by rfd (synthesis/rfd.py): what survived, both costs
+        out["rfd"] = maps.rfd.to_dict()
     out["schema"] = "mesocircuit.report/1"
     return json.loads(json.dumps(out, sort_keys=True))
 
@@ -308,6 +310,9 @@ def run_output_feedback(spec: Spec, sensed="all", sigma_v: float = 0.1, sigma_w:
     from mesocircuit.realizations.output_feedback import compile_output_feedback
     from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
 
+    if spec.problem.rfd is not None:
+        raise InputError("rfd chooses actuators for state feedback only (choosing sensors for output feedback is not "
+                         "implemented); drop rfd or use feedback = \"state\"")
     if meas is None:
         meas = measurement(spec.plant, sensed, sigma_v=sigma_v, sigma_w=sigma_w)
     maps = synthesize_output_feedback(spec.plant, spec.problem, meas)

@@ -36,6 +36,8 @@ class SynthesisProblem:
     (synthesis/objectives.py; all but plain H2 are solved as one cvxpy/Clarabel problem).
     `approx_locality` rob_coeff > 0 (None: off) relaxes the SLS recursion to R(k+1) = A R(k) + B M(k) + Delta(k)
     and adds rob_coeff * ||[Delta(0) .. Delta(T)]||_inf to the H2 cost (approximate localization, approx_local.py).
+    `rfd` lambda (None: off) adds lambda * sum_p ||row p of M|| and re-solves with the surviving actuators,
+    `rfd_variant` "all-k" or SLSpy's "m1" rule for which survive (synthesis/rfd.py).
     How to solve it (solver, processes, progress bar) is a separate `RunSettings`."""
 
     method: str = "sls"
@@ -51,6 +53,8 @@ class SynthesisProblem:
     objective: str = "h2"
     l1_weight: float = 0.0
     approx_locality: float | None = None
+    rfd: float | None = None
+    rfd_variant: str = "all-k"
 
     def __repr__(self) -> str:  # one line, for notebooks and logs (mesocircuit.notebook)
         from mesocircuit.notebook import problem_repr
@@ -103,6 +107,9 @@ class SynthesisProblem:
             from mesocircuit.synthesis.approx_local import check_rob_coeff
 
             object.__setattr__(self, "approx_locality", check_rob_coeff(self))
+        from mesocircuit.synthesis.rfd import check_rfd
+
+        check_rfd(self)
 
     @property
     def T(self) -> int:
