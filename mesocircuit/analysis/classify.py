@@ -5,7 +5,9 @@ Rules, in terms of wiring only:
   COMMUNICATIVE_IFP an edge into or out of a link whose signal depends on internal feedback: the root
                     of its chain is reachable from a summer with a -1 input (a delta-hat summer).
   PREDICTIVE_IFP    a -1 summer input (x-hat -> delta-hat), or an edge whose destination reaches such
-                    an input but no actuator without entering a loop summer again.
+                    an input but no actuator without entering a loop summer again (a measured signal,
+                    out of a block whose kind is part of sensing, is followed into the loop summer it
+                    feeds: the edge into a sensing delay is classified as the sensor's edge would be).
   FORWARD           every other controller edge (sensor -> actuator paths).
 """
 
@@ -66,8 +68,11 @@ def _classify(graph: SignalGraph, chains: Chains) -> EdgeClassification:
     ctrl = controller_edges(graph)
     neg = negative_inputs(graph)
     loops = loop_summers(graph)
-    # reachability without passing *into* a loop summer: a signal that does is re-estimated there
-    open_ = ctrl & ~loops[dst]
+    # reachability without passing *into* a loop summer: a signal that does is re-estimated there; a
+    # measurement (out of a sensing block: a sensor, or the sensing delay that brings it late) is compared
+    # there instead, so the sensing path takes the class of the delta-hat summer it feeds
+    sensing = kind_is(kind, "part", Part.SENSOR)
+    open_ = ctrl & (~loops[dst] | sensing[src])
     feeds_neg = np.zeros(nb, dtype=bool)
     feeds_neg[src[neg]] = True
     upstream = Reachability(nb, src[open_], dst[open_])

@@ -15,7 +15,7 @@ from mesocircuit.analysis.realization import RealizationReport, check_realizatio
 from mesocircuit.analysis.structure import trace_chains
 from mesocircuit.errors import InputError
 from mesocircuit.graph.ir import SignalGraph
-from mesocircuit.graph.kinds import kind_names
+from mesocircuit.graph.kinds import listed_kind_names
 
 __all__ = ["AnalysisReport", "analyze", "json_number", "short_list", "sensor_sharing", "realization_warning",
            "REALIZATION_SLACK"]
@@ -153,7 +153,7 @@ def analyze(graph: SignalGraph, maps=None, realization: bool | None = None, chec
     can_run = graph.plant_block is not None and maps is not None
     want = causality.ok if realization is None else bool(realization)
     real = check_realization(graph, maps) if (want and can_run) else None
-    names = kind_names()
+    names = listed_kind_names(graph.kind)   # SENSE (or a registered kind) only where the graph holds one
     blocks = {k: int(c) for k, c in zip(names, np.bincount(graph.kind, minlength=len(names)))}
     return AnalysisReport(classification=classification, pathways=pathways, memory=mem, causality=causality,
                           realization=real, blocks=blocks, edges=dict(classification.counts),

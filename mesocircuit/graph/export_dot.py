@@ -89,9 +89,11 @@ def _link_origin(graph, b, feeder) -> int:
     return int(graph.node[int(feeder[b])]) if by_feeder else graph.source_node_of(b)
 
 
+def _sense_dot(graph, b, feeder):
+    return f"sensing delay\\nlatency {int(graph.value[b])}"
+
+
 def _link_dot(graph, b, feeder):
-    if int(graph.role[b]) == Role.SENSE:
-        return f"sensing delay\\nlatency {int(graph.value[b])}"
     src = int(graph.source[b])
     carried = _signal_symbol(graph, int(feeder[b])) if feeder[b] >= 0 else f"s{src}"
     return f"{carried}: n{_link_origin(graph, b, feeder)}→n{int(graph.node[b])}\\nlatency {int(graph.value[b])}"
@@ -107,6 +109,7 @@ _DRAWING = {
     BlockKind.GAIN: (_gain_dot, dict(shape="box", style="rounded,filled", fillcolor="white")),
     BlockKind.DELAY: (lambda g, b, f: "z⁻¹", dict(shape="square", **_WHITE, margin="0.02")),
     BlockKind.LINK: (_link_dot, dict(shape="cds", **_WHITE)),
+    BlockKind.SENSE: (_sense_dot, dict(shape="cds", **_WHITE)),
     BlockKind.PLANT: (lambda g, b, f: "plant", dict(shape="box3d", style="filled", fillcolor="gray92")),
 }
 _DRAWING = {int(k): v for k, v in _DRAWING.items()}
@@ -328,7 +331,7 @@ def _bundle_keys(graph: SignalGraph, blocks: np.ndarray, inside: np.ndarray) -> 
     kind, role = graph.kind, graph.role
     state_node = graph.plant.state_node
     is_cell = kind_is(kind, "storage", Storage.CELL)
-    is_link = kind_is(kind, "storage", Storage.LINK)
+    joins = kind_is(kind, "joins_nodes", True)
     is_gain = kind_is(kind, "value", ValueKind.GAIN)
     is_plant = kind_is(kind, "inputs", Inputs.PLANT)
     lined = np.isin(role, [Role.R_GAIN, Role.M_GAIN, Role.K_GAIN])   # gains on a delay line (not a plant model's)
@@ -343,9 +346,9 @@ def _bundle_keys(graph: SignalGraph, blocks: np.ndarray, inside: np.ndarray) -> 
             keys.append(("alone", b))
         elif not inside[b]:
             keys.append(("outside", int(graph.node[b]), int(kind[b]), int(role[b])))
-        elif (is_cell[b] and kind[b] == BlockKind.DELAY) or (is_gain[b] and kind[b] == BlockKind.GAIN and lined[b]):
+        elif is_cell[b] or (is_gain[b] and lined[b]):
             keys.append(("line", source_node(b)))
-        elif is_link[b] and kind[b] == BlockKind.LINK and role[b] != Role.SENSE:
+        elif joins[b]:
             keys.append(("links", source_node(b), int(graph.value[b])))
         else:
             keys.append(("alone", b))
@@ -363,8 +366,8 @@ def _bundle_label(graph: SignalGraph, key: tuple, members: list[int], feeder: np
     the tooltip); a bundle of links or summers its signals; else the members' labels (a few)."""
     kind = int(graph.kind[members[0]])
     if key[0] == "line":
-        cells = [b for b in members if graph.kind[b] == BlockKind.DELAY]
-        gains = [b for b in members if graph.kind[b] == BlockKind.GAIN]
+        cells = [b for b in members if spec_of(graph.kind[b]).storage == Storage.CELL]
+        gains = [b for b in members if spec_of(graph.kind[b]).value == ValueKind.GAIN]
         states = sorted({int(graph.source[b]) for b in members})
         sym = _DELTA_HAT if graph.provenance.method in (None, "sls") else ("w" if graph.provenance.method == "mdesign"
                                                                              else "x")
@@ -377,8 +380,7 @@ def _bundle_label(graph: SignalGraph, key: tuple, members: list[int], feeder: np
                         f"{_span([int(graph.k[b]) for b in these])}, max |g| "
                         f"{float(np.max(np.abs(graph.value[these]))):.3g}")
         return "\\n".join(rows)
-    if kind == BlockKind.LINK and all(graph.kind[b] == BlockKind.LINK for b in members) \
-            and all(graph.role[b] != Role.SENSE for b in members):
+    if all(spec_of(graph.kind[b]).joins_nodes for b in members):   # links (the node's, or a neighbour's)
         carried = ", ".join(dict.fromkeys(_signal_symbol(graph, int(feeder[b])) if feeder[b] >= 0
                                           else f"s{int(graph.source[b])}" for b in members))
         ends = dict.fromkeys((_link_origin(graph, b, feeder), int(graph.node[b])) for b in members)
@@ -420,7 +422,8 @@ def _node_view(graph: SignalGraph, node: int, classes: np.ndarray) -> graphviz.D
         else:
             label, ident = _bundle_label(graph, key, members, feeder), f"bundle{first}"
             tooltip = "; ".join(graph.block_name(b) + (f" = {float(graph.value[b]):.6g}"
-                                                       if graph.kind[b] == BlockKind.GAIN else "") for b in members)
+                                                       if spec_of(graph.kind[b]).value == ValueKind.GAIN else "")
+                                       for b in members)
         ident_of[first] = ident
         shape = _block_shape(graph, first)
         if plant_block[first]:
@@ -507,7 +510,7 @@ def _network_view(graph: SignalGraph, classes: np.ndarray) -> graphviz.Digraph:
              for letter, r in (("R", Role.R_GAIN), ("M", Role.M_GAIN), ("K", Role.K_GAIN))}
     other_gains = per_node(is_gain & ~np.isin(role, [Role.R_GAIN, Role.M_GAIN, Role.K_GAIN]))
     cells = per_node(kind_is(kind, "storage", Storage.CELL))
-    links_in = per_node(kind_is(kind, "storage", Storage.LINK) & (role != Role.SENSE))
+    links_in = per_node(kind_is(kind, "joins_nodes", True))
     state_node = graph.plant.state_node
     multi_state = state_node is not None and unique(state_node).size < state_node.size
     acts = np.flatnonzero(kind_is(kind, "part", Part.ACTUATOR))
@@ -634,7 +637,7 @@ def _ring_order(n: int, pairs: np.ndarray) -> np.ndarray | None:
 
 def _node_links(graph: SignalGraph, classes: np.ndarray) -> dict:
     """{(source node, reader node): (class, sorted latencies, link count)}, sorted by the pair."""
-    is_link = kind_is(graph.kind, "storage", Storage.LINK)
+    is_link = kind_is(graph.kind, "joins_nodes", True)   # a sensing delay stays inside its node
     links = np.flatnonzero(is_link)
     if links.size == 0:
         return {}
@@ -645,8 +648,6 @@ def _node_links(graph: SignalGraph, classes: np.ndarray) -> dict:
     out: dict = {}
     for b in links:
         b = int(b)
-        if graph.role[b] == Role.SENSE:
-            continue  # a sensing delay stays inside its node: it is no link between nodes
         e = int(feeder_edge[b])
         src = int(graph.source[b])
         if 0 <= src < state_node.size:

@@ -59,8 +59,8 @@ from mesocircuit.atomic_io import atomic_write
 from mesocircuit.bounded_read import read_bounded
 from mesocircuit.display import EXCERPT_CHARS, display_path, excerpt
 from mesocircuit.errors import GraphError, InputError
-from mesocircuit.graph.ir import _BLOCK_DTYPES, _EDGE_DTYPES, EdgeClass, GraphBuilder, Role, SignalGraph
-from mesocircuit.graph.kinds import kind_names
+from mesocircuit.graph.ir import _BLOCK_DTYPES, _EDGE_DTYPES, BlockKind, EdgeClass, GraphBuilder, Role, SignalGraph
+from mesocircuit.graph.kinds import kind_names, listed_kind_names
 from mesocircuit.graph.meta import PlantInfo, Provenance
 
 __all__ = ["SCHEMA", "graph_to_json", "graph_from_json", "write_graph_json", "read_graph_json",
@@ -204,6 +204,8 @@ def graph_from_json(d) -> SignalGraph:
     enums = _require_mapping(d, "enums", "")
     decoders = {name: _enum_decoder(enums, name) for name in _ENUMS}
     blocks = _read_columns(d, "blocks", _BLOCK_COLUMNS, _BLOCK_DTYPES, decoders)
+    if "SENSE" not in enums["kind"]:   # written before sensing was its own kind: a LINK with role SENSE
+        blocks["kind"][(blocks["kind"] == BlockKind.LINK) & (blocks["role"] == Role.SENSE)] = BlockKind.SENSE
     edges = _read_columns(d, "edges", _EDGE_COLUMNS, _EDGE_DTYPES, decoders)
     plant, provenance = _meta_from_json(_require_mapping(d, "meta", ""))
     builder = GraphBuilder(plant, provenance)
@@ -234,11 +236,12 @@ def _require_mapping(d: Mapping, key: str, where: str) -> Mapping:
 
 
 def _enums_of(graph) -> dict:
-    """The name lists a file carries; roles beyond the state-feedback ones only when the graph uses them
-    (so state-feedback files stay as they were)."""
+    """The name lists a file carries; kinds beyond the legacy ones and roles beyond the state-feedback
+    ones only when the graph uses them (so files without them stay as they were)."""
     from mesocircuit.graph.kinds import LEGACY_ROLES
 
     enums = {name: names() for name, names in _ENUMS.items()}
+    enums["kind"] = listed_kind_names(graph.kind)   # SENSE and registered kinds only where the graph has them
     enums["role"] = enums["role"][:max(LEGACY_ROLES, int(graph.role.max(initial=0)) + 1)]
     return enums
 

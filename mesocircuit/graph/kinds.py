@@ -28,8 +28,8 @@ import numpy as np
 from mesocircuit.errors import GraphError
 
 __all__ = ["BlockKind", "Role", "EdgeClass", "GAIN_LETTER", "BlockSpec", "BLOCK_SPECS", "spec_of",
-           "register_kind", "unregister_kind", "kind_names", "kind_is", "check_codes", "per_kind", "Inputs",
-           "Evaluation", "ValueKind", "Part", "Storage"]
+           "register_kind", "unregister_kind", "kind_names", "listed_kind_names", "kind_is", "check_codes", "per_kind",
+           "Inputs", "Evaluation", "ValueKind", "Part", "Storage", "LEGACY_KINDS"]
 
 
 class BlockKind(IntEnum):
@@ -41,6 +41,11 @@ class BlockKind(IntEnum):
     DELAY = 5
     LINK = 6
     PLANT = 7
+    SENSE = 8       # a state's sensor reaching its own node's controller s steps late (DESIGN.md section 3)
+
+
+# the kinds every file and report has always listed; a later kind is listed only where a graph holds one
+LEGACY_KINDS = 8
 
 
 class Role(IntEnum):
@@ -55,7 +60,7 @@ class Role(IntEnum):
     K_GAIN = 6
     LINE = 7        # unit delay in a delay line
     LINK = 8
-    SENSE = 9       # latency-s element: a state's sensor reaching its own node's controller late
+    SENSE = 9       # the compiler's mark on a SENSE block (kept so files and role columns read as before)
     A_GAIN = 10     # plant-model realization: A[i, j] on x_j(t-1), into the prediction of x_i(t)
     B_GAIN = 11     # plant-model realization: B[i, p] on u_p(t-1) (an efference copy), likewise
     # output feedback (DESIGN.md section 9; realizations/output_feedback.py). Blocks carrying a measurement
@@ -149,7 +154,9 @@ class BlockSpec:
     column holds, checked at build time (GAIN: finite, LATENCY: whole steps >= 0, NONE: unused).
     `carrier`: the block passes its input's signal along a chain (the structural trace follows it; an
     edit prunes it when nothing reads it). `part` (Part): controller, or the physical loop's sensor,
-    actuator or plant. `storage` (Storage): where its latency counts as memory. `plant_port`: the
+    actuator or plant. `storage` (Storage): where its latency counts as memory. `joins_nodes`: its
+    signal may travel from one network node to another (a link: drawn as an edge between nodes, bundled
+    by source node); a block that stays inside its node (a sensing delay) says False. `plant_port`: the
     plant output ("x" or "w") its single input must come from, if any. `name_of(graph, b)`: the
     readable block name; `symbol`: the name of its signal in equations when it starts a chain ("x"
     for x_i(t), with i = index). The strings of the enums are accepted too. `dot_label(graph, b,
@@ -170,6 +177,7 @@ class BlockSpec:
     symbol: str | None = None
     part: Part = Part.CONTROLLER
     storage: Storage = Storage.NONE
+    joins_nodes: bool = False
     code: int = -1
 
     def __post_init__(self):
@@ -182,8 +190,9 @@ class BlockSpec:
             except ValueError:
                 raise GraphError(f"block kind {self.name}: {what} {val!r} is not one of "
                                  f"{tuple(e.value for e in enum)}") from None
-        if not isinstance(self.carrier, (bool, np.bool_)):
-            raise GraphError(f"block kind {self.name}: carrier must be true or false, got {self.carrier!r}")
+        for flag in ("carrier", "joins_nodes"):
+            if not isinstance(getattr(self, flag), (bool, np.bool_)):
+                raise GraphError(f"block kind {self.name}: {flag} must be true or false, got {getattr(self, flag)!r}")
         if (self.evaluation == Evaluation.SUM) != (self.inputs == Inputs.SUMMED):
             raise GraphError(f"block kind {self.name}: a summed kind has evaluation 'sum', and only it")
         put(self, "dot_shape", MappingProxyType(dict(self.dot_shape)))
@@ -220,9 +229,11 @@ def _gain_name(graph, b):
     return f"{_at(graph, b)}{mat}({graph.k[b]})[{graph.index[b]},{graph.source[b]}]"
 
 
+def _sense_name(graph, b):
+    return f"{_at(graph, b)}sensing delay x{int(graph.source[b])} (latency {int(graph.value[b])})"
+
+
 def _link_name(graph, b):
-    if int(graph.role[b]) == Role.SENSE:
-        return f"{_at(graph, b)}sensing delay x{int(graph.source[b])} (latency {int(graph.value[b])})"
     if int(graph.role[b]) == Role.Y_LINK:
         return f"{_at(graph, b)}link y{int(graph.source[b])} (latency {int(graph.value[b])})"
     if int(graph.source[b]) < 0:   # it carries no state's signal: an action u_p (plant-model realization)
@@ -258,11 +269,18 @@ _BUILTIN = {
         latency=lambda value: np.ones(value.shape, dtype=np.int64), carrier=True, storage=Storage.CELL),
     BlockKind.LINK: BlockSpec(
         "LINK", Inputs.ONE, Evaluation.SCALE, _link_name, latency=_link_latency, value=ValueKind.LATENCY,
-        carrier=True, storage=Storage.LINK),
+        carrier=True, storage=Storage.LINK, joins_nodes=True),
     # the plant's output is stored state (x(t), w(t)): a latency of one step from its input u
     BlockKind.PLANT: BlockSpec(
         "PLANT", Inputs.PLANT, Evaluation.PLANT, lambda g, b: "plant",
         latency=lambda value: np.ones(value.shape, dtype=np.int64), part=Part.PLANT),
+    # the sensing delay s: out(t) = x_i(t - s) at x_i's own node. It is part of sensing (the state arrives s
+    # steps late; an ablation cannot remove it), its s steps are delay elements of the wire from the sensor
+    # to the controller (memory counts them with the link elements, never as a link between nodes), and
+    # classification follows the sensed signal through it (analysis/classify.py)
+    BlockKind.SENSE: BlockSpec(
+        "SENSE", Inputs.ONE, Evaluation.SCALE, _sense_name, latency=_link_latency, value=ValueKind.LATENCY,
+        carrier=True, storage=Storage.LINK, part=Part.SENSOR),
 }
 for _code, _spec in _BUILTIN.items():
     object.__setattr__(_spec, "code", int(_code))
@@ -291,6 +309,14 @@ def check_codes(kind: np.ndarray) -> None:
 def kind_names() -> list[str]:
     """Kind names in code order (code c is named kind_names()[c])."""
     return [s.name for s in _TABLE.values()]
+
+
+def listed_kind_names(kind: np.ndarray) -> list[str]:
+    """The kind names a file or report about a graph with these kind codes lists, in code order: the
+    LEGACY_KINDS always, a later one (SENSE, a registered kind) only up to the highest code the graph
+    uses, so a graph without such blocks is written as it always was."""
+    names = kind_names()
+    return names[:max(LEGACY_KINDS, int(np.max(kind, initial=-1)) + 1)]
 
 
 def register_kind(spec: BlockSpec) -> int:

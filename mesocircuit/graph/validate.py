@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from mesocircuit.errors import GraphError
-from mesocircuit.graph.kinds import BlockKind, Role, check_codes, kind_is, spec_of
+from mesocircuit.graph.kinds import Part, Role, check_codes, kind_is, spec_of
 from mesocircuit.graph.meta import PlantInfo
 
 __all__ = ["check_graph"]
@@ -134,7 +134,7 @@ def _check_against_plant(blocks: dict, plant: PlantInfo) -> None:
     # actuators, their summers and M / K gains index an actuator; everything else a state
     by_role = np.zeros(max(int(r) for r in Role) + 1, dtype=bool)
     by_role[[Role.U, Role.M_GAIN, Role.K_GAIN, Role.L_GAIN]] = True
-    on_inputs = (kind == BlockKind.ACTUATOR) | by_role[np.clip(role, 0, by_role.size - 1)]
+    on_inputs = kind_is(kind, "part", Part.ACTUATOR) | by_role[np.clip(role, 0, by_role.size - 1)]
     limit = np.where(on_inputs, m, n)
     bad = (index < -1) | (index >= limit)
     if np.any(bad):

@@ -32,14 +32,14 @@ def add_plant_and_sensors(b: GraphBuilder, maps: "ClosedLoopMaps", kind: BlockKi
 
 def sensed(b: GraphBuilder, maps: "ClosedLoopMaps", sensors: np.ndarray, intent) -> np.ndarray:
     """With a sensing delay s (DESIGN.md section 3) every sensor reaches its own node's controller
-    through a latency-s element (a link at the node, role SENSE; its s steps count as memory). Returns
+    through a latency-s SENSE block at the node (graph/kinds.py; its s steps count as memory). Returns
     the blocks the controller reads the sensed signals from."""
     s = maps.problem.sense_delay
     if s == 0:
         return sensors
     plant = maps.plant
     n = plant.n_states
-    late = b.add_blocks(np.full(n, BlockKind.LINK), plant.state_node, role=Role.SENSE, value=np.full(n, float(s)),
+    late = b.add_blocks(np.full(n, BlockKind.SENSE), plant.state_node, role=Role.SENSE, value=np.full(n, float(s)),
                         source=np.arange(n))
     b.connect_many(sensors, late, intent=intent)
     return late

@@ -65,10 +65,11 @@ class Gains:
 
 
 def gain_blocks(graph, roles: dict) -> np.ndarray:
-    """Block ids of the graph's GAIN blocks whose role is a key of `roles`, in block order."""
-    from mesocircuit.graph.ir import BlockKind
+    """Block ids of the graph's gain blocks (kinds whose value is a gain) whose role is a key of `roles`,
+    in block order."""
+    from mesocircuit.graph.kinds import ValueKind, kind_is
 
-    gains = np.flatnonzero(graph.kind == BlockKind.GAIN)
+    gains = np.flatnonzero(kind_is(graph.kind, "value", ValueKind.GAIN))
     return gains[np.isin(graph.role[gains], [int(r) for r in roles])]
 
 
