@@ -25,6 +25,7 @@ from matplotlib.ticker import MaxNLocator  # noqa: E402
 from mesocircuit.analysis.report import short_list  # noqa: E402
 from mesocircuit.atomic_io import atomic_write_all  # noqa: E402
 from mesocircuit.figures.data import FigureData, FigureSet, RatioPoint, _ordinal, figure_data  # noqa: E402
+from mesocircuit.graph.styles import edge_class_hex  # noqa: E402
 from mesocircuit.methods import METHOD_TITLES, METHODS  # noqa: E402
 from mesocircuit.spec import Spec  # noqa: E402
 
@@ -36,8 +37,8 @@ TOLERANCE_GRID = (1e-12, 1e-10, 1e-8, 1e-6, 1e-4, 1e-3, 1e-2, 1e-1)
 
 PATHWAY_LABELS = {"forward": "forward paths", "predictive_ifp": "predictive IFPs",
                   "communicative_ifp": "communicative IFPs"}
-# the IFP colours follow the DOT export's red family; forward paths are black there too
-PATHWAY_COLORS = {"forward": "#222222", "predictive_ifp": "#c0392b", "communicative_ifp": "#e67e22"}
+# the edge-class colours of the DOT export and the viewer: one table (graph/styles.py)
+PATHWAY_COLORS = {key: colour for key, colour in edge_class_hex().items() if key in PATHWAY_LABELS}
 RATIO_COLOR = "#7b241c"
 SPARSITY_COLOR = "#1f4e79"
 IMPULSE_CMAP = "magma_r"

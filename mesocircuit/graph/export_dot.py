@@ -20,6 +20,7 @@ from mesocircuit.errors import InputError, MesocircuitError
 from mesocircuit.atomic_io import atomic_write
 from mesocircuit.graph.ir import BlockKind, EdgeClass, Role, SignalGraph
 from mesocircuit.graph.kinds import GAIN_LETTER, Evaluation, Inputs, Part, Storage, ValueKind, kind_is, spec_of
+from mesocircuit.graph.styles import EDGE_CLASS_STYLE
 
 __all__ = ["to_dot", "render_svg", "svg_bytes", "graphviz_pure_executable", "write_dot", "EDGE_STYLE", "MAX_NETWORK_NODES",
            "MAX_LABELLED_LINKS"]
@@ -29,12 +30,10 @@ MAX_NETWORK_NODES = 200
 # a network view labels each link with its latency up to this many links (beyond, labels hide the drawing)
 MAX_LABELLED_LINKS = 64
 
+# the colours come from the one table the figures and the viewer read too (graph/styles.py)
 EDGE_STYLE: dict[EdgeClass, dict[str, str]] = {
-    EdgeClass.FORWARD: {"color": "black", "style": "solid"},
-    EdgeClass.PREDICTIVE_IFP: {"color": "red", "style": "solid"},
-    EdgeClass.COMMUNICATIVE_IFP: {"color": "red", "style": "dashed"},
-    EdgeClass.PLANT: {"color": "gray55", "style": "solid"},
-}
+    cls: {"color": style.dot_color, "style": "dashed" if style.dashed else "solid"}
+    for cls, style in EDGE_CLASS_STYLE.items()}
 _CLASS_TEXT = {
     EdgeClass.FORWARD: "forward path",
     EdgeClass.PREDICTIVE_IFP: "predictive IFP",

@@ -20,6 +20,7 @@ from mesocircuit.analysis.memory import MemoryReport, memory
 from mesocircuit.arrays import unique
 from mesocircuit.graph.ir import Role, SignalGraph
 from mesocircuit.graph.kinds import GAIN_LETTER, kind_is
+from mesocircuit.graph.styles import edge_class_hex
 
 __all__ = ["page_data", "node_layout"]
 
@@ -300,6 +301,7 @@ def page_data(graph: SignalGraph, report: dict, title: str, classification: Edge
         "nodes": nodes, "links": {k: [d[k] for d in net_links] for k in
                                   ("source", "target", "latency", "ifp", "gains", "max_gain", "states")},
         "report": report,
+        "edge_colors": edge_class_hex(),   # the DOT export's and the figures' colours (graph/styles.py)
     }
     # the per-node detail is parsed by the page only when a node is first opened
     return {"summary": summary, "detail": {"patch": patch, "gains": gains_out}}

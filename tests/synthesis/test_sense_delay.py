@@ -135,7 +135,7 @@ def test_each_sensor_reaches_its_delta_hat_through_a_latency_s_element(by_delay)
 
     for s in (1, 2):
         graph = _compiled(by_delay[s])[0].graph
-        sense = np.flatnonzero((graph.kind == BlockKind.LINK) & (graph.role == Role.SENSE))
+        sense = np.flatnonzero(graph.kind == BlockKind.SENSE)   # sensing is its own kind, no link
         assert sense.size == graph.n_states and np.all(graph.value[sense] == s)
         into = {int(graph.dst[e]): int(graph.src[e]) for e in range(graph.n_edges)}
         for b in sense:  # sensor -> sensing element -> delta-hat summer, all at the state's node
@@ -169,12 +169,12 @@ def test_mdesign_with_one_step_of_sensing_is_the_strictly_causal_design():
 
 def test_graph_json_round_trip_keeps_the_sensing_elements(by_delay):
     from mesocircuit.analysis import analyze
-    from mesocircuit.graph import BlockKind, Role
+    from mesocircuit.graph import BlockKind
     from mesocircuit.graph.export_json import graph_from_json, graph_to_json
 
     compiled, report = _compiled(by_delay[2])
     back = graph_from_json(graph_to_json(compiled.graph))
-    assert np.count_nonzero((back.kind == BlockKind.LINK) & (back.role == Role.SENSE)) == back.n_states
+    assert np.count_nonzero(back.kind == BlockKind.SENSE) == back.n_states
     again = analyze(back)
     assert again.causality.ok and again.memory.total == report.memory.total
     # the file says which sensing delay the graph was compiled for, and reads it back

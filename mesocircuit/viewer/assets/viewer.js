@@ -7,7 +7,8 @@
   var root = document.getElementById("mesocircuit");
   var D = JSON.parse(document.getElementById("mc-data").textContent);
   var R = D.report;
-  var RED = "#d62728", BLACK = "#111111", GREY = "#9a9a9a";
+  // edge-class colours: the DOT export's and the figures' table (graph/styles.py), passed in the data
+  var C = D.edge_colors, BLACK = C.forward, RED = C.predictive_ifp, COMM = C.communicative_ifp;
   var SYM = { dhat: "\u03b4\u0302", w: "w", x: "x" }[D.signal] || "s";
 
   function el(tag, attrs, text) {
@@ -66,7 +67,7 @@
       { selector: "edge", style: { width: "data(w)", "line-color": BLACK, "target-arrow-color": BLACK,
         "target-arrow-shape": N <= 200 ? "triangle" : "none", "curve-style": N <= 200 ? "bezier" : "haystack",
         "arrow-scale": 0.7, opacity: 0.8 } },
-      { selector: "edge[ifp = 1]", style: { "line-color": RED, "target-arrow-color": RED, "line-style": "dashed" } },
+      { selector: "edge[ifp = 1]", style: { "line-color": COMM, "target-arrow-color": COMM, "line-style": "dashed" } },
       { selector: "edge.hl", style: { opacity: 1, "z-index": 9, "line-color": "#1f5fbf", "target-arrow-color": "#1f5fbf" } }
     ]
   });
