@@ -84,14 +84,14 @@ def compile_maps(maps: ClosedLoopMaps, tol: float = DEFAULT_TOL, plant_block: bo
         keep[:] = False
     kept = gains.subset(keep)
     dropped = int(np.count_nonzero(~keep))
-    provenance = replace(_provenance(maps, tol), gains_dropped=dropped)
-    if real.name != DEFAULT_REALIZATION[method]:   # the default is what a graph without the field means
-        provenance = replace(provenance, realization=real.name.value)
+    # what the lowering may cite (tolerance, gains dropped) is known now; the price of the tolerance after
+    # lowering, and build() gets the whole record (the default realization is what a graph without the field means)
+    provenance = replace(_provenance(maps, tol), gains_dropped=dropped,
+                         realization=None if real.name == DEFAULT_REALIZATION[method] else real.name.value)
     builder = GraphBuilder(_plant_info(maps), provenance)
     real.lower(builder, maps, kept, plant_block)
     error = _realization_error(maps, kept, real)
-    builder.provenance = replace(builder.provenance, realization_error=error)
-    graph = builder.build()
+    graph = builder.build(replace(provenance, realization_error=error))
     return CompiledController(graph=graph, maps=maps, tol=float(tol), gains_kept=int(keep.sum()),
                               gains_dropped=dropped, realization_error=error,
                               max_gain=max_gain, realization=real.name.value)

@@ -1,5 +1,7 @@
 """The signal-flow graph IR: typed blocks with ports, edges (source port -> destination port),
-built by a GraphBuilder and frozen into a SignalGraph (validated once, immutable afterwards).
+built by a GraphBuilder and frozen into a SignalGraph (validated once, immutable afterwards). Only
+GraphBuilder.build() makes a SignalGraph: calling the class, or dataclasses.replace on a graph, is
+refused; a changed copy goes through the builder (graph.rebuilt(...), or graph.thaw() then build()).
 
 Storage is structure-of-arrays (NumPy), so 10^4 nodes x T = 20 (millions of edges) fit in a few GB.
 
@@ -35,7 +37,7 @@ _EDGE_DTYPES = dict(src=np.int32, src_port=np.int32, dst=np.int32, dst_port=np.i
                     intent=np.int8)
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, init=False)
 class SignalGraph:
     """A frozen signal-flow graph. Block i has `kind[i]`, network `node[i]` (-1 for the plant),
     compiler `role[i]`, `value[i]` (gain value; latency for links), `index[i]` (state index for a
@@ -48,7 +50,10 @@ class SignalGraph:
 
     `plant` (PlantInfo: sizes, node maps, A, B) and `provenance` (Provenance: method, horizon,
     constraints, tolerance) are typed and frozen (graph/meta.py); the closed-loop maps are not part
-    of the graph (CompiledController.maps carries them beside it)."""
+    of the graph (CompiledController.maps carries them beside it).
+
+    Only GraphBuilder.build() makes one (so every graph has passed graph/validate.py once, and its
+    provenance is the one given to build()); `rebuilt(...)` is the way to a changed copy."""
 
     kind: np.ndarray
     node: np.ndarray
@@ -66,6 +71,32 @@ class SignalGraph:
     intent: np.ndarray
     plant: PlantInfo
     provenance: Provenance = Provenance()
+
+    def __init__(self, *args, **kwargs):
+        raise GraphError("a SignalGraph is made only by GraphBuilder.build(), which validates it: build one with "
+                         "GraphBuilder(plant) ... build(provenance=...), or change a graph with "
+                         "graph.rebuilt(value=..., provenance=...) (dataclasses.replace is refused too)")
+
+    @classmethod
+    def _sealed(cls, columns: dict, plant: PlantInfo, provenance: Provenance) -> "SignalGraph":
+        """The frozen graph of checked, read-only columns (GraphBuilder.build() is the only caller)."""
+        graph = object.__new__(cls)
+        for name, val in {**columns, "plant": plant, "provenance": provenance}.items():
+            object.__setattr__(graph, name, val)
+        return graph
+
+    def rebuilt(self, *, plant: PlantInfo | None = None, provenance: Provenance | None = None,
+                **columns) -> "SignalGraph":
+        """A new graph, validated by the builder: this one with the given block / edge columns (same
+        length, e.g. value=..., intent=...), plant or provenance in place of its own."""
+        unknown = sorted(set(columns) - set(_BLOCK_FIELDS + _EDGE_FIELDS))
+        if unknown:
+            raise GraphError(f"rebuilt: {unknown[0]!r} is not a block or edge column (columns: "
+                             f"{', '.join(_BLOCK_FIELDS + _EDGE_FIELDS)})")
+        builder = GraphBuilder(self.plant if plant is None else plant)
+        builder.add_blocks(**{f: np.array(columns.get(f, getattr(self, f))) for f in _BLOCK_FIELDS})
+        builder.connect_many(**{f: np.array(columns.get(f, getattr(self, f))) for f in _EDGE_FIELDS})
+        return builder.build(self.provenance if provenance is None else provenance)
 
     @property
     def n_blocks(self) -> int:
@@ -137,7 +168,8 @@ class SignalGraph:
         return int(sum(getattr(self, f).nbytes for f in _BLOCK_FIELDS + _EDGE_FIELDS))
 
     def thaw(self) -> "GraphBuilder":
-        """A builder holding a copy of this graph, for edits (the graph itself stays frozen)."""
+        """A builder holding a copy of this graph, for edits (the graph itself stays frozen); its
+        build() keeps this graph's provenance unless given another."""
         builder = GraphBuilder(self.plant, self.provenance)
         builder.add_blocks(**{f: getattr(self, f).copy() for f in _BLOCK_FIELDS})
         builder.connect_many(**{f: getattr(self, f).copy() for f in _EDGE_FIELDS})
@@ -147,8 +179,8 @@ class SignalGraph:
 class GraphBuilder:
     """Collects blocks and edges (vectorized: whole arrays at a time), then `build()` validates and
     freezes them. Summer input ports are numbered at build time in the order edges were added.
-    `plant` (PlantInfo) is required: every graph knows its sizes; `provenance` may be set (or
-    replaced) any time before build()."""
+    `plant` (PlantInfo) is required: every graph knows its sizes. The graph's provenance is the one
+    given to build(provenance), else the one given here (read-only in between: nothing patches it)."""
 
     def __init__(self, plant: PlantInfo, provenance: Provenance | None = None):
         if not isinstance(plant, PlantInfo):
@@ -158,8 +190,13 @@ class GraphBuilder:
         self._edges: dict[str, list[np.ndarray]] = {f: [] for f in _EDGE_FIELDS}
         self._n_blocks = 0
         self.plant = plant
-        self.provenance = Provenance() if provenance is None else provenance
+        self._provenance = Provenance() if provenance is None else provenance
         self._built = False
+
+    @property
+    def provenance(self) -> Provenance:
+        """The provenance build() gives the graph unless it is given another."""
+        return self._provenance
 
     @property
     def n_blocks(self) -> int:
@@ -199,14 +236,16 @@ class GraphBuilder:
                 intent: EdgeClass = EdgeClass.FORWARD) -> None:
         self.connect_many([src], [dst], src_port, dst_port, sign, intent)
 
-    def build(self) -> SignalGraph:
-        """Validate once (graph/validate.py: wiring, ports, and blocks against the metadata) and freeze."""
+    def build(self, provenance: Provenance | None = None) -> SignalGraph:
+        """Validate once (graph/validate.py: wiring, ports, and blocks against the metadata) and freeze,
+        with `provenance` (default: the one the builder was made with) as the graph's."""
         from mesocircuit.graph.validate import check_graph
 
         if self._built:
             raise GraphError("this builder was already built; call graph.thaw() for a new editable copy")
-        if not isinstance(self.provenance, Provenance):
-            raise GraphError(f"builder.provenance must be a Provenance, got {type(self.provenance).__name__}")
+        provenance = self._provenance if provenance is None else provenance
+        if not isinstance(provenance, Provenance):
+            raise GraphError(f"build(provenance=...) needs a Provenance, got {type(provenance).__name__}")
         blocks = {f: _cat(self._blocks[f], _BLOCK_DTYPES[f]) for f in _BLOCK_FIELDS}
         edges = {f: _cat(self._edges[f], _EDGE_DTYPES[f]) for f in _EDGE_FIELDS}
         _number_summer_ports(blocks, edges)
@@ -214,7 +253,7 @@ class GraphBuilder:
         for arr in list(blocks.values()) + list(edges.values()):
             arr.setflags(write=False)
         self._built = True
-        return SignalGraph(**blocks, **edges, plant=self.plant, provenance=self.provenance)
+        return SignalGraph._sealed({**blocks, **edges}, self.plant, provenance)
 
 
 def _cat(parts, dtype) -> np.ndarray:

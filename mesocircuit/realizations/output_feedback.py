@@ -270,8 +270,7 @@ def compile_output_feedback(maps, tol: float = DEFAULT_TOL, plant_block: bool = 
     builder = GraphBuilder(_plant_info(_Shim(maps)), provenance)
     real.lower(builder, maps, kept, plant_block)
     error = _price(maps, kept)
-    builder.provenance = replace(builder.provenance, realization_error=error)
-    graph = builder.build()
+    graph = builder.build(replace(provenance, realization_error=error))
     return CompiledOutputFeedback(graph=graph, maps=maps, tol=tol, gains_kept=int(keep.sum()), gains_dropped=dropped,
                                   realization_error=error, max_gain=max_gain)
 

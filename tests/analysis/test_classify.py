@@ -1,6 +1,5 @@
 """Edge classes come from the wiring and agree with what the compiler meant, on all three methods."""
 
-import dataclasses
 
 import numpy as np
 import pytest
@@ -60,7 +59,7 @@ def test_delay_cells_beyond_the_last_forward_read_are_predictive(paper_graph):
 
 def test_classes_come_from_structure_not_from_the_recorded_intent(paper_graph):
     truth = classify_edges(paper_graph).edge_class
-    blank = dataclasses.replace(paper_graph, intent=np.zeros_like(paper_graph.intent))
+    blank = paper_graph.rebuilt(intent=np.zeros_like(paper_graph.intent))
     result = classify_edges(blank, check=False)
     assert np.array_equal(result.edge_class, truth)
     assert result.mismatched.size == np.count_nonzero(truth != EdgeClass.FORWARD)
@@ -71,7 +70,7 @@ def test_a_wrong_intent_is_a_loud_compiler_bug_naming_the_edge(paper_graph):
     xhat_to_delta = np.flatnonzero((g.role[g.src] == Role.XHAT) & (g.role[g.dst] == Role.DELTA))[0]
     intent = g.intent.copy()
     intent[xhat_to_delta] = EdgeClass.FORWARD
-    bad = dataclasses.replace(g, intent=intent)
+    bad = g.rebuilt(intent=intent)
     with pytest.raises(ClassificationMismatch) as info:
         classify_edges(bad)
     err = info.value

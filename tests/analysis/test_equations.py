@@ -1,7 +1,6 @@
 """Per-node controller equations read off the graph, and a symbolic check (sympy, polynomials in
 q = z^-1) that graph + plant realize the transfer sum_k R(k) z^-k."""
 
-import dataclasses
 
 import pytest
 import scipy.sparse as sp
@@ -62,7 +61,7 @@ def test_symbolic_check_catches_a_corrupted_gain(small_fir):
     gains = graph.blocks_of(BlockKind.GAIN)
     value = graph.value.copy()
     value[gains[3]] += 1e-3
-    ok, err = symbolic_transfer_check(dataclasses.replace(graph, value=value), maps)
+    ok, err = symbolic_transfer_check(graph.rebuilt(value=value), maps)
     assert not ok and err > 1e-6
 
 

@@ -172,11 +172,10 @@ def test_a_graph_read_from_json_still_gets_a_health_verdict(lqr_compiled, tmp_pa
 
 
 def test_a_graph_without_provenance_reports_method_and_truncation_as_unknown(paper_graph):
-    import dataclasses
-
+    
     from mesocircuit.graph import Provenance
 
-    bare = dataclasses.replace(paper_graph, provenance=Provenance())
+    bare = paper_graph.rebuilt(provenance=Provenance())
     health = numerical_health(bare)
     # without the method and horizon the structure (Delta_T = A R(T) + B M(T)) cannot be formed: say so
     assert health.method is None and health.truncated is None and health.residual_norm is None

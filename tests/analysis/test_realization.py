@@ -1,7 +1,6 @@
 """Executing the compiled graph with its plant reproduces the closed-loop maps it came from:
 x(k) = R(k) e_j and u(k) = M(k) e_j for an impulse at every state j (DESIGN.md section 6)."""
 
-import dataclasses
 
 import numpy as np
 import pytest
@@ -55,7 +54,7 @@ def test_a_corrupted_gain_is_caught(paper_graph, paper_maps):
     gains = g.blocks_of(BlockKind.GAIN)
     value = g.value.copy()
     value[gains[len(gains) // 2]] *= 1.01
-    bad = dataclasses.replace(g, value=value)
+    bad = g.rebuilt(value=value)
     for grouping in ("none", "support"):
         assert check_realization(bad, paper_maps, grouping=grouping).max_error > 1e-6
 

@@ -4,7 +4,6 @@ largest float is refused with an InputError (exit 2) that names the gain and the
 
 from __future__ import annotations
 
-import dataclasses
 import json
 
 import numpy as np
@@ -30,7 +29,7 @@ def design():
 def with_gain(graph, block: int, value: float):
     values = graph.value.copy()
     values[block] = value
-    return dataclasses.replace(graph, value=values)
+    return graph.rebuilt(value=values)
 
 
 @pytest.mark.parametrize("variant", ["per-node", "table"])

@@ -291,20 +291,9 @@ def test_a_grid_is_drawn_as_its_rows_and_columns():
     assert "pos=" not in to_dot(_lattice_graph(3, 4, diagonals=[(0, 11)])).source
 
 
-class _Labelled:
-    """A graph's plant record with node labels (PlantInfo does not carry them yet: see the report of
-    issue 24); the drawing reads them as soon as it does."""
-
-    def __init__(self, plant, labels):
-        self._plant, self.node_labels = plant, labels
-
-    def __getattr__(self, name):
-        return getattr(self._plant, name)
-
-
 def test_node_labels_are_shown_when_the_plant_has_them(graph):
     labels = tuple(f"bus {chr(65 + i)}" for i in range(7)) + ("7",)
-    labelled = dataclasses.replace(graph, plant=_Labelled(graph.plant, labels))
+    labelled = graph.rebuilt(plant=dataclasses.replace(graph.plant, node_labels=labels))
     network = to_dot(labelled).source
     assert "node 3 (bus D)" in network and "node 7 (7)" not in network and "node 7" in network
     assert "mesocircuit of node 3 (bus D)" in to_dot(labelled, node=3).source

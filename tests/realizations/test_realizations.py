@@ -75,7 +75,7 @@ def test_a_plant_model_whose_model_differs_from_the_plant_reports_the_executed_l
     value = graph.value.copy()
     a_gains = np.flatnonzero(graph.role == Role.A_GAIN)
     value[a_gains] *= 1.3                        # a model 30% off
-    wrong = dataclasses.replace(graph, value=value)
+    wrong = graph.rebuilt(value=value)
     health = numerical_health(wrong)
     assert "one-step map" in health.note
     assert health.spectral_radius == pytest.approx(executed_growth(wrong, 1500), rel=1e-3)
