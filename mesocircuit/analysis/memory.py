@@ -3,7 +3,10 @@ how many nodes store each source signal, and each node's memory patch (which sou
 
 Node i holds source j from lag latency_ij + 1 up to the largest lag it reads; the value at lag
 latency_ij arrives this step (straight from the link, or from the delta-hat summer at its own node).
-Everything is read from the wiring: a cell's source and lag come from tracing its delay chain.
+Everything is read from the wiring: a cell's source and lag come from tracing its delay chain. Where a
+latency counts is the kind table's `storage`: unit delays are cells, links and the sensing delay (SENSE,
+whose s steps sit in the wire from a sensor to its own node's controller) are link delay elements; only
+links between two nodes count as signals sent.
 """
 
 from __future__ import annotations

@@ -13,6 +13,7 @@ Per-step semantics (what both executors implement):
   GAIN         out = value * in
   DELAY        out(t) = in(t - 1), initially 0 (a unit delay z^-1)
   LINK         out(t) = in(t - latency); latency 0 is a wire (direct feedthrough)
+  SENSE        out(t) = in(t - s) at the sensor's own node (the sensing delay; part of sensing, no link)
   ACTUATOR     out = in, wired to the plant input port of its actuator
 """
 

@@ -2,7 +2,9 @@
 each step (its evaluation, feedthrough and latency), what its `value` holds, its part in the loop
 (controller, sensor, actuator, plant), where its latency counts as memory (cells at the node, or
 elements in a link), its role in the structural trace, its block name and its symbol in equations.
-Every field is typed (enums, booleans); how a kind is drawn lives in the DOT exporter.
+Every field is typed (enums, booleans); how a kind is drawn lives in the DOT exporter. The sensing
+delay is a kind of its own (SENSE), not a link with a role: passes tell it from a link by its fields
+(`part` SENSOR, `joins_nodes` False), never by its name.
 
 Validation (graph/validate.py), scheduling and both executors (graph/execute.py), the structural
 trace (analysis/structure.py), memory, classification, edits, equations and the exporters read this

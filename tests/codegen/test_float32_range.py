@@ -13,7 +13,7 @@ from mesocircuit.codegen import codegen
 from mesocircuit.codegen.build import make, run_impulse
 from mesocircuit.codegen.precision import FLOAT32_MAX, FLOAT32_TINY
 from mesocircuit.compiler import compile_maps
-from mesocircuit.errors import InputError
+from mesocircuit.errors import GraphError, InputError
 from mesocircuit.graph.execute import simulate_batch
 from mesocircuit.graph.ir import BlockKind, Role
 from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
@@ -65,7 +65,13 @@ def test_no_note_when_every_coefficient_is_a_normal_float(cc, design, tmp_path):
     assert "written as 0" not in code.summary()
 
 
-@pytest.mark.parametrize("huge", [1e39, float("inf")])
+def test_an_infinite_gain_never_reaches_the_code_generator(design):
+    graph, block = design
+    with pytest.raises(GraphError, match="non-finite value inf"):   # the graph itself refuses it
+        with_gain(graph, block, float("inf"))
+
+
+@pytest.mark.parametrize("huge", [1e39, 3.5e38])
 def test_a_gain_beyond_float_is_refused_naming_it(design, tmp_path, huge):
     graph, block = design
     out = tmp_path / "never"
