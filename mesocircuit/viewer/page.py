@@ -101,8 +101,8 @@ html, body {{ margin: 0; padding: 0; }}
 <main id="mc-net-wrap">
 <div id="mc-net"></div>
 <div id="mc-tip"></div>
-<div id="mc-legend">links:<span style="border-top:2px dashed #d62728"></span>communicative IFP
-<span style="border-top:2px solid #111"></span>sensed data &middot; nodes: green = actuated &middot; width = largest gain carried</div>
+<div id="mc-legend">links:<span style="border-top:2px dashed {data['summary']['edge_colors']['communicative_ifp']}"></span>communicative IFP
+<span style="border-top:2px solid {data['summary']['edge_colors']['forward']}"></span>sensed data &middot; nodes: green = actuated &middot; width = largest gain carried</div>
 </main>
 <aside id="mc-panel" data-node="" data-memory-cells="">
 <form id="mc-jump-form" novalidate><label>jump to node <input id="mc-jump-input" type="number" min="0" max="{data['summary']['n_nodes'] - 1}" step="1"></label>

@@ -5,7 +5,6 @@ they print identical bytes; single precision keeps the harness on the four maps 
 it measured, flushes a gain below the smallest normal float to 0 (counted) and refuses one beyond the largest,
 naming it. Paper ring sensed at the even nodes, d = 3, c = 1, T = 10."""
 
-import dataclasses
 import json
 import shutil
 import subprocess
@@ -129,7 +128,7 @@ def _with_gain(compiled, value):
     b = int(gains[np.argmax(np.abs(g.value[gains]))])
     values = g.value.copy()
     values[b] = value
-    return dataclasses.replace(g, value=values), b
+    return g.rebuilt(value=values), b
 
 
 @pytest.mark.parametrize("variant", VARIANTS)

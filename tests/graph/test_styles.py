@@ -60,6 +60,9 @@ def test_dot_figures_and_viewer_show_each_edge_class_in_one_colour(compiled):
     data = re.search(r'<script id="mc-data" type="application/json">(.*?)</script>', page, re.S).group(1)
     viewer = {k: to_hex(v) for k, v in json.loads(data)["edge_colors"].items()}
     assert viewer == svg
+    legend = dict((style, to_hex(colour)) for style, colour in
+                  re.findall(r'border-top:2px (dashed|solid) (#[0-9a-fA-F]+)', page.split('id="mc-legend"', 1)[1][:400]))
+    assert legend == {"dashed": svg["communicative_ifp"], "solid": svg["forward"]}   # the page's own legend
     figure = _figure_colours()
     assert set(figure) == set(PATHWAY_LABELS)
     assert figure == {k: svg[k] for k in figure}
