@@ -97,6 +97,9 @@ class NodePrograms:
     # per inbox slot: a latency-0 link of the IR that sends a stored cell, generated as a latency-1 link
     # sending the cell before it (one link element more than the memory pass counts); None: none
     in_retimed: np.ndarray | None = None
+    # per inbox slot: the steps of a sensing delay the link reads through, added to its latency (elements the
+    # memory pass counts once, at the sensing node); None: no link reads one
+    in_composed: np.ndarray | None = None
 
     @property
     def n_nodes(self) -> int:
@@ -286,6 +289,21 @@ def build_programs(graph: SignalGraph) -> NodePrograms:
     write = resolve(root, coef, line_node, _Names(graph, heads))
     le = in_edge[links]
     s_ = src[le]
+    # a link reading a sensing delay (a storage-"link" kind that joins no nodes, e.g. M-Design's w_j(t - s)
+    # sent on to a neighbour) is generated as one link from the sensor, its latency the two added: the
+    # sending node forms the signal itself, and the reader's buffer holds the s steps it waits too
+    latency = latency.copy()
+    joins = kind_is(graph.kind, "joins_nodes", True)
+    composed = np.zeros(links.size, dtype=np.int64)
+    for _ in range(nb):
+        via = is_link[s_] & ~joins[s_] & joins[links]
+        if not via.any():
+            break
+        composed[via] += latency[s_[via]]
+        le = le.copy()
+        le[via] = in_edge[s_[via]]
+        s_ = src[le]
+    latency[links] += composed
     sender = np.where(is_plant[s_], facts.state_node[np.minimum(sport[le], 2 * n - 1) % max(n, 1)],
                       node[s_])
     root, coef = edge_fold(le)
@@ -296,7 +314,6 @@ def build_programs(graph: SignalGraph) -> NodePrograms:
     # (delta-hat through x-hat) still goes out in the same step's single round of messages
     retimed = (sent.kind == CELL) & (latency[links] == 0)
     if retimed.any():
-        latency = latency.copy()
         latency[links[retimed]] = 1
         coef_, kind_, idx_, dep_ = sent.coef.copy(), sent.kind.copy(), sent.idx.copy(), sent.depth.copy()
         q = np.flatnonzero(retimed)
@@ -410,7 +427,7 @@ def build_programs(graph: SignalGraph) -> NodePrograms:
         out_off=out_off, out=out, out_links=out_links, out_block=out_block,
         in_off=in_off, in_link=links, in_latency=latency[links], in_from=in_from,
         in_source_node=sender, term_cells=term_cells.astype(np.int64), gain_blocks=np.bincount(node[gains], minlength=N),
-        in_retimed=retimed if retimed.any() else None)
+        in_retimed=retimed if retimed.any() else None, in_composed=composed if composed.any() else None)
 
 
 class _Names:

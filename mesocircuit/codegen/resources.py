@@ -102,6 +102,7 @@ def _check_memory_pass(graph: SignalGraph, cells: np.ndarray, prog: NodePrograms
     by_reader = np.bincount(mem.link_reader, weights=mem.link_latency, minlength=N).astype(np.int64)
     # a retimed link (program.py: a latency-0 link sending a cell) holds one element the graph keeps in the cell
     held = prog.in_latency - (0 if prog.in_retimed is None else prog.in_retimed.astype(np.int64))
+    held = held - (0 if prog.in_composed is None else prog.in_composed)   # a sensing delay read through a link
     mine = np.bincount(np.repeat(np.arange(N), np.diff(prog.in_off)), weights=held,
                        minlength=N).astype(np.int64)
     if not np.array_equal(by_reader[:N], mine):

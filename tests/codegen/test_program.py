@@ -127,3 +127,34 @@ def test_a_sensing_delay_runs_as_a_link_inside_the_node(cc, tmp_path):
     tr = simulate(compiled.graph, w)
     want = np.concatenate([tr.x, tr.x_final[None]])
     assert np.abs(got - want).max() <= 1e-12 * np.abs(want).max()
+
+
+@pytest.mark.parametrize("method, realization, s", [("mdesign", None, 1), ("sls", "plant-model", 2)])
+def test_a_link_reading_a_sensing_delay_is_generated_from_the_sensor(cc, tmp_path, method, realization, s):
+    """M-Design sends w_j(t - s) and the plant model x_j(t - 1 - s) to neighbours straight out of the sensing
+    delay: the generated link starts at the sensor with latency lambda + s (the sending node forms the
+    signal itself), its buffer holds those s steps too, and the closed loop is the executor's."""
+    from mesocircuit.compiler import compile_maps
+    from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
+
+    maps = synthesize(ring(), SynthesisProblem(method=method, locality=None, comm_speed=1, horizon=20, sense_delay=s))
+    compiled = compile_maps(maps, realization=realization)
+    graph = compiled.graph
+    sense = graph.kind == BlockKind.SENSE
+    reads_sense = np.flatnonzero((graph.kind[graph.dst] == BlockKind.LINK) & sense[graph.src])
+    assert reads_sense.size   # the case at hand: links fed by a sensing delay
+    prog = build_programs(graph)
+    composed = prog.in_composed[np.isin(prog.in_link, graph.dst[reads_sense])]
+    assert np.all(composed == s)
+    out = tmp_path / "c"
+    code = codegen(compiled, out, variant="per-node")
+    mem = memory(graph)
+    assert code.resources.link_buffer_cells.sum() == mem.link_elements + s * reads_sense.size
+    make(out)
+    steps = 24   # both loops keep the plant's unstable modes (spectral radius 1.8): a short run
+    w = np.random.default_rng(5).standard_normal((steps, 8))
+    got = run_disturbance(out, w)
+    tr = simulate(graph, w)
+    want = np.concatenate([tr.x, tr.x_final[None]])
+    # round-off grows with the modes (1.8^steps eps, about 3e-10); a signal one step early or late is O(1)
+    assert np.abs(got - want).max() <= 1e3 * 1.8 ** steps * np.finfo(float).eps * np.abs(want).max()
