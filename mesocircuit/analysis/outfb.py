@@ -233,7 +233,7 @@ def outfb_memory(graph: SignalGraph) -> OutfbMemory:
         sel = (kind == BlockKind.DELAY) & (role == r)
         per.append(np.bincount(node[sel], minlength=graph.n_nodes))
     links = kind_is(kind, "storage", Storage.LINK)
-    sense = links & (role == Role.SENSE)
+    sense = links & ~kind_is(kind, "joins_nodes", True)   # the SENSE kind: inside its node (graph/kinds.py)
     latency = graph.latency()
     return OutfbMemory(per[0], per[1], int(latency[links].sum()),
                        int(np.count_nonzero(links & (role == Role.LINK))),

@@ -84,14 +84,14 @@ def compile_maps(maps: ClosedLoopMaps, tol: float = DEFAULT_TOL, plant_block: bo
         keep[:] = False
     kept = gains.subset(keep)
     dropped = int(np.count_nonzero(~keep))
-    provenance = replace(_provenance(maps, tol), gains_dropped=dropped)
-    if real.name != DEFAULT_REALIZATION[method]:   # the default is what a graph without the field means
-        provenance = replace(provenance, realization=real.name.value)
+    # what the lowering may cite (tolerance, gains dropped) is known now; the price of the tolerance after
+    # lowering, and build() gets the whole record (the default realization is what a graph without the field means)
+    provenance = replace(_provenance(maps, tol), gains_dropped=dropped,
+                         realization=None if real.name == DEFAULT_REALIZATION[method] else real.name.value)
     builder = GraphBuilder(_plant_info(maps), provenance)
     real.lower(builder, maps, kept, plant_block)
     error = _realization_error(maps, kept, real)
-    builder.provenance = replace(builder.provenance, realization_error=error)
-    graph = builder.build()
+    graph = builder.build(replace(provenance, realization_error=error))
     return CompiledController(graph=graph, maps=maps, tol=float(tol), gains_kept=int(keep.sum()),
                               gains_dropped=dropped, realization_error=error,
                               max_gain=max_gain, realization=real.name.value)
@@ -151,11 +151,15 @@ def _provenance(maps: ClosedLoopMaps, tol: float) -> Provenance:
 # ------------------------------------------------------------------ price of the tolerance
 
 def _realization_error(maps: ClosedLoopMaps, kept: Gains, real) -> float:
-    """Largest |response - designed map| over k <= T (every impulse) after dropping gains."""
+    """Largest |response - designed map| over k <= T (every impulse) after dropping gains; maps off the
+    exact recursion (approximate localization) are compared as their controller responds (approx_local.py)."""
+    from mesocircuit.synthesis.approx_local import designed_response
+
     T = maps.horizon
     blocks = real.response(maps.plant.A, maps.plant.B, kept, T, T)
-    want_R = [sp.csr_array(r.T) for r in maps.R]
-    want_M = [sp.csr_array(x.T) for x in maps.M]
+    R, M = designed_response(maps, real)
+    want_R = [sp.csr_array(r.T) for r in R]
+    want_M = [sp.csr_array(x.T) for x in M]
     err = 0.0
     for j0, j1, X, U in blocks:
         for k in range(T + 1):
