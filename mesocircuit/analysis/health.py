@@ -146,17 +146,32 @@ def implementation_health(maps) -> HealthReport:
             plant, maps.R, maps.M)[1])
     if maps.problem.fir or maps.residual is None:
         return _report(method, False, 0.0, 0.0, _ZERO)
-    return _delta_report(method, float(maps.residual_norm), maps.residual, maps.horizon, "")
+    return _delta_report(method, float(maps.residual_norm), maps.residual, maps.horizon, "", plant)
 
 
 _ZERO = SpectralRadius(0.0, 0.0, 0.0, True, "exact: FIR, Delta_T = 0, so every pole is at 0")
 
 
-def _delta_report(method, residual_norm, delta_matrix, T: int, where: str) -> HealthReport:
+def _delta_report(method, residual_norm, delta_matrix, T: int, where: str, plant=None) -> HealthReport:
     delta = spectral_radius_of(delta_matrix, "Delta_T" + where)
+    if not delta.exact and plant is not None:
+        delta = _modal_delta(delta, delta_matrix, plant, where)
     root = delta.root(T)
     root = SpectralRadius(root.value, root.lower, root.upper, root.exact, f"rho(Delta_T)^(1/{T}); {delta.note}")
     return _report(method, True, residual_norm, delta.value, root)
+
+
+def _modal_delta(delta: SpectralRadius, delta_matrix, plant, where: str) -> SpectralRadius:
+    """rho(Delta_T) exactly through the Fourier modes of the plant's node translation when Delta_T is
+    block-circulant under it (analysis/health_modes.py); else `delta`, its note saying why."""
+    from mesocircuit.analysis.health_modes import modal_companion_radius
+
+    modal = modal_companion_radius([sp.csr_array(delta_matrix)], plant)
+    if modal.radius is None:
+        return SpectralRadius(delta.value, delta.lower, delta.upper, False, f"{delta.note}; {modal.reason}")
+    n = delta_matrix.shape[0]
+    return SpectralRadius(modal.radius, modal.radius, modal.radius, True,
+                          f"Delta_T{where} ({n} x {n}) {modal.note.replace('D_k', 'Delta_T')}")
 
 
 def numerical_health(graph: SignalGraph, maps=None) -> HealthReport:
@@ -240,9 +255,9 @@ def psi_loop_health(graph: SignalGraph, gains) -> HealthReport:
     if not lower_k:
         if D[T - 1].nnz == 0:   # every D_k is round-off: a finite response, every pole at 0
             return _report(Method.SLS.value, not graph.provenance.fir, norm, 0.0, _ZERO_GRAPH)
-        return _delta_report(Method.SLS.value, norm, delta, T, where)
+        return _delta_report(Method.SLS.value, norm, delta, T, where, plant)
     delta_rho = spectral_radius_of(delta, "Delta_T")
-    rho = companion_radius_of(D)
+    rho = companion_radius_of(D, plant=plant)
     dropped = graph.provenance.gains_dropped
     why = (f"the kept gains violate feasibility at k = {_ks(lower_k)}"
            + (f" ({dropped} gains dropped by the tolerance)" if dropped else ""))
@@ -258,7 +273,7 @@ def _ks(ks: list) -> str:
     return ", ".join(str(k) for k in ks[:6]) + (f", ... ({len(ks)} of them)" if len(ks) > 6 else "")
 
 
-def companion_radius_of(D: list, scale: float | None = None) -> SpectralRadius:
+def companion_radius_of(D: list, scale: float | None = None, plant=None, owner=None) -> SpectralRadius:
     """Spectral radius of psi(t) = -sum_k D_k psi(t - k) (D = [D_1 .. D_T], sparse n x n): the roots of
     det(z^T I + sum_k D_k z^(T-k)), from the sparse block companion over psi's history built from the
     nonzero D_k only. The lags present share g = gcd(k): the polynomial is one in zeta = z^g, whose
@@ -268,7 +283,12 @@ def companion_radius_of(D: list, scale: float | None = None) -> SpectralRadius:
     Above DENSE_LIMIT cells the bracket works on the similar matrix S^-1 C S, S = diag(alpha^-l) over
     the cells' lags l (the same eigenvalues): its shift entries are alpha and its D_k entries
     D_k alpha^(1-k), so with alpha near the radius (`scale`, default rho(D_T)^(1/T)) the norms in
-    Gelfand's bound no longer carry the shift's 1 and the bracket closes around the radius."""
+    Gelfand's bound no longer carry the shift's 1 and the bracket closes around the radius.
+
+    With `plant` (its node maps, A and B; `owner[i]` the node of psi's index i, default the plant's
+    state_node), a companion above COMPANION_DENSE_LIMIT cells is first solved exactly through the Fourier
+    modes of the plant's node translation when the D_k are block-circulant under it (analysis/health_modes.py,
+    which checks that on the D_k themselves); the note says why when it does not apply."""
     present = [k for k, d in enumerate(D, start=1) if d.nnz]
     if not present:
         return SpectralRadius(0.0, 0.0, 0.0, True, "exact: every D_k = 0, every pole at 0")
@@ -294,15 +314,24 @@ def companion_radius_of(D: list, scale: float | None = None) -> SpectralRadius:
     cols.append(shift - 1)
     vals.append(np.ones(shift.size))
     rows, cols, vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+    head = f"companion of psi's history ({N} cells from {len(present)} nonzero D_k)"
+    refused = ""
+    if N > COMPANION_DENSE_LIMIT and plant is not None:
+        from mesocircuit.analysis.health_modes import modal_companion_radius
+
+        modal = modal_companion_radius(D, plant, owner)
+        if modal.radius is not None:
+            return SpectralRadius(modal.radius, modal.radius, modal.radius, True, f"{head}, {modal.note}")
+        refused = f"; {modal.reason}"
     comp = sp.csr_array((vals, (rows, cols)), shape=(N, N))
     r = periodic_radius(comp, dense_limit=COMPANION_DENSE_LIMIT)
-    note = f"companion of psi's history ({N} cells from {len(present)} nonzero D_k), {r.note}"
+    note = f"{head}, {r.note}"
     if N > COMPANION_DENSE_LIMIT and not r.exact:
         r, note = _scaled_bracket(r, D, present, g, L, offset, cell_lag, rows, cols, vals, N, len(present), scale)
     if g > 1:
         r = r.root(g)
         note = f"lags share the factor {g}: rho(companion in z^{g})^(1/{g}); " + note
-    return SpectralRadius(r.value, r.lower, r.upper, r.exact, note)
+    return SpectralRadius(r.value, r.lower, r.upper, r.exact, note + refused)
 
 
 def _scaled_bracket(r, D, present, g, L, offset, cell_lag, rows, cols, vals, N, count, scale):

@@ -348,14 +348,18 @@ def loop_polynomial(A, B, C, gains: Gains, T: int) -> list:
 def outfb_health(graph):
     """HealthReport of the loop an output-feedback graph implements, from its kept gains and its C: the
     radius of the polynomial loop of `loop_polynomial` (companion over s's history; analysis/health.py's
-    companion_radius_of, which reduces periodic blocks exactly and brackets large ones)."""
+    companion_radius_of: dense when small; above that exact through the Fourier modes of the plant's node
+    translation when the loop's D_k are block-circulant under it, s's x and beta parts both belonging to
+    their state's node; else periodic blocks reduced exactly and large ones bracketed)."""
     from mesocircuit.analysis.health import _report, companion_radius_of
 
     T = int(graph.provenance.horizon)
     C, _ = measurement_of_graph(graph)
     gains = REALIZATION.read_gains(graph)
-    D = loop_polynomial(graph.plant.A, graph.plant.B, C, gains, T)
-    rho = companion_radius_of(D)
+    plant = graph.plant
+    D = loop_polynomial(plant.A, plant.B, C, gains, T)
+    owner = None if plant.state_node is None else np.r_[plant.state_node, plant.state_node]
+    rho = companion_radius_of(D, plant=plant if owner is not None else None, owner=owner)
     rho = type(rho)(rho.value, rho.lower, rho.upper, rho.exact,
                     f"output-feedback loop over s = [x; beta] from the graph's gains: {rho.note}")
     return _report(Method.SLS.value, not graph.provenance.fir, None, None, rho)
