@@ -54,6 +54,10 @@ SETTLED = 1e-6
 ARPACK_LIMIT = 20_000
 # a bracket this tight (relative) is reported as the value without ARPACK
 TIGHT = 1e-9
+# an ARPACK eigenpair counts as an eigenvalue when ||D v - lambda v|| <= this * ||D|| ||v|| (a posteriori),
+# and as the radius when the rigorous upper bound is within CONFIRMED (relative) of it
+ARPACK_RESIDUAL = 1e-9
+CONFIRMED = 1e-9
 # floating-point products are not exact: widen the bracket by this relative amount per squaring
 _ROUNDING = 1e-12
 # the norm in which ||Delta_T|| is reported (report and JSON say so)
@@ -528,13 +532,23 @@ def _bracket(block: sp.csr_array) -> SpectralRadius:
     if settled:
         return SpectralRadius(upper, lower, upper, False,
                               how + f"; value = upper bound (||D^k||^(1/k) settled to {SETTLED:g})")
-    estimate = _arpack(block) if n <= ARPACK_LIMIT else None
-    if estimate is None or not lower <= estimate <= upper:
+    found = _arpack(block) if n <= ARPACK_LIMIT else None
+    if found is None or not lower <= found[0] <= upper:
         return SpectralRadius(upper, lower, upper, False, how + "; value = upper bound")
-    return SpectralRadius(estimate, lower, upper, False, how + "; value from ARPACK")
+    estimate, residual = found
+    checked = residual <= ARPACK_RESIDUAL
+    if checked and upper <= estimate * (1.0 + CONFIRMED):
+        # an eigenvalue (a posteriori: ||D v - lambda v|| small), and the rigorous upper bound leaves no room
+        return SpectralRadius(estimate, estimate, upper, True, how + f"; exact: ARPACK eigenvalue (residual "
+                              f"{residual:.1g} relative) confirmed the largest by the upper bound")
+    what = (f"an eigenvalue (residual {residual:.1g} relative), not proven the largest" if checked else
+            f"ARPACK's residual {residual:.1g} is above {ARPACK_RESIDUAL:g}, so not even proven an eigenvalue")
+    return SpectralRadius(estimate, lower, upper, False, how + f"; value from ARPACK: {what}")
 
 
-def _arpack(block: sp.csr_array) -> float | None:
+def _arpack(block: sp.csr_array) -> tuple[float, float] | None:
+    """(|lambda| of the largest-magnitude eigenvalue ARPACK found, its relative residual ||D v - lambda v||
+    / (||D|| ||v||), ||D|| bounded above by sqrt(||D||_1 ||D||_inf)), or None when ARPACK failed."""
     from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, eigs
     from threadpoolctl import threadpool_limits
 
@@ -543,10 +557,17 @@ def _arpack(block: sp.csr_array) -> float | None:
     maxiter = int(max(20, min(2000, 5e6 / n)))
     try:
         with threadpool_limits(1):   # the same bits whatever thread pool the process has
-            vals = eigs(block, k=min(6, n - 2), which="LM", return_eigenvectors=False, maxiter=maxiter, tol=1e-10,
-                        v0=np.random.default_rng(0).standard_normal(n))  # deterministic start
+            vals, vecs = eigs(block, k=min(6, n - 2), which="LM", return_eigenvectors=True, maxiter=maxiter,
+                              tol=1e-10, v0=np.random.default_rng(0).standard_normal(n))  # deterministic start
     except ArpackNoConvergence as exc:
-        vals = exc.eigenvalues
+        vals, vecs = exc.eigenvalues, exc.eigenvectors
     except ArpackError:
         return None
-    return float(np.abs(vals).max()) if len(vals) else None
+    if not len(vals):
+        return None
+    i = int(np.argmax(np.abs(vals)))
+    v = vecs[:, i]
+    a = abs(block)
+    norm = math.sqrt(float(a.sum(axis=0).max()) * float(a.sum(axis=1).max()))
+    residual = float(np.linalg.norm(block @ v - vals[i] * v) / (norm * np.linalg.norm(v))) if norm > 0 else 0.0
+    return float(abs(vals[i])), residual
