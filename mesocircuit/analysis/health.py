@@ -54,6 +54,9 @@ SETTLED = 1e-6
 ARPACK_LIMIT = 20_000
 # a bracket this tight (relative) is reported as the value without ARPACK
 TIGHT = 1e-9
+# solve large block-circulant loops through their Fourier modes (analysis/health_modes.py); off only to test
+# the bracket that non-symmetric loops get
+FOURIER_MODES = True
 # an ARPACK eigenpair counts as an eigenvalue when ||D v - lambda v|| <= this * ||D|| ||v|| (a posteriori),
 # and as the radius when the rigorous upper bound is within CONFIRMED (relative) of it
 ARPACK_RESIDUAL = 1e-9
@@ -158,7 +161,7 @@ _ZERO = SpectralRadius(0.0, 0.0, 0.0, True, "exact: FIR, Delta_T = 0, so every p
 
 def _delta_report(method, residual_norm, delta_matrix, T: int, where: str, plant=None) -> HealthReport:
     delta = spectral_radius_of(delta_matrix, "Delta_T" + where)
-    if not delta.exact and plant is not None:
+    if not delta.exact and plant is not None and FOURIER_MODES:
         delta = _modal_delta(delta, delta_matrix, plant, where)
     root = delta.root(T)
     root = SpectralRadius(root.value, root.lower, root.upper, root.exact, f"rho(Delta_T)^(1/{T}); {delta.note}")
@@ -320,7 +323,7 @@ def companion_radius_of(D: list, scale: float | None = None, plant=None, owner=N
     rows, cols, vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
     head = f"companion of psi's history ({N} cells from {len(present)} nonzero D_k)"
     refused = ""
-    if N > COMPANION_DENSE_LIMIT and plant is not None:
+    if N > COMPANION_DENSE_LIMIT and plant is not None and FOURIER_MODES:
         from mesocircuit.analysis.health_modes import modal_companion_radius
 
         modal = modal_companion_radius(D, plant, owner)

@@ -259,6 +259,7 @@ def test_a_large_companion_is_bracketed_around_the_exact_radius(paper_compiled, 
     exact = numerical_health(paper_compiled.graph)
     monkeypatch.setattr(health_module, "DENSE_LIMIT", 16)
     monkeypatch.setattr(health_module, "COMPANION_DENSE_LIMIT", 16)
+    monkeypatch.setattr(health_module, "FOURIER_MODES", False)   # the bracket, not the ring's exact modes
     big = numerical_health(paper_compiled.graph)
     assert "similarity-scaled" in big.note and not big.exact
     assert big.bounds[0] <= exact.spectral_radius * (1 + 1e-9) and exact.spectral_radius <= big.bounds[1] * (1 + 1e-9)
