@@ -20,7 +20,14 @@ strongly connected block of the sparsity pattern (the matrix is block triangular
 the blocks' eigenvalues are exactly its eigenvalues), dense for small blocks and, for large ones, a
 rigorous bracket lower <= rho <= upper from Gelfand's formula (||D^k||^(1/k) with k = 1, 2, 4, ...,
 by repeated squaring of the sparse block) and the trace bound (|tr D^k| / n)^(1/k), with an ARPACK
-estimate inside the bracket when it is not already tight. Which method ran is stated in `note`.
+estimate inside the bracket when it is not already tight; the ARPACK eigenpair's residual ||D v - lambda v||
+is checked a posteriori, and the value counts as exact only when the rigorous upper bound confirms that no
+larger eigenvalue exists. Which method ran is stated in `note`.
+
+Large loops of shift-invariant plants (the ring and torus families, actuated every g-th node): when the
+kept D_k (or Delta_T) are block-circulant under the plant's node translation, checked on the D_k themselves,
+the radius is exact through one small dense companion per Fourier mode (analysis/health_modes.py); when the
+gains break the symmetry the note says so and the bracket above is reported.
 """
 
 from __future__ import annotations

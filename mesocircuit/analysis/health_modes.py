@@ -79,7 +79,7 @@ def _lattice_of(plant):
     """The plant's node translation (smallest cell), from A and B only, or None with the reason."""
     from mesocircuit.synthesis.symmetry import node_symmetry
 
-    if plant is None or plant.state_node is None or plant.actuator_node is None or plant.A is None:
+    if any(getattr(plant, key, None) is None for key in ("state_node", "actuator_node", "A", "B")):
         return None, "no Fourier path: the plant's node maps or matrices are unknown"
     n, m = plant.A.shape[0], plant.B.shape[1]
     lattice = node_symmetry(plant, sp.identity(n, format="csr"), sp.identity(m, format="csr"))

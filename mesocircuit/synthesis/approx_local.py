@@ -187,7 +187,7 @@ def implemented_delta_loop(plant, R, M):
     from mesocircuit.analysis.health import companion_radius_of, feasibility_defects
 
     D = feasibility_defects(plant.A, plant.B, list(R), list(M), len(R) - 1)
-    return D, companion_radius_of(D)
+    return D, companion_radius_of(D, plant=plant)
 
 
 def approx_result(plant, problem, R, M, gamma: float, h2: float) -> ApproxLocality:
