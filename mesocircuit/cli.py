@@ -508,9 +508,10 @@ def _cmd_figures(args) -> int:
 
 
 def _cmd_demo(args) -> int:
+    from mesocircuit.controller import synthesize_spec
+    from mesocircuit.methods import METHODS
     from mesocircuit.pipeline import report_json, run
     from mesocircuit.spec import load_spec
-    from mesocircuit.synthesis import synthesize
 
     from mesocircuit.examples import example_path, resolve_spec_path
 
@@ -519,8 +520,8 @@ def _cmd_demo(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     print(f"The paper's ring ({display_path(spec.source)}): costs of the three methods (normalized by LQR)")
-    for method in ("lqr", "mdesign", "sls"):
-        maps = synthesize(spec.plant, spec.problem.replace(method=method), spec.settings)
+    for method in METHODS:
+        maps = synthesize_spec(spec, problem=spec.problem.replace(method=method))
         print(f"  {method:<8} H2 {maps.h2_cost:9.4f}   normalized {_fmt(maps.normalized_cost)}")
     print()
     result = run(spec)
@@ -559,20 +560,15 @@ def _add_codegen_parser(sub) -> None:
 
 def _cmd_codegen(args) -> int:
     from mesocircuit.codegen.api import _check_out_dir, codegen
-    from mesocircuit.compiler import check_size, compile_maps
+    from mesocircuit.controller import compile_spec
     from mesocircuit.spec.flags import spec_from_args
-    from mesocircuit.synthesis import synthesize
 
     spec = spec_from_args(args, _CODEGEN_FLAGS, args.spec)
     _check_out_dir(args.out)
     if spec.values.get("synthesis.feedback") == "output":
         return _codegen_output_feedback(args, spec)
-    with _stages(["synthesis", "compile", "code generation"], spec.settings.quiet, "codegen") as st:
-        st.start("synthesis")
-        check_size(spec.plant, spec.problem, settings=spec.settings)
-        maps = synthesize(spec.plant, spec.problem, spec.settings)
-        st.start("compile")
-        compiled = compile_maps(maps, tol=spec.compile_tol, realization=spec.realization)
+    with _stages(["size check", "synthesis", "compile", "code generation"], spec.settings.quiet, "codegen") as st:
+        compiled = compile_spec(spec, stages=st).compiled
         st.start("code generation")
         generated = codegen(compiled, args.out, variant=args.variant, float32=args.float32)
     print(generated.summary())

@@ -15,10 +15,11 @@ import numpy as np
 from mesocircuit.analysis import analyze
 from mesocircuit.analysis.health import HealthReport, numerical_health
 from mesocircuit.analysis.report import AnalysisReport, json_number as _num, realization_warning
-from mesocircuit.compiler import CompiledController, SizeEstimate, check_size, compile_maps
+from mesocircuit.compiler import CompiledController, SizeEstimate
+from mesocircuit.controller import compile_spec
 from mesocircuit.errors import InputError
 from mesocircuit.spec import Spec
-from mesocircuit.synthesis import ClosedLoopMaps, synthesize
+from mesocircuit.synthesis import ClosedLoopMaps
 
 __all__ = ["Result", "PipelineResult", "run", "run_inputs", "report_json", "maps_npz"]
 
@@ -94,12 +95,8 @@ def run(spec: Spec | str | Path, realization: bool | None = None) -> Result:
     if implemented:
         names.append("implemented H2")
     with Stages(names, quiet=spec.settings.quiet) as stages:
-        stages.start("size check")
-        size = check_size(spec.plant, spec.problem, settings=spec.settings)
-        stages.start("synthesis")
-        maps = synthesize(spec.plant, spec.problem, spec.settings)
-        stages.start("compile")
-        compiled = compile_maps(maps, tol=spec.compile_tol, realization=spec.realization)
+        built = compile_spec(spec, stages=stages)   # size check, synthesis, compile
+        maps, compiled, size = built.maps, built.compiled, built.size
         stages.start("analysis")
         analysis = analyze(compiled.graph, compiled.maps, realization=realization)
         stages.start("health")

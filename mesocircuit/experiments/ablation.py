@@ -271,7 +271,7 @@ def check_ablation_size(n_states: int, n_inputs: int, horizon: int, limit: int |
 def _graph_of(target, maps=None):
     """(graph, maps) of an ablation target, each size-checked before the loop is built (a Spec before
     it is synthesized); the maps supply the cost weights."""
-    from mesocircuit.compiler import CompiledController, compile_maps
+    from mesocircuit.compiler import CompiledController
 
     if isinstance(target, SignalGraph):
         graph = target
@@ -280,21 +280,20 @@ def _graph_of(target, maps=None):
     elif hasattr(target, "compiled") and isinstance(getattr(target, "compiled"), CompiledController):
         graph, maps = target.compiled.graph, target.compiled.maps if maps is None else maps
     else:
+        from mesocircuit.controller import compile_spec
         from mesocircuit.spec import Spec
-        from mesocircuit.synthesis import synthesize
 
         if not isinstance(target, Spec):
             raise InputError(f"ablate needs a Spec, a PipelineResult, a CompiledController or a SignalGraph, "
                              f"got {type(target).__name__}")
         from mesocircuit.methods import Method
 
-        if Method(target.problem.method) != Method.SLS:
+        if target.problem.method != Method.SLS:
             raise InputError(f"ablation removes internal feedback pathways, which only SLS controllers have; the "
-                             f"spec asks for method {target.problem.method!r} (use method = \"sls\")")
+                             f"spec asks for method '{target.problem.method}' (use method = \"sls\")")
         check_ablation_size(target.plant.n_states, target.plant.n_inputs, target.problem.T)
-        compiled = compile_maps(synthesize(target.plant, target.problem, target.settings), tol=target.compile_tol,
-                                realization=target.realization)
-        graph, maps = compiled.graph, compiled.maps
+        built = compile_spec(target)
+        graph, maps = built.graph, built.maps
     if graph.plant_block is None or not graph.plant.has_matrices:
         raise InputError("the graph has no plant block or plant matrices; compile with the plant "
                          "(compile_maps(..., plant_block=True))")

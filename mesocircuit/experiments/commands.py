@@ -96,23 +96,19 @@ def _cmd_ablate(args) -> int:
     if args.figure:
         _check_figure_folder(args.figure, "--figure")
     groups = tuple(g.strip() for g in args.groups.split(",") if g.strip())
-    from mesocircuit.compiler import check_size, compile_maps
+    from mesocircuit.controller import compile_spec
+    from mesocircuit.methods import Method
     from mesocircuit.progress import Stages
-    from mesocircuit.synthesis import synthesize
 
-    if spec.problem.method != "sls":
+    if spec.problem.method != Method.SLS:
         ablate(spec, groups=groups)  # refuses it, with the reason (only SLS has internal feedback pathways)
-    names = ["synthesis", "compile", "ablations"] + (["figure"] if args.figure else [])
+    # the ablation's own memory (dense frequency samples), refused before any synthesis
+    check_ablation_size(spec.plant.n_states, spec.plant.n_inputs, spec.problem.T)
+    names = ["size check", "synthesis", "compile", "ablations"] + (["figure"] if args.figure else [])
     with Stages(names, quiet=spec.settings.quiet, prefix="ablate") as stages:
-        stages.start("synthesis")
-        check_size(spec.plant, spec.problem, settings=spec.settings)
-        # the ablation's own memory (dense frequency samples), refused before any synthesis
-        check_ablation_size(spec.plant.n_states, spec.plant.n_inputs, spec.problem.T)
-        maps = synthesize(spec.plant, spec.problem, spec.settings)
-        stages.start("compile")
-        compiled = compile_maps(maps, tol=spec.compile_tol)
+        built = compile_spec(spec, stages=stages)
         stages.start(f"ablations ({', '.join(groups)})")
-        result = ablate(compiled, groups=groups, maps=maps)
+        result = ablate(built.compiled, groups=groups, maps=built.maps)
         payloads = {}
         if args.json:
             payloads[Path(args.json)] = (json.dumps(result.to_dict(), indent=1, sort_keys=True) + "\n").encode()

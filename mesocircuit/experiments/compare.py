@@ -155,10 +155,9 @@ class Comparison:
 def compare(spec, realizations=None) -> Comparison:
     """Every realization of the spec's design (or those named in `realizations`), from ONE synthesis.
     `spec`: a Spec or a spec file path."""
-    from mesocircuit.compiler import check_size
+    from mesocircuit.controller import synthesize_spec
     from mesocircuit.methods import DEFAULT_REALIZATION, SLS_REALIZATIONS, Method, realization_of
     from mesocircuit.spec import Spec, load_spec
-    from mesocircuit.synthesis import synthesize
 
     if isinstance(spec, (str, Path)):
         spec = load_spec(spec)
@@ -174,8 +173,7 @@ def compare(spec, realizations=None) -> Comparison:
             chosen = tuple(realization_of(r, method) for r in realizations)
         except ValueError as exc:
             raise InputError(f"compare: {exc}") from None
-    check_size(spec.plant, spec.problem, settings=spec.settings)
-    maps = synthesize(spec.plant, spec.problem, spec.settings)
+    maps = synthesize_spec(spec)   # the size guard, then one synthesis for every realization
     return compare_maps(maps, tol=spec.compile_tol, realizations=chosen)
 
 

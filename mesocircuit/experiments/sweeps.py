@@ -189,14 +189,11 @@ def _run(specs, price: bool, workers, progress: bool | None) -> list[dict]:
 
 def evaluate_point(spec, price: bool = False) -> dict:
     """One row: synthesize, compile and count; an error at this point becomes the row's cause."""
-    from mesocircuit.compiler import check_size
-    from mesocircuit.synthesis import synthesize
+    from mesocircuit.controller import compile_spec
 
     t0 = time.perf_counter()
     try:
-        check_size(spec.plant, spec.problem)
-        maps = synthesize(spec.plant, spec.problem, spec.settings)
-        row = _row(maps, spec.compile_tol, price)
+        row = _row(spec, compile_spec(spec), price)
     except Exception as exc:  # noqa: BLE001 - one failing point must not lose the others
         row = {c: None for c in COLUMNS + EXTRA_COLUMNS + (PRICE_COLUMNS if price else ())}
         cause, reason = _cause(exc)
@@ -208,29 +205,30 @@ def evaluate_point(spec, price: bool = False) -> dict:
 def tolerance_price(spec, tols: Sequence[float] = tuple(10.0 ** e for e in range(-12, 0))) -> list[dict]:
     """The rows of a sweep over `tol` (with the price columns), synthesizing once: the compile
     tolerance does not change the maps, only which gains are kept."""
-    from mesocircuit.synthesis import synthesize
-
-    from mesocircuit.compiler import compile_maps
+    from mesocircuit.controller import compile_spec, synthesize_spec
     from mesocircuit.experiments.loop import implemented_h2
+    from mesocircuit.methods import Method
 
-    maps = synthesize(spec.plant, spec.problem, spec.settings)
-    full = implemented_h2(compile_maps(maps, tol=0.0).graph, maps) if maps.method == "sls" else None
+    maps = synthesize_spec(spec)
+    full = (implemented_h2(compile_spec(spec, maps=maps, tol=0.0).graph, maps) if maps.method == Method.SLS
+            else None)
     rows = []
     for tol in tols:
         checked = spec.with_overrides(tol=float(tol)).compile_tol
         t0 = time.perf_counter()
-        row = {"tol": checked, **_row(maps, checked, price=True, full_h2=full)}
+        row = {"tol": checked, **_row(spec, compile_spec(spec, maps=maps, tol=checked), price=True, full_h2=full)}
         row["seconds"] = time.perf_counter() - t0
         rows.append(row)
     return rows
 
 
-def _row(maps, tol: float, price: bool, full_h2: float | None = None) -> dict:
+def _row(spec, built, price: bool, full_h2: float | None = None) -> dict:
+    """The columns of one compiled point (`built`: compile_spec's result for `spec`)."""
     from mesocircuit.analysis import count_pathways, memory
-    from mesocircuit.compiler import compile_maps
+    from mesocircuit.methods import Method
 
     row = {c: None for c in COLUMNS + EXTRA_COLUMNS + (PRICE_COLUMNS if price else ())}
-    compiled = compile_maps(maps, tol=tol)
+    maps, compiled = built.maps, built.compiled
     counts = count_pathways(compiled.graph, maps)
     mem = memory(compiled.graph)
     realized, allowed = counts.realized, counts.allowed or {}
@@ -242,11 +240,12 @@ def _row(maps, tol: float, price: bool, full_h2: float | None = None) -> dict:
                allowed_ratio=_ratio_value(counts.ratio.get("allowed")), allowed_forward=allowed.get("forward"),
                allowed_predictive_ifp=allowed.get("predictive_ifp"),
                realization_error=_finite(compiled.realization_error))
-    if price and maps.method == "sls" and maps.n_states <= PRICE_MAX_STATES:
+    if price and maps.method == Method.SLS and maps.n_states <= PRICE_MAX_STATES:
+        from mesocircuit.controller import compile_spec
         from mesocircuit.experiments.loop import implemented_h2
 
         at_tol = implemented_h2(compiled.graph, maps)
-        full = full_h2 if full_h2 is not None else implemented_h2(compile_maps(maps, tol=0.0).graph, maps)
+        full = full_h2 if full_h2 is not None else implemented_h2(compile_spec(spec, maps=maps, tol=0.0).graph, maps)
         row.update(implemented_h2=_finite(at_tol),
                    implemented_cost_ratio=_finite(at_tol / full) if at_tol is not None and full else None)
     return row

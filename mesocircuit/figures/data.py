@@ -13,12 +13,13 @@ from typing import Mapping
 import numpy as np
 
 from mesocircuit.analysis import MemoryPatch, memory_patch
-from mesocircuit.compiler import CompiledController, compile_maps
+from mesocircuit.compiler import CompiledController
+from mesocircuit.controller import compile_spec, synthesize_spec
 from mesocircuit.errors import InfeasibleError, InputError, SolverError
 from mesocircuit.graph.execute import simulate
-from mesocircuit.methods import METHOD_TITLES, METHODS
+from mesocircuit.methods import METHOD_TITLES, METHODS, Method
 from mesocircuit.spec import Spec
-from mesocircuit.synthesis import ClosedLoopMaps, synthesize
+from mesocircuit.synthesis import ClosedLoopMaps
 
 __all__ = ["FigureSet", "FigureData", "ImpulseResponse", "SparsityPattern", "RatioPoint", "figure_data", "METHODS",
            "METHOD_TITLES", "FIGURE_MAX_NODES", "RATIO_SPACINGS", "RATIO_BASE_LOCALITY", "RATIO_MAX_HORIZON",
@@ -139,8 +140,9 @@ def figure_data(spec: Spec, impulse_node: int = 3, ratio_nodes: int = 64, *, mem
     impulse_node = _node_index("impulse_node", impulse_node, plant.n_nodes)
     memory_node = impulse_node if memory_node is None else _node_index("memory_node", memory_node, plant.n_nodes)
 
-    maps = {m: synthesize(plant, spec.problem.replace(method=m), spec.settings) for m in METHODS}
-    controllers = {m: compile_maps(maps[m], tol=spec.compile_tol) for m in METHODS}
+    built = {m: compile_spec(spec, problem=spec.problem.replace(method=m)) for m in METHODS}
+    maps = {m: built[m].maps for m in METHODS}
+    controllers = {m: built[m].compiled for m in METHODS}
     impulse = {m: _impulse_response(maps[m], controllers[m], impulse_node) for m in METHODS}
     sparsity = {m: SparsityPattern(method=m, M1=_mask(maps[m].M[1]), R2=_mask(maps[m].R[2])) for m in METHODS}
 
@@ -157,7 +159,7 @@ def figure_data(spec: Spec, impulse_node: int = 3, ratio_nodes: int = 64, *, mem
         ratio_plant = "plant"
         horizon = spec.problem.T if ratio_horizon is None else ratio_horizon
         ratio, skipped = _plant_ratio_sweep(spec, tuple(ratio_spacings), ratio_locality, int(horizon),
-                                            first=(maps["sls"], controllers["sls"]))
+                                            first=(maps[Method.SLS], controllers[Method.SLS]))
         ratio_spectral_radius = float("nan")   # the plant's own A: not a parameter of this sweep
     return FigureData(spec=spec, impulse_node=impulse_node, impulse=MappingProxyType(impulse),
                       sparsity=MappingProxyType(sparsity), memory_method=memory_method, memory_node=memory_node,
@@ -179,7 +181,7 @@ def _plant_ratio_sweep(spec: Spec, spacings, locality, horizon: int, first) -> t
         raise InputError(f"ratio_spacings must be positive integers (keep every s-th actuator), got {spacings!r}")
     plant = spec.plant
     m = plant.n_inputs
-    problem = spec.problem.replace(method="sls", horizon=int(horizon))
+    problem = spec.problem.replace(method=Method.SLS, horizon=int(horizon))
     if locality is not None:
         problem = problem.replace(locality=locality)
     points, skipped = [], []
@@ -189,17 +191,17 @@ def _plant_ratio_sweep(spec: Spec, spacings, locality, horizon: int, first) -> t
                                f"or the same as a smaller spacing"))
             continue
         keep = np.arange(0, m, s)
-        if s == 1 and problem == spec.problem.replace(method="sls") and first is not None:
+        if s == 1 and problem == spec.problem.replace(method=Method.SLS) and first is not None:
             maps, compiled = first   # the figures' own SLS controller
         else:
             B = plant.B[:, keep] if hasattr(plant.B, "toarray") else np.asarray(plant.B)[:, keep]
             sub = dataclasses.replace(plant, B=B, actuator_node=np.asarray(plant.actuator_node)[keep])
             try:
-                maps = synthesize(sub, problem, spec.settings)
+                maps = synthesize_spec(spec, plant=sub, problem=problem)
             except (InfeasibleError, SolverError) as exc:   # this density has no (solvable) design: say so
                 skipped.append((s, _first_sentence(str(exc))))
                 continue
-            compiled = compile_maps(maps, tol=spec.compile_tol)
+            compiled = compile_spec(spec, maps=maps).compiled
         counts = count_pathways(compiled.graph, maps)
         points.append(RatioPoint(spacing=s, n_nodes=plant.n_nodes, n_actuators=int(keep.size),
                                  locality=problem.locality, allowed=MappingProxyType(dict(counts.allowed)),

@@ -236,7 +236,7 @@ def build(tables: Mapping[str, Mapping[str, Any]], source: str, locator, given_b
     from mesocircuit.spec.plants import build_plant
     from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem
     from mesocircuit.synthesis.scale import check_growth
-    from mesocircuit.synthesis.solve import weight_matrices
+    from mesocircuit.synthesis.weights import weight_matrices
 
     ctx = _Context(locator, given_by, source)
     tables = {name: dict(tables.get(name, {})) for name in TABLES}

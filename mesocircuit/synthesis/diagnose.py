@@ -147,7 +147,7 @@ def infeasible_columns(plant: Plant, problem: SynthesisProblem, columns, first_o
     from mesocircuit.threads import one_blas_thread
 
     from mesocircuit.synthesis.columns import ColumnContext, ColumnInfeasible, assemble_column, solve_column_kkt
-    from mesocircuit.synthesis.solve import weight_matrices
+    from mesocircuit.synthesis.weights import weight_matrices
 
     columns = np.asarray(list(columns), dtype=np.int64)
     Q, Ru = weight_matrices(plant, problem)
@@ -170,7 +170,7 @@ def _representatives(plant: Plant, problem: SynthesisProblem) -> np.ndarray:
     """Columns standing for every distinct local problem (all columns when classes do not apply)."""
     from mesocircuit.synthesis.classes import column_classes
     from mesocircuit.synthesis.plant import hop_table
-    from mesocircuit.synthesis.solve import weight_matrices
+    from mesocircuit.synthesis.weights import weight_matrices
 
     rmax = float(problem.radius(np.arange(problem.T + 1)).max())
     if not np.isfinite(rmax):

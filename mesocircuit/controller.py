@@ -1,0 +1,89 @@
+"""A spec's controller: spec -> size check -> synthesize -> compile_maps, with the spec's settings,
+realization and compile tolerance. This is the one place that chain is written; `mesocircuit.run`,
+the commands (compile, view, codegen, ablate, sweep, figures, demo, compare), ablation, sweeps and
+the figures all build their controllers through `compile_spec` (or `synthesize_spec`, its first half,
+where only the maps are needed or one synthesis serves several compiles)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from mesocircuit.errors import InputError
+
+__all__ = ["SpecController", "compile_spec", "synthesize_spec"]
+
+
+@dataclass(frozen=True, eq=False)
+class SpecController:
+    """What `compile_spec` built: the synthesized `maps`, the `compiled` controller (its graph, its
+    tolerance and realization) and the `size` estimate the spec was checked against (None when the
+    maps were given, so nothing was synthesized)."""
+
+    maps: object
+    compiled: object
+    size: object = None
+
+    @property
+    def graph(self):
+        return self.compiled.graph
+
+
+def synthesize_spec(spec, *, plant=None, problem=None, stages=None):
+    """The spec's closed-loop maps: the size guard (which refuses a problem this machine cannot
+    solve, before any memory is spent), then `synthesize` with the spec's settings. `plant` and
+    `problem` replace the spec's (the figures solve other methods and actuator subsets of one spec);
+    `stages` is a progress.Stages whose "size check" and "synthesis" stages this starts."""
+    _check_spec(spec)
+    maps, _ = _synthesize(spec, plant, problem, stages)
+    return maps
+
+
+def compile_spec(spec, *, plant=None, problem=None, maps=None, tol: float | None = None, stages=None
+                 ) -> SpecController:
+    """Synthesize the spec's problem (unless `maps`, already synthesized for it, are given) and compile
+    the maps with the spec's realization and compile tolerance (`tol` replaces the latter: one
+    synthesis, several tolerances). `plant` and `problem` replace the spec's, as for synthesize_spec;
+    the spec's realization applies to its own method (another method gets that method's default).
+    `stages` (progress.Stages) gets the "size check", "synthesis" and "compile" stages."""
+    _check_spec(spec)
+    size = None
+    if maps is None:
+        maps, size = _synthesize(spec, plant, problem, stages)
+    elif plant is not None or problem is not None:
+        raise InputError("compile_spec: give either maps or the plant/problem to synthesize them from, not both")
+    from mesocircuit.compiler import compile_maps
+
+    if stages is not None:
+        stages.start("compile")
+    compiled = compile_maps(maps, tol=spec.compile_tol if tol is None else tol,
+                            realization=_realization(spec, maps.method))
+    return SpecController(maps=maps, compiled=compiled, size=size)
+
+
+def _check_spec(spec) -> None:
+    from mesocircuit.spec import Spec
+
+    if not isinstance(spec, Spec):
+        raise InputError(f"compile_spec needs a Spec (from load_spec or spec_from_options), got "
+                         f"{type(spec).__name__}")
+
+
+def _synthesize(spec, plant, problem, stages):
+    from mesocircuit.compiler import check_size
+    from mesocircuit.synthesis import synthesize
+
+    plant = spec.plant if plant is None else plant
+    problem = spec.problem if problem is None else problem
+    if stages is not None:
+        stages.start("size check")
+    size = check_size(plant, problem, settings=spec.settings)
+    if stages is not None:
+        stages.start("synthesis")
+    return synthesize(plant, problem, spec.settings), size
+
+
+def _realization(spec, method):
+    """The spec's realization where it realizes `method` (the spec's own), else the method's default."""
+    from mesocircuit.methods import Method
+
+    return spec.realization if Method(method) == Method(spec.problem.method) else None
