@@ -11,7 +11,10 @@ import argparse
 import sys
 from pathlib import Path
 
+from mesocircuit.display import display_path  # one escaping rule for every name printed
 from mesocircuit.errors import InfeasibleError, InputError, MesocircuitError, SolverError
+from mesocircuit.methods import Method
+from mesocircuit.outputs import check_outputs as _check_outputs, write_all as _write_all
 
 EXIT_OK, EXIT_OTHER, EXIT_INPUT, EXIT_INFEASIBLE, EXIT_CAUSALITY = 0, 1, 2, 3, 4
 EQUATIONS_ALL_LIMIT = 16  # --equations without --node prints every node up to this many
@@ -191,53 +194,11 @@ def _spec_from_args(args):
 
 # ------------------------------------------------------------------ output
 
-try:  # one escaping rule for every name printed (mesocircuit/display.py, where it exists)
-    from mesocircuit.display import display_path
-except ImportError:  # pragma: no cover - until display.py lands: the same rule
-    def display_path(path) -> str:
-        """The path as text for a message: unchanged when every character is printable, else escaped
-        the way repr escapes a string (\\n, \\x1b, \\u202e, ...), without the quotes."""
-        import os
-
-        text = os.fsdecode(path) if isinstance(path, (bytes, os.PathLike)) else str(path)
-        return text if text.isprintable() else repr(text)[1:-1]
-
-
 def _printable(text: str) -> str:
     """A message for the terminal: every non-printable character but the newlines the message's own
     lines are joined by (a terminal escape from a file name inside it) escaped as display_path escapes
     names; names themselves are escaped where a message quotes them."""
     return "".join(c if c.isprintable() or c == "\n" else display_path(c) for c in str(text))
-
-
-def _write_all(payloads: dict) -> None:
-    """Write every output only after all of them were produced, as one unit (all or none)."""
-    from mesocircuit.atomic_io import atomic_write_all
-
-    atomic_write_all(payloads)
-
-
-def _check_outputs(outputs: dict, labels: dict | None = None, inputs: dict | None = None) -> None:
-    """Refuse unwritable or clashing output paths before any work, each named by its flag (or by
-    the spec key it came from, in `labels`), and any output that is one of the run's `inputs`
-    (label -> path: the spec, plant and edge files, a graph JSON)."""
-    import os
-
-    from mesocircuit.atomic_io import check_output_path, refuse_inputs
-
-    seen = {}
-    named = {}
-    for key, path in outputs.items():
-        flag = (labels or {}).get(key, f"--{key.replace('_', '-')}")
-        check_output_path(path, what=flag)
-        where = os.path.abspath(path)
-        if where in seen:
-            raise InputError(f"{seen[where]} and {flag} both write {display_path(path)}; give each output its own "
-                             f"file")
-        seen[where] = flag
-        named[flag] = path
-    if inputs:
-        refuse_inputs(named, inputs)
 
 
 def _svg_bytes(dot) -> bytes:
@@ -324,7 +285,7 @@ def implemented_line(cost: dict) -> str:
 
 def problem_line(pr: dict) -> str:
     """The problem's parameters, only those its method uses (LQR: none of d, c, a, FIR)."""
-    if pr["method"] == "lqr":
+    if pr["method"] == Method.LQR:
         return f"lqr (infinite horizon; R, M listed up to T = {pr['horizon']})"
     loc = "none" if pr["locality"] is None else pr["locality"]
     c = "inf" if pr["comm_speed"] is None else f"{pr['comm_speed']:g}"
@@ -334,7 +295,7 @@ def problem_line(pr: dict) -> str:
     parts.append("FIR" if pr["fir"] else "truncated")
     if pr.get("realization"):   # shown only when not the method's default (patch)
         parts.append(f"realization {pr['realization']}")
-    if pr["method"] == "mdesign":
+    if pr["method"] == Method.MDESIGN:
         parts.append("causal" if pr.get("causal") else "strictly causal")
     return ", ".join(parts)
 

@@ -18,6 +18,7 @@ from mesocircuit.analysis.report import AnalysisReport, json_number as _num, rea
 from mesocircuit.compiler import CompiledController, SizeEstimate
 from mesocircuit.controller import compile_spec
 from mesocircuit.errors import InputError
+from mesocircuit.methods import Method
 from mesocircuit.spec import Spec
 from mesocircuit.synthesis import ClosedLoopMaps
 
@@ -115,7 +116,7 @@ IMPLEMENTED_H2_MAX_STATES = 400
 
 
 def _implemented_applies(spec: Spec) -> bool:
-    return spec.problem.method == "sls" and spec.plant.n_states <= IMPLEMENTED_H2_MAX_STATES
+    return spec.problem.method == Method.SLS and spec.plant.n_states <= IMPLEMENTED_H2_MAX_STATES
 
 
 def _implemented_h2(compiled: CompiledController, health: HealthReport) -> float | None:
@@ -135,7 +136,7 @@ def _implemented_h2(compiled: CompiledController, health: HealthReport) -> float
 
 
 def _implemented_note(spec: Spec, h2: float | None, health: HealthReport) -> str:
-    if spec.problem.method != "sls":
+    if spec.problem.method != Method.SLS:
         return f"not computed: {spec.problem.method} is realized as designed (no truncated SLS tail)"
     if spec.plant.n_states > IMPLEMENTED_H2_MAX_STATES:
         return (f"not computed: {spec.plant.n_states} states is above the {IMPLEMENTED_H2_MAX_STATES} up to "
@@ -166,8 +167,8 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
         "locality": None if problem.locality is None else int(problem.locality),
         "comm_speed": None if problem.comm_speed is None else float(problem.comm_speed),
         # LQR has no horizon constraint: its response is infinite whatever fir says
-        "act_delay": int(problem.act_delay), "fir": None if problem.method == "lqr" else bool(problem.fir),
-        "causal": bool(problem.causal) if problem.method == "mdesign" else None,
+        "act_delay": int(problem.act_delay), "fir": None if problem.method == Method.LQR else bool(problem.fir),
+        "causal": bool(problem.causal) if problem.method == Method.MDESIGN else None,
         "sense_delay": int(problem.sense_delay),
     }
     if compiled.graph.provenance.realization is not None:   # not the method's default (patch): say which
@@ -176,7 +177,7 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
         "solver": maps.solver,
         "status": maps.status,
         "feasibility_residual": _num(float(np.max(maps.feasibility_residual, initial=0.0))),
-        "truncation_residual": None if problem.fir or problem.method == "lqr" else _num(maps.residual_norm),
+        "truncation_residual": None if problem.fir or problem.method == Method.LQR else _num(maps.residual_norm),
         "notes": list(maps.notes),
     }
     out["compile"] = {

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mesocircuit.errors import SizeError
+from mesocircuit.methods import Method
 from mesocircuit.synthesis.plant import Plant, hop_table
 from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem, worker_count
 
@@ -109,7 +110,7 @@ def _kkt_bytes(plant: Plant, problem: SynthesisProblem, reach: np.ndarray, dmax:
 
 
 def _workers(plant: Plant, settings: RunSettings) -> int:
-    from mesocircuit.synthesis.solve import AUTO_PARALLEL_COLUMNS
+    from mesocircuit.synthesis.workload import AUTO_PARALLEL_COLUMNS
 
     jobs = settings.n_jobs
     if settings.scheduler is not None:
@@ -131,7 +132,7 @@ def estimate_size(plant: Plant, problem: SynthesisProblem, settings: RunSettings
         return SizeEstimate(entries, 2 * entries, 3 * entries, 64 * entries, solve_bytes=64 * entries)
     per_state = n / nodes
     per_act = m / nodes
-    if problem.method == "lqr":
+    if problem.method == Method.LQR:
         # a gain per K entry, a link per (reader node, source state) pair (at most one per gain),
         # sensors, actuators and their summers, the plant
         entries = m * n

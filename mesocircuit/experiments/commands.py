@@ -6,7 +6,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from mesocircuit.display import display_path
 from mesocircuit.errors import InputError
+from mesocircuit.outputs import check_outputs
 
 __all__ = ["add_parsers", "COMMANDS"]
 
@@ -60,7 +62,7 @@ def _check_figure_folder(folder, flag: str) -> None:
 def _write_unit(payloads: dict, folders) -> None:
     """Create the figure folders, write every payload as one unit; on failure remove the folders this
     call created (nothing is left behind)."""
-    from mesocircuit.cli import _write_all
+    from mesocircuit.outputs import write_all
 
     created = []
     for folder in folders:
@@ -69,7 +71,7 @@ def _write_unit(payloads: dict, folders) -> None:
         folder.mkdir(parents=True, exist_ok=True)
         created += missing  # deepest first
     try:
-        _write_all(payloads)
+        write_all(payloads)
     except BaseException:
         for folder in created:
             try:
@@ -79,20 +81,13 @@ def _write_unit(payloads: dict, folders) -> None:
         raise
 
 
-def display_path(path) -> str:
-    from mesocircuit.cli import display_path as show
-
-    return show(path)
-
-
 def _cmd_ablate(args) -> int:
-    from mesocircuit.cli import _check_outputs
     from mesocircuit.experiments.ablation import ablate, check_ablation_size
     from mesocircuit.pipeline import run_inputs
 
     spec = _spec_from_args(args)
     if args.json:
-        _check_outputs({"json": Path(args.json)}, inputs=run_inputs(spec))
+        check_outputs({"json": Path(args.json)}, inputs=run_inputs(spec))
     if args.figure:
         _check_figure_folder(args.figure, "--figure")
     groups = tuple(g.strip() for g in args.groups.split(",") if g.strip())
@@ -157,7 +152,6 @@ def _verdict(e) -> str:
 
 
 def _cmd_sweep(args) -> int:
-    from mesocircuit.cli import _check_outputs
     from mesocircuit.experiments.sweeps import parse_vary, rows_to_csv, rows_to_json, sweep
     from mesocircuit.pipeline import run_inputs
 
@@ -166,7 +160,7 @@ def _cmd_sweep(args) -> int:
         raise InputError("sweep needs at least one --vary KEY=V1,V2,... (e.g. --vary actuated=all,even)")
     grid = parse_vary(args.vary)
     outputs = {k: Path(getattr(args, k)) for k in ("csv", "json") if getattr(args, k)}
-    _check_outputs(outputs, inputs=run_inputs(spec))
+    check_outputs(outputs, inputs=run_inputs(spec))
     if args.figure:
         _check_figure_folder(args.figure, "--figure")
     plots = [_plot_pair(p) for p in args.plot]

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mesocircuit.figures.draw import PATHWAY_COLORS, PATHWAY_LABELS, _render, plain_text  # also selects Agg
+# the tolerance-price curve is drawn with the paper's figures (write_figures draws it for SLS specs)
+from mesocircuit.figures.draw import PATHWAY_COLORS, PATHWAY_LABELS, _render, draw_tolerance_price, plain_text  # noqa: F401
 from matplotlib.colors import LogNorm  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
@@ -182,39 +183,4 @@ def draw_sweep(rows: list[dict], x: str, y: str, by: str | None = None) -> Figur
     ax.grid(True, color="#e5e5e5")
     ax.legend(fontsize=9)
     ax.set_title(plain_text(f"sweep: {y} against {x}"), fontsize=11)
-    return fig
-
-
-def draw_tolerance_price(rows: list[dict], title: str = "") -> Figure:
-    """Realized pathway counts, realization error and the implemented loop's cost against tol. `title`
-    is matplotlib text, as for draw_ablation."""
-    rows = [r for r in rows if r.get("feasible")]
-    tol = np.array([r["tol"] for r in rows], dtype=float)
-    order = np.argsort(tol)
-    tol = tol[order]
-    rows = [rows[i] for i in order]
-    fig = Figure(figsize=(13, 4.8), layout="constrained")
-    ax_c, ax_e, ax_h = fig.subplots(1, 3)
-    for key in ("forward", "predictive_ifp", "communicative_ifp"):
-        ax_c.plot(tol, [r[key] for r in rows], marker="o", color=PATHWAY_COLORS[key], label=PATHWAY_LABELS[key])
-    ax_c.set_ylabel("realized pathways")
-    ax_c.set_title("pathways kept", fontsize=10)
-    ax_c.legend(fontsize=9)
-    err = np.array([r.get("realization_error") or np.nan for r in rows], dtype=float)
-    ax_e.plot(tol, np.maximum(err, 1e-18), marker="o", color="#1f4e79")
-    ax_e.set_yscale("log")
-    # short, two-line labels: a label longer than its axes runs past it into the figure's title
-    ax_e.set_title("realization error (0 drawn at 1e-18)", fontsize=10)
-    ax_e.set_ylabel("max |response - map|, k <= T")
-    price = np.array([np.nan if r.get("implemented_cost_ratio") is None else r["implemented_cost_ratio"] - 1.0
-                      for r in rows], dtype=float)
-    ax_h.plot(tol, np.maximum(np.abs(price), 1e-18), marker="o", color="#7b241c")
-    ax_h.set_yscale("log")
-    ax_h.set_title("price in cost (0 drawn at 1e-18)", fontsize=10)
-    ax_h.set_ylabel("|H2 at tol / H2 with every gain - 1|")
-    for ax in (ax_c, ax_e, ax_h):
-        ax.set_xscale("log")
-        ax.set_xlabel("tol (gains with |g| <= tol max|g| dropped)")
-        ax.grid(True, color="#e5e5e5")
-    fig.suptitle(title or "Tolerance-price curve: what coarser tolerances save and what they cost", fontsize=11)
     return fig

@@ -25,10 +25,11 @@ from matplotlib.ticker import MaxNLocator  # noqa: E402
 from mesocircuit.analysis.report import short_list  # noqa: E402
 from mesocircuit.atomic_io import atomic_write_all  # noqa: E402
 from mesocircuit.figures.data import FigureData, FigureSet, RatioPoint, _ordinal, figure_data  # noqa: E402
-from mesocircuit.methods import METHOD_TITLES, METHODS  # noqa: E402
+from mesocircuit.methods import METHOD_TITLES, METHODS, Method  # noqa: E402
 from mesocircuit.spec import Spec  # noqa: E402
 
-__all__ = ["write_figures", "draw_impulse", "draw_sparsity", "draw_memory_patch", "draw_ratio", "plain_text",
+__all__ = ["write_figures", "draw_impulse", "draw_sparsity", "draw_memory_patch", "draw_ratio", "draw_tolerance_price",
+           "plain_text",
            "PATHWAY_LABELS", "PATHWAY_COLORS"]
 
 # the tolerance-price curve's grid (log; the default 1e-10 sits inside it)
@@ -54,8 +55,7 @@ def write_figures(spec: Spec, out_dir, impulse_node: int = 3, ratio_nodes: int =
     data = figure_data(spec, impulse_node=impulse_node, ratio_nodes=ratio_nodes, **options)
     figures = {"impulse": draw_impulse(data), "sparsity": draw_sparsity(data),
                "memory_patch": draw_memory_patch(data), "ifp_ratio": draw_ratio(data)}
-    if spec.problem.method == "sls":  # the tolerance-price curve (mesocircuit.experiments.sweeps)
-        from mesocircuit.experiments.plots import draw_tolerance_price
+    if spec.problem.method == Method.SLS:  # the tolerance-price curve (mesocircuit.experiments.sweeps)
         from mesocircuit.experiments.sweeps import tolerance_price
 
         figures["tolerance_price"] = draw_tolerance_price(tolerance_price(spec, TOLERANCE_GRID), title=(
@@ -319,4 +319,39 @@ def draw_ratio(data: FigureData) -> Figure:
                  + ("\nthe paper's 1.8 is not stabilizable from every 4th node: the ring has an uncontrollable mode at "
                     "0.6 (1 + 2 cos(pi/4)) = 1.45" if data.ratio_spectral_radius != 1.8 and
                     max((p.spacing for p in points), default=1) >= 4 else ""), fontsize=11)
+    return fig
+
+
+def draw_tolerance_price(rows: list[dict], title: str = "") -> Figure:
+    """Realized pathway counts, realization error and the implemented loop's cost against tol. `title`
+    is matplotlib text, as for draw_ablation."""
+    rows = [r for r in rows if r.get("feasible")]
+    tol = np.array([r["tol"] for r in rows], dtype=float)
+    order = np.argsort(tol)
+    tol = tol[order]
+    rows = [rows[i] for i in order]
+    fig = Figure(figsize=(13, 4.8), layout="constrained")
+    ax_c, ax_e, ax_h = fig.subplots(1, 3)
+    for key in ("forward", "predictive_ifp", "communicative_ifp"):
+        ax_c.plot(tol, [r[key] for r in rows], marker="o", color=PATHWAY_COLORS[key], label=PATHWAY_LABELS[key])
+    ax_c.set_ylabel("realized pathways")
+    ax_c.set_title("pathways kept", fontsize=10)
+    ax_c.legend(fontsize=9)
+    err = np.array([r.get("realization_error") or np.nan for r in rows], dtype=float)
+    ax_e.plot(tol, np.maximum(err, 1e-18), marker="o", color="#1f4e79")
+    ax_e.set_yscale("log")
+    # short, two-line labels: a label longer than its axes runs past it into the figure's title
+    ax_e.set_title("realization error (0 drawn at 1e-18)", fontsize=10)
+    ax_e.set_ylabel("max |response - map|, k <= T")
+    price = np.array([np.nan if r.get("implemented_cost_ratio") is None else r["implemented_cost_ratio"] - 1.0
+                      for r in rows], dtype=float)
+    ax_h.plot(tol, np.maximum(np.abs(price), 1e-18), marker="o", color="#7b241c")
+    ax_h.set_yscale("log")
+    ax_h.set_title("price in cost (0 drawn at 1e-18)", fontsize=10)
+    ax_h.set_ylabel("|H2 at tol / H2 with every gain - 1|")
+    for ax in (ax_c, ax_e, ax_h):
+        ax.set_xscale("log")
+        ax.set_xlabel("tol (gains with |g| <= tol max|g| dropped)")
+        ax.grid(True, color="#e5e5e5")
+    fig.suptitle(title or "Tolerance-price curve: what coarser tolerances save and what they cost", fontsize=11)
     return fig

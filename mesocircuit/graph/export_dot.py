@@ -20,6 +20,7 @@ from mesocircuit.errors import InputError, MesocircuitError
 from mesocircuit.atomic_io import atomic_write
 from mesocircuit.graph.ir import BlockKind, EdgeClass, Role, SignalGraph
 from mesocircuit.graph.kinds import GAIN_LETTER, Evaluation, Inputs, Part, Storage, ValueKind, kind_is, spec_of
+from mesocircuit.methods import Method
 
 __all__ = ["to_dot", "render_svg", "svg_bytes", "graphviz_pure_executable", "write_dot", "EDGE_STYLE", "MAX_NETWORK_NODES",
            "MAX_LABELLED_LINKS"]
@@ -366,7 +367,7 @@ def _bundle_label(graph: SignalGraph, key: tuple, members: list[int], feeder: np
         cells = [b for b in members if graph.kind[b] == BlockKind.DELAY]
         gains = [b for b in members if graph.kind[b] == BlockKind.GAIN]
         states = sorted({int(graph.source[b]) for b in members})
-        sym = _DELTA_HAT if graph.provenance.method in (None, "sls") else ("w" if graph.provenance.method == "mdesign"
+        sym = _DELTA_HAT if graph.provenance.method in (None, Method.SLS) else ("w" if graph.provenance.method == Method.MDESIGN
                                                                              else "x")
         rows = [f"{', '.join(f'{sym}{s}' for s in states)} from node {_node_name(graph, key[1])}"]
         if cells:

@@ -11,6 +11,7 @@ from types import MappingProxyType
 from typing import TYPE_CHECKING, Any, Iterable, Mapping
 
 from mesocircuit.errors import InputError, SpecError
+from mesocircuit.methods import Method
 from mesocircuit.spec.schema import (PLANT_KINDS, REQUIRED, SCHEMA, TABLES, Key, applies, default_for, key,
                                      keys_of, lookup)
 from mesocircuit.spec.values import KeyProblem, check_64_bits, close_match
@@ -258,7 +259,7 @@ def build(tables: Mapping[str, Mapping[str, Any]], source: str, locator, given_b
             with ctx.blame("synthesis", name):
                 SynthesisProblem(horizon=horizon, **{name: chosen[name]})
     problem = SynthesisProblem(**by_field["SynthesisProblem"])
-    if problem.method != "lqr":  # LQR's loop is stable: nothing grows over its listed horizon
+    if problem.method != Method.LQR:  # LQR's loop is stable: nothing grows over its listed horizon
         with ctx.blame("synthesis", "horizon"):
             check_growth(plant.A, problem.T)
     settings = RunSettings(**by_field["RunSettings"])
@@ -291,7 +292,7 @@ def build(tables: Mapping[str, Mapping[str, Any]], source: str, locator, given_b
         if name in chosen and not isinstance(chosen[name], float):
             with ctx.blame("synthesis", name):  # the shape is checked against the plant
                 weight_matrices(plant, SynthesisProblem(**{name: chosen[name]}))
-    if problem.method != "lqr" and problem.locality is None and not plant.is_connected():
+    if problem.method != Method.LQR and problem.locality is None and not plant.is_connected():
         try:
             plant.require_connected("synthesis without a locality bound (locality = \"none\")")
         except InputError as exc:

@@ -15,6 +15,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 
 from mesocircuit.arrays import unique
+from mesocircuit.methods import Method
 from mesocircuit.synthesis.plant import Plant, actuators_of_nodes, states_of_nodes
 from mesocircuit.synthesis.problem import SynthesisProblem
 
@@ -88,7 +89,7 @@ class ColumnContext:
               Q: sp.csr_array, Ru: sp.csr_array) -> "ColumnContext":
         T = problem.T
         radius = problem.radius(np.arange(T + 1))
-        m0_free = problem.method == "mdesign" and problem.causal
+        m0_free = problem.method == Method.MDESIGN and problem.causal
         radius_M = radius.copy()
         if not m0_free:
             radius_M[0] = -1.0  # M(0) = 0: nothing allowed

@@ -18,6 +18,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.arrays import unique
+from mesocircuit.methods import Method
 from mesocircuit.synthesis.plant import Plant
 from mesocircuit.synthesis.problem import SynthesisProblem
 
@@ -407,7 +408,7 @@ def _cause(plant, problem, column, node, tried, stuck) -> tuple[str, str]:
     d = "none" if problem.locality is None else problem.locality
     where = f"for a disturbance at state {column} (node {node})"
     s_delay = getattr(problem, "sense_delay", 0)
-    first = s_delay + (0 if problem.method == "mdesign" else 1)
+    first = s_delay + (0 if problem.method == Method.MDESIGN else 1)
     for parameter, cause, text in (
             ("sense_delay", "sense_delay", f"with sensing delay s = {s_delay} an actuator can act on a disturbance "
                                            f"only from M({first}) on (later across links), and by then the "

@@ -8,6 +8,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.errors import InputError
+from mesocircuit.methods import Method
 from mesocircuit.synthesis.plant import Plant, hop_table
 from mesocircuit.synthesis.problem import SynthesisProblem, comm_latency
 
@@ -74,7 +75,7 @@ class ClosedLoopMaps:
 
     @property
     def m0_free(self) -> bool:
-        return self.method == "mdesign" and self.problem.causal
+        return self.method == Method.MDESIGN and self.problem.causal
 
     @property
     def residual_norm(self) -> float:
@@ -110,7 +111,7 @@ class ClosedLoopMaps:
 
     def comm_latency(self, hops) -> np.ndarray:
         """Steps a signal needs to travel `hops` hops under this problem's delays (DESIGN.md section 4)."""
-        if self.method == "lqr":
+        if self.method == Method.LQR:
             return np.zeros_like(np.asarray(hops, dtype=np.int64))
         return comm_latency(hops, self.problem.comm_speed, self.problem.act_delay)
 

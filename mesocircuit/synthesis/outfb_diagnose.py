@@ -123,7 +123,7 @@ def trouble_nodes(plant, meas, qp, z, top: float = 1e-3) -> np.ndarray:
 
 def _feasible(plant, problem, meas) -> bool:
     from mesocircuit.synthesis.output_feedback import KKTInfeasible, assemble, solve_kkt, supports
-    from mesocircuit.synthesis.solve import weight_matrices
+    from mesocircuit.synthesis.weights import weight_matrices
 
     Q, Ru = weight_matrices(plant, problem)
     qp = assemble(plant, problem, meas, supports(plant, problem, meas), Q, Ru)

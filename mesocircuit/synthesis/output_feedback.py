@@ -17,6 +17,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.errors import InfeasibleError, InputError, SolverError
+from mesocircuit.methods import Method
 from mesocircuit.synthesis.plant import Plant, hop_table
 from mesocircuit.synthesis.problem import SynthesisProblem, comm_latency, support_radius
 
@@ -701,7 +702,7 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
     Fourier decomposition when plant and sensors are translation invariant, else densely up to
     AUTO_DENSE_LIMIT states). Raises InputError, InfeasibleError (with a checked diagnosis) or
     SolverError."""
-    from mesocircuit.synthesis.solve import weight_matrices
+    from mesocircuit.synthesis.weights import weight_matrices
 
     if not isinstance(plant, Plant):
         raise InputError(f"synthesize_output_feedback needs a Plant, got {type(plant).__name__}")
@@ -709,7 +710,7 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
         raise InputError(f"synthesize_output_feedback needs a SynthesisProblem, got {type(problem).__name__}")
     if not isinstance(meas, Measurement):
         raise InputError(f"synthesize_output_feedback needs a Measurement, got {type(meas).__name__}")
-    if problem.method != "sls":
+    if problem.method != Method.SLS:
         raise InputError(f"output feedback is synthesized by SLS; method '{problem.method}' has no output-feedback "
                          f"form here (use method 'sls')")
     if solver not in OUTFB_SOLVERS:

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mesocircuit.errors import InputError
-from mesocircuit.methods import METHODS, SOLVERS
+from mesocircuit.methods import METHODS, SOLVERS, Method
 from mesocircuit.synthesis.scale import check_weight
 
 __all__ = ["SynthesisProblem", "RunSettings", "support_radius", "comm_latency", "worker_count", "METHODS", "SOLVERS",
@@ -53,6 +53,7 @@ class SynthesisProblem:
     def __post_init__(self):
         if self.method not in METHODS:
             raise InputError(f"method '{self.method}' is unknown; choose one of {', '.join(METHODS)}")
+        object.__setattr__(self, "method", Method(self.method))   # a str enum: equal to and written as its name
         _check_int("horizon T", self.horizon, minimum=1, hint="use T >= 1 (20 is a good start)")
         if self.locality is not None:
             _check_int("locality d", self.locality, minimum=0, hint="use d >= 0 hops, or None for no locality")
@@ -103,9 +104,9 @@ class SynthesisProblem:
         distances `hops` (broadcast against k). s = 0 adds nothing to the radius rule."""
         k = np.asarray(k)
         hops = np.asarray(hops)
-        if self.sense_delay == 0 or self.method == "lqr":
+        if self.sense_delay == 0 or self.method == Method.LQR:
             return np.ones(np.broadcast_shapes(k.shape, hops.shape), dtype=bool)
-        first = 0 if self.method == "mdesign" else 1  # SLS reads delta-hat(t + 1 - k): lag k - 1
+        first = 0 if self.method == Method.MDESIGN else 1  # SLS reads delta-hat(t + 1 - k): lag k - 1
         return k - first >= self.sense_delay + comm_latency(hops, self.comm_speed, self.act_delay)
 
     def replace(self, **changes) -> "SynthesisProblem":

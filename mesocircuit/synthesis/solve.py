@@ -12,6 +12,7 @@ import scipy.sparse as sp
 
 from mesocircuit.arrays import unique
 from mesocircuit.errors import InfeasibleError, InputError, SolverError
+from mesocircuit.methods import Method
 from mesocircuit.synthesis.classes import column_classes, expand_solutions
 from mesocircuit.synthesis.batched import batched_context, plan_batches, solve_columns
 from mesocircuit.synthesis.columns import (ColumnContext, ColumnInfeasible, ColumnNumericalFailure, assemble_column,
@@ -22,15 +23,10 @@ from mesocircuit.synthesis.maps import ClosedLoopMaps, feasibility_residuals
 from mesocircuit.synthesis.plant import Plant, hop_table
 from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem, worker_count
 from mesocircuit.synthesis.weights import weight_matrices
+from mesocircuit.synthesis.workload import AUTO_PARALLEL_BATCHED_WORK, AUTO_PARALLEL_COLUMNS
 
 __all__ = ["synthesize", "weight_matrices"]
 
-# joblib is only worth its process start-up above this many columns (when n_jobs is not given)
-AUTO_PARALLEL_COLUMNS = 2048
-# batched solves go to worker processes above this much work (columns x ball^3 x T): measured on
-# 2 cores, a 100 x 100 grid (3e9) synthesizes in 10.2 s on two workers against 14.8 s serial, while
-# a 10^5-node ring (7e8; cheap 7-node balls) takes 18.0 s on two against 14.5 s serial
-AUTO_PARALLEL_BATCHED_WORK = 2e9
 
 
 def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | None = None) -> ClosedLoopMaps:
@@ -44,7 +40,7 @@ def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | 
     if not isinstance(settings, RunSettings):
         raise InputError(f"synthesize needs RunSettings (or None), got {type(settings).__name__}")
     Q, Ru = weight_matrices(plant, problem)
-    if problem.method == "lqr":
+    if problem.method == Method.LQR:
         return _synthesize_lqr(plant, problem, Q, Ru)
     if problem.locality is None:
         plant.require_connected("synthesis without a locality bound (every node may reach every other)")

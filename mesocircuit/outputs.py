@@ -1,0 +1,41 @@
+"""The files a command writes: their paths checked before any work (each named by the flag or spec key
+that gave it; no two the same file, none an input of the run) and written as one unit (all or none).
+Every command module (cli.py, experiments/commands.py, experiments/compare.py) uses these, so none of
+them imports another for it."""
+
+from __future__ import annotations
+
+import os
+
+from mesocircuit.display import display_path
+from mesocircuit.errors import InputError
+
+__all__ = ["check_outputs", "write_all"]
+
+
+def write_all(payloads: dict) -> None:
+    """Write every output only after all of them were produced, as one unit (all or none)."""
+    from mesocircuit.atomic_io import atomic_write_all
+
+    atomic_write_all(payloads)
+
+
+def check_outputs(outputs: dict, labels: dict | None = None, inputs: dict | None = None) -> None:
+    """Refuse unwritable or clashing output paths before any work, each named by its flag (or by
+    the spec key it came from, in `labels`), and any output that is one of the run's `inputs`
+    (label -> path: the spec, plant and edge files, a graph JSON)."""
+    from mesocircuit.atomic_io import check_output_path, refuse_inputs
+
+    seen = {}
+    named = {}
+    for key, path in outputs.items():
+        flag = (labels or {}).get(key, f"--{key.replace('_', '-')}")
+        check_output_path(path, what=flag)
+        where = os.path.abspath(path)
+        if where in seen:
+            raise InputError(f"{seen[where]} and {flag} both write {display_path(path)}; give each output its own "
+                             f"file")
+        seen[where] = flag
+        named[flag] = path
+    if inputs:
+        refuse_inputs(named, inputs)
