@@ -46,6 +46,7 @@ _EXPORTS = {
     "load_spec": "mesocircuit.spec",
     "spec_from_options": "mesocircuit.spec",
     "example_path": "mesocircuit.examples",
+    "compile_spec": "mesocircuit.controller",   # spec -> synthesize -> compile, as every command does it
     "run": "mesocircuit.pipeline",
     "Result": "mesocircuit.pipeline",
     # experiments: ablation, sweeps, the tolerance-price curve

@@ -110,7 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
 def _compile_outputs(args, spec, keys: tuple) -> dict:
     """The outputs a compile writes (the spec's [output] paths among `keys`, each overridden by its flag),
     checked before any work (none is an input of the run, none a device or link), and --node in range."""
-    from mesocircuit.pipeline import run_inputs
+    from mesocircuit.outputs import run_inputs
 
     outputs = {key: Path(v) for key, v in spec.outputs.items() if key in keys}
     labels = {key: f"output.{key} in the spec" for key in outputs}

@@ -1,16 +1,18 @@
 """The files a command writes: their paths checked before any work (each named by the flag or spec key
-that gave it; no two the same file, none an input of the run) and written as one unit (all or none).
+that gave it; no two the same file, none of the files the run reads: `run_inputs`) and written as one
+unit (all or none).
 Every command module (cli.py, experiments/commands.py, experiments/compare.py) uses these, so none of
 them imports another for it."""
 
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 from mesocircuit.display import display_path
 from mesocircuit.errors import InputError
 
-__all__ = ["check_outputs", "write_all"]
+__all__ = ["check_outputs", "write_all", "run_inputs"]
 
 
 def write_all(payloads: dict) -> None:
@@ -39,3 +41,20 @@ def check_outputs(outputs: dict, labels: dict | None = None, inputs: dict | None
         named[flag] = path
     if inputs:
         refuse_inputs(named, inputs)
+
+
+# the plant keys that name files a run reads (spec/schema.py)
+_INPUT_KEYS = (("plant.file", "plant file"), ("plant.edges_file", "edge file"), ("plant.edges", "edge file"))
+
+
+def run_inputs(spec) -> dict[str, Path]:
+    """The files a run of `spec` reads, by what they are: the spec file and every plant data file it
+    names (resolved as the run resolves them). No output may be one of them."""
+    inputs = {}
+    if spec.source and Path(spec.source).is_file():
+        inputs["spec"] = Path(spec.source)
+    for dotted, what in _INPUT_KEYS:
+        value = spec.values.get(dotted)
+        if isinstance(value, Path) or (isinstance(value, str) and dotted != "plant.edges"):
+            inputs[f"{what} ({dotted})"] = Path(value)
+    return inputs

@@ -22,8 +22,9 @@ from mesocircuit.methods import Method
 from mesocircuit.spec import Spec
 from mesocircuit.synthesis import ClosedLoopMaps
 
-__all__ = ["Result", "PipelineResult", "run", "run_inputs", "report_json", "maps_npz"]
+__all__ = ["Result", "PipelineResult", "run", "run_inputs", "report_json", "maps_npz", "implemented_h2_of"]
 
+from mesocircuit.outputs import run_inputs  # noqa: E402,F401 - the files a run reads (its home is outputs.py)
 from mesocircuit.notebook import attach_displays  # noqa: E402 - after the imports whose classes it dresses
 
 attach_displays()
@@ -105,7 +106,7 @@ def run(spec: Spec | str | Path, realization: bool | None = None) -> Result:
         implemented_h2 = None
         if implemented:
             stages.start("implemented H2")
-            implemented_h2 = _implemented_h2(compiled, health)
+            implemented_h2 = implemented_h2_of(compiled, health)
     report = _report(spec, maps, compiled, analysis, health, implemented_h2)
     return Result(spec=spec, maps=maps, compiled=compiled, analysis=analysis, health=health, size=size,
                   report=report)
@@ -119,10 +120,11 @@ def _implemented_applies(spec: Spec) -> bool:
     return spec.problem.method == Method.SLS and spec.plant.n_states <= IMPLEMENTED_H2_MAX_STATES
 
 
-def _implemented_h2(compiled: CompiledController, health: HealthReport) -> float | None:
-    """H2 of plant + compiled graph over an infinite horizon (what `ablate` calls the intact cost);
-    None when the implemented loop is not internally stable."""
-    if health.stable is False:
+def implemented_h2_of(compiled: CompiledController, health: HealthReport | None = None) -> float | None:
+    """H2 of plant + compiled graph over an infinite horizon (what `ablate` calls the intact cost), for
+    any realization of an SLS design; None when the implemented loop is not internally stable (`health`,
+    when given, says so first)."""
+    if health is not None and health.stable is False:
         return None
     from mesocircuit.realizations import realization_of_graph
 
@@ -190,23 +192,6 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
     out["health"]["warning"] = health.warning
     out["schema"] = "mesocircuit.report/1"
     return json.loads(json.dumps(out, sort_keys=True))
-
-
-# the plant keys that name files a run reads (spec/schema.py)
-_INPUT_KEYS = (("plant.file", "plant file"), ("plant.edges_file", "edge file"), ("plant.edges", "edge file"))
-
-
-def run_inputs(spec: Spec) -> dict[str, Path]:
-    """The files a run of `spec` reads, by what they are: the spec file and every plant data file it
-    names (resolved as the run resolves them). No output may be one of them."""
-    inputs = {}
-    if spec.source and Path(spec.source).is_file():
-        inputs["spec"] = Path(spec.source)
-    for dotted, what in _INPUT_KEYS:
-        value = spec.values.get(dotted)
-        if isinstance(value, Path) or (isinstance(value, str) and dotted != "plant.edges"):
-            inputs[f"{what} ({dotted})"] = Path(value)
-    return inputs
 
 
 def report_json(result: Result) -> bytes:

@@ -71,6 +71,7 @@ def _cycle_through(graph: nx.DiGraph, a: str, b: str) -> list | None:
     ("mesocircuit.cli", "mesocircuit.experiments.commands"),
     ("mesocircuit.figures.draw", "mesocircuit.experiments.plots"),
     ("mesocircuit.synthesis.solve", "mesocircuit.synthesis.diagnose"),
+    ("mesocircuit.pipeline", "mesocircuit.experiments.compare"),
 ])
 def test_these_modules_are_on_no_import_cycle_together(graph, a, b):
     assert a in graph and b in graph   # the names above are still the package's modules

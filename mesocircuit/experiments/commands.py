@@ -83,7 +83,7 @@ def _write_unit(payloads: dict, folders) -> None:
 
 def _cmd_ablate(args) -> int:
     from mesocircuit.experiments.ablation import ablate, check_ablation_size
-    from mesocircuit.pipeline import run_inputs
+    from mesocircuit.outputs import run_inputs
 
     spec = _spec_from_args(args)
     if args.json:
@@ -153,7 +153,7 @@ def _verdict(e) -> str:
 
 def _cmd_sweep(args) -> int:
     from mesocircuit.experiments.sweeps import parse_vary, rows_to_csv, rows_to_json, sweep
-    from mesocircuit.pipeline import run_inputs
+    from mesocircuit.outputs import run_inputs
 
     spec = _spec_from_args(args)
     if not args.vary:

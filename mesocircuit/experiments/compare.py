@@ -140,7 +140,7 @@ class Comparison:
             if r["stable"] is not True:
                 tick.set_color("tab:red")
         ax.set_ylabel("count (log scale)")
-        from mesocircuit.figures.draw import plain_text
+        from mesocircuit.figures.render import plain_text
 
         ax.set_title(plain_text(f"{self.plant}: realizations of one design (hatched: loop not internally stable)"),
                      fontsize=9)
@@ -372,7 +372,7 @@ def add_parser(sub, add_problem_flags) -> None:
 def cmd_compare(args) -> int:
     from mesocircuit.atomic_io import atomic_write_all, check_output_path, refuse_inputs
     from mesocircuit.display import display_path
-    from mesocircuit.pipeline import run_inputs
+    from mesocircuit.outputs import run_inputs
     from mesocircuit.spec.flags import spec_from_args
 
     spec = spec_from_args(args, "compare", args.spec)
@@ -391,7 +391,7 @@ def cmd_compare(args) -> int:
     if "csv" in outputs:
         payloads[outputs["csv"]] = result.to_csv().encode()
     if "figure" in outputs:
-        from mesocircuit.figures.draw import _render
+        from mesocircuit.figures.render import render as _render
 
         payloads[outputs["figure"]] = _render(result.figure(), outputs["figure"].suffix.lower()[1:], 150)
     atomic_write_all(payloads)

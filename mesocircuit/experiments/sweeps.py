@@ -206,12 +206,11 @@ def tolerance_price(spec, tols: Sequence[float] = tuple(10.0 ** e for e in range
     """The rows of a sweep over `tol` (with the price columns), synthesizing once: the compile
     tolerance does not change the maps, only which gains are kept."""
     from mesocircuit.controller import compile_spec, synthesize_spec
-    from mesocircuit.experiments.loop import implemented_h2
     from mesocircuit.methods import Method
+    from mesocircuit.pipeline import implemented_h2_of
 
     maps = synthesize_spec(spec)
-    full = (implemented_h2(compile_spec(spec, maps=maps, tol=0.0).graph, maps) if maps.method == Method.SLS
-            else None)
+    full = implemented_h2_of(compile_spec(spec, maps=maps, tol=0.0).compiled) if maps.method == Method.SLS else None
     rows = []
     for tol in tols:
         checked = spec.with_overrides(tol=float(tol)).compile_tol
@@ -242,10 +241,10 @@ def _row(spec, built, price: bool, full_h2: float | None = None) -> dict:
                realization_error=_finite(compiled.realization_error))
     if price and maps.method == Method.SLS and maps.n_states <= PRICE_MAX_STATES:
         from mesocircuit.controller import compile_spec
-        from mesocircuit.experiments.loop import implemented_h2
+        from mesocircuit.pipeline import implemented_h2_of   # any realization (plant-model: its own loop)
 
-        at_tol = implemented_h2(compiled.graph, maps)
-        full = full_h2 if full_h2 is not None else implemented_h2(compile_spec(spec, maps=maps, tol=0.0).graph, maps)
+        at_tol = implemented_h2_of(compiled)
+        full = full_h2 if full_h2 is not None else implemented_h2_of(compile_spec(spec, maps=maps, tol=0.0).compiled)
         row.update(implemented_h2=_finite(at_tol),
                    implemented_cost_ratio=_finite(at_tol / full) if at_tol is not None and full else None)
     return row

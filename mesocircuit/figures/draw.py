@@ -1,21 +1,15 @@
 """Drawing of the paper's figures (matplotlib, PNG and SVG written atomically) from figure_data:
-impulse responses, sparsity, one node's memory patch and the IFP ratio over actuator density."""
+impulse responses, sparsity, one node's memory patch, the IFP ratio over actuator density and (for SLS)
+the tolerance-price curve."""
 
 from __future__ import annotations
 
-import io
-import sys
 from pathlib import Path
 
-import matplotlib
+from mesocircuit.figures.render import plain_text, render as _render  # first: it selects the Agg backend
 
-# headless by default; a session that already chose a backend (pyplot imported) keeps it, since
-# switching would close its figures. The drawing below uses Figure + the Agg canvas either way.
-if "matplotlib.pyplot" not in sys.modules:
-    matplotlib.use("Agg")
-
+import matplotlib  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.colors import ListedColormap, LogNorm  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
@@ -70,22 +64,6 @@ def write_figures(spec: Spec, out_dir, impulse_node: int = 3, ratio_nodes: int =
     atomic_write_all(payloads)  # one unit: all the figures or none
     fields = {f: getattr(data, f) for f in FigureData.__dataclass_fields__}
     return FigureSet(paths=list(payloads), **fields)
-
-
-def _render(fig: Figure, fmt: str, dpi: int) -> bytes:
-    buf = io.BytesIO()
-    # text stays text in the SVG (searchable, smaller); no date, so equal data give equal bytes
-    with matplotlib.rc_context({"svg.fonttype": "none", "svg.hashsalt": "mesocircuit"}):
-        FigureCanvasAgg(fig)
-        fig.savefig(buf, format=fmt, dpi=dpi, metadata={"Date": None} if fmt == "svg" else None)
-    return buf.getvalue()
-
-
-def plain_text(text) -> str:
-    """A user's string (a plant name is a file's stem) as matplotlib text shown as typed: every `$`
-    escaped, so that no part of it is parsed as mathtext (an unknown TeX command there is an error
-    when the figure is drawn). Matplotlib reads a backslash literally outside math, except before `$`."""
-    return str(text).replace("$", r"\$")
 
 
 def _problem_line(spec: Spec) -> str:
