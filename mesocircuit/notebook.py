@@ -48,7 +48,7 @@ def problem_repr(problem) -> str:
     SynthesisProblem's own, so this stays true when fields are added)."""
     import dataclasses
 
-    parts = [repr(problem.method), f"horizon={problem.horizon}"]
+    parts = [repr(str(problem.method)), f"horizon={problem.horizon}"]
     for f in dataclasses.fields(problem):
         if f.name in ("method", "horizon") or not f.repr:
             continue

@@ -19,12 +19,12 @@ from mesocircuit.compiler import CompiledController, SizeEstimate
 from mesocircuit.controller import compile_spec
 from mesocircuit.errors import InputError
 from mesocircuit.methods import Method
+from mesocircuit.outputs import run_inputs  # noqa: F401 - public here too (the files a run reads)
 from mesocircuit.spec import Spec
 from mesocircuit.synthesis import ClosedLoopMaps
 
 __all__ = ["Result", "PipelineResult", "run", "run_inputs", "report_json", "maps_npz", "implemented_h2_of"]
 
-from mesocircuit.outputs import run_inputs  # noqa: E402,F401 - the files a run reads (its home is outputs.py)
 from mesocircuit.notebook import attach_displays  # noqa: E402 - after the imports whose classes it dresses
 
 attach_displays()

@@ -43,7 +43,7 @@ def _spec_from_args(args):
 def _figure_payloads(figures: dict, folder, dpi: int = 150) -> dict:
     """name -> Figure as {folder/name.png, folder/name.svg: bytes}, rendered in memory, so that they
     are written with the run's other outputs as one unit."""
-    from mesocircuit.figures.draw import _render
+    from mesocircuit.figures.render import render as _render
 
     folder = Path(folder)
     return {folder / f"{name}.{fmt}": _render(fig, fmt, dpi) for name, fig in figures.items() for fmt in ("png", "svg")}

@@ -1,7 +1,7 @@
 """Figures of the experiments: the ablation map (the network with every communicative link coloured
-by the cost its removal adds, beside bar charts per class, node and link), sweep plots of any two
-columns, and the tolerance-price curve. Each function returns a matplotlib Figure; `write_figure`
-renders PNG and SVG atomically."""
+by the cost its removal adds, beside bar charts per class, node and link) and sweep plots of any two
+columns; the tolerance-price curve is one of the paper's figures (figures/draw.py) and is re-exported
+here. Each function returns a matplotlib Figure; `write_figure` renders PNG and SVG atomically."""
 
 from __future__ import annotations
 
@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 
-# the tolerance-price curve is drawn with the paper's figures (write_figures draws it for SLS specs)
 from mesocircuit.figures.draw import PATHWAY_COLORS, PATHWAY_LABELS, _render, draw_tolerance_price, plain_text  # noqa: F401
 from matplotlib.colors import LogNorm  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
