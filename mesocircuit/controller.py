@@ -7,8 +7,13 @@ where only the maps are needed or one synthesis serves several compiles)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from mesocircuit.errors import InputError
+
+if TYPE_CHECKING:  # imported where they are used: this module loads before synthesis/ and compiler/
+    from mesocircuit.compiler import CompiledController, SizeEstimate
+    from mesocircuit.synthesis import ClosedLoopMaps
 
 __all__ = ["SpecController", "compile_spec", "synthesize_spec"]
 
@@ -19,9 +24,9 @@ class SpecController:
     tolerance and realization) and the `size` estimate the spec was checked against (None when the
     maps were given, so nothing was synthesized)."""
 
-    maps: object
-    compiled: object
-    size: object = None
+    maps: "ClosedLoopMaps"
+    compiled: "CompiledController"
+    size: "SizeEstimate | None" = None
 
     @property
     def graph(self):
@@ -33,7 +38,7 @@ def synthesize_spec(spec, *, plant=None, problem=None, stages=None):
     solve, before any memory is spent), then `synthesize` with the spec's settings. `plant` and
     `problem` replace the spec's (the figures solve other methods and actuator subsets of one spec);
     `stages` is a progress.Stages whose "size check" and "synthesis" stages this starts."""
-    _check_spec(spec)
+    _check_spec(spec, "synthesize_spec")
     maps, _ = _synthesize(spec, plant, problem, stages)
     return maps
 
@@ -45,7 +50,7 @@ def compile_spec(spec, *, plant=None, problem=None, maps=None, tol: float | None
     synthesis, several tolerances). `plant` and `problem` replace the spec's, as for synthesize_spec;
     the spec's realization applies to its own method (another method gets that method's default).
     `stages` (progress.Stages) gets the "size check", "synthesis" and "compile" stages."""
-    _check_spec(spec)
+    _check_spec(spec, "compile_spec")
     size = None
     if maps is None:
         maps, size = _synthesize(spec, plant, problem, stages)
@@ -60,11 +65,11 @@ def compile_spec(spec, *, plant=None, problem=None, maps=None, tol: float | None
     return SpecController(maps=maps, compiled=compiled, size=size)
 
 
-def _check_spec(spec) -> None:
+def _check_spec(spec, what: str) -> None:
     from mesocircuit.spec import Spec
 
     if not isinstance(spec, Spec):
-        raise InputError(f"compile_spec needs a Spec (from load_spec or spec_from_options), got "
+        raise InputError(f"{what} needs a Spec (from load_spec or spec_from_options), got "
                          f"{type(spec).__name__}")
 
 

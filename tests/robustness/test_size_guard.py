@@ -9,7 +9,7 @@ import networkx as nx
 import pytest
 
 import mesocircuit.compiler.size as size_module
-import mesocircuit.pipeline as pipeline
+import mesocircuit.synthesis as synthesis_package  # compile_spec looks synthesize up here, at each call
 from mesocircuit.cli import main
 from mesocircuit.compiler import check_size, compile_maps, estimate_size
 from mesocircuit.errors import SizeError
@@ -91,7 +91,7 @@ def no_synthesis(monkeypatch):
     def refuse(*args, **kwargs):
         raise AssertionError("synthesize was called for a problem the size guard should have refused")
 
-    monkeypatch.setattr(pipeline, "synthesize", refuse)
+    monkeypatch.setattr(synthesis_package, "synthesize", refuse)
 
 
 @pytest.mark.parametrize("flags", [["--nodes", "200000", "--locality", "none"],
@@ -116,13 +116,13 @@ def test_cli_refuses_when_memory_is_short(tmp_path, capsys, monkeypatch, no_synt
 
 def test_the_guard_lets_ordinary_problems_through_to_synthesis(tmp_path, capsys, monkeypatch):
     calls = []
-    real = pipeline.synthesize
+    real = synthesis_package.synthesize
 
     def counting(*args, **kwargs):
         calls.append(args)
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(pipeline, "synthesize", counting)
+    monkeypatch.setattr(synthesis_package, "synthesize", counting)
     code = main(["compile", "--quiet", "--locality", "2", "--horizon", "5", "--json", str(tmp_path / "r.json")])
     assert code == 0, capsys.readouterr().err
     assert len(calls) == 1
