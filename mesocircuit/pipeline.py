@@ -179,6 +179,9 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
         "causal": bool(problem.causal) if problem.method == Method.MDESIGN else None,
         "sense_delay": int(problem.sense_delay),
     }
+    if maps.approx is not None:   # approximate localization (only when on: every other report stays as it was)
+        out["problem"]["approx_locality"] = float(problem.approx_locality)
+        out["approx"] = {k: (_num(v) if isinstance(v, float) else v) for k, v in maps.approx.to_dict().items()}
     if compiled.graph.provenance.realization is not None:   # not the method's default (patch): say which
         out["problem"]["realization"] = compiled.graph.provenance.realization
     out["synthesis"] = {
@@ -196,6 +199,11 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
                                                         compiled.max_gain)
     out["health"] = {k: (_num(v) if isinstance(v, float) else v) for k, v in health.to_dict().items()}
     out["health"]["warning"] = health.warning
+    if maps.approx is not None and health.stable is False:   # the Delta that feeds back is approximate localization's
+        out["health"]["warning"] += ("; here it is the Delta of approximate localization (gamma = "
+                                     f"{maps.approx.gamma:.3g}): a larger approx_locality (rob_coeff) shrinks it")
+    if maps.rfd is not None:   # actuators chosen by rfd (synthesis/rfd.py): what survived, both costs
+        out["rfd"] = maps.rfd.to_dict()
     out["schema"] = "mesocircuit.report/1"
     return json.loads(json.dumps(out, sort_keys=True))
 
@@ -285,6 +293,9 @@ def run_output_feedback(spec: Spec, sensed="all", sigma_v: float = 0.1, sigma_w:
     from mesocircuit.realizations.output_feedback import compile_output_feedback
     from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
 
+    if spec.problem.rfd is not None:
+        raise InputError("rfd chooses actuators for state feedback only (choosing sensors for output feedback is not "
+                         "implemented); drop rfd or use feedback = \"state\"")
     if meas is None:
         meas = measurement(spec.plant, sensed, sigma_v=sigma_v, sigma_w=sigma_w)
     maps = synthesize_output_feedback(spec.plant, spec.problem, meas)

@@ -151,6 +151,18 @@ SCHEMA: tuple[Key, ...] = (
     Key("synthesis", "l1_weight", Number("number >= 0", finite=True), "mu of the mixed objective H2 + mu L1 "
         "(with objective \"h2\"; 0: plain H2)", 0.0, "--l1-weight", "SynthesisProblem.l1_weight",
         report="cost.objective", report_note='"h2+l1" when > 0', example=0.5),
+    Key("synthesis", "approx_locality", Number("number > 0", finite=True), "approximate localization: rob_coeff of "
+        "SLSpy's SLS_Cons_ApproxdLocalized; R(k+1) = A R(k) + B M(k) + Delta(k), cost + rob_coeff ||Delta||_inf "
+        "(SLS, up to 20000 unknowns)", None, "--approx-locality", "SynthesisProblem.approx_locality",
+        default_note="none (off)", report="approx.gamma", report_note="and problem.approx_locality, only when on",
+        example=1000.0),
+    Key("synthesis", "rfd", Number("number >= 0", finite=True), "regularization for design: lambda of the group "
+        "lasso lambda sum_p ||row p of M|| that chooses the actuators; the design is re-solved with the survivors",
+        None, "--rfd", "SynthesisProblem.rfd", default_note="none (every actuator)", report="rfd.lambda",
+        report_note="the rfd section: kept actuators, both costs", example=0.1),
+    Key("synthesis", "rfd_variant", Word(("all-k", "m1"), checked=True), "rfd: which actuators survive: row of M "
+        "over every k above 1e-4 of the largest, or SLSpy's rule (row of M(1) above 1e-4); the report's rfd.variant "
+        "when rfd is set", "all-k", "--rfd-variant", "SynthesisProblem.rfd_variant", example="m1"),
     Key("synthesis", "causal", Boolean(), "M-Design: M(0) acts on the disturbance as it is sensed", True,
         "--causal", "SynthesisProblem.causal", report="problem.causal", report_note="null unless M-Design",
         example=False),

@@ -84,7 +84,7 @@ class RemedyText:
     def remedy_text(self) -> str:
         if not self.remedies:
             return "no single relaxation made it feasible; relax several constraints at once"
-        return ", or ".join(f"{r.label} (checked: feasible)" for r in self.remedies)
+        return ", or ".join(f"{r.label} (checked: {getattr(r, 'checked', 'feasible')})" for r in self.remedies)
 
 
 @dataclass(frozen=True)
@@ -315,8 +315,11 @@ def _verify(plant: Plant, problem: SynthesisProblem, failing: list) -> tuple[boo
 
 # ------------------------------------------------------------------ the diagnosis
 
-def diagnose(plant: Plant, problem: SynthesisProblem, column: int) -> Diagnosis:
-    """Diagnose an infeasible SLS / M-Design problem whose column `column` failed."""
+def diagnose(plant: Plant, problem: SynthesisProblem, column: int, solved_remedies=None) -> Diagnosis:
+    """Diagnose an infeasible SLS / M-Design problem whose column `column` failed. `solved_remedies`
+    (plant, problem) -> Relaxations adds the remedies that only a whole synthesis can check (synthesis
+    passes approximate localization's, approx_local.approx_remedy: this module solves no problem itself,
+    so it needs nothing of solve.py)."""
     node = int(plant.state_node[column])
     try:
         reps = _representatives(plant, problem)
@@ -345,6 +348,8 @@ def diagnose(plant: Plant, problem: SynthesisProblem, column: int) -> Diagnosis:
             tried.append(Relaxation(parameter, value, ok, detail))
             if ok:
                 break
+    if solved_remedies is not None:
+        tried.extend(solved_remedies(plant, problem))
     cause, explanation = _cause(plant, problem, column, node, tried, stuck)
     return Diagnosis(cause=cause, explanation=explanation, column=column, node=node, tried=tuple(tried),
                      at_limit=tuple(at_limit))

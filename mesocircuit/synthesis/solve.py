@@ -41,6 +41,10 @@ def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | 
     settings = RunSettings() if settings is None else settings
     if not isinstance(settings, RunSettings):
         raise InputError(f"synthesize needs RunSettings (or None), got {type(settings).__name__}")
+    if problem.rfd is not None and problem.method != Method.LQR:
+        from mesocircuit.synthesis.rfd import synthesize_rfd  # penalized stage, kept actuators, re-solve
+
+        return synthesize_rfd(plant, problem, settings)
     Q, Ru = weight_matrices(plant, problem)
     if problem.method == Method.LQR:
         return _synthesize_lqr(plant, problem, Q, Ru)
@@ -54,9 +58,15 @@ def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | 
     node_hops = _within(wide_hops, rmax)
     ctx = ColumnContext.build(plant, problem, node_hops, Q, Ru)
     columns = np.arange(plant.n_states)
-    notes = []
+    notes, gamma = [], None
     coupled = couples_columns(problem)  # H-inf, L1, H2 + mu L1: one cvxpy problem (synthesis/objectives.py)
-    if settings.solver == "cvxpy" or coupled:
+    if problem.approx_locality is not None:   # approximate localization: one cvxpy solve (approx_local.py)
+        from mesocircuit.synthesis.approx_local import solve_approx_local
+
+        triplets, status, solver, solver_notes, gamma = solve_approx_local(ctx, columns, plant, problem)
+        backend = "serial"
+        notes.extend(solver_notes)
+    elif settings.solver == "cvxpy" or coupled:
         triplets, status, solver, solver_notes = _solve_monolithic(ctx, columns, plant, problem, settings)
         backend = "serial"
         notes.extend(solver_notes)
@@ -80,12 +90,18 @@ def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | 
     act_hops = _state_pairs(node_hops, plant.actuator_node, plant.state_node)
     if reference.method != "dense":
         notes.append(reference.note)
+    if gamma is not None:
+        from mesocircuit.synthesis.approx_local import approx_result
+
+        approx = approx_result(plant, problem, R, M, gamma, h2)
+        notes.append(approx.summary)
     return ClosedLoopMaps(
         plant=plant, problem=problem, R=tuple(R), M=tuple(M), state_hops=state_hops, actuator_hops=act_hops,
         radius=radius, h2_cost=h2, lqr_cost=lqr, feasibility_residual=feas,
         residual=None if problem.fir else delta, solver=solver, backend=backend, status=status,
         solve_time=elapsed,
         notes=tuple(notes), lqr_method=reference.method, lqr_note=reference.note,
+        **({} if gamma is None else {"approx": approx}),
     )
 
 
@@ -128,9 +144,11 @@ def _synthesize_lqr(plant: Plant, problem: SynthesisProblem, Q, Ru) -> ClosedLoo
 
 def _lqr_notes(problem: SynthesisProblem) -> tuple[str, ...]:
     """What LQR leaves out of a problem that states it (it is centralized, undelayed u(t) = K x(t))."""
+    rfd = () if problem.rfd is None else (f"LQR is centralized over every actuator: rfd = {problem.rfd:g} does not "
+                                          f"apply to it (method 'sls' or 'mdesign' chooses actuators)",)
     if problem.sense_delay == 0:
-        return ()
-    return (f"LQR is undelayed full-state feedback u(t) = K x(t): the sensing delay s = {problem.sense_delay} "
+        return rfd
+    return rfd + (f"LQR is undelayed full-state feedback u(t) = K x(t): the sensing delay s = {problem.sense_delay} "
             f"does not apply to it (method 'sls' or 'mdesign' designs for it)",)
 
 
@@ -399,10 +417,11 @@ def _numerical_failure(detail: str) -> SolverError:
 def _diagnose_infeasible(plant: Plant, problem: SynthesisProblem, column: int, residual: float):
     """InfeasibleError carrying the diagnosis (synthesis/diagnose.py): cause and checked remedies
     (the sensing delay among the relaxations tried)."""
+    from mesocircuit.synthesis.approx_local import approx_remedy   # solved and checked stable, small plants only
     from mesocircuit.synthesis.diagnose import diagnose
 
     try:
-        diagnosis = diagnose(plant, problem, column)
+        diagnosis = diagnose(plant, problem, column, solved_remedies=approx_remedy)
     except ColumnNumericalFailure as exc:
         return _numerical_failure(str(exc))
     node = int(plant.state_node[column])

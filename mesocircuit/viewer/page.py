@@ -8,6 +8,7 @@ import html
 import json
 from importlib import resources
 
+from mesocircuit.graph.styles import edge_class_hex
 from mesocircuit.viewer.data import OUTFB_METHOD
 
 __all__ = ["render_page"]
@@ -115,12 +116,14 @@ def _outfb_summary(data: dict) -> str:
 
 
 def _legend(data: dict) -> str:
+    colour = edge_class_hex()   # the DOT export's and the figures' edge colours (graph/styles.py)
+    ifp, plain = colour["communicative_ifp"], colour["forward"]
     if data["summary"]["method"] == OUTFB_METHOD:
-        return ('links:<span style="border-top:2px dashed #d62728"></span>&beta; (communicative IFP)\n'
-                '<span style="border-top:2px solid #111"></span>y (sensor sharing) &middot; nodes: green = actuated '
+        return (f'links:<span style="border-top:2px dashed {ifp}"></span>&beta; (communicative IFP)\n'
+                f'<span style="border-top:2px solid {plain}"></span>y (sensor sharing) &middot; nodes: green = actuated '
                 '&middot; width = largest gain carried')
-    return ('links:<span style="border-top:2px dashed #d62728"></span>communicative IFP\n'
-            '<span style="border-top:2px solid #111"></span>sensed data &middot; nodes: green = actuated &middot; '
+    return (f'links:<span style="border-top:2px dashed {ifp}"></span>communicative IFP\n'
+            f'<span style="border-top:2px solid {plain}"></span>sensed data &middot; nodes: green = actuated &middot; '
             'width = largest gain carried')
 
 
