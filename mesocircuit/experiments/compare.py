@@ -174,7 +174,7 @@ class Comparison:
             if r["stable"] is not True:
                 tick.set_color("tab:red")
         ax.set_ylabel("count (log scale)")
-        from mesocircuit.figures.draw import plain_text
+        from mesocircuit.figures.render import plain_text
 
         what = "state- and output-feedback circuits" if self.output_feedback is not None else \
             "realizations of one design"
@@ -192,10 +192,9 @@ def compare(spec, realizations=None, output_feedback: bool | None = None) -> Com
     `spec`: a Spec or a spec file path. `output_feedback`: also synthesize the output-feedback design of
     the same plant and constraints (the spec's sensed nodes and noises) and add its row (None: when the
     spec says feedback = "output", or "output-feedback" is among `realizations`)."""
-    from mesocircuit.compiler import check_size
+    from mesocircuit.controller import synthesize_spec
     from mesocircuit.methods import DEFAULT_REALIZATION, SLS_REALIZATIONS, Method, realization_of
     from mesocircuit.spec import Spec, load_spec
-    from mesocircuit.synthesis import synthesize
 
     if isinstance(spec, (str, Path)):
         spec = load_spec(spec)
@@ -217,8 +216,7 @@ def compare(spec, realizations=None, output_feedback: bool | None = None) -> Com
     if output_feedback and method != Method.SLS:
         raise InputError(f"compare: output feedback is synthesized by SLS; method '{method.value}' has no "
                          f"output-feedback form (use method 'sls', or feedback = \"state\")")
-    check_size(spec.plant, spec.problem, settings=spec.settings)
-    maps = synthesize(spec.plant, spec.problem, spec.settings)
+    maps = synthesize_spec(spec)   # the size guard, then one synthesis for every realization
     result = compare_maps(maps, tol=spec.compile_tol, realizations=chosen)
     if not output_feedback:
         return result
@@ -229,7 +227,7 @@ def _with_output_feedback(result: Comparison, spec) -> Comparison:
     """`result` with the output-feedback row of the spec's plant and constraints appended (or refused,
     with the reason, where no such design exists)."""
     from mesocircuit.errors import InfeasibleError
-    from mesocircuit.pipeline import output_feedback_measurement
+    from mesocircuit.controller import output_feedback_measurement
     from mesocircuit.synthesis.output_feedback import synthesize_output_feedback
 
     values = spec.values
@@ -530,7 +528,7 @@ def add_parser(sub, add_problem_flags) -> None:
 def cmd_compare(args) -> int:
     from mesocircuit.atomic_io import atomic_write_all, check_output_path, refuse_inputs
     from mesocircuit.display import display_path
-    from mesocircuit.pipeline import run_inputs
+    from mesocircuit.outputs import run_inputs
     from mesocircuit.spec.flags import spec_from_args
 
     spec = spec_from_args(args, "compare", args.spec)
@@ -549,7 +547,7 @@ def cmd_compare(args) -> int:
     if "csv" in outputs:
         payloads[outputs["csv"]] = result.to_csv().encode()
     if "figure" in outputs:
-        from mesocircuit.figures.draw import _render
+        from mesocircuit.figures.render import render as _render
 
         payloads[outputs["figure"]] = _render(result.figure(), outputs["figure"].suffix.lower()[1:], 150)
     atomic_write_all(payloads)
