@@ -19,21 +19,29 @@ from matplotlib.ticker import MaxNLocator  # noqa: E402
 from mesocircuit.analysis.report import short_list  # noqa: E402
 from mesocircuit.atomic_io import atomic_write_all  # noqa: E402
 from mesocircuit.figures.data import FigureData, FigureSet, RatioPoint, _ordinal, figure_data  # noqa: E402
-from mesocircuit.graph.styles import edge_class_hex  # noqa: E402
+from mesocircuit.graph.kinds import EdgeClass  # noqa: E402
+from mesocircuit.graph.styles import EDGE_CLASS_STYLE  # noqa: E402
 from mesocircuit.methods import METHOD_TITLES, METHODS, Method  # noqa: E402
 from mesocircuit.spec import Spec  # noqa: E402
 
 __all__ = ["write_figures", "draw_impulse", "draw_sparsity", "draw_memory_patch", "draw_ratio", "draw_tolerance_price",
            "plain_text",
-           "PATHWAY_LABELS", "PATHWAY_COLORS"]
+           "PATHWAY_LABELS", "PATHWAY_COLORS", "PATHWAY_DASHED", "PATHWAY_MARKERS"]
 
 # the tolerance-price curve's grid (log; the default 1e-10 sits inside it)
 TOLERANCE_GRID = (1e-12, 1e-10, 1e-8, 1e-6, 1e-4, 1e-3, 1e-2, 1e-1)
 
 PATHWAY_LABELS = {"forward": "forward paths", "predictive_ifp": "predictive IFPs",
                   "communicative_ifp": "communicative IFPs"}
+_PATHWAY_CLASS = {"forward": EdgeClass.FORWARD, "predictive_ifp": EdgeClass.PREDICTIVE_IFP,
+                  "communicative_ifp": EdgeClass.COMMUNICATIVE_IFP}
 # the edge-class colours of the DOT export and the viewer: one table (graph/styles.py)
-PATHWAY_COLORS = {key: colour for key, colour in edge_class_hex().items() if key in PATHWAY_LABELS}
+PATHWAY_COLORS = {key: EDGE_CLASS_STYLE[cls].hex for key, cls in _PATHWAY_CLASS.items()}
+# the table's dashed classes (communicative IFPs, dashed in the DOT export) share their colour with another class
+# (predictive IFPs, both red): the figures draw them with square markers, and dashed where a line's style does not
+# already say something else (the ratio figure's dashes mean "allowed")
+PATHWAY_DASHED = {key: EDGE_CLASS_STYLE[cls].dashed for key, cls in _PATHWAY_CLASS.items()}
+PATHWAY_MARKERS = {key: "s" if dashed else "o" for key, dashed in PATHWAY_DASHED.items()}
 RATIO_COLOR = "#7b241c"
 SPARSITY_COLOR = "#1f4e79"
 IMPULSE_CMAP = "magma_r"
@@ -241,11 +249,11 @@ def draw_ratio(data: FigureData) -> Figure:
     fig = Figure(figsize=(13, 5.6), layout="constrained")
     ax_count, ax_ratio = fig.subplots(1, 2)
     for key, label in PATHWAY_LABELS.items():
-        colour = PATHWAY_COLORS[key]
+        colour, marker = PATHWAY_COLORS[key], PATHWAY_MARKERS[key]
         realized = [p.realized[key] for p in points]
         allowed = [p.allowed[key] for p in points]
-        ax_count.plot(xs, allowed, ls="--", marker="o", markersize=9, markerfacecolor="none", color=colour, lw=1.2)
-        ax_count.plot(xs, realized, ls="-", marker="o", markersize=4, color=colour, lw=1.6, label=label)
+        ax_count.plot(xs, allowed, ls="--", marker=marker, markersize=9, markerfacecolor="none", color=colour, lw=1.2)
+        ax_count.plot(xs, realized, ls="-", marker=marker, markersize=4, color=colour, lw=1.6, label=label)
         below = key == "forward"  # forward and predictive counts coincide at full actuation
         for x, v in zip(xs, realized):
             ax_count.annotate(f"{v}", (x, v), textcoords="offset points", xytext=(7, -12 if below else 4),
@@ -311,8 +319,9 @@ def draw_tolerance_price(rows: list[dict], title: str = "") -> Figure:
     rows = [rows[i] for i in order]
     fig = Figure(figsize=(13, 4.8), layout="constrained")
     ax_c, ax_e, ax_h = fig.subplots(1, 3)
-    for key in ("forward", "predictive_ifp", "communicative_ifp"):
-        ax_c.plot(tol, [r[key] for r in rows], marker="o", color=PATHWAY_COLORS[key], label=PATHWAY_LABELS[key])
+    for key, label in PATHWAY_LABELS.items():
+        ax_c.plot(tol, [r[key] for r in rows], marker=PATHWAY_MARKERS[key], ls="--" if PATHWAY_DASHED[key] else "-",
+                  color=PATHWAY_COLORS[key], label=label)
     ax_c.set_ylabel("realized pathways")
     ax_c.set_title("pathways kept", fontsize=10)
     ax_c.legend(fontsize=9)
