@@ -19,8 +19,8 @@ import scipy.sparse as sp
 
 from mesocircuit.analysis.structure import trace_chains
 from mesocircuit.graph.execute import lower
-from mesocircuit.graph.ir import BlockKind, EdgeClass, Role, SignalGraph
-from mesocircuit.graph.kinds import Storage, kind_is
+from mesocircuit.graph.ir import EdgeClass, Role, SignalGraph
+from mesocircuit.graph.kinds import Evaluation, Part, Storage, ValueKind, kind_is
 
 __all__ = ["OutfbRealizationReport", "check_outfb_realization", "OutfbClasses", "classify_outfb",
            "OutfbPathways", "outfb_pathways", "OutfbMemory", "outfb_memory", "run_outfb", "outfb_report",
@@ -42,7 +42,7 @@ def run_outfb(graph: SignalGraph, w_at, v_at, steps: int, batch: int, low=None):
     p = C.shape[0]
     nz, n = low.n_z, low.n_states
     nzw = nz + n
-    ys = np.flatnonzero((graph.kind == BlockKind.SUMMER) & (graph.role == Role.Y))
+    ys = np.flatnonzero(kind_is(graph.kind, "evaluation", Evaluation.SUM) & (graph.role == Role.Y))
     pos = np.full(graph.n_blocks, -1, dtype=np.int64)
     pos[low.y_block] = nzw + np.arange(low.y_block.size)
     y_at = np.full(p, -1, dtype=np.int64)
@@ -117,17 +117,23 @@ def classify_outfb(graph: SignalGraph) -> OutfbClasses:
     src, dst = graph.src.astype(np.int64), graph.dst.astype(np.int64)
     chains = trace_chains(graph)
     root = chains.root
-    physical = (kind == BlockKind.PLANT) | (kind == BlockKind.SENSOR) | ((kind == BlockKind.GAIN) & (role == Role.C_GAIN))
-    y_summer = (kind == BlockKind.SUMMER) & (role == Role.Y)
+    # what a kind is comes from the kind table (graph/kinds.py); what the compiler meant it for, from its role
+    is_gain = kind_is(kind, "value", ValueKind.GAIN)
+    is_cell = kind_is(kind, "storage", Storage.CELL)
+    joins = kind_is(kind, "joins_nodes", True)
+    is_plant = kind_is(kind, "part", Part.PLANT)
+    reads_plant = ~kind_is(kind, "plant_port", None)   # the sensors on the plant's output (not a sensing delay)
+    physical = is_plant | reads_plant | (is_gain & (role == Role.C_GAIN))
+    y_summer = kind_is(kind, "evaluation", Evaluation.SUM) & (role == Role.Y)
     derived = np.full(src.size, EdgeClass.FORWARD, dtype=np.int8)
     # predictive: R gains and the cells that only R gains read (cell lag beyond the line's largest forward read)
-    is_r = (kind == BlockKind.GAIN) & (role == Role.R_GAIN)
+    is_r = is_gain & (role == Role.R_GAIN)
     # a beta line is (signal root, reader node); a cell is forward when an M gain reads its line at its lag or later
     line_key = root.astype(np.int64) * graph.n_nodes + graph.node
-    forward = np.flatnonzero((kind == BlockKind.GAIN) & (role == Role.M_GAIN))
+    forward = np.flatnonzero(is_gain & (role == Role.M_GAIN))
     fwd_lag = np.full(graph.n_blocks * graph.n_nodes if graph.n_blocks else 0, -1, dtype=np.int64) \
         if graph.n_blocks * graph.n_nodes <= 10**7 else None
-    cells = (kind == BlockKind.DELAY) & (role == Role.LINE)
+    cells = is_cell & (role == Role.LINE)
     cell_ids = np.flatnonzero(cells)
     keys = np.unique(line_key[forward])
     best = np.full(keys.size, -1, dtype=np.int64)
@@ -139,13 +145,13 @@ def classify_outfb(graph: SignalGraph) -> OutfbClasses:
     del fwd_lag
     predictive_dst = is_r[dst] | (cells[dst] & ~cell_forward[dst])
     derived[predictive_dst | is_r[src]] = EdgeClass.PREDICTIVE_IFP
-    beta_link = (kind == BlockKind.LINK) & (role == Role.LINK)
+    beta_link = joins & (role == Role.LINK)
     derived[beta_link[src] | beta_link[dst]] = EdgeClass.COMMUNICATIVE_IFP
     derived[physical[src] | physical[dst] | y_summer[dst]] = EdgeClass.PLANT
-    derived[(kind[src] == BlockKind.ACTUATOR) & (kind[dst] == BlockKind.PLANT)] = EdgeClass.PLANT
+    derived[kind_is(kind[src], "part", Part.ACTUATOR) & is_plant[dst]] = EdgeClass.PLANT
     mismatch = np.flatnonzero(derived != graph.intent)
     counts = {c.name: int(np.count_nonzero(derived == c)) for c in EdgeClass}
-    y_links = int(np.count_nonzero((kind == BlockKind.LINK) & (role == Role.Y_LINK)))
+    y_links = int(np.count_nonzero(joins & (role == Role.Y_LINK)))
     return OutfbClasses(derived, mismatch, counts, y_links, int(np.count_nonzero(beta_link)))
 
 
@@ -229,8 +235,9 @@ class OutfbMemory:
 def outfb_memory(graph: SignalGraph) -> OutfbMemory:
     kind, role, node = graph.kind, graph.role, graph.node
     per = []
+    is_cell = kind_is(kind, "storage", Storage.CELL)
     for r in (Role.LINE, Role.Y_LINE):
-        sel = (kind == BlockKind.DELAY) & (role == r)
+        sel = is_cell & (role == r)
         per.append(np.bincount(node[sel], minlength=graph.n_nodes))
     links = kind_is(kind, "storage", Storage.LINK)
     sense = links & ~kind_is(kind, "joins_nodes", True)   # the SENSE kind: inside its node (graph/kinds.py)

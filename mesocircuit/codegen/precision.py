@@ -12,15 +12,18 @@ import numpy as np
 
 from mesocircuit.codegen.program import NONE, NodePrograms, Terms
 from mesocircuit.errors import InputError
-from mesocircuit.graph.ir import BlockKind, SignalGraph
-from mesocircuit.graph.kinds import Role
+from mesocircuit.graph.ir import SignalGraph
+from mesocircuit.graph.kinds import GAIN_LETTER, Role, ValueKind, kind_is
 
 __all__ = ["FLOAT32_TINY", "FLOAT32_MAX", "Flushed", "fit_float32"]
 
 FLOAT32_TINY = float(np.finfo(np.float32).tiny)   # smallest normal float
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 
-_LETTER = {int(Role.R_GAIN): "R", int(Role.M_GAIN): "M", int(Role.K_GAIN): "K"}
+# gains named as an entry of their map (the kind table's letters): X(k)[row, column] for the spectral
+# elements, K[row, column] for LQR's static gain; any other coefficient is a product of gains
+_SPECTRAL = (Role.R_GAIN, Role.M_GAIN, Role.N_GAIN, Role.L_GAIN)
+_LETTER = {int(r): GAIN_LETTER[r] for r in (*_SPECTRAL, Role.K_GAIN)}
 
 
 @dataclass(frozen=True)
@@ -48,7 +51,7 @@ def _owners(prog: NodePrograms) -> dict[str, np.ndarray]:
 
 def _name_gain(graph: SignalGraph, node: int, magnitude: float) -> str:
     """The IR gain behind a too-large coefficient at `node` (the largest there), in the paper's terms."""
-    gains = np.flatnonzero((graph.kind == BlockKind.GAIN) & (graph.node == node))
+    gains = np.flatnonzero(kind_is(graph.kind, "value", ValueKind.GAIN) & (graph.node == node))
     if gains.size == 0:
         return f"a coefficient of {magnitude:.3g} at node {node}"
     b = int(gains[np.argmax(np.abs(graph.value[gains]))])

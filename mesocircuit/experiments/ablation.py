@@ -22,7 +22,8 @@ from mesocircuit.errors import InputError
 from mesocircuit.experiments.loop import (COMPANION_LIMIT, ImplementedLoop, RemovalSet, companion_radius,
                                           implemented_loop, sparse_companion_radius, zeros_radius)
 from mesocircuit.graph.edit import remove_blocks
-from mesocircuit.graph.ir import BlockKind, Role, SignalGraph
+from mesocircuit.graph.ir import Role, SignalGraph
+from mesocircuit.graph.kinds import Evaluation, ValueKind, kind_is
 
 __all__ = ["Ablation", "AblationResult", "ablate", "ablate_blocks", "ablation_targets", "check_ablation_size",
            "CONVERGENCE_TOL", "MAX_HORIZON", "SPECTRA_BUDGET"]
@@ -129,7 +130,7 @@ def ablation_targets(graph: SignalGraph, loop: ImplementedLoop | None = None,
     state_node = np.asarray(graph.plant.state_node)
     actuator_node = np.asarray(graph.plant.actuator_node)
     reader = graph.node[blocks].astype(np.int64)
-    xhat = graph.blocks_of(BlockKind.SUMMER, Role.XHAT)
+    xhat = np.flatnonzero(kind_is(graph.kind, "evaluation", Evaluation.SUM) & (graph.role == Role.XHAT))
     has_xhat = np.zeros(graph.n_states, dtype=bool)
     has_xhat[graph.index[xhat].astype(np.int64)] = True
     src_node = state_node[g.col]
@@ -305,7 +306,7 @@ def _horizon_of(graph: SignalGraph) -> int:
     """T as experiments/loop.implemented_loop reads it (provenance, else the largest spectral index)."""
     if graph.provenance.horizon is not None:
         return int(graph.provenance.horizon)
-    return int(graph.k[graph.kind == BlockKind.GAIN].max(initial=1))
+    return int(graph.k[kind_is(graph.kind, "value", ValueKind.GAIN)].max(initial=1))
 
 
 def _removal(loop: ImplementedLoop, blocks: np.ndarray, index_of: dict) -> RemovalSet:

@@ -256,7 +256,8 @@ def output_feedback_row(maps, tol: float | None = None) -> dict:
 
     from mesocircuit.analysis.outfb import outfb_memory, outfb_pathways
     from mesocircuit.compiler import DEFAULT_TOL
-    from mesocircuit.graph.ir import BlockKind, Role
+    from mesocircuit.graph.ir import Role
+    from mesocircuit.graph.kinds import ValueKind, kind_is
     from mesocircuit.realizations.output_feedback import compile_output_feedback, outfb_health
 
     compiled = compile_output_feedback(maps, tol=DEFAULT_TOL if tol is None else tol)
@@ -265,14 +266,15 @@ def output_feedback_row(maps, tol: float | None = None) -> dict:
     mem = outfb_memory(graph)
     health = outfb_health(graph)
     # every link carries one signal (beta_j or y_q) per step from its source's node to its reader's
-    links = np.flatnonzero(graph.kind == BlockKind.LINK)
+    links = np.flatnonzero(kind_is(graph.kind, "joins_nodes", True))
     src = graph.source[links].astype(np.int64)
     from_node = np.where(graph.role[links] == Role.Y_LINK, maps.measurement.sensor_node[np.minimum(
         src, maps.measurement.n_sensors - 1)], maps.plant.state_node[np.minimum(src, maps.plant.n_states - 1)])
     reader = graph.node[links].astype(np.int64)
     cross = from_node != reader
     pairs = from_node[cross] * graph.n_nodes + reader[cross]
-    gains = (graph.kind == BlockKind.GAIN) & np.isin(graph.role, (Role.R_GAIN, Role.M_GAIN, Role.N_GAIN, Role.L_GAIN))
+    gains = kind_is(graph.kind, "value", ValueKind.GAIN) & np.isin(
+        graph.role, (Role.R_GAIN, Role.M_GAIN, Role.N_GAIN, Role.L_GAIN))
     h2, note = _outfb_implemented_h2(compiled, health)
     ifp = int(realized["predictive"]) + int(realized["communicative"])
     return {
@@ -358,9 +360,9 @@ def _multiply_adds(graph) -> int:
     summer); delays and links only move values."""
     import numpy as np
 
-    from mesocircuit.graph.ir import BlockKind
+    from mesocircuit.graph.kinds import ValueKind, kind_is
 
-    return int(np.count_nonzero(graph.kind == BlockKind.GAIN))
+    return int(np.count_nonzero(kind_is(graph.kind, "value", ValueKind.GAIN)))
 
 
 def implemented_h2_of(compiled, health=None) -> float | None:

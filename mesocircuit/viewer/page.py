@@ -9,6 +9,7 @@ import json
 from importlib import resources
 
 from mesocircuit.graph.styles import edge_class_hex
+from mesocircuit.methods import Method
 from mesocircuit.viewer.data import OUTFB_METHOD
 
 __all__ = ["render_page"]
@@ -44,7 +45,7 @@ def _summary(data: dict) -> str:
     parts.append(f"<div>{esc(str(plant.get('nodes', data['n_nodes'])))} nodes, "
                  f"{esc(str(plant.get('states', data['n_states'])))} states, "
                  f"{len(data['actuator_node'])} actuators; method {esc(data['method'])}"
-                 + (f", T = {problem['horizon']}" if problem.get("horizon") is not None and data["method"] != "lqr"
+                 + (f", T = {problem['horizon']}" if problem.get("horizon") is not None and data["method"] != Method.LQR
                     else "") + "</div>")
     cost = r.get("cost") or {}
     parts.append(f"<div>H2 {_num(cost.get('h2'))} &middot; LQR {_num(cost.get('lqr'))} &middot; "
