@@ -273,6 +273,8 @@ def _fmt(v, spec=".4f"):
 
 
 def format_report(result) -> str:
+    from mesocircuit.analysis.report import realization_reference
+
     r = result.report
     pl, pr, syn, cmp_ = r["plant"], r["problem"], r["synthesis"], r["compile"]
     lines = [
@@ -309,7 +311,8 @@ def format_report(result) -> str:
                  f"{mem['link_elements']} in links; per node {_short(mem['per_node'])}")
     lines += causality_lines(r["causality"])
     re_ = r["realization"]
-    lines.append(f"  realization  executing the graph reproduces the maps up to T: max error "
+    lines.append(f"  realization  executing the graph reproduces {realization_reference('approx' in r)} up to T: "
+                 f"max error "
                  f"{_fmt(re_['max_error'], '.1e')}; tolerance {cmp_['tol']:g} dropped {cmp_['gains_dropped']} of "
                  f"{cmp_['gains_kept'] + cmp_['gains_dropped']} gains (their price, the maps' change computed without "
                  f"executing: {_fmt(cmp_['realization_error'], '.1e')})")

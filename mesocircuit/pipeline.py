@@ -14,7 +14,7 @@ import numpy as np
 
 from mesocircuit.analysis import analyze
 from mesocircuit.analysis.health import HealthReport, numerical_health
-from mesocircuit.analysis.report import AnalysisReport, json_number as _num, realization_warning
+from mesocircuit.analysis.report import AnalysisReport, approx_health_note, json_number as _num, realization_warning
 from mesocircuit.compiler import CompiledController, SizeEstimate
 from mesocircuit.controller import compile_spec, output_feedback_measurement  # noqa: F401 - public here too
 from mesocircuit.errors import InputError
@@ -199,6 +199,8 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
                                                         compiled.max_gain)
     out["health"] = {k: (_num(v) if isinstance(v, float) else v) for k, v in health.to_dict().items()}
     out["health"]["warning"] = health.warning
+    if maps.approx is not None:   # its D_k carry the designed Delta (analysis/report.py)
+        out["health"]["note"] = approx_health_note(out["health"]["note"])
     if maps.approx is not None and health.stable is False:   # the Delta that feeds back is approximate localization's
         out["health"]["warning"] += ("; here it is the Delta of approximate localization (gamma = "
                                      f"{maps.approx.gamma:.3g}): a larger approx_locality (rob_coeff) shrinks it")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,7 +19,7 @@ from mesocircuit.graph.ir import SignalGraph
 from mesocircuit.graph.kinds import listed_kind_names
 
 __all__ = ["AnalysisReport", "analyze", "json_number", "short_list", "sensor_sharing", "realization_warning",
-           "REALIZATION_SLACK"]
+           "REALIZATION_SLACK", "realization_reference", "approx_health_note"]
 
 # the realization check may exceed the tolerance's price by round-off: this fraction of the largest gain
 # (round-off of a T-step execution is ~1e-14 of it; 1e-9 stays far from both round-off and real misses),
@@ -113,6 +114,31 @@ def realization_warning(max_error, price, max_gain) -> str | None:
     return (f"executing the graph misses the designed maps by {float(max_error):.1e}, more than the tolerance's "
             f"price {float(price):.1e} promises: the graph does not implement the gains it kept (a graph edited "
             f"by hand, or a compiler bug); check it with 'mesocircuit check' and report it")
+
+
+def realization_reference(approx: bool) -> str:
+    """What the realization check compares the executed graph with: the maps, or for a design of
+    approximate localization (synthesis/approx_local.py) its controller's own response, since the maps
+    carry the designed Delta and are off the exact recursion."""
+    return ("the designed controller's response (the maps carry Delta; approximate localization)" if approx
+            else "the maps")
+
+
+# the health pass's account of a loop whose kept gains are off feasibility (analysis/health.py)
+_DEFECTS = re.compile(r"the kept gains violate feasibility at k = (.*?)"
+                      r"(?: \((\d+) gains dropped by the tolerance\))?: (.*)\Z", re.S)
+
+
+def approx_health_note(note: str) -> str:
+    """The health note of a design of approximate localization: its loop's D_k are the designed Delta
+    (not, as for an exact design, the defects of dropped gains), so say so; a note of another form is
+    returned as it is."""
+    found = _DEFECTS.match(note or "")
+    if found is None:
+        return note
+    ks, dropped, rest = found.groups()
+    also = f"; {dropped} gains dropped by the tolerance" if dropped else ""
+    return f"the loop's D_k carry approximate localization's Delta (nonzero at k = {ks}{also}): {rest}"
 
 
 def json_number(v):
