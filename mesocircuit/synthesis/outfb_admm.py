@@ -89,13 +89,15 @@ class ADMMReport:
     history: tuple = field(default=(), repr=False)
     stopping_rule: str = STOPPING_RULE
 
-    def summary(self) -> str:
+    def summary(self, timings: bool = False) -> str:
+        """What the ADMM did and reached, the same for the same problem (it goes into the report JSON's
+        notes); `timings` adds the wall times of its setup and iterations (for a message)."""
         units = ", ".join(f"{k} {self.units[k]} local problems in {self.classes[k]} classes" for k in self.units)
         state = "converged" if self.converged else "NOT converged"
         return (f"ADMM {state} in {self.iterations} iterations (rho = {self.rho:g}, Anderson memory "
                 f"{self.anderson_memory}): primal residual {self.primal_residual:.2g}, dual residual "
-                f"{self.dual_residual:.2g} (tol {self.tol:g}); {units}; setup {self.setup_time:.2f} s, "
-                f"iterations {self.iterate_time:.2f} s")
+                f"{self.dual_residual:.2g} (tol {self.tol:g}); {units}"
+                + (f"; setup {self.setup_time:.2f} s, iterations {self.iterate_time:.2f} s" if timings else ""))
 
 
 # ------------------------------------------------------------------ local problems and their classes

@@ -686,7 +686,7 @@ def _run_admm(qp: QPData, strict: bool):
         cres = float(np.abs(qp.C @ z - qp.b).max(initial=0.0)) / max(1.0, float(np.abs(qp.b).max(initial=0.0)))
         if cres > 1e-6:  # the copies never met: the row and column equations are inconsistent
             raise KKTInfeasible(cres, z)
-        raise SolverError(f"the output-feedback ADMM did not converge: {report.summary()}; use solver 'sparse' "
+        raise SolverError(f"the output-feedback ADMM did not converge: {report.summary(timings=True)}; use solver 'sparse' "
                           f"(the exact sparse KKT)", status="not_converged")
     return None
 
@@ -750,13 +750,14 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
                 notes.append(convergence.summary())
             elif solver == "kkt":
                 z, _, rep = solve_kkt(qp)
-                how = (f"sparse KKT ({rep.backend} LDL', AMD ordering, factor {rep.factor_nnz} nonzeros in "
-                       f"{rep.factor_time:.2f} s), {rep.iterations} proximal-multiplier iteration(s)")
+                # no wall times in the notes: they go into the report JSON, the same for the same problem
+                how = (f"sparse KKT ({rep.backend} LDL', AMD ordering, factor {rep.factor_nnz} nonzeros), "
+                       f"{rep.iterations} proximal-multiplier iteration(s)")
             if admm is not None:
                 pass
             elif solver != "kkt":
                 z, _, rep = solve_sparse(qp)
-                how = f"sparse KKT ({rep.backend} supernodal LDL' + iterative refinement, {rep.factor_time:.2f} s)"
+                how = f"sparse KKT ({rep.backend} supernodal LDL' + iterative refinement)"
             if admm is None:
                 maps = _maps_from_vector(qp, z, sup)
                 status, name, iterations = "optimal", rep.backend if solver != "kkt" else f"kkt-{rep.backend}", \
