@@ -211,7 +211,8 @@ SCHEMA: tuple[Key, ...] = (
         commands=("compile",), example="out/r.dot"),
     Key("output", "svg", FilePath(), "render the graph to SVG here", None, "--svg", "Spec.outputs",
         commands=("compile",), example="out/r.svg"),
-    Key("output", "maps", FilePath(), "write R (T+1,n,n) and M (T+1,m,n) to this .npz", None, "--maps",
+    Key("output", "maps", FilePath(), "write the maps to this .npz: R (T+1,n,n) and M (T+1,m,n); with output "
+        "feedback also N (T+1,n,p), L (T+1,m,p) and C (p,n)", None, "--maps",
         "Spec.outputs", commands=("compile",), example="out/r.npz"),
     Key("output", "html", FilePath(), "write the interactive viewer (one self-contained, offline HTML file) here",
         None, "--html", "Spec.outputs", commands=("compile",), example="out/r.html"),
