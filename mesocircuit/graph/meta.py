@@ -16,7 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.errors import GraphError
-from mesocircuit.methods import METHODS, REALIZATIONS
+from mesocircuit.methods import METHODS, REALIZATIONS, Method
 
 __all__ = ["PlantInfo", "Provenance", "METHODS"]
 
@@ -122,6 +122,8 @@ class Provenance:
     def __post_init__(self):
         if self.method is not None and self.method not in METHODS:
             raise GraphError(f"provenance.method is {self.method!r}; it must be one of {', '.join(METHODS)}", key="method")
+        if self.method is not None:   # the type, whether it came from a synthesis or from a file's string
+            object.__setattr__(self, "method", Method(self.method))
         for key in ("horizon", "locality", "act_delay", "sense_delay", "gains_dropped"):
             val = getattr(self, key)
             if val is not None and (isinstance(val, (bool, np.bool_)) or not isinstance(val, (int, np.integer))
