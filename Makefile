@@ -4,7 +4,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 TESTSTAMP := $(VENV)/.installed-test
 
-.PHONY: demo test test-properties test-browser clean
+.PHONY: demo test test-properties test-slow test-browser clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -30,6 +30,10 @@ test: $(TESTSTAMP)
 test-properties: $(TESTSTAMP)
 	HYPOTHESIS_PROFILE=ci MPLBACKEND=Agg $(PY) -m pytest -m hypothesis
 	MESOCIRCUIT_README_SLOW=1 MPLBACKEND=Agg $(PY) -m pytest tests/test_readme.py
+
+# the checks marked slow (SLSpy run live, each beside its stored-numbers twin in make test); .ci/run runs it
+test-slow: $(TESTSTAMP)
+	MPLBACKEND=Agg $(PY) -m pytest -m slow
 
 # the viewer in headless Chromium (Debian: apt-get install chromium chromium-driver; .ci/run does it)
 test-browser: $(TESTSTAMP)

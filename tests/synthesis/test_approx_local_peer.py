@@ -38,6 +38,7 @@ def _assert_cli_equals_slspy(stored_path: Path, tmp_path: Path) -> None:
     assert ours["delta_norm"] == pytest.approx(ours["gamma"], rel=1e-6)   # the maps carry the Delta gamma bounds
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not (SLSPY / "slspy").is_dir(), reason="SLSpy snapshot (../shared/peers/SLSpy) is absent")
 def test_cli_equals_slspy_approx_localized_example(tmp_path):
     """SLSpy's own code, run now from the snapshot (benchmarks/store_slspy_approx.py), against our CLI."""

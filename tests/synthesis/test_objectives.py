@@ -180,6 +180,7 @@ def _assert_our_values_equal_slspy(path, tmp_path):
     assert float(stored["slspy_l1_localized"]) > float(stored["slspy_l1_centralized"]) * 1.1
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not (SLSPY / "slspy").is_dir(), reason="SLSpy snapshot (../shared/peers/SLSpy) is absent")
 def test_values_equal_slspy_state_feedback_example(tmp_path):
     """SLSpy's own code, run now from the snapshot (benchmarks/store_slspy_objectives.py), against ours."""

@@ -65,6 +65,7 @@ def live(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("row", [0, 2])   # centralized lambda = 10 (3 kept), localized lambda = 1 (8 kept)
 def test_rfd_equals_slspy_state_fdbk_rfd_example(live, tmp_path, row):
     """SLSpy's own code, run now from the snapshot, against our CLI."""
