@@ -11,7 +11,10 @@ import argparse
 import sys
 from pathlib import Path
 
+from mesocircuit.display import display_path  # one escaping rule for every name printed
 from mesocircuit.errors import InfeasibleError, InputError, MesocircuitError, SolverError
+from mesocircuit.methods import Method
+from mesocircuit.outputs import check_outputs as _check_outputs, write_all as _write_all
 
 EXIT_OK, EXIT_OTHER, EXIT_INPUT, EXIT_INFEASIBLE, EXIT_CAUSALITY = 0, 1, 2, 3, 4
 EQUATIONS_ALL_LIMIT = 16  # --equations without --node prints every node up to this many
@@ -107,7 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
 def _compile_outputs(args, spec, keys: tuple) -> dict:
     """The outputs a compile writes (the spec's [output] paths among `keys`, each overridden by its flag),
     checked before any work (none is an input of the run, none a device or link), and --node in range."""
-    from mesocircuit.pipeline import run_inputs
+    from mesocircuit.outputs import run_inputs
 
     outputs = {key: Path(v) for key, v in spec.outputs.items() if key in keys}
     labels = {key: f"output.{key} in the spec" for key in outputs}
@@ -240,53 +243,11 @@ def _spec_from_args(args):
 
 # ------------------------------------------------------------------ output
 
-try:  # one escaping rule for every name printed (mesocircuit/display.py, where it exists)
-    from mesocircuit.display import display_path
-except ImportError:  # pragma: no cover - until display.py lands: the same rule
-    def display_path(path) -> str:
-        """The path as text for a message: unchanged when every character is printable, else escaped
-        the way repr escapes a string (\\n, \\x1b, \\u202e, ...), without the quotes."""
-        import os
-
-        text = os.fsdecode(path) if isinstance(path, (bytes, os.PathLike)) else str(path)
-        return text if text.isprintable() else repr(text)[1:-1]
-
-
 def _printable(text: str) -> str:
     """A message for the terminal: every non-printable character but the newlines the message's own
     lines are joined by (a terminal escape from a file name inside it) escaped as display_path escapes
     names; names themselves are escaped where a message quotes them."""
     return "".join(c if c.isprintable() or c == "\n" else display_path(c) for c in str(text))
-
-
-def _write_all(payloads: dict) -> None:
-    """Write every output only after all of them were produced, as one unit (all or none)."""
-    from mesocircuit.atomic_io import atomic_write_all
-
-    atomic_write_all(payloads)
-
-
-def _check_outputs(outputs: dict, labels: dict | None = None, inputs: dict | None = None) -> None:
-    """Refuse unwritable or clashing output paths before any work, each named by its flag (or by
-    the spec key it came from, in `labels`), and any output that is one of the run's `inputs`
-    (label -> path: the spec, plant and edge files, a graph JSON)."""
-    import os
-
-    from mesocircuit.atomic_io import check_output_path, refuse_inputs
-
-    seen = {}
-    named = {}
-    for key, path in outputs.items():
-        flag = (labels or {}).get(key, f"--{key.replace('_', '-')}")
-        check_output_path(path, what=flag)
-        where = os.path.abspath(path)
-        if where in seen:
-            raise InputError(f"{seen[where]} and {flag} both write {display_path(path)}; give each output its own "
-                             f"file")
-        seen[where] = flag
-        named[flag] = path
-    if inputs:
-        refuse_inputs(named, inputs)
 
 
 def _svg_bytes(dot) -> bytes:
@@ -312,6 +273,8 @@ def _fmt(v, spec=".4f"):
 
 
 def format_report(result) -> str:
+    from mesocircuit.analysis.report import realization_reference
+
     r = result.report
     pl, pr, syn, cmp_ = r["plant"], r["problem"], r["synthesis"], r["compile"]
     lines = [
@@ -348,7 +311,8 @@ def format_report(result) -> str:
                  f"{mem['link_elements']} in links; per node {_short(mem['per_node'])}")
     lines += causality_lines(r["causality"])
     re_ = r["realization"]
-    lines.append(f"  realization  executing the graph reproduces the maps up to T: max error "
+    lines.append(f"  realization  executing the graph reproduces {realization_reference('approx' in r)} up to T: "
+                 f"max error "
                  f"{_fmt(re_['max_error'], '.1e')}; tolerance {cmp_['tol']:g} dropped {cmp_['gains_dropped']} of "
                  f"{cmp_['gains_kept'] + cmp_['gains_dropped']} gains (their price, the maps' change computed without "
                  f"executing: {_fmt(cmp_['realization_error'], '.1e')})")
@@ -380,7 +344,7 @@ def implemented_line(cost: dict) -> str:
 
 def problem_line(pr: dict) -> str:
     """The problem's parameters, only those its method uses (LQR: none of d, c, a, FIR)."""
-    if pr["method"] == "lqr":
+    if pr["method"] == Method.LQR:
         return f"lqr (infinite horizon; R, M listed up to T = {pr['horizon']})"
     loc = "none" if pr["locality"] is None else pr["locality"]
     c = "inf" if pr["comm_speed"] is None else f"{pr['comm_speed']:g}"
@@ -390,7 +354,7 @@ def problem_line(pr: dict) -> str:
     parts.append("FIR" if pr["fir"] else "truncated")
     if pr.get("realization"):   # shown only when not the method's default (patch)
         parts.append(f"realization {pr['realization']}")
-    if pr["method"] == "mdesign":
+    if pr["method"] == Method.MDESIGN:
         parts.append("causal" if pr.get("causal") else "strictly causal")
     return ", ".join(parts)
 
@@ -576,9 +540,10 @@ def _cmd_figures(args) -> int:
 
 
 def _cmd_demo(args) -> int:
+    from mesocircuit.controller import synthesize_spec
+    from mesocircuit.methods import METHODS
     from mesocircuit.pipeline import report_json, run
     from mesocircuit.spec import load_spec
-    from mesocircuit.synthesis import synthesize
 
     from mesocircuit.examples import example_path, resolve_spec_path
 
@@ -587,8 +552,8 @@ def _cmd_demo(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     print(f"The paper's ring ({display_path(spec.source)}): costs of the three methods (normalized by LQR)")
-    for method in ("lqr", "mdesign", "sls"):
-        maps = synthesize(spec.plant, spec.problem.replace(method=method), spec.settings)
+    for method in METHODS:
+        maps = synthesize_spec(spec, problem=spec.problem.replace(method=method))
         print(f"  {method:<8} H2 {maps.h2_cost:9.4f}   normalized {_fmt(maps.normalized_cost)}")
     print()
     result = run(spec)
@@ -627,20 +592,15 @@ def _add_codegen_parser(sub) -> None:
 
 def _cmd_codegen(args) -> int:
     from mesocircuit.codegen.api import _check_out_dir, codegen
-    from mesocircuit.compiler import check_size, compile_maps
+    from mesocircuit.controller import compile_spec
     from mesocircuit.spec.flags import spec_from_args
-    from mesocircuit.synthesis import synthesize
 
     spec = spec_from_args(args, _CODEGEN_FLAGS, args.spec)
     _check_out_dir(args.out)
     if spec.values.get("synthesis.feedback") == "output":
         return _codegen_output_feedback(args, spec)
-    with _stages(["synthesis", "compile", "code generation"], spec.settings.quiet, "codegen") as st:
-        st.start("synthesis")
-        check_size(spec.plant, spec.problem, settings=spec.settings)
-        maps = synthesize(spec.plant, spec.problem, spec.settings)
-        st.start("compile")
-        compiled = compile_maps(maps, tol=spec.compile_tol, realization=spec.realization)
+    with _stages(["size check", "synthesis", "compile", "code generation"], spec.settings.quiet, "codegen") as st:
+        compiled = compile_spec(spec, stages=st).compiled
         st.start("code generation")
         generated = codegen(compiled, args.out, variant=args.variant, float32=args.float32)
     print(generated.summary())

@@ -14,15 +14,18 @@ import numpy as np
 
 from mesocircuit.analysis import analyze
 from mesocircuit.analysis.health import HealthReport, numerical_health
-from mesocircuit.analysis.report import AnalysisReport, json_number as _num, realization_warning
-from mesocircuit.compiler import CompiledController, SizeEstimate, check_size, compile_maps
+from mesocircuit.analysis.report import AnalysisReport, approx_health_note, json_number as _num, realization_warning
+from mesocircuit.compiler import CompiledController, SizeEstimate
+from mesocircuit.controller import compile_spec, output_feedback_measurement  # noqa: F401 - public here too
 from mesocircuit.errors import InputError
+from mesocircuit.methods import Method
+from mesocircuit.outputs import run_inputs  # noqa: F401 - public here too (the files a run reads)
 from mesocircuit.spec import Spec
-from mesocircuit.synthesis import ClosedLoopMaps, synthesize
+from mesocircuit.synthesis import ClosedLoopMaps
 from mesocircuit.synthesis.objectives import couples_columns, objective_name, objective_value
-from mesocircuit.synthesis.solve import weight_matrices
+from mesocircuit.synthesis.weights import weight_matrices
 
-__all__ = ["Result", "PipelineResult", "run", "run_inputs", "report_json", "maps_npz"]
+__all__ = ["Result", "PipelineResult", "run", "run_inputs", "report_json", "maps_npz", "implemented_h2_of"]
 
 from mesocircuit.notebook import attach_displays  # noqa: E402 - after the imports whose classes it dresses
 
@@ -96,12 +99,8 @@ def run(spec: Spec | str | Path, realization: bool | None = None) -> Result:
     if implemented:
         names.append("implemented H2")
     with Stages(names, quiet=spec.settings.quiet) as stages:
-        stages.start("size check")
-        size = check_size(spec.plant, spec.problem, settings=spec.settings)
-        stages.start("synthesis")
-        maps = synthesize(spec.plant, spec.problem, spec.settings)
-        stages.start("compile")
-        compiled = compile_maps(maps, tol=spec.compile_tol, realization=spec.realization)
+        built = compile_spec(spec, stages=stages)   # size check, synthesis, compile
+        maps, compiled, size = built.maps, built.compiled, built.size
         stages.start("analysis")
         analysis = analyze(compiled.graph, compiled.maps, realization=realization)
         stages.start("health")
@@ -109,7 +108,7 @@ def run(spec: Spec | str | Path, realization: bool | None = None) -> Result:
         implemented_h2 = None
         if implemented:
             stages.start("implemented H2")
-            implemented_h2 = _implemented_h2(compiled, health)
+            implemented_h2 = implemented_h2_of(compiled, health)
     report = _report(spec, maps, compiled, analysis, health, implemented_h2)
     return Result(spec=spec, maps=maps, compiled=compiled, analysis=analysis, health=health, size=size,
                   report=report)
@@ -120,13 +119,14 @@ IMPLEMENTED_H2_MAX_STATES = 400
 
 
 def _implemented_applies(spec: Spec) -> bool:
-    return spec.problem.method == "sls" and spec.plant.n_states <= IMPLEMENTED_H2_MAX_STATES
+    return spec.problem.method == Method.SLS and spec.plant.n_states <= IMPLEMENTED_H2_MAX_STATES
 
 
-def _implemented_h2(compiled: CompiledController, health: HealthReport) -> float | None:
-    """H2 of plant + compiled graph over an infinite horizon (what `ablate` calls the intact cost);
-    None when the implemented loop is not internally stable."""
-    if health.stable is False:
+def implemented_h2_of(compiled: CompiledController, health: HealthReport | None = None) -> float | None:
+    """H2 of plant + compiled graph over an infinite horizon (what `ablate` calls the intact cost), for
+    any realization of an SLS design; None when the implemented loop is not internally stable (`health`,
+    when given, says so first)."""
+    if health is not None and health.stable is False:
         return None
     from mesocircuit.realizations import realization_of_graph
 
@@ -140,7 +140,7 @@ def _implemented_h2(compiled: CompiledController, health: HealthReport) -> float
 
 
 def _implemented_note(spec: Spec, h2: float | None, health: HealthReport) -> str:
-    if spec.problem.method != "sls":
+    if spec.problem.method != Method.SLS:
         return f"not computed: {spec.problem.method} is realized as designed (no truncated SLS tail)"
     if spec.plant.n_states > IMPLEMENTED_H2_MAX_STATES:
         return (f"not computed: {spec.plant.n_states} states is above the {IMPLEMENTED_H2_MAX_STATES} up to "
@@ -175,8 +175,8 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
         "locality": None if problem.locality is None else int(problem.locality),
         "comm_speed": None if problem.comm_speed is None else float(problem.comm_speed),
         # LQR has no horizon constraint: its response is infinite whatever fir says
-        "act_delay": int(problem.act_delay), "fir": None if problem.method == "lqr" else bool(problem.fir),
-        "causal": bool(problem.causal) if problem.method == "mdesign" else None,
+        "act_delay": int(problem.act_delay), "fir": None if problem.method == Method.LQR else bool(problem.fir),
+        "causal": bool(problem.causal) if problem.method == Method.MDESIGN else None,
         "sense_delay": int(problem.sense_delay),
     }
     if maps.approx is not None:   # approximate localization (only when on: every other report stays as it was)
@@ -188,7 +188,7 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
         "solver": maps.solver,
         "status": maps.status,
         "feasibility_residual": _num(float(np.max(maps.feasibility_residual, initial=0.0))),
-        "truncation_residual": None if problem.fir or problem.method == "lqr" else _num(maps.residual_norm),
+        "truncation_residual": None if problem.fir or problem.method == Method.LQR else _num(maps.residual_norm),
         "notes": list(maps.notes),
     }
     out["compile"] = {
@@ -199,6 +199,8 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
                                                         compiled.max_gain)
     out["health"] = {k: (_num(v) if isinstance(v, float) else v) for k, v in health.to_dict().items()}
     out["health"]["warning"] = health.warning
+    if maps.approx is not None:   # its D_k carry the designed Delta (analysis/report.py)
+        out["health"]["note"] = approx_health_note(out["health"]["note"])
     if maps.approx is not None and health.stable is False:   # the Delta that feeds back is approximate localization's
         out["health"]["warning"] += ("; here it is the Delta of approximate localization (gamma = "
                                      f"{maps.approx.gamma:.3g}): a larger approx_locality (rob_coeff) shrinks it")
@@ -206,23 +208,6 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
         out["rfd"] = maps.rfd.to_dict()
     out["schema"] = "mesocircuit.report/1"
     return json.loads(json.dumps(out, sort_keys=True))
-
-
-# the plant keys that name files a run reads (spec/schema.py)
-_INPUT_KEYS = (("plant.file", "plant file"), ("plant.edges_file", "edge file"), ("plant.edges", "edge file"))
-
-
-def run_inputs(spec: Spec) -> dict[str, Path]:
-    """The files a run of `spec` reads, by what they are: the spec file and every plant data file it
-    names (resolved as the run resolves them). No output may be one of them."""
-    inputs = {}
-    if spec.source and Path(spec.source).is_file():
-        inputs["spec"] = Path(spec.source)
-    for dotted, what in _INPUT_KEYS:
-        value = spec.values.get(dotted)
-        if isinstance(value, Path) or (isinstance(value, str) and dotted != "plant.edges"):
-            inputs[f"{what} ({dotted})"] = Path(value)
-    return inputs
 
 
 def report_json(result: Result) -> bytes:
@@ -280,25 +265,6 @@ class OutputFeedbackResult:
         return render_page(outfb_page_data(self.compiled.graph, self.report, str(title),
                                            classes=getattr(self.analysis, "classes", None),
                                            mem=getattr(self.analysis, "memory", None)))
-
-
-def output_feedback_measurement(spec: Spec, sensed=None, sigma_v: float = 0.1, sigma_w: float = 1.0):
-    """What the run measures: the plant file's C (and sensor_node) when the spec's plant is a file holding C,
-    else `sensed` nodes (default "all") measuring their states. A file's C and `sensed` together are refused."""
-    from mesocircuit.synthesis.output_feedback import measurement
-
-    if spec.values.get("plant.kind") == "matrices" and spec.values.get("plant.file") is not None:
-        from mesocircuit.display import display_path
-        from mesocircuit.synthesis.plant_files import load_output_plant_file
-
-        path = spec.values["plant.file"]
-        _, meas = load_output_plant_file(path, sigma_v=sigma_v, sigma_w=sigma_w)
-        if meas is not None:
-            if sensed is not None:
-                raise InputError(f"--sensed and the C in {display_path(path)} both say what is measured; drop "
-                                 f"--sensed to use the file's C, or store the file without C")
-            return meas
-    return measurement(spec.plant, "all" if sensed is None else sensed, sigma_v=sigma_v, sigma_w=sigma_w)
 
 
 def run_output_feedback(spec: Spec, sensed="all", sigma_v: float = 0.1, sigma_w: float = 1.0,

@@ -22,7 +22,8 @@ from mesocircuit.errors import InputError
 from mesocircuit.experiments.loop import (COMPANION_LIMIT, ImplementedLoop, RemovalSet, companion_radius,
                                           implemented_loop, sparse_companion_radius, zeros_radius)
 from mesocircuit.graph.edit import remove_blocks
-from mesocircuit.graph.ir import BlockKind, Role, SignalGraph
+from mesocircuit.graph.ir import Role, SignalGraph
+from mesocircuit.graph.kinds import Evaluation, ValueKind, kind_is
 
 __all__ = ["Ablation", "AblationResult", "ablate", "ablate_blocks", "ablation_targets", "check_ablation_size",
            "CONVERGENCE_TOL", "MAX_HORIZON", "SPECTRA_BUDGET"]
@@ -129,7 +130,7 @@ def ablation_targets(graph: SignalGraph, loop: ImplementedLoop | None = None,
     state_node = np.asarray(graph.plant.state_node)
     actuator_node = np.asarray(graph.plant.actuator_node)
     reader = graph.node[blocks].astype(np.int64)
-    xhat = graph.blocks_of(BlockKind.SUMMER, Role.XHAT)
+    xhat = np.flatnonzero(kind_is(graph.kind, "evaluation", Evaluation.SUM) & (graph.role == Role.XHAT))
     has_xhat = np.zeros(graph.n_states, dtype=bool)
     has_xhat[graph.index[xhat].astype(np.int64)] = True
     src_node = state_node[g.col]
@@ -271,7 +272,7 @@ def check_ablation_size(n_states: int, n_inputs: int, horizon: int, limit: int |
 def _graph_of(target, maps=None):
     """(graph, maps) of an ablation target, each size-checked before the loop is built (a Spec before
     it is synthesized); the maps supply the cost weights."""
-    from mesocircuit.compiler import CompiledController, compile_maps
+    from mesocircuit.compiler import CompiledController
 
     if isinstance(target, SignalGraph):
         graph = target
@@ -280,21 +281,20 @@ def _graph_of(target, maps=None):
     elif hasattr(target, "compiled") and isinstance(getattr(target, "compiled"), CompiledController):
         graph, maps = target.compiled.graph, target.compiled.maps if maps is None else maps
     else:
+        from mesocircuit.controller import compile_spec
         from mesocircuit.spec import Spec
-        from mesocircuit.synthesis import synthesize
 
         if not isinstance(target, Spec):
             raise InputError(f"ablate needs a Spec, a PipelineResult, a CompiledController or a SignalGraph, "
                              f"got {type(target).__name__}")
         from mesocircuit.methods import Method
 
-        if Method(target.problem.method) != Method.SLS:
+        if target.problem.method != Method.SLS:
             raise InputError(f"ablation removes internal feedback pathways, which only SLS controllers have; the "
-                             f"spec asks for method {target.problem.method!r} (use method = \"sls\")")
+                             f"spec asks for method '{target.problem.method}' (use method = \"sls\")")
         check_ablation_size(target.plant.n_states, target.plant.n_inputs, target.problem.T)
-        compiled = compile_maps(synthesize(target.plant, target.problem, target.settings), tol=target.compile_tol,
-                                realization=target.realization)
-        graph, maps = compiled.graph, compiled.maps
+        built = compile_spec(target)
+        graph, maps = built.graph, built.maps
     if graph.plant_block is None or not graph.plant.has_matrices:
         raise InputError("the graph has no plant block or plant matrices; compile with the plant "
                          "(compile_maps(..., plant_block=True))")
@@ -306,7 +306,7 @@ def _horizon_of(graph: SignalGraph) -> int:
     """T as experiments/loop.implemented_loop reads it (provenance, else the largest spectral index)."""
     if graph.provenance.horizon is not None:
         return int(graph.provenance.horizon)
-    return int(graph.k[graph.kind == BlockKind.GAIN].max(initial=1))
+    return int(graph.k[kind_is(graph.kind, "value", ValueKind.GAIN)].max(initial=1))
 
 
 def _removal(loop: ImplementedLoop, blocks: np.ndarray, index_of: dict) -> RemovalSet:

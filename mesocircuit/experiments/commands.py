@@ -6,7 +6,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from mesocircuit.display import display_path
 from mesocircuit.errors import InputError
+from mesocircuit.outputs import check_outputs
 
 __all__ = ["add_parsers", "COMMANDS"]
 
@@ -41,7 +43,7 @@ def _spec_from_args(args):
 def _figure_payloads(figures: dict, folder, dpi: int = 150) -> dict:
     """name -> Figure as {folder/name.png, folder/name.svg: bytes}, rendered in memory, so that they
     are written with the run's other outputs as one unit."""
-    from mesocircuit.figures.draw import _render
+    from mesocircuit.figures.render import render as _render
 
     folder = Path(folder)
     return {folder / f"{name}.{fmt}": _render(fig, fmt, dpi) for name, fig in figures.items() for fmt in ("png", "svg")}
@@ -60,7 +62,7 @@ def _check_figure_folder(folder, flag: str) -> None:
 def _write_unit(payloads: dict, folders) -> None:
     """Create the figure folders, write every payload as one unit; on failure remove the folders this
     call created (nothing is left behind)."""
-    from mesocircuit.cli import _write_all
+    from mesocircuit.outputs import write_all
 
     created = []
     for folder in folders:
@@ -69,7 +71,7 @@ def _write_unit(payloads: dict, folders) -> None:
         folder.mkdir(parents=True, exist_ok=True)
         created += missing  # deepest first
     try:
-        _write_all(payloads)
+        write_all(payloads)
     except BaseException:
         for folder in created:
             try:
@@ -79,40 +81,29 @@ def _write_unit(payloads: dict, folders) -> None:
         raise
 
 
-def display_path(path) -> str:
-    from mesocircuit.cli import display_path as show
-
-    return show(path)
-
-
 def _cmd_ablate(args) -> int:
-    from mesocircuit.cli import _check_outputs
     from mesocircuit.experiments.ablation import ablate, check_ablation_size
-    from mesocircuit.pipeline import run_inputs
+    from mesocircuit.outputs import run_inputs
 
     spec = _spec_from_args(args)
     if args.json:
-        _check_outputs({"json": Path(args.json)}, inputs=run_inputs(spec))
+        check_outputs({"json": Path(args.json)}, inputs=run_inputs(spec))
     if args.figure:
         _check_figure_folder(args.figure, "--figure")
     groups = tuple(g.strip() for g in args.groups.split(",") if g.strip())
-    from mesocircuit.compiler import check_size, compile_maps
+    from mesocircuit.controller import compile_spec
+    from mesocircuit.methods import Method
     from mesocircuit.progress import Stages
-    from mesocircuit.synthesis import synthesize
 
-    if spec.problem.method != "sls":
+    if spec.problem.method != Method.SLS:
         ablate(spec, groups=groups)  # refuses it, with the reason (only SLS has internal feedback pathways)
-    names = ["synthesis", "compile", "ablations"] + (["figure"] if args.figure else [])
+    # the ablation's own memory (dense frequency samples), refused before any synthesis
+    check_ablation_size(spec.plant.n_states, spec.plant.n_inputs, spec.problem.T)
+    names = ["size check", "synthesis", "compile", "ablations"] + (["figure"] if args.figure else [])
     with Stages(names, quiet=spec.settings.quiet, prefix="ablate") as stages:
-        stages.start("synthesis")
-        check_size(spec.plant, spec.problem, settings=spec.settings)
-        # the ablation's own memory (dense frequency samples), refused before any synthesis
-        check_ablation_size(spec.plant.n_states, spec.plant.n_inputs, spec.problem.T)
-        maps = synthesize(spec.plant, spec.problem, spec.settings)
-        stages.start("compile")
-        compiled = compile_maps(maps, tol=spec.compile_tol)
+        built = compile_spec(spec, stages=stages)
         stages.start(f"ablations ({', '.join(groups)})")
-        result = ablate(compiled, groups=groups, maps=maps)
+        result = ablate(built.compiled, groups=groups, maps=built.maps)
         payloads = {}
         if args.json:
             payloads[Path(args.json)] = (json.dumps(result.to_dict(), indent=1, sort_keys=True) + "\n").encode()
@@ -161,16 +152,15 @@ def _verdict(e) -> str:
 
 
 def _cmd_sweep(args) -> int:
-    from mesocircuit.cli import _check_outputs
     from mesocircuit.experiments.sweeps import parse_vary, rows_to_csv, rows_to_json, sweep
-    from mesocircuit.pipeline import run_inputs
+    from mesocircuit.outputs import run_inputs
 
     spec = _spec_from_args(args)
     if not args.vary:
         raise InputError("sweep needs at least one --vary KEY=V1,V2,... (e.g. --vary actuated=all,even)")
     grid = parse_vary(args.vary)
     outputs = {k: Path(getattr(args, k)) for k in ("csv", "json") if getattr(args, k)}
-    _check_outputs(outputs, inputs=run_inputs(spec))
+    check_outputs(outputs, inputs=run_inputs(spec))
     if args.figure:
         _check_figure_folder(args.figure, "--figure")
     plots = [_plot_pair(p) for p in args.plot]

@@ -174,7 +174,7 @@ class Comparison:
             if r["stable"] is not True:
                 tick.set_color("tab:red")
         ax.set_ylabel("count (log scale)")
-        from mesocircuit.figures.draw import plain_text
+        from mesocircuit.figures.render import plain_text
 
         what = "state- and output-feedback circuits" if self.output_feedback is not None else \
             "realizations of one design"
@@ -192,10 +192,9 @@ def compare(spec, realizations=None, output_feedback: bool | None = None) -> Com
     `spec`: a Spec or a spec file path. `output_feedback`: also synthesize the output-feedback design of
     the same plant and constraints (the spec's sensed nodes and noises) and add its row (None: when the
     spec says feedback = "output", or "output-feedback" is among `realizations`)."""
-    from mesocircuit.compiler import check_size
+    from mesocircuit.controller import synthesize_spec
     from mesocircuit.methods import DEFAULT_REALIZATION, SLS_REALIZATIONS, Method, realization_of
     from mesocircuit.spec import Spec, load_spec
-    from mesocircuit.synthesis import synthesize
 
     if isinstance(spec, (str, Path)):
         spec = load_spec(spec)
@@ -217,8 +216,7 @@ def compare(spec, realizations=None, output_feedback: bool | None = None) -> Com
     if output_feedback and method != Method.SLS:
         raise InputError(f"compare: output feedback is synthesized by SLS; method '{method.value}' has no "
                          f"output-feedback form (use method 'sls', or feedback = \"state\")")
-    check_size(spec.plant, spec.problem, settings=spec.settings)
-    maps = synthesize(spec.plant, spec.problem, spec.settings)
+    maps = synthesize_spec(spec)   # the size guard, then one synthesis for every realization
     result = compare_maps(maps, tol=spec.compile_tol, realizations=chosen)
     if not output_feedback:
         return result
@@ -229,7 +227,7 @@ def _with_output_feedback(result: Comparison, spec) -> Comparison:
     """`result` with the output-feedback row of the spec's plant and constraints appended (or refused,
     with the reason, where no such design exists)."""
     from mesocircuit.errors import InfeasibleError
-    from mesocircuit.pipeline import output_feedback_measurement
+    from mesocircuit.controller import output_feedback_measurement
     from mesocircuit.synthesis.output_feedback import synthesize_output_feedback
 
     values = spec.values
@@ -258,7 +256,8 @@ def output_feedback_row(maps, tol: float | None = None) -> dict:
 
     from mesocircuit.analysis.outfb import outfb_memory, outfb_pathways
     from mesocircuit.compiler import DEFAULT_TOL
-    from mesocircuit.graph.ir import BlockKind, Role
+    from mesocircuit.graph.ir import Role
+    from mesocircuit.graph.kinds import ValueKind, kind_is
     from mesocircuit.realizations.output_feedback import compile_output_feedback, outfb_health
 
     compiled = compile_output_feedback(maps, tol=DEFAULT_TOL if tol is None else tol)
@@ -267,14 +266,15 @@ def output_feedback_row(maps, tol: float | None = None) -> dict:
     mem = outfb_memory(graph)
     health = outfb_health(graph)
     # every link carries one signal (beta_j or y_q) per step from its source's node to its reader's
-    links = np.flatnonzero(graph.kind == BlockKind.LINK)
+    links = np.flatnonzero(kind_is(graph.kind, "joins_nodes", True))
     src = graph.source[links].astype(np.int64)
     from_node = np.where(graph.role[links] == Role.Y_LINK, maps.measurement.sensor_node[np.minimum(
         src, maps.measurement.n_sensors - 1)], maps.plant.state_node[np.minimum(src, maps.plant.n_states - 1)])
     reader = graph.node[links].astype(np.int64)
     cross = from_node != reader
     pairs = from_node[cross] * graph.n_nodes + reader[cross]
-    gains = (graph.kind == BlockKind.GAIN) & np.isin(graph.role, (Role.R_GAIN, Role.M_GAIN, Role.N_GAIN, Role.L_GAIN))
+    gains = kind_is(graph.kind, "value", ValueKind.GAIN) & np.isin(
+        graph.role, (Role.R_GAIN, Role.M_GAIN, Role.N_GAIN, Role.L_GAIN))
     h2, note = _outfb_implemented_h2(compiled, health)
     ifp = int(realized["predictive"]) + int(realized["communicative"])
     return {
@@ -360,9 +360,9 @@ def _multiply_adds(graph) -> int:
     summer); delays and links only move values."""
     import numpy as np
 
-    from mesocircuit.graph.ir import BlockKind
+    from mesocircuit.graph.kinds import ValueKind, kind_is
 
-    return int(np.count_nonzero(graph.kind == BlockKind.GAIN))
+    return int(np.count_nonzero(kind_is(graph.kind, "value", ValueKind.GAIN)))
 
 
 def implemented_h2_of(compiled, health=None) -> float | None:
@@ -530,7 +530,7 @@ def add_parser(sub, add_problem_flags) -> None:
 def cmd_compare(args) -> int:
     from mesocircuit.atomic_io import atomic_write_all, check_output_path, refuse_inputs
     from mesocircuit.display import display_path
-    from mesocircuit.pipeline import run_inputs
+    from mesocircuit.outputs import run_inputs
     from mesocircuit.spec.flags import spec_from_args
 
     spec = spec_from_args(args, "compare", args.spec)
@@ -549,7 +549,7 @@ def cmd_compare(args) -> int:
     if "csv" in outputs:
         payloads[outputs["csv"]] = result.to_csv().encode()
     if "figure" in outputs:
-        from mesocircuit.figures.draw import _render
+        from mesocircuit.figures.render import render as _render
 
         payloads[outputs["figure"]] = _render(result.figure(), outputs["figure"].suffix.lower()[1:], 150)
     atomic_write_all(payloads)

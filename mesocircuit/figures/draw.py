@@ -1,21 +1,15 @@
 """Drawing of the paper's figures (matplotlib, PNG and SVG written atomically) from figure_data:
-impulse responses, sparsity, one node's memory patch and the IFP ratio over actuator density."""
+impulse responses, sparsity, one node's memory patch, the IFP ratio over actuator density and (for SLS)
+the tolerance-price curve."""
 
 from __future__ import annotations
 
-import io
-import sys
 from pathlib import Path
 
-import matplotlib
+from mesocircuit.figures.render import plain_text, render as _render  # first: it selects the Agg backend
 
-# headless by default; a session that already chose a backend (pyplot imported) keeps it, since
-# switching would close its figures. The drawing below uses Figure + the Agg canvas either way.
-if "matplotlib.pyplot" not in sys.modules:
-    matplotlib.use("Agg")
-
+import matplotlib  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.colors import ListedColormap, LogNorm  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
@@ -25,20 +19,29 @@ from matplotlib.ticker import MaxNLocator  # noqa: E402
 from mesocircuit.analysis.report import short_list  # noqa: E402
 from mesocircuit.atomic_io import atomic_write_all  # noqa: E402
 from mesocircuit.figures.data import FigureData, FigureSet, RatioPoint, _ordinal, figure_data  # noqa: E402
-from mesocircuit.graph.styles import edge_class_hex  # noqa: E402
-from mesocircuit.methods import METHOD_TITLES, METHODS  # noqa: E402
+from mesocircuit.graph.kinds import EdgeClass  # noqa: E402
+from mesocircuit.graph.styles import EDGE_CLASS_STYLE  # noqa: E402
+from mesocircuit.methods import METHOD_TITLES, METHODS, Method  # noqa: E402
 from mesocircuit.spec import Spec  # noqa: E402
 
-__all__ = ["write_figures", "draw_impulse", "draw_sparsity", "draw_memory_patch", "draw_ratio", "plain_text",
-           "PATHWAY_LABELS", "PATHWAY_COLORS"]
+__all__ = ["write_figures", "draw_impulse", "draw_sparsity", "draw_memory_patch", "draw_ratio", "draw_tolerance_price",
+           "plain_text",
+           "PATHWAY_LABELS", "PATHWAY_COLORS", "PATHWAY_DASHED", "PATHWAY_MARKERS"]
 
 # the tolerance-price curve's grid (log; the default 1e-10 sits inside it)
 TOLERANCE_GRID = (1e-12, 1e-10, 1e-8, 1e-6, 1e-4, 1e-3, 1e-2, 1e-1)
 
 PATHWAY_LABELS = {"forward": "forward paths", "predictive_ifp": "predictive IFPs",
                   "communicative_ifp": "communicative IFPs"}
+_PATHWAY_CLASS = {"forward": EdgeClass.FORWARD, "predictive_ifp": EdgeClass.PREDICTIVE_IFP,
+                  "communicative_ifp": EdgeClass.COMMUNICATIVE_IFP}
 # the edge-class colours of the DOT export and the viewer: one table (graph/styles.py)
-PATHWAY_COLORS = {key: colour for key, colour in edge_class_hex().items() if key in PATHWAY_LABELS}
+PATHWAY_COLORS = {key: EDGE_CLASS_STYLE[cls].hex for key, cls in _PATHWAY_CLASS.items()}
+# the table's dashed classes (communicative IFPs, dashed in the DOT export) share their colour with another class
+# (predictive IFPs, both red): the figures draw them with square markers, and dashed where a line's style does not
+# already say something else (the ratio figure's dashes mean "allowed")
+PATHWAY_DASHED = {key: EDGE_CLASS_STYLE[cls].dashed for key, cls in _PATHWAY_CLASS.items()}
+PATHWAY_MARKERS = {key: "s" if dashed else "o" for key, dashed in PATHWAY_DASHED.items()}
 RATIO_COLOR = "#7b241c"
 SPARSITY_COLOR = "#1f4e79"
 IMPULSE_CMAP = "magma_r"
@@ -55,8 +58,7 @@ def write_figures(spec: Spec, out_dir, impulse_node: int = 3, ratio_nodes: int =
     data = figure_data(spec, impulse_node=impulse_node, ratio_nodes=ratio_nodes, **options)
     figures = {"impulse": draw_impulse(data), "sparsity": draw_sparsity(data),
                "memory_patch": draw_memory_patch(data), "ifp_ratio": draw_ratio(data)}
-    if spec.problem.method == "sls":  # the tolerance-price curve (mesocircuit.experiments.sweeps)
-        from mesocircuit.experiments.plots import draw_tolerance_price
+    if spec.problem.method == Method.SLS:  # the tolerance-price curve (mesocircuit.experiments.sweeps)
         from mesocircuit.experiments.sweeps import tolerance_price
 
         figures["tolerance_price"] = draw_tolerance_price(tolerance_price(spec, TOLERANCE_GRID), title=(
@@ -71,22 +73,6 @@ def write_figures(spec: Spec, out_dir, impulse_node: int = 3, ratio_nodes: int =
     atomic_write_all(payloads)  # one unit: all the figures or none
     fields = {f: getattr(data, f) for f in FigureData.__dataclass_fields__}
     return FigureSet(paths=list(payloads), **fields)
-
-
-def _render(fig: Figure, fmt: str, dpi: int) -> bytes:
-    buf = io.BytesIO()
-    # text stays text in the SVG (searchable, smaller); no date, so equal data give equal bytes
-    with matplotlib.rc_context({"svg.fonttype": "none", "svg.hashsalt": "mesocircuit"}):
-        FigureCanvasAgg(fig)
-        fig.savefig(buf, format=fmt, dpi=dpi, metadata={"Date": None} if fmt == "svg" else None)
-    return buf.getvalue()
-
-
-def plain_text(text) -> str:
-    """A user's string (a plant name is a file's stem) as matplotlib text shown as typed: every `$`
-    escaped, so that no part of it is parsed as mathtext (an unknown TeX command there is an error
-    when the figure is drawn). Matplotlib reads a backslash literally outside math, except before `$`."""
-    return str(text).replace("$", r"\$")
 
 
 def _problem_line(spec: Spec) -> str:
@@ -263,11 +249,11 @@ def draw_ratio(data: FigureData) -> Figure:
     fig = Figure(figsize=(13, 5.6), layout="constrained")
     ax_count, ax_ratio = fig.subplots(1, 2)
     for key, label in PATHWAY_LABELS.items():
-        colour = PATHWAY_COLORS[key]
+        colour, marker = PATHWAY_COLORS[key], PATHWAY_MARKERS[key]
         realized = [p.realized[key] for p in points]
         allowed = [p.allowed[key] for p in points]
-        ax_count.plot(xs, allowed, ls="--", marker="o", markersize=9, markerfacecolor="none", color=colour, lw=1.2)
-        ax_count.plot(xs, realized, ls="-", marker="o", markersize=4, color=colour, lw=1.6, label=label)
+        ax_count.plot(xs, allowed, ls="--", marker=marker, markersize=9, markerfacecolor="none", color=colour, lw=1.2)
+        ax_count.plot(xs, realized, ls="-", marker=marker, markersize=4, color=colour, lw=1.6, label=label)
         below = key == "forward"  # forward and predictive counts coincide at full actuation
         for x, v in zip(xs, realized):
             ax_count.annotate(f"{v}", (x, v), textcoords="offset points", xytext=(7, -12 if below else 4),
@@ -320,4 +306,40 @@ def draw_ratio(data: FigureData) -> Figure:
                  + ("\nthe paper's 1.8 is not stabilizable from every 4th node: the ring has an uncontrollable mode at "
                     "0.6 (1 + 2 cos(pi/4)) = 1.45" if data.ratio_spectral_radius != 1.8 and
                     max((p.spacing for p in points), default=1) >= 4 else ""), fontsize=11)
+    return fig
+
+
+def draw_tolerance_price(rows: list[dict], title: str = "") -> Figure:
+    """Realized pathway counts, realization error and the implemented loop's cost against tol. `title`
+    is matplotlib text, as for draw_ablation."""
+    rows = [r for r in rows if r.get("feasible")]
+    tol = np.array([r["tol"] for r in rows], dtype=float)
+    order = np.argsort(tol)
+    tol = tol[order]
+    rows = [rows[i] for i in order]
+    fig = Figure(figsize=(13, 4.8), layout="constrained")
+    ax_c, ax_e, ax_h = fig.subplots(1, 3)
+    for key, label in PATHWAY_LABELS.items():
+        ax_c.plot(tol, [r[key] for r in rows], marker=PATHWAY_MARKERS[key], ls="--" if PATHWAY_DASHED[key] else "-",
+                  color=PATHWAY_COLORS[key], label=label)
+    ax_c.set_ylabel("realized pathways")
+    ax_c.set_title("pathways kept", fontsize=10)
+    ax_c.legend(fontsize=9)
+    err = np.array([r.get("realization_error") or np.nan for r in rows], dtype=float)
+    ax_e.plot(tol, np.maximum(err, 1e-18), marker="o", color="#1f4e79")
+    ax_e.set_yscale("log")
+    # short, two-line labels: a label longer than its axes runs past it into the figure's title
+    ax_e.set_title("realization error (0 drawn at 1e-18)", fontsize=10)
+    ax_e.set_ylabel("max |response - map|, k <= T")
+    price = np.array([np.nan if r.get("implemented_cost_ratio") is None else r["implemented_cost_ratio"] - 1.0
+                      for r in rows], dtype=float)
+    ax_h.plot(tol, np.maximum(np.abs(price), 1e-18), marker="o", color="#7b241c")
+    ax_h.set_yscale("log")
+    ax_h.set_title("price in cost (0 drawn at 1e-18)", fontsize=10)
+    ax_h.set_ylabel("|H2 at tol / H2 with every gain - 1|")
+    for ax in (ax_c, ax_e, ax_h):
+        ax.set_xscale("log")
+        ax.set_xlabel("tol (gains with |g| <= tol max|g| dropped)")
+        ax.grid(True, color="#e5e5e5")
+    fig.suptitle(title or "Tolerance-price curve: what coarser tolerances save and what they cost", fontsize=11)
     return fig

@@ -18,14 +18,15 @@ spectral radius the health pass computes exactly from the graph's gains (analysi
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.errors import InputError, MesocircuitError, SolverError
+from mesocircuit.methods import Method
 from mesocircuit.synthesis.diagnose import Relaxation
+from mesocircuit.synthesis.problem_checks import check_rob_coeff  # noqa: F401 - public here too
 
 __all__ = ["ApproxLocality", "check_rob_coeff", "check_approx_size", "solve_approx_local", "approx_result",
            "delta_elements", "stacked_inf_norm", "implemented_delta_loop", "approx_remedy", "designed_response",
@@ -78,24 +79,6 @@ class ApproxLocality:
                 "loop_delta_norm": self.loop_delta_norm, "loop_radius": self.loop_radius,
                 "loop_lower": self.loop_bounds[0], "loop_upper": self.loop_bounds[1], "loop_stable": self.stable,
                 "loop_note": self.loop_note}
-
-
-def check_rob_coeff(problem) -> float:
-    """A SynthesisProblem's approx_locality (rob_coeff) as a float > 0, or InputError; SLS with the H2 objective
-    only (SLSpy's approximately localized examples; the H-inf and L1 objectives would be a second coupled cost)."""
-    value, method = problem.approx_locality, problem.method
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or not math.isfinite(value) or value <= 0:
-        raise InputError(f"approx_locality (rob_coeff) must be a finite number > 0, got {value!r}; 1000 weighs "
-                         f"the locality violation Delta heavily, leave it unset (None) for exact locality")
-    if method != "sls":
-        raise InputError(f"approx_locality relaxes the SLS recursion R(k+1) = A R(k) + B M(k); method '{method}' "
-                         f"has none to relax: use method \"sls\" or drop approx_locality")
-    if problem.objective != "h2" or problem.l1_weight:
-        raise InputError(f"approx_locality adds rob_coeff * gamma to the H2 cost only; objective "
-                         f"'{problem.objective}' (l1_weight {problem.l1_weight:g}) is not combined with it: use "
-                         f"objective \"h2\" with l1_weight 0, or drop approx_locality")
-    return float(value)
 
 
 def check_approx_size(locals_) -> int:
@@ -219,14 +202,13 @@ def designed_response(maps, real):
 
 # ------------------------------------------------------------------ the remedy the diagnosis proposes
 
-def approx_remedy(plant, problem) -> tuple:
-    """Relaxations of an infeasible exact SLS problem by approximate localization, mildest rob_coeff first, up
+def approx_remedy(plant, problem, synthesize) -> tuple:
+    """`synthesize`: the solver (solve.synthesize, handed in by solve.py so that this module imports no path
+    back to it). Relaxations of an infeasible exact SLS problem by approximate localization, mildest rob_coeff first, up
     to the first whose implemented loop is checked stable (solved, rho of the Delta loop < 1); () when it does
     not apply (not SLS with the H2 objective, already approximate) or the problem is above DIAGNOSE_MAX_UNKNOWNS (kept cheap)."""
-    if problem.method != "sls" or problem.approx_locality is not None or problem.objective != "h2" or problem.l1_weight:
+    if problem.method != Method.SLS or problem.approx_locality is not None or problem.objective != "h2" or problem.l1_weight:
         return ()
-    from mesocircuit.synthesis.solve import synthesize
-
     tried = []
     for rob in DIAGNOSE_ROB_COEFFS:
         relaxed = problem.replace(approx_locality=rob)

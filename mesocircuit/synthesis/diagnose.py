@@ -18,6 +18,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.arrays import unique
+from mesocircuit.methods import Method
 from mesocircuit.synthesis.plant import Plant
 from mesocircuit.synthesis.problem import SynthesisProblem
 
@@ -147,7 +148,7 @@ def infeasible_columns(plant: Plant, problem: SynthesisProblem, columns, first_o
     from mesocircuit.threads import one_blas_thread
 
     from mesocircuit.synthesis.columns import ColumnContext, ColumnInfeasible, assemble_column, solve_column_kkt
-    from mesocircuit.synthesis.solve import weight_matrices
+    from mesocircuit.synthesis.weights import weight_matrices
 
     columns = np.asarray(list(columns), dtype=np.int64)
     Q, Ru = weight_matrices(plant, problem)
@@ -170,7 +171,7 @@ def _representatives(plant: Plant, problem: SynthesisProblem) -> np.ndarray:
     """Columns standing for every distinct local problem (all columns when classes do not apply)."""
     from mesocircuit.synthesis.classes import column_classes
     from mesocircuit.synthesis.plant import hop_table
-    from mesocircuit.synthesis.solve import weight_matrices
+    from mesocircuit.synthesis.weights import weight_matrices
 
     rmax = float(problem.radius(np.arange(problem.T + 1)).max())
     if not np.isfinite(rmax):
@@ -314,8 +315,11 @@ def _verify(plant: Plant, problem: SynthesisProblem, failing: list) -> tuple[boo
 
 # ------------------------------------------------------------------ the diagnosis
 
-def diagnose(plant: Plant, problem: SynthesisProblem, column: int) -> Diagnosis:
-    """Diagnose an infeasible SLS / M-Design problem whose column `column` failed."""
+def diagnose(plant: Plant, problem: SynthesisProblem, column: int, solved_remedies=None) -> Diagnosis:
+    """Diagnose an infeasible SLS / M-Design problem whose column `column` failed. `solved_remedies`
+    (plant, problem) -> Relaxations adds the remedies that only a whole synthesis can check (synthesis
+    passes approximate localization's, approx_local.approx_remedy: this module solves no problem itself,
+    so it needs nothing of solve.py)."""
     node = int(plant.state_node[column])
     try:
         reps = _representatives(plant, problem)
@@ -344,9 +348,8 @@ def diagnose(plant: Plant, problem: SynthesisProblem, column: int) -> Diagnosis:
             tried.append(Relaxation(parameter, value, ok, detail))
             if ok:
                 break
-    from mesocircuit.synthesis.approx_local import approx_remedy   # solved and checked stable, small plants only
-
-    tried.extend(approx_remedy(plant, problem))
+    if solved_remedies is not None:
+        tried.extend(solved_remedies(plant, problem))
     cause, explanation = _cause(plant, problem, column, node, tried, stuck)
     return Diagnosis(cause=cause, explanation=explanation, column=column, node=node, tried=tuple(tried),
                      at_limit=tuple(at_limit))
@@ -410,7 +413,7 @@ def _cause(plant, problem, column, node, tried, stuck) -> tuple[str, str]:
     d = "none" if problem.locality is None else problem.locality
     where = f"for a disturbance at state {column} (node {node})"
     s_delay = getattr(problem, "sense_delay", 0)
-    first = s_delay + (0 if problem.method == "mdesign" else 1)
+    first = s_delay + (0 if problem.method == Method.MDESIGN else 1)
     for parameter, cause, text in (
             ("sense_delay", "sense_delay", f"with sensing delay s = {s_delay} an actuator can act on a disturbance "
                                            f"only from M({first}) on (later across links), and by then the "

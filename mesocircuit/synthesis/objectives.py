@@ -17,6 +17,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.errors import InputError
+from mesocircuit.methods import Method
 
 __all__ = ["OBJECTIVES", "OBJECTIVE_TITLES", "MONOLITHIC_MAX_UNKNOWNS", "objective_name", "couples_columns",
            "check_objective", "check_monolithic", "monolithic_tolerance", "cvxpy_objective", "response_stack", "objective_value",
@@ -60,7 +61,7 @@ def check_objective(problem) -> None:
     if mu > 0 and problem.objective != "h2":
         raise InputError(f"l1_weight mu = {mu:g} adds mu L1 to the H2 objective; objective {problem.objective!r} "
                          f"takes none: set l1_weight = 0 or objective = \"h2\"")
-    if problem.method == "lqr" and couples_columns(problem):
+    if problem.method == Method.LQR and couples_columns(problem):
         raise InputError(f"objective {objective_name(problem)!r} needs method 'sls' or 'mdesign': LQR's gain "
                          f"comes from the Riccati equation, which minimizes H2 only")
 
@@ -161,7 +162,7 @@ def objective_value(problem, R, M, Q, Ru, h2: float) -> float:
     name = objective_name(problem)
     if name == "h2":
         return float(h2)
-    S = response_stack(R, M, Q, Ru, problem.method == "mdesign" and problem.causal)
+    S = response_stack(R, M, Q, Ru, problem.method == Method.MDESIGN and problem.causal)
     if name == "hinf":
         return _largest_singular_value(S)
     l1 = float(abs(S).sum(axis=1).max(initial=0.0))
@@ -171,7 +172,7 @@ def objective_value(problem, R, M, Q, Ru, h2: float) -> float:
 def objective_note(problem, value: float) -> str:
     """What the reported objective value is and why it was solved monolithically (a note on the maps)."""
     name = objective_name(problem)
-    ks = "0..T" if problem.method == "mdesign" and problem.causal else "1..T"
+    ks = "0..T" if problem.method == Method.MDESIGN and problem.causal else "1..T"
     what = {"hinf": f"largest singular value of [Q^1/2 R(k); R_u^1/2 M(k)] over k = {ks} side by side (SLSpy's "
                     f"SLS_Obj_HInf): a finite-horizon surrogate, not the H-inf norm of the closed loop",
             "l1": f"largest row sum of |[Q^1/2 R(k); R_u^1/2 M(k)]| over k = {ks} side by side (SLSpy's SLS_Obj_L1)",

@@ -17,6 +17,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.errors import InfeasibleError, InputError, SolverError
+from mesocircuit.methods import Method
 from mesocircuit.synthesis.plant import Plant, hop_table
 from mesocircuit.synthesis.problem import SynthesisProblem, comm_latency, support_radius
 
@@ -685,7 +686,7 @@ def _run_admm(qp: QPData, strict: bool):
         cres = float(np.abs(qp.C @ z - qp.b).max(initial=0.0)) / max(1.0, float(np.abs(qp.b).max(initial=0.0)))
         if cres > 1e-6:  # the copies never met: the row and column equations are inconsistent
             raise KKTInfeasible(cres, z)
-        raise SolverError(f"the output-feedback ADMM did not converge: {report.summary()}; use solver 'sparse' "
+        raise SolverError(f"the output-feedback ADMM did not converge: {report.summary(timings=True)}; use solver 'sparse' "
                           f"(the exact sparse KKT)", status="not_converged")
     return None
 
@@ -706,7 +707,7 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
     AUTO_DENSE_LIMIT states). Raises InputError, InfeasibleError (with a checked diagnosis) or
     SolverError."""
     from mesocircuit.synthesis.objectives import couples_columns, objective_name
-    from mesocircuit.synthesis.solve import weight_matrices
+    from mesocircuit.synthesis.weights import weight_matrices
 
     if not isinstance(plant, Plant):
         raise InputError(f"synthesize_output_feedback needs a Plant, got {type(plant).__name__}")
@@ -714,7 +715,7 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
         raise InputError(f"synthesize_output_feedback needs a SynthesisProblem, got {type(problem).__name__}")
     if not isinstance(meas, Measurement):
         raise InputError(f"synthesize_output_feedback needs a Measurement, got {type(meas).__name__}")
-    if problem.method != "sls":
+    if problem.method != Method.SLS:
         raise InputError(f"output feedback is synthesized by SLS; method '{problem.method}' has no output-feedback "
                          f"form here (use method 'sls')")
     if couples_columns(problem):  # synthesis/objectives.py: state feedback only (as SLSpy's)
@@ -749,13 +750,14 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
                 notes.append(convergence.summary())
             elif solver == "kkt":
                 z, _, rep = solve_kkt(qp)
-                how = (f"sparse KKT ({rep.backend} LDL', AMD ordering, factor {rep.factor_nnz} nonzeros in "
-                       f"{rep.factor_time:.2f} s), {rep.iterations} proximal-multiplier iteration(s)")
+                # no wall times in the notes: they go into the report JSON, the same for the same problem
+                how = (f"sparse KKT ({rep.backend} LDL', AMD ordering, factor {rep.factor_nnz} nonzeros), "
+                       f"{rep.iterations} proximal-multiplier iteration(s)")
             if admm is not None:
                 pass
             elif solver != "kkt":
                 z, _, rep = solve_sparse(qp)
-                how = f"sparse KKT ({rep.backend} supernodal LDL' + iterative refinement, {rep.factor_time:.2f} s)"
+                how = f"sparse KKT ({rep.backend} supernodal LDL' + iterative refinement)"
             if admm is None:
                 maps = _maps_from_vector(qp, z, sup)
                 status, name, iterations = "optimal", rep.backend if solver != "kkt" else f"kkt-{rep.backend}", \

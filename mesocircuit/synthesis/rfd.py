@@ -40,11 +40,11 @@ import scipy.sparse as sp
 from mesocircuit.errors import InfeasibleError, InputError
 from mesocircuit.synthesis.plant import Plant
 from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem
+from mesocircuit.synthesis.problem_checks import RFD_VARIANTS, check_rfd  # noqa: F401 - public here too
 
 __all__ = ["RfdRecord", "synthesize_rfd", "row_norms", "actuator_subplant", "RFD_VARIANTS", "KEEP_TOL",
            "SLSPY_M1_TOL"]
 
-RFD_VARIANTS = ("all-k", "m1")
 KEEP_TOL = 1e-4          # all-k: kept when the row norm exceeds this fraction of the largest
 SLSPY_M1_TOL = 1e-4      # m1: kept when ||row p of M(1)||_2 exceeds this (absolute; SLSpy's getActs_RFD)
 DROP_TOL = 1e-6          # IRLS: a shrinking row below this fraction of the largest leaves the iteration
@@ -112,27 +112,6 @@ def actuator_subplant(plant: Plant, keep: np.ndarray) -> Plant:
     return Plant(A=plant.A, B=sp.csr_array(plant.B[:, keep]), state_node=plant.state_node,
                  actuator_node=plant.actuator_node[keep], topology=plant.topology, name=plant.name,
                  node_labels=plant.node_labels)
-
-
-def check_rfd(problem: SynthesisProblem) -> None:
-    """The rfd fields of a problem (called from SynthesisProblem.__post_init__)."""
-    lam, variant = problem.rfd, problem.rfd_variant
-    if variant not in RFD_VARIANTS:
-        raise InputError(f"rfd_variant '{variant}' is unknown; choose one of {', '.join(RFD_VARIANTS)}")
-    if lam is None:
-        return
-    if isinstance(lam, bool) or not isinstance(lam, (int, float, np.integer, np.floating)) or not np.isfinite(lam) \
-            or lam < 0:
-        raise InputError(f"rfd must be a finite number lambda >= 0 (the group-lasso weight on M's rows), got {lam!r}")
-    if getattr(problem, "objective", "h2") != "h2" or getattr(problem, "l1_weight", 0.0):
-        raise InputError("rfd chooses actuators for the H2 objective only (its reweighted solves are H2 problems); "
-                         "use objective = \"h2\" and l1_weight = 0 with rfd, or drop rfd")
-    if getattr(problem, "approx_locality", None) is not None:
-        raise InputError("rfd and approx_locality cannot be combined (rfd's reweighted stage is the exact column-wise "
-                         "H2 problem); choose the actuators with rfd first, then relax locality on that plant")
-    if variant == "m1" and problem.method == "mdesign" and problem.causal:
-        raise InputError("rfd_variant 'm1' is SLSpy's rule for strictly causal designs (M(0) = 0); causal "
-                         "M-Design has M(0) free: use rfd_variant \"all-k\" or causal = false")
 
 
 def synthesize_rfd(plant: Plant, problem: SynthesisProblem, settings: RunSettings | None = None):

@@ -12,6 +12,7 @@ import scipy.sparse as sp
 
 from mesocircuit.arrays import unique
 from mesocircuit.errors import InfeasibleError, InputError, SolverError
+from mesocircuit.methods import Method
 from mesocircuit.synthesis.classes import column_classes, expand_solutions
 from mesocircuit.synthesis.batched import batched_context, plan_batches, solve_columns
 from mesocircuit.synthesis.columns import (ColumnContext, ColumnInfeasible, ColumnNumericalFailure, assemble_column,
@@ -23,41 +24,11 @@ from mesocircuit.synthesis.objectives import (check_monolithic, couples_columns,
                                               monolithic_tolerance, objective_note, objective_value)
 from mesocircuit.synthesis.plant import Plant, hop_table
 from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem, worker_count
+from mesocircuit.synthesis.weights import weight_matrices
+from mesocircuit.synthesis.workload import AUTO_PARALLEL_BATCHED_WORK, AUTO_PARALLEL_COLUMNS
 
 __all__ = ["synthesize", "weight_matrices"]
 
-# joblib is only worth its process start-up above this many columns (when n_jobs is not given)
-AUTO_PARALLEL_COLUMNS = 2048
-# batched solves go to worker processes above this much work (columns x ball^3 x T): measured on
-# 2 cores, a 100 x 100 grid (3e9) synthesizes in 10.2 s on two workers against 14.8 s serial, while
-# a 10^5-node ring (7e8; cheap 7-node balls) takes 18.0 s on two against 14.5 s serial
-AUTO_PARALLEL_BATCHED_WORK = 2e9
-
-
-def weight_matrices(plant: Plant, problem: SynthesisProblem) -> tuple[sp.csr_array, sp.csr_array]:
-    """Q (n_states x n_states) and R_u (n_inputs x n_inputs) as CSR, validated (symmetric, PSD / PD)."""
-    return (_weight("state_weight", problem.state_weight, plant.n_states, strict=False),
-            _weight("input_weight", problem.input_weight, plant.n_inputs, strict=True))
-
-
-def _weight(name: str, value, size: int, strict: bool) -> sp.csr_array:
-    if np.isscalar(value):
-        return sp.csr_array(sp.identity(size, format="csr") * float(value))
-    mat = value.toarray() if sp.issparse(value) else np.asarray(value, dtype=float)
-    if mat.ndim == 1 and mat.size == size:
-        mat = np.diag(mat)
-    if mat.shape != (size, size):
-        raise InputError(f"{name} has shape {mat.shape} but ({size}, {size}) was expected "
-                         f"(give a scalar, a length-{size} diagonal, or a {size}x{size} matrix)")
-    if not np.all(np.isfinite(mat)):
-        raise InputError(f"{name} has NaN or inf entries")
-    if not np.allclose(mat, mat.T, atol=1e-12):
-        raise InputError(f"{name} is not symmetric; pass (W + W.T) / 2")
-    low = float(np.linalg.eigvalsh(mat).min()) if size <= 2000 else 0.0
-    if low < (1e-14 if strict else -1e-12):
-        need = "positive definite" if strict else "positive semidefinite"
-        raise InputError(f"{name} must be {need}; its smallest eigenvalue is {low:.3g}")
-    return sp.csr_array(mat)
 
 
 def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | None = None) -> ClosedLoopMaps:
@@ -70,12 +41,12 @@ def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | 
     settings = RunSettings() if settings is None else settings
     if not isinstance(settings, RunSettings):
         raise InputError(f"synthesize needs RunSettings (or None), got {type(settings).__name__}")
-    if problem.rfd is not None and problem.method != "lqr":
+    if problem.rfd is not None and problem.method != Method.LQR:
         from mesocircuit.synthesis.rfd import synthesize_rfd  # penalized stage, kept actuators, re-solve
 
         return synthesize_rfd(plant, problem, settings)
     Q, Ru = weight_matrices(plant, problem)
-    if problem.method == "lqr":
+    if problem.method == Method.LQR:
         return _synthesize_lqr(plant, problem, Q, Ru)
     if problem.locality is None:
         plant.require_connected("synthesis without a locality bound (every node may reach every other)")
@@ -446,10 +417,12 @@ def _numerical_failure(detail: str) -> SolverError:
 def _diagnose_infeasible(plant: Plant, problem: SynthesisProblem, column: int, residual: float):
     """InfeasibleError carrying the diagnosis (synthesis/diagnose.py): cause and checked remedies
     (the sensing delay among the relaxations tried)."""
+    from mesocircuit.synthesis.approx_local import approx_remedy   # solved and checked stable, small plants only
     from mesocircuit.synthesis.diagnose import diagnose
 
     try:
-        diagnosis = diagnose(plant, problem, column)
+        diagnosis = diagnose(plant, problem, column,
+                             solved_remedies=lambda p, q: approx_remedy(p, q, synthesize=synthesize))
     except ColumnNumericalFailure as exc:
         return _numerical_failure(str(exc))
     node = int(plant.state_node[column])

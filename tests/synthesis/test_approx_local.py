@@ -140,7 +140,7 @@ def test_the_diagnosis_proposes_it_only_when_checked_stable(monkeypatch, ring_d1
 
 def test_the_diagnosis_skips_it_above_its_size_bound():
     big = ring(n=2000)
-    assert approx_local.approx_remedy(big, SynthesisProblem(**D1)) == ()
+    assert approx_local.approx_remedy(big, SynthesisProblem(**D1), synthesize=synthesize) == ()
 
 
 @pytest.mark.parametrize("value, says", [(-1.0, "must be a finite number > 0"), (0.0, "must be a finite number > 0"),
