@@ -14,8 +14,9 @@ sigma_v = 0.1, d = 2, T = 20; its loop over s = [x; beta]) and the wires realiza
 n = 64, 10^3 and 10^4 (`--outfb-sizes`, `--wires-sizes`). Their companions (2nT and nT cells) are far above
 the dense limit; the ring's node translation makes them exact through Fourier modes (analysis/health_modes.py),
 and the health column then says "exact". Measured on this 2-core machine (shared), health pass alone:
-outfb 0.2 s / 2.7 s / ~28 s (radius 0.671811 at each size; before: 1.3638 "undecided" at 64),
-wires 0.1 s / 0.3 s / ~3 s (radius 0.600000, exact; before: bracket [0, 0.6132] at 10^3).
+outfb 0.29 s / 4.1 s / 38 s (radius 0.671811 at each size, exact; before: 1.3638 "undecided" at 64),
+wires 2.4 s (dense companion, 1280 cells) / 0.58 s / 5.1 s (radius 0.600000, exact; before: the bracket
+[0, 0.6132] at 10^3). The outfb time is 2501 dense 80 x 80 complex eigenvalue problems at 10^4 (linear in n).
 Usage: python benchmarks/health_scaling.py [--sizes 128,1024,10000] [--fir-sizes 32,128]
        [--outfb-sizes 64,1000,10000] [--wires-sizes 64,1000,10000]
 """
