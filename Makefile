@@ -21,19 +21,20 @@ $(TESTSTAMP): pyproject.toml | $(PY)
 demo: $(STAMP)
 	$(VENV)/bin/mesocircuit demo --out out
 
-# the Hypothesis tests run a share of their budgets here (profile "quick", tests/_budget.py)
+# the Hypothesis tests run a share of their budgets here (profile "quick", tests/_budget.py); one
+# pytest worker per core (pytest-xdist): most tests wait on a subprocess or a solver of their own
 test: $(TESTSTAMP)
-	MPLBACKEND=Agg $(PY) -m pytest
+	MPLBACKEND=Agg $(PY) -m pytest -n auto
 
 # the Hypothesis tests at their full budgets (profile "ci") and the README blocks too slow for make test
 # (the swing grid, the sweep); .ci/run runs it after make test
 test-properties: $(TESTSTAMP)
-	HYPOTHESIS_PROFILE=ci MPLBACKEND=Agg $(PY) -m pytest -m hypothesis
-	MESOCIRCUIT_README_SLOW=1 MPLBACKEND=Agg $(PY) -m pytest tests/test_readme.py
+	HYPOTHESIS_PROFILE=ci MPLBACKEND=Agg $(PY) -m pytest -n auto -m hypothesis
+	MESOCIRCUIT_README_SLOW=1 MPLBACKEND=Agg $(PY) -m pytest -n auto tests/test_readme.py
 
 # the checks marked slow (SLSpy run live, each beside its stored-numbers twin in make test); .ci/run runs it
 test-slow: $(TESTSTAMP)
-	MPLBACKEND=Agg $(PY) -m pytest -m slow
+	MPLBACKEND=Agg $(PY) -m pytest -n auto -m slow
 
 # the viewer in headless Chromium (Debian: apt-get install chromium chromium-driver; .ci/run does it)
 test-browser: $(TESTSTAMP)
