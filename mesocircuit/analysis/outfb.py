@@ -18,6 +18,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.analysis.structure import trace_chains
+from mesocircuit.errors import InputError
 from mesocircuit.graph.execute import lower
 from mesocircuit.graph.ir import EdgeClass, Role, SignalGraph
 from mesocircuit.graph.kinds import Evaluation, Part, Storage, ValueKind, kind_is
@@ -79,21 +80,64 @@ class OutfbRealizationReport:
         return max(self.error_R, self.error_M, self.error_N, self.error_L)
 
 
-def check_outfb_realization(graph: SignalGraph, maps, steps: int | None = None) -> OutfbRealizationReport:
-    """Every impulse in w and in v at once (one batch column each) on the compiled graph, compared with
-    R, M and N, L (k = 0..T)."""
-    n, p, T = maps.plant.n_states, maps.measurement.n_sensors, maps.horizon
+def check_outfb_realization(graph: SignalGraph, maps, steps: int | None = None,
+                            grouping: str = "auto") -> OutfbRealizationReport:
+    """Impulses in w (every state) and in v (every sensor) on the compiled graph, compared with R, M and
+    N, L (k = 0..T). `grouping` "none": every impulse its own batch column; "support": impulses whose
+    designed responses touch no common state or input share one column, each scaled by a weight in
+    [1, 2) so that errors of different impulses cannot cancel (an error is then reported at up to
+    twice its size), w and v impulses in separate columns; "auto": "support" above
+    GROUPING_THRESHOLD states (the number of columns then stays bounded as the network grows, and
+    the work is linear in its size), as the state-feedback check does."""
+    from mesocircuit.analysis.realization import GROUPING_THRESHOLD, GROUPINGS, _BATCH_FLOATS, _weights, \
+        color_columns
+
+    if grouping not in GROUPINGS:
+        raise InputError(f"grouping must be one of {GROUPINGS}, got {grouping!r}")
+    n, m, p, T = maps.plant.n_states, maps.plant.n_inputs, maps.measurement.n_sensors, maps.horizon
     steps = T + 1 if steps is None else min(int(steps), T + 1)
-    W0 = np.zeros((n, n + p))
-    W0[np.arange(n), np.arange(n)] = 1.0
-    V0 = np.zeros((p, n + p))
-    V0[np.arange(p), n + np.arange(p)] = 1.0
+    if grouping == "auto":
+        grouping = "support" if n > GROUPING_THRESHOLD else "none"
+    # columns 0..n-1: w impulses (R, M), n..n+p-1: v impulses (N, L)
+    if grouping == "support":
+        touch_w = sp.csr_array((n + m, n), dtype=np.float64)
+        touch_v = sp.csr_array((n + m, p), dtype=np.float64)
+        for k in range(steps):
+            touch_w = touch_w + abs(sp.vstack([maps.R[k], maps.M[k]], format="csr"))
+            touch_v = touch_v + abs(sp.vstack([maps.N[k], maps.L[k]], format="csr"))
+        eye = sp.csr_array((np.ones(n), (np.arange(n), np.arange(n))), shape=(n + m, n))
+        touch_w = sp.csr_array(touch_w + eye)        # w_j always reaches x_j
+        touch_w.data[:] = 1.0
+        touch_v = sp.csr_array(touch_v)
+        touch_v.data[:] = 1.0
+        run_w = color_columns(touch_w)
+        run_v = color_columns(touch_v) + int(run_w.max(initial=-1)) + 1
+        run_of = np.concatenate([run_w, run_v])
+        weight = 1.0 + _weights(np.arange(n + p))
+    else:
+        run_of = np.arange(n + p)
+        weight = np.ones(n + p)
+    n_runs = int(run_of.max(initial=-1)) + 1
+    low = lower(graph)
+    batch = int(max(1, min(max(n_runs, 1), _BATCH_FLOATS // max(low.n_v + 2 * (n + m), 1))))
     err = dict(R=0.0, M=0.0, N=0.0, L=0.0)
-    for k, x, u in run_outfb(graph, lambda t: W0 if t == 0 else 0.0, lambda t: V0 if t == 0 else 0.0, steps,
-                             n + p):
-        for f, got, want in (("R", x[:, :n], maps.R[k]), ("M", u[:, :n], maps.M[k]),
-                             ("N", x[:, n:], maps.N[k]), ("L", u[:, n:], maps.L[k])):
-            err[f] = max(err[f], float(np.abs(got - want.toarray()).max(initial=0.0)))
+    is_v = np.arange(n + p) >= n
+    for r0 in range(0, n_runs, batch):
+        width = min(n_runs, r0 + batch) - r0
+        sel = np.flatnonzero((run_of >= r0) & (run_of < r0 + width))
+        w_sel, v_sel = sel[~is_v[sel]], sel[is_v[sel]]
+        Ew = sp.csr_array((weight[w_sel], (w_sel, run_of[w_sel] - r0)), shape=(n, width))
+        Ev = sp.csr_array((weight[v_sel], (v_sel - n, run_of[v_sel] - r0)), shape=(p, width))
+        W0, V0 = Ew.toarray(), Ev.toarray()
+        w_cols = np.zeros(width, dtype=bool)
+        w_cols[run_of[w_sel] - r0] = True
+        for k, x, u in run_outfb(graph, lambda t: W0 if t == 0 else 0.0, lambda t: V0 if t == 0 else 0.0, steps,
+                                 width, low=low):
+            want_x = (maps.R[k] @ Ew + maps.N[k] @ Ev).toarray()
+            want_u = (maps.M[k] @ Ew + maps.L[k] @ Ev).toarray()
+            dx, du = np.abs(x - want_x), np.abs(u - want_u)
+            for f, d, cols in (("R", dx, w_cols), ("M", du, w_cols), ("N", dx, ~w_cols), ("L", du, ~w_cols)):
+                err[f] = max(err[f], float(d[:, cols].max(initial=0.0)))
     return OutfbRealizationReport(err["R"], err["M"], err["N"], err["L"], steps)
 
 

@@ -133,11 +133,18 @@ def _color_disjoint(R, M, n: int, m: int, cols: np.ndarray, K: int) -> np.ndarra
     # an impulse always touches its own state (x(1) = e_j), even where R is not stored
     touch = sp.csr_array(touch + sp.csr_array((np.ones(cols.size), (cols, np.arange(cols.size))),
                                               shape=touch.shape))
+    return color_columns(touch)
+
+
+def color_columns(touch) -> np.ndarray:
+    """Greedy coloring of the columns of a 0/1 sparse `touch` (rows: the signals compared, columns: the
+    impulses): two columns share a color only if no row is touched by both. The color of each column."""
+    touch = sp.csr_array(touch)
     conflict = sp.csr_array(touch.T @ touch)
     indptr, indices = conflict.indptr, conflict.indices
-    color = np.full(cols.size, -1, dtype=np.int64)
+    color = np.full(touch.shape[1], -1, dtype=np.int64)
     # one pass over impulses (not over pairs): each takes the smallest color no neighbour holds
-    for c in range(cols.size):
+    for c in range(touch.shape[1]):
         taken = color[indices[indptr[c]:indptr[c + 1]]]
         taken = unique(taken[taken >= 0])
         gap = np.flatnonzero(taken != np.arange(taken.size))
