@@ -13,6 +13,8 @@ import scipy.sparse as sp
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from _budget import budget
+
 from mesocircuit.errors import InfeasibleError, SolverError
 from mesocircuit.synthesis import Plant, RunSettings, SynthesisProblem, ring, synthesize
 from mesocircuit.synthesis.columns import ColumnContext, assemble_column
@@ -131,7 +133,7 @@ def _verdict(plant, problem, solver):
         return None
 
 
-@settings(max_examples=200, deadline=None, derandomize=True, database=None,
+@settings(max_examples=budget(200), deadline=None, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.too_slow])
 @given(_small_problems())
 def test_default_solver_and_cvxpy_agree_on_random_rank_deficient_plants(case):
