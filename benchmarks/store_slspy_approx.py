@@ -16,12 +16,13 @@ Usage: python benchmarks/store_slspy_approx.py [--out FILE.npz] [--slspy DIR]
 
 import argparse
 import json
-import os
 import sys
 import warnings
 from pathlib import Path
 
 import numpy as np
+
+from _slspy import add_slspy_argument, import_slspy
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = {"n": 10, "horizon": 20, "act_delay": 1, "comm_speed": 1, "slspy_d": 3, "rob_coeff": 1e4}
@@ -30,17 +31,10 @@ EXAMPLE = {"n": 10, "horizon": 20, "act_delay": 1, "comm_speed": 1, "slspy_d": 3
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=str(ROOT / "tests" / "data" / "slspy_approx_localized_example.npz"))
-    parser.add_argument("--slspy", default=os.environ.get("SLSPY", str(ROOT.parent / "shared" / "peers" / "SLSpy")),
-                        help="folder holding the slspy package (default ../shared/peers/SLSpy or $SLSPY)")
+    add_slspy_argument(parser)
     args = parser.parse_args()
-    peer_dir = Path(args.slspy)
-    if not (peer_dir / "slspy").is_dir():
-        sys.exit(f"SLSpy snapshot not found at {peer_dir}; set SLSPY=<folder holding slspy/>")
-    sys.path.insert(0, str(peer_dir))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        import cvxpy as cp
-        import slspy
+    slspy = import_slspy(args.slspy)
+    import cvxpy as cp
     ex = EXAMPLE
     model = slspy.LTI_System(Nx=ex["n"], Nw=ex["n"])
     slspy.generate_doubly_stochastic_chain(system_model=model, rho=1, actuator_density=1, alpha=0.2)

@@ -18,12 +18,12 @@ Usage: python benchmarks/store_slspy_objectives.py [--n 6] [--horizon 5] [--out 
 
 import argparse
 import json
-import os
-import sys
 import warnings
 from pathlib import Path
 
 import numpy as np
+
+from _slspy import add_slspy_argument, import_slspy
 
 ROOT = Path(__file__).resolve().parents[1]
 # the example's SLS_Cons_dLocalized(act_delay=1, comm_speed=2, d=3), and the same in our terms
@@ -37,16 +37,9 @@ def main() -> None:
     parser.add_argument("--out", default=str(ROOT / "tests" / "data" / "slspy_objectives.npz"))
     parser.add_argument("--n", type=int, default=6, help="states of the chain (SLSpy's example: 10)")
     parser.add_argument("--horizon", type=int, default=5, help="FIR horizon T (SLSpy's example: 20)")
-    parser.add_argument("--slspy", default=os.environ.get("SLSPY", str(ROOT.parent / "shared" / "peers" / "SLSpy")),
-                        help="folder holding the slspy package (default ../shared/peers/SLSpy or $SLSPY)")
+    add_slspy_argument(parser)
     args = parser.parse_args()
-    peer_dir = Path(args.slspy)
-    if not (peer_dir / "slspy").is_dir():
-        sys.exit(f"SLSpy snapshot not found at {peer_dir}; set SLSPY=<folder holding slspy/>")
-    sys.path.insert(0, str(peer_dir))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        import slspy
+    slspy = import_slspy(args.slspy)
     model = slspy.LTI_System(Nx=args.n, Nw=args.n)
     slspy.generate_doubly_stochastic_chain(system_model=model, rho=1, actuator_density=1, alpha=0.2)
     slspy.generate_BCD_and_zero_initialization(model)

@@ -13,12 +13,11 @@ Usage: python benchmarks/store_slspy_reference.py [--n 10] [--out FILE.npz] [--s
 
 import argparse
 import json
-import os
-import sys
-import warnings
 from pathlib import Path
 
 import numpy as np
+
+from _slspy import add_slspy_argument, import_slspy
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -27,16 +26,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=str(ROOT / "tests" / "data" / "slspy_output_feedback_example.npz"))
     parser.add_argument("--n", type=int, default=10, help="states of the chain (SLSpy's example: 10)")
-    parser.add_argument("--slspy", default=os.environ.get("SLSPY", str(ROOT.parent / "shared" / "peers" / "SLSpy")),
-                        help="folder holding the slspy package (default ../shared/peers/SLSpy or $SLSPY)")
+    add_slspy_argument(parser)
     args = parser.parse_args()
-    peer_dir = Path(args.slspy)
-    if not (peer_dir / "slspy").is_dir():
-        sys.exit(f"SLSpy snapshot not found at {peer_dir}; set SLSPY=<folder holding slspy/>")
-    sys.path.insert(0, str(peer_dir))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        import slspy
+    slspy = import_slspy(args.slspy)
     n = args.n
     model = slspy.LTI_System(Nx=n, Ny=n, Nw=n, state_feedback=False)
     slspy.generate_doubly_stochastic_chain(system_model=model, rho=1, actuator_density=1, alpha=0.2)

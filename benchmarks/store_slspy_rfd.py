@@ -14,37 +14,27 @@ Usage: python benchmarks/store_slspy_rfd.py [--out FILE.npz] [--slspy DIR]
 
 import argparse
 import json
-import os
-import sys
 import warnings
 from pathlib import Path
 
 import numpy as np
+
+from _slspy import add_slspy_argument, import_slspy
 
 ROOT = Path(__file__).resolve().parents[1]
 # (case, lambda): the centralized lambda = 10 keeps 3 actuators by SLSpy's M(1) rule (7 by our all-k rule);
 # the localized ones keep all 10 and 8
 CASES = (("central", 10.0), ("local", 0.1), ("local", 1.0))
 HORIZON = 15
-PEER = ROOT.parent / "shared" / "peers" / "SLSpy"
-if not PEER.is_dir():  # a git worktree sits one level deeper than the clone
-    PEER = Path("/work/shared/peers/SLSpy")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=str(ROOT / "tests" / "data" / "slspy_rfd_example.npz"))
-    parser.add_argument("--slspy", default=os.environ.get("SLSPY", str(PEER)),
-                        help="folder holding the slspy package (default ../shared/peers/SLSpy or $SLSPY)")
+    add_slspy_argument(parser)
     args = parser.parse_args()
-    peer_dir = Path(args.slspy)
-    if not (peer_dir / "slspy").is_dir():
-        sys.exit(f"SLSpy snapshot not found at {peer_dir}; set SLSPY=<folder holding slspy/>")
-    sys.path.insert(0, str(peer_dir))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        import cvxpy as cp
-        import slspy
+    slspy = import_slspy(args.slspy)
+    import cvxpy as cp
     model = slspy.LTI_System(Nx=10, Nw=10)
     np.random.seed(0)
     slspy.generate_random_chain(system_model=model, rho=0.8, actuator_density=1)
