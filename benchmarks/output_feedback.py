@@ -15,7 +15,9 @@ Measured (2-core shared machine, load average 3.7 -> 5.8 during the run; whole p
     n = 1000:  ADMM 3.47 s / 346 MB,  exact 10.3 s / 1275 MB (25-33 s under load 6-8), difference 2.3e-15
     n = 10^4:  ADMM 42.1 s / 2657 MB (setup 12 s, 100 iterations 27 s); exact not run (~13 GB extrapolated)
     ADMM: 100 iterations at every n, primal 2.9e-12, dual 8.4e-11, 16 + 11 classes of local problems.
-    (These ADMM rows were measured at the old tolerance 1e-10; it now stops at ADMM_TOL = 1e-8.)
+    (These ADMM rows were measured at the old tolerance 1e-10. At ADMM_TOL = 1e-8, quiet machine, load 2:
+    n = 100 1.63 s / 107 MB, n = 1000 3.21 s / 348 MB (exact 11.9 s / 1264 MB), n = 10^4 30.7 s / 2641 MB;
+    65 iterations at every n, primal 3.1e-10, dual 9.3e-9, cost = exact to 2.1e-13.)
     Jittered ring (5 %, seed 1; --jittered 100 1000, load average 7-8 on 2 cores):
       old rule (tol 1e-10): n = 100 483 iterations; n = 1000 2392 iterations, 260 s + 22 s setup
       now (tol 1e-8):       n = 100 243 iterations (2.3 s + 3.9 s setup), cost = exact to 1.3e-13
