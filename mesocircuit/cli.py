@@ -143,10 +143,7 @@ def _cmd_compile_output_feedback(args, spec) -> int:
         from mesocircuit.graph.export_dot import to_dot
 
         dot = to_dot(graph, node=args.node, edge_class=result.analysis.classes.derived)
-        if "dot" in outputs:
-            payloads[outputs["dot"]] = dot.source.encode()
-        if "svg" in outputs:
-            payloads[outputs["svg"]] = _svg_bytes(dot)
+        payloads.update(_drawing_payloads(outputs, dot))
     if "maps" in outputs:
         payloads[outputs["maps"]] = output_feedback_maps_npz(result.maps)
     if "graph_json" in outputs:
@@ -248,6 +245,16 @@ def _printable(text: str) -> str:
     lines are joined by (a terminal escape from a file name inside it) escaped as display_path escapes
     names; names themselves are escaped where a message quotes them."""
     return "".join(c if c.isprintable() or c == "\n" else display_path(c) for c in str(text))
+
+
+def _drawing_payloads(outputs: dict, dot) -> dict:
+    """The bytes of the --dot and --svg outputs asked for, from one drawing."""
+    out = {}
+    if "dot" in outputs:
+        out[outputs["dot"]] = dot.source.encode()
+    if "svg" in outputs:
+        out[outputs["svg"]] = _svg_bytes(dot)
+    return out
 
 
 def _svg_bytes(dot) -> bytes:
@@ -412,10 +419,7 @@ def _cmd_compile(args) -> int:
         payloads[outputs["json"]] = report_json(result)
     if "dot" in outputs or "svg" in outputs:
         dot = _dot_for(result, args.node)
-        if "dot" in outputs:
-            payloads[outputs["dot"]] = dot.source.encode()
-        if "svg" in outputs:
-            payloads[outputs["svg"]] = _svg_bytes(dot)
+        payloads.update(_drawing_payloads(outputs, dot))
     if "maps" in outputs:
         payloads[outputs["maps"]] = maps_npz(result.maps)
     if "graph_json" in outputs:

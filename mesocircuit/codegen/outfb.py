@@ -327,16 +327,9 @@ class GeneratedOutfb:
         where = f" in {folder}" if folder else ""
         lines = [f"generated C99 for the output-feedback controller ({self.variant} variant, {self.real}): "
                  f"{len(self.files)} files{where}, {self.gains} gains, {self.nodes} nodes"]
-        if self.float32_flushed:
-            f = self.float32_flushed
-            at = ", ".join(map(str, f["nodes"][:8])) + (", ..." if len(f["nodes"]) > 8 else "")
-            lines.append(f"  float32: {f['count']} coefficient(s) below the smallest normal float {f['below']:.3g} "
-                         f"(largest {f['largest_magnitude']:.3g}) written as 0, at node(s) {at}")
-        if self.float32:
-            f = self.float32
-            lines.append(f"  float32 realization error: {f['max_error']:.3e} ({f['relative_error']:.3e} of the peak "
-                         f"{f['peak']:.3g}), measured by the harness on {f['impulses']} impulse(s) x {f['steps']} "
-                         f"steps (w and v)")
+        from mesocircuit.codegen.resources import float32_lines
+
+        lines += float32_lines(self.float32_flushed, self.float32, inputs=" (w and v)")
         return "\n".join(lines)
 
 

@@ -136,13 +136,22 @@ def format_resources(rep: ResourceReport) -> str:
                  f"cells agree with the memory pass")
     if tot["table_bytes"]:
         lines.append(f"  const index tables: {tot['table_bytes']:,} bytes in all")
-    if rep.float32_flushed:
-        f = rep.float32_flushed
+    lines += float32_lines(rep.float32_flushed, rep.float32)
+    return "\n".join(lines)
+
+
+def float32_lines(flushed: dict | None, error: dict | None, inputs: str = "") -> list[str]:
+    """The summary lines of a --float32 build: the coefficients flushed to 0 (`flushed`) and the error the
+    harness measured against double precision (`error`); `inputs`, e.g. " (w and v)", names what drove it."""
+    lines = []
+    if flushed:
+        f = flushed
         where = ", ".join(map(str, f["nodes"][:8])) + (", ..." if len(f["nodes"]) > 8 else "")
         lines.append(f"  float32: {f['count']} coefficient(s) below the smallest normal float {f['below']:.3g} "
                      f"(largest {f['largest_magnitude']:.3g}) written as 0, at node(s) {where}")
-    if rep.float32:
-        f = rep.float32
+    if error:
+        f = error
         lines.append(f"  float32 realization error: {f['max_error']:.3e} ({f['relative_error']:.3e} of the peak "
-                     f"{f['peak']:.3g}), measured by the harness on {f['impulses']} impulse(s) x {f['steps']} steps")
-    return "\n".join(lines)
+                     f"{f['peak']:.3g}), measured by the harness on {f['impulses']} impulse(s) x {f['steps']} "
+                     f"steps{inputs}")
+    return lines

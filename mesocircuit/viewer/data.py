@@ -288,15 +288,7 @@ def page_data(graph: SignalGraph, report: dict, title: str, classification: Edge
              "latency": [int(v) for v in patch_latency],
              "held": _runs_per_patch(cell_key[corder], mem.cell_lag[corder], pkeys)}
 
-    order = np.lexsort((graph.k[gains], g_src, graph.index[gains], g_letter.astype(str), g_node))
-    gains_out = {
-        # gains sorted by node: node v's gains are start[v] .. start[v + 1] - 1
-        "start": np.searchsorted(g_node[order], np.arange(n_nodes + 1)).tolist(),
-        "letter": "".join(g_letter[order].tolist()),
-        "row": graph.index[gains][order].astype(int).tolist(), "source": g_src[order].tolist(),
-        "k": graph.k[gains][order].astype(int).tolist(), "lag": graph.lag[gains][order].astype(int).tolist(),
-        "value": _sig_list(graph.value[gains][order]),
-    }
+    gains_out = _gains_table(graph, gains, g_node, g_letter, g_src, n_nodes)
     summary = {
         "schema": "mesocircuit.viewer/1", "title": title, "method": facts["method"],
         "signal": _SIGNAL.get(facts["method"], "dhat"), "n_nodes": n_nodes, "n_states": facts["n_states"],
@@ -438,14 +430,7 @@ def outfb_page_data(graph: SignalGraph, report: dict, title: str, classes=None, 
     patch = {"node": (pkeys // ns).tolist(), "source": (pkeys % ns).tolist(), "latency": patch_latency.tolist(),
              "held": _runs_per_patch(cell_key[corder], cell_lag[corder], pkeys)}
 
-    order = np.lexsort((graph.k[gains], g_sig, graph.index[gains], g_letter.astype(str), g_node))
-    gains_out = {
-        "start": np.searchsorted(g_node[order], np.arange(n_nodes + 1)).tolist(),
-        "letter": "".join(g_letter[order].tolist()),
-        "row": graph.index[gains][order].astype(int).tolist(), "source": g_sig[order].tolist(),
-        "k": graph.k[gains][order].astype(int).tolist(), "lag": graph.lag[gains][order].astype(int).tolist(),
-        "value": _sig_list(graph.value[gains][order]),
-    }
+    gains_out = _gains_table(graph, gains, g_node, g_letter, g_sig, n_nodes)
     summary = {
         "schema": "mesocircuit.viewer/1", "title": title, "method": OUTFB_METHOD, "signal": "beta",
         "n_nodes": n_nodes, "n_states": n, "n_sensors": int(sensor_node.size),
@@ -467,3 +452,16 @@ def _outfb_edge_classes(graph: SignalGraph, cls) -> dict:
     out = {c.name.lower(): int(np.count_nonzero((cls.derived == c) & ~sharing)) for c in EdgeClass}
     out["sensor_sharing"] = int(np.count_nonzero(sharing))
     return out
+
+
+def _gains_table(graph, gains, g_node, g_letter, g_src, n_nodes: int) -> dict:
+    """The page's gain table, sorted by node (node v's gains are start[v] .. start[v + 1] - 1), then
+    letter, row, source signal and k; `g_*` give each gain's node, map letter and source signal."""
+    order = np.lexsort((graph.k[gains], g_src, graph.index[gains], g_letter.astype(str), g_node))
+    return {
+        "start": np.searchsorted(g_node[order], np.arange(n_nodes + 1)).tolist(),
+        "letter": "".join(g_letter[order].tolist()),
+        "row": graph.index[gains][order].astype(int).tolist(), "source": g_src[order].tolist(),
+        "k": graph.k[gains][order].astype(int).tolist(), "lag": graph.lag[gains][order].astype(int).tolist(),
+        "value": _sig_list(graph.value[gains][order]),
+    }

@@ -61,13 +61,8 @@ def _summary(data: dict) -> str:
                  f"{_num(mem.get('link_elements'))} in links)</div>")
     caus = r.get("causality", {})
     ok = caus.get("ok")
-    parts.append(f"<div>causality <span class=\"{'ok' if ok else 'bad'}\">{'ok' if ok else 'VIOLATED'}</span></div>")
-    health = r.get("health") or {}
-    if health:
-        stable = health.get("stable")
-        parts.append(f"<div>health: spectral radius {_num(health.get('spectral_radius'))} "
-                     f"<span class=\"{'ok' if stable else 'bad'}\">"
-                     f"{'stable' if stable else ('unstable' if stable is False else 'not computed')}</span></div>")
+    parts.append(_causality_line(ok))
+    parts += _health_line(r.get("health"))
     return "\n".join(parts)
 
 
@@ -102,18 +97,27 @@ def _outfb_summary(data: dict) -> str:
                  + (f" ({_num(mem['sense_elements'])} of them in sensing elements)" if mem.get("sense_elements") else "")
                  + "</div>")
     ok = (r.get("causality") or {}).get("ok")
-    parts.append(f"<div>causality <span class=\"{'ok' if ok else 'bad'}\">{'ok' if ok else 'VIOLATED'}</span></div>")
+    parts.append(_causality_line(ok))
     real = r.get("realization") or {}
     if real.get("max_error") is not None:
         parts.append(f"<div>realization check max error {_num(real['max_error'])} (impulses in w &rarr; R, M; "
                      f"in v &rarr; N, L)</div>")
-    health = r.get("health") or {}
-    if health:
-        stable = health.get("stable")
-        parts.append(f"<div>health: spectral radius {_num(health.get('spectral_radius'))} "
-                     f"<span class=\"{'ok' if stable else 'bad'}\">"
-                     f"{'stable' if stable else ('unstable' if stable is False else 'not computed')}</span></div>")
+    parts += _health_line(r.get("health"))
     return "\n".join(parts)
+
+
+def _causality_line(ok) -> str:
+    return f"<div>causality <span class=\"{'ok' if ok else 'bad'}\">{'ok' if ok else 'VIOLATED'}</span></div>"
+
+
+def _health_line(health) -> list[str]:
+    """The summary's health line (none when the report has no health)."""
+    if not health:
+        return []
+    stable = health.get("stable")
+    return [f"<div>health: spectral radius {_num(health.get('spectral_radius'))} "
+            f"<span class=\"{'ok' if stable else 'bad'}\">"
+            f"{'stable' if stable else ('unstable' if stable is False else 'not computed')}</span></div>"]
 
 
 def _legend(data: dict) -> str:
