@@ -1,8 +1,9 @@
 """Why an output-feedback problem (DESIGN.md section 9) is infeasible, and which single relaxation makes
 it feasible, checked by solving the relaxed problem: sense more nodes (around the equations that fail),
 a wider locality, faster communication, a shorter actuation / sensing delay, more actuators, a longer
-horizon or no FIR. Only relaxations whose re-solve succeeded are offered as remedies; a parameter at
-its limit is never tried. The result (`OutputFeedbackDiagnosis`) is carried by InfeasibleError.
+horizon or no FIR. Each relaxation is re-solved by compile's own path and verdict (one feasibility rule
+for both, as synthesis/diagnose.py has for state feedback), so only relaxations that compile are offered
+as remedies and every one "tried without success" is infeasible; a parameter at its limit is never tried. The result (`OutputFeedbackDiagnosis`) is carried by InfeasibleError.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from mesocircuit.errors import InfeasibleError
 from mesocircuit.synthesis.diagnose import RemedyText
 
 __all__ = ["OutputFeedbackRelaxation", "OutputFeedbackDiagnosis", "diagnose_output_feedback", "trouble_nodes",
-           "MAX_RESOLVES", "CHECK_LIMIT"]
+           "relax", "MAX_RESOLVES", "CHECK_LIMIT"]
 
 # at most this many relaxed problems are solved per diagnosis
 MAX_RESOLVES = 14
@@ -122,16 +123,11 @@ def trouble_nodes(plant, meas, qp, z, top: float = 1e-3) -> np.ndarray:
 
 
 def _feasible(plant, problem, meas) -> bool:
-    from mesocircuit.synthesis.output_feedback import KKTInfeasible, assemble, solve_kkt, supports
-    from mesocircuit.synthesis.weights import weight_matrices
+    """compile's verdict (output_feedback.feasible: the solver "auto" path, whose "infeasible" is the exact
+    sparse solve's): a remedy offered here compiles, a relaxation "tried without success" does not."""
+    from mesocircuit.synthesis.output_feedback import feasible
 
-    Q, Ru = weight_matrices(plant, problem)
-    qp = assemble(plant, problem, meas, supports(plant, problem, meas), Q, Ru)
-    try:
-        solve_kkt(qp)
-    except KKTInfeasible:
-        return False
-    return True
+    return feasible(plant, problem, meas)
 
 
 def _hops_from(plant, nodes) -> np.ndarray:
@@ -179,46 +175,59 @@ def _with_sensors(plant, meas, nodes):
                        sigma_w=meas.sigma_w, sigma_v=meas.sigma_v, sensed=meas.sensed)
 
 
+def relax(plant, problem, meas, parameter: str, value):
+    """(plant, problem, measurement) with one relaxation applied: `parameter` (as in
+    OutputFeedbackRelaxation) set to `value`; "sensed" and "actuated" add the nodes in `value`."""
+    from mesocircuit.synthesis.diagnose import _with_actuators
+
+    if parameter == "sensed":
+        return plant, problem, _with_sensors(plant, meas, value)
+    if parameter == "actuated":
+        return _with_actuators(plant, value), problem, meas
+    key = {"locality": "locality", "comm_speed": "comm_speed", "act_delay": "act_delay",
+           "sense_delay": "sense_delay", "horizon": "horizon", "fir": "fir"}.get(parameter)
+    if key is None:
+        raise ValueError(f"unknown relaxation parameter {parameter!r}")
+    return plant, problem.replace(**{key: value}), meas
+
+
 def _candidates(plant, problem, meas, trouble):
-    """(parameter, [(value, plant, problem, measurement), ...]) per axis, mildest first; axes at their limit."""
-    from mesocircuit.synthesis.diagnose import _actuator_shells, _with_actuators
+    """(parameter, [value, ...]) per axis, mildest first; and the axes at their limit."""
+    from mesocircuit.synthesis.diagnose import _actuator_shells
 
     axes, at_limit = [], []
     shells = _sensor_shells(plant, meas, trouble)
     if shells:
-        axes.append(("sensed", [(tuple(int(v) for v in s), plant, problem, _with_sensors(plant, meas, s))
-                                for s in shells]))
+        axes.append(("sensed", [tuple(int(v) for v in s) for s in shells]))
     else:
         at_limit.append("sensed")
     d, c, a, s = problem.locality, problem.comm_speed, problem.act_delay, problem.sense_delay
     if d is None:
         at_limit.append("locality")
     else:
-        axes.append(("locality", [(v, plant, problem.replace(locality=v), meas) for v in (d + 1, d + 2, d + 3)]))
+        axes.append(("locality", [d + 1, d + 2, d + 3]))
     if c is None:
         at_limit.append("comm_speed")
     else:
-        axes.append(("comm_speed", [(v, plant, problem.replace(comm_speed=v), meas)
-                                    for v in [x for x in _SPEEDS if x > c] + [None]]))
+        axes.append(("comm_speed", [x for x in _SPEEDS if x > c] + [None]))
     if a == 0:
         at_limit.append("act_delay")
     else:
-        axes.append(("act_delay", [(v, plant, problem.replace(act_delay=v), meas) for v in range(a - 1, -1, -1)]))
+        axes.append(("act_delay", list(range(a - 1, -1, -1))))
     if s == 0:
         at_limit.append("sense_delay")
     else:
-        axes.append(("sense_delay", [(v, plant, problem.replace(sense_delay=v), meas) for v in range(s - 1, -1, -1)]))
+        axes.append(("sense_delay", list(range(s - 1, -1, -1))))
     missing = np.setdiff1d(np.arange(plant.n_nodes), plant.actuated_nodes)
     if missing.size == 0:
         at_limit.append("actuated")
     elif np.isscalar(problem.input_weight) and len(trouble):
         node = int(trouble[0])
-        axes.append(("actuated", [(tuple(int(v) for v in sh), _with_actuators(plant, sh), problem, meas)
-                                  for sh in _actuator_shells(plant, node, missing)[:3]]))
+        axes.append(("actuated", [tuple(int(v) for v in sh) for sh in _actuator_shells(plant, node, missing)[:3]]))
     if problem.fir:
         T = problem.T
-        axes.append(("horizon", [(v, plant, problem.replace(horizon=v), meas) for v in (T + 2, 2 * T)]))
-        axes.append(("fir", [(False, plant, problem.replace(fir=False), meas)]))
+        axes.append(("horizon", [T + 2, 2 * T]))
+        axes.append(("fir", [False]))
     return axes, at_limit
 
 
@@ -234,11 +243,11 @@ def diagnose_output_feedback(plant, problem, meas, residual: float, qp=None, z=N
     else:
         budget = MAX_RESOLVES
         for parameter, options in axes:
-            for value, pl, pr, ms in options:  # each axis until its first success
+            for value in options:  # each axis until its first success
                 if budget == 0:
                     break
                 budget -= 1
-                ok = _feasible(pl, pr, ms)
+                ok = _feasible(*relax(plant, problem, meas, parameter, value))
                 tried.append(OutputFeedbackRelaxation(parameter, value, ok))
                 if ok:
                     break

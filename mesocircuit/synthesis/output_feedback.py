@@ -23,7 +23,7 @@ from mesocircuit.synthesis.problem import SynthesisProblem, comm_latency, suppor
 
 __all__ = ["Measurement", "measurement", "parse_sensed", "OutputFeedbackMaps", "OutputFeedbackSupports",
            "supports", "assemble", "QPData", "solve_kkt", "synthesize_output_feedback", "FAMILIES",
-           "OUTFB_SOLVERS", "h2_cost"]
+           "OUTFB_SOLVERS", "h2_cost", "solve_assembled", "feasible"]
 
 FAMILIES = ("R", "N", "M", "L")
 OUTFB_SOLVERS = ("auto", "admm", "sparse", "kkt", "cvxpy")
@@ -692,6 +692,65 @@ def _run_admm(qp: QPData, strict: bool):
 
 
 
+def _confirm_infeasible(qp: QPData, claim: str) -> KKTInfeasible:
+    """The one feasibility verdict of output feedback (section 9): another solver's "infeasible" stands
+    only when the exact sparse solve (solve_sparse: Clarabel's LDL' and max |C z - b| <= 1e3 tol) fails
+    too; then its KKTInfeasible (residual and least-squares iterate) is returned. When the sparse solve
+    succeeds the claim was a solver's failure on a feasible problem: SolverError."""
+    try:
+        solve_sparse(qp)
+    except KKTInfeasible as exc:
+        return exc
+    raise SolverError(f"{claim}, but the exact sparse solve finds a closed loop that meets every constraint; "
+                      f"use solver 'sparse' (or 'auto')", status="not_converged")
+
+
+def solve_assembled(qp: QPData, plant: Plant, meas: Measurement, solver: str = "auto"):
+    """Solve the assembled problem `qp` as synthesize_output_feedback does for `solver` (any of
+    OUTFB_SOLVERS but "cvxpy"): returns (z, status, solver name, iterations, note, ADMMReport or None).
+    Raises KKTInfeasible only on the one verdict (the exact sparse solve fails, or the ADMM finds a
+    local problem whose equations are inconsistent, which no global solution survives): the proximal
+    KKT's stall heuristic alone never calls a problem infeasible. The infeasibility diagnosis
+    (outfb_diagnose) re-solves its relaxations through this function, so its verdicts are compile's."""
+    local = qp.n_vars / max(1, plant.n_states + meas.n_sensors)
+    admm = None
+    if solver == "admm" or (solver == "auto" and qp.n_vars >= ADMM_MIN_VARS and local <= ADMM_MAX_LOCAL):
+        admm = _run_admm(qp, strict=solver == "admm")
+    if admm is not None:
+        z, convergence = admm
+        return z, "optimal", "admm", convergence.iterations, convergence.summary(), convergence
+    if solver == "kkt":
+        try:
+            z, _, rep = solve_kkt(qp)
+        except KKTInfeasible:
+            raise _confirm_infeasible(qp, "the proximal KKT method stalled") from None
+        # no wall times in the notes: they go into the report JSON, the same for the same problem
+        how = (f"sparse KKT ({rep.backend} LDL', AMD ordering, factor {rep.factor_nnz} nonzeros), "
+               f"{rep.iterations} proximal-multiplier iteration(s)")
+        name = f"kkt-{rep.backend}"
+    else:
+        z, _, rep = solve_sparse(qp)
+        how = f"sparse KKT ({rep.backend} supernodal LDL' + iterative refinement)"
+        name = rep.backend
+    note = (f"{how}: {qp.n_vars} unknowns, {qp.C.shape[0]} equations; constraint residual "
+            f"{rep.constraint_residual:.2g}, stationarity residual {rep.stationarity_residual:.2g}")
+    return z, "optimal", name, rep.iterations, note, None
+
+
+def feasible(plant: Plant, problem: SynthesisProblem, meas: Measurement) -> bool:
+    """Does section 9's problem have a solution, by compile's own path (solve_assembled with solver
+    "auto")? The one verdict the infeasibility diagnosis gives each relaxation it tries."""
+    from mesocircuit.synthesis.weights import weight_matrices
+
+    Q, Ru = weight_matrices(plant, problem)
+    qp = assemble(plant, problem, meas, supports(plant, problem, meas), Q, Ru)
+    try:
+        solve_assembled(qp, plant, meas, "auto")
+    except KKTInfeasible:
+        return False
+    return True
+
+
 def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Measurement,
                                solver: str = "auto", reference: bool | None = None) -> OutputFeedbackMaps:
     """Solve section 9's output-feedback problem. `solver`: "sparse" (the assembled QP, one supernodal
@@ -739,40 +798,15 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
             name = "cvxpy-clarabel"
         else:
             qp = assemble(plant, problem, meas, sup, Q, Ru)
-            admm = None
-            local = qp.n_vars / max(1, plant.n_states + meas.n_sensors)
-            if solver == "admm" or (solver == "auto" and qp.n_vars >= ADMM_MIN_VARS and local <= ADMM_MAX_LOCAL):
-                admm = _run_admm(qp, strict=solver == "admm")
-            if admm is not None:
-                z, convergence = admm
-                maps = _maps_from_vector(qp, z, sup)
-                status, name, iterations = "optimal", "admm", convergence.iterations
-                notes.append(convergence.summary())
-            elif solver == "kkt":
-                z, _, rep = solve_kkt(qp)
-                # no wall times in the notes: they go into the report JSON, the same for the same problem
-                how = (f"sparse KKT ({rep.backend} LDL', AMD ordering, factor {rep.factor_nnz} nonzeros), "
-                       f"{rep.iterations} proximal-multiplier iteration(s)")
-            if admm is not None:
-                pass
-            elif solver != "kkt":
-                z, _, rep = solve_sparse(qp)
-                how = f"sparse KKT ({rep.backend} supernodal LDL' + iterative refinement)"
-            if admm is None:
-                maps = _maps_from_vector(qp, z, sup)
-                status, name, iterations = "optimal", rep.backend if solver != "kkt" else f"kkt-{rep.backend}", \
-                    rep.iterations
-                notes.append(f"{how}: {qp.n_vars} unknowns, {qp.C.shape[0]} equations; constraint residual "
-                             f"{rep.constraint_residual:.2g}, stationarity residual {rep.stationarity_residual:.2g}")
+            z, status, name, iterations, note, convergence = solve_assembled(qp, plant, meas, solver)
+            maps = _maps_from_vector(qp, z, sup)
+            notes.append(note)
     except KKTInfeasible as exc:
         from mesocircuit.synthesis.outfb_diagnose import diagnose_output_feedback
 
-        if solver == "cvxpy":  # locate the failing equations with the least-squares iterate of the KKT path
-            qp = assemble(plant, problem, meas, sup, Q, Ru)
-            try:
-                solve_kkt(qp)
-            except KKTInfeasible as again:
-                exc = again
+        if solver == "cvxpy":  # Clarabel's dense status is confirmed (and the failing equations located)
+            qp = assemble(plant, problem, meas, sup, Q, Ru)  # by the one verdict every path shares
+            exc = _confirm_infeasible(qp, "cvxpy's Clarabel reported the output-feedback problem infeasible")
         raise diagnose_output_feedback(plant, problem, meas, exc.residual, qp=qp, z=exc.z) from None
     elapsed = time.perf_counter() - start
     feas, tails = residuals(plant, meas, maps, problem.fir)
