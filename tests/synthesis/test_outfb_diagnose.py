@@ -108,3 +108,15 @@ def test_diagnosis_verdicts_are_the_compile_verdicts(kind, n, missing, seed, loc
     problem = SynthesisProblem(horizon=horizon, locality=locality, comm_speed=comm_speed, sense_delay=sense_delay,
                                act_delay=act_delay, fir=fir, input_weight=input_weight)
     _check_verdicts(plant, problem, measurement(plant, sensed.tolist(), sigma_v=0.1))
+
+
+def test_a_stalled_proximal_kkt_on_a_feasible_problem_is_a_solver_failure_not_infeasible():
+    # before: InfeasibleError from the stall heuristic alone, though the exact sparse solve meets every constraint
+    from mesocircuit.errors import SolverError
+
+    plant = chain(n=7)
+    problem = SynthesisProblem(horizon=9, locality=2, comm_speed=1, input_weight=1e-6)
+    meas = measurement(plant, [0, 1, 3, 4, 5], sigma_v=0.1)
+    assert np.isfinite(synthesize_output_feedback(plant, problem, meas, reference=False).h2_cost)
+    with pytest.raises(SolverError, match="use solver 'sparse'"):
+        synthesize_output_feedback(plant, problem, meas, solver="kkt", reference=False)
