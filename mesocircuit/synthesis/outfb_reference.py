@@ -1,5 +1,5 @@
 """The centralized optimal output-feedback cost that normalizes the output-feedback H2 cost: the
-controller with the same information as SLS's (u(t) may read y(0..t)), i.e. a Kalman filter in
+controller with the same information as SLS's (u(t) may read y(0..t-s), s the sensing delay), i.e. a Kalman filter in
 current-estimator form feeding the LQR gain, from the two Riccati equations.
 
 Derivation (W = sigma_w^2 I, V = sigma_v^2 I, G = Ru + B' X B, K the LQR gain, X its Riccati solution):
@@ -11,6 +11,16 @@ term is smallest for u(t) = K E[x(t) | y(0..t)] and then equals tr(K' G K Sigma)
 filter Riccati equation P = A P A' - A P C' (C P C' + V)^-1 C P A' + W. Hence
 J* = sigma_w^2 tr(X) + tr(K' G K Sigma); with every state measured exactly (C of full column rank,
 V = 0) Sigma = 0 and J* is the LQR cost.
+
+Sensing delay s (DESIGN.md section 3 and 9: every measurement reaches its node's controller s steps late,
+so the SLS controller's u(t) reads y(0..t-s) and no earlier lag: L(k) = 0 for k < s, M(k) = 0 for k <= s).
+The reference gets the same information: u(t) = K E[x(t) | y(0..t-s), u(0..t-1)] (the information pattern
+is still classical, so the derivation above holds with this conditional mean; the inputs are the
+controller's own). Then x(t) - E[...] = A^s (x(t-s) - E[x(t-s) | y(0..t-s)]) + sum_{j<s} A^j w(t-1-j), the
+w's independent of the filtered error, so Sigma_s = A^s Sigma A^s' + sum_{j<s} A^j W A^j' (Sigma run s
+steps through the open-loop prediction Sigma <- A Sigma A' + W) and J* = sigma_w^2 tr(X) + tr(K' G K Sigma_s).
+Without this the reference would read y(t) that the controller cannot, and the normalized cost of a
+sense-delayed design would compare it with a better-informed controller.
 """
 
 from __future__ import annotations
@@ -21,7 +31,7 @@ import scipy.linalg as sla
 from mesocircuit.errors import InfeasibleError, InputError
 
 __all__ = ["centralized_h2", "fourier_centralized_h2", "kalman_filtered_covariance", "REFERENCE_LIMIT",
-           "AUTO_DENSE_LIMIT"]
+           "AUTO_DENSE_LIMIT", "predicted_covariance", "information_text"]
 
 # dense Riccati equations (O(n^3)) above this many states are refused
 REFERENCE_LIMIT = 2000
@@ -48,9 +58,26 @@ def kalman_filtered_covariance(A: np.ndarray, C: np.ndarray, W: np.ndarray, V: n
     return (Sigma + Sigma.T) / 2
 
 
-def centralized_h2(plant, meas, Q, Ru) -> float:
-    """J* = sigma_w^2 tr(X) + tr(K' G K Sigma): the optimal H2 cost of any causal controller that reads
-    y(0..t) at time t, for the plant, the measurement and the weights Q, Ru (sparse or dense)."""
+def predicted_covariance(A: np.ndarray, Sigma: np.ndarray, W: np.ndarray, steps: int) -> np.ndarray:
+    """Sigma_s = A^s Sigma A^s' + sum_{j<s} A^j W A^j' (s = `steps`): the error covariance of predicting
+    x(t) from the estimate of x(t - s) and the known inputs. Batched over leading axes; A may be complex
+    (the Fourier blocks), A' is then the conjugate transpose."""
+    AH = np.swapaxes(A.conj(), -1, -2)
+    for _ in range(int(steps)):
+        Sigma = A @ Sigma @ AH + W
+    return (Sigma + np.swapaxes(Sigma.conj(), -1, -2)) / 2
+
+
+def information_text(sense_delay: int) -> str:
+    """What the reference's controller reads (the same as the SLS controller's)."""
+    return "same information as u(t) = K(y(0..t))" if not sense_delay else \
+        f"same information as u(t) = K(y(0..t-{int(sense_delay)})), sensing delay s = {int(sense_delay)}"
+
+
+def centralized_h2(plant, meas, Q, Ru, sense_delay: int = 0) -> float:
+    """J* = sigma_w^2 tr(X) + tr(K' G K Sigma_s): the optimal H2 cost of any causal controller that reads
+    y(0..t-s) at time t (s = `sense_delay`, the SLS controller's information), for the plant, the
+    measurement and the weights Q, Ru (sparse or dense)."""
     from mesocircuit.synthesis.lqr import lqr_gain
 
     n = plant.n_states
@@ -64,11 +91,11 @@ def centralized_h2(plant, meas, Q, Ru) -> float:
     G = Rd + B.T @ X @ B
     W = meas.sigma_w ** 2 * np.eye(n)
     V = meas.sigma_v ** 2 * np.eye(C.shape[0])
-    Sigma = kalman_filtered_covariance(A, C, W, V)
+    Sigma = predicted_covariance(A, kalman_filtered_covariance(A, C, W, V), W, sense_delay)
     return float(meas.sigma_w ** 2 * np.trace(X) + np.trace(K.T @ G @ K @ Sigma))
 
 
-def fourier_centralized_h2(plant, meas, Q, Ru) -> tuple[float, str] | None:
+def fourier_centralized_h2(plant, meas, Q, Ru, sense_delay: int = 0) -> tuple[float, str] | None:
     """The same J* through the discrete Fourier decomposition when the plant, the weights and the
     measurement are invariant under a node lattice's translations (checked entry by entry, not
     assumed; synthesis.symmetry): X, K, G and Sigma are then block-diagonal in the Fourier basis and
@@ -121,9 +148,11 @@ def fourier_centralized_h2(plant, meas, Q, Ru) -> tuple[float, str] | None:
             Sigma = np.zeros_like(A)
         else:
             return None
+        Sigma = predicted_covariance(A, Sigma, W, sense_delay)
         cost = meas.sigma_w ** 2 * np.trace(X, axis1=1, axis2=2).real.sum() + \
             np.trace(_h(K) @ G @ K @ Sigma, axis1=1, axis2=2).real.sum()
-    note = (f"centralized optimal (Kalman current estimator + LQR), exact through the discrete Fourier "
+    delayed = f", {information_text(sense_delay)}" if sense_delay else ""
+    note = (f"centralized optimal (Kalman current estimator + LQR){delayed}, exact through the discrete Fourier "
             f"decomposition: plant and sensors are invariant under the {lattice.describe()} ({L} pairs of "
             f"Riccati equations of {n} state{'s' if n != 1 else ''})")
     return float(cost), note

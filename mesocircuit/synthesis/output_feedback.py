@@ -813,15 +813,17 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
     cost = h2_cost(maps, Q, Ru, meas)
     ref, ref_note = None, "not computed"
     if reference is not False:
-        from mesocircuit.synthesis.outfb_reference import AUTO_DENSE_LIMIT, centralized_h2, fourier_centralized_h2
+        from mesocircuit.synthesis.outfb_reference import (AUTO_DENSE_LIMIT, centralized_h2, fourier_centralized_h2,
+                                                           information_text)
 
+        s = problem.sense_delay  # the reference reads what the controller reads: y(0..t-s)
         try:
-            fourier = fourier_centralized_h2(plant, meas, Q, Ru)
+            fourier = fourier_centralized_h2(plant, meas, Q, Ru, sense_delay=s)
             if fourier is not None:
                 ref, ref_note = fourier
             elif reference or plant.n_states <= AUTO_DENSE_LIMIT:
-                ref = centralized_h2(plant, meas, Q, Ru)
-                ref_note = "centralized optimal (Kalman current estimator + LQR), same information as u(t) = K(y(0..t))"
+                ref = centralized_h2(plant, meas, Q, Ru, sense_delay=s)
+                ref_note = f"centralized optimal (Kalman current estimator + LQR), {information_text(s)}"
             else:
                 ref_note = (f"not computed: {plant.n_states} states exceed the default dense-Riccati limit "
                             f"{AUTO_DENSE_LIMIT} and no Fourier decomposition applies (plant or sensors not "

@@ -48,3 +48,30 @@ def test_synthesis_normalizes_by_the_fourier_reference_beyond_the_dense_limit(mo
     jittered = ring(n=48, jitter=0.05, seed=2)   # no Fourier decomposition, above the dense limit: skipped
     skipped = synthesize_output_feedback(jittered, PROBLEM, measurement(jittered, "all", sigma_v=0.1))
     assert skipped.reference_cost is None and "dense-Riccati limit 10" in skipped.reference_note
+
+
+@pytest.mark.parametrize("sense_delay", [1, 2])
+def test_with_a_sensing_delay_the_reference_is_what_unconstrained_sls_approaches(sense_delay):
+    """With a sensing delay s the SLS controller reads y(0..t-s); the reference reads the same (issue 29:
+    it read y(t), so the long-horizon unconstrained design looked worse than optimal, normalized > 1)."""
+    from mesocircuit.synthesis import chain
+
+    plant = chain(n=4, spectral_radius=1.2, actuated="even")
+    meas = measurement(plant, "odd", sigma_v=0.5, sigma_w=1.0)
+    problem = SynthesisProblem(horizon=40, locality=None, comm_speed=None, sense_delay=sense_delay, input_weight=1.0)
+    maps = synthesize_output_feedback(plant, problem, meas)
+    assert maps.h2_cost == pytest.approx(maps.reference_cost, rel=1e-6)
+    assert f"y(0..t-{sense_delay})" in maps.reference_note
+    undelayed = synthesize_output_feedback(plant, problem.replace(sense_delay=0), meas)
+    assert undelayed.reference_cost < maps.reference_cost * (1 - 1e-3)  # reading later costs more
+
+
+@pytest.mark.parametrize("sensed, sigma_v", [("all", 0.1), ("even", 0.1), ("all", 0.0)])
+def test_fourier_reference_with_a_sensing_delay_equals_dense_riccati(sensed, sigma_v):
+    plant = ring(n=16)
+    meas = measurement(plant, sensed, sigma_v=sigma_v)
+    Q, Ru = weight_matrices(plant, PROBLEM)
+    cost, note = fourier_centralized_h2(plant, meas, Q, Ru, sense_delay=3)
+    assert cost == pytest.approx(centralized_h2(plant, meas, Q, Ru, sense_delay=3), rel=1e-10)
+    assert cost > fourier_centralized_h2(plant, meas, Q, Ru)[0]
+    assert "y(0..t-3)" in note
