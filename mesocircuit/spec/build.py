@@ -137,14 +137,14 @@ def route(options: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
 
 # plant keys that only one kind understands: giving one without a kind implies that kind
 # (--matrices FILE is a matrices plant, --edges a graph), so no one is told to remove the key they meant
-_IMPLIES_KIND = {"file": "matrices", "edges": "graph", "edges_file": "graph"}
+IMPLIES_KIND = {"file": "matrices", "edges": "graph", "edges_file": "graph"}
 
 
 def _implied_kind(tables: Mapping[str, Mapping[str, Any]], changes: Mapping[str, Mapping[str, Any]]) -> str | None:
     plant = changes["plant"]
     if "kind" in plant:
         return None
-    implied = {_IMPLIES_KIND[n] for n in plant if n in _IMPLIES_KIND}
+    implied = {IMPLIES_KIND[n] for n in plant if n in IMPLIES_KIND}
     current = tables["plant"].get("kind")
     if len(implied) != 1 or current in implied:
         return None

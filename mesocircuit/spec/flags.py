@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from mesocircuit.spec.schema import SCHEMA, TABLES, Key, default_text
+from mesocircuit.spec.schema import PLANT_KINDS, SCHEMA, TABLES, Key, default_text
 from mesocircuit.spec.values import Boolean, Word
 
 __all__ = ["add_spec_flags", "spec_from_args", "flag_keys"]
@@ -47,7 +47,8 @@ def spec_from_args(args: argparse.Namespace, command: str, spec_path=None):
     """The Spec of a command line: the spec file (if any; a shipped example's name such as
     "paper_ring" where no file of that name exists) with the flags' values on top, each text read
     as `Spec.with_values` reads it. A refusal names the key and the flag ("value given by --horizon")."""
-    from mesocircuit.spec.build import apply, blank, read_texts
+    from mesocircuit.errors import InputError
+    from mesocircuit.spec.build import IMPLIES_KIND, apply, blank, read_texts
     from mesocircuit.spec.parse import load_spec
 
     texts, switches, given_by = {}, {}, {}
@@ -61,6 +62,12 @@ def spec_from_args(args: argparse.Namespace, command: str, spec_path=None):
             value = k.cli_default
         given_by[k.name] = phrase
         (texts if isinstance(value, str) else switches)[k.name] = value
+    if not spec_path and "kind" not in texts and not any(name in texts for name in IMPLIES_KIND):
+        # the kind is required (--help, and [plant] in a spec file): never run a default ring silently
+        cmd = getattr(args, "command", None) or command
+        raise InputError(f"no plant given: name a spec file or a shipped example (e.g. 'mesocircuit {cmd} "
+                         f"paper_ring'; 'mesocircuit examples' lists them), or give --plant "
+                         f"{{{','.join(PLANT_KINDS)}}}")
     if spec_path:
         from mesocircuit.examples import resolve_spec_path
 

@@ -94,6 +94,18 @@ def test_bad_flag_value_exits_2_with_one_message(tmp_path):
     assert "locality" in proc.stderr and "Traceback" not in proc.stderr
 
 
+@pytest.mark.parametrize("command, flags", [("compile", []), ("compile", ["--locality", 2, "--horizon", 5]),
+                                            ("view", ["--out", "v.html"]), ("sweep", ["--vary", "locality=1,2"])])
+def test_no_spec_and_no_plant_kind_is_refused_saying_what_to_give(command, flags, tmp_path):
+    # before: a default ring ran silently (exit 0), though --help says the plant kind is required
+    proc = mesocircuit(command, *flags, "--quiet", cwd=tmp_path)
+    assert proc.returncode == 2, proc.stdout
+    assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
+    assert "no plant given" in proc.stderr and "--plant {ring,chain,grid,graph,matrices}" in proc.stderr
+    assert f"mesocircuit {command} paper_ring" in proc.stderr
+    assert list(tmp_path.iterdir()) == [] and proc.stdout == ""
+
+
 def test_infeasible_problem_exits_3_with_cause_and_remedy(tmp_path):
     proc = mesocircuit("compile", SPEC, "--fir", "--json", tmp_path / "r.json", "--svg", tmp_path / "r.svg")
     assert proc.returncode == 3

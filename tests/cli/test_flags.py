@@ -11,7 +11,7 @@ from mesocircuit.spec import SCHEMA
 from mesocircuit.spec.flags import flag_keys, spec_from_args
 from mesocircuit.spec.values import Boolean
 
-SMALL = ["--horizon", "5", "--quiet"]  # no locality bound: every example value is feasible
+SMALL = ["--plant", "ring", "--horizon", "5", "--quiet"]  # no locality bound: every example value is feasible
 
 
 def _help(capsys, command) -> str:
@@ -33,7 +33,7 @@ def test_compile_and_figures_offer_the_schemas_flags(capsys):
 
 
 def _report(flags) -> dict:
-    args = build_parser().parse_args(["compile", *flags])
+    args = build_parser().parse_args(["compile", "--plant", "ring", *flags])
     return run(spec_from_args(args, "compile", None)).report
 
 

@@ -21,15 +21,16 @@ def test_ablate_writes_the_contract_json_and_the_figure(tmp_path, capsys):
 
 def test_ablate_refuses_bad_input_with_exit_2(tmp_path, capsys):
     out = tmp_path / "a.json"
-    assert main(["ablate", "--groups", "edges", "--json", str(out)]) == 2
+    assert main(["ablate", "--plant", "ring", "--groups", "edges", "--json", str(out)]) == 2
     assert "group" in capsys.readouterr().err and not out.exists()
-    assert main(["ablate", "--method", "lqr", "--json", str(out)]) == 2
+    assert main(["ablate", "--plant", "ring", "--method", "lqr", "--json", str(out)]) == 2
     assert not out.exists()
 
 
 def test_sweep_json_holds_typed_values_of_the_varied_keys(tmp_path, capsys):
     out = tmp_path / "s.json"
-    assert main(["sweep", "--nodes", "6", "--horizon", "6", "--quiet", "--workers", "1", "--vary", "locality=2,none",
+    assert main(["sweep", "--plant", "ring", "--nodes", "6", "--horizon", "6", "--quiet", "--workers", "1", "--vary",
+                 "locality=2,none",
                  "--vary", "fir=false", "--vary", "tol=1e-8", "--json", str(out)]) == 0
     rows = json.loads(out.read_text())
     assert [r["locality"] for r in rows] == [2, None]

@@ -104,8 +104,8 @@ def test_bad_vary_values_are_refused_before_any_work(paper_spec, tmp_path):
     with pytest.raises(InputError, match="locality"):
         sweep(paper_spec, {"locality": ["two"]}, workers=1)
     out = tmp_path / "s.csv"
-    assert main(["sweep", "--vary", "horizon=0", "--csv", str(out)]) == 2
-    assert main(["sweep", "--vary", "colour=red", "--csv", str(out)]) == 2
+    assert main(["sweep", "--plant", "ring", "--vary", "horizon=0", "--csv", str(out)]) == 2
+    assert main(["sweep", "--plant", "ring", "--vary", "colour=red", "--csv", str(out)]) == 2
     assert not out.exists()
 
 

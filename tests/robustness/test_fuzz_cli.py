@@ -144,7 +144,7 @@ BAD_FLAGS = {
 @pytest.mark.parametrize("name", sorted(BAD_FLAGS))
 def test_malformed_flag_exits_2_naming_it(name, out, capsys):
     flags, names = BAD_FLAGS[name]
-    base = ["--horizon", "5", "--locality", "2", "--quiet"]
+    base = ["--plant", "ring", "--horizon", "5", "--locality", "2", "--quiet"]
     code, _, err = run_cli(capsys, ["compile", *base, *flags, *_outputs(out)])
     assert_bad_input(code, err, names, out)
 
@@ -183,7 +183,8 @@ def test_integers_beyond_64_bits_still_give_one_line_and_no_files(key, tmp_path,
 
 
 def test_huge_actuated_flag_exits_2(out, capsys):
-    code, _, err = run_cli(capsys, ["compile", "--actuated", str(10**400), "--quiet", *_outputs(out)])
+    code, _, err = run_cli(capsys, ["compile", "--plant", "ring", "--actuated", str(10**400), "--quiet",
+                                    *_outputs(out)])
     assert_bad_input(code, err, ["actuated"], out)
 
 
@@ -266,9 +267,9 @@ def _subprocess(*args, cwd=None):
 
 
 @pytest.mark.parametrize("args,names", [
-    (["compile", "--nodes", "0"], ["plant.nodes"]),
-    (["compile", "--actuated", "x"], ["--actuated"]),
-    (["compile", "--horizon", "x"], ["--horizon"]),
+    (["compile", "--plant", "ring", "--nodes", "0"], ["plant.nodes"]),
+    (["compile", "--plant", "ring", "--actuated", "x"], ["--actuated"]),
+    (["compile", "--plant", "ring", "--horizon", "x"], ["--horizon"]),
 ])
 def test_subprocess_bad_input_prints_no_traceback(args, names, out):
     proc = _subprocess(*args, "--quiet", *_outputs(out))
@@ -331,7 +332,8 @@ def flag_lists(draw):
 def test_random_flag_combinations(flags, tmp_path_factory, capsys):
     folder = tmp_path_factory.mktemp("flags")
     # small defaults keep every accepted combination quick; the drawn flags come after and win
-    argv = ["compile", "--quiet", "--nodes", "6", "--horizon", "4", "--locality", "1", *flags, *_outputs(folder)]
+    argv = ["compile", "--quiet", "--plant", "ring", "--nodes", "6", "--horizon", "4", "--locality", "1", *flags,
+            *_outputs(folder)]
     code, stdout, err = run_cli(capsys, argv)
     assert "Traceback" not in err
     assert code in (0, 2, 3, 4), (code, err)
@@ -344,8 +346,9 @@ def test_random_flag_combinations(flags, tmp_path_factory, capsys):
 
 @pytest.mark.parametrize("radius", ["0", "0.5"])
 def test_zero_state_weight_reports_no_normalized_cost(radius, out, capsys):
-    code, _, err = run_cli(capsys, ["compile", "--quiet", "--nodes", "6", "--horizon", "4", "--locality", "2",
-                                    "--state-weight", "0", "--spectral-radius", radius, "--json", out / "r.json"])
+    code, _, err = run_cli(capsys, ["compile", "--quiet", "--plant", "ring", "--nodes", "6", "--horizon", "4",
+                                    "--locality", "2", "--state-weight", "0", "--spectral-radius", radius,
+                                    "--json", out / "r.json"])
     assert code == 0, err
     normalized = json.loads((out / "r.json").read_text())["cost"]["normalized"]
     assert normalized is None or normalized >= 0

@@ -97,7 +97,7 @@ def no_synthesis(monkeypatch):
 @pytest.mark.parametrize("flags", [["--nodes", "200000", "--locality", "none"],
                                    ["--nodes", "8", "--locality", "1", "--horizon", str(10**9)]])
 def test_cli_exits_2_before_synthesizing(flags, tmp_path, capsys, no_synthesis):
-    code = main(["compile", "--quiet", *flags, "--json", str(tmp_path / "r.json"), "--graph-json",
+    code = main(["compile", "--quiet", "--plant", "ring", *flags, "--json", str(tmp_path / "r.json"), "--graph-json",
                  str(tmp_path / "g.json")])
     err = capsys.readouterr().err
     assert code == 2, err
@@ -108,7 +108,8 @@ def test_cli_exits_2_before_synthesizing(flags, tmp_path, capsys, no_synthesis):
 
 def test_cli_refuses_when_memory_is_short(tmp_path, capsys, monkeypatch, no_synthesis):
     monkeypatch.setattr(size_module, "available_memory", lambda: 10**5)
-    code = main(["compile", "--quiet", "--locality", "2", "--horizon", "5", "--json", str(tmp_path / "r.json")])
+    code = main(["compile", "--quiet", "--plant", "ring", "--locality", "2", "--horizon", "5", "--json",
+                 str(tmp_path / "r.json")])
     err = capsys.readouterr().err
     assert code == 2 and "too large for the memory available" in err, err
     assert list(tmp_path.iterdir()) == []
@@ -123,7 +124,8 @@ def test_the_guard_lets_ordinary_problems_through_to_synthesis(tmp_path, capsys,
         return real(*args, **kwargs)
 
     monkeypatch.setattr(synthesis_package, "synthesize", counting)
-    code = main(["compile", "--quiet", "--locality", "2", "--horizon", "5", "--json", str(tmp_path / "r.json")])
+    code = main(["compile", "--quiet", "--plant", "ring", "--locality", "2", "--horizon", "5", "--json",
+                 str(tmp_path / "r.json")])
     assert code == 0, capsys.readouterr().err
     assert len(calls) == 1
 

@@ -81,7 +81,8 @@ def test_the_scheduler_comes_from_the_flag_or_the_environment(monkeypatch):
     from mesocircuit.spec.flags import spec_from_args
 
     def settings(*flags):
-        return spec_from_args(build_parser().parse_args(["compile", *flags]), "compile", None).settings
+        return spec_from_args(build_parser().parse_args(["compile", "--plant", "ring", *flags]), "compile",
+                              None).settings
 
     monkeypatch.delenv(SCHEDULER_ENV, raising=False)
     assert settings().scheduler is None
@@ -109,7 +110,8 @@ def test_no_key_a_file_may_set_picks_a_network_endpoint():
 
 @pytest.mark.parametrize("flag,key", [("--act-delay", "synthesis.act_delay"), ("--sense-delay", "synthesis.sense_delay")])
 def test_a_delay_beyond_the_horizon_is_refused_at_once(flag, key):
-    err = _refused(_cli("compile", flag, 1_000_000_000), key, "T = 20", "<= T")
+    err = _refused(_cli("compile", "--plant", "ring", flag, 1_000_000_000), key, "T = 20",
+                   "<= T")
     assert "1000000000" in err
 
 
@@ -127,7 +129,8 @@ def test_a_delay_is_checked_against_the_horizon_the_spec_ends_up_with():
 
 
 def test_a_huge_locality_is_refused_and_the_largest_one_acts_as_none():
-    _refused(_cli("compile", "--locality", 2**63 - 1), "synthesis.locality", f"{MAX_HOPS:,}", '"none"')
+    _refused(_cli("compile", "--plant", "ring", "--locality", 2**63 - 1), "synthesis.locality", f"{MAX_HOPS:,}",
+             '"none"')
     topo = nx.cycle_graph(9)
     for radius in (MAX_HOPS, 10**30, float("inf")):  # no loop of that length, no float of a huge int
         assert (hop_table(topo, radius) != hop_table(topo, None)).nnz == 0
@@ -148,7 +151,7 @@ def test_extreme_comm_speeds_neither_overflow_nor_crash():
         latency = comm_latency(np.array([0, 1, 5]), 1e-300, act_delay=2)
     assert latency[0] == 0 and latency[1:].min() > 32767  # beyond every horizon: never delivers in time
     assert comm_latency(np.array([1, 5]), 1e300, act_delay=0).tolist() == [0, 0]  # as fast as instantaneous
-    proc = _cli("compile", "--comm-speed", "1e300", "--horizon", "5", "--quiet")
+    proc = _cli("compile", "--plant", "ring", "--comm-speed", "1e300", "--horizon", "5", "--quiet")
     assert proc.returncode == 0, proc.stderr[-800:]
 
 
@@ -218,7 +221,7 @@ ILL_SCALED = {  # the issue's four examples: flags, the key to blame, what the m
 @pytest.mark.parametrize("case", ILL_SCALED)
 def test_the_issues_ill_scaled_examples_are_refused_with_the_safe_range(case):
     flags, words = ILL_SCALED[case]
-    _refused(_cli("compile", *flags), *words)
+    _refused(_cli("compile", "--plant", "ring", *flags), *words)
 
 
 def test_an_ill_scaled_edge_file_is_refused_at_its_key(tmp_path):

@@ -103,7 +103,8 @@ def test_command_line_exits_3_naming_the_sensing_delay(capsys, tmp_path):
     from mesocircuit.cli import main
 
     out = tmp_path / "r.json"
-    code = main(["compile", "--quiet", "--locality", "2", "--comm-speed", "1", "--sense-delay", "1", "--json", str(out)])
+    code = main(["compile", "--quiet", "--plant", "ring", "--locality", "2", "--comm-speed", "1", "--sense-delay", "1",
+                 "--json", str(out)])
     err = capsys.readouterr().err
     assert code == 3
     assert "the sensing delay s = 1 makes the problem infeasible" in err.splitlines()[0]

@@ -68,7 +68,9 @@ def _file_and_flags(k, value):
             continue
         tables.setdefault(item.table, []).append(f"{item.name} = {_toml(v)}")
         flags += _flag_args(item, v)
-    tables.setdefault("plant", ['kind = "ring"'])
+    if "plant" not in tables:  # the kind is required in a file and on the command line alike
+        tables["plant"] = ['kind = "ring"']
+        flags += ["--plant", "ring"]
     text = "".join(f"[{t}]\n" + "\n".join(lines) + "\n" for t, lines in tables.items())
     return text, flags
 
@@ -193,8 +195,8 @@ def test_with_values_reads_text_as_the_command_line_does():
     assert changed.problem.locality == 3 and changed.problem.comm_speed is None
     assert changed.plant.actuator_node.tolist() == [0, 3] and changed.compile_tol == 1e-8
     assert base.problem.locality == 2  # the original is untouched
-    flags = _from_flags(["--locality", "3", "--comm-speed", "inf", "--actuated", "0,3", "--tol", "1e-8",
-                         "--horizon", "10"])
+    flags = _from_flags(["--plant", "ring", "--locality", "3", "--comm-speed", "inf", "--actuated", "0,3", "--tol",
+                         "1e-8", "--horizon", "10"])
     assert changed.problem == flags.problem and changed.values == {**flags.values, "synthesis.quiet": True}
     assert base.with_values(["locality=none", "method=LQR"]).problem == base.problem.replace(locality=None,
                                                                                              method="lqr")
@@ -203,7 +205,7 @@ def test_with_values_reads_text_as_the_command_line_does():
 def test_with_values_refuses_with_the_command_lines_message():
     base = spec_from_options()
     with pytest.raises(SpecError) as from_flag:
-        _from_flags(["--locality", "1.5"])
+        _from_flags(["--plant", "ring", "--locality", "1.5"])
     with pytest.raises(SpecError) as from_text:
         base.with_values({"locality": "1.5"}, given_by={"locality": "by --vary locality=1.5"})
     assert from_text.value.key == from_flag.value.key == "synthesis.locality"
