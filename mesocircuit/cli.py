@@ -271,16 +271,13 @@ def _dot_for(result, node):
 
 # ------------------------------------------------------------------ printing
 
-def _count(v) -> str:
-    return "n/a" if v is None else str(v)
-
-
 def _fmt(v, spec=".4f"):
     return "n/a" if v is None else format(v, spec)
 
 
 def format_report(result) -> str:
-    from mesocircuit.analysis.report import realization_reference
+    from mesocircuit.analysis.pathways import PATHWAYS
+    from mesocircuit.analysis.report import pathway_table, realization_reference
 
     r = result.report
     pl, pr, syn, cmp_ = r["plant"], r["problem"], r["synthesis"], r["compile"]
@@ -303,16 +300,10 @@ def format_report(result) -> str:
     for note in syn["notes"]:
         lines.append(f"             note: {_printable(note)}")
     pw = r["pathways"]
-    lines.append("  pathways                allowed   realized")
-    for key, label in (("forward", "forward"), ("predictive_ifp", "predictive IFP"),
-                       ("communicative_ifp", "communicative IFP")):
-        allowed = "n/a" if pw["allowed"] is None else pw["allowed"][key]
-        lines.append(f"    {label:<20}{allowed:>8}   {pw['realized'][key]:>8}")
-    sharing = pw.get("sensor_sharing", {})
-    lines.append(f"    {'sensor-sharing links':<20}{_count(sharing.get('allowed')):>8}   "
-                 f"{_count(sharing.get('realized')):>8}")
-    ra = pw["ratio"]
-    lines.append(f"    {'IFP / forward':<20}{_fmt(ra.get('allowed'), '.2f'):>8}   {_fmt(ra.get('realized'), '.2f'):>8}")
+    allowed = pw["allowed"] or {}
+    sharing, ra = pw.get("sensor_sharing", {}), pw["ratio"]
+    lines += pathway_table(*((allowed.get(key), pw["realized"][key]) for key in PATHWAYS),
+                           (sharing.get("allowed"), sharing.get("realized")), (ra.get("allowed"), ra.get("realized")))
     mem = r["memory"]
     lines.append(f"  memory     {mem['total']} elements: {mem['cells_total']} cells at nodes + "
                  f"{mem['link_elements']} in links; per node {_short(mem['per_node'])}")

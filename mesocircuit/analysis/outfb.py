@@ -316,7 +316,11 @@ def analyze_outfb(compiled) -> OutfbAnalysis:
 
 
 def outfb_report(compiled, analysis: OutfbAnalysis | None = None) -> str:
-    """The text report of a compiled output-feedback controller (every pass above, causality, health)."""
+    """The text report of a compiled output-feedback controller (every pass above, causality, health); its
+    pathway counts in the state-feedback report's table (analysis/report.pathway_table)."""
+    from mesocircuit.analysis.pathways import ifp_ratio
+    from mesocircuit.analysis.report import json_number, pathway_table
+
     graph, maps = compiled.graph, compiled.maps
     meas, prob = maps.measurement, maps.problem
     an = analyze_outfb(compiled) if analysis is None else analysis
@@ -335,13 +339,12 @@ def outfb_report(compiled, analysis: OutfbAnalysis | None = None) -> str:
         f"  solver {maps.solver}, feasibility residual {maps.feasibility_residual.max():.2g}",
         f"  gains: {compiled.gains_kept} kept, {compiled.gains_dropped} dropped (tol {compiled.tol:g}); "
         f"blocks {graph.n_blocks}, edges {graph.n_edges}",
-        "pathways (allowed / realized):",
     ]
-    for key in ("forward", "predictive", "communicative", "sensor_sharing"):
-        lines.append(f"  {key.replace('_', '-'):<15} {paths.allowed[key]:>6} / {paths.realized[key]}")
-    ifp = paths.realized["predictive"] + paths.realized["communicative"]
-    lines.append(f"  internal feedback (predictive + communicative) {ifp} vs forward {paths.realized['forward']}: "
-                 f"{'IFPs outnumber the forward path' if ifp > paths.realized['forward'] else 'they do not outnumber it'}")
+    # the state-feedback report's table (analysis/report.pathway_table), so the two reports compare by eye
+    both = (paths.allowed, paths.realized)
+    ratio = tuple(json_number(ifp_ratio(c["forward"], c["predictive"], c["communicative"])) for c in both)
+    lines += pathway_table(*(tuple(c[key] for c in both) for key in ("forward", "predictive", "communicative",
+                                                                    "sensor_sharing")), ratio)
     lines.append("edges by class (derived from the wiring): " + ", ".join(f"{k.lower()} {v}" for k, v in
                                                                           cls.counts.items())
                  + f"; {cls.mismatch.size} differ from the compiler's intent")

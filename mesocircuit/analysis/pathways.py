@@ -25,7 +25,7 @@ from mesocircuit.graph.ir import EdgeClass, SignalGraph
 from mesocircuit.graph.kinds import ValueKind, kind_is
 from mesocircuit.methods import METHODS, Method, Realization
 
-__all__ = ["PathwayCounts", "count_pathways", "PATHWAYS"]
+__all__ = ["PathwayCounts", "count_pathways", "PATHWAYS", "ifp_ratio"]
 
 PATHWAYS = ("forward", "predictive_ifp", "communicative_ifp")
 
@@ -46,13 +46,19 @@ class PathwayCounts:
     method: str | None
 
 
+def ifp_ratio(forward: int, predictive: int, communicative: int) -> float:
+    """Internal feedback pathways per forward path, (predictive + communicative) / forward (inf when
+    there is IFP but no forward path): the "IFP / forward" row of both text reports."""
+    ifp = predictive + communicative
+    if forward == 0:
+        return math.inf if ifp else 0.0
+    return ifp / forward
+
+
 def _ratio(counts: dict | None) -> float | None:
     if counts is None:
         return None
-    ifp = counts["predictive_ifp"] + counts["communicative_ifp"]
-    if counts["forward"] == 0:
-        return math.inf if ifp else 0.0
-    return ifp / counts["forward"]
+    return ifp_ratio(counts["forward"], counts["predictive_ifp"], counts["communicative_ifp"])
 
 
 def count_pathways(graph: SignalGraph, maps=None, *, classification: EdgeClassification | None = None,

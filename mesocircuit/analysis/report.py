@@ -19,7 +19,7 @@ from mesocircuit.graph.ir import SignalGraph
 from mesocircuit.graph.kinds import listed_kind_names
 
 __all__ = ["AnalysisReport", "analyze", "json_number", "short_list", "sensor_sharing", "realization_warning",
-           "REALIZATION_SLACK", "realization_reference", "approx_health_note"]
+           "REALIZATION_SLACK", "realization_reference", "approx_health_note", "pathway_table"]
 
 # the realization check may exceed the tolerance's price by round-off: this fraction of the largest gain
 # (round-off of a T-step execution is ~1e-14 of it; 1e-9 stays far from both round-off and real misses),
@@ -100,6 +100,24 @@ def sensor_sharing(pathways: PathwayCounts, which: str) -> int | None:
     if links is None or counts is None:
         return None
     return int(links) - int(counts["communicative_ifp"])
+
+
+def pathway_table(forward, predictive, communicative, sensor_sharing, ratio) -> list:
+    """The aligned table of allowed / realized pathway counts that both text reports print (state
+    feedback: cli.format_report; output feedback: analysis/outfb.outfb_report), so that two reports
+    compare by eye. Each argument is an (allowed, realized) pair of counts (ratio: IFP / forward,
+    printed to 2 decimals); None reads "n/a" (e.g. allowed counts of a graph without its maps)."""
+    def cell(v) -> str:
+        if v is None:
+            return "n/a"
+        return f"{float(v):.2f}" if isinstance(v, float) else str(int(v))
+
+    lines = ["  pathways                allowed   realized"]
+    for label, (allowed, realized) in (("forward", forward), ("predictive IFP", predictive),
+                                       ("communicative IFP", communicative), ("sensor-sharing links", sensor_sharing),
+                                       ("IFP / forward", ratio)):
+        lines.append(f"    {label:<20}{cell(allowed):>8}   {cell(realized):>8}")
+    return lines
 
 
 def realization_warning(max_error, price, max_gain) -> str | None:

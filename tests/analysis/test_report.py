@@ -114,3 +114,32 @@ def test_text_report_warns_when_the_graph_misses_the_maps_by_more_than_the_price
     report["synthesis"]["status"] = "optimal_inaccurate"
     text = format_report(dataclasses.replace(result, report=report))
     assert "WARNING    executing the graph misses" in text and "optimal_inaccurate" in text
+
+
+def _pathway_table(text: str) -> list:
+    lines = text.splitlines()
+    start = lines.index("  pathways                allowed   realized")
+    return lines[start:start + 6]
+
+
+def test_output_feedback_report_prints_the_state_feedback_pathway_table():
+    """Issue 31 section 3 / issue 29: both text reports print one table of allowed / realized counts
+    (analysis.report.pathway_table), same header, labels, columns, so two reports compare by eye; the
+    output-feedback numbers are its own pathways'. Before: "pathways (allowed / realized):" and
+    "forward              4 / 4" rows of another layout."""
+    from mesocircuit.cli import format_report
+    from mesocircuit.pipeline import run, run_output_feedback
+    from mesocircuit.spec import spec_from_options
+
+    spec = spec_from_options(nodes=6, horizon=6, locality=2, comm_speed=1, quiet=True)
+    result = run_output_feedback(spec)
+    state, output = _pathway_table(format_report(run(spec))), _pathway_table(result.text)
+    assert [line[:24] for line in output] == [line[:24] for line in state]
+    assert [len(line) for line in output] == [len(line) for line in state] == [44] + [43] * 5
+    paths = result.analysis.pathways
+    rows = {line[:24].strip(): line[24:].split() for line in output[1:]}
+    for label, key in (("forward", "forward"), ("predictive IFP", "predictive"),
+                       ("communicative IFP", "communicative"), ("sensor-sharing links", "sensor_sharing")):
+        assert rows[label] == [str(paths.allowed[key]), str(paths.realized[key])]
+    ifp = paths.realized["predictive"] + paths.realized["communicative"]
+    assert float(rows["IFP / forward"][1]) == round(ifp / paths.realized["forward"], 2)

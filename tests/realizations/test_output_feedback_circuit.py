@@ -134,7 +134,7 @@ def test_cli_output_feedback_even_sensors_end_to_end():
     ok = _cli("--feedback", "output", "--sensed", "even", "--locality", "3")
     assert ok.returncode == 0, ok.stderr
     assert "H2 cost 25.2069" in ok.stdout
-    assert "communicative       48 / 48" in ok.stdout and "IFPs outnumber the forward path" in ok.stdout
+    assert "    communicative IFP         48         48" in ok.stdout and "    IFP / forward          14.00      14.00" in ok.stdout
     assert "realization check" in ok.stdout and "causality: ok" in ok.stdout
     bad = _cli("--feedback", "output", "--sensed", "even", "--locality", "2")
     assert bad.returncode == 3
