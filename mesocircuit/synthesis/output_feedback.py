@@ -684,8 +684,9 @@ def _run_admm(qp: QPData, strict: bool):
         return z, report
     if strict:
         cres = float(np.abs(qp.C @ z - qp.b).max(initial=0.0)) / max(1.0, float(np.abs(qp.b).max(initial=0.0)))
-        if cres > 1e-6:  # the copies never met: the row and column equations are inconsistent
-            raise KKTInfeasible(cres, z)
+        if cres > 1e-6:  # the copies never met: inconsistent row and column equations, if the one verdict agrees
+            raise _confirm_infeasible(qp, f"the output-feedback ADMM's copies never met (constraint residual "
+                                          f"{cres:.2g})")
         raise SolverError(f"the output-feedback ADMM did not converge: {report.summary(timings=True)}; use solver 'sparse' "
                           f"(the exact sparse KKT)", status="not_converged")
     return None
