@@ -3,7 +3,8 @@ it feasible, checked by solving the relaxed problem: sense more nodes (around th
 a wider locality, faster communication, a shorter actuation / sensing delay, more actuators, a longer
 horizon or no FIR. Each relaxation is re-solved by compile's own path and verdict (one feasibility rule
 for both, as synthesis/diagnose.py has for state feedback), so only relaxations that compile are offered
-as remedies and every one "tried without success" is infeasible; a parameter at its limit is never tried. The result (`OutputFeedbackDiagnosis`) is carried by InfeasibleError.
+as remedies and every one "tried without success" is infeasible; a parameter at its limit is never tried.
+The result (`OutputFeedbackDiagnosis`) is carried by InfeasibleError.
 """
 
 from __future__ import annotations

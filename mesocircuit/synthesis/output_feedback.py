@@ -761,8 +761,10 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
     to outfb_admm.ADMM_TOL relative residuals; its ADMMReport in `convergence`) or "auto" (the ADMM above
     ADMM_MIN_VARS unknowns with local problems of at most ADMM_MAX_LOCAL unknowns per column, at least
     half of them shared, e.g. a homogeneous ring, or above ADMM_EXACT_MAX_VARS unknowns whatever their
-    sharing; else, or when it does not converge, "sparse").
-    `reference`: compute the centralized optimal cost that normalizes the H2 cost (None: through the
+    sharing; else, or when it does not converge, "sparse"). Whatever the solver, "infeasible" is one
+    verdict, the exact sparse solve's (solve_assembled), which the infeasibility diagnosis shares.
+    `reference`: compute the centralized optimal cost that normalizes the H2 cost (with the controller's
+    information: y(0..t-s) under a sensing delay s; outfb_reference) (None: through the
     Fourier decomposition when plant and sensors are translation invariant, else densely up to
     AUTO_DENSE_LIMIT states). Raises InputError, InfeasibleError (with a checked diagnosis) or
     SolverError."""
