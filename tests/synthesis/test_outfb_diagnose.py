@@ -87,7 +87,7 @@ def test_grid_with_even_sensors_offers_sensing_and_actuating_all():
     assert "actuators also at nodes 1, 3, 5, 7 (checked: feasible)" in run.stderr
 
 
-def test_every_verdict_of_the_grid_diagnosis_is_compiles():
+def test_every_verdict_of_the_grid_diagnosis_is_the_compile_verdict():
     plant = grid(3)
     problem = SynthesisProblem(horizon=10, locality=2, comm_speed=1, input_weight=1e-6)
     diagnosis = _check_verdicts(plant, problem, measurement(plant, "even", sigma_v=0.1))
