@@ -1,6 +1,8 @@
 """Realization check: executing the graph with its plant on an impulse at every state reproduces the
 closed-loop maps it was compiled from (x(k) = R(k) e_j, u(k) = M(k) e_j), up to T, and zero after T
-for FIR problems (DESIGN.md section 6)."""
+for FIR problems (DESIGN.md section 6). A design of approximate localization is compared with its controller's
+response up to T only, FIR or not: its loop feeds back the designed Delta (DESIGN.md section 7), so its
+response does not end at T even when Delta(T) = 0."""
 
 from __future__ import annotations
 
@@ -61,8 +63,10 @@ def check_realization(graph: SignalGraph, maps, steps: int | None = None, column
     if grouping not in GROUPINGS:
         raise InputError(f"grouping must be one of {GROUPINGS}, got {grouping!r}")
     T = maps.horizon
-    # LQR (u = K x) never has a finite response, whatever the problem's fir flag says
-    fir = bool(maps.problem.fir) and maps.method != Method.LQR
+    approx = getattr(maps, "approx", None) is not None
+    # LQR (u = K x) never has a finite response, whatever the problem's fir flag says; nor has a design of
+    # approximate localization: FIR there only pins Delta(T) = 0, and Delta(0..T-1) still feed back
+    fir = bool(maps.problem.fir) and maps.method != Method.LQR and not approx
     n, m = maps.n_states, maps.n_inputs
     if steps is None:
         steps = 2 * (T + 1) if fir else T + 1
@@ -75,7 +79,7 @@ def check_realization(graph: SignalGraph, maps, steps: int | None = None, column
         grouping = "support" if n > GROUPING_THRESHOLD else "none"
     low = lower(graph)
     R_ref, M_ref = maps.R, maps.M
-    if getattr(maps, "approx", None) is not None:   # maps off the exact recursion: their controller's response
+    if approx:   # maps off the exact recursion: their controller's response
         from mesocircuit.realizations import realization_of_graph
         from mesocircuit.synthesis.approx_local import designed_response
 

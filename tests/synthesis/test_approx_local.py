@@ -189,3 +189,26 @@ def test_the_flag_and_the_spec_key_reach_the_report(tmp_path, ring_d1):
     bad = subprocess.run([sys.executable, "-m", "mesocircuit", "compile", "--plant", "ring", "--approx-locality", "-3",
                           "--quiet"], capture_output=True, text=True, cwd=tmp_path)
     assert bad.returncode == 2 and "approx_locality" in bad.stderr and bad.stderr.strip().count("\n") == 0
+
+
+def test_with_fir_the_graph_is_held_to_its_controller_not_to_a_finite_response():
+    """FIR pins only Delta(T) = 0: Delta(0..T-1) still feed back (DESIGN.md section 7), so the designed
+    controller's response does not end at T. The realization check compared k > T with 0 and called the
+    graph a compiler bug (paper ring: 3.5e-05; a cart chain: 1.7); the graph is right, the check now holds
+    it to the controller up to T, as it does without FIR, and to round-off."""
+    from _carts import cart_chain
+
+    problem = SynthesisProblem(locality=2, comm_speed=1, horizon=20, fir=True, approx_locality=100.0)
+    for plant in (ring(), cart_chain()):
+        maps = synthesize(plant, problem)
+        compiled = compile_maps(maps)
+        check = check_realization(compiled.graph, maps)
+        scale = max(abs(r).max() for r in maps.R)
+        assert check.max_error <= 2 * compiled.realization_error + 1e-9 * scale, plant.name
+        assert np.all(np.isnan(check.per_k[maps.horizon + 1:])), plant.name
+        # and the graph keeps running the controller after T (not zero there: the Delta loop feeds back)
+        low = lower(compiled.graph)
+        n = maps.n_states
+        tail = [float(np.abs(v[:n]).max()) for k, v, _ in run_steps(low, lambda t: np.eye(n) if t == 0 else 0.0,
+                                                                     2 * maps.horizon + 2, (n,))]
+        assert max(tail[maps.horizon + 1:]) > 1e3 * check.max_error, plant.name
