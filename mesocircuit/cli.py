@@ -191,7 +191,10 @@ def _check_output_feedback(args, graph) -> int:
     print(f"  causality  {'ok' if cz['ok'] else 'VIOLATED'} ({cz['n_loops']} algebraic loops, {cz['n_unavailable']} "
           f"early reads)")
     verdict = {True: "internally stable", False: "NOT internally stable", None: "undecided"}[h["stable"]]
-    print(f"  health     implemented-loop spectral radius {_fmt(h['spectral_radius'])} ({verdict})")
+    from mesocircuit.analysis.health import radius_text
+
+    rho = radius_text(h["spectral_radius"], h.get("lower"), h.get("upper"), h.get("exact", True))
+    print(f"  health     implemented-loop spectral radius {rho} ({verdict})")
     return EXIT_OK if cz["ok"] else EXIT_CAUSALITY
 
 
@@ -370,9 +373,9 @@ def health_lines(h: dict) -> list:
     """Spectral radius of the implemented loop, the verdict and how it was computed."""
     if h["spectral_radius"] is None:
         return [f"  health     implementation closed-loop spectral radius not computed ({h['note']})"]
-    value = f"{h['spectral_radius']:.4f}"
-    if not h.get("exact", True) and h.get("upper") is not None and h["upper"] == h["spectral_radius"]:
-        value = f"<= {value}"
+    from mesocircuit.analysis.health import radius_text
+
+    value = radius_text(h["spectral_radius"], h.get("lower"), h.get("upper"), h.get("exact", True))
     verdict = {True: "internally stable", False: "UNSTABLE", None: "undecided"}[h["stable"]]
     lines = [f"  health     implementation closed-loop spectral radius {value} ({verdict})",
              f"             method: {h['note']}"]

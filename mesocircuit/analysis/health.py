@@ -44,7 +44,7 @@ from mesocircuit.methods import Method
 
 __all__ = ["HealthReport", "SpectralRadius", "implementation_health", "numerical_health",
            "spectral_radius_of", "companion_radius_of", "feasibility_defects", "DENSE_LIMIT", "RESIDUAL_NORM",
-           "lqr_health", "open_loop_health", "psi_loop_health"]
+           "lqr_health", "open_loop_health", "psi_loop_health", "radius_text"]
 
 # matrices (or strongly connected blocks) up to this size get dense eigenvalues
 DENSE_LIMIT = 400
@@ -70,6 +70,12 @@ ARPACK_RESIDUAL = 1e-9
 CONFIRMED = 1e-9
 # floating-point products are not exact: widen the bracket by this relative amount per squaring
 _ROUNDING = 1e-12
+# dense eigenvalues are recomputed with the entries moved by this (relative, about 4 unit round-offs) ...
+PERTURBATION = 2.0 ** -50
+# ... and count as exact when the radius moves by at most this (relative) times SENSITIVITY_MARGIN; else
+# the bracket is SENSITIVITY_MARGIN times the move either side
+SENSITIVE = 1e-8
+SENSITIVITY_MARGIN = 4.0
 # the norm in which ||Delta_T|| is reported (report and JSON say so)
 RESIDUAL_NORM = "frobenius"
 # an entry of D_k within this many unit round-offs of the terms forming it (|R(k+1)| + |A| |R(k)| +
@@ -487,12 +493,49 @@ def spectral_radius_of(matrix, name: str = "the matrix", dense_limit: int | None
 
 
 def _dense_radius(dense: np.ndarray, what: str) -> SpectralRadius:
+    """Dense eigenvalues, with the digits they can be trusted to: the radius is recomputed once with every
+    nonzero entry moved by PERTURBATION (relative, signs fixed by a seeded generator), the size of the
+    round-off the entries already carry. A well-conditioned radius moves by round-off and is exact; a
+    near-defective one (a loop near nilpotency: Jordan-like blocks move as PERTURBATION^(1/k)) moves in its
+    leading digits, and is reported as a bracket SENSITIVITY_MARGIN times that move wide, not exact."""
     from threadpoolctl import threadpool_limits
 
     # one BLAS thread: the same bits whatever thread pool the caller's process has set up
     with threadpool_limits(1):
         rho = float(np.abs(np.linalg.eigvals(dense)).max(initial=0.0))
-    return SpectralRadius(rho, rho, rho, True, f"dense eigenvalues of {what}" if what else "dense eigenvalues")
+        if dense.size == 0 or rho == 0.0 and not np.any(dense):
+            moved = rho
+        else:
+            signs = np.random.default_rng(len(dense)).choice((-1.0, 1.0), size=dense.shape)
+            moved = float(np.abs(np.linalg.eigvals(dense * (1.0 + PERTURBATION * signs))).max(initial=0.0))
+    label = f"dense eigenvalues of {what}" if what else "dense eigenvalues"
+    spread = SENSITIVITY_MARGIN * abs(moved - rho)
+    if spread <= SENSITIVE * max(rho, np.finfo(float).tiny):
+        return SpectralRadius(rho, rho, rho, True, label)
+    return SpectralRadius(rho, max(0.0, rho - spread), rho + spread, False,
+                          f"{label}, ill-conditioned: a relative change of {PERTURBATION:.0e} in the entries moves "
+                          f"the radius by {abs(moved - rho):.1g}, so it is known only to within {spread:.1g}")
+
+
+def radius_text(value, lower=None, upper=None, exact=True) -> str:
+    """A spectral radius printed with only the digits that are certain: 4 decimals when its bracket is that
+    tight, else the bracket rounded outward ("<= upper" when it reaches 0); "n/a" when unknown. The one
+    formatter of every command that prints a radius (compile, check, compare, ablate, output feedback)."""
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "n/a"
+    value = float(value)
+    lower = value if lower is None else float(lower)
+    upper = value if upper is None else float(upper)
+    if exact or upper - lower <= 5e-5:
+        return f"{value:.4f}"
+    if value == upper:          # the value is the rigorous upper bound (the Gelfand bracket)
+        return f"<= {value:.4f}"
+    if not math.isfinite(upper):
+        return f">= {math.floor(lower * 1e4) / 1e4:.4f}"
+    up = f"{math.ceil(upper * 1e4) / 1e4:.4f}"
+    if lower <= 5e-5:
+        return f"<= {up}"
+    return f"in [{math.floor(lower * 1e4) / 1e4:.4f}, {up}]"
 
 
 def _bracket(block: sp.csr_array) -> SpectralRadius:

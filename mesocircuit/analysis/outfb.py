@@ -356,8 +356,10 @@ def outfb_report(compiled, analysis: OutfbAnalysis | None = None) -> str:
                  f"{caus.n_unavailable} early reads)")
     lines.append(f"realization check (impulses in w -> R, M; in v -> N, L; k <= T): max error {real.max_error:.2g} "
                  f"(R {real.error_R:.2g}, M {real.error_M:.2g}, N {real.error_N:.2g}, L {real.error_L:.2g})")
-    rho = health.spectral_radius
-    lines.append(f"health: implemented-loop spectral radius {rho:.4f} "
+    from mesocircuit.analysis.health import radius_text
+
+    rho = radius_text(health.spectral_radius, *health.bounds, health.exact)
+    lines.append(f"health: implemented-loop spectral radius {rho} "
                  f"({'internally stable' if health.stable else 'NOT internally stable' if health.stable is False else 'undecided'})"
                  f"; {health.note}")
     return "\n".join(lines) + "\n"
@@ -420,7 +422,9 @@ def outfb_report_dict(compiled, analysis: OutfbAnalysis | None = None) -> dict:
         "causality": {"ok": bool(caus.ok), "n_loops": int(caus.n_loops), "n_unavailable": int(caus.n_unavailable)},
         "realization": {"steps": int(an.realization.steps), "max_error": num(an.realization.max_error),
                         **{f"error_{f}": num(getattr(an.realization, f"error_{f}")) for f in "RMNL"}},
-        "health": {"spectral_radius": num(health.spectral_radius), "stable": health.stable, "note": health.note},
+        "health": {"spectral_radius": num(health.spectral_radius), "lower": num(health.bounds[0]),
+                   "upper": num(health.bounds[1]), "exact": health.exact, "stable": health.stable,
+                   "note": health.note},
     }
     return json.loads(json.dumps(out, sort_keys=True))
 
@@ -470,6 +474,8 @@ def outfb_graph_report_dict(graph: SignalGraph) -> dict:
                    "cells_y": int(mem.cells_y.sum()), "per_node": [int(v) for v in mem.cells_beta + mem.cells_y],
                    "link_elements": int(mem.link_elements), "sense_elements": int(mem.sense_elements)},
         "causality": {"ok": bool(caus.ok), "n_loops": int(caus.n_loops), "n_unavailable": int(caus.n_unavailable)},
-        "health": {"spectral_radius": num(health.spectral_radius), "stable": health.stable, "note": health.note},
+        "health": {"spectral_radius": num(health.spectral_radius), "lower": num(health.bounds[0]),
+                   "upper": num(health.bounds[1]), "exact": health.exact, "stable": health.stable,
+                   "note": health.note},
     }
     return json.loads(json.dumps(out, sort_keys=True))

@@ -87,6 +87,18 @@ class AblationResult:
     horizon: int
     radius_method: str
     seconds: float
+    # the intact loop's HealthReport (analysis/health.numerical_health), whose radius compile prints
+    intact_health: object = field(default=None, repr=False)
+
+    @property
+    def intact_radius_text(self) -> str:
+        """The intact radius with only its certain digits, as compile prints it (analysis/health.radius_text)."""
+        from mesocircuit.analysis.health import radius_text
+
+        h = self.intact_health
+        if h is None:
+            return radius_text(self.intact_spectral_radius)
+        return radius_text(h.spectral_radius, *h.bounds, h.exact)
 
     @property
     def entries(self) -> tuple:
@@ -201,6 +213,7 @@ def ablate_blocks(target, removals: dict, *, maps=None, max_horizon: int = MAX_H
 
 
 def _evaluate(graph, maps, loop, entries, max_horizon, start) -> AblationResult:
+    from mesocircuit.analysis.health import numerical_health
     from mesocircuit.threads import one_blas_thread
 
     index_of = {int(b): i for i, b in enumerate(loop.gain_block)}
@@ -209,7 +222,8 @@ def _evaluate(graph, maps, loop, entries, max_horizon, start) -> AblationResult:
     with one_blas_thread():
         spec = loop.spectra(_start_horizon(loop.T))
         first = loop.removal_h2(spec, removals)
-        radii, radius_method, rho0 = _radii(loop, removals, first[2])
+        health = numerical_health(graph)   # the intact loop: compile's health line, one path for every command
+        radii, radius_method, rho0 = _radii(loop, removals, first[2], health)
         if not rho0 < 1 - STABILITY_MARGIN:
             raise InputError(f"the intact implementation is not internally stable (spectral radius {rho0:.4f}), "
                              f"so there is no cost to compare ablations with; lengthen the horizon or widen the "
@@ -226,7 +240,7 @@ def _evaluate(graph, maps, loop, entries, max_horizon, start) -> AblationResult:
     by = {name: tuple(e for e in done if e.group == name) for name in ("classes", "nodes", "links")}
     return AblationResult(graph=graph, maps=maps, classes=by["classes"], nodes=by["nodes"], links=by["links"],
                           intact_h2=float(intact), intact_spectral_radius=float(rho0), horizon=int(intact_N),
-                          radius_method=radius_method, seconds=time.perf_counter() - start)
+                          radius_method=radius_method, seconds=time.perf_counter() - start, intact_health=health)
 
 
 def _spectra_bytes(n: int, m: int, N: int) -> int:
@@ -315,17 +329,19 @@ def _removal(loop: ImplementedLoop, blocks: np.ndarray, index_of: dict) -> Remov
     return RemovalSet(matrix=g.matrix[idx], k=g.k[idx], row=g.row[idx], col=g.col[idx], value=g.value[idx])
 
 
-def _radii(loop: ImplementedLoop, removals: list[RemovalSet], s_coeff: list) -> tuple[np.ndarray, str, float]:
+def _radii(loop: ImplementedLoop, removals: list[RemovalSet], s_coeff: list, health) -> tuple[np.ndarray, str, float]:
     """Spectral radius of each ablated implementation (and of the intact one)."""
     n, T = loop.n, loop.T
+    # the intact loop's radius is the health pass's, as compile reports it (one health path)
+    rho0, how = float(health.spectral_radius), f"the health pass: {health.note}"
     if n * T <= COMPANION_LIMIT:
-        stacks = [loop.D()]
+        stacks = []
         for rem in removals:
             R, M = loop.removed(rem)
-            stacks.append(loop.D(R, M))
-        rho = np.concatenate([companion_radius(np.stack(stacks[i:i + 64])) for i in range(0, len(stacks), 64)])
-        return rho[1:], "eigenvalues of the ablated loop's block companion (dimension n T, dense, exact)", float(rho[0])
-    rho0, how = loop.intact_radius()
+            stacks.append(loop.defects(R, M))
+        rho = np.concatenate([companion_radius(np.stack(stacks[i:i + 64])) for i in range(0, len(stacks), 64)]) \
+            if stacks else np.zeros(0)
+        return rho, "eigenvalues of the ablated loop's block companion (dimension n T, dense, exact)", float(rho0)
     # the new poles of a removal are the zeros of det S(z), from the frequency samples of S; a removal
     # reading many source states (a whole class) goes to ARPACK on its own sparse companion instead
     rho = np.empty(len(removals))

@@ -123,7 +123,7 @@ def format_ablation(result) -> str:
     designed = getattr(result.maps, "h2_cost", None)
     lines = [f"mesocircuit ablate: intact implementation H2 {result.intact_h2:.4f} (plant + graph in closed loop, "
              f"{result.horizon} steps: the infinite horizon to 1e-10), spectral radius "
-             f"{result.intact_spectral_radius:.4f} ({result.seconds:.2f} s)"]
+             f"{result.intact_radius_text} ({result.seconds:.2f} s)"]
     if designed is not None:
         lines.append(f"  designed maps H2 {designed:.4f} (R, M over k = 0..T, what 'compile' reports as H2; the "
                      f"implemented loop also runs the truncated tail after T)")

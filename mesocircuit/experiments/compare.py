@@ -57,7 +57,7 @@ ROW_KEYS = ("realization", "forward", "predictive_ifp", "communicative_ifp", "se
             "link_elements", "signals_per_step", "max_signals_per_link", "multiply_adds", "spectral_radius", "stable",
             "cost_ratio", "ifp_over_forward")
 # additive fields of each row (JSON and CSV), after ROW_KEYS (implemented_h2 first, where the CSV always had it)
-EXTRA_ROW_KEYS = ("implemented_h2", "feedback", "designed_h2")
+EXTRA_ROW_KEYS = ("implemented_h2", "feedback", "designed_h2", "spectral_radius_text")
 OUTPUT_FEEDBACK = "output-feedback"
 # the implemented H2 runs until the tail of the impulse responses is below this fraction of the sum
 H2_TAIL = 1e-9
@@ -117,7 +117,8 @@ class Comparison:
                          f"{of['sigma_w']:g}, sigma_v = {of['sigma_v']:g}{designed}")
         body = []
         for r in self.rows:
-            rho = "n/a" if r["spectral_radius"] is None else f"{r['spectral_radius']:.4f}"
+            rho = r.get("spectral_radius_text") or ("n/a" if r["spectral_radius"] is None
+                                                    else f"{r['spectral_radius']:.4f}")
             verdict = {True: "", False: " UNSTABLE", None: " ?"}[r["stable"]]
             ratio = r["cost_ratio"]
             ratio_text = "inf" if ratio is not None and math.isinf(ratio) else ("n/a" if ratio is None or
@@ -285,7 +286,7 @@ def output_feedback_row(maps, tol: float | None = None) -> dict:
         "max_signals_per_link": int(np.unique(pairs, return_counts=True)[1].max()) if pairs.size else 0,
         "multiply_adds": int(np.count_nonzero(gains)),
         "spectral_radius": None if health.spectral_radius is None or math.isnan(health.spectral_radius)
-        else float(health.spectral_radius),
+        else float(health.spectral_radius), "spectral_radius_text": _radius_text(health),
         "stable": health.stable, "implemented_h2": h2, "designed_h2": float(maps.h2_cost),
         "cost_ratio": h2 / maps.h2_cost if maps.h2_cost > 0 else math.nan,
         "ifp_over_forward": ifp > int(realized["forward"]), "note": note,
@@ -329,7 +330,7 @@ def compare_maps(maps, tol: float | None = None, realizations=None) -> Compariso
             "link_elements": int(mem.link_elements), "signals_per_step": int(mem.signals_per_step),
             "max_signals_per_link": int(mem.max_signals_per_link), "multiply_adds": _multiply_adds(graph),
             "spectral_radius": None if health.spectral_radius is None or math.isnan(health.spectral_radius)
-            else float(health.spectral_radius),
+            else float(health.spectral_radius), "spectral_radius_text": _radius_text(health),
             "stable": health.stable, "implemented_h2": h2, "designed_h2": float(maps.h2_cost),
             "cost_ratio": h2 / maps.h2_cost if maps.h2_cost > 0 else math.nan,
             "ifp_over_forward": int(realized["predictive_ifp"]) + int(realized["communicative_ifp"])
@@ -363,6 +364,13 @@ def _multiply_adds(graph) -> int:
     from mesocircuit.graph.kinds import ValueKind, kind_is
 
     return int(np.count_nonzero(kind_is(graph.kind, "value", ValueKind.GAIN)))
+
+
+def _radius_text(health) -> str:
+    """The radius with only its certain digits (analysis/health.radius_text, as compile prints it)."""
+    from mesocircuit.analysis.health import radius_text
+
+    return radius_text(health.spectral_radius, *health.bounds, health.exact)
 
 
 def implemented_h2_of(compiled, health=None) -> float | None:

@@ -89,6 +89,18 @@ class ImplementedLoop:
         M = self.M if M is None else M
         return R[2:] - self.A @ R[1:-1] - self.B @ M[1:]
 
+    def defects(self, R=None, M=None) -> np.ndarray:
+        """D as the health pass reads it (analysis/health.feasibility_defects): entries at the round-off of
+        the terms forming them are zero, so a loop whose kept gains are feasible is structurally nilpotent
+        (D = 0), never a dense companion of round-off whose eigenvalues show as |lambda| ~ 1e-16^(1/T)."""
+        from mesocircuit.analysis.health import feasibility_defects
+
+        R = self.R if R is None else R
+        M = self.M if M is None else M
+        D = feasibility_defects(self.A, self.B, [sp.csr_array(r) for r in R[:-1]], [sp.csr_array(x) for x in M],
+                                self.T)
+        return np.stack([d.toarray() for d in D])
+
     def removed(self, rem: RemovalSet) -> tuple[np.ndarray, np.ndarray]:
         """R and M with the gains of `rem` taken out."""
         R, M = self.R.copy(), self.M.copy()
@@ -101,8 +113,8 @@ class ImplementedLoop:
         """Spectral radius of the intact implementation: the companion's (dense) for n T <= the limit,
         else rho(Delta_T)^(1/T), exact when D_1..D_(T-1) vanish (feasible maps, up to round-off)."""
         if self.n * self.T <= COMPANION_LIMIT:
-            return companion_radius(self.D()[None])[0], "companion eigenvalues (dense, exact)"
-        delta_T = -self.D()[-1]
+            return companion_radius(self.defects()[None])[0], "companion eigenvalues (dense, exact)"
+        delta_T = -self.defects()[-1]
         rho = float(np.abs(np.linalg.eigvals(delta_T)).max(initial=0.0))
         return rho ** (1.0 / self.T), "rho(Delta_T)^(1/T)"
 
@@ -334,8 +346,16 @@ def _psd_root(W: np.ndarray) -> np.ndarray:
 
 def companion_radius(D: np.ndarray) -> np.ndarray:
     """Spectral radius of psi(t) = -sum_k D_k psi(t-k) for a stack of systems D (b, T, n, n): the
-    largest |eigenvalue| of each block companion matrix (dense)."""
+    largest |eigenvalue| of each block companion matrix (dense); exactly 0, without eigenvalues, for a
+    system whose D_k all vanish (nilpotent by structure)."""
     b, T, n, _ = D.shape
+    zero = ~np.any(D != 0, axis=(1, 2, 3))
+    if zero.all():
+        return np.zeros(b)
+    if zero.any():
+        out = np.zeros(b)
+        out[~zero] = companion_radius(D[~zero])
+        return out
     comp = np.zeros((b, n * T, n * T))
     comp[:, :n, :] = -np.concatenate(list(np.moveaxis(D, 1, 0)), axis=2)
     if T > 1:

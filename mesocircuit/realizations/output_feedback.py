@@ -357,12 +357,61 @@ def outfb_health(graph):
     C, _ = measurement_of_graph(graph)
     gains = REALIZATION.read_gains(graph)
     plant = graph.plant
+    if finite_loop(plant.A, plant.B, C, gains, T):
+        # nilpotent by structure, decided before any eigenvalue: the companion below has every pole at 0, but
+        # only through cancellations, so its dense eigenvalues would show round-off as |lambda| ~ 1e-16^(1/k)
+        return _report(Method.SLS.value, not graph.provenance.fir, None, None, _finite_note())
     D = loop_polynomial(plant.A, plant.B, C, gains, T)
     owner = None if plant.state_node is None else np.r_[plant.state_node, plant.state_node]
     rho = companion_radius_of(D, plant=plant if owner is not None else None, owner=owner)
     rho = type(rho)(rho.value, rho.lower, rho.upper, rho.exact,
                     f"output-feedback loop over s = [x; beta] from the graph's gains: {rho.note}")
     return _report(Method.SLS.value, not graph.provenance.fir, None, None, rho)
+
+
+def _finite_note():
+    from mesocircuit.analysis.health import SpectralRadius
+
+    return SpectralRadius(0.0, 0.0, 0.0, True, "exact: the kept gains meet both feasibility recursions of DESIGN.md "
+                          "section 9 and the FIR ends (to round-off), so every closed-loop map of the loop is finite "
+                          "and every pole is at 0")
+
+
+def finite_loop(A, B, C, gains: Gains, T: int) -> bool:
+    """Whether the kept gains R~ (R~(1) = I), M~, N~, L~ meet every equation of DESIGN.md section 9 with the FIR
+    ends (X(T+1) = 0) to the round-off of the terms forming each one (ROUNDOFF_UNITS unit round-offs per
+    product summed, at the largest term of its equation family): then x, u, beta answer every injected signal
+    with finite responses, so the loop is nilpotent (every pole at 0), exactly."""
+    from mesocircuit.analysis.health import ROUNDOFF_UNITS
+
+    n, m = B.shape
+    p = C.shape[0]
+    A, B, C = sp.csr_array(A), sp.csr_array(B), sp.csr_array(C)
+    R = gains.elements(R_, T + 2, n, n)
+    M = gains.elements(M_, T + 2, m, n)
+    N = gains.elements(N_, T + 2, n, p)
+    L = gains.elements(L_, T + 2, m, p)
+    R[1] = sp.identity(n, format="csr")
+    widest = max(int(np.diff(x.indptr).max(initial=0)) for x in (A, B, sp.csr_array(A.T), sp.csr_array(C.T)))
+    unit = np.finfo(float).eps * ROUNDOFF_UNITS * (1 + 2 * widest)
+    # each equation: the next element, then the (left factor, element) products that should sum to it
+    families = (
+        [(R[k + 1], ((A, R[k]), (B, M[k]))) for k in range(1, T + 1)],
+        [(R[k + 1], ((R[k], A), (N[k], C))) for k in range(1, T + 1)],
+        [(N[1], ((B, L[0]),))] + [(N[k + 1], ((A, N[k]), (B, L[k]))) for k in range(1, T + 1)],
+        [(M[1], ((L[0], C),))] + [(M[k + 1], ((M[k], A), (L[k], C))) for k in range(1, T + 1)],
+    )
+    for family in families:
+        scale, worst = 0.0, 0.0
+        for nxt, products in family:
+            residual = sp.csr_array(nxt) - sum(sp.csr_array(a @ b) for a, b in products)
+            worst = max(worst, float(abs(residual).max()) if residual.nnz else 0.0)
+            scale = max([scale, float(abs(nxt).max()) if nxt.nnz else 0.0]
+                        + [float(sp.csr_array(abs(a) @ abs(b)).max()) if (a.nnz and b.nnz) else 0.0
+                           for a, b in products])
+        if worst > unit * scale:
+            return False
+    return True
 
 
 def outfb_statespace(gains: Gains, C, T: int, n: int, m: int):
