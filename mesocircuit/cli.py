@@ -292,7 +292,9 @@ def format_report(result) -> str:
         f"at nodes {_short(pl['actuated_nodes'])}; 0-based)",
         f"  problem    {problem_line(pr)}",
         f"  cost       {_objective_cost(r['cost'])}H2 {_fmt(r['cost']['h2'])}   LQR {_fmt(r['cost']['lqr'])}   "
-        f"normalized {_fmt(r['cost']['normalized'])}   (designed maps R, M over k = 0..T)",
+        f"normalized {_fmt(r['cost']['normalized'])}"
+        + ("   (NOT MEANINGFUL: the implemented loop is unstable; see the WARNING below)"
+           if r["cost"].get("normalized_meaningful") is False else "   (designed maps R, M over k = 0..T)"),
         implemented_line(r["cost"]),
         f"  synthesis  {result.maps.solver} ({result.maps.backend}) in {result.maps.solve_time:.2f} s; feasibility residual "
         f"{_fmt(syn['feasibility_residual'], '.1e')}"
@@ -380,7 +382,9 @@ def health_lines(h: dict) -> list:
     lines = [f"  health     implementation closed-loop spectral radius {value} ({verdict})",
              f"             method: {h['note']}"]
     if h["warning"]:
-        lines.append(f"  WARNING    {h['warning']}")
+        from mesocircuit.experiments.stability import warning_block
+
+        lines += warning_block(h)
     return lines
 
 

@@ -204,10 +204,25 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
     if maps.approx is not None and health.stable is False:   # the Delta that feeds back is approximate localization's
         out["health"]["warning"] += ("; here it is the Delta of approximate localization (gamma = "
                                      f"{maps.approx.gamma:.3g}): a larger approx_locality (rob_coeff) shrinks it")
+    if health.stable is False:   # the designed cost says nothing of the loop that runs: checked advice instead
+        _mark_unstable(out, spec, health)
     if maps.rfd is not None:   # actuators chosen by rfd (synthesis/rfd.py): what survived, both costs
         out["rfd"] = maps.rfd.to_dict()
     out["schema"] = "mesocircuit.report/1"
     return json.loads(json.dumps(out, sort_keys=True))
+
+
+def _mark_unstable(out: dict, spec: Spec, health: HealthReport, meas=None) -> None:
+    """An unstable implemented loop in a report `out`: its normalized cost marked as not meaningful, and, for
+    a loop of the SLS recursion (a truncation or approximate localization's Delta feeds back), the warning's
+    unchecked hint replaced by remedies re-solved and checked (experiments/stability.py)."""
+    from mesocircuit.experiments.stability import NOT_MEANINGFUL, checked_warning
+
+    out["cost"]["normalized_meaningful"] = False
+    out["cost"]["normalized_note"] = NOT_MEANINGFUL
+    if spec.problem.method != Method.SLS or (health.delta_radius is None and meas is None):
+        return    # LQR, M-Design, plant-model: the warning's advice (use method sls, realization patch) is structural
+    out["health"].update(checked_warning(spec, health, out["health"].get("warning") or health.finding, meas=meas))
 
 
 def report_json(result: Result) -> bytes:
@@ -284,9 +299,17 @@ def run_output_feedback(spec: Spec, sensed="all", sigma_v: float = 0.1, sigma_w:
     maps = synthesize_output_feedback(spec.plant, spec.problem, meas)
     compiled = compile_output_feedback(maps, tol=spec.compile_tol)
     analysis = analyze_outfb(compiled)
-    return OutputFeedbackResult(maps=maps, compiled=compiled, text=outfb_report(compiled, analysis),
-                                causality_ok=analysis.causality.ok, analysis=analysis,
-                                report=outfb_report_dict(compiled, analysis))
+    report = outfb_report_dict(compiled, analysis)
+    warning = None
+    if analysis.health.stable is False:   # as state feedback: a WARNING with checked advice, the cost marked
+        from mesocircuit.experiments.stability import outfb_finding, warning_block
+
+        report["health"]["warning"] = outfb_finding(analysis.health)
+        _mark_unstable(report, spec, analysis.health, meas=meas)
+        warning = warning_block(report["health"], head="WARNING: ", indent="  ")
+    return OutputFeedbackResult(maps=maps, compiled=compiled, text=outfb_report(compiled, analysis, warning),
+                                causality_ok=analysis.causality.ok, analysis=analysis, report=report)
+
 
 
 # the keys of an output-feedback --maps file, with what each holds (index k first; 0-based node numbers)

@@ -76,6 +76,8 @@ PERTURBATION = 2.0 ** -50
 # the bracket is SENSITIVITY_MARGIN times the move either side
 SENSITIVE = 1e-8
 SENSITIVITY_MARGIN = 4.0
+# what HealthReport.warning suggests for an unstable truncated SLS loop when nothing was re-solved to check it
+UNCHECKED_HINT = "; lengthen the horizon, widen the locality or use fir"
 # the norm in which ||Delta_T|| is reported (report and JSON say so)
 RESIDUAL_NORM = "frobenius"
 # an entry of D_k within this many unit round-offs of the terms forming it (|R(k+1)| + |A| |R(k)| +
@@ -134,12 +136,18 @@ class HealthReport:
             norm = "" if self.residual_norm is None else f" (||Delta_T||_F = {self.residual_norm:.3g})"
             return (f"the implemented closed loop is NOT internally stable (spectral radius "
                     f"{self.spectral_radius:.4f} >= 1, rho(Delta_T) = {self.delta_radius:.3g}): the truncation "
-                    f"residual Delta_T = A R(T) + B M(T){norm} feeds back; lengthen the horizon, "
-                    f"widen the locality or use fir")
+                    f"residual Delta_T = A R(T) + B M(T){norm} feeds back{UNCHECKED_HINT}")
         if self.stable is None and self.spectral_radius is not None:
             return (f"internal stability is undecided: the spectral radius lies in [{self.bounds[0]:.4f}, "
                     f"{self.bounds[1]:.4f}], which contains 1; check a smaller instance of the same design")
         return None
+
+    @property
+    def finding(self) -> str | None:
+        """The warning's statement of fact, without the unchecked hint of what to change (the reports replace
+        it by remedies that were re-solved and checked: experiments/stability.py)."""
+        warning = self.warning
+        return None if warning is None else warning.replace(UNCHECKED_HINT, "")
 
     def to_dict(self) -> dict:
         return {"method": self.method, "truncated": self.truncated, "residual_norm": self.residual_norm,

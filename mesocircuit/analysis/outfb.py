@@ -315,8 +315,9 @@ def analyze_outfb(compiled) -> OutfbAnalysis:
                          outfb_memory(graph), check_causality(graph), outfb_health(graph))
 
 
-def outfb_report(compiled, analysis: OutfbAnalysis | None = None) -> str:
-    """The text report of a compiled output-feedback controller (every pass above, causality, health)."""
+def outfb_report(compiled, analysis: OutfbAnalysis | None = None, warning: list | None = None) -> str:
+    """The text report of a compiled output-feedback controller (every pass above, causality, health);
+    `warning`: the lines of an unstable loop's WARNING block (its normalized cost is then marked)."""
     graph, maps = compiled.graph, compiled.maps
     meas, prob = maps.measurement, maps.problem
     an = analyze_outfb(compiled) if analysis is None else analysis
@@ -331,7 +332,8 @@ def outfb_report(compiled, analysis: OutfbAnalysis | None = None) -> str:
         f"  constraints: T = {maps.horizon}, locality d = {d}, comm speed c = {prob.comm_speed}, "
         f"actuation delay a = {prob.act_delay}, " + (f"sensing delay s = {prob.sense_delay}, " if prob.sense_delay
                                                       else "") + ('FIR' if prob.fir else 'truncated'),
-        f"  H2 cost {maps.h2_cost:.6f}" + (f", normalized {nc:.6f} (vs {maps.reference_note})" if nc else ""),
+        f"  H2 cost {maps.h2_cost:.6f}" + (f", normalized {nc:.6f} (vs {maps.reference_note})" if nc else "")
+        + (" [NOT MEANINGFUL: the implemented loop is unstable; see the WARNING below]" if warning and nc else ""),
         f"  solver {maps.solver}, feasibility residual {maps.feasibility_residual.max():.2g}",
         f"  gains: {compiled.gains_kept} kept, {compiled.gains_dropped} dropped (tol {compiled.tol:g}); "
         f"blocks {graph.n_blocks}, edges {graph.n_edges}",
@@ -362,6 +364,7 @@ def outfb_report(compiled, analysis: OutfbAnalysis | None = None) -> str:
     lines.append(f"health: implemented-loop spectral radius {rho} "
                  f"({'internally stable' if health.stable else 'NOT internally stable' if health.stable is False else 'undecided'})"
                  f"; {health.note}")
+    lines += list(warning or ())
     return "\n".join(lines) + "\n"
 
 

@@ -44,7 +44,7 @@ import csv
 import io
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from mesocircuit.errors import InputError
@@ -79,6 +79,9 @@ class Comparison:
     designed_h2: float
     extras: dict = field(default_factory=dict, repr=False)
     output_feedback: dict | None = None
+    # realization -> the health fields of its unstable loop (experiments/stability.checked_warning: warning,
+    # finding, checked advice); filled by compare(spec), which can re-solve the spec
+    warnings: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         """The JSON contract: {"schema": "mesocircuit.compare/1", "rows": [{ROW_KEYS...}, ...]} plus
@@ -87,7 +90,7 @@ class Comparison:
         out = {"schema": COMPARE_SCHEMA, "plant": self.plant, "problem": self.problem,
                "designed_h2": _num(self.designed_h2),
                "rows": [{k: _num(r[k]) for k in ROW_KEYS + EXTRA_ROW_KEYS + ("note",)} for r in self.rows],
-               "refused": dict(self.refused)}
+               "refused": dict(self.refused), "warnings": dict(self.warnings)}
         if self.output_feedback is not None:
             out["output_feedback"] = {k: _num(v) for k, v in self.output_feedback.items()}
         return out
@@ -137,6 +140,14 @@ class Comparison:
                 lines.append(f"  note: {r['realization']}: {r['note']}")
         for name, why in self.refused.items():
             lines.append(f"  refused: {name}: {why}")
+        if self.warnings:
+            from mesocircuit.experiments.stability import warning_block
+
+            groups: dict = {}   # realizations with one loop (patch, wires, broadcast) share one WARNING
+            for name, h in self.warnings.items():
+                groups.setdefault(h["warning"], ([], h))[0].append(name)
+            for names, h in groups.values():
+                lines += warning_block(h, head=f"  WARNING    {', '.join(names)}: ", indent="             ")
         holds = [r["ifp_over_forward"] for r in self.rows]
         if holds:
             lines.append("  IFPs outnumber forward paths in " + ("every realization" if all(holds) else
@@ -219,9 +230,41 @@ def compare(spec, realizations=None, output_feedback: bool | None = None) -> Com
                          f"output-feedback form (use method 'sls', or feedback = \"state\")")
     maps = synthesize_spec(spec)   # the size guard, then one synthesis for every realization
     result = compare_maps(maps, tol=spec.compile_tol, realizations=chosen)
-    if not output_feedback:
+    meas = None
+    if output_feedback:
+        result, meas = _with_output_feedback(result, spec)
+    return _with_warnings(result, spec, meas)
+
+
+def _with_warnings(result: Comparison, spec, meas) -> Comparison:
+    """`result` with a WARNING per unstable row, as compile gives it: the loops of the SLS recursion (patch,
+    wires, broadcast share one design, so one set of checked remedies) and output feedback's get remedies
+    re-solved and checked (experiments/stability.py); plant-model's is structural, checked by the table itself
+    (the patch row's verdict)."""
+    from mesocircuit.experiments.stability import checked_warning, outfb_finding, stability_advice
+
+    warnings, advice = {}, None
+    by_name = {r["realization"]: r for r in result.rows}
+    for r in result.rows:
+        if r["stable"] is not False:
+            continue
+        name, health = r["realization"], result.extras.get("health", {}).get(r["realization"])
+        if health is None:
+            continue
+        if name == OUTPUT_FEEDBACK:
+            warnings[name] = checked_warning(spec, health, outfb_finding(health), meas=meas)
+        elif health.delta_radius is None:   # a loop that keeps the plant's modes (plant-model)
+            patch = by_name.get("patch")
+            checked = ("" if patch is None else f" (checked: the patch row here is "
+                                                f"{'stable' if patch['stable'] else 'not stable either: see its checked remedies'})")
+            warnings[name] = {"warning": health.warning + checked}
+        else:
+            if advice is None:
+                advice = stability_advice(spec)
+            warnings[name] = checked_warning(spec, health, advice=advice)
+    if not warnings:
         return result
-    return _with_output_feedback(result, spec)
+    return replace(result, warnings=warnings)
 
 
 def _with_output_feedback(result: Comparison, spec) -> Comparison:
@@ -237,22 +280,33 @@ def _with_output_feedback(result: Comparison, spec) -> Comparison:
                                        sigma_w=values.get("synthesis.process_noise", 1.0))
     info = {"sensed": meas.sensed or "custom", "sensors": int(meas.n_sensors), "sigma_w": float(meas.sigma_w),
             "sigma_v": float(meas.sigma_v), "designed_h2": None, "normalized_cost": None}
-    rows, refused = list(result.rows), dict(result.refused)
+    rows, refused, extras = list(result.rows), dict(result.refused), dict(result.extras)
     try:
         maps = synthesize_output_feedback(spec.plant, spec.problem, meas)
     except InfeasibleError as exc:
         lines = str(exc).splitlines()   # the finding and its checked remedies, on one line
         refused[OUTPUT_FEEDBACK] = "; ".join([lines[0]] + [ln.strip() for ln in lines[1:] if ln.strip().startswith("try:")])
     else:
-        rows.append(output_feedback_row(maps, tol=spec.compile_tol))
+        row, health = _output_feedback_row(maps, tol=spec.compile_tol)
+        rows.append(row)
         info.update(designed_h2=float(maps.h2_cost), normalized_cost=maps.normalized_cost)
+        extras["health"] = {**extras.get("health", {}), OUTPUT_FEEDBACK: health}
+        if health.stable is False:
+            from mesocircuit.experiments.stability import NOT_MEANINGFUL
+
+            info.update(normalized_meaningful=False, normalized_note=NOT_MEANINGFUL)
     return Comparison(rows=tuple(rows), refused=refused, plant=result.plant, problem=result.problem,
-                      designed_h2=result.designed_h2, extras=result.extras, output_feedback=info)
+                      designed_h2=result.designed_h2, extras=extras, output_feedback=info), meas
 
 
 def output_feedback_row(maps, tol: float | None = None) -> dict:
     """The comparison row of output-feedback maps (OutputFeedbackMaps), compiled with `tol` (None: the
     compiler's default): the columns of ROW_KEYS measured on the section 9 circuit (module docstring)."""
+    return _output_feedback_row(maps, tol)[0]
+
+
+def _output_feedback_row(maps, tol: float | None = None) -> tuple:
+    """(output_feedback_row's row, the loop's HealthReport)."""
     import numpy as np
 
     from mesocircuit.analysis.outfb import outfb_memory, outfb_pathways
@@ -290,7 +344,7 @@ def output_feedback_row(maps, tol: float | None = None) -> dict:
         "stable": health.stable, "implemented_h2": h2, "designed_h2": float(maps.h2_cost),
         "cost_ratio": h2 / maps.h2_cost if maps.h2_cost > 0 else math.nan,
         "ifp_over_forward": ifp > int(realized["forward"]), "note": note,
-    }
+    }, health
 
 
 def compare_maps(maps, tol: float | None = None, realizations=None) -> Comparison:
@@ -306,7 +360,7 @@ def compare_maps(maps, tol: float | None = None, realizations=None) -> Compariso
     chosen = realizations if realizations is not None else (
         SLS_REALIZATIONS if method == Method.SLS else (DEFAULT_REALIZATION[method],))
     tol = DEFAULT_TOL if tol is None else tol
-    rows, refused, h2_runs, healths = [], {}, {}, {}
+    rows, refused, h2_runs, healths, by_name = [], {}, {}, {}, {}
     for real in chosen:
         try:
             compiled = compile_maps(maps, tol=tol, realization=real)
@@ -320,7 +374,7 @@ def compare_maps(maps, tol: float | None = None, realizations=None) -> Compariso
         key = _loop_key(graph)
         if key not in healths:
             healths[key] = numerical_health(graph, maps)
-        health = healths[key]
+        health = by_name[real.value] = healths[key]
         h2, note = _implemented_h2(compiled, health, h2_runs, key)
         realized = pw.realized
         rows.append({
@@ -338,7 +392,7 @@ def compare_maps(maps, tol: float | None = None, realizations=None) -> Compariso
             "note": note,
         })
     return Comparison(rows=tuple(rows), refused=refused, plant=maps.plant.name, problem=_problem_text(maps.problem),
-                      designed_h2=float(maps.h2_cost))
+                      designed_h2=float(maps.h2_cost), extras={"health": by_name})
 
 
 def _problem_text(p) -> str:
