@@ -180,18 +180,30 @@ def ablation_targets(graph: SignalGraph, loop: ImplementedLoop | None = None,
 # ------------------------------------------------------------------ the experiment
 
 def ablate(target, groups=("classes", "nodes", "links"), *, maps=None,
-           max_horizon: int = MAX_HORIZON) -> AblationResult:
+           max_horizon: int = MAX_HORIZON, spec=None) -> AblationResult:
     """Ablate the pathways of an SLS controller. `target` is a Spec (synthesized and compiled at
     its tolerance), a PipelineResult, a CompiledController or a compiled SignalGraph with its plant
     block (then pass `maps`, the ClosedLoopMaps beside it, for the cost weights; without them
-    Q = I, R_u = 1e-6 I). `groups` picks which lists to compute."""
+    Q = I, R_u = 1e-6 I). `groups` picks which lists to compute. `spec`: the Spec a compiled target was
+    built from (a Spec or PipelineResult target brings its own): an unstable intact loop is then refused
+    with remedies re-solved and checked."""
     start = time.perf_counter()
     graph, maps = _graph_of(target, maps)
     unknown = set(groups) - {"classes", "nodes", "links"}
     if unknown:
         raise InputError(f"unknown ablation group(s) {sorted(unknown)}; choose from classes, nodes, links")
     loop = implemented_loop(graph, maps)
-    return _evaluate(graph, maps, loop, ablation_targets(graph, loop, groups), max_horizon, start)
+    return _evaluate(graph, maps, loop, ablation_targets(graph, loop, groups), max_horizon, start,
+                     design=spec if spec is not None else _spec_of(target))
+
+
+def _spec_of(target):
+    """The Spec behind an ablation target (a Spec, or a PipelineResult's), else None: with it an unstable
+    intact loop gets remedies re-solved and checked."""
+    from mesocircuit.spec import Spec
+
+    spec = target if isinstance(target, Spec) else getattr(target, "spec", None)
+    return spec if isinstance(spec, Spec) else None
 
 
 def ablate_blocks(target, removals: dict, *, maps=None, max_horizon: int = MAX_HORIZON) -> AblationResult:
@@ -212,7 +224,7 @@ def ablate_blocks(target, removals: dict, *, maps=None, max_horizon: int = MAX_H
     return _evaluate(graph, maps, loop, entries, max_horizon, start)
 
 
-def _evaluate(graph, maps, loop, entries, max_horizon, start) -> AblationResult:
+def _evaluate(graph, maps, loop, entries, max_horizon, start, design=None) -> AblationResult:
     from mesocircuit.analysis.health import numerical_health
     from mesocircuit.threads import one_blas_thread
 
@@ -225,9 +237,7 @@ def _evaluate(graph, maps, loop, entries, max_horizon, start) -> AblationResult:
         health = numerical_health(graph)   # the intact loop: compile's health line, one path for every command
         radii, radius_method, rho0 = _radii(loop, removals, first[2], health)
         if not rho0 < 1 - STABILITY_MARGIN:
-            raise InputError(f"the intact implementation is not internally stable (spectral radius {rho0:.4f}), "
-                             f"so there is no cost to compare ablations with; lengthen the horizon or widen the "
-                             f"locality")
+            raise InputError(_unstable_intact(health, design))
         stable = radii < 1 - STABILITY_MARGIN
         h2, horizon, converged, intact, intact_N = _costs(loop, removals, stable, max_horizon, spec, first)
     done = []
@@ -358,6 +368,21 @@ def _radii(loop: ImplementedLoop, removals: list[RemovalSet], s_coeff: list, hea
     return rho, (f"intact poles from {how}; the new poles of each removal are the zeros of det(I + G_J C)(z), "
                  f"the low-rank factor of the ablated loop (removals reading more than {WIDE_REMOVAL} states: "
                  f"ARPACK on the ablated loop's sparse block companion, as for those whose det S decays slowly)"), float(rho0)
+
+
+def _unstable_intact(health, spec) -> str:
+    """Why an unstable intact loop cannot be ablated, with remedies re-solved and checked when the spec is
+    known (experiments/stability.py), as compile words it."""
+    from mesocircuit.analysis.health import radius_text
+
+    rho = radius_text(health.spectral_radius, *health.bounds, health.exact)
+    head = (f"the intact implementation is not internally stable (spectral radius {rho}), so there is no cost to "
+            f"compare ablations with")
+    if spec is None or health.delta_radius is None:
+        return f"{head}; compile its spec for remedies checked to stabilize it"
+    from mesocircuit.experiments.stability import stability_advice
+
+    return f"{head}; {stability_advice(spec).text}"
 
 
 def _start_horizon(T: int) -> int:

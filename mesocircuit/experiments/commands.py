@@ -103,7 +103,7 @@ def _cmd_ablate(args) -> int:
     with Stages(names, quiet=spec.settings.quiet, prefix="ablate") as stages:
         built = compile_spec(spec, stages=stages)
         stages.start(f"ablations ({', '.join(groups)})")
-        result = ablate(built.compiled, groups=groups, maps=built.maps)
+        result = ablate(built.compiled, groups=groups, maps=built.maps, spec=spec)
         payloads = {}
         if args.json:
             payloads[Path(args.json)] = (json.dumps(result.to_dict(), indent=1, sort_keys=True) + "\n").encode()
@@ -200,7 +200,8 @@ def format_sweep(result) -> str:
     cols = list(result.keys) + ["feasible", "h2", "normalized", "forward", "predictive_ifp",
                                 "communicative_ifp", "allowed_communicative_ifp", "memory_total"]
     # per-point seconds are in the CSV/JSON; the table holds only what the same spec always gives
-    table = [[_cell(row.get(c)) for c in cols] for row in result.rows]
+    table = [[_cell(row.get(c)) + ("*" if c == "normalized" and row.get("normalized_meaningful") is False else "")
+              for c in cols] for row in result.rows]
     widths = [max(len(c), *(len(r[i]) for r in table)) for i, c in enumerate(cols)]
     lines = [f"mesocircuit sweep: {len(result.rows)} points, {sum(not r['feasible'] for r in result.rows)} "
              f"infeasible ({result.seconds:.1f} s)",
@@ -211,6 +212,17 @@ def format_sweep(result) -> str:
             point = ", ".join(f"{k}={row[k]}" for k in result.keys)
             reason = f": {row['reason']}" if row.get("reason") else ""
             lines.append(f"  infeasible at {point}: [{row['cause']}]{reason}")
+    unstable = [row for row in result.rows if row.get("stable") is False]
+    if unstable:
+        from mesocircuit.experiments.stability import warning_block
+
+        points = "; ".join(", ".join(f"{k}={row[k]}" for k in result.keys) for row in unstable[:8])
+        more = f" and {len(unstable) - 8} more" if len(unstable) > 8 else ""
+        lines.append(f"  WARNING    {len(unstable)} point(s) have an unstable implemented loop ({points}{more}): "
+                     f"their normalized cost (marked *) is not meaningful (column normalized_meaningful)")
+        if result.advice is not None:
+            at = ", ".join(f"{k}={v}" for k, v in result.advice["point"].items())
+            lines += warning_block(result.advice, head=f"             at {at}: ", indent="             ")
     return "\n".join(lines)
 
 

@@ -7,7 +7,9 @@ Row columns, in order (the contract of the CSV and JSON files): the varied keys,
 `feasible`, `cause` (a stable code: the diagnosis' cause such as "locality", or the error's type),
 `reason` (the one-sentence explanation; both empty when feasible), `h2`, `normalized`, `forward`, `predictive_ifp`, `communicative_ifp` (realized),
 `allowed_communicative_ifp`, `memory_total`, `seconds`; then `ratio` (realized IFPs per forward path),
-`allowed_ratio`, `allowed_forward`, `allowed_predictive_ifp`, `realization_error`, and, when `tol` is varied,
+`allowed_ratio`, `allowed_forward`, `allowed_predictive_ifp`, `realization_error`, `spectral_radius`, `stable`
+and `normalized_meaningful` (the implemented loop's health; an unstable loop's normalized cost is not
+meaningful, and the first such point gets remedies re-solved and checked: `SweepResult.advice`), and, when `tol` is varied,
 `implemented_h2` and `implemented_cost_ratio` (the H2 of the implemented loop at that tolerance over
 that of all gains: the price of the tolerance); when the design chose its actuators (`rfd`, synthesis/rfd.py),
 `actuators_kept`, `kept_nodes` and `penalized_h2` (h2 is then the re-solved design's).
@@ -33,6 +35,9 @@ __all__ = ["SweepResult", "sweep", "tolerance_price", "evaluate_point", "parse_v
 COLUMNS = ("feasible", "cause", "reason", "h2", "normalized", "forward", "predictive_ifp", "communicative_ifp",
            "allowed_communicative_ifp", "memory_total", "seconds")
 EXTRA_COLUMNS = ("ratio", "allowed_ratio", "allowed_forward", "allowed_predictive_ifp", "realization_error")
+# the implemented loop's health (numerical_health of the point's graph, as compile reports it); an unstable
+# loop's normalized cost is not meaningful (normalized_meaningful false)
+HEALTH_COLUMNS = ("spectral_radius", "stable", "normalized_meaningful")
 PRICE_COLUMNS = ("implemented_h2", "implemented_cost_ratio")
 RFD_COLUMNS = ("actuators_kept", "kept_nodes", "penalized_h2")
 # the implemented loop's H2 (dense spectral elements) is computed up to this many states
@@ -47,6 +52,9 @@ class SweepResult:
     keys: tuple
     rows: list
     seconds: float
+    # the first point whose implemented loop is unstable: {"point": its values, and checked_warning's fields
+    # (warning, finding, advice)}; None when every loop is stable (experiments/stability.py)
+    advice: dict | None = None
 
     def __repr__(self) -> str:  # one line (mesocircuit.notebook); the rows are in .rows
         from mesocircuit.notebook import sweep_repr
@@ -115,7 +123,25 @@ def sweep(spec, grid: Mapping[str, Sequence] | None = None, *, points: Sequence[
     start = time.perf_counter()
     rows = [{**{k: _typed(point_spec, k, point.get(k)) for k in keys}, **row}
             for point, point_spec, row in zip(points, specs, _run(specs, price, workers, progress))]
-    return SweepResult(keys=keys, rows=rows, seconds=time.perf_counter() - start)
+    return SweepResult(keys=keys, rows=rows, seconds=time.perf_counter() - start, advice=_advice(keys, rows, specs))
+
+
+def _advice(keys, rows, specs) -> dict | None:
+    """Remedies re-solved and checked for the first point whose implemented loop is unstable (one point: each
+    remedy is another synthesis; its own health is recomputed here, as compile computes it)."""
+    for row, point_spec in zip(rows, specs):
+        if row.get("stable") is False:
+            from mesocircuit.analysis.health import numerical_health
+            from mesocircuit.controller import compile_spec
+            from mesocircuit.experiments.stability import checked_warning
+
+            built = compile_spec(point_spec)
+            health = numerical_health(built.graph, built.maps)
+            point = {k: row[k] for k in keys}
+            if health.delta_radius is None or health.stable is not False:   # structural advice (plant-model)
+                return {"point": point, "warning": health.warning, "finding": health.warning}
+            return {"point": point, **checked_warning(point_spec, health)}
+    return None
 
 
 def _point_spec(spec, point: Mapping):
@@ -197,7 +223,7 @@ def evaluate_point(spec, price: bool = False) -> dict:
     try:
         row = _row(spec, compile_spec(spec), price)
     except Exception as exc:  # noqa: BLE001 - one failing point must not lose the others
-        row = {c: None for c in COLUMNS + EXTRA_COLUMNS + (PRICE_COLUMNS if price else ())
+        row = {c: None for c in COLUMNS + EXTRA_COLUMNS + HEALTH_COLUMNS + (PRICE_COLUMNS if price else ())
                + (RFD_COLUMNS if spec.problem.rfd is not None else ())}
         cause, reason = _cause(exc)
         row.update(feasible=False, cause=cause, reason=reason)
@@ -229,7 +255,7 @@ def _row(spec, built, price: bool, full_h2: float | None = None) -> dict:
     from mesocircuit.analysis import count_pathways, memory
     from mesocircuit.methods import Method
 
-    row = {c: None for c in COLUMNS + EXTRA_COLUMNS + (PRICE_COLUMNS if price else ())}
+    row = {c: None for c in COLUMNS + EXTRA_COLUMNS + HEALTH_COLUMNS + (PRICE_COLUMNS if price else ())}
     maps, compiled = built.maps, built.compiled
     counts = count_pathways(compiled.graph, maps)
     mem = memory(compiled.graph)
@@ -242,6 +268,11 @@ def _row(spec, built, price: bool, full_h2: float | None = None) -> dict:
                allowed_ratio=_ratio_value(counts.ratio.get("allowed")), allowed_forward=allowed.get("forward"),
                allowed_predictive_ifp=allowed.get("predictive_ifp"),
                realization_error=_finite(compiled.realization_error))
+    from mesocircuit.analysis.health import numerical_health
+
+    health = numerical_health(compiled.graph, maps)
+    row.update(spectral_radius=_finite(health.spectral_radius), stable=health.stable,
+               normalized_meaningful=None if row["normalized"] is None else health.stable is not False)
     if maps.rfd is not None:
         row.update(actuators_kept=int(maps.rfd.kept.size), kept_nodes=[int(v) for v in maps.rfd.kept_nodes],
                    penalized_h2=_finite(maps.rfd.penalized_h2))
