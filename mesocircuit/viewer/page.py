@@ -114,10 +114,18 @@ def _health_line(health) -> list[str]:
     """The summary's health line (none when the report has no health)."""
     if not health:
         return []
+    from mesocircuit.analysis.health import radius_text
+
     stable = health.get("stable")
-    return [f"<div>health: spectral radius {_num(health.get('spectral_radius'))} "
-            f"<span class=\"{'ok' if stable else 'bad'}\">"
-            f"{'stable' if stable else ('unstable' if stable is False else 'not computed')}</span></div>"]
+    rho = radius_text(health.get("spectral_radius"), health.get("lower"), health.get("upper"),
+                      health.get("exact", True))
+    warning = health.get("finding") or health.get("warning")
+    return ([f"<div>health: spectral radius {html.escape(rho)} "
+             f"<span class=\"{'ok' if stable else 'bad'}\">"
+             f"{'stable' if stable else ('unstable' if stable is False else 'not computed')}</span></div>"]
+            + ([f"<div class=\"bad\">WARNING: {html.escape(warning)}"
+                + (f"; {html.escape(health['advice']['text'])}" if health.get("advice") else "") + "</div>"]
+               if warning and stable is False else []))
 
 
 def _legend(data: dict) -> str:
