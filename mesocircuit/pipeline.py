@@ -204,7 +204,9 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
     if maps.approx is not None and health.stable is False:   # the Delta that feeds back is approximate localization's
         out["health"]["warning"] += ("; here it is the Delta of approximate localization (gamma = "
                                      f"{maps.approx.gamma:.3g}): a larger approx_locality (rob_coeff) shrinks it")
-    if health.stable is False:   # the designed cost says nothing of the loop that runs: checked advice instead
+    # the designed cost says nothing of a loop that does not run stably: marked, with checked advice
+    out["cost"]["normalized_meaningful"] = None if out["cost"]["normalized"] is None else health.stable is not False
+    if health.stable is False:
         _mark_unstable(out, spec, health)
     if maps.rfd is not None:   # actuators chosen by rfd (synthesis/rfd.py): what survived, both costs
         out["rfd"] = maps.rfd.to_dict()
@@ -300,6 +302,8 @@ def run_output_feedback(spec: Spec, sensed="all", sigma_v: float = 0.1, sigma_w:
     compiled = compile_output_feedback(maps, tol=spec.compile_tol)
     analysis = analyze_outfb(compiled)
     report = outfb_report_dict(compiled, analysis)
+    report["cost"]["normalized_meaningful"] = (None if report["cost"].get("normalized") is None
+                                               else analysis.health.stable is not False)
     warning = None
     if analysis.health.stable is False:   # as state feedback: a WARNING with checked advice, the cost marked
         from mesocircuit.experiments.stability import outfb_finding, warning_block

@@ -22,6 +22,13 @@ def test_a_fir_design_is_exactly_nilpotent_in_compile_and_in_ablate():
     assert result.intact_spectral_radius == health.spectral_radius
     assert result.to_dict()["intact"]["spectral_radius"] == 0.0
     assert result.intact_radius_text == radius_text(health.spectral_radius, *health.bounds, health.exact)
+    # compare and sweep read the same health path
+    from mesocircuit.experiments.compare import compare
+    from mesocircuit.experiments.sweeps import sweep
+
+    assert compare(spec, realizations=("patch",)).rows[0]["spectral_radius"] == 0.0
+    row = sweep(spec, {"horizon": ["20"]}, workers=1, progress=False).rows[0]
+    assert row["spectral_radius"] == 0.0 and row["stable"] is True
 
 
 def test_an_output_feedback_fir_loop_is_nilpotent_by_structure():
