@@ -255,8 +255,8 @@ def _with_warnings(result: Comparison, spec, meas) -> Comparison:
             warnings[name] = checked_warning(spec, health, outfb_finding(health), meas=meas)
         elif health.delta_radius is None:   # a loop that keeps the plant's modes (plant-model)
             patch = by_name.get("patch")
-            checked = ("" if patch is None else f" (checked: the patch row here is "
-                                                f"{'stable' if patch['stable'] else 'not stable either: see its checked remedies'})")
+            verdict = "stable" if patch is not None and patch["stable"] else "not stable either: see its remedies"
+            checked = "" if patch is None else f" (checked: the patch row here is {verdict})"
             warnings[name] = {"warning": health.warning + checked}
         else:
             if advice is None:

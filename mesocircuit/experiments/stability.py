@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mesocircuit.analysis.health import UNCHECKED_HINT
+from mesocircuit.analysis.health import UNCHECKED_HINT, radius_text
 from mesocircuit.errors import MesocircuitError
 
 __all__ = ["CheckedRemedy", "StabilityAdvice", "stability_advice", "NOT_MEANINGFUL", "ADVICE_MAX_STATES",
@@ -81,7 +81,7 @@ class StabilityAdvice:
 def unstable_warning(fact: str, advice: StabilityAdvice) -> str:
     """The WARNING of an unstable implemented loop: the fact (HealthReport.warning), that its normalized cost
     is not meaningful, and the checked advice."""
-    return f"{fact}; its normalized cost is {NOT_MEANINGFUL.split(':')[0]}; {advice.text}"
+    return f"{fact}; its normalized cost is not meaningful; {advice.text}"
 
 
 def warning_block(h: dict, head: str = "  WARNING    ", indent: str = "             ") -> list:
@@ -104,9 +104,7 @@ def warning_block(h: dict, head: str = "  WARNING    ", indent: str = "         
 
 
 def outfb_finding(health) -> str:
-    """What an unstable output-feedback loop's WARNING states (its advice is re-solved: _mark_unstable)."""
-    from mesocircuit.analysis.health import radius_text
-
+    """What an unstable output-feedback loop's WARNING states (its advice is re-solved: checked_warning)."""
     return (f"the implemented closed loop is NOT internally stable (spectral radius "
             f"{radius_text(health.spectral_radius, *health.bounds, health.exact)} >= 1): the output-feedback "
             f"controller's loop over s = [x; beta] with the plant has a pole outside the unit circle (the truncated "
@@ -158,8 +156,13 @@ def stability_advice(spec, *, meas=None, problem=None) -> StabilityAdvice:
     if plant.n_states > ADVICE_MAX_STATES:
         return StabilityAdvice((), f"the network has {plant.n_states:,} states, above the {ADVICE_MAX_STATES} up "
                                    f"to which remedies are re-solved; try a longer horizon or fir yourself")
+    candidates = _candidates(problem)
+    if not candidates:
+        return StabilityAdvice((), "no change of horizon, fir, locality or rob_coeff applies to this design (FIR "
+                                   "already, no locality bound): look at the dropped gains (a smaller tol) or the "
+                                   "plant")
     tried, done_axes = [], set()
-    for parameter, value, flag, change in _candidates(problem):
+    for parameter, value, flag, change in candidates:
         if parameter in done_axes:
             continue
         relaxed = problem.replace(**change)
@@ -171,8 +174,6 @@ def stability_advice(spec, *, meas=None, problem=None) -> StabilityAdvice:
             tried.append(CheckedRemedy(parameter, value, flag, None, None, f"{_describe(parameter, value)}: {reason}"))
             continue
         rho = health.spectral_radius
-        from mesocircuit.analysis.health import radius_text
-
         text = radius_text(rho, *health.bounds, health.exact)
         verdict = {True: "stable", False: "still unstable", None: "undecided"}[health.stable]
         tried.append(CheckedRemedy(parameter, value, flag, health.stable, rho,

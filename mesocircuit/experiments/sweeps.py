@@ -9,7 +9,8 @@ Row columns, in order (the contract of the CSV and JSON files): the varied keys,
 `allowed_communicative_ifp`, `memory_total`, `seconds`; then `ratio` (realized IFPs per forward path),
 `allowed_ratio`, `allowed_forward`, `allowed_predictive_ifp`, `realization_error`, `spectral_radius`, `stable`
 and `normalized_meaningful` (the implemented loop's health; an unstable loop's normalized cost is not
-meaningful, and the first such point gets remedies re-solved and checked: `SweepResult.advice`), and, when `tol` is varied,
+meaningful, and the first such point gets remedies re-solved and checked: `SweepResult.advice`), and, when
+`tol` is varied,
 `implemented_h2` and `implemented_cost_ratio` (the H2 of the implemented loop at that tolerance over
 that of all gains: the price of the tolerance); when the design chose its actuators (`rfd`, synthesis/rfd.py),
 `actuators_kept`, `kept_nodes` and `penalized_h2` (h2 is then the re-solved design's).
