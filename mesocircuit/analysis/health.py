@@ -77,7 +77,8 @@ PERTURBATION = 2.0 ** -50
 SENSITIVE = 1e-8
 SENSITIVITY_MARGIN = 4.0
 # what HealthReport.warning suggests for an unstable truncated SLS loop when nothing was re-solved to check it
-UNCHECKED_HINT = "; lengthen the horizon, widen the locality or use fir"
+UNCHECKED_HINT = ("; lengthen the horizon, widen the locality or use fir (not checked here: compile the spec for "
+                  "remedies re-solved and checked)")
 # the norm in which ||Delta_T|| is reported (report and JSON say so)
 RESIDUAL_NORM = "frobenius"
 # an entry of D_k within this many unit round-offs of the terms forming it (|R(k+1)| + |A| |R(k)| +

@@ -38,7 +38,7 @@ def test_compile_warns_with_checked_advice_and_marks_the_normalized_cost():
     h, cost = result.report["health"], result.report["cost"]
     assert h["stable"] is False and h["warning"]
     assert cost["normalized_meaningful"] is False and "not meaningful" in cost["normalized_note"]
-    assert "lengthen the horizon, widen the locality or use fir" not in h["warning"]   # unchecked: replaced
+    assert "lengthen the horizon" not in h["warning"] and "not checked" not in h["warning"]   # replaced
     _each_remedy_is_what_it_claims(h["advice"], spec, lambda p: numerical_health(
         compile_maps(synthesize(spec.plant, p), tol=spec.compile_tol).graph))
     text = format_report(result)
