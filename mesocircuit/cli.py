@@ -191,7 +191,10 @@ def _check_output_feedback(args, graph) -> int:
     print(f"  causality  {'ok' if cz['ok'] else 'VIOLATED'} ({cz['n_loops']} algebraic loops, {cz['n_unavailable']} "
           f"early reads)")
     verdict = {True: "internally stable", False: "NOT internally stable", None: "undecided"}[h["stable"]]
-    print(f"  health     implemented-loop spectral radius {_fmt(h['spectral_radius'])} ({verdict})")
+    from mesocircuit.analysis.health import radius_text
+
+    rho = radius_text(h["spectral_radius"], h.get("lower"), h.get("upper"), h.get("exact", True))
+    print(f"  health     implemented-loop spectral radius {rho} ({verdict})")
     return EXIT_OK if cz["ok"] else EXIT_CAUSALITY
 
 
@@ -286,7 +289,9 @@ def format_report(result) -> str:
         f"at nodes {_short(pl['actuated_nodes'])}; 0-based)",
         f"  problem    {problem_line(pr)}",
         f"  cost       {_objective_cost(r['cost'])}H2 {_fmt(r['cost']['h2'])}   LQR {_fmt(r['cost']['lqr'])}   "
-        f"normalized {_fmt(r['cost']['normalized'])}   (designed maps R, M over k = 0..T)",
+        f"normalized {_fmt(r['cost']['normalized'])}"
+        + ("   (NOT MEANINGFUL: the implemented loop is unstable; see the WARNING below)"
+           if r["cost"].get("normalized_meaningful") is False else "   (designed maps R, M over k = 0..T)"),
         implemented_line(r["cost"]),
         f"  synthesis  {result.maps.solver} ({result.maps.backend}) in {result.maps.solve_time:.2f} s; feasibility residual "
         f"{_fmt(syn['feasibility_residual'], '.1e')}"
@@ -361,14 +366,16 @@ def health_lines(h: dict) -> list:
     """Spectral radius of the implemented loop, the verdict and how it was computed."""
     if h["spectral_radius"] is None:
         return [f"  health     implementation closed-loop spectral radius not computed ({h['note']})"]
-    value = f"{h['spectral_radius']:.4f}"
-    if not h.get("exact", True) and h.get("upper") is not None and h["upper"] == h["spectral_radius"]:
-        value = f"<= {value}"
+    from mesocircuit.analysis.health import radius_text
+
+    value = radius_text(h["spectral_radius"], h.get("lower"), h.get("upper"), h.get("exact", True))
     verdict = {True: "internally stable", False: "UNSTABLE", None: "undecided"}[h["stable"]]
     lines = [f"  health     implementation closed-loop spectral radius {value} ({verdict})",
              f"             method: {h['note']}"]
     if h["warning"]:
-        lines.append(f"  WARNING    {h['warning']}")
+        from mesocircuit.experiments.stability import warning_block
+
+        lines += warning_block(h)
     return lines
 
 

@@ -315,9 +315,10 @@ def analyze_outfb(compiled) -> OutfbAnalysis:
                          outfb_memory(graph), check_causality(graph), outfb_health(graph))
 
 
-def outfb_report(compiled, analysis: OutfbAnalysis | None = None) -> str:
+def outfb_report(compiled, analysis: OutfbAnalysis | None = None, warning: list | None = None) -> str:
     """The text report of a compiled output-feedback controller (every pass above, causality, health); its
-    pathway counts in the state-feedback report's table (analysis/report.pathway_table)."""
+    pathway counts in the state-feedback report's table (analysis/report.pathway_table); `warning`: the lines
+    of an unstable loop's WARNING block (its normalized cost is then marked)."""
     from mesocircuit.analysis.pathways import ifp_ratio
     from mesocircuit.analysis.report import json_number, pathway_table
 
@@ -335,7 +336,8 @@ def outfb_report(compiled, analysis: OutfbAnalysis | None = None) -> str:
         f"  constraints: T = {maps.horizon}, locality d = {d}, comm speed c = {prob.comm_speed}, "
         f"actuation delay a = {prob.act_delay}, " + (f"sensing delay s = {prob.sense_delay}, " if prob.sense_delay
                                                       else "") + ('FIR' if prob.fir else 'truncated'),
-        f"  H2 cost {maps.h2_cost:.6f}" + (f", normalized {nc:.6f} (vs {maps.reference_note})" if nc else ""),
+        f"  H2 cost {maps.h2_cost:.6f}" + (f", normalized {nc:.6f} (vs {maps.reference_note})" if nc else "")
+        + (" [NOT MEANINGFUL: the implemented loop is unstable; see the WARNING below]" if warning and nc else ""),
         f"  solver {maps.solver}, feasibility residual {maps.feasibility_residual.max():.2g}",
         f"  gains: {compiled.gains_kept} kept, {compiled.gains_dropped} dropped (tol {compiled.tol:g}); "
         f"blocks {graph.n_blocks}, edges {graph.n_edges}",
@@ -359,10 +361,13 @@ def outfb_report(compiled, analysis: OutfbAnalysis | None = None) -> str:
                  f"{caus.n_unavailable} early reads)")
     lines.append(f"realization check (impulses in w -> R, M; in v -> N, L; k <= T): max error {real.max_error:.2g} "
                  f"(R {real.error_R:.2g}, M {real.error_M:.2g}, N {real.error_N:.2g}, L {real.error_L:.2g})")
-    rho = health.spectral_radius
-    lines.append(f"health: implemented-loop spectral radius {rho:.4f} "
+    from mesocircuit.analysis.health import radius_text
+
+    rho = radius_text(health.spectral_radius, *health.bounds, health.exact)
+    lines.append(f"health: implemented-loop spectral radius {rho} "
                  f"({'internally stable' if health.stable else 'NOT internally stable' if health.stable is False else 'undecided'})"
                  f"; {health.note}")
+    lines += list(warning or ())
     return "\n".join(lines) + "\n"
 
 
@@ -423,7 +428,9 @@ def outfb_report_dict(compiled, analysis: OutfbAnalysis | None = None) -> dict:
         "causality": {"ok": bool(caus.ok), "n_loops": int(caus.n_loops), "n_unavailable": int(caus.n_unavailable)},
         "realization": {"steps": int(an.realization.steps), "max_error": num(an.realization.max_error),
                         **{f"error_{f}": num(getattr(an.realization, f"error_{f}")) for f in "RMNL"}},
-        "health": {"spectral_radius": num(health.spectral_radius), "stable": health.stable, "note": health.note},
+        "health": {"spectral_radius": num(health.spectral_radius), "lower": num(health.bounds[0]),
+                   "upper": num(health.bounds[1]), "exact": health.exact, "stable": health.stable,
+                   "note": health.note},
     }
     return json.loads(json.dumps(out, sort_keys=True))
 
@@ -473,6 +480,8 @@ def outfb_graph_report_dict(graph: SignalGraph) -> dict:
                    "cells_y": int(mem.cells_y.sum()), "per_node": [int(v) for v in mem.cells_beta + mem.cells_y],
                    "link_elements": int(mem.link_elements), "sense_elements": int(mem.sense_elements)},
         "causality": {"ok": bool(caus.ok), "n_loops": int(caus.n_loops), "n_unavailable": int(caus.n_unavailable)},
-        "health": {"spectral_radius": num(health.spectral_radius), "stable": health.stable, "note": health.note},
+        "health": {"spectral_radius": num(health.spectral_radius), "lower": num(health.bounds[0]),
+                   "upper": num(health.bounds[1]), "exact": health.exact, "stable": health.stable,
+                   "note": health.note},
     }
     return json.loads(json.dumps(out, sort_keys=True))

@@ -87,6 +87,18 @@ class AblationResult:
     horizon: int
     radius_method: str
     seconds: float
+    # the intact loop's HealthReport (analysis/health.numerical_health), whose radius compile prints
+    intact_health: object = field(default=None, repr=False)
+
+    @property
+    def intact_radius_text(self) -> str:
+        """The intact radius with only its certain digits, as compile prints it (analysis/health.radius_text)."""
+        from mesocircuit.analysis.health import radius_text
+
+        h = self.intact_health
+        if h is None:
+            return radius_text(self.intact_spectral_radius)
+        return radius_text(h.spectral_radius, *h.bounds, h.exact)
 
     @property
     def entries(self) -> tuple:
@@ -168,18 +180,30 @@ def ablation_targets(graph: SignalGraph, loop: ImplementedLoop | None = None,
 # ------------------------------------------------------------------ the experiment
 
 def ablate(target, groups=("classes", "nodes", "links"), *, maps=None,
-           max_horizon: int = MAX_HORIZON) -> AblationResult:
+           max_horizon: int = MAX_HORIZON, spec=None) -> AblationResult:
     """Ablate the pathways of an SLS controller. `target` is a Spec (synthesized and compiled at
     its tolerance), a PipelineResult, a CompiledController or a compiled SignalGraph with its plant
     block (then pass `maps`, the ClosedLoopMaps beside it, for the cost weights; without them
-    Q = I, R_u = 1e-6 I). `groups` picks which lists to compute."""
+    Q = I, R_u = 1e-6 I). `groups` picks which lists to compute. `spec`: the Spec a compiled target was
+    built from (a Spec or PipelineResult target brings its own): an unstable intact loop is then refused
+    with remedies re-solved and checked."""
     start = time.perf_counter()
     graph, maps = _graph_of(target, maps)
     unknown = set(groups) - {"classes", "nodes", "links"}
     if unknown:
         raise InputError(f"unknown ablation group(s) {sorted(unknown)}; choose from classes, nodes, links")
     loop = implemented_loop(graph, maps)
-    return _evaluate(graph, maps, loop, ablation_targets(graph, loop, groups), max_horizon, start)
+    return _evaluate(graph, maps, loop, ablation_targets(graph, loop, groups), max_horizon, start,
+                     design=spec if spec is not None else _spec_of(target))
+
+
+def _spec_of(target):
+    """The Spec behind an ablation target (a Spec, or a PipelineResult's), else None: with it an unstable
+    intact loop gets remedies re-solved and checked."""
+    from mesocircuit.spec import Spec
+
+    spec = target if isinstance(target, Spec) else getattr(target, "spec", None)
+    return spec if isinstance(spec, Spec) else None
 
 
 def ablate_blocks(target, removals: dict, *, maps=None, max_horizon: int = MAX_HORIZON) -> AblationResult:
@@ -200,7 +224,8 @@ def ablate_blocks(target, removals: dict, *, maps=None, max_horizon: int = MAX_H
     return _evaluate(graph, maps, loop, entries, max_horizon, start)
 
 
-def _evaluate(graph, maps, loop, entries, max_horizon, start) -> AblationResult:
+def _evaluate(graph, maps, loop, entries, max_horizon, start, design=None) -> AblationResult:
+    from mesocircuit.analysis.health import numerical_health
     from mesocircuit.threads import one_blas_thread
 
     index_of = {int(b): i for i, b in enumerate(loop.gain_block)}
@@ -209,11 +234,10 @@ def _evaluate(graph, maps, loop, entries, max_horizon, start) -> AblationResult:
     with one_blas_thread():
         spec = loop.spectra(_start_horizon(loop.T))
         first = loop.removal_h2(spec, removals)
-        radii, radius_method, rho0 = _radii(loop, removals, first[2])
+        health = numerical_health(graph)   # the intact loop: compile's health line, one path for every command
+        radii, radius_method, rho0 = _radii(loop, removals, first[2], health)
         if not rho0 < 1 - STABILITY_MARGIN:
-            raise InputError(f"the intact implementation is not internally stable (spectral radius {rho0:.4f}), "
-                             f"so there is no cost to compare ablations with; lengthen the horizon or widen the "
-                             f"locality")
+            raise InputError(_unstable_intact(health, design))
         stable = radii < 1 - STABILITY_MARGIN
         h2, horizon, converged, intact, intact_N = _costs(loop, removals, stable, max_horizon, spec, first)
     done = []
@@ -226,7 +250,7 @@ def _evaluate(graph, maps, loop, entries, max_horizon, start) -> AblationResult:
     by = {name: tuple(e for e in done if e.group == name) for name in ("classes", "nodes", "links")}
     return AblationResult(graph=graph, maps=maps, classes=by["classes"], nodes=by["nodes"], links=by["links"],
                           intact_h2=float(intact), intact_spectral_radius=float(rho0), horizon=int(intact_N),
-                          radius_method=radius_method, seconds=time.perf_counter() - start)
+                          radius_method=radius_method, seconds=time.perf_counter() - start, intact_health=health)
 
 
 def _spectra_bytes(n: int, m: int, N: int) -> int:
@@ -315,17 +339,19 @@ def _removal(loop: ImplementedLoop, blocks: np.ndarray, index_of: dict) -> Remov
     return RemovalSet(matrix=g.matrix[idx], k=g.k[idx], row=g.row[idx], col=g.col[idx], value=g.value[idx])
 
 
-def _radii(loop: ImplementedLoop, removals: list[RemovalSet], s_coeff: list) -> tuple[np.ndarray, str, float]:
+def _radii(loop: ImplementedLoop, removals: list[RemovalSet], s_coeff: list, health) -> tuple[np.ndarray, str, float]:
     """Spectral radius of each ablated implementation (and of the intact one)."""
     n, T = loop.n, loop.T
+    # the intact loop's radius is the health pass's, as compile reports it (one health path)
+    rho0, how = float(health.spectral_radius), f"the health pass: {health.note}"
     if n * T <= COMPANION_LIMIT:
-        stacks = [loop.D()]
+        stacks = []
         for rem in removals:
             R, M = loop.removed(rem)
-            stacks.append(loop.D(R, M))
-        rho = np.concatenate([companion_radius(np.stack(stacks[i:i + 64])) for i in range(0, len(stacks), 64)])
-        return rho[1:], "eigenvalues of the ablated loop's block companion (dimension n T, dense, exact)", float(rho[0])
-    rho0, how = loop.intact_radius()
+            stacks.append(loop.defects(R, M))
+        rho = np.concatenate([companion_radius(np.stack(stacks[i:i + 64])) for i in range(0, len(stacks), 64)]) \
+            if stacks else np.zeros(0)
+        return rho, "eigenvalues of the ablated loop's block companion (dimension n T, dense, exact)", float(rho0)
     # the new poles of a removal are the zeros of det S(z), from the frequency samples of S; a removal
     # reading many source states (a whole class) goes to ARPACK on its own sparse companion instead
     rho = np.empty(len(removals))
@@ -342,6 +368,21 @@ def _radii(loop: ImplementedLoop, removals: list[RemovalSet], s_coeff: list) -> 
     return rho, (f"intact poles from {how}; the new poles of each removal are the zeros of det(I + G_J C)(z), "
                  f"the low-rank factor of the ablated loop (removals reading more than {WIDE_REMOVAL} states: "
                  f"ARPACK on the ablated loop's sparse block companion, as for those whose det S decays slowly)"), float(rho0)
+
+
+def _unstable_intact(health, spec) -> str:
+    """Why an unstable intact loop cannot be ablated, with remedies re-solved and checked when the spec is
+    known (experiments/stability.py), as compile words it."""
+    from mesocircuit.analysis.health import radius_text
+
+    rho = radius_text(health.spectral_radius, *health.bounds, health.exact)
+    head = (f"the intact implementation is not internally stable (spectral radius {rho}), so there is no cost to "
+            f"compare ablations with")
+    if spec is None or health.delta_radius is None:
+        return f"{head}; compile its spec for remedies checked to stabilize it"
+    from mesocircuit.experiments.stability import stability_advice
+
+    return f"{head}; {stability_advice(spec).text}"
 
 
 def _start_horizon(T: int) -> int:
