@@ -2,7 +2,8 @@
 Every spec argument takes a file or, where no such file exists, a shipped example by name
 (`mesocircuit compile paper_ring`; `mesocircuit examples` lists them). Argument
 parsing and printing only; the work happens in pipeline.py and the layers below. Exit codes: 0 ok, 2 bad input, 3 infeasible,
-4 causality violation, 1 anything else the program could not do (e.g. a renderer that fails); every error is
+4 causality violation, 5 numerical failure (float64 could neither solve the problem to its tolerance nor prove it
+infeasible; the message lists relaxations checked to solve), 1 anything else the program could not do (e.g. a renderer that fails); every error is
 one message on stderr, with a traceback only under --debug."""
 
 from __future__ import annotations
@@ -12,11 +13,15 @@ import sys
 from pathlib import Path
 
 from mesocircuit.display import display_path  # one escaping rule for every name printed
-from mesocircuit.errors import InfeasibleError, InputError, MesocircuitError, SolverError
+from mesocircuit.errors import InfeasibleError, InputError, MesocircuitError, NumericalError, SolverError
 from mesocircuit.methods import Method
 from mesocircuit.outputs import check_outputs as _check_outputs, write_all as _write_all
 
-EXIT_OK, EXIT_OTHER, EXIT_INPUT, EXIT_INFEASIBLE, EXIT_CAUSALITY = 0, 1, 2, 3, 4
+EXIT_OK, EXIT_OTHER, EXIT_INPUT, EXIT_INFEASIBLE, EXIT_CAUSALITY, EXIT_NUMERICAL = 0, 1, 2, 3, 4, 5
+EXIT_CODES_HELP = ("exit codes: 0 ok, 1 anything else the program could not do, 2 bad input, 3 infeasible (the message "
+                   "names the cause and relaxations checked feasible), 4 causality violation, 5 numerical failure "
+                   "(float64 could neither solve the problem to its tolerance nor prove it infeasible; the message "
+                   "lists relaxations checked to solve)")
 EQUATIONS_ALL_LIMIT = 16  # --equations without --node prints every node up to this many
 CAUSALITY_PRINT_LIMIT = 10  # violations printed; the JSON lists all
 
@@ -64,7 +69,8 @@ def _add_problem_flags(p: argparse.ArgumentParser, command: str) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="mesocircuit", description="Synthesize SLS controllers, compile them to signal-flow "
-                                                     "graphs and report their internal feedback pathways.")
+                                                     "graphs and report their internal feedback pathways.",
+                     epilog=EXIT_CODES_HELP)
     parser.add_argument("--version", action=_VersionAction, help="print the installed version and exit")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     e = sub.add_parser("examples", help="list the example specs shipped with the package (every command takes "
@@ -678,7 +684,7 @@ def main(argv=None) -> int:
     except (InputError, InfeasibleError, SolverError, MesocircuitError) as exc:
         if getattr(args, "debug", False):
             raise
-        code = (EXIT_INPUT if isinstance(exc, InputError) else
+        code = (EXIT_INPUT if isinstance(exc, InputError) else EXIT_NUMERICAL if isinstance(exc, NumericalError) else
                 EXIT_INFEASIBLE if isinstance(exc, (InfeasibleError, SolverError)) else EXIT_OTHER)
         print(f"mesocircuit: error: {_printable(exc)}", file=sys.stderr)
         return code

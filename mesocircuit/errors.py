@@ -54,6 +54,19 @@ class SolverError(MesocircuitError):
         self.status = status
 
 
+class NumericalError(SolverError):
+    """Float64 could neither solve the problem to its stated tolerance nor prove it infeasible: a numerical
+    failure, not an infeasibility (its own exit code, 5, on the command line). `remedy` holds the
+    relaxations that were re-solved and checked to work (empty when none was tried or none worked)."""
+
+    def __init__(self, message: str, remedy: str = "", tried: tuple = ()):
+        MesocircuitError.__init__(self, f"{message} (solver status: numerical_failure)"
+                                        + (f"\n  try: {remedy}" if remedy else ""))
+        self.status = "numerical_failure"
+        self.remedy = remedy
+        self.tried = tried
+
+
 class GraphError(MesocircuitError, ValueError):
     """A malformed signal-flow graph (dangling port, bad gain, wrong block wiring, inconsistent
     metadata); `key` names the metadata field at fault when there is one (e.g. "state_node")."""

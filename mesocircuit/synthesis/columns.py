@@ -272,12 +272,72 @@ def solve_column_kkt(col: LocalColumn) -> np.ndarray:
                                                      f"(|A|^T), beyond float64's precision, so a constraint miss "
                                                      f"of {residual:.2g} cannot tell round-off from infeasibility")
         if not conditioning <= _DECIDABLE:
-            # the independent constraints themselves are near-singular in float64 (e.g. a spectral
-            # radius of 1e8 over T steps): the miss says nothing about feasibility
-            raise ColumnNumericalFailure(col.column, f"its constraints are too ill-conditioned in float64 "
-                                                     f"(condition ~{conditioning:.1e}) to decide feasibility")
+            # the independent constraints are near-singular in float64: the pivoted QR cannot tell, so the
+            # singular values decide (a rescue solve, a certain inconsistency, or no verdict at all)
+            return _decide_by_svd(col, conditioning)
         raise ColumnInfeasible(col.column, residual, tolerance)
     return z
+
+
+def _decide_by_svd(col: LocalColumn, conditioning: float) -> np.ndarray:
+    """The verdict on a column whose kept constraints are too ill-conditioned for the pivoted QR: the
+    SVD of the row-equilibrated C gives the numerical rank r (singular values above max(n, p) eps
+    sigma_1), the least-squares solution on those r directions plus the H-optimal null-space part,
+    refined. Then
+    - it meets the constraints to `feasibility_tolerance`: that z is returned (a design whose maps meet
+      the constraints, found through the rank-revealing path);
+    - else, when C has full numerical column rank, the miss lies in C's left null space, which has that
+      dimension whatever the data's last bits: it is certain beyond the first-order bound on how much
+      float64 perturbations of C and b move a least-squares residual, eps (|C| |z| + |C| |r| / sigma_r + |b|),
+      and the column is infeasible;
+    - else no float64 solve can decide (a singular value at round-off level may be exactly zero or not):
+      ColumnNumericalFailure, saying how far the best float64 design misses."""
+    H, C, b = col.H, col.C, col.b
+    n, p = H.shape[0], C.shape[0]
+    with np.errstate(all="ignore"):
+        norms = np.sqrt(np.einsum("ij,ij->i", C, C))
+        weight = np.where(norms > 0, 1.0 / np.where(norms > 0, norms, 1.0), 1.0)
+        try:
+            U, s, Vt = sla.svd(C * weight[:, None], full_matrices=True, check_finite=False,
+                               lapack_driver="gesvd")
+        except (np.linalg.LinAlgError, ValueError):
+            raise ColumnNumericalFailure(col.column, f"its constraints are too ill-conditioned in float64 "
+                                                     f"(condition ~{conditioning:.1e}) to decide feasibility") from None
+        rank = int(np.count_nonzero(s > max(n, p) * _EPS * s[0])) if s.size and s[0] > 0 else 0
+        Ur, sr, Y, Z = U[:, :rank], s[:rank], Vt[:rank].T, Vt[rank:].T
+
+        def range_part(target: np.ndarray) -> np.ndarray:   # least-squares on the kept directions
+            return Y @ ((Ur.T @ (weight * target)) / sr)
+
+        reduced = _psd_solver(Z.T @ H @ Z) if Z.shape[1] else None
+        z = range_part(b)
+        for _ in range(4):   # refinement: constraints, then stationarity on the null space
+            if Z.shape[1]:
+                z = z - Z @ reduced(Z.T @ (H @ z))
+            z = z + range_part(b - C @ z)
+        if Z.shape[1]:
+            z = z - Z @ reduced(Z.T @ (H @ z))
+            z = z + range_part(b - C @ z)
+        residual = _violation(col, z)
+        tolerance = feasibility_tolerance(C, b, z)
+    if not (np.all(np.isfinite(z)) and np.isfinite(residual)):
+        raise ColumnNumericalFailure(col.column, "the rank-revealing solve overflows float64")
+    if residual <= tolerance:
+        return z
+    miss = (weight * (C @ z - b))
+    if rank == n and rank:
+        scale = float(np.abs(s[0]))
+        bound = FEASIBILITY_FACTOR * _EPS * (scale * float(np.linalg.norm(z)) + scale * float(np.linalg.norm(miss))
+                                             / float(sr[-1]) + float(np.linalg.norm(weight * b)))
+        if float(np.linalg.norm(miss)) > bound:
+            raise ColumnInfeasible(col.column, residual, tolerance)
+    need = float(np.linalg.norm(miss)) / (max(n, p) * _EPS * float(s[0])) if s.size and s[0] > 0 else float("inf")
+    raise ColumnNumericalFailure(
+        col.column, f"its constraints are too ill-conditioned in float64 (condition ~{conditioning:.1e}; "
+                    f"{min(n, p) - rank} singular value(s) at round-off level) to decide feasibility: the best "
+                    f"float64 design misses them by {residual:.2g}, beyond the {tolerance:.2g} that round-off "
+                    f"allows; an exact one, if any, lives on directions float64 cannot resolve (gains of at least "
+                    f"{need:.1e}, against {float(np.abs(z).max()):.3g} here)")
 
 
 def _solve_kkt_fast(col: LocalColumn) -> np.ndarray | None:

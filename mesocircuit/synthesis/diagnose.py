@@ -22,7 +22,7 @@ from mesocircuit.methods import Method
 from mesocircuit.synthesis.plant import Plant
 from mesocircuit.synthesis.problem import SynthesisProblem
 
-__all__ = ["Relaxation", "Diagnosis", "diagnose", "diagnose_unstabilizable", "CAUSES"]
+__all__ = ["Relaxation", "Diagnosis", "diagnose", "diagnose_unstabilizable", "numerical_remedies", "CAUSES"]
 
 CAUSES = ("uncontrollable_mode", "unstabilizable_mode", "front_unreachable_act_delay",
           "front_unreachable_comm_speed", "locality", "actuator_placement", "comm_speed", "act_delay",
@@ -353,6 +353,32 @@ def diagnose(plant: Plant, problem: SynthesisProblem, column: int, solved_remedi
     cause, explanation = _cause(plant, problem, column, node, tried, stuck)
     return Diagnosis(cause=cause, explanation=explanation, column=column, node=node, tried=tuple(tried),
                      at_limit=tuple(at_limit))
+
+
+def numerical_remedies(plant: Plant, problem: SynthesisProblem, column: int) -> tuple:
+    """The relaxations (diagnose's axes, mildest first, each until its first success) under which a problem
+    that failed numerically at `column` solves: every distinct local problem meets its constraints by the
+    synthesis's own verdict (`_verify`). A numerical failure has no infeasibility to explain, so these are
+    the only advice that is known to work."""
+    node = int(plant.state_node[column])
+    axes, _ = _candidates(plant, problem, node)
+    tried = []
+    for parameter, options in axes:
+        for value, p2, q2 in options:
+            size = _local_unknowns(p2, q2, column)
+            if size > MAX_LOCAL_UNKNOWNS:
+                tried.append(Relaxation(parameter, value, False, f"{size} unknowns per column", skipped=True))
+                continue
+            ok, detail = _verify(p2, q2, [column])
+            if parameter == "locality" and value is None and plant.is_connected():
+                # d = none is reached at the network's diameter: name the finite locality a user would set
+                import networkx as nx
+
+                value, detail = nx.diameter(plant.topology), detail + "; the network's diameter, no bound at all"
+            tried.append(Relaxation(parameter, value, ok, detail))
+            if ok:
+                break
+    return tuple(tried)
 
 
 def plant_speed(plant: Plant) -> int:

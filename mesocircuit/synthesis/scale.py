@@ -30,12 +30,17 @@ import scipy.sparse as sp
 from mesocircuit.errors import InputError
 
 __all__ = ["WEIGHT_RANGE", "ENTRY_MAX", "ACTUATOR_MIN", "GROWTH_MAX", "check_weight", "check_entries",
-           "check_radius_range", "growth_bound", "max_horizon_for", "check_growth"]
+           "check_radius_range", "growth_bound", "max_horizon_for", "check_growth", "WELL_SCALED", "scale_trouble"]
 
 WEIGHT_RANGE = (1e-12, 1e12)
 ENTRY_MAX = 1e6
 ACTUATOR_MIN = 1e-12
 GROWTH_MAX = 1e150
+# inside the safe ranges, data is called well scaled (rescaling cannot help it) when A's entries, B's
+# actuators and the growth bound over the horizon stay within this factor of 1, and the weights within
+# WELL_WEIGHED of each other (the default R_u = 1e-6 beside Q = I is well weighed)
+WELL_SCALED = 1e6
+WELL_WEIGHED = 1e10
 
 
 def _magnitudes(value) -> tuple[np.ndarray, np.ndarray]:
@@ -139,3 +144,29 @@ def check_growth(A: sp.csr_array, horizon: int) -> None:
                      f"1e{horizon * math.log10(rho):.0f} over the horizon and the H2 cost sums its square, beyond "
                      f"float64 (1e308); use T <= {longest} (so that rho^T <= {GROWTH_MAX:g}) or a smaller spectral "
                      f"radius")
+
+
+def scale_trouble(A: sp.csr_array, B: sp.csr_array, Q, Ru, horizon: int) -> str:
+    """What is badly scaled in the data of a synthesis, for a numerical failure's advice ("" when the data is
+    well scaled, so that "rescale" would not help): |A|, the largest |B| entry of each actuator, the ratio of
+    the largest to the smallest weight of Q and R_u together (against WELL_WEIGHED), and the growth bound
+    |A|^T over the horizon, the others against WELL_SCALED."""
+    problems = []
+    if A.nnz:
+        peak = float(np.abs(A.data).max())
+        if peak > WELL_SCALED:
+            problems.append(f"|A| reaches {peak:.3g}")
+    if B.nnz:
+        low = np.zeros(B.shape[1])
+        np.maximum.at(low, sp.csr_array(B).indices, np.abs(sp.csr_array(B).data))
+        low = low[low > 0]
+        if low.size and (low.min() < 1.0 / WELL_SCALED or low.max() > WELL_SCALED):
+            problems.append(f"the actuators' largest |B| entries span {low.min():.3g} .. {low.max():.3g}")
+    weights = np.concatenate([_magnitudes(Q)[1], _magnitudes(Ru)[1]])
+    if weights.size and weights.max() / weights.min() > WELL_WEIGHED:
+        problems.append(f"the weights span {weights.min():.3g} .. {weights.max():.3g}")
+    rho = growth_bound(A, WELL_SCALED ** (1.0 / max(1, int(horizon))))
+    if rho > 1 and int(horizon) * math.log10(rho) > math.log10(WELL_SCALED):
+        problems.append(f"a response may grow by {rho:.3g}^{int(horizon)} = 1e{int(horizon) * math.log10(rho):.0f} "
+                        f"over the horizon")
+    return "; ".join(problems)

@@ -11,7 +11,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.arrays import unique
-from mesocircuit.errors import InfeasibleError, InputError, SolverError
+from mesocircuit.errors import InfeasibleError, InputError, NumericalError, SolverError
 from mesocircuit.methods import Method
 from mesocircuit.synthesis.classes import column_classes, expand_solutions
 from mesocircuit.synthesis.batched import batched_context, plan_batches, solve_columns
@@ -80,7 +80,8 @@ def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | 
         feas, delta = feasibility_residuals(plant, R, M, problem.fir)
         h2 = _h2_cost(R, M, Q, Ru)
     if not (np.isfinite(h2) and np.all(np.isfinite(feas))):
-        raise _numerical_failure(f"the H2 cost or the feasibility residual of the solved maps overflows float64")
+        raise _numerical_failure(f"the H2 cost or the feasibility residual of the solved maps overflows float64",
+                                 plant, problem)
     if coupled:
         notes.insert(0, objective_note(problem, objective_value(problem, R, M, Q, Ru, h2)))
     with np.errstate(all="ignore"):
@@ -283,7 +284,7 @@ def _solve_columnwise(ctx, columns, plant, problem, settings, wide_hops):
     except ColumnInfeasible as exc:
         raise _diagnose_infeasible(plant, problem, exc.column, exc.residual) from None
     except ColumnNumericalFailure as exc:
-        raise _numerical_failure(str(exc)) from None
+        raise _numerical_failure(str(exc), plant, problem, exc.column) from None
     triplets = _concat(results)
     if classes.n_classes < columns.size:
         kind, k, row, col, val = triplets
@@ -366,7 +367,7 @@ def _solve_monolithic(ctx, columns, plant, problem, settings):
     for message in dict.fromkeys(str(w.message).strip().split("\n")[0] for w in caught):  # once each, in order
         notes.append(f"cvxpy: {message}")
     if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
-        worst = _worst_column(locals_)
+        worst = _worst_column(locals_, plant, problem)
         raise _diagnose_infeasible(plant, problem, worst, float("nan"))
     if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or z.value is None:
         raise SolverError("the monolithic SLS problem was not solved", status=status)
@@ -384,9 +385,27 @@ def _solve_monolithic(ctx, columns, plant, problem, settings):
                 fix = np.linalg.lstsq(col.C, col.C @ zc - col.b, rcond=None)[0]
                 zc = zc - fix
                 if not np.all(np.isfinite(zc)):
-                    raise _numerical_failure(f"column {col.column}: the cvxpy solution overflows float64")
-                if np.abs(col.C @ zc - col.b).max(initial=0.0) > feasibility_tolerance(col.C, col.b, zc):
-                    raise _diagnose_infeasible(plant, problem, col.column, float("nan"))
+                    raise _numerical_failure(f"column {col.column}: the cvxpy solution overflows float64", plant,
+                                             problem)
+                misses = np.abs(col.C @ zc - col.b).max(initial=0.0) > feasibility_tolerance(col.C, col.b, zc)
+                if misses or status != cp.OPTIMAL:
+                    # a missed polish or an inaccurate solve is no verdict: the column solver's (the one rule) decides
+                    try:
+                        exact = solve_column_kkt(col)
+                    except ColumnInfeasible:
+                        raise _diagnose_infeasible(plant, problem, col.column, float("nan")) from None
+                    except ColumnNumericalFailure as exc:
+                        raise _numerical_failure(str(exc), plant, problem, col.column) from None
+                    if not misses:
+                        values.append(zc)
+                        continue
+                    if couples_columns(problem):
+                        raise _numerical_failure(f"column {col.column}: the cvxpy/Clarabel point misses the "
+                                                 f"constraints beyond round-off although the column is feasible",
+                                                 plant, problem, col.column)
+                    notes.append(f"column {col.column}: cvxpy/Clarabel's point missed the constraints; the exact "
+                                 f"column-wise optimum replaced it")
+                    zc = exact
             values.append(zc)
     triplets = (np.concatenate([c.var_kind for c in locals_]), np.concatenate([c.var_k for c in locals_]),
                 np.concatenate([c.var_row for c in locals_]),
@@ -394,22 +413,45 @@ def _solve_monolithic(ctx, columns, plant, problem, settings):
     return triplets, status, "cvxpy-clarabel", notes
 
 
-def _worst_column(locals_) -> int:
+def _worst_column(locals_, plant, problem) -> int:
     for col in locals_:
         try:
             solve_column_kkt(col)
         except ColumnInfeasible:
             return col.column
         except ColumnNumericalFailure as exc:
-            raise _numerical_failure(str(exc)) from None
+            raise _numerical_failure(str(exc), plant, problem, exc.column) from None
     return locals_[0].column
 
 
-def _numerical_failure(detail: str) -> SolverError:
-    """A column or the maps left float64: the input is ill-scaled, which says nothing about feasibility."""
-    return SolverError(f"numerical failure, not an infeasibility: {detail}; the plant or the weights are too "
-                       f"ill-scaled for float64 (rescale A, B, Q and R_u to moderate magnitudes, or shorten the "
-                       f"horizon of a strongly unstable plant)", status="numerical_failure")
+def _numerical_failure(detail: str, plant: Plant | None = None, problem: SynthesisProblem | None = None,
+                       column: int | None = None) -> NumericalError:
+    """A column or the maps left float64, or float64 could not decide a column: no verdict on feasibility.
+    Rescaling is advised only when the data is badly scaled (scale.scale_trouble); the relaxations offered
+    are those re-solved and checked to work (diagnose.numerical_remedies) when the failing column is known."""
+    from mesocircuit.synthesis.scale import scale_trouble
+
+    text = f"numerical failure, not an infeasibility: {detail}"
+    if plant is None or problem is None:
+        return NumericalError(text + "; rescale A, B, Q and R_u to moderate magnitudes, or shorten the horizon")
+    Q, Ru = weight_matrices(plant, problem)
+    trouble = scale_trouble(plant.A, plant.B, Q, Ru, problem.T)
+    if trouble:
+        text += (f"; the data is ill-scaled for float64 ({trouble}): rescale A, B, Q and R_u to moderate "
+                 f"magnitudes, or shorten the horizon")
+    else:
+        text += ("; the plant and the weights are well scaled (rescaling would not help): the constraints of this "
+                 "problem are nearly dependent in float64")
+    tried = ()
+    if column is not None and problem.method != Method.LQR:
+        from mesocircuit.synthesis.diagnose import numerical_remedies
+
+        tried = numerical_remedies(plant, problem, int(column))
+    works = [r for r in tried if r.feasible]
+    remedy = ", or ".join(f"{r.label} (checked: solves, {r.detail})" for r in works)
+    if tried and not works:
+        text += "; no single relaxation that was tried solves it (" + ", ".join(r.label for r in tried[:8]) + ")"
+    return NumericalError(text, remedy=remedy, tried=tried)
 
 
 # ---------------------------------------------------------------- infeasibility diagnosis
@@ -424,7 +466,7 @@ def _diagnose_infeasible(plant: Plant, problem: SynthesisProblem, column: int, r
         diagnosis = diagnose(plant, problem, column,
                              solved_remedies=lambda p, q: approx_remedy(p, q, synthesize=synthesize))
     except ColumnNumericalFailure as exc:
-        return _numerical_failure(str(exc))
+        return _numerical_failure(str(exc), plant, problem, exc.column)
     node = int(plant.state_node[column])
     res = "" if not np.isfinite(residual) else f"; constraint residual {residual:.3g}"
     if diagnosis.cause == "sense_delay":
