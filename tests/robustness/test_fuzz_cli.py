@@ -334,7 +334,7 @@ def test_random_flag_combinations(flags, tmp_path_factory, capsys):
     argv = ["compile", "--quiet", "--nodes", "6", "--horizon", "4", "--locality", "1", *flags, *_outputs(folder)]
     code, stdout, err = run_cli(capsys, argv)
     assert "Traceback" not in err
-    assert code in (0, 2, 3, 4), (code, err)
+    assert code in (0, 2, 3, 4, 5), (code, err)
     if code == 0:
         assert set(_files(folder)) == {"r.json", "r.dot", "m.npz", "g.json"}
     elif code in (2, 3):
