@@ -362,6 +362,8 @@ def problem_line(pr: dict) -> str:
     loc = "none" if pr["locality"] is None else pr["locality"]
     c = "inf" if pr["comm_speed"] is None else f"{pr['comm_speed']:g}"
     parts = [pr["method"], f"T = {pr['horizon']}", f"d = {loc}", f"c = {c}", f"a = {pr['act_delay']}"]
+    if pr.get("locality_graph") == "directed":   # hops along the plant's couplings (default: the topology)
+        parts[2] += " (directed)"
     if pr.get("sense_delay"):
         parts.append(f"s = {pr['sense_delay']}")
     parts.append("FIR" if pr["fir"] else "truncated")

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from enum import Enum
 
-__all__ = ["Method", "Realization", "METHODS", "METHOD_TITLES", "REALIZATIONS", "REALIZATION_TITLES",
+__all__ = ["LOCALITY_GRAPHS", "Method", "Realization", "METHODS", "METHOD_TITLES", "REALIZATIONS", "REALIZATION_TITLES",
            "SOLVERS", "method_of", "realization_of", "DEFAULT_REALIZATION"]
 
 
@@ -73,6 +73,9 @@ OUTFB_REALIZATIONS = (Realization.OUTPUT_FEEDBACK,)
 DEFAULT_REALIZATION = {Method.LQR: Realization.LQR, Method.MDESIGN: Realization.MDESIGN,
                        Method.SLS: Realization.PATCH}
 SOLVERS = ("auto", "columnwise", "cvxpy")
+# how locality counts hops (DESIGN.md section 2): on the undirected topology, or along the plant's couplings
+# j -> i (A[i, j] != 0) as SLSpy's d-localization does
+LOCALITY_GRAPHS = ("undirected", "directed")
 
 
 def method_of(value, where: str = "method") -> Method:

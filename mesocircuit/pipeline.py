@@ -178,6 +178,7 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
         "act_delay": int(problem.act_delay), "fir": None if problem.method == Method.LQR else bool(problem.fir),
         "causal": bool(problem.causal) if problem.method == Method.MDESIGN else None,
         "sense_delay": int(problem.sense_delay),
+        "locality_graph": problem.locality_graph,
     }
     if maps.approx is not None:   # approximate localization (only when on: every other report stays as it was)
         out["problem"]["approx_locality"] = float(problem.approx_locality)

@@ -142,7 +142,9 @@ def _provenance(maps: ClosedLoopMaps, tol: float) -> Provenance:
     problem = maps.problem
     return Provenance(method=maps.method, horizon=maps.horizon, fir=bool(problem.fir), locality=problem.locality,
                       comm_speed=problem.comm_speed, act_delay=problem.act_delay,
-                      sense_delay=int(problem.sense_delay), tol=float(tol))
+                      sense_delay=int(problem.sense_delay), tol=float(tol),
+                      # None for the default (undirected): a graph file of it is what it always was
+                      locality_graph="directed" if getattr(problem, "directed", False) else None)
 
 
 # ------------------------------------------------------------------ shared pieces

@@ -94,7 +94,7 @@ _PLANT_META = _SIZE_META + _INT_ARRAY_META + _SPARSE_META
 _PROVENANCE_META = ("method", "horizon", "fir", "locality", "comm_speed", "act_delay", "sense_delay", "tol",
                     "gains_dropped", "realization_error")
 # written only when set: a graph of its method's default realization (patch) writes the file it always did
-_OPTIONAL_PROVENANCE_META = ("realization",)
+_OPTIONAL_PROVENANCE_META = ("realization", "locality_graph")
 # what a file never carries (the closed-loop maps travel beside the graph, in CompiledController)
 _NEVER_WRITTEN = ["maps"]
 

@@ -16,7 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.errors import GraphError
-from mesocircuit.methods import METHODS, REALIZATIONS, Method
+from mesocircuit.methods import LOCALITY_GRAPHS, METHODS, REALIZATIONS, Method
 
 __all__ = ["PlantInfo", "Provenance", "METHODS"]
 
@@ -118,6 +118,7 @@ class Provenance:
     gains_dropped: int | None = None
     realization_error: float | None = None
     realization: str | None = None    # None: the method's default (patch for SLS); mesocircuit.methods
+    locality_graph: str | None = None  # None: "undirected" (hops on the topology); "directed": along A's couplings
 
     def __post_init__(self):
         if self.method is not None and self.method not in METHODS:
@@ -132,6 +133,9 @@ class Provenance:
         if self.realization is not None and self.realization not in REALIZATIONS:
             raise GraphError(f"provenance.realization is {self.realization!r}; it must be one of "
                              f"{', '.join(REALIZATIONS)}", key="realization")
+        if self.locality_graph is not None and self.locality_graph not in LOCALITY_GRAPHS:
+            raise GraphError(f"provenance.locality_graph is {self.locality_graph!r}; it must be one of "
+                             f"{', '.join(LOCALITY_GRAPHS)}", key="locality_graph")
         if self.fir is not None and not isinstance(self.fir, (bool, np.bool_)):
             raise GraphError(f"provenance.fir must be true, false or None, got {self.fir!r}", key="fir")
         for key in ("comm_speed", "tol", "realization_error"):

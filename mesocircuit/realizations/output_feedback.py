@@ -168,12 +168,13 @@ def lower_output_feedback(b: GraphBuilder, maps, gains: Gains, plant_block: bool
     plant, meas = maps.plant, maps.measurement
     n, m, p = plant.n_states, plant.n_inputs, meas.n_sensors
     sn, an, qn = plant.state_node, plant.actuator_node, meas.sensor_node
-    from mesocircuit.synthesis.plant import hop_table
+    from mesocircuit.synthesis.plant import receiver_hops
     from mesocircuit.synthesis.problem import comm_latency
 
     problem = maps.problem
     rmax = np.inf if problem.locality is None else problem.locality + 1
-    table = hop_table(plant.topology, None if not np.isfinite(rmax) else rmax)
+    # [reader node, source node]: along the plant's couplings source -> reader when locality_graph is directed
+    table = receiver_hops(plant, problem.directed, None if not np.isfinite(rmax) else rmax)
 
     def hops_of(r, c):
         vals = np.asarray(table[r, c]).ravel().astype(np.int64)

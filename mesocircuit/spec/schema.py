@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any, Mapping
 
-from mesocircuit.methods import METHODS, OUTFB_REALIZATIONS, REALIZATIONS, SOLVERS
+from mesocircuit.methods import LOCALITY_GRAPHS, METHODS, OUTFB_REALIZATIONS, REALIZATIONS, SOLVERS
 from mesocircuit.spec.values import (Actuated, Address, AutoBoolean, Boolean, Edges, FilePath, Hops, Integer,
                                      Number, Speed, ValueType, Weight, Word)
 
@@ -129,6 +129,10 @@ SCHEMA: tuple[Key, ...] = (
         "SynthesisProblem.horizon", report="problem.horizon", example=7),
     Key("synthesis", "locality", Hops(), "locality d in hops", None, "--locality", "SynthesisProblem.locality",
         default_note='"none"', report="problem.locality", report_note='null for "none"', example=1),
+    Key("synthesis", "locality_graph", Word(LOCALITY_GRAPHS, checked=True), "how locality counts hops: on the "
+        "plant's undirected topology, or along its couplings j -> i (A[i, j] != 0) as SLSpy's d-localization "
+        "does; for every support (R, M, output feedback's N, L) and every link latency", "undirected",
+        "--locality-graph", "SynthesisProblem.locality_graph", report="problem.locality_graph", example="directed"),
     Key("synthesis", "comm_speed", Speed(), "communication speed c in hops per step", None, "--comm-speed",
         "SynthesisProblem.comm_speed", default_note='"inf"', report="problem.comm_speed",
         report_note='null for "inf"', example=2),

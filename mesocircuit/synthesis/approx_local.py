@@ -233,10 +233,11 @@ def _unknowns(plant, problem) -> int:
     """An upper bound on the approximate problem's unknowns from the supports alone (no assembly): per
     column, T + 1 steps of the states and actuators within r_max + 1 hops, the states twice (map entries
     and Delta rows)."""
-    from mesocircuit.synthesis.plant import hop_table
+    from mesocircuit.synthesis.plant import locality_hops
 
     rmax = float(problem.radius(np.arange(problem.T + 1)).max())
-    near = hop_table(plant.topology, None if not np.isfinite(rmax) else int(rmax) + 1).astype(bool).astype(float)
+    near = locality_hops(plant, problem.directed, None if not np.isfinite(rmax) else int(rmax) + 1)
+    near = near.astype(bool).astype(float)
     states = near @ np.bincount(plant.state_node, minlength=plant.n_nodes).astype(float)
     acts = near @ np.bincount(plant.actuator_node, minlength=plant.n_nodes).astype(float)
     return int((problem.T + 1) * np.sum(2 * states[plant.state_node] + acts[plant.state_node]))

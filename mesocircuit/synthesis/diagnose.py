@@ -121,14 +121,19 @@ class Diagnosis(RemedyText):
 
 # ------------------------------------------------------------------ feasibility of columns
 
-def _local_hops(plant: Plant, nodes: np.ndarray, radius: float) -> sp.csr_array:
-    """Node hop table (hop + 1 stored) with rows only for `nodes`, within `radius` hops."""
+def _adjacency(plant: Plant, directed: bool = False) -> sp.csr_array:
+    """The node graph locality counts hops on: the topology, or the plant's couplings u -> v (directed)."""
+    from mesocircuit.synthesis.plant import _node_adjacency, coupling_adjacency
+
+    return (coupling_adjacency(plant) if directed else _node_adjacency(plant.topology)).astype(float)
+
+
+def _local_hops(plant: Plant, nodes: np.ndarray, radius: float, directed: bool = False) -> sp.csr_array:
+    """Node hop table (hop + 1 stored) with rows only for `nodes` (the sources), within `radius` hops."""
     from scipy.sparse.csgraph import dijkstra
 
-    from mesocircuit.synthesis.plant import _node_adjacency
-
     n = plant.n_nodes
-    adj = _node_adjacency(plant.topology).astype(float)
+    adj = _adjacency(plant, directed)
     limit = np.inf if not np.isfinite(radius) else float(radius) + 0.5
     dist = dijkstra(adj, unweighted=True, indices=nodes, limit=limit)
     rows, cols = np.nonzero(np.isfinite(dist))
@@ -153,7 +158,7 @@ def infeasible_columns(plant: Plant, problem: SynthesisProblem, columns, first_o
     columns = np.asarray(list(columns), dtype=np.int64)
     Q, Ru = weight_matrices(plant, problem)
     rmax = float(problem.radius(np.arange(problem.T + 1)).max())
-    hops = _local_hops(plant, unique(plant.state_node[columns]), rmax)
+    hops = _local_hops(plant, unique(plant.state_node[columns]), rmax, problem.directed)
     ctx = ColumnContext.build(plant, problem, hops, Q, Ru)
     bad = []
     with one_blas_thread():
@@ -174,7 +179,7 @@ def _representatives(plant: Plant, problem: SynthesisProblem) -> np.ndarray:
     from mesocircuit.synthesis.weights import weight_matrices
 
     rmax = float(problem.radius(np.arange(problem.T + 1)).max())
-    if not np.isfinite(rmax):
+    if not np.isfinite(rmax) or problem.directed:   # classes assume the topology's symmetric balls
         return np.arange(plant.n_states)
     Q, Ru = weight_matrices(plant, problem)
     return column_classes(plant, Q, Ru, rmax, hop_table(plant.topology, rmax + 1)).representative
@@ -194,7 +199,7 @@ def _candidates(plant: Plant, problem: SynthesisProblem, node: int):
     if d is None:
         at_limit.append("locality")
     else:
-        ecc = _eccentricity(plant, node)
+        ecc = _eccentricity(plant, node, problem.directed)
         values = list(range(d + 1, min(ecc, d + 12)))     # d >= eccentricity constrains nothing
         if plant.n_states <= PBH_LIMIT:
             values.append(None)
@@ -244,17 +249,15 @@ def shorter_delays(delay: int, horizon: int) -> list:
     return values
 
 
-def _hops_from(plant: Plant, node: int) -> np.ndarray:
-    """Hop distance from `node` to every node (inf: another component)."""
+def _hops_from(plant: Plant, node: int, directed: bool = False) -> np.ndarray:
+    """Hop distance from `node` to every node (inf: another component, or unreachable along couplings)."""
     from scipy.sparse.csgraph import dijkstra
 
-    from mesocircuit.synthesis.plant import _node_adjacency
-
-    return dijkstra(_node_adjacency(plant.topology).astype(float), unweighted=True, indices=[node])[0]
+    return dijkstra(_adjacency(plant, directed), unweighted=True, indices=[node])[0]
 
 
-def _eccentricity(plant: Plant, node: int) -> int:
-    dist = _hops_from(plant, node)
+def _eccentricity(plant: Plant, node: int, directed: bool = False) -> int:
+    dist = _hops_from(plant, node, directed)
     return int(dist[np.isfinite(dist)].max(initial=0))
 
 
@@ -287,7 +290,7 @@ def _local_unknowns(plant: Plant, problem: SynthesisProblem, column: int) -> int
     """Unknowns of the column's local problem: (T + 1) x (states + actuators within the largest radius)."""
     rmax = float(problem.radius(np.arange(problem.T + 1)).max())
     node = np.asarray([plant.state_node[column]])
-    ball = _local_hops(plant, node, rmax).indices
+    ball = _local_hops(plant, node, rmax, problem.directed).indices
     inside = np.isin(plant.state_node, ball).sum() + np.isin(plant.actuator_node, ball).sum()
     return int((problem.T + 1) * inside)
 
@@ -370,7 +373,7 @@ def numerical_remedies(plant: Plant, problem: SynthesisProblem, column: int) -> 
                 tried.append(Relaxation(parameter, value, False, f"{size} unknowns per column", skipped=True))
                 continue
             ok, detail = _verify(p2, q2, [column])
-            if parameter == "locality" and value is None and plant.is_connected():
+            if parameter == "locality" and value is None and plant.is_connected() and not problem.directed:
                 # d = none is reached at the network's diameter: name the finite locality a user would set
                 import networkx as nx
 

@@ -9,7 +9,7 @@ import scipy.sparse as sp
 
 from mesocircuit.errors import InputError
 from mesocircuit.methods import Method
-from mesocircuit.synthesis.plant import Plant, hop_table
+from mesocircuit.synthesis.plant import Plant, hop_table, receiver_hops
 from mesocircuit.synthesis.problem import SynthesisProblem, comm_latency
 
 __all__ = ["ClosedLoopMaps", "feasibility_residuals"]
@@ -130,10 +130,11 @@ class ClosedLoopMaps:
         return vals - 1
 
     def node_hop_table(self) -> sp.csr_array:
-        """hop + 1 between network nodes, for every pair within the largest support radius."""
+        """hop + 1 between network nodes, [receiver, source], for every pair within the largest support radius
+        (locality_graph "directed": along the plant's couplings source -> receiver)."""
         finite = self.radius[np.isfinite(self.radius)]
         rmax = None if np.any(~np.isfinite(self.radius)) else int(finite.max(initial=0))
-        return hop_table(self.plant.topology, rmax)
+        return receiver_hops(self.plant, bool(getattr(self.problem, "directed", False)), rmax)
 
 
 def _mask_within(hops: sp.csr_array, radius: float) -> sp.csr_array:

@@ -18,7 +18,7 @@ import scipy.sparse as sp
 
 from mesocircuit.errors import InfeasibleError, InputError, SolverError
 from mesocircuit.methods import Method
-from mesocircuit.synthesis.plant import Plant, hop_table
+from mesocircuit.synthesis.plant import Plant, hop_table, receiver_hops
 from mesocircuit.synthesis.problem import SynthesisProblem, comm_latency, support_radius
 
 __all__ = ["Measurement", "measurement", "parse_sensed", "OutputFeedbackMaps", "OutputFeedbackSupports",
@@ -156,7 +156,7 @@ def supports(plant: Plant, problem: SynthesisProblem, meas: Measurement) -> Outp
     r = support_radius(ks, d, c, a)
     rL = support_radius(ks + 1, None if d is None else d + 1, c, a)
     rmax = float(max(r.max(), rL.max()))
-    node_hops = hop_table(plant.topology, rmax if np.isfinite(rmax) else None)
+    node_hops = receiver_hops(plant, problem.directed, rmax if np.isfinite(rmax) else None)  # [row node, col node]
     sn, an, qn = plant.state_node, plant.actuator_node, meas.sensor_node
     pairs = {"R": _pairs_within(node_hops, sn, sn), "N": _pairs_within(node_hops, sn, qn),
              "M": _pairs_within(node_hops, an, sn), "L": _pairs_within(node_hops, an, qn)}

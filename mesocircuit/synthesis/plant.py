@@ -26,6 +26,10 @@ __all__ = [
     "jitter_weights",
     "parse_actuated",
     "hop_table",
+    "coupling_adjacency",
+    "locality_hops",
+    "receiver_hops",
+    "transposed",
 ]
 
 
@@ -196,8 +200,50 @@ def hop_table(topology: nx.Graph, radius: float | None) -> sp.csr_array:
 
     Breadth-first by sparse frontier products; `radius=None` means the whole (component) graph.
     """
-    n = topology.number_of_nodes()
-    adj = _node_adjacency(topology).astype(bool)
+    return _breadth_first(_node_adjacency(topology), topology.number_of_nodes(), radius)
+
+
+def coupling_adjacency(plant: "Plant") -> sp.csr_array:
+    """The node graph of the plant's directed couplings: entry [u, v] = 1 (u != v) when a state of node u
+    drives a state of node v, A[state of v, state of u] != 0 (the edge u -> v along which a disturbance at u
+    reaches v, and SLSpy's d-localization propagates)."""
+    A = sp.coo_array(plant.A)
+    src, dst = plant.state_node[A.col], plant.state_node[A.row]
+    cross = src != dst
+    n = plant.n_nodes
+    adj = sp.csr_array((np.ones(int(cross.sum()), dtype=np.int8), (src[cross], dst[cross])), shape=(n, n))
+    adj.sum_duplicates()
+    adj.data[:] = 1
+    return adj
+
+
+def locality_hops(plant: "Plant", directed: bool, radius: float | None) -> sp.csr_array:
+    """The hop table locality counts with, hop + 1 stored within `radius` hops: row u holds the nodes a
+    disturbance at node u may reach and their hops. Undirected: hop_table on the topology (symmetric).
+    Directed: along `coupling_adjacency` (entry [u, v] is the hop u -> v; its transpose [v, u] is what
+    a support R(k)[i, j] or a link j -> i reads as [receiver, source])."""
+    if not directed:
+        return hop_table(plant.topology, radius)
+    return _breadth_first(coupling_adjacency(plant), plant.n_nodes, radius)
+
+
+def receiver_hops(plant: "Plant", directed: bool, radius: float | None) -> sp.csr_array:
+    """`locality_hops` indexed [receiver node, source node]: the hop of a support entry R(k)[i, j] (row i's
+    node, column j's node) or of a link carrying node j's signal to node i. The same table when undirected."""
+    table = locality_hops(plant, directed, radius)
+    return transposed(table) if directed else table
+
+
+def transposed(table: sp.csr_array) -> sp.csr_array:
+    """A hop table's transpose as sorted CSR (directed tables: [source, receiver] <-> [receiver, source])."""
+    out = sp.csr_array(table.T)
+    out.sort_indices()
+    return out
+
+
+def _breadth_first(adjacency: sp.csr_array, n: int, radius: float | None) -> sp.csr_array:
+    """Hop + 1 from every row node along adjacency[u, v] (u -> v), within `radius` hops (None: all)."""
+    adj = adjacency.astype(bool)
     # any radius of n hops or more reaches the whole component (a huge int is no float: compare first)
     limit = int(radius) if radius is not None and radius < n else n
     visited = sp.identity(n, dtype=bool, format="csr")

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mesocircuit.errors import InputError
-from mesocircuit.methods import METHODS, SOLVERS, Method
+from mesocircuit.methods import LOCALITY_GRAPHS, METHODS, SOLVERS, Method
 from mesocircuit.synthesis.scale import check_weight
 
 __all__ = ["SynthesisProblem", "RunSettings", "support_radius", "comm_latency", "worker_count", "METHODS", "SOLVERS",
@@ -38,6 +38,9 @@ class SynthesisProblem:
     and adds rob_coeff * ||[Delta(0) .. Delta(T)]||_inf to the H2 cost (approximate localization, approx_local.py).
     `rfd` lambda (None: off) adds lambda * sum_p ||row p of M|| and re-solves with the surviving actuators,
     `rfd_variant` "all-k" or SLSpy's "m1" rule for which survive (synthesis/rfd.py).
+    `locality_graph` "undirected" (default: hops on the plant's topology, communication both ways) or
+    "directed" (hops along the plant's couplings j -> i, A[i, j] != 0, as SLSpy's d-localization counts them):
+    the hop of every support (R, M, output feedback's N, L) and of every link latency (DESIGN.md section 2).
     How to solve it (solver, processes, progress bar) is a separate `RunSettings`."""
 
     method: str = "sls"
@@ -55,6 +58,7 @@ class SynthesisProblem:
     approx_locality: float | None = None
     rfd: float | None = None
     rfd_variant: str = "all-k"
+    locality_graph: str = "undirected"
 
     def __repr__(self) -> str:  # one line, for notebooks and logs (mesocircuit.notebook)
         from mesocircuit.notebook import problem_repr
@@ -92,6 +96,10 @@ class SynthesisProblem:
                 raise InputError(f"{name} {symbol} = {value} is beyond the horizon T = {self.horizon}; use 0 <= "
                                  f"{symbol} <= T ({why}), or lengthen the horizon")
         _check_bools(self, ("fir", "causal"))
+        if not isinstance(self.locality_graph, str) or self.locality_graph not in LOCALITY_GRAPHS:
+            raise InputError(f"locality_graph {self.locality_graph!r} is unknown; choose \"undirected\" (hops on the "
+                             f"plant's topology, the default) or \"directed\" (hops along the plant's couplings "
+                             f"j -> i, A[i, j] != 0, as SLSpy counts them)")
         for name in ("state_weight", "input_weight"):
             value = getattr(self, name)
             if np.isscalar(value):
@@ -111,6 +119,11 @@ class SynthesisProblem:
         from mesocircuit.synthesis.problem_checks import check_rfd
 
         check_rfd(self)
+
+    @property
+    def directed(self) -> bool:
+        """Does locality count hops along the plant's directed couplings (locality_graph "directed")?"""
+        return self.locality_graph == "directed"
 
     @property
     def T(self) -> int:

@@ -305,12 +305,12 @@ def _penalized_cvxpy(plant: Plant, problem: SynthesisProblem, lam: float):
 
     from mesocircuit.errors import SolverError
     from mesocircuit.synthesis.columns import ColumnContext, assemble_column
-    from mesocircuit.synthesis.plant import hop_table
+    from mesocircuit.synthesis.plant import locality_hops
     from mesocircuit.synthesis.solve import _within, weight_matrices
 
     Q, Ru = weight_matrices(plant, problem)
     rmax = problem.radius(np.arange(problem.T + 1)).max()
-    wide = hop_table(plant.topology, rmax + 1) if np.isfinite(rmax) else hop_table(plant.topology, None)
+    wide = locality_hops(plant, problem.directed, rmax + 1 if np.isfinite(rmax) else None)
     ctx = ColumnContext.build(plant, problem, _within(wide, rmax), Q, Ru)
     cols = [assemble_column(ctx, j) for j in range(plant.n_states)]
     H = sp.block_diag([sp.csr_array(c.H) for c in cols], format="csc")

@@ -22,7 +22,7 @@ from mesocircuit.synthesis.lqr_fourier import lqr_reference
 from mesocircuit.synthesis.maps import ClosedLoopMaps, feasibility_residuals
 from mesocircuit.synthesis.objectives import (check_monolithic, couples_columns, cvxpy_objective,
                                               monolithic_tolerance, objective_note, objective_value)
-from mesocircuit.synthesis.plant import Plant, hop_table
+from mesocircuit.synthesis.plant import Plant, hop_table, locality_hops, transposed
 from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem, worker_count
 from mesocircuit.synthesis.weights import weight_matrices
 from mesocircuit.synthesis.workload import AUTO_PARALLEL_BATCHED_WORK, AUTO_PARALLEL_COLUMNS
@@ -53,8 +53,9 @@ def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | 
     start = time.perf_counter()
     radius = problem.radius(np.arange(problem.T + 1))
     rmax = radius.max()
-    # one breadth-first search serves the supports (radius rmax) and the column classes (rmax + 1)
-    wide_hops = hop_table(plant.topology, rmax + 1) if np.isfinite(rmax) else hop_table(plant.topology, None)
+    # one breadth-first search serves the supports (radius rmax) and the column classes (rmax + 1); row u
+    # holds the nodes a disturbance at u may reach (locality_graph "directed": along A's couplings)
+    wide_hops = locality_hops(plant, problem.directed, rmax + 1 if np.isfinite(rmax) else None)
     node_hops = _within(wide_hops, rmax)
     ctx = ColumnContext.build(plant, problem, node_hops, Q, Ru)
     columns = np.arange(plant.n_states)
@@ -87,8 +88,9 @@ def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | 
     with np.errstate(all="ignore"):
         reference = lqr_reference(plant, Q, Ru, settings.lqr_reference)
     lqr = reference.cost
-    state_hops = _state_pairs(node_hops, plant.state_node, plant.state_node)
-    act_hops = _state_pairs(node_hops, plant.actuator_node, plant.state_node)
+    pair_table = transposed(node_hops) if problem.directed else node_hops   # [receiver, source]
+    state_hops = _state_pairs(pair_table, plant.state_node, plant.state_node)
+    act_hops = _state_pairs(pair_table, plant.actuator_node, plant.state_node)
     if reference.method != "dense":
         notes.append(reference.note)
     if gamma is not None:
@@ -241,12 +243,13 @@ def _within(table: sp.csr_array, radius: float) -> sp.csr_array:
 
 
 def _solve_columnwise(ctx, columns, plant, problem, settings, wide_hops):
-    if settings.share_identical:
+    if settings.share_identical and not problem.directed:   # classes and batches assume symmetric balls
         classes = column_classes(plant, ctx.Q, ctx.Ru, float(ctx.radius_R.max()), wide_hops)
     else:
         classes = column_classes(plant, ctx.Q, ctx.Ru, np.inf, wide_hops)  # one class per column
     reps = classes.representative
-    ctx = batched_context(ctx, plant, wide_hops)
+    if not problem.directed:
+        ctx = batched_context(ctx, plant, wide_hops)
     n_jobs = settings.n_jobs
     if n_jobs is None:  # by the work actually done: columns solved (batched: times ball^3 T)
         if ctx.layout is None:
