@@ -33,6 +33,9 @@ FEASIBILITY_FACTOR = 1e3
 _FAST_PATH_ACCURACY = 1e-11
 # an inconsistency is called infeasible only when the kept constraints are better conditioned than this
 _DECIDABLE = 1.0 / np.sqrt(np.finfo(float).eps)
+# the SVD that decides an ill-conditioned column runs up to this many unknowns or equations (beyond, about a
+# minute of LAPACK per column: the column stays undecided, a numerical failure)
+SVD_DECISION_LIMIT = 2500
 
 
 class ColumnInfeasible(Exception):
@@ -294,15 +297,23 @@ def _decide_by_svd(col: LocalColumn, conditioning: float) -> np.ndarray:
       ColumnNumericalFailure, saying how far the best float64 design misses."""
     H, C, b = col.H, col.C, col.b
     n, p = H.shape[0], C.shape[0]
+    undecided = ColumnNumericalFailure(col.column, f"its constraints are too ill-conditioned in float64 "
+                                                   f"(condition ~{conditioning:.1e}) to decide feasibility")
+    if max(n, p) > SVD_DECISION_LIMIT:
+        raise undecided
     with np.errstate(all="ignore"):
         norms = np.sqrt(np.einsum("ij,ij->i", C, C))
         weight = np.where(norms > 0, 1.0 / np.where(norms > 0, norms, 1.0), 1.0)
-        try:
-            U, s, Vt = sla.svd(C * weight[:, None], full_matrices=True, check_finite=False,
-                               lapack_driver="gesvd")
-        except (np.linalg.LinAlgError, ValueError):
-            raise ColumnNumericalFailure(col.column, f"its constraints are too ill-conditioned in float64 "
-                                                     f"(condition ~{conditioning:.1e}) to decide feasibility") from None
+        U = None
+        for driver in ("gesdd", "gesvd"):   # the divide-and-conquer driver, the QR-iteration one if it fails
+            try:
+                U, s, Vt = sla.svd(C * weight[:, None], full_matrices=True, check_finite=False,
+                                   lapack_driver=driver)
+                break
+            except (np.linalg.LinAlgError, ValueError):
+                continue
+        if U is None:
+            raise undecided
         rank = int(np.count_nonzero(s > max(n, p) * _EPS * s[0])) if s.size and s[0] > 0 else 0
         Ur, sr, Y, Z = U[:, :rank], s[:rank], Vt[:rank].T, Vt[rank:].T
 

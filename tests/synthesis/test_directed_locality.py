@@ -154,3 +154,18 @@ def test_the_report_and_the_graph_file_record_it(tmp_path):
     assert data["problem"]["locality_graph"] == "directed"
     assert data["cost"]["h2"] == pytest.approx(float(np.load(STORED)["cost"][0]), rel=1e-7)
     assert read_graph_json(graph).provenance.locality_graph == "directed"
+
+
+@pytest.mark.parametrize("name", ["slspy_approx_localized_example", "slspy_objectives",
+                                  "slspy_output_feedback_example", "slspy_rfd_example"])
+def test_the_other_peer_comparisons_hold_for_both_settings(name):
+    # the scope of every other "equal to SLSpy" claim: those plants' couplings are symmetric, so the directed
+    # hops equal the undirected ones and the claims hold for either locality_graph; only a plant whose pattern
+    # is not symmetric (the directed chain above) tells the two apart
+    from mesocircuit.synthesis.plant import hop_table, locality_hops
+
+    stored = np.load(ROOT / "tests" / "data" / f"{name}.npz")
+    A = stored["A"]
+    plant = plant_from_matrices(A, stored["B"])
+    assert np.array_equal(np.abs(A) > 0, (np.abs(A) > 0).T)
+    assert (locality_hops(plant, True, None) != hop_table(plant.topology, None)).nnz == 0
