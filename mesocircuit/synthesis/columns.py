@@ -255,8 +255,11 @@ def solve_column_kkt(col: LocalColumn) -> np.ndarray:
     conditions, multi-state nodes and sensing delays) make the KKT matrix singular; then, or when
     the check fails, the rank-revealing path decides: a pivoted QR of C' gives the rank, a
     particular solution and a null-space basis Z, and the reduced system Z'HZ gives the optimum.
-    Raises ColumnInfeasible when Cz = b is inconsistent beyond round-off, ColumnNumericalFailure
-    when the numbers leave float64 (overflow), never a numpy warning."""
+    A miss on constraints too ill-conditioned for that QR (condition above 1/sqrt(eps)) goes to the SVD
+    (`_decide_by_svd`): a design is returned only when it meets `feasibility_tolerance`.
+    Raises ColumnInfeasible when Cz = b is inconsistent beyond round-off (provably so, for the ill-conditioned
+    ones), ColumnNumericalFailure when the numbers leave float64 (overflow) or float64 cannot decide, never
+    a numpy warning."""
     conditioning = 1.0
     with np.errstate(all="ignore"):
         z = _solve_kkt_fast(col)
