@@ -337,7 +337,7 @@ def test_random_flag_combinations(flags, tmp_path_factory, capsys):
     assert code in (0, 2, 3, 4, 5), (code, err)
     if code == 0:
         assert set(_files(folder)) == {"r.json", "r.dot", "m.npz", "g.json"}
-    elif code in (2, 3):
+    elif code in (2, 3, 5):
         assert _files(folder) == [], (flags, _files(folder))
         assert err.startswith("mesocircuit: error:"), err
 
