@@ -122,8 +122,10 @@ class SynthesisProblem:
 
     @property
     def directed(self) -> bool:
-        """Does locality count hops along the plant's directed couplings (locality_graph "directed")?"""
-        return self.locality_graph == "directed"
+        """Do the supports count hops along the plant's directed couplings (locality_graph "directed", and a
+        locality or a finite communication speed to bound them: with neither, nothing is bounded, whichever
+        graph hops are counted on)?"""
+        return self.locality_graph == "directed" and not (self.locality is None and self.comm_speed is None)
 
     @property
     def T(self) -> int:

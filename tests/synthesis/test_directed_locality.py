@@ -169,3 +169,13 @@ def test_the_other_peer_comparisons_hold_for_both_settings(name):
     plant = plant_from_matrices(A, stored["B"])
     assert np.array_equal(np.abs(A) > 0, (np.abs(A) > 0).T)
     assert (locality_hops(plant, True, None) != hop_table(plant.topology, None)).nnz == 0
+
+
+def test_without_any_hop_bound_the_graph_changes_nothing():
+    # no locality and instantaneous communication bound no hop: upstream responses stay allowed (SLSpy without
+    # a d-localized constraint), so both settings give the same optimum
+    plant = directed_chain()
+    problem = SynthesisProblem(horizon=10, fir=True, input_weight=1.0, locality_graph="directed")
+    directed = synthesize(plant, problem, RunSettings(lqr_reference=False))
+    undirected = synthesize(plant, problem.replace(locality_graph="undirected"), RunSettings(lqr_reference=False))
+    assert directed.h2_cost == pytest.approx(undirected.h2_cost, rel=1e-12)
