@@ -71,7 +71,8 @@ def test_the_failing_column_is_feasible_only_through_a_direction_float64_cannot_
     # exact arithmetic (ranks over a prime field): column 10's constraints are consistent, with rank 230 of 232
     # equations; float64 resolves fewer independent directions, with or without row equilibration, so any
     # exact design leans on a singular value at round-off level (extended precision, 60 digits: its minimum-norm
-    # solution has gains of 1.3e10 and H2 2.1e20 for this column alone, against 58 for the best float64 miss)
+    # solution has gains of 1.3e10 and H2 2.1e20 for this column alone, against 58 for the best float64 miss;
+    # column 11: 1.9e11 and 4.3e22)
     col = _column(cart_chain(), SynthesisProblem(**CART), 10)
     exact = _rank_mod_p(col.C)
     assert exact == _rank_mod_p(np.c_[col.C, col.b]) == col.C.shape[0] - 2
