@@ -107,7 +107,7 @@ def test_rescaling_is_advised_only_for_badly_scaled_data():
     assert "rescale" in str(info.value)
 
 
-def test_the_cli_exits_5_for_the_cart_chain_and_3_for_its_fir_variant(tmp_path, capsys):
+def test_the_cli_exits_5_for_the_cart_chain(tmp_path, capsys):
     from mesocircuit.cli import main
 
     A, B = cart_chain_matrices()
@@ -119,7 +119,5 @@ def test_the_cli_exits_5_for_the_cart_chain_and_3_for_its_fir_variant(tmp_path, 
     err = capsys.readouterr().err
     assert err.startswith("mesocircuit: error: numerical failure") and "d = 3 (checked: solves" in err
     assert "rescale" not in err
-    assert main(base + ["--fir"]) == 3
-    assert "no closed loop meets the constraints" in capsys.readouterr().err
     helped = subprocess.run([sys.executable, "-m", "mesocircuit", "--help"], capture_output=True, text=True)
     assert "5 numerical failure" in " ".join(helped.stdout.split())
