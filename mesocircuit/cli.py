@@ -107,22 +107,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _compile_outputs(args, spec, keys: tuple) -> dict:
+def _compile_outputs(args, spec, keys: tuple) -> tuple[dict, dict]:
     """The outputs a compile writes (the spec's [output] paths among `keys`, each overridden by its flag),
-    checked before any work (none is an input of the run, none a device or link), and --node in range."""
-    from mesocircuit.outputs import run_inputs
+    checked before any work (none is an input of the run, none a device or link, the spec's own inside
+    its real folder), and --node in range; with the folder each spec path must stay in, by path."""
+    from mesocircuit.outputs import run_inputs, spec_folder_outputs
 
     outputs = {key: Path(v) for key, v in spec.outputs.items() if key in keys}
     labels = {key: f"output.{key} in the spec" for key in outputs}
+    inside = spec_folder_outputs(spec, keys)
     for key in keys:
         if getattr(args, key, None):
             outputs[key] = Path(getattr(args, key))
             labels.pop(key, None)
-    _check_outputs(outputs, labels, run_inputs(spec))
+            inside.pop(key, None)
+    _check_outputs(outputs, labels, run_inputs(spec), inside)
     if args.node is not None and not 0 <= args.node < spec.plant.n_nodes:
         raise InputError(f"--node {args.node} is out of range: the plant has nodes 0..{spec.plant.n_nodes - 1} "
                          f"(0-based)")
-    return outputs
+    return outputs, {outputs[key]: folder for key, folder in inside.items()}
 
 
 def _cmd_compile_output_feedback(args, spec) -> int:
@@ -130,7 +133,7 @@ def _cmd_compile_output_feedback(args, spec) -> int:
     --html and --equations of the output-feedback controller (DESIGN.md section 9), written all or none."""
     from mesocircuit.pipeline import output_feedback_maps_npz, run_output_feedback
 
-    outputs = _compile_outputs(args, spec, ("json", "dot", "svg", "maps", "graph_json", "html"))
+    outputs, inside = _compile_outputs(args, spec, ("json", "dot", "svg", "maps", "graph_json", "html"))
     if args.equations and args.node is None and spec.plant.n_nodes > EQUATIONS_ALL_LIMIT:
         raise InputError(f"--equations for all {spec.plant.n_nodes} nodes would flood the terminal; "
                          f"pick one with --node I")
@@ -152,7 +155,7 @@ def _cmd_compile_output_feedback(args, spec) -> int:
         payloads[outputs["graph_json"]] = _json_bytes(graph_to_json(graph))
     if "html" in outputs:
         payloads[outputs["html"]] = result.html(spec.plant.name).encode()
-    _write_all(payloads)
+    _write_all(payloads, inside)
     print(result.text, end="")
     for path in payloads:
         print(f"  wrote      {display_path(path)}")
@@ -409,7 +412,7 @@ def _cmd_compile(args) -> int:
     spec = _spec_from_args(args)
     if spec.values.get("synthesis.feedback") == "output":
         return _cmd_compile_output_feedback(args, spec)
-    outputs = _compile_outputs(args, spec, ("json", "dot", "svg", "maps", "graph_json", "html"))
+    outputs, inside = _compile_outputs(args, spec, ("json", "dot", "svg", "maps", "graph_json", "html"))
     if args.equations and args.node is None and spec.plant.n_nodes > EQUATIONS_ALL_LIMIT:
         raise InputError(f"--equations for all {spec.plant.n_nodes} nodes would flood the terminal; "
                          f"pick one with --node I")
@@ -428,7 +431,7 @@ def _cmd_compile(args) -> int:
         payloads[outputs["graph_json"]] = _json_bytes(graph_to_json(result.compiled.graph))
     if "html" in outputs:
         payloads[outputs["html"]] = _viewer_bytes(result)
-    _write_all(payloads)
+    _write_all(payloads, inside)
     print(format_report(result))
     for path in payloads:
         print(f"  wrote      {display_path(path)}")

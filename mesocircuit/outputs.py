@@ -12,27 +12,39 @@ from pathlib import Path
 from mesocircuit.display import display_path
 from mesocircuit.errors import InputError
 
-__all__ = ["check_outputs", "write_all", "run_inputs"]
+__all__ = ["check_outputs", "write_all", "run_inputs", "spec_folder_outputs"]
 
 
-def write_all(payloads: dict) -> None:
-    """Write every output only after all of them were produced, as one unit (all or none)."""
+def write_all(payloads: dict, inside: dict | None = None) -> None:
+    """Write every output only after all of them were produced, as one unit (all or none); `inside`
+    (path -> folder) names the outputs that must stay in a folder (a spec's), checked again at the move."""
     from mesocircuit.atomic_io import atomic_write_all
 
-    atomic_write_all(payloads)
+    atomic_write_all(payloads, inside=inside)
 
 
-def check_outputs(outputs: dict, labels: dict | None = None, inputs: dict | None = None) -> None:
+def spec_folder_outputs(spec, keys) -> dict:
+    """The spec's [output] keys among `keys` that came from the spec file itself (not from a flag or an
+    override), each mapped to the spec's folder: those must stay inside it (real locations compared)."""
+    if not spec.source or not Path(spec.source).is_file():
+        return {}
+    folder = Path(spec.source).parent
+    return {key: folder for key in spec.outputs if key in keys and f"output.{key}" not in spec.given_by}
+
+
+def check_outputs(outputs: dict, labels: dict | None = None, inputs: dict | None = None,
+                  inside: dict | None = None) -> None:
     """Refuse unwritable or clashing output paths before any work, each named by its flag (or by
-    the spec key it came from, in `labels`), and any output that is one of the run's `inputs`
-    (label -> path: the spec, plant and edge files, a graph JSON)."""
+    the spec key it came from, in `labels`), any output that is one of the run's `inputs`
+    (label -> path: the spec, plant and edge files, a graph JSON), and any output (by key in `inside`)
+    whose real location leaves the folder given for it."""
     from mesocircuit.atomic_io import check_output_path, refuse_inputs
 
     seen = {}
     named = {}
     for key, path in outputs.items():
         flag = (labels or {}).get(key, f"--{key.replace('_', '-')}")
-        check_output_path(path, what=flag)
+        check_output_path(path, what=flag, inside=(inside or {}).get(key))
         where = os.path.abspath(path)
         if where in seen:
             raise InputError(f"{seen[where]} and {flag} both write {display_path(path)}; give each output its own "

@@ -5,6 +5,7 @@ so a refusal is reported at the key that caused it, with its line (or with the f
 from __future__ import annotations
 
 import contextlib
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
@@ -326,6 +327,13 @@ def _outputs_inside_spec(outputs: dict, source: str, ctx: "_Context") -> None:
                                             f"the path on the command line instead (--{name.replace('_', '-')})")
         if spec_dir is not None:
             outputs[name] = spec_dir / value
+            real_dir = os.path.realpath(spec_dir)   # a symbolic link on the way must not lead out either
+            real = os.path.join(os.path.realpath(outputs[name].parent), outputs[name].name)
+            if os.path.commonpath([real_dir, real]) != real_dir:
+                raise ctx.error("output", name, f"output.{name} = {str(value)!r} leads to {real!r} through a "
+                                                f"symbolic link, outside the spec's folder; a spec may only write "
+                                                f"inside its folder; give the path on the command line instead "
+                                                f"(--{name.replace('_', '-')})")
 
 
 def _refuse_file_only_keys(tables: Mapping[str, Mapping[str, Any]], given_by: Mapping[str, str], ctx) -> None:

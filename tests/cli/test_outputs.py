@@ -137,11 +137,11 @@ def test_a_failed_move_puts_back_the_files_already_moved(tmp_path, monkeypatch):
     a.write_text("old a")
     real_replace, calls = os.replace, []
 
-    def failing_second(src, dst):
+    def failing_second(src, dst, **kw):
         calls.append(dst)
         if len(calls) == 2:
             raise OSError(28, "No space left on device")
-        return real_replace(src, dst)
+        return real_replace(src, dst, **kw)
 
     monkeypatch.setattr(atomic_io.os, "replace", failing_second)
     with pytest.raises(InputError, match="No space left"):
@@ -150,23 +150,26 @@ def test_a_failed_move_puts_back_the_files_already_moved(tmp_path, monkeypatch):
     assert a.read_text() == "old a" and not b.exists() and _no_temporaries(tmp_path)
 
 
-def _dead_pid():
-    proc = subprocess.Popen([sys.executable, "-c", "pass"])
-    proc.wait()
-    return proc.pid
+def test_temporaries_of_a_live_writer_are_left_alone_and_a_killed_ones_removed(tmp_path):
+    from tests.cli.test_output_sets import _WRITER
 
-
-def test_temporaries_of_killed_writers_are_removed_by_the_next_write(tmp_path):
-    host = atomic_io._host_tag()
-    stale = tmp_path / f".r.json.{atomic_io.TEMP_TAG}-{host}-{_dead_pid()}-0a1b2c3d.tmp"
-    live = tmp_path / f".r.json.{atomic_io.TEMP_TAG}-{host}-{os.getppid()}-0a1b2c3d.tmp"
-    foreign = tmp_path / ".r.json.k2j3h4.tmp"  # not our naming: never touched
-    for p in (stale, live, foreign):
-        p.write_text("partial")
-    atomic_write_all({tmp_path / "r.json": b"{}"})
-    assert not stale.exists() and live.exists() and foreign.exists()
-    assert (tmp_path / "r.json").read_bytes() == b"{}"
-    assert remove_stale_temps(tmp_path) == []
+    target = tmp_path / "r.json"
+    flag = tmp_path / "paused"
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[2]),
+               **{atomic_io.PAUSE_ENV: f"prepared:{flag}"})
+    proc = subprocess.Popen([sys.executable, "-c", _WRITER, str(target)], env=env)
+    try:
+        deadline = time.monotonic() + 60
+        while not flag.exists() and time.monotonic() < deadline:
+            time.sleep(0.02)
+        staged = [p.name for p in tmp_path.iterdir() if p.name.startswith(".")]
+        assert staged and remove_stale_temps(tmp_path) == []   # its writer is alive: nothing is touched
+        assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == staged
+    finally:
+        proc.kill()
+        proc.wait()
+    assert sorted(remove_stale_temps(tmp_path)) == sorted(staged) and not target.exists()
+    assert _no_temporaries(tmp_path) and remove_stale_temps(tmp_path) == []
 
 
 def test_a_writer_waits_for_the_set_another_is_replacing(tmp_path):
