@@ -152,6 +152,8 @@ def atomic_write_all(payloads: Mapping, inside: Mapping | None = None) -> list[P
     stay in (a spec's folder), checked by real location before any work and again just before the move.
     A failed move puts back the targets already moved. OSErrors become InputError naming the path."""
     paths = [check_output_path(p) for p in payloads]
+    if not paths:
+        return paths
     if len({os.path.abspath(p) for p in paths}) != len(paths):
         raise InputError(f"two outputs go to the same file ({', '.join(repr(str(p)) for p in paths)}); give each "
                          f"its own path")

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mesocircuit.errors import SizeError
+from mesocircuit.graph.meta import MAX_STEPS
 from mesocircuit.methods import Method
 from mesocircuit.synthesis.plant import Plant, hop_table
 from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem, worker_count
@@ -38,7 +39,7 @@ _GRAPH_ELEMENT_BYTES = 176
 # and the CSR maps (measured 107 bytes on the 10^5-node ring, 200 on the 100 x 100 grid with workers)
 _ENTRY_BYTES = 200
 # the IR stores spectral indices and lags as int16 and block ids as int32
-MAX_HORIZON = int(np.iinfo(np.int16).max)
+MAX_HORIZON = MAX_STEPS   # k and lag are int16 in the IR (graph/meta.py)
 MAX_BLOCKS = int(np.iinfo(np.int32).max)
 # column-wise synthesis holds, per worker, one column's dense KKT matrix, its H and C blocks and a
 # least-squares fallback copy: about this many (n_var + n_eq)^2 float64 matrices

@@ -194,6 +194,10 @@ def read_graph_json(path) -> SignalGraph:
     except RecursionError:
         raise InputError(f"{shown} nests JSON arrays or objects too deeply to be read; a graph JSON is at most "
                          f"four levels deep (write it with 'mesocircuit compile --graph-json')") from None
+    except ValueError as exc:   # an integer beyond Python's int-str conversion limit (sys.get_int_max_str_digits)
+        raise InputError(f"{shown} holds an integer too long to read ({exc.args[0].split(';')[0].strip()}); no "
+                         f"field of a graph JSON needs more than 19 digits (64 bits): fix that field or re-export "
+                         f"the graph with 'mesocircuit compile --graph-json'") from None
     try:
         return graph_from_json(data)
     except InputError as exc:
@@ -215,6 +219,7 @@ def graph_from_json(d) -> SignalGraph:
     if "SENSE" not in enums["kind"]:   # written before sensing was its own kind: a LINK with role SENSE
         blocks["kind"][(blocks["kind"] == BlockKind.LINK) & (blocks["role"] == Role.SENSE)] = BlockKind.SENSE
     edges = _read_columns(d, "edges", _EDGE_COLUMNS, _EDGE_DTYPES, decoders)
+    _check_ports(edges)
     plant, provenance = _meta_from_json(_require_mapping(d, "meta", ""))
     builder = GraphBuilder(plant, provenance)
     builder.add_blocks(**blocks)
@@ -225,6 +230,21 @@ def graph_from_json(d) -> SignalGraph:
         if exc.key is not None:   # a block column disagrees with the metadata
             raise InputError(f"key 'blocks.{exc.key}': {exc}") from exc
         raise InputError(f"the JSON graph is not a valid signal-flow graph: {exc}") from exc
+
+
+def _check_ports(edges: dict) -> None:
+    """Ports are bounded before the builder numbers summer inputs (port + 1 must not overflow): a file
+    written by this package holds ports 0..E (E edges: a summer has at most E inputs; the plant's ports
+    are checked against its sizes later)."""
+    limit = max(int(edges["src"].size), 2 * MAX_GRAPH_STATES)
+    for col in ("src_port", "dst_port"):
+        ports = edges[col]
+        bad = (ports < 0) | (ports > limit)
+        if np.any(bad):
+            e = int(np.flatnonzero(bad)[0])
+            raise InputError(f"key 'edges.{col}' holds port {int(ports[e])} at edge {e}; ports are whole numbers "
+                             f"from 0 up to the number of edges (a summer's inputs) or of the plant's ports; fix it "
+                             f"or re-export the graph with 'mesocircuit compile --graph-json'")
 
 
 def _require(d: Mapping, key: str, where: str):
@@ -332,9 +352,12 @@ def _as_floats(raw: list, key: str) -> np.ndarray:
     if not raw:
         return np.zeros(0, dtype=np.float64)
     arr = _array(raw)
-    if arr.ndim != 1 or arr.dtype.kind not in "iuf":
-        bad = next((v for v in raw if isinstance(v, bool) or not isinstance(v, (int, float))), None)
-        raise InputError(f"key '{key}' must hold numbers, found {_show(bad)}")
+    # NumPy reads true/false among numbers as 1.0/0.0: a boolean is never a gain or a latency
+    if arr.ndim != 1 or arr.dtype.kind not in "iuf" or any(map(isinstance, raw, repeat(bool))):
+        at = next((i for i, v in enumerate(raw) if isinstance(v, bool) or not isinstance(v, (int, float))
+                   or (isinstance(v, int) and not -2**63 <= v < 2**63)), None)
+        found = f"found {_show(raw[at])} at position {at}" if at is not None else "found a ragged entry"
+        raise InputError(f"key '{key}' must hold numbers, {found}")
     arr = arr.astype(np.float64, copy=False)
     if not np.all(np.isfinite(arr)):
         raise InputError(f"key '{key}' holds NaN or inf at position {int(np.flatnonzero(~np.isfinite(arr))[0])}")

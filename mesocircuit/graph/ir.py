@@ -250,7 +250,7 @@ class GraphBuilder:
         blocks = {f: _cat(self._blocks[f], _BLOCK_DTYPES[f]) for f in _BLOCK_FIELDS}
         edges = {f: _cat(self._edges[f], _EDGE_DTYPES[f]) for f in _EDGE_FIELDS}
         _number_summer_ports(blocks, edges)
-        check_graph(blocks, edges, self.plant)
+        check_graph(blocks, edges, self.plant, provenance)
         for arr in list(blocks.values()) + list(edges.values()):
             arr.setflags(write=False)
         self._built = True

@@ -18,9 +18,18 @@ import scipy.sparse as sp
 from mesocircuit.errors import GraphError
 from mesocircuit.methods import METHODS, REALIZATIONS, Method
 
-__all__ = ["PlantInfo", "Provenance", "METHODS"]
+__all__ = ["PlantInfo", "Provenance", "METHODS", "MAX_STEPS"]
 
 _INDEX_LIMIT = 2**31 - 1   # block ids, node and state indices are int32 in the IR
+# the most steps any step count of a graph may hold (horizon, delays, latencies, k, lag): k and lag are
+# int16 in the IR, so no compiled graph holds more (the compiler's MAX_HORIZON is this)
+MAX_STEPS = int(np.iinfo(np.int16).max)
+
+
+def _short(value) -> str:
+    """A value for a message: a huge integer from a file is not echoed digit by digit."""
+    text = repr(value) if not isinstance(value, int) or abs(value) < 10**30 else f"an integer of {len(str(abs(value)))} digits"
+    return text if len(text) <= 80 else text[:80] + "..."
 
 
 def _count(name: str, value) -> int:
@@ -128,7 +137,18 @@ class Provenance:
             val = getattr(self, key)
             if val is not None and (isinstance(val, (bool, np.bool_)) or not isinstance(val, (int, np.integer))
                                     or not 0 <= val <= _INDEX_LIMIT):
-                raise GraphError(f"provenance.{key} must be a whole number in 0..{_INDEX_LIMIT} or None, got {val!r}", key=key)
+                raise GraphError(f"provenance.{key} must be a whole number in 0..{_INDEX_LIMIT} or None, got "
+                                 f"{_short(val)}", key=key)
+        # step counts bounded before any arithmetic reads them: T <= MAX_STEPS, a and s <= T (as a problem has them)
+        if self.horizon is not None and self.horizon > MAX_STEPS:
+            raise GraphError(f"provenance.horizon is {self.horizon}, more than the {MAX_STEPS} steps a graph can "
+                             f"hold; re-export the graph with 'mesocircuit compile ... --graph-json'", key="horizon")
+        limit = MAX_STEPS if self.horizon is None else self.horizon
+        for key in ("act_delay", "sense_delay"):
+            val = getattr(self, key)
+            if val is not None and val > limit:
+                raise GraphError(f"provenance.{key} is {val}, beyond the horizon {limit} (a delay is at most the "
+                                 f"horizon T); re-export the graph with 'mesocircuit compile ... --graph-json'", key=key)
         if self.realization is not None and self.realization not in REALIZATIONS:
             raise GraphError(f"provenance.realization is {self.realization!r}; it must be one of "
                              f"{', '.join(REALIZATIONS)}", key="realization")

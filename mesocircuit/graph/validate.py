@@ -7,14 +7,17 @@ from __future__ import annotations
 import numpy as np
 
 from mesocircuit.errors import GraphError
-from mesocircuit.graph.kinds import Part, Role, check_codes, kind_is, spec_of
-from mesocircuit.graph.meta import PlantInfo
+from mesocircuit.graph.kinds import BlockKind, Part, Role, check_codes, kind_is, spec_of
+from mesocircuit.graph.meta import MAX_STEPS, PlantInfo, Provenance
 
 __all__ = ["check_graph"]
 
+_REEXPORT = "re-export the graph with 'mesocircuit compile ... --graph-json FILE'"
 
-def check_graph(blocks: dict, edges: dict, plant: PlantInfo) -> None:
-    """Raise GraphError on the first inconsistency; `blocks` / `edges` are the builder's columns."""
+
+def check_graph(blocks: dict, edges: dict, plant: PlantInfo, provenance: Provenance | None = None) -> None:
+    """Raise GraphError on the first inconsistency; `blocks` / `edges` are the builder's columns, and
+    `provenance` (when given) the graph's, against which the sensing-delay blocks are checked."""
     kind = blocks["kind"]
     nb = kind.size
     check_codes(kind)
@@ -101,6 +104,67 @@ def check_graph(blocks: dict, edges: dict, plant: PlantInfo) -> None:
         raise GraphError(f"plant input u{int(ports[counts > 1][0])} is driven by {int(counts[counts > 1][0])} "
                          f"edges; drive each actuator from one block (sum in a summer first)")
     _check_against_plant(blocks, plant)
+    _check_sensing(blocks, src, dst, provenance)
+
+
+def _check_sensing(blocks: dict, src: np.ndarray, dst: np.ndarray, provenance: Provenance | None) -> None:
+    """Every sensing-delay block (kind SENSE) as the compiler makes it (realizations/_build.sensed): role
+    SENSE (and no other kind with that role), no index, k or lag, fed by one sensor (a state's sensor, or an
+    output-feedback measurement y) at its own node whose signal it names in `source`, and a latency equal to the sensing delay s the metadata records (none at all when s = 0)."""
+    kind, role, node = blocks["kind"], blocks["role"], blocks["node"]
+    is_sense = kind == BlockKind.SENSE
+    marked = role == Role.SENSE
+    bad = is_sense != marked
+    if np.any(bad):
+        b = int(np.flatnonzero(bad)[0])
+        field = "role" if is_sense[b] else "kind"
+        raise GraphError(f"block {b} ({spec_of(kind[b]).name.lower()} at node {node[b]}), field '{field}': a "
+                         f"sensing-delay block has kind SENSE and role SENSE, this one has kind "
+                         f"{spec_of(kind[b]).name} and role {_role_name(role[b])}; {_REEXPORT}", key=field)
+    ids = np.flatnonzero(is_sense)
+    s = None if provenance is None else provenance.sense_delay
+    if ids.size == 0:
+        return
+    for field in ("index", "k", "lag"):
+        wrong = ids[blocks[field][ids] != -1]
+        if wrong.size:
+            b = int(wrong[0])
+            raise GraphError(f"block {b} (sense at node {node[b]}), field '{field}': {int(blocks[field][b])}, but a "
+                             f"sensing-delay block has none (-1); {_REEXPORT}", key=field)
+    if s is not None:
+        wrong = ids[blocks["value"][ids] != s]
+        if wrong.size:
+            b = int(wrong[0])
+            said = f"s = {s}" if s else "s = 0, which has no sensing-delay blocks"
+            raise GraphError(f"block {b} (sense at node {node[b]}), field 'value': latency {blocks['value'][b]:g}, but "
+                             f"meta.sense_delay says {said}; make them agree or {_REEXPORT}", key="value")
+    feeder = np.full(kind.size, -1, dtype=np.int64)
+    into = is_sense[dst]
+    feeder[dst[into]] = src[into]   # exactly one input each (checked above)
+    f = feeder[ids]
+    sensor = kind_is(kind[f], "part", Part.SENSOR) & ~is_sense[f] | (role[f] == Role.Y)
+    checks = ((~sensor, "a sensing-delay block is fed by a sensor (or an output-feedback measurement y), not by "
+                        "block {f} ({what})"),
+              (node[f] != node[ids], "it sits at node {n}, but its sensor (block {f}) at node {fn}; the sensing "
+                                     "delay is inside the sensor's own node"),
+              (blocks["source"][ids] != blocks["index"][f], "it names signal {src} in field 'source', but its "
+                                                           "sensor (block {f}) reads {fi}"))
+    for (wrong, text), field in zip(checks, ("src", "node", "source")):
+        if np.any(wrong):
+            i = int(np.flatnonzero(wrong)[0])
+            b, fb = int(ids[i]), int(f[i])
+            detail = text.format(f=fb, what=spec_of(kind[fb]).name.lower(), n=node[b], fn=node[fb],
+                                 src=blocks["source"][b], fi=blocks["index"][fb])
+            where = f"the edge into block {b} (sense at node {node[b]})" if field == "src" else \
+                f"block {b} (sense at node {node[b]}), field '{field}'"
+            raise GraphError(f"{where}: {detail}; {_REEXPORT}", key=None if field == "src" else field)
+
+
+def _role_name(code) -> str:
+    try:
+        return Role(int(code)).name
+    except ValueError:
+        return str(int(code))
 
 
 def _edge(e: int, src: np.ndarray, dst: np.ndarray) -> str:
@@ -160,8 +224,8 @@ def _check_values(kind: np.ndarray, value: np.ndarray) -> None:
                          f"the maps it came from contain NaN or inf")
     lat = kind_is(kind, "value", "latency")
     with np.errstate(invalid="ignore"):
-        bad = lat & (~np.isfinite(value) | (value < 0) | (value != np.round(value)))
+        bad = lat & (~np.isfinite(value) | (value < 0) | (value != np.round(value)) | (value > MAX_STEPS))
     if np.any(bad):
         b = int(np.flatnonzero(bad)[0])
-        raise GraphError(f"{spec_of(kind[b]).name.lower()} block {b}, field 'value': latency {value[b]}; latencies "
-                         f"are finite whole steps >= 0")
+        raise GraphError(f"{spec_of(kind[b]).name.lower()} block {b}, field 'value': latency {value[b]:g}; latencies "
+                         f"are whole steps in 0..{MAX_STEPS}", key="value")
