@@ -38,8 +38,9 @@ __all__ = ["check_output_path", "check_inside", "refuse_inputs", "atomic_write",
            "remove_stale_temps", "TEMP_TAG", "PAUSE_ENV"]
 
 TEMP_TAG = "mesocircuit"
-# tests only: "POINT:FILE" makes a writer create FILE and sleep at POINT ("prepared", "committed",
-# "moved-K" after the K-th move, "cleaning"), so that a test can SIGKILL it at that exact moment
+# tests only: "POINT:FILE" makes a writer create FILE and sleep at POINT ("created": a staged file made but
+# not yet recorded, "prepared", "committed", "moved-K" after the K-th move, "cleaning"), so that a test can
+# SIGKILL it at that exact moment
 PAUSE_ENV = "MESOCIRCUIT_TEST_PAUSE"
 _NAME_KEEP = 80  # characters of the target's name kept in a temporary name (file names stop at 255 bytes)
 _JOURNAL_MAX = 4 * 2**20  # a journal lists a few files; anything larger is not ours
@@ -251,6 +252,7 @@ class _SetWriter:
         self._record(entry)   # named before it exists: recovery may remove only what a journal names
         fd = os.open(entry["tmp"], os.O_WRONLY | os.O_CREAT | os.O_EXCL | _NOFOLLOW, 0o600, dir_fd=d)
         try:
+            _pause("created")
             entry["ino"] = os.fstat(fd).st_ino
             self._record({"i": i, "ino": entry["ino"]})
             view = memoryview(data)
@@ -333,11 +335,22 @@ def _same_file(name: str, d: int, ino) -> bool:
 
 
 def _unlink_if(name: str, d: int, ino) -> bool:
-    if _same_file(name, d, ino):
+    """Remove our file `name`: the inode the journal recorded, or, where the writer was killed before it
+    could record one, a regular file of ours by that name (it carries the set's token, which the journal
+    named before the file was made)."""
+    if _same_file(name, d, ino) or (ino is None and _ours_by_name(name, d)):
         with contextlib.suppress(OSError):
             os.unlink(name, dir_fd=d)
             return True
     return False
+
+
+def _ours_by_name(name: str, d: int) -> bool:
+    try:
+        st = os.lstat(name, dir_fd=d)
+    except OSError:
+        return False
+    return stat.S_ISREG(st.st_mode) and (not hasattr(os, "geteuid") or st.st_uid == os.geteuid())
 
 
 def _roll_forward(entries: list[dict], dirs: dict) -> None:

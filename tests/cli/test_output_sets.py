@@ -139,7 +139,7 @@ def _kill_at(point, argv, tmp_path, env_extra=None):
     assert proc.returncode == -signal.SIGKILL
 
 
-@pytest.mark.parametrize("point, after", [("prepared", "old"), ("committed", "new"), ("moved-1", "new"),
+@pytest.mark.parametrize("point, after", [("created", "old"), ("prepared", "old"), ("committed", "new"), ("moved-1", "new"),
                                           ("moved-2", "new"), ("moved-3", "new"), ("cleaning", "new")])
 def test_a_set_killed_at_any_point_appears_whole_or_not_at_all(tmp_path, point, after):
     a, b = tmp_path / "a", tmp_path / "b"
