@@ -150,14 +150,14 @@ def test_a_failed_move_puts_back_the_files_already_moved(tmp_path, monkeypatch):
     assert a.read_text() == "old a" and not b.exists() and _no_temporaries(tmp_path)
 
 
-def test_temporaries_of_a_live_writer_are_left_alone_and_a_killed_ones_removed(tmp_path):
-    from tests.cli.test_output_sets import _WRITER
-
+def test_a_live_writers_files_are_left_alone_and_a_killed_writers_removed(tmp_path):
+    writer = ("import sys; from pathlib import Path; from mesocircuit.atomic_io import atomic_write_all; "
+              "atomic_write_all({Path(p): b'new' for p in sys.argv[1:]})")
     target = tmp_path / "r.json"
     flag = tmp_path / "paused"
     env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[2]),
                **{atomic_io.PAUSE_ENV: f"prepared:{flag}"})
-    proc = subprocess.Popen([sys.executable, "-c", _WRITER, str(target)], env=env)
+    proc = subprocess.Popen([sys.executable, "-c", writer, str(target)], env=env)
     try:
         deadline = time.monotonic() + 60
         while not flag.exists() and time.monotonic() < deadline:
