@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from collections.abc import Mapping
 from itertools import repeat
 from pathlib import Path
@@ -195,9 +196,10 @@ def read_graph_json(path) -> SignalGraph:
         raise InputError(f"{shown} nests JSON arrays or objects too deeply to be read; a graph JSON is at most "
                          f"four levels deep (write it with 'mesocircuit compile --graph-json')") from None
     except ValueError as exc:   # an integer beyond Python's int-str conversion limit (sys.get_int_max_str_digits)
-        raise InputError(f"{shown} holds an integer too long to read ({exc.args[0].split(';')[0].strip()}); no "
-                         f"field of a graph JSON needs more than 19 digits (64 bits): fix that field or re-export "
-                         f"the graph with 'mesocircuit compile --graph-json'") from None
+        raise InputError(f"{shown} holds an integer of more than {sys.get_int_max_str_digits()} digits, or another "
+                         f"value JSON cannot give ({excerpt(str(exc))}); no field of a graph JSON needs more than 19 "
+                         f"digits (64 bits): fix that field or re-export the graph with 'mesocircuit compile "
+                         f"--graph-json'") from None
     try:
         return graph_from_json(data)
     except InputError as exc:

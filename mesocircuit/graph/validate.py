@@ -228,4 +228,4 @@ def _check_values(kind: np.ndarray, value: np.ndarray) -> None:
     if np.any(bad):
         b = int(np.flatnonzero(bad)[0])
         raise GraphError(f"{spec_of(kind[b]).name.lower()} block {b}, field 'value': latency {value[b]:g}; latencies "
-                         f"are whole steps in 0..{MAX_STEPS}", key="value")
+                         f"are whole steps in 0..{MAX_STEPS}; fix it or {_REEXPORT}", key="value")

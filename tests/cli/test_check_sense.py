@@ -12,11 +12,13 @@ from mesocircuit.cli import main
 HUGE = "1" + "0" * 5000   # beyond Python's int-str conversion limit (4300 digits)
 
 
-@pytest.fixture(scope="module")
-def graph(tmp_path_factory):
+@pytest.fixture(scope="module", params=["state", "output"])
+def graph(request, tmp_path_factory):
+    # state feedback: a SENSE block per state, fed by its sensor; output feedback: one per measurement y_q
     path = tmp_path_factory.mktemp("sense") / "g.json"
+    output = ["--feedback", "output", "--sensed", "all"] if request.param == "output" else []
     assert main(["compile", "--plant", "ring", "--nodes", "6", "--horizon", "8", "--locality", "3", "--actuated",
-                 "all", "--sense-delay", "1", "--quiet", "--graph-json", str(path)]) == 0
+                 "all", "--sense-delay", "1", "--quiet", "--graph-json", str(path), *output]) == 0
     return json.loads(path.read_text())
 
 
@@ -75,8 +77,8 @@ CASES = {
     "index set": (_set("index", 0), ["blocks.index", "none (-1)"]),
     "lag set": (_set("lag", 3), ["blocks.lag", "none (-1)"]),
     "value true": (_set("value", True), ["blocks.value", "true"]),
-    "5001-digit lag": (_set("lag", "HUGE"), ["integer too long", "64 bits"]),
-    "5001-digit meta horizon": (_meta("horizon", "HUGE"), ["integer too long", "64 bits"]),
+    "5001-digit lag": (_set("lag", "HUGE"), ["more than 4300 digits", "64 bits"]),
+    "5001-digit meta horizon": (_meta("horizon", "HUGE"), ["more than 4300 digits", "64 bits"]),
     "meta horizon beyond the limit": (_meta("horizon", 10**6), ["meta.horizon", "32767"]),
     "meta sense_delay beyond the horizon": (_meta("sense_delay", 100), ["meta.sense_delay", "horizon 8"]),
     "meta act_delay beyond the horizon": (_meta("act_delay", 9), ["meta.act_delay", "horizon 8"]),
