@@ -62,6 +62,18 @@ def test_a_spec_output_through_a_symlinked_folder_is_refused(tmp_path, capsys):
     assert (project / "real" / "r.json").is_file()
 
 
+def test_the_output_check_compares_real_locations(tmp_path):
+    from mesocircuit.atomic_io import check_output_path
+
+    (tmp_path / "proj").mkdir()
+    (tmp_path / "outside").mkdir()
+    (tmp_path / "proj" / "results").symlink_to("../outside")
+    with pytest.raises(InputError, match=r"output\.json in the spec.*outside the spec's folder"):
+        check_output_path(tmp_path / "proj" / "results" / "r.json", what="output.json in the spec",
+                          inside=tmp_path / "proj")
+    assert check_output_path(tmp_path / "proj" / "r.json", inside=tmp_path / "proj")
+
+
 def test_a_folder_swapped_for_a_link_after_the_check_is_refused_at_the_move(tmp_path, monkeypatch):
     project, outside = tmp_path / "proj", tmp_path / "outside"
     (project / "results").mkdir(parents=True)
