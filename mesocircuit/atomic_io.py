@@ -475,7 +475,7 @@ def remove_stale_temps(folder) -> list[str]:
         if len(parts) != 2 or not parts[0].isdigit() or len(parts[1]) != 32:
             continue
         pid = int(parts[0])
-        if pid == os.getpid() or _pid_alive(pid):
+        if pid == os.getpid():
             continue
         with contextlib.suppress(OSError, ValueError):
             removed += _recover(os.path.realpath(folder), stem)
@@ -535,9 +535,13 @@ def _recover(folder: str, stem: str) -> list[str]:
 
 def _open_journal(folder: str, stem: str):
     """The journal `stem`.set in `folder`, opened and locked, when it is ours and its writer is gone;
-    None otherwise (missing, a link, someone else's, or still locked by a live writer or a recovery)."""
-    import fcntl
-
+    None otherwise (missing, a link, someone else's, or still locked by a live writer or a recovery).
+    The writer holds an flock on it while it lives, so a reused pid cannot keep a dead set unfinished;
+    where the file system has no flock, the writer's pid (in the name) decides."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        return None
     try:
         fd = os.open(os.path.join(folder, stem + ".set"), os.O_RDONLY | _NOFOLLOW)
     except OSError:
@@ -546,9 +550,15 @@ def _open_journal(folder: str, stem: str):
     uid = os.geteuid() if hasattr(os, "geteuid") else st.st_uid
     try:
         if not stat.S_ISREG(st.st_mode) or st.st_uid != uid or st.st_size > _JOURNAL_MAX:
-            raise OSError
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
+            raise BlockingIOError
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise
+        except OSError:   # no flock here: judge by the writer's pid
+            if _pid_alive(int(stem.rsplit("-", 2)[-2])):
+                raise BlockingIOError from None
+    except (BlockingIOError, ValueError):
         os.close(fd)
         return None
     return fd

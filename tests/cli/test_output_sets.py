@@ -200,3 +200,14 @@ def test_a_killed_compile_leaves_its_outputs_whole_after_the_next_run(tmp_path, 
     capsys.readouterr()
     assert (a / "r.json").read_text().startswith("{") and (b / "r.dot").read_text().startswith("digraph")
     assert _hidden(a) == [] and _hidden(b) == []
+
+
+def test_a_dead_writers_set_is_finished_even_when_its_pid_was_reused(tmp_path, monkeypatch):
+    # the writer's flock on its journal, not its pid, says whether it still runs
+    a = tmp_path / "a"
+    a.mkdir()
+    targets = [a / "x.json", a / "y.json"]
+    _kill_at("moved-1", [sys.executable, "-c", _WRITER, *map(str, targets)], tmp_path)
+    monkeypatch.setattr(atomic_io, "_pid_alive", lambda pid: True)
+    atomic_write_all({a / "z.json": b"z"})
+    assert [t.read_bytes() for t in targets] == [b"new", b"new"] and _hidden(a) == []
