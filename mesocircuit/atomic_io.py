@@ -163,6 +163,10 @@ def atomic_write_all(payloads: Mapping, inside: Mapping | None = None) -> list[P
         if path in roots:
             check_inside(path, roots[path], _label(path, None))
     real_of = {path: os.path.realpath(_folder(path)) for path in paths}
+    if len({(real_of[p], p.name) for p in paths}) != len(paths):   # two names of one folder (a link)
+        shown = ", ".join(repr(str(p)) for p in paths)
+        raise InputError(f"two outputs go to the same file through a symbolic link ({shown}); give each its own "
+                         f"path")
     folders = sorted(set(real_of.values()))
     for folder in folders:
         remove_stale_temps(folder)

@@ -28,7 +28,9 @@ MAX_STEPS = int(np.iinfo(np.int16).max)
 
 def _short(value) -> str:
     """A value for a message: a huge integer from a file is not echoed digit by digit."""
-    text = repr(value) if not isinstance(value, int) or abs(value) < 10**30 else f"an integer of {len(str(abs(value)))} digits"
+    if isinstance(value, int) and abs(value) >= 10**30:
+        return f"an integer of {len(str(abs(value)))} digits"
+    text = repr(value)
     return text if len(text) <= 80 else text[:80] + "..."
 
 
@@ -148,7 +150,8 @@ class Provenance:
             val = getattr(self, key)
             if val is not None and val > limit:
                 raise GraphError(f"provenance.{key} is {val}, beyond the horizon {limit} (a delay is at most the "
-                                 f"horizon T); re-export the graph with 'mesocircuit compile ... --graph-json'", key=key)
+                                 f"horizon T); re-export the graph with 'mesocircuit compile ... --graph-json'",
+                                 key=key)
         if self.realization is not None and self.realization not in REALIZATIONS:
             raise GraphError(f"provenance.realization is {self.realization!r}; it must be one of "
                              f"{', '.join(REALIZATIONS)}", key="realization")

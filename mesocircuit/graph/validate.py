@@ -110,7 +110,8 @@ def check_graph(blocks: dict, edges: dict, plant: PlantInfo, provenance: Provena
 def _check_sensing(blocks: dict, src: np.ndarray, dst: np.ndarray, provenance: Provenance | None) -> None:
     """Every sensing-delay block (kind SENSE) as the compiler makes it (realizations/_build.sensed): role
     SENSE (and no other kind with that role), no index, k or lag, fed by one sensor (a state's sensor, or an
-    output-feedback measurement y) at its own node whose signal it names in `source`, and a latency equal to the sensing delay s the metadata records (none at all when s = 0)."""
+    output-feedback measurement y) at its own node whose signal it names in `source`, and a latency
+    equal to the sensing delay s the metadata records (none at all when s = 0)."""
     kind, role, node = blocks["kind"], blocks["role"], blocks["node"]
     is_sense = kind == BlockKind.SENSE
     marked = role == Role.SENSE

@@ -93,6 +93,14 @@ def test_a_folder_swapped_for_a_link_after_the_check_is_refused_at_the_move(tmp_
     assert (outside / "target.txt").read_text() == "keep" and _hidden(outside) == []
 
 
+def test_two_outputs_that_are_one_file_through_a_link_are_refused(tmp_path):
+    (tmp_path / "real").mkdir()
+    (tmp_path / "alias").symlink_to("real")
+    with pytest.raises(InputError, match="same file"):
+        atomic_write_all({tmp_path / "real" / "r.json": b"a", tmp_path / "alias" / "r.json": b"b"})
+    assert not (tmp_path / "real" / "r.json").exists()
+
+
 # ------------------------------------------------------------------ the sweeper removes only what it made
 
 def _dead_pid():
@@ -151,8 +159,9 @@ def _kill_at(point, argv, tmp_path, env_extra=None):
     assert proc.returncode == -signal.SIGKILL
 
 
-@pytest.mark.parametrize("point, after", [("created", "old"), ("prepared", "old"), ("committed", "new"), ("moved-1", "new"),
-                                          ("moved-2", "new"), ("moved-3", "new"), ("cleaning", "new")])
+@pytest.mark.parametrize("point, after", [("created", "old"), ("prepared", "old"), ("committed", "new"),
+                                          ("moved-1", "new"), ("moved-2", "new"), ("moved-3", "new"),
+                                          ("cleaning", "new")])
 def test_a_set_killed_at_any_point_appears_whole_or_not_at_all(tmp_path, point, after):
     a, b = tmp_path / "a", tmp_path / "b"
     a.mkdir()
