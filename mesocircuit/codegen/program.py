@@ -19,40 +19,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 import numpy as np
 
-from mesocircuit.codegen.meta import PlantFacts, plant_facts
-from mesocircuit.errors import GraphError, InputError
-from mesocircuit.graph.execute import delay_free_schedule
+from mesocircuit.codegen.meta import PlantFacts
+from mesocircuit.codegen.wiring import (CELL, IN, NONE, OPERAND_NAMES, OUT, SUM, W, X, BlockNames, CodegenError,
+                                        Layout, Terms, Wiring, node_layout, ranges_of, read_wiring, resolve_terms)
 from mesocircuit.graph.ir import SignalGraph
 from mesocircuit.graph.kinds import kind_is
 
-__all__ = ["NodePrograms", "build_programs", "X", "W", "IN", "OUT", "SUM", "CELL", "NONE", "OPERAND_NAMES"]
+__all__ = ["NodePrograms", "build_programs", "CodegenError", "Terms", "X", "W", "IN", "OUT", "SUM", "CELL", "NONE",
+           "OPERAND_NAMES"]
 
-# operand kinds of a term (the table-driven C code uses the same numbers)
-X, W, IN, OUT, SUM, CELL, NONE = 0, 1, 2, 3, 4, 5, 6
-OPERAND_NAMES = {X: "x_local", W: "w_local", IN: "inbox", OUT: "outbox", SUM: "s", CELL: "line"}
 LINE_LIMIT = 65535   # cells per delay line: its head is a 16-bit index
-
-
-class CodegenError(GraphError):
-    """The graph has a shape the C backend cannot turn into per-node code (says which block, why)."""
-
-
-@dataclass(frozen=True, eq=False)
-class Terms:
-    """Flat (coef, kind, idx, depth) lists; idx is local to the owning node (a state position for X/W,
-    an inbox/outbox slot, a summer of the node, a line of the node with `depth` = the cell read)."""
-
-    coef: np.ndarray
-    kind: np.ndarray
-    idx: np.ndarray
-    depth: np.ndarray
-
-    @property
-    def size(self) -> int:
-        return int(self.coef.size)
-
-    def take(self, sel) -> "Terms":
-        return Terms(self.coef[sel], self.kind[sel], self.idx[sel], self.depth[sel])
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,200 +90,42 @@ class NodePrograms:
         return int(self.line_len[a:b].sum())
 
 
-def _ranges_of(owner: np.ndarray, count: int) -> np.ndarray:
-    """CSR offsets for items sorted by owner 0..count-1."""
-    return np.r_[0, np.cumsum(np.bincount(owner, minlength=count))].astype(np.int64)
+@dataclass(frozen=True, eq=False)
+class _Sent:
+    """What each link carries, read at its sending node."""
+
+    terms: Terms
+    sender: np.ndarray        # per link: the node that forms its signal
+    latency: np.ndarray       # per block, with sensing delays composed into the links that read them
+    composed: np.ndarray      # per link: the sensing-delay steps added to its latency
+    retimed: np.ndarray       # per link: a latency-0 link of a stored cell, generated as latency 1
 
 
-def _cross(graph, reader_node, root_node, what) -> None:
-    bad = np.flatnonzero(reader_node != root_node)
-    if bad.size:
-        q = int(bad[0])
-        raise CodegenError(f"{what[q]} at node {int(reader_node[q])} reads a signal of node {int(root_node[q])} "
-                           f"without a link; in the generated code nodes share signals only through LINK blocks")
-
-
-def build_programs(graph: SignalGraph) -> NodePrograms:
-    """Lower a compiled graph (with its plant block) to per-node programs; vectorized throughout."""
-    facts = plant_facts(graph)
-    n, N = facts.n_states, facts.n_nodes
-    plant = graph.plant_block
-    if plant is None:
-        raise InputError("the graph has no plant block: the harness closes the loop through the plant's ports; "
-                         "compile with compile_maps(..., plant_block=True)")
-    # what each block does, from the block-kind table (graph/kinds.py), so a registered kind works too:
-    # 'sum' kinds are summers; 'scale' kinds of latency 0 fold into coefficient x root; a link kind
-    # carries a message between nodes (storage "link"); unit delays (storage "cell", latency 1: what the
-    # memory pass counts) are cells
-    latency = graph.latency().astype(np.int64)
-    is_plant = kind_is(graph.kind, "evaluation", "plant")
-    is_sum = kind_is(graph.kind, "evaluation", "sum")
-    is_scale = kind_is(graph.kind, "evaluation", "scale")
-    is_link = kind_is(graph.kind, "storage", "link")
-    is_cell = kind_is(graph.kind, "storage", "cell") & (latency == 1)
-    stored = is_scale & (latency >= 1) & ~is_link & ~is_cell
-    if stored.any():
-        b = int(np.flatnonzero(stored)[0])
-        raise CodegenError(f"{graph.block_name(b)} (block {b}) stores {int(latency[b])} step(s) of memory in a kind "
-                           f"the C backend does not store: it keeps memory as chains of unit delays (DELAY), the "
-                           f"cells the memory pass counts; express that block with DELAY blocks and a gain")
-    node = graph.node.astype(np.int64)
-    nb = graph.n_blocks
-    src, dst = graph.src.astype(np.int64), graph.dst.astype(np.int64)
-    sport, dport = graph.src_port.astype(np.int64), graph.dst_port.astype(np.int64)
-    if np.any((node < 0) & ~is_plant):
-        b = int(np.flatnonzero((node < 0) & ~is_plant)[0])
-        raise CodegenError(f"{graph.block_name(b)} (block {b}) belongs to no node; every controller block needs one")
-    name = graph.block_name
-    levels = delay_free_schedule(graph)           # also refuses algebraic loops, port by port
-    rank = np.full(nb, nb, dtype=np.int64)
-    if levels:
-        order = np.concatenate(levels)
-        rank[order] = np.arange(order.size)
-    level_of = np.full(nb, -1, dtype=np.int64)
-    for lv, blocks in enumerate(levels):
-        level_of[blocks] = lv
-
-    # ---- fold gains / sensors / actuators into (root, coef); a plant port p is root -1 - p
-    in_edge = np.full(nb, -1, dtype=np.int64)
-    single = ~is_sum[dst] & ~is_plant[dst]
-    in_edge[dst[single]] = np.flatnonzero(single)
-    foldable = is_scale & (latency == 0) & ~is_link
-    froot = np.arange(nb, dtype=np.int64)
-    fcoef = np.ones(nb)
-    fb = np.flatnonzero(foldable)
-    e = in_edge[fb]
-    s = src[e]
-    froot[fb] = np.where(is_plant[s], -1 - sport[e], s)
-    fcoef[fb] = graph.coefficient()[fb]
-    for _ in range(64):
-        r = froot[fb]
-        chase = (r >= 0) & foldable[np.maximum(r, 0)]
-        if not chase.any():
-            break
-        b, r = fb[chase], r[chase]
-        froot[b], fcoef[b] = froot[r], fcoef[b] * fcoef[r]
-
-    def edge_fold(edges):
-        s_ = src[edges]
-        plant_src = is_plant[s_]
-        root = np.where(plant_src, -1 - sport[edges], np.where(foldable[s_], froot[s_], s_))
-        coef = np.where(plant_src | ~foldable[s_], 1.0, fcoef[s_])
-        into_sum = is_sum[dst[edges]]
-        return root, coef * np.where(into_sum, graph.sign[edges].astype(float), 1.0)
-
-    def owner_node_of(root):
-        """Network node that owns a root: the block's node, or the node of a plant port's state."""
-        port = np.maximum(-1 - root, 0) % max(n, 1)
-        return np.where(root < 0, facts.state_node[port] if n else 0, node[np.maximum(root, 0)])
-
-    # ---- node I/O: states (x_local, w_local) and actuators (u_local) of each node, in index order
-    x_idx = np.argsort(facts.state_node, kind="stable")
-    x_off = _ranges_of(facts.state_node, N)
-    xpos = np.empty(n, dtype=np.int64)
-    xpos[x_idx] = np.arange(n) - x_off[facts.state_node[x_idx]]
-    u_idx = np.argsort(facts.actuator_node, kind="stable")
-    u_off = _ranges_of(facts.actuator_node, N)
-
-    # ---- delay lines: maximal chains of unit delays; line l of node i holds its write value at depths 1..len
-    delays = np.flatnonzero(is_cell)
-    d_src = src[in_edge[delays]]
-    chained = is_cell[d_src]
-    succ = np.bincount(d_src[chained], minlength=nb)
-    if np.any(succ > 1):
-        b = int(np.flatnonzero(succ > 1)[0])
-        raise CodegenError(f"{name(b)} (block {b}) feeds {int(succ[b])} unit delays; a delay line must be a chain "
-                           f"(tap one line at several lags instead of branching it)")
-    _cross(graph, node[delays[chained]], node[d_src[chained]], _Names(graph, delays[chained]))
-    next_of = np.full(nb, -1, dtype=np.int64)
-    next_of[d_src[chained]] = delays[chained]
-    heads = delays[~chained]
-    heads = heads[np.lexsort((heads, node[heads]))]
-    line_of = np.full(nb, -1, dtype=np.int64)
-    depth_of = np.zeros(nb, dtype=np.int64)
-    cur, depth = heads.copy(), 1
-    line_ids = np.arange(heads.size)
-    while cur.size:
-        line_of[cur], depth_of[cur] = line_ids, depth
-        nxt = next_of[cur]
-        keep = nxt >= 0
-        cur, line_ids, depth = nxt[keep], line_ids[keep], depth + 1
-    if np.any(line_of[delays] < 0):
-        b = int(delays[line_of[delays] < 0][0])
-        raise CodegenError(f"{name(b)} (block {b}) sits on a ring of unit delays that nothing feeds")
-    line_node = node[heads]
-    line_len = np.zeros(heads.size, dtype=np.int64)
-    np.maximum.at(line_len, line_of[delays], depth_of[delays])
-    line_off = _ranges_of(line_node, N)
-    line_cell = np.r_[0, np.cumsum(line_len)[:-1]].astype(np.int64)
-    line_local = np.arange(heads.size) - line_off[line_node]
-
-    # ---- inbox: one slot per incoming link, in (reader node, block) order
-    links = np.flatnonzero(is_link)
-    links = links[np.lexsort((links, node[links]))]
-    in_off = _ranges_of(node[links], N)
-    in_pos = np.full(nb, -1, dtype=np.int64)
-    in_pos[links] = np.arange(links.size) - in_off[node[links]]
-
-    summers = np.flatnonzero(is_sum)
-
-    def resolve(root, coef, at, what):
-        """(root, coef) read at node `at` -> Terms with kind/idx local to that node."""
-        _cross(graph, at, owner_node_of(root), what)
-        k_ = np.full(root.size, NONE, dtype=np.int64)
-        idx = np.zeros(root.size, dtype=np.int64)
-        dep = np.zeros(root.size, dtype=np.int64)
-        port = -1 - root
-        xs = (root < 0) & (port < n)
-        ws = (root < 0) & (port >= n)
-        k_[xs], idx[xs] = X, xpos[port[xs]]
-        k_[ws], idx[ws] = W, xpos[port[ws] - n]
-        r = np.maximum(root, 0)
-        for mask, kk in ((is_sum[r], SUM), (is_cell[r], CELL), (is_link[r], IN)):
-            mask &= root >= 0
-            k_[mask] = kk
-        sm = k_ == SUM
-        idx[sm] = root[sm]                        # block id for now; made node-local below
-        cm = k_ == CELL
-        idx[cm], dep[cm] = line_local[line_of[root[cm]]], depth_of[root[cm]]
-        im = k_ == IN
-        idx[im] = in_pos[root[im]]
-        return Terms(coef.astype(float), k_, idx, dep)
-
-    # ---- summer terms in (summer, input port) order
-    se = np.flatnonzero(is_sum[dst])
-    se = se[np.lexsort((dport[se], dst[se]))]
-    root, coef = edge_fold(se)
-    sum_terms = resolve(root, coef, node[dst[se]], _Names(graph, dst[se]))
-    owner = dst[se]
-    # ---- actuator commands, line writes and link sources
-    pe = np.flatnonzero(is_plant[dst])
-    p_port = dport[pe]
-    root, coef = edge_fold(pe)
-    act_terms = resolve(root, coef, facts.actuator_node[p_port], _Names(graph, src[pe]))
-    root, coef = edge_fold(in_edge[heads])
-    write = resolve(root, coef, line_node, _Names(graph, heads))
-    le = in_edge[links]
-    s_ = src[le]
-    # a link reading a sensing delay (a storage-"link" kind that joins no nodes, e.g. M-Design's w_j(t - s)
-    # sent on to a neighbour) is generated as one link from the sensor, its latency the two added: the
-    # sending node forms the signal itself, and the reader's buffer holds the s steps it waits too
-    latency = latency.copy()
+def _link_sources(w: Wiring, lay: Layout, write: Terms) -> _Sent:
+    """The signal each link sends. A link reading a sensing delay (a storage-"link" kind that joins no
+    nodes, e.g. M-Design's w_j(t - s) sent on to a neighbour) is generated as one link from the sensor,
+    its latency the two added: the sending node forms the signal itself, and the reader's buffer holds
+    the s steps it waits too."""
+    graph, facts, links = w.graph, w.facts, lay.links
+    n = facts.n_states
+    le = w.in_edge[links]
+    s_ = w.src[le]
+    latency = w.latency.copy()
     joins = kind_is(graph.kind, "joins_nodes", True)
     composed = np.zeros(links.size, dtype=np.int64)
-    for _ in range(nb):
-        via = is_link[s_] & ~joins[s_] & joins[links]
+    for _ in range(w.n_blocks):
+        via = w.is_link[s_] & ~joins[s_] & joins[links]
         if not via.any():
             break
         composed[via] += latency[s_[via]]
         le = le.copy()
-        le[via] = in_edge[s_[via]]
-        s_ = src[le]
+        le[via] = w.in_edge[s_[via]]
+        s_ = w.src[le]
     latency[links] += composed
-    sender = np.where(is_plant[s_], facts.state_node[np.minimum(sport[le], 2 * n - 1) % max(n, 1)],
-                      node[s_])
-    root, coef = edge_fold(le)
-    sent = resolve(root, coef, sender, _Names(graph, links))
+    sender = np.where(w.is_plant[s_], facts.state_node[np.minimum(w.sport[le], 2 * n - 1) % max(n, 1)],
+                      w.node[s_])
+    root, coef = w.edge_fold(le)
+    sent = resolve_terms(w, lay, root, coef, sender, BlockNames(graph, links))
     # a latency-0 link sending a stored cell (broadcast: delta-hat_j(t - d) from j's history) carries what
     # a latency-1 link sending the cell before it carries (depth d - 1; for d = 1 the line's input): so
     # generated, the message is in the inbox before the send phase, and a fresh signal that depends on it
@@ -320,122 +138,163 @@ def build_programs(graph: SignalGraph) -> NodePrograms:
         deeper = q[sent.depth[q] > 1]
         dep_[deeper] -= 1
         top = q[sent.depth[q] == 1]
-        line = line_of[root[top]]
+        line = lay.line_of[root[top]]
         coef_[top] *= write.coef[line]
         kind_[top], idx_[top], dep_[top] = write.kind[line], write.idx[line], write.depth[line]
         sent = Terms(coef_, kind_, idx_, dep_)
     relay = sent.kind == IN
     if relay.any():
         q = int(np.flatnonzero(relay)[0])
-        raise CodegenError(f"{name(int(links[q]))} forwards a message that node {int(sender[q])} itself received "
-                           f"over a link; the generated code sends only signals a node forms itself")
+        raise CodegenError(f"{graph.block_name(int(links[q]))} forwards a message that node {int(sender[q])} itself "
+                           f"received over a link; the generated code sends only signals a node forms itself")
+    return _Sent(sent, sender, latency, composed, retimed)
 
-    # ---- phases: a summer is 'late' when it depends, within the step, on a latency-0 message
+
+def _early_summers(w: Wiring, lay: Layout, sum_terms: Terms, owner: np.ndarray, sent: _Sent) -> np.ndarray:
+    """Per block: True for the summers of the send phase (what outgoing links need). A summer is 'late'
+    when it depends, within the step, on a latency-0 message; a link may not send a late one."""
+    nb, links = w.n_blocks, lay.links
     late = np.zeros(nb, dtype=bool)
     now = (sum_terms.kind == IN)
-    now[now] = latency[links[in_off[node[owner[now]]] + sum_terms.idx[now]]] == 0
+    now[now] = sent.latency[links[lay.in_off[w.node[owner[now]]] + sum_terms.idx[now]]] == 0
     late[owner[now]] = True
     sum_ref = sum_terms.kind == SUM
     ref_owner, ref_target = owner[sum_ref], sum_terms.idx[sum_ref]
-    ref_level = level_of[ref_owner]
-    for lv in range(len(levels)):
+    ref_level = w.level_of[ref_owner]
+    for lv in range(len(w.levels)):
         sel = ref_level == lv
         if sel.any():
             np.logical_or.at(late, ref_owner[sel], late[ref_target[sel]])
-    bad = (sent.kind == SUM) & late[np.where(sent.kind == SUM, sent.idx, 0)]
+    out = sent.terms
+    bad = (out.kind == SUM) & late[np.where(out.kind == SUM, out.idx, 0)]
     if bad.any():
         q = int(np.flatnonzero(bad)[0])
-        raise CodegenError(f"{name(int(links[q]))} sends {name(int(sent.idx[q]))}, which already depends on a "
-                           f"latency-0 message of the same step (a relay); give that link a latency of 1 or more")
+        raise CodegenError(f"{w.graph.block_name(int(links[q]))} sends {w.graph.block_name(int(out.idx[q]))}, which "
+                           f"already depends on a latency-0 message of the same step (a relay); give that link a "
+                           f"latency of 1 or more")
     early = np.zeros(nb, dtype=bool)
-    early[sent.idx[sent.kind == SUM]] = True
-    for lv in range(len(levels) - 1, -1, -1):
+    early[out.idx[out.kind == SUM]] = True
+    for lv in range(len(w.levels) - 1, -1, -1):
         sel = (ref_level == lv) & early[ref_owner]
         early[ref_target[sel]] = True
-    # summers of a node: phase 1 (early) first, each phase in schedule order
-    summers = summers[np.lexsort((rank[summers], ~early[summers], node[summers]))]
-    sum_off = _ranges_of(node[summers], N)
-    sum_local = np.full(nb, -1, dtype=np.int64)
-    sum_local[summers] = np.arange(summers.size) - sum_off[node[summers]]
-    n_send = np.bincount(node[summers[early[summers]]], minlength=N).astype(np.int64)
-    pos_of_summer = np.full(nb, -1, dtype=np.int64)
-    pos_of_summer[summers] = np.arange(summers.size)
-    is_cell = sum_terms.kind == CELL
-    term_order = np.lexsort((is_cell, pos_of_summer[owner]))      # stable: port order within each group
-    sum_terms, owner, is_cell = sum_terms.take(term_order), owner[term_order], is_cell[term_order]
-    term_off = np.r_[0, np.cumsum(np.bincount(pos_of_summer[owner], minlength=summers.size))].astype(np.int64)
-    term_cells = term_off[1:] - np.bincount(pos_of_summer[owner[is_cell]], minlength=summers.size)
+    return early
 
-    # ---- outbox: the signals links carry, plus phase-1 summers that phase 2 reuses
-    phase2_owner = ~early[owner]
-    reuse = [(node[owner[phase2_owner]], sum_terms.idx[phase2_owner], sum_terms.kind[phase2_owner]),
-             (facts.actuator_node[p_port], act_terms.idx, act_terms.kind), (line_node, write.idx, write.kind)]
+
+@dataclass(frozen=True, eq=False)
+class _Outbox:
+    out: Terms
+    out_node: np.ndarray
+    out_off: np.ndarray
+    out_links: np.ndarray
+    in_from: np.ndarray
+    out_block: np.ndarray
+    slot_of_summer: np.ndarray
+
+
+def _outbox(w: Wiring, sent: _Sent, early: np.ndarray, reuse) -> _Outbox:
+    """The signals links carry plus the phase-1 summers that phase 2 reuses (`reuse`: (node, idx, kind)
+    triples of the terms read in phase 2), one slot per distinct (node, operand, coefficient)."""
     keep_node, keep_blk = [], []
     for at, idx, kk in reuse:
         m_ = (kk == SUM) & early[np.where(kk == SUM, idx, 0)]
         keep_node.append(at[m_])
         keep_blk.append(idx[m_])
     keep_node, keep_blk = np.concatenate(keep_node), np.concatenate(keep_blk)
-    cand_node = np.r_[sender, keep_node]
-    cand = Terms(np.r_[sent.coef, np.ones(keep_blk.size)], np.r_[sent.kind, np.full(keep_blk.size, SUM)],
-                 np.r_[sent.idx, keep_blk], np.r_[sent.depth, np.zeros(keep_blk.size, dtype=np.int64)])
+    t, n_links = sent.terms, sent.sender.size
+    cand_node = np.r_[sent.sender, keep_node]
+    cand = Terms(np.r_[t.coef, np.ones(keep_blk.size)], np.r_[t.kind, np.full(keep_blk.size, SUM)],
+                 np.r_[t.idx, keep_blk], np.r_[t.depth, np.zeros(keep_blk.size, dtype=np.int64)])
     keys = np.column_stack([cand_node, cand.kind, cand.idx, cand.depth, cand.coef.view(np.int64)])
     uniq, first, inv = np.unique(keys, axis=0, return_index=True, return_inverse=True)
     inv = inv.ravel()
     out = cand.take(first)
     out_node = uniq[:, 0]
-    out_off = _ranges_of(out_node, N)
-    out_links = np.bincount(inv[:links.size], minlength=uniq.shape[0]).astype(np.int64)
-    in_from = inv[:links.size]
+    out_off = ranges_of(out_node, w.facts.n_nodes)
+    out_links = np.bincount(inv[:n_links], minlength=uniq.shape[0]).astype(np.int64)
     out_block = np.where(out.kind == SUM, out.idx, -1)
-    slot_of_summer = np.full(nb, -1, dtype=np.int64)
+    slot_of_summer = np.full(w.n_blocks, -1, dtype=np.int64)
     plain = (out.kind == SUM) & (out.coef == 1.0)
     slot_of_summer[out.idx[plain]] = np.flatnonzero(plain) - out_off[out_node[plain]]
+    return _Outbox(out, out_node, out_off, out_links, inv[:n_links], out_block, slot_of_summer)
 
-    def localize(t: Terms, to_out: np.ndarray) -> Terms:
-        kk, idx = t.kind.copy(), t.idx.copy()
-        sm = kk == SUM
-        go = sm & to_out
-        kk[go], idx[go] = OUT, slot_of_summer[idx[go]]
-        stay = sm & ~to_out
-        idx[stay] = sum_local[idx[stay]]
-        return Terms(t.coef, kk, idx, t.depth)
+
+def _localize(t: Terms, to_out: np.ndarray, slot_of_summer: np.ndarray, sum_local: np.ndarray) -> Terms:
+    """Summer operands made node-local: an outbox slot where `to_out`, else the summer's local index."""
+    kk, idx = t.kind.copy(), t.idx.copy()
+    sm = kk == SUM
+    go = sm & to_out
+    kk[go], idx[go] = OUT, slot_of_summer[idx[go]]
+    stay = sm & ~to_out
+    idx[stay] = sum_local[idx[stay]]
+    return Terms(t.coef, kk, idx, t.depth)
+
+
+def build_programs(graph: SignalGraph) -> NodePrograms:
+    """Lower a compiled graph (with its plant block) to per-node programs; vectorized throughout."""
+    w = read_wiring(graph)
+    lay = node_layout(w)
+    facts, node, N = w.facts, w.node, w.facts.n_nodes
+    # summer terms in (summer, input port) order; actuator commands, line writes and link sources
+    se = np.flatnonzero(w.is_sum[w.dst])
+    se = se[np.lexsort((w.dport[se], w.dst[se]))]
+    owner = w.dst[se]
+    sum_terms = resolve_terms(w, lay, *w.edge_fold(se), node[owner], BlockNames(graph, owner))
+    pe = np.flatnonzero(w.is_plant[w.dst])
+    p_port = w.dport[pe]
+    act_terms = resolve_terms(w, lay, *w.edge_fold(pe), facts.actuator_node[p_port], BlockNames(graph, w.src[pe]))
+    write = resolve_terms(w, lay, *w.edge_fold(w.in_edge[lay.heads]), lay.line_node, BlockNames(graph, lay.heads))
+    sent = _link_sources(w, lay, write)
+    early = _early_summers(w, lay, sum_terms, owner, sent)
+
+    # summers of a node: phase 1 (early) first, each phase in schedule order; cell terms last in each
+    summers = np.flatnonzero(w.is_sum)
+    summers = summers[np.lexsort((w.rank[summers], ~early[summers], node[summers]))]
+    sum_off = ranges_of(node[summers], N)
+    sum_local = np.full(w.n_blocks, -1, dtype=np.int64)
+    sum_local[summers] = np.arange(summers.size) - sum_off[node[summers]]
+    n_send = np.bincount(node[summers[early[summers]]], minlength=N).astype(np.int64)
+    pos_of_summer = np.full(w.n_blocks, -1, dtype=np.int64)
+    pos_of_summer[summers] = np.arange(summers.size)
+    reads_cell = sum_terms.kind == CELL
+    term_order = np.lexsort((reads_cell, pos_of_summer[owner]))      # stable: port order within each group
+    sum_terms, owner, reads_cell = sum_terms.take(term_order), owner[term_order], reads_cell[term_order]
+    term_off = np.r_[0, np.cumsum(np.bincount(pos_of_summer[owner], minlength=summers.size))].astype(np.int64)
+    term_cells = term_off[1:] - np.bincount(pos_of_summer[owner[reads_cell]], minlength=summers.size)
+
+    phase2_owner = ~early[owner]
+    box = _outbox(w, sent, early, [(node[owner[phase2_owner]], sum_terms.idx[phase2_owner],
+                                    sum_terms.kind[phase2_owner]),
+                                   (facts.actuator_node[p_port], act_terms.idx, act_terms.kind),
+                                   (lay.line_node, write.idx, write.kind)])
 
     def early_ref(t):
         return (t.kind == SUM) & early[np.where(t.kind == SUM, t.idx, 0)]
 
-    sum_terms = localize(sum_terms, early_ref(sum_terms) & ~early[owner])
-    out = localize(out, np.zeros(out.size, dtype=bool))
-    write = localize(write, early_ref(write))
-    act_full = localize(act_terms, early_ref(act_terms))
+    slots = box.slot_of_summer
+    sum_terms = _localize(sum_terms, early_ref(sum_terms) & ~early[owner], slots, sum_local)
+    out = _localize(box.out, np.zeros(box.out.size, dtype=bool), slots, sum_local)
+    write = _localize(write, early_ref(write), slots, sum_local)
+    act_full = _localize(act_terms, early_ref(act_terms), slots, sum_local)
     act = Terms(np.zeros(facts.n_inputs), np.full(facts.n_inputs, NONE, dtype=np.int64),
                 np.zeros(facts.n_inputs, dtype=np.int64), np.zeros(facts.n_inputs, dtype=np.int64))
     act.coef[p_port], act.kind[p_port], act.idx[p_port], act.depth[p_port] = (act_full.coef, act_full.kind,
                                                                               act_full.idx, act_full.depth)
-    act = act.take(u_idx)
+    act = act.take(lay.u_idx)
 
-    if line_len.size and int(line_len.max()) > LINE_LIMIT:
-        q = int(np.argmax(line_len))
-        raise CodegenError(f"a delay line of node {int(line_node[q])} has {int(line_len[q])} cells; the generated "
-                           f"ring buffers index at most {LINE_LIMIT} (shorten the horizon)")
+    if lay.line_len.size and int(lay.line_len.max()) > LINE_LIMIT:
+        q = int(np.argmax(lay.line_len))
+        raise CodegenError(f"a delay line of node {int(lay.line_node[q])} has {int(lay.line_len[q])} cells; the "
+                           f"generated ring buffers index at most {LINE_LIMIT} (shorten the horizon)")
     gains = np.flatnonzero(kind_is(graph.kind, "value", "gain"))
+    links = lay.links
     return NodePrograms(
-        facts=facts, x_off=x_off, x_idx=x_idx, u_off=u_off, u_idx=u_idx, act=act,
-        line_off=line_off, line_len=line_len, line_cell=line_cell,
-        line_source=graph.source[heads].astype(np.int64), write=write,
+        facts=facts, x_off=lay.x_off, x_idx=lay.x_idx, u_off=lay.u_off, u_idx=lay.u_idx, act=act,
+        line_off=lay.line_off, line_len=lay.line_len, line_cell=lay.line_cell,
+        line_source=graph.source[lay.heads].astype(np.int64), write=write,
         sum_off=sum_off, n_send=n_send, sum_block=summers, term_off=term_off, terms=sum_terms,
-        out_off=out_off, out=out, out_links=out_links, out_block=out_block,
-        in_off=in_off, in_link=links, in_latency=latency[links], in_from=in_from,
-        in_source_node=sender, term_cells=term_cells.astype(np.int64), gain_blocks=np.bincount(node[gains], minlength=N),
-        in_retimed=retimed if retimed.any() else None, in_composed=composed if composed.any() else None)
-
-
-class _Names:
-    """Lazy block names for error messages (building 10^6 strings up front would cost seconds)."""
-
-    def __init__(self, graph, blocks):
-        self.graph, self.blocks = graph, blocks
-
-    def __getitem__(self, q):
-        b = int(self.blocks[q])
-        return f"{self.graph.block_name(b)} (block {b})"
+        out_off=box.out_off, out=out, out_links=box.out_links, out_block=box.out_block,
+        in_off=lay.in_off, in_link=links, in_latency=sent.latency[links], in_from=box.in_from,
+        in_source_node=sent.sender, term_cells=term_cells.astype(np.int64),
+        gain_blocks=np.bincount(node[gains], minlength=N),
+        in_retimed=sent.retimed if sent.retimed.any() else None,
+        in_composed=sent.composed if sent.composed.any() else None)
