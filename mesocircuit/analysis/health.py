@@ -152,7 +152,7 @@ def implementation_health(maps) -> HealthReport:
     if method == Method.MDESIGN:
         rho = spectral_radius_of(plant.A, "A (the plant: M-Design feeds no state back)")
         return _report(method, not maps.problem.fir, None, None, rho)
-    if getattr(maps, "approx", None) is not None:   # approximate localization: every D_k, not only D_T
+    if getattr(maps, "off_recursion", False):   # approximate localization, refinement: every D_k, not only D_T
         from mesocircuit.synthesis.approx_local import implemented_delta_loop
 
         tail = 0.0 if maps.residual is None else spectral_radius_of(maps.residual).value

@@ -75,7 +75,7 @@ def check_realization(graph: SignalGraph, maps, steps: int | None = None, column
         grouping = "support" if n > GROUPING_THRESHOLD else "none"
     low = lower(graph)
     R_ref, M_ref = maps.R, maps.M
-    if getattr(maps, "approx", None) is not None:   # maps off the exact recursion: their controller's response
+    if getattr(maps, "off_recursion", False):   # maps off the exact recursion: their controller's response
         from mesocircuit.realizations import realization_of_graph
         from mesocircuit.synthesis.approx_local import designed_response
 

@@ -188,7 +188,7 @@ def designed_response(maps, real):
     (every design but these), else the realization's maps-level response with every gain (R~ (I + D)^-1,
     M (I + D)^-1): approximate-localization maps are not a closed-loop response, the controller they define is
     what is compiled, and the tolerance's price and the realization check measure the graph against it."""
-    if getattr(maps, "approx", None) is None:
+    if not getattr(maps, "off_recursion", False):
         return maps.R, maps.M
     T = maps.horizon
     X, U = [[] for _ in range(T + 1)], [[] for _ in range(T + 1)]

@@ -45,6 +45,7 @@ class ClosedLoopMaps:
     lqr_note: str = ""             # what the reference is, or why it was skipped
     approx: object = None          # approx_local.ApproxLocality when approximate localization made these maps
     rfd: object = None             # synthesis.rfd.RfdRecord when the actuators were chosen by rfd
+    refine: object = None          # synthesis.refine.RefineRecord when these are a refined controller's maps
 
     def __repr__(self) -> str:  # one line, for notebooks and logs (mesocircuit.notebook)
         from mesocircuit.notebook import maps_repr
@@ -76,6 +77,13 @@ class ClosedLoopMaps:
         if self.problem.objective != "h2" or self.problem.l1_weight:
             return None   # J / J_LQR compares H2 optima; an H-inf or L1 design did not minimize H2
         return self.h2_cost / self.lqr_cost
+
+    @property
+    def off_recursion(self) -> bool:
+        """True when R, M are a controller's maps rather than the closed loop that controller closes
+        (approximate localization, a refined controller): the compiled graph must then reproduce the
+        controller's own response, and its health reads every D_k, not only D_T."""
+        return self.approx is not None or self.refine is not None
 
     @property
     def m0_free(self) -> bool:

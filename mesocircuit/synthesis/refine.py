@@ -1,0 +1,473 @@
+"""Controller refinement (two-step SLS; J. S. Li and D. Ho, "Separating Controller Design from Closed
+Loop Design", arXiv 2006.05040): keep the closed loop R, M that a synthesis returned, and look for a
+different, cheaper controller (Rc, Mc) of order Tc that implements (nearly) the same closed loop.
+
+The controller (Rc, Mc), Rc(1) = I, is realized as any SLS controller (conventions §4):
+x_hat(t) = sum_{k>=2} Rc(k) delta_hat(t+1-k), u(t) = sum_{k>=1} Mc(k) delta_hat(t+1-k). With its own
+achievability residual Phi(z) = (zI - A) Rc - B Mc = I + sum_k Delta_c(k) z^-k the loop it closes is
+Rc Phi^-1, Mc Phi^-1, so it implements R, M exactly when R Phi = Rc and M Phi = Mc (a convolution
+identity, linear in (Rc, Mc): F [Rc(2..Tc); Mc(1..Tc)] = G). Refinement minimizes
+
+    sparsity(Rc, Mc) + equation_weight * ||F X - G||_F + stability_weight * ||[Delta_c(1) .. Delta_c(Tc)]||_inf
+
+over (Rc, Mc) on a support of its own (locality, speed, delays as any synthesis). The implemented
+loop is internally stable iff the block companion of the Delta_c(k) has spectral radius < 1 (the
+same companion the health pass reads from a compiled graph).
+
+Sparsity objectives: "l1" (the SLS L1 norm, max_k of the largest row sum of Rc(k) and of Mc(k)),
+"eps1" (element-wise l1, the sum of |entries|), "group" (a nested group norm per reader node i and
+source node j: for every lag k0, the 2-norm of all Rc(k)[i, j], Mc(k)[i, j] with k >= k0, summed;
+it removes whole communication links (k0 = 1) and shortens delay lines (memory columns)).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+import scipy.sparse as sp
+
+from mesocircuit.errors import InputError, SolverError
+from mesocircuit.methods import Method
+from mesocircuit.synthesis.maps import ClosedLoopMaps, feasibility_residuals
+from mesocircuit.synthesis.plant import hop_table
+from mesocircuit.synthesis.weights import weight_matrices
+
+__all__ = ["RefineProblem", "RefineRecord", "REFINE_OBJECTIVES", "refine_controller", "controller_equation",
+           "controller_closed_loop", "internal_radius", "MAX_REFINE_UNKNOWNS"]
+
+REFINE_OBJECTIVES = ("l1", "eps1", "group")
+# one cvxpy problem holds every unknown of (Rc, Mc) and the convolution with the step-1 maps
+MAX_REFINE_UNKNOWNS = 60_000
+_MAX_ORDER = 512
+
+
+@dataclass(frozen=True)
+class RefineProblem:
+    """Step 2 of two-step SLS. `order` Tc >= 1 (the controller's horizon, may be far below the target's
+    T); `objective` one of REFINE_OBJECTIVES; `equation_weight` w_eq > 0 and `stability_weight`
+    w_stab >= 0; `locality` d (None: no bound), `comm_speed` c (None: instantaneous) and `act_delay`
+    a give the support of (Rc, Mc) by the same rule as a synthesis (conventions §3); the target's
+    sensing delay applies too.
+
+    Examples
+    --------
+    >>> RefineProblem(order=2, objective="l1").order
+    2
+    """
+
+    order: int
+    objective: str = "l1"
+    equation_weight: float = 1.0
+    stability_weight: float = 1.0
+    locality: int | None = None
+    comm_speed: float | None = None
+    act_delay: int = 0
+
+    def __post_init__(self):
+        if isinstance(self.order, bool) or not isinstance(self.order, (int, np.integer)):
+            raise TypeError(f"refine order must be an integer, got {type(self.order).__name__}")
+        if not 1 <= int(self.order) <= _MAX_ORDER:
+            raise InputError(f"refine order Tc = {self.order} is outside 1..{_MAX_ORDER}; try Tc between 2 and "
+                             f"the target's horizon")
+        if self.objective not in REFINE_OBJECTIVES:
+            raise InputError(f"refine objective {self.objective!r} is not one of {', '.join(REFINE_OBJECTIVES)}")
+        for name, low in (("equation_weight", 0.0), ("stability_weight", 0.0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+                raise TypeError(f"refine {name} must be a number, got {type(value).__name__}")
+            if not (math.isfinite(value) and low <= value <= 1e8):
+                raise InputError(f"refine {name} = {value} is outside [0, 1e8]")
+        if not self.equation_weight > 0:
+            raise InputError("refine equation_weight must be > 0: with 0 nothing ties the controller to the "
+                             "closed loop (the sparsest controller is zero)")
+
+
+@dataclass(frozen=True, eq=False)
+class RefineRecord:
+    """What refinement did. `target`: the step-1 ClosedLoopMaps; `objective_value`: the sparsity term
+    at the optimum; `equation_error`: ||F X - G||_F; `stability_term`: ||[Delta_c(1..Tc)]||_inf;
+    `internal_radius`: spectral radius of the implemented loop (None when too large to compute here;
+    the compiled graph's health pass gives it at any size); `max_miss`: the largest |entry| of the
+    implemented closed loop minus the target maps (over `steps_compared` steps, targets zero after T);
+    `l1_norm`: sum_k ||[Rc(k); Mc(k)]||_1 (largest column sum), as the seed author's toolbox prints it;
+    `implemented_cost`: infinite-horizon H2 of the implemented loop (inf when unstable)."""
+
+    problem: RefineProblem
+    target: ClosedLoopMaps
+    objective_value: float
+    equation_error: float
+    stability_term: float
+    internal_radius: float | None
+    max_miss: float
+    steps_compared: int
+    l1_norm: float
+    implemented_cost: float
+    solver_status: str
+
+    @property
+    def summary(self) -> str:
+        rho = "n/a" if self.internal_radius is None else f"{self.internal_radius:.4f}"
+        return (f"refined controller: order Tc = {self.problem.order} (target T = {self.target.horizon}), "
+                f"{self.problem.objective} {self.objective_value:.6g}, equation error {self.equation_error:.3g}, "
+                f"implemented loop rho = {rho}, largest miss against the target maps {self.max_miss:.3g}")
+
+
+def _support_problem(target: ClosedLoopMaps, refine: RefineProblem):
+    return target.problem.replace(horizon=int(refine.order), locality=refine.locality,
+                                  comm_speed=refine.comm_speed, act_delay=refine.act_delay, fir=False,
+                                  objective="h2", l1_weight=0.0, approx_locality=None, rfd=None)
+
+
+def _lift(node_hops, rows, cols) -> sp.csr_array:
+    table = sp.csr_array(node_hops[rows][:, cols])
+    table.sort_indices()
+    return table
+
+
+@dataclass(frozen=True, eq=False)
+class _Unknowns:
+    """The free entries of Rc(2..Tc) and Mc(1..Tc): block ('R' = 0 / 'M' = 1), k, row, column."""
+
+    block: np.ndarray
+    k: np.ndarray
+    row: np.ndarray
+    col: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return int(self.k.size)
+
+
+def _unknowns(maps: ClosedLoopMaps) -> _Unknowns:
+    parts = []
+    for k in range(1, maps.horizon + 1):
+        for block, mask in ((0, maps.support_R(k) if k >= 2 else None), (1, maps.support_M(k))):
+            if mask is None:
+                continue
+            r, c = mask.nonzero()
+            parts.append((np.full(r.size, block), np.full(r.size, k), r, c))
+    cat = [np.concatenate([p[i] for p in parts]).astype(np.int64) for i in range(4)] if parts else \
+        [np.zeros(0, dtype=np.int64)] * 4
+    return _Unknowns(*cat)
+
+
+def _phi_map(plant, unk: _Unknowns, Tc: int):
+    """Phi(k), k = 1..Tc+1, as P v + phi0 (vec column-major over (k, row) within each column j):
+    Phi(k) = Rc(k) - A Rc(k-1) - B Mc(k-1), Rc(1) = I."""
+    n = plant.n_states
+    A, B = sp.csc_array(plant.A), sp.csc_array(plant.B)
+    height = (Tc + 1) * n
+
+    def at(k, r, j):      # position of Phi(k)[r, j]
+        return j * height + (k - 1) * n + r
+
+    rows, cols, vals = [], [], []
+    ids = np.arange(unk.size)
+    isR = unk.block == 0
+    # + Rc(k) into Phi(k)
+    rows.append(at(unk.k[isR], unk.row[isR], unk.col[isR]))
+    cols.append(ids[isR])
+    vals.append(np.ones(int(isR.sum())))
+    # - A Rc(k) into Phi(k+1), - B Mc(k) into Phi(k+1)
+    for mask, mat in ((isR, A), (~isR, B)):
+        sub = sp.csc_array(mat[:, unk.row[mask]])
+        coo = sub.tocoo()
+        src = ids[mask][coo.col]
+        rows.append(at(unk.k[src] + 1, coo.row, unk.col[src]))
+        cols.append(src)
+        vals.append(-coo.data)
+    P = sp.csr_array((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                     shape=(n * height, unk.size))
+    phi0 = np.zeros(n * height)
+    j = np.arange(n)
+    phi0[at(1, j, j)] = 1.0                                   # Rc(1) = I
+    Acoo = A.tocoo()
+    np.add.at(phi0, at(2, Acoo.row, Acoo.col), -Acoo.data)    # - A Rc(1)
+    return P, phi0
+
+
+def _toeplitz(blocks, Tc: int, n: int) -> sp.csr_array:
+    """Rows i = 1..T+Tc, columns k = 1..Tc+1: block (i, k) = X(i - k + 1) for 1 <= i-k+1 <= T."""
+    T = len(blocks) - 1
+    rows = blocks[1].shape[0]
+    grid = [[None] * (Tc + 1) for _ in range(T + Tc)]
+    for k in range(1, Tc + 2):
+        for a in range(1, T + 1):
+            i = a + k - 1
+            if i <= T + Tc:
+                grid[i - 1][k - 1] = sp.csr_array(blocks[a])
+    grid[0][0] = grid[0][0] if grid[0][0] is not None else sp.csr_array((rows, n))
+    for i in range(T + Tc):
+        if grid[i][Tc] is None:
+            grid[i][Tc] = sp.csr_array((rows, n))
+    return sp.csr_array(sp.block_array(grid, format="csr"))
+
+
+def controller_equation(target: ClosedLoopMaps, unk: _Unknowns, Tc: int):
+    """(F, g) with F v - g the stacked residual [R * Phi - Rc; M * Phi - Mc] over steps 1..T+Tc, every
+    column j (vec column-major): zero iff the controller implements the target maps exactly."""
+    plant = target.plant
+    n, m, T = plant.n_states, plant.n_inputs, target.horizon
+    P, phi0 = _phi_map(plant, unk, Tc)
+    TR, TM = _toeplitz(target.R, Tc, n), _toeplitz(target.M, Tc, n)
+    eye_n = sp.identity(n, format="csr")
+    KR, KM = sp.kron(eye_n, TR, format="csr"), sp.kron(eye_n, TM, format="csr")
+    hR, hM = (T + Tc) * n, (T + Tc) * m
+    # selections of Rc(k) (k >= 2) and Mc(k) into the rows of step k
+    ids = np.arange(unk.size)
+    isR = unk.block == 0
+    sel_R = sp.csr_array((np.ones(int(isR.sum())), (unk.col[isR] * hR + (unk.k[isR] - 1) * n + unk.row[isR], ids[isR])),
+                         shape=(n * hR, unk.size))
+    sel_M = sp.csr_array((np.ones(int((~isR).sum())),
+                          (unk.col[~isR] * hM + (unk.k[~isR] - 1) * m + unk.row[~isR], ids[~isR])),
+                         shape=(n * hM, unk.size))
+    const_R = np.zeros(n * hR)
+    j = np.arange(n)
+    const_R[j * hR + j] = 1.0                                   # Rc(1) = I at step 1
+    F = sp.vstack([KR @ P - sel_R, KM @ P - sel_M], format="csr")
+    g = -np.concatenate([KR @ phi0 - const_R, KM @ phi0])
+    return F, g
+
+
+def _compress(F: sp.csr_array, g: np.ndarray, unk: _Unknowns, n: int):
+    """(Rf, c, r0) with ||F v - g||^2 = ||Rf v - c||^2 + r0^2. F is block diagonal by the column j that
+    each unknown and each residual entry belong to, so one thin QR per column gives a triangular factor
+    as wide as that column's unknowns (the program's cone shrinks from the residual's size to theirs)."""
+    Fc = sp.csc_array(F)
+    touched = np.zeros(g.size, dtype=bool)
+    rest = 0.0
+    rows_, cols_, vals_, c_ = [], [], [], []
+    offset = 0
+    for j in range(n):
+        cols = np.flatnonzero(unk.col == j)
+        if not cols.size:
+            continue
+        sub = Fc[:, cols]
+        rows = np.unique(sub.tocoo().row)
+        touched[rows] = True
+        q, r = np.linalg.qr(sub[rows].toarray(), mode="reduced")
+        cj = q.T @ g[rows]
+        rest += float(g[rows] @ g[rows] - cj @ cj)
+        rr, cc = np.nonzero(r)
+        rows_.append(rr + offset)
+        cols_.append(cols[cc])
+        vals_.append(r[rr, cc])
+        c_.append(cj)
+        offset += r.shape[0]
+    rest += float(g[~touched] @ g[~touched])
+    if not rows_:
+        return sp.csr_array((0, unk.size)), np.zeros(0), math.sqrt(rest)
+    Rf = sp.csr_array((np.concatenate(vals_), (np.concatenate(rows_), np.concatenate(cols_))),
+                      shape=(offset, unk.size))
+    return Rf, np.concatenate(c_), math.sqrt(max(rest, 0.0))
+
+
+def controller_closed_loop(plant, Rc, Mc, steps: int):
+    """x(t), u(t) (lists of dense n x n and m x n arrays, t = 0..steps) for w(0) = e_j, all j at once,
+    of the controller (Rc, Mc) realized as in conventions §4 and run with the plant."""
+    n = plant.n_states
+    A, B = sp.csr_array(plant.A), sp.csr_array(plant.B)
+    Tc = len(Rc) - 1
+    hist = []                       # delta_hat(t), delta_hat(t-1), ... (newest first)
+    x = np.zeros((n, n))
+    X, U = [], []
+    for t in range(steps + 1):
+        xhat = np.zeros((n, n))
+        for k in range(2, Tc + 1):
+            if k - 2 < len(hist):
+                xhat += Rc[k] @ hist[k - 2]
+        delta = x - xhat
+        hist.insert(0, delta)
+        del hist[Tc:]
+        u = np.zeros((plant.n_inputs, n))
+        for k in range(1, Tc + 1):
+            if k - 1 < len(hist):
+                u += Mc[k] @ hist[k - 1]
+        X.append(x)
+        U.append(u)
+        x = A @ x + B @ u + (np.eye(n) if t == 0 else 0.0)
+    return X, U
+
+
+def internal_radius(plant, Rc, Mc, limit: int = 3000) -> float | None:
+    """Spectral radius of the implemented loop: the block companion of Delta_c(1..Tc) (conventions §7)."""
+    n, Tc = plant.n_states, len(Rc) - 1
+    if n * Tc > limit:
+        return None
+    A, B = plant.A, plant.B
+    D = [sp.csr_array((Rc[k + 1] if k < Tc else sp.csr_array((n, n))) - A @ Rc[k] - B @ Mc[k]).toarray()
+         for k in range(1, Tc + 1)]
+    if all(not d.any() for d in D):
+        return 0.0
+    comp = np.zeros((n * Tc, n * Tc))
+    comp[:n, :] = -np.hstack(D)
+    comp[n:, :-n] = np.eye(n * (Tc - 1)) if Tc > 1 else comp[n:, :-n]
+    return float(np.max(np.abs(np.linalg.eigvals(comp))))
+
+
+def _implemented_cost(plant, Rc, Mc, Q, Ru, radius, max_steps: int = 20000):
+    """Infinite-horizon H2 of the implemented loop, summed until the response has decayed."""
+    if radius is not None and radius >= 1.0:
+        return math.inf, None
+    Tc = len(Rc) - 1
+    steps = max(4 * Tc, 200)
+    if radius is not None and radius > 0:
+        steps = min(max_steps, max(steps, int(math.ceil(40.0 / max(-math.log(radius), 1e-6)))))
+    X, U = controller_closed_loop(plant, Rc, Mc, steps)
+    Qd, Rd = Q.toarray(), Ru.toarray()
+    cost = sum(float(np.sum(x * (Qd @ x))) + float(np.sum(u * (Rd @ u))) for x, u in zip(X, U))
+    tail = max(np.abs(X[-1]).max(initial=0.0), np.abs(U[-1]).max(initial=0.0))
+    if not math.isfinite(cost) or tail > 1e-6 * max(1.0, max(np.abs(x).max() for x in X)):
+        return math.inf, (X, U)
+    return cost, (X, U)
+
+
+def _row_sum_max(expr_abs, groups: np.ndarray, count: int, const: np.ndarray | None = None):
+    import cvxpy as cp
+
+    S = sp.csr_array((np.ones(groups.size), (groups, np.arange(groups.size))), shape=(count, groups.size))
+    total = S @ expr_abs
+    return cp.max(total if const is None else total + const)
+
+
+def _sparsity(refine: RefineProblem, v, unk: _Unknowns, maps: ClosedLoopMaps):
+    import cvxpy as cp
+
+    plant = maps.plant
+    n, m, Tc = plant.n_states, plant.n_inputs, maps.horizon
+    if refine.objective == "eps1":
+        return cp.sum(cp.abs(v)) + n                              # + |Rc(1)| = n
+    if refine.objective == "l1":
+        # max_k max(largest row sum of Rc(k), of Mc(k)); Rc(1) = I has row sums 1
+        height = n + m
+        group = (unk.k - 1) * height + np.where(unk.block == 0, unk.row, n + unk.row)
+        const = np.zeros(Tc * height)
+        const[:n] = 1.0
+        return _row_sum_max(cp.abs(v), group, Tc * height, const)
+    # "group": per (reader node, source node, first lag k0), the 2-norm of the entries with k >= k0
+    reader = np.empty(unk.size, dtype=np.int64)
+    isR = unk.block == 0
+    reader[isR] = plant.state_node[unk.row[isR]]
+    reader[~isR] = plant.actuator_node[unk.row[~isR]]
+    source = plant.state_node[unk.col]
+    pair = reader * plant.n_nodes + source
+    pairs, pair_id = np.unique(pair, return_inverse=True)
+    rows, cols = [], []
+    for k0 in range(1, Tc + 1):
+        sel = np.flatnonzero(unk.k >= k0)
+        rows.append(pair_id[sel] * Tc + (k0 - 1))
+        cols.append(sel)
+    rows, cols = np.concatenate(rows), np.concatenate(cols)
+    order = np.lexsort((cols, rows))
+    rows, cols = rows[order], cols[order]
+    used, group = np.unique(rows, return_inverse=True)
+    counts = np.bincount(group)
+    width = int(counts.max(initial=1))
+    slot = np.arange(rows.size) - np.r_[0, np.cumsum(counts)[:-1]][group]
+    pad = sp.csr_array((np.ones(rows.size), (group * width + slot, cols)), shape=(used.size * width, unk.size))
+    return cp.sum(cp.norm(cp.reshape(pad @ v, (used.size, width), order="C"), 2, axis=1))
+
+
+def refine_controller(target: ClosedLoopMaps, refine: RefineProblem) -> ClosedLoopMaps:
+    """Step 2 of two-step SLS: a controller (Rc, Mc) of order `refine.order` for the closed loop of
+    `target` (state-feedback SLS maps). Returns ClosedLoopMaps holding the controller maps as R, M
+    (horizon Tc) with `refine` set to a RefineRecord; `h2_cost` is the implemented loop's
+    infinite-horizon H2 (so `normalized_cost` is the implemented cost over LQR's).
+
+    Raises
+    ------
+    TypeError
+        `target` is not ClosedLoopMaps or `refine` not a RefineProblem.
+    InputError
+        the target is not state-feedback SLS, or the problem is too large for one convex program.
+    SolverError
+        the convex program did not solve.
+    """
+    import cvxpy as cp
+
+    if not isinstance(target, ClosedLoopMaps):
+        raise TypeError(f"refine_controller needs ClosedLoopMaps, got {type(target).__name__}")
+    if not isinstance(refine, RefineProblem):
+        raise TypeError(f"refine_controller needs a RefineProblem, got {type(refine).__name__}")
+    if target.method != Method.SLS:
+        raise InputError(f"controller refinement starts from state-feedback SLS maps; these are {target.method} "
+                         f"(synthesize with method 'sls' first)")
+    plant = target.plant
+    problem = _support_problem(target, refine)
+    Tc = problem.horizon
+    radius = problem.radius(np.arange(Tc + 1))
+    rmax = radius.max()
+    node_hops = hop_table(plant.topology, rmax if np.isfinite(rmax) else None)
+    shell = replace(target, problem=problem, R=(None,) * (Tc + 1), M=(None,) * (Tc + 1),
+                    state_hops=_lift(node_hops, plant.state_node, plant.state_node),
+                    actuator_hops=_lift(node_hops, plant.actuator_node, plant.state_node), radius=radius)
+    unk = _unknowns(shell)
+    if unk.size > MAX_REFINE_UNKNOWNS:
+        raise InputError(f"refinement to order {Tc} has {unk.size} unknowns, above the {MAX_REFINE_UNKNOWNS} one "
+                         f"convex program holds here; try a lower order or a refine locality")
+    F, g = controller_equation(target, unk, Tc)
+    P, phi0 = _phi_map(plant, unk, Tc)
+    n = plant.n_states
+    height = (Tc + 1) * n
+    # Delta_c(k) = Phi(k+1), k = 1..Tc: rows of Phi below the first block, grouped by state row
+    pos = np.arange(n * height)
+    tail = (pos % height) >= n
+    Dmap, d0 = P[tail], phi0[tail]
+    drow = (pos[tail] % height) % n
+    keep = (abs(Dmap).sum(axis=1) > 0) | (d0 != 0)
+    Dmap, d0, drow = Dmap[keep], d0[keep], drow[keep]
+    v = cp.Variable(unk.size)
+    Rf, c, r0 = _compress(F, g, unk, n)
+    equation = cp.norm(cp.hstack([Rf @ v - c, np.array([r0])]), 2)
+    objective = _sparsity(refine, v, unk, shell) + refine.equation_weight * equation
+    if refine.stability_weight > 0 and drow.size:
+        objective = objective + refine.stability_weight * _row_sum_max(cp.abs(Dmap @ v + d0), drow, n)
+    prob = cp.Problem(cp.Minimize(objective))
+    try:
+        prob.solve(solver=cp.CLARABEL)
+    except cp.error.SolverError as exc:
+        raise SolverError(f"the refinement program did not solve ({exc}); try a lower order or a larger "
+                          f"equation_weight") from exc
+    if prob.status not in ("optimal", "optimal_inaccurate") or v.value is None:
+        raise SolverError(f"the refinement program ended {prob.status}; try a lower order or a larger equation_weight")
+    x = np.asarray(v.value, dtype=float)
+    Rc, Mc = _assemble(plant, unk, x, Tc)
+    eq_err = float(np.linalg.norm(F @ x - g))
+    stab = float(np.max(np.bincount(drow, weights=np.abs(Dmap @ x + d0), minlength=n))) if drow.size else 0.0
+    sparsity = float(_sparsity(refine, cp.Constant(x), unk, shell).value)
+    Q, Ru = weight_matrices(plant, target.problem)
+    rho = internal_radius(plant, Rc, Mc)
+    cost, loop = _implemented_cost(plant, Rc, Mc, Q, Ru, rho)
+    steps = target.horizon + Tc + 20
+    if loop is None or len(loop[0]) <= steps:
+        loop = controller_closed_loop(plant, Rc, Mc, steps)
+    X, U = loop
+    miss = 0.0
+    for t in range(min(len(X), steps + 1)):
+        r_t = target.R[t].toarray() if t <= target.horizon else 0.0
+        m_t = target.M[t].toarray() if t <= target.horizon else 0.0
+        miss = max(miss, float(np.abs(X[t] - r_t).max()), float(np.abs(U[t] - m_t).max()))
+    l1 = sum(float(np.abs(sp.vstack([Rc[k], Mc[k]]).toarray()).sum(axis=0).max(initial=0.0))
+             for k in range(1, Tc + 1))
+    record = RefineRecord(problem=refine, target=target, objective_value=sparsity, equation_error=eq_err,
+                          stability_term=stab, internal_radius=rho, max_miss=miss, steps_compared=steps,
+                          l1_norm=l1, implemented_cost=cost, solver_status=str(prob.status))
+    feas, delta = feasibility_residuals(plant, Rc, Mc, fir=False)
+    return replace(shell, R=tuple(Rc), M=tuple(Mc), h2_cost=cost, feasibility_residual=feas, residual=delta,
+                   solver="cvxpy-clarabel", backend="serial", status=str(prob.status),
+                   notes=tuple(target.notes) + (record.summary,), refine=record, approx=None, rfd=None)
+
+
+def _assemble(plant, unk: _Unknowns, x: np.ndarray, Tc: int):
+    n, m = plant.n_states, plant.n_inputs
+    Rc = [sp.csr_array((n, n)), sp.identity(n, format="csr")]
+    Mc = [sp.csr_array((m, n))]
+    for k in range(2, Tc + 1):
+        sel = (unk.block == 0) & (unk.k == k)
+        Rc.append(sp.csr_array((x[sel], (unk.row[sel], unk.col[sel])), shape=(n, n)))
+    for k in range(1, Tc + 1):
+        sel = (unk.block == 1) & (unk.k == k)
+        Mc.append(sp.csr_array((x[sel], (unk.row[sel], unk.col[sel])), shape=(m, n)))
+    return [sp.csr_array(r) for r in Rc], [sp.csr_array(mm) for mm in Mc]
