@@ -32,9 +32,10 @@ from mesocircuit.errors import InputError, SolverError
 from mesocircuit.methods import Method
 from mesocircuit.synthesis.maps import ClosedLoopMaps, feasibility_residuals
 from mesocircuit.synthesis.plant import hop_table
+from mesocircuit.synthesis.refine_equation import Unknowns, compress_equation, controller_equation, free_entries, phi_map
 from mesocircuit.synthesis.weights import weight_matrices
 
-__all__ = ["RefineProblem", "RefineRecord", "REFINE_OBJECTIVES", "refine_controller", "controller_equation",
+__all__ = ["RefineProblem", "RefineRecord", "REFINE_OBJECTIVES", "refine_controller",
            "controller_closed_loop", "internal_radius", "MAX_REFINE_UNKNOWNS"]
 
 REFINE_OBJECTIVES = ("l1", "eps1", "group")
@@ -126,144 +127,6 @@ def _lift(node_hops, rows, cols) -> sp.csr_array:
     return table
 
 
-@dataclass(frozen=True, eq=False)
-class _Unknowns:
-    """The free entries of Rc(2..Tc) and Mc(1..Tc): block ('R' = 0 / 'M' = 1), k, row, column."""
-
-    block: np.ndarray
-    k: np.ndarray
-    row: np.ndarray
-    col: np.ndarray
-
-    @property
-    def size(self) -> int:
-        return int(self.k.size)
-
-
-def _unknowns(maps: ClosedLoopMaps) -> _Unknowns:
-    parts = []
-    for k in range(1, maps.horizon + 1):
-        for block, mask in ((0, maps.support_R(k) if k >= 2 else None), (1, maps.support_M(k))):
-            if mask is None:
-                continue
-            r, c = mask.nonzero()
-            parts.append((np.full(r.size, block), np.full(r.size, k), r, c))
-    cat = [np.concatenate([p[i] for p in parts]).astype(np.int64) for i in range(4)] if parts else \
-        [np.zeros(0, dtype=np.int64)] * 4
-    return _Unknowns(*cat)
-
-
-def _phi_map(plant, unk: _Unknowns, Tc: int):
-    """Phi(k), k = 1..Tc+1, as P v + phi0 (vec column-major over (k, row) within each column j):
-    Phi(k) = Rc(k) - A Rc(k-1) - B Mc(k-1), Rc(1) = I."""
-    n = plant.n_states
-    A, B = sp.csc_array(plant.A), sp.csc_array(plant.B)
-    height = (Tc + 1) * n
-
-    def at(k, r, j):      # position of Phi(k)[r, j]
-        return j * height + (k - 1) * n + r
-
-    rows, cols, vals = [], [], []
-    ids = np.arange(unk.size)
-    isR = unk.block == 0
-    # + Rc(k) into Phi(k)
-    rows.append(at(unk.k[isR], unk.row[isR], unk.col[isR]))
-    cols.append(ids[isR])
-    vals.append(np.ones(int(isR.sum())))
-    # - A Rc(k) into Phi(k+1), - B Mc(k) into Phi(k+1)
-    for mask, mat in ((isR, A), (~isR, B)):
-        sub = sp.csc_array(mat[:, unk.row[mask]])
-        coo = sub.tocoo()
-        src = ids[mask][coo.col]
-        rows.append(at(unk.k[src] + 1, coo.row, unk.col[src]))
-        cols.append(src)
-        vals.append(-coo.data)
-    P = sp.csr_array((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                     shape=(n * height, unk.size))
-    phi0 = np.zeros(n * height)
-    j = np.arange(n)
-    phi0[at(1, j, j)] = 1.0                                   # Rc(1) = I
-    Acoo = A.tocoo()
-    np.add.at(phi0, at(2, Acoo.row, Acoo.col), -Acoo.data)    # - A Rc(1)
-    return P, phi0
-
-
-def _toeplitz(blocks, Tc: int, n: int) -> sp.csr_array:
-    """Rows i = 1..T+Tc, columns k = 1..Tc+1: block (i, k) = X(i - k + 1) for 1 <= i-k+1 <= T."""
-    T = len(blocks) - 1
-    rows = blocks[1].shape[0]
-    grid = [[None] * (Tc + 1) for _ in range(T + Tc)]
-    for k in range(1, Tc + 2):
-        for a in range(1, T + 1):
-            i = a + k - 1
-            if i <= T + Tc:
-                grid[i - 1][k - 1] = sp.csr_array(blocks[a])
-    grid[0][0] = grid[0][0] if grid[0][0] is not None else sp.csr_array((rows, n))
-    for i in range(T + Tc):
-        if grid[i][Tc] is None:
-            grid[i][Tc] = sp.csr_array((rows, n))
-    return sp.csr_array(sp.block_array(grid, format="csr"))
-
-
-def controller_equation(target: ClosedLoopMaps, unk: _Unknowns, Tc: int):
-    """(F, g) with F v - g the stacked residual [R * Phi - Rc; M * Phi - Mc] over steps 1..T+Tc, every
-    column j (vec column-major): zero iff the controller implements the target maps exactly."""
-    plant = target.plant
-    n, m, T = plant.n_states, plant.n_inputs, target.horizon
-    P, phi0 = _phi_map(plant, unk, Tc)
-    TR, TM = _toeplitz(target.R, Tc, n), _toeplitz(target.M, Tc, n)
-    eye_n = sp.identity(n, format="csr")
-    KR, KM = sp.kron(eye_n, TR, format="csr"), sp.kron(eye_n, TM, format="csr")
-    hR, hM = (T + Tc) * n, (T + Tc) * m
-    # selections of Rc(k) (k >= 2) and Mc(k) into the rows of step k
-    ids = np.arange(unk.size)
-    isR = unk.block == 0
-    sel_R = sp.csr_array((np.ones(int(isR.sum())), (unk.col[isR] * hR + (unk.k[isR] - 1) * n + unk.row[isR], ids[isR])),
-                         shape=(n * hR, unk.size))
-    sel_M = sp.csr_array((np.ones(int((~isR).sum())),
-                          (unk.col[~isR] * hM + (unk.k[~isR] - 1) * m + unk.row[~isR], ids[~isR])),
-                         shape=(n * hM, unk.size))
-    const_R = np.zeros(n * hR)
-    j = np.arange(n)
-    const_R[j * hR + j] = 1.0                                   # Rc(1) = I at step 1
-    F = sp.vstack([KR @ P - sel_R, KM @ P - sel_M], format="csr")
-    g = -np.concatenate([KR @ phi0 - const_R, KM @ phi0])
-    return F, g
-
-
-def _compress(F: sp.csr_array, g: np.ndarray, unk: _Unknowns, n: int):
-    """(Rf, c, r0) with ||F v - g||^2 = ||Rf v - c||^2 + r0^2. F is block diagonal by the column j that
-    each unknown and each residual entry belong to, so one thin QR per column gives a triangular factor
-    as wide as that column's unknowns (the program's cone shrinks from the residual's size to theirs)."""
-    Fc = sp.csc_array(F)
-    touched = np.zeros(g.size, dtype=bool)
-    rest = 0.0
-    rows_, cols_, vals_, c_ = [], [], [], []
-    offset = 0
-    for j in range(n):
-        cols = np.flatnonzero(unk.col == j)
-        if not cols.size:
-            continue
-        sub = Fc[:, cols]
-        rows = np.unique(sub.tocoo().row)
-        touched[rows] = True
-        q, r = np.linalg.qr(sub[rows].toarray(), mode="reduced")
-        cj = q.T @ g[rows]
-        rest += float(g[rows] @ g[rows] - cj @ cj)
-        rr, cc = np.nonzero(r)
-        rows_.append(rr + offset)
-        cols_.append(cols[cc])
-        vals_.append(r[rr, cc])
-        c_.append(cj)
-        offset += r.shape[0]
-    rest += float(g[~touched] @ g[~touched])
-    if not rows_:
-        return sp.csr_array((0, unk.size)), np.zeros(0), math.sqrt(rest)
-    Rf = sp.csr_array((np.concatenate(vals_), (np.concatenate(rows_), np.concatenate(cols_))),
-                      shape=(offset, unk.size))
-    return Rf, np.concatenate(c_), math.sqrt(max(rest, 0.0))
-
-
 def controller_closed_loop(plant, Rc, Mc, steps: int):
     """x(t), u(t) (lists of dense n x n and m x n arrays, t = 0..steps) for w(0) = e_j, all j at once,
     of the controller (Rc, Mc) realized as in conventions §4 and run with the plant."""
@@ -332,7 +195,7 @@ def _row_sum_max(expr_abs, groups: np.ndarray, count: int, const: np.ndarray | N
     return cp.max(total if const is None else total + const)
 
 
-def _sparsity(refine: RefineProblem, v, unk: _Unknowns, maps: ClosedLoopMaps):
+def _sparsity(refine: RefineProblem, v, unk: Unknowns, maps: ClosedLoopMaps):
     import cvxpy as cp
 
     plant = maps.plant
@@ -403,12 +266,12 @@ def refine_controller(target: ClosedLoopMaps, refine: RefineProblem) -> ClosedLo
     shell = replace(target, problem=problem, R=(None,) * (Tc + 1), M=(None,) * (Tc + 1),
                     state_hops=_lift(node_hops, plant.state_node, plant.state_node),
                     actuator_hops=_lift(node_hops, plant.actuator_node, plant.state_node), radius=radius)
-    unk = _unknowns(shell)
+    unk = free_entries(shell)
     if unk.size > MAX_REFINE_UNKNOWNS:
         raise InputError(f"refinement to order {Tc} has {unk.size} unknowns, above the {MAX_REFINE_UNKNOWNS} one "
                          f"convex program holds here; try a lower order or a refine locality")
     F, g = controller_equation(target, unk, Tc)
-    P, phi0 = _phi_map(plant, unk, Tc)
+    P, phi0 = phi_map(plant, unk, Tc)
     n = plant.n_states
     height = (Tc + 1) * n
     # Delta_c(k) = Phi(k+1), k = 1..Tc: rows of Phi below the first block, grouped by state row
@@ -419,7 +282,7 @@ def refine_controller(target: ClosedLoopMaps, refine: RefineProblem) -> ClosedLo
     keep = (abs(Dmap).sum(axis=1) > 0) | (d0 != 0)
     Dmap, d0, drow = Dmap[keep], d0[keep], drow[keep]
     v = cp.Variable(unk.size)
-    Rf, c, r0 = _compress(F, g, unk, n)
+    Rf, c, r0 = compress_equation(F, g, unk, n)
     equation = cp.norm(cp.hstack([Rf @ v - c, np.array([r0])]), 2)
     objective = _sparsity(refine, v, unk, shell) + refine.equation_weight * equation
     if refine.stability_weight > 0 and drow.size:
@@ -460,7 +323,7 @@ def refine_controller(target: ClosedLoopMaps, refine: RefineProblem) -> ClosedLo
                    notes=tuple(target.notes) + (record.summary,), refine=record, approx=None, rfd=None)
 
 
-def _assemble(plant, unk: _Unknowns, x: np.ndarray, Tc: int):
+def _assemble(plant, unk: Unknowns, x: np.ndarray, Tc: int):
     n, m = plant.n_states, plant.n_inputs
     Rc = [sp.csr_array((n, n)), sp.identity(n, format="csr")]
     Mc = [sp.csr_array((m, n))]
