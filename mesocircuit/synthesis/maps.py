@@ -46,6 +46,7 @@ class ClosedLoopMaps:
     approx: object = None          # approx_local.ApproxLocality when approximate localization made these maps
     rfd: object = None             # synthesis.rfd.RfdRecord when the actuators were chosen by rfd
     refine: object = None          # synthesis.refine.RefineRecord when these are a refined controller's maps
+    extensions: tuple = ()         # the user hooks the synthesis ran with: "constraints", "objective"
 
     def __repr__(self) -> str:  # one line, for notebooks and logs (mesocircuit.notebook)
         from mesocircuit.notebook import maps_repr
@@ -74,7 +75,7 @@ class ClosedLoopMaps:
         # normalize by; round-off can even make it a tiny negative number
         if self.lqr_cost is None or self.lqr_cost <= 1e-12 * max(1.0, abs(self.h2_cost)):
             return None
-        if self.problem.objective != "h2" or self.problem.l1_weight:
+        if self.problem.objective != "h2" or self.problem.l1_weight or "objective" in self.extensions:
             return None   # J / J_LQR compares H2 optima; an H-inf or L1 design did not minimize H2
         return self.h2_cost / self.lqr_cost
 

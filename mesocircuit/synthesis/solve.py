@@ -15,6 +15,8 @@ from mesocircuit.errors import InfeasibleError, InputError, SolverError
 from mesocircuit.methods import Method
 from mesocircuit.synthesis.classes import column_classes, expand_solutions
 from mesocircuit.synthesis.batched import batched_context, plan_batches, solve_columns
+from mesocircuit.synthesis.extensions import (EXTENSION_TOLERANCE, Extensions, apply_extensions, check_extension_size,
+                                              check_extensions)
 from mesocircuit.synthesis.columns import (ColumnContext, ColumnInfeasible, ColumnNumericalFailure, assemble_column,
                                            feasibility_tolerance, solve_column_kkt)
 from mesocircuit.synthesis.lqr import lqr_gain
@@ -31,9 +33,13 @@ __all__ = ["synthesize", "weight_matrices"]
 
 
 
-def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | None = None) -> ClosedLoopMaps:
+def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | None = None, *,
+               extra_constraints=None, extra_objective=None) -> ClosedLoopMaps:
     """Solve the synthesis problem (how: `settings`, default RunSettings()); raise InputError,
-    InfeasibleError or SolverError otherwise."""
+    InfeasibleError or SolverError otherwise. `extra_constraints(R, M)` (a list of cvxpy constraints)
+    and `extra_objective(R, M)` (a scalar convex cvxpy expression, added to the objective) receive
+    the lists of cvxpy expressions R[k], M[k], k = 0..T; with either, the problem is solved as one
+    cvxpy problem (synthesis/extensions.py)."""
     if not isinstance(plant, Plant):
         raise InputError(f"synthesize needs a Plant, got {type(plant).__name__}")
     if not isinstance(problem, SynthesisProblem):
@@ -41,6 +47,7 @@ def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | 
     settings = RunSettings() if settings is None else settings
     if not isinstance(settings, RunSettings):
         raise InputError(f"synthesize needs RunSettings (or None), got {type(settings).__name__}")
+    ext = check_extensions(extra_constraints, extra_objective, problem)
     if problem.rfd is not None and problem.method != Method.LQR:
         from mesocircuit.synthesis.rfd import synthesize_rfd  # penalized stage, kept actuators, re-solve
 
@@ -66,8 +73,8 @@ def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | 
         triplets, status, solver, solver_notes, gamma = solve_approx_local(ctx, columns, plant, problem)
         backend = "serial"
         notes.extend(solver_notes)
-    elif settings.solver == "cvxpy" or coupled:
-        triplets, status, solver, solver_notes = _solve_monolithic(ctx, columns, plant, problem, settings)
+    elif settings.solver == "cvxpy" or coupled or ext.any:
+        triplets, status, solver, solver_notes = _solve_monolithic(ctx, columns, plant, problem, settings, ext)
         backend = "serial"
         notes.extend(solver_notes)
     else:
@@ -102,6 +109,7 @@ def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | 
         solve_time=elapsed,
         notes=tuple(notes), lqr_method=reference.method, lqr_note=reference.note,
         **({} if gamma is None else {"approx": approx}),
+        extensions=tuple(name for name, f in (("constraints", ext.constraints), ("objective", ext.objective)) if f),
     )
 
 
@@ -332,7 +340,7 @@ def _concat(results):
 
 # ---------------------------------------------------------------- monolithic (cvxpy + Clarabel)
 
-def _solve_monolithic(ctx, columns, plant, problem, settings):
+def _solve_monolithic(ctx, columns, plant, problem, settings, ext: Extensions = Extensions()):
     """One Clarabel solve of every column at once, polished column by column onto the constraints;
     returns (triplets, status, solver name, notes): cvxpy's status when it is not plainly "optimal"
     and every warning cvxpy raised become notes on the maps (never a raw warning on the terminal)."""
@@ -346,15 +354,19 @@ def _solve_monolithic(ctx, columns, plant, problem, settings):
         locals_ = [assemble_column(ctx, int(j)) for j in columns]
         if couples_columns(problem):
             check_monolithic(problem, settings, sum(c.var_k.size for c in locals_))
+        if ext.any:
+            check_extension_size(settings, sum(c.var_k.size for c in locals_))
         H = sp.block_diag([sp.csr_array(c.H) for c in locals_], format="csc")
         C = sp.block_diag([sp.csr_array(c.C) for c in locals_], format="csc")
         b = np.concatenate([c.b for c in locals_])
         z = cp.Variable(H.shape[0])
-        objective = cp.Minimize(cvxpy_objective(problem, z, H, locals_, plant.n_states, ctx.Q, ctx.Ru, ctx.m0_free))
-        prob = cp.Problem(objective, [C @ z == b])
+        objective, constraints = apply_extensions(
+            ext, z, locals_, plant, problem.T,
+            cvxpy_objective(problem, z, H, locals_, plant.n_states, ctx.Q, ctx.Ru, ctx.m0_free), [C @ z == b])
+        prob = cp.Problem(cp.Minimize(objective), constraints)
         with warnings.catch_warnings(record=True) as caught, np.errstate(all="ignore"):
             warnings.simplefilter("always")
-            tol = monolithic_tolerance(problem)
+            tol = monolithic_tolerance(problem) if not ext.any else EXTENSION_TOLERANCE
             prob.solve(solver=cp.CLARABEL, tol_gap_abs=tol, tol_gap_rel=tol, tol_feas=tol, max_iter=500)
     except cp.error.SolverError as exc:
         raise SolverError(f"Clarabel failed on the monolithic problem: {exc}", status="solver_error") from None
