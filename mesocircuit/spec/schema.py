@@ -33,7 +33,7 @@ SCHEDULER_ENV = "MESOCIRCUIT_SCHEDULER"
 # import the compiler
 DEFAULT_COMPILE_TOL = 1e-10
 # synthesis.objectives.OBJECTIVES (a test holds them equal), written here for the same reason
-OBJECTIVES = ("h2", "hinf", "l1")
+OBJECTIVES = ("h2", "hinf", "l1", "eps1", "one-to-one")
 
 
 @dataclass(frozen=True)
@@ -145,8 +145,8 @@ SCHEMA: tuple[Key, ...] = (
         "reach its controller s steps late (M(k) waits for them)", 0, "--sense-delay", "SynthesisProblem.sense_delay",
         report="problem.sense_delay", example=1),
     Key("synthesis", "objective", Word(OBJECTIVES), "what synthesis minimizes: H2, or SLSpy's H-inf surrogate "
-        "(largest singular value of [Q^1/2 R(k); R_u^1/2 M(k)] over k side by side) or L1 (its largest absolute "
-        "row sum); all but plain H2 are solved as one cvxpy/Clarabel problem", "h2", "--objective",
+        "(largest singular value of [Q^1/2 R(k); R_u^1/2 M(k)] over k side by side), L1 (its largest absolute "
+        "row sum), eps1 (the sum of its absolute entries) or one-to-one (its largest absolute column sum); all but plain H2 are solved as one cvxpy/Clarabel problem", "h2", "--objective",
         "SynthesisProblem.objective", report="cost.objective", report_note='only when not "h2"', example="l1"),
     Key("synthesis", "l1_weight", Number("number >= 0", finite=True), "mu of the mixed objective H2 + mu L1 "
         "(with objective \"h2\"; 0: plain H2)", 0.0, "--l1-weight", "SynthesisProblem.l1_weight",

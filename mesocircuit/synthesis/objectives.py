@@ -23,8 +23,9 @@ __all__ = ["OBJECTIVES", "OBJECTIVE_TITLES", "MONOLITHIC_MAX_UNKNOWNS", "objecti
            "check_objective", "check_monolithic", "monolithic_tolerance", "cvxpy_objective", "response_stack", "objective_value",
            "objective_note", "weight_sqrt"]
 
-OBJECTIVES = ("h2", "hinf", "l1")   # spec/schema.py writes them out (standard library only; a test holds them equal)
-OBJECTIVE_TITLES = {"h2": "H2", "hinf": "H-inf", "l1": "L1", "h2+l1": "H2 + mu L1"}
+OBJECTIVES = ("h2", "hinf", "l1", "eps1", "one-to-one")   # spec/schema.py writes them out (a test holds them equal)
+OBJECTIVE_TITLES = {"h2": "H2", "hinf": "H-inf", "l1": "L1", "h2+l1": "H2 + mu L1", "eps1": "element-wise l1",
+                    "one-to-one": "induced 1-to-1"}
 # The monolithic cvxpy/Clarabel solve of a coupled objective is refused above this many unknowns (support
 # entries of R and M over k). Measured on 2 cores shared with other jobs (load average 4 to 8), the paper's
 # ring family (d = 2, c = 1, T = 20, about 144 unknowns per node): H-inf (one semidefinite cone of size
@@ -33,7 +34,7 @@ OBJECTIVE_TITLES = {"h2": "H2", "hinf": "H-inf", "l1": "L1", "h2+l1": "H2 + mu L
 # without locality (FIR, T = 10: 2.0e3 unknowns) 5.3 s for H-inf. So about a minute at each limit.
 # Clarabel reaches a 1e-10 gap on these conic programs (H-inf stalls at "optimal_inaccurate" short of 1e-12)
 COUPLED_TOLERANCE = 1e-10
-MONOLITHIC_MAX_UNKNOWNS = {"hinf": 10_000, "l1": 20_000, "h2+l1": 20_000}
+MONOLITHIC_MAX_UNKNOWNS = {"hinf": 10_000, "l1": 20_000, "h2+l1": 20_000, "eps1": 20_000, "one-to-one": 20_000}
 
 
 def objective_name(problem) -> str:
@@ -135,6 +136,10 @@ def cvxpy_objective(problem, z, H, locals_, n: int, Q, Ru, m0_free: bool):
     S = cp.reshape(G @ z, shape, order="C")
     if name == "hinf":
         return cp.sigma_max(S)
+    if name == "eps1":            # the seed author's toolbox: sum over k of the element-wise l1 norm of S(k)
+        return cp.sum(cp.abs(S))
+    if name == "one-to-one":      # max over k of the induced 1-to-1 norm (largest column sum) of S(k)
+        return cp.norm(S, 1)
     l1 = cp.norm(S, "inf")
     if name == "l1":
         return l1
@@ -165,6 +170,10 @@ def objective_value(problem, R, M, Q, Ru, h2: float) -> float:
     S = response_stack(R, M, Q, Ru, problem.method == Method.MDESIGN and problem.causal)
     if name == "hinf":
         return _largest_singular_value(S)
+    if name == "eps1":
+        return float(abs(S).sum())
+    if name == "one-to-one":
+        return float(abs(S).sum(axis=0).max(initial=0.0))
     l1 = float(abs(S).sum(axis=1).max(initial=0.0))
     return l1 if name == "l1" else float(h2) + float(problem.l1_weight) * l1
 
@@ -177,6 +186,10 @@ def objective_note(problem, value: float) -> str:
                     f"SLS_Obj_HInf): a finite-horizon surrogate, not the H-inf norm of the closed loop",
             "l1": f"largest row sum of |[Q^1/2 R(k); R_u^1/2 M(k)]| over k = {ks} side by side (SLSpy's SLS_Obj_L1)",
             "h2+l1": f"H2 + {problem.l1_weight:g} L1, L1 the largest row sum of |[Q^1/2 R(k); R_u^1/2 M(k)]| over "
-                     f"k = {ks}"}[name]
+                     f"k = {ks}",
+            "eps1": f"sum of |entries| of [Q^1/2 R(k); R_u^1/2 M(k)] over k = {ks} (the element-wise l1 norm of the "
+                    f"seed author's toolbox)",
+            "one-to-one": f"largest column sum of |[Q^1/2 R(k); R_u^1/2 M(k)]| over k = {ks} (the induced 1-to-1 "
+                          f"norm, maximized over k, of the seed author's toolbox)"}[name]
     return (f"objective {name} = {value:.6g}: the {what}; solved as one cvxpy/Clarabel problem, since it couples "
             f"the columns the column-wise solver solves one by one; the normalized cost is for H2 only")
