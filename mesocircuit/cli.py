@@ -279,6 +279,15 @@ def _fmt(v, spec=".4f"):
     return "n/a" if v is None else format(v, spec)
 
 
+def refine_line(ref: dict) -> str:
+    """The report's line for a refined controller (synthesis/refine.py)."""
+    rho = "n/a" if ref["internal_radius"] is None else f"{ref['internal_radius']:.4f}"
+    return (f"  refine     controller of order Tc = {ref['order']} for the synthesized loop (T = {ref['target_horizon']}, "
+            f"normalized {_fmt(ref['target_normalized'])}): {ref['objective']} {ref['objective_value']:.6g}, "
+            f"equation error {ref['equation_error']:.2e}, largest miss {ref['max_miss']:.2e} over "
+            f"{ref['steps_compared']} steps, loop rho {rho}")
+
+
 def format_report(result) -> str:
     from mesocircuit.analysis.report import realization_reference
 
@@ -289,13 +298,17 @@ def format_report(result) -> str:
         f"at nodes {_short(pl['actuated_nodes'])}; 0-based)",
         f"  problem    {problem_line(pr)}",
         f"  cost       {_objective_cost(r['cost'])}H2 {_fmt(r['cost']['h2'])}   LQR {_fmt(r['cost']['lqr'])}   "
-        f"normalized {_fmt(r['cost']['normalized'])}   (designed maps R, M over k = 0..T)",
+        f"normalized {_fmt(r['cost']['normalized'])}   "
+        + ("(designed maps R, M over k = 0..T)" if "refine" not in r else
+           "(the refined controller's loop with the plant, infinite horizon)"),
         implemented_line(r["cost"]),
         f"  synthesis  {result.maps.solver} ({result.maps.backend}) in {result.maps.solve_time:.2f} s; feasibility residual "
         f"{_fmt(syn['feasibility_residual'], '.1e')}"
         + ("" if syn["truncation_residual"] is None else f"; truncation residual ||Delta_T||_F = "
                                                         f"{syn['truncation_residual']:.2e}"),
     ]
+    if "refine" in r:
+        lines.append(refine_line(r["refine"]))
     status = syn.get("status")
     if status not in (None, "optimal") and not any(str(status) in note for note in syn["notes"]):
         lines.append(f"             note: solver status {status}: the solver stopped short of its accuracy "

@@ -86,7 +86,14 @@ def _synthesize(spec, plant, problem, stages):
     size = check_size(plant, problem, settings=spec.settings)
     if stages is not None:
         stages.start("synthesis")
-    return synthesize(plant, problem, spec.settings), size
+    maps = synthesize(plant, problem, spec.settings)
+    if spec.refine is not None and problem.method == spec.problem.method:   # the spec's own design, refined
+        from mesocircuit.synthesis.refine import refine_controller
+
+        if stages is not None:
+            stages.start("refinement")
+        maps = refine_controller(maps, spec.refine)
+    return maps, size
 
 
 def _realization(spec, method):

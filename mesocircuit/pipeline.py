@@ -206,6 +206,8 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
                                      f"{maps.approx.gamma:.3g}): a larger approx_locality (rob_coeff) shrinks it")
     if maps.rfd is not None:   # actuators chosen by rfd (synthesis/rfd.py): what survived, both costs
         out["rfd"] = maps.rfd.to_dict()
+    if maps.refine is not None:   # a refined controller (synthesis/refine.py): what it is and how close
+        out["refine"] = {k: (_num(v) if isinstance(v, float) else v) for k, v in maps.refine.to_dict().items()}
     out["schema"] = "mesocircuit.report/1"
     return json.loads(json.dumps(out, sort_keys=True))
 
@@ -226,6 +228,8 @@ def maps_npz(maps: ClosedLoopMaps) -> bytes:
               "state_node": maps.plant.state_node, "actuator_node": maps.plant.actuator_node}
     if maps.K is not None:
         arrays["K"] = maps.K
+    if maps.refine is not None:   # R, M are the refined controller's (order Tc); the synthesized closed loop beside
+        arrays["R_target"], arrays["M_target"] = maps.refine.target.dense_R(), maps.refine.target.dense_M()
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
     return buf.getvalue()

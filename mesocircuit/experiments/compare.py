@@ -29,6 +29,11 @@ unit impulses in w weighted sigma_w^2 and in v weighted sigma_v^2). The state-fe
 they are: the two circuits side by side. A design that does not exist (sensed too sparsely) is listed
 as refused, with the reason.
 
+Controller refinement (the spec's [refine] table, `--refine-order`; synthesis/refine.py) adds the refined
+controller's rows after the synthesized one's, each named "<realization>, refined Tc=<order>", with
+`controller` "refined" (the synthesized rows: "synthesized") and the synthesized design's H2 as its
+designed H2, so its cost ratio is what refinement cost.
+
 JSON contract (mesocircuit.compare/1): every row has the keys ROW_KEYS; fields beyond them are
 additive and readers of /1 may ignore them: per row `feedback` ("state" or "output"), `designed_h2`,
 `implemented_h2`, `note`; at the top `plant`, `problem`, `designed_h2` (the state-feedback design's),
@@ -86,7 +91,8 @@ class Comparison:
         (additive fields: module docstring)."""
         out = {"schema": COMPARE_SCHEMA, "plant": self.plant, "problem": self.problem,
                "designed_h2": _num(self.designed_h2),
-               "rows": [{k: _num(r[k]) for k in ROW_KEYS + EXTRA_ROW_KEYS + ("note",)} for r in self.rows],
+               "rows": [{k: _num(r[k]) for k in ROW_KEYS + EXTRA_ROW_KEYS + ("note",) + (
+                   ("controller",) if "controller" in r else ())} for r in self.rows],
                "refused": dict(self.refused)}
         if self.output_feedback is not None:
             out["output_feedback"] = {k: _num(v) for k, v in self.output_feedback.items()}
@@ -217,10 +223,30 @@ def compare(spec, realizations=None, output_feedback: bool | None = None) -> Com
         raise InputError(f"compare: output feedback is synthesized by SLS; method '{method.value}' has no "
                          f"output-feedback form (use method 'sls', or feedback = \"state\")")
     maps = synthesize_spec(spec)   # the size guard, then one synthesis for every realization
-    result = compare_maps(maps, tol=spec.compile_tol, realizations=chosen)
+    if maps.refine is not None:   # [refine]: the synthesized controller's rows, then the refined one's
+        result = _with_refined(compare_maps(maps.refine.target, tol=spec.compile_tol, realizations=chosen), maps,
+                               spec.compile_tol, chosen)
+    else:
+        result = compare_maps(maps, tol=spec.compile_tol, realizations=chosen)
     if not output_feedback:
         return result
     return _with_output_feedback(result, spec)
+
+
+def _with_refined(result: Comparison, refined, tol, chosen) -> Comparison:
+    """`result` (the synthesized design's rows) with the refined controller's rows appended, each named
+    "<realization>, refined Tc=<order>" (`controller` "refined"; the synthesized rows say "synthesized"). A
+    refined row's designed H2 is the synthesized design's, so its cost ratio says what refinement cost."""
+    extra = compare_maps(refined, tol=tol, realizations=chosen)
+    order = refined.refine.problem.order
+    target = float(refined.refine.target.h2_cost)
+    rows = [dict(r, controller="synthesized") for r in result.rows]
+    rows += [dict(r, realization=f"{r['realization']}, refined Tc={order}", controller="refined", designed_h2=target,
+                  cost_ratio=r["implemented_h2"] / target if target > 0 else math.nan) for r in extra.rows]
+    refused = dict(result.refused)
+    refused.update({f"{name}, refined Tc={order}": why for name, why in extra.refused.items()})
+    return Comparison(rows=tuple(rows), refused=refused, plant=result.plant, problem=result.problem,
+                      designed_h2=result.designed_h2, extras=result.extras, output_feedback=result.output_feedback)
 
 
 def _with_output_feedback(result: Comparison, spec) -> Comparison:

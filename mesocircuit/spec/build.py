@@ -20,6 +20,7 @@ if TYPE_CHECKING:  # the heavy types are imported only when a spec is built
     from mesocircuit.spec.locate import Locator
     from mesocircuit.synthesis.plant import Plant
     from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem
+    from mesocircuit.synthesis.refine import RefineProblem
 
 __all__ = ["Spec", "build", "apply", "blank", "read_texts", "spec_from_options", "route", "parse_assignments"]
 
@@ -43,6 +44,7 @@ class Spec:
     tables: Mapping[str, Mapping[str, Any]] = field(repr=False, default_factory=lambda: MappingProxyType({}))
     given_by: Mapping[str, str] = field(repr=False, default_factory=lambda: MappingProxyType({}))
     _locator: "Locator | None" = field(repr=False, default=None)
+    refine: "RefineProblem | None" = None    # the [refine] table: controller refinement, None when off
 
     @property
     def realization(self) -> str | None:
@@ -300,6 +302,10 @@ def build(tables: Mapping[str, Mapping[str, Any]], source: str, locator, given_b
     for k in keys_of("synthesis"):
         values[k.dotted] = chosen.get(k.name, default_for(k))
 
+    refine = _refine(tables["refine"], problem, chosen, ctx)
+    for k in keys_of("refine"):
+        values[k.dotted] = getattr(refine, k.name) if refine is not None else default_for(k)
+
     tol_key = key("compile.tol")
     tol = ctx.read(tol_key, tables["compile"]["tol"]) if "tol" in tables["compile"] else tol_key.default
     values["compile.tol"] = float(tol)
@@ -309,7 +315,28 @@ def build(tables: Mapping[str, Mapping[str, Any]], source: str, locator, given_b
     frozen = MappingProxyType({name: MappingProxyType(t) for name, t in tables.items()})
     return Spec(plant=plant, problem=problem, settings=settings, compile_tol=float(tol),
                 outputs=MappingProxyType(outputs), source=source, values=MappingProxyType(values), tables=frozen,
-                given_by=MappingProxyType(dict(given_by)), _locator=locator)
+                given_by=MappingProxyType(dict(given_by)), _locator=locator, refine=refine)
+
+
+def _refine(table: Mapping[str, Any], problem, chosen: Mapping[str, Any], ctx: "_Context"):
+    """The [refine] table as a RefineProblem (None when refine.order is not given), for a state-feedback SLS
+    problem only; each value is checked by RefineProblem at its own key."""
+    from mesocircuit.synthesis.refine import RefineProblem
+
+    given = {name: ctx.read(key(f"refine.{name}"), raw) for name, raw in table.items()}
+    if not given:
+        return None
+    if "order" not in given:
+        name = sorted(given)[0]
+        raise ctx.error("refine", name, f"refine.{name} sets up controller refinement, which refine.order turns on; "
+                                        f"give the controller's order (--refine-order 2) or remove refine.{name}")
+    if problem.method != Method.SLS or chosen.get("feedback", "state") == "output":
+        raise ctx.error("refine", "order", "controller refinement starts from state-feedback SLS maps; set "
+                                           "method = \"sls\" (and feedback = \"state\") or remove refine.order")
+    for name in given:
+        with ctx.blame("refine", name):
+            RefineProblem(**{"order": given.get("order", 1), name: given[name]})
+    return RefineProblem(**given)
 
 
 def _outputs_inside_spec(outputs: dict, source: str, ctx: "_Context") -> None:

@@ -13,7 +13,8 @@ from mesocircuit.spec.values import Boolean, Word
 
 __all__ = ["add_spec_flags", "spec_from_args", "flag_keys"]
 
-_GROUPS = {"plant": "plant", "synthesis": "synthesis", "compile": "compile", "output": "output files"}
+_GROUPS = {"plant": "plant", "synthesis": "synthesis", "refine": "controller refinement", "compile": "compile",
+           "output": "output files"}
 
 
 def flag_keys(command: str) -> tuple[Key, ...]:
@@ -36,11 +37,11 @@ def add_spec_flags(parser: argparse.ArgumentParser, command: str) -> None:
         for k in (k for k in keys if k.table == table):
             group = group or parser.add_argument_group(_GROUPS[table])
             if isinstance(k.type, Boolean):
-                group.add_argument(k.flag, dest=k.name, action=argparse.BooleanOptionalAction, default=None,
+                group.add_argument(k.flag, dest=k.dest, action=argparse.BooleanOptionalAction, default=None,
                                    help=_help(k))
             else:
                 metavar = "{" + ",".join(k.type.options) + "}" if isinstance(k.type, Word) else None
-                group.add_argument(k.flag, dest=k.name, metavar=metavar, help=_help(k))
+                group.add_argument(k.flag, dest=k.dest, metavar=metavar, help=_help(k))
 
 
 def spec_from_args(args: argparse.Namespace, command: str, spec_path=None):
@@ -52,15 +53,15 @@ def spec_from_args(args: argparse.Namespace, command: str, spec_path=None):
 
     texts, switches, given_by = {}, {}, {}
     for k in flag_keys(command):
-        value, phrase = getattr(args, k.name, None), f"by {k.flag}"
+        value, phrase = getattr(args, k.dest, None), f"by {k.flag}"
         if value is None and k.env and os.environ.get(k.env, "").strip():
             value, phrase = os.environ[k.env].strip(), f"by the environment variable {k.env}"
         if value is None:
             if k.cli_default is None:
                 continue
             value = k.cli_default
-        given_by[k.name] = phrase
-        (texts if isinstance(value, str) else switches)[k.name] = value
+        given_by[k.dest] = phrase
+        (texts if isinstance(value, str) else switches)[k.dest] = value
     if spec_path:
         from mesocircuit.examples import resolve_spec_path
 

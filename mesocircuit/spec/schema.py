@@ -25,7 +25,7 @@ class _Required:
 
 REQUIRED = _Required()  # the key must be given (for the kinds it applies to)
 
-TABLES = ("plant", "synthesis", "compile", "output")
+TABLES = ("plant", "synthesis", "refine", "compile", "output")
 PLANT_KINDS = ("ring", "chain", "grid", "graph", "matrices")
 # synthesis.problem.SCHEDULER_ENV (a test holds them equal), written here so that --help imports no NumPy
 SCHEDULER_ENV = "MESOCIRCUIT_SCHEDULER"
@@ -34,6 +34,8 @@ SCHEDULER_ENV = "MESOCIRCUIT_SCHEDULER"
 DEFAULT_COMPILE_TOL = 1e-10
 # synthesis.objectives.OBJECTIVES (a test holds them equal), written here for the same reason
 OBJECTIVES = ("h2", "hinf", "l1", "eps1", "one-to-one")
+# synthesis.refine.REFINE_OBJECTIVES (a test holds them equal)
+REFINE_OBJECTIVES = ("l1", "eps1", "group")
 
 
 @dataclass(frozen=True)
@@ -67,10 +69,19 @@ class Key:
     # from a spec file: a key that picks a network endpoint (a file is data, and must not choose a host)
     in_files: bool = True
     env: str | None = None
+    # False: the name is also another table's key (refine.objective, refine.locality), so it is reached by
+    # its dotted name only, and its flag's argparse dest is table_name
+    short: bool = True
 
     @property
     def dotted(self) -> str:
         return f"{self.table}.{self.name}"
+
+    @property
+    def dest(self) -> str:
+        """The name the command line parses the flag into (argparse's dest) and the short name it is
+        given by in route/with_overrides: `name`, or `table_name` for a key that shares its name."""
+        return self.name if self.short else f"{self.table}_{self.name}"
 
     @property
     def python_name(self) -> str:
@@ -201,6 +212,28 @@ SCHEMA: tuple[Key, ...] = (
     Key("synthesis", "quiet", Boolean(), "no progress output (a bar on a terminal, one line per stage on stderr "
         "otherwise)", True, "--quiet", "RunSettings.quiet",
         cli_default=False, default_note="true; command line: false", example=True),
+    # ------------------------------------------------------------------ [refine]
+    Key("refine", "order", Integer("integer >= 1"), "controller refinement (two-step SLS): find a controller "
+        "(Rc, Mc) of this order Tc that implements the synthesized closed loop, minimizing a sparsity objective + "
+        "the equation error + a stability term; the refined controller is what is compiled (state-feedback SLS)",
+        None, "--refine-order", "RefineProblem.order", default_note="none (off)", report="refine.order",
+        report_note="the refine block, only when on", example=2),
+    Key("refine", "objective", Word(REFINE_OBJECTIVES), "refinement's sparsity objective: l1 (the SLS L1 norm), "
+        "eps1 (sum of |entries|) or group (a group norm per link and lag: removes whole links and delay cells)",
+        "l1", "--refine-objective", "RefineProblem.objective", report="refine.objective", example="group",
+        short=False),
+    Key("refine", "equation_weight", Number("number > 0", finite=True), "refinement's weight on the equation error "
+        "||F [Rc; Mc] - G||_F (how far the controller's closed loop may be from the synthesized one)", 1.0,
+        "--refine-equation-weight", "RefineProblem.equation_weight", report="refine.equation_weight", example=10.0),
+    Key("refine", "stability_weight", Number("number >= 0", finite=True), "refinement's weight on the stability term "
+        "||[Delta_c(1) .. Delta_c(Tc)]||_inf of the controller's own achievability residual", 1.0,
+        "--refine-stability-weight", "RefineProblem.stability_weight", report="refine.stability_weight",
+        example=0.5),
+    Key("refine", "locality", Hops(), "the refined controller's locality d in hops", None, "--refine-locality",
+        "RefineProblem.locality", default_note='"none"', report="refine.locality", example=2, short=False),
+    Key("refine", "comm_speed", Speed(), "the refined controller's communication speed c in hops per step", None,
+        "--refine-comm-speed", "RefineProblem.comm_speed", default_note='"inf"', report="refine.comm_speed",
+        example=1, short=False),
     # ------------------------------------------------------------------ [compile]
     Key("compile", "tol", Number("number in [0, 1)"), "drop gains with |g| <= tol * max|g|", DEFAULT_COMPILE_TOL,
         "--tol", "Spec.compile_tol", report="compile.tol", python="compile_maps(tol=)", example=1e-6),
@@ -219,7 +252,7 @@ SCHEMA: tuple[Key, ...] = (
 )
 
 _BY_DOTTED = MappingProxyType({k.dotted: k for k in SCHEMA})
-_BY_NAME = MappingProxyType({k.name: k for k in SCHEMA})
+_BY_NAME = MappingProxyType({k.dest: k for k in SCHEMA})
 _ALIASES = MappingProxyType({"compile_tol": "compile.tol"})
 
 

@@ -107,6 +107,20 @@ class RefineRecord:
     implemented_cost: float
     solver_status: str
 
+    def to_dict(self) -> dict:
+        """The report JSON's refine block."""
+        p, t = self.problem, self.target
+        return {"order": int(p.order), "objective": p.objective, "equation_weight": float(p.equation_weight),
+                "stability_weight": float(p.stability_weight),
+                "locality": None if p.locality is None else int(p.locality),
+                "comm_speed": None if p.comm_speed is None else float(p.comm_speed),
+                "objective_value": self.objective_value, "equation_error": self.equation_error,
+                "stability_term": self.stability_term, "internal_radius": self.internal_radius,
+                "max_miss": self.max_miss, "steps_compared": int(self.steps_compared), "l1_norm": self.l1_norm,
+                "implemented_cost": self.implemented_cost, "target_horizon": int(t.horizon),
+                "target_h2": float(t.h2_cost), "target_normalized": t.normalized_cost,
+                "solver_status": self.solver_status}
+
     @property
     def summary(self) -> str:
         rho = "n/a" if self.internal_radius is None else f"{self.internal_radius:.4f}"

@@ -55,7 +55,8 @@ _VERBATIM = [k for k in SCHEMA if k.report and not k.report_note and (k.kinds is
 
 @pytest.mark.parametrize("k", _VERBATIM, ids=[k.dotted for k in _VERBATIM])
 def test_a_flags_value_shows_where_the_table_says(k):
-    report = _report(SMALL + _flag(k, k.example))
+    needs = ["--refine-order", "2"] if k.table == "refine" and k.name != "order" else []   # [refine] is off without it
+    report = _report(SMALL + needs + _flag(k, k.example))
     expected = k.type.read(k.name, k.example)
     assert _at(report, k.report) == pytest.approx(expected), (k.report, _at(report, k.report))
 

@@ -47,9 +47,12 @@ _OUTPUT_FEEDBACK_ONLY = ("synthesis.sensed", "synthesis.measurement_noise", "syn
 
 def _context(k):
     """The other keys a key needs: a plant kind it applies to, and that kind's required keys; the
-    output-feedback keys (sensed, the noises) need feedback = "output"."""
+    output-feedback keys (sensed, the noises) need feedback = "output"; the [refine] keys need refine.order."""
     if k.dotted in _OUTPUT_FEEDBACK_ONLY:
         return [(next(o for o in SCHEMA if o.dotted == "synthesis.feedback"), "output")]
+    if k.table == "refine" and k.name != "order":
+        order = next(o for o in SCHEMA if o.dotted == "refine.order")
+        return [(order, order.example)]
     if k.table != "plant" or k.name == "kind" or k.kinds is None:
         return []
     kind = k.kinds[0]
@@ -122,8 +125,11 @@ def test_schema_defaults_are_the_librarys():
 
 
 def test_keys_are_unique_by_short_name_and_each_has_a_flag_and_an_example():
-    names = [k.name for k in SCHEMA]
-    assert len(names) == len(set(names))  # sweeps and with_values address keys by short name
+    names = [k.dest for k in SCHEMA]
+    assert len(names) == len(set(names))  # sweeps and with_values address keys by short name (or table_name)
+    # a key that shares its name with another table's is reached by its dotted name, never by the short one
+    shared = [k for k in SCHEMA if not k.short]
+    assert shared and all(any(o.name == k.name and o.short for o in SCHEMA) for k in shared)
     flags = [k.flag for k in SCHEMA]
     assert None not in flags and len(flags) == len(set(flags))
     for k in SCHEMA:
