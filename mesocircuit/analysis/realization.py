@@ -63,9 +63,10 @@ def check_realization(graph: SignalGraph, maps, steps: int | None = None, column
     if grouping not in GROUPINGS:
         raise InputError(f"grouping must be one of {GROUPINGS}, got {grouping!r}")
     T = maps.horizon
-    approx = getattr(maps, "approx", None) is not None
-    # LQR (u = K x) never has a finite response, whatever the problem's fir flag says; nor has a design of
-    # approximate localization: FIR there only pins Delta(T) = 0, and Delta(0..T-1) still feed back
+    approx = getattr(maps, "off_recursion", False)
+    # LQR (u = K x) never has a finite response, whatever the problem's fir flag says; nor have maps off the
+    # exact recursion (approximate localization: FIR there only pins Delta(T) = 0, and Delta(0..T-1) still
+    # feed back; a refined controller)
     fir = bool(maps.problem.fir) and maps.method != Method.LQR and not approx
     n, m = maps.n_states, maps.n_inputs
     if steps is None:
