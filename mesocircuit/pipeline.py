@@ -57,6 +57,16 @@ class Result:
         """The report as the CLI writes it (sorted keys, no timings: same spec, same text)."""
         return report_json(self).decode()
 
+    def simulate(self, disturbance: str = "impulse", at=0, steps: int | None = None, seed: int | None = None):
+        """A time response of the compiled graph with its plant from rest (experiments/time_response.py):
+        `disturbance` "impulse", "step" or "noise" (seeded) in w at the nodes `at`, for `steps` steps
+        (default T + 1); an impulse w(0) = e_j gives x(k) = R(k) e_j, u(k) = M(k) e_j. Returns a TimeResponse
+        (`.x`, `.u`, `.to_csv()`, `.figure()`), as `mesocircuit simulate` writes it."""
+        from mesocircuit.experiments.time_response import time_response
+
+        steps = self.maps.horizon + 1 if steps is None else steps
+        return time_response(self.compiled.graph, disturbance, at, steps, seed, name=self.spec.plant.name)
+
     def view(self, node: int | None = None):
         """A Drawing of the controller coloured by the analysis' edge classes, as `--svg` draws it:
         the network view, or `node`'s full mesocircuit."""
@@ -249,6 +259,17 @@ class OutputFeedbackResult:
     def report_json(self) -> bytes:
         """The JSON report as `compile --feedback output --json` writes it (sorted keys, no timings)."""
         return (json.dumps(self.report, sort_keys=True, indent=2) + "\n").encode()
+
+    def simulate(self, disturbance: str = "impulse", at=0, steps: int | None = None, seed: int | None = None,
+                 measurement: bool = False):
+        """A time response of the compiled output-feedback graph with its plant from rest, as Result.simulate;
+        `measurement` puts the disturbance in v at the sensors of the nodes `at` (v(0) = e_q gives x(k) =
+        N(k) e_q, u(k) = L(k) e_q). The TimeResponse also holds y(t) = C x(t) + v(t)."""
+        from mesocircuit.experiments.time_response import time_response
+
+        steps = self.maps.horizon + 1 if steps is None else steps
+        return time_response(self.compiled.graph, disturbance, at, steps, seed, measurement=measurement,
+                             name=self.maps.plant.name)
 
     def maps_npz(self) -> bytes:
         """R, N, M, L and the measurement as `--maps` writes them (output_feedback_maps_npz)."""

@@ -1,0 +1,261 @@
+"""Time responses of a compiled controller in closed loop with its plant (`mesocircuit simulate`,
+`Result.simulate`): a disturbance (impulse, step or seeded noise) in w, or for output feedback in the
+measurement noise v, at chosen nodes (every state, or every sensor, of each node), run through the graph
+executors (graph/execute.py; output feedback: analysis.outfb.run_outfb, v injected at the measurement
+summers), never a separate simulator. Index shift as DESIGN.md section 3: w(0) = e_j gives x(k) = R(k) e_j
+and u(k) = M(k) e_j; v(0) = e_q gives x(k) = N(k) e_q and u(k) = L(k) e_q. The CSV and the figure
+(figures/time_response.py) are built in memory, written by the caller as one unit."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mesocircuit.errors import InputError
+
+__all__ = ["TimeResponse", "DISTURBANCES", "time_response", "disturbance_sequence", "parse_nodes",
+           "MAX_STEPS", "MAX_VALUES"]
+
+DISTURBANCES = ("impulse", "step", "noise")
+# a run records (steps x (n + m + p)) doubles, and the CSV writes each as text: refused above these
+MAX_STEPS = 100_000
+MAX_VALUES = 20_000_000
+
+
+@dataclass(frozen=True, eq=False)
+class TimeResponse:
+    """One closed-loop run from rest. Arrays have one row per step t = 0..steps-1:
+    `x` (steps, n) the plant state x(t), `u` (steps, m) the plant input u(t), `y` (steps, p) the
+    measurement y(t) = C x(t) + v(t) (output feedback; None for state feedback), `w` (steps, n) and `v`
+    (steps, p or 0) the disturbances that entered. `disturbance` ("impulse", "step", "noise"), `channel`
+    ("w" or "v"), `nodes` (where it entered), `seed` (noise only); `state_node`, `actuator_node`,
+    `sensor_node` (None without sensors) map each column to its network node (0-based)."""
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    y: np.ndarray | None
+    w: np.ndarray
+    v: np.ndarray
+    disturbance: str
+    channel: str
+    nodes: tuple
+    seed: int | None
+    state_node: np.ndarray
+    actuator_node: np.ndarray
+    sensor_node: np.ndarray | None = None
+    name: str = "plant"
+
+    @property
+    def steps(self) -> int:
+        return int(self.t.size)
+
+    @property
+    def columns(self) -> list[str]:
+        """The CSV header: t, x0 .. x{n-1}, u0 .. u{m-1} (then y0 .. y{p-1} for output feedback)."""
+        cols = ["t"] + [f"x{i}" for i in range(self.x.shape[1])] + [f"u{p}" for p in range(self.u.shape[1])]
+        if self.y is not None:
+            cols += [f"y{q}" for q in range(self.y.shape[1])]
+        return cols
+
+    def to_csv(self) -> bytes:
+        """The run as CSV bytes: the header `columns`, then one row per step (full float precision)."""
+        parts = [self.t[:, None].astype(float), self.x, self.u] + ([self.y] if self.y is not None else [])
+        table = np.hstack(parts)
+        lines = [",".join(self.columns)]
+        lines += [",".join(f"{int(r[0])}" if j == 0 else repr(float(v)) for j, v in enumerate(r)) for r in table]
+        return ("\n".join(lines) + "\n").encode()
+
+    def figure(self, states=None, inputs=None):
+        """A matplotlib Figure: the selected states and inputs over time (default: those of the disturbed
+        nodes and the most excited others, at most 8 each) and nodes x time heat maps of |x| and |u|."""
+        from mesocircuit.figures.time_response import draw_time_response
+
+        return draw_time_response(self, states=states, inputs=inputs)
+
+    def summary(self) -> str:
+        """Two lines for the terminal: what was run, and the peaks of |x| and |u| with their step."""
+        where = "sensors" if self.channel == "v" else "states"
+        head = (f"{self.disturbance} in {self.channel} at node(s) {_short(self.nodes)} (every {where[:-1]} of each "
+                f"node), {self.steps} steps from rest")
+        if self.seed is not None:
+            head += f", seed {self.seed}"
+        peaks = []
+        for label, arr in (("x", self.x), ("u", self.u)):
+            if arr.size:
+                t, i = np.unravel_index(int(np.argmax(np.abs(arr))), arr.shape)
+                peaks.append(f"peak |{label}| {abs(arr[t, i]):.4g} ({label}{i} at t = {t})")
+        final = float(np.abs(self.x[-1]).max(initial=0.0))
+        return head + "\n  " + "; ".join(peaks) + f"; max |x(t)| at the last step {final:.4g}"
+
+
+def _short(values) -> str:
+    from mesocircuit.analysis.report import short_list
+
+    return f"[{short_list(list(values), 12)}]"
+
+
+def parse_nodes(value, n_nodes: int, flag: str = "--at") -> tuple:
+    """Node indices from "3", "0,2,5", a list, or "all" (0-based); refused with the range otherwise."""
+    if isinstance(value, str):
+        text = value.strip().lower()
+        if text == "all":
+            return tuple(range(n_nodes))
+        try:
+            items = [int(tok) for tok in text.replace(",", " ").split()]
+        except ValueError:
+            raise InputError(f"{flag} {value!r} is not understood; give 0-based node indices such as 3 or 0,2,5, "
+                             f"or all") from None
+    elif isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+        items = [int(value)]
+    else:
+        try:
+            items = [v for v in value]
+        except TypeError:
+            raise InputError(f"{flag} must be node indices (0-based), got {value!r}") from None
+        if any(isinstance(v, bool) or not isinstance(v, (int, np.integer)) for v in items):
+            raise InputError(f"{flag} must be integer node indices (0-based), got {items[:8]}")
+        items = [int(v) for v in items]
+    if not items:
+        raise InputError(f"{flag} names no node; give at least one, e.g. {flag} 0")
+    bad = [v for v in items if not 0 <= v < n_nodes]
+    if bad:
+        raise InputError(f"{flag} node {bad[0]} is out of range: the plant has nodes 0..{n_nodes - 1} (0-based)")
+    if len(set(items)) != len(items):
+        raise InputError(f"{flag} lists a node twice ({items}); give each node once")
+    return tuple(items)
+
+
+def disturbance_sequence(kind: str, columns, steps: int, width: int, seed: int | None = None) -> np.ndarray:
+    """(steps, width) disturbances entering at `columns`: "impulse" 1 at t = 0, "step" 1 at every t,
+    "noise" independent standard normal samples (numpy's default_rng(seed): same seed, same sequence)."""
+    if kind not in DISTURBANCES:
+        raise InputError(f"--disturbance must be one of {', '.join(DISTURBANCES)}, got {kind!r}")
+    columns = np.asarray(columns, dtype=np.int64)
+    out = np.zeros((steps, width))
+    if kind == "impulse":
+        out[0, columns] = 1.0
+    elif kind == "step":
+        out[:, columns] = 1.0
+    else:
+        rng = np.random.default_rng(0 if seed is None else int(seed))
+        out[:, columns] = rng.standard_normal((steps, columns.size))
+    return out
+
+
+def _check_steps(steps, width: int) -> int:
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+        raise InputError(f"--steps must be a whole number >= 1, got {steps!r}")
+    if steps > MAX_STEPS:
+        raise InputError(f"--steps {steps} is more than the {MAX_STEPS:,} steps a run records; simulate fewer steps")
+    if steps * width > MAX_VALUES:
+        raise InputError(f"--steps {steps} would record {steps * width:,} values ({width} signals per step), more "
+                         f"than {MAX_VALUES:,}; simulate fewer steps (at most {MAX_VALUES // width:,} here)")
+    return int(steps)
+
+
+def _check_seed(seed, kind: str):
+    if seed is None:
+        return None
+    if kind != "noise":
+        raise InputError(f"--seed sets the noise sequence, but the disturbance is {kind!r}; drop it, or use "
+                         f"--disturbance noise")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InputError(f"--seed must be a whole number >= 0, got {seed!r}")
+    return int(seed)
+
+
+def time_response(graph, disturbance: str = "impulse", at=0, steps: int = 21, seed: int | None = None,
+                  measurement: bool = False, name: str | None = None) -> TimeResponse:
+    """Run `graph` (a compiled SignalGraph with its plant block; state or output feedback) from rest with a
+    disturbance at nodes `at`.
+
+    Parameters
+    ----------
+    graph : SignalGraph
+        The compiled controller with its plant (CompiledController.graph, CompiledOutputFeedback.graph).
+    disturbance : {"impulse", "step", "noise"}
+        Unit impulse at t = 0, unit step from t = 0, or standard normal noise (reproducible by `seed`).
+    at : int, str or sequence of int
+        Nodes where it enters (0-based; "all" for every node): every state of each node (w), or with
+        `measurement` every sensor of each node (v).
+    steps : int
+        Steps recorded, t = 0..steps-1.
+    seed : int, optional
+        Seed of the noise (default 0); only with disturbance "noise".
+    measurement : bool
+        Disturb the measurement noise v instead of w (output feedback only).
+
+    Returns
+    -------
+    TimeResponse
+
+    Raises
+    ------
+    InputError
+        A disturbance, node, step count or seed that does not fit the controller.
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> spec = mc.load_spec(mc.example_path("paper_ring"))
+    >>> graph = mc.compile_spec(spec).graph
+    >>> run = time_response(graph, "impulse", at=3, steps=21)
+    >>> run.x.shape, run.u.shape
+    ((21, 8), (21, 4))
+    """
+    from mesocircuit.analysis.outfb import run_outfb
+    from mesocircuit.graph.execute import simulate
+    from mesocircuit.realizations.output_feedback import measurement_of_graph
+
+    if graph.plant_block is None or graph.plant.A is None:
+        raise InputError("the graph has no plant block (or no plant matrices): compile it with its plant to "
+                         "simulate the closed loop")
+    if disturbance not in DISTURBANCES:
+        raise InputError(f"--disturbance must be one of {', '.join(DISTURBANCES)}, got {disturbance!r}")
+    seed = _check_seed(seed, disturbance)
+    plant = graph.plant
+    n, m = plant.n_states, plant.n_inputs
+    state_node = np.asarray(plant.state_node if plant.state_node is not None else np.arange(n))
+    actuator_node = np.asarray(plant.actuator_node if plant.actuator_node is not None else np.zeros(m, int))
+    nodes = parse_nodes(at, plant.n_nodes)
+    outfb = _is_output_feedback(graph)
+    if measurement and not outfb:
+        raise InputError("--measurement disturbs the measurement noise v of output feedback, but this controller "
+                         "feeds back the state; add --feedback output, or drop --measurement")
+    C = sensor_node = None
+    p = 0
+    if outfb:
+        C, sensor_node = measurement_of_graph(graph)
+        p = C.shape[0]
+    steps = _check_steps(steps, 2 * n + m + 2 * p)
+    if measurement:
+        cols = np.flatnonzero(np.isin(sensor_node, nodes))
+        if cols.size == 0:
+            raise InputError(f"--at {_short(nodes)}: no sensor sits at these nodes (sensors are at nodes "
+                             f"{_short(sorted(set(sensor_node.tolist())))}); pick a sensed node")
+        v = disturbance_sequence(disturbance, cols, steps, p, seed)
+        w = np.zeros((steps, n))
+    else:
+        w = disturbance_sequence(disturbance, np.flatnonzero(np.isin(state_node, nodes)), steps, n, seed)
+        v = np.zeros((steps, p))
+    if outfb:
+        X, U = np.empty((steps, n)), np.empty((steps, m))
+        for t, x_t, u_t in run_outfb(graph, lambda t: w[t][:, None], lambda t: v[t][:, None], steps, 1):
+            X[t], U[t] = x_t[:, 0], u_t[:, 0]
+        Y = np.asarray(C @ X.T).T + v
+    else:
+        trace = simulate(graph, w)
+        X, U, Y = trace.x, trace.u, None
+    return TimeResponse(t=np.arange(steps), x=X, u=U, y=Y, w=w, v=v, disturbance=disturbance,
+                        channel="v" if measurement else "w", nodes=nodes, seed=seed if disturbance == "noise" else None,
+                        state_node=state_node, actuator_node=actuator_node,
+                        sensor_node=None if sensor_node is None else np.asarray(sensor_node),
+                        name=str(name) if name is not None else "plant")
+
+
+def _is_output_feedback(graph) -> bool:
+    from mesocircuit.graph.ir import Role
+
+    return bool(np.any(graph.role == Role.Y))
