@@ -1,4 +1,4 @@
-"""Command line: `mesocircuit compile | check | figures | demo | view | ablate | sweep | codegen | examples`.
+"""Command line: `mesocircuit compile | check | figures | demo | view | ablate | sweep | codegen | simulate | examples`.
 Every spec argument takes a file or, where no such file exists, a shipped example by name
 (`mesocircuit compile paper_ring`; `mesocircuit examples` lists them). Argument
 parsing and printing only; the work happens in pipeline.py and the layers below. Exit codes: 0 ok, 2 bad input, 3 infeasible,
@@ -98,6 +98,9 @@ def build_parser() -> argparse.ArgumentParser:
     from mesocircuit.experiments.compare import add_parser as _add_compare_parser
 
     _add_compare_parser(sub, _add_problem_flags)  # compare (mesocircuit/experiments/compare.py)
+    from mesocircuit.experiments.simulate_command import add_parser as _add_simulate_parser
+
+    _add_simulate_parser(sub, _add_problem_flags)  # simulate (mesocircuit/experiments/simulate_command.py)
     d = sub.add_parser("demo", help="the paper's ring end to end: costs, report, drawings, figures")
     d.add_argument("--spec", help="spec file or a shipped example's name (default: paper_ring, the paper's ring, "
                                    "shipped in the package as mesocircuit/examples/paper_ring.toml)")
@@ -660,10 +663,11 @@ def main(argv=None) -> int:
     from mesocircuit.experiments.commands import COMMANDS as _EXPERIMENTS
 
     from mesocircuit.experiments.compare import cmd_compare as _cmd_compare
+    from mesocircuit.experiments.simulate_command import cmd_simulate as _cmd_simulate
 
     commands = {"compile": _cmd_compile, "check": _cmd_check, "figures": _cmd_figures, "demo": _cmd_demo,
                 "view": _cmd_view, "codegen": _cmd_codegen, "examples": _cmd_examples, "compare": _cmd_compare,
-                **_EXPERIMENTS}
+                "simulate": _cmd_simulate, **_EXPERIMENTS}
     try:
         return commands[args.command](args)
     except KeyboardInterrupt:

@@ -170,21 +170,21 @@ SCHEMA: tuple[Key, ...] = (
         "graph (DESIGN.md section 8): SLS memory patch, delayed wires, broadcast histories or plant model; LQR and "
         "M-Design have one realization each", None, "--realization", "Spec.realization", report="problem.realization",
         report_note="only when not the method's default", default_note='"patch" (SLS; LQR, M-Design: their own)',
-        python="compile_maps(realization=)", commands=("compile", "view", "codegen", "ablate", "compare"),
+        python="compile_maps(realization=)", commands=("compile", "view", "codegen", "ablate", "compare", "simulate"),
         example="wires"),
     Key("synthesis", "feedback", Word(("state", "output"), checked=True), "state feedback (every node measures "
         "its states exactly) or output feedback y = C x + v (DESIGN.md section 9)", "state", "--feedback",
         "Spec.feedback", python="synthesize_output_feedback(plant, problem, measurement(...))",
-        commands=("compile", "view", "codegen", "compare"), example="output"),
+        commands=("compile", "view", "codegen", "compare", "simulate"), example="output"),
     Key("synthesis", "sensed", Actuated(), "output feedback: nodes that measure their states (C selects them)",
         None, "--sensed", "Spec.sensed", default_note='"all" (a plant file\'s C when it has one)',
-        python="measurement(plant, sensed=)", commands=("compile", "view", "codegen", "compare"), example="even"),
+        python="measurement(plant, sensed=)", commands=("compile", "view", "codegen", "compare", "simulate"), example="even"),
     Key("synthesis", "measurement_noise", Number("number >= 0", finite=True), "output feedback: sigma_v, the "
         "standard deviation of the measurement noise v", 0.1, "--measurement-noise", "Spec.measurement_noise",
-        python="measurement(sigma_v=)", commands=("compile", "view", "codegen", "compare"), example=0.05),
+        python="measurement(sigma_v=)", commands=("compile", "view", "codegen", "compare", "simulate"), example=0.05),
     Key("synthesis", "process_noise", Number("number > 0", finite=True), "output feedback: sigma_w, the standard "
         "deviation of the process noise w", 1.0, "--process-noise", "Spec.process_noise",
-        python="measurement(sigma_w=)", commands=("compile", "view", "codegen", "compare"), example=2.0),
+        python="measurement(sigma_w=)", commands=("compile", "view", "codegen", "compare", "simulate"), example=2.0),
     # ------------------------------------------------------------------ [synthesis]: how to run it
     Key("synthesis", "solver", Word(SOLVERS), "column-wise KKT solves or one cvxpy/Clarabel problem",
         "auto", "--solver", "RunSettings.solver", report="synthesis.solver",
