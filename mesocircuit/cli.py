@@ -290,6 +290,7 @@ def format_report(result) -> str:
     lines = [
         f"mesocircuit report: {_printable(pl['name'])} ({pl['nodes']} nodes, {pl['states']} states, {pl['inputs']} actuators "
         f"at nodes {_short(pl['actuated_nodes'])}; 0-based)",
+        *([f"  plant      discretized: {_printable(pl['discretization']['note'])}"] if pl.get("discretization") else []),
         f"  problem    {problem_line(pr)}",
         f"  cost       {_objective_cost(r['cost'])}H2 {_fmt(r['cost']['h2'])}   LQR {_fmt(r['cost']['lqr'])}   "
         f"normalized {_fmt(r['cost']['normalized'])}   (designed maps R, M over k = 0..T)",

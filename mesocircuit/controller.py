@@ -106,7 +106,7 @@ def output_feedback_measurement(spec: "Spec", sensed=None, sigma_v: float = 0.1,
         from mesocircuit.synthesis.plant_files import load_output_plant_file
 
         path = spec.values["plant.file"]
-        _, meas = load_output_plant_file(path, sigma_v=sigma_v, sigma_w=sigma_w)
+        _, meas = load_output_plant_file(path, sigma_v=sigma_v, sigma_w=sigma_w, dt=spec.values.get("plant.dt"))
         if meas is not None:
             if sensed is not None:
                 raise InputError(f"--sensed and the C in {display_path(path)} both say what is measured; drop "

@@ -1,6 +1,7 @@
-"""python-control interop: `from_statespace` turns a discrete-time `control.StateSpace` into a Plant
-(and, for output feedback, the Measurement from its C), `to_statespace` turns a compiled controller
-into a discrete-time StateSpace from x to u (an output-feedback controller: from y to u), so that
+"""python-control interop: `from_statespace` turns a `control.StateSpace` into a Plant (a continuous-time
+one sampled with a zero-order hold when given dt; for output feedback also the Measurement from its C),
+`to_statespace` turns a compiled controller into a discrete-time StateSpace (at the plant's sampling time)
+from x to u (an output-feedback controller: from y to u), so that
 python-control's `feedback` / `interconnect` with the plant reproduces the closed loop.
 
 python-control is an optional extra (`pip install mesocircuit[control]`); it is imported on use.
@@ -28,32 +29,46 @@ def _control():
 
 
 def from_statespace(sys, state_node=None, actuator_node=None, topology=None, name: str = "statespace",
-                    feedback: str = "state", sensor_node=None, sigma_v: float = 0.1, sigma_w: float = 1.0):
+                    feedback: str = "state", sensor_node=None, sigma_v: float = 0.1, sigma_w: float = 1.0,
+                    dt: float | None = None):
     """A Plant from a discrete-time StateSpace (its A and B; with feedback = "state", C and D play no
-    part: the controller feeds back the state). `state_node` / `actuator_node` / `topology` (a networkx
-    graph on nodes 0..N-1 or k x 2 node pairs) default as for plant files: one state per node, actuators at
-    the node their B column drives, nodes joined where A couples them. With feedback = "output" it returns
-    (Plant, Measurement): y = C x + v from the system's C (DESIGN.md section 9; D must be zero),
-    `sensor_node` defaulting to the node of the states each row of C reads."""
+    part: the controller feeds back the state), or from a continuous-time one sampled every `dt` with a
+    zero-order hold (synthesis/discretize.py; the plant's `discretization` says so, and the report too).
+    `state_node` / `actuator_node` / `topology` (a networkx graph on nodes 0..N-1 or k x 2 node pairs)
+    default as for plant files: one state per node, actuators at the node their B column drives, nodes
+    joined where A couples them (for a sampled system: where the continuous-time A couples them). The
+    plant keeps the system's sampling time (`plant.dt`; None for dt = True), which `to_statespace` gives
+    the controller. With feedback = "output" it returns (Plant, Measurement): y = C x + v from the
+    system's C (DESIGN.md section 9; D must be zero), `sensor_node` defaulting to the node of the states
+    each row of C reads."""
     control = _control()
-    from mesocircuit.synthesis.plant_files import plant_from_matrices
+    from mesocircuit.synthesis.plant_files import discretized_plant, plant_from_matrices
 
     if not isinstance(sys, control.StateSpace):
         raise InputError(f"from_statespace needs a control.StateSpace, got {type(sys).__name__}; convert a "
                          f"transfer function with control.ss(tf)")
-    if control.isctime(sys, strict=True):
+    continuous = control.isctime(sys, strict=True)
+    if continuous and dt is None:
         A = np.asarray(sys.A, dtype=float)
         fastest = float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
         hint = (f"dt <= {0.1 / fastest:.3g} (a tenth of the fastest time constant, 1/{fastest:.3g})"
                 if fastest > 0 else "your controller's sampling time")
         raise InputError(f"the StateSpace is continuous-time (dt = 0) but mesocircuit synthesizes discrete-time "
-                         f"controllers; discretize it first, e.g. control.c2d(sys, dt) with {hint}")
+                         f"controllers; give its sampling time, from_statespace(sys, dt=...), to have it discretized by "
+                         f"zero-order hold here, or discretize it first, e.g. control.c2d(sys, dt) with {hint}")
     if sys.dt is None:
         raise InputError("the StateSpace has dt = None (time base unknown); give dt = True or the sampling time")
+    if not continuous and dt is not None:
+        raise InputError(f"the StateSpace is already discrete-time (dt = {sys.dt}), so dt = {dt!r} has nothing to "
+                         f"discretize; drop dt (the plant keeps the system's sampling time)")
     if feedback not in ("state", "output"):
         raise InputError(f"from_statespace: feedback must be 'state' or 'output', got {feedback!r}")
     plant = plant_from_matrices(np.asarray(sys.A), np.asarray(sys.B), state_node, actuator_node, topology,
                                 name=name, where="StateSpace")
+    if continuous:
+        plant = discretized_plant(plant, dt, "python-control StateSpace", "StateSpace")
+    elif sys.dt is not True:
+        plant = _with_sampling_time(plant, float(sys.dt))
     if feedback == "state":
         return plant
     from mesocircuit.synthesis.plant_files import measurement_from_matrices
@@ -64,6 +79,18 @@ def from_statespace(sys, state_node=None, actuator_node=None, topology=None, nam
                          "to y); move the feedthrough into the plant, or set D = 0")
     return plant, measurement_from_matrices(plant, np.asarray(sys.C), sensor_node, sigma_v=sigma_v, sigma_w=sigma_w,
                                             where="StateSpace")
+
+
+def _with_sampling_time(plant, dt: float):
+    from dataclasses import replace
+
+    return replace(plant, dt=dt)
+
+
+def _plant_dt(source):
+    """The sampling time of the plant behind `source` (its maps' plant), or None where it is unknown."""
+    maps = source if hasattr(source, "plant") and hasattr(source, "horizon") else getattr(source, "maps", None)
+    return getattr(getattr(maps, "plant", None), "dt", None)
 
 
 def _controller_of(source):
@@ -89,12 +116,17 @@ def _controller_of(source):
     return real, gains, int(gains.k.max(initial=1)), graph.n_states, graph.n_inputs, graph.plant
 
 
-def to_statespace(compiled, dt=True):
+def to_statespace(compiled, dt=None):
     """The compiled controller as a discrete-time StateSpace from x (n inputs, named x[i]) to u
     (m outputs, named u[p]); its matrices come from the realization the graph records (each
     realization module's `statespace`: for the SLS patch the delta-hat history, for LQR D = K).
-    M-Design reads the sensed disturbance w, not x, and has no x -> u realization here."""
+    M-Design reads the sensed disturbance w, not x, and has no x -> u realization here. `dt`: the
+    controller's sampling time; by default the plant's (`plant.dt`, from the plant file or the
+    StateSpace it came from), True (discrete, unspecified) where the plant states none (a graph alone)."""
     control = _control()
+    if dt is None:
+        dt = _plant_dt(compiled)
+        dt = True if dt is None else dt
     real, gains, T, n, m, plant = _controller_of(compiled)
     if hasattr(real, "statespace_of_graph"):   # output feedback (DESIGN.md section 9): y -> u
         graph = compiled.graph if hasattr(compiled, "graph") else compiled

@@ -180,6 +180,10 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
         "name": plant.name, "nodes": int(plant.n_nodes), "states": int(plant.n_states),
         "inputs": int(plant.n_inputs), "actuated_nodes": [int(v) for v in plant.actuated_nodes],
     }
+    if plant.discretization is not None:   # a continuous-time plant sampled here: say how (only then)
+        from mesocircuit.synthesis.discretize import discretization_record
+
+        out["plant"]["discretization"] = discretization_record(plant)
     out["problem"] = {
         "method": problem.method, "horizon": int(problem.T),
         "locality": None if problem.locality is None else int(problem.locality),
@@ -305,9 +309,15 @@ def run_output_feedback(spec: Spec, sensed="all", sigma_v: float = 0.1, sigma_w:
     maps = synthesize_output_feedback(spec.plant, spec.problem, meas)
     compiled = compile_output_feedback(maps, tol=spec.compile_tol)
     analysis = analyze_outfb(compiled)
-    return OutputFeedbackResult(maps=maps, compiled=compiled, text=outfb_report(compiled, analysis),
-                                causality_ok=analysis.causality.ok, analysis=analysis,
-                                report=outfb_report_dict(compiled, analysis))
+    text, report = outfb_report(compiled, analysis), outfb_report_dict(compiled, analysis)
+    if spec.plant.discretization is not None:   # a continuous-time plant sampled here: say how (only then)
+        from mesocircuit.synthesis.discretize import discretization_record
+
+        head, _, rest = text.partition("\n")
+        text = f"{head}\n  plant discretized: {spec.plant.discretization}\n{rest}"
+        report = dict(report, discretization=discretization_record(spec.plant))
+    return OutputFeedbackResult(maps=maps, compiled=compiled, text=text, causality_ok=analysis.causality.ok,
+                                analysis=analysis, report=report)
 
 
 # the keys of an output-feedback --maps file, with what each holds (index k first; 0-based node numbers)

@@ -142,8 +142,8 @@ def _graph(values, blame: Blame) -> Plant:
 def _matrices(values, blame: Blame) -> Plant:
     from mesocircuit.synthesis.plant_files import load_plant_file
 
-    with blame("file"):
-        return load_plant_file(values["file"])
+    with blame("dt" if values.get("dt") is not None else "file"):
+        return load_plant_file(values["file"], dt=values.get("dt"))
 
 
 def edge_graph(edges: list, n_nodes: int | None) -> nx.Graph:

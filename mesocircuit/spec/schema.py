@@ -119,6 +119,11 @@ SCHEMA: tuple[Key, ...] = (
         "actuator_node, edges, node_labels, dt; relative to the spec file", REQUIRED, "--matrices",
         kinds=("matrices",), report="plant.name", report_note="the file's stem", python="load_plant_file(path)",
         example="examples/swing_grid.npz"),
+    Key("plant", "dt", Number("number > 0", finite=True), "sampling time for a plant file that declares continuous "
+        "time (dt = 0 in it): A, B are discretized by zero-order hold (scipy.signal.cont2discrete)", None, "--dt",
+        kinds=("matrices",), default_note="none (the file must be discrete-time)", report="plant.discretization",
+        report_note="method, dt and source, only when discretized", python="load_plant_file(path, dt=)",
+        example=0.25),   # the example plant file's own dt (a dt that agrees with a discrete file is accepted)
     Key("plant", "self_weight", Number(finite=True), "diagonal of A where no self-loop is given", None,
         "--self-weight", kinds=("graph",), default_note="0", python="from_graph(self_weight=)", example=0.25),
     # ------------------------------------------------------------------ [synthesis]: the mathematics

@@ -95,6 +95,8 @@ class Plant:
 
     `state_node[i]` is the network node of state i, `actuator_node[p]` the node of actuator p,
     `topology` the undirected node graph on 0..n_nodes-1 that defines hop distances.
+    `dt` is the sampling time (None: not stated), `discretization` says how a continuous-time plant
+    was made discrete (synthesis/discretize.py; None: it was given discrete).
     """
 
     A: sp.csr_array
@@ -104,6 +106,8 @@ class Plant:
     topology: nx.Graph
     name: str = "plant"
     node_labels: tuple = field(default=())
+    dt: float | None = None
+    discretization: str | None = None
 
     def __repr__(self) -> str:  # one line, for notebooks and logs (mesocircuit.notebook)
         from mesocircuit.notebook import plant_repr
@@ -147,6 +151,10 @@ class Plant:
             object.__setattr__(self, name, value)
         if not self.node_labels:
             object.__setattr__(self, "node_labels", tuple(range(n_nodes)))
+        if self.dt is not None:
+            from mesocircuit.synthesis.discretize import check_sampling_time
+
+            object.__setattr__(self, "dt", check_sampling_time(self.dt, "Plant"))
 
     @property
     def n_states(self) -> int:

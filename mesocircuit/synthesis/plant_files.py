@@ -15,7 +15,8 @@ File layout (`.npz` and `.mat` use the same names, all indices 0-based):
   edges           k x 2 node pairs, optional (default: nodes u != v joined when A couples them)
   node_labels     length N strings or numbers, optional (kept for display)
   dt              scalar, optional: the sampling time A was discretized with (> 0); dt = 0 marks a
-                  continuous-time A, which is refused (discretize it first)
+                  continuous-time x' = A x + B u, discretized by zero-order hold when the reader gives the
+                  sampling time (`dt=`, the spec key plant.dt, --dt; synthesis/discretize.py), else refused
   C               p x n, optional (output feedback, DESIGN.md section 9): y(t) = C x(t) + v(t); dense or
                   sparse like A and B. State feedback ignores it; `load_output_plant_file` reads it.
   sensor_node     length p, optional (only with C): the node of sensor q (default: the node of the
@@ -44,7 +45,7 @@ from mesocircuit.errors import InputError
 from mesocircuit.synthesis.plant import Plant
 from mesocircuit.synthesis.plant_rules import check_input_matrix_shape, refuse_continuous_looking
 
-__all__ = ["plant_from_matrices", "load_plant_file", "load_output_plant_file", "measurement_from_matrices",
+__all__ = ["plant_from_matrices", "load_plant_file", "discretized_plant", "load_output_plant_file", "measurement_from_matrices",
            "save_plant_npz", "load_edge_graph", "plant_from_edge_file",
            "default_topology", "plant_bytes_limit", "MAX_FILE_STATES", "MAX_DENSE_ENTRIES", "MAX_PLANT_BYTES"]
 
@@ -227,16 +228,20 @@ def _labels(value, n_nodes: int, at: str) -> tuple:
 
 # ---------------------------------------------------------------- .npz / .mat files
 
-def load_plant_file(path, name: str | None = None) -> Plant:
+def load_plant_file(path, name: str | None = None, dt: float | None = None) -> Plant:
     """Read a plant from `.npz` or `.mat` (layout in the module docstring; C and sensor_node, if
-    present, are checked like every known entry but play no part: state feedback)."""
-    return _load(path, name)[0]
+    present, are checked like every known entry but play no part: state feedback). `dt`: the sampling
+    time for a file that declares continuous time (dt = 0 in it), which is then discretized by
+    zero-order hold (the plant's `discretization` says so); a file without dt = 0 refuses it."""
+    return _load(path, name, dt)[0]
 
 
-def load_output_plant_file(path, name: str | None = None, sigma_v: float = 0.1, sigma_w: float = 1.0):
+def load_output_plant_file(path, name: str | None = None, sigma_v: float = 0.1, sigma_w: float = 1.0,
+                           dt: float | None = None):
     """(Plant, Measurement or None) from `.npz` or `.mat`: the plant as `load_plant_file` reads it and,
-    when the file holds C, the measurement y = C x + v (sensor_node from the file or its default)."""
-    plant, arrays, where = _load(path, name)
+    when the file holds C, the measurement y = C x + v (sensor_node from the file or its default; a
+    zero-order hold leaves C as it is: y is sampled at the same instants as x)."""
+    plant, arrays, where = _load(path, name, dt)
     if "C" not in arrays:
         if "sensor_node" in arrays:
             raise InputError(f"{where}: holds sensor_node but no C; store C (n_sensors x n_states) beside it, or "
@@ -294,8 +299,8 @@ def _default_row_nodes(C: sp.csr_array, state_node: np.ndarray, at: str) -> np.n
     return lo.astype(np.int64)
 
 
-def _load(path, name: str | None):
-    """(Plant, the arrays read, the escaped path) of a plant file."""
+def _load(path, name: str | None, sampling: float | None = None):
+    """(Plant, the arrays read, the escaped path) of a plant file; `sampling` discretizes a file with dt = 0."""
     path = Path(path)
     where = display_path(path)
     if not path.is_file():
@@ -316,17 +321,50 @@ def _load(path, name: str | None):
         dt = dt.astype(float).ravel()
         if dt.size != 1 or not np.isfinite(dt[0]) or dt[0] < 0:
             raise InputError(f"{where}: dt must be one number >= 0 (the sampling time), got {dt.tolist()[:4]}")
-        if dt[0] == 0:
+        if dt[0] == 0 and sampling is None:
             raise InputError(f"{where}: dt = 0 marks A as continuous-time; mesocircuit needs the discrete-time "
-                             f"plant x(t+1) = A x(t) + B u(t): discretize it (control.c2d or "
-                             f"scipy.signal.cont2discrete with your sampling time) and store dt > 0")
+                             f"plant x(t+1) = A x(t) + B u(t): give the sampling time to have it discretized by "
+                             f"zero-order hold (--dt SECONDS, the spec key plant.dt, or load_plant_file(path, dt=...)), "
+                             f"or discretize it yourself (control.c2d, scipy.signal.cont2discrete) and store dt > 0")
+        if dt[0] > 0 and sampling is not None and float(sampling) != dt[0]:
+            raise InputError(f"{where}: the file is discrete-time with dt = {dt[0]:g}, but dt = {float(sampling):g} was "
+                             f"given to discretize it; drop the dt you gave (--dt, plant.dt), or store dt = 0 with the "
+                             f"continuous-time A and B")
+        file_dt = float(dt[0])
     else:
-        refuse_continuous_looking(arrays["A"], where)  # one rule for files and mc.plant_from_matrices
+        if sampling is not None:
+            raise InputError(f"{where} does not declare continuous time (it holds no dt), so the dt given has nothing "
+                             f"to discretize; store dt = 0 beside a continuous-time A to have it discretized, or "
+                             f"dt = <sampling time> if A already is discrete-time (and drop --dt / plant.dt)")
+        refuse_continuous_looking(arrays["A"], where, how="store dt = <sampling time> beside it (or dt = 0 and give "
+                                                          "--dt to have it discretized here)")
+        file_dt = None
     check_input_matrix_shape(arrays["A"], arrays["B"], where)
     plant = plant_from_matrices(arrays["A"], arrays["B"], arrays.get("state_node"), arrays.get("actuator_node"),
                                 arrays.get("edges"), arrays.get("node_labels"),
                                 name=name or path.stem, where=where)
+    if file_dt == 0:
+        plant = discretized_plant(plant, sampling, "plant file (dt = 0 in it)", where)
+    elif file_dt is not None:
+        plant = _with_dt(plant, file_dt)
     return plant, arrays, where
+
+
+def _with_dt(plant: Plant, dt: float | None, discretization: str | None = None, A=None, B=None) -> Plant:
+    return Plant(A=plant.A if A is None else A, B=plant.B if B is None else B, state_node=plant.state_node,
+                 actuator_node=plant.actuator_node, topology=plant.topology, name=plant.name,
+                 node_labels=plant.node_labels, dt=dt, discretization=discretization)
+
+
+def discretized_plant(plant: Plant, dt: float, source: str, where: str = "") -> Plant:
+    """`plant`, whose A and B are continuous-time, sampled every `dt` with a zero-order hold (synthesis/
+    discretize.py). The node maps and the topology stay those of the continuous plant: exp(A dt) couples
+    nodes beyond their physical neighbours (with entries that fall off with the hop count), and the
+    communication network a controller uses is the physical one."""
+    from mesocircuit.synthesis.discretize import discretization_note, discretize
+
+    Ad, Bd = discretize(plant.A, plant.B, dt, where)
+    return _with_dt(plant, float(dt), discretization_note(float(dt), source), A=Ad, B=Bd)
 
 
 def plant_bytes_limit() -> int:

@@ -111,7 +111,7 @@ def actuator_subplant(plant: Plant, keep: np.ndarray) -> Plant:
     keep = np.asarray(keep, dtype=np.int64)
     return Plant(A=plant.A, B=sp.csr_array(plant.B[:, keep]), state_node=plant.state_node,
                  actuator_node=plant.actuator_node[keep], topology=plant.topology, name=plant.name,
-                 node_labels=plant.node_labels)
+                 node_labels=plant.node_labels, dt=plant.dt, discretization=plant.discretization)
 
 
 def synthesize_rfd(plant: Plant, problem: SynthesisProblem, settings: RunSettings | None = None):
