@@ -306,7 +306,7 @@ def run_output_feedback(spec: Spec, sensed="all", sigma_v: float = 0.1, sigma_w:
                          "implemented); drop rfd or use feedback = \"state\"")
     if meas is None:
         meas = measurement(spec.plant, sensed, sigma_v=sigma_v, sigma_w=sigma_w)
-    maps = synthesize_output_feedback(spec.plant, spec.problem, meas)
+    maps = synthesize_output_feedback(spec.plant, spec.problem, meas, quiet=spec.settings.quiet)
     compiled = compile_output_feedback(maps, tol=spec.compile_tol)
     analysis = analyze_outfb(compiled)
     text, report = outfb_report(compiled, analysis), outfb_report_dict(compiled, analysis)

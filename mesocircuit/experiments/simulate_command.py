@@ -112,6 +112,6 @@ def _output_feedback_graph(spec, stages):
                                        sigma_v=spec.values["synthesis.measurement_noise"],
                                        sigma_w=spec.values["synthesis.process_noise"])
     stages.start("synthesis")
-    maps = synthesize_output_feedback(spec.plant, spec.problem, meas)
+    maps = synthesize_output_feedback(spec.plant, spec.problem, meas, quiet=spec.settings.quiet)
     stages.start("compile")
     return compile_output_feedback(maps, tol=spec.compile_tol).graph

@@ -41,6 +41,7 @@ is what lets the jittered ring(10^4), one factorization per local problem, fit.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -357,7 +358,7 @@ def _split(qp, D):
 
 
 def solve_admm(qp, tol: float = ADMM_TOL, max_iter: int = 5000, rho: float = 2.0, memory: int = 20,
-               shared_only: bool = False, monitor=None):
+               shared_only: bool = False, monitor=None, progress=None):
     """minimize z'Hz s.t. C z = b (an assembled `QPData`) by consensus ADMM over column-wise and row-wise
     local problems (module docstring), with one BLAS thread (the local matrices are small: a threaded
     BLAS on a shared machine is many times slower on them). Returns (z, ADMMReport). Raises
@@ -365,14 +366,31 @@ def solve_admm(qp, tol: float = ADMM_TOL, max_iter: int = 5000, rho: float = 2.0
     converge returns converged=False. `shared_only`: raise NoSharing before any factorization when most
     local problems differ (on jittered plants each local problem has its own factorization and the
     iteration needs more steps: "auto" prefers the exact path where that fits). `monitor(it, z)`: called
-    with every iteration's column copy (benchmarks trace the cost with it)."""
+    with every iteration's column copy (benchmarks trace the cost with it). `progress` (a
+    mesocircuit.progress.Progress): told the iterations done, the primal residual and the iterations left
+    at the residual's rate over the last PROGRESS_WINDOW iterations."""
     from mesocircuit.threads import one_blas_thread
 
     with one_blas_thread():
-        return _solve_admm(qp, tol, max_iter, rho, memory, shared_only, monitor)
+        return _solve_admm(qp, tol, max_iter, rho, memory, shared_only, monitor, progress)
 
 
-def _solve_admm(qp, tol, max_iter, rho, memory, shared_only, monitor=None):
+# the iterations left are estimated from the primal residual's geometric rate over this many iterations
+PROGRESS_WINDOW = 20
+
+
+def _iterations_left(history: list, tol: float) -> float | None:
+    """At the rate r of the last PROGRESS_WINDOW iterations, log(tol / residual) / log(r) more (None: no rate)."""
+    if len(history) <= PROGRESS_WINDOW or history[-1] <= tol:
+        return None if history and history[-1] > tol else 0.0
+    old, now = history[-1 - PROGRESS_WINDOW], history[-1]
+    if not (0 < now < old):
+        return None
+    rate = (now / old) ** (1.0 / PROGRESS_WINDOW)
+    return math.log(tol / now) / math.log(rate)
+
+
+def _solve_admm(qp, tol, max_iter, rho, memory, shared_only, monitor=None, progress=None):
     t0 = time.perf_counter()
     w = qp.H.diagonal()
     D = np.where(w > 0, np.where(w > 0, w, 1.0) ** (-0.5 * _METRIC), 1.0)
@@ -408,6 +426,9 @@ def _solve_admm(qp, tol, max_iter, rho, memory, shared_only, monitor=None):
         history.append(primal)
         if monitor is not None:
             monitor(it, D * x)
+        if progress is not None:
+            progress.update(it, left=_iterations_left(history, tol), detail=f"primal residual {primal:.1e} "
+                                                                            f"(stops at {tol:g})")
         if primal < 0.5 * ref:
             best_it, ref = it, primal
         if primal < best[0]:

@@ -668,14 +668,16 @@ def _sqrt_psd(W: np.ndarray) -> np.ndarray:
 
 # ------------------------------------------------------------------ entry point
 
-def _run_admm(qp: QPData, strict: bool):
+def _run_admm(qp: QPData, strict: bool, quiet: bool = True):
     """(z, ADMMReport) from the ADMM, or None when `strict` is off and it did not converge or most local
     problems differ (a jittered plant: the ADMM's slow tail loses to the exact path; the caller then
     takes it). Inconsistent local equations are the problem's infeasibility."""
+    from mesocircuit.progress import Progress
     from mesocircuit.synthesis.outfb_admm import LocalInfeasible, NoSharing, solve_admm
 
     try:
-        z, report = solve_admm(qp, shared_only=not strict and qp.n_vars <= ADMM_EXACT_MAX_VARS)
+        with Progress(None, "synthesis", "ADMM iterations", quiet=quiet) as bar:
+            z, report = solve_admm(qp, shared_only=not strict and qp.n_vars <= ADMM_EXACT_MAX_VARS, progress=bar)
     except LocalInfeasible as exc:
         raise KKTInfeasible(exc.residual, np.zeros(qp.n_vars)) from None
     except NoSharing:
@@ -693,7 +695,8 @@ def _run_admm(qp: QPData, strict: bool):
 
 
 def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Measurement,
-                               solver: str = "auto", reference: bool | None = None) -> OutputFeedbackMaps:
+                               solver: str = "auto", reference: bool | None = None,
+                               quiet: bool = True) -> OutputFeedbackMaps:
     """Solve section 9's output-feedback problem. `solver`: "sparse" (the assembled QP, one supernodal
     sparse LDL' in Clarabel: exact), "kkt" (the same QP by the proximal method of multipliers on one
     qdldl factorization: exact, slower), "cvxpy" (an independent dense Clarabel formulation, small
@@ -704,7 +707,8 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
     sharing; else, or when it does not converge, "sparse").
     `reference`: compute the centralized optimal cost that normalizes the H2 cost (None: through the
     Fourier decomposition when plant and sensors are translation invariant, else densely up to
-    AUTO_DENSE_LIMIT states). Raises InputError, InfeasibleError (with a checked diagnosis) or
+    AUTO_DENSE_LIMIT states). `quiet` False: the ADMM's iterations, residual and time left on stderr
+    (mesocircuit/progress.py). Raises InputError, InfeasibleError (with a checked diagnosis) or
     SolverError."""
     from mesocircuit.synthesis.objectives import couples_columns, objective_name
     from mesocircuit.synthesis.weights import weight_matrices
@@ -742,7 +746,7 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
             admm = None
             local = qp.n_vars / max(1, plant.n_states + meas.n_sensors)
             if solver == "admm" or (solver == "auto" and qp.n_vars >= ADMM_MIN_VARS and local <= ADMM_MAX_LOCAL):
-                admm = _run_admm(qp, strict=solver == "admm")
+                admm = _run_admm(qp, strict=solver == "admm", quiet=quiet)
             if admm is not None:
                 z, convergence = admm
                 maps = _maps_from_vector(qp, z, sup)

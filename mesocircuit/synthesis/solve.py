@@ -4,7 +4,6 @@ serial, joblib or Dask) or monolithic (cvxpy + Clarabel), returning frozen Close
 from __future__ import annotations
 
 import math
-import sys
 import time
 
 import numpy as np
@@ -222,11 +221,23 @@ def _chunks(columns: np.ndarray, workers: int) -> list[np.ndarray]:
     return [columns[i:i + size] for i in range(0, columns.size, size)]
 
 
-def _progress(settings: RunSettings, total: int, label: str):
-    from tqdm.auto import tqdm
+# the first serial chunk is cut to this many columns, so that the progress estimate comes early
+PROBE_COLUMNS = 16
 
-    enabled = not settings.quiet and sys.stderr.isatty()
-    return tqdm(total=total, desc=label, unit="col", disable=not enabled, leave=False)
+
+def _with_probe(chunks: list[np.ndarray]) -> list[np.ndarray]:
+    """`chunks` with the first one split after PROBE_COLUMNS columns (the same columns, in the same order)."""
+    if not chunks or chunks[0].size <= 2 * PROBE_COLUMNS:
+        return chunks
+    return [chunks[0][:PROBE_COLUMNS], chunks[0][PROBE_COLUMNS:], *chunks[1:]]
+
+
+def _progress(settings: RunSettings, total: int, label: str):
+    """Columns solved, with the time left (a bar on a terminal, a line every few seconds elsewhere;
+    mesocircuit/progress.py); nothing when quiet."""
+    from mesocircuit.progress import Progress
+
+    return Progress(total, label, "columns", quiet=settings.quiet)
 
 
 def _within(table: sp.csr_array, radius: float) -> sp.csr_array:
@@ -274,12 +285,12 @@ def _solve_columnwise(ctx, columns, plant, problem, settings, wide_hops):
                 for task, res in zip(tasks, parallel_map(_solve_task, [(ctx, task) for task in tasks],
                                                          min(workers, len(tasks)))):
                     results.extend(res)
-                    bar.update(sum(c.size for c in task))
+                    bar.advance(sum(c.size for c in task))
             else:
                 mode = "serial"
-                for chunk in chunks:
+                for chunk in (_with_probe(chunks) if ctx.layout is None else chunks):
                     results.append(_solve_chunk(ctx, chunk))
-                    bar.update(chunk.size)
+                    bar.advance(chunk.size)
     except ColumnInfeasible as exc:
         raise _diagnose_infeasible(plant, problem, exc.column, exc.residual) from None
     except ColumnNumericalFailure as exc:
@@ -319,7 +330,7 @@ def _run_dask(address: str, ctx, chunks, bar):
                 results[index[fut.key]] = fut.result()
             except (ColumnInfeasible, ColumnNumericalFailure):
                 raise
-            bar.update(chunks[index[fut.key]].size)
+            bar.advance(chunks[index[fut.key]].size)
         return results
     finally:
         client.close()
