@@ -55,6 +55,9 @@ _EXPORTS = {
     "ablate_blocks": "mesocircuit.experiments",
     "sweep": "mesocircuit.experiments",
     "tolerance_price": "mesocircuit.experiments",
+    # time responses of a compiled controller with its plant (what `mesocircuit simulate` writes)
+    "time_response": "mesocircuit.experiments.time_response",
+    "TimeResponse": "mesocircuit.experiments.time_response",
     # bring your own plant (python-control is an optional extra)
     "load_plant_file": "mesocircuit.synthesis.plant_files",
     "plant_from_matrices": "mesocircuit.synthesis.plant_rules",  # the file rules, then plant_files

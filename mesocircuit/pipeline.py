@@ -306,9 +306,15 @@ def run_output_feedback(spec: Spec, sensed="all", sigma_v: float = 0.1, sigma_w:
                          "implemented); drop rfd or use feedback = \"state\"")
     if meas is None:
         meas = measurement(spec.plant, sensed, sigma_v=sigma_v, sigma_w=sigma_w)
-    maps = synthesize_output_feedback(spec.plant, spec.problem, meas, quiet=spec.settings.quiet)
-    compiled = compile_output_feedback(maps, tol=spec.compile_tol)
-    analysis = analyze_outfb(compiled)
+    from mesocircuit.progress import Stages
+
+    with Stages(["synthesis", "compile", "analysis"], quiet=spec.settings.quiet) as stages:   # as run's stages
+        stages.start("synthesis")
+        maps = synthesize_output_feedback(spec.plant, spec.problem, meas, quiet=spec.settings.quiet)
+        stages.start("compile")
+        compiled = compile_output_feedback(maps, tol=spec.compile_tol)
+        stages.start("analysis")
+        analysis = analyze_outfb(compiled)
     text, report = outfb_report(compiled, analysis), outfb_report_dict(compiled, analysis)
     if spec.plant.discretization is not None:   # a continuous-time plant sampled here: say how (only then)
         from mesocircuit.synthesis.discretize import discretization_record
