@@ -46,6 +46,19 @@ def test_state_feedback_impulse_reproduces_R_and_M(paper_result, node):
     assert _rel_err(run.u, M[:, :, node]) < REL
 
 
+def test_a_multi_state_node_is_disturbed_in_every_state():
+    # the swing grid: (angle, frequency) per bus; w(0) = sum of e_i over the node's states
+    import mesocircuit as mc
+
+    spec = mc.load_spec(mc.example_path("swing_grid"))
+    compiled = mc.compile_spec(spec).compiled
+    run = time_response(compiled.graph, "impulse", at=2, steps=compiled.maps.horizon + 1)
+    states = np.flatnonzero(spec.plant.state_node == 2)
+    assert states.size == 2
+    assert _rel_err(run.x, compiled.maps.dense_R()[:, :, states].sum(axis=-1)) < REL
+    assert _rel_err(run.u, compiled.maps.dense_M()[:, :, states].sum(axis=-1)) < REL
+
+
 def test_mdesign_impulse_reproduces_its_maps(mdesign_compiled):
     run = time_response(mdesign_compiled.graph, "impulse", at=5, steps=mdesign_compiled.maps.horizon + 1)
     assert _rel_err(run.x, mdesign_compiled.maps.dense_R()[:, :, 5]) < REL
