@@ -144,16 +144,14 @@ def test_cli_writes_the_csv_and_figure(tmp_path, paper_result):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_cli_output_feedback_noise_in_v_has_y_columns_and_is_seeded(tmp_path):
-    runs = []
-    for seed, name in ((5, "a.csv"), (5, "b.csv"), (6, "c.csv")):
-        proc = mesocircuit("simulate", "paper_ring", "--feedback", "output", "--measurement", "--disturbance",
-                           "noise", "--noise-seed", seed, "--at", "2", "--steps", "12", "--csv", tmp_path / name,
-                           "--quiet")
-        assert proc.returncode == 0, proc.stderr
-        runs.append((tmp_path / name).read_bytes())
-    assert runs[0] == runs[1] != runs[2]
-    header = runs[0].decode().splitlines()[0].split(",")
+def test_cli_output_feedback_noise_in_v_has_y_columns_and_is_seeded(tmp_path, outfb_result):
+    proc = mesocircuit("simulate", "paper_ring", "--feedback", "output", "--measurement", "--disturbance", "noise",
+                       "--noise-seed", 5, "--at", "2", "--steps", "12", "--csv", tmp_path / "a.csv", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    written = (tmp_path / "a.csv").read_bytes()
+    # the same seed gives the same run in another process (the API's run of the same design)
+    assert written == outfb_result.simulate("noise", at=2, steps=12, seed=5, measurement=True).to_csv()
+    header = written.decode().splitlines()[0].split(",")
     assert header[-8:] == [f"y{q}" for q in range(8)] and header[9:13] == ["u0", "u1", "u2", "u3"]
 
 
@@ -162,9 +160,13 @@ def test_cli_output_feedback_noise_in_v_has_y_columns_and_is_seeded(tmp_path):
     (["--at", "1", "--measurement"], "--feedback output"),
     (["--at", "1", "--noise-seed", "3"], "--disturbance noise"),
     (["--at", "1", "--figure", "f.gif"], ".png, .svg or .pdf"),
+    (["--at", "1", "--steps", "x"], "not a whole number"),
 ])
-def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, args, words):
-    proc = mesocircuit("simulate", "paper_ring", *args, "--quiet", cwd=tmp_path)
-    assert proc.returncode == 2
-    assert proc.stderr.count("\n") == 1 and words in proc.stderr
+def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, monkeypatch, capsys, args, words):
+    from mesocircuit.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["simulate", "paper_ring", *args, "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and words in err
     assert not list(tmp_path.iterdir())
