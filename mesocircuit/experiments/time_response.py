@@ -159,10 +159,10 @@ def _check_seed(seed, kind: str):
     if seed is None:
         return None
     if kind != "noise":
-        raise InputError(f"--seed sets the noise sequence, but the disturbance is {kind!r}; drop it, or use "
+        raise InputError(f"seed (--noise-seed) sets the noise sequence, but the disturbance is {kind!r}; drop it, or use "
                          f"--disturbance noise")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise InputError(f"--seed must be a whole number >= 0, got {seed!r}")
+        raise InputError(f"seed (--noise-seed) must be a whole number >= 0, got {seed!r}")
     return int(seed)
 
 
