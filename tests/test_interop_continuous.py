@@ -132,6 +132,7 @@ def test_cli_discretizes_with_dt_and_the_report_says_how(tmp_path):
     proc = mesocircuit("simulate", "--plant", "matrices", "--matrices", "msd.npz", "--dt", DT, "--horizon", "10",
                        "--at", "1", "--disturbance", "step", "--steps", "15", "--csv", "s.csv", "--quiet", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
+    assert "plant discretized: zero-order hold" in proc.stdout
     table = np.loadtxt(tmp_path / "s.csv", delimiter=",", skiprows=1)
     x, u = table[:, 1:9], table[:, 9:13]
     ref = control.c2d(control.ss(A, B, np.eye(8), 0), DT, "zoh")

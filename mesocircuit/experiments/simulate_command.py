@@ -90,6 +90,8 @@ def cmd_simulate(args) -> int:
     print(f"mesocircuit simulate: {display_path(spec.plant.name)} ({spec.plant.n_nodes} nodes, "
           f"{spec.plant.n_states} states, {spec.plant.n_inputs} actuators; "
           f"{'output' if outfb else 'state'} feedback, {spec.problem.method}); 0-based")
+    if spec.plant.discretization is not None:   # a continuous-time plant sampled here: say how
+        print(f"  plant discretized: {spec.plant.discretization}")
     print(f"  {run.summary()}")
     for path in payloads:
         print(f"  wrote      {display_path(path)}")
