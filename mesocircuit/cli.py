@@ -1,4 +1,4 @@
-"""Command line: `mesocircuit compile | check | figures | demo | view | ablate | sweep | codegen | examples`.
+"""Command line: `mesocircuit compile | check | figures | demo | view | ablate | sweep | codegen | simulate | examples`.
 Every spec argument takes a file or, where no such file exists, a shipped example by name
 (`mesocircuit compile paper_ring`; `mesocircuit examples` lists them). Argument
 parsing and printing only; the work happens in pipeline.py and the layers below. Exit codes: 0 ok, 2 bad input, 3 infeasible,
@@ -104,6 +104,9 @@ def build_parser() -> argparse.ArgumentParser:
     from mesocircuit.experiments.compare import add_parser as _add_compare_parser
 
     _add_compare_parser(sub, _add_problem_flags)  # compare (mesocircuit/experiments/compare.py)
+    from mesocircuit.experiments.simulate_command import add_parser as _add_simulate_parser
+
+    _add_simulate_parser(sub, _add_problem_flags)  # simulate (mesocircuit/experiments/simulate_command.py)
     d = sub.add_parser("demo", help="the paper's ring end to end: costs, report, drawings, figures")
     d.add_argument("--spec", help="spec file or a shipped example's name (default: paper_ring, the paper's ring, "
                                    "shipped in the package as mesocircuit/examples/paper_ring.toml)")
@@ -305,6 +308,7 @@ def format_report(result) -> str:
     lines = [
         f"mesocircuit report: {_printable(pl['name'])} ({pl['nodes']} nodes, {pl['states']} states, {pl['inputs']} actuators "
         f"at nodes {_short(pl['actuated_nodes'])}; 0-based)",
+        *([f"  plant      discretized: {_printable(pl['discretization']['note'])}"] if pl.get("discretization") else []),
         f"  problem    {problem_line(pr)}",
         f"  cost       {_objective_cost(r['cost'])}H2 {_fmt(r['cost']['h2'])}   LQR {_fmt(r['cost']['lqr'])}   "
         f"normalized {_fmt(r['cost']['normalized'])}"
@@ -681,10 +685,11 @@ def main(argv=None) -> int:
     from mesocircuit.experiments.commands import COMMANDS as _EXPERIMENTS
 
     from mesocircuit.experiments.compare import cmd_compare as _cmd_compare
+    from mesocircuit.experiments.simulate_command import cmd_simulate as _cmd_simulate
 
     commands = {"compile": _cmd_compile, "check": _cmd_check, "figures": _cmd_figures, "demo": _cmd_demo,
                 "view": _cmd_view, "codegen": _cmd_codegen, "examples": _cmd_examples, "compare": _cmd_compare,
-                **_EXPERIMENTS}
+                "simulate": _cmd_simulate, **_EXPERIMENTS}
     try:
         return commands[args.command](args)
     except KeyboardInterrupt:

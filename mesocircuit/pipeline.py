@@ -57,6 +57,16 @@ class Result:
         """The report as the CLI writes it (sorted keys, no timings: same spec, same text)."""
         return report_json(self).decode()
 
+    def simulate(self, disturbance: str = "impulse", at=0, steps: int | None = None, seed: int | None = None):
+        """A time response of the compiled graph with its plant from rest (experiments/time_response.py):
+        `disturbance` "impulse", "step" or "noise" (seeded) in w at the nodes `at`, for `steps` steps
+        (default T + 1); an impulse w(0) = e_j gives x(k) = R(k) e_j, u(k) = M(k) e_j. Returns a TimeResponse
+        (`.x`, `.u`, `.to_csv()`, `.figure()`), as `mesocircuit simulate` writes it."""
+        from mesocircuit.experiments.time_response import time_response
+
+        steps = self.maps.horizon + 1 if steps is None else steps
+        return time_response(self.compiled.graph, disturbance, at, steps, seed, name=self.spec.plant.name)
+
     def view(self, node: int | None = None):
         """A Drawing of the controller coloured by the analysis' edge classes, as `--svg` draws it:
         the network view, or `node`'s full mesocircuit."""
@@ -170,6 +180,10 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
         "name": plant.name, "nodes": int(plant.n_nodes), "states": int(plant.n_states),
         "inputs": int(plant.n_inputs), "actuated_nodes": [int(v) for v in plant.actuated_nodes],
     }
+    if plant.discretization is not None:   # a continuous-time plant sampled here: say how (only then)
+        from mesocircuit.synthesis.discretize import discretization_record
+
+        out["plant"]["discretization"] = discretization_record(plant)
     out["problem"] = {
         "method": problem.method, "horizon": int(problem.T),
         "locality": None if problem.locality is None else int(problem.locality),
@@ -272,6 +286,17 @@ class OutputFeedbackResult:
         """The JSON report as `compile --feedback output --json` writes it (sorted keys, no timings)."""
         return (json.dumps(self.report, sort_keys=True, indent=2) + "\n").encode()
 
+    def simulate(self, disturbance: str = "impulse", at=0, steps: int | None = None, seed: int | None = None,
+                 measurement: bool = False):
+        """A time response of the compiled output-feedback graph with its plant from rest, as Result.simulate;
+        `measurement` puts the disturbance in v at the sensors of the nodes `at` (v(0) = e_q gives x(k) =
+        N(k) e_q, u(k) = L(k) e_q). The TimeResponse also holds y(t) = C x(t) + v(t)."""
+        from mesocircuit.experiments.time_response import time_response
+
+        steps = self.maps.horizon + 1 if steps is None else steps
+        return time_response(self.compiled.graph, disturbance, at, steps, seed, measurement=measurement,
+                             name=self.maps.plant.name)
+
     def maps_npz(self) -> bytes:
         """R, N, M, L and the measurement as `--maps` writes them (output_feedback_maps_npz)."""
         return output_feedback_maps_npz(self.maps)
@@ -303,9 +328,15 @@ def run_output_feedback(spec: Spec, sensed="all", sigma_v: float = 0.1, sigma_w:
                          "implemented); drop rfd or use feedback = \"state\"")
     if meas is None:
         meas = measurement(spec.plant, sensed, sigma_v=sigma_v, sigma_w=sigma_w)
-    maps = synthesize_output_feedback(spec.plant, spec.problem, meas)
-    compiled = compile_output_feedback(maps, tol=spec.compile_tol)
-    analysis = analyze_outfb(compiled)
+    from mesocircuit.progress import Stages
+
+    with Stages(["synthesis", "compile", "analysis"], quiet=spec.settings.quiet) as stages:   # as run's stages
+        stages.start("synthesis")
+        maps = synthesize_output_feedback(spec.plant, spec.problem, meas, quiet=spec.settings.quiet)
+        stages.start("compile")
+        compiled = compile_output_feedback(maps, tol=spec.compile_tol)
+        stages.start("analysis")
+        analysis = analyze_outfb(compiled)
     report = outfb_report_dict(compiled, analysis)
     report["cost"]["normalized_meaningful"] = (None if report["cost"].get("normalized") is None
                                                else analysis.health.stable is not False)
@@ -316,8 +347,15 @@ def run_output_feedback(spec: Spec, sensed="all", sigma_v: float = 0.1, sigma_w:
         report["health"]["warning"] = outfb_finding(analysis.health)
         _mark_unstable(report, spec, analysis.health, meas=meas)
         warning = warning_block(report["health"], head="WARNING: ", indent="  ")
-    return OutputFeedbackResult(maps=maps, compiled=compiled, text=outfb_report(compiled, analysis, warning),
-                                causality_ok=analysis.causality.ok, analysis=analysis, report=report)
+    text = outfb_report(compiled, analysis, warning)
+    if spec.plant.discretization is not None:   # a continuous-time plant sampled here: say how (only then)
+        from mesocircuit.synthesis.discretize import discretization_record
+
+        head, _, rest = text.partition("\n")
+        text = f"{head}\n  plant discretized: {spec.plant.discretization}\n{rest}"
+        report = dict(report, discretization=discretization_record(spec.plant))
+    return OutputFeedbackResult(maps=maps, compiled=compiled, text=text, causality_ok=analysis.causality.ok,
+                                analysis=analysis, report=report)
 
 
 

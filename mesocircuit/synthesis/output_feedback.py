@@ -668,14 +668,16 @@ def _sqrt_psd(W: np.ndarray) -> np.ndarray:
 
 # ------------------------------------------------------------------ entry point
 
-def _run_admm(qp: QPData, strict: bool):
+def _run_admm(qp: QPData, strict: bool, quiet: bool = True):
     """(z, ADMMReport) from the ADMM, or None when `strict` is off and it did not converge or most local
     problems differ (a jittered plant: the ADMM's slow tail loses to the exact path; the caller then
     takes it). Inconsistent local equations are the problem's infeasibility."""
+    from mesocircuit.progress import Progress
     from mesocircuit.synthesis.outfb_admm import LocalInfeasible, NoSharing, solve_admm
 
     try:
-        z, report = solve_admm(qp, shared_only=not strict and qp.n_vars <= ADMM_EXACT_MAX_VARS)
+        with Progress(None, "synthesis", "ADMM iterations", quiet=quiet) as bar:
+            z, report = solve_admm(qp, shared_only=not strict and qp.n_vars <= ADMM_EXACT_MAX_VARS, progress=bar)
     except LocalInfeasible as exc:
         raise KKTInfeasible(exc.residual, np.zeros(qp.n_vars)) from None
     except NoSharing:
@@ -706,7 +708,7 @@ def _confirm_infeasible(qp: QPData, claim: str) -> KKTInfeasible:
                       f"use solver 'sparse' (or 'auto')", status="not_converged")
 
 
-def solve_assembled(qp: QPData, plant: Plant, meas: Measurement, solver: str = "auto"):
+def solve_assembled(qp: QPData, plant: Plant, meas: Measurement, solver: str = "auto", quiet: bool = True):
     """Solve the assembled problem `qp` as synthesize_output_feedback does for `solver` (any of
     OUTFB_SOLVERS but "cvxpy"): returns (z, status, solver name, iterations, note, ADMMReport or None).
     Raises KKTInfeasible only on the one verdict (the exact sparse solve fails, or the ADMM finds a
@@ -716,7 +718,7 @@ def solve_assembled(qp: QPData, plant: Plant, meas: Measurement, solver: str = "
     local = qp.n_vars / max(1, plant.n_states + meas.n_sensors)
     admm = None
     if solver == "admm" or (solver == "auto" and qp.n_vars >= ADMM_MIN_VARS and local <= ADMM_MAX_LOCAL):
-        admm = _run_admm(qp, strict=solver == "admm")
+        admm = _run_admm(qp, strict=solver == "admm", quiet=quiet)
     if admm is not None:
         z, convergence = admm
         return z, "optimal", "admm", convergence.iterations, convergence.summary(), convergence
@@ -753,7 +755,8 @@ def feasible(plant: Plant, problem: SynthesisProblem, meas: Measurement) -> bool
 
 
 def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Measurement,
-                               solver: str = "auto", reference: bool | None = None) -> OutputFeedbackMaps:
+                               solver: str = "auto", reference: bool | None = None,
+                               quiet: bool = True) -> OutputFeedbackMaps:
     """Solve section 9's output-feedback problem. `solver`: "sparse" (the assembled QP, one supernodal
     sparse LDL' in Clarabel: exact), "kkt" (the same QP by the proximal method of multipliers on one
     qdldl factorization: exact, slower), "cvxpy" (an independent dense Clarabel formulation, small
@@ -766,7 +769,8 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
     `reference`: compute the centralized optimal cost that normalizes the H2 cost (with the controller's
     information: y(0..t-s) under a sensing delay s; outfb_reference) (None: through the
     Fourier decomposition when plant and sensors are translation invariant, else densely up to
-    AUTO_DENSE_LIMIT states). Raises InputError, InfeasibleError (with a checked diagnosis) or
+    AUTO_DENSE_LIMIT states). `quiet` False: the ADMM's iterations, residual and time left on stderr
+    (mesocircuit/progress.py). Raises InputError, InfeasibleError (with a checked diagnosis) or
     SolverError."""
     from mesocircuit.synthesis.objectives import couples_columns, objective_name
     from mesocircuit.synthesis.weights import weight_matrices
@@ -801,7 +805,7 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
             name = "cvxpy-clarabel"
         else:
             qp = assemble(plant, problem, meas, sup, Q, Ru)
-            z, status, name, iterations, note, convergence = solve_assembled(qp, plant, meas, solver)
+            z, status, name, iterations, note, convergence = solve_assembled(qp, plant, meas, solver, quiet=quiet)
             maps = _maps_from_vector(qp, z, sup)
             notes.append(note)
     except KKTInfeasible as exc:
