@@ -18,7 +18,7 @@ import scipy.sparse as sp
 
 from mesocircuit.errors import InfeasibleError, InputError, SolverError
 from mesocircuit.methods import Method
-from mesocircuit.synthesis.plant import Plant, hop_table, receiver_hops
+from mesocircuit.synthesis.plant import Plant, receiver_hops
 from mesocircuit.synthesis.problem import SynthesisProblem, comm_latency, support_radius
 
 __all__ = ["Measurement", "measurement", "parse_sensed", "OutputFeedbackMaps", "OutputFeedbackSupports",
