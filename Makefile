@@ -3,8 +3,10 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 TESTSTAMP := $(VENV)/.installed-test
+DOCSTAMP := $(VENV)/.installed-docs
+DOCS_HTML := docs/_build/html
 
-.PHONY: demo test test-properties test-slow test-browser clean
+.PHONY: demo test test-properties test-slow test-browser docs clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -16,6 +18,10 @@ $(STAMP): pyproject.toml | $(PY)
 
 $(TESTSTAMP): pyproject.toml | $(PY)
 	$(PY) -m pip install --quiet -e '.[test]'
+	touch $@ $(STAMP)
+
+$(DOCSTAMP): pyproject.toml | $(PY)
+	$(PY) -m pip install --quiet -e '.[docs]'
 	touch $@ $(STAMP)
 
 demo: $(STAMP)
@@ -36,9 +42,15 @@ test-properties: $(TESTSTAMP)
 test-slow: $(TESTSTAMP)
 	MPLBACKEND=Agg $(PY) -m pytest -n auto -m slow
 
-# the viewer in headless Chromium (Debian: apt-get install chromium chromium-driver; .ci/run does it)
-test-browser: $(TESTSTAMP)
-	MPLBACKEND=Agg $(PY) -m pytest -m browser -s tests/viewer
+# the documentation site, warnings as errors; every tutorial (docs/tutorials/*.md) is executed and a
+# failing cell fails the build (a few minutes on 2 cores; the notebook cache makes a rebuild quick)
+docs: $(DOCSTAMP)
+	MPLBACKEND=Agg $(PY) -m sphinx -W --keep-going -b html docs $(DOCS_HTML)
+
+# the viewer and the documentation site in headless Chromium (Debian: apt-get install chromium
+# chromium-driver; .ci/run does it); it builds the site first, so nothing is skipped
+test-browser: $(TESTSTAMP) docs
+	MPLBACKEND=Agg $(PY) -m pytest -m browser -s tests/viewer tests/test_docs_site.py
 
 clean:
-	rm -rf $(VENV) out
+	rm -rf $(VENV) out docs/_build docs/generated docs/jupyter_execute docs/.jupyter_cache

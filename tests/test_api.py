@@ -1,7 +1,7 @@
 """The Python API as a user meets it: `import mesocircuit as mc` exposes every layer's entry points
 and stays cheap (heavy libraries load only where used, checked through sys.modules in a fresh
 interpreter), `mc.run` equals the CLI's JSON, every result object prints as one short line and
-shows as a table or drawing in a notebook, and the README's Python example runs as written."""
+shows as a table or drawing in a notebook, and the user guide's Python example (docs/guide/12-python.md) runs as written."""
 
 import json
 import re
@@ -177,11 +177,12 @@ def test_too_large_a_network_shows_as_text_not_a_drawing():
     assert _clusters(compiled.view(5)._repr_svg_()) == ["cluster_node_5"]
 
 
-# ------------------------------------------------------------------ the README's example
+# ------------------------------------------------------------------ the user guide's example
 
 def test_readme_python_example_runs_as_written(tmp_path):
-    readme = (ROOT / "README.md").read_text(encoding="utf-8")
-    section = readme[readme.index("## Python API"):]
+    # the example moved from the README to the user guide's Python API page
+    readme = (ROOT / "docs" / "guide" / "12-python.md").read_text(encoding="utf-8")
+    section = readme[readme.index("# The Python API"):]
     code = re.search(r"```python\n(.*?)```", section, flags=re.S).group(1)
     assert "w = " in code  # complete: every name it uses is defined
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=tmp_path)

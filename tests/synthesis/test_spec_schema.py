@@ -1,4 +1,4 @@
-"""The spec schema is the one place a key is declared: the README's table is generated from it, its
+"""The spec schema is the one place a key is declared: the user guide's parameter table (docs/guide/15-parameters.md) is generated from it, its
 defaults are the library's, every key has a flag that reads like the spec key, every wrong value is
 blamed on its key and line, and `Spec.with_values` reads text exactly as the command line does."""
 
@@ -89,8 +89,8 @@ def _from_flags(flags, command="compile"):
 # ---------------------------------------------------------------- the table and the facts it states
 
 def test_readme_table_is_the_one_generated_from_the_schema():
-    text = (ROOT / "README.md").read_text()
-    assert START in text and END in text, "README.md lost its spec-table markers"
+    text = (ROOT / "docs" / "guide" / "15-parameters.md").read_text()  # the user guide's parameter page
+    assert START in text and END in text, "docs/guide/15-parameters.md lost its spec-table markers"
     table = text.split(START, 1)[1].split(END, 1)[0].strip("\n") + "\n"
     assert table == parameter_table(), "regenerate it: python -m mesocircuit.spec"
     assert all(f"`{k.dotted}`" in table and (k.flag is None or f"`{k.flag}`" in table) for k in SCHEMA)
