@@ -35,9 +35,11 @@ myst_heading_anchors = 3
 highlight_language = "none"  # indented blocks are commands and their printed output, not Python
 
 # executed tutorials: every cell runs at build time, and a failing cell fails the build
-nb_execution_mode = "cache"
-nb_execution_cache_path = str(ROOT / "docs" / ".jupyter_cache")
+# "force": every build runs every notebook (a cache keyed on the notebook's text would keep outputs
+# that a change in the code made wrong); the whole build takes about a minute and a half on 2 cores
+nb_execution_mode = "force"
 nb_execution_raise_on_error = True
+nb_execution_in_temp = True  # each notebook runs in a fresh temporary folder: nothing is written into docs/
 nb_execution_timeout = 600
 nb_merge_streams = True
 nb_execution_show_tb = True
@@ -53,6 +55,4 @@ numpydoc_validation_checks = set()
 
 html_theme = "furo"
 html_title = f"mesocircuit {release}"
-html_static_path = []
-templates_path = ["_templates"]
 html_show_sourcelink = False
