@@ -11,6 +11,8 @@ sys.path.insert(0, str(ROOT))
 # the executed tutorials run in a Jupyter kernel: it must import this checkout and draw off-screen
 os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH", "")) if p)
 os.environ.setdefault("MPLBACKEND", "Agg")
+# tqdm.auto warns in a kernel without ipywidgets even when its bar is disabled; the pages need not show it
+os.environ["PYTHONWARNINGS"] = "ignore:IProgress not found"
 
 import mesocircuit  # noqa: E402
 
