@@ -43,9 +43,10 @@ test-slow: $(TESTSTAMP)
 	MPLBACKEND=Agg $(PY) -m pytest -n auto -m slow
 
 # the documentation site, warnings as errors; every tutorial (docs/tutorials/*.md) is executed and a
-# failing cell fails the build (a few minutes on 2 cores; the notebook cache makes a rebuild quick)
+# failing cell fails the build (about 2 minutes on 2 cores); -E re-reads every page, so every
+# notebook runs again on every build and no output is left from an older version of the code
 docs: $(DOCSTAMP)
-	MPLBACKEND=Agg $(PY) -m sphinx -W --keep-going -b html docs $(DOCS_HTML)
+	MPLBACKEND=Agg $(PY) -m sphinx -W --keep-going -E -b html docs $(DOCS_HTML)
 
 # the viewer and the documentation site in headless Chromium (Debian: apt-get install chromium
 # chromium-driver; .ci/run does it); it builds the site first, so nothing is skipped

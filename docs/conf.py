@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
 import sys
+import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -11,8 +14,14 @@ sys.path.insert(0, str(ROOT))
 # the executed tutorials run in a Jupyter kernel: it must import this checkout and draw off-screen
 os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH", "")) if p)
 os.environ.setdefault("MPLBACKEND", "Agg")
-# tqdm.auto warns in a kernel without ipywidgets even when its bar is disabled; the pages need not show it
-os.environ["PYTHONWARNINGS"] = "ignore:IProgress not found"
+# tqdm.auto warns in a kernel without ipywidgets even when its bar is disabled; the pages need not show
+# it. The kernels start with an IPython profile of this build's own, whose startup file says so.
+_IPYTHONDIR = Path(tempfile.mkdtemp(prefix="mesocircuit-docs-ipython-"))
+(_IPYTHONDIR / "profile_default" / "startup").mkdir(parents=True)
+(_IPYTHONDIR / "profile_default" / "startup" / "00-docs.py").write_text(
+    'import warnings\nwarnings.filterwarnings("ignore", message="IProgress not found")\n')
+os.environ["IPYTHONDIR"] = str(_IPYTHONDIR)
+atexit.register(shutil.rmtree, _IPYTHONDIR, ignore_errors=True)
 
 import mesocircuit  # noqa: E402
 
