@@ -187,7 +187,7 @@ def test_readme_output_is_what_the_program_prints(path, command, shown, tmp_path
 
 # ---------------------------------------------------------------- 2. claims in prose
 
-_SAME_REPORT = re.compile(r"paper ring'?s report")
+_SAME_REPORT = re.compile(r"(?:gives|prints|produces|is)\s+the\s+paper\s+ring'?s\s+report")
 _QUOTE = re.compile(r"""exit \d+[^"\n]{0,20}?"([^"]+)\"""")
 _SIZE = re.compile(r"(\d+(?:\.\d+)?)\s*[×x]\s*(\d+(?:\.\d+)?)\s*pt\b")
 _BACKTICK = re.compile(r"`([^`]+)`")
