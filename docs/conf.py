@@ -58,7 +58,7 @@ nb_execution_show_tb = True
 # API reference: one page per name in mesocircuit.__all__ (docs/api.md's autosummary)
 autosummary_generate = True
 autosummary_imported_members = True
-autodoc_default_options = {"members": False}
+autodoc_default_options = {"members": True, "undoc-members": False, "inherited-members": False}
 autodoc_typehints = "none"
 numpydoc_show_class_members = False
 numpydoc_class_members_toctree = False

@@ -350,7 +350,7 @@ def _require_a_and_b(names, where: str) -> None:
     if "A" not in names and "A__data" not in names and {"format", "shape", "data"} <= set(names):
         raise InputError(f"{where} holds a single sparse matrix (scipy.sparse.save_npz); a plant file needs A and B: "
                          f"store them with mesocircuit.save_plant_npz, or as A__data, A__indices, ... (see "
-                         f"'Bring your own plant' in the README)")
+                         f"'Plants and files' in the user guide, docs/guide/01-plants.md)")
     for key in ("A", "B"):
         if key not in names and f"{key}__data" not in names:
             raise InputError(f"{where}: no array named '{key}' (found: {_names(names)}); a plant file holds "
