@@ -47,6 +47,7 @@ def check_output_path(path, what: str | None = None) -> Path:
     if "\x00" in str(path):
         raise InputError(f"cannot write {label}: the path contains a NUL byte; give a plain file name")
     path = Path(path)
+    _refuse_long(path, label)
     if not path.name or path.is_dir():
         raise InputError(f"cannot write {label}: it is a folder; give a file name inside it")
     _refuse_special(path, label)
@@ -56,6 +57,34 @@ def check_output_path(path, what: str | None = None) -> Path:
     if not os.access(folder, os.W_OK | os.X_OK):
         raise InputError(f"cannot write {label}: the folder {str(folder)!r} is not writable")
     return path
+
+
+def _limit(folder: Path, name: str, default: int) -> int:
+    try:
+        return int(os.pathconf(folder if folder.is_dir() else ".", name))
+    except (OSError, ValueError):
+        return default
+
+
+def _refuse_long(path: Path, label: str) -> None:
+    """Refuse a file name or path longer than the system takes (ENAMETOOLONG), and one whose temporary
+    sibling (_temp_path) would be, before anything else asks the system about it."""
+    name, whole = len(os.fsencode(path.name)), len(os.fsencode(str(path)))
+    folder = _folder(path)
+    temp = len(os.fsencode(_temp_path(path)))  # the temporary sibling in the same folder
+    limit_name = _limit(folder, "PC_NAME_MAX", 255)
+    limit_path = _limit(Path("."), "PC_PATH_MAX", 4096)
+    if name > limit_name:
+        raise InputError(f"cannot write {_short_label(path, label)}: its file name is {name} bytes, more than the "
+                         f"{limit_name} this file system allows; give a shorter name")
+    if max(whole, temp) >= limit_path:
+        raise InputError(f"cannot write {_short_label(path, label)}: the path is {whole} bytes (with its temporary "
+                         f"file up to {max(whole, temp)}), more than the {limit_path - 1} the system takes; give a "
+                         f"shorter path (fewer or shorter folder names)")
+
+
+def _short_label(path: Path, label: str) -> str:
+    return label if len(label) <= 120 else f"{label[:60]}...{label[-50:]}"
 
 
 def _refuse_special(path: Path, label: str) -> None:

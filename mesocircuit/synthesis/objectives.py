@@ -18,6 +18,7 @@ import scipy.sparse as sp
 
 from mesocircuit.errors import InputError
 from mesocircuit.methods import Method
+from mesocircuit.synthesis.scale import check_coefficient
 
 __all__ = ["OBJECTIVES", "OBJECTIVE_TITLES", "MONOLITHIC_MAX_UNKNOWNS", "objective_name", "couples_columns",
            "check_objective", "check_monolithic", "monolithic_tolerance", "cvxpy_objective", "response_stack", "objective_value",
@@ -58,6 +59,7 @@ def check_objective(problem) -> None:
             or mu < 0:
         raise InputError(f"l1_weight must be a finite number >= 0 (mu of the mixed objective H2 + mu L1; 0: plain "
                          f"H2), got {mu!r}")
+    check_coefficient("l1_weight mu", float(mu), "the L1 norm of the closed-loop maps")
     if mu > 0 and problem.objective != "h2":
         raise InputError(f"l1_weight mu = {mu:g} adds mu L1 to the H2 objective; objective {problem.objective!r} "
                          f"takes none: set l1_weight = 0 or objective = \"h2\"")

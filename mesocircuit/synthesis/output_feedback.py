@@ -20,6 +20,7 @@ from mesocircuit.errors import InfeasibleError, InputError, SolverError
 from mesocircuit.methods import Method
 from mesocircuit.synthesis.plant import Plant, hop_table
 from mesocircuit.synthesis.problem import SynthesisProblem, comm_latency, support_radius
+from mesocircuit.synthesis.scale import check_noise, check_sensor_entries
 
 __all__ = ["Measurement", "measurement", "parse_sensed", "OutputFeedbackMaps", "OutputFeedbackSupports",
            "supports", "assemble", "QPData", "solve_kkt", "synthesize_output_feedback", "FAMILIES",
@@ -42,6 +43,8 @@ CVXPY_MAX_STATES = 200
 
 
 # ------------------------------------------------------------------ the measurement
+
+_NOISE_NAMES = {"sigma_w": "process_noise sigma_w", "sigma_v": "measurement_noise sigma_v"}
 
 @dataclass(frozen=True, eq=False)
 class Measurement:
@@ -75,7 +78,9 @@ class Measurement:
             if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
                     or not np.isfinite(value) or value < 0:
                 raise InputError(f"{name} must be a finite number >= 0, got {value!r}")
+            check_noise(_NOISE_NAMES[name], float(value))
             object.__setattr__(self, name, float(value))
+        check_sensor_entries(C)
         node.setflags(write=False)
         object.__setattr__(self, "C", C)
         object.__setattr__(self, "sensor_node", node)

@@ -251,6 +251,7 @@ def measurement_from_matrices(plant: Plant, C, sensor_node=None, sigma_v: float 
     """A Measurement y = C x + v of `plant` from a matrix C (p x n_states, dense or sparse) and, optionally,
     the node of each sensor (default: the node of the states row q reads; ambiguous rows refused)."""
     from mesocircuit.synthesis.output_feedback import Measurement
+    from mesocircuit.synthesis.scale import check_sensor_entries
 
     at = f"{where}: " if where else ""
     C = _matrix(C, "C", at)
@@ -260,6 +261,7 @@ def measurement_from_matrices(plant: Plant, C, sensor_node=None, sigma_v: float 
                          f"n_states), i.e. {n} columns")
     if C.shape[0] == 0:
         raise InputError(f"{at}C has no rows: nothing is measured; give C one row per sensor")
+    check_sensor_entries(C, at)   # the safe range A and B have (synthesis/scale.py)
     if sensor_node is None:
         sensor_node = _default_row_nodes(C, plant.state_node, at)
     else:

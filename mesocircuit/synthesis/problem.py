@@ -15,7 +15,7 @@ from mesocircuit.methods import METHODS, SOLVERS, Method
 from mesocircuit.synthesis.scale import check_weight
 
 __all__ = ["SynthesisProblem", "RunSettings", "support_radius", "comm_latency", "worker_count", "METHODS", "SOLVERS",
-           "MAX_HOPS", "SCHEDULER_ENV"]
+           "MAX_HOPS", "SCHEDULER_ENV", "DASK_SCHEMES"]
 
 # hop counts (localities, link latencies) are 32-bit integers in the compiled graph's provenance; a
 # locality at least the network's diameter constrains nothing, so a larger one is refused, not clamped
@@ -136,6 +136,11 @@ class SynthesisProblem:
         return replace(self, **changes)
 
 
+# the address schemes dask.distributed's comm layer connects to (its in-process "inproc" excepted:
+# nothing outside this process listens there)
+DASK_SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
+
+
 @dataclass(frozen=True)
 class RunSettings:
     """How to solve a problem; none of it changes R, M or K. `solver`: "auto"/"columnwise"
@@ -160,9 +165,13 @@ class RunSettings:
             _check_int("n_jobs", self.n_jobs, minimum=-1, hint="use 1 for serial, -1 for all cores")
             if self.n_jobs == 0:
                 raise InputError("n_jobs must be nonzero: 1 for serial, -1 for all cores, k for k processes")
-        if self.scheduler is not None and not (isinstance(self.scheduler, str) and "://" in self.scheduler):
-            raise InputError(f"scheduler must be a Dask address such as tcp://127.0.0.1:8786, "
-                             f"got {self.scheduler!r}")
+        if self.scheduler is not None:
+            scheme, sep, rest = self.scheduler.partition("://") if isinstance(self.scheduler, str) else ("", "", "")
+            if not sep or not rest or scheme.lower() not in DASK_SCHEMES:
+                said = f"its scheme {scheme!r} is not one Dask connects to" if sep else "it has no scheme"
+                raise InputError(f"scheduler {self.scheduler!r} is not a Dask scheduler address ({said}); give "
+                                 f"one such as tcp://127.0.0.1:8786 (schemes: {', '.join(DASK_SCHEMES)}), or drop "
+                                 f"--scheduler to run locally")
         _check_bools(self, ("quiet", "share_identical"))
         if self.lqr_reference is not None:
             _check_bools(self, ("lqr_reference",))

@@ -11,6 +11,7 @@ import numpy as np
 
 from mesocircuit.errors import InputError
 from mesocircuit.methods import Method
+from mesocircuit.synthesis.scale import check_coefficient
 
 __all__ = ["RFD_VARIANTS", "check_rfd", "check_rob_coeff"]
 
@@ -46,6 +47,7 @@ def check_rob_coeff(problem) -> float:
             or not math.isfinite(value) or value <= 0:
         raise InputError(f"approx_locality (rob_coeff) must be a finite number > 0, got {value!r}; 1000 weighs "
                          f"the locality violation Delta heavily, leave it unset (None) for exact locality")
+    check_coefficient("approx_locality (rob_coeff)", float(value), "the locality violation gamma")
     if method != Method.SLS:
         raise InputError(f"approx_locality relaxes the SLS recursion R(k+1) = A R(k) + B M(k); method '{method}' "
                          f"has none to relax: use method \"sls\" or drop approx_locality")

@@ -13,6 +13,16 @@ Why these ranges (float64: largest number ~1.8e308, 16 significant digits):
   condition number passes 1/eps and the solve returns noise (measured: the ring with every node
   actuated solves at a = 1e6 and fails at a = 1e8). Every actuator must reach its states with
   some entry of magnitude >= 1e-12, else the inputs it needs (1/|B|) leave the range above.
+- noise levels: sigma_w and sigma_v of output feedback (each nonzero one) within [1e-3, 1e3]: the cost
+  weighs the maps by sigma^2, so sigma^2 stays within 1e+-6 of the unit constraint data, where the
+  output-feedback solver's stopping rule keeps its digits (checked on the paper's ring, also with
+  sigma_w = 1e-3 beside sigma_v = 1e3 and the reverse; sigma = 1e6, or both 1e-6, ended "infeasible",
+  1e300 overflowed). The design depends only on sigma_v / sigma_w, so both can be rescaled together.
+- cost coefficients: the L1 weight mu and approximate localization's rob_coeff (each nonzero one)
+  within [1e-12, 1e9]: they weigh a second term against H2 in one Clarabel solve, which fails beyond
+  (checked on the paper's ring: mu = 1e9 and rob_coeff = 1e15 solve, mu = 1e12 and rob_coeff = 1e18 fail).
+- measurement entries: |C_ij| <= 1e6, and every sensor reads its states with some entry >= 1e-12, as
+  for B's actuators (C enters the output-feedback recursion beside A).
 - growth over the horizon: an unreachable unstable mode grows the response like rho^k, and the H2
   cost sums its squares; rho^T <= 1e150 keeps rho^(2T) x the weights x the states below 1e308.
 
@@ -29,10 +39,13 @@ import scipy.sparse as sp
 
 from mesocircuit.errors import InputError
 
-__all__ = ["WEIGHT_RANGE", "ENTRY_MAX", "ACTUATOR_MIN", "GROWTH_MAX", "check_weight", "check_entries",
+__all__ = ["WEIGHT_RANGE", "NOISE_RANGE", "COEFF_RANGE", "ENTRY_MAX", "ACTUATOR_MIN", "GROWTH_MAX",
+           "check_weight", "check_noise", "check_coefficient", "check_entries", "check_sensor_entries",
            "check_radius_range", "growth_bound", "max_horizon_for", "check_growth"]
 
 WEIGHT_RANGE = (1e-12, 1e12)
+NOISE_RANGE = (1e-3, 1e3)
+COEFF_RANGE = (1e-12, 1e9)
 ENTRY_MAX = 1e6
 ACTUATOR_MIN = 1e-12
 GROWTH_MAX = 1e150
@@ -68,6 +81,48 @@ def check_weight(name: str, value) -> None:
         raise InputError(f"{name} has {entry}{bad:.3g}, outside the safe range [{low:g}, {high:g}] for nonzero "
                          f"weights: the optimum depends only on the ratio of state and input weights, and beyond "
                          f"that range float64 synthesis loses every digit; rescale Q and R_u together into it")
+
+
+def check_noise(name: str, value: float) -> None:
+    """Refuse a nonzero noise level (sigma_w, sigma_v of output feedback) outside NOISE_RANGE (0 is allowed:
+    that noise is absent; a finite number >= 0 is assumed)."""
+    low, high = NOISE_RANGE
+    if value != 0 and not low <= value <= high:
+        raise InputError(f"{name} = {value:.3g} is outside the safe range [{low:g}, {high:g}] for a nonzero noise "
+                         f"level: the cost weighs the maps by its square, which beyond that range leaves the "
+                         f"output-feedback solver no digits (or overflows); the design depends only on "
+                         f"sigma_v / sigma_w, so rescale both into the range (0 means no noise)")
+
+
+def check_coefficient(name: str, value: float, term: str) -> None:
+    """Refuse a nonzero cost coefficient (the L1 weight mu, approximate localization's rob_coeff) outside
+    COEFF_RANGE; `term` says what it weighs (a finite number >= 0 is assumed)."""
+    low, high = COEFF_RANGE
+    if value != 0 and not low <= value <= high:
+        raise InputError(f"{name} = {value:.3g} is outside the safe range [{low:g}, {high:g}]: it weighs {term} "
+                         f"against H2 in one Clarabel solve, which fails beyond that range; use a value inside "
+                         f"it (or rescale Q and R_u, which set the H2 term's scale)")
+
+
+def check_sensor_entries(C: sp.csr_array, where: str = "") -> None:
+    """Refuse a measurement matrix C with an entry beyond ENTRY_MAX, or a sensor (row) whose largest |C|
+    entry is below ACTUATOR_MIN: the same safe range as A and B (`where` prefixes the message)."""
+    if C.nnz and float(np.abs(C.data).max()) > ENTRY_MAX:
+        at = int(np.argmax(np.abs(C.data)))
+        row = int(np.searchsorted(C.indptr, at, side="right") - 1)
+        raise InputError(f"{where}C[{row}, {int(C.indices[at])}] = {C.data[at]:.3g} is beyond the safe range "
+                         f"|C_ij| <= {ENTRY_MAX:g} (the range A and B have): the output-feedback recursion "
+                         f"becomes too ill-conditioned for float64; rescale that sensor's output")
+    if C.nnz:
+        peak = np.zeros(C.shape[0])
+        rows = np.repeat(np.arange(C.shape[0]), np.diff(C.indptr))
+        np.maximum.at(peak, rows, np.abs(C.data))
+        weak = np.flatnonzero((peak > 0) & (peak < ACTUATOR_MIN))
+        if weak.size:
+            q = int(weak[0])
+            raise InputError(f"{where}sensor {q} (row {q} of C) reads its states with at most {peak[q]:.3g}, below "
+                             f"the safe {ACTUATOR_MIN:g} (the range B's actuators have): its output is lost in "
+                             f"float64 round-off; rescale that sensor's output, or remove the row")
 
 
 def check_entries(A: sp.csr_array, B: sp.csr_array) -> None:
