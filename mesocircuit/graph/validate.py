@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from mesocircuit.errors import GraphError
-from mesocircuit.graph.kinds import Part, Role, check_codes, kind_is, spec_of
+from mesocircuit.graph.kinds import BlockKind, Part, Role, check_codes, kind_is, spec_of
 from mesocircuit.graph.meta import PlantInfo
 
 __all__ = ["check_graph"]
@@ -107,6 +107,12 @@ def _edge(e: int, src: np.ndarray, dst: np.ndarray) -> str:
     return f"edge {e} (block {int(src[e])} -> block {int(dst[e])})"
 
 
+def _role_mask(role: np.ndarray, roles) -> np.ndarray:
+    by_role = np.zeros(max(int(r) for r in Role) + 1, dtype=bool)
+    by_role[list(roles)] = True
+    return by_role[np.clip(role, 0, by_role.size - 1)]
+
+
 def _check_against_plant(blocks: dict, plant: PlantInfo) -> None:
     """Every block's node, source and index inside the plant's sizes, so that no pass later indexes
     outside the plant (a hand-edited file can break this; the IR cannot see it on its own)."""
@@ -118,11 +124,21 @@ def _check_against_plant(blocks: dict, plant: PlantInfo) -> None:
         b = int(np.flatnonzero(bad)[0])
         raise GraphError(f"block {b} sits at node {node[b]}, outside 0..{nodes - 1} (the plant has {nodes} "
                          f"nodes; the plant block sits at node -1)", key="node")
-    source = blocks["source"]
-    if source.size and (source.min() < -1 or source.max() >= n):
-        b = int(np.flatnonzero((source < -1) | (source >= n))[0])
-        raise GraphError(f"block {b} has source state {source[b]}, outside -1..{n - 1} (the plant has {n} "
-                         f"states)", key="source")
+    source, index = blocks["source"], blocks["index"]
+    # output feedback (realizations/output_feedback.py): the y summers number the sensors q = 0..p-1 (p may
+    # exceed the states: redundant sensors); N, L gains, y lines, y links and the sensing elements read a sensor
+    on_sensor = _role_mask(role, (Role.N_GAIN, Role.L_GAIN, Role.Y_LINE, Role.Y_LINK))
+    y_summer = role == Role.Y
+    p = int(index[y_summer].max(initial=-1)) + 1
+    if p:
+        on_sensor |= kind == BlockKind.SENSE
+    src_limit = np.where(on_sensor, p, n)
+    bad = (source < -1) | (source >= src_limit)
+    if np.any(bad):
+        b = int(np.flatnonzero(bad)[0])
+        what, size = ("sensor", f"{p} sensors (y summers)") if on_sensor[b] else ("state", f"{n} states")
+        raise GraphError(f"block {b} has source {what} {source[b]}, outside -1..{src_limit[b] - 1} (the graph has "
+                         f"{size})", key="source")
     for field, what in (("k", "spectral index k"), ("lag", "lag")):
         col = blocks[field]
         if col.size and col.min() < -1:
@@ -130,16 +146,17 @@ def _check_against_plant(blocks: dict, plant: PlantInfo) -> None:
             raise GraphError(f"block {b} ({spec_of(kind[b]).name.lower()} at node {node[b]}), field '{field}': "
                              f"{what} {int(col[b])}; it is a step count >= 0, or -1 where the block has none",
                              key=field)
-    index = blocks["index"]
-    # actuators, their summers and M / K gains index an actuator; everything else a state
-    by_role = np.zeros(max(int(r) for r in Role) + 1, dtype=bool)
-    by_role[[Role.U, Role.M_GAIN, Role.K_GAIN, Role.L_GAIN]] = True
-    on_inputs = kind_is(kind, "part", Part.ACTUATOR) | by_role[np.clip(role, 0, by_role.size - 1)]
-    limit = np.where(on_inputs, m, n)
+    # actuators, their summers and M / K gains index an actuator; y summers and C gains a sensor; everything
+    # else a state
+    on_inputs = kind_is(kind, "part", Part.ACTUATOR) | _role_mask(role, (Role.U, Role.M_GAIN, Role.K_GAIN,
+                                                                         Role.L_GAIN))
+    by_sensor = _role_mask(role, (Role.Y, Role.C_GAIN)) & ~on_inputs
+    limit = np.where(on_inputs, m, np.where(by_sensor & (p > 0), p, n))
+    limit = np.where(y_summer, np.iinfo(np.int32).max, limit)
     bad = (index < -1) | (index >= limit)
     if np.any(bad):
         b = int(np.flatnonzero(bad)[0])
-        what = "actuator" if on_inputs[b] else "state"
+        what = "actuator" if on_inputs[b] else "sensor" if by_sensor[b] else "state"
         raise GraphError(f"block {b} has {what} index {index[b]}, outside -1..{limit[b] - 1}", key="index")
     # a plant model's B gain (realizations/plant_model.py) reads an action: its actuator sits in `k`
     b_gain = role == Role.B_GAIN
