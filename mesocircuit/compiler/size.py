@@ -12,17 +12,18 @@ estimate and how to shrink it, before the memory is spent:
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass
 
 import numpy as np
 
 from mesocircuit.errors import SizeError
+from mesocircuit.memory import available_memory, cgroup_headroom  # noqa: F401 - public here too
 from mesocircuit.methods import Method
 from mesocircuit.synthesis.plant import Plant, hop_table
 from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem, worker_count
 
 __all__ = ["SizeEstimate", "estimate_size", "check_size", "check_graph_size", "check_horizon", "available_memory",
+           "cgroup_headroom",
            "MAX_HORIZON"]
 
 # bytes per block and per edge in the IR, plus the working memory of construction and analysis
@@ -59,18 +60,6 @@ class SizeEstimate:
                if self.synthesis_bytes >= 2**27 else "")
         return (f"~{self.support_entries:,} support entries -> ~{self.blocks:,} blocks and ~{self.edges:,} "
                 f"edges, ~{self.bytes / 2**30:.2f} GiB to synthesize, compile and analyse{kkt}")
-
-
-def available_memory() -> int:
-    """Bytes of memory available now (MemAvailable), or physical memory if unknown."""
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
 
 
 def _neighbourhood_sizes(plant: Plant, radius: float) -> np.ndarray:
@@ -173,8 +162,12 @@ def check_size(plant: Plant, problem: SynthesisProblem, limit: int | None = None
     """Raise SizeError when synthesis cannot fit in `limit` bytes (default: memory available now), or
     the graph bound exceeds what the IR can number. The graph's memory is checked at compile time,
     on the gains that survive the tolerance (check_graph_size)."""
-    est = estimate_size(plant, problem, settings)
     check_horizon(problem.T)
+    if problem.approx_locality is not None:   # one monolithic solve: its own cap, by estimate
+        from mesocircuit.synthesis.approx_local import check_approx_estimate
+
+        check_approx_estimate(plant.n_states, problem.T)
+    est = estimate_size(plant, problem, settings)
     if est.blocks > MAX_BLOCKS or est.edges > MAX_BLOCKS:
         raise SizeError(f"this problem is too large for the graph IR: {est.describe()}, more than the "
                         f"{MAX_BLOCKS:,} blocks or edges it can number; set or lower the locality bound, "

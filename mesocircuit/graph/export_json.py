@@ -173,7 +173,7 @@ def write_graph_json(graph: SignalGraph, path) -> Path:
 
 def read_graph_json(path) -> SignalGraph:
     """Read a graph written by write_graph_json (bounds in the module docstring)."""
-    from mesocircuit.compiler.size import available_memory
+    from mesocircuit.memory import available_memory
 
     path = Path(path)
     shown = display_path(path)

@@ -28,7 +28,8 @@ from mesocircuit.methods import Method
 from mesocircuit.synthesis.diagnose import Relaxation
 from mesocircuit.synthesis.problem_checks import check_rob_coeff  # noqa: F401 - public here too
 
-__all__ = ["ApproxLocality", "check_rob_coeff", "check_approx_size", "solve_approx_local", "approx_result",
+__all__ = ["ApproxLocality", "check_rob_coeff", "check_approx_size", "check_approx_estimate",
+           "solve_approx_local", "approx_result",
            "delta_elements", "stacked_inf_norm", "implemented_delta_loop", "approx_remedy", "designed_response",
            "ApproxRemedy", "MAX_UNKNOWNS", "DIAGNOSE_MAX_UNKNOWNS", "DIAGNOSE_ROB_COEFFS"]
 
@@ -93,6 +94,18 @@ def check_approx_size(locals_) -> int:
     return unknowns
 
 
+def check_approx_estimate(n_states: int, horizon: int) -> None:
+    """The same refusal as check_approx_size, by estimate before any column is assembled: every column holds
+    at least R(k)[j, j] for k = 2..T (hop 0 is always within the support), so the problem has at least
+    n (T - 1) unknowns."""
+    least = int(n_states) * max(0, int(horizon) - 1)
+    if least > MAX_UNKNOWNS:
+        raise InputError(f"approx_locality: this problem has at least {least:,} unknowns ({n_states:,} states x "
+                         f"{max(0, int(horizon) - 1)} steps), above the {MAX_UNKNOWNS:,} one cvxpy/Clarabel solve "
+                         f"handles in seconds (the Delta row sums couple the columns, so it cannot be split column "
+                         f"by column); use a smaller network, shorten the horizon, or drop approx_locality")
+
+
 # ------------------------------------------------------------------ the problem
 
 def solve_approx_local(ctx, columns, plant, problem):
@@ -104,6 +117,7 @@ def solve_approx_local(ctx, columns, plant, problem):
 
     from mesocircuit.synthesis.columns import assemble_column
 
+    check_approx_estimate(plant.n_states, problem.T)   # before the columns are assembled
     ctx = replace(ctx, fir=True)     # the equation k = T (A R(T) + B M(T) = -Delta(T)) is always assembled
     locals_ = [assemble_column(ctx, int(j)) for j in columns]
     check_approx_size(locals_)

@@ -731,6 +731,9 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
     meas.check(plant)
     if problem.locality is None:
         plant.require_connected("output-feedback synthesis without a locality bound")
+    from mesocircuit.synthesis.outfb_size import check_output_feedback_size
+
+    check_output_feedback_size(plant, problem, meas, solver)   # refused by estimate, before anything is built
     Q, Ru = weight_matrices(plant, problem)
     start = time.perf_counter()
     sup = supports(plant, problem, meas)

@@ -335,7 +335,7 @@ def plant_bytes_limit() -> int:
     """The most bytes the arrays a plant file's known entries hold may add up to: MAX_PLANT_BYTES, and
     no more than a quarter of the memory available now (reading, converting to float and to CSR
     holds a few copies)."""
-    from mesocircuit.compiler.size import available_memory
+    from mesocircuit.memory import available_memory
 
     return min(MAX_PLANT_BYTES, available_memory() // 4)
 
