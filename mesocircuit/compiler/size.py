@@ -16,13 +16,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mesocircuit.errors import SizeError
+from mesocircuit.errors import InputError, SizeError
 from mesocircuit.memory import available_memory, cgroup_headroom  # noqa: F401 - public here too
 from mesocircuit.methods import Method
 from mesocircuit.synthesis.plant import Plant, hop_table
 from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem, worker_count
 
-__all__ = ["SizeEstimate", "estimate_size", "check_size", "check_graph_size", "check_horizon", "available_memory",
+__all__ = ["SizeEstimate", "estimate_size", "check_size", "check_size_before_building", "shape_balls", "SHAPE_KINDS", "check_graph_size", "check_horizon", "available_memory",
            "cgroup_headroom",
            "MAX_HORIZON"]
 
@@ -85,11 +85,13 @@ def max_support_radius(problem: SynthesisProblem, n_nodes: int) -> float:
 
 def _kkt_bytes(plant: Plant, problem: SynthesisProblem, reach: np.ndarray, dmax: float) -> int:
     """Dense KKT memory of the largest column (SLS / M-Design, column-wise)."""
-    T = problem.T
-    n, m, nodes = plant.n_states, plant.n_inputs, plant.n_nodes
-    ball = float(reach.max(initial=0))
     # the local rows: the ball plus what A and B reach from it, i.e. at most one more hop
     wider = _neighbourhood_sizes(plant, dmax + 1 if np.isfinite(dmax) else dmax).max(initial=0)
+    return _kkt_of(plant.n_states, plant.n_inputs, plant.n_nodes, problem.T, float(reach.max(initial=0)),
+                   float(wider))
+
+
+def _kkt_of(n: int, m: int, nodes: int, T: int, ball: float, wider: float) -> int:
     ball_states = min(n, ball * n / nodes)
     ball_acts = min(m, ball * m / nodes)
     local = min(n, float(wider) * n / nodes)
@@ -113,8 +115,19 @@ def estimate_size(plant: Plant, problem: SynthesisProblem, settings: RunSettings
     """Upper-bound estimate from the supports alone (before any solve); `settings` say how many
     processes will hold a KKT system at once."""
     settings = RunSettings() if settings is None else settings
+    if problem.T > MAX_HORIZON or problem.method == Method.LQR:
+        return _estimate(plant.n_states, plant.n_inputs, plant.n_nodes, problem, settings, None, 0, 1)
+    dmax = max_support_radius(problem, plant.n_nodes)
+    reach = _neighbourhood_sizes(plant, dmax).astype(float)
+    kkt = _kkt_bytes(plant, problem, reach, dmax)
+    return _estimate(plant.n_states, plant.n_inputs, plant.n_nodes, problem, settings, reach, kkt,
+                     _workers(plant, settings) if settings.solver != "cvxpy" else 1)
+
+
+def _estimate(n: int, m: int, nodes: int, problem, settings, reach, kkt: int, workers: int) -> SizeEstimate:
+    """estimate_size from the sizes alone: `reach` (per node, the nodes within the support radius) and
+    `kkt` (one column's dense KKT bytes), `workers` holding one each."""
     T = problem.T
-    n, m, nodes = plant.n_states, plant.n_inputs, plant.n_nodes
     if T > MAX_HORIZON:
         # beyond what the IR can index; report the size without building anything of length T
         entries = T * n * (n + m)  # Python integers: T may be far beyond float range
@@ -131,17 +144,96 @@ def estimate_size(plant: Plant, problem: SynthesisProblem, settings: RunSettings
         return SizeEstimate(int(entries), int(blocks), int(edges),
                             int(_WORKING_FACTOR * (blocks * _BLOCK_BYTES + edges * _EDGE_BYTES) + dense),
                             solve_bytes=int(dense + _ENTRY_BYTES * entries))
-    dmax = max_support_radius(problem, nodes)
-    reach = _neighbourhood_sizes(plant, dmax).astype(float)
     pairs = float(reach.sum())                          # (reader node, source node) pairs
     entries = pairs * T * per_state * (per_state + per_act)
     cells = pairs * per_state * T                       # at most one cell per lag per line
     blocks = entries + cells + 4 * n + 2 * m + pairs * per_state
     edges = 2 * entries + cells + 4 * n + 2 * m + 2 * pairs * per_state
     working = _WORKING_FACTOR * (blocks * _BLOCK_BYTES + edges * _EDGE_BYTES)
-    kkt = _kkt_bytes(plant, problem, reach, dmax) * (_workers(plant, settings) if settings.solver != "cvxpy" else 1)
+    kkt = kkt * workers
     return SizeEstimate(int(entries), int(blocks), int(edges), int(working + kkt), synthesis_bytes=int(kkt),
                         solve_bytes=int(_ENTRY_BYTES * entries + kkt))
+
+
+# the built-in network shapes whose neighbourhoods follow from their sizes (spec/plants.py builds them)
+SHAPE_KINDS = ("ring", "chain", "grid")
+
+
+def shape_balls(kind: str, values, radius: float) -> np.ndarray | None:
+    """Per node, how many nodes lie within `radius` hops of a built-in network shape, from its sizes alone
+    (nothing is built): exact for a ring, a chain and an open grid; for a torus (periodic grid) the open
+    grid's, a lower bound. None for other kinds or sizes that are not plain integers."""
+    try:
+        if kind in ("ring", "chain"):
+            n = int(values["nodes"])
+        elif kind == "grid":
+            rows = int(values["rows"])
+            cols = rows if values.get("cols") is None else int(values["cols"])
+            n = rows * cols
+        else:
+            return None
+    except (KeyError, TypeError, ValueError):
+        return None
+    if n < 2 or n > 10**7:
+        return None
+    if not np.isfinite(radius) or radius >= n:
+        return np.full(n, n, dtype=np.int64)
+    r = int(radius)
+    if kind == "ring":
+        return np.full(n, min(n, 2 * r + 1), dtype=np.int64)
+    if kind == "chain":
+        i = np.arange(n)
+        return np.minimum(i, r) + np.minimum(n - 1 - i, r) + 1
+    row, col = np.divmod(np.arange(n), cols)
+    balls = np.zeros(n, dtype=np.int64)
+    for dx in range(-min(r, rows - 1), min(r, rows - 1) + 1):   # the Manhattan ball, cut by the borders
+        inside = (row + dx >= 0) & (row + dx < rows)
+        span = r - abs(dx)
+        width = np.minimum(col + span, cols - 1) - np.maximum(col - span, 0) + 1
+        balls += np.where(inside, width, 0)
+    return balls
+
+
+def check_size_before_building(kind: str, values, problem: SynthesisProblem, settings: RunSettings | None = None,
+                               limit: int | None = None) -> SizeEstimate | None:
+    """check_size for a built-in network shape (SHAPE_KINDS) from its sizes and the problem alone, before the
+    plant exists (building a 10^6-node grid takes minutes and GB); one state per node, an actuator per
+    actuated node. The same refusal (and numbers) check_size gives once the plant is built; None when the
+    shape is not one whose neighbourhoods follow from its sizes."""
+    from mesocircuit.synthesis.plant import parse_actuated
+
+    settings = RunSettings() if settings is None else settings
+    if kind not in SHAPE_KINDS:
+        return None
+    dmax = max_support_radius(problem, 2**62) if problem.method != Method.LQR else 0.0
+    reach = shape_balls(kind, values, dmax)
+    if reach is None:
+        return None
+    nodes = reach.size
+    check_horizon(problem.T)
+    if problem.approx_locality is not None:   # as check_size
+        from mesocircuit.synthesis.approx_local import check_approx_estimate
+
+        check_approx_estimate(nodes, problem.T)
+    try:
+        m = int(parse_actuated(values.get("actuated", "even"), nodes).size)
+    except InputError:
+        return None   # the builder names the key
+    workers = 1
+    if settings.solver != "cvxpy" and problem.method != Method.LQR:
+        from mesocircuit.synthesis.workload import AUTO_PARALLEL_COLUMNS
+
+        jobs = settings.n_jobs
+        if settings.scheduler is None:
+            jobs = (-1 if nodes >= AUTO_PARALLEL_COLUMNS else 1) if jobs is None else jobs
+            workers = worker_count(jobs, nodes)[0]
+    kkt = 0
+    if problem.method != Method.LQR and problem.T <= MAX_HORIZON:
+        wider = shape_balls(kind, values, dmax + 1 if np.isfinite(dmax) else dmax)
+        kkt = _kkt_of(nodes, m, nodes, problem.T, float(reach.max(initial=0)), float(wider.max(initial=0)))
+    est = _estimate(nodes, m, nodes, problem, settings, reach.astype(float), kkt, workers)
+    _refuse(est, problem, limit)
+    return est
 
 
 def _short_int(value: int) -> str:
@@ -168,6 +260,11 @@ def check_size(plant: Plant, problem: SynthesisProblem, limit: int | None = None
 
         check_approx_estimate(plant.n_states, problem.T)
     est = estimate_size(plant, problem, settings)
+    _refuse(est, problem, limit)
+    return est
+
+
+def _refuse(est: SizeEstimate, problem, limit: int | None) -> None:
     if est.blocks > MAX_BLOCKS or est.edges > MAX_BLOCKS:
         raise SizeError(f"this problem is too large for the graph IR: {est.describe()}, more than the "
                         f"{MAX_BLOCKS:,} blocks or edges it can number; set or lower the locality bound, "
@@ -177,7 +274,6 @@ def check_size(plant: Plant, problem: SynthesisProblem, limit: int | None = None
         raise SizeError(f"this problem is too large for the memory available: {est.describe()}; synthesis "
                         f"alone needs ~{est.solve_bytes / 2**30:.2f} GiB, but only {limit / 2**30:.2f} GiB is "
                         f"available; {', '.join(_hints(problem))}")
-    return est
 
 
 def _hints(problem) -> list[str]:

@@ -32,6 +32,9 @@ def add_parsers(sub, add_problem_flags) -> None:
                    help="columns to plot against each other (default: the first varied key against "
                         "communicative_ifp and normalized)")
     s.add_argument("--workers", type=int, default=None, help="parallel points (joblib; default: all cores)")
+    s.add_argument("--max-points", dest="max_points", type=int, default=None, metavar="N",
+                   help="run up to N points (default: refuse a sweep of more than 1000; each point is a whole "
+                        "synthesis and compile)")
 
 
 def _spec_from_args(args):
@@ -164,7 +167,10 @@ def _cmd_sweep(args) -> int:
     if args.figure:
         _check_figure_folder(args.figure, "--figure")
     plots = [_plot_pair(p) for p in args.plot]
-    result = sweep(spec, grid, workers=args.workers, progress=not spec.settings.quiet)
+    from mesocircuit.experiments.sweeps import MAX_SWEEP_POINTS
+
+    result = sweep(spec, grid, workers=args.workers, progress=not spec.settings.quiet,
+                   max_points=MAX_SWEEP_POINTS if args.max_points is None else args.max_points)
     payloads = {}
     if "csv" in outputs:
         payloads[outputs["csv"]] = rows_to_csv(result.rows, result.keys)

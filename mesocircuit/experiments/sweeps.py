@@ -85,14 +85,21 @@ def parse_vary(items: Sequence[str]) -> dict[str, list[str]]:
     return grid
 
 
+# a sweep of more points than this is refused unless asked for (max_points, --max-points): each point is a
+# whole synthesis and compile (the paper's ring: about a second each; a sweep of 1000 points ~ 15 minutes)
+MAX_SWEEP_POINTS = 1000
+
+
 def sweep(spec, grid: Mapping[str, Sequence] | None = None, *, points: Sequence[Mapping] | None = None,
-          workers: int | None = None, progress: bool | None = None) -> SweepResult:
+          workers: int | None = None, progress: bool | None = None,
+          max_points: int = MAX_SWEEP_POINTS) -> SweepResult:
     """Run `spec` at every point of the cartesian product of `grid` (key -> values; text values are
     read as the command line reads them, others as Python values) or at each mapping in `points`.
     Every point's spec is built (and checked) before any work: a bad key or value is an InputError
     naming it. `workers`: parallel points (joblib processes; None: all cores, 1: serial). `progress`:
     None (default) a bar on a terminal only; True also one line per finished point on stderr
-    elsewhere (what the command line does); False nothing."""
+    elsewhere (what the command line does); False nothing. `max_points`: more points than this are refused
+    (InputError, counted before any point's spec is built; default MAX_SWEEP_POINTS)."""
     from mesocircuit.spec import Spec
 
     if not isinstance(spec, Spec):
@@ -100,22 +107,36 @@ def sweep(spec, grid: Mapping[str, Sequence] | None = None, *, points: Sequence[
     if (grid is None) == (points is None):
         raise InputError("give either grid (key -> values, for a cartesian product) or points (a list of "
                          "key -> value mappings)")
+    if isinstance(max_points, bool) or not isinstance(max_points, int) or max_points < 1:
+        raise InputError(f"max_points must be a whole number >= 1 (the most points a sweep may run), got "
+                         f"{max_points!r}")
     if grid is not None:
         if not grid or any(len(v) == 0 for v in grid.values()):
             raise InputError("the sweep grid needs at least one key with at least one value")
         keys = tuple(grid)
+        _check_points(math.prod(len(v) for v in grid.values()), " x ".join(str(len(v)) for v in grid.values()),
+                      max_points)
         points = [dict(zip(keys, combo)) for combo in itertools.product(*(list(grid[k]) for k in keys))]
     else:
         points = [dict(p) for p in points]
         keys = tuple(dict.fromkeys(k for p in points for k in p))
         if not points or not keys:
             raise InputError("the sweep needs at least one point with at least one key")
+        _check_points(len(points), "given", max_points)
     specs = [_point_spec(spec, p) for p in points]
     price = "tol" in keys or "compile_tol" in keys
     start = time.perf_counter()
     rows = [{**{k: _typed(point_spec, k, point.get(k)) for k in keys}, **row}
             for point, point_spec, row in zip(points, specs, _run(specs, price, workers, progress))]
     return SweepResult(keys=keys, rows=rows, seconds=time.perf_counter() - start)
+
+
+def _check_points(count: int, shape: str, max_points: int) -> None:
+    if count > max_points:
+        raise InputError(f"this sweep has {count:,} points ({shape}), more than the {max_points:,} it runs unless "
+                         f"asked: each point is a whole synthesis and compile (about a second each for the paper's "
+                         f"ring, far more for large networks); vary fewer values, or raise the cap with "
+                         f"--max-points {count} (max_points={count})")
 
 
 def _point_spec(spec, point: Mapping):

@@ -247,6 +247,7 @@ def build(tables: Mapping[str, Mapping[str, Any]], source: str, locator, given_b
     _relative_to_spec(plant_values, source, given_by)
     values["plant.kind"] = kind
     values.update({f"plant.{n}": v for n, v in plant_values.items()})
+    _refuse_before_building(kind, plant_values, tables["synthesis"], ctx)
     plant = build_plant(kind, plant_values, lambda name: ctx.blame("plant", name))
 
     chosen = {name: ctx.read(key(f"synthesis.{name}"), raw) for name, raw in tables["synthesis"].items()}
@@ -352,6 +353,40 @@ def _relative_to_spec(plant_values: dict, source: str, given_by: Mapping[str, st
         value = plant_values.get(name)
         if isinstance(value, Path) and not value.is_absolute() and f"plant.{name}" not in given_by:
             plant_values[name] = spec_dir / value
+
+
+# a built-in network of at least this many nodes gets the size guard before it is built
+_EARLY_GUARD_NODES = 10**4
+
+
+def _refuse_before_building(kind: str, plant_values: dict, synthesis: Mapping[str, Any], ctx) -> None:
+    """The size guard (compiler/size.py) from the network's sizes and the problem, before a large built-in
+    network is built (a 10^6-node grid takes minutes and GB to build). Values that do not make a problem are
+    left to the checks below, which name their key."""
+    from mesocircuit.compiler.size import SHAPE_KINDS, check_size_before_building
+    from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem
+
+    if kind not in SHAPE_KINDS:
+        return
+    size = plant_values.get("nodes") if kind != "grid" else plant_values.get("rows")
+    if not isinstance(size, int) or isinstance(size, bool):
+        return
+    cols = plant_values.get("cols") if kind == "grid" else 1
+    nodes = size * (size if cols is None else cols) if kind == "grid" else size
+    from mesocircuit.spec.plants import MAX_NODES
+
+    if not isinstance(nodes, int) or not _EARLY_GUARD_NODES <= nodes <= MAX_NODES:
+        return   # small, or refused by the builder with its own message
+    try:
+        chosen = {name: ctx.read(key(f"synthesis.{name}"), raw) for name, raw in synthesis.items()}
+        fields = {"SynthesisProblem": {}, "RunSettings": {}, "Spec": {}}
+        for name, value in chosen.items():
+            fields[key(f"synthesis.{name}").field.split(".")[0]][name] = value
+        problem = SynthesisProblem(**fields["SynthesisProblem"])
+        settings = RunSettings(**fields["RunSettings"])
+    except InputError:
+        return   # reported, with its key, where the problem is built
+    check_size_before_building(kind, plant_values, problem, settings)
 
 
 def _plant_values(table: Mapping[str, Any], ctx: _Context) -> tuple[str, dict[str, Any]]:
