@@ -8,6 +8,7 @@ one message on stderr, with a traceback only under --debug."""
 from __future__ import annotations
 
 import argparse
+import errno
 import sys
 from pathlib import Path
 
@@ -651,6 +652,13 @@ def _cmd_examples(args) -> int:
     return EXIT_OK
 
 
+def _too_long(exc: OSError) -> str:
+    name = display_path(str(exc.filename)) if exc.filename is not None else "a path"
+    name = name if len(name) <= 120 else f"{name[:60]}...{name[-50:]}"
+    return (f"cannot use {name}: the name or path is longer than the system takes ({exc.strerror}); give a "
+            f"shorter path (fewer or shorter folder names, a file name under 255 bytes)")
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     try:
@@ -685,6 +693,9 @@ def main(argv=None) -> int:
     except Exception as exc:  # noqa: BLE001 - a bug or an unguarded limit: still one message, no traceback
         if getattr(args, "debug", False):
             raise
+        if isinstance(exc, OSError) and exc.errno == errno.ENAMETOOLONG:   # a path the user gave (any command)
+            print(f"mesocircuit: error: {_too_long(exc)}", file=sys.stderr)
+            return EXIT_INPUT
         print(f"mesocircuit: internal error: {type(exc).__name__}: {_printable(exc)}; this is a bug in mesocircuit, not in "
               f"your input as far as it can tell; rerun with --debug for the traceback and report it", file=sys.stderr)
         return EXIT_OTHER

@@ -75,3 +75,13 @@ def test_an_output_name_longer_than_the_system_takes_is_refused(capsys, tmp_path
 def test_an_output_path_longer_than_the_system_takes_is_refused(capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     _refused(capsys, ["paper_ring", "--json", "d/" * 2100 + "x.json"], "--json", "give a shorter path")
+
+
+@pytest.mark.parametrize("argv", [["check", "d/" * 2100 + "g.json"], ["codegen", "paper_ring", "--out", "d/" * 2100],
+                                  ["compile", "--plant", "matrices", "--matrices", "d/" * 2100 + "p.npz"]])
+def test_any_path_longer_than_the_system_takes_is_bad_input(capsys, tmp_path, monkeypatch, argv):
+    monkeypatch.chdir(tmp_path)
+    code = main([*argv, *(["--quiet"] if argv[0] != "check" else [])])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and "internal error" not in err, (code, err)
+    assert "give a shorter path" in err and len(err) < 600, err
