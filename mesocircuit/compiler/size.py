@@ -22,9 +22,8 @@ from mesocircuit.methods import Method
 from mesocircuit.synthesis.plant import Plant, hop_table
 from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem, worker_count
 
-__all__ = ["SizeEstimate", "estimate_size", "check_size", "check_size_before_building", "shape_balls", "SHAPE_KINDS", "check_graph_size", "check_horizon", "available_memory",
-           "cgroup_headroom",
-           "MAX_HORIZON"]
+__all__ = ["SizeEstimate", "estimate_size", "check_size", "check_size_before_building", "shape_balls", "SHAPE_KINDS",
+           "check_graph_size", "check_horizon", "available_memory", "cgroup_headroom", "MAX_HORIZON"]
 
 # bytes per block and per edge in the IR, plus the working memory of construction and analysis
 # (measured on the 2000-node ring: peak traced memory is about 6x the final IR arrays)

@@ -5,7 +5,6 @@ and refuses more than MAX_SWEEP_POINTS unless asked (--max-points; 2000 x 2 = 40
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 from mesocircuit.cli import main
