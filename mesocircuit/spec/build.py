@@ -277,6 +277,14 @@ def build(tables: Mapping[str, Mapping[str, Any]], source: str, locator, given_b
     if chosen.get("process_noise", 1.0) <= 0:
         raise ctx.error("synthesis", "process_noise", f"process_noise must be > 0 (sigma_w), got "
                                                       f"{chosen['process_noise']}")
+    for name, symbol in (("process_noise", "sigma_w"), ("measurement_noise", "sigma_v")):
+        if name in chosen:   # the safe range (synthesis/scale.py), named at its key
+            from mesocircuit.synthesis.scale import check_noise
+
+            try:
+                check_noise(f"{name} {symbol}", float(chosen[name]))
+            except InputError as exc:
+                raise ctx.error("synthesis", name, str(exc)) from None
     sensed = chosen.get("sensed")
     if isinstance(sensed, str) and sensed not in ("all", "even", "odd"):
         raise ctx.error("synthesis", "sensed", f"sensed must be \"all\", \"even\", \"odd\" or a list of 0-based "
