@@ -27,6 +27,10 @@ _EXPORTS = {
     "RunSettings": "mesocircuit.synthesis",
     "synthesize": "mesocircuit.synthesis",
     "ClosedLoopMaps": "mesocircuit.synthesis",
+    # controller refinement (two-step SLS): another controller for the same closed loop
+    "RefineProblem": "mesocircuit.synthesis.refine",
+    "refine_controller": "mesocircuit.synthesis.refine",
+    "refine_sweep": "mesocircuit.experiments",
     # compiler
     "compile_maps": "mesocircuit.compiler",
     "CompiledController": "mesocircuit.compiler",

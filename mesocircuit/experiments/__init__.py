@@ -9,6 +9,7 @@ import importlib
 _EXPORTS = {
     "Ablation": "ablation", "AblationResult": "ablation", "ablate": "ablation", "ablate_blocks": "ablation",
     "ablation_targets": "ablation", "SweepResult": "sweeps", "sweep": "sweeps", "tolerance_price": "sweeps",
+    "RefineSweep": "refine_sweep", "refine_sweep": "refine_sweep",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -42,6 +42,9 @@ REFINE_OBJECTIVES = ("l1", "eps1", "group")
 # one cvxpy problem holds every unknown of (Rc, Mc) and the convolution with the step-1 maps
 MAX_REFINE_UNKNOWNS = 60_000
 _MAX_ORDER = 512
+# relative size below which an entry of the solved (Rc, Mc) is the solver's round-off of a zero (Clarabel's
+# default accuracy is 1e-8)
+SOLVER_ZERO = 1e-8
 
 
 @dataclass(frozen=True)
@@ -310,6 +313,9 @@ def refine_controller(target: ClosedLoopMaps, refine: RefineProblem) -> ClosedLo
     if prob.status not in ("optimal", "optimal_inaccurate") or v.value is None:
         raise SolverError(f"the refinement program ended {prob.status}; try a lower order or a larger equation_weight")
     x = np.asarray(v.value, dtype=float)
+    # an interior-point optimum holds its zeros only to the solver's accuracy: entries at that level are zero
+    # (a sparsity objective's zeros are the point: links and cells that vanish), before anything is measured
+    x[np.abs(x) <= SOLVER_ZERO * max(1.0, float(np.abs(x).max(initial=0.0)))] = 0.0
     Rc, Mc = _assemble(plant, unk, x, Tc)
     eq_err = float(np.linalg.norm(F @ x - g))
     stab = float(np.max(np.bincount(drow, weights=np.abs(Dmap @ x + d0), minlength=n))) if drow.size else 0.0
