@@ -180,7 +180,7 @@ def test_bad_problems_raise_input_errors(kwargs, words):
     (dict(solver="gurobi"), ["solver 'gurobi' is unknown"]),
     (dict(n_jobs=0), ["n_jobs must be nonzero"]),
     (dict(n_jobs=-2), ["n_jobs = -2 is out of range"]),
-    (dict(scheduler="localhost"), ["scheduler must be a Dask address"]),
+    (dict(scheduler="localhost"), ["is not a Dask scheduler address"]),
     (dict(quiet="no"), ["quiet must be true or false"]),
     (dict(lqr_reference="auto"), ["lqr_reference must be true or false"]),
 ])
