@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import matplotlib.ticker
 import numpy as np
 
 from mesocircuit.figures.draw import PATHWAY_COLORS, PATHWAY_LABELS, _render, draw_tolerance_price, plain_text  # noqa: F401
@@ -34,15 +35,24 @@ def write_figure(fig: Figure, out_dir, name: str, dpi: int = 150) -> list[Path]:
     return list(payloads)
 
 
-def _positions(graph, maps) -> dict:
+def _positions(graph, maps) -> tuple[dict, str]:
+    """Node positions for the link map, chosen from the topology as the viewer chooses them (a line for a
+    path, a circle for a ring, the lattice for a grid, a force layout otherwise), and the layout's kind."""
     import networkx as nx
 
+    from mesocircuit.viewer.data import grid_shape, node_layout
+
     topo = maps.plant.topology if maps is not None else nx.cycle_graph(graph.n_nodes)
-    if topo.number_of_edges() == topo.number_of_nodes() and all(d == 2 for _, d in topo.degree()):
-        order = list(nx.cycle_basis(topo)[0]) if topo.number_of_nodes() > 2 else list(topo.nodes)
-        angle = 2 * np.pi * np.arange(len(order)) / len(order)
-        return {v: (np.sin(a), np.cos(a)) for v, a in zip(order, angle)}
-    return nx.spring_layout(topo, seed=1)
+    n = graph.n_nodes
+    edges = np.array(sorted((min(u, v), max(u, v)) for u, v in topo.edges() if u != v), dtype=np.int64).reshape(-1, 2)
+    shape = grid_shape(getattr(graph.plant, "name", None), n, edges)
+    xy = node_layout(n, edges, shape=shape) / 1000.0
+    degrees = np.bincount(edges.ravel(), minlength=n) if edges.size else np.zeros(n, dtype=np.int64)
+    connected = n <= 1 or nx.is_connected(topo)
+    kind = ("grid" if shape is not None else
+            "path" if connected and len(edges) == n - 1 and degrees.max(initial=0) <= 2 else
+            "ring" if connected and len(edges) == n and np.all(degrees == 2) else "force")
+    return {v: (float(xy[v, 0]), float(xy[v, 1])) for v in range(n)}, kind
 
 
 def link_norm(increases) -> LogNorm:
@@ -63,52 +73,78 @@ def _increase(entry) -> float | None:
 
 def draw_ablation(result, title: str = "") -> Figure:
     """Network map of the link ablations plus bar charts of the class, node and link ablations. `title`
-    is matplotlib text ($...$ is mathtext): pass a user's string through figures.draw.plain_text."""
-    fig = Figure(figsize=(15, 11), layout="constrained")
-    grid = fig.add_gridspec(3, 2, width_ratios=[1.05, 1])
-    ax_net = fig.add_subplot(grid[:, 0])
-    ax_cls, ax_nodes, ax_links = (fig.add_subplot(grid[r, 1]) for r in range(3))
+    is matplotlib text ($...$ is mathtext): pass a user's string through figures.draw.plain_text. The map
+    keeps the layout's aspect: a wide one (a chain) spans the figure's width above the bars."""
+    import matplotlib
+
     graph = result.graph
-    pos = _positions(graph, result.maps)
+    pos, kind = _positions(graph, result.maps)
+    xy = np.array(list(pos.values())) if pos else np.zeros((1, 2))
+    span = np.ptp(xy, axis=0)
+    # a path's links bend above and below its line (arc3: height ~ rad / 2 of the chord)
+    rad = 0.35 if kind == "path" else 0.18
+    longest = max((abs(pos[e.source][0] - pos[e.target][0]) for e in result.links), default=0.0)
+    half_height = max(span[1] / 2, rad / 2 * longest + 0.04, 0.06)
+    xlim = (xy[:, 0].min() - 0.05, xy[:, 0].max() + 0.05)
+    ylim = (xy[:, 1].mean() - half_height - 0.05, xy[:, 1].mean() + half_height + 0.05)
+    aspect = (xlim[1] - xlim[0]) / (ylim[1] - ylim[0])
+    wide = aspect > 1.6
+    if wide:   # the map across the top, its height from its aspect; the bars below it
+        map_h = float(np.clip(14.0 / aspect, 2.2, 5.0))
+        fig = Figure(figsize=(15, map_h + 10.5), layout="constrained")
+        grid = fig.add_gridspec(3, 2, height_ratios=[map_h + 1.2, 4.2, 4.2])
+        ax_net = fig.add_subplot(grid[0, :])
+        ax_cls, ax_nodes, ax_links = fig.add_subplot(grid[1, 0]), fig.add_subplot(grid[1, 1]), fig.add_subplot(grid[2, :])
+    else:
+        fig = Figure(figsize=(15, 11), layout="constrained")
+        grid = fig.add_gridspec(3, 2, width_ratios=[1.05, 1])
+        ax_net = fig.add_subplot(grid[:, 0])
+        ax_cls, ax_nodes, ax_links = (fig.add_subplot(grid[r, 1]) for r in range(3))
     incs = [_increase(e) for e in result.links]
     norm = link_norm(incs)
     lo = norm.vmin
-    import matplotlib
-
     cmap = matplotlib.colormaps[INCREASE_CMAP]
     actuated = set(int(v) for v in np.asarray(graph.plant.actuator_node))
+    labelled = graph.n_nodes <= 60
+    size = 260 if graph.n_nodes <= 40 else 150
     for v, (x, y) in pos.items():
-        ax_net.scatter([x], [y], s=260, zorder=3, color="#ffffff", edgecolor="#222222",
+        ax_net.scatter([x], [y], s=size, zorder=3, color="#ffffff", edgecolor="#222222",
                        linewidth=2.2 if v in actuated else 1.0)
-        if graph.n_nodes <= 40:
-            ax_net.annotate(str(v), (x, y), ha="center", va="center", fontsize=8, zorder=4)
+        if labelled:
+            ax_net.annotate(str(v), (x, y), ha="center", va="center", fontsize=8 if v < 100 else 6.5, zorder=4)
     for e in result.links:
         (x0, y0), (x1, y1) = pos[e.source], pos[e.target]
         inc = _increase(e)
         colour = UNSTABLE_COLOR if inc is None else cmap(norm(max(inc, lo)))
-        arrow = FancyArrowPatch((x0, y0), (x1, y1), connectionstyle="arc3,rad=0.18", arrowstyle="-|>",
+        arrow = FancyArrowPatch((x0, y0), (x1, y1), connectionstyle=f"arc3,rad={rad}", arrowstyle="-|>",
                                 mutation_scale=9, lw=1.6, color=colour, shrinkA=9, shrinkB=9,
                                 linestyle="--" if inc is None else "-", zorder=2)
         ax_net.add_patch(arrow)
-    ax_net.set_aspect("equal")
+    ax_net.set_xlim(*xlim)
+    ax_net.set_ylim(*ylim)
+    ax_net.set_aspect("equal", adjustable="datalim" if wide else "box")
     ax_net.set_axis_off()
-    ax_net.autoscale_view()
     sm = matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap)
     below = any(v is not None and v < lo for v in incs)
-    cbar = fig.colorbar(sm, ax=ax_net, shrink=0.6, pad=0.02, location="bottom", extend="min" if below else "neither")
-    cbar.set_label("cost increase of removing the link: H2 ablated / intact - 1\n(log scale over "
-                   f"{LINK_DECADES:g} decades below the largest" + (f"; below {lo:.2g}: the end colour)" if below else ")"))
-    ax_net.legend(handles=[Line2D([], [], color=UNSTABLE_COLOR, ls="--", label="removal destabilizes the loop"),
-                           Line2D([], [], marker="o", ls="", markerfacecolor="white", markeredgecolor="#222",
-                                  markeredgewidth=2.2, markersize=10, label="actuated node (0-based labels)")],
-                  loc="upper left", fontsize=9, frameon=False)
+    cbar = fig.colorbar(sm, ax=ax_net, shrink=0.6, pad=0.02, location="right" if wide else "bottom",
+                        extend="min" if below else "neither", aspect=12 if wide else 20)
+    cbar.set_label("cost increase of removing the link:\nH2 ablated / intact - 1 (log scale over "
+                   f"{LINK_DECADES:g} decades\nbelow the largest" + (f"; below {lo:.2g}: the end colour)" if below
+                                                                      else ")"), fontsize=9)
+    # the map's legend beside the bars' legend, below everything: never over a node
+    fig.legend(handles=[Line2D([], [], color=UNSTABLE_COLOR, ls="--", label="removal destabilizes the loop"),
+                        Line2D([], [], marker="o", ls="", markerfacecolor="white", markeredgecolor="#222",
+                               markeredgewidth=2.2, markersize=10, label="actuated node (0-based labels)"),
+                        Line2D([], [], marker="o", ls="", markerfacecolor="white", markeredgecolor="#222",
+                               markeredgewidth=1.0, markersize=10, label="node without an actuator")],
+               loc="outside lower center", ncol=3, fontsize=9, frameon=False)
     ax_net.set_title("communicative links j -> i (arrow from the node whose delta-hat is read)", fontsize=10)
     _bars(ax_cls, result.classes, [_class_label(e) for e in result.classes], "classes removed at once")
     node_entries = list(result.nodes)
     _bars(ax_nodes, node_entries, [str(e.node) for e in node_entries],
           "each node's predictive IFP (node, 0-based)")
     links = sorted(result.links, key=lambda e: -np.inf if e.cost_ratio is None else -e.cost_ratio)
-    _bars(ax_links, links, [f"{e.source}>{e.target}" if len(links) <= 48 else "" for e in links],
+    _bars(ax_links, links, [f"{e.source}>{e.target}" for e in links],
           "each communicative link j -> i, costliest first (0-based)")
     fig.suptitle(title or (f"Ablation of the implemented SLS loop: intact H2 {result.intact_h2:.4g}, "
                            f"spectral radius {result.intact_spectral_radius:.3f}; {len(result.links)} communicative "
@@ -125,7 +161,9 @@ def _class_label(e) -> str:
 
 def _bars(ax, entries, labels, title) -> None:
     """Bars of H2 ablated / intact for the entries with a finite cost; the unstable ones (no finite cost)
-    are marked on a separate strip above the bars, at their place on the same x axis, with their radius."""
+    are marked on a separate strip above the bars, at their place on the same x axis and at the height of
+    their spectral radius (the strip's y axis), each also written out when the labels have room. Tick labels
+    are thinned to what the axis can show."""
     if not entries:
         ax.text(0.5, 0.5, "nothing to remove", ha="center", va="center", transform=ax.transAxes)
         ax.set_axis_off()
@@ -138,26 +176,49 @@ def _bars(ax, entries, labels, title) -> None:
         if r is not None:
             ax.bar(x, r, color=PATHWAY_COLORS.get(e.pathway, "#555555"))
     ax.axhline(1.0, color="#888888", lw=0.8, ls=":")
-    ax.set_xticks(xs, labels, fontsize=8 if len(entries) <= 16 else 6,
-                  rotation=0 if len(entries) <= 16 else 90)
+    # about 7 pt of axis width per rotated label, 9 pt per character of a flat one: show every k-th label
+    width_pt = _axes_width_pt(ax)
+    rotate = len(entries) > 16 or max((len(t.split("\n")[0]) for t in labels), default=0) * 5.5 * len(entries) > width_pt
+    step = max(1, int(np.ceil(len(entries) * (9.0 if rotate else 1.0) / width_pt))) if rotate else 1
+    shown = [t if i % step == 0 else "" for i, t in enumerate(labels)]
+    ax.set_xticks(xs, shown, fontsize=8 if not rotate else 6.5, rotation=90 if rotate else 0)
     ax.set_xlim(-0.6, len(entries) - 0.4)
     ax.set_ylabel("H2 ablated / intact")
     ax.set_ylim(0, top * 1.15)
     unstable = [(x, e) for x, e, r in zip(xs, entries, ratios) if r is None]
     if not unstable:
-        ax.set_title(title, fontsize=10)
+        ax.set_title(title + (f" (every {_nth(step)} labelled)" if step > 1 else ""), fontsize=10)
         return
-    strip = ax.inset_axes([0.0, 1.02, 1.0, 0.2], sharex=ax)
-    strip.scatter([x for x, _ in unstable], np.zeros(len(unstable)), marker="X", s=40, color=UNSTABLE_COLOR, zorder=3)
-    if len(unstable) <= 16:
+    strip = ax.inset_axes([0.0, 1.03, 1.0, 0.24], sharex=ax)
+    rho = np.array([e.spectral_radius for _, e in unstable], dtype=float)
+    ux = np.array([x for x, _ in unstable], dtype=float)
+    strip.scatter(ux, rho, marker="X", s=40, color=UNSTABLE_COLOR, zorder=3)
+    lo, hi = float(np.nanmin(rho)), float(np.nanmax(rho))
+    pad = max(hi - lo, 0.02) * 0.25
+    strip.set_ylim(lo - pad, hi + pad + (hi - lo + 0.02) * 1.2)
+    strip.yaxis.set_major_locator(matplotlib.ticker.MaxNLocator(nbins=2))
+    strip.yaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%.2f"))
+    strip.tick_params(axis="y", labelsize=7)
+    # a label "rho 1.285" is about 36 pt wide at 6.5 pt: written only where neighbours leave that much room
+    pt_per_entry = width_pt / max(len(entries), 1)
+    if len(unstable) <= 16 and (len(ux) < 2 or np.min(np.diff(ux)) * pt_per_entry >= 40):
         for x, e in unstable:
-            strip.annotate(f"rho {e.spectral_radius:.3f}", (x, 0.0), textcoords="offset points", xytext=(0, 6),
-                           ha="center", va="bottom", fontsize=6.5)
-    strip.set_ylim(-0.6, 1.2)
-    strip.set_yticks([])
-    strip.set_ylabel("unstable", rotation=0, ha="right", va="center", fontsize=8)
+            strip.annotate(f"rho {e.spectral_radius:.3f}", (x, e.spectral_radius), textcoords="offset points",
+                           xytext=(0, 5), ha="center", va="bottom", fontsize=6.5)
+    strip.set_ylabel("unstable:\nradius", rotation=0, ha="right", va="center", fontsize=8)
     strip.tick_params(axis="x", labelbottom=False, length=0)
-    strip.set_title(title + f"  ({len(unstable)} unstable: no finite cost, marked above the bars)", fontsize=10)
+    strip.set_title(title + f"  ({len(unstable)} unstable: no finite cost, marked above the bars)"
+                    + (f"; every {_nth(step)} labelled" if step > 1 else ""), fontsize=10)
+
+
+def _nth(k: int) -> str:
+    return f"{k}{'th' if 10 <= k % 100 <= 20 else {1: 'st', 2: 'nd', 3: 'rd'}.get(k % 10, 'th')}"
+
+
+def _axes_width_pt(ax) -> float:
+    """The axes' width in points as laid out now (before constrained layout moves it; a fair estimate)."""
+    fig = ax.get_figure()
+    return float(ax.get_position().width * fig.get_figwidth() * 72.0 * 0.9)
 
 
 def draw_sweep(rows: list[dict], x: str, y: str, by: str | None = None) -> Figure:

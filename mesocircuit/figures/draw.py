@@ -25,6 +25,7 @@ from mesocircuit.methods import METHOD_TITLES, METHODS, Method  # noqa: E402
 from mesocircuit.spec import Spec  # noqa: E402
 
 __all__ = ["write_figures", "draw_impulse", "draw_sparsity", "draw_memory_patch", "draw_ratio", "draw_tolerance_price",
+           "plain_axis",
            "plain_text",
            "PATHWAY_LABELS", "PATHWAY_COLORS", "PATHWAY_DASHED", "PATHWAY_MARKERS"]
 
@@ -109,7 +110,8 @@ def draw_impulse(data: FigureData) -> Figure:
     act_ticks = [str(int(v)) for v in plant.actuator_node]
     T = data.impulse[METHODS[0]].x.shape[0] - 1
     fig = Figure(figsize=(13.5, 7.2), layout="constrained")
-    heights = [plant.n_states, max(plant.n_inputs, 3)]
+    # the input row at least half the state row's height: its axis label must fit beside it
+    heights = [plant.n_states, max(plant.n_inputs, 3, 0.5 * plant.n_states)]
     axes = fig.subplots(2, len(METHODS), sharex=True, gridspec_kw={"height_ratios": heights})
     # about 5.6 in of the figure's height hold the panels; a tick label needs about 0.2 in
     tick_limits = [max(2, int(5.6 * h / sum(heights) / 0.2)) for h in heights]
@@ -135,7 +137,7 @@ def draw_impulse(data: FigureData) -> Figure:
                 ax.set_xlabel("time step k")
                 ax.xaxis.set_major_locator(MaxNLocator(integer=True))
             if col == 0:
-                ax.set_ylabel(("|x(k)|  " if row == 0 else "|u(k)|  ") + ylabel)
+                ax.set_ylabel(("|x(k)|\n" if row == 0 else "|u(k)|\n") + ylabel)
         cbar = fig.colorbar(image, ax=axes[row, :].tolist(), extend="min", pad=0.01, aspect=25)
         cbar.set_label(f"|{signal}(k)|", fontsize=10)
     state = data.impulse[METHODS[0]].state
@@ -243,49 +245,75 @@ def _density_label(point: RatioPoint, unit: str = "node") -> str:
             f"m = {point.n_actuators}, d = {point.locality}")
 
 
+def plain_axis(ax, values, axis: str = "y") -> None:
+    """Scale and ticks for positive counts or ratios, read as plain numbers: linear from 0 when they span
+    less than a decade (a single point included), else log with ticks at 1, 2, 5 x 10^k written "20", "500"
+    (never "2x10^1"), no minor labels."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter
+
+    positive = [float(v) for v in values if v is not None and np.isfinite(v) and v > 0]
+    lo, hi = (min(positive), max(positive)) if positive else (1.0, 1.0)
+    target = ax.yaxis if axis == "y" else ax.xaxis
+    set_scale, set_lim = (ax.set_yscale, ax.set_ylim) if axis == "y" else (ax.set_xscale, ax.set_xlim)
+    if hi / lo < 10:
+        set_scale("linear")
+        set_lim(0, hi * 1.3)
+        target.set_major_locator(MaxNLocator(nbins=6, steps=[1, 2, 2.5, 5, 10]))
+        return
+    set_scale("log")
+    decades = np.log10(hi / lo)
+    set_lim(lo / 1.6, hi * 1.9)
+    target.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0) if decades <= 3 else (1.0,)))
+    target.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    target.set_minor_formatter(NullFormatter())
+
+
 def draw_ratio(data: FigureData) -> Figure:
     points = data.ratio
     xs = np.arange(len(points))
     fig = Figure(figsize=(13, 5.6), layout="constrained")
     ax_count, ax_ratio = fig.subplots(1, 2)
+    handles = []
+    counts = []
     for key, label in PATHWAY_LABELS.items():
         colour, marker = PATHWAY_COLORS[key], PATHWAY_MARKERS[key]
         realized = [p.realized[key] for p in points]
         allowed = [p.allowed[key] for p in points]
+        counts += realized + allowed
         ax_count.plot(xs, allowed, ls="--", marker=marker, markersize=9, markerfacecolor="none", color=colour, lw=1.2)
-        ax_count.plot(xs, realized, ls="-", marker=marker, markersize=4, color=colour, lw=1.6, label=label)
-        below = key == "forward"  # forward and predictive counts coincide at full actuation
-        for x, v in zip(xs, realized):
-            ax_count.annotate(f"{v}", (x, v), textcoords="offset points", xytext=(7, -12 if below else 4),
-                              fontsize=8, color=colour)
-    ax_count.set_yscale("log")
+        handles += ax_count.plot(xs, realized, ls="-", marker=marker, markersize=4, color=colour, lw=1.6, label=label)
+    # the realized counts written beside their points; at one density the three labels stack by value
+    _label_points(ax_count, xs, {key: [p.realized[key] for p in points] for key in PATHWAY_LABELS},
+                  {key: PATHWAY_COLORS[key] for key in PATHWAY_LABELS})
+    plain_axis(ax_count, counts)
     ax_count.set_ylabel("pathway count")
     ax_count.set_title("pathways per kind", fontsize=11)
     ratio_realized = [p.ratio["realized"] for p in points]
     ratio_allowed = [p.ratio["allowed"] for p in points]
     ax_ratio.plot(xs, ratio_allowed, ls="--", marker="o", markersize=9, markerfacecolor="none", color=RATIO_COLOR,
                   lw=1.2)
-    ax_ratio.plot(xs, ratio_realized, ls="-", marker="o", markersize=4, color=RATIO_COLOR, lw=1.6,
-                  label="(predictive + communicative IFPs) / forward paths")
+    handles += ax_ratio.plot(xs, ratio_realized, ls="-", marker="o", markersize=4, color=RATIO_COLOR, lw=1.6,
+                             label="(predictive + communicative IFPs) / forward paths")
     for x, v in zip(xs, ratio_realized):
-        ax_ratio.annotate(f"{v:g}", (x, v), textcoords="offset points", xytext=(7, -12), fontsize=8,
-                          color=RATIO_COLOR)
-    ax_ratio.set_yscale("log")
+        ax_ratio.annotate(f"{v:.3g}", (x, v), textcoords="offset points", xytext=(8, -4), fontsize=8,
+                          color=RATIO_COLOR, va="top")
+    plain_axis(ax_ratio, ratio_realized + ratio_allowed)
     ax_ratio.set_ylabel("IFPs per forward path")
     ax_ratio.set_title("IFP / forward ratio", fontsize=11)
     own = data.ratio_plant == "plant"
     for ax in (ax_count, ax_ratio):
         ax.set_xticks(xs, [_density_label(p, "actuator" if own else "node") for p in points], fontsize=8.5)
-        ax.set_xlabel("actuator density (the plant's actuators 0, s, 2s, ... kept, in B's column order; 0-based)"
-                      if own else "actuator density (actuators at nodes 0, s, 2s, ...; 0-based)")
-        ax.set_xlim(-0.4, len(points) - 0.4)
+        # a lone density sits in the middle of a unit-wide axis, not on its edge
+        ax.set_xlim(-0.6 if len(points) > 1 else -1.0, len(points) - 0.4 if len(points) > 1 else 1.0)
         ax.grid(True, which="major", color="#e5e5e5", lw=0.6)
-        ax.legend(loc="upper left", fontsize=9)
+        ax.set_xlabel("actuator density\n(the plant's actuators 0, s, 2s, ... kept, in B's column order; 0-based)"
+                      if own else "actuator density (actuators at nodes 0, s, 2s, ...; 0-based)", fontsize=9.5)
     style = [Line2D([], [], color="#555555", ls="-", marker="o", markersize=4,
                     label="realized: gains in the compiled graph (count_pathways)"),
              Line2D([], [], color="#555555", ls="--", marker="o", markersize=9, markerfacecolor="none",
                     label="allowed by the locality and delay constraints")]
-    fig.legend(handles=style, loc="outside lower center", ncol=2, fontsize=9, frameon=False)
+    # the legends below the axes, never over a point
+    fig.legend(handles=handles + style, loc="outside lower center", ncol=3, fontsize=9, frameon=False)
     n = points[0].n_nodes if points else 0
     if own:
         p = data.spec.problem
@@ -307,6 +335,19 @@ def draw_ratio(data: FigureData) -> Figure:
                     "0.6 (1 + 2 cos(pi/4)) = 1.45" if data.ratio_spectral_radius != 1.8 and
                     max((p.spacing for p in points), default=1) >= 4 else ""), fontsize=11)
     return fig
+
+
+def _label_points(ax, xs, series: dict, colours: dict) -> None:
+    """Each series' value written to the right of its point; where values of several series meet at one x
+    (forward and predictive counts coincide at full actuation), the labels are spread apart vertically
+    (in points, bottom to top by value), so that no two print on each other."""
+    for i, x in enumerate(xs):
+        here = sorted(((series[k][i], k) for k in series), key=lambda t: (t[0], list(series).index(t[1])))
+        for rank, (v, key) in enumerate(here):
+            # lowest label below its point, the others above, each a line above the one before at equal values
+            same = [w for w, _ in here[:rank] if w == v or (v > 0 and w > 0 and abs(np.log10(v / w)) < 0.06)]
+            dy = -11 if rank == 0 else 3 + 10 * len(same)
+            ax.annotate(f"{v}", (x, v), textcoords="offset points", xytext=(8, dy), fontsize=8, color=colours[key])
 
 
 def draw_tolerance_price(rows: list[dict], title: str = "") -> Figure:

@@ -23,7 +23,7 @@ from mesocircuit.graph.ir import Role, SignalGraph
 from mesocircuit.graph.kinds import GAIN_LETTER, kind_is
 from mesocircuit.graph.styles import edge_class_hex
 
-__all__ = ["page_data", "node_layout", "outfb_page_data", "is_output_feedback", "OUTFB_METHOD"]
+__all__ = ["page_data", "node_layout", "layout_kind", "first_node", "outfb_page_data", "is_output_feedback", "OUTFB_METHOD"]
 
 # the gain letter and the signal each method's gains read (DESIGN.md section 4)
 _LETTER = {int(r): letter for r, letter in GAIN_LETTER.items()}   # R, M, K; a plant model's A, B
@@ -94,7 +94,7 @@ def grid_shape(name: str | None, n_nodes: int, edges: np.ndarray) -> tuple[int, 
 
 def node_layout(n_nodes: int, edges: np.ndarray, shape: tuple[int, int] | None = None) -> np.ndarray:
     """Deterministic 2-D positions (n_nodes x 2, in [0, 1000]): the grid itself when `shape` (rows, cols)
-    is given, a circle for a ring, Kamada-Kawai up to LAYOUT_SPRING_LIMIT nodes, and above that a
+    is given, a line for a path (a chain: its links are drawn as arcs), a circle for a ring, Kamada-Kawai up to LAYOUT_SPRING_LIMIT nodes, and above that a
     breadth-first layered layout (O(E + n log n): a 10^5-node network is laid out in well under a second)."""
     import scipy.sparse as sp
     from scipy.sparse import csgraph
@@ -111,6 +111,12 @@ def node_layout(n_nodes: int, edges: np.ndarray, shape: tuple[int, int] | None =
     adj.sum_duplicates()
     degrees = np.diff(adj.indptr)
     n_comp, comp = csgraph.connected_components(adj, directed=False)
+    if n_comp == 1 and len(edges) == n_nodes - 1 and degrees.max() <= 2:   # a path: a line, end to end
+        end = int(np.flatnonzero(degrees == 1)[0])
+        order = csgraph.breadth_first_order(adj, end, directed=False, return_predecessors=False)
+        x = np.empty(n_nodes)
+        x[order] = np.arange(n_nodes)
+        return _normalized(np.stack([x, np.zeros(n_nodes)], axis=1))
     if n_comp == 1 and np.all(degrees == 2):  # a ring: the circle in the ring's order from node 0
         order = csgraph.depth_first_order(adj, 0, directed=False, return_predecessors=False)
         angle = np.empty(n_nodes)
@@ -125,6 +131,34 @@ def node_layout(n_nodes: int, edges: np.ndarray, shape: tuple[int, int] | None =
         pos = nx.kamada_kawai_layout(g)
         return _normalized(np.array([pos[i] for i in range(n_nodes)], dtype=float).reshape(n_nodes, 2))
     return _normalized(_layered_layout(adj, n_comp, comp))
+
+
+def layout_kind(n_nodes: int, edges: np.ndarray, shape: tuple[int, int] | None = None) -> str:
+    """Which drawing node_layout chose for this topology: "grid", "path", "ring", "force" or "layered"."""
+    edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    if shape is not None:
+        return "grid"
+    if n_nodes <= 2:
+        return "path"
+    degrees = np.bincount(edges.ravel(), minlength=n_nodes)
+    import scipy.sparse as sp
+    from scipy.sparse import csgraph
+
+    adj = sp.coo_array((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n_nodes, n_nodes))
+    n_comp = csgraph.connected_components(adj, directed=False)[0]
+    if n_comp == 1 and len(edges) == n_nodes - 1 and degrees.max() <= 2:
+        return "path"
+    if n_comp == 1 and np.all(degrees == 2):
+        return "ring"
+    return "force" if n_nodes <= LAYOUT_SPRING_LIMIT and n_comp == 1 else "layered"
+
+
+def first_node(actuated: np.ndarray, sources: np.ndarray, targets: np.ndarray, n_nodes: int) -> int:
+    """The node the page opens on: the most connected actuated node (links in and out), lowest index on
+    ties; the most connected node when none is actuated."""
+    degree = np.bincount(np.r_[sources, targets].astype(np.int64), minlength=n_nodes)[:n_nodes]
+    pool = np.flatnonzero(actuated) if np.any(actuated) else np.arange(n_nodes)
+    return int(pool[np.argmax(degree[pool])]) if pool.size else 0
 
 
 def _normalized(xy: np.ndarray) -> np.ndarray:
@@ -249,7 +283,8 @@ def page_data(graph: SignalGraph, report: dict, title: str, classification: Edge
     link_pairs = np.array([[d["source"], d["target"]] for d in net_links], dtype=np.int64).reshape(-1, 2)
     topo_edges = _topology_edges(graph, facts, link_pairs)
     plant_name = (report.get("plant") or {}).get("name") if isinstance(report, dict) else None
-    xy = node_layout(n_nodes, topo_edges, shape=grid_shape(plant_name, n_nodes, topo_edges))
+    shape = grid_shape(plant_name, n_nodes, topo_edges)
+    xy = node_layout(n_nodes, topo_edges, shape=shape)
 
     # per-node facts
     actuated = np.zeros(n_nodes, dtype=bool)
@@ -295,6 +330,8 @@ def page_data(graph: SignalGraph, report: dict, title: str, classification: Edge
         "state_node": state_node.tolist(), "actuator_node": facts["actuator_node"].tolist(),
         "nodes": nodes, "links": {k: [d[k] for d in net_links] for k in
                                   ("source", "target", "latency", "ifp", "gains", "max_gain", "states")},
+        "layout": layout_kind(n_nodes, topo_edges, shape),
+        "first_node": first_node(actuated, link_pairs[:, 0], link_pairs[:, 1], n_nodes),
         "report": report,
         "edge_colors": edge_class_hex(),   # the DOT export's and the figures' colours (graph/styles.py)
     }
@@ -391,7 +428,8 @@ def outfb_page_data(graph: SignalGraph, report: dict, title: str, classes=None, 
     link_pairs = np.stack([pair // nn, pair % nn], axis=1) if keys.size else np.zeros((0, 2), dtype=np.int64)
     topo_edges = _topology_edges(graph, facts, link_pairs)
     plant_name = (report.get("plant") or {}).get("name") if isinstance(report, dict) else None
-    xy = node_layout(n_nodes, topo_edges, shape=grid_shape(plant_name, n_nodes, topo_edges))
+    shape = grid_shape(plant_name, n_nodes, topo_edges)
+    xy = node_layout(n_nodes, topo_edges, shape=shape)
 
     actuated = np.zeros(n_nodes, dtype=bool)
     actuated[facts["actuator_node"]] = True
@@ -436,6 +474,8 @@ def outfb_page_data(graph: SignalGraph, report: dict, title: str, classes=None, 
         "n_nodes": n_nodes, "n_states": n, "n_sensors": int(sensor_node.size),
         "state_node": facts["state_node"].tolist(), "actuator_node": facts["actuator_node"].tolist(),
         "sensor_node": sensor_node.tolist(), "nodes": nodes, "links": net_links,
+        "layout": layout_kind(n_nodes, topo_edges, shape),
+        "first_node": first_node(actuated, link_pairs[:, 0], link_pairs[:, 1], n_nodes),
         "edge_classes": _outfb_edge_classes(graph, cls), "report": report,
         "edge_colors": edge_class_hex(),   # the DOT export's and the figures' colours (graph/styles.py)
     }

@@ -13,6 +13,7 @@
   // output feedback (DESIGN.md section 9): signal s is beta_s (s < n_states) or the measurement y_(s - n_states)
   var OUTFB = D.method === "sls-output-feedback";
   function sigName(s) { return !OUTFB ? SYM + s : s < D.n_states ? "\u03b2" + s : "y" + (s - D.n_states); }
+  var MULTI = D.n_states !== D.n_nodes;   // some node owns several states (a swing grid's angle and frequency)
   function sigNode(s) { return OUTFB && s >= D.n_states ? D.sensor_node[s - D.n_states] : D.state_node[s]; }
 
   function el(tag, attrs, text) {
@@ -52,30 +53,93 @@
     elements.push({ group: "nodes", data: { id: "n" + i, idx: i, label: D.nodes.label[i],
       act: D.nodes.actuated[i] }, position: { x: D.nodes.x[i], y: D.nodes.y[i] } });
   }
+  // a path (chain) is drawn as a line: its links bend off it as arcs (j -> i and i -> j on opposite sides),
+  // their height a share of the distance they span
+  var PATH = D.layout === "path";
   for (i = 0; i < L.source.length; i++) {
     var w = maxLinkGain > 0 ? 1 + 5 * L.max_gain[i] / maxLinkGain : 1;
+    var span = Math.abs(D.nodes.x[L.source[i]] - D.nodes.x[L.target[i]]) + Math.abs(D.nodes.y[L.source[i]] - D.nodes.y[L.target[i]]);
     elements.push({ group: "edges", data: { id: "l" + i, idx: i, source: "n" + L.source[i],
-      target: "n" + L.target[i], ifp: L.ifp[i] ? 1 : 0, w: w } });
+      target: "n" + L.target[i], ifp: L.ifp[i] ? 1 : 0, w: w, arc: PATH ? 0.22 * span : 0 } });
   }
   var nodeSize = Math.max(6, Math.min(28, 2600 / Math.max(N, 1)));
+  // small networks: nodes and labels keep their size on screen (a label 12 px, outside its node's circle)
+  var LABELS = N <= 64, FONT_PX = 12, NODE_PX = 24, GAP_PX = 3;
   var net = cytoscape({
     container: document.getElementById("mc-net"), elements: elements, layout: { name: "preset" },
     minZoom: 0.05, maxZoom: 8, boxSelectionEnabled: false, autounselectify: false,
     textureOnViewport: N > 500, hideEdgesOnViewport: N > 500,
     style: [
       { selector: "node", style: { width: nodeSize, height: nodeSize, "background-color": "#ffffff",
-        "border-width": 1.5, "border-color": "#2b6e2b", label: N <= 64 ? "data(label)" : "",
-        "font-size": Math.max(6, nodeSize * 0.55), "text-valign": "center", "text-halign": "center" } },
-      { selector: "node[act = 1]", style: { "background-color": "#2b8a3e", color: "#ffffff" } },
+        "border-width": 1.5, "border-color": "#2b6e2b", label: LABELS ? "data(label)" : "",
+        "font-size": Math.max(6, nodeSize * 0.55), "text-valign": "bottom", "text-halign": "center",
+        "min-zoomed-font-size": 0, "text-background-color": "#ffffff", "text-background-opacity": 0.85,
+        "text-background-padding": 1, color: "#1b1b1b" } },
+      { selector: "node.lb-t", style: { "text-valign": "top", "text-halign": "center" } },
+      { selector: "node.lb-r", style: { "text-valign": "center", "text-halign": "right" } },
+      { selector: "node.lb-l", style: { "text-valign": "center", "text-halign": "left" } },
+      { selector: "node[act = 1]", style: { "background-color": "#2b8a3e" } },
       { selector: "node:selected", style: { "border-width": 4, "border-color": "#1f5fbf" } },
       { selector: "edge", style: { width: "data(w)", "line-color": BLACK, "target-arrow-color": BLACK,
         "target-arrow-shape": N <= 200 ? "triangle" : "none", "curve-style": N <= 200 ? "bezier" : "haystack",
         "arrow-scale": 0.7, opacity: 0.8 } },
+      { selector: "edge[arc != 0]", style: { "curve-style": "unbundled-bezier", "control-point-distances": "data(arc)",
+        "control-point-weights": 0.5 } },
       { selector: "edge[ifp = 1]", style: { "line-color": COMM, "target-arrow-color": COMM, "line-style": "dashed" } },
       { selector: "edge.hl", style: { opacity: 1, "z-index": 9, "line-color": "#1f5fbf", "target-arrow-color": "#1f5fbf" } }
     ]
   });
   net.fit(undefined, 36);
+
+  // label placement (small networks): below, above, right or left of the node, the first place that meets no
+  // node's circle and no label placed before; sizes are in screen pixels, so the choice holds at any zoom
+  var measure = document.createElement("canvas").getContext("2d");
+  function placeLabels() {
+    if (!LABELS) return;
+    var z = net.zoom(), nodes = net.nodes(), pts = [], minD = Infinity, a, b;
+    nodes.forEach(function (n) { pts.push(n.position()); });
+    for (a = 0; a < pts.length; a++) for (b = a + 1; b < pts.length; b++)
+      minD = Math.min(minD, Math.hypot(pts[a].x - pts[b].x, pts[a].y - pts[b].y) * z);
+    NODE_PX = Math.max(12, Math.min(24, 0.6 * minD));
+    measure.font = FONT_PX + "px " + getComputedStyle(root).fontFamily;
+    var r = NODE_PX / 2 + 1, placed = [];
+    function hits(box) {
+      var k = 0;
+      pts.forEach(function (p) {
+        var cx = p.x * z, cy = p.y * z;
+        var dx = Math.max(box[0] - cx, 0, cx - box[2]), dy = Math.max(box[1] - cy, 0, cy - box[3]);
+        if (dx * dx + dy * dy < r * r) k++;
+      });
+      placed.forEach(function (q) { if (box[0] < q[2] && q[0] < box[2] && box[1] < q[3] && q[1] < box[3]) k++; });
+      return k;
+    }
+    nodes.forEach(function (n, idx) {
+      var p = pts[idx], x = p.x * z, y = p.y * z, w = measure.measureText(n.data("label")).width + 4, h = FONT_PX * 1.3 + 2;
+      var d = NODE_PX / 2 + GAP_PX, best = null, bestHits = Infinity;
+      [["lb-b", [x - w / 2, y + d, x + w / 2, y + d + h]], ["lb-t", [x - w / 2, y - d - h, x + w / 2, y - d]],
+       ["lb-r", [x + d, y - h / 2, x + d + w, y + h / 2]], ["lb-l", [x - d - w, y - h / 2, x - d, y + h / 2]]].some(function (c) {
+        var k = hits(c[1]);
+        if (k < bestHits) { best = c; bestHits = k; }
+        return k === 0;
+      });
+      n.removeClass("lb-b lb-t lb-r lb-l").addClass(best[0]);
+      placed.push(best[1]);
+    });
+    scaleToZoom();
+  }
+  function scaleToZoom() {   // node and label sizes in screen pixels at the current zoom
+    if (!LABELS) return;
+    var z = net.zoom();
+    net.batch(function () {
+      net.nodes().forEach(function (n) {
+        var c = n.hasClass("lb-t") ? [0, -GAP_PX] : n.hasClass("lb-r") ? [GAP_PX, 0] : n.hasClass("lb-l") ? [-GAP_PX, 0] : [0, GAP_PX];
+        n.style({ width: NODE_PX / z, height: NODE_PX / z, "font-size": FONT_PX / z, "border-width": (n.selected() ? 4 : 1.5) / z,
+          "text-margin-x": c[0] / z, "text-margin-y": c[1] / z, "text-background-padding": 1 / z });
+      });
+    });
+  }
+  placeLabels();
+  net.on("zoom", scaleToZoom);
 
   var tip = document.getElementById("mc-tip");
   function linkText(j) {
@@ -111,6 +175,8 @@
     net.$(":selected").unselect(); net.$("edge.hl").removeClass("hl");
     var n = net.getElementById("n" + v); n.select(); n.connectedEdges().addClass("hl");
     panel.setAttribute("data-node", String(v));
+    document.body.setAttribute("data-selected-node", String(v));
+    scaleToZoom();
     panel.setAttribute("data-memory-cells", String(D.nodes.cells[v]));
     document.getElementById("mc-node-title").textContent = "node " + v +
       (D.nodes.label[v] !== String(v) ? " (" + D.nodes.label[v] + ")" : "") +
@@ -211,7 +277,8 @@
       var y = r * DY, own = sigNode(s) === v, lat = latencyOf[s] || 0, ifpIn = false, isY = OUTFB && s >= D.n_states;
       linksIn[v].forEach(function (j) { if (L.states[j].indexOf(s) >= 0 && L.ifp[j]) ifpIn = true; });
       var head = "h" + s;
-      add(head, own ? (OUTFB ? sigName(s) : (D.signal === "dhat" ? "\u03b4\u0302" : D.signal) + s) : (isY ? sigName(s) + " " : "") + "from n" + sigNode(s) + " (\u03bb=" + lat + ")",
+      // in a multi-state circuit every remote line names its state (two lines from one node read apart)
+      add(head, own ? (OUTFB ? sigName(s) : (D.signal === "dhat" ? "\u03b4\u0302" : D.signal) + s) : (isY || MULTI ? sigName(s) + " " : "") + "from n" + sigNode(s) + " (\u03bb=" + lat + ")",
         lat * DX - DX, y, own ? "summer" : isY ? "sharing" : "link");
       var prev = head, prevLag = lat;
       (heldOf[s] || []).forEach(function (run) {
@@ -265,7 +332,8 @@
     els.forEach(function (e) {
       if (e.group !== "nodes") return;
       var c = (e.classes || "").split(" ")[0], wh = SIZE[c] || [60, 20], p = e.position;
-      pos[e.data.id] = { x: p.x, y: p.y, w: wh[0], h: wh[1] };
+      var tw = c === "summer" || c === "cell" ? wh[0] : Math.max(wh[0], 6.6 * String(e.data.label).length + 10);
+      pos[e.data.id] = { x: p.x, y: p.y, w: tw, h: wh[1] };
       minX = Math.min(minX, p.x - wh[0] / 2); maxX = Math.max(maxX, p.x + wh[0] / 2);
       minY = Math.min(minY, p.y - wh[1] / 2); maxY = Math.max(maxY, p.y + wh[1] / 2);
     });
@@ -347,5 +415,11 @@
   root.setAttribute("data-predictive", String(OUTFB ? realized.predictive : realized.predictive_ifp));
   root.setAttribute("data-communicative", String(OUTFB ? realized.communicative : realized.communicative_ifp));
   if (OUTFB) root.setAttribute("data-sensor-sharing", String(realized.sensor_sharing));
+  // the first screen shows a node: #node=N in the address, else the most connected actuated node
+  function hashNode() { var m = /(?:^#|&)node=(\d+)/.exec(location.hash || ""); return m ? Number(m[1]) : null; }
+  window.addEventListener("hashchange", function () { var h = hashNode(); if (h !== null) select(h); });
+  var first = hashNode();
+  select(first !== null && first < N ? first : (D.first_node || 0));
+  window.mesocircuitViewer = { net: net, select: select };   // for tests and the console
   net.ready(function () { root.setAttribute("data-ready", "1"); });
 })();
