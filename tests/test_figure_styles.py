@@ -65,7 +65,7 @@ def test_every_figure_draws_predictive_and_communicative_ifps_apart_in_the_table
         communicative = {_look(line) for line in lines["communicative_ifp"]}
         assert predictive.isdisjoint(communicative), (predictive, communicative)
         # and the legend entry a reader matches them by differs too
-        legends = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
+        legends = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None] + list(fig.legends)
         handles = {text.get_text(): handle for legend in legends
                    for text, handle in zip(legend.get_texts(), legend.legend_handles)}
         assert _look(handles[PATHWAY_LABELS["predictive_ifp"]]) != _look(handles[PATHWAY_LABELS["communicative_ifp"]])

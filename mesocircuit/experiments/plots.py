@@ -176,12 +176,14 @@ def _bars(ax, entries, labels, title) -> None:
         if r is not None:
             ax.bar(x, r, color=PATHWAY_COLORS.get(e.pathway, "#555555"))
     ax.axhline(1.0, color="#888888", lw=0.8, ls=":")
-    # about 7 pt of axis width per rotated label, 9 pt per character of a flat one: show every k-th label
+    # a flat label needs about 0.6 of its font size per character of its longest line; a rotated one (one
+    # line) about 9 pt: labels that do not fit flat are turned, and thinned to every k-th when still too many
     width_pt = _axes_width_pt(ax)
-    rotate = len(entries) > 16 or max((len(t.split("\n")[0]) for t in labels), default=0) * 5.5 * len(entries) > width_pt
-    step = max(1, int(np.ceil(len(entries) * (9.0 if rotate else 1.0) / width_pt))) if rotate else 1
-    shown = [t if i % step == 0 else "" for i, t in enumerate(labels)]
-    ax.set_xticks(xs, shown, fontsize=8 if not rotate else 6.5, rotation=90 if rotate else 0)
+    per_entry = width_pt / len(entries)
+    flat = max((len(line) for t in labels for line in str(t).split("\n")), default=0) * 8 * 0.6 + 6 <= per_entry
+    step = 1 if flat else max(1, int(np.ceil(9.0 / per_entry)))
+    shown = [(t if flat else str(t).replace("\n", " ")) if i % step == 0 else "" for i, t in enumerate(labels)]
+    ax.set_xticks(xs, shown, fontsize=8 if flat else 6.5, rotation=0 if flat else 90)
     ax.set_xlim(-0.6, len(entries) - 0.4)
     ax.set_ylabel("H2 ablated / intact")
     ax.set_ylim(0, top * 1.15)

@@ -169,8 +169,9 @@ def draw_sparsity(data: FigureData) -> Figure:
             ax.imshow(mask, cmap=cmap, vmin=0, vmax=1, interpolation="nearest", aspect="auto")
             ax.set_title(f"{METHOD_TITLES[method]}: {name}   ({int(mask.sum())} of {mask.size} nonzero)",
                          fontsize=10)
-            # a tick label needs about 0.2 in of height and 0.35 in of width
-            _set_ticks(ax.set_xticks, state_ticks, limit=max(2, int(mask.shape[1] * cell / 0.35)))
+            # a tick label needs about 0.2 in of height and (at 10 pt) 0.085 in per character of width
+            label_in = 0.085 * max(len(t) for t in state_ticks) + 0.12
+            _set_ticks(ax.set_xticks, state_ticks, limit=max(2, int(mask.shape[1] * cell / label_in)))
             _set_ticks(ax.set_yticks, rows_ticks, limit=max(2, int(mask.shape[0] * cell / 0.2)))
             if mask.shape[1] <= 24:
                 ax.set_xticks(np.arange(-0.5, mask.shape[1]), minor=True)

@@ -334,7 +334,7 @@
       var c = (e.classes || "").split(" ")[0], wh = SIZE[c] || [60, 20], p = e.position;
       var tw = c === "summer" || c === "cell" ? wh[0] : Math.max(wh[0], 6.6 * String(e.data.label).length + 10);
       pos[e.data.id] = { x: p.x, y: p.y, w: tw, h: wh[1] };
-      minX = Math.min(minX, p.x - wh[0] / 2); maxX = Math.max(maxX, p.x + wh[0] / 2);
+      minX = Math.min(minX, p.x - tw / 2); maxX = Math.max(maxX, p.x + tw / 2);
       minY = Math.min(minY, p.y - wh[1] / 2); maxY = Math.max(maxY, p.y + wh[1] / 2);
     });
     if (minX === Infinity) { minX = minY = 0; maxX = maxY = 10; }
