@@ -496,12 +496,24 @@ def _outfb_edge_classes(graph: SignalGraph, cls) -> dict:
 
 def _gains_table(graph, gains, g_node, g_letter, g_src, n_nodes: int) -> dict:
     """The page's gain table, sorted by node (node v's gains are start[v] .. start[v + 1] - 1), then
-    letter, row, source signal and k; `g_*` give each gain's node, map letter and source signal."""
+    letter, row, source signal and k; `g_*` give each gain's node, map letter and source signal. Rows and
+    sources are written as differences from the entry before (`row_step`, `source_step`: mostly 0 in
+    that order) and the lag, when it is k minus one constant for every gain, as that constant
+    (`lag_is_k_minus`; else `lag`): at 10^4 nodes this is 11 MB less page than whole indices."""
     order = np.lexsort((graph.k[gains], g_src, graph.index[gains], g_letter.astype(str), g_node))
-    return {
+    row = graph.index[gains][order].astype(np.int64)
+    source = np.asarray(g_src, dtype=np.int64)[order]
+    k = graph.k[gains][order].astype(np.int64)
+    lag = graph.lag[gains][order].astype(np.int64)
+    out = {
         "start": np.searchsorted(g_node[order], np.arange(n_nodes + 1)).tolist(),
         "letter": "".join(g_letter[order].tolist()),
-        "row": graph.index[gains][order].astype(int).tolist(), "source": g_src[order].tolist(),
-        "k": graph.k[gains][order].astype(int).tolist(), "lag": graph.lag[gains][order].astype(int).tolist(),
-        "value": _sig_list(graph.value[gains][order]),
+        "row_step": np.diff(row, prepend=0).tolist(), "source_step": np.diff(source, prepend=0).tolist(),
+        "k": k.tolist(), "value": _sig_list(graph.value[gains][order]),
     }
+    shift = k - lag
+    if shift.size and np.all(shift == shift[0]):
+        out["lag_is_k_minus"] = int(shift[0])
+    else:
+        out["lag"] = lag.tolist()
+    return out

@@ -65,7 +65,8 @@ def test_every_kept_gain_is_listed_with_its_signal(even_page):
     gains, n = data["gains"], data["n_states"]
     assert len(gains["letter"]) == result.compiled.gains_kept
     assert set(gains["letter"]) == {"R", "M", "N", "L"}
-    for letter, source in zip(gains["letter"], gains["source"]):
+    sources = np.cumsum(gains["source_step"])   # written as steps from the entry before (viewer/data.py)
+    for letter, source in zip(gains["letter"], sources):
         assert (source >= n) == (letter in "NL")           # N, L read y; R, M read beta
     assert gains["start"][-1] == len(gains["letter"])
 

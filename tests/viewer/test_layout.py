@@ -98,3 +98,30 @@ def test_layered_layout_keeps_neighbours_one_layer_apart_and_nodes_apart():
     # the path is drawn as a straight line of 91 distinct layers
     path = np.arange(500, 591)
     assert np.unique(xy[path, 0]).size == path.size and np.ptp(xy[path, 1]) == 0
+
+
+def test_a_chain_is_drawn_as_a_line_and_the_page_opens_on_its_busiest_actuated_node(make_page):
+    # issue 31: a chain was one diagonal line with every link on top of the others
+    from mesocircuit.spec import load_spec
+
+    spec = load_spec("examples/paper_ring.toml").with_overrides(quiet=True, kind="chain", nodes=8,
+                                                                 actuated=[0, 2, 4, 6], locality=2, horizon=10)
+    _, page = make_page(spec)
+    data = embedded(page)
+    x, y = np.array(data["nodes"]["x"]), np.array(data["nodes"]["y"])
+    assert data["layout"] == "path"
+    assert np.ptp(y) == 0 and np.all(np.diff(x) > 0)   # node i at place i along one horizontal line
+    links = data["links"]
+    degree = np.bincount(np.r_[links["source"], links["target"]], minlength=8)
+    actuated = np.flatnonzero(data["nodes"]["actuated"])
+    assert data["first_node"] == actuated[np.argmax(degree[actuated])]
+
+
+def test_layout_kind_names_the_drawing_of_each_topology():
+    from mesocircuit.viewer.data import layout_kind
+
+    path = np.stack([np.arange(5), np.arange(1, 6)], axis=1)
+    assert layout_kind(6, path) == "path"
+    assert layout_kind(6, np.r_[path, [[0, 5]]]) == "ring"
+    assert layout_kind(6, np.r_[path, [[0, 2]]]) == "force"
+    assert layout_kind(12, np.zeros((0, 2)), shape=(3, 4)) == "grid"

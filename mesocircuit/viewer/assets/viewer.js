@@ -1,7 +1,8 @@
 /* mesocircuit viewer: draws the network (cytoscape.js, preset layout computed by the compiler) and,
    for the selected node, its circuit, memory patch (lag x source heat map), equations and counts,
    all from the JSON embedded in #mc-data. Contract for tests: #mesocircuit gets data-ready="1" and
-   the realized counts; #mc-panel gets data-node and data-memory-cells of the selected node. */
+   the realized counts; #mc-panel gets data-node and data-memory-cells of the selected node, and <body>
+   data-selected-node. The page opens on the node #node=N names, else the most connected actuated node. */
 (function () {
   "use strict";
   var root = document.getElementById("mesocircuit");
@@ -37,6 +38,10 @@
     if (G) return;
     var X = JSON.parse(document.getElementById("mc-detail").textContent);
     G = X.gains; P = X.patch; gainsAt = []; patchAt = [];
+    // rows and sources come as steps from the entry before, the lag as k minus a constant (viewer/data.py)
+    var r = 0, s = 0, g0;
+    if (G.row_step) { G.row = G.row_step.map(function (d) { return (r += d); }); G.source = G.source_step.map(function (d) { return (s += d); }); }
+    if (G.lag === undefined) { g0 = G.lag_is_k_minus; G.lag = G.k.map(function (k) { return k - g0; }); }
     for (var v = 0; v < N; v++) {
       var list = [];
       for (var g = G.start[v]; g < G.start[v + 1]; g++) list.push(g);
