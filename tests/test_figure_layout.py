@@ -165,3 +165,38 @@ def test_no_text_overlaps_or_leaves_the_canvas(plant_figures, figure):
     name, figs = plant_figures
     problems = layout_problems(figs[figure])
     assert not problems, f"{figure} on the {name}:\n" + "\n".join(problems[:20])
+
+
+def _data_points(fig) -> np.ndarray:
+    """Display coordinates of every drawn data point: line vertices and scatter markers of every axes."""
+    from matplotlib.collections import PathCollection
+
+    pts = []
+    for ax in fig.axes:
+        for line in ax.get_lines():
+            xy = np.column_stack([line.get_xdata(orig=False), line.get_ydata(orig=False)]).astype(float)
+            if line.get_visible() and xy.size and line.get_marker() not in (None, "", "None", " "):
+                pts.append(line.get_transform().transform(xy))
+        for coll in ax.collections:
+            if isinstance(coll, PathCollection) and coll.get_visible() and len(coll.get_offsets()):
+                pts.append(coll.get_offset_transform().transform(np.asarray(coll.get_offsets(), dtype=float)))
+    return np.concatenate(pts) if pts else np.zeros((0, 2))
+
+
+@pytest.mark.parametrize("figure", FIGURES)
+def test_legends_stay_off_the_data_and_ticks_are_plain_numbers(plant_figures, figure):
+    name, figs = plant_figures
+    fig = figs[figure]
+    texts = drawn_texts(fig)   # draws the figure (the layout is final)
+    renderer = fig.canvas.get_renderer()
+    points = _data_points(fig)
+    legends = list(fig.legends) + [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
+    for legend in legends:
+        box = legend.get_window_extent(renderer)
+        inside = points[(points[:, 0] > box.x0) & (points[:, 0] < box.x1) & (points[:, 1] > box.y0)
+                        & (points[:, 1] < box.y1)]
+        assert not inside.size, f"{figure} on the {name}: a legend covers data points at {inside[:3].round(1)}"
+    # "9.4x10^0" is no way to write 9.4 on an axis
+    ticks = {id(t) for ax in fig.axes for t in ax.get_xticklabels(which="both") + ax.get_yticklabels(which="both")}
+    sci = [t.get_text() for t, _ in texts if id(t) in ticks and "times" in t.get_text()]
+    assert not sci, f"{figure} on the {name}: tick labels in scientific notation: {sci[:5]}"

@@ -223,7 +223,7 @@
     canvas.width = left + (maxLag + 1) * cw + 4; canvas.height = top + srcs.length * ch + 4;
     var c = canvas.getContext("2d");
     c.fillStyle = "#fff"; c.fillRect(0, 0, canvas.width, canvas.height);
-    c.font = "10px sans-serif"; c.fillStyle = "#333";
+    c.font = "11px sans-serif"; c.fillStyle = "#333";
     for (var l = 0; l <= maxLag; l++) if (l % 2 === 0 || maxLag < 12) c.fillText(String(l), left + l * cw + 3, 12);
     srcs.forEach(function (s, r) {
       c.fillStyle = "#333"; c.fillText((OUTFB ? sigName(s) : "x" + s) + " @n" + sigNode(s), 2, top + r * ch + 12);
