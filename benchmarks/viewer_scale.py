@@ -7,6 +7,19 @@ page's time (page data + HTML: what `view` adds), the page size and how it split
 (parsed at load), the detail (parsed when a node is first opened) and the inlined scripts, and the bytes
 per node, so that growth reads off the last column (linear growth keeps it flat). --profile prints the
 page step's ten costliest functions at the largest size. Wall clock on whatever else the machine runs.
+
+Measured on the shared 2-core machine (paper problem: d = 2, c = 1, T = 20, every 2nd node actuated):
+
+      nodes pipeline s  page s  view s  page MB  summary   detail  scripts  B/node
+        100       0.45    0.02    0.47     0.67    0.02M    0.17M    0.47M    6653
+       1000       0.80    0.20    1.00     2.38    0.18M    1.73M    0.47M    2379
+      10000       7.02    1.71    8.74    19.77    1.89M   17.41M    0.47M    1977
+
+The page grows linearly past the 0.47 MB of inlined scripts (about 2 kB a node, nine tenths of it the
+gain table of the detail block); before the gain table wrote rows and sources as steps and the lag as
+k minus a constant it was 26.80 MB at 10^4 nodes (detail 24.44 MB), 2.91 MB at 10^3. `mesocircuit
+view paper_ring --nodes 10000 --actuated even` end to end: 8.7 s before, 9.5 s after on the same
+machine minutes apart (noise: the pipeline, not the page, is most of it; 17 s under heavy load).
 """
 
 from __future__ import annotations

@@ -36,9 +36,19 @@ def drawn_texts(fig) -> list:
     return seen
 
 
+_DRAWN: dict = {}
+
+
+def drawn_once(fig) -> list:
+    """drawn_texts of a figure, drawn once for every check that reads it (the swing grid's take seconds)."""
+    if id(fig) not in _DRAWN:
+        _DRAWN[id(fig)] = (fig, drawn_texts(fig))
+    return _DRAWN[id(fig)][1]
+
+
 def layout_problems(fig) -> list[str]:
     """What is wrong with the figure's text: pairs that overlap and texts outside the canvas."""
-    texts = drawn_texts(fig)
+    texts = drawn_once(fig)
     width, height = fig.bbox.width, fig.bbox.height
     out = []
     for t, box in texts:
@@ -187,7 +197,7 @@ def _data_points(fig) -> np.ndarray:
 def test_legends_stay_off_the_data_and_ticks_are_plain_numbers(plant_figures, figure):
     name, figs = plant_figures
     fig = figs[figure]
-    texts = drawn_texts(fig)   # draws the figure (the layout is final)
+    texts = drawn_once(fig)   # the figure drawn (its layout final)
     renderer = fig.canvas.get_renderer()
     points = _data_points(fig)
     legends = list(fig.legends) + [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
