@@ -94,7 +94,8 @@ def draw_ablation(result, title: str = "") -> Figure:
         fig = Figure(figsize=(15, map_h + 10.5), layout="constrained")
         grid = fig.add_gridspec(3, 2, height_ratios=[map_h + 1.2, 4.2, 4.2])
         ax_net = fig.add_subplot(grid[0, :])
-        ax_cls, ax_nodes, ax_links = fig.add_subplot(grid[1, 0]), fig.add_subplot(grid[1, 1]), fig.add_subplot(grid[2, :])
+        ax_cls, ax_nodes = fig.add_subplot(grid[1, 0]), fig.add_subplot(grid[1, 1])
+        ax_links = fig.add_subplot(grid[2, :])
     else:
         fig = Figure(figsize=(15, 11), layout="constrained")
         grid = fig.add_gridspec(3, 2, width_ratios=[1.05, 1])
