@@ -95,7 +95,8 @@ def grid_shape(name: str | None, n_nodes: int, edges: np.ndarray) -> tuple[int, 
 def node_layout(n_nodes: int, edges: np.ndarray, shape: tuple[int, int] | None = None) -> np.ndarray:
     """Deterministic 2-D positions (n_nodes x 2, in [0, 1000]): the grid itself when `shape` (rows, cols)
     is given, a line for a path (a chain; the page draws its links as arcs), a circle for a ring, Kamada-Kawai
-    up to LAYOUT_SPRING_LIMIT nodes, and above that a breadth-first layered layout (O(E + n log n): a 10^5-node network is laid out in well under a second)."""
+    up to LAYOUT_SPRING_LIMIT nodes, and above that a breadth-first layered layout (O(E + n log n): a
+    10^5-node network is laid out in well under a second)."""
     import scipy.sparse as sp
     from scipy.sparse import csgraph
 
