@@ -210,3 +210,21 @@ def test_legends_stay_off_the_data_and_ticks_are_plain_numbers(plant_figures, fi
     ticks = {id(t) for ax in fig.axes for t in ax.get_xticklabels(which="both") + ax.get_yticklabels(which="both")}
     sci = [t.get_text() for t, _ in texts if id(t) in ticks and "times" in t.get_text()]
     assert not sci, f"{figure} on the {name}: tick labels in scientific notation: {sci[:5]}"
+
+
+def test_the_link_map_takes_its_share_of_the_ablation_figure(plant_figures):
+    # issue 31: a chain's link map was squashed into a strip of the figure
+    name, figs = plant_figures
+    fig = figs["ablation"]
+    drawn_once(fig)
+    renderer = fig.canvas.get_renderer()
+    ax_net = fig.axes[0]
+    box = ax_net.get_window_extent(renderer)
+    # its longer side spans most of the figure's (a chain's map the figure's width)
+    share = max(box.width / fig.bbox.width, box.height / fig.bbox.height)
+    assert share >= 0.55, f"the {name}'s link map spans {share:.0%} of the figure"
+    nodes = ax_net.collections[0].get_offset_transform().transform(
+        np.concatenate([np.asarray(c.get_offsets(), dtype=float) for c in ax_net.collections
+                        if len(c.get_offsets()) == 1]))
+    spread = np.ptp(nodes, axis=0)
+    assert max(spread[0] / box.width, spread[1] / box.height) >= 0.6, (name, spread, box)

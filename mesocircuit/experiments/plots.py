@@ -123,7 +123,7 @@ def draw_ablation(result, title: str = "") -> Figure:
         ax_net.add_patch(arrow)
     ax_net.set_xlim(*xlim)
     ax_net.set_ylim(*ylim)
-    ax_net.set_aspect("equal", adjustable="datalim" if wide else "box")
+    ax_net.set_aspect("equal", adjustable="box")
     ax_net.set_axis_off()
     sm = matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap)
     below = any(v is not None and v < lo for v in incs)
