@@ -139,7 +139,9 @@ def _ablation(compiled, maps, big: bool):
                            links=pick("links"), intact_h2=100.0, intact_spectral_radius=0.6)
 
 
-@pytest.fixture(scope="module", params=PLANTS)
+# the swing grid's figures take about two minutes to build on 2 loaded cores: make test-slow runs them
+@pytest.fixture(scope="module", params=[pytest.param(p, marks=pytest.mark.slow) if p == "swing_grid" else p
+                                        for p in PLANTS])
 def plant_figures(request, tmp_path_factory):
     """Every figure of `figures` and `ablate --figure` for one plant, as matplotlib Figures."""
     from mesocircuit.experiments.sweeps import tolerance_price
