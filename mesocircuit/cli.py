@@ -607,15 +607,14 @@ def _codegen_output_feedback(args, spec) -> int:
     --variant and --float32 meaning what they mean for state feedback."""
     from mesocircuit.codegen.outfb import OUTFB_BINARY, codegen_outfb
     from mesocircuit.pipeline import output_feedback_measurement
-    from mesocircuit.realizations.output_feedback import compile_output_feedback
+    from mesocircuit.compiler import compile_maps
     from mesocircuit.synthesis.output_feedback import synthesize_output_feedback
 
     sensed = spec.values.get("synthesis.sensed")
     meas = output_feedback_measurement(spec, sensed,
                                        sigma_v=spec.values["synthesis.measurement_noise"],
                                        sigma_w=spec.values["synthesis.process_noise"])
-    compiled = compile_output_feedback(synthesize_output_feedback(spec.plant, spec.problem, meas),
-                                       tol=spec.compile_tol)
+    compiled = compile_maps(synthesize_output_feedback(spec.plant, spec.problem, meas), tol=spec.compile_tol)
     code = codegen_outfb(compiled, args.out, variant=args.variant, float32=args.float32)
     print(code.summary(display_path(args.out)))
     print(f"  build: make -C {display_path(args.out)}   run: {display_path(args.out)}/{OUTFB_BINARY} w J STEPS | "

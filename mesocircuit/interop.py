@@ -78,11 +78,9 @@ def _controller_of(source):
     if isinstance(source, ClosedLoopMaps):
         real = realization_for(source.method)
         return real, real.candidate_gains(source), source.horizon, source.n_states, source.n_inputs, source.plant
-    from mesocircuit.realizations.output_feedback import CompiledOutputFeedback
-
-    graph = source.graph if isinstance(source, (CompiledController, CompiledOutputFeedback)) else source
+    graph = source.graph if isinstance(source, CompiledController) else source
     if not isinstance(graph, SignalGraph):
-        raise InputError(f"to_statespace needs a compiled controller (compile_maps, compile_output_feedback), a "
+        raise InputError(f"to_statespace needs a compiled controller (compile_maps), a "
                          f"SignalGraph or ClosedLoopMaps, got {type(source).__name__}")
     real = realization_of_graph(graph, "to_statespace")
     gains = real.read_gains(graph)

@@ -273,7 +273,7 @@ def run_output_feedback(spec: Spec, sensed="all", sigma_v: float = 0.1, sigma_w:
     them through the output-feedback realization and run its passes. Raises InfeasibleError (with the
     checked diagnosis) when no design exists."""
     from mesocircuit.analysis.outfb import analyze_outfb, outfb_report, outfb_report_dict
-    from mesocircuit.realizations.output_feedback import compile_output_feedback
+    from mesocircuit.compiler import compile_maps
     from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
 
     if spec.problem.rfd is not None:
@@ -282,7 +282,7 @@ def run_output_feedback(spec: Spec, sensed="all", sigma_v: float = 0.1, sigma_w:
     if meas is None:
         meas = measurement(spec.plant, sensed, sigma_v=sigma_v, sigma_w=sigma_w)
     maps = synthesize_output_feedback(spec.plant, spec.problem, meas)
-    compiled = compile_output_feedback(maps, tol=spec.compile_tol)
+    compiled = compile_maps(maps, tol=spec.compile_tol)
     analysis = analyze_outfb(compiled)
     return OutputFeedbackResult(maps=maps, compiled=compiled, text=outfb_report(compiled, analysis),
                                 causality_ok=analysis.causality.ok, analysis=analysis,

@@ -8,7 +8,7 @@ import pytest
 
 from mesocircuit import from_statespace, to_statespace
 from mesocircuit.errors import InputError
-from mesocircuit.realizations.output_feedback import compile_output_feedback
+from mesocircuit.compiler import compile_maps
 from mesocircuit.synthesis import SynthesisProblem, ring
 from mesocircuit.synthesis.output_feedback import synthesize_output_feedback
 
@@ -24,7 +24,7 @@ def design():
     plant, meas = from_statespace(sys, feedback="output", sensor_node=[0, 2, 4, 6], sigma_v=0.1)
     problem = SynthesisProblem(horizon=T, locality=3, comm_speed=1, fir=False, input_weight=1e-6)
     maps = synthesize_output_feedback(plant, problem, meas)
-    return plant, meas, maps, compile_output_feedback(maps, tol=0.0)
+    return plant, meas, maps, compile_maps(maps, tol=0.0)
 
 
 def test_from_statespace_output_takes_C_as_the_measurement(design):

@@ -51,11 +51,11 @@ _SRC_BETA, _SRC_Y = 0, 1
 
 def _graph_of(compiled):
     from mesocircuit.graph.ir import SignalGraph
-    from mesocircuit.realizations.output_feedback import CompiledOutputFeedback
+    from mesocircuit.compiler import CompiledController
 
-    graph = compiled.graph if isinstance(compiled, CompiledOutputFeedback) else compiled
+    graph = compiled.graph if isinstance(compiled, CompiledController) else compiled
     if not isinstance(graph, SignalGraph):
-        raise InputError(f"output-feedback codegen needs a CompiledOutputFeedback (compile_output_feedback) or its "
+        raise InputError(f"output-feedback codegen needs a CompiledController (compile_maps) or its "
                          f"SignalGraph, got {type(compiled).__name__}")
     return graph
 

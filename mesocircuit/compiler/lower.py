@@ -1,21 +1,21 @@
 """compile_maps: solved closed-loop maps -> the per-node block graph, through the realization the
 caller names (mesocircuit/realizations/: LQR, M-Design, SLS patch by default, ...). This module owns
-what every realization shares: checking the maps, the compile tolerance (which gains are kept), the
-graph's metadata, and the price of the tolerance (the realization's maps-level response with the kept
-gains against the designed maps). Each realization module owns its own lowering."""
+what every realization shares: the compile tolerance (which gains are kept) and the graph's metadata. Each
+realization module owns the check of the maps it reads, its lowering and the price of the tolerance (its
+maps-level response with the kept gains against the designed maps); state feedback's ClosedLoopMaps and
+output feedback's OutputFeedbackMaps both come through here."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
 import numpy as np
-import scipy.sparse as sp
 
 from mesocircuit.errors import InputError
 from mesocircuit.graph.ir import GraphBuilder, SignalGraph
 from mesocircuit.graph.meta import PlantInfo, Provenance
 from mesocircuit.methods import DEFAULT_REALIZATION, Method
-from mesocircuit.realizations import Gains, realization_for
+from mesocircuit.realizations.base import realization_for_maps
 from mesocircuit.synthesis.maps import ClosedLoopMaps
 
 __all__ = ["compile_maps", "CompiledController", "DEFAULT_TOL", "check_tol"]
@@ -64,19 +64,16 @@ class CompiledController:
         return network_svg_or_none(self.graph)
 
 
-def compile_maps(maps: ClosedLoopMaps, tol: float = DEFAULT_TOL, plant_block: bool = True,
+def compile_maps(maps, tol: float = DEFAULT_TOL, plant_block: bool = True,
                  realization: str | None = None) -> CompiledController:
-    """Lower `maps` (from synthesize) to a frozen SignalGraph, dropping gains at or below tol."""
-    if not isinstance(maps, ClosedLoopMaps):
-        raise InputError(f"compile_maps needs ClosedLoopMaps (from synthesize), got {type(maps).__name__}")
+    """Lower `maps` to a frozen SignalGraph through `realization` (None: the maps' default: patch for
+    ClosedLoopMaps from synthesize, output-feedback for OutputFeedbackMaps from synthesize_output_feedback),
+    dropping gains at or below tol. The one compile entry: the realization (found through the registry,
+    realizations/base.py) checks the maps it needs, lowers them and prices the tolerance."""
+    real = realization_for_maps(maps, realization)   # refuses maps no realization builds, an unknown method or name
     tol = check_tol(tol)
-    _check_maps(maps)
-    try:
-        method = Method(maps.method)
-    except ValueError:
-        raise InputError(f"maps of method {maps.method!r} cannot be compiled; compile_maps lowers "
-                         f"{', '.join(sorted(m.value for m in Method))}") from None
-    real = realization_for(method, realization)
+    real.check_maps(maps)
+    method = Method(maps.method)
     gains = real.candidate_gains(maps)
     max_gain = float(np.abs(gains.value).max(initial=0.0))
     keep = np.abs(gains.value) > tol * max_gain
@@ -90,7 +87,7 @@ def compile_maps(maps: ClosedLoopMaps, tol: float = DEFAULT_TOL, plant_block: bo
                          realization=None if real.name == DEFAULT_REALIZATION[method] else real.name.value)
     builder = GraphBuilder(_plant_info(maps), provenance)
     real.lower(builder, maps, kept, plant_block)
-    error = _realization_error(maps, kept, real)
+    error = real.realization_error(maps, kept)
     graph = builder.build(replace(provenance, realization_error=error))
     return CompiledController(graph=graph, maps=maps, tol=float(tol), gains_kept=int(keep.sum()),
                               gains_dropped=dropped, realization_error=error,
@@ -108,26 +105,6 @@ def check_tol(tol) -> float:
     return float(tol)
 
 
-def _check_maps(maps: ClosedLoopMaps) -> None:
-    from mesocircuit.compiler.size import check_horizon
-
-    n, m = maps.n_states, maps.n_inputs
-    check_horizon(maps.horizon)
-    if len(maps.R) != len(maps.M):
-        raise InputError(f"R has {len(maps.R)} spectral elements but M has {len(maps.M)}; both need T+1")
-    for k, (r, mm) in enumerate(zip(maps.R, maps.M)):
-        if r.shape != (n, n):
-            raise InputError(f"R({k}) has shape {r.shape}, expected ({n}, {n})")
-        if mm.shape != (m, n):
-            raise InputError(f"M({k}) has shape {mm.shape}, expected ({m}, {n})")
-        for name, mat in (("R", r), ("M", mm)):
-            if not np.all(np.isfinite(mat.data)):
-                raise InputError(f"{name}({k}) contains NaN or inf; re-run synthesis or fix the maps")
-    if maps.method == Method.LQR:
-        if maps.K is None or maps.K.shape != (m, n) or not np.all(np.isfinite(maps.K)):
-            raise InputError(f"LQR maps need a finite gain K of shape ({m}, {n})")
-
-
 def _plant_info(maps: ClosedLoopMaps) -> PlantInfo:
     plant = maps.plant
     labels = tuple(getattr(plant, "node_labels", ()) or ())
@@ -143,27 +120,3 @@ def _provenance(maps: ClosedLoopMaps, tol: float) -> Provenance:
     return Provenance(method=maps.method, horizon=maps.horizon, fir=bool(problem.fir), locality=problem.locality,
                       comm_speed=problem.comm_speed, act_delay=problem.act_delay,
                       sense_delay=int(problem.sense_delay), tol=float(tol))
-
-
-# ------------------------------------------------------------------ shared pieces
-
-
-# ------------------------------------------------------------------ price of the tolerance
-
-def _realization_error(maps: ClosedLoopMaps, kept: Gains, real) -> float:
-    """Largest |response - designed map| over k <= T (every impulse) after dropping gains; maps off the
-    exact recursion (approximate localization) are compared as their controller responds (approx_local.py)."""
-    from mesocircuit.synthesis.approx_local import designed_response
-
-    T = maps.horizon
-    blocks = real.response(maps.plant.A, maps.plant.B, kept, T, T)
-    R, M = designed_response(maps, real)
-    want_R = [sp.csr_array(r.T) for r in R]
-    want_M = [sp.csr_array(x.T) for x in M]
-    err = 0.0
-    for j0, j1, X, U in blocks:
-        for k in range(T + 1):
-            for got, want in ((X[k], want_R[k]), (U[k], want_M[k])):
-                diff = sp.csr_array(got - want[j0:j1])
-                err = max(err, float(np.abs(diff.data).max(initial=0.0)))
-    return err

@@ -258,9 +258,10 @@ def output_feedback_row(maps, tol: float | None = None) -> dict:
     from mesocircuit.compiler import DEFAULT_TOL
     from mesocircuit.graph.ir import Role
     from mesocircuit.graph.kinds import ValueKind, kind_is
-    from mesocircuit.realizations.output_feedback import compile_output_feedback, outfb_health
+    from mesocircuit.compiler import compile_maps
+    from mesocircuit.realizations.output_feedback import outfb_health
 
-    compiled = compile_output_feedback(maps, tol=DEFAULT_TOL if tol is None else tol)
+    compiled = compile_maps(maps, tol=DEFAULT_TOL if tol is None else tol)
     graph = compiled.graph
     realized = outfb_pathways(graph, maps).realized
     mem = outfb_memory(graph)

@@ -6,7 +6,11 @@ its closed-loop maps (DESIGN.md sections 4 and 8); its module owns, behind `Real
   response(A, B, gains, steps)   what executing it gives, on the maps (no graph): x(k), u(k) per impulse
   read_gains(graph)       the one read-back of its gains from a graph (Gains triplets)
   health(graph)           the spectral radius of the loop it implements, from the graph's gains
+  maps_needs, check_maps(maps)   what it reads off the maps beyond MAPS_PROTOCOL (the compile entry's protocol:
+                          ClosedLoopMaps and OutputFeedbackMaps both meet it), and the check of those maps
+  realization_error(maps, kept)  the price of the compile tolerance: its response with the kept gains against the maps
 
+`compile_maps` takes any maps some registered realization accepts (`realization_for_maps`).
 Every pass, executor and exporter reaches a realization only through `realization_for(...)` /
 `realization_of_graph(graph)`; adding a realization is adding a module and one `register` call.
 """
@@ -23,7 +27,12 @@ from mesocircuit.errors import InputError
 from mesocircuit.methods import DEFAULT_REALIZATION, Method, Realization, realization_of
 
 __all__ = ["Gains", "RealizationBase", "register", "realization_for", "realization_of_graph", "registered",
-           "gains_from_blocks", "gain_blocks"]
+           "gains_from_blocks", "gain_blocks", "MAPS_PROTOCOL", "realization_for_maps", "check_closed_loop_maps",
+           "realization_error"]
+
+# what every realization reads off the maps it compiles (ClosedLoopMaps and OutputFeedbackMaps both have these);
+# each realization lists the rest in its `maps_needs`
+MAPS_PROTOCOL = ("plant", "problem", "horizon", "method", "R", "M")
 
 
 @dataclass(frozen=True, eq=False)
@@ -94,6 +103,24 @@ class RealizationBase:
     name: Realization
     method: Method
     psi_form: bool = False
+    # what it reads off the maps beyond MAPS_PROTOCOL (state feedback's ClosedLoopMaps: the hop tables)
+    maps_needs: tuple = ("state_hops", "actuator_hops", "radius")
+    maps_title: str = "ClosedLoopMaps (from synthesize)"
+
+    def accepts(self, maps) -> bool:
+        """Do `maps` hold what this realization reads (MAPS_PROTOCOL and its maps_needs)?"""
+        return all(hasattr(maps, f) for f in MAPS_PROTOCOL + tuple(self.maps_needs))
+
+    def check_maps(self, maps) -> None:
+        """InputError unless `maps` are maps this realization builds, with consistent sizes and finite entries."""
+        if not self.accepts(maps):
+            raise InputError(f"the {self.name.value} realization builds {self.maps_title}, got {type(maps).__name__}")
+        check_closed_loop_maps(maps)
+
+    def realization_error(self, maps, kept: Gains) -> float:
+        """The price of the compile tolerance: the largest deviation of its maps-level response with the `kept`
+        gains from the designed maps (k <= T, every impulse)."""
+        return realization_error(maps, kept, self)
 
     def candidate_gains(self, maps) -> Gains:
         raise NotImplementedError
@@ -172,6 +199,79 @@ def realization_of_graph(graph, what: str = "this pass") -> RealizationBase:
                          f"(a hand-built graph, or a file without provenance); compile it with compile_maps")
     real = getattr(prov, "realization", None)
     return realization_for(prov.method, DEFAULT_REALIZATION[Method(prov.method)] if real is None else real)
+
+
+def realization_for_maps(maps, realization=None) -> RealizationBase:
+    """The realization building `maps` as `realization` (None: the default of the maps' method among the
+    realizations that accept these maps: patch for SLS state feedback, output-feedback for OutputFeedbackMaps).
+    InputError for maps no registered realization accepts, an unknown method or name."""
+    _load()
+    fits = [r for r in _REGISTRY.values() if r.accepts(maps)]
+    if not fits:
+        raise InputError(f"compile_maps needs ClosedLoopMaps (from synthesize) or OutputFeedbackMaps (from "
+                         f"synthesize_output_feedback), got {type(maps).__name__}")
+    try:
+        method = Method(maps.method)
+    except ValueError:
+        raise InputError(f"maps of method {maps.method!r} cannot be compiled; compile_maps lowers "
+                         f"{', '.join(sorted(m.value for m in Method))}") from None
+    if realization is None:
+        own = [r for r in fits if r.method == method]
+        default = [r for r in own if r.name == DEFAULT_REALIZATION[method]]
+        if default or own:
+            return (default or own)[0]
+    return realization_for(method, realization)
+
+
+def check_closed_loop_maps(maps) -> None:
+    """InputError unless state feedback's ClosedLoopMaps have T+1 elements of R and M of the plant's sizes,
+    finite, within the horizon limit (and a finite K of LQR)."""
+    from mesocircuit.synthesis.maps import ClosedLoopMaps
+
+    if not isinstance(maps, ClosedLoopMaps):
+        raise InputError(f"compile_maps needs ClosedLoopMaps (from synthesize), got {type(maps).__name__}")
+    _check_maps(maps)
+
+
+def _check_maps(maps) -> None:
+    from mesocircuit.compiler.size import check_horizon
+
+    n, m = maps.n_states, maps.n_inputs
+    check_horizon(maps.horizon)
+    if len(maps.R) != len(maps.M):
+        raise InputError(f"R has {len(maps.R)} spectral elements but M has {len(maps.M)}; both need T+1")
+    for k, (r, mm) in enumerate(zip(maps.R, maps.M)):
+        if r.shape != (n, n):
+            raise InputError(f"R({k}) has shape {r.shape}, expected ({n}, {n})")
+        if mm.shape != (m, n):
+            raise InputError(f"M({k}) has shape {mm.shape}, expected ({m}, {n})")
+        for name, mat in (("R", r), ("M", mm)):
+            if not np.all(np.isfinite(mat.data)):
+                raise InputError(f"{name}({k}) contains NaN or inf; re-run synthesis or fix the maps")
+    if maps.method == Method.LQR:
+        if maps.K is None or maps.K.shape != (m, n) or not np.all(np.isfinite(maps.K)):
+            raise InputError(f"LQR maps need a finite gain K of shape ({m}, {n})")
+
+
+# ------------------------------------------------------------------ price of the tolerance
+
+def realization_error(maps, kept: Gains, real) -> float:
+    """Largest |response - designed map| over k <= T (every impulse) after dropping gains; maps off the
+    exact recursion (approximate localization) are compared as their controller responds (approx_local.py)."""
+    from mesocircuit.synthesis.approx_local import designed_response
+
+    T = maps.horizon
+    blocks = real.response(maps.plant.A, maps.plant.B, kept, T, T)
+    R, M = designed_response(maps, real)
+    want_R = [sp.csr_array(r.T) for r in R]
+    want_M = [sp.csr_array(x.T) for x in M]
+    err = 0.0
+    for j0, j1, X, U in blocks:
+        for k in range(T + 1):
+            for got, want in ((X[k], want_R[k]), (U[k], want_M[k])):
+                diff = sp.csr_array(got - want[j0:j1])
+                err = max(err, float(np.abs(diff.data).max(initial=0.0)))
+    return err
 
 
 def _load() -> None:

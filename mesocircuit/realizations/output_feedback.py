@@ -24,8 +24,6 @@ y_q at lag k into u_p. Read-back matrices: 0 = R, 1 = M, 2 = N, 3 = L.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
-
 import numpy as np
 import scipy.sparse as sp
 
@@ -38,7 +36,7 @@ from mesocircuit.realizations.base import Gains, RealizationBase, gains_from_blo
 from mesocircuit.realizations.patch import gains_of_parts
 
 __all__ = ["OutputFeedbackRealization", "OUTFB_GAIN_ROLES", "outfb_candidate_gains", "outfb_response",
-           "compile_output_feedback", "CompiledOutputFeedback", "measurement_of_graph", "outfb_health",
+           "compile_output_feedback", "measurement_of_graph", "outfb_health",
            "loop_polynomial", "outfb_statespace", "R_", "M_", "N_", "L_"]
 
 R_, M_, N_, L_ = 0, 1, 2, 3
@@ -244,56 +242,14 @@ def lower_output_feedback(b: GraphBuilder, maps, gains: Gains, plant_block: bool
         b.connect_many(blocks, dest, sign=np.where(into_beta, -1, 1), intent=tap_intent)
 
 
-# ------------------------------------------------------------------ compiling
+# ------------------------------------------------------------------ compiling (compile_maps, the one entry)
 
-@dataclass(frozen=True, eq=False)
-class CompiledOutputFeedback:
-    """The compiled output-feedback graph, the OutputFeedbackMaps it realizes, and what the tolerance cost
-    (gains kept / dropped; `realization_error`: the largest deviation of the maps-level response with the
-    kept gains from R, M (impulses in w) and N, L (impulses in v), k <= T)."""
+def compile_output_feedback(maps, tol: float = DEFAULT_TOL, plant_block: bool = True):
+    """Deprecated: `compile_maps(maps, tol, plant_block)` (the one compile entry, which finds this realization
+    for OutputFeedbackMaps through the registry); state-feedback maps are refused here as before."""
+    from mesocircuit.compiler import compile_maps
 
-    graph: object
-    maps: object
-    tol: float
-    gains_kept: int
-    gains_dropped: int
-    realization_error: float
-    max_gain: float
-    realization: str = Realization.OUTPUT_FEEDBACK.value
-
-
-def compile_output_feedback(maps, tol: float = DEFAULT_TOL, plant_block: bool = True) -> CompiledOutputFeedback:
-    """Lower OutputFeedbackMaps to a frozen SignalGraph through this realization, dropping gains at or below
-    tol (relative to the largest)."""
-    from mesocircuit.compiler.lower import _plant_info, _provenance, check_tol
-    from mesocircuit.compiler.size import check_horizon
-    from mesocircuit.synthesis.output_feedback import OutputFeedbackMaps
-
-    if not isinstance(maps, OutputFeedbackMaps):
-        raise InputError(f"compile_output_feedback needs OutputFeedbackMaps (from synthesize_output_feedback), got "
-                         f"{type(maps).__name__}")
-    tol = check_tol(tol)
-    check_horizon(maps.horizon)
-    real = REALIZATION
-    gains = real.candidate_gains(maps)
-    max_gain = float(np.abs(gains.value).max(initial=0.0))
-    keep = np.abs(gains.value) > tol * max_gain if max_gain > 0 else np.zeros(gains.size, dtype=bool)
-    kept = gains.subset(keep)
-    dropped = int(np.count_nonzero(~keep))
-    provenance = replace(_provenance(_Shim(maps), tol), gains_dropped=dropped, realization=real.name.value)
-    builder = GraphBuilder(_plant_info(_Shim(maps)), provenance)
-    real.lower(builder, maps, kept, plant_block)
-    error = _price(maps, kept)
-    graph = builder.build(replace(provenance, realization_error=error))
-    return CompiledOutputFeedback(graph=graph, maps=maps, tol=tol, gains_kept=int(keep.sum()), gains_dropped=dropped,
-                                  realization_error=error, max_gain=max_gain)
-
-
-class _Shim:
-    """What compiler/lower.py's metadata helpers read off ClosedLoopMaps, from OutputFeedbackMaps."""
-
-    def __init__(self, maps):
-        self.plant, self.problem, self.horizon, self.method = maps.plant, maps.problem, maps.horizon, Method.SLS.value
+    return compile_maps(maps, tol=tol, plant_block=plant_block, realization=Realization.OUTPUT_FEEDBACK.value)
 
 
 def _price(maps, kept: Gains) -> float:
@@ -396,6 +352,21 @@ class OutputFeedbackRealization(RealizationBase):
     name = Realization.OUTPUT_FEEDBACK
     method = Method.SLS
     gain_roles = OUTFB_GAIN_ROLES
+    # what it reads off the maps beyond MAPS_PROTOCOL (realizations/base.py): OutputFeedbackMaps
+    maps_needs = ("measurement", "N", "L", "supports")
+    maps_title = "OutputFeedbackMaps (from synthesize_output_feedback)"
+
+    def check_maps(self, maps) -> None:
+        if not hasattr(maps, "measurement"):
+            raise InputError("the output-feedback realization builds OutputFeedbackMaps (synthesize_output_feedback);"
+                             " these are state-feedback maps: choose realization patch, or feedback = 'output'")
+        from mesocircuit.compiler.size import check_horizon
+
+        check_horizon(maps.horizon)
+
+    def realization_error(self, maps, kept: Gains) -> float:
+        """The tolerance's price: the kept gains' response to impulses in w against R, M and in v against N, L."""
+        return _price(maps, kept)
 
     def candidate_gains(self, maps) -> Gains:
         if not hasattr(maps, "measurement"):

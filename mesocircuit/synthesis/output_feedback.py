@@ -524,6 +524,11 @@ class OutputFeedbackMaps:
         return len(self.R) - 1
 
     @property
+    def method(self) -> str:
+        """The design's method as compile_maps records it: an SLS design (section 9's maps)."""
+        return Method.SLS.value
+
+    @property
     def normalized_cost(self) -> float | None:
         ref = self.reference_cost
         if ref is None or ref <= 1e-12 * max(1.0, abs(self.h2_cost)):

@@ -15,7 +15,7 @@ from mesocircuit.analysis.health import COMPANION_DENSE_LIMIT, companion_radius_
 from mesocircuit.analysis.health_modes import SYMMETRY_TOL, modal_companion_radius
 from mesocircuit.compiler import compile_maps
 from mesocircuit.realizations import read_gains
-from mesocircuit.realizations.output_feedback import (REALIZATION, compile_output_feedback, loop_polynomial,
+from mesocircuit.realizations.output_feedback import (REALIZATION, loop_polynomial,
                                                       measurement_of_graph, outfb_health)
 from mesocircuit.synthesis import SynthesisProblem, grid, ring, synthesize
 from mesocircuit.synthesis.diagnose import uncontrollable_modes
@@ -27,7 +27,7 @@ T = 20
 def _outfb_graph(plant):
     problem = SynthesisProblem(horizon=T, locality=2, comm_speed=1, act_delay=0, fir=False)
     maps = synthesize_output_feedback(plant, problem, measurement(plant, "all", sigma_v=0.1))
-    return compile_output_feedback(maps).graph
+    return compile_maps(maps).graph
 
 
 def _outfb_loop(graph):

@@ -10,7 +10,7 @@ import pytest
 
 from mesocircuit.analysis.outfb import check_outfb_realization
 from mesocircuit.graph.ir import BlockKind, Role
-from mesocircuit.realizations.output_feedback import compile_output_feedback
+from mesocircuit.compiler import compile_maps
 from mesocircuit.synthesis import SynthesisProblem, ring
 from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
 
@@ -20,7 +20,7 @@ def compiled():
     plant = ring(64, spectral_radius=1.8, actuated="even")
     problem = SynthesisProblem(horizon=12, locality=3, comm_speed=1.0)
     maps = synthesize_output_feedback(plant, problem, measurement(plant, "even", sigma_v=0.1))
-    return maps, compile_output_feedback(maps, tol=1e-10)
+    return maps, compile_maps(maps, tol=1e-10)
 
 
 def _scale(maps) -> float:

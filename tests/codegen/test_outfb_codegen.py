@@ -9,7 +9,7 @@ import pytest
 
 from mesocircuit.codegen.outfb import generate_outfb, run_outfb_binary, write_outfb
 from mesocircuit.errors import InputError
-from mesocircuit.realizations.output_feedback import compile_output_feedback
+from mesocircuit.compiler import compile_maps
 from mesocircuit.synthesis import SynthesisProblem, ring
 from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
 
@@ -22,7 +22,7 @@ def built(tmp_path_factory):
     plant = ring()
     problem = SynthesisProblem(horizon=12, locality=3, comm_speed=1, fir=False, input_weight=1e-6)
     maps = synthesize_output_feedback(plant, problem, measurement(plant, "even", sigma_v=0.1))
-    compiled = compile_output_feedback(maps, tol=1e-10)
+    compiled = compile_maps(maps, tol=1e-10)
     folder = tmp_path_factory.mktemp("outfb_c")
     write_outfb(compiled, folder)
     return maps, compiled, folder

@@ -19,7 +19,7 @@ from mesocircuit.codegen.outfb import OUTFB_BINARY, codegen_outfb, generate_outf
 from mesocircuit.codegen.precision import FLOAT32_TINY
 from mesocircuit.errors import InputError
 from mesocircuit.graph.ir import BlockKind
-from mesocircuit.realizations.output_feedback import compile_output_feedback
+from mesocircuit.compiler import compile_maps
 from mesocircuit.synthesis import SynthesisProblem, ring
 from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
 
@@ -34,7 +34,7 @@ def design():
     plant = ring()
     problem = SynthesisProblem(horizon=10, locality=3, comm_speed=1, fir=False, input_weight=1e-6)
     maps = synthesize_output_feedback(plant, problem, measurement(plant, "even", sigma_v=0.1))
-    return maps, compile_output_feedback(maps, tol=1e-10)
+    return maps, compile_maps(maps, tol=1e-10)
 
 
 @pytest.fixture(scope="module")

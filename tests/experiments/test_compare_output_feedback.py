@@ -79,7 +79,8 @@ def test_even_nodes_sensed_at_d3_share_sensors_as_the_supports_say(even_sensed_d
 def test_the_implemented_h2_is_the_closed_loops_h2_norm(even_sensed_d3):
     """Independent route: the controller's state-space form (outfb_statespace) closed with the plant,
     H2 from w (sigma_w) and v (sigma_v, with the direct term L(0)) by Stein equations."""
-    from mesocircuit.realizations.output_feedback import REALIZATION, compile_output_feedback, outfb_statespace
+    from mesocircuit.compiler import compile_maps
+    from mesocircuit.realizations.output_feedback import REALIZATION, outfb_statespace
     from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
     from mesocircuit.synthesis.solve import weight_matrices
 
@@ -87,7 +88,7 @@ def test_the_implemented_h2_is_the_closed_loops_h2_norm(even_sensed_d3):
     plant = spec.plant
     meas = measurement(plant, "even", sigma_v=0.1)
     maps = synthesize_output_feedback(plant, spec.problem, meas, reference=False)
-    graph = compile_output_feedback(maps, tol=spec.compile_tol).graph
+    graph = compile_maps(maps, tol=spec.compile_tol).graph
     A, B, C = plant.A.toarray(), plant.B.toarray(), meas.C.toarray()
     Ak, Bk, Ck, Dk = outfb_statespace(REALIZATION.read_gains(graph), meas.C, maps.horizon, plant.n_states,
                                       plant.n_inputs)

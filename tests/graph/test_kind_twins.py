@@ -14,7 +14,6 @@ from mesocircuit.analysis.outfb import classify_outfb, outfb_memory, outfb_pathw
 from mesocircuit.compiler import compile_maps
 from mesocircuit.graph.ir import BlockKind, Role
 from mesocircuit.graph.kinds import register_kind, spec_of, unregister_kind
-from mesocircuit.realizations.output_feedback import compile_output_feedback
 from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
 from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
 
@@ -29,7 +28,7 @@ def _problem():
 def outfb():
     plant = ring(n=4)
     maps = synthesize_output_feedback(plant, _problem(), measurement(plant, "even", sigma_v=0.1))
-    return maps, compile_output_feedback(maps, tol=0.0).graph
+    return maps, compile_maps(maps, tol=0.0).graph
 
 
 @pytest.fixture(scope="module")

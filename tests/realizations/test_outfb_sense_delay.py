@@ -12,7 +12,8 @@ import pytest
 from mesocircuit.analysis.causality import check_causality
 from mesocircuit.analysis.outfb import check_outfb_realization, classify_outfb, outfb_memory, outfb_report, run_outfb
 from mesocircuit.graph.ir import BlockKind, EdgeClass, Role
-from mesocircuit.realizations.output_feedback import L_, M_, compile_output_feedback, outfb_health
+from mesocircuit.compiler import compile_maps
+from mesocircuit.realizations.output_feedback import L_, M_, outfb_health
 from mesocircuit.synthesis import SynthesisProblem, ring
 from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
 
@@ -26,7 +27,7 @@ def case(request):
     problem = SynthesisProblem(horizon=T, locality=D, comm_speed=1, act_delay=0, sense_delay=s, fir=False,
                                input_weight=1e-6)
     maps = synthesize_output_feedback(plant, problem, measurement(plant, "all", sigma_v=0.1))
-    return s, maps, compile_output_feedback(maps, tol=0.0)
+    return s, maps, compile_maps(maps, tol=0.0)
 
 
 def _hand_counts(s):

@@ -14,7 +14,8 @@ from mesocircuit.analysis.outfb import (check_outfb_realization, classify_outfb,
                                         run_outfb)
 from mesocircuit.graph.ir import BlockKind, EdgeClass, Role
 from mesocircuit.realizations import read_gains, realization_of_graph
-from mesocircuit.realizations.output_feedback import L_, M_, N_, R_, compile_output_feedback, outfb_health
+from mesocircuit.compiler import compile_maps
+from mesocircuit.realizations.output_feedback import L_, M_, N_, R_, outfb_health
 from mesocircuit.synthesis import SynthesisProblem, ring
 from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
 
@@ -31,7 +32,7 @@ def case(request):
     sensed, d = CASES[request.param]
     plant = ring()
     maps = synthesize_output_feedback(plant, _problem(d), measurement(plant, sensed, sigma_v=0.1))
-    return sensed, d, maps, compile_output_feedback(maps, tol=0.0)
+    return sensed, d, maps, compile_maps(maps, tol=0.0)
 
 
 def test_impulses_in_w_and_v_reproduce_the_four_maps(case):
