@@ -41,10 +41,10 @@ def main() -> None:
     print(f"  ratio                                      {both / one:8.2f}  (target <= 4)")
     print(comparison.table())
     if args.output_feedback:
-        from mesocircuit.pipeline import run_output_feedback
+        from mesocircuit.pipeline import run
 
         t0 = time.perf_counter()
-        run_output_feedback(spec, sensed="all", sigma_v=0.1)
+        run(spec.with_overrides(feedback="output", sensed="all", measurement_noise=0.1))
         t1 = time.perf_counter()
         both = compare(spec.with_overrides(feedback="output"))
         t2 = time.perf_counter()

@@ -26,14 +26,14 @@ import time
 
 from mesocircuit.analysis.health import numerical_health
 from mesocircuit.cli import format_report
-from mesocircuit.pipeline import run, run_output_feedback
+from mesocircuit.pipeline import run
 from mesocircuit.spec import spec_from_options
 
 
 def _row(label: str, spec, output_feedback: bool = False) -> None:
     start = time.perf_counter()
     if output_feedback:   # synthesis, compile, the output-feedback passes and the report text
-        result = run_output_feedback(spec, sensed="all", sigma_v=0.1)
+        result = run(spec.with_overrides(feedback="output", sensed="all", measurement_noise=0.1))
     else:
         result = run(spec)
         format_report(result)

@@ -125,47 +125,6 @@ def _compile_outputs(args, spec, keys: tuple) -> dict:
     return outputs
 
 
-def _cmd_compile_output_feedback(args, spec) -> int:
-    """compile --feedback output: the report (text, --json), --dot/--svg, --maps (R, N, M, L), --graph-json,
-    --html and --equations of the output-feedback controller (DESIGN.md section 9), written all or none."""
-    from mesocircuit.pipeline import output_feedback_maps_npz, run_output_feedback
-
-    outputs = _compile_outputs(args, spec, ("json", "dot", "svg", "maps", "graph_json", "html"))
-    if args.equations and args.node is None and spec.plant.n_nodes > EQUATIONS_ALL_LIMIT:
-        raise InputError(f"--equations for all {spec.plant.n_nodes} nodes would flood the terminal; "
-                         f"pick one with --node I")
-    result = run_output_feedback(spec, meas=_outfb_measurement(spec))
-    graph = result.compiled.graph
-    payloads = {}
-    if "json" in outputs:
-        payloads[outputs["json"]] = result.report_json()
-    if "dot" in outputs or "svg" in outputs:
-        from mesocircuit.graph.export_dot import to_dot
-
-        dot = to_dot(graph, node=args.node, edge_class=result.analysis.classes.derived)
-        payloads.update(_drawing_payloads(outputs, dot))
-    if "maps" in outputs:
-        payloads[outputs["maps"]] = output_feedback_maps_npz(result.maps)
-    if "graph_json" in outputs:
-        from mesocircuit.graph.export_json import graph_to_json
-
-        payloads[outputs["graph_json"]] = _json_bytes(graph_to_json(graph))
-    if "html" in outputs:
-        payloads[outputs["html"]] = result.html(spec.plant.name).encode()
-    _write_all(payloads)
-    print(result.text, end="")
-    for path in payloads:
-        print(f"  wrote      {display_path(path)}")
-    if args.equations:
-        from mesocircuit.analysis import controller_equations
-
-        for node in [args.node] if args.node is not None else range(graph.n_nodes):
-            eq = controller_equations(graph, node)
-            print()
-            print(eq.latex if args.latex else eq.text)
-    return EXIT_OK if result.causality_ok else EXIT_CAUSALITY
-
-
 def _is_outfb_graph(graph) -> bool:
     from mesocircuit.viewer.data import is_output_feedback
 
@@ -193,15 +152,6 @@ def _check_output_feedback(args, graph) -> int:
     verdict = {True: "internally stable", False: "NOT internally stable", None: "undecided"}[h["stable"]]
     print(f"  health     implemented-loop spectral radius {_fmt(h['spectral_radius'])} ({verdict})")
     return EXIT_OK if cz["ok"] else EXIT_CAUSALITY
-
-
-def _outfb_measurement(spec):
-    """What an output-feedback run of `spec` measures (its sensed nodes or its plant file's C, its noises)."""
-    from mesocircuit.pipeline import output_feedback_measurement
-
-    return output_feedback_measurement(spec, spec.values.get("synthesis.sensed"),
-                                       sigma_v=spec.values["synthesis.measurement_noise"],
-                                       sigma_w=spec.values["synthesis.process_noise"])
 
 
 class _VersionAction(argparse.Action):
@@ -276,6 +226,9 @@ def _fmt(v, spec=".4f"):
 
 
 def format_report(result) -> str:
+    """The text report of a run (a realization that writes its own, output feedback, gives Result.text)."""
+    if getattr(result, "text", None) is not None:
+        return result.text
     from mesocircuit.analysis.pathways import PATHWAYS
     from mesocircuit.analysis.report import pathway_table, realization_reference
 
@@ -398,8 +351,6 @@ def _cmd_compile(args) -> int:
     from mesocircuit.pipeline import maps_npz, report_json, run
 
     spec = _spec_from_args(args)
-    if spec.values.get("synthesis.feedback") == "output":
-        return _cmd_compile_output_feedback(args, spec)
     outputs = _compile_outputs(args, spec, ("json", "dot", "svg", "maps", "graph_json", "html"))
     if args.equations and args.node is None and spec.plant.n_nodes > EQUATIONS_ALL_LIMIT:
         raise InputError(f"--equations for all {spec.plant.n_nodes} nodes would flood the terminal; "
@@ -420,7 +371,7 @@ def _cmd_compile(args) -> int:
     if "html" in outputs:
         payloads[outputs["html"]] = _viewer_bytes(result)
     _write_all(payloads)
-    print(format_report(result))
+    print(format_report(result), end="" if result.text is not None else "\n")
     for path in payloads:
         print(f"  wrote      {display_path(path)}")
     if args.equations:
@@ -432,7 +383,7 @@ def _cmd_compile(args) -> int:
             eq = controller_equations(graph, node)
             print()
             print(eq.latex if args.latex else eq.text)
-    return EXIT_OK if result.report["causality"]["ok"] else EXIT_CAUSALITY
+    return EXIT_OK if result.causality_ok else EXIT_CAUSALITY
 
 
 def _json_bytes(obj) -> bytes:
@@ -474,10 +425,7 @@ def _cmd_check(args) -> int:
 
 
 def _viewer_bytes(result) -> bytes:
-    from mesocircuit.viewer import html_for_graph
-
-    return html_for_graph(result.compiled.graph, result.report, result.spec.plant.name,
-                          analysis=result.analysis).encode()
+    return result.html(result.spec.plant.name).encode()
 
 
 def _cmd_view(args) -> int:
@@ -504,12 +452,7 @@ def _cmd_view(args) -> int:
 
         spec = _spec_from_args(args)
         _check_outputs({"html": out}, {"html": "--out"}, run_inputs(spec))
-        if spec.values.get("synthesis.feedback") == "output":   # the output-feedback circuit (section 9)
-            from mesocircuit.pipeline import run_output_feedback
-
-            payload = run_output_feedback(spec, meas=_outfb_measurement(spec)).html(spec.plant.name).encode()
-        else:
-            payload = _viewer_bytes(run(spec))
+        payload = _viewer_bytes(run(spec))
     _write_all({out: payload})
     print(f"wrote {display_path(out)} ({len(payload) / 1e6:.2f} MB; open it in a browser, it needs no network)")
     return EXIT_OK
@@ -606,15 +549,9 @@ def _codegen_output_feedback(args, spec) -> int:
     """codegen --feedback output: the output-feedback controller's C and its w/v harness (codegen/outfb.py), with
     --variant and --float32 meaning what they mean for state feedback."""
     from mesocircuit.codegen.outfb import OUTFB_BINARY, codegen_outfb
-    from mesocircuit.pipeline import output_feedback_measurement
-    from mesocircuit.compiler import compile_maps
-    from mesocircuit.synthesis.output_feedback import synthesize_output_feedback
+    from mesocircuit.controller import compile_spec, spec_measurement
 
-    sensed = spec.values.get("synthesis.sensed")
-    meas = output_feedback_measurement(spec, sensed,
-                                       sigma_v=spec.values["synthesis.measurement_noise"],
-                                       sigma_w=spec.values["synthesis.process_noise"])
-    compiled = compile_maps(synthesize_output_feedback(spec.plant, spec.problem, meas), tol=spec.compile_tol)
+    compiled = compile_spec(spec, measurement=spec_measurement(spec)).compiled
     code = codegen_outfb(compiled, args.out, variant=args.variant, float32=args.float32)
     print(code.summary(display_path(args.out)))
     print(f"  build: make -C {display_path(args.out)}   run: {display_path(args.out)}/{OUTFB_BINARY} w J STEPS | "

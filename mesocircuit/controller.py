@@ -17,7 +17,7 @@ if TYPE_CHECKING:  # imported where they are used: this module loads before synt
     from mesocircuit.spec import Spec
     from mesocircuit.synthesis import ClosedLoopMaps
 
-__all__ = ["SpecController", "compile_spec", "synthesize_spec", "output_feedback_measurement"]
+__all__ = ["SpecController", "compile_spec", "synthesize_spec", "output_feedback_measurement", "spec_measurement"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -45,16 +45,21 @@ def synthesize_spec(spec, *, plant=None, problem=None, stages=None):
     return maps
 
 
-def compile_spec(spec, *, plant=None, problem=None, maps=None, tol: float | None = None, stages=None
-                 ) -> SpecController:
+def compile_spec(spec, *, plant=None, problem=None, maps=None, tol: float | None = None, stages=None,
+                 measurement=None) -> SpecController:
     """Synthesize the spec's problem (unless `maps`, already synthesized for it, are given) and compile
     the maps with the spec's realization and compile tolerance (`tol` replaces the latter: one
     synthesis, several tolerances). `plant` and `problem` replace the spec's, as for synthesize_spec;
     the spec's realization applies to its own method (another method gets that method's default).
+    `measurement` (a Measurement, y = C x + v; see output_feedback_measurement) makes it output feedback
+    (DESIGN.md section 9): the four maps, compiled by the same compile_maps through the output-feedback
+    realization (no size estimate: `size` is None).
     `stages` (progress.Stages) gets the "size check", "synthesis" and "compile" stages."""
     _check_spec(spec, "compile_spec")
     size = None
-    if maps is None:
+    if maps is None and measurement is not None:
+        maps = _synthesize_output_feedback(spec, measurement, stages)
+    elif maps is None:
         maps, size = _synthesize(spec, plant, problem, stages)
     elif plant is not None or problem is not None:
         raise InputError("compile_spec: give either maps or the plant/problem to synthesize them from, not both")
@@ -63,7 +68,7 @@ def compile_spec(spec, *, plant=None, problem=None, maps=None, tol: float | None
     if stages is not None:
         stages.start("compile")
     compiled = compile_maps(maps, tol=spec.compile_tol if tol is None else tol,
-                            realization=_realization(spec, maps.method))
+                            realization=None if measurement is not None else _realization(spec, maps.method))
     return SpecController(maps=maps, compiled=compiled, size=size)
 
 
@@ -87,6 +92,28 @@ def _synthesize(spec, plant, problem, stages):
     if stages is not None:
         stages.start("synthesis")
     return synthesize(plant, problem, spec.settings), size
+
+
+def _synthesize_output_feedback(spec, meas, stages):
+    """The spec's output-feedback maps for measurement `meas` (synthesize_output_feedback); rfd is refused."""
+    from mesocircuit.synthesis.output_feedback import synthesize_output_feedback
+
+    if spec.problem.rfd is not None:
+        raise InputError("rfd chooses actuators for state feedback only (choosing sensors for output feedback is not "
+                         "implemented); drop rfd or use feedback = \"state\"")
+    if stages is not None:
+        stages.start("synthesis")
+    return synthesize_output_feedback(spec.plant, spec.problem, meas)
+
+
+def spec_measurement(spec):
+    """What an output-feedback run of `spec` measures (its `synthesis.sensed` nodes or its plant file's C, with its
+    measurement and process noise), or None when the spec asks for state feedback (`synthesis.feedback`)."""
+    if spec.values.get("synthesis.feedback") != "output":
+        return None
+    return output_feedback_measurement(spec, spec.values.get("synthesis.sensed"),
+                                       sigma_v=spec.values["synthesis.measurement_noise"],
+                                       sigma_w=spec.values["synthesis.process_noise"])
 
 
 def _realization(spec, method):

@@ -109,11 +109,14 @@ def health_repr(health) -> str:
 def result_repr(result) -> str:
     r = result.report
     pl, pr = r["plant"], r["problem"]
-    ratio = r["pathways"]["ratio"].get("realized")
+    pw = r["pathways"]   # output feedback's report (schema outfb-report/1) counts IFPs without a ratio
+    ratio = pw["ratio"].get("realized") if "ratio" in pw else (
+        pw["internal_feedback"] / pw["realized"]["forward"] if pw["realized"]["forward"] else None)
+    memory = r["memory"]["total"] if "total" in r["memory"] else r["memory"]["cells_total"] + r["memory"]["link_elements"]
     return one_line("Result", [
-        f"{pl['name']} {pr['method']} T={pr['horizon']}", f"{pl['nodes']} nodes, {pl['inputs']} actuators",
+        f"{pl['name']} {pr.get('method', r.get('method'))} T={pr['horizon']}", f"{pl['nodes']} nodes, {pl['inputs']} actuators",
         f"normalized cost {_g(r['cost']['normalized'])}", f"IFP/forward {_g(ratio, '.3g')}",
-        f"memory {r['memory']['total']}", "causal" if r["causality"]["ok"] else "causality VIOLATED",
+        f"memory {memory}", "causal" if r["causality"]["ok"] else "causality VIOLATED",
         f"spectral radius {_g(r['health']['spectral_radius'])}"])
 
 
@@ -189,6 +192,23 @@ def _analysis_rows(data: dict) -> list:
     return rows
 
 
+def _outfb_analysis_rows(data: dict) -> list:
+    """The rows of output feedback's report (schema mesocircuit.outfb-report/1: its own pathway names)."""
+    pw = data["pathways"]
+    rows = [("pathways (allowed / realized)",)]
+    for key, label in (("forward", "forward"), ("predictive", "predictive IFP"),
+                       ("communicative", "communicative IFP"), ("sensor_sharing", "sensor-sharing links")):
+        rows.append((label, f"{pw['allowed'][key]} / {pw['realized'][key]}"))
+    mem = data["memory"]
+    rows += [("memory",), ("total elements", mem["cells_total"] + mem["link_elements"]),
+             ("cells at nodes", mem["cells_total"]), ("in links", mem["link_elements"]),
+             ("per node", _nodes(mem["per_node"], 16))]
+    rows += [("causality",), ("ok", data["causality"]["ok"])]
+    re_ = data["realization"]
+    rows += [("realization",), ("max error", _g(re_["max_error"], ".1e")), ("steps", re_["steps"])]
+    return rows
+
+
 def analysis_html(report) -> str:
     return html_table(f"mesocircuit analysis ({report.method})", _analysis_rows(report.to_dict()))
 
@@ -198,12 +218,12 @@ def result_html(result) -> str:
     pl, pr, c, h = r["plant"], r["problem"], r["cost"], r["health"]
     rows = [("plant",), ("name", pl["name"]), ("nodes / states / actuators", f"{pl['nodes']} / {pl['states']} / {pl['inputs']}"),
             ("actuated nodes (0-based)", _nodes(pl["actuated_nodes"], 16)),
-            ("problem",), ("method", pr["method"]), ("horizon T", pr["horizon"]),
+            ("problem",), ("method", pr.get("method", r.get("method"))), ("horizon T", pr["horizon"]),
             ("locality d", "none" if pr["locality"] is None else pr["locality"]),
             ("comm speed c", "inf" if pr["comm_speed"] is None else f"{pr['comm_speed']:g}"),
             ("act delay a", pr["act_delay"]), ("FIR", pr["fir"]),
-            ("cost",), ("H2", _g(c["h2"])), ("LQR", _g(c["lqr"])), ("normalized", _g(c["normalized"]))]
-    rows += _analysis_rows(r)
+            ("cost",), ("H2", _g(c["h2"])), ("LQR", _g(c.get("lqr"))), ("normalized", _g(c["normalized"]))]
+    rows += _analysis_rows(r) if "ratio" in r["pathways"] else _outfb_analysis_rows(r)
     rows += [("health",), ("spectral radius", _g(h["spectral_radius"])), ("stable", h["stable"])]
     if h.get("warning"):
         rows.append(("warning", h["warning"]))
@@ -219,8 +239,11 @@ def compiled_html(compiled, height: int = 760) -> str:
     """A compiled controller in a notebook: the viewer (in an iframe) with the costs its maps know
     (H2, LQR, normalized) in the summary, beside the analysis of its graph."""
     from mesocircuit.analysis import analyze
-    from mesocircuit.viewer import html_for_graph
+    from mesocircuit.viewer import html_for_graph, notebook_iframe
+    from mesocircuit.viewer.data import is_output_feedback
 
+    if is_output_feedback(compiled.graph):   # its own passes (viewer.to_html asks them)
+        return notebook_iframe(compiled, height)
     analysis = analyze(compiled.graph, maps=compiled.maps, realization=False)
     report = analysis.to_dict()
     report["cost"] = maps_cost(compiled.maps)

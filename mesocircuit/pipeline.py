@@ -25,7 +25,8 @@ from mesocircuit.synthesis import ClosedLoopMaps
 from mesocircuit.synthesis.objectives import couples_columns, objective_name, objective_value
 from mesocircuit.synthesis.weights import weight_matrices
 
-__all__ = ["Result", "PipelineResult", "run", "run_inputs", "report_json", "maps_npz", "implemented_h2_of"]
+__all__ = ["Result", "PipelineResult", "run", "run_inputs", "report_json", "maps_npz", "implemented_h2_of",
+           "output_feedback_maps_npz", "OUTFB_MAPS_KEYS"]
 
 from mesocircuit.notebook import attach_displays  # noqa: E402 - after the imports whose classes it dresses
 
@@ -46,8 +47,31 @@ class Result:
     compiled: CompiledController
     analysis: AnalysisReport
     health: HealthReport
-    size: SizeEstimate
+    size: SizeEstimate | None
     report: dict = field(repr=False)
+    # the realization's own text report, where it writes one (output feedback: analysis/outfb.outfb_report);
+    # None: the command line's format_report prints it
+    text: str | None = field(default=None, repr=False)
+
+    @property
+    def causality_ok(self) -> bool:
+        """Is the compiled graph causal (no algebraic loop, no early read)?"""
+        return bool(self.analysis.causality.ok)
+
+    def report_json(self) -> bytes:
+        """The JSON report as `compile --json` writes it (sorted keys, no timings)."""
+        return report_json(self)
+
+    def maps_npz(self) -> bytes:
+        """The maps as `--maps` writes them (maps_npz)."""
+        return maps_npz(self.maps)
+
+    def html(self, title: str | None = None) -> str:
+        """The viewer page of the controller with this run's report (`--html`, `mesocircuit view`)."""
+        from mesocircuit.viewer import html_for_graph
+
+        title = self.spec.plant.name if title is None else title
+        return html_for_graph(self.compiled.graph, self.report, str(title), analysis=self.analysis)
 
     def to_dict(self) -> dict:
         """The report as plain JSON data, equal to what `mesocircuit compile --json` writes (a copy)."""
@@ -92,6 +116,11 @@ def run(spec: Spec | str | Path, realization: bool | None = None) -> Result:
         raise InputError(f"run needs a Spec (from load_spec or spec_from_options) or a spec file path, "
                          f"got {type(spec).__name__}")
 
+    from mesocircuit.controller import spec_measurement
+
+    meas = spec_measurement(spec)
+    if meas is not None:   # output feedback (DESIGN.md section 9): one more realization of the same chain
+        return _run_output_feedback(spec, meas)
     from mesocircuit.progress import Stages
 
     names = ["size check", "synthesis", "compile", "analysis", "health"]
@@ -216,7 +245,10 @@ def report_json(result: Result) -> bytes:
 
 
 def maps_npz(maps: ClosedLoopMaps) -> bytes:
-    """R (T+1, n, n) and M (T+1, m, n), index k first, plus K for LQR, as .npz bytes."""
+    """R (T+1, n, n) and M (T+1, m, n), index k first, plus K for LQR, as .npz bytes (output-feedback maps: the keys
+    of OUTFB_MAPS_KEYS, output_feedback_maps_npz)."""
+    if hasattr(maps, "measurement"):
+        return output_feedback_maps_npz(maps)
     T, n, m = maps.horizon, maps.n_states, maps.n_inputs
     size = (T + 1) * (n * n + m * n) * 8
     if size > MAPS_EXPORT_LIMIT:
@@ -233,60 +265,34 @@ def maps_npz(maps: ClosedLoopMaps) -> bytes:
 
 # ------------------------------------------------------------------ output feedback (DESIGN.md section 9)
 
-@dataclass(frozen=True, eq=False)
-class OutputFeedbackResult:
-    """An output-feedback run: the maps, the compiled circuit (realizations/output_feedback.py), the passes
-    (analysis/outfb.py: `analysis`), their text report and the JSON report (`report`, schema
-    mesocircuit.outfb-report/1)."""
-
-    maps: object
-    compiled: object
-    text: str
-    causality_ok: bool
-    analysis: object = None
-    report: dict = field(default=None, repr=False)
-
-    def report_json(self) -> bytes:
-        """The JSON report as `compile --feedback output --json` writes it (sorted keys, no timings)."""
-        return (json.dumps(self.report, sort_keys=True, indent=2) + "\n").encode()
-
-    def maps_npz(self) -> bytes:
-        """R, N, M, L and the measurement as `--maps` writes them (output_feedback_maps_npz)."""
-        return output_feedback_maps_npz(self.maps)
-
-    def html(self, title: str | None = None) -> str:
-        """The viewer page of the circuit (`--html`, `mesocircuit view --feedback output`): the network with its
-        beta links (communicative IFP) apart from its y links (sensor sharing), each node's circuit, memory
-        and equations, and this run's report."""
-        from mesocircuit.viewer.data import outfb_page_data
-        from mesocircuit.viewer.page import render_page
-
-        title = self.maps.plant.name if title is None else title
-        return render_page(outfb_page_data(self.compiled.graph, self.report, str(title),
-                                           classes=getattr(self.analysis, "classes", None),
-                                           mem=getattr(self.analysis, "memory", None)))
-
-
-def run_output_feedback(spec: Spec, sensed="all", sigma_v: float = 0.1, sigma_w: float = 1.0,
-                        meas=None) -> OutputFeedbackResult:
-    """Measure `sensed` nodes (y = C x + v; or take `meas`, a Measurement), synthesize the four maps, compile
-    them through the output-feedback realization and run its passes. Raises InfeasibleError (with the
-    checked diagnosis) when no design exists."""
+def _run_output_feedback(spec: Spec, meas) -> Result:
+    """Synthesize the four maps for measurement `meas`, compile them (compile_spec -> compile_maps, through the
+    output-feedback realization) and run its passes. Raises InfeasibleError (with the checked diagnosis) when no
+    design exists."""
     from mesocircuit.analysis.outfb import analyze_outfb, outfb_report, outfb_report_dict
-    from mesocircuit.compiler import compile_maps
-    from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
+
+    built = compile_spec(spec, measurement=meas)
+    compiled = built.compiled
+    analysis = analyze_outfb(compiled)
+    return Result(spec=spec, maps=built.maps, compiled=compiled, analysis=analysis, health=analysis.health,
+                  size=None, report=outfb_report_dict(compiled, analysis), text=outfb_report(compiled, analysis))
+
+
+def run_output_feedback(spec: Spec, sensed="all", sigma_v: float = 0.1, sigma_w: float = 1.0, meas=None) -> Result:
+    """Deprecated: `run(spec)` of a spec with feedback = "output" (`spec.with_overrides(feedback="output",
+    sensed=...)`). Measures `sensed` nodes (y = C x + v; or takes `meas`, a Measurement) whatever the spec's
+    feedback says."""
+    from mesocircuit.synthesis.output_feedback import measurement
 
     if spec.problem.rfd is not None:
         raise InputError("rfd chooses actuators for state feedback only (choosing sensors for output feedback is not "
                          "implemented); drop rfd or use feedback = \"state\"")
     if meas is None:
         meas = measurement(spec.plant, sensed, sigma_v=sigma_v, sigma_w=sigma_w)
-    maps = synthesize_output_feedback(spec.plant, spec.problem, meas)
-    compiled = compile_maps(maps, tol=spec.compile_tol)
-    analysis = analyze_outfb(compiled)
-    return OutputFeedbackResult(maps=maps, compiled=compiled, text=outfb_report(compiled, analysis),
-                                causality_ok=analysis.causality.ok, analysis=analysis,
-                                report=outfb_report_dict(compiled, analysis))
+    return _run_output_feedback(spec, meas)
+
+
+OutputFeedbackResult = Result   # deprecated: one Result for every realization
 
 
 # the keys of an output-feedback --maps file, with what each holds (index k first; 0-based node numbers)

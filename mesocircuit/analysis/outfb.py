@@ -155,6 +155,11 @@ class OutfbClasses:
     sensor_sharing: int
     beta_links: int
 
+    @property
+    def edge_class(self) -> np.ndarray:
+        """The derived class per edge, under EdgeClassification's name (drawings and viewer read either)."""
+        return self.derived
+
 
 def classify_outfb(graph: SignalGraph) -> OutfbClasses:
     kind, role = graph.kind, graph.role
@@ -304,6 +309,11 @@ class OutfbAnalysis:
     memory: OutfbMemory
     causality: object
     health: object
+
+    @property
+    def classification(self) -> OutfbClasses:
+        """The classes under AnalysisReport's name (Result.view, the drawings)."""
+        return self.classes
 
 
 def analyze_outfb(compiled) -> OutfbAnalysis:

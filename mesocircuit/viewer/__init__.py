@@ -11,7 +11,8 @@ __all__ = ["to_html", "html_for_graph", "notebook_iframe", "page_data", "render_
 
 def html_for_graph(graph, report: dict, title: str, analysis=None) -> str:
     """The page for a graph IR and its report dict (the CLI's JSON report, or analysis.to_dict());
-    `analysis` (an AnalysisReport of this graph) saves recomputing its classification and memory."""
+    `analysis` (the analysis of this graph: an AnalysisReport, or output feedback's OutfbAnalysis) saves
+    recomputing its classification and memory."""
     cls = analysis.classification if analysis is not None else None
     mem = analysis.memory if analysis is not None else None
     return render_page(page_data(graph, report, title, classification=cls, mem=mem))

@@ -199,9 +199,10 @@ def page_data(graph: SignalGraph, report: dict, title: str, classification: Edge
               mem: MemoryReport | None = None) -> dict:
     """The two JSON objects the page embeds (see module docstring): `summary` (network, per-node facts,
     report), parsed at load, and `detail` (memory patches and gains), parsed when a node is opened.
-    `report` is the CLI's report dict. An output-feedback graph gets outfb_page_data (its own classes)."""
+    `report` is the CLI's report dict. An output-feedback graph gets outfb_page_data (its own classes: then
+    `classification` and `mem` are classify_outfb / outfb_memory of the graph, or None)."""
     if is_output_feedback(graph):
-        return outfb_page_data(graph, report, title)
+        return outfb_page_data(graph, report, title, classes=classification, mem=mem)
     facts = _graph_facts(graph)
     cls = classification if classification is not None else classify_edges(graph, check=False)
     mem = mem if mem is not None else memory(graph)

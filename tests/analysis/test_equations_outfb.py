@@ -10,13 +10,13 @@ import sympy
 from mesocircuit.analysis import controller_equations
 from mesocircuit.analysis.outfb import run_outfb
 from mesocircuit.examples import example_path
-from mesocircuit.pipeline import run_output_feedback
+from mesocircuit.pipeline import run
 from mesocircuit.spec import load_spec
 
 
 def _ring(sensed, d, s, T=6):
     spec = load_spec(example_path("paper_ring")).with_overrides(quiet=True, locality=d, horizon=T, sense_delay=s)
-    return run_output_feedback(spec, sensed=sensed, sigma_v=0.1)
+    return run(spec.with_overrides(feedback="output", sensed=sensed, measurement_noise=0.1))
 
 
 @pytest.fixture(scope="module")

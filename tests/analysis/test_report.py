@@ -128,11 +128,11 @@ def test_output_feedback_report_prints_the_state_feedback_pathway_table():
     output-feedback numbers are its own pathways'. Before: "pathways (allowed / realized):" and
     "forward              4 / 4" rows of another layout."""
     from mesocircuit.cli import format_report
-    from mesocircuit.pipeline import run, run_output_feedback
+    from mesocircuit.pipeline import run
     from mesocircuit.spec import spec_from_options
 
     spec = spec_from_options(nodes=6, horizon=6, locality=2, comm_speed=1, quiet=True)
-    result = run_output_feedback(spec)
+    result = run(spec.with_overrides(feedback="output"))
     state, output = _pathway_table(format_report(run(spec))), _pathway_table(result.text)
     assert [line[:24] for line in output] == [line[:24] for line in state]
     assert [len(line) for line in output] == [len(line) for line in state] == [44] + [43] * 5

@@ -14,7 +14,7 @@ from scipy.sparse import csgraph
 from mesocircuit.analysis.outfb import check_outfb_realization, classify_outfb
 from mesocircuit.examples import example_path
 from mesocircuit.graph.export_json import graph_from_json, graph_to_json
-from mesocircuit.pipeline import run_output_feedback
+from mesocircuit.pipeline import run
 from mesocircuit.realizations.output_feedback import outfb_health
 from mesocircuit.spec import load_spec
 
@@ -24,7 +24,7 @@ D = 3   # even nodes sensed: infeasible at d = 2, feasible at d = 3 (section 9)
 @pytest.fixture(scope="module")
 def even():
     spec = load_spec(example_path("paper_ring")).with_overrides(quiet=True, locality=D)
-    result = run_output_feedback(spec, sensed="even")
+    result = run(spec.with_overrides(feedback="output", sensed="even"))
     doc = json.loads(json.dumps(graph_to_json(result.compiled.graph)))   # what a file holds
     return result, doc
 

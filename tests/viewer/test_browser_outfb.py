@@ -16,11 +16,11 @@ pytestmark = pytest.mark.browser
 @pytest.fixture(scope="module")
 def even_page():
     from mesocircuit.examples import example_path
-    from mesocircuit.pipeline import run_output_feedback
+    from mesocircuit.pipeline import run
     from mesocircuit.spec import load_spec
 
     spec = load_spec(example_path("paper_ring")).with_overrides(quiet=True, locality=3)
-    result = run_output_feedback(spec, sensed="even")
+    result = run(spec.with_overrides(feedback="output", sensed="even"))
     return result, result.html()
 
 

@@ -9,7 +9,7 @@ import pytest
 
 from mesocircuit.examples import example_path
 from mesocircuit.graph.ir import BlockKind, Role
-from mesocircuit.pipeline import run_output_feedback
+from mesocircuit.pipeline import run
 from mesocircuit.spec import load_spec
 from mesocircuit.viewer import html_for_graph
 
@@ -19,7 +19,7 @@ from test_html import embedded
 @pytest.fixture(scope="module")
 def even_page():
     spec = load_spec(example_path("paper_ring")).with_overrides(quiet=True, locality=3, horizon=10)
-    result = run_output_feedback(spec, sensed="even")
+    result = run(spec.with_overrides(feedback="output", sensed="even"))
     return result, result.html()
 
 
@@ -79,7 +79,7 @@ def test_html_for_graph_of_an_output_feedback_graph_is_the_same_page(even_page):
 def test_sensing_elements_stay_inside_their_node(tmp_path):
     # with a sensing delay s each y_q reaches its own node through a latency-s element: memory, not a link
     spec = load_spec(example_path("paper_ring")).with_overrides(quiet=True, locality=4, horizon=4, sense_delay=1)
-    result = run_output_feedback(spec, sensed="all")
+    result = run(spec.with_overrides(feedback="output", sensed="all"))
     data = embedded(result.html())
     links = data["links"]
     assert all(a != b for a, b in zip(links["source"], links["target"]))
