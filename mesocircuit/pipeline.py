@@ -152,20 +152,12 @@ def _implemented_applies(spec: Spec) -> bool:
 
 
 def implemented_h2_of(compiled: CompiledController, health: HealthReport | None = None) -> float | None:
-    """H2 of plant + compiled graph over an infinite horizon (what `ablate` calls the intact cost), for
-    any realization of an SLS design; None when the implemented loop is not internally stable (`health`,
-    when given, says so first)."""
-    if health is not None and health.stable is False:
-        return None
-    from mesocircuit.realizations import realization_of_graph
+    """H2 of plant + compiled graph over an infinite horizon, for any realization of an SLS design
+    (experiments.compare.implemented_h2_of, the one implementation); None when the implemented loop is not
+    internally stable."""
+    from mesocircuit.experiments.compare import implemented_h2_of as one
 
-    if not realization_of_graph(compiled.graph, "the implemented H2").psi_form:   # the plant model
-        from mesocircuit.experiments.compare import implemented_h2_of
-
-        return implemented_h2_of(compiled, health)
-    from mesocircuit.experiments.loop import implemented_h2
-
-    return implemented_h2(compiled.graph, compiled.maps)
+    return one(compiled, health)
 
 
 def _implemented_note(spec: Spec, h2: float | None, health: HealthReport) -> str:

@@ -318,11 +318,11 @@ class OutfbAnalysis:
 
 def analyze_outfb(compiled) -> OutfbAnalysis:
     from mesocircuit.analysis.causality import check_causality
-    from mesocircuit.realizations.output_feedback import outfb_health
+    from mesocircuit.realizations import realization_of_graph
 
     graph, maps = compiled.graph, compiled.maps
     return OutfbAnalysis(check_outfb_realization(graph, maps), classify_outfb(graph), outfb_pathways(graph, maps),
-                         outfb_memory(graph), check_causality(graph), outfb_health(graph))
+                         outfb_memory(graph), check_causality(graph), realization_of_graph(graph).health(graph))
 
 
 def outfb_report(compiled, analysis: OutfbAnalysis | None = None) -> str:
@@ -447,8 +447,7 @@ def outfb_graph_report_dict(graph: SignalGraph) -> dict:
 
     from mesocircuit.analysis.causality import check_causality
     from mesocircuit.analysis.report import json_number as num
-    from mesocircuit.realizations.output_feedback import L_, M_, N_, R_, REALIZATION, measurement_of_graph, \
-        outfb_health
+    from mesocircuit.realizations.output_feedback import L_, M_, N_, R_, REALIZATION, measurement_of_graph
 
     plant, prov = graph.plant, graph.provenance
     C, sensor_node = measurement_of_graph(graph)
@@ -460,7 +459,7 @@ def outfb_graph_report_dict(graph: SignalGraph) -> dict:
 
     counts = _pathway_counts(realized(R_), realized(M_), realized(N_), realized(L_), plant.state_node,
                              plant.actuator_node, sensor_node)
-    cls, mem, caus, health = classify_outfb(graph), outfb_memory(graph), check_causality(graph), outfb_health(graph)
+    cls, mem, caus, health = classify_outfb(graph), outfb_memory(graph), check_causality(graph), REALIZATION.health(graph)
     ifp = counts["predictive"] + counts["communicative"]
     out = {
         "schema": OUTFB_REPORT_SCHEMA, "method": "sls-output-feedback",

@@ -259,13 +259,13 @@ def output_feedback_row(maps, tol: float | None = None) -> dict:
     from mesocircuit.graph.ir import Role
     from mesocircuit.graph.kinds import ValueKind, kind_is
     from mesocircuit.compiler import compile_maps
-    from mesocircuit.realizations.output_feedback import outfb_health
+    from mesocircuit.realizations import realization_of_graph
 
     compiled = compile_maps(maps, tol=DEFAULT_TOL if tol is None else tol)
     graph = compiled.graph
     realized = outfb_pathways(graph, maps).realized
     mem = outfb_memory(graph)
-    health = outfb_health(graph)
+    health = realization_of_graph(graph, "compare").health(graph)
     # every link carries one signal (beta_j or y_q) per step from its source's node to its reader's
     links = np.flatnonzero(kind_is(graph.kind, "joins_nodes", True))
     src = graph.source[links].astype(np.int64)
@@ -276,7 +276,7 @@ def output_feedback_row(maps, tol: float | None = None) -> dict:
     pairs = from_node[cross] * graph.n_nodes + reader[cross]
     gains = kind_is(graph.kind, "value", ValueKind.GAIN) & np.isin(
         graph.role, (Role.R_GAIN, Role.M_GAIN, Role.N_GAIN, Role.L_GAIN))
-    h2, note = _outfb_implemented_h2(compiled, health)
+    h2, note = _loop_h2(compiled, health)
     ifp = int(realized["predictive"]) + int(realized["communicative"])
     return {
         "realization": OUTPUT_FEEDBACK, "feedback": "output", "forward": int(realized["forward"]),
@@ -367,8 +367,19 @@ def _multiply_adds(graph) -> int:
 
 
 def implemented_h2_of(compiled, health=None) -> float | None:
-    """The implemented H2 of one compiled controller (any realization) from its decaying impulse
-    responses, as compare computes it; None where the loop is not internally stable or undecided."""
+    """H2 of plant + compiled graph over an infinite horizon (what `ablate` calls the intact cost), for any
+    realization of an SLS design; None when the implemented loop is not internally stable or undecided
+    (`health`, when given, says so first). A realization whose loop closes through psi (psi_form) is summed
+    by experiments/loop.implemented_h2; the others (the plant model, output feedback) from their decaying
+    impulse responses (the realization's impulse_sources), as compare sums them."""
+    if health is not None and health.stable is False:
+        return None
+    from mesocircuit.realizations import realization_of_graph
+
+    if realization_of_graph(compiled.graph, "the implemented H2").psi_form:
+        from mesocircuit.experiments.loop import implemented_h2
+
+        return implemented_h2(compiled.graph, compiled.maps)
     from mesocircuit.analysis.health import numerical_health
 
     health = numerical_health(compiled.graph, compiled.maps) if health is None else health
@@ -413,31 +424,28 @@ def _implemented_h2(compiled, health, runs: dict, key: tuple) -> tuple[float, st
     Q, Ru = weight_matrices(plant, maps.problem)
     T = maps.horizon
     steps = _h2_steps(health, T)
-    runs[key] = _summed_h2(((1.0, real.response(plant.A, plant.B, gains, T, steps)),), Q, Ru, T, steps, health)
+    runs[key] = _summed_h2(real.impulse_sources(maps, gains, T, steps), Q, Ru, T, steps, health)
     return runs[key]
 
 
-def _outfb_implemented_h2(compiled, health) -> tuple[float, str | None]:
-    """(implemented H2, note) of a compiled output-feedback controller with its plant: unit impulses in w
-    (weighted sigma_w^2) and in v (weighted sigma_v^2), run by the realization's equations until they
-    decay; inf where the loop is unstable, NaN where undecided (as _implemented_h2)."""
-    from mesocircuit.realizations.output_feedback import outfb_response
+def _loop_h2(compiled, health) -> tuple[float, str | None]:
+    """(implemented H2, note) of a compiled controller with its plant, its gains in the order the graph holds
+    them: the realization's impulse_sources (output feedback: unit impulses in w weighted sigma_w^2 and in v
+    weighted sigma_v^2) run until they decay; inf where the loop is unstable, NaN where undecided (as
+    _implemented_h2)."""
+    from mesocircuit.realizations import realization_of_graph
     from mesocircuit.synthesis.solve import weight_matrices
 
     early = _h2_undecided(health)
     if early is not None:
         return early
     graph, maps = compiled.graph, compiled.maps
-    from mesocircuit.realizations.output_feedback import REALIZATION
-
-    gains = REALIZATION.read_gains(graph)
-    plant, meas, T = maps.plant, maps.measurement, maps.horizon
+    real = realization_of_graph(graph, "compare")
+    gains = real.read_gains(graph)
+    plant, T = maps.plant, maps.horizon
     Q, Ru = weight_matrices(plant, maps.problem)
     steps = _h2_steps(health, T)
-    sources = [(float(meas.sigma_w) ** 2, outfb_response(plant.A, plant.B, meas.C, gains, T, steps, "w"))]
-    if meas.sigma_v > 0:
-        sources.append((float(meas.sigma_v) ** 2, outfb_response(plant.A, plant.B, meas.C, gains, T, steps, "v")))
-    return _summed_h2(sources, Q, Ru, T, steps, health)
+    return _summed_h2(real.impulse_sources(maps, gains, T, steps), Q, Ru, T, steps, health)
 
 
 def _h2_undecided(health):

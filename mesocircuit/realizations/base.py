@@ -117,6 +117,11 @@ class RealizationBase:
             raise InputError(f"the {self.name.value} realization builds {self.maps_title}, got {type(maps).__name__}")
         check_closed_loop_maps(maps)
 
+    def impulse_sources(self, maps, gains: Gains, horizon: int, steps: int) -> list:
+        """[(weight, response generator)] whose weighted sum of x'Qx + u'R_u u over k is the implemented loop's H2
+        (experiments/compare.py): one unit impulse per state in w (weight 1) for state feedback."""
+        return [(1.0, self.response(maps.plant.A, maps.plant.B, gains, horizon, steps))]
+
     def realization_error(self, maps, kept: Gains) -> float:
         """The price of the compile tolerance: the largest deviation of its maps-level response with the `kept`
         gains from the designed maps (k <= T, every impulse)."""

@@ -364,6 +364,15 @@ class OutputFeedbackRealization(RealizationBase):
 
         check_horizon(maps.horizon)
 
+    def impulse_sources(self, maps, gains: Gains, horizon: int, steps: int) -> list:
+        """Unit impulses in w (weighted sigma_w^2) and in v (weighted sigma_v^2, when sigma_v > 0) through this
+        realization's equations with the plant (outfb_response)."""
+        plant, meas, T = maps.plant, maps.measurement, horizon
+        sources = [(float(meas.sigma_w) ** 2, outfb_response(plant.A, plant.B, meas.C, gains, T, steps, "w"))]
+        if meas.sigma_v > 0:
+            sources.append((float(meas.sigma_v) ** 2, outfb_response(plant.A, plant.B, meas.C, gains, T, steps, "v")))
+        return sources
+
     def realization_error(self, maps, kept: Gains) -> float:
         """The tolerance's price: the kept gains' response to impulses in w against R, M and in v against N, L."""
         return _price(maps, kept)
