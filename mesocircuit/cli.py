@@ -125,35 +125,6 @@ def _compile_outputs(args, spec, keys: tuple) -> dict:
     return outputs
 
 
-def _is_outfb_graph(graph) -> bool:
-    from mesocircuit.viewer.data import is_output_feedback
-
-    return is_output_feedback(graph)
-
-
-def _check_output_feedback(args, graph) -> int:
-    """check on an output-feedback graph JSON: what the graph alone decides (analysis/outfb.py)."""
-    from mesocircuit.analysis.outfb import outfb_graph_report_dict
-
-    data = outfb_graph_report_dict(graph)
-    if args.json:
-        _write_all({Path(args.json): _json_bytes(data)})
-    pw, links, mem, cz, h = (data["pathways"]["realized"], data["pathways"]["links"], data["memory"],
-                             data["causality"], data["health"])
-    print(f"mesocircuit check: {display_path(args.graph)} ({graph.n_blocks} blocks, {graph.n_edges} edges, "
-          f"output feedback, {data['measurement']['sensors']} sensors)")
-    print(f"  pathways   forward {pw['forward']}, predictive IFP {pw['predictive']}, communicative IFP "
-          f"{pw['communicative']}, sensor sharing {pw['sensor_sharing']} (realized)")
-    print(f"  links      {links['beta']} carry beta (communicative IFP), {links['y']} carry y (sensor sharing)")
-    print(f"  memory     {mem['cells_total'] + mem['link_elements']} elements ({mem['cells_total']} cells: "
-          f"{mem['cells_beta']} beta, {mem['cells_y']} y; {mem['link_elements']} in links)")
-    print(f"  causality  {'ok' if cz['ok'] else 'VIOLATED'} ({cz['n_loops']} algebraic loops, {cz['n_unavailable']} "
-          f"early reads)")
-    verdict = {True: "internally stable", False: "NOT internally stable", None: "undecided"}[h["stable"]]
-    print(f"  health     implemented-loop spectral radius {_fmt(h['spectral_radius'])} ({verdict})")
-    return EXIT_OK if cz["ok"] else EXIT_CAUSALITY
-
-
 class _VersionAction(argparse.Action):
     """--version: the installed distribution's version (importlib.metadata), else the package's own
     __version__ (a checkout on PYTHONPATH); looked up only when asked, so --help stays light."""
@@ -395,6 +366,7 @@ def _json_bytes(obj) -> bytes:
 def _cmd_check(args) -> int:
     from mesocircuit.analysis import analyze
     from mesocircuit.graph.export_json import read_graph_json
+    from mesocircuit.realizations.base import hook_for
 
     if args.json:
         _check_outputs({"json": Path(args.json)}, inputs={"graph JSON": Path(args.graph)})
@@ -407,8 +379,13 @@ def _cmd_check(args) -> int:
                                                   "FILE' writes")
         raise InputError(f"{display_path(args.graph)} is {what}, not a graph; {todo}")
     graph = read_graph_json(args.graph)
-    if _is_outfb_graph(graph):
-        return _check_output_feedback(args, graph)
+    own = hook_for(graph, "analysis.graph_report_dict")
+    if own is not None:   # a realization with its own passes (output feedback): what the graph alone decides
+        data = own(graph)
+        if args.json:
+            _write_all({Path(args.json): _json_bytes(data)})
+        print("\n".join(hook_for(graph, "analysis.check_lines")(graph, data, display_path(args.graph))))
+        return EXIT_OK if data["causality"]["ok"] else EXIT_CAUSALITY
     report = analyze(graph, realization=False, check=False)
     data = report.to_dict()
     if args.json:
@@ -440,10 +417,11 @@ def _cmd_view(args) -> int:
 
         _check_outputs({"html": out}, {"html": "--out"}, {"graph JSON": Path(args.spec)})
         graph = read_graph_json(args.spec)
-        if _is_outfb_graph(graph):   # the output-feedback circuit: its own passes, on the graph alone
-            from mesocircuit.analysis.outfb import outfb_graph_report_dict
+        from mesocircuit.realizations.base import hook_for
 
-            payload = html_for_graph(graph, outfb_graph_report_dict(graph), Path(args.spec).stem).encode()
+        own = hook_for(graph, "analysis.graph_report_dict")
+        if own is not None:   # a realization with its own passes (output feedback), on the graph alone
+            payload = html_for_graph(graph, own(graph), Path(args.spec).stem).encode()
         else:
             analysis = analyze(graph, realization=False, check=False)
             payload = html_for_graph(graph, analysis.to_dict(), Path(args.spec).stem, analysis=analysis).encode()
@@ -548,11 +526,12 @@ def _cmd_codegen(args) -> int:
 def _codegen_output_feedback(args, spec) -> int:
     """codegen --feedback output: the output-feedback controller's C and its w/v harness (codegen/outfb.py), with
     --variant and --float32 meaning what they mean for state feedback."""
-    from mesocircuit.codegen.outfb import OUTFB_BINARY, codegen_outfb
+    from mesocircuit.codegen.api import codegen
+    from mesocircuit.codegen.outfb import OUTFB_BINARY
     from mesocircuit.controller import compile_spec, spec_measurement
 
     compiled = compile_spec(spec, measurement=spec_measurement(spec)).compiled
-    code = codegen_outfb(compiled, args.out, variant=args.variant, float32=args.float32)
+    code = codegen(compiled, args.out, variant=args.variant, float32=args.float32)
     print(code.summary(display_path(args.out)))
     print(f"  build: make -C {display_path(args.out)}   run: {display_path(args.out)}/{OUTFB_BINARY} w J STEPS | "
           f"v Q STEPS | --stdin STEPS (n values of w, then p of v, per step)")

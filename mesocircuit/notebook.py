@@ -239,10 +239,10 @@ def compiled_html(compiled, height: int = 760) -> str:
     """A compiled controller in a notebook: the viewer (in an iframe) with the costs its maps know
     (H2, LQR, normalized) in the summary, beside the analysis of its graph."""
     from mesocircuit.analysis import analyze
+    from mesocircuit.realizations.base import hook_for
     from mesocircuit.viewer import html_for_graph, notebook_iframe
-    from mesocircuit.viewer.data import is_output_feedback
 
-    if is_output_feedback(compiled.graph):   # its own passes (viewer.to_html asks them)
+    if hook_for(compiled.graph, "analysis.report_dict") is not None:   # its own passes (viewer.to_html asks them)
         return notebook_iframe(compiled, height)
     analysis = analyze(compiled.graph, maps=compiled.maps, realization=False)
     report = analysis.to_dict()

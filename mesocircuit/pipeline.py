@@ -120,7 +120,7 @@ def run(spec: Spec | str | Path, realization: bool | None = None) -> Result:
 
     meas = spec_measurement(spec)
     if meas is not None:   # output feedback (DESIGN.md section 9): one more realization of the same chain
-        return _run_output_feedback(spec, meas)
+        return _run_measured(spec, meas)
     from mesocircuit.progress import Stages
 
     names = ["size check", "synthesis", "compile", "analysis", "health"]
@@ -257,17 +257,20 @@ def maps_npz(maps: ClosedLoopMaps) -> bytes:
 
 # ------------------------------------------------------------------ output feedback (DESIGN.md section 9)
 
-def _run_output_feedback(spec: Spec, meas) -> Result:
-    """Synthesize the four maps for measurement `meas`, compile them (compile_spec -> compile_maps, through the
-    output-feedback realization) and run its passes. Raises InfeasibleError (with the checked diagnosis) when no
+def _run_measured(spec: Spec, meas) -> Result:
+    """Synthesize the maps for measurement `meas` (y = C x + v), compile them (compile_spec -> compile_maps, through
+    the realization the registry finds for them) and run that realization's passes and reports (its registered
+    analysis hooks: realizations/base.hook_for). Raises InfeasibleError (with the checked diagnosis) when no
     design exists."""
-    from mesocircuit.analysis.outfb import analyze_outfb, outfb_report, outfb_report_dict
+    from mesocircuit.realizations.base import hook_for
 
     built = compile_spec(spec, measurement=meas)
     compiled = built.compiled
-    analysis = analyze_outfb(compiled)
+    graph = compiled.graph
+    analysis = hook_for(graph, "analysis.analyze")(compiled)
     return Result(spec=spec, maps=built.maps, compiled=compiled, analysis=analysis, health=analysis.health,
-                  size=None, report=outfb_report_dict(compiled, analysis), text=outfb_report(compiled, analysis))
+                  size=None, report=hook_for(graph, "analysis.report_dict")(compiled, analysis),
+                  text=hook_for(graph, "analysis.report_text")(compiled, analysis))
 
 
 def run_output_feedback(spec: Spec, sensed="all", sigma_v: float = 0.1, sigma_w: float = 1.0, meas=None) -> Result:
@@ -281,7 +284,7 @@ def run_output_feedback(spec: Spec, sensed="all", sigma_v: float = 0.1, sigma_w:
                          "implemented); drop rfd or use feedback = \"state\"")
     if meas is None:
         meas = measurement(spec.plant, sensed, sigma_v=sigma_v, sigma_w=sigma_w)
-    return _run_output_feedback(spec, meas)
+    return _run_measured(spec, meas)
 
 
 OutputFeedbackResult = Result   # deprecated: one Result for every realization

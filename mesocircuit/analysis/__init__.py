@@ -18,3 +18,5 @@ __all__ = [
     "classify_edges", "controller_equations", "count_pathways", "memory", "memory_patch",
     "numerical_health", "symbolic_transfer_check",
 ]
+
+from mesocircuit.analysis import outfb as _outfb  # noqa: E402,F401  (registers the output-feedback passes' hooks)

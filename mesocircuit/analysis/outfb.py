@@ -25,7 +25,8 @@ from mesocircuit.graph.kinds import Evaluation, Part, Storage, ValueKind, kind_i
 
 __all__ = ["OutfbRealizationReport", "check_outfb_realization", "OutfbClasses", "classify_outfb",
            "OutfbPathways", "outfb_pathways", "OutfbMemory", "outfb_memory", "run_outfb", "outfb_report",
-           "OutfbAnalysis", "analyze_outfb", "outfb_report_dict", "outfb_graph_report_dict", "OUTFB_REPORT_SCHEMA"]
+           "OutfbAnalysis", "analyze_outfb", "outfb_report_dict", "outfb_graph_report_dict", "OUTFB_REPORT_SCHEMA",
+           "outfb_check_lines"]
 
 OUTFB_REPORT_SCHEMA = "mesocircuit.outfb-report/1"
 
@@ -485,3 +486,41 @@ def outfb_graph_report_dict(graph: SignalGraph) -> dict:
         "health": {"spectral_radius": num(health.spectral_radius), "stable": health.stable, "note": health.note},
     }
     return json.loads(json.dumps(out, sort_keys=True))
+
+
+def outfb_check_lines(graph: SignalGraph, data: dict, shown: str) -> list:
+    """What `mesocircuit check` prints for an output-feedback graph JSON (`shown`: the file as the user named
+    it), from its outfb_graph_report_dict `data`: what the graph alone decides."""
+    def _fmt(v, spec=".4f"):
+        return "n/a" if v is None else format(v, spec)
+
+    pw, links, mem, cz, h = (data["pathways"]["realized"], data["pathways"]["links"], data["memory"],
+                             data["causality"], data["health"])
+    lines = [f"mesocircuit check: {shown} ({graph.n_blocks} blocks, {graph.n_edges} edges, "
+             f"output feedback, {data['measurement']['sensors']} sensors)"]
+    lines.append(f"  pathways   forward {pw['forward']}, predictive IFP {pw['predictive']}, communicative IFP "
+                 f"{pw['communicative']}, sensor sharing {pw['sensor_sharing']} (realized)")
+    lines.append(f"  links      {links['beta']} carry beta (communicative IFP), {links['y']} carry y (sensor sharing)")
+    lines.append(f"  memory     {mem['cells_total'] + mem['link_elements']} elements ({mem['cells_total']} cells: "
+                 f"{mem['cells_beta']} beta, {mem['cells_y']} y; {mem['link_elements']} in links)")
+    lines.append(f"  causality  {'ok' if cz['ok'] else 'VIOLATED'} ({cz['n_loops']} algebraic loops, {cz['n_unavailable']} "
+                 f"early reads)")
+    verdict = {True: "internally stable", False: "NOT internally stable", None: "undecided"}[h["stable"]]
+    lines.append(f"  health     implemented-loop spectral radius {_fmt(h['spectral_radius'])} ({verdict})")
+    return lines
+
+
+# this realization's passes, as the consumers ask them (realizations/base.py hook_for): the run's analysis, the
+# text and JSON reports of a compiled controller, the report and the check lines of a graph on its own
+def _register() -> None:
+    from mesocircuit.methods import Realization
+    from mesocircuit.realizations.base import register_hook
+
+    for consumer, function in (("analysis.analyze", analyze_outfb), ("analysis.report_text", outfb_report),
+                               ("analysis.report_dict", outfb_report_dict),
+                               ("analysis.graph_report_dict", outfb_graph_report_dict),
+                               ("analysis.check_lines", outfb_check_lines)):
+        register_hook(Realization.OUTPUT_FEEDBACK, consumer, function)
+
+
+_register()

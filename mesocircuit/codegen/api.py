@@ -18,6 +18,7 @@ from mesocircuit.codegen.emit_table import emit_table
 from mesocircuit.codegen.program import NodePrograms, build_programs
 from mesocircuit.codegen.resources import ResourceReport, format_resources, resource_report
 from mesocircuit.errors import InputError
+from mesocircuit.realizations.base import hook_for
 
 __all__ = ["GeneratedCode", "generate", "codegen", "choose_variant", "VARIANTS", "PER_NODE_LIMIT"]
 
@@ -67,9 +68,13 @@ def _graph_of(compiled):
 
 
 def generate(compiled, variant: str = "auto", float32: bool = False) -> GeneratedCode:
-    """C sources for every node, the harness, the Makefile and resources.json, in memory."""
+    """C sources for every node, the harness, the Makefile and resources.json, in memory (a realization with its
+    own generator, output feedback's codegen/outfb.py, answers through its "codegen.generate" hook)."""
     start = time.perf_counter()
     graph = _graph_of(compiled)
+    own = hook_for(graph, "codegen.generate")
+    if own is not None:
+        return own(compiled, variant, float32)
     prog = build_programs(graph)
     chosen = choose_variant(variant, prog.n_nodes)
     real = Real(float32)
@@ -113,7 +118,12 @@ def codegen(compiled, out_dir, variant: str = "auto", float32: bool = False, hor
             ) -> GeneratedCode:
     """Generate and write the C code into `out_dir` (created if missing). With float32, the harness is
     built and run on impulses first (needs `cc` and `make`) and the single-precision realization
-    error goes into the report; `horizon` sets its steps (default: the graph's T + 1)."""
+    error goes into the report; `horizon` sets its steps (default: the graph's T + 1). A realization with its
+    own generator (output feedback: codegen/outfb.codegen_outfb, its w/v harness) answers through its
+    "codegen.codegen" hook."""
+    own = hook_for(_graph_of(compiled), "codegen.codegen")
+    if own is not None:
+        return own(compiled, out_dir, variant=variant, float32=float32)
     out = _check_out_dir(out_dir)
     code = generate(compiled, variant=variant, float32=float32)
     if float32:

@@ -451,3 +451,14 @@ def outfb_float32_error(folder, graph, steps: int | None = None) -> dict:
     return {"max_error": err, "peak": peak, "relative_error": err / peak if peak else 0.0, "impulses": int(cols),
             "steps": steps, "states": states.tolist() if states.size < n else "all",
             "sensors": sensors.tolist() if sensors.size < p else "all"}
+
+
+def _register() -> None:
+    from mesocircuit.methods import Realization
+    from mesocircuit.realizations.base import register_hook
+
+    register_hook(Realization.OUTPUT_FEEDBACK, "codegen.generate", _generate)
+    register_hook(Realization.OUTPUT_FEEDBACK, "codegen.codegen", codegen_outfb)
+
+
+_register()

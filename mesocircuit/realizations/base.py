@@ -11,6 +11,9 @@ its closed-loop maps (DESIGN.md sections 4 and 8); its module owns, behind `Real
   realization_error(maps, kept)  the price of the compile tolerance: its response with the kept gains against the maps
 
 `compile_maps` takes any maps some registered realization accepts (`realization_for_maps`).
+A consumer (passes, report, viewer, codegen) that builds a realization's circuit its own way registers that
+implementation here (`register_hook(realization, consumer, function)`, as nengo's builders register for their
+type) and asks `hook_for(graph, consumer)`, never the realization's name.
 Every pass, executor and exporter reaches a realization only through `realization_for(...)` /
 `realization_of_graph(graph)`; adding a realization is adding a module and one `register` call.
 """
@@ -28,7 +31,7 @@ from mesocircuit.methods import DEFAULT_REALIZATION, Method, Realization, realiz
 
 __all__ = ["Gains", "RealizationBase", "register", "realization_for", "realization_of_graph", "registered",
            "gains_from_blocks", "gain_blocks", "MAPS_PROTOCOL", "realization_for_maps", "check_closed_loop_maps",
-           "realization_error"]
+           "realization_error", "register_hook", "hook_for"]
 
 # what every realization reads off the maps it compiles (ClosedLoopMaps and OutputFeedbackMaps both have these);
 # each realization lists the rest in its `maps_needs`
@@ -204,6 +207,32 @@ def realization_of_graph(graph, what: str = "this pass") -> RealizationBase:
                          f"(a hand-built graph, or a file without provenance); compile it with compile_maps")
     real = getattr(prov, "realization", None)
     return realization_for(prov.method, DEFAULT_REALIZATION[Method(prov.method)] if real is None else real)
+
+
+# consumer hooks: (realization name, consumer) -> the consumer's implementation for that realization
+_HOOKS: dict = {}
+
+
+def register_hook(realization, consumer: str, function):
+    """Register `function` as `consumer`'s implementation for `realization` (a Realization or its name): what
+    the consumer module (analysis, viewer, codegen ...) does for that circuit instead of its default. Returns
+    `function`, so it can decorate."""
+    _HOOKS[(Realization(realization).value, str(consumer))] = function
+    return function
+
+
+def hook_for(graph, consumer: str, default=None):
+    """`consumer`'s registered implementation for the realization `graph` records (a SignalGraph, or a
+    Realization / its name), else `default` (a graph recording no method: `default`)."""
+    if isinstance(graph, (str, Realization)):
+        name = Realization(graph).value
+    else:
+        prov = graph.provenance
+        if prov.method is None:
+            return default
+        real = getattr(prov, "realization", None)
+        name = Realization(DEFAULT_REALIZATION[Method(prov.method)] if real is None else real).value
+    return _HOOKS.get((name, str(consumer)), default)
 
 
 def realization_for_maps(maps, realization=None) -> RealizationBase:

@@ -26,12 +26,11 @@ def to_html(compiled, report: dict | None = None, title: str | None = None) -> s
 
     graph = getattr(compiled, "graph", compiled)
     analysis = None
-    from mesocircuit.viewer.data import is_output_feedback
+    from mesocircuit.realizations.base import hook_for
 
-    if report is None and is_output_feedback(graph):   # its own passes (analysis/outfb.py)
-        from mesocircuit.analysis.outfb import outfb_graph_report_dict, outfb_report_dict
-
-        report = outfb_report_dict(compiled) if hasattr(compiled, "maps") else outfb_graph_report_dict(graph)
+    own = hook_for(graph, "analysis.report_dict" if hasattr(compiled, "maps") else "analysis.graph_report_dict")
+    if report is None and own is not None:   # a realization with its own passes (output feedback: analysis/outfb.py)
+        report = own(compiled if hasattr(compiled, "maps") else graph)
     if report is None:
         analysis = analyze(graph, maps=getattr(compiled, "maps", None), realization=False)
         report = analysis.to_dict()

@@ -22,6 +22,8 @@ from mesocircuit.arrays import unique
 from mesocircuit.graph.ir import Role, SignalGraph
 from mesocircuit.graph.kinds import GAIN_LETTER, kind_is
 from mesocircuit.graph.styles import edge_class_hex
+from mesocircuit.methods import Realization
+from mesocircuit.realizations.base import hook_for, register_hook
 
 __all__ = ["page_data", "node_layout", "outfb_page_data", "is_output_feedback", "OUTFB_METHOD"]
 
@@ -199,10 +201,12 @@ def page_data(graph: SignalGraph, report: dict, title: str, classification: Edge
               mem: MemoryReport | None = None) -> dict:
     """The two JSON objects the page embeds (see module docstring): `summary` (network, per-node facts,
     report), parsed at load, and `detail` (memory patches and gains), parsed when a node is opened.
-    `report` is the CLI's report dict. An output-feedback graph gets outfb_page_data (its own classes: then
-    `classification` and `mem` are classify_outfb / outfb_memory of the graph, or None)."""
-    if is_output_feedback(graph):
-        return outfb_page_data(graph, report, title, classes=classification, mem=mem)
+    `report` is the CLI's report dict. A realization drawn its own way answers through its registered
+    "viewer.page_data" hook (output feedback: outfb_page_data, its own classes; then `classification` and `mem`
+    are classify_outfb / outfb_memory of the graph, or None)."""
+    own = hook_for(graph, "viewer.page_data")
+    if own is not None:
+        return own(graph, report, title, classification, mem)
     facts = _graph_facts(graph)
     cls = classification if classification is not None else classify_edges(graph, check=False)
     mem = mem if mem is not None else memory(graph)
@@ -466,3 +470,6 @@ def _gains_table(graph, gains, g_node, g_letter, g_src, n_nodes: int) -> dict:
         "k": graph.k[gains][order].astype(int).tolist(), "lag": graph.lag[gains][order].astype(int).tolist(),
         "value": _sig_list(graph.value[gains][order]),
     }
+
+
+register_hook(Realization.OUTPUT_FEEDBACK, "viewer.page_data", outfb_page_data)
