@@ -109,7 +109,7 @@ def health_repr(health) -> str:
 def result_repr(result) -> str:
     r = result.report
     pl, pr = r["plant"], r["problem"]
-    pw = r["pathways"]   # output feedback's report (schema outfb-report/1) counts IFPs without a ratio
+    pw = r["pathways"]   # a realization's own report (output feedback's) may count IFPs without a ratio
     ratio = pw["ratio"].get("realized") if "ratio" in pw else (
         pw["internal_feedback"] / pw["realized"]["forward"] if pw["realized"]["forward"] else None)
     memory = r["memory"]["total"] if "total" in r["memory"] else r["memory"]["cells_total"] + r["memory"]["link_elements"]

@@ -25,8 +25,7 @@ from mesocircuit.synthesis import ClosedLoopMaps
 from mesocircuit.synthesis.objectives import couples_columns, objective_name, objective_value
 from mesocircuit.synthesis.weights import weight_matrices
 
-__all__ = ["Result", "PipelineResult", "run", "run_inputs", "report_json", "maps_npz", "implemented_h2_of",
-           "output_feedback_maps_npz", "OUTFB_MAPS_KEYS"]
+__all__ = ["Result", "PipelineResult", "run", "run_inputs", "report_json", "maps_npz", "implemented_h2_of"]
 
 from mesocircuit.notebook import attach_displays  # noqa: E402 - after the imports whose classes it dresses
 
@@ -49,8 +48,8 @@ class Result:
     health: HealthReport
     size: SizeEstimate | None
     report: dict = field(repr=False)
-    # the realization's own text report, where it writes one (output feedback: analysis/outfb.outfb_report);
-    # None: the command line's format_report prints it
+    # the realization's own text report, where it writes one (its "analysis.report_text" hook); None: the
+    # command line's format_report prints it
     text: str | None = field(default=None, repr=False)
 
     @property
@@ -119,7 +118,7 @@ def run(spec: Spec | str | Path, realization: bool | None = None) -> Result:
     from mesocircuit.controller import spec_measurement
 
     meas = spec_measurement(spec)
-    if meas is not None:   # output feedback (DESIGN.md section 9): one more realization of the same chain
+    if meas is not None:   # a measured plant (y = C x + v, DESIGN.md section 9): one more realization, same chain
         return _run_measured(spec, meas)
     from mesocircuit.progress import Stages
 
@@ -237,10 +236,13 @@ def report_json(result: Result) -> bytes:
 
 
 def maps_npz(maps: ClosedLoopMaps) -> bytes:
-    """R (T+1, n, n) and M (T+1, m, n), index k first, plus K for LQR, as .npz bytes (output-feedback maps: the keys
-    of OUTFB_MAPS_KEYS, output_feedback_maps_npz)."""
-    if hasattr(maps, "measurement"):
-        return output_feedback_maps_npz(maps)
+    """R (T+1, n, n) and M (T+1, m, n), index k first, plus K for LQR, as .npz bytes (maps a realization exports
+    its own way: its "pipeline.maps_npz" hook)."""
+    from mesocircuit.realizations.base import hook_for, realization_for_maps
+
+    own = hook_for(realization_for_maps(maps).name, "pipeline.maps_npz")
+    if own is not None:   # maps a realization exports its own way
+        return own(maps, MAPS_EXPORT_LIMIT)
     T, n, m = maps.horizon, maps.n_states, maps.n_inputs
     size = (T + 1) * (n * n + m * n) * 8
     if size > MAPS_EXPORT_LIMIT:
@@ -271,64 +273,3 @@ def _run_measured(spec: Spec, meas) -> Result:
     return Result(spec=spec, maps=built.maps, compiled=compiled, analysis=analysis, health=analysis.health,
                   size=None, report=hook_for(graph, "analysis.report_dict")(compiled, analysis),
                   text=hook_for(graph, "analysis.report_text")(compiled, analysis))
-
-
-def run_output_feedback(spec: Spec, sensed="all", sigma_v: float = 0.1, sigma_w: float = 1.0, meas=None) -> Result:
-    """Deprecated: `run(spec)` of a spec with feedback = "output" (`spec.with_overrides(feedback="output",
-    sensed=...)`). Measures `sensed` nodes (y = C x + v; or takes `meas`, a Measurement) whatever the spec's
-    feedback says."""
-    from mesocircuit.synthesis.output_feedback import measurement
-
-    if spec.problem.rfd is not None:
-        raise InputError("rfd chooses actuators for state feedback only (choosing sensors for output feedback is not "
-                         "implemented); drop rfd or use feedback = \"state\"")
-    if meas is None:
-        meas = measurement(spec.plant, sensed, sigma_v=sigma_v, sigma_w=sigma_w)
-    return _run_measured(spec, meas)
-
-
-OutputFeedbackResult = Result   # deprecated: one Result for every realization
-
-
-# the keys of an output-feedback --maps file, with what each holds (index k first; 0-based node numbers)
-OUTFB_MAPS_KEYS = {
-    "R": "(T+1, n, n): x = R w, R(0) = 0, R(1) = I",
-    "N": "(T+1, n, p): x = N v, N(0) = 0",
-    "M": "(T+1, m, n): u = M w, M(0) = 0",
-    "L": "(T+1, m, p): u = L v (L(0): u(t) reads y(t))",
-    "k": "(T+1,): the spectral index 0..T of the first axis",
-    "C": "(p, n): y = C x + v, the measurement",
-    "sensor_node": "(p,): the node of each sensor (row of C)",
-    "state_node": "(n,): the node of each state",
-    "actuator_node": "(m,): the node of each actuator",
-    "sigma_w": "(): standard deviation of the process noise w",
-    "sigma_v": "(): standard deviation of the measurement noise v",
-    "h2_cost": "(): section 9's H2 of these maps (independent noises, stacked)",
-}
-
-
-def output_feedback_maps_npz(maps) -> bytes:
-    """The four output-feedback maps as .npz bytes: the keys of OUTFB_MAPS_KEYS (R, N, M, L dense, index k
-    first, beside C and the node maps, as maps_npz writes R and M of state feedback). Refused, before
-    anything dense is built, above the size maps_npz refuses."""
-    T, n, m = maps.horizon, maps.plant.n_states, maps.plant.n_inputs
-    p = maps.measurement.n_sensors
-    size = (T + 1) * (n * n + n * p + m * n + m * p) * 8
-    if size > MAPS_EXPORT_LIMIT:
-        raise InputError(f"--maps would write dense arrays of {size / 2**30:.1f} GiB ((T+1) x n x (n + p) with "
-                         f"n = {n}, p = {p}); export a smaller instance, or use --graph-json (the kept gains) instead")
-    import scipy.sparse as sp
-
-    def dense(mats, rows, cols):
-        return np.stack([sp.csr_array(x).toarray() for x in mats]).reshape(T + 1, rows, cols)
-
-    meas = maps.measurement
-    arrays = {"R": dense(maps.R, n, n), "N": dense(maps.N, n, p), "M": dense(maps.M, m, n),
-              "L": dense(maps.L, m, p), "k": np.arange(T + 1), "C": sp.csr_array(meas.C).toarray(),
-              "sensor_node": np.asarray(meas.sensor_node, dtype=np.int64),
-              "state_node": maps.plant.state_node, "actuator_node": maps.plant.actuator_node,
-              "sigma_w": np.float64(meas.sigma_w), "sigma_v": np.float64(meas.sigma_v),
-              "h2_cost": np.float64(maps.h2_cost)}
-    buf = io.BytesIO()
-    np.savez_compressed(buf, **arrays)
-    return buf.getvalue()

@@ -19,4 +19,3 @@ __all__ = [
     "numerical_health", "symbolic_transfer_check",
 ]
 
-from mesocircuit.analysis import outfb as _outfb  # noqa: E402,F401  (registers the output-feedback passes' hooks)

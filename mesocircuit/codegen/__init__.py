@@ -8,7 +8,6 @@ import types as _types
 from mesocircuit.codegen.api import VARIANTS, GeneratedCode, choose_variant, codegen, generate
 from mesocircuit.codegen.program import CodegenError, NodePrograms, build_programs
 from mesocircuit.codegen.resources import ResourceReport, format_resources, resource_report
-from mesocircuit.codegen import outfb as _outfb  # noqa: F401  (registers the output-feedback generator's hooks)
 
 __all__ = ["codegen", "generate", "GeneratedCode", "choose_variant", "VARIANTS", "CodegenError", "NodePrograms",
            "build_programs", "ResourceReport", "format_resources", "resource_report"]

@@ -69,7 +69,7 @@ def _graph_of(compiled):
 
 def generate(compiled, variant: str = "auto", float32: bool = False) -> GeneratedCode:
     """C sources for every node, the harness, the Makefile and resources.json, in memory (a realization with its
-    own generator, output feedback's codegen/outfb.py, answers through its "codegen.generate" hook)."""
+    own generator answers through its "codegen.generate" hook, realizations/base.hook_for)."""
     start = time.perf_counter()
     graph = _graph_of(compiled)
     own = hook_for(graph, "codegen.generate")
@@ -119,8 +119,7 @@ def codegen(compiled, out_dir, variant: str = "auto", float32: bool = False, hor
     """Generate and write the C code into `out_dir` (created if missing). With float32, the harness is
     built and run on impulses first (needs `cc` and `make`) and the single-precision realization
     error goes into the report; `horizon` sets its steps (default: the graph's T + 1). A realization with its
-    own generator (output feedback: codegen/outfb.codegen_outfb, its w/v harness) answers through its
-    "codegen.codegen" hook."""
+    own generator (and its own harness) answers through its "codegen.codegen" hook."""
     own = hook_for(_graph_of(compiled), "codegen.codegen")
     if own is not None:
         return own(compiled, out_dir, variant=variant, float32=float32)

@@ -2,8 +2,8 @@
 caller names (mesocircuit/realizations/: LQR, M-Design, SLS patch by default, ...). This module owns
 what every realization shares: the compile tolerance (which gains are kept) and the graph's metadata. Each
 realization module owns the check of the maps it reads, its lowering and the price of the tolerance (its
-maps-level response with the kept gains against the designed maps); state feedback's ClosedLoopMaps and
-output feedback's OutputFeedbackMaps both come through here."""
+maps-level response with the kept gains against the designed maps); every map type of synthesis/ comes
+through here (realizations/base.MAPS_PROTOCOL)."""
 
 from __future__ import annotations
 
@@ -66,9 +66,8 @@ class CompiledController:
 
 def compile_maps(maps, tol: float = DEFAULT_TOL, plant_block: bool = True,
                  realization: str | None = None) -> CompiledController:
-    """Lower `maps` to a frozen SignalGraph through `realization` (None: the maps' default: patch for
-    ClosedLoopMaps from synthesize, output-feedback for OutputFeedbackMaps from synthesize_output_feedback),
-    dropping gains at or below tol. The one compile entry: the realization (found through the registry,
+    """Lower `maps` to a frozen SignalGraph through `realization` (None: the default of the realizations that
+    accept the maps: patch for ClosedLoopMaps from synthesize), dropping gains at or below tol. The one compile entry: the realization (found through the registry,
     realizations/base.py) checks the maps it needs, lowers them and prices the tolerance."""
     real = realization_for_maps(maps, realization)   # refuses maps no realization builds, an unknown method or name
     tol = check_tol(tol)

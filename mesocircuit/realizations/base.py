@@ -7,7 +7,7 @@ its closed-loop maps (DESIGN.md sections 4 and 8); its module owns, behind `Real
   read_gains(graph)       the one read-back of its gains from a graph (Gains triplets)
   health(graph)           the spectral radius of the loop it implements, from the graph's gains
   maps_needs, check_maps(maps)   what it reads off the maps beyond MAPS_PROTOCOL (the compile entry's protocol:
-                          ClosedLoopMaps and OutputFeedbackMaps both meet it), and the check of those maps
+                          every map type of synthesis/ meets it), and the check of those maps
   realization_error(maps, kept)  the price of the compile tolerance: its response with the kept gains against the maps
 
 `compile_maps` takes any maps some registered realization accepts (`realization_for_maps`).
@@ -33,7 +33,7 @@ __all__ = ["Gains", "RealizationBase", "register", "realization_for", "realizati
            "gains_from_blocks", "gain_blocks", "MAPS_PROTOCOL", "realization_for_maps", "check_closed_loop_maps",
            "realization_error", "register_hook", "hook_for"]
 
-# what every realization reads off the maps it compiles (ClosedLoopMaps and OutputFeedbackMaps both have these);
+# what every realization reads off the maps it compiles (every map type of synthesis/ has these);
 # each realization lists the rest in its `maps_needs`
 MAPS_PROTOCOL = ("plant", "problem", "horizon", "method", "R", "M")
 
@@ -109,6 +109,8 @@ class RealizationBase:
     # what it reads off the maps beyond MAPS_PROTOCOL (state feedback's ClosedLoopMaps: the hop tables)
     maps_needs: tuple = ("state_hops", "actuator_hops", "radius")
     maps_title: str = "ClosedLoopMaps (from synthesize)"
+    # consumer -> the module that registers that consumer's hooks for this realization (loaded when first asked)
+    hook_modules: dict = {}
 
     def accepts(self, maps) -> bool:
         """Do `maps` hold what this realization reads (MAPS_PROTOCOL and its maps_needs)?"""
@@ -232,18 +234,26 @@ def hook_for(graph, consumer: str, default=None):
             return default
         real = getattr(prov, "realization", None)
         name = Realization(DEFAULT_REALIZATION[Method(prov.method)] if real is None else real).value
-    return _HOOKS.get((name, str(consumer)), default)
+    key = (name, str(consumer))
+    if key not in _HOOKS:   # the realization names the module registering this consumer's hooks (a plugin)
+        _load()
+        module = getattr(_REGISTRY.get(Realization(name)), "hook_modules", {}).get(str(consumer).split(".")[0])
+        if module is not None:
+            import importlib
+
+            importlib.import_module(module)
+    return _HOOKS.get(key, default)
 
 
 def realization_for_maps(maps, realization=None) -> RealizationBase:
     """The realization building `maps` as `realization` (None: the default of the maps' method among the
-    realizations that accept these maps: patch for SLS state feedback, output-feedback for OutputFeedbackMaps).
+    realizations that accept these maps: patch for SLS state feedback).
     InputError for maps no registered realization accepts, an unknown method or name."""
     _load()
     fits = [r for r in _REGISTRY.values() if r.accepts(maps)]
     if not fits:
-        raise InputError(f"compile_maps needs ClosedLoopMaps (from synthesize) or OutputFeedbackMaps (from "
-                         f"synthesize_output_feedback), got {type(maps).__name__}")
+        titles = list(dict.fromkeys(r.maps_title for r in _REGISTRY.values()))
+        raise InputError(f"compile_maps needs {' or '.join(titles)}, got {type(maps).__name__}")
     try:
         method = Method(maps.method)
     except ValueError:

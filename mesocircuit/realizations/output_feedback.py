@@ -32,12 +32,12 @@ from mesocircuit.errors import GraphError, InputError
 from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, Role
 from mesocircuit.methods import Method, Realization
 from mesocircuit.realizations import _build
-from mesocircuit.realizations.base import Gains, RealizationBase, gains_from_blocks, register
+from mesocircuit.realizations.base import Gains, RealizationBase, gains_from_blocks, register, register_hook
 from mesocircuit.realizations.patch import gains_of_parts
 
 __all__ = ["OutputFeedbackRealization", "OUTFB_GAIN_ROLES", "outfb_candidate_gains", "outfb_response",
            "compile_output_feedback", "measurement_of_graph", "outfb_health",
-           "loop_polynomial", "outfb_statespace", "R_", "M_", "N_", "L_"]
+           "loop_polynomial", "outfb_statespace", "R_", "M_", "N_", "L_", "OUTFB_MAPS_KEYS", "output_feedback_maps_npz"]
 
 R_, M_, N_, L_ = 0, 1, 2, 3
 OUTFB_GAIN_ROLES = {Role.R_GAIN: R_, Role.M_GAIN: M_, Role.N_GAIN: N_, Role.L_GAIN: L_}
@@ -355,6 +355,9 @@ class OutputFeedbackRealization(RealizationBase):
     # what it reads off the maps beyond MAPS_PROTOCOL (realizations/base.py): OutputFeedbackMaps
     maps_needs = ("measurement", "N", "L", "supports")
     maps_title = "OutputFeedbackMaps (from synthesize_output_feedback)"
+    # its consumers' own implementations (realizations/base.hook_for loads them when first asked)
+    hook_modules = {"analysis": "mesocircuit.analysis.outfb", "viewer": "mesocircuit.viewer.data",
+                    "codegen": "mesocircuit.codegen.outfb", "pipeline": "mesocircuit.realizations.output_feedback"}
 
     def check_maps(self, maps) -> None:
         if not hasattr(maps, "measurement"):
@@ -413,3 +416,50 @@ class OutputFeedbackRealization(RealizationBase):
 
 
 REALIZATION = register(OutputFeedbackRealization())
+
+
+# the keys of an output-feedback --maps file, with what each holds (index k first; 0-based node numbers)
+OUTFB_MAPS_KEYS = {
+    "R": "(T+1, n, n): x = R w, R(0) = 0, R(1) = I",
+    "N": "(T+1, n, p): x = N v, N(0) = 0",
+    "M": "(T+1, m, n): u = M w, M(0) = 0",
+    "L": "(T+1, m, p): u = L v (L(0): u(t) reads y(t))",
+    "k": "(T+1,): the spectral index 0..T of the first axis",
+    "C": "(p, n): y = C x + v, the measurement",
+    "sensor_node": "(p,): the node of each sensor (row of C)",
+    "state_node": "(n,): the node of each state",
+    "actuator_node": "(m,): the node of each actuator",
+    "sigma_w": "(): standard deviation of the process noise w",
+    "sigma_v": "(): standard deviation of the measurement noise v",
+    "h2_cost": "(): section 9's H2 of these maps (independent noises, stacked)",
+}
+
+
+def output_feedback_maps_npz(maps, limit: int = 2 * 2**30) -> bytes:
+    """The four output-feedback maps as .npz bytes: the keys of OUTFB_MAPS_KEYS (R, N, M, L dense, index k
+    first, beside C and the node maps, as pipeline.maps_npz writes R and M of state feedback). Refused, before
+    anything dense is built, above `limit` bytes (pipeline.MAPS_EXPORT_LIMIT, the size maps_npz refuses)."""
+    T, n, m = maps.horizon, maps.plant.n_states, maps.plant.n_inputs
+    p = maps.measurement.n_sensors
+    size = (T + 1) * (n * n + n * p + m * n + m * p) * 8
+    if size > limit:
+        raise InputError(f"--maps would write dense arrays of {size / 2**30:.1f} GiB ((T+1) x n x (n + p) with "
+                         f"n = {n}, p = {p}); export a smaller instance, or use --graph-json (the kept gains) instead")
+    import io
+
+    def dense(mats, rows, cols):
+        return np.stack([sp.csr_array(x).toarray() for x in mats]).reshape(T + 1, rows, cols)
+
+    meas = maps.measurement
+    arrays = {"R": dense(maps.R, n, n), "N": dense(maps.N, n, p), "M": dense(maps.M, m, n),
+              "L": dense(maps.L, m, p), "k": np.arange(T + 1), "C": sp.csr_array(meas.C).toarray(),
+              "sensor_node": np.asarray(meas.sensor_node, dtype=np.int64),
+              "state_node": maps.plant.state_node, "actuator_node": maps.plant.actuator_node,
+              "sigma_w": np.float64(meas.sigma_w), "sigma_v": np.float64(meas.sigma_v),
+              "h2_cost": np.float64(maps.h2_cost)}
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    return buf.getvalue()
+
+
+register_hook(Realization.OUTPUT_FEEDBACK, "pipeline.maps_npz", output_feedback_maps_npz)   # --maps of its maps

@@ -29,7 +29,7 @@ def to_html(compiled, report: dict | None = None, title: str | None = None) -> s
     from mesocircuit.realizations.base import hook_for
 
     own = hook_for(graph, "analysis.report_dict" if hasattr(compiled, "maps") else "analysis.graph_report_dict")
-    if report is None and own is not None:   # a realization with its own passes (output feedback: analysis/outfb.py)
+    if report is None and own is not None:   # a realization with its own passes (its registered hook)
         report = own(compiled if hasattr(compiled, "maps") else graph)
     if report is None:
         analysis = analyze(graph, maps=getattr(compiled, "maps", None), realization=False)

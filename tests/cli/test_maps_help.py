@@ -4,7 +4,7 @@ shape."""
 
 import re
 
-from mesocircuit.pipeline import OUTFB_MAPS_KEYS
+from mesocircuit.realizations.output_feedback import OUTFB_MAPS_KEYS
 from mesocircuit.spec.schema import key
 
 

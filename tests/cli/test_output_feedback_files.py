@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from mesocircuit.cli import main
-from mesocircuit.pipeline import OUTFB_MAPS_KEYS
+from mesocircuit.realizations.output_feedback import OUTFB_MAPS_KEYS
 
 SPEC = Path(__file__).resolve().parents[2] / "mesocircuit" / "examples" / "paper_ring.toml"
 EVEN = [str(SPEC), "--feedback", "output", "--sensed", "even", "--locality", "3", "--horizon", "10", "--quiet"]
