@@ -508,33 +508,21 @@ def _add_codegen_parser(sub) -> None:
 
 def _cmd_codegen(args) -> int:
     from mesocircuit.codegen.api import _check_out_dir, codegen
-    from mesocircuit.controller import compile_spec
+    from mesocircuit.controller import compile_spec, spec_measurement
     from mesocircuit.spec.flags import spec_from_args
 
     spec = spec_from_args(args, _CODEGEN_FLAGS, args.spec)
     _check_out_dir(args.out)
-    if spec.values.get("synthesis.feedback") == "output":
-        return _codegen_output_feedback(args, spec)
-    with _stages(["size check", "synthesis", "compile", "code generation"], spec.settings.quiet, "codegen") as st:
-        compiled = compile_spec(spec, stages=st).compiled
-        st.start("code generation")
-        generated = codegen(compiled, args.out, variant=args.variant, float32=args.float32)
-    print(generated.summary())
-    return EXIT_OK
-
-
-def _codegen_output_feedback(args, spec) -> int:
-    """codegen --feedback output: the output-feedback controller's C and its w/v harness (codegen/outfb.py), with
-    --variant and --float32 meaning what they mean for state feedback."""
-    from mesocircuit.codegen.api import codegen
-    from mesocircuit.codegen.outfb import OUTFB_BINARY
-    from mesocircuit.controller import compile_spec, spec_measurement
-
-    compiled = compile_spec(spec, measurement=spec_measurement(spec)).compiled
-    code = codegen(compiled, args.out, variant=args.variant, float32=args.float32)
-    print(code.summary(display_path(args.out)))
-    print(f"  build: make -C {display_path(args.out)}   run: {display_path(args.out)}/{OUTFB_BINARY} w J STEPS | "
-          f"v Q STEPS | --stdin STEPS (n values of w, then p of v, per step)")
+    meas = spec_measurement(spec)
+    if meas is not None:   # a measured plant (y = C x + v): its realization's maps, the same codegen entry
+        generated = codegen(compile_spec(spec, measurement=meas).compiled, args.out, variant=args.variant,
+                            float32=args.float32)
+    else:
+        with _stages(["size check", "synthesis", "compile", "code generation"], spec.settings.quiet, "codegen") as st:
+            compiled = compile_spec(spec, stages=st).compiled
+            st.start("code generation")
+            generated = codegen(compiled, args.out, variant=args.variant, float32=args.float32)
+    print(generated.summary_for(display_path(args.out)))
     return EXIT_OK
 
 

@@ -1,6 +1,6 @@
 """python-control interop: `from_statespace` turns a discrete-time `control.StateSpace` into a Plant
 (and, for output feedback, the Measurement from its C), `to_statespace` turns a compiled controller
-into a discrete-time StateSpace from x to u (an output-feedback controller: from y to u), so that
+into a discrete-time StateSpace from x to u (a controller of measurements: from y to u), so that
 python-control's `feedback` / `interconnect` with the plant reproduces the closed loop.
 
 python-control is an optional extra (`pip install mesocircuit[control]`); it is imported on use.
@@ -94,9 +94,9 @@ def to_statespace(compiled, dt=True):
     M-Design reads the sensed disturbance w, not x, and has no x -> u realization here."""
     control = _control()
     real, gains, T, n, m, plant = _controller_of(compiled)
-    if hasattr(real, "statespace_of_graph"):   # output feedback (DESIGN.md section 9): y -> u
+    if hasattr(real, "statespace_of_graph"):   # a controller of measurements (DESIGN.md section 9): y -> u
         graph = compiled.graph if hasattr(compiled, "graph") else compiled
-        return _outfb_statespace(control, real, graph, dt)
+        return _graph_statespace(control, real, graph, dt)
     states = real.statespace_size(n, m, T)
     if states > STATESPACE_STATE_LIMIT:
         raise InputError(f"the controller would have {states:,} states, more than the "
@@ -107,12 +107,10 @@ def to_statespace(compiled, dt=True):
     return control.ss(A, B, C, D, dt, inputs=inputs, outputs=outputs, name="controller")
 
 
-def _outfb_statespace(control, real, graph, dt):
-    """The output-feedback controller from y (p inputs, named y[q]) to u, from the graph's gains and C."""
-    from mesocircuit.realizations.output_feedback import measurement_of_graph
-
-    T = int(graph.provenance.horizon)
-    states = real.statespace_size(graph.n_states, graph.n_inputs, T, measurement_of_graph(graph)[0].shape[0])
+def _graph_statespace(control, real, graph, dt):
+    """The controller from the inputs its realization names (y[q], the measurements, for section 9's) to u, from
+    the graph alone (its gains and what else it records, C)."""
+    states = real.statespace_size_of_graph(graph)
     if states > STATESPACE_STATE_LIMIT:
         raise InputError(f"the controller would have {states:,} states, more than the "
                          f"{STATESPACE_STATE_LIMIT:,} a dense python-control StateSpace should hold; use a "

@@ -109,7 +109,7 @@ def health_repr(health) -> str:
 def result_repr(result) -> str:
     r = result.report
     pl, pr = r["plant"], r["problem"]
-    pw = r["pathways"]   # a realization's own report (output feedback's) may count IFPs without a ratio
+    pw = r["pathways"]   # a realization's own report may count IFPs without a ratio
     ratio = pw["ratio"].get("realized") if "ratio" in pw else (
         pw["internal_feedback"] / pw["realized"]["forward"] if pw["realized"]["forward"] else None)
     memory = r["memory"]["total"] if "total" in r["memory"] else r["memory"]["cells_total"] + r["memory"]["link_elements"]
@@ -192,23 +192,6 @@ def _analysis_rows(data: dict) -> list:
     return rows
 
 
-def _outfb_analysis_rows(data: dict) -> list:
-    """The rows of output feedback's report (schema mesocircuit.outfb-report/1: its own pathway names)."""
-    pw = data["pathways"]
-    rows = [("pathways (allowed / realized)",)]
-    for key, label in (("forward", "forward"), ("predictive", "predictive IFP"),
-                       ("communicative", "communicative IFP"), ("sensor_sharing", "sensor-sharing links")):
-        rows.append((label, f"{pw['allowed'][key]} / {pw['realized'][key]}"))
-    mem = data["memory"]
-    rows += [("memory",), ("total elements", mem["cells_total"] + mem["link_elements"]),
-             ("cells at nodes", mem["cells_total"]), ("in links", mem["link_elements"]),
-             ("per node", _nodes(mem["per_node"], 16))]
-    rows += [("causality",), ("ok", data["causality"]["ok"])]
-    re_ = data["realization"]
-    rows += [("realization",), ("max error", _g(re_["max_error"], ".1e")), ("steps", re_["steps"])]
-    return rows
-
-
 def analysis_html(report) -> str:
     return html_table(f"mesocircuit analysis ({report.method})", _analysis_rows(report.to_dict()))
 
@@ -223,7 +206,9 @@ def result_html(result) -> str:
             ("comm speed c", "inf" if pr["comm_speed"] is None else f"{pr['comm_speed']:g}"),
             ("act delay a", pr["act_delay"]), ("FIR", pr["fir"]),
             ("cost",), ("H2", _g(c["h2"])), ("LQR", _g(c.get("lqr"))), ("normalized", _g(c["normalized"]))]
-    rows += _analysis_rows(r) if "ratio" in r["pathways"] else _outfb_analysis_rows(r)
+    from mesocircuit.realizations.base import hook_for
+
+    rows += hook_for(result.compiled.graph, "analysis.html_rows", _analysis_rows)(r)   # a realization's own report
     rows += [("health",), ("spectral radius", _g(h["spectral_radius"])), ("stable", h["stable"])]
     if h.get("warning"):
         rows.append(("warning", h["warning"]))

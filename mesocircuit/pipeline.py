@@ -16,7 +16,7 @@ from mesocircuit.analysis import analyze
 from mesocircuit.analysis.health import HealthReport, numerical_health
 from mesocircuit.analysis.report import AnalysisReport, approx_health_note, json_number as _num, realization_warning
 from mesocircuit.compiler import CompiledController, SizeEstimate
-from mesocircuit.controller import compile_spec, output_feedback_measurement  # noqa: F401 - public here too
+from mesocircuit.controller import compile_spec
 from mesocircuit.errors import InputError
 from mesocircuit.methods import Method
 from mesocircuit.outputs import run_inputs  # noqa: F401 - public here too (the files a run reads)

@@ -26,7 +26,7 @@ from mesocircuit.graph.kinds import Evaluation, Part, Storage, ValueKind, kind_i
 __all__ = ["OutfbRealizationReport", "check_outfb_realization", "OutfbClasses", "classify_outfb",
            "OutfbPathways", "outfb_pathways", "OutfbMemory", "outfb_memory", "run_outfb", "outfb_report",
            "OutfbAnalysis", "analyze_outfb", "outfb_report_dict", "outfb_graph_report_dict", "OUTFB_REPORT_SCHEMA",
-           "outfb_check_lines"]
+           "outfb_check_lines", "outfb_html_rows"]
 
 OUTFB_REPORT_SCHEMA = "mesocircuit.outfb-report/1"
 
@@ -510,6 +510,35 @@ def outfb_check_lines(graph: SignalGraph, data: dict, shown: str) -> list:
     return lines
 
 
+def outfb_html_rows(data: dict) -> list:
+    """The notebook's table rows (Result._repr_html_) of outfb_report_dict's JSON report: its own pathway names."""
+    import math
+
+    def _g(value, spec: str = ".4g") -> str:   # as the notebook formats numbers
+        if value is None:
+            return "n/a"
+        value = float(value)
+        return format(value, spec) if math.isfinite(value) else str(value)
+
+    def _nodes(values, limit: int = 8) -> str:
+        values = [int(v) for v in values]
+        return f"[{', '.join(str(v) for v in values[:limit])}{', ...' if len(values) > limit else ''}]"
+
+    pw = data["pathways"]
+    rows = [("pathways (allowed / realized)",)]
+    for key, label in (("forward", "forward"), ("predictive", "predictive IFP"),
+                       ("communicative", "communicative IFP"), ("sensor_sharing", "sensor-sharing links")):
+        rows.append((label, f"{pw['allowed'][key]} / {pw['realized'][key]}"))
+    mem = data["memory"]
+    rows += [("memory",), ("total elements", mem["cells_total"] + mem["link_elements"]),
+             ("cells at nodes", mem["cells_total"]), ("in links", mem["link_elements"]),
+             ("per node", _nodes(mem["per_node"], 16))]
+    rows += [("causality",), ("ok", data["causality"]["ok"])]
+    re_ = data["realization"]
+    rows += [("realization",), ("max error", _g(re_["max_error"], ".1e")), ("steps", re_["steps"])]
+    return rows
+
+
 # this realization's passes, as the consumers ask them (realizations/base.py hook_for): the run's analysis, the
 # text and JSON reports of a compiled controller, the report and the check lines of a graph on its own
 def _register() -> None:
@@ -519,7 +548,7 @@ def _register() -> None:
     for consumer, function in (("analysis.analyze", analyze_outfb), ("analysis.report_text", outfb_report),
                                ("analysis.report_dict", outfb_report_dict),
                                ("analysis.graph_report_dict", outfb_graph_report_dict),
-                               ("analysis.check_lines", outfb_check_lines)):
+                               ("analysis.check_lines", outfb_check_lines), ("analysis.html_rows", outfb_html_rows)):
         register_hook(Realization.OUTPUT_FEEDBACK, consumer, function)
 
 

@@ -46,6 +46,10 @@ class GeneratedCode:
                           f"  build: make -C {run}   run: {run}/closed_loop STATE STEPS  |  "
                           f"{run}/closed_loop --stdin STEPS < disturbances.txt"])
 
+    def summary_for(self, shown: str | None = None) -> str:
+        """What `mesocircuit codegen` prints (`shown`: the folder as the user named it; this one prints its own)."""
+        return self.summary()
+
 
 def choose_variant(variant: str, n_nodes: int) -> str:
     if variant not in VARIANTS:

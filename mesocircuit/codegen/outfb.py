@@ -51,7 +51,7 @@ _SRC_BETA, _SRC_Y = 0, 1
 
 def _graph_of(compiled):
     from mesocircuit.graph.ir import SignalGraph
-    from mesocircuit.compiler import CompiledController
+    from mesocircuit.compiler.lower import CompiledController
 
     graph = compiled.graph if isinstance(compiled, CompiledController) else compiled
     if not isinstance(graph, SignalGraph):
@@ -331,6 +331,12 @@ class GeneratedOutfb:
 
         lines += float32_lines(self.float32_flushed, self.float32, inputs=" (w and v)")
         return "\n".join(lines)
+
+    def summary_for(self, shown: str | None = None) -> str:
+        """What `mesocircuit codegen` prints: the summary and how to build and run the w/v harness."""
+        folder = shown if shown is not None else self.out_dir
+        return "\n".join([self.summary(shown), f"  build: make -C {folder}   run: {folder}/{OUTFB_BINARY} w J STEPS | "
+                                              f"v Q STEPS | --stdin STEPS (n values of w, then p of v, per step)"])
 
 
 def _generate(compiled, variant: str, float32: bool) -> GeneratedOutfb:

@@ -247,7 +247,7 @@ def lower_output_feedback(b: GraphBuilder, maps, gains: Gains, plant_block: bool
 def compile_output_feedback(maps, tol: float = DEFAULT_TOL, plant_block: bool = True):
     """Deprecated: `compile_maps(maps, tol, plant_block)` (the one compile entry, which finds this realization
     for OutputFeedbackMaps through the registry); state-feedback maps are refused here as before."""
-    from mesocircuit.compiler import compile_maps
+    from mesocircuit.compiler.lower import compile_maps
 
     return compile_maps(maps, tol=tol, plant_block=plant_block, realization=Realization.OUTPUT_FEEDBACK.value)
 
@@ -405,6 +405,11 @@ class OutputFeedbackRealization(RealizationBase):
 
     def statespace_size(self, n: int, m: int, T: int, p: int = 0) -> int:
         return n * max(T - 1, 0) + p * T
+
+    def statespace_size_of_graph(self, graph) -> int:
+        """States of statespace_of_graph's controller (checked against interop's limit before it is built)."""
+        return self.statespace_size(graph.n_states, graph.n_inputs, int(graph.provenance.horizon),
+                                    measurement_of_graph(graph)[0].shape[0])
 
     def statespace_of_graph(self, graph):
         """(A, B, C, D, input names, output names) of the controller y -> u, from the graph's kept gains and C
