@@ -138,88 +138,6 @@ def _compile_outputs(args, spec, keys: tuple) -> tuple[dict, dict]:
     return outputs, {outputs[key]: folder for key, folder in inside.items()}
 
 
-def _cmd_compile_output_feedback(args, spec) -> int:
-    """compile --feedback output: the report (text, --json), --dot/--svg, --maps (R, N, M, L), --graph-json,
-    --html and --equations of the output-feedback controller (DESIGN.md section 9), written all or none."""
-    from mesocircuit.pipeline import output_feedback_maps_npz, run_output_feedback
-
-    outputs, inside = _compile_outputs(args, spec, ("json", "dot", "svg", "maps", "graph_json", "html"))
-    if args.equations and args.node is None and spec.plant.n_nodes > EQUATIONS_ALL_LIMIT:
-        raise InputError(f"--equations for all {spec.plant.n_nodes} nodes would flood the terminal; "
-                         f"pick one with --node I")
-    result = run_output_feedback(spec, meas=_outfb_measurement(spec))
-    graph = result.compiled.graph
-    payloads = {}
-    if "json" in outputs:
-        payloads[outputs["json"]] = result.report_json()
-    if "dot" in outputs or "svg" in outputs:
-        from mesocircuit.graph.export_dot import to_dot
-
-        dot = to_dot(graph, node=args.node, edge_class=result.analysis.classes.derived)
-        payloads.update(_drawing_payloads(outputs, dot))
-    if "maps" in outputs:
-        payloads[outputs["maps"]] = output_feedback_maps_npz(result.maps)
-    if "graph_json" in outputs:
-        from mesocircuit.graph.export_json import graph_to_json
-
-        payloads[outputs["graph_json"]] = _json_bytes(graph_to_json(graph))
-    if "html" in outputs:
-        payloads[outputs["html"]] = result.html(spec.plant.name).encode()
-    _write_all(payloads, inside)
-    print(result.text, end="")
-    for path in payloads:
-        print(f"  wrote      {display_path(path)}")
-    if args.equations:
-        from mesocircuit.analysis import controller_equations
-
-        for node in [args.node] if args.node is not None else range(graph.n_nodes):
-            eq = controller_equations(graph, node)
-            print()
-            print(eq.latex if args.latex else eq.text)
-    return EXIT_OK if result.causality_ok else EXIT_CAUSALITY
-
-
-def _is_outfb_graph(graph) -> bool:
-    from mesocircuit.viewer.data import is_output_feedback
-
-    return is_output_feedback(graph)
-
-
-def _check_output_feedback(args, graph) -> int:
-    """check on an output-feedback graph JSON: what the graph alone decides (analysis/outfb.py)."""
-    from mesocircuit.analysis.outfb import outfb_graph_report_dict
-
-    data = outfb_graph_report_dict(graph)
-    if args.json:
-        _write_all({Path(args.json): _json_bytes(data)})
-    pw, links, mem, cz, h = (data["pathways"]["realized"], data["pathways"]["links"], data["memory"],
-                             data["causality"], data["health"])
-    print(f"mesocircuit check: {display_path(args.graph)} ({graph.n_blocks} blocks, {graph.n_edges} edges, "
-          f"output feedback, {data['measurement']['sensors']} sensors)")
-    print(f"  pathways   forward {pw['forward']}, predictive IFP {pw['predictive']}, communicative IFP "
-          f"{pw['communicative']}, sensor sharing {pw['sensor_sharing']} (realized)")
-    print(f"  links      {links['beta']} carry beta (communicative IFP), {links['y']} carry y (sensor sharing)")
-    print(f"  memory     {mem['cells_total'] + mem['link_elements']} elements ({mem['cells_total']} cells: "
-          f"{mem['cells_beta']} beta, {mem['cells_y']} y; {mem['link_elements']} in links)")
-    print(f"  causality  {'ok' if cz['ok'] else 'VIOLATED'} ({cz['n_loops']} algebraic loops, {cz['n_unavailable']} "
-          f"early reads)")
-    verdict = {True: "internally stable", False: "NOT internally stable", None: "undecided"}[h["stable"]]
-    from mesocircuit.analysis.health import radius_text
-
-    rho = radius_text(h["spectral_radius"], h.get("lower"), h.get("upper"), h.get("exact", True))
-    print(f"  health     implemented-loop spectral radius {rho} ({verdict})")
-    return EXIT_OK if cz["ok"] else EXIT_CAUSALITY
-
-
-def _outfb_measurement(spec):
-    """What an output-feedback run of `spec` measures (its sensed nodes or its plant file's C, its noises)."""
-    from mesocircuit.pipeline import output_feedback_measurement
-
-    return output_feedback_measurement(spec, spec.values.get("synthesis.sensed"),
-                                       sigma_v=spec.values["synthesis.measurement_noise"],
-                                       sigma_w=spec.values["synthesis.process_noise"])
-
-
 class _VersionAction(argparse.Action):
     """--version: the installed distribution's version (importlib.metadata), else the package's own
     __version__ (a checkout on PYTHONPATH); looked up only when asked, so --help stays light."""
@@ -301,6 +219,9 @@ def refine_line(ref: dict) -> str:
 
 
 def format_report(result) -> str:
+    """The text report of a run (a realization that writes its own, output feedback, gives Result.text)."""
+    if getattr(result, "text", None) is not None:
+        return result.text
     from mesocircuit.analysis.pathways import PATHWAYS
     from mesocircuit.analysis.report import pathway_table, realization_reference
 
@@ -433,8 +354,6 @@ def _cmd_compile(args) -> int:
     from mesocircuit.pipeline import maps_npz, report_json, run
 
     spec = _spec_from_args(args)
-    if spec.values.get("synthesis.feedback") == "output":
-        return _cmd_compile_output_feedback(args, spec)
     outputs, inside = _compile_outputs(args, spec, ("json", "dot", "svg", "maps", "graph_json", "html"))
     if args.equations and args.node is None and spec.plant.n_nodes > EQUATIONS_ALL_LIMIT:
         raise InputError(f"--equations for all {spec.plant.n_nodes} nodes would flood the terminal; "
@@ -455,7 +374,7 @@ def _cmd_compile(args) -> int:
     if "html" in outputs:
         payloads[outputs["html"]] = _viewer_bytes(result)
     _write_all(payloads, inside)
-    print(format_report(result))
+    print(format_report(result), end="" if result.text is not None else "\n")
     for path in payloads:
         print(f"  wrote      {display_path(path)}")
     if args.equations:
@@ -467,7 +386,7 @@ def _cmd_compile(args) -> int:
             eq = controller_equations(graph, node)
             print()
             print(eq.latex if args.latex else eq.text)
-    return EXIT_OK if result.report["causality"]["ok"] else EXIT_CAUSALITY
+    return EXIT_OK if result.causality_ok else EXIT_CAUSALITY
 
 
 def _json_bytes(obj) -> bytes:
@@ -479,6 +398,7 @@ def _json_bytes(obj) -> bytes:
 def _cmd_check(args) -> int:
     from mesocircuit.analysis import analyze
     from mesocircuit.graph.export_json import read_graph_json
+    from mesocircuit.realizations.base import hook_for
 
     if args.json:
         _check_outputs({"json": Path(args.json)}, inputs={"graph JSON": Path(args.graph)})
@@ -491,8 +411,13 @@ def _cmd_check(args) -> int:
                                                   "FILE' writes")
         raise InputError(f"{display_path(args.graph)} is {what}, not a graph; {todo}")
     graph = read_graph_json(args.graph)
-    if _is_outfb_graph(graph):
-        return _check_output_feedback(args, graph)
+    own = hook_for(graph, "analysis.graph_report_dict")
+    if own is not None:   # a realization with its own passes (output feedback): what the graph alone decides
+        data = own(graph)
+        if args.json:
+            _write_all({Path(args.json): _json_bytes(data)})
+        print("\n".join(hook_for(graph, "analysis.check_lines")(graph, data, display_path(args.graph))))
+        return EXIT_OK if data["causality"]["ok"] else EXIT_CAUSALITY
     report = analyze(graph, realization=False, check=False)
     data = report.to_dict()
     if args.json:
@@ -509,10 +434,7 @@ def _cmd_check(args) -> int:
 
 
 def _viewer_bytes(result) -> bytes:
-    from mesocircuit.viewer import html_for_graph
-
-    return html_for_graph(result.compiled.graph, result.report, result.spec.plant.name,
-                          analysis=result.analysis).encode()
+    return result.html(result.spec.plant.name).encode()
 
 
 def _cmd_view(args) -> int:
@@ -527,10 +449,11 @@ def _cmd_view(args) -> int:
 
         _check_outputs({"html": out}, {"html": "--out"}, {"graph JSON": Path(args.spec)})
         graph = read_graph_json(args.spec)
-        if _is_outfb_graph(graph):   # the output-feedback circuit: its own passes, on the graph alone
-            from mesocircuit.analysis.outfb import outfb_graph_report_dict
+        from mesocircuit.realizations.base import hook_for
 
-            payload = html_for_graph(graph, outfb_graph_report_dict(graph), Path(args.spec).stem).encode()
+        own = hook_for(graph, "analysis.graph_report_dict")
+        if own is not None:   # a realization with its own passes (output feedback), on the graph alone
+            payload = html_for_graph(graph, own(graph), Path(args.spec).stem).encode()
         else:
             analysis = analyze(graph, realization=False, check=False)
             payload = html_for_graph(graph, analysis.to_dict(), Path(args.spec).stem, analysis=analysis).encode()
@@ -539,12 +462,7 @@ def _cmd_view(args) -> int:
 
         spec = _spec_from_args(args)
         _check_outputs({"html": out}, {"html": "--out"}, run_inputs(spec))
-        if spec.values.get("synthesis.feedback") == "output":   # the output-feedback circuit (section 9)
-            from mesocircuit.pipeline import run_output_feedback
-
-            payload = run_output_feedback(spec, meas=_outfb_measurement(spec)).html(spec.plant.name).encode()
-        else:
-            payload = _viewer_bytes(run(spec))
+        payload = _viewer_bytes(run(spec))
     _write_all({out: payload})
     print(f"wrote {display_path(out)} ({len(payload) / 1e6:.2f} MB; open it in a browser, it needs no network)")
     return EXIT_OK
@@ -622,39 +540,21 @@ def _add_codegen_parser(sub) -> None:
 
 def _cmd_codegen(args) -> int:
     from mesocircuit.codegen.api import _check_out_dir, codegen
-    from mesocircuit.controller import compile_spec
+    from mesocircuit.controller import compile_spec, spec_measurement
     from mesocircuit.spec.flags import spec_from_args
 
     spec = spec_from_args(args, _CODEGEN_FLAGS, args.spec)
     _check_out_dir(args.out)
-    if spec.values.get("synthesis.feedback") == "output":
-        return _codegen_output_feedback(args, spec)
-    with _stages(["size check", "synthesis", "compile", "code generation"], spec.settings.quiet, "codegen") as st:
-        compiled = compile_spec(spec, stages=st).compiled
-        st.start("code generation")
-        generated = codegen(compiled, args.out, variant=args.variant, float32=args.float32)
-    print(generated.summary())
-    return EXIT_OK
-
-
-def _codegen_output_feedback(args, spec) -> int:
-    """codegen --feedback output: the output-feedback controller's C and its w/v harness (codegen/outfb.py), with
-    --variant and --float32 meaning what they mean for state feedback."""
-    from mesocircuit.codegen.outfb import OUTFB_BINARY, codegen_outfb
-    from mesocircuit.pipeline import output_feedback_measurement
-    from mesocircuit.realizations.output_feedback import compile_output_feedback
-    from mesocircuit.synthesis.output_feedback import synthesize_output_feedback
-
-    sensed = spec.values.get("synthesis.sensed")
-    meas = output_feedback_measurement(spec, sensed,
-                                       sigma_v=spec.values["synthesis.measurement_noise"],
-                                       sigma_w=spec.values["synthesis.process_noise"])
-    compiled = compile_output_feedback(synthesize_output_feedback(spec.plant, spec.problem, meas),
-                                       tol=spec.compile_tol)
-    code = codegen_outfb(compiled, args.out, variant=args.variant, float32=args.float32)
-    print(code.summary(display_path(args.out)))
-    print(f"  build: make -C {display_path(args.out)}   run: {display_path(args.out)}/{OUTFB_BINARY} w J STEPS | "
-          f"v Q STEPS | --stdin STEPS (n values of w, then p of v, per step)")
+    meas = spec_measurement(spec)
+    if meas is not None:   # a measured plant (y = C x + v): its realization's maps, the same codegen entry
+        generated = codegen(compile_spec(spec, measurement=meas).compiled, args.out, variant=args.variant,
+                            float32=args.float32)
+    else:
+        with _stages(["size check", "synthesis", "compile", "code generation"], spec.settings.quiet, "codegen") as st:
+            compiled = compile_spec(spec, stages=st).compiled
+            st.start("code generation")
+            generated = codegen(compiled, args.out, variant=args.variant, float32=args.float32)
+    print(generated.summary_for(display_path(args.out)))
     return EXIT_OK
 
 

@@ -1,7 +1,7 @@
 """python-control interop: `from_statespace` turns a `control.StateSpace` into a Plant (a continuous-time
 one sampled with a zero-order hold when given dt; for output feedback also the Measurement from its C),
 `to_statespace` turns a compiled controller into a discrete-time StateSpace (at the plant's sampling time)
-from x to u (an output-feedback controller: from y to u), so that
+from x to u (a controller of measurements: from y to u), so that
 python-control's `feedback` / `interconnect` with the plant reproduces the closed loop.
 
 python-control is an optional extra (`pip install mesocircuit[control]`); it is imported on use.
@@ -105,11 +105,9 @@ def _controller_of(source):
     if isinstance(source, ClosedLoopMaps):
         real = realization_for(source.method)
         return real, real.candidate_gains(source), source.horizon, source.n_states, source.n_inputs, source.plant
-    from mesocircuit.realizations.output_feedback import CompiledOutputFeedback
-
-    graph = source.graph if isinstance(source, (CompiledController, CompiledOutputFeedback)) else source
+    graph = source.graph if isinstance(source, CompiledController) else source
     if not isinstance(graph, SignalGraph):
-        raise InputError(f"to_statespace needs a compiled controller (compile_maps, compile_output_feedback), a "
+        raise InputError(f"to_statespace needs a compiled controller (compile_maps), a "
                          f"SignalGraph or ClosedLoopMaps, got {type(source).__name__}")
     real = realization_of_graph(graph, "to_statespace")
     gains = real.read_gains(graph)
@@ -128,9 +126,9 @@ def to_statespace(compiled, dt=None):
         dt = _plant_dt(compiled)
         dt = True if dt is None else dt
     real, gains, T, n, m, plant = _controller_of(compiled)
-    if hasattr(real, "statespace_of_graph"):   # output feedback (DESIGN.md section 9): y -> u
+    if hasattr(real, "statespace_of_graph"):   # a controller of measurements (DESIGN.md section 9): y -> u
         graph = compiled.graph if hasattr(compiled, "graph") else compiled
-        return _outfb_statespace(control, real, graph, dt)
+        return _graph_statespace(control, real, graph, dt)
     states = real.statespace_size(n, m, T)
     if states > STATESPACE_STATE_LIMIT:
         raise InputError(f"the controller would have {states:,} states, more than the "
@@ -141,12 +139,10 @@ def to_statespace(compiled, dt=None):
     return control.ss(A, B, C, D, dt, inputs=inputs, outputs=outputs, name="controller")
 
 
-def _outfb_statespace(control, real, graph, dt):
-    """The output-feedback controller from y (p inputs, named y[q]) to u, from the graph's gains and C."""
-    from mesocircuit.realizations.output_feedback import measurement_of_graph
-
-    T = int(graph.provenance.horizon)
-    states = real.statespace_size(graph.n_states, graph.n_inputs, T, measurement_of_graph(graph)[0].shape[0])
+def _graph_statespace(control, real, graph, dt):
+    """The controller from the inputs its realization names (y[q], the measurements, for section 9's) to u, from
+    the graph alone (its gains and what else it records, C)."""
+    states = real.statespace_size_of_graph(graph)
     if states > STATESPACE_STATE_LIMIT:
         raise InputError(f"the controller would have {states:,} states, more than the "
                          f"{STATESPACE_STATE_LIMIT:,} a dense python-control StateSpace should hold; use a "

@@ -109,11 +109,14 @@ def health_repr(health) -> str:
 def result_repr(result) -> str:
     r = result.report
     pl, pr = r["plant"], r["problem"]
-    ratio = r["pathways"]["ratio"].get("realized")
+    pw = r["pathways"]   # a realization's own report may count IFPs without a ratio
+    ratio = pw["ratio"].get("realized") if "ratio" in pw else (
+        pw["internal_feedback"] / pw["realized"]["forward"] if pw["realized"]["forward"] else None)
+    memory = r["memory"]["total"] if "total" in r["memory"] else r["memory"]["cells_total"] + r["memory"]["link_elements"]
     return one_line("Result", [
-        f"{pl['name']} {pr['method']} T={pr['horizon']}", f"{pl['nodes']} nodes, {pl['inputs']} actuators",
+        f"{pl['name']} {pr.get('method', r.get('method'))} T={pr['horizon']}", f"{pl['nodes']} nodes, {pl['inputs']} actuators",
         f"normalized cost {_g(r['cost']['normalized'])}", f"IFP/forward {_g(ratio, '.3g')}",
-        f"memory {r['memory']['total']}", "causal" if r["causality"]["ok"] else "causality VIOLATED",
+        f"memory {memory}", "causal" if r["causality"]["ok"] else "causality VIOLATED",
         f"spectral radius {_g(r['health']['spectral_radius'])}"])
 
 
@@ -198,12 +201,14 @@ def result_html(result) -> str:
     pl, pr, c, h = r["plant"], r["problem"], r["cost"], r["health"]
     rows = [("plant",), ("name", pl["name"]), ("nodes / states / actuators", f"{pl['nodes']} / {pl['states']} / {pl['inputs']}"),
             ("actuated nodes (0-based)", _nodes(pl["actuated_nodes"], 16)),
-            ("problem",), ("method", pr["method"]), ("horizon T", pr["horizon"]),
+            ("problem",), ("method", pr.get("method", r.get("method"))), ("horizon T", pr["horizon"]),
             ("locality d", "none" if pr["locality"] is None else pr["locality"]),
             ("comm speed c", "inf" if pr["comm_speed"] is None else f"{pr['comm_speed']:g}"),
             ("act delay a", pr["act_delay"]), ("FIR", pr["fir"]),
-            ("cost",), ("H2", _g(c["h2"])), ("LQR", _g(c["lqr"])), ("normalized", _g(c["normalized"]))]
-    rows += _analysis_rows(r)
+            ("cost",), ("H2", _g(c["h2"])), ("LQR", _g(c.get("lqr"))), ("normalized", _g(c["normalized"]))]
+    from mesocircuit.realizations.base import hook_for
+
+    rows += hook_for(result.compiled.graph, "analysis.html_rows", _analysis_rows)(r)   # a realization's own report
     rows += [("health",), ("spectral radius", _g(h["spectral_radius"])), ("stable", h["stable"])]
     if h.get("warning"):
         rows.append(("warning", h["warning"]))
@@ -219,8 +224,11 @@ def compiled_html(compiled, height: int = 760) -> str:
     """A compiled controller in a notebook: the viewer (in an iframe) with the costs its maps know
     (H2, LQR, normalized) in the summary, beside the analysis of its graph."""
     from mesocircuit.analysis import analyze
-    from mesocircuit.viewer import html_for_graph
+    from mesocircuit.realizations.base import hook_for
+    from mesocircuit.viewer import html_for_graph, notebook_iframe
 
+    if hook_for(compiled.graph, "analysis.report_dict") is not None:   # its own passes (viewer.to_html asks them)
+        return notebook_iframe(compiled, height)
     analysis = analyze(compiled.graph, maps=compiled.maps, realization=False)
     report = analysis.to_dict()
     report["cost"] = maps_cost(compiled.maps)

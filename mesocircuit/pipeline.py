@@ -16,7 +16,7 @@ from mesocircuit.analysis import analyze
 from mesocircuit.analysis.health import HealthReport, numerical_health
 from mesocircuit.analysis.report import AnalysisReport, approx_health_note, json_number as _num, realization_warning
 from mesocircuit.compiler import CompiledController, SizeEstimate
-from mesocircuit.controller import compile_spec, output_feedback_measurement  # noqa: F401 - public here too
+from mesocircuit.controller import compile_spec
 from mesocircuit.errors import InputError
 from mesocircuit.methods import Method
 from mesocircuit.outputs import run_inputs  # noqa: F401 - public here too (the files a run reads)
@@ -46,8 +46,31 @@ class Result:
     compiled: CompiledController
     analysis: AnalysisReport
     health: HealthReport
-    size: SizeEstimate
+    size: SizeEstimate | None
     report: dict = field(repr=False)
+    # the realization's own text report, where it writes one (its "analysis.report_text" hook); None: the
+    # command line's format_report prints it
+    text: str | None = field(default=None, repr=False)
+
+    @property
+    def causality_ok(self) -> bool:
+        """Is the compiled graph causal (no algebraic loop, no early read)?"""
+        return bool(self.analysis.causality.ok)
+
+    def report_json(self) -> bytes:
+        """The JSON report as `compile --json` writes it (sorted keys, no timings)."""
+        return report_json(self)
+
+    def maps_npz(self) -> bytes:
+        """The maps as `--maps` writes them (maps_npz)."""
+        return maps_npz(self.maps)
+
+    def html(self, title: str | None = None) -> str:
+        """The viewer page of the controller with this run's report (`--html`, `mesocircuit view`)."""
+        from mesocircuit.viewer import html_for_graph
+
+        title = self.spec.plant.name if title is None else title
+        return html_for_graph(self.compiled.graph, self.report, str(title), analysis=self.analysis)
 
     def to_dict(self) -> dict:
         """The report as plain JSON data, equal to what `mesocircuit compile --json` writes (a copy)."""
@@ -57,15 +80,19 @@ class Result:
         """The report as the CLI writes it (sorted keys, no timings: same spec, same text)."""
         return report_json(self).decode()
 
-    def simulate(self, disturbance: str = "impulse", at=0, steps: int | None = None, seed: int | None = None):
+    def simulate(self, disturbance: str = "impulse", at=0, steps: int | None = None, seed: int | None = None,
+                 measurement: bool = False):
         """A time response of the compiled graph with its plant from rest (experiments/time_response.py):
         `disturbance` "impulse", "step" or "noise" (seeded) in w at the nodes `at`, for `steps` steps
-        (default T + 1); an impulse w(0) = e_j gives x(k) = R(k) e_j, u(k) = M(k) e_j. Returns a TimeResponse
+        (default T + 1); an impulse w(0) = e_j gives x(k) = R(k) e_j, u(k) = M(k) e_j. For output feedback
+        `measurement` puts it in v at the sensors of the nodes `at` (v(0) = e_q gives x(k) = N(k) e_q,
+        u(k) = L(k) e_q) and the TimeResponse also holds y(t) = C x(t) + v(t). Returns a TimeResponse
         (`.x`, `.u`, `.to_csv()`, `.figure()`), as `mesocircuit simulate` writes it."""
         from mesocircuit.experiments.time_response import time_response
 
         steps = self.maps.horizon + 1 if steps is None else steps
-        return time_response(self.compiled.graph, disturbance, at, steps, seed, name=self.spec.plant.name)
+        return time_response(self.compiled.graph, disturbance, at, steps, seed, name=self.spec.plant.name,
+                             **({"measurement": True} if measurement else {}))
 
     def view(self, node: int | None = None):
         """A Drawing of the controller coloured by the analysis' edge classes, as `--svg` draws it:
@@ -102,6 +129,11 @@ def run(spec: Spec | str | Path, realization: bool | None = None) -> Result:
         raise InputError(f"run needs a Spec (from load_spec or spec_from_options) or a spec file path, "
                          f"got {type(spec).__name__}")
 
+    from mesocircuit.controller import spec_measurement
+
+    meas = spec_measurement(spec)
+    if meas is not None:   # a measured plant (y = C x + v, DESIGN.md section 9): one more realization, same chain
+        return _run_measured(spec, meas)
     from mesocircuit.progress import Stages
 
     names = ["size check", "synthesis", "compile", "analysis", "health"]
@@ -133,20 +165,12 @@ def _implemented_applies(spec: Spec) -> bool:
 
 
 def implemented_h2_of(compiled: CompiledController, health: HealthReport | None = None) -> float | None:
-    """H2 of plant + compiled graph over an infinite horizon (what `ablate` calls the intact cost), for
-    any realization of an SLS design; None when the implemented loop is not internally stable (`health`,
-    when given, says so first)."""
-    if health is not None and health.stable is False:
-        return None
-    from mesocircuit.realizations import realization_of_graph
+    """H2 of plant + compiled graph over an infinite horizon, for any realization of an SLS design
+    (experiments.compare.implemented_h2_of, the one implementation); None when the implemented loop is not
+    internally stable."""
+    from mesocircuit.experiments.compare import implemented_h2_of as one
 
-    if not realization_of_graph(compiled.graph, "the implemented H2").psi_form:   # the plant model
-        from mesocircuit.experiments.compare import implemented_h2_of
-
-        return implemented_h2_of(compiled, health)
-    from mesocircuit.experiments.loop import implemented_h2
-
-    return implemented_h2(compiled.graph, compiled.maps)
+    return one(compiled, health)
 
 
 def _implemented_note(spec: Spec, h2: float | None, health: HealthReport) -> str:
@@ -250,7 +274,13 @@ def report_json(result: Result) -> bytes:
 
 
 def maps_npz(maps: ClosedLoopMaps) -> bytes:
-    """R (T+1, n, n) and M (T+1, m, n), index k first, plus K for LQR, as .npz bytes."""
+    """R (T+1, n, n) and M (T+1, m, n), index k first, plus K for LQR, as .npz bytes (maps a realization exports
+    its own way: its "pipeline.maps_npz" hook)."""
+    from mesocircuit.realizations.base import hook_for, realization_for_maps
+
+    own = hook_for(realization_for_maps(maps).name, "pipeline.maps_npz")
+    if own is not None:   # maps a realization exports its own way
+        return own(maps, MAPS_EXPORT_LIMIT)
     T, n, m = maps.horizon, maps.n_states, maps.n_inputs
     size = (T + 1) * (n * n + m * n) * 8
     if size > MAPS_EXPORT_LIMIT:
@@ -269,75 +299,22 @@ def maps_npz(maps: ClosedLoopMaps) -> bytes:
 
 # ------------------------------------------------------------------ output feedback (DESIGN.md section 9)
 
-@dataclass(frozen=True, eq=False)
-class OutputFeedbackResult:
-    """An output-feedback run: the maps, the compiled circuit (realizations/output_feedback.py), the passes
-    (analysis/outfb.py: `analysis`), their text report and the JSON report (`report`, schema
-    mesocircuit.outfb-report/1)."""
+def _run_measured(spec: Spec, meas) -> Result:
+    """Synthesize the maps for measurement `meas` (y = C x + v), compile them (compile_spec -> compile_maps, through
+    the realization the registry finds for them) and run that realization's passes and reports (its registered
+    analysis hooks: realizations/base.hook_for). Raises InfeasibleError (with the checked diagnosis) when no
+    design exists."""
+    from mesocircuit.realizations.base import hook_for
 
-    maps: object
-    compiled: object
-    text: str
-    causality_ok: bool
-    analysis: object = None
-    report: dict = field(default=None, repr=False)
-
-    def report_json(self) -> bytes:
-        """The JSON report as `compile --feedback output --json` writes it (sorted keys, no timings)."""
-        return (json.dumps(self.report, sort_keys=True, indent=2) + "\n").encode()
-
-    def simulate(self, disturbance: str = "impulse", at=0, steps: int | None = None, seed: int | None = None,
-                 measurement: bool = False):
-        """A time response of the compiled output-feedback graph with its plant from rest, as Result.simulate;
-        `measurement` puts the disturbance in v at the sensors of the nodes `at` (v(0) = e_q gives x(k) =
-        N(k) e_q, u(k) = L(k) e_q). The TimeResponse also holds y(t) = C x(t) + v(t)."""
-        from mesocircuit.experiments.time_response import time_response
-
-        steps = self.maps.horizon + 1 if steps is None else steps
-        return time_response(self.compiled.graph, disturbance, at, steps, seed, measurement=measurement,
-                             name=self.maps.plant.name)
-
-    def maps_npz(self) -> bytes:
-        """R, N, M, L and the measurement as `--maps` writes them (output_feedback_maps_npz)."""
-        return output_feedback_maps_npz(self.maps)
-
-    def html(self, title: str | None = None) -> str:
-        """The viewer page of the circuit (`--html`, `mesocircuit view --feedback output`): the network with its
-        beta links (communicative IFP) apart from its y links (sensor sharing), each node's circuit, memory
-        and equations, and this run's report."""
-        from mesocircuit.viewer.data import outfb_page_data
-        from mesocircuit.viewer.page import render_page
-
-        title = self.maps.plant.name if title is None else title
-        return render_page(outfb_page_data(self.compiled.graph, self.report, str(title),
-                                           classes=getattr(self.analysis, "classes", None),
-                                           mem=getattr(self.analysis, "memory", None)))
-
-
-def run_output_feedback(spec: Spec, sensed="all", sigma_v: float = 0.1, sigma_w: float = 1.0,
-                        meas=None) -> OutputFeedbackResult:
-    """Measure `sensed` nodes (y = C x + v; or take `meas`, a Measurement), synthesize the four maps, compile
-    them through the output-feedback realization and run its passes. Raises InfeasibleError (with the
-    checked diagnosis) when no design exists."""
-    from mesocircuit.analysis.outfb import analyze_outfb, outfb_report, outfb_report_dict
-    from mesocircuit.realizations.output_feedback import compile_output_feedback
-    from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
-
-    if spec.problem.rfd is not None:
-        raise InputError("rfd chooses actuators for state feedback only (choosing sensors for output feedback is not "
-                         "implemented); drop rfd or use feedback = \"state\"")
-    if meas is None:
-        meas = measurement(spec.plant, sensed, sigma_v=sigma_v, sigma_w=sigma_w)
     from mesocircuit.progress import Stages
 
     with Stages(["synthesis", "compile", "analysis"], quiet=spec.settings.quiet) as stages:   # as run's stages
-        stages.start("synthesis")
-        maps = synthesize_output_feedback(spec.plant, spec.problem, meas, quiet=spec.settings.quiet)
-        stages.start("compile")
-        compiled = compile_output_feedback(maps, tol=spec.compile_tol)
+        built = compile_spec(spec, measurement=meas, stages=stages)
+        compiled = built.compiled
+        graph = compiled.graph
         stages.start("analysis")
-        analysis = analyze_outfb(compiled)
-    report = outfb_report_dict(compiled, analysis)
+        analysis = hook_for(graph, "analysis.analyze")(compiled)
+    report = hook_for(graph, "analysis.report_dict")(compiled, analysis)
     report["cost"]["normalized_meaningful"] = (None if report["cost"].get("normalized") is None
                                                else analysis.health.stable is not False)
     warning = None
@@ -347,57 +324,12 @@ def run_output_feedback(spec: Spec, sensed="all", sigma_v: float = 0.1, sigma_w:
         report["health"]["warning"] = outfb_finding(analysis.health)
         _mark_unstable(report, spec, analysis.health, meas=meas)
         warning = warning_block(report["health"], head="WARNING: ", indent="  ")
-    text = outfb_report(compiled, analysis, warning)
+    text = hook_for(graph, "analysis.report_text")(compiled, analysis, warning)
     if spec.plant.discretization is not None:   # a continuous-time plant sampled here: say how (only then)
         from mesocircuit.synthesis.discretize import discretization_record
 
         head, _, rest = text.partition("\n")
         text = f"{head}\n  plant discretized: {spec.plant.discretization}\n{rest}"
         report = dict(report, discretization=discretization_record(spec.plant))
-    return OutputFeedbackResult(maps=maps, compiled=compiled, text=text, causality_ok=analysis.causality.ok,
-                                analysis=analysis, report=report)
-
-
-
-# the keys of an output-feedback --maps file, with what each holds (index k first; 0-based node numbers)
-OUTFB_MAPS_KEYS = {
-    "R": "(T+1, n, n): x = R w, R(0) = 0, R(1) = I",
-    "N": "(T+1, n, p): x = N v, N(0) = 0",
-    "M": "(T+1, m, n): u = M w, M(0) = 0",
-    "L": "(T+1, m, p): u = L v (L(0): u(t) reads y(t))",
-    "k": "(T+1,): the spectral index 0..T of the first axis",
-    "C": "(p, n): y = C x + v, the measurement",
-    "sensor_node": "(p,): the node of each sensor (row of C)",
-    "state_node": "(n,): the node of each state",
-    "actuator_node": "(m,): the node of each actuator",
-    "sigma_w": "(): standard deviation of the process noise w",
-    "sigma_v": "(): standard deviation of the measurement noise v",
-    "h2_cost": "(): section 9's H2 of these maps (independent noises, stacked)",
-}
-
-
-def output_feedback_maps_npz(maps) -> bytes:
-    """The four output-feedback maps as .npz bytes: the keys of OUTFB_MAPS_KEYS (R, N, M, L dense, index k
-    first, beside C and the node maps, as maps_npz writes R and M of state feedback). Refused, before
-    anything dense is built, above the size maps_npz refuses."""
-    T, n, m = maps.horizon, maps.plant.n_states, maps.plant.n_inputs
-    p = maps.measurement.n_sensors
-    size = (T + 1) * (n * n + n * p + m * n + m * p) * 8
-    if size > MAPS_EXPORT_LIMIT:
-        raise InputError(f"--maps would write dense arrays of {size / 2**30:.1f} GiB ((T+1) x n x (n + p) with "
-                         f"n = {n}, p = {p}); export a smaller instance, or use --graph-json (the kept gains) instead")
-    import scipy.sparse as sp
-
-    def dense(mats, rows, cols):
-        return np.stack([sp.csr_array(x).toarray() for x in mats]).reshape(T + 1, rows, cols)
-
-    meas = maps.measurement
-    arrays = {"R": dense(maps.R, n, n), "N": dense(maps.N, n, p), "M": dense(maps.M, m, n),
-              "L": dense(maps.L, m, p), "k": np.arange(T + 1), "C": sp.csr_array(meas.C).toarray(),
-              "sensor_node": np.asarray(meas.sensor_node, dtype=np.int64),
-              "state_node": maps.plant.state_node, "actuator_node": maps.plant.actuator_node,
-              "sigma_w": np.float64(meas.sigma_w), "sigma_v": np.float64(meas.sigma_v),
-              "h2_cost": np.float64(maps.h2_cost)}
-    buf = io.BytesIO()
-    np.savez_compressed(buf, **arrays)
-    return buf.getvalue()
+    return Result(spec=spec, maps=built.maps, compiled=compiled, analysis=analysis, health=analysis.health,
+                  size=None, report=report, text=text)

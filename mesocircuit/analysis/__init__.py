@@ -18,3 +18,4 @@ __all__ = [
     "classify_edges", "controller_equations", "count_pathways", "memory", "memory_patch",
     "numerical_health", "symbolic_transfer_check",
 ]
+

@@ -25,7 +25,8 @@ from mesocircuit.graph.kinds import Evaluation, Part, Storage, ValueKind, kind_i
 
 __all__ = ["OutfbRealizationReport", "check_outfb_realization", "OutfbClasses", "classify_outfb",
            "OutfbPathways", "outfb_pathways", "OutfbMemory", "outfb_memory", "run_outfb", "outfb_report",
-           "OutfbAnalysis", "analyze_outfb", "outfb_report_dict", "outfb_graph_report_dict", "OUTFB_REPORT_SCHEMA"]
+           "OutfbAnalysis", "analyze_outfb", "outfb_report_dict", "outfb_graph_report_dict", "OUTFB_REPORT_SCHEMA",
+           "outfb_check_lines", "outfb_html_rows"]
 
 OUTFB_REPORT_SCHEMA = "mesocircuit.outfb-report/1"
 
@@ -154,6 +155,11 @@ class OutfbClasses:
     counts: dict
     sensor_sharing: int
     beta_links: int
+
+    @property
+    def edge_class(self) -> np.ndarray:
+        """The derived class per edge, under EdgeClassification's name (drawings and viewer read either)."""
+        return self.derived
 
 
 def classify_outfb(graph: SignalGraph) -> OutfbClasses:
@@ -305,14 +311,19 @@ class OutfbAnalysis:
     causality: object
     health: object
 
+    @property
+    def classification(self) -> OutfbClasses:
+        """The classes under AnalysisReport's name (Result.view, the drawings)."""
+        return self.classes
+
 
 def analyze_outfb(compiled) -> OutfbAnalysis:
     from mesocircuit.analysis.causality import check_causality
-    from mesocircuit.realizations.output_feedback import outfb_health
+    from mesocircuit.realizations import realization_of_graph
 
     graph, maps = compiled.graph, compiled.maps
     return OutfbAnalysis(check_outfb_realization(graph, maps), classify_outfb(graph), outfb_pathways(graph, maps),
-                         outfb_memory(graph), check_causality(graph), outfb_health(graph))
+                         outfb_memory(graph), check_causality(graph), realization_of_graph(graph).health(graph))
 
 
 def outfb_report(compiled, analysis: OutfbAnalysis | None = None, warning: list | None = None) -> str:
@@ -444,8 +455,7 @@ def outfb_graph_report_dict(graph: SignalGraph) -> dict:
 
     from mesocircuit.analysis.causality import check_causality
     from mesocircuit.analysis.report import json_number as num
-    from mesocircuit.realizations.output_feedback import L_, M_, N_, R_, REALIZATION, measurement_of_graph, \
-        outfb_health
+    from mesocircuit.realizations.output_feedback import L_, M_, N_, R_, REALIZATION, measurement_of_graph
 
     plant, prov = graph.plant, graph.provenance
     C, sensor_node = measurement_of_graph(graph)
@@ -457,7 +467,7 @@ def outfb_graph_report_dict(graph: SignalGraph) -> dict:
 
     counts = _pathway_counts(realized(R_), realized(M_), realized(N_), realized(L_), plant.state_node,
                              plant.actuator_node, sensor_node)
-    cls, mem, caus, health = classify_outfb(graph), outfb_memory(graph), check_causality(graph), outfb_health(graph)
+    cls, mem, caus, health = classify_outfb(graph), outfb_memory(graph), check_causality(graph), REALIZATION.health(graph)
     ifp = counts["predictive"] + counts["communicative"]
     out = {
         "schema": OUTFB_REPORT_SCHEMA, "method": "sls-output-feedback",
@@ -485,3 +495,70 @@ def outfb_graph_report_dict(graph: SignalGraph) -> dict:
                    "note": health.note},
     }
     return json.loads(json.dumps(out, sort_keys=True))
+
+
+def outfb_check_lines(graph: SignalGraph, data: dict, shown: str) -> list:
+    """What `mesocircuit check` prints for an output-feedback graph JSON (`shown`: the file as the user named
+    it), from its outfb_graph_report_dict `data`: what the graph alone decides."""
+    pw, links, mem, cz, h = (data["pathways"]["realized"], data["pathways"]["links"], data["memory"],
+                             data["causality"], data["health"])
+    lines = [f"mesocircuit check: {shown} ({graph.n_blocks} blocks, {graph.n_edges} edges, "
+             f"output feedback, {data['measurement']['sensors']} sensors)"]
+    lines.append(f"  pathways   forward {pw['forward']}, predictive IFP {pw['predictive']}, communicative IFP "
+                 f"{pw['communicative']}, sensor sharing {pw['sensor_sharing']} (realized)")
+    lines.append(f"  links      {links['beta']} carry beta (communicative IFP), {links['y']} carry y (sensor sharing)")
+    lines.append(f"  memory     {mem['cells_total'] + mem['link_elements']} elements ({mem['cells_total']} cells: "
+                 f"{mem['cells_beta']} beta, {mem['cells_y']} y; {mem['link_elements']} in links)")
+    lines.append(f"  causality  {'ok' if cz['ok'] else 'VIOLATED'} ({cz['n_loops']} algebraic loops, {cz['n_unavailable']} "
+                 f"early reads)")
+    verdict = {True: "internally stable", False: "NOT internally stable", None: "undecided"}[h["stable"]]
+    from mesocircuit.analysis.health import radius_text
+
+    rho = radius_text(h["spectral_radius"], h.get("lower"), h.get("upper"), h.get("exact", True))
+    lines.append(f"  health     implemented-loop spectral radius {rho} ({verdict})")
+    return lines
+
+
+def outfb_html_rows(data: dict) -> list:
+    """The notebook's table rows (Result._repr_html_) of outfb_report_dict's JSON report: its own pathway names."""
+    import math
+
+    def _g(value, spec: str = ".4g") -> str:   # as the notebook formats numbers
+        if value is None:
+            return "n/a"
+        value = float(value)
+        return format(value, spec) if math.isfinite(value) else str(value)
+
+    def _nodes(values, limit: int = 8) -> str:
+        values = [int(v) for v in values]
+        return f"[{', '.join(str(v) for v in values[:limit])}{', ...' if len(values) > limit else ''}]"
+
+    pw = data["pathways"]
+    rows = [("pathways (allowed / realized)",)]
+    for key, label in (("forward", "forward"), ("predictive", "predictive IFP"),
+                       ("communicative", "communicative IFP"), ("sensor_sharing", "sensor-sharing links")):
+        rows.append((label, f"{pw['allowed'][key]} / {pw['realized'][key]}"))
+    mem = data["memory"]
+    rows += [("memory",), ("total elements", mem["cells_total"] + mem["link_elements"]),
+             ("cells at nodes", mem["cells_total"]), ("in links", mem["link_elements"]),
+             ("per node", _nodes(mem["per_node"], 16))]
+    rows += [("causality",), ("ok", data["causality"]["ok"])]
+    re_ = data["realization"]
+    rows += [("realization",), ("max error", _g(re_["max_error"], ".1e")), ("steps", re_["steps"])]
+    return rows
+
+
+# this realization's passes, as the consumers ask them (realizations/base.py hook_for): the run's analysis, the
+# text and JSON reports of a compiled controller, the report and the check lines of a graph on its own
+def _register() -> None:
+    from mesocircuit.methods import Realization
+    from mesocircuit.realizations.base import register_hook
+
+    for consumer, function in (("analysis.analyze", analyze_outfb), ("analysis.report_text", outfb_report),
+                               ("analysis.report_dict", outfb_report_dict),
+                               ("analysis.graph_report_dict", outfb_graph_report_dict),
+                               ("analysis.check_lines", outfb_check_lines), ("analysis.html_rows", outfb_html_rows)):
+        register_hook(Realization.OUTPUT_FEEDBACK, consumer, function)
+
+
+_register()

@@ -51,11 +51,11 @@ _SRC_BETA, _SRC_Y = 0, 1
 
 def _graph_of(compiled):
     from mesocircuit.graph.ir import SignalGraph
-    from mesocircuit.realizations.output_feedback import CompiledOutputFeedback
+    from mesocircuit.compiler.lower import CompiledController
 
-    graph = compiled.graph if isinstance(compiled, CompiledOutputFeedback) else compiled
+    graph = compiled.graph if isinstance(compiled, CompiledController) else compiled
     if not isinstance(graph, SignalGraph):
-        raise InputError(f"output-feedback codegen needs a CompiledOutputFeedback (compile_output_feedback) or its "
+        raise InputError(f"output-feedback codegen needs a CompiledController (compile_maps) or its "
                          f"SignalGraph, got {type(compiled).__name__}")
     return graph
 
@@ -332,6 +332,12 @@ class GeneratedOutfb:
         lines += float32_lines(self.float32_flushed, self.float32, inputs=" (w and v)")
         return "\n".join(lines)
 
+    def summary_for(self, shown: str | None = None) -> str:
+        """What `mesocircuit codegen` prints: the summary and how to build and run the w/v harness."""
+        folder = shown if shown is not None else self.out_dir
+        return "\n".join([self.summary(shown), f"  build: make -C {folder}   run: {folder}/{OUTFB_BINARY} w J STEPS | "
+                                              f"v Q STEPS | --stdin STEPS (n values of w, then p of v, per step)"])
+
 
 def _generate(compiled, variant: str, float32: bool) -> GeneratedOutfb:
     from mesocircuit.codegen.api import choose_variant
@@ -451,3 +457,14 @@ def outfb_float32_error(folder, graph, steps: int | None = None) -> dict:
     return {"max_error": err, "peak": peak, "relative_error": err / peak if peak else 0.0, "impulses": int(cols),
             "steps": steps, "states": states.tolist() if states.size < n else "all",
             "sensors": sensors.tolist() if sensors.size < p else "all"}
+
+
+def _register() -> None:
+    from mesocircuit.methods import Realization
+    from mesocircuit.realizations.base import register_hook
+
+    register_hook(Realization.OUTPUT_FEEDBACK, "codegen.generate", _generate)
+    register_hook(Realization.OUTPUT_FEEDBACK, "codegen.codegen", codegen_outfb)
+
+
+_register()

@@ -107,7 +107,7 @@ def _state_feedback_graph(spec, stages):
 def _output_feedback_graph(spec, stages):
     """The output-feedback controller of `spec` (its sensed nodes or its plant file's C, its noises)."""
     from mesocircuit.controller import output_feedback_measurement
-    from mesocircuit.realizations.output_feedback import compile_output_feedback
+    from mesocircuit.compiler import compile_maps
     from mesocircuit.synthesis.output_feedback import synthesize_output_feedback
 
     meas = output_feedback_measurement(spec, spec.values.get("synthesis.sensed"),
@@ -116,4 +116,4 @@ def _output_feedback_graph(spec, stages):
     stages.start("synthesis")
     maps = synthesize_output_feedback(spec.plant, spec.problem, meas, quiet=spec.settings.quiet)
     stages.start("compile")
-    return compile_output_feedback(maps, tol=spec.compile_tol).graph
+    return compile_maps(maps, tol=spec.compile_tol).graph

@@ -192,8 +192,8 @@ def _health_of(spec, problem, meas):
         from mesocircuit.controller import compile_spec
 
         return numerical_health(compile_spec(spec, problem=problem).graph)
-    from mesocircuit.realizations.output_feedback import compile_output_feedback
+    from mesocircuit.compiler import compile_maps
     from mesocircuit.synthesis.output_feedback import synthesize_output_feedback
 
     maps = synthesize_output_feedback(spec.plant, problem, meas)
-    return numerical_health(compile_output_feedback(maps, tol=spec.compile_tol).graph)
+    return numerical_health(compile_maps(maps, tol=spec.compile_tol).graph)

@@ -174,7 +174,7 @@ def time_response(graph, disturbance: str = "impulse", at=0, steps: int = 21, se
     Parameters
     ----------
     graph : SignalGraph
-        The compiled controller with its plant (CompiledController.graph, CompiledOutputFeedback.graph).
+        The compiled controller with its plant (CompiledController.graph).
     disturbance : {"impulse", "step", "noise"}
         Unit impulse at t = 0, unit step from t = 0, or standard normal noise (reproducible by `seed`).
     at : int, str or sequence of int

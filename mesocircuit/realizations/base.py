@@ -6,7 +6,14 @@ its closed-loop maps (DESIGN.md sections 4 and 8); its module owns, behind `Real
   response(A, B, gains, steps)   what executing it gives, on the maps (no graph): x(k), u(k) per impulse
   read_gains(graph)       the one read-back of its gains from a graph (Gains triplets)
   health(graph)           the spectral radius of the loop it implements, from the graph's gains
+  maps_needs, check_maps(maps)   what it reads off the maps beyond MAPS_PROTOCOL (the compile entry's protocol:
+                          every map type of synthesis/ meets it), and the check of those maps
+  realization_error(maps, kept)  the price of the compile tolerance: its response with the kept gains against the maps
 
+`compile_maps` takes any maps some registered realization accepts (`realization_for_maps`).
+A consumer (passes, report, viewer, codegen) that builds a realization's circuit its own way registers that
+implementation here (`register_hook(realization, consumer, function)`, as nengo's builders register for their
+type) and asks `hook_for(graph, consumer)`, never the realization's name.
 Every pass, executor and exporter reaches a realization only through `realization_for(...)` /
 `realization_of_graph(graph)`; adding a realization is adding a module and one `register` call.
 """
@@ -23,7 +30,12 @@ from mesocircuit.errors import InputError
 from mesocircuit.methods import DEFAULT_REALIZATION, Method, Realization, realization_of
 
 __all__ = ["Gains", "RealizationBase", "register", "realization_for", "realization_of_graph", "registered",
-           "gains_from_blocks", "gain_blocks"]
+           "gains_from_blocks", "gain_blocks", "MAPS_PROTOCOL", "realization_for_maps", "check_closed_loop_maps",
+           "realization_error", "register_hook", "hook_for"]
+
+# what every realization reads off the maps it compiles (every map type of synthesis/ has these);
+# each realization lists the rest in its `maps_needs`
+MAPS_PROTOCOL = ("plant", "problem", "horizon", "method", "R", "M")
 
 
 @dataclass(frozen=True, eq=False)
@@ -94,6 +106,31 @@ class RealizationBase:
     name: Realization
     method: Method
     psi_form: bool = False
+    # what it reads off the maps beyond MAPS_PROTOCOL (state feedback's ClosedLoopMaps: the hop tables)
+    maps_needs: tuple = ("state_hops", "actuator_hops", "radius")
+    maps_title: str = "ClosedLoopMaps (from synthesize)"
+    # consumer -> the module that registers that consumer's hooks for this realization (loaded when first asked)
+    hook_modules: dict = {}
+
+    def accepts(self, maps) -> bool:
+        """Do `maps` hold what this realization reads (MAPS_PROTOCOL and its maps_needs)?"""
+        return all(hasattr(maps, f) for f in MAPS_PROTOCOL + tuple(self.maps_needs))
+
+    def check_maps(self, maps) -> None:
+        """InputError unless `maps` are maps this realization builds, with consistent sizes and finite entries."""
+        if not self.accepts(maps):
+            raise InputError(f"the {self.name.value} realization builds {self.maps_title}, got {type(maps).__name__}")
+        check_closed_loop_maps(maps)
+
+    def impulse_sources(self, maps, gains: Gains, horizon: int, steps: int) -> list:
+        """[(weight, response generator)] whose weighted sum of x'Qx + u'R_u u over k is the implemented loop's H2
+        (experiments/compare.py): one unit impulse per state in w (weight 1) for state feedback."""
+        return [(1.0, self.response(maps.plant.A, maps.plant.B, gains, horizon, steps))]
+
+    def realization_error(self, maps, kept: Gains) -> float:
+        """The price of the compile tolerance: the largest deviation of its maps-level response with the `kept`
+        gains from the designed maps (k <= T, every impulse)."""
+        return realization_error(maps, kept, self)
 
     def candidate_gains(self, maps) -> Gains:
         raise NotImplementedError
@@ -172,6 +209,113 @@ def realization_of_graph(graph, what: str = "this pass") -> RealizationBase:
                          f"(a hand-built graph, or a file without provenance); compile it with compile_maps")
     real = getattr(prov, "realization", None)
     return realization_for(prov.method, DEFAULT_REALIZATION[Method(prov.method)] if real is None else real)
+
+
+# consumer hooks: (realization name, consumer) -> the consumer's implementation for that realization
+_HOOKS: dict = {}
+
+
+def register_hook(realization, consumer: str, function):
+    """Register `function` as `consumer`'s implementation for `realization` (a Realization or its name): what
+    the consumer module (analysis, viewer, codegen ...) does for that circuit instead of its default. Returns
+    `function`, so it can decorate."""
+    _HOOKS[(Realization(realization).value, str(consumer))] = function
+    return function
+
+
+def hook_for(graph, consumer: str, default=None):
+    """`consumer`'s registered implementation for the realization `graph` records (a SignalGraph, or a
+    Realization / its name), else `default` (a graph recording no method: `default`)."""
+    if isinstance(graph, (str, Realization)):
+        name = Realization(graph).value
+    else:
+        prov = graph.provenance
+        if prov.method is None:
+            return default
+        real = getattr(prov, "realization", None)
+        name = Realization(DEFAULT_REALIZATION[Method(prov.method)] if real is None else real).value
+    key = (name, str(consumer))
+    if key not in _HOOKS:   # the realization names the module registering this consumer's hooks (a plugin)
+        _load()
+        module = getattr(_REGISTRY.get(Realization(name)), "hook_modules", {}).get(str(consumer).split(".")[0])
+        if module is not None:
+            import importlib
+
+            importlib.import_module(module)
+    return _HOOKS.get(key, default)
+
+
+def realization_for_maps(maps, realization=None) -> RealizationBase:
+    """The realization building `maps` as `realization` (None: the default of the maps' method among the
+    realizations that accept these maps: patch for SLS state feedback).
+    InputError for maps no registered realization accepts, an unknown method or name."""
+    _load()
+    fits = [r for r in _REGISTRY.values() if r.accepts(maps)]
+    if not fits:
+        titles = list(dict.fromkeys(r.maps_title for r in _REGISTRY.values()))
+        raise InputError(f"compile_maps needs {' or '.join(titles)}, got {type(maps).__name__}")
+    try:
+        method = Method(maps.method)
+    except ValueError:
+        raise InputError(f"maps of method {maps.method!r} cannot be compiled; compile_maps lowers "
+                         f"{', '.join(sorted(m.value for m in Method))}") from None
+    if realization is None:
+        own = [r for r in fits if r.method == method]
+        default = [r for r in own if r.name == DEFAULT_REALIZATION[method]]
+        if default or own:
+            return (default or own)[0]
+    return realization_for(method, realization)
+
+
+def check_closed_loop_maps(maps) -> None:
+    """InputError unless state feedback's ClosedLoopMaps have T+1 elements of R and M of the plant's sizes,
+    finite, within the horizon limit (and a finite K of LQR)."""
+    from mesocircuit.synthesis.maps import ClosedLoopMaps
+
+    if not isinstance(maps, ClosedLoopMaps):
+        raise InputError(f"compile_maps needs ClosedLoopMaps (from synthesize), got {type(maps).__name__}")
+    _check_maps(maps)
+
+
+def _check_maps(maps) -> None:
+    from mesocircuit.compiler.size import check_horizon
+
+    n, m = maps.n_states, maps.n_inputs
+    check_horizon(maps.horizon)
+    if len(maps.R) != len(maps.M):
+        raise InputError(f"R has {len(maps.R)} spectral elements but M has {len(maps.M)}; both need T+1")
+    for k, (r, mm) in enumerate(zip(maps.R, maps.M)):
+        if r.shape != (n, n):
+            raise InputError(f"R({k}) has shape {r.shape}, expected ({n}, {n})")
+        if mm.shape != (m, n):
+            raise InputError(f"M({k}) has shape {mm.shape}, expected ({m}, {n})")
+        for name, mat in (("R", r), ("M", mm)):
+            if not np.all(np.isfinite(mat.data)):
+                raise InputError(f"{name}({k}) contains NaN or inf; re-run synthesis or fix the maps")
+    if maps.method == Method.LQR:
+        if maps.K is None or maps.K.shape != (m, n) or not np.all(np.isfinite(maps.K)):
+            raise InputError(f"LQR maps need a finite gain K of shape ({m}, {n})")
+
+
+# ------------------------------------------------------------------ price of the tolerance
+
+def realization_error(maps, kept: Gains, real) -> float:
+    """Largest |response - designed map| over k <= T (every impulse) after dropping gains; maps off the
+    exact recursion (approximate localization) are compared as their controller responds (approx_local.py)."""
+    from mesocircuit.synthesis.approx_local import designed_response
+
+    T = maps.horizon
+    blocks = real.response(maps.plant.A, maps.plant.B, kept, T, T)
+    R, M = designed_response(maps, real)
+    want_R = [sp.csr_array(r.T) for r in R]
+    want_M = [sp.csr_array(x.T) for x in M]
+    err = 0.0
+    for j0, j1, X, U in blocks:
+        for k in range(T + 1):
+            for got, want in ((X[k], want_R[k]), (U[k], want_M[k])):
+                diff = sp.csr_array(got - want[j0:j1])
+                err = max(err, float(np.abs(diff.data).max(initial=0.0)))
+    return err
 
 
 def _load() -> None:

@@ -24,8 +24,6 @@ y_q at lag k into u_p. Read-back matrices: 0 = R, 1 = M, 2 = N, 3 = L.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
-
 import numpy as np
 import scipy.sparse as sp
 
@@ -34,12 +32,12 @@ from mesocircuit.errors import GraphError, InputError
 from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, Role
 from mesocircuit.methods import Method, Realization
 from mesocircuit.realizations import _build
-from mesocircuit.realizations.base import Gains, RealizationBase, gains_from_blocks, register
+from mesocircuit.realizations.base import Gains, RealizationBase, gains_from_blocks, register, register_hook
 from mesocircuit.realizations.patch import gains_of_parts
 
 __all__ = ["OutputFeedbackRealization", "OUTFB_GAIN_ROLES", "outfb_candidate_gains", "outfb_response",
-           "compile_output_feedback", "CompiledOutputFeedback", "measurement_of_graph", "outfb_health",
-           "loop_polynomial", "outfb_statespace", "R_", "M_", "N_", "L_"]
+           "compile_output_feedback", "measurement_of_graph", "outfb_health",
+           "loop_polynomial", "outfb_statespace", "R_", "M_", "N_", "L_", "OUTFB_MAPS_KEYS", "output_feedback_maps_npz"]
 
 R_, M_, N_, L_ = 0, 1, 2, 3
 OUTFB_GAIN_ROLES = {Role.R_GAIN: R_, Role.M_GAIN: M_, Role.N_GAIN: N_, Role.L_GAIN: L_}
@@ -245,56 +243,14 @@ def lower_output_feedback(b: GraphBuilder, maps, gains: Gains, plant_block: bool
         b.connect_many(blocks, dest, sign=np.where(into_beta, -1, 1), intent=tap_intent)
 
 
-# ------------------------------------------------------------------ compiling
+# ------------------------------------------------------------------ compiling (compile_maps, the one entry)
 
-@dataclass(frozen=True, eq=False)
-class CompiledOutputFeedback:
-    """The compiled output-feedback graph, the OutputFeedbackMaps it realizes, and what the tolerance cost
-    (gains kept / dropped; `realization_error`: the largest deviation of the maps-level response with the
-    kept gains from R, M (impulses in w) and N, L (impulses in v), k <= T)."""
+def compile_output_feedback(maps, tol: float = DEFAULT_TOL, plant_block: bool = True):
+    """Deprecated: `compile_maps(maps, tol, plant_block)` (the one compile entry, which finds this realization
+    for OutputFeedbackMaps through the registry); state-feedback maps are refused here as before."""
+    from mesocircuit.compiler.lower import compile_maps
 
-    graph: object
-    maps: object
-    tol: float
-    gains_kept: int
-    gains_dropped: int
-    realization_error: float
-    max_gain: float
-    realization: str = Realization.OUTPUT_FEEDBACK.value
-
-
-def compile_output_feedback(maps, tol: float = DEFAULT_TOL, plant_block: bool = True) -> CompiledOutputFeedback:
-    """Lower OutputFeedbackMaps to a frozen SignalGraph through this realization, dropping gains at or below
-    tol (relative to the largest)."""
-    from mesocircuit.compiler.lower import _plant_info, _provenance, check_tol
-    from mesocircuit.compiler.size import check_horizon
-    from mesocircuit.synthesis.output_feedback import OutputFeedbackMaps
-
-    if not isinstance(maps, OutputFeedbackMaps):
-        raise InputError(f"compile_output_feedback needs OutputFeedbackMaps (from synthesize_output_feedback), got "
-                         f"{type(maps).__name__}")
-    tol = check_tol(tol)
-    check_horizon(maps.horizon)
-    real = REALIZATION
-    gains = real.candidate_gains(maps)
-    max_gain = float(np.abs(gains.value).max(initial=0.0))
-    keep = np.abs(gains.value) > tol * max_gain if max_gain > 0 else np.zeros(gains.size, dtype=bool)
-    kept = gains.subset(keep)
-    dropped = int(np.count_nonzero(~keep))
-    provenance = replace(_provenance(_Shim(maps), tol), gains_dropped=dropped, realization=real.name.value)
-    builder = GraphBuilder(_plant_info(_Shim(maps)), provenance)
-    real.lower(builder, maps, kept, plant_block)
-    error = _price(maps, kept)
-    graph = builder.build(replace(provenance, realization_error=error))
-    return CompiledOutputFeedback(graph=graph, maps=maps, tol=tol, gains_kept=int(keep.sum()), gains_dropped=dropped,
-                                  realization_error=error, max_gain=max_gain)
-
-
-class _Shim:
-    """What compiler/lower.py's metadata helpers read off ClosedLoopMaps, from OutputFeedbackMaps."""
-
-    def __init__(self, maps):
-        self.plant, self.problem, self.horizon, self.method = maps.plant, maps.problem, maps.horizon, Method.SLS.value
+    return compile_maps(maps, tol=tol, plant_block=plant_block, realization=Realization.OUTPUT_FEEDBACK.value)
 
 
 def _price(maps, kept: Gains) -> float:
@@ -446,6 +402,33 @@ class OutputFeedbackRealization(RealizationBase):
     name = Realization.OUTPUT_FEEDBACK
     method = Method.SLS
     gain_roles = OUTFB_GAIN_ROLES
+    # what it reads off the maps beyond MAPS_PROTOCOL (realizations/base.py): OutputFeedbackMaps
+    maps_needs = ("measurement", "N", "L", "supports")
+    maps_title = "OutputFeedbackMaps (from synthesize_output_feedback)"
+    # its consumers' own implementations (realizations/base.hook_for loads them when first asked)
+    hook_modules = {"analysis": "mesocircuit.analysis.outfb", "viewer": "mesocircuit.viewer.data",
+                    "codegen": "mesocircuit.codegen.outfb", "pipeline": "mesocircuit.realizations.output_feedback"}
+
+    def check_maps(self, maps) -> None:
+        if not hasattr(maps, "measurement"):
+            raise InputError("the output-feedback realization builds OutputFeedbackMaps (synthesize_output_feedback);"
+                             " these are state-feedback maps: choose realization patch, or feedback = 'output'")
+        from mesocircuit.compiler.size import check_horizon
+
+        check_horizon(maps.horizon)
+
+    def impulse_sources(self, maps, gains: Gains, horizon: int, steps: int) -> list:
+        """Unit impulses in w (weighted sigma_w^2) and in v (weighted sigma_v^2, when sigma_v > 0) through this
+        realization's equations with the plant (outfb_response)."""
+        plant, meas, T = maps.plant, maps.measurement, horizon
+        sources = [(float(meas.sigma_w) ** 2, outfb_response(plant.A, plant.B, meas.C, gains, T, steps, "w"))]
+        if meas.sigma_v > 0:
+            sources.append((float(meas.sigma_v) ** 2, outfb_response(plant.A, plant.B, meas.C, gains, T, steps, "v")))
+        return sources
+
+    def realization_error(self, maps, kept: Gains) -> float:
+        """The tolerance's price: the kept gains' response to impulses in w against R, M and in v against N, L."""
+        return _price(maps, kept)
 
     def candidate_gains(self, maps) -> Gains:
         if not hasattr(maps, "measurement"):
@@ -473,6 +456,11 @@ class OutputFeedbackRealization(RealizationBase):
     def statespace_size(self, n: int, m: int, T: int, p: int = 0) -> int:
         return n * max(T - 1, 0) + p * T
 
+    def statespace_size_of_graph(self, graph) -> int:
+        """States of statespace_of_graph's controller (checked against interop's limit before it is built)."""
+        return self.statespace_size(graph.n_states, graph.n_inputs, int(graph.provenance.horizon),
+                                    measurement_of_graph(graph)[0].shape[0])
+
     def statespace_of_graph(self, graph):
         """(A, B, C, D, input names, output names) of the controller y -> u, from the graph's kept gains and C
         (interop.to_statespace)."""
@@ -483,3 +471,50 @@ class OutputFeedbackRealization(RealizationBase):
 
 
 REALIZATION = register(OutputFeedbackRealization())
+
+
+# the keys of an output-feedback --maps file, with what each holds (index k first; 0-based node numbers)
+OUTFB_MAPS_KEYS = {
+    "R": "(T+1, n, n): x = R w, R(0) = 0, R(1) = I",
+    "N": "(T+1, n, p): x = N v, N(0) = 0",
+    "M": "(T+1, m, n): u = M w, M(0) = 0",
+    "L": "(T+1, m, p): u = L v (L(0): u(t) reads y(t))",
+    "k": "(T+1,): the spectral index 0..T of the first axis",
+    "C": "(p, n): y = C x + v, the measurement",
+    "sensor_node": "(p,): the node of each sensor (row of C)",
+    "state_node": "(n,): the node of each state",
+    "actuator_node": "(m,): the node of each actuator",
+    "sigma_w": "(): standard deviation of the process noise w",
+    "sigma_v": "(): standard deviation of the measurement noise v",
+    "h2_cost": "(): section 9's H2 of these maps (independent noises, stacked)",
+}
+
+
+def output_feedback_maps_npz(maps, limit: int = 2 * 2**30) -> bytes:
+    """The four output-feedback maps as .npz bytes: the keys of OUTFB_MAPS_KEYS (R, N, M, L dense, index k
+    first, beside C and the node maps, as pipeline.maps_npz writes R and M of state feedback). Refused, before
+    anything dense is built, above `limit` bytes (pipeline.MAPS_EXPORT_LIMIT, the size maps_npz refuses)."""
+    T, n, m = maps.horizon, maps.plant.n_states, maps.plant.n_inputs
+    p = maps.measurement.n_sensors
+    size = (T + 1) * (n * n + n * p + m * n + m * p) * 8
+    if size > limit:
+        raise InputError(f"--maps would write dense arrays of {size / 2**30:.1f} GiB ((T+1) x n x (n + p) with "
+                         f"n = {n}, p = {p}); export a smaller instance, or use --graph-json (the kept gains) instead")
+    import io
+
+    def dense(mats, rows, cols):
+        return np.stack([sp.csr_array(x).toarray() for x in mats]).reshape(T + 1, rows, cols)
+
+    meas = maps.measurement
+    arrays = {"R": dense(maps.R, n, n), "N": dense(maps.N, n, p), "M": dense(maps.M, m, n),
+              "L": dense(maps.L, m, p), "k": np.arange(T + 1), "C": sp.csr_array(meas.C).toarray(),
+              "sensor_node": np.asarray(meas.sensor_node, dtype=np.int64),
+              "state_node": maps.plant.state_node, "actuator_node": maps.plant.actuator_node,
+              "sigma_w": np.float64(meas.sigma_w), "sigma_v": np.float64(meas.sigma_v),
+              "h2_cost": np.float64(maps.h2_cost)}
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    return buf.getvalue()
+
+
+register_hook(Realization.OUTPUT_FEEDBACK, "pipeline.maps_npz", output_feedback_maps_npz)   # --maps of its maps

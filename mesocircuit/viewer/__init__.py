@@ -11,7 +11,8 @@ __all__ = ["to_html", "html_for_graph", "notebook_iframe", "page_data", "render_
 
 def html_for_graph(graph, report: dict, title: str, analysis=None) -> str:
     """The page for a graph IR and its report dict (the CLI's JSON report, or analysis.to_dict());
-    `analysis` (an AnalysisReport of this graph) saves recomputing its classification and memory."""
+    `analysis` (the analysis of this graph: an AnalysisReport, or output feedback's OutfbAnalysis) saves
+    recomputing its classification and memory."""
     cls = analysis.classification if analysis is not None else None
     mem = analysis.memory if analysis is not None else None
     return render_page(page_data(graph, report, title, classification=cls, mem=mem))
@@ -25,12 +26,11 @@ def to_html(compiled, report: dict | None = None, title: str | None = None) -> s
 
     graph = getattr(compiled, "graph", compiled)
     analysis = None
-    from mesocircuit.viewer.data import is_output_feedback
+    from mesocircuit.realizations.base import hook_for
 
-    if report is None and is_output_feedback(graph):   # its own passes (analysis/outfb.py)
-        from mesocircuit.analysis.outfb import outfb_graph_report_dict, outfb_report_dict
-
-        report = outfb_report_dict(compiled) if hasattr(compiled, "maps") else outfb_graph_report_dict(graph)
+    own = hook_for(graph, "analysis.report_dict" if hasattr(compiled, "maps") else "analysis.graph_report_dict")
+    if report is None and own is not None:   # a realization with its own passes (its registered hook)
+        report = own(compiled if hasattr(compiled, "maps") else graph)
     if report is None:
         analysis = analyze(graph, maps=getattr(compiled, "maps", None), realization=False)
         report = analysis.to_dict()

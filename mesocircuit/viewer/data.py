@@ -22,6 +22,8 @@ from mesocircuit.arrays import unique
 from mesocircuit.graph.ir import Role, SignalGraph
 from mesocircuit.graph.kinds import GAIN_LETTER, kind_is
 from mesocircuit.graph.styles import edge_class_hex
+from mesocircuit.methods import Realization
+from mesocircuit.realizations.base import hook_for, register_hook
 
 __all__ = ["page_data", "node_layout", "layout_kind", "first_node", "outfb_page_data", "is_output_feedback", "OUTFB_METHOD"]
 
@@ -234,9 +236,12 @@ def page_data(graph: SignalGraph, report: dict, title: str, classification: Edge
               mem: MemoryReport | None = None) -> dict:
     """The two JSON objects the page embeds (see module docstring): `summary` (network, per-node facts,
     report), parsed at load, and `detail` (memory patches and gains), parsed when a node is opened.
-    `report` is the CLI's report dict. An output-feedback graph gets outfb_page_data (its own classes)."""
-    if is_output_feedback(graph):
-        return outfb_page_data(graph, report, title)
+    `report` is the CLI's report dict. A realization drawn its own way answers through its registered
+    "viewer.page_data" hook (output feedback: outfb_page_data, its own classes; then `classification` and `mem`
+    are classify_outfb / outfb_memory of the graph, or None)."""
+    own = hook_for(graph, "viewer.page_data")
+    if own is not None:
+        return own(graph, report, title, classification, mem)
     facts = _graph_facts(graph)
     cls = classification if classification is not None else classify_edges(graph, check=False)
     mem = mem if mem is not None else memory(graph)
@@ -518,3 +523,6 @@ def _gains_table(graph, gains, g_node, g_letter, g_src, n_nodes: int) -> dict:
     else:
         out["lag"] = lag.tolist()
     return out
+
+
+register_hook(Realization.OUTPUT_FEEDBACK, "viewer.page_data", outfb_page_data)

@@ -35,10 +35,11 @@ def test_an_output_feedback_fir_loop_is_nilpotent_by_structure():
     """Its companion has every pole at 0 only through cancellations: dense eigenvalues gave 0.0761, and a
     1e-15 change of the gains moved them between 0.072 and 0.079. Both feasibility recursions and the FIR
     ends hold for the kept gains, so the loop is finite, exactly, whatever the round-off."""
-    from mesocircuit.pipeline import run_output_feedback
+    from mesocircuit.pipeline import run
 
-    spec = spec_from_options(kind="chain", nodes=6, fir=True, horizon=8, locality="none")
-    result = run_output_feedback(spec, sensed="all", sigma_v=0.1)
+    spec = spec_from_options(kind="chain", nodes=6, fir=True, horizon=8, locality="none", feedback="output",
+                             sensed="all", measurement_noise=0.1)
+    result = run(spec)
     health = numerical_health(result.compiled.graph)
     assert health.exact and health.spectral_radius == 0.0 and health.stable is True
     assert "every pole is at 0" in health.note

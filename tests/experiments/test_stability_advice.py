@@ -48,19 +48,19 @@ def test_compile_warns_with_checked_advice_and_marks_the_normalized_cost():
 
 def test_output_feedback_warns_as_state_feedback_does():
     """The health line used to be the only sign: no WARNING, no advice, the normalized cost unmarked."""
-    from mesocircuit.pipeline import run_output_feedback
-    from mesocircuit.realizations.output_feedback import compile_output_feedback
+    from mesocircuit.compiler import compile_maps
+    from mesocircuit.pipeline import run
     from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
 
     spec = spec_from_options(kind="chain", nodes=6, horizon=3, locality=2, comm_speed=1, quiet=True)
     meas = measurement(spec.plant, "all", sigma_v=0.1)
-    result = run_output_feedback(spec, meas=meas)
+    result = run(spec.with_overrides(feedback="output", sensed="all", measurement_noise=0.1))
     h, cost = result.report["health"], result.report["cost"]
     assert h["stable"] is False and "NOT internally stable" in h["warning"]
     assert cost["normalized_meaningful"] is False
     assert "\nWARNING: the implemented closed loop is NOT internally stable" in result.text
     assert "[NOT MEANINGFUL" in result.text and "works: horizon T = 6" in result.text
-    _each_remedy_is_what_it_claims(h["advice"], spec, lambda p: numerical_health(compile_output_feedback(
+    _each_remedy_is_what_it_claims(h["advice"], spec, lambda p: numerical_health(compile_maps(
         synthesize_output_feedback(spec.plant, p, meas), tol=spec.compile_tol).graph))
 
 

@@ -32,9 +32,9 @@ def paper_result(paper_spec):
 
 @pytest.fixture(scope="module")
 def outfb_result(paper_spec):
-    from mesocircuit.pipeline import run_output_feedback
+    from mesocircuit.pipeline import run
 
-    return run_output_feedback(paper_spec, sensed="all", sigma_v=0.1)
+    return run(paper_spec.with_overrides(feedback="output", sensed="all", measurement_noise=0.1))
 
 
 @pytest.mark.parametrize("node", [0, 3])

@@ -12,7 +12,8 @@ import pytest
 from mesocircuit.analysis.outfb import check_outfb_realization
 from mesocircuit.graph.export_json import graph_from_json, graph_to_json
 from mesocircuit.graph.ir import Role
-from mesocircuit.realizations.output_feedback import compile_output_feedback, measurement_of_graph
+from mesocircuit.compiler import compile_maps
+from mesocircuit.realizations.output_feedback import measurement_of_graph
 from mesocircuit.synthesis import SynthesisProblem, ring
 from mesocircuit.synthesis.output_feedback import synthesize_output_feedback
 from mesocircuit.synthesis.plant_files import measurement_from_matrices
@@ -26,7 +27,7 @@ def test_more_sensors_than_states_compiles_validates_and_reproduces_the_maps(sen
     problem = SynthesisProblem(horizon=10, locality=3, comm_speed=2, act_delay=0, fir=False, state_weight=1.0,
                                input_weight=1e-6, sense_delay=sense_delay)
     maps = synthesize_output_feedback(plant, problem, meas)
-    compiled = compile_output_feedback(maps, tol=0.0)   # builds, so the graph passed its validation
+    compiled = compile_maps(maps, tol=0.0)   # builds, so the graph passed its validation
     graph = compiled.graph
     assert int((graph.role == Role.Y).sum()) == 16 and int(graph.source.max()) >= 8   # sensor 8.. is used
     scale = max(abs(np.hstack([x.toarray().ravel() for f in "RNML" for x in getattr(maps, f)])).max(), 1.0)
