@@ -2,11 +2,44 @@
 
 
 class MesocircuitError(Exception):
-    """Base class of every error this package raises on purpose."""
+    """Base class of every error this package raises on purpose.
+
+    Catch it to handle every failure the package reports with a message (bad input, an infeasible
+    problem, a solver failure, a malformed graph); a wrong *type* of argument is a plain `TypeError`
+    instead. The subclasses: `InputError` (also a `ValueError`; with `SpecError` and `SizeError`
+    below it), `InfeasibleError`, `SolverError` (with `NumericalError`) and `GraphError` (also a
+    `ValueError`).
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> try:
+    ...     mc.ring(2)
+    ... except mc.MesocircuitError as exc:
+    ...     print(type(exc).__name__)
+    InputError
+    """
 
 
 class InputError(MesocircuitError, ValueError):
-    """Bad input: wrong shape, NaN/inf, out-of-range index, malformed spec."""
+    """Bad input: wrong shape, NaN/inf, out-of-range index, malformed spec.
+
+    A wrong *value* of the right type; it is a `ValueError` too, so code that catches ValueError
+    catches it. Its message says what was wrong, where, and what to try. A malformed spec file
+    raises the subclass `SpecError`, a problem too large for the machine the subclass `SizeError`.
+    On the command line it exits with code 2.
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> try:
+    ...     mc.ring(8, actuated=[9])
+    ... except mc.InputError as exc:
+    ...     print(exc)
+    actuated node 9 is out of range: the plant has nodes 0..7 (indices are 0-based)
+    >>> issubclass(mc.InputError, ValueError)
+    True
+    """
 
 
 class SpecError(InputError):

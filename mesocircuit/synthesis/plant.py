@@ -95,12 +95,71 @@ def parse_actuated(actuated, n_nodes: int) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class Plant:
-    """A networked plant. `A` is (n_states x n_states), `B` is (n_states x n_inputs), both CSR.
+    """A networked linear plant x(t+1) = A x(t) + B u(t) + w(t), every state and actuator at a node.
 
-    `state_node[i]` is the network node of state i, `actuator_node[p]` the node of actuator p,
-    `topology` the undirected node graph on 0..n_nodes-1 that defines hop distances.
-    `dt` is the sampling time (None: not stated), `discretization` says how a continuous-time plant
-    was made discrete (synthesis/discretize.py; None: it was given discrete).
+    Built directly, or by `ring`, `chain`, `grid`, `from_graph`, `swing_plant`,
+    `plant_from_matrices`, `load_plant_file` or `from_statespace`. It is frozen and checked once
+    when built: shapes, finite entries, node maps within the topology, every node owning a state.
+    Indices are 0-based throughout.
+
+    Parameters
+    ----------
+    A : array_like or scipy.sparse array, shape (n_states, n_states)
+        The state matrix; stored as a CSR array.
+    B : array_like or scipy.sparse array, shape (n_states, n_inputs)
+        The input matrix (at least one column); stored as a CSR array.
+    state_node : array_like of int, shape (n_states,)
+        ``state_node[i]`` is the network node of state i.
+    actuator_node : array_like of int, shape (n_inputs,)
+        ``actuator_node[p]`` is the network node of actuator p.
+    topology : networkx.Graph
+        The node graph on the integers 0..n_nodes-1 that defines hop distances (undirected:
+        communication goes both ways).
+    name : str, default "plant"
+        A name for reports and file names.
+    node_labels : tuple, default ()
+        The original labels of the nodes when they were relabeled 0..n_nodes-1 (e.g. by
+        `from_graph`); empty when the nodes are their own labels.
+    dt : float, optional
+        The sampling time in seconds (None: not stated).
+    discretization : str, optional
+        How a continuous-time plant was made discrete (e.g. a zero-order hold); None when it was
+        given in discrete time.
+
+    Attributes
+    ----------
+    A, B : scipy.sparse.csr_array
+        The plant matrices.
+    state_node, actuator_node : numpy.ndarray of int
+        The node of each state and of each actuator.
+    topology : networkx.Graph
+        The node graph of hop distances.
+    name, node_labels, dt, discretization
+        As given.
+    n_states, n_inputs, n_nodes : int
+        The number of states (n), actuators (m) and network nodes.
+    actuated_nodes : numpy.ndarray of int
+        The sorted nodes that hold at least one actuator.
+
+    Raises
+    ------
+    TypeError
+        `topology` is not a networkx graph.
+    InputError
+        A matrix that is not 2-D, holds NaN or inf, or has the wrong shape; a node map of the wrong
+        length or naming a node outside the topology; topology nodes other than 0..N-1; a node
+        without a state.
+
+    Examples
+    --------
+    >>> import numpy as np, networkx as nx
+    >>> import mesocircuit as mc
+    >>> plant = mc.Plant(A=np.array([[1.0, 0.2], [0.2, 1.0]]), B=np.array([[1.0], [0.0]]),
+    ...                  state_node=[0, 1], actuator_node=[0], topology=nx.path_graph(2), name="pair")
+    >>> plant.n_states, plant.n_inputs, plant.n_nodes
+    (2, 1, 2)
+    >>> plant.A.shape, plant.actuated_nodes.tolist()
+    ((2, 2), [0])
     """
 
     A: sp.csr_array
@@ -129,7 +188,9 @@ class Plant:
         if B.shape[1] == 0:
             raise InputError("B has no columns: the plant has no actuators; give at least one actuated node")
         topo = self.topology
-        if not isinstance(topo, nx.Graph) or topo.number_of_nodes() == 0:
+        if not isinstance(topo, nx.Graph):
+            raise TypeError(f"the topology must be a networkx graph on the nodes 0..N-1, got {type(topo).__name__}")
+        if topo.number_of_nodes() == 0:
             raise InputError("the topology is empty; give a networkx graph with at least one node")
         n_nodes = topo.number_of_nodes()
         if sorted(topo.nodes) != list(range(n_nodes)):
@@ -350,8 +411,48 @@ def _single_state_plant(topology: nx.Graph, A, actuated, name: str) -> Plant:
 
 
 def ring(n: int = 8, spectral_radius: float = 1.8, actuated="even", jitter: float = 0.0, seed: int = 0) -> Plant:
-    """The paper's ring: A = (a/3)(I + ring adjacency), one scalar state per node; `jitter` > 0
-    perturbs every entry of A independently (see `jitter_weights`)."""
+    """The paper's ring plant: n nodes on a cycle, A = (a/3)(I + ring adjacency), one state per node.
+
+    The spectral radius of A is a (1.8 by default: open-loop unstable); B has one column per
+    actuated node, a unit entry at that node's state. With the defaults this is the paper's example
+    plant (8 nodes, actuators at nodes 0, 2, 4, 6).
+
+    Parameters
+    ----------
+    n : int, default 8
+        Number of nodes, at least 3.
+    spectral_radius : float, default 1.8
+        The spectral radius a of A (finite, >= 0).
+    actuated : {"even", "odd", "all"} or sequence of int, default "even"
+        The actuated nodes (0-based), or a text list such as ``"0,2,4"``.
+    jitter : float, default 0.0
+        Relative perturbation in [0, 1) of every entry of A, drawn independently; 0 keeps the
+        ring homogeneous.
+    seed : int, default 0
+        Seed of the jitter (a whole number >= 0).
+
+    Returns
+    -------
+    Plant
+        Named ``ring<n>`` (with ``-jitter<j>-seed<s>`` appended when jittered).
+
+    Raises
+    ------
+    InputError
+        Fewer than 3 nodes, a negative or non-finite spectral radius, a jitter outside [0, 1), a
+        negative seed, or an actuated node out of range or listed twice.
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> plant = mc.ring()
+    >>> plant.name, plant.n_nodes, plant.actuated_nodes.tolist()
+    ('ring8', 8, [0, 2, 4, 6])
+    >>> plant.B.shape
+    (8, 4)
+    >>> mc.ring(6, actuated="all", jitter=0.1, seed=1).name
+    'ring6-jitter0.1-seed1'
+    """
     n = _check_count("ring nodes", n, minimum=3)
     a = _check_radius(spectral_radius)
     jitter, seed = _check_jitter(jitter, seed)
@@ -361,7 +462,40 @@ def ring(n: int = 8, spectral_radius: float = 1.8, actuated="even", jitter: floa
 
 
 def chain(n: int = 8, spectral_radius: float = 1.8, actuated="even", jitter: float = 0.0, seed: int = 0) -> Plant:
-    """A path of n nodes, A = s (I + adjacency) scaled to spectral radius a (then jittered)."""
+    """A chain plant: n nodes on a path, A = s (I + adjacency) scaled to spectral radius a.
+
+    One state per node; the scale s makes the spectral radius of A exactly a before any jitter.
+
+    Parameters
+    ----------
+    n : int, default 8
+        Number of nodes, at least 2.
+    spectral_radius : float, default 1.8
+        The spectral radius a of A (finite, >= 0).
+    actuated : {"even", "odd", "all"} or sequence of int, default "even"
+        The actuated nodes (0-based).
+    jitter : float, default 0.0
+        Relative perturbation in [0, 1) of every entry of A.
+    seed : int, default 0
+        Seed of the jitter.
+
+    Returns
+    -------
+    Plant
+        Named ``chain<n>``.
+
+    Raises
+    ------
+    InputError
+        Fewer than 2 nodes, or a radius, jitter, seed or actuated set out of range (as for `ring`).
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> plant = mc.chain(5)
+    >>> plant.name, plant.n_states, plant.actuated_nodes.tolist()
+    ('chain5', 5, [0, 2, 4])
+    """
     n = _check_count("chain nodes", n, minimum=2)
     a = _check_radius(spectral_radius)
     jitter, seed = _check_jitter(jitter, seed)
@@ -374,13 +508,54 @@ def chain(n: int = 8, spectral_radius: float = 1.8, actuated="even", jitter: flo
 
 def grid(rows: int, cols: int | None = None, spectral_radius: float = 1.8, actuated="even",
          jitter: float = 0.0, seed: int = 0, periodic: bool = False) -> Plant:
-    """A rows x cols 2-D grid (node index r*cols + c), A = s (I + adjacency) scaled to radius a
-    (then jittered). `periodic` adds the wrap-around edges in both directions: a torus (rows, cols >= 3),
-    named torus<rows>x<cols>."""
+    """A 2-D grid plant of rows x cols nodes, A = s (I + adjacency) scaled to spectral radius a.
+
+    Node r*cols + c sits at row r, column c (0-based), one state per node. With `periodic` the
+    wrap-around edges in both directions make it a torus.
+
+    Parameters
+    ----------
+    rows : int
+        Number of rows, at least 1.
+    cols : int, optional
+        Number of columns, at least 1 (default: `rows`); rows * cols must be at least 2.
+    spectral_radius : float, default 1.8
+        The spectral radius a of A (finite, >= 0).
+    actuated : {"even", "odd", "all"} or sequence of int, default "even"
+        The actuated nodes (0-based node indices).
+    jitter : float, default 0.0
+        Relative perturbation in [0, 1) of every entry of A.
+    seed : int, default 0
+        Seed of the jitter.
+    periodic : bool, default False
+        Add the wrap-around edges (a torus; needs rows, cols >= 3).
+
+    Returns
+    -------
+    Plant
+        Named ``grid<rows>x<cols>``, or ``torus<rows>x<cols>`` when periodic.
+
+    Raises
+    ------
+    TypeError
+        `periodic` is not a bool.
+    InputError
+        Too few rows, columns or nodes, a torus smaller than 3 x 3, or a radius, jitter, seed or
+        actuated set out of range.
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> plant = mc.grid(3, 4)
+    >>> plant.name, plant.n_nodes, plant.topology.number_of_edges()
+    ('grid3x4', 12, 17)
+    >>> mc.grid(3, periodic=True).topology.number_of_edges()
+    18
+    """
     rows = _check_count("grid rows", rows, minimum=1)
     cols = rows if cols is None else _check_count("grid cols", cols, minimum=1)
     if not isinstance(periodic, (bool, np.bool_)):
-        raise InputError(f"periodic must be True or False, got {periodic!r}")
+        raise TypeError(f"periodic must be True or False, got {periodic!r}")
     if rows * cols < 2:
         raise InputError("a grid needs at least 2 nodes; use rows, cols >= 1 with rows*cols >= 2")
     if periodic and min(rows, cols) < 3:
@@ -418,10 +593,53 @@ def _grid_topology(rows: int, cols: int, periodic: bool = False) -> nx.Graph:
 
 def from_graph(graph: nx.Graph, actuated="all", weight: str = "weight", self_weight: float | None = None,
                spectral_radius: float | None = None, name: str = "graph") -> Plant:
-    """A plant on any networkx graph: A[i, j] = edge weight (default 1), A[i, i] = self-loop weight
-    or `self_weight`; optionally rescaled to a spectral radius. Nodes are relabeled 0..N-1 in sorted
-    order; the original labels are kept in `node_labels`."""
-    if not isinstance(graph, nx.Graph) or graph.number_of_nodes() == 0:
+    """A plant on any networkx graph: A[i, j] is the weight of edge (i, j), one state per node.
+
+    A[i, j] = A[j, i] = the edge's weight (default 1), A[i, i] = the self-loop's weight or
+    `self_weight`; optionally A is rescaled to a spectral radius. A directed graph is made
+    undirected. Nodes are relabeled 0..N-1 in sorted order; the original labels are kept in
+    `Plant.node_labels`.
+
+    Parameters
+    ----------
+    graph : networkx.Graph
+        A non-empty graph; its nodes become the plant's nodes.
+    actuated : {"all", "even", "odd"} or sequence of int, default "all"
+        The actuated nodes, as 0-based indices into the sorted node labels.
+    weight : str, default "weight"
+        The edge attribute holding the weight (edges without it weigh 1).
+    self_weight : float, optional
+        The diagonal entry of every node without a self-loop (None: 0).
+    spectral_radius : float, optional
+        Rescale A to this spectral radius (None: keep the weights as given).
+    name : str, default "graph"
+        The plant's name.
+
+    Returns
+    -------
+    Plant
+
+    Raises
+    ------
+    TypeError
+        `graph` is not a networkx graph.
+    InputError
+        An empty graph, a non-finite or out-of-range weight, an A that cannot be rescaled (all
+        eigenvalues 0), or an actuated set out of range.
+
+    Examples
+    --------
+    >>> import networkx as nx, numpy as np
+    >>> import mesocircuit as mc
+    >>> plant = mc.from_graph(nx.Graph([("a", "b"), ("b", "c")]), actuated=[1], spectral_radius=1.5)
+    >>> plant.node_labels, plant.actuated_nodes.tolist()
+    (('a', 'b', 'c'), [1])
+    >>> round(float(np.abs(np.linalg.eigvals(plant.dense_A())).max()), 6)
+    1.5
+    """
+    if not isinstance(graph, nx.Graph):
+        raise TypeError(f"from_graph needs a networkx graph, got {type(graph).__name__}")
+    if graph.number_of_nodes() == 0:
         raise InputError("from_graph needs a non-empty networkx graph")
     if graph.is_directed():
         graph = graph.to_undirected()

@@ -1,0 +1,92 @@
+"""The API reference lives in the docstrings: every name in `mesocircuit.__all__` carries a numpydoc
+docstring (a summary line, Parameters, Returns, Examples; Attributes for result classes), and every
+example in them runs here as a doctest, as `make test` runs it."""
+
+import doctest
+import inspect
+import re
+
+import pytest
+
+import mesocircuit as mc
+
+# Names whose docstrings wait in docs/_pending_docstrings.md: the output-feedback fold (issue 30,
+# item 1) is moving and rewriting these objects at the same time, so their new docstrings are applied
+# once that work lands. Remove a name from here when its docstring is in place.
+PENDING = {"compile_maps", "CompiledController", "run", "Result", "codegen", "to_html"}
+
+# Exceptions are raised, not built by users: a summary and an example suffice.
+EXCEPTIONS = {name for name in mc.__all__ if isinstance(getattr(mc, name), type)
+              and issubclass(getattr(mc, name), BaseException)}
+
+
+def _doc(name: str) -> str:
+    return inspect.getdoc(getattr(mc, name)) or ""
+
+
+def _has_section(doc: str, title: str) -> bool:
+    return re.search(rf"^{title}\n-{{{len(title)}}}\s*$", doc, flags=re.MULTILINE) is not None
+
+
+def _parameters(obj) -> list:
+    try:
+        signature = inspect.signature(obj)
+    except (TypeError, ValueError):
+        return []
+    return [p for p in signature.parameters.values() if p.name != "self"]
+
+
+def _returns(obj) -> bool:
+    """A function returns something unless its annotation says None."""
+    try:
+        annotation = inspect.signature(obj).return_annotation
+    except (TypeError, ValueError):
+        return True
+    return annotation not in (None, "None", type(None))
+
+
+@pytest.mark.parametrize("name", sorted(set(mc.__all__) - PENDING))
+def test_every_public_name_has_a_numpydoc_docstring(name):
+    obj = getattr(mc, name)
+    doc = _doc(name)
+    assert doc, f"{name} has no docstring"
+    summary = doc.splitlines()[0]
+    assert summary.strip() and (len(doc.splitlines()) == 1 or not doc.splitlines()[1].strip()), \
+        f"{name}: the docstring must open with a one-line summary followed by a blank line"
+    missing = []
+    if not _has_section(doc, "Examples"):
+        missing.append("Examples")
+    if inspect.isclass(obj):
+        if name not in EXCEPTIONS and not (_has_section(doc, "Attributes") or _has_section(doc, "Parameters")):
+            missing.append("Attributes")
+    else:
+        if _parameters(obj) and not _has_section(doc, "Parameters"):
+            missing.append("Parameters")
+        if _returns(obj) and not _has_section(doc, "Returns"):
+            missing.append("Returns")
+    assert not missing, f"{name}: the docstring lacks the section(s) {', '.join(missing)}"
+
+
+def test_pending_names_are_still_public_and_waiting():
+    """Each pending name exists and has its text in docs/_pending_docstrings.md."""
+    from pathlib import Path
+
+    pending = (Path(__file__).resolve().parents[1] / "docs" / "_pending_docstrings.md").read_text()
+    for name in PENDING:
+        assert name in mc.__all__, f"{name} is no longer public: drop it from PENDING"
+        assert re.search(rf"^## `?{name}`?\s*$", pending, flags=re.MULTILINE), f"{name}: no pending text"
+
+
+@pytest.mark.parametrize("name", sorted(mc.__all__))
+def test_docstring_examples_run(name):
+    obj = getattr(mc, name)
+    finder = doctest.DocTestFinder(recurse=False, exclude_empty=True)
+    tests = finder.find(obj, name=f"mesocircuit.{name}", globs={"mc": mc, "mesocircuit": mc})
+    if name not in PENDING:
+        assert tests and tests[0].examples, f"{name}: no doctest examples"
+    runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    report = []
+    for test in tests:
+        runner.run(test, out=report.append)
+    results = runner.summarize(verbose=False)
+    assert results.failed == 0, "".join(report)
