@@ -17,12 +17,70 @@ __all__ = ["ClosedLoopMaps", "feasibility_residuals"]
 
 @dataclass(frozen=True, eq=False)
 class ClosedLoopMaps:
-    """Spectral elements R(k) (n_states x n_states) and M(k) (n_inputs x n_states), k = 0..T,
-    each a CSR array holding only support entries. For LQR, `K` is the static gain (u = K x) and
-    R, M its closed-loop impulse response truncated at T.
+    """The closed-loop maps a synthesis returns: spectral elements R(k) and M(k), k = 0..T.
 
-    `state_hops` / `actuator_hops` store hop + 1 for every pair within the largest support radius;
-    the support of R(k) / M(k) is the subset with hop <= `radius[k]` (M(0) only if `m0_free`)."""
+    R(k) is n_states x n_states and M(k) n_inputs x n_states, each a CSR array holding only
+    support entries: for an impulse w(0) = e_j the closed loop gives x(k) = R(k) e_j and
+    u(k) = M(k) e_j. For LQR, `K` is the static gain (u = K x) and R, M its closed-loop impulse
+    response truncated at T. Frozen; made by `synthesize`, not by hand.
+
+    Attributes
+    ----------
+    plant : Plant
+        The plant the maps were synthesized for.
+    problem : SynthesisProblem
+        The problem they solve.
+    R, M : tuple of scipy.sparse.csr_array
+        R[k] and M[k] for k = 0..T.
+    state_hops, actuator_hops : scipy.sparse.csr_array
+        Hop + 1 for every (state, state) and (actuator, state) pair within the largest support
+        radius; the support of R(k) / M(k) is the subset with hop <= ``radius[k]`` (M(0) only
+        when M-Design is causal).
+    radius : numpy.ndarray
+        The support radius in hops for each k (inf: unbounded).
+    h2_cost : float
+        The H2 cost sum_k ||Q^1/2 R(k)||_F^2 + ||R_u^1/2 M(k)||_F^2.
+    lqr_cost : float or None
+        The infinite-horizon LQR cost J_LQR with the same weights (None when not computed).
+    normalized_cost : float or None
+        h2_cost / lqr_cost (None without a reference, or for objectives other than H2).
+    feasibility_residual : numpy.ndarray
+        The largest deviation from R(k+1) = A R(k) + B M(k), per k.
+    residual : scipy.sparse.csr_array or None
+        Delta = A R(T) + B M(T) of a truncated horizon (None for FIR problems).
+    K : numpy.ndarray or None
+        The LQR gain, shape (n_inputs, n_states); None for other methods.
+    solver, backend, status : str
+        The solver used ("columnwise", "cvxpy-clarabel" or "dare"), where the columns ran
+        ("serial", "joblib[k]", "dask") and the solver status.
+    solve_time : float
+        Seconds the solve took.
+    notes : tuple of str
+        What the synthesis wants a reader to know.
+    lqr_method, lqr_note : str
+        How the LQR reference was computed, or why it was skipped.
+    approx, rfd, refine : object or None
+        Records of approximate localization, actuator selection and refinement, when they made
+        these maps.
+    extensions : tuple of str
+        The user hooks the synthesis ran with ("constraints", "objective").
+    method : str
+        The problem's method.
+    horizon, n_states, n_inputs : int
+        T, n and m.
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> maps = mc.synthesize(mc.ring(), mc.SynthesisProblem(locality=2, comm_speed=1))
+    >>> maps.horizon, maps.n_states, maps.n_inputs
+    (20, 8, 4)
+    >>> maps.dense_R().shape          # (T + 1, n, n), index k first
+    (21, 8, 8)
+    >>> import numpy as np
+    >>> maps.R[0].nnz, bool(np.allclose(maps.R[1].toarray(), np.eye(8)))   # SLS: R(0) = 0, R(1) = I
+    (0, True)
+    """
 
     plant: Plant
     problem: SynthesisProblem

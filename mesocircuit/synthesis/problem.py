@@ -27,21 +27,89 @@ SCHEDULER_ENV = "MESOCIRCUIT_SCHEDULER"
 
 @dataclass(frozen=True)
 class SynthesisProblem:
-    """What to synthesize. `locality` d in hops (None: unconstrained), `comm_speed` c in hops per
-    step (None: instantaneous), `act_delay` a in steps (the toolboxes' actuation delay),
-    `state_weight` Q (scalar q means qI, or a matrix), `input_weight` R_u (scalar or matrix, > 0),
-    `sense_delay` s in steps (a state reaches its own node's controller s steps late: M(k)[p, j] = 0
-    unless k - 1 >= s + lambda(hop), DESIGN.md section 3; M-Design: k >= s + lambda).
-    `objective`: "h2" (default), "hinf" or "l1"; `l1_weight` mu > 0 with "h2" minimizes H2 + mu L1
-    (synthesis/objectives.py; all but plain H2 are solved as one cvxpy/Clarabel problem).
-    `approx_locality` rob_coeff > 0 (None: off) relaxes the SLS recursion to R(k+1) = A R(k) + B M(k) + Delta(k)
-    and adds rob_coeff * ||[Delta(0) .. Delta(T)]||_inf to the H2 cost (approximate localization, approx_local.py).
-    `rfd` lambda (None: off) adds lambda * sum_p ||row p of M|| and re-solves with the surviving actuators,
-    `rfd_variant` "all-k" or SLSpy's "m1" rule for which survive (synthesis/rfd.py).
-    `locality_graph` "undirected" (default: hops on the plant's topology, communication both ways) or
-    "directed" (hops along the plant's couplings j -> i, A[i, j] != 0, as SLSpy's d-localization counts them):
-    the hop of every support (R, M, output feedback's N, L) and of every link latency (DESIGN.md section 2).
-    How to solve it (solver, processes, progress bar) is a separate `RunSettings`."""
+    """What to synthesize: the method, horizon, locality, delays, weights and objective.
+
+    The mathematics of one design; how to solve it (solver, processes, progress bar) is a separate
+    `RunSettings`. Frozen and checked when built. With locality d, communication speed c and
+    actuation delay a, R(k)[i, j] may be nonzero only if hop(i, j) <= min(d, floor(c (k - a)))
+    (negative floors count as 0), and M(k)[p, j] only where R(k) may be nonzero for a state at the
+    node of actuator p. The sensing delay s adds, for M(k)[p, j], k - 1 >= s + lambda(hop) (M-Design:
+    k >= s + lambda), with lambda the link latency; see the conventions page.
+
+    Parameters
+    ----------
+    method : {"sls", "mdesign", "lqr"}, default "sls"
+        SLS state feedback through R and M, M-Design (u = M w, disturbances sensed) or LQR (the
+        static DARE gain u = K x, which ignores the locality and delays).
+    horizon : int, default 20
+        The horizon T >= 1: maps R(k), M(k) for k = 0..T.
+    locality : int, optional
+        The locality d in hops, >= 0 (None: unconstrained).
+    comm_speed : float, optional
+        The communication speed c in hops per step, > 0 (None or inf: instantaneous).
+    act_delay : int, default 0
+        The toolboxes' actuation delay a in steps, 0 <= a <= T.
+    fir : bool, default False
+        Require A R(T) + B M(T) = 0 (a finite impulse response); otherwise the horizon is
+        truncated and the residual is reported.
+    state_weight : float or array_like, default 1.0
+        Q: a scalar q >= 0 means q I, or an (n_states, n_states) matrix.
+    input_weight : float or array_like, default 1e-6
+        R_u: a scalar > 0 means R_u = r I, or an (n_inputs, n_inputs) matrix.
+    causal : bool, default True
+        M-Design only: let M(0) be nonzero (the disturbance is sensed in the same step); False is
+        the strictly causal variant.
+    sense_delay : int, default 0
+        The sensing delay s in steps, 0 <= s <= T.
+    objective : {"h2", "hinf", "l1"}, default "h2"
+        The closed-loop norm to minimize; all but plain H2 are solved as one cvxpy problem.
+    l1_weight : float, default 0.0
+        mu > 0 with objective "h2" minimizes H2 + mu L1.
+    approx_locality : float, optional
+        rob_coeff > 0 relaxes the recursion to R(k+1) = A R(k) + B M(k) + Delta(k) and adds
+        rob_coeff * ||[Delta(0) .. Delta(T)]||_inf to the cost (approximate localization;
+        None: off).
+    rfd : float, optional
+        lambda > 0 adds lambda * sum_p ||row p of M|| (regularization for design, choosing the
+        actuators) and re-solves with the surviving actuators (None: off).
+    rfd_variant : {"all-k", "m1"}, default "all-k"
+        Which rule decides the surviving actuators: every k, or SLSpy's M(1) rule.
+    locality_graph : {"undirected", "directed"}, default "undirected"
+        Count hops on the plant's topology (communication both ways) or along the plant's
+        couplings j -> i (A[i, j] != 0, as SLSpy's d-localization does), for every support and
+        link latency.
+
+    Attributes
+    ----------
+    method : Method
+        A str enum, equal to and written as its name ("sls", "mdesign", "lqr").
+    horizon, locality, comm_speed, act_delay, fir, state_weight, input_weight, causal
+        As given (an infinite `comm_speed` becomes None).
+    sense_delay, objective, l1_weight, approx_locality, rfd, rfd_variant, locality_graph
+        As given.
+    T : int
+        The horizon as an int.
+    directed : bool
+        Whether the supports count hops along the directed couplings.
+
+    Raises
+    ------
+    InputError
+        An unknown method, objective or locality graph; an integer field that is not an integer
+        or out of range; a delay beyond the horizon; a weight that is not finite, negative (Q), not
+        positive (R_u) or of the wrong shape; a non-positive communication speed.
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> problem = mc.SynthesisProblem(locality=2, comm_speed=1, horizon=20)
+    >>> str(problem.method), problem.T, problem.locality
+    ('sls', 20, 2)
+    >>> problem.radius([0, 1, 2, 3]).tolist()    # support radius of R(k), in hops
+    [0.0, 1.0, 2.0, 2.0]
+    >>> problem.replace(method="lqr").method == "lqr"
+    True
+    """
 
     method: str = "sls"
     horizon: int = 20
@@ -153,13 +221,50 @@ class SynthesisProblem:
 
 @dataclass(frozen=True)
 class RunSettings:
-    """How to solve a problem; none of it changes R, M or K. `solver`: "auto"/"columnwise"
-    (a direct KKT solve per column) or "cvxpy" (one Clarabel solve); `n_jobs`: worker processes for the
-    column-wise solver (None: automatic, -1: all cores; never more than the cores and the tasks, see
-    `worker_count`); `scheduler`: a Dask address to spread columns over (Python code, --scheduler or the
-    environment variable MESOCIRCUIT_SCHEDULER may name one, a spec file may not); `quiet`: no progress bar; `lqr_reference`: compute the LQR cost that normalizes the H2 cost
-    (None: when the plant is small enough); `share_identical`: columns with identical neighbourhoods
-    share one solve (exact; off only to measure the saving)."""
+    """How to solve a synthesis problem: solver, processes, progress; none of it changes R, M or K.
+
+    Parameters
+    ----------
+    solver : {"auto", "columnwise", "cvxpy"}, default "auto"
+        "auto" and "columnwise" solve each column by a direct KKT solve; "cvxpy" solves one
+        Clarabel problem (objectives other than H2 always do).
+    n_jobs : int, optional
+        Worker processes for the column-wise solver (None: automatic, 1: serial, -1: all cores);
+        never more than the cores and the columns.
+    scheduler : str, optional
+        A Dask scheduler address (e.g. ``"tcp://127.0.0.1:8786"``) to spread the columns over.
+        Python code, ``--scheduler`` or the environment variable MESOCIRCUIT_SCHEDULER may name
+        one; a spec file may not.
+    quiet : bool, default True
+        No progress bar.
+    lqr_reference : bool, optional
+        Compute the LQR cost J_LQR that normalizes the H2 cost (None: when the plant is small
+        enough).
+    share_identical : bool, default True
+        Columns with identical neighbourhoods share one solve (exact; turn off only to measure
+        the saving).
+
+    Attributes
+    ----------
+    solver, n_jobs, scheduler, quiet, lqr_reference, share_identical
+        As given.
+
+    Raises
+    ------
+    InputError
+        An unknown solver, an n_jobs of 0 or below -1 or not an integer, a scheduler that is not a
+        Dask address, or a flag that is not a bool.
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> settings = mc.RunSettings(n_jobs=1)
+    >>> settings.solver, settings.quiet
+    ('auto', True)
+    >>> maps = mc.synthesize(mc.ring(), mc.SynthesisProblem(locality=2, comm_speed=1), settings)
+    >>> maps.backend
+    'serial'
+    """
 
     solver: str = "auto"
     n_jobs: int | None = None

@@ -34,18 +34,62 @@ __all__ = ["synthesize", "weight_matrices"]
 
 def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | None = None, *,
                extra_constraints=None, extra_objective=None) -> ClosedLoopMaps:
-    """Solve the synthesis problem (how: `settings`, default RunSettings()); raise InputError,
-    InfeasibleError or SolverError otherwise. `extra_constraints(R, M)` (a list of cvxpy constraints)
-    and `extra_objective(R, M)` (a scalar convex cvxpy expression, added to the objective) receive
-    the lists of cvxpy expressions R[k], M[k], k = 0..T; with either, the problem is solved as one
-    cvxpy problem (synthesis/extensions.py)."""
+    """Solve a synthesis problem on a plant: the closed-loop maps R(k), M(k), k = 0..T.
+
+    SLS and M-Design minimize the objective over the maps that satisfy the recursion
+    R(k+1) = A R(k) + B M(k) and the locality and delay supports; LQR solves the DARE for the
+    static gain K and stores its impulse response truncated at T. The column-wise solver solves
+    each column (one disturbance) on its own, in parallel where `settings` allow.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant to control.
+    problem : SynthesisProblem
+        What to synthesize.
+    settings : RunSettings, optional
+        How to solve it (default: ``RunSettings()``, serial or automatic workers, quiet).
+    extra_constraints : callable, optional
+        ``extra_constraints(R, M)`` returns a list of cvxpy constraints on the lists of cvxpy
+        expressions R[k], M[k], k = 0..T; the problem is then solved as one cvxpy problem.
+    extra_objective : callable, optional
+        ``extra_objective(R, M)`` returns a scalar convex cvxpy expression added to the objective.
+
+    Returns
+    -------
+    ClosedLoopMaps
+        The spectral elements, their supports, the H2 cost and the LQR reference.
+
+    Raises
+    ------
+    TypeError
+        `plant`, `problem` or `settings` of the wrong type, or an extension that is not callable.
+    InputError
+        A problem that does not fit the plant (weights of the wrong shape, a disconnected plant
+        without a locality bound) or too large for this machine (`SizeError`).
+    InfeasibleError
+        No maps satisfy the constraints (e.g. an FIR horizon the plant cannot reach); the message
+        names the cause and the relaxations checked to work.
+    SolverError
+        The solver returned no usable solution (`NumericalError` for a numerical failure).
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> problem = mc.SynthesisProblem(method="sls", horizon=20, locality=2, comm_speed=1)
+    >>> maps = mc.synthesize(mc.ring(), problem)
+    >>> len(maps.R), maps.R[1].shape, maps.M[1].shape
+    (21, (8, 8), (4, 8))
+    >>> round(maps.normalized_cost, 3)      # J / J_LQR, the paper's 1.037
+    1.037
+    """
     if not isinstance(plant, Plant):
-        raise InputError(f"synthesize needs a Plant, got {type(plant).__name__}")
+        raise TypeError(f"synthesize needs a Plant, got {type(plant).__name__}")
     if not isinstance(problem, SynthesisProblem):
-        raise InputError(f"synthesize needs a SynthesisProblem, got {type(problem).__name__}")
+        raise TypeError(f"synthesize needs a SynthesisProblem, got {type(problem).__name__}")
     settings = RunSettings() if settings is None else settings
     if not isinstance(settings, RunSettings):
-        raise InputError(f"synthesize needs RunSettings (or None), got {type(settings).__name__}")
+        raise TypeError(f"synthesize needs RunSettings (or None), got {type(settings).__name__}")
     ext = check_extensions(extra_constraints, extra_objective, problem)
     if problem.rfd is not None and problem.method != Method.LQR:
         from mesocircuit.synthesis.rfd import synthesize_rfd  # penalized stage, kept actuators, re-solve

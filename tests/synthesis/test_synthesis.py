@@ -197,7 +197,7 @@ def test_run_settings_are_not_part_of_the_problem(paper_problem):
     plain = synthesize(ring(), paper_problem())
     tuned = synthesize(ring(), paper_problem(), RunSettings(solver="columnwise", n_jobs=1, quiet=True))
     assert plain.problem == tuned.problem and plain.h2_cost == tuned.h2_cost
-    with pytest.raises(InputError, match="RunSettings"):
+    with pytest.raises(TypeError, match="RunSettings"):
         synthesize(ring(), paper_problem(), settings={"solver": "cvxpy"})
 
 
@@ -215,9 +215,10 @@ def test_weights_that_do_not_fit_the_plant_are_refused(kwargs, words):
 
 
 def test_synthesize_refuses_arguments_of_the_wrong_kind():
-    with pytest.raises(InputError, match="needs a Plant"):
+    # a wrong type is a TypeError (a wrong value of the right type is an InputError)
+    with pytest.raises(TypeError, match="needs a Plant"):
         synthesize(np.eye(3), SynthesisProblem())
-    with pytest.raises(InputError, match="needs a SynthesisProblem"):
+    with pytest.raises(TypeError, match="needs a SynthesisProblem"):
         synthesize(ring(), {"locality": 2})
 
 
