@@ -133,9 +133,48 @@ def _is_outfb(kinds: dict) -> bool:
 
 
 def controller_equations(graph: SignalGraph, node: int) -> NodeEquations:
-    """The equations of every summer at `node`: delta-hat, x-hat and actuator summers, e.g.
-    "u_2(t) = -0.88*dhat_2(t) - 0.6*dhat_1(t-1)" (0-based indices, 4 significant digits); of an
-    output-feedback graph, its measurement, beta and actuator summers (module docstring)."""
+    """The equations of every summer at one node of a compiled controller.
+
+    For state feedback the delta-hat, x-hat and actuator summers, e.g.
+    ``u_2(t) = -0.88*dhat_2(t) - 0.6*dhat_1(t-1)``; for output feedback the measurement, beta
+    and actuator summers. Indices are 0-based; the text rounds coefficients to 4 significant
+    digits, the sympy equations keep full precision (sympy is imported on the first call).
+
+    Parameters
+    ----------
+    graph : SignalGraph
+        A compiled graph (``CompiledController.graph``).
+    node : int
+        The network node, 0-based.
+
+    Returns
+    -------
+    NodeEquations
+        ``node``, ``text`` (one plain line per summer, after a comment line), ``latex`` (one line
+        per summer), ``equations`` (sympy ``Eq`` objects) and ``note``.
+
+    Raises
+    ------
+    TypeError
+        `graph` is not a SignalGraph.
+    InputError
+        A node that is not an integer in 0..n_nodes-1.
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> compiled = mc.compile_spec(mc.load_spec(mc.example_path("paper_ring.toml")))
+    >>> eqs = mc.controller_equations(compiled.graph, 2)
+    >>> for line in eqs.text.splitlines()[:3]:
+    ...     print(line[:40])
+    # node 2 (indices are 0-based; coefficie
+    dhat_2(t) = x_2(t) - xhat_2(t)
+    xhat_2(t) = -0.2825*dhat_2(t-1) - 0.0896
+    >>> len(eqs.equations)      # the delta-hat, x-hat and actuator summers
+    3
+    """
+    if not isinstance(graph, SignalGraph):
+        raise TypeError(f"controller_equations needs a SignalGraph (from compile_maps), got {type(graph).__name__}")
     n_nodes = graph.n_nodes
     if isinstance(node, bool) or not isinstance(node, (int, np.integer)) or not (0 <= node < n_nodes):
         raise InputError(f"node must be an integer in 0..{n_nodes - 1}, got {node!r}")

@@ -204,9 +204,44 @@ def _modal_delta(delta: SpectralRadius, delta_matrix, plant, where: str) -> Spec
 
 
 def numerical_health(graph: SignalGraph, maps=None) -> HealthReport:
-    """Health of the loop a compiled graph implements, always from the gains it holds (read back by
-    the realization it records) with the plant's A and B. `maps`, when given, are only checked to
-    belong to the graph: the design's own health is implementation_health(maps)."""
+    """The numerical health of the loop a compiled graph implements: spectral radius and stability.
+
+    Always computed from the gains the graph holds (read back by the realization it records)
+    with the plant's A and B, so it describes what was compiled, dropped gains included. For a
+    truncated SLS design it also reports the residual Delta = A R(T) + B M(T) and its spectral
+    radius.
+
+    Parameters
+    ----------
+    graph : SignalGraph
+        A compiled graph with its plant (``CompiledController.graph``).
+    maps : ClosedLoopMaps, optional
+        When given, only checked to belong to the graph.
+
+    Returns
+    -------
+    HealthReport
+        ``spectral_radius`` (with ``bounds`` and ``exact``), ``stable``, ``truncated``,
+        ``residual_norm``, ``delta_radius``, a ``note`` and a ``warning`` (None when healthy);
+        NaN radius when the graph records no method, horizon or plant matrices.
+
+    Raises
+    ------
+    TypeError
+        `graph` is not a SignalGraph.
+    InputError
+        `maps` that do not belong to the graph.
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> compiled = mc.compile_spec(mc.load_spec(mc.example_path("paper_ring.toml")))
+    >>> health = mc.numerical_health(compiled.graph)
+    >>> health.stable, round(health.spectral_radius, 2), health.truncated
+    (True, 0.6, True)
+    """
+    if not isinstance(graph, SignalGraph):
+        raise TypeError(f"numerical_health needs a SignalGraph (from compile_maps), got {type(graph).__name__}")
     if maps is not None:
         check_maps(graph, maps, "numerical_health")
     method = graph.method

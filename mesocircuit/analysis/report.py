@@ -29,9 +29,46 @@ REALIZATION_SLACK = 1e-9
 
 @dataclass(frozen=True, eq=False)
 class AnalysisReport:
-    """All passes on one graph. `blocks` / `edges`: counts by BlockKind / EdgeClass name;
-    `realization` is None when it was not run (no plant, no maps, or realization=False);
-    `method` is None when the graph does not record it."""
+    """The results of every analysis pass on one compiled graph, as `analyze` returns them.
+
+    Frozen. `to_dict()` gives the nested plain-Python form of the JSON report; in a notebook it
+    shows as a table.
+
+    Attributes
+    ----------
+    classification : EdgeClassification
+        The class of every edge (forward path, predictive IFP, communicative IFP, plant).
+    pathways : PathwayCounts
+        The pathway counts: ``realized`` (and ``allowed``, None without maps) as dicts over
+        "forward", "predictive_ifp" and "communicative_ifp", their ratios and the links.
+    memory : MemoryReport
+        Memory cells per node (``cells_per_node``), link elements and the ``total``.
+    causality : CausalityReport
+        ``ok`` when the graph has no algebraic loop and every gain reads a lag its link can
+        deliver; otherwise the ``violations``, port by port.
+    realization : RealizationReport or None
+        The largest deviation (``max_error``) of the executed closed loop from the designed maps,
+        over every impulse and k = 0..T; None when it was not run (no plant, no maps, or
+        ``realization=False``).
+    blocks : dict of str to int
+        Block counts by kind name ("SENSOR", "GAIN", "DELAY", ...).
+    edges : dict of str to int
+        Edge counts by class name ("FORWARD", "PREDICTIVE_IFP", "COMMUNICATIVE_IFP", "PLANT").
+    method : str or None
+        The method the graph records (None when it records none).
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> compiled = mc.compile_spec(mc.load_spec(mc.example_path("paper_ring.toml")))
+    >>> report = mc.analyze(compiled.graph, compiled.maps)
+    >>> report.pathways.realized
+    {'forward': 4, 'predictive_ifp': 8, 'communicative_ifp': 32}
+    >>> report.causality.ok, report.memory.total, report.blocks["LINK"]
+    (True, 740, 32)
+    >>> sorted(report.to_dict())
+    ['causality', 'graph', 'memory', 'method', 'pathways', 'realization']
+    """
 
     classification: EdgeClassification
     pathways: PathwayCounts
@@ -183,12 +220,51 @@ def _sorted(obj):
 
 
 def analyze(graph: SignalGraph, maps=None, realization: bool | None = None, check: bool = True) -> AnalysisReport:
-    """Classify edges (raising ClassificationMismatch on a compiler bug when `check`), count pathways,
-    measure memory, check causality and, when `realization` is not False and the graph has a plant and
-    `maps` are given (CompiledController.maps), re-run every impulse on the executor (None: run it when
-    the graph is causal). Without maps the map-dependent parts (allowed counts, realization) are None."""
+    """Run every analysis pass on a compiled graph: classes, pathways, memory, causality, realization.
+
+    Classifies every edge, counts the pathways (forward paths, predictive and communicative
+    IFPs), measures the memory, checks causality and, when the graph has a plant block and `maps`
+    are given, re-runs every impulse on the executor to measure how far the realized closed loop
+    is from the designed maps. Without maps the map-dependent parts (the allowed counts, the
+    realization check) are None.
+
+    Parameters
+    ----------
+    graph : SignalGraph
+        A compiled graph (``CompiledController.graph``).
+    maps : ClosedLoopMaps, optional
+        The maps the graph was compiled from (``CompiledController.maps``).
+    realization : bool, optional
+        Run the realization check (None: when the graph is causal; False: never).
+    check : bool, default True
+        Check the derived classes against what the compiler intended; a mismatch (a compiler
+        bug) raises ClassificationMismatch.
+
+    Returns
+    -------
+    AnalysisReport
+
+    Raises
+    ------
+    TypeError
+        `graph` is not a SignalGraph.
+    InputError
+        `maps` that do not belong to the graph.
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> compiled = mc.compile_spec(mc.load_spec(mc.example_path("paper_ring.toml")))
+    >>> report = mc.analyze(compiled.graph, compiled.maps)
+    >>> report.pathways.realized["forward"], report.pathways.realized["predictive_ifp"]
+    (4, 8)
+    >>> report.realization.max_error < 1e-8      # the graph realizes the designed maps
+    True
+    >>> mc.analyze(compiled.graph).realization is None    # no maps, no realization check
+    True
+    """
     if not isinstance(graph, SignalGraph):
-        raise InputError(f"analyze needs a SignalGraph (from compile_maps), got {type(graph).__name__}")
+        raise TypeError(f"analyze needs a SignalGraph (from compile_maps), got {type(graph).__name__}")
     chains = trace_chains(graph)   # shared by every pass below (computed once)
     classification = classify_edges(graph, check=check, chains=chains)
     pathways = count_pathways(graph, maps, classification=classification, chains=chains)
