@@ -71,7 +71,7 @@ def _check_spec(spec, what: str) -> None:
     from mesocircuit.spec import Spec
 
     if not isinstance(spec, Spec):
-        raise InputError(f"{what} needs a Spec (from load_spec or spec_from_options), got "
+        raise TypeError(f"{what} needs a Spec (from load_spec or spec_from_options), got "
                          f"{type(spec).__name__}")
 
 

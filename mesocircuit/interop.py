@@ -45,7 +45,7 @@ def from_statespace(sys, state_node=None, actuator_node=None, topology=None, nam
     from mesocircuit.synthesis.plant_files import discretized_plant, plant_from_matrices
 
     if not isinstance(sys, control.StateSpace):
-        raise InputError(f"from_statespace needs a control.StateSpace, got {type(sys).__name__}; convert a "
+        raise TypeError(f"from_statespace needs a control.StateSpace, got {type(sys).__name__}; convert a "
                          f"transfer function with control.ss(tf)")
     continuous = control.isctime(sys, strict=True)
     if continuous and dt is None:
@@ -109,7 +109,7 @@ def _controller_of(source):
 
     graph = source.graph if isinstance(source, (CompiledController, CompiledOutputFeedback)) else source
     if not isinstance(graph, SignalGraph):
-        raise InputError(f"to_statespace needs a compiled controller (compile_maps, compile_output_feedback), a "
+        raise TypeError(f"to_statespace needs a compiled controller (compile_maps, compile_output_feedback), a "
                          f"SignalGraph or ClosedLoopMaps, got {type(source).__name__}")
     real = realization_of_graph(graph, "to_statespace")
     gains = real.read_gains(graph)

@@ -92,5 +92,5 @@ def test_another_method_gets_its_own_realization(wires_spec):
 
 
 def test_a_non_spec_is_refused_with_what_to_pass():
-    with pytest.raises(InputError, match="compile_spec needs a Spec"):
+    with pytest.raises(TypeError, match="compile_spec needs a Spec"):
         compile_spec("paper_ring.toml")

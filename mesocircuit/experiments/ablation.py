@@ -309,7 +309,7 @@ def _graph_of(target, maps=None):
         from mesocircuit.spec import Spec
 
         if not isinstance(target, Spec):
-            raise InputError(f"ablate needs a Spec, a PipelineResult, a CompiledController or a SignalGraph, "
+            raise TypeError(f"ablate needs a Spec, a PipelineResult, a CompiledController or a SignalGraph, "
                              f"got {type(target).__name__}")
         from mesocircuit.methods import Method
 

@@ -217,7 +217,7 @@ def compare(spec, realizations=None, output_feedback: bool | None = None) -> Com
     if isinstance(spec, (str, Path)):
         spec = load_spec(spec)
     if not isinstance(spec, Spec):
-        raise InputError(f"compare needs a Spec (from load_spec or spec_from_options) or a spec file path, "
+        raise TypeError(f"compare needs a Spec (from load_spec or spec_from_options) or a spec file path, "
                          f"got {type(spec).__name__}")
     method = Method(spec.problem.method)
     offered = SLS_REALIZATIONS if method == Method.SLS else (DEFAULT_REALIZATION[method],)

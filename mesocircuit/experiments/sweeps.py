@@ -105,7 +105,7 @@ def sweep(spec, grid: Mapping[str, Sequence] | None = None, *, points: Sequence[
     from mesocircuit.spec import Spec
 
     if not isinstance(spec, Spec):
-        raise InputError(f"sweep needs a Spec (from mesocircuit.spec.load_spec), got {type(spec).__name__}")
+        raise TypeError(f"sweep needs a Spec (from mesocircuit.spec.load_spec), got {type(spec).__name__}")
     if (grid is None) == (points is None):
         raise InputError("give either grid (key -> values, for a cartesian product) or points (a list of "
                          "key -> value mappings)")

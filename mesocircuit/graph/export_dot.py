@@ -122,7 +122,7 @@ def to_dot(graph: SignalGraph, node: int | None = None, edge_class=None) -> grap
     `edge_class` (one EdgeClass per edge, e.g. from the classification pass) colours the edges;
     it defaults to what the compiler intended (graph.intent). Same graph, same DOT source."""
     if not isinstance(graph, SignalGraph):
-        raise InputError(f"to_dot needs a SignalGraph (e.g. compile_maps(...).graph), got {type(graph).__name__}")
+        raise TypeError(f"to_dot needs a SignalGraph (e.g. compile_maps(...).graph), got {type(graph).__name__}")
     classes = _edge_classes(graph, edge_class)
     if node is None:
         return _network_view(graph, classes)
@@ -148,7 +148,7 @@ def svg_bytes(dot) -> bytes:
     elif isinstance(dot, str):
         source = dot
     else:
-        raise InputError(f"render_svg needs a graphviz.Digraph (from to_dot) or DOT text, got {type(dot).__name__}")
+        raise TypeError(f"render_svg needs a graphviz.Digraph (from to_dot) or DOT text, got {type(dot).__name__}")
     exe = graphviz_pure_executable()
     if exe is None:
         raise MesocircuitError(

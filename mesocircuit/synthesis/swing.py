@@ -29,7 +29,9 @@ def swing_plant(graph: nx.Graph, inertia, damping, dt: float = 0.1, generators=N
     each line is the edge attribute `susceptance` (default 1). `generators` lists the 0-based buses
     with an actuator (default: every bus); its input drives that bus's frequency (and, through the
     semi-implicit step, its angle). States are ordered (theta_0, omega_0, theta_1, omega_1, ...)."""
-    if not isinstance(graph, nx.Graph) or graph.number_of_nodes() < 2:
+    if not isinstance(graph, nx.Graph):
+        raise TypeError(f"swing_plant needs a networkx graph of the buses, got {type(graph).__name__}")
+    if graph.number_of_nodes() < 2:
         raise InputError("swing_plant needs a networkx graph with at least 2 buses")
     labels = tuple(sorted(graph.nodes))
     index = {label: i for i, label in enumerate(labels)}
