@@ -58,11 +58,51 @@ class Trace:
 
 def simulate(graph: SignalGraph | LoweredGraph, w, steps: int | None = None,
              executor: str = "vectorized") -> Trace:
-    """Run graph + plant on disturbances `w` (shape (steps, n_states), w[t] = w(t)) from rest.
+    """Run a compiled graph in closed loop with its plant block, from rest, on disturbances `w`.
 
-    `steps` defaults to len(w); if given, w must have exactly that many rows. `executor` is
-    "vectorized" (sparse lowered step; default) or "reference" (block-by-block interpreter). A
-    LoweredGraph (from lower(graph)) may be passed instead of the graph to skip lowering again."""
+    x(t+1) = A x(t) + B u(t) + w(t) with x(0) = 0 and every delay and link at 0; u(t) is what the
+    graph's controller computes. For an impulse w(0) = e_j the run reproduces the designed maps:
+    x(k) = R(k) e_j and u(k) = M(k) e_j.
+
+    Parameters
+    ----------
+    graph : SignalGraph or LoweredGraph
+        A graph with a plant block (``CompiledController.graph``), or a LoweredGraph (from
+        ``lower(graph)``) to skip lowering it again.
+    w : array_like, shape (steps, n_states)
+        The disturbance, ``w[t]`` = w(t).
+    steps : int, optional
+        The number of steps (default ``len(w)``); if given, `w` must have exactly that many rows.
+    executor : {"vectorized", "reference"}, default "vectorized"
+        The sparse lowered step, or the block-by-block interpreter (SignalGraph only).
+
+    Returns
+    -------
+    Trace
+        ``x`` (steps, n_states) with ``x[t]`` = x(t) (so ``x[0]`` = 0), ``x_final`` = x(steps),
+        ``u`` (steps, n_inputs), ``dhat`` and ``xhat`` (steps, n_states), and ``executor``.
+
+    Raises
+    ------
+    TypeError
+        `graph` is neither a SignalGraph nor a LoweredGraph.
+    InputError
+        A graph without a plant block, an unknown executor, or a `w` of the wrong shape or with
+        NaN or inf entries.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import mesocircuit as mc
+    >>> compiled = mc.compile_spec(mc.load_spec(mc.example_path("paper_ring.toml")))
+    >>> w = np.zeros((21, 8))
+    >>> w[0, 3] = 1.0                     # an impulse at node 3
+    >>> trace = mc.simulate(compiled.graph, w)
+    >>> trace.x.shape, trace.u.shape
+    ((21, 8), (21, 4))
+    >>> bool(np.allclose(trace.x[5], compiled.maps.R[5].toarray()[:, 3]))    # x(5) = R(5) e_3
+    True
+    """
     if executor not in EXECUTORS:
         raise InputError(f"executor must be one of {EXECUTORS}, got {executor!r}")
     if isinstance(graph, LoweredGraph):

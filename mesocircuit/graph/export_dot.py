@@ -116,11 +116,44 @@ _DRAWING = {int(k): v for k, v in _DRAWING.items()}
 
 
 def to_dot(graph: SignalGraph, node: int | None = None, edge_class=None) -> graphviz.Digraph:
-    """A Graphviz drawing of `graph`: with `node`, that node's full mesocircuit (cluster
-    'cluster_node_<node>') and its links to and from its neighbours; without, the network view
-    (one cluster per node with a summary, one edge per (source, reader) pair of nodes).
-    `edge_class` (one EdgeClass per edge, e.g. from the classification pass) colours the edges;
-    it defaults to what the compiler intended (graph.intent). Same graph, same DOT source."""
+    """A Graphviz drawing of a compiled graph: the network view, or one node's mesocircuit.
+
+    With `node`, that node's full mesocircuit (cluster ``cluster_node_<node>``: sensors, summers,
+    gains, delay lines, actuators) and its links to and from its neighbours; without, the network
+    view (one cluster per node with a summary, one edge per (source, reader) pair of nodes). Edges
+    are coloured by class. The same graph always gives the same DOT source; `render_svg` lays it
+    out.
+
+    Parameters
+    ----------
+    graph : SignalGraph
+        A compiled graph (``CompiledController.graph``).
+    node : int, optional
+        The node to draw in full (0-based); None draws the network view.
+    edge_class : sequence of EdgeClass, optional
+        One class per edge (e.g. ``analyze(graph).classification``'s) to colour the edges by;
+        default: what the compiler intended (``graph.intent``).
+
+    Returns
+    -------
+    graphviz.Digraph
+
+    Raises
+    ------
+    TypeError
+        `graph` is not a SignalGraph.
+    InputError
+        A node that is not an integer in 0..n_nodes-1, an `edge_class` of the wrong length or
+        kind, or a network view too large to draw.
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> compiled = mc.compile_spec(mc.load_spec(mc.example_path("paper_ring.toml")))
+    >>> dot = mc.to_dot(compiled.graph, node=2)
+    >>> dot.source.startswith("digraph"), "cluster_node_2" in dot.source
+    (True, True)
+    """
     if not isinstance(graph, SignalGraph):
         raise TypeError(f"to_dot needs a SignalGraph (e.g. compile_maps(...).graph), got {type(graph).__name__}")
     classes = _edge_classes(graph, edge_class)
@@ -130,8 +163,44 @@ def to_dot(graph: SignalGraph, node: int | None = None, edge_class=None) -> grap
 
 
 def render_svg(dot, path) -> Path:
-    """Lay out `dot` (a Digraph from to_dot, or DOT text) and write the SVG to `path` atomically
-    (an old file stays if anything fails). The layout is done by graphviz-pure, see svg_bytes."""
+    """Lay out a DOT drawing and write it as an SVG file, atomically.
+
+    The layout is done by graphviz-pure (installed with mesocircuit, used even where a system
+    Graphviz exists), so the same drawing gives the same SVG bytes on every machine. An existing
+    file at `path` stays as it was if anything fails.
+
+    Parameters
+    ----------
+    dot : graphviz.Digraph or str
+        A drawing from `to_dot`, or DOT text.
+    path : str or pathlib.Path
+        The SVG file to write; its folder must exist.
+
+    Returns
+    -------
+    pathlib.Path
+        The path written.
+
+    Raises
+    ------
+    TypeError
+        `dot` is neither a graphviz graph nor a str.
+    InputError
+        The folder of `path` does not exist, or the output may not replace what is there (a link,
+        a device).
+    MesocircuitError
+        graphviz-pure is missing or fails on the DOT source.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> import mesocircuit as mc
+    >>> compiled = mc.compile_spec(mc.load_spec(mc.example_path("paper_ring.toml")))
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     svg = mc.render_svg(mc.to_dot(compiled.graph, node=2), pathlib.Path(folder) / "node2.svg")
+    ...     print(svg.name, "<svg" in svg.read_text())
+    node2.svg True
+    """
     folder = Path(path).parent
     if str(folder) and not folder.is_dir():  # fail before the (possibly long) layout
         raise InputError(f"cannot write {path}: the folder {folder} does not exist; create it first")
