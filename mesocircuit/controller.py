@@ -47,11 +47,55 @@ def synthesize_spec(spec, *, plant=None, problem=None, stages=None):
 
 def compile_spec(spec, *, plant=None, problem=None, maps=None, tol: float | None = None, stages=None
                  ) -> SpecController:
-    """Synthesize the spec's problem (unless `maps`, already synthesized for it, are given) and compile
-    the maps with the spec's realization and compile tolerance (`tol` replaces the latter: one
-    synthesis, several tolerances). `plant` and `problem` replace the spec's, as for synthesize_spec;
-    the spec's realization applies to its own method (another method gets that method's default).
-    `stages` (progress.Stages) gets the "size check", "synthesis" and "compile" stages."""
+    """Synthesize a spec's problem and compile the maps, as every command does.
+
+    The size guard first (a problem too large for the machine is refused before any memory is
+    spent), then `synthesize` with the spec's settings (unless `maps`, already synthesized for it,
+    are given), then `compile_maps` with the spec's realization and compile tolerance. The spec's
+    realization applies to its own method; another method gets that method's default.
+
+    Parameters
+    ----------
+    spec : Spec
+        From `load_spec` or `spec_from_options`.
+    plant : Plant, optional
+        Replaces the spec's plant.
+    problem : SynthesisProblem, optional
+        Replaces the spec's problem.
+    maps : ClosedLoopMaps, optional
+        Maps already synthesized for this spec: compile them only (not together with `plant` or
+        `problem`).
+    tol : float, optional
+        Replaces the spec's compile tolerance (one synthesis, several tolerances).
+    stages : progress.Stages, optional
+        Receives the "size check", "synthesis" and "compile" stages.
+
+    Returns
+    -------
+    SpecController
+        ``maps`` (ClosedLoopMaps), ``compiled`` (CompiledController), ``graph`` (its SignalGraph)
+        and ``size`` (the size estimate; None when `maps` were given).
+
+    Raises
+    ------
+    TypeError
+        `spec` is not a Spec.
+    InputError
+        Both `maps` and a plant or problem, or a problem that does not fit the plant or the
+        machine (`SizeError`).
+    InfeasibleError, SolverError
+        As `synthesize` raises them.
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> built = mc.compile_spec(mc.load_spec(mc.example_path("paper_ring.toml")))
+    >>> built.graph.n_nodes, built.maps.horizon, built.compiled.gains_kept
+    (8, 20, 688)
+    >>> coarse = mc.compile_spec(mc.load_spec(mc.example_path("paper_ring.toml")), maps=built.maps, tol=1e-4)
+    >>> coarse.compiled.gains_kept < built.compiled.gains_kept        # fewer gains kept, same maps
+    True
+    """
     _check_spec(spec, "compile_spec")
     size = None
     if maps is None:

@@ -32,12 +32,39 @@ def example_descriptions() -> dict[str, str]:
 
 
 def example_path(name: str = "paper_ring.toml") -> Path:
-    """The file system path of a shipped example spec, by name with or without ".toml" (or of a
-    shipped data file by its full name, e.g. "paper_ring_edges.csv"); a name that is not one of them
-    is an InputError that lists those that are."""
+    """The file system path of an example spec (or data file) shipped with the package.
+
+    ``mesocircuit examples`` lists them; every command also takes an example by name.
+
+    Parameters
+    ----------
+    name : str, default "paper_ring.toml"
+        An example spec's name with or without ".toml" (e.g. "paper_ring"), or a shipped data
+        file's full name (e.g. "paper_ring_edges.csv").
+
+    Returns
+    -------
+    pathlib.Path
+
+    Raises
+    ------
+    TypeError
+        `name` is not a str.
+    InputError
+        No shipped example has that name; the message lists those that do.
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> mc.example_path("paper_ring").name
+    'paper_ring.toml'
+    >>> mc.example_path("paper_ring").is_file()
+    True
+    """
     from mesocircuit.errors import InputError
 
-    name = str(name)
+    if not isinstance(name, str):
+        raise TypeError(f"example_path needs the example's name as a str, got {type(name).__name__}")
     file = name if name.endswith(_DATA_SUFFIXES) else f"{name}.toml"
     item = resources.files(__name__) / file
     if "/" in file or "\\" in file or not item.is_file():

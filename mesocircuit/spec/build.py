@@ -169,8 +169,39 @@ def _merge(tables: dict[str, dict[str, Any]], changes: dict[str, dict[str, Any]]
 
 
 def spec_from_options(source: str = "<options>", **options) -> Spec:
-    """A Spec from keyword options alone (the names of `Spec.with_overrides`), starting from the paper's
-    ring and the library's default problem; None values are ignored."""
+    """A Spec from keyword options alone, starting from the paper's ring and the default problem.
+
+    The options are the spec's key names, as `Spec.with_overrides` takes them (e.g. ``kind``,
+    ``nodes``, ``actuated``, ``method``, ``horizon``, ``locality``, ``comm_speed``, ``tol``);
+    None values are ignored. Every value is checked as a spec file's would be.
+
+    Parameters
+    ----------
+    source : str, default "<options>"
+        Where the spec came from, for messages and reports.
+    **options
+        Spec keys and their Python values (short names such as ``horizon`` or dotted ones such
+        as ``synthesis.horizon``).
+
+    Returns
+    -------
+    Spec
+
+    Raises
+    ------
+    SpecError
+        An unknown option, or a value of the wrong type or out of range (the message names the
+        key).
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> spec = mc.spec_from_options(horizon=10, locality=1, comm_speed=1)
+    >>> spec.plant.name, spec.problem.horizon, spec.problem.locality
+    ('ring8', 10, 1)
+    >>> mc.spec_from_options(kind="chain", nodes=5).plant.n_nodes
+    5
+    """
     return apply(blank(source), options)
 
 

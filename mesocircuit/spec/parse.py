@@ -53,7 +53,42 @@ def parse_spec(text: str, source: str = "<string>") -> Spec:
 
 
 def load_spec(path) -> Spec:
-    """Read and parse a spec file (UTF-8 TOML; at most MAX_SPEC_BYTES, a regular file)."""
+    """Read, parse and check a spec file: the plant, the problem, the settings and the outputs.
+
+    A spec is a UTF-8 TOML file of at most 16 MiB, a regular file; every key is checked (type and
+    range) before anything is built, and paths it names resolve inside the spec's own folder.
+    `example_path` gives the path of a shipped example.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The spec file.
+
+    Returns
+    -------
+    Spec
+        The validated spec: ``plant``, ``problem`` (a SynthesisProblem), ``settings`` (RunSettings),
+        ``compile_tol``, ``outputs`` and ``source``; ``with_overrides(**options)`` and
+        ``with_values(...)`` give changed copies.
+
+    Raises
+    ------
+    TypeError
+        `path` is not a str or path-like.
+    SpecError
+        A file that is missing, too large, not UTF-8 TOML, or with a key that is unknown, of the
+        wrong type or out of range; the message names the key and its line. (SpecError is an
+        InputError.)
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> spec = mc.load_spec(mc.example_path("paper_ring.toml"))
+    >>> spec.plant.name, str(spec.problem.method), spec.problem.horizon, spec.problem.locality
+    ('ring8', 'sls', 20, 2)
+    >>> spec.with_overrides(locality=1).problem.locality
+    1
+    """
     path = Path(path)
     try:
         raw = read_bounded(path, MAX_SPEC_BYTES, "spec file",
