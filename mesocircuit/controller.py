@@ -116,7 +116,7 @@ def _check_spec(spec, what: str) -> None:
 
     if not isinstance(spec, Spec):
         raise TypeError(f"{what} needs a Spec (from load_spec or spec_from_options), got "
-                         f"{type(spec).__name__}")
+                        f"{type(spec).__name__}")
 
 
 def _synthesize(spec, plant, problem, stages):

@@ -46,7 +46,7 @@ def from_statespace(sys, state_node=None, actuator_node=None, topology=None, nam
 
     if not isinstance(sys, control.StateSpace):
         raise TypeError(f"from_statespace needs a control.StateSpace, got {type(sys).__name__}; convert a "
-                         f"transfer function with control.ss(tf)")
+                        f"transfer function with control.ss(tf)")
     continuous = control.isctime(sys, strict=True)
     if continuous and dt is None:
         A = np.asarray(sys.A, dtype=float)
@@ -110,7 +110,7 @@ def _controller_of(source):
     graph = source.graph if isinstance(source, (CompiledController, CompiledOutputFeedback)) else source
     if not isinstance(graph, SignalGraph):
         raise TypeError(f"to_statespace needs a compiled controller (compile_maps, compile_output_feedback), a "
-                         f"SignalGraph or ClosedLoopMaps, got {type(source).__name__}")
+                        f"SignalGraph or ClosedLoopMaps, got {type(source).__name__}")
     real = realization_of_graph(graph, "to_statespace")
     gains = real.read_gains(graph)
     return real, gains, int(gains.k.max(initial=1)), graph.n_states, graph.n_inputs, graph.plant

@@ -310,7 +310,7 @@ def _graph_of(target, maps=None):
 
         if not isinstance(target, Spec):
             raise TypeError(f"ablate needs a Spec, a PipelineResult, a CompiledController or a SignalGraph, "
-                             f"got {type(target).__name__}")
+                            f"got {type(target).__name__}")
         from mesocircuit.methods import Method
 
         if target.problem.method != Method.SLS:

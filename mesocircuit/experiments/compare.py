@@ -218,7 +218,7 @@ def compare(spec, realizations=None, output_feedback: bool | None = None) -> Com
         spec = load_spec(spec)
     if not isinstance(spec, Spec):
         raise TypeError(f"compare needs a Spec (from load_spec or spec_from_options) or a spec file path, "
-                         f"got {type(spec).__name__}")
+                        f"got {type(spec).__name__}")
     method = Method(spec.problem.method)
     offered = SLS_REALIZATIONS if method == Method.SLS else (DEFAULT_REALIZATION[method],)
     if realizations is None:

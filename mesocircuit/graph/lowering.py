@@ -302,7 +302,7 @@ def closed_loop(graph) -> tuple[int, int, sp.csr_array, sp.csr_array]:
     was built) with a plant block and the plant matrices in graph.plant."""
     if not isinstance(graph, SignalGraph):
         raise TypeError(f"simulate needs a SignalGraph (from GraphBuilder.build or compile_maps), "
-                         f"got {type(graph).__name__}")
+                        f"got {type(graph).__name__}")
     if graph.plant_block is None:
         raise InputError("the graph has no plant block, so there is nothing to close the loop with; "
                          "compile with the plant (compile_maps(..., plant_block=True)) or add a "
