@@ -181,12 +181,54 @@ def ablation_targets(graph: SignalGraph, loop: ImplementedLoop | None = None,
 
 def ablate(target, groups=("classes", "nodes", "links"), *, maps=None,
            max_horizon: int = MAX_HORIZON, spec=None) -> AblationResult:
-    """Ablate the pathways of an SLS controller. `target` is a Spec (synthesized and compiled at
-    its tolerance), a PipelineResult, a CompiledController or a compiled SignalGraph with its plant
-    block (then pass `maps`, the ClosedLoopMaps beside it, for the cost weights; without them
-    Q = I, R_u = 1e-6 I). `groups` picks which lists to compute. `spec`: the Spec a compiled target was
-    built from (a Spec or PipelineResult target brings its own): an unstable intact loop is then refused
-    with remedies re-solved and checked."""
+    """Ablate the pathways of an SLS controller: remove gains, measure the cost and the stability.
+
+    Each ablation removes a set of gain blocks from the implemented loop and measures its
+    infinite-horizon H2 cost relative to the intact loop, and its spectral radius. The groups:
+    "classes" (every predictive IFP, every communicative IFP, every forward path, ...), "nodes"
+    (each node's predictive IFP) and "links" (each communicative IFP j -> i).
+
+    Parameters
+    ----------
+    target : Spec, Result, CompiledController or SignalGraph
+        A Spec (synthesized and compiled at its tolerance), a `run` result, a compiled controller,
+        or a compiled graph with its plant block (then pass `maps`).
+    groups : sequence of {"classes", "nodes", "links"}, default all three
+        Which lists to compute.
+    maps : ClosedLoopMaps, optional
+        The maps beside a SignalGraph target, for the cost weights (without them Q = I,
+        R_u = 1e-6 I).
+    max_horizon : int, default 16384
+        The longest horizon the infinite-horizon cost may be summed over before a removal counts
+        as not converged.
+    spec : Spec, optional
+        The Spec a compiled target was built from (a Spec or Result target brings its own): an
+        unstable intact loop is then refused with remedies re-solved and checked.
+
+    Returns
+    -------
+    AblationResult
+        ``classes``, ``nodes`` and ``links``: tuples of Ablation (``removed``, ``gains``,
+        ``cost_ratio``, ``spectral_radius``, ``stable``, ...); ``intact_h2``,
+        ``intact_spectral_radius``, ``seconds``; ``to_dict()``.
+
+    Raises
+    ------
+    TypeError
+        A target of another type.
+    InputError
+        A method other than SLS, an unknown group, or an intact loop that is not stable.
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> result = mc.ablate(mc.load_spec(mc.example_path("paper_ring.toml")), groups=("classes",))
+    >>> len(result.classes), round(result.intact_spectral_radius, 2)
+    (6, 0.6)
+    >>> first = result.classes[0]
+    >>> first.removed[:24], first.stable        # the loop needs its predictive IFPs
+    ('all predictive IFPs: eve', False)
+    """
     start = time.perf_counter()
     graph, maps = _graph_of(target, maps)
     unknown = set(groups) - {"classes", "nodes", "links"}
@@ -207,9 +249,43 @@ def _spec_of(target):
 
 
 def ablate_blocks(target, removals: dict, *, maps=None, max_horizon: int = MAX_HORIZON) -> AblationResult:
-    """Ablations of your own choice: `removals` maps a description to the gain block ids to remove
-    (an empty selection measures the intact loop by the same computation). The results are
-    `result.classes` (pathway "custom"), in the order given."""
+    """Ablations of your own choice: remove the gain blocks you name, measure cost and stability.
+
+    Measured as `ablate` measures its groups; an empty selection measures the intact loop by the
+    same computation.
+
+    Parameters
+    ----------
+    target : Spec, Result, CompiledController or SignalGraph
+        As for `ablate`.
+    removals : dict of str to sequence of int
+        A description -> the ids of the R or M gain blocks to remove (block ids of the graph).
+    maps : ClosedLoopMaps, optional
+        The maps beside a SignalGraph target.
+    max_horizon : int, default 16384
+        As for `ablate`.
+
+    Returns
+    -------
+    AblationResult
+        The results in ``result.classes`` (pathway "custom"), in the order given.
+
+    Raises
+    ------
+    TypeError
+        A target of another type.
+    InputError
+        An id that is not an R or M gain block of the graph.
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> compiled = mc.compile_spec(mc.load_spec(mc.example_path("paper_ring.toml")))
+    >>> result = mc.ablate_blocks(compiled, {"intact": []})
+    >>> entry = result.classes[0]
+    >>> entry.removed, entry.pathway, round(entry.cost_ratio, 6), entry.stable
+    ('intact', 'custom', 1.0, True)
+    """
     start = time.perf_counter()
     graph, maps = _graph_of(target, maps)
     loop = implemented_loop(graph, maps)

@@ -206,10 +206,46 @@ class Comparison:
 
 
 def compare(spec, realizations=None, output_feedback: bool | None = None) -> Comparison:
-    """Every realization of the spec's design (or those named in `realizations`), from ONE synthesis.
-    `spec`: a Spec or a spec file path. `output_feedback`: also synthesize the output-feedback design of
-    the same plant and constraints (the spec's sensed nodes and noises) and add its row (None: when the
-    spec says feedback = "output", or "output-feedback" is among `realizations`)."""
+    """Every realization of a spec's design, compiled and analysed side by side, from one synthesis.
+
+    For SLS the realizations are "patch", "wires", "broadcast" and "plant-model"; other methods
+    have one. Each row holds a realization's pathway counts, memory, realization error, health
+    and implemented cost.
+
+    Parameters
+    ----------
+    spec : Spec or str or pathlib.Path
+        A Spec, or a spec file's path.
+    realizations : sequence of str, optional
+        The realizations to compare (default: every one the method offers; "output-feedback"
+        adds the output-feedback row).
+    output_feedback : bool, optional
+        Also synthesize the output-feedback design of the same plant and constraints (the spec's
+        sensed nodes and noises) and add its row (None: when the spec says feedback = "output",
+        or "output-feedback" is among `realizations`).
+
+    Returns
+    -------
+    Comparison
+        ``rows`` (one dict per realization), ``refused`` (realizations refused, with why),
+        ``table()``, ``to_dict()``, ``to_json()``, ``to_csv()`` and ``figure()``.
+
+    Raises
+    ------
+    TypeError
+        `spec` is neither a Spec nor a path.
+    InputError
+        An unknown realization, or output feedback for a method other than SLS.
+    InfeasibleError, SolverError
+        As `synthesize` raises them.
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> comparison = mc.compare(mc.load_spec(mc.example_path("paper_ring.toml")))
+    >>> [row["realization"] for row in comparison.rows]
+    ['patch', 'wires', 'broadcast', 'plant-model']
+    """
     from mesocircuit.controller import synthesize_spec
     from mesocircuit.methods import DEFAULT_REALIZATION, SLS_REALIZATIONS, Method, realization_of
     from mesocircuit.spec import Spec, load_spec

@@ -96,12 +96,50 @@ def parse_vary(items: Sequence[str]) -> dict[str, list[str]]:
 
 def sweep(spec, grid: Mapping[str, Sequence] | None = None, *, points: Sequence[Mapping] | None = None,
           workers: int | None = None, progress: bool | None = None) -> SweepResult:
-    """Run `spec` at every point of the cartesian product of `grid` (key -> values; text values are
-    read as the command line reads them, others as Python values) or at each mapping in `points`.
-    Every point's spec is built (and checked) before any work: a bad key or value is an InputError
-    naming it. `workers`: parallel points (joblib processes; None: all cores, 1: serial). `progress`:
-    None (default) a bar on a terminal only; True also one line per finished point on stderr
-    elsewhere (what the command line does); False nothing."""
+    """Run a spec at every point of a grid of spec values: one row of results per point.
+
+    Every point's spec is built (and checked) before any work, so a bad key or value is refused
+    at once, naming it. An infeasible point is a row with ``feasible`` False and its ``cause``,
+    not an error.
+
+    Parameters
+    ----------
+    spec : Spec
+        The base spec.
+    grid : mapping of str to sequence, optional
+        Spec key -> values; the points are their cartesian product. Text values are read as the
+        command line reads them, others as Python values.
+    points : sequence of mapping, optional
+        The points themselves, each a mapping of spec keys to values (instead of `grid`).
+    workers : int, optional
+        Points run in parallel (joblib processes; None: all cores, 1: serial).
+    progress : bool, optional
+        None: a progress bar on a terminal only; True: also one line per finished point on stderr
+        elsewhere (what the command line does); False: nothing.
+
+    Returns
+    -------
+    SweepResult
+        ``keys`` (the varied keys), ``rows`` (one dict per point, in order: the point's values,
+        ``feasible``, ``h2``, ``normalized``, pathway counts, ``memory_total``, ``spectral_radius``,
+        ``stable``, ``seconds``, ...), ``seconds`` and ``advice``.
+
+    Raises
+    ------
+    TypeError
+        `spec` is not a Spec.
+    InputError
+        Neither or both of `grid` and `points`, or an unknown key or bad value (a SpecError naming
+        it).
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> spec = mc.load_spec(mc.example_path("paper_ring.toml"))
+    >>> result = mc.sweep(spec, {"locality": [1, 2]}, workers=1)
+    >>> result.keys, [(row["locality"], row["feasible"]) for row in result.rows]
+    (('locality',), [(1, False), (2, True)])
+    """
     from mesocircuit.spec import Spec
 
     if not isinstance(spec, Spec):
@@ -233,8 +271,43 @@ def evaluate_point(spec, price: bool = False) -> dict:
 
 
 def tolerance_price(spec, tols: Sequence[float] = tuple(10.0 ** e for e in range(-12, 0))) -> list[dict]:
-    """The rows of a sweep over `tol` (with the price columns), synthesizing once: the compile
-    tolerance does not change the maps, only which gains are kept."""
+    """The price of the compile tolerance: one row per tolerance, from one synthesis.
+
+    The compile tolerance does not change the maps, only which gains are kept; each row gives the
+    sweep's columns for that tolerance plus the price columns (the implemented H2 cost and its
+    ratio to the tolerance-free graph's).
+
+    Parameters
+    ----------
+    spec : Spec
+        The spec to synthesize once.
+    tols : sequence of float, default 1e-12, 1e-11, ..., 0.1
+        The compile tolerances (relative to the largest gain).
+
+    Returns
+    -------
+    list of dict
+        One row per tolerance: ``tol``, ``feasible``, pathway counts, ``memory_total``,
+        ``realization_error``, ``implemented_h2``, ``implemented_cost_ratio``, ``stable``, ...
+
+    Raises
+    ------
+    TypeError
+        `spec` is not a Spec.
+    InputError
+        A tolerance out of range.
+    InfeasibleError, SolverError
+        As `synthesize` raises them.
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> rows = mc.tolerance_price(mc.load_spec(mc.example_path("paper_ring.toml")), tols=(1e-10, 1e-4))
+    >>> [row["tol"] for row in rows]
+    [1e-10, 0.0001]
+    >>> rows[1]["memory_total"] < rows[0]["memory_total"]       # a coarser tolerance keeps less memory
+    True
+    """
     from mesocircuit.controller import compile_spec, synthesize_spec
     from mesocircuit.methods import Method
     from mesocircuit.pipeline import implemented_h2_of
