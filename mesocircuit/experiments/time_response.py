@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mesocircuit.errors import InputError
+from mesocircuit.graph.ir import SignalGraph
 
 __all__ = ["TimeResponse", "DISTURBANCES", "time_response", "disturbance_sequence", "parse_nodes",
            "MAX_STEPS", "MAX_VALUES"]
@@ -25,12 +26,54 @@ MAX_VALUES = 20_000_000
 
 @dataclass(frozen=True, eq=False)
 class TimeResponse:
-    """One closed-loop run from rest. Arrays have one row per step t = 0..steps-1:
-    `x` (steps, n) the plant state x(t), `u` (steps, m) the plant input u(t), `y` (steps, p) the
-    measurement y(t) = C x(t) + v(t) (output feedback; None for state feedback), `w` (steps, n) and `v`
-    (steps, p or 0) the disturbances that entered. `disturbance` ("impulse", "step", "noise"), `channel`
-    ("w" or "v"), `nodes` (where it entered), `seed` (noise only); `state_node`, `actuator_node`,
-    `sensor_node` (None without sensors) map each column to its network node (0-based)."""
+    """One closed-loop run of a compiled controller with its plant, from rest (`time_response`).
+
+    Arrays have one row per step t = 0..steps-1. ``to_csv()`` gives the run as CSV bytes (header
+    `columns`), ``figure()`` a matplotlib figure, ``summary()`` two lines for a terminal.
+
+    Attributes
+    ----------
+    t : numpy.ndarray, shape (steps,)
+        The steps 0..steps-1.
+    x : numpy.ndarray, shape (steps, n)
+        The plant state x(t).
+    u : numpy.ndarray, shape (steps, m)
+        The plant input u(t).
+    y : numpy.ndarray, shape (steps, p), or None
+        The measurement y(t) = C x(t) + v(t) (output feedback; None for state feedback).
+    w : numpy.ndarray, shape (steps, n)
+        The process disturbance that entered.
+    v : numpy.ndarray, shape (steps, p)
+        The measurement noise that entered (p = 0 for state feedback).
+    disturbance : str
+        "impulse", "step" or "noise".
+    channel : str
+        "w" or "v": where the disturbance entered.
+    nodes : tuple of int
+        The nodes where it entered (0-based).
+    seed : int or None
+        The noise seed (noise only).
+    state_node, actuator_node : numpy.ndarray of int
+        The network node of each column of `x` and of `u`.
+    sensor_node : numpy.ndarray of int or None
+        The network node of each column of `y` (None without sensors).
+    name : str
+        The plant's name.
+    steps : int
+        The number of steps recorded.
+    columns : list of str
+        The CSV header: t, x0 .. x{n-1}, u0 .. u{m-1} (then y0 .. y{p-1}).
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> graph = mc.compile_spec(mc.load_spec(mc.example_path("paper_ring.toml"))).graph
+    >>> run = mc.time_response(graph, "step", at=[0, 4], steps=10)
+    >>> run.steps, run.channel, run.y is None
+    (10, 'w', True)
+    >>> run.columns[:3], run.to_csv().decode().splitlines()[1][:4]
+    (['t', 'x0', 'x1'], '0,0.')
+    """
 
     t: np.ndarray
     x: np.ndarray
@@ -145,7 +188,9 @@ def disturbance_sequence(kind: str, columns, steps: int, width: int, seed: int |
 
 
 def _check_steps(steps, width: int) -> int:
-    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)):
+        raise TypeError(f"--steps must be a whole number >= 1, got {steps!r}")
+    if steps < 1:
         raise InputError(f"--steps must be a whole number >= 1, got {steps!r}")
     if steps > MAX_STEPS:
         raise InputError(f"--steps {steps} is more than the {MAX_STEPS:,} steps a run records; simulate fewer steps")
@@ -161,31 +206,40 @@ def _check_seed(seed, kind: str):
     if kind != "noise":
         raise InputError(f"seed (--noise-seed) sets the noise sequence, but the disturbance is {kind!r}; drop it, or use "
                          f"--disturbance noise")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise TypeError(f"seed (--noise-seed) must be a whole number >= 0, got {seed!r}")
+    if seed < 0:
         raise InputError(f"seed (--noise-seed) must be a whole number >= 0, got {seed!r}")
     return int(seed)
 
 
 def time_response(graph, disturbance: str = "impulse", at=0, steps: int = 21, seed: int | None = None,
                   measurement: bool = False, name: str | None = None) -> TimeResponse:
-    """Run `graph` (a compiled SignalGraph with its plant block; state or output feedback) from rest with a
-    disturbance at nodes `at`.
+    """Run a compiled controller in closed loop with its plant, from rest, with a disturbance at nodes.
+
+    The disturbance enters w (every state of each chosen node) or, with `measurement`, the
+    measurement noise v of an output-feedback controller (every sensor of each chosen node). The
+    run goes through the graph executors, never a separate simulator, so an impulse w(0) = e_j
+    gives x(k) = R(k) e_j and u(k) = M(k) e_j.
 
     Parameters
     ----------
     graph : SignalGraph
-        The compiled controller with its plant (CompiledController.graph, CompiledOutputFeedback.graph).
-    disturbance : {"impulse", "step", "noise"}
-        Unit impulse at t = 0, unit step from t = 0, or standard normal noise (reproducible by `seed`).
-    at : int, str or sequence of int
-        Nodes where it enters (0-based; "all" for every node): every state of each node (w), or with
-        `measurement` every sensor of each node (v).
-    steps : int
-        Steps recorded, t = 0..steps-1.
+        The compiled controller with its plant block (``CompiledController.graph``; state or
+        output feedback).
+    disturbance : {"impulse", "step", "noise"}, default "impulse"
+        A unit impulse at t = 0, a unit step from t = 0, or standard normal noise (reproducible by
+        `seed`).
+    at : int, str or sequence of int, default 0
+        The nodes where it enters (0-based; "all" for every node, or text such as "0,2,5").
+    steps : int, default 21
+        Steps recorded, t = 0..steps-1 (at most 100,000).
     seed : int, optional
         Seed of the noise (default 0); only with disturbance "noise".
-    measurement : bool
+    measurement : bool, default False
         Disturb the measurement noise v instead of w (output feedback only).
+    name : str, optional
+        The plant's name, for the summary and the figure (default "plant").
 
     Returns
     -------
@@ -193,22 +247,29 @@ def time_response(graph, disturbance: str = "impulse", at=0, steps: int = 21, se
 
     Raises
     ------
+    TypeError
+        `graph` is not a SignalGraph, or `steps` or `seed` is not an integer.
     InputError
-        A disturbance, node, step count or seed that does not fit the controller.
+        A graph without its plant, an unknown disturbance, a node out of range or listed twice, a
+        step count out of range, a seed without noise, or `measurement` on state feedback.
 
     Examples
     --------
     >>> import mesocircuit as mc
-    >>> spec = mc.load_spec(mc.example_path("paper_ring"))
-    >>> graph = mc.compile_spec(spec).graph
-    >>> run = time_response(graph, "impulse", at=3, steps=21)
-    >>> run.x.shape, run.u.shape
-    ((21, 8), (21, 4))
+    >>> graph = mc.compile_spec(mc.load_spec(mc.example_path("paper_ring.toml"))).graph
+    >>> run = mc.time_response(graph, "impulse", at=3, steps=21)
+    >>> run.x.shape, run.u.shape, run.nodes
+    ((21, 8), (21, 4), (3,))
+    >>> (abs(run.u).max(axis=0) > 1e-3).nonzero()[0].tolist()   # only the actuators at nodes 2 and 4 act
+    [1, 2]
     """
     from mesocircuit.analysis.outfb import run_outfb
     from mesocircuit.graph.execute import simulate
     from mesocircuit.realizations.output_feedback import measurement_of_graph
 
+    if not isinstance(graph, SignalGraph):
+        raise TypeError(f"time_response needs a compiled SignalGraph with its plant (CompiledController.graph), "
+                        f"got {type(graph).__name__}")
     if graph.plant_block is None or graph.plant.A is None:
         raise InputError("the graph has no plant block (or no plant matrices): compile it with its plant to "
                          "simulate the closed loop")
