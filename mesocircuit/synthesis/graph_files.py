@@ -31,9 +31,40 @@ _EDGE_LISTS = (".csv", ".tsv", ".txt", ".edges", ".edgelist")
 
 
 def load_edge_graph(path) -> nx.Graph:
-    """A topology from a graph file: .csv/.tsv/.txt edge list (source, target[, weight]; an optional
-    header row), .graphml or .gml (networkx's readers). Node labels are kept as the graph's nodes;
-    numeric labels become integers so they sort numerically."""
+    """Read a topology from a graph file: an edge list, GraphML or GML.
+
+    Edge lists (.csv, .tsv, .txt, .edges, .edgelist) hold one ``source, target[, weight]`` per
+    line with an optional header row; .graphml and .gml go through networkx's readers. Node labels
+    are kept as the graph's nodes; numeric labels become integers, so they sort numerically. Files
+    are bounded before parsing (edge lists 32 MiB, GraphML 8 MiB, GML 4 MiB). Pass the graph to
+    `from_graph` or `swing_plant` for a plant.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The graph file.
+
+    Returns
+    -------
+    networkx.Graph
+        Edge weights, where the file gives them, in the edge attribute "weight".
+
+    Raises
+    ------
+    TypeError
+        `path` is not a str or path-like.
+    InputError
+        An unknown suffix, a missing, too large or malformed file, or more than 10^6 nodes.
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> graph = mc.load_edge_graph(mc.example_path("paper_ring_edges.csv"))
+    >>> graph.number_of_nodes(), graph.number_of_edges(), sorted(graph.nodes)[:3]
+    (8, 8, [0, 1, 2])
+    >>> mc.from_graph(graph, actuated="even", spectral_radius=1.8).n_nodes
+    8
+    """
     path = Path(path)
     shown = display_path(path)
     suffix = path.suffix.lower()

@@ -229,10 +229,51 @@ def _labels(value, n_nodes: int, at: str) -> tuple:
 # ---------------------------------------------------------------- .npz / .mat files
 
 def load_plant_file(path, name: str | None = None, dt: float | None = None) -> Plant:
-    """Read a plant from `.npz` or `.mat` (layout in the module docstring; C and sensor_node, if
-    present, are checked like every known entry but play no part: state feedback). `dt`: the sampling
-    time for a file that declares continuous time (dt = 0 in it), which is then discretized by
-    zero-order hold (the plant's `discretization` says so); a file without dt = 0 refuses it."""
+    """Read a plant from a `.npz` or `.mat` file: A, B and optionally the node maps and topology.
+
+    The file holds A (n x n, discrete time), B (n x m) and optionally ``state_node`` (default:
+    state i at node i), ``actuator_node`` (default: the node of the state(s) B's column drives),
+    ``edges`` (k x 2 node pairs; default: nodes joined where A couples them), ``node_labels`` and
+    ``dt`` (the sampling time; dt = 0 marks a continuous-time A); all indices 0-based. Files are
+    data, never code: an `.npz` member is never unpickled, and every header is checked against the
+    1 GiB limit before anything is inflated. C and ``sensor_node``, if present, are checked but
+    play no part (state feedback). `save_plant_npz` writes this layout.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The `.npz` or `.mat` file.
+    name : str, optional
+        The plant's name (default: the file's stem).
+    dt : float, optional
+        The sampling time for a file that declares continuous time (dt = 0 in it), which is then
+        discretized by zero-order hold (the plant's `discretization` says so); a file without
+        dt = 0 refuses it.
+
+    Returns
+    -------
+    Plant
+
+    Raises
+    ------
+    TypeError
+        `path` is not a str or path-like.
+    InputError
+        A missing, malformed, hostile or too large file; an array of the wrong shape or type (the
+        message names the file and the array); an A that looks continuous-time without dt.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> import mesocircuit as mc
+    >>> ring = mc.ring()
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     path = pathlib.Path(folder) / "ring.npz"
+    ...     mc.save_plant_npz(path, ring.A, ring.B, actuator_node=ring.actuator_node)
+    ...     plant = mc.load_plant_file(path)
+    >>> plant.name, plant.n_states, plant.actuator_node.tolist()
+    ('ring', 8, [0, 2, 4, 6])
+    """
     return _load(path, name, dt)[0]
 
 
@@ -730,8 +771,48 @@ def _inflated_size(fh, nbytes: int, budget: int) -> int:
 
 def save_plant_npz(path, A, B, state_node=None, actuator_node=None, edges=None, node_labels=None,
                    dt=None, C=None, sensor_node=None) -> None:
-    """Write a plant file in the layout `load_plant_file` reads (sparse A/B/C kept sparse; C and
-    sensor_node for output feedback, `load_output_plant_file`)."""
+    """Write a plant as a `.npz` file in the layout `load_plant_file` reads.
+
+    Sparse A, B and C are kept sparse (the arrays ``scipy.sparse.save_npz`` writes, each prefixed
+    with the matrix name and a double underscore); dense ones are written as float arrays. Only
+    the arrays given are written; nothing is checked here: reading the file checks it.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The file to write (numpy adds ".npz" when the name lacks it).
+    A : array_like or scipy.sparse array, shape (n, n)
+        The discrete-time state matrix.
+    B : array_like or scipy.sparse array, shape (n, m)
+        The input matrix.
+    state_node, actuator_node : array_like of int, optional
+        The node of each state and of each actuator (0-based).
+    edges : array_like of int, shape (k, 2), optional
+        The topology's node pairs.
+    node_labels : sequence, optional
+        A label per node, kept for display.
+    dt : float, optional
+        The sampling time (0: A is continuous-time).
+    C : array_like or scipy.sparse array, shape (p, n), optional
+        The measurement matrix, for output feedback.
+    sensor_node : array_like of int, optional
+        The node of each sensor (with C).
+
+    Returns
+    -------
+    None
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> import numpy as np
+    >>> import mesocircuit as mc
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     path = pathlib.Path(folder) / "pair.npz"
+    ...     mc.save_plant_npz(path, np.array([[0.9, 0.2], [0.2, 0.9]]), np.array([[1.0], [0.0]]))
+    ...     sorted(np.load(path).files)
+    ['A', 'B']
+    """
     arrays = {}
     for key, mat in (("A", A), ("B", B), ("C", C)):
         if mat is None:

@@ -81,9 +81,50 @@ def check_input_matrix_shape(A, B, where: str = "") -> None:
 
 def plant_from_matrices(A, B, state_node=None, actuator_node=None, edges=None, node_labels=None,
                         name: str = "plant", dt=None):
-    """A Plant from matrices (the layout of mesocircuit.synthesis.plant_files): the same rules as a
-    plant file, so an A that looks continuous-time is refused unless `dt` (the sampling time it was
-    discretized with, > 0) says it is discrete-time, and a transposed B is named as such."""
+    """A Plant from matrices, by the same rules and defaults as a plant file.
+
+    The defaults: state i at node i, each actuator at the node of the state(s) its B column
+    drives, nodes joined where A couples them. An A that looks continuous-time (no positive
+    diagonal entry, some negative) is refused unless `dt` says it is discrete-time, and a
+    transposed B is named as such.
+
+    Parameters
+    ----------
+    A : array_like or scipy.sparse array, shape (n, n)
+        The discrete-time state matrix.
+    B : array_like or scipy.sparse array, shape (n, m)
+        The input matrix.
+    state_node : array_like of int, optional
+        The node of each state (0-based; default: state i at node i).
+    actuator_node : array_like of int, optional
+        The node of each actuator (default: the node of the state(s) B's column drives).
+    edges : array_like of int, shape (k, 2), optional
+        The topology's node pairs (default: nodes u != v joined when A couples them).
+    node_labels : sequence, optional
+        A label per node, kept for display.
+    name : str, default "plant"
+        The plant's name.
+    dt : float, optional
+        The sampling time A was discretized with (> 0).
+
+    Returns
+    -------
+    Plant
+
+    Raises
+    ------
+    InputError
+        Matrices of the wrong shape (a transposed B is named), non-numeric or non-finite entries,
+        a continuous-looking A without dt, a non-positive dt, or node maps that do not fit.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import mesocircuit as mc
+    >>> plant = mc.plant_from_matrices(np.array([[0.9, 0.1], [0.1, 0.9]]), np.array([[1.0], [0.0]]))
+    >>> plant.n_nodes, plant.actuator_node.tolist(), plant.topology.number_of_edges()
+    (2, [0], 1)
+    """
     from mesocircuit.synthesis.plant_files import plant_from_matrices as build
 
     dt = check_dt(dt)

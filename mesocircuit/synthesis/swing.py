@@ -23,12 +23,51 @@ __all__ = ["swing_plant"]
 
 def swing_plant(graph: nx.Graph, inertia, damping, dt: float = 0.1, generators=None,
                 susceptance: str = "susceptance", name: str = "swing") -> Plant:
-    """The discretized swing network on `graph` (buses = nodes in sorted order, labels kept).
+    """A power-grid swing-equation plant on a network of buses, discretized: two states per bus.
 
-    `inertia` m_i and `damping` d_i are per bus (arrays, or scalars for all); the susceptance b_ij of
-    each line is the edge attribute `susceptance` (default 1). `generators` lists the 0-based buses
-    with an actuator (default: every bus); its input drives that bus's frequency (and, through the
-    semi-implicit step, its angle). States are ordered (theta_0, omega_0, theta_1, omega_1, ...)."""
+    Every bus (a node of `graph`, in sorted order; the labels are kept in `Plant.node_labels`)
+    has an angle and a frequency state, ordered (theta_0, omega_0, theta_1, omega_1, ...); the
+    lines couple the angles through their susceptances. The step is semi-implicit with sampling
+    time `dt`; a generator's input drives its bus's frequency (and, through the step, its angle).
+
+    Parameters
+    ----------
+    graph : networkx.Graph
+        The buses and lines, at least 2 buses.
+    inertia : float or array_like
+        The inertia m_i > 0 of each bus (a scalar for all).
+    damping : float or array_like
+        The damping d_i >= 0 of each bus (a scalar for all).
+    dt : float, default 0.1
+        The sampling time in seconds, > 0.
+    generators : sequence of int, optional
+        The 0-based buses with an actuator (default: every bus).
+    susceptance : str, default "susceptance"
+        The edge attribute holding each line's susceptance b_ij >= 0 (edges without it: 1).
+    name : str, default "swing"
+        The plant's name.
+
+    Returns
+    -------
+    Plant
+        2 states per bus, one actuator per generator.
+
+    Raises
+    ------
+    TypeError
+        `graph` is not a networkx graph.
+    InputError
+        Fewer than 2 buses, a non-positive dt, a negative or non-finite susceptance, inertia or
+        damping, per-bus values of the wrong length, or generators out of range or repeated.
+
+    Examples
+    --------
+    >>> import networkx as nx
+    >>> import mesocircuit as mc
+    >>> plant = mc.swing_plant(nx.path_graph(3), inertia=1.0, damping=0.5, dt=0.1, generators=[0, 2])
+    >>> plant.n_nodes, plant.n_states, plant.state_node.tolist(), plant.actuator_node.tolist()
+    (3, 6, [0, 0, 1, 1, 2, 2], [0, 2])
+    """
     if not isinstance(graph, nx.Graph):
         raise TypeError(f"swing_plant needs a networkx graph of the buses, got {type(graph).__name__}")
     if graph.number_of_nodes() < 2:
