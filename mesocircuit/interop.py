@@ -31,16 +31,61 @@ def _control():
 def from_statespace(sys, state_node=None, actuator_node=None, topology=None, name: str = "statespace",
                     feedback: str = "state", sensor_node=None, sigma_v: float = 0.1, sigma_w: float = 1.0,
                     dt: float | None = None):
-    """A Plant from a discrete-time StateSpace (its A and B; with feedback = "state", C and D play no
-    part: the controller feeds back the state), or from a continuous-time one sampled every `dt` with a
-    zero-order hold (synthesis/discretize.py; the plant's `discretization` says so, and the report too).
-    `state_node` / `actuator_node` / `topology` (a networkx graph on nodes 0..N-1 or k x 2 node pairs)
-    default as for plant files: one state per node, actuators at the node their B column drives, nodes
-    joined where A couples them (for a sampled system: where the continuous-time A couples them). The
-    plant keeps the system's sampling time (`plant.dt`; None for dt = True), which `to_statespace` gives
-    the controller. With feedback = "output" it returns (Plant, Measurement): y = C x + v from the
-    system's C (DESIGN.md section 9; D must be zero), `sensor_node` defaulting to the node of the states
-    each row of C reads."""
+    """A Plant from a python-control StateSpace (discrete time, or continuous time sampled by ZOH).
+
+    A discrete-time system gives its A and B; with feedback "state", C and D play no part (the
+    controller feeds back the state). A continuous-time system is sampled every `dt` with a
+    zero-order hold (the plant's `discretization` says so, and the report too). The node maps and
+    topology default as for plant files: one state per node, actuators at the node their B column
+    drives, nodes joined where A couples them (for a sampled system: where the continuous-time A
+    couples them). The plant keeps the system's sampling time (``plant.dt``; None for dt = True),
+    which `to_statespace` gives the controller. python-control is an optional extra
+    (``pip install 'mesocircuit[control]'``).
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        The plant; D must be zero for output feedback.
+    state_node, actuator_node : array_like of int, optional
+        The node of each state and of each actuator (0-based).
+    topology : networkx.Graph or array_like of int, optional
+        A graph on the nodes 0..N-1, or k x 2 node pairs.
+    name : str, default "statespace"
+        The plant's name.
+    feedback : {"state", "output"}, default "state"
+        With "output", also return the measurement y = C x + v from the system's C.
+    sensor_node : array_like of int, optional
+        Output feedback: the node of each sensor (default: the node of the states each row of C
+        reads).
+    sigma_v, sigma_w : float, default 0.1 and 1.0
+        Output feedback: the standard deviations of the measurement and process noise.
+    dt : float, optional
+        The sampling time for a continuous-time system (required for one; refused for a
+        discrete-time one with another time base).
+
+    Returns
+    -------
+    Plant or tuple of (Plant, Measurement)
+        A Plant for feedback "state"; (Plant, Measurement) for feedback "output".
+
+    Raises
+    ------
+    TypeError
+        `sys` is not a control.StateSpace.
+    InputError
+        A continuous-time system without dt, a time base of None, node maps or a topology that do
+        not fit, a nonzero D with output feedback, or python-control not installed.
+
+    Examples
+    --------
+    >>> import numpy as np, control
+    >>> import mesocircuit as mc
+    >>> ring = mc.ring()
+    >>> sys = control.ss(ring.dense_A(), ring.dense_B(), np.eye(8), 0, True)
+    >>> plant = mc.from_statespace(sys, actuator_node=[0, 2, 4, 6])
+    >>> plant.n_nodes, plant.actuated_nodes.tolist(), plant.dt is None
+    (8, [0, 2, 4, 6], True)
+    """
     control = _control()
     from mesocircuit.synthesis.plant_files import discretized_plant, plant_from_matrices
 
@@ -117,12 +162,44 @@ def _controller_of(source):
 
 
 def to_statespace(compiled, dt=None):
-    """The compiled controller as a discrete-time StateSpace from x (n inputs, named x[i]) to u
-    (m outputs, named u[p]); its matrices come from the realization the graph records (each
-    realization module's `statespace`: for the SLS patch the delta-hat history, for LQR D = K).
-    M-Design reads the sensed disturbance w, not x, and has no x -> u realization here. `dt`: the
-    controller's sampling time; by default the plant's (`plant.dt`, from the plant file or the
-    StateSpace it came from), True (discrete, unspecified) where the plant states none (a graph alone)."""
+    """A compiled controller as a python-control StateSpace, from x to u (output feedback: y to u).
+
+    The inputs are named x[i] (n of them), the outputs u[p] (m); the matrices come from the
+    realization the graph records (for the SLS patch the delta-hat history is the state, for LQR
+    D = K and no state). Closing the loop with the plant in python-control (``feedback``,
+    ``interconnect``) reproduces the closed loop. M-Design reads the sensed disturbance w, not x,
+    and has no x -> u form here.
+
+    Parameters
+    ----------
+    compiled : CompiledController, SignalGraph or ClosedLoopMaps
+        The controller; maps are taken whole (every gain) in their method's default realization.
+    dt : float or True, optional
+        The controller's sampling time (default: the plant's ``plant.dt``, or True, discrete with
+        no stated time, where the plant states none).
+
+    Returns
+    -------
+    control.StateSpace
+
+    Raises
+    ------
+    TypeError
+        `compiled` is none of the types above.
+    InputError
+        M-Design, a controller with more than 20,000 states (too many for a dense StateSpace), or
+        python-control not installed.
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> built = mc.compile_spec(mc.load_spec(mc.example_path("paper_ring.toml")))
+    >>> controller = mc.to_statespace(built.compiled)
+    >>> controller.ninputs, controller.noutputs, controller.nstates
+    (8, 4, 152)
+    >>> controller.input_labels[:2], controller.output_labels[:2]
+    (['x[0]', 'x[1]'], ['u[0]', 'u[1]'])
+    """
     control = _control()
     if dt is None:
         dt = _plant_dt(compiled)
