@@ -360,7 +360,9 @@ def _spectral_radius_nonneg(mat: sp.csr_array) -> float:
 def _check_radius(spectral_radius) -> float:
     try:
         a = float(spectral_radius)
-    except (TypeError, ValueError, OverflowError):
+    except (TypeError, ValueError):
+        raise TypeError(f"spectral radius must be a finite number, got {spectral_radius!r}") from None
+    except OverflowError:
         raise InputError(f"spectral radius must be a finite number, got {spectral_radius!r}") from None
     if not np.isfinite(a) or a < 0:
         raise InputError(f"spectral radius must be a finite number >= 0, got {spectral_radius}; it is the "
@@ -372,12 +374,16 @@ def _check_radius(spectral_radius) -> float:
 def _check_jitter(jitter, seed) -> tuple[float, int]:
     try:
         j = float(jitter)
-    except (TypeError, ValueError, OverflowError):
+    except (TypeError, ValueError):
+        raise TypeError(f"jitter must be a number in [0, 1), got {jitter!r}") from None
+    except OverflowError:
         raise InputError(f"jitter must be a number in [0, 1), got {jitter!r}") from None
     if isinstance(jitter, bool) or not np.isfinite(j) or not 0.0 <= j < 1.0:
         raise InputError(f"jitter must be a number in [0, 1) (a relative perturbation: 0.1 moves every weight "
                          f"by up to 10%), got {jitter!r}")
-    integral = isinstance(seed, (int, np.integer)) and not isinstance(seed, bool)
+    if isinstance(seed, bool) or not isinstance(seed, (int, float, np.integer, np.floating)):
+        raise TypeError(f"seed must be an integer >= 0, got {seed!r}")
+    integral = isinstance(seed, (int, np.integer))
     if not integral or int(seed) < 0:
         raise InputError(f"seed must be an integer >= 0, got {seed!r}")
     return j, int(seed)
@@ -438,9 +444,11 @@ def ring(n: int = 8, spectral_radius: float = 1.8, actuated="even", jitter: floa
 
     Raises
     ------
+    TypeError
+        A node count, spectral radius, jitter or seed that is not a number.
     InputError
         Fewer than 3 nodes, a negative or non-finite spectral radius, a jitter outside [0, 1), a
-        negative seed, or an actuated node out of range or listed twice.
+        seed that is negative or not whole, or an actuated node out of range or listed twice.
 
     Examples
     --------
@@ -486,6 +494,8 @@ def chain(n: int = 8, spectral_radius: float = 1.8, actuated="even", jitter: flo
 
     Raises
     ------
+    TypeError
+        A node count, spectral radius, jitter or seed that is not a number.
     InputError
         Fewer than 2 nodes, or a radius, jitter, seed or actuated set out of range (as for `ring`).
 
@@ -538,7 +548,7 @@ def grid(rows: int, cols: int | None = None, spectral_radius: float = 1.8, actua
     Raises
     ------
     TypeError
-        `periodic` is not a bool.
+        `periodic` is not a bool, or a count, radius, jitter or seed is not a number.
     InputError
         Too few rows, columns or nodes, a torus smaller than 3 x 3, or a radius, jitter, seed or
         actuated set out of range.
@@ -704,9 +714,12 @@ def edge_weights(graph: nx.Graph, weight: str = "weight") -> tuple[list, list, n
 
 
 def _check_count(name: str, value, minimum: int) -> int:
+    # a value that is no number at all is a TypeError; a number that is not whole or too small, an InputError
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be an integer, got {value!r}")
     try:
         ivalue = int(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InputError(f"{name} must be an integer, got {value!r}") from None
     if ivalue != value or ivalue < minimum:
         raise InputError(f"{name} must be an integer >= {minimum}, got {value!r}")

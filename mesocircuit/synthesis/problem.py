@@ -94,9 +94,12 @@ class SynthesisProblem:
 
     Raises
     ------
+    TypeError
+        An integer or number field given as text, None or a bool; a flag (`fir`, `causal`) that
+        is not a bool; a scalar weight that is not a number.
     InputError
-        An unknown method, objective or locality graph; an integer field that is not an integer
-        or out of range; a delay beyond the horizon; a weight that is not finite, negative (Q), not
+        An unknown method, objective or locality graph; an integer field given as a float, or out
+        of range; a delay beyond the horizon; a weight that is not finite, negative (Q), not
         positive (R_u) or of the wrong shape; a non-positive communication speed.
 
     Examples
@@ -146,7 +149,9 @@ class SynthesisProblem:
                                  f"use \"none\" (None) for no locality bound")
         if self.comm_speed is not None:
             c = self.comm_speed
-            if isinstance(c, bool) or not isinstance(c, (int, float, np.integer, np.floating)) or math.isnan(c):
+            if isinstance(c, bool) or not isinstance(c, (int, float, np.integer, np.floating)):
+                raise TypeError(f"comm_speed c must be a number of hops per step, got {c!r}")
+            if math.isnan(c):
                 raise InputError(f"comm_speed c must be a number of hops per step, got {c!r}")
             if c <= 0:
                 raise InputError(f"comm_speed c must be > 0 hops per step, got {c}; "
@@ -172,7 +177,7 @@ class SynthesisProblem:
             value = getattr(self, name)
             if np.isscalar(value):
                 if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-                    raise InputError(f"{name} must be a number or a matrix, got {value!r}")
+                    raise TypeError(f"{name} must be a number or a matrix, got {value!r}")
                 if not np.isfinite(value) or value < 0 or (name == "input_weight" and value == 0):
                     need = "> 0 (use 1e-6 for a negligible input penalty)" if name == "input_weight" else ">= 0"
                     raise InputError(f"{name} must be finite and {need}, got {value}")
@@ -251,9 +256,11 @@ class RunSettings:
 
     Raises
     ------
+    TypeError
+        An n_jobs that is not an integer, a scheduler that is not a str, or a flag that is not a
+        bool.
     InputError
-        An unknown solver, an n_jobs of 0 or below -1 or not an integer, a scheduler that is not a
-        Dask address, or a flag that is not a bool.
+        An unknown solver, an n_jobs of 0 or below -1, or a scheduler that is not a Dask address.
 
     Examples
     --------
@@ -280,7 +287,10 @@ class RunSettings:
             _check_int("n_jobs", self.n_jobs, minimum=-1, hint="use 1 for serial, -1 for all cores")
             if self.n_jobs == 0:
                 raise InputError("n_jobs must be nonzero: 1 for serial, -1 for all cores, k for k processes")
-        if self.scheduler is not None and not (isinstance(self.scheduler, str) and "://" in self.scheduler):
+        if self.scheduler is not None and not isinstance(self.scheduler, str):
+            raise TypeError(f"scheduler must be a Dask address (a str) such as tcp://127.0.0.1:8786, "
+                            f"got {self.scheduler!r}")
+        if self.scheduler is not None and "://" not in self.scheduler:
             raise InputError(f"scheduler must be a Dask address such as tcp://127.0.0.1:8786, "
                              f"got {self.scheduler!r}")
         _check_bools(self, ("quiet", "share_identical"))
@@ -318,14 +328,17 @@ def worker_count(n_jobs: int | None, tasks: int, what: str = "n_jobs") -> tuple[
 def _check_bools(obj, names) -> None:
     for name in names:
         if not isinstance(getattr(obj, name), (bool, np.bool_)):
-            raise InputError(f"{name} must be true or false, got {getattr(obj, name)!r}")
+            raise TypeError(f"{name} must be true or false, got {getattr(obj, name)!r}")
 
 
 def _check_int(name, value, minimum, hint):
+    # no number at all (text, None, a bool) is a TypeError; a float, even a whole one, an InputError
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        if isinstance(value, float) and value.is_integer():
-            raise InputError(f"{name} must be an integer, got the float {value}; write {int(value)}")
-        raise InputError(f"{name} must be an integer, got {value!r}; {hint}")
+        if isinstance(value, (float, np.floating)) and not isinstance(value, bool):
+            if value.is_integer():
+                raise InputError(f"{name} must be an integer, got the float {value}; write {int(value)}")
+            raise InputError(f"{name} must be an integer, got {value!r}; {hint}")
+        raise TypeError(f"{name} must be an integer, got {value!r}; {hint}")
     if value < minimum:
         raise InputError(f"{name} = {value} is out of range; {hint}")
 

@@ -43,8 +43,11 @@ def test_no_two_columns_of_a_jittered_plant_share_a_local_problem(build):
     assert column_classes(jittered, Q, Ru, 2.0).n_classes == jittered.n_states
 
 
-@pytest.mark.parametrize("bad", [dict(jitter=1.0), dict(jitter=-0.1), dict(jitter=float("nan")),
-                                 dict(jitter="x"), dict(jitter=0.1, seed=-1), dict(jitter=0.1, seed=1.5)])
-def test_bad_jitter_or_seed_is_refused_with_the_range(bad):
-    with pytest.raises(InputError, match="jitter must be a number in \\[0, 1\\)|seed must be an integer >= 0"):
+@pytest.mark.parametrize("bad, error", [(dict(jitter=1.0), InputError), (dict(jitter=-0.1), InputError),
+                                        (dict(jitter=float("nan")), InputError), (dict(jitter="x"), TypeError),
+                                        (dict(jitter=0.1, seed=-1), InputError), (dict(jitter=0.1, seed=1.5), InputError),
+                                        (dict(jitter=0.1, seed="1"), TypeError)])
+def test_bad_jitter_or_seed_is_refused_with_the_range(bad, error):
+    # a wrong value is an InputError, a wrong type (text) a TypeError
+    with pytest.raises(error, match="jitter must be a number in \\[0, 1\\)|seed must be an integer >= 0"):
         ring(10, **bad)

@@ -93,9 +93,10 @@ def test_mdesign_sensing_delay_starts_at_s_plus_latency():
         assert np.all(k >= 1 + lam[rows, cols])
 
 
-@pytest.mark.parametrize("bad", [-1, 1.5, True, "2"])
-def test_sense_delay_must_be_a_nonnegative_integer(bad):
-    with pytest.raises(InputError, match="sense_delay"):
+@pytest.mark.parametrize("bad, error", [(-1, InputError), (1.5, InputError), (True, TypeError), ("2", TypeError)])
+def test_sense_delay_must_be_a_nonnegative_integer(bad, error):
+    # a number that is negative or not whole is a wrong value; a bool or text is a wrong type
+    with pytest.raises(error, match="sense_delay"):
         SynthesisProblem(sense_delay=bad)
 
 

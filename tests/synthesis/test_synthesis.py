@@ -167,10 +167,23 @@ def test_too_small_locality_is_reported_as_infeasible_with_a_remedy():
     (dict(input_weight=0.0), ["input_weight must be finite and > 0"]),
     (dict(state_weight=float("inf")), ["state_weight must be finite"]),
     (dict(state_weight=-1.0), ["state_weight must be finite and >= 0"]),
-    (dict(fir="yes"), ["fir must be true or false"]),
 ])
 def test_bad_problems_raise_input_errors(kwargs, words):
     with pytest.raises(InputError) as info:
+        SynthesisProblem(**kwargs)
+    for word in words:
+        assert word in str(info.value)
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    (dict(fir="yes"), ["fir must be true or false"]),
+    (dict(horizon="20"), ["horizon T must be an integer"]),
+    (dict(comm_speed="fast"), ["comm_speed c must be a number"]),
+    (dict(state_weight="big"), ["state_weight must be a number or a matrix"]),
+])
+def test_problem_fields_of_the_wrong_type_raise_type_errors(kwargs, words):
+    # a wrong type is a TypeError; a wrong value of the right type (above) an InputError
+    with pytest.raises(TypeError) as info:
         SynthesisProblem(**kwargs)
     for word in words:
         assert word in str(info.value)
@@ -181,11 +194,22 @@ def test_bad_problems_raise_input_errors(kwargs, words):
     (dict(n_jobs=0), ["n_jobs must be nonzero"]),
     (dict(n_jobs=-2), ["n_jobs = -2 is out of range"]),
     (dict(scheduler="localhost"), ["scheduler must be a Dask address"]),
-    (dict(quiet="no"), ["quiet must be true or false"]),
-    (dict(lqr_reference="auto"), ["lqr_reference must be true or false"]),
 ])
 def test_bad_run_settings_raise_input_errors(kwargs, words):
     with pytest.raises(InputError) as info:
+        RunSettings(**kwargs)
+    for word in words:
+        assert word in str(info.value)
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    (dict(quiet="no"), ["quiet must be true or false"]),
+    (dict(lqr_reference="auto"), ["lqr_reference must be true or false"]),
+    (dict(n_jobs="3"), ["n_jobs must be an integer"]),
+    (dict(scheduler=8786), ["scheduler must be a Dask address"]),
+])
+def test_run_settings_of_the_wrong_type_raise_type_errors(kwargs, words):
+    with pytest.raises(TypeError) as info:
         RunSettings(**kwargs)
     for word in words:
         assert word in str(info.value)
