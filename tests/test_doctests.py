@@ -65,6 +65,9 @@ def test_every_public_name_has_a_numpydoc_docstring(name):
         if _returns(obj) and not _has_section(doc, "Returns"):
             missing.append("Returns")
     assert not missing, f"{name}: the docstring lacks the section(s) {', '.join(missing)}"
+    # the reference stands on its own: it names the conventions, not the notes or files behind them
+    for word in ("DESIGN.md", "../shared"):
+        assert word not in doc, f"{name}: the docstring refers to {word}; say what it says instead"
 
 
 def test_pending_names_are_still_public_and_waiting():
