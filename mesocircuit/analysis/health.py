@@ -230,7 +230,7 @@ def numerical_health(graph: SignalGraph, maps=None) -> HealthReport:
     TypeError
         `graph` is not a SignalGraph.
     InputError
-        `maps` that do not belong to the graph.
+        `maps` whose method or sizes do not match the graph's.
 
     Examples
     --------

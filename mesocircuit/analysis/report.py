@@ -249,7 +249,7 @@ def analyze(graph: SignalGraph, maps=None, realization: bool | None = None, chec
     TypeError
         `graph` is not a SignalGraph.
     InputError
-        `maps` that do not belong to the graph.
+        `maps` whose method or sizes do not match the graph's.
 
     Examples
     --------
