@@ -181,6 +181,7 @@ def to_statespace(compiled, dt=None):
     Returns
     -------
     control.StateSpace
+        Named "controller", at the sampling time `dt`.
 
     Raises
     ------

@@ -243,6 +243,7 @@ def analyze(graph: SignalGraph, maps=None, realization: bool | None = None, chec
     Returns
     -------
     AnalysisReport
+        Every pass's result: classification, pathways, memory, causality and realization.
 
     Raises
     ------

@@ -45,6 +45,7 @@ def example_path(name: str = "paper_ring.toml") -> Path:
     Returns
     -------
     pathlib.Path
+        The shipped file (inside the installed package).
 
     Raises
     ------

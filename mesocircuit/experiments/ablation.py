@@ -249,7 +249,7 @@ def _spec_of(target):
 
 
 def ablate_blocks(target, removals: dict, *, maps=None, max_horizon: int = MAX_HORIZON) -> AblationResult:
-    """Ablations of your own choice: remove the gain blocks you name, measure cost and stability.
+    """Ablate the gain blocks of your own choice, and measure the cost and the stability.
 
     Measured as `ablate` measures its groups; an empty selection measures the intact loop by the
     same computation.

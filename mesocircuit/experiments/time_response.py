@@ -244,6 +244,7 @@ def time_response(graph, disturbance: str = "impulse", at=0, steps: int = 21, se
     Returns
     -------
     TimeResponse
+        The run: x, u (and y), the disturbances, and the nodes they entered at.
 
     Raises
     ------

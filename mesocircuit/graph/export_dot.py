@@ -137,6 +137,7 @@ def to_dot(graph: SignalGraph, node: int | None = None, edge_class=None) -> grap
     Returns
     -------
     graphviz.Digraph
+        The drawing; ``.source`` is its DOT text.
 
     Raises
     ------

@@ -186,6 +186,7 @@ def spec_from_options(source: str = "<options>", **options) -> Spec:
     Returns
     -------
     Spec
+        The validated spec, as `load_spec` returns it; its ``source`` is `source`.
 
     Raises
     ------

@@ -628,6 +628,7 @@ def from_graph(graph: nx.Graph, actuated="all", weight: str = "weight", self_wei
     Returns
     -------
     Plant
+        One state per node; ``node_labels`` holds the graph's original node labels.
 
     Raises
     ------

@@ -253,6 +253,7 @@ def load_plant_file(path, name: str | None = None, dt: float | None = None) -> P
     Returns
     -------
     Plant
+        Named `name` (default: the file's stem), with the file's sampling time as ``dt``.
 
     Raises
     ------
@@ -801,6 +802,7 @@ def save_plant_npz(path, A, B, state_node=None, actuator_node=None, edges=None, 
     Returns
     -------
     None
+        The file is written; nothing is returned.
 
     Examples
     --------

@@ -110,6 +110,7 @@ def plant_from_matrices(A, B, state_node=None, actuator_node=None, edges=None, n
     Returns
     -------
     Plant
+        One checked plant, its topology built from `edges` or from A's couplings.
 
     Raises
     ------

@@ -64,13 +64,13 @@ class SynthesisProblem:
     objective : {"h2", "hinf", "l1"}, default "h2"
         The closed-loop norm to minimize; all but plain H2 are solved as one cvxpy problem.
     l1_weight : float, default 0.0
-        mu > 0 with objective "h2" minimizes H2 + mu L1.
+        The weight mu; mu > 0 with objective "h2" minimizes H2 + mu L1.
     approx_locality : float, optional
-        rob_coeff > 0 relaxes the recursion to R(k+1) = A R(k) + B M(k) + Delta(k) and adds
+        The weight rob_coeff > 0: relaxes the recursion to R(k+1) = A R(k) + B M(k) + Delta(k) and adds
         rob_coeff * ||[Delta(0) .. Delta(T)]||_inf to the cost (approximate localization;
         None: off).
     rfd : float, optional
-        lambda > 0 adds lambda * sum_p ||row p of M|| (regularization for design, choosing the
+        The weight lambda > 0: adds lambda * sum_p ||row p of M|| (regularization for design, choosing the
         actuators) and re-solves with the surviving actuators (None: off).
     rfd_variant : {"all-k", "m1"}, default "all-k"
         Which rule decides the surviving actuators: every k, or SLSpy's M(1) rule.
