@@ -70,6 +70,30 @@ def test_every_public_name_has_a_numpydoc_docstring(name):
         assert word not in doc, f"{name}: the docstring refers to {word}; say what it says instead"
 
 
+def _documented_parameters(doc: str) -> list:
+    """The names the Parameters section documents ("a, b : type" documents a and b; "**options" options)."""
+    match = re.search(r"^Parameters\n-+\n(.*?)(?=^\w[\w ]*\n-+\n|\Z)", doc, flags=re.MULTILINE | re.DOTALL)
+    if match is None:
+        return []
+    names = []
+    for line in match.group(1).splitlines():
+        if line and not line[0].isspace():
+            names += [n.strip().lstrip("*") for n in line.split(" : ")[0].split(",")]
+    return names
+
+
+@pytest.mark.parametrize("name", sorted(set(mc.__all__) - PENDING))
+def test_documented_parameters_are_the_signatures(name):
+    """A parameter renamed, added or dropped shows here until its docstring follows."""
+    obj = getattr(mc, name)
+    doc = _doc(name)
+    if not _has_section(doc, "Parameters"):
+        return
+    documented = _documented_parameters(doc)
+    actual = [p.name for p in _parameters(obj)]
+    assert sorted(documented) == sorted(actual), f"{name}: documents {documented}, the signature has {actual}"
+
+
 def test_pending_names_are_still_public_and_waiting():
     """Each pending name exists and has its text in docs/_pending_docstrings.md."""
     from pathlib import Path
