@@ -156,9 +156,9 @@ def controller_equations(graph: SignalGraph, node: int) -> NodeEquations:
     Raises
     ------
     TypeError
-        `graph` is not a SignalGraph.
+        `graph` is not a SignalGraph, or `node` is not an integer.
     InputError
-        A node that is not an integer in 0..n_nodes-1.
+        A node outside 0..n_nodes-1.
 
     Examples
     --------
@@ -176,7 +176,9 @@ def controller_equations(graph: SignalGraph, node: int) -> NodeEquations:
     if not isinstance(graph, SignalGraph):
         raise TypeError(f"controller_equations needs a SignalGraph (from compile_maps), got {type(graph).__name__}")
     n_nodes = graph.n_nodes
-    if isinstance(node, bool) or not isinstance(node, (int, np.integer)) or not (0 <= node < n_nodes):
+    if isinstance(node, bool) or not isinstance(node, (int, np.integer)):
+        raise TypeError(f"node must be an integer in 0..{n_nodes - 1}, got {node!r}")
+    if not 0 <= node < n_nodes:
         raise InputError(f"node must be an integer in 0..{n_nodes - 1}, got {node!r}")
     kinds = _summer_kinds(graph)
     order = {"y": 0, "beta": 1, "dhat": 2, "xhat": 3, "u": 4, "sum": 5}

@@ -142,10 +142,10 @@ def to_dot(graph: SignalGraph, node: int | None = None, edge_class=None) -> grap
     Raises
     ------
     TypeError
-        `graph` is not a SignalGraph.
+        `graph` is not a SignalGraph, or `node` is not an integer.
     InputError
-        A node that is not an integer in 0..n_nodes-1, an `edge_class` of the wrong length or
-        kind, or a network view too large to draw.
+        A node outside 0..n_nodes-1, an `edge_class` of the wrong length or kind, or a network
+        view too large to draw.
 
     Examples
     --------
@@ -293,7 +293,7 @@ def _edge_classes(graph: SignalGraph, edge_class) -> np.ndarray:
 def _check_node(graph: SignalGraph, node) -> int:
     n_nodes = graph.n_nodes
     if isinstance(node, (bool, np.bool_)) or not isinstance(node, (int, np.integer)):
-        raise InputError(f"node must be a network node index (an integer 0..{n_nodes - 1}), got {node!r}")
+        raise TypeError(f"node must be a network node index (an integer 0..{n_nodes - 1}), got {node!r}")
     if not 0 <= int(node) < n_nodes:
         raise InputError(f"node {node} does not exist: the graph has nodes 0..{n_nodes - 1} (0-based)")
     return int(node)

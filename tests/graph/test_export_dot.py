@@ -357,7 +357,7 @@ def test_dot_is_deterministic(graph):
 def test_bad_node_is_refused(graph):
     with pytest.raises(InputError, match="nodes 0..7"):
         to_dot(graph, node=8)
-    with pytest.raises(InputError, match="integer"):
+    with pytest.raises(TypeError, match="integer"):   # a wrong type, not a wrong value
         to_dot(graph, node="3")
 
 
