@@ -15,9 +15,10 @@ import mesocircuit as mc
 # once that work lands. Remove a name from here when its docstring is in place.
 PENDING = {"compile_maps", "CompiledController", "run", "Result", "codegen", "to_html"}
 
-# Exceptions are raised, not built by users: a summary and an example suffice.
-EXCEPTIONS = {name for name in mc.__all__ if isinstance(getattr(mc, name), type)
-              and issubclass(getattr(mc, name), BaseException)}
+
+def _is_exception(obj) -> bool:
+    """Exceptions are raised, not built by users: a summary and an example suffice."""
+    return isinstance(obj, type) and issubclass(obj, BaseException)
 
 
 def _doc(name: str) -> str:
@@ -57,7 +58,7 @@ def test_every_public_name_has_a_numpydoc_docstring(name):
     if not _has_section(doc, "Examples"):
         missing.append("Examples")
     if inspect.isclass(obj):
-        if name not in EXCEPTIONS and not (_has_section(doc, "Attributes") or _has_section(doc, "Parameters")):
+        if not _is_exception(obj) and not (_has_section(doc, "Attributes") or _has_section(doc, "Parameters")):
             missing.append("Attributes")
     else:
         if _parameters(obj) and not _has_section(doc, "Parameters"):
