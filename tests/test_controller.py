@@ -12,7 +12,6 @@ import pytest
 from mesocircuit.analysis import memory
 from mesocircuit.cli import main
 from mesocircuit.controller import compile_spec
-from mesocircuit.errors import InputError
 from mesocircuit.graph.export_json import graph_to_json
 
 # a realization other than the default and a tolerance that drops gains: both must reach the compiler

@@ -14,7 +14,6 @@ from mesocircuit.analysis.memory import MemoryReport, memory
 from mesocircuit.analysis.pathways import PATHWAYS, PathwayCounts, count_pathways
 from mesocircuit.analysis.realization import RealizationReport, check_realization
 from mesocircuit.analysis.structure import trace_chains
-from mesocircuit.errors import InputError
 from mesocircuit.graph.ir import SignalGraph
 from mesocircuit.graph.kinds import listed_kind_names
 
