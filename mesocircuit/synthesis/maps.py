@@ -45,7 +45,8 @@ class ClosedLoopMaps:
     normalized_cost : float or None
         h2_cost / lqr_cost (None without a reference, or for objectives other than H2).
     feasibility_residual : numpy.ndarray
-        The largest deviation from R(k+1) = A R(k) + B M(k), per k.
+        The largest absolute violation of R(k+1) = A R(k) + B M(k) (+ I at k = 0), for each
+        k = 0..T-1.
     residual : scipy.sparse.csr_array or None
         Delta = A R(T) + B M(T) of a truncated horizon (None for FIR problems).
     K : numpy.ndarray or None
@@ -57,8 +58,10 @@ class ClosedLoopMaps:
         Seconds the solve took.
     notes : tuple of str
         What the synthesis wants a reader to know.
-    lqr_method, lqr_note : str
-        How the LQR reference was computed, or why it was skipped.
+    lqr_method : str or None
+        How the LQR reference was computed ("dense", "fourier", "dare"; None: not computed).
+    lqr_note : str
+        What the reference is, or why it was skipped.
     approx, rfd, refine : object or None
         Records of approximate localization, actuator selection and refinement, when they made
         these maps.
