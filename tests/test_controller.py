@@ -12,7 +12,6 @@ import pytest
 from mesocircuit.analysis import memory
 from mesocircuit.cli import main
 from mesocircuit.controller import compile_spec
-from mesocircuit.errors import InputError
 from mesocircuit.graph.export_json import graph_to_json
 
 # a realization other than the default and a tolerance that drops gains: both must reach the compiler
@@ -92,5 +91,5 @@ def test_another_method_gets_its_own_realization(wires_spec):
 
 
 def test_a_non_spec_is_refused_with_what_to_pass():
-    with pytest.raises(InputError, match="compile_spec needs a Spec"):
+    with pytest.raises(TypeError, match="compile_spec needs a Spec"):
         compile_spec("paper_ring.toml")

@@ -27,21 +27,92 @@ SCHEDULER_ENV = "MESOCIRCUIT_SCHEDULER"
 
 @dataclass(frozen=True)
 class SynthesisProblem:
-    """What to synthesize. `locality` d in hops (None: unconstrained), `comm_speed` c in hops per
-    step (None: instantaneous), `act_delay` a in steps (the toolboxes' actuation delay),
-    `state_weight` Q (scalar q means qI, or a matrix), `input_weight` R_u (scalar or matrix, > 0),
-    `sense_delay` s in steps (a state reaches its own node's controller s steps late: M(k)[p, j] = 0
-    unless k - 1 >= s + lambda(hop), DESIGN.md section 3; M-Design: k >= s + lambda).
-    `objective`: "h2" (default), "hinf" or "l1"; `l1_weight` mu > 0 with "h2" minimizes H2 + mu L1
-    (synthesis/objectives.py; all but plain H2 are solved as one cvxpy/Clarabel problem).
-    `approx_locality` rob_coeff > 0 (None: off) relaxes the SLS recursion to R(k+1) = A R(k) + B M(k) + Delta(k)
-    and adds rob_coeff * ||[Delta(0) .. Delta(T)]||_inf to the H2 cost (approximate localization, approx_local.py).
-    `rfd` lambda (None: off) adds lambda * sum_p ||row p of M|| and re-solves with the surviving actuators,
-    `rfd_variant` "all-k" or SLSpy's "m1" rule for which survive (synthesis/rfd.py).
-    `locality_graph` "undirected" (default: hops on the plant's topology, communication both ways) or
-    "directed" (hops along the plant's couplings j -> i, A[i, j] != 0, as SLSpy's d-localization counts them):
-    the hop of every support (R, M, output feedback's N, L) and of every link latency (DESIGN.md section 2).
-    How to solve it (solver, processes, progress bar) is a separate `RunSettings`."""
+    """What to synthesize: the method, horizon, locality, delays, weights and objective.
+
+    The mathematics of one design; how to solve it (solver, processes, progress bar) is a separate
+    `RunSettings`. Frozen and checked when built. With locality d, communication speed c and
+    actuation delay a, R(k)[i, j] may be nonzero only if hop(i, j) <= min(d, floor(c (k - a)))
+    (negative floors count as 0), and M(k)[p, j] only where R(k) may be nonzero for a state at the
+    node of actuator p. The sensing delay s adds, for M(k)[p, j], k - 1 >= s + lambda(hop) (M-Design:
+    k >= s + lambda), with lambda the link latency; see the conventions page.
+
+    Parameters
+    ----------
+    method : {"sls", "mdesign", "lqr"}, default "sls"
+        SLS state feedback through R and M, M-Design (u = M w, disturbances sensed) or LQR (the
+        static DARE gain u = K x, which ignores the locality and delays).
+    horizon : int, default 20
+        The horizon T >= 1: maps R(k), M(k) for k = 0..T.
+    locality : int, optional
+        The locality d in hops, >= 0 (None: unconstrained).
+    comm_speed : float, optional
+        The communication speed c in hops per step, > 0 (None or inf: instantaneous).
+    act_delay : int, default 0
+        The toolboxes' actuation delay a in steps, 0 <= a <= T.
+    fir : bool, default False
+        Require A R(T) + B M(T) = 0 (a finite impulse response); otherwise the horizon is
+        truncated and the residual is reported.
+    state_weight : float or array_like, default 1.0
+        Q: a scalar q >= 0 means q I, or an (n_states, n_states) matrix.
+    input_weight : float or array_like, default 1e-6
+        R_u: a scalar > 0 means R_u = r I, or an (n_inputs, n_inputs) matrix.
+    causal : bool, default True
+        M-Design only: let M(0) be nonzero (the disturbance is sensed in the same step); False is
+        the strictly causal variant.
+    sense_delay : int, default 0
+        The sensing delay s in steps, 0 <= s <= T.
+    objective : {"h2", "hinf", "l1"}, default "h2"
+        The closed-loop norm to minimize; all but plain H2 are solved as one cvxpy problem.
+    l1_weight : float, default 0.0
+        The weight mu; mu > 0 with objective "h2" minimizes H2 + mu L1.
+    approx_locality : float, optional
+        The weight rob_coeff > 0: relaxes the recursion to R(k+1) = A R(k) + B M(k) + Delta(k) and adds
+        rob_coeff * ||[Delta(0) .. Delta(T)]||_inf to the cost (approximate localization;
+        None: off).
+    rfd : float, optional
+        The weight lambda > 0: adds lambda * sum_p ||row p of M|| (regularization for design, choosing the
+        actuators) and re-solves with the surviving actuators (None: off).
+    rfd_variant : {"all-k", "m1"}, default "all-k"
+        Which rule decides the surviving actuators: every k, or SLSpy's M(1) rule.
+    locality_graph : {"undirected", "directed"}, default "undirected"
+        Count hops on the plant's topology (communication both ways) or along the plant's
+        couplings j -> i (A[i, j] != 0, as SLSpy's d-localization does), for every support and
+        link latency.
+
+    Attributes
+    ----------
+    method : Method
+        A str enum, equal to and written as its name ("sls", "mdesign", "lqr").
+    horizon, locality, comm_speed, act_delay, fir, state_weight, input_weight, causal
+        As given (an infinite `comm_speed` becomes None).
+    sense_delay, objective, l1_weight, approx_locality, rfd, rfd_variant, locality_graph
+        As given.
+    T : int
+        The horizon as an int.
+    directed : bool
+        Whether the supports count hops along the directed couplings.
+
+    Raises
+    ------
+    TypeError
+        An integer or number field given as text, None or a bool; a flag (`fir`, `causal`) that
+        is not a bool; a scalar weight that is not a number.
+    InputError
+        An unknown method, objective or locality graph; an integer field given as a float, or out
+        of range; a delay beyond the horizon; a weight that is not finite, negative (Q), not
+        positive (R_u) or of the wrong shape; a non-positive communication speed.
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> problem = mc.SynthesisProblem(locality=2, comm_speed=1, horizon=20)
+    >>> str(problem.method), problem.T, problem.locality
+    ('sls', 20, 2)
+    >>> problem.radius([0, 1, 2, 3]).tolist()    # support radius of R(k), in hops
+    [0.0, 1.0, 2.0, 2.0]
+    >>> problem.replace(method="lqr").method == "lqr"
+    True
+    """
 
     method: str = "sls"
     horizon: int = 20
@@ -78,7 +149,9 @@ class SynthesisProblem:
                                  f"use \"none\" (None) for no locality bound")
         if self.comm_speed is not None:
             c = self.comm_speed
-            if isinstance(c, bool) or not isinstance(c, (int, float, np.integer, np.floating)) or math.isnan(c):
+            if isinstance(c, bool) or not isinstance(c, (int, float, np.integer, np.floating)):
+                raise TypeError(f"comm_speed c must be a number of hops per step, got {c!r}")
+            if math.isnan(c):
                 raise InputError(f"comm_speed c must be a number of hops per step, got {c!r}")
             if c <= 0:
                 raise InputError(f"comm_speed c must be > 0 hops per step, got {c}; "
@@ -104,7 +177,7 @@ class SynthesisProblem:
             value = getattr(self, name)
             if np.isscalar(value):
                 if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-                    raise InputError(f"{name} must be a number or a matrix, got {value!r}")
+                    raise TypeError(f"{name} must be a number or a matrix, got {value!r}")
                 if not np.isfinite(value) or value < 0 or (name == "input_weight" and value == 0):
                     need = "> 0 (use 1e-6 for a negligible input penalty)" if name == "input_weight" else ">= 0"
                     raise InputError(f"{name} must be finite and {need}, got {value}")
@@ -158,13 +231,52 @@ DASK_SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
 
 @dataclass(frozen=True)
 class RunSettings:
-    """How to solve a problem; none of it changes R, M or K. `solver`: "auto"/"columnwise"
-    (a direct KKT solve per column) or "cvxpy" (one Clarabel solve); `n_jobs`: worker processes for the
-    column-wise solver (None: automatic, -1: all cores; never more than the cores and the tasks, see
-    `worker_count`); `scheduler`: a Dask address to spread columns over (Python code, --scheduler or the
-    environment variable MESOCIRCUIT_SCHEDULER may name one, a spec file may not); `quiet`: no progress bar; `lqr_reference`: compute the LQR cost that normalizes the H2 cost
-    (None: when the plant is small enough); `share_identical`: columns with identical neighbourhoods
-    share one solve (exact; off only to measure the saving)."""
+    """How to solve a synthesis problem: solver, processes, progress; none of it changes R, M or K.
+
+    Parameters
+    ----------
+    solver : {"auto", "columnwise", "cvxpy"}, default "auto"
+        "auto" and "columnwise" solve each column by a direct KKT solve; "cvxpy" solves one
+        Clarabel problem (objectives other than H2 always do).
+    n_jobs : int, optional
+        Worker processes for the column-wise solver (None: automatic, 1: serial, -1: all cores);
+        never more than the cores and the columns.
+    scheduler : str, optional
+        A Dask scheduler address (e.g. ``"tcp://127.0.0.1:8786"``) to spread the columns over.
+        Python code, ``--scheduler`` or the environment variable MESOCIRCUIT_SCHEDULER may name
+        one; a spec file may not.
+    quiet : bool, default True
+        No progress bar.
+    lqr_reference : bool, optional
+        Compute the LQR cost J_LQR that normalizes the H2 cost (None: when the plant is small
+        enough).
+    share_identical : bool, default True
+        Columns with identical neighbourhoods share one solve (exact; turn off only to measure
+        the saving).
+
+    Attributes
+    ----------
+    solver, n_jobs, scheduler, quiet, lqr_reference, share_identical
+        As given.
+
+    Raises
+    ------
+    TypeError
+        An n_jobs that is not an integer, a scheduler that is not a str, or a flag that is not a
+        bool.
+    InputError
+        An unknown solver, an n_jobs of 0 or below -1, or a scheduler that is not a Dask address.
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> settings = mc.RunSettings(n_jobs=1)
+    >>> settings.solver, settings.quiet
+    ('auto', True)
+    >>> maps = mc.synthesize(mc.ring(), mc.SynthesisProblem(locality=2, comm_speed=1), settings)
+    >>> maps.backend
+    'serial'
+    """
 
     solver: str = "auto"
     n_jobs: int | None = None
@@ -180,13 +292,12 @@ class RunSettings:
             _check_int("n_jobs", self.n_jobs, minimum=-1, hint="use 1 for serial, -1 for all cores")
             if self.n_jobs == 0:
                 raise InputError("n_jobs must be nonzero: 1 for serial, -1 for all cores, k for k processes")
-        if self.scheduler is not None:
-            scheme, sep, rest = self.scheduler.partition("://") if isinstance(self.scheduler, str) else ("", "", "")
-            if not sep or not rest or scheme.lower() not in DASK_SCHEMES:
-                said = f"its scheme {scheme!r} is not one Dask connects to" if sep else "it has no scheme"
-                raise InputError(f"scheduler {self.scheduler!r} is not a Dask scheduler address ({said}); give "
-                                 f"one such as tcp://127.0.0.1:8786 (schemes: {', '.join(DASK_SCHEMES)}), or drop "
-                                 f"--scheduler to run locally")
+        if self.scheduler is not None and not isinstance(self.scheduler, str):
+            raise TypeError(f"scheduler must be a Dask address (a str) such as tcp://127.0.0.1:8786, "
+                            f"got {self.scheduler!r}")
+        if self.scheduler is not None and "://" not in self.scheduler:
+            raise InputError(f"scheduler must be a Dask address such as tcp://127.0.0.1:8786, "
+                             f"got {self.scheduler!r}")
         _check_bools(self, ("quiet", "share_identical"))
         if self.lqr_reference is not None:
             _check_bools(self, ("lqr_reference",))
@@ -222,14 +333,17 @@ def worker_count(n_jobs: int | None, tasks: int, what: str = "n_jobs") -> tuple[
 def _check_bools(obj, names) -> None:
     for name in names:
         if not isinstance(getattr(obj, name), (bool, np.bool_)):
-            raise InputError(f"{name} must be true or false, got {getattr(obj, name)!r}")
+            raise TypeError(f"{name} must be true or false, got {getattr(obj, name)!r}")
 
 
 def _check_int(name, value, minimum, hint):
+    # no number at all (text, None, a bool) is a TypeError; a float, even a whole one, an InputError
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        if isinstance(value, float) and value.is_integer():
-            raise InputError(f"{name} must be an integer, got the float {value}; write {int(value)}")
-        raise InputError(f"{name} must be an integer, got {value!r}; {hint}")
+        if isinstance(value, (float, np.floating)) and not isinstance(value, bool):
+            if value.is_integer():
+                raise InputError(f"{name} must be an integer, got the float {value}; write {int(value)}")
+            raise InputError(f"{name} must be an integer, got {value!r}; {hint}")
+        raise TypeError(f"{name} must be an integer, got {value!r}; {hint}")
     if value < minimum:
         raise InputError(f"{name} = {value} is out of range; {hint}")
 
