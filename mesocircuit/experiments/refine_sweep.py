@@ -82,9 +82,48 @@ def _circuit(maps, tol) -> dict:
 
 def refine_sweep(maps, order: int = 2, objective: str = "group", weights=DEFAULT_WEIGHTS, stability_weight: float = 1.0,
                  locality=None, comm_speed=None, tol: float | None = None) -> RefineSweep:
-    """Refine `maps` (state-feedback SLS ClosedLoopMaps) at each equation weight in `weights` and measure
-    each refined circuit; `order`, `objective`, `stability_weight`, `locality`, `comm_speed` as in
-    RefineProblem. A weight whose refinement fails is a row with its `error`, not an exception."""
+    """Refine one closed loop at each equation weight and measure every refined circuit.
+
+    Parameters
+    ----------
+    maps : ClosedLoopMaps
+        State-feedback SLS maps (the synthesized closed loop).
+    order : int, default 2
+        The refined controllers' order Tc.
+    objective : {"l1", "eps1", "group"}, default "group"
+        Refinement's sparsity objective (RefineProblem).
+    weights : sequence of float, default DEFAULT_WEIGHTS
+        The equation weights w_eq, 1 to 64 of them.
+    stability_weight : float, default 1.0
+        w_stab of every refinement.
+    locality : int, optional
+        The refined controllers' locality d (None: no bound).
+    comm_speed : float, optional
+        Their communication speed c (None: instantaneous).
+    tol : float, optional
+        The compile tolerance (None: the compiler's default).
+
+    Returns
+    -------
+    RefineSweep
+        ``rows`` (one per weight: memory, communicative and predictive IFPs, sensor-sharing links,
+        multiply-adds, normalized cost, internal radius, stable, largest miss; a failed refinement has
+        ``error`` instead), ``target`` (the synthesized circuit, same keys) and ``figure()``.
+
+    Raises
+    ------
+    InputError
+        No weight, or more than 64.
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> spec = mc.load_spec(mc.example_path("paper_ring.toml"))
+    >>> maps = mc.synthesize(spec.plant, spec.problem, spec.settings)
+    >>> sweep = mc.refine_sweep(maps, order=2, weights=(1000.0,), locality=2, comm_speed=1)
+    >>> sweep.rows[0]["memory"] < sweep.target["memory"]
+    True
+    """
     from mesocircuit.compiler import DEFAULT_TOL
     from mesocircuit.synthesis.refine import RefineProblem, refine_controller
 

@@ -295,9 +295,13 @@ class RunSettings:
         if self.scheduler is not None and not isinstance(self.scheduler, str):
             raise TypeError(f"scheduler must be a Dask address (a str) such as tcp://127.0.0.1:8786, "
                             f"got {self.scheduler!r}")
-        if self.scheduler is not None and "://" not in self.scheduler:
-            raise InputError(f"scheduler must be a Dask address such as tcp://127.0.0.1:8786, "
-                             f"got {self.scheduler!r}")
+        if self.scheduler is not None:
+            scheme, sep, rest = self.scheduler.partition("://")
+            if not sep or not rest or scheme.lower() not in DASK_SCHEMES:
+                said = f"its scheme {scheme!r} is not one Dask connects to" if sep else "it has no scheme"
+                raise InputError(f"scheduler {self.scheduler!r} is not a Dask scheduler address ({said}); give "
+                                 f"one such as tcp://127.0.0.1:8786 (schemes: {', '.join(DASK_SCHEMES)}), or drop "
+                                 f"--scheduler to run locally")
         _check_bools(self, ("quiet", "share_identical"))
         if self.lqr_reference is not None:
             _check_bools(self, ("lqr_reference",))

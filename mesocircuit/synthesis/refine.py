@@ -49,15 +49,49 @@ SOLVER_ZERO = 1e-8
 
 @dataclass(frozen=True)
 class RefineProblem:
-    """Step 2 of two-step SLS. `order` Tc >= 1 (the controller's horizon, may be far below the target's
-    T); `objective` one of REFINE_OBJECTIVES; `equation_weight` w_eq > 0 and `stability_weight`
-    w_stab >= 0; `locality` d (None: no bound), `comm_speed` c (None: instantaneous) and `act_delay`
-    a give the support of (Rc, Mc) by the same rule as a synthesis (conventions §3); the target's
-    sensing delay applies too.
+    """Step 2 of two-step SLS: what controller to look for, for a synthesized closed loop.
+
+    The controller (Rc, Mc), Rc(1) = I, of order Tc minimizes a sparsity objective, plus the weighted
+    equation error ||F [Rc(2..Tc); Mc] - G||_F (how far the loop it closes is from the synthesized
+    one), plus the weighted stability term ||[Delta_c(1) .. Delta_c(Tc)]||_inf of its own
+    achievability residual, on a support of its own (the same rule as a synthesis, conventions
+    section 3; the target's sensing delay applies too).
+
+    Parameters
+    ----------
+    order : int
+        The controller's order Tc, 1..512 (may be far below the target's horizon T).
+    objective : {"l1", "eps1", "group"}, default "l1"
+        "l1": the SLS L1 norm (max over k of the largest row sum of Rc(k) and of Mc(k)); "eps1": the
+        sum of |entries|; "group": for each reader node, source node and first lag, the 2-norm of the
+        entries from that lag on, summed (removes whole links and shortens delay lines).
+    equation_weight : float, default 1.0
+        w_eq > 0 (up to 1e8).
+    stability_weight : float, default 1.0
+        w_stab >= 0 (up to 1e8).
+    locality : int, optional
+        The controller's locality d in hops (None: no bound).
+    comm_speed : float, optional
+        Its communication speed c in hops per step (None: instantaneous).
+    act_delay : int, default 0
+        The toolboxes' actuation delay a in steps.
+
+    Attributes
+    ----------
+    order, objective, equation_weight, stability_weight, locality, comm_speed, act_delay
+        As given.
+
+    Raises
+    ------
+    TypeError
+        An order that is not an integer, or a weight that is not a number.
+    InputError
+        An order outside 1..512, an unknown objective, or a weight out of range.
 
     Examples
     --------
-    >>> RefineProblem(order=2, objective="l1").order
+    >>> import mesocircuit as mc
+    >>> mc.RefineProblem(order=2, objective="group", locality=2, comm_speed=1).order
     2
     """
 
@@ -251,19 +285,43 @@ def _sparsity(refine: RefineProblem, v, unk: Unknowns, maps: ClosedLoopMaps):
 
 
 def refine_controller(target: ClosedLoopMaps, refine: RefineProblem) -> ClosedLoopMaps:
-    """Step 2 of two-step SLS: a controller (Rc, Mc) of order `refine.order` for the closed loop of
-    `target` (state-feedback SLS maps). Returns ClosedLoopMaps holding the controller maps as R, M
-    (horizon Tc) with `refine` set to a RefineRecord; `h2_cost` is the implemented loop's
-    infinite-horizon H2 (so `normalized_cost` is the implemented cost over LQR's).
+    """A cheaper controller for the closed loop `target` synthesized (two-step SLS).
+
+    Parameters
+    ----------
+    target : ClosedLoopMaps
+        State-feedback SLS maps R, M of horizon T (step 1).
+    refine : RefineProblem
+        The controller's order, objective, weights and support.
+
+    Returns
+    -------
+    ClosedLoopMaps
+        The controller maps as ``R``, ``M`` (horizon Tc, R(1) = I; solver round-off zeros set to
+        zero), compiled like any SLS maps; ``refine`` holds a RefineRecord (the target, the
+        objective's value, the equation error, the stability term, the implemented loop's radius
+        and largest miss against the target); ``h2_cost`` is the implemented loop's
+        infinite-horizon H2, so ``normalized_cost`` is the implemented cost over LQR's.
 
     Raises
     ------
     TypeError
         `target` is not ClosedLoopMaps or `refine` not a RefineProblem.
     InputError
-        the target is not state-feedback SLS, or the problem is too large for one convex program.
+        The target is not state-feedback SLS, or the problem has more than MAX_REFINE_UNKNOWNS unknowns.
     SolverError
-        the convex program did not solve.
+        The convex program did not solve.
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> spec = mc.load_spec(mc.example_path("paper_ring.toml"))
+    >>> maps = mc.synthesize(spec.plant, spec.problem, spec.settings)
+    >>> small = mc.refine_controller(maps, mc.RefineProblem(order=2, locality=2, comm_speed=1))
+    >>> small.horizon, small.refine.internal_radius < 1
+    (2, True)
+    >>> round(small.normalized_cost, 3) == round(maps.normalized_cost, 3)
+    True
     """
     import cvxpy as cp
 
