@@ -204,7 +204,7 @@ def to_statespace(compiled, dt=None):
         dt = _plant_dt(compiled)
         dt = True if dt is None else dt
     real, gains, T, n, m, plant = _controller_of(compiled)
-    if hasattr(real, "statespace_of_graph"):   # a controller of measurements (DESIGN.md section 9): y -> u
+    if hasattr(real, "statespace_of_graph"):   # a controller of measurements (conventions section 9): y -> u
         graph = compiled.graph if hasattr(compiled, "graph") else compiled
         return _graph_statespace(control, real, graph, dt)
     states = real.statespace_size(n, m, T)

@@ -31,7 +31,7 @@ class _Name(str, Enum):
 
 
 class Method(_Name):
-    """How the closed-loop maps are synthesized (DESIGN.md section 1)."""
+    """How the closed-loop maps are synthesized (conventions section 1)."""
 
     LQR = "lqr"
     MDESIGN = "mdesign"
@@ -43,7 +43,7 @@ class Method(_Name):
 
 
 class Realization(_Name):
-    """How a design is built as a signal-flow graph (DESIGN.md sections 4 and 8). LQR and M-Design
+    """How a design is built as a signal-flow graph (conventions sections 4 and 8). LQR and M-Design
     have one realization each (named after the method); an SLS design has four."""
 
     LQR = "lqr"
@@ -73,7 +73,7 @@ OUTFB_REALIZATIONS = (Realization.OUTPUT_FEEDBACK,)
 DEFAULT_REALIZATION = {Method.LQR: Realization.LQR, Method.MDESIGN: Realization.MDESIGN,
                        Method.SLS: Realization.PATCH}
 SOLVERS = ("auto", "columnwise", "cvxpy")
-# how locality counts hops (DESIGN.md section 2): on the undirected topology, or along the plant's couplings
+# how locality counts hops (conventions section 2): on the undirected topology, or along the plant's couplings
 # j -> i (A[i, j] != 0) as SLSpy's d-localization does
 LOCALITY_GRAPHS = ("undirected", "directed")
 

@@ -132,7 +132,7 @@ def run(spec: Spec | str | Path, realization: bool | None = None) -> Result:
     from mesocircuit.controller import spec_measurement
 
     meas = spec_measurement(spec)
-    if meas is not None:   # a measured plant (y = C x + v, DESIGN.md section 9): one more realization, same chain
+    if meas is not None:   # a measured plant (y = C x + v, conventions section 9): one more realization, same chain
         return _run_measured(spec, meas)
     from mesocircuit.progress import Stages
 
@@ -297,7 +297,7 @@ def maps_npz(maps: ClosedLoopMaps) -> bytes:
     return buf.getvalue()
 
 
-# ------------------------------------------------------------------ output feedback (DESIGN.md section 9)
+# ------------------------------------------------------------------ output feedback (conventions section 9)
 
 def _run_measured(spec: Spec, meas) -> Result:
     """Synthesize the maps for measurement `meas` (y = C x + v), compile them (compile_spec -> compile_maps, through

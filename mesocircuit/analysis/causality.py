@@ -1,4 +1,4 @@
-"""Causality (DESIGN.md section 5): algebraic loops on the port-level delay-free graph (found by
+"""Causality (conventions section 5): algebraic loops on the port-level delay-free graph (found by
 graph/loops.py, the finder the executors' schedule uses too), reported with advice, and gains that
 read a lag their link cannot yet deliver.
 """

@@ -1,4 +1,4 @@
-"""Edge classification from structure (DESIGN.md section 5), checked against the compiler's intent.
+"""Edge classification from structure (conventions section 5), checked against the compiler's intent.
 
 Rules, in terms of wiring only:
   PLANT             an edge touching the plant block (physical, not controller).

@@ -2,7 +2,7 @@
 a sum of gains times delayed signals, e.g. u_2(t) = -0.88*dhat_2(t) - 0.6*dhat_1(t-1); and, for
 small graphs, a symbolic check that graph + plant realize the designed closed-loop maps.
 
-An output-feedback graph (DESIGN.md section 9) gives the difference equations of its realization, named by
+An output-feedback graph (conventions section 9) gives the difference equations of its realization, named by
 the blocks' roles: y_q(t) = sum_j C[q, j] x_j(t) + v_q(t) at the sensor's node, beta_i(t) = -sum R(k) beta(t+1-k)
 - sum N(k) y(t-k) and u_p(t) = sum M(k) beta(t+1-k) + sum L(k) y(t-k), every coefficient a kept gain.
 
@@ -28,7 +28,7 @@ __all__ = ["NodeEquations", "controller_equations", "symbolic_transfer_check", "
 SYMBOLIC_LIMIT = 6
 _DIGITS = 4
 _NOTE = "indices are 0-based; coefficients rounded to 4 significant digits"
-_OUTFB_NOTE = "output feedback, DESIGN.md section 9: beta is the controller's state, y the measurements; "
+_OUTFB_NOTE = "output feedback, conventions section 9: beta is the controller's state, y the measurements; "
 
 
 @dataclass(frozen=True, eq=False)

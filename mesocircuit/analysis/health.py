@@ -1,4 +1,4 @@
-"""Health of the implemented closed loop (DESIGN.md section 7).
+"""Health of the implemented closed loop (conventions section 7).
 
 `numerical_health(graph)` is the loop the graph implements, always from the gains it kept (each
 realization's read-back, mesocircuit/realizations/); `implementation_health(maps)` is the designed

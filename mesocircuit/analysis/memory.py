@@ -1,4 +1,4 @@
-"""Memory of the realization (DESIGN.md section 5): delay cells per node, delay elements in links,
+"""Memory of the realization (conventions section 5): delay cells per node, delay elements in links,
 how many nodes store each source signal, and each node's memory patch (which source at which lag).
 
 Node i holds source j from lag latency_ij + 1 up to the largest lag it reads; the value at lag
@@ -74,7 +74,7 @@ class MemoryReport:
 
     @property
     def signals_per_step(self) -> int:
-        """Signals sent between nodes each step: one per link between nodes (DESIGN.md section 8)."""
+        """Signals sent between nodes each step: one per link between nodes (conventions section 8)."""
         return int(np.count_nonzero(self.between_nodes))
 
     @property

@@ -1,4 +1,4 @@
-"""The passes on an output-feedback graph (DESIGN.md section 9; realizations/output_feedback.py): the
+"""The passes on an output-feedback graph (conventions section 9; realizations/output_feedback.py): the
 realization check (impulses in w reproduce R and M, impulses in v reproduce N and L, executed on the
 vectorized step with v injected at the measurement summers), classification derived from the wiring and
 checked against the compiler's intents, pathway counts allowed / realized, memory, and the report.
@@ -261,7 +261,7 @@ def outfb_pathways(graph: SignalGraph, maps) -> OutfbPathways:
 class OutfbMemory:
     """Delay cells per node (beta lines and y lines separately, `cells_beta`, `cells_y`), link delay
     elements (sum of link latencies, the sensing elements' s steps included, as state feedback counts them)
-    and links, beta and y; `sense_elements`: the steps inside the sensing elements (s per sensor, DESIGN.md
+    and links, beta and y; `sense_elements`: the steps inside the sensing elements (s per sensor, conventions
     section 3), `sensing`: how many sensing elements (they stay inside their node: no link between nodes)."""
 
     cells_beta: np.ndarray
@@ -341,7 +341,7 @@ def outfb_report(compiled, analysis: OutfbAnalysis | None = None, warning: list 
     nc = maps.normalized_cost
     d = "none" if prob.locality is None else prob.locality
     lines = [
-        f"output-feedback SLS controller (DESIGN.md section 9), {maps.plant.n_states} states, "
+        f"output-feedback SLS controller (conventions section 9), {maps.plant.n_states} states, "
         f"{maps.plant.n_inputs} actuators, {meas.n_sensors} sensors (sensed {meas.sensed or 'custom'}), "
         f"sigma_w = {meas.sigma_w:g}, sigma_v = {meas.sigma_v:g}",
         f"  constraints: T = {maps.horizon}, locality d = {d}, comm speed c = {prob.comm_speed}, "

@@ -1,4 +1,4 @@
-"""Pathway counts at the paper's granularity (DESIGN.md section 5), allowed (constraint supports)
+"""Pathway counts at the paper's granularity (conventions section 5), allowed (constraint supports)
 and realized (gains in the graph):
 
   forward            actuated nodes with a nonzero M (or K) row
@@ -113,7 +113,7 @@ def _realized(graph: SignalGraph, cls: EdgeClassification, chains: Chains) -> tu
 
 def _allowed(maps, realization=None) -> tuple[dict, int]:
     """From the constraint supports of the maps the graph was compiled from, as the realization builds
-    them (None: the method's default). The plant model (DESIGN.md section 8) has no R gains: its nodes
+    them (None: the method's default). The plant model (conventions section 8) has no R gains: its nodes
     predict with the model A x + B u (every state with a row in A or B), its links carry delta-hat for
     M (communicative), the neighbours' states for A (sensor sharing) and the actions for B where the
     actuator lives at another node (an efference copy: communicative)."""

@@ -1,7 +1,7 @@
 """Realization check: executing the graph with its plant on an impulse at every state reproduces the
 closed-loop maps it was compiled from (x(k) = R(k) e_j, u(k) = M(k) e_j), up to T, and zero after T
-for FIR problems (DESIGN.md section 6). A design of approximate localization is compared with its controller's
-response up to T only, FIR or not: its loop feeds back the designed Delta (DESIGN.md section 7), so its
+for FIR problems (conventions section 6). A design of approximate localization is compared with its controller's
+response up to T only, FIR or not: its loop feeds back the designed Delta (conventions section 7), so its
 response does not end at T even when Delta(T) = 0."""
 
 from __future__ import annotations

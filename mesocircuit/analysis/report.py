@@ -127,7 +127,7 @@ class AnalysisReport:
 
 
 def sensor_sharing(pathways: PathwayCounts, which: str) -> int | None:
-    """Sensor-sharing links (DESIGN.md section 5), `which` = "allowed" or "realized": the cross-node
+    """Sensor-sharing links (conventions section 5), `which` = "allowed" or "realized": the cross-node
     pairs read whose signal carries no internal feedback (sensed data, e.g. x_j of a node whose x-hat a
     tolerance stripped, or the x / w that LQR and M-Design links carry): every pair read minus the
     communicative IFPs. None where the counts are unavailable."""

@@ -1,4 +1,4 @@
-"""C99 for the output-feedback controller (DESIGN.md section 9; realizations/output_feedback.py): the gains the
+"""C99 for the output-feedback controller (conventions section 9; realizations/output_feedback.py): the gains the
 compiled graph holds, read back through the realization, one step of every node's controller in two phases, and
 a closed-loop harness whose plant takes the process noise w and the measurement noise v, so that impulses in w
 reproduce R, M and impulses in v reproduce N, L.

@@ -1,5 +1,5 @@
 """`mesocircuit compare SPEC` and `mc.compare(spec)`: every realization of one design side by side
-(DESIGN.md section 8). The design is synthesized once; each realization the method offers (an SLS
+(conventions section 8). The design is synthesized once; each realization the method offers (an SLS
 design: patch, wires, broadcast, plant model; LQR and M-Design: their one) is compiled from the same
 maps with the same tolerance and measured with the passes every compiled graph goes through: pathway
 counts, memory, signals sent, multiply-adds per step, the implemented loop's spectral radius, and the
@@ -15,7 +15,7 @@ same gains in the same loop (patch, wires, broadcast) share one run. Where the l
 internally stable it is inf (NaN where stability is undecided; both null in the JSON and CSV). `cost_ratio` is implemented /
 designed (the designed cost counts k = 0..T, as the synthesis reports it).
 
-Output feedback (DESIGN.md section 9) adds one row for the same plant and constraints: the spec's
+Output feedback (conventions section 9) adds one row for the same plant and constraints: the spec's
 `synthesis.feedback = "output"` (the command line's `--feedback output`, with `--sensed`,
 `--measurement-noise`, `--process-noise` as for compile), `compare(spec, output_feedback=True)` or the
 realization name "output-feedback" among `realizations` synthesizes the four maps R, N, M, L, compiles

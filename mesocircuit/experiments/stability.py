@@ -1,4 +1,4 @@
-"""Checked advice for an implemented loop that is not internally stable (DESIGN.md section 7): the spec's
+"""Checked advice for an implemented loop that is not internally stable (conventions section 7): the spec's
 problem is re-solved with one change at a time (a longer horizon, FIR, one more hop of locality, a larger
 rob_coeff for approximate localization), each change compiled with the spec's tolerance and its implemented
 loop's health computed from the compiled graph as the report computes it; only what was re-solved and

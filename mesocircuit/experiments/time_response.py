@@ -2,7 +2,7 @@
 `Result.simulate`): a disturbance (impulse, step or seeded noise) in w, or for output feedback in the
 measurement noise v, at chosen nodes (every state, or every sensor, of each node), run through the graph
 executors (graph/execute.py; output feedback: analysis.outfb.run_outfb, v injected at the measurement
-summers), never a separate simulator. Index shift as DESIGN.md section 3: w(0) = e_j gives x(k) = R(k) e_j
+summers), never a separate simulator. Index shift as conventions section 3: w(0) = e_j gives x(k) = R(k) e_j
 and u(k) = M(k) e_j; v(0) = e_q gives x(k) = N(k) e_q and u(k) = L(k) e_q. The CSV and the figure
 (figures/time_response.py) are built in memory, written by the caller as one unit."""
 

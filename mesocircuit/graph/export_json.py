@@ -32,7 +32,7 @@ method's default realization, so a patch graph's file is what it always was). Th
 back reports the map-dependent facts (allowed counts, realization check, truncation residual) as
 unavailable.
 
-An output-feedback graph (DESIGN.md section 9; meta.realization "output-feedback") is written the same way,
+An output-feedback graph (conventions section 9; meta.realization "output-feedback") is written the same way,
 its enums.role listing the roles it uses beyond the state-feedback ones: BETA (the beta summer of state
 `index`), Y (the measurement summer y_q, q = `index`; its node is the sensor's), C_GAIN (C[q, j]: `index` q,
 `source` j), N_GAIN / L_GAIN (gains on y_q, `source` q), Y_LINE (delay cells of y_q) and Y_LINK (a link

@@ -43,7 +43,7 @@ class BlockKind(IntEnum):
     DELAY = 5
     LINK = 6
     PLANT = 7
-    SENSE = 8       # a state's sensor reaching its own node's controller s steps late (DESIGN.md section 3)
+    SENSE = 8       # a state's sensor reaching its own node's controller s steps late (conventions section 3)
 
 
 # the kinds every file and report has always listed; a later kind is listed only where a graph holds one
@@ -65,7 +65,7 @@ class Role(IntEnum):
     SENSE = 9       # the compiler's mark on a SENSE block (kept so files and role columns read as before)
     A_GAIN = 10     # plant-model realization: A[i, j] on x_j(t-1), into the prediction of x_i(t)
     B_GAIN = 11     # plant-model realization: B[i, p] on u_p(t-1) (an efference copy), likewise
-    # output feedback (DESIGN.md section 9; realizations/output_feedback.py). Blocks carrying a measurement
+    # output feedback (conventions section 9; realizations/output_feedback.py). Blocks carrying a measurement
     # record the sensor q (not a state) in `source`, and the y summer and C gains record q in `index`.
     BETA = 12       # beta summer of state i: -R(k) on beta, -N(k) on y (the controller's internal state)
     Y = 13          # measurement y_q = C[q, :] x + v_q (a plant-side summer; v_q is injected at its output)
@@ -126,7 +126,7 @@ class Part(_Word):
 
 
 class Storage(_Word):
-    """Where a block's latency counts as memory (DESIGN.md section 5): cells at its node, delay
+    """Where a block's latency counts as memory (conventions section 5): cells at its node, delay
     elements in a link between nodes, or nowhere (no latency, or the plant's own state)."""
 
     NONE = "none"

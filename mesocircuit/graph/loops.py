@@ -1,4 +1,4 @@
-"""The one algebraic-loop finder (port level, as DESIGN.md section 5 asks), and the evaluation
+"""The one algebraic-loop finder (port level, as conventions section 5 asks), and the evaluation
 order it guards: the executors' schedule (`delay_free_schedule`) raises with the loops it finds,
 and the causality pass reports them with advice.
 

@@ -1,5 +1,5 @@
 """Realizations: one module per way of building a controller from its closed-loop maps (LQR,
-M-Design, and the SLS realizations of DESIGN.md section 8), each behind the interface of
+M-Design, and the SLS realizations of conventions section 8), each behind the interface of
 realizations/base.py, found through the registry (`realization_for(method, realization)`,
 `realization_of_graph(graph)`)."""
 

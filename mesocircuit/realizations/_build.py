@@ -32,7 +32,7 @@ def add_plant_and_sensors(b: GraphBuilder, maps: "ClosedLoopMaps", kind: BlockKi
 
 def sensed(b: GraphBuilder, maps: "ClosedLoopMaps", sensors: np.ndarray, intent, node: np.ndarray | None = None
            ) -> np.ndarray:
-    """With a sensing delay s (DESIGN.md section 3) every sensor reaches its own node's controller
+    """With a sensing delay s (conventions section 3) every sensor reaches its own node's controller
     through a latency-s SENSE block at the node (graph/kinds.py; its s steps count as memory). Returns
     the blocks the controller reads the sensed signals from. `node[q]`: the node of sensor q (default:
     one sensor per state, at its node; output feedback passes its measurements' sensor_node)."""

@@ -1,5 +1,5 @@
 """The realization interface and its registry. A realization is one way of building a controller from
-its closed-loop maps (DESIGN.md sections 4 and 8); its module owns, behind `RealizationBase`:
+its closed-loop maps (conventions sections 4 and 8); its module owns, behind `RealizationBase`:
 
   candidate_gains(maps)   the gains it uses (the compile tolerance drops from these)
   lower(builder, maps, kept, plant_block)   its blocks and edges in the IR
@@ -100,7 +100,7 @@ def gains_from_blocks(graph, roles: dict) -> Gains:
 class RealizationBase:
     """One realization (subclass it and `register` an instance). `name`: its Realization; `method`: the
     Method whose maps it builds; `psi_form`: its loop closes as x = R psi, u = M psi with
-    psi = (I + Delta(z))^-1 w (DESIGN.md section 7), so the implemented-loop tools of
+    psi = (I + Delta(z))^-1 w (conventions section 7), so the implemented-loop tools of
     experiments/loop.py (ablation) apply to it."""
 
     name: Realization

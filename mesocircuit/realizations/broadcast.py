@@ -1,4 +1,4 @@
-"""SLS, broadcast histories (DESIGN.md section 8): each node j keeps one history of its own delta-hat_j,
+"""SLS, broadcast histories (conventions section 8): each node j keeps one history of its own delta-hat_j,
 lags 1 .. L_j with L_j = the largest (l - lambda) over every read of it (its own reads count with
 lambda = 0); a link j -> i carries one signal per distinct lag l that node i reads,
 delta-hat_j(t - (l - lambda)) taken from j's history, arriving lambda steps later. No delta-hat is

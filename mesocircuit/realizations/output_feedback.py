@@ -1,4 +1,4 @@
-"""SLS output feedback (DESIGN.md section 9): the controller z beta = R~+ beta + N~ y, u = M~ beta + L y lowered
+"""SLS output feedback (conventions section 9): the controller z beta = R~+ beta + N~ y, u = M~ beta + L y lowered
 per node, i.e. in the time domain
 
     beta(t) = - sum_{k=2..T} R(k) beta(t+1-k) - sum_{k=1..T} N(k) y(t-k)
@@ -11,7 +11,7 @@ implements (`outfb_health`: the polynomial form of the executed loop over s = [x
 Per state i at node(i): a beta summer (role BETA). Per sensor q at sensor_node[q]: a measurement summer y_q
 (role Y) fed by C gains on the x sensors (plant side, intent PLANT); the measurement noise v_q is injected at
 its output (the realization check does so; the plain executors run with v = 0). With a sensing delay s
-(DESIGN.md section 3) y_q reaches its node's controller through a latency-s element (realizations/_build.sensed,
+(conventions section 3) y_q reaches its node's controller through a latency-s element (realizations/_build.sensed,
 role SENSE, as state feedback's sensors do; its s steps count as memory): beta runs s steps behind real time,
 R(k) and N(k) read their lags k - 1 and k as before, M(k) reads beta at lag k - 1 - s and L(k) the sensed y at
 lag k - s (the supports keep both >= the link latency); gains and cells on y record their lag from y_q itself
@@ -329,13 +329,13 @@ def outfb_health(graph):
 def _finite_note():
     from mesocircuit.analysis.health import SpectralRadius
 
-    return SpectralRadius(0.0, 0.0, 0.0, True, "exact: the kept gains meet both feasibility recursions of DESIGN.md "
+    return SpectralRadius(0.0, 0.0, 0.0, True, "exact: the kept gains meet both feasibility recursions of conventions "
                           "section 9 and the FIR ends (to round-off), so every closed-loop map of the loop is finite "
                           "and every pole is at 0")
 
 
 def finite_loop(A, B, C, gains: Gains, T: int) -> bool:
-    """Whether the kept gains R~ (R~(1) = I), M~, N~, L~ meet every equation of DESIGN.md section 9 with the FIR
+    """Whether the kept gains R~ (R~(1) = I), M~, N~, L~ meet every equation of conventions section 9 with the FIR
     ends (X(T+1) = 0) to the round-off of the terms forming each one (ROUNDOFF_UNITS unit round-offs per
     product summed, at the largest term of its equation family): then x, u, beta answer every injected signal
     with finite responses, so the loop is nilpotent (every pole at 0), exactly."""

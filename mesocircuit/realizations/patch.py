@@ -1,4 +1,4 @@
-"""SLS, memory patch (DESIGN.md section 4; the default, today's graph): per state i a delta-hat summer
+"""SLS, memory patch (conventions section 4; the default, today's graph): per state i a delta-hat summer
 (x_i +, x-hat_i -) and, if any R gain survives, an x-hat summer; per (reading node v, source state j)
 one shared delay line tapped only at the lags read (R(k) reads lag k-1 for k >= 2, M(k) reads lag k-1
 for k >= 1); a link j -> v with latency lambda(hop) when v is not j's node; a summer and an actuator
@@ -67,7 +67,7 @@ def sls_candidate_gains(maps, with_r: bool = True) -> Gains:
 
 
 def sls_response(A, B, R, M, steps: int, transposed: bool = False, chunk: int = 4096):
-    """The realization equations of DESIGN.md section 4 on sparse maps: delta-hat = x - x-hat,
+    """The realization equations of conventions section 4 on sparse maps: delta-hat = x - x-hat,
     x-hat(t) = sum_k R(k) delta-hat(t+1-k), u(t) = sum_k M(k) delta-hat(t+1-k)."""
     Rt, Mt = [as_rows(r, transposed) for r in R], [as_rows(x, transposed) for x in M]
     T = len(R) - 1

@@ -1,4 +1,4 @@
-"""SLS, plant model (DESIGN.md section 8; Tseng & Anderson's open-loop-stable realization, an
+"""SLS, plant model (conventions section 8; Tseng & Anderson's open-loop-stable realization, an
 efference copy in the paper's terms): delta-hat(t) = x(t) - x-hat(t) with the model's prediction
 x-hat(t) = A x(t-1) + B u(t-1), formed at each state's node from its own and its plant neighbours'
 states (A gains on x_j(t-1): sensor-sharing links) and from the actions that reach it (B gains on

@@ -1,4 +1,4 @@
-"""SLS, delayed wires (DESIGN.md section 8; the paper's "memory may be implicitly contained in delayed
+"""SLS, delayed wires (conventions section 8; the paper's "memory may be implicitly contained in delayed
 wires"): node i keeps a delay line for its own delta-hat_i only; every remote read (reader node i,
 source state j, lag l) gets its own wire from j's delta-hat summer, a link of latency l (l link
 elements; a wire of delay 0 carries delta-hat_j(t)), read directly by the gains at that lag. The maps,

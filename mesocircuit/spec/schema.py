@@ -187,13 +187,13 @@ SCHEMA: tuple[Key, ...] = (
         "--causal", "SynthesisProblem.causal", report="problem.causal", report_note="null unless M-Design",
         example=False),
     Key("synthesis", "realization", Word(tuple(r.value for r in REALIZATIONS if r not in OUTFB_REALIZATIONS), checked=True), "how the design is built as a "
-        "graph (DESIGN.md section 8): SLS memory patch, delayed wires, broadcast histories or plant model; LQR and "
+        "graph (conventions section 8): SLS memory patch, delayed wires, broadcast histories or plant model; LQR and "
         "M-Design have one realization each", None, "--realization", "Spec.realization", report="problem.realization",
         report_note="only when not the method's default", default_note='"patch" (SLS; LQR, M-Design: their own)',
         python="compile_maps(realization=)", commands=("compile", "view", "codegen", "ablate", "compare", "simulate"),
         example="wires"),
     Key("synthesis", "feedback", Word(("state", "output"), checked=True), "state feedback (every node measures "
-        "its states exactly) or output feedback y = C x + v (DESIGN.md section 9)", "state", "--feedback",
+        "its states exactly) or output feedback y = C x + v (conventions section 9)", "state", "--feedback",
         "Spec.feedback", python="synthesize_output_feedback(plant, problem, measurement(...))",
         commands=("compile", "view", "codegen", "compare", "simulate"), example="output"),
     Key("synthesis", "sensed", Actuated(), "output feedback: nodes that measure their states (C selects them)",

@@ -157,7 +157,7 @@ def assemble_column(ctx: ColumnContext, j: int) -> LocalColumn:
     maskR = hop_local[None, :] <= ctx.radius_R[:, None]     # (T+1, nl); row 0 unused (R(0) = 0)
     maskM = act_hop[None, :] <= ctx.radius_M[:, None]        # (T+1, na)
     maskR[0] = False
-    if ctx.problem is not None:  # sensing delay s: M(k) waits for delta-hat to arrive (DESIGN.md section 3)
+    if ctx.problem is not None:  # sensing delay s: M(k) waits for delta-hat to arrive (conventions section 3)
         maskM &= ctx.problem.sensing_allows(np.arange(T + 1)[:, None], act_hop[None, :])
 
     # variable layout: r_1..r_T then m_0..m_T, each on its support (row-major over (k, entry))

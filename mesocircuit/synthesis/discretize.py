@@ -1,7 +1,7 @@
 """Continuous-time plants made discrete-time: x' = A x + B u sampled every `dt` with a zero-order hold on u
 (scipy.signal.cont2discrete; python-control's c2d gives the same matrices), for a plant file that declares
 continuous time (dt = 0) or a continuous python-control system, when the user gives the sampling time.
-The disturbance then enters the sampled plant as x(t+1) = Ad x(t) + Bd u(t) + w(t) (DESIGN.md section 2)."""
+The disturbance then enters the sampled plant as x(t+1) = Ad x(t) + Bd u(t) + w(t) (conventions section 2)."""
 
 from __future__ import annotations
 

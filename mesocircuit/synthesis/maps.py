@@ -184,7 +184,7 @@ class ClosedLoopMaps:
         return np.stack([m.toarray() for m in self.M])
 
     def comm_latency(self, hops) -> np.ndarray:
-        """Steps a signal needs to travel `hops` hops under this problem's delays (DESIGN.md section 4)."""
+        """Steps a signal needs to travel `hops` hops under this problem's delays (conventions section 4)."""
         if self.method == Method.LQR:
             return np.zeros_like(np.asarray(hops, dtype=np.int64))
         return comm_latency(hops, self.problem.comm_speed, self.problem.act_delay)

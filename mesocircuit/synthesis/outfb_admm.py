@@ -1,4 +1,4 @@
-"""The output-feedback QP (DESIGN.md section 9) at scale: consensus ADMM between a column copy and a row
+"""The output-feedback QP (conventions section 9) at scale: consensus ADMM between a column copy and a row
 copy of the four maps (Wang, Matni & Doyle, "Separable and localized system level synthesis", TAC 2018),
 each step a set of small local problems factored once, batched over classes of identical local problems.
 

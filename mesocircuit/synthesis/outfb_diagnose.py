@@ -1,4 +1,4 @@
-"""Why an output-feedback problem (DESIGN.md section 9) is infeasible, and which single relaxation makes
+"""Why an output-feedback problem (conventions section 9) is infeasible, and which single relaxation makes
 it feasible, checked by solving the relaxed problem: sense more nodes (around the equations that fail),
 a wider locality, faster communication, a shorter actuation / sensing delay, more actuators, a longer
 horizon or no FIR. Each relaxation is re-solved by compile's own path and verdict (one feasibility rule
@@ -260,5 +260,5 @@ def diagnose_output_feedback(plant, problem, meas, residual: float, qp=None, z=N
     where = f" (they fail at nodes {', '.join(str(int(v)) for v in trouble[:8])}" \
             f"{', ...' if trouble.size > 8 else ''})" if trouble.size else ""
     res = f"; least-squares constraint residual {residual:.3g}" if np.isfinite(residual) else ""
-    return InfeasibleError(f"no output-feedback closed loop meets the constraints of DESIGN.md section 9{where}{res}",
+    return InfeasibleError(f"no output-feedback closed loop meets the constraints of conventions section 9{where}{res}",
                            diagnosis=diagnosis)

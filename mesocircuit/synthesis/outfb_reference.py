@@ -12,7 +12,7 @@ filter Riccati equation P = A P A' - A P C' (C P C' + V)^-1 C P A' + W. Hence
 J* = sigma_w^2 tr(X) + tr(K' G K Sigma); with every state measured exactly (C of full column rank,
 V = 0) Sigma = 0 and J* is the LQR cost.
 
-Sensing delay s (DESIGN.md section 3 and 9: every measurement reaches its node's controller s steps late,
+Sensing delay s (conventions sections 3 and 9: every measurement reaches its node's controller s steps late,
 so the SLS controller's u(t) reads y(0..t-s) and no earlier lag: L(k) = 0 for k < s, M(k) = 0 for k <= s).
 The reference gets the same information: u(t) = K E[x(t) | y(0..t-s), u(0..t-1)] (the information pattern
 is still classical, so the derivation above holds with this conditional mean; the inputs are the

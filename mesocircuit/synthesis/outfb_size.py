@@ -1,4 +1,4 @@
-"""The size guard of output-feedback synthesis (DESIGN.md section 9), checked before any support, QP or hop
+"""The size guard of output-feedback synthesis (conventions section 9), checked before any support, QP or hop
 list of the problem is built: its unknowns (the support entries of R, N, M, L, counted from the node
 neighbourhoods and the states, actuators and sensors per node), their coupling (unknowns per column), the
 memory synthesis, compile and analysis need and, where the exact sparse factorization is the path (a

@@ -1,4 +1,4 @@
-"""Output-feedback SLS synthesis (DESIGN.md section 9): the measurement y = C x + v, the four closed-loop
+"""Output-feedback SLS synthesis (conventions section 9): the measurement y = C x + v, the four closed-loop
 maps R, N, M, L with their supports, the equality-constrained H2 least-squares problem they solve, its
 exact solvers (one sparse KKT factorization; an independent dense cvxpy/Clarabel formulation), and the
 frozen `OutputFeedbackMaps` result.

@@ -1,6 +1,6 @@
 """Plants a user brings: matrices (A, B, the state/actuator -> node maps, optionally the topology)
 from Python, from `.npz` or `.mat` files (topologies from graph files: graph_files.py). Files are
-data, never code (DESIGN.md section 2): an `.npz` member is never unpickled (object arrays are
+data, never code (conventions section 2): an `.npz` member is never unpickled (object arrays are
 refused), only the known entries are read, and each only after every one of their headers (dtype,
 shape, the bytes the zip directory says the member holds) was checked against the byte limit
 (MAX_PLANT_BYTES); a `.mat` file likewise through whosmat and a count of what its compressed
@@ -17,7 +17,7 @@ File layout (`.npz` and `.mat` use the same names, all indices 0-based):
   dt              scalar, optional: the sampling time A was discretized with (> 0); dt = 0 marks a
                   continuous-time x' = A x + B u, discretized by zero-order hold when the reader gives the
                   sampling time (`dt=`, the spec key plant.dt, --dt; synthesis/discretize.py), else refused
-  C               p x n, optional (output feedback, DESIGN.md section 9): y(t) = C x(t) + v(t); dense or
+  C               p x n, optional (output feedback, conventions section 9): y(t) = C x(t) + v(t); dense or
                   sparse like A and B. State feedback ignores it; `load_output_plant_file` reads it.
   sensor_node     length p, optional (only with C): the node of sensor q (default: the node of the
                   state(s) row q of C reads; a row reading states at several nodes must be placed)
@@ -68,7 +68,7 @@ _SPARSE_PARTS = ("format", "shape", "data", "indices", "indptr", "row", "col")
 # ---------------------------------------------------------------- matrices -> Plant
 
 def default_topology(A: sp.csr_array, state_node: np.ndarray, n_nodes: int) -> nx.Graph:
-    """Nodes u != v are joined when A couples a state of u with a state of v (DESIGN.md section 2)."""
+    """Nodes u != v are joined when A couples a state of u with a state of v (conventions section 2)."""
     A = sp.coo_array(A)
     u, v = state_node[A.row], state_node[A.col]
     cross = u != v

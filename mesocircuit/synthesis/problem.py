@@ -353,7 +353,7 @@ def _check_int(name, value, minimum, hint):
 
 
 def support_radius(k, locality, comm_speed, act_delay) -> np.ndarray:
-    """min(d, floor(c (k - a))) with negative floors counted as 0 (DESIGN.md section 3).
+    """min(d, floor(c (k - a))) with negative floors counted as 0 (conventions section 3).
 
     Returned as float so that 'no locality' is +inf."""
     k = np.asarray(k, dtype=float)

@@ -3,7 +3,7 @@ layout, links with their latency and the gains they carry, per-node counts and m
 from which the page draws the network, each node's circuit, memory patch and equations lazily.
 
 Only the graph IR and the analysis passes are read (never R, M directly), so a graph read back from
-JSON is shown the same way. An output-feedback graph (DESIGN.md section 9) is described over its signals
+JSON is shown the same way. An output-feedback graph (conventions section 9) is described over its signals
 beta and y, with its links carrying beta (communicative IFP) apart from those carrying y (sensor sharing). Arrays are stored column-wise (one list per field) to keep 10^3-node
 files a few MB; gain values are rounded to 6 significant digits (the page is for looking, the JSON
 report is for numbers).
@@ -27,7 +27,7 @@ from mesocircuit.realizations.base import hook_for, register_hook
 
 __all__ = ["page_data", "node_layout", "layout_kind", "first_node", "outfb_page_data", "is_output_feedback", "OUTFB_METHOD"]
 
-# the gain letter and the signal each method's gains read (DESIGN.md section 4)
+# the gain letter and the signal each method's gains read (conventions section 4)
 _LETTER = {int(r): letter for r, letter in GAIN_LETTER.items()}   # R, M, K; a plant model's A, B
 _SIGNAL = {"sls": "dhat", "mdesign": "w", "lqr": "x"}
 LAYOUT_SPRING_LIMIT = 300  # above this many nodes (or when disconnected) the linear-time layered layout is used
@@ -367,7 +367,7 @@ def _runs_per_patch(keys: np.ndarray, lags: np.ndarray, patch_keys: np.ndarray) 
     return [runs[first[i]:first[i + 1]] for i in range(patch_keys.size)]
 
 
-# ------------------------------------------------------------------ output feedback (DESIGN.md section 9)
+# ------------------------------------------------------------------ output feedback (conventions section 9)
 
 OUTFB_METHOD = "sls-output-feedback"   # the viewer's (and the outfb report's) name of the method
 

@@ -11,7 +11,7 @@
   // edge-class colours: the DOT export's and the figures' table (graph/styles.py), passed in the data
   var C = D.edge_colors, BLACK = C.forward, RED = C.predictive_ifp, COMM = C.communicative_ifp;
   var SYM = { dhat: "\u03b4\u0302", w: "w", x: "x" }[D.signal] || "s";
-  // output feedback (DESIGN.md section 9): signal s is beta_s (s < n_states) or the measurement y_(s - n_states)
+  // output feedback (conventions section 9): signal s is beta_s (s < n_states) or the measurement y_(s - n_states)
   var OUTFB = D.method === "sls-output-feedback";
   function sigName(s) { return !OUTFB ? SYM + s : s < D.n_states ? "\u03b2" + s : "y" + (s - D.n_states); }
   var MULTI = D.n_states !== D.n_nodes;   // some node owns several states (a swing grid's angle and frequency)
