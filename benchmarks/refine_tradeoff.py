@@ -1,5 +1,5 @@
 """Controller refinement on the paper's ring and on a swing grid: the synthesized controller beside refined
-controllers of order Tc = 20, 5, 2 (circuit size and closed-loop cost), and the trade-off curve of circuit
+controllers of order Tc = T, 5, 2 (circuit size and closed-loop cost), and the trade-off curve of circuit
 size against the implemented loop's cost over the equation weight w_eq (docs/figures/refine_tradeoff_*.png).
 
     python benchmarks/refine_tradeoff.py [--out docs/figures]
@@ -44,14 +44,17 @@ def main() -> None:
         spec, maps = _plant(name)
         print(f"{name}: {spec.plant.n_nodes} nodes, {spec.plant.n_states} states, T = {maps.horizon}")
         print(_row("synthesized", maps, spec.compile_tol))
-        for order, objective, weight in ((20, "l1", 10.0), (5, "group", 10.0), (2, "l1", 10.0), (2, "group", 10.0)):
+        T = maps.horizon
+        # Tc = T with the L1 objective costs minutes here (a 453 s Clarabel solve on the ring, loaded): group instead
+        for order, objective, weight in ((T, "group", 10.0), (5, "group", 10.0), (2, "l1", 10.0), (2, "group", 10.0)):
             t0 = time.perf_counter()
             refined = mc.refine_controller(maps, mc.RefineProblem(order=order, objective=objective,
                                                                   equation_weight=weight, **refine_kw))
             dt = time.perf_counter() - t0
             print(_row(f"refined Tc={order} {objective} w={weight:g}", refined, spec.compile_tol) + f"  ({dt:.1f} s)")
         t0 = time.perf_counter()
-        sweep = refine_sweep(maps, order=5, objective="group", **refine_kw)
+        sweep = refine_sweep(maps, order=5, objective="group", **refine_kw,
+                             **({} if name == "paper_ring" else {"weights": (3.0, 10.0, 100.0, 1000.0)}))
         path = Path(args.out) / f"refine_tradeoff_{name}.png"
         path.write_bytes(render(sweep.figure(), "png", 110))
         print(f"  trade-off over w_eq {[r['equation_weight'] for r in sweep.rows]} in {time.perf_counter() - t0:.1f} s:"
