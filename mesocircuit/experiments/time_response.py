@@ -112,13 +112,13 @@ class TimeResponse:
 
     def figure(self, states=None, inputs=None):
         """A matplotlib Figure: the selected states and inputs over time (default: those of the disturbed
-        nodes and the most excited others, at most 8 each) and nodes x time heat maps of |x| and |u|."""
+        nodes and the most excited others, at most 8 each) and nodes x time heat maps of abs(x) and abs(u)."""
         from mesocircuit.figures.time_response import draw_time_response
 
         return draw_time_response(self, states=states, inputs=inputs)
 
     def summary(self) -> str:
-        """Two lines for the terminal: what was run, and the peaks of |x| and |u| with their step."""
+        """Two lines for the terminal: what was run, and the peaks of abs(x) and abs(u) with their step."""
         where = "sensors" if self.channel == "v" else "states"
         head = (f"{self.disturbance} in {self.channel} at node(s) {_short(self.nodes)} (every {where[:-1]} of each "
                 f"node), {self.steps} steps from rest")

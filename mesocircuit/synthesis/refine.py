@@ -63,7 +63,7 @@ class RefineProblem:
         The controller's order Tc, 1..512 (may be far below the target's horizon T).
     objective : {"l1", "eps1", "group"}, default "l1"
         "l1": the SLS L1 norm (max over k of the largest row sum of Rc(k) and of Mc(k)); "eps1": the
-        sum of |entries|; "group": for each reader node, source node and first lag, the 2-norm of the
+        sum of the entries' magnitudes; "group": for each reader node, source node and first lag, the 2-norm of the
         entries from that lag on, summed (removes whole links and shortens delay lines).
     equation_weight : float, default 1.0
         w_eq > 0 (up to 1e8).
