@@ -37,9 +37,42 @@ MAPS_EXPORT_LIMIT = 2 * 2**30
 
 @dataclass(frozen=True, eq=False)
 class Result:
-    """Everything `mesocircuit compile` reports about one spec: the synthesized maps, the compiled
-    controller, the analysis (pathways, memory, causality, realization), the numerical health and
-    the size estimate. `to_dict()` is the CLI's JSON report; `view(node)` draws the controller."""
+    """Everything `mesocircuit compile` reports about one spec, as `run` returns it.
+
+    Frozen. ``to_dict()`` is the command line's JSON report (``to_json()`` its text),
+    ``simulate(...)`` a time response of the compiled controller with its plant, ``view(node)`` a
+    drawing coloured by the edge classes; in a notebook it shows as a table.
+
+    Attributes
+    ----------
+    spec : Spec
+        The spec it ran.
+    maps : ClosedLoopMaps or OutputFeedbackMaps
+        The synthesized maps.
+    compiled : CompiledController
+        The compiled controller (``compiled.graph`` its signal-flow graph).
+    analysis : AnalysisReport
+        Pathways, memory, causality and the realization check (output feedback: its own passes'
+        OutfbAnalysis).
+    health : HealthReport
+        The numerical health of the implemented loop (spectral radius, stability).
+    size : SizeEstimate or None
+        The size estimate the spec was checked against before synthesis (None for output feedback).
+    report : dict
+        The JSON report as plain data (what ``to_dict()`` copies).
+    text : str or None
+        The text report a realization writes itself (output feedback); None: the command line builds
+        it from `report`.
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> result = mc.run(mc.load_spec(mc.example_path("paper_ring.toml")))
+    >>> sorted(result.to_dict())[:6]
+    ['causality', 'compile', 'cost', 'graph', 'health', 'memory']
+    >>> result.simulate("impulse", at=3).x.shape           # T + 1 steps by default
+    (21, 8)
+    """
 
     spec: Spec
     maps: ClosedLoopMaps
@@ -116,17 +149,56 @@ PipelineResult = Result  # the name it had before it became public
 
 
 def run(spec: Spec | str | Path, realization: bool | None = None) -> Result:
-    """Run the whole job on a spec (a Spec, or the path of a spec file); raises the package's typed
-    errors, writes nothing. Unless the settings say quiet (a spec's default; the command line's is
-    not): on a terminal a progress bar names the stage (synthesis adds its own per-column bar),
-    elsewhere one line per finished stage with its time goes to stderr (mesocircuit/progress.py)."""
+    """Run the whole job on a spec: synthesis, compile, analysis and health, as `mesocircuit compile`.
+
+    The size check, the synthesis, the compile, every analysis pass and the numerical health (and,
+    for small plants, the implemented loop's H2 cost), in that order; nothing is written. Unless the
+    spec's settings say quiet (a spec's default; the command line's is not), a progress bar on a
+    terminal names the stage, elsewhere one line per finished stage with its time goes to stderr.
+
+    A spec with ``synthesis.feedback = "output"`` runs the same chain through the output-feedback
+    realization (its maps, passes and report: ``Result.text``).
+
+    Parameters
+    ----------
+    spec : Spec or str or pathlib.Path
+        A Spec (from `load_spec` or `spec_from_options`), or a spec file's path.
+    realization : bool, optional
+        Run the realization check (None: when the graph is causal; False: never).
+
+    Returns
+    -------
+    Result
+
+    Raises
+    ------
+    TypeError
+        `spec` is neither a Spec nor a path.
+    InputError
+        A malformed spec (`SpecError`) or a problem too large for the machine (`SizeError`).
+    InfeasibleError
+        No controller satisfies the constraints; the message names the cause and the remedy.
+    SolverError
+        The solver returned no usable solution.
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> result = mc.run(mc.example_path("paper_ring.toml"))
+    >>> round(result.maps.normalized_cost, 3)          # the paper's 1.037
+    1.037
+    >>> result.analysis.pathways.realized
+    {'forward': 4, 'predictive_ifp': 8, 'communicative_ifp': 32}
+    >>> result.health.stable
+    True
+    """
 
     if isinstance(spec, (str, Path)):
         from mesocircuit.spec import load_spec
 
         spec = load_spec(spec)
     if not isinstance(spec, Spec):
-        raise InputError(f"run needs a Spec (from load_spec or spec_from_options) or a spec file path, "
+        raise TypeError(f"run needs a Spec (from load_spec or spec_from_options) or a spec file path, "
                          f"got {type(spec).__name__}")
 
     from mesocircuit.controller import spec_measurement

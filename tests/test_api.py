@@ -104,7 +104,7 @@ def test_run_equals_the_cli_json(result, tmp_path):
 
 def test_run_accepts_a_path_and_refuses_other_things(result):
     assert mc.run(str(SPEC)).to_dict() == result.to_dict()
-    with pytest.raises(mc.InputError, match="Spec"):
+    with pytest.raises(TypeError, match="Spec"):
         mc.run({"plant": "ring"})
     with pytest.raises(mc.InputError, match="no example spec named 'nope.toml'"):
         mc.example_path("nope.toml")

@@ -10,11 +10,6 @@ import pytest
 
 import mesocircuit as mc
 
-# Names whose docstrings wait in docs/_pending_docstrings.md: the output-feedback fold (issue 30,
-# item 1) is moving and rewriting these objects at the same time, so their new docstrings are applied
-# once that work lands. Remove a name from here when its docstring is in place.
-PENDING = {"compile_maps", "CompiledController", "run", "Result", "codegen", "to_html"}
-
 
 def _is_exception(obj) -> bool:
     """Exceptions are raised, not built by users: a summary and an example suffice."""
@@ -46,7 +41,7 @@ def _returns(obj) -> bool:
     return annotation not in (None, "None", type(None))
 
 
-@pytest.mark.parametrize("name", sorted(set(mc.__all__) - PENDING))
+@pytest.mark.parametrize("name", sorted(mc.__all__))
 def test_every_public_name_has_a_numpydoc_docstring(name):
     obj = getattr(mc, name)
     doc = _doc(name)
@@ -83,7 +78,7 @@ def _documented_parameters(doc: str) -> list:
     return names
 
 
-@pytest.mark.parametrize("name", sorted(set(mc.__all__) - PENDING))
+@pytest.mark.parametrize("name", sorted(mc.__all__))
 def test_documented_parameters_are_the_signatures(name):
     """A parameter renamed, added or dropped shows here until its docstring follows."""
     obj = getattr(mc, name)
@@ -95,23 +90,12 @@ def test_documented_parameters_are_the_signatures(name):
     assert sorted(documented) == sorted(actual), f"{name}: documents {documented}, the signature has {actual}"
 
 
-def test_pending_names_are_still_public_and_waiting():
-    """Each pending name exists and has its text in docs/_pending_docstrings.md."""
-    from pathlib import Path
-
-    pending = (Path(__file__).resolve().parents[1] / "docs" / "_pending_docstrings.md").read_text()
-    for name in PENDING:
-        assert name in mc.__all__, f"{name} is no longer public: drop it from PENDING"
-        assert re.search(rf"^## `?{name}`?\s*$", pending, flags=re.MULTILINE), f"{name}: no pending text"
-
-
 @pytest.mark.parametrize("name", sorted(mc.__all__))
 def test_docstring_examples_run(name):
     obj = getattr(mc, name)
     finder = doctest.DocTestFinder(recurse=False, exclude_empty=True)
     tests = finder.find(obj, name=f"mesocircuit.{name}", globs={"mc": mc, "mesocircuit": mc})
-    if name not in PENDING:
-        assert tests and tests[0].examples, f"{name}: no doctest examples"
+    assert tests and tests[0].examples, f"{name}: no doctest examples"
     runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
     report = []
     for test in tests:

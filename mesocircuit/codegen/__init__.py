@@ -15,10 +15,13 @@ __all__ = ["codegen", "generate", "GeneratedCode", "choose_variant", "VARIANTS",
 
 class _CallableModule(_types.ModuleType):
     """Importing this subpackage rebinds `mesocircuit.codegen` from the package-level function to this
-    module; calling the module keeps `mc.codegen(compiled, out_dir)` working either way."""
+    module; calling the module keeps `mc.codegen(compiled, out_dir)` working either way, with the
+    function's signature, and `help(mc.codegen)` reads the function's docstring (set below)."""
 
-    def __call__(self, compiled, out_dir, **options):
-        return codegen(compiled, out_dir, **options)
+    def __call__(self, compiled, out_dir, variant: str = "auto", float32: bool = False, horizon: int | None = None):
+        return codegen(compiled, out_dir, variant=variant, float32=float32, horizon=horizon)
 
 
 _sys.modules[__name__].__class__ = _CallableModule
+# what mc.codegen documents is the function it calls (the package is described in its opening comment)
+__doc__ = codegen.__doc__

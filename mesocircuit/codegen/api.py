@@ -67,7 +67,7 @@ def _graph_of(compiled):
         return compiled.graph
     if isinstance(compiled, SignalGraph):
         return compiled
-    raise InputError(f"codegen needs a CompiledController (from compile_maps) or its SignalGraph, got "
+    raise TypeError(f"codegen needs a CompiledController (from compile_maps) or its SignalGraph, got "
                      f"{type(compiled).__name__}")
 
 
@@ -120,10 +120,53 @@ def _check_out_dir(out_dir) -> Path:
 
 def codegen(compiled, out_dir, variant: str = "auto", float32: bool = False, horizon: int | None = None,
             ) -> GeneratedCode:
-    """Generate and write the C code into `out_dir` (created if missing). With float32, the harness is
-    built and run on impulses first (needs `cc` and `make`) and the single-precision realization
-    error goes into the report; `horizon` sets its steps (default: the graph's T + 1). A realization with its
-    own generator (and its own harness) answers through its "codegen.codegen" hook."""
+    """Generate the C code of a compiled controller and write it into a folder.
+
+    One C file per node ("per-node") or one table-driven program ("table"), the closed-loop
+    harness with the plant, a Makefile and resources.json (the resources per node and in total). The folder is
+    created if missing; the files appear together or not at all. With `float32` the harness is
+    built and run on impulses first (needs ``cc`` and ``make``) and the single-precision realization
+    error goes into the report.
+
+    Parameters
+    ----------
+    compiled : CompiledController or SignalGraph
+        The controller to generate.
+    out_dir : str or pathlib.Path
+        The folder to write (created if missing; its parent must exist).
+    variant : {"auto", "per-node", "table"}, default "auto"
+        The code layout ("auto" chooses by size).
+    float32 : bool, default False
+        Generate single-precision code, and measure its realization error.
+    horizon : int, optional
+        The steps of the float32 measurement (default: the graph's T + 1).
+
+    Returns
+    -------
+    GeneratedCode
+        ``files`` (name -> text), ``resources``, ``variant``, ``out_dir``, ``seconds`` and
+        ``summary()``.
+
+    Raises
+    ------
+    TypeError
+        `compiled` is neither a CompiledController nor a SignalGraph.
+    InputError
+        An `out_dir` that is a file or whose parent does not exist, or an unknown variant.
+    MesocircuitError
+        With `float32`: no C compiler or make, or the harness fails.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> import mesocircuit as mc
+    >>> compiled = mc.compile_spec(mc.load_spec(mc.example_path("paper_ring.toml"))).compiled
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     code = mc.codegen(compiled, pathlib.Path(folder) / "c")
+    ...     written = sorted(p.name for p in (pathlib.Path(folder) / "c").iterdir())
+    >>> code.variant, "node_3.c" in written, "Makefile" in written
+    ('per-node', True, True)
+    """
     own = hook_for(_graph_of(compiled), "codegen.codegen")
     if own is not None:
         return own(compiled, out_dir, variant=variant, float32=float32)

@@ -27,10 +27,41 @@ DEFAULT_TOL = 1e-10
 
 @dataclass(frozen=True, eq=False)
 class CompiledController:
-    """The compiled graph, the closed-loop `maps` it realizes (they travel beside the graph: the
-    passes that need them take them as an argument), and what the tolerance cost: gains kept and
-    dropped, and the largest deviation (over k <= T, every impulse) of the realized closed loop from
-    the designed maps."""
+    """A compiled controller: the signal-flow graph, the maps it realizes and what the tolerance cost.
+
+    Returned by `compile_maps` (and inside `compile_spec` and `run` results). The maps travel
+    beside the graph: the passes that need them take them as an argument. Frozen. ``view(node)``
+    draws it; in a notebook it shows the interactive viewer.
+
+    Attributes
+    ----------
+    graph : SignalGraph
+        The compiled graph (with its plant block unless compiled without).
+    maps : ClosedLoopMaps or OutputFeedbackMaps
+        The closed-loop maps it realizes.
+    tol : float
+        The compile tolerance, relative to the largest gain.
+    gains_kept, gains_dropped : int
+        The gains emitted and those dropped by the tolerance.
+    realization_error : float
+        The largest deviation (over k <= T, every impulse) of the realized closed loop from the
+        designed maps.
+    max_gain : float
+        The largest gain magnitude among the candidates.
+    realization : str
+        The realization's name ("patch", "wires", "broadcast", "plant-model", "lqr", "mdesign",
+        "output-feedback").
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> maps = mc.synthesize(mc.ring(), mc.SynthesisProblem(locality=2, comm_speed=1))
+    >>> compiled = mc.compile_maps(maps)
+    >>> compiled.tol, compiled.gains_kept + compiled.gains_dropped
+    (1e-10, 1152)
+    >>> compiled.maps is maps, type(compiled.graph).__name__
+    (True, 'SignalGraph')
+    """
 
     graph: SignalGraph
     maps: ClosedLoopMaps
@@ -66,9 +97,52 @@ class CompiledController:
 
 def compile_maps(maps, tol: float = DEFAULT_TOL, plant_block: bool = True,
                  realization: str | None = None) -> CompiledController:
-    """Lower `maps` to a frozen SignalGraph through `realization` (None: the default of the realizations that
-    accept the maps: patch for ClosedLoopMaps from synthesize), dropping gains at or below tol. The one compile entry: the realization (found through the registry,
-    realizations/base.py) checks the maps it needs, lowers them and prices the tolerance."""
+    """Compile closed-loop maps into a frozen signal-flow graph: one mesocircuit per network node.
+
+    The one compile entry for every circuit: the maps are lowered by a realization (for SLS: "patch", "wires", "broadcast" or
+    "plant-model"; LQR and M-Design have one each) into blocks: per node the sensors, the delta-hat
+    and x-hat summers, the delay lines, the R and M gains, the actuator summers, and the links that
+    carry signals between nodes. Gains at or below `tol` times the largest gain are dropped; the
+    result records what that cost.
+
+    Parameters
+    ----------
+    maps : ClosedLoopMaps or OutputFeedbackMaps
+        From `synthesize`, or output feedback's maps (R, N, M, L, from `compile_spec` with a
+        measurement or ``synthesis.output_feedback.synthesize_output_feedback``): the realization the
+        registry finds for the maps builds them.
+    tol : float, default 1e-10
+        The compile tolerance in [0, 1), relative to the largest gain: gains with
+        |g| <= tol * max|g| are not emitted.
+    plant_block : bool, default True
+        Add the plant block, so that the graph can be executed in closed loop (`simulate`).
+    realization : str, optional
+        The realization's name (None: the method's default, "patch" for SLS).
+
+    Returns
+    -------
+    CompiledController
+
+    Raises
+    ------
+    TypeError
+        `maps` is neither ClosedLoopMaps nor OutputFeedbackMaps.
+    InputError
+        A tolerance outside [0, 1), maps of a method that cannot be compiled, or a realization the
+        method does not offer.
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> maps = mc.synthesize(mc.ring(), mc.SynthesisProblem(locality=2, comm_speed=1))
+    >>> compiled = mc.compile_maps(maps)
+    >>> compiled.realization, compiled.gains_kept, compiled.graph.n_nodes
+    ('patch', 688, 8)
+    >>> compiled.realization_error < 1e-8
+    True
+    >>> mc.compile_maps(maps, realization="wires").realization
+    'wires'
+    """
     real = realization_for_maps(maps, realization)   # refuses maps no realization builds, an unknown method or name
     tol = check_tol(tol)
     real.check_maps(maps)

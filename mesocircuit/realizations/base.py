@@ -248,12 +248,12 @@ def hook_for(graph, consumer: str, default=None):
 def realization_for_maps(maps, realization=None) -> RealizationBase:
     """The realization building `maps` as `realization` (None: the default of the maps' method among the
     realizations that accept these maps: patch for SLS state feedback).
-    InputError for maps no registered realization accepts, an unknown method or name."""
+    TypeError for maps no registered realization accepts; InputError for an unknown method or name."""
     _load()
     fits = [r for r in _REGISTRY.values() if r.accepts(maps)]
     if not fits:
         titles = list(dict.fromkeys(r.maps_title for r in _REGISTRY.values()))
-        raise InputError(f"compile_maps needs {' or '.join(titles)}, got {type(maps).__name__}")
+        raise TypeError(f"compile_maps needs {' or '.join(titles)}, got {type(maps).__name__}")
     try:
         method = Method(maps.method)
     except ValueError:

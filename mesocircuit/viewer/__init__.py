@@ -19,9 +19,34 @@ def html_for_graph(graph, report: dict, title: str, analysis=None) -> str:
 
 
 def to_html(compiled, report: dict | None = None, title: str | None = None) -> str:
-    """The viewer page of a compiled controller (from compile_maps or run(spec)) as a string.
+    """The interactive viewer page of a compiled controller, as one self-contained HTML string.
+
     Without `report` the graph is analysed here (with the compiled controller's maps, for the
-    allowed counts; costs, realization and health come from run(): pass `result.report`)."""
+    allowed counts); the costs, the realization check and the health come from `run`: pass
+    ``result.report`` to show them.
+
+    Parameters
+    ----------
+    compiled : CompiledController or SignalGraph
+        From `compile_maps`, `compile_spec` or ``run(spec).compiled``.
+    report : dict, optional
+        The JSON report to show (``Result.report``).
+    title : str, optional
+        The page title (default: the plant's name and method).
+
+    Returns
+    -------
+    str
+        The HTML page.
+
+    Examples
+    --------
+    >>> import mesocircuit as mc
+    >>> result = mc.run(mc.example_path("paper_ring.toml"))
+    >>> page = mc.to_html(result.compiled, report=result.report)
+    >>> page.startswith("<!DOCTYPE html>"), len(page) > 1000
+    (True, True)
+    """
     from mesocircuit.analysis import analyze
 
     graph = getattr(compiled, "graph", compiled)

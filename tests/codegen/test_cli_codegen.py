@@ -71,6 +71,6 @@ def test_package_level_codegen_writes_the_per_node_files(built, tmp_path):
     names = sorted(p.name for p in (tmp_path / "fir").glob("node_*.c"))
     assert names == sorted(f"node_{i}.c" for i in range(8))
     assert (tmp_path / "fir" / "node_3.c").read_text() == (b.folder / "node_3.c").read_text()
-    with pytest.raises(InputError, match="needs a CompiledController"):
+    with pytest.raises(TypeError, match="needs a CompiledController"):
         mc.codegen("not a controller", tmp_path / "bad")
     assert not (tmp_path / "bad").exists()
