@@ -130,7 +130,7 @@ def synthesize_rfd(plant: Plant, problem: SynthesisProblem, settings: RunSetting
         norms, m1, h2, iterations, converged, solver = (*_penalized_cvxpy(plant, plain, lam), 1, True,
                                                         "cvxpy-clarabel")
     else:
-        norms, m1, h2, iterations, converged = _penalized_irls(plant, plain, Ru, lam, full, quiet)
+        norms, m1, h2, iterations, converged = _penalized_irls(plant, plain, Ru, lam, full, settings)
         solver = "irls"
     if problem.rfd_variant == "m1":
         threshold, rule = SLSPY_M1_TOL, "||row p of M(1)||_2 > 1e-4 (absolute; SLSpy's getActs_RFD)"
@@ -173,8 +173,11 @@ def _penalized_irls(plant, problem, Ru, lam, full, settings):
     (row norms, M(1) row norms, H2, iterations, converged)."""
     from mesocircuit.synthesis.solve import _h2_cost, weight_matrices
 
+    from mesocircuit.synthesis.reweighted import ReweightedH2
+
     m = plant.n_inputs
     Q, _ = weight_matrices(plant, problem)
+    solver = ReweightedH2(plant, problem, Q, settings.share_identical)   # the setup, built once
     diag = Ru.diagonal()
     diagonal = sp.csr_array(Ru - sp.diags(diag)).count_nonzero() == 0
     active = np.ones(m, dtype=bool)
@@ -195,7 +198,7 @@ def _penalized_irls(plant, problem, Ru, lam, full, settings):
                              f"zero); use a smaller rfd")
         iterations += 1
         try:
-            maps = _weighted_solve(plant, problem, settings, Ru, diag, diagonal, act, lam / (2.0 * c[act]))
+            R, M = _weighted_solve(solver, Ru, diag, diagonal, act, lam / (2.0 * c[act]))
         except InfeasibleError:
             if not dropped.any():
                 raise
@@ -208,8 +211,8 @@ def _penalized_irls(plant, problem, Ru, lam, full, settings):
             history.clear()
             continue
         new = np.zeros(m)
-        new[act] = row_norms(maps.M)
-        cost = _h2_cost(maps.R, maps.M, Q, sp.csr_array(Ru[act][:, act]))
+        new[act] = row_norms(M)
+        cost = _h2_cost(R, M, Q, sp.csr_array(Ru[act][:, act]))
         new_objective = cost + lam * float(new.sum())
         if extrapolated and new_objective > objective:
             c, extrapolated = accepted.copy(), False   # the extrapolation did not pay: take the plain step
@@ -218,7 +221,7 @@ def _penalized_irls(plant, problem, Ru, lam, full, settings):
         largest = float(new.max(initial=0.0))
         converged = (objective - new_objective <= STOP_DECREASE * abs(new_objective)
                      and float(np.abs(new - c).max(initial=0.0)) <= STOP_NORMS * largest)
-        objective, h2, m1 = new_objective, cost, _m1_norms(maps.M, act, m)
+        objective, h2, m1 = new_objective, cost, _m1_norms(M, act, m)
         shrinking = np.where(active & (new <= SHRINK_RATIO * accepted), shrinking + 1, 0)
         too_heavy = lam / (2.0 * np.maximum(new, 1e-300)) > _MAX_EXTRA_WEIGHT
         dropped = active & ~frozen & (((new < DROP_TOL * largest) & (new < accepted)) | too_heavy
@@ -244,8 +247,7 @@ def _penalized_irls(plant, problem, Ru, lam, full, settings):
             act = np.flatnonzero(active | ever_dropped)
             iterations += 1
             grown = np.zeros(m)
-            grown[act] = row_norms(_weighted_solve(plant, problem, settings, Ru, diag, diagonal, act,
-                                                   lam / (2.0 * probe[act])).M)
+            grown[act] = row_norms(_weighted_solve(solver, Ru, diag, diagonal, act, lam / (2.0 * probe[act]))[1])
             back = ever_dropped & (grown > probe * (1.0 + 1e-3))
             ever_dropped[:] = False
             if back.any():
@@ -258,14 +260,12 @@ def _penalized_irls(plant, problem, Ru, lam, full, settings):
     return accepted, m1, h2, iterations, converged
 
 
-def _weighted_solve(plant, problem, settings, Ru, diag, diagonal, act, extra):
-    """The H2 design with the actuators `act` only and the input weight R_u + diag(extra)."""
-    from mesocircuit.synthesis.solve import synthesize
-
+def _weighted_solve(solver, Ru, diag, diagonal, act, extra):
+    """(R, M) of the H2 design with the actuators `act` only and the input weight R_u + diag(extra)
+    (`solver`: the reweighted.ReweightedH2 whose setup every iteration reuses)."""
     extra = np.minimum(extra, _MAX_EXTRA_WEIGHT)
     weight = diag[act] + extra if diagonal else Ru[act][:, act].toarray() + np.diag(extra)
-    return synthesize(plant if act.size == plant.n_inputs else actuator_subplant(plant, act),
-                      problem.replace(input_weight=weight), settings)
+    return solver.solve(act, weight)
 
 
 def _anderson(history, plain: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, bool]:

@@ -262,6 +262,21 @@ def _within(table: sp.csr_array, radius: float) -> sp.csr_array:
 
 
 def _solve_columnwise(ctx, columns, plant, problem, settings, wide_hops):
+    from mesocircuit.synthesis.reweighted import shares_one_problem, solve_shared_columns
+
+    if shares_one_problem(ctx):   # no locality: every column has one local problem, one factorization for all
+        from mesocircuit.threads import one_blas_thread
+
+        try:
+            with _progress(settings, columns.size, "synthesis") as bar, one_blas_thread():
+                triplets = solve_shared_columns(ctx, plant.n_states)
+                bar.advance(columns.size)
+        except ColumnInfeasible as exc:
+            raise _diagnose_infeasible(plant, problem, exc.column, exc.residual) from None
+        except ColumnNumericalFailure as exc:
+            raise _numerical_failure(str(exc), plant, problem, exc.column) from None
+        return triplets, "optimal", "serial", (f"column-wise: every one of the {columns.size} columns has the same "
+                                               f"local problem (no locality): one sparse KKT factorization serves all")
     if settings.share_identical and not problem.directed:   # classes and batches assume symmetric balls
         classes = column_classes(plant, ctx.Q, ctx.Ru, float(ctx.radius_R.max()), wide_hops)
     else:
