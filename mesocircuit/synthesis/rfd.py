@@ -54,6 +54,12 @@ MAX_ITERATIONS = 2000
 SHRINK_RATIO, SHRINK_STEPS, SHRINK_TOL = 0.999, 3, 1e-4  # ... or a row below 1e-4 of the largest that
                                                          # shrank three iterations running
 PROBE_TOL = 1e-6         # the dropped rows are probed at this fraction of the largest row norm
+# solver "auto" solves the exact group lasso (cvxpy/Clarabel) of a localized problem up to this many map entries
+# (an upper bound from the supports), the reweighted solves beyond and without locality. Measured while other jobs
+# shared the 2 cores (rings, T = 20, 20 % jitter): n = 100, d = 3, lambda = 300 (28,000 entries): exact 2.7 s,
+# reweighted 11 s (123 iterations); n = 100, d = 2 (20,000): 3.3 s against 2.1 s; n = 1000, d = 2: 47 s against
+# 13.6 s; n = 20 without locality: 3.5 s against 0.8 s
+AUTO_EXACT_MAX_UNKNOWNS = 40_000
 _MAX_EXTRA_WEIGHT = 1e10  # a majorizer weight beyond this forces the row to zero (weights above 1e12 are refused)
 
 
@@ -126,7 +132,7 @@ def synthesize_rfd(plant: Plant, problem: SynthesisProblem, settings: RunSetting
     _, Ru = weight_matrices(plant, plain)
     full = synthesize(plant, plain, settings)           # lambda = 0: the starting point and the LQR reference
     quiet = settings.replace(lqr_reference=False, quiet=True)   # the inner solves: no bars, no reference
-    if settings.solver == "cvxpy":
+    if settings.solver == "cvxpy" or (settings.solver == "auto" and _exact_is_faster(plant, plain)):
         norms, m1, h2, iterations, converged, solver = (*_penalized_cvxpy(plant, plain, lam), 1, True,
                                                         "cvxpy-clarabel")
     else:
@@ -165,6 +171,24 @@ def synthesize_rfd(plant: Plant, problem: SynthesisProblem, settings: RunSetting
                                lqr_note=f"{full.lqr_note}; of the plant with every candidate actuator",
                                notes=tuple(n for n in final.notes if n != final.lqr_note) + tuple(notes), rfd=record,
                                solve_time=time.perf_counter() - start)
+
+
+def _exact_is_faster(plant: Plant, problem: SynthesisProblem) -> bool:
+    """solver "auto": the exact group lasso (one Clarabel solve, about 25 interior-point iterations) when the
+    problem is localized and at most AUTO_EXACT_MAX_UNKNOWNS map entries; else the reweighted solves, whose
+    iterations are cheap where they share one factorization (no locality) and which scale linearly in n where
+    the monolithic solve does not (benchmarks/rfd_scale.py)."""
+    from mesocircuit.synthesis.plant import locality_hops
+    from mesocircuit.synthesis.solve import _within
+
+    rmax = float(problem.radius(np.arange(problem.T + 1)).max())
+    if not np.isfinite(rmax):
+        return False
+    near = _within(locality_hops(plant, problem.directed, rmax + 1), rmax).astype(bool).astype(float)
+    states = near @ np.bincount(plant.state_node, minlength=plant.n_nodes).astype(float)
+    acts = near @ np.bincount(plant.actuator_node, minlength=plant.n_nodes).astype(float)
+    unknowns = problem.T * float(np.sum(states[plant.state_node] + acts[plant.state_node]))
+    return unknowns <= AUTO_EXACT_MAX_UNKNOWNS
 
 
 def _penalized_irls(plant, problem, Ru, lam, full, settings):

@@ -31,7 +31,7 @@ def both(request):
     make, problem, lam = CASES[request.param]
     plant = make()
     problem = SynthesisProblem(rfd=lam, **problem)
-    return (plant, problem, synthesize(plant, problem, RunSettings()),
+    return (plant, problem, synthesize(plant, problem, RunSettings(solver="columnwise")),
             synthesize(plant, problem, RunSettings(solver="cvxpy")))
 
 
@@ -46,6 +46,40 @@ def test_reweighted_solves_reach_the_exact_group_lasso_optimum(both):
     assert a.kept.tolist() == b.kept.tolist()
     scale = b.row_norms.max()
     assert np.abs(a.row_norms - b.row_norms).max() <= 1e-4 * scale
+
+
+def test_auto_picks_the_faster_exact_path():
+    """solver "auto": the reweighted solves without locality (one shared factorization per iteration) and on
+    large localized plants, the exact group lasso on small localized ones (rfd.AUTO_EXACT_MAX_UNKNOWNS)."""
+    central = synthesize(_jittered_ring(), SynthesisProblem(horizon=10, rfd=100.0), RunSettings()).rfd
+    local = synthesize(_jittered_ring(), SynthesisProblem(horizon=10, locality=2, comm_speed=1, rfd=100.0),
+                       RunSettings()).rfd
+    assert (central.solver, local.solver) == ("irls", "cvxpy-clarabel")
+    from mesocircuit.synthesis.rfd import _exact_is_faster
+
+    assert not _exact_is_faster(ring(1000, actuated="all"), SynthesisProblem(horizon=20, locality=2, comm_speed=1))
+
+
+def test_no_locality_columns_share_one_factorization_with_the_per_column_optimum():
+    """Without locality every column has the same local problem: the shared sparse factorization
+    (synthesis/reweighted.py) gives each column's exact optimum, equal to the per-column KKT solves."""
+    from mesocircuit.synthesis.batched import solve_columns_one_by_one
+    from mesocircuit.synthesis.columns import ColumnContext
+    from mesocircuit.synthesis.plant import locality_hops
+    from mesocircuit.synthesis.reweighted import shares_one_problem, solve_shared_columns
+    from mesocircuit.synthesis.weights import weight_matrices
+
+    plant = _jittered_ring(6)
+    for problem in (SynthesisProblem(horizon=8, input_weight=0.3), SynthesisProblem(horizon=6, fir=True),
+                    SynthesisProblem(method="mdesign", causal=False, horizon=6)):
+        Q, Ru = weight_matrices(plant, problem)
+        ctx = ColumnContext.build(plant, problem, locality_hops(plant, False, None), Q, Ru)
+        assert shares_one_problem(ctx)
+        shared = solve_shared_columns(ctx, plant.n_states)
+        alone = solve_columns_one_by_one(ctx, np.arange(plant.n_states))
+        for a, b in zip(shared[:4], alone[:4]):
+            assert np.array_equal(a, b)
+        assert np.abs(shared[4] - alone[4]).max() <= 1e-10 * np.abs(alone[4]).max()
 
 
 def test_the_final_design_is_the_h2_optimum_with_the_kept_actuators_only(both):
