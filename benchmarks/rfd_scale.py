@@ -1,50 +1,107 @@
-"""RFD at scale on the paper's ring family: n-node rings (a = 1.8, d = 2, c = 1, T = 20, truncated), the paper's
-actuation (every even node) and every node actuated with a 20 % jitter (no two actuators alike). Prints, per
-size: one plain H2 synthesis, the rfd run (reweighted column-wise solves: iterations, seconds, kept
-actuators, both costs) and, up to --exact-max states, cvxpy/Clarabel's exact group lasso (objective and kept
-actuators against the reweighted solves').
+"""RFD's penalized stage at scale, before and after, beside the exact path: rings of the paper's family (a = 1.8,
+c = 1, T = 20, truncated, R_u = 1e-6) with the paper's actuation (every even node) or every node actuated with a
+20 % jitter (no two actuators alike), with and without locality. Per case it times, each in a fresh process on
+the same machine state, one after another: solver auto of a baseline revision (--baseline REV: `git archive` of
+that revision, run from a temporary folder), solver auto now, solver columnwise now (the reweighted solves) and,
+up to --exact-max states, solver cvxpy now (the exact group lasso); and prints the ratio auto / cvxpy, the
+objectives' relative gap and whether the kept actuators agree. Timings are whole rfd syntheses (the lambda = 0
+design, the penalized stage and the re-solve) measured while other jobs may share the cores.
 
-Usage: python benchmarks/rfd_scale.py [--sizes 100,1000] [--rfd 30] [--locality 2] [--exact-max 100]
+Usage: python benchmarks/rfd_scale.py [--cases all|NAME,...] [--baseline REV] [--exact-max 1000]
 """
 
 import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
-from mesocircuit.synthesis import RunSettings, SynthesisProblem, ring, synthesize
+ROOT = Path(__file__).resolve().parents[1]
+# name: (nodes, actuated, jitter, locality (None: none), lambda)
+CASES = {
+    "ring20-central": (20, "all", 0.2, None, 20.0),     # issue 32's case: synthesis 23.4 s against 4.4 s (cvxpy)
+    "ring20-central-even": (20, "even", 0.0, None, 20.0),
+    "ring20-d2": (20, "all", 0.2, 2, 20.0),
+    "ring100-d2-even": (100, "even", 0.0, 2, 30.0),
+    "ring100-d2": (100, "all", 0.2, 2, 30.0),
+    "ring100-d3-l300": (100, "all", 0.2, 3, 300.0),      # many actuators leave: 123 reweighted iterations
+    "ring1000-d2-even": (1000, "even", 0.0, 2, 30.0),
+    "ring1000-d2": (1000, "all", 0.2, 2, 30.0),         # issue 32's jittered 10^3 case: 258 s
+}
+
+
+def one(name: str, solver: str) -> dict:
+    from mesocircuit.synthesis import RunSettings, SynthesisProblem, ring, synthesize
+
+    n, actuated, jitter, d, lam = CASES[name]
+    plant = ring(n, actuated=actuated, jitter=jitter, seed=1)
+    problem = SynthesisProblem(horizon=20, locality=d, comm_speed=None if d is None else 1, act_delay=0, rfd=lam)
+    t0 = time.perf_counter()
+    r = synthesize(plant, problem, RunSettings(solver=solver, quiet=True, lqr_reference=n <= 1100)).rfd
+    return {"seconds": time.perf_counter() - t0, "solver": r.solver, "iterations": r.iterations,
+            "objective": r.objective, "kept": r.kept.tolist(), "final_h2": r.final_h2}
+
+
+def run(path: Path, name: str, solver: str, timeout: float) -> dict | None:
+    env = {**os.environ, "PYTHONPATH": str(path), "MPLBACKEND": "Agg"}
+    try:
+        done = subprocess.run([sys.executable, __file__, "--one", name, solver], capture_output=True, text=True,
+                              env=env, timeout=timeout, cwd=str(path))
+    except subprocess.TimeoutExpired:
+        return {"seconds": float("inf"), "timeout": timeout}
+    if done.returncode != 0:
+        return {"error": done.stderr.strip().splitlines()[-1] if done.stderr.strip() else f"rc {done.returncode}"}
+    return json.loads(done.stdout.strip().splitlines()[-1])
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sizes", default="100,1000")
-    parser.add_argument("--rfd", type=float, default=30.0, help="lambda (default 30)")
-    parser.add_argument("--exact-max", type=int, default=100, help="largest ring checked against cvxpy")
-    parser.add_argument("--locality", type=int, default=2, help="d (default 2, the paper's)")
+    parser.add_argument("--cases", default="all")
+    parser.add_argument("--baseline", default=None, help="a git revision to time beside the working tree")
+    parser.add_argument("--exact-max", type=int, default=1000, help="largest ring solved by cvxpy too")
+    parser.add_argument("--timeout", type=float, default=900.0, help="seconds per run (default 900)")
+    parser.add_argument("--one", nargs=2, metavar=("CASE", "SOLVER"), help=argparse.SUPPRESS)
     args = parser.parse_args()
-    problem = SynthesisProblem(horizon=20, locality=args.locality, comm_speed=1, act_delay=0)
-    print(f"rfd lambda = {args.rfd:g} on rings with d = {args.locality}, c = 1, T = 20 (truncated), R_u = 1e-6")
-    for n in (int(s) for s in args.sizes.split(",")):
-        for actuated, jitter in (("even", 0.0), ("all", 0.2)):
-            plant = ring(n, actuated=actuated, jitter=jitter, seed=1)
-            settings = RunSettings(lqr_reference=n <= 1100)
-            t0 = time.perf_counter()
-            plain = synthesize(plant, problem, settings)
-            t_plain = time.perf_counter() - t0
-            t0 = time.perf_counter()
-            maps = synthesize(plant, problem.replace(rfd=args.rfd), settings)
-            t_rfd = time.perf_counter() - t0
-            r = maps.rfd
-            normal = "-" if r.final_normalized is None else f"{r.final_normalized:.4f}"
-            print(f"n = {n:5d} actuated {actuated:<4} jitter {jitter:<3g}: plain H2 {plain.h2_cost:.6g} in {t_plain:.2f} s;"
-                  f" rfd {r.iterations} iterations in {t_rfd:.2f} s ({t_rfd / t_plain:.1f} x), keeps {r.kept.size} of "
-                  f"{plant.n_inputs}, penalized H2 {r.penalized_h2:.6g}, final H2 {r.final_h2:.6g} (normalized "
-                  f"{normal}), converged {r.converged}")
+    if args.one:
+        print(json.dumps(one(*args.one)))
+        return
+    names = list(CASES) if args.cases == "all" else args.cases.split(",")
+    with tempfile.TemporaryDirectory() as tmp:
+        old = None
+        if args.baseline:
+            old = Path(tmp) / "baseline"
+            old.mkdir()
+            archive = subprocess.run(["git", "-C", str(ROOT), "archive", args.baseline, "mesocircuit"],
+                                     capture_output=True, check=True).stdout
+            subprocess.run(["tar", "-x", "-C", str(old)], input=archive, check=True)
+        for name in names:
+            n = CASES[name][0]
+            rows = {}
+            if old is not None:
+                rows["before auto"] = run(old, name, "auto", args.timeout)
+            rows["auto"] = run(ROOT, name, "auto", args.timeout)
+            rows["columnwise"] = run(ROOT, name, "columnwise", args.timeout)
             if n <= args.exact_max:
-                t0 = time.perf_counter()
-                exact = synthesize(plant, problem.replace(rfd=args.rfd), settings.replace(solver="cvxpy")).rfd
-                t_exact = time.perf_counter() - t0
-                gap = abs(r.objective - exact.objective) / abs(exact.objective)
-                print(f"          cvxpy/Clarabel group lasso in {t_exact:.2f} s: objective relative gap {gap:.1e}, "
-                      f"same kept actuators {r.kept.tolist() == exact.kept.tolist()}")
+                rows["cvxpy"] = run(ROOT, name, "cvxpy", args.timeout)
+            exact = rows.get("cvxpy")
+            print(f"{name} (n = {n}, actuated {CASES[name][1]}, d = {CASES[name][3]}, lambda = {CASES[name][4]:g}):")
+            for label, r in rows.items():
+                if "error" in r:
+                    print(f"  {label:<12} error: {r['error']}")
+                    continue
+                if "timeout" in r:
+                    print(f"  {label:<12} over {r['timeout']:.0f} s")
+                    continue
+                extra = ""
+                if exact and "objective" in exact and label != "cvxpy":
+                    gap = abs(r["objective"] - exact["objective"]) / abs(exact["objective"])
+                    extra = (f"; {r['seconds'] / exact['seconds']:.2f} x cvxpy, objective gap {gap:.1e}, same kept "
+                             f"{r['kept'] == exact['kept']}")
+                print(f"  {label:<12} {r['seconds']:8.2f} s  {r['solver']:<14} {r['iterations']:4d} iteration(s), "
+                      f"keeps {len(r['kept'])}, objective {r['objective']:.10g}{extra}", flush=True)
 
 
 if __name__ == "__main__":
