@@ -196,6 +196,7 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
     }
     if maps.approx is not None:   # approximate localization (only when on: every other report stays as it was)
         out["problem"]["approx_locality"] = float(problem.approx_locality)
+        out["problem"]["robust"] = float(problem.approx_locality)   # the same coefficient (synthesis.robust)
         out["approx"] = {k: (_num(v) if isinstance(v, float) else v) for k, v in maps.approx.to_dict().items()}
     if compiled.graph.provenance.realization is not None:   # not the method's default (patch): say which
         out["problem"]["realization"] = compiled.graph.provenance.realization

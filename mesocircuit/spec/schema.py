@@ -176,6 +176,10 @@ SCHEMA: tuple[Key, ...] = (
         "(SLS, up to 20000 unknowns)", None, "--approx-locality", "SynthesisProblem.approx_locality",
         default_note="none (off)", report="approx.gamma", report_note="and problem.approx_locality, only when on",
         example=1000.0),
+    Key("synthesis", "robust", Number("number > 0", finite=True), "robust SLS (SLSpy's SLS_Cons_Robust): "
+        "[zI - A, -B][R; M] = I + Delta, ||Delta||_inf <= gamma, cost + robust * gamma; the same coefficient as "
+        "approx_locality (which is robust SLS under the locality): give one of the two", None, "--robust",
+        "SynthesisProblem.robust", default_note="none (off)", report="problem.robust", example=100.0),
     Key("synthesis", "rfd", Number("number >= 0", finite=True), "regularization for design: lambda of the group "
         "lasso lambda sum_p ||row p of M|| that chooses the actuators; the design is re-solved with the survivors",
         None, "--rfd", "SynthesisProblem.rfd", default_note="none (every actuator)", report="rfd.lambda",

@@ -1,5 +1,6 @@
-"""Approximate localization (SLSpy's SLS_Cons_ApproxdLocalized with SLS_Cons_Robust, "virtual
-localization"): the SLS recursion is relaxed to R(k+1) = A R(k) + B M(k) + Delta(k), R(1) = I + Delta(0),
+"""Robust SLS and approximate localization, one problem (SLSpy's SLS_Cons_Robust, and SLS_Cons_ApproxdLocalized =
+SLS_Cons_dLocalized + SLS_Cons_Robust, "virtual localization": the same relaxation under the problem's locality;
+`SynthesisProblem(robust=c)` and `approx_locality=c` set the one coefficient): the SLS recursion is relaxed to R(k+1) = A R(k) + B M(k) + Delta(k), R(1) = I + Delta(0),
 -Delta(T) = A R(T) + B M(T) (FIR: Delta(T) = 0), with ||[Delta(0) .. Delta(T)]||_inf <= gamma (the largest
 row sum of |Delta| over every k and column: SLSpy's cp.norm(cp.bmat([Delta]), 'inf')) and the cost
 H2 + rob_coeff * gamma, so that a locality that is infeasible exactly still gets a controller. This module
@@ -58,6 +59,12 @@ class ApproxLocality:
     loop_radius: float
     loop_bounds: tuple
     loop_note: str
+    localized: bool = True   # False: no locality (robust SLS alone, SLSpy's SLS_Cons_Robust)
+
+    @property
+    def form(self) -> str:
+        """"approximate localization" (SLSpy's SLS_Cons_ApproxdLocalized) or "robust SLS" (SLS_Cons_Robust)."""
+        return "approximate localization" if self.localized else "robust SLS"
 
     @property
     def stable(self) -> bool | None:
@@ -68,13 +75,13 @@ class ApproxLocality:
     @property
     def summary(self) -> str:
         verdict = {True: "stable", False: "NOT stable", None: "undecided"}[self.stable]
-        return (f"approximate localization, rob_coeff {self.rob_coeff:g}: gamma = {self.gamma:.4g} (the maps' "
+        return (f"{self.form}, rob_coeff {self.rob_coeff:g}: gamma = {self.gamma:.4g} (the maps' "
                 f"||[Delta(0) .. Delta(T)]||_inf = {self.delta_norm:.4g}, objective H2 + rob_coeff gamma = "
                 f"{self.objective:.6g}); the implemented Delta loop (R(1) = I) has ||D||_inf = "
                 f"{self.loop_delta_norm:.4g} and spectral radius {self.loop_radius:.4f} ({verdict})")
 
     def to_dict(self) -> dict:
-        return {"rob_coeff": self.rob_coeff, "gamma": self.gamma, "delta_norm": self.delta_norm,
+        return {"form": self.form, "rob_coeff": self.rob_coeff, "gamma": self.gamma, "delta_norm": self.delta_norm,
                 "delta_norm_kind": "largest row sum of |[Delta(0) .. Delta(T)]|", "objective": self.objective,
                 "loop_delta_norm": self.loop_delta_norm, "loop_radius": self.loop_radius,
                 "loop_lower": self.loop_bounds[0], "loop_upper": self.loop_bounds[1], "loop_stable": self.stable,
@@ -133,7 +140,8 @@ def solve_approx_local(ctx, columns, plant, problem):
     status = str(prob.status)
     if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or z.value is None:
         raise SolverError(f"the approximate-localization problem was not solved (cvxpy status {status})", status=status)
-    notes = [f"approximate localization: one cvxpy/Clarabel solve of {len(locals_)} columns "
+    form = "approximate localization" if np.isfinite(problem.radius(np.arange(problem.T + 1)).max()) else "robust SLS"
+    notes = [f"{form}: one cvxpy/Clarabel solve of {len(locals_)} columns "
              f"({H.shape[0]:,} map entries, {t.size:,} Delta entries; rob_coeff {problem.approx_locality:g})"]
     if status != cp.OPTIMAL:
         notes.append(f"cvxpy/Clarabel status: {status} (the solver stopped short of its {_TOL:g} accuracy)")
@@ -180,7 +188,7 @@ def approx_result(plant, problem, R, M, gamma: float, h2: float) -> ApproxLocali
     return ApproxLocality(rob_coeff=float(problem.approx_locality), gamma=float(gamma), delta_norm=norm,
                           objective=float(h2 + problem.approx_locality * norm), loop_delta_norm=stacked_inf_norm(D),
                           loop_radius=float(rho.value), loop_bounds=(float(rho.lower), float(rho.upper)),
-                          loop_note=rho.note)
+                          loop_note=rho.note, localized=bool(np.isfinite(problem.radius(np.arange(problem.T + 1)).max())))
 
 
 def designed_response(maps, real):

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import InitVar, dataclass
 
 import numpy as np
 
@@ -36,6 +36,8 @@ class SynthesisProblem:
     (synthesis/objectives.py; all but plain H2 are solved as one cvxpy/Clarabel problem).
     `approx_locality` rob_coeff > 0 (None: off) relaxes the SLS recursion to R(k+1) = A R(k) + B M(k) + Delta(k)
     and adds rob_coeff * ||[Delta(0) .. Delta(T)]||_inf to the H2 cost (approximate localization, approx_local.py).
+    `robust` (an init-only alias, SLSpy's SLS_Cons_Robust) sets the same coefficient: approx_locality is robust SLS
+    with the problem's locality, robust SLS without one.
     `rfd` lambda (None: off) adds lambda * sum_p ||row p of M|| and re-solves with the surviving actuators,
     `rfd_variant` "all-k" or SLSpy's "m1" rule for which survive (synthesis/rfd.py).
     `locality_graph` "undirected" (default: hops on the plant's topology, communication both ways) or
@@ -58,6 +60,9 @@ class SynthesisProblem:
     approx_locality: float | None = None
     rfd: float | None = None
     rfd_variant: str = "all-k"
+    # SLSpy's SLS_Cons_Robust: the same coefficient as approx_locality, which is its localized case (one problem,
+    # one field: `robust` sets approx_locality; problem_checks.robust_coefficient)
+    robust: InitVar[float | None] = None
     locality_graph: str = "undirected"
 
     def __repr__(self) -> str:  # one line, for notebooks and logs (mesocircuit.notebook)
@@ -65,7 +70,11 @@ class SynthesisProblem:
 
         return problem_repr(self)
 
-    def __post_init__(self):
+    def __post_init__(self, robust=None):
+        if robust is not None:
+            from mesocircuit.synthesis.problem_checks import robust_coefficient
+
+            object.__setattr__(self, "approx_locality", robust_coefficient(self, robust))
         if self.method not in METHODS:
             raise InputError(f"method '{self.method}' is unknown; choose one of {', '.join(METHODS)}")
         object.__setattr__(self, "method", Method(self.method))   # a str enum: equal to and written as its name

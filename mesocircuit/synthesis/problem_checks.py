@@ -12,7 +12,7 @@ import numpy as np
 from mesocircuit.errors import InputError
 from mesocircuit.methods import Method
 
-__all__ = ["RFD_VARIANTS", "check_rfd", "check_rob_coeff"]
+__all__ = ["RFD_VARIANTS", "check_rfd", "check_rob_coeff", "robust_coefficient"]
 
 RFD_VARIANTS = ("all-k", "m1")
 
@@ -54,3 +54,20 @@ def check_rob_coeff(problem) -> float:
                          f"'{problem.objective}' (l1_weight {problem.l1_weight:g}) is not combined with it: use "
                          f"objective \"h2\" with l1_weight 0, or drop approx_locality")
     return float(value)
+
+
+def robust_coefficient(problem, robust) -> float:
+    """`SynthesisProblem(robust=c)` (SLSpy's SLS_Cons_Robust: [zI - A, -B][R; M] = I + Delta, ||Delta||_inf <= gamma,
+    cost + c gamma): the coefficient approx_locality holds. SLSpy's SLS_Cons_ApproxdLocalized is SLS_Cons_Robust plus
+    SLS_Cons_dLocalized, so both name one problem, with or without the problem's locality; InputError when both
+    are given different values."""
+    other = problem.approx_locality
+    if other is not None and not (isinstance(other, (int, float)) and isinstance(robust, (int, float))
+                                  and float(other) == float(robust)):
+        raise InputError(f"robust = {robust!r} and approx_locality = {other!r} set one coefficient (approximate "
+                         f"localization is robust SLS with a locality): give one of them")
+    if isinstance(robust, bool) or not isinstance(robust, (int, float, np.integer, np.floating)) \
+            or not math.isfinite(robust) or robust <= 0:
+        raise InputError(f"robust (the coefficient of gamma, SLSpy's SLS_Cons_Robust) must be a finite number > 0, "
+                         f"got {robust!r}; leave it unset (None) for the exact recursion")
+    return float(robust)
