@@ -3,7 +3,10 @@ lambda * sum_p ||row p of M||_2 (row p of M(k) stacked over every k: a group las
 actuator) to the H2 cost; the actuators whose row survives are kept, and the design is re-solved on the
 plant with those actuators only (the SLS toolboxes' two-stage practice). Both costs are recorded.
 
-Solvers of the penalized stage:
+Solvers of the penalized stage (solver "auto" picks the faster: the reweighted solves without locality, where
+each iteration is one shared sparse factorization, and on large localized problems, where they scale linearly
+in n; on a localized problem of at most AUTO_EXACT_MAX_UNKNOWNS map entries they get AUTO_PROBE_ITERATIONS to
+converge, then the exact solve takes over; benchmarks/rfd_scale.py measures both):
 - "irls" (solver auto / columnwise): majorization-minimization of the group norm. At the current row
   norms c_p, lambda ||x_p|| <= lambda (||x_p||^2 / (2 c_p) + c_p / 2), so each iteration is the existing
   separable H2 problem with the input weight R_u + diag(lambda / (2 c_p)) (column-wise or batched KKT
@@ -12,7 +15,8 @@ Solvers of the penalized stage:
   iterations (its actuator leaves the plant; a zero group of the optimum decays geometrically, by the
   ratio of its gradient norm to lambda). Stopping rule: the objective's relative decrease over one
   iteration at most STOP_DECREASE and the largest change of a row norm at most STOP_NORMS times the
-  largest norm, or MAX_ITERATIONS (then `converged` is false and a note says so).
+  largest norm, or MAX_ITERATIONS (then `converged` is false and a note says so). The iterations reuse their
+  setup (synthesis/reweighted.py: hop tables, column context, batched layout built once per active set).
 - "cvxpy-clarabel" (solver cvxpy): the exact group lasso as one second-order cone program.
 
 Which actuators survive:
@@ -60,6 +64,9 @@ PROBE_TOL = 1e-6         # the dropped rows are probed at this fraction of the l
 # reweighted 11 s (123 iterations); n = 100, d = 2 (20,000): 3.3 s against 2.1 s; n = 1000, d = 2: 47 s against
 # 13.6 s; n = 20 without locality: 3.5 s against 0.8 s
 AUTO_EXACT_MAX_UNKNOWNS = 40_000
+# ... after the reweighted solves had this many iterations to converge (symmetric plants take 3 to 5; one costs
+# 1/30 to 1/80 of the exact solve there)
+AUTO_PROBE_ITERATIONS = 6
 _MAX_EXTRA_WEIGHT = 1e10  # a majorizer weight beyond this forces the row to zero (weights above 1e12 are refused)
 
 
@@ -132,12 +139,19 @@ def synthesize_rfd(plant: Plant, problem: SynthesisProblem, settings: RunSetting
     _, Ru = weight_matrices(plant, plain)
     full = synthesize(plant, plain, settings)           # lambda = 0: the starting point and the LQR reference
     quiet = settings.replace(lqr_reference=False, quiet=True)   # the inner solves: no bars, no reference
-    if settings.solver == "cvxpy" or (settings.solver == "auto" and _exact_is_faster(plant, plain)):
+    exact, switched = settings.solver == "cvxpy", None
+    if not exact:
+        # auto on a problem the exact solve takes quickly: the reweighted solves get AUTO_PROBE_ITERATIONS (a few
+        # percent of the exact solve's time); the exact group lasso takes over when they have not converged by then
+        probe = settings.solver == "auto" and _exact_is_faster(plant, plain)
+        budget = AUTO_PROBE_ITERATIONS if probe else MAX_ITERATIONS
+        norms, m1, h2, iterations, converged = _penalized_irls(plant, plain, Ru, lam, full, settings, budget)
+        solver = "irls"
+        if probe and not converged:
+            exact, switched = True, iterations
+    if exact:
         norms, m1, h2, iterations, converged, solver = (*_penalized_cvxpy(plant, plain, lam), 1, True,
                                                         "cvxpy-clarabel")
-    else:
-        norms, m1, h2, iterations, converged = _penalized_irls(plant, plain, Ru, lam, full, settings)
-        solver = "irls"
     if problem.rfd_variant == "m1":
         threshold, rule = SLSPY_M1_TOL, "||row p of M(1)||_2 > 1e-4 (absolute; SLSpy's getActs_RFD)"
         kept = np.flatnonzero(m1 > threshold)
@@ -163,6 +177,9 @@ def synthesize_rfd(plant: Plant, problem: SynthesisProblem, settings: RunSetting
     notes = [f"rfd: lambda = {lam:g} ({problem.rfd_variant}) keeps {kept.size} of {plant.n_inputs} actuators, at nodes "
              f"[{nodes}] ({solver}, {iterations} iteration(s)); penalized-stage H2 {h2:.6g}, this design re-solved "
              f"with those only: H2 {final.h2_cost:.6g}{normal}"]
+    if switched is not None:
+        notes.append(f"rfd: solver auto: the reweighted solves had not converged after {switched} iterations, so the "
+                     f"exact group lasso (one cvxpy/Clarabel solve, faster on a localized problem of this size) solved it")
     if not converged:
         notes.append(f"rfd: the reweighted solves stopped after {iterations} iterations before the stopping rule "
                      f"held; the kept actuators may differ from the exact group lasso (try solver = \"cvxpy\")")
@@ -175,7 +192,8 @@ def synthesize_rfd(plant: Plant, problem: SynthesisProblem, settings: RunSetting
 
 def _exact_is_faster(plant: Plant, problem: SynthesisProblem) -> bool:
     """solver "auto": the exact group lasso (one Clarabel solve, about 25 interior-point iterations) when the
-    problem is localized and at most AUTO_EXACT_MAX_UNKNOWNS map entries; else the reweighted solves, whose
+    problem is localized and at most AUTO_EXACT_MAX_UNKNOWNS map entries and the reweighted solves have not
+    converged in AUTO_PROBE_ITERATIONS; else the reweighted solves, whose
     iterations are cheap where they share one factorization (no locality) and which scale linearly in n where
     the monolithic solve does not (benchmarks/rfd_scale.py)."""
     from mesocircuit.synthesis.plant import locality_hops
@@ -191,7 +209,7 @@ def _exact_is_faster(plant: Plant, problem: SynthesisProblem) -> bool:
     return unknowns <= AUTO_EXACT_MAX_UNKNOWNS
 
 
-def _penalized_irls(plant, problem, Ru, lam, full, settings):
+def _penalized_irls(plant, problem, Ru, lam, full, settings, budget: int = MAX_ITERATIONS):
     """Majorization-minimization (module docstring), accelerated by Anderson mixing of the row norms (an
     extrapolated point is kept only when it lowers the penalized objective, else the plain step is taken):
     (row norms, M(1) row norms, H2, iterations, converged)."""
@@ -215,7 +233,7 @@ def _penalized_irls(plant, problem, Ru, lam, full, settings):
     shrinking = np.zeros(m, dtype=np.int64)   # consecutive iterations a row shrank by SHRINK_RATIO or more
     ever_dropped = np.zeros(m, dtype=bool)
     iterations, converged, extrapolated = 0, lam == 0.0, False
-    while not converged and iterations < MAX_ITERATIONS:
+    while not converged and iterations < budget:
         act = np.flatnonzero(active)
         if act.size == 0:
             raise InputError(f"rfd = {lam:g} drops every actuator (the reweighted solves drive every row of M to "

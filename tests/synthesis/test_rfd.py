@@ -55,6 +55,9 @@ def test_auto_picks_the_faster_exact_path():
     local = synthesize(_jittered_ring(), SynthesisProblem(horizon=10, locality=2, comm_speed=1, rfd=100.0),
                        RunSettings()).rfd
     assert (central.solver, local.solver) == ("irls", "cvxpy-clarabel")
+    assert any("had not converged after 6 iterations" in note for note in
+               synthesize(_jittered_ring(), SynthesisProblem(horizon=10, locality=2, comm_speed=1, rfd=100.0),
+                          RunSettings(quiet=True)).notes)
     from mesocircuit.synthesis.rfd import _exact_is_faster
 
     assert not _exact_is_faster(ring(1000, actuated="all"), SynthesisProblem(horizon=20, locality=2, comm_speed=1))
@@ -113,6 +116,7 @@ def test_the_paper_ring_keeps_its_four_equivalent_actuators(paper_spec, paper_ma
     problem = paper_spec.problem.replace(rfd=1000.0)
     maps = synthesize(paper_spec.plant, problem, paper_spec.settings)
     norms = maps.rfd.row_norms
+    assert maps.rfd.solver == "irls" and maps.rfd.iterations <= 6   # solver auto: converged within its probe
     assert maps.rfd.kept_nodes.tolist() == [0, 2, 4, 6]
     assert np.ptp(norms) <= 1e-6 * norms.max()
     assert maps.h2_cost == pytest.approx(paper_maps.h2_cost, rel=1e-10)
