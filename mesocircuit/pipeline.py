@@ -174,8 +174,9 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
                    "implemented_note": _implemented_note(spec, implemented_h2, health)}
     if couples_columns(problem):  # an H-inf / L1 / mixed design: its own cost beside its H2 (normalized: null)
         out["cost"].update(objective=objective_name(problem), l1_weight=float(problem.l1_weight) or None,
-                           value=_num(objective_value(problem, maps.R, maps.M, *weight_matrices(plant, problem),
-                                                      maps.h2_cost)))
+                           # the maps' own plant and weights (rfd's final design keeps fewer actuators)
+                           value=_num(objective_value(problem, maps.R, maps.M,
+                                                      *weight_matrices(maps.plant, maps.problem), maps.h2_cost)))
     out["plant"] = {
         "name": plant.name, "nodes": int(plant.n_nodes), "states": int(plant.n_states),
         "inputs": int(plant.n_inputs), "actuated_nodes": [int(v) for v in plant.actuated_nodes],

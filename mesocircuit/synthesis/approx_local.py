@@ -29,7 +29,8 @@ from mesocircuit.methods import Method
 from mesocircuit.synthesis.diagnose import Relaxation
 from mesocircuit.synthesis.problem_checks import check_rob_coeff  # noqa: F401 - public here too
 
-__all__ = ["ApproxLocality", "check_rob_coeff", "check_approx_size", "solve_approx_local", "approx_result",
+__all__ = ["ApproxLocality", "check_rob_coeff", "check_approx_size", "solve_approx_local", "relaxed_problem",
+           "RelaxedProblem", "approx_result",
            "delta_elements", "stacked_inf_norm", "implemented_delta_loop", "approx_remedy", "designed_response",
            "ApproxRemedy", "MAX_UNKNOWNS", "DIAGNOSE_MAX_UNKNOWNS", "DIAGNOSE_ROB_COEFFS"]
 
@@ -102,16 +103,28 @@ def check_approx_size(locals_) -> int:
 
 # ------------------------------------------------------------------ the problem
 
-def solve_approx_local(ctx, columns, plant, problem):
-    """One Clarabel solve of every column with the recursion relaxed by Delta; returns (triplets, status,
-    solver name, notes, gamma), triplets as solve.py's monolithic solver gives them."""
-    import warnings
+@dataclass(frozen=True, eq=False)
+class RelaxedProblem:
+    """The relaxed problem's cvxpy pieces (rfd.py adds its group penalty to `objective`): unknowns `z` (the map
+    entries of `locals_`, in order), `gamma`, the `constraints` and the objective H2 + rob_coeff gamma."""
 
+    z: object
+    gamma: object
+    delta_entries: int
+    locals_: list
+    H: sp.csc_array
+    objective: object
+    constraints: list
+
+
+def relaxed_problem(ctx, columns, plant, problem) -> RelaxedProblem:
+    """The recursion relaxed by Delta, every column at once (the equation k = T, A R(T) + B M(T) = -Delta(T), is
+    always assembled; FIR: Delta(T) = 0 exactly), as cvxpy expressions."""
     import cvxpy as cp
 
     from mesocircuit.synthesis.columns import assemble_column
 
-    ctx = replace(ctx, fir=True)     # the equation k = T (A R(T) + B M(T) = -Delta(T)) is always assembled
+    ctx = replace(ctx, fir=True)
     locals_ = [assemble_column(ctx, int(j)) for j in columns]
     check_approx_size(locals_)
     H = sp.block_diag([sp.csr_array(c.H) for c in locals_], format="csc")
@@ -129,7 +142,21 @@ def solve_approx_local(ctx, columns, plant, problem):
     cons = [Cs @ z - bs <= t, bs - Cs @ z <= t, rows @ t <= gamma]
     if hard.any():
         cons.append(C[np.flatnonzero(hard)] @ z == b[hard])
-    prob = cp.Problem(cp.Minimize(0.5 * cp.quad_form(z, cp.psd_wrap(H)) + problem.approx_locality * gamma), cons)
+    objective = 0.5 * cp.quad_form(z, cp.psd_wrap(H)) + problem.approx_locality * gamma
+    return RelaxedProblem(z=z, gamma=gamma, delta_entries=int(t.size), locals_=locals_, H=H, objective=objective,
+                          constraints=cons)
+
+
+def solve_approx_local(ctx, columns, plant, problem):
+    """One Clarabel solve of every column with the recursion relaxed by Delta; returns (triplets, status,
+    solver name, notes, gamma), triplets as solve.py's monolithic solver gives them."""
+    import warnings
+
+    import cvxpy as cp
+
+    relaxed = relaxed_problem(ctx, columns, plant, problem)
+    z, gamma, locals_, H = relaxed.z, relaxed.gamma, relaxed.locals_, relaxed.H
+    prob = cp.Problem(cp.Minimize(relaxed.objective), relaxed.constraints)
     try:
         with warnings.catch_warnings(record=True) as caught, np.errstate(all="ignore"):
             warnings.simplefilter("always")
@@ -142,7 +169,7 @@ def solve_approx_local(ctx, columns, plant, problem):
         raise SolverError(f"the approximate-localization problem was not solved (cvxpy status {status})", status=status)
     form = "approximate localization" if np.isfinite(problem.radius(np.arange(problem.T + 1)).max()) else "robust SLS"
     notes = [f"{form}: one cvxpy/Clarabel solve of {len(locals_)} columns "
-             f"({H.shape[0]:,} map entries, {t.size:,} Delta entries; rob_coeff {problem.approx_locality:g})"]
+             f"({H.shape[0]:,} map entries, {relaxed.delta_entries:,} Delta entries; rob_coeff {problem.approx_locality:g})"]
     if status != cp.OPTIMAL:
         notes.append(f"cvxpy/Clarabel status: {status} (the solver stopped short of its {_TOL:g} accuracy)")
     notes.extend(f"cvxpy: {m}" for m in dict.fromkeys(str(w.message).strip().split("\n")[0] for w in caught))

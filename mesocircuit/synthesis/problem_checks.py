@@ -27,12 +27,6 @@ def check_rfd(problem) -> None:
     if isinstance(lam, bool) or not isinstance(lam, (int, float, np.integer, np.floating)) or not np.isfinite(lam) \
             or lam < 0:
         raise InputError(f"rfd must be a finite number lambda >= 0 (the group-lasso weight on M's rows), got {lam!r}")
-    if getattr(problem, "objective", "h2") != "h2" or getattr(problem, "l1_weight", 0.0):
-        raise InputError("rfd chooses actuators for the H2 objective only (its reweighted solves are H2 problems); "
-                         "use objective = \"h2\" and l1_weight = 0 with rfd, or drop rfd")
-    if getattr(problem, "approx_locality", None) is not None:
-        raise InputError("rfd and approx_locality cannot be combined (rfd's reweighted stage is the exact column-wise "
-                         "H2 problem); choose the actuators with rfd first, then relax locality on that plant")
     if variant == "m1" and problem.method == Method.MDESIGN and problem.causal:
         raise InputError("rfd_variant 'm1' is SLSpy's rule for strictly causal designs (M(0) = 0); causal "
                          "M-Design has M(0) free: use rfd_variant \"all-k\" or causal = false")

@@ -42,6 +42,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.errors import InfeasibleError, InputError
+from mesocircuit.synthesis.objectives import objective_name
 from mesocircuit.synthesis.plant import Plant
 from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem
 from mesocircuit.synthesis.problem_checks import RFD_VARIANTS, check_rfd  # noqa: F401 - public here too
@@ -95,10 +96,14 @@ class RfdRecord:
     final_h2: float
     final_normalized: float | None
     seconds: float
+    objective_name: str = "h2"              # what the design minimizes besides the penalty (e.g. "hinf", "h2+robust")
+    penalized_value: float | None = None    # its value at the penalized optimum (None: H2, = penalized_h2)
+    final_value: float | None = None        # and the re-solved design's
 
     @property
     def objective(self) -> float:
-        return self.penalized_h2 + self.lam * self.penalty
+        own = self.penalized_h2 if self.penalized_value is None else self.penalized_value
+        return own + self.lam * self.penalty
 
     def to_dict(self) -> dict:
         from mesocircuit.analysis.report import json_number as num
@@ -110,7 +115,9 @@ class RfdRecord:
                 "threshold": num(self.threshold), "row_norms": [num(float(c)) for c in self.row_norms],
                 "unpenalized_h2": num(self.unpenalized_h2), "penalized_h2": num(self.penalized_h2),
                 "penalty": num(self.penalty), "objective": num(self.objective), "final_h2": num(self.final_h2),
-                "final_normalized": num(self.final_normalized)}
+                "final_normalized": num(self.final_normalized), "objective_name": self.objective_name,
+                "penalized_value": num(self.penalized_h2 if self.penalized_value is None else self.penalized_value),
+                "final_value": num(self.final_h2 if self.final_value is None else self.final_value)}
 
 
 def row_norms(M) -> np.ndarray:
@@ -139,7 +146,8 @@ def synthesize_rfd(plant: Plant, problem: SynthesisProblem, settings: RunSetting
     _, Ru = weight_matrices(plant, plain)
     full = synthesize(plant, plain, settings)           # lambda = 0: the starting point and the LQR reference
     quiet = settings.replace(lqr_reference=False, quiet=True)   # the inner solves: no bars, no reference
-    exact, switched = settings.solver == "cvxpy", None
+    exact, switched = settings.solver == "cvxpy" or _needs_exact(plain, settings), None
+    value = None     # the objective's own value at the penalized optimum (None: H2, = h2)
     if not exact:
         # auto on a problem the exact solve takes quickly: the reweighted solves get AUTO_PROBE_ITERATIONS (a few
         # percent of the exact solve's time); the exact group lasso takes over when they have not converged by then
@@ -150,8 +158,9 @@ def synthesize_rfd(plant: Plant, problem: SynthesisProblem, settings: RunSetting
         if probe and not converged:
             exact, switched = True, iterations
     if exact:
-        norms, m1, h2, iterations, converged, solver = (*_penalized_cvxpy(plant, plain, lam), 1, True,
-                                                        "cvxpy-clarabel")
+        norms, m1, h2, value = _penalized_cvxpy(plant, plain, lam)
+        iterations, converged, solver = 1, True, "cvxpy-clarabel"
+        value = None if objective_name(plain) == "h2" and plain.approx_locality is None else value
     if problem.rfd_variant == "m1":
         threshold, rule = SLSPY_M1_TOL, "||row p of M(1)||_2 > 1e-4 (absolute; SLSpy's getActs_RFD)"
         kept = np.flatnonzero(m1 > threshold)
@@ -170,6 +179,8 @@ def synthesize_rfd(plant: Plant, problem: SynthesisProblem, settings: RunSetting
                        converged=converged, row_norms=norms, m1_norms=m1, kept=kept,
                        kept_nodes=np.unique(plant.actuator_node[kept]), candidate_nodes=np.unique(plant.actuator_node),
                        threshold=threshold, rule=rule, unpenalized_h2=full.h2_cost, penalized_h2=h2,
+                       objective_name=_objective_label(plain), penalized_value=value,
+                       final_value=None if value is None else _design_value(final),
                        penalty=float(norms.sum()), final_h2=final.h2_cost, final_normalized=normalized,
                        seconds=time.perf_counter() - start)
     nodes = ", ".join(str(int(v)) for v in record.kept_nodes)
@@ -177,6 +188,9 @@ def synthesize_rfd(plant: Plant, problem: SynthesisProblem, settings: RunSetting
     notes = [f"rfd: lambda = {lam:g} ({problem.rfd_variant}) keeps {kept.size} of {plant.n_inputs} actuators, at nodes "
              f"[{nodes}] ({solver}, {iterations} iteration(s)); penalized-stage H2 {h2:.6g}, this design re-solved "
              f"with those only: H2 {final.h2_cost:.6g}{normal}"]
+    if value is not None:
+        notes.append(f"rfd: objective {record.objective_name}: {value:.6g} at the penalized optimum (penalty "
+                     f"{record.penalty:.6g}), {record.final_value:.6g} re-solved with the kept actuators")
     if switched is not None:
         notes.append(f"rfd: solver auto: the reweighted solves had not converged after {switched} iterations, so the "
                      f"exact group lasso (one cvxpy/Clarabel solve, faster on a localized problem of this size) solved it")
@@ -188,6 +202,38 @@ def synthesize_rfd(plant: Plant, problem: SynthesisProblem, settings: RunSetting
                                lqr_note=f"{full.lqr_note}; of the plant with every candidate actuator",
                                notes=tuple(n for n in final.notes if n != final.lqr_note) + tuple(notes), rfd=record,
                                solve_time=time.perf_counter() - start)
+
+
+def _needs_exact(problem: SynthesisProblem, settings: RunSettings) -> bool:
+    """A coupled objective (H-inf, L1, ...) or approx_locality / robust: the reweighted solves are H2 problems,
+    so the exact group lasso (cvxpy) solves the penalized stage; solver "columnwise" is refused for them."""
+    from mesocircuit.synthesis.objectives import couples_columns
+
+    if not (couples_columns(problem) or problem.approx_locality is not None):
+        return False
+    if settings.solver == "columnwise":
+        raise InputError(f"rfd with {_objective_label(problem)!r} is solved as one cvxpy/Clarabel problem (the "
+                         f"reweighted column-wise solves minimize H2 only); use solver \"auto\" or \"cvxpy\"")
+    return True
+
+
+def _objective_label(problem: SynthesisProblem) -> str:
+    from mesocircuit.synthesis.objectives import objective_name
+
+    name = objective_name(problem)
+    return name if problem.approx_locality is None else f"{name}+robust"
+
+
+def _design_value(maps) -> float:
+    """The objective a design minimized, on its maps: H2 + rob_coeff * ||Delta||_inf with approx_locality, else
+    objectives.objective_value."""
+    from mesocircuit.synthesis.objectives import objective_value
+    from mesocircuit.synthesis.solve import weight_matrices
+
+    if maps.approx is not None:
+        return float(maps.approx.objective)
+    Q, Ru = weight_matrices(maps.plant, maps.problem)
+    return float(objective_value(maps.problem, maps.R, maps.M, Q, Ru, maps.h2_cost))
 
 
 def _exact_is_faster(plant: Plant, problem: SynthesisProblem) -> bool:
@@ -340,13 +386,16 @@ def _m1_norms(M, act: np.ndarray, m: int) -> np.ndarray:
 
 def _penalized_cvxpy(plant: Plant, problem: SynthesisProblem, lam: float):
     """The exact group lasso in one Clarabel solve over every column's local problem (the variables of
-    synthesis/columns.py): (row norms, M(1) row norms, H2)."""
+    synthesis/columns.py), added to the problem's own objective (H2, or the coupled H-inf / L1 / ... of
+    objectives.py) and, with approx_locality (robust SLS), to the relaxed recursion of approx_local.py:
+    (row norms, M(1) row norms, H2, the objective's own value at the penalized optimum)."""
     import warnings
 
     import cvxpy as cp
 
     from mesocircuit.errors import SolverError
     from mesocircuit.synthesis.columns import ColumnContext, assemble_column
+    from mesocircuit.synthesis.objectives import cvxpy_objective, monolithic_tolerance
     from mesocircuit.synthesis.plant import locality_hops
     from mesocircuit.synthesis.solve import _within, weight_matrices
 
@@ -354,21 +403,31 @@ def _penalized_cvxpy(plant: Plant, problem: SynthesisProblem, lam: float):
     rmax = problem.radius(np.arange(problem.T + 1)).max()
     wide = locality_hops(plant, problem.directed, rmax + 1 if np.isfinite(rmax) else None)
     ctx = ColumnContext.build(plant, problem, _within(wide, rmax), Q, Ru)
-    cols = [assemble_column(ctx, j) for j in range(plant.n_states)]
-    H = sp.block_diag([sp.csr_array(c.H) for c in cols], format="csc")
-    C = sp.block_diag([sp.csr_array(c.C) for c in cols], format="csc")
-    b = np.concatenate([c.b for c in cols])
+    columns = np.arange(plant.n_states)
+    if problem.approx_locality is not None:
+        from mesocircuit.synthesis.approx_local import relaxed_problem
+
+        relaxed = relaxed_problem(ctx, columns, plant, problem)
+        z, cols, H, own, constraints = relaxed.z, relaxed.locals_, relaxed.H, relaxed.objective, relaxed.constraints
+        tol = 1e-10
+    else:
+        cols = [assemble_column(ctx, j) for j in columns]
+        H = sp.block_diag([sp.csr_array(c.H) for c in cols], format="csc")
+        C = sp.block_diag([sp.csr_array(c.C) for c in cols], format="csc")
+        b = np.concatenate([c.b for c in cols])
+        z = cp.Variable(H.shape[0])
+        own = cvxpy_objective(problem, z, H, cols, plant.n_states, Q, Ru, ctx.m0_free)
+        constraints, tol = [C @ z == b], monolithic_tolerance(problem)
     kind = np.concatenate([c.var_kind for c in cols])
     row = np.concatenate([c.var_row for c in cols])
     k = np.concatenate([c.var_k for c in cols])
-    z = cp.Variable(H.shape[0])
     groups = [np.flatnonzero((kind == 1) & (row == p)) for p in range(plant.n_inputs)]
     penalty = sum(cp.norm(z[g], 2) for g in groups if g.size)
-    prob = cp.Problem(cp.Minimize(0.5 * cp.quad_form(z, cp.psd_wrap(H)) + lam * penalty), [C @ z == b])
+    prob = cp.Problem(cp.Minimize(own + lam * penalty), constraints)
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore")
         try:
-            prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12, max_iter=500)
+            prob.solve(solver=cp.CLARABEL, tol_gap_abs=tol, tol_gap_rel=tol, tol_feas=tol, max_iter=500)
         except cp.error.SolverError as exc:
             raise SolverError(f"Clarabel failed on the rfd group lasso: {exc}", status="solver_error") from None
     if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or z.value is None:
@@ -380,4 +439,4 @@ def _penalized_cvxpy(plant: Plant, problem: SynthesisProblem, lam: float):
     first = (kind == 1) & (k == 1)
     m1 = np.sqrt(np.bincount(row[first], weights=zv[first] ** 2, minlength=plant.n_inputs))
     h2 = float(0.5 * zv @ (H @ zv))
-    return norms, m1, h2
+    return norms, m1, h2, float(own.value)

@@ -148,8 +148,6 @@ def test_a_lambda_that_drops_every_actuator_is_refused():
     (dict(rfd="big"), "rfd must be a finite number"),
     (dict(rfd=1.0, rfd_variant="m2"), "rfd_variant 'm2' is unknown"),
     (dict(rfd=1.0, rfd_variant="m1", method="mdesign"), "causal M-Design has M(0) free"),
-    (dict(rfd=1.0, objective="hinf"), "rfd chooses actuators for the H2 objective only"),
-    (dict(rfd=1.0, approx_locality=100.0), "rfd and approx_locality cannot be combined"),
 ])
 def test_bad_rfd_fields_are_refused(changes, says):
     with pytest.raises(InputError, match=None) as info:
