@@ -340,6 +340,8 @@ def run_output_feedback(spec: Spec, sensed="all", sigma_v: float = 0.1, sigma_w:
         stages.start("analysis")
         analysis = analyze_outfb(compiled)
     report = outfb_report_dict(compiled, analysis)
+    if maps.rfd is not None:   # sensors chosen by rfd_sensors (synthesis/rfd_sensors.py): which survived, both costs
+        report["rfd"] = maps.rfd.to_dict()
     report["cost"]["normalized_meaningful"] = (None if report["cost"].get("normalized") is None
                                                else analysis.health.stable is not False)
     warning = None

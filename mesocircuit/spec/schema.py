@@ -184,6 +184,12 @@ SCHEMA: tuple[Key, ...] = (
         "lasso lambda sum_p ||row p of M|| that chooses the actuators; the design is re-solved with the survivors",
         None, "--rfd", "SynthesisProblem.rfd", default_note="none (every actuator)", report="rfd.lambda",
         report_note="the rfd section: kept actuators, both costs", example=0.1),
+    Key("synthesis", "rfd_sensors", Number("number >= 0", finite=True), "output feedback: regularization for design "
+        "of the sensors: lambda of the group lasso lambda sum_q ||column q of N and L|| (every k); the design is "
+        "re-solved with the sensors that survive", None, "--rfd-sensors", "SynthesisProblem.rfd_sensors",
+        default_note="none (every sensor)", report="rfd.kept_sensors",
+        report_note="output feedback: the rfd section (kept_sensors, group_norms, both costs)",
+        commands=("compile", "view", "codegen", "compare", "simulate"), example=0.1),
     Key("synthesis", "rfd_variant", Word(("all-k", "m1"), checked=True), "rfd: which actuators survive: row of M "
         "over every k above 1e-4 of the largest, or SLSpy's rule (row of M(1) above 1e-4); the report's rfd.variant "
         "when rfd is set", "all-k", "--rfd-variant", "SynthesisProblem.rfd_variant", example="m1"),

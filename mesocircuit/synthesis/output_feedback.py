@@ -518,6 +518,7 @@ class OutputFeedbackMaps:
     notes: tuple = field(default=())
     reference_note: str = ""
     convergence: object = None      # the ADMM's ADMMReport (iterations, residuals, classes) when it solved
+    rfd: object = None              # rfd_sensors.SensorRfdRecord when rfd_sensors chose the sensors
 
     @property
     def horizon(self) -> int:
@@ -790,6 +791,10 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
     if solver not in OUTFB_SOLVERS:
         raise InputError(f"output-feedback solver '{solver}' is unknown; choose one of {', '.join(OUTFB_SOLVERS)}")
     meas.check(plant)
+    if problem.rfd_sensors is not None:   # sensor selection: penalized stage, kept sensors, re-solve (rfd_sensors.py)
+        from mesocircuit.synthesis.rfd_sensors import synthesize_sensor_rfd
+
+        return synthesize_sensor_rfd(plant, problem, meas, solver=solver, reference=reference, quiet=quiet)
     if problem.locality is None:
         plant.require_connected("output-feedback synthesis without a locality bound")
     Q, Ru = weight_matrices(plant, problem)

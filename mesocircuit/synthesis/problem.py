@@ -39,7 +39,8 @@ class SynthesisProblem:
     `robust` (an init-only alias, SLSpy's SLS_Cons_Robust) sets the same coefficient: approx_locality is robust SLS
     with the problem's locality, robust SLS without one.
     `rfd` lambda (None: off) adds lambda * sum_p ||row p of M|| and re-solves with the surviving actuators,
-    `rfd_variant` "all-k" or SLSpy's "m1" rule for which survive (synthesis/rfd.py).
+    `rfd_variant` "all-k" or SLSpy's "m1" rule for which survive (synthesis/rfd.py). `rfd_sensors` lambda (None: off;
+    output feedback only) chooses the sensors the same way, by the columns of N and L (synthesis/rfd_sensors.py).
     `locality_graph` "undirected" (default: hops on the plant's topology, communication both ways) or
     "directed" (hops along the plant's couplings j -> i, A[i, j] != 0, as SLSpy's d-localization counts them):
     the hop of every support (R, M, output feedback's N, L) and of every link latency (DESIGN.md section 2).
@@ -60,6 +61,7 @@ class SynthesisProblem:
     approx_locality: float | None = None
     rfd: float | None = None
     rfd_variant: str = "all-k"
+    rfd_sensors: float | None = None   # output feedback: lambda of the group lasso on the columns of N, L per sensor
     # SLSpy's SLS_Cons_Robust: the same coefficient as approx_locality, which is its localized case (one problem,
     # one field: `robust` sets approx_locality; problem_checks.robust_coefficient)
     robust: InitVar[float | None] = None

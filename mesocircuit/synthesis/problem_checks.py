@@ -19,6 +19,15 @@ RFD_VARIANTS = ("all-k", "m1")
 
 def check_rfd(problem) -> None:
     """The rfd fields of a problem (called from SynthesisProblem.__post_init__)."""
+    sensors = getattr(problem, "rfd_sensors", None)
+    if sensors is not None:
+        if isinstance(sensors, bool) or not isinstance(sensors, (int, float, np.integer, np.floating)) \
+                or not np.isfinite(sensors) or sensors < 0:
+            raise InputError(f"rfd_sensors must be a finite number lambda >= 0 (the group-lasso weight on the columns "
+                             f"of N and L, one group per sensor), got {sensors!r}")
+        if problem.method != Method.SLS:
+            raise InputError(f"rfd_sensors chooses sensors for output-feedback SLS; method '{problem.method}' has "
+                             f"none: use method \"sls\" with feedback = \"output\"")
     lam, variant = problem.rfd, problem.rfd_variant
     if variant not in RFD_VARIANTS:
         raise InputError(f"rfd_variant '{variant}' is unknown; choose one of {', '.join(RFD_VARIANTS)}")

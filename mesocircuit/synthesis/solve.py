@@ -47,6 +47,9 @@ def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | 
     if not isinstance(settings, RunSettings):
         raise InputError(f"synthesize needs RunSettings (or None), got {type(settings).__name__}")
     ext = check_extensions(extra_constraints, extra_objective, problem)
+    if problem.rfd_sensors is not None:
+        raise InputError("rfd_sensors chooses sensors under output feedback (feedback = \"output\"); state feedback "
+                         "reads every state: drop rfd_sensors, or use rfd to choose actuators")
     if problem.rfd is not None and problem.method != Method.LQR:
         from mesocircuit.synthesis.rfd import synthesize_rfd  # penalized stage, kept actuators, re-solve
 
