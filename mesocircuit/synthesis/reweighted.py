@@ -18,35 +18,39 @@ from mesocircuit.synthesis.batched import batched_context, plan_batches, solve_c
 from mesocircuit.synthesis.classes import column_classes, expand_solutions
 from mesocircuit.synthesis.columns import (FEASIBILITY_FACTOR, ColumnContext, ColumnInfeasible,
                                            ColumnNumericalFailure, assemble_column, solve_column_kkt)
-from mesocircuit.synthesis.plant import Plant, locality_hops
+from mesocircuit.synthesis.plant import Plant
 from mesocircuit.threads import one_blas_thread
 
-__all__ = ["ReweightedH2", "shares_one_problem", "solve_shared_columns"]
+__all__ = ["ReweightedH2", "actuator_subplant", "shares_one_problem", "solve_shared_columns"]
 
 _EPS = float(np.finfo(float).eps)
 _FAST_PATH_ACCURACY = 1e-11   # as columns.py: the refinement step must show the factorized solve accurate
+
+
+def actuator_subplant(plant: Plant, keep: np.ndarray) -> Plant:
+    """`plant` with only the actuators `keep` (columns of B, in their order)."""
+    keep = np.asarray(keep, dtype=np.int64)
+    return Plant(A=plant.A, B=sp.csr_array(plant.B[:, keep]), state_node=plant.state_node,
+                 actuator_node=plant.actuator_node[keep], topology=plant.topology, name=plant.name,
+                 node_labels=plant.node_labels, dt=plant.dt, discretization=plant.discretization)
 
 
 class ReweightedH2:
     """`solve(act, weight)`: the H2 design (R, M lists of CSR, k = 0..T) of `plant` with the actuators `act`
     only (indices, in order) and the input weight `weight` (their R_u block plus the reweighting's diagonal)."""
 
-    def __init__(self, plant: Plant, problem, Q: sp.csr_array, share_identical: bool = True):
-        from mesocircuit.synthesis.solve import _within
-
+    def __init__(self, plant: Plant, problem, Q: sp.csr_array, wide_hops: sp.csr_array, node_hops: sp.csr_array,
+                 assemble_maps, share_identical: bool = True):
+        """`wide_hops`, `node_hops`: the hop tables of radius rmax + 1 and rmax (as synthesize builds them);
+        `assemble_maps(triplets, plant, T)`: solve.py's per-k CSR assembly (handed in: this module sits below it)."""
         self.plant, self.problem, self.Q, self.share = plant, problem, Q, share_identical
-        radius = problem.radius(np.arange(problem.T + 1))
-        rmax = radius.max()
-        self.wide = locality_hops(plant, problem.directed, rmax + 1 if np.isfinite(rmax) else None)
-        self.node_hops = _within(self.wide, rmax)
+        self.wide, self.node_hops, self._assemble = wide_hops, node_hops, assemble_maps
         self._key, self._setup = None, None
 
     def _prepare(self, act: np.ndarray):
         key = act.tobytes()
         if self._key == key:
             return self._setup
-        from mesocircuit.synthesis.rfd import actuator_subplant
-
         plant = self.plant if act.size == self.plant.n_inputs else actuator_subplant(self.plant, act)
         ctx = ColumnContext.build(plant, self.problem, self.node_hops, self.Q,
                                   sp.csr_array(sp.identity(act.size, format="csr")))
@@ -58,8 +62,6 @@ class ReweightedH2:
         return self._setup
 
     def solve(self, act: np.ndarray, weight) -> tuple[list, list]:
-        from mesocircuit.synthesis.solve import _assemble_maps
-
         act = np.asarray(act, dtype=np.int64)
         plant, ctx, shared = self._prepare(act)
         Ru = sp.csr_array(sp.diags_array(np.asarray(weight, float)) if np.ndim(weight) == 1 else weight)
@@ -75,7 +77,7 @@ class ReweightedH2:
                                   f"with these actuators") from None
         except ColumnNumericalFailure as exc:
             raise NumericalError(f"numerical failure, not an infeasibility: {exc}") from None
-        return _assemble_maps(triplets, plant, self.problem.T)
+        return self._assemble(triplets, plant, self.problem.T)
 
     def _solve_columns(self, ctx, plant):
         n = plant.n_states

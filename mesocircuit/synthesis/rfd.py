@@ -46,6 +46,7 @@ from mesocircuit.synthesis.objectives import objective_name
 from mesocircuit.synthesis.plant import Plant
 from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem
 from mesocircuit.synthesis.problem_checks import RFD_VARIANTS, check_rfd  # noqa: F401 - public here too
+from mesocircuit.synthesis.reweighted import ReweightedH2, actuator_subplant
 
 __all__ = ["RfdRecord", "synthesize_rfd", "row_norms", "actuator_subplant", "RFD_VARIANTS", "KEEP_TOL",
            "SLSPY_M1_TOL"]
@@ -124,14 +125,6 @@ def row_norms(M) -> np.ndarray:
     """||row p of M(k) stacked over every k||_2 for each actuator p (M: the per-k CSR elements)."""
     stacked = sp.hstack(list(M), format="csr")
     return np.sqrt(np.asarray(stacked.multiply(stacked).sum(axis=1)).ravel())
-
-
-def actuator_subplant(plant: Plant, keep: np.ndarray) -> Plant:
-    """`plant` with only the actuators `keep` (columns of B, in their order)."""
-    keep = np.asarray(keep, dtype=np.int64)
-    return Plant(A=plant.A, B=sp.csr_array(plant.B[:, keep]), state_node=plant.state_node,
-                 actuator_node=plant.actuator_node[keep], topology=plant.topology, name=plant.name,
-                 node_labels=plant.node_labels, dt=plant.dt, discretization=plant.discretization)
 
 
 def synthesize_rfd(plant: Plant, problem: SynthesisProblem, settings: RunSettings | None = None):
@@ -261,11 +254,15 @@ def _penalized_irls(plant, problem, Ru, lam, full, settings, budget: int = MAX_I
     (row norms, M(1) row norms, H2, iterations, converged)."""
     from mesocircuit.synthesis.solve import _h2_cost, weight_matrices
 
-    from mesocircuit.synthesis.reweighted import ReweightedH2
+    from mesocircuit.synthesis.plant import locality_hops
+    from mesocircuit.synthesis.solve import _assemble_maps, _within
 
     m = plant.n_inputs
     Q, _ = weight_matrices(plant, problem)
-    solver = ReweightedH2(plant, problem, Q, settings.share_identical)   # the setup, built once
+    rmax = problem.radius(np.arange(problem.T + 1)).max()
+    wide = locality_hops(plant, problem.directed, rmax + 1 if np.isfinite(rmax) else None)
+    solver = ReweightedH2(plant, problem, Q, wide, _within(wide, rmax), _assemble_maps,   # the setup, built once
+                          settings.share_identical)
     diag = Ru.diagonal()
     diagonal = sp.csr_array(Ru - sp.diags(diag)).count_nonzero() == 0
     active = np.ones(m, dtype=bool)
