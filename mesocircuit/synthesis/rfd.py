@@ -28,9 +28,15 @@ Which actuators survive:
   threshold on M(1) only. It can drop an actuator that the optimum still uses at later k (on SLSpy's
   random chain at lambda = 100 it drops actuators whose full row has norm 2.6e-3).
 
+With a coupled objective (H-inf, L1, eps1, one-to-one, H2 + mu L1: objectives.py) or approx_locality / robust
+(approx_local.py) the penalty is added to that problem's own objective and constraints in the exact cvxpy solve
+(the reweighted solves are H2 problems), and the final design is re-solved with the same objective; the record's
+`penalized_value` / `final_value` are that objective's values (`objective` = penalized_value + lambda * penalty,
+SLSpy's optimal value when it runs SLS_Obj_RFD beside SLS_Obj_HInf, SLS_Obj_L1 or SLS_Cons_ApproxdLocalized).
+
 The final design's normalized cost divides its H2 by the LQR cost of the full plant (every candidate
-actuator), so the curve over lambda compares against one reference. Output feedback (choosing sensors)
-is not covered: rfd applies to state feedback (SLS, M-Design)."""
+actuator), so the curve over lambda compares against one reference. rfd chooses actuators of state feedback
+(SLS, M-Design); choosing sensors under output feedback is rfd_sensors (synthesis/rfd_sensors.py)."""
 
 from __future__ import annotations
 
@@ -137,9 +143,9 @@ def synthesize_rfd(plant: Plant, problem: SynthesisProblem, settings: RunSetting
     lam = float(problem.rfd)
     plain = problem.replace(rfd=None)
     _, Ru = weight_matrices(plant, plain)
+    exact, switched = settings.solver == "cvxpy" or _needs_exact(plain, settings), None
     full = synthesize(plant, plain, settings)           # lambda = 0: the starting point and the LQR reference
     quiet = settings.replace(lqr_reference=False, quiet=True)   # the inner solves: no bars, no reference
-    exact, switched = settings.solver == "cvxpy" or _needs_exact(plain, settings), None
     value = None     # the objective's own value at the penalized optimum (None: H2, = h2)
     if not exact:
         # auto on a problem the exact solve takes quickly: the reweighted solves get AUTO_PROBE_ITERATIONS (a few

@@ -96,7 +96,7 @@ def test_rfd_with_hinf_equals_an_independent_cvxpy_formulation():
 
 def test_the_columnwise_solver_is_refused_for_a_coupled_rfd():
     plant = ring(5, actuated="all", jitter=0.3, seed=4)
-    with pytest.raises(InputError, match='solver "columnwise" cannot minimize'):
+    with pytest.raises(InputError, match="solved as one cvxpy/Clarabel problem"):
         synthesize(plant, SynthesisProblem(horizon=4, objective="l1", rfd=0.5), RunSettings(solver="columnwise"))
     with pytest.raises(InputError, match="solved as one cvxpy/Clarabel problem"):
         synthesize(plant, SynthesisProblem(horizon=4, robust=10.0, rfd=0.5), RunSettings(solver="columnwise"))
