@@ -326,8 +326,8 @@ def run_output_feedback(spec: Spec, sensed="all", sigma_v: float = 0.1, sigma_w:
     from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
 
     if spec.problem.rfd is not None:
-        raise InputError("rfd chooses actuators for state feedback only (choosing sensors for output feedback is not "
-                         "implemented); drop rfd or use feedback = \"state\"")
+        raise InputError("rfd chooses actuators for state feedback only; under output feedback rfd_sensors "
+                         "(--rfd-sensors) chooses sensors: drop rfd, or use feedback = \"state\"")
     if meas is None:
         meas = measurement(spec.plant, sensed, sigma_v=sigma_v, sigma_w=sigma_w)
     from mesocircuit.progress import Stages
