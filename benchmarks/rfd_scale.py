@@ -30,6 +30,10 @@ CASES = {
     "ring100-d3-l300": (100, "all", 0.2, 3, 300.0),      # many actuators leave: 123 reweighted iterations
     "ring1000-d2-even": (1000, "even", 0.0, 2, 30.0),
     "ring1000-d2": (1000, "all", 0.2, 2, 30.0),         # issue 32's jittered 10^3 case: 258 s
+    # the case solver auto still loses (measured once: 294 reweighted iterations, 141 s, against 52 s for cvxpy;
+    # the baseline needs about 20 minutes): above rfd.AUTO_EXACT_MAX_UNKNOWNS auto stays with the reweighted
+    # solves, whose drop phase (actuators leaving one at a time) is slow here
+    "ring1000-d3-l300": (1000, "all", 0.2, 3, 300.0),
 }
 
 
