@@ -70,7 +70,8 @@ PROBE_TOL = 1e-6         # the dropped rows are probed at this fraction of the l
 # (an upper bound from the supports), the reweighted solves beyond and without locality. Measured while other jobs
 # shared the 2 cores (rings, T = 20, 20 % jitter): n = 100, d = 3, lambda = 300 (28,000 entries): exact 2.7 s,
 # reweighted 11 s (123 iterations); n = 100, d = 2 (20,000): 3.3 s against 2.1 s; n = 1000, d = 2: 47 s against
-# 13.6 s; n = 20 without locality: 3.5 s against 0.8 s
+# 13.6 s; n = 20 without locality: 3.5 s against 0.8 s. Not covered: a large localized plant from which many
+# actuators leave (n = 1000, d = 3, lambda = 300: 294 iterations, 141 s, against 52 s exact)
 AUTO_EXACT_MAX_UNKNOWNS = 40_000
 # ... after the reweighted solves had this many iterations to converge (symmetric plants take 3 to 5; one costs
 # 1/30 to 1/80 of the exact solve there)
