@@ -151,8 +151,8 @@ def _synthesize_output_feedback(spec, meas, stages):
     from mesocircuit.synthesis.output_feedback import synthesize_output_feedback
 
     if spec.problem.rfd is not None:
-        raise InputError("rfd chooses actuators for state feedback only (choosing sensors for output feedback is not "
-                         "implemented); drop rfd or use feedback = \"state\"")
+        raise InputError("rfd chooses actuators for state feedback only; under output feedback rfd_sensors "
+                         "(--rfd-sensors) chooses sensors: drop rfd, or use feedback = \"state\"")
     if stages is not None:
         stages.start("synthesis")
     return synthesize_output_feedback(spec.plant, spec.problem, meas, quiet=spec.settings.quiet)

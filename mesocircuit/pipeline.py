@@ -270,8 +270,9 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
                    "implemented_note": _implemented_note(spec, implemented_h2, health)}
     if couples_columns(problem):  # an H-inf / L1 / mixed design: its own cost beside its H2 (normalized: null)
         out["cost"].update(objective=objective_name(problem), l1_weight=float(problem.l1_weight) or None,
-                           value=_num(objective_value(problem, maps.R, maps.M, *weight_matrices(plant, problem),
-                                                      maps.h2_cost)))
+                           # the maps' own plant and weights (rfd's final design keeps fewer actuators)
+                           value=_num(objective_value(problem, maps.R, maps.M,
+                                                      *weight_matrices(maps.plant, maps.problem), maps.h2_cost)))
     out["plant"] = {
         "name": plant.name, "nodes": int(plant.n_nodes), "states": int(plant.n_states),
         "inputs": int(plant.n_inputs), "actuated_nodes": [int(v) for v in plant.actuated_nodes],
@@ -292,6 +293,7 @@ def _report(spec: Spec, maps: ClosedLoopMaps, compiled: CompiledController, anal
     }
     if maps.approx is not None:   # approximate localization (only when on: every other report stays as it was)
         out["problem"]["approx_locality"] = float(problem.approx_locality)
+        out["problem"]["robust"] = float(problem.approx_locality)   # the same coefficient (synthesis.robust)
         out["approx"] = {k: (_num(v) if isinstance(v, float) else v) for k, v in maps.approx.to_dict().items()}
     if compiled.graph.provenance.realization is not None:   # not the method's default (patch): say which
         out["problem"]["realization"] = compiled.graph.provenance.realization
@@ -387,6 +389,8 @@ def _run_measured(spec: Spec, meas) -> Result:
         stages.start("analysis")
         analysis = hook_for(graph, "analysis.analyze")(compiled)
     report = hook_for(graph, "analysis.report_dict")(compiled, analysis)
+    if getattr(built.maps, "rfd", None) is not None:   # sensors chosen by rfd_sensors: which survived, both costs
+        report["rfd"] = built.maps.rfd.to_dict()
     report["cost"]["normalized_meaningful"] = (None if report["cost"].get("normalized") is None
                                                else analysis.health.stable is not False)
     warning = None

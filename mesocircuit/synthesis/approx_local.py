@@ -1,5 +1,6 @@
-"""Approximate localization (SLSpy's SLS_Cons_ApproxdLocalized with SLS_Cons_Robust, "virtual
-localization"): the SLS recursion is relaxed to R(k+1) = A R(k) + B M(k) + Delta(k), R(1) = I + Delta(0),
+"""Robust SLS and approximate localization, one problem (SLSpy's SLS_Cons_Robust, and SLS_Cons_ApproxdLocalized =
+SLS_Cons_dLocalized + SLS_Cons_Robust, "virtual localization": the same relaxation under the problem's locality;
+`SynthesisProblem(robust=c)` and `approx_locality=c` set the one coefficient): the SLS recursion is relaxed to R(k+1) = A R(k) + B M(k) + Delta(k), R(1) = I + Delta(0),
 -Delta(T) = A R(T) + B M(T) (FIR: Delta(T) = 0), with ||[Delta(0) .. Delta(T)]||_inf <= gamma (the largest
 row sum of |Delta| over every k and column: SLSpy's cp.norm(cp.bmat([Delta]), 'inf')) and the cost
 H2 + rob_coeff * gamma, so that a locality that is infeasible exactly still gets a controller. This module
@@ -28,8 +29,8 @@ from mesocircuit.methods import Method
 from mesocircuit.synthesis.diagnose import Relaxation
 from mesocircuit.synthesis.problem_checks import check_rob_coeff  # noqa: F401 - public here too
 
-__all__ = ["ApproxLocality", "check_rob_coeff", "check_approx_size", "check_approx_estimate",
-           "solve_approx_local", "approx_result",
+__all__ = ["ApproxLocality", "check_rob_coeff", "check_approx_size", "check_approx_estimate", "solve_approx_local",
+           "relaxed_problem", "RelaxedProblem", "approx_result",
            "delta_elements", "stacked_inf_norm", "implemented_delta_loop", "approx_remedy", "designed_response",
            "ApproxRemedy", "MAX_UNKNOWNS", "DIAGNOSE_MAX_UNKNOWNS", "DIAGNOSE_ROB_COEFFS"]
 
@@ -59,6 +60,12 @@ class ApproxLocality:
     loop_radius: float
     loop_bounds: tuple
     loop_note: str
+    localized: bool = True   # False: no locality (robust SLS alone, SLSpy's SLS_Cons_Robust)
+
+    @property
+    def form(self) -> str:
+        """"approximate localization" (SLSpy's SLS_Cons_ApproxdLocalized) or "robust SLS" (SLS_Cons_Robust)."""
+        return "approximate localization" if self.localized else "robust SLS"
 
     @property
     def stable(self) -> bool | None:
@@ -69,13 +76,13 @@ class ApproxLocality:
     @property
     def summary(self) -> str:
         verdict = {True: "stable", False: "NOT stable", None: "undecided"}[self.stable]
-        return (f"approximate localization, rob_coeff {self.rob_coeff:g}: gamma = {self.gamma:.4g} (the maps' "
+        return (f"{self.form}, rob_coeff {self.rob_coeff:g}: gamma = {self.gamma:.4g} (the maps' "
                 f"||[Delta(0) .. Delta(T)]||_inf = {self.delta_norm:.4g}, objective H2 + rob_coeff gamma = "
                 f"{self.objective:.6g}); the implemented Delta loop (R(1) = I) has ||D||_inf = "
                 f"{self.loop_delta_norm:.4g} and spectral radius {self.loop_radius:.4f} ({verdict})")
 
     def to_dict(self) -> dict:
-        return {"rob_coeff": self.rob_coeff, "gamma": self.gamma, "delta_norm": self.delta_norm,
+        return {"form": self.form, "rob_coeff": self.rob_coeff, "gamma": self.gamma, "delta_norm": self.delta_norm,
                 "delta_norm_kind": "largest row sum of |[Delta(0) .. Delta(T)]|", "objective": self.objective,
                 "loop_delta_norm": self.loop_delta_norm, "loop_radius": self.loop_radius,
                 "loop_lower": self.loop_bounds[0], "loop_upper": self.loop_bounds[1], "loop_stable": self.stable,
@@ -108,11 +115,23 @@ def check_approx_estimate(n_states: int, horizon: int) -> None:
 
 # ------------------------------------------------------------------ the problem
 
-def solve_approx_local(ctx, columns, plant, problem):
-    """One Clarabel solve of every column with the recursion relaxed by Delta; returns (triplets, status,
-    solver name, notes, gamma), triplets as solve.py's monolithic solver gives them."""
-    import warnings
+@dataclass(frozen=True, eq=False)
+class RelaxedProblem:
+    """The relaxed problem's cvxpy pieces (rfd.py adds its group penalty to `objective`): unknowns `z` (the map
+    entries of `locals_`, in order), `gamma`, the `constraints` and the objective H2 + rob_coeff gamma."""
 
+    z: object
+    gamma: object
+    delta_entries: int
+    locals_: list
+    H: sp.csc_array
+    objective: object
+    constraints: list
+
+
+def relaxed_problem(ctx, columns, plant, problem) -> RelaxedProblem:
+    """The recursion relaxed by Delta, every column at once (the equation k = T, A R(T) + B M(T) = -Delta(T), is
+    always assembled; FIR: Delta(T) = 0 exactly), as cvxpy expressions."""
     import cvxpy as cp
 
     from mesocircuit.synthesis.columns import assemble_column
@@ -136,7 +155,21 @@ def solve_approx_local(ctx, columns, plant, problem):
     cons = [Cs @ z - bs <= t, bs - Cs @ z <= t, rows @ t <= gamma]
     if hard.any():
         cons.append(C[np.flatnonzero(hard)] @ z == b[hard])
-    prob = cp.Problem(cp.Minimize(0.5 * cp.quad_form(z, cp.psd_wrap(H)) + problem.approx_locality * gamma), cons)
+    objective = 0.5 * cp.quad_form(z, cp.psd_wrap(H)) + problem.approx_locality * gamma
+    return RelaxedProblem(z=z, gamma=gamma, delta_entries=int(t.size), locals_=locals_, H=H, objective=objective,
+                          constraints=cons)
+
+
+def solve_approx_local(ctx, columns, plant, problem):
+    """One Clarabel solve of every column with the recursion relaxed by Delta; returns (triplets, status,
+    solver name, notes, gamma), triplets as solve.py's monolithic solver gives them."""
+    import warnings
+
+    import cvxpy as cp
+
+    relaxed = relaxed_problem(ctx, columns, plant, problem)
+    z, gamma, locals_, H = relaxed.z, relaxed.gamma, relaxed.locals_, relaxed.H
+    prob = cp.Problem(cp.Minimize(relaxed.objective), relaxed.constraints)
     try:
         with warnings.catch_warnings(record=True) as caught, np.errstate(all="ignore"):
             warnings.simplefilter("always")
@@ -147,8 +180,9 @@ def solve_approx_local(ctx, columns, plant, problem):
     status = str(prob.status)
     if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or z.value is None:
         raise SolverError(f"the approximate-localization problem was not solved (cvxpy status {status})", status=status)
-    notes = [f"approximate localization: one cvxpy/Clarabel solve of {len(locals_)} columns "
-             f"({H.shape[0]:,} map entries, {t.size:,} Delta entries; rob_coeff {problem.approx_locality:g})"]
+    form = "approximate localization" if np.isfinite(problem.radius(np.arange(problem.T + 1)).max()) else "robust SLS"
+    notes = [f"{form}: one cvxpy/Clarabel solve of {len(locals_)} columns "
+             f"({H.shape[0]:,} map entries, {relaxed.delta_entries:,} Delta entries; rob_coeff {problem.approx_locality:g})"]
     if status != cp.OPTIMAL:
         notes.append(f"cvxpy/Clarabel status: {status} (the solver stopped short of its {_TOL:g} accuracy)")
     notes.extend(f"cvxpy: {m}" for m in dict.fromkeys(str(w.message).strip().split("\n")[0] for w in caught))
@@ -194,7 +228,7 @@ def approx_result(plant, problem, R, M, gamma: float, h2: float) -> ApproxLocali
     return ApproxLocality(rob_coeff=float(problem.approx_locality), gamma=float(gamma), delta_norm=norm,
                           objective=float(h2 + problem.approx_locality * norm), loop_delta_norm=stacked_inf_norm(D),
                           loop_radius=float(rho.value), loop_bounds=(float(rho.lower), float(rho.upper)),
-                          loop_note=rho.note)
+                          loop_note=rho.note, localized=bool(np.isfinite(problem.radius(np.arange(problem.T + 1)).max())))
 
 
 def designed_response(maps, real):

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import InitVar, dataclass
 
 import numpy as np
 
@@ -61,7 +61,7 @@ class SynthesisProblem:
         the strictly causal variant.
     sense_delay : int, default 0
         The sensing delay s in steps, 0 <= s <= T.
-    objective : {"h2", "hinf", "l1"}, default "h2"
+    objective : {"h2", "hinf", "l1", "eps1", "one-to-one"}, default "h2"
         The closed-loop norm to minimize; all but plain H2 are solved as one cvxpy problem.
     l1_weight : float, default 0.0
         The weight mu; mu > 0 with objective "h2" minimizes H2 + mu L1.
@@ -69,11 +69,17 @@ class SynthesisProblem:
         The weight rob_coeff > 0: relaxes the recursion to R(k+1) = A R(k) + B M(k) + Delta(k) and adds
         rob_coeff * ||[Delta(0) .. Delta(T)]||_inf to the cost (approximate localization;
         None: off).
+    robust : float, optional
+        SLSpy's SLS_Cons_Robust coefficient, an init-only alias that sets `approx_locality`: approximate
+        localization is robust SLS under the problem's locality, robust SLS without one.
     rfd : float, optional
         The weight lambda > 0: adds lambda * sum_p ||row p of M|| (regularization for design, choosing the
         actuators) and re-solves with the surviving actuators (None: off).
     rfd_variant : {"all-k", "m1"}, default "all-k"
         Which rule decides the surviving actuators: every k, or SLSpy's M(1) rule.
+    rfd_sensors : float, optional
+        Output feedback only: the weight lambda > 0 of a group penalty on the columns of N and L per
+        sensor; the design is re-solved with the sensors that survive (None: off).
     locality_graph : {"undirected", "directed"}, default "undirected"
         Count hops on the plant's topology (communication both ways) or along the plant's
         couplings j -> i (A[i, j] != 0, as SLSpy's d-localization does), for every support and
@@ -129,6 +135,10 @@ class SynthesisProblem:
     approx_locality: float | None = None
     rfd: float | None = None
     rfd_variant: str = "all-k"
+    rfd_sensors: float | None = None   # output feedback: lambda of the group lasso on the columns of N, L per sensor
+    # SLSpy's SLS_Cons_Robust: the same coefficient as approx_locality, which is its localized case (one problem,
+    # one field: `robust` sets approx_locality; problem_checks.robust_coefficient)
+    robust: InitVar[float | None] = None
     locality_graph: str = "undirected"
 
     def __repr__(self) -> str:  # one line, for notebooks and logs (mesocircuit.notebook)
@@ -136,7 +146,11 @@ class SynthesisProblem:
 
         return problem_repr(self)
 
-    def __post_init__(self):
+    def __post_init__(self, robust=None):
+        if robust is not None:
+            from mesocircuit.synthesis.problem_checks import robust_coefficient
+
+            object.__setattr__(self, "approx_locality", robust_coefficient(self, robust))
         if self.method not in METHODS:
             raise InputError(f"method '{self.method}' is unknown; choose one of {', '.join(METHODS)}")
         object.__setattr__(self, "method", Method(self.method))   # a str enum: equal to and written as its name

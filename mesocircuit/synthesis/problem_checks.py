@@ -13,13 +13,22 @@ from mesocircuit.errors import InputError
 from mesocircuit.methods import Method
 from mesocircuit.synthesis.scale import check_coefficient
 
-__all__ = ["RFD_VARIANTS", "check_rfd", "check_rob_coeff"]
+__all__ = ["RFD_VARIANTS", "check_rfd", "check_rob_coeff", "robust_coefficient"]
 
 RFD_VARIANTS = ("all-k", "m1")
 
 
 def check_rfd(problem) -> None:
     """The rfd fields of a problem (called from SynthesisProblem.__post_init__)."""
+    sensors = getattr(problem, "rfd_sensors", None)
+    if sensors is not None:
+        if isinstance(sensors, bool) or not isinstance(sensors, (int, float, np.integer, np.floating)) \
+                or not np.isfinite(sensors) or sensors < 0:
+            raise InputError(f"rfd_sensors must be a finite number lambda >= 0 (the group-lasso weight on the columns "
+                             f"of N and L, one group per sensor), got {sensors!r}")
+        if problem.method != Method.SLS:
+            raise InputError(f"rfd_sensors chooses sensors for output-feedback SLS; method '{problem.method}' has "
+                             f"none: use method \"sls\" with feedback = \"output\"")
     lam, variant = problem.rfd, problem.rfd_variant
     if variant not in RFD_VARIANTS:
         raise InputError(f"rfd_variant '{variant}' is unknown; choose one of {', '.join(RFD_VARIANTS)}")
@@ -28,12 +37,6 @@ def check_rfd(problem) -> None:
     if isinstance(lam, bool) or not isinstance(lam, (int, float, np.integer, np.floating)) or not np.isfinite(lam) \
             or lam < 0:
         raise InputError(f"rfd must be a finite number lambda >= 0 (the group-lasso weight on M's rows), got {lam!r}")
-    if getattr(problem, "objective", "h2") != "h2" or getattr(problem, "l1_weight", 0.0):
-        raise InputError("rfd chooses actuators for the H2 objective only (its reweighted solves are H2 problems); "
-                         "use objective = \"h2\" and l1_weight = 0 with rfd, or drop rfd")
-    if getattr(problem, "approx_locality", None) is not None:
-        raise InputError("rfd and approx_locality cannot be combined (rfd's reweighted stage is the exact column-wise "
-                         "H2 problem); choose the actuators with rfd first, then relax locality on that plant")
     if variant == "m1" and problem.method == Method.MDESIGN and problem.causal:
         raise InputError("rfd_variant 'm1' is SLSpy's rule for strictly causal designs (M(0) = 0); causal "
                          "M-Design has M(0) free: use rfd_variant \"all-k\" or causal = false")
@@ -56,3 +59,20 @@ def check_rob_coeff(problem) -> float:
                          f"'{problem.objective}' (l1_weight {problem.l1_weight:g}) is not combined with it: use "
                          f"objective \"h2\" with l1_weight 0, or drop approx_locality")
     return float(value)
+
+
+def robust_coefficient(problem, robust) -> float:
+    """`SynthesisProblem(robust=c)` (SLSpy's SLS_Cons_Robust: [zI - A, -B][R; M] = I + Delta, ||Delta||_inf <= gamma,
+    cost + c gamma): the coefficient approx_locality holds. SLSpy's SLS_Cons_ApproxdLocalized is SLS_Cons_Robust plus
+    SLS_Cons_dLocalized, so both name one problem, with or without the problem's locality; InputError when both
+    are given different values."""
+    other = problem.approx_locality
+    if other is not None and not (isinstance(other, (int, float)) and isinstance(robust, (int, float))
+                                  and float(other) == float(robust)):
+        raise InputError(f"robust = {robust!r} and approx_locality = {other!r} set one coefficient (approximate "
+                         f"localization is robust SLS with a locality): give one of them")
+    if isinstance(robust, bool) or not isinstance(robust, (int, float, np.integer, np.floating)) \
+            or not math.isfinite(robust) or robust <= 0:
+        raise InputError(f"robust (the coefficient of gamma, SLSpy's SLS_Cons_Robust) must be a finite number > 0, "
+                         f"got {robust!r}; leave it unset (None) for the exact recursion")
+    return float(robust)

@@ -3,7 +3,10 @@ lambda * sum_p ||row p of M||_2 (row p of M(k) stacked over every k: a group las
 actuator) to the H2 cost; the actuators whose row survives are kept, and the design is re-solved on the
 plant with those actuators only (the SLS toolboxes' two-stage practice). Both costs are recorded.
 
-Solvers of the penalized stage:
+Solvers of the penalized stage (solver "auto" picks the faster: the reweighted solves without locality, where
+each iteration is one shared sparse factorization, and on large localized problems, where they scale linearly
+in n; on a localized problem of at most AUTO_EXACT_MAX_UNKNOWNS map entries they get AUTO_PROBE_ITERATIONS to
+converge, then the exact solve takes over; benchmarks/rfd_scale.py measures both):
 - "irls" (solver auto / columnwise): majorization-minimization of the group norm. At the current row
   norms c_p, lambda ||x_p|| <= lambda (||x_p||^2 / (2 c_p) + c_p / 2), so each iteration is the existing
   separable H2 problem with the input weight R_u + diag(lambda / (2 c_p)) (column-wise or batched KKT
@@ -12,7 +15,8 @@ Solvers of the penalized stage:
   iterations (its actuator leaves the plant; a zero group of the optimum decays geometrically, by the
   ratio of its gradient norm to lambda). Stopping rule: the objective's relative decrease over one
   iteration at most STOP_DECREASE and the largest change of a row norm at most STOP_NORMS times the
-  largest norm, or MAX_ITERATIONS (then `converged` is false and a note says so).
+  largest norm, or MAX_ITERATIONS (then `converged` is false and a note says so). The iterations reuse their
+  setup (synthesis/reweighted.py: hop tables, column context, batched layout built once per active set).
 - "cvxpy-clarabel" (solver cvxpy): the exact group lasso as one second-order cone program.
 
 Which actuators survive:
@@ -24,9 +28,15 @@ Which actuators survive:
   threshold on M(1) only. It can drop an actuator that the optimum still uses at later k (on SLSpy's
   random chain at lambda = 100 it drops actuators whose full row has norm 2.6e-3).
 
+With a coupled objective (H-inf, L1, eps1, one-to-one, H2 + mu L1: objectives.py) or approx_locality / robust
+(approx_local.py) the penalty is added to that problem's own objective and constraints in the exact cvxpy solve
+(the reweighted solves are H2 problems), and the final design is re-solved with the same objective; the record's
+`penalized_value` / `final_value` are that objective's values (`objective` = penalized_value + lambda * penalty,
+SLSpy's optimal value when it runs SLS_Obj_RFD beside SLS_Obj_HInf, SLS_Obj_L1 or SLS_Cons_ApproxdLocalized).
+
 The final design's normalized cost divides its H2 by the LQR cost of the full plant (every candidate
-actuator), so the curve over lambda compares against one reference. Output feedback (choosing sensors)
-is not covered: rfd applies to state feedback (SLS, M-Design)."""
+actuator), so the curve over lambda compares against one reference. rfd chooses actuators of state feedback
+(SLS, M-Design); choosing sensors under output feedback is rfd_sensors (synthesis/rfd_sensors.py)."""
 
 from __future__ import annotations
 
@@ -38,9 +48,11 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.errors import InfeasibleError, InputError
+from mesocircuit.synthesis.objectives import objective_name
 from mesocircuit.synthesis.plant import Plant
 from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem
 from mesocircuit.synthesis.problem_checks import RFD_VARIANTS, check_rfd  # noqa: F401 - public here too
+from mesocircuit.synthesis.reweighted import ReweightedH2, actuator_subplant
 
 __all__ = ["RfdRecord", "synthesize_rfd", "row_norms", "actuator_subplant", "RFD_VARIANTS", "KEEP_TOL",
            "SLSPY_M1_TOL"]
@@ -54,6 +66,16 @@ MAX_ITERATIONS = 2000
 SHRINK_RATIO, SHRINK_STEPS, SHRINK_TOL = 0.999, 3, 1e-4  # ... or a row below 1e-4 of the largest that
                                                          # shrank three iterations running
 PROBE_TOL = 1e-6         # the dropped rows are probed at this fraction of the largest row norm
+# solver "auto" solves the exact group lasso (cvxpy/Clarabel) of a localized problem up to this many map entries
+# (an upper bound from the supports), the reweighted solves beyond and without locality. Measured while other jobs
+# shared the 2 cores (rings, T = 20, 20 % jitter): n = 100, d = 3, lambda = 300 (28,000 entries): exact 2.7 s,
+# reweighted 11 s (123 iterations); n = 100, d = 2 (20,000): 3.3 s against 2.1 s; n = 1000, d = 2: 47 s against
+# 13.6 s; n = 20 without locality: 3.5 s against 0.8 s. Not covered: a large localized plant from which many
+# actuators leave (n = 1000, d = 3, lambda = 300: 294 iterations, 141 s, against 52 s exact)
+AUTO_EXACT_MAX_UNKNOWNS = 40_000
+# ... after the reweighted solves had this many iterations to converge (symmetric plants take 3 to 5; one costs
+# 1/30 to 1/80 of the exact solve there)
+AUTO_PROBE_ITERATIONS = 6
 _MAX_EXTRA_WEIGHT = 1e10  # a majorizer weight beyond this forces the row to zero (weights above 1e12 are refused)
 
 
@@ -82,10 +104,14 @@ class RfdRecord:
     final_h2: float
     final_normalized: float | None
     seconds: float
+    objective_name: str = "h2"              # what the design minimizes besides the penalty (e.g. "hinf", "h2+robust")
+    penalized_value: float | None = None    # its value at the penalized optimum (None: H2, = penalized_h2)
+    final_value: float | None = None        # and the re-solved design's
 
     @property
     def objective(self) -> float:
-        return self.penalized_h2 + self.lam * self.penalty
+        own = self.penalized_h2 if self.penalized_value is None else self.penalized_value
+        return own + self.lam * self.penalty
 
     def to_dict(self) -> dict:
         from mesocircuit.analysis.report import json_number as num
@@ -97,21 +123,15 @@ class RfdRecord:
                 "threshold": num(self.threshold), "row_norms": [num(float(c)) for c in self.row_norms],
                 "unpenalized_h2": num(self.unpenalized_h2), "penalized_h2": num(self.penalized_h2),
                 "penalty": num(self.penalty), "objective": num(self.objective), "final_h2": num(self.final_h2),
-                "final_normalized": num(self.final_normalized)}
+                "final_normalized": num(self.final_normalized), "objective_name": self.objective_name,
+                "penalized_value": num(self.penalized_h2 if self.penalized_value is None else self.penalized_value),
+                "final_value": num(self.final_h2 if self.final_value is None else self.final_value)}
 
 
 def row_norms(M) -> np.ndarray:
     """||row p of M(k) stacked over every k||_2 for each actuator p (M: the per-k CSR elements)."""
     stacked = sp.hstack(list(M), format="csr")
     return np.sqrt(np.asarray(stacked.multiply(stacked).sum(axis=1)).ravel())
-
-
-def actuator_subplant(plant: Plant, keep: np.ndarray) -> Plant:
-    """`plant` with only the actuators `keep` (columns of B, in their order)."""
-    keep = np.asarray(keep, dtype=np.int64)
-    return Plant(A=plant.A, B=sp.csr_array(plant.B[:, keep]), state_node=plant.state_node,
-                 actuator_node=plant.actuator_node[keep], topology=plant.topology, name=plant.name,
-                 node_labels=plant.node_labels, dt=plant.dt, discretization=plant.discretization)
 
 
 def synthesize_rfd(plant: Plant, problem: SynthesisProblem, settings: RunSettings | None = None):
@@ -124,14 +144,23 @@ def synthesize_rfd(plant: Plant, problem: SynthesisProblem, settings: RunSetting
     lam = float(problem.rfd)
     plain = problem.replace(rfd=None)
     _, Ru = weight_matrices(plant, plain)
+    exact, switched = settings.solver == "cvxpy" or _needs_exact(plain, settings), None
     full = synthesize(plant, plain, settings)           # lambda = 0: the starting point and the LQR reference
     quiet = settings.replace(lqr_reference=False, quiet=True)   # the inner solves: no bars, no reference
-    if settings.solver == "cvxpy":
-        norms, m1, h2, iterations, converged, solver = (*_penalized_cvxpy(plant, plain, lam), 1, True,
-                                                        "cvxpy-clarabel")
-    else:
-        norms, m1, h2, iterations, converged = _penalized_irls(plant, plain, Ru, lam, full, quiet)
+    value = None     # the objective's own value at the penalized optimum (None: H2, = h2)
+    if not exact:
+        # auto on a problem the exact solve takes quickly: the reweighted solves get AUTO_PROBE_ITERATIONS (a few
+        # percent of the exact solve's time); the exact group lasso takes over when they have not converged by then
+        probe = settings.solver == "auto" and _exact_is_faster(plant, plain)
+        budget = AUTO_PROBE_ITERATIONS if probe else MAX_ITERATIONS
+        norms, m1, h2, iterations, converged = _penalized_irls(plant, plain, Ru, lam, full, settings, budget)
         solver = "irls"
+        if probe and not converged:
+            exact, switched = True, iterations
+    if exact:
+        norms, m1, h2, value = _penalized_cvxpy(plant, plain, lam)
+        iterations, converged, solver = 1, True, "cvxpy-clarabel"
+        value = None if objective_name(plain) == "h2" and plain.approx_locality is None else value
     if problem.rfd_variant == "m1":
         threshold, rule = SLSPY_M1_TOL, "||row p of M(1)||_2 > 1e-4 (absolute; SLSpy's getActs_RFD)"
         kept = np.flatnonzero(m1 > threshold)
@@ -150,6 +179,8 @@ def synthesize_rfd(plant: Plant, problem: SynthesisProblem, settings: RunSetting
                        converged=converged, row_norms=norms, m1_norms=m1, kept=kept,
                        kept_nodes=np.unique(plant.actuator_node[kept]), candidate_nodes=np.unique(plant.actuator_node),
                        threshold=threshold, rule=rule, unpenalized_h2=full.h2_cost, penalized_h2=h2,
+                       objective_name=_objective_label(plain), penalized_value=value,
+                       final_value=None if value is None else _design_value(final),
                        penalty=float(norms.sum()), final_h2=final.h2_cost, final_normalized=normalized,
                        seconds=time.perf_counter() - start)
     nodes = ", ".join(str(int(v)) for v in record.kept_nodes)
@@ -157,6 +188,12 @@ def synthesize_rfd(plant: Plant, problem: SynthesisProblem, settings: RunSetting
     notes = [f"rfd: lambda = {lam:g} ({problem.rfd_variant}) keeps {kept.size} of {plant.n_inputs} actuators, at nodes "
              f"[{nodes}] ({solver}, {iterations} iteration(s)); penalized-stage H2 {h2:.6g}, this design re-solved "
              f"with those only: H2 {final.h2_cost:.6g}{normal}"]
+    if value is not None:
+        notes.append(f"rfd: objective {record.objective_name}: {value:.6g} at the penalized optimum (penalty "
+                     f"{record.penalty:.6g}), {record.final_value:.6g} re-solved with the kept actuators")
+    if switched is not None:
+        notes.append(f"rfd: solver auto: the reweighted solves had not converged after {switched} iterations, so the "
+                     f"exact group lasso (one cvxpy/Clarabel solve, faster on a localized problem of this size) solved it")
     if not converged:
         notes.append(f"rfd: the reweighted solves stopped after {iterations} iterations before the stopping rule "
                      f"held; the kept actuators may differ from the exact group lasso (try solver = \"cvxpy\")")
@@ -167,14 +204,72 @@ def synthesize_rfd(plant: Plant, problem: SynthesisProblem, settings: RunSetting
                                solve_time=time.perf_counter() - start)
 
 
-def _penalized_irls(plant, problem, Ru, lam, full, settings):
+def _needs_exact(problem: SynthesisProblem, settings: RunSettings) -> bool:
+    """A coupled objective (H-inf, L1, ...) or approx_locality / robust: the reweighted solves are H2 problems,
+    so the exact group lasso (cvxpy) solves the penalized stage; solver "columnwise" is refused for them."""
+    from mesocircuit.synthesis.objectives import couples_columns
+
+    if not (couples_columns(problem) or problem.approx_locality is not None):
+        return False
+    if settings.solver == "columnwise":
+        raise InputError(f"rfd with {_objective_label(problem)!r} is solved as one cvxpy/Clarabel problem (the "
+                         f"reweighted column-wise solves minimize H2 only); use solver \"auto\" or \"cvxpy\"")
+    return True
+
+
+def _objective_label(problem: SynthesisProblem) -> str:
+    from mesocircuit.synthesis.objectives import objective_name
+
+    name = objective_name(problem)
+    return name if problem.approx_locality is None else f"{name}+robust"
+
+
+def _design_value(maps) -> float:
+    """The objective a design minimized, on its maps: H2 + rob_coeff * ||Delta||_inf with approx_locality, else
+    objectives.objective_value."""
+    from mesocircuit.synthesis.objectives import objective_value
+    from mesocircuit.synthesis.solve import weight_matrices
+
+    if maps.approx is not None:
+        return float(maps.approx.objective)
+    Q, Ru = weight_matrices(maps.plant, maps.problem)
+    return float(objective_value(maps.problem, maps.R, maps.M, Q, Ru, maps.h2_cost))
+
+
+def _exact_is_faster(plant: Plant, problem: SynthesisProblem) -> bool:
+    """solver "auto": the exact group lasso (one Clarabel solve, about 25 interior-point iterations) when the
+    problem is localized and at most AUTO_EXACT_MAX_UNKNOWNS map entries and the reweighted solves have not
+    converged in AUTO_PROBE_ITERATIONS; else the reweighted solves, whose
+    iterations are cheap where they share one factorization (no locality) and which scale linearly in n where
+    the monolithic solve does not (benchmarks/rfd_scale.py)."""
+    from mesocircuit.synthesis.plant import locality_hops
+    from mesocircuit.synthesis.solve import _within
+
+    rmax = float(problem.radius(np.arange(problem.T + 1)).max())
+    if not np.isfinite(rmax):
+        return False
+    near = _within(locality_hops(plant, problem.directed, rmax + 1), rmax).astype(bool).astype(float)
+    states = near @ np.bincount(plant.state_node, minlength=plant.n_nodes).astype(float)
+    acts = near @ np.bincount(plant.actuator_node, minlength=plant.n_nodes).astype(float)
+    unknowns = problem.T * float(np.sum(states[plant.state_node] + acts[plant.state_node]))
+    return unknowns <= AUTO_EXACT_MAX_UNKNOWNS
+
+
+def _penalized_irls(plant, problem, Ru, lam, full, settings, budget: int = MAX_ITERATIONS):
     """Majorization-minimization (module docstring), accelerated by Anderson mixing of the row norms (an
     extrapolated point is kept only when it lowers the penalized objective, else the plain step is taken):
     (row norms, M(1) row norms, H2, iterations, converged)."""
     from mesocircuit.synthesis.solve import _h2_cost, weight_matrices
 
+    from mesocircuit.synthesis.plant import locality_hops
+    from mesocircuit.synthesis.solve import _assemble_maps, _within
+
     m = plant.n_inputs
     Q, _ = weight_matrices(plant, problem)
+    rmax = problem.radius(np.arange(problem.T + 1)).max()
+    wide = locality_hops(plant, problem.directed, rmax + 1 if np.isfinite(rmax) else None)
+    solver = ReweightedH2(plant, problem, Q, wide, _within(wide, rmax), _assemble_maps,   # the setup, built once
+                          settings.share_identical)
     diag = Ru.diagonal()
     diagonal = sp.csr_array(Ru - sp.diags(diag)).count_nonzero() == 0
     active = np.ones(m, dtype=bool)
@@ -188,14 +283,14 @@ def _penalized_irls(plant, problem, Ru, lam, full, settings):
     shrinking = np.zeros(m, dtype=np.int64)   # consecutive iterations a row shrank by SHRINK_RATIO or more
     ever_dropped = np.zeros(m, dtype=bool)
     iterations, converged, extrapolated = 0, lam == 0.0, False
-    while not converged and iterations < MAX_ITERATIONS:
+    while not converged and iterations < budget:
         act = np.flatnonzero(active)
         if act.size == 0:
             raise InputError(f"rfd = {lam:g} drops every actuator (the reweighted solves drive every row of M to "
                              f"zero); use a smaller rfd")
         iterations += 1
         try:
-            maps = _weighted_solve(plant, problem, settings, Ru, diag, diagonal, act, lam / (2.0 * c[act]))
+            R, M = _weighted_solve(solver, Ru, diag, diagonal, act, lam / (2.0 * c[act]))
         except InfeasibleError:
             if not dropped.any():
                 raise
@@ -208,8 +303,8 @@ def _penalized_irls(plant, problem, Ru, lam, full, settings):
             history.clear()
             continue
         new = np.zeros(m)
-        new[act] = row_norms(maps.M)
-        cost = _h2_cost(maps.R, maps.M, Q, sp.csr_array(Ru[act][:, act]))
+        new[act] = row_norms(M)
+        cost = _h2_cost(R, M, Q, sp.csr_array(Ru[act][:, act]))
         new_objective = cost + lam * float(new.sum())
         if extrapolated and new_objective > objective:
             c, extrapolated = accepted.copy(), False   # the extrapolation did not pay: take the plain step
@@ -218,7 +313,7 @@ def _penalized_irls(plant, problem, Ru, lam, full, settings):
         largest = float(new.max(initial=0.0))
         converged = (objective - new_objective <= STOP_DECREASE * abs(new_objective)
                      and float(np.abs(new - c).max(initial=0.0)) <= STOP_NORMS * largest)
-        objective, h2, m1 = new_objective, cost, _m1_norms(maps.M, act, m)
+        objective, h2, m1 = new_objective, cost, _m1_norms(M, act, m)
         shrinking = np.where(active & (new <= SHRINK_RATIO * accepted), shrinking + 1, 0)
         too_heavy = lam / (2.0 * np.maximum(new, 1e-300)) > _MAX_EXTRA_WEIGHT
         dropped = active & ~frozen & (((new < DROP_TOL * largest) & (new < accepted)) | too_heavy
@@ -244,8 +339,7 @@ def _penalized_irls(plant, problem, Ru, lam, full, settings):
             act = np.flatnonzero(active | ever_dropped)
             iterations += 1
             grown = np.zeros(m)
-            grown[act] = row_norms(_weighted_solve(plant, problem, settings, Ru, diag, diagonal, act,
-                                                   lam / (2.0 * probe[act])).M)
+            grown[act] = row_norms(_weighted_solve(solver, Ru, diag, diagonal, act, lam / (2.0 * probe[act]))[1])
             back = ever_dropped & (grown > probe * (1.0 + 1e-3))
             ever_dropped[:] = False
             if back.any():
@@ -258,14 +352,12 @@ def _penalized_irls(plant, problem, Ru, lam, full, settings):
     return accepted, m1, h2, iterations, converged
 
 
-def _weighted_solve(plant, problem, settings, Ru, diag, diagonal, act, extra):
-    """The H2 design with the actuators `act` only and the input weight R_u + diag(extra)."""
-    from mesocircuit.synthesis.solve import synthesize
-
+def _weighted_solve(solver, Ru, diag, diagonal, act, extra):
+    """(R, M) of the H2 design with the actuators `act` only and the input weight R_u + diag(extra)
+    (`solver`: the reweighted.ReweightedH2 whose setup every iteration reuses)."""
     extra = np.minimum(extra, _MAX_EXTRA_WEIGHT)
     weight = diag[act] + extra if diagonal else Ru[act][:, act].toarray() + np.diag(extra)
-    return synthesize(plant if act.size == plant.n_inputs else actuator_subplant(plant, act),
-                      problem.replace(input_weight=weight), settings)
+    return solver.solve(act, weight)
 
 
 def _anderson(history, plain: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -298,13 +390,16 @@ def _m1_norms(M, act: np.ndarray, m: int) -> np.ndarray:
 
 def _penalized_cvxpy(plant: Plant, problem: SynthesisProblem, lam: float):
     """The exact group lasso in one Clarabel solve over every column's local problem (the variables of
-    synthesis/columns.py): (row norms, M(1) row norms, H2)."""
+    synthesis/columns.py), added to the problem's own objective (H2, or the coupled H-inf / L1 / ... of
+    objectives.py) and, with approx_locality (robust SLS), to the relaxed recursion of approx_local.py:
+    (row norms, M(1) row norms, H2, the objective's own value at the penalized optimum)."""
     import warnings
 
     import cvxpy as cp
 
     from mesocircuit.errors import SolverError
     from mesocircuit.synthesis.columns import ColumnContext, assemble_column
+    from mesocircuit.synthesis.objectives import cvxpy_objective, monolithic_tolerance
     from mesocircuit.synthesis.plant import locality_hops
     from mesocircuit.synthesis.solve import _within, weight_matrices
 
@@ -312,21 +407,31 @@ def _penalized_cvxpy(plant: Plant, problem: SynthesisProblem, lam: float):
     rmax = problem.radius(np.arange(problem.T + 1)).max()
     wide = locality_hops(plant, problem.directed, rmax + 1 if np.isfinite(rmax) else None)
     ctx = ColumnContext.build(plant, problem, _within(wide, rmax), Q, Ru)
-    cols = [assemble_column(ctx, j) for j in range(plant.n_states)]
-    H = sp.block_diag([sp.csr_array(c.H) for c in cols], format="csc")
-    C = sp.block_diag([sp.csr_array(c.C) for c in cols], format="csc")
-    b = np.concatenate([c.b for c in cols])
+    columns = np.arange(plant.n_states)
+    if problem.approx_locality is not None:
+        from mesocircuit.synthesis.approx_local import relaxed_problem
+
+        relaxed = relaxed_problem(ctx, columns, plant, problem)
+        z, cols, H, own, constraints = relaxed.z, relaxed.locals_, relaxed.H, relaxed.objective, relaxed.constraints
+        tol = 1e-10
+    else:
+        cols = [assemble_column(ctx, j) for j in columns]
+        H = sp.block_diag([sp.csr_array(c.H) for c in cols], format="csc")
+        C = sp.block_diag([sp.csr_array(c.C) for c in cols], format="csc")
+        b = np.concatenate([c.b for c in cols])
+        z = cp.Variable(H.shape[0])
+        own = cvxpy_objective(problem, z, H, cols, plant.n_states, Q, Ru, ctx.m0_free)
+        constraints, tol = [C @ z == b], monolithic_tolerance(problem)
     kind = np.concatenate([c.var_kind for c in cols])
     row = np.concatenate([c.var_row for c in cols])
     k = np.concatenate([c.var_k for c in cols])
-    z = cp.Variable(H.shape[0])
     groups = [np.flatnonzero((kind == 1) & (row == p)) for p in range(plant.n_inputs)]
     penalty = sum(cp.norm(z[g], 2) for g in groups if g.size)
-    prob = cp.Problem(cp.Minimize(0.5 * cp.quad_form(z, cp.psd_wrap(H)) + lam * penalty), [C @ z == b])
+    prob = cp.Problem(cp.Minimize(own + lam * penalty), constraints)
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore")
         try:
-            prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12, max_iter=500)
+            prob.solve(solver=cp.CLARABEL, tol_gap_abs=tol, tol_gap_rel=tol, tol_feas=tol, max_iter=500)
         except cp.error.SolverError as exc:
             raise SolverError(f"Clarabel failed on the rfd group lasso: {exc}", status="solver_error") from None
     if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or z.value is None:
@@ -338,4 +443,4 @@ def _penalized_cvxpy(plant: Plant, problem: SynthesisProblem, lam: float):
     first = (kind == 1) & (k == 1)
     m1 = np.sqrt(np.bincount(row[first], weights=zv[first] ** 2, minlength=plant.n_inputs))
     h2 = float(0.5 * zv @ (H @ zv))
-    return norms, m1, h2
+    return norms, m1, h2, float(own.value)
