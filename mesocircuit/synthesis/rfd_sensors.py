@@ -1,4 +1,4 @@
-"""Regularization for design of the sensors (output feedback, DESIGN.md section 9): the penalized stage adds
+"""Regularization for design of the sensors (output feedback, conventions section 9): the penalized stage adds
 lambda * sum_q ||column q of N and of L, over every k||_2 (a group lasso, one group per sensor: what the controller
 reads from sensor q is N(k)[:, q] and L(k)[:, q], so a zero group means sensor q is never read) to the H2 cost; the
 sensors whose group survives (above KEEP_TOL of the largest, as rfd's all-k rule) are kept and the design is
