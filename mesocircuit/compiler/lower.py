@@ -113,7 +113,7 @@ def compile_maps(maps, tol: float = DEFAULT_TOL, plant_block: bool = True,
         registry finds for the maps builds them.
     tol : float, default 1e-10
         The compile tolerance in [0, 1), relative to the largest gain: gains with
-        |g| <= tol * max|g| are not emitted.
+        abs(g) <= tol * max abs(g) are not emitted.
     plant_block : bool, default True
         Add the plant block, so that the graph can be executed in closed loop (`simulate`).
     realization : str, optional
