@@ -61,6 +61,9 @@ STOPPING_RULE = ("stop when the primal residual max|x - y| (the column and the r
 _LOOP_CLASS_MEMBERS = 8
 # relative singular-value cut of the local constraint matrices (redundant equations)
 _RANK_RTOL = 1e-11
+# a local constraint matrix whose unpivoted QR triangle has |r_ii| within this ratio of the largest is taken
+# to have full row rank (QR null space); below it the SVD decides the rank
+_QR_RANK_RTOL = 1e-6
 # stop when the primal residual has not halved in this many iterations
 _STALL = 400
 _METRIC = 0.0
@@ -311,22 +314,8 @@ def _local_maps(rep_units, nv, ne, unit, tag, a, b, val, cstart, rho):
         Linv = None
         Mx = E
     if ne:
-        U, sv, Vt = np.linalg.svd(Mx, full_matrices=True)          # Vt: nv x nv, its last rows span null(Mx)
-        r = min(ne, nv)
-        keep = sv > _RANK_RTOL * np.maximum(sv[:, :1], 1e-300)
-        rank = keep.sum(axis=1)
-        inv_s = np.where(keep, 1.0 / np.where(keep, sv, 1.0), 0.0)
-        Ue = np.einsum("bij,bi->bj", U[:, :, :r], e) * inv_s          # Sigma^+ U' e
-        eta0 = np.einsum("bkj,bk->bj", Vt[:, :r] * keep[:, :, None], Ue)   # Mx^+ e
-        resid = e - np.einsum("bij,bj->bi", Mx, eta0)
-        scale = np.maximum(1.0, np.abs(e).max(axis=1))
-        worst = float((np.abs(resid).max(axis=1) / scale).max(initial=0.0))
-        if worst > 1e-8:
-            raise LocalInfeasible(worst)
-        k = int(nv - rank.min())
-        N = Vt[:, nv - k:] * ((nv - k + np.arange(k))[None, :] >= rank[:, None])[:, :, None]   # k x nv, null rows
+        N, eta0 = _null_space(Mx, e)
     else:
-        k = nv
         N = np.broadcast_to(np.eye(nv), (nb, nv, nv)).copy()
         eta0 = np.zeros((nb, nv))
     if Linv is None:                                                  # projection: x = N'N s + eta0
@@ -334,6 +323,57 @@ def _local_maps(rep_units, nv, ne, unit, tag, a, b, val, cstart, rho):
     LinvT = np.swapaxes(Linv, 1, 2)
     g = np.einsum("bij,bj->bi", LinvT, eta0)
     return float(rho), N @ Linv, g                                   # G = rho L^-T N'N L^-1 = rho U'U
+
+
+def _null_space(Mx: np.ndarray, e: np.ndarray):
+    """A batch's null-space bases N (k x nv, orthonormal rows, zero rows where a member's null space is smaller
+    than the batch's widest) and Mx^+ e; raises LocalInfeasible when some Mx x = e has no solution.
+
+    Members of full row rank (the common case) take a complete QR of Mx' (its last nv - ne columns span the
+    null space; Mx^+ e = Q1 R1'^-1 e), at about half an SVD's cost; the others (redundant equations, or a
+    triangle R1 whose diagonal spans more than _QR_RANK_RTOL, where QR without pivoting reveals no rank)
+    take the rank-revealing full SVD with the relative cut _RANK_RTOL."""
+    nb, ne, nv = Mx.shape
+    rank = np.full(nb, min(ne, nv), dtype=np.int64)
+    eta0 = np.zeros((nb, nv))
+    bases = {}
+    svd_members = np.arange(nb)
+    if ne < nv:
+        Q, Rq = np.linalg.qr(np.swapaxes(Mx, 1, 2), mode="complete")    # Mx' = Q R, Q nv x nv
+        diag = np.abs(np.diagonal(Rq[:, :ne, :], axis1=1, axis2=2))
+        full = diag.min(axis=1) > _QR_RANK_RTOL * np.maximum(diag.max(axis=1), 1e-300)
+        qr_members = np.flatnonzero(full)
+        svd_members = np.flatnonzero(~full)
+        if qr_members.size:
+            R1 = Rq[qr_members, :ne, :]
+            u = np.linalg.solve(np.swapaxes(R1, 1, 2), e[qr_members][:, :, None])[:, :, 0]   # R1' u = e
+            eta0[qr_members] = np.einsum("bij,bj->bi", Q[qr_members, :, :ne], u)
+            bases["qr"] = (qr_members, np.swapaxes(Q[qr_members, :, ne:], 1, 2))
+        del Q, Rq
+    if svd_members.size:
+        M_s, e_s = Mx[svd_members], e[svd_members]
+        U, sv, Vt = np.linalg.svd(M_s, full_matrices=True)          # Vt: nv x nv, its last rows span null(Mx)
+        r = min(ne, nv)
+        keep = sv > _RANK_RTOL * np.maximum(sv[:, :1], 1e-300)
+        rank[svd_members] = keep.sum(axis=1)
+        inv_s = np.where(keep, 1.0 / np.where(keep, sv, 1.0), 0.0)
+        Ue = np.einsum("bij,bi->bj", U[:, :, :r], e_s) * inv_s          # Sigma^+ U' e
+        eta0[svd_members] = np.einsum("bkj,bk->bj", Vt[:, :r] * keep[:, :, None], Ue)   # Mx^+ e
+        bases["svd"] = (svd_members, Vt)
+    resid = e - np.einsum("bij,bj->bi", Mx, eta0)
+    scale = np.maximum(1.0, np.abs(e).max(axis=1))
+    worst = float((np.abs(resid).max(axis=1) / scale).max(initial=0.0))
+    if worst > 1e-8:
+        raise LocalInfeasible(worst)
+    k = int(nv - rank.min())
+    N = np.zeros((nb, k, nv))
+    if "qr" in bases:                                                # nv - ne null rows, last in N
+        members, null = bases["qr"]
+        N[members, k - (nv - ne):] = null
+    if "svd" in bases:
+        members, Vt = bases["svd"]
+        N[members] = Vt[:, nv - k:] * ((nv - k + np.arange(k))[None, :] >= rank[members][:, None])[:, :, None]
+    return N, eta0
 
 
 # ------------------------------------------------------------------ the iteration
@@ -406,8 +446,12 @@ def _solve_admm(qp, tol, max_iter, rho, memory, shared_only, monitor=None, progr
     n = qp.n_vars
     memory = int(max(0, min(memory, _ANDERSON_BYTES // max(1, 16 * n))))
     s = np.zeros(n)
-    y_prev = None
-    S_buf, F_buf = np.empty((max(memory, 1), n)), np.empty((max(memory, 1), n))   # Anderson differences
+    Dy_prev = None
+    unit_metric = bool(np.all(D == 1.0))           # _METRIC = 0: no scaling to apply every iteration
+    # Anderson differences: F_buf[j] = f - f_old, SF_buf[j] = (s - s_old) + (f - f_old) (the update only ever
+    # uses their sum), so an iteration reads each buffer once (they are 2 * memory vectors of n: at 10^4
+    # nodes the buffers, not the local products, are most of an iteration's memory traffic)
+    SF_buf, F_buf = np.empty((max(memory, 1), n)), np.empty((max(memory, 1), n))
     gram = np.zeros((max(memory, 1), max(memory, 1)))
     count = head = 0
     s_old = f_old = None
@@ -420,9 +464,10 @@ def _solve_admm(qp, tol, max_iter, rho, memory, shared_only, monitor=None, progr
         x = col.apply(s)
         y = row.apply(2.0 * x - s)
         f = y - x                                   # fixed-point residual of s -> s + y - x
-        scale = max(1.0, float(np.abs(D * y).max(initial=0.0)))
-        primal = float(np.abs(D * f).max(initial=0.0)) / scale
-        dual = rho * float(np.abs(D * (y - y_prev)).max(initial=0.0)) / scale if y_prev is not None else np.inf
+        Dy, Df = (y, f) if unit_metric else (D * y, D * f)
+        scale = max(1.0, float(np.abs(Dy).max(initial=0.0)))
+        primal = float(np.abs(Df).max(initial=0.0)) / scale
+        dual = rho * float(np.abs(Dy - Dy_prev).max(initial=0.0)) / scale if Dy_prev is not None else np.inf
         history.append(primal)
         if monitor is not None:
             monitor(it, D * x)
@@ -436,27 +481,29 @@ def _solve_admm(qp, tol, max_iter, rho, memory, shared_only, monitor=None, progr
         if primal <= tol and dual <= tol:
             converged = True
             break
-        y_prev = y
+        Dy_prev = Dy
         g_s = s + f
         if memory > 0 and s_old is not None:
             j = head
-            np.subtract(s, s_old, out=S_buf[j])
             np.subtract(f, f_old, out=F_buf[j])
+            np.subtract(s, s_old, out=SF_buf[j])
+            SF_buf[j] += F_buf[j]
             count = min(count + 1, memory)
             head = (head + 1) % memory
-            row_j = F_buf[:count] @ F_buf[j]
-            gram[j, :count] = row_j
-            gram[:count, j] = row_j
         s_old, f_old = s, f
-        if count:
+        if count:                                  # row j was written this iteration
+            # the new Gram row and the right-hand side from one pass over F_buf
+            prods = F_buf[:count] @ np.stack((f, F_buf[j]), axis=1)
+            rhs = prods[:, 0]
+            gram[j, :count] = prods[:, 1]
+            gram[:count, j] = prods[:, 1]
             Gm = gram[:count, :count]
-            rhs = F_buf[:count] @ f
             reg = 1e-12 * np.trace(Gm) + 1e-300
             try:
                 gamma = np.linalg.solve(Gm + reg * np.eye(count), rhs)
             except np.linalg.LinAlgError:
                 gamma = np.linalg.lstsq(Gm, rhs, rcond=None)[0]
-            s = g_s - gamma @ S_buf[:count] - gamma @ F_buf[:count]
+            s = g_s - gamma @ SF_buf[:count]
         else:
             s = g_s
         if it - best_it >= _STALL:
