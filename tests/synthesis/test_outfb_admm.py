@@ -172,3 +172,25 @@ def test_auto_takes_the_admm_on_a_jittered_plant_above_the_exact_paths_reach(mon
     assert report.primal_residual <= report.tol and report.dual_residual <= report.tol
     assert abs(admm.h2_cost - exact.h2_cost) <= REL * exact.h2_cost
     assert admm.feasibility_residual.max() <= 1e-6
+
+
+def test_local_null_spaces_from_qr_equal_the_svd_ones_and_rank_deficient_members_keep_the_svd():
+    """A batch of local constraint matrices, some of full row rank (QR null space) and some with a repeated
+    equation (SVD): every member's projector onto its null space, and its minimum-norm solution of Mx x = e,
+    equal the full-SVD ones to round-off; an inconsistent member raises LocalInfeasible."""
+    from mesocircuit.synthesis.outfb_admm import LocalInfeasible, _null_space
+
+    rng = np.random.default_rng(3)
+    Mx = rng.standard_normal((6, 5, 9))
+    Mx[4, 3] = Mx[4, 1]                       # a redundant equation: rank 4
+    Mx[5, 2] = 2.0 * Mx[5, 0] - Mx[5, 4]      # another combination: rank 4
+    e = np.einsum("bij,bj->bi", Mx, rng.standard_normal((6, 9)))   # consistent right-hand sides
+    N, eta0 = _null_space(Mx, e)
+    for b in range(Mx.shape[0]):
+        pinv = np.linalg.pinv(Mx[b], rcond=1e-11)
+        assert np.allclose(N[b].T @ N[b], np.eye(9) - pinv @ Mx[b], atol=1e-12)
+        assert np.allclose(eta0[b], pinv @ e[b], atol=1e-12)
+    bad = e.copy()
+    bad[5, 2] += 1.0                          # the combination no longer holds on the right-hand side
+    with pytest.raises(LocalInfeasible):
+        _null_space(Mx, bad)
