@@ -34,8 +34,10 @@ Measured (2-core shared machine, load average 3.7 -> 5.8 during the run; whole p
       command, load average 8.5 -> 9.7: 579 s end to end, 4.9 GB peak RSS, 654 iterations, primal 9.9e-9,
       dual 7.1e-9, feasibility 1.1e-8, H2 / n = 1.743042301203. Paired old / new on the assembled QP
       (same process kind, load 9-13): n = 1000 setup 28.5 -> 23.5 s, iterations 51.5 -> 48.3 s (639 both);
-      n = 3000 175 s both (620 iterations); the costs agree to 1e-12. The iterations (the slow modes sit in
-      the last three steps of the truncated horizon, measured) are where the rest of the time goes.
+      n = 3000 175 s both (620 iterations, the same cost to the 7 digits printed); at n = 1000 both equal
+      the exact path's cost to 9.5e-13. The iterations are where the rest of the time goes: measured at
+      n = 300, the error is 1e-8 everywhere after 60 iterations except the last three steps of the
+      truncated horizon (1e-5, still 1e-6 after 400), which the stopping rule's residual waits for.
     SLSpy (whole process): n = 10: 9.9 s vs 2.5 s (3.9x), n = 20: 215 s vs 16.6 s (12.9x); n = 40: SLSpy
     stopped after 8 min; n = 80: SLSpy crashed under the 8 GB cap and ours (no locality: dense
     columns, exact sparse KKT) asked for 21 GB.
