@@ -13,7 +13,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import networkx as nx
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
@@ -70,6 +69,8 @@ def algebraic_loops(graph: SignalGraph, max_loops: int | None = 20) -> tuple[lis
     for comp in cyclic[:max_loops]:
         verts = np.flatnonzero(labels == comp)
         sub = adj[verts][:, verts].tocoo()
+        import networkx as nx  # only to walk a found loop: importing it costs every reader of the IR ~0.13 s
+
         g = nx.DiGraph()
         g.add_edges_from(zip(verts[sub.row].tolist(), verts[sub.col].tolist()))
         cycle = [u for u, _ in nx.find_cycle(g, source=int(verts[0]))]
