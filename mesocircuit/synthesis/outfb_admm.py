@@ -305,21 +305,27 @@ def _local_maps(rep_units, nv, ne, unit, tag, a, b, val, cstart, rho):
     m = t == 3
     H[which[m], ra[m], rb[m]] = rv[m]
     eye = np.eye(nv)
+    Linv = linv = None
     if rho is not None:
         W = 2.0 * H + rho * eye
-        Lw = np.linalg.cholesky(W)
-        Linv = np.linalg.inv(Lw)                                  # W^-1 = Linv' Linv
-        Mx = E @ np.swapaxes(Linv, 1, 2)                          # E L^-T
+        if np.count_nonzero(H) == np.count_nonzero(np.diagonal(H, axis1=1, axis2=2)):
+            linv = 1.0 / np.sqrt(np.diagonal(W, axis1=1, axis2=2))   # diagonal Q, R_u: L^-1 = diag(linv)
+            Mx = E * linv[:, None, :]                                 # E L^-T
+        else:
+            Lw = np.linalg.cholesky(W)
+            Linv = np.linalg.inv(Lw)                                  # W^-1 = Linv' Linv
+            Mx = E @ np.swapaxes(Linv, 1, 2)                          # E L^-T
     else:
-        Linv = None
         Mx = E
     if ne:
         N, eta0 = _null_space(Mx, e)
     else:
         N = np.broadcast_to(np.eye(nv), (nb, nv, nv)).copy()
         eta0 = np.zeros((nb, nv))
-    if Linv is None:                                                  # projection: x = N'N s + eta0
+    if rho is None:                                                   # projection: x = N'N s + eta0
         return 1.0, N, eta0
+    if linv is not None:
+        return float(rho), N * linv[:, None, :], linv * eta0
     LinvT = np.swapaxes(Linv, 1, 2)
     g = np.einsum("bij,bj->bi", LinvT, eta0)
     return float(rho), N @ Linv, g                                   # G = rho L^-T N'N L^-1 = rho U'U
