@@ -32,8 +32,11 @@ Measured (2-core shared machine, load average 3.7 -> 5.8 during the run; whole p
       sent it to the exact path (~13 GB).
       Issue 32 (QR null spaces for the full-rank local problems, one pass per Anderson buffer), the same
       command, load average 8.5 -> 9.7: 579 s end to end, 4.9 GB peak RSS, 654 iterations, primal 9.9e-9,
-      dual 7.1e-9, feasibility 1.1e-8, H2 / n = 1.743042301203. Paired old / new on the assembled QP
-      (same process kind, load 9-13): n = 1000 setup 28.5 -> 23.5 s, iterations 51.5 -> 48.3 s (639 both);
+      dual 7.1e-9, feasibility 1.1e-8, H2 / n = 1.743042301203; with diagonal weights scaling the local
+      matrices (no batched Cholesky / inverse) as well, load 6.3 -> 8.5: 402 s, 4.85 GB, the same 654
+      iterations, residuals and H2 / n. Paired old / new on the assembled QP, n = 1000, load 8.8 -> 6.6:
+      setup 17.2 -> 11.6 s, iterations 32.7 -> 31.9 s (639 both), whole solve 50.0 -> 43.5 s (medians of
+      2); an earlier pair at load 9-13 (QR null spaces only): setup 28.5 -> 23.5 s, iterations 51.5 -> 48.3 s;
       n = 3000 175 s both (620 iterations, the same cost to the 7 digits printed); at n = 1000 both equal
       the exact path's cost to 9.5e-13. The iterations are where the rest of the time goes: measured at
       n = 300, the error is 1e-8 everywhere after 60 iterations except the last three steps of the
