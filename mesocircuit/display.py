@@ -6,9 +6,10 @@ more than the start of a line)."""
 
 from __future__ import annotations
 
+import math
 import os
 
-__all__ = ["display_path", "excerpt", "EXCERPT_CHARS"]
+__all__ = ["display_path", "excerpt", "EXCERPT_CHARS", "short_number", "short_nodes"]
 
 # the most characters of file content a message quotes
 EXCERPT_CHARS = 40
@@ -33,3 +34,19 @@ def excerpt(value, limit: int = EXCERPT_CHARS) -> str:
     cut = len(text) > limit
     shown = repr(text[:limit])
     return f"{shown}..." if cut else shown
+
+
+def short_number(value, spec: str = ".4g") -> str:
+    """A number as the one-line reprs and the notebook tables show it: `spec`-formatted, "n/a" for None,
+    "inf" / "nan" as such."""
+    if value is None:
+        return "n/a"
+    value = float(value)
+    return format(value, spec) if math.isfinite(value) else str(value)
+
+
+def short_nodes(values, limit: int = 8) -> str:
+    """Node numbers as "[0, 2, 4, ...]": the first `limit`, then an ellipsis."""
+    values = [int(v) for v in values]
+    text = ", ".join(str(v) for v in values[:limit])
+    return f"[{text}{', ...' if len(values) > limit else ''}]"

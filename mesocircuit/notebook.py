@@ -6,7 +6,8 @@ heavy until something is shown."""
 from __future__ import annotations
 
 import html
-import math
+
+from mesocircuit.display import short_nodes, short_number
 
 __all__ = ["REPR_LIMIT", "Drawing", "one_line", "plant_repr", "problem_repr", "maps_repr", "compiled_repr",
            "analysis_repr", "health_repr", "result_repr", "graph_repr", "ablation_repr", "sweep_repr",
@@ -22,17 +23,7 @@ def one_line(name: str, parts) -> str:
     return text if len(text) <= REPR_LIMIT else text[:REPR_LIMIT - 4] + "...)"
 
 
-def _g(value, spec: str = ".4g") -> str:
-    if value is None:
-        return "n/a"
-    value = float(value)
-    return format(value, spec) if math.isfinite(value) else str(value)
-
-
-def _nodes(values, limit: int = 8) -> str:
-    values = [int(v) for v in values]
-    text = ", ".join(str(v) for v in values[:limit])
-    return f"[{text}{', ...' if len(values) > limit else ''}]"
+_g, _nodes = short_number, short_nodes   # the notebook's names for the core formatters
 
 
 # ------------------------------------------------------------------ one-line reprs

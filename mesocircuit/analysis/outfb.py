@@ -521,17 +521,7 @@ def outfb_check_lines(graph: SignalGraph, data: dict, shown: str) -> list:
 
 def outfb_html_rows(data: dict) -> list:
     """The notebook's table rows (Result._repr_html_) of outfb_report_dict's JSON report: its own pathway names."""
-    import math
-
-    def _g(value, spec: str = ".4g") -> str:   # as the notebook formats numbers
-        if value is None:
-            return "n/a"
-        value = float(value)
-        return format(value, spec) if math.isfinite(value) else str(value)
-
-    def _nodes(values, limit: int = 8) -> str:
-        values = [int(v) for v in values]
-        return f"[{', '.join(str(v) for v in values[:limit])}{', ...' if len(values) > limit else ''}]"
+    from mesocircuit.display import short_nodes as _nodes, short_number as _g   # as the notebook formats them
 
     pw = data["pathways"]
     rows = [("pathways (allowed / realized)",)]
