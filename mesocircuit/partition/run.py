@@ -1,0 +1,224 @@
+"""`partitioned_compile`: synthesis, compile and the passes part by part on Dask, combined exactly.
+
+Task graph (per part p; q ranges over the parts owning a node of p's H2 halo, tasks.py):
+
+    solve[p]   = solve_part(shared, p)                    columns p owns            (stays on a worker)
+    cost[p]    = part_cost(shared, solve[p])               -> client: a float
+    local[p]   = local_part(shared, p, *solve[q])          p's halo maps             (stays on a worker)
+    maxg[p]    = local_max_gain(shared, local[p])          -> client: a float
+    part[p]    = compile_part(shared, local[p], max(maxg), folder)
+                                                           -> client: PartFacts and the shard's boundary rows
+
+The client holds the plant (sparse), the partition and the per-part facts; never a graph or maps.
+The cluster: `client` given, or the one at `scheduler` (a Dask address, validated as for synthesis),
+or a LocalCluster of `workers` processes with `memory_limit` each, shut down on return."""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from mesocircuit.errors import InputError
+from mesocircuit.methods import Method
+from mesocircuit.partition import shards as shard_io
+from mesocircuit.partition.layout import Partition, node_adjacency, partition_nodes
+from mesocircuit.partition.tasks import (Shared, compile_part, halo_parts, local_max_gain, local_part, part_cost,
+                                         solve_part)
+
+__all__ = ["PartitionedResult", "partitioned_compile", "dask_client", "combine_facts"]
+
+
+@dataclass(frozen=True, eq=False)
+class PartitionedResult:
+    """The whole graph's pass results, summed over the parts (see combine_facts), with the partition,
+    the normalized cost and the per-part facts."""
+
+    partition: Partition
+    counts: dict
+    parts: tuple
+    boundary: dict
+    h2_cost: float
+    lqr_cost: float | None
+    graph_dir: str | None = None
+    health: str = ""
+    notes: tuple = field(default=())
+
+    @property
+    def normalized_cost(self) -> float | None:
+        return None if not self.lqr_cost else self.h2_cost / self.lqr_cost
+
+
+@contextlib.contextmanager
+def dask_client(client=None, scheduler: str | None = None, workers: int | None = None,
+                memory_limit: str = "4GiB"):
+    """The Dask client to run on (yields it; closes what it opened)."""
+    if client is not None:
+        yield client
+        return
+    from dask.distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        from mesocircuit.synthesis.problem import RunSettings
+
+        RunSettings(scheduler=scheduler)      # the one address check (InputError with the expected form)
+        try:
+            c = Client(scheduler, timeout="10s", set_as_default=False)
+        except (OSError, TimeoutError) as exc:
+            raise InputError(f"cannot reach the Dask scheduler at {scheduler} ({exc}); start one with "
+                             f"'dask scheduler' or drop --scheduler to run on a local cluster") from None
+        try:
+            yield c
+        finally:
+            c.close()
+        return
+    n = max(1, int(workers or 2))
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, memory_limit=memory_limit,
+                           dashboard_address=None)
+    try:
+        c = Client(cluster, set_as_default=False)
+        try:
+            yield c
+        finally:
+            c.close()
+    finally:
+        cluster.close()
+
+
+def shared_context(plant, problem, partitions: int, tol: float, realization: str | None,
+                   realization_check: bool, share_identical: bool = True) -> Shared:
+    """What the part tasks share, built as synthesis builds it (same weights, hop tables, classes,
+    batch layout: the columns come out with synthesis's bits)."""
+    from mesocircuit.synthesis.batched import batched_context
+    from mesocircuit.synthesis.classes import column_classes
+    from mesocircuit.synthesis.columns import ColumnContext
+    from mesocircuit.synthesis.plant import locality_hops
+    from mesocircuit.synthesis.weights import weight_matrices
+
+    if problem.method not in (Method.SLS, Method.MDESIGN):
+        raise InputError(f"the partitioned compile covers methods 'sls' and 'mdesign', not {problem.method!r}")
+    if getattr(problem, "rfd", None) is not None or getattr(problem, "approx_locality", None) is not None:
+        raise InputError("the partitioned compile does not cover rfd or approximate localization yet")
+    Q, Ru = weight_matrices(plant, problem)
+    radius = problem.radius(np.arange(problem.T + 1))
+    rmax = radius.max()
+    wide = locality_hops(plant, problem.directed, rmax + 1 if np.isfinite(rmax) else None)
+    node_hops = wide
+    if np.isfinite(rmax):
+        node_hops = wide.copy()
+        node_hops.data = np.where(node_hops.data - 1 <= rmax, node_hops.data, 0).astype(node_hops.data.dtype)
+        node_hops.eliminate_zeros()
+    ctx = ColumnContext.build(plant, problem, node_hops, Q, Ru)
+    if share_identical and not problem.directed:
+        classes = column_classes(plant, ctx.Q, ctx.Ru, float(ctx.radius_R.max()), wide)
+    else:
+        classes = column_classes(plant, ctx.Q, ctx.Ru, np.inf, wide)
+    if not problem.directed:
+        ctx = batched_context(ctx, plant, wide)
+    adjacency = node_adjacency(plant.topology)
+    return Shared(plant=plant, problem=problem, ctx=ctx, classes=classes, adjacency=adjacency,
+                  partition=partition_nodes(adjacency, partitions), reach=float(rmax), tol=float(tol),
+                  realization=realization, realization_check=bool(realization_check))
+
+
+def partitioned_compile(plant, problem, partitions: int, *, tol: float = 1e-10, realization: str | None = None,
+                        client=None, scheduler: str | None = None, workers: int | None = None,
+                        memory_limit: str = "4GiB", graph_dir=None, realization_check: bool = False,
+                        lqr_reference: bool | None = None) -> PartitionedResult:
+    """Synthesize, compile and analyse `plant` / `problem` in `partitions` parts on Dask (module
+    docstring); write the sharded graph folder when `graph_dir` is given."""
+    from mesocircuit.compiler import check_tol
+    from mesocircuit.synthesis.lqr_fourier import lqr_reference as lqr_ref
+
+    tol = check_tol(tol)
+    shared = shared_context(plant, problem, partitions, tol, realization, realization_check)
+    P = shared.partition.n_parts
+    halos = [halo_parts(shared, p) for p in range(P)]
+    tmp = shard_io.temp_folder(Path(graph_dir)) if graph_dir is not None else None
+    try:
+        with dask_client(client, scheduler, workers, memory_limit) as c:
+            sh = c.scatter(shared, broadcast=True)
+            solved = [c.submit(solve_part, sh, p, pure=False) for p in range(P)]
+            costs = [c.submit(part_cost, sh, s, pure=False) for s in solved]
+            local = [c.submit(local_part, sh, p, *[solved[q] for q in halos[p]], pure=False) for p in range(P)]
+            maxg = [c.submit(local_max_gain, sh, lp, pure=False) for lp in local]
+            max_gain = float(max(c.gather(maxg)))
+            h2 = math.fsum(c.gather(costs))
+            del solved, costs, maxg
+            out = c.gather([c.submit(compile_part, sh, lp, max_gain, None if tmp is None else str(tmp), pure=False)
+                            for lp in local])
+            del local
+    except BaseException:
+        if tmp is not None:
+            import shutil
+
+            shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    facts = [f for f, _ in out]
+    counts = combine_facts(facts)
+    boundary = {}
+    if tmp is not None:
+        rows = [shard_io.boundary_rows(p, shard_io.read_part(tmp, p)[1]) for p in range(P)]
+        boundary = shard_io.match_boundary(rows)
+        prov = {"method": str(problem.method), "horizon": int(problem.T), "locality": problem.locality,
+                "comm_speed": problem.comm_speed, "act_delay": problem.act_delay, "tol": tol,
+                "realization": realization}
+        info = {"n_states": plant.n_states, "n_inputs": plant.n_inputs, "n_nodes": plant.n_nodes}
+        manifest = shard_io.manifest_of(info, prov, shared.partition, boundary, [f for _, f in out],
+                                        [(f.n_blocks, f.n_edges) for f in facts])
+        shard_io.commit_folder(tmp, Path(graph_dir), manifest)
+    from mesocircuit.synthesis.weights import weight_matrices
+
+    Q, Ru = weight_matrices(plant, problem)
+    ref = lqr_ref(plant, Q, Ru, lqr_reference)
+    return PartitionedResult(partition=shared.partition, counts=counts, parts=tuple(facts), boundary=boundary,
+                             h2_cost=h2, lqr_cost=ref.cost, graph_dir=None if graph_dir is None else str(graph_dir),
+                             health=_health_note(plant, problem))
+
+
+def _health_note(plant, problem) -> str:
+    return ("health of the implemented loop: not computed by the partitioned compile (not distributed yet); "
+            "run `mesocircuit compile` on one machine for it")
+
+
+def combine_facts(facts) -> dict:
+    """The whole graph's results from the parts': sums of counts, concatenations of per-node arrays
+    (each node in exactly one part), maxima of errors."""
+    def total(get):
+        return int(sum(get(f) for f in facts))
+
+    names = facts[0].class_counts.keys()
+    out = {
+        "blocks": total(lambda f: f.n_blocks), "edges": total(lambda f: f.n_edges),
+        "classes": {name: total(lambda f, n=name: f.class_counts[n]) for name in names},
+        "mismatched": total(lambda f: f.mismatched),
+        "realized": {k: total(lambda f, k=k: f.realized[k]) for k in facts[0].realized},
+        "realized_links": total(lambda f: f.realized_links),
+        "allowed": {k: total(lambda f, k=k: f.allowed[k]) for k in facts[0].allowed},
+        "allowed_links": total(lambda f: f.allowed_links),
+        "cells_total": total(lambda f: f.cells_total), "link_elements": total(lambda f: f.link_elements),
+        "signals_per_step": total(lambda f: f.signals_per_step),
+        "n_unavailable": total(lambda f: f.n_unavailable), "n_lag_mismatch": total(lambda f: f.n_lag_mismatch),
+        "gains_kept": total(lambda f: f.gains_kept), "gains_dropped": total(lambda f: f.gains_dropped),
+        "tolerance_price": max(f.tolerance_price for f in facts),
+    }
+    out["memory_total"] = out["cells_total"] + out["link_elements"]
+    nodes = np.concatenate([f.cells_per_node[0] for f in facts])
+    cells = np.concatenate([f.cells_per_node[1] for f in facts])
+    per_node = np.zeros(int(nodes.max(initial=-1)) + 1, dtype=np.int64)
+    per_node[nodes] = cells
+    out["cells_per_node"] = per_node
+    src = np.concatenate([f.redundancy[0] for f in facts])
+    cnt = np.concatenate([f.redundancy[1] for f in facts])
+    red = np.zeros(int(src.max(initial=-1)) + 1, dtype=np.int64)
+    np.add.at(red, src, cnt)
+    out["redundancy"] = red
+    if facts[0].per_k_R is not None:
+        out["per_k_R"] = np.fmax.reduce([f.per_k_R for f in facts])
+        out["per_k_M"] = np.fmax.reduce([f.per_k_M for f in facts])
+        per_k = np.fmax(out["per_k_R"], out["per_k_M"])
+        out["realization_max_error"] = float(np.nanmax(per_k)) if per_k.size else 0.0
+    return out
