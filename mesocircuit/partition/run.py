@@ -2,9 +2,11 @@
 
 Task graph (per part p; q ranges over the parts owning a node of p's H2 halo, tasks.py):
 
-    solve[p]   = solve_part(shared, p)                    columns p owns            (stays on a worker)
-    cost[p]    = part_cost(shared, solve[p])               -> client: a float
-    local[p]   = local_part(shared, p, *solve[q])          p's halo maps             (stays on a worker)
+    solve[t]   = solve_task(shared, t)                    synthesis's batches of class representatives,
+                                                           cut into P runs           (stays on a worker)
+    local[p]   = local_part(shared, p, *solve[t])          p's halo maps, from the runs holding its halo's
+                                                           representatives           (stays on a worker)
+    cost[p]    = part_cost(shared, local[p])               -> client: a float
     maxg[p]    = local_max_gain(shared, local[p])          -> client: a float
     part[p]    = compile_part(shared, local[p], max(maxg), folder)
                                                            -> client: PartFacts and the shard's boundary rows
@@ -26,8 +28,8 @@ from mesocircuit.errors import InputError
 from mesocircuit.methods import Method
 from mesocircuit.partition import shards as shard_io
 from mesocircuit.partition.layout import Partition, node_adjacency, partition_nodes
-from mesocircuit.partition.tasks import (Shared, compile_part, halo_parts, local_max_gain, local_part, part_cost,
-                                         solve_part)
+from mesocircuit.partition.tasks import (Shared, compile_part, local_max_gain, local_part, part_cost, plan_solve,
+                                         solve_task, solve_tasks_of)
 
 __all__ = ["PartitionedResult", "partitioned_compile", "dask_client", "combine_facts"]
 
@@ -119,9 +121,11 @@ def shared_context(plant, problem, partitions: int, tol: float, realization: str
     if not problem.directed:
         ctx = batched_context(ctx, plant, wide)
     adjacency = node_adjacency(plant.topology)
+    batches, task_batches, task_of_rep = plan_solve(classes, ctx, partitions)
     return Shared(plant=plant, problem=problem, ctx=ctx, classes=classes, adjacency=adjacency,
                   partition=partition_nodes(adjacency, partitions), reach=float(rmax), tol=float(tol),
-                  realization=realization, realization_check=bool(realization_check))
+                  realization=realization, realization_check=bool(realization_check), batches=batches,
+                  task_batches=task_batches, task_of_rep=task_of_rep)
 
 
 def partitioned_compile(plant, problem, partitions: int, *, tol: float = 1e-10, realization: str | None = None,
@@ -136,14 +140,14 @@ def partitioned_compile(plant, problem, partitions: int, *, tol: float = 1e-10, 
     tol = check_tol(tol)
     shared = shared_context(plant, problem, partitions, tol, realization, realization_check)
     P = shared.partition.n_parts
-    halos = [halo_parts(shared, p) for p in range(P)]
+    needs = [solve_tasks_of(shared, p) for p in range(P)]
     tmp = shard_io.temp_folder(Path(graph_dir)) if graph_dir is not None else None
     try:
         with dask_client(client, scheduler, workers, memory_limit) as c:
             sh = c.scatter(shared, broadcast=True)
-            solved = [c.submit(solve_part, sh, p, pure=False) for p in range(P)]
-            costs = [c.submit(part_cost, sh, s, pure=False) for s in solved]
-            local = [c.submit(local_part, sh, p, *[solved[q] for q in halos[p]], pure=False) for p in range(P)]
+            solved = [c.submit(solve_task, sh, t, pure=False) for t in range(len(shared.task_batches))]
+            local = [c.submit(local_part, sh, p, *[solved[t] for t in needs[p]], pure=False) for p in range(P)]
+            costs = [c.submit(part_cost, sh, lp, pure=False) for lp in local]
             maxg = [c.submit(local_max_gain, sh, lp, pure=False) for lp in local]
             max_gain = float(max(c.gather(maxg)))
             h2 = math.fsum(c.gather(costs))

@@ -31,7 +31,7 @@ from mesocircuit.synthesis.classes import ColumnClasses
 from mesocircuit.synthesis.maps import ClosedLoopMaps
 from mesocircuit.synthesis.plant import Plant, locality_hops, transposed
 
-__all__ = ["Shared", "LocalPart", "solve_part", "local_part", "local_max_gain", "compile_part", "halo_parts", "halo_graph"]
+__all__ = ["Shared", "LocalPart", "solve_task", "plan_solve", "solve_tasks_of", "part_cost", "local_part", "local_max_gain", "compile_part", "halo_parts", "halo_graph"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,6 +49,9 @@ class Shared:
     tol: float
     realization: str | None
     realization_check: bool
+    batches: list = ()
+    task_batches: list = ()
+    task_of_rep: np.ndarray | None = None
 
 
 def halo_nodes(shared: Shared, p: int, factor: int = 2) -> np.ndarray:
@@ -66,23 +69,41 @@ def _owned_states(shared: Shared, nodes: np.ndarray) -> np.ndarray:
     return np.flatnonzero(mask[shared.plant.state_node])
 
 
-def solve_part(shared: Shared, p: int):
-    """Triplets (kind, k, row, col, value) of the columns part p owns, solved as whole-graph synthesis
-    solves them (same class representatives, batches cut by shape alone: the same bits), and the
-    part's share of the H2 cost."""
-    cols = _owned_states(shared, shared.partition.nodes(p))
-    classes, ctx = shared.classes, shared.ctx
-    cls = classes.class_of[cols]
-    reps = np.unique(classes.representative[cls])
-    if ctx.layout is not None:
-        chunks = plan_batches(ctx.layout, reps, ctx.T)
-    else:
-        chunks = [reps[i:i + 64] for i in range(0, reps.size, 64)]
-    solved = [solve_columns(ctx, c) for c in chunks]
-    kind, k, row, col, val = (np.concatenate(x) for x in zip(*solved)) if solved else [np.zeros(0)] * 5
-    if classes.n_classes < classes.class_of.size:
-        kind, k, row, col, val = _expand(classes, shared.plant, (kind, k, row, col, val), cols)
+def solve_task(shared: Shared, t: int):
+    """Triplets (kind, k, row, col, value) of the class representatives in solve task t: whole batches
+    of synthesis's own plan (a batch's bits depend on its members, so batches are never re-cut)."""
+    ctx = shared.ctx
+    solved = [solve_columns(ctx, shared.batches[b]) for b in shared.task_batches[t]]
+    if not solved:
+        return tuple(np.zeros(0, dtype=d) for d in (np.int8, np.int16, np.int64, np.int64, np.float64))
+    kind, k, row, col, val = (np.concatenate(x) for x in zip(*solved))
     return kind.astype(np.int8), k.astype(np.int16), row.astype(np.int64), col.astype(np.int64), val
+
+
+def plan_solve(classes: ColumnClasses, ctx, tasks: int):
+    """Synthesis's batches of the class representatives, and consecutive runs of them as `tasks` solve
+    tasks; `task_of_rep[j]`: the task solving representative column j (-1: j is no representative)."""
+    reps = classes.representative
+    if ctx.layout is not None:
+        batches = plan_batches(ctx.layout, reps, ctx.T)
+    else:    # one column at a time: any cut gives the same bits
+        batches = [b for b in np.array_split(reps, max(1, min(tasks * 4, reps.size))) if b.size]
+    sizes = np.cumsum([b.size for b in batches])
+    cut = np.searchsorted(sizes, sizes[-1] * np.arange(1, tasks) / tasks, side="right")
+    edges = np.unique(np.r_[0, cut, len(batches)])
+    task_batches = [list(range(a, b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+    task_of_rep = np.full(classes.class_of.size, -1, dtype=np.int64)
+    for t, bs in enumerate(task_batches):
+        for b in bs:
+            task_of_rep[batches[b]] = t
+    return batches, task_batches, task_of_rep
+
+
+def solve_tasks_of(shared: Shared, p: int) -> np.ndarray:
+    """The solve tasks holding the representatives of part p's H2 columns."""
+    cols = _owned_states(shared, halo_nodes(shared, p))
+    reps = shared.classes.representative[shared.classes.class_of[cols]]
+    return np.unique(shared.task_of_rep[reps])
 
 
 def _expand(classes: ColumnClasses, plant: Plant, triplets, members_wanted: np.ndarray):
@@ -114,14 +135,16 @@ def _expand(classes: ColumnClasses, plant: Plant, triplets, members_wanted: np.n
     return tuple(np.concatenate(p) for p in zip(*out))
 
 
-def part_cost(shared: Shared, solved) -> float:
-    """The H2 cost of part p's columns: sum_k ||Q^1/2 R(k) e_j||^2 + ||Ru^1/2 M(k) e_j||^2 over its columns."""
-    kind, k, row, col, val = solved
-    n, m, T = shared.plant.n_states, shared.plant.n_inputs, shared.problem.T
+def part_cost(shared: Shared, local: "LocalPart") -> float:
+    """The H2 cost of part p's columns, sum_k ||Q^1/2 R(k) e_j||^2 + ||Ru^1/2 M(k) e_j||^2 (its columns are
+    whole in the halo maps: their rows lie within `reach`)."""
+    maps = local.maps
+    own = local.owned_states_local
+    Q = sp.csr_array(shared.ctx.Q)[local.states][:, local.states]
+    Ru = sp.csr_array(shared.ctx.Ru)[local.actuators][:, local.actuators]
     total = 0.0
-    for which, rows, weight in ((0, n, shared.ctx.Q), (1, m, shared.ctx.Ru)):
-        sel = kind == which
-        stacked = sp.csr_array((val[sel], (row[sel], k[sel].astype(np.int64) * n + col[sel])), shape=(rows, n * (T + 1)))
+    for elements, weight in ((maps.R, Q), (maps.M, Ru)):
+        stacked = sp.hstack([sp.csr_array(e)[:, own] for e in elements], format="csr")
         if stacked.nnz:
             total += float(stacked.multiply(weight @ stacked).sum())
     return total
@@ -173,6 +196,8 @@ def local_part(shared: Shared, p: int, *solved) -> LocalPart:
     a_local = np.full(plant.n_inputs, -1, dtype=np.int64)
     a_local[acts] = np.arange(acts.size)
     kind, k, row, col, val = (np.concatenate(x) for x in zip(*solved))
+    if shared.classes.n_classes < shared.classes.class_of.size:
+        kind, k, row, col, val = _expand(shared.classes, plant, (kind, k, row, col, val), states)
     lrow = np.where(kind == 0, s_local[row], a_local[np.minimum(row, plant.n_inputs - 1)])
     lcol = s_local[col]
     keep = (lrow >= 0) & (lcol >= 0)
