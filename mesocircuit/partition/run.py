@@ -155,25 +155,28 @@ def partitioned_compile(plant, problem, partitions: int, *, tol: float = 1e-10, 
             out = c.gather([c.submit(compile_part, sh, lp, max_gain, None if tmp is None else str(tmp), pure=False)
                             for lp in local])
             del local
-    except BaseException:
+        from mesocircuit.partition.causality import combine_loops
+
+        facts = [o[0] for o in out]
+        counts = combine_facts(facts)
+        boundary = shard_io.match_boundary([o[2] for o in out])
+        loops = combine_loops([o[3] for o in out])
+        counts["n_loops"] = loops["n_loops"]
+        counts["loops_across"] = len(loops["across"])
         if tmp is not None:
+            prov = {"method": str(problem.method), "horizon": int(problem.T), "locality": problem.locality,
+                    "comm_speed": problem.comm_speed, "act_delay": problem.act_delay, "tol": tol,
+                    "realization": realization}
+            info = {"n_states": plant.n_states, "n_inputs": plant.n_inputs, "n_nodes": plant.n_nodes}
+            manifest = shard_io.manifest_of(info, prov, shared.partition, boundary, [o[1] for o in out],
+                                            [(f.n_blocks, f.n_edges) for f in facts])
+            shard_io.commit_folder(tmp, Path(graph_dir), manifest)
+            tmp = None
+    finally:
+        if tmp is not None:     # anything before the one rename failed: no folder appears
             import shutil
 
             shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    facts = [f for f, _ in out]
-    counts = combine_facts(facts)
-    boundary = {}
-    if tmp is not None:
-        rows = [shard_io.boundary_rows(p, shard_io.read_part(tmp, p)[1]) for p in range(P)]
-        boundary = shard_io.match_boundary(rows)
-        prov = {"method": str(problem.method), "horizon": int(problem.T), "locality": problem.locality,
-                "comm_speed": problem.comm_speed, "act_delay": problem.act_delay, "tol": tol,
-                "realization": realization}
-        info = {"n_states": plant.n_states, "n_inputs": plant.n_inputs, "n_nodes": plant.n_nodes}
-        manifest = shard_io.manifest_of(info, prov, shared.partition, boundary, [f for _, f in out],
-                                        [(f.n_blocks, f.n_edges) for f in facts])
-        shard_io.commit_folder(tmp, Path(graph_dir), manifest)
     from mesocircuit.synthesis.weights import weight_matrices
 
     Q, Ru = weight_matrices(plant, problem)

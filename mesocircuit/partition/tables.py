@@ -88,8 +88,17 @@ def part_tables(graph: SignalGraph, owned_node: np.ndarray, node_map=None, state
     key = np.zeros(keep.size, dtype=np.int64)
     cq = np.flatnonzero(cross)
     if cq.size:
-        key[cq] = _keys(block_signature(cols, src[keep][cq]), block_signature(cols, dst[keep][cq]),
-                        graph.src_port[keep][cq], graph.dst_port[keep][cq])
+        base = _keys(block_signature(cols, src[keep][cq]), block_signature(cols, dst[keep][cq]),
+                     graph.src_port[keep][cq], graph.dst_port[keep][cq])
+        # identical wires (a hand-edited graph may hold two links alike) are told apart by their rank
+        # among their like in edge order, which both ends' parts see the same
+        order = np.argsort(base, kind="stable")
+        sb = base[order]
+        first = np.r_[0, np.flatnonzero(sb[1:] != sb[:-1]) + 1]
+        rank = np.arange(sb.size) - np.repeat(first, np.diff(np.r_[first, sb.size]))
+        ranked = np.empty_like(rank)
+        ranked[order] = rank
+        key[cq] = base ^ (ranked * np.int64(0x9E3779B97F4A7C15 - (1 << 64)))
     blocks_t = {name: cols[name][blocks] for name in BLOCK_COLUMNS}
     src_port = graph.src_port[keep].astype(np.int64)
     dst_port = graph.dst_port[keep].astype(np.int64)

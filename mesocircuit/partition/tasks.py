@@ -285,9 +285,8 @@ def compile_part(shared: Shared, local: LocalPart, max_gain: float, folder: str 
                                 shared.plant.n_states)
     facts = part_facts.part_facts(graph, local, real, kept, blocks, edges, shared.realization_check)
     facts = replace(facts, gains_kept=kept_own, gains_dropped=dropped_own)
-    files = None
-    if folder is not None:
-        from mesocircuit.partition.shards import write_part
+    from mesocircuit.partition.causality import local_summary
+    from mesocircuit.partition.shards import boundary_rows, write_part
 
-        files = write_part(folder, local.p, blocks, edges)
-    return facts, files
+    files = write_part(folder, local.p, blocks, edges) if folder is not None else None
+    return facts, files, boundary_rows(local.p, edges), local_summary(blocks, edges)
