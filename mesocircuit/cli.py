@@ -86,7 +86,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--graph-json", dest="graph_json", help="write the compiled graph IR as JSON here "
                                                            "(re-check it later with 'mesocircuit check')")
     k = sub.add_parser("check", help="analyse a graph IR JSON file (e.g. one edited by hand)")
-    k.add_argument("graph", help="graph JSON written by 'compile --graph-json'")
+    k.add_argument("graph", help="graph JSON written by 'compile --graph-json', or a sharded graph folder written "
+                                 "by 'compile --partitions P --graph-dir DIR'")
     k.add_argument("--json", help="write the analysis report as JSON here")
     k.add_argument("--debug", action="store_true", help=DEBUG_HELP)
     v = sub.add_parser("view", help="write the interactive viewer (one offline HTML file) for a spec or a graph JSON")
@@ -432,6 +433,10 @@ def _cmd_compile(args) -> int:
     from mesocircuit.pipeline import maps_npz, report_json, run
 
     spec = _spec_from_args(args)
+    from mesocircuit.partition.command import cmd_partitioned, wants_partitions
+
+    if wants_partitions(spec):       # --partitions P: the partitioned compile on Dask (mesocircuit/partition/)
+        return cmd_partitioned(args, spec)
     if spec.values.get("synthesis.feedback") == "output":
         return _cmd_compile_output_feedback(args, spec)
     outputs, inside = _compile_outputs(args, spec, ("json", "dot", "svg", "maps", "graph_json", "html"))
@@ -479,6 +484,10 @@ def _cmd_check(args) -> int:
     from mesocircuit.analysis import analyze
     from mesocircuit.graph.export_json import read_graph_json
 
+    if Path(args.graph).is_dir():   # a sharded graph folder (compile --partitions P --graph-dir DIR)
+        from mesocircuit.partition.command import cmd_check_dir
+
+        return cmd_check_dir(args)
     if args.json:
         _check_outputs({"json": Path(args.json)}, inputs={"graph JSON": Path(args.graph)})
     from mesocircuit.filekind import not_a_graph

@@ -79,7 +79,7 @@ def dask_client(client=None, scheduler: str | None = None, workers: int | None =
         return
     n = max(1, int(workers or 2))
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, memory_limit=memory_limit,
-                           dashboard_address=None)
+                           dashboard_address=":0")
     try:
         c = Client(cluster, set_as_default=False)
         try:

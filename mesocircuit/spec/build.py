@@ -310,6 +310,12 @@ def build(tables: Mapping[str, Mapping[str, Any]], source: str, locator, given_b
     tol_key = key("compile.tol")
     tol = ctx.read(tol_key, tables["compile"]["tol"]) if "tol" in tables["compile"] else tol_key.default
     values["compile.tol"] = float(tol)
+    for name in ("partitions", "workers", "graph_dir"):   # the partitioned compile (mesocircuit/partition/)
+        k = key(f"compile.{name}")
+        value = ctx.read(k, tables["compile"][name]) if name in tables["compile"] else None
+        if name != "graph_dir" and value is not None and value < 1:
+            raise ctx.error("compile", name, f"{name} must be at least 1, got {value}")
+        values[k.dotted] = value
     outputs = {k.name: ctx.read(k, tables["output"][k.name]) for k in keys_of("output") if k.name in tables["output"]}
     _outputs_inside_spec(outputs, source, ctx)
     values.update({k.dotted: outputs.get(k.name) for k in keys_of("output")})

@@ -246,6 +246,17 @@ SCHEMA: tuple[Key, ...] = (
     # ------------------------------------------------------------------ [compile]
     Key("compile", "tol", Number("number in [0, 1)"), "drop gains with |g| <= tol * max|g|", DEFAULT_COMPILE_TOL,
         "--tol", "Spec.compile_tol", report="compile.tol", python="compile_maps(tol=)", example=1e-6),
+    # the partitioned compile (mesocircuit/partition/, issue 32): parts on Dask, a sharded graph folder
+    Key("compile", "partitions", Integer("integer >= 1"), "compile in this many parts, each synthesized, compiled "
+        "and analysed as a Dask task with its halo (mesocircuit/partition/)", None, "--partitions", "Spec.values",
+        default_note="none (one process)", python="partitioned_compile(partitions=)", commands=("compile",), example=2),
+    Key("compile", "workers", Integer("integer >= 1"), "with --partitions: worker processes of the local Dask "
+        "cluster (ignored with --scheduler)", None, "--workers", "Spec.values", default_note="2",
+        python="partitioned_compile(workers=)", commands=("compile",), example=2),
+    Key("compile", "graph_dir", FilePath(), "with --partitions: write the graph IR here as a sharded folder "
+        "(one Parquet file pair per part, manifest.json; re-check it with 'mesocircuit check DIR')", None,
+        "--graph-dir", "Spec.values", python="partitioned_compile(graph_dir=)", commands=("compile",),
+        example="out/graph"),
     # ------------------------------------------------------------------ [output]
     Key("output", "json", FilePath(), "write the report as JSON here", None, "--json", "Spec.outputs",
         commands=("compile",), example="out/r.json"),

@@ -29,7 +29,7 @@ def client():
     from dask.distributed import Client, LocalCluster
 
     cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, memory_limit="2GiB",
-                           dashboard_address=None)
+                           dashboard_address=":0")
     c = Client(cluster, set_as_default=False)
     yield c
     c.close()
