@@ -484,7 +484,7 @@ def _cmd_check(args) -> int:
     from mesocircuit.analysis import analyze
     from mesocircuit.graph.export_json import read_graph_json
 
-    if Path(args.graph).is_dir():   # a sharded graph folder (compile --partitions P --graph-dir DIR)
+    if (Path(args.graph) / "manifest.json").is_file():   # a sharded graph folder (compile --partitions P --graph-dir DIR)
         from mesocircuit.partition.command import cmd_check_dir
 
         return cmd_check_dir(args)

@@ -316,6 +316,10 @@ def build(tables: Mapping[str, Mapping[str, Any]], source: str, locator, given_b
         if name != "graph_dir" and value is not None and value < 1:
             raise ctx.error("compile", name, f"{name} must be at least 1, got {value}")
         values[k.dotted] = value
+    for name in ("workers", "graph_dir"):
+        if values[f"compile.{name}"] is not None and values["compile.partitions"] is None:
+            raise ctx.error("compile", name, f"compile.{name} is for the partitioned compile; give compile.partitions "
+                                             f"(--partitions P) too, or drop it")
     outputs = {k.name: ctx.read(k, tables["output"][k.name]) for k in keys_of("output") if k.name in tables["output"]}
     _outputs_inside_spec(outputs, source, ctx)
     values.update({k.dotted: outputs.get(k.name) for k in keys_of("output")})
