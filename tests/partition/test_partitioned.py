@@ -55,9 +55,9 @@ def _two_state_chain(n):
                  topology=nx.path_graph(n))
 
 
-def _whole(plant, problem, realization_check):
+def _whole(plant, problem, realization_check, realization=None):
     maps = synthesize(plant, problem)
-    cc = compile_maps(maps)
+    cc = compile_maps(maps, realization=realization)
     g = cc.graph
     out = dict(cc=cc, maps=maps, graph=g, cls=classify_edges(g, check=False), pw=count_pathways(g, maps),
                mem=memory(g), caus=check_causality(g))
@@ -103,7 +103,7 @@ def _assert_tables(folder, res, graph):
         assert np.array_equal(res.boundary[name], boundary[name])
 
 
-CASES = [("ring", lambda: ring(300), (1, 2, 7, 64), True),
+CASES = [("ring", lambda: ring(150), (1, 2, 7, 64), True),
          ("ring-10k", lambda: ring(10_000), (7,), False),
          ("grid", lambda: grid(9), (2, 7), True),
          ("jittered", lambda: ring(200, jitter=0.3, seed=3), (2, 7), True),
@@ -122,6 +122,20 @@ def test_partitioned_equals_whole_graph(client, tmp_path, name, make, parts, rea
         _assert_tables(folder, res, w["graph"])
         summary = shards.check_graph_dir(folder)
         assert summary["parts"] == P and summary["blocks"] == res.counts["blocks"]
+
+
+VARIANTS = [("mdesign", dict(method="mdesign"), None), ("wires", {}, "wires"), ("broadcast", {}, "broadcast"),
+            ("directed", dict(locality_graph="directed"), None)]
+
+
+@pytest.mark.parametrize("name,changes,realization", VARIANTS, ids=[v[0] for v in VARIANTS])
+def test_other_methods_realizations_and_directed_locality(client, tmp_path, name, changes, realization):
+    plant = ring(60, jitter=0.2, seed=2)
+    problem = SynthesisProblem(**dict(dict(locality=2, comm_speed=1.0, horizon=10), **changes))
+    w = _whole(plant, problem, False, realization)
+    res = partitioned_compile(plant, problem, 7, client=client, graph_dir=tmp_path / "g", realization=realization)
+    _assert_equal(res, w, False)
+    _assert_tables(tmp_path / "g", res, w["graph"])
 
 
 def test_the_paper_ring_family_counts_and_cost(client):
