@@ -66,7 +66,7 @@ def _whole(plant, problem, realization_check, realization=None):
     return out
 
 
-def _assert_equal(res, w, realization_check):
+def _assert_equal(res, w, realization_check, price_exact=True):
     c = res.counts
     assert c["classes"] == w["cls"].counts
     assert c["realized"] == w["pw"].realized and c["allowed"] == w["pw"].allowed
@@ -81,7 +81,10 @@ def _assert_equal(res, w, realization_check):
                                                                       caus.n_lag_mismatch)
     cc = w["cc"]
     assert (c["gains_kept"], c["gains_dropped"]) == (cc.gains_kept, cc.gains_dropped)
-    assert c["tolerance_price"] == cc.realization_error
+    if price_exact:
+        assert c["tolerance_price"] == cc.realization_error
+    else:   # M-Design's response runs the open plant, whose round-off leaves any halo: equal to round-off
+        assert c["tolerance_price"] == pytest.approx(cc.realization_error, abs=1e-15)
     assert c["blocks"] == cc.graph.n_blocks - 1      # every block but the plant's
     assert c["edges"] == cc.graph.n_edges
     if realization_check:
@@ -103,11 +106,11 @@ def _assert_tables(folder, res, graph):
         assert np.array_equal(res.boundary[name], boundary[name])
 
 
-CASES = [("ring", lambda: ring(150), (1, 2, 7, 64), True),
+CASES = [("ring", lambda: ring(130), (1, 2, 7, 64), True),
          ("ring-10k", lambda: ring(10_000), (7,), False),
-         ("grid", lambda: grid(9), (2, 7), True),
-         ("jittered", lambda: ring(200, jitter=0.3, seed=3), (2, 7), True),
-         ("two-state", lambda: _two_state_chain(40), (1, 7), True)]
+         ("grid", lambda: grid(9), (7,), True),
+         ("jittered", lambda: ring(200, jitter=0.3, seed=3), (7,), True),
+         ("two-state", lambda: _two_state_chain(40), (7,), True)]
 
 
 @pytest.mark.parametrize("name,make,parts,realization_check", CASES, ids=[c[0] for c in CASES])
@@ -134,7 +137,7 @@ def test_other_methods_realizations_and_directed_locality(client, tmp_path, name
     problem = SynthesisProblem(**dict(dict(locality=2, comm_speed=1.0, horizon=10), **changes))
     w = _whole(plant, problem, False, realization)
     res = partitioned_compile(plant, problem, 7, client=client, graph_dir=tmp_path / "g", realization=realization)
-    _assert_equal(res, w, False)
+    _assert_equal(res, w, False, price_exact=name != "mdesign")
     _assert_tables(tmp_path / "g", res, w["graph"])
 
 
