@@ -144,7 +144,7 @@ def partitioned_compile(plant, problem, partitions: int, *, tol: float = 1e-10, 
     tmp = shard_io.temp_folder(Path(graph_dir)) if graph_dir is not None else None
     try:
         with dask_client(client, scheduler, workers, memory_limit) as c:
-            sh = c.scatter(shared, broadcast=True)
+            sh = c.scatter(shared, broadcast=True, hash=False)   # a fresh key: an earlier run's release cannot race it
             solved = [c.submit(solve_task, sh, t, pure=False) for t in range(len(shared.task_batches))]
             local = [c.submit(local_part, sh, p, *[solved[t] for t in needs[p]], pure=False) for p in range(P)]
             costs = [c.submit(part_cost, sh, lp, pure=False) for lp in local]
