@@ -51,6 +51,7 @@ def main(argv=None) -> int:
     ap.add_argument("--jitter", type=float, default=0.0)
     ap.add_argument("--scheduler", default=None)
     ap.add_argument("--whole", action="store_true")
+    ap.add_argument("--graph-dir", default=None, help="also write the sharded graph folder here (DIR-<nodes>)")
     args = ap.parse_args(argv)
 
     from dask.distributed import Client, LocalCluster
@@ -74,7 +75,8 @@ def main(argv=None) -> int:
         try:
             start = time.perf_counter()
             plant = ring(n, jitter=args.jitter, seed=1)
-            res = partitioned_compile(plant, problem, args.partitions, client=client)
+            gdir = None if args.graph_dir is None else f"{args.graph_dir}-{n}"
+            res = partitioned_compile(plant, problem, args.partitions, client=client, graph_dir=gdir)
             wall = time.perf_counter() - start
             workers = client.run(peak_rss_mib)
             scheduler = client.run_on_scheduler(peak_rss_mib)
@@ -88,6 +90,15 @@ def main(argv=None) -> int:
                                 **{f"worker {i}": round(v, 1) for i, v in enumerate(workers.values())}},
                "realized": res.counts["realized"], "normalized_cost": res.normalized_cost,
                "blocks": res.counts["blocks"]}
+        if gdir is not None:
+            import os
+
+            from mesocircuit.partition.shards import check_graph_dir
+
+            t = time.perf_counter()
+            check_graph_dir(gdir)
+            row["check_s"] = round(time.perf_counter() - t, 2)
+            row["graph_dir_mib"] = round(sum(os.path.getsize(os.path.join(gdir, f)) for f in os.listdir(gdir)) / 2**20, 1)
         if args.whole:
             row["whole"] = _whole(n, args.jitter)
         rows.append(row)
