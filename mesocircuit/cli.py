@@ -87,7 +87,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--graph-json", dest="graph_json", help="write the compiled graph IR as JSON here "
                                                            "(re-check it later with 'mesocircuit check')")
     k = sub.add_parser("check", help="analyse a graph IR JSON file (e.g. one edited by hand)")
-    k.add_argument("graph", help="graph JSON written by 'compile --graph-json'")
+    k.add_argument("graph", help="graph JSON written by 'compile --graph-json', or a sharded graph folder written "
+                                 "by 'compile --partitions P --graph-dir DIR'")
     k.add_argument("--json", help="write the analysis report as JSON here")
     k.add_argument("--debug", action="store_true", help=DEBUG_HELP)
     v = sub.add_parser("view", help="write the interactive viewer (one offline HTML file) for a spec or a graph JSON")
@@ -354,6 +355,11 @@ def _cmd_compile(args) -> int:
     from mesocircuit.pipeline import maps_npz, report_json, run
 
     spec = _spec_from_args(args)
+    if spec.values.get("compile.partitions") is not None:   # --partitions P: on Dask (mesocircuit/partition/)
+        from mesocircuit.partition.command import cmd_partitioned, wants_partitions
+
+        if wants_partitions(spec):
+            return cmd_partitioned(args, spec)
     outputs, inside = _compile_outputs(args, spec, ("json", "dot", "svg", "maps", "graph_json", "html"))
     if args.equations and args.node is None and spec.plant.n_nodes > EQUATIONS_ALL_LIMIT:
         raise InputError(f"--equations for all {spec.plant.n_nodes} nodes would flood the terminal; "
@@ -400,6 +406,10 @@ def _cmd_check(args) -> int:
     from mesocircuit.graph.export_json import read_graph_json
     from mesocircuit.realizations.base import hook_for
 
+    if (Path(args.graph) / "manifest.json").is_file():   # a sharded graph folder (compile --partitions P --graph-dir DIR)
+        from mesocircuit.partition.command import cmd_check_dir
+
+        return cmd_check_dir(args)
     if args.json:
         _check_outputs({"json": Path(args.json)}, inputs={"graph JSON": Path(args.graph)})
     from mesocircuit.filekind import not_a_graph
