@@ -47,12 +47,16 @@ _OUTPUT_FEEDBACK_ONLY = ("synthesis.sensed", "synthesis.measurement_noise", "syn
 
 def _context(k):
     """The other keys a key needs: a plant kind it applies to, and that kind's required keys; the
-    output-feedback keys (sensed, the noises) need feedback = "output"; the [refine] keys need refine.order."""
+    output-feedback keys (sensed, the noises) need feedback = "output"; the [refine] keys need refine.order; compile.workers and
+    compile.graph_dir need compile.partitions."""
     if k.dotted in _OUTPUT_FEEDBACK_ONLY:
         return [(next(o for o in SCHEMA if o.dotted == "synthesis.feedback"), "output")]
     if k.table == "refine" and k.name != "order":
         order = next(o for o in SCHEMA if o.dotted == "refine.order")
         return [(order, order.example)]
+    if k.dotted in ("compile.workers", "compile.graph_dir"):   # the partitioned compile's, with its partitions
+        parts = next(o for o in SCHEMA if o.dotted == "compile.partitions")
+        return [(parts, parts.example)]
     if k.table != "plant" or k.name == "kind" or k.kinds is None:
         return []
     kind = k.kinds[0]
@@ -183,8 +187,10 @@ def test_a_wrong_value_is_blamed_on_its_key_and_line(k):
     assert info.value.key == k.dotted and info.value.line == number and k.name in str(info.value)
 
 
+# a file path takes any text ("[[[" is a name), as the [output] keys do: not checked here
 @pytest.mark.parametrize("k", [k for k in SCHEMA if not isinstance(k.type, Boolean) and k.table != "output"
-                               and k.name not in ("scheduler",)], ids=lambda k: k.dotted)
+                               and k.name not in ("scheduler",) and type(k.type).__name__ != "FilePath"],
+                         ids=lambda k: k.dotted)
 def test_a_wrong_flag_value_names_the_key_and_the_flag(k):
     _, flags = _file_and_flags(k, k.example)
     flags[flags.index(k.flag) + 1] = "[[["
