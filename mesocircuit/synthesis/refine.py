@@ -378,6 +378,21 @@ def refine_controller(target: ClosedLoopMaps, refine: RefineProblem) -> ClosedLo
     eq_err = float(np.linalg.norm(F @ x - g))
     stab = float(np.max(np.bincount(drow, weights=np.abs(Dmap @ x + d0), minlength=n))) if drow.size else 0.0
     sparsity = float(_sparsity(refine, cp.Constant(x), unk, shell).value)
+    rho, cost, miss, steps, l1 = _measure(target, Rc, Mc)
+    record = RefineRecord(problem=refine, target=target, objective_value=sparsity, equation_error=eq_err,
+                          stability_term=stab, internal_radius=rho, max_miss=miss, steps_compared=steps,
+                          l1_norm=l1, implemented_cost=cost, solver_status=str(prob.status))
+    feas, delta = feasibility_residuals(plant, Rc, Mc, fir=False)
+    return replace(shell, R=tuple(Rc), M=tuple(Mc), h2_cost=cost, feasibility_residual=feas, residual=delta,
+                   solver="cvxpy-clarabel", backend="serial", status=str(prob.status),
+                   notes=tuple(target.notes) + (record.summary,), refine=record, approx=None, rfd=None)
+
+
+def _measure(target: ClosedLoopMaps, Rc, Mc):
+    """What the controller (Rc, Mc) does with the plant: its loop's spectral radius, infinite-horizon H2,
+    largest miss against the target maps (over T + Tc + 20 steps, the target zero after T), the steps
+    compared and the toolbox's L1 norm sum_k ||[Rc(k); Mc(k)]||_1."""
+    plant, Tc = target.plant, len(Rc) - 1
     Q, Ru = weight_matrices(plant, target.problem)
     rho = internal_radius(plant, Rc, Mc)
     cost, loop = _implemented_cost(plant, Rc, Mc, Q, Ru, rho)
@@ -392,13 +407,7 @@ def refine_controller(target: ClosedLoopMaps, refine: RefineProblem) -> ClosedLo
         miss = max(miss, float(np.abs(X[t] - r_t).max()), float(np.abs(U[t] - m_t).max()))
     l1 = sum(float(np.abs(sp.vstack([Rc[k], Mc[k]]).toarray()).sum(axis=0).max(initial=0.0))
              for k in range(1, Tc + 1))
-    record = RefineRecord(problem=refine, target=target, objective_value=sparsity, equation_error=eq_err,
-                          stability_term=stab, internal_radius=rho, max_miss=miss, steps_compared=steps,
-                          l1_norm=l1, implemented_cost=cost, solver_status=str(prob.status))
-    feas, delta = feasibility_residuals(plant, Rc, Mc, fir=False)
-    return replace(shell, R=tuple(Rc), M=tuple(Mc), h2_cost=cost, feasibility_residual=feas, residual=delta,
-                   solver="cvxpy-clarabel", backend="serial", status=str(prob.status),
-                   notes=tuple(target.notes) + (record.summary,), refine=record, approx=None, rfd=None)
+    return rho, cost, miss, steps, l1
 
 
 def _assemble(plant, unk: Unknowns, x: np.ndarray, Tc: int):

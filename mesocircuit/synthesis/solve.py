@@ -112,22 +112,8 @@ def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | 
     node_hops = _within(wide_hops, rmax)
     ctx = ColumnContext.build(plant, problem, node_hops, Q, Ru)
     columns = np.arange(plant.n_states)
-    notes, gamma = [], None
     coupled = couples_columns(problem)  # H-inf, L1, H2 + mu L1: one cvxpy problem (synthesis/objectives.py)
-    if problem.approx_locality is not None:   # approximate localization: one cvxpy solve (approx_local.py)
-        from mesocircuit.synthesis.approx_local import solve_approx_local
-
-        triplets, status, solver, solver_notes, gamma = solve_approx_local(ctx, columns, plant, problem)
-        backend = "serial"
-        notes.extend(solver_notes)
-    elif settings.solver == "cvxpy" or coupled or ext.any:
-        triplets, status, solver, solver_notes = _solve_monolithic(ctx, columns, plant, problem, settings, ext)
-        backend = "serial"
-        notes.extend(solver_notes)
-    else:
-        triplets, status, backend, note = _solve_columnwise(ctx, columns, plant, problem, settings, wide_hops)
-        solver = "columnwise"
-        notes.append(note)
+    triplets, status, solver, backend, notes, gamma = _solve(ctx, columns, plant, problem, settings, ext, wide_hops)
     R, M = _assemble_maps(triplets, plant, problem.T)
     elapsed = time.perf_counter() - start
     with np.errstate(all="ignore"):  # ill-scaled maps overflow here: reported below, never warned about
@@ -160,6 +146,22 @@ def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | 
         **({} if gamma is None else {"approx": approx}),
         extensions=tuple(name for name, f in (("constraints", ext.constraints), ("objective", ext.objective)) if f),
     )
+
+
+def _solve(ctx, columns, plant, problem, settings, ext, wide_hops):
+    """The maps' entries by the path the problem asks for: approximate localization's one cvxpy solve
+    (approx_local.py), the monolithic cvxpy solve (a coupled objective, extension hooks, or solver
+    "cvxpy"), else column by column. Returns (triplets, status, solver, backend, notes, gamma)."""
+    if problem.approx_locality is not None:
+        from mesocircuit.synthesis.approx_local import solve_approx_local
+
+        triplets, status, solver, notes, gamma = solve_approx_local(ctx, columns, plant, problem)
+        return triplets, status, solver, "serial", list(notes), gamma
+    if settings.solver == "cvxpy" or couples_columns(problem) or ext.any:
+        triplets, status, solver, notes = _solve_monolithic(ctx, columns, plant, problem, settings, ext)
+        return triplets, status, solver, "serial", list(notes), None
+    triplets, status, backend, note = _solve_columnwise(ctx, columns, plant, problem, settings, wide_hops)
+    return triplets, status, "columnwise", backend, [note], None
 
 
 def _synthesize_lqr(plant: Plant, problem: SynthesisProblem, Q, Ru) -> ClosedLoopMaps:
