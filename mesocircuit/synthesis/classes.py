@@ -22,7 +22,7 @@ import scipy.sparse as sp
 from mesocircuit.arrays import unique
 from mesocircuit.synthesis.plant import Plant, hop_table
 
-__all__ = ["ColumnClasses", "column_classes", "expand_solutions"]
+__all__ = ["ColumnClasses", "column_classes", "expand_solutions", "expand_representatives"]
 
 # entries of the (columns x ball^2) signatures above which classes are not computed (time bound;
 # memory is bounded by computing them _BLOCK_ENTRIES at a time)
@@ -211,3 +211,17 @@ def expand_solutions(classes: ColumnClasses, plant: Plant, solved: dict[int, tup
         out.append((np.tile(kind, count), np.tile(k, count), member_row.ravel(),
                     np.repeat(members, kind.size), np.tile(val, count)))
     return tuple(np.concatenate(p) for p in zip(*out))
+
+
+def expand_representatives(classes: ColumnClasses, plant: Plant, reps, triplets: tuple) -> tuple:
+    """Triplets (kind, k, row, col, value) of the representatives' solves (`reps`, one per class) expanded
+    to every column (unchanged when every column is its own class)."""
+    if classes.n_classes >= classes.class_of.size:
+        return triplets
+    kind, k, row, col, val = triplets
+    order = np.argsort(col, kind="stable")
+    kind, k, row, col, val = kind[order], k[order], row[order], col[order], val[order]
+    bounds = np.searchsorted(col, reps)
+    ends = np.r_[bounds[1:], col.size]
+    solved = {int(classes.class_of[r]): (kind[s:e], k[s:e], row[s:e], val[s:e]) for r, s, e in zip(reps, bounds, ends)}
+    return expand_solutions(classes, plant, solved)

@@ -15,7 +15,7 @@ import scipy.sparse as sp
 
 from mesocircuit.errors import InfeasibleError, NumericalError
 from mesocircuit.synthesis.batched import batched_context, plan_batches, solve_columns
-from mesocircuit.synthesis.classes import column_classes, expand_solutions
+from mesocircuit.synthesis.classes import column_classes, expand_representatives
 from mesocircuit.synthesis.columns import (FEASIBILITY_FACTOR, ColumnContext, ColumnInfeasible,
                                            ColumnNumericalFailure, assemble_column, solve_column_kkt)
 from mesocircuit.synthesis.plant import Plant
@@ -90,14 +90,7 @@ class ReweightedH2:
         parts = [solve_columns(ctx, c) for c in chunks]
         triplets = tuple(np.concatenate(p) for p in zip(*parts))
         if classes.n_classes < n:
-            kind, k, row, col, val = triplets
-            order = np.argsort(col, kind="stable")
-            kind, k, row, col, val = kind[order], k[order], row[order], col[order], val[order]
-            bounds = np.searchsorted(col, reps)
-            ends = np.r_[bounds[1:], col.size]
-            solved = {int(classes.class_of[r]): (kind[s:e], k[s:e], row[s:e], val[s:e])
-                      for r, s, e in zip(reps, bounds, ends)}
-            triplets = expand_solutions(classes, plant, solved)
+            triplets = expand_representatives(classes, plant, reps, triplets)
         return triplets
 
 

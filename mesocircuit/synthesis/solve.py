@@ -12,7 +12,7 @@ import scipy.sparse as sp
 from mesocircuit.arrays import unique
 from mesocircuit.errors import InfeasibleError, InputError, NumericalError, SolverError
 from mesocircuit.methods import Method
-from mesocircuit.synthesis.classes import column_classes, expand_solutions
+from mesocircuit.synthesis.classes import column_classes, expand_representatives
 from mesocircuit.synthesis.batched import batched_context, plan_batches, solve_columns
 from mesocircuit.synthesis.extensions import (EXTENSION_TOLERANCE, Extensions, apply_extensions, check_extension_size,
                                               check_extensions)
@@ -373,14 +373,7 @@ def _solve_columnwise(ctx, columns, plant, problem, settings, wide_hops):
         raise _numerical_failure(str(exc), plant, problem, exc.column) from None
     triplets = _concat(results)
     if classes.n_classes < columns.size:
-        kind, k, row, col, val = triplets
-        order = np.argsort(col, kind="stable")
-        kind, k, row, col, val = kind[order], k[order], row[order], col[order], val[order]
-        bounds = np.searchsorted(col, reps)
-        ends = np.r_[bounds[1:], col.size]
-        solved = {int(classes.class_of[r]): (kind[s:e], k[s:e], row[s:e], val[s:e])
-                  for r, s, e in zip(reps, bounds, ends)}
-        triplets = expand_solutions(classes, plant, solved)
+        triplets = expand_representatives(classes, plant, reps, triplets)
     note = (f"column-wise: {classes.n_classes} distinct local problem(s) solved for {columns.size} columns "
             f"(columns with identical neighbourhoods share one solve)" + (f"; {clamped}" if clamped else ""))
     return triplets, "optimal", mode, note
