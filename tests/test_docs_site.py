@@ -8,17 +8,16 @@ skipped; run alone, it skips with the reason when docs/_build/html has not been 
 from __future__ import annotations
 
 import os
-import shutil
 from pathlib import Path
 
 import pytest
+
+from _browser import headless_chromium
 
 pytestmark = pytest.mark.browser
 
 ROOT = Path(__file__).resolve().parents[1]
 SITE = Path(os.environ.get("MESOCIRCUIT_DOCS_HTML", ROOT / "docs" / "_build" / "html"))
-CHROMIUM = os.environ.get("MESOCIRCUIT_CHROMIUM", "/usr/bin/chromium")
-CHROMEDRIVER = os.environ.get("MESOCIRCUIT_CHROMEDRIVER", "/usr/bin/chromedriver")
 
 
 @pytest.fixture(scope="module")
@@ -26,22 +25,7 @@ def browser():
     if not (SITE / "index.html").is_file():
         pytest.skip(f"the documentation site is not built ({SITE / 'index.html'} is missing): run `make docs` "
                     f"(`make test-browser` does it first)")
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
-
-    for path in (CHROMIUM, CHROMEDRIVER):
-        if not (Path(path).exists() or shutil.which(path)):
-            pytest.fail(f"{path} not found: the browser test needs Debian's chromium and chromium-driver "
-                        f"('apt-get install chromium chromium-driver'; .ci/run does it)")
-    opts = webdriver.ChromeOptions()
-    opts.binary_location = CHROMIUM
-    # no background networking: the site must work offline, and this machine's network is closed
-    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                "--window-size=1400,1000"):
-        opts.add_argument(arg)
-    opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
-    driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
+    driver = headless_chromium("1400,1000")
     yield driver
     driver.quit()
 

@@ -5,39 +5,22 @@ Run by `make test-browser` (.ci/run installs Debian's chromium and chromium-driv
 
 from __future__ import annotations
 
-import os
-import shutil
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from _browser import headless_chromium
+
 pytestmark = pytest.mark.browser
 
-CHROMIUM = os.environ.get("MESOCIRCUIT_CHROMIUM", "/usr/bin/chromium")
-CHROMEDRIVER = os.environ.get("MESOCIRCUIT_CHROMEDRIVER", "/usr/bin/chromedriver")
 SCREENSHOT = Path("out/viewer/paper_ring_node3.png")
 
 
 @pytest.fixture(scope="module")
 def browser():
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
-
-    for path in (CHROMIUM, CHROMEDRIVER):
-        if not (Path(path).exists() or shutil.which(path)):
-            pytest.fail(f"{path} not found: the browser test needs Debian's chromium and chromium-driver "
-                        f"('apt-get install chromium chromium-driver'; .ci/run does it)")
-    opts = webdriver.ChromeOptions()
-    opts.binary_location = CHROMIUM
-    # no background networking: the page must work offline, and this machine's network is closed
-    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                "--window-size=1500,1500"):
-        opts.add_argument(arg)
-    opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
-    driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
+    driver = headless_chromium("1500,1500")
     yield driver
     driver.quit()
 
