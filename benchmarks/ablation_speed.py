@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from mesocircuit.compiler import compile_maps
+from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.experiments import ablate
 from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
 

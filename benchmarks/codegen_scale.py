@@ -17,7 +17,7 @@ import numpy as np
 
 from mesocircuit.codegen import codegen
 from mesocircuit.codegen.build import make, parse_states
-from mesocircuit.compiler import compile_maps
+from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.graph import lower, simulate
 from mesocircuit.synthesis import RunSettings, SynthesisProblem, ring, synthesize
 

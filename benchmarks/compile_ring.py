@@ -9,7 +9,7 @@ import resource
 import time
 import tracemalloc
 
-from mesocircuit.compiler import compile_maps
+from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.synthesis import RunSettings, SynthesisProblem, ring, synthesize
 
 

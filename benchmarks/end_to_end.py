@@ -11,7 +11,8 @@ import time
 
 from mesocircuit.analysis import analyze
 from mesocircuit.analysis.health import numerical_health
-from mesocircuit.compiler import check_size, compile_maps
+from mesocircuit.realizations.compile import compile_maps
+from mesocircuit.realizations.size import check_size
 from mesocircuit.synthesis import RunSettings, SynthesisProblem, ring, synthesize
 
 

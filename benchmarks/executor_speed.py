@@ -12,7 +12,7 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.compiler import compile_maps
+from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.graph import lower, simulate
 from mesocircuit.synthesis import RunSettings, SynthesisProblem, ring, synthesize
 

@@ -28,7 +28,7 @@ import time, json, resource
 from mesocircuit.synthesis.plant import ring
 from mesocircuit.synthesis.problem import SynthesisProblem
 from mesocircuit.synthesis import synthesize
-from mesocircuit.compiler import compile_maps
+from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.analysis import classify_edges, count_pathways, memory, check_causality
 t = time.perf_counter()
 plant = ring({nodes}, jitter={jitter}, seed=1)

@@ -32,8 +32,8 @@ _EXPORTS = {
     "refine_controller": "mesocircuit.synthesis.refine",
     "refine_sweep": "mesocircuit.experiments",
     # compiler
-    "compile_maps": "mesocircuit.compiler",
-    "CompiledController": "mesocircuit.compiler",
+    "compile_maps": "mesocircuit.realizations.compile",
+    "CompiledController": "mesocircuit.realizations.compile",
     # analysis
     "analyze": "mesocircuit.analysis",
     "AnalysisReport": "mesocircuit.analysis",
@@ -50,7 +50,7 @@ _EXPORTS = {
     "load_spec": "mesocircuit.spec",
     "spec_from_options": "mesocircuit.spec",
     "example_path": "mesocircuit.examples",
-    "compile_spec": "mesocircuit.controller",   # spec -> synthesize -> compile, as every command does it
+    "compile_spec": "mesocircuit.spec.controller",   # spec -> synthesize -> compile, as every command does it
     "run": "mesocircuit.pipeline",
     "Result": "mesocircuit.pipeline",
     # experiments: ablation, sweeps, the tolerance-price curve
@@ -63,16 +63,16 @@ _EXPORTS = {
     "time_response": "mesocircuit.experiments.time_response",
     "TimeResponse": "mesocircuit.experiments.time_response",
     # bring your own plant (python-control is an optional extra)
-    "load_plant_file": "mesocircuit.synthesis.plant_files",
-    "plant_from_matrices": "mesocircuit.synthesis.plant_rules",  # the file rules, then plant_files
-    "save_plant_npz": "mesocircuit.synthesis.plant_files",
-    "load_edge_graph": "mesocircuit.synthesis.graph_files",
+    "load_plant_file": "mesocircuit.io.plant_files",
+    "plant_from_matrices": "mesocircuit.io.plant_rules",  # the file rules, then plant_files
+    "save_plant_npz": "mesocircuit.io.plant_files",
+    "load_edge_graph": "mesocircuit.io.graph_files",
     "swing_plant": "mesocircuit.synthesis.swing",
     "from_statespace": "mesocircuit.interop",
     "to_statespace": "mesocircuit.interop",
     # errors
-    "MesocircuitError": "mesocircuit.errors",
-    "InputError": "mesocircuit.errors",
+    "MesocircuitError": "mesocircuit.core.errors",
+    "InputError": "mesocircuit.core.errors",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -13,10 +13,10 @@ import errno
 import sys
 from pathlib import Path
 
-from mesocircuit.display import display_path  # one escaping rule for every name printed
-from mesocircuit.errors import InfeasibleError, InputError, MesocircuitError, NumericalError, SolverError
-from mesocircuit.methods import Method
-from mesocircuit.outputs import check_outputs as _check_outputs, write_all as _write_all
+from mesocircuit.core.display import display_path  # one escaping rule for every name printed
+from mesocircuit.core.errors import InfeasibleError, InputError, MesocircuitError, NumericalError, SolverError
+from mesocircuit.core.methods import Method
+from mesocircuit.io.outputs import check_outputs as _check_outputs, write_all as _write_all
 
 EXIT_OK, EXIT_OTHER, EXIT_INPUT, EXIT_INFEASIBLE, EXIT_CAUSALITY, EXIT_NUMERICAL = 0, 1, 2, 3, 4, 5
 EXIT_CODES_HELP = ("exit codes: 0 ok, 1 anything else the program could not do, 2 bad input, 3 infeasible (the message "
@@ -122,7 +122,7 @@ def _compile_outputs(args, spec, keys: tuple) -> tuple[dict, dict]:
     """The outputs a compile writes (the spec's [output] paths among `keys`, each overridden by its flag),
     checked before any work (none is an input of the run, none a device or link, the spec's own inside
     its real folder), and --node in range; with the folder each spec path must stay in, by path."""
-    from mesocircuit.outputs import run_inputs, spec_folder_outputs
+    from mesocircuit.io.outputs import run_inputs, spec_folder_outputs
 
     outputs = {key: Path(v) for key, v in spec.outputs.items() if key in keys}
     labels = {key: f"output.{key} in the spec" for key in outputs}
@@ -412,7 +412,7 @@ def _cmd_check(args) -> int:
         return cmd_check_dir(args)
     if args.json:
         _check_outputs({"json": Path(args.json)}, inputs={"graph JSON": Path(args.graph)})
-    from mesocircuit.filekind import not_a_graph
+    from mesocircuit.io.filekind import not_a_graph
 
     what = not_a_graph(Path(args.graph))
     if what:
@@ -479,7 +479,7 @@ def _cmd_view(args) -> int:
 
 
 def _stages(names, quiet: bool, prefix: str):
-    from mesocircuit.progress import Stages
+    from mesocircuit.core.progress import Stages
 
     return Stages(names, quiet=quiet, prefix=prefix)
 
@@ -498,8 +498,8 @@ def _cmd_figures(args) -> int:
 
 
 def _cmd_demo(args) -> int:
-    from mesocircuit.controller import synthesize_spec
-    from mesocircuit.methods import METHODS
+    from mesocircuit.spec.controller import synthesize_spec
+    from mesocircuit.core.methods import METHODS
     from mesocircuit.pipeline import report_json, run
     from mesocircuit.spec import load_spec
 
@@ -550,7 +550,7 @@ def _add_codegen_parser(sub) -> None:
 
 def _cmd_codegen(args) -> int:
     from mesocircuit.codegen.api import _check_out_dir, codegen
-    from mesocircuit.controller import compile_spec, spec_measurement
+    from mesocircuit.spec.controller import compile_spec, spec_measurement
     from mesocircuit.spec.flags import spec_from_args
 
     spec = spec_from_args(args, _CODEGEN_FLAGS, args.spec)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 
 __all__ = ["from_statespace", "to_statespace", "STATESPACE_STATE_LIMIT"]
 
@@ -87,7 +87,7 @@ def from_statespace(sys, state_node=None, actuator_node=None, topology=None, nam
     (8, [0, 2, 4, 6], True)
     """
     control = _control()
-    from mesocircuit.synthesis.plant_files import discretized_plant, plant_from_matrices
+    from mesocircuit.io.plant_files import discretized_plant, plant_from_matrices
 
     if not isinstance(sys, control.StateSpace):
         raise TypeError(f"from_statespace needs a control.StateSpace, got {type(sys).__name__}; convert a "
@@ -116,7 +116,7 @@ def from_statespace(sys, state_node=None, actuator_node=None, topology=None, nam
         plant = _with_sampling_time(plant, float(sys.dt))
     if feedback == "state":
         return plant
-    from mesocircuit.synthesis.plant_files import measurement_from_matrices
+    from mesocircuit.io.plant_files import measurement_from_matrices
 
     D = np.asarray(sys.D, dtype=float)
     if D.size and np.any(D != 0):
@@ -142,7 +142,7 @@ def _controller_of(source):
     """(realization, gains, T, n, m, plant) of a CompiledController, SignalGraph or ClosedLoopMaps. A
     graph is read back by the realization it records (its provenance), never guessed from its blocks;
     maps are taken whole (every gain) in their method's default realization."""
-    from mesocircuit.compiler import CompiledController
+    from mesocircuit.realizations.compile import CompiledController
     from mesocircuit.graph.ir import SignalGraph
     from mesocircuit.realizations import realization_for, realization_of_graph
     from mesocircuit.synthesis import ClosedLoopMaps

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import html
 
-from mesocircuit.display import short_nodes, short_number
+from mesocircuit.core.display import short_nodes, short_number
 
 __all__ = ["REPR_LIMIT", "Drawing", "one_line", "plant_repr", "problem_repr", "maps_repr", "compiled_repr",
            "analysis_repr", "health_repr", "result_repr", "graph_repr", "ablation_repr", "sweep_repr",
@@ -309,7 +309,7 @@ _DISPLAYS = (
     ("mesocircuit.experiments.ablation", "AblationResult", "__repr__", "ablation_repr"),
     ("mesocircuit.experiments.ablation", "AblationResult", "_repr_html_", "ablation_html"),
     ("mesocircuit.experiments.ablation", "Ablation", "__repr__", "ablation_entry_repr"),
-    ("mesocircuit.compiler.lower", "CompiledController", "_repr_html_", "compiled_html"),
+    ("mesocircuit.realizations.compile", "CompiledController", "_repr_html_", "compiled_html"),
     ("mesocircuit.synthesis.maps", "ClosedLoopMaps", "_repr_html_", "maps_html"),
     ("mesocircuit.analysis.health", "HealthReport", "_repr_html_", "health_html"),
     ("mesocircuit.synthesis.plant", "Plant", "_repr_html_", "plant_html"),
@@ -376,7 +376,7 @@ def drawing(graph, node=None, edge_class=None) -> Drawing:
 def network_svg_or_none(graph, edge_class=None) -> str | None:
     """The network view's SVG for _repr_svg_, or None (the text repr) when the network is too
     large to draw or the drawing cannot be rendered."""
-    from mesocircuit.errors import MesocircuitError
+    from mesocircuit.core.errors import MesocircuitError
 
     try:
         return drawing(graph, edge_class=edge_class)._repr_svg_()

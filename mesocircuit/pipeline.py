@@ -15,11 +15,12 @@ import numpy as np
 from mesocircuit.analysis import analyze
 from mesocircuit.analysis.health import HealthReport, numerical_health
 from mesocircuit.analysis.report import AnalysisReport, approx_health_note, json_number as _num, realization_warning
-from mesocircuit.compiler import CompiledController, SizeEstimate
-from mesocircuit.controller import compile_spec
-from mesocircuit.errors import InputError
-from mesocircuit.methods import Method
-from mesocircuit.outputs import run_inputs  # noqa: F401 - public here too (the files a run reads)
+from mesocircuit.realizations.compile import CompiledController
+from mesocircuit.realizations.size import SizeEstimate
+from mesocircuit.spec.controller import compile_spec
+from mesocircuit.core.errors import InputError
+from mesocircuit.core.methods import Method
+from mesocircuit.io.outputs import run_inputs  # noqa: F401 - public here too (the files a run reads)
 from mesocircuit.spec import Spec
 from mesocircuit.synthesis import ClosedLoopMaps
 from mesocircuit.synthesis.objectives import couples_columns, objective_name, objective_value
@@ -201,12 +202,12 @@ def run(spec: Spec | str | Path, realization: bool | None = None) -> Result:
         raise TypeError(f"run needs a Spec (from load_spec or spec_from_options) or a spec file path, "
                          f"got {type(spec).__name__}")
 
-    from mesocircuit.controller import spec_measurement
+    from mesocircuit.spec.controller import spec_measurement
 
     meas = spec_measurement(spec)
     if meas is not None:   # a measured plant (y = C x + v, conventions section 9): one more realization, same chain
         return _run_measured(spec, meas)
-    from mesocircuit.progress import Stages
+    from mesocircuit.core.progress import Stages
 
     names = ["size check", "synthesis", "compile", "analysis", "health"]
     implemented = _implemented_applies(spec)
@@ -380,7 +381,7 @@ def _run_measured(spec: Spec, meas) -> Result:
     design exists."""
     from mesocircuit.realizations.base import hook_for
 
-    from mesocircuit.progress import Stages
+    from mesocircuit.core.progress import Stages
 
     with Stages(["synthesis", "compile", "analysis"], quiet=spec.settings.quiet) as stages:   # as run's stages
         built = compile_spec(spec, measurement=meas, stages=stages)

@@ -40,7 +40,8 @@ def _cli(*args) -> str:
 # ------------------------------------------------------------------ one import, cheap start
 
 def test_one_import_exposes_each_layers_entry_points():
-    from mesocircuit import analysis, compiler, graph, pipeline, spec, synthesis
+    from mesocircuit import analysis, graph, pipeline, spec, synthesis
+    from mesocircuit.realizations import compile as compiler
 
     expected = {
         "ring": synthesis.ring, "chain": synthesis.chain, "grid": synthesis.grid, "from_graph": synthesis.from_graph,

@@ -1,11 +1,11 @@
-"""mesocircuit.arrays: the sort-based helpers give exactly NumPy's answers."""
+"""mesocircuit.core.arrays: the sort-based helpers give exactly NumPy's answers."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from mesocircuit.arrays import concat_ranges, unique
+from mesocircuit.core.arrays import concat_ranges, unique
 
 
 @pytest.mark.parametrize("values", [

@@ -1,4 +1,4 @@
-"""compile_spec (mesocircuit/controller.py) is how every entry point builds a spec's controller: the
+"""compile_spec (mesocircuit/spec/controller.py) is how every entry point builds a spec's controller: the
 Python run, the command line's compile and codegen, and the sweeps get the same graph from the same
 spec, with the spec's realization and compile tolerance (a caller that dropped either would build a
 different graph)."""
@@ -11,7 +11,7 @@ import pytest
 
 from mesocircuit.analysis import memory
 from mesocircuit.cli import main
-from mesocircuit.controller import compile_spec
+from mesocircuit.spec.controller import compile_spec
 from mesocircuit.graph.export_json import graph_to_json
 
 # a realization other than the default and a tolerance that drops gains: both must reach the compiler

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from mesocircuit.analysis import count_pathways, memory, memory_patch
-from mesocircuit.compiler import compile_maps
-from mesocircuit.errors import InfeasibleError, InputError
+from mesocircuit.realizations.compile import compile_maps
+from mesocircuit.core.errors import InfeasibleError, InputError
 from mesocircuit.figures import (METHODS, PATHWAY_LABELS, draw_impulse, draw_memory_patch, draw_ratio,
                                  draw_sparsity, figure_data, write_figures)
 from mesocircuit.graph.execute import simulate

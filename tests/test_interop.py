@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from mesocircuit import from_statespace, to_statespace
-from mesocircuit.compiler import compile_maps
-from mesocircuit.errors import InputError
+from mesocircuit.realizations.compile import compile_maps
+from mesocircuit.core.errors import InputError
 from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
 from mesocircuit.synthesis.swing import swing_plant
 

@@ -13,8 +13,8 @@ import scipy.linalg
 control = pytest.importorskip("control")
 
 import mesocircuit as mc  # noqa: E402
-from mesocircuit.errors import InputError  # noqa: E402
-from mesocircuit.synthesis.plant_files import load_plant_file, save_plant_npz  # noqa: E402
+from mesocircuit.core.errors import InputError  # noqa: E402
+from mesocircuit.io.plant_files import load_plant_file, save_plant_npz  # noqa: E402
 
 DT = 0.1
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from mesocircuit.analysis import analyze
-from mesocircuit.compiler import compile_maps
+from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.graph import simulate_batch
 from mesocircuit.graph.export_dot import to_dot
 from mesocircuit.synthesis import RunSettings, SynthesisProblem, comm_latency, synthesize
@@ -136,7 +136,7 @@ def test_the_swing_grid_example_file_is_what_its_script_builds():
 @pytest.fixture(scope="module")
 def swing_spec(plant, tmp_path_factory):
     from mesocircuit.spec import spec_from_options
-    from mesocircuit.synthesis.plant_files import save_plant_npz
+    from mesocircuit.io.plant_files import save_plant_npz
 
     path = tmp_path_factory.mktemp("swing") / "swing6.npz"
     save_plant_npz(path, plant.A, plant.B, state_node=plant.state_node)

@@ -1,4 +1,4 @@
-"""Progress of long jobs inside the synthesis stage (mesocircuit/progress.py): columns or ADMM iterations done
+"""Progress of long jobs inside the synthesis stage (mesocircuit/core/progress.py): columns or ADMM iterations done
 with the time left, one line with the estimate once a job is projected past the threshold, nothing under
 --quiet, and nothing new for a short job at the default thresholds."""
 
@@ -6,9 +6,9 @@ import io
 
 import pytest
 
-import mesocircuit.progress as progress
+import mesocircuit.core.progress as progress
 from mesocircuit.cli import main
-from mesocircuit.progress import Progress
+from mesocircuit.core.progress import Progress
 
 
 @pytest.fixture

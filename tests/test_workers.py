@@ -8,7 +8,7 @@ import sys
 import textwrap
 from pathlib import Path
 
-from mesocircuit.workers import parallel_map
+from mesocircuit.core.workers import parallel_map
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -31,7 +31,7 @@ def test_results_and_progress_come_in_task_order_when_tasks_finish_out_of_order(
 def test_a_failing_task_raises_its_error_and_nothing_else_is_printed():
     script = textwrap.dedent("""
         import time
-        from mesocircuit.workers import parallel_map
+        from mesocircuit.core.workers import parallel_map
 
         def task(i):
             time.sleep(0.05)

@@ -19,7 +19,7 @@ import numpy as np
 
 from mesocircuit.analysis.structure import (Chains, Reachability, controller_edges, loop_summers, negative_inputs,
                                             reaches, trace_chains)
-from mesocircuit.errors import MesocircuitError
+from mesocircuit.core.errors import MesocircuitError
 from mesocircuit.graph.ir import EdgeClass, SignalGraph
 from mesocircuit.graph.kinds import Part, Storage, kind_is
 

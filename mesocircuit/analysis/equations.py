@@ -17,10 +17,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from mesocircuit.analysis.structure import check_maps, loop_summers, trace_chains
-from mesocircuit.errors import GraphError, InputError, SizeError
+from mesocircuit.core.errors import GraphError, InputError, SizeError
 from mesocircuit.graph.ir import Role, SignalGraph
 from mesocircuit.graph.kinds import Evaluation, Part, kind_is, spec_of
-from mesocircuit.methods import Method
+from mesocircuit.core.methods import Method
 
 __all__ = ["NodeEquations", "controller_equations", "symbolic_transfer_check", "SYMBOLIC_LIMIT"]
 

@@ -40,7 +40,7 @@ import scipy.sparse as sp
 
 from mesocircuit.analysis.structure import check_maps
 from mesocircuit.graph.ir import SignalGraph
-from mesocircuit.methods import Method
+from mesocircuit.core.methods import Method
 
 __all__ = ["HealthReport", "SpectralRadius", "implementation_health", "numerical_health",
            "spectral_radius_of", "companion_radius_of", "feasibility_defects", "DENSE_LIMIT", "RESIDUAL_NORM",
@@ -193,7 +193,7 @@ def _delta_report(method, residual_norm, delta_matrix, T: int, where: str, plant
 def _modal_delta(delta: SpectralRadius, delta_matrix, plant, where: str) -> SpectralRadius:
     """rho(Delta_T) exactly through the Fourier modes of the plant's node translation when Delta_T is
     block-circulant under it (analysis/health_modes.py); else `delta`, its note saying why."""
-    from mesocircuit.analysis.health_modes import modal_companion_radius
+    from mesocircuit.linalg.fourier_modes import modal_companion_radius
 
     modal = modal_companion_radius([sp.csr_array(delta_matrix)], plant)
     if modal.radius is None:
@@ -381,7 +381,7 @@ def companion_radius_of(D: list, scale: float | None = None, plant=None, owner=N
     head = f"companion of psi's history ({N} cells from {len(present)} nonzero D_k)"
     refused = ""
     if N > COMPANION_DENSE_LIMIT and plant is not None and FOURIER_MODES:
-        from mesocircuit.analysis.health_modes import modal_companion_radius
+        from mesocircuit.linalg.fourier_modes import modal_companion_radius
 
         modal = modal_companion_radius(D, plant, owner)
         if modal.radius is not None:

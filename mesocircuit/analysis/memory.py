@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from mesocircuit.analysis.structure import Chains, root_state, trace_chains
-from mesocircuit.arrays import unique
-from mesocircuit.errors import InputError
+from mesocircuit.core.arrays import unique
+from mesocircuit.core.errors import InputError
 from mesocircuit.graph.ir import SignalGraph
 from mesocircuit.graph.kinds import Storage, ValueKind, kind_is
 

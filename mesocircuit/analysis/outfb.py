@@ -18,7 +18,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.analysis.structure import trace_chains
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 from mesocircuit.graph.execute import lower
 from mesocircuit.graph.ir import EdgeClass, Role, SignalGraph
 from mesocircuit.graph.kinds import Evaluation, Part, Storage, ValueKind, kind_is
@@ -390,7 +390,7 @@ def outfb_report_dict(compiled, analysis: OutfbAnalysis | None = None) -> dict:
     import json
 
     from mesocircuit.analysis.report import json_number as num
-    from mesocircuit.synthesis.output_feedback import EQUATION_NAMES
+    from mesocircuit.synthesis.outfb.solve import EQUATION_NAMES
 
     graph, maps = compiled.graph, compiled.maps
     plant, meas, prob = maps.plant, maps.measurement, maps.problem
@@ -521,7 +521,7 @@ def outfb_check_lines(graph: SignalGraph, data: dict, shown: str) -> list:
 
 def outfb_html_rows(data: dict) -> list:
     """The notebook's table rows (Result._repr_html_) of outfb_report_dict's JSON report: its own pathway names."""
-    from mesocircuit.display import short_nodes as _nodes, short_number as _g   # as the notebook formats them
+    from mesocircuit.core.display import short_nodes as _nodes, short_number as _g   # as the notebook formats them
 
     pw = data["pathways"]
     rows = [("pathways (allowed / realized)",)]
@@ -541,7 +541,7 @@ def outfb_html_rows(data: dict) -> list:
 # this realization's passes, as the consumers ask them (realizations/base.py hook_for): the run's analysis, the
 # text and JSON reports of a compiled controller, the report and the check lines of a graph on its own
 def _register() -> None:
-    from mesocircuit.methods import Realization
+    from mesocircuit.core.methods import Realization
     from mesocircuit.realizations.base import register_hook
 
     for consumer, function in (("analysis.analyze", analyze_outfb), ("analysis.report_text", outfb_report),

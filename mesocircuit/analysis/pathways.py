@@ -19,11 +19,11 @@ import scipy.sparse as sp
 
 from mesocircuit.analysis.classify import EdgeClassification, classify_edges
 from mesocircuit.analysis.structure import Chains, check_maps, trace_chains
-from mesocircuit.arrays import unique
-from mesocircuit.errors import InputError
+from mesocircuit.core.arrays import unique
+from mesocircuit.core.errors import InputError
 from mesocircuit.graph.ir import EdgeClass, SignalGraph
 from mesocircuit.graph.kinds import ValueKind, kind_is
-from mesocircuit.methods import METHODS, Method, Realization
+from mesocircuit.core.methods import METHODS, Method, Realization
 
 __all__ = ["PathwayCounts", "count_pathways", "PATHWAYS", "ifp_ratio"]
 

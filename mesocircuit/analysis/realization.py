@@ -12,11 +12,11 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.analysis.structure import check_maps
-from mesocircuit.arrays import unique
-from mesocircuit.errors import InputError
+from mesocircuit.core.arrays import unique
+from mesocircuit.core.errors import InputError
 from mesocircuit.graph.execute import lower, run_steps
 from mesocircuit.graph.ir import SignalGraph
-from mesocircuit.methods import Method
+from mesocircuit.core.methods import Method
 
 __all__ = ["RealizationReport", "check_realization"]
 

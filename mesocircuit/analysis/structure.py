@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.arrays import concat_ranges, unique
-from mesocircuit.errors import InputError
+from mesocircuit.core.arrays import concat_ranges, unique
+from mesocircuit.core.errors import InputError
 from mesocircuit.graph.ir import SignalGraph
 from mesocircuit.graph.kinds import Evaluation, Part, Storage, kind_is
 

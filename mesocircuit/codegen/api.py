@@ -17,7 +17,7 @@ from mesocircuit.codegen.emit_nodes import emit_per_node
 from mesocircuit.codegen.emit_table import emit_table
 from mesocircuit.codegen.program import NodePrograms, build_programs
 from mesocircuit.codegen.resources import ResourceReport, format_resources, resource_report
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 from mesocircuit.realizations.base import hook_for
 
 __all__ = ["GeneratedCode", "generate", "codegen", "choose_variant", "VARIANTS", "PER_NODE_LIMIT"]
@@ -60,7 +60,7 @@ def choose_variant(variant: str, n_nodes: int) -> str:
 
 
 def _graph_of(compiled):
-    from mesocircuit.compiler import CompiledController
+    from mesocircuit.realizations.compile import CompiledController
     from mesocircuit.graph.ir import SignalGraph
 
     if isinstance(compiled, CompiledController):
@@ -187,7 +187,7 @@ def codegen(compiled, out_dir, variant: str = "auto", float32: bool = False, hor
         files = {**code.files, "resources.json": _report_text(report)}
         code = GeneratedCode(files=files, resources=report, programs=code.programs, variant=code.variant,
                              seconds=code.seconds)
-    from mesocircuit.atomic_io import atomic_write_all
+    from mesocircuit.io.atomic import atomic_write_all
 
     try:
         out.mkdir(exist_ok=True)

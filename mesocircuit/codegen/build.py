@@ -10,9 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
-from mesocircuit.arrays import unique
+from mesocircuit.core.arrays import unique
 from mesocircuit.codegen.meta import plant_facts
-from mesocircuit.errors import InputError, MesocircuitError
+from mesocircuit.core.errors import InputError, MesocircuitError
 from mesocircuit.graph.execute import simulate_batch
 from mesocircuit.graph.ir import SignalGraph
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from mesocircuit.codegen.cfmt import BANNER, Real, c_array, preamble
 from mesocircuit.codegen.program import NONE, NodePrograms, Terms
-from mesocircuit.errors import SizeError
+from mesocircuit.core.errors import SizeError
 
 __all__ = ["emit_table", "table_bytes_per_node"]
 

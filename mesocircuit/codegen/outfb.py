@@ -38,7 +38,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.codegen.cfmt import BANNER, Real, c_array, literal
-from mesocircuit.errors import InputError, MesocircuitError
+from mesocircuit.core.errors import InputError, MesocircuitError
 
 __all__ = ["generate_outfb", "write_outfb", "codegen_outfb", "run_outfb_binary", "outfb_float32_error",
            "GeneratedOutfb", "OUTFB_BINARY"]
@@ -51,7 +51,7 @@ _SRC_BETA, _SRC_Y = 0, 1
 
 def _graph_of(compiled):
     from mesocircuit.graph.ir import SignalGraph
-    from mesocircuit.compiler.lower import CompiledController
+    from mesocircuit.realizations.compile import CompiledController
 
     graph = compiled.graph if isinstance(compiled, CompiledController) else compiled
     if not isinstance(graph, SignalGraph):
@@ -381,7 +381,7 @@ def codegen_outfb(compiled, out_dir, variant: str = "auto", float32: bool = Fals
     goes into resources.json and the summary; nothing is written when any step fails."""
     from dataclasses import replace
 
-    from mesocircuit.atomic_io import atomic_write_all
+    from mesocircuit.io.atomic import atomic_write_all
     from mesocircuit.codegen.api import _check_out_dir
 
     out = _check_out_dir(out_dir)
@@ -460,7 +460,7 @@ def outfb_float32_error(folder, graph, steps: int | None = None) -> dict:
 
 
 def _register() -> None:
-    from mesocircuit.methods import Realization
+    from mesocircuit.core.methods import Realization
     from mesocircuit.realizations.base import register_hook
 
     register_hook(Realization.OUTPUT_FEEDBACK, "codegen.generate", _generate)

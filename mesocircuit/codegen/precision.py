@@ -11,7 +11,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from mesocircuit.codegen.program import NONE, NodePrograms, Terms
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 from mesocircuit.graph.ir import SignalGraph
 from mesocircuit.graph.kinds import GAIN_LETTER, Role, ValueKind, kind_is
 

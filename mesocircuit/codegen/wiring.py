@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mesocircuit.codegen.meta import PlantFacts, plant_facts
-from mesocircuit.errors import GraphError, InputError
+from mesocircuit.core.errors import GraphError, InputError
 from mesocircuit.graph.execute import delay_free_schedule
 from mesocircuit.graph.ir import SignalGraph
 from mesocircuit.graph.kinds import kind_is

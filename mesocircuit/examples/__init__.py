@@ -62,7 +62,7 @@ def example_path(name: str = "paper_ring.toml") -> Path:
     >>> mc.example_path("paper_ring").is_file()
     True
     """
-    from mesocircuit.errors import InputError
+    from mesocircuit.core.errors import InputError
 
     if not isinstance(name, str):
         raise TypeError(f"example_path needs the example's name as a str, got {type(name).__name__}")

@@ -22,7 +22,7 @@ from pathlib import Path
 import networkx as nx
 import numpy as np
 
-from mesocircuit.synthesis.plant_files import save_plant_npz
+from mesocircuit.io.plant_files import save_plant_npz
 from mesocircuit.synthesis.swing import swing_plant
 
 HERE = Path(__file__).resolve().parent

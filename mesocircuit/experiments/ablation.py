@@ -17,8 +17,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mesocircuit.arrays import unique
-from mesocircuit.errors import InputError
+from mesocircuit.core.arrays import unique
+from mesocircuit.core.errors import InputError
 from mesocircuit.experiments.loop import (COMPANION_LIMIT, ImplementedLoop, RemovalSet, companion_radius,
                                           implemented_loop, sparse_companion_radius, zeros_radius)
 from mesocircuit.graph.edit import remove_blocks
@@ -302,7 +302,7 @@ def ablate_blocks(target, removals: dict, *, maps=None, max_horizon: int = MAX_H
 
 def _evaluate(graph, maps, loop, entries, max_horizon, start, design=None) -> AblationResult:
     from mesocircuit.analysis.health import numerical_health
-    from mesocircuit.threads import one_blas_thread
+    from mesocircuit.core.threads import one_blas_thread
 
     index_of = {int(b): i for i, b in enumerate(loop.gain_block)}
     removals = [_removal(loop, entry.gains, index_of) for entry in entries]
@@ -347,8 +347,8 @@ def check_ablation_size(n_states: int, n_inputs: int, horizon: int, limit: int |
     spectral elements and frequency samples grow as n^2 (the experiment is for networks of a few
     hundred states). `limit` defaults to the smaller of SPECTRA_BUDGET and the memory available now.
     Returns the estimate in bytes. Called before anything is synthesized or allocated."""
-    from mesocircuit.compiler.size import available_memory, check_horizon
-    from mesocircuit.errors import SizeError
+    from mesocircuit.realizations.size import available_memory, check_horizon
+    from mesocircuit.core.errors import SizeError
 
     n, m, T = int(n_states), int(n_inputs), int(horizon)
     check_horizon(T)
@@ -372,7 +372,7 @@ def check_ablation_size(n_states: int, n_inputs: int, horizon: int, limit: int |
 def _graph_of(target, maps=None):
     """(graph, maps) of an ablation target, each size-checked before the loop is built (a Spec before
     it is synthesized); the maps supply the cost weights."""
-    from mesocircuit.compiler import CompiledController
+    from mesocircuit.realizations.compile import CompiledController
 
     if isinstance(target, SignalGraph):
         graph = target
@@ -381,13 +381,13 @@ def _graph_of(target, maps=None):
     elif hasattr(target, "compiled") and isinstance(getattr(target, "compiled"), CompiledController):
         graph, maps = target.compiled.graph, target.compiled.maps if maps is None else maps
     else:
-        from mesocircuit.controller import compile_spec
+        from mesocircuit.spec.controller import compile_spec
         from mesocircuit.spec import Spec
 
         if not isinstance(target, Spec):
             raise TypeError(f"ablate needs a Spec, a PipelineResult, a CompiledController or a SignalGraph, "
                             f"got {type(target).__name__}")
-        from mesocircuit.methods import Method
+        from mesocircuit.core.methods import Method
 
         if target.problem.method != Method.SLS:
             raise InputError(f"ablation removes internal feedback pathways, which only SLS controllers have; the "

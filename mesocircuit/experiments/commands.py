@@ -6,9 +6,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from mesocircuit.display import display_path
-from mesocircuit.errors import InputError
-from mesocircuit.outputs import check_outputs
+from mesocircuit.core.display import display_path
+from mesocircuit.core.errors import InputError
+from mesocircuit.io.outputs import check_outputs
 
 __all__ = ["add_parsers", "COMMANDS"]
 
@@ -65,7 +65,7 @@ def _check_figure_folder(folder, flag: str) -> None:
 def _write_unit(payloads: dict, folders) -> None:
     """Create the figure folders, write every payload as one unit; on failure remove the folders this
     call created (nothing is left behind)."""
-    from mesocircuit.outputs import write_all
+    from mesocircuit.io.outputs import write_all
 
     created = []
     for folder in folders:
@@ -86,7 +86,7 @@ def _write_unit(payloads: dict, folders) -> None:
 
 def _cmd_ablate(args) -> int:
     from mesocircuit.experiments.ablation import ablate, check_ablation_size
-    from mesocircuit.outputs import run_inputs
+    from mesocircuit.io.outputs import run_inputs
 
     spec = _spec_from_args(args)
     if args.json:
@@ -94,9 +94,9 @@ def _cmd_ablate(args) -> int:
     if args.figure:
         _check_figure_folder(args.figure, "--figure")
     groups = tuple(g.strip() for g in args.groups.split(",") if g.strip())
-    from mesocircuit.controller import compile_spec
-    from mesocircuit.methods import Method
-    from mesocircuit.progress import Stages
+    from mesocircuit.spec.controller import compile_spec
+    from mesocircuit.core.methods import Method
+    from mesocircuit.core.progress import Stages
 
     if spec.problem.method != Method.SLS:
         ablate(spec, groups=groups)  # refuses it, with the reason (only SLS has internal feedback pathways)
@@ -156,7 +156,7 @@ def _verdict(e) -> str:
 
 def _cmd_sweep(args) -> int:
     from mesocircuit.experiments.sweeps import parse_vary, rows_to_csv, rows_to_json, sweep
-    from mesocircuit.outputs import run_inputs
+    from mesocircuit.io.outputs import run_inputs
 
     spec = _spec_from_args(args)
     if not args.vary:

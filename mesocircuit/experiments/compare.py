@@ -52,7 +52,7 @@ import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 
 __all__ = ["Comparison", "compare", "compare_maps", "output_feedback_row", "implemented_h2_of", "COMPARE_SCHEMA",
            "ROW_KEYS", "add_parser", "cmd_compare"]
@@ -246,8 +246,8 @@ def compare(spec, realizations=None, output_feedback: bool | None = None) -> Com
     >>> [row["realization"] for row in comparison.rows]
     ['patch', 'wires', 'broadcast', 'plant-model']
     """
-    from mesocircuit.controller import synthesize_spec
-    from mesocircuit.methods import DEFAULT_REALIZATION, SLS_REALIZATIONS, Method, realization_of
+    from mesocircuit.spec.controller import synthesize_spec
+    from mesocircuit.core.methods import DEFAULT_REALIZATION, SLS_REALIZATIONS, Method, realization_of
     from mesocircuit.spec import Spec, load_spec
 
     if isinstance(spec, (str, Path)):
@@ -335,9 +335,9 @@ def _with_refined(result: Comparison, refined, tol, chosen) -> Comparison:
 def _with_output_feedback(result: Comparison, spec) -> Comparison:
     """`result` with the output-feedback row of the spec's plant and constraints appended (or refused,
     with the reason, where no such design exists)."""
-    from mesocircuit.errors import InfeasibleError
-    from mesocircuit.controller import output_feedback_measurement
-    from mesocircuit.synthesis.output_feedback import synthesize_output_feedback
+    from mesocircuit.core.errors import InfeasibleError
+    from mesocircuit.spec.controller import output_feedback_measurement
+    from mesocircuit.synthesis.outfb.solve import synthesize_output_feedback
 
     values = spec.values
     meas = output_feedback_measurement(spec, values.get("synthesis.sensed"),
@@ -375,10 +375,10 @@ def _output_feedback_row(maps, tol: float | None = None) -> tuple:
     import numpy as np
 
     from mesocircuit.analysis.outfb import outfb_memory, outfb_pathways
-    from mesocircuit.compiler import DEFAULT_TOL
+    from mesocircuit.realizations.compile import DEFAULT_TOL
     from mesocircuit.graph.ir import Role
     from mesocircuit.graph.kinds import ValueKind, kind_is
-    from mesocircuit.compiler import compile_maps
+    from mesocircuit.realizations.compile import compile_maps
     from mesocircuit.realizations import realization_of_graph
 
     compiled = compile_maps(maps, tol=DEFAULT_TOL if tol is None else tol)
@@ -419,8 +419,8 @@ def compare_maps(maps, tol: float | None = None, realizations=None) -> Compariso
     from mesocircuit.analysis import analyze
     from mesocircuit.analysis.health import numerical_health
     from mesocircuit.analysis.report import sensor_sharing
-    from mesocircuit.compiler import DEFAULT_TOL, compile_maps
-    from mesocircuit.methods import DEFAULT_REALIZATION, SLS_REALIZATIONS, Method
+    from mesocircuit.realizations.compile import DEFAULT_TOL, compile_maps
+    from mesocircuit.core.methods import DEFAULT_REALIZATION, SLS_REALIZATIONS, Method
 
     method = Method(maps.method)
     chosen = realizations if realizations is not None else (
@@ -463,7 +463,7 @@ def compare_maps(maps, tol: float | None = None, realizations=None) -> Compariso
 
 def _problem_text(p) -> str:
     """The design's parameters in the report's words (method, T, d, c, a, s, FIR)."""
-    from mesocircuit.methods import Method
+    from mesocircuit.core.methods import Method
 
     if Method(p.method) == Method.LQR:
         return f"lqr (T = {p.T} listed)"
@@ -664,9 +664,9 @@ def add_parser(sub, add_problem_flags) -> None:
 
 
 def cmd_compare(args) -> int:
-    from mesocircuit.atomic_io import atomic_write_all, check_output_path, refuse_inputs
-    from mesocircuit.display import display_path
-    from mesocircuit.outputs import run_inputs
+    from mesocircuit.io.atomic import atomic_write_all, check_output_path, refuse_inputs
+    from mesocircuit.core.display import display_path
+    from mesocircuit.io.outputs import run_inputs
     from mesocircuit.spec.flags import spec_from_args
 
     spec = spec_from_args(args, "compare", args.spec)

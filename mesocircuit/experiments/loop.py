@@ -23,8 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.arrays import unique
-from mesocircuit.errors import InputError
+from mesocircuit.core.arrays import unique
+from mesocircuit.core.errors import InputError
 from mesocircuit.graph.ir import SignalGraph
 
 __all__ = ["ImplementedLoop", "implemented_loop", "implemented_h2", "RemovalSet", "companion_radius", "simulated_h2",
@@ -360,7 +360,7 @@ def companion_radius(D: np.ndarray) -> np.ndarray:
     comp[:, :n, :] = -np.concatenate(list(np.moveaxis(D, 1, 0)), axis=2)
     if T > 1:
         comp[:, n:, :-n] = np.eye(n * (T - 1))
-    from mesocircuit.threads import one_blas_thread
+    from mesocircuit.core.threads import one_blas_thread
 
     with one_blas_thread():   # the same bits whatever thread pool the caller set up
         return np.abs(np.linalg.eigvals(comp)).max(axis=1)
@@ -407,7 +407,7 @@ def zeros_radius(s_time: np.ndarray, floor: float = 1e-13, limit: int = 400) -> 
 def implemented_h2(graph: SignalGraph, maps=None, max_horizon: int = 16384, tol: float = 1e-10) -> float | None:
     """H2 cost of the implemented loop (None when it is not internally stable): the frequency-domain
     sum over N points, N doubled until the N/2 result agrees to `tol`."""
-    from mesocircuit.threads import one_blas_thread
+    from mesocircuit.core.threads import one_blas_thread
 
     loop = implemented_loop(graph, maps)
     with one_blas_thread():

@@ -26,7 +26,7 @@ LINK_DECADES = 2.0
 
 def write_figure(fig: Figure, out_dir, name: str, dpi: int = 150) -> list[Path]:
     """Render `fig` to out_dir/name.png and .svg (both rendered before either is written)."""
-    from mesocircuit.atomic_io import atomic_write_all
+    from mesocircuit.io.atomic import atomic_write_all
 
     out_dir = Path(out_dir)
     payloads = {out_dir / f"{name}.{fmt}": _render(fig, fmt, dpi) for fmt in ("png", "svg")}

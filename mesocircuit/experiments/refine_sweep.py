@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mesocircuit.errors import InputError, MesocircuitError
+from mesocircuit.core.errors import InputError, MesocircuitError
 
 __all__ = ["RefineSweep", "refine_sweep", "DEFAULT_WEIGHTS"]
 
@@ -66,7 +66,7 @@ def _circuit(maps, tol) -> dict:
     from mesocircuit.analysis import analyze
     from mesocircuit.analysis.health import numerical_health
     from mesocircuit.analysis.report import sensor_sharing
-    from mesocircuit.compiler import compile_maps
+    from mesocircuit.realizations.compile import compile_maps
 
     compiled = compile_maps(maps, tol=tol)
     report = analyze(compiled.graph, maps, realization=False)
@@ -124,7 +124,7 @@ def refine_sweep(maps, order: int = 2, objective: str = "group", weights=DEFAULT
     >>> sweep.rows[0]["memory"] < sweep.target["memory"]
     True
     """
-    from mesocircuit.compiler import DEFAULT_TOL
+    from mesocircuit.realizations.compile import DEFAULT_TOL
     from mesocircuit.synthesis.refine import RefineProblem, refine_controller
 
     weights = tuple(float(w) for w in weights)

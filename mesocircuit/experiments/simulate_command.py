@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 
 __all__ = ["add_parser", "cmd_simulate", "FIGURE_SUFFIXES"]
 
@@ -49,9 +49,9 @@ def _whole(text: str) -> int:
 
 
 def cmd_simulate(args) -> int:
-    from mesocircuit.display import display_path
-    from mesocircuit.outputs import check_outputs, run_inputs, write_all
-    from mesocircuit.progress import Stages
+    from mesocircuit.core.display import display_path
+    from mesocircuit.io.outputs import check_outputs, run_inputs, write_all
+    from mesocircuit.core.progress import Stages
     from mesocircuit.spec.flags import spec_from_args
 
     spec = spec_from_args(args, "simulate", args.spec)
@@ -99,16 +99,16 @@ def cmd_simulate(args) -> int:
 
 
 def _state_feedback_graph(spec, stages):
-    from mesocircuit.controller import compile_spec
+    from mesocircuit.spec.controller import compile_spec
 
     return compile_spec(spec, stages=stages).graph
 
 
 def _output_feedback_graph(spec, stages):
     """The output-feedback controller of `spec` (its sensed nodes or its plant file's C, its noises)."""
-    from mesocircuit.controller import output_feedback_measurement
-    from mesocircuit.compiler import compile_maps
-    from mesocircuit.synthesis.output_feedback import synthesize_output_feedback
+    from mesocircuit.spec.controller import output_feedback_measurement
+    from mesocircuit.realizations.compile import compile_maps
+    from mesocircuit.synthesis.outfb.solve import synthesize_output_feedback
 
     meas = output_feedback_measurement(spec, spec.values.get("synthesis.sensed"),
                                        sigma_v=spec.values["synthesis.measurement_noise"],

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from mesocircuit.analysis.health import UNCHECKED_HINT, radius_text
-from mesocircuit.errors import MesocircuitError
+from mesocircuit.core.errors import MesocircuitError
 
 __all__ = ["CheckedRemedy", "StabilityAdvice", "stability_advice", "NOT_MEANINGFUL", "ADVICE_MAX_STATES",
            "unstable_warning", "warning_block", "outfb_finding", "checked_warning", "UNCHECKED_HINT"]
@@ -125,7 +125,7 @@ def checked_warning(spec, health, fact: str | None = None, meas=None, advice: St
 
 def _candidates(problem) -> list:
     """(parameter, value, flag, changes) one at a time, mildest first per axis."""
-    from mesocircuit.compiler.size import MAX_HORIZON
+    from mesocircuit.realizations.size import MAX_HORIZON
 
     out = []
     T = int(problem.T)
@@ -189,11 +189,11 @@ def _health_of(spec, problem, meas):
     from mesocircuit.analysis.health import numerical_health
 
     if meas is None:
-        from mesocircuit.controller import compile_spec
+        from mesocircuit.spec.controller import compile_spec
 
         return numerical_health(compile_spec(spec, problem=problem).graph)
-    from mesocircuit.compiler import compile_maps
-    from mesocircuit.synthesis.output_feedback import synthesize_output_feedback
+    from mesocircuit.realizations.compile import compile_maps
+    from mesocircuit.synthesis.outfb.solve import synthesize_output_feedback
 
     maps = synthesize_output_feedback(spec.plant, problem, meas)
     return numerical_health(compile_maps(maps, tol=spec.compile_tol).graph)

@@ -29,7 +29,7 @@ import time
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
-from mesocircuit.errors import InfeasibleError, InputError, MesocircuitError
+from mesocircuit.core.errors import InfeasibleError, InputError, MesocircuitError
 
 __all__ = ["SweepResult", "sweep", "tolerance_price", "evaluate_point", "parse_vary", "rows_to_csv", "rows_to_json", "COLUMNS", "EXTRA_COLUMNS"]
 
@@ -185,7 +185,7 @@ def _advice(keys, rows, specs) -> dict | None:
     for row, point_spec in zip(rows, specs):
         if row.get("stable") is False:
             from mesocircuit.analysis.health import numerical_health
-            from mesocircuit.controller import compile_spec
+            from mesocircuit.spec.controller import compile_spec
             from mesocircuit.experiments.stability import checked_warning
 
             built = compile_spec(point_spec)
@@ -249,7 +249,7 @@ def _run(specs, price: bool, workers, progress: bool | None) -> list[dict]:
         bar.update()
         done[0] += 1
         if lines:
-            from mesocircuit.progress import stage_line
+            from mesocircuit.core.progress import stage_line
 
             state = "feasible" if row.get("feasible") else f"infeasible [{row.get('cause')}]"
             stage_line(f"sweep: point {done[0]} of {len(specs)} done ({state})", row.get("seconds"))
@@ -267,7 +267,7 @@ def _run(specs, price: bool, workers, progress: bool | None) -> list[dict]:
                 rows.append(evaluate_point(s, price))
                 finished(rows[-1])
             return rows
-        from mesocircuit.workers import parallel_map
+        from mesocircuit.core.workers import parallel_map
 
         # worker processes that die with this one (a killed sweep leaves none running)
         workers = (os.cpu_count() or 1) if n_jobs < 0 else n_jobs
@@ -278,7 +278,7 @@ def _run(specs, price: bool, workers, progress: bool | None) -> list[dict]:
 
 def evaluate_point(spec, price: bool = False) -> dict:
     """One row: synthesize, compile and count; an error at this point becomes the row's cause."""
-    from mesocircuit.controller import compile_spec
+    from mesocircuit.spec.controller import compile_spec
 
     t0 = time.perf_counter()
     try:
@@ -330,8 +330,8 @@ def tolerance_price(spec, tols: Sequence[float] = tuple(10.0 ** e for e in range
     >>> rows[1]["memory_total"] < rows[0]["memory_total"]       # a coarser tolerance keeps less memory
     True
     """
-    from mesocircuit.controller import compile_spec, synthesize_spec
-    from mesocircuit.methods import Method
+    from mesocircuit.spec.controller import compile_spec, synthesize_spec
+    from mesocircuit.core.methods import Method
     from mesocircuit.pipeline import implemented_h2_of
 
     maps = synthesize_spec(spec)
@@ -349,7 +349,7 @@ def tolerance_price(spec, tols: Sequence[float] = tuple(10.0 ** e for e in range
 def _row(spec, built, price: bool, full_h2: float | None = None) -> dict:
     """The columns of one compiled point (`built`: compile_spec's result for `spec`)."""
     from mesocircuit.analysis import count_pathways, memory
-    from mesocircuit.methods import Method
+    from mesocircuit.core.methods import Method
 
     row = {c: None for c in COLUMNS + EXTRA_COLUMNS + HEALTH_COLUMNS + (PRICE_COLUMNS if price else ())}
     maps, compiled = built.maps, built.compiled
@@ -373,7 +373,7 @@ def _row(spec, built, price: bool, full_h2: float | None = None) -> dict:
         row.update(actuators_kept=int(maps.rfd.kept.size), kept_nodes=[int(v) for v in maps.rfd.kept_nodes],
                    penalized_h2=_finite(maps.rfd.penalized_h2))
     if price and maps.method == Method.SLS and maps.n_states <= PRICE_MAX_STATES:
-        from mesocircuit.controller import compile_spec
+        from mesocircuit.spec.controller import compile_spec
         from mesocircuit.pipeline import implemented_h2_of   # any realization (plant-model: its own loop)
 
         at_tol = implemented_h2_of(compiled)

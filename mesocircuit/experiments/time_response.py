@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 from mesocircuit.graph.ir import SignalGraph
 
 __all__ = ["TimeResponse", "DISTURBANCES", "time_response", "disturbance_sequence", "parse_nodes",

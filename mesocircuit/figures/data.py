@@ -13,11 +13,11 @@ from typing import Mapping
 import numpy as np
 
 from mesocircuit.analysis import MemoryPatch, memory_patch
-from mesocircuit.compiler import CompiledController
-from mesocircuit.controller import compile_spec, synthesize_spec
-from mesocircuit.errors import InfeasibleError, InputError, SolverError
+from mesocircuit.realizations.compile import CompiledController
+from mesocircuit.spec.controller import compile_spec, synthesize_spec
+from mesocircuit.core.errors import InfeasibleError, InputError, SolverError
 from mesocircuit.graph.execute import simulate
-from mesocircuit.methods import METHOD_TITLES, METHODS, Method
+from mesocircuit.core.methods import METHOD_TITLES, METHODS, Method
 from mesocircuit.spec import Spec
 from mesocircuit.synthesis import ClosedLoopMaps
 

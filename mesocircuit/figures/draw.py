@@ -17,11 +17,11 @@ from matplotlib.patches import Patch, Rectangle  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from mesocircuit.analysis.report import short_list  # noqa: E402
-from mesocircuit.atomic_io import atomic_write_all  # noqa: E402
+from mesocircuit.io.atomic import atomic_write_all  # noqa: E402
 from mesocircuit.figures.data import FigureData, FigureSet, RatioPoint, _ordinal, figure_data  # noqa: E402
 from mesocircuit.graph.kinds import EdgeClass  # noqa: E402
 from mesocircuit.graph.styles import EDGE_CLASS_STYLE  # noqa: E402
-from mesocircuit.methods import METHOD_TITLES, METHODS, Method  # noqa: E402
+from mesocircuit.core.methods import METHOD_TITLES, METHODS, Method  # noqa: E402
 from mesocircuit.spec import Spec  # noqa: E402
 
 __all__ = ["write_figures", "draw_impulse", "draw_sparsity", "draw_memory_patch", "draw_ratio", "draw_tolerance_price",

@@ -11,7 +11,7 @@ from matplotlib.colors import LogNorm
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 from mesocircuit.figures.render import plain_text
 
 __all__ = ["draw_time_response", "LINES_SHOWN", "HEAT_FLOOR"]

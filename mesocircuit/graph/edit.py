@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 from mesocircuit.graph.ir import GraphBuilder, Role, SignalGraph
 from mesocircuit.graph.kinds import Evaluation, Part, kind_is
 

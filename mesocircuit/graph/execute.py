@@ -15,11 +15,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 from mesocircuit.graph.ir import SignalGraph
 from mesocircuit.graph.kinds import kind_is
 from mesocircuit.graph.loops import delay_free_schedule
-from mesocircuit.graph.lowering import LoweredGraph, closed_loop, lower, traced_blocks
+from mesocircuit.graph.step_matrices import LoweredGraph, closed_loop, lower, traced_blocks
 
 __all__ = ["Trace", "LoweredGraph", "simulate", "simulate_batch", "lower", "delay_free_schedule", "EXECUTORS",
            "run_steps"]

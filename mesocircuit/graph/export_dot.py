@@ -15,13 +15,13 @@ from pathlib import Path
 import graphviz
 import numpy as np
 
-from mesocircuit.arrays import unique
-from mesocircuit.errors import InputError, MesocircuitError
-from mesocircuit.atomic_io import atomic_write
+from mesocircuit.core.arrays import unique
+from mesocircuit.core.errors import InputError, MesocircuitError
+from mesocircuit.io.atomic import atomic_write
 from mesocircuit.graph.ir import BlockKind, EdgeClass, Role, SignalGraph
 from mesocircuit.graph.kinds import GAIN_LETTER, Evaluation, Inputs, Part, Storage, ValueKind, kind_is, spec_of
 from mesocircuit.graph.styles import EDGE_CLASS_STYLE
-from mesocircuit.methods import Method
+from mesocircuit.core.methods import Method
 
 __all__ = ["to_dot", "render_svg", "svg_bytes", "graphviz_pure_executable", "write_dot", "EDGE_STYLE", "MAX_NETWORK_NODES",
            "MAX_LABELLED_LINKS"]

@@ -64,10 +64,10 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.atomic_io import atomic_write
-from mesocircuit.bounded_read import read_bounded
-from mesocircuit.display import EXCERPT_CHARS, display_path, excerpt
-from mesocircuit.errors import GraphError, InputError
+from mesocircuit.io.atomic import atomic_write
+from mesocircuit.io.bounded_read import read_bounded
+from mesocircuit.core.display import EXCERPT_CHARS, display_path, excerpt
+from mesocircuit.core.errors import GraphError, InputError
 from mesocircuit.graph.ir import _BLOCK_DTYPES, _EDGE_DTYPES, BlockKind, EdgeClass, GraphBuilder, Role, SignalGraph
 from mesocircuit.graph.kinds import kind_names, listed_kind_names
 from mesocircuit.graph.meta import PlantInfo, Provenance
@@ -174,7 +174,7 @@ def write_graph_json(graph: SignalGraph, path) -> Path:
 
 def read_graph_json(path) -> SignalGraph:
     """Read a graph written by write_graph_json (bounds in the module docstring)."""
-    from mesocircuit.memory import available_memory
+    from mesocircuit.core.memory import available_memory
 
     path = Path(path)
     shown = display_path(path)

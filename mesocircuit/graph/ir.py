@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mesocircuit.errors import GraphError
+from mesocircuit.core.errors import GraphError
 from mesocircuit.graph.kinds import GAIN_LETTER, BlockKind, EdgeClass, Role, check_codes, kind_is, per_kind, spec_of
 from mesocircuit.graph.meta import PlantInfo, Provenance
 

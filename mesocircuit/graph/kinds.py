@@ -27,7 +27,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from mesocircuit.errors import GraphError
+from mesocircuit.core.errors import GraphError
 
 __all__ = ["BlockKind", "Role", "EdgeClass", "GAIN_LETTER", "BlockSpec", "BLOCK_SPECS", "spec_of",
            "register_kind", "unregister_kind", "kind_names", "listed_kind_names", "kind_is", "check_codes", "per_kind",

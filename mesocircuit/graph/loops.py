@@ -17,8 +17,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
-from mesocircuit.arrays import concat_ranges, unique
-from mesocircuit.errors import GraphError
+from mesocircuit.core.arrays import concat_ranges, unique
+from mesocircuit.core.errors import GraphError
 from mesocircuit.graph.ir import SignalGraph
 
 __all__ = ["PortLoop", "algebraic_loops", "delay_free_schedule", "port_graph"]

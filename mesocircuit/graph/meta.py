@@ -15,8 +15,8 @@ from dataclasses import dataclass, fields
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.errors import GraphError
-from mesocircuit.methods import LOCALITY_GRAPHS, METHODS, REALIZATIONS, Method
+from mesocircuit.core.errors import GraphError
+from mesocircuit.core.methods import LOCALITY_GRAPHS, METHODS, REALIZATIONS, Method
 
 __all__ = ["PlantInfo", "Provenance", "METHODS", "MAX_STEPS"]
 
@@ -128,7 +128,7 @@ class Provenance:
     tol: float | None = None
     gains_dropped: int | None = None
     realization_error: float | None = None
-    realization: str | None = None    # None: the method's default (patch for SLS); mesocircuit.methods
+    realization: str | None = None    # None: the method's default (patch for SLS); mesocircuit.core.methods
     locality_graph: str | None = None  # None: "undirected" (hops on the topology); "directed": along A's couplings
 
     def __post_init__(self):

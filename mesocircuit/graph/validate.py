@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mesocircuit.errors import GraphError
+from mesocircuit.core.errors import GraphError
 from mesocircuit.graph.kinds import BlockKind, Part, Role, check_codes, kind_is, spec_of
 from mesocircuit.graph.meta import MAX_STEPS, PlantInfo, Provenance
 

@@ -7,7 +7,7 @@ import os
 import time
 from pathlib import Path
 
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 
 __all__ = ["wants_partitions", "cmd_partitioned", "cmd_check_dir"]
 

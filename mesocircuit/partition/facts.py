@@ -14,10 +14,10 @@ import scipy.sparse as sp
 from mesocircuit.analysis import check_causality, classify_edges, memory
 from mesocircuit.analysis.realization import check_realization
 from mesocircuit.analysis.structure import trace_chains
-from mesocircuit.arrays import unique
+from mesocircuit.core.arrays import unique
 from mesocircuit.graph.ir import EdgeClass
 from mesocircuit.graph.kinds import ValueKind, kind_is
-from mesocircuit.methods import Method, Realization
+from mesocircuit.core.methods import Method, Realization
 
 __all__ = ["PartFacts", "part_facts", "owned_edges"]
 

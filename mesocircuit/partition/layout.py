@@ -20,7 +20,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 
 __all__ = ["Partition", "partition_nodes", "node_adjacency", "within"]
 

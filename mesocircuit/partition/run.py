@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mesocircuit.errors import InputError
-from mesocircuit.methods import Method
+from mesocircuit.core.errors import InputError
+from mesocircuit.core.methods import Method
 from mesocircuit.partition import shards as shard_io
 from mesocircuit.partition.layout import Partition, node_adjacency, partition_nodes
 from mesocircuit.partition.tasks import (Shared, compile_part, local_max_gain, local_part, part_cost, plan_solve,
@@ -134,7 +134,7 @@ def partitioned_compile(plant, problem, partitions: int, *, tol: float = 1e-10, 
                         lqr_reference: bool | None = None) -> PartitionedResult:
     """Synthesize, compile and analyse `plant` / `problem` in `partitions` parts on Dask (module
     docstring); write the sharded graph folder when `graph_dir` is given."""
-    from mesocircuit.compiler import check_tol
+    from mesocircuit.realizations.compile import check_tol
     from mesocircuit.synthesis.lqr_fourier import lqr_reference as lqr_ref
 
     tol = check_tol(tol)

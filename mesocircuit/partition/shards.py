@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 from mesocircuit.partition.tables import BLOCK_COLUMNS, EDGE_COLUMNS, EXTERNAL, PLANT
 
 __all__ = ["SCHEMA", "write_part", "temp_folder", "commit_folder", "read_part", "check_graph_dir", "boundary_rows",

@@ -18,10 +18,10 @@ import networkx as nx
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 from mesocircuit.graph.ir import GraphBuilder
 from mesocircuit.graph.meta import PlantInfo, Provenance
-from mesocircuit.methods import DEFAULT_REALIZATION, Method
+from mesocircuit.core.methods import DEFAULT_REALIZATION, Method
 from mesocircuit.partition.layout import Partition, within
 from mesocircuit.partition import facts as part_facts
 from mesocircuit.partition.tables import part_tables

@@ -9,9 +9,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mesocircuit.arrays import unique
-from mesocircuit.compiler.size import check_graph_size
-from mesocircuit.errors import GraphError
+from mesocircuit.core.arrays import unique
+from mesocircuit.realizations.size import check_graph_size
+from mesocircuit.core.errors import GraphError
 from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, Role
 from mesocircuit.realizations.base import Gains
 

@@ -25,9 +25,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.arrays import unique
-from mesocircuit.errors import InputError
-from mesocircuit.methods import DEFAULT_REALIZATION, Method, Realization, realization_of
+from mesocircuit.core.arrays import unique
+from mesocircuit.core.errors import InputError
+from mesocircuit.core.methods import DEFAULT_REALIZATION, Method, Realization, realization_of
 
 __all__ = ["Gains", "RealizationBase", "register", "realization_for", "realization_of_graph", "registered",
            "gains_from_blocks", "gain_blocks", "MAPS_PROTOCOL", "realization_for_maps", "check_closed_loop_maps",
@@ -278,7 +278,7 @@ def check_closed_loop_maps(maps) -> None:
 
 
 def _check_maps(maps) -> None:
-    from mesocircuit.compiler.size import check_horizon
+    from mesocircuit.realizations.size import check_horizon
 
     n, m = maps.n_states, maps.n_inputs
     check_horizon(maps.horizon)

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from mesocircuit.compiler.size import check_graph_size
+from mesocircuit.realizations.size import check_graph_size
 from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, Role
-from mesocircuit.methods import Realization
+from mesocircuit.core.methods import Realization
 from mesocircuit.realizations import _build
 from mesocircuit.realizations.base import Gains, register
 from mesocircuit.realizations.patch import SLSPatch, sls_frame

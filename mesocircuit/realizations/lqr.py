@@ -7,7 +7,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.graph.ir import BlockKind, EdgeClass, Role
-from mesocircuit.methods import Method, Realization
+from mesocircuit.core.methods import Method, Realization
 from mesocircuit.realizations import _build
 from mesocircuit.realizations._response import as_rows, run_response
 from mesocircuit.realizations.base import Gains, RealizationBase, register

@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 from mesocircuit.graph.ir import BlockKind, EdgeClass, Role
-from mesocircuit.methods import Method, Realization
+from mesocircuit.core.methods import Method, Realization
 from mesocircuit.realizations import _build
 from mesocircuit.realizations._response import as_rows, run_response
 from mesocircuit.realizations.base import Gains, RealizationBase, register

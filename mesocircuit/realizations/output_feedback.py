@@ -27,10 +27,10 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.arrays import unique
-from mesocircuit.errors import GraphError, InputError
+from mesocircuit.core.arrays import unique
+from mesocircuit.core.errors import GraphError, InputError
 from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, Role
-from mesocircuit.methods import Method, Realization
+from mesocircuit.core.methods import Method, Realization
 from mesocircuit.realizations import _build
 from mesocircuit.realizations.base import Gains, RealizationBase, gains_from_blocks, register, register_hook
 from mesocircuit.realizations.patch import gains_of_parts
@@ -217,7 +217,7 @@ def lower_output_feedback(b: GraphBuilder, maps, gains: Gains, plant_block: bool
     # s behind; M(k) reads beta(t + 1 - k) = lag k - 1 - s, L(k) y(t - k) = lag k - s of the sensed y (the supports
     # keep both >= the link latency)
     lag = np.where(on_beta, gains.k - 1, gains.k).astype(np.int64) - np.where(to_beta, 0, s)
-    from mesocircuit.compiler.size import check_graph_size
+    from mesocircuit.realizations.size import check_graph_size
 
     check_graph_size(problem, blocks=b.n_blocks + 3 * gains.size, edges=b.n_edges + 4 * gains.size,
                      gains=gains.size, candidates=gains.size + (b.provenance.gains_dropped or 0),
@@ -248,7 +248,7 @@ def lower_output_feedback(b: GraphBuilder, maps, gains: Gains, plant_block: bool
 def compile_output_feedback(maps, tol: float = DEFAULT_TOL, plant_block: bool = True):
     """Deprecated: `compile_maps(maps, tol, plant_block)` (the one compile entry, which finds this realization
     for OutputFeedbackMaps through the registry); state-feedback maps are refused here as before."""
-    from mesocircuit.compiler.lower import compile_maps
+    from mesocircuit.realizations.compile import compile_maps
 
     return compile_maps(maps, tol=tol, plant_block=plant_block, realization=Realization.OUTPUT_FEEDBACK.value)
 
@@ -413,7 +413,7 @@ class OutputFeedbackRealization(RealizationBase):
         if not hasattr(maps, "measurement"):
             raise InputError("the output-feedback realization builds OutputFeedbackMaps (synthesize_output_feedback);"
                              " these are state-feedback maps: choose realization patch, or feedback = 'output'")
-        from mesocircuit.compiler.size import check_horizon
+        from mesocircuit.realizations.size import check_horizon
 
         check_horizon(maps.horizon)
 

@@ -11,9 +11,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.arrays import unique
+from mesocircuit.core.arrays import unique
 from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, Role
-from mesocircuit.methods import Method, Realization
+from mesocircuit.core.methods import Method, Realization
 from mesocircuit.realizations import _build
 from mesocircuit.realizations._response import as_rows, run_response
 from mesocircuit.realizations.base import Gains, RealizationBase, register

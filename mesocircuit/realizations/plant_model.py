@@ -18,11 +18,11 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.arrays import unique
-from mesocircuit.compiler.size import check_graph_size
-from mesocircuit.errors import GraphError, InputError
+from mesocircuit.core.arrays import unique
+from mesocircuit.realizations.size import check_graph_size
+from mesocircuit.core.errors import GraphError, InputError
 from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, Role
-from mesocircuit.methods import Method, Realization
+from mesocircuit.core.methods import Method, Realization
 from mesocircuit.realizations import _build
 from mesocircuit.realizations._response import as_rows, run_response
 from mesocircuit.realizations.base import Gains, RealizationBase, gains_from_blocks, register
@@ -164,7 +164,7 @@ class SLSPlantModel(RealizationBase):
 
     def health(self, graph):
         from mesocircuit.analysis.health import open_loop_health, spectral_radius_of, _report
-        from mesocircuit.graph.lowering import lower
+        from mesocircuit.graph.step_matrices import lower
 
         plant = graph.plant
         model = model_gains(graph)

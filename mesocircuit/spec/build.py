@@ -11,8 +11,8 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any, Iterable, Mapping
 
-from mesocircuit.errors import InputError, SpecError
-from mesocircuit.methods import Method
+from mesocircuit.core.errors import InputError, SpecError
+from mesocircuit.core.methods import Method
 from mesocircuit.spec.schema import (PLANT_KINDS, REQUIRED, SCHEMA, TABLES, Key, applies, default_for, key,
                                      keys_of, lookup)
 from mesocircuit.spec.values import KeyProblem, check_64_bits, close_match
@@ -263,7 +263,7 @@ def _library_check(k: Key, value) -> None:
 
         RunSettings(**{k.name: value})
     elif k.dotted == "compile.tol":
-        from mesocircuit.compiler.lower import check_tol
+        from mesocircuit.realizations.compile import check_tol
 
         check_tol(value)  # an InputError, reported at the key by _Context.blame
 
@@ -300,7 +300,7 @@ def build(tables: Mapping[str, Mapping[str, Any]], source: str, locator, given_b
             check_growth(plant.A, problem.T)
     settings = RunSettings(**by_field["RunSettings"])
     if "realization" in chosen:   # one the method has (patch, wires, ... realize SLS only)
-        from mesocircuit.methods import realization_of
+        from mesocircuit.core.methods import realization_of
 
         try:
             realization_of(chosen["realization"], problem.method, where="realization")
@@ -448,7 +448,7 @@ def _refuse_before_building(kind: str, plant_values: dict, synthesis: Mapping[st
     """The size guard (compiler/size.py) from the network's sizes and the problem, before a large built-in
     network is built (a 10^6-node grid takes minutes and GB to build). Values that do not make a problem are
     left to the checks below, which name their key."""
-    from mesocircuit.compiler.size import SHAPE_KINDS, check_size_before_building
+    from mesocircuit.realizations.size import SHAPE_KINDS, check_size_before_building
     from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem
 
     if kind not in SHAPE_KINDS:

@@ -48,7 +48,7 @@ def spec_from_args(args: argparse.Namespace, command: str, spec_path=None):
     """The Spec of a command line: the spec file (if any; a shipped example's name such as
     "paper_ring" where no file of that name exists) with the flags' values on top, each text read
     as `Spec.with_values` reads it. A refusal names the key and the flag ("value given by --horizon")."""
-    from mesocircuit.errors import InputError
+    from mesocircuit.core.errors import InputError
     from mesocircuit.spec.build import IMPLIES_KIND, apply, blank, read_texts
     from mesocircuit.spec.parse import load_spec
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 import re
 import tomllib
 
-from mesocircuit.errors import SpecError
+from mesocircuit.core.errors import SpecError
 
 __all__ = ["Locator", "syntax_error"]
 

@@ -11,9 +11,9 @@ from __future__ import annotations
 import tomllib
 from pathlib import Path
 
-from mesocircuit.bounded_read import read_bounded
-from mesocircuit.display import display_path
-from mesocircuit.errors import InputError, SpecError
+from mesocircuit.io.bounded_read import read_bounded
+from mesocircuit.core.display import display_path
+from mesocircuit.core.errors import InputError, SpecError
 from mesocircuit.spec.build import Spec, build
 from mesocircuit.spec.locate import Locator, syntax_error
 from mesocircuit.spec.schema import SCHEMA, TABLES, keys_of

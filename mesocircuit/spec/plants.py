@@ -113,7 +113,7 @@ def _graph(values, blame: Blame) -> Plant:
                              "is optional) or edges_file = \"PATH\" (CSV/TSV, GraphML, GML); on the command line: "
                              "--edges")
     if isinstance(edges, Path):
-        from mesocircuit.synthesis.graph_files import load_edge_graph
+        from mesocircuit.io.graph_files import load_edge_graph
 
         with blame(path_key):
             graph = load_edge_graph(edges)
@@ -140,7 +140,7 @@ def _graph(values, blame: Blame) -> Plant:
 
 
 def _matrices(values, blame: Blame) -> Plant:
-    from mesocircuit.synthesis.plant_files import load_plant_file
+    from mesocircuit.io.plant_files import load_plant_file
 
     with blame("dt" if values.get("dt") is not None else "file"):
         return load_plant_file(values["file"], dt=values.get("dt"))

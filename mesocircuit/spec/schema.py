@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any, Mapping
 
-from mesocircuit.methods import LOCALITY_GRAPHS, METHODS, OUTFB_REALIZATIONS, REALIZATIONS, SOLVERS
+from mesocircuit.core.methods import LOCALITY_GRAPHS, METHODS, OUTFB_REALIZATIONS, REALIZATIONS, SOLVERS
 from mesocircuit.spec.values import (Actuated, Address, AutoBoolean, Boolean, Edges, FilePath, Hops, Integer,
                                      Number, Speed, ValueType, Weight, Word)
 

@@ -24,8 +24,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.errors import InputError, MesocircuitError, SolverError
-from mesocircuit.methods import Method
+from mesocircuit.core.errors import InputError, MesocircuitError, SolverError
+from mesocircuit.core.methods import Method
 from mesocircuit.synthesis.diagnose import Relaxation
 from mesocircuit.synthesis.problem_checks import check_rob_coeff  # noqa: F401 - public here too
 

@@ -128,7 +128,7 @@ def solve_batch(ctx: ColumnContext, layout: BallLayout, columns: np.ndarray):
     """Solve a batch of same-shape columns; return (kind, k, row, col, value) triplets with the same
     variables (every support entry) as the per-column solver. A column whose constraint residual is
     not round-off (columns.feasibility_tolerance, column by column) is redone by the per-column solver."""
-    from mesocircuit.threads import one_blas_thread
+    from mesocircuit.core.threads import one_blas_thread
 
     columns = np.asarray(columns, dtype=np.int64)
     with one_blas_thread():  # one BLAS thread: identical bits whichever process runs the batch
@@ -147,7 +147,7 @@ def solve_batch(ctx: ColumnContext, layout: BallLayout, columns: np.ndarray):
 
 def solve_columns_one_by_one(ctx: ColumnContext, columns: np.ndarray):
     """The per-column path: assemble each local problem and solve it exactly (columns.solve_column_kkt)."""
-    from mesocircuit.threads import one_blas_thread
+    from mesocircuit.core.threads import one_blas_thread
 
     kinds, ks, rows, cols, vals = [], [], [], [], []
     with one_blas_thread():

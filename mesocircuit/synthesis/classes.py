@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.arrays import unique
+from mesocircuit.core.arrays import unique
 from mesocircuit.synthesis.plant import Plant, hop_table
 
 __all__ = ["ColumnClasses", "column_classes", "expand_solutions", "expand_representatives"]

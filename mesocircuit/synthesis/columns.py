@@ -14,8 +14,8 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from mesocircuit.arrays import unique
-from mesocircuit.methods import Method
+from mesocircuit.core.arrays import unique
+from mesocircuit.core.methods import Method
 from mesocircuit.synthesis.plant import Plant, actuators_of_nodes, states_of_nodes
 from mesocircuit.synthesis.problem import SynthesisProblem
 

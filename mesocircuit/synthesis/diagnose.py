@@ -17,8 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.arrays import unique
-from mesocircuit.methods import Method
+from mesocircuit.core.arrays import unique
+from mesocircuit.core.methods import Method
 from mesocircuit.synthesis.plant import Plant
 from mesocircuit.synthesis.problem import SynthesisProblem
 
@@ -150,7 +150,7 @@ def first_infeasible(plant: Plant, problem: SynthesisProblem, columns) -> int | 
 
 def infeasible_columns(plant: Plant, problem: SynthesisProblem, columns, first_only: bool = False) -> list:
     """Those of `columns` whose local problems are infeasible (only the first one with `first_only`)."""
-    from mesocircuit.threads import one_blas_thread
+    from mesocircuit.core.threads import one_blas_thread
 
     from mesocircuit.synthesis.columns import ColumnContext, ColumnInfeasible, assemble_column, solve_column_kkt
     from mesocircuit.synthesis.weights import weight_matrices

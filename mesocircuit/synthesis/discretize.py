@@ -10,7 +10,7 @@ import math
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 
 __all__ = ["discretize", "check_sampling_time", "discretization_note", "discretization_record", "DISCRETIZATION_METHOD",
            "MAX_DISCRETIZE_STATES"]

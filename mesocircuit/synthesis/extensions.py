@@ -10,8 +10,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.errors import InputError
-from mesocircuit.methods import Method
+from mesocircuit.core.errors import InputError
+from mesocircuit.core.methods import Method
 
 __all__ = ["Extensions", "check_extensions", "check_extension_size", "element_expressions", "apply_extensions",
            "EXTENSION_MAX_UNKNOWNS", "EXTENSION_TOLERANCE"]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as sla
 
-from mesocircuit.errors import InfeasibleError, SolverError
+from mesocircuit.core.errors import InfeasibleError, SolverError
 
 __all__ = ["lqr_gain", "LQR_REFERENCE_LIMIT"]
 

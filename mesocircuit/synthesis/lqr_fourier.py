@@ -18,9 +18,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.errors import InfeasibleError, SolverError
+from mesocircuit.core.errors import InfeasibleError, SolverError
 from mesocircuit.synthesis.lqr import LQR_REFERENCE_LIMIT, lqr_gain
-from mesocircuit.synthesis.symmetry import MAX_CELL_STATES, NodeLattice, cyclic_shift, node_symmetry
+from mesocircuit.linalg.symmetry import MAX_CELL_STATES, NodeLattice, cyclic_shift, node_symmetry
 
 __all__ = ["LqrReference", "lqr_reference", "cyclic_shift", "node_symmetry", "fourier_lqr_cost",
            "MAX_CELL_STATES"]
@@ -92,7 +92,7 @@ def _symbol(mat: sp.csr_array, row_cells: np.ndarray, col_cells: np.ndarray, per
 def fourier_lqr_cost(plant, Q: sp.csr_array, Ru: sp.csr_array, symmetry) -> tuple[float, int, int]:
     """J_LQR = trace(X) for a plant invariant under `symmetry` (a NodeLattice, or an int g for the 1-D
     shift v -> v + g); (cost, cells, cell states)."""
-    from mesocircuit.threads import one_blas_thread
+    from mesocircuit.core.threads import one_blas_thread
 
     lattice = symmetry if isinstance(symmetry, NodeLattice) else NodeLattice(1, plant.n_nodes, 1, int(symmetry))
     xs = _cells(plant.state_node, lattice)

@@ -7,8 +7,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.errors import InputError
-from mesocircuit.methods import Method
+from mesocircuit.core.errors import InputError
+from mesocircuit.core.methods import Method
 from mesocircuit.synthesis.plant import Plant, hop_table, receiver_hops
 from mesocircuit.synthesis.problem import SynthesisProblem, comm_latency
 

@@ -16,8 +16,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.errors import InputError
-from mesocircuit.methods import Method
+from mesocircuit.core.errors import InputError
+from mesocircuit.core.methods import Method
 from mesocircuit.synthesis.scale import check_coefficient
 
 __all__ = ["OBJECTIVES", "OBJECTIVE_TITLES", "MONOLITHIC_MAX_UNKNOWNS", "objective_name", "couples_columns",

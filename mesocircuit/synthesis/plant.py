@@ -13,8 +13,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import eigs
 
-from mesocircuit.arrays import unique
-from mesocircuit.errors import InputError
+from mesocircuit.core.arrays import unique
+from mesocircuit.core.errors import InputError
 from mesocircuit.synthesis.scale import ENTRY_MAX, check_entries, check_radius_range
 
 __all__ = [

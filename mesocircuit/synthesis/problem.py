@@ -10,8 +10,8 @@ from dataclasses import InitVar, dataclass
 
 import numpy as np
 
-from mesocircuit.errors import InputError
-from mesocircuit.methods import LOCALITY_GRAPHS, METHODS, SOLVERS, Method
+from mesocircuit.core.errors import InputError
+from mesocircuit.core.methods import LOCALITY_GRAPHS, METHODS, SOLVERS, Method
 from mesocircuit.synthesis.scale import check_weight
 
 __all__ = ["SynthesisProblem", "RunSettings", "support_radius", "comm_latency", "worker_count", "METHODS", "SOLVERS",

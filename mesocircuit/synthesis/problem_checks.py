@@ -9,8 +9,8 @@ import math
 
 import numpy as np
 
-from mesocircuit.errors import InputError
-from mesocircuit.methods import Method
+from mesocircuit.core.errors import InputError
+from mesocircuit.core.methods import Method
 from mesocircuit.synthesis.scale import check_coefficient
 
 __all__ = ["RFD_VARIANTS", "check_rfd", "check_rob_coeff", "robust_coefficient"]

@@ -28,8 +28,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.errors import InputError, SolverError
-from mesocircuit.methods import Method
+from mesocircuit.core.errors import InputError, SolverError
+from mesocircuit.core.methods import Method
 from mesocircuit.synthesis.maps import ClosedLoopMaps, feasibility_residuals
 from mesocircuit.synthesis.plant import hop_table
 from mesocircuit.synthesis.refine_equation import Unknowns, compress_equation, controller_equation, free_entries, phi_map

@@ -13,13 +13,13 @@ from dataclasses import replace
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.errors import InfeasibleError, NumericalError
+from mesocircuit.core.errors import InfeasibleError, NumericalError
 from mesocircuit.synthesis.batched import batched_context, plan_batches, solve_columns
 from mesocircuit.synthesis.classes import column_classes, expand_representatives
 from mesocircuit.synthesis.columns import (FEASIBILITY_FACTOR, ColumnContext, ColumnInfeasible,
                                            ColumnNumericalFailure, assemble_column, solve_column_kkt)
 from mesocircuit.synthesis.plant import Plant
-from mesocircuit.threads import one_blas_thread
+from mesocircuit.core.threads import one_blas_thread
 
 __all__ = ["ReweightedH2", "actuator_subplant", "shares_one_problem", "solve_shared_columns"]
 

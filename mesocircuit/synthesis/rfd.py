@@ -47,7 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.errors import InfeasibleError, InputError
+from mesocircuit.core.errors import InfeasibleError, InputError
 from mesocircuit.synthesis.objectives import objective_name
 from mesocircuit.synthesis.plant import Plant
 from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem
@@ -397,7 +397,7 @@ def _penalized_cvxpy(plant: Plant, problem: SynthesisProblem, lam: float):
 
     import cvxpy as cp
 
-    from mesocircuit.errors import SolverError
+    from mesocircuit.core.errors import SolverError
     from mesocircuit.synthesis.columns import ColumnContext, assemble_column
     from mesocircuit.synthesis.objectives import cvxpy_objective, monolithic_tolerance
     from mesocircuit.synthesis.plant import locality_hops

@@ -37,7 +37,7 @@ import math
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 
 __all__ = ["WEIGHT_RANGE", "NOISE_RANGE", "COEFF_RANGE", "ENTRY_MAX", "ACTUATOR_MIN", "GROWTH_MAX",
            "check_weight", "check_noise", "check_coefficient", "check_entries", "check_sensor_entries",

@@ -9,9 +9,9 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.arrays import unique
-from mesocircuit.errors import InfeasibleError, InputError, NumericalError, SolverError
-from mesocircuit.methods import Method
+from mesocircuit.core.arrays import unique
+from mesocircuit.core.errors import InfeasibleError, InputError, NumericalError, SolverError
+from mesocircuit.core.methods import Method
 from mesocircuit.synthesis.classes import column_classes, expand_representatives
 from mesocircuit.synthesis.batched import batched_context, plan_batches, solve_columns
 from mesocircuit.synthesis.extensions import (EXTENSION_TOLERANCE, Extensions, apply_extensions, check_extension_size,
@@ -294,8 +294,8 @@ def _with_probe(chunks: list[np.ndarray]) -> list[np.ndarray]:
 
 def _progress(settings: RunSettings, total: int, label: str):
     """Columns solved, with the time left (a bar on a terminal, a line every few seconds elsewhere;
-    mesocircuit/progress.py); nothing when quiet."""
-    from mesocircuit.progress import Progress
+    mesocircuit/core/progress.py); nothing when quiet."""
+    from mesocircuit.core.progress import Progress
 
     return Progress(total, label, "columns", quiet=settings.quiet)
 
@@ -314,7 +314,7 @@ def _solve_columnwise(ctx, columns, plant, problem, settings, wide_hops):
     from mesocircuit.synthesis.reweighted import shares_one_problem, solve_shared_columns
 
     if shares_one_problem(ctx):   # no locality: every column has one local problem, one factorization for all
-        from mesocircuit.threads import one_blas_thread
+        from mesocircuit.core.threads import one_blas_thread
 
         try:
             with _progress(settings, columns.size, "synthesis") as bar, one_blas_thread():
@@ -351,7 +351,7 @@ def _solve_columnwise(ctx, columns, plant, problem, settings, wide_hops):
                 mode = "dask"
                 results = _run_dask(settings.scheduler, ctx, chunks, bar)
             elif workers > 1 and len(chunks) > 1:
-                from mesocircuit.workers import parallel_map
+                from mesocircuit.core.workers import parallel_map
 
                 mode = f"joblib[{workers}]"
                 # a few tasks per worker, each a run of batches: the context (plant, weights, ball
@@ -457,7 +457,7 @@ def _solve_monolithic(ctx, columns, plant, problem, settings, ext: Extensions = 
     # polish: project each column onto its affine constraints (least-norm correction); a column still
     # violating them beyond round-off (the rule the column-wise solver uses) is infeasible. One BLAS thread:
     # these small least-squares solves run 3x slower with threads on a busy machine, and bits stay the same
-    from mesocircuit.threads import one_blas_thread
+    from mesocircuit.core.threads import one_blas_thread
 
     values, offset = [], 0
     with np.errstate(all="ignore"), one_blas_thread():

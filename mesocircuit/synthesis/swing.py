@@ -14,8 +14,8 @@ import networkx as nx
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.arrays import unique
-from mesocircuit.errors import InputError
+from mesocircuit.core.arrays import unique
+from mesocircuit.core.errors import InputError
 from mesocircuit.synthesis.plant import Plant
 
 __all__ = ["swing_plant"]

@@ -18,11 +18,11 @@ import numpy as np
 
 from mesocircuit.analysis.classify import EdgeClassification, classify_edges
 from mesocircuit.analysis.memory import MemoryReport, memory
-from mesocircuit.arrays import unique
+from mesocircuit.core.arrays import unique
 from mesocircuit.graph.ir import Role, SignalGraph
 from mesocircuit.graph.kinds import GAIN_LETTER, kind_is
 from mesocircuit.graph.styles import edge_class_hex
-from mesocircuit.methods import Realization
+from mesocircuit.core.methods import Realization
 from mesocircuit.realizations.base import hook_for, register_hook
 
 __all__ = ["page_data", "node_layout", "layout_kind", "first_node", "outfb_page_data", "is_output_feedback", "OUTFB_METHOD"]
@@ -374,7 +374,7 @@ OUTFB_METHOD = "sls-output-feedback"   # the viewer's (and the outfb report's) n
 
 def is_output_feedback(graph: SignalGraph) -> bool:
     """Does the graph realize an output-feedback controller (realizations/output_feedback.py)?"""
-    from mesocircuit.methods import Realization
+    from mesocircuit.core.methods import Realization
 
     return graph.provenance.realization == Realization.OUTPUT_FEEDBACK.value
 

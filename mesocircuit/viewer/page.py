@@ -9,7 +9,7 @@ import json
 from importlib import resources
 
 from mesocircuit.graph.styles import edge_class_hex
-from mesocircuit.methods import Method
+from mesocircuit.core.methods import Method
 from mesocircuit.viewer.data import OUTFB_METHOD
 
 __all__ = ["render_page"]

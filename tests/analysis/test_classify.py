@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from mesocircuit.analysis import ClassificationMismatch, classify_edges
-from mesocircuit.errors import MesocircuitError
+from mesocircuit.core.errors import MesocircuitError
 from mesocircuit.graph import BlockKind, EdgeClass, Role
 
 

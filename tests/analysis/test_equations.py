@@ -6,8 +6,8 @@ import pytest
 import scipy.sparse as sp
 
 from mesocircuit.analysis import controller_equations, symbolic_transfer_check
-from mesocircuit.compiler import compile_maps
-from mesocircuit.errors import InputError, SizeError
+from mesocircuit.realizations.compile import compile_maps
+from mesocircuit.core.errors import InputError, SizeError
 from mesocircuit.graph import BlockKind
 from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
 

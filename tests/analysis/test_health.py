@@ -7,8 +7,8 @@ import scipy.sparse as sp
 
 from mesocircuit.analysis import health as health_module
 from mesocircuit.analysis.health import implementation_health, numerical_health, spectral_radius_of
-from mesocircuit.compiler import compile_maps
-from mesocircuit.errors import InfeasibleError
+from mesocircuit.realizations.compile import compile_maps
+from mesocircuit.core.errors import InfeasibleError
 from mesocircuit.graph import BlockKind, lower, simulate
 from _growth import executed_growth
 from mesocircuit.synthesis import SynthesisProblem, chain, ring, synthesize

@@ -12,14 +12,14 @@ from _growth import executed_growth
 from mesocircuit.analysis import health as health_module
 from mesocircuit.analysis.health import COMPANION_DENSE_LIMIT, companion_radius_of, feasibility_defects, \
     numerical_health
-from mesocircuit.analysis.health_modes import SYMMETRY_TOL, modal_companion_radius
-from mesocircuit.compiler import compile_maps
+from mesocircuit.linalg.fourier_modes import SYMMETRY_TOL, modal_companion_radius
+from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.realizations import read_gains
 from mesocircuit.realizations.output_feedback import (REALIZATION, loop_polynomial,
                                                       measurement_of_graph, outfb_health)
 from mesocircuit.synthesis import SynthesisProblem, grid, ring, synthesize
 from mesocircuit.synthesis.diagnose import uncontrollable_modes
-from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
+from mesocircuit.synthesis.outfb.solve import measurement, synthesize_output_feedback
 
 T = 20
 

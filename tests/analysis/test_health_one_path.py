@@ -11,7 +11,7 @@ from mesocircuit.spec import spec_from_options
 
 def test_a_fir_design_is_exactly_nilpotent_in_compile_and_in_ablate():
     """ablate's intact row read 0.0929 (dense companion eigenvalues of round-off) where compile says 0."""
-    from mesocircuit.controller import compile_spec
+    from mesocircuit.spec.controller import compile_spec
     from mesocircuit.experiments import ablate
 
     spec = spec_from_options(kind="chain", nodes=8, fir=True, locality="none")

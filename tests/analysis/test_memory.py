@@ -6,7 +6,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.analysis import memory, memory_patch
-from mesocircuit.compiler import DEFAULT_TOL
+from mesocircuit.realizations.compile import DEFAULT_TOL
 
 
 def _cells_from_maps(maps, tol=DEFAULT_TOL):

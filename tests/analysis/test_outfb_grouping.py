@@ -10,9 +10,9 @@ import pytest
 
 from mesocircuit.analysis.outfb import check_outfb_realization
 from mesocircuit.graph.ir import BlockKind, Role
-from mesocircuit.compiler import compile_maps
+from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.synthesis import SynthesisProblem, ring
-from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
+from mesocircuit.synthesis.outfb.solve import measurement, synthesize_output_feedback
 
 
 @pytest.fixture(scope="module")

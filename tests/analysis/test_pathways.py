@@ -8,7 +8,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.analysis import count_pathways
-from mesocircuit.compiler import compile_maps
+from mesocircuit.realizations.compile import compile_maps
 
 
 def _neighbour_maps(maps):

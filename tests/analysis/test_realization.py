@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from mesocircuit.analysis import check_realization
-from mesocircuit.compiler import compile_maps
-from mesocircuit.errors import InputError
+from mesocircuit.realizations.compile import compile_maps
+from mesocircuit.core.errors import InputError
 from mesocircuit.graph import BlockKind
 from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
 

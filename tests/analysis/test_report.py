@@ -5,7 +5,7 @@ import json
 import numpy as np
 
 from mesocircuit.analysis import analyze
-from mesocircuit.compiler import compile_maps
+from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.synthesis import synthesize
 
 

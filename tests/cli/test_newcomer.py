@@ -76,7 +76,7 @@ def test_a_mistyped_flag_gets_a_did_you_mean(elsewhere):
 
 def test_matrices_and_edges_imply_their_plant_kind(elsewhere):
     from mesocircuit.synthesis import chain
-    from mesocircuit.synthesis.plant_files import save_plant_npz
+    from mesocircuit.io.plant_files import save_plant_npz
 
     plant = chain(6, spectral_radius=1.2, actuated="all")
     save_plant_npz(elsewhere / "chain6.npz", plant.A, plant.B)

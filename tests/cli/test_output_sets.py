@@ -12,10 +12,10 @@ from pathlib import Path
 
 import pytest
 
-from mesocircuit import atomic_io
-from mesocircuit.atomic_io import atomic_write_all, remove_stale_temps
+from mesocircuit.io import atomic as atomic_io
+from mesocircuit.io.atomic import atomic_write_all, remove_stale_temps
 from mesocircuit.cli import main
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 
 SMALL = """\
 [plant]
@@ -63,7 +63,7 @@ def test_a_spec_output_through_a_symlinked_folder_is_refused(tmp_path, capsys):
 
 
 def test_the_output_check_compares_real_locations(tmp_path):
-    from mesocircuit.atomic_io import check_output_path
+    from mesocircuit.io.atomic import check_output_path
 
     (tmp_path / "proj").mkdir()
     (tmp_path / "outside").mkdir()
@@ -134,7 +134,7 @@ def test_a_user_file_named_like_a_temporary_survives(tmp_path):
 
 # ------------------------------------------------------------------ all or nothing under SIGKILL
 
-_WRITER = ("import sys; from pathlib import Path; from mesocircuit.atomic_io import atomic_write_all; "
+_WRITER = ("import sys; from pathlib import Path; from mesocircuit.io.atomic import atomic_write_all; "
            "atomic_write_all({Path(p): b'new' for p in sys.argv[1:]})")
 
 

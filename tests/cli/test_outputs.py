@@ -14,10 +14,10 @@ from pathlib import Path
 
 import pytest
 
-from mesocircuit import atomic_io
-from mesocircuit.atomic_io import atomic_write_all, remove_stale_temps
+from mesocircuit.io import atomic as atomic_io
+from mesocircuit.io.atomic import atomic_write_all, remove_stale_temps
 from mesocircuit.cli import main
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 
 SMALL = """\
 [plant]
@@ -73,7 +73,7 @@ def test_a_fifo_a_socket_and_a_symlink_are_never_replaced(spec, tmp_path, capsys
 
 
 def test_a_device_is_refused_by_the_check_alone():
-    from mesocircuit.atomic_io import check_output_path
+    from mesocircuit.io.atomic import check_output_path
 
     # only the check runs (it writes nothing, whatever the build): /dev/null is never at risk here
     with pytest.raises(InputError, match="character device"):
@@ -151,7 +151,7 @@ def test_a_failed_move_puts_back_the_files_already_moved(tmp_path, monkeypatch):
 
 
 def test_a_live_writers_files_are_left_alone_and_a_killed_writers_removed(tmp_path):
-    writer = ("import sys; from pathlib import Path; from mesocircuit.atomic_io import atomic_write_all; "
+    writer = ("import sys; from pathlib import Path; from mesocircuit.io.atomic import atomic_write_all; "
               "atomic_write_all({Path(p): b'new' for p in sys.argv[1:]})")
     target = tmp_path / "r.json"
     flag = tmp_path / "paused"

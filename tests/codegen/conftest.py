@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from mesocircuit.codegen import codegen
-from mesocircuit.compiler import compile_maps
+from mesocircuit.realizations.compile import compile_maps
 
 from codegen_cases import CASES, VARIANTS, _cases  # noqa: E402,F401
 

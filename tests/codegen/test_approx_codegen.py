@@ -8,7 +8,7 @@ import pytest
 
 from mesocircuit.codegen import codegen
 from mesocircuit.codegen.build import make, run_impulse
-from mesocircuit.compiler import compile_maps
+from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.graph.execute import lower, run_steps
 from mesocircuit.realizations import realization_for
 from mesocircuit.synthesis import SynthesisProblem, ring, synthesize

@@ -11,7 +11,7 @@ import pytest
 import mesocircuit as mc
 from mesocircuit.codegen import choose_variant
 from mesocircuit.codegen.build import make, run_impulse
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[2]
 SPEC = ROOT / "examples" / "paper_ring.toml"

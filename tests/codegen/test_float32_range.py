@@ -12,8 +12,8 @@ import pytest
 from mesocircuit.codegen import codegen
 from mesocircuit.codegen.build import make, run_impulse
 from mesocircuit.codegen.precision import FLOAT32_MAX, FLOAT32_TINY
-from mesocircuit.compiler import compile_maps
-from mesocircuit.errors import GraphError, InputError
+from mesocircuit.realizations.compile import compile_maps
+from mesocircuit.core.errors import GraphError, InputError
 from mesocircuit.graph.execute import simulate_batch
 from mesocircuit.graph.ir import BlockKind, Role
 from mesocircuit.synthesis import SynthesisProblem, ring, synthesize

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from mesocircuit.codegen.outfb import generate_outfb, run_outfb_binary, write_outfb
-from mesocircuit.errors import InputError
-from mesocircuit.compiler import compile_maps
+from mesocircuit.core.errors import InputError
+from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.synthesis import SynthesisProblem, ring
-from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
+from mesocircuit.synthesis.outfb.solve import measurement, synthesize_output_feedback
 
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None or shutil.which("make") is None,
                                 reason="needs a C compiler and make")
@@ -50,7 +50,7 @@ def test_tables_hold_every_kept_gain_in_two_phases(built):
 
 
 def test_state_feedback_graph_is_refused():
-    from mesocircuit.compiler import compile_maps
+    from mesocircuit.realizations.compile import compile_maps
     from mesocircuit.synthesis import synthesize
 
     sf = compile_maps(synthesize(ring(), SynthesisProblem(horizon=8, locality=2, comm_speed=1)))

@@ -17,11 +17,11 @@ import pytest
 from mesocircuit.codegen.api import PER_NODE_LIMIT
 from mesocircuit.codegen.outfb import OUTFB_BINARY, codegen_outfb, generate_outfb, run_outfb_binary
 from mesocircuit.codegen.precision import FLOAT32_TINY
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 from mesocircuit.graph.ir import BlockKind
-from mesocircuit.compiler import compile_maps
+from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.synthesis import SynthesisProblem, ring
-from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
+from mesocircuit.synthesis.outfb.solve import measurement, synthesize_output_feedback
 
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None or shutil.which("make") is None,
                                 reason="needs a C compiler and make")

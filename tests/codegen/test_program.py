@@ -8,7 +8,7 @@ import scipy.sparse as sp
 from mesocircuit.analysis.memory import memory
 from mesocircuit.codegen import CodegenError, build_programs, codegen
 from mesocircuit.codegen.build import make, run_disturbance
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 from mesocircuit.graph import BlockKind, GraphBuilder, PlantInfo, simulate
 
 META = dict(n_states=2, n_inputs=1, n_nodes=2, state_node=np.array([0, 1]), actuator_node=np.array([1]),
@@ -114,7 +114,7 @@ def test_a_registered_kind_is_folded_by_its_declared_coefficient(cc, tmp_path, n
 def test_a_sensing_delay_runs_as_a_link_inside_the_node(cc, tmp_path):
     """With sensing delay s = 1 each state reaches its own node's δ̂ summer through a latency-1
     element inside the node; the harness delivers it like any link, and the loop is the executor's."""
-    from mesocircuit.compiler import compile_maps
+    from mesocircuit.realizations.compile import compile_maps
     from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
 
     maps = synthesize(ring(), SynthesisProblem(method="sls", locality=4, comm_speed=1, horizon=20, sense_delay=1))
@@ -134,7 +134,7 @@ def test_a_link_reading_a_sensing_delay_is_generated_from_the_sensor(cc, tmp_pat
     """M-Design sends w_j(t - s) and the plant model x_j(t - 1 - s) to neighbours straight out of the sensing
     delay: the generated link starts at the sensor with latency lambda + s (the sending node forms the
     signal itself), its buffer holds those s steps too, and the closed loop is the executor's."""
-    from mesocircuit.compiler import compile_maps
+    from mesocircuit.realizations.compile import compile_maps
     from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
 
     maps = synthesize(ring(), SynthesisProblem(method=method, locality=None, comm_speed=1, horizon=20, sense_delay=s))

@@ -11,7 +11,7 @@ import pytest
 
 from mesocircuit.codegen import codegen
 from mesocircuit.codegen.build import parse_states
-from mesocircuit.compiler import compile_maps
+from mesocircuit.realizations.compile import compile_maps
 
 REALIZATIONS = ("patch", "wires", "broadcast", "plant-model")
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mesocircuit.compiler import compile_maps
+from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.graph import simulate_batch
 from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
 

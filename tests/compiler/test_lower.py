@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from mesocircuit.compiler import DEFAULT_TOL, compile_maps
-from mesocircuit.errors import GraphError, InputError
+from mesocircuit.realizations.compile import DEFAULT_TOL, compile_maps
+from mesocircuit.core.errors import GraphError, InputError
 from mesocircuit.graph import BlockKind, EdgeClass, Role
 from mesocircuit.synthesis import SynthesisProblem, grid, ring, synthesize
 

@@ -13,7 +13,7 @@ import textwrap
 
 import pytest
 
-from mesocircuit.compiler.size import available_memory
+from mesocircuit.realizations.size import available_memory
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="RLIMIT_AS and /proc are Linux's")
 
@@ -21,7 +21,7 @@ pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="RL
 _LIMITED = textwrap.dedent("""
     import resource, sys
     import mesocircuit.cli
-    from mesocircuit.compiler.size import available_memory
+    from mesocircuit.realizations.size import available_memory
 
     def vm():
         for line in open("/proc/self/status"):
@@ -49,7 +49,7 @@ def test_available_memory_honours_the_address_space_limit():
 
 
 def test_cgroup_limits_v2_and_v1_are_read(tmp_path):
-    from mesocircuit.memory import cgroup_headroom
+    from mesocircuit.core.memory import cgroup_headroom
 
     (tmp_path / "grp").mkdir()
     (tmp_path / "grp" / "memory.max").write_text("4000000000\n")

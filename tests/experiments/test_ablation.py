@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from mesocircuit.compiler import compile_maps
-from mesocircuit.errors import InputError
+from mesocircuit.realizations.compile import compile_maps
+from mesocircuit.core.errors import InputError
 from mesocircuit.experiments import ablate, ablate_blocks
 from mesocircuit.experiments.loop import simulated_h2
 from mesocircuit.graph.execute import lower, simulate

@@ -8,7 +8,7 @@ import re
 
 import pytest
 
-from mesocircuit.errors import SizeError
+from mesocircuit.core.errors import SizeError
 from mesocircuit.experiments import ablation
 from mesocircuit.experiments.ablation import check_ablation_size
 

@@ -16,7 +16,7 @@ import mesocircuit as mc
 from mesocircuit.analysis.memory import memory
 from mesocircuit.analysis.pathways import count_pathways
 from mesocircuit.cli import main
-from mesocircuit.compiler import compile_maps
+from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.experiments.compare import COMPARE_SCHEMA, ROW_KEYS, compare
 from mesocircuit.spec import load_spec
 from mesocircuit.synthesis.solve import weight_matrices

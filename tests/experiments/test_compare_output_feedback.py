@@ -79,9 +79,9 @@ def test_even_nodes_sensed_at_d3_share_sensors_as_the_supports_say(even_sensed_d
 def test_the_implemented_h2_is_the_closed_loops_h2_norm(even_sensed_d3):
     """Independent route: the controller's state-space form (outfb_statespace) closed with the plant,
     H2 from w (sigma_w) and v (sigma_v, with the direct term L(0)) by Stein equations."""
-    from mesocircuit.compiler import compile_maps
+    from mesocircuit.realizations.compile import compile_maps
     from mesocircuit.realizations.output_feedback import REALIZATION, outfb_statespace
-    from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
+    from mesocircuit.synthesis.outfb.solve import measurement, synthesize_output_feedback
     from mesocircuit.synthesis.solve import weight_matrices
 
     spec = load_spec(PAPER_SPEC).with_overrides(locality=3)

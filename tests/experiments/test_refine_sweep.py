@@ -4,7 +4,7 @@ equation weight, each point a compiled refined controller measured by the passes
 import pytest
 
 import mesocircuit as mc
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 
 
 def test_the_sweep_trades_circuit_size_for_cost(paper_spec, paper_maps):

@@ -5,8 +5,8 @@ cost as not meaningful, in text and JSON."""
 import pytest
 
 from mesocircuit.analysis.health import numerical_health
-from mesocircuit.compiler import compile_maps
-from mesocircuit.errors import InputError, MesocircuitError
+from mesocircuit.realizations.compile import compile_maps
+from mesocircuit.core.errors import InputError, MesocircuitError
 from mesocircuit.spec import spec_from_options
 from mesocircuit.synthesis import synthesize
 
@@ -48,9 +48,9 @@ def test_compile_warns_with_checked_advice_and_marks_the_normalized_cost():
 
 def test_output_feedback_warns_as_state_feedback_does():
     """The health line used to be the only sign: no WARNING, no advice, the normalized cost unmarked."""
-    from mesocircuit.compiler import compile_maps
+    from mesocircuit.realizations.compile import compile_maps
     from mesocircuit.pipeline import run
-    from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
+    from mesocircuit.synthesis.outfb.solve import measurement, synthesize_output_feedback
 
     spec = spec_from_options(kind="chain", nodes=6, horizon=3, locality=2, comm_speed=1, quiet=True)
     meas = measurement(spec.plant, "all", sigma_v=0.1)

@@ -9,8 +9,8 @@ import pytest
 
 from mesocircuit.analysis import count_pathways
 from mesocircuit.cli import main
-from mesocircuit.compiler import compile_maps
-from mesocircuit.errors import InputError
+from mesocircuit.realizations.compile import compile_maps
+from mesocircuit.core.errors import InputError
 from mesocircuit.experiments import sweep, tolerance_price
 from mesocircuit.experiments.sweeps import COLUMNS, parse_vary
 from mesocircuit.figures import figure_data

@@ -9,7 +9,7 @@ import pickle
 import numpy as np
 import pytest
 
-from mesocircuit.errors import GraphError
+from mesocircuit.core.errors import GraphError
 from mesocircuit.graph import GraphBuilder, PlantInfo
 from mesocircuit.graph.ir import BlockKind, EdgeClass, SignalGraph
 from mesocircuit.graph.meta import Provenance

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from mesocircuit.analysis import count_pathways, memory
-from mesocircuit.compiler import compile_maps
-from mesocircuit.errors import InputError
+from mesocircuit.realizations.compile import compile_maps
+from mesocircuit.core.errors import InputError
 from mesocircuit.graph.edit import remove_blocks
 from mesocircuit.graph.execute import simulate
 from mesocircuit.graph.ir import BlockKind, Role

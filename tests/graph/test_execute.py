@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from mesocircuit.errors import GraphError, InputError
+from mesocircuit.core.errors import GraphError, InputError
 from mesocircuit.graph.execute import lower, simulate, simulate_batch
 from mesocircuit.graph.ir import BlockKind, GraphBuilder, PlantInfo, Role
 

@@ -13,7 +13,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from mesocircuit.errors import InputError, MesocircuitError
+from mesocircuit.core.errors import InputError, MesocircuitError
 from mesocircuit.graph import export_dot
 from mesocircuit.graph.export_dot import render_svg, svg_bytes, to_dot, write_dot
 from mesocircuit.graph.export_json import graph_from_json, graph_to_json
@@ -302,7 +302,7 @@ def test_node_labels_are_shown_when_the_plant_has_them(graph):
 
 @pytest.fixture(scope="module")
 def swing_graph():
-    from mesocircuit.compiler import compile_maps
+    from mesocircuit.realizations.compile import compile_maps
     from mesocircuit.examples import example_path
     from mesocircuit.spec.parse import load_spec
     from mesocircuit.synthesis import synthesize

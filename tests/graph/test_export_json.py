@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 from mesocircuit.graph.export_json import (SCHEMA, graph_from_json, graph_to_json, read_graph_json,
                                            write_graph_json)
 from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, PlantInfo, Provenance
@@ -204,11 +204,11 @@ def test_node_labels_a_user_gave_reach_the_graph_its_file_and_its_drawing(tmp_pa
     and shown in a node's drawing ("node 1 (pump)"); a plant without names writes no labels."""
     import numpy as np
 
-    from mesocircuit.compiler import compile_maps
+    from mesocircuit.realizations.compile import compile_maps
     from mesocircuit.graph.export_dot import to_dot
     from mesocircuit.graph.export_json import read_graph_json, write_graph_json
     from mesocircuit.synthesis import SynthesisProblem, synthesize
-    from mesocircuit.synthesis.plant_files import plant_from_matrices
+    from mesocircuit.io.plant_files import plant_from_matrices
 
     A = 0.5 * (np.eye(3) + np.eye(3, k=1) + np.eye(3, k=-1))
     plant = plant_from_matrices(A, np.eye(3), node_labels=["tank", "pump", "valve"], name="labelled")

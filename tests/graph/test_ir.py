@@ -5,7 +5,7 @@ import pickle
 import numpy as np
 import pytest
 
-from mesocircuit.errors import GraphError
+from mesocircuit.core.errors import GraphError
 from mesocircuit.graph import BlockKind, GraphBuilder, PlantInfo
 
 

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 from mesocircuit.analysis.outfb import classify_outfb, outfb_memory, outfb_pathways
-from mesocircuit.compiler import compile_maps
+from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.graph.ir import BlockKind, Role
 from mesocircuit.graph.kinds import register_kind, spec_of, unregister_kind
 from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
-from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
+from mesocircuit.synthesis.outfb.solve import measurement, synthesize_output_feedback
 
 TWINNED = (BlockKind.LINK, BlockKind.DELAY, BlockKind.GAIN, BlockKind.SUMMER)
 

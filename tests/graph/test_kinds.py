@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from mesocircuit.analysis.structure import trace_chains
-from mesocircuit.errors import GraphError
+from mesocircuit.core.errors import GraphError
 from mesocircuit.graph import GraphBuilder, PlantInfo, simulate
 from mesocircuit.graph.export_dot import to_dot
 from mesocircuit.graph.export_json import graph_from_json, graph_to_json

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from mesocircuit.analysis import analyze, classify_edges, memory
-from mesocircuit.compiler import compile_maps
-from mesocircuit.errors import InputError
+from mesocircuit.realizations.compile import compile_maps
+from mesocircuit.core.errors import InputError
 from mesocircuit.graph.edit import remove_blocks
 from mesocircuit.graph.export_dot import to_dot
 from mesocircuit.graph.export_json import graph_from_json, graph_to_json

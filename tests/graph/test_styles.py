@@ -10,7 +10,7 @@ from types import SimpleNamespace
 import pytest
 from matplotlib.colors import to_hex
 
-from mesocircuit.compiler import compile_maps
+from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.figures.data import RatioPoint
 from mesocircuit.figures.draw import PATHWAY_LABELS, draw_ratio
 from mesocircuit.graph.export_dot import _CLASS_TEXT, svg_bytes, to_dot

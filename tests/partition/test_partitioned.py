@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from mesocircuit.analysis import check_causality, check_realization, classify_edges, count_pathways, memory
-from mesocircuit.compiler import compile_maps
-from mesocircuit.errors import InputError
+from mesocircuit.realizations.compile import compile_maps
+from mesocircuit.core.errors import InputError
 from mesocircuit.graph import BlockKind, EdgeClass, Role
 from mesocircuit.partition import shards
 from mesocircuit.partition.run import partitioned_compile

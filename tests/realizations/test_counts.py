@@ -16,7 +16,7 @@ import scipy.sparse as sp
 from mesocircuit.analysis.classify import classify_edges
 from mesocircuit.analysis.memory import memory
 from mesocircuit.analysis.pathways import count_pathways
-from mesocircuit.compiler import compile_maps
+from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.synthesis import SynthesisProblem, chain, ring, synthesize
 
 REALIZATIONS = ("patch", "wires", "broadcast", "plant-model")

@@ -12,11 +12,11 @@ import pytest
 from mesocircuit.analysis.outfb import check_outfb_realization
 from mesocircuit.graph.export_json import graph_from_json, graph_to_json
 from mesocircuit.graph.ir import Role
-from mesocircuit.compiler import compile_maps
+from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.realizations.output_feedback import measurement_of_graph
 from mesocircuit.synthesis import SynthesisProblem, ring
-from mesocircuit.synthesis.output_feedback import synthesize_output_feedback
-from mesocircuit.synthesis.plant_files import measurement_from_matrices
+from mesocircuit.synthesis.outfb.solve import synthesize_output_feedback
+from mesocircuit.io.plant_files import measurement_from_matrices
 
 
 @pytest.mark.parametrize("sense_delay", [0, 1])

@@ -12,10 +12,10 @@ import pytest
 from mesocircuit.analysis.causality import check_causality
 from mesocircuit.analysis.outfb import check_outfb_realization, classify_outfb, outfb_memory, outfb_report, run_outfb
 from mesocircuit.graph.ir import BlockKind, EdgeClass, Role
-from mesocircuit.compiler import compile_maps
+from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.realizations.output_feedback import L_, M_, outfb_health
 from mesocircuit.synthesis import SynthesisProblem, ring
-from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
+from mesocircuit.synthesis.outfb.solve import measurement, synthesize_output_feedback
 
 T, D, NODES = 12, 4, 8
 

@@ -14,10 +14,10 @@ from mesocircuit.analysis.outfb import (check_outfb_realization, classify_outfb,
                                         run_outfb)
 from mesocircuit.graph.ir import BlockKind, EdgeClass, Role
 from mesocircuit.realizations import read_gains, realization_of_graph
-from mesocircuit.compiler import compile_maps
+from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.realizations.output_feedback import L_, M_, N_, R_, outfb_health
 from mesocircuit.synthesis import SynthesisProblem, ring
-from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
+from mesocircuit.synthesis.outfb.solve import measurement, synthesize_output_feedback
 
 CASES = {"all": ("all", 2), "even": ("even", 3)}
 
@@ -114,8 +114,8 @@ def test_health_matches_executed_growth(case):
 
 
 def test_state_feedback_maps_are_refused_by_the_output_feedback_realization():
-    from mesocircuit.compiler.lower import compile_maps
-    from mesocircuit.errors import InputError
+    from mesocircuit.realizations.compile import compile_maps
+    from mesocircuit.core.errors import InputError
     from mesocircuit.synthesis import synthesize
 
     maps = synthesize(ring(), _problem(2))

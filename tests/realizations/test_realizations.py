@@ -12,11 +12,11 @@ from mesocircuit.analysis import check_realization
 from mesocircuit.analysis.causality import check_causality
 from mesocircuit.analysis.classify import classify_edges
 from mesocircuit.analysis.health import numerical_health
-from mesocircuit.compiler import compile_maps
-from mesocircuit.errors import InputError
+from mesocircuit.realizations.compile import compile_maps
+from mesocircuit.core.errors import InputError
 from _growth import executed_growth
 from mesocircuit.graph.export_dot import to_dot
-from mesocircuit.methods import Method, Realization
+from mesocircuit.core.methods import Method, Realization
 from mesocircuit.realizations import realization_for, registered
 from mesocircuit.synthesis import SynthesisProblem, chain, ring, synthesize
 

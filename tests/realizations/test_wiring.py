@@ -7,8 +7,8 @@ import json
 import pytest
 
 from mesocircuit.cli import main, problem_line
-from mesocircuit.compiler import compile_maps
-from mesocircuit.errors import InputError
+from mesocircuit.realizations.compile import compile_maps
+from mesocircuit.core.errors import InputError
 from mesocircuit.graph.export_json import graph_from_json, graph_to_json
 from mesocircuit.spec import load_spec
 

@@ -16,7 +16,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mesocircuit.errors import SpecError
+from mesocircuit.core.errors import SpecError
 from mesocircuit.spec import MAX_NODES, SCHEMA, Spec, parse_spec
 from mesocircuit.spec.schema import TABLES
 
@@ -249,7 +249,7 @@ def test_huge_sizes_are_refused_naming_the_key(text, key):
 _MEMORY_CAPPED = """
 import resource, sys
 resource.setrlimit(resource.RLIMIT_AS, (2 * 2**30, 2 * 2**30))
-from mesocircuit.errors import SpecError
+from mesocircuit.core.errors import SpecError
 from mesocircuit.spec import parse_spec
 try:
     parse_spec(sys.stdin.read())

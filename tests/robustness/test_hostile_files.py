@@ -26,13 +26,13 @@ import scipy.sparse as sp
 
 import mesocircuit.graph.export_json as export_json
 import mesocircuit.spec.parse as spec_parse
-import mesocircuit.synthesis.graph_files as graph_files
-import mesocircuit.synthesis.plant_files as plant_files
+import mesocircuit.io.graph_files as graph_files
+import mesocircuit.io.plant_files as plant_files
 from mesocircuit.cli import main
-from mesocircuit.display import EXCERPT_CHARS, display_path, excerpt
-from mesocircuit.errors import InputError
+from mesocircuit.core.display import EXCERPT_CHARS, display_path, excerpt
+from mesocircuit.core.errors import InputError
 from mesocircuit.spec import load_spec
-from mesocircuit.synthesis.plant_files import load_edge_graph, load_plant_file
+from mesocircuit.io.plant_files import load_edge_graph, load_plant_file
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "mesocircuit" / "examples"

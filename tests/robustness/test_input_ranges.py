@@ -10,7 +10,7 @@ import pytest
 
 from mesocircuit.cli import main
 from mesocircuit.synthesis import ring
-from mesocircuit.synthesis.plant_files import save_plant_npz
+from mesocircuit.io.plant_files import save_plant_npz
 
 
 def _refused(capsys, argv, *words):
@@ -35,7 +35,7 @@ def test_noise_levels_outside_the_safe_range_are_refused(capsys, flags, words):
 
 
 def test_no_measurement_noise_is_still_allowed():
-    from mesocircuit.synthesis.output_feedback import measurement
+    from mesocircuit.synthesis.outfb.solve import measurement
 
     assert measurement(ring(), "all", sigma_v=0.0).sigma_v == 0.0
 

@@ -20,8 +20,8 @@ from hypothesis import strategies as st
 from hypothesis.errors import InvalidArgument
 
 from mesocircuit.analysis import check_causality, check_realization, classify_edges, count_pathways
-from mesocircuit.compiler import DEFAULT_TOL, compile_maps
-from mesocircuit.errors import InfeasibleError, InputError, SolverError
+from mesocircuit.realizations.compile import DEFAULT_TOL, compile_maps
+from mesocircuit.core.errors import InfeasibleError, InputError, SolverError
 from mesocircuit.realizations import realization_for
 from mesocircuit.synthesis import SynthesisProblem, chain, from_graph, grid, ring, synthesize
 from mesocircuit.synthesis.maps import feasibility_residuals

@@ -8,7 +8,7 @@ from __future__ import annotations
 import pytest
 
 from mesocircuit.cli import main
-from mesocircuit.compiler.size import estimate_size
+from mesocircuit.realizations.size import estimate_size
 from mesocircuit.synthesis import SynthesisProblem, chain, grid, ring
 
 
@@ -37,7 +37,7 @@ def test_a_big_built_in_network_is_refused_before_it_is_built(capsys, monkeypatc
                                      SynthesisProblem(horizon=10),
                                      SynthesisProblem(horizon=15, locality=3, comm_speed=0.5, act_delay=2)])
 def test_the_estimate_from_sizes_is_the_estimate_of_the_built_plant(kind, values, plant, problem):
-    from mesocircuit.compiler.size import check_size_before_building
+    from mesocircuit.realizations.size import check_size_before_building
 
     assert check_size_before_building(kind, dict(values, actuated="even"), problem, limit=2**62) == \
         estimate_size(plant, problem)

@@ -8,11 +8,12 @@ from __future__ import annotations
 import networkx as nx
 import pytest
 
-import mesocircuit.compiler.size as size_module
+import mesocircuit.realizations.size as size_module
 import mesocircuit.synthesis as synthesis_package  # compile_spec looks synthesize up here, at each call
 from mesocircuit.cli import main
-from mesocircuit.compiler import check_size, compile_maps, estimate_size
-from mesocircuit.errors import SizeError
+from mesocircuit.realizations.compile import compile_maps
+from mesocircuit.realizations.size import check_size, estimate_size
+from mesocircuit.core.errors import SizeError
 from mesocircuit.synthesis import SynthesisProblem, chain, from_graph, grid, ring, synthesize
 
 

@@ -11,8 +11,8 @@ import pytest
 
 from mesocircuit.analysis import check_realization
 from mesocircuit.analysis.health import implementation_health, numerical_health
-from mesocircuit.compiler import compile_maps
-from mesocircuit.errors import InfeasibleError, InputError
+from mesocircuit.realizations.compile import compile_maps
+from mesocircuit.core.errors import InfeasibleError, InputError
 from mesocircuit.graph.execute import lower, run_steps
 from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
 from mesocircuit.synthesis import approx_local

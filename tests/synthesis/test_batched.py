@@ -96,7 +96,7 @@ def test_plants_without_the_common_structure_are_solved_column_by_column(check_m
 
 
 def test_an_infeasible_batch_still_names_the_failing_column():
-    from mesocircuit.errors import InfeasibleError
+    from mesocircuit.core.errors import InfeasibleError
 
     with pytest.raises(InfeasibleError, match="locality"):
         synthesize(grid(8, 8, jitter=0.1), SynthesisProblem(locality=2, comm_speed=1, horizon=10))

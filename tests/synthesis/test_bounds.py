@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from mesocircuit.errors import InputError, SpecError
+from mesocircuit.core.errors import InputError, SpecError
 from mesocircuit.spec import SCHEMA, parse_spec, spec_from_options
 from mesocircuit.spec.schema import SCHEDULER_ENV as SCHEMA_SCHEDULER_ENV
 from mesocircuit.spec.values import Address
@@ -175,12 +175,12 @@ def _recording_map(seen: list):
 
 
 def test_n_jobs_5000_starts_no_more_processes_than_cores_and_says_so(monkeypatch):
-    import mesocircuit.workers
+    import mesocircuit.core.workers
     from mesocircuit.synthesis import synthesize
 
     seen = []
     monkeypatch.setattr(problem_module, "available_cores", lambda: 3)
-    monkeypatch.setattr(mesocircuit.workers, "parallel_map", _recording_map(seen))
+    monkeypatch.setattr(mesocircuit.core.workers, "parallel_map", _recording_map(seen))
     monkeypatch.setattr("mesocircuit.synthesis.batched._MAX_BATCH", 16)  # 64 columns: 4 batches to share out
     # 64 distinct columns (jittered)
     spec = spec_from_options(nodes=64, jitter=0.2, seed=1, actuated="all", horizon=4, locality=2, quiet=True,
@@ -191,7 +191,7 @@ def test_n_jobs_5000_starts_no_more_processes_than_cores_and_says_so(monkeypatch
 
 
 def test_sweep_workers_are_bounded_by_the_points(monkeypatch):
-    import mesocircuit.workers
+    import mesocircuit.core.workers
     from mesocircuit.experiments.sweeps import sweep
 
     seen = []
@@ -200,7 +200,7 @@ def test_sweep_workers_are_bounded_by_the_points(monkeypatch):
         seen.append(workers)
         return [func(*task) for task in tasks]
 
-    monkeypatch.setattr(mesocircuit.workers, "parallel_map", recording_map)
+    monkeypatch.setattr(mesocircuit.core.workers, "parallel_map", recording_map)
     result = sweep(spec_from_options(horizon=4, quiet=True, lqr_reference=False), {"locality": ["1", "2"]},
                    workers=24, progress=False)
     assert len(result.rows) == 2 and seen == [2]
@@ -232,7 +232,7 @@ def test_an_ill_scaled_edge_file_is_refused_at_its_key(tmp_path):
 
 
 def test_plant_matrices_outside_the_safe_range_are_refused(tmp_path):
-    from mesocircuit.synthesis.plant_files import plant_from_matrices
+    from mesocircuit.io.plant_files import plant_from_matrices
 
     A, B = np.eye(3) * 0.5, np.eye(3)
     plant_from_matrices(A, B)  # in range

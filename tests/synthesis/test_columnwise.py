@@ -4,7 +4,7 @@ whether columns run serially, in joblib workers or on a Dask cluster."""
 import numpy as np
 import pytest
 
-from mesocircuit.errors import InfeasibleError
+from mesocircuit.core.errors import InfeasibleError
 from mesocircuit.synthesis import RunSettings, SynthesisProblem, from_graph, grid, ring, synthesize
 
 

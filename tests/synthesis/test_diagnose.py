@@ -4,7 +4,7 @@ feasible when a user applies it; parameters already at their limit are never pro
 import numpy as np
 import pytest
 
-from mesocircuit.errors import InfeasibleError
+from mesocircuit.core.errors import InfeasibleError
 from mesocircuit.synthesis import SynthesisProblem, chain, ring, synthesize
 from mesocircuit.synthesis.diagnose import CAUSES
 from mesocircuit.synthesis.plant import Plant

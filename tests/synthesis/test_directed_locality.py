@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from mesocircuit import plant_from_matrices
-from mesocircuit.compiler import compile_maps
-from mesocircuit.errors import InfeasibleError, InputError
+from mesocircuit.realizations.compile import compile_maps
+from mesocircuit.core.errors import InfeasibleError, InputError
 from mesocircuit.graph import BlockKind
 from mesocircuit.graph.export_json import read_graph_json
 from mesocircuit.synthesis import RunSettings, SynthesisProblem, synthesize
@@ -113,7 +113,7 @@ def test_every_state_feedback_support_and_link_follows_the_couplings(extra):
 
 
 def test_output_feedback_supports_follow_the_couplings():
-    from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
+    from mesocircuit.synthesis.outfb.solve import measurement, synthesize_output_feedback
 
     plant = directed_chain()
     problem = _problem("directed", 2, fir=False)

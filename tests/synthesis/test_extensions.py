@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import mesocircuit as mc
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 from mesocircuit.synthesis import SynthesisProblem, synthesize
 
 

@@ -4,7 +4,7 @@ within the stated relative bound, and no two columns with the same local problem
 import numpy as np
 import pytest
 
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 from mesocircuit.synthesis import SynthesisProblem, chain, grid, ring
 from mesocircuit.synthesis.classes import column_classes
 from mesocircuit.synthesis.solve import weight_matrices

@@ -6,14 +6,14 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from mesocircuit.errors import InfeasibleError, InputError
+from mesocircuit.core.errors import InfeasibleError, InputError
 from mesocircuit.spec import spec_from_options
 from mesocircuit.synthesis import SynthesisProblem, from_graph, grid, ring, synthesize
 from mesocircuit.synthesis.lqr import lqr_gain
 from mesocircuit.synthesis.lqr_fourier import fourier_lqr_cost, lqr_reference
 from mesocircuit.synthesis.solve import weight_matrices
 from mesocircuit.synthesis.swing import swing_plant
-from mesocircuit.synthesis.symmetry import NodeLattice, cyclic_shift, node_symmetry
+from mesocircuit.linalg.symmetry import NodeLattice, cyclic_shift, node_symmetry
 
 
 def _weights(plant, **kw):
@@ -106,7 +106,7 @@ def test_the_spec_key_periodic_builds_the_torus():
     spec = spec_from_options(kind="grid", rows=4, cols=6, periodic=True, actuated="all")
     assert spec.plant.name == "torus4x6" and spec.values["plant.periodic"] is True
     assert spec_from_options(kind="grid", rows=4).plant.name == "grid4x4"
-    from mesocircuit.errors import SpecError
+    from mesocircuit.core.errors import SpecError
 
     with pytest.raises(SpecError, match="rows, cols >= 3") as info:
         spec_from_options(kind="grid", rows=2, cols=6, periodic=True)

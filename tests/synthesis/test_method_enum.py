@@ -1,4 +1,4 @@
-"""`SynthesisProblem.method` is a `Method` (mesocircuit/methods.py) whatever it was given as, so that every
+"""`SynthesisProblem.method` is a `Method` (mesocircuit/core/methods.py) whatever it was given as, so that every
 layer compares members, never strings; being a str enum, it is written exactly as before: the report
 JSON, the graph JSON and the reprs keep "sls", "mdesign", "lqr"."""
 
@@ -8,8 +8,8 @@ import json
 
 import pytest
 
-from mesocircuit.errors import InputError
-from mesocircuit.methods import Method
+from mesocircuit.core.errors import InputError
+from mesocircuit.core.methods import Method
 from mesocircuit.synthesis import SynthesisProblem
 
 

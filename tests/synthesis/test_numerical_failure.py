@@ -12,7 +12,7 @@ import pytest
 
 from _cart_chain import DT, cart_chain, cart_chain_matrices
 
-from mesocircuit.errors import InfeasibleError, NumericalError
+from mesocircuit.core.errors import InfeasibleError, NumericalError
 from mesocircuit.synthesis import RunSettings, SynthesisProblem, ring, synthesize
 from mesocircuit.synthesis.columns import ColumnContext, assemble_column
 from mesocircuit.synthesis.plant import hop_table

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from mesocircuit.cli import main
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 from mesocircuit.synthesis import RunSettings, SynthesisProblem, ring, synthesize
 from mesocircuit.synthesis.objectives import OBJECTIVES, MONOLITHIC_MAX_UNKNOWNS
 

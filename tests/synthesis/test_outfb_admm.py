@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from mesocircuit.errors import InfeasibleError
+from mesocircuit.core.errors import InfeasibleError
 from mesocircuit.synthesis import Plant, SynthesisProblem, ring
-from mesocircuit.synthesis import output_feedback as ofb
-from mesocircuit.synthesis.outfb_admm import STOPPING_RULE, solve_admm
-from mesocircuit.synthesis.output_feedback import Measurement, measurement, supports, synthesize_output_feedback
+from mesocircuit.synthesis.outfb import solve as ofb
+from mesocircuit.synthesis.outfb.admm import STOPPING_RULE, solve_admm
+from mesocircuit.synthesis.outfb.solve import Measurement, measurement, supports, synthesize_output_feedback
 from mesocircuit.synthesis.solve import weight_matrices
 from mesocircuit.synthesis.swing import swing_plant
 
@@ -178,7 +178,7 @@ def test_local_null_spaces_from_qr_equal_the_svd_ones_and_rank_deficient_members
     """A batch of local constraint matrices, some of full row rank (QR null space) and some with a repeated
     equation (SVD): every member's projector onto its null space, and its minimum-norm solution of Mx x = e,
     equal the full-SVD ones to round-off; an inconsistent member raises LocalInfeasible."""
-    from mesocircuit.synthesis.outfb_admm import LocalInfeasible, _null_space
+    from mesocircuit.synthesis.outfb.admm import LocalInfeasible, _null_space
 
     rng = np.random.default_rng(3)
     Mx = rng.standard_normal((6, 5, 9))

@@ -15,11 +15,11 @@ from hypothesis import strategies as st
 
 from _budget import budget
 
-from mesocircuit.errors import InfeasibleError
+from mesocircuit.core.errors import InfeasibleError
 from mesocircuit.synthesis import SynthesisProblem, chain, grid, ring
-from mesocircuit.synthesis import outfb_diagnose
-from mesocircuit.synthesis.outfb_diagnose import relax
-from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
+from mesocircuit.synthesis.outfb import diagnose as outfb_diagnose
+from mesocircuit.synthesis.outfb.diagnose import relax
+from mesocircuit.synthesis.outfb.solve import measurement, synthesize_output_feedback
 
 
 def _compiles(plant, problem, meas) -> bool:
@@ -112,7 +112,7 @@ def test_diagnosis_verdicts_are_the_compile_verdicts(kind, n, missing, seed, loc
 
 def test_a_stalled_proximal_kkt_on_a_feasible_problem_is_a_solver_failure_not_infeasible():
     # before: InfeasibleError from the stall heuristic alone, though the exact sparse solve meets every constraint
-    from mesocircuit.errors import SolverError
+    from mesocircuit.core.errors import SolverError
 
     plant = chain(n=7)
     problem = SynthesisProblem(horizon=9, locality=2, comm_speed=1, input_weight=1e-6)

@@ -8,8 +8,8 @@ from __future__ import annotations
 import pytest
 
 from mesocircuit.synthesis import SynthesisProblem, ring
-from mesocircuit.synthesis.outfb_reference import centralized_h2, fourier_centralized_h2
-from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
+from mesocircuit.synthesis.outfb.reference import centralized_h2, fourier_centralized_h2
+from mesocircuit.synthesis.outfb.solve import measurement, synthesize_output_feedback
 from mesocircuit.synthesis.solve import weight_matrices
 
 PROBLEM = SynthesisProblem(horizon=20, locality=2, comm_speed=1, act_delay=0, fir=False, input_weight=1e-6)
@@ -35,7 +35,7 @@ def test_no_fourier_reference_without_translation_invariance():
 
 
 def test_synthesis_normalizes_by_the_fourier_reference_beyond_the_dense_limit(monkeypatch):
-    from mesocircuit.synthesis import outfb_reference
+    from mesocircuit.synthesis.outfb import reference as outfb_reference
 
     monkeypatch.setattr(outfb_reference, "AUTO_DENSE_LIMIT", 10)
     plant = ring(n=48)

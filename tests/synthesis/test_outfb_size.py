@@ -11,16 +11,16 @@ import sys
 
 import pytest
 
-from mesocircuit.errors import SizeError
+from mesocircuit.core.errors import SizeError
 from mesocircuit.synthesis import SynthesisProblem, ring
-from mesocircuit.synthesis.output_feedback import measurement, supports
+from mesocircuit.synthesis.outfb.solve import measurement, supports
 
 
 @pytest.mark.parametrize("n, d, c, a", [(8, 2, 1, 0), (20, None, None, 0), (16, None, 1, 0), (12, 1, 0.5, 2),
                                         (10, 50, 3, 0)])
 @pytest.mark.parametrize("sensed", ["all", "even"])
 def test_the_estimate_counts_the_supports_exactly(n, d, c, a, sensed):
-    from mesocircuit.synthesis.outfb_size import estimate_output_feedback
+    from mesocircuit.synthesis.outfb.size import estimate_output_feedback
 
     plant = ring(n)
     problem = SynthesisProblem(horizon=20, locality=d, comm_speed=c, act_delay=a)
@@ -29,7 +29,7 @@ def test_the_estimate_counts_the_supports_exactly(n, d, c, a, sensed):
 
 
 def test_a_problem_beyond_the_memory_limit_is_refused_before_building():
-    from mesocircuit.synthesis.outfb_size import check_output_feedback_size
+    from mesocircuit.synthesis.outfb.size import check_output_feedback_size
 
     plant = ring(200)
     problem = SynthesisProblem(horizon=20, locality=2, comm_speed=1)

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from mesocircuit.errors import InfeasibleError, InputError
+from mesocircuit.core.errors import InfeasibleError, InputError
 from mesocircuit.synthesis import Plant, SynthesisProblem, chain, ring, synthesize
-from mesocircuit.synthesis.output_feedback import (Measurement, measurement, residuals, supports,
+from mesocircuit.synthesis.outfb.solve import (Measurement, measurement, residuals, supports,
                                                    synthesize_output_feedback)
 
 SLSPY = Path(__file__).resolve().parents[3] / "shared" / "peers" / "SLSpy"

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 from mesocircuit.synthesis import Plant, SynthesisProblem, chain, from_graph, grid, hop_table, parse_actuated, ring, synthesize
 
 
@@ -170,7 +170,7 @@ def test_disconnected_topology_is_refused_only_where_connectivity_is_needed(chec
 
 
 def test_negative_spectral_radius_is_refused():
-    from mesocircuit.errors import InputError
+    from mesocircuit.core.errors import InputError
 
     for build in (ring, chain, lambda n, spectral_radius: grid(n, n, spectral_radius=spectral_radius)):
         with pytest.raises(InputError, match="spectral radius must be a finite number >= 0"):

@@ -7,10 +7,10 @@ import pytest
 import scipy.io
 import scipy.sparse as sp
 
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 from mesocircuit.synthesis import ring
-from mesocircuit.synthesis.output_feedback import measurement
-from mesocircuit.synthesis.plant_files import load_output_plant_file, load_plant_file, save_plant_npz
+from mesocircuit.synthesis.outfb.solve import measurement
+from mesocircuit.io.plant_files import load_output_plant_file, load_plant_file, save_plant_npz
 
 
 @pytest.mark.parametrize("layout", ["npz-dense", "npz-sparse", "mat-dense", "mat-sparse"])

@@ -11,9 +11,9 @@ import pytest
 import scipy.io
 import scipy.sparse as sp
 
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
-from mesocircuit.synthesis.plant_files import (load_edge_graph, load_plant_file, plant_from_edge_file,
+from mesocircuit.io.plant_files import (load_edge_graph, load_plant_file, plant_from_edge_file,
                                                plant_from_matrices, save_plant_npz)
 from mesocircuit.synthesis.swing import swing_plant
 

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from _budget import budget
 
-from mesocircuit.errors import InfeasibleError, SolverError
+from mesocircuit.core.errors import InfeasibleError, SolverError
 from mesocircuit.synthesis import Plant, RunSettings, SynthesisProblem, ring, synthesize
 from mesocircuit.synthesis.columns import ColumnContext, assemble_column
 from mesocircuit.synthesis.plant import hop_table

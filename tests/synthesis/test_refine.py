@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import mesocircuit as mc
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 from mesocircuit.synthesis import SynthesisProblem, synthesize
 from mesocircuit.synthesis.refine import RefineProblem, controller_closed_loop, refine_controller
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 from mesocircuit.synthesis import RunSettings, SynthesisProblem, chain, ring, synthesize
 from mesocircuit.synthesis.rfd import actuator_subplant
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 from mesocircuit.synthesis import RunSettings, SynthesisProblem, ring, synthesize
 
 ROOT = Path(__file__).resolve().parents[2]

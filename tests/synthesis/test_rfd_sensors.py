@@ -13,9 +13,9 @@ import sys
 import numpy as np
 import pytest
 
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
-from mesocircuit.synthesis.output_feedback import measurement, synthesize_output_feedback
+from mesocircuit.synthesis.outfb.solve import measurement, synthesize_output_feedback
 
 T, SIGMA_V, LAM = 6, 0.5, 3.0
 

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 from mesocircuit.synthesis import RunSettings, SynthesisProblem, chain, synthesize
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from mesocircuit.errors import InfeasibleError, InputError
+from mesocircuit.core.errors import InfeasibleError, InputError
 from mesocircuit.synthesis import RunSettings, SynthesisProblem, comm_latency, ring, synthesize
 
 # the paper's ring problem (DESIGN.md section 3); d varies below
@@ -126,7 +126,7 @@ def test_spec_key_sense_delay_reaches_the_problem_and_the_report():
 
 def _compiled(maps):
     from mesocircuit.analysis import analyze
-    from mesocircuit.compiler import compile_maps
+    from mesocircuit.realizations.compile import compile_maps
 
     compiled = compile_maps(maps)
     return compiled, analyze(compiled.graph, compiled.maps)

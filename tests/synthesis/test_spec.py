@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mesocircuit.errors import InputError, SpecError
+from mesocircuit.core.errors import InputError, SpecError
 from mesocircuit.spec import MAX_NODES, Spec, load_spec, parse_spec, spec_from_options
 from mesocircuit.synthesis import RunSettings, SynthesisProblem, grid, ring, synthesize
 

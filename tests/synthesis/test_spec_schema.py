@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from mesocircuit.cli import build_parser
-from mesocircuit.errors import SpecError
+from mesocircuit.core.errors import SpecError
 from mesocircuit.spec import SCHEMA, parse_spec, spec_from_options
 from mesocircuit.spec.flags import spec_from_args
 from mesocircuit.spec.plants import BUILDERS
@@ -118,7 +118,7 @@ def test_schema_defaults_are_the_librarys():
             assert _same(getattr(problem, name), k.default), k.dotted
         elif owner == "RunSettings":
             assert _same(getattr(settings, name), k.default), k.dotted
-    from mesocircuit.compiler import DEFAULT_TOL
+    from mesocircuit.realizations.compile import DEFAULT_TOL
     from mesocircuit.synthesis.lqr import LQR_REFERENCE_LIMIT
 
     assert DEFAULT_COMPILE_TOL == DEFAULT_TOL
@@ -258,7 +258,7 @@ def test_the_schema_and_the_flags_import_nothing_heavy():
 def test_output_feedback_keys_without_feedback_output_are_refused_at_their_key(tmp_path):
     """sensed and the noises mean nothing to state feedback: a spec giving them without feedback =
     "output" is refused at the key (not silently ignored)."""
-    from mesocircuit.errors import SpecError
+    from mesocircuit.core.errors import SpecError
     from mesocircuit.spec import load_spec
 
     for name, value in (("sensed", '"even"'), ("measurement_noise", "0.2"), ("process_noise", "2.0")):

@@ -5,7 +5,7 @@ import control
 import numpy as np
 import pytest
 
-from mesocircuit.errors import InfeasibleError, InputError
+from mesocircuit.core.errors import InfeasibleError, InputError
 from mesocircuit.synthesis import RunSettings, SynthesisProblem, chain, grid, ring, synthesize
 from mesocircuit.synthesis.lqr import lqr_gain
 

@@ -80,7 +80,7 @@ def test_paper_ring_in_chromium(browser, paper_ring_page, tmp_path):
 
 
 def test_thousand_node_ring_in_chromium(browser, tmp_path):
-    from mesocircuit.compiler import compile_maps
+    from mesocircuit.realizations.compile import compile_maps
     from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
     from mesocircuit.viewer import to_html
 

@@ -9,7 +9,7 @@ from html.parser import HTMLParser
 
 import pytest
 
-from mesocircuit.compiler import compile_maps
+from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
 from mesocircuit.viewer import to_html
 from mesocircuit.viewer.page import _json_for_script

@@ -11,7 +11,7 @@ import sys
 import numpy as np
 import pytest
 
-from mesocircuit.compiler import compile_maps
+from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.graph.ir import BlockKind
 from mesocircuit.spec import load_spec
 from mesocircuit.synthesis import Plant, SynthesisProblem, synthesize

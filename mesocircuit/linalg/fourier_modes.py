@@ -77,7 +77,7 @@ def index_cells(owner: np.ndarray, lattice) -> np.ndarray | None:
 
 def _lattice_of(plant):
     """The plant's node translation (smallest cell), from A and B only, or None with the reason."""
-    from mesocircuit.synthesis.symmetry import node_symmetry
+    from mesocircuit.linalg.symmetry import node_symmetry
 
     if any(getattr(plant, key, None) is None for key in ("state_node", "actuator_node", "A", "B")):
         return None, "no Fourier path: the plant's node maps or matrices are unknown"
@@ -199,7 +199,7 @@ def _phase(modes_l: np.ndarray, offsets: np.ndarray, lattice) -> np.ndarray:
 def _solve_modes(blocks: _Blocks, g: int, lattice):
     """max over modes of the per-mode companion's radius (batched dense eigenvalues, one BLAS thread):
     (radius, the dominant mode's (l1, l2), its eigenvalue lambda in z, companion size, modes solved)."""
-    from mesocircuit.threads import one_blas_thread
+    from mesocircuit.core.threads import one_blas_thread
 
     keep, rows, cols, shift, size = _layout(blocks, g)
     modes, ls = _representatives(lattice)

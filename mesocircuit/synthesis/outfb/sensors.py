@@ -13,7 +13,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from mesocircuit.errors import InfeasibleError, InputError, SolverError
+from mesocircuit.core.errors import InfeasibleError, InputError, SolverError
 
 __all__ = ["SensorRfdRecord", "synthesize_sensor_rfd", "KEEP_TOL", "MAX_UNKNOWNS"]
 
@@ -61,7 +61,7 @@ class SensorRfdRecord:
 def synthesize_sensor_rfd(plant, problem, meas, solver: str = "auto", reference=None, quiet: bool = True):
     """The penalized stage, the kept sensors and the design re-solved with them: the final OutputFeedbackMaps
     (its measurement holds the kept sensors only) carrying the SensorRfdRecord as `.rfd`."""
-    from mesocircuit.synthesis.output_feedback import synthesize_output_feedback
+    from mesocircuit.synthesis.outfb.solve import synthesize_output_feedback
 
     start = time.perf_counter()
     lam = float(problem.rfd_sensors)
@@ -108,7 +108,7 @@ def _penalized(plant, problem, meas, lam: float):
 
     import cvxpy as cp
 
-    from mesocircuit.synthesis.output_feedback import assemble, supports
+    from mesocircuit.synthesis.outfb.solve import assemble, supports
     from mesocircuit.synthesis.weights import weight_matrices
 
     Q, Ru = weight_matrices(plant, problem)

@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.errors import InfeasibleError, InputError, SolverError
-from mesocircuit.methods import Method
+from mesocircuit.core.errors import InfeasibleError, InputError, SolverError
+from mesocircuit.core.methods import Method
 from mesocircuit.synthesis.plant import Plant, receiver_hops
 from mesocircuit.synthesis.problem import SynthesisProblem, comm_latency, support_radius
 from mesocircuit.synthesis.scale import check_noise, check_sensor_entries
@@ -683,8 +683,8 @@ def _run_admm(qp: QPData, strict: bool, quiet: bool = True):
     """(z, ADMMReport) from the ADMM, or None when `strict` is off and it did not converge or most local
     problems differ (a jittered plant: the ADMM's slow tail loses to the exact path; the caller then
     takes it). Inconsistent local equations are the problem's infeasibility."""
-    from mesocircuit.progress import Progress
-    from mesocircuit.synthesis.outfb_admm import LocalInfeasible, NoSharing, solve_admm
+    from mesocircuit.core.progress import Progress
+    from mesocircuit.synthesis.outfb.admm import LocalInfeasible, NoSharing, solve_admm
 
     try:
         with Progress(None, "synthesis", "ADMM iterations", quiet=quiet) as bar:
@@ -781,7 +781,7 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
     information: y(0..t-s) under a sensing delay s; outfb_reference) (None: through the
     Fourier decomposition when plant and sensors are translation invariant, else densely up to
     AUTO_DENSE_LIMIT states). `quiet` False: the ADMM's iterations, residual and time left on stderr
-    (mesocircuit/progress.py). Raises InputError, InfeasibleError (with a checked diagnosis) or
+    (mesocircuit/core/progress.py). Raises InputError, InfeasibleError (with a checked diagnosis) or
     SolverError."""
     from mesocircuit.synthesis.objectives import couples_columns, objective_name
     from mesocircuit.synthesis.weights import weight_matrices
@@ -802,12 +802,12 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
         raise InputError(f"output-feedback solver '{solver}' is unknown; choose one of {', '.join(OUTFB_SOLVERS)}")
     meas.check(plant)
     if problem.rfd_sensors is not None:   # sensor selection: penalized stage, kept sensors, re-solve (rfd_sensors.py)
-        from mesocircuit.synthesis.rfd_sensors import synthesize_sensor_rfd
+        from mesocircuit.synthesis.outfb.sensors import synthesize_sensor_rfd
 
         return synthesize_sensor_rfd(plant, problem, meas, solver=solver, reference=reference, quiet=quiet)
     if problem.locality is None:
         plant.require_connected("output-feedback synthesis without a locality bound")
-    from mesocircuit.synthesis.outfb_size import check_output_feedback_size
+    from mesocircuit.synthesis.outfb.size import check_output_feedback_size
 
     check_output_feedback_size(plant, problem, meas, solver)   # refused by estimate, before anything is built
     Q, Ru = weight_matrices(plant, problem)
@@ -827,7 +827,7 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
             maps = _maps_from_vector(qp, z, sup)
             notes.append(note)
     except KKTInfeasible as exc:
-        from mesocircuit.synthesis.outfb_diagnose import diagnose_output_feedback
+        from mesocircuit.synthesis.outfb.diagnose import diagnose_output_feedback
 
         if solver == "cvxpy":  # Clarabel's dense status is confirmed (and the failing equations located)
             qp = assemble(plant, problem, meas, sup, Q, Ru)  # by the one verdict every path shares
@@ -838,7 +838,7 @@ def synthesize_output_feedback(plant: Plant, problem: SynthesisProblem, meas: Me
     cost = h2_cost(maps, Q, Ru, meas)
     ref, ref_note = None, "not computed"
     if reference is not False:
-        from mesocircuit.synthesis.outfb_reference import (AUTO_DENSE_LIMIT, centralized_h2, fourier_centralized_h2,
+        from mesocircuit.synthesis.outfb.reference import (AUTO_DENSE_LIMIT, centralized_h2, fourier_centralized_h2,
                                                            information_text)
 
         s = problem.sense_delay  # the reference reads what the controller reads: y(0..t-s)

@@ -3,7 +3,7 @@ list of the problem is built: its unknowns (the support entries of R, N, M, L, c
 neighbourhoods and the states, actuators and sensors per node), their coupling (unknowns per column), the
 memory synthesis, compile and analysis need and, where the exact sparse factorization is the path (a
 coupling beyond what the local ADMM takes: no locality, or a large one), that factorization's work. A
-problem beyond the memory available (`mesocircuit.memory.available_memory`: the machine, RLIMIT_AS, the
+problem beyond the memory available (`mesocircuit.core.memory.available_memory`: the machine, RLIMIT_AS, the
 cgroup) or beyond OUTFB_MAX_WORK is refused with the estimate and what to change (SizeError, exit 2).
 
 The constants are measured on this project's 2-core test machine (under load):
@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mesocircuit.errors import SizeError
+from mesocircuit.core.errors import SizeError
 from mesocircuit.synthesis.plant import hop_table
 from mesocircuit.synthesis.problem import support_radius
 
@@ -82,7 +82,7 @@ def estimate_output_feedback(plant, problem, meas, solver: str = "auto") -> Outf
     """The size of section 9's problem for (plant, problem, meas) from the supports' rule alone (nothing of
     the problem's size is built; the hop table up to the largest radius is, as the state-feedback guard
     builds it)."""
-    from mesocircuit.synthesis.output_feedback import ADMM_MAX_LOCAL, ADMM_MIN_VARS
+    from mesocircuit.synthesis.outfb.solve import ADMM_MAX_LOCAL, ADMM_MIN_VARS
 
     T, d, c, a = problem.T, problem.locality, problem.comm_speed, problem.act_delay
     ks = np.arange(T + 1)
@@ -119,7 +119,7 @@ def check_output_feedback_size(plant, problem, meas, solver: str = "auto", limit
                                ) -> OutfbEstimate:
     """SizeError (exit 2) when output-feedback synthesis of this problem would take more than
     OUTFB_MAX_WORK on the exact path, or more memory than `limit` bytes (default: available_memory())."""
-    from mesocircuit.memory import available_memory
+    from mesocircuit.core.memory import available_memory
 
     est = estimate_output_feedback(plant, problem, meas, solver)
     if est.exact and est.work > OUTFB_MAX_WORK:

@@ -11,10 +11,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 from mesocircuit.graph.ir import GraphBuilder, SignalGraph
 from mesocircuit.graph.meta import PlantInfo, Provenance
-from mesocircuit.methods import DEFAULT_REALIZATION, Method
+from mesocircuit.core.methods import DEFAULT_REALIZATION, Method
 from mesocircuit.realizations.base import realization_for_maps
 from mesocircuit.synthesis.maps import ClosedLoopMaps
 

@@ -16,10 +16,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mesocircuit.errors import InputError, SizeError
+from mesocircuit.core.errors import InputError, SizeError
 from mesocircuit.graph.meta import MAX_STEPS
-from mesocircuit.memory import available_memory, cgroup_headroom  # noqa: F401 - public here too
-from mesocircuit.methods import Method
+from mesocircuit.core.memory import available_memory, cgroup_headroom  # noqa: F401 - public here too
+from mesocircuit.core.methods import Method
 from mesocircuit.synthesis.plant import Plant, hop_table
 from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem, worker_count
 

@@ -9,8 +9,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from mesocircuit.display import display_path
-from mesocircuit.errors import InputError
+from mesocircuit.core.display import display_path
+from mesocircuit.core.errors import InputError
 
 __all__ = ["check_outputs", "write_all", "run_inputs", "spec_folder_outputs"]
 
@@ -18,7 +18,7 @@ __all__ = ["check_outputs", "write_all", "run_inputs", "spec_folder_outputs"]
 def write_all(payloads: dict, inside: dict | None = None) -> None:
     """Write every output only after all of them were produced, as one unit (all or none); `inside`
     (path -> folder) names the outputs that must stay in a folder (a spec's), checked again at the move."""
-    from mesocircuit.atomic_io import atomic_write_all
+    from mesocircuit.io.atomic import atomic_write_all
 
     atomic_write_all(payloads, inside=inside)
 
@@ -38,7 +38,7 @@ def check_outputs(outputs: dict, labels: dict | None = None, inputs: dict | None
     the spec key it came from, in `labels`), any output that is one of the run's `inputs`
     (label -> path: the spec, plant and edge files, a graph JSON), and any output (by key in `inside`)
     whose real location leaves the folder given for it."""
-    from mesocircuit.atomic_io import check_output_path, refuse_inputs
+    from mesocircuit.io.atomic import check_output_path, refuse_inputs
 
     seen = {}
     named = {}

@@ -32,7 +32,7 @@ import zlib
 from collections.abc import Mapping
 from pathlib import Path
 
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 
 __all__ = ["check_output_path", "check_inside", "refuse_inputs", "atomic_write", "atomic_write_all",
            "remove_stale_temps", "TEMP_TAG", "PAUSE_ENV"]

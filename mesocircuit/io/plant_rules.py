@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 
 __all__ = ["refuse_continuous_looking", "check_dt", "check_input_matrix_shape", "plant_from_matrices"]
 
@@ -126,7 +126,7 @@ def plant_from_matrices(A, B, state_node=None, actuator_node=None, edges=None, n
     >>> plant.n_nodes, plant.actuator_node.tolist(), plant.topology.number_of_edges()
     (2, [0], 1)
     """
-    from mesocircuit.synthesis.plant_files import plant_from_matrices as build
+    from mesocircuit.io.plant_files import plant_from_matrices as build
 
     dt = check_dt(dt)
     check_input_matrix_shape(A, B)

@@ -19,7 +19,7 @@ from math import isqrt
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.arrays import unique
+from mesocircuit.core.arrays import unique
 
 __all__ = ["NodeLattice", "MAX_CELL_STATES", "MAX_FULL_CHECKS", "node_symmetry", "cyclic_shift"]
 

@@ -39,11 +39,11 @@ import networkx as nx
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.arrays import unique
-from mesocircuit.display import display_path, excerpt
-from mesocircuit.errors import InputError
+from mesocircuit.core.arrays import unique
+from mesocircuit.core.display import display_path, excerpt
+from mesocircuit.core.errors import InputError
 from mesocircuit.synthesis.plant import Plant
-from mesocircuit.synthesis.plant_rules import check_input_matrix_shape, refuse_continuous_looking
+from mesocircuit.io.plant_rules import check_input_matrix_shape, refuse_continuous_looking
 
 __all__ = ["plant_from_matrices", "load_plant_file", "discretized_plant", "load_output_plant_file", "measurement_from_matrices",
            "save_plant_npz", "load_edge_graph", "plant_from_edge_file",
@@ -297,7 +297,7 @@ def measurement_from_matrices(plant: Plant, C, sensor_node=None, sigma_v: float 
                               where: str = "", sensed: str = "C"):
     """A Measurement y = C x + v of `plant` from a matrix C (p x n_states, dense or sparse) and, optionally,
     the node of each sensor (default: the node of the states row q reads; ambiguous rows refused)."""
-    from mesocircuit.synthesis.output_feedback import Measurement
+    from mesocircuit.synthesis.outfb.solve import Measurement
     from mesocircuit.synthesis.scale import check_sensor_entries
 
     at = f"{where}: " if where else ""
@@ -415,7 +415,7 @@ def plant_bytes_limit() -> int:
     """The most bytes the arrays a plant file's known entries hold may add up to: MAX_PLANT_BYTES, and
     no more than a quarter of the memory available now (reading, converting to float and to CSR
     holds a few copies)."""
-    from mesocircuit.memory import available_memory
+    from mesocircuit.core.memory import available_memory
 
     return min(MAX_PLANT_BYTES, available_memory() // 4)
 
@@ -835,4 +835,4 @@ def save_plant_npz(path, A, B, state_node=None, actuator_node=None, edges=None, 
 
 
 # graph files live in graph_files.py; re-exported here, where users of plant files look first
-from mesocircuit.synthesis.graph_files import load_edge_graph, plant_from_edge_file  # noqa: E402
+from mesocircuit.io.graph_files import load_edge_graph, plant_from_edge_file  # noqa: E402

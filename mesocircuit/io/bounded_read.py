@@ -8,8 +8,8 @@ from __future__ import annotations
 import os
 import stat
 
-from mesocircuit.display import display_path
-from mesocircuit.errors import InputError
+from mesocircuit.core.display import display_path
+from mesocircuit.core.errors import InputError
 
 __all__ = ["read_bounded"]
 

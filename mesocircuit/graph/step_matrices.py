@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.errors import GraphError, InputError
+from mesocircuit.core.errors import GraphError, InputError
 from mesocircuit.graph.ir import Role, SignalGraph
 from mesocircuit.graph.kinds import kind_is
 from mesocircuit.graph.loops import delay_free_schedule

@@ -413,9 +413,9 @@ def solve_admm(qp, tol: float = ADMM_TOL, max_iter: int = 5000, rho: float = 2.0
     local problems differ (on jittered plants each local problem has its own factorization and the
     iteration needs more steps: "auto" prefers the exact path where that fits). `monitor(it, z)`: called
     with every iteration's column copy (benchmarks trace the cost with it). `progress` (a
-    mesocircuit.progress.Progress): told the iterations done, the primal residual and the iterations left
+    mesocircuit.core.progress.Progress): told the iterations done, the primal residual and the iterations left
     at the residual's rate over the last PROGRESS_WINDOW iterations."""
-    from mesocircuit.threads import one_blas_thread
+    from mesocircuit.core.threads import one_blas_thread
 
     with one_blas_thread():
         return _solve_admm(qp, tol, max_iter, rho, memory, shared_only, monitor, progress)

@@ -10,10 +10,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from mesocircuit.errors import InputError
+from mesocircuit.core.errors import InputError
 
 if TYPE_CHECKING:  # imported where they are used: this module loads before synthesis/ and compiler/
-    from mesocircuit.compiler import CompiledController, SizeEstimate
+    from mesocircuit.realizations.compile import CompiledController
+    from mesocircuit.realizations.size import SizeEstimate
     from mesocircuit.spec import Spec
     from mesocircuit.synthesis import ClosedLoopMaps
 
@@ -108,7 +109,7 @@ def compile_spec(spec, *, plant=None, problem=None, maps=None, tol: float | None
         maps, size = _synthesize(spec, plant, problem, stages)
     elif plant is not None or problem is not None:
         raise InputError("compile_spec: give either maps or the plant/problem to synthesize them from, not both")
-    from mesocircuit.compiler import compile_maps
+    from mesocircuit.realizations.compile import compile_maps
 
     if stages is not None:
         stages.start("compile")
@@ -126,7 +127,7 @@ def _check_spec(spec, what: str) -> None:
 
 
 def _synthesize(spec, plant, problem, stages):
-    from mesocircuit.compiler import check_size
+    from mesocircuit.realizations.size import check_size
     from mesocircuit.synthesis import synthesize
 
     plant = spec.plant if plant is None else plant
@@ -148,7 +149,7 @@ def _synthesize(spec, plant, problem, stages):
 
 def _synthesize_output_feedback(spec, meas, stages):
     """The spec's output-feedback maps for measurement `meas` (synthesize_output_feedback); rfd is refused."""
-    from mesocircuit.synthesis.output_feedback import synthesize_output_feedback
+    from mesocircuit.synthesis.outfb.solve import synthesize_output_feedback
 
     if spec.problem.rfd is not None:
         raise InputError("rfd chooses actuators for state feedback only; under output feedback rfd_sensors "
@@ -170,7 +171,7 @@ def spec_measurement(spec):
 
 def _realization(spec, method):
     """The spec's realization where it realizes `method` (the spec's own), else the method's default."""
-    from mesocircuit.methods import Method
+    from mesocircuit.core.methods import Method
 
     return spec.realization if Method(method) == Method(spec.problem.method) else None
 
@@ -178,11 +179,11 @@ def _realization(spec, method):
 def output_feedback_measurement(spec: "Spec", sensed=None, sigma_v: float = 0.1, sigma_w: float = 1.0):
     """What the run measures: the plant file's C (and sensor_node) when the spec's plant is a file holding C,
     else `sensed` nodes (default "all") measuring their states. A file's C and `sensed` together are refused."""
-    from mesocircuit.synthesis.output_feedback import measurement
+    from mesocircuit.synthesis.outfb.solve import measurement
 
     if spec.values.get("plant.kind") == "matrices" and spec.values.get("plant.file") is not None:
-        from mesocircuit.display import display_path
-        from mesocircuit.synthesis.plant_files import load_output_plant_file
+        from mesocircuit.core.display import display_path
+        from mesocircuit.io.plant_files import load_output_plant_file
 
         path = spec.values["plant.file"]
         _, meas = load_output_plant_file(path, sigma_v=sigma_v, sigma_w=sigma_w, dt=spec.values.get("plant.dt"))

@@ -16,9 +16,9 @@ from pathlib import Path
 import networkx as nx
 import numpy as np
 
-from mesocircuit.bounded_read import read_bounded
-from mesocircuit.display import display_path, excerpt
-from mesocircuit.errors import InputError
+from mesocircuit.io.bounded_read import read_bounded
+from mesocircuit.core.display import display_path, excerpt
+from mesocircuit.core.errors import InputError
 from mesocircuit.synthesis.plant import Plant, from_graph
 
 __all__ = ["load_edge_graph", "plant_from_edge_file", "MAX_GRAPH_NODES", "MAX_EDGE_LIST_BYTES", "MAX_MARKUP_BYTES"]

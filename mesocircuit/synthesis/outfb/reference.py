@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as sla
 
-from mesocircuit.errors import InfeasibleError, InputError
+from mesocircuit.core.errors import InfeasibleError, InputError
 
 __all__ = ["centralized_h2", "fourier_centralized_h2", "kalman_filtered_covariance", "REFERENCE_LIMIT",
            "AUTO_DENSE_LIMIT", "predicted_covariance", "information_text"]
@@ -107,8 +107,8 @@ def fourier_centralized_h2(plant, meas, Q, Ru, sense_delay: int = 0) -> tuple[fl
     import scipy.sparse as sp
 
     from mesocircuit.synthesis.lqr_fourier import _batched_dare, _cells, _h, _symbol
-    from mesocircuit.synthesis.symmetry import _invariant, _Layout, node_symmetry
-    from mesocircuit.threads import one_blas_thread
+    from mesocircuit.linalg.symmetry import _invariant, _Layout, node_symmetry
+    from mesocircuit.core.threads import one_blas_thread
 
     lattice = node_symmetry(plant, Q, Ru)
     if lattice is None:

@@ -1,0 +1,1 @@
+"""File readers and writers: plant files, graph files, bounded reads, atomic outputs."""

@@ -1,0 +1,1 @@
+"""Linear algebra the layers above share: spectral radii, Fourier modes, symmetry."""

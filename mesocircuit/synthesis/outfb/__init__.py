@@ -1,0 +1,1 @@
+"""Output-feedback SLS synthesis (conventions section 9)."""
