@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import importlib
 
+from mesocircuit.core.presenters import register_presenter
+
 __version__ = "0.1.0"
 
 _EXPORTS = {
@@ -78,15 +80,24 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
+def _compiled_controller_html(compiled) -> str:
+    """A compiled controller's notebook view: the interactive viewer (imported on first display)."""
+    from mesocircuit.viewer.display import compiled_html
+
+    return compiled_html(compiled)
+
+
+# displays that need a layer above their class (core/presenters.py); this package is imported before any
+# of its submodules, so they are registered before any object can be shown
+register_presenter("CompiledController._repr_html_", _compiled_controller_html)
+
+
 def __getattr__(name: str):
     target = _EXPORTS.get(name)
     if target is None:
         raise AttributeError(f"module 'mesocircuit' has no attribute {name!r}; the API is {', '.join(__all__)}")
     module, _, attribute = target.partition(":")
     value = getattr(importlib.import_module(module), attribute or name)
-    from mesocircuit.notebook import attach_displays
-
-    attach_displays()  # one-line reprs and HTML tables of result classes defined outside notebook.py
     globals()[name] = value  # later look-ups skip __getattr__
     return value
 

@@ -17,9 +17,11 @@ from mesocircuit.analysis.health import HealthReport, numerical_health
 from mesocircuit.analysis.report import AnalysisReport, approx_health_note, json_number as _num, realization_warning
 from mesocircuit.realizations.compile import CompiledController
 from mesocircuit.realizations.size import SizeEstimate
+from mesocircuit.result_display import result_html, result_repr
 from mesocircuit.spec.controller import compile_spec
 from mesocircuit.core.errors import InputError
 from mesocircuit.core.methods import Method
+from mesocircuit.graph.drawing import drawing
 from mesocircuit.io.outputs import run_inputs  # noqa: F401 - public here too (the files a run reads)
 from mesocircuit.spec import Spec
 from mesocircuit.synthesis import ClosedLoopMaps
@@ -27,10 +29,6 @@ from mesocircuit.synthesis.objectives import couples_columns, objective_name, ob
 from mesocircuit.synthesis.weights import weight_matrices
 
 __all__ = ["Result", "PipelineResult", "run", "run_inputs", "report_json", "maps_npz", "implemented_h2_of"]
-
-from mesocircuit.notebook import attach_displays  # noqa: E402 - after the imports whose classes it dresses
-
-attach_displays()
 
 # a dense --maps export larger than this is refused (it is (T+1) n^2 doubles)
 MAPS_EXPORT_LIMIT = 2 * 2**30
@@ -131,18 +129,12 @@ class Result:
     def view(self, node: int | None = None):
         """A Drawing of the controller coloured by the analysis' edge classes, as `--svg` draws it:
         the network view, or `node`'s full mesocircuit."""
-        from mesocircuit.notebook import drawing
-
         return drawing(self.compiled.graph, node=node, edge_class=self.analysis.classification.edge_class)
 
-    def __repr__(self) -> str:
-        from mesocircuit.notebook import result_repr
-
+    def __repr__(self) -> str:  # one line (result_display.py)
         return result_repr(self)
 
     def _repr_html_(self) -> str:
-        from mesocircuit.notebook import result_html
-
         return result_html(self)
 
 

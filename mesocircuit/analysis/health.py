@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from mesocircuit.analysis.display import health_html, health_repr
 from mesocircuit.analysis.structure import check_maps
 from mesocircuit.graph.ir import SignalGraph
 from mesocircuit.core.methods import Method
@@ -116,10 +117,11 @@ class HealthReport:
     note: str
     residual_norm_kind: str = RESIDUAL_NORM
 
-    def __repr__(self) -> str:  # one line, for notebooks and logs (mesocircuit.notebook)
-        from mesocircuit.notebook import health_repr
-
+    def __repr__(self) -> str:  # one line, for notebooks and logs (analysis/display.py)
         return health_repr(self)
+
+    def _repr_html_(self) -> str:
+        return health_html(self)
 
     @property
     def warning(self) -> str | None:

@@ -10,6 +10,7 @@ import numpy as np
 
 from mesocircuit.analysis.causality import CausalityReport, check_causality
 from mesocircuit.analysis.classify import EdgeClassification, classify_edges
+from mesocircuit.analysis.display import analysis_html, analysis_repr
 from mesocircuit.analysis.memory import MemoryReport, memory
 from mesocircuit.analysis.pathways import PATHWAYS, PathwayCounts, count_pathways
 from mesocircuit.analysis.realization import RealizationReport, check_realization
@@ -78,14 +79,10 @@ class AnalysisReport:
     edges: dict
     method: str | None
 
-    def __repr__(self) -> str:  # one line, for notebooks and logs (mesocircuit.notebook)
-        from mesocircuit.notebook import analysis_repr
-
+    def __repr__(self) -> str:  # one line, for notebooks and logs (analysis/display.py)
         return analysis_repr(self)
 
     def _repr_html_(self) -> str:
-        from mesocircuit.notebook import analysis_html
-
         return analysis_html(self)
 
     def to_dict(self) -> dict:

@@ -1,18 +1,43 @@
-"""How text a user did not write for the terminal is shown in messages: file names (`display_path`)
-and excerpts of file content (`excerpt`) come out escaped (no control characters, no terminal
-escapes, no newlines: a name or a file can neither forge report lines nor retitle the terminal), and
-an excerpt is at most a few dozen characters (an edge file that is a link to /etc/passwd shows no
-more than the start of a line)."""
+"""How the package shows text. For messages: file names (`display_path`) and excerpts of file
+content (`excerpt`) come out escaped (no control characters, no terminal escapes, no newlines: a name
+or a file can neither forge report lines nor retitle the terminal), and an excerpt is at most a few
+dozen characters (an edge file that is a link to /etc/passwd shows no more than the start of a line).
+For the result objects' own displays: the one-line summary (`one_line`, at most REPR_LIMIT
+characters), the two-column HTML table (`html_table`) and the number and node formats they share."""
 
 from __future__ import annotations
 
+import html
 import math
 import os
 
-__all__ = ["display_path", "excerpt", "EXCERPT_CHARS", "short_number", "short_nodes"]
+__all__ = ["display_path", "excerpt", "EXCERPT_CHARS", "short_number", "short_nodes", "REPR_LIMIT", "one_line",
+           "html_table"]
+
+# the most characters a result object's one-line repr has
+REPR_LIMIT = 200
 
 # the most characters of file content a message quotes
 EXCERPT_CHARS = 40
+
+
+def one_line(name: str, parts) -> str:
+    """`name(part, part, ...)` on one line, cut to REPR_LIMIT characters with an ellipsis."""
+    text = f"{name}({', '.join(str(p) for p in parts if p)})".replace("\n", " ")
+    return text if len(text) <= REPR_LIMIT else text[:REPR_LIMIT - 4] + "...)"
+
+
+def html_table(title: str, rows) -> str:
+    """A two-column table: rows of (label, value), or (section,) to start a section."""
+    out = [f'<table class="mesocircuit"><caption style="text-align:left"><b>{html.escape(title)}</b></caption>']
+    for row in rows:
+        if len(row) == 1:
+            out.append(f'<tr><th colspan="2" style="text-align:left">{html.escape(str(row[0]))}</th></tr>')
+        else:
+            out.append(f'<tr><td style="text-align:left">{html.escape(str(row[0]))}</td>'
+                       f'<td style="text-align:left">{html.escape(str(row[1]))}</td></tr>')
+    out.append("</table>")
+    return "".join(out)
 
 
 def display_path(path) -> str:
@@ -50,3 +75,4 @@ def short_nodes(values, limit: int = 8) -> str:
     values = [int(v) for v in values]
     text = ", ".join(str(v) for v in values[:limit])
     return f"[{text}{', ...' if len(values) > limit else ''}]"
+

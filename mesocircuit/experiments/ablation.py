@@ -19,6 +19,7 @@ import numpy as np
 
 from mesocircuit.core.arrays import unique
 from mesocircuit.core.errors import InputError
+from mesocircuit.experiments.display import ablation_entry_repr, ablation_html, ablation_repr
 from mesocircuit.experiments.loop import (COMPANION_LIMIT, ImplementedLoop, RemovalSet, companion_radius,
                                           implemented_loop, sparse_companion_radius, zeros_radius)
 from mesocircuit.graph.edit import remove_blocks
@@ -62,6 +63,9 @@ class Ablation:
     horizon: int | None = None
     converged: bool | None = None
 
+    def __repr__(self) -> str:  # one line (experiments/display.py)
+        return ablation_entry_repr(self)
+
     def to_dict(self) -> dict:
         out = {"removed": self.removed, "gains_removed": int(self.gains.size), "stable": self.stable,
                "spectral_radius": _num(self.spectral_radius), "cost_ratio": _num(self.cost_ratio),
@@ -89,6 +93,12 @@ class AblationResult:
     seconds: float
     # the intact loop's HealthReport (analysis/health.numerical_health), whose radius compile prints
     intact_health: object = field(default=None, repr=False)
+
+    def __repr__(self) -> str:  # one line (experiments/display.py)
+        return ablation_repr(self)
+
+    def _repr_html_(self) -> str:
+        return ablation_html(self)
 
     @property
     def intact_radius_text(self) -> str:

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 from mesocircuit.core.errors import InfeasibleError, InputError, MesocircuitError
+from mesocircuit.experiments.display import sweep_html, sweep_repr
 
 __all__ = ["SweepResult", "sweep", "tolerance_price", "evaluate_point", "parse_vary", "rows_to_csv", "rows_to_json", "COLUMNS", "EXTRA_COLUMNS"]
 
@@ -57,14 +58,10 @@ class SweepResult:
     # (warning, finding, advice)}; None when every loop is stable (experiments/stability.py)
     advice: dict | None = None
 
-    def __repr__(self) -> str:  # one line (mesocircuit.notebook); the rows are in .rows
-        from mesocircuit.notebook import sweep_repr
-
+    def __repr__(self) -> str:  # one line (experiments/display.py); the rows are in .rows
         return sweep_repr(self)
 
     def _repr_html_(self) -> str:
-        from mesocircuit.notebook import sweep_html
-
         return sweep_html(self)
 
 

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mesocircuit.core.display import one_line
 from mesocircuit.core.errors import GraphError
 from mesocircuit.graph.kinds import GAIN_LETTER, BlockKind, EdgeClass, Role, check_codes, kind_is, per_kind, spec_of
 from mesocircuit.graph.meta import PlantInfo, Provenance
@@ -85,6 +86,13 @@ class SignalGraph:
         for name, val in {**columns, "plant": plant, "provenance": provenance}.items():
             object.__setattr__(graph, name, val)
         return graph
+
+    def __repr__(self) -> str:
+        """A SignalGraph in one line: its sizes and provenance, never its arrays."""
+        horizon = getattr(self.provenance, "horizon", None)
+        return one_line("SignalGraph", [
+            str(self.method or "?"), f"{self.n_nodes} nodes", f"{self.n_states} states", f"{self.n_inputs} actuators",
+            f"{self.n_blocks} blocks", f"{self.n_edges} edges", None if horizon is None else f"T={horizon}"])
 
     def rebuilt(self, *, plant: PlantInfo | None = None, provenance: Provenance | None = None,
                 **columns) -> "SignalGraph":

@@ -12,10 +12,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from mesocircuit.core.errors import InputError
+from mesocircuit.core.presenters import presenter
+from mesocircuit.graph.drawing import drawing, network_svg_or_none
 from mesocircuit.graph.ir import GraphBuilder, SignalGraph
 from mesocircuit.graph.meta import PlantInfo, Provenance
 from mesocircuit.core.methods import DEFAULT_REALIZATION, Method
 from mesocircuit.realizations.base import realization_for_maps
+from mesocircuit.realizations.display import compiled_repr, compiled_table
 from mesocircuit.synthesis.maps import ClosedLoopMaps
 
 __all__ = ["compile_maps", "CompiledController", "DEFAULT_TOL", "check_tol"]
@@ -72,26 +75,20 @@ class CompiledController:
     max_gain: float
     realization: str = "patch"
 
-    def __repr__(self) -> str:  # one line, for notebooks and logs (mesocircuit.notebook)
-        from mesocircuit.notebook import compiled_repr
-
+    def __repr__(self) -> str:  # one line, for notebooks and logs (realizations/display.py)
         return compiled_repr(self)
 
     def view(self, node: int | None = None):
         """A Drawing (shown as SVG in a notebook; .save(path), .source): the network view, or
         `node`'s full mesocircuit."""
-        from mesocircuit.notebook import drawing
-
         return drawing(self.graph, node=node)
 
-    def _repr_html_(self) -> str:  # notebooks show the interactive viewer (mesocircuit.viewer)
-        from mesocircuit.viewer import notebook_iframe
-
-        return notebook_iframe(self)
+    def _repr_html_(self) -> str:
+        """The interactive viewer (the presenter `import mesocircuit` registers); a plain table when none is."""
+        show = presenter("CompiledController._repr_html_")
+        return compiled_table(self) if show is None else show(self)
 
     def _repr_svg_(self) -> str | None:  # the network view (None, i.e. text, when too large to draw)
-        from mesocircuit.notebook import network_svg_or_none
-
         return network_svg_or_none(self.graph)
 
 

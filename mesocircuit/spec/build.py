@@ -11,6 +11,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any, Iterable, Mapping
 
+from mesocircuit.core.display import one_line
 from mesocircuit.core.errors import InputError, SpecError
 from mesocircuit.core.methods import Method
 from mesocircuit.spec.schema import (PLANT_KINDS, REQUIRED, SCHEMA, TABLES, Key, applies, default_for, key,
@@ -52,8 +53,8 @@ class Spec:
         """The spec's synthesis.realization (None: the method's default; patch for SLS)."""
         return self.values.get("synthesis.realization")
 
-    def __repr__(self) -> str:  # one line (mesocircuit.notebook); .values holds every key
-        from mesocircuit.notebook import one_line, problem_repr
+    def __repr__(self) -> str:  # one line (core/display.py); .values holds every key
+        from mesocircuit.synthesis.display import problem_repr   # here: the synthesis package is heavy
 
         if self.plant is None:
             return one_line("Spec", [repr(self.source), "not built"])

@@ -9,6 +9,7 @@ import scipy.sparse as sp
 
 from mesocircuit.core.errors import InputError
 from mesocircuit.core.methods import Method
+from mesocircuit.synthesis.display import maps_html, maps_repr
 from mesocircuit.synthesis.plant import Plant, hop_table, receiver_hops
 from mesocircuit.synthesis.problem import SynthesisProblem, comm_latency
 
@@ -109,10 +110,11 @@ class ClosedLoopMaps:
     refine: object = None          # synthesis.refine.RefineRecord when these are a refined controller's maps
     extensions: tuple = ()         # the user hooks the synthesis ran with: "constraints", "objective"
 
-    def __repr__(self) -> str:  # one line, for notebooks and logs (mesocircuit.notebook)
-        from mesocircuit.notebook import maps_repr
-
+    def __repr__(self) -> str:  # one line, for notebooks and logs (synthesis/display.py)
         return maps_repr(self)
+
+    def _repr_html_(self) -> str:
+        return maps_html(self)
 
     @property
     def method(self) -> str:

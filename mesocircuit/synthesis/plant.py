@@ -15,6 +15,7 @@ from scipy.sparse.linalg import eigs
 
 from mesocircuit.core.arrays import unique
 from mesocircuit.core.errors import InputError
+from mesocircuit.synthesis.display import plant_html, plant_repr
 from mesocircuit.synthesis.scale import ENTRY_MAX, check_entries, check_radius_range
 
 __all__ = [
@@ -172,10 +173,11 @@ class Plant:
     dt: float | None = None
     discretization: str | None = None
 
-    def __repr__(self) -> str:  # one line, for notebooks and logs (mesocircuit.notebook)
-        from mesocircuit.notebook import plant_repr
-
+    def __repr__(self) -> str:  # one line, for notebooks and logs (synthesis/display.py)
         return plant_repr(self)
+
+    def _repr_html_(self) -> str:
+        return plant_html(self)
 
     def __post_init__(self):
         A = _as_matrix("A", self.A)

@@ -12,6 +12,7 @@ import numpy as np
 
 from mesocircuit.core.errors import InputError
 from mesocircuit.core.methods import LOCALITY_GRAPHS, METHODS, SOLVERS, Method
+from mesocircuit.synthesis.display import problem_repr
 from mesocircuit.synthesis.scale import check_weight
 
 __all__ = ["SynthesisProblem", "RunSettings", "support_radius", "comm_latency", "worker_count", "METHODS", "SOLVERS",
@@ -141,9 +142,7 @@ class SynthesisProblem:
     robust: InitVar[float | None] = None
     locality_graph: str = "undirected"
 
-    def __repr__(self) -> str:  # one line, for notebooks and logs (mesocircuit.notebook)
-        from mesocircuit.notebook import problem_repr
-
+    def __repr__(self) -> str:  # one line, for notebooks and logs (synthesis/display.py)
         return problem_repr(self)
 
     def __post_init__(self, robust=None):

@@ -61,7 +61,7 @@ def to_html(compiled, report: dict | None = None, title: str | None = None) -> s
         report = analysis.to_dict()
         maps = getattr(compiled, "maps", None)
         if maps is not None and "cost" not in report:  # the costs the maps know by themselves
-            from mesocircuit.notebook import maps_cost
+            from mesocircuit.analysis.maps_cost import maps_cost
 
             report["cost"] = maps_cost(maps)
     if title is None:
