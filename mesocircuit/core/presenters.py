@@ -5,7 +5,7 @@ viewer for ``CompiledController._repr_html_``; nothing replaces a class's method
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 __all__ = ["register_presenter", "presenter"]
 
