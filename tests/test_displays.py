@@ -155,3 +155,20 @@ def test_a_frozen_result_class_keeps_its_own_repr_over_the_dataclass_one():
     entry = Ablation(group="links", removed="link 0 -> 1", gains=np.arange(3), stable=False, spectral_radius=1.5)
     assert repr(entry) == "Ablation(links, 'link 0 -> 1', UNSTABLE (spectral radius 1.5), 3 gains removed)"
     assert dataclasses.is_dataclass(entry)
+
+
+def test_every_display_imports_run_down_the_layers():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("layers", ROOT / "tests" / "architecture" / "layers.py")
+    layers = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(layers)
+    edges, _, _ = layers.imports()
+    displays = {m for m in layers.modules() if m.endswith("display") or m.endswith(".drawing")
+                or m == "mesocircuit.core.presenters"}
+    # the viewer is reached from below only through the presenter registry, never by an import
+    up = [(a, b, line) for a, b, line in layers.upward(edges)
+          if b in displays or a in displays or b.startswith("mesocircuit.viewer") or b == "mesocircuit.notebook"]
+    assert not up, up
+    assert {"mesocircuit.synthesis.display", "mesocircuit.realizations.display", "mesocircuit.graph.drawing"} <= displays
+    assert not [c for c in layers.cycles(edges) if displays & set(c)]
