@@ -25,7 +25,7 @@ LAYERS = (
     ("experiments", ("mesocircuit.experiments",)),
     ("partition", ("mesocircuit.partition",)),
     ("application", ("mesocircuit", "mesocircuit.pipeline", "mesocircuit.cli", "mesocircuit.interop",
-                     "mesocircuit.notebook", "mesocircuit.__main__", "mesocircuit.spec.__main__",
+                     "mesocircuit.__main__", "mesocircuit.spec.__main__",
                      "mesocircuit.examples.paper_ring")),   # example scripts run the whole tool
 )
 
