@@ -40,7 +40,7 @@ def _positions(graph, maps) -> tuple[dict, str]:
     path, a circle for a ring, the lattice for a grid, a force layout otherwise), and the layout's kind."""
     import networkx as nx
 
-    from mesocircuit.viewer.data import grid_shape, node_layout
+    from mesocircuit.viewer.layout import grid_shape, node_layout
 
     topo = maps.plant.topology if maps is not None else nx.cycle_graph(graph.n_nodes)
     n = graph.n_nodes

@@ -10,9 +10,9 @@ from importlib import resources
 
 from mesocircuit.graph.styles import edge_class_hex
 from mesocircuit.core.methods import Method
-from mesocircuit.viewer.data import OUTFB_METHOD
+from mesocircuit.realizations.base import hook_for
 
-__all__ = ["render_page"]
+__all__ = ["render_page", "number_text", "causality_line", "health_line"]
 
 _ASSETS = resources.files("mesocircuit.viewer") / "assets"
 CYTOSCAPE = "cytoscape.js 3.35.1"  # the vendored copy in assets/ (npm package cytoscape)
@@ -22,7 +22,9 @@ def _asset(name: str) -> str:
     return (_ASSETS / name).read_text(encoding="utf-8")
 
 
-def _num(v, digits: int = 4) -> str:
+def number_text(v, digits: int = 4) -> str:
+    """A report number as the summary shows it: n/a for None, yes/no, an int as is, a float to `digits`
+    decimals (or in e-notation outside [1e-3, 1e4))."""
     if v is None:
         return "n/a"
     if isinstance(v, bool):
@@ -34,12 +36,10 @@ def _num(v, digits: int = 4) -> str:
 
 def _summary(data: dict) -> str:
     """The report's headline numbers as static HTML (cost, pathways allowed/realized, memory,
-    causality, health)."""
-    data = data["summary"]
+    causality, health); `data`: page_data's summary. A realization whose report reads otherwise answers
+    through its "viewer.summary_html" hook."""
     r = data["report"]
     esc = html.escape
-    if data["method"] == OUTFB_METHOD:
-        return _outfb_summary(data)
     parts = [f"<h1>{esc(data['title'])}</h1>"]
     plant, problem = r.get("plant", {}), r.get("problem", {})
     parts.append(f"<div>{esc(str(plant.get('nodes', data['n_nodes'])))} nodes, "
@@ -48,69 +48,30 @@ def _summary(data: dict) -> str:
                  + (f", T = {problem['horizon']}" if problem.get("horizon") is not None and data["method"] != Method.LQR
                     else "") + "</div>")
     cost = r.get("cost") or {}
-    parts.append(f"<div>H2 {_num(cost.get('h2'))} &middot; LQR {_num(cost.get('lqr'))} &middot; "
-                 f"normalized <b>{_num(cost.get('normalized'))}</b></div>")
+    parts.append(f"<div>H2 {number_text(cost.get('h2'))} &middot; LQR {number_text(cost.get('lqr'))} &middot; "
+                 f"normalized <b>{number_text(cost.get('normalized'))}</b></div>")
     pw = r.get("pathways", {})
     allowed, realized = pw.get("allowed") or {}, pw.get("realized") or {}
-    rows = "".join(f"<tr><th>{label}</th><td>{_num(allowed.get(key))}</td><td>{_num(realized.get(key))}</td></tr>"
+    rows = "".join(f"<tr><th>{label}</th><td>{number_text(allowed.get(key))}</td><td>{number_text(realized.get(key))}</td></tr>"
                    for key, label in (("forward", "forward"), ("predictive_ifp", "predictive IFP"),
                                       ("communicative_ifp", "communicative IFP")))
     parts.append(f"<table><tr><th></th><th>allowed</th><th>realized</th></tr>{rows}</table>")
     mem = r.get("memory", {})
-    parts.append(f"<div>memory {_num(mem.get('total'))} elements ({_num(mem.get('cells_total'))} cells + "
-                 f"{_num(mem.get('link_elements'))} in links)</div>")
+    parts.append(f"<div>memory {number_text(mem.get('total'))} elements ({number_text(mem.get('cells_total'))} cells + "
+                 f"{number_text(mem.get('link_elements'))} in links)</div>")
     caus = r.get("causality", {})
     ok = caus.get("ok")
-    parts.append(_causality_line(ok))
-    parts += _health_line(r.get("health"))
+    parts.append(causality_line(ok))
+    parts += health_line(r.get("health"))
     return "\n".join(parts)
 
 
-def _outfb_summary(data: dict) -> str:
-    """The output-feedback report's headline numbers (analysis/outfb.py's JSON report): measurement, cost
-    against the centralized optimum, the four pathway counts allowed/realized (sensor sharing its own row),
-    links by what they carry, edges by class, memory, causality, realization check, health."""
-    r, esc = data["report"], html.escape
-    meas, problem, cost = r.get("measurement") or {}, r.get("problem") or {}, r.get("cost") or {}
-    parts = [f"<h1>{esc(data['title'])}</h1>",
-             f"<div>{data['n_nodes']} nodes, {data['n_states']} states, {len(data['actuator_node'])} actuators, "
-             f"{data['n_sensors']} sensors (sensed {esc(str(meas.get('sensed', 'n/a')))}); method output feedback"
-             + (f", T = {problem['horizon']}" if problem.get("horizon") is not None else "")
-             + (f", &sigma;<sub>w</sub> = {_num(meas['sigma_w'])}, &sigma;<sub>v</sub> = {_num(meas['sigma_v'])}"
-                if "sigma_v" in meas else "") + "</div>",
-             f"<div>H2 {_num(cost.get('h2'))} &middot; centralized optimum {_num(cost.get('reference'))} &middot; "
-             f"normalized <b>{_num(cost.get('normalized'))}</b></div>"]
-    pw = r.get("pathways") or {}
-    allowed, realized = pw.get("allowed") or {}, pw.get("realized") or {}
-    rows = "".join(f"<tr><th>{label}</th><td>{_num(allowed.get(key))}</td><td>{_num(realized.get(key))}</td></tr>"
-                   for key, label in (("forward", "forward"), ("predictive", "predictive IFP"),
-                                      ("communicative", "communicative IFP"), ("sensor_sharing", "sensor sharing")))
-    parts.append(f"<table><tr><th></th><th>allowed</th><th>realized</th></tr>{rows}</table>")
-    links = pw.get("links") or {}
-    parts.append(f"<div>links {_num(links.get('beta'))} carry &beta; (communicative IFP), {_num(links.get('y'))} "
-                 f"carry y (sensor sharing)</div>")
-    classes = data.get("edge_classes") or {}
-    parts.append("<div>edges " + ", ".join(f"{esc(k.replace('_', ' '))} {v}" for k, v in classes.items()) + "</div>")
-    mem = r.get("memory") or {}
-    parts.append(f"<div>memory {_num(mem.get('cells_total'))} cells ({_num(mem.get('cells_beta'))} &beta;, "
-                 f"{_num(mem.get('cells_y'))} y) + {_num(mem.get('link_elements'))} in links"
-                 + (f" ({_num(mem['sense_elements'])} of them in sensing elements)" if mem.get("sense_elements") else "")
-                 + "</div>")
-    ok = (r.get("causality") or {}).get("ok")
-    parts.append(_causality_line(ok))
-    real = r.get("realization") or {}
-    if real.get("max_error") is not None:
-        parts.append(f"<div>realization check max error {_num(real['max_error'])} (impulses in w &rarr; R, M; "
-                     f"in v &rarr; N, L)</div>")
-    parts += _health_line(r.get("health"))
-    return "\n".join(parts)
-
-
-def _causality_line(ok) -> str:
+def causality_line(ok) -> str:
+    """The summary's causality line (ok, or VIOLATED in red)."""
     return f"<div>causality <span class=\"{'ok' if ok else 'bad'}\">{'ok' if ok else 'VIOLATED'}</span></div>"
 
 
-def _health_line(health) -> list[str]:
+def health_line(health) -> list[str]:
     """The summary's health line (none when the report has no health)."""
     if not health:
         return []
@@ -128,13 +89,10 @@ def _health_line(health) -> list[str]:
                if warning and stable is False else []))
 
 
-def _legend(data: dict) -> str:
+def _legend() -> str:
+    """The network's legend (a realization whose links carry otherwise answers through its "viewer.legend" hook)."""
     colour = edge_class_hex()   # the DOT export's and the figures' edge colours (graph/styles.py)
     ifp, plain = colour["communicative_ifp"], colour["forward"]
-    if data["summary"]["method"] == OUTFB_METHOD:
-        return (f'links:<span style="border-top:2px dashed {ifp}"></span>&beta; (communicative IFP)\n'
-                f'<span style="border-top:2px solid {plain}"></span>y (sensor sharing) &middot; nodes: green = actuated '
-                '&middot; width = largest gain carried')
     return (f'links:<span style="border-top:2px dashed {ifp}"></span>communicative IFP\n'
             f'<span style="border-top:2px solid {plain}"></span>sensed data &middot; nodes: green = actuated &middot; '
             'width = largest gain carried')
@@ -154,8 +112,12 @@ def _json_for_script(data: dict) -> str:
 
 
 def render_page(data: dict) -> str:
-    """`data` from viewer.data.page_data: {"summary": ..., "detail": ...}."""
+    """`data` from viewer.data.page_data: {"summary": ..., "detail": ..., "realization": ...} (the summary and
+    the legend are the realization's hooks, "viewer.summary_html" and "viewer.legend", where it has them)."""
     title = html.escape(data["summary"]["title"])
+    real = data.get("realization")
+    summary = _summary if real is None else hook_for(real, "viewer.summary_html", _summary)
+    legend = _legend if real is None else hook_for(real, "viewer.legend", _legend)
     return f"""<!DOCTYPE html>
 <html lang="en">
 <head>
@@ -171,12 +133,12 @@ html, body {{ margin: 0; padding: 0; }}
 <body>
 <div id="mesocircuit" data-ready="0">
 <header id="mc-summary">
-{_summary(data)}
+{summary(data["summary"])}
 </header>
 <main id="mc-net-wrap">
 <div id="mc-net"></div>
 <div id="mc-tip"></div>
-<div id="mc-legend">{_legend(data)}</div>
+<div id="mc-legend">{legend()}</div>
 </main>
 <aside id="mc-panel" data-node="" data-memory-cells="">
 <form id="mc-jump-form" novalidate><label>jump to node <input id="mc-jump-input" type="number" min="0" max="{data['summary']['n_nodes'] - 1}" step="1"></label>

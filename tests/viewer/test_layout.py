@@ -9,7 +9,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
-from mesocircuit.viewer.data import _layered_layout, grid_shape, node_layout
+from mesocircuit.viewer.layout import _layered_layout, grid_shape, node_layout
 
 
 def embedded(page: str) -> dict:
@@ -118,7 +118,7 @@ def test_a_chain_is_drawn_as_a_line_and_the_page_opens_on_its_busiest_actuated_n
 
 
 def test_layout_kind_names_the_drawing_of_each_topology():
-    from mesocircuit.viewer.data import layout_kind
+    from mesocircuit.viewer.layout import layout_kind
 
     path = np.stack([np.arange(5), np.arange(1, 6)], axis=1)
     assert layout_kind(6, path) == "path"
