@@ -549,12 +549,12 @@ def _add_codegen_parser(sub) -> None:
 
 
 def _cmd_codegen(args) -> int:
-    from mesocircuit.codegen.api import _check_out_dir, codegen
+    from mesocircuit.codegen.api import check_out_dir, codegen
     from mesocircuit.spec.controller import compile_spec, spec_measurement
     from mesocircuit.spec.flags import spec_from_args
 
     spec = spec_from_args(args, _CODEGEN_FLAGS, args.spec)
-    _check_out_dir(args.out)
+    check_out_dir(args.out)
     meas = spec_measurement(spec)
     if meas is not None:   # a measured plant (y = C x + v): its realization's maps, the same codegen entry
         generated = codegen(compile_spec(spec, measurement=meas).compiled, args.out, variant=args.variant,

@@ -20,7 +20,7 @@ from mesocircuit.codegen.resources import ResourceReport, format_resources, reso
 from mesocircuit.core.errors import InputError
 from mesocircuit.realizations.base import hook_for
 
-__all__ = ["GeneratedCode", "generate", "codegen", "choose_variant", "VARIANTS", "PER_NODE_LIMIT"]
+__all__ = ["GeneratedCode", "generate", "codegen", "choose_variant", "check_out_dir", "VARIANTS", "PER_NODE_LIMIT"]
 
 VARIANTS = ("auto", "per-node", "table")
 PER_NODE_LIMIT = 256   # 'auto' writes one file per node up to this many nodes, tables beyond
@@ -49,6 +49,25 @@ class GeneratedCode:
     def summary_for(self, shown: str | None = None) -> str:
         """What `mesocircuit codegen` prints (`shown`: the folder as the user named it; this one prints its own)."""
         return self.summary()
+
+    def measure_float32(self, graph, horizon: int | None = None) -> "GeneratedCode":
+        """These files with the single-precision realization error measured: the harness built and run in a
+        scratch folder on impulses over `horizon` steps (default T + 1; needs cc and make), into resources.json."""
+        from mesocircuit.codegen.build import float32_error, make, require_compiler
+
+        require_compiler()
+        steps = int(horizon if horizon is not None else (self.programs.facts.horizon or 20) + 1)
+        with tempfile.TemporaryDirectory(prefix="mesocircuit-codegen-") as tmp:
+            for name, text in self.files.items():
+                (Path(tmp) / name).write_text(text)
+            make(tmp)
+            measured = float32_error(tmp, graph, steps)
+        report = replace(self.resources, float32=measured)
+        return replace(self, files={**self.files, "resources.json": _report_text(report)}, resources=report)
+
+    def written_to(self, out_dir: Path) -> "GeneratedCode":
+        """The same, recording the folder it was written to."""
+        return replace(self, out_dir=out_dir)
 
 
 def choose_variant(variant: str, n_nodes: int) -> str:
@@ -106,7 +125,15 @@ def _report_text(report: ResourceReport) -> str:
     return json.dumps(report.to_dict(), indent=1, sort_keys=True) + "\n"
 
 
-def _check_out_dir(out_dir) -> Path:
+def check_out_dir(out_dir) -> Path:
+    """`out_dir` as a Path, once it can be the folder generated code goes to (a folder, or a name whose parent
+    folder exists).
+
+    Raises
+    ------
+    InputError
+        No name, a file of that name, or a missing parent folder (the message says which).
+    """
     if out_dir is None or str(out_dir) == "" or "\x00" in str(out_dir):
         raise InputError(f"--out {out_dir!r}: give the folder the generated code goes to")
     out = Path(out_dir)
@@ -167,26 +194,11 @@ def codegen(compiled, out_dir, variant: str = "auto", float32: bool = False, hor
     >>> code.variant, "node_3.c" in written, "Makefile" in written
     ('per-node', True, True)
     """
-    own = hook_for(_graph_of(compiled), "codegen.codegen")
-    if own is not None:
-        return own(compiled, out_dir, variant=variant, float32=float32)
-    out = _check_out_dir(out_dir)
-    code = generate(compiled, variant=variant, float32=float32)
+    graph = _graph_of(compiled)
+    out = check_out_dir(out_dir)
+    code = generate(compiled, variant=variant, float32=float32)   # a realization's own generator: its hook
     if float32:
-        from mesocircuit.codegen.build import float32_error, make, require_compiler
-
-        require_compiler()
-        graph = _graph_of(compiled)
-        steps = int(horizon if horizon is not None else (code.programs.facts.horizon or 20) + 1)
-        with tempfile.TemporaryDirectory(prefix="mesocircuit-codegen-") as tmp:
-            for name, text in code.files.items():
-                (Path(tmp) / name).write_text(text)
-            make(tmp)
-            measured = float32_error(tmp, graph, steps)
-        report = replace(code.resources, float32=measured)
-        files = {**code.files, "resources.json": _report_text(report)}
-        code = GeneratedCode(files=files, resources=report, programs=code.programs, variant=code.variant,
-                             seconds=code.seconds)
+        code = code.measure_float32(graph, horizon)
     from mesocircuit.io.atomic import atomic_write_all
 
     try:
@@ -194,5 +206,4 @@ def codegen(compiled, out_dir, variant: str = "auto", float32: bool = False, hor
     except OSError as exc:
         raise InputError(f"--out {out}: cannot create the folder: {exc.strerror or exc}") from None
     atomic_write_all({out / name: text.encode() for name, text in code.files.items()})
-    return GeneratedCode(files=code.files, resources=code.resources, programs=code.programs, variant=code.variant,
-                         out_dir=out, seconds=code.seconds)
+    return code.written_to(out)

@@ -14,8 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mesocircuit.codegen.api import PER_NODE_LIMIT
-from mesocircuit.codegen.outfb import OUTFB_BINARY, codegen_outfb, generate_outfb, run_outfb_binary
+from mesocircuit.codegen.api import PER_NODE_LIMIT, codegen
+from mesocircuit.codegen.outfb import generate_outfb
+from mesocircuit.codegen.outfb_emit import OUTFB_BINARY
+from mesocircuit.codegen.outfb_run import run_outfb_binary
 from mesocircuit.codegen.precision import FLOAT32_TINY
 from mesocircuit.core.errors import InputError
 from mesocircuit.graph.ir import BlockKind
@@ -42,7 +44,7 @@ def built(design, tmp_path_factory):
     """{(variant, float32): GeneratedOutfb}, each written into its own folder."""
     _, compiled = design
     root = tmp_path_factory.mktemp("outfb_choices")
-    return {(v, f): codegen_outfb(compiled, root / f"{v}-{f}", variant=v, float32=f) for v in VARIANTS
+    return {(v, f): codegen(compiled, root / f"{v}-{f}", variant=v, float32=f) for v in VARIANTS
             for f in (False, True)}
 
 
@@ -137,7 +139,7 @@ def test_a_tiny_gain_is_written_as_zero_and_counted(design, tmp_path, variant):
     tiny = 1e-46   # below the smallest subnormal: a compiler truncating it fails the -Werror build
     assert tiny < FLOAT32_TINY
     graph, b = _with_gain(compiled, tiny)
-    code = codegen_outfb(graph, tmp_path / "f32", variant=variant, float32=True)   # builds and runs the harness
+    code = codegen(graph, tmp_path / "f32", variant=variant, float32=True)   # builds and runs the harness
     assert code.float32_flushed["count"] == 1 and code.float32_flushed["largest_magnitude"] == tiny
     assert code.float32_flushed["nodes"] == [int(graph.node[b])]
     assert json.loads((code.out_dir / "resources.json").read_text())["float32_flushed"] == code.float32_flushed
@@ -151,12 +153,12 @@ def test_a_gain_beyond_float_is_refused_naming_it(design, tmp_path):
     graph, b = _with_gain(compiled, 1e39)
     letter = "RMNL"[[4, 5, 15, 16].index(int(graph.role[b]))]
     with pytest.raises(InputError) as err:
-        codegen_outfb(graph, tmp_path / "big", variant="table", float32=True)
+        codegen(graph, tmp_path / "big", variant="table", float32=True)
     message = str(err.value)
     assert "\n" not in message and "--float32" in message
     assert f"gain {letter}({int(graph.k[b])})[{int(graph.index[b])}, {int(graph.source[b])}]" in message
     assert not (tmp_path / "big").exists()                       # nothing is written
-    codegen_outfb(graph, tmp_path / "double", variant="table")   # double code keeps it
+    codegen(graph, tmp_path / "double", variant="table")   # double code keeps it
 
 
 def test_cli_codegen_output_feedback_takes_float32_and_variant(tmp_path):
