@@ -68,7 +68,7 @@ from mesocircuit.io.atomic import atomic_write
 from mesocircuit.io.bounded_read import read_bounded
 from mesocircuit.core.display import EXCERPT_CHARS, display_path, excerpt
 from mesocircuit.core.errors import GraphError, InputError
-from mesocircuit.graph.ir import _BLOCK_DTYPES, _EDGE_DTYPES, BlockKind, EdgeClass, GraphBuilder, Role, SignalGraph
+from mesocircuit.graph.ir import BLOCK_DTYPES, EDGE_DTYPES, BlockKind, EdgeClass, GraphBuilder, Role, SignalGraph
 from mesocircuit.graph.kinds import kind_names, listed_kind_names
 from mesocircuit.graph.meta import PlantInfo, Provenance
 
@@ -217,10 +217,10 @@ def graph_from_json(d) -> SignalGraph:
                          f"re-export the graph with this version of mesocircuit")
     enums = _require_mapping(d, "enums", "")
     decoders = {name: _enum_decoder(enums, name) for name in _ENUMS}
-    blocks = _read_columns(d, "blocks", _BLOCK_COLUMNS, _BLOCK_DTYPES, decoders)
+    blocks = _read_columns(d, "blocks", _BLOCK_COLUMNS, BLOCK_DTYPES, decoders)
     if "SENSE" not in enums["kind"]:   # written before sensing was its own kind: a LINK with role SENSE
         blocks["kind"][(blocks["kind"] == BlockKind.LINK) & (blocks["role"] == Role.SENSE)] = BlockKind.SENSE
-    edges = _read_columns(d, "edges", _EDGE_COLUMNS, _EDGE_DTYPES, decoders)
+    edges = _read_columns(d, "edges", _EDGE_COLUMNS, EDGE_DTYPES, decoders)
     _check_ports(edges)
     plant, provenance = _meta_from_json(_require_mapping(d, "meta", ""))
     builder = GraphBuilder(plant, provenance)

@@ -27,15 +27,17 @@ from mesocircuit.core.errors import GraphError
 from mesocircuit.graph.kinds import GAIN_LETTER, BlockKind, EdgeClass, Role, check_codes, kind_is, per_kind, spec_of
 from mesocircuit.graph.meta import PlantInfo, Provenance
 
-__all__ = ["BlockKind", "Role", "EdgeClass", "SignalGraph", "GraphBuilder", "PlantInfo", "Provenance", "GAIN_LETTER"]
+__all__ = ["BlockKind", "Role", "EdgeClass", "SignalGraph", "GraphBuilder", "PlantInfo", "Provenance", "GAIN_LETTER",
+           "BLOCK_DTYPES", "EDGE_DTYPES"]
 
 
 _BLOCK_FIELDS = ("kind", "node", "role", "value", "index", "source", "k", "lag")
 _EDGE_FIELDS = ("src", "src_port", "dst", "dst_port", "sign", "intent")
-_BLOCK_DTYPES = dict(kind=np.int8, node=np.int32, role=np.int8, value=np.float64, index=np.int32,
-                     source=np.int32, k=np.int16, lag=np.int16)
-_EDGE_DTYPES = dict(src=np.int32, src_port=np.int32, dst=np.int32, dst_port=np.int32, sign=np.int8,
-                    intent=np.int8)
+# the NumPy dtype of each block and edge column of a SignalGraph (the builder casts to these, graph files are read as them)
+BLOCK_DTYPES = dict(kind=np.int8, node=np.int32, role=np.int8, value=np.float64, index=np.int32,
+                    source=np.int32, k=np.int16, lag=np.int16)
+EDGE_DTYPES = dict(src=np.int32, src_port=np.int32, dst=np.int32, dst_port=np.int32, sign=np.int8,
+                   intent=np.int8)
 
 
 @dataclass(frozen=True, eq=False, init=False)
@@ -215,7 +217,7 @@ class GraphBuilder:
         values = dict(kind=kind, node=node, role=role, value=value, index=index, source=source,
                       k=k, lag=lag)
         for name, val in values.items():
-            arr = np.broadcast_to(np.asarray(val), (count,)).astype(_BLOCK_DTYPES[name], copy=True)
+            arr = np.broadcast_to(np.asarray(val), (count,)).astype(BLOCK_DTYPES[name], copy=True)
             self._blocks[name].append(arr)
         ids = np.arange(self._n_blocks, self._n_blocks + count, dtype=np.int64)
         self._n_blocks += count
@@ -230,7 +232,7 @@ class GraphBuilder:
         count = src.size
         values = dict(src=src, src_port=src_port, dst=dst, dst_port=dst_port, sign=sign, intent=intent)
         for name, val in values.items():
-            arr = np.broadcast_to(np.asarray(val), (count,)).astype(_EDGE_DTYPES[name], copy=True)
+            arr = np.broadcast_to(np.asarray(val), (count,)).astype(EDGE_DTYPES[name], copy=True)
             self._edges[name].append(arr)
 
     def connect(self, src: int, dst: int, src_port: int = 0, dst_port: int = -1, sign: int = 1,
@@ -247,8 +249,8 @@ class GraphBuilder:
         provenance = self._provenance if provenance is None else provenance
         if not isinstance(provenance, Provenance):
             raise GraphError(f"build(provenance=...) needs a Provenance, got {type(provenance).__name__}")
-        blocks = {f: _cat(self._blocks[f], _BLOCK_DTYPES[f]) for f in _BLOCK_FIELDS}
-        edges = {f: _cat(self._edges[f], _EDGE_DTYPES[f]) for f in _EDGE_FIELDS}
+        blocks = {f: _cat(self._blocks[f], BLOCK_DTYPES[f]) for f in _BLOCK_FIELDS}
+        edges = {f: _cat(self._edges[f], EDGE_DTYPES[f]) for f in _EDGE_FIELDS}
         _number_summer_ports(blocks, edges)
         check_graph(blocks, edges, self.plant, provenance)
         for arr in list(blocks.values()) + list(edges.values()):

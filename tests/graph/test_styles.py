@@ -13,7 +13,8 @@ from matplotlib.colors import to_hex
 from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.figures.data import RatioPoint
 from mesocircuit.figures.draw import PATHWAY_LABELS, draw_ratio
-from mesocircuit.graph.export_dot import _CLASS_TEXT, svg_bytes, to_dot
+from mesocircuit.graph.dot_blocks import CLASS_TEXT
+from mesocircuit.graph.export_dot import svg_bytes, to_dot
 from mesocircuit.graph.kinds import EdgeClass
 from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
 from mesocircuit.viewer import to_html
@@ -33,7 +34,7 @@ def _svg_colours(graph) -> dict[str, str]:
     svg = svg_bytes(to_dot(graph, node=1)).decode("utf-8")
     seen: dict[str, set] = {}
     for title, stroke in _EDGE.findall(svg):   # a wire's tooltip ends with its class: "... (forward path)"
-        cls = [c for c, text in _CLASS_TEXT.items() if title.endswith(f"({text})")]
+        cls = [c for c, text in CLASS_TEXT.items() if title.endswith(f"({text})")]
         assert len(cls) == 1, title
         seen.setdefault(cls[0].name.lower(), set()).add(to_hex(stroke))
     assert all(len(s) == 1 for s in seen.values()), seen   # one colour per class
