@@ -485,7 +485,7 @@ def _stages(names, quiet: bool, prefix: str):
 
 
 def _cmd_figures(args) -> int:
-    from mesocircuit.figures import write_figures
+    from mesocircuit.experiments.paper_figures import write_figures
 
     spec = _spec_from_args(args)
     out = Path(args.out)
@@ -523,7 +523,7 @@ def _cmd_demo(args) -> int:
     print(format_report(result))
     for path in payloads:
         print(f"  wrote      {display_path(path)}")
-    from mesocircuit.figures import write_figures
+    from mesocircuit.experiments.paper_figures import write_figures
 
     with _stages(["figures"], spec.settings.quiet, "demo") as st:
         st.start("figures")

@@ -14,8 +14,9 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.text import Text
 
 from mesocircuit.experiments.plots import draw_ablation
-from mesocircuit.figures import draw_impulse, draw_memory_patch, draw_ratio, draw_sparsity, figure_data
-from mesocircuit.figures.draw import TOLERANCE_GRID, draw_tolerance_price
+from mesocircuit.experiments.paper_figures import TOLERANCE_GRID, figure_data
+from mesocircuit.figures import draw_impulse, draw_memory_patch, draw_ratio, draw_sparsity
+from mesocircuit.figures.draw import draw_tolerance_price
 
 SLACK = 0.5   # pixels: boxes that only touch do not overlap
 

@@ -9,8 +9,9 @@ import pytest
 from mesocircuit.analysis import count_pathways, memory, memory_patch
 from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.core.errors import InfeasibleError, InputError
-from mesocircuit.figures import (METHODS, PATHWAY_LABELS, draw_impulse, draw_memory_patch, draw_ratio,
-                                 draw_sparsity, figure_data, write_figures)
+from mesocircuit.core.methods import METHODS
+from mesocircuit.experiments.paper_figures import figure_data, write_figures
+from mesocircuit.figures import PATHWAY_LABELS, draw_impulse, draw_memory_patch, draw_ratio, draw_sparsity
 from mesocircuit.graph.execute import simulate
 from mesocircuit.spec import load_spec
 from mesocircuit.synthesis import SynthesisProblem, comm_latency, ring, synthesize
@@ -245,7 +246,7 @@ def test_a_plant_name_with_tex_is_drawn_as_typed(figures, spec):
     import dataclasses
     import html
 
-    from mesocircuit.figures.draw import _render
+    from mesocircuit.figures.render import render as _render
 
     name = " ".join(TEX_NAMES)
     named = dataclasses.replace(spec, plant=dataclasses.replace(spec.plant, name=name))
@@ -261,7 +262,7 @@ def test_plain_text_renders_each_name_as_typed(name):
 
     from matplotlib.figure import Figure
 
-    from mesocircuit.figures.draw import _render, plain_text
+    from mesocircuit.figures.render import plain_text, render as _render
 
     fig = Figure()
     fig.suptitle(plain_text(name))
@@ -271,7 +272,7 @@ def test_plain_text_renders_each_name_as_typed(name):
 
 def test_sweep_labels_with_dollars_are_plain_text():
     from mesocircuit.experiments.plots import draw_sweep
-    from mesocircuit.figures.draw import _render
+    from mesocircuit.figures.render import render as _render
 
     rows = [{"x": 1.0, "y": 2.0, "by": r"$\nope{$", "feasible": True}, {"x": 2.0, "y": 3.0, "by": "$", "feasible": True}]
     fig = draw_sweep(rows, "x", "y", by="by")
@@ -342,7 +343,7 @@ def test_the_memory_patch_axis_says_lag_is_k_minus_1(figures):
 
 
 def test_tolerance_price_labels_stay_below_the_title():
-    from mesocircuit.experiments.plots import draw_tolerance_price
+    from mesocircuit.figures.draw import draw_tolerance_price
 
     rows = [{"tol": t, "feasible": True, "forward": 4, "predictive_ifp": 8, "communicative_ifp": 16,
              "realization_error": t, "implemented_cost_ratio": 1.0 + t} for t in (1e-12, 1e-8, 1e-4, 1e-1)]

@@ -144,7 +144,8 @@ def swing_spec(plant, tmp_path_factory):
 
 
 def test_figures_draw_heat_maps_by_node_and_state(swing_spec):
-    from mesocircuit.figures import draw_impulse, figure_data
+    from mesocircuit.experiments.paper_figures import figure_data
+    from mesocircuit.figures import draw_impulse
 
     data = figure_data(swing_spec, impulse_node=2, ratio_nodes=8, ratio_spacings=(2,))
     fig = draw_impulse(data)

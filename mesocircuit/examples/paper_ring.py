@@ -7,7 +7,8 @@ Run:  python -m mesocircuit.examples.paper_ring   (or, in a checkout, .venv/bin/
 
 from pathlib import Path
 
-from mesocircuit.figures import METHOD_TITLES, METHODS, write_figures
+from mesocircuit.core.methods import METHOD_TITLES, METHODS
+from mesocircuit.experiments.paper_figures import write_figures
 from mesocircuit.spec import load_spec
 
 SPEC = Path(__file__).resolve().parent / "paper_ring.toml"

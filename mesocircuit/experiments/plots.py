@@ -1,7 +1,6 @@
 """Figures of the experiments: the ablation map (the network with every communicative link coloured
 by the cost its removal adds, beside bar charts per class, node and link) and sweep plots of any two
-columns; the tolerance-price curve is one of the paper's figures (figures/draw.py) and is re-exported
-here. Each function returns a matplotlib Figure; `write_figure` renders PNG and SVG atomically."""
+columns (the tolerance-price curve is one of the paper's figures: figures/draw.py). Each function returns a matplotlib Figure; `write_figure` renders PNG and SVG atomically."""
 
 from __future__ import annotations
 
@@ -10,13 +9,14 @@ from pathlib import Path
 import matplotlib.ticker
 import numpy as np
 
-from mesocircuit.figures.draw import PATHWAY_COLORS, PATHWAY_LABELS, _render, draw_tolerance_price, plain_text  # noqa: F401
+from mesocircuit.figures.draw import PATHWAY_COLORS, PATHWAY_LABELS
+from mesocircuit.figures.render import plain_text, render
 from matplotlib.colors import LogNorm  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import FancyArrowPatch  # noqa: E402
 
-__all__ = ["draw_ablation", "draw_sweep", "draw_tolerance_price", "write_figure", "UNSTABLE_COLOR"]
+__all__ = ["draw_ablation", "draw_sweep", "write_figure", "UNSTABLE_COLOR"]
 
 UNSTABLE_COLOR = "#111111"
 INCREASE_CMAP = "viridis_r"
@@ -29,7 +29,7 @@ def write_figure(fig: Figure, out_dir, name: str, dpi: int = 150) -> list[Path]:
     from mesocircuit.io.atomic import atomic_write_all
 
     out_dir = Path(out_dir)
-    payloads = {out_dir / f"{name}.{fmt}": _render(fig, fmt, dpi) for fmt in ("png", "svg")}
+    payloads = {out_dir / f"{name}.{fmt}": render(fig, fmt, dpi) for fmt in ("png", "svg")}
     out_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_all(payloads)
     return list(payloads)
@@ -73,7 +73,7 @@ def _increase(entry) -> float | None:
 
 def draw_ablation(result, title: str = "") -> Figure:
     """Network map of the link ablations plus bar charts of the class, node and link ablations. `title`
-    is matplotlib text ($...$ is mathtext): pass a user's string through figures.draw.plain_text. The map
+    is matplotlib text ($...$ is mathtext): pass a user's string through figures.render.plain_text. The map
     keeps the layout's aspect: a wide one (a chain) spans the figure's width above the bars."""
     import matplotlib
 

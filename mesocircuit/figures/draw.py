@@ -1,12 +1,10 @@
-"""Drawing of the paper's figures (matplotlib, PNG and SVG written atomically) from figure_data:
-impulse responses, sparsity, one node's memory patch, the IFP ratio over actuator density and (for SLS)
-the tolerance-price curve."""
+"""Drawing of the paper's figures (matplotlib Figures) from their FigureData (figures/data.py): impulse responses,
+sparsity, one node's memory patch, the IFP ratio over actuator density and the tolerance-price curve
+(experiments/paper_figures.py computes the data and writes the files)."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
-from mesocircuit.figures.render import plain_text, render as _render  # first: it selects the Agg backend
+from mesocircuit.figures.render import plain_text  # first: it selects the Agg backend
 
 import matplotlib  # noqa: E402
 import numpy as np  # noqa: E402
@@ -17,20 +15,14 @@ from matplotlib.patches import Patch, Rectangle  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from mesocircuit.analysis.report import short_list  # noqa: E402
-from mesocircuit.io.atomic import atomic_write_all  # noqa: E402
-from mesocircuit.figures.data import FigureData, FigureSet, RatioPoint, _ordinal, figure_data  # noqa: E402
+from mesocircuit.figures.data import FigureData, RatioPoint, ordinal  # noqa: E402
 from mesocircuit.graph.kinds import EdgeClass  # noqa: E402
 from mesocircuit.graph.styles import EDGE_CLASS_STYLE  # noqa: E402
-from mesocircuit.core.methods import METHOD_TITLES, METHODS, Method  # noqa: E402
+from mesocircuit.core.methods import METHOD_TITLES, METHODS  # noqa: E402
 from mesocircuit.spec import Spec  # noqa: E402
 
-__all__ = ["write_figures", "draw_impulse", "draw_sparsity", "draw_memory_patch", "draw_ratio", "draw_tolerance_price",
-           "plain_axis",
-           "plain_text",
-           "PATHWAY_LABELS", "PATHWAY_COLORS", "PATHWAY_DASHED", "PATHWAY_MARKERS"]
-
-# the tolerance-price curve's grid (log; the default 1e-10 sits inside it)
-TOLERANCE_GRID = (1e-12, 1e-10, 1e-8, 1e-6, 1e-4, 1e-3, 1e-2, 1e-1)
+__all__ = ["draw_impulse", "draw_sparsity", "draw_memory_patch", "draw_ratio", "draw_tolerance_price", "plain_axis",
+           "problem_line", "PATHWAY_LABELS", "PATHWAY_COLORS", "PATHWAY_DASHED", "PATHWAY_MARKERS"]
 
 PATHWAY_LABELS = {"forward": "forward paths", "predictive_ifp": "predictive IFPs",
                   "communicative_ifp": "communicative IFPs"}
@@ -50,33 +42,8 @@ IMPULSE_CMAP = "magma_r"
 IMPULSE_FLOOR = 1e-4
 
 
-def write_figures(spec: Spec, out_dir, impulse_node: int = 3, ratio_nodes: int = 64, *, dpi: int = 150,
-                  **options) -> FigureSet:
-    """Compute the figure data (see figure_data; `options` are its keyword options), draw
-    impulse, sparsity, memory_patch, ifp_ratio and (for SLS) tolerance_price as PNG and SVG into `out_dir` (created if
-    missing) and return the data with the written paths. Every figure is drawn before any file
-    is written, and each file is written to a temporary name and then renamed into place."""
-    data = figure_data(spec, impulse_node=impulse_node, ratio_nodes=ratio_nodes, **options)
-    figures = {"impulse": draw_impulse(data), "sparsity": draw_sparsity(data),
-               "memory_patch": draw_memory_patch(data), "ifp_ratio": draw_ratio(data)}
-    if spec.problem.method == Method.SLS:  # the tolerance-price curve (mesocircuit.experiments.sweeps)
-        from mesocircuit.experiments.sweeps import tolerance_price
-
-        figures["tolerance_price"] = draw_tolerance_price(tolerance_price(spec, TOLERANCE_GRID), title=(
-            f"Tolerance-price curve: what coarser tolerances save and what they cost\n{_problem_line(spec)} "
-            f"(0-based)"))
-    out_dir = Path(out_dir)
-    payloads = {}
-    for name, fig in figures.items():
-        for fmt in ("png", "svg"):
-            payloads[out_dir / f"{name}.{fmt}"] = _render(fig, fmt, dpi)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    atomic_write_all(payloads)  # one unit: all the figures or none
-    fields = {f: getattr(data, f) for f in FigureData.__dataclass_fields__}
-    return FigureSet(paths=list(payloads), **fields)
-
-
-def _problem_line(spec: Spec) -> str:
+def problem_line(spec: Spec) -> str:
+    """The figures' subtitle: the plant, its actuators and the problem (d, c, a, T, FIR or truncated)."""
     p = spec.problem
     d = "none" if p.locality is None else p.locality
     c = "inf" if p.comm_speed is None else f"{p.comm_speed:g}"
@@ -142,7 +109,7 @@ def draw_impulse(data: FigureData) -> Figure:
         cbar.set_label(f"|{signal}(k)|", fontsize=10)
     state = data.impulse[METHODS[0]].state
     fig.suptitle(f"Impulse w(0) = e_{state} (state {state}) at node {data.impulse_node} (0-based; dotted line), "
-                 f"simulated on each compiled controller\n{_problem_line(data.spec)}\n"
+                 f"simulated on each compiled controller\n{problem_line(data.spec)}\n"
                  f"colour: log scale down to {IMPULSE_FLOOR:g} of each row's peak; white: smaller, or exactly 0",
                  fontsize=11)
     return fig
@@ -185,7 +152,7 @@ def draw_sparsity(data: FigureData) -> Figure:
                         Patch(facecolor="white", edgecolor="#999999", label="zero")],
                loc="outside lower center", ncol=2, fontsize=9)
     fig.suptitle(f"Sparsity of M(1) and R(2) (rows: where the signal is used, columns: where it comes from; "
-                 f"0-based)\n{_problem_line(data.spec)}", fontsize=11)
+                 f"0-based)\n{problem_line(data.spec)}", fontsize=11)
     return fig
 
 
@@ -236,12 +203,12 @@ def draw_memory_patch(data: FigureData) -> Figure:
                Line2D([], [], color="#444444", lw=1.2, label="front: first stored lag = latency + 1"),
                Line2D([], [], marker="o", ls="", color="black", markersize=3, label="read by a gain (R or M)")]
     fig.legend(handles=handles, loc="outside lower center", ncol=4, fontsize=9, frameon=False)
-    fig.suptitle(f"{title}\n{_problem_line(data.spec)}", fontsize=11)
+    fig.suptitle(f"{title}\n{problem_line(data.spec)}", fontsize=11)
     return fig
 
 
 def _density_label(point: RatioPoint, unit: str = "node") -> str:
-    every = f"every {unit}" if point.spacing == 1 else f"every {_ordinal(point.spacing)} {unit}"
+    every = f"every {unit}" if point.spacing == 1 else f"every {ordinal(point.spacing)} {unit}"
     return (f"{point.density}\n({every})\n"
             f"m = {point.n_actuators}, d = {point.locality}")
 
@@ -319,7 +286,7 @@ def draw_ratio(data: FigureData) -> Figure:
     if own:
         p = data.spec.problem
         d = p.locality if data.ratio_locality is None else data.ratio_locality
-        skipped = "".join(f"\nevery {_ordinal(s_)} actuator skipped: {plain_text(why)}"
+        skipped = "".join(f"\nevery {ordinal(s_)} actuator skipped: {plain_text(why)}"
                           for s_, why in data.ratio_skipped)
         fig.suptitle(f"Internal feedback against forward paths as actuators get sparse: SLS on the spec's plant "
                      f"{plain_text(data.spec.plant.name)} ({n} nodes, {data.spec.plant.n_inputs} actuators)\n"

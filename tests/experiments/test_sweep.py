@@ -13,7 +13,7 @@ from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.core.errors import InputError
 from mesocircuit.experiments import sweep, tolerance_price
 from mesocircuit.experiments.sweeps import COLUMNS, parse_vary
-from mesocircuit.figures import figure_data
+from mesocircuit.experiments.paper_figures import figure_data
 from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
 
 PAPER_SPEC = Path(__file__).resolve().parents[2] / "examples" / "paper_ring.toml"
