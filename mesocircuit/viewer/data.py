@@ -24,14 +24,14 @@ from mesocircuit.graph.styles import edge_class_hex
 from mesocircuit.realizations.base import hook_for
 from mesocircuit.viewer.layout import first_node, grid_shape, layout_kind, node_layout
 
-__all__ = ["page_data", "page_circuit", "PageCircuit", "STATE_FEEDBACK", "GAIN_LETTERS", "sig_list", "group_by_node"]
+__all__ = ["page_data", "page_circuit", "PageCircuit", "STATE_FEEDBACK", "group_by_node"]
 
 # the gain letter and the signal each method's gains read (conventions section 4)
-GAIN_LETTERS = {int(r): letter for r, letter in GAIN_LETTER.items()}   # R, M, K; a plant model's A, B; N, L
+_LETTER = {int(r): letter for r, letter in GAIN_LETTER.items()}   # R, M, K; a plant model's A, B; N, L
 _SIGNAL = {"sls": "dhat", "mdesign": "w", "lqr": "x"}
 
 
-def sig_list(values: np.ndarray) -> list[float]:
+def _sig_list(values: np.ndarray) -> list[float]:
     """Every entry to 6 significant digits, as floats that print the same on every machine (plain floats, no
     NumPy scalars per entry: 10^6 gains in about a second)."""
     return list(map(float, map("{:.6g}".format, np.asarray(values, dtype=float).tolist())))
@@ -161,7 +161,7 @@ def page_data(graph: SignalGraph, report: dict, title: str, classification: Edge
     n_nodes = facts["n_nodes"]
     gains = circuit.gains(graph)
     g_node, g_sig = graph.node[gains].astype(np.int64), facts["signal"][gains]
-    g_letter = np.array([GAIN_LETTERS.get(int(r), "G") for r in graph.role[gains]], dtype=object)
+    g_letter = np.array([_LETTER.get(int(r), "G") for r in graph.role[gains]], dtype=object)
     links, l_src, l_ifp = circuit.links(graph, facts, cls, mem)
     net_links = _network_links(graph, facts, gains, links, l_src, l_ifp)
     if not circuit.channels:
@@ -231,7 +231,7 @@ def _network_links(graph: SignalGraph, facts: dict, gains, links, l_src, l_ifp) 
     pair = keys // 2
     return {"source": (pair // nn).tolist(), "target": (pair % nn).tolist(), "latency": latency.tolist(),
             "ifp": ifp.tolist(), "sharing": (keys % 2).astype(bool).tolist(), "gains": n_carried.tolist(),
-            "max_gain": sig_list(max_carried),
+            "max_gain": _sig_list(max_carried),
             "states": [sorted(set(l_sig[order[bounds[i]:bounds[i + 1]]].tolist())) for i in range(keys.size)]}
 
 
@@ -288,7 +288,7 @@ def _gains_table(graph, gains, g_node, g_letter, g_src, n_nodes: int) -> dict:
         "start": np.searchsorted(g_node[order], np.arange(n_nodes + 1)).tolist(),
         "letter": "".join(g_letter[order].tolist()),
         "row_step": np.diff(row, prepend=0).tolist(), "source_step": np.diff(source, prepend=0).tolist(),
-        "k": k.tolist(), "value": sig_list(graph.value[gains][order]),
+        "k": k.tolist(), "value": _sig_list(graph.value[gains][order]),
     }
     shift = k - lag
     if shift.size and np.all(shift == shift[0]):
