@@ -485,7 +485,7 @@ def _stages(names, quiet: bool, prefix: str):
 
 
 def _cmd_figures(args) -> int:
-    from mesocircuit.figures import write_figures
+    from mesocircuit.experiments.paper_figures import write_figures
 
     spec = _spec_from_args(args)
     out = Path(args.out)
@@ -523,7 +523,7 @@ def _cmd_demo(args) -> int:
     print(format_report(result))
     for path in payloads:
         print(f"  wrote      {display_path(path)}")
-    from mesocircuit.figures import write_figures
+    from mesocircuit.experiments.paper_figures import write_figures
 
     with _stages(["figures"], spec.settings.quiet, "demo") as st:
         st.start("figures")
@@ -549,12 +549,12 @@ def _add_codegen_parser(sub) -> None:
 
 
 def _cmd_codegen(args) -> int:
-    from mesocircuit.codegen.api import _check_out_dir, codegen
+    from mesocircuit.codegen.api import check_out_dir, codegen
     from mesocircuit.spec.controller import compile_spec, spec_measurement
     from mesocircuit.spec.flags import spec_from_args
 
     spec = spec_from_args(args, _CODEGEN_FLAGS, args.spec)
-    _check_out_dir(args.out)
+    check_out_dir(args.out)
     meas = spec_measurement(spec)
     if meas is not None:   # a measured plant (y = C x + v): its realization's maps, the same codegen entry
         generated = codegen(compile_spec(spec, measurement=meas).compiled, args.out, variant=args.variant,
