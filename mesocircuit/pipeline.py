@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from mesocircuit.analysis import analyze
-from mesocircuit.analysis.health import HealthReport, numerical_health
+from mesocircuit.analysis.health import numerical_health
+from mesocircuit.realizations.health import HealthReport
 from mesocircuit.analysis.report import AnalysisReport, approx_health_note, json_number as _num, realization_warning
 from mesocircuit.realizations.compile import CompiledController
 from mesocircuit.realizations.size import SizeEstimate

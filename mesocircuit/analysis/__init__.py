@@ -4,7 +4,7 @@ equations, numerical health, and the bundled report. Each pass is a plain functi
 from mesocircuit.analysis.causality import (AlgebraicLoop, CausalityReport, LagMismatch, UnavailableRead,
                                             check_causality)
 from mesocircuit.analysis.classify import ClassificationMismatch, EdgeClassification, classify_edges
-from mesocircuit.analysis.health import HealthReport, numerical_health
+from mesocircuit.analysis.health import numerical_health
 from mesocircuit.analysis.equations import NodeEquations, controller_equations, symbolic_transfer_check
 from mesocircuit.analysis.memory import MemoryPatch, MemoryReport, memory, memory_patch
 from mesocircuit.analysis.pathways import PATHWAYS, PathwayCounts, count_pathways
@@ -13,7 +13,7 @@ from mesocircuit.analysis.report import AnalysisReport, analyze
 
 __all__ = [
     "AlgebraicLoop", "AnalysisReport", "CausalityReport", "ClassificationMismatch", "EdgeClassification",
-    "HealthReport", "LagMismatch", "MemoryPatch", "MemoryReport", "NodeEquations", "PATHWAYS", "PathwayCounts",
+    "LagMismatch", "MemoryPatch", "MemoryReport", "NodeEquations", "PATHWAYS", "PathwayCounts",
     "RealizationReport", "UnavailableRead", "analyze", "check_causality", "check_realization",
     "classify_edges", "controller_equations", "count_pathways", "memory", "memory_patch",
     "numerical_health", "symbolic_transfer_check",

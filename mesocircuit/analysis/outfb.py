@@ -243,7 +243,8 @@ def outfb_pathways(graph: SignalGraph, maps) -> OutfbPathways:
 
     nodes = (plant.state_node, plant.actuator_node, meas.sensor_node)
     a = _pathway_counts(allowed("R", 2), allowed("M", 1), allowed("N", 1), allowed("L", 0), *nodes)
-    from mesocircuit.realizations.output_feedback import L_, M_, N_, R_, REALIZATION
+    from mesocircuit.realizations.output_feedback import REALIZATION
+    from mesocircuit.realizations.output_feedback_loop import L_, M_, N_, R_
 
     g = REALIZATION.read_gains(graph)
 
@@ -455,7 +456,8 @@ def outfb_graph_report_dict(graph: SignalGraph) -> dict:
 
     from mesocircuit.analysis.causality import check_causality
     from mesocircuit.analysis.report import json_number as num
-    from mesocircuit.realizations.output_feedback import L_, M_, N_, R_, REALIZATION, measurement_of_graph
+    from mesocircuit.realizations.output_feedback import REALIZATION, measurement_of_graph
+    from mesocircuit.realizations.output_feedback_loop import L_, M_, N_, R_
 
     plant, prov = graph.plant, graph.provenance
     C, sensor_node = measurement_of_graph(graph)

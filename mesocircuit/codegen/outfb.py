@@ -64,7 +64,8 @@ def _tables(graph):
     """The gains as flat arrays sorted by (phase, owning node): dst kind/index, src kind/index, lag, value, and
     per gain its matrix letter, k and node (to name it)."""
     from mesocircuit.realizations.base import realization_of_graph
-    from mesocircuit.realizations.output_feedback import L_, M_, N_, R_, measurement_of_graph
+    from mesocircuit.realizations.output_feedback import measurement_of_graph
+    from mesocircuit.realizations.output_feedback_loop import L_, M_, N_, R_
 
     real = realization_of_graph(graph, "output-feedback codegen")
     if not hasattr(real, "statespace_of_graph"):

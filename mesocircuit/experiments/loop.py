@@ -93,7 +93,7 @@ class ImplementedLoop:
         """D as the health pass reads it (analysis/health.feasibility_defects): entries at the round-off of
         the terms forming them are zero, so a loop whose kept gains are feasible is structurally nilpotent
         (D = 0), never a dense companion of round-off whose eigenvalues show as |lambda| ~ 1e-16^(1/T)."""
-        from mesocircuit.analysis.health import feasibility_defects
+        from mesocircuit.linalg.companion import feasibility_defects
 
         R = self.R if R is None else R
         M = self.M if M is None else M

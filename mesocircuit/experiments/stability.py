@@ -10,7 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mesocircuit.analysis.health import UNCHECKED_HINT, radius_text
+from mesocircuit.analysis.health import radius_text
+from mesocircuit.realizations.health import UNCHECKED_HINT
 from mesocircuit.core.errors import MesocircuitError
 
 __all__ = ["CheckedRemedy", "StabilityAdvice", "stability_advice", "NOT_MEANINGFUL", "ADVICE_MAX_STATES",

@@ -163,8 +163,14 @@ class RealizationBase:
         raise InputError(f"the {self.name.value} realization has no x -> u state-space form")
 
     def health(self, graph):
-        """analysis.health.HealthReport of the loop the graph implements (from its gains)."""
+        """realizations.health.HealthReport of the loop the graph implements (from its gains)."""
         raise NotImplementedError
+
+    def designed_health(self, maps):
+        """realizations.health.HealthReport of the loop its compiled controller of `maps` runs, from the maps
+        (every gain kept: analysis.health.implementation_health)."""
+        raise InputError(f"the {self.name.value} realization has no maps-level health; compile the maps and "
+                         f"use numerical_health on the graph")
 
     def __repr__(self) -> str:
         return f"<realization {self.name.value} of {self.method.value} maps>"

@@ -10,7 +10,9 @@ from mesocircuit.graph.ir import BlockKind, EdgeClass, Role
 from mesocircuit.core.methods import Method, Realization
 from mesocircuit.realizations import _build
 from mesocircuit.realizations._response import as_rows, run_response
+from mesocircuit.linalg.spectral import dense_radius
 from mesocircuit.realizations.base import Gains, RealizationBase, register
+from mesocircuit.realizations.health import health_report, lqr_health
 
 
 class LQR(RealizationBase):
@@ -50,10 +52,13 @@ class LQR(RealizationBase):
         return np.zeros((0, 0)), np.zeros((0, n)), np.zeros((m, 0)), D
 
     def health(self, graph):
-        from mesocircuit.analysis.health import lqr_health
-
         plant = graph.plant
         return lqr_health(self.read_gains(graph).static(plant.n_inputs, plant.n_states), plant)
+
+    def designed_health(self, maps):
+        plant = maps.plant
+        rho = dense_radius(plant.dense_A() + plant.dense_B() @ maps.K, "A + BK")
+        return health_report(maps.method, False, None, None, rho)
 
 
 register(LQR())

@@ -11,7 +11,9 @@ from mesocircuit.graph.ir import BlockKind, EdgeClass, Role
 from mesocircuit.core.methods import Method, Realization
 from mesocircuit.realizations import _build
 from mesocircuit.realizations._response import as_rows, run_response
+from mesocircuit.linalg.spectral import spectral_radius_of
 from mesocircuit.realizations.base import Gains, RealizationBase, register
+from mesocircuit.realizations.health import health_report, open_loop_health
 
 
 class MDesign(RealizationBase):
@@ -64,10 +66,12 @@ class MDesign(RealizationBase):
                          "to_statespace realizes SLS and LQR controllers; synthesize with method 'sls'")
 
     def health(self, graph):
-        from mesocircuit.analysis.health import open_loop_health
-
         return open_loop_health(graph.plant, self.method, truncated=_truncated(graph), what="M-Design feeds no "
                                 "state back")
+
+    def designed_health(self, maps):
+        rho = spectral_radius_of(maps.plant.A, "A (the plant: M-Design feeds no state back)")
+        return health_report(maps.method, not maps.problem.fir, None, None, rho)
 
 
 def _truncated(graph):

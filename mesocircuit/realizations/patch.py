@@ -17,6 +17,7 @@ from mesocircuit.core.methods import Method, Realization
 from mesocircuit.realizations import _build
 from mesocircuit.realizations._response import as_rows, run_response
 from mesocircuit.realizations.base import Gains, RealizationBase, register
+from mesocircuit.realizations.health import psi_loop_health, sls_designed_health
 
 __all__ = ["SLSPatch", "gains_of_parts", "sls_candidate_gains", "sls_response", "SLS_GAIN_ROLES"]
 
@@ -141,9 +142,10 @@ class SLSPatch(RealizationBase):
         return sls_statespace(gains, n, m, T)
 
     def health(self, graph):
-        from mesocircuit.analysis.health import psi_loop_health
-
         return psi_loop_health(graph, self.read_gains(graph))
+
+    def designed_health(self, maps):
+        return sls_designed_health(maps)
 
 
 @dataclass

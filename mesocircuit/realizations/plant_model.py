@@ -25,7 +25,9 @@ from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, Role
 from mesocircuit.core.methods import Method, Realization
 from mesocircuit.realizations import _build
 from mesocircuit.realizations._response import as_rows, run_response
+from mesocircuit.linalg.spectral import spectral_radius_of
 from mesocircuit.realizations.base import Gains, RealizationBase, gains_from_blocks, register
+from mesocircuit.realizations.health import health_report, open_loop_health
 from mesocircuit.realizations.patch import sls_candidate_gains
 
 __all__ = ["SLSPlantModel", "model_gains"]
@@ -163,7 +165,6 @@ class SLSPlantModel(RealizationBase):
         return Ac, Bc, C, D
 
     def health(self, graph):
-        from mesocircuit.analysis.health import open_loop_health, spectral_radius_of, _report
         from mesocircuit.graph.step_matrices import lower
 
         plant = graph.plant
@@ -185,7 +186,7 @@ class SLSPlantModel(RealizationBase):
                              "form its loop from; compile it with plant_block=True")
         rho = spectral_radius_of(lower(graph).expand().Phi, "the executed one-step map (its model differs "
                                  "from the plant)")
-        return _report(Method.SLS.value, truncated, None, None, rho)
+        return health_report(Method.SLS.value, truncated, None, None, rho)
 
 
 def _check_causal(maps, A, b_row, b_col, s: int) -> None:

@@ -215,7 +215,7 @@ def stacked_inf_norm(elements) -> float:
 def implemented_delta_loop(plant, R, M):
     """(D_1 .. D_T, SpectralRadius) of the loop every realization implements (R(1) = I structurally):
     the companion radius of psi = (I + sum_k D_k z^-k)^-1 w (analysis/health.py, as the health pass)."""
-    from mesocircuit.analysis.health import companion_radius_of, feasibility_defects
+    from mesocircuit.linalg.companion import companion_radius_of, feasibility_defects
 
     D = feasibility_defects(plant.A, plant.B, list(R), list(M), len(R) - 1)
     return D, companion_radius_of(D, plant=plant)

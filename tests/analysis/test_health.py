@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from mesocircuit.analysis import health as health_module
-from mesocircuit.analysis.health import implementation_health, numerical_health, spectral_radius_of
+from mesocircuit.analysis.health import implementation_health, numerical_health
+from mesocircuit.linalg import companion as companion_module, spectral as spectral_module
+from mesocircuit.linalg.spectral import spectral_radius_of
 from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.core.errors import InfeasibleError
 from mesocircuit.graph import BlockKind, lower, simulate
@@ -123,7 +124,7 @@ def test_the_sparse_path_brackets_the_dense_value(paper_maps, monkeypatch):
     dense = spectral_radius_of(paper_maps.residual)
     big = synthesize(ring(128), paper_maps.problem)
     exact = spectral_radius_of(big.residual)
-    monkeypatch.setattr(health_module, "DENSE_LIMIT", 16)
+    monkeypatch.setattr(spectral_module, "DENSE_LIMIT", 16)
     bracket = spectral_radius_of(big.residual)
     assert "bracket" in bracket.note and "dense" not in bracket.note
     assert bracket.lower <= exact.value * (1 + 1e-9) and exact.value <= bracket.upper * (1 + 1e-9)
@@ -219,7 +220,7 @@ def test_the_compiled_loop_that_diverges_is_reported_unstable(fir_chain_maps):
 
 
 def test_only_delta_t_gives_the_t_th_root_and_a_common_lag_factor_is_divided_out():
-    from mesocircuit.analysis.health import companion_radius_of
+    from mesocircuit.linalg.companion import companion_radius_of
     from mesocircuit.experiments.loop import companion_radius
 
     rng = np.random.default_rng(5)
@@ -257,9 +258,9 @@ def test_a_large_companion_is_bracketed_around_the_exact_radius(paper_compiled, 
     companion (at 10^4 nodes: 2 * 10^5 cells, about 2 s): it must contain the exact (dense) value and
     decide stability."""
     exact = numerical_health(paper_compiled.graph)
-    monkeypatch.setattr(health_module, "DENSE_LIMIT", 16)
-    monkeypatch.setattr(health_module, "COMPANION_DENSE_LIMIT", 16)
-    monkeypatch.setattr(health_module, "FOURIER_MODES", False)   # the bracket, not the ring's exact modes
+    monkeypatch.setattr(spectral_module, "DENSE_LIMIT", 16)
+    monkeypatch.setattr(companion_module, "COMPANION_DENSE_LIMIT", 16)
+    monkeypatch.setattr(companion_module, "FOURIER_MODES", False)   # the bracket, not the ring's exact modes
     big = numerical_health(paper_compiled.graph)
     assert "similarity-scaled" in big.note and not big.exact
     assert big.bounds[0] <= exact.spectral_radius * (1 + 1e-9) and exact.spectral_radius <= big.bounds[1] * (1 + 1e-9)
@@ -274,7 +275,7 @@ def test_a_small_perturbed_nilpotent_companion_gets_a_verdict_not_a_loose_bracke
     so the loop is stable; the health pass must say so rather than report an undecided bracket."""
     import scipy.sparse as sp
 
-    from mesocircuit.analysis.health import companion_radius_of
+    from mesocircuit.linalg.companion import companion_radius_of
 
     rng = np.random.default_rng(3)
     n, T, eps = 21, 20, 1e-10

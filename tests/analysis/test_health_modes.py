@@ -9,14 +9,14 @@ import pytest
 import scipy.sparse as sp
 
 from _growth import executed_growth
-from mesocircuit.analysis import health as health_module
-from mesocircuit.analysis.health import COMPANION_DENSE_LIMIT, companion_radius_of, feasibility_defects, \
-    numerical_health
+from mesocircuit.analysis.health import numerical_health
+from mesocircuit.linalg import companion as companion_module
+from mesocircuit.linalg.companion import COMPANION_DENSE_LIMIT, companion_radius_of, feasibility_defects
 from mesocircuit.linalg.fourier_modes import SYMMETRY_TOL, modal_companion_radius
 from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.realizations import read_gains
-from mesocircuit.realizations.output_feedback import (REALIZATION, loop_polynomial,
-                                                      measurement_of_graph, outfb_health)
+from mesocircuit.realizations.output_feedback import REALIZATION, measurement_of_graph, outfb_health
+from mesocircuit.realizations.output_feedback_loop import loop_polynomial
 from mesocircuit.synthesis import SynthesisProblem, grid, ring, synthesize
 from mesocircuit.synthesis.diagnose import uncontrollable_modes
 from mesocircuit.synthesis.outfb.solve import measurement, synthesize_output_feedback
@@ -111,7 +111,7 @@ def test_64_node_outfb_health_is_exact_and_is_the_executed_growth(outfb64):
 def outfb16_large_path(monkeypatch):
     """The 16-node outfb ring with the dense companion limit lowered below its 640 cells, so that health
     takes the path of a large loop (Fourier modes, else the bracket) in well under a second."""
-    monkeypatch.setattr(health_module, "COMPANION_DENSE_LIMIT", 100)
+    monkeypatch.setattr(companion_module, "COMPANION_DENSE_LIMIT", 100)
     graph = _outfb_graph(ring(16))
     return graph, *_outfb_loop(graph)
 
@@ -120,7 +120,7 @@ def test_the_large_path_takes_the_fourier_modes_and_equals_the_dense_value(outfb
     graph, D, owner = outfb16_large_path
     h = outfb_health(graph)
     assert h.exact and "Fourier modes" in h.note
-    health_module.COMPANION_DENSE_LIMIT = 10 ** 4        # restored by monkeypatch
+    companion_module.COMPANION_DENSE_LIMIT = 10 ** 4        # restored by monkeypatch
     dense = outfb_health(graph)
     assert "Fourier" not in dense.note and dense.exact
     assert h.spectral_radius == pytest.approx(dense.spectral_radius, rel=1e-9)
@@ -143,7 +143,7 @@ def test_gains_that_break_the_symmetry_fall_back_and_say_so(outfb16_large_path):
 
 
 def test_a_plant_that_is_not_shift_invariant_falls_back_and_says_so(monkeypatch):
-    monkeypatch.setattr(health_module, "COMPANION_DENSE_LIMIT", 100)
+    monkeypatch.setattr(companion_module, "COMPANION_DENSE_LIMIT", 100)
     graph = _outfb_graph(ring(16, jitter=0.05))
     h = outfb_health(graph)
     assert "not invariant under a node translation" in h.note and "Fourier modes" not in h.note

@@ -5,7 +5,8 @@ that survive a round-off-sized change of the entries."""
 import numpy as np
 import pytest
 
-from mesocircuit.analysis.health import numerical_health, radius_text, spectral_radius_of
+from mesocircuit.analysis.health import numerical_health, radius_text
+from mesocircuit.linalg.spectral import spectral_radius_of
 from mesocircuit.spec import spec_from_options
 
 

@@ -15,7 +15,8 @@ from mesocircuit.analysis.outfb import (check_outfb_realization, classify_outfb,
 from mesocircuit.graph.ir import BlockKind, EdgeClass, Role
 from mesocircuit.realizations import read_gains, realization_of_graph
 from mesocircuit.realizations.compile import compile_maps
-from mesocircuit.realizations.output_feedback import L_, M_, N_, R_, outfb_health
+from mesocircuit.realizations.output_feedback import outfb_health
+from mesocircuit.realizations.output_feedback_loop import L_, M_, N_, R_
 from mesocircuit.synthesis import SynthesisProblem, ring
 from mesocircuit.synthesis.outfb.solve import measurement, synthesize_output_feedback
 
