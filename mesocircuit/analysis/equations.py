@@ -281,18 +281,9 @@ def symbolic_transfer_check(graph: SignalGraph, maps, tol: float = 1e-9) -> tupl
                     mat[r][idx] = mat[r][idx] + p
         return DomainMatrix(mat, (len(rows_of), width), ring)
 
-    act_rows = [int(graph.index[a]) for a in actuators]
     # loop summers: Y = N Y + S x + Wc w ; actuators (rows in plant input order): u = Mh Y + Kx x + Mw w
     N, S, Wc = matrix(loops, "y", ell), matrix(loops, "x", n), matrix(loops, "w", n)
-    order = np.argsort(act_rows)
-    Pm = [[zero] * len(actuators) for _ in range(m)]
-    for col, a in enumerate(order.tolist()):
-        Pm[act_rows[a]][col] = one
-    Sel = DomainMatrix(Pm, (m, len(actuators)), ring)        # actuator blocks -> plant input ports
-    acts_sorted = [actuators[a] for a in order.tolist()]
-    Mh = Sel * matrix(acts_sorted, "y", ell)
-    Kx = Sel * matrix(acts_sorted, "x", n)
-    Mw = Sel * matrix(acts_sorted, "w", n)
+    Mh, Kx, Mw = _actuator_maps(graph, actuators, matrix, ring, m, ell, n)
     if not graph.plant.has_matrices:
         raise InputError("symbolic_transfer_check needs the plant matrices (graph.plant.A, graph.plant.B)")
     A, B = (_const(ring, _dense(mat)) for mat in (graph.plant.A, graph.plant.B))
@@ -321,6 +312,21 @@ def symbolic_transfer_check(graph: SignalGraph, maps, tol: float = 1e-9) -> tupl
     err_u = _max_coeff(num_u - M_poly * den_u, den_u, deg)
     err = max(err_x, err_u)
     return bool(err <= tol), float(err)
+
+
+def _actuator_maps(graph: SignalGraph, actuators: list, matrix, ring, m: int, ell: int, n: int) -> tuple:
+    """(Mh, Kx, Mw) of u = Mh Y + Kx x + Mw w: the actuator blocks' rows (`matrix(blocks, kind, width)`) in
+    plant input order."""
+    from sympy.polys.matrices import DomainMatrix
+
+    act_rows = [int(graph.index[a]) for a in actuators]
+    order = np.argsort(act_rows)
+    Pm = [[ring.zero] * len(actuators) for _ in range(m)]
+    for col, a in enumerate(order.tolist()):
+        Pm[act_rows[a]][col] = ring.one
+    Sel = DomainMatrix(Pm, (m, len(actuators)), ring)        # actuator blocks -> plant input ports
+    acts_sorted = [actuators[a] for a in order.tolist()]
+    return tuple(Sel * matrix(acts_sorted, kind, width) for kind, width in (("y", ell), ("x", n), ("w", n)))
 
 
 def _dense(mat) -> np.ndarray:

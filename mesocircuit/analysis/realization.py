@@ -18,12 +18,13 @@ from mesocircuit.graph.execute import lower, run_steps
 from mesocircuit.graph.ir import SignalGraph
 from mesocircuit.core.methods import Method
 
-__all__ = ["RealizationReport", "check_realization"]
+__all__ = ["RealizationReport", "check_realization", "color_columns", "impulse_weights", "BATCH_FLOATS",
+           "GROUPING_THRESHOLD", "GROUPINGS"]
 
 # floats of the executor's work vectors per batch of impulses (one column per run): bounds working
 # memory (~512 MB); wide batches amortize each pass over the graph's sparse step (at 10^5 nodes the
 # work vector has ~10^7 entries, so a narrow batch would reread the step once for every 2 runs)
-_BATCH_FLOATS = 64 * 2**20
+BATCH_FLOATS = 64 * 2**20
 
 
 # above this many states, "auto" superposes impulses whose designed responses do not overlap
@@ -81,7 +82,7 @@ def check_realization(graph: SignalGraph, maps, steps: int | None = None, column
     low = lower(graph)
     R_ref, M_ref = maps.R, maps.M
     if approx:   # maps off the exact recursion: their controller's response
-        from mesocircuit.realizations import realization_of_graph
+        from mesocircuit.realizations.base import realization_of_graph
         from mesocircuit.synthesis.approx_local import designed_response
 
         R_ref, M_ref = designed_response(maps, realization_of_graph(graph, "check_realization"))
@@ -90,7 +91,7 @@ def check_realization(graph: SignalGraph, maps, steps: int | None = None, column
     # run r applies impulse weights weight[c] at states cols[c] for the c with run_of[c] == r
     if grouping == "support":
         run_of = _color_disjoint(R_ref, M_ref, n, m, cols, K)
-        weight = 1.0 + _weights(cols)
+        weight = 1.0 + impulse_weights(cols)
     else:
         run_of = np.arange(cols.size)
         weight = np.ones(cols.size)
@@ -99,7 +100,7 @@ def check_realization(graph: SignalGraph, maps, steps: int | None = None, column
     err_M = np.zeros(steps)
     # each step is compared as it comes: only the work vector (n_v per run) is held, not the traces
     per_run = low.n_v + 2 * (n + m)
-    batch = int(max(1, min(max(n_runs, 1), _BATCH_FLOATS // max(per_run, 1))))
+    batch = int(max(1, min(max(n_runs, 1), BATCH_FLOATS // max(per_run, 1))))
     for r0 in range(0, n_runs, batch):
         runs = np.arange(r0, min(n_runs, r0 + batch))
         sel = np.flatnonzero((run_of >= r0) & (run_of < r0 + runs.size))
@@ -122,8 +123,9 @@ def check_realization(graph: SignalGraph, maps, steps: int | None = None, column
                              horizon=T, fir=fir, columns=cols, runs=n_runs, grouping=grouping)
 
 
-def _weights(cols: np.ndarray) -> np.ndarray:
-    """Deterministic pseudo-random weights in [0, 1), one per impulse (golden-ratio sequence)."""
+def impulse_weights(cols: np.ndarray) -> np.ndarray:
+    """Deterministic pseudo-random weights in [0, 1), one per impulse (golden-ratio sequence): impulses sharing a
+    batch column are scaled by 1 + these, so that their errors cannot cancel."""
     return np.mod(0.5 + cols * 0.6180339887498949, 1.0)
 
 

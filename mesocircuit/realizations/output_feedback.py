@@ -324,7 +324,7 @@ class OutputFeedbackRealization(RealizationBase):
     maps_needs = ("measurement", "N", "L", "supports")
     maps_title = "OutputFeedbackMaps (from synthesize_output_feedback)"
     # its consumers' own implementations (realizations/base.hook_for loads them when first asked)
-    hook_modules = {"analysis": "mesocircuit.analysis.outfb", "viewer": "mesocircuit.viewer.data",
+    hook_modules = {"analysis": "mesocircuit.analysis.outfb_report", "viewer": "mesocircuit.viewer.data",
                     "codegen": "mesocircuit.codegen.outfb", "pipeline": "mesocircuit.realizations.output_feedback"}
 
     def check_maps(self, maps) -> None:

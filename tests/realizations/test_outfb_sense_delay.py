@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 from mesocircuit.analysis.causality import check_causality
-from mesocircuit.analysis.outfb import check_outfb_realization, classify_outfb, outfb_memory, outfb_report, run_outfb
+from mesocircuit.analysis.outfb import check_outfb_realization, classify_outfb, outfb_memory, run_outfb
+from mesocircuit.analysis.outfb_report import outfb_report
 from mesocircuit.graph.ir import BlockKind, EdgeClass, Role
 from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.realizations.output_feedback import outfb_health
-from mesocircuit.realizations.output_feedback_loop import L_, M_
 from mesocircuit.synthesis import SynthesisProblem, ring
 from mesocircuit.synthesis.outfb.solve import measurement, synthesize_output_feedback
 
