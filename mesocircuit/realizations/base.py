@@ -16,6 +16,10 @@ implementation here (`register_hook(realization, consumer, function)`, as nengo'
 type) and asks `hook_for(graph, consumer)`, never the realization's name.
 Every pass, executor and exporter reaches a realization only through `realization_for(...)` /
 `realization_of_graph(graph)`; adding a realization is adding a module and one `register` call.
+
+The registry is filled by the realization modules themselves, each calling `register` as it is imported;
+the package (realizations/__init__.py) imports every built-in one, and Python runs a package before any
+of its modules, so a lookup here always sees them all (this module imports none of them).
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ from mesocircuit.core.methods import DEFAULT_REALIZATION, Method, Realization, r
 
 __all__ = ["Gains", "RealizationBase", "register", "realization_for", "realization_of_graph", "registered",
            "gains_from_blocks", "gain_blocks", "MAPS_PROTOCOL", "realization_for_maps", "check_closed_loop_maps",
-           "realization_error", "register_hook", "hook_for"]
+           "realization_error", "register_hook", "hook_for", "read_gains", "response"]
 
 # what every realization reads off the maps it compiles (every map type of synthesis/ has these);
 # each realization lists the rest in its `maps_needs`
@@ -188,14 +192,12 @@ def register(realization: RealizationBase) -> RealizationBase:
 
 def registered() -> tuple:
     """The registered realizations' names, in registration order."""
-    _load()
     return tuple(_REGISTRY)
 
 
 def realization_for(method, realization=None) -> RealizationBase:
     """The realization module building `method`'s maps as `realization` (None: the method's default,
     patch for SLS). InputError for an unknown name or one that does not realize the method."""
-    _load()
     try:
         real = realization_of(realization, method)
     except ValueError as exc:
@@ -215,6 +217,18 @@ def realization_of_graph(graph, what: str = "this pass") -> RealizationBase:
                          f"(a hand-built graph, or a file without provenance); compile it with compile_maps")
     real = getattr(prov, "realization", None)
     return realization_for(prov.method, DEFAULT_REALIZATION[Method(prov.method)] if real is None else real)
+
+
+def read_gains(graph) -> Gains:
+    """The gains a compiled graph holds, read back by the realization it records."""
+    return realization_of_graph(graph, "read_gains").read_gains(graph)
+
+
+def response(A, B, method, R, M, steps: int, K=None, transposed: bool = False, chunk: int = 4096,
+             realization=None):
+    """The maps-level response of `method`'s realization (default: its default one) on maps R, M (or
+    the static K for LQR), as realizations/_response.py describes: a generator of (j0, j1, X, U)."""
+    return realization_for(method, realization).response_of(A, B, R, M, K, steps, transposed, chunk)
 
 
 # consumer hooks: (realization name, consumer) -> the consumer's implementation for that realization
@@ -242,7 +256,6 @@ def hook_for(graph, consumer: str, default=None):
         name = Realization(DEFAULT_REALIZATION[Method(prov.method)] if real is None else real).value
     key = (name, str(consumer))
     if key not in _HOOKS:   # the realization names the module registering this consumer's hooks (a plugin)
-        _load()
         module = getattr(_REGISTRY.get(Realization(name)), "hook_modules", {}).get(str(consumer).split(".")[0])
         if module is not None:
             import importlib
@@ -255,7 +268,6 @@ def realization_for_maps(maps, realization=None) -> RealizationBase:
     """The realization building `maps` as `realization` (None: the default of the maps' method among the
     realizations that accept these maps: patch for SLS state feedback).
     TypeError for maps no registered realization accepts; InputError for an unknown method or name."""
-    _load()
     fits = [r for r in _REGISTRY.values() if r.accepts(maps)]
     if not fits:
         titles = list(dict.fromkeys(r.maps_title for r in _REGISTRY.values()))
@@ -323,7 +335,3 @@ def realization_error(maps, kept: Gains, real) -> float:
                 err = max(err, float(np.abs(diff.data).max(initial=0.0)))
     return err
 
-
-def _load() -> None:
-    if not _REGISTRY:
-        import mesocircuit.realizations  # noqa: F401  (registers the built-in realizations)
