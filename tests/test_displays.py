@@ -23,7 +23,7 @@ GOLDEN = json.loads((ROOT / "tests" / "data" / "displays_paper_ring.json").read_
 CLASSES = (("mesocircuit.synthesis.plant", "Plant"), ("mesocircuit.synthesis.problem", "SynthesisProblem"),
            ("mesocircuit.synthesis.maps", "ClosedLoopMaps"), ("mesocircuit.graph.ir", "SignalGraph"),
            ("mesocircuit.realizations.compile", "CompiledController"),
-           ("mesocircuit.analysis.report", "AnalysisReport"), ("mesocircuit.analysis.health", "HealthReport"),
+           ("mesocircuit.analysis.report", "AnalysisReport"), ("mesocircuit.realizations.health", "HealthReport"),
            ("mesocircuit.spec.build", "Spec"), ("mesocircuit.experiments.ablation", "AblationResult"),
            ("mesocircuit.experiments.ablation", "Ablation"), ("mesocircuit.experiments.sweeps", "SweepResult"))
 DISPLAYS = ("__repr__", "_repr_html_", "_repr_svg_", "view")

@@ -1,12 +1,12 @@
-"""How the analysis layer's reports show themselves: the one-line reprs of AnalysisReport and
-HealthReport, their HTML tables, and the analysis rows a Result's table shares (the classes'
-__repr__ and _repr_html_ call these)."""
+"""How the analysis layer's reports show themselves: the one-line repr of AnalysisReport, its HTML
+table, and the analysis rows a Result's table shares (the class's __repr__ and _repr_html_ call these;
+HealthReport's are in realizations/display.py, beside its class)."""
 
 from __future__ import annotations
 
 from mesocircuit.core.display import html_table, one_line, short_nodes, short_number
 
-__all__ = ["analysis_repr", "analysis_html", "analysis_rows", "health_repr", "health_html"]
+__all__ = ["analysis_repr", "analysis_html", "analysis_rows"]
 
 
 def _pathway_text(pathways) -> str:
@@ -49,26 +49,3 @@ def analysis_rows(data: dict) -> list:
 def analysis_html(report) -> str:
     """An AnalysisReport as a notebook table (analysis_rows of its to_dict())."""
     return html_table(f"mesocircuit analysis ({report.method})", analysis_rows(report.to_dict()))
-
-
-def health_repr(health) -> str:
-    """A HealthReport in one line: method, spectral radius, verdict, truncation residual."""
-    stable = {True: "internally stable", False: "UNSTABLE", None: None}[health.stable]
-    return one_line("HealthReport", [
-        health.method, f"spectral radius {short_number(health.spectral_radius)}", stable,
-        None if health.residual_norm is None else f"|Delta| {short_number(health.residual_norm, '.2e')}"])
-
-
-def health_html(health) -> str:
-    """A HealthReport as a notebook table: radius, bracket, verdict, how it was decided, residual, warning."""
-    stable = {True: "internally stable", False: "UNSTABLE", None: "undecided"}[health.stable]
-    rows = [("method", health.method or "n/a"), ("spectral radius", short_number(health.spectral_radius)),
-            ("bracket", f"[{short_number(health.bounds[0])}, {short_number(health.bounds[1])}]"
-             if health.bounds else "n/a"),
-            ("verdict", stable), ("exact", health.exact), ("how", health.note)]
-    if health.residual_norm is not None:
-        rows.append((f"||Delta_T|| ({health.residual_norm_kind})", short_number(health.residual_norm, ".2e")))
-    warning = getattr(health, "warning", None)
-    if warning:
-        rows.append(("warning", warning))
-    return html_table("HealthReport: the implemented closed loop", rows)

@@ -19,7 +19,8 @@ def outfb_tables(graph) -> dict:
     """The gains as flat arrays sorted by (phase, owning node): dst kind/index, src kind/index, lag, value, and
     per gain its matrix letter, k and node (to name it)."""
     from mesocircuit.realizations.base import realization_of_graph
-    from mesocircuit.realizations.output_feedback import M_, N_, R_, measurement_of_graph
+    from mesocircuit.realizations.output_feedback import measurement_of_graph
+    from mesocircuit.realizations.output_feedback_loop import M_, N_, R_
 
     real = realization_of_graph(graph, "output-feedback codegen")
     if not hasattr(real, "statespace_of_graph"):
