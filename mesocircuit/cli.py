@@ -584,6 +584,12 @@ def _cmd_examples(args) -> int:
 
     print(f"data files beside them (their paths: 'mesocircuit examples --path NAME'): "
           f"{', '.join(example_data_names())}")
+    from mesocircuit.core.methods import OUTFB_REALIZATIONS, REALIZATIONS, plugin_realization_names
+
+    plugins = plugin_realization_names()   # from the package metadata: no plugin is imported
+    print(f"realizations (--realization NAME, spec key synthesis.realization): "
+          f"{', '.join(r for r in REALIZATIONS if r not in OUTFB_REALIZATIONS)}"
+          + (f"; from installed plugins: {', '.join(f'{n} ({d})' for n, d in plugins.items())}" if plugins else ""))
     return EXIT_OK
 
 

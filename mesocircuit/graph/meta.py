@@ -16,7 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.core.errors import GraphError
-from mesocircuit.core.methods import LOCALITY_GRAPHS, METHODS, REALIZATIONS, Method
+from mesocircuit.core.methods import LOCALITY_GRAPHS, METHODS, REALIZATIONS, Method, realization_known
 
 __all__ = ["PlantInfo", "Provenance", "METHODS", "MAX_STEPS"]
 
@@ -153,9 +153,9 @@ class Provenance:
                 raise GraphError(f"provenance.{key} is {val}, beyond the horizon {limit} (a delay is at most the "
                                  f"horizon T); re-export the graph with 'mesocircuit compile ... --graph-json'",
                                  key=key)
-        if self.realization is not None and self.realization not in REALIZATIONS:
+        if self.realization is not None and not realization_known(self.realization):
             raise GraphError(f"provenance.realization is {self.realization!r}; it must be one of "
-                             f"{', '.join(REALIZATIONS)}", key="realization")
+                             f"{', '.join(REALIZATIONS)} or an installed plugin's", key="realization")
         if self.locality_graph is not None and self.locality_graph not in LOCALITY_GRAPHS:
             raise GraphError(f"provenance.locality_graph is {self.locality_graph!r}; it must be one of "
                              f"{', '.join(LOCALITY_GRAPHS)}", key="locality_graph")

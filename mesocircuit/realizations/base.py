@@ -27,7 +27,7 @@ import scipy.sparse as sp
 
 from mesocircuit.core.arrays import unique
 from mesocircuit.core.errors import InputError
-from mesocircuit.core.methods import DEFAULT_REALIZATION, Method, Realization, realization_of
+from mesocircuit.core.methods import DEFAULT_REALIZATION, Method, Realization, declare_realization, realization_of
 
 __all__ = ["Gains", "RealizationBase", "register", "realization_for", "realization_of_graph", "registered",
            "gains_from_blocks", "gain_blocks", "MAPS_PROTOCOL", "realization_for_maps", "check_closed_loop_maps",
@@ -174,9 +174,14 @@ _REGISTRY: dict[Realization, RealizationBase] = {}
 
 
 def register(realization: RealizationBase) -> RealizationBase:
+    """Add `realization` to the registry under its `name` (a new name is declared: core.methods); returns it."""
     if not isinstance(realization, RealizationBase):
         raise TypeError(f"register needs a RealizationBase, got {type(realization).__name__}")
-    _REGISTRY[Realization(realization.name)] = realization
+    realization.name = declare_realization(realization.name, realization.method, getattr(realization, "title", None))
+    held = _REGISTRY.get(realization.name)
+    if held is not None and type(held) is not type(realization) and realization.name in tuple(Realization):
+        raise ValueError(f"realization {realization.name.value!r} is built in; give yours its own name")
+    _REGISTRY[realization.name] = realization
     return realization
 
 
@@ -189,7 +194,7 @@ def registered() -> tuple:
 def realization_for(method, realization=None) -> RealizationBase:
     """The realization module building `method`'s maps as `realization` (None: the method's default,
     patch for SLS). InputError for an unknown name or one that does not realize the method."""
-    _load()
+    _find(realization)
     try:
         real = realization_of(realization, method)
     except ValueError as exc:
@@ -233,7 +238,7 @@ def hook_for(graph, consumer: str, default=None):
         if prov.method is None:
             return default
         real = getattr(prov, "realization", None)
-        name = Realization(DEFAULT_REALIZATION[Method(prov.method)] if real is None else real).value
+        name = Realization(DEFAULT_REALIZATION[Method(prov.method)] if real is None else _find(real)).value
     key = (name, str(consumer))
     if key not in _HOOKS:   # the realization names the module registering this consumer's hooks (a plugin)
         _load()
@@ -321,3 +326,13 @@ def realization_error(maps, kept: Gains, real) -> float:
 def _load() -> None:
     if not _REGISTRY:
         import mesocircuit.realizations  # noqa: F401  (registers the built-in realizations)
+
+
+def _find(name):
+    """`name`, after loading the installed plugin of that name when no realization has it (realizations/plugins.py)."""
+    _load()
+    if name is not None and str(name) not in _REGISTRY:
+        from mesocircuit.realizations.plugins import load_plugin
+
+        load_plugin(str(name), register, RealizationBase, lambda: tuple(_REGISTRY))
+    return name

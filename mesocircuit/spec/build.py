@@ -299,11 +299,11 @@ def build(tables: Mapping[str, Mapping[str, Any]], source: str, locator, given_b
         with ctx.blame("synthesis", "horizon"):
             check_growth(plant.A, problem.T)
     settings = RunSettings(**by_field["RunSettings"])
-    if "realization" in chosen:   # one the method has (patch, wires, ... realize SLS only)
-        from mesocircuit.core.methods import realization_of
+    if "realization" in chosen:   # one the method has (patch, wires, ... realize SLS only; a plugin's, its method)
+        from mesocircuit.realizations.base import realization_for
 
         try:
-            realization_of(chosen["realization"], problem.method, where="realization")
+            realization_for(problem.method, chosen["realization"])
         except ValueError as exc:
             raise ctx.error("synthesis", "realization", str(exc)) from None
     if chosen.get("measurement_noise", 0.0) < 0:

@@ -196,7 +196,7 @@ SCHEMA: tuple[Key, ...] = (
     Key("synthesis", "causal", Boolean(), "M-Design: M(0) acts on the disturbance as it is sensed", True,
         "--causal", "SynthesisProblem.causal", report="problem.causal", report_note="null unless M-Design",
         example=False),
-    Key("synthesis", "realization", Word(tuple(r.value for r in REALIZATIONS if r not in OUTFB_REALIZATIONS), checked=True), "how the design is built as a "
+    Key("synthesis", "realization", Word(tuple(r.value for r in REALIZATIONS if r not in OUTFB_REALIZATIONS)), "how the design is built as a "
         "graph (conventions section 8): SLS memory patch, delayed wires, broadcast histories or plant model; LQR and "
         "M-Design have one realization each", None, "--realization", "Spec.realization", report="problem.realization",
         report_note="only when not the method's default", default_note='"patch" (SLS; LQR, M-Design: their own)',
