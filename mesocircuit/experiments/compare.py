@@ -247,7 +247,8 @@ def compare(spec, realizations=None, output_feedback: bool | None = None) -> Com
     ['patch', 'wires', 'broadcast', 'plant-model']
     """
     from mesocircuit.spec.controller import synthesize_spec
-    from mesocircuit.core.methods import DEFAULT_REALIZATION, SLS_REALIZATIONS, Method, realization_of
+    from mesocircuit.core.methods import DEFAULT_REALIZATION, SLS_REALIZATIONS, Method
+    from mesocircuit.realizations.base import realization_for
     from mesocircuit.spec import Spec, load_spec
 
     if isinstance(spec, (str, Path)):
@@ -261,7 +262,7 @@ def compare(spec, realizations=None, output_feedback: bool | None = None) -> Com
         chosen = offered
     else:
         try:
-            chosen = tuple(realization_of(r, method) for r in realizations)
+            chosen = tuple(realization_for(method, r).name for r in realizations)   # a plugin's too
         except ValueError as exc:
             raise InputError(f"compare: {exc}") from None
     if output_feedback is None:
