@@ -171,7 +171,8 @@ def realization_of(value, method=None, where: str = "realization") -> Realizatio
         real = Realization(value)
     except ValueError:
         raise ValueError(f"{where} {value!r} is unknown; choose one of "
-                         f"{', '.join([r.value for r in Realization] + list(_DECLARED))}") from None
+                         f"{', '.join([r.value for r in Realization] + list(_DECLARED))} (or install a package "
+                         f"declaring it in the entry point group {PLUGIN_GROUP!r})") from None
     if method is not None:
         allowed = _allowed(method_of(method))
         if real not in allowed:

@@ -15,7 +15,8 @@ A consumer (passes, report, viewer, codegen) that builds a realization's circuit
 implementation here (`register_hook(realization, consumer, function)`, as nengo's builders register for their
 type) and asks `hook_for(graph, consumer)`, never the realization's name.
 Every pass, executor and exporter reaches a realization only through `realization_for(...)` /
-`realization_of_graph(graph)`; adding a realization is adding a module and one `register` call.
+`realization_of_graph(graph)`; adding a realization is adding a module and one `register` call (from another
+package: an entry point of the group `mesocircuit.realizations`, loaded by realizations/plugins.py when first asked).
 """
 
 from __future__ import annotations
