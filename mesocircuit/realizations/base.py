@@ -15,7 +15,8 @@ A consumer (passes, report, viewer, codegen) that builds a realization's circuit
 implementation here (`register_hook(realization, consumer, function)`, as nengo's builders register for their
 type) and asks `hook_for(graph, consumer)`, never the realization's name.
 Every pass, executor and exporter reaches a realization only through `realization_for(...)` /
-`realization_of_graph(graph)`; adding a realization is adding a module and one `register` call.
+`realization_of_graph(graph)`; adding a realization is adding a module and one `register` call (from another
+package: an entry point of the group `mesocircuit.realizations`, loaded by realizations/plugins.py when first asked).
 
 The registry is filled by the realization modules themselves, each calling `register` as it is imported;
 the package (realizations/__init__.py) imports every built-in one, and Python runs a package before any
@@ -31,7 +32,7 @@ import scipy.sparse as sp
 
 from mesocircuit.core.arrays import unique
 from mesocircuit.core.errors import InputError
-from mesocircuit.core.methods import DEFAULT_REALIZATION, Method, Realization, realization_of
+from mesocircuit.core.methods import DEFAULT_REALIZATION, Method, Realization, declare_realization, realization_of
 
 __all__ = ["Gains", "RealizationBase", "register", "realization_for", "realization_of_graph", "registered",
            "gains_from_blocks", "gain_blocks", "MAPS_PROTOCOL", "realization_for_maps", "check_closed_loop_maps",
@@ -184,9 +185,14 @@ _REGISTRY: dict[Realization, RealizationBase] = {}
 
 
 def register(realization: RealizationBase) -> RealizationBase:
+    """Add `realization` to the registry under its `name` (a new name is declared: core.methods); returns it."""
     if not isinstance(realization, RealizationBase):
         raise TypeError(f"register needs a RealizationBase, got {type(realization).__name__}")
-    _REGISTRY[Realization(realization.name)] = realization
+    realization.name = declare_realization(realization.name, realization.method, getattr(realization, "title", None))
+    held = _REGISTRY.get(realization.name)
+    if held is not None and type(held) is not type(realization) and realization.name in tuple(Realization):
+        raise ValueError(f"realization {realization.name.value!r} is built in; give yours its own name")
+    _REGISTRY[realization.name] = realization
     return realization
 
 
@@ -198,6 +204,7 @@ def registered() -> tuple:
 def realization_for(method, realization=None) -> RealizationBase:
     """The realization module building `method`'s maps as `realization` (None: the method's default,
     patch for SLS). InputError for an unknown name or one that does not realize the method."""
+    _find(realization)
     try:
         real = realization_of(realization, method)
     except ValueError as exc:
@@ -253,7 +260,7 @@ def hook_for(graph, consumer: str, default=None):
         if prov.method is None:
             return default
         real = getattr(prov, "realization", None)
-        name = Realization(DEFAULT_REALIZATION[Method(prov.method)] if real is None else real).value
+        name = Realization(DEFAULT_REALIZATION[Method(prov.method)] if real is None else _find(real)).value
     key = (name, str(consumer))
     if key not in _HOOKS:   # the realization names the module registering this consumer's hooks (a plugin)
         module = getattr(_REGISTRY.get(Realization(name)), "hook_modules", {}).get(str(consumer).split(".")[0])
@@ -335,3 +342,12 @@ def realization_error(maps, kept: Gains, real) -> float:
                 err = max(err, float(np.abs(diff.data).max(initial=0.0)))
     return err
 
+
+
+def _find(name):
+    """`name`, after loading the installed plugin of that name when no realization has it (realizations/plugins.py)."""
+    if name is not None and str(name) not in _REGISTRY:
+        from mesocircuit.realizations.plugins import load_plugin
+
+        load_plugin(str(name), register, RealizationBase, lambda: tuple(_REGISTRY))
+    return name
