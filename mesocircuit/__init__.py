@@ -64,7 +64,7 @@ _EXPORTS = {
     "TimeResponse": "mesocircuit.experiments.time_response",
     # bring your own plant (python-control is an optional extra)
     "load_plant_file": "mesocircuit.io.plant_files",
-    "plant_from_matrices": "mesocircuit.io.plant_rules",  # the file rules, then plant_files
+    "plant_from_matrices": "mesocircuit.io.plant_matrices",
     "save_plant_npz": "mesocircuit.io.plant_files",
     "load_edge_graph": "mesocircuit.io.graph_files",
     "swing_plant": "mesocircuit.synthesis.swing",

@@ -87,7 +87,8 @@ def from_statespace(sys, state_node=None, actuator_node=None, topology=None, nam
     (8, [0, 2, 4, 6], True)
     """
     control = _control()
-    from mesocircuit.io.plant_files import discretized_plant, plant_from_matrices
+    from mesocircuit.io.plant_files import discretized_plant
+    from mesocircuit.io.plant_matrices import build_plant
 
     if not isinstance(sys, control.StateSpace):
         raise TypeError(f"from_statespace needs a control.StateSpace, got {type(sys).__name__}; convert a "
@@ -108,15 +109,15 @@ def from_statespace(sys, state_node=None, actuator_node=None, topology=None, nam
                          f"discretize; drop dt (the plant keeps the system's sampling time)")
     if feedback not in ("state", "output"):
         raise InputError(f"from_statespace: feedback must be 'state' or 'output', got {feedback!r}")
-    plant = plant_from_matrices(np.asarray(sys.A), np.asarray(sys.B), state_node, actuator_node, topology,
-                                name=name, where="StateSpace")
+    plant = build_plant(np.asarray(sys.A), np.asarray(sys.B), state_node, actuator_node, topology, name=name,
+                        where="StateSpace")
     if continuous:
         plant = discretized_plant(plant, dt, "python-control StateSpace", "StateSpace")
     elif sys.dt is not True:
         plant = _with_sampling_time(plant, float(sys.dt))
     if feedback == "state":
         return plant
-    from mesocircuit.io.plant_files import measurement_from_matrices
+    from mesocircuit.io.plant_matrices import measurement_from_matrices
 
     D = np.asarray(sys.D, dtype=float)
     if D.size and np.any(D != 0):

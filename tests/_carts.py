@@ -5,7 +5,7 @@ implemented loop's health (issue 29)."""
 import numpy as np
 import scipy.linalg
 
-from mesocircuit.io.plant_files import plant_from_matrices
+from mesocircuit.io.plant_matrices import plant_from_matrices
 
 
 def cart_chain(carts: int = 6, spring: float = 1.0, ground: float = 0.3, damping: float = 0.2,

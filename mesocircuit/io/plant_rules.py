@@ -1,7 +1,6 @@
 """The checks a user's own matrices get whichever way they arrive (a .npz/.mat plant file, or
-`mc.plant_from_matrices` from Python): one rule each, so the file loader and the API cannot drift
-apart. Pure NumPy/SciPy; `plant_from_matrices` here is the API entry (mesocircuit.plant_from_matrices)
-that applies them before building the Plant in plant_files.py."""
+`mc.plant_from_matrices` from Python): one rule each, so the file loader (plant_files.py) and the
+API (plant_matrices.py) cannot drift apart. Pure NumPy/SciPy."""
 
 from __future__ import annotations
 
@@ -10,7 +9,7 @@ import scipy.sparse as sp
 
 from mesocircuit.core.errors import InputError
 
-__all__ = ["refuse_continuous_looking", "check_dt", "check_input_matrix_shape", "plant_from_matrices"]
+__all__ = ["refuse_continuous_looking", "check_dt", "check_input_matrix_shape"]
 
 
 def _shape(value) -> tuple | None:
@@ -77,58 +76,3 @@ def check_input_matrix_shape(A, B, where: str = "") -> None:
                 if b[1] == n else "")
         raise InputError(f"{at}B has shape {b} but A has {n} states; B must be (n_states x n_inputs), i.e. {n} "
                          f"rows{hint}")
-
-
-def plant_from_matrices(A, B, state_node=None, actuator_node=None, edges=None, node_labels=None,
-                        name: str = "plant", dt=None):
-    """A Plant from matrices, by the same rules and defaults as a plant file.
-
-    The defaults: state i at node i, each actuator at the node of the state(s) its B column
-    drives, nodes joined where A couples them. An A that looks continuous-time (no positive
-    diagonal entry, some negative) is refused unless `dt` says it is discrete-time, and a
-    transposed B is named as such.
-
-    Parameters
-    ----------
-    A : array_like or scipy.sparse array, shape (n, n)
-        The discrete-time state matrix.
-    B : array_like or scipy.sparse array, shape (n, m)
-        The input matrix.
-    state_node : array_like of int, optional
-        The node of each state (0-based; default: state i at node i).
-    actuator_node : array_like of int, optional
-        The node of each actuator (default: the node of the state(s) B's column drives).
-    edges : array_like of int, shape (k, 2), optional
-        The topology's node pairs (default: nodes u != v joined when A couples them).
-    node_labels : sequence, optional
-        A label per node, kept for display.
-    name : str, default "plant"
-        The plant's name.
-    dt : float, optional
-        The sampling time A was discretized with (> 0).
-
-    Returns
-    -------
-    Plant
-        One checked plant, its topology built from `edges` or from A's couplings.
-
-    Raises
-    ------
-    InputError
-        Matrices of the wrong shape (a transposed B is named), non-numeric or non-finite entries,
-        a continuous-looking A without dt, a non-positive dt, or node maps that do not fit.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> import mesocircuit as mc
-    >>> plant = mc.plant_from_matrices(np.array([[0.9, 0.1], [0.1, 0.9]]), np.array([[1.0], [0.0]]))
-    >>> plant.n_nodes, plant.actuator_node.tolist(), plant.topology.number_of_edges()
-    (2, [0], 1)
-    """
-    from mesocircuit.io.plant_files import plant_from_matrices as build
-
-    dt = check_dt(dt)
-    check_input_matrix_shape(A, B)
-    refuse_continuous_looking(A, dt=dt, how="say so with dt=<sampling time>")
-    return build(A, B, state_node, actuator_node, edges, node_labels, name=name)

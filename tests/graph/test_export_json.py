@@ -208,7 +208,7 @@ def test_node_labels_a_user_gave_reach_the_graph_its_file_and_its_drawing(tmp_pa
     from mesocircuit.graph.export_dot import to_dot
     from mesocircuit.graph.export_json import read_graph_json, write_graph_json
     from mesocircuit.synthesis import SynthesisProblem, synthesize
-    from mesocircuit.io.plant_files import plant_from_matrices
+    from mesocircuit.io.plant_matrices import plant_from_matrices
 
     A = 0.5 * (np.eye(3) + np.eye(3, k=1) + np.eye(3, k=-1))
     plant = plant_from_matrices(A, np.eye(3), node_labels=["tank", "pump", "valve"], name="labelled")

@@ -27,12 +27,13 @@ import scipy.sparse as sp
 import mesocircuit.graph.export_json as export_json
 import mesocircuit.spec.parse as spec_parse
 import mesocircuit.io.graph_files as graph_files
-import mesocircuit.io.plant_files as plant_files
+import mesocircuit.io.plant_file_limits as plant_file_limits
 from mesocircuit.cli import main
 from mesocircuit.core.display import EXCERPT_CHARS, display_path, excerpt
 from mesocircuit.core.errors import InputError
 from mesocircuit.spec import load_spec
-from mesocircuit.io.plant_files import load_edge_graph, load_plant_file
+from mesocircuit.io.graph_files import load_edge_graph
+from mesocircuit.io.plant_files import load_plant_file
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "mesocircuit" / "examples"
@@ -246,7 +247,7 @@ def test_mat_compressed_variables_are_counted_as_they_inflate(tmp_path, monkeypa
     path = tmp_path / "sparse.mat"
     scipy.io.savemat(path, {"A": A, "B": sp.eye(2000, 1, format="csc")}, do_compression=True)
     assert load_plant_file(path).A.nnz == sp.csr_array(A).nnz            # within the default limit it loads
-    monkeypatch.setattr(plant_files, "MAX_PLANT_BYTES", 200_000)         # the stored entries need ~1 MB
+    monkeypatch.setattr(plant_file_limits, "MAX_PLANT_BYTES", 200_000)         # the stored entries need ~1 MB
     with pytest.raises(InputError) as info:
         load_plant_file(path)
     message = str(info.value)

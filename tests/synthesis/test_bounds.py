@@ -232,7 +232,7 @@ def test_an_ill_scaled_edge_file_is_refused_at_its_key(tmp_path):
 
 
 def test_plant_matrices_outside_the_safe_range_are_refused(tmp_path):
-    from mesocircuit.io.plant_files import plant_from_matrices
+    from mesocircuit.io.plant_matrices import plant_from_matrices
 
     A, B = np.eye(3) * 0.5, np.eye(3)
     plant_from_matrices(A, B)  # in range

@@ -13,8 +13,9 @@ import scipy.sparse as sp
 
 from mesocircuit.core.errors import InputError
 from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
-from mesocircuit.io.plant_files import (load_edge_graph, load_plant_file, plant_from_edge_file,
-                                               plant_from_matrices, save_plant_npz)
+from mesocircuit.io.graph_files import load_edge_graph, plant_from_edge_file
+from mesocircuit.io.plant_files import load_plant_file, save_plant_npz
+from mesocircuit.io.plant_matrices import plant_from_matrices
 from mesocircuit.synthesis.swing import swing_plant
 
 PROBLEM = SynthesisProblem(locality=2, comm_speed=1, horizon=8)
