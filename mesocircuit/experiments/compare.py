@@ -664,7 +664,8 @@ def add_parser(sub, add_problem_flags) -> None:
 
 
 def cmd_compare(args) -> int:
-    from mesocircuit.io.atomic import atomic_write_all, check_output_path, refuse_inputs
+    from mesocircuit.io.atomic import atomic_write_all
+    from mesocircuit.io.output_paths import check_output_path, refuse_inputs
     from mesocircuit.core.display import display_path
     from mesocircuit.io.outputs import run_inputs
     from mesocircuit.spec.flags import spec_from_args

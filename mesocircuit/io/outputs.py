@@ -38,7 +38,7 @@ def check_outputs(outputs: dict, labels: dict | None = None, inputs: dict | None
     the spec key it came from, in `labels`), any output that is one of the run's `inputs`
     (label -> path: the spec, plant and edge files, a graph JSON), and any output (by key in `inside`)
     whose real location leaves the folder given for it."""
-    from mesocircuit.io.atomic import check_output_path, refuse_inputs
+    from mesocircuit.io.output_paths import check_output_path, refuse_inputs
 
     seen = {}
     named = {}

@@ -13,7 +13,10 @@ from pathlib import Path
 import pytest
 
 from mesocircuit.io import atomic as atomic_io
-from mesocircuit.io.atomic import atomic_write_all, remove_stale_temps
+from mesocircuit.io import sweeper
+from mesocircuit.io.temp_files import TEMP_TAG, host_tag
+from mesocircuit.io.atomic import atomic_write_all
+from mesocircuit.io.sweeper import remove_stale_temps
 from mesocircuit.cli import main
 from mesocircuit.core.errors import InputError
 
@@ -63,7 +66,7 @@ def test_a_spec_output_through_a_symlinked_folder_is_refused(tmp_path, capsys):
 
 
 def test_the_output_check_compares_real_locations(tmp_path):
-    from mesocircuit.io.atomic import check_output_path
+    from mesocircuit.io.output_paths import check_output_path
 
     (tmp_path / "proj").mkdir()
     (tmp_path / "outside").mkdir()
@@ -110,10 +113,10 @@ def _dead_pid():
 
 
 def test_a_user_file_named_like_a_temporary_survives(tmp_path):
-    host, dead = atomic_io._host_tag(), _dead_pid()
-    lookalikes = [f".r.json.{atomic_io.TEMP_TAG}-{host}-{dead}-0a1b2c3d.tmp",
-                  f".r.json.{atomic_io.TEMP_TAG}-{host}-{dead}-{'ab' * 16}-0.tmp.tmp",
-                  f".{atomic_io.TEMP_TAG}-{host}-{dead}-{'cd' * 16}.commit"]
+    host, dead = host_tag(), _dead_pid()
+    lookalikes = [f".r.json.{TEMP_TAG}-{host}-{dead}-0a1b2c3d.tmp",
+                  f".r.json.{TEMP_TAG}-{host}-{dead}-{'ab' * 16}-0.tmp.tmp",
+                  f".{TEMP_TAG}-{host}-{dead}-{'cd' * 16}.commit"]
     for name in lookalikes:
         (tmp_path / name).write_text("the user's own file")
     # a journal that names a file of another folder cannot make us touch it
@@ -121,7 +124,7 @@ def test_a_user_file_named_like_a_temporary_survives(tmp_path):
     elsewhere.mkdir()
     victim = elsewhere / "notes.txt"
     victim.write_text("mine")
-    stem = f".{atomic_io.TEMP_TAG}-{host}-{dead}-{'ef' * 16}"
+    stem = f".{TEMP_TAG}-{host}-{dead}-{'ef' * 16}"
     (tmp_path / f"{stem}.set").write_text(
         f'{{"token": "{stem}", "primary": "{elsewhere}", "folders": ["{elsewhere}", "{tmp_path}"]}}\n'
         f'{{"i": 0, "folder": "{elsewhere}", "target": "notes.txt", "tmp": ".notes.txt{stem}-0.tmp.tmp", '
@@ -217,6 +220,6 @@ def test_a_dead_writers_set_is_finished_even_when_its_pid_was_reused(tmp_path, m
     a.mkdir()
     targets = [a / "x.json", a / "y.json"]
     _kill_at("moved-1", [sys.executable, "-c", _WRITER, *map(str, targets)], tmp_path)
-    monkeypatch.setattr(atomic_io, "_pid_alive", lambda pid: True)
+    monkeypatch.setattr(sweeper, "_pid_alive", lambda pid: True)
     atomic_write_all({a / "z.json": b"z"})
     assert [t.read_bytes() for t in targets] == [b"new", b"new"] and _hidden(a) == []

@@ -15,7 +15,8 @@ from pathlib import Path
 import pytest
 
 from mesocircuit.io import atomic as atomic_io
-from mesocircuit.io.atomic import atomic_write_all, remove_stale_temps
+from mesocircuit.io.atomic import atomic_write_all
+from mesocircuit.io.sweeper import remove_stale_temps
 from mesocircuit.cli import main
 from mesocircuit.core.errors import InputError
 
@@ -73,7 +74,7 @@ def test_a_fifo_a_socket_and_a_symlink_are_never_replaced(spec, tmp_path, capsys
 
 
 def test_a_device_is_refused_by_the_check_alone():
-    from mesocircuit.io.atomic import check_output_path
+    from mesocircuit.io.output_paths import check_output_path
 
     # only the check runs (it writes nothing, whatever the build): /dev/null is never at risk here
     with pytest.raises(InputError, match="character device"):
