@@ -103,9 +103,9 @@ def build_parser() -> argparse.ArgumentParser:
     from mesocircuit.experiments.commands import add_parsers as _add_experiment_parsers
 
     _add_experiment_parsers(sub, _add_problem_flags)  # ablate, sweep (mesocircuit/experiments/commands.py)
-    from mesocircuit.experiments.compare import add_parser as _add_compare_parser
+    from mesocircuit.experiments.compare_command import add_parser as _add_compare_parser
 
-    _add_compare_parser(sub, _add_problem_flags)  # compare (mesocircuit/experiments/compare.py)
+    _add_compare_parser(sub, _add_problem_flags)  # compare (mesocircuit/experiments/compare_command.py)
     from mesocircuit.experiments.simulate_command import add_parser as _add_simulate_parser
 
     _add_simulate_parser(sub, _add_problem_flags)  # simulate (mesocircuit/experiments/simulate_command.py)
@@ -602,7 +602,7 @@ def main(argv=None) -> int:
         return exc.code if isinstance(exc.code, int) else (EXIT_OK if exc.code is None else EXIT_INPUT)
     from mesocircuit.experiments.commands import COMMANDS as _EXPERIMENTS
 
-    from mesocircuit.experiments.compare import cmd_compare as _cmd_compare
+    from mesocircuit.experiments.compare_command import cmd_compare as _cmd_compare
     from mesocircuit.experiments.simulate_command import cmd_simulate as _cmd_simulate
 
     commands = {"compile": _cmd_compile, "check": _cmd_check, "figures": _cmd_figures, "demo": _cmd_demo,

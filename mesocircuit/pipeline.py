@@ -20,13 +20,14 @@ from mesocircuit.realizations.size import SizeEstimate
 from mesocircuit.spec.controller import compile_spec
 from mesocircuit.core.errors import InputError
 from mesocircuit.core.methods import Method
+from mesocircuit.experiments.impulse_h2 import implemented_h2_of
 from mesocircuit.io.outputs import run_inputs  # noqa: F401 - public here too (the files a run reads)
 from mesocircuit.spec import Spec
 from mesocircuit.synthesis import ClosedLoopMaps
 from mesocircuit.synthesis.objectives import couples_columns, objective_name, objective_value
 from mesocircuit.synthesis.weights import weight_matrices
 
-__all__ = ["Result", "PipelineResult", "run", "run_inputs", "report_json", "maps_npz", "implemented_h2_of"]
+__all__ = ["Result", "PipelineResult", "run", "run_inputs", "report_json", "maps_npz"]
 
 from mesocircuit.notebook import attach_displays  # noqa: E402 - after the imports whose classes it dresses
 
@@ -235,15 +236,6 @@ IMPLEMENTED_H2_MAX_STATES = 400
 
 def _implemented_applies(spec: Spec) -> bool:
     return spec.problem.method == Method.SLS and spec.plant.n_states <= IMPLEMENTED_H2_MAX_STATES
-
-
-def implemented_h2_of(compiled: CompiledController, health: HealthReport | None = None) -> float | None:
-    """H2 of plant + compiled graph over an infinite horizon, for any realization of an SLS design
-    (experiments.compare.implemented_h2_of, the one implementation); None when the implemented loop is not
-    internally stable."""
-    from mesocircuit.experiments.compare import implemented_h2_of as one
-
-    return one(compiled, health)
 
 
 def _implemented_note(spec: Spec, h2: float | None, health: HealthReport) -> str:

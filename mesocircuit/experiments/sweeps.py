@@ -332,7 +332,7 @@ def tolerance_price(spec, tols: Sequence[float] = tuple(10.0 ** e for e in range
     """
     from mesocircuit.spec.controller import compile_spec, synthesize_spec
     from mesocircuit.core.methods import Method
-    from mesocircuit.pipeline import implemented_h2_of
+    from mesocircuit.experiments.impulse_h2 import implemented_h2_of
 
     maps = synthesize_spec(spec)
     full = implemented_h2_of(compile_spec(spec, maps=maps, tol=0.0).compiled) if maps.method == Method.SLS else None
@@ -374,7 +374,7 @@ def _row(spec, built, price: bool, full_h2: float | None = None) -> dict:
                    penalized_h2=_finite(maps.rfd.penalized_h2))
     if price and maps.method == Method.SLS and maps.n_states <= PRICE_MAX_STATES:
         from mesocircuit.spec.controller import compile_spec
-        from mesocircuit.pipeline import implemented_h2_of   # any realization (plant-model: its own loop)
+        from mesocircuit.experiments.impulse_h2 import implemented_h2_of   # any realization (plant-model: its own loop)
 
         at_tol = implemented_h2_of(compiled)
         full = full_h2 if full_h2 is not None else implemented_h2_of(compile_spec(spec, maps=maps, tol=0.0).compiled)

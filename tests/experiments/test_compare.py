@@ -17,7 +17,8 @@ from mesocircuit.analysis.memory import memory
 from mesocircuit.analysis.pathways import count_pathways
 from mesocircuit.cli import main
 from mesocircuit.realizations.compile import compile_maps
-from mesocircuit.experiments.compare import COMPARE_SCHEMA, ROW_KEYS, compare
+from mesocircuit.experiments.compare import compare
+from mesocircuit.experiments.comparison import COMPARE_SCHEMA, ROW_KEYS
 from mesocircuit.spec import load_spec
 from mesocircuit.synthesis.solve import weight_matrices
 

@@ -13,7 +13,8 @@ import pytest
 import scipy.linalg as la
 
 from mesocircuit.cli import main
-from mesocircuit.experiments.compare import COMPARE_SCHEMA, ROW_KEYS, compare
+from mesocircuit.experiments.compare import compare
+from mesocircuit.experiments.comparison import COMPARE_SCHEMA, ROW_KEYS
 from mesocircuit.spec import load_spec
 
 from tests.conftest import PAPER_SPEC

@@ -74,10 +74,10 @@ def test_the_output_feedback_passes_read_the_kind_table(outfb, twin):
 def test_compare_ablation_and_codegen_read_the_kind_table(state, twin):
     from mesocircuit.codegen.precision import _name_gain
     from mesocircuit.experiments.ablation import _horizon_of, ablation_targets
-    from mesocircuit.experiments.compare import _multiply_adds
+    from mesocircuit.experiments.compare_rows import multiply_adds
 
     other = twin(state)
-    assert _multiply_adds(other) == _multiply_adds(state) > 0
+    assert multiply_adds(other) == multiply_adds(state) > 0
     bare = dataclasses.replace(state.provenance, horizon=None)   # T read from the gains' spectral indices
     assert _horizon_of(other.rebuilt(provenance=bare)) == _horizon_of(state.rebuilt(provenance=bare)) == 6
 
