@@ -19,25 +19,19 @@ import numpy as np
 
 from mesocircuit.core.arrays import unique
 from mesocircuit.core.errors import InputError
-from mesocircuit.experiments.loop import (COMPANION_LIMIT, ImplementedLoop, RemovalSet, companion_radius,
-                                          implemented_loop, sparse_companion_radius, zeros_radius)
+from mesocircuit.experiments.ablation_measures import CONVERGENCE_TOL, removal_costs, removal_radii
+from mesocircuit.experiments.ablation_size import check_ablation_size, start_horizon
+from mesocircuit.experiments.loop import ImplementedLoop, RemovalSet, implemented_loop
 from mesocircuit.graph.edit import remove_blocks
 from mesocircuit.graph.ir import Role, SignalGraph
 from mesocircuit.graph.kinds import Evaluation, ValueKind, kind_is
 
-__all__ = ["Ablation", "AblationResult", "ablate", "ablate_blocks", "ablation_targets", "check_ablation_size",
-           "CONVERGENCE_TOL", "MAX_HORIZON", "SPECTRA_BUDGET"]
+__all__ = ["Ablation", "AblationResult", "ablate", "ablate_blocks", "ablation_targets", "MAX_HORIZON",
+           "STABILITY_MARGIN"]
 
-# the H2 sums are doubled in length until the result on N points agrees with that on N/2 to this
-CONVERGENCE_TOL = 1e-10
 MAX_HORIZON = 16384
-# removals reading more source states than this get their poles from ARPACK, not the low-rank zeros
-WIDE_REMOVAL = 16
 # a loop is called stable when its spectral radius is below 1 - this
 STABILITY_MARGIN = 1e-9
-# the frequency samples of the loop are dense (about eight complex n x (n + m) arrays per point): the
-# horizon is doubled only while they fit in this, and a loop whose first horizon does not is refused
-SPECTRA_BUDGET = 3 * 2**30
 
 
 @dataclass(frozen=True, eq=False)
@@ -308,14 +302,14 @@ def _evaluate(graph, maps, loop, entries, max_horizon, start, design=None) -> Ab
     removals = [_removal(loop, entry.gains, index_of) for entry in entries]
     # many small dense products: one BLAS thread is faster (and gives the same bits on every run)
     with one_blas_thread():
-        spec = loop.spectra(_start_horizon(loop.T))
+        spec = loop.spectra(start_horizon(loop.T))
         first = loop.removal_h2(spec, removals)
         health = numerical_health(graph)   # the intact loop: compile's health line, one path for every command
-        radii, radius_method, rho0 = _radii(loop, removals, first[2], health)
+        radii, radius_method, rho0 = removal_radii(loop, removals, first[2], health)
         if not rho0 < 1 - STABILITY_MARGIN:
             raise InputError(_unstable_intact(health, design))
         stable = radii < 1 - STABILITY_MARGIN
-        h2, horizon, converged, intact, intact_N = _costs(loop, removals, stable, max_horizon, spec, first)
+        h2, horizon, converged, intact, intact_N = removal_costs(loop, removals, stable, max_horizon, spec, first)
     done = []
     for entry, rad, st, cost, hz, conv in zip(entries, radii, stable, h2, horizon, converged):
         fields_ = {f: getattr(entry, f) for f in ("group", "removed", "gains", "pathway", "node", "actuator",
@@ -327,46 +321,6 @@ def _evaluate(graph, maps, loop, entries, max_horizon, start, design=None) -> Ab
     return AblationResult(graph=graph, maps=maps, classes=by["classes"], nodes=by["nodes"], links=by["links"],
                           intact_h2=float(intact), intact_spectral_radius=float(rho0), horizon=int(intact_N),
                           radius_method=radius_method, seconds=time.perf_counter() - start, intact_health=health)
-
-
-def _spectra_bytes(n: int, m: int, N: int) -> int:
-    """Memory of the frequency samples on N points (about eight complex n x (n + m) arrays per point)."""
-    return 8 * 16 * (int(n) + int(m)) * int(n) * (int(N) // 2 + 1)
-
-
-def _ablation_bytes(n: int, m: int, T: int) -> int:
-    """Peak memory of an ablation at its first horizon: the dense spectral elements R, M and the plant
-    (experiments/loop.py) plus the frequency samples."""
-    n, m, T = int(n), int(m), int(T)
-    dense = 8 * ((T + 2) * n * n + (T + 1) * m * n + n * n + n * m)
-    return dense + _spectra_bytes(n, m, _start_horizon(T))
-
-
-def check_ablation_size(n_states: int, n_inputs: int, horizon: int, limit: int | None = None) -> int:
-    """Raise SizeError (exit 2) when ablating an n-state loop with horizon T cannot fit: its dense
-    spectral elements and frequency samples grow as n^2 (the experiment is for networks of a few
-    hundred states). `limit` defaults to the smaller of SPECTRA_BUDGET and the memory available now.
-    Returns the estimate in bytes. Called before anything is synthesized or allocated."""
-    from mesocircuit.realizations.size import available_memory, check_horizon
-    from mesocircuit.core.errors import SizeError
-
-    n, m, T = int(n_states), int(n_inputs), int(horizon)
-    check_horizon(T)
-    budget = min(SPECTRA_BUDGET, available_memory()) if limit is None else int(limit)
-    need = _ablation_bytes(n, m, T)
-    if need <= budget:
-        return need
-    # the largest network of the same shape (inputs per state) that fits: need grows as n^2
-    ratio = m / max(n, 1)
-    lo, hi = 1, max(n, 2)
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        lo, hi = (mid, hi) if _ablation_bytes(mid, round(mid * ratio), T) <= budget else (lo, mid)
-    raise SizeError(f"this loop is too large to ablate: n = {n:,} states, {m:,} inputs, T = {T} need "
-                    f"~{need / 2**30:.1f} GiB of dense frequency samples ((T+2) n^2 spectral elements and "
-                    f"{_start_horizon(T) // 2 + 1} frequency points of n x (n+m) complex arrays), more than the "
-                    f"{budget / 2**30:.1f} GiB budget; ablate a smaller instance of the same network (at most "
-                    f"~{lo:,} states here) or a shorter horizon")
 
 
 def _graph_of(target, maps=None):
@@ -415,37 +369,6 @@ def _removal(loop: ImplementedLoop, blocks: np.ndarray, index_of: dict) -> Remov
     return RemovalSet(matrix=g.matrix[idx], k=g.k[idx], row=g.row[idx], col=g.col[idx], value=g.value[idx])
 
 
-def _radii(loop: ImplementedLoop, removals: list[RemovalSet], s_coeff: list, health) -> tuple[np.ndarray, str, float]:
-    """Spectral radius of each ablated implementation (and of the intact one)."""
-    n, T = loop.n, loop.T
-    # the intact loop's radius is the health pass's, as compile reports it (one health path)
-    rho0, how = float(health.spectral_radius), f"the health pass: {health.note}"
-    if n * T <= COMPANION_LIMIT:
-        stacks = []
-        for rem in removals:
-            R, M = loop.removed(rem)
-            stacks.append(loop.defects(R, M))
-        rho = np.concatenate([companion_radius(np.stack(stacks[i:i + 64])) for i in range(0, len(stacks), 64)]) \
-            if stacks else np.zeros(0)
-        return rho, "eigenvalues of the ablated loop's block companion (dimension n T, dense, exact)", float(rho0)
-    # the new poles of a removal are the zeros of det S(z), from the frequency samples of S; a removal
-    # reading many source states (a whole class) goes to ARPACK on its own sparse companion instead
-    rho = np.empty(len(removals))
-    for i, (rem, s) in enumerate(zip(removals, s_coeff)):
-        if s is None:
-            rho[i] = rho0
-        else:
-            zr = None if rem.sources.size > WIDE_REMOVAL else zeros_radius(s)
-            if zr is None:
-                R, M = loop.removed(rem)
-                rho[i] = sparse_companion_radius(loop.D(R, M))
-            else:
-                rho[i] = max(rho0, zr)
-    return rho, (f"intact poles from {how}; the new poles of each removal are the zeros of det(I + G_J C)(z), "
-                 f"the low-rank factor of the ablated loop (removals reading more than {WIDE_REMOVAL} states: "
-                 f"ARPACK on the ablated loop's sparse block companion, as for those whose det S decays slowly)"), float(rho0)
-
-
 def _unstable_intact(health, spec) -> str:
     """Why an unstable intact loop cannot be ablated, with remedies re-solved and checked when the spec is
     known (experiments/stability.py), as compile words it."""
@@ -459,41 +382,3 @@ def _unstable_intact(health, spec) -> str:
     from mesocircuit.experiments.stability import stability_advice
 
     return f"{head}; {stability_advice(spec).text}"
-
-
-def _start_horizon(T: int) -> int:
-    return int(max(64, 2 ** int(np.ceil(np.log2(4 * (T + 1))))))
-
-
-def _costs(loop: ImplementedLoop, removals, stable: np.ndarray, max_horizon: int, spec, first):
-    """H2 of every stable ablation (and the intact loop), doubling the horizon until converged;
-    `first` holds the results on `spec`'s grid for every removal."""
-    count = len(removals)
-    h2 = np.full(count, np.nan)
-    horizon = np.zeros(count, dtype=np.int64)
-    converged = np.zeros(count, dtype=bool)
-    N = spec.N
-    todo = np.flatnonzero(stable)
-    fine, coarse = first[0][todo], first[1][todo]
-    intact, intact_N = None, None
-    while True:
-        if intact is None:
-            i_fine, i_coarse = loop.intact_h2(spec), loop.intact_h2(spec, every=2)
-            if abs(i_fine - i_coarse) <= CONVERGENCE_TOL * abs(i_fine) or N >= max_horizon:
-                intact, intact_N = i_fine, N
-        if todo.size:
-            ok = np.abs(fine - coarse) <= CONVERGENCE_TOL * np.abs(fine)
-            h2[todo], horizon[todo], converged[todo] = fine, N, ok
-            todo = todo[~ok]
-        if (intact is not None and todo.size == 0) or N >= max_horizon or not _affordable(loop, 2 * N):
-            if intact is None:
-                intact, intact_N = loop.intact_h2(spec), N
-            return h2, horizon, converged, intact, intact_N
-        N *= 2
-        spec = loop.spectra(N)
-        fine, coarse, _ = loop.removal_h2(spec, [removals[i] for i in todo]) if todo.size else (None, None, None)
-
-
-def _affordable(loop: ImplementedLoop, N: int) -> bool:
-    """The frequency samples on N points fit in SPECTRA_BUDGET."""
-    return _spectra_bytes(loop.n, loop.m, N) <= SPECTRA_BUDGET

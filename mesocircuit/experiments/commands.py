@@ -85,7 +85,8 @@ def _write_unit(payloads: dict, folders) -> None:
 
 
 def _cmd_ablate(args) -> int:
-    from mesocircuit.experiments.ablation import ablate, check_ablation_size
+    from mesocircuit.experiments.ablation import ablate
+    from mesocircuit.experiments.ablation_size import check_ablation_size
     from mesocircuit.io.outputs import run_inputs
 
     spec = _spec_from_args(args)

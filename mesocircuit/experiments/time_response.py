@@ -264,18 +264,9 @@ def time_response(graph, disturbance: str = "impulse", at=0, steps: int = 21, se
     >>> (abs(run.u).max(axis=0) > 1e-3).nonzero()[0].tolist()   # only the actuators at nodes 2 and 4 act
     [1, 2]
     """
-    from mesocircuit.analysis.outfb import run_outfb
-    from mesocircuit.graph.execute import simulate
     from mesocircuit.realizations.output_feedback import measurement_of_graph
 
-    if not isinstance(graph, SignalGraph):
-        raise TypeError(f"time_response needs a compiled SignalGraph with its plant (CompiledController.graph), "
-                        f"got {type(graph).__name__}")
-    if graph.plant_block is None or graph.plant.A is None:
-        raise InputError("the graph has no plant block (or no plant matrices): compile it with its plant to "
-                         "simulate the closed loop")
-    if disturbance not in DISTURBANCES:
-        raise InputError(f"--disturbance must be one of {', '.join(DISTURBANCES)}, got {disturbance!r}")
+    _check_runnable(graph, disturbance)
     seed = _check_seed(seed, disturbance)
     plant = graph.plant
     n, m = plant.n_states, plant.n_inputs
@@ -302,19 +293,41 @@ def time_response(graph, disturbance: str = "impulse", at=0, steps: int = 21, se
     else:
         w = disturbance_sequence(disturbance, np.flatnonzero(np.isin(state_node, nodes)), steps, n, seed)
         v = np.zeros((steps, p))
-    if outfb:
-        X, U = np.empty((steps, n)), np.empty((steps, m))
-        for t, x_t, u_t in run_outfb(graph, lambda t: w[t][:, None], lambda t: v[t][:, None], steps, 1):
-            X[t], U[t] = x_t[:, 0], u_t[:, 0]
-        Y = np.asarray(C @ X.T).T + v
-    else:
-        trace = simulate(graph, w)
-        X, U, Y = trace.x, trace.u, None
+    X, U, Y = _closed_loop(graph, w, v, C if outfb else None)
     return TimeResponse(t=np.arange(steps), x=X, u=U, y=Y, w=w, v=v, disturbance=disturbance,
                         channel="v" if measurement else "w", nodes=nodes, seed=seed if disturbance == "noise" else None,
                         state_node=state_node, actuator_node=actuator_node,
                         sensor_node=None if sensor_node is None else np.asarray(sensor_node),
                         name=str(name) if name is not None else "plant")
+
+
+def _check_runnable(graph, disturbance: str) -> None:
+    """TypeError / InputError unless `graph` is a compiled graph with its plant and `disturbance` is known."""
+    if not isinstance(graph, SignalGraph):
+        raise TypeError(f"time_response needs a compiled SignalGraph with its plant (CompiledController.graph), "
+                        f"got {type(graph).__name__}")
+    if graph.plant_block is None or graph.plant.A is None:
+        raise InputError("the graph has no plant block (or no plant matrices): compile it with its plant to "
+                         "simulate the closed loop")
+    if disturbance not in DISTURBANCES:
+        raise InputError(f"--disturbance must be one of {', '.join(DISTURBANCES)}, got {disturbance!r}")
+
+
+def _closed_loop(graph, w: np.ndarray, v: np.ndarray, C) -> tuple:
+    """(x, u, y) of the graph's closed loop from rest, driven by w (steps x n) and, with output feedback
+    (C, the plant's measurement), by v (steps x p); y is None for state feedback."""
+    if C is None:
+        from mesocircuit.graph.execute import simulate
+
+        trace = simulate(graph, w)
+        return trace.x, trace.u, None
+    from mesocircuit.analysis.outfb import run_outfb
+
+    steps, n = w.shape
+    X, U = np.empty((steps, n)), np.empty((steps, graph.plant.n_inputs))
+    for t, x_t, u_t in run_outfb(graph, lambda t: w[t][:, None], lambda t: v[t][:, None], steps, 1):
+        X[t], U[t] = x_t[:, 0], u_t[:, 0]
+    return X, U, np.asarray(C @ X.T).T + v
 
 
 def _is_output_feedback(graph) -> bool:

@@ -129,13 +129,13 @@ def test_the_json_follows_the_contract(paper_ablation):
 def test_low_rank_poles_agree_with_the_companion(monkeypatch):
     """Beyond the dense companion's size the new poles come from the low-rank factor; on a 12-node
     ring both are computable and give the same verdicts."""
-    import mesocircuit.experiments.ablation as ablation_module
+    import mesocircuit.experiments.ablation_measures as ablation_measures
 
     plant = ring(12, spectral_radius=1.8, actuated=list(range(0, 12, 2)))
     problem = SynthesisProblem(method="sls", horizon=15, locality=2, comm_speed=1, act_delay=0, fir=False)
     graph = compile_maps(synthesize(plant, problem))
     exact = ablate(graph, groups=("nodes", "links"))
-    monkeypatch.setattr(ablation_module, "COMPANION_LIMIT", 0)
+    monkeypatch.setattr(ablation_measures, "COMPANION_LIMIT", 0)
     fast = ablate(graph, groups=("nodes", "links"))
     assert "companion" in exact.radius_method and "low-rank" in fast.radius_method
     a = np.array([e.spectral_radius for e in exact.entries])

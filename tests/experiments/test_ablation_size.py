@@ -10,7 +10,8 @@ import pytest
 
 from mesocircuit.core.errors import SizeError
 from mesocircuit.experiments import ablation
-from mesocircuit.experiments.ablation import check_ablation_size
+from mesocircuit.experiments import ablation_size
+from mesocircuit.experiments.ablation_size import check_ablation_size
 
 
 def test_ablate_on_a_2000_node_ring_is_refused_before_synthesis(monkeypatch, capsys):
@@ -45,10 +46,10 @@ def test_a_compiled_graph_is_checked_too(paper_compiled, monkeypatch):
     # the paper ring fits the default budget; with a budget below its estimate the same graph is refused
     graph = paper_compiled.graph
     need = check_ablation_size(graph.n_states, graph.n_inputs, ablation._horizon_of(graph))
-    monkeypatch.setattr(ablation, "SPECTRA_BUDGET", need // 2)
+    monkeypatch.setattr(ablation_size, "SPECTRA_BUDGET", need // 2)
     with pytest.raises(SizeError, match="too large to ablate"):
         ablation.ablate(paper_compiled)
 
 
 def test_a_loop_within_the_budget_is_not_refused():
-    assert check_ablation_size(8, 4, 20) < ablation.SPECTRA_BUDGET
+    assert check_ablation_size(8, 4, 20) < ablation_size.SPECTRA_BUDGET
