@@ -25,7 +25,7 @@ import argparse
 import time
 
 from mesocircuit.analysis.health import numerical_health
-from mesocircuit.cli import format_report
+from mesocircuit.cli_report import format_report
 from mesocircuit.pipeline import run
 from mesocircuit.spec import spec_from_options
 

@@ -1,5 +1,6 @@
 """Command line of the experiments: `mesocircuit ablate` and `mesocircuit sweep` (argument parsing
-and printing only; the work is in ablation.py and sweep.py). cli.py registers these subcommands."""
+and printing only; the work is in ablation.py and sweep.py). cli_parser.py registers these subcommands,
+cli_commands.py runs them."""
 
 from __future__ import annotations
 

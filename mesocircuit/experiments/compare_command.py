@@ -1,5 +1,5 @@
 """Command line of `mesocircuit compare` (argument parsing, the output files and printing only; the
-work is in compare.py). cli.py registers it."""
+work is in compare.py). cli_parser.py registers it, cli_commands.py runs it."""
 
 from __future__ import annotations
 

@@ -73,7 +73,7 @@ def test_a_graph_read_back_from_json_reports_the_same_minus_the_map_dependent_pa
 def test_text_report_shows_sensor_sharing_links_beside_the_ifps():
     """LQR's links carry sensed states (no internal feedback): every link read is sensor sharing, and
     the text report says so in the pathways table, allowed and realized, as the JSON counts them."""
-    from mesocircuit.cli import format_report
+    from mesocircuit.cli_report import format_report
     from mesocircuit.pipeline import run
     from mesocircuit.spec import spec_from_options
 
@@ -92,7 +92,7 @@ def test_text_report_warns_when_the_graph_misses_the_maps_by_more_than_the_price
     import dataclasses
 
     from mesocircuit.analysis.health import numerical_health
-    from mesocircuit.cli import format_report
+    from mesocircuit.cli_report import format_report
     from mesocircuit.graph.edit import remove_blocks
     from mesocircuit.graph.ir import BlockKind
     from mesocircuit.pipeline import _report, run
@@ -127,7 +127,7 @@ def test_output_feedback_report_prints_the_state_feedback_pathway_table():
     (analysis.report.pathway_table), same header, labels, columns, so two reports compare by eye; the
     output-feedback numbers are its own pathways'. Before: "pathways (allowed / realized):" and
     "forward              4 / 4" rows of another layout."""
-    from mesocircuit.cli import format_report
+    from mesocircuit.cli_report import format_report
     from mesocircuit.pipeline import run
     from mesocircuit.spec import spec_from_options
 

@@ -6,7 +6,7 @@ design's report keeps its words."""
 import pytest
 
 from mesocircuit import example_path
-from mesocircuit.cli import format_report
+from mesocircuit.cli_report import format_report
 from mesocircuit.pipeline import run
 from mesocircuit.spec import load_spec
 

@@ -5,7 +5,8 @@ import json
 
 import pytest
 
-from mesocircuit.cli import build_parser, main
+from mesocircuit.cli import main
+from mesocircuit.cli_parser import build_parser
 from mesocircuit.pipeline import run
 from mesocircuit.spec import SCHEMA
 from mesocircuit.spec.flags import flag_keys, spec_from_args

@@ -30,7 +30,7 @@ def _each_remedy_is_what_it_claims(advice, spec, solve):
 
 
 def test_compile_warns_with_checked_advice_and_marks_the_normalized_cost():
-    from mesocircuit.cli import format_report
+    from mesocircuit.cli_report import format_report
     from mesocircuit.pipeline import run
 
     spec = spec_from_options(**SHORT)

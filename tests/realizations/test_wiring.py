@@ -6,7 +6,8 @@ import json
 
 import pytest
 
-from mesocircuit.cli import main, problem_line
+from mesocircuit.cli import main
+from mesocircuit.cli_report import problem_line
 from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.core.errors import InputError
 from mesocircuit.graph.export_json import graph_from_json, graph_to_json

@@ -77,7 +77,7 @@ def test_a_spec_file_cannot_name_a_scheduler(tmp_path):
 
 
 def test_the_scheduler_comes_from_the_flag_or_the_environment(monkeypatch):
-    from mesocircuit.cli import build_parser
+    from mesocircuit.cli_parser import build_parser
     from mesocircuit.spec.flags import spec_from_args
 
     def settings(*flags):

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mesocircuit.cli import build_parser
+from mesocircuit.cli_parser import build_parser
 from mesocircuit.core.errors import SpecError
 from mesocircuit.spec import SCHEMA, parse_spec, spec_from_options
 from mesocircuit.spec.flags import spec_from_args
