@@ -53,6 +53,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from mesocircuit.core.errors import InputError
+from mesocircuit.experiments.compare_rows import WARNING_HOOK
 from mesocircuit.experiments.comparison import OUTPUT_FEEDBACK, Comparison
 
 __all__ = ["compare", "compare_maps"]
@@ -138,34 +139,40 @@ def compare(spec, realizations=None, output_feedback: bool | None = None) -> Com
 
 
 def _with_warnings(result: Comparison, spec, meas) -> Comparison:
-    """`result` with a WARNING per unstable row, as compile gives it: the loops of the SLS recursion (patch,
-    wires, broadcast share one design, so one set of checked remedies) and output feedback's get remedies
-    re-solved and checked (experiments/stability.py); plant-model's is structural, checked by the table itself
-    (the patch row's verdict)."""
-    from mesocircuit.experiments.stability import checked_warning, outfb_finding, stability_advice
+    """`result` with a WARNING per unstable row, as compile gives it, from the row's realization
+    (its WARNING_HOOK where it registers one, as output feedback does; else _state_feedback_warning)."""
+    from mesocircuit.realizations.base import hook_for
 
-    warnings, advice = {}, None
-    by_name = {r["realization"]: r for r in result.rows}
+    warnings, shared = {}, {"rows": {r["realization"]: r for r in result.rows}}
     for r in result.rows:
         if r["stable"] is not False:
             continue
         name, health = r["realization"], result.extras.get("health", {}).get(r["realization"])
         if health is None:
             continue
-        if name == OUTPUT_FEEDBACK:
-            warnings[name] = checked_warning(spec, health, outfb_finding(health), meas=meas)
-        elif health.delta_radius is None:   # a loop that keeps the plant's modes (plant-model)
-            patch = by_name.get("patch")
-            verdict = "stable" if patch is not None and patch["stable"] else "not stable either: see its remedies"
-            checked = "" if patch is None else f" (checked: the patch row here is {verdict})"
-            warnings[name] = {"warning": health.warning + checked}
-        else:
-            if advice is None:
-                advice = stability_advice(spec)
-            warnings[name] = checked_warning(spec, health, advice=advice)
+        real = result.extras.get("realization", {}).get(name)
+        warn = _state_feedback_warning if real is None else hook_for(real, WARNING_HOOK, _state_feedback_warning)
+        warnings[name] = warn(spec, health, meas, shared)
     if not warnings:
         return result
     return replace(result, warnings=warnings)
+
+
+def _state_feedback_warning(spec, health, meas, shared: dict) -> dict:
+    """The WARNING of an unstable state-feedback row: the loops of the SLS recursion (patch, wires, broadcast
+    share one design, so one set of remedies, re-solved and checked once: experiments/stability.py, kept in
+    `shared`); a loop that keeps the plant's modes (plant-model) is structural, checked by the table itself
+    (the patch row's verdict)."""
+    from mesocircuit.experiments.stability import checked_warning, stability_advice
+
+    if health.delta_radius is None:   # a loop that keeps the plant's modes (plant-model)
+        patch = shared["rows"].get("patch")
+        verdict = "stable" if patch is not None and patch["stable"] else "not stable either: see its remedies"
+        checked = "" if patch is None else f" (checked: the patch row here is {verdict})"
+        return {"warning": health.warning + checked}
+    if "advice" not in shared:
+        shared["advice"] = stability_advice(spec)
+    return checked_warning(spec, health, advice=shared["advice"])
 
 
 def _with_refined(result: Comparison, refined, tol, chosen) -> Comparison:
@@ -181,9 +188,10 @@ def _with_refined(result: Comparison, refined, tol, chosen) -> Comparison:
     refused = dict(result.refused)
     refused.update({f"{name}, refined Tc={order}": why for name, why in extra.refused.items()})
     extras = dict(result.extras)
-    if "health" in extra.extras:   # the refined rows' health, under their names (their warnings read it)
-        extras["health"] = {**result.extras.get("health", {}),
-                            **{f"{name}, refined Tc={order}": h for name, h in extra.extras["health"].items()}}
+    for field in ("health", "realization"):   # the refined rows' health and realization, under their names
+        if field in extra.extras:
+            extras[field] = {**result.extras.get(field, {}),
+                             **{f"{name}, refined Tc={order}": v for name, v in extra.extras[field].items()}}
     return replace(result, rows=tuple(rows), refused=refused, extras=extras)
 
 
@@ -199,7 +207,8 @@ def compare_maps(maps, tol: float | None = None, realizations=None) -> Compariso
         SLS_REALIZATIONS if method == Method.SLS else (DEFAULT_REALIZATION[method],))
     rows, refused, by_name = measure_realizations(maps, DEFAULT_TOL if tol is None else tol, chosen)
     return Comparison(rows=tuple(rows), refused=refused, plant=maps.plant.name, problem=_problem_text(maps.problem),
-                      designed_h2=float(maps.h2_cost), extras={"health": by_name})
+                      designed_h2=float(maps.h2_cost),
+                      extras={"health": by_name, "realization": {r.value: r for r in chosen if r.value in by_name}})
 
 
 def _problem_text(p) -> str:

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from mesocircuit.experiments.comparison import OUTPUT_FEEDBACK, Comparison
 
-__all__ = ["with_output_feedback", "output_feedback_row", "output_feedback_counts"]
+__all__ = ["with_output_feedback", "output_feedback_row", "output_feedback_counts", "output_feedback_warning"]
 
 
 def with_output_feedback(result: Comparison, spec) -> tuple:
@@ -34,6 +34,7 @@ def with_output_feedback(result: Comparison, spec) -> tuple:
         rows.append(row)
         info.update(designed_h2=float(maps.h2_cost), normalized_cost=maps.normalized_cost)
         extras["health"] = {**extras.get("health", {}), OUTPUT_FEEDBACK: health}
+        extras["realization"] = {**extras.get("realization", {}), OUTPUT_FEEDBACK: OUTPUT_FEEDBACK}
         if health.stable is False:
             from mesocircuit.experiments.stability import NOT_MEANINGFUL
 
@@ -98,12 +99,21 @@ def output_feedback_counts(compiled) -> dict:
     }
 
 
+def output_feedback_warning(spec, health, meas, shared: dict) -> dict:
+    """The WARNING of an unstable output-feedback row: its finding, with remedies re-solved and checked for
+    the Measurement `meas` (experiments/stability.py)."""
+    from mesocircuit.experiments.stability import checked_warning, outfb_finding
+
+    return checked_warning(spec, health, outfb_finding(health), meas=meas)
+
+
 def _register() -> None:
     from mesocircuit.core.methods import Realization
-    from mesocircuit.experiments.compare_rows import COUNTS_HOOK
+    from mesocircuit.experiments.compare_rows import COUNTS_HOOK, WARNING_HOOK
     from mesocircuit.realizations.base import register_hook
 
     register_hook(Realization.OUTPUT_FEEDBACK, COUNTS_HOOK, output_feedback_counts)
+    register_hook(Realization.OUTPUT_FEEDBACK, WARNING_HOOK, output_feedback_warning)
 
 
 _register()

@@ -1,8 +1,9 @@
 """One row of `compare` per realization of one set of maps: each compiled with the same tolerance and
 measured the same way (its circuit's counts, the health of the loop it implements, its implemented H2
 against the designed one). A realization whose circuit is counted its own way (output feedback:
-experiments/compare_outfb.py) registers its counts as the consumer "experiments.compare_counts"
-(realizations/base.py register_hook); compare asks hook_for, never the realization's name."""
+experiments/compare_outfb.py) registers its counts as the consumer "experiments.compare_counts", and
+the WARNING of its unstable row as "experiments.compare_warning" (realizations/base.py register_hook);
+compare asks hook_for, never the realization's name."""
 
 from __future__ import annotations
 
@@ -10,10 +11,12 @@ import math
 
 from mesocircuit.core.errors import InputError
 
-__all__ = ["measure_realizations", "state_feedback_counts", "multiply_adds", "COUNTS_HOOK"]
+__all__ = ["measure_realizations", "state_feedback_counts", "multiply_adds", "COUNTS_HOOK", "WARNING_HOOK"]
 
-# the consumer under which a realization registers its own circuit counts (realizations/base.py register_hook)
+# the consumers under which a realization registers its own circuit counts and the WARNING of its unstable
+# row (realizations/base.py register_hook; compare.py asks the second)
 COUNTS_HOOK = "experiments.compare_counts"
+WARNING_HOOK = "experiments.compare_warning"
 
 
 def measure_realizations(maps, tol: float, realizations) -> tuple[list, dict, dict]:
