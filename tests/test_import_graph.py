@@ -68,7 +68,7 @@ def _cycle_through(graph: nx.DiGraph, a: str, b: str) -> list | None:
 
 
 @pytest.mark.parametrize("a, b", [
-    ("mesocircuit.cli", "mesocircuit.experiments.commands"),
+    ("mesocircuit.cli_parser", "mesocircuit.experiments.commands"),
     ("mesocircuit.figures.draw", "mesocircuit.experiments.plots"),
     ("mesocircuit.pipeline", "mesocircuit.experiments.compare"),
 ])
@@ -87,7 +87,7 @@ def test_the_diagnosis_needs_nothing_of_synthesis(graph):
 
 
 def test_the_graph_sees_imports_inside_functions(graph):
-    # cli.py imports the experiments' commands inside build_parser; the graph must see it, or the
+    # cli_parser.py imports the experiments' commands inside build_parser; the graph must see it, or the
     # test above would pass for the wrong reason
-    assert graph.has_edge("mesocircuit.cli", "mesocircuit.experiments.commands")
+    assert graph.has_edge("mesocircuit.cli_parser", "mesocircuit.experiments.commands")
     assert graph.has_edge("mesocircuit.synthesis.solve", "mesocircuit.synthesis.diagnose")
