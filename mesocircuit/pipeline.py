@@ -22,6 +22,7 @@ from mesocircuit.result_display import result_html, result_repr
 from mesocircuit.spec.controller import compile_spec
 from mesocircuit.core.errors import InputError
 from mesocircuit.core.methods import Method
+from mesocircuit.experiments.impulse_h2 import implemented_h2_of
 from mesocircuit.graph.drawing import drawing
 from mesocircuit.io.outputs import run_inputs  # noqa: F401 - public here too (the files a run reads)
 from mesocircuit.spec import Spec
@@ -29,7 +30,7 @@ from mesocircuit.synthesis import ClosedLoopMaps
 from mesocircuit.synthesis.objectives import couples_columns, objective_name, objective_value
 from mesocircuit.synthesis.weights import weight_matrices
 
-__all__ = ["Result", "PipelineResult", "run", "run_inputs", "report_json", "maps_npz", "implemented_h2_of"]
+__all__ = ["Result", "PipelineResult", "run", "run_inputs", "report_json", "maps_npz"]
 
 # a dense --maps export larger than this is refused (it is (T+1) n^2 doubles)
 MAPS_EXPORT_LIMIT = 2 * 2**30
@@ -228,15 +229,6 @@ IMPLEMENTED_H2_MAX_STATES = 400
 
 def _implemented_applies(spec: Spec) -> bool:
     return spec.problem.method == Method.SLS and spec.plant.n_states <= IMPLEMENTED_H2_MAX_STATES
-
-
-def implemented_h2_of(compiled: CompiledController, health: HealthReport | None = None) -> float | None:
-    """H2 of plant + compiled graph over an infinite horizon, for any realization of an SLS design
-    (experiments.compare.implemented_h2_of, the one implementation); None when the implemented loop is not
-    internally stable."""
-    from mesocircuit.experiments.compare import implemented_h2_of as one
-
-    return one(compiled, health)
 
 
 def _implemented_note(spec: Spec, h2: float | None, health: HealthReport) -> str:

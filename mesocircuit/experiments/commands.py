@@ -1,5 +1,6 @@
 """Command line of the experiments: `mesocircuit ablate` and `mesocircuit sweep` (argument parsing
-and printing only; the work is in ablation.py and sweep.py). cli.py registers these subcommands."""
+and printing only; the work is in ablation.py and sweep.py). cli_parser.py registers these subcommands,
+cli_commands.py runs them."""
 
 from __future__ import annotations
 
@@ -85,7 +86,8 @@ def _write_unit(payloads: dict, folders) -> None:
 
 
 def _cmd_ablate(args) -> int:
-    from mesocircuit.experiments.ablation import ablate, check_ablation_size
+    from mesocircuit.experiments.ablation import ablate
+    from mesocircuit.experiments.ablation_size import check_ablation_size
     from mesocircuit.io.outputs import run_inputs
 
     spec = _spec_from_args(args)

@@ -77,7 +77,7 @@ def test_a_spec_file_cannot_name_a_scheduler(tmp_path):
 
 
 def test_the_scheduler_comes_from_the_flag_or_the_environment(monkeypatch):
-    from mesocircuit.cli import build_parser
+    from mesocircuit.cli_parser import build_parser
     from mesocircuit.spec.flags import spec_from_args
 
     def settings(*flags):
@@ -232,7 +232,7 @@ def test_an_ill_scaled_edge_file_is_refused_at_its_key(tmp_path):
 
 
 def test_plant_matrices_outside_the_safe_range_are_refused(tmp_path):
-    from mesocircuit.io.plant_files import plant_from_matrices
+    from mesocircuit.io.plant_matrices import plant_from_matrices
 
     A, B = np.eye(3) * 0.5, np.eye(3)
     plant_from_matrices(A, B)  # in range
