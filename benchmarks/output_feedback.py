@@ -100,7 +100,7 @@ def _child(args) -> dict:
         syn.synthesizeControllerModel()
         return {"cost": float(syn.getOptimalObjectiveValue())}
     from mesocircuit.synthesis import SynthesisProblem, ring
-    from mesocircuit.synthesis.outfb.solve import measurement, synthesize_output_feedback
+    from mesocircuit.synthesis.outfb import measurement, synthesize_output_feedback
 
     if args.one == "peer-ours":
         import networkx as nx
@@ -137,7 +137,7 @@ def _trace(plant, problem, exact_cost: float) -> dict:
     1e-6 relative (and the seconds of iterating until then), and the run to the stopping rule."""
     import numpy as np
 
-    from mesocircuit.synthesis.outfb import solve as ofb
+    from mesocircuit.synthesis import outfb as ofb
     from mesocircuit.synthesis.outfb.admm import solve_admm
     from mesocircuit.synthesis.solve import weight_matrices
 

@@ -10,7 +10,7 @@ from mesocircuit import from_statespace, to_statespace
 from mesocircuit.core.errors import InputError
 from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.synthesis import SynthesisProblem, ring
-from mesocircuit.synthesis.outfb.solve import synthesize_output_feedback
+from mesocircuit.synthesis.outfb import synthesize_output_feedback
 
 T = 10
 

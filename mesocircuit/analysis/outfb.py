@@ -390,7 +390,7 @@ def outfb_report_dict(compiled, analysis: OutfbAnalysis | None = None) -> dict:
     import json
 
     from mesocircuit.analysis.report import json_number as num
-    from mesocircuit.synthesis.outfb.solve import EQUATION_NAMES
+    from mesocircuit.synthesis.outfb import EQUATION_NAMES
 
     graph, maps = compiled.graph, compiled.maps
     plant, meas, prob = maps.plant, maps.measurement, maps.problem

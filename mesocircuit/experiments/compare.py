@@ -337,7 +337,7 @@ def _with_output_feedback(result: Comparison, spec) -> Comparison:
     with the reason, where no such design exists)."""
     from mesocircuit.core.errors import InfeasibleError
     from mesocircuit.spec.controller import output_feedback_measurement
-    from mesocircuit.synthesis.outfb.solve import synthesize_output_feedback
+    from mesocircuit.synthesis.outfb import synthesize_output_feedback
 
     values = spec.values
     meas = output_feedback_measurement(spec, values.get("synthesis.sensed"),

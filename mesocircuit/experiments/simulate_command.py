@@ -108,7 +108,7 @@ def _output_feedback_graph(spec, stages):
     """The output-feedback controller of `spec` (its sensed nodes or its plant file's C, its noises)."""
     from mesocircuit.spec.controller import output_feedback_measurement
     from mesocircuit.realizations.compile import compile_maps
-    from mesocircuit.synthesis.outfb.solve import synthesize_output_feedback
+    from mesocircuit.synthesis.outfb import synthesize_output_feedback
 
     meas = output_feedback_measurement(spec, spec.values.get("synthesis.sensed"),
                                        sigma_v=spec.values["synthesis.measurement_noise"],

@@ -193,7 +193,7 @@ def _health_of(spec, problem, meas):
 
         return numerical_health(compile_spec(spec, problem=problem).graph)
     from mesocircuit.realizations.compile import compile_maps
-    from mesocircuit.synthesis.outfb.solve import synthesize_output_feedback
+    from mesocircuit.synthesis.outfb import synthesize_output_feedback
 
     maps = synthesize_output_feedback(spec.plant, problem, meas)
     return numerical_health(compile_maps(maps, tol=spec.compile_tol).graph)

@@ -297,7 +297,7 @@ def measurement_from_matrices(plant: Plant, C, sensor_node=None, sigma_v: float 
                               where: str = "", sensed: str = "C"):
     """A Measurement y = C x + v of `plant` from a matrix C (p x n_states, dense or sparse) and, optionally,
     the node of each sensor (default: the node of the states row q reads; ambiguous rows refused)."""
-    from mesocircuit.synthesis.outfb.solve import Measurement
+    from mesocircuit.synthesis.outfb import Measurement
     from mesocircuit.synthesis.scale import check_sensor_entries
 
     at = f"{where}: " if where else ""

@@ -149,7 +149,7 @@ def _synthesize(spec, plant, problem, stages):
 
 def _synthesize_output_feedback(spec, meas, stages):
     """The spec's output-feedback maps for measurement `meas` (synthesize_output_feedback); rfd is refused."""
-    from mesocircuit.synthesis.outfb.solve import synthesize_output_feedback
+    from mesocircuit.synthesis.outfb import synthesize_output_feedback
 
     if spec.problem.rfd is not None:
         raise InputError("rfd chooses actuators for state feedback only; under output feedback rfd_sensors "
@@ -179,7 +179,7 @@ def _realization(spec, method):
 def output_feedback_measurement(spec: "Spec", sensed=None, sigma_v: float = 0.1, sigma_w: float = 1.0):
     """What the run measures: the plant file's C (and sensor_node) when the spec's plant is a file holding C,
     else `sensed` nodes (default "all") measuring their states. A file's C and `sensed` together are refused."""
-    from mesocircuit.synthesis.outfb.solve import measurement
+    from mesocircuit.synthesis.outfb import measurement
 
     if spec.values.get("plant.kind") == "matrices" and spec.values.get("plant.file") is not None:
         from mesocircuit.core.display import display_path

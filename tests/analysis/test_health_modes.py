@@ -19,7 +19,7 @@ from mesocircuit.realizations.output_feedback import (REALIZATION, loop_polynomi
                                                       measurement_of_graph, outfb_health)
 from mesocircuit.synthesis import SynthesisProblem, grid, ring, synthesize
 from mesocircuit.synthesis.diagnose import uncontrollable_modes
-from mesocircuit.synthesis.outfb.solve import measurement, synthesize_output_feedback
+from mesocircuit.synthesis.outfb import measurement, synthesize_output_feedback
 
 T = 20
 

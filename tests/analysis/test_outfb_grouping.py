@@ -12,7 +12,7 @@ from mesocircuit.analysis.outfb import check_outfb_realization
 from mesocircuit.graph.ir import BlockKind, Role
 from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.synthesis import SynthesisProblem, ring
-from mesocircuit.synthesis.outfb.solve import measurement, synthesize_output_feedback
+from mesocircuit.synthesis.outfb import measurement, synthesize_output_feedback
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,7 @@ import pytest
 
 from mesocircuit.cli import main
 from mesocircuit.synthesis import SynthesisProblem, ring
-from mesocircuit.synthesis.outfb.solve import measurement, synthesize_output_feedback
+from mesocircuit.synthesis.outfb import measurement, synthesize_output_feedback
 
 _WALL_TIME = re.compile(r"\b\d+(?:\.\d+)? s\b")
 

@@ -10,7 +10,7 @@ import pytest
 
 from mesocircuit.cli import main
 from mesocircuit.synthesis import ring
-from mesocircuit.synthesis.outfb.solve import measurement
+from mesocircuit.synthesis.outfb import measurement
 from mesocircuit.io.plant_files import save_plant_npz
 
 SPEC = Path(__file__).resolve().parents[2] / "mesocircuit" / "examples" / "paper_ring.toml"

@@ -50,7 +50,7 @@ def test_output_feedback_warns_as_state_feedback_does():
     """The health line used to be the only sign: no WARNING, no advice, the normalized cost unmarked."""
     from mesocircuit.realizations.compile import compile_maps
     from mesocircuit.pipeline import run
-    from mesocircuit.synthesis.outfb.solve import measurement, synthesize_output_feedback
+    from mesocircuit.synthesis.outfb import measurement, synthesize_output_feedback
 
     spec = spec_from_options(kind="chain", nodes=6, horizon=3, locality=2, comm_speed=1, quiet=True)
     meas = measurement(spec.plant, "all", sigma_v=0.1)

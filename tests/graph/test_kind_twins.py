@@ -15,7 +15,7 @@ from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.graph.ir import BlockKind, Role
 from mesocircuit.graph.kinds import register_kind, spec_of, unregister_kind
 from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
-from mesocircuit.synthesis.outfb.solve import measurement, synthesize_output_feedback
+from mesocircuit.synthesis.outfb import measurement, synthesize_output_feedback
 
 TWINNED = (BlockKind.LINK, BlockKind.DELAY, BlockKind.GAIN, BlockKind.SUMMER)
 

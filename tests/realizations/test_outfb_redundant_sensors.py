@@ -15,7 +15,7 @@ from mesocircuit.graph.ir import Role
 from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.realizations.output_feedback import measurement_of_graph
 from mesocircuit.synthesis import SynthesisProblem, ring
-from mesocircuit.synthesis.outfb.solve import synthesize_output_feedback
+from mesocircuit.synthesis.outfb import synthesize_output_feedback
 from mesocircuit.io.plant_files import measurement_from_matrices
 
 

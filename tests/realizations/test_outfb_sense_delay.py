@@ -15,7 +15,7 @@ from mesocircuit.graph.ir import BlockKind, EdgeClass, Role
 from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.realizations.output_feedback import L_, M_, outfb_health
 from mesocircuit.synthesis import SynthesisProblem, ring
-from mesocircuit.synthesis.outfb.solve import measurement, synthesize_output_feedback
+from mesocircuit.synthesis.outfb import measurement, synthesize_output_feedback
 
 T, D, NODES = 12, 4, 8
 

@@ -17,7 +17,7 @@ from mesocircuit.realizations import read_gains, realization_of_graph
 from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.realizations.output_feedback import L_, M_, N_, R_, outfb_health
 from mesocircuit.synthesis import SynthesisProblem, ring
-from mesocircuit.synthesis.outfb.solve import measurement, synthesize_output_feedback
+from mesocircuit.synthesis.outfb import measurement, synthesize_output_feedback
 
 CASES = {"all": ("all", 2), "even": ("even", 3)}
 

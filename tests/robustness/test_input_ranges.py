@@ -35,7 +35,7 @@ def test_noise_levels_outside_the_safe_range_are_refused(capsys, flags, words):
 
 
 def test_no_measurement_noise_is_still_allowed():
-    from mesocircuit.synthesis.outfb.solve import measurement
+    from mesocircuit.synthesis.outfb import measurement
 
     assert measurement(ring(), "all", sigma_v=0.0).sigma_v == 0.0
 

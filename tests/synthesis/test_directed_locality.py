@@ -113,7 +113,7 @@ def test_every_state_feedback_support_and_link_follows_the_couplings(extra):
 
 
 def test_output_feedback_supports_follow_the_couplings():
-    from mesocircuit.synthesis.outfb.solve import measurement, synthesize_output_feedback
+    from mesocircuit.synthesis.outfb import measurement, synthesize_output_feedback
 
     plant = directed_chain()
     problem = _problem("directed", 2, fir=False)

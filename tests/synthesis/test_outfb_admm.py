@@ -12,9 +12,9 @@ import scipy.sparse as sp
 
 from mesocircuit.core.errors import InfeasibleError
 from mesocircuit.synthesis import Plant, SynthesisProblem, ring
-from mesocircuit.synthesis.outfb import solve as ofb
+from mesocircuit.synthesis.outfb import dispatch
 from mesocircuit.synthesis.outfb.admm import STOPPING_RULE, solve_admm
-from mesocircuit.synthesis.outfb.solve import Measurement, measurement, supports, synthesize_output_feedback
+from mesocircuit.synthesis.outfb import Measurement, assemble, measurement, supports, synthesize_output_feedback
 from mesocircuit.synthesis.solve import weight_matrices
 from mesocircuit.synthesis.swing import swing_plant
 
@@ -119,7 +119,7 @@ def test_homogeneous_ring_shares_local_factorizations_independently_of_size():
         plant = ring(n=n)
         meas = measurement(plant, "all", sigma_v=0.1)
         Q, Ru = weight_matrices(plant, problem)
-        qp = ofb.assemble(plant, problem, meas, supports(plant, problem, meas), Q, Ru)
+        qp = assemble(plant, problem, meas, supports(plant, problem, meas), Q, Ru)
         _, report = solve_admm(qp, max_iter=1)
         counts[n] = report
     assert counts[24].classes == counts[48].classes
@@ -140,7 +140,7 @@ def test_auto_takes_the_admm_above_its_threshold(monkeypatch):
     plant = ring(n=40)   # large enough that most local problems are shared (16 classes of 80 columns)
     meas = measurement(plant, "all", sigma_v=0.1)
     small = synthesize_output_feedback(plant, _paper_problem(2), meas, reference=False)
-    monkeypatch.setattr(ofb, "ADMM_MIN_VARS", 1)
+    monkeypatch.setattr(dispatch, "ADMM_MIN_VARS", 1)
     large = synthesize_output_feedback(plant, _paper_problem(2), meas, reference=False)
     assert small.solver != "admm" and large.solver == "admm" and large.convergence is not None
     assert abs(large.h2_cost - small.h2_cost) <= REL * small.h2_cost
@@ -149,7 +149,7 @@ def test_auto_takes_the_admm_above_its_threshold(monkeypatch):
 def test_auto_leaves_jittered_plants_to_the_exact_path(monkeypatch):
     """No two local problems alike: no factorization is shared and the ADMM's tail is slow, so "auto"
     solves exactly; "admm" asked by name still runs (and agrees, test above)."""
-    monkeypatch.setattr(ofb, "ADMM_MIN_VARS", 1)
+    monkeypatch.setattr(dispatch, "ADMM_MIN_VARS", 1)
     plant = ring(n=12, jitter=0.1, seed=2)
     maps = synthesize_output_feedback(plant, _paper_problem(2), measurement(plant, "all", sigma_v=0.1),
                                       reference=False)
@@ -160,8 +160,8 @@ def test_auto_takes_the_admm_on_a_jittered_plant_above_the_exact_paths_reach(mon
     """A jittered ring (5 % random weights, no two local problems alike) beyond the size where the exact
     path fits: "auto" solves it by the ADMM (no fallback) and the cost equals the exact path's to 1e-6
     relative, within the ADMM's own stopping rule."""
-    monkeypatch.setattr(ofb, "ADMM_MIN_VARS", 1)
-    monkeypatch.setattr(ofb, "ADMM_EXACT_MAX_VARS", 1)
+    monkeypatch.setattr(dispatch, "ADMM_MIN_VARS", 1)
+    monkeypatch.setattr(dispatch, "ADMM_EXACT_MAX_VARS", 1)
     plant = ring(n=24, jitter=0.05, seed=4)
     meas = measurement(plant, "all", sigma_v=0.1)
     admm = synthesize_output_feedback(plant, _paper_problem(2), meas, reference=False)

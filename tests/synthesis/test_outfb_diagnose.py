@@ -19,7 +19,7 @@ from mesocircuit.core.errors import InfeasibleError
 from mesocircuit.synthesis import SynthesisProblem, chain, grid, ring
 from mesocircuit.synthesis.outfb import diagnose as outfb_diagnose
 from mesocircuit.synthesis.outfb.diagnose import relax
-from mesocircuit.synthesis.outfb.solve import measurement, synthesize_output_feedback
+from mesocircuit.synthesis.outfb import measurement, synthesize_output_feedback
 
 
 def _compiles(plant, problem, meas) -> bool:

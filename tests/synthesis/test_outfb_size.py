@@ -13,7 +13,7 @@ import pytest
 
 from mesocircuit.core.errors import SizeError
 from mesocircuit.synthesis import SynthesisProblem, ring
-from mesocircuit.synthesis.outfb.solve import measurement, supports
+from mesocircuit.synthesis.outfb import measurement, supports
 
 
 @pytest.mark.parametrize("n, d, c, a", [(8, 2, 1, 0), (20, None, None, 0), (16, None, 1, 0), (12, 1, 0.5, 2),

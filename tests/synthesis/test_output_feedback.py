@@ -14,8 +14,8 @@ import scipy.sparse as sp
 
 from mesocircuit.core.errors import InfeasibleError, InputError
 from mesocircuit.synthesis import Plant, SynthesisProblem, chain, ring, synthesize
-from mesocircuit.synthesis.outfb.solve import (Measurement, measurement, residuals, supports,
-                                                   synthesize_output_feedback)
+from mesocircuit.synthesis.outfb import (Measurement, measurement, residuals, supports,
+                                         synthesize_output_feedback)
 
 SLSPY = Path(__file__).resolve().parents[3] / "shared" / "peers" / "SLSpy"
 if not SLSPY.is_dir():

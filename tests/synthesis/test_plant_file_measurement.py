@@ -9,7 +9,7 @@ import scipy.sparse as sp
 
 from mesocircuit.core.errors import InputError
 from mesocircuit.synthesis import ring
-from mesocircuit.synthesis.outfb.solve import measurement
+from mesocircuit.synthesis.outfb import measurement
 from mesocircuit.io.plant_files import load_output_plant_file, load_plant_file, save_plant_npz
 
 

@@ -15,7 +15,7 @@ import pytest
 
 from mesocircuit.core.errors import InputError
 from mesocircuit.synthesis import SynthesisProblem, ring, synthesize
-from mesocircuit.synthesis.outfb.solve import measurement, synthesize_output_feedback
+from mesocircuit.synthesis.outfb import measurement, synthesize_output_feedback
 
 T, SIGMA_V, LAM = 6, 0.5, 3.0
 

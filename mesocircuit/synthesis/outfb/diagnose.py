@@ -126,7 +126,7 @@ def trouble_nodes(plant, meas, qp, z, top: float = 1e-3) -> np.ndarray:
 def _feasible(plant, problem, meas) -> bool:
     """compile's verdict (output_feedback.feasible: the solver "auto" path, whose "infeasible" is the exact
     sparse solve's): a remedy offered here compiles, a relaxation "tried without success" does not."""
-    from mesocircuit.synthesis.outfb.solve import feasible
+    from mesocircuit.synthesis.outfb.dispatch import feasible
 
     return feasible(plant, problem, meas)
 
@@ -165,7 +165,7 @@ def _with_sensors(plant, meas, nodes):
     """The measurement with every state of each of `nodes` sensed as well (noise levels kept)."""
     import scipy.sparse as sp
 
-    from mesocircuit.synthesis.outfb.solve import Measurement
+    from mesocircuit.synthesis.outfb.measurement import Measurement
 
     chosen = np.zeros(plant.n_nodes, dtype=bool)
     chosen[np.asarray(nodes)] = True

@@ -14,6 +14,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from mesocircuit.core.errors import InfeasibleError, InputError, SolverError
+from mesocircuit.synthesis.outfb.design import design_output_feedback
 
 __all__ = ["SensorRfdRecord", "synthesize_sensor_rfd", "KEEP_TOL", "MAX_UNKNOWNS"]
 
@@ -61,12 +62,10 @@ class SensorRfdRecord:
 def synthesize_sensor_rfd(plant, problem, meas, solver: str = "auto", reference=None, quiet: bool = True):
     """The penalized stage, the kept sensors and the design re-solved with them: the final OutputFeedbackMaps
     (its measurement holds the kept sensors only) carrying the SensorRfdRecord as `.rfd`."""
-    from mesocircuit.synthesis.outfb.solve import synthesize_output_feedback
-
     start = time.perf_counter()
     lam = float(problem.rfd_sensors)
     plain = problem.replace(rfd_sensors=None)
-    full = synthesize_output_feedback(plant, plain, meas, solver=solver, reference=reference, quiet=quiet)
+    full = design_output_feedback(plant, plain, meas, solver=solver, reference=reference, quiet=quiet)
     norms, h2 = _penalized(plant, plain, meas, lam)
     threshold = KEEP_TOL * float(norms.max(initial=0.0))
     # every group at round-off of the unpenalized design's scale: the penalty zeroed them all (nothing is read)
@@ -77,7 +76,7 @@ def synthesize_sensor_rfd(plant, problem, meas, solver: str = "auto", reference=
         raise InputError(f"rfd_sensors = {lam:g} drops every sensor (no column group of N, L survives); use a smaller "
                          f"rfd_sensors")
     fewer = replace(meas, C=meas.C[kept], sensor_node=meas.sensor_node[kept])
-    final = synthesize_output_feedback(plant, plain, fewer, solver=solver, reference=reference, quiet=quiet)
+    final = design_output_feedback(plant, plain, fewer, solver=solver, reference=reference, quiet=quiet)
     normalized = None if full.reference_cost is None or full.reference_cost <= 0 else final.h2_cost / full.reference_cost
     record = SensorRfdRecord(lam=lam, group_norms=norms, kept_sensors=kept,
                              kept_sensor_nodes=np.unique(meas.sensor_node[kept]), threshold=threshold,
@@ -108,7 +107,7 @@ def _penalized(plant, problem, meas, lam: float):
 
     import cvxpy as cp
 
-    from mesocircuit.synthesis.outfb.solve import assemble, supports
+    from mesocircuit.synthesis.outfb.qp import assemble, supports
     from mesocircuit.synthesis.weights import weight_matrices
 
     Q, Ru = weight_matrices(plant, problem)

@@ -82,7 +82,7 @@ def estimate_output_feedback(plant, problem, meas, solver: str = "auto") -> Outf
     """The size of section 9's problem for (plant, problem, meas) from the supports' rule alone (nothing of
     the problem's size is built; the hop table up to the largest radius is, as the state-feedback guard
     builds it)."""
-    from mesocircuit.synthesis.outfb.solve import ADMM_MAX_LOCAL, ADMM_MIN_VARS
+    from mesocircuit.synthesis.outfb.dispatch import ADMM_MAX_LOCAL, ADMM_MIN_VARS
 
     T, d, c, a = problem.T, problem.locality, problem.comm_speed, problem.act_delay
     ks = np.arange(T + 1)
