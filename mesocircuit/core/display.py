@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 import os
 
-__all__ = ["display_path", "excerpt", "EXCERPT_CHARS", "short_number", "short_nodes"]
+__all__ = ["display_path", "excerpt", "EXCERPT_CHARS", "short_number", "short_nodes", "json_number"]
 
 # the most characters of file content a message quotes
 EXCERPT_CHARS = 40
@@ -50,3 +50,11 @@ def short_nodes(values, limit: int = 8) -> str:
     values = [int(v) for v in values]
     text = ", ".join(str(v) for v in values[:limit])
     return f"[{text}{', ...' if len(values) > limit else ''}]"
+
+
+def json_number(v):
+    """A plain float for JSON, or None for None and non-finite values (JSON has no inf or nan)."""
+    if v is None:
+        return None
+    v = float(v)
+    return None if not math.isfinite(v) else v

@@ -114,7 +114,7 @@ class RfdRecord:
         return own + self.lam * self.penalty
 
     def to_dict(self) -> dict:
-        from mesocircuit.analysis.report import json_number as num
+        from mesocircuit.core.display import json_number as num
 
         return {"lambda": float(self.lam), "variant": self.variant, "solver": self.solver,
                 "iterations": int(self.iterations), "converged": bool(self.converged),

@@ -47,7 +47,7 @@ class SensorRfdRecord:
         return self.penalized_h2 + self.lam * self.penalty
 
     def to_dict(self) -> dict:
-        from mesocircuit.analysis.report import json_number as num
+        from mesocircuit.core.display import json_number as num
 
         return {"sensors_lambda": float(self.lam), "solver": "cvxpy-clarabel", "candidate_sensors": int(self.group_norms.size),
                 "kept_sensors": [int(q) for q in self.kept_sensors],
