@@ -139,7 +139,7 @@ def _trace(plant, problem, exact_cost: float) -> dict:
 
     from mesocircuit.synthesis import outfb as ofb
     from mesocircuit.synthesis.outfb.admm import solve_admm
-    from mesocircuit.synthesis.solve import weight_matrices
+    from mesocircuit.synthesis.weights import weight_matrices
 
     meas = ofb.measurement(plant, "all", sigma_v=0.1)
     Q, Ru = weight_matrices(plant, problem)

@@ -77,14 +77,15 @@ def per_column_times(n, sample):
     from mesocircuit.synthesis.batched import batched_context, plan_batches, solve_batch, solve_columns_one_by_one
     from mesocircuit.synthesis.columns import ColumnContext
     from mesocircuit.synthesis.plant import hop_table
-    from mesocircuit.synthesis.solve import _within, weight_matrices
+    from mesocircuit.synthesis.plant import hops_within
+    from mesocircuit.synthesis.weights import weight_matrices
 
     plant = ring(n, jitter=0.1, seed=0)
     problem = SynthesisProblem(locality=2, comm_speed=1, horizon=20)
     Q, Ru = weight_matrices(plant, problem)
     radius = problem.radius(np.arange(problem.T + 1))
     wide = hop_table(plant.topology, radius.max() + 1)
-    ctx = ColumnContext.build(plant, problem, _within(wide, radius.max()), Q, Ru)
+    ctx = ColumnContext.build(plant, problem, hops_within(wide, radius.max()), Q, Ru)
     cols = np.linspace(0, n - 1, sample).astype(np.int64)
     start = time.perf_counter()
     solve_columns_one_by_one(ctx, cols)

@@ -10,7 +10,7 @@ import time
 
 from mesocircuit.synthesis import SynthesisProblem, grid, ring
 from mesocircuit.synthesis.lqr_fourier import fourier_lqr_cost
-from mesocircuit.synthesis.solve import weight_matrices
+from mesocircuit.synthesis.weights import weight_matrices
 from mesocircuit.linalg.symmetry import _candidates, node_symmetry
 
 

@@ -538,7 +538,7 @@ def _implemented_h2(compiled, health, runs: dict, key: tuple) -> tuple[float, st
     """(implemented H2, note): the weighted impulse responses of the implemented loop summed until they
     decay; inf where the loop is unstable, NaN where stability is undecided. `runs` caches by `key`
     (_loop_key): realizations with the same loop share one run."""
-    from mesocircuit.synthesis.solve import weight_matrices
+    from mesocircuit.synthesis.weights import weight_matrices
 
     early = _h2_undecided(health)
     if early is not None:
@@ -561,7 +561,7 @@ def _loop_h2(compiled, health) -> tuple[float, str | None]:
     weighted sigma_v^2) run until they decay; inf where the loop is unstable, NaN where undecided (as
     _implemented_h2)."""
     from mesocircuit.realizations import realization_of_graph
-    from mesocircuit.synthesis.solve import weight_matrices
+    from mesocircuit.synthesis.weights import weight_matrices
 
     early = _h2_undecided(health)
     if early is not None:

@@ -331,7 +331,7 @@ def _gain_blocks(graph: SignalGraph, real) -> np.ndarray:
 def _weight_roots(maps, n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
     if maps is None:
         return np.eye(n), np.sqrt(1e-6) * np.eye(m)
-    from mesocircuit.synthesis.solve import weight_matrices
+    from mesocircuit.synthesis.weights import weight_matrices
 
     Q, Ru = weight_matrices(maps.plant, maps.problem)
     return _psd_root(Q.toarray()), _psd_root(Ru.toarray())

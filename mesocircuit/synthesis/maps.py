@@ -12,7 +12,7 @@ from mesocircuit.core.methods import Method
 from mesocircuit.synthesis.plant import Plant, hop_table, receiver_hops
 from mesocircuit.synthesis.problem import SynthesisProblem, comm_latency
 
-__all__ = ["ClosedLoopMaps", "feasibility_residuals"]
+__all__ = ["ClosedLoopMaps", "feasibility_residuals", "h2_cost", "maps_from_triplets"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -240,3 +240,37 @@ def feasibility_residuals(plant: Plant, R, M, fir: bool) -> tuple[np.ndarray, sp
     if fir:
         out[T] = float(np.abs(delta.data).max(initial=0.0))
     return out, delta
+
+
+def h2_cost(R, M, Q, Ru) -> float:
+    """sum_k ||Q^1/2 R(k)||_F^2 + ||Ru^1/2 M(k)||_F^2, all k at once (elements side by side)."""
+    total = 0.0
+    for elements, weight in ((R, Q), (M, Ru)):
+        stacked = sp.hstack(elements, format="csr")
+        if stacked.nnz:
+            total += float(stacked.multiply(weight @ stacked).sum())
+    return total
+
+
+
+def maps_from_triplets(triplets, plant: Plant, T: int):
+    """(R, M): the per-k CSR elements R(0..T), M(0..T) from (kind, k, row, col, value) triplets (kind 0: R,
+    1: M): one sort, then each element's index arrays are slices (no per-element COO conversion)."""
+    kind, k, row, col, val = triplets
+    n, m = plant.n_states, plant.n_inputs
+    # one int64 key (element, row, col): a stable sort of it (timsort, on the runs the column solves
+    # leave) is many times faster than a lexsort over the four arrays
+    element = kind.astype(np.int64) * (T + 1) + k
+    key = (element * max(n, m) + row) * n + col
+    order = np.argsort(key, kind="stable")
+    element, row, col, val = element[order], row[order], col[order], val[order]
+    del key, order
+    bounds = np.searchsorted(element, np.arange(2 * (T + 1) + 1))
+    R, M = [], []
+    for which, rows, out in ((0, n, R), (1, m, M)):
+        for kk in range(T + 1):
+            s, e = bounds[which * (T + 1) + kk], bounds[which * (T + 1) + kk + 1]
+            indptr = np.searchsorted(row[s:e], np.arange(rows + 1)).astype(np.int32)
+            out.append(sp.csr_array((val[s:e], col[s:e].astype(np.int32), indptr), shape=(rows, n)))
+    return R, M
+

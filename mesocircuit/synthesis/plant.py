@@ -30,6 +30,8 @@ __all__ = [
     "locality_hops",
     "receiver_hops",
     "transposed",
+    "hops_within",
+    "state_pairs",
 ]
 
 
@@ -308,6 +310,32 @@ def transposed(table: sp.csr_array) -> sp.csr_array:
     out = sp.csr_array(table.T)
     out.sort_indices()
     return out
+
+
+def hops_within(table: sp.csr_array, radius: float) -> sp.csr_array:
+    """The part of a hop table (hop + 1 stored) with hop <= radius (all of it for an infinite radius)."""
+    if not np.isfinite(radius):
+        return table
+    out = table.copy()
+    out.data = np.where(out.data - 1 <= radius, out.data, 0).astype(out.data.dtype)
+    out.eliminate_zeros()
+    return out
+
+
+
+def state_pairs(node_hops: sp.csr_array, row_nodes: np.ndarray, col_nodes: np.ndarray,
+                full: bool = False) -> sp.csr_array:
+    """Hop table (hop + 1) lifted from node pairs to (state|actuator, state) pairs: `row_nodes[i]` and
+    `col_nodes[j]` the nodes of row i and column j (`full`: every pair allowed, as LQR's maps)."""
+    table = sp.csr_array(node_hops[row_nodes][:, col_nodes])
+    if full:
+        # LQR: every pair is allowed; pairs in different components get hop 'inf' stored as a large value
+        dense = table.toarray()
+        dense[dense == 0] = np.iinfo(np.int32).max
+        table = sp.csr_array(dense)
+    table.sort_indices()
+    return table
+
 
 
 def _breadth_first(adjacency: sp.csr_array, n: int, radius: float | None) -> sp.csr_array:

@@ -53,6 +53,7 @@ from mesocircuit.synthesis.plant import Plant
 from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem
 from mesocircuit.synthesis.problem_checks import RFD_VARIANTS, check_rfd  # noqa: F401 - public here too
 from mesocircuit.synthesis.reweighted import ReweightedH2, actuator_subplant
+from mesocircuit.synthesis.weights import weight_matrices
 
 __all__ = ["RfdRecord", "synthesize_rfd", "row_norms", "actuator_subplant", "RFD_VARIANTS", "KEEP_TOL",
            "SLSPY_M1_TOL"]
@@ -134,11 +135,11 @@ def row_norms(M) -> np.ndarray:
     return np.sqrt(np.asarray(stacked.multiply(stacked).sum(axis=1)).ravel())
 
 
-def synthesize_rfd(plant: Plant, problem: SynthesisProblem, settings: RunSettings | None = None):
+def synthesize_rfd(plant: Plant, problem: SynthesisProblem, settings: RunSettings | None, synthesize):
     """The penalized stage, the kept actuators and the final design re-solved with them: the final
-    ClosedLoopMaps (on the plant with the kept actuators only) carrying the RfdRecord as `.rfd`."""
-    from mesocircuit.synthesis.solve import synthesize, weight_matrices
-
+    ClosedLoopMaps (on the plant with the kept actuators only) carrying the RfdRecord as `.rfd`.
+    `synthesize`: the solver of the unpenalized designs (solve.synthesize, handed in by solve.py so that
+    this module imports no path back to it)."""
     settings = RunSettings() if settings is None else settings
     start = time.perf_counter()
     lam = float(problem.rfd)
@@ -228,7 +229,6 @@ def _design_value(maps) -> float:
     """The objective a design minimized, on its maps: H2 + rob_coeff * ||Delta||_inf with approx_locality, else
     objectives.objective_value."""
     from mesocircuit.synthesis.objectives import objective_value
-    from mesocircuit.synthesis.solve import weight_matrices
 
     if maps.approx is not None:
         return float(maps.approx.objective)
@@ -242,13 +242,12 @@ def _exact_is_faster(plant: Plant, problem: SynthesisProblem) -> bool:
     converged in AUTO_PROBE_ITERATIONS; else the reweighted solves, whose
     iterations are cheap where they share one factorization (no locality) and which scale linearly in n where
     the monolithic solve does not (benchmarks/rfd_scale.py)."""
-    from mesocircuit.synthesis.plant import locality_hops
-    from mesocircuit.synthesis.solve import _within
+    from mesocircuit.synthesis.plant import hops_within, locality_hops
 
     rmax = float(problem.radius(np.arange(problem.T + 1)).max())
     if not np.isfinite(rmax):
         return False
-    near = _within(locality_hops(plant, problem.directed, rmax + 1), rmax).astype(bool).astype(float)
+    near = hops_within(locality_hops(plant, problem.directed, rmax + 1), rmax).astype(bool).astype(float)
     states = near @ np.bincount(plant.state_node, minlength=plant.n_nodes).astype(float)
     acts = near @ np.bincount(plant.actuator_node, minlength=plant.n_nodes).astype(float)
     unknowns = problem.T * float(np.sum(states[plant.state_node] + acts[plant.state_node]))
@@ -259,16 +258,14 @@ def _penalized_irls(plant, problem, Ru, lam, full, settings, budget: int = MAX_I
     """Majorization-minimization (module docstring), accelerated by Anderson mixing of the row norms (an
     extrapolated point is kept only when it lowers the penalized objective, else the plain step is taken):
     (row norms, M(1) row norms, H2, iterations, converged)."""
-    from mesocircuit.synthesis.solve import _h2_cost, weight_matrices
-
-    from mesocircuit.synthesis.plant import locality_hops
-    from mesocircuit.synthesis.solve import _assemble_maps, _within
+    from mesocircuit.synthesis.maps import h2_cost, maps_from_triplets
+    from mesocircuit.synthesis.plant import hops_within, locality_hops
 
     m = plant.n_inputs
     Q, _ = weight_matrices(plant, problem)
     rmax = problem.radius(np.arange(problem.T + 1)).max()
     wide = locality_hops(plant, problem.directed, rmax + 1 if np.isfinite(rmax) else None)
-    solver = ReweightedH2(plant, problem, Q, wide, _within(wide, rmax), _assemble_maps,   # the setup, built once
+    solver = ReweightedH2(plant, problem, Q, wide, hops_within(wide, rmax), maps_from_triplets,  # the setup, built once
                           settings.share_identical)
     diag = Ru.diagonal()
     diagonal = sp.csr_array(Ru - sp.diags(diag)).count_nonzero() == 0
@@ -304,7 +301,7 @@ def _penalized_irls(plant, problem, Ru, lam, full, settings, budget: int = MAX_I
             continue
         new = np.zeros(m)
         new[act] = row_norms(M)
-        cost = _h2_cost(R, M, Q, sp.csr_array(Ru[act][:, act]))
+        cost = h2_cost(R, M, Q, sp.csr_array(Ru[act][:, act]))
         new_objective = cost + lam * float(new.sum())
         if extrapolated and new_objective > objective:
             c, extrapolated = accepted.copy(), False   # the extrapolation did not pay: take the plain step
@@ -400,13 +397,12 @@ def _penalized_cvxpy(plant: Plant, problem: SynthesisProblem, lam: float):
     from mesocircuit.core.errors import SolverError
     from mesocircuit.synthesis.columns import ColumnContext, assemble_column
     from mesocircuit.synthesis.objectives import cvxpy_objective, monolithic_tolerance
-    from mesocircuit.synthesis.plant import locality_hops
-    from mesocircuit.synthesis.solve import _within, weight_matrices
+    from mesocircuit.synthesis.plant import hops_within, locality_hops
 
     Q, Ru = weight_matrices(plant, problem)
     rmax = problem.radius(np.arange(problem.T + 1)).max()
     wide = locality_hops(plant, problem.directed, rmax + 1 if np.isfinite(rmax) else None)
-    ctx = ColumnContext.build(plant, problem, _within(wide, rmax), Q, Ru)
+    ctx = ColumnContext.build(plant, problem, hops_within(wide, rmax), Q, Ru)
     columns = np.arange(plant.n_states)
     if problem.approx_locality is not None:
         from mesocircuit.synthesis.approx_local import relaxed_problem

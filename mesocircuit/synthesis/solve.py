@@ -3,33 +3,32 @@ serial, joblib or Dask) or monolithic (cvxpy + Clarabel), returning frozen Close
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
 import scipy.sparse as sp
 
-from mesocircuit.core.arrays import unique
-from mesocircuit.core.errors import InfeasibleError, InputError, NumericalError, SolverError
+from mesocircuit.core.errors import InfeasibleError, InputError, SolverError
 from mesocircuit.core.methods import Method
 from mesocircuit.synthesis.classes import column_classes, expand_representatives
-from mesocircuit.synthesis.batched import batched_context, plan_batches, solve_columns
+from mesocircuit.synthesis.batched import batched_context, plan_batches
 from mesocircuit.synthesis.extensions import (EXTENSION_TOLERANCE, Extensions, apply_extensions, check_extension_size,
                                               check_extensions)
 from mesocircuit.synthesis.columns import (ColumnContext, ColumnInfeasible, ColumnNumericalFailure, assemble_column,
                                            feasibility_tolerance, solve_column_kkt)
-from mesocircuit.synthesis.lqr import lqr_gain
+from mesocircuit.synthesis.columnwise import column_chunks, column_progress, concat_triplets, solve_chunks
+from mesocircuit.synthesis.failures import numerical_failure
+from mesocircuit.synthesis.lqr_design import synthesize_lqr
 from mesocircuit.synthesis.lqr_fourier import lqr_reference
-from mesocircuit.synthesis.maps import ClosedLoopMaps, feasibility_residuals
+from mesocircuit.synthesis.maps import ClosedLoopMaps, feasibility_residuals, h2_cost, maps_from_triplets
 from mesocircuit.synthesis.objectives import (check_monolithic, couples_columns, cvxpy_objective,
                                               monolithic_tolerance, objective_note, objective_value)
-from mesocircuit.synthesis.plant import Plant, hop_table, locality_hops, transposed
+from mesocircuit.synthesis.plant import Plant, hops_within, locality_hops, state_pairs, transposed
 from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem, worker_count
 from mesocircuit.synthesis.weights import weight_matrices
 from mesocircuit.synthesis.workload import AUTO_PARALLEL_BATCHED_WORK, AUTO_PARALLEL_COLUMNS
 
-__all__ = ["synthesize", "weight_matrices"]
-
+__all__ = ["synthesize"]
 
 
 def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | None = None, *,
@@ -83,24 +82,14 @@ def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | 
     >>> round(maps.normalized_cost, 3)      # J / J_LQR, the paper's 1.037
     1.037
     """
-    if not isinstance(plant, Plant):
-        raise TypeError(f"synthesize needs a Plant, got {type(plant).__name__}")
-    if not isinstance(problem, SynthesisProblem):
-        raise TypeError(f"synthesize needs a SynthesisProblem, got {type(problem).__name__}")
-    settings = RunSettings() if settings is None else settings
-    if not isinstance(settings, RunSettings):
-        raise TypeError(f"synthesize needs RunSettings (or None), got {type(settings).__name__}")
-    ext = check_extensions(extra_constraints, extra_objective, problem)
-    if problem.rfd_sensors is not None:
-        raise InputError("rfd_sensors chooses sensors under output feedback (feedback = \"output\"); state feedback "
-                         "reads every state: drop rfd_sensors, or use rfd to choose actuators")
+    settings, ext = _checked_arguments(plant, problem, settings, extra_constraints, extra_objective)
     if problem.rfd is not None and problem.method != Method.LQR:
         from mesocircuit.synthesis.rfd import synthesize_rfd  # penalized stage, kept actuators, re-solve
 
-        return synthesize_rfd(plant, problem, settings)
+        return synthesize_rfd(plant, problem, settings, synthesize)
     Q, Ru = weight_matrices(plant, problem)
     if problem.method == Method.LQR:
-        return _synthesize_lqr(plant, problem, Q, Ru)
+        return synthesize_lqr(plant, problem, Q, Ru)
     if problem.locality is None:
         plant.require_connected("synthesis without a locality bound (every node may reach every other)")
     start = time.perf_counter()
@@ -109,27 +98,22 @@ def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | 
     # one breadth-first search serves the supports (radius rmax) and the column classes (rmax + 1); row u
     # holds the nodes a disturbance at u may reach (locality_graph "directed": along A's couplings)
     wide_hops = locality_hops(plant, problem.directed, rmax + 1 if np.isfinite(rmax) else None)
-    node_hops = _within(wide_hops, rmax)
+    node_hops = hops_within(wide_hops, rmax)
     ctx = ColumnContext.build(plant, problem, node_hops, Q, Ru)
     columns = np.arange(plant.n_states)
     coupled = couples_columns(problem)  # H-inf, L1, H2 + mu L1: one cvxpy problem (synthesis/objectives.py)
     triplets, status, solver, backend, notes, gamma = _solve(ctx, columns, plant, problem, settings, ext, wide_hops)
-    R, M = _assemble_maps(triplets, plant, problem.T)
+    R, M = maps_from_triplets(triplets, plant, problem.T)
     elapsed = time.perf_counter() - start
-    with np.errstate(all="ignore"):  # ill-scaled maps overflow here: reported below, never warned about
-        feas, delta = feasibility_residuals(plant, R, M, problem.fir)
-        h2 = _h2_cost(R, M, Q, Ru)
-    if not (np.isfinite(h2) and np.all(np.isfinite(feas))):
-        raise _numerical_failure(f"the H2 cost or the feasibility residual of the solved maps overflows float64",
-                                 plant, problem)
+    feas, delta, h2 = _checked_costs(plant, problem, R, M, Q, Ru)
     if coupled:
         notes.insert(0, objective_note(problem, objective_value(problem, R, M, Q, Ru, h2)))
     with np.errstate(all="ignore"):
         reference = lqr_reference(plant, Q, Ru, settings.lqr_reference)
     lqr = reference.cost
     pair_table = transposed(node_hops) if problem.directed else node_hops   # [receiver, source]
-    state_hops = _state_pairs(pair_table, plant.state_node, plant.state_node)
-    act_hops = _state_pairs(pair_table, plant.actuator_node, plant.state_node)
+    state_hops = state_pairs(pair_table, plant.state_node, plant.state_node)
+    act_hops = state_pairs(pair_table, plant.actuator_node, plant.state_node)
     if reference.method != "dense":
         notes.append(reference.note)
     if gamma is not None:
@@ -148,6 +132,33 @@ def synthesize(plant: Plant, problem: SynthesisProblem, settings: RunSettings | 
     )
 
 
+def _checked_arguments(plant, problem, settings, extra_constraints, extra_objective):
+    """(settings, Extensions) after synthesize's checks of its arguments (TypeError, InputError)."""
+    if not isinstance(plant, Plant):
+        raise TypeError(f"synthesize needs a Plant, got {type(plant).__name__}")
+    if not isinstance(problem, SynthesisProblem):
+        raise TypeError(f"synthesize needs a SynthesisProblem, got {type(problem).__name__}")
+    settings = RunSettings() if settings is None else settings
+    if not isinstance(settings, RunSettings):
+        raise TypeError(f"synthesize needs RunSettings (or None), got {type(settings).__name__}")
+    ext = check_extensions(extra_constraints, extra_objective, problem)
+    if problem.rfd_sensors is not None:
+        raise InputError("rfd_sensors chooses sensors under output feedback (feedback = \"output\"); state feedback "
+                         "reads every state: drop rfd_sensors, or use rfd to choose actuators")
+    return settings, ext
+
+
+def _checked_costs(plant, problem, R, M, Q, Ru):
+    """(feasibility residuals, Delta, H2 cost) of the solved maps; NumericalError when they overflow."""
+    with np.errstate(all="ignore"):  # ill-scaled maps overflow here: reported below, never warned about
+        feas, delta = feasibility_residuals(plant, R, M, problem.fir)
+        h2 = h2_cost(R, M, Q, Ru)
+    if not (np.isfinite(h2) and np.all(np.isfinite(feas))):
+        raise numerical_failure(f"the H2 cost or the feasibility residual of the solved maps overflows float64",
+                                plant, problem)
+    return feas, delta, h2
+
+
 def _solve(ctx, columns, plant, problem, settings, ext, wide_hops):
     """The maps' entries by the path the problem asks for: approximate localization's one cvxpy solve
     (approx_local.py), the monolithic cvxpy solve (a coupled objective, extension hooks, or solver
@@ -164,151 +175,7 @@ def _solve(ctx, columns, plant, problem, settings, ext, wide_hops):
     return triplets, status, "columnwise", backend, [note], None
 
 
-def _synthesize_lqr(plant: Plant, problem: SynthesisProblem, Q, Ru) -> ClosedLoopMaps:
-    if plant.n_states > 4000:
-        raise InputError(f"LQR needs a dense Riccati solve; {plant.n_states} states is too many for it "
-                         f"(O(n^3)); use method 'sls' with a locality bound instead")
-    start = time.perf_counter()
-    A, B = plant.dense_A(), plant.dense_B()
-    try:
-        K, X = lqr_gain(A, B, Q.toarray(), Ru.toarray())
-    except InfeasibleError as exc:
-        from mesocircuit.synthesis.diagnose import diagnose_unstabilizable
-
-        raise InfeasibleError(str(exc).split("\n")[0], diagnosis=diagnose_unstabilizable(plant, problem)) from None
-    T = problem.T
-    Acl = A + B @ K
-    R = [np.zeros_like(A)]
-    M = [np.zeros((B.shape[1], A.shape[0]))]
-    power = np.eye(A.shape[0])
-    for _ in range(1, T + 1):
-        R.append(power)
-        M.append(K @ power)
-        power = Acl @ power
-    Rs = tuple(sp.csr_array(r) for r in R)
-    Ms = tuple(sp.csr_array(m) for m in M)
-    feas, delta = feasibility_residuals(plant, Rs, Ms, fir=False)
-    node_hops = hop_table(plant.topology, None)
-    elapsed = time.perf_counter() - start
-    cost = float(np.trace(X))
-    return ClosedLoopMaps(
-        plant=plant, problem=problem, R=Rs, M=Ms,
-        state_hops=_state_pairs(node_hops, plant.state_node, plant.state_node, full=True),
-        actuator_hops=_state_pairs(node_hops, plant.actuator_node, plant.state_node, full=True),
-        radius=np.full(T + 1, np.inf), h2_cost=cost, lqr_cost=cost, feasibility_residual=feas,
-        residual=delta, K=K, solver="dare", status="optimal", solve_time=elapsed,
-        lqr_method="dare", lqr_note="the LQR cost itself (dense DARE)", notes=_lqr_notes(problem),
-    )
-
-
-def _lqr_notes(problem: SynthesisProblem) -> tuple[str, ...]:
-    """What LQR leaves out of a problem that states it (it is centralized, undelayed u(t) = K x(t))."""
-    rfd = () if problem.rfd is None else (f"LQR is centralized over every actuator: rfd = {problem.rfd:g} does not "
-                                          f"apply to it (method 'sls' or 'mdesign' chooses actuators)",)
-    if problem.sense_delay == 0:
-        return rfd
-    return rfd + (f"LQR is undelayed full-state feedback u(t) = K x(t): the sensing delay s = {problem.sense_delay} "
-            f"does not apply to it (method 'sls' or 'mdesign' designs for it)",)
-
-
-def _state_pairs(node_hops: sp.csr_array, row_nodes: np.ndarray, col_nodes: np.ndarray,
-                 full: bool = False) -> sp.csr_array:
-    """Hop table (hop + 1) lifted from node pairs to (state|actuator, state) pairs."""
-    table = sp.csr_array(node_hops[row_nodes][:, col_nodes])
-    if full:
-        # LQR: every pair is allowed; pairs in different components get hop 'inf' stored as a large value
-        dense = table.toarray()
-        dense[dense == 0] = np.iinfo(np.int32).max
-        table = sp.csr_array(dense)
-    table.sort_indices()
-    return table
-
-
-def _h2_cost(R, M, Q, Ru) -> float:
-    """sum_k ||Q^1/2 R(k)||_F^2 + ||Ru^1/2 M(k)||_F^2, all k at once (elements side by side)."""
-    total = 0.0
-    for elements, weight in ((R, Q), (M, Ru)):
-        stacked = sp.hstack(elements, format="csr")
-        if stacked.nnz:
-            total += float(stacked.multiply(weight @ stacked).sum())
-    return total
-
-
-def _assemble_maps(triplets, plant: Plant, T: int):
-    """Per-k CSR elements from (kind, k, row, col, value) triplets: one sort, then each element's
-    index arrays are slices (no per-element COO conversion)."""
-    kind, k, row, col, val = triplets
-    n, m = plant.n_states, plant.n_inputs
-    # one int64 key (element, row, col): a stable sort of it (timsort, on the runs the column solves
-    # leave) is many times faster than a lexsort over the four arrays
-    element = kind.astype(np.int64) * (T + 1) + k
-    key = (element * max(n, m) + row) * n + col
-    order = np.argsort(key, kind="stable")
-    element, row, col, val = element[order], row[order], col[order], val[order]
-    del key, order
-    bounds = np.searchsorted(element, np.arange(2 * (T + 1) + 1))
-    R, M = [], []
-    for which, rows, out in ((0, n, R), (1, m, M)):
-        for kk in range(T + 1):
-            s, e = bounds[which * (T + 1) + kk], bounds[which * (T + 1) + kk + 1]
-            indptr = np.searchsorted(row[s:e], np.arange(rows + 1)).astype(np.int32)
-            out.append(sp.csr_array((val[s:e], col[s:e].astype(np.int32), indptr), shape=(rows, n)))
-    return R, M
-
-
 # ---------------------------------------------------------------- column-wise (direct KKT)
-
-def _solve_chunk(ctx: ColumnContext, columns: np.ndarray):
-    """Solve a batch of columns; return (kind, k, row, col, value) triplets. Runs in workers."""
-    return solve_columns(ctx, columns)
-
-
-def _solve_task(ctx: ColumnContext, chunks: list[np.ndarray]) -> list:
-    """Several chunks in one worker call: their triplets, in order."""
-    return [_solve_chunk(ctx, c) for c in chunks]
-
-
-def _tasks(chunks: list[np.ndarray], count: int) -> list[list[np.ndarray]]:
-    """`chunks` cut into at most `count` consecutive runs of about equal numbers of columns."""
-    sizes = np.cumsum([c.size for c in chunks])
-    cut = np.searchsorted(sizes, sizes[-1] * np.arange(1, count) / count, side="right")
-    edges = unique(np.r_[0, cut, len(chunks)])
-    return [chunks[a:b] for a, b in zip(edges[:-1], edges[1:]) if b > a]
-
-
-def _chunks(columns: np.ndarray, workers: int) -> list[np.ndarray]:
-    size = max(16, math.ceil(columns.size / max(1, workers * 8)))
-    return [columns[i:i + size] for i in range(0, columns.size, size)]
-
-
-# the first serial chunk is cut to this many columns, so that the progress estimate comes early
-PROBE_COLUMNS = 16
-
-
-def _with_probe(chunks: list[np.ndarray]) -> list[np.ndarray]:
-    """`chunks` with the first one split after PROBE_COLUMNS columns (the same columns, in the same order)."""
-    if not chunks or chunks[0].size <= 2 * PROBE_COLUMNS:
-        return chunks
-    return [chunks[0][:PROBE_COLUMNS], chunks[0][PROBE_COLUMNS:], *chunks[1:]]
-
-
-def _progress(settings: RunSettings, total: int, label: str):
-    """Columns solved, with the time left (a bar on a terminal, a line every few seconds elsewhere;
-    mesocircuit/core/progress.py); nothing when quiet."""
-    from mesocircuit.core.progress import Progress
-
-    return Progress(total, label, "columns", quiet=settings.quiet)
-
-
-def _within(table: sp.csr_array, radius: float) -> sp.csr_array:
-    """The part of a hop table (hop + 1 stored) with hop <= radius."""
-    if not np.isfinite(radius):
-        return table
-    out = table.copy()
-    out.data = np.where(out.data - 1 <= radius, out.data, 0).astype(out.data.dtype)
-    out.eliminate_zeros()
-    return out
-
 
 def _solve_columnwise(ctx, columns, plant, problem, settings, wide_hops):
     from mesocircuit.synthesis.reweighted import shares_one_problem, solve_shared_columns
@@ -317,13 +184,13 @@ def _solve_columnwise(ctx, columns, plant, problem, settings, wide_hops):
         from mesocircuit.core.threads import one_blas_thread
 
         try:
-            with _progress(settings, columns.size, "synthesis") as bar, one_blas_thread():
+            with column_progress(settings, columns.size, "synthesis") as bar, one_blas_thread():
                 triplets = solve_shared_columns(ctx, plant.n_states)
                 bar.advance(columns.size)
         except ColumnInfeasible as exc:
             raise _diagnose_infeasible(plant, problem, exc.column, exc.residual) from None
         except ColumnNumericalFailure as exc:
-            raise _numerical_failure(str(exc), plant, problem, exc.column) from None
+            raise numerical_failure(str(exc), plant, problem, exc.column) from None
         return triplets, "optimal", "serial", (f"column-wise: every one of the {columns.size} columns has the same "
                                                f"local problem (no locality): one sparse KKT factorization serves all")
     if settings.share_identical and not problem.directed:   # classes and batches assume symmetric balls
@@ -341,73 +208,22 @@ def _solve_columnwise(ctx, columns, plant, problem, settings, wide_hops):
             work = reps.size * float(ctx.layout.ball.shape[1]) ** 3 * ctx.T
             n_jobs = -1 if work >= AUTO_PARALLEL_BATCHED_WORK else 1
     workers, clamped = worker_count(n_jobs, reps.size)  # at most the cores and the columns to solve
-    chunks = _chunks(reps, workers) if ctx.layout is None else plan_batches(ctx.layout, reps, ctx.T)
+    chunks = column_chunks(reps, workers) if ctx.layout is None else plan_batches(ctx.layout, reps, ctx.T)
     if len(chunks) < workers:
         workers, clamped = worker_count(n_jobs, len(chunks))
-    results = []
     try:
-        with _progress(settings, reps.size, "synthesis") as bar:
-            if settings.scheduler is not None:
-                mode = "dask"
-                results = _run_dask(settings.scheduler, ctx, chunks, bar)
-            elif workers > 1 and len(chunks) > 1:
-                from mesocircuit.core.workers import parallel_map
-
-                mode = f"joblib[{workers}]"
-                # a few tasks per worker, each a run of batches: the context (plant, weights, ball
-                # layout) is pickled once per task, not once per batch of ~2000 columns. The loky
-                # workers die with this process (a killed compile leaves none running).
-                tasks = _tasks(chunks, 4 * workers)
-                for task, res in zip(tasks, parallel_map(_solve_task, [(ctx, task) for task in tasks],
-                                                         min(workers, len(tasks)))):
-                    results.extend(res)
-                    bar.advance(sum(c.size for c in task))
-            else:
-                mode = "serial"
-                for chunk in (_with_probe(chunks) if ctx.layout is None else chunks):
-                    results.append(_solve_chunk(ctx, chunk))
-                    bar.advance(chunk.size)
+        with column_progress(settings, reps.size, "synthesis") as bar:
+            results, mode = solve_chunks(ctx, chunks, settings, workers, bar)
     except ColumnInfeasible as exc:
         raise _diagnose_infeasible(plant, problem, exc.column, exc.residual) from None
     except ColumnNumericalFailure as exc:
-        raise _numerical_failure(str(exc), plant, problem, exc.column) from None
-    triplets = _concat(results)
+        raise numerical_failure(str(exc), plant, problem, exc.column) from None
+    triplets = concat_triplets(results)
     if classes.n_classes < columns.size:
         triplets = expand_representatives(classes, plant, reps, triplets)
     note = (f"column-wise: {classes.n_classes} distinct local problem(s) solved for {columns.size} columns "
             f"(columns with identical neighbourhoods share one solve)" + (f"; {clamped}" if clamped else ""))
     return triplets, "optimal", mode, note
-
-
-def _run_dask(address: str, ctx, chunks, bar):
-    try:
-        from dask.distributed import Client, as_completed
-    except ImportError as exc:  # pragma: no cover - dask is a dependency
-        raise InputError(f"a Dask scheduler was given but dask.distributed is unavailable: {exc}") from None
-    try:
-        client = Client(address, timeout="10s", set_as_default=False)
-    except (OSError, TimeoutError) as exc:
-        raise InputError(f"cannot reach the Dask scheduler at {address} ({exc}); start one with "
-                         f"'dask scheduler' or drop --scheduler to run locally") from None
-    try:
-        shared = client.scatter(ctx, broadcast=True)
-        futures = client.map(_solve_chunk, [shared] * len(chunks), chunks, pure=False)
-        index = {f.key: i for i, f in enumerate(futures)}
-        results = [None] * len(chunks)
-        for fut in as_completed(futures, loop=client.loop):  # this client is not the default one
-            try:
-                results[index[fut.key]] = fut.result()
-            except (ColumnInfeasible, ColumnNumericalFailure):
-                raise
-            bar.advance(chunks[index[fut.key]].size)
-        return results
-    finally:
-        client.close()
-
-
-def _concat(results):
-    parts = list(zip(*results))
-    return tuple(np.concatenate(p) for p in parts)
 
 
 # ---------------------------------------------------------------- monolithic (cvxpy + Clarabel)
@@ -468,8 +284,8 @@ def _solve_monolithic(ctx, columns, plant, problem, settings, ext: Extensions = 
                 fix = np.linalg.lstsq(col.C, col.C @ zc - col.b, rcond=None)[0]
                 zc = zc - fix
                 if not np.all(np.isfinite(zc)):
-                    raise _numerical_failure(f"column {col.column}: the cvxpy solution overflows float64", plant,
-                                             problem)
+                    raise numerical_failure(f"column {col.column}: the cvxpy solution overflows float64", plant,
+                                            problem)
                 misses = np.abs(col.C @ zc - col.b).max(initial=0.0) > feasibility_tolerance(col.C, col.b, zc)
                 if misses or status != cp.OPTIMAL:
                     # a missed polish or an inaccurate solve is no verdict: the column solver's (the one rule) decides
@@ -478,14 +294,14 @@ def _solve_monolithic(ctx, columns, plant, problem, settings, ext: Extensions = 
                     except ColumnInfeasible:
                         raise _diagnose_infeasible(plant, problem, col.column, float("nan")) from None
                     except ColumnNumericalFailure as exc:
-                        raise _numerical_failure(str(exc), plant, problem, col.column) from None
+                        raise numerical_failure(str(exc), plant, problem, col.column) from None
                     if not misses:
                         values.append(zc)
                         continue
                     if couples_columns(problem):
-                        raise _numerical_failure(f"column {col.column}: the cvxpy/Clarabel point misses the "
-                                                 f"constraints beyond round-off although the column is feasible",
-                                                 plant, problem, col.column)
+                        raise numerical_failure(f"column {col.column}: the cvxpy/Clarabel point misses the "
+                                                f"constraints beyond round-off although the column is feasible",
+                                                plant, problem, col.column)
                     notes.append(f"column {col.column}: cvxpy/Clarabel's point missed the constraints; the exact "
                                  f"column-wise optimum replaced it")
                     zc = exact
@@ -503,38 +319,8 @@ def _worst_column(locals_, plant, problem) -> int:
         except ColumnInfeasible:
             return col.column
         except ColumnNumericalFailure as exc:
-            raise _numerical_failure(str(exc), plant, problem, exc.column) from None
+            raise numerical_failure(str(exc), plant, problem, exc.column) from None
     return locals_[0].column
-
-
-def _numerical_failure(detail: str, plant: Plant | None = None, problem: SynthesisProblem | None = None,
-                       column: int | None = None) -> NumericalError:
-    """A column or the maps left float64, or float64 could not decide a column: no verdict on feasibility.
-    Rescaling is advised only when the data is badly scaled (scale.scale_trouble); the relaxations offered
-    are those re-solved and checked to work (diagnose.numerical_remedies) when the failing column is known."""
-    from mesocircuit.synthesis.scale import scale_trouble
-
-    text = f"numerical failure, not an infeasibility: {detail}"
-    if plant is None or problem is None:
-        return NumericalError(text + "; rescale A, B, Q and R_u to moderate magnitudes, or shorten the horizon")
-    Q, Ru = weight_matrices(plant, problem)
-    trouble = scale_trouble(plant.A, plant.B, Q, Ru, problem.T)
-    if trouble:
-        text += (f"; the data is ill-scaled for float64 ({trouble}): rescale A, B, Q and R_u to moderate "
-                 f"magnitudes, or shorten the horizon")
-    else:
-        text += ("; the plant and the weights are well scaled (rescaling would not help): the constraints of this "
-                 "problem are nearly dependent in float64")
-    tried = ()
-    if column is not None and problem.method != Method.LQR:
-        from mesocircuit.synthesis.diagnose import numerical_remedies
-
-        tried = numerical_remedies(plant, problem, int(column))
-    works = [r for r in tried if r.feasible]
-    remedy = ", or ".join(f"{r.label} (checked: solves, {r.detail})" for r in works)
-    if tried and not works:
-        text += "; no single relaxation that was tried solves it (" + ", ".join(r.label for r in tried[:8]) + ")"
-    return NumericalError(text, remedy=remedy, tried=tried)
 
 
 # ---------------------------------------------------------------- infeasibility diagnosis
@@ -549,7 +335,7 @@ def _diagnose_infeasible(plant: Plant, problem: SynthesisProblem, column: int, r
         diagnosis = diagnose(plant, problem, column,
                              solved_remedies=lambda p, q: approx_remedy(p, q, synthesize=synthesize))
     except ColumnNumericalFailure as exc:
-        return _numerical_failure(str(exc), plant, problem, exc.column)
+        return numerical_failure(str(exc), plant, problem, exc.column)
     node = int(plant.state_node[column])
     res = "" if not np.isfinite(residual) else f"; constraint residual {residual:.3g}"
     if diagnosis.cause == "sense_delay":

@@ -10,7 +10,7 @@ import pytest
 
 from mesocircuit.synthesis import SynthesisProblem, grid
 from mesocircuit.synthesis.lqr import lqr_gain
-from mesocircuit.synthesis.solve import weight_matrices
+from mesocircuit.synthesis.weights import weight_matrices
 
 
 def test_periodic_flag_gives_a_torus_whose_normalized_cost_is_in_the_json(tmp_path):

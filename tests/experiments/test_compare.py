@@ -19,7 +19,7 @@ from mesocircuit.cli import main
 from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.experiments.compare import COMPARE_SCHEMA, ROW_KEYS, compare
 from mesocircuit.spec import load_spec
-from mesocircuit.synthesis.solve import weight_matrices
+from mesocircuit.synthesis.weights import weight_matrices
 
 from tests.conftest import PAPER_SPEC
 

@@ -82,7 +82,7 @@ def test_the_implemented_h2_is_the_closed_loops_h2_norm(even_sensed_d3):
     from mesocircuit.realizations.compile import compile_maps
     from mesocircuit.realizations.output_feedback import REALIZATION, outfb_statespace
     from mesocircuit.synthesis.outfb import measurement, synthesize_output_feedback
-    from mesocircuit.synthesis.solve import weight_matrices
+    from mesocircuit.synthesis.weights import weight_matrices
 
     spec = load_spec(PAPER_SPEC).with_overrides(locality=3)
     plant = spec.plant

@@ -8,14 +8,15 @@ from mesocircuit.synthesis import SynthesisProblem, chain, grid, ring, synthesiz
 from mesocircuit.synthesis.batched import batched_context, plan_batches, solve_batch, solve_columns_one_by_one
 from mesocircuit.synthesis.columns import ColumnContext
 from mesocircuit.synthesis.plant import Plant, hop_table
-from mesocircuit.synthesis.solve import _within, weight_matrices
+from mesocircuit.synthesis.plant import hops_within
+from mesocircuit.synthesis.weights import weight_matrices
 
 
 def _context(plant, problem):
     Q, Ru = weight_matrices(plant, problem)
     radius = problem.radius(np.arange(problem.T + 1))
     wide = hop_table(plant.topology, radius.max() + 1)
-    return ColumnContext.build(plant, problem, _within(wide, radius.max()), Q, Ru), wide
+    return ColumnContext.build(plant, problem, hops_within(wide, radius.max()), Q, Ru), wide
 
 
 def _dense(triplets, plant, T):

@@ -11,7 +11,7 @@ from mesocircuit.synthesis import SynthesisProblem, grid, ring, synthesize
 from mesocircuit.synthesis.classes import column_classes
 from mesocircuit.synthesis.plant import hop_table
 from mesocircuit.synthesis.problem import RunSettings
-from mesocircuit.synthesis.solve import weight_matrices
+from mesocircuit.synthesis.weights import weight_matrices
 
 PROBLEM = SynthesisProblem(locality=2, comm_speed=1, horizon=12)
 

@@ -7,7 +7,7 @@ import pytest
 from mesocircuit.core.errors import InputError
 from mesocircuit.synthesis import SynthesisProblem, chain, grid, ring
 from mesocircuit.synthesis.classes import column_classes
-from mesocircuit.synthesis.solve import weight_matrices
+from mesocircuit.synthesis.weights import weight_matrices
 
 
 @pytest.mark.parametrize("build", [lambda **kw: ring(30, **kw), lambda **kw: chain(20, **kw),

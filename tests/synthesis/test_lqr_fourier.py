@@ -8,7 +8,7 @@ import pytest
 from mesocircuit.synthesis import SynthesisProblem, grid, ring, synthesize
 from mesocircuit.synthesis.lqr import lqr_gain
 from mesocircuit.synthesis.lqr_fourier import cyclic_shift, fourier_lqr_cost, lqr_reference
-from mesocircuit.synthesis.solve import weight_matrices
+from mesocircuit.synthesis.weights import weight_matrices
 
 
 def _weights(plant, **kw):

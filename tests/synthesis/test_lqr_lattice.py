@@ -11,7 +11,7 @@ from mesocircuit.spec import spec_from_options
 from mesocircuit.synthesis import SynthesisProblem, from_graph, grid, ring, synthesize
 from mesocircuit.synthesis.lqr import lqr_gain
 from mesocircuit.synthesis.lqr_fourier import fourier_lqr_cost, lqr_reference
-from mesocircuit.synthesis.solve import weight_matrices
+from mesocircuit.synthesis.weights import weight_matrices
 from mesocircuit.synthesis.swing import swing_plant
 from mesocircuit.linalg.symmetry import NodeLattice, cyclic_shift, node_symmetry
 

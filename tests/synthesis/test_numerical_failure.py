@@ -17,7 +17,8 @@ from mesocircuit.synthesis import RunSettings, SynthesisProblem, ring, synthesiz
 from mesocircuit.synthesis.columns import ColumnContext, assemble_column
 from mesocircuit.synthesis.plant import hop_table
 from mesocircuit.synthesis.scale import scale_trouble
-from mesocircuit.synthesis.solve import _within, weight_matrices
+from mesocircuit.synthesis.plant import hops_within
+from mesocircuit.synthesis.weights import weight_matrices
 
 CART = dict(locality=2, comm_speed=1, input_weight=1.0)
 
@@ -25,7 +26,7 @@ CART = dict(locality=2, comm_speed=1, input_weight=1.0)
 def _column(plant, problem, j):
     Q, Ru = weight_matrices(plant, problem)
     radius = problem.radius(np.arange(problem.T + 1))
-    hops = _within(hop_table(plant.topology, radius.max() + 1), radius.max())
+    hops = hops_within(hop_table(plant.topology, radius.max() + 1), radius.max())
     return assemble_column(ColumnContext.build(plant, problem, hops, Q, Ru), j)
 
 

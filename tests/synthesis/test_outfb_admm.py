@@ -15,7 +15,7 @@ from mesocircuit.synthesis import Plant, SynthesisProblem, ring
 from mesocircuit.synthesis.outfb import dispatch
 from mesocircuit.synthesis.outfb.admm import STOPPING_RULE, solve_admm
 from mesocircuit.synthesis.outfb import Measurement, assemble, measurement, supports, synthesize_output_feedback
-from mesocircuit.synthesis.solve import weight_matrices
+from mesocircuit.synthesis.weights import weight_matrices
 from mesocircuit.synthesis.swing import swing_plant
 
 REL = 1e-6   # the bar: the scalable answer equals the exact path to 1e-6 relative

@@ -10,7 +10,7 @@ import pytest
 from mesocircuit.synthesis import SynthesisProblem, ring
 from mesocircuit.synthesis.outfb.reference import centralized_h2, fourier_centralized_h2
 from mesocircuit.synthesis.outfb import measurement, synthesize_output_feedback
-from mesocircuit.synthesis.solve import weight_matrices
+from mesocircuit.synthesis.weights import weight_matrices
 
 PROBLEM = SynthesisProblem(horizon=20, locality=2, comm_speed=1, act_delay=0, fir=False, input_weight=1e-6)
 

@@ -19,7 +19,8 @@ from mesocircuit.core.errors import InfeasibleError, SolverError
 from mesocircuit.synthesis import Plant, RunSettings, SynthesisProblem, ring, synthesize
 from mesocircuit.synthesis.columns import ColumnContext, assemble_column
 from mesocircuit.synthesis.plant import hop_table
-from mesocircuit.synthesis.solve import _within, weight_matrices
+from mesocircuit.synthesis.plant import hops_within
+from mesocircuit.synthesis.weights import weight_matrices
 from mesocircuit.synthesis.swing import swing_plant
 
 
@@ -68,7 +69,7 @@ def _dense_reference_cost(plant, problem) -> float:
     constraints and a least-squares solve of the reduced system."""
     Q, Ru = weight_matrices(plant, problem)
     radius = problem.radius(np.arange(problem.T + 1))
-    ctx = ColumnContext.build(plant, problem, _within(hop_table(plant.topology, radius.max() + 1), radius.max()),
+    ctx = ColumnContext.build(plant, problem, hops_within(hop_table(plant.topology, radius.max() + 1), radius.max()),
                               Q, Ru)
     total = 0.0
     for j in range(plant.n_states):
