@@ -25,7 +25,7 @@ def peak_rss_mib() -> float:
 def _whole(nodes: int, jitter: float) -> dict:
     code = f"""
 import time, json, resource
-from mesocircuit.synthesis.plant import ring
+from mesocircuit.synthesis.families import ring
 from mesocircuit.synthesis.problem import SynthesisProblem
 from mesocircuit.synthesis import synthesize
 from mesocircuit.realizations.compile import compile_maps
@@ -57,7 +57,7 @@ def main(argv=None) -> int:
     from dask.distributed import Client, LocalCluster
 
     from mesocircuit.partition.run import partitioned_compile
-    from mesocircuit.synthesis.plant import ring
+    from mesocircuit.synthesis.families import ring
     from mesocircuit.synthesis.problem import SynthesisProblem
 
     problem = SynthesisProblem(locality=2, comm_speed=1.0, horizon=20)

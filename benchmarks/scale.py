@@ -76,8 +76,7 @@ def per_column_times(n, sample):
     from mesocircuit.synthesis import SynthesisProblem, ring
     from mesocircuit.synthesis.batched import batched_context, plan_batches, solve_batch, solve_columns_one_by_one
     from mesocircuit.synthesis.columns import ColumnContext
-    from mesocircuit.synthesis.plant import hop_table
-    from mesocircuit.synthesis.plant import hops_within
+    from mesocircuit.synthesis.hops import hop_table, hops_within
     from mesocircuit.synthesis.weights import weight_matrices
 
     plant = ring(n, jitter=0.1, seed=0)

@@ -19,7 +19,8 @@ import numpy as np
 from mesocircuit.io.bounded_read import read_bounded
 from mesocircuit.core.display import display_path, excerpt
 from mesocircuit.core.errors import InputError
-from mesocircuit.synthesis.plant import Plant, from_graph
+from mesocircuit.synthesis.families import from_graph
+from mesocircuit.synthesis.plant import Plant
 
 __all__ = ["load_edge_graph", "plant_from_edge_file", "MAX_GRAPH_NODES", "MAX_EDGE_LIST_BYTES", "MAX_MARKUP_BYTES"]
 

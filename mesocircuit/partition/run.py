@@ -97,7 +97,7 @@ def shared_context(plant, problem, partitions: int, tol: float, realization: str
     from mesocircuit.synthesis.batched import batched_context
     from mesocircuit.synthesis.classes import column_classes
     from mesocircuit.synthesis.columns import ColumnContext
-    from mesocircuit.synthesis.plant import locality_hops
+    from mesocircuit.synthesis.hops import locality_hops
     from mesocircuit.synthesis.weights import weight_matrices
 
     if problem.method not in (Method.SLS, Method.MDESIGN):

@@ -29,7 +29,8 @@ from mesocircuit.realizations import realization_for
 from mesocircuit.synthesis.batched import plan_batches, solve_columns
 from mesocircuit.synthesis.classes import ColumnClasses
 from mesocircuit.synthesis.maps import ClosedLoopMaps
-from mesocircuit.synthesis.plant import Plant, locality_hops, transposed
+from mesocircuit.synthesis.hops import locality_hops, transposed
+from mesocircuit.synthesis.plant import Plant
 
 __all__ = ["Shared", "LocalPart", "solve_task", "plan_solve", "solve_tasks_of", "part_cost", "local_part", "local_max_gain", "compile_part", "halo_parts", "halo_graph"]
 

@@ -166,7 +166,7 @@ def lower_output_feedback(b: GraphBuilder, maps, gains: Gains, plant_block: bool
     plant, meas = maps.plant, maps.measurement
     n, m, p = plant.n_states, plant.n_inputs, meas.n_sensors
     sn, an, qn = plant.state_node, plant.actuator_node, meas.sensor_node
-    from mesocircuit.synthesis.plant import receiver_hops
+    from mesocircuit.synthesis.hops import receiver_hops
     from mesocircuit.synthesis.problem import comm_latency
 
     problem = maps.problem

@@ -20,7 +20,8 @@ from mesocircuit.core.errors import InputError, SizeError
 from mesocircuit.graph.meta import MAX_STEPS
 from mesocircuit.core.memory import available_memory, cgroup_headroom  # noqa: F401 - public here too
 from mesocircuit.core.methods import Method
-from mesocircuit.synthesis.plant import Plant, hop_table
+from mesocircuit.synthesis.hops import hop_table
+from mesocircuit.synthesis.plant import Plant
 from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem, worker_count
 
 __all__ = ["SizeEstimate", "estimate_size", "check_size", "check_size_before_building", "shape_balls", "SHAPE_KINDS",

@@ -15,10 +15,10 @@ import networkx as nx
 
 from mesocircuit.spec.values import INT_LIMIT, KeyProblem, show
 from mesocircuit.synthesis.scale import ENTRY_MAX
-from mesocircuit.synthesis.plant import Plant, chain, edge_weights, from_graph, grid, parse_actuated, ring
+from mesocircuit.synthesis.families import chain, edge_weights, from_graph, grid, ring
+from mesocircuit.synthesis.plant import Plant, parse_actuated
 # the library's own checks of a node count and a spectral radius (the messages a Python user gets too)
-from mesocircuit.synthesis.plant import _check_count as check_count, _check_jitter as check_jitter
-from mesocircuit.synthesis.plant import _check_radius as check_radius
+from mesocircuit.synthesis.families import check_count, check_jitter, check_radius
 
 __all__ = ["BUILDERS", "MAX_NODES", "build_plant"]
 

@@ -281,7 +281,7 @@ def _unknowns(plant, problem) -> int:
     """An upper bound on the approximate problem's unknowns from the supports alone (no assembly): per
     column, T + 1 steps of the states and actuators within r_max + 1 hops, the states twice (map entries
     and Delta rows)."""
-    from mesocircuit.synthesis.plant import locality_hops
+    from mesocircuit.synthesis.hops import locality_hops
 
     rmax = float(problem.radius(np.arange(problem.T + 1)).max())
     near = locality_hops(plant, problem.directed, None if not np.isfinite(rmax) else int(rmax) + 1)

@@ -20,7 +20,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.core.arrays import unique
-from mesocircuit.synthesis.plant import Plant, hop_table
+from mesocircuit.synthesis.hops import hop_table
+from mesocircuit.synthesis.plant import Plant
 
 __all__ = ["ColumnClasses", "column_classes", "expand_solutions", "expand_representatives"]
 

@@ -123,9 +123,9 @@ class Diagnosis(RemedyText):
 
 def _adjacency(plant: Plant, directed: bool = False) -> sp.csr_array:
     """The node graph locality counts hops on: the topology, or the plant's couplings u -> v (directed)."""
-    from mesocircuit.synthesis.plant import _node_adjacency, coupling_adjacency
+    from mesocircuit.synthesis.hops import coupling_adjacency, node_adjacency
 
-    return (coupling_adjacency(plant) if directed else _node_adjacency(plant.topology)).astype(float)
+    return (coupling_adjacency(plant) if directed else node_adjacency(plant.topology)).astype(float)
 
 
 def _local_hops(plant: Plant, nodes: np.ndarray, radius: float, directed: bool = False) -> sp.csr_array:
@@ -175,7 +175,7 @@ def infeasible_columns(plant: Plant, problem: SynthesisProblem, columns, first_o
 def _representatives(plant: Plant, problem: SynthesisProblem) -> np.ndarray:
     """Columns standing for every distinct local problem (all columns when classes do not apply)."""
     from mesocircuit.synthesis.classes import column_classes
-    from mesocircuit.synthesis.plant import hop_table
+    from mesocircuit.synthesis.hops import hop_table
     from mesocircuit.synthesis.weights import weight_matrices
 
     rmax = float(problem.radius(np.arange(problem.T + 1)).max())
@@ -396,10 +396,10 @@ def plant_speed(plant: Plant) -> int:
         return 1
     from scipy.sparse.csgraph import shortest_path
 
-    from mesocircuit.synthesis.plant import _node_adjacency
+    from mesocircuit.synthesis.hops import node_adjacency
 
     src = unique(pairs[:, 0])
-    dist = shortest_path(_node_adjacency(plant.topology).astype(float), unweighted=True, indices=src)
+    dist = shortest_path(node_adjacency(plant.topology).astype(float), unweighted=True, indices=src)
     hops = dist[np.searchsorted(src, pairs[:, 0]), pairs[:, 1]]
     return int(hops[np.isfinite(hops)].max(initial=1))
 

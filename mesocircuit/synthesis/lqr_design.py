@@ -11,7 +11,8 @@ import scipy.sparse as sp
 from mesocircuit.core.errors import InfeasibleError, InputError
 from mesocircuit.synthesis.lqr import lqr_gain
 from mesocircuit.synthesis.maps import ClosedLoopMaps, feasibility_residuals
-from mesocircuit.synthesis.plant import Plant, hop_table, state_pairs
+from mesocircuit.synthesis.hops import hop_table, state_pairs
+from mesocircuit.synthesis.plant import Plant
 from mesocircuit.synthesis.problem import SynthesisProblem
 
 __all__ = ["synthesize_lqr"]

@@ -9,7 +9,8 @@ import scipy.sparse as sp
 
 from mesocircuit.core.errors import InputError
 from mesocircuit.core.methods import Method
-from mesocircuit.synthesis.plant import Plant, hop_table, receiver_hops
+from mesocircuit.synthesis.hops import hop_table, receiver_hops
+from mesocircuit.synthesis.plant import Plant
 from mesocircuit.synthesis.problem import SynthesisProblem, comm_latency
 
 __all__ = ["ClosedLoopMaps", "feasibility_residuals", "h2_cost", "maps_from_triplets"]

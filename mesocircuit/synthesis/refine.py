@@ -31,7 +31,7 @@ import scipy.sparse as sp
 from mesocircuit.core.errors import InputError, SolverError
 from mesocircuit.core.methods import Method
 from mesocircuit.synthesis.maps import ClosedLoopMaps, feasibility_residuals
-from mesocircuit.synthesis.plant import hop_table
+from mesocircuit.synthesis.hops import hop_table
 from mesocircuit.synthesis.refine_equation import Unknowns, compress_equation, controller_equation, free_entries, phi_map
 from mesocircuit.synthesis.weights import weight_matrices
 

@@ -242,7 +242,7 @@ def _exact_is_faster(plant: Plant, problem: SynthesisProblem) -> bool:
     converged in AUTO_PROBE_ITERATIONS; else the reweighted solves, whose
     iterations are cheap where they share one factorization (no locality) and which scale linearly in n where
     the monolithic solve does not (benchmarks/rfd_scale.py)."""
-    from mesocircuit.synthesis.plant import hops_within, locality_hops
+    from mesocircuit.synthesis.hops import hops_within, locality_hops
 
     rmax = float(problem.radius(np.arange(problem.T + 1)).max())
     if not np.isfinite(rmax):
@@ -259,7 +259,7 @@ def _penalized_irls(plant, problem, Ru, lam, full, settings, budget: int = MAX_I
     extrapolated point is kept only when it lowers the penalized objective, else the plain step is taken):
     (row norms, M(1) row norms, H2, iterations, converged)."""
     from mesocircuit.synthesis.maps import h2_cost, maps_from_triplets
-    from mesocircuit.synthesis.plant import hops_within, locality_hops
+    from mesocircuit.synthesis.hops import hops_within, locality_hops
 
     m = plant.n_inputs
     Q, _ = weight_matrices(plant, problem)
@@ -397,7 +397,7 @@ def _penalized_cvxpy(plant: Plant, problem: SynthesisProblem, lam: float):
     from mesocircuit.core.errors import SolverError
     from mesocircuit.synthesis.columns import ColumnContext, assemble_column
     from mesocircuit.synthesis.objectives import cvxpy_objective, monolithic_tolerance
-    from mesocircuit.synthesis.plant import hops_within, locality_hops
+    from mesocircuit.synthesis.hops import hops_within, locality_hops
 
     Q, Ru = weight_matrices(plant, problem)
     rmax = problem.radius(np.arange(problem.T + 1)).max()

@@ -23,7 +23,8 @@ from mesocircuit.synthesis.lqr_fourier import lqr_reference
 from mesocircuit.synthesis.maps import ClosedLoopMaps, feasibility_residuals, h2_cost, maps_from_triplets
 from mesocircuit.synthesis.objectives import (check_monolithic, couples_columns, cvxpy_objective,
                                               monolithic_tolerance, objective_note, objective_value)
-from mesocircuit.synthesis.plant import Plant, hops_within, locality_hops, state_pairs, transposed
+from mesocircuit.synthesis.hops import hops_within, locality_hops, state_pairs, transposed
+from mesocircuit.synthesis.plant import Plant
 from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem, worker_count
 from mesocircuit.synthesis.weights import weight_matrices
 from mesocircuit.synthesis.workload import AUTO_PARALLEL_BATCHED_WORK, AUTO_PARALLEL_COLUMNS

@@ -18,7 +18,8 @@ from mesocircuit.partition import shards
 from mesocircuit.partition.run import partitioned_compile
 from mesocircuit.partition.whole import partitioned_loops, shard_graph
 from mesocircuit.synthesis import synthesize
-from mesocircuit.synthesis.plant import Plant, chain, grid, ring
+from mesocircuit.synthesis.families import chain, grid, ring
+from mesocircuit.synthesis.plant import Plant
 from mesocircuit.synthesis.problem import SynthesisProblem
 
 PROBLEM = SynthesisProblem(locality=2, comm_speed=1.0, horizon=20)

@@ -7,8 +7,8 @@ import pytest
 from mesocircuit.synthesis import SynthesisProblem, chain, grid, ring, synthesize
 from mesocircuit.synthesis.batched import batched_context, plan_batches, solve_batch, solve_columns_one_by_one
 from mesocircuit.synthesis.columns import ColumnContext
-from mesocircuit.synthesis.plant import Plant, hop_table
-from mesocircuit.synthesis.plant import hops_within
+from mesocircuit.synthesis.hops import hop_table, hops_within
+from mesocircuit.synthesis.plant import Plant
 from mesocircuit.synthesis.weights import weight_matrices
 
 

@@ -24,7 +24,8 @@ from mesocircuit.spec.schema import SCHEDULER_ENV as SCHEMA_SCHEDULER_ENV
 from mesocircuit.spec.values import Address
 from mesocircuit.synthesis import RunSettings, SynthesisProblem
 from mesocircuit.synthesis import problem as problem_module
-from mesocircuit.synthesis.plant import hop_table, ring
+from mesocircuit.synthesis.families import ring
+from mesocircuit.synthesis.hops import hop_table
 from mesocircuit.synthesis.problem import MAX_HOPS, SCHEDULER_ENV, comm_latency, worker_count
 from mesocircuit.synthesis.scale import ENTRY_MAX, GROWTH_MAX, WEIGHT_RANGE, check_growth, max_horizon_for
 

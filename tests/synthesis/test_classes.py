@@ -9,7 +9,7 @@ import pytest
 import mesocircuit.synthesis.classes as classes_module
 from mesocircuit.synthesis import SynthesisProblem, grid, ring, synthesize
 from mesocircuit.synthesis.classes import column_classes
-from mesocircuit.synthesis.plant import hop_table
+from mesocircuit.synthesis.hops import hop_table
 from mesocircuit.synthesis.problem import RunSettings
 from mesocircuit.synthesis.weights import weight_matrices
 

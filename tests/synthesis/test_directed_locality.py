@@ -162,7 +162,7 @@ def test_the_other_peer_comparisons_hold_for_both_settings(name):
     # the scope of every other "equal to SLSpy" claim: those plants' couplings are symmetric, so the directed
     # hops equal the undirected ones and the claims hold for either locality_graph; only a plant whose pattern
     # is not symmetric (the directed chain above) tells the two apart
-    from mesocircuit.synthesis.plant import hop_table, locality_hops
+    from mesocircuit.synthesis.hops import hop_table, locality_hops
 
     stored = np.load(ROOT / "tests" / "data" / f"{name}.npz")
     A = stored["A"]

@@ -15,9 +15,8 @@ from _cart_chain import DT, cart_chain, cart_chain_matrices
 from mesocircuit.core.errors import InfeasibleError, NumericalError
 from mesocircuit.synthesis import RunSettings, SynthesisProblem, ring, synthesize
 from mesocircuit.synthesis.columns import ColumnContext, assemble_column
-from mesocircuit.synthesis.plant import hop_table
+from mesocircuit.synthesis.hops import hop_table, hops_within
 from mesocircuit.synthesis.scale import scale_trouble
-from mesocircuit.synthesis.plant import hops_within
 from mesocircuit.synthesis.weights import weight_matrices
 
 CART = dict(locality=2, comm_speed=1, input_weight=1.0)

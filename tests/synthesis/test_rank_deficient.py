@@ -18,8 +18,7 @@ from _budget import budget
 from mesocircuit.core.errors import InfeasibleError, SolverError
 from mesocircuit.synthesis import Plant, RunSettings, SynthesisProblem, ring, synthesize
 from mesocircuit.synthesis.columns import ColumnContext, assemble_column
-from mesocircuit.synthesis.plant import hop_table
-from mesocircuit.synthesis.plant import hops_within
+from mesocircuit.synthesis.hops import hop_table, hops_within
 from mesocircuit.synthesis.weights import weight_matrices
 from mesocircuit.synthesis.swing import swing_plant
 

@@ -68,7 +68,7 @@ def test_no_locality_columns_share_one_factorization_with_the_per_column_optimum
     (synthesis/reweighted.py) gives each column's exact optimum, equal to the per-column KKT solves."""
     from mesocircuit.synthesis.batched import solve_columns_one_by_one
     from mesocircuit.synthesis.columns import ColumnContext
-    from mesocircuit.synthesis.plant import locality_hops
+    from mesocircuit.synthesis.hops import locality_hops
     from mesocircuit.synthesis.reweighted import shares_one_problem, solve_shared_columns
     from mesocircuit.synthesis.weights import weight_matrices
 

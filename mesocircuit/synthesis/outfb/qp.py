@@ -14,7 +14,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.synthesis.outfb.measurement import Measurement
-from mesocircuit.synthesis.plant import Plant, receiver_hops
+from mesocircuit.synthesis.hops import receiver_hops
+from mesocircuit.synthesis.plant import Plant
 from mesocircuit.synthesis.problem import SynthesisProblem, comm_latency, support_radius
 
 __all__ = ["FAMILIES", "OutputFeedbackSupports", "supports", "QPData", "EQUATION_NAMES", "assemble",

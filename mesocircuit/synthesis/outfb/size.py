@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mesocircuit.core.errors import SizeError
-from mesocircuit.synthesis.plant import hop_table
+from mesocircuit.synthesis.hops import hop_table
 from mesocircuit.synthesis.problem import support_radius
 
 __all__ = ["OutfbEstimate", "estimate_output_feedback", "check_output_feedback_size", "OUTFB_MAX_WORK",
