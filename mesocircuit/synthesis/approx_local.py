@@ -26,7 +26,7 @@ import scipy.sparse as sp
 
 from mesocircuit.core.errors import InputError, MesocircuitError, SolverError
 from mesocircuit.core.methods import Method
-from mesocircuit.synthesis.diagnose import Relaxation
+from mesocircuit.synthesis.diagnosis import Relaxation
 from mesocircuit.synthesis.problem_checks import check_rob_coeff  # noqa: F401 - public here too
 
 __all__ = ["ApproxLocality", "check_rob_coeff", "check_approx_size", "check_approx_estimate", "solve_approx_local",

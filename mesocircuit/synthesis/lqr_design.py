@@ -31,7 +31,7 @@ def synthesize_lqr(plant: Plant, problem: SynthesisProblem, Q, Ru) -> ClosedLoop
     try:
         K, X = lqr_gain(A, B, Q.toarray(), Ru.toarray())
     except InfeasibleError as exc:
-        from mesocircuit.synthesis.diagnose import diagnose_unstabilizable
+        from mesocircuit.synthesis.controllability import diagnose_unstabilizable
 
         raise InfeasibleError(str(exc).split("\n")[0], diagnosis=diagnose_unstabilizable(plant, problem)) from None
     T = problem.T

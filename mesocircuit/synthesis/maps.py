@@ -9,7 +9,7 @@ import scipy.sparse as sp
 
 from mesocircuit.core.errors import InputError
 from mesocircuit.core.methods import Method
-from mesocircuit.synthesis.hops import hop_table, receiver_hops
+from mesocircuit.synthesis.hops import receiver_hops
 from mesocircuit.synthesis.plant import Plant
 from mesocircuit.synthesis.problem import SynthesisProblem, comm_latency
 

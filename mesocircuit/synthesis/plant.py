@@ -13,7 +13,7 @@ from mesocircuit.core.arrays import unique
 from mesocircuit.core.errors import InputError
 from mesocircuit.synthesis.scale import check_entries
 
-__all__ = ["Plant", "parse_actuated", "short_value", "states_of_nodes", "actuators_of_nodes"]
+__all__ = ["Plant", "parse_actuated", "short_value", "states_of_nodes", "actuators_of_nodes", "with_actuators"]
 
 
 def _as_matrix(name: str, value, shape=None) -> sp.csr_array:
@@ -247,3 +247,14 @@ def actuators_of_nodes(plant: Plant) -> sp.csr_array:
     """Incidence (n_nodes x n_inputs): row v lists the actuators that sit at node v."""
     m = plant.n_inputs
     return sp.csr_array((np.ones(m, dtype=bool), (plant.actuator_node, np.arange(m))), shape=(plant.n_nodes, m))
+
+
+def with_actuators(plant: Plant, nodes) -> Plant:
+    """The plant with one more actuator on every state of each of `nodes`."""
+    states = np.flatnonzero(np.isin(plant.state_node, nodes))
+    extra = sp.csr_array((np.ones(states.size), (states, np.arange(states.size))),
+                         shape=(plant.n_states, states.size))
+    B = sp.hstack([plant.B, extra], format="csr")
+    act = np.r_[plant.actuator_node, plant.state_node[states]]
+    return Plant(A=plant.A, B=B, state_node=plant.state_node, actuator_node=act, topology=plant.topology,
+                 name=plant.name)

@@ -12,7 +12,7 @@ from mesocircuit.core.errors import InfeasibleError
 from mesocircuit.graph import BlockKind, lower, simulate
 from _growth import executed_growth
 from mesocircuit.synthesis import SynthesisProblem, chain, ring, synthesize
-from mesocircuit.synthesis.diagnose import uncontrollable_modes
+from mesocircuit.synthesis.controllability import uncontrollable_modes
 
 
 def _expanded_radius(graph) -> float:

@@ -18,7 +18,7 @@ from mesocircuit.realizations import read_gains
 from mesocircuit.realizations.output_feedback import (REALIZATION, loop_polynomial,
                                                       measurement_of_graph, outfb_health)
 from mesocircuit.synthesis import SynthesisProblem, grid, ring, synthesize
-from mesocircuit.synthesis.diagnose import uncontrollable_modes
+from mesocircuit.synthesis.controllability import uncontrollable_modes
 from mesocircuit.synthesis.outfb import measurement, synthesize_output_feedback
 
 T = 20

@@ -6,7 +6,7 @@ import pytest
 
 from mesocircuit.core.errors import InfeasibleError
 from mesocircuit.synthesis import SynthesisProblem, chain, ring, synthesize
-from mesocircuit.synthesis.diagnose import CAUSES
+from mesocircuit.synthesis.diagnosis import CAUSES
 from mesocircuit.synthesis.plant import Plant
 
 

@@ -161,7 +161,7 @@ def test_ill_scaled_input_is_never_called_infeasible(radius):
 
 
 def test_the_delays_the_diagnosis_tries_are_bounded_whatever_the_delay():
-    from mesocircuit.synthesis.diagnose import MAX_DELAY_TRIES, shorter_delays
+    from mesocircuit.synthesis.relaxations import MAX_DELAY_TRIES, shorter_delays
 
     for delay, horizon in ((10**9, 20), (10**9, 10**6), (21, 20), (3, 20)):
         values = shorter_delays(delay, horizon)

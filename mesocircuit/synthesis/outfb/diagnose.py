@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mesocircuit.core.errors import InfeasibleError
-from mesocircuit.synthesis.diagnose import RemedyText
+from mesocircuit.synthesis.diagnosis import RemedyText
 
 __all__ = ["OutputFeedbackRelaxation", "OutputFeedbackDiagnosis", "diagnose_output_feedback", "trouble_nodes",
            "relax", "MAX_RESOLVES", "CHECK_LIMIT"]
@@ -179,12 +179,12 @@ def _with_sensors(plant, meas, nodes):
 def relax(plant, problem, meas, parameter: str, value):
     """(plant, problem, measurement) with one relaxation applied: `parameter` (as in
     OutputFeedbackRelaxation) set to `value`; "sensed" and "actuated" add the nodes in `value`."""
-    from mesocircuit.synthesis.diagnose import _with_actuators
+    from mesocircuit.synthesis.plant import with_actuators
 
     if parameter == "sensed":
         return plant, problem, _with_sensors(plant, meas, value)
     if parameter == "actuated":
-        return _with_actuators(plant, value), problem, meas
+        return with_actuators(plant, value), problem, meas
     key = {"locality": "locality", "comm_speed": "comm_speed", "act_delay": "act_delay",
            "sense_delay": "sense_delay", "horizon": "horizon", "fir": "fir"}.get(parameter)
     if key is None:
@@ -194,7 +194,7 @@ def relax(plant, problem, meas, parameter: str, value):
 
 def _candidates(plant, problem, meas, trouble):
     """(parameter, [value, ...]) per axis, mildest first; and the axes at their limit."""
-    from mesocircuit.synthesis.diagnose import _actuator_shells
+    from mesocircuit.synthesis.relaxations import actuator_shells
 
     axes, at_limit = [], []
     shells = _sensor_shells(plant, meas, trouble)
@@ -224,7 +224,7 @@ def _candidates(plant, problem, meas, trouble):
         at_limit.append("actuated")
     elif np.isscalar(problem.input_weight) and len(trouble):
         node = int(trouble[0])
-        axes.append(("actuated", [tuple(int(v) for v in sh) for sh in _actuator_shells(plant, node, missing)[:3]]))
+        axes.append(("actuated", [tuple(int(v) for v in sh) for sh in actuator_shells(plant, node, missing)[:3]]))
     if problem.fir:
         T = problem.T
         axes.append(("horizon", [T + 2, 2 * T]))
