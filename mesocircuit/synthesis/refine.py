@@ -325,13 +325,7 @@ def refine_controller(target: ClosedLoopMaps, refine: RefineProblem) -> ClosedLo
     """
     import cvxpy as cp
 
-    if not isinstance(target, ClosedLoopMaps):
-        raise TypeError(f"refine_controller needs ClosedLoopMaps, got {type(target).__name__}")
-    if not isinstance(refine, RefineProblem):
-        raise TypeError(f"refine_controller needs a RefineProblem, got {type(refine).__name__}")
-    if target.method != Method.SLS:
-        raise InputError(f"controller refinement starts from state-feedback SLS maps; these are {target.method} "
-                         f"(synthesize with method 'sls' first)")
+    _check_arguments(target, refine)
     plant = target.plant
     problem = _support_problem(target, refine)
     Tc = problem.horizon
@@ -386,6 +380,18 @@ def refine_controller(target: ClosedLoopMaps, refine: RefineProblem) -> ClosedLo
     return replace(shell, R=tuple(Rc), M=tuple(Mc), h2_cost=cost, feasibility_residual=feas, residual=delta,
                    solver="cvxpy-clarabel", backend="serial", status=str(prob.status),
                    notes=tuple(target.notes) + (record.summary,), refine=record, approx=None, rfd=None)
+
+
+def _check_arguments(target, refine) -> None:
+    """refine_controller's checks of its arguments: TypeError for the wrong types, InputError unless the
+    target is state-feedback SLS."""
+    if not isinstance(target, ClosedLoopMaps):
+        raise TypeError(f"refine_controller needs ClosedLoopMaps, got {type(target).__name__}")
+    if not isinstance(refine, RefineProblem):
+        raise TypeError(f"refine_controller needs a RefineProblem, got {type(refine).__name__}")
+    if target.method != Method.SLS:
+        raise InputError(f"controller refinement starts from state-feedback SLS maps; these are {target.method} "
+                         f"(synthesize with method 'sls' first)")
 
 
 def _measure(target: ClosedLoopMaps, Rc, Mc):

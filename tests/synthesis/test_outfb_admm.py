@@ -178,7 +178,7 @@ def test_local_null_spaces_from_qr_equal_the_svd_ones_and_rank_deficient_members
     """A batch of local constraint matrices, some of full row rank (QR null space) and some with a repeated
     equation (SVD): every member's projector onto its null space, and its minimum-norm solution of Mx x = e,
     equal the full-SVD ones to round-off; an inconsistent member raises LocalInfeasible."""
-    from mesocircuit.synthesis.outfb.admm import LocalInfeasible, _null_space
+    from mesocircuit.synthesis.outfb.admm_local import LocalInfeasible, _null_space
 
     rng = np.random.default_rng(3)
     Mx = rng.standard_normal((6, 5, 9))

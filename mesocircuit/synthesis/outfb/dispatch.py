@@ -35,7 +35,8 @@ def _run_admm(qp: QPData, strict: bool, quiet: bool = True):
     problems differ (a jittered plant: the ADMM's slow tail loses to the exact path; the caller then
     takes it). Inconsistent local equations are the problem's infeasibility."""
     from mesocircuit.core.progress import Progress
-    from mesocircuit.synthesis.outfb.admm import LocalInfeasible, NoSharing, solve_admm
+    from mesocircuit.synthesis.outfb.admm import solve_admm
+    from mesocircuit.synthesis.outfb.admm_local import LocalInfeasible, NoSharing
 
     try:
         with Progress(None, "synthesis", "ADMM iterations", quiet=quiet) as bar:
