@@ -21,7 +21,8 @@ import scipy.sparse as sp
 
 from mesocircuit.core.arrays import unique
 
-__all__ = ["NodeLattice", "MAX_CELL_STATES", "MAX_FULL_CHECKS", "node_symmetry", "cyclic_shift"]
+__all__ = ["NodeLattice", "MAX_CELL_STATES", "MAX_FULL_CHECKS", "node_symmetry", "cyclic_shift", "NodeLayout",
+           "is_invariant"]
 
 # the largest cell (states of one cell of nodes) worth a Fourier decomposition
 MAX_CELL_STATES = 64
@@ -117,7 +118,7 @@ def _members(owner: np.ndarray, n_nodes: int) -> tuple[np.ndarray, np.ndarray]:
     return order, starts
 
 
-class _Layout:
+class NodeLayout:
     """The indices (states or actuators) of each node, and each index's rank within its node."""
 
     def __init__(self, owner: np.ndarray, n_nodes: int):
@@ -153,7 +154,9 @@ def _same_summary(summary: np.ndarray, tol: np.ndarray, image, nodes: np.ndarray
     return bool(np.all(np.abs(summary[image(nodes)] - summary[nodes]) <= tol))
 
 
-def _invariant(mat: sp.csr_array, rows: np.ndarray, cols: np.ndarray) -> bool:
+def is_invariant(mat: sp.csr_array, rows: np.ndarray, cols: np.ndarray) -> bool:
+    """Is `mat` unchanged (to a relative _INVARIANCE_TOL of its largest entry) when entry (i, j) moves to
+    (rows[i], cols[j]), i.e. under a node permutation lifted to its row and column indices?"""
     coo = sp.coo_array(mat)
     moved = sp.csr_array((coo.data, (rows[coo.row], cols[coo.col])), shape=mat.shape)
     diff = abs(sp.csr_array(mat) - moved)
@@ -167,8 +170,8 @@ class _Checker:
     def __init__(self, plant, Q, Ru):
         N = plant.n_nodes
         self.plant, self.Q, self.Ru = plant, Q, Ru
-        self.x = _Layout(plant.state_node, N)
-        self.u = _Layout(plant.actuator_node, N)
+        self.x = NodeLayout(plant.state_node, N)
+        self.u = NodeLayout(plant.actuator_node, N)
         self.summary = _node_summary(plant, Q, Ru)
         self.tol = _SUMMARY_TOL * (1.0 + np.abs(self.summary).max(axis=0))
         self.sample_nodes = unique(np.r_[np.linspace(0, N - 1, _SAMPLE_NODES).astype(np.int64), N - 1])
@@ -216,8 +219,8 @@ class _Checker:
 
     def _invariant_under(self, image) -> bool:
         xmap, umap = self.x.moved(image), self.u.moved(image)
-        return (_invariant(self.A, xmap, xmap) and _invariant(self.plant.B, xmap, umap)
-                and _invariant(self.Q, xmap, xmap) and _invariant(self.Ru, umap, umap))
+        return (is_invariant(self.A, xmap, xmap) and is_invariant(self.plant.B, xmap, umap)
+                and is_invariant(self.Q, xmap, xmap) and is_invariant(self.Ru, umap, umap))
 
 
 def node_symmetry(plant, Q: sp.csr_array, Ru: sp.csr_array, one_dimensional: bool = False) -> NodeLattice | None:

@@ -47,7 +47,7 @@ class BallLayout:
 
 def ball_layout(plant, wide_hops: sp.csr_array, actuator_at: np.ndarray) -> BallLayout:
     """Canonical balls from a hop table (hop + 1 stored) of radius rmax + 1; `actuator_at` comes from
-    the structure test (synthesis.classes._simple_structure)."""
+    the structure test (synthesis.classes.simple_structure)."""
     ball, hop = canonical_balls(wide_hops)
     return BallLayout(ball, hop, np.asarray(actuator_at, dtype=np.int64))
 
@@ -57,11 +57,11 @@ def batched_context(ctx: ColumnContext, plant, wide_hops: sp.csr_array) -> Colum
     module docstring); otherwise `ctx` unchanged (every column is then solved on its own)."""
     from dataclasses import replace
 
-    from mesocircuit.synthesis.classes import _simple_structure
+    from mesocircuit.synthesis.classes import simple_structure
 
     if not np.isfinite(ctx.radius_R.max()):
         return ctx
-    actuator_at = _simple_structure(plant)
+    actuator_at = simple_structure(plant)
     if actuator_at is None:
         return ctx
     return replace(ctx, layout=ball_layout(plant, wide_hops, actuator_at))

@@ -23,7 +23,7 @@ from mesocircuit.core.arrays import unique
 from mesocircuit.synthesis.hops import hop_table
 from mesocircuit.synthesis.plant import Plant
 
-__all__ = ["ColumnClasses", "column_classes", "expand_solutions", "expand_representatives"]
+__all__ = ["ColumnClasses", "column_classes", "expand_solutions", "expand_representatives", "simple_structure"]
 
 # entries of the (columns x ball^2) signatures above which classes are not computed (time bound;
 # memory is bounded by computing them _BLOCK_ENTRIES at a time)
@@ -53,7 +53,7 @@ def _one_class_per_column(n: int) -> ColumnClasses:
     return ColumnClasses(representative=np.arange(n), class_of=np.arange(n), ball=None, actuator_at=None)
 
 
-def _simple_structure(plant: Plant) -> np.ndarray | None:
+def simple_structure(plant: Plant) -> np.ndarray | None:
     """Actuator at each node (-1: none) when the plant has the structure the signature assumes."""
     n, m = plant.n_states, plant.n_inputs
     if plant.n_nodes != n or not np.array_equal(plant.state_node, np.arange(n)):
@@ -104,7 +104,7 @@ def column_classes(plant: Plant, Q: sp.csr_array, Ru: sp.csr_array, radius: floa
     differs (a hash collision) becomes a class of its own, so classes are exact whatever the hashes
     do. Memory is one block's signatures, not the whole (columns x ball^2) table."""
     n = plant.n_states
-    act_at = _simple_structure(plant) if np.isfinite(radius) else None
+    act_at = simple_structure(plant) if np.isfinite(radius) else None
     if act_at is None:
         return _one_class_per_column(n)
     if table is None:

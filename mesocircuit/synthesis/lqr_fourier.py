@@ -23,7 +23,7 @@ from mesocircuit.synthesis.lqr import LQR_REFERENCE_LIMIT, lqr_gain
 from mesocircuit.linalg.symmetry import MAX_CELL_STATES, NodeLattice, cyclic_shift, node_symmetry
 
 __all__ = ["LqrReference", "lqr_reference", "cyclic_shift", "node_symmetry", "fourier_lqr_cost",
-           "MAX_CELL_STATES"]
+           "MAX_CELL_STATES", "cell_indices", "fourier_symbol", "conj_transpose", "batched_dare"]
 
 
 @dataclass(frozen=True)
@@ -58,8 +58,9 @@ def lqr_reference(plant, Q: sp.csr_array, Ru: sp.csr_array, want: bool | None) -
     return LqrReference(float(np.trace(X)), "dense", f"LQR reference from the dense DARE ({n} states)")
 
 
-def _cells(owner: np.ndarray, lattice: NodeLattice) -> np.ndarray:
-    """(cells, per-cell) indices: row q holds the indices of cell q's nodes, node after node (each
+def cell_indices(owner: np.ndarray, lattice: NodeLattice) -> np.ndarray:
+    """(cells, per-cell) indices of the index space `owner` (a node per index: states, actuators, sensors)
+    on the lattice's cells: row q holds the indices of cell q's nodes, node after node (each
     node's in their stable order); every cell's node k owns as many indices as cell 0's node k."""
     N = lattice.rows * lattice.cols
     order = np.argsort(owner, kind="stable")
@@ -71,7 +72,7 @@ def _cells(owner: np.ndarray, lattice: NodeLattice) -> np.ndarray:
     return order[starts[nodes[:, slot]] + rank[None, :]]
 
 
-def _symbol(mat: sp.csr_array, row_cells: np.ndarray, col_cells: np.ndarray, periods) -> np.ndarray:
+def fourier_symbol(mat: sp.csr_array, row_cells: np.ndarray, col_cells: np.ndarray, periods) -> np.ndarray:
     """Fourier blocks sum_d a_d w1^(l1 d1) w2^(l2 d2) of a block-circulant matrix, frequency
     l = l1*L2 + l2: (L1*L2, r, c) complex."""
     L1, L2 = periods
@@ -95,21 +96,22 @@ def fourier_lqr_cost(plant, Q: sp.csr_array, Ru: sp.csr_array, symmetry) -> tupl
     from mesocircuit.core.threads import one_blas_thread
 
     lattice = symmetry if isinstance(symmetry, NodeLattice) else NodeLattice(1, plant.n_nodes, 1, int(symmetry))
-    xs = _cells(plant.state_node, lattice)
-    us = _cells(plant.actuator_node, lattice)
+    xs = cell_indices(plant.state_node, lattice)
+    us = cell_indices(plant.actuator_node, lattice)
     p = lattice.periods
-    A_l, B_l = _symbol(plant.A, xs, xs, p), _symbol(plant.B, xs, us, p)
-    Q_l, R_l = _symbol(Q, xs, xs, p), _symbol(Ru, us, us, p)
+    A_l, B_l = fourier_symbol(plant.A, xs, xs, p), fourier_symbol(plant.B, xs, us, p)
+    Q_l, R_l = fourier_symbol(Q, xs, xs, p), fourier_symbol(Ru, us, us, p)
     with one_blas_thread():
-        X = _batched_dare(A_l, B_l, Q_l, R_l)
+        X = batched_dare(A_l, B_l, Q_l, R_l)
     return float(np.trace(X, axis1=1, axis2=2).real.sum()), xs.shape[0], xs.shape[1]
 
 
-def _h(mats: np.ndarray) -> np.ndarray:
+def conj_transpose(mats: np.ndarray) -> np.ndarray:
+    """The conjugate transpose of each matrix of a stack (..., r, c) -> (..., c, r)."""
     return np.conj(mats.transpose(0, 2, 1))
 
 
-def _batched_dare(A, B, Q, R, tol=1e-13, max_iter=80) -> np.ndarray:
+def batched_dare(A, B, Q, R, tol=1e-13, max_iter=80) -> np.ndarray:
     """Stabilizing solutions of X = A^H X A - A^H X B (R + B^H X B)^-1 B^H X A + Q for a stack of
     small complex problems (structure-preserving doubling, all frequencies at once), verified: each
     closed loop A + BK must be stable and each Riccati residual small."""
@@ -118,18 +120,18 @@ def _batched_dare(A, B, Q, R, tol=1e-13, max_iter=80) -> np.ndarray:
     if B.shape[2] == 0:
         G = np.zeros_like(A)
     else:
-        G = B @ np.linalg.solve(R, _h(B))
+        G = B @ np.linalg.solve(R, conj_transpose(B))
     Ak, Gk, Hk = A.copy(), G, Q.copy()
     eye = np.broadcast_to(np.eye(n), A.shape)
     for _ in range(max_iter):
         W = eye + Gk @ Hk
         WA = np.linalg.solve(W, Ak)
         WG = np.linalg.solve(W, Gk)
-        H_next = Hk + _h(Ak) @ Hk @ WA
-        G_next = Gk + Ak @ WG @ _h(Ak)
+        H_next = Hk + conj_transpose(Ak) @ Hk @ WA
+        G_next = Gk + Ak @ WG @ conj_transpose(Ak)
         Ak = Ak @ WA
         change = np.abs(H_next - Hk).max()
-        Gk, Hk = (G_next + _h(G_next)) / 2, (H_next + _h(H_next)) / 2
+        Gk, Hk = (G_next + conj_transpose(G_next)) / 2, (H_next + conj_transpose(H_next)) / 2
         if not np.all(np.isfinite(Hk)):
             break
         if change <= tol * max(1.0, float(np.abs(Hk).max())):
@@ -138,14 +140,14 @@ def _batched_dare(A, B, Q, R, tol=1e-13, max_iter=80) -> np.ndarray:
     if not np.all(np.isfinite(X)):
         raise _not_stabilizable("the doubling iteration diverged")
     if B.shape[2]:
-        K = -np.linalg.solve(R + _h(B) @ X @ B, _h(B) @ X @ A)
+        K = -np.linalg.solve(R + conj_transpose(B) @ X @ B, conj_transpose(B) @ X @ A)
         Acl = A + B @ K
     else:
         K, Acl = None, A
     rho = float(np.abs(np.linalg.eigvals(Acl)).max())
     if rho >= 1.0:
         raise _not_stabilizable(f"a Fourier mode's LQR closed loop has spectral radius {rho:.4f}")
-    lhs = _h(Acl) @ X @ Acl + Q + (0 if K is None else _h(K) @ R @ K)
+    lhs = conj_transpose(Acl) @ X @ Acl + Q + (0 if K is None else conj_transpose(K) @ R @ K)
     residual = float(np.abs(lhs - X).max())
     if residual > 1e-8 * max(1.0, float(np.abs(X).max())):
         raise SolverError(f"the Fourier Riccati solutions did not converge (residual {residual:.3g})",

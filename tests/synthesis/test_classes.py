@@ -22,7 +22,7 @@ def _exact_classes(plant, radius):
     table = hop_table(plant.topology, radius + 1)
     ball, hop = classes_module.canonical_balls(table)
     sig = classes_module._Signature(plant, Q, Ru, ball, hop, np.diff(table.indptr),
-                                    classes_module._simple_structure(plant))
+                                    classes_module.simple_structure(plant))
     rows = sig.rows(np.arange(plant.n_states))
     _, first, inverse = np.unique(rows, axis=0, return_index=True, return_inverse=True)
     return first[inverse.ravel()]      # each column's smallest identical column

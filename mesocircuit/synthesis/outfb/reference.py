@@ -106,51 +106,51 @@ def fourier_centralized_h2(plant, meas, Q, Ru, sense_delay: int = 0) -> tuple[fl
 
     import scipy.sparse as sp
 
-    from mesocircuit.synthesis.lqr_fourier import _batched_dare, _cells, _h, _symbol
-    from mesocircuit.linalg.symmetry import _invariant, _Layout, node_symmetry
+    from mesocircuit.synthesis.lqr_fourier import batched_dare, cell_indices, conj_transpose, fourier_symbol
+    from mesocircuit.linalg.symmetry import NodeLayout, is_invariant, node_symmetry
     from mesocircuit.core.threads import one_blas_thread
 
     lattice = node_symmetry(plant, Q, Ru)
     if lattice is None:
         return None
     N = plant.n_nodes
-    states, sensors = _Layout(plant.state_node, N), _Layout(meas.sensor_node, N)
+    states, sensors = NodeLayout(plant.state_node, N), NodeLayout(meas.sensor_node, N)
     nodes = np.arange(N)
     for axis in lattice.generators():
         image = partial(lattice.move, axis=axis)
         if np.any(sensors.counts[image(nodes)] != sensors.counts):
             return None
-        if not _invariant(sp.csr_array(meas.C), sensors.moved(image), states.moved(image)):
+        if not is_invariant(sp.csr_array(meas.C), sensors.moved(image), states.moved(image)):
             return None
-    xs, us, ys = _cells(plant.state_node, lattice), _cells(plant.actuator_node, lattice), \
-        _cells(meas.sensor_node, lattice)
+    xs, us, ys = cell_indices(plant.state_node, lattice), cell_indices(plant.actuator_node, lattice), \
+        cell_indices(meas.sensor_node, lattice)
     p = lattice.periods
-    A, B, C = _symbol(plant.A, xs, xs, p), _symbol(plant.B, xs, us, p), _symbol(meas.C, ys, xs, p)
-    Ql, Rl = _symbol(Q, xs, xs, p), _symbol(Ru, us, us, p)
+    A, B, C = fourier_symbol(plant.A, xs, xs, p), fourier_symbol(plant.B, xs, us, p), fourier_symbol(meas.C, ys, xs, p)
+    Ql, Rl = fourier_symbol(Q, xs, xs, p), fourier_symbol(Ru, us, us, p)
     L, n, q = A.shape[0], A.shape[1], C.shape[1]
     W = np.broadcast_to(meas.sigma_w ** 2 * np.eye(n), (L, n, n)).astype(complex)
     V = np.broadcast_to(meas.sigma_v ** 2 * np.eye(q), (L, q, q)).astype(complex)
     with one_blas_thread():
-        X = _batched_dare(A, B, Ql, Rl)
-        G = Rl + _h(B) @ X @ B
-        K = -np.linalg.solve(G, _h(B) @ X @ A)
+        X = batched_dare(A, B, Ql, Rl)
+        G = Rl + conj_transpose(B) @ X @ B
+        K = -np.linalg.solve(G, conj_transpose(B) @ X @ A)
         if meas.sigma_v > 0:
             try:
-                P = _batched_dare(_h(A), _h(C), W, V)
+                P = batched_dare(conj_transpose(A), conj_transpose(C), W, V)
             except InfeasibleError as exc:  # the dual problem's "unreachable" is the filter's "unseen"
                 raise InfeasibleError(f"the Kalman filter's Riccati equation has no stabilizing solution "
                                       f"({str(exc).splitlines()[0]})", cause="the plant is not detectable from "
                                       "these sensors (an unstable mode they cannot see)",
                                       remedy="sense more nodes") from None
-            S = C @ P @ _h(C) + V
-            Sigma = P - P @ _h(C) @ np.linalg.solve(S, C @ P)
+            S = C @ P @ conj_transpose(C) + V
+            Sigma = P - P @ conj_transpose(C) @ np.linalg.solve(S, C @ P)
         elif q >= n and np.all(np.linalg.matrix_rank(C) == n):
             Sigma = np.zeros_like(A)
         else:
             return None
         Sigma = predicted_covariance(A, Sigma, W, sense_delay)
         cost = meas.sigma_w ** 2 * np.trace(X, axis1=1, axis2=2).real.sum() + \
-            np.trace(_h(K) @ G @ K @ Sigma, axis1=1, axis2=2).real.sum()
+            np.trace(conj_transpose(K) @ G @ K @ Sigma, axis1=1, axis2=2).real.sum()
     delayed = f", {information_text(sense_delay)}" if sense_delay else ""
     note = (f"centralized optimal (Kalman current estimator + LQR){delayed}, exact through the discrete Fourier "
             f"decomposition: plant and sensors are invariant under the {lattice.describe()} ({L} pairs of "
