@@ -20,10 +20,10 @@ import scipy.sparse as sp
 
 from mesocircuit.core.errors import InfeasibleError, SolverError
 from mesocircuit.synthesis.lqr import LQR_REFERENCE_LIMIT, lqr_gain
-from mesocircuit.linalg.symmetry import MAX_CELL_STATES, NodeLattice, cyclic_shift, node_symmetry
+from mesocircuit.linalg.symmetry import NodeLattice, node_symmetry
 
-__all__ = ["LqrReference", "lqr_reference", "cyclic_shift", "node_symmetry", "fourier_lqr_cost",
-           "MAX_CELL_STATES", "cell_indices", "fourier_symbol", "conj_transpose", "batched_dare"]
+__all__ = ["LqrReference", "lqr_reference", "fourier_lqr_cost", "cell_indices", "fourier_symbol", "conj_transpose",
+           "batched_dare"]
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,7 @@ from mesocircuit.synthesis.batched import batched_context, plan_batches, solve_c
 from mesocircuit.synthesis.classes import column_classes, expand_representatives
 from mesocircuit.synthesis.columns import (FEASIBILITY_FACTOR, ColumnContext, ColumnInfeasible,
                                            ColumnNumericalFailure, assemble_column, solve_column_kkt)
+from mesocircuit.synthesis.maps import maps_from_triplets
 from mesocircuit.synthesis.plant import Plant
 from mesocircuit.core.threads import one_blas_thread
 
@@ -40,11 +41,10 @@ class ReweightedH2:
     only (indices, in order) and the input weight `weight` (their R_u block plus the reweighting's diagonal)."""
 
     def __init__(self, plant: Plant, problem, Q: sp.csr_array, wide_hops: sp.csr_array, node_hops: sp.csr_array,
-                 assemble_maps, share_identical: bool = True):
-        """`wide_hops`, `node_hops`: the hop tables of radius rmax + 1 and rmax (as synthesize builds them);
-        `assemble_maps(triplets, plant, T)`: solve.py's per-k CSR assembly (handed in: this module sits below it)."""
+                 share_identical: bool = True):
+        """`wide_hops`, `node_hops`: the hop tables of radius rmax + 1 and rmax (as synthesize builds them)."""
         self.plant, self.problem, self.Q, self.share = plant, problem, Q, share_identical
-        self.wide, self.node_hops, self._assemble = wide_hops, node_hops, assemble_maps
+        self.wide, self.node_hops = wide_hops, node_hops
         self._key, self._setup = None, None
 
     def _prepare(self, act: np.ndarray):
@@ -77,7 +77,7 @@ class ReweightedH2:
                                   f"with these actuators") from None
         except ColumnNumericalFailure as exc:
             raise NumericalError(f"numerical failure, not an infeasibility: {exc}") from None
-        return self._assemble(triplets, plant, self.problem.T)
+        return maps_from_triplets(triplets, plant, self.problem.T)
 
     def _solve_columns(self, ctx, plant):
         n = plant.n_states

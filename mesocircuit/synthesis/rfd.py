@@ -51,12 +51,10 @@ from mesocircuit.core.errors import InfeasibleError, InputError
 from mesocircuit.synthesis.objectives import objective_name
 from mesocircuit.synthesis.plant import Plant
 from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem
-from mesocircuit.synthesis.problem_checks import RFD_VARIANTS, check_rfd  # noqa: F401 - public here too
 from mesocircuit.synthesis.reweighted import ReweightedH2, actuator_subplant
 from mesocircuit.synthesis.weights import weight_matrices
 
-__all__ = ["RfdRecord", "synthesize_rfd", "row_norms", "actuator_subplant", "RFD_VARIANTS", "KEEP_TOL",
-           "SLSPY_M1_TOL"]
+__all__ = ["RfdRecord", "synthesize_rfd", "row_norms", "actuator_subplant", "KEEP_TOL", "SLSPY_M1_TOL"]
 
 KEEP_TOL = 1e-4          # all-k: kept when the row norm exceeds this fraction of the largest
 SLSPY_M1_TOL = 1e-4      # m1: kept when ||row p of M(1)||_2 exceeds this (absolute; SLSpy's getActs_RFD)
@@ -258,15 +256,14 @@ def _penalized_irls(plant, problem, Ru, lam, full, settings, budget: int = MAX_I
     """Majorization-minimization (module docstring), accelerated by Anderson mixing of the row norms (an
     extrapolated point is kept only when it lowers the penalized objective, else the plain step is taken):
     (row norms, M(1) row norms, H2, iterations, converged)."""
-    from mesocircuit.synthesis.maps import h2_cost, maps_from_triplets
+    from mesocircuit.synthesis.maps import h2_cost
     from mesocircuit.synthesis.hops import hops_within, locality_hops
 
     m = plant.n_inputs
     Q, _ = weight_matrices(plant, problem)
     rmax = problem.radius(np.arange(problem.T + 1)).max()
     wide = locality_hops(plant, problem.directed, rmax + 1 if np.isfinite(rmax) else None)
-    solver = ReweightedH2(plant, problem, Q, wide, hops_within(wide, rmax), maps_from_triplets,  # the setup, built once
-                          settings.share_identical)
+    solver = ReweightedH2(plant, problem, Q, wide, hops_within(wide, rmax), settings.share_identical)  # built once
     diag = Ru.diagonal()
     diagonal = sp.csr_array(Ru - sp.diags(diag)).count_nonzero() == 0
     active = np.ones(m, dtype=bool)

@@ -7,7 +7,8 @@ import pytest
 
 from mesocircuit.synthesis import SynthesisProblem, grid, ring, synthesize
 from mesocircuit.synthesis.lqr import lqr_gain
-from mesocircuit.synthesis.lqr_fourier import cyclic_shift, fourier_lqr_cost, lqr_reference
+from mesocircuit.linalg.symmetry import cyclic_shift
+from mesocircuit.synthesis.lqr_fourier import fourier_lqr_cost, lqr_reference
 from mesocircuit.synthesis.weights import weight_matrices
 
 
