@@ -124,7 +124,7 @@ def trouble_nodes(plant, meas, qp, z, top: float = 1e-3) -> np.ndarray:
 
 
 def _feasible(plant, problem, meas) -> bool:
-    """compile's verdict (output_feedback.feasible: the solver "auto" path, whose "infeasible" is the exact
+    """compile's verdict (outfb/dispatch.feasible: the solver "auto" path, whose "infeasible" is the exact
     sparse solve's): a remedy offered here compiles, a relaxation "tried without success" does not."""
     from mesocircuit.synthesis.outfb.dispatch import feasible
 

@@ -3,7 +3,7 @@ lambda * sum_q ||column q of N and of L, over every k||_2 (a group lasso, one gr
 reads from sensor q is N(k)[:, q] and L(k)[:, q], so a zero group means sensor q is never read) to the H2 cost; the
 sensors whose group survives (above KEEP_TOL of the largest, as rfd's all-k rule) are kept and the design is
 re-solved with those only (C restricted to their rows). The penalized stage is one exact cvxpy/Clarabel solve of
-the assembled output-feedback problem (output_feedback.assemble: the same unknowns, constraints and H2 weights the
+the assembled output-feedback problem (outfb/qp.assemble: the same unknowns, constraints and H2 weights the
 exact sparse path solves), refused above MAX_UNKNOWNS."""
 
 from __future__ import annotations
