@@ -12,7 +12,7 @@ import math
 import os
 
 __all__ = ["display_path", "excerpt", "EXCERPT_CHARS", "short_number", "short_nodes", "REPR_LIMIT", "one_line",
-           "html_table"]
+           "html_table", "json_number"]
 
 # the most characters a result object's one-line repr has
 REPR_LIMIT = 200
@@ -76,3 +76,10 @@ def short_nodes(values, limit: int = 8) -> str:
     text = ", ".join(str(v) for v in values[:limit])
     return f"[{text}{', ...' if len(values) > limit else ''}]"
 
+
+def json_number(v):
+    """A plain float for JSON, or None for None and non-finite values (JSON has no inf or nan)."""
+    if v is None:
+        return None
+    v = float(v)
+    return None if not math.isfinite(v) else v

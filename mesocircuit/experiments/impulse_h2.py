@@ -60,7 +60,7 @@ def implemented_h2_run(compiled, health, runs: dict, key: tuple) -> tuple[float,
     """(implemented H2, note): the weighted impulse responses of the implemented loop summed until they
     decay; inf where the loop is unstable, NaN where stability is undecided. `runs` caches by `key`
     (loop_key): realizations with the same loop share one run."""
-    from mesocircuit.synthesis.solve import weight_matrices
+    from mesocircuit.synthesis.weights import weight_matrices
 
     early = _h2_undecided(health)
     if early is not None:

@@ -18,8 +18,8 @@ from mesocircuit.realizations import read_gains
 from mesocircuit.realizations.output_feedback import REALIZATION, measurement_of_graph, outfb_health
 from mesocircuit.realizations.output_feedback_loop import loop_polynomial
 from mesocircuit.synthesis import SynthesisProblem, grid, ring, synthesize
-from mesocircuit.synthesis.diagnose import uncontrollable_modes
-from mesocircuit.synthesis.outfb.solve import measurement, synthesize_output_feedback
+from mesocircuit.synthesis.controllability import uncontrollable_modes
+from mesocircuit.synthesis.outfb import measurement, synthesize_output_feedback
 
 T = 20
 

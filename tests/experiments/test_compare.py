@@ -20,7 +20,7 @@ from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.experiments.compare import compare
 from mesocircuit.experiments.comparison import COMPARE_SCHEMA, ROW_KEYS
 from mesocircuit.spec import load_spec
-from mesocircuit.synthesis.solve import weight_matrices
+from mesocircuit.synthesis.weights import weight_matrices
 
 from tests.conftest import PAPER_SPEC
 

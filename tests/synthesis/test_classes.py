@@ -9,9 +9,9 @@ import pytest
 import mesocircuit.synthesis.classes as classes_module
 from mesocircuit.synthesis import SynthesisProblem, grid, ring, synthesize
 from mesocircuit.synthesis.classes import column_classes
-from mesocircuit.synthesis.plant import hop_table
+from mesocircuit.synthesis.hops import hop_table
 from mesocircuit.synthesis.problem import RunSettings
-from mesocircuit.synthesis.solve import weight_matrices
+from mesocircuit.synthesis.weights import weight_matrices
 
 PROBLEM = SynthesisProblem(locality=2, comm_speed=1, horizon=12)
 
@@ -22,7 +22,7 @@ def _exact_classes(plant, radius):
     table = hop_table(plant.topology, radius + 1)
     ball, hop = classes_module.canonical_balls(table)
     sig = classes_module._Signature(plant, Q, Ru, ball, hop, np.diff(table.indptr),
-                                    classes_module._simple_structure(plant))
+                                    classes_module.simple_structure(plant))
     rows = sig.rows(np.arange(plant.n_states))
     _, first, inverse = np.unique(rows, axis=0, return_index=True, return_inverse=True)
     return first[inverse.ravel()]      # each column's smallest identical column

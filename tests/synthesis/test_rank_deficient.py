@@ -18,8 +18,8 @@ from _budget import budget
 from mesocircuit.core.errors import InfeasibleError, SolverError
 from mesocircuit.synthesis import Plant, RunSettings, SynthesisProblem, ring, synthesize
 from mesocircuit.synthesis.columns import ColumnContext, assemble_column
-from mesocircuit.synthesis.plant import hop_table
-from mesocircuit.synthesis.solve import _within, weight_matrices
+from mesocircuit.synthesis.hops import hop_table, hops_within
+from mesocircuit.synthesis.weights import weight_matrices
 from mesocircuit.synthesis.swing import swing_plant
 
 
@@ -68,7 +68,7 @@ def _dense_reference_cost(plant, problem) -> float:
     constraints and a least-squares solve of the reduced system."""
     Q, Ru = weight_matrices(plant, problem)
     radius = problem.radius(np.arange(problem.T + 1))
-    ctx = ColumnContext.build(plant, problem, _within(hop_table(plant.topology, radius.max() + 1), radius.max()),
+    ctx = ColumnContext.build(plant, problem, hops_within(hop_table(plant.topology, radius.max() + 1), radius.max()),
                               Q, Ru)
     total = 0.0
     for j in range(plant.n_states):
@@ -161,7 +161,7 @@ def test_ill_scaled_input_is_never_called_infeasible(radius):
 
 
 def test_the_delays_the_diagnosis_tries_are_bounded_whatever_the_delay():
-    from mesocircuit.synthesis.diagnose import MAX_DELAY_TRIES, shorter_delays
+    from mesocircuit.synthesis.relaxations import MAX_DELAY_TRIES, shorter_delays
 
     for delay, horizon in ((10**9, 20), (10**9, 10**6), (21, 20), (3, 20)):
         values = shorter_delays(delay, horizon)

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mesocircuit.core.errors import SizeError
-from mesocircuit.synthesis.plant import hop_table
+from mesocircuit.synthesis.hops import hop_table
 from mesocircuit.synthesis.problem import support_radius
 
 __all__ = ["OutfbEstimate", "estimate_output_feedback", "check_output_feedback_size", "OUTFB_MAX_WORK",
@@ -82,7 +82,7 @@ def estimate_output_feedback(plant, problem, meas, solver: str = "auto") -> Outf
     """The size of section 9's problem for (plant, problem, meas) from the supports' rule alone (nothing of
     the problem's size is built; the hop table up to the largest radius is, as the state-feedback guard
     builds it)."""
-    from mesocircuit.synthesis.outfb.solve import ADMM_MAX_LOCAL, ADMM_MIN_VARS
+    from mesocircuit.synthesis.outfb.dispatch import ADMM_MAX_LOCAL, ADMM_MIN_VARS
 
     T, d, c, a = problem.T, problem.locality, problem.comm_speed, problem.act_delay
     ks = np.arange(T + 1)
