@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mesocircuit.codegen import codegen
-from mesocircuit.codegen.build import make, parse_states
+from mesocircuit.ccode import codegen
+from mesocircuit.ccode.build import make, parse_states
 from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.graph import lower, simulate
 from mesocircuit.synthesis import RunSettings, SynthesisProblem, ring, synthesize

@@ -46,8 +46,8 @@ _EXPORTS = {
     "to_dot": "mesocircuit.graph.export_dot",
     "render_svg": "mesocircuit.graph.export_dot",
     "to_html": "mesocircuit.viewer",
-    # C backend: mc.codegen(compiled, out_dir) (the subpackage itself is callable the same way)
-    "codegen": "mesocircuit.codegen",
+    # C backend: mc.codegen(compiled, out_dir), the function of the subpackage mesocircuit.ccode
+    "codegen": "mesocircuit.ccode.api",
     # specs, examples and the whole job
     "load_spec": "mesocircuit.spec",
     "spec_from_options": "mesocircuit.spec",

@@ -143,7 +143,7 @@ def _cmd_check(args) -> int:
             _write_all({Path(args.json): _json_bytes(data)})
         print("\n".join(hook_for(graph, "analysis.check_lines")(graph, data, display_path(args.graph))))
         return EXIT_OK if data["causality"]["ok"] else EXIT_CAUSALITY
-    report = analyze(graph, realization=False, check=False)
+    report = analyze(graph, realization_check=False, check=False)
     data = report.to_dict()
     if args.json:
         _write_all({Path(args.json): _json_bytes(data)})
@@ -180,7 +180,7 @@ def _cmd_view(args) -> int:
         if own is not None:   # a realization with its own passes (output feedback), on the graph alone
             payload = html_for_graph(graph, own(graph), Path(args.spec).stem).encode()
         else:
-            analysis = analyze(graph, realization=False, check=False)
+            analysis = analyze(graph, realization_check=False, check=False)
             payload = html_for_graph(graph, analysis.to_dict(), Path(args.spec).stem, analysis=analysis).encode()
     else:
         from mesocircuit.pipeline import run, run_inputs
@@ -249,7 +249,7 @@ def _cmd_demo(args) -> int:
 
 
 def _cmd_codegen(args) -> int:
-    from mesocircuit.codegen.api import check_out_dir, codegen
+    from mesocircuit.ccode.api import check_out_dir, codegen
     from mesocircuit.spec.controller import compile_spec, spec_measurement
     from mesocircuit.spec.flags import spec_from_args
 

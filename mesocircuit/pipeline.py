@@ -15,7 +15,9 @@ import numpy as np
 from mesocircuit.analysis import analyze
 from mesocircuit.analysis.health import numerical_health
 from mesocircuit.realizations.health import HealthReport
-from mesocircuit.analysis.report import AnalysisReport, approx_health_note, json_number as _num, realization_warning
+from mesocircuit.analysis.report import (AnalysisReport, approx_health_note, deprecated_realization_flag,
+                                         realization_warning)
+from mesocircuit.core.display import json_number as _num
 from mesocircuit.realizations.compile import CompiledController
 from mesocircuit.realizations.size import SizeEstimate
 from mesocircuit.result_display import result_html, result_repr
@@ -143,7 +145,7 @@ class Result:
 PipelineResult = Result  # the name it had before it became public
 
 
-def run(spec: Spec | str | Path, realization: bool | None = None) -> Result:
+def run(spec: Spec | str | Path, realization_check: bool | None = None, *, realization=None) -> Result:
     """Run the whole job on a spec: synthesis, compile, analysis and health, as `mesocircuit compile`.
 
     The size check, the synthesis, the compile, every analysis pass and the numerical health (and,
@@ -158,8 +160,11 @@ def run(spec: Spec | str | Path, realization: bool | None = None) -> Result:
     ----------
     spec : Spec or str or pathlib.Path
         A Spec (from `load_spec` or `spec_from_options`), or a spec file's path.
-    realization : bool, optional
+    realization_check : bool, optional
         Run the realization check (None: when the graph is causal; False: never).
+    realization : bool, optional
+        Deprecated name of `realization_check` (a DeprecationWarning; the circuit is the spec's
+        ``synthesis.realization``).
 
     Returns
     -------
@@ -187,7 +192,7 @@ def run(spec: Spec | str | Path, realization: bool | None = None) -> Result:
     >>> result.health.stable
     True
     """
-
+    realization_check = deprecated_realization_flag("run", realization, realization_check)
     if isinstance(spec, (str, Path)):
         from mesocircuit.spec import load_spec
 
@@ -211,7 +216,7 @@ def run(spec: Spec | str | Path, realization: bool | None = None) -> Result:
         built = compile_spec(spec, stages=stages)   # size check, synthesis, compile
         maps, compiled, size = built.maps, built.compiled, built.size
         stages.start("analysis")
-        analysis = analyze(compiled.graph, compiled.maps, realization=realization)
+        analysis = analyze(compiled.graph, compiled.maps, realization_check=realization_check)
         stages.start("health")
         health = numerical_health(compiled.graph, compiled.maps)
         implemented_h2 = None

@@ -49,7 +49,7 @@ def test_run_builds_the_same_controller(built, wires_spec):
 
 
 def test_the_command_line_compile_and_codegen_build_the_same_controller(built, tmp_path, capsys):
-    from mesocircuit.codegen import codegen
+    from mesocircuit.ccode import codegen
 
     flags = ["paper_ring", "--realization", "wires", "--tol", str(TOL), "--quiet"]
     graph_file = tmp_path / "g.json"

@@ -10,6 +10,7 @@ from mesocircuit.analysis.memory import MemoryPatch, MemoryReport, memory, memor
 from mesocircuit.analysis.pathways import PATHWAYS, PathwayCounts, count_pathways
 from mesocircuit.analysis.realization import RealizationReport, check_realization
 from mesocircuit.analysis.report import AnalysisReport, analyze
+from mesocircuit.analysis import outfb_report  # noqa: F401,E402 - registers output feedback's report hooks
 
 __all__ = [
     "AlgebraicLoop", "AnalysisReport", "CausalityReport", "ClassificationMismatch", "EdgeClassification",

@@ -3,7 +3,7 @@ views of a compiled controller that has its maps but no run() report (the viewer
 
 from __future__ import annotations
 
-from mesocircuit.analysis.report import json_number
+from mesocircuit.core.display import json_number
 
 __all__ = ["maps_cost"]
 

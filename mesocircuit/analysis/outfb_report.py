@@ -15,7 +15,8 @@ from mesocircuit.analysis.outfb import (OutfbClasses, OutfbMemory, OutfbPathways
                                         check_outfb_realization, classify_outfb, outfb_memory, outfb_pathways,
                                         pathway_counts)
 from mesocircuit.analysis.pathways import ifp_ratio
-from mesocircuit.analysis.report import json_number, pathway_table
+from mesocircuit.analysis.report import pathway_table
+from mesocircuit.core.display import json_number
 from mesocircuit.core.methods import Realization
 from mesocircuit.graph.ir import SignalGraph
 from mesocircuit.realizations.base import realization_of_graph, register_hook
@@ -112,7 +113,7 @@ def outfb_report_dict(compiled, analysis: OutfbAnalysis | None = None) -> dict:
     check per map, and the sensor-sharing counts. Deterministic: no timings, sorted keys."""
     import json
 
-    from mesocircuit.analysis.report import json_number as num
+    from mesocircuit.core.display import json_number as num
     from mesocircuit.synthesis.outfb import EQUATION_NAMES
 
     graph, maps = compiled.graph, compiled.maps
@@ -176,7 +177,7 @@ def outfb_graph_report_dict(graph: SignalGraph) -> dict:
     check, the synthesis) is null."""
     import json
 
-    from mesocircuit.analysis.report import json_number as num
+    from mesocircuit.core.display import json_number as num
 
     plant, prov = graph.plant, graph.provenance
     C, sensor_node = measurement_of_graph(graph)

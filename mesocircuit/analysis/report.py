@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass
 
 import numpy as np
 
+from mesocircuit.core.display import json_number
 from mesocircuit.analysis.causality import CausalityReport, check_causality
 from mesocircuit.analysis.classify import EdgeClassification, classify_edges
 from mesocircuit.analysis.display import analysis_html, analysis_repr
@@ -18,8 +18,9 @@ from mesocircuit.analysis.structure import trace_chains
 from mesocircuit.graph.ir import SignalGraph
 from mesocircuit.graph.kinds import listed_kind_names
 
-__all__ = ["AnalysisReport", "analyze", "json_number", "short_list", "sensor_sharing", "realization_warning",
-           "REALIZATION_SLACK", "realization_reference", "approx_health_note", "pathway_table"]
+__all__ = ["AnalysisReport", "analyze", "short_list", "sensor_sharing", "realization_warning",
+           "REALIZATION_SLACK", "realization_reference", "approx_health_note", "pathway_table",
+           "deprecated_realization_flag"]
 
 # the realization check may exceed the tolerance's price by round-off: this fraction of the largest gain
 # (round-off of a T-step execution is ~1e-14 of it; 1e-9 stays far from both round-off and real misses),
@@ -49,7 +50,7 @@ class AnalysisReport:
     realization : RealizationReport or None
         The largest deviation (``max_error``) of the executed closed loop from the designed maps,
         over every impulse and k = 0..T; None when it was not run (no plant, no maps, or
-        ``realization=False``).
+        ``realization_check=False``).
     blocks : dict of str to int
         Block counts by kind name ("SENSOR", "GAIN", "DELAY", ...).
     edges : dict of str to int
@@ -192,14 +193,6 @@ def approx_health_note(note: str) -> str:
     return f"the loop's D_k carry approximate localization's Delta (nonzero at k = {ks}{also}): {rest}"
 
 
-def json_number(v):
-    """A plain float for JSON, or None for None and non-finite values."""
-    if v is None:
-        return None
-    v = float(v)
-    return None if not math.isfinite(v) else v
-
-
 def short_list(values, limit: int) -> str:
     """The first `limit` values, comma separated, with ", ..." when there are more (for printing)."""
     values = [int(v) for v in values]
@@ -215,7 +208,24 @@ def _sorted(obj):
     return obj
 
 
-def analyze(graph: SignalGraph, maps=None, realization: bool | None = None, check: bool = True) -> AnalysisReport:
+def deprecated_realization_flag(function: str, realization, realization_check):
+    """`realization_check`, or the old keyword `realization` (bool) with a DeprecationWarning; both given:
+    TypeError."""
+    if realization is None:
+        return realization_check
+    if realization_check is not None:
+        raise TypeError(f"{function}() got realization_check and its deprecated name realization; give "
+                        f"realization_check only")
+    import warnings
+
+    warnings.warn(f"{function}(realization=...) is deprecated: the flag that runs the realization check is "
+                  f"realization_check (realization names a circuit, as in compile_maps)", DeprecationWarning,
+                  stacklevel=3)
+    return realization
+
+
+def analyze(graph: SignalGraph, maps=None, realization_check: bool | None = None, check: bool = True, *,
+            realization=None) -> AnalysisReport:
     """Run every analysis pass on a compiled graph: classes, pathways, memory, causality, realization.
 
     Classifies every edge, counts the pathways (forward paths, predictive and communicative
@@ -230,11 +240,14 @@ def analyze(graph: SignalGraph, maps=None, realization: bool | None = None, chec
         A compiled graph (``CompiledController.graph``).
     maps : ClosedLoopMaps, optional
         The maps the graph was compiled from (``CompiledController.maps``).
-    realization : bool, optional
+    realization_check : bool, optional
         Run the realization check (None: when the graph is causal; False: never).
     check : bool, default True
         Check the derived classes against what the compiler intended; a mismatch (a compiler
         bug) raises ClassificationMismatch.
+    realization : bool, optional
+        Deprecated name of `realization_check` (a DeprecationWarning; `realization` names a circuit
+        everywhere else, as in ``compile_maps(maps, realization="wires")``).
 
     Returns
     -------
@@ -262,13 +275,14 @@ def analyze(graph: SignalGraph, maps=None, realization: bool | None = None, chec
     """
     if not isinstance(graph, SignalGraph):
         raise TypeError(f"analyze needs a SignalGraph (from compile_maps), got {type(graph).__name__}")
+    realization_check = deprecated_realization_flag("analyze", realization, realization_check)
     chains = trace_chains(graph)   # shared by every pass below (computed once)
     classification = classify_edges(graph, check=check, chains=chains)
     pathways = count_pathways(graph, maps, classification=classification, chains=chains)
     mem = memory(graph, chains=chains)
     causality = check_causality(graph, chains=chains)
     can_run = graph.plant_block is not None and maps is not None
-    want = causality.ok if realization is None else bool(realization)
+    want = causality.ok if realization_check is None else bool(realization_check)
     real = check_realization(graph, maps) if (want and can_run) else None
     names = listed_kind_names(graph.kind)   # SENSE (or a registered kind) only where the graph holds one
     blocks = {k: int(c) for k, c in zip(names, np.bincount(graph.kind, minlength=len(names)))}

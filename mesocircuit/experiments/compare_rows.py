@@ -61,7 +61,7 @@ def state_feedback_counts(compiled) -> dict:
     from mesocircuit.analysis.report import sensor_sharing
 
     graph = compiled.graph
-    report = analyze(graph, compiled.maps, realization=False)
+    report = analyze(graph, compiled.maps, realization_check=False)
     pw, mem = report.pathways, report.memory
     realized = pw.realized
     return {

@@ -69,7 +69,7 @@ def _circuit(maps, tol) -> dict:
     from mesocircuit.realizations.compile import compile_maps
 
     compiled = compile_maps(maps, tol=tol)
-    report = analyze(compiled.graph, maps, realization=False)
+    report = analyze(compiled.graph, maps, realization_check=False)
     health = numerical_health(compiled.graph, maps)
     realized = report.pathways.realized
     return {"memory": int(report.memory.total), "communicative_ifp": int(realized["communicative_ifp"]),

@@ -13,7 +13,9 @@ its closed-loop maps (conventions sections 4 and 8); its module owns, behind `Re
 `compile_maps` takes any maps some registered realization accepts (`realization_for_maps`).
 A consumer (passes, report, viewer, codegen) that builds a realization's circuit its own way registers that
 implementation here (`register_hook(realization, consumer, function)`, as nengo's builders register for their
-type) and asks `hook_for(graph, consumer)`, never the realization's name.
+type) and asks `hook_for(graph, consumer)`, never the realization's name. Hooks are registered in the
+consumer's own layer by a module its package imports (analysis/outfb_report.py, viewer/outfb.py,
+ccode/outfb.py), so the registry holds them before any consumer can ask; this layer never names a consumer.
 Every pass, executor and exporter reaches a realization only through `realization_for(...)` /
 `realization_of_graph(graph)`; adding a realization is adding a module and one `register` call (from another
 package: an entry point of the group `mesocircuit.realizations`, loaded by realizations/plugins.py when first asked).
@@ -114,8 +116,6 @@ class RealizationBase:
     # what it reads off the maps beyond MAPS_PROTOCOL (state feedback's ClosedLoopMaps: the hop tables)
     maps_needs: tuple = ("state_hops", "actuator_hops", "radius")
     maps_title: str = "ClosedLoopMaps (from synthesize)"
-    # consumer -> the module that registers that consumer's hooks for this realization (loaded when first asked)
-    hook_modules: dict = {}
 
     def accepts(self, maps) -> bool:
         """Do `maps` hold what this realization reads (MAPS_PROTOCOL and its maps_needs)?"""
@@ -261,14 +261,7 @@ def hook_for(graph, consumer: str, default=None):
             return default
         real = getattr(prov, "realization", None)
         name = Realization(DEFAULT_REALIZATION[Method(prov.method)] if real is None else _find(real)).value
-    key = (name, str(consumer))
-    if key not in _HOOKS:   # the realization names the module registering this consumer's hooks (a plugin)
-        module = getattr(_REGISTRY.get(Realization(name)), "hook_modules", {}).get(str(consumer).split(".")[0])
-        if module is not None:
-            import importlib
-
-            importlib.import_module(module)
-    return _HOOKS.get(key, default)
+    return _HOOKS.get((name, str(consumer)), default)
 
 
 def realization_for_maps(maps, realization=None) -> RealizationBase:

@@ -323,9 +323,8 @@ class OutputFeedbackRealization(RealizationBase):
     # what it reads off the maps beyond MAPS_PROTOCOL (realizations/base.py): OutputFeedbackMaps
     maps_needs = ("measurement", "N", "L", "supports")
     maps_title = "OutputFeedbackMaps (from synthesize_output_feedback)"
-    # its consumers' own implementations (realizations/base.hook_for loads them when first asked)
-    hook_modules = {"analysis": "mesocircuit.analysis.outfb_report", "viewer": "mesocircuit.viewer.outfb",
-                    "codegen": "mesocircuit.codegen.outfb", "pipeline": "mesocircuit.realizations.output_feedback"}
+    # its consumers' own parts are registered in their layers (analysis/outfb_report.py, viewer/outfb.py,
+    # ccode/outfb.py, experiments/compare_outfb.py), each imported by its package
 
     def check_maps(self, maps) -> None:
         if not hasattr(maps, "measurement"):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from mesocircuit.viewer.data import page_data
 from mesocircuit.viewer.page import render_page
+from mesocircuit.viewer import outfb  # noqa: F401 - registers output feedback's page hooks
 
 __all__ = ["to_html", "html_for_graph", "notebook_iframe", "page_data", "render_page"]
 
@@ -57,7 +58,7 @@ def to_html(compiled, report: dict | None = None, title: str | None = None) -> s
     if report is None and own is not None:   # a realization with its own passes (its registered hook)
         report = own(compiled if hasattr(compiled, "maps") else graph)
     if report is None:
-        analysis = analyze(graph, maps=getattr(compiled, "maps", None), realization=False)
+        analysis = analyze(graph, maps=getattr(compiled, "maps", None), realization_check=False)
         report = analysis.to_dict()
         maps = getattr(compiled, "maps", None)
         if maps is not None and "cost" not in report:  # the costs the maps know by themselves

@@ -20,7 +20,7 @@ def compiled_html(compiled, height: int = 760) -> str:
     own passes (output feedback) shows its own page."""
     if hook_for(compiled.graph, "analysis.report_dict") is not None:   # its own passes (viewer.to_html asks them)
         return notebook_iframe(compiled, height)
-    analysis = analyze(compiled.graph, maps=compiled.maps, realization=False)
+    analysis = analyze(compiled.graph, maps=compiled.maps, realization_check=False)
     report = analysis.to_dict()
     report["cost"] = maps_cost(compiled.maps)
     page = html_for_graph(compiled.graph, report, str(compiled.maps.plant.name), analysis=analysis)

@@ -21,7 +21,7 @@ LAYERS = (
     ("realizations", ("mesocircuit.realizations",)),
     ("analysis", ("mesocircuit.analysis",)),
     ("spec", ("mesocircuit.spec",)),
-    ("consumers", ("mesocircuit.codegen", "mesocircuit.viewer", "mesocircuit.figures")),
+    ("consumers", ("mesocircuit.ccode", "mesocircuit.viewer", "mesocircuit.figures")),
     ("experiments", ("mesocircuit.experiments",)),
     ("partition", ("mesocircuit.partition",)),
     ("application", ("mesocircuit", "mesocircuit.pipeline", "mesocircuit.cli", "mesocircuit.interop",

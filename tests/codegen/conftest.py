@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from mesocircuit.codegen import codegen
+from mesocircuit.ccode import codegen
 from mesocircuit.realizations.compile import compile_maps
 
 from codegen_cases import CASES, VARIANTS, _cases  # noqa: E402,F401

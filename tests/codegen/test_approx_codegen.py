@@ -6,8 +6,8 @@ running at the implemented loop's rate beyond T."""
 import numpy as np
 import pytest
 
-from mesocircuit.codegen import codegen
-from mesocircuit.codegen.build import make, run_impulse
+from mesocircuit.ccode import codegen
+from mesocircuit.ccode.build import make, run_impulse
 from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.graph.execute import lower, run_steps
 from mesocircuit.realizations import realization_for

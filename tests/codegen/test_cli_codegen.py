@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import mesocircuit as mc
-from mesocircuit.codegen import choose_variant
-from mesocircuit.codegen.build import make, run_impulse
+from mesocircuit.ccode import choose_variant
+from mesocircuit.ccode.build import make, run_impulse
 from mesocircuit.core.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -9,9 +9,9 @@ import json
 import numpy as np
 import pytest
 
-from mesocircuit.codegen import codegen
-from mesocircuit.codegen.build import make, run_impulse
-from mesocircuit.codegen.precision import FLOAT32_MAX, FLOAT32_TINY
+from mesocircuit.ccode import codegen
+from mesocircuit.ccode.build import make, run_impulse
+from mesocircuit.ccode.precision import FLOAT32_MAX, FLOAT32_TINY
 from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.core.errors import GraphError, InputError
 from mesocircuit.graph.execute import simulate_batch

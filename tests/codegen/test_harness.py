@@ -4,7 +4,7 @@ vectorized executor: impulses at every state, 200 steps of seeded random disturb
 import numpy as np
 import pytest
 
-from mesocircuit.codegen.build import parse_states
+from mesocircuit.ccode.build import parse_states
 from mesocircuit.graph import simulate, simulate_batch
 
 from codegen_cases import CASES, VARIANTS

@@ -7,8 +7,8 @@ import subprocess
 import numpy as np
 import pytest
 
-from mesocircuit.codegen import codegen
-from mesocircuit.codegen.build import parse_states
+from mesocircuit.ccode import codegen
+from mesocircuit.ccode.build import parse_states
 from mesocircuit.examples import example_path
 from mesocircuit.pipeline import run
 from mesocircuit.spec import load_spec

@@ -7,8 +7,8 @@ import shutil
 import numpy as np
 import pytest
 
-from mesocircuit.codegen.outfb import generate_outfb, write_outfb
-from mesocircuit.codegen.outfb_run import run_outfb_binary
+from mesocircuit.ccode.outfb import generate_outfb, write_outfb
+from mesocircuit.ccode.outfb_run import run_outfb_binary
 from mesocircuit.core.errors import InputError
 from mesocircuit.realizations.compile import compile_maps
 from mesocircuit.synthesis import SynthesisProblem, ring

@@ -14,11 +14,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mesocircuit.codegen.api import PER_NODE_LIMIT, codegen
-from mesocircuit.codegen.outfb import generate_outfb
-from mesocircuit.codegen.outfb_emit import OUTFB_BINARY
-from mesocircuit.codegen.outfb_run import run_outfb_binary
-from mesocircuit.codegen.precision import FLOAT32_TINY
+from mesocircuit.ccode.api import PER_NODE_LIMIT, codegen
+from mesocircuit.ccode.outfb import generate_outfb
+from mesocircuit.ccode.outfb_emit import OUTFB_BINARY
+from mesocircuit.ccode.outfb_run import run_outfb_binary
+from mesocircuit.ccode.precision import FLOAT32_TINY
 from mesocircuit.core.errors import InputError
 from mesocircuit.graph.ir import BlockKind
 from mesocircuit.realizations.compile import compile_maps

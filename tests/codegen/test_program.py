@@ -6,8 +6,8 @@ import pytest
 import scipy.sparse as sp
 
 from mesocircuit.analysis.memory import memory
-from mesocircuit.codegen import CodegenError, build_programs, codegen
-from mesocircuit.codegen.build import make, run_disturbance
+from mesocircuit.ccode import CodegenError, build_programs, codegen
+from mesocircuit.ccode.build import make, run_disturbance
 from mesocircuit.core.errors import InputError
 from mesocircuit.graph import BlockKind, GraphBuilder, PlantInfo, simulate
 

@@ -9,8 +9,8 @@ import subprocess
 import numpy as np
 import pytest
 
-from mesocircuit.codegen import codegen
-from mesocircuit.codegen.build import parse_states
+from mesocircuit.ccode import codegen
+from mesocircuit.ccode.build import parse_states
 from mesocircuit.realizations.compile import compile_maps
 
 REALIZATIONS = ("patch", "wires", "broadcast", "plant-model")
@@ -55,7 +55,7 @@ def test_broadcasts_history_links_are_generated_one_step_earlier_and_counted(bui
     # (which depends on such a message) over another: generated as one message round per step, each
     # history link as a latency-1 link sending the cell before it; the storage report says so
     from mesocircuit.analysis.memory import memory
-    from mesocircuit.codegen.program import build_programs
+    from mesocircuit.ccode.program import build_programs
 
     compiled, _ = built["broadcast"]
     prog = build_programs(compiled.graph)

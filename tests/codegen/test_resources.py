@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from mesocircuit.analysis.memory import memory
-from mesocircuit.codegen import codegen
-from mesocircuit.codegen.build import make, run_impulse
+from mesocircuit.ccode import codegen
+from mesocircuit.ccode.build import make, run_impulse
 from mesocircuit.graph import BlockKind, simulate_batch
 
 from codegen_cases import CASES

@@ -18,7 +18,7 @@ def final():
 
 
 def test_codegen_builds_the_final_design_and_its_loop_is_the_designed_one(cc, tmp_path, final):
-    from mesocircuit.codegen.build import make, run_impulse
+    from mesocircuit.ccode.build import make, run_impulse
 
     out = tmp_path / "c"
     done = subprocess.run([sys.executable, "-m", "mesocircuit", "codegen", *FLAGS, "--quiet", "--out", str(out)],

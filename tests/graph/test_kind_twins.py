@@ -72,7 +72,7 @@ def test_the_output_feedback_passes_read_the_kind_table(outfb, twin):
 
 
 def test_compare_ablation_and_codegen_read_the_kind_table(state, twin):
-    from mesocircuit.codegen.precision import _name_gain
+    from mesocircuit.ccode.precision import _name_gain
     from mesocircuit.experiments.ablation import _horizon_of, ablation_targets
     from mesocircuit.experiments.compare_rows import multiply_adds
 

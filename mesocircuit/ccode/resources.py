@@ -9,9 +9,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mesocircuit.analysis.memory import memory
-from mesocircuit.codegen.cfmt import Real
-from mesocircuit.codegen.emit_table import table_bytes_per_node
-from mesocircuit.codegen.program import NONE, CodegenError, NodePrograms
+from mesocircuit.ccode.cfmt import Real
+from mesocircuit.ccode.emit_table import table_bytes_per_node
+from mesocircuit.ccode.program import NONE, CodegenError, NodePrograms
 from mesocircuit.graph.ir import SignalGraph
 
 __all__ = ["ResourceReport", "resource_report", "format_resources"]

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from mesocircuit.codegen.cfmt import BANNER, Real, literal, preamble
-from mesocircuit.codegen.program import CELL, IN, NONE, OUT, SUM, W, X, NodePrograms
+from mesocircuit.ccode.cfmt import BANNER, Real, literal, preamble
+from mesocircuit.ccode.program import CELL, IN, NONE, OUT, SUM, W, X, NodePrograms
 from mesocircuit.graph.ir import SignalGraph
 
 __all__ = ["emit_per_node", "operand", "sum_expression"]

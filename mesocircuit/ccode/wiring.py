@@ -7,7 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import numpy as np
 
-from mesocircuit.codegen.meta import PlantFacts, plant_facts
+from mesocircuit.ccode.meta import PlantFacts, plant_facts
 from mesocircuit.core.errors import GraphError, InputError
 from mesocircuit.graph.execute import delay_free_schedule
 from mesocircuit.graph.ir import SignalGraph

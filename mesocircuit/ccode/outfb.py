@@ -20,7 +20,7 @@ The choices are state feedback's (codegen/api.py), with the same meaning:
             execution of the graph (`float32`).
 
 The tables come from codegen/outfb_tables.py, the C text from codegen/outfb_emit.py, the harness runs from
-codegen/outfb_run.py; `mesocircuit.codegen.api.generate` / `codegen` (the one entry) reach this generator through
+codegen/outfb_run.py; `mesocircuit.ccode.api.generate` / `codegen` (the one entry) reach this generator through
 the realization's "codegen.generate" hook.
 
 Files: outfb_controller.h / .c (histories and `outfb_step`; the table variant's tables), outfb_nodes.h and
@@ -37,11 +37,11 @@ import tempfile
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from mesocircuit.codegen.api import choose_variant, codegen
-from mesocircuit.codegen.cfmt import Real
-from mesocircuit.codegen.outfb_emit import OUTFB_BINARY, emit_outfb
-from mesocircuit.codegen.outfb_run import outfb_float32_error
-from mesocircuit.codegen.outfb_tables import fit_outfb_float32, outfb_tables
+from mesocircuit.ccode.api import choose_variant, codegen
+from mesocircuit.ccode.cfmt import Real
+from mesocircuit.ccode.outfb_emit import OUTFB_BINARY, emit_outfb
+from mesocircuit.ccode.outfb_run import outfb_float32_error
+from mesocircuit.ccode.outfb_tables import fit_outfb_float32, outfb_tables
 from mesocircuit.core.errors import InputError
 from mesocircuit.core.methods import Realization
 from mesocircuit.realizations.base import register_hook
@@ -88,7 +88,7 @@ class GeneratedOutfb:
         where = f" in {folder}" if folder else ""
         lines = [f"generated C99 for the output-feedback controller ({self.variant} variant, {self.real}): "
                  f"{len(self.files)} files{where}, {self.gains} gains, {self.nodes} nodes"]
-        from mesocircuit.codegen.resources import float32_lines
+        from mesocircuit.ccode.resources import float32_lines
 
         lines += float32_lines(self.float32_flushed, self.float32, inputs=" (w and v)")
         return "\n".join(lines)

@@ -11,12 +11,12 @@ import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from mesocircuit.codegen.cfmt import Real
-from mesocircuit.codegen.emit_harness import emit_harness
-from mesocircuit.codegen.emit_nodes import emit_per_node
-from mesocircuit.codegen.emit_table import emit_table
-from mesocircuit.codegen.program import NodePrograms, build_programs
-from mesocircuit.codegen.resources import ResourceReport, format_resources, resource_report
+from mesocircuit.ccode.cfmt import Real
+from mesocircuit.ccode.emit_harness import emit_harness
+from mesocircuit.ccode.emit_nodes import emit_per_node
+from mesocircuit.ccode.emit_table import emit_table
+from mesocircuit.ccode.program import NodePrograms, build_programs
+from mesocircuit.ccode.resources import ResourceReport, format_resources, resource_report
 from mesocircuit.core.errors import InputError
 from mesocircuit.realizations.base import hook_for
 
@@ -53,7 +53,7 @@ class GeneratedCode:
     def measure_float32(self, graph, horizon: int | None = None) -> "GeneratedCode":
         """These files with the single-precision realization error measured: the harness built and run in a
         scratch folder on impulses over `horizon` steps (default T + 1; needs cc and make), into resources.json."""
-        from mesocircuit.codegen.build import float32_error, make, require_compiler
+        from mesocircuit.ccode.build import float32_error, make, require_compiler
 
         require_compiler()
         steps = int(horizon if horizon is not None else (self.programs.facts.horizon or 20) + 1)
@@ -103,7 +103,7 @@ def generate(compiled, variant: str = "auto", float32: bool = False) -> Generate
     real = Real(float32)
     flushed = None
     if real.float32:  # every coefficient a normal float: tiny ones become 0 (reported), huge ones are refused
-        from mesocircuit.codegen.precision import fit_float32
+        from mesocircuit.ccode.precision import fit_float32
 
         prog, flushed = fit_float32(prog, graph)
     if chosen == "per-node":

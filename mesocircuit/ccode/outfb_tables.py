@@ -55,7 +55,7 @@ def outfb_tables(graph) -> dict:
 def fit_outfb_float32(t: dict):
     """`t` (outfb_tables) with every gain below the smallest normal float set to 0 (and a precision.Flushed saying so,
     None if none was), or InputError naming the first gain beyond the largest float (or not finite)."""
-    from mesocircuit.codegen.precision import FLOAT32_MAX, FLOAT32_TINY, Flushed
+    from mesocircuit.ccode.precision import FLOAT32_MAX, FLOAT32_TINY, Flushed
 
     mag = np.abs(t["value"])
     bad = np.flatnonzero(~(mag <= FLOAT32_MAX))

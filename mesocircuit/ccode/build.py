@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from mesocircuit.core.arrays import unique
-from mesocircuit.codegen.meta import plant_facts
+from mesocircuit.ccode.meta import plant_facts
 from mesocircuit.core.errors import InputError, MesocircuitError
 from mesocircuit.graph.execute import simulate_batch
 from mesocircuit.graph.ir import SignalGraph

@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from mesocircuit.codegen.cfmt import BANNER, Real, c_array
-from mesocircuit.codegen.program import NodePrograms
+from mesocircuit.ccode.cfmt import BANNER, Real, c_array
+from mesocircuit.ccode.program import NodePrograms
 
 __all__ = ["emit_harness", "CFLAGS"]
 

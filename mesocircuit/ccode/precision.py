@@ -10,7 +10,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from mesocircuit.codegen.program import NONE, NodePrograms, Terms
+from mesocircuit.ccode.program import NONE, NodePrograms, Terms
 from mesocircuit.core.errors import InputError
 from mesocircuit.graph.ir import SignalGraph
 from mesocircuit.graph.kinds import GAIN_LETTER, Role, ValueKind, kind_is

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mesocircuit.codegen.outfb_emit import OUTFB_BINARY
+from mesocircuit.ccode.outfb_emit import OUTFB_BINARY
 from mesocircuit.core.errors import MesocircuitError
 
 __all__ = ["build_outfb", "run_outfb_binary", "outfb_float32_error"]
@@ -16,7 +16,7 @@ __all__ = ["build_outfb", "run_outfb_binary", "outfb_float32_error"]
 
 def build_outfb(folder) -> None:
     """Build the harness in `folder` with make (once: an existing binary is kept); MesocircuitError when it fails."""
-    from mesocircuit.codegen.build import require_compiler
+    from mesocircuit.ccode.build import require_compiler
 
     require_compiler()
     folder = Path(folder)
@@ -44,7 +44,7 @@ def outfb_float32_error(folder, graph, steps: int | None = None) -> dict:
     state feedback's, at most codegen.build.FLOAT32_IMPULSES) and in v (sensors, likewise), the executed run being
     the vectorized executor in double (analysis/outfb.run_outfb); with the peak |x|, |u| it is relative to."""
     from mesocircuit.analysis.outfb import run_outfb
-    from mesocircuit.codegen.build import impulse_states
+    from mesocircuit.ccode.build import impulse_states
     from mesocircuit.realizations.output_feedback import measurement_of_graph
 
     n, m = graph.n_states, graph.n_inputs

@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from mesocircuit.codegen.cfmt import BANNER, Real, c_array, preamble
-from mesocircuit.codegen.program import NONE, NodePrograms, Terms
+from mesocircuit.ccode.cfmt import BANNER, Real, c_array, preamble
+from mesocircuit.ccode.program import NONE, NodePrograms, Terms
 from mesocircuit.core.errors import SizeError
 
 __all__ = ["emit_table", "table_bytes_per_node"]

@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import scipy.sparse as sp
 
-from mesocircuit.codegen.cfmt import BANNER, Real, c_array, literal
-from mesocircuit.codegen.outfb_tables import DST_BETA, DST_U, SRC_BETA
+from mesocircuit.ccode.cfmt import BANNER, Real, c_array, literal
+from mesocircuit.ccode.outfb_tables import DST_BETA, DST_U, SRC_BETA
 
 __all__ = ["emit_outfb", "OUTFB_BINARY", "CFLAGS"]
 

@@ -19,8 +19,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 import numpy as np
 
-from mesocircuit.codegen.meta import PlantFacts
-from mesocircuit.codegen.wiring import (CELL, IN, NONE, OPERAND_NAMES, OUT, SUM, W, X, BlockNames, CodegenError,
+from mesocircuit.ccode.meta import PlantFacts
+from mesocircuit.ccode.wiring import (CELL, IN, NONE, OPERAND_NAMES, OUT, SUM, W, X, BlockNames, CodegenError,
                                         Layout, Terms, Wiring, node_layout, ranges_of, read_wiring, resolve_terms)
 from mesocircuit.graph.ir import SignalGraph
 from mesocircuit.graph.kinds import kind_is
