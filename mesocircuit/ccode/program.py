@@ -85,10 +85,6 @@ class NodePrograms:
     def n_cells(self) -> int:
         return int(self.line_len.sum())
 
-    def cells_of(self, i: int) -> int:
-        a, b = self.line_off[i], self.line_off[i + 1]
-        return int(self.line_len[a:b].sum())
-
 
 @dataclass(frozen=True, eq=False)
 class _Sent:

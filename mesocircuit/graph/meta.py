@@ -10,7 +10,7 @@ report it as unavailable, never as 0 or False.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
@@ -175,6 +175,3 @@ class Provenance:
     def known(self) -> bool:
         """Was the graph made by compile_maps (is the method recorded)?"""
         return self.method is not None
-
-    def as_dict(self) -> dict:
-        return {f.name: getattr(self, f.name) for f in fields(self)}

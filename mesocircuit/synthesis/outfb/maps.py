@@ -71,15 +71,6 @@ class OutputFeedbackMaps:
         """{'R': (R(0), ..., R(T)), 'N': ..., 'M': ..., 'L': ...}: what the compiler reads."""
         return {"R": self.R, "N": self.N, "M": self.M, "L": self.L}
 
-    def realization_gains(self) -> dict:
-        """The gains of section 9's realization: beta reads R(2..T) (with a minus sign) and N(1..T)
-        (minus), u reads M(1..T) on beta and L(0..T) on y."""
-        T = self.horizon
-        return {"beta_from_beta": {k: -self.R[k] for k in range(2, T + 1)},
-                "beta_from_y": {k: -self.N[k] for k in range(1, T + 1)},
-                "u_from_beta": {k: self.M[k] for k in range(1, T + 1)},
-                "u_from_y": {k: self.L[k] for k in range(0, T + 1)}}
-
 
 def h2_cost(maps: dict, Q, Ru, meas: Measurement) -> float:
     """sigma_w^2 sum_k (||Q^1/2 R(k)||^2 + ||Ru^1/2 M(k)||^2) + sigma_v^2 sum_k (||Q^1/2 N(k)||^2 + ||Ru^1/2 L(k)||^2)."""
