@@ -94,6 +94,7 @@ def build_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("view", help="write the interactive viewer (one offline HTML file) for a spec or a graph JSON")
     _add_problem_flags(v, "view")
     v.add_argument("--out", required=True, help="the HTML file to write")
+    v.add_argument("--node", type=int, help="write only this node's mesocircuit (.html, .svg or .dot; also of a sharded graph folder)")
     f = sub.add_parser("figures", help="draw the paper's figures from this program's own results")
     _add_problem_flags(f, "figures")
     f.add_argument("--out", default="out/figures", help="output folder")
@@ -450,6 +451,10 @@ def _viewer_bytes(result) -> bytes:
 def _cmd_view(args) -> int:
     """A spec (TOML, flags override it) runs the whole pipeline; a graph JSON from 'compile --graph-json'
     is analysed as it is (costs, realization and health need the maps, so the page says n/a)."""
+    if args.node is not None or (args.spec and (Path(args.spec) / "manifest.json").is_file()):   # mesocircuit/partition/
+        from mesocircuit.partition.command import cmd_view_partitioned
+
+        return cmd_view_partitioned(args)
     out = Path(args.out)
     _check_outputs({"html": out}, {"html": "--out"})
     if args.spec and Path(args.spec).suffix.lower() == ".json":

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from mesocircuit.core.errors import InputError
 
-__all__ = ["wants_partitions", "cmd_partitioned", "cmd_check_dir"]
+__all__ = ["wants_partitions", "cmd_partitioned", "cmd_check_dir", "cmd_view_partitioned"]
 
 # what the partitioned compile does not do (yet): refused with this message rather than done wrongly
 _NOT_PARTITIONED = {
@@ -74,4 +74,43 @@ def cmd_check_dir(args) -> int:
     summary = check_graph_dir(Path(args.graph))
     print(f"mesocircuit check: {args.graph} (sharded graph, {summary['parts']} parts, {summary['blocks']} blocks, "
           f"{summary['edges']} edges, {summary['boundary']} boundary links matched on both sides; checksums ok)")
+    return 0
+
+
+def cmd_view_partitioned(args) -> int:
+    """`view DIR` (the summary page), `view DIR --node I` and, for the same drawing of a whole graph,
+    `view GRAPH.json --node I` / `view SPEC --node I` (partition/view.py)."""
+    from mesocircuit.io.atomic import atomic_write
+    from mesocircuit.partition import view
+    from mesocircuit.partition.neighbourhood import folder_neighbourhood, graph_neighbourhood
+
+    out = Path(args.out)
+    source = Path(args.spec) if args.spec else None
+    sharded = source is not None and (source / "manifest.json").is_file()
+    if args.node is None:
+        summary = view.folder_summary(source)
+        if out.suffix.lower() != ".html":
+            raise InputError(f"view {args.spec} writes the summary page as HTML; name --out FILE.html")
+        atomic_write(out, view.summary_html(summary, f"sharded graph {source.name}").encode())
+        print(view.summary_text(summary, str(args.spec)))
+        print(f"  wrote      {out}")
+        return 0
+    suffix = out.suffix.lower()
+    if suffix not in view.NODE_FORMATS:
+        raise InputError(f"view --node writes {', '.join(view.NODE_FORMATS)}; name --out FILE.html, .svg or .dot")
+    if sharded:
+        graph = folder_neighbourhood(source, args.node)
+    elif source is not None and source.suffix.lower() == ".json":
+        from mesocircuit.graph.export_json import read_graph_json
+
+        graph = graph_neighbourhood(read_graph_json(source), args.node)
+    else:
+        from mesocircuit.spec.controller import compile_spec
+        from mesocircuit.spec.flags import spec_from_args
+
+        graph = graph_neighbourhood(compile_spec(spec_from_args(args, "view", args.spec)).compiled.graph, args.node)
+    payload = view.node_drawing(graph, int(args.node), suffix)
+    atomic_write(out, payload)
+    print(f"wrote {out} (the mesocircuit of node {args.node}: {graph.n_blocks} blocks and {graph.n_edges} edges "
+          f"around it{', read from its shards' if sharded else ''})")
     return 0

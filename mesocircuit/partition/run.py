@@ -167,7 +167,8 @@ def partitioned_compile(plant, problem, partitions: int, *, tol: float = 1e-10, 
             prov = {"method": str(problem.method), "horizon": int(problem.T), "locality": problem.locality,
                     "comm_speed": problem.comm_speed, "act_delay": problem.act_delay, "tol": tol,
                     "realization": realization}
-            info = {"n_states": plant.n_states, "n_inputs": plant.n_inputs, "n_nodes": plant.n_nodes}
+            info = {"n_states": plant.n_states, "n_inputs": plant.n_inputs, "n_nodes": plant.n_nodes,
+                    "state_node": plant.state_node.tolist(), "actuator_node": plant.actuator_node.tolist()}
             manifest = shard_io.manifest_of(info, prov, shared.partition, boundary, [o[1] for o in out],
                                             [(f.n_blocks, f.n_edges) for f in facts])
             shard_io.commit_folder(tmp, Path(graph_dir), manifest)

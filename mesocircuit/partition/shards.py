@@ -18,8 +18,8 @@ import numpy as np
 from mesocircuit.core.errors import InputError
 from mesocircuit.partition.tables import BLOCK_COLUMNS, EDGE_COLUMNS, EXTERNAL, PLANT
 
-__all__ = ["SCHEMA", "write_part", "temp_folder", "commit_folder", "read_part", "check_graph_dir", "boundary_rows",
-           "match_boundary"]
+__all__ = ["SCHEMA", "write_part", "temp_folder", "commit_folder", "read_part", "read_blocks", "check_graph_dir", "boundary_rows",
+           "match_boundary", "load_manifest", "manifest_of"]
 
 SCHEMA = "mesocircuit.shards/1"
 MANIFEST = "manifest.json"
@@ -58,6 +58,14 @@ def read_part(folder, p: int) -> tuple[dict, dict]:
         t = pq.read_table(Path(folder) / name)
         tables.append({c: t.column(c).to_numpy() for c in t.column_names})
     return tables[0], tables[1]
+
+
+def read_blocks(folder, p: int) -> dict:
+    """Part p's blocks table only (what a reader needs of a part at the far end of a boundary link)."""
+    import pyarrow.parquet as pq
+
+    t = pq.read_table(Path(folder) / _names(p)[0])
+    return {c: t.column(c).to_numpy() for c in t.column_names}
 
 
 def boundary_rows(p: int, edges: dict) -> dict:
