@@ -551,6 +551,7 @@ def _add_codegen_parser(sub) -> None:
                    help="one file per node, or one generic step over tables (auto: per-node up to 256 nodes)")
     g.add_argument("--float32", action="store_true",
                    help="single-precision controllers; builds and runs the harness to report the error it costs")
+    g.add_argument("--graph", help="a sharded graph folder (compile --partitions P --graph-dir DIR): the table variant per part")
 
 
 def _cmd_codegen(args) -> int:
@@ -558,6 +559,10 @@ def _cmd_codegen(args) -> int:
     from mesocircuit.spec.controller import compile_spec, spec_measurement
     from mesocircuit.spec.flags import spec_from_args
 
+    if args.graph:   # a sharded graph folder: mesocircuit/partition/
+        from mesocircuit.partition.command import cmd_codegen_dir
+
+        return cmd_codegen_dir(args)
     spec = spec_from_args(args, _CODEGEN_FLAGS, args.spec)
     _check_out_dir(args.out)
     meas = spec_measurement(spec)

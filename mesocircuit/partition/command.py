@@ -9,7 +9,7 @@ from pathlib import Path
 
 from mesocircuit.core.errors import InputError
 
-__all__ = ["wants_partitions", "cmd_partitioned", "cmd_check_dir", "cmd_view_partitioned"]
+__all__ = ["wants_partitions", "cmd_partitioned", "cmd_check_dir", "cmd_view_partitioned", "cmd_codegen_dir"]
 
 # what the partitioned compile does not do (yet): refused with this message rather than done wrongly
 _NOT_PARTITIONED = {
@@ -113,4 +113,21 @@ def cmd_view_partitioned(args) -> int:
     atomic_write(out, payload)
     print(f"wrote {out} (the mesocircuit of node {args.node}: {graph.n_blocks} blocks and {graph.n_edges} edges "
           f"around it{', read from its shards' if sharded else ''})")
+    return 0
+
+
+def cmd_codegen_dir(args) -> int:
+    """`codegen --graph DIR --out OUT`: the table variant per part (partition/codegen.py)."""
+    from mesocircuit.partition.codegen import write_part_codegen
+
+    if args.spec:
+        raise InputError("codegen --graph DIR takes no spec: the folder is the compiled controller")
+    if args.variant == "per-node":
+        raise InputError("codegen --graph DIR writes the table variant per part; drop --variant per-node")
+    if not (Path(args.graph) / "manifest.json").is_file():
+        raise InputError(f"--graph {args.graph} is not a sharded graph folder (write one with "
+                         f"'compile --partitions P --graph-dir DIR')")
+    done = write_part_codegen(args.graph, args.out, float32=args.float32)
+    print(f"mesocircuit codegen: {args.graph} -> {args.out}/ (table variant, {done['parts']} parts, "
+          f"{done['nodes']} nodes, {done['files']} files; part p's tables in part-NNNNN/, its nodes in parts.json)")
     return 0

@@ -3,7 +3,6 @@ LocalCluster of 2 worker processes): the summary equals the whole graph's analys
 mesocircuit is byte for byte the one `view GRAPH.json --node I` draws from the whole graph, read from
 the node's part and its boundary neighbours only."""
 
-import json
 import re
 import shutil
 
@@ -13,37 +12,15 @@ import pytest
 from mesocircuit.analysis import analyze
 from mesocircuit.cli import main
 from mesocircuit.graph.export_dot import to_dot
-from mesocircuit.graph.export_json import graph_to_json
 from mesocircuit.partition.neighbourhood import folder_neighbourhood, part_of_node
-from mesocircuit.partition.run import partitioned_compile
 from mesocircuit.partition.shards import load_manifest
-from mesocircuit.realizations.compile import compile_maps
-from mesocircuit.synthesis import synthesize
-from mesocircuit.synthesis.plant import ring
-from mesocircuit.synthesis.problem import SynthesisProblem
 
-PROBLEM = SynthesisProblem(locality=2, comm_speed=1.0, horizon=20)
-N = 40
+N = 40   # conftest.RING_NODES
 
 
-@pytest.fixture(scope="module")
-def setup(tmp_path_factory):
-    from dask.distributed import Client, LocalCluster
-
-    base = tmp_path_factory.mktemp("view")
-    plant = ring(N)
-    graph = compile_maps(synthesize(plant, PROBLEM)).graph
-    (base / "whole.json").write_text(json.dumps(graph_to_json(graph)))
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, memory_limit="2GiB",
-                           dashboard_address=":0")
-    client = Client(cluster, set_as_default=False)
-    try:
-        for P in (2, 7):
-            partitioned_compile(plant, PROBLEM, P, client=client, graph_dir=base / f"g{P}")
-    finally:
-        client.close()
-        cluster.close()
-    return base, graph
+@pytest.fixture
+def setup(ring_folders):
+    return ring_folders
 
 
 @pytest.mark.parametrize("P", [2, 7])
