@@ -7,10 +7,14 @@ results exactly; the graph IR written as a sharded Parquet folder.
     tables.py     a part's blocks and edges as column tables, boundary links keyed on both sides
     facts.py      per-part shares of the passes (classes, pathways, memory, reads, realization check)
     causality.py  algebraic loops across parts (component summaries joined on the client)
+    health.py     the implemented loop's radius: exact through Fourier modes, else a rigorous bound
     shards.py     the sharded folder: write atomically, read, check
+    neighbourhood.py  one node's neighbourhood graph, from its part and its boundary neighbours
+    view.py       view DIR: the summary and one node's drawing
+    codegen.py    codegen --graph DIR: the table variant per part
     whole.py      a whole graph cut into the same tables (reference, hand-built graphs)
     run.py        partitioned_compile: the task graph on a LocalCluster or a given scheduler
-    command.py    compile --partitions and check DIR
+    command.py    compile --partitions, check DIR, view DIR, codegen --graph DIR
 """
 
 from mesocircuit.partition.run import PartitionedResult, partitioned_compile

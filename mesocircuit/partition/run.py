@@ -10,6 +10,9 @@ Task graph (per part p; q ranges over the parts owning a node of p's H2 halo, ta
     maxg[p]    = local_max_gain(shared, local[p])          -> client: a float
     part[p]    = compile_part(shared, local[p], max(maxg), folder)
                                                            -> client: PartFacts and the shard's boundary rows
+    loop[p]    = part_loop(shared, local[p], max(maxg))    p's columns of the implemented loop's D_k (stays on
+                                                           a worker); partition/health.py reduces them to the
+                                                           radius (Fourier modes, or a distributed bound)
 
 The client holds the plant (sparse), the partition and the per-part facts; never a graph or maps.
 The cluster: `client` given, or the one at `scheduler` (a Dask address, validated as for synthesis),
@@ -48,6 +51,7 @@ class PartitionedResult:
     graph_dir: str | None = None
     health: str = ""
     notes: tuple = field(default=())
+    health_report: object = None      # partition/health.py's PartitionedHealth
 
     @property
     def normalized_cost(self) -> float | None:
@@ -131,7 +135,7 @@ def shared_context(plant, problem, partitions: int, tol: float, realization: str
 def partitioned_compile(plant, problem, partitions: int, *, tol: float = 1e-10, realization: str | None = None,
                         client=None, scheduler: str | None = None, workers: int | None = None,
                         memory_limit: str = "4GiB", graph_dir=None, realization_check: bool = False,
-                        lqr_reference: bool | None = None) -> PartitionedResult:
+                        lqr_reference: bool | None = None, check_health: bool = True) -> PartitionedResult:
     """Synthesize, compile and analyse `plant` / `problem` in `partitions` parts on Dask (module
     docstring); write the sharded graph folder when `graph_dir` is given."""
     from mesocircuit.realizations.compile import check_tol
@@ -154,6 +158,7 @@ def partitioned_compile(plant, problem, partitions: int, *, tol: float = 1e-10, 
             del solved, costs, maxg
             out = c.gather([c.submit(compile_part, sh, lp, max_gain, None if tmp is None else str(tmp), pure=False)
                             for lp in local])
+            health = _health(c, sh, shared, local, max_gain, check_health)
             del local
         from mesocircuit.partition.causality import combine_loops
 
@@ -184,12 +189,22 @@ def partitioned_compile(plant, problem, partitions: int, *, tol: float = 1e-10, 
     ref = lqr_ref(plant, Q, Ru, lqr_reference)
     return PartitionedResult(partition=shared.partition, counts=counts, parts=tuple(facts), boundary=boundary,
                              h2_cost=h2, lqr_cost=ref.cost, graph_dir=None if graph_dir is None else str(graph_dir),
-                             health=_health_note(plant, problem))
+                             health=health.text(), health_report=health)
 
 
-def _health_note(plant, problem) -> str:
-    return ("health of the implemented loop: not computed by the partitioned compile (not distributed yet); "
-            "run `mesocircuit compile` on one machine for it")
+def _health(c, sh, shared: Shared, local, max_gain: float, check: bool):
+    """The implemented loop's health (partition/health.py) for the SLS realizations whose loop is psi's."""
+    from mesocircuit.partition.health import PartitionedHealth, part_loop, partitioned_health
+
+    if not check:
+        return PartitionedHealth(None, 0.0, math.inf, False, "health of the implemented loop: not computed "
+                                 "(check_health=False)")
+    if shared.problem.method != Method.SLS or shared.realization not in (None, "patch", "wires", "broadcast"):
+        return PartitionedHealth(None, 0.0, math.inf, False, "health of the implemented loop: the partitioned "
+                                 "compile computes it for SLS's patch, wires and broadcast realizations; run "
+                                 "`mesocircuit compile` on one machine for this one")
+    loops = [c.submit(part_loop, sh, lp, max_gain, pure=False) for lp in local]
+    return partitioned_health(c, loops, shared)
 
 
 def combine_facts(facts) -> dict:

@@ -17,21 +17,25 @@ RING_PROBLEM = SynthesisProblem(locality=2, comm_speed=1.0, horizon=20)
 
 
 @pytest.fixture(scope="session")
-def ring_folders(tmp_path_factory):
-    """(base folder holding whole.json, g2/ and g7/; the whole graph)."""
+def cluster_client():
+    """A Dask client of a real LocalCluster of 2 worker processes."""
     from dask.distributed import Client, LocalCluster
 
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, memory_limit="2GiB",
+                           dashboard_address=":0")
+    client = Client(cluster, set_as_default=False)
+    yield client
+    client.close()
+    cluster.close()
+
+
+@pytest.fixture(scope="session")
+def ring_folders(tmp_path_factory, cluster_client):
+    """(base folder holding whole.json, g2/ and g7/; the whole graph)."""
     base = tmp_path_factory.mktemp("ring_folders")
     plant = ring(RING_NODES)
     graph = compile_maps(synthesize(plant, RING_PROBLEM)).graph
     (base / "whole.json").write_text(json.dumps(graph_to_json(graph)))
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, memory_limit="2GiB",
-                           dashboard_address=":0")
-    client = Client(cluster, set_as_default=False)
-    try:
-        for P in (2, 7):
-            partitioned_compile(plant, RING_PROBLEM, P, client=client, graph_dir=base / f"g{P}")
-    finally:
-        client.close()
-        cluster.close()
+    for P in (2, 7):
+        partitioned_compile(plant, RING_PROBLEM, P, client=cluster_client, graph_dir=base / f"g{P}")
     return base, graph

@@ -1,0 +1,245 @@
+"""Health of the implemented SLS loop, part by part: psi(t) = -sum_k D_k psi(t - k) with D_k = R(k+1) -
+A R(k) - B M(k) of the kept gains (analysis/health.py's feasibility_defects), whose column j each part
+computes for its own states from its halo (column j reaches rows within reach + 1 of j, inside H2).
+
+Two ways to its spectral radius, neither holding D in one process:
+
+  exact    on a plant invariant under a node translation (linalg/symmetry.py's lattice): each part
+           reduces its columns to the group's cell offsets (sum, count, max, min per entry of the
+           symbol); the client checks the D_k are block-circulant to SYMMETRY_TOL of their scale and
+           solves one small companion per Fourier mode (conjugates share a radius).
+  bound    otherwise: a power iteration on the nonnegative companion |C| (entries |D_k|, the shift's
+           ones) over psi's history, distributed over the parts (each applies its columns, the client
+           sums the rows they reach: the halo exchange). For every positive iterate x the Collatz-
+           Wielandt ratio max_i (|C| x)_i / x_i bounds rho(|C|) >= rho(C) from above: a rigorous upper
+           bound on the radius (rounding of the sums allowed for), tight when the loop's signs do not
+           cancel; no lower bound is claimed (0)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+__all__ = ["PartLoop", "PartitionedHealth", "part_loop", "part_apply", "part_symbol", "partitioned_health",
+           "symmetry_context"]
+
+_ITERATIONS = 200        # power iterations of the bound at most
+_CONVERGED = 1e-5        # stop when the Collatz-Wielandt bracket of |C| is this tight (relative)
+_ROUNDING = 1e-12        # the bound's allowance for rounding in the sums
+
+
+@dataclass(frozen=True, eq=False)
+class PartLoop:
+    """Part p's columns of the D_k: `states` (its own, global ids), `rows` (the global states they
+    reach), `D[k - 1]` (len(rows) x len(states), CSR) for k = 1..T."""
+
+    states: np.ndarray
+    rows: np.ndarray
+    D: tuple
+
+
+@dataclass(frozen=True)
+class PartitionedHealth:
+    """rho of the implemented loop: `value`, `lower` <= rho <= `upper`, `exact`, and the `note` saying how."""
+
+    value: float | None
+    lower: float
+    upper: float
+    exact: bool
+    note: str
+
+    @property
+    def stable(self) -> bool | None:
+        if self.value is None:
+            return None
+        return True if self.upper < 1.0 else (False if self.lower >= 1.0 else None)
+
+    def text(self) -> str:
+        if self.value is None:
+            return self.note
+        if self.exact:
+            verdict = "stable" if self.value < 1 else "NOT stable"
+            return f"spectral radius {self.value:.6f} ({verdict}; {self.note})"
+        verdict = "stable" if self.upper < 1 else "undecided"
+        return f"spectral radius <= {self.upper:.6f} ({verdict}; {self.note})"
+
+
+def part_loop(shared, local, max_gain: float) -> PartLoop:
+    """Part p's columns of the D_k from its halo maps and the whole graph's gain tolerance."""
+    from mesocircuit.analysis.health import feasibility_defects
+    from mesocircuit.core.methods import Method
+    from mesocircuit.realizations import realization_for
+
+    maps = local.maps
+    real = realization_for(Method(maps.method), shared.realization)
+    gains = real.candidate_gains(maps)
+    keep = np.abs(gains.value) > shared.tol * max_gain if max_gain > 0 else np.zeros(gains.size, dtype=bool)
+    kept = gains.subset(keep)
+    plant = maps.plant
+    n, m, T = plant.n_states, plant.n_inputs, int(maps.problem.T)
+    R = kept.elements(0, T + 1, n, n)
+    M = kept.elements(1, T + 1, m, n)
+    D = [sp.csr_array(d[:, local.owned_states_local]) for d in feasibility_defects(plant.A, plant.B, R, M, T)]
+    rows = np.unique(np.concatenate([sp.coo_array(d).row for d in D] + [np.zeros(0, np.int64)]))
+    D = tuple(sp.csr_array(d[rows]) for d in D)
+    return PartLoop(states=local.states[local.owned_states_local], rows=local.states[rows], D=D)
+
+
+def part_apply(loop: PartLoop, history: np.ndarray) -> np.ndarray:
+    """sum_k |D_k| history[:, k - 1] over the part's columns (`history`: its states x T), on its rows."""
+    out = np.zeros(loop.rows.size)
+    for k, d in enumerate(loop.D):
+        if d.nnz:
+            out += abs(d) @ history[:, k]
+    return out
+
+
+def symmetry_context(plant):
+    """(lattice, cell_of, slot_of, width) of the plant's node translation for the loop's states, or
+    (None, reason)."""
+    from mesocircuit.linalg.fourier_modes import index_cells
+    from mesocircuit.linalg.symmetry import node_symmetry
+
+    n, m = plant.n_states, plant.n_inputs
+    lattice = node_symmetry(plant, sp.identity(n, format="csr"), sp.identity(m, format="csr"))
+    if lattice is None:
+        return None, "the plant (A, B) is not invariant under a node translation"
+    cells = index_cells(plant.state_node, lattice)
+    if cells is None:
+        return None, "the loop's states are not spread evenly over the cells"
+    n_cells, width = cells.shape
+    cell_of = np.empty(cells.size, dtype=np.int64)
+    slot_of = np.empty(cells.size, dtype=np.int64)
+    cell_of[cells.ravel()] = np.repeat(np.arange(n_cells), width)
+    slot_of[cells.ravel()] = np.tile(np.arange(width), n_cells)
+    return (lattice, cell_of, slot_of, width), ""
+
+
+def part_symbol(loop: PartLoop, context) -> tuple:
+    """The part's share of the group average: per symbol entry key ((k * cells + offset) * width + row
+    slot) * width + column slot, the sum, count, max and min of its columns' entries."""
+    lattice, cell_of, slot_of, width = context
+    L1, L2 = lattice.periods
+    n_cells = L1 * L2
+    keys, vals = [np.zeros(0, np.int64)], [np.zeros(0)]
+    for k, d in enumerate(loop.D, start=1):
+        c = sp.coo_array(d)
+        c.sum_duplicates()
+        row, col = loop.rows[c.row], loop.states[c.col]
+        a1, a2 = np.divmod(cell_of[row], L2)
+        b1, b2 = np.divmod(cell_of[col], L2)
+        off = ((b1 - a1) % L1) * L2 + (b2 - a2) % L2
+        keys.append(((k * n_cells + off) * width + slot_of[row]) * width + slot_of[col])
+        vals.append(c.data)
+    keys, vals = np.concatenate(keys), np.concatenate(vals)
+    uniq, inv = np.unique(keys, return_inverse=True)
+    total = np.bincount(inv, weights=vals, minlength=uniq.size)
+    count = np.bincount(inv, minlength=uniq.size)
+    hi = np.full(uniq.size, -np.inf)
+    lo = np.full(uniq.size, np.inf)
+    np.maximum.at(hi, inv, vals)
+    np.minimum.at(lo, inv, vals)
+    scale = float(np.abs(vals).max(initial=0.0))
+    return uniq, total, count, hi, lo, scale
+
+
+def _modal(shares, context, T: int) -> PartitionedHealth | str:
+    """The exact radius from the parts' symbol shares, or the reason the Fourier path does not apply."""
+    from mesocircuit.core.threads import one_blas_thread
+    from mesocircuit.linalg.fourier_modes import SYMMETRY_TOL
+
+    lattice, _, _, width = context
+    L1, L2 = lattice.periods
+    n_cells = L1 * L2
+    keys = np.concatenate([s[0] for s in shares])
+    uniq, inv = np.unique(keys, return_inverse=True)
+    total = np.bincount(inv, weights=np.concatenate([s[1] for s in shares]), minlength=uniq.size)
+    count = np.bincount(inv, weights=np.concatenate([s[2] for s in shares]), minlength=uniq.size)
+    hi = np.full(uniq.size, -np.inf)
+    lo = np.full(uniq.size, np.inf)
+    np.maximum.at(hi, inv, np.concatenate([s[3] for s in shares]))
+    np.minimum.at(lo, inv, np.concatenate([s[4] for s in shares]))
+    scale = max(s[5] for s in shares)
+    if uniq.size == 0 or scale == 0:
+        return PartitionedHealth(0.0, 0.0, 0.0, True, "exact: every D_k = 0, every pole at 0")
+    mean = total / n_cells
+    dev = float(np.maximum(hi - mean, mean - lo).max())
+    partial = count < n_cells
+    if np.any(partial):
+        dev = max(dev, float(np.abs(mean[partial]).max()))
+    asym = dev / scale
+    if asym > SYMMETRY_TOL:
+        return (f"the kept gains break the {lattice.describe()} (the D_k differ from their block-circulant "
+                f"average by {asym:.2g} of their scale, above {SYMMETRY_TOL:g})")
+    rest, col = np.divmod(uniq, width)
+    rest, row = np.divmod(rest, width)
+    lag, off = np.divmod(rest, n_cells)
+    size = width * T
+    l1, l2 = np.divmod(np.arange(n_cells), L2)
+    mirror = ((-l1) % L1) * L2 + (-l2) % L2
+    modes = np.flatnonzero(np.arange(n_cells) <= mirror)
+    d1, d2 = np.divmod(off, L2)
+    # companion of z^T I + sum_k Dhat_k(mode) z^(T-k) over psi's history: block row 0 holds -Dhat_k at
+    # block column k - 1, the shift below it
+    crow, ccol = row, (lag - 1) * width + col
+    shift = np.arange(width, size)
+    best = 0.0
+    chunk = max(1, (1 << 26) // (16 * size * size))
+    with one_blas_thread():
+        for a in range(0, modes.size, chunk):
+            m1, m2 = l1[modes[a:a + chunk]], l2[modes[a:a + chunk]]
+            phase = np.exp(2j * np.pi * (np.outer(m1, d1) / L1 + np.outer(m2, d2) / L2))
+            comp = np.zeros((m1.size, size, size), dtype=complex)
+            np.add.at(comp, (slice(None), crow, ccol), -mean[None, :] * phase)
+            comp[:, shift, shift - width] = 1.0
+            best = max(best, float(np.abs(np.linalg.eigvals(comp)).max()))
+    note = (f"exact through {n_cells} Fourier modes of the {lattice.describe()}, from the parts' columns: every "
+            f"D_k is block-circulant to {asym:.1g} of its scale (tolerance {SYMMETRY_TOL:g}); dense companion "
+            f"of {size} cells per mode")
+    return PartitionedHealth(best, best, best, True, note)
+
+
+def _bound(client, loops, own_states, n: int, T: int, why: str) -> PartitionedHealth:
+    """The Collatz-Wielandt upper bound on rho(|C|) >= rho(C), by the distributed power iteration."""
+    X = np.ones((n, T))
+    upper, lower, done = math.inf, 0.0, 0
+    rows = client.gather([client.submit(lambda lp: lp.rows, f, pure=False) for f in loops])
+    for done in range(1, _ITERATIONS + 1):
+        parts = client.gather([client.submit(part_apply, f, X[s], pure=False) for f, s in zip(loops, own_states)])
+        Y = np.zeros((n, T))
+        for r, contrib in zip(rows, parts):
+            np.add.at(Y[:, 0], r, contrib)
+        Y[:, 1:] = X[:, :-1]
+        ratio = Y / X
+        upper = min(upper, float(ratio.max()) * (1 + _ROUNDING))
+        lower = max(lower, float(ratio.min()))
+        if upper - lower <= _CONVERGED * max(upper, 1e-300):
+            break
+        X = Y + upper * X          # |C| + sigma I keeps the iterate positive and damps the companion's period
+        X /= X.max()
+    note = (f"{why}; rigorous upper bound only: the Collatz-Wielandt bound of the nonnegative companion |C| "
+            f"(|D_k| and the shift) after {done} distributed power iterations, rho(C) <= rho(|C|) <= it; "
+            f"rho(|C|) itself lies in [{lower:.6g}, {upper:.6g}]")
+    return PartitionedHealth(upper, 0.0, upper, False, note)
+
+
+def partitioned_health(client, loops, shared, exact_first: bool = True) -> PartitionedHealth:
+    """The radius of the implemented loop from the parts' PartLoop futures (module docstring)."""
+    plant, T = shared.plant, int(shared.problem.T)
+    own_states = [np.flatnonzero(np.isin(plant.state_node, shared.partition.nodes(p)))
+                  for p in range(shared.partition.n_parts)]
+    why = "no Fourier path"
+    if exact_first:
+        context, reason = symmetry_context(plant)
+        if context is not None:
+            ctx = client.scatter(context, broadcast=True, hash=False)
+            shares = client.gather([client.submit(part_symbol, f, ctx, pure=False) for f in loops])
+            got = _modal(shares, context, T)
+            if isinstance(got, PartitionedHealth):
+                return got
+            reason = got
+        why = f"no Fourier path: {reason}"
+    return _bound(client, loops, own_states, plant.n_states, T, why)
