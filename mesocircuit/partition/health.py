@@ -7,7 +7,9 @@ Two ways to its spectral radius, neither holding D in one process:
   exact    on a plant invariant under a node translation (linalg/symmetry.py's lattice): each part
            reduces its columns to the group's cell offsets (sum, count, max, min per entry of the
            symbol); the client checks the D_k are block-circulant to SYMMETRY_TOL of their scale and
-           solves one small companion per Fourier mode (conjugates share a radius).
+           solves one small companion per Fourier mode (conjugates share a radius): the radius of
+           the group average, which equals every D_k to that tolerance (the whole-graph path's check
+           of the dominant eigenpair against the compiled D_k is not repeated here).
   bound    otherwise: a power iteration on the nonnegative companion |C| (entries |D_k|, the shift's
            ones) over psi's history, distributed over the parts (each applies its columns, the client
            sums the rows they reach: the halo exchange). For every positive iterate x the Collatz-
