@@ -8,8 +8,9 @@ Two ways to its spectral radius, neither holding D in one process:
            reduces its columns to the group's cell offsets (sum, count, max, min per entry of the
            symbol); the client checks the D_k are block-circulant to SYMMETRY_TOL of their scale and
            solves one small companion per Fourier mode (conjugates share a radius): the radius of
-           the group average, which equals every D_k to that tolerance (the whole-graph path's check
-           of the dominant eigenpair against the compiled D_k is not repeated here).
+           the group average, which equals every D_k to that tolerance; the dominant mode's eigenpair,
+           lifted to every cell, must solve the compiled D_k (the parts' columns, applied where they
+           are) to RESIDUAL_TOL, as the whole-graph path requires.
   bound    otherwise: a power iteration on the nonnegative companion |C| (entries |D_k|, the shift's
            ones) over psi's history, distributed over the parts (each applies its columns, the client
            sums the rows they reach: the halo exchange). For every positive iterate x the Collatz-
@@ -25,8 +26,10 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["PartLoop", "PartitionedHealth", "part_loop", "part_apply", "part_symbol", "partitioned_health",
-           "symmetry_context"]
+from mesocircuit.linalg.fourier_modes import RESIDUAL_TOL
+
+__all__ = ["PartLoop", "PartitionedHealth", "part_loop", "part_apply", "part_symbol", "part_residual",
+           "partitioned_health", "symmetry_context"]
 
 _ITERATIONS = 200        # power iterations of the bound at most
 _CONVERGED = 1e-5        # stop when the Collatz-Wielandt bracket of |C| is this tight (relative)
@@ -97,6 +100,19 @@ def part_apply(loop: PartLoop, history: np.ndarray) -> np.ndarray:
         if d.nnz:
             out += abs(d) @ history[:, k]
     return out
+
+
+def part_residual(loop: PartLoop, x_own: np.ndarray, lam: complex, K: int) -> tuple:
+    """The part's share of P(lambda) x = lambda^K x + sum_k lambda^(K-k) D_k x (its columns, on its rows),
+    with per k its largest column sum of |D_k| and its row sums of |D_k| (for the norm bound)."""
+    out = np.zeros(loop.rows.size, dtype=complex)
+    col_max, row_sums = [], []
+    for k, d in enumerate(loop.D, start=1):
+        a = abs(d)
+        out += lam ** (K - k) * (d @ x_own) if d.nnz else 0.0
+        col_max.append(float(a.sum(axis=0).max(initial=0.0)))
+        row_sums.append(np.asarray(a.sum(axis=1)).ravel())
+    return out, np.array(col_max), np.stack(row_sums) if row_sums else np.zeros((0, loop.rows.size))
 
 
 def symmetry_context(plant):
@@ -188,7 +204,7 @@ def _modal(shares, context, T: int) -> PartitionedHealth | str:
     # block column k - 1, the shift below it
     crow, ccol = row, (lag - 1) * width + col
     shift = np.arange(width, size)
-    best = 0.0
+    best, best_mode, best_lam = -1.0, (0, 0), 0.0
     chunk = max(1, (1 << 26) // (16 * size * size))
     with one_blas_thread():
         for a in range(0, modes.size, chunk):
@@ -197,11 +213,22 @@ def _modal(shares, context, T: int) -> PartitionedHealth | str:
             comp = np.zeros((m1.size, size, size), dtype=complex)
             np.add.at(comp, (slice(None), crow, ccol), -mean[None, :] * phase)
             comp[:, shift, shift - width] = 1.0
-            best = max(best, float(np.abs(np.linalg.eigvals(comp)).max()))
+            lam = np.linalg.eigvals(comp)
+            top = np.abs(lam).max(axis=1)
+            i = int(np.argmax(top))
+            if top[i] > best:
+                best, best_mode = float(top[i]), (int(m1[i]), int(m2[i]))
+                best_lam = complex(lam[i, int(np.argmax(np.abs(lam[i])))])
+    # the dominant mode's null vector u of P(lambda) = lambda^T I + sum_k Dhat_k lambda^(T-k), for the lift
+    phase = np.exp(2j * np.pi * (best_mode[0] * d1 / L1 + best_mode[1] * d2 / L2))
+    P = np.zeros((width, width), dtype=complex)
+    np.add.at(P, (row, col), mean * phase * best_lam ** (T - lag))
+    P += best_lam ** T * np.eye(width)
+    u = np.linalg.svd(P)[2][-1].conj()
     note = (f"exact through {n_cells} Fourier modes of the {lattice.describe()}, from the parts' columns: every "
             f"D_k is block-circulant to {asym:.1g} of its scale (tolerance {SYMMETRY_TOL:g}); dense companion "
             f"of {size} cells per mode")
-    return PartitionedHealth(best, best, best, True, note)
+    return PartitionedHealth(best, best, best, True, note), (best_mode, best_lam, u)
 
 
 def _bound(client, loops, own_states, n: int, T: int, why: str) -> PartitionedHealth:
@@ -228,6 +255,32 @@ def _bound(client, loops, own_states, n: int, T: int, why: str) -> PartitionedHe
     return PartitionedHealth(upper, 0.0, upper, False, note)
 
 
+def _lifted_residual(client, loops, own_states, context, dominant, T: int) -> float:
+    """||P(lambda) x|| / ((|lambda|^T + sum_k |lambda|^(T-k) ||D_k||) ||x||) for the compiled D_k (the
+    parts'), x the dominant mode's null vector lifted to every cell: x[cell q, slot r] = u_r e^(2 pi i l.q)."""
+    lattice, cell_of, slot_of, _ = context
+    (l1, l2), lam, u = dominant
+    if lam == 0:
+        return 0.0
+    L1, L2 = lattice.periods
+    q1, q2 = np.divmod(cell_of, L2)
+    x = np.exp(2j * np.pi * (l1 * q1 / L1 + l2 * q2 / L2)) * u[slot_of]
+    rows = client.gather([client.submit(lambda lp: lp.rows, f, pure=False) for f in loops])
+    shares = client.gather([client.submit(part_residual, f, x[s], lam, T, pure=False)
+                            for f, s in zip(loops, own_states)])
+    r = lam ** T * x
+    row_sums = np.zeros((T, x.size))
+    col_max = np.zeros(T)
+    for rr, (contrib, cm, rs) in zip(rows, shares):
+        np.add.at(r, rr, contrib)
+        col_max = np.maximum(col_max, cm)
+        for k in range(T):
+            np.add.at(row_sums[k], rr, rs[k])
+    norms = np.sqrt(col_max * row_sums.max(axis=1))           # >= ||D_k||_2
+    scale = abs(lam) ** T + float(np.sum(abs(lam) ** (T - np.arange(1, T + 1)) * norms))
+    return float(np.linalg.norm(r) / (scale * np.linalg.norm(x)))
+
+
 def partitioned_health(client, loops, shared, exact_first: bool = True) -> PartitionedHealth:
     """The radius of the implemented loop from the parts' PartLoop futures (module docstring)."""
     plant, T = shared.plant, int(shared.problem.T)
@@ -240,8 +293,15 @@ def partitioned_health(client, loops, shared, exact_first: bool = True) -> Parti
             ctx = client.scatter(context, broadcast=True, hash=False)
             shares = client.gather([client.submit(part_symbol, f, ctx, pure=False) for f in loops])
             got = _modal(shares, context, T)
-            if isinstance(got, PartitionedHealth):
-                return got
+            if not isinstance(got, str):
+                health, dominant = got
+                residual = _lifted_residual(client, loops, own_states, context, dominant, T)
+                if residual <= RESIDUAL_TOL:
+                    return PartitionedHealth(health.value, health.lower, health.upper, True,
+                                             f"{health.note}; the dominant eigenpair solves the compiled D_k to "
+                                             f"{residual:.1g} relative")
+                got = (f"the dominant mode's eigenpair solves the compiled D_k only to {residual:.2g} relative "
+                       f"(above {RESIDUAL_TOL:g})")
             reason = got
         why = f"no Fourier path: {reason}"
     return _bound(client, loops, own_states, plant.n_states, T, why)

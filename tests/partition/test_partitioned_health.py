@@ -27,7 +27,7 @@ def test_the_ring_is_exact_through_fourier_modes_and_equals_the_whole_graph(clus
     plant = ring(40)
     res = partitioned_compile(plant, PROBLEM, P, client=cluster_client)
     h = res.health_report
-    assert h.exact and "Fourier modes" in h.note
+    assert h.exact and "Fourier modes" in h.note and "the dominant eigenpair solves the compiled D_k" in h.note
     assert h.value == pytest.approx(_whole_radius(plant), rel=1e-9)
     assert h.stable and "spectral radius 0.6" in res.health
 
