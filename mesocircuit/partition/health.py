@@ -11,12 +11,13 @@ Two ways to its spectral radius, neither holding D in one process:
            the group average, which equals every D_k to that tolerance; the dominant mode's eigenpair,
            lifted to every cell, must solve the compiled D_k (the parts' columns, applied where they
            are) to RESIDUAL_TOL, as the whole-graph path requires.
-  bound    otherwise: a power iteration on the nonnegative companion |C| (entries |D_k|, the shift's
-           ones) over psi's history, distributed over the parts (each applies its columns, the client
-           sums the rows they reach: the halo exchange). For every positive iterate x the Collatz-
-           Wielandt ratio max_i (|C| x)_i / x_i bounds rho(|C|) >= rho(C) from above: a rigorous upper
-           bound on the radius (rounding of the sums allowed for), tight when the loop's signs do not
-           cancel; no lower bound is claimed (0)."""
+  bound    otherwise: the Collatz-Wielandt bound of the nonnegative companion |C| (entries |D_k|, the
+           shift's ones) over psi's history, rho(C) <= rho(|C|) <= max_i (|C| x)_i / x_i for any x > 0,
+           with x[j, l] = v_j rho^-(l-1): the parts assemble P(rho) = sum_k rho^-k |D_k| from their
+           columns (one sparse matrix of one D_k's size, never the D_k themselves), the client finds
+           rho where rho(P(rho)) = 1 and v > 0 from (I - P(rho)) v = 1, and computes the ratio. A
+           rigorous upper bound on the radius (rounding of the sums allowed for), tight when the loop's
+           signs do not cancel; no lower bound is claimed (0)."""
 
 from __future__ import annotations
 
@@ -28,11 +29,9 @@ import scipy.sparse as sp
 
 from mesocircuit.linalg.fourier_modes import RESIDUAL_TOL
 
-__all__ = ["PartLoop", "PartitionedHealth", "part_loop", "part_apply", "part_symbol", "part_residual",
+__all__ = ["PartLoop", "PartitionedHealth", "part_loop", "part_matrix", "part_symbol", "part_residual",
            "partitioned_health", "symmetry_context"]
 
-_ITERATIONS = 200        # power iterations of the bound at most
-_CONVERGED = 1e-5        # stop when the Collatz-Wielandt bracket of |C| is this tight (relative)
 _ROUNDING = 1e-12        # the bound's allowance for rounding in the sums
 
 
@@ -93,13 +92,17 @@ def part_loop(shared, local, max_gain: float) -> PartLoop:
     return PartLoop(states=local.states[local.owned_states_local], rows=local.states[rows], D=D)
 
 
-def part_apply(loop: PartLoop, history: np.ndarray) -> np.ndarray:
-    """sum_k |D_k| history[:, k - 1] over the part's columns (`history`: its states x T), on its rows."""
-    out = np.zeros(loop.rows.size)
-    for k, d in enumerate(loop.D):
+def part_matrix(loop: PartLoop, rho: float) -> tuple:
+    """The part's columns of P(rho) = sum_k rho^-k |D_k| as global (rows, cols, values)."""
+    acc = None
+    for k, d in enumerate(loop.D, start=1):
         if d.nnz:
-            out += abs(d) @ history[:, k]
-    return out
+            term = abs(d) * rho ** -k
+            acc = term if acc is None else acc + term
+    if acc is None:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+    c = sp.coo_array(acc)
+    return loop.rows[c.row], loop.states[c.col], c.data
 
 
 def part_residual(loop: PartLoop, x_own: np.ndarray, lam: complex, K: int) -> tuple:
@@ -231,27 +234,60 @@ def _modal(shares, context, T: int) -> PartitionedHealth | str:
     return PartitionedHealth(best, best, best, True, note), (best_mode, best_lam, u)
 
 
+def _gather_matrix(client, loops, rho: float, n: int) -> sp.csr_array:
+    parts = client.gather([client.submit(part_matrix, f, rho, pure=False) for f in loops])
+    rows, cols, vals = (np.concatenate(x) for x in zip(*parts))
+    return sp.csr_array((vals, (rows, cols)), shape=(n, n))
+
+
+def _perron(P: sp.csr_array) -> float:
+    """rho of a nonnegative sparse matrix (an estimate: dense below 2000, else ARPACK)."""
+    if P.nnz == 0:
+        return 0.0
+    if P.shape[0] <= 2000:
+        return float(np.abs(np.linalg.eigvals(P.toarray())).max())
+    from scipy.sparse.linalg import eigs
+
+    try:
+        return float(np.abs(eigs(P, k=1, which="LM", return_eigenvectors=False, maxiter=20 * P.shape[0])).max())
+    except Exception:    # ARPACK did not converge: the norm bound is an estimate from above
+        return float(abs(P).sum(axis=0).max())
+
+
 def _bound(client, loops, own_states, n: int, T: int, why: str) -> PartitionedHealth:
-    """The Collatz-Wielandt upper bound on rho(|C|) >= rho(C), by the distributed power iteration."""
-    X = np.ones((n, T))
-    upper, lower, done = math.inf, 0.0, 0
-    rows = client.gather([client.submit(lambda lp: lp.rows, f, pure=False) for f in loops])
-    for done in range(1, _ITERATIONS + 1):
-        parts = client.gather([client.submit(part_apply, f, X[s], pure=False) for f, s in zip(loops, own_states)])
-        Y = np.zeros((n, T))
-        for r, contrib in zip(rows, parts):
-            np.add.at(Y[:, 0], r, contrib)
-        Y[:, 1:] = X[:, :-1]
-        ratio = Y / X
-        upper = min(upper, float(ratio.max()) * (1 + _ROUNDING))
-        lower = max(lower, float(ratio.min()))
-        if upper - lower <= _CONVERGED * max(upper, 1e-300):
+    """The Collatz-Wielandt upper bound on rho(|C|) >= rho(C).
+
+    For psi's history x[j, l] = v_j rho^-(l-1) (v > 0, rho > 0), (|C| x) / x is rho on the shift's cells
+    and rho (P(rho) v)_i / v_i on the newest ones, P(rho) = sum_k rho^-k |D_k|; so rho(|C|) <= rho *
+    max(1, max_i (P(rho) v)_i / v_i) for every such pair. The parts assemble P(rho) from their columns
+    (one sparse n x n matrix, the size of one D_k); rho is found where rho(P(rho)) = 1 (a secant in logs,
+    a few rounds), then v solves (I - P(rho)) v = 1 and the ratio is computed from the parts' matrix."""
+    from scipy.sparse.linalg import spsolve
+
+    logs, rhos, rho, rounds = [], [], 1.0, 0
+    for rounds in range(1, 30):
+        f = _perron(_gather_matrix(client, loops, rho, n))
+        if f == 0.0:
+            return PartitionedHealth(0.0, 0.0, 0.0, True, "exact: every D_k = 0, every pole at 0")
+        rhos.append(math.log(rho))
+        logs.append(math.log(f))
+        if abs(logs[-1]) <= 1e-10:
             break
-        X = Y + upper * X          # |C| + sigma I keeps the iterate positive and damps the companion's period
-        X /= X.max()
+        slope = (logs[-1] - logs[-2]) / (rhos[-1] - rhos[-2]) if len(logs) > 1 and rhos[-1] != rhos[-2] else -T
+        rho = math.exp(rhos[-1] - logs[-1] / (slope if slope < -1e-3 else -1.0))
+    upper, ratio, tries = math.inf, math.nan, 0
+    for tries in range(1, 8):
+        rho_c = rho * (1.0 + 1e-7 * 10 ** (tries - 1))
+        P = _gather_matrix(client, loops, rho_c, n)
+        v = spsolve(sp.csc_matrix(sp.identity(n) - P), np.ones(n))
+        if np.all(np.isfinite(v)) and np.all(v > 0):
+            ratio = float(np.max((P @ v) / v))
+            upper = rho_c * max(1.0, ratio) * (1 + _ROUNDING)
+            break
     note = (f"{why}; rigorous upper bound only: the Collatz-Wielandt bound of the nonnegative companion |C| "
-            f"(|D_k| and the shift) after {done} distributed power iterations, rho(C) <= rho(|C|) <= it; "
-            f"rho(|C|) itself lies in [{lower:.6g}, {upper:.6g}]")
+            f"(|D_k| and the shift), rho(C) <= rho(|C|) <= rho max(1, max_i (P(rho) v)_i / v_i) with P(rho) = "
+            f"sum_k rho^-k |D_k| assembled by the parts, rho = {rho:.6g} from {rounds} rounds, v from "
+            f"(I - P(rho)) v = 1 (ratio {ratio:.6g})")
     return PartitionedHealth(upper, 0.0, upper, False, note)
 
 

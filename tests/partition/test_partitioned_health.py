@@ -40,7 +40,7 @@ def test_the_jittered_ring_is_bracketed_by_a_rigorous_upper_bound(cluster_client
     whole = _whole_radius(plant, realization=realization)
     assert not h.exact and "rigorous upper bound" in h.note and "not invariant" in h.note
     assert h.lower <= whole <= h.upper
-    assert h.upper <= 1.05 * whole      # the bound is close, not just true
+    assert h.upper <= 1.01 * whole      # the bound is close, not just true
 
 
 def test_mdesign_health_says_it_is_not_computed(cluster_client):
