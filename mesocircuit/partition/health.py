@@ -29,7 +29,7 @@ import scipy.sparse as sp
 
 from mesocircuit.linalg.fourier_modes import RESIDUAL_TOL
 
-__all__ = ["PartLoop", "PartitionedHealth", "part_loop", "part_matrix", "part_symbol", "part_residual",
+__all__ = ["PartLoop", "PartitionedHealth", "part_loop", "part_rows", "part_matrix", "part_symbol", "part_residual",
            "partitioned_health", "symmetry_context"]
 
 _ROUNDING = 1e-12        # the bound's allowance for rounding in the sums
@@ -90,6 +90,11 @@ def part_loop(shared, local, max_gain: float) -> PartLoop:
     rows = np.unique(np.concatenate([sp.coo_array(d).row for d in D] + [np.zeros(0, np.int64)]))
     D = tuple(sp.csr_array(d[rows]) for d in D)
     return PartLoop(states=local.states[local.owned_states_local], rows=local.states[rows], D=D)
+
+
+def part_rows(loop: PartLoop) -> np.ndarray:
+    """The global states the part's columns reach."""
+    return loop.rows
 
 
 def part_matrix(loop: PartLoop, rho: float) -> tuple:
@@ -301,7 +306,7 @@ def _lifted_residual(client, loops, own_states, context, dominant, T: int) -> fl
     L1, L2 = lattice.periods
     q1, q2 = np.divmod(cell_of, L2)
     x = np.exp(2j * np.pi * (l1 * q1 / L1 + l2 * q2 / L2)) * u[slot_of]
-    rows = client.gather([client.submit(lambda lp: lp.rows, f, pure=False) for f in loops])
+    rows = client.gather([client.submit(part_rows, f, pure=False) for f in loops])
     shares = client.gather([client.submit(part_residual, f, x[s], lam, T, pure=False)
                             for f, s in zip(loops, own_states)])
     r = lam ** T * x
