@@ -165,6 +165,10 @@ def _viewer_bytes(result) -> bytes:
 def _cmd_view(args) -> int:
     """A spec (TOML, flags override it) runs the whole pipeline; a graph JSON from 'compile --graph-json'
     is analysed as it is (costs, realization and health need the maps, so the page says n/a)."""
+    if args.node is not None or (args.spec and (Path(args.spec) / "manifest.json").is_file()):   # mesocircuit/partition/
+        from mesocircuit.partition.command import cmd_view_partitioned
+
+        return cmd_view_partitioned(args)
     out = Path(args.out)
     _check_outputs({"html": out}, {"html": "--out"})
     if args.spec and Path(args.spec).suffix.lower() == ".json":
@@ -253,6 +257,10 @@ def _cmd_codegen(args) -> int:
     from mesocircuit.spec.controller import compile_spec, spec_measurement
     from mesocircuit.spec.flags import spec_from_args
 
+    if args.graph:   # a sharded graph folder: mesocircuit/partition/
+        from mesocircuit.partition.command import cmd_codegen_dir
+
+        return cmd_codegen_dir(args)
     spec = spec_from_args(args, CODEGEN_FLAGS, args.spec)
     check_out_dir(args.out)
     meas = spec_measurement(spec)

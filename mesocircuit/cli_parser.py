@@ -88,6 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("view", help="write the interactive viewer (one offline HTML file) for a spec or a graph JSON")
     add_problem_flags(v, "view")
     v.add_argument("--out", required=True, help="the HTML file to write")
+    v.add_argument("--node", type=int, help="write only this node's mesocircuit (.html, .svg or .dot; also of a sharded graph folder)")
     f = sub.add_parser("figures", help="draw the paper's figures from this program's own results")
     add_problem_flags(f, "figures")
     f.add_argument("--out", default="out/figures", help="output folder")
@@ -153,3 +154,4 @@ def add_codegen_parser(sub) -> None:
                    help="one file per node, or one generic step over tables (auto: per-node up to 256 nodes)")
     g.add_argument("--float32", action="store_true",
                    help="single-precision controllers; builds and runs the harness to report the error it costs")
+    g.add_argument("--graph", help="a sharded graph folder (compile --partitions P --graph-dir DIR): the table variant per part")
