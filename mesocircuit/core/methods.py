@@ -53,6 +53,7 @@ class Realization(_Name):
     BROADCAST = "broadcast"
     PLANT_MODEL = "plant-model"
     OUTPUT_FEEDBACK = "output-feedback"
+    IOP = "iop"
 
     @property
     def title(self) -> str:
@@ -65,11 +66,12 @@ REALIZATIONS = tuple(Realization)
 REALIZATION_TITLES = {"lqr": "LQR (u = K x)", "mdesign": "M-Design (u = M w)", "patch": "SLS memory patch",
                       "wires": "SLS delayed wires", "broadcast": "SLS broadcast histories",
                       "plant-model": "SLS plant model (efference copy)",
-                      "output-feedback": "SLS output feedback (beta and y histories)"}
+                      "output-feedback": "SLS output feedback (beta and y histories)",
+                      "iop": "IOP output feedback (y and u histories)"}
 # the realizations an SLS design offers (the first is the default: today's graph)
 SLS_REALIZATIONS = (Realization.PATCH, Realization.WIRES, Realization.BROADCAST, Realization.PLANT_MODEL)
 # the realizations of an output-feedback SLS design (section 9)
-OUTFB_REALIZATIONS = (Realization.OUTPUT_FEEDBACK,)
+OUTFB_REALIZATIONS = (Realization.OUTPUT_FEEDBACK, Realization.IOP)
 DEFAULT_REALIZATION = {Method.LQR: Realization.LQR, Method.MDESIGN: Realization.MDESIGN,
                        Method.SLS: Realization.PATCH}
 SOLVERS = ("auto", "columnwise", "cvxpy")

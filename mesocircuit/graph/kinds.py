@@ -74,6 +74,7 @@ class Role(IntEnum):
     L_GAIN = 16     # L(k)[p, q] on y_q(t-k), into u_p
     Y_LINE = 17     # unit delay in a delay line of y_q
     Y_LINK = 18     # link carrying y_q between nodes (sensor sharing)
+    Z_GAIN = 19     # IOP (realizations/iop.py): Z(k)[p, p'] on u_p'(t-k) (`source` p'), into u_p (edge sign -1)
 
 
 class EdgeClass(IntEnum):
@@ -85,7 +86,7 @@ class EdgeClass(IntEnum):
 
 # the matrix a gain block's value comes from, by its role
 GAIN_LETTER = {Role.R_GAIN: "R", Role.M_GAIN: "M", Role.K_GAIN: "K", Role.A_GAIN: "A", Role.B_GAIN: "B",
-               Role.N_GAIN: "N", Role.L_GAIN: "L", Role.C_GAIN: "C"}
+               Role.N_GAIN: "N", Role.L_GAIN: "L", Role.C_GAIN: "C", Role.Z_GAIN: "Z"}
 # the roles of the state-feedback graphs (JSON files list only these unless a graph uses more)
 LEGACY_ROLES = 12
 
@@ -226,6 +227,8 @@ def _gain_name(graph, b):
     mat = GAIN_LETTER.get(role, "G")
     if role == Role.C_GAIN:
         return f"{_at(graph, b)}C[{graph.index[b]},{graph.source[b]}] on x{graph.source[b]}"
+    if role == Role.Z_GAIN:   # an IOP Z gain reads an action u_p'
+        return f"{_at(graph, b)}Z({graph.k[b]})[{graph.index[b]},{graph.source[b]}] on u{graph.source[b]}"
     if role in (Role.N_GAIN, Role.L_GAIN):   # their source is a sensor q
         return f"{_at(graph, b)}{mat}({graph.k[b]})[{graph.index[b]},{graph.source[b]}] on y{graph.source[b]}"
     return f"{_at(graph, b)}{mat}({graph.k[b]})[{graph.index[b]},{graph.source[b]}]"

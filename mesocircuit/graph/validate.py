@@ -197,7 +197,7 @@ def _check_against_plant(blocks: dict, plant: PlantInfo) -> None:
     p = int(index[y_summer].max(initial=-1)) + 1
     if p:
         on_sensor |= kind == BlockKind.SENSE
-    src_limit = np.where(on_sensor, p, n)
+    src_limit = np.where(on_sensor, p, np.where(role == Role.Z_GAIN, m, n))   # an IOP Z gain reads an action
     bad = (source < -1) | (source >= src_limit)
     if np.any(bad):
         b = int(np.flatnonzero(bad)[0])
@@ -214,7 +214,7 @@ def _check_against_plant(blocks: dict, plant: PlantInfo) -> None:
     # actuators, their summers and M / K gains index an actuator; y summers and C gains a sensor; everything
     # else a state
     on_inputs = kind_is(kind, "part", Part.ACTUATOR) | _role_mask(role, (Role.U, Role.M_GAIN, Role.K_GAIN,
-                                                                         Role.L_GAIN))
+                                                                         Role.L_GAIN, Role.Z_GAIN))
     by_sensor = _role_mask(role, (Role.Y, Role.C_GAIN)) & ~on_inputs
     limit = np.where(on_inputs, m, np.where(by_sensor & (p > 0), p, n))
     limit = np.where(y_summer, np.iinfo(np.int32).max, limit)

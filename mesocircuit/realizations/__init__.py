@@ -5,7 +5,7 @@ realizations/base.py, found through the registry (`realization_for(method, reali
 
 from mesocircuit.realizations.base import (Gains, RealizationBase, realization_for, realization_of_graph, register,
                                            registered)
-from mesocircuit.realizations import lqr, mdesign, patch, wires, broadcast, plant_model, output_feedback  # noqa: F401,E402,E501
+from mesocircuit.realizations import lqr, mdesign, patch, wires, broadcast, plant_model, output_feedback, iop  # noqa: F401,E402,E501
 
 __all__ = ["Gains", "RealizationBase", "realization_for", "realization_of_graph", "register", "registered",
            "response", "read_gains"]
