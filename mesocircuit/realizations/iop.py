@@ -234,7 +234,7 @@ class IOPRealization(RealizationBase):
     gain_roles = IOP_GAIN_ROLES
     maps_needs = ("measurement", "X", "W", "Y", "Z", "taps")
     maps_title = "IOPMaps (from synthesize_iop)"
-    hook_modules = {"analysis": "mesocircuit.analysis.iop"}
+    hook_modules = {"analysis": "mesocircuit.analysis.iop_report"}
 
     def check_maps(self, maps) -> None:
         if not self.accepts(maps):
