@@ -279,6 +279,9 @@ def compare(spec, realizations=None, output_feedback: bool | None = None) -> Com
     meas = None
     if output_feedback:
         result, meas = _with_output_feedback(result, spec)
+        from mesocircuit.experiments.iop_row import with_iop   # an open-loop stable plant: the IOP's circuit too
+
+        result = with_iop(result, spec, meas, implemented_h2_of)
     return _with_warnings(result, spec, meas)
 
 

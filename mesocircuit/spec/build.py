@@ -328,7 +328,7 @@ def build(tables: Mapping[str, Mapping[str, Any]], source: str, locator, given_b
         raise ctx.error("synthesis", "sensed", f"sensed must list at least one node, each in 0..{plant.n_nodes - 1} "
                                                f"(0-based), got {sensed[:8]}")
     if chosen.get("feedback", "state") != "output":
-        for name in ("sensed", "measurement_noise", "process_noise"):
+        for name in ("sensed", "measurement_noise", "process_noise", "parametrization"):
             if name in chosen:
                 raise ctx.error("synthesis", name, f"{name} applies to output feedback only; set feedback = "
                                                    f"\"output\" (--feedback output) or remove it")

@@ -156,6 +156,10 @@ def _synthesize_output_feedback(spec, meas, stages):
                          "(--rfd-sensors) chooses sensors: drop rfd, or use feedback = \"state\"")
     if stages is not None:
         stages.start("synthesis")
+    if spec.values.get("synthesis.parametrization") == "iop":   # the IOP, a circuit of its own (realizations/iop.py)
+        from mesocircuit.synthesis.outfb.iop import synthesize_iop
+
+        return synthesize_iop(spec.plant, spec.problem, meas)
     return synthesize_output_feedback(spec.plant, spec.problem, meas, quiet=spec.settings.quiet)
 
 

@@ -206,6 +206,11 @@ SCHEMA: tuple[Key, ...] = (
         "its states exactly) or output feedback y = C x + v (conventions section 9)", "state", "--feedback",
         "Spec.feedback", python="synthesize_output_feedback(plant, problem, measurement(...))",
         commands=("compile", "view", "codegen", "compare", "simulate"), example="output"),
+    Key("synthesis", "parametrization", Word(("sls", "iop"), checked=True), "output feedback: SLS (the four maps "
+        "R, N, M, L) or the input-output parametrization (SLSpy's IOP: Y, U, W, Z of the plant's truncated transfer; "
+        "open-loop stable plants only), each compiled as its own circuit", "sls", "--parametrization",
+        "Spec.parametrization", python="synthesize_iop(plant, problem, measurement(...))",
+        commands=("compile", "view", "codegen", "compare", "simulate"), example="iop"),
     Key("synthesis", "sensed", Actuated(), "output feedback: nodes that measure their states (C selects them)",
         None, "--sensed", "Spec.sensed", default_note='"all" (a plant file\'s C when it has one)',
         python="measurement(plant, sensed=)", commands=("compile", "view", "codegen", "compare", "simulate"), example="even"),
