@@ -9,9 +9,11 @@ the read-back of Y and Z from a graph, and the health of the loop the graph impl
 
 Per sensor q at sensor_node[q]: a measurement summer y_q (role Y) fed by C gains on the x sensors, as the SLS
 output-feedback graph has (the realization check injects v_q at its output). Per actuator p a summer u_p (role
-U). Per (reading node, y_q) and per (reading node, u_p') one delay line holding lags 1 .. the largest read
-(roles Y_LINE and LINE), fed by a link (roles Y_LINK and LINK, latency 0: the IOP takes no communication
-delay) when the source sits at another node. Gains: Y(k)[p, q] on y_q at lag k into u_p (role L_GAIN: Y is
+U). Per actuator p' that Z reads, one cell at its node holding u_p'(t-1) (Z reads lags >= 1; u_p'(t) itself
+depends on this step's y, so what a link sends is the held value, formed before the step). Per (reading node,
+y_q) one delay line holding lags 1 .. the largest read (role Y_LINE), and per (reading node, u_p') one holding
+lags 2 .. the largest read after that cell (role LINE), each fed by a link of latency 0 (roles Y_LINK and LINK:
+the IOP takes no communication delay) when the source sits at another node. Gains: Y(k)[p, q] on y_q at lag k into u_p (role L_GAIN: Y is
 section 9's L, u's response to v), Z(k)[p, p'] on u_p' at lag k into u_p (role Z_GAIN, edge sign -1).
 
 Classes: y lines, Y gains and the actuator summers are the forward path (a y link between nodes is sensor
@@ -29,11 +31,11 @@ from mesocircuit.core.arrays import unique
 from mesocircuit.core.errors import InputError
 from mesocircuit.core.methods import Method, Realization
 from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, Role
-from mesocircuit.realizations.base import Gains, RealizationBase, gains_from_blocks, register
+from mesocircuit.realizations.base import Gains, RealizationBase, gains_from_blocks, register, register_hook
 from mesocircuit.realizations.patch import gains_of_parts
 
 __all__ = ["IOPRealization", "IOP_GAIN_ROLES", "iop_candidate_gains", "iop_response", "iop_loop_polynomial",
-           "iop_health", "Y_", "Z_", "REALIZATION"]
+           "iop_health", "Y_", "Z_", "REALIZATION", "IOP_MAPS_KEYS", "iop_maps_npz"]
 
 Y_, Z_ = 0, 1
 IOP_GAIN_ROLES = {Role.L_GAIN: Y_, Role.Z_GAIN: Z_}
@@ -84,10 +86,10 @@ def iop_response(A, B, C, gains: Gains, horizon: int, steps: int, source: str = 
 # ------------------------------------------------------------------ lowering
 
 def _lines(b: GraphBuilder, reader, src, src_node, lag, origin, line_role, link_role, line_intent, link_intent,
-           line_source):
-    """One delay line per (reader node, source signal) holding lags 1 .. the largest read, fed by a link of
-    latency 0 when the source sits elsewhere; returns the block holding each read (reader, src, lag) and
-    whether that block is the link itself."""
+           line_source, lag_offset: int = 0):
+    """One delay line per (reader node, source signal) holding lags 1 .. the largest read, fed by a link of latency
+    0 when the source sits elsewhere; cells record their lag + `lag_offset` (the steps the origin already holds
+    the signal back). Returns the block holding each read (reader, src, lag) and whether it is the link itself."""
     width = int(src.max(initial=-1)) + 1
     key = reader.astype(np.int64) * max(width, 1) + src
     pairs, pair_of = np.unique(key, return_inverse=True)
@@ -106,7 +108,7 @@ def _lines(b: GraphBuilder, reader, src, src_node, lag, origin, line_role, link_
     cell_pair = np.repeat(np.arange(pairs.size), max_lag)
     cell_lag = 1 + (np.arange(total) - starts[cell_pair])
     cells = b.add_blocks(np.full(total, BlockKind.DELAY), p_reader[cell_pair], role=line_role,
-                         source=line_source(p_src[cell_pair]), lag=cell_lag)
+                         source=line_source(p_src[cell_pair]), lag=cell_lag + lag_offset)
     base = np.zeros(pairs.size, dtype=np.int64)
     if total:
         base[max_lag > 0] = cells[starts[max_lag > 0]]
@@ -118,6 +120,16 @@ def _lines(b: GraphBuilder, reader, src, src_node, lag, origin, line_role, link_
     b.connect_many(tap(cell_pair, cell_lag - 1), cells,
                    intent=np.where(first & cross[cell_pair], link_intent, line_intent).astype(np.int8))
     return tap(pair_of, lag), (lag == 0) & cross[pair_of]
+
+
+def _action_history(b: GraphBuilder, an, u_of, read) -> np.ndarray:
+    """Per actuator p' that a Z gain reads, one cell at its own node holding u_p'(t-1) (role LINE, lag 1): the
+    origin of every line of u_p', so that a link sends a signal formed before the step (the code generator's
+    send phase: u_p'(t) itself depends on this step's y messages) and u_p' is stored once at its node."""
+    first = np.full(u_of.size, -1, dtype=np.int64)
+    first[read] = b.add_blocks(np.full(read.size, BlockKind.DELAY), an[read], role=Role.LINE, source=-1, lag=1)
+    b.connect_many(u_of[read], first[read], intent=EdgeClass.PREDICTIVE_IFP)
+    return first
 
 
 def lower_iop(b: GraphBuilder, maps, gains: Gains, plant_block: bool) -> None:
@@ -150,15 +162,16 @@ def lower_iop(b: GraphBuilder, maps, gains: Gains, plant_block: bool) -> None:
     check_graph_size(maps.problem, blocks=b.n_blocks + 3 * gains.size, edges=b.n_edges + 4 * gains.size,
                      gains=gains.size, candidates=gains.size + (b.provenance.gains_dropped or 0),
                      tol=b.provenance.tol or 0.0)
-    for which, origin, src_node, line_role, link_role, line_intent, link_intent, role, gain_intent, sign, src_of in (
-            (Y_, ysum, qn, Role.Y_LINE, Role.Y_LINK, EdgeClass.FORWARD, EdgeClass.FORWARD, Role.L_GAIN,
-             EdgeClass.FORWARD, 1, lambda s: s),
-            (Z_, u_of, an, Role.LINE, Role.LINK, EdgeClass.PREDICTIVE_IFP, EdgeClass.COMMUNICATIVE_IFP, Role.Z_GAIN,
-             EdgeClass.PREDICTIVE_IFP, -1, lambda s: np.full(s.size, -1))):
+    u_first = _action_history(b, an, u_of, unique(gains.col[is_z].astype(np.int64)))
+    for which, origin, src_node, line_role, link_role, line_intent, link_intent, role, gain_intent, sign, src_of, \
+            held in ((Y_, ysum, qn, Role.Y_LINE, Role.Y_LINK, EdgeClass.FORWARD, EdgeClass.FORWARD, Role.L_GAIN,
+                      EdgeClass.FORWARD, 1, lambda s: s, 0),
+                     (Z_, u_first, an, Role.LINE, Role.LINK, EdgeClass.PREDICTIVE_IFP, EdgeClass.COMMUNICATIVE_IFP,
+                      Role.Z_GAIN, EdgeClass.PREDICTIVE_IFP, -1, lambda s: np.full(s.size, -1), 1)):
         g = gains.subset(gains.matrix == which)
         lag = g.k.astype(np.int64)
-        taps, via_link = _lines(b, an[g.row], g.col, src_node, lag, origin, line_role, link_role, line_intent,
-                                link_intent, src_of)
+        taps, via_link = _lines(b, an[g.row], g.col, src_node, lag - held, origin, line_role, link_role, line_intent,
+                                link_intent, src_of, held)
         blocks = b.add_blocks(np.full(g.size, BlockKind.GAIN), an[g.row], role=role, value=g.value, index=g.row,
                               source=g.col, k=g.k, lag=lag)
         b.connect_many(taps, blocks, intent=np.where(via_link, link_intent, gain_intent).astype(np.int8))
@@ -234,7 +247,7 @@ class IOPRealization(RealizationBase):
     gain_roles = IOP_GAIN_ROLES
     maps_needs = ("measurement", "X", "W", "Y", "Z", "taps")
     maps_title = "IOPMaps (from synthesize_iop)"
-    hook_modules = {"analysis": "mesocircuit.analysis.iop_report"}
+    hook_modules = {"analysis": "mesocircuit.analysis.iop_report", "pipeline": "mesocircuit.realizations.iop"}
 
     def check_maps(self, maps) -> None:
         if not self.accepts(maps):
@@ -279,3 +292,53 @@ class IOPRealization(RealizationBase):
 
 
 REALIZATION = register(IOPRealization())
+
+
+# the keys of an IOP --maps file, with what each holds (index k first; 0-based node numbers)
+IOP_MAPS_KEYS = {
+    "X": "(T+1, p, p): y = X v_y, X(0) = I", "W": "(T+1, p, m): y = W v_u", "Y": "(T+1, m, p): u = Y v_y",
+    "Z": "(T+1, m, m): u = Z v_u, Z(0) = I", "R": "(T+1, n, n): x = R w", "M": "(T+1, m, n): u = M w",
+    "N": "(T+1, n, p): x = N v", "L": "(T+1, m, p): u = L v (= Y)", "k": "(T+1,): the spectral index 0..T",
+    "G": "(taps, p, m): the plant taps the design saw, G(0) = 0, G(t) = C A^(t-1) B", "C": "(p, n): y = C x + v",
+    "sensor_node": "(p,): the node of each sensor", "state_node": "(n,): the node of each state",
+    "actuator_node": "(m,): the node of each actuator", "sigma_w": "(): process noise", "sigma_v": "(): measurement noise",
+    "h2_cost": "(): the IOP objective at the optimum",
+}
+
+
+def iop_maps_npz(maps, limit: int = 2 * 2**30) -> bytes:
+    """The IOP maps as .npz bytes (the keys of IOP_MAPS_KEYS); refused above `limit` bytes before anything dense."""
+    import io
+
+    from mesocircuit.synthesis.outfb.iop import iop_plant_taps
+
+    T, n, m = maps.horizon, maps.plant.n_states, maps.plant.n_inputs
+    p = maps.measurement.n_sensors
+    size = (T + 1) * (p * p + 2 * p * m + m * m + n * n + m * n + n * p + m * p) * 8
+    if size > limit:
+        raise InputError(f"--maps would write dense arrays of {size / 2**30:.1f} GiB; export a smaller instance, or "
+                         f"use --graph-json (the kept gains) instead")
+
+    def dense(mats):
+        return np.stack([sp.csr_array(x).toarray() for x in mats])
+
+    meas = maps.measurement
+    arrays = {f: dense(getattr(maps, f)) for f in ("X", "W", "Y", "Z", "R", "M", "N", "L")}
+    arrays.update(k=np.arange(T + 1), G=np.stack(iop_plant_taps(maps.plant, meas, maps.taps)),
+                  C=sp.csr_array(meas.C).toarray(), sensor_node=np.asarray(meas.sensor_node, dtype=np.int64),
+                  state_node=maps.plant.state_node, actuator_node=maps.plant.actuator_node,
+                  sigma_w=np.float64(meas.sigma_w), sigma_v=np.float64(meas.sigma_v), h2_cost=np.float64(maps.h2_cost))
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    return buf.getvalue()
+
+
+register_hook(Realization.IOP, "pipeline.maps_npz", iop_maps_npz)   # --maps of its maps
+
+
+def _no_viewer(graph, report, title, classification=None, mem=None):
+    raise InputError("the interactive viewer does not draw IOP circuits yet; export the circuit with --dot (drawing) or "
+                     "--graph-json (the kept gains), or view the SLS output-feedback circuit (parametrization \"sls\")")
+
+
+register_hook(Realization.IOP, "viewer.page_data", _no_viewer)   # a clear refusal, not a crash in the generic viewer
