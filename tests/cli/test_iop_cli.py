@@ -1,0 +1,45 @@
+"""The IOP from the command line, as a user runs it: `compile --feedback output --parametrization iop` on an
+open-loop stable plant (the report, its JSON, the maps file, the graph file that `check` reads back), and the
+refusals a user can act on (an unstable plant, the key without output feedback)."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+STABLE = ["--plant", "chain", "--nodes", "5", "--spectral-radius", "0.5", "--horizon", "12", "--input-weight", "1",
+          "--feedback", "output", "--parametrization", "iop", "--quiet"]
+
+
+def _run(args, cwd):
+    return subprocess.run([sys.executable, "-m", "mesocircuit", *args], capture_output=True, text=True, cwd=cwd)
+
+
+def test_compile_iop_reports_the_circuit_and_writes_its_files(tmp_path):
+    done = _run(["compile", *STABLE, "--json", "r.json", "--maps", "m.npz", "--graph-json", "g.json"], tmp_path)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "IOP output-feedback controller" in done.stdout and "internally stable" in done.stdout
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert report["schema"] == "mesocircuit.iop-report/1" and report["problem"]["parametrization"] == "iop"
+    assert abs(report["plant"]["open_loop_radius"] - 0.5) < 1e-12 and report["problem"]["taps"] == 5
+    assert report["causality"]["ok"] and report["edges"]["mismatch"] == 0 and report["health"]["stable"]
+    assert report["realization"]["max_error"] < report["synthesis"]["plant_tail"]   # only the dropped taps differ
+    assert report["pathways"]["realized"]["forward"] == 3
+    maps = np.load(tmp_path / "m.npz")
+    assert {"X", "W", "Y", "Z", "G", "C"} <= set(maps.files) and np.allclose(maps["X"][0], np.eye(5))
+    check = _run(["check", "g.json"], tmp_path)
+    assert check.returncode == 0 and "IOP output feedback" in check.stdout
+    assert f"communicative IFP {report['pathways']['realized']['communicative']}" in check.stdout
+
+
+def test_an_unstable_plant_is_refused_naming_its_radius(tmp_path):
+    done = _run(["compile", "--plant", "ring", "--horizon", "8", "--feedback", "output", "--parametrization", "iop",
+                 "--quiet"], tmp_path)
+    assert done.returncode == 2
+    assert "open-loop stable" in done.stderr and "1.8" in done.stderr and 'parametrization "sls"' in done.stderr
+
+
+def test_parametrization_without_output_feedback_is_refused(tmp_path):
+    done = _run(["compile", "--plant", "ring", "--horizon", "8", "--parametrization", "iop", "--quiet"], tmp_path)
+    assert done.returncode == 2 and "synthesis.parametrization" in done.stderr and "--feedback output" in done.stderr
