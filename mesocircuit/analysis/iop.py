@@ -19,12 +19,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mesocircuit.analysis.causality import check_causality
+from mesocircuit.analysis.health import HealthReport, companion_radius_of
 from mesocircuit.analysis.outfb import OutfbRealizationReport, check_outfb_realization
+from mesocircuit.core.methods import Method
 from mesocircuit.graph.ir import EdgeClass, Role, SignalGraph
 from mesocircuit.graph.kinds import Evaluation, Part, Storage, ValueKind, kind_is
+from mesocircuit.realizations.iop import REALIZATION, Y_, Z_, iop_loop_polynomial
+from mesocircuit.realizations.output_feedback import measurement_of_graph
 
 __all__ = ["IOPClasses", "classify_iop", "iop_counts", "IOPPathways", "iop_pathways", "IOPMemory", "iop_memory",
-           "IOPAnalysis", "analyze_iop", "iop_row_counts", "IOP_REPORT_SCHEMA"]
+           "IOPAnalysis", "analyze_iop", "iop_health", "iop_row_counts", "IOP_REPORT_SCHEMA"]
 
 IOP_REPORT_SCHEMA = "mesocircuit.iop-report/1"
 
@@ -98,8 +103,6 @@ def _entries(mats, k0):
 
 
 def iop_pathways(graph: SignalGraph, maps) -> IOPPathways:
-    from mesocircuit.realizations.iop import REALIZATION, Y_, Z_
-
     nodes = (maps.plant.actuator_node, maps.measurement.sensor_node)
     allowed = iop_counts(_entries(maps.Y, 0), _entries(maps.Z, 1), *nodes)
     g = REALIZATION.read_gains(graph)
@@ -148,10 +151,22 @@ class IOPAnalysis:
         return self.classes
 
 
-def analyze_iop(compiled) -> IOPAnalysis:
-    from mesocircuit.analysis.causality import check_causality
-    from mesocircuit.realizations.iop import iop_health
+def iop_health(graph):
+    """HealthReport of the loop an IOP graph implements with the real plant (its whole transfer, not the taps
+    the design saw), from the graph's kept gains and its C: the radius of `iop_loop_polynomial`'s companion."""
+    T = int(graph.provenance.horizon)
+    C, _ = measurement_of_graph(graph)
+    plant = graph.plant
+    rho = companion_radius_of(iop_loop_polynomial(plant.A, plant.B, C, REALIZATION.read_gains(graph), T))
+    note = f"IOP loop over s = [x; u] with the real plant, from the graph's gains: {rho.note}"
+    value = None if np.isnan(rho.value) else float(rho.value)
+    stable = None if value is None else True if rho.upper < 1 - 1e-9 else False if rho.lower >= 1 - 1e-9 else None
+    return HealthReport(method=Method.SLS.value, truncated=False, residual_norm=None, delta_radius=None,
+                        spectral_radius=value, bounds=(float(rho.lower), float(rho.upper)), exact=rho.exact,
+                        stable=stable, note=note)
 
+
+def analyze_iop(compiled) -> IOPAnalysis:
     graph, maps = compiled.graph, compiled.maps
     return IOPAnalysis(check_outfb_realization(graph, maps, grouping="none"), classify_iop(graph),
                        iop_pathways(graph, maps), iop_memory(graph), check_causality(graph), iop_health(graph))

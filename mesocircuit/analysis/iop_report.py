@@ -9,10 +9,19 @@ import json
 
 import numpy as np
 
-from mesocircuit.analysis.iop import (IOP_REPORT_SCHEMA, IOPAnalysis, analyze_iop, classify_iop, iop_counts,
+from mesocircuit.analysis.causality import check_causality
+from mesocircuit.analysis.health import radius_text
+from mesocircuit.analysis.iop import (IOP_REPORT_SCHEMA, IOPAnalysis, analyze_iop, classify_iop, iop_counts, iop_health,
                                       iop_memory)
+from mesocircuit.analysis.pathways import ifp_ratio
 from mesocircuit.analysis.report import json_number as num
+from mesocircuit.analysis.report import pathway_table
+from mesocircuit.core.display import short_nodes, short_number
+from mesocircuit.core.methods import Realization
 from mesocircuit.graph.ir import SignalGraph
+from mesocircuit.realizations.base import register_hook
+from mesocircuit.realizations.iop import REALIZATION, Y_, Z_
+from mesocircuit.realizations.output_feedback import measurement_of_graph
 
 __all__ = ["iop_report", "iop_report_dict", "iop_graph_report_dict", "iop_check_lines", "iop_html_rows"]
 
@@ -73,10 +82,6 @@ def iop_report_dict(compiled, analysis: IOPAnalysis | None = None) -> dict:
 
 def iop_report(compiled, analysis: IOPAnalysis | None = None, warning: list | None = None) -> str:
     """The text report of a compiled IOP controller; its pathway counts in the state-feedback report's table."""
-    from mesocircuit.analysis.health import radius_text
-    from mesocircuit.analysis.pathways import ifp_ratio
-    from mesocircuit.analysis.report import pathway_table
-
     graph, maps = compiled.graph, compiled.maps
     meas, prob = maps.measurement, maps.problem
     an = analyze_iop(compiled) if analysis is None else analysis
@@ -119,10 +124,6 @@ def iop_report(compiled, analysis: IOPAnalysis | None = None, warning: list | No
 
 def iop_graph_report_dict(graph: SignalGraph) -> dict:
     """The JSON report of an IOP graph on its own (`check`, `view`): what the graph alone decides."""
-    from mesocircuit.analysis.causality import check_causality
-    from mesocircuit.realizations.iop import REALIZATION, Y_, Z_, iop_health
-    from mesocircuit.realizations.output_feedback import measurement_of_graph
-
     plant, prov = graph.plant, graph.provenance
     C, sensor_node = measurement_of_graph(graph)
     g = REALIZATION.read_gains(graph)
@@ -151,8 +152,6 @@ def iop_graph_report_dict(graph: SignalGraph) -> dict:
 
 def iop_check_lines(graph: SignalGraph, data: dict, shown: str) -> list:
     """What `mesocircuit check` prints for an IOP graph JSON, from its iop_graph_report_dict `data`."""
-    from mesocircuit.analysis.health import radius_text
-
     pw, links, mem, cz, h = (data["pathways"]["realized"], data["pathways"]["links"], data["memory"],
                              data["causality"], data["health"])
     verdict = {True: "internally stable", False: "NOT internally stable", None: "undecided"}[h["stable"]]
@@ -171,8 +170,6 @@ def iop_check_lines(graph: SignalGraph, data: dict, shown: str) -> list:
 
 def iop_html_rows(data: dict) -> list:
     """The notebook's table rows of iop_report_dict's JSON report."""
-    from mesocircuit.core.display import short_nodes, short_number
-
     pw = data["pathways"]
     rows = [("pathways (allowed / realized)",)]
     for key, label in (("forward", "forward"), ("predictive", "predictive IFP (Z on u)"),
@@ -187,13 +184,11 @@ def iop_html_rows(data: dict) -> list:
 
 
 def _register() -> None:
-    from mesocircuit.core.methods import Realization
-    from mesocircuit.realizations.base import register_hook
-
     for consumer, function in (("analysis.analyze", analyze_iop), ("analysis.report_text", iop_report),
                                ("analysis.report_dict", iop_report_dict),
                                ("analysis.graph_report_dict", iop_graph_report_dict),
-                               ("analysis.check_lines", iop_check_lines), ("analysis.html_rows", iop_html_rows)):
+                               ("analysis.check_lines", iop_check_lines), ("analysis.html_rows", iop_html_rows),
+                               ("analysis.health", iop_health)):
         register_hook(Realization.IOP, consumer, function)
 
 

@@ -12,7 +12,11 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
+from mesocircuit.analysis.health import radius_text
+from mesocircuit.analysis.iop import iop_health, iop_row_counts
 from mesocircuit.core.errors import InfeasibleError, InputError
+from mesocircuit.realizations.compile import DEFAULT_TOL, compile_maps
+from mesocircuit.synthesis.outfb.iop import synthesize_iop
 
 __all__ = ["IOP_ROW", "iop_row", "with_iop"]
 
@@ -22,11 +26,6 @@ IOP_ROW = "iop"
 def iop_row(maps, tol: float | None, h2_of) -> tuple:
     """(row, HealthReport) of IOPMaps compiled with `tol` (None: the compiler's default); `h2_of(compiled,
     health)`: the implemented H2 (compare.implemented_h2_of; None where the loop is not stable)."""
-    from mesocircuit.analysis.health import radius_text
-    from mesocircuit.analysis.iop import iop_row_counts
-    from mesocircuit.realizations.compile import DEFAULT_TOL, compile_maps
-    from mesocircuit.realizations.iop import iop_health
-
     compiled = compile_maps(maps, tol=DEFAULT_TOL if tol is None else tol)
     health = iop_health(compiled.graph)
     counts = iop_row_counts(compiled.graph, maps)
@@ -47,8 +46,6 @@ def with_iop(result, spec, meas, h2_of):
     """`result` (a Comparison) with the IOP row of the spec's plant and measurement `meas` appended when the plant
     is open-loop stable; refused with the reason where the IOP cannot be built (an unstable plant only when the
     spec asked for parametrization "iop")."""
-    from mesocircuit.synthesis.outfb.iop import synthesize_iop
-
     asked = spec.values.get("synthesis.parametrization") == "iop"
     try:
         maps = synthesize_iop(spec.plant, spec.problem, meas)

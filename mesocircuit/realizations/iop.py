@@ -4,8 +4,8 @@
 
 with delay lines of the measurements y and of the controller's own actions u, and the gains of the IOP maps
 Y and Z. This module owns its lowering, its maps-level response to impulses in w and in v (`iop_response`),
-the read-back of Y and Z from a graph, and the health of the loop the graph implements with the real plant
-(`iop_health`: the polynomial loop over s = [x; u] from the kept gains).
+the read-back of Y and Z from a graph, and the polynomial form of the loop the graph implements with the real
+plant (`iop_loop_polynomial`, over s = [x; u] from the kept gains; analysis/iop.iop_health takes its radius).
 
 Per sensor q at sensor_node[q]: a measurement summer y_q (role Y) fed by C gains on the x sensors, as the SLS
 output-feedback graph has (the realization check injects v_q at its output). Per actuator p a summer u_p (role
@@ -31,11 +31,12 @@ from mesocircuit.core.arrays import unique
 from mesocircuit.core.errors import InputError
 from mesocircuit.core.methods import Method, Realization
 from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, Role
-from mesocircuit.realizations.base import Gains, RealizationBase, gains_from_blocks, register, register_hook
+from mesocircuit.realizations.base import Gains, RealizationBase, gains_from_blocks, hook_for, register, register_hook
 from mesocircuit.realizations.patch import gains_of_parts
+from mesocircuit.realizations.size import check_graph_size, check_horizon
 
 __all__ = ["IOPRealization", "IOP_GAIN_ROLES", "iop_candidate_gains", "iop_response", "iop_loop_polynomial",
-           "iop_health", "Y_", "Z_", "REALIZATION", "IOP_MAPS_KEYS", "iop_maps_npz"]
+           "Y_", "Z_", "REALIZATION", "IOP_MAPS_KEYS", "iop_maps_npz"]
 
 Y_, Z_ = 0, 1
 IOP_GAIN_ROLES = {Role.L_GAIN: Y_, Role.Z_GAIN: Z_}
@@ -157,8 +158,6 @@ def lower_iop(b: GraphBuilder, maps, gains: Gains, plant_block: bool) -> None:
         b.connect_many(acts, np.full(used.size, pid), dst_port=used, intent=EdgeClass.PLANT)
     u_of = np.full(m, -1, dtype=np.int64)
     u_of[used] = usum
-    from mesocircuit.realizations.size import check_graph_size
-
     check_graph_size(maps.problem, blocks=b.n_blocks + 3 * gains.size, edges=b.n_edges + 4 * gains.size,
                      gains=gains.size, candidates=gains.size + (b.provenance.gains_dropped or 0),
                      tol=b.provenance.tol or 0.0)
@@ -204,24 +203,6 @@ def iop_loop_polynomial(A, B, C, gains: Gains, T: int) -> list:
     return D
 
 
-def iop_health(graph):
-    """HealthReport of the loop an IOP graph implements with the real plant (its whole transfer, not the taps
-    the design saw), from the graph's kept gains and its C: the radius of `iop_loop_polynomial`'s companion."""
-    from mesocircuit.analysis.health import HealthReport, companion_radius_of
-    from mesocircuit.realizations.output_feedback import measurement_of_graph
-
-    T = int(graph.provenance.horizon)
-    C, _ = measurement_of_graph(graph)
-    plant = graph.plant
-    rho = companion_radius_of(iop_loop_polynomial(plant.A, plant.B, C, REALIZATION.read_gains(graph), T))
-    note = f"IOP loop over s = [x; u] with the real plant, from the graph's gains: {rho.note}"
-    value = None if np.isnan(rho.value) else float(rho.value)
-    stable = None if value is None else True if rho.upper < 1 - 1e-9 else False if rho.lower >= 1 - 1e-9 else None
-    return HealthReport(method=Method.SLS.value, truncated=False, residual_norm=None, delta_radius=None,
-                        spectral_radius=value, bounds=(float(rho.lower), float(rho.upper)), exact=rho.exact,
-                        stable=stable, note=note)
-
-
 # ------------------------------------------------------------------ the realization
 
 def _price(maps, kept: Gains) -> float:
@@ -253,8 +234,6 @@ class IOPRealization(RealizationBase):
         if not self.accepts(maps):
             raise InputError("the iop realization builds IOPMaps (synthesize_iop, parametrization \"iop\"), got "
                              f"{type(maps).__name__}")
-        from mesocircuit.realizations.size import check_horizon
-
         check_horizon(maps.horizon)
 
     def impulse_sources(self, maps, gains: Gains, horizon: int, steps: int) -> list:
@@ -288,7 +267,9 @@ class IOPRealization(RealizationBase):
         return gains_from_blocks(graph, self.gain_roles)
 
     def health(self, graph):
-        return iop_health(graph)
+        """HealthReport of the loop the graph implements with the real plant (analysis/iop.iop_health, registered
+        as this realization's "analysis.health")."""
+        return hook_for(graph, "analysis.health")(graph)
 
 
 REALIZATION = register(IOPRealization())
@@ -310,8 +291,6 @@ def iop_maps_npz(maps, limit: int = 2 * 2**30) -> bytes:
     """The IOP maps as .npz bytes (the keys of IOP_MAPS_KEYS); refused above `limit` bytes before anything dense."""
     import io
 
-    from mesocircuit.synthesis.outfb.iop import iop_plant_taps
-
     T, n, m = maps.horizon, maps.plant.n_states, maps.plant.n_inputs
     p = maps.measurement.n_sensors
     size = (T + 1) * (p * p + 2 * p * m + m * m + n * n + m * n + n * p + m * p) * 8
@@ -324,7 +303,7 @@ def iop_maps_npz(maps, limit: int = 2 * 2**30) -> bytes:
 
     meas = maps.measurement
     arrays = {f: dense(getattr(maps, f)) for f in ("X", "W", "Y", "Z", "R", "M", "N", "L")}
-    arrays.update(k=np.arange(T + 1), G=np.stack(iop_plant_taps(maps.plant, meas, maps.taps)),
+    arrays.update(k=np.arange(T + 1), G=np.stack(maps.plant_taps()),
                   C=sp.csr_array(meas.C).toarray(), sensor_node=np.asarray(meas.sensor_node, dtype=np.int64),
                   state_node=maps.plant.state_node, actuator_node=maps.plant.actuator_node,
                   sigma_w=np.float64(meas.sigma_w), sigma_v=np.float64(meas.sigma_v), h2_cost=np.float64(maps.h2_cost))

@@ -12,7 +12,7 @@ from mesocircuit.analysis.causality import check_causality
 from mesocircuit.analysis.iop import classify_iop, iop_memory, iop_pathways
 from mesocircuit.analysis.outfb import check_outfb_realization
 from mesocircuit.realizations.compile import compile_maps
-from mesocircuit.realizations.iop import iop_health
+from mesocircuit.analysis.iop import iop_health
 from mesocircuit.synthesis.outfb.iop import synthesize_iop
 from mesocircuit.synthesis.outfb.solve import measurement
 from mesocircuit.synthesis.plant import Plant

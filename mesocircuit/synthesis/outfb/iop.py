@@ -35,8 +35,9 @@ import scipy.sparse as sp
 from mesocircuit.core.errors import InfeasibleError, InputError
 from mesocircuit.core.methods import Method
 from mesocircuit.synthesis.outfb.solve import Measurement
-from mesocircuit.synthesis.plant import Plant
+from mesocircuit.synthesis.plant import Plant, receiver_hops
 from mesocircuit.synthesis.problem import SynthesisProblem
+from mesocircuit.synthesis.weights import weight_matrices
 
 __all__ = ["IOPMaps", "synthesize_iop", "iop_plant_taps", "IOP_MAX_ENTRIES", "IOP_MAX_STATES", "PARAMETRIZATIONS",
            "default_taps", "IOP_TAIL_TOL", "IOP_TAPS_FRACTION"]
@@ -92,6 +93,10 @@ class IOPMaps:
     @property
     def parametrization(self) -> str:
         return "iop"
+
+    def plant_taps(self) -> list:
+        """G(0..taps-1), the plant's impulse-response taps the design saw (iop_plant_taps)."""
+        return iop_plant_taps(self.plant, self.measurement, self.taps)
 
 
 def iop_plant_taps(plant: Plant, meas: Measurement, taps: int) -> list:
@@ -163,8 +168,6 @@ def _y_mask(plant: Plant, problem: SynthesisProblem, meas: Measurement) -> np.nd
     m, p = plant.n_inputs, meas.n_sensors
     if problem.locality is None:
         return np.ones((m, p), dtype=bool)
-    from mesocircuit.synthesis.plant import receiver_hops
-
     # [reader node, source node], hop + 1 stored within the radius: actuator p reads sensor q
     hops = sp.csr_array(receiver_hops(plant, problem.directed, problem.locality)).toarray()
     return hops[np.ix_(plant.actuator_node, meas.sensor_node)] > 0
@@ -172,8 +175,6 @@ def _y_mask(plant: Plant, problem: SynthesisProblem, meas: Measurement) -> np.nd
 
 def _transfers(plant: Plant, problem: SynthesisProblem, meas: Measurement, taps: int):
     """Pzw, Pzu, Pyw (taps each) of z = [Q^1/2 x; R_u^1/2 u], input [w; v] (SLSpy's LTI_FIR_System)."""
-    from mesocircuit.synthesis.weights import weight_matrices
-
     A, B, C = (sp.csr_array(x).toarray() for x in (plant.A, plant.B, meas.C))
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
     Q, Ru = weight_matrices(plant, problem)
