@@ -42,7 +42,8 @@ def _flag_args(k, value) -> list[str]:
     return [k.flag, value if isinstance(value, str) else _toml(value)]
 
 
-_OUTPUT_FEEDBACK_ONLY = ("synthesis.sensed", "synthesis.measurement_noise", "synthesis.process_noise")
+_OUTPUT_FEEDBACK_ONLY = ("synthesis.sensed", "synthesis.measurement_noise", "synthesis.process_noise",
+                         "synthesis.parametrization")
 
 
 def _context(k):
