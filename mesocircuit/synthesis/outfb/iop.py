@@ -114,7 +114,7 @@ def default_taps(plant: Plant, meas: Measurement, T: int) -> int:
     """The taps of G the IOP sees when the caller names none: the first t >= 2 with ||C A^(t-1) B||_2 <=
     IOP_TAIL_TOL max_s ||C A^(s-1) B||_2 (no more than the plant needs), at most IOP_TAPS_FRACTION (T + 1) (the FIR
     equations leave Y freedom only when T is a few times the taps: on a stable ring of 8 nodes at T = 30 the
-    implemented H2 is within 0.02 % of SLS output feedback's at 12 taps, 3 % above it at 4 and at 16)."""
+    implemented H2 is within 0.02 % of SLS output feedback's at 12 taps, 3 % above it at 4 taps and 1.3 % at 16)."""
     cap = max(2, int(round(IOP_TAPS_FRACTION * (T + 1))))
     G = iop_plant_taps(plant, meas, cap + 1)
     norms = np.array([np.linalg.norm(g, 2) for g in G])
