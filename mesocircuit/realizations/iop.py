@@ -321,3 +321,14 @@ def _no_viewer(graph, report, title, classification=None, mem=None):
 
 
 register_hook(Realization.IOP, "viewer.page_data", _no_viewer)   # a clear refusal, not a crash in the generic viewer
+
+
+def _no_codegen(compiled, *args, **kwargs):
+    raise InputError("the C code generator does not build IOP circuits yet: it sends every link's signal before the "
+                     "step's messages arrive, and an IOP action u_p(t) depends on this step's measurements from other "
+                     "nodes; export the circuit with --graph-json, or generate the SLS output-feedback circuit "
+                     "(parametrization \"sls\")")
+
+
+register_hook(Realization.IOP, "codegen.codegen", _no_codegen)    # the same refusal from the CLI
+register_hook(Realization.IOP, "codegen.generate", _no_codegen)   # and from Python

@@ -43,3 +43,11 @@ def test_an_unstable_plant_is_refused_naming_its_radius(tmp_path):
 def test_parametrization_without_output_feedback_is_refused(tmp_path):
     done = _run(["compile", "--plant", "ring", "--horizon", "8", "--parametrization", "iop", "--quiet"], tmp_path)
     assert done.returncode == 2 and "synthesis.parametrization" in done.stderr and "--feedback output" in done.stderr
+
+
+def test_the_viewer_and_the_code_generator_refuse_an_iop_circuit_saying_what_to_use(tmp_path):
+    """Neither draws nor generates the IOP circuit yet: a refusal (exit 2) naming what works, never a crash."""
+    for command, extra, says in (("view", ["--out", "v.html"], "--dot"), ("codegen", ["--out", "cg"], "--graph-json")):
+        done = _run([command, *STABLE, *extra], tmp_path)
+        assert done.returncode == 2 and "IOP circuits yet" in done.stderr and says in done.stderr, done.stderr
+        assert "internal error" not in done.stderr
