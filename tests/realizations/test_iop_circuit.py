@@ -99,3 +99,20 @@ def test_the_health_radius_is_that_of_the_loop_written_out():
     health = iop_health(compile_maps(maps, tol=0.0).graph)
     want = float(np.abs(np.linalg.eigvals(_closed_loop_matrix(plant, meas, maps))).max())
     assert health.stable is True and health.spectral_radius == pytest.approx(want, rel=1e-8)
+
+
+def test_both_executors_run_the_iop_graph_alike_and_as_the_maps_say():
+    """The block-by-block interpreter and the vectorized step agree on the IOP graph (to 1e-12), and an impulse in w
+    gives x(k) = R(k) e_j, u(k) = M(k) e_j of the IOP's maps on the FIR plant."""
+    from mesocircuit.graph.execute import simulate
+
+    plant = _cascade()
+    maps = synthesize_iop(plant, mc.SynthesisProblem(horizon=10, input_weight=1.0), measurement(plant, "even"), taps=6)
+    graph = compile_maps(maps).graph
+    w = np.zeros((11, plant.n_states))
+    w[0, 2] = 1.0
+    fast, slow = simulate(graph, w, executor="vectorized"), simulate(graph, w, executor="reference")
+    assert np.abs(fast.x - slow.x).max() < 1e-12 and np.abs(fast.u - slow.u).max() < 1e-12
+    for k in range(11):
+        assert np.abs(fast.x[k] - maps.R[k].toarray()[:, 2]).max() < 1e-12
+        assert np.abs(fast.u[k] - maps.M[k].toarray()[:, 2]).max() < 1e-12
