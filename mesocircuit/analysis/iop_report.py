@@ -59,6 +59,7 @@ def iop_report_dict(compiled, analysis: IOPAnalysis | None = None) -> dict:
                         "sensed_nodes": [int(v) for v in np.unique(meas.sensor_node)],
                         "sigma_w": float(meas.sigma_w), "sigma_v": float(meas.sigma_v), "C_nnz": int(meas.C.nnz)},
         "problem": {"horizon": int(prob.T), "locality": None if prob.locality is None else int(prob.locality),
+                    "comm_speed": None, "act_delay": 0, "sense_delay": 0, "fir": True,   # FIR on the plant's taps
                     "parametrization": "iop", "taps": int(maps.taps)},
         "cost": {"h2": num(maps.h2_cost), "reference": None, "normalized": None,
                  "reference_note": "the IOP's objective (SLSpy's IOP_Obj_H2 on the truncated plant)"},

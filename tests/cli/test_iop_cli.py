@@ -51,3 +51,13 @@ def test_the_viewer_and_the_code_generator_refuse_an_iop_circuit_saying_what_to_
         done = _run([command, *STABLE, *extra], tmp_path)
         assert done.returncode == 2 and "IOP circuits yet" in done.stderr and says in done.stderr, done.stderr
         assert "internal error" not in done.stderr
+
+
+def test_the_python_run_gives_the_iop_report_and_a_notebook_table():
+    from mesocircuit.pipeline import run
+    from mesocircuit.spec.build import spec_from_options
+
+    result = run(spec_from_options(kind="chain", nodes=5, spectral_radius=0.5, horizon=12, input_weight=1.0,
+                                   feedback="output", parametrization="iop", quiet=True))
+    assert result.report["schema"] == "mesocircuit.iop-report/1" and result.health.stable is True
+    assert "iop-output-feedback" in repr(result) and "predictive IFP (Z on u)" in result._repr_html_()
