@@ -16,7 +16,7 @@ from mesocircuit.analysis.health import radius_text
 from mesocircuit.analysis.iop import iop_health, iop_row_counts
 from mesocircuit.core.errors import InfeasibleError, InputError
 from mesocircuit.realizations.compile import DEFAULT_TOL, compile_maps
-from mesocircuit.synthesis.outfb.iop import synthesize_iop
+from mesocircuit.synthesis.outfb.iop import IOP_MAX_STATES, open_loop_radius, synthesize_iop
 
 __all__ = ["IOP_ROW", "iop_row", "with_iop"]
 
@@ -48,10 +48,10 @@ def with_iop(result, spec, meas, h2_of):
     spec asked for parametrization "iop")."""
     asked = spec.values.get("synthesis.parametrization") == "iop"
     try:
+        if not asked and (spec.plant.n_states > IOP_MAX_STATES or open_loop_radius(spec.plant) >= 1.0):
+            return result   # no IOP exists (or none this dense solver builds): the table stays as it was
         maps = synthesize_iop(spec.plant, spec.problem, meas)
     except (InputError, InfeasibleError) as exc:
-        if not asked and "open-loop stable" in str(exc):
-            return result
         return replace(result, refused={**result.refused, IOP_ROW: str(exc).splitlines()[0]})
     row, health = iop_row(maps, spec.compile_tol, h2_of)
     extras = dict(result.extras)

@@ -40,7 +40,7 @@ from mesocircuit.synthesis.problem import SynthesisProblem
 from mesocircuit.synthesis.weights import weight_matrices
 
 __all__ = ["IOPMaps", "synthesize_iop", "iop_plant_taps", "IOP_MAX_ENTRIES", "IOP_MAX_STATES", "PARAMETRIZATIONS",
-           "default_taps", "IOP_TAIL_TOL", "IOP_TAPS_FRACTION"]
+           "default_taps", "IOP_TAIL_TOL", "IOP_TAPS_FRACTION", "open_loop_radius"]
 
 PARAMETRIZATIONS = ("sls", "iop")
 # the dense least squares holds (T + 2 taps - 1)(n + m)(n + p) x (T + 1) m p floats: refused above this many
@@ -129,10 +129,24 @@ def _sqrt_psd(W) -> np.ndarray:
     return (vecs * np.sqrt(np.clip(vals, 0, None))) @ vecs.T
 
 
+def open_loop_radius(plant: Plant) -> float:
+    """rho(A) by dense eigenvalues (InputError above IOP_MAX_STATES states: the IOP is dense anyway)."""
+    n = plant.n_states
+    if n > IOP_MAX_STATES:
+        raise InputError(f"the IOP synthesis is dense: {n} states exceed its limit {IOP_MAX_STATES}; use "
+                         f"parametrization \"sls\" (sparse) for this plant")
+    return float(np.abs(np.linalg.eigvals(sp.csr_array(plant.A).toarray())).max(initial=0.0))
+
+
 def _check(plant: Plant, problem: SynthesisProblem, meas: Measurement, taps: int) -> float:
-    """InputError for what the IOP does not take; returns rho(A), refused unless < 1."""
+    """InputError for what the IOP does not take, an unstable plant first; returns rho(A)."""
     if problem.method != Method.SLS:
         raise InputError(f"the IOP is an output-feedback design; method '{problem.method}' has none (use method 'sls')")
+    rho = open_loop_radius(plant)
+    if rho >= 1.0:
+        raise InputError(f"the IOP parametrizes controllers of open-loop stable plants only (SLSpy's IOP truncates "
+                         f"G = C (zI - A)^-1 B to an FIR); this plant's spectral radius rho(A) is {rho:.6g} >= 1: use "
+                         f"parametrization \"sls\" (output-feedback SLS stabilizes unstable plants), or a stable plant")
     unsupported = [(name, getattr(problem, name)) for name, off in (
         ("comm_speed", None), ("act_delay", 0), ("sense_delay", 0), ("robust", None), ("approx_locality", None),
         ("rfd", None), ("rfd_sensors", None)) if getattr(problem, name, off) not in (off,)]
@@ -144,18 +158,9 @@ def _check(plant: Plant, problem: SynthesisProblem, meas: Measurement, taps: int
                          f"and a locality mask on Y only; {name} = {value!r} is not supported: drop it, or use "
                          f"parametrization \"sls\"")
     meas.check(plant)
-    n = plant.n_states
-    if n > IOP_MAX_STATES:
-        raise InputError(f"the IOP synthesis is dense: {n} states exceed its limit {IOP_MAX_STATES}; use "
-                         f"parametrization \"sls\" (sparse) for this plant")
-    rho = float(np.abs(np.linalg.eigvals(sp.csr_array(plant.A).toarray())).max(initial=0.0))
-    if rho >= 1.0:
-        raise InputError(f"the IOP parametrizes controllers of open-loop stable plants only (SLSpy's IOP truncates "
-                         f"G = C (zI - A)^-1 B to an FIR); this plant's spectral radius rho(A) is {rho:.6g} >= 1: use "
-                         f"parametrization \"sls\" (output-feedback SLS stabilizes unstable plants), or a stable plant")
     if not isinstance(taps, (int, np.integer)) or isinstance(taps, bool) or taps < 2:
         raise InputError(f"taps (the plant's impulse-response length) must be an integer >= 2, got {taps!r}")
-    T, m, p = problem.T, plant.n_inputs, meas.n_sensors
+    n, T, m, p = plant.n_states, problem.T, plant.n_inputs, meas.n_sensors
     entries = (T + 2 * taps - 1) * (n + m) * (n + p) * (T + 1) * m * p
     if entries > IOP_MAX_ENTRIES:
         raise InputError(f"the IOP least squares would hold {entries:.3g} floats (> {IOP_MAX_ENTRIES:.0e}: T = {T}, "
