@@ -81,10 +81,19 @@ __all__ = sorted(_EXPORTS)
 
 
 def _compiled_controller_html(compiled) -> str:
-    """A compiled controller's notebook view: the interactive viewer (imported on first display)."""
+    """A compiled controller's notebook view: the interactive viewer (imported on first display), or its plain
+    table, with the viewer's reason, for a circuit the viewer does not draw (the IOP's)."""
+    from mesocircuit.core.errors import InputError
     from mesocircuit.viewer.display import compiled_html
 
-    return compiled_html(compiled)
+    try:
+        return compiled_html(compiled)
+    except InputError as exc:
+        import html
+
+        from mesocircuit.realizations.display import compiled_table
+
+        return compiled_table(compiled) + f"<p>{html.escape(str(exc))}</p>"
 
 
 # displays that need a layer above their class (core/presenters.py); this package is imported before any

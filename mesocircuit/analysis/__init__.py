@@ -10,7 +10,7 @@ from mesocircuit.analysis.memory import MemoryPatch, MemoryReport, memory, memor
 from mesocircuit.analysis.pathways import PATHWAYS, PathwayCounts, count_pathways
 from mesocircuit.analysis.realization import RealizationReport, check_realization
 from mesocircuit.analysis.report import AnalysisReport, analyze
-from mesocircuit.analysis import outfb_report  # noqa: F401,E402 - registers output feedback's report hooks
+from mesocircuit.analysis import iop_report, outfb_report  # noqa: F401,E402 - register their circuits' report hooks
 
 __all__ = [
     "AlgebraicLoop", "AnalysisReport", "CausalityReport", "ClassificationMismatch", "EdgeClassification",

@@ -136,6 +136,10 @@ def compare(spec, realizations=None, output_feedback: bool | None = None) -> Com
         from mesocircuit.experiments.compare_outfb import with_output_feedback
 
         result, meas = with_output_feedback(result, spec)
+        from mesocircuit.experiments.impulse_h2 import implemented_h2_of
+        from mesocircuit.experiments.iop_row import with_iop   # an open-loop stable plant: the IOP's circuit too
+
+        result = with_iop(result, spec, meas, implemented_h2_of)
     return _with_warnings(result, spec, meas)
 
 

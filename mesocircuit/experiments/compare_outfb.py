@@ -15,7 +15,7 @@ def with_output_feedback(result: Comparison, spec) -> tuple:
     the reason where no such design exists; the Measurement it was designed for)."""
     from mesocircuit.core.errors import InfeasibleError
     from mesocircuit.spec.controller import output_feedback_measurement
-    from mesocircuit.synthesis.outfb.solve import synthesize_output_feedback
+    from mesocircuit.synthesis.outfb import synthesize_output_feedback
 
     values = spec.values
     meas = output_feedback_measurement(spec, values.get("synthesis.sensed"),

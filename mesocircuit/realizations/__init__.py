@@ -6,7 +6,7 @@ calls `register` as it is imported, below."""
 
 from mesocircuit.realizations.base import (Gains, RealizationBase, read_gains, realization_for, realization_of_graph,
                                            register, registered, response)
-from mesocircuit.realizations import lqr, mdesign, patch, wires, broadcast, plant_model, output_feedback  # noqa: F401
+from mesocircuit.realizations import lqr, mdesign, patch, wires, broadcast, plant_model, output_feedback, iop  # noqa: F401
 
 __all__ = ["Gains", "RealizationBase", "realization_for", "realization_of_graph", "register", "registered",
            "response", "read_gains"]

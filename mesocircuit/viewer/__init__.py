@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from mesocircuit.viewer.data import page_data
 from mesocircuit.viewer.page import render_page
-from mesocircuit.viewer import outfb  # noqa: F401 - registers output feedback's page hooks
+from mesocircuit.viewer import iop, outfb  # noqa: F401 - register their circuits' page hooks
 
 __all__ = ["to_html", "html_for_graph", "notebook_iframe", "page_data", "render_page"]
 
