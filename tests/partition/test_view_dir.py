@@ -76,7 +76,7 @@ def test_the_summary_equals_the_whole_graphs_analysis(setup, tmp_path, capsys, P
     base, graph = setup
     assert main(["view", str(base / f"g{P}"), "--out", str(tmp_path / "s.html")]) == 0
     text = capsys.readouterr().out
-    a = analyze(graph, realization=False, check=False)
+    a = analyze(graph, realization_check=False, check=False)
     c = a.classification.counts
     assert (f"forward {c['FORWARD']}, predictive ifp {c['PREDICTIVE_IFP']}, communicative ifp "
             f"{c['COMMUNICATIVE_IFP']}, plant {c['PLANT']}") in text

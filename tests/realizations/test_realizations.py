@@ -121,15 +121,20 @@ def test_the_state_space_controller_closes_the_designed_loop(chain_design, reali
 
 def test_a_fresh_process_asking_the_registry_module_first_finds_every_realization():
     """The registry is filled by the realization modules as the package imports them, not by base.py importing
-    the package: a program whose first import is realizations/base.py still finds every circuit and its hooks."""
+    the package: a program whose first import is realizations/base.py still finds every circuit. A consumer's
+    hooks come with the consumer (its package registers them), never from the realization layer importing it:
+    none before any module of mesocircuit.analysis is imported, output feedback's as soon as one is."""
     import subprocess
     import sys
 
-    code = ("from mesocircuit.realizations.base import hook_for, registered, realization_for\n"
+    code = ("import sys\n"
+            "from mesocircuit.realizations.base import hook_for, registered, realization_for\n"
             "print(*sorted(r.value for r in registered()), realization_for('sls').name.value,\n"
-            "      hook_for('output-feedback', 'analysis.analyze').__name__)")
+            "      hook_for('output-feedback', 'analysis.analyze'), 'mesocircuit.analysis' in sys.modules)\n"
+            "import mesocircuit.analysis.memory\n"
+            "print(hook_for('output-feedback', 'analysis.analyze').__name__)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert out.split() == [*sorted(r.value for r in Realization), "patch", "analyze_outfb"]
+    assert out.split() == [*sorted(r.value for r in Realization), "patch", "None", "False", "analyze_outfb"]
 
 
 def test_the_registry_names_every_realization_and_refuses_what_does_not_fit(paper_maps, lqr_compiled):
