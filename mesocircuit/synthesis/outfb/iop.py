@@ -34,6 +34,7 @@ import scipy.sparse as sp
 
 from mesocircuit.core.errors import InfeasibleError, InputError
 from mesocircuit.core.methods import Method
+from mesocircuit.core.threads import one_blas_thread
 from mesocircuit.synthesis.outfb.measurement import Measurement
 from mesocircuit.synthesis.hops import receiver_hops
 from mesocircuit.synthesis.plant import Plant
@@ -325,26 +326,28 @@ def synthesize_iop(plant: Plant, problem: SynthesisProblem, meas: Measurement, t
     rho = _check(plant, problem, meas, taps)
     start = time.perf_counter()
     m, p = plant.n_inputs, meas.n_sensors
-    G = iop_plant_taps(plant, meas, taps + 1)
-    tail = float(np.linalg.norm(G[taps], 2)) if taps < len(G) else 0.0
-    G = G[:taps]
-    cols = np.flatnonzero(np.tile(_y_mask(plant, problem, meas).ravel(), T + 1))
-    E, e = _constraints(G, T, m, p, cols)
-    F, a = _objective(*_transfers(plant, problem, meas, taps), T, cols)
-    y, residual = _solve(E, e, F, a)
-    if y is None:
-        raise InfeasibleError(f"no FIR IOP of horizon T = {T} exists on {taps} plant taps (the achievability "
-                              f"equations leave a residual {residual:.3g}): use taps <= T + 1 (the default), or a "
-                              f"longer horizon")
-    full = np.zeros((T + 1) * m * p)
-    full[cols] = y
-    Y = [full[k * m * p:(k + 1) * m * p].reshape(m, p) for k in range(T + 1)]
-    cost = float(np.sum((a + F @ y) ** 2))
-    X = [np.eye(p) * (k == 0) + x for k, x in enumerate(_convolve(G, Y, T + 1))]
-    Z = [np.eye(m) * (k == 0) + z for k, z in enumerate(_convolve(Y, G, T + 1))]
-    W = _convolve(G, Z, T + 1)
-    A, B, C = (sp.csr_array(x).toarray() for x in (plant.A, plant.B, meas.C))
-    R, M, N, L = _closed_loop(A, B, C, Y, T)
+    # one BLAS thread: the same bits in any process, so the gains kept at the tolerance do not depend on it
+    with one_blas_thread():
+        G = iop_plant_taps(plant, meas, taps + 1)
+        tail = float(np.linalg.norm(G[taps], 2)) if taps < len(G) else 0.0
+        G = G[:taps]
+        cols = np.flatnonzero(np.tile(_y_mask(plant, problem, meas).ravel(), T + 1))
+        E, e = _constraints(G, T, m, p, cols)
+        F, a = _objective(*_transfers(plant, problem, meas, taps), T, cols)
+        y, residual = _solve(E, e, F, a)
+        if y is None:
+            raise InfeasibleError(f"no FIR IOP of horizon T = {T} exists on {taps} plant taps (the achievability "
+                                  f"equations leave a residual {residual:.3g}): use taps <= T + 1 (the default), or a "
+                                  f"longer horizon")
+        full = np.zeros((T + 1) * m * p)
+        full[cols] = y
+        Y = [full[k * m * p:(k + 1) * m * p].reshape(m, p) for k in range(T + 1)]
+        cost = float(np.sum((a + F @ y) ** 2))
+        X = [np.eye(p) * (k == 0) + x for k, x in enumerate(_convolve(G, Y, T + 1))]
+        Z = [np.eye(m) * (k == 0) + z for k, z in enumerate(_convolve(Y, G, T + 1))]
+        W = _convolve(G, Z, T + 1)
+        A, B, C = (sp.csr_array(x).toarray() for x in (plant.A, plant.B, meas.C))
+        R, M, N, L = _closed_loop(A, B, C, Y, T)
 
     def csr(mats):
         out = []
