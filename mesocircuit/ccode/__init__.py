@@ -6,7 +6,7 @@ schedule) and analysis/memory (to check its storage); never reads the closed-loo
 from mesocircuit.ccode.api import VARIANTS, GeneratedCode, choose_variant, codegen, generate
 from mesocircuit.ccode.program import CodegenError, NodePrograms, build_programs
 from mesocircuit.ccode.resources import ResourceReport, format_resources, resource_report
-from mesocircuit.ccode import iop, outfb  # noqa: F401 - register their circuits' codegen hooks
+from mesocircuit.ccode import outfb  # noqa: F401 - register its circuit's codegen hooks (the IOP needs none)
 
 __all__ = ["codegen", "generate", "GeneratedCode", "choose_variant", "VARIANTS", "CodegenError", "NodePrograms",
            "build_programs", "ResourceReport", "format_resources", "resource_report"]

@@ -11,7 +11,10 @@ A step runs in two phases because a latency-0 link delivers a signal in the step
         the messages of latency >= 1 that the network has already delivered;
   step  with every message due now in the inbox: the remaining summers, the actuator commands, and
         the delay-line update (each line is a ring buffer with its own 16-bit write position).
-Phase-1 values that phase 2 reuses are handed over in the node's outbox (sent or kept locally).
+Phase-1 values that phase 2 reuses are handed over in the node's outbox (sent or kept locally). A latency-0
+link of a stored cell is generated one step earlier from the cell's input where that input is formed in the
+send phase (one round of messages even when a sent signal depends on it), else it sends the cell itself
+(the IOP's u_p'(t-1): u_p'(t) waits for this step's y messages).
 """
 
 from __future__ import annotations
@@ -95,6 +98,7 @@ class _Sent:
     latency: np.ndarray       # per block, with sensing delays composed into the links that read them
     composed: np.ndarray      # per link: the sensing-delay steps added to its latency
     retimed: np.ndarray       # per link: a latency-0 link of a stored cell, generated as latency 1
+    as_cell: Terms            # per link: the stored cell it sends at latency 0 (before any retiming)
 
 
 def _link_sources(w: Wiring, lay: Layout, write: Terms) -> _Sent:
@@ -127,6 +131,7 @@ def _link_sources(w: Wiring, lay: Layout, write: Terms) -> _Sent:
     # generated, the message is in the inbox before the send phase, and a fresh signal that depends on it
     # (delta-hat through x-hat) still goes out in the same step's single round of messages
     retimed = (sent.kind == CELL) & (latency[links] == 0)
+    as_cell = sent
     if retimed.any():
         latency[links[retimed]] = 1
         coef_, kind_, idx_, dep_ = sent.coef.copy(), sent.kind.copy(), sent.idx.copy(), sent.depth.copy()
@@ -143,16 +148,14 @@ def _link_sources(w: Wiring, lay: Layout, write: Terms) -> _Sent:
         q = int(np.flatnonzero(relay)[0])
         raise CodegenError(f"{graph.block_name(int(links[q]))} forwards a message that node {int(sender[q])} itself "
                            f"received over a link; the generated code sends only signals a node forms itself")
-    return _Sent(sent, sender, latency, composed, retimed)
+    return _Sent(sent, sender, latency, composed, retimed, as_cell)
 
 
-def _early_summers(w: Wiring, lay: Layout, sum_terms: Terms, owner: np.ndarray, sent: _Sent) -> np.ndarray:
-    """Per block: True for the summers of the send phase (what outgoing links need). A summer is 'late'
-    when it depends, within the step, on a latency-0 message; a link may not send a late one."""
-    nb, links = w.n_blocks, lay.links
-    late = np.zeros(nb, dtype=bool)
+def _late_summers(w: Wiring, lay: Layout, sum_terms: Terms, owner: np.ndarray, sent: _Sent) -> np.ndarray:
+    """Per block: True for the summers that depend, within the step, on a latency-0 message."""
+    late = np.zeros(w.n_blocks, dtype=bool)
     now = (sum_terms.kind == IN)
-    now[now] = sent.latency[links[lay.in_off[w.node[owner[now]]] + sum_terms.idx[now]]] == 0
+    now[now] = sent.latency[lay.links[lay.in_off[w.node[owner[now]]] + sum_terms.idx[now]]] == 0
     late[owner[now]] = True
     sum_ref = sum_terms.kind == SUM
     ref_owner, ref_target = owner[sum_ref], sum_terms.idx[sum_ref]
@@ -161,6 +164,38 @@ def _early_summers(w: Wiring, lay: Layout, sum_terms: Terms, owner: np.ndarray, 
         sel = ref_level == lv
         if sel.any():
             np.logical_or.at(late, ref_owner[sel], late[ref_target[sel]])
+    return late
+
+
+def _send_cells_when_late(w: Wiring, lay: Layout, sum_terms: Terms, owner: np.ndarray, sent: _Sent) -> _Sent:
+    """Retiming undone where it cannot be done: a latency-0 link of a stored cell whose line's input is formed late
+    in the step (the IOP's u_p'(t-1), whose u_p'(t) waits for this step's y messages) sends the cell itself in the
+    send phase, at latency 0, the value the cell holds before the step; repeated while undoing one makes another
+    link's input late. Nothing changes where every retimed link's input is formed in the send phase."""
+    links = lay.links
+    for _ in range(links.size + 1):
+        late = _late_summers(w, lay, sum_terms, owner, sent)
+        t = sent.terms
+        undo = sent.retimed & (t.kind == SUM) & late[np.where(t.kind == SUM, t.idx, 0)]
+        if not undo.any():
+            return sent
+        latency, retimed = sent.latency.copy(), sent.retimed.copy()
+        latency[links[undo]] -= 1
+        retimed[undo] = False
+        keep = np.where(undo, np.arange(links.size) + links.size, np.arange(links.size))
+        both = Terms(*(np.r_[getattr(t, f), getattr(sent.as_cell, f)] for f in ("coef", "kind", "idx", "depth")))
+        sent = _Sent(both.take(keep), sent.sender, latency, sent.composed, retimed, sent.as_cell)
+    return sent
+
+
+def _early_summers(w: Wiring, lay: Layout, sum_terms: Terms, owner: np.ndarray, sent: _Sent) -> np.ndarray:
+    """Per block: True for the summers of the send phase (what outgoing links need). A summer is 'late'
+    when it depends, within the step, on a latency-0 message; a link may not send a late one."""
+    nb, links = w.n_blocks, lay.links
+    late = _late_summers(w, lay, sum_terms, owner, sent)
+    sum_ref = sum_terms.kind == SUM
+    ref_owner, ref_target = owner[sum_ref], sum_terms.idx[sum_ref]
+    ref_level = w.level_of[ref_owner]
     out = sent.terms
     bad = (out.kind == SUM) & late[np.where(out.kind == SUM, out.idx, 0)]
     if bad.any():
@@ -239,7 +274,7 @@ def build_programs(graph: SignalGraph) -> NodePrograms:
     p_port = w.dport[pe]
     act_terms = resolve_terms(w, lay, *w.edge_fold(pe), facts.actuator_node[p_port], BlockNames(graph, w.src[pe]))
     write = resolve_terms(w, lay, *w.edge_fold(w.in_edge[lay.heads]), lay.line_node, BlockNames(graph, lay.heads))
-    sent = _link_sources(w, lay, write)
+    sent = _send_cells_when_late(w, lay, sum_terms, owner, _link_sources(w, lay, write))
     early = _early_summers(w, lay, sum_terms, owner, sent)
 
     # summers of a node: phase 1 (early) first, each phase in schedule order; cell terms last in each

@@ -45,12 +45,19 @@ def test_parametrization_without_output_feedback_is_refused(tmp_path):
     assert done.returncode == 2 and "synthesis.parametrization" in done.stderr and "--feedback output" in done.stderr
 
 
-def test_the_viewer_and_the_code_generator_refuse_an_iop_circuit_saying_what_to_use(tmp_path):
-    """Neither draws nor generates the IOP circuit yet: a refusal (exit 2) naming what works, never a crash."""
-    for command, extra, says in (("view", ["--out", "v.html"], "--dot"), ("codegen", ["--out", "cg"], "--graph-json")):
-        done = _run([command, *STABLE, *extra], tmp_path)
-        assert done.returncode == 2 and "IOP circuits yet" in done.stderr and says in done.stderr, done.stderr
-        assert "internal error" not in done.stderr
+def test_codegen_writes_the_iop_circuit_and_its_harness_builds_and_runs(tmp_path):
+    done = _run(["codegen", *STABLE, "--out", "cg"], tmp_path)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert (tmp_path / "cg" / "node_0.c").is_file() and (tmp_path / "cg" / "Makefile").is_file()
+    assert subprocess.run(["make", "-s", "-C", str(tmp_path / "cg")], capture_output=True).returncode == 0
+    ran = subprocess.run([str(tmp_path / "cg" / "closed_loop"), "2", "12"], capture_output=True, text=True)
+    assert ran.returncode == 0 and len(ran.stdout.splitlines()) == 13
+
+
+def test_the_viewer_refuses_an_iop_circuit_saying_what_to_use(tmp_path):
+    done = _run(["view", *STABLE, "--out", "v.html"], tmp_path)
+    assert done.returncode == 2 and "IOP circuits yet" in done.stderr and "--dot" in done.stderr, done.stderr
+    assert "internal error" not in done.stderr
 
 
 def test_the_python_run_gives_the_iop_report_and_a_notebook_table():
