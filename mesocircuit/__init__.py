@@ -82,7 +82,7 @@ __all__ = sorted(_EXPORTS)
 
 def _compiled_controller_html(compiled) -> str:
     """A compiled controller's notebook view: the interactive viewer (imported on first display), or its plain
-    table, with the viewer's reason, for a circuit the viewer does not draw (the IOP's)."""
+    table, with the viewer's reason, for a circuit the viewer does not draw."""
     from mesocircuit.core.errors import InputError
     from mesocircuit.viewer.display import compiled_html
 

@@ -79,6 +79,7 @@ class PageCircuit:
     `channels`: its links come in two kinds keyed apart (the links table then has a `sharing` column)."""
 
     realization = None   # the realization whose hook this is (None: the default)
+    letters: dict = {}   # gain letters of the circuit's own, by role (over graph/kinds.GAIN_LETTER's)
     forward_letters = ("M", "K")
     predictive_letters = ("R", "A", "B")   # R gains, or a plant model's A x + B u
     channels = False
@@ -161,7 +162,8 @@ def page_data(graph: SignalGraph, report: dict, title: str, classification: Edge
     n_nodes = facts["n_nodes"]
     gains = circuit.gains(graph)
     g_node, g_sig = graph.node[gains].astype(np.int64), facts["signal"][gains]
-    g_letter = np.array([_LETTER.get(int(r), "G") for r in graph.role[gains]], dtype=object)
+    letter = {**_LETTER, **{int(r): v for r, v in circuit.letters.items()}}
+    g_letter = np.array([letter.get(int(r), "G") for r in graph.role[gains]], dtype=object)
     links, l_src, l_ifp = circuit.links(graph, facts, cls, mem)
     net_links = _network_links(graph, facts, gains, links, l_src, l_ifp)
     if not circuit.channels:

@@ -1,6 +1,6 @@
 """The IOP from the command line, as a user runs it: `compile --feedback output --parametrization iop` on an
 open-loop stable plant (the report, its JSON, the maps file, the graph file that `check` reads back), and the
-refusals a user can act on (an unstable plant, the key without output feedback)."""
+refusals a user can act on (an unstable plant, the key without output feedback); `view` and `codegen` of it."""
 
 import json
 import subprocess
@@ -54,10 +54,11 @@ def test_codegen_writes_the_iop_circuit_and_its_harness_builds_and_runs(tmp_path
     assert ran.returncode == 0 and len(ran.stdout.splitlines()) == 13
 
 
-def test_the_viewer_refuses_an_iop_circuit_saying_what_to_use(tmp_path):
+def test_view_writes_the_iop_page(tmp_path):
     done = _run(["view", *STABLE, "--out", "v.html"], tmp_path)
-    assert done.returncode == 2 and "IOP circuits yet" in done.stderr and "--dot" in done.stderr, done.stderr
-    assert "internal error" not in done.stderr
+    assert done.returncode == 0, done.stderr[-2000:]
+    page = (tmp_path / "v.html").read_text(encoding="utf-8")
+    assert page.startswith("<!DOCTYPE html>") and '"method":"iop-output-feedback"' in page
 
 
 def test_the_python_run_gives_the_iop_report_and_a_notebook_table():

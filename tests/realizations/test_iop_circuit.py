@@ -118,11 +118,20 @@ def test_both_executors_run_the_iop_graph_alike_and_as_the_maps_say():
         assert np.abs(fast.u[k] - maps.M[k].toarray()[:, 2]).max() < 1e-12
 
 
-def test_a_notebook_shows_an_iop_controller_as_its_table_and_says_why_not_the_viewer():
+def test_a_notebook_shows_an_iop_controller_as_the_viewer_page():
+    import html
+    import json
+    import re
+
     from mesocircuit.synthesis.families import ring
     from mesocircuit.synthesis.problem import SynthesisProblem
 
     plant = ring(6, spectral_radius=0.8, actuated="even")
     compiled = compile_maps(synthesize_iop(plant, SynthesisProblem(horizon=20), measurement(plant)))
-    page = compiled._repr_html_()   # a notebook's display must not raise
-    assert "<table" in page and "does not draw IOP circuits" in page
+    page = compiled._repr_html_()   # a notebook's display: the viewer in an iframe
+    assert page.startswith("<iframe srcdoc=") and "does not draw" not in page
+    inner = html.unescape(page.split('srcdoc="', 1)[1].split('" style=', 1)[0])
+    data = json.loads(re.search(r'<script id="mc-data" type="application/json">(.*?)</script>', inner, re.S).group(1))
+    realized = iop_pathways(compiled.graph, compiled.maps).realized
+    assert data["method"] == "iop-output-feedback" and data["report"]["pathways"]["realized"] == realized
+    assert sum(data["nodes"]["communicative_in"]) == realized["communicative"] > 0

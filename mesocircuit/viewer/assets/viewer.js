@@ -13,9 +13,18 @@
   var SYM = { dhat: "\u03b4\u0302", w: "w", x: "x" }[D.signal] || "s";
   // output feedback (conventions section 9): signal s is beta_s (s < n_states) or the measurement y_(s - n_states)
   var OUTFB = D.method === "sls-output-feedback";
-  function sigName(s) { return !OUTFB ? SYM + s : s < D.n_states ? "\u03b2" + s : "y" + (s - D.n_states); }
+  // the IOP (u = Z^-1 Y y): signal s is the action u_s (s < n_inputs) or the measurement y_(s - n_inputs)
+  var IOP = D.method === "iop-output-feedback", OF = OUTFB || IOP, NU = D.actuator_node.length;
+  function isYSig(s) { return OUTFB ? s >= D.n_states : IOP && s >= NU; }
+  function sigName(s) {
+    if (IOP) return s < NU ? "u" + s : "y" + (s - NU);
+    return !OUTFB ? SYM + s : s < D.n_states ? "\u03b2" + s : "y" + (s - D.n_states);
+  }
   var MULTI = D.n_states !== D.n_nodes;   // some node owns several states (a swing grid's angle and frequency)
-  function sigNode(s) { return OUTFB && s >= D.n_states ? D.sensor_node[s - D.n_states] : D.state_node[s]; }
+  function sigNode(s) {
+    if (IOP) return s < NU ? D.actuator_node[s] : D.sensor_node[s - NU];
+    return OUTFB && s >= D.n_states ? D.sensor_node[s - D.n_states] : D.state_node[s];
+  }
 
   function el(tag, attrs, text) {
     var e = document.createElement(tag);
@@ -148,9 +157,9 @@
 
   var tip = document.getElementById("mc-tip");
   function linkText(j) {
-    return "link " + L.source[j] + " \u2192 " + L.target[j] + (L.ifp[j] ? " (communicative IFP)" : OUTFB ? " (sensor sharing)" : " (sensed data)") +
-      "\nlatency " + L.latency[j] + " step" + (L.latency[j] === 1 ? "" : "s") + (OUTFB ? "; signals " + L.states[j].map(sigName).join(", ") : "; states " + L.states[j].join(", ")) +
-      "\ncarries " + (OUTFB ? "them" : SYM) + " to " + L.gains[j] + " gain" + (L.gains[j] === 1 ? "" : "s") + ", largest |g| = " + fmt(L.max_gain[j]);
+    return "link " + L.source[j] + " \u2192 " + L.target[j] + (L.ifp[j] ? " (communicative IFP)" : OF ? " (sensor sharing)" : " (sensed data)") +
+      "\nlatency " + L.latency[j] + " step" + (L.latency[j] === 1 ? "" : "s") + (OF ? "; signals " + L.states[j].map(sigName).join(", ") : "; states " + L.states[j].join(", ")) +
+      "\ncarries " + (OF ? "them" : SYM) + " to " + L.gains[j] + " gain" + (L.gains[j] === 1 ? "" : "s") + ", largest |g| = " + fmt(L.max_gain[j]);
   }
   net.on("mouseover", "edge", function (e) {
     tip.textContent = linkText(e.target.data("idx"));
@@ -198,7 +207,7 @@
       ["communicative IFPs in", D.nodes.communicative_in[v] + " (from nodes " +
         linksIn[v].filter(function (j) { return L.ifp[j] && L.gains[j]; }).map(function (j) { return L.source[j]; }).join(", ") + ")"],
       ["sensor-sharing links in", String(D.nodes.sharing_in[v])],
-      OUTFB ? ["sensors", D.nodes.sensors[v].join(", ") || "none"] : null,
+      OF ? ["sensors", D.nodes.sensors[v].join(", ") || "none"] : null,
       ["links out", linksOut[v].map(function (j) { return L.target[j]; }).filter(function (t, i, all) { return all.indexOf(t) === i; }).join(", ") || "none"],
       ["memory cells", String(D.nodes.cells[v])], ["gains", String(gainsAt[v].length)]];
     rows.filter(Boolean).forEach(function (r) { var tr = el("tr"); tr.appendChild(el("td", null, r[0])); tr.appendChild(el("td", null, r[1])); t.appendChild(tr); });
@@ -226,7 +235,7 @@
     c.font = "11px sans-serif"; c.fillStyle = "#333";
     for (var l = 0; l <= maxLag; l++) if (l % 2 === 0 || maxLag < 12) c.fillText(String(l), left + l * cw + 3, 12);
     srcs.forEach(function (s, r) {
-      c.fillStyle = "#333"; c.fillText((OUTFB ? sigName(s) : "x" + s) + " @n" + sigNode(s), 2, top + r * ch + 12);
+      c.fillStyle = "#333"; c.fillText((OF ? sigName(s) : "x" + s) + " @n" + sigNode(s), 2, top + r * ch + 12);
       for (var l = 0; l <= maxLag; l++) {
         var k = s + ":" + l, h = held[k], rd = read[k];
         c.fillStyle = h && rd ? "#d62728" : h ? "#f4a6a6" : rd ? "#6b6b6b" : "#f2f2f2";
@@ -237,9 +246,9 @@
       ": dark red = cell held and read by a gain, pink = held only (passes the value on), grey = read at the arrival lag (no cell)";
   }
 
-  function term(g, sign0) {
+  function term(g, sign0) {   // sign0: the summer's sign of every term, or per gain (a function)
     var lag = G.lag[g], t = lag === 0 ? "t" : "t\u2212" + lag;
-    var v = (sign0 || 1) * G.value[g], sign = v < 0 ? " \u2212 " : " + ";
+    var v = (typeof sign0 === "function" ? sign0(g) : sign0 || 1) * G.value[g], sign = v < 0 ? " \u2212 " : " + ";
     return { sign: sign, text: fmt(Math.abs(v)) + "\u00b7" + sigName(G.source[g]) + "(" + t + ")" };
   }
   function sum(lhs, list, sign0) {
@@ -256,6 +265,14 @@
         lines.push(sum("\u03b2" + s + "(t)", (byRow["R" + s] || []).concat(byRow["N" + s] || []), -1));
       });
       D.nodes.actuators[v].forEach(function (p) { lines.push(sum("u" + p + "(t)", (byRow["M" + p] || []).concat(byRow["L" + p] || []))); });
+      document.getElementById("mc-equations").textContent = lines.join("\n") || "(this node computes nothing)";
+      return;
+    }
+    if (IOP) {   // u_p(t) = sum Y(k) y(t-k) - sum Z(k) u(t-k) (the gains hold Y, Z; the summer subtracts Z)
+      D.nodes.actuators[v].forEach(function (p) {
+        lines.push(sum("u" + p + "(t)", (byRow["Y" + p] || []).concat(byRow["Z" + p] || []),
+          function (g) { return G.letter[g] === "Z" ? -1 : 1; }));
+      });
       document.getElementById("mc-equations").textContent = lines.join("\n") || "(this node computes nothing)";
       return;
     }
@@ -279,11 +296,11 @@
     patchAt[v].forEach(function (p) { latencyOf[P.source[p]] = P.latency[p]; heldOf[P.source[p]] = P.held[p]; });
     var outX = (maxLag + 2) * DX;
     srcs.forEach(function (s, r) {
-      var y = r * DY, own = sigNode(s) === v, lat = latencyOf[s] || 0, ifpIn = false, isY = OUTFB && s >= D.n_states;
+      var y = r * DY, own = sigNode(s) === v, lat = latencyOf[s] || 0, ifpIn = false, isY = isYSig(s);
       linksIn[v].forEach(function (j) { if (L.states[j].indexOf(s) >= 0 && L.ifp[j]) ifpIn = true; });
       var head = "h" + s;
       // in a multi-state circuit every remote line names its state (two lines from one node read apart)
-      add(head, own ? (OUTFB ? sigName(s) : (D.signal === "dhat" ? "\u03b4\u0302" : D.signal) + s) : (isY || MULTI ? sigName(s) + " " : "") + "from n" + sigNode(s) + " (\u03bb=" + lat + ")",
+      add(head, own ? (OF ? sigName(s) : (D.signal === "dhat" ? "\u03b4\u0302" : D.signal) + s) : (isY || MULTI || IOP ? sigName(s) + " " : "") + "from n" + sigNode(s) + " (\u03bb=" + lat + ")",
         lat * DX - DX, y, own ? "summer" : isY ? "sharing" : "link");
       var prev = head, prevLag = lat;
       (heldOf[s] || []).forEach(function (run) {
@@ -293,7 +310,7 @@
     // one box per (source state, summer): the gains reading that delay line (each in its tooltip)
     var bundles = {}, bundleOrder = [];
     gainsAt[v].forEach(function (g) {
-      var s = G.source[g], pred = G.letter[g] === "R", toState = pred || G.letter[g] === "N";
+      var s = G.source[g], pred = G.letter[g] === "R" || G.letter[g] === "Z", toState = G.letter[g] === "R" || G.letter[g] === "N";
       var out = (toState ? "xh" : "u") + G.row[g], key = s + ">" + out;
       if (!bundles[key]) { bundles[key] = { s: s, out: out, row: G.row[g], pred: pred, toState: toState, letter: G.letter[g], gains: [] }; bundleOrder.push(key); }
       bundles[key].gains.push(g);
@@ -309,7 +326,7 @@
       els[els.length - 1].data.title = bd.gains.map(function (g) {
         return bd.letter + "(" + G.k[g] + ") = " + fmt(G.value[g]) + " on " + sigName(G.source[g]) + "(t\u2212" + G.lag[g] + ")"; }).join("\n");
       wire(last, id, bd.pred ? "ifp" : "");
-      var toState = bd.pred || bd.toState;
+      var toState = bd.toState;
       add(bd.out, toState ? (OUTFB ? "\u03b2" : "x\u0302") + bd.row : "u" + bd.row, outX + DX,
         toState ? (D.nodes.states[v].indexOf(bd.row) * DY) : (srcs.length * DY + DY * 0.5 * D.nodes.actuators[v].indexOf(bd.row)),
         toState ? "summer pred" : "summer act");
@@ -417,9 +434,9 @@
   var realized = (R.pathways || {}).realized || {};
   root.setAttribute("data-nodes", String(N));
   root.setAttribute("data-forward", String(realized.forward));
-  root.setAttribute("data-predictive", String(OUTFB ? realized.predictive : realized.predictive_ifp));
-  root.setAttribute("data-communicative", String(OUTFB ? realized.communicative : realized.communicative_ifp));
-  if (OUTFB) root.setAttribute("data-sensor-sharing", String(realized.sensor_sharing));
+  root.setAttribute("data-predictive", String(OF ? realized.predictive : realized.predictive_ifp));
+  root.setAttribute("data-communicative", String(OF ? realized.communicative : realized.communicative_ifp));
+  if (OF) root.setAttribute("data-sensor-sharing", String(realized.sensor_sharing));
   // the first screen shows a node: #node=N in the address, else the most connected actuated node
   function hashNode() { var m = /(?:^#|&)node=(\d+)/.exec(location.hash || ""); return m ? Number(m[1]) : null; }
   window.addEventListener("hashchange", function () { var h = hashNode(); if (h !== null) select(h); });
