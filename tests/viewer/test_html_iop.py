@@ -88,3 +88,20 @@ def test_a_notebook_shows_an_iop_design_as_the_viewer_page(viewed):
     data = embedded(inner)
     assert data["method"] == "iop-output-feedback"
     assert data["report"]["pathways"] == result.report["pathways"] and data["links"] == embedded(page)["links"]
+
+
+def test_a_graph_file_read_back_shows_the_same_circuit(viewed, tmp_path):
+    """`view g.json` of the IOP's graph file: the graph alone gives the same network, counts and gains (the
+    costs and the realization check need the maps: the summary says n/a)."""
+    from mesocircuit.graph.export_json import write_graph_json
+
+    result, page = viewed
+    write_graph_json(result.compiled.graph, tmp_path / "g.json")
+    done = subprocess.run([sys.executable, "-m", "mesocircuit", "view", "g.json", "--out", "g.html"], cwd=tmp_path,
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
+    again, first = embedded((tmp_path / "g.html").read_text(encoding="utf-8")), embedded(page)
+    assert again["report"]["pathways"]["realized"] == first["report"]["pathways"]["realized"]
+    for key in ("nodes", "links", "gains", "patch"):
+        assert again[key] == first[key], key
+    assert again["report"]["realization"] is None
