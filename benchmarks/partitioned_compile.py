@@ -4,7 +4,8 @@ client.run / run_on_scheduler), at the sizes given.
 
     PYTHONPATH=. python benchmarks/partitioned_compile.py --nodes 10000 100000 --partitions 16 --workers 2
 
---jitter J: the jittered ring (one local problem per column); --scheduler ADDR: an existing cluster
+--torus: the sizes are sides of the homogeneous torus (all actuated, input weight 1; the 316 x 316 one is the
+10^5-node case a single process cannot hold). --jitter J: the jittered ring (one local problem per column); --scheduler ADDR: an existing cluster
 (the figures are then that cluster's processes). --whole: also time the one-process compile + passes
 at each size for comparison (its peak RSS is this client's, measured in a child process)."""
 
@@ -51,16 +52,18 @@ def main(argv=None) -> int:
     ap.add_argument("--jitter", type=float, default=0.0)
     ap.add_argument("--scheduler", default=None)
     ap.add_argument("--whole", action="store_true")
+    ap.add_argument("--torus", action="store_true",
+                    help="--nodes are sides: the homogeneous side x side torus, all nodes actuated, input weight 1")
     ap.add_argument("--graph-dir", default=None, help="also write the sharded graph folder here (DIR-<nodes>)")
     args = ap.parse_args(argv)
 
     from dask.distributed import Client, LocalCluster
 
     from mesocircuit.partition.run import partitioned_compile
-    from mesocircuit.synthesis.families import ring
+    from mesocircuit.synthesis.families import grid, ring
     from mesocircuit.synthesis.problem import SynthesisProblem
 
-    problem = SynthesisProblem(locality=2, comm_speed=1.0, horizon=20)
+    problem = SynthesisProblem(locality=2, comm_speed=1.0, horizon=20, input_weight=1.0 if args.torus else 1e-6)
     rows = []
     for n in args.nodes:
         # a fresh cluster per size, so each size's peak RSS is its own
@@ -74,7 +77,8 @@ def main(argv=None) -> int:
             client = Client(cluster, set_as_default=False)
         try:
             start = time.perf_counter()
-            plant = ring(n, jitter=args.jitter, seed=1)
+            plant = (grid(n, n, actuated="all", periodic=True, jitter=args.jitter, seed=1) if args.torus
+                     else ring(n, jitter=args.jitter, seed=1))
             gdir = None if args.graph_dir is None else f"{args.graph_dir}-{n}"
             res = partitioned_compile(plant, problem, args.partitions, client=client, graph_dir=gdir)
             wall = time.perf_counter() - start
@@ -84,7 +88,7 @@ def main(argv=None) -> int:
             client.close()
             if cluster is not None:
                 cluster.close()
-        row = {"nodes": n, "partitions": args.partitions, "workers": args.workers, "jitter": args.jitter,
+        row = {"nodes": plant.n_nodes, **({"torus": f"{n}x{n}"} if args.torus else {}), "partitions": args.partitions, "workers": args.workers, "jitter": args.jitter,
                "wall_s": round(wall, 2), "cluster_start_s": round(start - t0, 2),
                "peak_rss_mib": {"client": round(peak_rss_mib(), 1), "scheduler": round(scheduler, 1),
                                 **{f"worker {i}": round(v, 1) for i, v in enumerate(workers.values())}},
