@@ -20,7 +20,7 @@ from mesocircuit.core.errors import InputError, SizeError
 from mesocircuit.graph.meta import MAX_STEPS
 from mesocircuit.core.memory import available_memory, cgroup_headroom  # noqa: F401 - public here too
 from mesocircuit.core.methods import Method
-from mesocircuit.synthesis.hops import hop_table
+from mesocircuit.synthesis.hops import node_hops
 from mesocircuit.synthesis.plant import Plant
 from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem, worker_count
 
@@ -67,7 +67,7 @@ def _neighbourhood_sizes(plant: Plant, radius: float) -> np.ndarray:
     """Per node, how many nodes lie within `radius` hops (capped BFS on the topology)."""
     if not np.isfinite(radius):
         return np.full(plant.n_nodes, plant.n_nodes, dtype=np.int64)
-    table = hop_table(plant.topology, radius)
+    table = node_hops(plant, radius)
     return np.diff(table.indptr).astype(np.int64)
 
 

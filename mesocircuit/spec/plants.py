@@ -9,9 +9,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any, Callable, ContextManager, Mapping
-
-import networkx as nx
+from typing import TYPE_CHECKING, Any, Callable, ContextManager, Mapping
 
 from mesocircuit.spec.values import INT_LIMIT, KeyProblem, show
 from mesocircuit.synthesis.scale import ENTRY_MAX
@@ -19,6 +17,9 @@ from mesocircuit.synthesis.families import chain, edge_weights, from_graph, grid
 from mesocircuit.synthesis.plant import Plant, parse_actuated
 # the library's own checks of a node count and a spectral radius (the messages a Python user gets too)
 from mesocircuit.synthesis.families import check_count, check_jitter, check_radius
+
+if TYPE_CHECKING:
+    import networkx as nx
 
 __all__ = ["BUILDERS", "MAX_NODES", "build_plant"]
 
@@ -148,6 +149,8 @@ def _matrices(values, blame: Blame) -> Plant:
 
 def edge_graph(edges: list, n_nodes: int | None) -> nx.Graph:
     """The topology from a checked edge list; KeyProblem (about the edge list) when an entry is wrong."""
+    import networkx as nx  # only a graph plant needs it
+
     graph = nx.Graph()
     if n_nodes is not None:
         graph.add_nodes_from(range(n_nodes))

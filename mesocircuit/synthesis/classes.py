@@ -20,7 +20,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.core.arrays import unique
-from mesocircuit.synthesis.hops import hop_table
+from mesocircuit.synthesis.hops import node_hops
 from mesocircuit.synthesis.plant import Plant
 
 __all__ = ["ColumnClasses", "column_classes", "expand_solutions", "expand_representatives", "simple_structure"]
@@ -66,9 +66,8 @@ def simple_structure(plant: Plant) -> np.ndarray | None:
     A = sp.coo_array(plant.A)
     off = A.row != A.col
     if np.any(off):
-        topo = set(plant.topology.edges)
-        pairs = zip(A.row[off].tolist(), A.col[off].tolist())
-        if not all((i, k) in topo or (k, i) in topo for i, k in pairs):
+        # every coupling between two nodes must run along an edge of the topology (states are nodes here)
+        if not np.all(plant.adjacency[A.row[off], A.col[off]]):
             return None
     act_at = np.full(n, -1, dtype=np.int64)
     act_at[plant.actuator_node] = np.arange(m)
@@ -108,7 +107,7 @@ def column_classes(plant: Plant, Q: sp.csr_array, Ru: sp.csr_array, radius: floa
     if act_at is None:
         return _one_class_per_column(n)
     if table is None:
-        table = hop_table(plant.topology, radius + 1)
+        table = node_hops(plant, radius + 1)
     sizes = np.diff(table.indptr)
     if n * int(sizes.max()) ** 2 > _SIGNATURE_LIMIT:
         return _one_class_per_column(n)  # balls too large for a cheap signature; solve every column

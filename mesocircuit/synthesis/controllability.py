@@ -27,14 +27,13 @@ def plant_speed(plant: Plant) -> int:
     if not np.any(cross):
         return 0
     pairs = np.unique(np.c_[u[cross], v[cross]], axis=0)
-    if all(plant.topology.has_edge(int(p), int(q)) for p, q in pairs[:10_000]):
+    adjacency = plant.adjacency
+    if all(adjacency[int(p), int(q)] for p, q in pairs[:10_000]):
         return 1
     from scipy.sparse.csgraph import shortest_path
 
-    from mesocircuit.synthesis.hops import node_adjacency
-
     src = unique(pairs[:, 0])
-    dist = shortest_path(node_adjacency(plant.topology).astype(float), unweighted=True, indices=src)
+    dist = shortest_path(adjacency.astype(float), unweighted=True, indices=src)
     hops = dist[np.searchsorted(src, pairs[:, 0]), pairs[:, 1]]
     return int(hops[np.isfinite(hops)].max(initial=1))
 

@@ -4,24 +4,27 @@ seeded `jitter`; and the checks of their arguments (count, spectral radius, jitt
 
 from __future__ import annotations
 
-import networkx as nx
+from typing import TYPE_CHECKING
+
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.linalg import eigs
 
 from mesocircuit.core.errors import InputError
-from mesocircuit.synthesis.hops import node_adjacency
 from mesocircuit.synthesis.plant import Plant, parse_actuated, short_value
 from mesocircuit.synthesis.scale import ENTRY_MAX, check_radius_range
+from mesocircuit.synthesis.topology import NodeEdges, grid_edges, path_edges, ring_edges
+
+if TYPE_CHECKING:
+    import networkx as nx
 
 __all__ = ["ring", "chain", "grid", "from_graph", "jitter_weights", "edge_weights", "check_count", "check_radius",
            "check_jitter"]
 
 
-def _circulant_like(topology: nx.Graph, spectral_radius: float, rho: float | None = None) -> sp.csr_array:
+def _circulant_like(topology: NodeEdges, spectral_radius: float, rho: float | None = None) -> sp.csr_array:
     """A = s (I + adjacency) with s chosen so that the spectral radius of A is exactly a; `rho`, when
     known in closed form, is the spectral radius of I + adjacency."""
-    adj = node_adjacency(topology).astype(float)
+    adj = topology.adjacency().astype(float)
     base = sp.identity(adj.shape[0], format="csr") + adj
     if rho is None:
         rho = _spectral_radius_nonneg(base)
@@ -99,8 +102,8 @@ def _jittered_name(base: str, jitter: float, seed: int) -> str:
     return base if jitter == 0 else f"{base}-jitter{jitter:g}-seed{seed}"
 
 
-def _single_state_plant(topology: nx.Graph, A, actuated, name: str) -> Plant:
-    n = topology.number_of_nodes()
+def _single_state_plant(topology: NodeEdges, A, actuated, name: str) -> Plant:
+    n = topology.n_nodes
     act = parse_actuated(actuated, n)
     B = sp.csr_array((np.ones(act.size), (act, np.arange(act.size))), shape=(n, act.size))
     return Plant(A=A, B=B, state_node=np.arange(n), actuator_node=act, topology=topology, name=name)
@@ -154,7 +157,7 @@ def ring(n: int = 8, spectral_radius: float = 1.8, actuated="even", jitter: floa
     n = check_count("ring nodes", n, minimum=3)
     a = check_radius(spectral_radius)
     jitter, seed = check_jitter(jitter, seed)
-    topo = nx.cycle_graph(n)
+    topo = ring_edges(n)  # networkx.cycle_graph(n), built only if plant.topology is read
     A = jitter_weights(_circulant_like(topo, a), jitter, seed)
     return _single_state_plant(topo, A, actuated, _jittered_name(f"ring{n}", jitter, seed))
 
@@ -199,7 +202,7 @@ def chain(n: int = 8, spectral_radius: float = 1.8, actuated="even", jitter: flo
     n = check_count("chain nodes", n, minimum=2)
     a = check_radius(spectral_radius)
     jitter, seed = check_jitter(jitter, seed)
-    topo = nx.path_graph(n)
+    topo = path_edges(n)  # networkx.path_graph(n), likewise
     # path graph: adjacency eigenvalues 2 cos(pi k / (n + 1)), exact (Lanczos crawls on this spectrum)
     rho = 1.0 + 2.0 * np.cos(np.pi / (n + 1))
     A = jitter_weights(_circulant_like(topo, a, rho), jitter, seed)
@@ -264,7 +267,7 @@ def grid(rows: int, cols: int | None = None, spectral_radius: float = 1.8, actua
                          f"larger grid, or periodic = false")
     a = check_radius(spectral_radius)
     jitter, seed = check_jitter(jitter, seed)
-    topo = _grid_topology(rows, cols, bool(periodic))
+    topo = grid_edges(rows, cols, bool(periodic))
     # Cartesian product of two paths (cycles): the adjacency eigenvalues add; a path P_k has the largest
     # eigenvalue 2 cos(pi / (k + 1)), a cycle C_k (k >= 3) the eigenvalues 2 cos(2 pi j / k), largest 2
     if periodic:
@@ -274,21 +277,6 @@ def grid(rows: int, cols: int | None = None, spectral_radius: float = 1.8, actua
     A = jitter_weights(_circulant_like(topo, a, rho), jitter, seed)
     base = f"torus{rows}x{cols}" if periodic else f"grid{rows}x{cols}"
     return _single_state_plant(topo, A, actuated, _jittered_name(base, jitter, seed))
-
-
-def _grid_topology(rows: int, cols: int, periodic: bool = False) -> nx.Graph:
-    """The grid graph with node r*cols + c (the order networkx's sorted relabeling gives), built from
-    integer edge arrays: relabeling grid_2d_graph's tuple nodes costs seconds at 10^5 nodes. `periodic`
-    adds the edges (r, cols-1)-(r, 0) and (rows-1, c)-(0, c)."""
-    index = np.arange(rows * cols).reshape(rows, cols)
-    pairs = [(index[:, :-1], index[:, 1:]), (index[:-1, :], index[1:, :])]
-    if periodic:
-        pairs += [(index[:, -1:], index[:, :1]), (index[-1:, :], index[:1, :])]
-    edges = np.concatenate([np.stack([u.ravel(), v.ravel()], axis=1) for u, v in pairs])
-    topo = nx.Graph()
-    topo.add_nodes_from(range(rows * cols))
-    topo.add_edges_from(edges.tolist())
-    return topo
 
 
 def from_graph(graph: nx.Graph, actuated="all", weight: str = "weight", self_weight: float | None = None,
@@ -338,6 +326,8 @@ def from_graph(graph: nx.Graph, actuated="all", weight: str = "weight", self_wei
     >>> round(float(np.abs(np.linalg.eigvals(plant.dense_A())).max()), 6)
     1.5
     """
+    import networkx as nx  # the caller's graph is one: already loaded
+
     if not isinstance(graph, nx.Graph):
         raise TypeError(f"from_graph needs a networkx graph, got {type(graph).__name__}")
     if graph.number_of_nodes() == 0:
@@ -350,15 +340,13 @@ def from_graph(graph: nx.Graph, actuated="all", weight: str = "weight", self_wei
         labels = tuple(graph.nodes)
     index = {label: i for i, label in enumerate(labels)}
     n = len(labels)
-    rows, cols, vals = [], [], []
-    topo = nx.Graph()
-    topo.add_nodes_from(range(n))
+    rows, cols, vals, edges = [], [], [], []
     for u, v, w in zip(*edge_weights(graph, weight)):
         i, j = index[u], index[v]
         if i == j:
             rows.append(i), cols.append(i), vals.append(w)
             continue
-        topo.add_edge(i, j)
+        edges.append((i, j))
         rows += [i, j]
         cols += [j, i]
         vals += [w, w]
@@ -374,16 +362,22 @@ def from_graph(graph: nx.Graph, actuated="all", weight: str = "weight", self_wei
     if spectral_radius is not None:
         a = check_radius(spectral_radius)
         rho = float(np.max(np.abs(np.linalg.eigvals(A.toarray())))) if n <= 2000 else \
-            float(abs(eigs(A, k=1, which="LM")[0][0]))
+            float(abs(_largest_eigenvalue(A)))
         if rho == 0:
             raise InputError("cannot rescale to a spectral radius: A is nilpotent (all eigenvalues 0)")
         if rho < 1e-150:  # a / rho would leave float64 (and every entry with it)
             raise InputError(f"cannot rescale to a spectral radius: A's is {rho:.3g}, too small to scale up in "
                              f"float64; give edge weights of a sensible size (around 1)")
         A = sp.csr_array(A * (a / rho))
-    plant = _single_state_plant(topo, A, actuated, name)
+    plant = _single_state_plant(NodeEdges(n, np.array(edges, dtype=np.int64)), A, actuated, name)
     object.__setattr__(plant, "node_labels", labels)
     return plant
+
+
+def _largest_eigenvalue(A: sp.csr_array) -> complex:
+    from scipy.sparse.linalg import eigs
+
+    return eigs(A, k=1, which="LM")[0][0]
 
 
 def edge_weights(graph: nx.Graph, weight: str = "weight") -> tuple[list, list, np.ndarray]:

@@ -1,29 +1,28 @@
-"""Hop distances between network nodes, always from the topology graph (networkx) or from the plant's
-directed couplings, never from powers of A's pattern: the hop tables (hop + 1 stored, so hop 0 is not a
-zero) that locality, the supports and the links read, and their lifts to state and actuator pairs."""
+"""Hop distances between network nodes, always from the topology (its undirected adjacency) or from the
+plant's directed couplings, never from powers of A's pattern: the hop tables (hop + 1 stored, so hop 0 is
+not a zero) that locality, the supports and the links read, and their lifts to state and actuator pairs."""
 
 from __future__ import annotations
 
-import networkx as nx
+from typing import TYPE_CHECKING
+
 import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.synthesis.plant import Plant
+from mesocircuit.synthesis.topology import graph_adjacency
 
-__all__ = ["node_adjacency", "hop_table", "coupling_adjacency", "locality_hops", "receiver_hops", "transposed",
-           "hops_within", "state_pairs"]
+if TYPE_CHECKING:
+    import networkx as nx
+
+__all__ = ["node_adjacency", "hop_table", "node_hops", "coupling_adjacency", "locality_hops", "receiver_hops",
+           "transposed", "hops_within", "state_pairs"]
 
 
 def node_adjacency(topology: nx.Graph) -> sp.csr_array:
-    """The topology's undirected adjacency (n_nodes x n_nodes, int8 ones, no self-loops), in CSR."""
-    n = topology.number_of_nodes()
-    edges = np.array([(u, v) for u, v in topology.edges if u != v], dtype=np.int64).reshape(-1, 2)
-    rows = np.concatenate([edges[:, 0], edges[:, 1]])
-    cols = np.concatenate([edges[:, 1], edges[:, 0]])
-    adj = sp.csr_array((np.ones(rows.size, dtype=np.int8), (rows, cols)), shape=(n, n))
-    adj.sum_duplicates()
-    adj.data[:] = 1
-    return adj
+    """The topology's undirected adjacency (n_nodes x n_nodes, int8 ones, no self-loops), in CSR (a plant's
+    own is `plant.adjacency`, which needs no networkx graph)."""
+    return graph_adjacency(topology)
 
 
 def hop_table(topology: nx.Graph, radius: float | None) -> sp.csr_array:
@@ -32,6 +31,11 @@ def hop_table(topology: nx.Graph, radius: float | None) -> sp.csr_array:
     Breadth-first by sparse frontier products; `radius=None` means the whole (component) graph.
     """
     return _breadth_first(node_adjacency(topology), topology.number_of_nodes(), radius)
+
+
+def node_hops(plant: Plant, radius: float | None) -> sp.csr_array:
+    """`hop_table` on the plant's topology, walked on `plant.adjacency` (no networkx graph is built)."""
+    return _breadth_first(plant.adjacency, plant.n_nodes, radius)
 
 
 def coupling_adjacency(plant: Plant) -> sp.csr_array:
@@ -54,7 +58,7 @@ def locality_hops(plant: Plant, directed: bool, radius: float | None) -> sp.csr_
     Directed: along `coupling_adjacency` (entry [u, v] is the hop u -> v; its transpose [v, u] is what
     a support R(k)[i, j] or a link j -> i reads as [receiver, source])."""
     if not directed:
-        return hop_table(plant.topology, radius)
+        return node_hops(plant, radius)
     return _breadth_first(coupling_adjacency(plant), plant.n_nodes, radius)
 
 

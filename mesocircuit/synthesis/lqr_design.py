@@ -11,7 +11,7 @@ import scipy.sparse as sp
 from mesocircuit.core.errors import InfeasibleError, InputError
 from mesocircuit.synthesis.lqr import lqr_gain
 from mesocircuit.synthesis.maps import ClosedLoopMaps, feasibility_residuals
-from mesocircuit.synthesis.hops import hop_table, state_pairs
+from mesocircuit.synthesis.hops import node_hops as plant_hops, state_pairs
 from mesocircuit.synthesis.plant import Plant
 from mesocircuit.synthesis.problem import SynthesisProblem
 
@@ -46,7 +46,7 @@ def synthesize_lqr(plant: Plant, problem: SynthesisProblem, Q, Ru) -> ClosedLoop
     Rs = tuple(sp.csr_array(r) for r in R)
     Ms = tuple(sp.csr_array(m) for m in M)
     feas, delta = feasibility_residuals(plant, Rs, Ms, fir=False)
-    node_hops = hop_table(plant.topology, None)
+    node_hops = plant_hops(plant, None)
     elapsed = time.perf_counter() - start
     cost = float(np.trace(X))
     return ClosedLoopMaps(

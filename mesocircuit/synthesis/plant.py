@@ -5,7 +5,8 @@ families (ring, chain, grid, from_graph) are in families.py, the hop tables in h
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import networkx as nx
+from typing import TYPE_CHECKING
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -13,6 +14,10 @@ from mesocircuit.core.arrays import unique
 from mesocircuit.core.errors import InputError
 from mesocircuit.synthesis.display import plant_html, plant_repr
 from mesocircuit.synthesis.scale import check_entries
+from mesocircuit.synthesis.topology import NodeEdges, graph_adjacency
+
+if TYPE_CHECKING:
+    import networkx as nx
 
 __all__ = ["Plant", "parse_actuated", "short_value", "states_of_nodes", "actuators_of_nodes", "with_actuators"]
 
@@ -78,6 +83,24 @@ def parse_actuated(actuated, n_nodes: int) -> np.ndarray:
     return nodes
 
 
+class _Topology:
+    """`Plant.topology`, always a networkx graph when read. Given as `NodeEdges` (the built-in families),
+    the graph is built on the first read and kept; until then the plant's node count, adjacency and
+    connectivity come from the edge array, and networkx is not imported."""
+
+    def __get__(self, plant, owner=None):
+        if plant is None:
+            raise AttributeError("topology")  # no class-level value: the field stays required
+        given = plant.__dict__["_topology"]
+        if isinstance(given, NodeEdges):
+            given = given.to_networkx()
+            plant.__dict__["_topology"] = given  # from now on the graph is the topology
+        return given
+
+    def __set__(self, plant, value):
+        plant.__dict__["_topology"] = value
+
+
 @dataclass(frozen=True, eq=False)
 class Plant:
     """A networked linear plant x(t+1) = A x(t) + B u(t) + w(t), every state and actuator at a node.
@@ -97,9 +120,10 @@ class Plant:
         ``state_node[i]`` is the network node of state i.
     actuator_node : array_like of int, shape (n_inputs,)
         ``actuator_node[p]`` is the network node of actuator p.
-    topology : networkx.Graph
+    topology : networkx.Graph or NodeEdges
         The node graph on the integers 0..n_nodes-1 that defines hop distances (undirected:
-        communication goes both ways).
+        communication goes both ways); `NodeEdges` (synthesis/topology.py) holds it as an edge
+        array, made a networkx graph only when ``plant.topology`` is read.
     name : str, default "plant"
         A name for reports and file names.
     node_labels : tuple, default ()
@@ -119,6 +143,9 @@ class Plant:
         The node of each state and of each actuator.
     topology : networkx.Graph
         The node graph of hop distances.
+    adjacency : scipy.sparse.csr_array
+        Its undirected adjacency (n_nodes x n_nodes, int8 ones, no self-loops), which the hop
+        tables walk.
     name, node_labels, dt, discretization
         As given.
     n_states, n_inputs, n_nodes : int
@@ -129,7 +156,7 @@ class Plant:
     Raises
     ------
     TypeError
-        `topology` is not a networkx graph.
+        `topology` is neither a networkx graph nor `NodeEdges`.
     InputError
         A matrix that is not 2-D, holds NaN or inf, or has the wrong shape; a node map of the wrong
         length or naming a node outside the topology; topology nodes other than 0..N-1; a node
@@ -151,7 +178,7 @@ class Plant:
     B: sp.csr_array
     state_node: np.ndarray
     actuator_node: np.ndarray
-    topology: nx.Graph
+    topology: nx.Graph = _Topology()
     name: str = "plant"
     node_labels: tuple = field(default=())
     dt: float | None = None
@@ -173,14 +200,7 @@ class Plant:
             raise InputError(f"B has {B.shape[0]} rows but A has {n} states; B must be (n_states x n_inputs)")
         if B.shape[1] == 0:
             raise InputError("B has no columns: the plant has no actuators; give at least one actuated node")
-        topo = self.topology
-        if not isinstance(topo, nx.Graph):
-            raise TypeError(f"the topology must be a networkx graph on the nodes 0..N-1, got {type(topo).__name__}")
-        if topo.number_of_nodes() == 0:
-            raise InputError("the topology is empty; give a networkx graph with at least one node")
-        n_nodes = topo.number_of_nodes()
-        if sorted(topo.nodes) != list(range(n_nodes)):
-            raise InputError("topology nodes must be the integers 0..N-1; use from_graph() to relabel a graph")
+        n_nodes = _check_topology(self.__dict__["_topology"])
         state_node = np.asarray(self.state_node, dtype=np.int64).ravel()
         actuator_node = np.asarray(self.actuator_node, dtype=np.int64).ravel()
         if state_node.size != n:
@@ -217,18 +237,30 @@ class Plant:
 
     @property
     def n_nodes(self) -> int:
-        return self.topology.number_of_nodes()
+        given = self.__dict__["_topology"]
+        return given.n_nodes if isinstance(given, NodeEdges) else given.number_of_nodes()
+
+    @property
+    def adjacency(self) -> sp.csr_array:
+        given = self.__dict__["_topology"]
+        return given.adjacency() if isinstance(given, NodeEdges) else graph_adjacency(given)
 
     @property
     def actuated_nodes(self) -> np.ndarray:
         return unique(self.actuator_node)
 
     def is_connected(self) -> bool:
-        return nx.is_connected(self.topology)
+        return self._components() == 1
+
+    def _components(self) -> int:
+        """The number of connected components of the topology."""
+        from scipy.sparse.csgraph import connected_components
+
+        return int(connected_components(self.adjacency, directed=False, return_labels=False))
 
     def require_connected(self, why: str) -> None:
         if not self.is_connected():
-            parts = nx.number_connected_components(self.topology)
+            parts = self._components()
             raise InputError(f"the topology is disconnected ({parts} components) but {why} needs a connected "
                              f"network; connect the components or synthesize each one separately")
 
@@ -237,6 +269,22 @@ class Plant:
 
     def dense_B(self) -> np.ndarray:
         return self.B.toarray()
+
+
+def _check_topology(topo) -> int:
+    """The node count of a topology given to `Plant`: a networkx graph on 0..N-1 or `NodeEdges`."""
+    if isinstance(topo, NodeEdges):
+        return topo.n_nodes
+    import networkx as nx  # already loaded when the caller built a networkx graph
+
+    if not isinstance(topo, nx.Graph):
+        raise TypeError(f"the topology must be a networkx graph on the nodes 0..N-1, got {type(topo).__name__}")
+    if topo.number_of_nodes() == 0:
+        raise InputError("the topology is empty; give a networkx graph with at least one node")
+    n_nodes = topo.number_of_nodes()
+    if sorted(topo.nodes) != list(range(n_nodes)):
+        raise InputError("topology nodes must be the integers 0..N-1; use from_graph() to relabel a graph")
+    return n_nodes
 
 
 def states_of_nodes(plant: Plant) -> sp.csr_array:

@@ -31,7 +31,7 @@ import scipy.sparse as sp
 from mesocircuit.core.errors import InputError, SolverError
 from mesocircuit.core.methods import Method
 from mesocircuit.synthesis.maps import ClosedLoopMaps, feasibility_residuals
-from mesocircuit.synthesis.hops import hop_table
+from mesocircuit.synthesis.hops import node_hops as plant_hops
 from mesocircuit.synthesis.refine_equation import Unknowns, compress_equation, controller_equation, free_entries, phi_map
 from mesocircuit.synthesis.weights import weight_matrices
 
@@ -331,7 +331,7 @@ def refine_controller(target: ClosedLoopMaps, refine: RefineProblem) -> ClosedLo
     Tc = problem.horizon
     radius = problem.radius(np.arange(Tc + 1))
     rmax = radius.max()
-    node_hops = hop_table(plant.topology, rmax if np.isfinite(rmax) else None)
+    node_hops = plant_hops(plant, rmax if np.isfinite(rmax) else None)
     shell = replace(target, problem=problem, R=(None,) * (Tc + 1), M=(None,) * (Tc + 1),
                     state_hops=_lift(node_hops, plant.state_node, plant.state_node),
                     actuator_hops=_lift(node_hops, plant.actuator_node, plant.state_node), radius=radius)

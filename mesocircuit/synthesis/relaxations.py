@@ -28,9 +28,9 @@ _SPEEDS = (0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0)
 
 def _adjacency(plant: Plant, directed: bool = False) -> sp.csr_array:
     """The node graph locality counts hops on: the topology, or the plant's couplings u -> v (directed)."""
-    from mesocircuit.synthesis.hops import coupling_adjacency, node_adjacency
+    from mesocircuit.synthesis.hops import coupling_adjacency
 
-    return (coupling_adjacency(plant) if directed else node_adjacency(plant.topology)).astype(float)
+    return (coupling_adjacency(plant) if directed else plant.adjacency).astype(float)
 
 
 def _local_hops(plant: Plant, nodes: np.ndarray, radius: float, directed: bool = False) -> sp.csr_array:
@@ -80,14 +80,14 @@ def infeasible_columns(plant: Plant, problem: SynthesisProblem, columns, first_o
 def representative_columns(plant: Plant, problem: SynthesisProblem) -> np.ndarray:
     """Columns standing for every distinct local problem (all columns when classes do not apply)."""
     from mesocircuit.synthesis.classes import column_classes
-    from mesocircuit.synthesis.hops import hop_table
+    from mesocircuit.synthesis.hops import node_hops
     from mesocircuit.synthesis.weights import weight_matrices
 
     rmax = float(problem.radius(np.arange(problem.T + 1)).max())
     if not np.isfinite(rmax) or problem.directed:   # classes assume the topology's symmetric balls
         return np.arange(plant.n_states)
     Q, Ru = weight_matrices(plant, problem)
-    return column_classes(plant, Q, Ru, rmax, hop_table(plant.topology, rmax + 1)).representative
+    return column_classes(plant, Q, Ru, rmax, node_hops(plant, rmax + 1)).representative
 
 
 def relaxation_axes(plant: Plant, problem: SynthesisProblem, node: int):

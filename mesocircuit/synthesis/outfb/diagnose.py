@@ -134,9 +134,7 @@ def _feasible(plant, problem, meas) -> bool:
 def _hops_from(plant, nodes) -> np.ndarray:
     from scipy.sparse.csgraph import dijkstra
 
-    from mesocircuit.synthesis.hops import node_adjacency
-
-    dist = dijkstra(node_adjacency(plant.topology).astype(float), unweighted=True, indices=np.asarray(nodes))
+    dist = dijkstra(plant.adjacency.astype(float), unweighted=True, indices=np.asarray(nodes))
     return dist.min(axis=0) if dist.ndim == 2 else dist
 
 

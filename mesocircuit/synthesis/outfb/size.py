@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mesocircuit.core.errors import SizeError
-from mesocircuit.synthesis.hops import hop_table
+from mesocircuit.synthesis.hops import node_hops
 from mesocircuit.synthesis.problem import support_radius
 
 __all__ = ["OutfbEstimate", "estimate_output_feedback", "check_output_feedback_size", "OUTFB_MAX_WORK",
@@ -69,7 +69,7 @@ def _hop_weights(plant, meas, rmax: float):
         every = {f: float(r.sum() * c.sum()) for f, (r, c) in per_pair.items()}
         return same, every
     rmax = min(rmax, float(nodes))
-    table = hop_table(plant.topology, rmax).tocoo()
+    table = node_hops(plant, rmax).tocoo()
     hops = table.data.astype(np.int64) - 1
     cum = {}
     for f, (r, c) in per_pair.items():
