@@ -15,7 +15,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse import csgraph
 
 from mesocircuit.core.arrays import concat_ranges, unique
 from mesocircuit.core.errors import GraphError
@@ -57,6 +56,8 @@ def algebraic_loops(graph: SignalGraph, max_loops: int | None = 20) -> tuple[lis
         # graph's delay-free edges: none left over by Kahn's levels, no loop (and no port graph to
         # build: at 10^5 nodes it has ~5 * 10^7 vertices)
         return [], 0
+    from scipy.sparse import csgraph  # only for a graph with a delay-free loop: it loads scipy.linalg (~0.05 s)
+
     adj = port_graph(graph)
     n_comp, labels = csgraph.connected_components(adj, directed=True, connection="strong")
     sizes = np.bincount(labels, minlength=n_comp)

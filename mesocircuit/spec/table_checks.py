@@ -72,11 +72,10 @@ def check_synthesis_choices(chosen: Mapping[str, Any], plant, problem, ctx: KeyC
 def refine_problem(table: Mapping[str, Any], problem, chosen: Mapping[str, Any], ctx: KeyContext):
     """The [refine] table as a RefineProblem (None when refine.order is not given), for a state-feedback SLS
     problem only; each value is checked by RefineProblem at its own key."""
-    from mesocircuit.synthesis.refine import RefineProblem
-
     given = {name: ctx.read(key(f"refine.{name}"), raw) for name, raw in table.items()}
     if not given:
         return None
+    from mesocircuit.synthesis.refine import RefineProblem  # only a spec that refines loads the refinement
     if "order" not in given:
         name = sorted(given)[0]
         raise ctx.error("refine", name, f"refine.{name} sets up controller refinement, which refine.order turns on; "

@@ -10,8 +10,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from functools import cache
+
 import numpy as np
-import scipy.linalg as sla
 import scipy.sparse as sp
 
 from mesocircuit.core.arrays import unique
@@ -22,9 +23,6 @@ from mesocircuit.synthesis.problem import SynthesisProblem
 __all__ = ["ColumnContext", "LocalColumn", "assemble_column", "solve_column_kkt", "ColumnInfeasible",
            "ColumnNumericalFailure", "feasibility_tolerance", "constraint_scale", "FEASIBILITY_FACTOR"]
 
-# LAPACK ?sysv (Bunch-Kaufman LDL') for float64, and ?sytrs to reuse its factorization
-_sysv = sla.get_lapack_funcs("sysv", (np.zeros((1, 1)),))
-_sytrs = sla.get_lapack_funcs("sytrs", (np.zeros((1, 1)),))
 _EPS = float(np.finfo(float).eps)
 _TINY = float(np.finfo(float).tiny)
 # a constraint residual within this many machine epsilons of the problem's scale is round-off
@@ -298,6 +296,8 @@ def _decide_by_svd(col: LocalColumn, conditioning: float) -> np.ndarray:
       and the column is infeasible;
     - else no float64 solve can decide (a singular value at round-off level may be exactly zero or not):
       ColumnNumericalFailure, saying how far the best float64 design misses."""
+    import scipy.linalg as sla
+
     H, C, b = col.H, col.C, col.b
     n, p = H.shape[0], C.shape[0]
     undecided = ColumnNumericalFailure(col.column, f"its constraints are too ill-conditioned in float64 "
@@ -354,6 +354,15 @@ def _decide_by_svd(col: LocalColumn, conditioning: float) -> np.ndarray:
                     f"{need:.1e}, against {float(np.abs(z).max()):.3g} here)")
 
 
+@cache
+def _ldl_solvers():
+    """LAPACK ?sysv (Bunch-Kaufman LDL') for float64, and ?sytrs to reuse its factorization (scipy.linalg
+    loads on the first solve, not with the module: a graph-only command never needs it)."""
+    import scipy.linalg as sla
+
+    return sla.get_lapack_funcs("sysv", (np.zeros((1, 1)),)), sla.get_lapack_funcs("sytrs", (np.zeros((1, 1)),))
+
+
 def _solve_kkt_fast(col: LocalColumn) -> np.ndarray | None:
     """sysv on the KKT system plus one step of iterative refinement; None unless verified."""
     n, p = col.H.shape[0], col.C.shape[0]
@@ -366,10 +375,11 @@ def _solve_kkt_fast(col: LocalColumn) -> np.ndarray | None:
     # LAPACK's symmetric-indefinite driver straight away: scipy.linalg.solve adds a condition
     # estimate and warning machinery that cost more than the factorization at these sizes
     # a workspace for the blocked factorization (the wrapper's default, n, forces the unblocked one)
-    factor, ipiv, sol, info = _sysv(K, rhs, lwork=32 * (n + p))
+    sysv, sytrs = _ldl_solvers()
+    factor, ipiv, sol, info = sysv(K, rhs, lwork=32 * (n + p))
     if info != 0 or not np.all(np.isfinite(sol)):
         return None
-    correction, info = _sytrs(factor, ipiv, rhs - K @ sol)
+    correction, info = sytrs(factor, ipiv, rhs - K @ sol)
     if info != 0 or not np.all(np.isfinite(correction)):
         return None
     z = sol[:n] + correction[:n]
@@ -386,6 +396,8 @@ def _solve_null_space(col: LocalColumn) -> tuple[np.ndarray, float]:
     """Rank-revealing solve: with D equilibrating C's rows, (DC)'P = QR (pivoted), rank r from R's
     diagonal; z = Y u + Z w with R11' u = (Db)[P[:r]] and (Z'HZ) w = -Z'HYu, then one refinement
     step of both parts. Returns z and the condition estimate |R_00| / |R_rr| of the kept constraints."""
+    import scipy.linalg as sla
+
     H, C, b = col.H, col.C, col.b
     n, p = H.shape[0], C.shape[0]
     if p == 0 or n == 0:
@@ -431,6 +443,8 @@ def _growth(col: LocalColumn) -> float:
 def _psd_solver(G: np.ndarray):
     """x -> G^-1 x for the reduced Hessian: Cholesky when positive definite, else the minimum-norm
     least-squares solution (a singular state weight leaves the optimum non-unique; any one serves)."""
+    import scipy.linalg as sla
+
     try:
         factor = sla.cho_factor(G, check_finite=False)
         if np.all(np.isfinite(factor[0])):

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg as sla
 
 from mesocircuit.core.errors import InfeasibleError, SolverError
 
@@ -25,6 +24,8 @@ def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, Ru: np.ndarray) -> tup
 
 
 def _lqr_gain(A, B, Q, Ru):
+    import scipy.linalg as sla
+
     try:
         X = sla.solve_discrete_are(A, B, Q, Ru) if A.shape[0] <= SCHUR_LIMIT else _doubling_dare(A, B, Q, Ru)
     except (np.linalg.LinAlgError, ValueError) as exc:
