@@ -10,13 +10,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from functools import cache
-
 import numpy as np
 import scipy.sparse as sp
 
 from mesocircuit.core.arrays import unique
 from mesocircuit.core.methods import Method
+from mesocircuit.linalg.dense_solve import ldl_solvers, psd_solver
 from mesocircuit.synthesis.plant import Plant, actuators_of_nodes, states_of_nodes
 from mesocircuit.synthesis.problem import SynthesisProblem
 
@@ -323,7 +322,7 @@ def _decide_by_svd(col: LocalColumn, conditioning: float) -> np.ndarray:
         def range_part(target: np.ndarray) -> np.ndarray:   # least-squares on the kept directions
             return Y @ ((Ur.T @ (weight * target)) / sr)
 
-        reduced = _psd_solver(Z.T @ H @ Z) if Z.shape[1] else None
+        reduced = psd_solver(Z.T @ H @ Z) if Z.shape[1] else None
         z = range_part(b)
         for _ in range(4):   # refinement: constraints, then stationarity on the null space
             if Z.shape[1]:
@@ -354,15 +353,6 @@ def _decide_by_svd(col: LocalColumn, conditioning: float) -> np.ndarray:
                     f"{need:.1e}, against {float(np.abs(z).max()):.3g} here)")
 
 
-@cache
-def _ldl_solvers():
-    """LAPACK ?sysv (Bunch-Kaufman LDL') for float64, and ?sytrs to reuse its factorization (scipy.linalg
-    loads on the first solve, not with the module: a graph-only command never needs it)."""
-    import scipy.linalg as sla
-
-    return sla.get_lapack_funcs("sysv", (np.zeros((1, 1)),)), sla.get_lapack_funcs("sytrs", (np.zeros((1, 1)),))
-
-
 def _solve_kkt_fast(col: LocalColumn) -> np.ndarray | None:
     """sysv on the KKT system plus one step of iterative refinement; None unless verified."""
     n, p = col.H.shape[0], col.C.shape[0]
@@ -375,7 +365,7 @@ def _solve_kkt_fast(col: LocalColumn) -> np.ndarray | None:
     # LAPACK's symmetric-indefinite driver straight away: scipy.linalg.solve adds a condition
     # estimate and warning machinery that cost more than the factorization at these sizes
     # a workspace for the blocked factorization (the wrapper's default, n, forces the unblocked one)
-    sysv, sytrs = _ldl_solvers()
+    sysv, sytrs = ldl_solvers()
     factor, ipiv, sol, info = sysv(K, rhs, lwork=32 * (n + p))
     if info != 0 or not np.all(np.isfinite(sol)):
         return None
@@ -420,7 +410,7 @@ def _solve_null_space(col: LocalColumn) -> tuple[np.ndarray, float]:
     z = range_part(b)
     if Z.shape[1]:
         HZ = H @ Z
-        reduced = _psd_solver(Z.T @ HZ)
+        reduced = psd_solver(Z.T @ HZ)
         z = z - Z @ reduced(HZ.T @ z)
     # one refinement step: restore the constraints, then stationarity on the null space
     z = z + range_part(b - C @ z)
@@ -438,21 +428,6 @@ def _growth(col: LocalColumn) -> float:
     horizon = int(col.var_k.max(initial=1))
     with np.errstate(over="ignore"):
         return float(np.float64(step) ** horizon)
-
-
-def _psd_solver(G: np.ndarray):
-    """x -> G^-1 x for the reduced Hessian: Cholesky when positive definite, else the minimum-norm
-    least-squares solution (a singular state weight leaves the optimum non-unique; any one serves)."""
-    import scipy.linalg as sla
-
-    try:
-        factor = sla.cho_factor(G, check_finite=False)
-        if np.all(np.isfinite(factor[0])):
-            return lambda x: sla.cho_solve(factor, x, check_finite=False)
-    except np.linalg.LinAlgError:
-        pass
-    pinv = np.linalg.pinv(G, rcond=max(G.shape[0], 1) * _EPS, hermitian=True)
-    return lambda x: pinv @ x
 
 
 def _violation(col: LocalColumn, z: np.ndarray) -> float:
