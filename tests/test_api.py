@@ -84,6 +84,33 @@ def test_paper_ring_compile_loads_no_solver_stack_unless_asked(tmp_path):
     assert "cvxpy" in cvxpy
 
 
+def _loaded(code: str) -> set:
+    """The full names of the modules a fresh interpreter holds after running `code`."""
+    probe = code + "\nimport sys\nprint('LOADED', ' '.join(sorted(sys.modules)))\n"
+    proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    return set([ln for ln in proc.stdout.splitlines() if ln.startswith("LOADED ")][-1].split()[1:])
+
+
+def test_paper_ring_compile_builds_no_topology_graph_and_loads_no_refinement():
+    # the ring's hop tables come from its edge array; the refinement only loads for a [refine] table
+    loaded = _loaded(_cli("compile", SPEC, "--quiet"))
+    assert "mesocircuit.pipeline" in loaded and "scipy.linalg" in loaded  # the probe compiled (and solved)
+    assert "networkx" not in loaded
+    assert not loaded & {"mesocircuit.synthesis.refine", "mesocircuit.synthesis.refine_equation"}
+    # a user who asks for the topology still gets the networkx graph
+    assert "networkx" in _loaded("import mesocircuit as mc\nassert mc.ring().topology.number_of_edges() == 8")
+
+
+def test_checking_a_graph_file_loads_no_dense_linear_algebra(tmp_path):
+    # `mesocircuit check` reads a graph: neither the solvers' scipy.linalg nor networkx is loaded for it
+    path = tmp_path / "ring.json"
+    _modules_after(_cli("compile", SPEC, "--quiet", "--graph-json", path))
+    loaded = _loaded(_cli("check", path))
+    assert "mesocircuit.analysis.causality" in loaded
+    assert not loaded & {"scipy.linalg", "scipy.sparse.linalg", "scipy.sparse.csgraph", "networkx"}
+
+
 # ------------------------------------------------------------------ run(spec) is the CLI's report
 
 @pytest.fixture(scope="module")

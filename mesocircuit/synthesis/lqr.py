@@ -17,6 +17,7 @@ SCHUR_LIMIT = 200
 def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, Ru: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """K (u = K x) and the Riccati solution X; J_LQR = trace(X) for unit impulses at every state.
     Computed with one BLAS thread so that reports are bit-for-bit reproducible."""
+    import scipy.linalg  # noqa: F401 - loaded before the limit, which covers only the libraries loaded by then
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(1):

@@ -32,3 +32,16 @@ def _digest(threads: int) -> str:
 
 def test_the_iop_maps_do_not_depend_on_the_blas_thread_count():
     assert _digest(1) == _digest(2)
+
+
+def test_one_blas_thread_also_holds_scipys_lapack_when_it_loads_inside_the_block():
+    # scipy.linalg is imported where it is used, often inside a one-thread block (the first column solve);
+    # its BLAS/LAPACK must be on one thread there too, or the column solves' bits depend on the machine
+    code = ("import numpy\nfrom threadpoolctl import threadpool_info\n"
+            "from mesocircuit.core.threads import one_blas_thread\n"
+            "with one_blas_thread():\n    import scipy.linalg\n"
+            "    print(sorted({(i['filepath'], i['num_threads']) for i in threadpool_info()}))\n")
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "2", "OMP_NUM_THREADS": "2"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env).stdout
+    pools = eval(out)  # noqa: S307 - our own probe's printed list
+    assert pools and [n for _, n in pools] == [1] * len(pools), pools

@@ -76,6 +76,32 @@ def test_grid_nodes_are_row_major_and_hops_are_manhattan():
             assert hops[a, b] == abs(a // 4 - b // 4) + abs(a % 4 - b % 4)
 
 
+@pytest.mark.parametrize("build, reference", [
+    (lambda: ring(7), lambda: nx.cycle_graph(7)),
+    (lambda: chain(5), lambda: nx.path_graph(5)),
+    (lambda: grid(3, 4), lambda: nx.convert_node_labels_to_integers(nx.grid_2d_graph(3, 4), ordering="sorted")),
+    (lambda: from_graph(nx.Graph([("c", "a"), ("a", "b"), ("b", "b")])), lambda: nx.Graph([(2, 0), (0, 1)])),
+])
+def test_a_family_plant_reads_its_topology_as_the_networkx_graph_it_names(build, reference):
+    """The families keep the topology as an edge array (the compile never builds a graph); reading
+    plant.topology gives the graph networkx's generator gives, the same one on every read, and the hop
+    tables the plant's adjacency gives are those of that graph."""
+    plant, expected = build(), reference()
+    graph = plant.topology
+    assert isinstance(graph, nx.Graph) and plant.topology is graph
+    assert list(graph.nodes) == list(range(plant.n_nodes))
+    assert {frozenset(e) for e in graph.edges} == {frozenset(e) for e in expected.edges}
+    expected_adjacency = nx.to_scipy_sparse_array(expected, nodelist=range(plant.n_nodes), dtype=np.int8)
+    assert (plant.adjacency != expected_adjacency).nnz == 0
+    assert (hop_table(graph, None) != hop_table(expected, None)).nnz == 0
+
+
+def test_ring_and_chain_topologies_list_their_neighbours_in_networkx_order():
+    # the viewer's layout and the DOT export walk graph.adj: the order must be the generator's
+    assert list(ring(6).topology.adj.items()) == list(nx.cycle_graph(6).adj.items())
+    assert list(chain(6).topology.adj.items()) == list(nx.path_graph(6).adj.items())
+
+
 def test_from_graph_keeps_weights_and_original_labels():
     graph = nx.Graph()
     graph.add_edge("b", "a", weight=0.5)
