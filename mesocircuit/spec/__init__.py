@@ -17,7 +17,7 @@ __all__ = ["Spec", "load_spec", "parse_spec", "spec_from_options", "parse_assign
 
 
 def __getattr__(name):
-    if name == "MAX_NODES":  # lives with the plant builders (networkx), loaded on first use
+    if name == "MAX_NODES":  # lives with the plant builders (the synthesis stack), loaded on first use
         from mesocircuit.spec.plants import MAX_NODES
 
         return MAX_NODES
