@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg as sla
 
 from mesocircuit.core.errors import InfeasibleError, SolverError
 
@@ -18,6 +17,7 @@ SCHUR_LIMIT = 200
 def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, Ru: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """K (u = K x) and the Riccati solution X; J_LQR = trace(X) for unit impulses at every state.
     Computed with one BLAS thread so that reports are bit-for-bit reproducible."""
+    import scipy.linalg  # noqa: F401 - loaded before the limit, which covers only the libraries loaded by then
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(1):
@@ -25,6 +25,8 @@ def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, Ru: np.ndarray) -> tup
 
 
 def _lqr_gain(A, B, Q, Ru):
+    import scipy.linalg as sla
+
     try:
         X = sla.solve_discrete_are(A, B, Q, Ru) if A.shape[0] <= SCHUR_LIMIT else _doubling_dare(A, B, Q, Ru)
     except (np.linalg.LinAlgError, ValueError) as exc:
