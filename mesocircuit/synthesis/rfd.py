@@ -4,9 +4,10 @@ actuator) to the H2 cost; the actuators whose row survives are kept, and the des
 plant with those actuators only (the SLS toolboxes' two-stage practice). Both costs are recorded.
 
 Solvers of the penalized stage (solver "auto" picks the faster: the reweighted solves without locality, where
-each iteration is one shared sparse factorization, and on large localized problems, where they scale linearly
-in n; on a localized problem of at most AUTO_EXACT_MAX_UNKNOWNS map entries they get AUTO_PROBE_ITERATIONS to
-converge, then the exact solve takes over; benchmarks/rfd_scale.py measures both):
+each iteration is one shared sparse factorization; on a localized problem they start, and the exact solve takes
+over as soon as an actuator starts leaving (then they are slow: actuators leave one at a time) or after a budget
+of iterations, a share of the exact solve's modelled cost (auto_iteration_budget, the constants AUTO_*);
+benchmarks/rfd_scale.py measures both side by side):
 - "irls" (solver auto / columnwise): majorization-minimization of the group norm. At the current row
   norms c_p, lambda ||x_p|| <= lambda (||x_p||^2 / (2 c_p) + c_p / 2), so each iteration is the existing
   separable H2 problem with the input weight R_u + diag(lambda / (2 c_p)) (column-wise or batched KKT
@@ -54,7 +55,8 @@ from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem
 from mesocircuit.synthesis.reweighted import ReweightedH2, actuator_subplant
 from mesocircuit.synthesis.weights import weight_matrices
 
-__all__ = ["RfdRecord", "synthesize_rfd", "row_norms", "actuator_subplant", "KEEP_TOL", "SLSPY_M1_TOL"]
+__all__ = ["RfdRecord", "synthesize_rfd", "row_norms", "actuator_subplant", "auto_iteration_budget", "KEEP_TOL",
+           "SLSPY_M1_TOL"]
 
 KEEP_TOL = 1e-4          # all-k: kept when the row norm exceeds this fraction of the largest
 SLSPY_M1_TOL = 1e-4      # m1: kept when ||row p of M(1)||_2 exceeds this (absolute; SLSpy's getActs_RFD)
@@ -65,16 +67,32 @@ MAX_ITERATIONS = 2000
 SHRINK_RATIO, SHRINK_STEPS, SHRINK_TOL = 0.999, 3, 1e-4  # ... or a row below 1e-4 of the largest that
                                                          # shrank three iterations running
 PROBE_TOL = 1e-6         # the dropped rows are probed at this fraction of the largest row norm
-# solver "auto" solves the exact group lasso (cvxpy/Clarabel) of a localized problem up to this many map entries
-# (an upper bound from the supports), the reweighted solves beyond and without locality. Measured while other jobs
-# shared the 2 cores (rings, T = 20, 20 % jitter): n = 100, d = 3, lambda = 300 (28,000 entries): exact 2.7 s,
-# reweighted 11 s (123 iterations); n = 100, d = 2 (20,000): 3.3 s against 2.1 s; n = 1000, d = 2: 47 s against
-# 13.6 s; n = 20 without locality: 3.5 s against 0.8 s. Not covered: a large localized plant from which many
-# actuators leave (n = 1000, d = 3, lambda = 300: 294 iterations, 141 s, against 52 s exact)
-AUTO_EXACT_MAX_UNKNOWNS = 40_000
-# ... after the reweighted solves had this many iterations to converge (symmetric plants take 3 to 5; one costs
-# 1/30 to 1/80 of the exact solve there)
-AUTO_PROBE_ITERATIONS = 6
+ANDERSON_WINDOW = 12     # iterations the Anderson mixing remembers (6 before: 50 -> 42 iterations on a jittered
+                         # 100-node ring at d = 2, lambda = 30; 34 -> 24 at 20 nodes; 64 -> 50 at 1000)
+# solver "auto" on a localized problem starts with the reweighted solves and hands the penalized stage to the exact
+# group lasso (one cvxpy/Clarabel solve) when they show they will be slow. Measured (benchmarks/rfd_scale.py,
+# jittered rings, T = 20): where no actuator leaves they converge in 24 to 50 iterations, at most 0.43 of what the
+# exact solve costs (AUTO_COST_RATIO below); where actuators leave (lambda = 300, d = 3) they leave one at a time,
+# each restart of the mixing costing iterations: 123 iterations at 100 nodes (11 s against 2.7 s exact), 294 at
+# 1000 (141 s against 52 s). So the exact solve takes over
+# - when a row that shrank SHRINK_STEPS iterations running is below AUTO_LEAVING of the largest (an actuator
+#   leaving: the rows the optimum keeps stayed above 4.7e-2 of the largest on the d = 2 rings; at d = 3, lambda
+#   = 300 the first row passes 1e-2 after 11 iterations, about 0.14 of the exact solve's cost), or
+# - after AUTO_CAP_SHARE of the exact solve's expected cost in iterations (a safety net; none of the benchmarks
+#   reaches it).
+AUTO_LEAVING = 1e-2
+AUTO_CAP_SHARE = 0.6
+# The exact solve's cost over one reweighted iteration's, by U = T sum_j (s_j + a_j) (an upper bound on the map
+# entries: s_j states, a_j actuators within the largest radius of column j). Whole cvxpy rfd syntheses over the
+# first 12 reweighted iterations' mean, jittered rings, T = 20, measured one after another on this 2-core machine:
+#   ring, d      20,2  20,3  100,2  100,3  300,2  300,3  1000,2   1000,3
+#   U (1000s)     4     5.6   20     28     60     84     200      280
+#   cvxpy (s)    0.37  0.26  1.11   1.72   3.31   7.50   25.7     53.1
+#   ratio        74    49    97     80     152    162    246      231
+# fitted (least squares in log-log, within 35 % of each): ratio = AUTO_COST_RATIO * (U / 1e5) ** AUTO_COST_EXPONENT.
+# A ratio of seconds on one machine: the budget in iterations it gives is the same on any machine.
+AUTO_COST_RATIO, AUTO_COST_EXPONENT = 168.0, 0.35
+AUTO_PROBE_ITERATIONS = 6   # ... and at least this many iterations (symmetric plants converge in 3 to 5)
 _MAX_EXTRA_WEIGHT = 1e10  # a majorizer weight beyond this forces the row to zero (weights above 1e12 are refused)
 
 
@@ -148,14 +166,15 @@ def synthesize_rfd(plant: Plant, problem: SynthesisProblem, settings: RunSetting
     quiet = settings.replace(lqr_reference=False, quiet=True)   # the inner solves: no bars, no reference
     value = None     # the objective's own value at the penalized optimum (None: H2, = h2)
     if not exact:
-        # auto on a problem the exact solve takes quickly: the reweighted solves get AUTO_PROBE_ITERATIONS (a few
-        # percent of the exact solve's time); the exact group lasso takes over when they have not converged by then
-        probe = settings.solver == "auto" and _exact_is_faster(plant, plain)
-        budget = AUTO_PROBE_ITERATIONS if probe else MAX_ITERATIONS
-        norms, m1, h2, iterations, converged = _penalized_irls(plant, plain, Ru, lam, full, settings, budget)
+        # auto on a localized problem: the exact group lasso takes over when the reweighted solves see an actuator
+        # leave or run past their budget (the constants AUTO_*)
+        budget = auto_iteration_budget(plant, plain) if settings.solver == "auto" else None
+        probe = budget is not None
+        norms, m1, h2, iterations, converged, leaving = _penalized_irls(
+            plant, plain, Ru, lam, full, settings, MAX_ITERATIONS if budget is None else budget, probe)
         solver = "irls"
         if probe and not converged:
-            exact, switched = True, iterations
+            exact, switched = True, (iterations, leaving)
     if exact:
         norms, m1, h2, value = _penalized_cvxpy(plant, plain, lam)
         iterations, converged, solver = 1, True, "cvxpy-clarabel"
@@ -191,8 +210,10 @@ def synthesize_rfd(plant: Plant, problem: SynthesisProblem, settings: RunSetting
         notes.append(f"rfd: objective {record.objective_name}: {value:.6g} at the penalized optimum (penalty "
                      f"{record.penalty:.6g}), {record.final_value:.6g} re-solved with the kept actuators")
     if switched is not None:
-        notes.append(f"rfd: solver auto: the reweighted solves had not converged after {switched} iterations, so the "
-                     f"exact group lasso (one cvxpy/Clarabel solve, faster on a localized problem of this size) solved it")
+        why = ("an actuator started leaving (actuators leave one at a time, slowly)" if switched[1] else
+               "they had not converged")
+        notes.append(f"rfd: solver auto: after {switched[0]} reweighted iterations {why}, so the exact group lasso "
+                     f"(one cvxpy/Clarabel solve, expected faster from here on a localized problem) solved it")
     if not converged:
         notes.append(f"rfd: the reweighted solves stopped after {iterations} iterations before the stopping rule "
                      f"held; the kept actuators may differ from the exact group lasso (try solver = \"cvxpy\")")
@@ -234,28 +255,39 @@ def _design_value(maps) -> float:
     return float(objective_value(maps.problem, maps.R, maps.M, Q, Ru, maps.h2_cost))
 
 
-def _exact_is_faster(plant: Plant, problem: SynthesisProblem) -> bool:
-    """solver "auto": the exact group lasso (one Clarabel solve, about 25 interior-point iterations) when the
-    problem is localized and at most AUTO_EXACT_MAX_UNKNOWNS map entries and the reweighted solves have not
-    converged in AUTO_PROBE_ITERATIONS; else the reweighted solves, whose
-    iterations are cheap where they share one factorization (no locality) and which scale linearly in n where
-    the monolithic solve does not (benchmarks/rfd_scale.py)."""
+def auto_iteration_budget(plant: Plant, problem: SynthesisProblem) -> int | None:
+    """How many reweighted iterations solver "auto" allows at most before the exact group lasso takes over: None
+    without locality (the reweighted solves always run: one shared factorization per iteration, 40 iterations in
+    0.3 s on a 20-node ring at lambda = 20 against 3.5 s for cvxpy), else AUTO_CAP_SHARE of the exact solve's
+    modelled cost in iterations, at least AUTO_PROBE_ITERATIONS (the model and its measurements: the constants
+    above). The reweighted solves also stop early when an actuator starts leaving (AUTO_LEAVING).
+
+    Examples
+    --------
+    >>> from mesocircuit.synthesis import SynthesisProblem, ring
+    >>> auto_iteration_budget(ring(20, actuated="all"), SynthesisProblem(horizon=20)) is None
+    True
+    >>> auto_iteration_budget(ring(1000, actuated="all"), SynthesisProblem(horizon=20, locality=2, comm_speed=1))
+    129
+    """
     from mesocircuit.synthesis.hops import hops_within, locality_hops
 
     rmax = float(problem.radius(np.arange(problem.T + 1)).max())
     if not np.isfinite(rmax):
-        return False
+        return None
     near = hops_within(locality_hops(plant, problem.directed, rmax + 1), rmax).astype(bool).astype(float)
     states = near @ np.bincount(plant.state_node, minlength=plant.n_nodes).astype(float)
     acts = near @ np.bincount(plant.actuator_node, minlength=plant.n_nodes).astype(float)
     unknowns = problem.T * float(np.sum(states[plant.state_node] + acts[plant.state_node]))
-    return unknowns <= AUTO_EXACT_MAX_UNKNOWNS
+    ratio = AUTO_COST_RATIO * (unknowns / 1e5) ** AUTO_COST_EXPONENT
+    return int(min(MAX_ITERATIONS, max(AUTO_PROBE_ITERATIONS, AUTO_CAP_SHARE * ratio)))
 
 
-def _penalized_irls(plant, problem, Ru, lam, full, settings, budget: int = MAX_ITERATIONS):
+def _penalized_irls(plant, problem, Ru, lam, full, settings, budget: int = MAX_ITERATIONS, stop_leaving=False):
     """Majorization-minimization (module docstring), accelerated by Anderson mixing of the row norms (an
     extrapolated point is kept only when it lowers the penalized objective, else the plain step is taken):
-    (row norms, M(1) row norms, H2, iterations, converged)."""
+    (row norms, M(1) row norms, H2, iterations, converged, stopped because an actuator started leaving: with
+    `stop_leaving`, when a row that shrank SHRINK_STEPS iterations running is below AUTO_LEAVING of the largest)."""
     from mesocircuit.synthesis.maps import h2_cost
     from mesocircuit.synthesis.hops import hops_within, locality_hops
 
@@ -309,6 +341,9 @@ def _penalized_irls(plant, problem, Ru, lam, full, settings, budget: int = MAX_I
                      and float(np.abs(new - c).max(initial=0.0)) <= STOP_NORMS * largest)
         objective, h2, m1 = new_objective, cost, _m1_norms(M, act, m)
         shrinking = np.where(active & (new <= SHRINK_RATIO * accepted), shrinking + 1, 0)
+        leaving = active & ~frozen & (shrinking >= SHRINK_STEPS) & (new < AUTO_LEAVING * largest)
+        if stop_leaving and not converged and leaving.any():
+            return new, m1, h2, iterations, False, True
         too_heavy = lam / (2.0 * np.maximum(new, 1e-300)) > _MAX_EXTRA_WEIGHT
         dropped = active & ~frozen & (((new < DROP_TOL * largest) & (new < accepted)) | too_heavy
                                       | ((new < SHRINK_TOL * largest) & (shrinking >= SHRINK_STEPS)))
@@ -322,7 +357,7 @@ def _penalized_irls(plant, problem, Ru, lam, full, settings, budget: int = MAX_I
             history.clear()
         else:
             history.append((c[active], new[active]))
-            del history[:-6]
+            del history[:-ANDERSON_WINDOW]
         accepted = new
         c, extrapolated = _anderson(history, new, active)
         if converged and ever_dropped.any():
@@ -343,7 +378,7 @@ def _penalized_irls(plant, problem, Ru, lam, full, settings, budget: int = MAX_I
                 c[back] = grown[back]
                 converged = False
                 history.clear()
-    return accepted, m1, h2, iterations, converged
+    return accepted, m1, h2, iterations, converged, False
 
 
 def _weighted_solve(solver, Ru, diag, diagonal, act, extra):

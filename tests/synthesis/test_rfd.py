@@ -48,19 +48,52 @@ def test_reweighted_solves_reach_the_exact_group_lasso_optimum(both):
     assert np.abs(a.row_norms - b.row_norms).max() <= 1e-4 * scale
 
 
-def test_auto_picks_the_faster_exact_path():
-    """solver "auto": the reweighted solves without locality (one shared factorization per iteration) and on
-    large localized plants, the exact group lasso on small localized ones (rfd.AUTO_EXACT_MAX_UNKNOWNS)."""
-    central = synthesize(_jittered_ring(), SynthesisProblem(horizon=10, rfd=100.0), RunSettings()).rfd
-    local = synthesize(_jittered_ring(), SynthesisProblem(horizon=10, locality=2, comm_speed=1, rfd=100.0),
-                       RunSettings()).rfd
-    assert (central.solver, local.solver) == ("irls", "cvxpy-clarabel")
-    assert any("had not converged after 6 iterations" in note for note in
-               synthesize(_jittered_ring(), SynthesisProblem(horizon=10, locality=2, comm_speed=1, rfd=100.0),
-                          RunSettings(quiet=True)).notes)
-    from mesocircuit.synthesis.rfd import _exact_is_faster
+# solver auto's kinds of case: (plant, problem, lambda, the path auto must take, what its note must say)
+AUTO_CASES = {
+    "no locality": (_jittered_ring, dict(horizon=10), 100.0, "irls", None),
+    "localized, no actuator leaves": (lambda: ring(20, actuated="all", jitter=0.2, seed=1),
+                                      dict(horizon=20, locality=2, comm_speed=1, act_delay=0), 20.0, "irls", None),
+    "localized, actuators leave": (lambda: ring(20, actuated="all", jitter=0.2, seed=1),
+                                   dict(horizon=20, locality=3, comm_speed=1, act_delay=0), 300.0, "cvxpy-clarabel",
+                                   "an actuator started leaving"),
+}
 
-    assert not _exact_is_faster(ring(1000, actuated="all"), SynthesisProblem(horizon=20, locality=2, comm_speed=1))
+
+@pytest.mark.parametrize("kind", sorted(AUTO_CASES))
+def test_auto_follows_its_rule_and_reaches_the_exact_optimum(kind):
+    """solver "auto" (rfd.auto_iteration_budget, rfd.AUTO_LEAVING): without locality the reweighted solves run to
+    convergence; on a localized plant they keep the penalized stage when they converge within the budget with no
+    actuator leaving, and hand it to the exact group lasso as soon as an actuator starts leaving. Either way the
+    result is the exact group lasso's (objective to 1e-6, the same kept actuators)."""
+    make, problem, lam, path, note = AUTO_CASES[kind]
+    plant, problem = make(), SynthesisProblem(rfd=lam, **problem)
+    auto = synthesize(plant, problem, RunSettings(quiet=True))
+    exact = synthesize(plant, problem, RunSettings(solver="cvxpy", quiet=True)).rfd
+    assert auto.rfd.solver == path
+    said = [n for n in auto.notes if n.startswith("rfd: solver auto")]
+    assert (said == []) if note is None else (len(said) == 1 and note in said[0])
+    assert auto.rfd.objective == pytest.approx(exact.objective, rel=1e-6)
+    assert auto.rfd.kept.tolist() == exact.kept.tolist()
+
+
+def test_auto_hands_over_when_the_budget_runs_out(monkeypatch):
+    """The budget is what the rule says: None without locality; on the localized case that converges (24
+    reweighted iterations) it allows more than the reweighted solves need, and with no budget share left (at
+    least AUTO_PROBE_ITERATIONS) the exact group lasso takes over after those iterations, with the same optimum."""
+    from mesocircuit.synthesis import rfd
+
+    make, problem, lam, _, _ = AUTO_CASES["localized, no actuator leaves"]
+    plant, problem = make(), SynthesisProblem(rfd=lam, **problem)
+    assert rfd.auto_iteration_budget(_jittered_ring(), SynthesisProblem(horizon=10)) is None
+    reweighted = synthesize(plant, problem, RunSettings(solver="columnwise", quiet=True)).rfd
+    assert reweighted.converged and reweighted.iterations < rfd.auto_iteration_budget(plant, problem.replace(rfd=None))
+    monkeypatch.setattr(rfd, "AUTO_CAP_SHARE", 0.0)
+    assert rfd.auto_iteration_budget(plant, problem.replace(rfd=None)) == rfd.AUTO_PROBE_ITERATIONS
+    maps = synthesize(plant, problem, RunSettings(quiet=True))
+    assert maps.rfd.solver == "cvxpy-clarabel"
+    assert any(f"after {rfd.AUTO_PROBE_ITERATIONS} reweighted iterations they had not converged" in n for n in maps.notes)
+    assert maps.rfd.objective == pytest.approx(reweighted.objective, rel=1e-6)
+    assert maps.rfd.kept.tolist() == reweighted.kept.tolist()
 
 
 def test_no_locality_columns_share_one_factorization_with_the_per_column_optimum():
@@ -116,7 +149,7 @@ def test_the_paper_ring_keeps_its_four_equivalent_actuators(paper_spec, paper_ma
     problem = paper_spec.problem.replace(rfd=1000.0)
     maps = synthesize(paper_spec.plant, problem, paper_spec.settings)
     norms = maps.rfd.row_norms
-    assert maps.rfd.solver == "irls" and maps.rfd.iterations <= 6   # solver auto: converged within its probe
+    assert maps.rfd.solver == "irls" and maps.rfd.iterations <= 6   # auto: a symmetric plant converges at once
     assert maps.rfd.kept_nodes.tolist() == [0, 2, 4, 6]
     assert np.ptp(norms) <= 1e-6 * norms.max()
     assert maps.h2_cost == pytest.approx(paper_maps.h2_cost, rel=1e-10)
