@@ -6,7 +6,7 @@ plant with those actuators only (the SLS toolboxes' two-stage practice). Both co
 Solvers of the penalized stage (solver "auto" picks the faster: the reweighted solves without locality, where
 each iteration is one shared sparse factorization; on a localized problem they start, and the exact solve takes
 over as soon as an actuator starts leaving (then they are slow: actuators leave one at a time) or after a budget
-of iterations, a share of the exact solve's modelled cost (auto_iteration_budget, the constants AUTO_*);
+of iterations, a share of the exact solve's modelled cost (synthesis/rfd_auto.py: the rule and its measurements);
 benchmarks/rfd_scale.py measures both side by side):
 - "irls" (solver auto / columnwise): majorization-minimization of the group norm. At the current row
   norms c_p, lambda ||x_p|| <= lambda (||x_p||^2 / (2 c_p) + c_p / 2), so each iteration is the existing
@@ -53,10 +53,10 @@ from mesocircuit.synthesis.objectives import objective_name
 from mesocircuit.synthesis.plant import Plant
 from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem
 from mesocircuit.synthesis.reweighted import ReweightedH2, actuator_subplant
+from mesocircuit.synthesis.rfd_auto import AUTO_LEAVING, auto_iteration_budget
 from mesocircuit.synthesis.weights import weight_matrices
 
-__all__ = ["RfdRecord", "synthesize_rfd", "row_norms", "actuator_subplant", "auto_iteration_budget", "KEEP_TOL",
-           "SLSPY_M1_TOL"]
+__all__ = ["RfdRecord", "synthesize_rfd", "row_norms", "actuator_subplant", "KEEP_TOL", "SLSPY_M1_TOL"]
 
 KEEP_TOL = 1e-4          # all-k: kept when the row norm exceeds this fraction of the largest
 SLSPY_M1_TOL = 1e-4      # m1: kept when ||row p of M(1)||_2 exceeds this (absolute; SLSpy's getActs_RFD)
@@ -69,30 +69,6 @@ SHRINK_RATIO, SHRINK_STEPS, SHRINK_TOL = 0.999, 3, 1e-4  # ... or a row below 1e
 PROBE_TOL = 1e-6         # the dropped rows are probed at this fraction of the largest row norm
 ANDERSON_WINDOW = 12     # iterations the Anderson mixing remembers (6 before: 50 -> 42 iterations on a jittered
                          # 100-node ring at d = 2, lambda = 30; 34 -> 24 at 20 nodes; 64 -> 50 at 1000)
-# solver "auto" on a localized problem starts with the reweighted solves and hands the penalized stage to the exact
-# group lasso (one cvxpy/Clarabel solve) when they show they will be slow. Measured (benchmarks/rfd_scale.py,
-# jittered rings, T = 20): where no actuator leaves they converge in 24 to 50 iterations, at most 0.43 of what the
-# exact solve costs (AUTO_COST_RATIO below); where actuators leave (lambda = 300, d = 3) they leave one at a time,
-# each restart of the mixing costing iterations: 123 iterations at 100 nodes (11 s against 2.7 s exact), 294 at
-# 1000 (141 s against 52 s). So the exact solve takes over
-# - when a row that shrank SHRINK_STEPS iterations running is below AUTO_LEAVING of the largest (an actuator
-#   leaving: the rows the optimum keeps stayed above 4.7e-2 of the largest on the d = 2 rings; at d = 3, lambda
-#   = 300 the first row passes 1e-2 after 11 iterations, about 0.14 of the exact solve's cost), or
-# - after AUTO_CAP_SHARE of the exact solve's expected cost in iterations (a safety net; none of the benchmarks
-#   reaches it).
-AUTO_LEAVING = 1e-2
-AUTO_CAP_SHARE = 0.6
-# The exact solve's cost over one reweighted iteration's, by U = T sum_j (s_j + a_j) (an upper bound on the map
-# entries: s_j states, a_j actuators within the largest radius of column j). Whole cvxpy rfd syntheses over the
-# first 12 reweighted iterations' mean, jittered rings, T = 20, measured one after another on this 2-core machine:
-#   ring, d      20,2  20,3  100,2  100,3  300,2  300,3  1000,2   1000,3
-#   U (1000s)     4     5.6   20     28     60     84     200      280
-#   cvxpy (s)    0.37  0.26  1.11   1.72   3.31   7.50   25.7     53.1
-#   ratio        74    49    97     80     152    162    246      231
-# fitted (least squares in log-log, within 35 % of each): ratio = AUTO_COST_RATIO * (U / 1e5) ** AUTO_COST_EXPONENT.
-# A ratio of seconds on one machine: the budget in iterations it gives is the same on any machine.
-AUTO_COST_RATIO, AUTO_COST_EXPONENT = 168.0, 0.35
-AUTO_PROBE_ITERATIONS = 6   # ... and at least this many iterations (symmetric plants converge in 3 to 5)
 _MAX_EXTRA_WEIGHT = 1e10  # a majorizer weight beyond this forces the row to zero (weights above 1e12 are refused)
 
 
@@ -167,11 +143,12 @@ def synthesize_rfd(plant: Plant, problem: SynthesisProblem, settings: RunSetting
     value = None     # the objective's own value at the penalized optimum (None: H2, = h2)
     if not exact:
         # auto on a localized problem: the exact group lasso takes over when the reweighted solves see an actuator
-        # leave or run past their budget (the constants AUTO_*)
+        # leave or run past their budget (synthesis/rfd_auto.py)
         budget = auto_iteration_budget(plant, plain) if settings.solver == "auto" else None
         probe = budget is not None
         norms, m1, h2, iterations, converged, leaving = _penalized_irls(
-            plant, plain, Ru, lam, full, settings, MAX_ITERATIONS if budget is None else budget, probe)
+            plant, plain, Ru, lam, full, settings, MAX_ITERATIONS if budget is None else min(budget, MAX_ITERATIONS),
+            probe)
         solver = "irls"
         if probe and not converged:
             exact, switched = True, (iterations, leaving)
@@ -253,34 +230,6 @@ def _design_value(maps) -> float:
         return float(maps.approx.objective)
     Q, Ru = weight_matrices(maps.plant, maps.problem)
     return float(objective_value(maps.problem, maps.R, maps.M, Q, Ru, maps.h2_cost))
-
-
-def auto_iteration_budget(plant: Plant, problem: SynthesisProblem) -> int | None:
-    """How many reweighted iterations solver "auto" allows at most before the exact group lasso takes over: None
-    without locality (the reweighted solves always run: one shared factorization per iteration, 40 iterations in
-    0.3 s on a 20-node ring at lambda = 20 against 3.5 s for cvxpy), else AUTO_CAP_SHARE of the exact solve's
-    modelled cost in iterations, at least AUTO_PROBE_ITERATIONS (the model and its measurements: the constants
-    above). The reweighted solves also stop early when an actuator starts leaving (AUTO_LEAVING).
-
-    Examples
-    --------
-    >>> from mesocircuit.synthesis import SynthesisProblem, ring
-    >>> auto_iteration_budget(ring(20, actuated="all"), SynthesisProblem(horizon=20)) is None
-    True
-    >>> auto_iteration_budget(ring(1000, actuated="all"), SynthesisProblem(horizon=20, locality=2, comm_speed=1))
-    129
-    """
-    from mesocircuit.synthesis.hops import hops_within, locality_hops
-
-    rmax = float(problem.radius(np.arange(problem.T + 1)).max())
-    if not np.isfinite(rmax):
-        return None
-    near = hops_within(locality_hops(plant, problem.directed, rmax + 1), rmax).astype(bool).astype(float)
-    states = near @ np.bincount(plant.state_node, minlength=plant.n_nodes).astype(float)
-    acts = near @ np.bincount(plant.actuator_node, minlength=plant.n_nodes).astype(float)
-    unknowns = problem.T * float(np.sum(states[plant.state_node] + acts[plant.state_node]))
-    ratio = AUTO_COST_RATIO * (unknowns / 1e5) ** AUTO_COST_EXPONENT
-    return int(min(MAX_ITERATIONS, max(AUTO_PROBE_ITERATIONS, AUTO_CAP_SHARE * ratio)))
 
 
 def _penalized_irls(plant, problem, Ru, lam, full, settings, budget: int = MAX_ITERATIONS, stop_leaving=False):

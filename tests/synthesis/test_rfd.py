@@ -61,7 +61,7 @@ AUTO_CASES = {
 
 @pytest.mark.parametrize("kind", sorted(AUTO_CASES))
 def test_auto_follows_its_rule_and_reaches_the_exact_optimum(kind):
-    """solver "auto" (rfd.auto_iteration_budget, rfd.AUTO_LEAVING): without locality the reweighted solves run to
+    """solver "auto" (synthesis/rfd_auto.py): without locality the reweighted solves run to
     convergence; on a localized plant they keep the penalized stage when they converge within the budget with no
     actuator leaving, and hand it to the exact group lasso as soon as an actuator starts leaving. Either way the
     result is the exact group lasso's (objective to 1e-6, the same kept actuators)."""
@@ -80,18 +80,20 @@ def test_auto_hands_over_when_the_budget_runs_out(monkeypatch):
     """The budget is what the rule says: None without locality; on the localized case that converges (24
     reweighted iterations) it allows more than the reweighted solves need, and with no budget share left (at
     least AUTO_PROBE_ITERATIONS) the exact group lasso takes over after those iterations, with the same optimum."""
-    from mesocircuit.synthesis import rfd
+    from mesocircuit.synthesis import rfd_auto
 
     make, problem, lam, _, _ = AUTO_CASES["localized, no actuator leaves"]
     plant, problem = make(), SynthesisProblem(rfd=lam, **problem)
-    assert rfd.auto_iteration_budget(_jittered_ring(), SynthesisProblem(horizon=10)) is None
+    assert rfd_auto.auto_iteration_budget(_jittered_ring(), SynthesisProblem(horizon=10)) is None
     reweighted = synthesize(plant, problem, RunSettings(solver="columnwise", quiet=True)).rfd
-    assert reweighted.converged and reweighted.iterations < rfd.auto_iteration_budget(plant, problem.replace(rfd=None))
-    monkeypatch.setattr(rfd, "AUTO_CAP_SHARE", 0.0)
-    assert rfd.auto_iteration_budget(plant, problem.replace(rfd=None)) == rfd.AUTO_PROBE_ITERATIONS
+    budget = rfd_auto.auto_iteration_budget(plant, problem.replace(rfd=None))
+    assert reweighted.converged and reweighted.iterations < budget
+    monkeypatch.setattr(rfd_auto, "AUTO_CAP_SHARE", 0.0)
+    assert rfd_auto.auto_iteration_budget(plant, problem.replace(rfd=None)) == rfd_auto.AUTO_PROBE_ITERATIONS
     maps = synthesize(plant, problem, RunSettings(quiet=True))
     assert maps.rfd.solver == "cvxpy-clarabel"
-    assert any(f"after {rfd.AUTO_PROBE_ITERATIONS} reweighted iterations they had not converged" in n for n in maps.notes)
+    handed = f"after {rfd_auto.AUTO_PROBE_ITERATIONS} reweighted iterations they had not converged"
+    assert any(handed in n for n in maps.notes)
     assert maps.rfd.objective == pytest.approx(reweighted.objective, rel=1e-6)
     assert maps.rfd.kept.tolist() == reweighted.kept.tolist()
 
