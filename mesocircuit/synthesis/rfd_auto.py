@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mesocircuit.synthesis.hops import hops_within, locality_hops
 from mesocircuit.synthesis.plant import Plant
 from mesocircuit.synthesis.problem import SynthesisProblem
 
@@ -12,15 +13,16 @@ __all__ = ["auto_iteration_budget", "AUTO_LEAVING", "AUTO_CAP_SHARE", "AUTO_PROB
 
 # solver "auto" on a localized problem starts with the reweighted solves and hands the penalized stage to the exact
 # group lasso (one cvxpy/Clarabel solve) when they show they will be slow. Measured (benchmarks/rfd_scale.py,
-# jittered rings, T = 20): where no actuator leaves they converge in 24 to 50 iterations, at most 0.43 of what the
-# exact solve costs (AUTO_COST_RATIO below); where actuators leave (lambda = 300, d = 3) they leave one at a time,
-# each restart of the mixing costing iterations: 123 iterations at 100 nodes (11 s against 2.7 s exact), 294 at
-# 1000 (141 s against 52 s). So the exact solve takes over
+# results/rfd_scale.txt; jittered rings, T = 20): where no actuator leaves they converge in 24 to 50 iterations, at
+# most 0.43 of what the exact solve costs (42 iterations at 100 nodes, d = 2, where the ratio below is 97); where
+# actuators leave (d = 3, lambda = 300) they leave one at a time, each change of the active set (a new setup) and
+# the slow decay of the rows heading for zero costing iterations: 52 iterations at 20 nodes (3 setups), 119 at 100
+# (10), 184 at 300 (18), 244 at 1000 (41 setups, 92 s against 26.5 s exact). So the exact solve takes over
 # - when a row that shrank rfd.SHRINK_STEPS iterations running is below AUTO_LEAVING of the largest (an actuator
 #   leaving: the rows the optimum keeps stayed above 4.7e-2 of the largest on the d = 2 rings; at d = 3, lambda
-#   = 300 the first row passes 1e-2 after 11 iterations, about 0.14 of the exact solve's cost), or
-# - after AUTO_CAP_SHARE of the exact solve's expected cost in iterations (a safety net; none of the benchmarks
-#   reaches it).
+#   = 300 the first row passes 1e-2 after 11 to 14 iterations: auto then costs 0.70 to 1.12 times cvxpy), or
+# - after AUTO_CAP_SHARE of the exact solve's expected cost in iterations (a safety net none of the benchmarks
+#   reaches; a localized problem that reached it would cost about 1.6 times cvxpy).
 AUTO_LEAVING = 1e-2
 AUTO_CAP_SHARE = 0.6
 # The exact solve's cost over one reweighted iteration's, by U = T sum_j (s_j + a_j) (an upper bound on the map
@@ -35,12 +37,25 @@ AUTO_CAP_SHARE = 0.6
 AUTO_COST_RATIO, AUTO_COST_EXPONENT = 168.0, 0.35
 AUTO_PROBE_ITERATIONS = 6   # ... and at least this many iterations (symmetric plants converge in 3 to 5)
 
+
 def auto_iteration_budget(plant: Plant, problem: SynthesisProblem) -> int | None:
     """How many reweighted iterations solver "auto" allows at most before the exact group lasso takes over: None
     without locality (the reweighted solves always run: one shared factorization per iteration, 40 iterations in
     0.3 s on a 20-node ring at lambda = 20 against 3.5 s for cvxpy), else AUTO_CAP_SHARE of the exact solve's
     modelled cost in iterations, at least AUTO_PROBE_ITERATIONS (the model and its measurements: the constants
     above). The reweighted solves also stop early when an actuator starts leaving (AUTO_LEAVING).
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant with every candidate actuator.
+    problem : SynthesisProblem
+        The unpenalized problem (its supports set the local problems' sizes).
+
+    Returns
+    -------
+    int or None
+        The most reweighted iterations before the exact solve takes over; None: no limit (no locality).
 
     Examples
     --------
@@ -50,8 +65,6 @@ def auto_iteration_budget(plant: Plant, problem: SynthesisProblem) -> int | None
     >>> auto_iteration_budget(ring(1000, actuated="all"), SynthesisProblem(horizon=20, locality=2, comm_speed=1))
     128
     """
-    from mesocircuit.synthesis.hops import hops_within, locality_hops
-
     rmax = float(problem.radius(np.arange(problem.T + 1)).max())
     if not np.isfinite(rmax):
         return None
