@@ -7,10 +7,12 @@ now (the reweighted solves alone, with their profile: iterations, seconds per it
 sets met, each one a miss of the reused setup) and, up to --exact-max states, solver cvxpy now; and prints the
 ratio auto / cvxpy (issue 32's target: at most 1.2 everywhere), the objectives' relative gap and whether the kept
 actuators agree. Timings are whole rfd syntheses (the lambda = 0 design, the penalized stage and the re-solve)
-measured while other jobs may share the cores. The table is also written to benchmarks/results/rfd_scale.txt
+measured while other jobs may share the cores: auto and cvxpy run --repeat times each, alternating, and the
+fastest of each is kept. The table is also written to benchmarks/results/rfd_scale.txt
 (--out).
 
-Usage: python benchmarks/rfd_scale.py [--cases all|NAME,...] [--baseline REV] [--exact-max 1000] [--out FILE]
+Usage: python benchmarks/rfd_scale.py [--cases all|NAME,...] [--baseline REV] [--exact-max 1000] [--repeat 2]
+       [--out FILE]
 """
 
 import argparse
@@ -31,12 +33,13 @@ CASES = {
     "ring20-d3-l300": (20, "all", 0.2, 3, 300.0),
     "ring100-d2-even": (100, "even", 0.0, 2, 30.0),
     "ring100-d2": (100, "all", 0.2, 2, 30.0),
-    "ring100-d3-l300": (100, "all", 0.2, 3, 300.0),      # actuators leave: 119 reweighted iterations
+    "ring100-d3-l300": (100, "all", 0.2, 3, 300.0),     # actuators leave: 119 reweighted iterations
     "ring300-d2": (300, "all", 0.2, 2, 30.0),
     "ring300-d3-l300": (300, "all", 0.2, 3, 300.0),
     "ring1000-d2-even": (1000, "even", 0.0, 2, 30.0),
     "ring1000-d2": (1000, "all", 0.2, 2, 30.0),         # issue 32's jittered 10^3 case: 258 s
-    "ring1000-d3-l300": (1000, "all", 0.2, 3, 300.0),   # actuators leave: 294 reweighted iterations, 141 s
+    "ring1000-d3-l300": (1000, "all", 0.2, 3, 300.0),   # actuators leave: 244 reweighted iterations (294, 141 s,
+                                                        # with the Anderson window of 6 before)
 }
 
 
@@ -90,6 +93,8 @@ def main() -> None:
     parser.add_argument("--baseline", default=None, help="a git revision to time beside the working tree")
     parser.add_argument("--exact-max", type=int, default=1000, help="largest ring solved by cvxpy too")
     parser.add_argument("--timeout", type=float, default=900.0, help="seconds per run (default 900)")
+    parser.add_argument("--repeat", type=int, default=2,
+                        help="runs of auto and of cvxpy per case, alternating; the fastest of each is kept (default 2)")
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "rfd_scale.txt"),
                         help="where the table is written too (default benchmarks/results/rfd_scale.txt)")
     parser.add_argument("--one", nargs=2, metavar=("CASE", "SOLVER"), help=argparse.SUPPRESS)
@@ -105,7 +110,7 @@ def main() -> None:
         lines.append(text)
 
     say(f"rfd_scale: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, {os.cpu_count()} cores, "
-        f"load average {os.getloadavg()[0]:.1f} at the start")
+        f"load average {os.getloadavg()[0]:.1f} at the start; auto and cvxpy: the fastest of {args.repeat} runs")
     with tempfile.TemporaryDirectory() as tmp:
         old = None
         if args.baseline:
@@ -136,11 +141,23 @@ def _case(name: str, old, args) -> dict:
     rows = {}
     if old is not None:
         rows["before auto"] = run(old, name, "auto", args.timeout)
-    rows["auto"] = run(ROOT, name, "auto", args.timeout)
+    exact = CASES[name][0] <= args.exact_max
+    runs = {"auto": [], "cvxpy": []}
+    for _ in range(max(1, args.repeat)):   # alternating, so that a busy spell of the machine hits both
+        runs["auto"].append(run(ROOT, name, "auto", args.timeout))
+        if exact:
+            runs["cvxpy"].append(run(ROOT, name, "cvxpy", args.timeout))
+    rows["auto"] = _fastest(runs["auto"])
     rows["columnwise"] = run(ROOT, name, "columnwise", args.timeout)
-    if CASES[name][0] <= args.exact_max:
-        rows["cvxpy"] = run(ROOT, name, "cvxpy", args.timeout)
+    if exact:
+        rows["cvxpy"] = _fastest(runs["cvxpy"])
     return rows
+
+
+def _fastest(results: list[dict]) -> dict:
+    """The fastest of the runs that finished (an error or a timeout when none did)."""
+    done = [r for r in results if "seconds" in r and "error" not in r]
+    return min(done, key=lambda r: r["seconds"]) if done else results[-1]
 
 
 def _case_lines(name: str, rows: dict) -> list[str]:

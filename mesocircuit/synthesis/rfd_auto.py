@@ -17,10 +17,12 @@ __all__ = ["auto_iteration_budget", "AUTO_LEAVING", "AUTO_CAP_SHARE", "AUTO_PROB
 # most 0.43 of what the exact solve costs (42 iterations at 100 nodes, d = 2, where the ratio below is 97); where
 # actuators leave (d = 3, lambda = 300) they leave one at a time, each change of the active set (a new setup) and
 # the slow decay of the rows heading for zero costing iterations: 52 iterations at 20 nodes (3 setups), 119 at 100
-# (10), 184 at 300 (18), 244 at 1000 (41 setups, 92 s against 26.5 s exact). So the exact solve takes over
+# (10), 184 at 300 (18), 244 at 1000 (41 setups, 64 to 92 s against 26.5 to 31 s exact). So the exact solve takes
+# over
 # - when a row that shrank rfd.SHRINK_STEPS iterations running is below AUTO_LEAVING of the largest (an actuator
 #   leaving: the rows the optimum keeps stayed above 4.7e-2 of the largest on the d = 2 rings; at d = 3, lambda
-#   = 300 the first row passes 1e-2 after 11 to 14 iterations: auto then costs 0.70 to 1.12 times cvxpy), or
+#   = 300 the first row passes 1e-2 after 10 to 14 iterations: auto then costs 0.70 to 1.19 times cvxpy over two
+#   runs of the benchmark; 2e-2, or two shrinking iterations, would save one iteration), or
 # - after AUTO_CAP_SHARE of the exact solve's expected cost in iterations (a safety net none of the benchmarks
 #   reaches; a localized problem that reached it would cost about 1.6 times cvxpy).
 AUTO_LEAVING = 1e-2
