@@ -4,9 +4,10 @@ actuator) to the H2 cost; the actuators whose row survives are kept, and the des
 plant with those actuators only (the SLS toolboxes' two-stage practice). Both costs are recorded.
 
 Solvers of the penalized stage (solver "auto" picks the faster: the reweighted solves without locality, where
-each iteration is one shared sparse factorization, and on large localized problems, where they scale linearly
-in n; on a localized problem of at most AUTO_EXACT_MAX_UNKNOWNS map entries they get AUTO_PROBE_ITERATIONS to
-converge, then the exact solve takes over; benchmarks/rfd_scale.py measures both):
+each iteration is one shared sparse factorization; on a localized problem they start, and the exact solve takes
+over as soon as an actuator starts leaving (then they are slow: actuators leave one at a time) or after a budget
+of iterations, a share of the exact solve's modelled cost (synthesis/rfd_auto.py: the rule and its measurements);
+benchmarks/rfd_scale.py measures both side by side):
 - "irls" (solver auto / columnwise): majorization-minimization of the group norm. At the current row
   norms c_p, lambda ||x_p|| <= lambda (||x_p||^2 / (2 c_p) + c_p / 2), so each iteration is the existing
   separable H2 problem with the input weight R_u + diag(lambda / (2 c_p)) (column-wise or batched KKT
@@ -52,6 +53,7 @@ from mesocircuit.synthesis.objectives import objective_name
 from mesocircuit.synthesis.plant import Plant
 from mesocircuit.synthesis.problem import RunSettings, SynthesisProblem
 from mesocircuit.synthesis.reweighted import ReweightedH2, actuator_subplant
+from mesocircuit.synthesis.rfd_auto import AUTO_LEAVING, auto_iteration_budget
 from mesocircuit.synthesis.weights import weight_matrices
 
 __all__ = ["RfdRecord", "synthesize_rfd", "row_norms", "actuator_subplant", "KEEP_TOL", "SLSPY_M1_TOL"]
@@ -65,16 +67,8 @@ MAX_ITERATIONS = 2000
 SHRINK_RATIO, SHRINK_STEPS, SHRINK_TOL = 0.999, 3, 1e-4  # ... or a row below 1e-4 of the largest that
                                                          # shrank three iterations running
 PROBE_TOL = 1e-6         # the dropped rows are probed at this fraction of the largest row norm
-# solver "auto" solves the exact group lasso (cvxpy/Clarabel) of a localized problem up to this many map entries
-# (an upper bound from the supports), the reweighted solves beyond and without locality. Measured while other jobs
-# shared the 2 cores (rings, T = 20, 20 % jitter): n = 100, d = 3, lambda = 300 (28,000 entries): exact 2.7 s,
-# reweighted 11 s (123 iterations); n = 100, d = 2 (20,000): 3.3 s against 2.1 s; n = 1000, d = 2: 47 s against
-# 13.6 s; n = 20 without locality: 3.5 s against 0.8 s. Not covered: a large localized plant from which many
-# actuators leave (n = 1000, d = 3, lambda = 300: 294 iterations, 141 s, against 52 s exact)
-AUTO_EXACT_MAX_UNKNOWNS = 40_000
-# ... after the reweighted solves had this many iterations to converge (symmetric plants take 3 to 5; one costs
-# 1/30 to 1/80 of the exact solve there)
-AUTO_PROBE_ITERATIONS = 6
+ANDERSON_WINDOW = 12     # iterations the Anderson mixing remembers (6 before: 50 -> 42 iterations on a jittered
+                         # 100-node ring at d = 2, lambda = 30; 34 -> 24 at 20 nodes; 64 -> 50 at 1000)
 _MAX_EXTRA_WEIGHT = 1e10  # a majorizer weight beyond this forces the row to zero (weights above 1e12 are refused)
 
 
@@ -148,14 +142,16 @@ def synthesize_rfd(plant: Plant, problem: SynthesisProblem, settings: RunSetting
     quiet = settings.replace(lqr_reference=False, quiet=True)   # the inner solves: no bars, no reference
     value = None     # the objective's own value at the penalized optimum (None: H2, = h2)
     if not exact:
-        # auto on a problem the exact solve takes quickly: the reweighted solves get AUTO_PROBE_ITERATIONS (a few
-        # percent of the exact solve's time); the exact group lasso takes over when they have not converged by then
-        probe = settings.solver == "auto" and _exact_is_faster(plant, plain)
-        budget = AUTO_PROBE_ITERATIONS if probe else MAX_ITERATIONS
-        norms, m1, h2, iterations, converged = _penalized_irls(plant, plain, Ru, lam, full, settings, budget)
+        # auto on a localized problem: the exact group lasso takes over when the reweighted solves see an actuator
+        # leave or run past their budget (synthesis/rfd_auto.py)
+        budget = auto_iteration_budget(plant, plain) if settings.solver == "auto" else None
+        probe = budget is not None
+        norms, m1, h2, iterations, converged, leaving = _penalized_irls(
+            plant, plain, Ru, lam, full, settings, MAX_ITERATIONS if budget is None else min(budget, MAX_ITERATIONS),
+            probe)
         solver = "irls"
         if probe and not converged:
-            exact, switched = True, iterations
+            exact, switched = True, (iterations, leaving)
     if exact:
         norms, m1, h2, value = _penalized_cvxpy(plant, plain, lam)
         iterations, converged, solver = 1, True, "cvxpy-clarabel"
@@ -191,8 +187,10 @@ def synthesize_rfd(plant: Plant, problem: SynthesisProblem, settings: RunSetting
         notes.append(f"rfd: objective {record.objective_name}: {value:.6g} at the penalized optimum (penalty "
                      f"{record.penalty:.6g}), {record.final_value:.6g} re-solved with the kept actuators")
     if switched is not None:
-        notes.append(f"rfd: solver auto: the reweighted solves had not converged after {switched} iterations, so the "
-                     f"exact group lasso (one cvxpy/Clarabel solve, faster on a localized problem of this size) solved it")
+        why = ("an actuator started leaving (actuators leave one at a time, slowly)" if switched[1] else
+               "they had not converged")
+        notes.append(f"rfd: solver auto: after {switched[0]} reweighted iterations {why}, so the exact group lasso "
+                     f"(one cvxpy/Clarabel solve, expected faster from here on a localized problem) solved it")
     if not converged:
         notes.append(f"rfd: the reweighted solves stopped after {iterations} iterations before the stopping rule "
                      f"held; the kept actuators may differ from the exact group lasso (try solver = \"cvxpy\")")
@@ -234,28 +232,11 @@ def _design_value(maps) -> float:
     return float(objective_value(maps.problem, maps.R, maps.M, Q, Ru, maps.h2_cost))
 
 
-def _exact_is_faster(plant: Plant, problem: SynthesisProblem) -> bool:
-    """solver "auto": the exact group lasso (one Clarabel solve, about 25 interior-point iterations) when the
-    problem is localized and at most AUTO_EXACT_MAX_UNKNOWNS map entries and the reweighted solves have not
-    converged in AUTO_PROBE_ITERATIONS; else the reweighted solves, whose
-    iterations are cheap where they share one factorization (no locality) and which scale linearly in n where
-    the monolithic solve does not (benchmarks/rfd_scale.py)."""
-    from mesocircuit.synthesis.hops import hops_within, locality_hops
-
-    rmax = float(problem.radius(np.arange(problem.T + 1)).max())
-    if not np.isfinite(rmax):
-        return False
-    near = hops_within(locality_hops(plant, problem.directed, rmax + 1), rmax).astype(bool).astype(float)
-    states = near @ np.bincount(plant.state_node, minlength=plant.n_nodes).astype(float)
-    acts = near @ np.bincount(plant.actuator_node, minlength=plant.n_nodes).astype(float)
-    unknowns = problem.T * float(np.sum(states[plant.state_node] + acts[plant.state_node]))
-    return unknowns <= AUTO_EXACT_MAX_UNKNOWNS
-
-
-def _penalized_irls(plant, problem, Ru, lam, full, settings, budget: int = MAX_ITERATIONS):
+def _penalized_irls(plant, problem, Ru, lam, full, settings, budget: int = MAX_ITERATIONS, stop_leaving=False):
     """Majorization-minimization (module docstring), accelerated by Anderson mixing of the row norms (an
     extrapolated point is kept only when it lowers the penalized objective, else the plain step is taken):
-    (row norms, M(1) row norms, H2, iterations, converged)."""
+    (row norms, M(1) row norms, H2, iterations, converged, stopped because an actuator started leaving: with
+    `stop_leaving`, when a row that shrank SHRINK_STEPS iterations running is below AUTO_LEAVING of the largest)."""
     from mesocircuit.synthesis.maps import h2_cost
     from mesocircuit.synthesis.hops import hops_within, locality_hops
 
@@ -309,6 +290,9 @@ def _penalized_irls(plant, problem, Ru, lam, full, settings, budget: int = MAX_I
                      and float(np.abs(new - c).max(initial=0.0)) <= STOP_NORMS * largest)
         objective, h2, m1 = new_objective, cost, _m1_norms(M, act, m)
         shrinking = np.where(active & (new <= SHRINK_RATIO * accepted), shrinking + 1, 0)
+        leaving = active & ~frozen & (shrinking >= SHRINK_STEPS) & (new < AUTO_LEAVING * largest)
+        if stop_leaving and not converged and leaving.any():
+            return new, m1, h2, iterations, False, True
         too_heavy = lam / (2.0 * np.maximum(new, 1e-300)) > _MAX_EXTRA_WEIGHT
         dropped = active & ~frozen & (((new < DROP_TOL * largest) & (new < accepted)) | too_heavy
                                       | ((new < SHRINK_TOL * largest) & (shrinking >= SHRINK_STEPS)))
@@ -322,7 +306,7 @@ def _penalized_irls(plant, problem, Ru, lam, full, settings, budget: int = MAX_I
             history.clear()
         else:
             history.append((c[active], new[active]))
-            del history[:-6]
+            del history[:-ANDERSON_WINDOW]
         accepted = new
         c, extrapolated = _anderson(history, new, active)
         if converged and ever_dropped.any():
@@ -343,7 +327,7 @@ def _penalized_irls(plant, problem, Ru, lam, full, settings, budget: int = MAX_I
                 c[back] = grown[back]
                 converged = False
                 history.clear()
-    return accepted, m1, h2, iterations, converged
+    return accepted, m1, h2, iterations, converged, False
 
 
 def _weighted_solve(solver, Ru, diag, diagonal, act, extra):
