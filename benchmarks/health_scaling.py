@@ -12,7 +12,7 @@ Aim: n = 1024 within 5 s, n = 10^4 within 30 s on 2 cores (time linear in n).
 Issue 23 adds the implemented loops that keep many D_k: the output-feedback ring (every node sensed,
 sigma_v = 0.1, d = 2, T = 20; its loop over s = [x; beta]) and the wires realization of the paper ring, at
 n = 64, 10^3 and 10^4 (`--outfb-sizes`, `--wires-sizes`). Their companions (2nT and nT cells) are far above
-the dense limit; the ring's node translation makes them exact through Fourier modes (analysis/health_modes.py),
+the dense limit; the ring's node translation makes them exact through Fourier modes (linalg/fourier_modes.py),
 and the health column then says "exact". Measured on this 2-core machine (shared), health pass alone:
 outfb 0.29 s / 4.1 s / 38 s (radius 0.671811 at each size, exact; before: 1.3638 "undecided" at 64),
 wires 2.4 s (dense companion, 1280 cells) / 0.58 s / 5.1 s (radius 0.600000, exact; before: the bracket

@@ -58,7 +58,7 @@ def test_a_short_job_adds_no_line_at_the_default_thresholds():
 # a jittered ring: every column its own local problem, solved in several chunks
 COLUMNS = ["compile", "--plant", "ring", "--nodes", "64", "--jitter", "0.1", "--locality", "3", "--horizon", "10",
            "--jobs", "1"]
-# large enough for the output-feedback ADMM (synthesis/output_feedback.py: ADMM_MIN_VARS)
+# large enough for the output-feedback ADMM (synthesis/outfb/dispatch.py: ADMM_MIN_VARS)
 ADMM = ["compile", "--plant", "ring", "--nodes", "100", "--feedback", "output", "--locality", "2"]
 
 

@@ -9,7 +9,7 @@ u_p(t) = sum M(k)[p, j] beta_j(t+1-k) + sum L(k)[p, q] y_q(t-k), which reads thi
 y_q (L(0)) from phase 1 and the sensors. Histories are ring buffers of depth T + 1 over beta and y. (A sensing
 delay s is in the gains' support, M(k) = 0 for k <= s and L(k) = 0 for k < s: the C runs beta in real time.)
 
-The choices are state feedback's (codegen/api.py), with the same meaning:
+The choices are state feedback's (ccode/api.py), with the same meaning:
   variant   "per-node": one file outfb_node_<i>.c per network node with its two phases as straight-line code;
             "table": one generic loop over per-node gain tables; "auto": per-node up to PER_NODE_LIMIT nodes.
             Both sum every gain in the same order, so they print identical bytes.
@@ -19,8 +19,8 @@ The choices are state feedback's (codegen/api.py), with the same meaning:
             impulses in w and in v first and reports the single-precision error against the double-precision
             execution of the graph (`float32`).
 
-The tables come from codegen/outfb_tables.py, the C text from codegen/outfb_emit.py, the harness runs from
-codegen/outfb_run.py; `mesocircuit.ccode.api.generate` / `codegen` (the one entry) reach this generator through
+The tables come from ccode/outfb_tables.py, the C text from ccode/outfb_emit.py, the harness runs from
+ccode/outfb_run.py; `mesocircuit.ccode.api.generate` / `codegen` (the one entry) reach this generator through
 the realization's "codegen.generate" hook.
 
 Files: outfb_controller.h / .c (histories and `outfb_step`; the table variant's tables), outfb_nodes.h and

@@ -1,4 +1,4 @@
-"""The C text of the output-feedback controller (codegen/outfb.py): its header, the two-phase step over ring buffers
+"""The C text of the output-feedback controller (ccode/outfb.py): its header, the two-phase step over ring buffers
 of beta and y as per-node straight-line code or one loop over gain tables, the closed-loop harness with the plant
 driven by w and v, and the Makefile."""
 

@@ -1,4 +1,4 @@
-"""Building and running the output-feedback harness (codegen/outfb.py's C): one impulse in w or in v per run, and the
+"""Building and running the output-feedback harness (ccode/outfb.py's C): one impulse in w or in v per run, and the
 single-precision error of --float32 against the double-precision execution of the graph."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The output-feedback controller's gains as the C generator reads them (codegen/outfb.py): read back through the
+"""The output-feedback controller's gains as the C generator reads them (ccode/outfb.py): read back through the
 realization from the compiled graph into flat arrays sorted by phase (beta summers, then actuator summers) and
 owning node, and fitted to single precision for --float32."""
 

@@ -64,7 +64,7 @@ class SizeError(InputError):
 class InfeasibleError(MesocircuitError):
     """The synthesis problem has no solution; the message names the cause and the remedy.
 
-    With a `diagnosis` (synthesis/diagnose.py) `cause` is its stable short string (e.g. "locality"),
+    With a `diagnosis` (synthesis/diagnosis.py) `cause` is its stable short string (e.g. "locality"),
     `remedy` the relaxations that were checked feasible, and `diagnosis.to_dict()` the JSON form."""
 
     def __init__(self, message: str, cause: str = "", remedy: str = "", diagnosis=None):

@@ -1,6 +1,6 @@
 """How much memory this process may still allocate (`available_memory`): the machine's available memory,
 bounded by the process's own address-space limit (RLIMIT_AS) and its cgroup's memory limit, so that the size
-guards (compiler/size.py, plant and graph file caps, output-feedback synthesis) refuse by estimate under
+guards (realizations/size.py, plant and graph file caps, output-feedback synthesis) refuse by estimate under
 `ulimit -v` or in a container instead of ending in a MemoryError or the OOM killer. Standard library only."""
 
 from __future__ import annotations

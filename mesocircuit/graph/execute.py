@@ -5,7 +5,7 @@ matrices). Both implement the per-step semantics in graph/ir.py and return the s
 The schedule is derived from the graph (graph/loops.py): an edge is delay-free when its source has
 direct feedthrough (latency 0, as its kind declares in graph/kinds.py); the plant, unit delays and
 links of latency >= 1 output stored state, so they start every step already known. A cycle of
-delay-free edges is an algebraic loop (GraphError). The vectorized form lives in graph/lowering.py.
+delay-free edges is an algebraic loop (GraphError). The vectorized form lives in graph/step_matrices.py.
 """
 
 from __future__ import annotations

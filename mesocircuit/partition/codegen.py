@@ -1,7 +1,7 @@
-"""`codegen --graph DIR`: the table-driven C variant (codegen/emit_table.py) per part of a sharded
+"""`codegen --graph DIR`: the table-driven C variant (ccode/emit_table.py) per part of a sharded
 graph folder, each part's tables in a folder of its own that compiles alone.
 
-A node's program (codegen/program.py) reads its own blocks, the links it receives and the links that
+A node's program (ccode/program.py) reads its own blocks, the links it receives and the links that
 carry its signals to other nodes; so part p's programs are built from the graph of p and the parts
 its boundary links reach (each read from its shards; edges to parts further out are dropped, which
 leaves only those neighbours' own programs incomplete), and the rows of p's nodes are kept. The rows

@@ -143,7 +143,7 @@ _EARLY_GUARD_NODES = 10**4
 
 
 def refuse_before_building(kind: str, plant_values: dict, synthesis: Mapping[str, Any], ctx) -> None:
-    """The size guard (compiler/size.py) from the network's sizes and the problem, before a large built-in
+    """The size guard (realizations/size.py) from the network's sizes and the problem, before a large built-in
     network is built (a 10^6-node grid takes minutes and GB to build). Values that do not make a problem are
     left to the checks below, which name their key."""
     from mesocircuit.realizations.size import SHAPE_KINDS, check_size_before_building

@@ -15,7 +15,7 @@ is not exact to 1e-6; problems beyond MAX_UNKNOWNS are refused (InputError) inst
 The implemented loop: every realization keeps R(1) = I structurally (the delta-hat summer), so the loop
 the graph runs is R~ (I + D(z))^-1 with R~(1) = I and D_k = R~(k+1) - A R~(k) - B M(k), k = 1..T (D_1 =
 Delta(1) + A Delta(0), D_k = Delta(k) beyond); it is internally stable iff that Delta loop is, whose
-spectral radius the health pass computes exactly from the graph's gains (analysis/health.py)."""
+spectral radius the health pass computes exactly from the graph's gains (linalg/companion.py, as realizations/health.py reads it)."""
 
 from __future__ import annotations
 
@@ -214,7 +214,7 @@ def stacked_inf_norm(elements) -> float:
 
 def implemented_delta_loop(plant, R, M):
     """(D_1 .. D_T, SpectralRadius) of the loop every realization implements (R(1) = I structurally):
-    the companion radius of psi = (I + sum_k D_k z^-k)^-1 w (analysis/health.py, as the health pass)."""
+    the companion radius of psi = (I + sum_k D_k z^-k)^-1 w (linalg/companion.py, as the health pass)."""
     from mesocircuit.linalg.companion import companion_radius_of, feasibility_defects
 
     D = feasibility_defects(plant.A, plant.B, list(R), list(M), len(R) - 1)

@@ -37,7 +37,7 @@ SLSpy's optimal value when it runs SLS_Obj_RFD beside SLS_Obj_HInf, SLS_Obj_L1 o
 
 The final design's normalized cost divides its H2 by the LQR cost of the full plant (every candidate
 actuator), so the curve over lambda compares against one reference. rfd chooses actuators of state feedback
-(SLS, M-Design); choosing sensors under output feedback is rfd_sensors (synthesis/rfd_sensors.py)."""
+(SLS, M-Design); choosing sensors under output feedback is rfd_sensors (synthesis/outfb/sensors.py)."""
 
 from __future__ import annotations
 

@@ -327,7 +327,7 @@ def _worst_column(locals_, plant, problem) -> int:
 # ---------------------------------------------------------------- infeasibility diagnosis
 
 def _diagnose_infeasible(plant: Plant, problem: SynthesisProblem, column: int, residual: float):
-    """InfeasibleError carrying the diagnosis (synthesis/diagnose.py): cause and checked remedies
+    """InfeasibleError carrying the diagnosis (synthesis/diagnosis.py): cause and checked remedies
     (the sensing delay among the relaxations tried)."""
     from mesocircuit.synthesis.approx_local import approx_remedy   # solved and checked stable, small plants only
     from mesocircuit.synthesis.diagnose import diagnose

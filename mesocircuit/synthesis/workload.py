@@ -1,6 +1,6 @@
 """When synthesis spreads its columns over worker processes by itself (n_jobs not given): the amounts of
 work above which the workers are worth their start-up. Synthesis (solve.py) decides with them and the
-size guard (compiler/size.py) counts the workers' memory with them, so neither imports the other."""
+size guard (realizations/size.py) counts the workers' memory with them, so neither imports the other."""
 
 __all__ = ["AUTO_PARALLEL_COLUMNS", "AUTO_PARALLEL_BATCHED_WORK"]
 

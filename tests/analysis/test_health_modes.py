@@ -1,4 +1,4 @@
-"""The implemented loop's radius through Fourier modes (analysis/health_modes.py): equal to the dense companion
+"""The implemented loop's radius through Fourier modes (linalg/fourier_modes.py): equal to the dense companion
 where that still runs, exact (not bracketed) where it does not, equal to the executed loop's growth, and refused
 (with the reason, the bracket reported as before) when the kept gains or the plant break the symmetry."""
 

@@ -1,4 +1,4 @@
-"""The output-feedback ADMM (synthesis/outfb_admm.py): it reaches the exact sparse-KKT optimum on small
+"""The output-feedback ADMM (synthesis/outfb/admm.py): it reaches the exact sparse-KKT optimum on small
 plants of every kind (homogeneous and jittered rings, a multi-state chain, partial sensing, FIR and
 truncated), says how it converged, shares local factorizations only where the local problems are
 really identical, and reports infeasibility like the exact path."""

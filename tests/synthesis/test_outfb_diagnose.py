@@ -1,4 +1,4 @@
-"""The output-feedback infeasibility diagnosis (synthesis/outfb_diagnose.py) gives compile's verdicts:
+"""The output-feedback infeasibility diagnosis (synthesis/outfb/diagnose.py) gives compile's verdicts:
 every relaxation it lists as "tried without success" is infeasible when compiled, every one it offers
 as "checked: feasible" compiles (issue 29: the proximal KKT's stall heuristic called feasible
 relaxations failed, while compile solves them with the exact sparse solve)."""

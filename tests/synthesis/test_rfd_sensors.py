@@ -1,4 +1,4 @@
-"""Sensor selection under output feedback (`rfd_sensors`, synthesis/rfd_sensors.py): the penalized stage equals an
+"""Sensor selection under output feedback (`rfd_sensors`, synthesis/outfb/sensors.py): the penalized stage equals an
 independent dense cvxpy formulation written here from DESIGN.md section 9 (no assembly code shared), the kept
 sensors are the groups that survive, the design is re-solved with them only, the command line reports them in
 rfd.kept_sensors, and state feedback refuses the key. (SLSpy's RFD chooses actuators only: no peer to run.)"""
