@@ -293,10 +293,24 @@ def test_cli_compile_on_a_damaged_plant_file_exits_2(tmp_path, capsys, case):
     assert_one_line_exit_2(code, capsys.readouterr().err, "plant.file", *words)
 
 
+# The child's own peak: VmHWM of its address space (Linux). ru_maxrss is not that: after a vfork + exec (as
+# subprocess starts a child) it carries the parent's peak, so a pytest worker grown past 1 GiB by earlier
+# tests made every child here read ~1030 MiB.
+_PEAK = ("def _peak():\n"
+         "    try:\n"
+         "        for line in open('/proc/self/status'):\n"
+         "            if line.startswith('VmHWM:'):\n"
+         "                return int(line.split()[1]) // 1024\n"
+         "    except OSError:\n"
+         "        pass\n"
+         "    import resource\n"
+         "    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024\n")
+
+
 def _run(*args) -> subprocess.CompletedProcess:
     """The CLI in a fresh interpreter; its peak memory (MiB) is printed as the last stderr line."""
-    code = ("import resource, sys\nfrom mesocircuit.cli import main\ncode = main(sys.argv[1:])\n"
-            "print('PEAK_MIB', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024, file=sys.stderr)\n"
+    code = (_PEAK + "import sys\nfrom mesocircuit.cli import main\ncode = main(sys.argv[1:])\n"
+            "print('PEAK_MIB', _peak(), file=sys.stderr)\n"
             "sys.exit(code)")
     return subprocess.run([sys.executable, "-c", code, *map(str, args)], capture_output=True, text=True, timeout=120)
 
