@@ -8,7 +8,7 @@ import dataclasses
 
 from mesocircuit.core.display import html_table, one_line, short_nodes, short_number
 
-__all__ = ["plant_repr", "plant_html", "problem_repr", "maps_repr", "maps_html"]
+__all__ = ["plant_repr", "plant_html", "problem_repr", "maps_repr", "maps_html", "outfb_maps_repr"]
 
 
 def plant_repr(plant) -> str:
@@ -74,3 +74,17 @@ def maps_html(maps) -> str:
         rows.append(("truncation residual ||Delta_T||_F", short_number(residual, ".2e")))
     rows += [("note", note) for note in getattr(maps, "notes", ())]
     return html_table(f"ClosedLoopMaps ({maps.method}, {plant.name})", rows)
+
+
+def outfb_maps_repr(maps) -> str:
+    """Output-feedback maps (OutputFeedbackMaps, IOPMaps) in one line: the type, plant, sizes (p sensors),
+    horizon, the IOP's taps, costs, solver and status (the dataclass default printed every map: 28 KB)."""
+    plant, meas = maps.plant, maps.measurement
+    taps = getattr(maps, "taps", None)
+    normalized = getattr(maps, "normalized_cost", None)
+    return one_line(type(maps).__name__, [
+        repr(plant.name), f"n={plant.n_states}", f"m={plant.n_inputs}", f"p={meas.n_sensors}", f"T={maps.horizon}",
+        None if taps is None else f"taps={taps}", f"H2 {short_number(maps.h2_cost)}",
+        None if normalized is None else f"normalized {short_number(normalized)}",
+        f"solver {getattr(maps, 'solver', None) or 'n/a'}", getattr(maps, "status", None)])
+

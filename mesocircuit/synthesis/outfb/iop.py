@@ -32,6 +32,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
+from mesocircuit.synthesis.display import outfb_maps_repr
 from mesocircuit.core.errors import InfeasibleError, InputError
 from mesocircuit.core.methods import Method
 from mesocircuit.core.threads import one_blas_thread
@@ -82,6 +83,9 @@ class IOPMaps:
     open_loop_radius: float
     solver: str = "null-space least squares (dense, exact)"
     solve_time: float = 0.0
+
+    def __repr__(self) -> str:  # one line (synthesis/display.py)
+        return outfb_maps_repr(self)
 
     @property
     def horizon(self) -> int:

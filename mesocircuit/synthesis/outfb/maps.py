@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
+from mesocircuit.synthesis.display import outfb_maps_repr
 from mesocircuit.core.methods import Method
 from mesocircuit.synthesis.outfb.measurement import Measurement
 from mesocircuit.synthesis.outfb.qp import FAMILIES, OutputFeedbackSupports
@@ -46,6 +47,9 @@ class OutputFeedbackMaps:
     reference_note: str = ""
     convergence: object = None      # the ADMM's ADMMReport (iterations, residuals, classes) when it solved
     rfd: object = None              # rfd_sensors.SensorRfdRecord when rfd_sensors chose the sensors
+
+    def __repr__(self) -> str:  # one line (synthesis/display.py)
+        return outfb_maps_repr(self)
 
     @property
     def horizon(self) -> int:
