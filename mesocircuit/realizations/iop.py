@@ -32,7 +32,7 @@ from mesocircuit.core.errors import InputError
 from mesocircuit.core.methods import Method, Realization
 from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, Role
 from mesocircuit.linalg.companion import companion_radius_of
-from mesocircuit.realizations.base import Gains, RealizationBase, gains_from_blocks, register, register_hook
+from mesocircuit.realizations.base import Gains, RealizationBase, register, register_hook
 from mesocircuit.realizations.health import HealthReport
 from mesocircuit.realizations.output_feedback import measurement_of_graph
 from mesocircuit.realizations.patch import gains_of_parts
@@ -264,9 +264,6 @@ class IOPRealization(RealizationBase):
 
     def response_of(self, A, B, R, M, K, steps: int, transposed: bool = False, chunk: int = 4096):
         raise InputError("the IOP response needs Y, Z and C; use iop_response")
-
-    def read_gains(self, graph) -> Gains:
-        return gains_from_blocks(graph, self.gain_roles)
 
     def health(self, graph):
         """HealthReport of the loop the graph implements with the real plant (iop_health)."""

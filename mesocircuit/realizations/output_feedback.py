@@ -32,7 +32,7 @@ from mesocircuit.core.errors import GraphError, InputError
 from mesocircuit.graph.ir import BlockKind, EdgeClass, GraphBuilder, Role
 from mesocircuit.core.methods import Method, Realization
 from mesocircuit.realizations import _build
-from mesocircuit.realizations.base import Gains, RealizationBase, gains_from_blocks, register, register_hook
+from mesocircuit.realizations.base import Gains, RealizationBase, register, register_hook
 from mesocircuit.realizations.output_feedback_loop import L_, M_, N_, R_, loop_health
 from mesocircuit.realizations.patch import gains_of_parts
 
@@ -363,9 +363,6 @@ class OutputFeedbackRealization(RealizationBase):
 
     def response_of(self, A, B, R, M, K, steps: int, transposed: bool = False, chunk: int = 4096):
         raise InputError("the output-feedback response needs N, L and C too; use outfb_response")
-
-    def read_gains(self, graph) -> Gains:
-        return gains_from_blocks(graph, self.gain_roles)
 
     def health(self, graph):
         return outfb_health(graph)

@@ -11,11 +11,11 @@ import numpy as np
 from mesocircuit.analysis.iop import classify_iop, iop_memory
 from mesocircuit.core.methods import Realization
 from mesocircuit.graph.ir import BlockKind, EdgeClass, Role, SignalGraph
-from mesocircuit.graph.styles import edge_class_hex
 from mesocircuit.realizations.base import register_hook
 from mesocircuit.realizations.output_feedback import measurement_of_graph
 from mesocircuit.viewer.data import PageCircuit, group_by_node
-from mesocircuit.viewer.page import causality_line, health_line, number_text
+from mesocircuit.viewer.outfb import channel_legend, check_lines
+from mesocircuit.viewer.page import number_text
 
 __all__ = ["IOPPageCircuit", "IOP_METHOD", "iop_summary_html", "iop_legend"]
 
@@ -144,22 +144,13 @@ def iop_summary_html(data: dict) -> str:
     mem = r.get("memory") or {}
     parts.append(f"<div>memory {number_text(mem.get('cells_total'))} cells ({number_text(mem.get('cells_y'))} y, "
                  f"{number_text(mem.get('cells_u'))} u) + {number_text(mem.get('link_elements'))} in links</div>")
-    parts.append(causality_line((r.get("causality") or {}).get("ok")))
-    real = r.get("realization") or {}
-    if real.get("max_error") is not None:
-        parts.append(f"<div>realization check max error {number_text(real['max_error'])} (impulses in w &rarr; R, M; "
-                     f"in v &rarr; N, L)</div>")
-    parts += health_line(r.get("health"))
+    parts += check_lines(r)
     return "\n".join(parts)
 
 
 def iop_legend() -> str:
     """The network's legend: links carrying u (communicative IFP) and y (sensor sharing) (its "viewer.legend" hook)."""
-    colour = edge_class_hex()   # the DOT export's and the figures' edge colours (graph/styles.py)
-    ifp, plain = colour["communicative_ifp"], colour["forward"]
-    return (f'links:<span style="border-top:2px dashed {ifp}"></span>u (communicative IFP)\n'
-            f'<span style="border-top:2px solid {plain}"></span>y (sensor sharing) &middot; nodes: green = actuated '
-            '&middot; width = largest gain carried')
+    return channel_legend("u")
 
 
 register_hook(Realization.IOP, "viewer.circuit", IOPPageCircuit())

@@ -120,23 +120,34 @@ def outfb_summary_html(data: dict) -> str:
                  f"{number_text(mem.get('cells_y'))} y) + {number_text(mem.get('link_elements'))} in links"
                  + (f" ({number_text(mem['sense_elements'])} of them in sensing elements)" if mem.get("sense_elements") else "")
                  + "</div>")
-    ok = (r.get("causality") or {}).get("ok")
-    parts.append(causality_line(ok))
+    parts += check_lines(r)
+    return "\n".join(parts)
+
+
+def check_lines(r: dict) -> list:
+    """The summary's causality, realization-check and health lines of an output-measuring circuit (impulses
+    in w and in v), shared by output feedback's page and the IOP's (viewer/iop.py)."""
+    parts = [causality_line((r.get("causality") or {}).get("ok"))]
     real = r.get("realization") or {}
     if real.get("max_error") is not None:
         parts.append(f"<div>realization check max error {number_text(real['max_error'])} (impulses in w &rarr; R, M; "
                      f"in v &rarr; N, L)</div>")
-    parts += health_line(r.get("health"))
-    return "\n".join(parts)
+    return parts + health_line(r.get("health"))
+
+
+def channel_legend(carried: str) -> str:
+    """The network's legend of a circuit whose links carry `carried` (HTML; communicative IFP) or y (sensor
+    sharing), as output feedback's and the IOP's pages draw them."""
+    colour = edge_class_hex()   # the DOT export's and the figures' edge colours (graph/styles.py)
+    ifp, plain = colour["communicative_ifp"], colour["forward"]
+    return (f'links:<span style="border-top:2px dashed {ifp}"></span>{carried} (communicative IFP)\n'
+            f'<span style="border-top:2px solid {plain}"></span>y (sensor sharing) &middot; nodes: green = actuated '
+            '&middot; width = largest gain carried')
 
 
 def outfb_legend() -> str:
     """The network's legend: links carrying beta (communicative IFP) and y (sensor sharing) (its "viewer.legend" hook)."""
-    colour = edge_class_hex()   # the DOT export's and the figures' edge colours (graph/styles.py)
-    ifp, plain = colour["communicative_ifp"], colour["forward"]
-    return (f'links:<span style="border-top:2px dashed {ifp}"></span>&beta; (communicative IFP)\n'
-            f'<span style="border-top:2px solid {plain}"></span>y (sensor sharing) &middot; nodes: green = actuated '
-            '&middot; width = largest gain carried')
+    return channel_legend("&beta;")
 
 
 register_hook(Realization.OUTPUT_FEEDBACK, "viewer.circuit", OutfbPageCircuit())
