@@ -13,8 +13,8 @@ from mesocircuit.core.methods import Realization
 from mesocircuit.graph.ir import BlockKind, EdgeClass, Role, SignalGraph
 from mesocircuit.realizations.base import register_hook
 from mesocircuit.realizations.output_feedback import measurement_of_graph
-from mesocircuit.viewer.data import PageCircuit, group_by_node
-from mesocircuit.viewer.outfb import channel_legend, check_lines
+from mesocircuit.viewer.data import group_by_node
+from mesocircuit.viewer.outfb import OutfbPageCircuit, channel_legend, check_lines
 from mesocircuit.viewer.page import number_text
 
 __all__ = ["IOPPageCircuit", "IOP_METHOD", "iop_summary_html", "iop_legend"]
@@ -41,9 +41,10 @@ def _action_of(graph: SignalGraph) -> np.ndarray:
     return u
 
 
-class IOPPageCircuit(PageCircuit):
-    """page_data of an IOP graph, in the same schema, over the controller's signals: signal s is the action u_s
-    for s < n_inputs and the measurement y_(s - n_inputs) otherwise (summary `n_sensors`, `sensor_node`; `signal`
+class IOPPageCircuit(OutfbPageCircuit):
+    """page_data of an IOP graph (its links and memory patches read as output feedback's), in the same
+    schema, over the controller's signals: signal s is the action u_s for s < n_inputs and the measurement
+    y_(s - n_inputs) otherwise (summary `n_sensors`, `sensor_node`; `signal`
     "u"). Links are keyed by (source node, reader, what they carry): u links (communicative IFP, `ifp` true)
     apart from y links (sensor sharing, `sharing` true). Gains are Y (on y, into u) and Z (on the node's own
     and other nodes' past actions, subtracted); C is the plant's measurement, not the controller's. The passes
@@ -73,20 +74,8 @@ class IOPPageCircuit(PageCircuit):
         return np.flatnonzero((graph.kind == BlockKind.GAIN) & np.isin(graph.role, (Role.L_GAIN, Role.Z_GAIN))
                               & (graph.value != 0))
 
-    def links(self, graph, facts: dict, cls, mem) -> tuple:
-        links = np.flatnonzero((graph.kind == BlockKind.LINK) & np.isin(graph.role, (Role.LINK, Role.Y_LINK)))
-        return links, facts["signal_node"][facts["signal"][links]], facts["channel"][links] == 0
-
     def cells(self, mem) -> list:
         return (mem.cells_y + mem.cells_u).astype(int).tolist()
-
-    def patch_sources(self, graph, facts: dict, mem, gains, links) -> tuple:
-        # per (node, signal) the lags its delay cells hold; latency: the link's (0 here), at home 0
-        ns = max(facts["signal_node"].size, 1)
-        node, signal = graph.node.astype(np.int64), facts["signal"]
-        cells = np.flatnonzero((graph.kind == BlockKind.DELAY) & np.isin(graph.role, (Role.LINE, Role.Y_LINE)))
-        return (ns, node[cells] * ns + signal[cells], graph.lag[cells].astype(np.int64),
-                node[gains] * ns + signal[gains], node[links] * ns + signal[links], graph.value[links])
 
     def latency_offset(self, graph, facts: dict, keys, ns: int):
         # a u link sends the action its origin cell holds, u_p'(t-1): at another node the line starts at lag 1
