@@ -4,8 +4,6 @@ whole graph cut by the same partition, and the sharded folder round-trips, detec
 appears whole or not at all."""
 
 import json
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,23 +16,11 @@ from mesocircuit.partition import shards
 from mesocircuit.partition.run import partitioned_compile
 from mesocircuit.partition.whole import partitioned_loops, shard_graph
 from mesocircuit.synthesis import synthesize
-from mesocircuit.synthesis.families import chain, grid, ring
+from mesocircuit.synthesis.families import grid, ring
 from mesocircuit.synthesis.plant import Plant
 from mesocircuit.synthesis.problem import SynthesisProblem
 
 PROBLEM = SynthesisProblem(locality=2, comm_speed=1.0, horizon=20)
-
-
-@pytest.fixture(scope="module")
-def client():
-    from dask.distributed import Client, LocalCluster
-
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, memory_limit="2GiB",
-                           dashboard_address=":0")
-    c = Client(cluster, set_as_default=False)
-    yield c
-    c.close()
-    cluster.close()
 
 
 def _two_state_chain(n):
@@ -115,12 +101,12 @@ CASES = [("ring", lambda: ring(130), (1, 2, 7, 64), True),
 
 
 @pytest.mark.parametrize("name,make,parts,realization_check", CASES, ids=[c[0] for c in CASES])
-def test_partitioned_equals_whole_graph(client, tmp_path, name, make, parts, realization_check):
+def test_partitioned_equals_whole_graph(cluster_client, tmp_path, name, make, parts, realization_check):
     plant = make()
     w = _whole(plant, PROBLEM, realization_check)
     for P in parts:
         folder = tmp_path / f"g{P}"
-        res = partitioned_compile(plant, PROBLEM, P, client=client, graph_dir=folder,
+        res = partitioned_compile(plant, PROBLEM, P, client=cluster_client, graph_dir=folder,
                                   realization_check=realization_check)
         _assert_equal(res, w, realization_check)
         _assert_tables(folder, res, w["graph"])
@@ -133,17 +119,17 @@ VARIANTS = [("mdesign", dict(method="mdesign"), None), ("wires", {}, "wires"), (
 
 
 @pytest.mark.parametrize("name,changes,realization", VARIANTS, ids=[v[0] for v in VARIANTS])
-def test_other_methods_realizations_and_directed_locality(client, tmp_path, name, changes, realization):
+def test_other_methods_realizations_and_directed_locality(cluster_client, tmp_path, name, changes, realization):
     plant = ring(60, jitter=0.2, seed=2)
     problem = SynthesisProblem(**dict(dict(locality=2, comm_speed=1.0, horizon=10), **changes))
     w = _whole(plant, problem, False, realization)
-    res = partitioned_compile(plant, problem, 7, client=client, graph_dir=tmp_path / "g", realization=realization)
+    res = partitioned_compile(plant, problem, 7, client=cluster_client, graph_dir=tmp_path / "g", realization=realization)
     _assert_equal(res, w, False, price_exact=name != "mdesign")
     _assert_tables(tmp_path / "g", res, w["graph"])
 
 
-def test_the_paper_ring_family_counts_and_cost(client):
-    res = partitioned_compile(ring(1000), PROBLEM, 7, client=client)
+def test_the_paper_ring_family_counts_and_cost(cluster_client):
+    res = partitioned_compile(ring(1000), PROBLEM, 7, client=cluster_client)
     assert res.counts["realized"] == {"forward": 500, "predictive_ifp": 1000, "communicative_ifp": 4000}
     assert res.normalized_cost == pytest.approx(1.037, abs=5e-4)
 
@@ -185,9 +171,9 @@ def test_a_delay_free_cycle_across_a_boundary_is_found(paper_graph):
 
 
 @pytest.fixture(scope="module")
-def folder(client, tmp_path_factory):
+def folder(cluster_client, tmp_path_factory):
     path = tmp_path_factory.mktemp("shards") / "graph"
-    partitioned_compile(ring(100), PROBLEM, 4, client=client, graph_dir=path)
+    partitioned_compile(ring(100), PROBLEM, 4, client=cluster_client, graph_dir=path)
     return path
 
 
@@ -235,7 +221,7 @@ def test_check_detects_an_unmatched_boundary_link(folder, tmp_path):
         shards.check_graph_dir(bad)
 
 
-def test_the_folder_appears_whole_or_not_at_all(client, tmp_path, monkeypatch):
+def test_the_folder_appears_whole_or_not_at_all(cluster_client, tmp_path, monkeypatch):
     """A failure after the shards are written leaves no folder and no temporary folder behind; an
     existing graph folder is replaced only by a complete one."""
     target = tmp_path / "g"
@@ -246,18 +232,18 @@ def test_the_folder_appears_whole_or_not_at_all(client, tmp_path, monkeypatch):
 
     monkeypatch.setattr(run_mod.shard_io, "commit_folder", boom)
     with pytest.raises(RuntimeError):
-        partitioned_compile(ring(40), PROBLEM, 2, client=client, graph_dir=target)
+        partitioned_compile(ring(40), PROBLEM, 2, client=cluster_client, graph_dir=target)
     assert not target.exists() and list(tmp_path.iterdir()) == []
     monkeypatch.undo()
-    partitioned_compile(ring(40), PROBLEM, 2, client=client, graph_dir=target)
+    partitioned_compile(ring(40), PROBLEM, 2, client=cluster_client, graph_dir=target)
     first = shards.check_graph_dir(target)
-    partitioned_compile(ring(60), PROBLEM, 3, client=client, graph_dir=target)
+    partitioned_compile(ring(60), PROBLEM, 3, client=cluster_client, graph_dir=target)
     assert shards.check_graph_dir(target)["parts"] == 3 != first["parts"]
     assert [p.name for p in tmp_path.iterdir()] == ["g"]
 
 
-def test_a_folder_that_is_not_a_graph_folder_is_refused(client, tmp_path):
+def test_a_folder_that_is_not_a_graph_folder_is_refused(cluster_client, tmp_path):
     (tmp_path / "g").mkdir()
     (tmp_path / "g" / "notes.txt").write_text("mine")
     with pytest.raises(InputError, match="not a sharded graph folder"):
-        partitioned_compile(ring(20), PROBLEM, 2, client=client, graph_dir=tmp_path / "g")
+        partitioned_compile(ring(20), PROBLEM, 2, client=cluster_client, graph_dir=tmp_path / "g")
